@@ -1,0 +1,268 @@
+//! [`Agent::tick`]: one MRV's step, called by the in-process engine and by the agent process.
+
+use nalgebra::{Matrix2, Vector2, Vector3};
+
+use ipc::{Command, Kind, Mode, SensorSample, sensor_flags as sf};
+use model::scenario::{ControlLaw, Measurement, ProcessNoise, Scenario};
+use model::{Cov2, Cov3, MrvStart, Pose, TrackRates, Vehicle};
+
+use crate::controller::{prescribed_track_rates, track_rates};
+use crate::cooperation::{Gains, potential_gradient};
+use crate::ekf::{FilterState, predict, update};
+use crate::measurement::{full_state, heading_only, range_heading};
+
+/// Everything an agent needs from the scenario, precomputed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Config {
+    dt: f64,
+    vehicle: Vehicle,
+    measurement: Measurement,
+    law: ControlLaw,
+    gamma: f64,
+    prescribed: ([f64; 2], [f64; 2]),
+    gains: Gains,
+    /// `Q` as it enters Eq. 12.
+    q: Cov2,
+    /// `Λ_vv` diagonals (Eq. 22) of a full fix and of a range + heading fix.
+    lambda_full: Vector3<f64>,
+    lambda_partial: Vector2<f64>,
+    joseph: bool,
+}
+
+impl Config {
+    fn new(s: &Scenario) -> Self {
+        let [s1, s2] = s.noise.sigma_omega;
+        let q = match s.filter_process_noise() {
+            ProcessNoise::Density => Matrix2::new(s1 * s1, 0.0, 0.0, s2 * s2),
+            ProcessNoise::PerSample => Matrix2::new(s1 * s1 * s.dt, 0.0, 0.0, s2 * s2 * s.dt),
+        };
+        let sq = |v: f64| v * v;
+        Self {
+            dt: s.dt,
+            vehicle: s.vehicle,
+            measurement: s.measurement,
+            law: s.control.law,
+            gamma: s.control.gamma,
+            prescribed: (s.control.prescribed_rates, s.control.prescribed_slope),
+            gains: Gains::from_control(&s.control, s.vehicle.body_radius),
+            q,
+            lambda_full: Vector3::new(
+                sq(s.noise.sigma_full[0]),
+                sq(s.noise.sigma_full[1]),
+                sq(s.noise.sigma_full[2]),
+            ),
+            lambda_partial: Vector2::new(
+                sq(s.noise.sigma_partial[0]),
+                sq(s.noise.sigma_partial[1]),
+            ),
+            joseph: s.estimator.joseph,
+        }
+    }
+}
+
+/// One MRV's estimator and controller.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    id: u32,
+    cfg: Config,
+    filter: FilterState,
+    /// Updates refused because `S` was not positive definite (should stay 0).
+    rejected_updates: u64,
+}
+
+impl Agent {
+    /// A fresh agent for MRV `id`, its filter at the start's initial estimate and covariance.
+    pub fn new(s: &Scenario, id: u32, start: &MrvStart) -> Self {
+        let [a, b, c] = start.covariance;
+        Self {
+            id,
+            cfg: Config::new(s),
+            filter: FilterState {
+                x: start.estimate,
+                p: Cov3::from_diagonal(&Vector3::new(a, b, c)),
+            },
+            rejected_updates: 0,
+        }
+    }
+
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// The filter's estimate and covariance.
+    pub fn filter(&self) -> &FilterState {
+        &self.filter
+    }
+
+    pub fn rejected_updates(&self) -> u64 {
+        self.rejected_updates
+    }
+
+    /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
+    /// with this tick's fix (Eqs. 23–26), then choose track rates (Eqs. 36–40 with the Fig. 9
+    /// rule, or the prescribed `ω(t)`).
+    pub fn tick(&mut self, s: &SensorSample) -> Command {
+        let mut cmd = Command::default();
+        cmd.header.tick = s.header.tick;
+        cmd.header.sender = self.id;
+        cmd.header.kind = Kind::Command as u32;
+
+        let believed = if self.cfg.measurement == Measurement::Truth && s.has(sf::TRUTH) {
+            let t = Pose::from(s.truth);
+            self.filter = FilterState {
+                x: t,
+                p: Cov3::zeros(),
+            };
+            t
+        } else {
+            self.estimate(s, &mut cmd);
+            self.filter.x
+        };
+
+        let sees_target = s.has(sf::TARGET_IN_RANGE);
+        let (w, mode) = match self.cfg.law {
+            ControlLaw::Prescribed => {
+                let (a, b) = self.cfg.prescribed;
+                (prescribed_track_rates(s.time, a, b), Mode::Prescribed)
+            }
+            ControlLaw::Gradient => {
+                let (grad, mode) =
+                    potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
+                let w = if mode == Mode::Blind {
+                    TrackRates::zeros()
+                } else {
+                    track_rates(believed.z, &grad, self.cfg.gamma, &self.cfg.vehicle)
+                };
+                (w, mode)
+            }
+        };
+        cmd.track_rates = [w.x, w.y];
+        cmd.beacon = sees_target as u8;
+        cmd.mode = mode as u8;
+        let (x, p) = (&self.filter.x, &self.filter.p);
+        cmd.estimate = [x.x, x.y, x.z];
+        cmd.covariance = [
+            p[(0, 0)],
+            p[(0, 1)],
+            p[(0, 2)],
+            p[(1, 1)],
+            p[(1, 2)],
+            p[(2, 2)],
+        ];
+        cmd
+    }
+
+    fn estimate(&mut self, s: &SensorSample, cmd: &mut Command) {
+        let c = &self.cfg;
+        if s.has(sf::ODOMETRY) {
+            let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
+            if w_m.iter().all(|v| v.is_finite()) {
+                self.filter = predict(&self.filter, &w_m, c.dt, &c.q, &c.vehicle);
+            }
+        }
+        if !s.has(sf::FIX) {
+            return;
+        }
+        let x = self.filter.x;
+        let outcome = match c.measurement {
+            Measurement::Full if s.has(sf::FIX_POSITION) => {
+                let (nu, h) = full_state(&x, s.fix_position, s.fix_heading);
+                update(&self.filter, nu, &h, &c.lambda_full, c.joseph).map(|(f, i)| (f, i.nis, 3))
+            }
+            Measurement::Partial if s.has(sf::FIX_RANGE) => {
+                match range_heading(&x, s.fix_range, s.fix_heading) {
+                    Some((nu, h)) => update(&self.filter, nu, &h, &c.lambda_partial, c.joseph)
+                        .map(|(f, i)| (f, i.nis, 2)),
+                    None => self.heading_update(s.fix_heading, c.lambda_partial.y),
+                }
+            }
+            Measurement::Full => self.heading_update(s.fix_heading, c.lambda_full.z),
+            _ => self.heading_update(s.fix_heading, c.lambda_partial.y),
+        };
+        match outcome {
+            Ok((f, nis, dim)) => {
+                self.filter = f;
+                cmd.nis = nis;
+                cmd.update_dim = dim;
+            }
+            Err(_) => self.rejected_updates += 1,
+        }
+    }
+
+    fn heading_update(
+        &self,
+        heading: f64,
+        var: f64,
+    ) -> Result<(FilterState, f64, u32), crate::EkfError> {
+        let (nu, h) = heading_only(&self.filter.x, heading);
+        update(
+            &self.filter,
+            nu,
+            &h,
+            &nalgebra::Vector1::new(var),
+            self.cfg.joseph,
+        )
+        .map(|(f, i)| (f, i.nis, 1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc::NeighbourObs;
+    use model::InitialConditions;
+    use proptest::prelude::*;
+
+    fn sample_from(p: &Pose, sees: bool) -> SensorSample {
+        let mut s = SensorSample::default();
+        s.flags = sf::TRUTH | if sees { sf::TARGET_IN_RANGE } else { 0 };
+        s.truth = [p.x, p.y, p.z];
+        s
+    }
+
+    #[test]
+    fn truth_mode_heads_for_the_target() {
+        let sc = Scenario::default();
+        let ic = InitialConditions::generate(&sc);
+        let mut a = Agent::new(&sc, 0, &ic.mrvs[0]);
+        let mut p = Pose::new(50.0, 30.0, 1.0);
+        let d0 = p.x.hypot(p.y);
+        for _ in 0..200 {
+            let c = a.tick(&sample_from(&p, true));
+            p = model::euler_step(
+                &p,
+                &TrackRates::new(c.track_rates[0], c.track_rates[1]),
+                0.4,
+                &sc.vehicle,
+            );
+        }
+        assert!(
+            p.x.hypot(p.y) < d0 * 0.5,
+            "moved from {d0} to {}",
+            p.x.hypot(p.y)
+        );
+    }
+
+    proptest! {
+        // No NaN may leave the controller, whatever the state and the neighbours (including
+        // coincident ones, overlapping bodies and huge coordinates).
+        #[test]
+        fn controller_never_emits_nan(
+            x in prop_oneof![-1e7f64..1e7, -1e-9f64..1e-9], y in prop_oneof![-1e7f64..1e7, -1e-9f64..1e-9],
+            th in -1e3f64..1e3, sees in any::<bool>(), coop in any::<bool>(),
+            ns in prop::collection::vec((prop_oneof![0.0f64..80.0, Just(0.0), Just(1.0)], -10.0f64..10.0, any::<bool>()), 0..10),
+        ) {
+            let mut sc = Scenario::default();
+            sc.control.cooperation = coop;
+            let ic = InitialConditions::generate(&sc);
+            let mut a = Agent::new(&sc, 0, &ic.mrvs[0]);
+            let mut s = sample_from(&Pose::new(x, y, th), sees);
+            for (i, (r, b, beacon)) in ns.iter().enumerate() {
+                s.neighbours[i] = NeighbourObs { range: *r, bearing: *b, id: i as u32, beacon: *beacon as u8, _pad: [0; 3] };
+            }
+            s.n_neighbours = ns.len() as u32;
+            let c = a.tick(&s);
+            prop_assert!(c.track_rates.iter().all(|w| w.is_finite()), "{:?}", c.track_rates);
+        }
+    }
+}

@@ -1,0 +1,175 @@
+//! Fig. 9: how an MRV builds its potential gradient from what it senses, with the can-see /
+//! can't-see beacon.
+//!
+//! - Sees the target: attracted to the target (Eq. 43), repelled by every MRV inside the
+//!   standoff (Eq. 45); all other MRVs are ignored.
+//! - Blind, cooperation on, hears beacons in MRV range: attracted to the beaconing MRVs (the sum
+//!   of their attractive potentials, or the nearest only), repelled by MRVs inside the standoff.
+//! - Otherwise: stands still (report: "the MRVs that could not see the target or other MRV who
+//!   can see the target simply remain stationary").
+
+use nalgebra::Vector3;
+
+use ipc::{Mode, NeighbourObs};
+use model::scenario::{BeaconRule, Control};
+use model::{Pose, wrap_angle};
+
+use crate::potential::{
+    Repulsion, attractive_gradient, attractive_gradient_at, repulsive_gradient,
+};
+
+/// Constant inputs of the gradient construction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    pub k1: f64,
+    pub k2: f64,
+    pub repulsion: Option<Repulsion>,
+    pub cooperation: bool,
+    pub beacon_rule: BeaconRule,
+    pub stop_radius: f64,
+}
+
+impl Gains {
+    pub fn from_control(c: &Control, body_radius: f64) -> Self {
+        Self {
+            k1: c.k1,
+            k2: c.k2,
+            repulsion: c.repulsion.then_some(Repulsion {
+                k3: c.k3,
+                k4: c.k4,
+                rb: body_radius,
+                r0: c.r0,
+                rhat_min: c.rhat_min,
+            }),
+            cooperation: c.cooperation,
+            beacon_rule: c.beacon_rule,
+            stop_radius: c.stop_radius,
+        }
+    }
+}
+
+/// Offset from the MRV to a neighbour in the target frame, from range and body-frame bearing:
+/// `(ρ cos(θ + b), ρ sin(θ + b))`.
+#[inline]
+fn offset(p: &Pose, n: &NeighbourObs) -> (f64, f64) {
+    let (s, c) = (p.z + n.bearing).sin_cos();
+    (n.range * c, n.range * s)
+}
+
+/// Fig. 9: the gradient `∇V` of the MRV's potential and what the MRV is doing.
+///
+/// `p` is what the controller believes (estimate, or truth in `truth` mode); `sees_target` is
+/// the target detector; `neighbours` are the sensed MRVs with their beacons.
+pub fn potential_gradient(
+    p: &Pose,
+    sees_target: bool,
+    neighbours: &[NeighbourObs],
+    g: &Gains,
+) -> (Vector3<f64>, Mode) {
+    let mut grad = Vector3::zeros();
+    let mode = if sees_target {
+        if g.stop_radius > 0.0 && p.x.hypot(p.y) < g.stop_radius {
+            Mode::Stopped
+        } else {
+            grad += attractive_gradient_at(p, [0.0, 0.0], g.k1, g.k2);
+            Mode::SeesTarget
+        }
+    } else if g.cooperation && neighbours.iter().any(|n| n.beacon != 0) {
+        let beacons = neighbours.iter().filter(|n| n.beacon != 0);
+        match g.beacon_rule {
+            BeaconRule::Sum => {
+                for n in beacons {
+                    let (dx, dy) = offset(p, n);
+                    grad += attractive_gradient(dx, dy, wrap_angle(n.bearing), g.k1, g.k2);
+                }
+            }
+            BeaconRule::Nearest => {
+                // Neighbours arrive nearest first, but do not rely on the sender for that.
+                if let Some(n) = beacons.min_by(|a, b| a.range.total_cmp(&b.range)) {
+                    let (dx, dy) = offset(p, n);
+                    grad += attractive_gradient(dx, dy, wrap_angle(n.bearing), g.k1, g.k2);
+                }
+            }
+        }
+        Mode::FollowsBeacon
+    } else {
+        return (Vector3::zeros(), Mode::Blind);
+    };
+    if let Some(rep) = &g.repulsion {
+        for n in neighbours.iter().filter(|n| rep.active(n.range)) {
+            let (dx, dy) = offset(p, n);
+            let beta = wrap_angle(n.bearing - std::f64::consts::PI);
+            grad += repulsive_gradient(dx, dy, n.range, beta, rep);
+        }
+    }
+    (grad, mode)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gains() -> Gains {
+        Gains::from_control(&Control::default(), 1.0)
+    }
+
+    fn obs(range: f64, bearing: f64, beacon: bool) -> NeighbourObs {
+        NeighbourObs {
+            range,
+            bearing,
+            id: 0,
+            beacon: beacon as u8,
+            _pad: [0; 3],
+        }
+    }
+
+    #[test]
+    fn blind_without_beacons_stands_still() {
+        let (g, m) = potential_gradient(
+            &Pose::new(200.0, 0.0, 0.0),
+            false,
+            &[obs(3.0, 0.0, false)],
+            &gains(),
+        );
+        assert_eq!(m, Mode::Blind);
+        assert_eq!(g, Vector3::zeros());
+    }
+
+    #[test]
+    fn blind_with_a_beacon_is_drawn_to_it_unless_cooperation_is_off() {
+        let p = Pose::new(200.0, 0.0, 0.0);
+        let ahead = [obs(50.0, 0.0, true)];
+        let (g, m) = potential_gradient(&p, false, &ahead, &gains());
+        assert_eq!(m, Mode::FollowsBeacon);
+        assert!(
+            g.x < 0.0,
+            "descending the gradient moves toward +x, where the beacon is"
+        );
+        let mut off = gains();
+        off.cooperation = false;
+        assert_eq!(potential_gradient(&p, false, &ahead, &off).1, Mode::Blind);
+    }
+
+    #[test]
+    fn nearest_rule_ignores_farther_beacons() {
+        let p = Pose::new(0.0, 0.0, 0.0);
+        let ns = [obs(60.0, std::f64::consts::PI, true), obs(20.0, 0.0, true)];
+        let mut g = gains();
+        g.beacon_rule = BeaconRule::Nearest;
+        let (grad, _) = potential_gradient(&p, false, &ns, &g);
+        assert!(grad.x < 0.0);
+    }
+
+    #[test]
+    fn seeing_mrv_ignores_beacons_but_not_close_neighbours() {
+        let p = Pose::new(100.0, 0.0, std::f64::consts::PI);
+        let far = [obs(40.0, 0.0, true)];
+        let (g1, m) = potential_gradient(&p, true, &far, &gains());
+        assert_eq!(m, Mode::SeesTarget);
+        let (g0, _) = potential_gradient(&p, true, &[], &gains());
+        assert_eq!(g0, g1);
+        let near = [obs(3.0, 0.0, false)];
+        let (g2, _) = potential_gradient(&p, true, &near, &gains());
+        assert_ne!(g0, g2);
+    }
+}

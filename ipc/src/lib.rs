@@ -1,0 +1,16 @@
+//! The contract between mrv-swarm processes.
+//!
+//! Role: message types that cross process boundaries (`#[repr(C)]`, `Copy`, `ZeroCopySend`,
+//! fixed size, so no serialisation on the per-tick path), their validation on receipt, the
+//! iceoryx2 service names of a run, and builders that size every service for the run's N.
+//! The same message structs are the inputs and outputs of the world's and the agents' step
+//! functions, so the in-process engine and the process loops exchange exactly the same data.
+//!
+//! Limits: no math. Flags are integers, never `bool`, because a foreign writer could put an
+//! invalid bit pattern into shared memory.
+
+pub mod msg;
+pub mod validate;
+
+pub use msg::*;
+pub use validate::{CommandExpectation, DropReason, validate_command};

@@ -1,0 +1,239 @@
+//! Message types. Each doc names the sender, the receivers and the rate.
+
+use iceoryx2::prelude::ZeroCopySend;
+pub use model::scenario::MAX_NEIGHBOURS;
+
+/// Sender id used by the world in [`Header::sender`].
+pub const WORLD_ID: u32 = u32::MAX;
+
+/// What a message is; [`Header::kind`].
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// World → agent: one tick's sensor sample.
+    Sensors = 1,
+    /// World → agent: the run is over (or the world refuses this agent); exit.
+    Stop = 2,
+    /// Agent → world: one tick's command.
+    Command = 16,
+    /// Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a
+    /// restart.
+    Hello = 17,
+}
+
+impl Kind {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            1 => Self::Sensors,
+            2 => Self::Stop,
+            16 => Self::Command,
+            17 => Self::Hello,
+            _ => return None,
+        })
+    }
+}
+
+/// Carried by every message.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("mrv::Header")]
+pub struct Header {
+    /// Random token of this run; a message with another token is dropped.
+    pub run_token: u64,
+    /// Identifies the executable build; world and agents must match.
+    pub build_id: u64,
+    /// Tick the message belongs to.
+    pub tick: u64,
+    /// MRV id of the sending agent, or [`WORLD_ID`].
+    pub sender: u32,
+    /// A [`Kind`] as `u32`.
+    pub kind: u32,
+    /// `CLOCK_MONOTONIC` (ns) when the message was published; 0 in-process.
+    pub sent_ns: u64,
+}
+
+/// One neighbour as the MRV's own sensor sees it: relative range and bearing (body frame),
+/// and the neighbour's beacon.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("mrv::NeighbourObs")]
+pub struct NeighbourObs {
+    /// Distance between the two centres (m), with sensor noise.
+    pub range: f64,
+    /// Bearing of the neighbour relative to the MRV's own heading (rad, (−π, π]), with noise.
+    pub bearing: f64,
+    /// Neighbour's MRV id (diagnostics only; the controller does not use it).
+    pub id: u32,
+    /// 1 if the neighbour's can-see beacon was heard this tick.
+    pub beacon: u8,
+    pub _pad: [u8; 3],
+}
+
+/// Bits of [`SensorSample::flags`].
+pub mod sensor_flags {
+    /// `odometry` holds the measured track rates of the interval that ended at this tick.
+    pub const ODOMETRY: u32 = 1;
+    /// A fix arrived this tick; `fix_heading` holds the compass heading.
+    pub const FIX: u32 = 1 << 1;
+    /// The fix has the full-state position `fix_position` (target in range, Eq. 27).
+    pub const FIX_POSITION: u32 = 1 << 2;
+    /// The fix has the range to target `fix_range` (target in range, Eq. 32).
+    pub const FIX_RANGE: u32 = 1 << 3;
+    /// The target is within sensing range now (the MRV's target detector).
+    pub const TARGET_IN_RANGE: u32 = 1 << 4;
+    /// `truth` holds the true pose (`measurement = "truth"`).
+    pub const TRUTH: u32 = 1 << 5;
+}
+
+/// World → agent `i`, once per tick: everything MRV `i` senses at tick `k`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("mrv::SensorSample")]
+pub struct SensorSample {
+    pub header: Header,
+    /// Simulated time of this tick, `k·dt` (s).
+    pub time: f64,
+    /// Measured track rates `ω_m` (rad/s) of the interval `[t_{k−1}, t_k]` (Eq. 2).
+    pub odometry: [f64; 2],
+    /// Full-state fix position `(x, y)` (m), with noise.
+    pub fix_position: [f64; 2],
+    /// Range to target (m), with noise.
+    pub fix_range: f64,
+    /// Compass heading (rad, (−π, π]), with noise.
+    pub fix_heading: f64,
+    /// True pose, only in `truth` measurement mode.
+    pub truth: [f64; 3],
+    /// [`sensor_flags`] bits.
+    pub flags: u32,
+    /// Valid entries at the front of `neighbours`.
+    pub n_neighbours: u32,
+    /// Neighbours within sensing range, nearest first.
+    pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
+}
+
+impl Default for SensorSample {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            time: 0.0,
+            odometry: [0.0; 2],
+            fix_position: [0.0; 2],
+            fix_range: 0.0,
+            fix_heading: 0.0,
+            truth: [0.0; 3],
+            flags: 0,
+            n_neighbours: 0,
+            neighbours: [NeighbourObs::default(); MAX_NEIGHBOURS],
+        }
+    }
+}
+
+impl SensorSample {
+    #[inline]
+    pub fn has(&self, flag: u32) -> bool {
+        self.flags & flag != 0
+    }
+
+    /// The valid neighbour observations (clamped to the array, whatever `n_neighbours` says).
+    #[inline]
+    pub fn neighbours(&self) -> &[NeighbourObs] {
+        &self.neighbours[..(self.n_neighbours as usize).min(MAX_NEIGHBOURS)]
+    }
+}
+
+/// What the MRV's controller did this tick ([`Command::mode`]).
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Sees the target and heads for it.
+    SeesTarget = 0,
+    /// Blind, follows MRVs that see the target (cooperation).
+    FollowsBeacon = 1,
+    /// Blind and no beacon in range: stays still.
+    Blind = 2,
+    /// Prescribed track rates (Figs. 2–4).
+    Prescribed = 3,
+    /// Reached `stop_radius` of its attractor.
+    Stopped = 4,
+    /// Set by the world: the agent is dead or silent and its MRV is frozen where it stands.
+    Frozen = 5,
+    /// Set by the world: a parked MRV (no agent).
+    Parked = 6,
+}
+
+impl Mode {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            0 => Self::SeesTarget,
+            1 => Self::FollowsBeacon,
+            2 => Self::Blind,
+            3 => Self::Prescribed,
+            4 => Self::Stopped,
+            5 => Self::Frozen,
+            6 => Self::Parked,
+            _ => return None,
+        })
+    }
+}
+
+/// Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the
+/// beacon, and the agent's estimate for the record.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("mrv::Command")]
+pub struct Command {
+    pub header: Header,
+    /// Commanded track rates `ω = (ω_r, ω_l)` (rad/s).
+    pub track_rates: [f64; 2],
+    /// Estimate `p̂ = (x̂, ŷ, θ̂)` after this tick's update (the truth in `truth` mode).
+    pub estimate: [f64; 3],
+    /// Upper triangle of `P`: `xx, xy, xθ, yy, yθ, θθ`.
+    pub covariance: [f64; 6],
+    /// Normalised innovation squared of this tick's update; 0 when there was none.
+    pub nis: f64,
+    /// Dimension of this tick's measurement (0: no update).
+    pub update_dim: u32,
+    /// 1 if the MRV sees the target: its can-see beacon.
+    pub beacon: u8,
+    /// A [`Mode`] as `u8`.
+    pub mode: u8,
+    pub _pad: [u8; 2],
+    /// Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process.
+    pub received_ns: u64,
+    /// Process id of the agent (Hello), 0 otherwise.
+    pub pid: u32,
+    pub _pad2: u32,
+    /// Hash of the scenario the agent runs (Hello).
+    pub scenario_hash: u64,
+}
+
+impl Default for Command {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            track_rates: [0.0; 2],
+            estimate: [0.0; 3],
+            covariance: [0.0; 6],
+            nis: 0.0,
+            update_dim: 0,
+            beacon: 0,
+            mode: Mode::Blind as u8,
+            _pad: [0; 2],
+            received_ns: 0,
+            pid: 0,
+            _pad2: 0,
+            scenario_hash: 0,
+        }
+    }
+}
+
+impl Command {
+    /// A frozen MRV's command: no motion, beacon silent.
+    pub fn halt(sender: u32, tick: u64) -> Self {
+        let mut c = Self::default();
+        c.header.sender = sender;
+        c.header.tick = tick;
+        c.header.kind = Kind::Command as u32;
+        c
+    }
+}

@@ -1,0 +1,197 @@
+//! Validation of a command on receipt: a pure function, so that the world never trusts what a
+//! process (or a stranger on the same machine) wrote into shared memory.
+
+use crate::msg::{Command, Kind, Mode};
+
+/// What the receiving world expects of a command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandExpectation {
+    pub run_token: u64,
+    pub build_id: u64,
+    /// The tick the world is waiting for.
+    pub tick: u64,
+    /// The MRV id whose service this arrived on.
+    pub sender: u32,
+    /// Number of MRVs; ids are `0..mrv_count`.
+    pub mrv_count: u32,
+    /// Largest plausible track rate magnitude (rad/s).
+    pub max_track_rate: f64,
+}
+
+/// Why a command was dropped; counted by reason in `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum DropReason {
+    WrongRun,
+    WrongBuild,
+    WrongKind,
+    UnknownSender,
+    WrongSender,
+    StaleTick,
+    FutureTick,
+    NonFinite,
+    AbsurdTrackRate,
+    BadMode,
+}
+
+impl DropReason {
+    pub const ALL: [DropReason; 10] = [
+        Self::WrongRun,
+        Self::WrongBuild,
+        Self::WrongKind,
+        Self::UnknownSender,
+        Self::WrongSender,
+        Self::StaleTick,
+        Self::FutureTick,
+        Self::NonFinite,
+        Self::AbsurdTrackRate,
+        Self::BadMode,
+    ];
+
+    /// Snake-case name used as a key in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::WrongRun => "wrong_run",
+            Self::WrongBuild => "wrong_build",
+            Self::WrongKind => "wrong_kind",
+            Self::UnknownSender => "unknown_sender",
+            Self::WrongSender => "wrong_sender",
+            Self::StaleTick => "stale_tick",
+            Self::FutureTick => "future_tick",
+            Self::NonFinite => "non_finite",
+            Self::AbsurdTrackRate => "absurd_track_rate",
+            Self::BadMode => "bad_mode",
+        }
+    }
+}
+
+/// Checks a command against what the world expects. Checks run from the cheapest and most
+/// telling (wrong run) to the payload, so a stranger's message is named for what it is.
+pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropReason> {
+    let h = &c.header;
+    if h.run_token != e.run_token {
+        return Err(DropReason::WrongRun);
+    }
+    if h.build_id != e.build_id {
+        return Err(DropReason::WrongBuild);
+    }
+    if h.kind != Kind::Command as u32 {
+        return Err(DropReason::WrongKind);
+    }
+    if h.sender >= e.mrv_count {
+        return Err(DropReason::UnknownSender);
+    }
+    if h.sender != e.sender {
+        return Err(DropReason::WrongSender);
+    }
+    if h.tick < e.tick {
+        return Err(DropReason::StaleTick);
+    }
+    if h.tick > e.tick {
+        return Err(DropReason::FutureTick);
+    }
+    let finite = c
+        .track_rates
+        .iter()
+        .chain(&c.estimate)
+        .chain(&c.covariance)
+        .all(|v| v.is_finite())
+        && c.nis.is_finite();
+    if !finite {
+        return Err(DropReason::NonFinite);
+    }
+    if c.track_rates.iter().any(|w| w.abs() > e.max_track_rate) {
+        return Err(DropReason::AbsurdTrackRate);
+    }
+    if !matches!(Mode::from_u8(c.mode), Some(m) if (m as u8) <= Mode::Stopped as u8) || c.beacon > 1
+    {
+        return Err(DropReason::BadMode);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::Header;
+    use proptest::prelude::*;
+
+    fn expectation() -> CommandExpectation {
+        CommandExpectation {
+            run_token: 42,
+            build_id: 7,
+            tick: 10,
+            sender: 3,
+            mrv_count: 40,
+            max_track_rate: 1e3,
+        }
+    }
+
+    fn good() -> Command {
+        let mut c = Command::default();
+        c.header = Header {
+            run_token: 42,
+            build_id: 7,
+            tick: 10,
+            sender: 3,
+            kind: Kind::Command as u32,
+            sent_ns: 1,
+        };
+        c.track_rates = [1.0, -2.0];
+        c
+    }
+
+    #[test]
+    fn each_defect_has_its_reason() {
+        let e = expectation();
+        assert_eq!(validate_command(&good(), &e), Ok(()));
+        let cases: [(fn(&mut Command), DropReason); 9] = [
+            (|c| c.header.run_token = 1, DropReason::WrongRun),
+            (|c| c.header.build_id = 1, DropReason::WrongBuild),
+            (|c| c.header.kind = 99, DropReason::WrongKind),
+            (|c| c.header.sender = 40, DropReason::UnknownSender),
+            (|c| c.header.sender = 4, DropReason::WrongSender),
+            (|c| c.header.tick = 9, DropReason::StaleTick),
+            (|c| c.header.tick = 11, DropReason::FutureTick),
+            (|c| c.estimate[1] = f64::NAN, DropReason::NonFinite),
+            (|c| c.track_rates[0] = 1e9, DropReason::AbsurdTrackRate),
+        ];
+        for (mutate, reason) in cases {
+            let mut c = good();
+            mutate(&mut c);
+            assert_eq!(validate_command(&c, &e), Err(reason));
+        }
+        let mut c = good();
+        c.mode = 200;
+        assert_eq!(validate_command(&c, &e), Err(DropReason::BadMode));
+    }
+
+    proptest! {
+        // Whatever bytes a stranger writes, validation answers without panicking, and accepts
+        // only commands that are finite, in range and addressed to this run and tick.
+        #[test]
+        fn arbitrary_commands_never_panic_and_accepted_ones_are_sane(
+            token in prop_oneof![Just(42u64), any::<u64>()],
+            tick in 8u64..13, sender in 0u32..50, kind in prop_oneof![Just(16u32), any::<u32>()],
+            w in prop::array::uniform2(prop_oneof![any::<f64>(), -10.0f64..10.0]),
+            est in prop::array::uniform3(prop_oneof![any::<f64>(), -10.0f64..10.0]),
+            mode in any::<u8>(), beacon in any::<u8>(),
+        ) {
+            let mut c = good();
+            c.header.run_token = token;
+            c.header.tick = tick;
+            c.header.sender = sender;
+            c.header.kind = kind;
+            c.track_rates = w;
+            c.estimate = est;
+            c.mode = mode;
+            c.beacon = beacon;
+            if validate_command(&c, &expectation()).is_ok() {
+                prop_assert_eq!(c.header.run_token, 42);
+                prop_assert_eq!(c.header.tick, 10);
+                prop_assert_eq!(c.header.sender, 3);
+                prop_assert!(c.track_rates.iter().all(|v| v.is_finite() && v.abs() <= 1e3));
+                prop_assert!(c.estimate.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+}

@@ -1,0 +1,404 @@
+//! The scenario schema. Field docs give units, defaults and the report's values.
+
+use serde::{Deserialize, Serialize};
+
+use crate::vehicle::Vehicle;
+
+/// Largest number of neighbours one sensor sample can carry (fixed so that the sensor message
+/// has a fixed size and can be sent zero-copy). `sensing.max_neighbours` may be lower.
+pub const MAX_NEIGHBOURS: usize = 64;
+
+/// Largest number of MRVs in one scenario.
+pub const MAX_MRVS: usize = 1_000_000;
+
+/// Everything that defines a run. Defaults are the report's Fig. 10 run unless said otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Short name, used for the output folder (`out/<name>-<seed>/`).
+    pub name: String,
+    /// One line on what the scenario reproduces.
+    pub description: String,
+    /// Base seed of every random draw (initial states, noise). Overridden by `--seed`.
+    pub seed: u64,
+    /// Integration step and odometry sample period `dt` (s). Fig. 10: 0.4.
+    pub dt: f64,
+    /// Simulated time (s). Fig. 10: 250.
+    pub duration: f64,
+    /// A position fix (and compass reading) arrives every `fix_every` ticks (the report's slow
+    /// sensor against fast odometry); the first at tick `fix_every`.
+    pub fix_every: u32,
+    /// What the MRV measures and what its controller uses.
+    pub measurement: Measurement,
+    /// Vehicle geometry (Eq. 1, Fig. 7).
+    pub vehicle: Vehicle,
+    /// Who is where at t = 0.
+    pub swarm: Swarm,
+    /// Control law (Eqs. 36–45, Fig. 9).
+    pub control: Control,
+    /// What an MRV can sense of the target and of other MRVs.
+    pub sensing: Sensing,
+    /// Injected noise (world) and the noise model of the filter.
+    pub noise: Noise,
+    /// Extended Kalman filter settings (Eqs. 2–26).
+    pub estimator: Estimator,
+    /// When an MRV counts as arrived.
+    pub arrival: Arrival,
+    /// What is written.
+    pub output: Output,
+    /// Named variants run from the same initial states, e.g. with and without cooperation.
+    /// Each sets some keys (same syntax as `--set`). Empty: one run.
+    pub variants: Vec<Variant>,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "scenario".into(),
+            description: String::new(),
+            seed: 1,
+            dt: 0.4,
+            duration: 250.0,
+            fix_every: 1,
+            measurement: Measurement::Truth,
+            vehicle: Vehicle::default(),
+            swarm: Swarm::default(),
+            control: Control::default(),
+            sensing: Sensing::default(),
+            noise: Noise::default(),
+            estimator: Estimator::default(),
+            arrival: Arrival::default(),
+            output: Output::default(),
+            variants: Vec::new(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Number of ticks after t = 0: the run records ticks `0..=ticks()`.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// Total number of MRVs (listed plus random).
+    pub fn mrv_count(&self) -> usize {
+        self.swarm.mrvs.len() + self.swarm.count
+    }
+
+    /// The filter's reading of `σ_ω` (resolving `same`).
+    pub fn filter_process_noise(&self) -> ProcessNoise {
+        match self.estimator.process_noise {
+            FilterProcessNoise::Same => self.noise.process_noise,
+            FilterProcessNoise::Density => ProcessNoise::Density,
+            FilterProcessNoise::PerSample => ProcessNoise::PerSample,
+        }
+    }
+}
+
+/// What the MRV measures; the compass heading is always measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measurement {
+    /// The controller is handed the true state (reproduces the report's swarm figures); no
+    /// estimator runs.
+    Truth,
+    /// Full-state fixes `(x, y, θ)` while the target is in range (Eq. 27, Fig. 2).
+    Full,
+    /// Range to target plus compass heading (Eqs. 32–33, Figs. 3–4).
+    Partial,
+}
+
+/// How the report's `σ_ω` is read. The report feeds `Q = diag(σ_ω²)` (Eq. 10) into the
+/// continuous Lyapunov equation (Eq. 12) but calls `σ_ω` the standard deviation of sampled
+/// rates; the filter is consistent under one reading only, so world and filter share it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProcessNoise {
+    /// `σ_ω` is a continuous white-noise density (rad/s/√Hz): the filter uses `Q = diag(σ_ω²)` in
+    /// Eq. 12 exactly as printed, and the world draws each odometry sample with standard
+    /// deviation `σ_ω/√dt`. Results do not depend on the odometry rate. Default.
+    Density,
+    /// `σ_ω` is the standard deviation of each odometry sample (rad/s): the world draws
+    /// `N(0, σ_ω²)` per sample and the filter uses `Q = diag(σ_ω²)·dt` in Eq. 12.
+    PerSample,
+}
+
+/// The filter's reading of `σ_ω`; `same` follows `noise.process_noise`, anything else creates a
+/// deliberate mismatch between world and filter (for consistency studies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterProcessNoise {
+    Same,
+    Density,
+    PerSample,
+}
+
+/// Starting states.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Swarm {
+    /// MRVs placed by hand; they get ids `0..mrvs.len()` in order.
+    pub mrvs: Vec<MrvSpec>,
+    /// Further MRVs drawn at random (ids after the listed ones). Fig. 10: 40.
+    pub count: usize,
+    /// Standard deviation of each position coordinate of a random MRV around the target (m).
+    /// Fig. 10: 100.
+    pub position_sigma: f64,
+    /// Random MRVs get a heading uniform in (−π, π] (the report does not say; default), or
+    /// `heading` when false.
+    pub random_heading: bool,
+    /// Heading of random MRVs when `random_heading = false` (rad).
+    pub heading: f64,
+}
+
+impl Default for Swarm {
+    fn default() -> Self {
+        Self {
+            mrvs: Vec::new(),
+            count: 40,
+            position_sigma: 100.0,
+            random_heading: true,
+            heading: 0.0,
+        }
+    }
+}
+
+/// One MRV placed by hand.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MrvSpec {
+    /// Position (m).
+    pub x: f64,
+    /// Position (m).
+    pub y: f64,
+    /// Heading (rad).
+    #[serde(default)]
+    pub theta: f64,
+    /// A parked MRV never moves and runs no agent: the stationary MRV of Fig. 8. It is sensed
+    /// by others (and repels them) but never beacons.
+    #[serde(default)]
+    pub parked: bool,
+}
+
+/// Control law.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// `gradient` (Eqs. 36–45) or `prescribed` track rates `ω(t) = a + b·t` (Eqs. 28, 34).
+    pub law: ControlLaw,
+    /// `γ`: speed scale of the normalised gradient descent (Eq. 36). Fig. 10: 1.
+    pub gamma: f64,
+    /// `k₁`: attractive position gain (Eq. 41). Fig. 10: 3.
+    pub k1: f64,
+    /// `k₂`: attractive heading gain (Eq. 41). Fig. 10: 20.
+    pub k2: f64,
+    /// `k₃`: repulsive range gain (Eq. 44). Fig. 10: 6.
+    pub k3: f64,
+    /// `k₄`: repulsive heading gain (Eq. 44). Fig. 10: 1.
+    pub k4: f64,
+    /// `r₀`: width of the repulsive zone outside the body (m); active when `r < r_b + r₀`.
+    /// Fig. 10: 5.
+    pub r0: f64,
+    /// Repulsive potentials on (Fig. 8 runs with and without).
+    pub repulsion: bool,
+    /// Blind MRVs follow MRVs that see the target (Fig. 9). Off: they stay still.
+    pub cooperation: bool,
+    /// How a blind MRV follows several seeing MRVs in range: `sum` of the attractive potentials
+    /// around all of them (the report's "form attractive potentials around the MRVs that can see
+    /// the target"; default) or only the `nearest`.
+    pub beacon_rule: BeaconRule,
+    /// Singular point `‖∇V‖ → 0`: within this true-to-estimate distance of its attractor the MRV
+    /// stops (m). 0 (default): the report's law, which never stops, and `ω = 0` only where
+    /// `‖∇V‖ < 1e-12`.
+    pub stop_radius: f64,
+    /// Singular point `r̂ = r − r_b ≤ 0` (bodies overlap): `r̂` is clamped to at least this (m), so
+    /// the repulsion stays finite and points away from the other MRV.
+    pub rhat_min: f64,
+    /// `a` of the prescribed `ω(t) = a + b·t` (rad/s). Eq. 28: (1, 1).
+    pub prescribed_rates: [f64; 2],
+    /// `b` of the prescribed `ω(t) = a + b·t` (rad/s²). Eq. 28: (0.7, 0.5).
+    pub prescribed_slope: [f64; 2],
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Self {
+            law: ControlLaw::Gradient,
+            gamma: 1.0,
+            k1: 3.0,
+            k2: 20.0,
+            k3: 6.0,
+            k4: 1.0,
+            r0: 5.0,
+            repulsion: true,
+            cooperation: true,
+            beacon_rule: BeaconRule::Sum,
+            stop_radius: 0.0,
+            rhat_min: 0.01,
+            prescribed_rates: [1.0, 1.0],
+            prescribed_slope: [0.7, 0.5],
+        }
+    }
+}
+
+/// Which control law drives the tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlLaw {
+    Gradient,
+    Prescribed,
+}
+
+/// How a blind MRV combines the beacons of several seeing MRVs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeaconRule {
+    Sum,
+    Nearest,
+}
+
+/// Sensing limits and the neighbour sensor's noise.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensing {
+    /// Range within which an MRV senses the target (m): its beacon is on and the
+    /// target-relative part of a fix exists. Fig. 10: 150.
+    pub target_range: f64,
+    /// Range within which an MRV senses other MRVs and hears their beacon (m). Fig. 10: 75.
+    pub mrv_range: f64,
+    /// At most this many neighbours per sample, nearest first (≤ 64).
+    pub max_neighbours: usize,
+    /// Standard deviation of the sensed range to a neighbour (m). Default 0.
+    pub range_sigma: f64,
+    /// Standard deviation of the sensed bearing to a neighbour (rad). Default 0.
+    pub bearing_sigma: f64,
+    /// Probability that a neighbour's beacon is not heard in one tick. Default 0.
+    pub beacon_loss: f64,
+}
+
+impl Default for Sensing {
+    fn default() -> Self {
+        Self {
+            target_range: 150.0,
+            mrv_range: 75.0,
+            max_neighbours: MAX_NEIGHBOURS,
+            range_sigma: 0.0,
+            bearing_sigma: 0.0,
+            beacon_loss: 0.0,
+        }
+    }
+}
+
+/// Noise: what the world injects, and the `σ` values the filter models it with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Noise {
+    /// Master switch of injected noise (`--noise off`). The filter keeps its model.
+    pub enabled: bool,
+    /// How `sigma_omega` is read, by the world and (unless overridden) the filter.
+    pub process_noise: ProcessNoise,
+    /// `σ_ω` of the right and left track-rate measurements (Eq. 31: 0.1, 0.1).
+    pub sigma_omega: [f64; 2],
+    /// `σ_v` of a full-state fix `(x, y, θ)` (Eq. 30: 0.1 m, 0.1 m, 0.01 rad).
+    pub sigma_full: [f64; 3],
+    /// `σ_v` of a partial fix (range, compass heading) (Eq. 35: 0.5 m, 0.01 rad).
+    pub sigma_partial: [f64; 2],
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            process_noise: ProcessNoise::Density,
+            sigma_omega: [0.1, 0.1],
+            sigma_full: [0.1, 0.1, 0.01],
+            sigma_partial: [0.5, 0.01],
+        }
+    }
+}
+
+/// Extended Kalman filter settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Estimator {
+    /// Initial estimate: `zero` (the report's Figs. 2–3), `truth`, or `perturbed` (truth plus
+    /// `N(0, initial_sigma²)`).
+    pub initial: InitialEstimate,
+    /// Standard deviation of the perturbed initial estimate (m, m, rad).
+    pub initial_sigma: [f64; 3],
+    /// Diagonal of the initial covariance `P₀` (report: 100 each).
+    pub p0: [f64; 3],
+    /// Use the Joseph form `(I−KH)P(I−KH)ᵀ + KΛKᵀ` instead of Eq. 26 `(I−KH)P`.
+    pub joseph: bool,
+    /// The filter's reading of `σ_ω`; `same` (default) follows `noise.process_noise`.
+    pub process_noise: FilterProcessNoise,
+}
+
+impl Default for Estimator {
+    fn default() -> Self {
+        Self {
+            initial: InitialEstimate::Perturbed,
+            initial_sigma: [5.0, 5.0, 0.1],
+            p0: [25.0, 25.0, 0.01],
+            joseph: false,
+            process_noise: FilterProcessNoise::Same,
+        }
+    }
+}
+
+/// Initial estimate of each MRV's filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialEstimate {
+    Zero,
+    Truth,
+    Perturbed,
+}
+
+/// Arrival accounting.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Arrival {
+    /// An MRV has arrived while its true distance to the target is below this (m). The report
+    /// gives none; default 20.
+    pub radius: f64,
+}
+
+impl Default for Arrival {
+    fn default() -> Self {
+        Self { radius: 20.0 }
+    }
+}
+
+/// What is written.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    /// Write the per-tick files every this many ticks (1 = every tick).
+    pub every: u32,
+    /// Write the per-MRV track files `txy`, `est_txy`, `diff_txy`, `xy` (off for huge swarms).
+    pub tracks: bool,
+    /// Draw the PNG figures.
+    pub figures: bool,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Self {
+            every: 1,
+            tracks: true,
+            figures: true,
+        }
+    }
+}
+
+/// A named variant: keys set on top of the scenario, e.g. `{ "control.cooperation" = false }`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// Folder-safe name (`[A-Za-z0-9_-]+`).
+    pub name: String,
+    /// Keys to set, by their dotted path.
+    #[serde(default)]
+    pub set: toml::Table,
+}

@@ -1,0 +1,229 @@
+//! Physical validation of a scenario: every refusal names the field and what was expected.
+
+use super::error::ScenarioError;
+use super::schema::{MAX_MRVS, MAX_NEIGHBOURS, Scenario};
+
+struct Check<'a> {
+    origin: &'a str,
+}
+
+impl Check<'_> {
+    fn fail(&self, field: &str, value: impl std::fmt::Display, expected: &str) -> ScenarioError {
+        ScenarioError::Invalid {
+            origin: self.origin.to_string(),
+            field: field.to_string(),
+            value: value.to_string(),
+            expected: expected.to_string(),
+        }
+    }
+
+    fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "a finite number > 0"))
+        }
+    }
+
+    fn non_negative(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "a finite number ≥ 0"))
+        }
+    }
+
+    fn finite(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "a finite number"))
+        }
+    }
+
+    fn all<const N: usize>(
+        &self,
+        field: &str,
+        vs: &[f64; N],
+        f: fn(&Self, &str, f64) -> Result<(), ScenarioError>,
+    ) -> Result<(), ScenarioError> {
+        for (i, v) in vs.iter().enumerate() {
+            f(self, &format!("{field}[{i}]"), *v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Scenario {
+    /// Refuses non-physical values (radius ≤ 0, dt ≤ 0, NaN, negative σ, …).
+    pub fn validate(&self, origin: &str) -> Result<(), ScenarioError> {
+        let c = Check { origin };
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch))
+        {
+            return Err(c.fail(
+                "name",
+                format!("{:?}", self.name),
+                "a non-empty name of letters, digits, `_`, `-`, `.`",
+            ));
+        }
+        c.positive("dt", self.dt)?;
+        c.positive("duration", self.duration)?;
+        if self.duration < self.dt {
+            return Err(c.fail("duration", self.duration, "at least one step dt"));
+        }
+        if self.duration / self.dt > 1.0e8 {
+            return Err(c.fail("duration", self.duration, "at most 1e8 steps of dt"));
+        }
+        if self.fix_every == 0 {
+            return Err(c.fail("fix_every", 0, "an integer ≥ 1"));
+        }
+        let v = &self.vehicle;
+        c.positive("vehicle.track_radius_right", v.track_radius_right)?;
+        c.positive("vehicle.track_radius_left", v.track_radius_left)?;
+        c.positive("vehicle.track_base", v.track_base)?;
+        c.non_negative("vehicle.body_radius", v.body_radius)?;
+
+        let s = &self.swarm;
+        if self.mrv_count() == 0 {
+            return Err(c.fail(
+                "swarm.count",
+                s.count,
+                "at least one MRV (swarm.count or swarm.mrvs)",
+            ));
+        }
+        if self.mrv_count() > MAX_MRVS {
+            return Err(c.fail(
+                "swarm.count",
+                self.mrv_count(),
+                &format!("at most {MAX_MRVS} MRVs"),
+            ));
+        }
+        if s.mrvs.iter().all(|m| m.parked) && s.count == 0 {
+            return Err(c.fail(
+                "swarm.mrvs",
+                "all parked",
+                "at least one MRV that is not parked",
+            ));
+        }
+        c.non_negative("swarm.position_sigma", s.position_sigma)?;
+        c.finite("swarm.heading", s.heading)?;
+        for (i, m) in s.mrvs.iter().enumerate() {
+            c.finite(&format!("swarm.mrvs[{i}].x"), m.x)?;
+            c.finite(&format!("swarm.mrvs[{i}].y"), m.y)?;
+            c.finite(&format!("swarm.mrvs[{i}].theta"), m.theta)?;
+        }
+
+        let k = &self.control;
+        c.positive("control.gamma", k.gamma)?;
+        c.non_negative("control.k1", k.k1)?;
+        c.non_negative("control.k2", k.k2)?;
+        c.non_negative("control.k3", k.k3)?;
+        c.non_negative("control.k4", k.k4)?;
+        c.positive("control.r0", k.r0)?;
+        c.non_negative("control.stop_radius", k.stop_radius)?;
+        c.positive("control.rhat_min", k.rhat_min)?;
+        c.all(
+            "control.prescribed_rates",
+            &k.prescribed_rates,
+            Check::finite,
+        )?;
+        c.all(
+            "control.prescribed_slope",
+            &k.prescribed_slope,
+            Check::finite,
+        )?;
+
+        let se = &self.sensing;
+        c.positive("sensing.target_range", se.target_range)?;
+        c.positive("sensing.mrv_range", se.mrv_range)?;
+        if se.max_neighbours > MAX_NEIGHBOURS {
+            return Err(c.fail(
+                "sensing.max_neighbours",
+                se.max_neighbours,
+                &format!("at most {MAX_NEIGHBOURS}"),
+            ));
+        }
+        c.non_negative("sensing.range_sigma", se.range_sigma)?;
+        c.non_negative("sensing.bearing_sigma", se.bearing_sigma)?;
+        if !(0.0..=1.0).contains(&se.beacon_loss) {
+            return Err(c.fail(
+                "sensing.beacon_loss",
+                se.beacon_loss,
+                "a probability in [0, 1]",
+            ));
+        }
+
+        let n = &self.noise;
+        c.all("noise.sigma_omega", &n.sigma_omega, Check::non_negative)?;
+        // The filter inverts Λ_vv + H P Hᵀ (Eq. 24): fix noise must be strictly positive.
+        c.all("noise.sigma_full", &n.sigma_full, Check::positive)?;
+        c.all("noise.sigma_partial", &n.sigma_partial, Check::positive)?;
+
+        let e = &self.estimator;
+        c.all(
+            "estimator.initial_sigma",
+            &e.initial_sigma,
+            Check::non_negative,
+        )?;
+        c.all("estimator.p0", &e.p0, Check::positive)?;
+
+        c.positive("arrival.radius", self.arrival.radius)?;
+        if self.output.every == 0 {
+            return Err(c.fail("output.every", 0, "an integer ≥ 1"));
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for v in &self.variants {
+            if v.name.is_empty()
+                || !v
+                    .name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || "_-".contains(ch))
+            {
+                return Err(c.fail(
+                    "variants.name",
+                    format!("{:?}", v.name),
+                    "letters, digits, `_` or `-`",
+                ));
+            }
+            if !names.insert(v.name.as_str()) {
+                return Err(c.fail("variants.name", &v.name, "names that are unique"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scenario::{parse, parse_set_flag};
+
+    fn refused(flag: &str, field: &str) {
+        let ov = parse_set_flag(flag).expect("flag");
+        let e = parse("", "t.toml", &[ov]).expect_err(flag);
+        assert!(e.to_string().contains(field), "{flag}: {e}");
+    }
+
+    #[test]
+    fn non_physical_values_are_refused_by_field() {
+        refused("dt=0", "dt");
+        refused("dt=-0.1", "dt");
+        refused("dt=nan", "dt");
+        refused("vehicle.track_radius_left=0", "vehicle.track_radius_left");
+        refused("noise.sigma_omega=[0.1, -1.0]", "noise.sigma_omega[1]");
+        refused("noise.sigma_full=[0.1, 0.1, 0.0]", "noise.sigma_full[2]");
+        refused("sensing.beacon_loss=1.5", "sensing.beacon_loss");
+        refused("sensing.max_neighbours=65", "sensing.max_neighbours");
+        refused("fix_every=0", "fix_every");
+        refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
+        refused("sensing.mrv_range=inf", "sensing.mrv_range");
+    }
+
+    #[test]
+    fn defaults_are_valid() {
+        parse("", "t.toml", &[]).expect("defaults are the report's Fig. 10 run");
+    }
+}

@@ -1,0 +1,88 @@
+//! Accounting of a run from the truth: arrivals, collisions and separations.
+
+use std::collections::BTreeSet;
+
+use model::Pose;
+
+/// Pairs that came too close.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Collisions {
+    /// Distinct pairs whose centres came closer than `2·r_b` (bodies touched).
+    pub contact_pairs: BTreeSet<(u32, u32)>,
+    /// Distinct pairs whose centres came closer than `r_b` (deep overlap; Eq. 44's `r̂ ≤ 0`).
+    pub overlap_pairs: BTreeSet<(u32, u32)>,
+    /// Sum over ticks of the pairs in contact.
+    pub contact_pair_ticks: u64,
+    /// First tick with a contact.
+    pub first_contact_tick: Option<u64>,
+}
+
+/// Running totals of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Accounting {
+    arrive_radius: f64,
+    contact: f64,
+    overlap: f64,
+    /// Tick at which each MRV first came within the arrival radius.
+    pub first_arrival: Vec<Option<u64>>,
+    /// MRVs within the arrival radius at the last observed tick.
+    pub inside: usize,
+    /// MRVs that have been within the arrival radius at some tick.
+    pub ever: usize,
+    pub collisions: Collisions,
+    /// Smallest centre distance seen between two MRVs within sensing range:
+    /// `(distance, tick, i, j)`.
+    pub min_separation: Option<(f64, u64, u32, u32)>,
+    counts: Vec<bool>,
+}
+
+impl Accounting {
+    /// `counts[i]` says whether MRV `i` is counted for arrivals (parked MRVs are not).
+    pub fn new(arrive_radius: f64, body_radius: f64, counts: Vec<bool>) -> Self {
+        Self {
+            arrive_radius,
+            contact: 2.0 * body_radius,
+            overlap: body_radius,
+            first_arrival: vec![None; counts.len()],
+            inside: 0,
+            ever: 0,
+            collisions: Collisions::default(),
+            min_separation: None,
+            counts,
+        }
+    }
+
+    /// Counts who is inside the arrival radius at `tick`.
+    pub fn observe_arrivals(&mut self, poses: &[Pose], tick: u64) {
+        let r2 = self.arrive_radius * self.arrive_radius;
+        let mut inside = 0;
+        for (i, p) in poses.iter().enumerate() {
+            if !self.counts[i] || p.x * p.x + p.y * p.y >= r2 {
+                continue;
+            }
+            inside += 1;
+            if self.first_arrival[i].is_none() {
+                self.first_arrival[i] = Some(tick);
+                self.ever += 1;
+            }
+        }
+        self.inside = inside;
+    }
+
+    /// Records one pair at distance `d` (each pair once per tick).
+    #[inline]
+    pub fn observe_pair(&mut self, i: u32, j: u32, d: f64, tick: u64) {
+        if self.min_separation.is_none_or(|(m, ..)| d < m) {
+            self.min_separation = Some((d, tick, i.min(j), i.max(j)));
+        }
+        if d < self.contact {
+            let pair = (i.min(j), i.max(j));
+            self.collisions.contact_pairs.insert(pair);
+            self.collisions.contact_pair_ticks += 1;
+            self.collisions.first_contact_tick.get_or_insert(tick);
+            if d < self.overlap {
+                self.collisions.overlap_pairs.insert(pair);
+            }
+        }
+    }
+}

@@ -1,0 +1,24 @@
+//! The truth of a run.
+//!
+//! Role: true states integrated with Eq. 1 (Euler at `dt`) under the commanded track rates;
+//! noise injected from per-MRV seeded streams; the sensor models (`truth`, `full`, `partial`)
+//! with the target-relative part of a fix gated by the target range; neighbours gated by the MRV
+//! range through a spatial grid (O(N) per tick); accounting of arrivals, collisions and
+//! separations; and the lockstep scheduler that drives any [`scheduler::AgentLink`] (the
+//! in-process agents, or agent processes over iceoryx2) with the same fault plan.
+//!
+//! Limits: the world never runs an agent's filter or controller; it only moves messages between
+//! the truth and the agents.
+
+pub mod accounting;
+pub mod faults;
+pub mod range_gate;
+pub mod scheduler;
+pub mod sensors;
+pub mod world;
+
+pub use accounting::{Accounting, Collisions};
+pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault};
+pub use range_gate::RangeGate;
+pub use scheduler::{AgentLink, Failure, LinkError, RunEnd, TickSink, TickView, run_lockstep};
+pub use world::{Status, World};

@@ -1,0 +1,136 @@
+//! Range gating of neighbours with a uniform spatial grid: O(N) work per tick for a swarm of
+//! bounded density, allocation-free after the first tick.
+//!
+//! Every MRV is binned into square cells of side `cell` (at least the query radius), the bins are
+//! sorted by cell key, and a query scans the 3×3 cells around the MRV.
+
+use model::Pose;
+
+/// The spatial grid of one tick's true positions.
+#[derive(Debug, Clone, Default)]
+pub struct RangeGate {
+    cell: f64,
+    /// `(cell key, MRV id)` sorted by key.
+    entries: Vec<(u64, u32)>,
+}
+
+/// Cell coordinates are clamped so that the key packing cannot overflow however far an MRV
+/// wanders; beyond ±2³⁰ cells MRVs simply share edge cells (still correct, only slower).
+const CELL_LIMIT: f64 = (1u64 << 30) as f64;
+
+#[inline]
+fn cell_coord(v: f64, cell: f64) -> i64 {
+    let c = (v / cell).floor();
+    let c = if c.is_nan() {
+        0.0
+    } else {
+        c.clamp(-CELL_LIMIT, CELL_LIMIT)
+    };
+    c as i64
+}
+
+#[inline]
+fn key(cx: i64, cy: i64) -> u64 {
+    (((cx + (1 << 31)) as u64) << 32) | ((cy + (1 << 31)) as u64)
+}
+
+impl RangeGate {
+    /// A grid whose cells are `cell` wide; queries must not reach further than `cell`.
+    pub fn new(cell: f64) -> Self {
+        Self {
+            cell,
+            entries: Vec::new(),
+        }
+    }
+
+    /// Bins the positions of this tick.
+    pub fn rebuild(&mut self, poses: &[Pose]) {
+        self.entries.clear();
+        self.entries.extend(poses.iter().enumerate().map(|(i, p)| {
+            (
+                key(cell_coord(p.x, self.cell), cell_coord(p.y, self.cell)),
+                i as u32,
+            )
+        }));
+        // Positions change little between ticks, so the sort mostly sees sorted runs.
+        self.entries.sort_unstable();
+    }
+
+    /// Calls `f(j, dx, dy, d)` for every MRV `j ≠ i` within `radius` of MRV `i`, where
+    /// `(dx, dy)` is the offset from `i` to `j` and `d` the distance. `radius` must not
+    /// exceed the cell size.
+    #[inline]
+    pub fn for_each_within(
+        &self,
+        poses: &[Pose],
+        i: usize,
+        radius: f64,
+        mut f: impl FnMut(u32, f64, f64, f64),
+    ) {
+        debug_assert!(radius <= self.cell * (1.0 + 1e-12));
+        let p = &poses[i];
+        let (cx, cy) = (cell_coord(p.x, self.cell), cell_coord(p.y, self.cell));
+        let r2 = radius * radius;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let k = key(cx + dx, cy + dy);
+                let start = self.entries.partition_point(|e| e.0 < k);
+                for &(ek, j) in &self.entries[start..] {
+                    if ek != k {
+                        break;
+                    }
+                    if j as usize == i {
+                        continue;
+                    }
+                    let q = &poses[j as usize];
+                    let (ox, oy) = (q.x - p.x, q.y - p.y);
+                    let d2 = ox * ox + oy * oy;
+                    if d2 < r2 {
+                        f(j, ox, oy, d2.sqrt());
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn grid_finds_exactly_the_brute_force_neighbours(
+            pts in prop::collection::vec((-300.0f64..300.0, -300.0f64..300.0), 1..120), radius in 1.0f64..80.0,
+        ) {
+            let poses: Vec<Pose> = pts.iter().map(|(x, y)| Pose::new(*x, *y, 0.0)).collect();
+            let mut g = RangeGate::new(radius);
+            g.rebuild(&poses);
+            for i in 0..poses.len() {
+                let mut got = Vec::new();
+                g.for_each_within(&poses, i, radius, |j, _, _, _| got.push(j));
+                got.sort_unstable();
+                let want: Vec<u32> = (0..poses.len())
+                    .filter(|&j| j != i && (poses[j].xy() - poses[i].xy()).norm_squared() < radius * radius)
+                    .map(|j| j as u32)
+                    .collect();
+                prop_assert_eq!(got, want);
+            }
+        }
+    }
+
+    #[test]
+    fn far_and_negative_coordinates_are_binned() {
+        let poses = vec![
+            Pose::new(-1e12, 5.0, 0.0),
+            Pose::new(-1e12 + 1.0, 5.0, 0.0),
+            Pose::new(1e12, -1e12, 0.0),
+        ];
+        let mut g = RangeGate::new(10.0);
+        g.rebuild(&poses);
+        let mut n = 0;
+        g.for_each_within(&poses, 0, 10.0, |_, _, _, _| n += 1);
+        assert_eq!(n, 1);
+    }
+}

@@ -1,0 +1,248 @@
+//! The lockstep tick scheduler, shared by every driver.
+//!
+//! Tick `k`: apply the faults planned for `k` → [`World::sense`] → hand the samples of the
+//! active MRVs to the [`AgentLink`] and wait until each has answered `k` (or failed) → freeze
+//! the MRVs whose agents failed → record → [`World::apply`]. The in-process engine and the world
+//! process differ only in their `AgentLink`, which is why their outputs are byte-identical.
+
+use std::time::Duration;
+
+use ipc::{Command, Mode, SensorSample};
+
+use crate::faults::{FaultAction, FaultPlan, PlannedFault};
+use crate::world::{Status, World};
+
+/// How an agent failed during an exchange.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureKind {
+    /// The process is gone (reaped, or its node is dead).
+    Died,
+    /// No answer within the deadline.
+    Silent,
+}
+
+/// An agent that did not answer tick `k`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Failure {
+    pub id: u32,
+    pub kind: FailureKind,
+    /// How it was noticed: `waitpid`, `dead-node`, `deadline`, `in-process`.
+    pub detected_by: &'static str,
+    /// Wall time from the last sign of life (or the planned kill) to the detection.
+    pub latency: Duration,
+}
+
+/// A transport failure that ends the run.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct LinkError(pub String);
+
+/// The world's side of the agents: in-process calls, or processes over iceoryx2.
+pub trait AgentLink {
+    /// Hands tick `tick`'s samples to the agents `to` and fills `commands[id]` with each answer.
+    /// Agents that died or stayed silent past the deadline go into `failures` instead.
+    fn exchange(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError>;
+
+    /// Applies a planned fault to agent `id` at a tick boundary.
+    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<(), LinkError>;
+
+    /// Frozen agents that answered again on their own since the last call (unplanned recovery).
+    fn revived(&mut self, _out: &mut Vec<u32>) {}
+
+    /// True when the run should stop early (Ctrl-C, SIGTERM).
+    fn interrupted(&self) -> bool {
+        false
+    }
+}
+
+/// One entry of `events.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub tick: u64,
+    pub time: f64,
+    pub agent: u32,
+    /// `kill`, `stop`, `continue`, `restart` (planned) or `died`, `silent`, `revived` (detected).
+    pub fault: &'static str,
+    /// `plan`, `waitpid`, `dead-node`, `deadline`, `message`, `in-process`.
+    pub detected_by: &'static str,
+    pub latency: Option<Duration>,
+}
+
+/// What a sink sees of one tick.
+pub struct TickView<'a> {
+    pub tick: u64,
+    pub time: f64,
+    pub world: &'a World,
+    /// Index = MRV id; frozen and parked MRVs carry their last estimate with zero rates.
+    pub commands: &'a [Command],
+}
+
+/// Receives the run as it happens: the writers of the output folder.
+pub trait TickSink {
+    fn record(&mut self, view: &TickView<'_>) -> Result<(), LinkError>;
+    fn event(&mut self, event: &Event) -> Result<(), LinkError>;
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunEnd {
+    Completed,
+    /// Stopped early; the last recorded tick.
+    Interrupted {
+        last_tick: u64,
+    },
+}
+
+/// Runs ticks `0..=ticks` in lockstep.
+pub fn run_lockstep(
+    world: &mut World,
+    ticks: u64,
+    link: &mut dyn AgentLink,
+    plan: &FaultPlan,
+    sink: &mut dyn TickSink,
+) -> Result<RunEnd, LinkError> {
+    let n = world.len();
+    let mut samples = vec![SensorSample::default(); n];
+    let mut commands = vec![Command::default(); n];
+    let mut last: Vec<Command> = (0..n as u32).map(|i| initial_command(world, i)).collect();
+    let mut pending: Vec<PlannedFault> = plan.faults.clone();
+    let mut to = Vec::with_capacity(n);
+    let mut failures = Vec::new();
+    let mut revived = Vec::new();
+    let mut next = 0usize;
+
+    for k in 0..=ticks {
+        if link.interrupted() {
+            return Ok(RunEnd::Interrupted {
+                last_tick: k.saturating_sub(1),
+            });
+        }
+        let time = world.time();
+        // Restarts scheduled after failures join the plan as they arise.
+        pending[next..].sort();
+        while next < pending.len() && pending[next].tick <= k {
+            let f = pending[next];
+            next += 1;
+            let i = f.id as usize;
+            let applies = match f.action {
+                FaultAction::Kill | FaultAction::Stop => world.status()[i] == Status::Active,
+                FaultAction::Continue | FaultAction::Restart => world.status()[i] == Status::Frozen,
+            };
+            if !applies {
+                continue;
+            }
+            link.inject(f.action, f.id, k)?;
+            match f.action {
+                FaultAction::Kill => {
+                    world.freeze(i);
+                    if let Some(r) = plan.restart_after_ticks {
+                        pending.push(PlannedFault {
+                            tick: k + r,
+                            id: f.id,
+                            action: FaultAction::Restart,
+                        });
+                    }
+                }
+                FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
+                FaultAction::Continue | FaultAction::Restart => world.resume(i),
+            }
+            sink.event(&Event {
+                tick: k,
+                time,
+                agent: f.id,
+                fault: f.action.name(),
+                detected_by: "plan",
+                latency: None,
+            })?;
+        }
+
+        world.sense(&mut samples);
+        world.active_ids(&mut to);
+        failures.clear();
+        link.exchange(k, &to, &samples, &mut commands, &mut failures)?;
+        for f in &failures {
+            world.freeze(f.id as usize);
+            let fault = match f.kind {
+                FailureKind::Died => "died",
+                FailureKind::Silent => "silent",
+            };
+            sink.event(&Event {
+                tick: k,
+                time,
+                agent: f.id,
+                fault,
+                detected_by: f.detected_by,
+                latency: Some(f.latency),
+            })?;
+            if f.kind == FailureKind::Died
+                && let Some(r) = plan.restart_after_ticks
+            {
+                pending.push(PlannedFault {
+                    tick: k + r,
+                    id: f.id,
+                    action: FaultAction::Restart,
+                });
+            }
+        }
+        for i in 0..n {
+            match world.status()[i] {
+                Status::Active => last[i] = commands[i],
+                Status::Parked | Status::Frozen => {
+                    let mut c = last[i];
+                    c.header.tick = k;
+                    c.track_rates = [0.0; 2];
+                    c.beacon = 0;
+                    c.nis = 0.0;
+                    c.update_dim = 0;
+                    c.mode = if world.status()[i] == Status::Parked {
+                        Mode::Parked
+                    } else {
+                        Mode::Frozen
+                    } as u8;
+                    commands[i] = c;
+                    last[i] = c;
+                }
+            }
+        }
+        sink.record(&TickView {
+            tick: k,
+            time,
+            world,
+            commands: &commands,
+        })?;
+        if k < ticks {
+            world.apply(&commands);
+        }
+        revived.clear();
+        link.revived(&mut revived);
+        for &i in &revived {
+            if world.status()[i as usize] == Status::Frozen {
+                world.resume(i as usize);
+                sink.event(&Event {
+                    tick: k + 1,
+                    time: world.time(),
+                    agent: i,
+                    fault: "revived",
+                    detected_by: "message",
+                    latency: None,
+                })?;
+            }
+        }
+    }
+    Ok(RunEnd::Completed)
+}
+
+/// A parked or never-heard MRV's record before its first command: the truth as estimate.
+fn initial_command(world: &World, i: u32) -> Command {
+    let mut c = Command::halt(i, 0);
+    let p = world.poses()[i as usize];
+    c.estimate = [p.x, p.y, p.z];
+    c
+}

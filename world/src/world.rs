@@ -1,0 +1,345 @@
+//! [`World`]: the true states and the two halves of a tick, [`World::sense`] and
+//! [`World::apply`], which every driver calls in that order.
+
+use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
+use model::scenario::{Measurement, Scenario};
+use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
+
+use crate::accounting::Accounting;
+use crate::range_gate::RangeGate;
+use crate::sensors::{NoiseStreams, SensorModel, fix, neighbour, odometry};
+
+/// What an MRV is doing in the world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Status {
+    /// Its agent is alive and commands it.
+    Active,
+    /// Never moves and runs no agent (Fig. 8's stationary MRV).
+    Parked,
+    /// Its agent is dead or silent: frozen where it stands, still an obstacle, beacon silent.
+    Frozen,
+}
+
+/// One neighbour candidate: `(distance, id, dx, dy)`.
+type Candidate = (f64, u32, f64, f64);
+
+/// The truth of a run.
+#[derive(Debug, Clone)]
+pub struct World {
+    model: SensorModel,
+    dt: f64,
+    vehicle: Vehicle,
+    poses: Vec<Pose>,
+    /// Track rates applied over the last interval (what odometry measures).
+    applied: Vec<TrackRates>,
+    /// Beacons from the last commands.
+    beacons: Vec<bool>,
+    status: Vec<Status>,
+    sees_target: Vec<bool>,
+    noise: Vec<NoiseStreams>,
+    gate: RangeGate,
+    gate_radius: f64,
+    scratch: Vec<Candidate>,
+    tick: u64,
+    accounting: Accounting,
+}
+
+impl World {
+    pub fn new(s: &Scenario, ic: &InitialConditions) -> Self {
+        let n = ic.mrvs.len();
+        let gate_radius = s.sensing.mrv_range.max(2.0 * s.vehicle.body_radius);
+        Self {
+            model: SensorModel::new(s),
+            dt: s.dt,
+            vehicle: s.vehicle,
+            poses: ic.mrvs.iter().map(|m| m.pose).collect(),
+            applied: vec![TrackRates::zeros(); n],
+            beacons: vec![false; n],
+            status: ic
+                .mrvs
+                .iter()
+                .map(|m| {
+                    if m.parked {
+                        Status::Parked
+                    } else {
+                        Status::Active
+                    }
+                })
+                .collect(),
+            sees_target: vec![false; n],
+            noise: (0..n as u32)
+                .map(|i| NoiseStreams::new(s.seed, i))
+                .collect(),
+            gate: RangeGate::new(gate_radius),
+            gate_radius,
+            scratch: Vec::with_capacity(64),
+            tick: 0,
+            accounting: Accounting::new(
+                s.arrival.radius,
+                s.vehicle.body_radius,
+                ic.mrvs.iter().map(|m| !m.parked).collect(),
+            ),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// The tick that the next [`World::sense`] describes.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time of the current tick (s).
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    pub fn poses(&self) -> &[Pose] {
+        &self.poses
+    }
+
+    pub fn status(&self) -> &[Status] {
+        &self.status
+    }
+
+    /// Whether each MRV sensed the target at the current tick.
+    pub fn sees_target(&self) -> &[bool] {
+        &self.sees_target
+    }
+
+    pub fn accounting(&self) -> &Accounting {
+        &self.accounting
+    }
+
+    pub fn measurement(&self) -> Measurement {
+        self.model.measurement
+    }
+
+    /// Freezes MRV `i` where it stands (its agent died or fell silent): no motion, no beacon.
+    pub fn freeze(&mut self, i: usize) {
+        if self.status[i] == Status::Active {
+            self.status[i] = Status::Frozen;
+            self.applied[i] = TrackRates::zeros();
+            self.beacons[i] = false;
+        }
+    }
+
+    /// Gives a frozen MRV back to its (restarted or resumed) agent.
+    pub fn resume(&mut self, i: usize) {
+        if self.status[i] == Status::Frozen {
+            self.status[i] = Status::Active;
+        }
+    }
+
+    /// Ids of the MRVs whose agents are expected to answer this tick.
+    pub fn active_ids(&self, out: &mut Vec<u32>) {
+        out.clear();
+        out.extend((0..self.len() as u32).filter(|&i| self.status[i as usize] == Status::Active));
+    }
+
+    /// First half of tick `k`: bins the truth, accounts arrivals and close pairs, and writes the
+    /// sensor sample of every active MRV into `out[i]` (other entries are left untouched).
+    pub fn sense(&mut self, out: &mut [SensorSample]) {
+        let k = self.tick;
+        let time = self.time();
+        self.gate.rebuild(&self.poses);
+        self.accounting.observe_arrivals(&self.poses, k);
+        let fix_due = self.model.fix_due(k);
+        let m = self.model;
+        for i in 0..self.len() {
+            let p = self.poses[i];
+            let in_range = p.x * p.x + p.y * p.y < m.target_range * m.target_range;
+            self.sees_target[i] = in_range && self.status[i] == Status::Active;
+            if self.status[i] != Status::Active {
+                continue;
+            }
+            let s = &mut out[i];
+            s.header.tick = k;
+            s.header.sender = WORLD_ID;
+            s.header.kind = Kind::Sensors as u32;
+            s.time = time;
+            s.flags = 0;
+            if in_range {
+                s.flags |= sf::TARGET_IN_RANGE;
+            }
+            let noise = &mut self.noise[i];
+            if k > 0 {
+                s.odometry = odometry(&self.applied[i], &m, &mut noise.odometry);
+                s.flags |= sf::ODOMETRY;
+            }
+            if m.measurement == Measurement::Truth {
+                s.truth = [p.x, p.y, p.z];
+                s.flags |= sf::TRUTH;
+            } else if fix_due {
+                let (heading, position, range) = fix(&p, in_range, &m, &mut noise.fix);
+                s.flags |= sf::FIX;
+                s.fix_heading = heading;
+                if let Some(pos) = position {
+                    s.fix_position = pos;
+                    s.flags |= sf::FIX_POSITION;
+                }
+                if let Some(r) = range {
+                    s.fix_range = r;
+                    s.flags |= sf::FIX_RANGE;
+                }
+            }
+
+            // Neighbours: every candidate counts for the accounting, the nearest reach the MRV.
+            let scratch = &mut self.scratch;
+            scratch.clear();
+            let (acc, status) = (&mut self.accounting, &self.status);
+            self.gate
+                .for_each_within(&self.poses, i, self.gate_radius, |j, dx, dy, d| {
+                    if j as usize > i || status[j as usize] != Status::Active {
+                        acc.observe_pair(i as u32, j, d, k);
+                    }
+                    if d < m.mrv_range {
+                        scratch.push((d, j, dx, dy));
+                    }
+                });
+            let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            if scratch.len() > m.max_neighbours {
+                if m.max_neighbours == 0 {
+                    scratch.clear();
+                } else {
+                    scratch.select_nth_unstable_by(m.max_neighbours - 1, by_range);
+                    scratch.truncate(m.max_neighbours);
+                }
+            }
+            scratch.sort_unstable_by(by_range);
+            for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
+                let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
+                let (range, bearing, heard) =
+                    neighbour(p.z, dx, dy, d, on, &m, &mut noise.neighbours);
+                *slot = NeighbourObs {
+                    range,
+                    bearing,
+                    id: j,
+                    beacon: heard as u8,
+                    _pad: [0; 3],
+                };
+            }
+            s.n_neighbours = scratch.len() as u32;
+        }
+    }
+
+    /// Second half of tick `k`: applies the commanded track rates of active MRVs over
+    /// `[t_k, t_{k+1}]` by one Euler step of Eq. 1 and advances to tick `k + 1`.
+    pub fn apply(&mut self, commands: &[Command]) {
+        for i in 0..self.len() {
+            if self.status[i] != Status::Active {
+                self.applied[i] = TrackRates::zeros();
+                self.beacons[i] = false;
+                continue;
+            }
+            let c = &commands[i];
+            let w = TrackRates::new(c.track_rates[0], c.track_rates[1]);
+            self.applied[i] = w;
+            self.beacons[i] = c.beacon != 0;
+            self.poses[i] = euler_step(&self.poses[i], &w, self.dt, &self.vehicle);
+        }
+        self.tick += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use model::scenario::MrvSpec;
+
+    fn two_mrvs(d: f64) -> (Scenario, InitialConditions) {
+        let mut s = Scenario::default();
+        s.swarm.count = 0;
+        s.swarm.mrvs = vec![
+            MrvSpec {
+                x: 10.0,
+                y: 0.0,
+                theta: 0.0,
+                parked: false,
+            },
+            MrvSpec {
+                x: 10.0 + d,
+                y: 0.0,
+                theta: 0.0,
+                parked: false,
+            },
+        ];
+        let ic = InitialConditions::generate(&s);
+        (s, ic)
+    }
+
+    #[test]
+    fn neighbours_are_sensed_in_the_body_frame_within_range_only() {
+        let (s, ic) = two_mrvs(30.0);
+        let mut w = World::new(&s, &ic);
+        let mut out = vec![SensorSample::default(); 2];
+        w.sense(&mut out);
+        assert_eq!(out[0].n_neighbours, 1);
+        assert!((out[0].neighbours[0].range - 30.0).abs() < 1e-12);
+        assert!(out[0].neighbours[0].bearing.abs() < 1e-12);
+        assert!((out[1].neighbours[0].bearing.abs() - std::f64::consts::PI).abs() < 1e-12);
+        let (s, ic) = two_mrvs(80.0);
+        let mut w = World::new(&s, &ic);
+        w.sense(&mut out);
+        assert_eq!(out[0].n_neighbours, 0);
+    }
+
+    #[test]
+    fn beacons_follow_the_last_command_and_frozen_mrvs_fall_silent() {
+        let (s, ic) = two_mrvs(30.0);
+        let mut w = World::new(&s, &ic);
+        let mut out = vec![SensorSample::default(); 2];
+        let mut cmds = vec![Command::default(); 2];
+        cmds[1].beacon = 1;
+        w.sense(&mut out);
+        w.apply(&cmds);
+        w.sense(&mut out);
+        assert_eq!(out[0].neighbours[0].beacon, 1);
+        w.freeze(1);
+        w.apply(&cmds);
+        w.sense(&mut out);
+        assert_eq!(out[0].neighbours[0].beacon, 0);
+        assert_eq!(out[0].n_neighbours, 1, "a frozen MRV is still an obstacle");
+    }
+
+    #[test]
+    fn fixes_arrive_every_fix_every_ticks_and_gate_on_target_range() {
+        let (mut s, _) = two_mrvs(30.0);
+        s.measurement = Measurement::Partial;
+        s.fix_every = 3;
+        s.sensing.target_range = 10.5;
+        let ic = InitialConditions::generate(&s);
+        let mut w = World::new(&s, &ic);
+        let mut out = vec![SensorSample::default(); 2];
+        let cmds = vec![Command::default(); 2];
+        let mut seen = Vec::new();
+        for _ in 0..7 {
+            w.sense(&mut out);
+            seen.push((
+                out[0].has(sf::FIX),
+                out[0].has(sf::FIX_RANGE),
+                out[1].has(sf::FIX),
+                out[1].has(sf::FIX_RANGE),
+            ));
+            w.apply(&cmds);
+        }
+        let fix_ticks: Vec<usize> = seen
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.0)
+            .map(|(k, _)| k)
+            .collect();
+        assert_eq!(fix_ticks, vec![3, 6]);
+        assert!(seen[3].1, "MRV 0 at r = 10 sees the target");
+        assert!(
+            seen[3].2 && !seen[3].3,
+            "MRV 1 at r = 40 gets a compass reading only"
+        );
+    }
+}
