@@ -46,15 +46,8 @@ impl Config {
             prescribed: (s.control.prescribed_rates, s.control.prescribed_slope),
             gains: Gains::from_control(&s.control, s.vehicle.body_radius),
             q,
-            lambda_full: Vector3::new(
-                sq(s.noise.sigma_full[0]),
-                sq(s.noise.sigma_full[1]),
-                sq(s.noise.sigma_full[2]),
-            ),
-            lambda_partial: Vector2::new(
-                sq(s.noise.sigma_partial[0]),
-                sq(s.noise.sigma_partial[1]),
-            ),
+            lambda_full: Vector3::new(sq(s.noise.sigma_full[0]), sq(s.noise.sigma_full[1]), sq(s.noise.sigma_full[2])),
+            lambda_partial: Vector2::new(sq(s.noise.sigma_partial[0]), sq(s.noise.sigma_partial[1])),
             joseph: s.estimator.joseph,
         }
     }
@@ -77,10 +70,7 @@ impl Agent {
         Self {
             id,
             cfg: Config::new(s),
-            filter: FilterState {
-                x: start.estimate,
-                p: Cov3::from_diagonal(&Vector3::new(a, b, c)),
-            },
+            filter: FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) },
             rejected_updates: 0,
         }
     }
@@ -109,10 +99,7 @@ impl Agent {
 
         let believed = if self.cfg.measurement == Measurement::Truth && s.has(sf::TRUTH) {
             let t = Pose::from(s.truth);
-            self.filter = FilterState {
-                x: t,
-                p: Cov3::zeros(),
-            };
+            self.filter = FilterState { x: t, p: Cov3::zeros() };
             t
         } else {
             self.estimate(s, &mut cmd);
@@ -126,8 +113,7 @@ impl Agent {
                 (prescribed_track_rates(s.time, a, b), Mode::Prescribed)
             }
             ControlLaw::Gradient => {
-                let (grad, mode) =
-                    potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
+                let (grad, mode) = potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
                 let w = if mode == Mode::Blind {
                     TrackRates::zeros()
                 } else {
@@ -141,14 +127,7 @@ impl Agent {
         cmd.mode = mode as u8;
         let (x, p) = (&self.filter.x, &self.filter.p);
         cmd.estimate = [x.x, x.y, x.z];
-        cmd.covariance = [
-            p[(0, 0)],
-            p[(0, 1)],
-            p[(0, 2)],
-            p[(1, 1)],
-            p[(1, 2)],
-            p[(2, 2)],
-        ];
+        cmd.covariance = [p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(1, 1)], p[(1, 2)], p[(2, 2)]];
         cmd
     }
 
@@ -169,13 +148,10 @@ impl Agent {
                 let (nu, h) = full_state(&x, s.fix_position, s.fix_heading);
                 update(&self.filter, nu, &h, &c.lambda_full, c.joseph).map(|(f, i)| (f, i.nis, 3))
             }
-            Measurement::Partial if s.has(sf::FIX_RANGE) => {
-                match range_heading(&x, s.fix_range, s.fix_heading) {
-                    Some((nu, h)) => update(&self.filter, nu, &h, &c.lambda_partial, c.joseph)
-                        .map(|(f, i)| (f, i.nis, 2)),
-                    None => self.heading_update(s.fix_heading, c.lambda_partial.y),
-                }
-            }
+            Measurement::Partial if s.has(sf::FIX_RANGE) => match range_heading(&x, s.fix_range, s.fix_heading) {
+                Some((nu, h)) => update(&self.filter, nu, &h, &c.lambda_partial, c.joseph).map(|(f, i)| (f, i.nis, 2)),
+                None => self.heading_update(s.fix_heading, c.lambda_partial.y),
+            },
             Measurement::Full => self.heading_update(s.fix_heading, c.lambda_full.z),
             _ => self.heading_update(s.fix_heading, c.lambda_partial.y),
         };
@@ -189,20 +165,9 @@ impl Agent {
         }
     }
 
-    fn heading_update(
-        &self,
-        heading: f64,
-        var: f64,
-    ) -> Result<(FilterState, f64, u32), crate::EkfError> {
+    fn heading_update(&self, heading: f64, var: f64) -> Result<(FilterState, f64, u32), crate::EkfError> {
         let (nu, h) = heading_only(&self.filter.x, heading);
-        update(
-            &self.filter,
-            nu,
-            &h,
-            &nalgebra::Vector1::new(var),
-            self.cfg.joseph,
-        )
-        .map(|(f, i)| (f, i.nis, 1))
+        update(&self.filter, nu, &h, &nalgebra::Vector1::new(var), self.cfg.joseph).map(|(f, i)| (f, i.nis, 1))
     }
 }
 
@@ -229,18 +194,9 @@ mod tests {
         let d0 = p.x.hypot(p.y);
         for _ in 0..200 {
             let c = a.tick(&sample_from(&p, true));
-            p = model::euler_step(
-                &p,
-                &TrackRates::new(c.track_rates[0], c.track_rates[1]),
-                0.4,
-                &sc.vehicle,
-            );
+            p = model::euler_step(&p, &TrackRates::new(c.track_rates[0], c.track_rates[1]), 0.4, &sc.vehicle);
         }
-        assert!(
-            p.x.hypot(p.y) < d0 * 0.5,
-            "moved from {d0} to {}",
-            p.x.hypot(p.y)
-        );
+        assert!(p.x.hypot(p.y) < d0 * 0.5, "moved from {d0} to {}", p.x.hypot(p.y));
     }
 
     proptest! {

@@ -25,10 +25,7 @@ pub fn track_rates(theta: f64, grad: &Vector3<f64>, gamma: f64, v: &Vehicle) -> 
     let along = c * grad.x + s * grad.y;
     let turn = 0.5 * v.track_base * grad.z;
     let scale = -gamma / norm;
-    TrackRates::new(
-        scale * (along + turn) / v.track_radius_right,
-        scale * (along - turn) / v.track_radius_left,
-    )
+    TrackRates::new(scale * (along + turn) / v.track_radius_right, scale * (along - turn) / v.track_radius_left)
 }
 
 /// Eqs. 28 and 34: prescribed track rates `ω(t) = a + b·t`.
@@ -64,13 +61,7 @@ mod tests {
         let w = track_rates(p.z, &Vector3::new(1.0, 0.0, 0.0), 1.0, &v);
         let rate = model::pose_rate(&p, &w, &v);
         assert!(rate.x < 0.0);
-        assert_eq!(
-            track_rates(0.0, &Vector3::zeros(), 1.0, &v),
-            TrackRates::zeros()
-        );
-        assert_eq!(
-            track_rates(0.0, &Vector3::new(f64::NAN, 0.0, 0.0), 1.0, &v),
-            TrackRates::zeros()
-        );
+        assert_eq!(track_rates(0.0, &Vector3::zeros(), 1.0, &v), TrackRates::zeros());
+        assert_eq!(track_rates(0.0, &Vector3::new(f64::NAN, 0.0, 0.0), 1.0, &v), TrackRates::zeros());
     }
 }

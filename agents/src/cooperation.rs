@@ -14,9 +14,7 @@ use ipc::{Mode, NeighbourObs};
 use model::scenario::{BeaconRule, Control};
 use model::{Pose, wrap_angle};
 
-use crate::potential::{
-    Repulsion, attractive_gradient, attractive_gradient_at, repulsive_gradient,
-};
+use crate::potential::{Repulsion, attractive_gradient, attractive_gradient_at, repulsive_gradient};
 
 /// Constant inputs of the gradient construction.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,12 +58,7 @@ fn offset(p: &Pose, n: &NeighbourObs) -> (f64, f64) {
 ///
 /// `p` is what the controller believes (estimate, or truth in `truth` mode); `sees_target` is
 /// the target detector; `neighbours` are the sensed MRVs with their beacons.
-pub fn potential_gradient(
-    p: &Pose,
-    sees_target: bool,
-    neighbours: &[NeighbourObs],
-    g: &Gains,
-) -> (Vector3<f64>, Mode) {
+pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourObs], g: &Gains) -> (Vector3<f64>, Mode) {
     let mut grad = Vector3::zeros();
     let mode = if sees_target {
         if g.stop_radius > 0.0 && p.x.hypot(p.y) < g.stop_radius {
@@ -114,23 +107,12 @@ mod tests {
     }
 
     fn obs(range: f64, bearing: f64, beacon: bool) -> NeighbourObs {
-        NeighbourObs {
-            range,
-            bearing,
-            id: 0,
-            beacon: beacon as u8,
-            _pad: [0; 3],
-        }
+        NeighbourObs { range, bearing, id: 0, beacon: beacon as u8, _pad: [0; 3] }
     }
 
     #[test]
     fn blind_without_beacons_stands_still() {
-        let (g, m) = potential_gradient(
-            &Pose::new(200.0, 0.0, 0.0),
-            false,
-            &[obs(3.0, 0.0, false)],
-            &gains(),
-        );
+        let (g, m) = potential_gradient(&Pose::new(200.0, 0.0, 0.0), false, &[obs(3.0, 0.0, false)], &gains());
         assert_eq!(m, Mode::Blind);
         assert_eq!(g, Vector3::zeros());
     }
@@ -141,10 +123,7 @@ mod tests {
         let ahead = [obs(50.0, 0.0, true)];
         let (g, m) = potential_gradient(&p, false, &ahead, &gains());
         assert_eq!(m, Mode::FollowsBeacon);
-        assert!(
-            g.x < 0.0,
-            "descending the gradient moves toward +x, where the beacon is"
-        );
+        assert!(g.x < 0.0, "descending the gradient moves toward +x, where the beacon is");
         let mut off = gains();
         off.cooperation = false;
         assert_eq!(potential_gradient(&p, false, &ahead, &off).1, Mode::Blind);

@@ -51,13 +51,7 @@ pub fn covariance_rate(p: &Cov3, theta: f64, w_m: &TrackRates, q: &Cov2, v: &Veh
 }
 
 /// Eq. 19: the same rate from the partitions of Eqs. 13–18, skipping the zero blocks of `F`.
-pub fn covariance_rate_partitioned(
-    p: &Cov3,
-    theta: f64,
-    w_m: &TrackRates,
-    q: &Cov2,
-    v: &Vehicle,
-) -> Cov3 {
+pub fn covariance_rate_partitioned(p: &Cov3, theta: f64, w_m: &TrackRates, q: &Cov2, v: &Vehicle) -> Cov3 {
     let f12 = f12_block(theta, w_m, v);
     let g1 = g1_block(theta, v);
     let g2 = g2_block(v);
@@ -92,10 +86,7 @@ pub fn predict(s: &FilterState, w_m: &TrackRates, dt: f64, q: &Cov2, v: &Vehicle
     let theta = s.x.z;
     let p_dot = covariance_rate_partitioned(&s.p, theta, w_m, q, v);
     let p = s.p + p_dot * dt;
-    FilterState {
-        x: euler_step(&s.x, w_m, dt, v),
-        p: symmetrise(&p),
-    }
+    FilterState { x: euler_step(&s.x, w_m, dt, v), p: symmetrise(&p) }
 }
 
 /// Eqs. 23–26: the discrete update with innovation `ν` (computed by the measurement model,
@@ -118,30 +109,18 @@ pub fn update<const M: usize>(
     let lambda = SMatrix::<f64, M, M>::from_diagonal(lambda_diag);
     let pht = s.p * h.transpose();
     let smat = h * pht + lambda;
-    let chol = smat
-        .cholesky()
-        .ok_or(EkfError::InnovationNotSpd { dim: M })?;
+    let chol = smat.cholesky().ok_or(EkfError::InnovationNotSpd { dim: M })?;
     let s_inv_nu = chol.solve(&nu);
     let nis = nu.dot(&s_inv_nu);
     // Eq. 24: K = P Hᵀ S⁻¹, from S Kᵀ = H P (S and P symmetric).
     let k = chol.solve(&pht.transpose()).transpose();
     let x = s.x + k * nu; // Eq. 23
     let i_kh = Matrix3::identity() - k * h;
-    let p = if joseph {
-        i_kh * s.p * i_kh.transpose() + k * lambda * k.transpose()
-    } else {
-        i_kh * s.p
-    }; // Eq. 26
+    let p = if joseph { i_kh * s.p * i_kh.transpose() + k * lambda * k.transpose() } else { i_kh * s.p }; // Eq. 26
     if !x.iter().chain(p.iter()).all(|v| v.is_finite()) {
         return Err(EkfError::NonFinite { what: "posterior" });
     }
-    Ok((
-        FilterState {
-            x,
-            p: symmetrise(&p),
-        },
-        Innovation { nu, s: smat, nis },
-    ))
+    Ok((FilterState { x, p: symmetrise(&p) }, Innovation { nu, s: smat, nis }))
 }
 
 #[inline]
@@ -166,12 +145,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn vehicle() -> Vehicle {
-        Vehicle {
-            track_radius_right: 0.5,
-            track_radius_left: 0.4,
-            track_base: 2.0,
-            body_radius: 1.0,
-        }
+        Vehicle { track_radius_right: 0.5, track_radius_left: 0.4, track_base: 2.0, body_radius: 1.0 }
     }
 
     proptest! {
@@ -192,10 +166,7 @@ mod tests {
 
     #[test]
     fn full_state_update_with_huge_prior_jumps_to_the_measurement() {
-        let s = FilterState {
-            x: Pose::zeros(),
-            p: Cov3::identity() * 100.0,
-        };
+        let s = FilterState { x: Pose::zeros(), p: Cov3::identity() * 100.0 };
         let z = Vector3::new(-10.0, 9.0, 0.3);
         let nu = z - s.x;
         let lam = Vector3::new(0.01, 0.01, 1e-4);
@@ -209,39 +180,18 @@ mod tests {
 
     #[test]
     fn non_spd_innovation_is_a_typed_error() {
-        let s = FilterState {
-            x: Pose::zeros(),
-            p: -Cov3::identity(),
-        };
-        let r = update(
-            &s,
-            Vector3::new(1.0, 1.0, 1.0),
-            &Matrix3::identity(),
-            &Vector3::new(0.1, 0.1, 0.1),
-            false,
-        );
+        let s = FilterState { x: Pose::zeros(), p: -Cov3::identity() };
+        let r = update(&s, Vector3::new(1.0, 1.0, 1.0), &Matrix3::identity(), &Vector3::new(0.1, 0.1, 0.1), false);
         assert_eq!(r.unwrap_err(), EkfError::InnovationNotSpd { dim: 3 });
-        let s = FilterState {
-            x: Pose::zeros(),
-            p: Cov3::identity(),
-        };
-        let r = update(
-            &s,
-            Vector3::new(f64::NAN, 1.0, 1.0),
-            &Matrix3::identity(),
-            &Vector3::new(0.1, 0.1, 0.1),
-            false,
-        );
+        let s = FilterState { x: Pose::zeros(), p: Cov3::identity() };
+        let r = update(&s, Vector3::new(f64::NAN, 1.0, 1.0), &Matrix3::identity(), &Vector3::new(0.1, 0.1, 0.1), false);
         assert!(matches!(r, Err(EkfError::NonFinite { .. })));
     }
 
     #[test]
     fn propagation_grows_covariance_along_the_track() {
         let v = vehicle();
-        let s = FilterState {
-            x: Pose::zeros(),
-            p: Cov3::identity() * 1e-6,
-        };
+        let s = FilterState { x: Pose::zeros(), p: Cov3::identity() * 1e-6 };
         let q = Matrix2::identity() * 0.01;
         let mut st = s;
         for _ in 0..100 {

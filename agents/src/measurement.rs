@@ -7,11 +7,7 @@ use model::{Pose, wrap_angle};
 
 /// Eq. 27: full-state fix, `h(p) = p`, `H = I`.
 pub fn full_state(x_hat: &Pose, position: [f64; 2], heading: f64) -> (Vector3<f64>, Matrix3<f64>) {
-    let nu = Vector3::new(
-        position[0] - x_hat.x,
-        position[1] - x_hat.y,
-        wrap_angle(heading - x_hat.z),
-    );
+    let nu = Vector3::new(position[0] - x_hat.x, position[1] - x_hat.y, wrap_angle(heading - x_hat.z));
     (nu, Matrix3::identity())
 }
 
@@ -22,11 +18,7 @@ pub const RANGE_SINGULAR: f64 = 1e-9;
 /// Eqs. 32–33: range to target and compass heading, `h(p) = (√(x²+y²), θ)`,
 /// `H = [[x/r, y/r, 0], [0, 0, 1]]`. `None` when the estimate sits on the target
 /// (`r̂ < RANGE_SINGULAR`), where `H` is undefined.
-pub fn range_heading(
-    x_hat: &Pose,
-    range: f64,
-    heading: f64,
-) -> Option<(Vector2<f64>, SMatrix<f64, 2, 3>)> {
+pub fn range_heading(x_hat: &Pose, range: f64, heading: f64) -> Option<(Vector2<f64>, SMatrix<f64, 2, 3>)> {
     let r_hat = x_hat.x.hypot(x_hat.y);
     if r_hat.is_nan() || r_hat < RANGE_SINGULAR {
         return None;
@@ -39,10 +31,7 @@ pub fn range_heading(
 /// Compass heading alone (the target is out of range, or the range row is singular):
 /// `h(p) = θ`, `H = [0, 0, 1]`.
 pub fn heading_only(x_hat: &Pose, heading: f64) -> (Vector1<f64>, SMatrix<f64, 1, 3>) {
-    (
-        Vector1::new(wrap_angle(heading - x_hat.z)),
-        RowVector3::new(0.0, 0.0, 1.0),
-    )
+    (Vector1::new(wrap_angle(heading - x_hat.z)), RowVector3::new(0.0, 0.0, 1.0))
 }
 
 #[cfg(test)]

@@ -100,11 +100,7 @@ pub fn repulsive_gradient(dx: f64, dy: f64, r: f64, beta: f64, rep: &Repulsion) 
     let rhat = rep.rhat(r);
     let radial = rep.k3 * (1.0 / rhat - 1.0 / rep.r0) / (rhat * rhat * r);
     let tangential = rep.k4 * beta / (r * r);
-    Vector3::new(
-        radial * dx + tangential * dy,
-        radial * dy - tangential * dx,
-        -rep.k4 * beta,
-    )
+    Vector3::new(radial * dx + tangential * dy, radial * dy - tangential * dx, -rep.k4 * beta)
 }
 
 /// Eq. 45 at a pose, for another MRV at `other`.
@@ -170,25 +166,13 @@ mod tests {
 
     #[test]
     fn repulsion_pushes_away_and_vanishes_outside_the_zone() {
-        let rep = Repulsion {
-            k3: 6.0,
-            k4: 1.0,
-            rb: 1.0,
-            r0: 5.0,
-            rhat_min: 0.01,
-        };
+        let rep = Repulsion { k3: 6.0, k4: 1.0, rb: 1.0, r0: 5.0, rhat_min: 0.01 };
         let p = Pose::new(0.0, 0.0, 0.0);
         let g = repulsive_gradient_at(&p, [3.0, 0.0], &rep);
         // Moving down the gradient (−∇V) goes away from the other MRV.
         assert!(g.x > 0.0);
-        assert_eq!(
-            repulsive_gradient_at(&p, [6.5, 0.0], &rep),
-            Vector3::zeros()
-        );
-        assert_eq!(
-            repulsive_gradient_at(&p, [0.0, 0.0], &rep),
-            Vector3::zeros()
-        );
+        assert_eq!(repulsive_gradient_at(&p, [6.5, 0.0], &rep), Vector3::zeros());
+        assert_eq!(repulsive_gradient_at(&p, [0.0, 0.0], &rep), Vector3::zeros());
         let deep = repulsive_gradient_at(&p, [0.5, 0.0], &rep);
         assert!(deep.x.is_finite() && deep.x > g.x);
     }

@@ -89,21 +89,15 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     if h.tick > e.tick {
         return Err(DropReason::FutureTick);
     }
-    let finite = c
-        .track_rates
-        .iter()
-        .chain(&c.estimate)
-        .chain(&c.covariance)
-        .all(|v| v.is_finite())
-        && c.nis.is_finite();
+    let finite =
+        c.track_rates.iter().chain(&c.estimate).chain(&c.covariance).all(|v| v.is_finite()) && c.nis.is_finite();
     if !finite {
         return Err(DropReason::NonFinite);
     }
     if c.track_rates.iter().any(|w| w.abs() > e.max_track_rate) {
         return Err(DropReason::AbsurdTrackRate);
     }
-    if !matches!(Mode::from_u8(c.mode), Some(m) if (m as u8) <= Mode::Stopped as u8) || c.beacon > 1
-    {
+    if !matches!(Mode::from_u8(c.mode), Some(m) if (m as u8) <= Mode::Stopped as u8) || c.beacon > 1 {
         return Err(DropReason::BadMode);
     }
     Ok(())
@@ -116,26 +110,12 @@ mod tests {
     use proptest::prelude::*;
 
     fn expectation() -> CommandExpectation {
-        CommandExpectation {
-            run_token: 42,
-            build_id: 7,
-            tick: 10,
-            sender: 3,
-            mrv_count: 40,
-            max_track_rate: 1e3,
-        }
+        CommandExpectation { run_token: 42, build_id: 7, tick: 10, sender: 3, mrv_count: 40, max_track_rate: 1e3 }
     }
 
     fn good() -> Command {
         let mut c = Command::default();
-        c.header = Header {
-            run_token: 42,
-            build_id: 7,
-            tick: 10,
-            sender: 3,
-            kind: Kind::Command as u32,
-            sent_ns: 1,
-        };
+        c.header = Header { run_token: 42, build_id: 7, tick: 10, sender: 3, kind: Kind::Command as u32, sent_ns: 1 };
         c.track_rates = [1.0, -2.0];
         c
     }

@@ -33,21 +33,13 @@ impl InitialConditions {
     /// (−π, π] (the report does not say).
     pub fn generate(s: &Scenario) -> Self {
         let mut rng = stream_rng(s.seed, Stream::InitialStates);
-        let mut poses: Vec<(Pose, bool)> = s
-            .swarm
-            .mrvs
-            .iter()
-            .map(|m| (Pose::new(m.x, m.y, m.theta), m.parked))
-            .collect();
+        let mut poses: Vec<(Pose, bool)> =
+            s.swarm.mrvs.iter().map(|m| (Pose::new(m.x, m.y, m.theta), m.parked)).collect();
         for _ in 0..s.swarm.count {
             let x = gaussian(&mut rng, s.swarm.position_sigma);
             let y = gaussian(&mut rng, s.swarm.position_sigma);
             let u = uniform(&mut rng);
-            let theta = if s.swarm.random_heading {
-                PI - 2.0 * PI * u
-            } else {
-                s.swarm.heading
-            };
+            let theta = if s.swarm.random_heading { PI - 2.0 * PI * u } else { s.swarm.heading };
             poses.push((Pose::new(x, y, theta), false));
         }
         let mut est_rng = stream_rng(s.seed, Stream::InitialEstimates);
@@ -68,12 +60,7 @@ impl InitialConditions {
                         pose + d
                     }
                 };
-                MrvStart {
-                    pose,
-                    parked,
-                    estimate,
-                    covariance: e.p0,
-                }
+                MrvStart { pose, parked, estimate, covariance: e.p0 }
             })
             .collect();
         Self { mrvs }
@@ -94,11 +81,7 @@ pub struct InitialRow {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InitialError {
     #[error("{origin}: line {line}: {message}")]
-    Line {
-        origin: String,
-        line: usize,
-        message: String,
-    },
+    Line { origin: String, line: usize, message: String },
     #[error("{origin}: {message}")]
     File { origin: String, message: String },
 }
@@ -117,20 +100,11 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
         if rows.is_empty() && fields.first().is_some_and(|f| f.eq_ignore_ascii_case("id")) {
             continue;
         }
-        let err = |message: String| InitialError::Line {
-            origin: origin.to_string(),
-            line,
-            message,
-        };
+        let err = |message: String| InitialError::Line { origin: origin.to_string(), line, message };
         if !(4..=5).contains(&fields.len()) {
-            return Err(err(format!(
-                "expected 4 or 5 fields id,x,y,theta[,parked], found {}",
-                fields.len()
-            )));
+            return Err(err(format!("expected 4 or 5 fields id,x,y,theta[,parked], found {}", fields.len())));
         }
-        let id: usize = fields[0]
-            .parse()
-            .map_err(|_| err(format!("id `{}`: expected an integer ≥ 0", fields[0])))?;
+        let id: usize = fields[0].parse().map_err(|_| err(format!("id `{}`: expected an integer ≥ 0", fields[0])))?;
         let num = |name: &str, f: &str| -> Result<f64, InitialError> {
             match f.parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
@@ -141,9 +115,7 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
             None | Some("0") | Some("false") | Some("") => false,
             Some("1") | Some("true") => true,
             Some(other) => {
-                return Err(err(format!(
-                    "parked `{other}`: expected 0, 1, true or false"
-                )));
+                return Err(err(format!("parked `{other}`: expected 0, 1, true or false")));
             }
         };
         rows.push(InitialRow {
@@ -173,12 +145,7 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
             None => {
                 return Err(InitialError::File {
                     origin: origin.to_string(),
-                    message: format!(
-                        "id {} out of range: ids must be 0..{} for {} rows",
-                        r.id,
-                        rows.len(),
-                        rows.len()
-                    ),
+                    message: format!("id {} out of range: ids must be 0..{} for {} rows", r.id, rows.len(), rows.len()),
                 });
             }
         }
@@ -190,15 +157,7 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
 /// Makes the CSV rows the scenario's swarm: they become the listed MRVs and no random ones are
 /// drawn, so the resolved scenario alone describes the run.
 pub fn apply_initial_rows(s: &mut Scenario, rows: &[InitialRow]) {
-    s.swarm.mrvs = rows
-        .iter()
-        .map(|r| MrvSpec {
-            x: r.x,
-            y: r.y,
-            theta: r.theta,
-            parked: r.parked,
-        })
-        .collect();
+    s.swarm.mrvs = rows.iter().map(|r| MrvSpec { x: r.x, y: r.y, theta: r.theta, parked: r.parked }).collect();
     s.swarm.count = 0;
 }
 
@@ -208,8 +167,7 @@ mod tests {
 
     #[test]
     fn csv_rows_parse_with_and_without_header() {
-        let rows =
-            parse_initial_csv("id,x,y,theta\n1,2,3,0.5\n0,-1,4,0\n", "s.csv").expect("valid");
+        let rows = parse_initial_csv("id,x,y,theta\n1,2,3,0.5\n0,-1,4,0\n", "s.csv").expect("valid");
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[0].id, 0);
         assert_eq!(rows[1].x, 2.0);
@@ -220,10 +178,7 @@ mod tests {
     #[test]
     fn malformed_csv_names_the_line() {
         let e = parse_initial_csv("id,x,y,theta\n0,1,2,3\n1,1,abc,3\n", "s.csv").unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "s.csv: line 3: y `abc`: expected a finite number"
-        );
+        assert_eq!(e.to_string(), "s.csv: line 3: y `abc`: expected a finite number");
         let e = parse_initial_csv("0,1,2,3\n0,1,2,3\n", "s.csv").unwrap_err();
         assert!(e.to_string().contains("twice"));
         let e = parse_initial_csv("0,1,2\n", "s.csv").unwrap_err();

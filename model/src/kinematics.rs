@@ -15,14 +15,7 @@ use crate::vehicle::Vehicle;
 pub fn b_matrix(theta: f64, v: &Vehicle) -> InputMatrix {
     let (s, c) = theta.sin_cos();
     let (rr, rl, rw) = (v.track_radius_right, v.track_radius_left, v.track_base);
-    InputMatrix::new(
-        0.5 * rr * c,
-        0.5 * rl * c,
-        0.5 * rr * s,
-        0.5 * rl * s,
-        rr / rw,
-        -rl / rw,
-    )
+    InputMatrix::new(0.5 * rr * c, 0.5 * rl * c, 0.5 * rr * s, 0.5 * rl * s, rr / rw, -rl / rw)
 }
 
 /// Eq. 1: `f(p, ω) = B(p) ω`, the pose rate of a two-track MRV.
@@ -74,22 +67,14 @@ pub fn g1_block(theta: f64, v: &Vehicle) -> Matrix2<f64> {
 /// Eq. 18: the lower 1×2 block `G₂ = [R_r/R_w, −R_l/R_w]` of `G` (Eq. 16); constant.
 #[inline]
 pub fn g2_block(v: &Vehicle) -> RowVector2<f64> {
-    RowVector2::new(
-        v.track_radius_right / v.track_base,
-        -v.track_radius_left / v.track_base,
-    )
+    RowVector2::new(v.track_radius_right / v.track_base, -v.track_radius_left / v.track_base)
 }
 
 /// Eq. 38: `BᵀB`, independent of the state.
 pub fn bt_b(v: &Vehicle) -> Matrix2<f64> {
     let (rr, rl, rw) = (v.track_radius_right, v.track_radius_left, v.track_base);
     let a = 4.0 / (rw * rw);
-    0.25 * Matrix2::new(
-        rr * rr * (1.0 + a),
-        rr * rl * (1.0 - a),
-        rr * rl * (1.0 - a),
-        rl * rl * (1.0 + a),
-    )
+    0.25 * Matrix2::new(rr * rr * (1.0 + a), rr * rl * (1.0 - a), rr * rl * (1.0 - a), rl * rl * (1.0 + a))
 }
 
 /// Eq. 39 (corrected): `(BᵀB)⁻¹`. The report prints `R_w^w` in the off-diagonal and the
@@ -110,14 +95,7 @@ pub fn bt_b_inverse(v: &Vehicle) -> Matrix2<f64> {
 pub fn track_rates_least_squares(theta: f64, v: &Vehicle) -> InverseInputMatrix {
     let (s, c) = theta.sin_cos();
     let (rr, rl, rw) = (v.track_radius_right, v.track_radius_left, v.track_base);
-    InverseInputMatrix::new(
-        c / rr,
-        s / rr,
-        rw / (2.0 * rr),
-        c / rl,
-        s / rl,
-        -rw / (2.0 * rl),
-    )
+    InverseInputMatrix::new(c / rr, s / rr, rw / (2.0 * rr), c / rl, s / rl, -rw / (2.0 * rl))
 }
 
 #[cfg(test)]
@@ -127,12 +105,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn vehicle() -> Vehicle {
-        Vehicle {
-            track_radius_right: 0.45,
-            track_radius_left: 0.6,
-            track_base: 2.3,
-            body_radius: 1.0,
-        }
+        Vehicle { track_radius_right: 0.45, track_radius_left: 0.6, track_base: 2.3, body_radius: 1.0 }
     }
 
     #[test]
@@ -140,11 +113,7 @@ mod tests {
         let v = vehicle();
         let p = Pose::new(3.0, -2.0, 0.7);
         let w = TrackRates::new(1.3, -0.4);
-        assert_relative_eq!(
-            b_matrix(p.z, &v) * w,
-            pose_rate(&p, &w, &v),
-            epsilon = 1e-14
-        );
+        assert_relative_eq!(b_matrix(p.z, &v) * w, pose_rate(&p, &w, &v), epsilon = 1e-14);
     }
 
     #[test]

@@ -19,9 +19,7 @@ pub mod vehicle;
 
 pub use angles::wrap_angle;
 pub use initial::{InitialConditions, MrvStart};
-pub use kinematics::{
-    b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares,
-};
+pub use kinematics::{b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares};
 pub use scenario::{Scenario, ScenarioError};
 pub use types::{Cov2, Cov3, Pose, TrackRates};
 pub use vehicle::Vehicle;

@@ -71,9 +71,7 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<f64> = (0..4)
-            .map(|_| gaussian(&mut stream_rng(7, Stream::Odometry(3)), 1.0))
-            .collect();
+        let a: Vec<f64> = (0..4).map(|_| gaussian(&mut stream_rng(7, Stream::Odometry(3)), 1.0)).collect();
         let mut r = stream_rng(7, Stream::Odometry(3));
         let first = gaussian(&mut r, 1.0);
         assert_eq!(a[0], first);

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// Geometry of one MRV. All lengths in the report's length unit (m in this code).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Vehicle {
     /// `R_r`: right track radius (m). Fig. 10 run: 0.5.
     pub track_radius_right: f64,
@@ -20,11 +20,6 @@ pub struct Vehicle {
 impl Default for Vehicle {
     /// The vehicle of the report's Fig. 10 run.
     fn default() -> Self {
-        Self {
-            track_radius_right: 0.5,
-            track_radius_left: 0.5,
-            track_base: 2.0,
-            body_radius: 1.0,
-        }
+        Self { track_radius_right: 0.5, track_radius_left: 0.5, track_base: 2.0, body_radius: 1.0 }
     }
 }

@@ -42,11 +42,7 @@ pub struct PlannedFault {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FaultPlanError {
     #[error("{flag} {spec}: {message}")]
-    Spec {
-        flag: String,
-        spec: String,
-        message: String,
-    },
+    Spec { flag: String, spec: String, message: String },
 }
 
 /// A fault as written on the command line, before random choices and times are resolved.
@@ -74,45 +70,25 @@ pub struct FaultPlan {
 }
 
 fn spec_err(flag: &str, spec: &str, message: impl Into<String>) -> FaultPlanError {
-    FaultPlanError::Spec {
-        flag: flag.into(),
-        spec: spec.into(),
-        message: message.into(),
-    }
+    FaultPlanError::Spec { flag: flag.into(), spec: spec.into(), message: message.into() }
 }
 
 fn time(flag: &str, spec: &str, t: &str) -> Result<f64, FaultPlanError> {
     match t.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        _ => Err(spec_err(
-            flag,
-            spec,
-            format!("time `{t}`: expected seconds ≥ 0"),
-        )),
+        _ => Err(spec_err(flag, spec, format!("time `{t}`: expected seconds ≥ 0"))),
     }
 }
 
 fn id(flag: &str, spec: &str, s: &str) -> Result<u32, FaultPlanError> {
-    s.trim().parse::<u32>().map_err(|_| {
-        spec_err(
-            flag,
-            spec,
-            format!("agent `{s}`: expected an MRV id (integer ≥ 0)"),
-        )
-    })
+    s.trim().parse::<u32>().map_err(|_| spec_err(flag, spec, format!("agent `{s}`: expected an MRV id (integer ≥ 0)")))
 }
 
 /// Parses a kill spec: `I@T` or `random:K@T`.
 pub fn parse_kill(flag: &str, spec: &str) -> Result<FaultSpec, FaultPlanError> {
-    let (who, at) = spec
-        .split_once('@')
-        .ok_or_else(|| spec_err(flag, spec, "expected I@T or random:K@T"))?;
+    let (who, at) = spec.split_once('@').ok_or_else(|| spec_err(flag, spec, "expected I@T or random:K@T"))?;
     if at.contains("..") {
-        return Err(spec_err(
-            flag,
-            spec,
-            "a kill takes one time I@T (use --freeze I@T1..T2 for an interval)",
-        ));
+        return Err(spec_err(flag, spec, "a kill takes one time I@T (use --freeze I@T1..T2 for an interval)"));
     }
     let at = time(flag, spec, at)?;
     let who = match who.strip_prefix("random:") {
@@ -130,26 +106,17 @@ pub fn parse_kill(flag: &str, spec: &str) -> Result<FaultSpec, FaultPlanError> {
 
 /// Parses a freeze spec: `I@T1..T2` (or `I@T` for a freeze that never ends, like a kill).
 pub fn parse_freeze(flag: &str, spec: &str) -> Result<FaultSpec, FaultPlanError> {
-    let (who, range) = spec
-        .split_once('@')
-        .ok_or_else(|| spec_err(flag, spec, "expected I@T1..T2"))?;
+    let (who, range) = spec.split_once('@').ok_or_else(|| spec_err(flag, spec, "expected I@T1..T2"))?;
     let who = id(flag, spec, who)?;
     match range.split_once("..") {
         Some((a, b)) => {
             let (from, to) = (time(flag, spec, a)?, time(flag, spec, b)?);
             if to <= from {
-                return Err(spec_err(
-                    flag,
-                    spec,
-                    format!("the freeze must end after it starts ({to} ≤ {from})"),
-                ));
+                return Err(spec_err(flag, spec, format!("the freeze must end after it starts ({to} ≤ {from})")));
             }
             Ok(FaultSpec::Freeze { id: who, from, to })
         }
-        None => Ok(FaultSpec::Kill {
-            who: Who::Id(who),
-            at: time(flag, spec, range)?,
-        }),
+        None => Ok(FaultSpec::Kill { who: Who::Id(who), at: time(flag, spec, range)? }),
     }
 }
 
@@ -173,28 +140,17 @@ pub fn resolve(
             return Err(spec_err(
                 flag,
                 spec,
-                format!(
-                    "agent {i} does not exist: this run has MRVs 0..{}",
-                    n.saturating_sub(1)
-                ),
+                format!("agent {i} does not exist: this run has MRVs 0..{}", n.saturating_sub(1)),
             ));
         }
         if ic.mrvs[i as usize].parked {
-            return Err(spec_err(
-                flag,
-                spec,
-                format!("MRV {i} is parked and has no agent"),
-            ));
+            return Err(spec_err(flag, spec, format!("MRV {i} is parked and has no agent")));
         }
         Ok(())
     };
     let check_time = |flag: &str, spec: &str, t: f64| -> Result<(), FaultPlanError> {
         if t > s.duration {
-            return Err(spec_err(
-                flag,
-                spec,
-                format!("time {t} is after the end of the run ({} s)", s.duration),
-            ));
+            return Err(spec_err(flag, spec, format!("time {t} is after the end of the run ({} s)", s.duration)));
         }
         Ok(())
     };
@@ -209,11 +165,7 @@ pub fn resolve(
                 match who {
                     Who::Id(i) => {
                         check_id(flag, &text, *i)?;
-                        faults.push(PlannedFault {
-                            tick,
-                            id: *i,
-                            action: FaultAction::Kill,
-                        });
+                        faults.push(PlannedFault { tick, id: *i, action: FaultAction::Kill });
                     }
                     Who::Random(k) => {
                         if *k as usize > agent_ids.len() {
@@ -229,11 +181,7 @@ pub fn resolve(
                             let len = pool.len();
                             let r = j + (uniform(&mut rng) * (len - j) as f64) as usize;
                             pool.swap(j, r.min(len - 1));
-                            faults.push(PlannedFault {
-                                tick,
-                                id: pool[j],
-                                action: FaultAction::Kill,
-                            });
+                            faults.push(PlannedFault { tick, id: pool[j], action: FaultAction::Kill });
                         }
                     }
                 }
@@ -244,22 +192,10 @@ pub fn resolve(
                 check_time(flag, &text, *to)?;
                 let (a, b) = (tick_at(*from, s.dt), tick_at(*to, s.dt));
                 if b <= a {
-                    return Err(spec_err(
-                        flag,
-                        &text,
-                        format!("the freeze is shorter than one step dt = {}", s.dt),
-                    ));
+                    return Err(spec_err(flag, &text, format!("the freeze is shorter than one step dt = {}", s.dt)));
                 }
-                faults.push(PlannedFault {
-                    tick: a,
-                    id: *id,
-                    action: FaultAction::Stop,
-                });
-                faults.push(PlannedFault {
-                    tick: b,
-                    id: *id,
-                    action: FaultAction::Continue,
-                });
+                faults.push(PlannedFault { tick: a, id: *id, action: FaultAction::Stop });
+                faults.push(PlannedFault { tick: b, id: *id, action: FaultAction::Continue });
             }
         }
     }
@@ -269,17 +205,10 @@ pub fn resolve(
         None => None,
         Some(t) if t.is_finite() && t > 0.0 => Some(tick_at(t, s.dt).max(1)),
         Some(t) => {
-            return Err(spec_err(
-                "--restart-after",
-                &t.to_string(),
-                "expected seconds > 0",
-            ));
+            return Err(spec_err("--restart-after", &t.to_string(), "expected seconds > 0"));
         }
     };
-    Ok(FaultPlan {
-        faults,
-        restart_after_ticks,
-    })
+    Ok(FaultPlan { faults, restart_after_ticks })
 }
 
 #[cfg(test)]
@@ -292,11 +221,7 @@ mod tests {
         let parsed: Vec<(String, FaultSpec)> = specs
             .iter()
             .map(|(f, v)| {
-                let spec = if *f == "--kill" {
-                    parse_kill(f, v)
-                } else {
-                    parse_freeze(f, v)
-                };
+                let spec = if *f == "--kill" { parse_kill(f, v) } else { parse_freeze(f, v) };
                 spec.map(|sp| (f.to_string(), sp))
             })
             .collect::<Result<_, _>>()?;
@@ -306,10 +231,7 @@ mod tests {
     #[test]
     fn bad_specs_are_refused_by_name() {
         let e = plan(&[("--kill", "99@10")]).unwrap_err().to_string();
-        assert!(
-            e.contains("--kill") && e.contains("agent 99 does not exist"),
-            "{e}"
-        );
+        assert!(e.contains("--kill") && e.contains("agent 99 does not exist"), "{e}");
         let e = plan(&[("--kill", "3@-1")]).unwrap_err().to_string();
         assert!(e.contains("time `-1`"), "{e}");
         let e = plan(&[("--freeze", "2@50..40")]).unwrap_err().to_string();

@@ -20,5 +20,5 @@ pub mod world;
 pub use accounting::{Accounting, Collisions};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault};
 pub use range_gate::RangeGate;
-pub use scheduler::{AgentLink, Failure, LinkError, RunEnd, TickSink, TickView, run_lockstep};
+pub use scheduler::{AgentLink, Event, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};
 pub use world::{Status, World};

@@ -21,11 +21,7 @@ const CELL_LIMIT: f64 = (1u64 << 30) as f64;
 #[inline]
 fn cell_coord(v: f64, cell: f64) -> i64 {
     let c = (v / cell).floor();
-    let c = if c.is_nan() {
-        0.0
-    } else {
-        c.clamp(-CELL_LIMIT, CELL_LIMIT)
-    };
+    let c = if c.is_nan() { 0.0 } else { c.clamp(-CELL_LIMIT, CELL_LIMIT) };
     c as i64
 }
 
@@ -37,21 +33,18 @@ fn key(cx: i64, cy: i64) -> u64 {
 impl RangeGate {
     /// A grid whose cells are `cell` wide; queries must not reach further than `cell`.
     pub fn new(cell: f64) -> Self {
-        Self {
-            cell,
-            entries: Vec::new(),
-        }
+        Self { cell, entries: Vec::new() }
     }
 
     /// Bins the positions of this tick.
     pub fn rebuild(&mut self, poses: &[Pose]) {
         self.entries.clear();
-        self.entries.extend(poses.iter().enumerate().map(|(i, p)| {
-            (
-                key(cell_coord(p.x, self.cell), cell_coord(p.y, self.cell)),
-                i as u32,
-            )
-        }));
+        self.entries.extend(
+            poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (key(cell_coord(p.x, self.cell), cell_coord(p.y, self.cell)), i as u32)),
+        );
         // Positions change little between ticks, so the sort mostly sees sorted runs.
         self.entries.sort_unstable();
     }
@@ -60,13 +53,7 @@ impl RangeGate {
     /// `(dx, dy)` is the offset from `i` to `j` and `d` the distance. `radius` must not
     /// exceed the cell size.
     #[inline]
-    pub fn for_each_within(
-        &self,
-        poses: &[Pose],
-        i: usize,
-        radius: f64,
-        mut f: impl FnMut(u32, f64, f64, f64),
-    ) {
+    pub fn for_each_within(&self, poses: &[Pose], i: usize, radius: f64, mut f: impl FnMut(u32, f64, f64, f64)) {
         debug_assert!(radius <= self.cell * (1.0 + 1e-12));
         let p = &poses[i];
         let (cx, cy) = (cell_coord(p.x, self.cell), cell_coord(p.y, self.cell));
@@ -122,11 +109,7 @@ mod tests {
 
     #[test]
     fn far_and_negative_coordinates_are_binned() {
-        let poses = vec![
-            Pose::new(-1e12, 5.0, 0.0),
-            Pose::new(-1e12 + 1.0, 5.0, 0.0),
-            Pose::new(1e12, -1e12, 0.0),
-        ];
+        let poses = vec![Pose::new(-1e12, 5.0, 0.0), Pose::new(-1e12 + 1.0, 5.0, 0.0), Pose::new(1e12, -1e12, 0.0)];
         let mut g = RangeGate::new(10.0);
         g.rebuild(&poses);
         let mut n = 0;

@@ -50,8 +50,9 @@ pub trait AgentLink {
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError>;
 
-    /// Applies a planned fault to agent `id` at a tick boundary.
-    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<(), LinkError>;
+    /// Applies a planned fault to agent `id` at a tick boundary; returns how long the transport
+    /// took to confirm it (e.g. SIGKILL until the process was reaped), if it measures that.
+    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError>;
 
     /// Frozen agents that answered again on their own since the last call (unplanned recovery).
     fn revived(&mut self, _out: &mut Vec<u32>) {}
@@ -82,6 +83,8 @@ pub struct TickView<'a> {
     pub world: &'a World,
     /// Index = MRV id; frozen and parked MRVs carry their last estimate with zero rates.
     pub commands: &'a [Command],
+    /// This tick's sensor samples; only entries of active MRVs are this tick's.
+    pub samples: &'a [SensorSample],
 }
 
 /// Receives the run as it happens: the writers of the output folder.
@@ -120,9 +123,7 @@ pub fn run_lockstep(
 
     for k in 0..=ticks {
         if link.interrupted() {
-            return Ok(RunEnd::Interrupted {
-                last_tick: k.saturating_sub(1),
-            });
+            return Ok(RunEnd::Interrupted { last_tick: k.saturating_sub(1) });
         }
         let time = world.time();
         // Restarts scheduled after failures join the plan as they arise.
@@ -138,29 +139,18 @@ pub fn run_lockstep(
             if !applies {
                 continue;
             }
-            link.inject(f.action, f.id, k)?;
+            let latency = link.inject(f.action, f.id, k)?;
             match f.action {
                 FaultAction::Kill => {
                     world.freeze(i);
                     if let Some(r) = plan.restart_after_ticks {
-                        pending.push(PlannedFault {
-                            tick: k + r,
-                            id: f.id,
-                            action: FaultAction::Restart,
-                        });
+                        pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
                     }
                 }
                 FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
             }
-            sink.event(&Event {
-                tick: k,
-                time,
-                agent: f.id,
-                fault: f.action.name(),
-                detected_by: "plan",
-                latency: None,
-            })?;
+            sink.event(&Event { tick: k, time, agent: f.id, fault: f.action.name(), detected_by: "plan", latency })?;
         }
 
         world.sense(&mut samples);
@@ -184,11 +174,7 @@ pub fn run_lockstep(
             if f.kind == FailureKind::Died
                 && let Some(r) = plan.restart_after_ticks
             {
-                pending.push(PlannedFault {
-                    tick: k + r,
-                    id: f.id,
-                    action: FaultAction::Restart,
-                });
+                pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
             }
         }
         for i in 0..n {
@@ -201,22 +187,13 @@ pub fn run_lockstep(
                     c.beacon = 0;
                     c.nis = 0.0;
                     c.update_dim = 0;
-                    c.mode = if world.status()[i] == Status::Parked {
-                        Mode::Parked
-                    } else {
-                        Mode::Frozen
-                    } as u8;
+                    c.mode = if world.status()[i] == Status::Parked { Mode::Parked } else { Mode::Frozen } as u8;
                     commands[i] = c;
                     last[i] = c;
                 }
             }
         }
-        sink.record(&TickView {
-            tick: k,
-            time,
-            world,
-            commands: &commands,
-        })?;
+        sink.record(&TickView { tick: k, time, world, commands: &commands, samples: &samples })?;
         if k < ticks {
             world.apply(&commands);
         }

@@ -53,10 +53,7 @@ impl SensorModel {
             target_range: s.sensing.target_range,
             mrv_range: s.sensing.mrv_range,
             max_neighbours: s.sensing.max_neighbours,
-            odometry_sigma: [
-                n.sigma_omega[0] * per_sample * on,
-                n.sigma_omega[1] * per_sample * on,
-            ],
+            odometry_sigma: [n.sigma_omega[0] * per_sample * on, n.sigma_omega[1] * per_sample * on],
             heading_sigma: heading_sigma * on,
             position_sigma: [n.sigma_full[0] * on, n.sigma_full[1] * on],
             range_sigma: n.sigma_partial[0] * on,
@@ -94,41 +91,26 @@ impl NoiseStreams {
 /// A zero σ draws nothing: each source has its own stream, so others are not shifted.
 #[inline]
 pub fn noisy(rng: &mut SimRng, sigma: f64) -> f64 {
-    if sigma > 0.0 {
-        gaussian(rng, sigma)
-    } else {
-        0.0
-    }
+    if sigma > 0.0 { gaussian(rng, sigma) } else { 0.0 }
 }
 
 /// Eq. 2 read backwards: measured rates `ω_m = ω + w`.
 #[inline]
 pub fn odometry(applied: &TrackRates, m: &SensorModel, rng: &mut SimRng) -> [f64; 2] {
-    [
-        applied.x + noisy(rng, m.odometry_sigma[0]),
-        applied.y + noisy(rng, m.odometry_sigma[1]),
-    ]
+    [applied.x + noisy(rng, m.odometry_sigma[0]), applied.y + noisy(rng, m.odometry_sigma[1])]
 }
 
 /// Eq. 21: a fix `Ỹ = h(p) + v`. Returns (compass heading, position if full and in range,
 /// range if partial and in range).
 #[inline]
-pub fn fix(
-    p: &Pose,
-    in_range: bool,
-    m: &SensorModel,
-    rng: &mut SimRng,
-) -> (f64, Option<[f64; 2]>, Option<f64>) {
+pub fn fix(p: &Pose, in_range: bool, m: &SensorModel, rng: &mut SimRng) -> (f64, Option<[f64; 2]>, Option<f64>) {
     let heading = wrap_angle(p.z + noisy(rng, m.heading_sigma));
     if !in_range {
         return (heading, None, None);
     }
     match m.measurement {
         Measurement::Full => {
-            let pos = [
-                p.x + noisy(rng, m.position_sigma[0]),
-                p.y + noisy(rng, m.position_sigma[1]),
-            ];
+            let pos = [p.x + noisy(rng, m.position_sigma[0]), p.y + noisy(rng, m.position_sigma[1])];
             (heading, Some(pos), None)
         }
         Measurement::Partial => {

@@ -55,21 +55,9 @@ impl World {
             poses: ic.mrvs.iter().map(|m| m.pose).collect(),
             applied: vec![TrackRates::zeros(); n],
             beacons: vec![false; n],
-            status: ic
-                .mrvs
-                .iter()
-                .map(|m| {
-                    if m.parked {
-                        Status::Parked
-                    } else {
-                        Status::Active
-                    }
-                })
-                .collect(),
+            status: ic.mrvs.iter().map(|m| if m.parked { Status::Parked } else { Status::Active }).collect(),
             sees_target: vec![false; n],
-            noise: (0..n as u32)
-                .map(|i| NoiseStreams::new(s.seed, i))
-                .collect(),
+            noise: (0..n as u32).map(|i| NoiseStreams::new(s.seed, i)).collect(),
             gate: RangeGate::new(gate_radius),
             gate_radius,
             scratch: Vec::with_capacity(64),
@@ -194,15 +182,14 @@ impl World {
             let scratch = &mut self.scratch;
             scratch.clear();
             let (acc, status) = (&mut self.accounting, &self.status);
-            self.gate
-                .for_each_within(&self.poses, i, self.gate_radius, |j, dx, dy, d| {
-                    if j as usize > i || status[j as usize] != Status::Active {
-                        acc.observe_pair(i as u32, j, d, k);
-                    }
-                    if d < m.mrv_range {
-                        scratch.push((d, j, dx, dy));
-                    }
-                });
+            self.gate.for_each_within(&self.poses, i, self.gate_radius, |j, dx, dy, d| {
+                if j as usize > i || status[j as usize] != Status::Active {
+                    acc.observe_pair(i as u32, j, d, k);
+                }
+                if d < m.mrv_range {
+                    scratch.push((d, j, dx, dy));
+                }
+            });
             let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
             if scratch.len() > m.max_neighbours {
                 if m.max_neighbours == 0 {
@@ -215,15 +202,8 @@ impl World {
             scratch.sort_unstable_by(by_range);
             for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
                 let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
-                let (range, bearing, heard) =
-                    neighbour(p.z, dx, dy, d, on, &m, &mut noise.neighbours);
-                *slot = NeighbourObs {
-                    range,
-                    bearing,
-                    id: j,
-                    beacon: heard as u8,
-                    _pad: [0; 3],
-                };
+                let (range, bearing, heard) = neighbour(p.z, dx, dy, d, on, &m, &mut noise.neighbours);
+                *slot = NeighbourObs { range, bearing, id: j, beacon: heard as u8, _pad: [0; 3] };
             }
             s.n_neighbours = scratch.len() as u32;
         }
@@ -257,18 +237,8 @@ mod tests {
         let mut s = Scenario::default();
         s.swarm.count = 0;
         s.swarm.mrvs = vec![
-            MrvSpec {
-                x: 10.0,
-                y: 0.0,
-                theta: 0.0,
-                parked: false,
-            },
-            MrvSpec {
-                x: 10.0 + d,
-                y: 0.0,
-                theta: 0.0,
-                parked: false,
-            },
+            MrvSpec { x: 10.0, y: 0.0, theta: 0.0, parked: false },
+            MrvSpec { x: 10.0 + d, y: 0.0, theta: 0.0, parked: false },
         ];
         let ic = InitialConditions::generate(&s);
         (s, ic)
@@ -321,25 +291,12 @@ mod tests {
         let mut seen = Vec::new();
         for _ in 0..7 {
             w.sense(&mut out);
-            seen.push((
-                out[0].has(sf::FIX),
-                out[0].has(sf::FIX_RANGE),
-                out[1].has(sf::FIX),
-                out[1].has(sf::FIX_RANGE),
-            ));
+            seen.push((out[0].has(sf::FIX), out[0].has(sf::FIX_RANGE), out[1].has(sf::FIX), out[1].has(sf::FIX_RANGE)));
             w.apply(&cmds);
         }
-        let fix_ticks: Vec<usize> = seen
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| f.0)
-            .map(|(k, _)| k)
-            .collect();
+        let fix_ticks: Vec<usize> = seen.iter().enumerate().filter(|(_, f)| f.0).map(|(k, _)| k).collect();
         assert_eq!(fix_ticks, vec![3, 6]);
         assert!(seen[3].1, "MRV 0 at r = 10 sees the target");
-        assert!(
-            seen[3].2 && !seen[3].3,
-            "MRV 1 at r = 40 gets a compass reading only"
-        );
+        assert!(seen[3].2 && !seen[3].3, "MRV 1 at r = 40 gets a compass reading only");
     }
 }

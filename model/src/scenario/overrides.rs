@@ -23,16 +23,10 @@ pub struct Override {
 
 /// Parses one `--set key=value` flag.
 pub fn parse_set_flag(flag: &str) -> Result<Override, ScenarioError> {
-    let (key, raw) = flag
-        .split_once('=')
-        .ok_or_else(|| ScenarioError::SetSyntax {
-            flag: flag.to_string(),
-        })?;
+    let (key, raw) = flag.split_once('=').ok_or_else(|| ScenarioError::SetSyntax { flag: flag.to_string() })?;
     let key = key.trim();
     if key.is_empty() {
-        return Err(ScenarioError::SetSyntax {
-            flag: flag.to_string(),
-        });
+        return Err(ScenarioError::SetSyntax { flag: flag.to_string() });
     }
     let raw = raw.trim();
     Ok(Override {
@@ -45,9 +39,7 @@ pub fn parse_set_flag(flag: &str) -> Result<Override, ScenarioError> {
 
 fn parse_value(raw: &str) -> toml::Value {
     match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t
-            .remove("v")
-            .unwrap_or_else(|| toml::Value::String(raw.to_string())),
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_string())),
         Err(_) => toml::Value::String(raw.to_string()),
     }
 }
@@ -71,12 +63,8 @@ pub fn apply_overrides(base: &Scenario, overrides: &[Override]) -> Result<Scenar
     for ov in overrides {
         set_path(&mut table, ov)?;
         // Deserialise after each override so that a bad value is blamed on its own flag.
-        out = Scenario::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
-            ScenarioError::Schema {
-                origin: ov.origin.clone(),
-                message: e.message().to_string(),
-            }
-        })?;
+        out = Scenario::deserialize(toml::Value::Table(table.clone()))
+            .map_err(|e| ScenarioError::Schema { origin: ov.origin.clone(), message: e.message().to_string() })?;
     }
     Ok(out)
 }
@@ -90,15 +78,11 @@ impl Scenario {
     /// Resolves variant `name`: its keys set on top of this scenario, validated. The result has
     /// no variants of its own.
     pub fn variant(&self, name: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-        let v = self
-            .variants
-            .iter()
-            .find(|v| v.name == name)
-            .ok_or_else(|| ScenarioError::UnknownVariant {
-                origin: origin.to_string(),
-                name: name.to_string(),
-                known: self.variant_names().join(", "),
-            })?;
+        let v = self.variants.iter().find(|v| v.name == name).ok_or_else(|| ScenarioError::UnknownVariant {
+            origin: origin.to_string(),
+            name: name.to_string(),
+            known: self.variant_names().join(", "),
+        })?;
         let overrides: Vec<Override> = v
             .set
             .iter()
@@ -135,11 +119,7 @@ fn kind(v: &toml::Value) -> &'static str {
 
 fn set_path(table: &mut toml::Table, ov: &Override) -> Result<(), ScenarioError> {
     let segments: Vec<&str> = ov.key.split('.').collect();
-    let unknown = |hint: String| ScenarioError::UnknownKey {
-        origin: ov.origin.clone(),
-        key: ov.key.clone(),
-        hint,
-    };
+    let unknown = |hint: String| ScenarioError::UnknownKey { origin: ov.origin.clone(), key: ov.key.clone(), hint };
     let mut slot: &mut toml::Value = {
         let first = segments[0];
         if !table.contains_key(first) {
@@ -157,12 +137,9 @@ fn set_path(table: &mut toml::Table, ov: &Override) -> Result<(), ScenarioError>
             }
             toml::Value::Array(a) => {
                 let len = a.len();
-                let idx: usize = seg
-                    .parse()
-                    .map_err(|_| unknown(format!(" (`{seg}` must be an index below {len})")))?;
-                a.get_mut(idx).ok_or_else(|| {
-                    unknown(format!(" (index {idx}: the array has {len} entries)"))
-                })?
+                let idx: usize =
+                    seg.parse().map_err(|_| unknown(format!(" (`{seg}` must be an index below {len})")))?;
+                a.get_mut(idx).ok_or_else(|| unknown(format!(" (index {idx}: the array has {len} entries)")))?
             }
             _ => return Err(unknown(format!(" (`{seg}`: its parent is not a table)"))),
         };
@@ -203,17 +180,9 @@ fn syntax_error(text: &str, origin: &str, e: &toml::de::Error) -> ScenarioError 
             let before = &text[..span.start.min(text.len())];
             let line = before.matches('\n').count() + 1;
             let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-            ScenarioError::Syntax {
-                origin: origin.to_string(),
-                line,
-                column,
-                message,
-            }
+            ScenarioError::Syntax { origin: origin.to_string(), line, column, message }
         }
-        None => ScenarioError::Schema {
-            origin: origin.to_string(),
-            message,
-        },
+        None => ScenarioError::Schema { origin: origin.to_string(), message },
     }
 }
 
@@ -228,16 +197,8 @@ mod tests {
 
     #[test]
     fn overrides_reach_defaulted_keys_and_coerce_integers() {
-        let s = parse(
-            "name = \"t\"\n",
-            "t.toml",
-            &[
-                set("dt=1"),
-                set("measurement=partial"),
-                set("control.k1=4.5"),
-            ],
-        )
-        .expect("valid");
+        let s = parse("name = \"t\"\n", "t.toml", &[set("dt=1"), set("measurement=partial"), set("control.k1=4.5")])
+            .expect("valid");
         assert_eq!(s.dt, 1.0);
         assert_eq!(s.measurement, Measurement::Partial);
         assert_eq!(s.control.k1, 4.5);
@@ -290,11 +251,6 @@ mod tests {
         let off = s.variant("off", "t.toml").expect("variant");
         assert!(!off.control.cooperation);
         assert!(off.variants.is_empty());
-        assert!(
-            s.variant("on", "t.toml")
-                .unwrap_err()
-                .to_string()
-                .contains("off")
-        );
+        assert!(s.variant("on", "t.toml").unwrap_err().to_string().contains("off"));
     }
 }

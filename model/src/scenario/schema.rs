@@ -153,13 +153,7 @@ pub struct Swarm {
 
 impl Default for Swarm {
     fn default() -> Self {
-        Self {
-            mrvs: Vec::new(),
-            count: 40,
-            position_sigma: 100.0,
-            random_heading: true,
-            heading: 0.0,
-        }
+        Self { mrvs: Vec::new(), count: 40, position_sigma: 100.0, random_heading: true, heading: 0.0 }
     }
 }
 
@@ -371,24 +365,24 @@ impl Default for Arrival {
 }
 
 /// What is written.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Output {
     /// Write the per-tick files every this many ticks (1 = every tick).
     pub every: u32,
     /// Write the per-MRV track files `txy`, `est_txy`, `diff_txy`, `xy` (off for huge swarms).
     pub tracks: bool,
-    /// Draw the PNG figures.
-    pub figures: bool,
+    /// Figures to draw: any of `fig2`, `fig3`, `fig4`, `fig8`, `fig10`, `fig11`, or `auto`
+    /// (chosen from the control law and measurement); `[]` draws none.
+    pub figures: Vec<String>,
 }
+
+/// Names accepted in `output.figures`.
+pub const FIGURE_NAMES: [&str; 7] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11"];
 
 impl Default for Output {
     fn default() -> Self {
-        Self {
-            every: 1,
-            tracks: true,
-            figures: true,
-        }
+        Self { every: 1, tracks: true, figures: vec!["auto".into()] }
     }
 }
 

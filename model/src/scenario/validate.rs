@@ -1,7 +1,7 @@
 //! Physical validation of a scenario: every refusal names the field and what was expected.
 
 use super::error::ScenarioError;
-use super::schema::{MAX_MRVS, MAX_NEIGHBOURS, Scenario};
+use super::schema::{FIGURE_NAMES, MAX_MRVS, MAX_NEIGHBOURS, Scenario};
 
 struct Check<'a> {
     origin: &'a str,
@@ -18,27 +18,15 @@ impl Check<'_> {
     }
 
     fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "a finite number > 0"))
-        }
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(self.fail(field, v, "a finite number > 0")) }
     }
 
     fn non_negative(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "a finite number ≥ 0"))
-        }
+        if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(self.fail(field, v, "a finite number ≥ 0")) }
     }
 
     fn finite(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "a finite number"))
-        }
+        if v.is_finite() { Ok(()) } else { Err(self.fail(field, v, "a finite number")) }
     }
 
     fn all<const N: usize>(
@@ -58,12 +46,7 @@ impl Scenario {
     /// Refuses non-physical values (radius ≤ 0, dt ≤ 0, NaN, negative σ, …).
     pub fn validate(&self, origin: &str) -> Result<(), ScenarioError> {
         let c = Check { origin };
-        if self.name.is_empty()
-            || !self
-                .name
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch))
-        {
+        if self.name.is_empty() || !self.name.chars().all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch)) {
             return Err(c.fail(
                 "name",
                 format!("{:?}", self.name),
@@ -89,25 +72,13 @@ impl Scenario {
 
         let s = &self.swarm;
         if self.mrv_count() == 0 {
-            return Err(c.fail(
-                "swarm.count",
-                s.count,
-                "at least one MRV (swarm.count or swarm.mrvs)",
-            ));
+            return Err(c.fail("swarm.count", s.count, "at least one MRV (swarm.count or swarm.mrvs)"));
         }
         if self.mrv_count() > MAX_MRVS {
-            return Err(c.fail(
-                "swarm.count",
-                self.mrv_count(),
-                &format!("at most {MAX_MRVS} MRVs"),
-            ));
+            return Err(c.fail("swarm.count", self.mrv_count(), &format!("at most {MAX_MRVS} MRVs")));
         }
         if s.mrvs.iter().all(|m| m.parked) && s.count == 0 {
-            return Err(c.fail(
-                "swarm.mrvs",
-                "all parked",
-                "at least one MRV that is not parked",
-            ));
+            return Err(c.fail("swarm.mrvs", "all parked", "at least one MRV that is not parked"));
         }
         c.non_negative("swarm.position_sigma", s.position_sigma)?;
         c.finite("swarm.heading", s.heading)?;
@@ -126,35 +97,19 @@ impl Scenario {
         c.positive("control.r0", k.r0)?;
         c.non_negative("control.stop_radius", k.stop_radius)?;
         c.positive("control.rhat_min", k.rhat_min)?;
-        c.all(
-            "control.prescribed_rates",
-            &k.prescribed_rates,
-            Check::finite,
-        )?;
-        c.all(
-            "control.prescribed_slope",
-            &k.prescribed_slope,
-            Check::finite,
-        )?;
+        c.all("control.prescribed_rates", &k.prescribed_rates, Check::finite)?;
+        c.all("control.prescribed_slope", &k.prescribed_slope, Check::finite)?;
 
         let se = &self.sensing;
         c.positive("sensing.target_range", se.target_range)?;
         c.positive("sensing.mrv_range", se.mrv_range)?;
         if se.max_neighbours > MAX_NEIGHBOURS {
-            return Err(c.fail(
-                "sensing.max_neighbours",
-                se.max_neighbours,
-                &format!("at most {MAX_NEIGHBOURS}"),
-            ));
+            return Err(c.fail("sensing.max_neighbours", se.max_neighbours, &format!("at most {MAX_NEIGHBOURS}")));
         }
         c.non_negative("sensing.range_sigma", se.range_sigma)?;
         c.non_negative("sensing.bearing_sigma", se.bearing_sigma)?;
         if !(0.0..=1.0).contains(&se.beacon_loss) {
-            return Err(c.fail(
-                "sensing.beacon_loss",
-                se.beacon_loss,
-                "a probability in [0, 1]",
-            ));
+            return Err(c.fail("sensing.beacon_loss", se.beacon_loss, "a probability in [0, 1]"));
         }
 
         let n = &self.noise;
@@ -164,30 +119,22 @@ impl Scenario {
         c.all("noise.sigma_partial", &n.sigma_partial, Check::positive)?;
 
         let e = &self.estimator;
-        c.all(
-            "estimator.initial_sigma",
-            &e.initial_sigma,
-            Check::non_negative,
-        )?;
+        c.all("estimator.initial_sigma", &e.initial_sigma, Check::non_negative)?;
         c.all("estimator.p0", &e.p0, Check::positive)?;
 
         c.positive("arrival.radius", self.arrival.radius)?;
         if self.output.every == 0 {
             return Err(c.fail("output.every", 0, "an integer ≥ 1"));
         }
+        for f in &self.output.figures {
+            if !FIGURE_NAMES.contains(&f.as_str()) {
+                return Err(c.fail("output.figures", format!("{f:?}"), &format!("one of {}", FIGURE_NAMES.join(", "))));
+            }
+        }
         let mut names = std::collections::BTreeSet::new();
         for v in &self.variants {
-            if v.name.is_empty()
-                || !v
-                    .name
-                    .chars()
-                    .all(|ch| ch.is_ascii_alphanumeric() || "_-".contains(ch))
-            {
-                return Err(c.fail(
-                    "variants.name",
-                    format!("{:?}", v.name),
-                    "letters, digits, `_` or `-`",
-                ));
+            if v.name.is_empty() || !v.name.chars().all(|ch| ch.is_ascii_alphanumeric() || "_-".contains(ch)) {
+                return Err(c.fail("variants.name", format!("{:?}", v.name), "letters, digits, `_` or `-`"));
             }
             if !names.insert(v.name.as_str()) {
                 return Err(c.fail("variants.name", &v.name, "names that are unique"));

@@ -1,0 +1,240 @@
+//! Command-line flags. One struct per mode; shared groups are flattened.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "swarm",
+    version,
+    about = "Micro-robot swarm simulator (Schaub & Junkins): in-process or one OS process per MRV over iceoryx2"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario in one process (the reference engine).
+    Sim(SimArgs),
+    /// Run a scenario with every MRV as its own OS process over zero-copy iceoryx2 (world + launcher).
+    Run(RunArgs),
+    /// Run only the world process and wait for agents started by hand (`swarm agent`).
+    World(RunArgs),
+    /// Run one agent process (started by `swarm run`, or by hand for `swarm world`).
+    Agent(AgentArgs),
+    /// Monte Carlo over seeds and parameter sweeps: the report's stochastic model of arrivals.
+    Mc(McArgs),
+    /// Measure the engine, the transport and the baselines; print a markdown table.
+    Bench(BenchArgs),
+    /// Redraw every figure of a run folder from its recording (`run.bin`).
+    Plot(PlotArgs),
+    /// Write `view.html`, a self-contained animated viewer of a run folder.
+    View(PlotArgs),
+    /// Remove the shared-memory files and root paths left by dead runs.
+    Clean(CleanArgs),
+    /// List the built-in scenarios.
+    Scenarios,
+}
+
+/// Which scenario, and how to change it.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// A built-in scenario (see `swarm scenarios`) or a TOML file. Default: fig10.
+    pub scenario: Option<String>,
+    /// Base seed of every random draw (overrides the scenario's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override a scenario field by its TOML path, e.g. `--set dt=0.1 --set control.k1=4`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// `off` switches every injected noise off (the filter keeps its noise model).
+    #[arg(long, value_enum)]
+    pub noise: Option<OnOff>,
+    /// Starting states `id,x,y,theta[,parked]` (header optional); replaces the scenario's swarm.
+    #[arg(long, value_name = "FILE.csv")]
+    pub initial: Option<PathBuf>,
+    /// Run only this variant of the scenario (e.g. `cooperation`).
+    #[arg(long)]
+    pub variant: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct OutputArgs {
+    /// Output folder. Default: `out/<scenario>-<seed>/`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
+    /// Freeze MRV I at time T (`I@T`, the in-process twin of `swarm run --kill I@T`), or
+    /// between T1 and T2 (`I@T1..T2`, the twin of `--freeze`). Repeatable.
+    #[arg(long = "freeze-mrv", value_name = "I@T[..T2]")]
+    pub freeze_mrv: Vec<String>,
+    /// Restart a frozen (killed) MRV's agent with a fresh filter S simulated seconds later.
+    #[arg(long, value_name = "S")]
+    pub restart_after: Option<f64>,
+}
+
+/// How an idle process waits for its next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Block on the iceoryx2 event at once.
+    Block,
+    /// Poll the subscriber for this many microseconds, then block.
+    Hybrid(u32),
+    /// Poll without blocking (burns a core per process).
+    Spin,
+}
+
+impl std::str::FromStr for Wake {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "block" => Ok(Self::Block),
+            "spin" => Ok(Self::Spin),
+            "auto" => Ok(Self::Hybrid(u32::MAX)),
+            _ => match s.strip_prefix("hybrid:").map(str::parse::<u32>) {
+                Some(Ok(us)) => Ok(Self::Hybrid(us)),
+                _ => Err(format!("`{s}`: expected block, spin, auto or hybrid:MICROSECONDS")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Wake {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Block => write!(f, "block"),
+            Self::Spin => write!(f, "spin"),
+            Self::Hybrid(u32::MAX) => write!(f, "auto"),
+            Self::Hybrid(us) => write!(f, "hybrid:{us}"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
+    /// SIGKILL agent I at simulated time T (`I@T`), or K agents chosen from the seed
+    /// (`random:K@T`). Repeatable.
+    #[arg(long, value_name = "I@T")]
+    pub kill: Vec<String>,
+    /// SIGSTOP agent I at T1 and SIGCONT it at T2 (`I@T1..T2`). Repeatable.
+    #[arg(long, value_name = "I@T1..T2")]
+    pub freeze: Vec<String>,
+    /// Same as `swarm sim --freeze-mrv` (accepted so one fault plan works for both).
+    #[arg(long = "freeze-mrv", value_name = "I@T[..T2]")]
+    pub freeze_mrv: Vec<String>,
+    /// Respawn a killed agent S simulated seconds later, with a fresh filter.
+    #[arg(long, value_name = "S")]
+    pub restart_after: Option<f64>,
+    /// Real time: tick every dt/SPEEDUP of wall time and apply each agent's latest command
+    /// (zero-order hold). Default: lockstep.
+    #[arg(long, value_name = "SPEEDUP")]
+    pub realtime: Option<f64>,
+    /// Lockstep: how long the world waits for an agent's answer before it is silent (ms).
+    #[arg(long, value_name = "MS", default_value_t = 1000)]
+    pub deadline_ms: u64,
+    /// Run id: names the iceoryx2 namespace. Default: a fresh random id.
+    #[arg(long)]
+    pub run: Option<String>,
+    /// How processes wait: `block`, `spin`, `hybrid:US` or `auto` (spin only while cores are free).
+    #[arg(long, default_value = "auto")]
+    pub wake: Wake,
+    /// Record per-stage latency histograms and write `latency.json` and `latency.png`.
+    #[arg(long)]
+    pub profile: bool,
+    /// Agents the world does not spawn (started elsewhere), e.g. `20..39`.
+    #[arg(long, value_name = "A..B")]
+    pub remote_agents: Option<String>,
+    /// How long the world waits for all agents to say hello (s).
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub join_timeout: f64,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct AgentArgs {
+    /// Run id of the world to join.
+    #[arg(long)]
+    pub run: String,
+    /// MRV id of this agent.
+    #[arg(long)]
+    pub id: u32,
+    /// How the agent waits for its next sample.
+    #[arg(long, default_value = "auto")]
+    pub wake: Wake,
+    /// Give up if the world has not published its scenario after this many seconds.
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub join_timeout: f64,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct McArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Seeds per condition.
+    #[arg(long, default_value_t = 100)]
+    pub runs: u32,
+    /// Sweep a scenario field over values: `--sweep control.cooperation=true,false`. Repeatable;
+    /// conditions are all combinations.
+    #[arg(long, value_name = "KEY=V1,V2,...")]
+    pub sweep: Vec<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder. Default: `out/mc-<scenario>-<seed>/`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Every sample is a real multi-process run (lockstep unless --realtime).
+    #[arg(long)]
+    pub processes: bool,
+    /// With --processes: real time at this speed-up.
+    #[arg(long, value_name = "SPEEDUP")]
+    pub realtime: Option<f64>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// A short version (CI smoke test): fewer sizes, fewer ticks.
+    #[arg(long)]
+    pub quick: bool,
+    /// Also write the table to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// A run folder written by `swarm sim` or `swarm run`.
+    pub dir: PathBuf,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct CleanArgs {
+    /// Only this run id (default: every mrv-swarm run whose processes are gone).
+    #[arg(long)]
+    pub run: Option<String>,
+}

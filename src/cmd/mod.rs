@@ -1,0 +1,24 @@
+//! One function per mode.
+
+pub mod common;
+pub mod sim;
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use crate::cli::{Cli, Command};
+
+pub fn dispatch(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Sim(a) => sim::run(&a),
+        Command::Scenarios => {
+            for (name, text) in crate::scenario_source::BUILTIN {
+                let s: model::Scenario = toml::from_str(text)?;
+                println!("{name:14} {}", s.description);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        other => Err(crate::errors::bad_input(format!("`{other:?}` is not available in this build yet"))),
+    }
+}

@@ -1,0 +1,44 @@
+//! `swarm sim`: the in-process engine.
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use model::InitialConditions;
+use world::faults::{FaultSpec, parse_freeze, resolve};
+use world::{World, run_lockstep};
+
+use super::common::run_all;
+use crate::cli::SimArgs;
+use crate::engine::InProcessLink;
+use crate::output::writer::{RunMeta, RunWriter};
+
+pub fn run(args: &SimArgs) -> Result<ExitCode> {
+    let loaded = crate::scenario_source::load(&args.scenario)?;
+    let specs: Vec<(String, FaultSpec)> = args
+        .freeze_mrv
+        .iter()
+        .map(|s| parse_freeze("--freeze-mrv", s).map(|f| ("--freeze-mrv".to_string(), f)))
+        .collect::<Result<_, _>>()?;
+    // Check the fault plan against every run before anything is written.
+    for (_, s) in &loaded.runs {
+        resolve(&specs, args.restart_after, s, &InitialConditions::generate(s))?;
+    }
+    let origin = loaded.origin.clone();
+    let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
+        let ic = InitialConditions::generate(s);
+        let plan = resolve(&specs, args.restart_after, s, &ic)?;
+        let mut world = World::new(s, &ic);
+        let mut link = InProcessLink::new(s, &ic);
+        let meta = RunMeta {
+            scenario: s.name.clone(),
+            variant: variant.map(String::from),
+            origin: origin.clone(),
+            engine: "in-process".into(),
+        };
+        let mut writer = RunWriter::create(dir, s, meta)?;
+        let end = run_lockstep(&mut world, s.ticks(), &mut link, &plan, &mut writer)?;
+        writer.finish(&world, end, None)
+    })?;
+    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+}

@@ -1,0 +1,121 @@
+//! The in-process engine: every agent is an [`Agent`] in this process, driven by the same
+//! lockstep scheduler as the agent processes.
+
+use std::time::Duration;
+
+use agents::Agent;
+use ipc::{Command, SensorSample};
+use model::{InitialConditions, Scenario};
+use world::faults::FaultAction;
+use world::scheduler::FailureKind;
+use world::{AgentLink, Failure, LinkError};
+
+/// Agents as plain values. A stopped agent keeps the samples it was sent and works through
+/// them when it continues, exactly as a SIGSTOPped process works through its subscriber buffer.
+pub struct InProcessLink<'a> {
+    scenario: &'a Scenario,
+    ic: &'a InitialConditions,
+    agents: Vec<Option<Agent>>,
+    stopped: Vec<bool>,
+    backlog: Vec<Vec<SensorSample>>,
+}
+
+impl<'a> InProcessLink<'a> {
+    pub fn new(scenario: &'a Scenario, ic: &'a InitialConditions) -> Self {
+        let agents =
+            ic.mrvs.iter().enumerate().map(|(i, m)| (!m.parked).then(|| Agent::new(scenario, i as u32, m))).collect();
+        let n = ic.mrvs.len();
+        Self { scenario, ic, agents, stopped: vec![false; n], backlog: vec![Vec::new(); n] }
+    }
+
+    /// Updates refused by the filters (S not positive definite), summed over agents.
+    pub fn rejected_updates(&self) -> u64 {
+        self.agents.iter().flatten().map(Agent::rejected_updates).sum()
+    }
+}
+
+impl AgentLink for InProcessLink<'_> {
+    fn exchange(
+        &mut self,
+        _tick: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        for &id in to {
+            let i = id as usize;
+            let Some(agent) = self.agents[i].as_mut() else {
+                failures.push(Failure {
+                    id,
+                    kind: FailureKind::Died,
+                    detected_by: "in-process",
+                    latency: Duration::ZERO,
+                });
+                continue;
+            };
+            if self.stopped[i] {
+                self.backlog[i].push(samples[i]);
+                failures.push(Failure {
+                    id,
+                    kind: FailureKind::Silent,
+                    detected_by: "in-process",
+                    latency: Duration::ZERO,
+                });
+                continue;
+            }
+            for old in self.backlog[i].drain(..) {
+                agent.tick(&old);
+            }
+            commands[i] = agent.tick(&samples[i]);
+        }
+        Ok(())
+    }
+
+    fn inject(&mut self, action: FaultAction, id: u32, _tick: u64) -> Result<Option<Duration>, LinkError> {
+        let i = id as usize;
+        match action {
+            FaultAction::Kill => {
+                self.agents[i] = None;
+                self.backlog[i].clear();
+                self.stopped[i] = false;
+            }
+            FaultAction::Stop => self.stopped[i] = true,
+            FaultAction::Continue => self.stopped[i] = false,
+            FaultAction::Restart => {
+                self.agents[i] = Some(Agent::new(self.scenario, id, &self.ic.mrvs[i]));
+                self.backlog[i].clear();
+                self.stopped[i] = false;
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// A sink that hands every tick to a closure (tests, Monte Carlo, benches).
+pub struct FnSink<F: FnMut(&world::TickView<'_>)>(pub F);
+
+impl<F: FnMut(&world::TickView<'_>)> world::TickSink for FnSink<F> {
+    fn record(&mut self, view: &world::TickView<'_>) -> Result<(), LinkError> {
+        (self.0)(view);
+        Ok(())
+    }
+
+    fn event(&mut self, _event: &world::Event) -> Result<(), LinkError> {
+        Ok(())
+    }
+}
+
+/// Runs `s` in-process from `ic` under `plan`, handing every tick to `sink`; returns the final
+/// world.
+pub fn simulate(
+    s: &Scenario,
+    ic: &InitialConditions,
+    plan: &world::FaultPlan,
+    sink: &mut dyn world::TickSink,
+) -> Result<(world::World, world::RunEnd), LinkError> {
+    let mut w = world::World::new(s, ic);
+    let mut link = InProcessLink::new(s, ic);
+    let end = world::run_lockstep(&mut w, s.ticks(), &mut link, plan, sink)?;
+    Ok((w, end))
+}

@@ -1,0 +1,119 @@
+//! PNG figures in the style of the report, always drawn from recordings (`run.bin`), so that
+//! `swarm plot` redraws exactly what `swarm sim` and `swarm run` drew.
+//!
+//! - Fig. 2: full-state estimation errors with the fix noise behind them (`estimation.rs`).
+//! - Fig. 3: range, relative-heading and heading errors with the range noise (`estimation.rs`).
+//! - Fig. 4: the states during the Fig. 3 manoeuvre (`estimation.rs`).
+//! - Fig. 8: one MRV's path past a parked MRV with and without repulsion (`paths.rs`).
+//! - Fig. 10: the swarm's paths, split by who arrived only with cooperation (`paths.rs`).
+//! - Fig. 11: final positions around the target (`paths.rs`).
+
+mod estimation;
+mod paths;
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use anyhow::{Context, Result};
+
+use model::Scenario;
+use model::scenario::{ControlLaw, Measurement};
+
+use crate::recording::{Frame, Header, RecordingReader};
+
+static FONT: Once = Once::new();
+
+/// Registers the embedded font (DejaVu Sans, Bitstream Vera licence) once.
+fn ensure_font() {
+    FONT.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+        let _ = plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes);
+    });
+}
+
+/// A recording loaded whole.
+pub struct Loaded {
+    pub header: Header,
+    pub scenario: Scenario,
+    pub frames: Vec<Frame>,
+}
+
+pub fn load(dir: &Path) -> Result<Loaded> {
+    let mut r = RecordingReader::open(&dir.join("run.bin"))?;
+    let frames = r.read_all()?;
+    let scenario: Scenario = toml::from_str(&r.header.scenario_toml)
+        .with_context(|| format!("{}: the recorded scenario does not parse", dir.join("run.bin").display()))?;
+    Ok(Loaded { header: r.header.clone(), scenario, frames })
+}
+
+/// The figures a scenario asks for (resolving `auto`).
+pub fn wanted(s: &Scenario) -> Vec<String> {
+    let mut out = Vec::new();
+    for f in &s.output.figures {
+        if f == "auto" {
+            match (s.control.law, s.measurement) {
+                (ControlLaw::Prescribed, Measurement::Full) => out.push("fig2".into()),
+                (ControlLaw::Prescribed, Measurement::Partial) => out.extend(["fig3".into(), "fig4".into()]),
+                (ControlLaw::Prescribed, Measurement::Truth) => out.push("fig4".into()),
+                (ControlLaw::Gradient, _) => out.extend(["fig10".into(), "fig11".into()]),
+            }
+        } else {
+            out.push(f.clone());
+        }
+    }
+    out.dedup();
+    out
+}
+
+/// Figures that compare variants, drawn in the top folder.
+const COMPARISON: [&str; 3] = ["fig8", "fig10", "fig11"];
+
+/// Draws the single-run figures of one run folder.
+pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
+    ensure_font();
+    let run = load(dir)?;
+    let mut out = Vec::new();
+    for name in wanted(&run.scenario) {
+        let path = dir.join(format!("{name}.png"));
+        let drawn = match name.as_str() {
+            "fig2" => estimation::fig2(&run, &path).map(|_| true),
+            "fig3" => estimation::fig3(&run, &path).map(|_| true),
+            "fig4" => estimation::fig4(&run, &path).map(|_| true),
+            n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, &path).map(|_| true),
+            _ => Ok(false),
+        }
+        .with_context(|| format!("drawing {}", path.display()))?;
+        if drawn {
+            out.push(path);
+        }
+    }
+    Ok(out)
+}
+
+/// Draws the comparison figures of a scenario with variants into `dir`, from the first two
+/// variant folders (`with`, then `without`).
+pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec<PathBuf>> {
+    ensure_font();
+    let Some((_, first)) = variants.first() else { return Ok(Vec::new()) };
+    let with = load(first)?;
+    let without = match variants.get(1) {
+        Some((_, p)) => Some(load(p)?),
+        None => None,
+    };
+    let mut out = Vec::new();
+    for name in wanted(&with.scenario) {
+        if !COMPARISON.contains(&name.as_str()) {
+            continue;
+        }
+        let path = dir.join(format!("{name}.png"));
+        paths::draw(&name, &with, without.as_ref(), &path).with_context(|| format!("drawing {}", path.display()))?;
+        out.push(path);
+    }
+    Ok(out)
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn boxed(e: Box<dyn std::error::Error>) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}

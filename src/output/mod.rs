@@ -1,0 +1,82 @@
+//! The output folder of a run and its writers.
+//!
+//! A run writes into `<dir>.partial/` and renames it to `<dir>/` when it ends, so a folder
+//! without the suffix is always a finished (or deliberately interrupted and marked) result.
+
+pub mod estimation;
+pub mod summary;
+pub mod writer;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use crate::errors::bad_input;
+
+/// An output folder being written.
+#[derive(Debug)]
+pub struct OutputDir {
+    final_path: PathBuf,
+    work: PathBuf,
+}
+
+/// Files that mark a folder as an mrv-swarm output folder (safe to replace).
+const MARKERS: [&str; 3] = ["summary.json", "run.bin", "runs.csv"];
+
+impl OutputDir {
+    /// Prepares `path`: refuses a folder that exists and is not an earlier output, creates
+    /// `<path>.partial/` and checks that it is writable.
+    pub fn prepare(path: &Path) -> Result<Self> {
+        if path.exists() {
+            if !path.is_dir() {
+                return Err(bad_input(format!("--out {}: exists and is not a folder", path.display())));
+            }
+            let is_output = MARKERS.iter().any(|m| path.join(m).exists())
+                || std::fs::read_dir(path).map(|mut d| d.next().is_none()).unwrap_or(false);
+            if !is_output {
+                return Err(bad_input(format!(
+                    "--out {}: the folder exists and is not an mrv-swarm output folder; refusing to replace it",
+                    path.display()
+                )));
+            }
+        }
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let work = path.with_file_name(format!("{name}.partial"));
+        if work.exists() {
+            std::fs::remove_dir_all(&work).with_context(|| format!("removing stale {}", work.display()))?;
+        }
+        std::fs::create_dir_all(&work)
+            .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", work.display())))?;
+        let probe = work.join(".probe");
+        std::fs::write(&probe, b"").map_err(|e| bad_input(format!("--out {}: not writable: {e}", work.display())))?;
+        let _ = std::fs::remove_file(probe);
+        Ok(Self { final_path: path.to_path_buf(), work })
+    }
+
+    /// Where files go while the run is going.
+    pub fn path(&self) -> &Path {
+        &self.work
+    }
+
+    /// The folder's name once committed.
+    pub fn final_path(&self) -> &Path {
+        &self.final_path
+    }
+
+    /// Moves the finished folder into place (replacing an earlier output).
+    pub fn commit(self) -> Result<PathBuf> {
+        if self.final_path.exists() {
+            std::fs::remove_dir_all(&self.final_path)
+                .with_context(|| format!("replacing earlier output {}", self.final_path.display()))?;
+        }
+        std::fs::rename(&self.work, &self.final_path)
+            .with_context(|| format!("moving {} to {}", self.work.display(), self.final_path.display()))?;
+        Ok(self.final_path)
+    }
+}
+
+/// Writes pretty JSON.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).context("encoding JSON")?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,224 @@
+//! `summary.json`: what a run produced. The `result` object is a pure function of scenario and
+//! seed (identical for `swarm sim` and a lockstep `swarm run`); `timing` and `processes` are
+//! measurements of this particular execution.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use world::Accounting;
+
+use super::estimation::EstimationSummary;
+
+pub const SUMMARY_FORMAT: u32 = 1;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CollisionSummary {
+    /// Distinct pairs whose centres came closer than 2·r_b (bodies touched).
+    pub contact_pairs: usize,
+    /// Distinct pairs closer than r_b (deep overlap, where Eq. 44's r̂ ≤ 0).
+    pub overlap_pairs: usize,
+    /// Pair-ticks in contact.
+    pub contact_pair_ticks: u64,
+    pub first_contact_time: Option<f64>,
+    /// The contact pairs `[i, j]`.
+    pub pairs: Vec<[u32; 2]>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct MinSeparation {
+    /// Smallest centre distance between two MRVs within sensing range of each other (m).
+    pub distance: f64,
+    pub time: f64,
+    pub pair: [u32; 2],
+}
+
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct FaultCounts {
+    pub kill: u64,
+    pub stop: u64,
+    #[serde(rename = "continue")]
+    pub cont: u64,
+    pub restart: u64,
+    pub died: u64,
+    pub silent: u64,
+    pub revived: u64,
+}
+
+impl FaultCounts {
+    pub fn count(&mut self, fault: &str) {
+        match fault {
+            "kill" => self.kill += 1,
+            "stop" => self.stop += 1,
+            "continue" => self.cont += 1,
+            "restart" => self.restart += 1,
+            "died" => self.died += 1,
+            "silent" => self.silent += 1,
+            "revived" => self.revived += 1,
+            _ => {}
+        }
+    }
+}
+
+/// The deterministic result of a run.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RunResult {
+    pub mrvs: usize,
+    /// MRVs with an agent (not parked).
+    pub agents: usize,
+    /// Last tick simulated and its time.
+    pub last_tick: u64,
+    pub end_time: f64,
+    /// MRVs within `arrival.radius` of the target at the end.
+    pub arrived: usize,
+    /// MRVs that were within the radius at some tick.
+    pub ever_arrived: usize,
+    pub arrived_ids: Vec<u32>,
+    /// First time each MRV was within the radius (`null`: never).
+    pub first_arrival_time: Vec<Option<f64>>,
+    pub collisions: CollisionSummary,
+    pub min_separation: Option<MinSeparation>,
+    pub estimation: EstimationSummary,
+    pub faults: FaultCounts,
+    /// MRVs frozen (dead or silent agent) at the end.
+    pub frozen_at_end: Vec<u32>,
+}
+
+impl RunResult {
+    pub fn new(
+        acc: &Accounting,
+        arrived_ids: Vec<u32>,
+        last_tick: u64,
+        dt: f64,
+        agents: usize,
+        estimation: EstimationSummary,
+        faults: FaultCounts,
+        frozen_at_end: Vec<u32>,
+    ) -> Self {
+        let t = |k: u64| crate::output::writer::time_text(k as f64 * dt);
+        Self {
+            mrvs: acc.first_arrival.len(),
+            agents,
+            last_tick,
+            end_time: t(last_tick),
+            arrived: arrived_ids.len(),
+            ever_arrived: acc.ever,
+            arrived_ids,
+            first_arrival_time: acc.first_arrival.iter().map(|a| a.map(t)).collect(),
+            collisions: CollisionSummary {
+                contact_pairs: acc.collisions.contact_pairs.len(),
+                overlap_pairs: acc.collisions.overlap_pairs.len(),
+                contact_pair_ticks: acc.collisions.contact_pair_ticks,
+                first_contact_time: acc.collisions.first_contact_tick.map(t),
+                pairs: acc.collisions.contact_pairs.iter().map(|&(i, j)| [i, j]).collect(),
+            },
+            min_separation: acc.min_separation.map(|(d, k, i, j)| MinSeparation {
+                distance: d,
+                time: t(k),
+                pair: [i, j],
+            }),
+            estimation,
+            faults,
+            frozen_at_end,
+        }
+    }
+}
+
+/// Measurements of this execution (not reproducible).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Timing {
+    pub wall_s: f64,
+    pub ticks_per_s: f64,
+    pub agent_ticks_per_s: f64,
+}
+
+/// Per-agent process figures of a multi-process run.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AgentProcess {
+    pub id: u32,
+    pub pid: Option<u32>,
+    pub ticks_answered: u64,
+    /// Answers that came after the deadline (lockstep) or after their tick (real time).
+    pub late: u64,
+    /// Real time: ticks without a fresh command (the previous one was held).
+    pub missed: u64,
+    pub restarts: u32,
+    /// How the process ended: `exit 0`, `signal 9`, `running`, `remote`.
+    pub ended: String,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Processes {
+    pub mode: String,
+    pub run_id: String,
+    pub wake: String,
+    pub startup_s: f64,
+    pub agents: Vec<AgentProcess>,
+    /// Commands dropped on receipt, by reason.
+    pub dropped: BTreeMap<String, u64>,
+    /// Second publishers that tried to speak for an agent and were refused.
+    pub refused_publishers: u64,
+}
+
+/// One run's `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub format: u32,
+    /// False when the run was interrupted: what is here is what had been computed.
+    pub complete: bool,
+    pub scenario: String,
+    pub variant: Option<String>,
+    pub origin: String,
+    pub seed: u64,
+    pub build: String,
+    pub engine: String,
+    pub result: RunResult,
+    pub parameters: serde_json::Value,
+    pub timing: Timing,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub processes: Option<Processes>,
+}
+
+/// Which MRVs one variant brought to the target and the other did not.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Difference {
+    pub with: String,
+    pub without: String,
+    /// Arrived (at some tick) in `with` but never in `without`: for Fig. 10, the MRVs for which
+    /// cooperation made the difference.
+    pub arrived_only_with: Vec<u32>,
+    pub arrived_only_without: Vec<u32>,
+    pub arrived_in_both: Vec<u32>,
+}
+
+impl Difference {
+    pub fn between(with: (&str, &RunResult), without: (&str, &RunResult)) -> Self {
+        let ever = |r: &RunResult| -> Vec<bool> { r.first_arrival_time.iter().map(Option::is_some).collect() };
+        let (a, b) = (ever(with.1), ever(without.1));
+        let pick = |f: &dyn Fn(bool, bool) -> bool| -> Vec<u32> {
+            (0..a.len().min(b.len())).filter(|&i| f(a[i], b[i])).map(|i| i as u32).collect()
+        };
+        Self {
+            with: with.0.to_string(),
+            without: without.0.to_string(),
+            arrived_only_with: pick(&|x, y| x && !y),
+            arrived_only_without: pick(&|x, y| !x && y),
+            arrived_in_both: pick(&|x, y| x && y),
+        }
+    }
+}
+
+/// The top-level `summary.json` of a scenario with variants.
+#[derive(Debug, Clone, Serialize)]
+pub struct ComparisonSummary {
+    pub format: u32,
+    pub complete: bool,
+    pub scenario: String,
+    pub seed: u64,
+    pub build: String,
+    pub engine: String,
+    pub variants: BTreeMap<String, RunResult>,
+    /// First variant against second (e.g. cooperation against no cooperation).
+    pub difference: Option<Difference>,
+    pub wall_s: f64,
+}

@@ -1,0 +1,279 @@
+//! [`RunWriter`]: the [`TickSink`] that writes a run folder: the report's files (`arrived`,
+//! `txy`, `est_txy`, `diff_txy`, `xy`) as CSV, `events.csv`, `run.bin` and, at the end,
+//! `summary.json`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use ipc::{Command, sensor_flags as sf};
+use model::scenario::Measurement;
+use model::{Scenario, wrap_angle};
+use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
+
+use super::estimation::EstimationStats;
+use super::summary::{FaultCounts, Processes, RunResult, RunSummary, SUMMARY_FORMAT, Timing};
+use crate::recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, MrvFrame, RecordingWriter};
+
+/// Who is writing.
+#[derive(Debug, Clone)]
+pub struct RunMeta {
+    pub scenario: String,
+    pub variant: Option<String>,
+    pub origin: String,
+    /// `in-process`, `lockstep` or `realtime`.
+    pub engine: String,
+}
+
+struct Tracks {
+    txy: BufWriter<File>,
+    est: BufWriter<File>,
+    diff: BufWriter<File>,
+    xy: BufWriter<File>,
+}
+
+/// Writes one run's folder as the run goes.
+pub struct RunWriter {
+    dir: PathBuf,
+    scenario: Scenario,
+    meta: RunMeta,
+    every: u64,
+    ticks: u64,
+    arrived: BufWriter<File>,
+    tracks: Option<Tracks>,
+    events: BufWriter<File>,
+    recording: RecordingWriter,
+    frame: Frame,
+    stats: EstimationStats,
+    faults: FaultCounts,
+    last_tick: Option<u64>,
+    started: Instant,
+    line: String,
+}
+
+fn create(dir: &Path, name: &str, header: &str) -> Result<BufWriter<File>> {
+    let path = dir.join(name);
+    let f = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = BufWriter::with_capacity(1 << 18, f);
+    writeln!(w, "{header}").with_context(|| format!("writing {}", path.display()))?;
+    Ok(w)
+}
+
+/// Simulated time as written: `k·dt` rounded to 1 ns, so 0.4·3 prints as 1.2.
+pub fn time_text(t: f64) -> f64 {
+    (t * 1e9).round() / 1e9
+}
+
+fn io_err(e: impl std::fmt::Display) -> LinkError {
+    LinkError(format!("writing output: {e}"))
+}
+
+impl RunWriter {
+    pub fn create(dir: &Path, scenario: &Scenario, meta: RunMeta) -> Result<Self> {
+        let tracks = if scenario.output.tracks {
+            Some(Tracks {
+                txy: create(dir, "txy", "t,id,x,y,theta")?,
+                est: create(dir, "est_txy", "t,id,x,y,theta")?,
+                diff: create(dir, "diff_txy", "t,id,dx,dy,dtheta")?,
+                xy: create(dir, "xy", "id,x,y")?,
+            })
+        } else {
+            None
+        };
+        let n = scenario.mrv_count();
+        let header = Header {
+            format_version: FORMAT_VERSION,
+            build: crate::build_info::build_string(),
+            scenario_toml: crate::scenario_source::to_toml(scenario),
+            scenario: meta.scenario.clone(),
+            variant: meta.variant.clone(),
+            seed: scenario.seed,
+            mrvs: n as u32,
+            dt: scenario.dt,
+            ticks: scenario.ticks(),
+            every: scenario.output.every,
+            parked: model::InitialConditions::generate(scenario).mrvs.iter().map(|m| m.parked).collect(),
+        };
+        let recording = RecordingWriter::create(&dir.join("run.bin"), &header)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            scenario: scenario.clone(),
+            meta,
+            every: u64::from(scenario.output.every),
+            ticks: scenario.ticks(),
+            arrived: create(dir, "arrived", "t,arrived,ever_arrived")?,
+            tracks,
+            events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms")?,
+            recording,
+            frame: Frame { tick: 0, time: 0.0, mrvs: vec![MrvFrame::default(); n], faults: Vec::new() },
+            stats: EstimationStats::new(scenario.duration, scenario.measurement != Measurement::Truth),
+            faults: FaultCounts::default(),
+            last_tick: None,
+            started: Instant::now(),
+            line: String::with_capacity(256),
+        })
+    }
+
+    fn write_rows(&mut self, v: &TickView<'_>) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        let t = time_text(v.time);
+        let acc = v.world.accounting();
+        writeln!(self.arrived, "{t:?},{},{}", acc.inside, acc.ever)?;
+        let Some(tr) = self.tracks.as_mut() else { return Ok(()) };
+        for (i, p) in v.world.poses().iter().enumerate() {
+            let line = &mut self.line;
+            line.clear();
+            let _ = writeln!(line, "{t:?},{i},{:?},{:?},{:?}", p.x, p.y, p.z);
+            tr.txy.write_all(line.as_bytes())?;
+            line.clear();
+            let _ = writeln!(line, "{i},{:?},{:?}", p.x, p.y);
+            tr.xy.write_all(line.as_bytes())?;
+            if v.world.status()[i] == Status::Parked {
+                continue;
+            }
+            let e = &v.commands[i].estimate;
+            line.clear();
+            let _ = writeln!(line, "{t:?},{i},{:?},{:?},{:?}", e[0], e[1], e[2]);
+            tr.est.write_all(line.as_bytes())?;
+            line.clear();
+            let _ = writeln!(line, "{t:?},{i},{:?},{:?},{:?}", e[0] - p.x, e[1] - p.y, wrap_angle(e[2] - p.z));
+            tr.diff.write_all(line.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    fn fill_frame(&mut self, v: &TickView<'_>) {
+        self.frame.tick = v.tick;
+        self.frame.time = v.time;
+        let w = v.world;
+        for (i, m) in self.frame.mrvs.iter_mut().enumerate() {
+            let p = w.poses()[i];
+            let c: &Command = &v.commands[i];
+            let s = &v.samples[i];
+            *m = MrvFrame {
+                truth: [p.x, p.y, p.z],
+                estimate: c.estimate,
+                covariance: c.covariance.map(|x| x as f32),
+                track_rates: c.track_rates.map(|x| x as f32),
+                fix_error: [0.0; 3],
+                fix_flags: 0,
+                mode: c.mode,
+                beacon: c.beacon,
+                sees_target: w.sees_target()[i] as u8,
+                nis: c.nis as f32,
+                update_dim: c.update_dim as u8,
+            };
+            if w.status()[i] == Status::Active && s.header.tick == v.tick && s.has(sf::FIX) {
+                m.fix_flags = 1;
+                m.fix_error[2] = wrap_angle(s.fix_heading - p.z) as f32;
+                if s.has(sf::FIX_POSITION) {
+                    m.fix_flags |= 2;
+                    m.fix_error[0] = (s.fix_position[0] - p.x) as f32;
+                    m.fix_error[1] = (s.fix_position[1] - p.y) as f32;
+                }
+                if s.has(sf::FIX_RANGE) {
+                    m.fix_flags |= 4;
+                    m.fix_error[0] = (s.fix_range - p.x.hypot(p.y)) as f32;
+                }
+            }
+        }
+    }
+
+    /// Ends the run: footer, flushes, `summary.json`.
+    pub fn finish(mut self, world: &World, end: RunEnd, processes: Option<Processes>) -> Result<RunSummary> {
+        let wall = self.started.elapsed().as_secs_f64();
+        let last_tick = self.last_tick.unwrap_or(0);
+        let complete = end == RunEnd::Completed;
+        self.recording.finish(&Footer { complete, last_tick })?;
+        self.arrived.flush()?;
+        self.events.flush()?;
+        if let Some(t) = self.tracks.as_mut() {
+            for w in [&mut t.txy, &mut t.est, &mut t.diff, &mut t.xy] {
+                w.flush()?;
+            }
+        }
+        let r2 = self.scenario.arrival.radius * self.scenario.arrival.radius;
+        let arrived_ids: Vec<u32> = world
+            .poses()
+            .iter()
+            .enumerate()
+            .filter(|(i, p)| world.status()[*i] != Status::Parked && p.x * p.x + p.y * p.y < r2)
+            .map(|(i, _)| i as u32)
+            .collect();
+        let agents = world.status().iter().filter(|s| **s != Status::Parked).count();
+        let frozen_at_end: Vec<u32> =
+            (0..world.len()).filter(|&i| world.status()[i] == Status::Frozen).map(|i| i as u32).collect();
+        let result = RunResult::new(
+            world.accounting(),
+            arrived_ids,
+            last_tick,
+            self.scenario.dt,
+            agents,
+            self.stats.summary(),
+            self.faults.clone(),
+            frozen_at_end,
+        );
+        let ticks_done = (last_tick + 1) as f64;
+        let summary = RunSummary {
+            format: SUMMARY_FORMAT,
+            complete,
+            scenario: self.meta.scenario.clone(),
+            variant: self.meta.variant.clone(),
+            origin: self.meta.origin.clone(),
+            seed: self.scenario.seed,
+            build: crate::build_info::build_string(),
+            engine: self.meta.engine.clone(),
+            result,
+            parameters: serde_json::to_value(&self.scenario).unwrap_or(serde_json::Value::Null),
+            timing: Timing {
+                wall_s: wall,
+                ticks_per_s: ticks_done / wall.max(1e-9),
+                agent_ticks_per_s: ticks_done * agents as f64 / wall.max(1e-9),
+            },
+            processes,
+        };
+        super::write_json(&self.dir.join("summary.json"), &summary)?;
+        Ok(summary)
+    }
+}
+
+impl TickSink for RunWriter {
+    fn record(&mut self, v: &TickView<'_>) -> Result<(), LinkError> {
+        self.last_tick = Some(v.tick);
+        for (i, c) in v.commands.iter().enumerate() {
+            if v.world.status()[i] == Status::Active {
+                let p = v.world.poses()[i];
+                self.stats.add(v.time, &[p.x, p.y, p.z], &c.estimate, &c.covariance, c.nis, c.update_dim);
+            }
+        }
+        if v.tick % self.every != 0 && v.tick != self.ticks {
+            return Ok(());
+        }
+        self.write_rows(v).map_err(io_err)?;
+        self.fill_frame(v);
+        self.recording.frame(&self.frame).map_err(io_err)?;
+        self.frame.faults.clear();
+        Ok(())
+    }
+
+    fn event(&mut self, e: &Event) -> Result<(), LinkError> {
+        self.faults.count(e.fault);
+        let latency = e.latency.map(|d| format!("{:.3}", d.as_secs_f64() * 1e3)).unwrap_or_default();
+        writeln!(
+            self.events,
+            "{},{:?},{},{},{},{}",
+            e.tick,
+            time_text(e.time),
+            e.agent,
+            e.fault,
+            e.detected_by,
+            latency
+        )
+        .map_err(io_err)?;
+        self.frame.faults.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.fault.to_string() });
+        Ok(())
+    }
+}

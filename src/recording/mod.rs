@@ -1,0 +1,367 @@
+//! `run.bin`: the binary recording of a run, written streaming and read back incrementally.
+//!
+//! Layout: the 8-byte magic `MRVREC\0\x01`, then records `[u32 length][u32 CRC-32][payload]`
+//! (little endian). The first record is the [`Header`]; then one [`Frame`] per recorded tick;
+//! the last is a [`Footer`] when the run ended normally. A file cut short (the run was killed)
+//! reads up to its last whole frame; a bad magic, a failed CRC or a malformed record is refused.
+
+mod codec;
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
+/// Bumped whenever a record type or the random streams change.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// What is known before the first tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub format_version: u32,
+    /// `swarm` build that wrote it.
+    pub build: String,
+    /// The resolved scenario as TOML (variant applied).
+    pub scenario_toml: String,
+    pub scenario: String,
+    pub variant: Option<String>,
+    pub seed: u64,
+    pub mrvs: u32,
+    pub dt: f64,
+    pub ticks: u64,
+    /// Frames are written every `every` ticks (and at the last tick).
+    pub every: u32,
+    pub parked: Vec<bool>,
+}
+
+/// One MRV in one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct MrvFrame {
+    /// True pose.
+    pub truth: [f64; 3],
+    /// Estimate (truth in `truth` mode).
+    pub estimate: [f64; 3],
+    /// Upper triangle of `P`: xx, xy, xθ, yy, yθ, θθ.
+    pub covariance: [f32; 6],
+    /// Commanded track rates.
+    pub track_rates: [f32; 2],
+    /// Fix error this tick (`fix − truth`): x, y, θ (full) or range, θ (partial, third 0).
+    pub fix_error: [f32; 3],
+    /// Bit 0: a fix arrived; bit 1: it had the position; bit 2: it had the range.
+    pub fix_flags: u8,
+    /// `ipc::Mode` as u8.
+    pub mode: u8,
+    pub beacon: u8,
+    pub sees_target: u8,
+    /// NIS of this tick's update (0 when none) and its dimension.
+    pub nis: f32,
+    pub update_dim: u8,
+}
+
+/// A fault event (only the deterministic part: detection latencies go to `events.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultRecord {
+    pub tick: u64,
+    pub agent: u32,
+    pub fault: String,
+}
+
+/// One recorded tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    pub tick: u64,
+    pub time: f64,
+    pub mrvs: Vec<MrvFrame>,
+    /// Faults since the previous frame.
+    pub faults: Vec<FaultRecord>,
+}
+
+/// Written when the run ends normally.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Footer {
+    pub complete: bool,
+    pub last_tick: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+enum Record {
+    Header(Header),
+    Frame(Frame),
+    Footer(Footer),
+}
+
+/// [`Record`] by reference, for writing without copies; encodes identically (same variant order).
+#[derive(Serialize)]
+enum RecordRef<'a> {
+    Header(&'a Header),
+    Frame(&'a Frame),
+    Footer(&'a Footer),
+}
+
+/// Why a recording could not be read (or written).
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not an mrv-swarm recording (bad magic)")]
+    Foreign { path: PathBuf },
+    #[error("{path}: recording format {found}, this build reads {FORMAT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+    #[error("{path}: corrupt record at byte {offset}: {message}")]
+    Corrupt { path: PathBuf, offset: u64, message: String },
+}
+
+/// Streams records into a buffered file.
+pub struct RecordingWriter {
+    out: BufWriter<File>,
+    path: PathBuf,
+    buf: Vec<u8>,
+}
+
+impl RecordingWriter {
+    pub fn create(path: &Path, header: &Header) -> Result<Self, RecordingError> {
+        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
+        let file = File::create(path).map_err(io)?;
+        let mut w = Self { out: BufWriter::with_capacity(1 << 20, file), path: path.to_path_buf(), buf: Vec::new() };
+        w.out.write_all(&MAGIC).map_err(io)?;
+        w.write(&RecordRef::Header(header))?;
+        Ok(w)
+    }
+
+    fn write(&mut self, r: &RecordRef<'_>) -> Result<(), RecordingError> {
+        self.buf.clear();
+        codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
+            path: self.path.clone(),
+            offset: 0,
+            message,
+        })?;
+        let crc = crc32fast::hash(&self.buf);
+        let io = |source| RecordingError::Io { path: self.path.clone(), source };
+        self.out.write_all(&(self.buf.len() as u32).to_le_bytes()).map_err(io)?;
+        self.out.write_all(&crc.to_le_bytes()).map_err(io)?;
+        self.out.write_all(&self.buf).map_err(io)
+    }
+
+    pub fn frame(&mut self, f: &Frame) -> Result<(), RecordingError> {
+        self.write(&RecordRef::Frame(f))
+    }
+
+    pub fn finish(mut self, footer: &Footer) -> Result<(), RecordingError> {
+        self.write(&RecordRef::Footer(footer))?;
+        self.out.flush().map_err(|source| RecordingError::Io { path: self.path.clone(), source })
+    }
+
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        self.out.flush().map_err(|source| RecordingError::Io { path: self.path.clone(), source })
+    }
+}
+
+/// Reads a recording frame by frame.
+pub struct RecordingReader {
+    input: BufReader<File>,
+    path: PathBuf,
+    offset: u64,
+    pub header: Header,
+    /// Set once the footer has been read.
+    pub footer: Option<Footer>,
+    /// Set when the file ended inside a record (the writer was killed).
+    pub truncated: bool,
+}
+
+enum Next {
+    Record(Record),
+    Eof,
+    Truncated,
+}
+
+impl RecordingReader {
+    pub fn open(path: &Path) -> Result<Self, RecordingError> {
+        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
+        let file = File::open(path).map_err(io)?;
+        let mut input = BufReader::with_capacity(1 << 20, file);
+        let mut magic = [0u8; 8];
+        if input.read_exact(&mut magic).is_err() || magic != MAGIC {
+            return Err(RecordingError::Foreign { path: path.to_path_buf() });
+        }
+        let mut r = Self {
+            input,
+            path: path.to_path_buf(),
+            offset: 8,
+            header: Header {
+                format_version: 0,
+                build: String::new(),
+                scenario_toml: String::new(),
+                scenario: String::new(),
+                variant: None,
+                seed: 0,
+                mrvs: 0,
+                dt: 0.0,
+                ticks: 0,
+                every: 1,
+                parked: Vec::new(),
+            },
+            footer: None,
+            truncated: false,
+        };
+        match r.next_record()? {
+            Next::Record(Record::Header(h)) => {
+                if h.format_version != FORMAT_VERSION {
+                    return Err(RecordingError::Version { path: path.to_path_buf(), found: h.format_version });
+                }
+                r.header = h;
+                Ok(r)
+            }
+            _ => Err(r.corrupt("the first record is not a header")),
+        }
+    }
+
+    fn corrupt(&self, message: impl Into<String>) -> RecordingError {
+        RecordingError::Corrupt { path: self.path.clone(), offset: self.offset, message: message.into() }
+    }
+
+    fn next_record(&mut self) -> Result<Next, RecordingError> {
+        let mut head = [0u8; 8];
+        match read_full(&mut self.input, &mut head) {
+            Ok(0) => return Ok(Next::Eof),
+            Ok(8) => {}
+            Ok(_) => return Ok(Next::Truncated),
+            Err(source) => return Err(RecordingError::Io { path: self.path.clone(), source }),
+        }
+        let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+        let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
+        if len > codec::MAX_RECORD {
+            return Err(self.corrupt(format!("record length {len} is absurd")));
+        }
+        let mut body = vec![0u8; len];
+        match read_full(&mut self.input, &mut body) {
+            Ok(n) if n == len => {}
+            Ok(_) => return Ok(Next::Truncated),
+            Err(source) => return Err(RecordingError::Io { path: self.path.clone(), source }),
+        }
+        if crc32fast::hash(&body) != crc {
+            return Err(self.corrupt("checksum mismatch"));
+        }
+        let rec = codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
+        self.offset += 8 + len as u64;
+        Ok(Next::Record(rec))
+    }
+
+    /// The next frame; `None` at the footer or at the end of a truncated file.
+    pub fn next_frame(&mut self) -> Result<Option<Frame>, RecordingError> {
+        if self.footer.is_some() || self.truncated {
+            return Ok(None);
+        }
+        match self.next_record()? {
+            Next::Record(Record::Frame(f)) => {
+                if f.mrvs.len() != self.header.mrvs as usize {
+                    return Err(self.corrupt(format!(
+                        "frame with {} MRVs in a run of {}",
+                        f.mrvs.len(),
+                        self.header.mrvs
+                    )));
+                }
+                Ok(Some(f))
+            }
+            Next::Record(Record::Footer(f)) => {
+                self.footer = Some(f);
+                Ok(None)
+            }
+            Next::Record(Record::Header(_)) => Err(self.corrupt("a second header")),
+            Next::Eof | Next::Truncated => {
+                self.truncated = true;
+                Ok(None)
+            }
+        }
+    }
+
+    /// Reads every remaining frame.
+    pub fn read_all(&mut self) -> Result<Vec<Frame>, RecordingError> {
+        let mut frames = Vec::new();
+        while let Some(f) = self.next_frame()? {
+            frames.push(f);
+        }
+        Ok(frames)
+    }
+}
+
+fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(n: u32) -> Header {
+        Header {
+            format_version: FORMAT_VERSION,
+            build: "test".into(),
+            scenario_toml: "name = \"t\"".into(),
+            scenario: "t".into(),
+            variant: None,
+            seed: 3,
+            mrvs: n,
+            dt: 0.4,
+            ticks: 10,
+            every: 1,
+            parked: vec![false; n as usize],
+        }
+    }
+
+    fn frame(tick: u64, n: usize) -> Frame {
+        let mut m = MrvFrame::default();
+        m.truth = [tick as f64, -1.5, 0.25];
+        m.estimate = [1.0, f64::MIN_POSITIVE, -0.0];
+        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![] }
+    }
+
+    #[test]
+    fn round_trip_truncation_and_corruption() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("run.bin");
+        let mut w = RecordingWriter::create(&path, &header(3)).expect("create");
+        for k in 0..5 {
+            w.frame(&frame(k, 3)).expect("frame");
+        }
+        w.finish(&Footer { complete: true, last_tick: 4 }).expect("finish");
+        let mut r = RecordingReader::open(&path).expect("open");
+        assert_eq!(r.header, header(3));
+        let frames = r.read_all().expect("frames");
+        assert_eq!(frames, (0..5).map(|k| frame(k, 3)).collect::<Vec<_>>());
+        assert_eq!(r.footer, Some(Footer { complete: true, last_tick: 4 }));
+
+        // Cut inside the fourth frame: three whole frames remain readable.
+        let bytes = std::fs::read(&path).expect("read");
+        let cut = dir.path().join("cut.bin");
+        let frame_len = (bytes.len() - 8) / 7; // roughly; any cut inside the file works
+        std::fs::write(&cut, &bytes[..bytes.len() - frame_len * 2 - 3]).expect("write");
+        let mut r = RecordingReader::open(&cut).expect("open truncated");
+        let got = r.read_all().expect("whole frames");
+        assert!(r.truncated && !got.is_empty() && got.len() < 5);
+        assert_eq!(got[0], frame(0, 3));
+
+        // One flipped byte in a payload is refused.
+        let mut bad = bytes.clone();
+        let at = bad.len() - 20;
+        bad[at] ^= 0x55;
+        let badp = dir.path().join("bad.bin");
+        std::fs::write(&badp, &bad).expect("write");
+        let mut r = RecordingReader::open(&badp).expect("header intact");
+        let e = r.read_all().unwrap_err();
+        assert!(e.to_string().contains("corrupt"), "{e}");
+
+        std::fs::write(&badp, b"hello world, not a recording").expect("write");
+        assert!(matches!(RecordingReader::open(&badp), Err(RecordingError::Foreign { .. })));
+    }
+}

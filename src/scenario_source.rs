@@ -1,0 +1,127 @@
+//! Where scenarios come from: the built-ins in `scenarios/` (compiled in), TOML files,
+//! `--set`, `--seed`, `--noise`, `--initial` and `--variant`.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use model::Scenario;
+use model::initial::{apply_initial_rows, parse_initial_csv};
+use model::scenario::{Override, parse, parse_set_flag};
+
+use crate::cli::{OnOff, ScenarioArgs};
+use crate::errors::bad_input;
+
+/// The built-in scenarios, by name.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("fig10", include_str!("../scenarios/fig10.toml")),
+    ("fig2", include_str!("../scenarios/fig2.toml")),
+    ("fig3", include_str!("../scenarios/fig3.toml")),
+    ("fig8", include_str!("../scenarios/fig8.toml")),
+    ("swarm_partial", include_str!("../scenarios/swarm_partial.toml")),
+    ("swarm10k", include_str!("../scenarios/swarm10k.toml")),
+];
+
+/// The scenario used when none is named.
+pub const DEFAULT: &str = "fig10";
+
+/// A scenario resolved from the command line.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// Where it came from, for messages (`fig10` or the path).
+    pub origin: String,
+    /// After overrides, before variants.
+    pub base: Scenario,
+    /// The runs to do: one per selected variant, or one unnamed run.
+    pub runs: Vec<(Option<String>, Scenario)>,
+}
+
+impl Loaded {
+    /// True when several variants are run (each gets a sub-folder and they are compared).
+    pub fn has_variants(&self) -> bool {
+        self.runs.len() > 1
+    }
+}
+
+/// Reads the scenario text of a built-in name or a file.
+pub fn scenario_text(name: &str) -> Result<(String, String)> {
+    if let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name) {
+        return Ok((name.to_string(), text.to_string()));
+    }
+    let path = Path::new(name);
+    if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| bad_input(format!("scenario file {}: {e}", path.display())))?;
+        return Ok((path.display().to_string(), text));
+    }
+    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    Err(bad_input(format!("unknown scenario `{name}`: not a built-in ({}) and no such file", names.join(", "))))
+}
+
+/// Resolves `args` into the runs to do.
+pub fn load(args: &ScenarioArgs) -> Result<Loaded> {
+    let name = args.scenario.as_deref().unwrap_or(DEFAULT);
+    let (origin, text) = scenario_text(name)?;
+    let mut overrides: Vec<Override> = args.set.iter().map(|f| parse_set_flag(f)).collect::<Result<_, _>>()?;
+    if let Some(seed) = args.seed {
+        overrides.push(parse_set_flag(&format!("seed={seed}"))?);
+    }
+    if args.noise == Some(OnOff::Off) {
+        overrides.push(parse_set_flag("noise.enabled=false")?);
+    } else if args.noise == Some(OnOff::On) {
+        overrides.push(parse_set_flag("noise.enabled=true")?);
+    }
+    let mut base = parse(&text, &origin, &overrides)?;
+    if let Some(csv) = &args.initial {
+        let body = std::fs::read_to_string(csv).map_err(|e| bad_input(format!("--initial {}: {e}", csv.display())))?;
+        let rows = parse_initial_csv(&body, &csv.display().to_string())?;
+        apply_initial_rows(&mut base, &rows);
+        base.validate(&format!("{origin} with --initial {}", csv.display()))?;
+    }
+    let runs = resolve_variants(&base, &origin, args.variant.as_deref())?;
+    Ok(Loaded { origin, base, runs })
+}
+
+/// Expands a scenario into its runs: every variant, one named variant, or itself.
+pub fn resolve_variants(base: &Scenario, origin: &str, only: Option<&str>) -> Result<Vec<(Option<String>, Scenario)>> {
+    match only {
+        Some(v) => Ok(vec![(Some(v.to_string()), base.variant(v, origin)?)]),
+        None if base.variants.is_empty() => Ok(vec![(None, base.clone())]),
+        None => base
+            .variant_names()
+            .into_iter()
+            .map(|v| base.variant(&v, origin).map(|s| (Some(v), s)).context("resolving variants"))
+            .collect(),
+    }
+}
+
+/// The resolved scenario as TOML text (what agents and recordings carry).
+pub fn to_toml(s: &Scenario) -> String {
+    toml::to_string(s).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builtin_parses_and_validates() {
+        for (name, _) in BUILTIN {
+            let args = ScenarioArgs {
+                scenario: Some(name.to_string()),
+                seed: None,
+                set: vec![],
+                noise: None,
+                initial: None,
+                variant: None,
+            };
+            let l = load(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            assert!(!l.runs.is_empty());
+            // The resolved TOML parses back to the same scenario.
+            for (_, s) in &l.runs {
+                let back = parse(&to_toml(s), name, &[]).expect("round trip");
+                assert_eq!(&back, s);
+            }
+        }
+    }
+}

@@ -1,0 +1,103 @@
+//! `swarm sim` as a user runs it: outputs, determinism, and refusals of bad input.
+
+use std::path::Path;
+
+use crate::util::{assert_same_run, stderr, summary, swarm, swarm_ok, tmp};
+
+#[test]
+fn sim_writes_the_report_files_with_headers() {
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig3", "--out", "o", "-q"]);
+    let o = d.path().join("o");
+    for (f, header) in [
+        ("arrived", "t,arrived,ever_arrived"),
+        ("txy", "t,id,x,y,theta"),
+        ("est_txy", "t,id,x,y,theta"),
+        ("diff_txy", "t,id,dx,dy,dtheta"),
+        ("xy", "id,x,y"),
+        ("events.csv", "tick,time,agent,fault,detected_by,latency_ms"),
+    ] {
+        let text = std::fs::read_to_string(o.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(text.lines().next(), Some(header), "{f}");
+    }
+    // One row per tick of the 100 s run at dt = 0.01.
+    let rows = std::fs::read_to_string(o.join("txy")).expect("txy").lines().count() - 1;
+    assert_eq!(rows, 10_001);
+    let s = summary(&o);
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["seed"], 1);
+    assert_eq!(s["parameters"]["measurement"], "partial");
+    assert!(o.join("fig3.png").exists() && o.join("fig4.png").exists());
+    assert!(!d.path().join("o.partial").exists());
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_bytes() {
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig10", "--seed", "5", "--out", "a", "-q"]);
+    swarm_ok(d.path(), &["sim", "fig10", "--seed", "5", "--out", "b", "-q"]);
+    swarm_ok(d.path(), &["sim", "fig10", "--seed", "6", "--out", "c", "-q"]);
+    for v in ["cooperation", "no_cooperation"] {
+        assert_same_run(&d.path().join("a").join(v), &d.path().join("b").join(v));
+        let x = std::fs::read(d.path().join("a").join(v).join("txy")).expect("txy");
+        let y = std::fs::read(d.path().join("c").join(v).join("txy")).expect("txy");
+        assert_ne!(x, y, "{v}: seeds 5 and 6 wrote the same txy");
+    }
+    let top = summary(&d.path().join("a"));
+    assert!(top["difference"]["arrived_only_with"].is_array());
+}
+
+fn refused(cwd: &Path, args: &[&str], needle: &str) {
+    let o = swarm(cwd, args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: exit {:?}, stderr {err}", o.status);
+    assert!(err.contains(needle), "{args:?}: stderr does not name `{needle}`:\n{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{args:?}: not a one-line error:\n{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn bad_input_is_refused_with_one_line_naming_what_and_where() {
+    let d = tmp();
+    let p = d.path();
+    std::fs::write(p.join("bad.toml"), "name = \"x\"\n[control]\nk1 = \"three\"\n").expect("write");
+    std::fs::write(p.join("neg.toml"), "[vehicle]\ntrack_radius_right = -0.5\n").expect("write");
+    std::fs::write(p.join("start.csv"), "id,x,y,theta\n0,1,2,0\n1,1,oops,0\n").expect("write");
+    refused(p, &["sim", "nosuch"], "unknown scenario `nosuch`");
+    refused(p, &["sim", "bad.toml"], "bad.toml: line 3");
+    refused(p, &["sim", "neg.toml"], "vehicle.track_radius_right");
+    refused(p, &["sim", "--set", "control.k9=1"], "unknown key `control.k9`");
+    refused(p, &["sim", "--set", "dt=fast"], "--set dt=fast");
+    refused(p, &["sim", "--set", "dt"], "expected key=value");
+    refused(p, &["sim", "--set", "dt=0"], "dt = 0");
+    refused(p, &["sim", "--set", "noise.sigma_omega=[0.1,-1]"], "noise.sigma_omega[1]");
+    refused(p, &["sim", "--set", "duration=nan"], "duration");
+    refused(p, &["sim", "--initial", "start.csv"], "start.csv: line 3");
+    refused(p, &["sim", "--initial", "missing.csv"], "missing.csv");
+    refused(p, &["sim", "--variant", "nope"], "no variant `nope`");
+    refused(p, &["sim", "--freeze-mrv", "99@10"], "agent 99 does not exist");
+    // An unwritable output folder: a regular file where the parent should be.
+    std::fs::write(p.join("file"), "x").expect("write");
+    refused(p, &["sim", "fig2", "--out", "file/sub"], "file/sub");
+    // A folder that is not ours is not replaced.
+    std::fs::create_dir(p.join("mine")).expect("mkdir");
+    std::fs::write(p.join("mine").join("thesis.tex"), "precious").expect("write");
+    refused(p, &["sim", "fig2", "--out", "mine"], "not an mrv-swarm output folder");
+    assert!(p.join("mine").join("thesis.tex").exists());
+    // Nothing was presented as a result.
+    assert!(!p.join("out").exists());
+}
+
+#[test]
+fn initial_csv_replaces_the_swarm() {
+    let d = tmp();
+    std::fs::write(d.path().join("start.csv"), "0,120,0,3.14159\n1,40,40,0\n2,-300,0,0\n").expect("write");
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "no_cooperation", "--initial", "start.csv", "--out", "o", "-q"]);
+    let s = summary(&d.path().join("o"));
+    assert_eq!(s["result"]["mrvs"], 3);
+    let txy = std::fs::read_to_string(d.path().join("o").join("txy")).expect("txy");
+    assert!(txy.lines().nth(1).expect("row").starts_with("0.0,0,120.0,0.0,"));
+    // MRV 2 starts blind without cooperation and never moves.
+    let last = txy.lines().rev().find(|l| l.split(',').nth(1) == Some("2")).expect("row of MRV 2");
+    assert!(last.contains(",-300.0,0.0,0.0"), "{last}");
+}

@@ -1,0 +1,8 @@
+//! Integration tests: one binary, modules by topic. Tests that start processes use their own
+//! iceoryx2 namespace (`util::RunGuard`) and clean up after themselves.
+
+mod util;
+
+mod cli;
+mod estimator;
+mod swarm;
