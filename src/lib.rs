@@ -5,10 +5,12 @@
 pub mod build_info;
 pub mod cli;
 pub mod cmd;
+pub mod codec;
 pub mod engine;
 pub mod errors;
 pub mod figures;
 pub mod output;
 pub mod recording;
+pub mod runtime;
 pub mod scenario_source;
 pub mod stats;

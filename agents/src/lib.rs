@@ -16,6 +16,7 @@ pub mod cooperation;
 pub mod ekf;
 pub mod measurement;
 pub mod potential;
+pub mod process;
 
 pub use agent::Agent;
 pub use ekf::{EkfError, FilterState, Innovation};

@@ -9,8 +9,17 @@
 //! Limits: no math. Flags are integers, never `bool`, because a foreign writer could put an
 //! invalid bit pattern into shared memory.
 
+pub mod clock;
+pub mod error;
 pub mod msg;
+pub mod names;
+pub mod namespace;
+pub mod ports;
 pub mod validate;
 
+pub use error::TransportError;
 pub use msg::*;
+pub use names::{RunIdError, RunNames};
+pub use namespace::Namespace;
+pub use ports::{AgentPorts, SpecReader, WorldPorts};
 pub use validate::{CommandExpectation, DropReason, validate_command};

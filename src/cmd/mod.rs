@@ -1,6 +1,9 @@
 //! One function per mode.
 
+pub mod agent;
+pub mod clean;
 pub mod common;
+pub mod run;
 pub mod sim;
 
 use std::process::ExitCode;
@@ -12,6 +15,10 @@ use crate::cli::{Cli, Command};
 pub fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Sim(a) => sim::run(&a),
+        Command::Run(a) => run::run(&a, true),
+        Command::World(a) => run::run(&a, false),
+        Command::Agent(a) => agent::run(&a),
+        Command::Clean(a) => clean::run(&a),
         Command::Scenarios => {
             for (name, text) in crate::scenario_source::BUILTIN {
                 let s: model::Scenario = toml::from_str(text)?;

@@ -31,6 +31,11 @@ fn ensure_font() {
     });
 }
 
+/// Registers the embedded font for other plots (latency, Monte Carlo).
+pub fn ensure_font_public() {
+    ensure_font();
+}
+
 /// A recording loaded whole.
 pub struct Loaded {
     pub header: Header,

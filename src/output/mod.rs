@@ -4,6 +4,7 @@
 //! without the suffix is always a finished (or deliberately interrupted and marked) result.
 
 pub mod estimation;
+pub mod latency;
 pub mod summary;
 pub mod writer;
 

@@ -5,8 +5,6 @@
 //! the last is a [`Footer`] when the run ended normally. A file cut short (the run was killed)
 //! reads up to its last whole frame; a bad magic, a failed CRC or a malformed record is refused.
 
-mod codec;
-
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
@@ -132,7 +130,7 @@ impl RecordingWriter {
 
     fn write(&mut self, r: &RecordRef<'_>) -> Result<(), RecordingError> {
         self.buf.clear();
-        codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
+        crate::codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
             path: self.path.clone(),
             offset: 0,
             message,
@@ -231,7 +229,7 @@ impl RecordingReader {
         }
         let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
         let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
-        if len > codec::MAX_RECORD {
+        if len > crate::codec::MAX_RECORD {
             return Err(self.corrupt(format!("record length {len} is absurd")));
         }
         let mut body = vec![0u8; len];
@@ -243,7 +241,7 @@ impl RecordingReader {
         if crc32fast::hash(&body) != crc {
             return Err(self.corrupt("checksum mismatch"));
         }
-        let rec = codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
+        let rec = crate::codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
         self.offset += 8 + len as u64;
         Ok(Next::Record(rec))
     }

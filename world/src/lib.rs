@@ -12,7 +12,10 @@
 
 pub mod accounting;
 pub mod faults;
+pub mod process;
+pub mod profile;
 pub mod range_gate;
+pub mod realtime;
 pub mod scheduler;
 pub mod sensors;
 pub mod world;

@@ -111,6 +111,25 @@ pub fn run_lockstep(
     plan: &FaultPlan,
     sink: &mut dyn TickSink,
 ) -> Result<RunEnd, LinkError> {
+    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, commands, failures| {
+        link.exchange(k, to, samples, commands, failures)
+    })
+}
+
+/// The exchange step of one tick: hand `samples` to the agents `to`, fill `commands`.
+pub type Exchange<'e, L> =
+    dyn FnMut(&mut L, u64, &[u32], &[SensorSample], &mut [Command], &mut Vec<Failure>) -> Result<(), LinkError> + 'e;
+
+/// The tick loop shared by lockstep and real time; only the exchange step differs. Commands
+/// not refreshed by the exchange keep their previous value (real time's zero-order hold).
+pub fn run_ticks<L: AgentLink + ?Sized>(
+    world: &mut World,
+    ticks: u64,
+    link: &mut L,
+    plan: &FaultPlan,
+    sink: &mut dyn TickSink,
+    exchange: &mut Exchange<'_, L>,
+) -> Result<RunEnd, LinkError> {
     let n = world.len();
     let mut samples = vec![SensorSample::default(); n];
     let mut commands = vec![Command::default(); n];
@@ -156,7 +175,7 @@ pub fn run_lockstep(
         world.sense(&mut samples);
         world.active_ids(&mut to);
         failures.clear();
-        link.exchange(k, &to, &samples, &mut commands, &mut failures)?;
+        exchange(link, k, &to, &samples, &mut commands, &mut failures)?;
         for f in &failures {
             world.freeze(f.id as usize);
             let fault = match f.kind {

@@ -1,0 +1,156 @@
+//! The agent process loop: wait for a sensor sample, call [`Agent::tick`] on it in place (the
+//! sample is read straight from shared memory), publish the command, repeat. No math here.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use ipc::clock::monotonic_ns;
+use ipc::{AgentPorts, Command, Header, Kind, TransportError};
+
+use crate::Agent;
+
+/// How the agent waits for its next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WakePolicy {
+    /// Block on the wake event at once (best when processes outnumber cores).
+    Block,
+    /// Poll the subscriber for this long, then block (best when a core is free).
+    Hybrid(Duration),
+    /// Poll only.
+    Spin,
+}
+
+/// Constant settings of the loop.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopConfig {
+    pub run_token: u64,
+    pub build_id: u64,
+    pub scenario_hash: u64,
+    pub world_pid: u32,
+    pub wake: WakePolicy,
+    /// How often a blocked agent checks that the world is alive.
+    pub liveness_every: Duration,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// The world sent Stop: the run is over.
+    Stopped,
+    /// The world process is gone.
+    WorldGone,
+    /// SIGINT or SIGTERM.
+    Signalled,
+}
+
+/// Counters of one agent process.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LoopStats {
+    pub ticks: u64,
+    /// Samples of another run or build, or repeated ticks: ignored.
+    pub ignored: u64,
+}
+
+fn world_alive(pid: u32) -> bool {
+    use nix::sys::signal::kill;
+    use nix::unistd::Pid;
+    // EPERM means it exists; only ESRCH means it is gone.
+    !matches!(kill(Pid::from_raw(pid as i32), None), Err(nix::errno::Errno::ESRCH))
+}
+
+/// Announces the agent and runs until Stop, the world's death or a signal.
+pub fn run(
+    ports: &AgentPorts,
+    agent: &mut Agent,
+    cfg: &LoopConfig,
+    stop: &AtomicBool,
+) -> Result<(Exit, LoopStats), TransportError> {
+    let header = Header {
+        run_token: cfg.run_token,
+        build_id: cfg.build_id,
+        tick: 0,
+        sender: agent.id(),
+        kind: Kind::Hello as u32,
+        sent_ns: 0,
+    };
+    let mut hello = Command::default();
+    hello.header = header;
+    hello.header.sent_ns = monotonic_ns();
+    hello.pid = std::process::id();
+    hello.scenario_hash = cfg.scenario_hash;
+    ports.send(&hello)?;
+
+    let mut stats = LoopStats::default();
+    let mut last_tick: Option<u64> = None;
+    let mut last_check = Instant::now();
+    loop {
+        // Work through every waiting sample in order (a stopped agent has a backlog).
+        let mut exit = None;
+        while let Some(outcome) = ports.receive(|s| {
+            let received_ns = monotonic_ns();
+            let h = &s.header;
+            if h.run_token != cfg.run_token || h.build_id != cfg.build_id {
+                return Err(());
+            }
+            if h.kind == Kind::Stop as u32 {
+                return Ok(None);
+            }
+            if h.kind != Kind::Sensors as u32 || last_tick.is_some_and(|t| h.tick <= t) {
+                return Err(());
+            }
+            let mut cmd = agent.tick(s);
+            cmd.header.run_token = cfg.run_token;
+            cmd.header.build_id = cfg.build_id;
+            cmd.received_ns = received_ns;
+            Ok(Some(cmd))
+        })? {
+            match outcome {
+                Ok(Some(mut cmd)) => {
+                    last_tick = Some(cmd.header.tick);
+                    cmd.header.sent_ns = monotonic_ns();
+                    ports.send(&cmd)?;
+                    stats.ticks += 1;
+                }
+                Ok(None) => exit = Some(Exit::Stopped),
+                Err(()) => stats.ignored += 1,
+            }
+            if exit.is_some() {
+                break;
+            }
+        }
+        if let Some(e) = exit {
+            return Ok((e, stats));
+        }
+        if stop.load(Ordering::Relaxed) {
+            let e = if world_alive(cfg.world_pid) { Exit::Signalled } else { Exit::WorldGone };
+            return Ok((e, stats));
+        }
+        if last_check.elapsed() >= cfg.liveness_every {
+            last_check = Instant::now();
+            if !world_alive(cfg.world_pid) {
+                return Ok((Exit::WorldGone, stats));
+            }
+        }
+        // Drain the wake-ups of the samples just handled, then look again before blocking:
+        // a sample that arrived in between is seen here, so no tick is missed.
+        match cfg.wake {
+            WakePolicy::Spin => std::hint::spin_loop(),
+            WakePolicy::Block => {
+                ports.drain_wakeups();
+                if !ports.has_sample() {
+                    ports.wait(cfg.liveness_every)?;
+                }
+            }
+            WakePolicy::Hybrid(budget) => {
+                let t = Instant::now();
+                while !ports.has_sample() && t.elapsed() < budget {
+                    std::hint::spin_loop();
+                }
+                ports.drain_wakeups();
+                if !ports.has_sample() {
+                    ports.wait(cfg.liveness_every)?;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,22 @@
+//! Transport errors: what failed, on which service, and iceoryx2's reason.
+
+/// A failure of the iceoryx2 plumbing.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TransportError {
+    /// Another world already owns this run's services.
+    #[error("run `{run}` is already live (another world owns {service})")]
+    RunTaken { run: String, service: String },
+    /// No world has published this run's spec (yet).
+    #[error("no world is running with run id `{run}` (no {service} after {waited_ms} ms)")]
+    NoWorld { run: String, service: String, waited_ms: u64 },
+    /// Another process already publishes for this agent.
+    #[error("agent {id} of run `{run}` is already running (its command service has its one publisher)")]
+    AgentTaken { run: String, id: u32 },
+    /// Anything else iceoryx2 refused.
+    #[error("{what} {service}: {reason}")]
+    Iceoryx { what: &'static str, service: String, reason: String },
+}
+
+pub(crate) fn iox(what: &'static str, service: &str, reason: impl std::fmt::Debug) -> TransportError {
+    TransportError::Iceoryx { what, service: service.to_string(), reason: format!("{reason:?}") }
+}

@@ -1,0 +1,79 @@
+//! Every iceoryx2 service name of a run, built in one place.
+//!
+//! | service | pattern | publishers / notifiers → subscribers / listeners |
+//! |---|---|---|
+//! | run spec | `mrv/<run>/spec` | world → every agent (history 1, so late joiners get it) |
+//! | sensors | `mrv/<run>/agent/<i>/sensors` | world → agent `i`, once per tick |
+//! | agent wake | `mrv/<run>/agent/<i>/wake` (event) | world → agent `i` |
+//! | command | `mrv/<run>/agent/<i>/command` | agent `i` (exactly one publisher) → world |
+//! | world wake | `mrv/<run>/world/wake` (event, id = MRV id) | every agent → world |
+
+/// Why a run id was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("run id `{0}`: expected 1 to 20 characters of a-z, 0-9 and -")]
+pub struct RunIdError(pub String);
+
+/// The names of one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunNames {
+    run: String,
+}
+
+impl RunNames {
+    pub fn new(run: &str) -> Result<Self, RunIdError> {
+        let ok = !run.is_empty()
+            && run.len() <= 20
+            && run.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-');
+        if ok { Ok(Self { run: run.to_string() }) } else { Err(RunIdError(run.to_string())) }
+    }
+
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    /// File prefix of every shared-memory file of the run (`/dev/shm/<prefix>*`).
+    pub fn prefix(&self) -> String {
+        format!("mrv_{}_", self.run)
+    }
+
+    /// Root path of the run's iceoryx2 files (kept short: Unix socket paths are limited).
+    pub fn root_path(&self) -> String {
+        format!("/tmp/mrv/{}/", self.run)
+    }
+
+    pub fn spec(&self) -> String {
+        format!("mrv/{}/spec", self.run)
+    }
+
+    pub fn sensors(&self, id: u32) -> String {
+        format!("mrv/{}/agent/{id}/sensors", self.run)
+    }
+
+    pub fn agent_wake(&self, id: u32) -> String {
+        format!("mrv/{}/agent/{id}/wake", self.run)
+    }
+
+    pub fn command(&self, id: u32) -> String {
+        format!("mrv/{}/agent/{id}/command", self.run)
+    }
+
+    pub fn world_wake(&self) -> String {
+        format!("mrv/{}/world/wake", self.run)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_checked_and_names_are_namespaced() {
+        assert!(RunNames::new("").is_err());
+        assert!(RunNames::new("Has/Slash").is_err());
+        assert!(RunNames::new("a-very-long-run-id-beyond-20").is_err());
+        let n = RunNames::new("t1-abc").expect("valid");
+        assert_eq!(n.sensors(3), "mrv/t1-abc/agent/3/sensors");
+        assert_eq!(n.prefix(), "mrv_t1-abc_");
+        assert!(n.root_path().len() < 40);
+    }
+}

@@ -1,0 +1,411 @@
+//! The world's and an agent's iceoryx2 ports, each service sized for the run's N.
+//!
+//! The world creates every service of the run (so a second world with the same run id fails at
+//! once) and agents only open them. Each agent's command service admits exactly one publisher:
+//! a second agent with the same id, or anyone else speaking for it, is refused by iceoryx2.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError;
+
+use crate::error::{TransportError, iox};
+use crate::msg::{Command, SensorSample};
+use crate::namespace::Namespace;
+
+type Svc = ipc::Service;
+
+/// Samples a subscriber keeps before the oldest is overwritten (safe overflow: the world never
+/// blocks on a slow agent). Enough for a stopped agent's backlog and a restart's hello.
+pub const SENSOR_BUFFER: usize = 4;
+pub const COMMAND_BUFFER: usize = 8;
+/// Extra subscribers/nodes per service beyond the run's own (a bridge, a probe, `iox2`).
+pub const SPARE: usize = 4;
+/// Event id the world listens for beyond the MRV ids: an agent was refused as a duplicate.
+pub const EVENT_REFUSED: usize = 0;
+
+fn service_name(s: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(s).map_err(|e| iox("service name", s, e))
+}
+
+/// Event id of MRV `id` on the world's wake event (0 is [`EVENT_REFUSED`]).
+#[inline]
+pub fn event_of(id: u32) -> EventId {
+    EventId::new(id as usize + 1)
+}
+
+/// MRV id of a world wake event id.
+#[inline]
+pub fn mrv_of(event: EventId) -> Option<u32> {
+    event.as_value().checked_sub(1).map(|v| v as u32)
+}
+
+/// The world's side of a run.
+pub struct WorldPorts {
+    pub node: Node<Svc>,
+    _spec: Publisher<Svc, [u8], ()>,
+    sensors: Vec<Publisher<Svc, SensorSample, ()>>,
+    wake_agent: Vec<Notifier<Svc>>,
+    commands: Vec<Subscriber<Svc, Command, ()>>,
+    wake_world: Listener<Svc>,
+}
+
+impl WorldPorts {
+    /// Creates every service of a run of `n` MRVs and publishes the run spec.
+    pub fn create(ns: &Namespace, n: usize, spec: &[u8]) -> Result<Self, TransportError> {
+        let names = ns.names();
+        let node = ns.node("world")?;
+        let taken = |service: String| TransportError::RunTaken { run: names.run().to_string(), service };
+
+        let spec_name = names.spec();
+        let spec_service = node
+            .service_builder(&service_name(&spec_name)?)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(1)
+            .max_subscribers(n + SPARE)
+            .max_nodes(n + 1 + SPARE)
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .create()
+            .map_err(|e| match e {
+                PublishSubscribeCreateError::AlreadyExists => taken(spec_name.clone()),
+                other => iox("creating", &spec_name, other),
+            })?;
+        let spec_pub = spec_service
+            .publisher_builder()
+            .initial_max_slice_len(spec.len().max(1))
+            .create()
+            .map_err(|e| iox("publishing on", &spec_name, e))?;
+        let sample = spec_pub.loan_slice_uninit(spec.len()).map_err(|e| iox("loaning on", &spec_name, e))?;
+        sample.write_from_slice(spec).send().map_err(|e| iox("sending on", &spec_name, e))?;
+
+        let wake_name = names.world_wake();
+        let wake_service = node
+            .service_builder(&service_name(&wake_name)?)
+            .event()
+            .max_notifiers(n + SPARE)
+            .max_listeners(2)
+            .max_nodes(n + 1 + SPARE)
+            .event_id_max_value(n + 1)
+            .create()
+            .map_err(|e| iox("creating", &wake_name, e))?;
+        let wake_world = wake_service.listener_builder().create().map_err(|e| iox("listening on", &wake_name, e))?;
+
+        let mut sensors = Vec::with_capacity(n);
+        let mut wake_agent = Vec::with_capacity(n);
+        let mut commands = Vec::with_capacity(n);
+        for id in 0..n as u32 {
+            let s = names.sensors(id);
+            let svc = node
+                .service_builder(&service_name(&s)?)
+                .publish_subscribe::<SensorSample>()
+                .max_publishers(1)
+                .max_subscribers(1 + SPARE)
+                .max_nodes(2 + SPARE)
+                .subscriber_max_buffer_size(SENSOR_BUFFER)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .map_err(|e| iox("creating", &s, e))?;
+            sensors
+                .push(svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", &s, e))?);
+
+            let w = names.agent_wake(id);
+            let svc = node
+                .service_builder(&service_name(&w)?)
+                .event()
+                .max_notifiers(1 + SPARE)
+                .max_listeners(1 + SPARE)
+                .max_nodes(2 + SPARE)
+                .event_id_max_value(1)
+                .create()
+                .map_err(|e| iox("creating", &w, e))?;
+            wake_agent.push(svc.notifier_builder().create().map_err(|e| iox("notifying on", &w, e))?);
+
+            let c = names.command(id);
+            let svc = node
+                .service_builder(&service_name(&c)?)
+                .publish_subscribe::<Command>()
+                .max_publishers(1)
+                .max_subscribers(1 + SPARE)
+                .max_nodes(2 + SPARE)
+                .subscriber_max_buffer_size(COMMAND_BUFFER)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .map_err(|e| iox("creating", &c, e))?;
+            commands.push(
+                svc.subscriber_builder()
+                    .buffer_size(COMMAND_BUFFER)
+                    .create()
+                    .map_err(|e| iox("subscribing to", &c, e))?,
+            );
+        }
+        Ok(Self { node, _spec: spec_pub, sensors, wake_agent, commands, wake_world })
+    }
+
+    pub fn len(&self) -> usize {
+        self.sensors.len()
+    }
+
+    /// Delivers the run spec to agents that subscribed since the last call (iceoryx2 hands
+    /// history to new subscribers only when the publisher updates its connections); call it
+    /// while agents are joining.
+    pub fn offer_spec(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self._spec.update_connections();
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.sensors.is_empty()
+    }
+
+    /// Publishes one sensor sample to agent `id` (a copy into the loaned shared-memory chunk;
+    /// the agent reads it in place) and wakes the agent. Returns false when the agent's wake
+    /// listener is gone (its process died or has not started).
+    pub fn send_sensors(&self, id: u32, sample: &SensorSample) -> Result<bool, TransportError> {
+        let i = id as usize;
+        let p = &self.sensors[i];
+        let chunk = p.loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;
+        chunk.write_payload(*sample).send().map_err(|e| iox("sending sensors to", &id.to_string(), e))?;
+        let woken = self.wake_agent[i].notify().map_err(|e| iox("waking agent", &id.to_string(), e))?;
+        Ok(woken > 0)
+    }
+
+    /// Hands every command waiting from agent `id` to `f`, oldest first.
+    pub fn receive_commands(&self, id: u32, mut f: impl FnMut(&Command)) -> Result<usize, TransportError> {
+        let mut n = 0;
+        while let Some(s) =
+            self.commands[id as usize].receive().map_err(|e| iox("receiving from agent", &id.to_string(), e))?
+        {
+            f(&s);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Waits up to `timeout` for agents to signal; calls `f` with each event id (see
+    /// [`mrv_of`]). Zero timeout polls.
+    pub fn wait(&self, timeout: Duration, mut f: impl FnMut(EventId)) -> Result<u64, TransportError> {
+        let cb = |a: EventActivation| f(a.id);
+        let r = if timeout.is_zero() { self.wake_world.try_wait(cb) } else { self.wake_world.timed_wait(cb, timeout) };
+        match r {
+            // A signal interrupted the wait: the caller checks its stop flag.
+            Err(ListenerWaitError::InterruptSignal) => Ok(0),
+            r => r.map_err(|e| iox("waiting on", "world wake", e)),
+        }
+    }
+}
+
+/// An agent's side of a run.
+pub struct AgentPorts {
+    pub node: Node<Svc>,
+    pub id: u32,
+    _spec: Subscriber<Svc, [u8], ()>,
+    sensors: Subscriber<Svc, SensorSample, ()>,
+    wake_me: Listener<Svc>,
+    command: Publisher<Svc, Command, ()>,
+    wake_world: Notifier<Svc>,
+}
+
+/// Reads the run spec that the world publishes (history 1).
+pub struct SpecReader {
+    node: Node<Svc>,
+    sub: Subscriber<Svc, [u8], ()>,
+}
+
+impl SpecReader {
+    /// Opens the spec service, waiting up to `timeout` for a world to create it.
+    pub fn open(ns: &Namespace, node_name: &str, timeout: Duration) -> Result<Self, TransportError> {
+        let node = ns.node(node_name)?;
+        let spec_name = ns.names().spec();
+        let started = Instant::now();
+        let service = loop {
+            match node.service_builder(&service_name(&spec_name)?).publish_subscribe::<[u8]>().open() {
+                Ok(s) => break s,
+                Err(_) if started.elapsed() < timeout => std::thread::sleep(Duration::from_millis(10)),
+                Err(_) => {
+                    return Err(TransportError::NoWorld {
+                        run: ns.names().run().to_string(),
+                        service: spec_name,
+                        waited_ms: started.elapsed().as_millis() as u64,
+                    });
+                }
+            }
+        };
+        let sub = service.subscriber_builder().create().map_err(|e| iox("subscribing to", &spec_name, e))?;
+        Ok(Self { node, sub })
+    }
+
+    /// The spec if it has arrived.
+    pub fn try_read(&self) -> Result<Option<Vec<u8>>, TransportError> {
+        Ok(self.sub.receive().map_err(|e| iox("receiving", "spec", e))?.map(|s| s.payload().to_vec()))
+    }
+
+    /// Waits up to `timeout` for the spec.
+    pub fn read(&self, ns: &Namespace, timeout: Duration) -> Result<Vec<u8>, TransportError> {
+        let started = Instant::now();
+        loop {
+            if let Some(b) = self.try_read()? {
+                return Ok(b);
+            }
+            if started.elapsed() > timeout {
+                return Err(TransportError::NoWorld {
+                    run: ns.names().run().to_string(),
+                    service: ns.names().spec(),
+                    waited_ms: started.elapsed().as_millis() as u64,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    pub fn node(&self) -> &Node<Svc> {
+        &self.node
+    }
+}
+
+impl AgentPorts {
+    /// Opens agent `id`'s services on the node that read the spec.
+    pub fn open(ns: &Namespace, reader: SpecReader, id: u32) -> Result<Self, TransportError> {
+        let names = ns.names();
+        let SpecReader { node, sub: spec } = reader;
+        let c = names.command(id);
+        let svc = node
+            .service_builder(&service_name(&c)?)
+            .publish_subscribe::<Command>()
+            .open()
+            .map_err(|e| iox("opening", &c, e))?;
+        let command = svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| match e {
+            PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                TransportError::AgentTaken { run: names.run().to_string(), id }
+            }
+            other => iox("publishing on", &c, other),
+        })?;
+        let s = names.sensors(id);
+        let svc = node
+            .service_builder(&service_name(&s)?)
+            .publish_subscribe::<SensorSample>()
+            .open()
+            .map_err(|e| iox("opening", &s, e))?;
+        let sensors =
+            svc.subscriber_builder().buffer_size(SENSOR_BUFFER).create().map_err(|e| iox("subscribing to", &s, e))?;
+        let w = names.agent_wake(id);
+        let svc = node.service_builder(&service_name(&w)?).event().open().map_err(|e| iox("opening", &w, e))?;
+        let wake_me = svc.listener_builder().create().map_err(|e| iox("listening on", &w, e))?;
+        let ww = names.world_wake();
+        let svc = node.service_builder(&service_name(&ww)?).event().open().map_err(|e| iox("opening", &ww, e))?;
+        let wake_world = svc.notifier_builder().create().map_err(|e| iox("notifying on", &ww, e))?;
+        Ok(Self { node, id, _spec: spec, sensors, wake_me, command, wake_world })
+    }
+
+    /// Tells the world that a duplicate agent was refused (best effort).
+    pub fn notify_refused(ns: &Namespace, node: &Node<Svc>) {
+        let ww = ns.names().world_wake();
+        if let Ok(name) = service_name(&ww)
+            && let Ok(svc) = node.service_builder(&name).event().open()
+            && let Ok(n) = svc.notifier_builder().create()
+        {
+            let _ = n.notify_with_custom_event_id(EventId::new(EVENT_REFUSED));
+        }
+    }
+
+    /// The next sensor sample, read in place from shared memory, handed to `f`.
+    pub fn receive<R>(&self, f: impl FnOnce(&SensorSample) -> R) -> Result<Option<R>, TransportError> {
+        match self.sensors.receive().map_err(|e| iox("receiving", "sensors", e))? {
+            Some(s) => Ok(Some(f(&s))),
+            None => Ok(None),
+        }
+    }
+
+    /// Whether a sample is waiting (cheap; used while spinning).
+    pub fn has_sample(&self) -> bool {
+        self.sensors.has_samples().unwrap_or(false)
+    }
+
+    /// Blocks up to `timeout` for the world's wake-up.
+    pub fn wait(&self, timeout: Duration) -> Result<(), TransportError> {
+        match self.wake_me.timed_wait(|_| {}, timeout) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(iox("waiting on", "agent wake", e)),
+        }
+    }
+
+    /// Drains pending wake-ups without blocking.
+    pub fn drain_wakeups(&self) {
+        let _ = self.wake_me.try_wait(|_| {});
+    }
+
+    /// Publishes a command (or hello) and wakes the world.
+    pub fn send(&self, cmd: &Command) -> Result<(), TransportError> {
+        let chunk = self.command.loan_uninit().map_err(|e| iox("loaning", "command", e))?;
+        chunk.write_payload(*cmd).send().map_err(|e| iox("sending", "command", e))?;
+        self.wake_world.notify_with_custom_event_id(event_of(self.id)).map_err(|e| iox("waking", "world", e))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::Kind;
+    use crate::names::RunNames;
+
+    /// Removes the run's files even when the test fails.
+    struct Cleanup(Namespace);
+    impl Drop for Cleanup {
+        fn drop(&mut self) {
+            self.0.remove_files();
+        }
+    }
+
+    #[test]
+    fn world_and_agent_exchange_and_duplicates_are_refused() {
+        let run = format!("ut-{}", std::process::id());
+        let ns = Namespace::new(RunNames::new(&run).expect("run id")).expect("namespace");
+        let guard = Cleanup(ns.clone());
+        {
+            let world = WorldPorts::create(&ns, 2, b"spec-bytes").expect("world");
+            assert!(matches!(WorldPorts::create(&ns, 2, b"x"), Err(TransportError::RunTaken { .. })));
+            let join = |name: &str| {
+                let reader = SpecReader::open(&ns, name, Duration::from_secs(2)).expect("open spec");
+                for _ in 0..1000 {
+                    world.offer_spec();
+                    if let Some(b) = reader.try_read().expect("read") {
+                        return (reader, b);
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                panic!("no spec");
+            };
+            let (reader, spec) = join("agent-1");
+            assert_eq!(spec, b"spec-bytes");
+            let agent = AgentPorts::open(&ns, reader, 1).expect("agent");
+            let (reader2, _) = join("agent-1b");
+            assert!(matches!(AgentPorts::open(&ns, reader2, 1), Err(TransportError::AgentTaken { id: 1, .. })));
+
+            let mut s = SensorSample::default();
+            s.header.tick = 7;
+            s.header.kind = Kind::Sensors as u32;
+            assert!(world.send_sensors(1, &s).expect("send"));
+            agent.wait(Duration::from_secs(1)).expect("wake");
+            let tick = agent.receive(|x| x.header.tick).expect("receive");
+            assert_eq!(tick, Some(7));
+            let mut c = Command::default();
+            c.header.tick = 7;
+            agent.send(&c).expect("command");
+            let mut ids = Vec::new();
+            world.wait(Duration::from_secs(1), |e| ids.push(mrv_of(e))).expect("wait");
+            assert_eq!(ids, vec![Some(1)]);
+            let mut got = Vec::new();
+            world.receive_commands(1, |c| got.push(c.header.tick)).expect("receive");
+            assert_eq!(got, vec![7]);
+        }
+        drop(guard);
+        assert!(ns.files().is_empty(), "left behind: {:?}", ns.files());
+    }
+}

@@ -1,0 +1,93 @@
+//! `swarm agent --run R --id I`: one MRV's process.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Result;
+
+use agents::Agent;
+use agents::process::{Exit, LoopConfig, WakePolicy, run as run_loop};
+use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError};
+use model::{InitialConditions, Scenario};
+
+use crate::cli::{AgentArgs, Wake};
+use crate::errors::bad_input;
+use crate::runtime::signals;
+use crate::runtime::spec::{RunSpec, scenario_hash};
+
+fn policy(w: &str) -> WakePolicy {
+    match w.parse::<Wake>() {
+        Ok(Wake::Block) => WakePolicy::Block,
+        Ok(Wake::Spin) => WakePolicy::Spin,
+        Ok(Wake::Hybrid(u32::MAX)) | Err(_) => WakePolicy::Block,
+        Ok(Wake::Hybrid(us)) => WakePolicy::Hybrid(Duration::from_micros(u64::from(us))),
+    }
+}
+
+pub fn run(args: &AgentArgs) -> Result<ExitCode> {
+    let stop = signals::install();
+    let names = RunNames::new(&args.run).map_err(|e| bad_input(format!("--run: {e}")))?;
+    let ns = Namespace::new(names)?;
+    let id = args.id;
+    let reader = SpecReader::open(&ns, &format!("agent-{id}"), Duration::from_secs_f64(args.join_timeout.max(0.0)))
+        .map_err(|e| bad_input(format!("agent {id}: {e}")))?;
+    let bytes = reader
+        .read(&ns, Duration::from_secs_f64(args.join_timeout.max(0.0)))
+        .map_err(|e| bad_input(format!("agent {id}: {e}")))?;
+    let spec = RunSpec::decode(&bytes).map_err(|e| {
+        bad_input(format!(
+            "agent {id}: cannot read the spec of run `{}` ({e}): is the world a different build?",
+            args.run
+        ))
+    })?;
+    let mine = crate::build_info::build_id();
+    if spec.build_id != mine {
+        return Err(bad_input(format!(
+            "agent {id}: the world of run `{}` runs build {}, this agent is build {}; refusing to join",
+            args.run,
+            spec.build,
+            crate::build_info::build_string()
+        )));
+    }
+    let scenario: Scenario = toml::from_str(&spec.scenario_toml)
+        .map_err(|e| bad_input(format!("agent {id}: the run's scenario does not parse: {e}")))?;
+    let ic = InitialConditions::generate(&scenario);
+    let Some(start) = ic.mrvs.get(id as usize) else {
+        return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
+    };
+    if start.parked {
+        return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
+    }
+    let ports = match AgentPorts::open(&ns, reader, id) {
+        Ok(p) => p,
+        Err(e @ TransportError::AgentTaken { .. }) => {
+            if let Ok(node) = ns.node(&format!("refused-{id}")) {
+                AgentPorts::notify_refused(&ns, &node);
+            }
+            return Err(bad_input(e.to_string()));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let mut agent = Agent::new(&scenario, id, start);
+    let wake = if args.wake == Wake::Hybrid(u32::MAX) { policy(&spec.wake) } else { policy(&args.wake.to_string()) };
+    let cfg = LoopConfig {
+        run_token: spec.run_token,
+        build_id: spec.build_id,
+        scenario_hash: scenario_hash(&spec.scenario_toml),
+        world_pid: spec.world_pid,
+        wake,
+        liveness_every: Duration::from_millis(100),
+    };
+    let (exit, _stats) = run_loop(&ports, &mut agent, &cfg, stop)?;
+    match exit {
+        Exit::Stopped => Ok(ExitCode::SUCCESS),
+        Exit::WorldGone => {
+            eprintln!("swarm agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
+            Ok(ExitCode::from(3))
+        }
+        Exit::Signalled => {
+            eprintln!("swarm agent {id}: terminated by signal");
+            Ok(ExitCode::from(143))
+        }
+    }
+}

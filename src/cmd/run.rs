@@ -1,0 +1,104 @@
+//! `swarm run` (world + launcher) and `swarm world` (world only, agents by hand).
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Result;
+
+use model::InitialConditions;
+use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
+
+use super::common::run_all;
+use crate::cli::RunArgs;
+use crate::errors::bad_input;
+use crate::runtime::signals;
+use crate::runtime::world_run::{WorldOptions, run_world};
+
+/// Parses `A..B` (inclusive) into ids.
+fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
+    let (a, b) = s.split_once("..").ok_or_else(|| bad_input(format!("{flag} {s}: expected A..B")))?;
+    let (a, b): (u32, u32) = (
+        a.trim().parse().map_err(|_| bad_input(format!("{flag} {s}: `{a}` is not an id")))?,
+        b.trim().trim_start_matches('=').parse().map_err(|_| bad_input(format!("{flag} {s}: `{b}` is not an id")))?,
+    );
+    if b < a {
+        return Err(bad_input(format!("{flag} {s}: the range is empty")));
+    }
+    Ok((a..=b).collect())
+}
+
+fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
+    let mut specs = Vec::new();
+    for k in &args.kill {
+        specs.push(("--kill".to_string(), parse_kill("--kill", k)?));
+    }
+    for f in &args.freeze {
+        let spec = parse_freeze("--freeze", f)?;
+        if !matches!(spec, FaultSpec::Freeze { .. }) {
+            return Err(bad_input(format!("--freeze {f}: expected I@T1..T2 (use --kill I@T to end an agent)")));
+        }
+        specs.push(("--freeze".to_string(), spec));
+    }
+    for f in &args.freeze_mrv {
+        specs.push(("--freeze-mrv".to_string(), parse_freeze("--freeze-mrv", f)?));
+    }
+    Ok(specs)
+}
+
+/// `spawn = true`: `swarm run`; false: `swarm world`.
+pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
+    let stop = signals::install();
+    let loaded = crate::scenario_source::load(&args.scenario)?;
+    let specs = fault_specs(args)?;
+    if let Some(r) = args.realtime
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(bad_input(format!("--realtime {r}: expected a speed-up > 0")));
+    }
+    if args.deadline_ms == 0 {
+        return Err(bad_input("--deadline-ms 0: expected milliseconds > 0"));
+    }
+    if !(args.join_timeout.is_finite() && args.join_timeout > 0.0) {
+        return Err(bad_input(format!("--join-timeout {}: expected seconds > 0", args.join_timeout)));
+    }
+    let remote = match &args.remote_agents {
+        Some(r) => id_range("--remote-agents", r)?,
+        None => Vec::new(),
+    };
+    for (_, s) in &loaded.runs {
+        let ic = InitialConditions::generate(s);
+        resolve(&specs, args.restart_after, s, &ic)?;
+        if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
+            return Err(bad_input(format!(
+                "--remote-agents: agent {bad} does not exist (MRVs 0..{})",
+                ic.mrvs.len() - 1
+            )));
+        }
+    }
+    if !spawn && args.restart_after.is_some() {
+        return Err(bad_input("--restart-after: `swarm world` does not start agents; restart them by hand"));
+    }
+    let base_id = match &args.run {
+        Some(id) => id.clone(),
+        None => ipc::namespace::fresh_run_id(),
+    };
+    let origin = loaded.origin.clone();
+    let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
+    let (_, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {
+        let ic = InitialConditions::generate(s);
+        let plan = resolve(&specs, args.restart_after, s, &ic)?;
+        let opts = WorldOptions {
+            run_id: base_id.clone(),
+            deadline: Duration::from_millis(args.deadline_ms),
+            realtime: args.realtime,
+            wake: args.wake,
+            profile: args.profile,
+            join_timeout: Duration::from_secs_f64(args.join_timeout),
+            spawn,
+            remote: remote.clone(),
+            quiet: args.output.quiet,
+        };
+        run_world(s, variant, &origin, dir, &opts, &plan, stop)
+    })?;
+    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+}

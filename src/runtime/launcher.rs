@@ -1,0 +1,234 @@
+//! Agent processes: spawned by the world as its children (`swarm run`), or started elsewhere
+//! (`swarm world`, `--remote-agents`) and only watched.
+//!
+//! Children are spawned from this same executable as `swarm agent --run R --id I`, in their own
+//! process group (a Ctrl-C in the terminal reaches only the world, which stops them in order)
+//! and with `PR_SET_PDEATHSIG`, so they get SIGTERM the moment the world dies.
+
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+use ipc::Namespace;
+use world::LinkError;
+use world::faults::FaultAction;
+use world::process::Supervisor;
+
+/// How one agent's process is known to the world.
+enum Proc {
+    /// Not started (parked MRV, or not yet spawned).
+    None,
+    /// A child of this world.
+    Child(Child),
+    /// Started elsewhere; its pid is learnt from its hello.
+    External(Option<u32>),
+    /// Gone.
+    Ended,
+}
+
+/// Spawns and watches the agents of one run.
+pub struct AgentSupervisor {
+    exe: PathBuf,
+    run: String,
+    wake: String,
+    ns: Namespace,
+    procs: Vec<Proc>,
+}
+
+/// `exit 0`, `signal 9`, …
+pub fn describe(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+impl AgentSupervisor {
+    pub fn new(ns: &Namespace, n: usize, wake: &str) -> std::io::Result<Self> {
+        Ok(Self {
+            exe: std::env::current_exe()?,
+            run: ns.names().run().to_string(),
+            wake: wake.to_string(),
+            ns: ns.clone(),
+            procs: (0..n).map(|_| Proc::None).collect(),
+        })
+    }
+
+    /// Marks `id` as an agent started elsewhere.
+    pub fn external(&mut self, id: u32) {
+        self.procs[id as usize] = Proc::External(None);
+    }
+
+    /// Spawns `swarm agent --run R --id I` as a child.
+    pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
+        let parent = std::process::id() as i32;
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        // SAFETY: only async-signal-safe calls (setpgid, prctl, getppid, _exit) run between
+        // fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                let _ = nix::unistd::setpgid(Pid::from_raw(0), Pid::from_raw(0));
+                let _ = nix::sys::prctl::set_pdeathsig(Signal::SIGTERM);
+                // The world may have died before the line above: then nobody would signal us.
+                if nix::unistd::getppid().as_raw() != parent {
+                    nix::libc::_exit(3);
+                }
+                Ok(())
+            });
+        }
+        let child = cmd.spawn()?;
+        self.procs[id as usize] = Proc::Child(child);
+        Ok(())
+    }
+
+    /// Pid of agent `id`, if known.
+    pub fn pid(&self, id: u32) -> Option<u32> {
+        match &self.procs[id as usize] {
+            Proc::Child(c) => Some(c.id()),
+            Proc::External(p) => *p,
+            _ => None,
+        }
+    }
+
+    /// Waits up to `grace` for every child to exit, then SIGKILLs and reaps the rest. Returns
+    /// how each ended.
+    pub fn shutdown(&mut self, grace: Duration) -> Vec<(u32, String)> {
+        let started = Instant::now();
+        let mut out = Vec::new();
+        loop {
+            let mut running = 0;
+            for (id, p) in self.procs.iter_mut().enumerate() {
+                if let Proc::Child(c) = p {
+                    match c.try_wait() {
+                        Ok(Some(st)) => {
+                            out.push((id as u32, describe(st)));
+                            *p = Proc::Ended;
+                        }
+                        Ok(None) => running += 1,
+                        Err(_) => *p = Proc::Ended,
+                    }
+                }
+            }
+            if running == 0 {
+                break;
+            }
+            if started.elapsed() > grace {
+                for (id, p) in self.procs.iter_mut().enumerate() {
+                    if let Proc::Child(c) = p {
+                        let _ = c.kill();
+                        let how = c.wait().map(describe).unwrap_or_else(|_| "lost".into());
+                        out.push((id as u32, format!("{how} (killed at shutdown)")));
+                        *p = Proc::Ended;
+                    }
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        out
+    }
+
+    fn signal(&self, id: u32, sig: Signal) -> Result<(), LinkError> {
+        let pid = self.pid(id).ok_or_else(|| LinkError(format!("agent {id} has no known process")))?;
+        kill(Pid::from_raw(pid as i32), sig).map_err(|e| LinkError(format!("{sig} to agent {id} (pid {pid}): {e}")))
+    }
+}
+
+impl Supervisor for AgentSupervisor {
+    fn reap(&mut self, out: &mut Vec<(u32, String)>) {
+        for (id, p) in self.procs.iter_mut().enumerate() {
+            if let Proc::Child(c) = p
+                && let Ok(Some(st)) = c.try_wait()
+            {
+                out.push((id as u32, describe(st)));
+                *p = Proc::Ended;
+            }
+        }
+    }
+
+    fn probe(&mut self, id: u32) -> Option<bool> {
+        match &self.procs[id as usize] {
+            Proc::External(Some(pid)) => {
+                let gone = matches!(kill(Pid::from_raw(*pid as i32), None), Err(nix::errno::Errno::ESRCH));
+                if gone {
+                    // iceoryx2's dead-node detection frees what the dead agent held (its one
+                    // command publisher), so that it can join again.
+                    self.ns.cleanup_dead_nodes();
+                    self.procs[id as usize] = Proc::Ended;
+                }
+                Some(!gone)
+            }
+            _ => None,
+        }
+    }
+
+    fn apply(&mut self, id: u32, action: FaultAction) -> Result<Option<Duration>, LinkError> {
+        match action {
+            FaultAction::Kill => {
+                let t = Instant::now();
+                self.signal(id, Signal::SIGKILL)?;
+                if let Proc::Child(c) = &mut self.procs[id as usize] {
+                    let _ = c.wait();
+                }
+                self.procs[id as usize] = Proc::Ended;
+                Ok(Some(t.elapsed()))
+            }
+            FaultAction::Stop => self.signal(id, Signal::SIGSTOP).map(|_| None),
+            FaultAction::Continue => self.signal(id, Signal::SIGCONT).map(|_| None),
+            FaultAction::Restart => {
+                if matches!(self.procs[id as usize], Proc::External(_)) {
+                    return Err(LinkError(format!("agent {id} was started by hand: restart it by hand")));
+                }
+                self.ns.cleanup_dead_nodes();
+                self.spawn(id).map_err(|e| LinkError(format!("respawning agent {id}: {e}")))?;
+                Ok(None)
+            }
+        }
+    }
+
+    fn detector(&self) -> &'static str {
+        "waitpid"
+    }
+
+    fn hello(&mut self, id: u32, pid: u32) {
+        if let Proc::External(p) = &mut self.procs[id as usize] {
+            *p = Some(pid);
+        }
+    }
+}
+
+impl Drop for AgentSupervisor {
+    fn drop(&mut self) {
+        // Never leave a child behind, whatever path led here.
+        for p in &mut self.procs {
+            if let Proc::Child(c) = p {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+/// Raises the soft limit of open files to what `need` requires (the world holds about nine
+/// descriptors per agent), up to the hard limit.
+pub fn raise_nofile(need: u64) -> u64 {
+    use nix::sys::resource::{Resource, getrlimit, setrlimit};
+    match getrlimit(Resource::RLIMIT_NOFILE) {
+        Ok((soft, hard)) if soft < need => {
+            let want = need.min(hard);
+            let _ = setrlimit(Resource::RLIMIT_NOFILE, want, hard);
+            want
+        }
+        Ok((soft, _)) => soft,
+        Err(_) => 0,
+    }
+}

@@ -1,0 +1,8 @@
+//! The multi-process runtime as `swarm run`, `swarm world` and `swarm agent` use it: the run
+//! spec that reaches every agent, signal handling, the launcher that spawns and watches agent
+//! processes, and the world side of a run.
+
+pub mod launcher;
+pub mod signals;
+pub mod spec;
+pub mod world_run;

@@ -1,0 +1,59 @@
+//! The run spec: everything an agent needs besides its id, published once by the world on
+//! `mrv/<run>/spec` (bincode, through [`crate::codec`]).
+
+use serde::{Deserialize, Serialize};
+
+/// Bumped when the spec's fields change.
+pub const SPEC_FORMAT: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub format: u32,
+    /// `swarm` build of the world (`0.1.0+hash`) and its numeric id.
+    pub build: String,
+    pub build_id: u64,
+    /// Random per run: messages with another token are dropped.
+    pub run_token: u64,
+    /// The world's process id (agents exit when it is gone).
+    pub world_pid: u32,
+    /// The resolved scenario (variant applied) as TOML.
+    pub scenario_toml: String,
+    pub scenario_hash: u64,
+    /// The world's choice for agents started with `--wake auto`.
+    pub wake: String,
+}
+
+impl RunSpec {
+    pub fn encode(&self) -> Vec<u8> {
+        let mut buf = Vec::new();
+        let _ = crate::codec::encode_into(self, &mut buf);
+        buf
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+        let spec: Self = crate::codec::decode(bytes)?;
+        if spec.format != SPEC_FORMAT {
+            return Err(format!("spec format {} (this build reads {SPEC_FORMAT})", spec.format));
+        }
+        Ok(spec)
+    }
+}
+
+/// FNV-1a of the scenario text: world and agents compare it in the hello.
+pub fn scenario_hash(toml: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in toml.as_bytes() {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+/// A random run token from the clock, the pid and an address (no cryptographic claim: it
+/// keeps runs from accepting each other's messages).
+pub fn fresh_token() -> u64 {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let local = 0u8;
+    let addr = &local as *const u8 as usize as u64;
+    scenario_hash(&format!("{t}-{}-{addr}", std::process::id())) | 1
+}

@@ -1,0 +1,251 @@
+//! The world process of one run: namespace, services, agents, the tick loop, and a clean end
+//! (agents stopped and reaped, every file of the run removed) whatever happens.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use ipc::{Namespace, RunNames, WorldPorts};
+use model::{InitialConditions, Scenario};
+use world::process::{LinkConfig, ProcessLink, WorldWait};
+use world::profile::Profile;
+use world::realtime::run_realtime;
+use world::{FaultPlan, RunEnd, World, run_lockstep};
+
+use super::launcher::{AgentSupervisor, raise_nofile};
+use super::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
+use crate::cli::Wake;
+use crate::errors::bad_input;
+use crate::output::summary::{AgentProcess, Processes, RunSummary};
+use crate::output::writer::{RunMeta, RunWriter};
+
+/// How the world runs.
+#[derive(Debug, Clone)]
+pub struct WorldOptions {
+    pub run_id: String,
+    pub deadline: Duration,
+    pub realtime: Option<f64>,
+    pub wake: Wake,
+    pub profile: bool,
+    pub join_timeout: Duration,
+    /// Spawn the agents (`swarm run`) or wait for agents started elsewhere (`swarm world`).
+    pub spawn: bool,
+    /// Ids that are started elsewhere even when spawning.
+    pub remote: Vec<u32>,
+    pub quiet: bool,
+}
+
+/// The resolved wake-up policy: agents and world spin only while every process can have a
+/// core of its own (measured: see README "Performance").
+pub fn resolve_wake(wake: Wake, processes: usize) -> (String, WorldWait) {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    match wake {
+        Wake::Block => ("block".into(), WorldWait::Block),
+        Wake::Spin => ("spin".into(), WorldWait::Hybrid(Duration::from_secs(3600))),
+        Wake::Hybrid(u32::MAX) => {
+            if processes <= cores {
+                ("hybrid:200".into(), WorldWait::Hybrid(Duration::from_micros(200)))
+            } else {
+                ("block".into(), WorldWait::Block)
+            }
+        }
+        Wake::Hybrid(us) => (format!("hybrid:{us}"), WorldWait::Hybrid(Duration::from_micros(u64::from(us)))),
+    }
+}
+
+/// Removes every file of the run when dropped (after the ports and agents are gone).
+struct FilesGuard(Namespace);
+
+impl Drop for FilesGuard {
+    fn drop(&mut self) {
+        self.0.remove_files();
+    }
+}
+
+/// Prepares the namespace of `run_id`: refuses a live run, clears what a dead one left.
+pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
+    let names = RunNames::new(run_id).map_err(|e| bad_input(format!("--run: {e}")))?;
+    let ns = Namespace::new(names)?;
+    if !ns.files().is_empty() {
+        let (alive, _dead) = ns.node_counts();
+        if alive > 0 {
+            return Err(bad_input(format!(
+                "--run {run_id}: a run with this id is live ({alive} live iceoryx2 nodes); choose another id or stop it"
+            )));
+        }
+        let n = ns.remove_files();
+        tracing::info!("removed {n} files left by a dead run `{run_id}`");
+    }
+    Ok(ns)
+}
+
+/// Runs scenario `s` as a world process and writes its folder.
+pub fn run_world(
+    s: &Scenario,
+    variant: Option<&str>,
+    origin: &str,
+    dir: &Path,
+    opts: &WorldOptions,
+    plan: &FaultPlan,
+    stop: &'static AtomicBool,
+) -> Result<RunSummary> {
+    let ic = InitialConditions::generate(s);
+    let n = ic.mrvs.len();
+    let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
+    raise_nofile(16 * n as u64 + 256);
+
+    let ns = claim_namespace(&opts.run_id)?;
+    let _files = FilesGuard(ns.clone());
+    let (agent_wake, world_wait) = resolve_wake(opts.wake, agent_ids.len() + 1);
+    let toml_text = crate::scenario_source::to_toml(s);
+    let spec = RunSpec {
+        format: SPEC_FORMAT,
+        build: crate::build_info::build_string(),
+        build_id: crate::build_info::build_id(),
+        run_token: fresh_token(),
+        world_pid: std::process::id(),
+        scenario_hash: scenario_hash(&toml_text),
+        scenario_toml: toml_text,
+        wake: agent_wake.clone(),
+    };
+    let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the run's services")?;
+    let mut sup = AgentSupervisor::new(&ns, n, "auto").context("locating the swarm executable")?;
+
+    let started = Instant::now();
+    for &id in &agent_ids {
+        if !opts.spawn || opts.remote.contains(&id) {
+            sup.external(id);
+        } else {
+            sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
+        }
+    }
+    if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
+        let by_hand: Vec<u32> =
+            agent_ids.iter().copied().filter(|id| !opts.spawn || opts.remote.contains(id)).collect();
+        eprintln!(
+            "world of run `{}` waiting for {} agents: start each with `swarm agent --run {} --id I` (I in {:?})",
+            opts.run_id,
+            by_hand.len(),
+            opts.run_id,
+            compact_ids(&by_hand)
+        );
+    }
+    let cfg = LinkConfig {
+        run_token: spec.run_token,
+        build_id: spec.build_id,
+        scenario_hash: spec.scenario_hash,
+        mrvs: n as u32,
+        deadline: opts.deadline,
+        wait: world_wait,
+        max_track_rate: max_track_rate(s),
+        join_timeout: opts.join_timeout,
+    };
+    let result = (|| -> Result<(RunSummary, Option<Profile>)> {
+        let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop);
+        if opts.profile {
+            link.profile = Some(Profile::new(n));
+        }
+        link.join(&agent_ids).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let startup_s = started.elapsed().as_secs_f64();
+        if !opts.quiet {
+            eprintln!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
+        }
+        let engine = if opts.realtime.is_some() { "realtime" } else { "lockstep" };
+        let meta = RunMeta {
+            scenario: s.name.clone(),
+            variant: variant.map(String::from),
+            origin: origin.to_string(),
+            engine: engine.into(),
+        };
+        let mut writer = RunWriter::create(dir, s, meta)?;
+        let mut world = World::new(s, &ic);
+        let end = match opts.realtime {
+            None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut writer),
+            Some(speedup) => {
+                let period = Duration::from_secs_f64(s.dt / speedup);
+                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut writer, period, opts.deadline)
+            }
+        };
+        let end = match end {
+            Ok(e) => e,
+            Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+                tracing::warn!("stopped during a tick: {e}");
+                RunEnd::Interrupted { last_tick: world.tick().saturating_sub(1) }
+            }
+            Err(e) => return Err(anyhow::anyhow!("{e}")),
+        };
+        link.stop_all();
+        let profile = link.profile.take();
+        let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
+        dropped.retain(|_, c| *c > 0);
+        let refused = link.refused;
+        let stats = link.stats.clone();
+        drop(link);
+        let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
+        let agents = agent_ids
+            .iter()
+            .map(|&id| {
+                let st = &stats[id as usize];
+                AgentProcess {
+                    id,
+                    pid: st.pid,
+                    ticks_answered: st.answered,
+                    late: st.late,
+                    missed: st.missed,
+                    restarts: st.restarts,
+                    ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
+                        if opts.spawn && !opts.remote.contains(&id) { "running".into() } else { "external".into() }
+                    }),
+                }
+            })
+            .collect();
+        let processes = Processes {
+            mode: engine.into(),
+            run_id: opts.run_id.clone(),
+            wake: agent_wake.clone(),
+            startup_s,
+            agents,
+            dropped,
+            refused_publishers: refused,
+        };
+        let summary = writer.finish(&world, end, Some(processes))?;
+        Ok((summary, profile))
+    })();
+    // Whatever happened: stop and reap every child before the files go.
+    sup.shutdown(Duration::from_secs(2));
+    drop(ports);
+    let (summary, profile) = result?;
+    if let Some(p) = profile {
+        crate::output::latency::write(dir, &p, &summary, opts.quiet)?;
+    }
+    Ok(summary)
+}
+
+/// Commands with larger rates than this are dropped as absurd: ten times the fastest rate the
+/// scenario's own control law could ask for.
+fn max_track_rate(s: &Scenario) -> f64 {
+    let r = s.vehicle.track_radius_right.min(s.vehicle.track_radius_left);
+    let gradient = s.control.gamma * (1.0 + s.vehicle.track_base) / r;
+    let c = &s.control;
+    let prescribed = (c.prescribed_rates[0].abs() + c.prescribed_slope[0].abs() * s.duration)
+        .max(c.prescribed_rates[1].abs() + c.prescribed_slope[1].abs() * s.duration);
+    10.0 * gradient.max(prescribed).max(1.0)
+}
+
+/// `[0..=9, 12]` style summary of ids.
+fn compact_ids(ids: &[u32]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i { format!("{}..={}", ids[i], ids[j]) } else { ids[i].to_string() });
+        i = j + 1;
+    }
+    parts.join(", ")
+}

@@ -1,0 +1,457 @@
+//! [`ProcessLink`]: the [`AgentLink`] of agent processes over zero-copy iceoryx2.
+//!
+//! Lockstep exchange of tick `k`: publish every active agent's sample and wake it; then wait
+//! (spinning first if a core is free) until each has answered `k`, collecting only from the
+//! agents whose wake events fired. An agent that is reaped, found dead, or silent past the
+//! deadline is reported as a [`Failure`]. Every message is validated before it is trusted.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use ipc::clock::monotonic_ns;
+use ipc::ports::{EVENT_REFUSED, mrv_of};
+use ipc::{Command, CommandExpectation, DropReason, Kind, SensorSample, WorldPorts, validate_command};
+
+use crate::faults::FaultAction;
+use crate::profile::Profile;
+use crate::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+
+/// How the world watches agent processes and applies signals to them.
+pub trait Supervisor {
+    /// Agents whose process ended since the last call, with how (`exit 0`, `signal 9`).
+    fn reap(&mut self, out: &mut Vec<(u32, String)>);
+    /// For agents this world did not start: is the process still alive? `None` if unknown.
+    fn probe(&mut self, id: u32) -> Option<bool>;
+    /// Applies a planned fault. Kill returns the time until the process was confirmed gone;
+    /// Restart starts a fresh process (the link then waits for its hello).
+    fn apply(&mut self, id: u32, action: FaultAction) -> Result<Option<Duration>, LinkError>;
+    /// What detected a death: `waitpid` for children, `dead-node` otherwise.
+    fn detector(&self) -> &'static str;
+    /// Called once per agent hello with the pid it reported.
+    fn hello(&mut self, _id: u32, _pid: u32) {}
+}
+
+/// How the world waits for answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorldWait {
+    Block,
+    Hybrid(Duration),
+}
+
+/// Constant settings of the link.
+#[derive(Debug, Clone, Copy)]
+pub struct LinkConfig {
+    pub run_token: u64,
+    pub build_id: u64,
+    pub scenario_hash: u64,
+    pub mrvs: u32,
+    /// Lockstep: an agent that has not answered after this long is silent.
+    pub deadline: Duration,
+    pub wait: WorldWait,
+    /// Commands with a larger track rate are dropped as absurd (rad/s).
+    pub max_track_rate: f64,
+    /// How long to wait for hellos (start and restarts).
+    pub join_timeout: Duration,
+}
+
+/// Per-agent process figures.
+#[derive(Debug, Clone, Default)]
+pub struct AgentStats {
+    pub pid: Option<u32>,
+    pub answered: u64,
+    pub late: u64,
+    pub missed: u64,
+    pub restarts: u32,
+    pub ended: Option<String>,
+    last_seen: Option<Instant>,
+}
+
+/// Slice of a blocking wait, so that reaping and probing happen regularly.
+const SLICE: Duration = Duration::from_millis(5);
+
+/// The agents as processes.
+pub struct ProcessLink<'a> {
+    ports: &'a WorldPorts,
+    sup: &'a mut dyn Supervisor,
+    cfg: LinkConfig,
+    stop: &'a AtomicBool,
+    pub stats: Vec<AgentStats>,
+    pub dropped: BTreeMap<DropReason, u64>,
+    /// Agents refused as duplicates (they said so on the world's wake event).
+    pub refused: u64,
+    pub profile: Option<Profile>,
+    joined: Vec<bool>,
+    waiting: Vec<bool>,
+    silent: Vec<bool>,
+    dead: Vec<bool>,
+    revived: Vec<u32>,
+    events: Vec<u32>,
+    reaped: Vec<(u32, String)>,
+    tick_started: Instant,
+}
+
+impl<'a> ProcessLink<'a> {
+    pub fn new(ports: &'a WorldPorts, sup: &'a mut dyn Supervisor, cfg: LinkConfig, stop: &'a AtomicBool) -> Self {
+        let n = cfg.mrvs as usize;
+        Self {
+            ports,
+            sup,
+            cfg,
+            stop,
+            stats: vec![AgentStats::default(); n],
+            dropped: BTreeMap::new(),
+            refused: 0,
+            profile: None,
+            joined: vec![false; n],
+            waiting: vec![false; n],
+            silent: vec![false; n],
+            dead: vec![false; n],
+            revived: Vec::new(),
+            events: Vec::with_capacity(n),
+            reaped: Vec::new(),
+            tick_started: Instant::now(),
+        }
+    }
+
+    fn expectation(&self, id: u32, tick: u64) -> CommandExpectation {
+        CommandExpectation {
+            run_token: self.cfg.run_token,
+            build_id: self.cfg.build_id,
+            tick,
+            sender: id,
+            mrv_count: self.cfg.mrvs,
+            max_track_rate: self.cfg.max_track_rate,
+        }
+    }
+
+    fn drop_reason(&mut self, r: DropReason) {
+        *self.dropped.entry(r).or_default() += 1;
+    }
+
+    /// Handles one message from agent `id`'s command service while tick `tick` is open.
+    fn handle(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
+        let i = id as usize;
+        let h = &c.header;
+        if h.kind == Kind::Hello as u32 {
+            if h.run_token != self.cfg.run_token {
+                return self.drop_reason(DropReason::WrongRun);
+            }
+            if h.build_id != self.cfg.build_id || c.scenario_hash != self.cfg.scenario_hash {
+                return self.drop_reason(DropReason::WrongBuild);
+            }
+            if h.sender != id {
+                return self.drop_reason(DropReason::WrongSender);
+            }
+            self.joined[i] = true;
+            self.stats[i].pid = Some(c.pid);
+            self.sup.hello(id, c.pid);
+            return;
+        }
+        match validate_command(c, &self.expectation(id, tick)) {
+            Ok(()) if self.waiting[i] => {
+                commands[i] = *c;
+                self.waiting[i] = false;
+                self.stats[i].answered += 1;
+                self.stats[i].last_seen = Some(Instant::now());
+                if let Some(p) = self.profile.as_mut() {
+                    p.command(id, c, monotonic_ns());
+                }
+            }
+            Ok(()) => self.drop_reason(DropReason::StaleTick),
+            Err(DropReason::StaleTick) if h.run_token == self.cfg.run_token && h.sender == id => {
+                self.stats[i].late += 1;
+                self.drop_reason(DropReason::StaleTick);
+                if self.silent[i] {
+                    self.silent[i] = false;
+                    self.revived.push(id);
+                }
+            }
+            Err(r) => self.drop_reason(r),
+        }
+    }
+
+    fn drain(&mut self, id: u32, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
+        let mut got: Vec<Command> = Vec::new();
+        self.ports.receive_commands(id, |c| got.push(*c)).map_err(|e| LinkError(e.to_string()))?;
+        for c in &got {
+            self.handle(id, c, tick, commands);
+        }
+        Ok(())
+    }
+
+    /// Waits for one slice; collects from the agents that signalled.
+    fn wait_once(&mut self, timeout: Duration, tick: u64, commands: &mut [Command]) -> Result<bool, LinkError> {
+        self.events.clear();
+        let (events, refused) = (&mut self.events, &mut self.refused);
+        self.ports
+            .wait(timeout, |e| {
+                if e.as_value() == EVENT_REFUSED {
+                    *refused += 1;
+                } else if let Some(id) = mrv_of(e) {
+                    events.push(id);
+                }
+            })
+            .map_err(|e| LinkError(e.to_string()))?;
+        let woke = !self.events.is_empty();
+        let mut ids = std::mem::take(&mut self.events);
+        ids.sort_unstable();
+        ids.dedup();
+        for &id in &ids {
+            if id < self.cfg.mrvs {
+                self.drain(id, tick, commands)?;
+            }
+        }
+        self.events = ids;
+        Ok(woke)
+    }
+
+    /// Waits until every agent in `ids` has said hello.
+    pub fn join(&mut self, ids: &[u32]) -> Result<(), LinkError> {
+        let started = Instant::now();
+        let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
+        loop {
+            self.ports.offer_spec();
+            self.wait_once(SLICE, 0, &mut scratch)?;
+            for &id in ids {
+                if !self.joined[id as usize] {
+                    self.drain(id, 0, &mut scratch)?;
+                }
+            }
+            if ids.iter().all(|&id| self.joined[id as usize]) {
+                return Ok(());
+            }
+            self.reaped.clear();
+            self.sup.reap(&mut self.reaped);
+            if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.joined[*id as usize]) {
+                return Err(LinkError(format!(
+                    "agent {id} ended ({how}) before it joined the run; its message is above"
+                )));
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                return Err(LinkError("interrupted while agents were joining".into()));
+            }
+            if started.elapsed() > self.cfg.join_timeout {
+                let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.joined[id as usize]).collect();
+                return Err(LinkError(format!(
+                    "agents {missing:?} did not join within {:.0} s",
+                    self.cfg.join_timeout.as_secs_f64()
+                )));
+            }
+        }
+    }
+
+    /// Publishes tick `tick`'s samples to `to` (stamped with run token, build and send time).
+    pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
+        self.tick_started = Instant::now();
+        if let Some(p) = self.profile.as_mut() {
+            p.tick_start(monotonic_ns());
+        }
+        for &id in to {
+            let mut s = samples[id as usize];
+            s.header.run_token = self.cfg.run_token;
+            s.header.build_id = self.cfg.build_id;
+            s.header.tick = tick;
+            s.header.sent_ns = monotonic_ns();
+            if let Some(p) = self.profile.as_mut() {
+                p.sent(id, s.header.sent_ns);
+            }
+            self.ports.send_sensors(id, &s).map_err(|e| LinkError(e.to_string()))?;
+            self.waiting[id as usize] = true;
+        }
+        Ok(())
+    }
+
+    /// Tells every live agent that the run is over.
+    pub fn stop_all(&mut self) {
+        let mut s = SensorSample::default();
+        s.header.run_token = self.cfg.run_token;
+        s.header.build_id = self.cfg.build_id;
+        s.header.kind = Kind::Stop as u32;
+        for id in 0..self.cfg.mrvs {
+            if self.joined[id as usize] && !self.dead[id as usize] {
+                let _ = self.ports.send_sensors(id, &s);
+            }
+        }
+    }
+
+    /// Notes deaths; returns the waiting agents that died.
+    fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
+        self.reaped.clear();
+        self.sup.reap(&mut self.reaped);
+        let reaped = std::mem::take(&mut self.reaped);
+        for (id, how) in &reaped {
+            let i = *id as usize;
+            if i >= self.dead.len() {
+                continue;
+            }
+            self.dead[i] = true;
+            self.stats[i].ended = Some(how.clone());
+            if self.waiting[i] {
+                self.waiting[i] = false;
+                failures.push(self.failure(*id, FailureKind::Died, self.sup.detector()));
+            }
+        }
+        self.reaped = reaped;
+    }
+
+    fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
+        let since = self.stats[id as usize].last_seen.unwrap_or(self.tick_started);
+        Failure { id, kind, detected_by: by, latency: since.elapsed() }
+    }
+
+    /// Waits for the answers of tick `tick` (lockstep).
+    fn gather(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        let deadline = self.tick_started + self.cfg.deadline;
+        let mut remaining = to.iter().filter(|&&id| self.waiting[id as usize]).count();
+        let mut last_probe = Instant::now();
+        while remaining > 0 {
+            let budget = match self.cfg.wait {
+                WorldWait::Hybrid(b) if self.tick_started.elapsed() < b => Duration::ZERO,
+                _ => SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))),
+            };
+            let woke = self.wait_once(budget, tick, commands)?;
+            if !woke && !budget.is_zero() {
+                // A slice without wake-ups: look at every waiting agent once (robust to a
+                // coalesced or lost wake-up), then check for deaths.
+                for &id in to {
+                    if self.waiting[id as usize] {
+                        self.drain(id, tick, commands)?;
+                    }
+                }
+                self.check_deaths(failures);
+                if last_probe.elapsed() > Duration::from_millis(20) {
+                    last_probe = Instant::now();
+                    for &id in to {
+                        if self.waiting[id as usize] && self.sup.probe(id) == Some(false) {
+                            self.waiting[id as usize] = false;
+                            self.dead[id as usize] = true;
+                            failures.push(self.failure(id, FailureKind::Died, "dead-node"));
+                        }
+                    }
+                }
+            }
+            remaining = to.iter().filter(|&&id| self.waiting[id as usize]).count();
+            if remaining > 0 && Instant::now() >= deadline {
+                for &id in to {
+                    if self.waiting[id as usize] {
+                        self.waiting[id as usize] = false;
+                        self.silent[id as usize] = true;
+                        failures.push(self.failure(id, FailureKind::Silent, "deadline"));
+                    }
+                }
+                remaining = 0;
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
+    /// (zero-order hold). Returns nothing; `fresh[i]` says whether `i` answered `tick` itself.
+    pub fn collect_until(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        until: Instant,
+        held: &mut [Command],
+        fresh: &mut [bool],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            self.wait_once(left.min(SLICE), tick, held)?;
+            for &id in to {
+                if !self.waiting[id as usize] {
+                    fresh[id as usize] = true;
+                }
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        // Late answers of earlier ticks are the newest command of their agent: hold them.
+        for &id in to {
+            let i = id as usize;
+            if self.waiting[i] {
+                self.waiting[i] = false;
+                self.stats[i].missed += 1;
+                let mut newest: Option<Command> = None;
+                let cfg = self.cfg;
+                let _ = self.ports.receive_commands(id, |c| {
+                    let mut e = self.expectation(id, c.header.tick);
+                    e.tick = c.header.tick;
+                    if c.header.tick <= tick && validate_command(c, &e).is_ok() && c.header.run_token == cfg.run_token {
+                        newest = Some(*c);
+                    }
+                });
+                if let Some(c) = newest {
+                    held[i] = c;
+                    self.stats[i].late += 1;
+                }
+            }
+        }
+        self.check_deaths(failures);
+        Ok(())
+    }
+}
+
+impl AgentLink for ProcessLink<'_> {
+    fn exchange(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        self.publish(tick, to, samples)?;
+        self.gather(tick, to, commands, failures)?;
+        if let Some(p) = self.profile.as_mut() {
+            p.gathered(monotonic_ns());
+        }
+        Ok(())
+    }
+
+    fn inject(&mut self, action: FaultAction, id: u32, _tick: u64) -> Result<Option<Duration>, LinkError> {
+        let i = id as usize;
+        let latency = self.sup.apply(id, action)?;
+        match action {
+            FaultAction::Kill => {
+                self.dead[i] = true;
+                self.stats[i].ended = Some("signal 9 (planned)".into());
+            }
+            FaultAction::Stop => {}
+            FaultAction::Continue => self.silent[i] = false,
+            FaultAction::Restart => {
+                self.dead[i] = false;
+                self.joined[i] = false;
+                self.silent[i] = false;
+                self.stats[i].restarts += 1;
+                self.stats[i].ended = None;
+                self.stats[i].last_seen = None;
+                self.join(&[id])?;
+            }
+        }
+        Ok(latency)
+    }
+
+    fn revived(&mut self, out: &mut Vec<u32>) {
+        out.append(&mut self.revived);
+    }
+
+    fn interrupted(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
