@@ -3,11 +3,21 @@
 /// Hash of every workspace source at build time (see `build.rs`).
 pub const BUILD_HEX: &str = env!("MRV_BUILD_ID");
 
+/// Environment variable that makes a process pose as another build (to test refusals).
+pub const BUILD_OVERRIDE_ENV: &str = "MRV_BUILD_ID_OVERRIDE";
+
+fn hex() -> String {
+    std::env::var(BUILD_OVERRIDE_ENV)
+        .ok()
+        .filter(|v| u64::from_str_radix(v, 16).is_ok())
+        .unwrap_or_else(|| BUILD_HEX.to_string())
+}
+
 pub fn build_id() -> u64 {
-    u64::from_str_radix(BUILD_HEX, 16).unwrap_or(0)
+    u64::from_str_radix(&hex(), 16).unwrap_or(0)
 }
 
 /// `0.1.0+<hash>`
 pub fn build_string() -> String {
-    format!("{}+{}", env!("CARGO_PKG_VERSION"), BUILD_HEX)
+    format!("{}+{}", env!("CARGO_PKG_VERSION"), hex())
 }

@@ -33,7 +33,7 @@ pub enum Command {
     Plot(PlotArgs),
     /// Write `view.html`, a self-contained animated viewer of a run folder.
     View(PlotArgs),
-    /// Remove the shared-memory files and root paths left by dead runs.
+    /// Remove the shared-memory files and iceoryx2 root paths (both in /dev/shm) left by dead runs.
     Clean(CleanArgs),
     /// List the built-in scenarios.
     Scenarios,

@@ -5,4 +5,5 @@ mod util;
 
 mod cli;
 mod estimator;
+mod run;
 mod swarm;

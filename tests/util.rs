@@ -85,3 +85,124 @@ pub fn assert_same_run(a: &Path, b: &Path) {
     }
     assert_eq!(summary(a)["result"], summary(b)["result"], "summary.json result differs");
 }
+
+/// A run id of its own for one test; on drop, every process of the run is killed and every
+/// file of its namespace removed, so a failing test leaves nothing behind.
+pub struct RunGuard {
+    pub id: String,
+}
+
+static RUN_COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+impl RunGuard {
+    pub fn new() -> Self {
+        let n = RUN_COUNTER.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Self { id: format!("t{}-{n}", std::process::id()) }
+    }
+
+    /// A guard for a given run id (e.g. one that must stay empty).
+    pub fn named(id: &str) -> Self {
+        Self { id: id.to_string() }
+    }
+
+    /// Pids of processes whose command line names this run.
+    pub fn processes(&self) -> Vec<u32> {
+        let needle = format!("--run\0{}\0", self.id);
+        let mut out = Vec::new();
+        if let Ok(entries) = std::fs::read_dir("/proc") {
+            for e in entries.flatten() {
+                let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+                if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+                    && String::from_utf8_lossy(&cmd).contains(&needle)
+                {
+                    // A zombie has an empty cmdline, so anything found here is really running.
+                    out.push(pid);
+                }
+            }
+        }
+        out
+    }
+
+    /// Files of this run in `/dev/shm` (its iceoryx2 root path included).
+    pub fn files(&self) -> Vec<PathBuf> {
+        let mut out = Vec::new();
+        let prefix = format!("mrv_{}_", self.id);
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    out.push(e.path());
+                }
+            }
+        }
+        out
+    }
+
+    /// Asserts that no process and no file of the run remains (processes get 3 s to exit).
+    pub fn assert_clean(&self) {
+        let t = std::time::Instant::now();
+        while !self.processes().is_empty() && t.elapsed() < std::time::Duration::from_secs(3) {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert!(self.processes().is_empty(), "processes of run {} remain: {:?}", self.id, self.processes());
+        assert!(self.files().is_empty(), "files of run {} remain: {:?}", self.id, self.files());
+    }
+}
+
+impl Drop for RunGuard {
+    fn drop(&mut self) {
+        for pid in self.processes() {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+        for f in self.files() {
+            let _ = if f.is_dir() { std::fs::remove_dir_all(&f) } else { std::fs::remove_file(&f) };
+        }
+    }
+}
+
+/// A `swarm` child that is killed (and reaped) when dropped.
+pub struct Spawned(Option<std::process::Child>);
+
+impl Spawned {
+    pub fn new(cwd: &Path, args: &[&str]) -> Self {
+        Self::with_env(cwd, args, &[])
+    }
+
+    pub fn with_env(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Self {
+        let mut c = Command::new(swarm_exe());
+        c.args(args).current_dir(cwd).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        Self(Some(c.spawn().expect("spawn swarm")))
+    }
+
+    /// Waits for the process and returns its output.
+    pub fn wait(mut self) -> Output {
+        self.0.take().expect("child").wait_with_output().expect("wait")
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().map_or(0, |c| c.id())
+    }
+}
+
+impl Drop for Spawned {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Waits until `f` holds, up to `secs`.
+pub fn eventually(secs: f64, mut f: impl FnMut() -> bool) -> bool {
+    let t = std::time::Instant::now();
+    while t.elapsed().as_secs_f64() < secs {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    f()
+}

@@ -36,9 +36,12 @@ impl RunNames {
         format!("mrv_{}_", self.run)
     }
 
-    /// Root path of the run's iceoryx2 files (kept short: Unix socket paths are limited).
+    /// Root path of the run's iceoryx2 files: on tmpfs (iceoryx2 writes and fsyncs a static
+    /// config file per service; on a disk-backed `/tmp` that dominated start-up) and under the
+    /// run's prefix, so one glob finds everything of the run. Kept short: Unix socket paths are
+    /// limited to 108 bytes.
     pub fn root_path(&self) -> String {
-        format!("/tmp/mrv/{}/", self.run)
+        format!("/dev/shm/{}root/", self.prefix())
     }
 
     pub fn spec(&self) -> String {

@@ -84,7 +84,7 @@ impl Namespace {
         (alive, dead)
     }
 
-    /// Every file of this run: `/dev/shm/<prefix>*` and the root path.
+    /// Every file of this run: `/dev/shm/<prefix>*` (the root path is one of them).
     pub fn files(&self) -> Vec<PathBuf> {
         run_files(&self.names.prefix(), Path::new(&self.names.root_path()))
     }
@@ -109,7 +109,7 @@ fn run_files(prefix: &str, root: &Path) -> Vec<PathBuf> {
             }
         }
     }
-    if root.exists() {
+    if root.exists() && !out.iter().any(|p| p == root || root.starts_with(p)) {
         out.push(root.to_path_buf());
     }
     out
@@ -126,11 +126,6 @@ pub fn runs_on_disk() -> Vec<String> {
             {
                 runs.insert(run.to_string());
             }
-        }
-    }
-    if let Ok(entries) = std::fs::read_dir("/tmp/mrv") {
-        for e in entries.flatten() {
-            runs.insert(e.file_name().to_string_lossy().into_owned());
         }
     }
     runs.into_iter().filter(|r| RunNames::new(r).is_ok()).collect()

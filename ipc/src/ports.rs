@@ -224,10 +224,14 @@ impl SpecReader {
         let node = ns.node(node_name)?;
         let spec_name = ns.names().spec();
         let started = Instant::now();
+        let mut pause = Duration::from_millis(5);
         let service = loop {
             match node.service_builder(&service_name(&spec_name)?).publish_subscribe::<[u8]>().open() {
                 Ok(s) => break s,
-                Err(_) if started.elapsed() < timeout => std::thread::sleep(Duration::from_millis(10)),
+                Err(_) if started.elapsed() < timeout => {
+                    std::thread::sleep(pause);
+                    pause = (pause * 2).min(Duration::from_millis(50));
+                }
                 Err(_) => {
                     return Err(TransportError::NoWorld {
                         run: ns.names().run().to_string(),
@@ -246,9 +250,11 @@ impl SpecReader {
         Ok(self.sub.receive().map_err(|e| iox("receiving", "spec", e))?.map(|s| s.payload().to_vec()))
     }
 
-    /// Waits up to `timeout` for the spec.
+    /// Waits up to `timeout` for the spec, polling with exponential back-off (2 → 50 ms):
+    /// a thousand agents polling every 2 ms while the world is still spawning starved it.
     pub fn read(&self, ns: &Namespace, timeout: Duration) -> Result<Vec<u8>, TransportError> {
         let started = Instant::now();
+        let mut pause = Duration::from_millis(2);
         loop {
             if let Some(b) = self.try_read()? {
                 return Ok(b);
@@ -260,7 +266,8 @@ impl SpecReader {
                     waited_ms: started.elapsed().as_millis() as u64,
                 });
             }
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(pause);
+            pause = (pause * 2).min(Duration::from_millis(50));
         }
     }
 

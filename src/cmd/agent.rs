@@ -24,16 +24,42 @@ fn policy(w: &str) -> WakePolicy {
     }
 }
 
+/// Set by the launcher: the world that spawned this agent.
+pub const PARENT_ENV: &str = "MRV_WORLD_PID";
+
+/// A spawned agent dies with its world: `PR_SET_PDEATHSIG` is set here rather than between
+/// fork and exec, so that the launcher can use `posix_spawn` (a fork of a world that maps
+/// thousands of shared-memory segments costs tens of milliseconds per agent).
+fn die_with_parent() -> Result<()> {
+    let Some(parent) = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok()) else { return Ok(()) };
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+    if nix::unistd::getppid().as_raw() != parent {
+        // The world died before the line above could take effect.
+        return Err(anyhow::anyhow!("the world (pid {parent}) that started this agent is gone"));
+    }
+    Ok(())
+}
+
 pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     let stop = signals::install();
+    die_with_parent()?;
     let names = RunNames::new(&args.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
     let id = args.id;
-    let reader = SpecReader::open(&ns, &format!("agent-{id}"), Duration::from_secs_f64(args.join_timeout.max(0.0)))
-        .map_err(|e| bad_input(format!("agent {id}: {e}")))?;
-    let bytes = reader
-        .read(&ns, Duration::from_secs_f64(args.join_timeout.max(0.0)))
-        .map_err(|e| bad_input(format!("agent {id}: {e}")))?;
+    let timeout = Duration::from_secs_f64(args.join_timeout.max(0.0));
+    let joined =
+        SpecReader::open(&ns, &format!("agent-{id}"), timeout).and_then(|r| r.read(&ns, timeout).map(|b| (r, b)));
+    let (reader, bytes) = match joined {
+        Ok(v) => v,
+        Err(e) => {
+            // Looking for a world created a node (and its files) in this namespace: if nobody
+            // else is there, leave nothing behind.
+            if ns.node_counts().0 == 0 {
+                ns.remove_files();
+            }
+            return Err(bad_input(format!("agent {id}: {e}")));
+        }
+    };
     let spec = RunSpec::decode(&bytes).map_err(|e| {
         bad_input(format!(
             "agent {id}: cannot read the spec of run `{}` ({e}): is the world a different build?",

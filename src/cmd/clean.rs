@@ -1,4 +1,4 @@
-//! `swarm clean`: removes what dead runs left in `/dev/shm` and `/tmp/mrv`.
+//! `swarm clean`: removes what dead runs left in `/dev/shm` (shared memory and iceoryx2 root paths).
 
 use std::process::ExitCode;
 

@@ -2,8 +2,10 @@
 //! (`swarm world`, `--remote-agents`) and only watched.
 //!
 //! Children are spawned from this same executable as `swarm agent --run R --id I`, in their own
-//! process group (a Ctrl-C in the terminal reaches only the world, which stops them in order)
-//! and with `PR_SET_PDEATHSIG`, so they get SIGTERM the moment the world dies.
+//! process group (a Ctrl-C in the terminal reaches only the world, which stops them in order).
+//! Each sets `PR_SET_PDEATHSIG` itself (see `cmd/agent.rs`), so it gets SIGTERM the moment the
+//! world dies. Nothing runs between fork and exec, so std uses `posix_spawn`: forking a world
+//! that maps thousands of shared-memory segments took ~50 ms per agent (measured at N = 600).
 
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
@@ -66,25 +68,13 @@ impl AgentSupervisor {
 
     /// Spawns `swarm agent --run R --id I` as a child.
     pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
-        let parent = std::process::id() as i32;
         let mut cmd = Command::new(&self.exe);
         cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake])
+            .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
+            .process_group(0)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit());
-        // SAFETY: only async-signal-safe calls (setpgid, prctl, getppid, _exit) run between
-        // fork and exec.
-        unsafe {
-            cmd.pre_exec(move || {
-                let _ = nix::unistd::setpgid(Pid::from_raw(0), Pid::from_raw(0));
-                let _ = nix::sys::prctl::set_pdeathsig(Signal::SIGTERM);
-                // The world may have died before the line above: then nobody would signal us.
-                if nix::unistd::getppid().as_raw() != parent {
-                    nix::libc::_exit(3);
-                }
-                Ok(())
-            });
-        }
         let child = cmd.spawn()?;
         self.procs[id as usize] = Proc::Child(child);
         Ok(())

@@ -111,7 +111,9 @@ pub fn run_world(
         scenario_toml: toml_text,
         wake: agent_wake.clone(),
     };
+    let t_services = Instant::now();
     let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the run's services")?;
+    tracing::info!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
     let mut sup = AgentSupervisor::new(&ns, n, "auto").context("locating the swarm executable")?;
 
     let started = Instant::now();
@@ -122,6 +124,7 @@ pub fn run_world(
             sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
         }
     }
+    tracing::info!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
     if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
         let by_hand: Vec<u32> =
             agent_ids.iter().copied().filter(|id| !opts.spawn || opts.remote.contains(id)).collect();

@@ -89,7 +89,11 @@ pub struct ProcessLink<'a> {
     events: Vec<u32>,
     reaped: Vec<(u32, String)>,
     tick_started: Instant,
+    last_offer: Instant,
 }
+
+/// How often the run spec is offered to late joiners during the run.
+const OFFER_EVERY: Duration = Duration::from_millis(50);
 
 impl<'a> ProcessLink<'a> {
     pub fn new(ports: &'a WorldPorts, sup: &'a mut dyn Supervisor, cfg: LinkConfig, stop: &'a AtomicBool) -> Self {
@@ -111,6 +115,7 @@ impl<'a> ProcessLink<'a> {
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
             tick_started: Instant::now(),
+            last_offer: Instant::now(),
         }
     }
 
@@ -206,13 +211,20 @@ impl<'a> ProcessLink<'a> {
         Ok(woke)
     }
 
-    /// Waits until every agent in `ids` has said hello.
+    /// Waits until every agent in `ids` has said hello. Hellos are taken from the agents whose
+    /// wake events fire; a full sweep (and the check for agents that died early) runs every
+    /// 50 ms, so joining stays O(N) for a thousand agents.
     pub fn join(&mut self, ids: &[u32]) -> Result<(), LinkError> {
         let started = Instant::now();
         let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
+        let mut last_sweep = Instant::now();
         loop {
             self.ports.offer_spec();
             self.wait_once(SLICE, 0, &mut scratch)?;
+            if last_sweep.elapsed() < Duration::from_millis(50) {
+                continue;
+            }
+            last_sweep = Instant::now();
             for &id in ids {
                 if !self.joined[id as usize] {
                     self.drain(id, 0, &mut scratch)?;
@@ -244,6 +256,11 @@ impl<'a> ProcessLink<'a> {
     /// Publishes tick `tick`'s samples to `to` (stamped with run token, build and send time).
     pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
         self.tick_started = Instant::now();
+        if self.last_offer.elapsed() > OFFER_EVERY {
+            // Agents that come late (a restart by hand, a duplicate to be refused) need the spec.
+            self.last_offer = self.tick_started;
+            self.ports.offer_spec();
+        }
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }

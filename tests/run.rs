@@ -1,0 +1,248 @@
+//! `swarm run`, `swarm world` and `swarm agent` with real processes: every test has its own
+//! run id (its own iceoryx2 namespace) and checks that nothing of the run remains.
+
+use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm, swarm_ok, tmp};
+
+/// `swarm run` and `swarm sim` of the same scenario and seed write the same bytes.
+fn identical(scenario: &str, extra: &[&str], variants: &[&str]) {
+    let d = tmp();
+    let g = RunGuard::new();
+    let mut run = vec!["run", scenario, "--run", &g.id, "--out", "run", "-q", "--deadline-ms", "20000"];
+    run.extend_from_slice(extra);
+    swarm_ok(d.path(), &run);
+    let mut sim = vec!["sim", scenario, "--out", "sim", "-q"];
+    sim.extend_from_slice(extra);
+    swarm_ok(d.path(), &sim);
+    if variants.is_empty() {
+        assert_same_run(&d.path().join("run"), &d.path().join("sim"));
+    }
+    for v in variants {
+        assert_same_run(&d.path().join("run").join(v), &d.path().join("sim").join(v));
+    }
+    g.assert_clean();
+}
+
+#[test]
+fn fig10_with_and_without_cooperation_is_byte_identical_to_sim() {
+    identical("fig10", &[], &["cooperation", "no_cooperation"]);
+}
+
+#[test]
+fn fig3_estimator_run_is_byte_identical_to_sim() {
+    identical("fig3", &[], &[]);
+}
+
+#[test]
+fn noisy_partial_measurement_swarm_is_byte_identical_to_sim() {
+    identical("swarm_partial", &["--seed", "7"], &[]);
+}
+
+#[test]
+fn process_figures_are_in_the_summary() {
+    let d = tmp();
+    let g = RunGuard::new();
+    swarm_ok(d.path(), &["run", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", "o", "-q"]);
+    let s = summary(&d.path().join("o"));
+    let p = &s["processes"];
+    assert_eq!(p["mode"], "lockstep");
+    assert_eq!(p["run_id"], g.id.as_str());
+    let agents = p["agents"].as_array().expect("agents");
+    assert_eq!(agents.len(), 40);
+    for a in agents {
+        assert_eq!(a["ticks_answered"], 626, "{a}");
+        assert!(a["pid"].as_u64().is_some_and(|p| p > 1));
+        assert_eq!(a["ended"], "exit 0");
+    }
+    g.assert_clean();
+}
+
+#[test]
+fn two_runs_at_the_same_time_both_finish_correctly() {
+    let d = tmp();
+    let (g1, g2) = (RunGuard::new(), RunGuard::new());
+    let a = Spawned::new(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--seed",
+            "3",
+            "--run",
+            &g1.id,
+            "--out",
+            "a",
+            "-q",
+            "--deadline-ms",
+            "20000",
+        ],
+    );
+    let b = Spawned::new(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "no_cooperation",
+            "--seed",
+            "4",
+            "--run",
+            &g2.id,
+            "--out",
+            "b",
+            "-q",
+            "--deadline-ms",
+            "20000",
+        ],
+    );
+    let (oa, ob) = (a.wait(), b.wait());
+    assert!(oa.status.success(), "{}", stderr(&oa));
+    assert!(ob.status.success(), "{}", stderr(&ob));
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--seed", "3", "--out", "sa", "-q"]);
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "no_cooperation", "--seed", "4", "--out", "sb", "-q"]);
+    assert_same_run(&d.path().join("a"), &d.path().join("sa"));
+    assert_same_run(&d.path().join("b"), &d.path().join("sb"));
+    g1.assert_clean();
+    g2.assert_clean();
+}
+
+#[test]
+fn two_hundred_fifty_six_agent_processes_run_to_completion() {
+    let d = tmp();
+    let g = RunGuard::new();
+    let args = [
+        "--variant",
+        "cooperation",
+        "--set",
+        "swarm.count=256",
+        "--set",
+        "duration=20",
+        "--set",
+        "swarm.position_sigma=250",
+    ];
+    let mut run =
+        vec!["run", "fig10", "--run", &g.id, "--out", "run", "--deadline-ms", "30000", "--join-timeout", "120"];
+    run.extend_from_slice(&args);
+    let out = swarm_ok(d.path(), &run);
+    let s = summary(&d.path().join("run"));
+    assert_eq!(s["processes"]["agents"].as_array().map(Vec::len), Some(256));
+    eprintln!("256 agents: {}", stderr(&out).lines().find(|l| l.contains("joined")).unwrap_or(""));
+    let mut sim = vec!["sim", "fig10", "--out", "sim", "-q"];
+    sim.extend_from_slice(&args);
+    swarm_ok(d.path(), &sim);
+    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
+    g.assert_clean();
+}
+
+#[test]
+fn sigterm_stops_the_run_writes_what_was_computed_and_leaves_nothing() {
+    let d = tmp();
+    let g = RunGuard::new();
+    let run = Spawned::new(
+        d.path(),
+        &["run", "fig10", "--variant", "cooperation", "--set", "duration=100000", "--run", &g.id, "--out", "o"],
+    );
+    // Wait until the run is ticking (its agents exist), then ask it to stop.
+    assert!(eventually(30.0, || g.processes().len() >= 41), "the run did not start");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let _ = std::process::Command::new("kill").args(["-TERM", &run.pid().to_string()]).status();
+    let out = run.wait();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    let s = summary(&d.path().join("o"));
+    assert_eq!(s["complete"], false);
+    assert!(s["result"]["last_tick"].as_u64().is_some_and(|t| t > 0));
+    let txy = std::fs::read_to_string(d.path().join("o").join("txy")).expect("txy");
+    assert!(txy.lines().count() > 40);
+    g.assert_clean();
+}
+
+#[test]
+fn world_and_agents_by_hand_and_every_wrong_agent_is_refused() {
+    let d = tmp();
+    let p = d.path();
+    let g = RunGuard::new();
+    let world = Spawned::new(
+        p,
+        &["world", "fig8", "--variant", "repulsion", "--run", &g.id, "--out", "w", "--join-timeout", "60"],
+    );
+    assert!(eventually(20.0, || !g.files().is_empty()), "the world did not start");
+
+    // A second world with the same run id.
+    let o = swarm(p, &["world", "fig8", "--variant", "repulsion", "--run", &g.id, "--out", "w2", "-q"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is live"), "{}", stderr(&o));
+    // An agent of another run; it leaves nothing in the namespace it looked in.
+    let other = RunGuard::named(&format!("{}x", g.id));
+    let o = swarm(p, &["agent", "--run", &other.id, "--id", "0", "--join-timeout", "0.3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no world is running"), "{}", stderr(&o));
+    other.assert_clean();
+    // An id out of range, and the parked MRV.
+    let o = swarm(p, &["agent", "--run", &g.id, "--id", "7"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--id 7"), "{}", stderr(&o));
+    let o = swarm(p, &["agent", "--run", &g.id, "--id", "1"]);
+    assert!(stderr(&o).contains("parked"), "{}", stderr(&o));
+    // Another build.
+    let o = crate::util::Spawned::with_env(
+        p,
+        &["agent", "--run", &g.id, "--id", "0"],
+        &[("MRV_BUILD_ID_OVERRIDE", "1234")],
+    )
+    .wait();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("runs build"), "{}", stderr(&o));
+
+    // The right agent joins and the run completes.
+    let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);
+    let out = world.wait();
+    assert!(out.status.success(), "world: {}", stderr(&out));
+    let a = agent.wait();
+    assert!(a.status.success(), "agent: {}", stderr(&a));
+
+    // The refusals did not disturb the run.
+    swarm_ok(p, &["sim", "fig8", "--variant", "repulsion", "--out", "s", "-q"]);
+    assert_same_run(&p.join("w"), &p.join("s"));
+    g.assert_clean();
+}
+
+#[test]
+fn a_second_agent_with_the_same_id_is_refused_and_counted() {
+    let d = tmp();
+    let p = d.path();
+    let g = RunGuard::new();
+    // Real time at 10x: 300 ticks of 10 ms, so the run is still going when the duplicate comes.
+    let world = Spawned::new(
+        p,
+        &[
+            "world",
+            "fig8",
+            "--variant",
+            "repulsion",
+            "--set",
+            "duration=30",
+            "--realtime",
+            "10",
+            "--run",
+            &g.id,
+            "--out",
+            "w",
+            "-q",
+        ],
+    );
+    assert!(eventually(20.0, || !g.files().is_empty()), "the world did not start");
+    let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);
+    assert!(eventually(10.0, || g.processes().len() >= 2), "agent did not start");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let dup = swarm(p, &["agent", "--run", &g.id, "--id", "0"]);
+    assert_eq!(dup.status.code(), Some(2), "{}", stderr(&dup));
+    assert!(stderr(&dup).contains("already running"), "{}", stderr(&dup));
+    let out = world.wait();
+    assert!(out.status.success(), "world: {}", stderr(&out));
+    assert!(agent.wait().status.success());
+    let s = summary(&p.join("w"));
+    assert_eq!(s["processes"]["refused_publishers"], 1, "{}", s["processes"]);
+    assert_eq!(s["engine"], "realtime");
+    g.assert_clean();
+}
