@@ -88,7 +88,7 @@ pub struct SimArgs {
     #[arg(long = "freeze-mrv", value_name = "I@T[..T2]")]
     pub freeze_mrv: Vec<String>,
     /// Restart a frozen (killed) MRV's agent with a fresh filter S simulated seconds later.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub restart_after: Option<f64>,
 }
 
@@ -146,11 +146,11 @@ pub struct RunArgs {
     #[arg(long = "freeze-mrv", value_name = "I@T[..T2]")]
     pub freeze_mrv: Vec<String>,
     /// Respawn a killed agent S simulated seconds later, with a fresh filter.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub restart_after: Option<f64>,
     /// Real time: tick every dt/SPEEDUP of wall time and apply each agent's latest command
     /// (zero-order hold). Default: lockstep.
-    #[arg(long, value_name = "SPEEDUP")]
+    #[arg(long, value_name = "SPEEDUP", allow_negative_numbers = true)]
     pub realtime: Option<f64>,
     /// Lockstep: how long the world waits for an agent's answer before it is silent (ms).
     #[arg(long, value_name = "MS", default_value_t = 1000)]
@@ -168,7 +168,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "A..B")]
     pub remote_agents: Option<String>,
     /// How long the world waits for all agents to say hello (s).
-    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    #[arg(long, value_name = "S", default_value_t = 60.0, allow_negative_numbers = true)]
     pub join_timeout: f64,
 }
 

@@ -101,3 +101,31 @@ fn initial_csv_replaces_the_swarm() {
     let last = txy.lines().rev().find(|l| l.split(',').nth(1) == Some("2")).expect("row of MRV 2");
     assert!(last.contains(",-300.0,0.0,0.0"), "{last}");
 }
+
+#[test]
+fn plot_redraws_from_the_recording_and_refuses_corrupt_ones() {
+    let d = tmp();
+    let p = d.path();
+    swarm_ok(p, &["sim", "fig8", "--out", "o", "-q"]);
+    let fig = p.join("o").join("fig8.png");
+    std::fs::remove_file(&fig).expect("rm");
+    let out = swarm_ok(p, &["plot", "o"]);
+    assert!(fig.exists(), "fig8.png redrawn: {}", String::from_utf8_lossy(&out.stdout));
+
+    // Truncated (the run was killed): drawn from the whole ticks, with a note.
+    let bin = p.join("o").join("repulsion").join("run.bin");
+    let bytes = std::fs::read(&bin).expect("run.bin");
+    std::fs::write(&bin, &bytes[..bytes.len() * 2 / 3]).expect("cut");
+    let out = swarm_ok(p, &["plot", "o"]);
+    assert!(stderr(&out).contains("truncated"), "{}", stderr(&out));
+
+    // Corrupt: one flipped byte in the middle is refused, naming the file.
+    let mut bad = bytes.clone();
+    let mid = bad.len() / 2;
+    bad[mid] ^= 0x40;
+    std::fs::write(&bin, &bad).expect("corrupt");
+    refused(p, &["plot", "o"], "run.bin: corrupt record");
+    std::fs::write(&bin, b"not a recording at all").expect("foreign");
+    refused(p, &["plot", "o"], "not an mrv-swarm recording");
+    refused(p, &["plot", "nowhere"], "not a run folder");
+}

@@ -5,5 +5,7 @@ mod util;
 
 mod cli;
 mod estimator;
+mod faults;
+mod hostile;
 mod run;
 mod swarm;

@@ -27,6 +27,9 @@ pub struct LoopConfig {
     pub build_id: u64,
     pub scenario_hash: u64,
     pub world_pid: u32,
+    /// The world spawned this agent: when it dies the kernel re-parents the agent (before it
+    /// sends `PR_SET_PDEATHSIG`), which is the surest sign.
+    pub world_is_parent: bool,
     pub wake: WakePolicy,
     /// How often a blocked agent checks that the world is alive.
     pub liveness_every: Duration,
@@ -51,11 +54,25 @@ pub struct LoopStats {
     pub ignored: u64,
 }
 
-fn world_alive(pid: u32) -> bool {
+/// Whether the world process still runs. A SIGKILLed world stays a zombie until its parent
+/// reaps it and `kill(pid, 0)` still succeeds on a zombie, so the process state is read too; an
+/// agent spawned by the world also sees it gone when it has been re-parented.
+fn world_alive(pid: u32, is_parent: bool) -> bool {
     use nix::sys::signal::kill;
     use nix::unistd::Pid;
-    // EPERM means it exists; only ESRCH means it is gone.
-    !matches!(kill(Pid::from_raw(pid as i32), None), Err(nix::errno::Errno::ESRCH))
+    if is_parent && nix::unistd::getppid().as_raw() as u32 != pid {
+        return false;
+    }
+    if matches!(kill(Pid::from_raw(pid as i32), None), Err(nix::errno::Errno::ESRCH)) {
+        return false;
+    }
+    if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        && let Some(state) = stat.rsplit(')').next().and_then(|rest| rest.split_whitespace().next())
+        && (state == "Z" || state == "X")
+    {
+        return false;
+    }
+    true
 }
 
 /// Announces the agent and runs until Stop, the world's death or a signal.
@@ -122,12 +139,12 @@ pub fn run(
             return Ok((e, stats));
         }
         if stop.load(Ordering::Relaxed) {
-            let e = if world_alive(cfg.world_pid) { Exit::Signalled } else { Exit::WorldGone };
+            let e = if world_alive(cfg.world_pid, cfg.world_is_parent) { Exit::Signalled } else { Exit::WorldGone };
             return Ok((e, stats));
         }
         if last_check.elapsed() >= cfg.liveness_every {
             last_check = Instant::now();
-            if !world_alive(cfg.world_pid) {
+            if !world_alive(cfg.world_pid, cfg.world_is_parent) {
                 return Ok((Exit::WorldGone, stats));
             }
         }

@@ -20,9 +20,10 @@ use crate::namespace::Namespace;
 type Svc = ipc::Service;
 
 /// Samples a subscriber keeps before the oldest is overwritten (safe overflow: the world never
-/// blocks on a slow agent). Enough for a stopped agent's backlog and a restart's hello.
+/// blocks on a slow agent). Sensors: enough for a stopped agent's backlog. Commands: more than
+/// an agent can send in one lockstep tick even when it floods (the hostile test sends 12).
 pub const SENSOR_BUFFER: usize = 4;
-pub const COMMAND_BUFFER: usize = 8;
+pub const COMMAND_BUFFER: usize = 16;
 /// Extra subscribers/nodes per service beyond the run's own (a bridge, a probe, `iox2`).
 pub const SPARE: usize = 4;
 /// Event id the world listens for beyond the MRV ids: an agent was refused as a duplicate.

@@ -101,6 +101,7 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
         build_id: spec.build_id,
         scenario_hash: scenario_hash(&spec.scenario_toml),
         world_pid: spec.world_pid,
+        world_is_parent: std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<u32>().ok()) == Some(spec.world_pid),
         wake,
         liveness_every: Duration::from_millis(100),
     };

@@ -3,6 +3,7 @@
 pub mod agent;
 pub mod clean;
 pub mod common;
+pub mod plot;
 pub mod run;
 pub mod sim;
 
@@ -19,6 +20,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::World(a) => run::run(&a, false),
         Command::Agent(a) => agent::run(&a),
         Command::Clean(a) => clean::run(&a),
+        Command::Plot(a) => plot::run(&a),
         Command::Scenarios => {
             for (name, text) in crate::scenario_source::BUILTIN {
                 let s: model::Scenario = toml::from_str(text)?;

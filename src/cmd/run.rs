@@ -48,6 +48,9 @@ fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
 /// `spawn = true`: `swarm run`; false: `swarm world`.
 pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let stop = signals::install();
+    if let Some(id) = &args.run {
+        ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;
+    }
     let loaded = crate::scenario_source::load(&args.scenario)?;
     let specs = fault_specs(args)?;
     if let Some(r) = args.realtime

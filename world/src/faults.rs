@@ -104,8 +104,12 @@ pub fn parse_kill(flag: &str, spec: &str) -> Result<FaultSpec, FaultPlanError> {
     Ok(FaultSpec::Kill { who, at })
 }
 
-/// Parses a freeze spec: `I@T1..T2` (or `I@T` for a freeze that never ends, like a kill).
+/// Parses a freeze spec: `I@T1..T2`, or `I@T` / `random:K@T` for a freeze that never ends
+/// (in-process, the twin of a kill).
 pub fn parse_freeze(flag: &str, spec: &str) -> Result<FaultSpec, FaultPlanError> {
+    if spec.starts_with("random:") && !spec.contains("..") {
+        return parse_kill(flag, spec);
+    }
     let (who, range) = spec.split_once('@').ok_or_else(|| spec_err(flag, spec, "expected I@T1..T2"))?;
     let who = id(flag, spec, who)?;
     match range.split_once("..") {

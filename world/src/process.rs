@@ -292,24 +292,25 @@ impl<'a> ProcessLink<'a> {
         }
     }
 
-    /// Notes deaths; returns the waiting agents that died.
+    /// Notes deaths (`reap` reports each once) and fails every waiting agent that is dead.
     fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
         self.reaped.clear();
         self.sup.reap(&mut self.reaped);
         let reaped = std::mem::take(&mut self.reaped);
         for (id, how) in &reaped {
             let i = *id as usize;
-            if i >= self.dead.len() {
-                continue;
-            }
-            self.dead[i] = true;
-            self.stats[i].ended = Some(how.clone());
-            if self.waiting[i] {
-                self.waiting[i] = false;
-                failures.push(self.failure(*id, FailureKind::Died, self.sup.detector()));
+            if i < self.dead.len() {
+                self.dead[i] = true;
+                self.stats[i].ended = Some(how.clone());
             }
         }
         self.reaped = reaped;
+        for i in 0..self.waiting.len() {
+            if self.waiting[i] && self.dead[i] {
+                self.waiting[i] = false;
+                failures.push(self.failure(i as u32, FailureKind::Died, self.sup.detector()));
+            }
+        }
     }
 
     fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
@@ -398,6 +399,7 @@ impl<'a> ProcessLink<'a> {
                 break;
             }
         }
+        self.check_deaths(failures);
         // Late answers of earlier ticks are the newest command of their agent: hold them.
         for &id in to {
             let i = id as usize;
@@ -419,7 +421,6 @@ impl<'a> ProcessLink<'a> {
                 }
             }
         }
-        self.check_deaths(failures);
         Ok(())
     }
 }

@@ -254,3 +254,49 @@ mod tests {
         assert!(s.variant("on", "t.toml").unwrap_err().to_string().contains("off"));
     }
 }
+
+#[cfg(test)]
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Fragments that make most generated texts valid TOML with scenario keys, so the fuzzer
+    /// reaches deep into deserialisation and validation rather than failing at the first byte.
+    fn fragment() -> impl Strategy<Value = String> {
+        prop_oneof![
+            Just("dt = ".to_string()),
+            Just("[control]\n".to_string()),
+            Just("[swarm]\ncount = ".to_string()),
+            Just("mrvs = [{ x = 1.0, y = ".to_string()),
+            Just("measurement = \"partial\"\n".to_string()),
+            Just("[[variants]]\nname = \"a\"\nset = { \"control.k1\" = ".to_string()),
+            Just("nan\n".to_string()),
+            Just("-1e308\n".to_string()),
+            Just("1\n".to_string()),
+            Just("\"x\"\n".to_string()),
+            "[ -~\n]{0,12}",
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn arbitrary_text_and_overrides_never_panic_and_accepted_scenarios_are_valid(
+            parts in prop::collection::vec(fragment(), 0..8),
+            sets in prop::collection::vec(("[a-z_.0-9]{1,24}", "[ -~]{0,16}"), 0..4),
+        ) {
+            let text: String = parts.concat();
+            let overrides: Vec<Override> = sets
+                .iter()
+                .filter_map(|(k, v)| parse_set_flag(&format!("{k}={v}")).ok())
+                .collect();
+            if let Ok(s) = parse(&text, "fuzz.toml", &overrides) {
+                prop_assert!(s.validate("again").is_ok());
+                prop_assert!(s.dt > 0.0 && s.dt.is_finite());
+                for v in s.variant_names() {
+                    let _ = s.variant(&v, "fuzz.toml");
+                }
+            }
+        }
+    }
+}
