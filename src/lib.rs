@@ -14,3 +14,4 @@ pub mod recording;
 pub mod runtime;
 pub mod scenario_source;
 pub mod stats;
+pub mod view;

@@ -73,6 +73,11 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
     let ic = InitialConditions::generate(&scenario);
     let mut agent = Agent::new(&scenario, 5, &ic.mrvs[5]);
 
+    // A second publisher for a live agent is refused by iceoryx2.
+    let other = SpecReader::open(&ns, "rogue-6", Duration::from_secs(5)).expect("open");
+    let _ = other.read(&ns, Duration::from_secs(5)).expect("spec");
+    assert!(matches!(AgentPorts::open(&ns, other, 6), Err(TransportError::AgentTaken { id: 6, .. })));
+
     // Hellos that must be refused, then the real one.
     let mut hello = Command::default();
     hello.header.run_token = spec.run_token;
@@ -87,11 +92,6 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
         ports.send(&bad).expect("send");
     }
     ports.send(&hello).expect("hello");
-
-    // A second publisher for a live agent is refused by iceoryx2.
-    let other = SpecReader::open(&ns, "rogue-6", Duration::from_secs(5)).expect("open");
-    let _ = other.read(&ns, Duration::from_secs(5)).expect("spec");
-    assert!(matches!(AgentPorts::open(&ns, other, 6), Err(TransportError::AgentTaken { id: 6, .. })));
 
     let mut sent = std::collections::BTreeMap::<&str, u64>::new();
     let started = Instant::now();

@@ -9,3 +9,4 @@ mod faults;
 mod hostile;
 mod run;
 mod swarm;
+mod view;

@@ -21,6 +21,11 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Agent(a) => agent::run(&a),
         Command::Clean(a) => clean::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::View(a) => {
+            let path = crate::view::write_view(&a.dir)?;
+            println!("{}", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Scenarios => {
             for (name, text) in crate::scenario_source::BUILTIN {
                 let s: model::Scenario = toml::from_str(text)?;

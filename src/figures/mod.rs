@@ -45,10 +45,20 @@ pub struct Loaded {
 
 pub fn load(dir: &Path) -> Result<Loaded> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
+    let scenario = recorded_scenario(dir, &r)?;
     let frames = r.read_all()?;
-    let scenario: Scenario = toml::from_str(&r.header.scenario_toml)
-        .with_context(|| format!("{}: the recorded scenario does not parse", dir.join("run.bin").display()))?;
     Ok(Loaded { header: r.header.clone(), scenario, frames })
+}
+
+fn recorded_scenario(dir: &Path, r: &RecordingReader) -> Result<Scenario> {
+    toml::from_str(&r.header.scenario_toml)
+        .with_context(|| format!("{}: the recorded scenario does not parse", dir.join("run.bin").display()))
+}
+
+/// The figures a recorded run asks for, from its header alone (no frames are read).
+fn wanted_in(dir: &Path) -> Result<Vec<String>> {
+    let r = RecordingReader::open(&dir.join("run.bin"))?;
+    Ok(wanted(&recorded_scenario(dir, &r)?))
 }
 
 /// The figures a scenario asks for (resolving `auto`).
@@ -76,6 +86,16 @@ const COMPARISON: [&str; 3] = ["fig8", "fig10", "fig11"];
 /// Draws the single-run figures of one run folder.
 pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
     ensure_font();
+    if !dir.join("run.bin").exists() {
+        return Ok(Vec::new()); // output.recording = false
+    }
+    let names = wanted_in(dir)?;
+    let own = |n: &String| {
+        matches!(n.as_str(), "fig2" | "fig3" | "fig4") || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
+    };
+    if !names.iter().any(own) {
+        return Ok(Vec::new());
+    }
     let run = load(dir)?;
     let mut out = Vec::new();
     for name in wanted(&run.scenario) {
@@ -100,6 +120,12 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
 pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec<PathBuf>> {
     ensure_font();
     let Some((_, first)) = variants.first() else { return Ok(Vec::new()) };
+    if variants.iter().any(|(_, d)| !d.join("run.bin").exists()) {
+        return Ok(Vec::new()); // output.recording = false
+    }
+    if !wanted_in(first)?.iter().any(|n| COMPARISON.contains(&n.as_str())) {
+        return Ok(Vec::new());
+    }
     let with = load(first)?;
     let without = match variants.get(1) {
         Some((_, p)) => Some(load(p)?),

@@ -45,8 +45,9 @@ pub struct RunWriter {
     arrived: BufWriter<File>,
     tracks: Option<Tracks>,
     events: BufWriter<File>,
-    recording: RecordingWriter,
-    frame: Frame,
+    recording: Option<RecordingWriter>,
+    /// Faults since the last recorded frame.
+    faults_pending: Vec<FaultRecord>,
     stats: EstimationStats,
     faults: FaultCounts,
     last_tick: Option<u64>,
@@ -97,7 +98,11 @@ impl RunWriter {
             every: scenario.output.every,
             parked: model::InitialConditions::generate(scenario).mrvs.iter().map(|m| m.parked).collect(),
         };
-        let recording = RecordingWriter::create(&dir.join("run.bin"), &header)?;
+        let recording = if scenario.output.recording {
+            Some(RecordingWriter::create(&dir.join("run.bin"), &header)?)
+        } else {
+            None
+        };
         Ok(Self {
             dir: dir.to_path_buf(),
             scenario: scenario.clone(),
@@ -108,7 +113,7 @@ impl RunWriter {
             tracks,
             events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms")?,
             recording,
-            frame: Frame { tick: 0, time: 0.0, mrvs: vec![MrvFrame::default(); n], faults: Vec::new() },
+            faults_pending: Vec::new(),
             stats: EstimationStats::new(scenario.duration, scenario.measurement != Measurement::Truth),
             faults: FaultCounts::default(),
             last_tick: None,
@@ -145,11 +150,12 @@ impl RunWriter {
         Ok(())
     }
 
-    fn fill_frame(&mut self, v: &TickView<'_>) {
-        self.frame.tick = v.tick;
-        self.frame.time = v.time;
+    fn fill_frame(frame: &mut Frame, v: &TickView<'_>) {
+        frame.tick = v.tick;
+        frame.time = v.time;
         let w = v.world;
-        for (i, m) in self.frame.mrvs.iter_mut().enumerate() {
+        frame.mrvs.resize(w.len(), MrvFrame::default());
+        for (i, m) in frame.mrvs.iter_mut().enumerate() {
             let p = w.poses()[i];
             let c: &Command = &v.commands[i];
             let s = &v.samples[i];
@@ -187,7 +193,9 @@ impl RunWriter {
         let wall = self.started.elapsed().as_secs_f64();
         let last_tick = self.last_tick.unwrap_or(0);
         let complete = end == RunEnd::Completed;
-        self.recording.finish(&Footer { complete, last_tick })?;
+        if let Some(r) = self.recording.take() {
+            r.finish(&Footer { complete, last_tick })?;
+        }
         self.arrived.flush()?;
         self.events.flush()?;
         if let Some(t) = self.tracks.as_mut() {
@@ -253,9 +261,14 @@ impl TickSink for RunWriter {
             return Ok(());
         }
         self.write_rows(v).map_err(io_err)?;
-        self.fill_frame(v);
-        self.recording.frame(&self.frame).map_err(io_err)?;
-        self.frame.faults.clear();
+        if let Some(r) = self.recording.as_mut() {
+            let mut frame = r.buffer();
+            Self::fill_frame(&mut frame, v);
+            frame.faults.clear();
+            frame.faults.append(&mut self.faults_pending);
+            r.send(frame).map_err(io_err)?;
+        }
+        self.faults_pending.clear();
         Ok(())
     }
 
@@ -273,7 +286,7 @@ impl TickSink for RunWriter {
             latency
         )
         .map_err(io_err)?;
-        self.frame.faults.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.fault.to_string() });
+        self.faults_pending.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.fault.to_string() });
         Ok(())
     }
 }

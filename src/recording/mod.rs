@@ -111,23 +111,14 @@ pub enum RecordingError {
     Corrupt { path: PathBuf, offset: u64, message: String },
 }
 
-/// Streams records into a buffered file.
-pub struct RecordingWriter {
+/// Encodes records into a buffered file.
+struct Encoder {
     out: BufWriter<File>,
     path: PathBuf,
     buf: Vec<u8>,
 }
 
-impl RecordingWriter {
-    pub fn create(path: &Path, header: &Header) -> Result<Self, RecordingError> {
-        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
-        let file = File::create(path).map_err(io)?;
-        let mut w = Self { out: BufWriter::with_capacity(1 << 20, file), path: path.to_path_buf(), buf: Vec::new() };
-        w.out.write_all(&MAGIC).map_err(io)?;
-        w.write(&RecordRef::Header(header))?;
-        Ok(w)
-    }
-
+impl Encoder {
     fn write(&mut self, r: &RecordRef<'_>) -> Result<(), RecordingError> {
         self.buf.clear();
         crate::codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
@@ -141,18 +132,96 @@ impl RecordingWriter {
         self.out.write_all(&crc.to_le_bytes()).map_err(io)?;
         self.out.write_all(&self.buf).map_err(io)
     }
+}
 
+/// Frames waiting for the writer thread; more would only hold memory.
+const QUEUE: usize = 4;
+
+/// Streams a recording: the caller hands over frames; a writer thread encodes, checksums and
+/// writes them, so a 10,000-MRV run pays for a copy, not for the encoding (measured in README
+/// "Performance"). Frame buffers come back for reuse.
+pub struct RecordingWriter {
+    to_writer: Option<std::sync::mpsc::SyncSender<Box<Frame>>>,
+    recycled: std::sync::mpsc::Receiver<Box<Frame>>,
+    thread: Option<std::thread::JoinHandle<Result<Encoder, RecordingError>>>,
+    spare: Vec<Box<Frame>>,
+}
+
+impl RecordingWriter {
+    pub fn create(path: &Path, header: &Header) -> Result<Self, RecordingError> {
+        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
+        let file = File::create(path).map_err(io)?;
+        let mut enc =
+            Encoder { out: BufWriter::with_capacity(1 << 20, file), path: path.to_path_buf(), buf: Vec::new() };
+        enc.out.write_all(&MAGIC).map_err(io)?;
+        enc.write(&RecordRef::Header(header))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Box<Frame>>(QUEUE);
+        let (back_tx, back_rx) = std::sync::mpsc::channel::<Box<Frame>>();
+        let thread = std::thread::Builder::new()
+            .name("recording".into())
+            .spawn(move || {
+                for f in rx {
+                    enc.write(&RecordRef::Frame(&f))?;
+                    let _ = back_tx.send(f);
+                }
+                Ok(enc)
+            })
+            .map_err(io)?;
+        Ok(Self { to_writer: Some(tx), recycled: back_rx, thread: Some(thread), spare: Vec::new() })
+    }
+
+    /// A frame buffer to fill (recycled when possible).
+    pub fn buffer(&mut self) -> Box<Frame> {
+        while let Ok(f) = self.recycled.try_recv() {
+            self.spare.push(f);
+        }
+        self.spare.pop().unwrap_or_else(|| Box::new(Frame { tick: 0, time: 0.0, mrvs: Vec::new(), faults: Vec::new() }))
+    }
+
+    /// Queues a frame for writing.
+    pub fn send(&mut self, f: Box<Frame>) -> Result<(), RecordingError> {
+        let tx = self.to_writer.as_ref().ok_or_else(|| self.stopped())?;
+        if tx.send(f).is_err() {
+            // The writer thread stopped on an error: report it.
+            return Err(self.join().err().unwrap_or_else(|| self.stopped()));
+        }
+        Ok(())
+    }
+
+    /// Queues a copy of `f`.
     pub fn frame(&mut self, f: &Frame) -> Result<(), RecordingError> {
-        self.write(&RecordRef::Frame(f))
+        let mut b = self.buffer();
+        b.tick = f.tick;
+        b.time = f.time;
+        b.mrvs.clone_from(&f.mrvs);
+        b.faults.clone_from(&f.faults);
+        self.send(b)
     }
 
+    fn stopped(&self) -> RecordingError {
+        RecordingError::Io { path: PathBuf::from("run.bin"), source: std::io::Error::other("recording writer stopped") }
+    }
+
+    fn join(&mut self) -> Result<Encoder, RecordingError> {
+        self.to_writer = None;
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r,
+            _ => Err(self.stopped()),
+        }
+    }
+
+    /// Writes everything queued, the footer, and flushes.
     pub fn finish(mut self, footer: &Footer) -> Result<(), RecordingError> {
-        self.write(&RecordRef::Footer(footer))?;
-        self.out.flush().map_err(|source| RecordingError::Io { path: self.path.clone(), source })
+        let mut enc = self.join()?;
+        enc.write(&RecordRef::Footer(footer))?;
+        enc.out.flush().map_err(|source| RecordingError::Io { path: enc.path.clone(), source })
     }
+}
 
-    pub fn flush(&mut self) -> Result<(), RecordingError> {
-        self.out.flush().map_err(|source| RecordingError::Io { path: self.path.clone(), source })
+impl Drop for RecordingWriter {
+    fn drop(&mut self) {
+        // A writer dropped without finish (an error elsewhere) still writes what it has.
+        let _ = self.join().map(|mut e| e.out.flush());
     }
 }
 
@@ -361,5 +430,65 @@ mod tests {
 
         std::fs::write(&badp, b"hello world, not a recording").expect("write");
         assert!(matches!(RecordingReader::open(&badp), Err(RecordingError::Foreign { .. })));
+    }
+}
+
+#[cfg(test)]
+mod proptests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn mrv() -> impl Strategy<Value = MrvFrame> {
+        (
+            prop::array::uniform3(any::<f64>()),
+            prop::array::uniform3(-1e6f64..1e6),
+            prop::array::uniform6(any::<f32>()),
+            any::<u8>(),
+            any::<u8>(),
+        )
+            .prop_map(|(truth, estimate, covariance, mode, beacon)| MrvFrame {
+                truth,
+                estimate,
+                covariance,
+                mode,
+                beacon,
+                ..MrvFrame::default()
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn any_recording_reads_back_bit_for_bit(frames in prop::collection::vec((any::<u64>(), prop::collection::vec(mrv(), 3)), 0..12)) {
+            let dir = tempfile::tempdir().expect("tmp");
+            let path = dir.path().join("run.bin");
+            let mut h = Header {
+                format_version: FORMAT_VERSION, build: "b".into(), scenario_toml: String::new(), scenario: "p".into(),
+                variant: Some("v".into()), seed: 9, mrvs: 3, dt: 0.1, ticks: 12, every: 1, parked: vec![false, true, false],
+            };
+            h.ticks = frames.len() as u64;
+            let mut w = RecordingWriter::create(&path, &h).expect("create");
+            let written: Vec<Frame> = frames
+                .iter()
+                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }] })
+                .collect();
+            for f in &written {
+                w.frame(f).expect("frame");
+            }
+            w.finish(&Footer { complete: true, last_tick: 7 }).expect("finish");
+            let mut r = RecordingReader::open(&path).expect("open");
+            prop_assert_eq!(&r.header, &h);
+            let back = r.read_all().expect("read");
+            prop_assert_eq!(back.len(), written.len());
+            for (a, b) in back.iter().zip(&written) {
+                // Compare bits: NaN payloads must survive too.
+                for (x, y) in a.mrvs.iter().zip(&b.mrvs) {
+                    prop_assert!(x.truth.iter().zip(&y.truth).all(|(p, q)| p.to_bits() == q.to_bits()));
+                    prop_assert!(x.covariance.iter().zip(&y.covariance).all(|(p, q)| p.to_bits() == q.to_bits()));
+                }
+                prop_assert_eq!(a.tick, b.tick);
+            }
+            prop_assert!(!r.truncated && r.footer.is_some());
+        }
     }
 }

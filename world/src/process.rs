@@ -344,6 +344,11 @@ impl<'a> ProcessLink<'a> {
                     }
                 }
                 self.check_deaths(failures);
+                if self.last_offer.elapsed() > OFFER_EVERY {
+                    // A long wait must not starve late joiners of the spec.
+                    self.last_offer = Instant::now();
+                    self.ports.offer_spec();
+                }
                 if last_probe.elapsed() > Duration::from_millis(20) {
                     last_probe = Instant::now();
                     for &id in to {

@@ -372,6 +372,8 @@ pub struct Output {
     pub every: u32,
     /// Write the per-MRV track files `txy`, `est_txy`, `diff_txy`, `xy` (off for huge swarms).
     pub tracks: bool,
+    /// Write the binary recording `run.bin` (figures, `swarm plot` and `swarm view` read it).
+    pub recording: bool,
     /// Figures to draw: any of `fig2`, `fig3`, `fig4`, `fig8`, `fig10`, `fig11`, or `auto`
     /// (chosen from the control law and measurement); `[]` draws none.
     pub figures: Vec<String>,
@@ -382,7 +384,7 @@ pub const FIGURE_NAMES: [&str; 7] = ["auto", "fig2", "fig3", "fig4", "fig8", "fi
 
 impl Default for Output {
     fn default() -> Self {
-        Self { every: 1, tracks: true, figures: vec!["auto".into()] }
+        Self { every: 1, tracks: true, recording: true, figures: vec!["auto".into()] }
     }
 }
 

@@ -1,0 +1,138 @@
+//! `swarm view RUN_DIR`: writes `view.html`, one self-contained page (no network, no CDN) that
+//! animates a run from its recording on a canvas.
+//!
+//! The frames are embedded as base64 little-endian `f32` (ten values per MRV and frame: true
+//! x, y, θ; estimate x, y, θ; covariance xx, xy, yy; flags = mode + 16·beacon + 32·sees-target),
+//! decimated in time so that a page never holds more than [`MAX_VALUES`] values.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde_json::json;
+
+use crate::errors::bad_input;
+use crate::recording::RecordingReader;
+
+/// Largest number of embedded values (about 16 MB of f32, 21 MB of base64).
+pub const MAX_VALUES: usize = 4_000_000;
+const TEMPLATE: &str = include_str!("viewer.html");
+const PER_MRV: usize = 10;
+
+fn base64(bytes: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for c in bytes.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
+        out.push(T[(n >> 18) as usize & 63] as char);
+        out.push(T[(n >> 12) as usize & 63] as char);
+        out.push(if c.len() > 1 { T[(n >> 6) as usize & 63] as char } else { '=' });
+        out.push(if c.len() > 2 { T[n as usize & 63] as char } else { '=' });
+    }
+    out
+}
+
+/// One run as the page's JSON.
+fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> {
+    let path = dir.join("run.bin");
+    let mut r = RecordingReader::open(&path)?;
+    let header = r.header.clone();
+    let scenario: model::Scenario = toml::from_str(&header.scenario_toml)
+        .with_context(|| format!("{}: the recorded scenario does not parse", path.display()))?;
+    let n = header.mrvs as usize;
+    let total_frames = (header.ticks / u64::from(header.every.max(1)) + 2) as usize;
+    let stride = (total_frames * n * PER_MRV).div_ceil(budget.max(1)).max(1);
+    let mut times = Vec::new();
+    let mut data: Vec<u8> = Vec::new();
+    let mut k = 0usize;
+    let mut last: Option<crate::recording::Frame> = None;
+    while let Some(f) = r.next_frame()? {
+        if k % stride == 0 {
+            push_frame(&mut times, &mut data, &f);
+            last = None;
+        } else {
+            last = Some(f);
+        }
+        k += 1;
+    }
+    // Always show the final state.
+    if let Some(f) = last {
+        push_frame(&mut times, &mut data, &f);
+    }
+    Ok(json!({
+        "name": name,
+        "n": n,
+        "dt": header.dt,
+        "times": times,
+        "parked": header.parked,
+        "truncated": r.truncated,
+        "measurement": format!("{:?}", scenario.measurement).to_lowercase(),
+        "rb": scenario.vehicle.body_radius,
+        "target_range": scenario.sensing.target_range,
+        "mrv_range": scenario.sensing.mrv_range,
+        "arrival": scenario.arrival.radius,
+        "frames": base64(&data),
+    }))
+}
+
+fn push_frame(times: &mut Vec<f64>, data: &mut Vec<u8>, f: &crate::recording::Frame) {
+    times.push(f.time);
+    for m in &f.mrvs {
+        let flags = f32::from(m.mode) + 16.0 * f32::from(m.beacon.min(1)) + 32.0 * f32::from(m.sees_target.min(1));
+        let vals = [
+            m.truth[0] as f32,
+            m.truth[1] as f32,
+            m.truth[2] as f32,
+            m.estimate[0] as f32,
+            m.estimate[1] as f32,
+            m.estimate[2] as f32,
+            m.covariance[0],
+            m.covariance[1],
+            m.covariance[3],
+            flags,
+        ];
+        for v in vals {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+}
+
+/// Writes `view.html` into `dir` (a run folder, or a folder of variants) and returns its path.
+pub fn write_view(dir: &Path) -> Result<PathBuf> {
+    if !dir.is_dir() {
+        return Err(bad_input(format!("{}: not a run folder", dir.display())));
+    }
+    let runs: Vec<(String, PathBuf)> = if dir.join("run.bin").is_file() {
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+        vec![(name, dir.to_path_buf())]
+    } else {
+        crate::cmd::plot::variant_dirs(dir)
+    };
+    if runs.is_empty() {
+        return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));
+    }
+    let budget = MAX_VALUES / runs.len();
+    let data: Vec<serde_json::Value> = runs.iter().map(|(n, d)| run_json(n, d, budget)).collect::<Result<_>>()?;
+    let title = dir
+        .canonicalize()
+        .ok()
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "run".into());
+    // `</` cannot appear inside the JSON (base64 and numbers only, names are folder names).
+    let payload = serde_json::to_string(&data)?.replace("</", "<\\/");
+    let html = TEMPLATE.replace("__TITLE__", &title).replace("__DATA__", &payload);
+    let out = dir.join("view.html");
+    std::fs::write(&out, html).with_context(|| format!("writing {}", out.display()))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_matches_the_standard() {
+        assert_eq!(super::base64(b""), "");
+        assert_eq!(super::base64(b"f"), "Zg==");
+        assert_eq!(super::base64(b"fo"), "Zm8=");
+        assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
+    }
+}

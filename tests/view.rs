@@ -1,0 +1,82 @@
+//! The browser viewer end to end in headless Chromium: the page loads without console errors,
+//! shows every MRV at t = 0 and at the end, and its time slider moves them. A screenshot is kept
+//! in `target/tmp/viewer.png`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::util::{swarm_ok, tmp};
+
+fn chromium() -> Option<PathBuf> {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"].iter().map(PathBuf::from).find(|p| p.exists())
+}
+
+fn headless(chrome: &Path, profile: &Path) -> Command {
+    let mut c = Command::new(chrome);
+    c.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--enable-logging=stderr",
+        "--v=0",
+    ])
+    .arg(format!("--user-data-dir={}", profile.display()));
+    c
+}
+
+#[test]
+fn viewer_shows_every_mrv_and_its_slider_moves_them() {
+    let Some(chrome) = chromium() else {
+        assert!(std::env::var("CI").is_err(), "CI must have Debian's chromium (installed by .ci/run)");
+        eprintln!("skipped: no chromium (apt-get install chromium), the viewer test needs it");
+        return;
+    };
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig10", "--out", "o", "-q"]);
+    let out = swarm_ok(d.path(), &["view", "o"]);
+    let page = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim().to_string());
+    let page = d.path().join(page).canonicalize().expect("view.html");
+    let html = std::fs::read_to_string(&page).expect("read view.html");
+    assert!(!html.contains("http://") && !html.contains("https://"), "the page must not reach the network");
+
+    let profile = d.path().join("profile");
+    let dom = headless(&chrome, &profile)
+        .args(["--virtual-time-budget=15000", "--dump-dom"])
+        .arg(format!("file://{}?selftest", page.display()))
+        .output()
+        .expect("chromium");
+    let text = String::from_utf8_lossy(&dom.stdout);
+    let log = String::from_utf8_lossy(&dom.stderr);
+    let start = text
+        .find("<pre id=\"selftest\">")
+        .map(|i| i + "<pre id=\"selftest\">".len())
+        .unwrap_or_else(|| panic!("no selftest in DOM:\n{log}"));
+    let end = text[start..].find("</pre>").expect("end of selftest") + start;
+    let report: serde_json::Value = serde_json::from_str(&text[start..end].replace("&quot;", "\""))
+        .unwrap_or_else(|e| panic!("{e}: {}", &text[start..end]));
+    assert_eq!(report["runs"], 2, "{report}");
+    assert_eq!(report["n"], 40);
+    assert_eq!(report["drawn_first"], 40, "{report}");
+    assert_eq!(report["drawn_end"], 40, "{report}");
+    assert!(report["moved"].as_u64().is_some_and(|m| m >= 20), "the slider moved too few MRVs: {report}");
+    assert_eq!(report["errors"], serde_json::json!([]), "page errors: {report}");
+    let console_errors: Vec<&str> =
+        log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("ERROR") || l.contains("Uncaught"))).collect();
+    assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
+
+    let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer.png");
+    let _ = std::fs::remove_file(&shot);
+    let s = headless(&chrome, &profile)
+        .args(["--virtual-time-budget=15000", "--window-size=1200,900", "--hide-scrollbars"])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("file://{}?selftest&end", page.display()))
+        .output()
+        .expect("chromium screenshot");
+    assert!(shot.exists(), "no screenshot: {}", String::from_utf8_lossy(&s.stderr));
+    eprintln!("viewer screenshot: {}", shot.display());
+}
