@@ -32,13 +32,7 @@ fn sample(neighbours: usize) -> SensorSample {
     s.fix_range = 80.0;
     s.fix_heading = 0.3;
     for i in 0..neighbours {
-        s.neighbours[i] = NeighbourObs {
-            range: 3.0 + i as f64,
-            bearing: 0.2 * i as f64 - 1.0,
-            id: i as u32,
-            beacon: 1,
-            _pad: [0; 3],
-        };
+        s.neighbours[i] = NeighbourObs::at(3.0 + i as f64, 0.2 * i as f64 - 1.0, i as u32, true);
     }
     s.n_neighbours = neighbours as u32;
     s
@@ -124,5 +118,34 @@ fn engine(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, agent_tick, world_tick, engine);
+/// Agent ticks as they occur in a real run: every sensor sample of fig10 (cooperation, range +
+/// compass estimators) is recorded once, then replayed through fresh agents, timing only
+/// `Agent::tick`. This is the agent-ticks/s figure of the README.
+fn agents_in_a_run(c: &mut Criterion) {
+    let mut g = c.benchmark_group("agents_in_fig10");
+    g.sample_size(20);
+    for measurement in ["partial", "truth"] {
+        let s = scenario("fig10", Some("cooperation"), &[&format!("measurement={measurement}")]);
+        let ic = InitialConditions::generate(&s);
+        let n = ic.mrvs.len();
+        let mut recorded: Vec<SensorSample> = Vec::with_capacity(n * (s.ticks() as usize + 1));
+        let mut sink = FnSink(|v: &world::TickView<'_>| recorded.extend_from_slice(v.samples));
+        simulate(&s, &ic, &FaultPlan::default(), &mut sink).expect("run");
+        g.throughput(Throughput::Elements(recorded.len() as u64));
+        g.bench_function(measurement, |b| {
+            b.iter_batched_ref(
+                || (0..n as u32).map(|i| Agent::new(&s, i, &ic.mrvs[i as usize])).collect::<Vec<_>>(),
+                |agents| {
+                    for (k, smp) in recorded.iter().enumerate() {
+                        black_box(agents[k % n].tick(smp));
+                    }
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, agent_tick, world_tick, engine, agents_in_a_run);
 criterion_main!(benches);

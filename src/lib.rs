@@ -9,6 +9,7 @@ pub mod codec;
 pub mod engine;
 pub mod errors;
 pub mod figures;
+pub mod mc;
 pub mod output;
 pub mod recording;
 pub mod runtime;

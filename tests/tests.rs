@@ -7,6 +7,7 @@ mod cli;
 mod estimator;
 mod faults;
 mod hostile;
+mod mc;
 mod run;
 mod swarm;
 mod view;

@@ -214,7 +214,7 @@ mod tests {
             let mut a = Agent::new(&sc, 0, &ic.mrvs[0]);
             let mut s = sample_from(&Pose::new(x, y, th), sees);
             for (i, (r, b, beacon)) in ns.iter().enumerate() {
-                s.neighbours[i] = NeighbourObs { range: *r, bearing: *b, id: i as u32, beacon: *beacon as u8, _pad: [0; 3] };
+                s.neighbours[i] = NeighbourObs::at(*r, *b, i as u32, *beacon);
             }
             s.n_neighbours = ns.len() as u32;
             let c = a.tick(&s);

@@ -47,11 +47,12 @@ impl Gains {
 }
 
 /// Offset from the MRV to a neighbour in the target frame, from range and body-frame bearing:
-/// `(ρ cos(θ + b), ρ sin(θ + b))`.
+/// `(ρ cos(θ + b), ρ sin(θ + b))`, the body-frame offset rotated by the believed heading θ
+/// (`(sin θ, cos θ)` computed once per tick).
 #[inline]
-fn offset(p: &Pose, n: &NeighbourObs) -> (f64, f64) {
-    let (s, c) = (p.z + n.bearing).sin_cos();
-    (n.range * c, n.range * s)
+fn offset(heading_sc: (f64, f64), n: &NeighbourObs) -> (f64, f64) {
+    let (s, c) = heading_sc;
+    (c * n.ahead - s * n.left, s * n.ahead + c * n.left)
 }
 
 /// Fig. 9: the gradient `∇V` of the MRV's potential and what the MRV is doing.
@@ -60,6 +61,9 @@ fn offset(p: &Pose, n: &NeighbourObs) -> (f64, f64) {
 /// the target detector; `neighbours` are the sensed MRVs with their beacons.
 pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourObs], g: &Gains) -> (Vector3<f64>, Mode) {
     let mut grad = Vector3::zeros();
+    // (sin θ, cos θ), needed only when a neighbour enters the potential.
+    let mut sc = None;
+    let mut heading_sc = || *sc.get_or_insert_with(|| p.z.sin_cos());
     let mode = if sees_target {
         if g.stop_radius > 0.0 && p.x.hypot(p.y) < g.stop_radius {
             Mode::Stopped
@@ -72,15 +76,15 @@ pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourOb
         match g.beacon_rule {
             BeaconRule::Sum => {
                 for n in beacons {
-                    let (dx, dy) = offset(p, n);
-                    grad += attractive_gradient(dx, dy, wrap_angle(n.bearing), g.k1, g.k2);
+                    let (dx, dy) = offset(heading_sc(), n);
+                    grad += attractive_gradient(dx, dy, n.bearing(), g.k1, g.k2);
                 }
             }
             BeaconRule::Nearest => {
                 // Neighbours arrive nearest first, but do not rely on the sender for that.
                 if let Some(n) = beacons.min_by(|a, b| a.range.total_cmp(&b.range)) {
-                    let (dx, dy) = offset(p, n);
-                    grad += attractive_gradient(dx, dy, wrap_angle(n.bearing), g.k1, g.k2);
+                    let (dx, dy) = offset(heading_sc(), n);
+                    grad += attractive_gradient(dx, dy, n.bearing(), g.k1, g.k2);
                 }
             }
         }
@@ -90,8 +94,8 @@ pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourOb
     };
     if let Some(rep) = &g.repulsion {
         for n in neighbours.iter().filter(|n| rep.active(n.range)) {
-            let (dx, dy) = offset(p, n);
-            let beta = wrap_angle(n.bearing - std::f64::consts::PI);
+            let (dx, dy) = offset(heading_sc(), n);
+            let beta = wrap_angle(n.bearing() - std::f64::consts::PI);
             grad += repulsive_gradient(dx, dy, n.range, beta, rep);
         }
     }
@@ -107,7 +111,7 @@ mod tests {
     }
 
     fn obs(range: f64, bearing: f64, beacon: bool) -> NeighbourObs {
-        NeighbourObs { range, bearing, id: 0, beacon: beacon as u8, _pad: [0; 3] }
+        NeighbourObs::at(range, bearing, 0, beacon)
     }
 
     #[test]

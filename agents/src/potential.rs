@@ -97,9 +97,10 @@ pub fn repulsive_gradient(dx: f64, dy: f64, r: f64, beta: f64, rep: &Repulsion) 
     if !rep.active(r) || r < COINCIDENT {
         return Vector3::zeros();
     }
-    let rhat = rep.rhat(r);
-    let radial = rep.k3 * (1.0 / rhat - 1.0 / rep.r0) / (rhat * rhat * r);
-    let tangential = rep.k4 * beta / (r * r);
+    let inv_rhat = 1.0 / rep.rhat(r);
+    let inv_r = 1.0 / r;
+    let radial = rep.k3 * (inv_rhat - 1.0 / rep.r0) * inv_rhat * inv_rhat * inv_r;
+    let tangential = rep.k4 * beta * inv_r * inv_r;
     Vector3::new(radial * dx + tangential * dy, radial * dy - tangential * dx, -rep.k4 * beta)
 }
 

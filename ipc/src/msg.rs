@@ -53,20 +53,41 @@ pub struct Header {
 }
 
 /// One neighbour as the MRV's own sensor sees it: relative range and bearing (body frame),
-/// and the neighbour's beacon.
+/// and the neighbour's beacon. The bearing `b` travels as the neighbour's offset in the MRV's
+/// body frame, `range·(cos b, sin b)`: exact, and it spares the world an `atan2` and a division
+/// per neighbour (the receiver forms the angle only for the few neighbours whose angle enters
+/// its potential, see [`NeighbourObs::bearing`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("mrv::NeighbourObs")]
 pub struct NeighbourObs {
     /// Distance between the two centres (m), with sensor noise.
     pub range: f64,
-    /// Bearing of the neighbour relative to the MRV's own heading (rad, (−π, π]), with noise.
-    pub bearing: f64,
+    /// `range·cos b`: the neighbour's offset ahead of the MRV (m), `b` its bearing relative to
+    /// the MRV's own heading; with noise.
+    pub ahead: f64,
+    /// `range·sin b`: the neighbour's offset to the MRV's left (m).
+    pub left: f64,
     /// Neighbour's MRV id (diagnostics only; the controller does not use it).
     pub id: u32,
     /// 1 if the neighbour's can-see beacon was heard this tick.
     pub beacon: u8,
     pub _pad: [u8; 3],
+}
+
+impl NeighbourObs {
+    /// An observation at `range` and body-frame bearing `b` (rad).
+    pub fn at(range: f64, b: f64, id: u32, beacon: bool) -> Self {
+        let (s, c) = b.sin_cos();
+        Self { range, ahead: range * c, left: range * s, id, beacon: beacon as u8, _pad: [0; 3] }
+    }
+
+    /// The bearing `b` in (−π, π].
+    #[inline]
+    pub fn bearing(&self) -> f64 {
+        let b = self.left.atan2(self.ahead);
+        if b == -std::f64::consts::PI { std::f64::consts::PI } else { b }
+    }
 }
 
 /// Bits of [`SensorSample::flags`].

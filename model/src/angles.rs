@@ -17,8 +17,13 @@ use std::f64::consts::{PI, TAU};
 /// ```
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
-    if (-PI..=PI).contains(&a) && a != -PI {
+    if a > -PI && a <= PI {
         return a;
+    }
+    // One turn off (β = b − π of Eq. 44 always is): no division.
+    let once = if a > PI { a - TAU } else { a + TAU };
+    if once > -PI && once <= PI {
+        return once;
     }
     if !a.is_finite() {
         return a;

@@ -3,6 +3,7 @@
 pub mod agent;
 pub mod clean;
 pub mod common;
+pub mod mc;
 pub mod plot;
 pub mod run;
 pub mod sim;
@@ -21,6 +22,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Agent(a) => agent::run(&a),
         Command::Clean(a) => clean::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::Mc(a) => mc::run(&a),
         Command::View(a) => {
             let path = crate::view::write_view(&a.dir)?;
             println!("{}", path.display());

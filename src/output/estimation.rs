@@ -1,7 +1,7 @@
 //! Estimation-error statistics of a run: RMS errors over time windows and mean NEES / NIS.
 
 use nalgebra::{Matrix3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use model::wrap_angle;
 
@@ -9,7 +9,7 @@ use model::wrap_angle;
 pub const WINDOWS: usize = 10;
 
 /// RMS errors over one time window.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct WindowRms {
     /// Window start and end (s).
     pub from: f64,
@@ -26,7 +26,7 @@ pub struct WindowRms {
 }
 
 /// Summary of the filter's errors over a run.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct EstimationSummary {
     pub windows: Vec<WindowRms>,
     /// Mean of `eᵀP⁻¹e` over MRV-ticks (3 for a consistent filter); `null` in truth mode.

@@ -5,6 +5,7 @@
 
 pub mod estimation;
 pub mod latency;
+pub mod result;
 pub mod summary;
 pub mod writer;
 

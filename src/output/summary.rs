@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use world::Accounting;
 
@@ -12,7 +12,7 @@ use super::estimation::EstimationSummary;
 
 pub const SUMMARY_FORMAT: u32 = 1;
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CollisionSummary {
     /// Distinct pairs whose centres came closer than 2·r_b (bodies touched).
     pub contact_pairs: usize,
@@ -25,7 +25,7 @@ pub struct CollisionSummary {
     pub pairs: Vec<[u32; 2]>,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct MinSeparation {
     /// Smallest centre distance between two MRVs within sensing range of each other (m).
     pub distance: f64,
@@ -33,7 +33,7 @@ pub struct MinSeparation {
     pub pair: [u32; 2],
 }
 
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct FaultCounts {
     pub kill: u64,
     pub stop: u64,
@@ -61,7 +61,7 @@ impl FaultCounts {
 }
 
 /// The deterministic result of a run.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RunResult {
     pub mrvs: usize,
     /// MRVs with an agent (not parked).
@@ -110,7 +110,7 @@ impl RunResult {
                 overlap_pairs: acc.collisions.overlap_pairs.len(),
                 contact_pair_ticks: acc.collisions.contact_pair_ticks,
                 first_contact_time: acc.collisions.first_contact_tick.map(t),
-                pairs: acc.collisions.contact_pairs.iter().map(|&(i, j)| [i, j]).collect(),
+                pairs: world::sorted_pairs(&acc.collisions.contact_pairs).into_iter().map(|(i, j)| [i, j]).collect(),
             },
             min_separation: acc.min_separation.map(|(d, k, i, j)| MinSeparation {
                 distance: d,

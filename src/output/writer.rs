@@ -10,12 +10,11 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use ipc::{Command, sensor_flags as sf};
-use model::scenario::Measurement;
 use model::{Scenario, wrap_angle};
 use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 
-use super::estimation::EstimationStats;
-use super::summary::{FaultCounts, Processes, RunResult, RunSummary, SUMMARY_FORMAT, Timing};
+use super::result::ResultBuilder;
+use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing};
 use crate::recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, MrvFrame, RecordingWriter};
 
 /// Who is writing.
@@ -48,9 +47,7 @@ pub struct RunWriter {
     recording: Option<RecordingWriter>,
     /// Faults since the last recorded frame.
     faults_pending: Vec<FaultRecord>,
-    stats: EstimationStats,
-    faults: FaultCounts,
-    last_tick: Option<u64>,
+    result: ResultBuilder,
     started: Instant,
     line: String,
 }
@@ -114,9 +111,7 @@ impl RunWriter {
             events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms")?,
             recording,
             faults_pending: Vec::new(),
-            stats: EstimationStats::new(scenario.duration, scenario.measurement != Measurement::Truth),
-            faults: FaultCounts::default(),
-            last_tick: None,
+            result: ResultBuilder::new(scenario),
             started: Instant::now(),
             line: String::with_capacity(256),
         })
@@ -191,7 +186,7 @@ impl RunWriter {
     /// Ends the run: footer, flushes, `summary.json`.
     pub fn finish(mut self, world: &World, end: RunEnd, processes: Option<Processes>) -> Result<RunSummary> {
         let wall = self.started.elapsed().as_secs_f64();
-        let last_tick = self.last_tick.unwrap_or(0);
+        let last_tick = self.result.last_tick();
         let complete = end == RunEnd::Completed;
         if let Some(r) = self.recording.take() {
             r.finish(&Footer { complete, last_tick })?;
@@ -203,27 +198,8 @@ impl RunWriter {
                 w.flush()?;
             }
         }
-        let r2 = self.scenario.arrival.radius * self.scenario.arrival.radius;
-        let arrived_ids: Vec<u32> = world
-            .poses()
-            .iter()
-            .enumerate()
-            .filter(|(i, p)| world.status()[*i] != Status::Parked && p.x * p.x + p.y * p.y < r2)
-            .map(|(i, _)| i as u32)
-            .collect();
-        let agents = world.status().iter().filter(|s| **s != Status::Parked).count();
-        let frozen_at_end: Vec<u32> =
-            (0..world.len()).filter(|&i| world.status()[i] == Status::Frozen).map(|i| i as u32).collect();
-        let result = RunResult::new(
-            world.accounting(),
-            arrived_ids,
-            last_tick,
-            self.scenario.dt,
-            agents,
-            self.stats.summary(),
-            self.faults.clone(),
-            frozen_at_end,
-        );
+        let result = self.result.finish(world);
+        let agents = result.agents;
         let ticks_done = (last_tick + 1) as f64;
         let summary = RunSummary {
             format: SUMMARY_FORMAT,
@@ -250,13 +226,7 @@ impl RunWriter {
 
 impl TickSink for RunWriter {
     fn record(&mut self, v: &TickView<'_>) -> Result<(), LinkError> {
-        self.last_tick = Some(v.tick);
-        for (i, c) in v.commands.iter().enumerate() {
-            if v.world.status()[i] == Status::Active {
-                let p = v.world.poses()[i];
-                self.stats.add(v.time, &[p.x, p.y, p.z], &c.estimate, &c.covariance, c.nis, c.update_dim);
-            }
-        }
+        self.result.record(v);
         if v.tick % self.every != 0 && v.tick != self.ticks {
             return Ok(());
         }
@@ -273,7 +243,7 @@ impl TickSink for RunWriter {
     }
 
     fn event(&mut self, e: &Event) -> Result<(), LinkError> {
-        self.faults.count(e.fault);
+        self.result.event(e);
         let latency = e.latency.map(|d| format!("{:.3}", d.as_secs_f64() * 1e3)).unwrap_or_default();
         writeln!(
             self.events,

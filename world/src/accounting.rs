@@ -1,16 +1,46 @@
 //! Accounting of a run from the truth: arrivals, collisions and separations.
 
-use std::collections::BTreeSet;
+use std::collections::HashSet;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use model::Pose;
+
+/// A multiplicative hash for pair keys: the set is probed for every touching pair on every
+/// tick, and SipHash (std's default) or a B-tree cost more than the rest of the contact check.
+#[derive(Default, Clone, Copy)]
+pub struct PairHasher(u64);
+
+impl Hasher for PairHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0 ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(29);
+    }
+}
+
+/// A set of pairs `(i, j)`, `i < j`, packed as `i << 32 | j`.
+pub type PairSet = HashSet<u64, BuildHasherDefault<PairHasher>>;
+
+/// The pairs of a set in order.
+pub fn sorted_pairs(s: &PairSet) -> Vec<(u32, u32)> {
+    let mut v: Vec<(u32, u32)> = s.iter().map(|k| ((k >> 32) as u32, *k as u32)).collect();
+    v.sort_unstable();
+    v
+}
 
 /// Pairs that came too close.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Collisions {
     /// Distinct pairs whose centres came closer than `2·r_b` (bodies touched).
-    pub contact_pairs: BTreeSet<(u32, u32)>,
+    pub contact_pairs: PairSet,
     /// Distinct pairs whose centres came closer than `r_b` (deep overlap; Eq. 44's `r̂ ≤ 0`).
-    pub overlap_pairs: BTreeSet<(u32, u32)>,
+    pub overlap_pairs: PairSet,
     /// Sum over ticks of the pairs in contact.
     pub contact_pair_ticks: u64,
     /// First tick with a contact.
@@ -76,7 +106,7 @@ impl Accounting {
             self.min_separation = Some((d, tick, i.min(j), i.max(j)));
         }
         if d < self.contact {
-            let pair = (i.min(j), i.max(j));
+            let pair = (u64::from(i.min(j)) << 32) | u64::from(i.max(j));
             self.collisions.contact_pairs.insert(pair);
             self.collisions.contact_pair_ticks += 1;
             self.collisions.first_contact_tick.get_or_insert(tick);

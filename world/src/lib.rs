@@ -20,7 +20,7 @@ pub mod scheduler;
 pub mod sensors;
 pub mod world;
 
-pub use accounting::{Accounting, Collisions};
+pub use accounting::{Accounting, Collisions, PairSet, sorted_pairs};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault};
 pub use range_gate::RangeGate;
 pub use scheduler::{AgentLink, Event, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};

@@ -12,6 +12,16 @@ pub struct RangeGate {
     cell: f64,
     /// `(cell key, MRV id)` sorted by key.
     entries: Vec<(u64, u32)>,
+    /// Open-addressing table of the occupied cells: `(key, start, end)` into `entries`, `end`
+    /// 0 for an empty slot. Rebuilt each tick; a lookup is O(1) (binary searches of the sorted
+    /// entries were the world tick's largest cost after the neighbour sensor).
+    table: Vec<(u64, u32, u32)>,
+    shift: u32,
+}
+
+#[inline]
+fn slot_of(key: u64, shift: u32) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> shift) as usize
 }
 
 /// Cell coordinates are clamped so that the key packing cannot overflow however far an MRV
@@ -33,7 +43,7 @@ fn key(cx: i64, cy: i64) -> u64 {
 impl RangeGate {
     /// A grid whose cells are `cell` wide; queries must not reach further than `cell`.
     pub fn new(cell: f64) -> Self {
-        Self { cell, entries: Vec::new() }
+        Self { cell, entries: Vec::new(), table: Vec::new(), shift: 61 }
     }
 
     /// Bins the positions of this tick.
@@ -47,6 +57,38 @@ impl RangeGate {
         );
         // Positions change little between ticks, so the sort mostly sees sorted runs.
         self.entries.sort_unstable();
+        let cells = self.entries.chunk_by(|a, b| a.0 == b.0).count().max(1);
+        let size = (2 * cells).next_power_of_two().max(8);
+        self.shift = 64 - size.trailing_zeros();
+        self.table.clear();
+        self.table.resize(size, (0, 0, 0));
+        let mut start = 0usize;
+        for run in self.entries.chunk_by(|a, b| a.0 == b.0) {
+            let key = run[0].0;
+            let mut s = slot_of(key, self.shift);
+            while self.table[s].2 != 0 {
+                s = (s + 1) & (size - 1);
+            }
+            self.table[s] = (key, start as u32, (start + run.len()) as u32);
+            start += run.len();
+        }
+    }
+
+    /// The entries of cell `key`.
+    #[inline]
+    fn cell_entries(&self, key: u64) -> &[(u64, u32)] {
+        let mask = self.table.len() - 1;
+        let mut s = slot_of(key, self.shift);
+        loop {
+            let (k, a, b) = self.table[s];
+            if b == 0 {
+                return &[];
+            }
+            if k == key {
+                return &self.entries[a as usize..b as usize];
+            }
+            s = (s + 1) & mask;
+        }
     }
 
     /// Calls `f(j, dx, dy, d)` for every MRV `j ≠ i` within `radius` of MRV `i`, where
@@ -60,12 +102,7 @@ impl RangeGate {
         let r2 = radius * radius;
         for dx in -1..=1 {
             for dy in -1..=1 {
-                let k = key(cx + dx, cy + dy);
-                let start = self.entries.partition_point(|e| e.0 < k);
-                for &(ek, j) in &self.entries[start..] {
-                    if ek != k {
-                        break;
-                    }
+                for &(_, j) in self.cell_entries(key(cx + dx, cy + dy)) {
                     if j as usize == i {
                         continue;
                     }

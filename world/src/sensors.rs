@@ -121,20 +121,29 @@ pub fn fix(p: &Pose, in_range: bool, m: &SensorModel, rng: &mut SimRng) -> (f64,
     }
 }
 
-/// The neighbour sensor: range and body-frame bearing with noise, and whether the beacon was
-/// heard. Range noise is clamped at zero (a range is never negative).
+/// The neighbour sensor: range and body-frame bearing (as the body-frame offset
+/// `range·(cos b, sin b)`) with noise, and whether the beacon was heard. `heading_sc` is
+/// `(sin θ, cos θ)` of the observer. Without noise the offset is a rotation of the true offset:
+/// no trigonometry and no division per neighbour. Range noise is clamped at zero.
 #[inline]
 pub fn neighbour(
-    heading: f64,
+    heading_sc: (f64, f64),
     dx: f64,
     dy: f64,
     d: f64,
     beacon_on: bool,
     m: &SensorModel,
     rng: &mut SimRng,
-) -> (f64, f64, bool) {
-    let range = (d + noisy(rng, m.neighbour_range_sigma)).max(0.0);
-    let bearing = wrap_angle(dy.atan2(dx) - heading + noisy(rng, m.neighbour_bearing_sigma));
+) -> (f64, f64, f64, bool) {
+    let (s, c) = heading_sc;
+    let (mut ahead, mut left) = (dx * c + dy * s, dy * c - dx * s);
+    let mut range = d;
+    if m.neighbour_range_sigma > 0.0 || m.neighbour_bearing_sigma > 0.0 {
+        range = (d + noisy(rng, m.neighbour_range_sigma)).max(0.0);
+        let b = left.atan2(ahead) + noisy(rng, m.neighbour_bearing_sigma);
+        let (sb, cb) = b.sin_cos();
+        (ahead, left) = (range * cb, range * sb);
+    }
     let heard = beacon_on && !(m.beacon_loss > 0.0 && uniform(rng) < m.beacon_loss);
-    (range, bearing, heard)
+    (range, ahead, left, heard)
 }

@@ -190,20 +190,22 @@ impl World {
                     scratch.push((d, j, dx, dy));
                 }
             });
-            let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            // More in range than the sensor tracks: keep the nearest (ties by id).
             if scratch.len() > m.max_neighbours {
+                let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
                 if m.max_neighbours == 0 {
                     scratch.clear();
                 } else {
                     scratch.select_nth_unstable_by(m.max_neighbours - 1, by_range);
                     scratch.truncate(m.max_neighbours);
+                    scratch.sort_unstable_by(by_range);
                 }
             }
-            scratch.sort_unstable_by(by_range);
+            let heading_sc = p.z.sin_cos();
             for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
                 let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
-                let (range, bearing, heard) = neighbour(p.z, dx, dy, d, on, &m, &mut noise.neighbours);
-                *slot = NeighbourObs { range, bearing, id: j, beacon: heard as u8, _pad: [0; 3] };
+                let (range, ahead, left, heard) = neighbour(heading_sc, dx, dy, d, on, &m, &mut noise.neighbours);
+                *slot = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
             }
             s.n_neighbours = scratch.len() as u32;
         }
@@ -252,8 +254,8 @@ mod tests {
         w.sense(&mut out);
         assert_eq!(out[0].n_neighbours, 1);
         assert!((out[0].neighbours[0].range - 30.0).abs() < 1e-12);
-        assert!(out[0].neighbours[0].bearing.abs() < 1e-12);
-        assert!((out[1].neighbours[0].bearing.abs() - std::f64::consts::PI).abs() < 1e-12);
+        assert!(out[0].neighbours[0].bearing().abs() < 1e-12);
+        assert!((out[1].neighbours[0].bearing().abs() - std::f64::consts::PI).abs() < 1e-12);
         let (s, ic) = two_mrvs(80.0);
         let mut w = World::new(&s, &ic);
         w.sense(&mut out);

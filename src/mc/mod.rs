@@ -1,0 +1,188 @@
+//! Monte Carlo: the report's "stochastic model of how many MRVs actually reach the target given
+//! different conditions and measurement assumptions".
+//!
+//! A condition is one variant of the scenario (if it has variants) combined with one value of
+//! every `--sweep`; each condition runs the seeds `base, base + 1, …` (the same seeds in every
+//! condition, so conditions are compared on the same starting swarms). Runs are independent and
+//! collected by (condition, run), so the output does not depend on the number of jobs.
+
+pub mod report;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Result;
+use serde::Serialize;
+
+use model::scenario::{Override, apply_overrides, parse_set_flag};
+use model::{InitialConditions, Scenario};
+use world::{FaultPlan, TickView};
+
+use crate::engine::{FnSink, simulate};
+use crate::errors::bad_input;
+use crate::output::result::ResultBuilder;
+use crate::output::summary::RunResult;
+
+/// One condition of the study.
+#[derive(Debug, Clone)]
+pub struct Condition {
+    /// `variant=cooperation, sensing.target_range=150`.
+    pub label: String,
+    /// `(key, value)` of this condition, `variant` first when the scenario has variants.
+    pub keys: Vec<(String, String)>,
+    pub scenario: Scenario,
+}
+
+/// Splits `v1,v2,…` at top-level commas (not inside `[]`, `{}` or quotes).
+pub fn split_values(s: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth, mut quoted) = (Vec::new(), String::new(), 0i32, false);
+    for ch in s.chars() {
+        match ch {
+            '"' => quoted = !quoted,
+            '[' | '{' if !quoted => depth += 1,
+            ']' | '}' if !quoted => depth -= 1,
+            ',' if depth == 0 && !quoted => {
+                out.push(std::mem::take(&mut cur).trim().to_string());
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(ch);
+    }
+    out.push(cur.trim().to_string());
+    out
+}
+
+/// One `--sweep key=v1,v2,…`.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub key: String,
+    pub values: Vec<String>,
+}
+
+pub fn parse_sweep(flag: &str) -> Result<Sweep> {
+    let (key, values) =
+        flag.split_once('=').ok_or_else(|| bad_input(format!("--sweep {flag}: expected KEY=V1,V2,...")))?;
+    let values = split_values(values);
+    if key.trim().is_empty() || values.iter().any(String::is_empty) {
+        return Err(bad_input(format!("--sweep {flag}: expected KEY=V1,V2,... with no empty value")));
+    }
+    Ok(Sweep { key: key.trim().to_string(), values })
+}
+
+/// Every condition: variants (unless one is chosen) × every combination of the sweeps.
+pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Result<Vec<Condition>> {
+    let mut out = Vec::new();
+    let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
+    for sw in sweeps {
+        combos = combos
+            .into_iter()
+            .flat_map(|c| {
+                sw.values.iter().map(move |v| {
+                    let mut c = c.clone();
+                    c.push((sw.key.clone(), v.clone()));
+                    c
+                })
+            })
+            .collect();
+    }
+    for (variant, base) in runs {
+        for combo in &combos {
+            let overrides: Vec<Override> = combo
+                .iter()
+                .map(|(k, v)| {
+                    parse_set_flag(&format!("{k}={v}")).map(|mut o| {
+                        o.origin = format!("--sweep {k}={v}");
+                        o
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            let scenario = apply_overrides(base, &overrides)?;
+            scenario.validate(&format!(
+                "--sweep {}",
+                combo.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(" ")
+            ))?;
+            let mut keys = Vec::new();
+            if let Some(v) = variant {
+                keys.push(("variant".to_string(), v.clone()));
+            }
+            keys.extend(combo.iter().cloned());
+            let label = if keys.is_empty() {
+                "base".to_string()
+            } else {
+                keys.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+            };
+            out.push(Condition { label, keys, scenario });
+        }
+    }
+    Ok(out)
+}
+
+/// What one run contributes: its result and its arrival curve.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Sample {
+    pub condition: usize,
+    pub run: u32,
+    pub seed: u64,
+    pub result: RunResult,
+    /// MRVs within the arrival radius at each tick.
+    pub curve: Vec<u32>,
+}
+
+/// Runs `s` in-process and returns its result and arrival curve (no files).
+pub fn run_in_process(s: &Scenario) -> Result<(RunResult, Vec<u32>)> {
+    let ic = InitialConditions::generate(s);
+    let mut builder = ResultBuilder::new(s);
+    let mut curve = Vec::with_capacity(s.ticks() as usize + 1);
+    let mut sink = FnSink(|v: &TickView<'_>| {
+        builder.record(v);
+        curve.push(v.world.accounting().inside as u32);
+    });
+    let (world, _) = simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((builder.finish(&world), curve))
+}
+
+/// Runs every (condition, run) with `run_one`, on `jobs` threads, skipping what is left once
+/// `stop` is set. Returns the finished samples sorted by (condition, run).
+pub fn run_all(
+    conds: &[Condition],
+    runs: u32,
+    base_seed: u64,
+    jobs: usize,
+    stop: &AtomicBool,
+    progress: &indicatif::ProgressBar,
+    run_one: &(dyn Fn(&Scenario, usize, u32) -> Result<(RunResult, Vec<u32>)> + Sync),
+) -> Result<Vec<Sample>> {
+    use rayon::prelude::*;
+    let tasks: Vec<(usize, u32)> = (0..conds.len()).flat_map(|c| (0..runs).map(move |r| (c, r))).collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| anyhow::anyhow!("thread pool: {e}"))?;
+    let results: Vec<Option<Result<Sample>>> = pool.install(|| {
+        tasks
+            .par_iter()
+            .map(|&(c, r)| {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
+                let mut s = conds[c].scenario.clone();
+                s.seed = base_seed.wrapping_add(u64::from(r));
+                let out = run_one(&s, c, r).map(|(result, curve)| Sample {
+                    condition: c,
+                    run: r,
+                    seed: s.seed,
+                    result,
+                    curve,
+                });
+                progress.inc(1);
+                Some(out)
+            })
+            .collect()
+    });
+    let mut samples = Vec::new();
+    for r in results.into_iter().flatten() {
+        samples.push(r?);
+    }
+    samples.sort_by_key(|s| (s.condition, s.run));
+    Ok(samples)
+}

@@ -1,0 +1,340 @@
+//! Monte Carlo outputs: `runs.csv`, `conditions.csv`, `conditions.json`, `arrivals_hist.png`,
+//! `arrival_curves.png`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::{Condition, Sample};
+use crate::output::summary::RunResult;
+use crate::stats::{mean_sd_ci, median};
+
+/// Per-run numbers derived from a [`RunResult`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunRow {
+    pub arrived: f64,
+    pub ever: f64,
+    pub agents: f64,
+    pub first_mean: Option<f64>,
+    pub first_median: Option<f64>,
+    pub first_max: Option<f64>,
+    pub contact_pairs: f64,
+    pub overlap_pairs: f64,
+    pub min_separation: Option<f64>,
+    pub rms_position: f64,
+    pub rms_theta: f64,
+    pub rms_range: f64,
+    pub mean_nees: Option<f64>,
+}
+
+impl RunRow {
+    pub fn from_result(r: &RunResult) -> Self {
+        let firsts: Vec<f64> = r.first_arrival_time.iter().flatten().copied().collect();
+        let w = &r.estimation.windows;
+        let n: f64 = w.iter().map(|w| w.samples as f64).sum();
+        let rms = |f: &dyn Fn(&crate::output::estimation::WindowRms) -> f64| -> f64 {
+            if n > 0.0 { (w.iter().map(|w| f(w) * w.samples as f64).sum::<f64>() / n).sqrt() } else { 0.0 }
+        };
+        Self {
+            arrived: r.arrived as f64,
+            ever: r.ever_arrived as f64,
+            agents: r.agents as f64,
+            first_mean: (!firsts.is_empty()).then(|| firsts.iter().sum::<f64>() / firsts.len() as f64),
+            first_median: (!firsts.is_empty()).then(|| median(&firsts)),
+            first_max: firsts.iter().copied().reduce(f64::max),
+            contact_pairs: r.collisions.contact_pairs as f64,
+            overlap_pairs: r.collisions.overlap_pairs as f64,
+            min_separation: r.min_separation.as_ref().map(|m| m.distance),
+            rms_position: rms(&|w| w.x * w.x + w.y * w.y),
+            rms_theta: rms(&|w| w.theta * w.theta),
+            rms_range: rms(&|w| w.range * w.range),
+            mean_nees: r.estimation.mean_nees,
+        }
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:?}")).unwrap_or_default()
+}
+
+/// Statistics of one quantity over a condition's runs.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Stat {
+    pub mean: f64,
+    pub sd: f64,
+    pub ci95_lo: f64,
+    pub ci95_hi: f64,
+    pub min: f64,
+    pub median: f64,
+    pub max: f64,
+}
+
+pub fn stat(xs: &[f64]) -> Stat {
+    let (mean, sd, half) = mean_sd_ci(xs);
+    let min = xs.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Stat { mean, sd, ci95_lo: mean - half, ci95_hi: mean + half, min, median: median(xs), max }
+}
+
+/// One condition's summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConditionSummary {
+    pub condition: String,
+    pub keys: Vec<(String, String)>,
+    pub runs: usize,
+    pub agents: f64,
+    pub arrived: Stat,
+    pub ever_arrived: Stat,
+    pub contact_pairs: Stat,
+    pub overlap_pairs: Stat,
+    pub min_separation: Option<Stat>,
+    pub rms_position: Stat,
+    pub mean_nees: Option<Stat>,
+    /// `[t, mean, ci95_lo, ci95_hi]` of the arrival count, at most 400 points.
+    pub arrival_curve: Vec<[f64; 4]>,
+}
+
+pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummary> {
+    conds
+        .iter()
+        .enumerate()
+        .filter_map(|(c, cond)| {
+            let mine: Vec<&Sample> = samples.iter().filter(|s| s.condition == c).collect();
+            if mine.is_empty() {
+                return None;
+            }
+            let rows: Vec<RunRow> = mine.iter().map(|s| RunRow::from_result(&s.result)).collect();
+            let col = |f: &dyn Fn(&RunRow) -> f64| -> Vec<f64> { rows.iter().map(f).collect() };
+            let opt_col = |f: &dyn Fn(&RunRow) -> Option<f64>| -> Option<Stat> {
+                let v: Vec<f64> = rows.iter().filter_map(f).collect();
+                (!v.is_empty()).then(|| stat(&v))
+            };
+            let ticks = mine.iter().map(|s| s.curve.len()).min().unwrap_or(0);
+            let step = ticks.div_ceil(400).max(1);
+            let dt = cond.scenario.dt;
+            let arrival_curve = (0..ticks)
+                .step_by(step)
+                .chain(std::iter::once(ticks.saturating_sub(1)))
+                .filter(|&k| k < ticks)
+                .map(|k| {
+                    let v: Vec<f64> = mine.iter().map(|s| f64::from(s.curve[k])).collect();
+                    let (m, _, h) = mean_sd_ci(&v);
+                    let h = if h.is_finite() { h } else { 0.0 };
+                    [crate::output::writer::time_text(k as f64 * dt), m, m - h, m + h]
+                })
+                .collect::<Vec<_>>();
+            let mut arrival_curve = arrival_curve;
+            arrival_curve.dedup_by(|a, b| a[0] == b[0]);
+            Some(ConditionSummary {
+                condition: cond.label.clone(),
+                keys: cond.keys.clone(),
+                runs: rows.len(),
+                agents: rows[0].agents,
+                arrived: stat(&col(&|r| r.arrived)),
+                ever_arrived: stat(&col(&|r| r.ever)),
+                contact_pairs: stat(&col(&|r| r.contact_pairs)),
+                overlap_pairs: stat(&col(&|r| r.overlap_pairs)),
+                min_separation: opt_col(&|r| r.min_separation),
+                rms_position: stat(&col(&|r| r.rms_position)),
+                mean_nees: opt_col(&|r| r.mean_nees),
+                arrival_curve,
+            })
+        })
+        .collect()
+}
+
+/// The sweep keys in column order.
+fn key_names(conds: &[Condition]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for c in conds {
+        for (k, _) in &c.keys {
+            if !names.contains(k) {
+                names.push(k.clone());
+            }
+        }
+    }
+    names
+}
+
+fn key_cells(cond: &Condition, names: &[String]) -> String {
+    names
+        .iter()
+        .map(|n| cond.keys.iter().find(|(k, _)| k == n).map(|(_, v)| csv_cell(v)).unwrap_or_default())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn csv_cell(v: &str) -> String {
+    if v.contains(',') || v.contains('"') { format!("\"{}\"", v.replace('"', "\"\"")) } else { v.to_string() }
+}
+
+/// Writes `runs.csv`.
+pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Result<()> {
+    let names = key_names(conds);
+    let mut out = String::new();
+    let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
+    let _ = writeln!(
+        out,
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees"
+    );
+    for s in samples {
+        let c = &conds[s.condition];
+        let r = RunRow::from_result(&s.result);
+        let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
+        let _ = writeln!(
+            out,
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{}",
+            s.condition,
+            s.run,
+            s.seed,
+            r.agents,
+            r.arrived,
+            r.ever,
+            opt(r.first_mean),
+            opt(r.first_median),
+            opt(r.first_max),
+            r.contact_pairs,
+            r.overlap_pairs,
+            opt(r.min_separation),
+            r.rms_position,
+            r.rms_theta,
+            r.rms_range,
+            opt(r.mean_nees),
+        );
+    }
+    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Writes `conditions.csv`.
+pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSummary]) -> Result<()> {
+    let names = key_names(conds);
+    let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
+    let mut out = format!(
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean\n"
+    );
+    for s in sums {
+        let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
+        let idx = conds.iter().position(|x| x.label == s.condition).unwrap_or(0);
+        let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
+        let a = &s.arrived;
+        let _ = writeln!(
+            out,
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{}",
+            s.runs,
+            s.agents,
+            a.mean,
+            a.sd,
+            a.ci95_lo,
+            a.ci95_hi,
+            a.min,
+            a.median,
+            a.max,
+            s.ever_arrived.mean,
+            s.contact_pairs.mean,
+            s.overlap_pairs.mean,
+            s.min_separation.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
+            s.rms_position.mean,
+            s.mean_nees.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
+        );
+    }
+    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// `arrival_curves.png`: mean arrival count over time with its 95 % band, one colour per
+/// condition.
+pub fn plot_curves(path: &Path, sums: &[ConditionSummary]) -> Result<(), Box<dyn std::error::Error>> {
+    crate::figures::ensure_font_public();
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let t_max = sums.iter().filter_map(|s| s.arrival_curve.last().map(|p| p[0])).fold(1.0, f64::max);
+    let y_max = sums.iter().map(|s| s.agents).fold(1.0, f64::max);
+    let mut c = ChartBuilder::on(&root)
+        .caption("Mean number of MRVs at the target, 95 % confidence band", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_max, 0.0..y_max * 1.05)?;
+    c.configure_mesh().x_desc("time (s)").y_desc("MRVs within the arrival radius").draw()?;
+    for (k, s) in sums.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        let band: Vec<(f64, f64)> = s
+            .arrival_curve
+            .iter()
+            .map(|p| (p[0], p[3]))
+            .chain(s.arrival_curve.iter().rev().map(|p| (p[0], p[2])))
+            .collect();
+        c.draw_series([Polygon::new(band, color.mix(0.2).filled())])?;
+        c.draw_series(LineSeries::new(s.arrival_curve.iter().map(|p| (p[0], p[1])), color.stroke_width(2)))?
+            .label(format!(
+                "{} ({:.1} ± {:.1})",
+                s.condition,
+                s.arrived.mean,
+                (s.arrived.ci95_hi - s.arrived.mean).abs()
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// `arrivals_hist.png`: histogram of the final arrival count, one panel per condition.
+pub fn plot_histograms(
+    path: &Path,
+    sums: &[ConditionSummary],
+    samples: &[Sample],
+    conds: &[Condition],
+) -> Result<(), Box<dyn std::error::Error>> {
+    crate::figures::ensure_font_public();
+    let cols = sums.len().clamp(1, 3);
+    let rows = sums.len().div_ceil(cols).max(1);
+    let root = BitMapBackend::new(path, (360 * cols as u32, 260 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let panels = root.split_evenly((rows, cols));
+    for (k, (panel, s)) in panels.iter().zip(sums).enumerate() {
+        let c_idx = conds.iter().position(|c| c.label == s.condition).unwrap_or(0);
+        let values: Vec<u32> =
+            samples.iter().filter(|x| x.condition == c_idx).map(|x| x.result.arrived as u32).collect();
+        let n_max = s.agents as u32;
+        let mut counts = vec![0u32; n_max as usize + 1];
+        for v in &values {
+            counts[(*v).min(n_max) as usize] += 1;
+        }
+        let top = counts.iter().copied().max().unwrap_or(1).max(1);
+        let mut c = ChartBuilder::on(panel)
+            .caption(&s.condition, ("sans-serif", 13))
+            .margin(6)
+            .x_label_area_size(28)
+            .y_label_area_size(36)
+            .build_cartesian_2d(0u32..n_max + 1, 0u32..top + top / 5 + 1)?;
+        c.configure_mesh().x_desc("MRVs arrived").y_desc("runs").light_line_style(WHITE).draw()?;
+        let color = PALETTE[k % PALETTE.len()];
+        c.draw_series(
+            counts
+                .iter()
+                .enumerate()
+                .filter(|(_, n)| **n > 0)
+                .map(|(v, n)| Rectangle::new([(v as u32, 0), (v as u32 + 1, *n)], color.filled())),
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
