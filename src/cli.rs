@@ -27,6 +27,8 @@ pub enum Command {
     Agent(AgentArgs),
     /// Monte Carlo over seeds and parameter sweeps: the report's stochastic model of arrivals.
     Mc(McArgs),
+    /// Regenerate docs/study.md: arrival statistics and the checks of the report's claims.
+    Study(StudyArgs),
     /// Measure the engine, the transport and the baselines; print a markdown table.
     Bench(BenchArgs),
     /// Redraw every figure of a run folder from its recording (`run.bin`).
@@ -212,6 +214,21 @@ pub struct McArgs {
     #[arg(long, value_name = "SPEEDUP")]
     pub realtime: Option<f64>,
     /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct StudyArgs {
+    /// Runs per condition (the estimator parts use at least 10 seeds).
+    #[arg(long, default_value_t = 100)]
+    pub runs: u32,
+    /// Folder that receives study.md and study/*.png.
+    #[arg(long, default_value = "docs")]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
     #[arg(long, short)]
     pub quiet: bool,
 }

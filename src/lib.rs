@@ -15,4 +15,5 @@ pub mod recording;
 pub mod runtime;
 pub mod scenario_source;
 pub mod stats;
+pub mod study;
 pub mod view;

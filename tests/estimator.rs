@@ -1,26 +1,14 @@
 //! The report's estimators: Fig. 2 convergence, Fig. 3 learning, NEES consistency.
 
-use model::{InitialConditions, Scenario};
-use mrv_swarm::engine::{FnSink, simulate};
-use mrv_swarm::output::estimation::{errors, nees};
-use mrv_swarm::stats::mean_chi2_bounds;
-use world::FaultPlan;
+use model::Scenario;
+use mrv_swarm::output::estimation::errors;
+use mrv_swarm::study::{nees_consistency, posterior as study_posterior};
 
 use crate::util::scenario;
 
 /// Posterior samples of MRV 0: `(t, truth, estimate, covariance)` at every update.
 fn posterior(s: &Scenario) -> Vec<(f64, [f64; 3], [f64; 3], [f64; 6])> {
-    let ic = InitialConditions::generate(s);
-    let mut out = Vec::new();
-    let mut sink = FnSink(|v: &world::TickView<'_>| {
-        let c = &v.commands[0];
-        if c.update_dim > 0 {
-            let p = v.world.poses()[0];
-            out.push((v.time, [p.x, p.y, p.z], c.estimate, c.covariance));
-        }
-    });
-    simulate(s, &ic, &FaultPlan::default(), &mut sink).expect("run");
-    out
+    study_posterior(s).expect("run")
 }
 
 fn rms(v: impl Iterator<Item = f64>) -> f64 {
@@ -68,35 +56,13 @@ fn fig3_range_and_relative_heading_are_learnt() {
     }
 }
 
-/// Mean NEES over `seeds` runs at each posterior tick after 1 s; returns (fraction of ticks
-/// inside the two-sided 95 % bounds, overall mean).
-fn nees_check(set: &[&str], seeds: u64) -> (f64, f64, (f64, f64)) {
-    let base = scenario("fig2", None, set);
-    let runs: Vec<Vec<f64>> = (1..=seeds)
-        .map(|seed| {
-            let mut s = base.clone();
-            s.seed = seed;
-            posterior(&s)
-                .iter()
-                .filter(|p| p.0 >= 1.0)
-                .map(|p| nees(&p.1, &p.2, &p.3).expect("P is positive definite"))
-                .collect()
-        })
-        .collect();
-    let ticks = runs.iter().map(Vec::len).min().expect("runs");
-    let bounds = mean_chi2_bounds(3.0, seeds as f64);
-    let means: Vec<f64> = (0..ticks).map(|k| runs.iter().map(|r| r[k]).sum::<f64>() / seeds as f64).collect();
-    let inside = means.iter().filter(|m| **m >= bounds.0 && **m <= bounds.1).count() as f64 / ticks as f64;
-    (inside, means.iter().sum::<f64>() / ticks as f64, bounds)
-}
-
 #[test]
 fn full_state_filter_is_consistent_when_world_and_filter_read_sigma_alike() {
     // 100 seeds, 20 s (200 posterior ticks each): matched readings pass the χ² test…
     for reading in ["density", "per_sample"] {
-        let set = [format!("noise.process_noise={reading}"), "duration=20".to_string()];
-        let set: Vec<&str> = set.iter().map(String::as_str).collect();
-        let (inside, mean, b) = nees_check(&set, 100);
+        let set = vec![format!("noise.process_noise={reading}"), "duration=20".to_string()];
+        let c = nees_consistency(&set, 100).expect("runs");
+        let (inside, mean, b) = (c.inside, c.mean_nees, c.bounds);
         eprintln!(
             "matched {reading}: mean NEES {mean:.3}, {:.1} % of ticks inside [{:.2}, {:.2}]",
             inside * 100.0,
@@ -111,13 +77,13 @@ fn full_state_filter_is_consistent_when_world_and_filter_read_sigma_alike() {
     }
     // …and a mismatch between the world's and the filter's reading of σ_ω fails it.
     for (world, filter) in [("per_sample", "density"), ("density", "per_sample")] {
-        let set = [
+        let set = vec![
             format!("noise.process_noise={world}"),
             format!("estimator.process_noise={filter}"),
             "duration=20".to_string(),
         ];
-        let set: Vec<&str> = set.iter().map(String::as_str).collect();
-        let (inside, mean, b) = nees_check(&set, 100);
+        let c = nees_consistency(&set, 100).expect("runs");
+        let (inside, mean, b) = (c.inside, c.mean_nees, c.bounds);
         eprintln!(
             "world {world} / filter {filter}: mean NEES {mean:.3}, {:.1} % inside [{:.2}, {:.2}]",
             inside * 100.0,
@@ -130,4 +96,27 @@ fn full_state_filter_is_consistent_when_world_and_filter_read_sigma_alike() {
             inside * 100.0
         );
     }
+}
+
+#[test]
+fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
+    // The Euler form of Eq. 12 loses positive definiteness at dt = 0.4 s (see the agents unit
+    // test); with the discrete form the full-state swarm filters are consistent.
+    let s = scenario("fig10", Some("cooperation"), &["measurement=full", "duration=100"]);
+    let (r, _) = mrv_swarm::mc::run_in_process(&s).expect("run");
+    let nees = r.estimation.mean_nees.expect("NEES");
+    assert!((2.5..3.5).contains(&nees), "mean NEES {nees}");
+}
+
+#[test]
+fn study_smoke_writes_the_page() {
+    let d = crate::util::tmp();
+    let o = mrv_swarm::study::StudyOptions { runs: 2, out: d.path().to_path_buf(), jobs: 2, quiet: true };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let page = mrv_swarm::study::run_study(&o, &stop).expect("study");
+    let text = std::fs::read_to_string(page).expect("study.md");
+    for needle in ["## Arrivals", "## Estimator consistency", "## Fig. 3", "mirror image", "| 0.10 s |"] {
+        assert!(text.contains(needle), "{needle}");
+    }
+    assert!(d.path().join("study").join("arrivals_truth.png").exists());
 }

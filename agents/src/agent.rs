@@ -8,7 +8,7 @@ use model::{Cov2, Cov3, MrvStart, Pose, TrackRates, Vehicle};
 
 use crate::controller::{prescribed_track_rates, track_rates};
 use crate::cooperation::{Gains, potential_gradient};
-use crate::ekf::{FilterState, predict, update};
+use crate::ekf::{FilterState, Propagation, predict, update};
 use crate::measurement::{full_state, heading_only, range_heading};
 
 /// Everything an agent needs from the scenario, precomputed once.
@@ -27,6 +27,7 @@ struct Config {
     lambda_full: Vector3<f64>,
     lambda_partial: Vector2<f64>,
     joseph: bool,
+    propagation: Propagation,
 }
 
 impl Config {
@@ -49,6 +50,10 @@ impl Config {
             lambda_full: Vector3::new(sq(s.noise.sigma_full[0]), sq(s.noise.sigma_full[1]), sq(s.noise.sigma_full[2])),
             lambda_partial: Vector2::new(sq(s.noise.sigma_partial[0]), sq(s.noise.sigma_partial[1])),
             joseph: s.estimator.joseph,
+            propagation: match s.estimator.propagation {
+                model::scenario::CovariancePropagation::Euler => Propagation::Euler,
+                model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
+            },
         }
     }
 }
@@ -136,7 +141,7 @@ impl Agent {
         if s.has(sf::ODOMETRY) {
             let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
             if w_m.iter().all(|v| v.is_finite()) {
-                self.filter = predict(&self.filter, &w_m, c.dt, &c.q, &c.vehicle);
+                self.filter = predict(&self.filter, &w_m, c.dt, &c.q, &c.vehicle, c.propagation);
             }
         }
         if !s.has(sf::FIX) {

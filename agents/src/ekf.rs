@@ -9,6 +9,7 @@
 use nalgebra::{Matrix3, SMatrix, SVector};
 
 use model::kinematics::{euler_step, f12_block, g1_block, g2_block};
+
 use model::{Cov2, Cov3, Pose, TrackRates, Vehicle};
 
 /// Estimate and covariance of one MRV's filter.
@@ -77,15 +78,38 @@ pub fn covariance_rate_partitioned(p: &Cov3, theta: f64, w_m: &TrackRates, q: &C
     )
 }
 
+/// How the covariance is carried over one step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Propagation {
+    /// Eq. 11 by explicit Euler: `P + dt·Ṗ` with `Ṗ` of Eq. 12 (via Eq. 19), as the report
+    /// integrates it. It drops `dt²·F P Fᵀ` and can lose positive definiteness when `dt·‖F‖` is
+    /// not small (measured: the Fig. 10 step, 0.4 s, with MRVs turning back and forth at the
+    /// target).
+    Euler,
+    /// The covariance of the Euler state step itself: `Φ P Φᵀ + dt·G Q Gᵀ` with `Φ = I + dt·F`,
+    /// i.e. the Euler form plus `dt²·F₁₂F₁₂ᵀ·P₂₂` in the position block. Positive
+    /// semi-definite for any step.
+    Discrete,
+}
+
 /// Eqs. 3 and 11–12: propagates state and covariance over one odometry period `dt` by
 /// explicit Euler, with the measured track rates `ω_m` as the reference input (Eq. 7).
 ///
 /// `q` is the `Q` that enters Eq. 12 (a density, rad²/s); `F` and `G` are evaluated at the
 /// estimate at the start of the step, which is what the Euler step linearises about.
-pub fn predict(s: &FilterState, w_m: &TrackRates, dt: f64, q: &Cov2, v: &Vehicle) -> FilterState {
+pub fn predict(s: &FilterState, w_m: &TrackRates, dt: f64, q: &Cov2, v: &Vehicle, how: Propagation) -> FilterState {
     let theta = s.x.z;
     let p_dot = covariance_rate_partitioned(&s.p, theta, w_m, q, v);
-    let p = s.p + p_dot * dt;
+    let mut p = s.p + p_dot * dt;
+    if how == Propagation::Discrete {
+        let a = f12_block(theta, w_m, v) * dt;
+        let extra = a * a.transpose() * s.p[(2, 2)];
+        for i in 0..2 {
+            for j in 0..2 {
+                p[(i, j)] += extra[(i, j)];
+            }
+        }
+    }
     FilterState { x: euler_step(&s.x, w_m, dt, v), p: symmetrise(&p) }
 }
 
@@ -165,6 +189,50 @@ mod tests {
     }
 
     #[test]
+    fn discrete_propagation_is_the_exact_covariance_of_the_euler_step() {
+        let p = Matrix3::new(0.004, 0.0, 0.0030, 0.0, 0.004, 0.0, 0.0030, 0.0, 0.0025);
+        let s = FilterState { x: Pose::new(0.3, -1.2, 0.4), p };
+        let v = Vehicle::default();
+        let w = TrackRates::new(-3.2, -2.9);
+        let q = Matrix2::identity() * 0.01;
+        let discrete = predict(&s, &w, 0.4, &q, &v, Propagation::Discrete);
+        let mut phi = Matrix3::identity();
+        let f12 = f12_block(s.x.z, &w, &v);
+        phi[(0, 2)] = 0.4 * f12.x;
+        phi[(1, 2)] = 0.4 * f12.y;
+        let g = model::g_jacobian(s.x.z, &v);
+        let direct = phi * p * phi.transpose() + g * q * g.transpose() * 0.4;
+        assert_relative_eq!(discrete.p, direct, epsilon = 1e-12);
+    }
+
+    /// What happened to MRV 25 of fig10 (seed 1) at the target: it drives back and forth at
+    /// 0.8 m/s, dt = 0.4 s, with a full-state fix every tick. Euler of Eq. 12 loses positive
+    /// definiteness; the covariance of the Euler step never does.
+    #[test]
+    fn euler_of_eq12_breaks_at_the_fig10_step_and_the_discrete_form_does_not() {
+        let v = Vehicle::default();
+        let q = Matrix2::identity() * 0.01;
+        let lam = Vector3::new(0.01, 0.01, 1e-4);
+        let lost = |how: Propagation| -> Option<usize> {
+            let mut s = FilterState { x: Pose::new(0.0, 0.0, 1.7), p: Cov3::identity() * 25.0 };
+            for k in 0..400 {
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let w = TrackRates::new(3.2 * sign, 3.0 * sign);
+                s = predict(&s, &w, 0.4, &q, &v, how);
+                if s.p.cholesky().is_none() {
+                    return Some(k);
+                }
+                let nu = Vector3::new(0.0, 0.0, 0.0);
+                s = update(&s, nu, &Matrix3::identity(), &lam, false).ok()?.0;
+                s.x.z += 0.05 * sign; // the heading swings as in the cluster
+            }
+            None
+        };
+        assert!(lost(Propagation::Euler).is_some(), "Euler kept P positive definite");
+        assert_eq!(lost(Propagation::Discrete), None);
+    }
+
+    #[test]
     fn full_state_update_with_huge_prior_jumps_to_the_measurement() {
         let s = FilterState { x: Pose::zeros(), p: Cov3::identity() * 100.0 };
         let z = Vector3::new(-10.0, 9.0, 0.3);
@@ -195,7 +263,7 @@ mod tests {
         let q = Matrix2::identity() * 0.01;
         let mut st = s;
         for _ in 0..100 {
-            st = predict(&st, &TrackRates::new(2.0, 2.5), 0.01, &q, &v);
+            st = predict(&st, &TrackRates::new(2.0, 2.5), 0.01, &q, &v, Propagation::Euler);
         }
         assert!(st.p[(2, 2)] > s.p[(2, 2)]);
         assert!(st.p[(0, 0)] > s.p[(0, 0)]);

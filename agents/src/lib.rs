@@ -19,4 +19,4 @@ pub mod potential;
 pub mod process;
 
 pub use agent::Agent;
-pub use ekf::{EkfError, FilterState, Innovation};
+pub use ekf::{EkfError, FilterState, Innovation, Propagation};

@@ -23,6 +23,20 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Clean(a) => clean::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Mc(a) => mc::run(&a),
+        Command::Study(a) => {
+            if a.runs == 0 || a.jobs == Some(0) {
+                return Err(crate::errors::bad_input("--runs and --jobs must be at least 1"));
+            }
+            let o = crate::study::StudyOptions {
+                runs: a.runs,
+                out: a.out.clone(),
+                jobs: a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+                quiet: a.quiet,
+            };
+            let path = crate::study::run_study(&o, crate::runtime::signals::install())?;
+            println!("{}", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::View(a) => {
             let path = crate::view::write_view(&a.dir)?;
             println!("{}", path.display());

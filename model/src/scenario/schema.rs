@@ -326,6 +326,18 @@ pub struct Estimator {
     pub joseph: bool,
     /// The filter's reading of `σ_ω`; `same` (default) follows `noise.process_noise`.
     pub process_noise: FilterProcessNoise,
+    /// How the covariance is carried over a step: `discrete` (default), the covariance of the
+    /// Euler state step, positive semi-definite for any `dt`; or `euler`, Eq. 12 integrated by
+    /// Euler as the report does, which loses positive definiteness at the Fig. 10 step.
+    pub propagation: CovariancePropagation,
+}
+
+/// See [`Estimator::propagation`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CovariancePropagation {
+    Discrete,
+    Euler,
 }
 
 impl Default for Estimator {
@@ -336,6 +348,7 @@ impl Default for Estimator {
             p0: [25.0, 25.0, 0.01],
             joseph: false,
             process_noise: FilterProcessNoise::Same,
+            propagation: CovariancePropagation::Discrete,
         }
     }
 }

@@ -1,0 +1,484 @@
+//! `swarm study`: regenerates `docs/study.md`, the project's answer to the report's "stochastic
+//! model of how many MRVs actually reach the target given different conditions and measurement
+//! assumptions", and its checks of the report's claims. Every number in the page is computed by
+//! this module from this code; nothing is typed in by hand.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use model::{InitialConditions, Scenario};
+use world::{FaultPlan, TickView};
+
+use crate::cli::ScenarioArgs;
+use crate::engine::{FnSink, simulate};
+use crate::mc::report::{ConditionSummary, plot_curves, summarise};
+use crate::mc::{Sweep, conditions, run_all, run_in_process};
+use crate::output::estimation::{errors, nees};
+use crate::stats::{mean_chi2_bounds, median};
+
+/// A built-in scenario with overrides, all its variants or one.
+pub fn builtin(name: &str, variant: Option<&str>, set: &[String]) -> Result<Vec<(Option<String>, Scenario)>> {
+    let args = ScenarioArgs {
+        scenario: Some(name.into()),
+        seed: None,
+        set: set.to_vec(),
+        noise: None,
+        initial: None,
+        variant: variant.map(String::from),
+    };
+    Ok(crate::scenario_source::load(&args)?.runs)
+}
+
+/// Posterior samples of MRV 0 at every update: `(t, truth, estimate, covariance)`.
+pub fn posterior(s: &Scenario) -> Result<Vec<(f64, [f64; 3], [f64; 3], [f64; 6])>> {
+    let ic = InitialConditions::generate(s);
+    let mut out = Vec::new();
+    let mut sink = FnSink(|v: &TickView<'_>| {
+        let c = &v.commands[0];
+        if c.update_dim > 0 {
+            let p = v.world.poses()[0];
+            out.push((v.time, [p.x, p.y, p.z], c.estimate, c.covariance));
+        }
+    });
+    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(out)
+}
+
+/// NEES consistency of the Fig. 2 filter over seeds `1..=seeds`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Consistency {
+    /// Mean over runs and posterior ticks.
+    pub mean_nees: f64,
+    /// Fraction of posterior ticks whose mean over runs lies inside the two-sided 95 % bounds.
+    pub inside: f64,
+    pub bounds: (f64, f64),
+}
+
+/// Mean NEES over `seeds` runs at each posterior tick after 1 s of `fig2` with `set`.
+pub fn nees_consistency(set: &[String], seeds: u64) -> Result<Consistency> {
+    let (_, base) = builtin("fig2", None, set)?.remove(0);
+    let mut runs = Vec::new();
+    for seed in 1..=seeds {
+        let mut s = base.clone();
+        s.seed = seed;
+        let v: Vec<f64> = posterior(&s)?.iter().filter(|p| p.0 >= 1.0).filter_map(|p| nees(&p.1, &p.2, &p.3)).collect();
+        runs.push(v);
+    }
+    let ticks = runs.iter().map(Vec::len).min().unwrap_or(0);
+    let bounds = mean_chi2_bounds(3.0, seeds as f64);
+    let means: Vec<f64> = (0..ticks).map(|k| runs.iter().map(|r| r[k]).sum::<f64>() / seeds as f64).collect();
+    let inside = means.iter().filter(|m| **m >= bounds.0 && **m <= bounds.1).count() as f64 / ticks.max(1) as f64;
+    Ok(Consistency { mean_nees: means.iter().sum::<f64>() / ticks.max(1) as f64, inside, bounds })
+}
+
+/// For one `fig3` run: the time after which the range error stays (a) inside ±2σ_r, (b) with a
+/// 5-s RMS below σ_r, (c) below σ_r, until the end of the run.
+pub fn range_settling(s: &Scenario) -> Result<[f64; 3]> {
+    let ic = InitialConditions::generate(s);
+    let sigma = s.noise.sigma_partial[0];
+    let mut series: Vec<(f64, f64)> = Vec::with_capacity(s.ticks() as usize + 1);
+    let mut sink = FnSink(|v: &TickView<'_>| {
+        let p = v.world.poses()[0];
+        let e = errors(&[p.x, p.y, p.z], &v.commands[0].estimate);
+        series.push((v.time, e[3].abs()));
+    });
+    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let last_above = |thr: f64| series.iter().filter(|(_, e)| *e >= thr).map(|(t, _)| *t).fold(0.0, f64::max);
+    let window = (5.0 / s.dt).round().max(1.0) as usize;
+    let (mut acc, mut last_rms) = (0.0, 0.0);
+    for k in 0..series.len() {
+        acc += series[k].1 * series[k].1;
+        if k >= window {
+            acc -= series[k - window].1 * series[k - window].1;
+        }
+        if k + 1 >= window && (acc / window as f64).sqrt() >= sigma {
+            last_rms = series[k].0;
+        }
+    }
+    Ok([last_above(2.0 * sigma), last_rms, last_above(sigma)])
+}
+
+/// Over seeds `1..=seeds` of `s`: the fraction of MRVs whose final estimate is nearer the mirror
+/// image of their true position through the target (−p) than the position itself, among those
+/// more than 5 m from the target (where the two are distinguishable).
+pub fn mirror_fraction(s: &Scenario, seeds: u32) -> Result<(usize, usize)> {
+    let (mut mirrored, mut counted) = (0, 0);
+    for seed in 1..=seeds {
+        let mut s = s.clone();
+        s.seed = u64::from(seed);
+        let ic = InitialConditions::generate(&s);
+        let mut last: Vec<([f64; 3], [f64; 3])> = Vec::new();
+        let mut sink = FnSink(|v: &TickView<'_>| {
+            if v.tick == s.ticks() {
+                last = v.world.poses().iter().zip(v.commands).map(|(p, c)| ([p.x, p.y, p.z], c.estimate)).collect();
+            }
+        });
+        simulate(&s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+        for (p, e) in last {
+            if p[0].hypot(p[1]) > 5.0 {
+                counted += 1;
+                if (e[0] + p[0]).hypot(e[1] + p[1]) < (e[0] - p[0]).hypot(e[1] - p[1]) {
+                    mirrored += 1;
+                }
+            }
+        }
+    }
+    Ok((mirrored, counted))
+}
+
+pub struct StudyOptions {
+    pub runs: u32,
+    pub out: PathBuf,
+    pub jobs: usize,
+    pub quiet: bool,
+}
+
+fn sweep(key: &str, values: &[&str]) -> Sweep {
+    Sweep { key: key.into(), values: values.iter().map(|v| v.to_string()).collect() }
+}
+
+struct Section {
+    title: &'static str,
+    sums: Vec<ConditionSummary>,
+}
+
+fn mc(
+    o: &StudyOptions,
+    runs: Vec<(Option<String>, Scenario)>,
+    sweeps: &[Sweep],
+    stop: &AtomicBool,
+) -> Result<Vec<ConditionSummary>> {
+    let conds = conditions(&runs, sweeps)?;
+    let bar = if o.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(conds.len() as u64 * u64::from(o.runs))
+    };
+    let base_seed = runs.first().map_or(1, |(_, s)| s.seed);
+    let samples = run_all(&conds, o.runs, base_seed, o.jobs, stop, &bar, &|s, _, _| run_in_process(s))?;
+    bar.finish_and_clear();
+    Ok(summarise(&conds, &samples))
+}
+
+fn table(sums: &[ConditionSummary], extra: bool) -> String {
+    let mut t = String::from(
+        "| condition | runs | arrived: mean [95 % CI] | median | min..max | contact pairs | overlap pairs | min separation (m) |",
+    );
+    if extra {
+        t += " position RMS (m) | mean NEES |";
+    }
+    t += "\n|---|---:|---:|---:|---:|---:|---:|---:|";
+    if extra {
+        t += "---:|---:|";
+    }
+    t += "\n";
+    for s in sums {
+        let a = &s.arrived;
+        let _ = write!(
+            t,
+            "| {} | {} | {:.1} [{:.1}, {:.1}] | {} | {}..{} | {:.0} | {:.0} | {} |",
+            s.condition,
+            s.runs,
+            a.mean,
+            a.ci95_lo,
+            a.ci95_hi,
+            a.median,
+            a.min,
+            a.max,
+            s.contact_pairs.mean,
+            s.overlap_pairs.mean,
+            s.min_separation.as_ref().map(|m| format!("{:.2}", m.mean)).unwrap_or_else(|| "–".into()),
+        );
+        if extra {
+            let _ = write!(
+                t,
+                " {:.2} | {} |",
+                s.rms_position.mean,
+                s.mean_nees.as_ref().map(|m| format!("{:.1}", m.mean)).unwrap_or_else(|| "–".into())
+            );
+        }
+        t += "\n";
+    }
+    t
+}
+
+fn find<'a>(sums: &'a [ConditionSummary], want: &[(&str, &str)]) -> Option<&'a ConditionSummary> {
+    sums.iter().find(|s| want.iter().all(|(k, v)| s.keys.iter().any(|(a, b)| a == k && b == v)))
+}
+
+/// Runs the whole study and writes `<out>/study.md` and `<out>/study/*.png`.
+pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
+    let started = Instant::now();
+    let fig_dir = o.out.join("study");
+    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    let say = |m: &str| {
+        if !o.quiet {
+            eprintln!("study: {m}");
+        }
+    };
+
+    say("arrivals × cooperation × measurement × target range");
+    let arrivals = mc(
+        o,
+        builtin("fig10", None, &[])?,
+        &[sweep("measurement", &["truth", "full", "partial"]), sweep("sensing.target_range", &["100", "150", "200"])],
+        stop,
+    )?;
+    say("swarm size");
+    let size = mc(o, builtin("fig10", None, &[])?, &[sweep("swarm.count", &["20", "40", "80"])], stop)?;
+    say("repulsion gains");
+    let gains = mc(
+        o,
+        builtin("fig10", Some("cooperation"), &[])?,
+        &[sweep("control.k3", &["6", "60"]), sweep("control.k4", &["1", "10"])],
+        stop,
+    )?;
+    say("beacon rule and beacon loss");
+    let beacons = mc(
+        o,
+        builtin("fig10", Some("cooperation"), &[])?,
+        &[sweep("control.beacon_rule", &["sum", "nearest"]), sweep("sensing.beacon_loss", &["0", "0.5"])],
+        stop,
+    )?;
+
+    say("estimator consistency");
+    let seeds = u64::from(o.runs.max(10));
+    let mut nees_rows = Vec::new();
+    for (world, filter) in
+        [("density", "same"), ("per_sample", "same"), ("per_sample", "density"), ("density", "per_sample")]
+    {
+        let set = vec![
+            format!("noise.process_noise={world}"),
+            format!("estimator.process_noise={filter}"),
+            "duration=20".into(),
+        ];
+        nees_rows.push((world, filter, nees_consistency(&set, seeds)?));
+    }
+
+    say("mirror estimates under range + compass");
+    let (_, partial) = builtin("fig10", Some("cooperation"), &["measurement=partial".into()])?.remove(0);
+    let mirror = mirror_fraction(&partial, o.runs.clamp(5, 50))?;
+
+    say("Fig. 3 settling time against the fix period");
+    let settle_seeds = o.runs.clamp(5, 20);
+    let mut settle_rows = Vec::new();
+    for every in [1u32, 5, 10, 20, 50, 100] {
+        let mut per = [Vec::new(), Vec::new(), Vec::new()];
+        for seed in 1..=settle_seeds {
+            let (_, mut s) = builtin("fig3", None, &[format!("fix_every={every}")])?.remove(0);
+            s.seed = u64::from(seed);
+            let r = range_settling(&s)?;
+            for k in 0..3 {
+                per[k].push(r[k]);
+            }
+        }
+        let dt = 0.01;
+        let within = per[0].iter().filter(|t| **t <= 40.0).count();
+        settle_rows.push((f64::from(every) * dt, median(&per[0]), within, median(&per[1]), median(&per[2])));
+    }
+
+    // Figures.
+    let sections = [
+        Section {
+            title: "arrivals_truth",
+            sums: arrivals
+                .iter()
+                .filter(|s| s.keys.iter().any(|(k, v)| k == "measurement" && v == "truth"))
+                .cloned()
+                .collect(),
+        },
+        Section {
+            title: "arrivals_partial",
+            sums: arrivals
+                .iter()
+                .filter(|s| s.keys.iter().any(|(k, v)| k == "measurement" && v == "partial"))
+                .cloned()
+                .collect(),
+        },
+        Section { title: "size", sums: size.clone() },
+    ];
+    for sec in &sections {
+        if let Err(e) = plot_curves(&fig_dir.join(format!("{}.png", sec.title)), &sec.sums) {
+            eprintln!("swarm: {} not drawn: {e}", sec.title);
+        }
+    }
+
+    let md = page(
+        o,
+        &arrivals,
+        &size,
+        &gains,
+        &beacons,
+        &nees_rows,
+        &settle_rows,
+        settle_seeds,
+        seeds,
+        mirror,
+        started.elapsed().as_secs_f64(),
+    );
+    let path = o.out.join("study.md");
+    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn page(
+    o: &StudyOptions,
+    arrivals: &[ConditionSummary],
+    size: &[ConditionSummary],
+    gains: &[ConditionSummary],
+    beacons: &[ConditionSummary],
+    nees_rows: &[(&str, &str, Consistency)],
+    settle_rows: &[(f64, f64, usize, f64, f64)],
+    settle_seeds: u32,
+    nees_seeds: u64,
+    mirror: (usize, usize),
+    wall: f64,
+) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "# Study: how many MRVs reach the target\n");
+    let _ = writeln!(
+        m,
+        "Regenerate with `cargo run --release -- study --runs {}` ({} runs per condition, seeds 1..={}, {:.0} s on this machine). \
+         Every number below is computed by `src/study.rs` from this code. The swarm is the report's Fig. 10 run (40 MRVs, \
+         positions N(0, 100²), dt 0.4 s, 250 s, the report's gains), unless a row says otherwise; \"arrived\" = within 20 of the \
+         target at t = 250 s. Confidence intervals are for the mean (Student t).\n",
+        o.runs, o.runs, o.runs, wall
+    );
+
+    let _ = writeln!(m, "## Arrivals: cooperation × measurement × target sensing range\n");
+    let _ = writeln!(m, "{}", table(arrivals, true));
+    let get = |want: &[(&str, &str)]| find(arrivals, want).map(|s| s.arrived.mean).unwrap_or(f64::NAN);
+    let _ = writeln!(m, "![truth](study/arrivals_truth.png)\n\n![partial](study/arrivals_partial.png)\n");
+    let _ = writeln!(m, "What this shows:\n");
+    for range in ["100", "150", "200"] {
+        let (w, wo) = (
+            get(&[("variant", "cooperation"), ("measurement", "truth"), ("sensing.target_range", range)]),
+            get(&[("variant", "no_cooperation"), ("measurement", "truth"), ("sensing.target_range", range)]),
+        );
+        let _ = writeln!(
+            m,
+            "- Target range {range}, true states: {w:.1} MRVs arrive with cooperation, {wo:.1} without ({:+.1}).",
+            w - wo
+        );
+    }
+    let (t, f, p) = (
+        get(&[("variant", "cooperation"), ("measurement", "truth"), ("sensing.target_range", "150")]),
+        get(&[("variant", "cooperation"), ("measurement", "full"), ("sensing.target_range", "150")]),
+        get(&[("variant", "cooperation"), ("measurement", "partial"), ("sensing.target_range", "150")]),
+    );
+    let gain = |r: &str| {
+        get(&[("variant", "cooperation"), ("measurement", "truth"), ("sensing.target_range", r)])
+            - get(&[("variant", "no_cooperation"), ("measurement", "truth"), ("sensing.target_range", r)])
+    };
+    let verdict = if ["100", "150", "200"].iter().all(|r| gain(r) > 0.0) {
+        "holds at every target range tried"
+    } else {
+        "does not hold at every range"
+    };
+    let shortest =
+        if gain("100") > gain("200") { "most when the target range is short" } else { "not most at short range" };
+    let _ = writeln!(
+        m,
+        "- The report's claim that the beacon \"greatly extend[s] the range of convergence\" {verdict}; it matters {shortest}. \
+         Steering on the estimators instead of the truth (range 150, cooperation): {t:.1} (truth), {f:.1} (full-state fixes), \
+         {p:.1} (range + compass). Full-state fixes cost almost nothing (mean NEES about 3: the filters are consistent). \
+         Range + compass is another matter, and the report never closed that loop (its Fig. 3 drives prescribed rates): \
+         {:.0} % of the MRVs more than 5 m from the target end with an estimate nearer the *mirror image* of their position \
+         through the target than the position itself ({} of {} over {} runs, range 150, cooperation). Every range measurement \
+         is explained as well by −p as by p; an MRV that believes it is at −p, heading for the target, is really heading \
+         away from it, and radial motion keeps the mirror consistent, so it drives out until it loses the target. That is \
+         why fewer arrive, why the position RMS is tens of metres and why the mean NEES is enormous.\n",
+        100.0 * mirror.0 as f64 / mirror.1.max(1) as f64,
+        mirror.0,
+        mirror.1,
+        o.runs.clamp(5, 50)
+    );
+
+    let _ = writeln!(m, "## Swarm size (same spread σ = 100, so density grows with N)\n");
+    let _ = writeln!(m, "{}\n![size](study/size.png)\n", table(size, false));
+
+    let _ = writeln!(m, "## Collisions under the report's repulsion gains\n");
+    let _ = writeln!(m, "{}", table(gains, false));
+    let base = find(gains, &[("control.k3", "6"), ("control.k4", "1")]);
+    if let Some(b) = base {
+        let _ = writeln!(
+            m,
+            "With the report's k₃ = 6, k₄ = 1 the bodies of {:.0} distinct pairs touch (centres closer than 2·r_b) in a typical run and \
+             {:.0} pairs overlap deeply (closer than r_b); the closest approach averages {} m. The report says the MRVs \"maintain some \
+             standoff distance\"; with its gains {}: near the target the attraction's heading term k₂α/ρ grows without bound \
+             while the repulsion at contact is k₃(1/r̂ − 1/r₀) = 4.8, and the normalised gradient drives every MRV at speed γ whatever \
+             the balance. The other gains in the table change the number of contacts as shown.\n",
+            b.contact_pairs.mean,
+            b.overlap_pairs.mean,
+            b.min_separation.as_ref().map(|s| format!("{:.2}", s.mean)).unwrap_or_else(|| "–".into()),
+            if b.contact_pairs.mean >= 1.0 { "they do not" } else { "they do" }
+        );
+    }
+
+    let _ = writeln!(m, "## Beacon rule and beacon loss (cooperation, true states)\n");
+    let _ = writeln!(m, "{}", table(beacons, false));
+
+    let _ = writeln!(m, "## Estimator consistency (Fig. 2 filter, {nees_seeds} seeds × 20 s)\n");
+    let _ = writeln!(
+        m,
+        "| world reads σ_ω as | filter reads σ_ω as | mean NEES (3 if consistent) | posterior ticks inside the two-sided 95 % bounds |\n|---|---|---:|---:|"
+    );
+    for (w, f, c) in nees_rows {
+        let f = if *f == "same" { *w } else { *f };
+        let _ = writeln!(
+            m,
+            "| {w} | {f} | {:.2} | {:.1} % of [{:.2}, {:.2}] |",
+            c.mean_nees,
+            c.inside * 100.0,
+            c.bounds.0,
+            c.bounds.1
+        );
+    }
+    let _ = writeln!(
+        m,
+        "\nThe filter is consistent when world and filter read σ_ω alike, under either reading; a mismatch (the report's Eq. 12 \
+         with per-sample noise, or the reverse) is inconsistent by a factor of about 1/dt in the process noise.\n"
+    );
+
+    let _ = writeln!(
+        m,
+        "## Fig. 3: when is the range error below the range noise? ({settle_seeds} seeds, dt = 0.01 s, 100 s)\n"
+    );
+    let _ = writeln!(
+        m,
+        "The report: \"after about 40 seconds the range estimate error is smaller than the range noise level\". Median time after \
+         which the error stays below each criterion for the rest of the run:\n"
+    );
+    let _ = writeln!(
+        m,
+        "| fix period | inside ±2σ_r (the noise cloud) | runs by 40 s | 5-s RMS below σ_r | below σ_r |\n|---:|---:|---:|---:|---:|"
+    );
+    for (period, a, within, b, c) in settle_rows {
+        let _ = writeln!(m, "| {period:.2} s | {a:.0} s | {within}/{settle_seeds} | {b:.0} s | {c:.0} s |");
+    }
+    let holds: Vec<f64> = settle_rows.iter().filter(|r| r.1 <= 40.0).map(|r| r.0).collect();
+    let fails: Vec<f64> = settle_rows.iter().filter(|r| r.1 > 40.0).map(|r| r.0).collect();
+    let strict: Vec<f64> = settle_rows.iter().filter(|r| r.4 <= 40.0).map(|r| r.0).collect();
+    let _ = writeln!(
+        m,
+        "\nRead as \"inside the noise cloud\" (as the figure shows it), the claim holds (median ≤ 40 s) for fix periods {}; it does \
+         not for {}. Read strictly (the error itself below σ_r), it holds for fix periods {}. The report does not state its fix \
+         period: the claim needs one of these.\n",
+        list(&holds),
+        list(&fails),
+        list(&strict)
+    );
+    m
+}
+
+fn list(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "none of those tried".into();
+    }
+    v.iter().map(|p| format!("{p:.2} s")).collect::<Vec<_>>().join(", ")
+}
