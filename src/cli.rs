@@ -39,6 +39,25 @@ pub enum Command {
     Clean(CleanArgs),
     /// List the built-in scenarios.
     Scenarios,
+    /// A peer of the `swarm bench` baselines (started by `swarm bench`).
+    #[command(hide = true)]
+    BenchPeer(BenchPeerArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct BenchPeerArgs {
+    /// `iox` or `uds`.
+    #[arg(long)]
+    pub transport: String,
+    #[arg(long, default_value = "")]
+    pub run: String,
+    #[arg(long, default_value = "")]
+    pub socket: String,
+    #[arg(long)]
+    pub id: u32,
+    /// `block` or `spin`.
+    #[arg(long, default_value = "block")]
+    pub wait: String,
 }
 
 /// Which scenario, and how to change it.
@@ -103,6 +122,8 @@ pub enum Wake {
     Hybrid(u32),
     /// Poll without blocking (burns a core per process).
     Spin,
+    /// Poll and yield the core for this many microseconds, then block.
+    Yield(u32),
 }
 
 impl std::str::FromStr for Wake {
@@ -112,9 +133,13 @@ impl std::str::FromStr for Wake {
             "block" => Ok(Self::Block),
             "spin" => Ok(Self::Spin),
             "auto" => Ok(Self::Hybrid(u32::MAX)),
-            _ => match s.strip_prefix("hybrid:").map(str::parse::<u32>) {
-                Some(Ok(us)) => Ok(Self::Hybrid(us)),
-                _ => Err(format!("`{s}`: expected block, spin, auto or hybrid:MICROSECONDS")),
+            _ => match (
+                s.strip_prefix("hybrid:").map(str::parse::<u32>),
+                s.strip_prefix("yield:").map(str::parse::<u32>),
+            ) {
+                (Some(Ok(us)), _) => Ok(Self::Hybrid(us)),
+                (_, Some(Ok(us))) => Ok(Self::Yield(us)),
+                _ => Err(format!("`{s}`: expected block, spin, auto, hybrid:MICROSECONDS or yield:MICROSECONDS")),
             },
         }
     }
@@ -127,6 +152,7 @@ impl std::fmt::Display for Wake {
             Self::Spin => write!(f, "spin"),
             Self::Hybrid(u32::MAX) => write!(f, "auto"),
             Self::Hybrid(us) => write!(f, "hybrid:{us}"),
+            Self::Yield(us) => write!(f, "yield:{us}"),
         }
     }
 }

@@ -129,3 +129,23 @@ fn plot_redraws_from_the_recording_and_refuses_corrupt_ones() {
     refused(p, &["plot", "o"], "not an mrv-swarm recording");
     refused(p, &["plot", "nowhere"], "not a run folder");
 }
+
+#[test]
+fn bench_quick_is_a_smoke_test_of_every_section() {
+    let d = tmp();
+    let out = swarm_ok(d.path(), &["bench", "--quick", "--out", "bench.md"]);
+    let table = String::from_utf8_lossy(&out.stdout).into_owned();
+    for section in [
+        "Machine:",
+        "in-process engine",
+        "lockstep, N agent processes",
+        "bare iceoryx2",
+        "round trip",
+        "real time, N = 40",
+        "start-up",
+    ] {
+        assert!(table.contains(section), "missing `{section}`:\n{table}");
+    }
+    assert_eq!(std::fs::read_to_string(d.path().join("bench.md")).expect("bench.md"), table);
+    // No thresholds here: a loaded CI machine measures whatever it measures.
+}

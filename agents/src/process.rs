@@ -18,6 +18,10 @@ pub enum WakePolicy {
     Hybrid(Duration),
     /// Poll only.
     Spin,
+    /// Poll and `sched_yield` for this long, then block: no wake-up is needed while polling,
+    /// and a core whose processes all yield never halts (on a VM a halted core costs a
+    /// hypervisor round trip to wake).
+    Yield(Duration),
 }
 
 /// Constant settings of the loop.
@@ -119,13 +123,13 @@ pub fn run(
             cmd.header.run_token = cfg.run_token;
             cmd.header.build_id = cfg.build_id;
             cmd.received_ns = received_ns;
-            Ok(Some(cmd))
+            Ok(Some((cmd, s.next)))
         })? {
             match outcome {
-                Ok(Some(mut cmd)) => {
+                Ok(Some((mut cmd, next))) => {
                     last_tick = Some(cmd.header.tick);
                     cmd.header.sent_ns = monotonic_ns();
-                    ports.send(&cmd)?;
+                    ports.send_then_wake(&cmd, next)?;
                     stats.ticks += 1;
                 }
                 Ok(None) => exit = Some(Exit::Stopped),
@@ -149,8 +153,11 @@ pub fn run(
             }
         }
         // Drain the wake-ups of the samples just handled, then look again before blocking:
-        // a sample that arrived in between is seen here, so no tick is missed.
-        match cfg.wake {
+        // a sample that arrived in between is seen here, so no tick is missed. Until the first
+        // sample every agent blocks: a thousand agents polling while the world still spawns
+        // the rest starved it (measured: 1,024 agents joined in 5.2 s instead of 2.7 s).
+        let wake = if last_tick.is_none() { WakePolicy::Block } else { cfg.wake };
+        match wake {
             WakePolicy::Spin => std::hint::spin_loop(),
             WakePolicy::Block => {
                 ports.drain_wakeups();
@@ -166,6 +173,19 @@ pub fn run(
                 ports.drain_wakeups();
                 if !ports.has_sample() {
                     ports.wait(cfg.liveness_every)?;
+                }
+            }
+            WakePolicy::Yield(budget) => {
+                let t = Instant::now();
+                while !ports.has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
+                    std::thread::yield_now();
+                }
+                // Wake-ups matter only when the budget ran out (the world is slow or paused).
+                if !ports.has_sample() {
+                    ports.drain_wakeups();
+                    if !ports.has_sample() {
+                        ports.wait(cfg.liveness_every)?;
+                    }
                 }
             }
         }

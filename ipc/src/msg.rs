@@ -5,6 +5,8 @@ pub use model::scenario::MAX_NEIGHBOURS;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
+/// [`SensorSample::next`] when nobody needs waking (everyone polls).
+pub const NO_WAKE: u32 = u32::MAX - 1;
 
 /// What a message is; [`Header::kind`].
 #[repr(u32)]
@@ -128,6 +130,10 @@ pub struct SensorSample {
     pub flags: u32,
     /// Valid entries at the front of `neighbours`.
     pub n_neighbours: u32,
+    /// Whom to wake after answering: [`WORLD_ID`] (the world blocks on its event) or
+    /// [`NO_WAKE`] (everyone polls); see `world/src/process.rs`.
+    pub next: u32,
+    pub _pad: u32,
     /// Neighbours within sensing range, nearest first.
     pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
 }
@@ -144,6 +150,8 @@ impl Default for SensorSample {
             truth: [0.0; 3],
             flags: 0,
             n_neighbours: 0,
+            next: WORLD_ID,
+            _pad: 0,
             neighbours: [NeighbourObs::default(); MAX_NEIGHBOURS],
         }
     }

@@ -169,11 +169,21 @@ impl WorldPorts {
     /// the agent reads it in place) and wakes the agent. Returns false when the agent's wake
     /// listener is gone (its process died or has not started).
     pub fn send_sensors(&self, id: u32, sample: &SensorSample) -> Result<bool, TransportError> {
-        let i = id as usize;
-        let p = &self.sensors[i];
-        let chunk = p.loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;
+        self.publish_sensors(id, sample)?;
+        self.wake(id)
+    }
+
+    /// Publishes one sensor sample to agent `id` without waking it (a wake chain will).
+    pub fn publish_sensors(&self, id: u32, sample: &SensorSample) -> Result<(), TransportError> {
+        let chunk =
+            self.sensors[id as usize].loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;
         chunk.write_payload(*sample).send().map_err(|e| iox("sending sensors to", &id.to_string(), e))?;
-        let woken = self.wake_agent[i].notify().map_err(|e| iox("waking agent", &id.to_string(), e))?;
+        Ok(())
+    }
+
+    /// Wakes agent `id`; false when its wake listener is gone.
+    pub fn wake(&self, id: u32) -> Result<bool, TransportError> {
+        let woken = self.wake_agent[id as usize].notify().map_err(|e| iox("waking agent", &id.to_string(), e))?;
         Ok(woken > 0)
     }
 
@@ -350,9 +360,17 @@ impl AgentPorts {
 
     /// Publishes a command (or hello) and wakes the world.
     pub fn send(&self, cmd: &Command) -> Result<(), TransportError> {
+        self.send_then_wake(cmd, crate::msg::WORLD_ID)
+    }
+
+    /// Publishes a command and, unless `next` is [`crate::msg::NO_WAKE`] (everyone polls),
+    /// wakes the world.
+    pub fn send_then_wake(&self, cmd: &Command, next: u32) -> Result<(), TransportError> {
         let chunk = self.command.loan_uninit().map_err(|e| iox("loaning", "command", e))?;
         chunk.write_payload(*cmd).send().map_err(|e| iox("sending", "command", e))?;
-        self.wake_world.notify_with_custom_event_id(event_of(self.id)).map_err(|e| iox("waking", "world", e))?;
+        if next != crate::msg::NO_WAKE {
+            self.wake_world.notify_with_custom_event_id(event_of(self.id)).map_err(|e| iox("waking", "world", e))?;
+        }
         Ok(())
     }
 }

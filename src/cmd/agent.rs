@@ -21,6 +21,7 @@ fn policy(w: &str) -> WakePolicy {
         Ok(Wake::Spin) => WakePolicy::Spin,
         Ok(Wake::Hybrid(u32::MAX)) | Err(_) => WakePolicy::Block,
         Ok(Wake::Hybrid(us)) => WakePolicy::Hybrid(Duration::from_micros(u64::from(us))),
+        Ok(Wake::Yield(us)) => WakePolicy::Yield(Duration::from_micros(u64::from(us))),
     }
 }
 

@@ -23,6 +23,26 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Clean(a) => clean::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Mc(a) => mc::run(&a),
+        Command::Bench(a) => {
+            print!("{}", crate::bench::run(&a)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::BenchPeer(a) => {
+            let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+            match a.transport.as_str() {
+                "iox" => {
+                    let wait = if a.wait == "spin" {
+                        crate::bench::baseline::Wait::Spin
+                    } else {
+                        crate::bench::baseline::Wait::Block
+                    };
+                    crate::bench::baseline::iox_peer(&a.run, a.id as usize, wait)?
+                }
+                "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
+                other => return Err(crate::errors::bad_input(format!("--transport {other}: expected iox or uds"))),
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Study(a) => {
             if a.runs == 0 || a.jobs == Some(0) {
                 return Err(crate::errors::bad_input("--runs and --jobs must be at least 1"));
@@ -49,6 +69,5 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        other => Err(crate::errors::bad_input(format!("`{other:?}` is not available in this build yet"))),
     }
 }

@@ -145,6 +145,13 @@ pub struct AgentProcess {
     pub restarts: u32,
     /// How the process ended: `exit 0`, `signal 9`, `running`, `remote`.
     pub ended: String,
+    /// Resident memory of the agent process once it had joined (KiB; `null` if unreadable).
+    /// Most of it is the executable's text and libc, shared by every agent.
+    pub rss_kib: Option<u64>,
+    /// Proportional set size: the agent's fair share of the shared pages plus its own (KiB).
+    pub pss_kib: Option<u64>,
+    /// Pages only this agent holds (KiB).
+    pub private_kib: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]

@@ -38,21 +38,26 @@ pub struct WorldOptions {
     pub quiet: bool,
 }
 
-/// The resolved wake-up policy: agents and world spin only while every process can have a
-/// core of its own (measured: see README "Performance").
-pub fn resolve_wake(wake: Wake, processes: usize) -> (String, WorldWait) {
+/// The resolved wake-up policy (measured: see README "Performance"): `auto` spins while every
+/// process can have a core of its own; otherwise, in lockstep, everyone polls and yields
+/// (no event syscalls, and no vCPU ever halts); in real time everyone blocks (polling through
+/// idle periods would burn the cores).
+pub fn resolve_wake(wake: Wake, processes: usize, realtime: bool) -> (String, WorldWait) {
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     match wake {
         Wake::Block => ("block".into(), WorldWait::Block),
         Wake::Spin => ("spin".into(), WorldWait::Hybrid(Duration::from_secs(3600))),
         Wake::Hybrid(u32::MAX) => {
             if processes <= cores {
-                ("hybrid:200".into(), WorldWait::Hybrid(Duration::from_micros(200)))
-            } else {
+                ("spin".into(), WorldWait::Hybrid(Duration::from_secs(3600)))
+            } else if realtime {
                 ("block".into(), WorldWait::Block)
+            } else {
+                ("yield:20000".into(), WorldWait::Yield(Duration::from_millis(20)))
             }
         }
         Wake::Hybrid(us) => (format!("hybrid:{us}"), WorldWait::Hybrid(Duration::from_micros(u64::from(us)))),
+        Wake::Yield(us) => (format!("yield:{us}"), WorldWait::Yield(Duration::from_micros(u64::from(us)))),
     }
 }
 
@@ -99,7 +104,7 @@ pub fn run_world(
 
     let ns = claim_namespace(&opts.run_id)?;
     let _files = FilesGuard(ns.clone());
-    let (agent_wake, world_wait) = resolve_wake(opts.wake, agent_ids.len() + 1);
+    let (agent_wake, world_wait) = resolve_wake(opts.wake, agent_ids.len() + 1, opts.realtime.is_some());
     let toml_text = crate::scenario_source::to_toml(s);
     let spec = RunSpec {
         format: SPEC_FORMAT,
@@ -153,6 +158,12 @@ pub fn run_world(
         }
         link.join(&agent_ids).map_err(|e| anyhow::anyhow!("{e}"))?;
         let startup_s = started.elapsed().as_secs_f64();
+        let rss: BTreeMap<u32, u64> =
+            agent_ids.iter().filter_map(|&id| link.stats[id as usize].pid.and_then(rss_kib).map(|r| (id, r))).collect();
+        let pss: BTreeMap<u32, (u64, u64)> = agent_ids
+            .iter()
+            .filter_map(|&id| link.stats[id as usize].pid.and_then(pss_private_kib).map(|r| (id, r)))
+            .collect();
         if !opts.quiet {
             eprintln!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
         }
@@ -199,6 +210,9 @@ pub fn run_world(
                     late: st.late,
                     missed: st.missed,
                     restarts: st.restarts,
+                    rss_kib: rss.get(&id).copied(),
+                    pss_kib: pss.get(&id).map(|p| p.0),
+                    private_kib: pss.get(&id).map(|p| p.1),
                     ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
                         if opts.spawn && !opts.remote.contains(&id) { "running".into() } else { "external".into() }
                     }),
@@ -225,6 +239,22 @@ pub fn run_world(
         crate::output::latency::write(dir, &p, &summary, opts.quiet)?;
     }
     Ok(summary)
+}
+
+/// `VmRSS` of a process (KiB).
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
+/// shares (the executable's text, libc) with every other agent.
+pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
+    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
 }
 
 /// Commands with larger rates than this are dropped as absurd: ten times the fastest rate the

@@ -1,9 +1,14 @@
 //! [`ProcessLink`]: the [`AgentLink`] of agent processes over zero-copy iceoryx2.
 //!
-//! Lockstep exchange of tick `k`: publish every active agent's sample and wake it; then wait
-//! (spinning first if a core is free) until each has answered `k`, collecting only from the
-//! agents whose wake events fired. An agent that is reaped, found dead, or silent past the
-//! deadline is reported as a [`Failure`]. Every message is validated before it is trusted.
+//! Lockstep exchange of tick `k`: publish every active agent's sample, then either wake them all
+//! (blocking processes) or wake nobody (polling processes, `WorldWait::Yield`: agents and world
+//! poll and `sched_yield`, no event syscalls at all); then collect the answers, draining every
+//! waiting agent whenever anything signals. An agent that blocked while everyone else polls is
+//! woken after [`STALL`] without progress. An agent that is reaped, found dead, or silent past
+//! the deadline is reported as a [`Failure`]. Every message is validated before it is trusted.
+//! (Wake chains, agent waking agent, measured slower on this 2-vCPU VM: 280 ticks/s with one
+//! chain, 1,530 with two, 1,840 with all agents woken at once: a wake that lands on a halted
+//! vCPU costs a hypervisor round trip, so the fastest tick keeps both vCPUs busy.)
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -37,6 +42,8 @@ pub trait Supervisor {
 pub enum WorldWait {
     Block,
     Hybrid(Duration),
+    /// Poll and `sched_yield` for this long after publishing, then block.
+    Yield(Duration),
 }
 
 /// Constant settings of the link.
@@ -69,6 +76,13 @@ pub struct AgentStats {
 
 /// Slice of a blocking wait, so that reaping and probing happen regularly.
 const SLICE: Duration = Duration::from_millis(5);
+/// Polling runs: waiting agents are woken after this long without an answer (one may have
+/// blocked).
+pub const STALL: Duration = Duration::from_millis(2);
+/// Real time: within this of a tick boundary the world stops blocking on events (whose timeout
+/// has the scheduler tick's resolution) and polls every [`POLL`].
+const COARSE: Duration = Duration::from_millis(5);
+const POLL: Duration = Duration::from_micros(50);
 
 /// The agents as processes.
 pub struct ProcessLink<'a> {
@@ -90,6 +104,8 @@ pub struct ProcessLink<'a> {
     reaped: Vec<(u32, String)>,
     tick_started: Instant,
     last_offer: Instant,
+    answered_now: usize,
+    last_progress: Instant,
 }
 
 /// How often the run spec is offered to late joiners during the run.
@@ -116,6 +132,8 @@ impl<'a> ProcessLink<'a> {
             reaped: Vec::new(),
             tick_started: Instant::now(),
             last_offer: Instant::now(),
+            answered_now: 0,
+            last_progress: Instant::now(),
         }
     }
 
@@ -157,6 +175,8 @@ impl<'a> ProcessLink<'a> {
             Ok(()) if self.waiting[i] => {
                 commands[i] = *c;
                 self.waiting[i] = false;
+                self.answered_now += 1;
+                self.last_progress = Instant::now();
                 self.stats[i].answered += 1;
                 self.stats[i].last_seen = Some(Instant::now());
                 if let Some(p) = self.profile.as_mut() {
@@ -200,6 +220,10 @@ impl<'a> ProcessLink<'a> {
             .map_err(|e| LinkError(e.to_string()))?;
         let woke = !self.events.is_empty();
         let mut ids = std::mem::take(&mut self.events);
+        if woke {
+            // A chain end (or anyone) signalled: every waiting agent may have answered.
+            ids.extend((0..self.cfg.mrvs).filter(|&i| self.waiting[i as usize]));
+        }
         ids.sort_unstable();
         ids.dedup();
         for &id in &ids {
@@ -264,18 +288,30 @@ impl<'a> ProcessLink<'a> {
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
+        // When everyone polls, nobody is woken; the stall timer wakes an agent that blocked.
+        let polling = matches!(self.cfg.wait, WorldWait::Yield(_));
         for &id in to {
             let mut s = samples[id as usize];
             s.header.run_token = self.cfg.run_token;
             s.header.build_id = self.cfg.build_id;
             s.header.tick = tick;
             s.header.sent_ns = monotonic_ns();
+            s.next = if polling { ipc::NO_WAKE } else { ipc::WORLD_ID };
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
             }
-            self.ports.send_sensors(id, &s).map_err(|e| LinkError(e.to_string()))?;
+            self.ports.publish_sensors(id, &s).map_err(|e| LinkError(e.to_string()))?;
             self.waiting[id as usize] = true;
         }
+        // Only now, with every sample in place, wake them (measured faster than waking each as
+        // its sample goes out).
+        if !polling {
+            for &id in to {
+                self.ports.wake(id).map_err(|e| LinkError(e.to_string()))?;
+            }
+        }
+        self.answered_now = 0;
+        self.last_progress = Instant::now();
         Ok(())
     }
 
@@ -290,6 +326,20 @@ impl<'a> ProcessLink<'a> {
                 let _ = self.ports.send_sensors(id, &s);
             }
         }
+    }
+
+    /// No answer for [`STALL`]: wake every agent still waiting (it may have blocked).
+    fn unstall(&mut self) -> Result<(), LinkError> {
+        if self.last_progress.elapsed() < STALL {
+            return Ok(());
+        }
+        for id in 0..self.cfg.mrvs {
+            if self.waiting[id as usize] && !self.dead[id as usize] {
+                self.ports.wake(id).map_err(|e| LinkError(e.to_string()))?;
+            }
+        }
+        self.last_progress = Instant::now();
+        Ok(())
     }
 
     /// Notes deaths (`reap` reports each once) and fails every waiting agent that is dead.
@@ -332,9 +382,22 @@ impl<'a> ProcessLink<'a> {
         while remaining > 0 {
             let budget = match self.cfg.wait {
                 WorldWait::Hybrid(b) if self.tick_started.elapsed() < b => Duration::ZERO,
+                WorldWait::Yield(b) if self.tick_started.elapsed() < b => {
+                    // Poll every waiting agent (nobody notifies), then let them have the core.
+                    for id in 0..self.cfg.mrvs {
+                        if self.waiting[id as usize] {
+                            self.drain(id, tick, commands)?;
+                        }
+                    }
+                    std::thread::yield_now();
+                    Duration::ZERO
+                }
                 _ => SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))),
             };
             let woke = self.wait_once(budget, tick, commands)?;
+            if !woke {
+                self.unstall()?;
+            }
             if !woke && !budget.is_zero() {
                 // A slice without wake-ups: look at every waiting agent once (robust to a
                 // coalesced or lost wake-up), then check for deaths.
@@ -394,14 +457,35 @@ impl<'a> ProcessLink<'a> {
             if left.is_zero() {
                 break;
             }
-            self.wait_once(left.min(SLICE), tick, held)?;
+            // iceoryx2's event wait is SO_RCVTIMEO + recvfrom, which the kernel rounds up to the
+            // scheduler tick (4 ms measured here): block on it only while the boundary is far;
+            // near it, poll and sleep with nanosleep's high-resolution timer.
+            if left > COARSE {
+                self.wait_once((left - COARSE).min(SLICE), tick, held)?;
+            } else {
+                self.wait_once(Duration::ZERO, tick, held)?;
+            }
+            let mut pending = false;
             for &id in to {
-                if !self.waiting[id as usize] {
+                if self.waiting[id as usize] {
+                    pending = true;
+                } else {
                     fresh[id as usize] = true;
                 }
             }
+            if pending {
+                self.unstall()?;
+            }
             if self.stop.load(Ordering::Relaxed) {
                 break;
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            if !pending && left <= COARSE {
+                std::thread::sleep(left);
+                break;
+            }
+            if left <= COARSE {
+                std::thread::sleep(left.min(POLL));
             }
         }
         self.check_deaths(failures);
@@ -439,6 +523,13 @@ impl AgentLink for ProcessLink<'_> {
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
+        // A silent agent that answers again (even stale) is revived; nobody is woken when
+        // everyone polls, so look at the silent ones every tick.
+        for id in 0..self.cfg.mrvs {
+            if self.silent[id as usize] {
+                self.drain(id, tick, commands)?;
+            }
+        }
         self.publish(tick, to, samples)?;
         self.gather(tick, to, commands, failures)?;
         if let Some(p) = self.profile.as_mut() {

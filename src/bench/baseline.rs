@@ -1,0 +1,314 @@
+//! Baselines for `swarm bench`: the world's fan-out without the framework (no scenario, no
+//! agent, no validation), with the same message sizes (a `SensorSample` down, a `Command` up),
+//! over bare iceoryx2 (pub-sub + events, as the framework uses it) and over Unix domain
+//! sockets. A peer is this executable run as `swarm bench-peer`.
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::os::unix::process::CommandExt;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use ::ipc::{Namespace, RunNames};
+
+pub const DOWN: usize = std::mem::size_of::<::ipc::SensorSample>();
+pub const UP: usize = std::mem::size_of::<::ipc::Command>();
+type Svc = iceoryx2::service::ipc::Service;
+
+/// How a baseline waits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wait {
+    Block,
+    Spin,
+}
+
+/// Result of a fan-out: per-tick wall time (ns).
+pub struct FanOut {
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub tick_ns: Histogram<u64>,
+}
+
+impl FanOut {
+    pub fn ticks_per_s(&self) -> f64 {
+        self.ticks as f64 / self.wall_s.max(1e-9)
+    }
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).unwrap_or_else(|_| unreachable!())
+}
+
+fn spawn_peer(args: &[String]) -> Result<Child> {
+    let mut c = Command::new(std::env::current_exe()?);
+    c.arg("bench-peer").args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
+    c.env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string()).process_group(0);
+    Ok(c.spawn()?)
+}
+
+struct Peers(Vec<Child>);
+impl Drop for Peers {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn name(s: &str) -> Result<ServiceName> {
+    ServiceName::new(s).map_err(|e| anyhow!("{s}: {e:?}"))
+}
+
+/// Bare iceoryx2 fan-out to `n` peers for `ticks` rounds.
+pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
+    let run = format!("b{}", std::process::id() % 100_000_000);
+    let ns = Namespace::new(RunNames::new(&run)?)?;
+    let result = (|| -> Result<FanOut> {
+        let node = ns.node("bench-world")?;
+        let mut down: Vec<Publisher<Svc, [u8; DOWN], ()>> = Vec::new();
+        let mut wake: Vec<Notifier<Svc>> = Vec::new();
+        let mut up: Vec<Subscriber<Svc, [u8; UP], ()>> = Vec::new();
+        for i in 0..n {
+            let d = node
+                .service_builder(&name(&format!("b/{i}/down"))?)
+                .publish_subscribe::<[u8; DOWN]>()
+                .max_publishers(1)
+                .max_subscribers(2)
+                .subscriber_max_buffer_size(2)
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            down.push(d.publisher_builder().create().map_err(|e| anyhow!("{e:?}"))?);
+            let w =
+                node.service_builder(&name(&format!("b/{i}/wake"))?).event().create().map_err(|e| anyhow!("{e:?}"))?;
+            wake.push(w.notifier_builder().create().map_err(|e| anyhow!("{e:?}"))?);
+            let u = node
+                .service_builder(&name(&format!("b/{i}/up"))?)
+                .publish_subscribe::<[u8; UP]>()
+                .max_publishers(1)
+                .max_subscribers(2)
+                .subscriber_max_buffer_size(4)
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            up.push(u.subscriber_builder().create().map_err(|e| anyhow!("{e:?}"))?);
+        }
+        let ww = node
+            .service_builder(&name("b/world")?)
+            .event()
+            .max_notifiers(n + 2)
+            .max_nodes(n + 4)
+            .create()
+            .map_err(|e| anyhow!("{e:?}"))?;
+        let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+        let mode = if wait == Wait::Spin { "spin" } else { "block" };
+        let peers = Peers(
+            (0..n)
+                .map(|i| {
+                    spawn_peer(&[
+                        "--transport".into(),
+                        "iox".into(),
+                        "--run".into(),
+                        run.clone(),
+                        "--id".into(),
+                        i.to_string(),
+                        "--wait".into(),
+                        mode.into(),
+                    ])
+                })
+                .collect::<Result<_>>()?,
+        );
+        // Each peer says it is ready with one reply.
+        let start = Instant::now();
+        let mut ready = vec![false; n];
+        while ready.iter().any(|r| !r) {
+            for (i, u) in up.iter().enumerate() {
+                if u.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
+                    ready[i] = true;
+                }
+            }
+            if start.elapsed() > Duration::from_secs(120) {
+                return Err(anyhow!("bench peers did not start"));
+            }
+            let _ = world_wake.timed_wait(|_| {}, Duration::from_millis(5));
+        }
+        let mut hist = histogram();
+        let payload = [7u8; DOWN];
+        let t0 = Instant::now();
+        for _ in 0..ticks {
+            let t = Instant::now();
+            for i in 0..n {
+                down[i]
+                    .loan_uninit()
+                    .map_err(|e| anyhow!("{e:?}"))?
+                    .write_payload(payload)
+                    .send()
+                    .map_err(|e| anyhow!("{e:?}"))?;
+                if wait == Wait::Block {
+                    wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
+                }
+            }
+            let mut left = n;
+            let mut got = vec![false; n];
+            while left > 0 {
+                if wait == Wait::Block {
+                    let _ = world_wake.timed_wait(|_| {}, Duration::from_millis(5));
+                }
+                for i in 0..n {
+                    if !got[i] && up[i].receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
+                        got[i] = true;
+                        left -= 1;
+                    }
+                }
+            }
+            let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
+        }
+        let wall_s = t0.elapsed().as_secs_f64();
+        let stop = [0xFFu8; DOWN];
+        for i in 0..n {
+            let _ = down[i].loan_uninit().map(|s| s.write_payload(stop).send());
+            let _ = wake[i].notify();
+        }
+        drop(peers);
+        Ok(FanOut { ticks, wall_s, tick_ns: hist })
+    })();
+    ns.remove_files();
+    result
+}
+
+/// The bare iceoryx2 peer.
+pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
+    let ns = Namespace::new(RunNames::new(run)?)?;
+    let node = ns.node(&format!("bench-peer-{id}"))?;
+    let open_retry = |s: &str| -> Result<ServiceName> { name(s) };
+    let t = Instant::now();
+    let (d, w, u, ww) = loop {
+        let r = (|| -> Result<_> {
+            let d = node
+                .service_builder(&open_retry(&format!("b/{id}/down"))?)
+                .publish_subscribe::<[u8; DOWN]>()
+                .open()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let w = node
+                .service_builder(&open_retry(&format!("b/{id}/wake"))?)
+                .event()
+                .open()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let u = node
+                .service_builder(&open_retry(&format!("b/{id}/up"))?)
+                .publish_subscribe::<[u8; UP]>()
+                .open()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            let ww = node.service_builder(&open_retry("b/world")?).event().open().map_err(|e| anyhow!("{e:?}"))?;
+            Ok((d, w, u, ww))
+        })();
+        match r {
+            Ok(v) => break v,
+            Err(_) if t.elapsed() < Duration::from_secs(30) => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) => return Err(e),
+        }
+    };
+    let down = d.subscriber_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+    let me: Listener<Svc> = w.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+    let up = u.publisher_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+    let world: Notifier<Svc> = ww.notifier_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+    let reply = [3u8; UP];
+    up.loan_uninit().map_err(|e| anyhow!("{e:?}"))?.write_payload(reply).send().map_err(|e| anyhow!("{e:?}"))?;
+    world.notify().map_err(|e| anyhow!("{e:?}"))?;
+    loop {
+        match down.receive().map_err(|e| anyhow!("{e:?}"))? {
+            Some(s) => {
+                if s[0] == 0xFF {
+                    return Ok(());
+                }
+                drop(s);
+                up.loan_uninit()
+                    .map_err(|e| anyhow!("{e:?}"))?
+                    .write_payload(reply)
+                    .send()
+                    .map_err(|e| anyhow!("{e:?}"))?;
+                if wait == Wait::Block {
+                    world.notify().map_err(|e| anyhow!("{e:?}"))?;
+                }
+            }
+            None => {
+                if wait == Wait::Block {
+                    let _ = me.timed_wait(|_| {}, Duration::from_millis(100));
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+    }
+}
+
+/// Fan-out over Unix stream sockets.
+pub fn uds_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
+    let path = std::env::temp_dir().join(format!("mrv-bench-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).with_context(|| format!("binding {}", path.display()))?;
+    let result = (|| -> Result<FanOut> {
+        let peers = Peers(
+            (0..n)
+                .map(|i| {
+                    spawn_peer(&[
+                        "--transport".into(),
+                        "uds".into(),
+                        "--socket".into(),
+                        path.display().to_string(),
+                        "--id".into(),
+                        i.to_string(),
+                    ])
+                })
+                .collect::<Result<_>>()?,
+        );
+        let mut socks: Vec<Option<UnixStream>> = (0..n).map(|_| None).collect();
+        for _ in 0..n {
+            let (mut s, _) = listener.accept()?;
+            let mut id = [0u8; 4];
+            s.read_exact(&mut id)?;
+            socks[u32::from_le_bytes(id) as usize] = Some(s);
+        }
+        let mut socks: Vec<UnixStream> =
+            socks.into_iter().map(|s| s.ok_or_else(|| anyhow!("a peer did not connect"))).collect::<Result<_>>()?;
+        let down = [7u8; DOWN];
+        let mut up = [0u8; UP];
+        let mut hist = histogram();
+        let t0 = Instant::now();
+        for _ in 0..ticks {
+            let t = Instant::now();
+            for s in socks.iter_mut() {
+                s.write_all(&down)?;
+            }
+            for s in socks.iter_mut() {
+                s.read_exact(&mut up)?;
+            }
+            let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
+        }
+        let wall_s = t0.elapsed().as_secs_f64();
+        drop(socks);
+        drop(peers);
+        Ok(FanOut { ticks, wall_s, tick_ns: hist })
+    })();
+    let _ = std::fs::remove_file(&path);
+    result
+}
+
+/// The Unix-socket peer.
+pub fn uds_peer(socket: &str, id: u32) -> Result<()> {
+    let mut s = UnixStream::connect(socket).with_context(|| format!("connecting {socket}"))?;
+    s.write_all(&id.to_le_bytes())?;
+    let mut down = [0u8; DOWN];
+    let up = [3u8; UP];
+    while s.read_exact(&mut down).is_ok() {
+        s.write_all(&up)?;
+    }
+    Ok(())
+}

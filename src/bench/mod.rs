@@ -1,0 +1,282 @@
+//! `swarm bench`: measures, on one machine in one run, the in-process engine, lockstep agent
+//! processes at several N, the bare transports they are built on, the round trip of each
+//! wake-up strategy, real time, and start-up; prints one markdown table.
+
+pub mod baseline;
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use model::{InitialConditions, Scenario};
+use world::FaultPlan;
+
+use crate::cli::{BenchArgs, Wake};
+use crate::engine::{FnSink, simulate};
+use crate::runtime::signals;
+use crate::runtime::world_run::{WorldOptions, run_world};
+use crate::study::builtin;
+use baseline::{Wait, iox_fan_out, uds_fan_out};
+
+/// The machine the numbers come from.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let kernel =
+        std::fs::read_to_string("/proc/sys/kernel/osrelease").map(|s| s.trim().to_string()).unwrap_or_default();
+    format!("{cpu}, {cores} cores, Linux {kernel}")
+}
+
+fn fig10(n: usize, ticks: u64, extra: &[&str]) -> Result<Scenario> {
+    let sigma = 100.0 * (n as f64 / 40.0).sqrt();
+    let mut set = vec![
+        format!("swarm.count={n}"),
+        format!("swarm.position_sigma={sigma}"),
+        format!("duration={}", ticks as f64 * 0.4),
+        "output.tracks=false".into(),
+        "output.recording=false".into(),
+        "output.figures=[]".into(),
+        "output.every=1000000".into(),
+    ];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    Ok(builtin("fig10", Some("cooperation"), &set)?.remove(0).1)
+}
+
+/// A lockstep (or real-time) multi-process run; returns (ticks/s, tick p50 µs, tick p99 µs,
+/// round-trip p50 µs, round-trip p99 µs, summary).
+fn processes(
+    s: &Scenario,
+    wake: Wake,
+    realtime: Option<f64>,
+    dir: &Path,
+) -> Result<(f64, [f64; 4], crate::output::summary::RunSummary)> {
+    std::fs::create_dir_all(dir)?;
+    let opts = WorldOptions {
+        run_id: ipc::namespace::fresh_run_id(),
+        deadline: Duration::from_secs(30),
+        realtime,
+        wake,
+        profile: true,
+        join_timeout: Duration::from_secs(120),
+        spawn: true,
+        remote: Vec::new(),
+        quiet: true,
+    };
+    let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
+    let lat: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json"))?)?;
+    let us = |stage: &str, q: &str| lat["overall"][stage][q].as_f64().unwrap_or(f64::NAN) / 1e3;
+    let q = [us("tick", "p50"), us("tick", "p99"), us("round_trip", "p50"), us("round_trip", "p99")];
+    Ok((summary.timing.ticks_per_s, q, summary))
+}
+
+fn in_process(s: &Scenario) -> Result<f64> {
+    let ic = InitialConditions::generate(s);
+    let agents = ic.mrvs.iter().filter(|m| !m.parked).count();
+    let mut sink = FnSink(|_: &world::TickView<'_>| {});
+    let t = Instant::now();
+    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((s.ticks() + 1) as f64 * agents as f64 / t.elapsed().as_secs_f64())
+}
+
+fn mark(ok: bool) -> &'static str {
+    if ok { "met" } else { "**missed**" }
+}
+
+pub fn run(args: &BenchArgs) -> Result<String> {
+    signals::install();
+    let q = args.quick;
+    let work = tempfile::Builder::new().prefix("mrv-bench-").tempdir()?;
+    let say = |m: &str| eprintln!("bench: {m}");
+    let mut out = String::new();
+    let _ = writeln!(out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
+
+    // 1. In-process engine.
+    say("in-process engine");
+    let p40 = in_process(&fig10(40, 626, &["measurement=partial"])?)?;
+    let (_, mut s10k) =
+        builtin("swarm10k", None, &["measurement=partial".into(), format!("duration={}", if q { 8 } else { 100 })])?
+            .remove(0);
+    s10k.output.figures.clear();
+    let p10k = in_process(&s10k)?;
+    let realtime_factor = p10k / 10_000.0 * s10k.dt;
+    let _ = writeln!(out, "| in-process engine (one thread) | agent-ticks/s | target |\n|---|---:|---:|");
+    let _ = writeln!(
+        out,
+        "| fig10, N = 40, range + compass estimators | {:.2} M | ≥ 5 M: {} |",
+        p40 / 1e6,
+        mark(p40 >= 5e6)
+    );
+    let _ = writeln!(
+        out,
+        "| N = 10,000, range + compass estimators | {:.2} M ({:.0}× real time) | ≥ 100× real time: {} |\n",
+        p10k / 1e6,
+        realtime_factor,
+        mark(realtime_factor >= 100.0)
+    );
+
+    // 2.–3. Lockstep against the bare transports.
+    let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256] };
+    let _ = writeln!(
+        out,
+        "| lockstep, N agent processes | ticks/s | tick p50 / p99 (µs) | bare iceoryx2 fan-out ticks/s | Unix-socket fan-out ticks/s | framework / bare iceoryx2 |\n|---:|---:|---:|---:|---:|---:|"
+    );
+    let mut at40 = (0.0, 0.0);
+    let mut at256 = None;
+    for &n in &sizes {
+        let ticks: u64 = match (q, n) {
+            (true, _) => 300,
+            (false, n) if n <= 40 => 3000,
+            (false, n) if n <= 128 => 1000,
+            _ => 500,
+        };
+        say(&format!("lockstep N = {n}"));
+        let (tps, lat, _) =
+            processes(&fig10(n, ticks, &[])?, Wake::Hybrid(u32::MAX), None, &work.path().join(format!("l{n}")))?;
+        say(&format!("bare fan-out N = {n}"));
+        let iox = iox_fan_out(n, ticks, Wait::Block)?;
+        let uds = uds_fan_out(n, ticks)?;
+        let ratio = tps / iox.ticks_per_s();
+        if n == 40 {
+            at40 = (tps, ratio);
+        }
+        if n == 256 {
+            at256 = Some(tps);
+        }
+        let _ = writeln!(
+            out,
+            "| {n} | {tps:.0} | {:.0} / {:.0} | {:.0} | {:.0} | {ratio:.2} |",
+            lat[0],
+            lat[1],
+            iox.ticks_per_s(),
+            uds.ticks_per_s()
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nTargets: N = 40 ≥ 4,000 ticks/s ({:.0}: {}) and ≥ 1.5× bare iceoryx2 ({:.2}×: {}){}\n",
+        at40.0,
+        mark(at40.0 >= 4000.0),
+        at40.1,
+        mark(at40.1 >= 1.5),
+        match at256 {
+            Some(t) => format!("; N = 256 ≥ 400 ticks/s ({t:.0}: {})", mark(t >= 400.0)),
+            None => String::new(),
+        }
+    );
+
+    // 4. Round trip at N = 1 for each wake-up strategy.
+    say("round trips");
+    let ticks = if q { 500 } else { 5000 };
+    let (_, s1) = builtin(
+        "fig2",
+        None,
+        &[
+            "output.tracks=false".into(),
+            "output.recording=false".into(),
+            "output.figures=[]".into(),
+            "output.every=1000000".into(),
+            format!("duration={}", ticks as f64 * 0.01),
+        ],
+    )?
+    .remove(0);
+    let _ = writeln!(out, "| round trip world → agent → world, N = 1 | p50 µs | p99 µs |\n|---|---:|---:|");
+    let mut best_p50 = f64::INFINITY;
+    let mut best_p99 = f64::INFINITY;
+    for wake in [Wake::Block, Wake::Hybrid(50), Wake::Spin, Wake::Hybrid(u32::MAX)] {
+        let (_, lat, _) = processes(&s1, wake, None, &work.path().join(format!("rt-{wake}").replace(':', "_")))?;
+        best_p50 = best_p50.min(lat[2]);
+        best_p99 = best_p99.min(lat[3]);
+        let _ = writeln!(out, "| framework, `--wake {wake}` | {:.1} | {:.1} |", lat[2], lat[3]);
+    }
+    let bare_block = iox_fan_out(1, ticks, Wait::Block)?;
+    let bare_spin = iox_fan_out(1, ticks, Wait::Spin)?;
+    let uds = uds_fan_out(1, ticks)?;
+    let us = |f: &baseline::FanOut, q: f64| f.tick_ns.value_at_quantile(q) as f64 / 1e3;
+    let _ = writeln!(out, "| bare iceoryx2, events | {:.1} | {:.1} |", us(&bare_block, 0.5), us(&bare_block, 0.99));
+    let _ = writeln!(out, "| bare iceoryx2, busy-polling | {:.1} | {:.1} |", us(&bare_spin, 0.5), us(&bare_spin, 0.99));
+    let _ = writeln!(out, "| Unix stream socket | {:.1} | {:.1} |", us(&uds, 0.5), us(&uds, 0.99));
+    let uds50 = us(&uds, 0.5);
+    let _ = writeln!(
+        out,
+        "\nTargets: p50 ≤ 5 µs ({best_p50:.1}: {}), p99 ≤ 15 µs ({best_p99:.1}: {}), ≥ 2× better than the socket ({:.1}×: {})\n",
+        mark(best_p50 <= 5.0),
+        mark(best_p99 <= 15.0),
+        uds50 / best_p50,
+        mark(uds50 / best_p50 >= 2.0)
+    );
+
+    // 5. Real time at N = 40.
+    say("real time");
+    let rt_ticks = if q { 200 } else { 1000 };
+    let mut best = None;
+    let speeds: &[f64] = if q { &[100.0, 1000.0] } else { &[100.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0] };
+    let _ = writeln!(out, "| real time, N = 40, speed-up | ticks | missed | late |\n|---:|---:|---:|---:|");
+    for &speed in speeds {
+        let (_, _, summary) = processes(
+            &fig10(40, rt_ticks, &[])?,
+            Wake::Hybrid(u32::MAX),
+            Some(speed),
+            &work.path().join(format!("rt{speed}")),
+        )?;
+        let p = summary.processes.as_ref().context("processes")?;
+        let missed: u64 = p.agents.iter().map(|a| a.missed).sum();
+        let late: u64 = p.agents.iter().map(|a| a.late).sum();
+        let _ = writeln!(out, "| {speed:.0}× | {} | {missed} | {late} |", summary.result.last_tick + 1);
+        if missed == 0 {
+            best = Some(speed);
+        } else {
+            break;
+        }
+    }
+    let _ = writeln!(
+        out,
+        "\nLargest speed-up with zero missed deadlines: {} (target ≥ 1,000×: {})\n",
+        best.map(|b| format!("{b:.0}×")).unwrap_or_else(|| "none".into()),
+        mark(best.is_some_and(|b| b >= 1000.0))
+    );
+
+    // 6. Start-up and memory.
+    let _ = writeln!(
+        out,
+        "| start-up, N agent processes | all joined (s) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---:|---:|---:|"
+    );
+    let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
+    for &n in startups {
+        say(&format!("start-up N = {n}"));
+        let (_, _, summary) =
+            processes(&fig10(n, 10, &[])?, Wake::Hybrid(u32::MAX), None, &work.path().join(format!("s{n}")))?;
+        let p = summary.processes.as_ref().context("processes")?;
+        let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
+        let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;
+        let max = rss.iter().copied().fold(0.0, f64::max);
+        let avg = |f: &dyn Fn(&crate::output::summary::AgentProcess) -> Option<u64>| {
+            let v: Vec<f64> = p.agents.iter().filter_map(f).map(|k| k as f64 / 1024.0).collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        let (pss, private) = (avg(&|a| a.pss_kib), avg(&|a| a.private_kib));
+        let (t_start, t_rss) = if n == 1024 {
+            (format!(" (≤ 5 s: {})", mark(p.startup_s <= 5.0)), format!(" (≤ 6 MiB: {})", mark(max <= 6.0)))
+        } else {
+            (String::new(), String::new())
+        };
+        let _ = writeln!(
+            out,
+            "| {n} | {:.2}{t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
+            p.startup_s
+        );
+    }
+    if let Some(path) = &args.out {
+        std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(out)
+}
