@@ -42,6 +42,56 @@ pub enum Command {
     /// A peer of the `swarm bench` baselines (started by `swarm bench`).
     #[command(hide = true)]
     BenchPeer(BenchPeerArgs),
+    /// The world side of a Zenoh bridge (started by `swarm run --listen`).
+    Bridge(BridgeArgs),
+    /// Run agents of a remote world here, through a Zenoh bridge.
+    Agents(AgentsArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct BridgeArgs {
+    #[arg(long)]
+    pub run: String,
+    /// The remote agents, `A..B`.
+    #[arg(long, value_name = "A..B")]
+    pub ids: String,
+    /// Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: String,
+    /// Zenoh configuration file (JSON5) for TLS certificates, authentication and access control;
+    /// the bridge sets only mode, endpoints and scouting on top of it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct AgentsArgs {
+    /// Run id of the world.
+    #[arg(long)]
+    pub run: String,
+    /// The agents to run here, `A..B`.
+    #[arg(long, value_name = "A..B")]
+    pub ids: String,
+    /// Zenoh endpoint of the world's bridge, e.g. `tcp/10.0.0.1:7447`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: String,
+    /// Zenoh configuration file (JSON5) for TLS certificates, authentication and access control;
+    /// the bridge sets only mode, endpoints and scouting on top of it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// Run id of this host's own iceoryx2 namespace (default `<run>-r`).
+    #[arg(long)]
+    pub local_run: Option<String>,
+    /// Give up if no world answers after this many seconds.
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub join_timeout: f64,
+    /// Stop the agents when nothing arrives from the world for this many seconds (the world
+    /// side sends at least every 0.5 s).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub link_timeout: f64,
+    /// Refuse to join unless the world runs this scenario (the hash the world prints).
+    #[arg(long, value_name = "HEX")]
+    pub expect_scenario: Option<String>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -195,6 +245,13 @@ pub struct RunArgs {
     /// Agents the world does not spawn (started elsewhere), e.g. `20..39`.
     #[arg(long, value_name = "A..B")]
     pub remote_agents: Option<String>,
+    /// With `--remote-agents`: the remote agents are on another host, reached through a Zenoh
+    /// bridge listening here, e.g. `tcp/10.0.0.1:7447` (needs the `zenoh` feature).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Option<String>,
+    /// With `--listen`: Zenoh configuration file (JSON5) for TLS, authentication and access control.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
     /// How long the world waits for all agents to say hello (s).
     #[arg(long, value_name = "S", default_value_t = 60.0, allow_negative_numbers = true)]
     pub join_timeout: f64,

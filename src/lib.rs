@@ -3,6 +3,8 @@
 //! figures. The math lives in `model`, `agents` and `world`; the process contract in `ipc`.
 
 pub mod bench;
+#[cfg(feature = "zenoh")]
+pub mod bridge;
 pub mod build_info;
 pub mod cli;
 pub mod cmd;

@@ -10,7 +10,9 @@ fn main() -> ExitCode {
     // iceoryx2 logs to the console on its own; keep it to errors unless IOX2_LOG_LEVEL says more.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+            "warn,zenoh=error,zenoh_transport=error,zenoh_link_tcp=error,zenoh_link_tls=error".into()
+        }))
         .with_writer(std::io::stderr)
         .without_time()
         .init();

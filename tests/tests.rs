@@ -3,6 +3,8 @@
 
 mod util;
 
+#[cfg(feature = "zenoh")]
+mod bridge;
 mod cli;
 mod estimator;
 mod faults;

@@ -1,5 +1,6 @@
 //! Message types. Each doc names the sender, the receivers and the rate.
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 pub use model::scenario::MAX_NEIGHBOURS;
 
@@ -37,7 +38,7 @@ impl Kind {
 
 /// Carried by every message.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("mrv::Header")]
 pub struct Header {
     /// Random token of this run; a message with another token is dropped.
@@ -60,7 +61,7 @@ pub struct Header {
 /// per neighbour (the receiver forms the angle only for the few neighbours whose angle enters
 /// its potential, see [`NeighbourObs::bearing`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[type_name("mrv::NeighbourObs")]
 pub struct NeighbourObs {
     /// Distance between the two centres (m), with sensor noise.
@@ -110,7 +111,7 @@ pub mod sensor_flags {
 
 /// World → agent `i`, once per tick: everything MRV `i` senses at tick `k`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("mrv::SensorSample")]
 pub struct SensorSample {
     pub header: Header,
@@ -133,7 +134,8 @@ pub struct SensorSample {
     /// Whom to wake after answering: [`WORLD_ID`] (the world blocks on its event) or
     /// [`NO_WAKE`] (everyone polls); see `world/src/process.rs`.
     pub next: u32,
-    pub _pad: u32,
+    /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
+    pub recipient: u32,
     /// Neighbours within sensing range, nearest first.
     pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
 }
@@ -151,7 +153,7 @@ impl Default for SensorSample {
             flags: 0,
             n_neighbours: 0,
             next: WORLD_ID,
-            _pad: 0,
+            recipient: 0,
             neighbours: [NeighbourObs::default(); MAX_NEIGHBOURS],
         }
     }
@@ -208,7 +210,7 @@ impl Mode {
 /// Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the
 /// beacon, and the agent's estimate for the record.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[type_name("mrv::Command")]
 pub struct Command {
     pub header: Header,

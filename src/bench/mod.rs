@@ -70,6 +70,9 @@ fn processes(
         join_timeout: Duration::from_secs(120),
         spawn: true,
         remote: Vec::new(),
+        listen: None,
+        zenoh_config: None,
+        runs_after: 0,
         quiet: true,
     };
     let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;

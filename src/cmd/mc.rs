@@ -44,6 +44,9 @@ fn run_processes(
         join_timeout: Duration::from_secs(120),
         spawn: true,
         remote: Vec::new(),
+        listen: None,
+        zenoh_config: None,
+        runs_after: 0,
         quiet: true,
     };
     let summary = run_world(&s, None, "mc", &dir, &opts, &FaultPlan::default(), signals::flag())?;

@@ -27,6 +27,73 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
             print!("{}", crate::bench::run(&a)?);
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bridge(a) => {
+            #[cfg(feature = "zenoh")]
+            {
+                let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+                let ids = run::id_range("--ids", &a.ids)?;
+                crate::bridge::check_endpoint("--listen", &a.listen, false)?;
+                crate::bridge::world_side(
+                    &a.run,
+                    &ids,
+                    &a.listen,
+                    a.zenoh_config.as_deref(),
+                    crate::runtime::signals::install(),
+                )?;
+                Ok(ExitCode::SUCCESS)
+            }
+            #[cfg(not(feature = "zenoh"))]
+            {
+                let _ = a;
+                Err(crate::errors::bad_input(
+                    "swarm bridge: built without the `zenoh` feature (cargo build --release --features zenoh)",
+                ))
+            }
+        }
+        Command::Agents(a) => {
+            #[cfg(feature = "zenoh")]
+            {
+                ipc::RunNames::new(&a.run).map_err(|e| crate::errors::bad_input(format!("--run: {e}")))?;
+                let ids = run::id_range("--ids", &a.ids)?;
+                crate::bridge::check_endpoint("--connect", &a.connect, false)?;
+                let local = a.local_run.clone().unwrap_or_else(|| format!("{}-r", a.run));
+                ipc::RunNames::new(&local).map_err(|e| crate::errors::bad_input(format!("--local-run: {e}")))?;
+                let secs = |flag: &str, v: f64| {
+                    if v.is_finite() && v > 0.0 {
+                        Ok(std::time::Duration::from_secs_f64(v))
+                    } else {
+                        Err(crate::errors::bad_input(format!("{flag} {v}: expected seconds > 0")))
+                    }
+                };
+                let expect_scenario = match &a.expect_scenario {
+                    Some(h) => Some(u64::from_str_radix(h.trim_start_matches("0x"), 16).map_err(|_| {
+                        crate::errors::bad_input(format!(
+                            "--expect-scenario {h}: expected the 16-digit hex hash the world prints"
+                        ))
+                    })?),
+                    None => None,
+                };
+                let side = crate::bridge::AgentSide {
+                    run: &a.run,
+                    ids: &ids,
+                    connect: &a.connect,
+                    local_run: &local,
+                    join_timeout: secs("--join-timeout", a.join_timeout)?,
+                    link_timeout: secs("--link-timeout", a.link_timeout)?,
+                    expect_scenario,
+                    zenoh_config: a.zenoh_config.as_deref(),
+                };
+                crate::bridge::agent_side(&side, crate::runtime::signals::install())?;
+                Ok(ExitCode::SUCCESS)
+            }
+            #[cfg(not(feature = "zenoh"))]
+            {
+                let _ = a;
+                Err(crate::errors::bad_input(
+                    "swarm agents: built without the `zenoh` feature (cargo build --release --features zenoh)",
+                ))
+            }
+        }
         Command::BenchPeer(a) => {
             let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
             match a.transport.as_str() {

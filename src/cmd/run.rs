@@ -15,7 +15,7 @@ use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
 
 /// Parses `A..B` (inclusive) into ids.
-fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
+pub fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
     let (a, b) = s.split_once("..").ok_or_else(|| bad_input(format!("{flag} {s}: expected A..B")))?;
     let (a, b): (u32, u32) = (
         a.trim().parse().map_err(|_| bad_input(format!("{flag} {s}: `{a}` is not an id")))?,
@@ -78,6 +78,24 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             )));
         }
     }
+    if args.listen.is_some() && remote.is_empty() {
+        return Err(bad_input("--listen: only with --remote-agents A..B (the agents the bridge carries)"));
+    }
+    if args.listen.is_some() && !cfg!(feature = "zenoh") {
+        return Err(bad_input(
+            "--listen: this swarm was built without the `zenoh` feature (cargo build --release --features zenoh)",
+        ));
+    }
+    #[cfg(feature = "zenoh")]
+    if let Some(endpoint) = &args.listen {
+        crate::bridge::check_endpoint("--listen", endpoint, true)?;
+    }
+    if let Some(path) = &args.zenoh_config {
+        if args.listen.is_none() {
+            return Err(bad_input("--zenoh-config: only with --listen (it configures the bridge)"));
+        }
+        std::fs::metadata(path).map_err(|e| bad_input(format!("--zenoh-config {}: {e}", path.display())))?;
+    }
     if !spawn && args.restart_after.is_some() {
         return Err(bad_input("--restart-after: `swarm world` does not start agents; restart them by hand"));
     }
@@ -87,7 +105,9 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     };
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
+    let mut runs_left = loaded.runs.len() as u32;
     let (_, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {
+        runs_left = runs_left.saturating_sub(1);
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
         let opts = WorldOptions {
@@ -99,6 +119,9 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             join_timeout: Duration::from_secs_f64(args.join_timeout),
             spawn,
             remote: remote.clone(),
+            listen: args.listen.clone(),
+            zenoh_config: args.zenoh_config.clone(),
+            runs_after: runs_left,
             quiet: args.output.quiet,
         };
         run_world(s, variant, &origin, dir, &opts, &plan, stop)

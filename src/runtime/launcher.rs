@@ -28,6 +28,8 @@ enum Proc {
     Child(Child),
     /// Started elsewhere; its pid is learnt from its hello.
     External(Option<u32>),
+    /// On another host behind a bridge: no pid to probe or signal (the deadline detects it).
+    Remote,
     /// Gone.
     Ended,
 }
@@ -39,6 +41,64 @@ pub struct AgentSupervisor {
     wake: String,
     ns: Namespace,
     procs: Vec<Proc>,
+    bridge: Option<Bridge>,
+}
+
+/// The world side of the Zenoh bridge: a child restarted when it ends unasked.
+struct Bridge {
+    args: Vec<String>,
+    child: Option<Child>,
+    started: Instant,
+    restarts: u32,
+}
+
+impl Bridge {
+    fn spawn(args: &[String]) -> std::io::Result<Child> {
+        Command::new(std::env::current_exe()?)
+            .args(args)
+            .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
+            .process_group(0)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+    }
+
+    /// Restarts the bridge if it ended (at most once a second: a bridge that cannot start must
+    /// not be respawned in a tight loop).
+    fn tend(&mut self) {
+        if let Some(c) = &mut self.child
+            && let Ok(Some(st)) = c.try_wait()
+        {
+            eprintln!("swarm run: the Zenoh bridge ended ({}); restarting it", describe(st));
+            self.child = None;
+        }
+        if self.child.is_none() && self.started.elapsed() > Duration::from_secs(1) {
+            self.started = Instant::now();
+            self.restarts += 1;
+            match Self::spawn(&self.args) {
+                Ok(c) => self.child = Some(c),
+                Err(e) => eprintln!("swarm run: restarting the Zenoh bridge: {e}"),
+            }
+        }
+    }
+
+    fn stop(&mut self) {
+        if let Some(c) = &mut self.child {
+            let _ = kill(Pid::from_raw(c.id() as i32), Signal::SIGTERM);
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_secs(2) {
+                if let Ok(Some(_)) = c.try_wait() {
+                    self.child = None;
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+            self.child = None;
+        }
+    }
 }
 
 /// `exit 0`, `signal 9`, …
@@ -58,12 +118,51 @@ impl AgentSupervisor {
             wake: wake.to_string(),
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
+            bridge: None,
         })
+    }
+
+    /// Starts the world side of the Zenoh bridge for the remote agents `ids`, listening on
+    /// `endpoint`; it is restarted if it ends before the run does.
+    pub fn start_bridge(
+        &mut self,
+        ids: &[u32],
+        endpoint: &str,
+        config: Option<&std::path::Path>,
+    ) -> std::io::Result<()> {
+        let (a, b) = (ids.iter().min().copied().unwrap_or(0), ids.iter().max().copied().unwrap_or(0));
+        let mut args: Vec<String> = ["bridge", "--run", &self.run, "--ids", &format!("{a}..{b}"), "--listen", endpoint]
+            .map(String::from)
+            .into();
+        if let Some(c) = config {
+            args.push("--zenoh-config".into());
+            args.push(std::path::absolute(c)?.display().to_string());
+        }
+        let child = Bridge::spawn(&args)?;
+        self.bridge = Some(Bridge { args, child: Some(child), started: Instant::now(), restarts: 0 });
+        Ok(())
+    }
+
+    /// How often the bridge was restarted.
+    pub fn bridge_restarts(&self) -> u32 {
+        self.bridge.as_ref().map_or(0, |b| b.restarts)
+    }
+
+    /// Stops the bridge (after the agents have been told to stop).
+    pub fn stop_bridge(&mut self) {
+        if let Some(b) = &mut self.bridge {
+            b.stop();
+        }
     }
 
     /// Marks `id` as an agent started elsewhere.
     pub fn external(&mut self, id: u32) {
         self.procs[id as usize] = Proc::External(None);
+    }
+
+    /// Marks `id` as an agent on another host.
+    pub fn remote(&mut self, id: u32) {
+        self.procs[id as usize] = Proc::Remote;
     }
 
     /// Spawns `swarm agent --run R --id I` as a child.
@@ -128,12 +227,21 @@ impl AgentSupervisor {
     }
 
     fn signal(&self, id: u32, sig: Signal) -> Result<(), LinkError> {
+        if matches!(self.procs[id as usize], Proc::Remote) {
+            return Err(LinkError(format!("agent {id} is on another host: its faults are planned there")));
+        }
         let pid = self.pid(id).ok_or_else(|| LinkError(format!("agent {id} has no known process")))?;
         kill(Pid::from_raw(pid as i32), sig).map_err(|e| LinkError(format!("{sig} to agent {id} (pid {pid}): {e}")))
     }
 }
 
 impl Supervisor for AgentSupervisor {
+    fn tend(&mut self) {
+        if let Some(b) = &mut self.bridge {
+            b.tend();
+        }
+    }
+
     fn reap(&mut self, out: &mut Vec<(u32, String)>) {
         for (id, p) in self.procs.iter_mut().enumerate() {
             if let Proc::Child(c) = p
@@ -175,8 +283,8 @@ impl Supervisor for AgentSupervisor {
             FaultAction::Stop => self.signal(id, Signal::SIGSTOP).map(|_| None),
             FaultAction::Continue => self.signal(id, Signal::SIGCONT).map(|_| None),
             FaultAction::Restart => {
-                if matches!(self.procs[id as usize], Proc::External(_)) {
-                    return Err(LinkError(format!("agent {id} was started by hand: restart it by hand")));
+                if matches!(self.procs[id as usize], Proc::External(_) | Proc::Remote) {
+                    return Err(LinkError(format!("agent {id} was started elsewhere: restart it there")));
                 }
                 self.ns.cleanup_dead_nodes();
                 self.spawn(id).map_err(|e| LinkError(format!("respawning agent {id}: {e}")))?;
@@ -199,6 +307,12 @@ impl Supervisor for AgentSupervisor {
 impl Drop for AgentSupervisor {
     fn drop(&mut self) {
         // Never leave a child behind, whatever path led here.
+        if let Some(b) = &mut self.bridge {
+            if let Some(c) = &mut b.child {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
         for p in &mut self.procs {
             if let Proc::Child(c) = p {
                 let _ = c.kill();

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped when the spec's fields change.
-pub const SPEC_FORMAT: u32 = 1;
+pub const SPEC_FORMAT: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSpec {
@@ -21,6 +21,9 @@ pub struct RunSpec {
     pub scenario_hash: u64,
     /// The world's choice for agents started with `--wake auto`.
     pub wake: String,
+    /// How many runs follow this one under the same run id (a scenario's variants run one
+    /// after the other): agents on another host join each of them.
+    pub runs_after: u32,
 }
 
 impl RunSpec {

@@ -35,6 +35,12 @@ pub struct WorldOptions {
     pub spawn: bool,
     /// Ids that are started elsewhere even when spawning.
     pub remote: Vec<u32>,
+    /// The remote ids are on another host behind a Zenoh bridge listening here.
+    pub listen: Option<String>,
+    /// The bridge's Zenoh configuration file.
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
+    pub runs_after: u32,
     pub quiet: bool,
 }
 
@@ -104,7 +110,10 @@ pub fn run_world(
 
     let ns = claim_namespace(&opts.run_id)?;
     let _files = FilesGuard(ns.clone());
-    let (agent_wake, world_wait) = resolve_wake(opts.wake, agent_ids.len() + 1, opts.realtime.is_some());
+    // Agents behind a bridge run on another host's cores; the bridge takes one here.
+    let bridged = |id: &u32| opts.listen.is_some() && opts.remote.contains(id);
+    let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + usize::from(opts.listen.is_some());
+    let (agent_wake, world_wait) = resolve_wake(opts.wake, local, opts.realtime.is_some());
     let toml_text = crate::scenario_source::to_toml(s);
     let spec = RunSpec {
         format: SPEC_FORMAT,
@@ -115,6 +124,7 @@ pub fn run_world(
         scenario_hash: scenario_hash(&toml_text),
         scenario_toml: toml_text,
         wake: agent_wake.clone(),
+        runs_after: opts.runs_after,
     };
     let t_services = Instant::now();
     let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the run's services")?;
@@ -123,14 +133,27 @@ pub fn run_world(
 
     let started = Instant::now();
     for &id in &agent_ids {
-        if !opts.spawn || opts.remote.contains(&id) {
+        if opts.listen.is_some() && opts.remote.contains(&id) {
+            sup.remote(id);
+        } else if !opts.spawn || opts.remote.contains(&id) {
             sup.external(id);
         } else {
             sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
         }
     }
+    if let Some(endpoint) = &opts.listen {
+        sup.start_bridge(&opts.remote, endpoint, opts.zenoh_config.as_deref()).context("spawning the Zenoh bridge")?;
+    }
     tracing::info!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
-    if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
+    if !opts.quiet
+        && let Some(endpoint) = &opts.listen
+    {
+        let (a, b) = (opts.remote.iter().min().unwrap_or(&0), opts.remote.iter().max().unwrap_or(&0));
+        eprintln!(
+            "world of run `{}` (scenario {:016x}) waiting for agents {a}..{b} on another host: there, run `swarm agents --run {} --ids {a}..{b} --connect {endpoint}`",
+            opts.run_id, spec.scenario_hash, opts.run_id
+        );
+    } else if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
         let by_hand: Vec<u32> =
             agent_ids.iter().copied().filter(|id| !opts.spawn || opts.remote.contains(id)).collect();
         eprintln!(
@@ -158,10 +181,14 @@ pub fn run_world(
         }
         link.join(&agent_ids).map_err(|e| anyhow::anyhow!("{e}"))?;
         let startup_s = started.elapsed().as_secs_f64();
-        let rss: BTreeMap<u32, u64> =
-            agent_ids.iter().filter_map(|&id| link.stats[id as usize].pid.and_then(rss_kib).map(|r| (id, r))).collect();
+        let rss: BTreeMap<u32, u64> = agent_ids
+            .iter()
+            .filter(|id| !bridged(id))
+            .filter_map(|&id| link.stats[id as usize].pid.and_then(rss_kib).map(|r| (id, r)))
+            .collect();
         let pss: BTreeMap<u32, (u64, u64)> = agent_ids
             .iter()
+            .filter(|id| !bridged(id))
             .filter_map(|&id| link.stats[id as usize].pid.and_then(pss_private_kib).map(|r| (id, r)))
             .collect();
         if !opts.quiet {
@@ -233,6 +260,7 @@ pub fn run_world(
     })();
     // Whatever happened: stop and reap every child before the files go.
     sup.shutdown(Duration::from_secs(2));
+    sup.stop_bridge();
     drop(ports);
     let (summary, profile) = result?;
     if let Some(p) = profile {

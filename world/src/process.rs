@@ -35,6 +35,8 @@ pub trait Supervisor {
     fn detector(&self) -> &'static str;
     /// Called once per agent hello with the pid it reported.
     fn hello(&mut self, _id: u32, _pid: u32) {}
+    /// Called about every 100 ms: look after helper processes (the Zenoh bridge).
+    fn tend(&mut self) {}
 }
 
 /// How the world waits for answers.
@@ -104,6 +106,7 @@ pub struct ProcessLink<'a> {
     reaped: Vec<(u32, String)>,
     tick_started: Instant,
     last_offer: Instant,
+    last_tend: Instant,
     answered_now: usize,
     last_progress: Instant,
 }
@@ -132,6 +135,7 @@ impl<'a> ProcessLink<'a> {
             reaped: Vec::new(),
             tick_started: Instant::now(),
             last_offer: Instant::now(),
+            last_tend: Instant::now(),
             answered_now: 0,
             last_progress: Instant::now(),
         }
@@ -285,6 +289,10 @@ impl<'a> ProcessLink<'a> {
             self.last_offer = self.tick_started;
             self.ports.offer_spec();
         }
+        if self.last_tend.elapsed() > Duration::from_millis(100) {
+            self.last_tend = self.tick_started;
+            self.sup.tend();
+        }
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
@@ -297,6 +305,7 @@ impl<'a> ProcessLink<'a> {
             s.header.tick = tick;
             s.header.sent_ns = monotonic_ns();
             s.next = if polling { ipc::NO_WAKE } else { ipc::WORLD_ID };
+            s.recipient = id;
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
             }
@@ -323,6 +332,7 @@ impl<'a> ProcessLink<'a> {
         s.header.kind = Kind::Stop as u32;
         for id in 0..self.cfg.mrvs {
             if self.joined[id as usize] && !self.dead[id as usize] {
+                s.recipient = id;
                 let _ = self.ports.send_sensors(id, &s);
             }
         }
@@ -443,6 +453,23 @@ impl<'a> ProcessLink<'a> {
 
     /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
     /// (zero-order hold). Returns nothing; `fresh[i]` says whether `i` answered `tick` itself.
+    /// A silent agent that answers again (even stale) is revived; nobody is woken when
+    /// everyone polls, so the silent ones are looked at every tick.
+    pub fn drain_silent(&mut self, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
+        for id in 0..self.cfg.mrvs {
+            if self.silent[id as usize] {
+                self.drain(id, tick, commands)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Real time found `id` silent past the deadline: its next answer revives it.
+    pub fn mark_silent(&mut self, id: u32) {
+        self.waiting[id as usize] = false;
+        self.silent[id as usize] = true;
+    }
+
     pub fn collect_until(
         &mut self,
         tick: u64,
@@ -523,13 +550,7 @@ impl AgentLink for ProcessLink<'_> {
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
-        // A silent agent that answers again (even stale) is revived; nobody is woken when
-        // everyone polls, so look at the silent ones every tick.
-        for id in 0..self.cfg.mrvs {
-            if self.silent[id as usize] {
-                self.drain(id, tick, commands)?;
-            }
-        }
+        self.drain_silent(tick, commands)?;
         self.publish(tick, to, samples)?;
         self.gather(tick, to, commands, failures)?;
         if let Some(p) = self.profile.as_mut() {

@@ -36,6 +36,7 @@ pub fn run_realtime(
         for &id in to {
             was_active[id as usize] = true;
         }
+        link.drain_silent(k, commands)?;
         link.publish(k, to, samples)?;
         fresh.iter_mut().for_each(|f| *f = false);
         let until = start + period * (k as u32 + 1).min(u32::MAX);
@@ -46,6 +47,7 @@ pub fn run_realtime(
             if fresh[i] {
                 last_fresh[i] = now;
             } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
+                link.mark_silent(id);
                 failures.push(crate::scheduler::Failure {
                     id,
                     kind: FailureKind::Silent,
