@@ -4,82 +4,25 @@
 
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
+
+use mrv_swarm::bench::hosts::{Hosts, WORLD_IP};
 
 use crate::util::{RunGuard, assert_same_run, eventually, stderr, summary, swarm_exe, swarm_ok, tmp};
 
-static PAIR: AtomicU32 = AtomicU32::new(0);
-
-/// Two network namespaces `a` (the world's host, 10.213.0.1) and `b` (the agents' host,
-/// 10.213.0.2) joined by a veth pair; deleted (with the pair) on drop.
-struct Hosts {
-    a: String,
-    b: String,
-    veth_b: String,
-}
-
-const WORLD_IP: &str = "10.213.0.1";
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    match Command::new("ip").args(args).stdout(Stdio::null()).output() {
-        Ok(o) if o.status.success() => Ok(()),
-        Ok(o) => Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim())),
-        Err(e) => Err(format!("ip: {e}")),
-    }
-}
-
-impl Hosts {
-    /// `None` (and a note on stderr) where namespaces cannot be made here.
-    fn new(test: &str) -> Option<Self> {
-        use std::os::unix::fs::MetadataExt;
-        if std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(1) != 0 {
-            eprintln!("{test}: skipped: creating network namespaces needs root");
-            return None;
-        }
-        let n = PAIR.fetch_add(1, Ordering::SeqCst);
-        let tag = format!("{}{n}", std::process::id() % 1_000_000);
-        let h = Self { a: format!("mrv{tag}a"), b: format!("mrv{tag}b"), veth_b: format!("mv{tag}b") };
-        let veth_a = format!("mv{tag}a");
-        let setup = || -> Result<(), String> {
-            ip(&["netns", "add", &h.a])?;
-            ip(&["netns", "add", &h.b])?;
-            ip(&["link", "add", &veth_a, "netns", &h.a, "type", "veth", "peer", "name", &h.veth_b, "netns", &h.b])?;
-            for (ns, dev, addr) in [(&h.a, &veth_a, "10.213.0.1/24"), (&h.b, &h.veth_b, "10.213.0.2/24")] {
-                ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
-                ip(&["-n", ns, "link", "set", dev, "up"])?;
-                ip(&["-n", ns, "link", "set", "lo", "up"])?;
-            }
-            Ok(())
-        };
-        match setup() {
-            Ok(()) => Some(h),
-            Err(e) => {
-                eprintln!("{test}: skipped: cannot create network namespaces here ({e})");
-                None
-            }
+/// The two hosts, or `None` with a note on stderr where they cannot be made.
+fn hosts(test: &str) -> Option<Hosts> {
+    match Hosts::new() {
+        Ok(h) => Some(h),
+        Err(e) => {
+            eprintln!("{test}: skipped: {e}");
+            None
         }
     }
-
-    /// Cuts (or restores) the agents' host's end of the link.
-    fn link(&self, up: bool) {
-        ip(&["-n", &self.b, "link", "set", &self.veth_b, if up { "up" } else { "down" }]).expect("link set");
-    }
-
-    /// `swarm args…` on host `ns`.
-    fn swarm(&self, ns: &str, cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Child {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", ns]).arg(swarm_exe()).args(args).current_dir(cwd);
-        Child::spawn(c, env)
-    }
 }
 
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        // Deleting a namespace deletes its end of the pair, and with it the other end.
-        let _ = ip(&["netns", "del", &self.a]);
-        let _ = ip(&["netns", "del", &self.b]);
-    }
+fn on(ns: &str, cwd: &Path, args: &[&str]) -> Child {
+    Child::spawn(Hosts::command(ns, &swarm_exe(), args, cwd), &[])
 }
 
 /// A child process killed (and reaped) when dropped.
@@ -136,13 +79,13 @@ fn events(dir: &Path) -> Vec<(u32, String)> {
 
 #[test]
 fn lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim() {
-    let Some(hosts) = Hosts::new("lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim") else { return };
+    let Some(hosts) = hosts("lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim") else { return };
     let dir = tmp();
     let g = RunGuard::new();
     let far = RunGuard::named(&format!("{}-r", g.id));
     let endpoint = format!("tcp/{WORLD_IP}:7447");
     let out = dir.path().join("bridged");
-    let world = hosts.swarm(
+    let world = on(
         &hosts.a,
         dir.path(),
         &[
@@ -160,10 +103,8 @@ fn lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim() {
         .into_iter()
         .chain([out.to_str().unwrap(), "-q"])
         .collect::<Vec<_>>(),
-        &[],
     );
-    let agents =
-        hosts.swarm(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint], &[]);
+    let agents = on(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
     let (a, w) = (agents.wait(), world.wait());
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
@@ -182,7 +123,7 @@ fn lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim() {
 
 #[test]
 fn a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns() {
-    let Some(hosts) = Hosts::new("a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns") else {
+    let Some(hosts) = hosts("a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns") else {
         return;
     };
     let dir = tmp();
@@ -209,15 +150,14 @@ fn a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns() {
         "--out",
         out.to_str().unwrap(),
     ];
-    let world = hosts.swarm(&hosts.a, dir.path(), &args, &[]);
-    let agents =
-        hosts.swarm(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint], &[]);
+    let world = on(&hosts.a, dir.path(), &args);
+    let agents = on(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
     let partial = dir.path().join("cut.partial");
     assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
     std::thread::sleep(Duration::from_millis(1500));
-    hosts.link(false);
+    hosts.link(false).expect("cut the link");
     std::thread::sleep(Duration::from_secs(3));
-    hosts.link(true);
+    hosts.link(true).expect("restore the link");
     let (a, w) = (agents.wait(), world.wait());
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
@@ -279,4 +219,52 @@ fn bad_bridge_flags_name_the_flag() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
     }
+}
+
+#[test]
+fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
+    // On the loopback interface: no namespaces needed.
+    let dir = tmp();
+    let g = RunGuard::new();
+    let far = RunGuard::named(&format!("{}-r", g.id));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let out = dir.path().join("out");
+    let world = Child::local(
+        dir.path(),
+        &["run", "--run", &g.id, "--variant", "cooperation", "--set", "duration=60", "--realtime", "10"]
+            .into_iter()
+            .chain(["--remote-agents", "30..39", "--listen", &endpoint, "-q", "--out", out.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+        &[],
+    );
+    let agents = Child::local(dir.path(), &["agents", "--run", &g.id, "--ids", "30..39", "--connect", &endpoint], &[]);
+    let partial = dir.path().join("out.partial");
+    assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
+    std::thread::sleep(Duration::from_millis(1000));
+    let bridge = g
+        .processes()
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).starts_with(&format!("{}\0bridge\0", swarm_exe().display())))
+        })
+        .expect("the bridge process");
+    assert!(Command::new("kill").args(["-9", &bridge.to_string()]).status().expect("kill").success());
+    let (a, w) = (agents.wait(), world.wait());
+    ok("swarm agents", &a);
+    ok("swarm run --listen", &w);
+    assert!(stderr(&w).contains("the Zenoh bridge ended (signal 9); restarting it"), "{}", stderr(&w));
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["processes"]["bridge"]["restarts"], 1, "{}", s["processes"]);
+    // Silent only if the restart took longer than the deadline; then each one came back.
+    let ev = events(&out);
+    for id in 30..40 {
+        let silent = ev.iter().filter(|(i, f)| *i == id && f == "silent").count();
+        let revived = ev.iter().filter(|(i, f)| *i == id && f == "revived").count();
+        assert_eq!(silent, revived, "agent {id}: {ev:?}");
+    }
+    assert!(ev.iter().all(|(i, _)| *i >= 30), "a local agent was affected: {ev:?}");
+    g.assert_clean();
+    far.assert_clean();
 }

@@ -3,6 +3,7 @@
 //! wake-up strategy, real time, and start-up; prints one markdown table.
 
 pub mod baseline;
+pub mod hosts;
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -134,6 +135,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         "| lockstep, N agent processes | ticks/s | tick p50 / p99 (µs) | bare iceoryx2 fan-out ticks/s | Unix-socket fan-out ticks/s | framework / bare iceoryx2 |\n|---:|---:|---:|---:|---:|---:|"
     );
     let mut at40 = (0.0, 0.0);
+    let mut tick40 = f64::NAN;
     let mut at256 = None;
     for &n in &sizes {
         let ticks: u64 = match (q, n) {
@@ -151,6 +153,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         let ratio = tps / iox.ticks_per_s();
         if n == 40 {
             at40 = (tps, ratio);
+            tick40 = lat[0];
         }
         if n == 256 {
             at256 = Some(tps);
@@ -175,6 +178,40 @@ pub fn run(args: &BenchArgs) -> Result<String> {
             Some(t) => format!("; N = 256 ≥ 400 ticks/s ({t:.0}: {})", mark(t >= 400.0)),
             None => String::new(),
         }
+    );
+
+    // 3b. Half of the agents on another "host" through the Zenoh bridge.
+    #[cfg(feature = "zenoh")]
+    {
+        say("lockstep N = 40 through the Zenoh bridge");
+        let ticks = if q { 300 } else { 3000 };
+        let b = bridged(ticks, &work.path().join("bridged"))?;
+        let added = b.tick_p50_us - tick40;
+        let _ = writeln!(
+            out,
+            "| N = 40, agents 20..39 on another host ({}) | ticks/s | tick p50 / p99 (µs) | added p50 vs one host (µs) |\n|---|---:|---:|---:|",
+            b.hosts
+        );
+        let _ = writeln!(
+            out,
+            "| through the Zenoh bridge | {:.0} | {:.0} / {:.0} | {added:.0} |",
+            b.ticks_per_s, b.tick_p50_us, b.tick_p99_us
+        );
+        let _ = writeln!(out, "| all on one host (above) | {:.0} | {tick40:.0} | — |", at40.0);
+        let _ = writeln!(
+            out,
+            "\nTargets: ≤ 1 ms added per tick at p50 ({:.2} ms: {}), ≥ 500 ticks/s ({:.0}: {})\n",
+            added / 1e3,
+            mark(added <= 1000.0),
+            b.ticks_per_s,
+            mark(b.ticks_per_s >= 500.0)
+        );
+    }
+
+    #[cfg(not(feature = "zenoh"))]
+    let _ = writeln!(
+        out,
+        "The Zenoh bridge row needs `--features zenoh` (tick p50 with all 40 on one host: {tick40:.0} µs).\n"
     );
 
     // 4. Round trip at N = 1 for each wake-up strategy.
@@ -282,4 +319,71 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(out)
+}
+
+/// A lockstep run with half of the agents behind the bridge.
+#[cfg(feature = "zenoh")]
+struct Bridged {
+    hosts: &'static str,
+    ticks_per_s: f64,
+    tick_p50_us: f64,
+    tick_p99_us: f64,
+}
+
+/// N = 40, agents 20..39 in a second network namespace (the loopback interface where
+/// namespaces cannot be made), world and bridge in the first; `swarm run` and `swarm agents`
+/// as a user starts them.
+#[cfg(feature = "zenoh")]
+fn bridged(ticks: u64, dir: &Path) -> Result<Bridged> {
+    use hosts::{Child, Hosts, WORLD_IP};
+    std::fs::create_dir_all(dir)?;
+    let exe = std::env::current_exe()?;
+    let (pair, endpoint, label) = match Hosts::new() {
+        Ok(h) => (Some(h), format!("tcp/{WORLD_IP}:7447"), "two network namespaces joined by a veth pair"),
+        Err(why) => {
+            eprintln!("bench: {why}; measuring the bridge on the loopback interface instead");
+            let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+            (None, format!("tcp/127.0.0.1:{port}"), "the loopback interface (no network namespaces here)")
+        }
+    };
+    let run = ipc::namespace::fresh_run_id();
+    let out = dir.join("run");
+    let duration = format!("duration={}", ticks as f64 * 0.4);
+    let mut world_args: Vec<&str> = vec!["run", "fig10", "--variant", "cooperation", "--run", &run, "--profile", "-q"];
+    for s in
+        [&duration[..], "output.tracks=false", "output.recording=false", "output.figures=[]", "output.every=1000000"]
+    {
+        world_args.extend(["--set", s]);
+    }
+    let out_s = out.display().to_string();
+    world_args.extend(["--remote-agents", "20..39", "--listen", &endpoint, "--out", &out_s]);
+    let agent_args = ["agents", "--run", &run, "--ids", "20..39", "--connect", &endpoint];
+    let on = |ns: Option<&str>, args: &[&str]| -> Result<Child> {
+        let c = match ns {
+            Some(ns) => Hosts::command(ns, &exe, args, dir),
+            None => {
+                let mut c = std::process::Command::new(&exe);
+                c.args(args).current_dir(dir);
+                c
+            }
+        };
+        Child::spawn(c).context("starting swarm")
+    };
+    let world = on(pair.as_ref().map(|h| h.a.as_str()), &world_args)?;
+    let agents = on(pair.as_ref().map(|h| h.b.as_str()), &agent_args)?;
+    let (a, w) = (agents.wait()?, world.wait()?);
+    for (what, o) in [("swarm agents", &a), ("swarm run --listen", &w)] {
+        if !o.status.success() {
+            anyhow::bail!("{what} failed ({}): {}", o.status, String::from_utf8_lossy(&o.stderr));
+        }
+    }
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    let lat: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("latency.json"))?)?;
+    let us = |q: &str| lat["overall"]["tick"][q].as_f64().unwrap_or(f64::NAN) / 1e3;
+    Ok(Bridged {
+        hosts: label,
+        ticks_per_s: summary["timing"]["ticks_per_s"].as_f64().unwrap_or(f64::NAN),
+        tick_p50_us: us("p50"),
+        tick_p99_us: us("p99"),
+    })
 }

@@ -165,6 +165,20 @@ pub struct Processes {
     pub dropped: BTreeMap<String, u64>,
     /// Second publishers that tried to speak for an agent and were refused.
     pub refused_publishers: u64,
+    /// The Zenoh bridge to agents on another host, if the run had one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<BridgeInfo>,
+}
+
+/// `processes.bridge` of `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BridgeInfo {
+    /// The endpoint the bridge listened on.
+    pub listen: String,
+    /// The agents behind it.
+    pub agents: Vec<u32>,
+    /// How often it ended and was restarted during the run.
+    pub restarts: u32,
 }
 
 /// One run's `summary.json`.

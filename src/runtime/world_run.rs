@@ -241,7 +241,13 @@ pub fn run_world(
                     pss_kib: pss.get(&id).map(|p| p.0),
                     private_kib: pss.get(&id).map(|p| p.1),
                     ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
-                        if opts.spawn && !opts.remote.contains(&id) { "running".into() } else { "external".into() }
+                        if bridged(&id) {
+                            "remote".into()
+                        } else if opts.spawn && !opts.remote.contains(&id) {
+                            "running".into()
+                        } else {
+                            "external".into()
+                        }
                     }),
                 }
             })
@@ -254,6 +260,11 @@ pub fn run_world(
             agents,
             dropped,
             refused_publishers: refused,
+            bridge: opts.listen.as_ref().map(|listen| crate::output::summary::BridgeInfo {
+                listen: listen.clone(),
+                agents: opts.remote.clone(),
+                restarts: sup.bridge_restarts(),
+            }),
         };
         let summary = writer.finish(&world, end, Some(processes))?;
         Ok((summary, profile))
