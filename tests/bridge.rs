@@ -2,11 +2,11 @@
 //! network namespaces joined by a veth pair that the test creates (addresses only on that pair);
 //! without the right to create them (not root), those tests say so and skip.
 
-use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::time::Duration;
 
-use mrv_swarm::bench::hosts::{Hosts, WORLD_IP};
+use mrv_swarm::bench::hosts::{Child, Hosts, WORLD_IP};
 
 use crate::util::{RunGuard, assert_same_run, eventually, stderr, summary, swarm_exe, swarm_ok, tmp};
 
@@ -22,39 +22,31 @@ fn hosts(test: &str) -> Option<Hosts> {
 }
 
 fn on(ns: &str, cwd: &Path, args: &[&str]) -> Child {
-    Child::spawn(Hosts::command(ns, &swarm_exe(), args, cwd), &[])
+    Child::spawn(Hosts::command(ns, &swarm_exe(), args, cwd)).expect("spawn")
 }
 
-/// A child process killed (and reaped) when dropped.
-struct Child(Option<std::process::Child>);
-
-impl Child {
-    fn spawn(mut c: Command, env: &[(&str, &str)]) -> Self {
-        c.stdout(Stdio::piped()).stderr(Stdio::piped());
-        for (k, v) in env {
-            c.env(k, v);
-        }
-        Self(Some(c.spawn().expect("spawn")))
-    }
-
-    fn local(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Self {
-        let mut c = Command::new(swarm_exe());
-        c.args(args).current_dir(cwd);
-        Self::spawn(c, env)
-    }
-
-    fn wait(mut self) -> Output {
-        self.0.take().expect("child").wait_with_output().expect("wait")
-    }
+/// `swarm args…` on this host, with `env`.
+fn local(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Child {
+    let mut c = Command::new(swarm_exe());
+    c.args(args).current_dir(cwd).envs(env.iter().copied());
+    Child::spawn(c).expect("spawn")
 }
 
-impl Drop for Child {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
+fn done(c: Child) -> Output {
+    c.wait().expect("wait")
+}
+
+/// A cooperation run of `duration` s on the loopback interface, agents `ids` behind the bridge:
+/// the world, its endpoint and its output folder.
+fn loopback_world(dir: &Path, run: &str, ids: &str, duration: &str, extra: &[&str]) -> (Child, String, PathBuf) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let out = dir.join("out");
+    let duration = format!("duration={duration}");
+    let mut args = vec!["run", "--run", run, "--variant", "cooperation", "--set", &duration];
+    args.extend(extra);
+    let out_s = out.to_str().expect("utf-8 path");
+    args.extend(["--remote-agents", ids, "--listen", &endpoint, "-q", "--out", out_s]);
+    (local(dir, &args, &[]), endpoint, out)
 }
 
 fn ok(what: &str, o: &Output) {
@@ -105,7 +97,7 @@ fn lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim() {
         .collect::<Vec<_>>(),
     );
     let agents = on(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
-    let (a, w) = (agents.wait(), world.wait());
+    let (a, w) = (done(agents), done(world));
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
     assert!(stderr(&a).contains("agents 20..39 here"), "{}", stderr(&a));
@@ -158,7 +150,7 @@ fn a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns() {
     hosts.link(false).expect("cut the link");
     std::thread::sleep(Duration::from_secs(3));
     hosts.link(true).expect("restore the link");
-    let (a, w) = (agents.wait(), world.wait());
+    let (a, w) = (done(agents), done(world));
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
     let ev = events(&out);
@@ -179,27 +171,18 @@ fn the_bridge_refuses_another_build_and_another_scenario_and_serves_the_right_pe
     let dir = tmp();
     let g = RunGuard::new();
     let far = RunGuard::named(&format!("{}-r", g.id));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let out = dir.path().join("out");
-    let world = Child::local(
-        dir.path(),
-        &["run", "--run", &g.id, "--variant", "cooperation", "--set", "duration=20", "--remote-agents", "30..39"]
-            .into_iter()
-            .chain(["--listen", &endpoint, "-q", "--out", out.to_str().unwrap()])
-            .collect::<Vec<_>>(),
-        &[],
-    );
+    let (world, endpoint, out) = loopback_world(dir.path(), &g.id, "30..39", "20", &[]);
     let join = ["agents", "--run", &g.id, "--ids", "30..39", "--connect", &endpoint, "--join-timeout", "30"];
-    let other_build = Child::local(dir.path(), &join, &[("MRV_BUILD_ID_OVERRIDE", "0123456789abcdef")]).wait();
+    let other_build = done(local(dir.path(), &join, &[("MRV_BUILD_ID_OVERRIDE", "0123456789abcdef")]));
     assert_eq!(other_build.status.code(), Some(2), "{}", stderr(&other_build));
     assert!(stderr(&other_build).contains("refusing to join"), "{}", stderr(&other_build));
     let args: Vec<&str> = join.iter().copied().chain(["--expect-scenario", "00000000000000ff"]).collect();
-    let other_scenario = Child::local(dir.path(), &args, &[]).wait();
+    let other_scenario = done(local(dir.path(), &args, &[]));
     assert_eq!(other_scenario.status.code(), Some(2), "{}", stderr(&other_scenario));
     assert!(stderr(&other_scenario).contains("--expect-scenario"), "{}", stderr(&other_scenario));
-    let right = Child::local(dir.path(), &join, &[]).wait();
+    let right = done(local(dir.path(), &join, &[]));
     ok("swarm agents", &right);
-    ok("swarm run --listen", &world.wait());
+    ok("swarm run --listen", &done(world));
     assert_eq!(summary(&out)["complete"], true);
     g.assert_clean();
     far.assert_clean();
@@ -227,17 +210,8 @@ fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
     let dir = tmp();
     let g = RunGuard::new();
     let far = RunGuard::named(&format!("{}-r", g.id));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let out = dir.path().join("out");
-    let world = Child::local(
-        dir.path(),
-        &["run", "--run", &g.id, "--variant", "cooperation", "--set", "duration=60", "--realtime", "10"]
-            .into_iter()
-            .chain(["--remote-agents", "30..39", "--listen", &endpoint, "-q", "--out", out.to_str().unwrap()])
-            .collect::<Vec<_>>(),
-        &[],
-    );
-    let agents = Child::local(dir.path(), &["agents", "--run", &g.id, "--ids", "30..39", "--connect", &endpoint], &[]);
+    let (world, endpoint, out) = loopback_world(dir.path(), &g.id, "30..39", "60", &["--realtime", "10"]);
+    let agents = local(dir.path(), &["agents", "--run", &g.id, "--ids", "30..39", "--connect", &endpoint], &[]);
     let partial = dir.path().join("out.partial");
     assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
     std::thread::sleep(Duration::from_millis(1000));
@@ -250,7 +224,7 @@ fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
         })
         .expect("the bridge process");
     assert!(Command::new("kill").args(["-9", &bridge.to_string()]).status().expect("kill").success());
-    let (a, w) = (agents.wait(), world.wait());
+    let (a, w) = (done(agents), done(world));
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
     assert!(stderr(&w).contains("the Zenoh bridge ended (signal 9); restarting it"), "{}", stderr(&w));
