@@ -47,6 +47,8 @@ pub enum FrameKind {
     Sync = 5,
     /// World side → agent side: alive, nothing to say.
     Beat = 6,
+    /// Agent side → world side: every agent here has its Stop.
+    Bye = 7,
 }
 
 /// Header of every frame.
@@ -170,6 +172,9 @@ const BEAT: Duration = Duration::from_millis(500);
 /// A tick's batch is complete when every agent expected has its sample, or after this long
 /// without a new one (an agent parked or was frozen, so the world no longer serves it).
 const BATCH_QUIET: Duration = Duration::from_micros(300);
+/// How long a stopping world side keeps sending the Stop samples until the far side says Bye
+/// (below the 2 s the launcher gives the bridge to exit).
+const BYE_WAIT: Duration = Duration::from_millis(1500);
 /// The agent side sends what it has after this long even if an agent has not answered.
 const GATHER: Duration = Duration::from_millis(50);
 
@@ -246,6 +251,7 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     let mut synced = false;
     let mut last_sync: Option<Instant> = None;
     let mut idle = Instant::now();
+    let mut stops: Vec<SensorSample> = Vec::new();
     loop {
         let stopping = stop.load(Ordering::Relaxed);
         let mut busy = false;
@@ -269,6 +275,7 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
             while let Some(s) = p.receive(|s| SensorSample { recipient: *id, ..*s })? {
                 if s.header.kind == Kind::Stop as u32 {
                     put(&down, encode(FrameKind::Down, token, build, s.header.tick, &[s]))?;
+                    stops.push(s);
                     continue;
                 }
                 in_batch[k] = true;
@@ -350,8 +357,27 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
             std::thread::yield_now();
         }
     }
-    // Let the last frames (the Stop samples) leave before the session closes.
-    std::thread::sleep(Duration::from_millis(100));
+    // The Stop samples must reach the far side even if it is slow right now (stopped, busy):
+    // say them again until it answers Bye.
+    let t = Instant::now();
+    let mut sent = Instant::now();
+    'bye: while !stops.is_empty() && t.elapsed() < BYE_WAIT {
+        while let Ok(Some(f)) = up.try_recv() {
+            if let Some((h, _)) = decode(&f.payload().to_bytes())
+                && h.kind == FrameKind::Bye as u32
+                && h.run_token == token
+                && h.build_id == build
+            {
+                break 'bye;
+            }
+        }
+        if sent.elapsed() > RESEND {
+            put(&down, encode(FrameKind::Down, token, build, 0, &stops))?;
+            sent = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(20));
     let _ = z.close().wait();
     Ok(())
 }
@@ -403,6 +429,8 @@ pub fn agent_side(o: &AgentSide<'_>, stop: &AtomicBool) -> Result<()> {
             served.push(spec.run_token);
             serve_run(o, &link, spec, &served, stop)?;
             if runs_after == 0 || stop.load(Ordering::Relaxed) {
+                // Let the Bye leave before the session closes.
+                std::thread::sleep(Duration::from_millis(20));
                 return Ok(());
             }
         }
@@ -591,6 +619,10 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
                         // The world side did not get our answer: send it again.
                         if repeated {
                             again(&latest)?;
+                        }
+                        let ended = |k: usize, id: u32| stopped[k] || sup.pid(id).is_none();
+                        if stopped.contains(&true) && ids.iter().enumerate().all(|(k, &id)| ended(k, id)) {
+                            put(&link.up, encode::<u8>(FrameKind::Bye, token, build, 0, &[]))?;
                         }
                     }
                     _ => {}

@@ -204,6 +204,32 @@ fn bad_bridge_flags_name_the_flag() {
     }
 }
 
+/// The world-side bridge process of run `g`.
+fn bridge_pid(g: &RunGuard) -> u32 {
+    let head = format!("{}\0bridge\0", swarm_exe().display());
+    g.processes()
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).starts_with(&head))
+        })
+        .expect("the bridge process")
+}
+
+fn signal(sig: &str, pid: u32) {
+    assert!(Command::new("kill").args([sig, &pid.to_string()]).status().expect("kill").success());
+}
+
+/// Every remote agent found silent was revived, and no local agent was touched.
+fn silent_ones_came_back(out: &Path, remote: std::ops::Range<u32>) {
+    let ev = events(out);
+    for id in remote.clone() {
+        let silent = ev.iter().filter(|(i, f)| *i == id && f == "silent").count();
+        let revived = ev.iter().filter(|(i, f)| *i == id && f == "revived").count();
+        assert_eq!(silent, revived, "agent {id}: {ev:?}");
+    }
+    assert!(ev.iter().all(|(i, _)| remote.contains(i)), "a local agent was affected: {ev:?}");
+}
+
 #[test]
 fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
     // On the loopback interface: no namespaces needed.
@@ -215,15 +241,7 @@ fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
     let partial = dir.path().join("out.partial");
     assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
     std::thread::sleep(Duration::from_millis(1000));
-    let bridge = g
-        .processes()
-        .into_iter()
-        .find(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline"))
-                .is_ok_and(|c| String::from_utf8_lossy(&c).starts_with(&format!("{}\0bridge\0", swarm_exe().display())))
-        })
-        .expect("the bridge process");
-    assert!(Command::new("kill").args(["-9", &bridge.to_string()]).status().expect("kill").success());
+    signal("-9", bridge_pid(&g));
     let (a, w) = (done(agents), done(world));
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
@@ -232,13 +250,35 @@ fn a_killed_bridge_is_restarted_and_the_remote_agents_carry_on() {
     assert_eq!(s["complete"], true);
     assert_eq!(s["processes"]["bridge"]["restarts"], 1, "{}", s["processes"]);
     // Silent only if the restart took longer than the deadline; then each one came back.
-    let ev = events(&out);
-    for id in 30..40 {
-        let silent = ev.iter().filter(|(i, f)| *i == id && f == "silent").count();
-        let revived = ev.iter().filter(|(i, f)| *i == id && f == "revived").count();
-        assert_eq!(silent, revived, "agent {id}: {ev:?}");
+    silent_ones_came_back(&out, 30..40);
+    g.assert_clean();
+    far.assert_clean();
+}
+
+#[test]
+fn both_sides_of_the_bridge_keep_running_through_sigstop_and_sigcont() {
+    let dir = tmp();
+    let g = RunGuard::new();
+    let far = RunGuard::named(&format!("{}-r", g.id));
+    let (world, endpoint, out) = loopback_world(dir.path(), &g.id, "30..39", "100", &["--realtime", "10"]);
+    let agents = local(dir.path(), &["agents", "--run", &g.id, "--ids", "30..39", "--connect", &endpoint], &[]);
+    let partial = dir.path().join("out.partial");
+    assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
+    std::thread::sleep(Duration::from_millis(1000));
+    let bridge = bridge_pid(&g);
+    for pid in [bridge, agents.pid()] {
+        signal("-STOP", pid);
+        std::thread::sleep(Duration::from_millis(1500));
+        signal("-CONT", pid);
+        std::thread::sleep(Duration::from_millis(1000));
     }
-    assert!(ev.iter().all(|(i, _)| *i >= 30), "a local agent was affected: {ev:?}");
+    let (a, w) = (done(agents), done(world));
+    ok("swarm agents", &a);
+    ok("swarm run --listen", &w);
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["processes"]["bridge"]["restarts"], 0, "{}", s["processes"]);
+    silent_ones_came_back(&out, 30..40);
     g.assert_clean();
     far.assert_clean();
 }

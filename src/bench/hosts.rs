@@ -80,6 +80,10 @@ impl Child {
         Ok(Self(Some(c.spawn()?)))
     }
 
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().map_or(0, |c| c.id())
+    }
+
     pub fn wait(mut self) -> std::io::Result<std::process::Output> {
         self.0.take().expect("waited once").wait_with_output()
     }

@@ -127,7 +127,13 @@ pub fn run_world(
         runs_after: opts.runs_after,
     };
     let t_services = Instant::now();
-    let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the run's services")?;
+    let ports = WorldPorts::create(&ns, n, &spec.encode()).map_err(|e| match e {
+        // Two worlds started at the same moment: the later one finds out here.
+        ipc::TransportError::RunTaken { .. } => {
+            bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
+        }
+        e => anyhow::Error::new(e).context("creating the run's services"),
+    })?;
     tracing::info!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
     let mut sup = AgentSupervisor::new(&ns, n, "auto").context("locating the swarm executable")?;
 
