@@ -243,8 +243,9 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     let mut batch: Vec<SensorSample> = Vec::new();
     let mut in_batch: Vec<bool> = vec![false; ports.len()];
     let mut newest = Instant::now();
-    // The last batch and which of its agents have not answered.
-    let mut last_batch: Option<(Vec<u8>, Instant)> = None;
+    // The last batch (sent again until each of its agents has answered) and who has not.
+    let mut last_batch: Vec<SensorSample> = Vec::new();
+    let mut resend_at: Option<Instant> = None;
     let mut unanswered: Vec<bool> = vec![false; ports.len()];
     let mut last_sent = Instant::now();
     // A fresh bridge (first start or after a crash) asks the far side for its latest answers.
@@ -270,9 +271,8 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
             }
         }
         // Down: the samples the world published for the remote agents, one batch per tick.
-        for (k, (id, p)) in ports.iter().enumerate() {
-            // Addressed by the port it came through (the far side routes on it).
-            while let Some(s) = p.receive(|s| SensorSample { recipient: *id, ..*s })? {
+        for (k, (_, p)) in ports.iter().enumerate() {
+            while let Some(s) = p.receive(|s| *s)? {
                 if s.header.kind == Kind::Stop as u32 {
                     put(&down, encode(FrameKind::Down, token, build, s.header.tick, &[s]))?;
                     stops.push(s);
@@ -292,14 +292,13 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
                     *w = s.next;
                 }
             }
-            let tick = batch.iter().map(|s| s.header.tick).max().unwrap_or(0);
-            let frame = encode(FrameKind::Down, token, build, tick, &batch);
-            put(&down, frame.clone())?;
+            put(&down, encode(FrameKind::Down, token, build, newest_tick(&batch), &batch))?;
             last_sent = Instant::now();
-            last_batch = Some((frame, last_sent));
+            resend_at = Some(last_sent + RESEND);
             expected.copy_from_slice(&in_batch);
             unanswered.copy_from_slice(&in_batch);
             in_batch.fill(false);
+            std::mem::swap(&mut batch, &mut last_batch);
             batch.clear();
         }
         if stopping {
@@ -328,15 +327,13 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
                 ports[k].1.send_then_wake(&c, wake)?;
             }
             if !unanswered.contains(&true) {
-                last_batch = None;
+                resend_at = None;
             }
         }
-        if let Some((frame, sent)) = &mut last_batch
-            && sent.elapsed() > RESEND
-        {
-            put(&down, frame.clone())?;
-            *sent = Instant::now();
-            last_sent = *sent;
+        if resend_at.is_some_and(|t| Instant::now() > t) {
+            put(&down, encode(FrameKind::Down, token, build, newest_tick(&last_batch), &last_batch))?;
+            last_sent = Instant::now();
+            resend_at = Some(last_sent + RESEND);
         }
         if !synced && last_sync.is_none_or(|t| t.elapsed() > RESEND) {
             put(&down, encode::<u8>(FrameKind::Sync, token, build, 0, &[]))?;
@@ -380,6 +377,10 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     std::thread::sleep(Duration::from_millis(20));
     let _ = z.close().wait();
     Ok(())
+}
+
+fn newest_tick(samples: &[SensorSample]) -> u64 {
+    samples.iter().map(|s| s.header.tick).max().unwrap_or(0)
 }
 
 fn spec_mrvs(spec: &RunSpec) -> Result<usize> {

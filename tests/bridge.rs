@@ -206,13 +206,7 @@ fn bad_bridge_flags_name_the_flag() {
 
 /// The world-side bridge process of run `g`.
 fn bridge_pid(g: &RunGuard) -> u32 {
-    let head = format!("{}\0bridge\0", swarm_exe().display());
-    g.processes()
-        .into_iter()
-        .find(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).starts_with(&head))
-        })
-        .expect("the bridge process")
+    g.process_with(&format!("{}\0bridge\0", swarm_exe().display())).expect("the bridge process")
 }
 
 fn signal(sig: &str, pid: u32) {

@@ -124,10 +124,7 @@ fn sigstop_freeze_is_found_silent_at_the_deadline_and_resynchronises_on_sigcont(
 }
 
 fn agent_pid(g: &RunGuard, id: u32) -> Option<u32> {
-    let needle = format!("--id\0{id}\0");
-    g.processes().into_iter().find(|pid| {
-        std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(&needle))
-    })
+    g.process_with(&format!("--id\0{id}\0"))
 }
 
 #[test]

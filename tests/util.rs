@@ -123,6 +123,13 @@ impl RunGuard {
         out
     }
 
+    /// The first process of this run whose command line (arguments joined by NUL) contains `part`.
+    pub fn process_with(&self, part: &str) -> Option<u32> {
+        self.processes().into_iter().find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(part))
+        })
+    }
+
     /// Files of this run in `/dev/shm` (its iceoryx2 root path included).
     pub fn files(&self) -> Vec<PathBuf> {
         let mut out = Vec::new();

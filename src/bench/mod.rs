@@ -7,7 +7,7 @@ pub mod hosts;
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 
@@ -62,20 +62,7 @@ fn processes(
     dir: &Path,
 ) -> Result<(f64, [f64; 4], crate::output::summary::RunSummary)> {
     std::fs::create_dir_all(dir)?;
-    let opts = WorldOptions {
-        run_id: ipc::namespace::fresh_run_id(),
-        deadline: Duration::from_secs(30),
-        realtime,
-        wake,
-        profile: true,
-        join_timeout: Duration::from_secs(120),
-        spawn: true,
-        remote: Vec::new(),
-        listen: None,
-        zenoh_config: None,
-        runs_after: 0,
-        quiet: true,
-    };
+    let opts = WorldOptions::spawned(realtime, wake, true);
     let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
     let lat: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json"))?)?;
     let us = |stage: &str, q: &str| lat["overall"][stage][q].as_f64().unwrap_or(f64::NAN) / 1e3;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use serde_json::json;
@@ -35,20 +35,7 @@ fn run_processes(
     s.output.figures.clear();
     let dir = work.join(format!("sample-{c}-{r}"));
     std::fs::create_dir_all(&dir)?;
-    let opts = WorldOptions {
-        run_id: ipc::namespace::fresh_run_id(),
-        deadline: Duration::from_secs(30),
-        realtime,
-        wake: Wake::Hybrid(u32::MAX),
-        profile: false,
-        join_timeout: Duration::from_secs(120),
-        spawn: true,
-        remote: Vec::new(),
-        listen: None,
-        zenoh_config: None,
-        runs_after: 0,
-        quiet: true,
-    };
+    let opts = WorldOptions::spawned(realtime, Wake::Hybrid(u32::MAX), false);
     let summary = run_world(&s, None, "mc", &dir, &opts, &FaultPlan::default(), signals::flag())?;
     let arrived = std::fs::read_to_string(dir.join("arrived"))?;
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();

@@ -44,6 +44,27 @@ pub struct WorldOptions {
     pub quiet: bool,
 }
 
+impl WorldOptions {
+    /// A run of its own (fresh run id) with every agent spawned here and nothing printed: how
+    /// `swarm bench` and `swarm mc --processes` run their samples.
+    pub fn spawned(realtime: Option<f64>, wake: Wake, profile: bool) -> Self {
+        Self {
+            run_id: ipc::namespace::fresh_run_id(),
+            deadline: Duration::from_secs(30),
+            realtime,
+            wake,
+            profile,
+            join_timeout: Duration::from_secs(120),
+            spawn: true,
+            remote: Vec::new(),
+            listen: None,
+            zenoh_config: None,
+            runs_after: 0,
+            quiet: true,
+        }
+    }
+}
+
 /// The resolved wake-up policy (measured: see README "Performance"): `auto` spins while every
 /// process can have a core of its own; otherwise, in lockstep, everyone polls and yields
 /// (no event syscalls, and no vCPU ever halts); in real time everyone blocks (polling through
