@@ -144,7 +144,7 @@ fn session(endpoint: &str, listen: bool, config: Option<&Path>) -> Result<zenoh:
     zenoh::open(c).wait().map_err(|e| anyhow!("zenoh session on {endpoint}: {e}"))
 }
 
-fn publisher<'a>(s: &'a zenoh::Session, key: String) -> Result<zenoh::pubsub::Publisher<'a>> {
+fn publisher(s: &zenoh::Session, key: String) -> Result<zenoh::pubsub::Publisher<'static>> {
     s.declare_publisher(key.clone())
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
@@ -416,8 +416,8 @@ struct AgentLink {
 pub fn agent_side(o: &AgentSide<'_>, stop: &AtomicBool) -> Result<()> {
     let z = session(o.connect, false, o.zenoh_config)?;
     let link = AgentLink {
-        join: publisher_owned(&z, key(o.run, "join"))?,
-        up: publisher_owned(&z, key(o.run, "up"))?,
+        join: publisher(&z, key(o.run, "join"))?,
+        up: publisher(&z, key(o.run, "up"))?,
         spec: subscriber(&z, key(o.run, "spec"))?,
         down: subscriber(&z, key(o.run, "down"))?,
         z,
@@ -438,13 +438,6 @@ pub fn agent_side(o: &AgentSide<'_>, stop: &AtomicBool) -> Result<()> {
     })();
     let _ = link.z.close().wait();
     result
-}
-
-fn publisher_owned(s: &zenoh::Session, key: String) -> Result<zenoh::pubsub::Publisher<'static>> {
-    s.declare_publisher(key.clone())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher {key}: {e}"))
 }
 
 /// Asks for the run spec until a world of a run not yet `served` answers; `None` when stopped.
@@ -515,7 +508,7 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
     spec.world_pid = std::process::id();
     spec.wake = "block".into();
     let ns = crate::runtime::world_run::claim_namespace(o.local_run)?;
-    let files = FilesGuard(ns.clone());
+    let files = crate::runtime::world_run::FilesGuard(ns.clone());
     let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the local services")?;
     let mut sup = crate::runtime::launcher::AgentSupervisor::new(&ns, n, "block")?;
     for &id in ids {
@@ -676,12 +669,4 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
     drop(ports);
     drop(files);
     result
-}
-
-/// Removes a namespace's files when dropped.
-struct FilesGuard(Namespace);
-impl Drop for FilesGuard {
-    fn drop(&mut self) {
-        self.0.remove_files();
-    }
 }

@@ -89,7 +89,7 @@ pub fn resolve_wake(wake: Wake, processes: usize, realtime: bool) -> (String, Wo
 }
 
 /// Removes every file of the run when dropped (after the ports and agents are gone).
-struct FilesGuard(Namespace);
+pub struct FilesGuard(pub Namespace);
 
 impl Drop for FilesGuard {
     fn drop(&mut self) {
