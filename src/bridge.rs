@@ -218,10 +218,17 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     let mut ports: Vec<(u32, AgentPorts)> = Vec::new();
     let mut spec_bytes = Vec::new();
     for &id in ids {
-        let reader = SpecReader::open(&ns, &format!("bridge-{id}"), Duration::from_secs(60))?;
+        let give_up = || stop.load(Ordering::Relaxed);
+        let reader = match SpecReader::open_unless(&ns, &format!("bridge-{id}"), Duration::from_secs(60), &give_up) {
+            Err(::ipc::TransportError::GaveUp { .. }) => return Ok(()),
+            r => r?,
+        };
         if spec_bytes.is_empty() {
             // One read is enough (each waits for the world's next offer).
-            spec_bytes = reader.read(&ns, Duration::from_secs(60))?;
+            spec_bytes = match reader.read_unless(&ns, Duration::from_secs(60), &give_up) {
+                Err(::ipc::TransportError::GaveUp { .. }) => return Ok(()),
+                r => r?,
+            };
         }
         ports.push((id, AgentPorts::open(&ns, reader, id).with_context(|| format!("opening agent {id}'s ports"))?));
     }

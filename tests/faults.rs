@@ -281,3 +281,24 @@ fn fault_flags_are_checked_before_anything_starts() {
     }
     assert!(!d.path().join("out").exists());
 }
+
+#[test]
+fn an_agent_whose_world_dies_before_it_joined_exits_instead_of_waiting() {
+    let d = tmp();
+    let g = RunGuard::new();
+    // Its "world" is a shell that never creates the run and exits after half a second; the
+    // agent would wait its 600 s join timeout for the spec if only the timeout ended the wait.
+    let err = d.path().join("agent.err");
+    let script = format!(
+        "MRV_WORLD_PID=$$ '{}' agent --run {} --id 0 --join-timeout 600 2>'{}' & sleep 0.5",
+        crate::util::swarm_exe().display(),
+        g.id,
+        err.display()
+    );
+    let sh = std::process::Command::new("sh").arg("-c").arg(&script).status().expect("sh");
+    assert!(sh.success());
+    assert!(eventually(20.0, || g.processes().is_empty()), "the agent outlived its world: {:?}", g.processes());
+    let said = std::fs::read_to_string(&err).expect("agent stderr");
+    assert!(said.contains("is gone; exiting"), "{said}");
+    g.assert_clean();
+}

@@ -9,6 +9,9 @@ pub enum TransportError {
     /// No world has published this run's spec (yet).
     #[error("no world is running with run id `{run}` (no {service} after {waited_ms} ms)")]
     NoWorld { run: String, service: String, waited_ms: u64 },
+    /// The caller stopped waiting for the world (a signal, its parent gone).
+    #[error("stopped waiting for the world of run `{run}`")]
+    GaveUp { run: String },
     /// Another process already publishes for this agent.
     #[error("agent {id} of run `{run}` is already running (its command service has its one publisher)")]
     AgentTaken { run: String, id: u32 },

@@ -232,6 +232,17 @@ pub struct SpecReader {
 impl SpecReader {
     /// Opens the spec service, waiting up to `timeout` for a world to create it.
     pub fn open(ns: &Namespace, node_name: &str, timeout: Duration) -> Result<Self, TransportError> {
+        Self::open_unless(ns, node_name, timeout, &|| false)
+    }
+
+    /// [`Self::open`], giving up early (`TransportError::GaveUp`) as soon as `give_up()` holds
+    /// (a signal, a parent that died while the world was still starting).
+    pub fn open_unless(
+        ns: &Namespace,
+        node_name: &str,
+        timeout: Duration,
+        give_up: &dyn Fn() -> bool,
+    ) -> Result<Self, TransportError> {
         let node = ns.node(node_name)?;
         let spec_name = ns.names().spec();
         let started = Instant::now();
@@ -239,6 +250,7 @@ impl SpecReader {
         let service = loop {
             match node.service_builder(&service_name(&spec_name)?).publish_subscribe::<[u8]>().open() {
                 Ok(s) => break s,
+                Err(_) if give_up() => return Err(TransportError::GaveUp { run: ns.names().run().to_string() }),
                 Err(_) if started.elapsed() < timeout => {
                     std::thread::sleep(pause);
                     pause = (pause * 2).min(Duration::from_millis(50));
@@ -264,11 +276,24 @@ impl SpecReader {
     /// Waits up to `timeout` for the spec, polling with exponential back-off (2 → 50 ms):
     /// a thousand agents polling every 2 ms while the world is still spawning starved it.
     pub fn read(&self, ns: &Namespace, timeout: Duration) -> Result<Vec<u8>, TransportError> {
+        self.read_unless(ns, timeout, &|| false)
+    }
+
+    /// [`Self::read`], giving up early as soon as `give_up()` holds.
+    pub fn read_unless(
+        &self,
+        ns: &Namespace,
+        timeout: Duration,
+        give_up: &dyn Fn() -> bool,
+    ) -> Result<Vec<u8>, TransportError> {
         let started = Instant::now();
         let mut pause = Duration::from_millis(2);
         loop {
             if let Some(b) = self.try_read()? {
                 return Ok(b);
+            }
+            if give_up() {
+                return Err(TransportError::GaveUp { run: ns.names().run().to_string() });
             }
             if started.elapsed() > timeout {
                 return Err(TransportError::NoWorld {

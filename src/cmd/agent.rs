@@ -48,8 +48,13 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     let ns = Namespace::new(names)?;
     let id = args.id;
     let timeout = Duration::from_secs_f64(args.join_timeout.max(0.0));
-    let joined =
-        SpecReader::open(&ns, &format!("agent-{id}"), timeout).and_then(|r| r.read(&ns, timeout).map(|b| (r, b)));
+    // A world killed while it was still starting must not leave its agents waiting out the
+    // join timeout: SIGTERM (from PR_SET_PDEATHSIG) or a changed parent ends the wait.
+    let parent = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok());
+    let orphaned = || parent.is_some_and(|p| nix::unistd::getppid().as_raw() != p);
+    let give_up = || stop.load(std::sync::atomic::Ordering::Relaxed) || orphaned();
+    let joined = SpecReader::open_unless(&ns, &format!("agent-{id}"), timeout, &give_up)
+        .and_then(|r| r.read_unless(&ns, timeout, &give_up).map(|b| (r, b)));
     let (reader, bytes) = match joined {
         Ok(v) => v,
         Err(e) => {
@@ -57,6 +62,14 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             // else is there, leave nothing behind.
             if ns.node_counts().0 == 0 {
                 ns.remove_files();
+            }
+            if matches!(e, TransportError::GaveUp { .. }) {
+                if orphaned() {
+                    eprintln!("swarm agent {id}: the world of run `{}` is gone; exiting", args.run);
+                    return Ok(ExitCode::from(3));
+                }
+                eprintln!("swarm agent {id}: terminated by signal");
+                return Ok(ExitCode::from(143));
             }
             return Err(bad_input(format!("agent {id}: {e}")));
         }
