@@ -513,11 +513,11 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
     let (token, build) = (spec.run_token, spec.build_id);
     // The local agents live and die with this process; they block on events (this side wakes them).
     spec.world_pid = std::process::id();
-    spec.wake = "block".into();
+    spec.wake = ipc::Wake::Block;
     let ns = crate::runtime::world_run::claim_namespace(o.local_run)?;
     let files = crate::runtime::world_run::FilesGuard(ns.clone());
     let ports = WorldPorts::create(&ns, n, &spec.encode()).context("creating the local services")?;
-    let mut sup = crate::runtime::launcher::AgentSupervisor::new(&ns, n, "block")?;
+    let mut sup = crate::runtime::launcher::AgentSupervisor::new(&ns, n, ipc::Wake::Block)?;
     for &id in ids {
         sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
     }

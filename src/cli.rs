@@ -107,7 +107,7 @@ pub struct BenchPeerArgs {
     pub id: u32,
     /// `block` or `spin`.
     #[arg(long, default_value = "block")]
-    pub wait: String,
+    pub wait: ipc::Wake,
 }
 
 /// Which scenario, and how to change it.
@@ -163,50 +163,6 @@ pub struct SimArgs {
     pub restart_after: Option<f64>,
 }
 
-/// How an idle process waits for its next message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Wake {
-    /// Block on the iceoryx2 event at once.
-    Block,
-    /// Poll the subscriber for this many microseconds, then block.
-    Hybrid(u32),
-    /// Poll without blocking (burns a core per process).
-    Spin,
-    /// Poll and yield the core for this many microseconds, then block.
-    Yield(u32),
-}
-
-impl std::str::FromStr for Wake {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "block" => Ok(Self::Block),
-            "spin" => Ok(Self::Spin),
-            "auto" => Ok(Self::Hybrid(u32::MAX)),
-            _ => match (
-                s.strip_prefix("hybrid:").map(str::parse::<u32>),
-                s.strip_prefix("yield:").map(str::parse::<u32>),
-            ) {
-                (Some(Ok(us)), _) => Ok(Self::Hybrid(us)),
-                (_, Some(Ok(us))) => Ok(Self::Yield(us)),
-                _ => Err(format!("`{s}`: expected block, spin, auto, hybrid:MICROSECONDS or yield:MICROSECONDS")),
-            },
-        }
-    }
-}
-
-impl std::fmt::Display for Wake {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Block => write!(f, "block"),
-            Self::Spin => write!(f, "spin"),
-            Self::Hybrid(u32::MAX) => write!(f, "auto"),
-            Self::Hybrid(us) => write!(f, "hybrid:{us}"),
-            Self::Yield(us) => write!(f, "yield:{us}"),
-        }
-    }
-}
-
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
     #[command(flatten)]
@@ -236,9 +192,10 @@ pub struct RunArgs {
     /// Run id: names the iceoryx2 namespace. Default: a fresh random id.
     #[arg(long)]
     pub run: Option<String>,
-    /// How processes wait: `block`, `spin`, `hybrid:US` or `auto` (spin only while cores are free).
+    /// How processes wait: `auto`, `block`, `spin`, `hybrid:US` (poll US µs, then block) or
+    /// `yield:US` (poll and yield the core US µs, then block).
     #[arg(long, default_value = "auto")]
-    pub wake: Wake,
+    pub wake: ipc::Wake,
     /// Record per-stage latency histograms and write `latency.json` and `latency.png`.
     #[arg(long)]
     pub profile: bool,
@@ -265,9 +222,10 @@ pub struct AgentArgs {
     /// MRV id of this agent.
     #[arg(long)]
     pub id: u32,
-    /// How the agent waits for its next sample.
+    /// How the agent waits for its next sample (`auto`: the world's choice for the run; or
+    /// `block`, `spin`, `hybrid:US`, `yield:US`).
     #[arg(long, default_value = "auto")]
-    pub wake: Wake,
+    pub wake: ipc::Wake,
     /// Give up if the world has not published its scenario after this many seconds.
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     pub join_timeout: f64,

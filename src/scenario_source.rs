@@ -64,6 +64,14 @@ pub fn load(args: &ScenarioArgs) -> Result<Loaded> {
     let (origin, text) = scenario_text(name)?;
     let mut overrides: Vec<Override> = args.set.iter().map(|f| parse_set_flag(f)).collect::<Result<_, _>>()?;
     if let Some(seed) = args.seed {
+        if i64::try_from(seed).is_err() {
+            // The seed travels in the scenario's TOML (files, run spec, recordings), whose
+            // integers are signed 64-bit.
+            return Err(bad_input(format!(
+                "--seed {seed}: out of range; seeds are 0 to {} (a TOML integer)",
+                i64::MAX
+            )));
+        }
         overrides.push(parse_set_flag(&format!("seed={seed}"))?);
     }
     if args.noise == Some(OnOff::Off) {

@@ -5,24 +5,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
-use ipc::{AgentPorts, Command, Header, Kind, TransportError};
+use ipc::{AgentPorts, Command, Header, Kind, TransportError, Wake};
 
 use crate::Agent;
-
-/// How the agent waits for its next sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WakePolicy {
-    /// Block on the wake event at once (best when processes outnumber cores).
-    Block,
-    /// Poll the subscriber for this long, then block (best when a core is free).
-    Hybrid(Duration),
-    /// Poll only.
-    Spin,
-    /// Poll and `sched_yield` for this long, then block: no wake-up is needed while polling,
-    /// and a core whose processes all yield never halts (on a VM a halted core costs a
-    /// hypervisor round trip to wake).
-    Yield(Duration),
-}
 
 /// Constant settings of the loop.
 #[derive(Debug, Clone, Copy)]
@@ -34,7 +19,8 @@ pub struct LoopConfig {
     /// The world spawned this agent: when it dies the kernel re-parents the agent (before it
     /// sends `PR_SET_PDEATHSIG`), which is the surest sign.
     pub world_is_parent: bool,
-    pub wake: WakePolicy,
+    /// The resolved policy (never [`Wake::Auto`], which is read as `Block`).
+    pub wake: Wake,
     /// How often a blocked agent checks that the world is alive.
     pub liveness_every: Duration,
 }
@@ -156,16 +142,16 @@ pub fn run(
         // a sample that arrived in between is seen here, so no tick is missed. Until the first
         // sample every agent blocks: a thousand agents polling while the world still spawns
         // the rest starved it (measured: 1,024 agents joined in 5.2 s instead of 2.7 s).
-        let wake = if last_tick.is_none() { WakePolicy::Block } else { cfg.wake };
+        let wake = if last_tick.is_none() { Wake::Block } else { cfg.wake };
         match wake {
-            WakePolicy::Spin => std::hint::spin_loop(),
-            WakePolicy::Block => {
+            Wake::Spin => std::hint::spin_loop(),
+            Wake::Block | Wake::Auto => {
                 ports.drain_wakeups();
                 if !ports.has_sample() {
                     ports.wait(cfg.liveness_every)?;
                 }
             }
-            WakePolicy::Hybrid(budget) => {
+            Wake::Hybrid(budget) => {
                 let t = Instant::now();
                 while !ports.has_sample() && t.elapsed() < budget {
                     std::hint::spin_loop();
@@ -175,7 +161,7 @@ pub fn run(
                     ports.wait(cfg.liveness_every)?;
                 }
             }
-            WakePolicy::Yield(budget) => {
+            Wake::Yield(budget) => {
                 let t = Instant::now();
                 while !ports.has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
                     std::thread::yield_now();

@@ -16,6 +16,8 @@ pub mod names;
 pub mod namespace;
 pub mod ports;
 pub mod validate;
+pub mod wait;
+pub mod wake;
 
 pub use error::TransportError;
 pub use msg::*;
@@ -23,3 +25,4 @@ pub use names::{RunIdError, RunNames};
 pub use namespace::Namespace;
 pub use ports::{AgentPorts, SpecReader, WorldPorts};
 pub use validate::{CommandExpectation, DropReason, validate_command};
+pub use wake::Wake;

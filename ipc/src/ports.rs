@@ -6,7 +6,7 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
@@ -16,6 +16,7 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError;
 use crate::error::{TransportError, iox};
 use crate::msg::{Command, SensorSample};
 use crate::namespace::Namespace;
+use crate::wait::wait_on;
 
 type Svc = ipc::Service;
 
@@ -200,15 +201,11 @@ impl WorldPorts {
     }
 
     /// Waits up to `timeout` for agents to signal; calls `f` with each event id (see
-    /// [`mrv_of`]). Zero timeout polls.
-    pub fn wait(&self, timeout: Duration, mut f: impl FnMut(EventId)) -> Result<u64, TransportError> {
-        let cb = |a: EventActivation| f(a.id);
-        let r = if timeout.is_zero() { self.wake_world.try_wait(cb) } else { self.wake_world.timed_wait(cb, timeout) };
-        match r {
-            // A signal interrupted the wait: the caller checks its stop flag.
-            Err(ListenerWaitError::InterruptSignal) => Ok(0),
-            r => r.map_err(|e| iox("waiting on", "world wake", e)),
-        }
+    /// [`mrv_of`]). Zero polls; any other timeout is honoured (see [`crate::wait`]).
+    pub fn wait(&self, timeout: Duration, mut f: impl FnMut(EventId)) -> Result<(), TransportError> {
+        wait_on(&self.wake_world, timeout, |a: EventActivation| f(a.id))
+            .map(|_| ())
+            .map_err(|e| iox("waiting on", "world wake", e))
     }
 }
 
@@ -370,17 +367,14 @@ impl AgentPorts {
         self.sensors.has_samples().unwrap_or(false)
     }
 
-    /// Blocks up to `timeout` for the world's wake-up.
+    /// Blocks up to `timeout` for the world's wake-up (see [`crate::wait`]).
     pub fn wait(&self, timeout: Duration) -> Result<(), TransportError> {
-        match self.wake_me.timed_wait(|_| {}, timeout) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(iox("waiting on", "agent wake", e)),
-        }
+        wait_on(&self.wake_me, timeout, |_| {}).map(|_| ()).map_err(|e| iox("waiting on", "agent wake", e))
     }
 
     /// Drains pending wake-ups without blocking.
     pub fn drain_wakeups(&self) {
-        let _ = self.wake_me.try_wait(|_| {});
+        let _ = wait_on(&self.wake_me, Duration::ZERO, |_| {});
     }
 
     /// Publishes a command (or hello) and wakes the world.
@@ -405,6 +399,7 @@ mod tests {
     use super::*;
     use crate::msg::Kind;
     use crate::names::RunNames;
+    use std::sync::atomic::{AtomicBool, Ordering};
 
     /// Removes the run's files even when the test fails.
     struct Cleanup(Namespace);
@@ -412,6 +407,42 @@ mod tests {
         fn drop(&mut self) {
             self.0.remove_files();
         }
+    }
+
+    /// iceoryx2 0.10 truncates a timeout below 1 µs to `{0, 0}`, which the kernel reads as "no
+    /// timeout": without [`crate::wait`] this wait never returns. A watchdog thread fails the
+    /// test binary after 10 s (removing the run's files) instead of letting it hang.
+    #[test]
+    fn a_sub_microsecond_wait_returns() {
+        let run = format!("us-{}", std::process::id());
+        let ns = Namespace::new(RunNames::new(&run).expect("run id")).expect("namespace");
+        let guard = Cleanup(ns.clone());
+        {
+            let world = WorldPorts::create(&ns, 1, b"spec").expect("world");
+            let done = std::sync::Arc::new(AtomicBool::new(false));
+            let watchdog = {
+                let (ns, done) = (ns.clone(), done.clone());
+                std::thread::spawn(move || {
+                    let t = Instant::now();
+                    while !done.load(Ordering::SeqCst) {
+                        if t.elapsed() > Duration::from_secs(10) {
+                            eprintln!(
+                                "a_sub_microsecond_wait_returns: a 500 ns wait blocked for 10 s (iceoryx2 read it as 'forever')"
+                            );
+                            ns.remove_files();
+                            std::process::exit(101);
+                        }
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                })
+            };
+            for ns_wait in [1u64, 300, 500, 999] {
+                world.wait(Duration::from_nanos(ns_wait), |_| {}).expect("wait");
+            }
+            done.store(true, Ordering::SeqCst);
+            watchdog.join().expect("watchdog");
+        }
+        drop(guard);
     }
 
     #[test]

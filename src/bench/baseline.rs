@@ -23,12 +23,8 @@ pub const DOWN: usize = std::mem::size_of::<::ipc::SensorSample>();
 pub const UP: usize = std::mem::size_of::<::ipc::Command>();
 type Svc = iceoryx2::service::ipc::Service;
 
-/// How a baseline waits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Wait {
-    Block,
-    Spin,
-}
+/// How a baseline waits: [`Wake::Spin`] busy-polls, anything else blocks on the event.
+pub use ::ipc::Wake as Wait;
 
 /// Result of a fan-out: per-tick wall time (ns).
 pub struct FanOut {
@@ -108,7 +104,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             .create()
             .map_err(|e| anyhow!("{e:?}"))?;
         let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-        let mode = if wait == Wait::Spin { "spin" } else { "block" };
+        let mode = if wait == Wait::Spin { Wait::Spin } else { Wait::Block }.to_string();
         let peers = Peers(
             (0..n)
                 .map(|i| {
@@ -120,7 +116,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
                         "--id".into(),
                         i.to_string(),
                         "--wait".into(),
-                        mode.into(),
+                        mode.clone(),
                     ])
                 })
                 .collect::<Result<_>>()?,
@@ -137,7 +133,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             if start.elapsed() > Duration::from_secs(120) {
                 return Err(anyhow!("bench peers did not start"));
             }
-            let _ = world_wake.timed_wait(|_| {}, Duration::from_millis(5));
+            let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
         }
         let mut hist = histogram();
         let payload = [7u8; DOWN];
@@ -151,15 +147,15 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
                     .write_payload(payload)
                     .send()
                     .map_err(|e| anyhow!("{e:?}"))?;
-                if wait == Wait::Block {
+                if wait != Wait::Spin {
                     wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
                 }
             }
             let mut left = n;
             let mut got = vec![false; n];
             while left > 0 {
-                if wait == Wait::Block {
-                    let _ = world_wake.timed_wait(|_| {}, Duration::from_millis(5));
+                if wait != Wait::Spin {
+                    let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
                 }
                 for i in 0..n {
                     if !got[i] && up[i].receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
@@ -234,13 +230,13 @@ pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
                     .write_payload(reply)
                     .send()
                     .map_err(|e| anyhow!("{e:?}"))?;
-                if wait == Wait::Block {
+                if wait != Wait::Spin {
                     world.notify().map_err(|e| anyhow!("{e:?}"))?;
                 }
             }
             None => {
-                if wait == Wait::Block {
-                    let _ = me.timed_wait(|_| {}, Duration::from_millis(100));
+                if wait != Wait::Spin {
+                    let _ = ::ipc::wait::wait_on(&me, Duration::from_millis(100), |_| {});
                 } else {
                     std::hint::spin_loop();
                 }

@@ -14,12 +14,13 @@ use anyhow::{Context, Result};
 use model::{InitialConditions, Scenario};
 use world::FaultPlan;
 
-use crate::cli::{BenchArgs, Wake};
+use crate::cli::BenchArgs;
 use crate::engine::{FnSink, simulate};
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
 use crate::study::builtin;
 use baseline::{Wait, iox_fan_out, uds_fan_out};
+use ipc::Wake;
 
 /// The machine the numbers come from.
 pub fn machine() -> String {
@@ -132,8 +133,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
             _ => 500,
         };
         say(&format!("lockstep N = {n}"));
-        let (tps, lat, _) =
-            processes(&fig10(n, ticks, &[])?, Wake::Hybrid(u32::MAX), None, &work.path().join(format!("l{n}")))?;
+        let (tps, lat, _) = processes(&fig10(n, ticks, &[])?, Wake::Auto, None, &work.path().join(format!("l{n}")))?;
         say(&format!("bare fan-out N = {n}"));
         let iox = iox_fan_out(n, ticks, Wait::Block)?;
         let uds = uds_fan_out(n, ticks)?;
@@ -219,7 +219,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let _ = writeln!(out, "| round trip world → agent → world, N = 1 | p50 µs | p99 µs |\n|---|---:|---:|");
     let mut best_p50 = f64::INFINITY;
     let mut best_p99 = f64::INFINITY;
-    for wake in [Wake::Block, Wake::Hybrid(50), Wake::Spin, Wake::Hybrid(u32::MAX)] {
+    for wake in [Wake::Block, Wake::Hybrid(std::time::Duration::from_micros(50)), Wake::Spin, Wake::Auto] {
         let (_, lat, _) = processes(&s1, wake, None, &work.path().join(format!("rt-{wake}").replace(':', "_")))?;
         best_p50 = best_p50.min(lat[2]);
         best_p99 = best_p99.min(lat[3]);
@@ -249,12 +249,8 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let speeds: &[f64] = if q { &[100.0, 1000.0] } else { &[100.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0] };
     let _ = writeln!(out, "| real time, N = 40, speed-up | ticks | missed | late |\n|---:|---:|---:|---:|");
     for &speed in speeds {
-        let (_, _, summary) = processes(
-            &fig10(40, rt_ticks, &[])?,
-            Wake::Hybrid(u32::MAX),
-            Some(speed),
-            &work.path().join(format!("rt{speed}")),
-        )?;
+        let (_, _, summary) =
+            processes(&fig10(40, rt_ticks, &[])?, Wake::Auto, Some(speed), &work.path().join(format!("rt{speed}")))?;
         let p = summary.processes.as_ref().context("processes")?;
         let missed: u64 = p.agents.iter().map(|a| a.missed).sum();
         let late: u64 = p.agents.iter().map(|a| a.late).sum();
@@ -280,8 +276,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
     for &n in startups {
         say(&format!("start-up N = {n}"));
-        let (_, _, summary) =
-            processes(&fig10(n, 10, &[])?, Wake::Hybrid(u32::MAX), None, &work.path().join(format!("s{n}")))?;
+        let (_, _, summary) = processes(&fig10(n, 10, &[])?, Wake::Auto, None, &work.path().join(format!("s{n}")))?;
         let p = summary.processes.as_ref().context("processes")?;
         let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
         let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;

@@ -6,24 +6,14 @@ use std::time::Duration;
 use anyhow::Result;
 
 use agents::Agent;
-use agents::process::{Exit, LoopConfig, WakePolicy, run as run_loop};
-use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError};
+use agents::process::{Exit, LoopConfig, run as run_loop};
+use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError, Wake};
 use model::{InitialConditions, Scenario};
 
-use crate::cli::{AgentArgs, Wake};
+use crate::cli::AgentArgs;
 use crate::errors::bad_input;
 use crate::runtime::signals;
 use crate::runtime::spec::{RunSpec, scenario_hash};
-
-fn policy(w: &str) -> WakePolicy {
-    match w.parse::<Wake>() {
-        Ok(Wake::Block) => WakePolicy::Block,
-        Ok(Wake::Spin) => WakePolicy::Spin,
-        Ok(Wake::Hybrid(u32::MAX)) | Err(_) => WakePolicy::Block,
-        Ok(Wake::Hybrid(us)) => WakePolicy::Hybrid(Duration::from_micros(u64::from(us))),
-        Ok(Wake::Yield(us)) => WakePolicy::Yield(Duration::from_micros(u64::from(us))),
-    }
-}
 
 /// Set by the launcher: the world that spawned this agent.
 pub const PARENT_ENV: &str = "MRV_WORLD_PID";
@@ -109,7 +99,8 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
         Err(e) => return Err(e.into()),
     };
     let mut agent = Agent::new(&scenario, id, start);
-    let wake = if args.wake == Wake::Hybrid(u32::MAX) { policy(&spec.wake) } else { policy(&args.wake.to_string()) };
+    // `--wake auto` (the default) follows the policy the world resolved for the whole run.
+    let wake = if args.wake == Wake::Auto { spec.wake } else { args.wake };
     let cfg = LoopConfig {
         run_token: spec.run_token,
         build_id: spec.build_id,

@@ -11,7 +11,7 @@ use serde_json::json;
 use model::Scenario;
 use world::FaultPlan;
 
-use crate::cli::{McArgs, Wake};
+use crate::cli::McArgs;
 use crate::errors::bad_input;
 use crate::mc::report::{plot_curves, plot_histograms, summarise, write_conditions, write_runs};
 use crate::mc::{conditions, parse_sweep, run_all, run_in_process};
@@ -19,6 +19,7 @@ use crate::output::summary::RunResult;
 use crate::output::{OutputDir, write_json};
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
+use ipc::Wake;
 
 /// One sample as a real multi-process run (its folder is temporary).
 fn run_processes(
@@ -35,7 +36,7 @@ fn run_processes(
     s.output.figures.clear();
     let dir = work.join(format!("sample-{c}-{r}"));
     std::fs::create_dir_all(&dir)?;
-    let opts = WorldOptions::spawned(realtime, Wake::Hybrid(u32::MAX), false);
+    let opts = WorldOptions::spawned(realtime, Wake::Auto, false);
     let summary = run_world(&s, None, "mc", &dir, &opts, &FaultPlan::default(), signals::flag())?;
     let arrived = std::fs::read_to_string(dir.join("arrived"))?;
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
@@ -51,15 +52,15 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if args.jobs == Some(0) {
         return Err(bad_input("--jobs 0: expected at least one job"));
     }
-    if let Some(r) = args.realtime {
-        if !args.processes {
-            return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
-        }
-        if !(r.is_finite() && r > 0.0) {
-            return Err(bad_input(format!("--realtime {r}: expected a speed-up > 0")));
-        }
+    if args.realtime.is_some() && !args.processes {
+        return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
     }
     let loaded = crate::scenario_source::load(&args.scenario)?;
+    if let Some(r) = args.realtime {
+        for (_, s) in &loaded.runs {
+            super::common::check_realtime(r, s.dt)?;
+        }
+    }
     let sweeps = args.sweep.iter().map(|s| parse_sweep(s)).collect::<Result<Vec<_>>>()?;
     let conds = conditions(&loaded.runs, &sweeps)?;
     let base_seed = loaded.base.seed;

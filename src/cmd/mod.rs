@@ -97,14 +97,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::BenchPeer(a) => {
             let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
             match a.transport.as_str() {
-                "iox" => {
-                    let wait = if a.wait == "spin" {
-                        crate::bench::baseline::Wait::Spin
-                    } else {
-                        crate::bench::baseline::Wait::Block
-                    };
-                    crate::bench::baseline::iox_peer(&a.run, a.id as usize, wait)?
-                }
+                "iox" => crate::bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
                 "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
                 other => return Err(crate::errors::bad_input(format!("--transport {other}: expected iox or uds"))),
             }

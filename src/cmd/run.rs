@@ -8,7 +8,7 @@ use anyhow::Result;
 use model::InitialConditions;
 use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 
-use super::common::run_all;
+use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
 use crate::runtime::signals;
@@ -53,10 +53,10 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     }
     let loaded = crate::scenario_source::load(&args.scenario)?;
     let specs = fault_specs(args)?;
-    if let Some(r) = args.realtime
-        && !(r.is_finite() && r > 0.0)
-    {
-        return Err(bad_input(format!("--realtime {r}: expected a speed-up > 0")));
+    if let Some(r) = args.realtime {
+        for (_, s) in &loaded.runs {
+            check_realtime(r, s.dt)?;
+        }
     }
     if args.deadline_ms == 0 {
         return Err(bad_input("--deadline-ms 0: expected milliseconds > 0"));

@@ -168,6 +168,24 @@ pub struct Processes {
     /// The Zenoh bridge to agents on another host, if the run had one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bridge: Option<BridgeInfo>,
+    /// Real time only: how well the world itself kept its clock.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeInfo>,
+}
+
+/// `processes.realtime` of `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RealtimeInfo {
+    /// `--realtime`.
+    pub speedup: f64,
+    /// The wall-clock tick, `dt / speedup` (ms).
+    pub period_ms: f64,
+    /// Ticks the world started more than half a period late (its own core was taken), after
+    /// which it shifted its schedule instead of shortening the next ticks.
+    pub overruns: u64,
+    /// The total and the largest of those shifts (ms).
+    pub slip_ms: f64,
+    pub max_slip_ms: f64,
 }
 
 /// `processes.bridge` of `summary.json`.

@@ -38,7 +38,7 @@ enum Proc {
 pub struct AgentSupervisor {
     exe: PathBuf,
     run: String,
-    wake: String,
+    wake: ipc::Wake,
     ns: Namespace,
     procs: Vec<Proc>,
     bridge: Option<Bridge>,
@@ -111,11 +111,11 @@ pub fn describe(status: ExitStatus) -> String {
 }
 
 impl AgentSupervisor {
-    pub fn new(ns: &Namespace, n: usize, wake: &str) -> std::io::Result<Self> {
+    pub fn new(ns: &Namespace, n: usize, wake: ipc::Wake) -> std::io::Result<Self> {
         Ok(Self {
             exe: std::env::current_exe()?,
             run: ns.names().run().to_string(),
-            wake: wake.to_string(),
+            wake,
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
             bridge: None,
@@ -168,7 +168,7 @@ impl AgentSupervisor {
     /// Spawns `swarm agent --run R --id I` as a child.
     pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
         let mut cmd = Command::new(&self.exe);
-        cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake])
+        cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
             .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
             .process_group(0)
             .stdin(Stdio::null())

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped when the spec's fields change.
-pub const SPEC_FORMAT: u32 = 2;
+pub const SPEC_FORMAT: u32 = 3;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSpec {
@@ -19,8 +19,8 @@ pub struct RunSpec {
     /// The resolved scenario (variant applied) as TOML.
     pub scenario_toml: String,
     pub scenario_hash: u64,
-    /// The world's choice for agents started with `--wake auto`.
-    pub wake: String,
+    /// The world's resolved wake-up policy, for agents started with `--wake auto`.
+    pub wake: ipc::Wake,
     /// How many runs follow this one under the same run id (a scenario's variants run one
     /// after the other): agents on another host join each of them.
     pub runs_after: u32,

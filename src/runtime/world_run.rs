@@ -10,17 +10,17 @@ use anyhow::{Context, Result};
 
 use ipc::{Namespace, RunNames, WorldPorts};
 use model::{InitialConditions, Scenario};
-use world::process::{LinkConfig, ProcessLink, WorldWait};
+use world::process::{LinkConfig, ProcessLink};
 use world::profile::Profile;
-use world::realtime::run_realtime;
+use world::realtime::{RealtimeStats, run_realtime};
 use world::{FaultPlan, RunEnd, World, run_lockstep};
 
 use super::launcher::{AgentSupervisor, raise_nofile};
 use super::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
-use crate::cli::Wake;
 use crate::errors::bad_input;
 use crate::output::summary::{AgentProcess, Processes, RunSummary};
 use crate::output::writer::{RunMeta, RunWriter};
+use ipc::Wake;
 
 /// How the world runs.
 #[derive(Debug, Clone)]
@@ -62,29 +62,6 @@ impl WorldOptions {
             runs_after: 0,
             quiet: true,
         }
-    }
-}
-
-/// The resolved wake-up policy (measured: see README "Performance"): `auto` spins while every
-/// process can have a core of its own; otherwise, in lockstep, everyone polls and yields
-/// (no event syscalls, and no vCPU ever halts); in real time everyone blocks (polling through
-/// idle periods would burn the cores).
-pub fn resolve_wake(wake: Wake, processes: usize, realtime: bool) -> (String, WorldWait) {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    match wake {
-        Wake::Block => ("block".into(), WorldWait::Block),
-        Wake::Spin => ("spin".into(), WorldWait::Hybrid(Duration::from_secs(3600))),
-        Wake::Hybrid(u32::MAX) => {
-            if processes <= cores {
-                ("spin".into(), WorldWait::Hybrid(Duration::from_secs(3600)))
-            } else if realtime {
-                ("block".into(), WorldWait::Block)
-            } else {
-                ("yield:20000".into(), WorldWait::Yield(Duration::from_millis(20)))
-            }
-        }
-        Wake::Hybrid(us) => (format!("hybrid:{us}"), WorldWait::Hybrid(Duration::from_micros(u64::from(us)))),
-        Wake::Yield(us) => (format!("yield:{us}"), WorldWait::Yield(Duration::from_micros(u64::from(us)))),
     }
 }
 
@@ -134,7 +111,7 @@ pub fn run_world(
     // Agents behind a bridge run on another host's cores; the bridge takes one here.
     let bridged = |id: &u32| opts.listen.is_some() && opts.remote.contains(id);
     let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + usize::from(opts.listen.is_some());
-    let (agent_wake, world_wait) = resolve_wake(opts.wake, local, opts.realtime.is_some());
+    let wake = opts.wake.resolve(local, ipc::wake::cores());
     let toml_text = crate::scenario_source::to_toml(s);
     let spec = RunSpec {
         format: SPEC_FORMAT,
@@ -144,7 +121,7 @@ pub fn run_world(
         world_pid: std::process::id(),
         scenario_hash: scenario_hash(&toml_text),
         scenario_toml: toml_text,
-        wake: agent_wake.clone(),
+        wake,
         runs_after: opts.runs_after,
     };
     let t_services = Instant::now();
@@ -156,7 +133,7 @@ pub fn run_world(
         e => anyhow::Error::new(e).context("creating the run's services"),
     })?;
     tracing::info!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
-    let mut sup = AgentSupervisor::new(&ns, n, "auto").context("locating the swarm executable")?;
+    let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto).context("locating the swarm executable")?;
 
     let started = Instant::now();
     for &id in &agent_ids {
@@ -197,7 +174,8 @@ pub fn run_world(
         scenario_hash: spec.scenario_hash,
         mrvs: n as u32,
         deadline: opts.deadline,
-        wait: world_wait,
+        wake,
+        realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
         max_track_rate: max_track_rate(s),
         join_timeout: opts.join_timeout,
     };
@@ -230,11 +208,12 @@ pub fn run_world(
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
         let mut world = World::new(s, &ic);
+        let mut rt = RealtimeStats::default();
         let end = match opts.realtime {
             None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut writer),
-            Some(speedup) => {
-                let period = Duration::from_secs_f64(s.dt / speedup);
-                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut writer, period, opts.deadline)
+            Some(_) => {
+                let period = cfg.realtime_period.unwrap_or_default();
+                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut writer, period, opts.deadline, &mut rt)
             }
         };
         let end = match end {
@@ -282,11 +261,18 @@ pub fn run_world(
         let processes = Processes {
             mode: engine.into(),
             run_id: opts.run_id.clone(),
-            wake: agent_wake.clone(),
+            wake: wake.to_string(),
             startup_s,
             agents,
             dropped,
             refused_publishers: refused,
+            realtime: opts.realtime.map(|speedup| crate::output::summary::RealtimeInfo {
+                speedup,
+                period_ms: rt.period.as_secs_f64() * 1e3,
+                overruns: rt.overruns,
+                slip_ms: rt.slip.as_secs_f64() * 1e3,
+                max_slip_ms: rt.max_slip.as_secs_f64() * 1e3,
+            }),
             bridge: opts.listen.as_ref().map(|listen| crate::output::summary::BridgeInfo {
                 listen: listen.clone(),
                 agents: opts.remote.clone(),

@@ -1,14 +1,12 @@
 //! [`ProcessLink`]: the [`AgentLink`] of agent processes over zero-copy iceoryx2.
 //!
-//! Lockstep exchange of tick `k`: publish every active agent's sample, then either wake them all
-//! (blocking processes) or wake nobody (polling processes, `WorldWait::Yield`: agents and world
-//! poll and `sched_yield`, no event syscalls at all); then collect the answers, draining every
-//! waiting agent whenever anything signals. An agent that blocked while everyone else polls is
-//! woken after [`STALL`] without progress. An agent that is reaped, found dead, or silent past
-//! the deadline is reported as a [`Failure`]. Every message is validated before it is trusted.
-//! (Wake chains, agent waking agent, measured slower on this 2-vCPU VM: 280 ticks/s with one
-//! chain, 1,530 with two, 1,840 with all agents woken at once: a wake that lands on a halted
-//! vCPU costs a hypervisor round trip, so the fastest tick keeps both vCPUs busy.)
+//! Lockstep exchange of tick `k`: publish every active agent's sample, then wake them all
+//! (blocking policies) or nobody (polling policies, [`Wake::polls`]: agents and world poll, no
+//! event syscalls); then collect the answers: the agents whose wake events fired, and every
+//! waiting agent after a quiet slice or, when polling, on every pass. An agent that blocked
+//! while everyone else polls is woken after [`STALL`] without progress. An agent that is
+//! reaped, found dead, or silent past the deadline is reported as a [`Failure`]. Every message
+//! is validated before it is trusted. Real time is [`ProcessLink::collect_until`].
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
 use ipc::ports::{EVENT_REFUSED, mrv_of};
-use ipc::{Command, CommandExpectation, DropReason, Kind, SensorSample, WorldPorts, validate_command};
+use ipc::{Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, validate_command};
 
 use crate::faults::FaultAction;
 use crate::profile::Profile;
@@ -39,15 +37,6 @@ pub trait Supervisor {
     fn tend(&mut self) {}
 }
 
-/// How the world waits for answers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WorldWait {
-    Block,
-    Hybrid(Duration),
-    /// Poll and `sched_yield` for this long after publishing, then block.
-    Yield(Duration),
-}
-
 /// Constant settings of the link.
 #[derive(Debug, Clone, Copy)]
 pub struct LinkConfig {
@@ -57,7 +46,11 @@ pub struct LinkConfig {
     pub mrvs: u32,
     /// Lockstep: an agent that has not answered after this long is silent.
     pub deadline: Duration,
-    pub wait: WorldWait,
+    /// The resolved wake-up policy of the run (the agents got the same in the spec).
+    pub wake: Wake,
+    /// Real time: the wall-clock tick. Agents then answer without waking the world, which
+    /// looks at the answers on its own clock (see [`ProcessLink::collect_until`]).
+    pub realtime_period: Option<Duration>,
     /// Commands with a larger track rate are dropped as absurd (rad/s).
     pub max_track_rate: f64,
     /// How long to wait for hellos (start and restarts).
@@ -81,10 +74,9 @@ const SLICE: Duration = Duration::from_millis(5);
 /// Polling runs: waiting agents are woken after this long without an answer (one may have
 /// blocked).
 pub const STALL: Duration = Duration::from_millis(2);
-/// Real time: within this of a tick boundary the world stops blocking on events (whose timeout
-/// has the scheduler tick's resolution) and polls every [`POLL`].
-const COARSE: Duration = Duration::from_millis(5);
-const POLL: Duration = Duration::from_micros(50);
+/// Real time: the longest the world sleeps between looks at the answers, the stop flag and
+/// the clock (with `nanosleep`, whose timer has microsecond resolution).
+const RT_SLICE: Duration = Duration::from_millis(5);
 
 /// The agents as processes.
 pub struct ProcessLink<'a> {
@@ -209,7 +201,10 @@ impl<'a> ProcessLink<'a> {
         Ok(())
     }
 
-    /// Waits for one slice; collects from the agents that signalled.
+    /// Waits for one slice; collects from the agents that signalled. Only those are drained:
+    /// draining every waiting agent on any wake-up made a lockstep tick O(N²) (N = 1,024: about
+    /// a million empty receives per tick). A quiet slice is followed by a full sweep in
+    /// [`Self::gather`], so a lost or coalesced wake-up costs one slice, never an answer.
     fn wait_once(&mut self, timeout: Duration, tick: u64, commands: &mut [Command]) -> Result<bool, LinkError> {
         self.events.clear();
         let (events, refused) = (&mut self.events, &mut self.refused);
@@ -224,10 +219,6 @@ impl<'a> ProcessLink<'a> {
             .map_err(|e| LinkError(e.to_string()))?;
         let woke = !self.events.is_empty();
         let mut ids = std::mem::take(&mut self.events);
-        if woke {
-            // A chain end (or anyone) signalled: every waiting agent may have answered.
-            ids.extend((0..self.cfg.mrvs).filter(|&i| self.waiting[i as usize]));
-        }
         ids.sort_unstable();
         ids.dedup();
         for &id in &ids {
@@ -296,15 +287,14 @@ impl<'a> ProcessLink<'a> {
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
-        // When everyone polls, nobody is woken; the stall timer wakes an agent that blocked.
-        let polling = matches!(self.cfg.wait, WorldWait::Yield(_));
+        let answer_wakes_world = !self.cfg.wake.polls() && self.cfg.realtime_period.is_none();
         for &id in to {
             let mut s = samples[id as usize];
             s.header.run_token = self.cfg.run_token;
             s.header.build_id = self.cfg.build_id;
             s.header.tick = tick;
             s.header.sent_ns = monotonic_ns();
-            s.next = if polling { ipc::NO_WAKE } else { ipc::WORLD_ID };
+            s.next = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
             s.recipient = id;
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
@@ -314,7 +304,7 @@ impl<'a> ProcessLink<'a> {
         }
         // Only now, with every sample in place, wake them (measured faster than waking each as
         // its sample goes out).
-        if !polling {
+        if self.agents_may_block() {
             for &id in to {
                 self.ports.wake(id).map_err(|e| LinkError(e.to_string()))?;
             }
@@ -322,6 +312,19 @@ impl<'a> ProcessLink<'a> {
         self.answered_now = 0;
         self.last_progress = Instant::now();
         Ok(())
+    }
+
+    /// Whether agents may be blocked when a tick's samples go out, so must be woken. Polling
+    /// agents are not (the stall timer wakes one that blocked), except in real time with ticks
+    /// longer than their poll budget: then they have all blocked by the next tick.
+    fn agents_may_block(&self) -> bool {
+        if !self.cfg.wake.polls() {
+            return true;
+        }
+        match (self.cfg.realtime_period, self.cfg.wake.poll_budget()) {
+            (Some(period), Some(budget)) => period >= budget,
+            _ => false,
+        }
     }
 
     /// Tells every live agent that the run is over.
@@ -390,19 +393,22 @@ impl<'a> ProcessLink<'a> {
         let mut remaining = to.iter().filter(|&&id| self.waiting[id as usize]).count();
         let mut last_probe = Instant::now();
         while remaining > 0 {
-            let budget = match self.cfg.wait {
-                WorldWait::Hybrid(b) if self.tick_started.elapsed() < b => Duration::ZERO,
-                WorldWait::Yield(b) if self.tick_started.elapsed() < b => {
-                    // Poll every waiting agent (nobody notifies), then let them have the core.
-                    for id in 0..self.cfg.mrvs {
-                        if self.waiting[id as usize] {
-                            self.drain(id, tick, commands)?;
-                        }
+            let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
+            let budget = if !polling_phase {
+                SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100)))
+            } else if self.cfg.wake.polls() {
+                // Nobody notifies: look at every waiting agent, then let them have the core.
+                for &id in to {
+                    if self.waiting[id as usize] {
+                        self.drain(id, tick, commands)?;
                     }
-                    std::thread::yield_now();
-                    Duration::ZERO
                 }
-                _ => SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))),
+                if matches!(self.cfg.wake, Wake::Yield(_)) {
+                    std::thread::yield_now();
+                }
+                Duration::ZERO
+            } else {
+                Duration::ZERO
             };
             let woke = self.wait_once(budget, tick, commands)?;
             if !woke {
@@ -451,10 +457,8 @@ impl<'a> ProcessLink<'a> {
         Ok(())
     }
 
-    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
-    /// (zero-order hold). Returns nothing; `fresh[i]` says whether `i` answered `tick` itself.
-    /// A silent agent that answers again (even stale) is revived; nobody is woken when
-    /// everyone polls, so the silent ones are looked at every tick.
+    /// Drains the agents marked silent: one that answers again (even stale) is revived. Nobody
+    /// is woken when everyone polls, so the silent ones are looked at every tick.
     pub fn drain_silent(&mut self, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
         for id in 0..self.cfg.mrvs {
             if self.silent[id as usize] {
@@ -470,6 +474,14 @@ impl<'a> ProcessLink<'a> {
         self.silent[id as usize] = true;
     }
 
+    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
+    /// (zero-order hold); `fresh[i]` says whether `i` answered `tick` itself.
+    ///
+    /// The world never blocks on an event here: iceoryx2's event timeout is `SO_RCVTIMEO`, which
+    /// the kernel counts in whole scheduler ticks (4 ms at 250 Hz), so a wait meant to end
+    /// before a tick boundary overslept it. Instead it sleeps with `nanosleep` (high-resolution)
+    /// in slices of at most [`RT_SLICE`] and drains the answers after each slice; the agents do
+    /// not wake the world at all in real time (their samples carry `NO_WAKE`).
     pub fn collect_until(
         &mut self,
         tick: u64,
@@ -479,41 +491,31 @@ impl<'a> ProcessLink<'a> {
         fresh: &mut [bool],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
+        // Agents that poll are not woken; one that blocked is found by the stall timer.
+        let polling = self.cfg.wake.polls();
+        let slice = if polling { STALL } else { RT_SLICE };
         loop {
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            // iceoryx2's event wait is SO_RCVTIMEO + recvfrom, which the kernel rounds up to the
-            // scheduler tick (4 ms measured here): block on it only while the boundary is far;
-            // near it, poll and sleep with nanosleep's high-resolution timer.
-            if left > COARSE {
-                self.wait_once((left - COARSE).min(SLICE), tick, held)?;
-            } else {
-                self.wait_once(Duration::ZERO, tick, held)?;
-            }
+            // Hellos of late joiners and refused duplicates still signal; never blocks.
+            self.wait_once(Duration::ZERO, tick, held)?;
             let mut pending = false;
             for &id in to {
+                if self.waiting[id as usize] {
+                    self.drain(id, tick, held)?;
+                }
                 if self.waiting[id as usize] {
                     pending = true;
                 } else {
                     fresh[id as usize] = true;
                 }
             }
-            if pending {
+            if pending && polling {
                 self.unstall()?;
             }
-            if self.stop.load(Ordering::Relaxed) {
-                break;
-            }
             let left = until.saturating_duration_since(Instant::now());
-            if !pending && left <= COARSE {
-                std::thread::sleep(left);
+            if left.is_zero() || self.stop.load(Ordering::Relaxed) {
                 break;
             }
-            if left <= COARSE {
-                std::thread::sleep(left.min(POLL));
-            }
+            std::thread::sleep(left.min(slice));
         }
         self.check_deaths(failures);
         // Late answers of earlier ticks are the newest command of their agent: hold them.

@@ -1,15 +1,38 @@
 //! Real time: the world ticks on the wall clock every `dt / speedup` and applies each agent's
 //! newest command (zero-order hold). Answers that miss their tick are counted (`late`,
 //! `missed`) per agent; an agent silent for longer than the deadline is frozen as in lockstep.
+//!
+//! Two rules keep the count about the agents, not about the world or the machine:
+//! - The clock starts when every agent has answered tick 0 (exchanged as in lockstep): the
+//!   first sample of a fresh process costs page faults and cold caches, which at 250× missed
+//!   the first dozen ticks.
+//! - When the world itself starts a tick more than half a period late (its core was taken:
+//!   measured on this VM, the hypervisor preempts a vCPU for 1-14 ms a few times a second), it
+//!   does not squeeze the next ticks to catch up, which made every agent miss them: it shifts
+//!   its schedule by the slip and counts an overrun ([`RealtimeStats`]).
 
 use std::time::{Duration, Instant};
 
 use crate::faults::FaultPlan;
 use crate::process::ProcessLink;
-use crate::scheduler::{FailureKind, LinkError, RunEnd, TickSink, run_ticks};
+use crate::scheduler::{AgentLink, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
 use crate::world::World;
 
+/// What real time measured of the world itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RealtimeStats {
+    /// The wall-clock tick (`dt / speedup`).
+    pub period: Duration,
+    /// Ticks the world started more than half a period late, so the schedule was shifted.
+    pub overruns: u64,
+    /// The sum of those shifts.
+    pub slip: Duration,
+    /// The largest single shift.
+    pub max_slip: Duration,
+}
+
 /// Runs ticks `0..=ticks` with one tick every `period` of wall time.
+#[allow(clippy::too_many_arguments)]
 pub fn run_realtime(
     world: &mut World,
     ticks: u64,
@@ -18,9 +41,12 @@ pub fn run_realtime(
     sink: &mut dyn TickSink,
     period: Duration,
     silent_after: Duration,
+    stats: &mut RealtimeStats,
 ) -> Result<RunEnd, LinkError> {
     let n = world.len();
-    let start = Instant::now();
+    *stats = RealtimeStats { period, ..RealtimeStats::default() };
+    // Tick k is due at `anchor + k·period`, and its answers at `anchor + (k+1)·period`.
+    let mut anchor = Instant::now();
     let mut fresh = vec![false; n];
     let mut last_fresh = vec![Instant::now(); n];
     let mut was_active = vec![false; n];
@@ -36,10 +62,25 @@ pub fn run_realtime(
         for &id in to {
             was_active[id as usize] = true;
         }
+        if k == 0 {
+            link.exchange(k, to, samples, commands, failures)?;
+            let now = Instant::now();
+            last_fresh.iter_mut().for_each(|t| *t = now);
+            anchor = now - period;
+            return Ok(());
+        }
+        let due = anchor + period.saturating_mul(k.min(u64::from(u32::MAX)) as u32);
+        let late_by = now.saturating_duration_since(due);
+        if late_by > period / 2 {
+            anchor += late_by;
+            stats.overruns += 1;
+            stats.slip += late_by;
+            stats.max_slip = stats.max_slip.max(late_by);
+        }
         link.drain_silent(k, commands)?;
         link.publish(k, to, samples)?;
         fresh.iter_mut().for_each(|f| *f = false);
-        let until = start + period * (k as u32 + 1).min(u32::MAX);
+        let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
         link.collect_until(k, to, until, commands, &mut fresh, failures)?;
         let now = Instant::now();
         for &id in to {

@@ -1,0 +1,137 @@
+//! [`Wake`]: how a process of a run waits for its next message. One type for the command line
+//! (`--wake`), the world, the agents, the run spec and the bench; resolved once by the world
+//! ([`Wake::resolve`]) and carried typed to every agent.
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+/// A wake-up policy. `Auto` is what a user asks for; every process runs a resolved policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Wake {
+    /// Let the world choose from the number of processes, the cores and the timing.
+    #[default]
+    Auto,
+    /// Block on the iceoryx2 event at once (best when processes far outnumber cores).
+    Block,
+    /// Poll without ever blocking (burns a core per process; best when each has one).
+    Spin,
+    /// Poll the subscriber for this long, then block.
+    Hybrid(Duration),
+    /// Poll and `sched_yield` for this long after the last message, then block. Nobody is
+    /// woken while everyone polls, and a core whose processes all yield never halts (on a VM
+    /// waking a halted vCPU is a hypervisor round trip).
+    Yield(Duration),
+}
+
+/// How long a polling process yields after its last message before it blocks.
+pub const YIELD_BUDGET: Duration = Duration::from_millis(20);
+
+/// `auto` polls (yields) only up to this many processes: past it, every yield hands the core
+/// to one of a thousand other pollers and the world starves (N = 1,024 lockstep: 3.5 ticks/s
+/// polling against 9.4 blocking, before the world's O(N²) drain was fixed).
+pub const YIELD_MAX_PROCESSES: usize = 300;
+
+/// This machine's cores (1 where it cannot be told).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+impl Wake {
+    /// Resolves `Auto` (measured on the project's 2-vCPU VM, see the README's "Wake-ups"):
+    /// - every process can have a core: everyone spins (round trip 3.7 µs);
+    /// - more processes than cores, up to [`YIELD_MAX_PROCESSES`]: everyone polls and yields,
+    ///   in lockstep and in real time alike (real time at 100× with blocking agents missed
+    ///   18-21 answers in two of three runs; polling missed none in three);
+    /// - more: everyone blocks.
+    ///
+    /// Any other policy is returned as it is.
+    /// `processes` counts the run's processes on this machine (agents, the world, a bridge).
+    pub fn resolve(self, processes: usize, cores: usize) -> Wake {
+        match self {
+            Wake::Auto if processes <= cores => Wake::Spin,
+            Wake::Auto if processes <= YIELD_MAX_PROCESSES => Wake::Yield(YIELD_BUDGET),
+            Wake::Auto => Wake::Block,
+            w => w,
+        }
+    }
+
+    /// True when the world does not wake agents after publishing: they poll for their sample.
+    pub fn polls(self) -> bool {
+        matches!(self, Wake::Yield(_) | Wake::Spin)
+    }
+
+    /// How long a process polls after its last message before it blocks (`None`: never
+    /// blocks; zero: blocks at once).
+    pub fn poll_budget(self) -> Option<Duration> {
+        match self {
+            Wake::Spin => None,
+            Wake::Hybrid(b) | Wake::Yield(b) => Some(b),
+            Wake::Block | Wake::Auto => Some(Duration::ZERO),
+        }
+    }
+}
+
+/// A `--wake` value that is not one of the policies.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}`: expected auto, block, spin, hybrid:MICROSECONDS or yield:MICROSECONDS")]
+pub struct WakeParseError(pub String);
+
+impl std::str::FromStr for Wake {
+    type Err = WakeParseError;
+    fn from_str(s: &str) -> Result<Self, WakeParseError> {
+        let micros = |v: &str| v.parse::<u64>().map(Duration::from_micros).map_err(|_| WakeParseError(s.into()));
+        match s {
+            "auto" => Ok(Wake::Auto),
+            "block" => Ok(Wake::Block),
+            "spin" => Ok(Wake::Spin),
+            _ => match (s.strip_prefix("hybrid:"), s.strip_prefix("yield:")) {
+                (Some(us), _) => micros(us).map(Wake::Hybrid),
+                (_, Some(us)) => micros(us).map(Wake::Yield),
+                _ => Err(WakeParseError(s.into())),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Wake {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Wake::Auto => write!(f, "auto"),
+            Wake::Block => write!(f, "block"),
+            Wake::Spin => write!(f, "spin"),
+            Wake::Hybrid(b) => write!(f, "hybrid:{}", b.as_micros()),
+            Wake::Yield(b) => write!(f, "yield:{}", b.as_micros()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_policy_round_trips_through_its_text() {
+        for w in [
+            Wake::Auto,
+            Wake::Block,
+            Wake::Spin,
+            Wake::Hybrid(Duration::from_micros(50)),
+            Wake::Yield(Duration::from_millis(20)),
+        ] {
+            assert_eq!(w.to_string().parse::<Wake>(), Ok(w));
+        }
+        for bad in ["", "hybrid", "yield:", "yield:-1", "hybrid:1.5", "fast"] {
+            assert_eq!(bad.parse::<Wake>(), Err(WakeParseError(bad.into())), "{bad}");
+        }
+    }
+
+    #[test]
+    fn auto_resolves_by_processes_and_cores() {
+        assert_eq!(Wake::Auto.resolve(2, 2), Wake::Spin);
+        assert_eq!(Wake::Auto.resolve(41, 2), Wake::Yield(YIELD_BUDGET));
+        assert_eq!(Wake::Auto.resolve(YIELD_MAX_PROCESSES + 1, 2), Wake::Block);
+        assert_eq!(Wake::Block.resolve(2, 2), Wake::Block);
+        assert_eq!(Wake::Auto.resolve(41, 2).resolve(2, 2), Wake::Yield(YIELD_BUDGET));
+    }
+}
