@@ -282,6 +282,10 @@ pub struct BenchArgs {
     /// Also write the table to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run only these sections (comma-separated or repeated): engine, lockstep, bridge,
+    /// roundtrip, realtime, startup, ceiling.
+    #[arg(long, value_name = "SECTION")]
+    pub only: Vec<String>,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -10,6 +10,7 @@ mod estimator;
 mod faults;
 mod hostile;
 mod mc;
+mod realtime;
 mod run;
 mod swarm;
 mod view;

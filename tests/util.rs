@@ -191,6 +191,11 @@ impl Spawned {
     pub fn pid(&self) -> u32 {
         self.0.as_ref().map_or(0, |c| c.id())
     }
+
+    /// The exit status if the process has ended (its output stays readable through `wait`).
+    pub fn try_wait(&mut self) -> Option<std::process::ExitStatus> {
+        self.0.as_mut().and_then(|c| c.try_wait().ok().flatten())
+    }
 }
 
 impl Drop for Spawned {

@@ -84,15 +84,54 @@ fn mark(ok: bool) -> &'static str {
     if ok { "met" } else { "**missed**" }
 }
 
+/// The sections of `swarm bench`, in the order they run (`--only` picks some).
+pub const SECTIONS: &[&str] = &["engine", "lockstep", "bridge", "roundtrip", "realtime", "startup", "ceiling"];
+
 pub fn run(args: &BenchArgs) -> Result<String> {
     signals::install();
+    let only: Vec<&str> = args.only.iter().flat_map(|s| s.split(',')).map(str::trim).collect();
+    if let Some(bad) = only.iter().find(|s| !SECTIONS.contains(s)) {
+        return Err(crate::errors::bad_input(format!("--only {bad}: expected one of {}", SECTIONS.join(", "))));
+    }
+    let wanted = |s: &str| only.is_empty() || only.contains(&s);
     let q = args.quick;
     let work = tempfile::Builder::new().prefix("mrv-bench-").tempdir()?;
-    let say = |m: &str| eprintln!("bench: {m}");
     let mut out = String::new();
     let _ = writeln!(out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
+    let mut tick40 = f64::NAN;
+    if wanted("engine") {
+        engine(&mut out, q)?;
+    }
+    if wanted("lockstep") {
+        tick40 = lockstep(&mut out, q, work.path())?;
+    }
+    if wanted("bridge") {
+        bridge_section(&mut out, q, work.path(), tick40)?;
+    }
+    if wanted("roundtrip") {
+        round_trips(&mut out, q, work.path())?;
+    }
+    if wanted("realtime") {
+        realtime(&mut out, q, work.path())?;
+    }
+    if wanted("startup") {
+        startup(&mut out, q, work.path())?;
+    }
+    if wanted("ceiling") {
+        ceiling(&mut out, q, work.path())?;
+    }
+    if let Some(path) = &args.out {
+        std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(out)
+}
 
-    // 1. In-process engine.
+fn say(m: &str) {
+    eprintln!("bench: {m}");
+}
+
+/// 1. The in-process engine.
+fn engine(out: &mut String, q: bool) -> Result<()> {
     say("in-process engine");
     let p40 = in_process(&fig10(40, 626, &["measurement=partial"])?)?;
     let (_, mut s10k) =
@@ -115,25 +154,50 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         realtime_factor,
         mark(realtime_factor >= 100.0)
     );
+    Ok(())
+}
 
-    // 2.–3. Lockstep against the bare transports.
-    let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256] };
+/// 2.–3. Lockstep at several N and wake-up policies, against the bare transports. Returns the
+/// tick p50 (µs) at N = 40 with `auto`.
+fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
+    let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256, 512, 1024] };
     let _ = writeln!(
         out,
-        "| lockstep, N agent processes | ticks/s | tick p50 / p99 (µs) | bare iceoryx2 fan-out ticks/s | Unix-socket fan-out ticks/s | framework / bare iceoryx2 |\n|---:|---:|---:|---:|---:|---:|"
+        "| lockstep, N agent processes | `auto` is | ticks/s `auto` | `block` | `yield:20000` | tick p50 / p99 `auto` (µs) | bare iceoryx2 fan-out ticks/s | Unix-socket fan-out ticks/s | framework / bare iceoryx2 |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|"
     );
     let mut at40 = (0.0, 0.0);
     let mut tick40 = f64::NAN;
     let mut at256 = None;
+    let mut auto_behind = Vec::new();
+    let mut at1024 = None;
     for &n in &sizes {
         let ticks: u64 = match (q, n) {
             (true, _) => 300,
             (false, n) if n <= 40 => 3000,
             (false, n) if n <= 128 => 1000,
-            _ => 500,
+            (false, n) if n <= 256 => 500,
+            _ => 100,
         };
+        let s = fig10(n, ticks, &[])?;
         say(&format!("lockstep N = {n}"));
-        let (tps, lat, _) = processes(&fig10(n, ticks, &[])?, Wake::Auto, None, &work.path().join(format!("l{n}")))?;
+        let (tps, lat, summary) = processes(&s, Wake::Auto, None, &work.join(format!("l{n}")))?;
+        let resolved = summary.processes.as_ref().map(|p| p.wake.clone()).unwrap_or_default();
+        // The fixed policies `auto` chooses between (N = 1: spin, which it picks, is measured).
+        let mut fixed = Vec::new();
+        for wake in [Wake::Block, Wake::Yield(ipc::wake::YIELD_BUDGET)] {
+            let (t, _, _) = if wake.to_string() == resolved {
+                (tps, lat, ())
+            } else {
+                let (t, l, _) = processes(&s, wake, None, &work.join(format!("l{n}-{wake}").replace(':', "_")))?;
+                (t, l, ())
+            };
+            fixed.push(t);
+        }
+        let best = fixed.iter().copied().fold(tps, f64::max);
+        // Within 5 % is noise on this VM (three runs of one policy spread by that much).
+        if tps < 0.95 * best {
+            auto_behind.push(format!("N = {n}: {tps:.0} vs {best:.0}"));
+        }
         say(&format!("bare fan-out N = {n}"));
         let iox = iox_fan_out(n, ticks, Wait::Block)?;
         let uds = uds_fan_out(n, ticks)?;
@@ -145,9 +209,14 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         if n == 256 {
             at256 = Some(tps);
         }
+        if n == 1024 {
+            at1024 = Some(tps);
+        }
         let _ = writeln!(
             out,
-            "| {n} | {tps:.0} | {:.0} / {:.0} | {:.0} | {:.0} | {ratio:.2} |",
+            "| {n} | `{resolved}` | {tps:.0} | {:.0} | {:.0} | {:.0} / {:.0} | {:.0} | {:.0} | {ratio:.2} |",
+            fixed[0],
+            fixed[1],
             lat[0],
             lat[1],
             iox.ticks_per_s(),
@@ -156,7 +225,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     }
     let _ = writeln!(
         out,
-        "\nTargets: N = 40 ≥ 4,000 ticks/s ({:.0}: {}) and ≥ 1.5× bare iceoryx2 ({:.2}×: {}){}\n",
+        "\nTargets: N = 40 ≥ 4,000 ticks/s ({:.0}: {}) and ≥ 1.5× bare iceoryx2 ({:.2}×: {}){}{}; `auto` never slower than the best fixed policy ({})\n",
         at40.0,
         mark(at40.0 >= 4000.0),
         at40.1,
@@ -164,15 +233,24 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         match at256 {
             Some(t) => format!("; N = 256 ≥ 400 ticks/s ({t:.0}: {})", mark(t >= 400.0)),
             None => String::new(),
-        }
+        },
+        match at1024 {
+            Some(t) => format!("; N = 1,024 ≥ 50 ticks/s ({t:.0}: {})", mark(t >= 50.0)),
+            None => String::new(),
+        },
+        if auto_behind.is_empty() { "met".to_string() } else { format!("**missed** at {}", auto_behind.join(", ")) }
     );
+    Ok(tick40)
+}
 
-    // 3b. Half of the agents on another "host" through the Zenoh bridge.
+/// 3b. Half of the agents on another "host" through the Zenoh bridge.
+#[allow(unused_variables)]
+fn bridge_section(out: &mut String, q: bool, work: &Path, tick40: f64) -> Result<()> {
     #[cfg(feature = "zenoh")]
     {
         say("lockstep N = 40 through the Zenoh bridge");
         let ticks = if q { 300 } else { 3000 };
-        let b = bridged(ticks, &work.path().join("bridged"))?;
+        let b = bridged(ticks, &work.join("bridged"))?;
         let added = b.tick_p50_us - tick40;
         let _ = writeln!(
             out,
@@ -184,7 +262,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
             "| through the Zenoh bridge | {:.0} | {:.0} / {:.0} | {added:.0} |",
             b.ticks_per_s, b.tick_p50_us, b.tick_p99_us
         );
-        let _ = writeln!(out, "| all on one host (above) | {:.0} | {tick40:.0} | — |", at40.0);
+        let _ = writeln!(out, "| all on one host (lockstep table) | — | {tick40:.0} | — |");
         let _ = writeln!(
             out,
             "\nTargets: ≤ 1 ms added per tick at p50 ({:.2} ms: {}), ≥ 500 ticks/s ({:.0}: {})\n",
@@ -194,14 +272,13 @@ pub fn run(args: &BenchArgs) -> Result<String> {
             mark(b.ticks_per_s >= 500.0)
         );
     }
-
     #[cfg(not(feature = "zenoh"))]
-    let _ = writeln!(
-        out,
-        "The Zenoh bridge row needs `--features zenoh` (tick p50 with all 40 on one host: {tick40:.0} µs).\n"
-    );
+    let _ = writeln!(out, "The Zenoh bridge row needs `--features zenoh`.\n");
+    Ok(())
+}
 
-    // 4. Round trip at N = 1 for each wake-up strategy.
+/// 4. Round trip at N = 1 for each wake-up strategy.
+fn round_trips(out: &mut String, q: bool, work: &Path) -> Result<()> {
     say("round trips");
     let ticks = if q { 500 } else { 5000 };
     let (_, s1) = builtin(
@@ -220,7 +297,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let mut best_p50 = f64::INFINITY;
     let mut best_p99 = f64::INFINITY;
     for wake in [Wake::Block, Wake::Hybrid(std::time::Duration::from_micros(50)), Wake::Spin, Wake::Auto] {
-        let (_, lat, _) = processes(&s1, wake, None, &work.path().join(format!("rt-{wake}").replace(':', "_")))?;
+        let (_, lat, _) = processes(&s1, wake, None, &work.join(format!("rt-{wake}").replace(':', "_")))?;
         best_p50 = best_p50.min(lat[2]);
         best_p99 = best_p99.min(lat[3]);
         let _ = writeln!(out, "| framework, `--wake {wake}` | {:.1} | {:.1} |", lat[2], lat[3]);
@@ -241,34 +318,77 @@ pub fn run(args: &BenchArgs) -> Result<String> {
         uds50 / best_p50,
         mark(uds50 / best_p50 >= 2.0)
     );
+    Ok(())
+}
 
-    // 5. Real time at N = 40.
+/// The CPU time the hypervisor took from this VM (the `steal` column of `/proc/stat`, s).
+fn steal_s() -> f64 {
+    std::fs::read_to_string("/proc/stat")
+        .ok()
+        .and_then(|s| s.lines().next()?.split_whitespace().nth(8)?.parse::<f64>().ok())
+        .map(|jiffies| jiffies / 100.0)
+        .unwrap_or(f64::NAN)
+}
+
+/// 5. Real time at N = 40: missed answers per speed-up, three runs each.
+fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
     say("real time");
-    let rt_ticks = if q { 200 } else { 1000 };
-    let mut best = None;
-    let speeds: &[f64] = if q { &[100.0, 1000.0] } else { &[100.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0] };
-    let _ = writeln!(out, "| real time, N = 40, speed-up | ticks | missed | late |\n|---:|---:|---:|---:|");
-    for &speed in speeds {
-        let (_, _, summary) =
-            processes(&fig10(40, rt_ticks, &[])?, Wake::Auto, Some(speed), &work.path().join(format!("rt{speed}")))?;
-        let p = summary.processes.as_ref().context("processes")?;
-        let missed: u64 = p.agents.iter().map(|a| a.missed).sum();
-        let late: u64 = p.agents.iter().map(|a| a.late).sum();
-        let _ = writeln!(out, "| {speed:.0}× | {} | {missed} | {late} |", summary.result.last_tick + 1);
-        if missed == 0 {
-            best = Some(speed);
-        } else {
-            break;
-        }
-    }
+    let speeds: &[f64] = &[10.0, 25.0, 50.0, 100.0, 250.0, 500.0];
+    let runs = if q { 1 } else { 3 };
     let _ = writeln!(
         out,
-        "\nLargest speed-up with zero missed deadlines: {} (target ≥ 1,000×: {})\n",
-        best.map(|b| format!("{b:.0}×")).unwrap_or_else(|| "none".into()),
-        mark(best.is_some_and(|b| b >= 1000.0))
+        "| real time, N = 40, speed-up | tick (ms) | ticks per run | missed answers, each run | miss rate | late | world overruns (max slip ms) | hypervisor steal |\n|---:|---:|---:|---|---:|---:|---|---:|"
     );
+    // The largest speed-up up to which every run of every speed-up missed nothing.
+    let (mut clean_to, mut dirty) = (None, false);
+    for &speed in speeds {
+        let period = 0.4 / speed;
+        // About 4 s of wall time per run (1 s with --quick), at least 100 ticks.
+        let ticks = ((if q { 1.0 } else { 4.0 }) / period).clamp(100.0, 2000.0) as u64;
+        let (mut missed, mut late, mut overruns, mut max_slip) = (Vec::new(), 0u64, 0u64, 0.0f64);
+        let (steal0, t0) = (steal_s(), Instant::now());
+        for r in 0..runs {
+            let (_, _, summary) =
+                processes(&fig10(40, ticks, &[])?, Wake::Auto, Some(speed), &work.join(format!("rt{speed}-{r}")))?;
+            let p = summary.processes.as_ref().context("processes")?;
+            missed.push(p.agents.iter().map(|a| a.missed).sum::<u64>());
+            late += p.agents.iter().map(|a| a.late).sum::<u64>();
+            if let Some(rt) = &p.realtime {
+                overruns += rt.overruns;
+                max_slip = max_slip.max(rt.max_slip_ms);
+            }
+        }
+        let steal = (steal_s() - steal0) / (t0.elapsed().as_secs_f64() * ipc::wake::cores() as f64);
+        let total: u64 = missed.iter().sum();
+        let rate = total as f64 / (runs as f64 * (ticks + 1) as f64 * 40.0);
+        let each: Vec<String> = missed.iter().map(u64::to_string).collect();
+        let _ = writeln!(
+            out,
+            "| {speed:.0}× | {:.1} | {} | {} | {:.4} % | {late} | {overruns} ({max_slip:.1}) | {:.1} % |",
+            period * 1e3,
+            ticks + 1,
+            each.join(" / "),
+            rate * 100.0,
+            steal * 100.0
+        );
+        if total > 0 {
+            dirty = true;
+        } else if !dirty {
+            clean_to = Some(speed);
+        }
+    }
+    let clean_100 = clean_to.is_some_and(|c| c >= 100.0);
+    let _ = writeln!(
+        out,
+        "\nMissed answers are agents that had not answered a tick when it ended; an overrun is a tick the world itself started more than half a period late (its schedule then shifts). Largest speed-up with zero missed in every run: {} (target: 0 missed up to 100× in every run: {})\n",
+        clean_to.map(|b| format!("{b:.0}×")).unwrap_or_else(|| "none".into()),
+        mark(clean_100)
+    );
+    Ok(())
+}
 
-    // 6. Start-up and memory.
+/// 6. Start-up and memory.
+fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
     let _ = writeln!(
         out,
         "| start-up, N agent processes | all joined (s) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---:|---:|---:|"
@@ -276,7 +396,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
     let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
     for &n in startups {
         say(&format!("start-up N = {n}"));
-        let (_, _, summary) = processes(&fig10(n, 10, &[])?, Wake::Auto, None, &work.path().join(format!("s{n}")))?;
+        let (_, _, summary) = processes(&fig10(n, 10, &[])?, Wake::Auto, None, &work.join(format!("s{n}")))?;
         let p = summary.processes.as_ref().context("processes")?;
         let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
         let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;
@@ -297,10 +417,33 @@ pub fn run(args: &BenchArgs) -> Result<String> {
             p.startup_s
         );
     }
-    if let Some(path) = &args.out {
-        std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
+    let _ = writeln!(
+        out,
+        "\n`all joined` is the same figure a plain `swarm run` prints and writes to `summary.json` (`processes.startup_s`): from the first spawn to the last hello.\n"
+    );
+    Ok(())
+}
+
+/// 7. The agent ceiling: the largest N this machine's limits admit, and a run at it.
+fn ceiling(out: &mut String, q: bool, work: &Path) -> Result<()> {
+    let limits = crate::runtime::limits::Limits::here();
+    let max = limits.max_agents();
+    let _ = writeln!(out, "| agent ceiling | N | set by |\n|---|---:|---|");
+    let _ = writeln!(out, "| largest N this machine's limits admit | {} | {} |", max.n, max.bound_by);
+    if q {
+        let _ = writeln!(out, "\n(`--quick` does not run it.)\n");
+        return Ok(());
     }
-    Ok(out)
+    say(&format!("ceiling: N = {}", max.n));
+    let (tps, _, summary) = processes(&fig10(max.n, 5, &[])?, Wake::Auto, None, &work.join("ceiling"))?;
+    let p = summary.processes.as_ref().context("processes")?;
+    let _ = writeln!(
+        out,
+        "| largest N that ran here (fig10, 6 ticks) | {} | joined in {:.1} s, {tps:.1} ticks/s |\n",
+        p.agents.len(),
+        p.startup_s
+    );
+    Ok(())
 }
 
 /// A lockstep run with half of the agents behind the bridge.

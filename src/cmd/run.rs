@@ -68,8 +68,10 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         Some(r) => id_range("--remote-agents", r)?,
         None => Vec::new(),
     };
+    let limits = crate::runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
+        limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
         resolve(&specs, args.restart_after, s, &ic)?;
         if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
             return Err(bad_input(format!(

@@ -42,6 +42,28 @@ pub struct AgentSupervisor {
     ns: Namespace,
     procs: Vec<Proc>,
     bridge: Option<Bridge>,
+    /// Every descriptor the world holds is close-on-exec (see [`close_on_exec_all`]).
+    fds_sealed: bool,
+}
+
+/// Marks every open descriptor above stderr close-on-exec. iceoryx2 0.10 opens its port-tag
+/// files without `O_CLOEXEC`, so every agent inherited the world's (3 per agent of the run:
+/// at N = 256 each agent held 775 descriptors it never used, and spawning copied them all).
+pub fn close_on_exec_all() {
+    use nix::fcntl::{FcntlArg, FdFlag, fcntl};
+    let Ok(dir) = std::fs::read_dir("/proc/self/fd") else { return };
+    let fds: Vec<i32> = dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok()).filter(|&fd| fd > 2).collect();
+    for fd in fds {
+        // SAFETY: `fd` was listed as open by the kernel a moment ago; a descriptor that closed in
+        // between makes fcntl fail with EBADF, which is ignored.
+        let fd = unsafe { std::os::fd::BorrowedFd::borrow_raw(fd) };
+        if let Ok(flags) = fcntl(fd, FcntlArg::F_GETFD) {
+            let flags = FdFlag::from_bits_truncate(flags);
+            if !flags.contains(FdFlag::FD_CLOEXEC) {
+                let _ = fcntl(fd, FcntlArg::F_SETFD(flags | FdFlag::FD_CLOEXEC));
+            }
+        }
+    }
 }
 
 /// The world side of the Zenoh bridge: a child restarted when it ends unasked.
@@ -54,6 +76,7 @@ struct Bridge {
 
 impl Bridge {
     fn spawn(args: &[String]) -> std::io::Result<Child> {
+        close_on_exec_all();
         Command::new(std::env::current_exe()?)
             .args(args)
             .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
@@ -119,6 +142,7 @@ impl AgentSupervisor {
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
             bridge: None,
+            fds_sealed: false,
         })
     }
 
@@ -167,6 +191,10 @@ impl AgentSupervisor {
 
     /// Spawns `swarm agent --run R --id I` as a child.
     pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
+        if !self.fds_sealed {
+            close_on_exec_all();
+            self.fds_sealed = true;
+        }
         let mut cmd = Command::new(&self.exe);
         cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
             .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
@@ -287,6 +315,8 @@ impl Supervisor for AgentSupervisor {
                     return Err(LinkError(format!("agent {id} was started elsewhere: restart it there")));
                 }
                 self.ns.cleanup_dead_nodes();
+                // Descriptors opened since the first spawn (connections of joined agents).
+                self.fds_sealed = false;
                 self.spawn(id).map_err(|e| LinkError(format!("respawning agent {id}: {e}")))?;
                 Ok(None)
             }
@@ -328,6 +358,10 @@ pub fn raise_nofile(need: u64) -> u64 {
     use nix::sys::resource::{Resource, getrlimit, setrlimit};
     match getrlimit(Resource::RLIMIT_NOFILE) {
         Ok((soft, hard)) if soft < need => {
+            // Root may raise the hard limit too (up to fs.nr_open); others stop at it.
+            if need > hard && setrlimit(Resource::RLIMIT_NOFILE, need, need).is_ok() {
+                return need;
+            }
             let want = need.min(hard);
             let _ = setrlimit(Resource::RLIMIT_NOFILE, want, hard);
             want

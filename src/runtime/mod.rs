@@ -3,6 +3,7 @@
 //! processes, and the world side of a run.
 
 pub mod launcher;
+pub mod limits;
 pub mod signals;
 pub mod spec;
 pub mod world_run;

@@ -104,7 +104,7 @@ pub fn run_world(
     let ic = InitialConditions::generate(s);
     let n = ic.mrvs.len();
     let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
-    raise_nofile(16 * n as u64 + 256);
+    raise_nofile(super::limits::WORLD_FDS_PER_AGENT * n as u64 + super::limits::WORLD_FDS_BASE);
 
     let ns = claim_namespace(&opts.run_id)?;
     let _files = FilesGuard(ns.clone());

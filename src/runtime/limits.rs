@@ -1,0 +1,207 @@
+//! The agent ceiling: what a run of N agent processes needs from this machine, checked before
+//! anything starts, so that a run too large for it is refused with the limit that binds and how
+//! to raise it (exit 2) instead of failing half-way through creating services.
+//!
+//! Per-agent costs, measured on this project's machine (iceoryx2 0.10, fig10 lockstep, the
+//! world's `/proc/PID/{fd,maps,smaps_rollup}` at N = 256 and 512):
+//! - descriptors in the world: 16.0 per agent (4,116 at 256, 8,212 at 512) — without raising
+//!   `RLIMIT_NOFILE` past its hard limit of 20,000 a run of 5,000 failed at agent 1,998;
+//! - memory maps in the world: 10.0 per agent (2,602 and 5,162), against `vm.max_map_count`;
+//! - processes: one per agent, against `kernel.pid_max` and `RLIMIT_NPROC`;
+//! - memory: about 0.55 MiB in the world and 2 MiB (PSS) in each agent; shared memory
+//!   64 KiB per agent in `/dev/shm`.
+
+use crate::errors::bad_input;
+
+/// Descriptors the world holds per agent, and beyond the agents.
+pub const WORLD_FDS_PER_AGENT: u64 = 16;
+pub const WORLD_FDS_BASE: u64 = 256;
+/// Memory maps the world holds per agent, and beyond the agents.
+pub const WORLD_MAPS_PER_AGENT: u64 = 10;
+pub const WORLD_MAPS_BASE: u64 = 1024;
+/// Memory per agent (world share + agent PSS + shared memory), KiB.
+pub const MEMORY_KIB_PER_AGENT: u64 = 3 * 1024;
+
+/// The machine's limits that bound N.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Limits {
+    /// `RLIMIT_NOFILE` the world can reach: the hard limit, or `fs.nr_open` where the process
+    /// may raise the hard limit (root).
+    pub nofile: u64,
+    pub nofile_raisable: bool,
+    /// `vm.max_map_count`.
+    pub max_map_count: u64,
+    /// Process ids free: `kernel.pid_max` less the processes running.
+    pub pids_free: u64,
+    /// `RLIMIT_NPROC` (processes of this user); `u64::MAX` when unlimited.
+    pub nproc: u64,
+    /// `MemAvailable` (KiB).
+    pub mem_available_kib: u64,
+}
+
+/// The largest N and the limit that sets it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ceiling {
+    pub n: usize,
+    pub bound_by: String,
+}
+
+fn read_u64(path: &str) -> Option<u64> {
+    std::fs::read_to_string(path).ok()?.trim().parse().ok()
+}
+
+fn mem_available_kib() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    info.lines().find(|l| l.starts_with("MemAvailable:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn processes_running() -> u64 {
+    std::fs::read_dir("/proc")
+        .map(|d| d.filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().parse::<u32>().is_ok()).count())
+        .unwrap_or(0) as u64
+}
+
+impl Limits {
+    /// Reads this machine's limits (unknown ones count as unlimited).
+    pub fn here() -> Self {
+        use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit};
+        let (soft, hard) = getrlimit(Resource::RLIMIT_NOFILE).unwrap_or((RLIM_INFINITY, RLIM_INFINITY));
+        let nr_open = read_u64("/proc/sys/fs/nr_open").unwrap_or(hard);
+        // Raising the hard limit needs CAP_SYS_RESOURCE, and sandboxes refuse it even to root:
+        // try one more and put it back to find out.
+        let raisable = hard != RLIM_INFINITY
+            && nix::sys::resource::setrlimit(Resource::RLIMIT_NOFILE, soft, hard + 1).is_ok()
+            && nix::sys::resource::setrlimit(Resource::RLIMIT_NOFILE, soft, hard).is_ok();
+        let nofile = if raisable { nr_open.max(hard) } else { hard.max(soft) };
+        let nproc = getrlimit(Resource::RLIMIT_NPROC).map(|(s, _)| s).unwrap_or(RLIM_INFINITY);
+        let pid_max = read_u64("/proc/sys/kernel/pid_max").unwrap_or(u64::MAX);
+        Self {
+            nofile,
+            nofile_raisable: raisable,
+            max_map_count: read_u64("/proc/sys/vm/max_map_count").unwrap_or(u64::MAX),
+            pids_free: pid_max.saturating_sub(processes_running()),
+            nproc: if nproc == RLIM_INFINITY { u64::MAX } else { nproc },
+            mem_available_kib: mem_available_kib().unwrap_or(u64::MAX),
+        }
+    }
+
+    /// The largest number of agent processes these limits admit, and which limit binds.
+    pub fn max_agents(&self) -> Ceiling {
+        let by_fds = self.nofile.saturating_sub(WORLD_FDS_BASE) / WORLD_FDS_PER_AGENT;
+        let by_maps = self.max_map_count.saturating_sub(WORLD_MAPS_BASE) / WORLD_MAPS_PER_AGENT;
+        let by_pids = self.pids_free.saturating_sub(64);
+        let by_nproc = if self.nproc == u64::MAX {
+            u64::MAX
+        } else {
+            self.nproc.saturating_sub(processes_running().min(self.nproc)).saturating_sub(16)
+        };
+        let by_mem = self.mem_available_kib / MEMORY_KIB_PER_AGENT;
+        let candidates = [
+            (
+                by_fds,
+                format!("RLIMIT_NOFILE = {} in the world ({WORLD_FDS_PER_AGENT} descriptors per agent)", self.nofile),
+            ),
+            (
+                by_maps,
+                format!(
+                    "vm.max_map_count = {} in the world ({WORLD_MAPS_PER_AGENT} maps per agent)",
+                    self.max_map_count
+                ),
+            ),
+            (by_pids, format!("kernel.pid_max ({} process ids free)", self.pids_free)),
+            (by_nproc, format!("RLIMIT_NPROC = {}", self.nproc)),
+            (by_mem, format!("MemAvailable = {} MiB (about 3 MiB per agent)", self.mem_available_kib / 1024)),
+        ];
+        let (n, bound_by) = candidates.into_iter().min_by_key(|(n, _)| *n).unwrap_or((u64::MAX, String::new()));
+        Ceiling { n: usize::try_from(n).unwrap_or(usize::MAX), bound_by }
+    }
+
+    /// Refuses a run of `n` agent processes these limits cannot carry, naming the limit and how
+    /// to raise it.
+    pub fn check(&self, n: usize) -> anyhow::Result<()> {
+        let n64 = n as u64;
+        let need_fds = WORLD_FDS_BASE + WORLD_FDS_PER_AGENT * n64;
+        let need_maps = WORLD_MAPS_BASE + WORLD_MAPS_PER_AGENT * n64;
+        let max = self.max_agents().n;
+        let at_most = format!("this machine runs at most {max} agent processes");
+        if need_fds > self.nofile {
+            let how = if self.nofile_raisable {
+                format!("raise fs.nr_open (`sysctl -w fs.nr_open={}`)", need_fds.next_power_of_two())
+            } else {
+                format!(
+                    "raise the hard limit (`ulimit -Hn {need_fds}` as root, or `nofile` in /etc/security/limits.conf)"
+                )
+            };
+            return Err(bad_input(format!(
+                "{n} agent processes need about {need_fds} file descriptors in the world, RLIMIT_NOFILE allows {}: {how}; {at_most}",
+                self.nofile
+            )));
+        }
+        if need_maps > self.max_map_count {
+            return Err(bad_input(format!(
+                "{n} agent processes need about {need_maps} memory maps in the world, vm.max_map_count is {}: raise it (`sysctl -w vm.max_map_count={}` as root); {at_most}",
+                self.max_map_count,
+                need_maps.next_power_of_two()
+            )));
+        }
+        if n64 + 64 > self.pids_free {
+            return Err(bad_input(format!(
+                "{n} agent processes need {n} process ids, {} are free under kernel.pid_max: raise it (`sysctl -w kernel.pid_max=4194304` as root); {at_most}",
+                self.pids_free
+            )));
+        }
+        if self.nproc != u64::MAX && n64 + processes_running() > self.nproc {
+            return Err(bad_input(format!(
+                "{n} agent processes exceed RLIMIT_NPROC = {} (processes of this user): raise it (`ulimit -u`); {at_most}",
+                self.nproc
+            )));
+        }
+        let need_kib = MEMORY_KIB_PER_AGENT * n64;
+        if need_kib > self.mem_available_kib {
+            return Err(bad_input(format!(
+                "{n} agent processes need about {} MiB of memory, {} MiB are available; {at_most}",
+                need_kib / 1024,
+                self.mem_available_kib / 1024
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn roomy() -> Limits {
+        Limits {
+            nofile: 1 << 20,
+            nofile_raisable: false,
+            max_map_count: 1 << 20,
+            pids_free: 1 << 20,
+            nproc: u64::MAX,
+            mem_available_kib: 1 << 40,
+        }
+    }
+
+    #[test]
+    fn the_binding_limit_is_named_and_checked() {
+        let l = Limits { nofile: 20_000, ..roomy() };
+        let c = l.max_agents();
+        assert_eq!(c.n, (20_000 - 256) / 16);
+        assert!(c.bound_by.contains("RLIMIT_NOFILE"), "{}", c.bound_by);
+        assert!(l.check(c.n).is_ok());
+        let e = l.check(5000).expect_err("5,000 agents need more descriptors").to_string();
+        assert!(e.contains("RLIMIT_NOFILE allows 20000") && e.contains("ulimit -Hn"), "{e}");
+
+        let l = Limits { max_map_count: 65_530, ..roomy() };
+        assert_eq!(l.max_agents().n, (65_530 - 1024) / 10);
+        let e = l.check(7000).expect_err("maps").to_string();
+        assert!(e.contains("vm.max_map_count is 65530") && e.contains("sysctl -w vm.max_map_count"), "{e}");
+
+        let l = Limits { pids_free: 1000, ..roomy() };
+        assert!(l.check(2000).expect_err("pids").to_string().contains("kernel.pid_max"));
+        let l = Limits { mem_available_kib: 3 * 1024 * 100, ..roomy() };
+        assert_eq!(l.max_agents().n, 100);
+        assert!(l.check(200).expect_err("memory").to_string().contains("MiB of memory"));
+    }
+}
