@@ -76,6 +76,13 @@ fn bad_input_is_refused_with_one_line_naming_what_and_where() {
     refused(p, &["sim", "--initial", "missing.csv"], "missing.csv");
     refused(p, &["sim", "--variant", "nope"], "no variant `nope`");
     refused(p, &["sim", "--freeze-mrv", "99@10"], "agent 99 does not exist");
+    // Issue 13: a tick of 4e8 s, a seed past TOML's integers, more agents than any machine
+    // carries (16 M descriptors, 3 TB), an unknown bench section.
+    refused(p, &["run", "--realtime", "1e-9"], "one tick an hour");
+    refused(p, &["run", "--realtime", "inf"], "expected a speed-up > 0");
+    refused(p, &["sim", "--seed", "18446744073709551615"], "seeds are 0 to 9223372036854775807");
+    refused(p, &["run", "--set", "swarm.count=1000000"], "this machine runs at most");
+    refused(p, &["bench", "--only", "nosuch"], "--only nosuch");
     // An unwritable output folder: a regular file where the parent should be.
     std::fs::write(p.join("file"), "x").expect("write");
     refused(p, &["sim", "fig2", "--out", "file/sub"], "file/sub");
@@ -143,6 +150,7 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
         "round trip",
         "real time, N = 40",
         "start-up",
+        "agent ceiling",
     ] {
         assert!(table.contains(section), "missing `{section}`:\n{table}");
     }
