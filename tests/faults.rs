@@ -244,7 +244,14 @@ fn a_new_run_in_a_dead_runs_namespace_clears_it_first() {
         d.path(),
         &["run", "fig8", "--variant", "repulsion", "--set", "duration=100000", "--run", &g.id, "--out", "o", "-q"],
     );
-    assert!(eventually(30.0, || g.processes().len() == 2), "the run did not start");
+    // Kill the world only once its agent has joined and ticks flow (the output files exist): an
+    // agent whose world dies before it joined removes the namespace itself, and then there would
+    // be nothing left for the new run to clear.
+    let txy = d.path().join("o.partial").join("txy");
+    assert!(
+        eventually(30.0, || g.processes().len() == 2 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
+        "the run did not start"
+    );
     let _ = std::process::Command::new("kill").args(["-9", &world.pid().to_string()]).status();
     assert!(eventually(10.0, || g.processes().is_empty()));
     drop(world);
