@@ -9,19 +9,13 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use agents::Agent;
 use ipc::{Command, NeighbourObs, SensorSample, sensor_flags as sf};
 use model::{InitialConditions, Scenario};
-use mrv_swarm::cli::ScenarioArgs;
 use mrv_swarm::engine::{FnSink, simulate};
+use mrv_swarm::scenario_source::ScenarioRequest;
 use world::{FaultPlan, World};
 
 fn scenario(name: &str, variant: Option<&str>, set: &[&str]) -> Scenario {
-    let args = ScenarioArgs {
-        scenario: Some(name.into()),
-        seed: None,
-        set: set.iter().map(|s| s.to_string()).collect(),
-        noise: None,
-        initial: None,
-        variant: variant.map(String::from),
-    };
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let args = ScenarioRequest::builtin(name, variant, &set);
     mrv_swarm::scenario_source::load(&args).expect("scenario").runs[0].1.clone()
 }
 

@@ -296,7 +296,7 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
             for s in &batch {
                 // Whom the answer must wake (the world, or nobody when everyone polls).
                 if let Some(w) = next.get_mut(s.recipient as usize) {
-                    *w = s.next;
+                    *w = s.wake_after;
                 }
             }
             put(&down, encode(FrameKind::Down, token, build, newest_tick(&batch), &batch))?;
@@ -614,7 +614,7 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
                                 pending[id as usize] = sup.pid(id).is_some();
                                 forwarded_at = Instant::now();
                             }
-                            s.next = WORLD_ID;
+                            s.wake_after = WORLD_ID;
                             ports.send_sensors(id, &s)?;
                         }
                         // The world side did not get our answer: send it again.
@@ -652,7 +652,7 @@ fn serve_run(o: &AgentSide<'_>, link: &AgentLink, mut spec: RunSpec, served: &[u
                 out.clear();
             }
             reaped.clear();
-            use world::process::Supervisor;
+            use world::process_link::Supervisor;
             sup.reap(&mut reaped);
             for (id, how) in &reaped {
                 pending[*id as usize] = false;

@@ -132,6 +132,20 @@ pub struct ScenarioArgs {
     pub variant: Option<String>,
 }
 
+impl ScenarioArgs {
+    /// What the flags ask the scenario loader for.
+    pub fn request(&self) -> crate::scenario_source::ScenarioRequest {
+        crate::scenario_source::ScenarioRequest {
+            scenario: self.scenario.clone(),
+            seed: self.seed,
+            set: self.set.clone(),
+            noise: self.noise.map(|n| n == OnOff::On),
+            initial: self.initial.clone(),
+            variant: self.variant.clone(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum OnOff {
     On,

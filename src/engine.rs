@@ -119,3 +119,11 @@ pub fn simulate(
     let end = world::run_lockstep(&mut w, s.ticks(), &mut link, plan, sink)?;
     Ok((w, end))
 }
+
+/// Runs `s` in-process from the initial conditions its seed generates, without faults, handing
+/// every tick to `on_tick`; returns the final world. What studies, Monte Carlo and benches run.
+pub fn simulate_ticks(s: &Scenario, on_tick: impl FnMut(&world::TickView<'_>)) -> Result<world::World, LinkError> {
+    let ic = InitialConditions::generate(s);
+    let (w, _) = simulate(s, &ic, &world::FaultPlan::default(), &mut FnSink(on_tick))?;
+    Ok(w)
+}

@@ -1,7 +1,7 @@
 //! Where scenarios come from: the built-ins in `scenarios/` (compiled in), TOML files,
 //! `--set`, `--seed`, `--noise`, `--initial` and `--variant`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
@@ -9,7 +9,6 @@ use model::Scenario;
 use model::initial::{apply_initial_rows, parse_initial_csv};
 use model::scenario::{Override, parse, parse_set_flag};
 
-use crate::cli::{OnOff, ScenarioArgs};
 use crate::errors::bad_input;
 
 /// The built-in scenarios, by name.
@@ -24,6 +23,31 @@ pub const BUILTIN: &[(&str, &str)] = &[
 
 /// The scenario used when none is named.
 pub const DEFAULT: &str = "fig10";
+
+/// What to load: a scenario and the changes asked for it. The command line's `ScenarioArgs`
+/// converts to this; the names of the fields are its flags, which the errors quote.
+#[derive(Debug, Clone, Default)]
+pub struct ScenarioRequest {
+    /// A built-in name or a TOML file; `None` is [`DEFAULT`].
+    pub scenario: Option<String>,
+    /// `--seed`: replaces the scenario's `seed`.
+    pub seed: Option<u64>,
+    /// `--set KEY=VALUE` overrides, in order.
+    pub set: Vec<String>,
+    /// `--noise on|off`: `noise.enabled`.
+    pub noise: Option<bool>,
+    /// `--initial FILE.csv`: starting states that replace the scenario's swarm.
+    pub initial: Option<PathBuf>,
+    /// `--variant`: only this variant.
+    pub variant: Option<String>,
+}
+
+impl ScenarioRequest {
+    /// A built-in scenario with `--set` overrides, all its variants or one.
+    pub fn builtin(name: &str, variant: Option<&str>, set: &[String]) -> Self {
+        Self { scenario: Some(name.into()), set: set.to_vec(), variant: variant.map(String::from), ..Self::default() }
+    }
+}
 
 /// A scenario resolved from the command line.
 #[derive(Debug, Clone)]
@@ -59,7 +83,7 @@ pub fn scenario_text(name: &str) -> Result<(String, String)> {
 }
 
 /// Resolves `args` into the runs to do.
-pub fn load(args: &ScenarioArgs) -> Result<Loaded> {
+pub fn load(args: &ScenarioRequest) -> Result<Loaded> {
     let name = args.scenario.as_deref().unwrap_or(DEFAULT);
     let (origin, text) = scenario_text(name)?;
     let mut overrides: Vec<Override> = args.set.iter().map(|f| parse_set_flag(f)).collect::<Result<_, _>>()?;
@@ -74,10 +98,8 @@ pub fn load(args: &ScenarioArgs) -> Result<Loaded> {
         }
         overrides.push(parse_set_flag(&format!("seed={seed}"))?);
     }
-    if args.noise == Some(OnOff::Off) {
-        overrides.push(parse_set_flag("noise.enabled=false")?);
-    } else if args.noise == Some(OnOff::On) {
-        overrides.push(parse_set_flag("noise.enabled=true")?);
+    if let Some(on) = args.noise {
+        overrides.push(parse_set_flag(&format!("noise.enabled={on}"))?);
     }
     let mut base = parse(&text, &origin, &overrides)?;
     if let Some(csv) = &args.initial {
@@ -103,9 +125,10 @@ pub fn resolve_variants(base: &Scenario, origin: &str, only: Option<&str>) -> Re
     }
 }
 
-/// The resolved scenario as TOML text (what agents and recordings carry).
-pub fn to_toml(s: &Scenario) -> String {
-    toml::to_string(s).unwrap_or_default()
+/// The resolved scenario as TOML text (what agents and recordings carry). An error rather than
+/// an empty text: an empty scenario would be hashed and shipped to every agent.
+pub fn to_toml(s: &Scenario) -> Result<String> {
+    toml::to_string(s).with_context(|| format!("writing scenario `{}` as TOML", s.name))
 }
 
 #[cfg(test)]
@@ -115,19 +138,11 @@ mod tests {
     #[test]
     fn every_builtin_parses_and_validates() {
         for (name, _) in BUILTIN {
-            let args = ScenarioArgs {
-                scenario: Some(name.to_string()),
-                seed: None,
-                set: vec![],
-                noise: None,
-                initial: None,
-                variant: None,
-            };
-            let l = load(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            let l = load(&ScenarioRequest::builtin(name, None, &[])).unwrap_or_else(|e| panic!("{name}: {e:#}"));
             assert!(!l.runs.is_empty());
             // The resolved TOML parses back to the same scenario.
             for (_, s) in &l.runs {
-                let back = parse(&to_toml(s), name, &[]).expect("round trip");
+                let back = parse(&to_toml(s).expect("toml"), name, &[]).expect("round trip");
                 assert_eq!(&back, s);
             }
         }

@@ -1,8 +1,8 @@
 //! The report's estimators: Fig. 2 convergence, Fig. 3 learning, NEES consistency.
 
 use model::Scenario;
+use mrv_swarm::mc::study::{nees_consistency, posterior as study_posterior};
 use mrv_swarm::output::estimation::errors;
-use mrv_swarm::study::{nees_consistency, posterior as study_posterior};
 
 use crate::util::scenario;
 
@@ -111,9 +111,9 @@ fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
 #[test]
 fn study_smoke_writes_the_page() {
     let d = crate::util::tmp();
-    let o = mrv_swarm::study::StudyOptions { runs: 2, out: d.path().to_path_buf(), jobs: 2, quiet: true };
+    let o = mrv_swarm::mc::study::StudyOptions { runs: 2, out: d.path().to_path_buf(), jobs: 2, quiet: true };
     let stop = std::sync::atomic::AtomicBool::new(false);
-    let page = mrv_swarm::study::run_study(&o, &stop).expect("study");
+    let page = mrv_swarm::mc::study::run_study(&o, &stop).expect("study");
     let text = std::fs::read_to_string(page).expect("study.md");
     for needle in ["## Arrivals", "## Estimator consistency", "## Fig. 3", "mirror image", "| 0.10 s |"] {
         assert!(text.contains(needle), "{needle}");

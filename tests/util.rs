@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use model::Scenario;
-use mrv_swarm::cli::ScenarioArgs;
+use mrv_swarm::scenario_source::ScenarioRequest;
 use mrv_swarm::scenario_source::load;
 
 /// The `swarm` executable under test.
@@ -43,14 +43,8 @@ pub fn stderr(o: &Output) -> String {
 
 /// A built-in scenario (one variant, or the base), with `--set` overrides.
 pub fn scenario(name: &str, variant: Option<&str>, set: &[&str]) -> Scenario {
-    let args = ScenarioArgs {
-        scenario: Some(name.to_string()),
-        seed: None,
-        set: set.iter().map(|s| s.to_string()).collect(),
-        noise: None,
-        initial: None,
-        variant: variant.map(String::from),
-    };
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let args = ScenarioRequest::builtin(name, variant, &set);
     let l = load(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
     l.runs[0].1.clone()
 }

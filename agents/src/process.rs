@@ -109,7 +109,7 @@ pub fn run(
             cmd.header.run_token = cfg.run_token;
             cmd.header.build_id = cfg.build_id;
             cmd.received_ns = received_ns;
-            Ok(Some((cmd, s.next)))
+            Ok(Some((cmd, s.wake_after)))
         })? {
             match outcome {
                 Ok(Some((mut cmd, next))) => {

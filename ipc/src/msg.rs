@@ -6,7 +6,7 @@ pub use model::scenario::MAX_NEIGHBOURS;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
-/// [`SensorSample::next`] when nobody needs waking (everyone polls).
+/// [`SensorSample::wake_after`] when the world polls for answers and needs no wake-up.
 pub const NO_WAKE: u32 = u32::MAX - 1;
 
 /// What a message is; [`Header::kind`].
@@ -131,9 +131,10 @@ pub struct SensorSample {
     pub flags: u32,
     /// Valid entries at the front of `neighbours`.
     pub n_neighbours: u32,
-    /// Whom to wake after answering: [`WORLD_ID`] (the world blocks on its event) or
-    /// [`NO_WAKE`] (everyone polls); see `world/src/process.rs`.
-    pub next: u32,
+    /// Whether the agent notifies the world after answering: [`WORLD_ID`] (lockstep with a
+    /// world that blocks on its event) or [`NO_WAKE`] (the world polls: polling policies and
+    /// real time); see `world/src/process_link.rs`.
+    pub wake_after: u32,
     /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
     pub recipient: u32,
     /// Neighbours within sensing range, nearest first.
@@ -152,7 +153,7 @@ impl Default for SensorSample {
             truth: [0.0; 3],
             flags: 0,
             n_neighbours: 0,
-            next: WORLD_ID,
+            wake_after: WORLD_ID,
             recipient: 0,
             neighbours: [NeighbourObs::default(); MAX_NEIGHBOURS],
         }
@@ -266,5 +267,20 @@ impl Command {
         c.header.tick = tick;
         c.header.kind = Kind::Command as u32;
         c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sizes the README's service table and the shared-memory budgets quote.
+    #[test]
+    fn message_sizes_are_the_documented_ones() {
+        assert_eq!(std::mem::size_of::<Header>(), 40);
+        assert_eq!(std::mem::size_of::<NeighbourObs>(), 32);
+        assert_eq!(std::mem::size_of::<SensorSample>(), 40 + 8 + 16 + 16 + 8 + 8 + 24 + 4 + 4 + 4 + 4 + 64 * 32);
+        assert_eq!(std::mem::size_of::<SensorSample>(), 2_184);
+        assert_eq!(std::mem::size_of::<Command>(), 168);
     }
 }

@@ -174,7 +174,8 @@ impl WorldPorts {
         self.wake(id)
     }
 
-    /// Publishes one sensor sample to agent `id` without waking it (a wake chain will).
+    /// Publishes one sensor sample to agent `id` without waking it: the world wakes every agent
+    /// once all samples of the tick are out, or nobody when the agents poll.
     pub fn publish_sensors(&self, id: u32, sample: &SensorSample) -> Result<(), TransportError> {
         let chunk =
             self.sensors[id as usize].loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;

@@ -11,14 +11,14 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 
-use model::{InitialConditions, Scenario};
+use model::Scenario;
 use world::FaultPlan;
 
 use crate::cli::BenchArgs;
-use crate::engine::{FnSink, simulate};
+use crate::engine::simulate_ticks;
+use crate::mc::study::builtin;
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
-use crate::study::builtin;
 use baseline::{Wait, iox_fan_out, uds_fan_out};
 use ipc::Wake;
 
@@ -72,12 +72,11 @@ fn processes(
 }
 
 fn in_process(s: &Scenario) -> Result<f64> {
-    let ic = InitialConditions::generate(s);
-    let agents = ic.mrvs.iter().filter(|m| !m.parked).count();
-    let mut sink = FnSink(|_: &world::TickView<'_>| {});
     let t = Instant::now();
-    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok((s.ticks() + 1) as f64 * agents as f64 / t.elapsed().as_secs_f64())
+    let world = simulate_ticks(s, |_| {})?;
+    let elapsed = t.elapsed().as_secs_f64();
+    let agents = world.status().iter().filter(|st| **st != world::Status::Parked).count();
+    Ok((s.ticks() + 1) as f64 * agents as f64 / elapsed)
 }
 
 fn mark(ok: bool) -> &'static str {

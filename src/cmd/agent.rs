@@ -12,11 +12,9 @@ use model::{InitialConditions, Scenario};
 
 use crate::cli::AgentArgs;
 use crate::errors::bad_input;
+use crate::runtime::launcher::PARENT_ENV;
 use crate::runtime::signals;
 use crate::runtime::spec::{RunSpec, scenario_hash};
-
-/// Set by the launcher: the world that spawned this agent.
-pub const PARENT_ENV: &str = "MRV_WORLD_PID";
 
 /// A spawned agent dies with its world: `PR_SET_PDEATHSIG` is set here rather than between
 /// fork and exec, so that the launcher can use `posix_spawn` (a fork of a world that maps

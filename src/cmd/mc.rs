@@ -55,7 +55,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if args.realtime.is_some() && !args.processes {
         return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
     }
-    let loaded = crate::scenario_source::load(&args.scenario)?;
+    let loaded = crate::scenario_source::load(&args.scenario.request())?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {
             super::common::check_realtime(r, s.dt)?;

@@ -107,13 +107,13 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
             if a.runs == 0 || a.jobs == Some(0) {
                 return Err(crate::errors::bad_input("--runs and --jobs must be at least 1"));
             }
-            let o = crate::study::StudyOptions {
+            let o = crate::mc::study::StudyOptions {
                 runs: a.runs,
                 out: a.out.clone(),
                 jobs: a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
                 quiet: a.quiet,
             };
-            let path = crate::study::run_study(&o, crate::runtime::signals::install())?;
+            let path = crate::mc::study::run_study(&o, crate::runtime::signals::install())?;
             println!("{}", path.display());
             Ok(ExitCode::SUCCESS)
         }

@@ -1,6 +1,6 @@
 //! `swarm plot RUN_DIR`: redraws every figure of a run folder from its recordings alone.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::Result;
@@ -8,36 +8,6 @@ use anyhow::Result;
 use crate::cli::PlotArgs;
 use crate::errors::bad_input;
 use crate::recording::RecordingReader;
-
-/// The variant folders of a scenario folder, in the order `summary.json` compares them.
-pub fn variant_dirs(dir: &Path) -> Vec<(String, PathBuf)> {
-    let mut found: Vec<(String, PathBuf)> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| e.path().join("run.bin").is_file())
-        .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
-        .collect();
-    found.sort();
-    let order: Option<(String, String)> = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| {
-            Some((v["difference"]["with"].as_str()?.to_string(), v["difference"]["without"].as_str()?.to_string()))
-        });
-    if let Some((with, without)) = order {
-        found.sort_by_key(|(n, _)| {
-            if *n == with {
-                0
-            } else if *n == without {
-                1
-            } else {
-                2
-            }
-        });
-    }
-    found
-}
 
 /// Opens a recording to check it and to report a truncation.
 fn check(dir: &Path) -> Result<()> {
@@ -64,7 +34,7 @@ pub fn run(args: &PlotArgs) -> Result<ExitCode> {
         check(dir)?;
         drawn.extend(crate::figures::draw_run(dir, true)?);
     } else {
-        let variants = variant_dirs(dir);
+        let variants = crate::output::variant_dirs(dir);
         if variants.is_empty() {
             return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));
         }

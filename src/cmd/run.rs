@@ -51,7 +51,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     if let Some(id) = &args.run {
         ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;
     }
-    let loaded = crate::scenario_source::load(&args.scenario)?;
+    let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs = fault_specs(args)?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {

@@ -14,7 +14,7 @@ use crate::engine::InProcessLink;
 use crate::output::writer::{RunMeta, RunWriter};
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
-    let loaded = crate::scenario_source::load(&args.scenario)?;
+    let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv
         .iter()

@@ -7,7 +7,10 @@
 //! - Fig. 8: one MRV's path past a parked MRV with and without repulsion (`paths.rs`).
 //! - Fig. 10: the swarm's paths, split by who arrived only with cooperation (`paths.rs`).
 //! - Fig. 11: final positions around the target (`paths.rs`).
+//!
+//! And the charts of Monte Carlo and latency profiles (`charts.rs`).
 
+pub mod charts;
 mod estimation;
 mod paths;
 
@@ -29,11 +32,6 @@ fn ensure_font() {
         let bytes: &'static [u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
         let _ = plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes);
     });
-}
-
-/// Registers the embedded font for other plots (latency, Monte Carlo).
-pub fn ensure_font_public() {
-    ensure_font();
 }
 
 /// A recording loaded whole.

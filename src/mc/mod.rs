@@ -7,17 +7,18 @@
 //! collected by (condition, run), so the output does not depend on the number of jobs.
 
 pub mod report;
+pub mod stats;
+pub mod study;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Result;
 use serde::Serialize;
 
+use model::Scenario;
 use model::scenario::{Override, apply_overrides, parse_set_flag};
-use model::{InitialConditions, Scenario};
-use world::{FaultPlan, TickView};
 
-use crate::engine::{FnSink, simulate};
+use crate::engine::simulate_ticks;
 use crate::errors::bad_input;
 use crate::output::result::ResultBuilder;
 use crate::output::summary::RunResult;
@@ -130,14 +131,12 @@ pub struct Sample {
 
 /// Runs `s` in-process and returns its result and arrival curve (no files).
 pub fn run_in_process(s: &Scenario) -> Result<(RunResult, Vec<u32>)> {
-    let ic = InitialConditions::generate(s);
     let mut builder = ResultBuilder::new(s);
     let mut curve = Vec::with_capacity(s.ticks() as usize + 1);
-    let mut sink = FnSink(|v: &TickView<'_>| {
+    let world = simulate_ticks(s, |v| {
         builder.record(v);
         curve.push(v.world.accounting().inside as u32);
-    });
-    let (world, _) = simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    })?;
     Ok((builder.finish(&world), curve))
 }
 

@@ -5,12 +5,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{Condition, Sample};
+use crate::figures::charts::{Band, ChartResult, Histogram, arrival_curves, histograms};
+use crate::mc::stats::{mean_sd_ci, median};
 use crate::output::summary::RunResult;
-use crate::stats::{mean_sd_ci, median};
 
 /// Per-run numbers derived from a [`RunResult`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,7 +123,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                     let v: Vec<f64> = mine.iter().map(|s| f64::from(s.curve[k])).collect();
                     let (m, _, h) = mean_sd_ci(&v);
                     let h = if h.is_finite() { h } else { 0.0 };
-                    [crate::output::writer::time_text(k as f64 * dt), m, m - h, m + h]
+                    [crate::output::summary::time_text(k as f64 * dt), m, m - h, m + h]
                 })
                 .collect::<Vec<_>>();
             let mut arrival_curve = arrival_curve;
@@ -243,98 +243,38 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
 }
 
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
 /// `arrival_curves.png`: mean arrival count over time with its 95 % band, one colour per
 /// condition.
-pub fn plot_curves(path: &Path, sums: &[ConditionSummary]) -> Result<(), Box<dyn std::error::Error>> {
-    crate::figures::ensure_font_public();
-    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let t_max = sums.iter().filter_map(|s| s.arrival_curve.last().map(|p| p[0])).fold(1.0, f64::max);
-    let y_max = sums.iter().map(|s| s.agents).fold(1.0, f64::max);
-    let mut c = ChartBuilder::on(&root)
-        .caption("Mean number of MRVs at the target, 95 % confidence band", ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_max, 0.0..y_max * 1.05)?;
-    c.configure_mesh().x_desc("time (s)").y_desc("MRVs within the arrival radius").draw()?;
-    for (k, s) in sums.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()];
-        let band: Vec<(f64, f64)> = s
-            .arrival_curve
-            .iter()
-            .map(|p| (p[0], p[3]))
-            .chain(s.arrival_curve.iter().rev().map(|p| (p[0], p[2])))
-            .collect();
-        c.draw_series([Polygon::new(band, color.mix(0.2).filled())])?;
-        c.draw_series(LineSeries::new(s.arrival_curve.iter().map(|p| (p[0], p[1])), color.stroke_width(2)))?
-            .label(format!(
+pub fn plot_curves(path: &Path, sums: &[ConditionSummary]) -> ChartResult {
+    let bands: Vec<Band<'_>> = sums
+        .iter()
+        .map(|s| Band {
+            label: format!(
                 "{} ({:.1} ± {:.1})",
                 s.condition,
                 s.arrived.mean,
                 (s.arrived.ci95_hi - s.arrived.mean).abs()
-            ))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    c.configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()?;
-    root.present()?;
-    Ok(())
+            ),
+            points: &s.arrival_curve,
+        })
+        .collect();
+    let agents = sums.iter().map(|s| s.agents).fold(1.0, f64::max);
+    arrival_curves(path, &bands, agents)
 }
 
 /// `arrivals_hist.png`: histogram of the final arrival count, one panel per condition.
-pub fn plot_histograms(
-    path: &Path,
-    sums: &[ConditionSummary],
-    samples: &[Sample],
-    conds: &[Condition],
-) -> Result<(), Box<dyn std::error::Error>> {
-    crate::figures::ensure_font_public();
-    let cols = sums.len().clamp(1, 3);
-    let rows = sums.len().div_ceil(cols).max(1);
-    let root = BitMapBackend::new(path, (360 * cols as u32, 260 * rows as u32)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let panels = root.split_evenly((rows, cols));
-    for (k, (panel, s)) in panels.iter().zip(sums).enumerate() {
-        let c_idx = conds.iter().position(|c| c.label == s.condition).unwrap_or(0);
-        let values: Vec<u32> =
-            samples.iter().filter(|x| x.condition == c_idx).map(|x| x.result.arrived as u32).collect();
-        let n_max = s.agents as u32;
-        let mut counts = vec![0u32; n_max as usize + 1];
-        for v in &values {
-            counts[(*v).min(n_max) as usize] += 1;
-        }
-        let top = counts.iter().copied().max().unwrap_or(1).max(1);
-        let mut c = ChartBuilder::on(panel)
-            .caption(&s.condition, ("sans-serif", 13))
-            .margin(6)
-            .x_label_area_size(28)
-            .y_label_area_size(36)
-            .build_cartesian_2d(0u32..n_max + 1, 0u32..top + top / 5 + 1)?;
-        c.configure_mesh().x_desc("MRVs arrived").y_desc("runs").light_line_style(WHITE).draw()?;
-        let color = PALETTE[k % PALETTE.len()];
-        c.draw_series(
-            counts
-                .iter()
-                .enumerate()
-                .filter(|(_, n)| **n > 0)
-                .map(|(v, n)| Rectangle::new([(v as u32, 0), (v as u32 + 1, *n)], color.filled())),
-        )?;
-    }
-    root.present()?;
-    Ok(())
+pub fn plot_histograms(path: &Path, sums: &[ConditionSummary], samples: &[Sample], conds: &[Condition]) -> ChartResult {
+    let panels: Vec<Histogram> = sums
+        .iter()
+        .map(|s| {
+            let c_idx = conds.iter().position(|c| c.label == s.condition).unwrap_or(0);
+            let n_max = s.agents as u32;
+            let mut counts = vec![0u32; n_max as usize + 1];
+            for x in samples.iter().filter(|x| x.condition == c_idx) {
+                counts[(x.result.arrived as u32).min(n_max) as usize] += 1;
+            }
+            Histogram { title: s.condition.clone(), counts }
+        })
+        .collect();
+    histograms(path, &panels, "MRVs arrived")
 }

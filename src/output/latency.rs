@@ -3,7 +3,6 @@
 use std::path::Path;
 
 use anyhow::Result;
-use plotters::prelude::*;
 use serde_json::{Value, json};
 
 use world::profile::{Profile, Quantiles, STAGES};
@@ -70,39 +69,11 @@ pub fn table(p: &Profile) -> String {
     s
 }
 
-fn cdf_plot(path: &Path, p: &Profile) -> Result<(), Box<dyn std::error::Error>> {
-    crate::figures::ensure_font_public();
-    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut max = 10.0f64;
-    for k in 0..STAGES.len() {
-        if let Some((v, _)) = p.cdf(k).last() {
-            max = max.max(*v as f64 / 1e3);
-        }
-    }
-    let mut c = ChartBuilder::on(&root)
-        .caption("Latency CDF per stage", ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d((0.1f64..max * 1.2).log_scale(), 0.0f64..1.0)?;
-    c.configure_mesh().x_desc("latency (µs, log scale)").y_desc("fraction ≤ x").draw()?;
-    let colors = [BLUE, RED, GREEN, BLACK, MAGENTA, CYAN];
-    for (k, name) in STAGES.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = p.cdf(k).iter().map(|(v, f)| ((*v as f64 / 1e3).max(0.1), *f)).collect();
-        if pts.is_empty() {
-            continue;
-        }
-        let color = colors[k % colors.len()];
-        c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?
-            .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    c.configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()?;
-    root.present()?;
-    Ok(())
+fn cdf_plot(path: &Path, p: &Profile) -> crate::figures::charts::ChartResult {
+    let stages: Vec<(&str, Vec<(f64, f64)>)> = STAGES
+        .iter()
+        .enumerate()
+        .map(|(k, name)| (*name, p.cdf(k).iter().map(|(v, f)| (*v as f64 / 1e3, *f)).collect()))
+        .collect();
+    crate::figures::charts::latency_cdf(path, &stages)
 }

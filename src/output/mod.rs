@@ -82,3 +82,33 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).context("encoding JSON")?;
     std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
+
+/// The variant folders of a scenario folder, in the order `summary.json` compares them.
+pub fn variant_dirs(dir: &Path) -> Vec<(String, PathBuf)> {
+    let mut found: Vec<(String, PathBuf)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().join("run.bin").is_file())
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
+        .collect();
+    found.sort();
+    let order: Option<(String, String)> = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| {
+            Some((v["difference"]["with"].as_str()?.to_string(), v["difference"]["without"].as_str()?.to_string()))
+        });
+    if let Some((with, without)) = order {
+        found.sort_by_key(|(n, _)| {
+            if *n == with {
+                0
+            } else if *n == without {
+                1
+            } else {
+                2
+            }
+        });
+    }
+    found
+}

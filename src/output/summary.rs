@@ -12,6 +12,11 @@ use super::estimation::EstimationSummary;
 
 pub const SUMMARY_FORMAT: u32 = 1;
 
+/// Simulated time as written: `k·dt` rounded to 1 ns, so 0.4·3 prints as 1.2.
+pub fn time_text(t: f64) -> f64 {
+    (t * 1e9).round() / 1e9
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CollisionSummary {
     /// Distinct pairs whose centres came closer than 2·r_b (bodies touched).
@@ -95,7 +100,7 @@ impl RunResult {
         faults: FaultCounts,
         frozen_at_end: Vec<u32>,
     ) -> Self {
-        let t = |k: u64| crate::output::writer::time_text(k as f64 * dt);
+        let t = |k: u64| time_text(k as f64 * dt);
         Self {
             mrvs: acc.first_arrival.len(),
             agents,

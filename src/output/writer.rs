@@ -14,7 +14,7 @@ use model::{Scenario, wrap_angle};
 use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 
 use super::result::ResultBuilder;
-use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing};
+use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing, time_text};
 use crate::recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, MrvFrame, RecordingWriter};
 
 /// Who is writing.
@@ -60,13 +60,8 @@ fn create(dir: &Path, name: &str, header: &str) -> Result<BufWriter<File>> {
     Ok(w)
 }
 
-/// Simulated time as written: `k·dt` rounded to 1 ns, so 0.4·3 prints as 1.2.
-pub fn time_text(t: f64) -> f64 {
-    (t * 1e9).round() / 1e9
-}
-
-fn io_err(e: impl std::fmt::Display) -> LinkError {
-    LinkError(format!("writing output: {e}"))
+fn io_err(e: impl std::error::Error + Send + Sync + 'static) -> LinkError {
+    LinkError::Output(Box::new(e))
 }
 
 impl RunWriter {
@@ -85,7 +80,7 @@ impl RunWriter {
         let header = Header {
             format_version: FORMAT_VERSION,
             build: crate::build_info::build_string(),
-            scenario_toml: crate::scenario_source::to_toml(scenario),
+            scenario_toml: crate::scenario_source::to_toml(scenario)?,
             scenario: meta.scenario.clone(),
             variant: meta.variant.clone(),
             seed: scenario.seed,

@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub mod codec;
+
 pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
 /// Bumped whenever a record type or the random streams change.
 pub const FORMAT_VERSION: u32 = 1;
@@ -121,7 +123,7 @@ struct Encoder {
 impl Encoder {
     fn write(&mut self, r: &RecordRef<'_>) -> Result<(), RecordingError> {
         self.buf.clear();
-        crate::codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
+        crate::recording::codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
             path: self.path.clone(),
             offset: 0,
             message,
@@ -298,7 +300,7 @@ impl RecordingReader {
         }
         let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
         let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
-        if len > crate::codec::MAX_RECORD {
+        if len > crate::recording::codec::MAX_RECORD {
             return Err(self.corrupt(format!("record length {len} is absurd")));
         }
         let mut body = vec![0u8; len];
@@ -310,7 +312,7 @@ impl RecordingReader {
         if crc32fast::hash(&body) != crc {
             return Err(self.corrupt("checksum mismatch"));
         }
-        let rec = crate::codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
+        let rec = crate::recording::codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
         self.offset += 8 + len as u64;
         Ok(Next::Record(rec))
     }

@@ -18,7 +18,11 @@ use nix::unistd::Pid;
 use ipc::Namespace;
 use world::LinkError;
 use world::faults::FaultAction;
-use world::process::Supervisor;
+use world::process_link::Supervisor;
+
+/// Set for every spawned agent: the pid of the world that started it, so the agent dies with
+/// it (`swarm agent` sets `PR_SET_PDEATHSIG` and checks its parent).
+pub const PARENT_ENV: &str = "MRV_WORLD_PID";
 
 /// How one agent's process is known to the world.
 enum Proc {
@@ -79,7 +83,7 @@ impl Bridge {
         close_on_exec_all();
         Command::new(std::env::current_exe()?)
             .args(args)
-            .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
+            .env(PARENT_ENV, std::process::id().to_string())
             .process_group(0)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -197,7 +201,7 @@ impl AgentSupervisor {
         }
         let mut cmd = Command::new(&self.exe);
         cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
-            .env(crate::cmd::agent::PARENT_ENV, std::process::id().to_string())
+            .env(PARENT_ENV, std::process::id().to_string())
             .process_group(0)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -256,10 +260,11 @@ impl AgentSupervisor {
 
     fn signal(&self, id: u32, sig: Signal) -> Result<(), LinkError> {
         if matches!(self.procs[id as usize], Proc::Remote) {
-            return Err(LinkError(format!("agent {id} is on another host: its faults are planned there")));
+            return Err(LinkError::Agents(format!("agent {id} is on another host: its faults are planned there")));
         }
-        let pid = self.pid(id).ok_or_else(|| LinkError(format!("agent {id} has no known process")))?;
-        kill(Pid::from_raw(pid as i32), sig).map_err(|e| LinkError(format!("{sig} to agent {id} (pid {pid}): {e}")))
+        let pid = self.pid(id).ok_or_else(|| LinkError::Agents(format!("agent {id} has no known process")))?;
+        kill(Pid::from_raw(pid as i32), sig)
+            .map_err(|e| LinkError::Agents(format!("{sig} to agent {id} (pid {pid}): {e}")))
     }
 }
 
@@ -312,12 +317,12 @@ impl Supervisor for AgentSupervisor {
             FaultAction::Continue => self.signal(id, Signal::SIGCONT).map(|_| None),
             FaultAction::Restart => {
                 if matches!(self.procs[id as usize], Proc::External(_) | Proc::Remote) {
-                    return Err(LinkError(format!("agent {id} was started elsewhere: restart it there")));
+                    return Err(LinkError::Agents(format!("agent {id} was started elsewhere: restart it there")));
                 }
                 self.ns.cleanup_dead_nodes();
                 // Descriptors opened since the first spawn (connections of joined agents).
                 self.fds_sealed = false;
-                self.spawn(id).map_err(|e| LinkError(format!("respawning agent {id}: {e}")))?;
+                self.spawn(id).map_err(|e| LinkError::Agents(format!("respawning agent {id}: {e}")))?;
                 Ok(None)
             }
         }

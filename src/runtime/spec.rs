@@ -1,5 +1,5 @@
 //! The run spec: everything an agent needs besides its id, published once by the world on
-//! `mrv/<run>/spec` (bincode, through [`crate::codec`]).
+//! `mrv/<run>/spec` (bincode, through [`crate::recording::codec`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -29,12 +29,12 @@ pub struct RunSpec {
 impl RunSpec {
     pub fn encode(&self) -> Vec<u8> {
         let mut buf = Vec::new();
-        let _ = crate::codec::encode_into(self, &mut buf);
+        let _ = crate::recording::codec::encode_into(self, &mut buf);
         buf
     }
 
     pub fn decode(bytes: &[u8]) -> Result<Self, String> {
-        let spec: Self = crate::codec::decode(bytes)?;
+        let spec: Self = crate::recording::codec::decode(bytes)?;
         if spec.format != SPEC_FORMAT {
             return Err(format!("spec format {} (this build reads {SPEC_FORMAT})", spec.format));
         }

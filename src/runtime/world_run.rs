@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 
 use ipc::{Namespace, RunNames, WorldPorts};
 use model::{InitialConditions, Scenario};
-use world::process::{LinkConfig, ProcessLink};
+use world::process_link::{LinkConfig, ProcessLink};
 use world::profile::Profile;
 use world::realtime::{RealtimeStats, run_realtime};
 use world::{FaultPlan, RunEnd, World, run_lockstep};
@@ -112,7 +112,7 @@ pub fn run_world(
     let bridged = |id: &u32| opts.listen.is_some() && opts.remote.contains(id);
     let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + usize::from(opts.listen.is_some());
     let wake = opts.wake.resolve(local, ipc::wake::cores());
-    let toml_text = crate::scenario_source::to_toml(s);
+    let toml_text = crate::scenario_source::to_toml(s)?;
     let spec = RunSpec {
         format: SPEC_FORMAT,
         build: crate::build_info::build_string(),
@@ -184,7 +184,7 @@ pub fn run_world(
         if opts.profile {
             link.profile = Some(Profile::new(n));
         }
-        link.join(&agent_ids).map_err(|e| anyhow::anyhow!("{e}"))?;
+        link.join(&agent_ids)?;
         let startup_s = started.elapsed().as_secs_f64();
         let rss: BTreeMap<u32, u64> = agent_ids
             .iter()
@@ -222,7 +222,7 @@ pub fn run_world(
                 tracing::warn!("stopped during a tick: {e}");
                 RunEnd::Interrupted { last_tick: world.tick().saturating_sub(1) }
             }
-            Err(e) => return Err(anyhow::anyhow!("{e}")),
+            Err(e) => return Err(e.into()),
         };
         link.stop_all();
         let profile = link.profile.take();

@@ -106,7 +106,7 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
         let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
         vec![(name, dir.to_path_buf())]
     } else {
-        crate::cmd::plot::variant_dirs(dir)
+        crate::output::variant_dirs(dir)
     };
     if runs.is_empty() {
         return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));

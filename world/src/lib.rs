@@ -12,7 +12,7 @@
 
 pub mod accounting;
 pub mod faults;
-pub mod process;
+pub mod process_link;
 pub mod profile;
 pub mod range_gate;
 pub mod realtime;

@@ -11,11 +11,14 @@
 //!   does not squeeze the next ticks to catch up, which made every agent miss them: it shifts
 //!   its schedule by the slip and counts an overrun ([`RealtimeStats`]).
 
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use ipc::{Command, validate_command};
+
 use crate::faults::FaultPlan;
-use crate::process::ProcessLink;
-use crate::scheduler::{AgentLink, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
+use crate::process_link::{ProcessLink, STALL};
+use crate::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
 use crate::world::World;
 
 /// What real time measured of the world itself.
@@ -89,7 +92,7 @@ pub fn run_realtime(
                 last_fresh[i] = now;
             } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
                 link.mark_silent(id);
-                failures.push(crate::scheduler::Failure {
+                failures.push(Failure {
                     id,
                     kind: FailureKind::Silent,
                     detected_by: "deadline",
@@ -99,4 +102,84 @@ pub fn run_realtime(
         }
         Ok(())
     })
+}
+
+/// The longest the world sleeps between looks at the answers, the stop flag and the clock
+/// (with `nanosleep`, whose timer has microsecond resolution).
+const RT_SLICE: Duration = Duration::from_millis(5);
+
+impl ProcessLink<'_> {
+    /// Real time found `id` silent past the deadline: its next answer revives it.
+    pub fn mark_silent(&mut self, id: u32) {
+        self.waiting[id as usize] = false;
+        self.silent[id as usize] = true;
+    }
+
+    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
+    /// (zero-order hold); `fresh[i]` says whether `i` answered `tick` itself.
+    ///
+    /// The world never blocks on an event here: iceoryx2's event timeout is `SO_RCVTIMEO`, which
+    /// the kernel counts in whole scheduler ticks (4 ms at 250 Hz), so a wait meant to end
+    /// before a tick boundary overslept it. Instead it sleeps with `nanosleep` (high-resolution)
+    /// in slices of at most [`RT_SLICE`] and drains the answers after each slice; the agents do
+    /// not wake the world at all in real time (their samples carry `NO_WAKE`).
+    pub fn collect_until(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        until: Instant,
+        held: &mut [Command],
+        fresh: &mut [bool],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        // Agents that poll are not woken; one that blocked is found by the stall timer.
+        let polling = self.cfg.wake.polls();
+        let slice = if polling { STALL } else { RT_SLICE };
+        loop {
+            // Hellos of late joiners and refused duplicates still signal; never blocks.
+            self.wait_once(Duration::ZERO, tick, held)?;
+            let mut pending = false;
+            for &id in to {
+                if self.waiting[id as usize] {
+                    self.drain(id, tick, held)?;
+                }
+                if self.waiting[id as usize] {
+                    pending = true;
+                } else {
+                    fresh[id as usize] = true;
+                }
+            }
+            if pending && polling {
+                self.unstall()?;
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() || self.stop.load(Ordering::Relaxed) {
+                break;
+            }
+            std::thread::sleep(left.min(slice));
+        }
+        self.check_deaths(failures);
+        // Late answers of earlier ticks are the newest command of their agent: hold them.
+        for &id in to {
+            let i = id as usize;
+            if self.waiting[i] {
+                self.waiting[i] = false;
+                self.stats[i].missed += 1;
+                let mut newest: Option<Command> = None;
+                let cfg = self.cfg;
+                let _ = self.ports.receive_commands(id, |c| {
+                    let mut e = self.expectation(id, c.header.tick);
+                    e.tick = c.header.tick;
+                    if c.header.tick <= tick && validate_command(c, &e).is_ok() && c.header.run_token == cfg.run_token {
+                        newest = Some(*c);
+                    }
+                });
+                if let Some(c) = newest {
+                    held[i] = c;
+                    self.stats[i].late += 1;
+                }
+            }
+        }
+        Ok(())
+    }
 }

@@ -32,10 +32,22 @@ pub struct Failure {
     pub latency: Duration,
 }
 
-/// A transport failure that ends the run.
+/// A failure that ends the run, with its cause.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct LinkError(pub String);
+pub enum LinkError {
+    /// The iceoryx2 plumbing refused (publish, receive, notify, wait).
+    #[error(transparent)]
+    Transport(#[from] ipc::TransportError),
+    /// Agents could not join, or a planned fault could not be applied to one; says which.
+    #[error("{0}")]
+    Agents(String),
+    /// The run was interrupted (Ctrl-C, SIGTERM) while waiting on the agents.
+    #[error("interrupted while {0}")]
+    Interrupted(&'static str),
+    /// A [`TickSink`] could not write its output.
+    #[error("writing output")]
+    Output(#[source] Box<dyn std::error::Error + Send + Sync>),
+}
 
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
 pub trait AgentLink {

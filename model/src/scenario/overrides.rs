@@ -58,7 +58,7 @@ pub fn apply_overrides(base: &Scenario, overrides: &[Override]) -> Result<Scenar
     if overrides.is_empty() {
         return Ok(base.clone());
     }
-    let mut table = to_table(base);
+    let mut table = to_table(base, &base.name)?;
     let mut out = base.clone();
     for ov in overrides {
         set_path(&mut table, ov)?;
@@ -100,9 +100,12 @@ impl Scenario {
     }
 }
 
-fn to_table(s: &Scenario) -> toml::Table {
-    // Serialising plain structs of numbers, strings and arrays cannot fail.
-    toml::Table::try_from(s).unwrap_or_default()
+fn to_table(s: &Scenario, origin: &str) -> Result<toml::Table, ScenarioError> {
+    // An error, not an empty table: overrides applied to nothing would validate as defaults.
+    toml::Table::try_from(s).map_err(|e| ScenarioError::Schema {
+        origin: origin.to_string(),
+        message: format!("the scenario could not be written as a TOML table: {e}"),
+    })
 }
 
 fn kind(v: &toml::Value) -> &'static str {

@@ -10,41 +10,30 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 
-use model::{InitialConditions, Scenario};
-use world::{FaultPlan, TickView};
+use model::Scenario;
 
-use crate::cli::ScenarioArgs;
-use crate::engine::{FnSink, simulate};
+use crate::engine::simulate_ticks;
 use crate::mc::report::{ConditionSummary, plot_curves, summarise};
+use crate::mc::stats::{mean_chi2_bounds, median};
 use crate::mc::{Sweep, conditions, run_all, run_in_process};
 use crate::output::estimation::{errors, nees};
-use crate::stats::{mean_chi2_bounds, median};
+use crate::scenario_source::ScenarioRequest;
 
 /// A built-in scenario with overrides, all its variants or one.
 pub fn builtin(name: &str, variant: Option<&str>, set: &[String]) -> Result<Vec<(Option<String>, Scenario)>> {
-    let args = ScenarioArgs {
-        scenario: Some(name.into()),
-        seed: None,
-        set: set.to_vec(),
-        noise: None,
-        initial: None,
-        variant: variant.map(String::from),
-    };
-    Ok(crate::scenario_source::load(&args)?.runs)
+    Ok(crate::scenario_source::load(&ScenarioRequest::builtin(name, variant, set))?.runs)
 }
 
 /// Posterior samples of MRV 0 at every update: `(t, truth, estimate, covariance)`.
 pub fn posterior(s: &Scenario) -> Result<Vec<(f64, [f64; 3], [f64; 3], [f64; 6])>> {
-    let ic = InitialConditions::generate(s);
     let mut out = Vec::new();
-    let mut sink = FnSink(|v: &TickView<'_>| {
+    simulate_ticks(s, |v| {
         let c = &v.commands[0];
         if c.update_dim > 0 {
             let p = v.world.poses()[0];
             out.push((v.time, [p.x, p.y, p.z], c.estimate, c.covariance));
         }
-    });
-    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    })?;
     Ok(out)
 }
 
@@ -78,15 +67,13 @@ pub fn nees_consistency(set: &[String], seeds: u64) -> Result<Consistency> {
 /// For one `fig3` run: the time after which the range error stays (a) inside ±2σ_r, (b) with a
 /// 5-s RMS below σ_r, (c) below σ_r, until the end of the run.
 pub fn range_settling(s: &Scenario) -> Result<[f64; 3]> {
-    let ic = InitialConditions::generate(s);
     let sigma = s.noise.sigma_partial[0];
     let mut series: Vec<(f64, f64)> = Vec::with_capacity(s.ticks() as usize + 1);
-    let mut sink = FnSink(|v: &TickView<'_>| {
+    simulate_ticks(s, |v| {
         let p = v.world.poses()[0];
         let e = errors(&[p.x, p.y, p.z], &v.commands[0].estimate);
         series.push((v.time, e[3].abs()));
-    });
-    simulate(s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+    })?;
     let last_above = |thr: f64| series.iter().filter(|(_, e)| *e >= thr).map(|(t, _)| *t).fold(0.0, f64::max);
     let window = (5.0 / s.dt).round().max(1.0) as usize;
     let (mut acc, mut last_rms) = (0.0, 0.0);
@@ -110,14 +97,12 @@ pub fn mirror_fraction(s: &Scenario, seeds: u32) -> Result<(usize, usize)> {
     for seed in 1..=seeds {
         let mut s = s.clone();
         s.seed = u64::from(seed);
-        let ic = InitialConditions::generate(&s);
         let mut last: Vec<([f64; 3], [f64; 3])> = Vec::new();
-        let mut sink = FnSink(|v: &TickView<'_>| {
+        simulate_ticks(&s, |v| {
             if v.tick == s.ticks() {
                 last = v.world.poses().iter().zip(v.commands).map(|(p, c)| ([p.x, p.y, p.z], c.estimate)).collect();
             }
-        });
-        simulate(&s, &ic, &FaultPlan::default(), &mut sink).map_err(|e| anyhow::anyhow!("{e}"))?;
+        })?;
         for (p, e) in last {
             if p[0].hypot(p[1]) > 5.0 {
                 counted += 1;

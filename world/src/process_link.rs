@@ -6,7 +6,8 @@
 //! waiting agent after a quiet slice or, when polling, on every pass. An agent that blocked
 //! while everyone else polls is woken after [`STALL`] without progress. An agent that is
 //! reaped, found dead, or silent past the deadline is reported as a [`Failure`]. Every message
-//! is validated before it is trusted. Real time is [`ProcessLink::collect_until`].
+//! is validated before it is trusted. Real time collects in `realtime.rs`
+//! ([`ProcessLink::collect_until`]).
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -74,24 +75,21 @@ const SLICE: Duration = Duration::from_millis(5);
 /// Polling runs: waiting agents are woken after this long without an answer (one may have
 /// blocked).
 pub const STALL: Duration = Duration::from_millis(2);
-/// Real time: the longest the world sleeps between looks at the answers, the stop flag and
-/// the clock (with `nanosleep`, whose timer has microsecond resolution).
-const RT_SLICE: Duration = Duration::from_millis(5);
 
 /// The agents as processes.
 pub struct ProcessLink<'a> {
-    ports: &'a WorldPorts,
+    pub(crate) ports: &'a WorldPorts,
     sup: &'a mut dyn Supervisor,
-    cfg: LinkConfig,
-    stop: &'a AtomicBool,
+    pub(crate) cfg: LinkConfig,
+    pub(crate) stop: &'a AtomicBool,
     pub stats: Vec<AgentStats>,
     pub dropped: BTreeMap<DropReason, u64>,
     /// Agents refused as duplicates (they said so on the world's wake event).
     pub refused: u64,
     pub profile: Option<Profile>,
     joined: Vec<bool>,
-    waiting: Vec<bool>,
-    silent: Vec<bool>,
+    pub(crate) waiting: Vec<bool>,
+    pub(crate) silent: Vec<bool>,
     dead: Vec<bool>,
     revived: Vec<u32>,
     events: Vec<u32>,
@@ -133,7 +131,7 @@ impl<'a> ProcessLink<'a> {
         }
     }
 
-    fn expectation(&self, id: u32, tick: u64) -> CommandExpectation {
+    pub(crate) fn expectation(&self, id: u32, tick: u64) -> CommandExpectation {
         CommandExpectation {
             run_token: self.cfg.run_token,
             build_id: self.cfg.build_id,
@@ -192,9 +190,9 @@ impl<'a> ProcessLink<'a> {
         }
     }
 
-    fn drain(&mut self, id: u32, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
+    pub(crate) fn drain(&mut self, id: u32, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
         let mut got: Vec<Command> = Vec::new();
-        self.ports.receive_commands(id, |c| got.push(*c)).map_err(|e| LinkError(e.to_string()))?;
+        self.ports.receive_commands(id, |c| got.push(*c))?;
         for c in &got {
             self.handle(id, c, tick, commands);
         }
@@ -205,18 +203,21 @@ impl<'a> ProcessLink<'a> {
     /// draining every waiting agent on any wake-up made a lockstep tick O(N²) (N = 1,024: about
     /// a million empty receives per tick). A quiet slice is followed by a full sweep in
     /// [`Self::gather`], so a lost or coalesced wake-up costs one slice, never an answer.
-    fn wait_once(&mut self, timeout: Duration, tick: u64, commands: &mut [Command]) -> Result<bool, LinkError> {
+    pub(crate) fn wait_once(
+        &mut self,
+        timeout: Duration,
+        tick: u64,
+        commands: &mut [Command],
+    ) -> Result<bool, LinkError> {
         self.events.clear();
         let (events, refused) = (&mut self.events, &mut self.refused);
-        self.ports
-            .wait(timeout, |e| {
-                if e.as_value() == EVENT_REFUSED {
-                    *refused += 1;
-                } else if let Some(id) = mrv_of(e) {
-                    events.push(id);
-                }
-            })
-            .map_err(|e| LinkError(e.to_string()))?;
+        self.ports.wait(timeout, |e| {
+            if e.as_value() == EVENT_REFUSED {
+                *refused += 1;
+            } else if let Some(id) = mrv_of(e) {
+                events.push(id);
+            }
+        })?;
         let woke = !self.events.is_empty();
         let mut ids = std::mem::take(&mut self.events);
         ids.sort_unstable();
@@ -255,16 +256,16 @@ impl<'a> ProcessLink<'a> {
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
             if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.joined[*id as usize]) {
-                return Err(LinkError(format!(
+                return Err(LinkError::Agents(format!(
                     "agent {id} ended ({how}) before it joined the run; its message is above"
                 )));
             }
             if self.stop.load(Ordering::Relaxed) {
-                return Err(LinkError("interrupted while agents were joining".into()));
+                return Err(LinkError::Interrupted("agents were joining"));
             }
             if started.elapsed() > self.cfg.join_timeout {
                 let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.joined[id as usize]).collect();
-                return Err(LinkError(format!(
+                return Err(LinkError::Agents(format!(
                     "agents {missing:?} did not join within {:.0} s",
                     self.cfg.join_timeout.as_secs_f64()
                 )));
@@ -294,19 +295,19 @@ impl<'a> ProcessLink<'a> {
             s.header.build_id = self.cfg.build_id;
             s.header.tick = tick;
             s.header.sent_ns = monotonic_ns();
-            s.next = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
+            s.wake_after = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
             s.recipient = id;
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
             }
-            self.ports.publish_sensors(id, &s).map_err(|e| LinkError(e.to_string()))?;
+            self.ports.publish_sensors(id, &s)?;
             self.waiting[id as usize] = true;
         }
         // Only now, with every sample in place, wake them (measured faster than waking each as
         // its sample goes out).
         if self.agents_may_block() {
             for &id in to {
-                self.ports.wake(id).map_err(|e| LinkError(e.to_string()))?;
+                self.ports.wake(id)?;
             }
         }
         self.answered_now = 0;
@@ -342,13 +343,13 @@ impl<'a> ProcessLink<'a> {
     }
 
     /// No answer for [`STALL`]: wake every agent still waiting (it may have blocked).
-    fn unstall(&mut self) -> Result<(), LinkError> {
+    pub(crate) fn unstall(&mut self) -> Result<(), LinkError> {
         if self.last_progress.elapsed() < STALL {
             return Ok(());
         }
         for id in 0..self.cfg.mrvs {
             if self.waiting[id as usize] && !self.dead[id as usize] {
-                self.ports.wake(id).map_err(|e| LinkError(e.to_string()))?;
+                self.ports.wake(id)?;
             }
         }
         self.last_progress = Instant::now();
@@ -356,7 +357,7 @@ impl<'a> ProcessLink<'a> {
     }
 
     /// Notes deaths (`reap` reports each once) and fails every waiting agent that is dead.
-    fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
+    pub(crate) fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
         self.reaped.clear();
         self.sup.reap(&mut self.reaped);
         let reaped = std::mem::take(&mut self.reaped);
@@ -396,18 +397,19 @@ impl<'a> ProcessLink<'a> {
             let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
             let budget = if !polling_phase {
                 SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100)))
-            } else if self.cfg.wake.polls() {
-                // Nobody notifies: look at every waiting agent, then let them have the core.
-                for &id in to {
-                    if self.waiting[id as usize] {
-                        self.drain(id, tick, commands)?;
+            } else {
+                if self.cfg.wake.polls() {
+                    // Nobody notifies: look at every waiting agent, then let them have the core.
+                    for &id in to {
+                        if self.waiting[id as usize] {
+                            self.drain(id, tick, commands)?;
+                        }
+                    }
+                    if matches!(self.cfg.wake, Wake::Yield(_)) {
+                        std::thread::yield_now();
                     }
                 }
-                if matches!(self.cfg.wake, Wake::Yield(_)) {
-                    std::thread::yield_now();
-                }
-                Duration::ZERO
-            } else {
+                // Hybrid's spin phase and the polling policies: look at the events without blocking.
                 Duration::ZERO
             };
             let woke = self.wait_once(budget, tick, commands)?;
@@ -457,86 +459,13 @@ impl<'a> ProcessLink<'a> {
         Ok(())
     }
 
-    /// Drains the agents marked silent: one that answers again (even stale) is revived. Nobody
-    /// is woken when everyone polls, so the silent ones are looked at every tick.
+    /// Drains the agents marked silent (lockstep deadline or real-time silence): one that
+    /// answers again, even with a stale tick, is revived. Run before every tick's publish,
+    /// because nobody wakes the world for them when the agents poll or in real time.
     pub fn drain_silent(&mut self, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
         for id in 0..self.cfg.mrvs {
             if self.silent[id as usize] {
                 self.drain(id, tick, commands)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Real time found `id` silent past the deadline: its next answer revives it.
-    pub fn mark_silent(&mut self, id: u32) {
-        self.waiting[id as usize] = false;
-        self.silent[id as usize] = true;
-    }
-
-    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
-    /// (zero-order hold); `fresh[i]` says whether `i` answered `tick` itself.
-    ///
-    /// The world never blocks on an event here: iceoryx2's event timeout is `SO_RCVTIMEO`, which
-    /// the kernel counts in whole scheduler ticks (4 ms at 250 Hz), so a wait meant to end
-    /// before a tick boundary overslept it. Instead it sleeps with `nanosleep` (high-resolution)
-    /// in slices of at most [`RT_SLICE`] and drains the answers after each slice; the agents do
-    /// not wake the world at all in real time (their samples carry `NO_WAKE`).
-    pub fn collect_until(
-        &mut self,
-        tick: u64,
-        to: &[u32],
-        until: Instant,
-        held: &mut [Command],
-        fresh: &mut [bool],
-        failures: &mut Vec<Failure>,
-    ) -> Result<(), LinkError> {
-        // Agents that poll are not woken; one that blocked is found by the stall timer.
-        let polling = self.cfg.wake.polls();
-        let slice = if polling { STALL } else { RT_SLICE };
-        loop {
-            // Hellos of late joiners and refused duplicates still signal; never blocks.
-            self.wait_once(Duration::ZERO, tick, held)?;
-            let mut pending = false;
-            for &id in to {
-                if self.waiting[id as usize] {
-                    self.drain(id, tick, held)?;
-                }
-                if self.waiting[id as usize] {
-                    pending = true;
-                } else {
-                    fresh[id as usize] = true;
-                }
-            }
-            if pending && polling {
-                self.unstall()?;
-            }
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() || self.stop.load(Ordering::Relaxed) {
-                break;
-            }
-            std::thread::sleep(left.min(slice));
-        }
-        self.check_deaths(failures);
-        // Late answers of earlier ticks are the newest command of their agent: hold them.
-        for &id in to {
-            let i = id as usize;
-            if self.waiting[i] {
-                self.waiting[i] = false;
-                self.stats[i].missed += 1;
-                let mut newest: Option<Command> = None;
-                let cfg = self.cfg;
-                let _ = self.ports.receive_commands(id, |c| {
-                    let mut e = self.expectation(id, c.header.tick);
-                    e.tick = c.header.tick;
-                    if c.header.tick <= tick && validate_command(c, &e).is_ok() && c.header.run_token == cfg.run_token {
-                        newest = Some(*c);
-                    }
-                });
-                if let Some(c) = newest {
-                    held[i] = c;
-                    self.stats[i].late += 1;
-                }
             }
         }
         Ok(())
