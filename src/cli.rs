@@ -43,8 +43,11 @@ pub enum Command {
     #[command(hide = true)]
     BenchPeer(BenchPeerArgs),
     /// The world side of a Zenoh bridge (started by `swarm run --listen`).
+    // Without the `zenoh` feature they stay parseable (to say how to get them) but unlisted.
+    #[cfg_attr(not(feature = "zenoh"), command(hide = true))]
     Bridge(BridgeArgs),
     /// Run agents of a remote world here, through a Zenoh bridge.
+    #[cfg_attr(not(feature = "zenoh"), command(hide = true))]
     Agents(AgentsArgs),
 }
 

@@ -11,6 +11,7 @@ pub mod cmd;
 pub mod engine;
 pub mod errors;
 pub mod figures;
+pub mod logging;
 pub mod mc;
 pub mod output;
 pub mod recording;

@@ -14,7 +14,6 @@ use anyhow::{Context, Result};
 use model::Scenario;
 use world::FaultPlan;
 
-use crate::cli::BenchArgs;
 use crate::engine::simulate_ticks;
 use crate::mc::study::builtin;
 use crate::runtime::signals;
@@ -86,9 +85,21 @@ fn mark(ok: bool) -> &'static str {
 /// The sections of `swarm bench`, in the order they run (`--only` picks some).
 pub const SECTIONS: &[&str] = &["engine", "lockstep", "bridge", "roundtrip", "realtime", "startup", "ceiling"];
 
-pub fn run(args: &BenchArgs) -> Result<String> {
+/// What `swarm bench` measures and where the table goes.
+#[derive(Debug, Clone, Default)]
+pub struct BenchOptions {
+    /// A short version (CI smoke test): fewer sizes, fewer ticks.
+    pub quick: bool,
+    /// Also write the table to this file.
+    pub out: Option<std::path::PathBuf>,
+    /// Only these of [`SECTIONS`] (all when empty).
+    pub only: Vec<String>,
+}
+
+/// Runs the sections asked for and returns the table (markdown).
+pub fn run(args: &BenchOptions) -> Result<String> {
     signals::install();
-    let only: Vec<&str> = args.only.iter().flat_map(|s| s.split(',')).map(str::trim).collect();
+    let only: Vec<&str> = args.only.iter().map(String::as_str).collect();
     if let Some(bad) = only.iter().find(|s| !SECTIONS.contains(s)) {
         return Err(crate::errors::bad_input(format!("--only {bad}: expected one of {}", SECTIONS.join(", "))));
     }
@@ -126,7 +137,7 @@ pub fn run(args: &BenchArgs) -> Result<String> {
 }
 
 fn say(m: &str) {
-    eprintln!("bench: {m}");
+    tracing::info!("bench: {m}");
 }
 
 /// 1. The in-process engine.
@@ -465,7 +476,7 @@ fn bridged(ticks: u64, dir: &Path) -> Result<Bridged> {
     let (pair, endpoint, label) = match Hosts::new() {
         Ok(h) => (Some(h), format!("tcp/{WORLD_IP}:7447"), "two network namespaces joined by a veth pair"),
         Err(why) => {
-            eprintln!("bench: {why}; measuring the bridge on the loopback interface instead");
+            tracing::warn!("bench: {why}; measuring the bridge on the loopback interface instead");
             let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
             (None, format!("tcp/127.0.0.1:{port}"), "the loopback interface (no network namespaces here)")
         }

@@ -53,10 +53,10 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             }
             if matches!(e, TransportError::GaveUp { .. }) {
                 if orphaned() {
-                    eprintln!("swarm agent {id}: the world of run `{}` is gone; exiting", args.run);
+                    tracing::info!("swarm agent {id}: the world of run `{}` is gone; exiting", args.run);
                     return Ok(ExitCode::from(3));
                 }
-                eprintln!("swarm agent {id}: terminated by signal");
+                tracing::info!("swarm agent {id}: terminated by signal");
                 return Ok(ExitCode::from(143));
             }
             return Err(bad_input(format!("agent {id}: {e}")));
@@ -112,11 +112,11 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     match exit {
         Exit::Stopped => Ok(ExitCode::SUCCESS),
         Exit::WorldGone => {
-            eprintln!("swarm agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
+            tracing::info!("swarm agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
             Ok(ExitCode::from(3))
         }
         Exit::Signalled => {
-            eprintln!("swarm agent {id}: terminated by signal");
+            tracing::info!("swarm agent {id}: terminated by signal");
             Ok(ExitCode::from(143))
         }
     }

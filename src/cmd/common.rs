@@ -78,7 +78,7 @@ pub fn run_all(
         if folders.len() > 1 {
             match crate::figures::draw_comparison(dir.path(), &folders) {
                 Ok(paths) => print_figures(&paths, out.quiet),
-                Err(e) => eprintln!("swarm: figures not drawn: {e:#}"),
+                Err(e) => tracing::warn!("figures not drawn: {e:#}"),
             }
         }
     }
@@ -92,7 +92,7 @@ pub fn run_all(
 fn figures(dir: &Path, swarm_figures: bool, quiet: bool) {
     match crate::figures::draw_run(dir, swarm_figures) {
         Ok(paths) => print_figures(&paths, quiet),
-        Err(e) => eprintln!("swarm: figures not drawn: {e:#}"),
+        Err(e) => tracing::warn!("figures not drawn: {e:#}"),
     }
 }
 

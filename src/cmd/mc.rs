@@ -86,7 +86,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         (true, Some(_)) => "realtime",
     };
     if !args.quiet {
-        eprintln!("{} conditions × {} runs ({engine}, {jobs} jobs) from seed {base_seed}", conds.len(), args.runs);
+        tracing::info!("{} conditions × {} runs ({engine}, {jobs} jobs) from seed {base_seed}", conds.len(), args.runs);
     }
     let started = Instant::now();
     let work = dir.path().join("samples");
@@ -117,10 +117,10 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     write_json(&dir.path().join("conditions.json"), &doc)?;
     if !sums.is_empty() {
         if let Err(e) = plot_curves(&dir.path().join("arrival_curves.png"), &sums) {
-            eprintln!("swarm: arrival_curves.png not drawn: {e}");
+            tracing::warn!("arrival_curves.png not drawn: {e}");
         }
         if let Err(e) = plot_histograms(&dir.path().join("arrivals_hist.png"), &sums, &samples, &conds) {
-            eprintln!("swarm: arrivals_hist.png not drawn: {e}");
+            tracing::warn!("arrivals_hist.png not drawn: {e}");
         }
     }
     let final_dir = dir.commit().context("committing the Monte Carlo folder")?;

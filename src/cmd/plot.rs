@@ -14,8 +14,8 @@ fn check(dir: &Path) -> Result<()> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
     let frames = r.read_all()?;
     if r.truncated {
-        eprintln!(
-            "swarm: {} is truncated (the run was killed); drawing its {} whole ticks up to t = {} s",
+        tracing::warn!(
+            "{} is truncated (the run was killed); drawing its {} whole ticks up to t = {} s",
             dir.join("run.bin").display(),
             frames.len(),
             frames.last().map_or(0.0, |f| f.time)

@@ -202,7 +202,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
     let say = |m: &str| {
         if !o.quiet {
-            eprintln!("study: {m}");
+            tracing::info!("study: {m}");
         }
     };
 
@@ -288,7 +288,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     ];
     for sec in &sections {
         if let Err(e) = plot_curves(&fig_dir.join(format!("{}.png", sec.title)), &sec.sums) {
-            eprintln!("swarm: {} not drawn: {e}", sec.title);
+            tracing::warn!("{} not drawn: {e}", sec.title);
         }
     }
 

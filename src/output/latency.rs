@@ -41,7 +41,7 @@ pub fn write(dir: &Path, p: &Profile, summary: &RunSummary, quiet: bool) -> Resu
     });
     super::write_json(&dir.join("latency.json"), &doc)?;
     if let Err(e) = cdf_plot(&dir.join("latency.png"), p) {
-        eprintln!("swarm: latency.png not drawn: {e}");
+        tracing::warn!("latency.png not drawn: {e}");
     }
     if !quiet {
         println!("{}", table(p));

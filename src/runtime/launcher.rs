@@ -97,7 +97,7 @@ impl Bridge {
         if let Some(c) = &mut self.child
             && let Ok(Some(st)) = c.try_wait()
         {
-            eprintln!("swarm run: the Zenoh bridge ended ({}); restarting it", describe(st));
+            tracing::warn!("swarm run: the Zenoh bridge ended ({}); restarting it", describe(st));
             self.child = None;
         }
         if self.child.is_none() && self.started.elapsed() > Duration::from_secs(1) {
@@ -105,7 +105,7 @@ impl Bridge {
             self.restarts += 1;
             match Self::spawn(&self.args) {
                 Ok(c) => self.child = Some(c),
-                Err(e) => eprintln!("swarm run: restarting the Zenoh bridge: {e}"),
+                Err(e) => tracing::error!("swarm run: restarting the Zenoh bridge: {e:#}"),
             }
         }
     }

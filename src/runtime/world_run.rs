@@ -132,7 +132,7 @@ pub fn run_world(
         }
         e => anyhow::Error::new(e).context("creating the run's services"),
     })?;
-    tracing::info!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
+    tracing::debug!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
     let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto).context("locating the swarm executable")?;
 
     let started = Instant::now();
@@ -148,19 +148,19 @@ pub fn run_world(
     if let Some(endpoint) = &opts.listen {
         sup.start_bridge(&opts.remote, endpoint, opts.zenoh_config.as_deref()).context("spawning the Zenoh bridge")?;
     }
-    tracing::info!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
+    tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
     if !opts.quiet
         && let Some(endpoint) = &opts.listen
     {
         let (a, b) = (opts.remote.iter().min().unwrap_or(&0), opts.remote.iter().max().unwrap_or(&0));
-        eprintln!(
+        tracing::info!(
             "world of run `{}` (scenario {:016x}) waiting for agents {a}..{b} on another host: there, run `swarm agents --run {} --ids {a}..{b} --connect {endpoint}`",
             opts.run_id, spec.scenario_hash, opts.run_id
         );
     } else if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
         let by_hand: Vec<u32> =
             agent_ids.iter().copied().filter(|id| !opts.spawn || opts.remote.contains(id)).collect();
-        eprintln!(
+        tracing::info!(
             "world of run `{}` waiting for {} agents: start each with `swarm agent --run {} --id I` (I in {:?})",
             opts.run_id,
             by_hand.len(),
@@ -197,7 +197,7 @@ pub fn run_world(
             .filter_map(|&id| link.stats[id as usize].pid.and_then(pss_private_kib).map(|r| (id, r)))
             .collect();
         if !opts.quiet {
-            eprintln!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
+            tracing::info!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
         }
         let engine = if opts.realtime.is_some() { "realtime" } else { "lockstep" };
         let meta = RunMeta {

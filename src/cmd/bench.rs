@@ -1,0 +1,30 @@
+//! `swarm bench` (the performance table) and the hidden `swarm bench-peer` (one peer of its
+//! transport baselines).
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use crate::bench::BenchOptions;
+use crate::cli::{BenchArgs, BenchPeerArgs};
+use crate::errors::bad_input;
+
+pub fn run(a: &BenchArgs) -> Result<ExitCode> {
+    let o = BenchOptions {
+        quick: a.quick,
+        out: a.out.clone(),
+        only: a.only.iter().flat_map(|s| s.split(',')).map(|s| s.trim().to_string()).collect(),
+    };
+    print!("{}", crate::bench::run(&o)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn peer(a: &BenchPeerArgs) -> Result<ExitCode> {
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+    match a.transport.as_str() {
+        "iox" => crate::bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
+        "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
+        other => return Err(bad_input(format!("--transport {other}: expected iox or uds"))),
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,15 @@
+//! `swarm scenarios`: the built-in scenarios and what each is.
+
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+
+use crate::scenario_source::BUILTIN;
+
+pub fn run() -> Result<ExitCode> {
+    for (name, text) in BUILTIN {
+        let s: model::Scenario = toml::from_str(text).with_context(|| format!("built-in scenario {name}"))?;
+        println!("{name:14} {}", s.description);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,13 @@
+//! `swarm view RUN_DIR`: writes the run's self-contained `view.html` and prints its path.
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use crate::cli::PlotArgs;
+
+pub fn run(a: &PlotArgs) -> Result<ExitCode> {
+    let path = crate::view::write_view(&a.dir)?;
+    println!("{}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
