@@ -127,7 +127,8 @@ pub struct ScenarioArgs {
     /// `off` switches every injected noise off (the filter keeps its noise model).
     #[arg(long, value_enum)]
     pub noise: Option<OnOff>,
-    /// Starting states `id,x,y,theta[,parked]` (header optional); replaces the scenario's swarm.
+    /// Starting states `id,x,y,theta[,parked]` (in that order, or any order under a header that
+    /// names them); replaces the scenario's swarm.
     #[arg(long, value_name = "FILE.csv")]
     pub initial: Option<PathBuf>,
     /// Run only this variant of the scenario (e.g. `cooperation`).
@@ -316,4 +317,20 @@ pub struct CleanArgs {
     /// Only this run id (default: every mrv-swarm run whose processes are gone).
     #[arg(long)]
     pub run: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn zenoh_modes_are_listed_only_when_built_in() {
+        let cli = super::Cli::command();
+        for mode in ["bridge", "agents"] {
+            let sub = cli.find_subcommand(mode).expect(mode);
+            // Still parseable without the feature (to say how to get it), but not in --help.
+            assert_eq!(sub.is_hide_set(), !cfg!(feature = "zenoh"), "{mode}");
+        }
+        assert!(cli.find_subcommand("bench-peer").expect("bench-peer").is_hide_set());
+    }
 }

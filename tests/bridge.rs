@@ -1,6 +1,7 @@
 //! Agents on another host through the Zenoh bridge (`--features zenoh`). "Two hosts" are two
 //! network namespaces joined by a veth pair that the test creates (addresses only on that pair);
-//! without the right to create them (not root), those tests say so and skip.
+//! without the right to create them (not root), those tests say so and skip, except under `CI`,
+//! where they fail.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -15,6 +16,9 @@ fn hosts(test: &str) -> Option<Hosts> {
     match Hosts::new() {
         Ok(h) => Some(h),
         Err(e) => {
+            // CI runs as root with iproute2 (installed by .ci/run): there a skip would hide a
+            // bridge that no longer works.
+            assert!(std::env::var("CI").is_err(), "{test}: CI must be able to create network namespaces: {e}");
             eprintln!("{test}: skipped: {e}");
             None
         }

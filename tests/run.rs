@@ -246,3 +246,32 @@ fn a_second_agent_with_the_same_id_is_refused_and_counted() {
     assert_eq!(s["engine"], "realtime");
     g.assert_clean();
 }
+
+/// Progress goes through `tracing`: shown as plain lines by default, gone under `RUST_LOG=warn`,
+/// and iceoryx2's own log (routed into the same filter) says nothing at the default level.
+#[test]
+fn progress_lines_follow_rust_log() {
+    let d = tmp();
+    let run = |log: Option<&str>, out: &str| {
+        let g = RunGuard::new();
+        let mut c = std::process::Command::new(crate::util::swarm_exe());
+        c.args(["run", "fig10", "--variant", "cooperation", "--set", "duration=2", "--set", "swarm.count=4"])
+            .args(["--run", &g.id, "--out", out])
+            .current_dir(d.path());
+        match log {
+            Some(l) => c.env("RUST_LOG", l),
+            None => c.env_remove("RUST_LOG"),
+        };
+        let o = c.output().expect("swarm run");
+        assert!(o.status.success(), "{}", stderr(&o));
+        g.assert_clean();
+        stderr(&o)
+    };
+    let default = run(None, "a");
+    assert!(default.lines().any(|l| l.starts_with("4 agents joined run")), "{default}");
+    assert!(!default.contains("INFO") && !default.contains("iceoryx2"), "{default}");
+    let quiet = run(Some("warn"), "b");
+    assert!(!quiet.contains("joined"), "{quiet}");
+    let debug = run(Some("debug"), "c");
+    assert!(debug.lines().any(|l| l.starts_with("debug mrv_swarm::runtime::world_run: spawned 4 agents")), "{debug}");
+}

@@ -7,6 +7,7 @@ mod util;
 mod bridge;
 mod cli;
 mod estimator;
+mod examples;
 mod faults;
 mod hostile;
 mod mc;

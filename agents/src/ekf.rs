@@ -152,15 +152,6 @@ fn symmetrise(p: &Cov3) -> Cov3 {
     (p + p.transpose()) * 0.5
 }
 
-/// Normalised estimation error squared `eᵀ P⁻¹ e` with the heading error wrapped; χ²(3)
-/// distributed for a consistent filter. `None` when `P` is not positive definite.
-pub fn nees(s: &FilterState, truth: &Pose) -> Option<f64> {
-    let mut e = truth - s.x;
-    e.z = model::wrap_angle(e.z);
-    let chol = s.p.cholesky()?;
-    Some(e.dot(&chol.solve(&e)))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

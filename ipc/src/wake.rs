@@ -28,8 +28,9 @@ pub enum Wake {
 pub const YIELD_BUDGET: Duration = Duration::from_millis(20);
 
 /// `auto` polls (yields) only up to this many processes: past it, every yield hands the core
-/// to one of a thousand other pollers and the world starves (N = 1,024 lockstep: 3.5 ticks/s
-/// polling against 9.4 blocking, before the world's O(N²) drain was fixed).
+/// to one of hundreds of other pollers and the world starves. Measured in lockstep on the
+/// project's 2-vCPU VM (`swarm bench`, README → Performance): `yield` against `block` made 16
+/// against 33 ticks/s at N = 512 and 7 against 15 at N = 1,024.
 pub const YIELD_MAX_PROCESSES: usize = 300;
 
 /// This machine's cores (1 where it cannot be told).

@@ -86,45 +86,73 @@ pub enum InitialError {
     File { origin: String, message: String },
 }
 
-/// Parses `id,x,y,theta[,parked]` rows (header optional, `#` comments allowed). Ids must be
-/// `0..n` with each exactly once; `parked` is `0`/`1`/`true`/`false`.
+/// The columns of an initial-state file, in the order a file without header gives them.
+pub const INITIAL_COLUMNS: [&str; 5] = ["id", "x", "y", "theta", "parked"];
+
+/// Parses an initial-state CSV file: rows `id,x,y,theta[,parked]`, or any order of those
+/// columns under a header that names them (`parked` optional). Fields may be quoted; blank
+/// lines and `#` comments are skipped. Ids must be `0..n` with each exactly once; `parked` is
+/// `0`/`1`/`true`/`false`. Errors name the line and the column.
 pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, InitialError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    // `columns[k]`: which of INITIAL_COLUMNS field k holds.
+    let mut columns: Option<Vec<usize>> = None;
     let mut rows = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        let l = raw.trim();
-        if l.is_empty() || l.starts_with('#') {
-            continue;
-        }
-        let fields: Vec<&str> = l.split(',').map(str::trim).collect();
-        if rows.is_empty() && fields.first().is_some_and(|f| f.eq_ignore_ascii_case("id")) {
-            continue;
-        }
+    // csv counts only the lines it returns records for; a line number in a message must be the
+    // file's (comments and blank lines included), so it is counted from the byte offset.
+    let mut lines = LineCounter::new(text);
+    for record in reader.records() {
+        let record = record.map_err(|e| InitialError::Line {
+            origin: origin.to_string(),
+            line: e.position().map_or(0, |p| lines.at(p.byte())),
+            message: format!("not CSV: {e}"),
+        })?;
+        let line = record.position().map_or(0, |p| lines.at(p.byte()));
         let err = |message: String| InitialError::Line { origin: origin.to_string(), line, message };
-        if !(4..=5).contains(&fields.len()) {
-            return Err(err(format!("expected 4 or 5 fields id,x,y,theta[,parked], found {}", fields.len())));
+        if record.iter().all(str::is_empty) {
+            continue;
         }
-        let id: usize = fields[0].parse().map_err(|_| err(format!("id `{}`: expected an integer ≥ 0", fields[0])))?;
-        let num = |name: &str, f: &str| -> Result<f64, InitialError> {
-            match f.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(err(format!("{name} `{f}`: expected a finite number"))),
+        // A header names columns; a data row holds numbers, which name none.
+        let names_a_column = record.iter().any(|f| INITIAL_COLUMNS.iter().any(|c| c.eq_ignore_ascii_case(f)));
+        if columns.is_none() && rows.is_empty() && names_a_column {
+            columns = Some(header_columns(&record).map_err(err)?);
+            continue;
+        }
+        let map = match &columns {
+            Some(m) => m.clone(),
+            None => {
+                if !(4..=5).contains(&record.len()) {
+                    return Err(err(format!("expected 4 or 5 fields id,x,y,theta[,parked], found {}", record.len())));
+                }
+                (0..record.len()).collect()
             }
         };
-        let parked = match fields.get(4).copied() {
+        if record.len() != map.len() {
+            return Err(err(format!("expected {} fields as the header says, found {}", map.len(), record.len())));
+        }
+        let mut field: [Option<&str>; 5] = [None; 5];
+        for (k, &c) in map.iter().enumerate() {
+            field[c] = record.get(k);
+        }
+        let get = |c: usize| field[c].unwrap_or("");
+        let id: usize = get(0).parse().map_err(|_| err(format!("id `{}`: expected an integer ≥ 0", get(0))))?;
+        let num = |c: usize| -> Result<f64, InitialError> {
+            match get(c).parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(err(format!("{} `{}`: expected a finite number", INITIAL_COLUMNS[c], get(c)))),
+            }
+        };
+        let parked = match field[4] {
             None | Some("0") | Some("false") | Some("") => false,
             Some("1") | Some("true") => true,
-            Some(other) => {
-                return Err(err(format!("parked `{other}`: expected 0, 1, true or false")));
-            }
+            Some(other) => return Err(err(format!("parked `{other}`: expected 0, 1, true or false"))),
         };
-        rows.push(InitialRow {
-            id,
-            x: num("x", fields[1])?,
-            y: num("y", fields[2])?,
-            theta: num("theta", fields[3])?,
-            parked,
-        });
+        rows.push(InitialRow { id, x: num(1)?, y: num(2)?, theta: num(3)?, parked });
     }
     if rows.is_empty() {
         return Err(InitialError::File {
@@ -152,6 +180,51 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
     }
     rows.sort_by_key(|r| r.id);
     Ok(rows)
+}
+
+/// Line numbers (1-based) of byte offsets visited in increasing order.
+struct LineCounter<'a> {
+    text: &'a [u8],
+    byte: usize,
+    line: usize,
+}
+
+impl<'a> LineCounter<'a> {
+    fn new(text: &'a str) -> Self {
+        Self { text: text.as_bytes(), byte: 0, line: 1 }
+    }
+
+    fn at(&mut self, byte: u64) -> usize {
+        let to = (byte as usize).min(self.text.len());
+        if to < self.byte {
+            *self = Self { text: self.text, byte: 0, line: 1 };
+        }
+        self.line += self.text[self.byte..to].iter().filter(|&&b| b == b'\n').count();
+        self.byte = to;
+        self.line
+    }
+}
+
+/// Which column each header field names; every column but `parked` must be there, once.
+fn header_columns(header: &csv::StringRecord) -> Result<Vec<usize>, String> {
+    let mut map = Vec::with_capacity(header.len());
+    for (k, name) in header.iter().enumerate() {
+        let Some(c) = INITIAL_COLUMNS.iter().position(|n| n.eq_ignore_ascii_case(name)) else {
+            return Err(format!(
+                "column {} `{name}`: not a column of an initial-state file ({})",
+                k + 1,
+                INITIAL_COLUMNS.join(", ")
+            ));
+        };
+        if map.contains(&c) {
+            return Err(format!("column {} `{name}`: named twice in the header", k + 1));
+        }
+        map.push(c);
+    }
+    if let Some(missing) = INITIAL_COLUMNS[..4].iter().enumerate().find(|(c, _)| !map.contains(c)) {
+        return Err(format!("the header has no `{}` column (expected id, x, y, theta[, parked])", missing.1));
+    }
+    Ok(map)
 }
 
 /// Makes the CSV rows the scenario's swarm: they become the listed MRVs and no random ones are
@@ -185,6 +258,26 @@ mod tests {
         assert!(e.to_string().contains("line 1"));
         let e = parse_initial_csv("5,1,2,3\n", "s.csv").unwrap_err();
         assert!(e.to_string().contains("out of range"));
+    }
+
+    #[test]
+    fn columns_are_read_by_header_name_and_fields_may_be_quoted() {
+        let text = "# a comment\n\ntheta, ID ,parked,y,x\n\"0.5\",\"1\",true,3,\"2\"\n0,0,0,4,-1\n";
+        let rows = parse_initial_csv(text, "s.csv").expect("valid");
+        assert_eq!(rows[0], InitialRow { id: 0, x: -1.0, y: 4.0, theta: 0.0, parked: false });
+        assert_eq!(rows[1], InitialRow { id: 1, x: 2.0, y: 3.0, theta: 0.5, parked: true });
+        // Errors still name the line (comments and blank lines counted) and the column.
+        let e = parse_initial_csv("# c\nid,theta,x,y\n0,0,1,\"2,5\"\n", "s.csv").unwrap_err();
+        assert_eq!(e.to_string(), "s.csv: line 3: y `2,5`: expected a finite number");
+        let e = parse_initial_csv("id,x,y,heading\n0,1,2,3\n", "s.csv").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "s.csv: line 1: column 4 `heading`: not a column of an initial-state file (id, x, y, theta, parked)"
+        );
+        let e = parse_initial_csv("id,x,y\n0,1,2\n", "s.csv").unwrap_err();
+        assert!(e.to_string().contains("no `theta` column"), "{e}");
+        let e = parse_initial_csv("id,x,y,theta\n0,1,2\n", "s.csv").unwrap_err();
+        assert_eq!(e.to_string(), "s.csv: line 2: expected 4 fields as the header says, found 3");
     }
 
     #[test]

@@ -83,11 +83,22 @@ mod tests {
 
     #[test]
     fn known_value_pins_the_generator() {
-        // If this changes, every recorded output of every seed changes: bump the format version.
-        let mut r = stream_rng(1, Stream::InitialStates);
-        let u = uniform(&mut r);
-        assert!((0.0..1.0).contains(&u));
-        let mut r2 = stream_rng(1, Stream::InitialStates);
-        assert_eq!(u.to_bits(), uniform(&mut r2).to_bits());
+        // Bits drawn with rand 0.10 / rand_chacha 0.10 / rand_distr 0.6. If this fails, every
+        // recorded output of every seed changes: bump recording::FORMAT_VERSION and the golden
+        // files, and say so in the change log.
+        use rand::Rng;
+        let got = [
+            uniform(&mut stream_rng(1, Stream::InitialStates)).to_bits(),
+            gaussian(&mut stream_rng(7, Stream::Odometry(3)), 1.0).to_bits(),
+            stream_rng(42, Stream::Fix(0)).next_u64(),
+            stream_rng(0, Stream::Neighbours(9)).next_u64(),
+        ];
+        let want: [u64; 4] = [
+            0x3fd9_c253_3aa3_2902, // U[0, 1) ≈ 0.4025
+            0x3ff3_1982_ccce_e44f, // N(0, 1) ≈ 1.1937
+            0x8c9f_cc38_b3dc_0e9a,
+            0x16dd_3d82_d2e2_5487,
+        ];
+        assert_eq!(got, want, "{got:#018x?}");
     }
 }

@@ -354,7 +354,8 @@ impl<'a> LocalRun<'a> {
         let wait = if self.pending.contains(&true) { Duration::from_millis(1) } else { Duration::ZERO };
         let _ = self.ports.wait(wait, |_| {});
         for &id in self.o.ids {
-            let (last_tick, pending, latest, out) = (&self.last_tick, &mut self.pending, &mut self.latest, &mut self.out);
+            let (last_tick, pending, latest, out) =
+                (&self.last_tick, &mut self.pending, &mut self.latest, &mut self.out);
             self.ports.receive_commands(id, |c| {
                 if c.header.kind == Kind::Command as u32 {
                     if last_tick[id as usize] == Some(c.header.tick) {

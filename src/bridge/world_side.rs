@@ -184,7 +184,10 @@ impl WorldSide {
                         self.spec.build
                     );
                 }
-                put(&self.spec_pub, encode(FrameKind::Spec, self.spec.run_token, self.spec.build_id, 0, &self.spec_bytes))?;
+                put(
+                    &self.spec_pub,
+                    encode(FrameKind::Spec, self.spec.run_token, self.spec.build_id, 0, &self.spec_bytes),
+                )?;
             }
         }
         Ok(())
@@ -245,13 +248,19 @@ impl WorldSide {
             };
             busy = true;
             if !self.synced {
-                tracing::debug!("bridge: the agents' side answered after {:.3} s", self.started.elapsed().as_secs_f64());
+                tracing::debug!(
+                    "bridge: the agents' side answered after {:.3} s",
+                    self.started.elapsed().as_secs_f64()
+                );
             }
             self.synced = true;
             for c in cmds {
                 let Some(k) = self.slot.get(c.header.sender as usize).copied().flatten() else { continue };
-                let wake =
-                    if c.header.kind == Kind::Hello as u32 { WORLD_ID } else { self.wake_after[c.header.sender as usize] };
+                let wake = if c.header.kind == Kind::Hello as u32 {
+                    WORLD_ID
+                } else {
+                    self.wake_after[c.header.sender as usize]
+                };
                 self.unanswered[k] = false;
                 self.ports[k].1.send_then_wake(&c, wake)?;
             }

@@ -112,7 +112,11 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     match exit {
         Exit::Stopped => Ok(ExitCode::SUCCESS),
         Exit::WorldGone => {
-            tracing::info!("swarm agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
+            tracing::info!(
+                "swarm agent {id}: the world of run `{}` (pid {}) is gone; exiting",
+                args.run,
+                spec.world_pid
+            );
             Ok(ExitCode::from(3))
         }
         Exit::Signalled => {

@@ -123,7 +123,7 @@ struct Encoder {
 impl Encoder {
     fn write(&mut self, r: &RecordRef<'_>) -> Result<(), RecordingError> {
         self.buf.clear();
-        crate::recording::codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
+        codec::encode_into(r, &mut self.buf).map_err(|message| RecordingError::Corrupt {
             path: self.path.clone(),
             offset: 0,
             message,
@@ -232,6 +232,10 @@ pub struct RecordingReader {
     input: BufReader<File>,
     path: PathBuf,
     offset: u64,
+    /// The file's length when last looked at (a recording still being written grows).
+    file_len: u64,
+    /// The payload of the record being read, reused from record to record.
+    body: Vec<u8>,
     pub header: Header,
     /// Set once the footer has been read.
     pub footer: Option<Footer>,
@@ -249,6 +253,7 @@ impl RecordingReader {
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
         let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
         let file = File::open(path).map_err(io)?;
+        let file_len = file.metadata().map_err(io)?.len();
         let mut input = BufReader::with_capacity(1 << 20, file);
         let mut magic = [0u8; 8];
         if input.read_exact(&mut magic).is_err() || magic != MAGIC {
@@ -258,6 +263,8 @@ impl RecordingReader {
             input,
             path: path.to_path_buf(),
             offset: 8,
+            file_len,
+            body: Vec::new(),
             header: Header {
                 format_version: 0,
                 build: String::new(),
@@ -286,6 +293,22 @@ impl RecordingReader {
         }
     }
 
+    /// Bytes after the current record's 8-byte head, looking at the file again when the
+    /// cached length says too few (it may still be being written).
+    fn bytes_left(&mut self) -> Result<u64, RecordingError> {
+        let after_head = self.offset + 8;
+        if self.file_len < after_head || self.file_len - after_head < codec::MAX_RECORD as u64 {
+            let meta = self.input.get_ref().metadata();
+            self.file_len = meta.map_err(|source| RecordingError::Io { path: self.path.clone(), source })?.len();
+        }
+        Ok(self.file_len.saturating_sub(after_head))
+    }
+
+    /// Capacity of the reused record buffer (bytes): never more than the largest record read.
+    pub fn buffer_capacity(&self) -> usize {
+        self.body.capacity()
+    }
+
     fn corrupt(&self, message: impl Into<String>) -> RecordingError {
         RecordingError::Corrupt { path: self.path.clone(), offset: self.offset, message: message.into() }
     }
@@ -300,21 +323,37 @@ impl RecordingReader {
         }
         let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
         let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
-        if len > crate::recording::codec::MAX_RECORD {
+        if len > codec::MAX_RECORD {
             return Err(self.corrupt(format!("record length {len} is absurd")));
         }
-        let mut body = vec![0u8; len];
-        match read_full(&mut self.input, &mut body) {
-            Ok(n) if n == len => {}
-            Ok(_) => return Ok(Next::Truncated),
-            Err(source) => return Err(RecordingError::Io { path: self.path.clone(), source }),
+        // A length field is trusted only as far as the file reaches: a corrupt one must not
+        // allocate up to MAX_RECORD before the CRC can refuse it. Past the end it reads as a
+        // file cut inside a record, as the truncated file it most likely is.
+        if len as u64 > self.bytes_left()? {
+            return Ok(Next::Truncated);
         }
-        if crc32fast::hash(&body) != crc {
-            return Err(self.corrupt("checksum mismatch"));
+        let mut body = std::mem::take(&mut self.body);
+        body.clear();
+        body.resize(len, 0);
+        let read = read_full(&mut self.input, &mut body);
+        let next = match read {
+            Ok(n) if n == len => {
+                if crc32fast::hash(&body) != crc {
+                    Err(self.corrupt("checksum mismatch"))
+                } else {
+                    codec::decode::<Record>(&body).map(Next::Record).map_err(|m| self.corrupt(m))
+                }
+            }
+            Ok(_) => Ok(Next::Truncated),
+            Err(source) => Err(RecordingError::Io { path: self.path.clone(), source }),
+        };
+        self.body = body;
+        let next = next?;
+        if matches!(next, Next::Truncated) {
+            return Ok(next);
         }
-        let rec = crate::recording::codec::decode::<Record>(&body).map_err(|m| self.corrupt(m))?;
         self.offset += 8 + len as u64;
-        Ok(Next::Record(rec))
+        Ok(next)
     }
 
     /// The next frame; `None` at the footer or at the end of a truncated file.
@@ -429,6 +468,27 @@ mod tests {
         let mut r = RecordingReader::open(&badp).expect("header intact");
         let e = r.read_all().unwrap_err();
         assert!(e.to_string().contains("corrupt"), "{e}");
+
+        // A length field beyond the end of the file: read as a cut, nothing allocated for it.
+        let mut long = bytes[..bytes.len() - 3].to_vec();
+        let first_frame = 8 + 8 + u32::from_le_bytes(bytes[8..12].try_into().expect("len")) as usize;
+        long[first_frame..first_frame + 4].copy_from_slice(&0x3000_0000u32.to_le_bytes()); // 768 MiB
+        let longp = dir.path().join("long.bin");
+        std::fs::write(&longp, &long).expect("write");
+        let mut r = RecordingReader::open(&longp).expect("header intact");
+        let got = r.read_all().expect("no frame before the bad length");
+        assert!(r.truncated && got.is_empty());
+        assert!(
+            r.buffer_capacity() <= long.len(),
+            "allocated {} bytes for a {}-byte file",
+            r.buffer_capacity(),
+            long.len()
+        );
+        // And one past MAX_RECORD is corrupt, whatever the file holds.
+        long[first_frame..first_frame + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&longp, &long).expect("write");
+        let e = RecordingReader::open(&longp).expect("header intact").read_all().unwrap_err();
+        assert!(e.to_string().contains("absurd"), "{e}");
 
         std::fs::write(&badp, b"hello world, not a recording").expect("write");
         assert!(matches!(RecordingReader::open(&badp), Err(RecordingError::Foreign { .. })));

@@ -155,7 +155,9 @@ pub fn run_world(
         let (a, b) = (opts.remote.iter().min().unwrap_or(&0), opts.remote.iter().max().unwrap_or(&0));
         tracing::info!(
             "world of run `{}` (scenario {:016x}) waiting for agents {a}..{b} on another host: there, run `swarm agents --run {} --ids {a}..{b} --connect {endpoint}`",
-            opts.run_id, spec.scenario_hash, opts.run_id
+            opts.run_id,
+            spec.scenario_hash,
+            opts.run_id
         );
     } else if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
         let by_hand: Vec<u32> =

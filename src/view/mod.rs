@@ -97,6 +97,38 @@ fn push_frame(times: &mut Vec<f64>, data: &mut Vec<u8>, f: &crate::recording::Fr
     }
 }
 
+/// `s` as HTML text: the five characters that could end it or open markup, escaped.
+fn html_text(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// The template with each placeholder replaced in one pass, so that a value that happens to
+/// contain another placeholder's name is left as it is.
+fn fill(template: &str, values: &[(&str, &str)]) -> String {
+    let mut out = String::with_capacity(template.len() + values.iter().map(|(_, v)| v.len()).sum::<usize>());
+    let mut rest = template;
+    while let Some((at, key, value)) =
+        values.iter().filter_map(|(k, v)| rest.find(k).map(|i| (i, *k, *v))).min_by_key(|(i, _, _)| *i)
+    {
+        out.push_str(&rest[..at]);
+        out.push_str(value);
+        rest = &rest[at + key.len()..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Writes `view.html` into `dir` (a run folder, or a folder of variants) and returns its path.
 pub fn write_view(dir: &Path) -> Result<PathBuf> {
     if !dir.is_dir() {
@@ -118,9 +150,10 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
         .ok()
         .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
         .unwrap_or_else(|| "run".into());
-    // `</` cannot appear inside the JSON (base64 and numbers only, names are folder names).
-    let payload = serde_json::to_string(&data)?.replace("</", "<\\/");
-    let html = TEMPLATE.replace("__TITLE__", &title).replace("__DATA__", &payload);
+    // Folder names reach the page: as text in `<title>`, and inside the JSON of a `<script>`,
+    // where no `<` may open a tag or a comment (`\u003c` is the same character to JSON).
+    let payload = serde_json::to_string(&data)?.replace('<', "\\u003c");
+    let html = fill(TEMPLATE, &[("__TITLE__", &html_text(&title)), ("__DATA__", &payload)]);
     let out = dir.join("view.html");
     std::fs::write(&out, html).with_context(|| format!("writing {}", out.display()))?;
     Ok(out)
@@ -134,5 +167,21 @@ mod tests {
         assert_eq!(super::base64(b"f"), "Zg==");
         assert_eq!(super::base64(b"fo"), "Zm8=");
         assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
+    }
+
+    #[test]
+    fn folder_names_cannot_inject_markup() {
+        assert_eq!(super::html_text("a<b>&\"c'"), "a&lt;b&gt;&amp;&quot;c&#39;");
+        let page = super::fill(
+            "<title>__TITLE__</title><script>__DATA__</script>",
+            &[
+                ("__TITLE__", &super::html_text("</title><script>alert(1)</script> __DATA__")),
+                ("__DATA__", "[\"__TITLE__\"]"),
+            ],
+        );
+        assert_eq!(
+            page,
+            "<title>&lt;/title&gt;&lt;script&gt;alert(1)&lt;/script&gt; __DATA__</title><script>[\"__TITLE__\"]</script>"
+        );
     }
 }

@@ -1,0 +1,94 @@
+//! A bare agent loop: one MRV joined to a running world over iceoryx2, written out step by
+//! step instead of through `swarm agent` (the same steps `agents::process::run` takes):
+//! read the run spec, open this MRV's ports, say hello, then answer every sensor sample with
+//! a command until the world says Stop. The estimator and controller are the report's
+//! ([`Agent`]); replace `agent.tick` with your own to drive the MRV your way.
+//!
+//! ```text
+//! swarm run fig10 --run demo --remote-agents 5..5 &   # the world waits for agent 5
+//! cargo run --release --example bare_agent -- demo 5
+//! ```
+
+use std::time::Duration;
+
+use agents::Agent;
+use anyhow::{Context, Result, bail};
+use ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SpecReader};
+use model::{InitialConditions, Scenario};
+use mrv_swarm::runtime::spec::{RunSpec, scenario_hash};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [run, id] = args.as_slice() else { bail!("usage: bare_agent RUN_ID MRV_ID (e.g. bare_agent demo 5)") };
+    let id: u32 = id.parse().with_context(|| format!("MRV_ID `{id}`: expected an integer ≥ 0"))?;
+
+    // 1. The run's namespace and its spec: scenario, run token, build.
+    let ns = Namespace::new(RunNames::new(run)?)?;
+    let reader = SpecReader::open(&ns, &format!("bare-agent-{id}"), Duration::from_secs(30))?;
+    let spec = RunSpec::decode(&reader.read(&ns, Duration::from_secs(30))?).map_err(anyhow::Error::msg)?;
+    if spec.build_id != mrv_swarm::build_info::build_id() {
+        bail!("run `{run}` is build {}, this example is build {}", spec.build, mrv_swarm::build_info::build_string());
+    }
+    let scenario: Scenario = toml::from_str(&spec.scenario_toml)?;
+    let start = InitialConditions::generate(&scenario).mrvs.get(id as usize).cloned();
+    let Some(start) = start.filter(|m| !m.parked) else { bail!("MRV {id} is not an agent of run `{run}`") };
+
+    // 2. This MRV's ports: sensor samples in, commands out.
+    let ports = AgentPorts::open(&ns, reader, id)?;
+    let mut agent = Agent::new(&scenario, id, &start);
+
+    // 3. Hello: who we are, so the world counts us as joined.
+    let mut hello = Command::default();
+    hello.header.run_token = spec.run_token;
+    hello.header.build_id = spec.build_id;
+    hello.header.sender = id;
+    hello.header.kind = Kind::Hello as u32;
+    hello.pid = std::process::id();
+    hello.scenario_hash = scenario_hash(&spec.scenario_toml);
+    ports.send(&hello)?;
+
+    // 4. One command per sample, until Stop. Waits block on the agent's wake event; every
+    //    timeout is a chance to notice that the world is gone.
+    let mut ticks = 0u64;
+    loop {
+        let step = ports.receive(|s| {
+            if s.header.run_token != spec.run_token {
+                return Step::Ignore; // another run's sample: not ours to answer
+            }
+            if s.header.kind == Kind::Stop as u32 {
+                return Step::Stop;
+            }
+            let mut cmd = agent.tick(s); // ← your estimator and controller go here
+            cmd.header.run_token = spec.run_token;
+            cmd.header.build_id = spec.build_id;
+            Step::Answer(cmd, s.wake_after)
+        })?;
+        match step {
+            Some(Step::Answer(cmd, wake)) => {
+                ports.send_then_wake(&cmd, wake)?;
+                ticks += 1;
+            }
+            Some(Step::Stop) => break,
+            Some(Step::Ignore) => {}
+            None => {
+                ports.drain_wakeups();
+                if !ports.has_sample() {
+                    ports.wait(Duration::from_millis(100))?;
+                }
+                let world = nix::unistd::Pid::from_raw(spec.world_pid as i32);
+                if nix::sys::signal::kill(world, None).is_err() {
+                    bail!("the world of run `{run}` (pid {}) is gone after {ticks} ticks", spec.world_pid);
+                }
+            }
+        }
+    }
+    println!("MRV {id}: answered {ticks} ticks of run `{run}`; the world said Stop");
+    Ok(())
+}
+
+/// What one sensor sample asks of the agent.
+enum Step {
+    Answer(Command, u32),
+    Stop,
+    Ignore,
+}
