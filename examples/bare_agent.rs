@@ -5,7 +5,8 @@
 //! ([`Agent`]); replace `agent.tick` with your own to drive the MRV your way.
 //!
 //! ```text
-//! swarm run fig10 --run demo --remote-agents 5..5 &   # the world waits for agent 5
+//! swarm run fig10 --variant cooperation --run demo --remote-agents 5..5 &
+//! # once it says "world of run `demo` waiting for 1 agents":
 //! cargo run --release --example bare_agent -- demo 5
 //! ```
 

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use crate::util::{RunGuard, Spawned, assert_same_run, stderr, summary, swarm_exe, swarm_ok, tmp};
+use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm_exe, swarm_ok, tmp};
 
 /// `target/<profile>/examples/<name>`: `cargo test` builds the examples beside `swarm`.
 fn example(name: &str) -> PathBuf {
@@ -55,6 +55,9 @@ fn a_bare_agent_loop_joins_a_world_and_answers_like_swarm_agent() {
         d.path(),
         &[&["run"][..], &flags, &["--run", &g.id, "--remote-agents", "5..5", "--out", "run"]].concat(),
     );
+    // As a user would: start the agent once the world is up (it refuses a run id that already
+    // has live nodes, and an agent waiting for its world has one).
+    assert!(eventually(60.0, || !g.files().is_empty()), "the world of run {} never created its services", g.id);
     let agent = Command::new(example("bare_agent"))
         .args([g.id.as_str(), "5"])
         .current_dir(d.path())
