@@ -11,6 +11,7 @@ mod examples;
 mod faults;
 mod hostile;
 mod mc;
+mod protocol;
 mod realtime;
 mod run;
 mod swarm;

@@ -1,4 +1,5 @@
-//! Message types. Each doc names the sender, the receivers and the rate.
+//! Message types. Each doc names the sender, the receivers and the rate. The layout is the wire
+//! protocol: `docs/protocol.md` documents it, `ipc/include/mrv_protocol.h` is its C twin.
 
 use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
@@ -269,6 +270,31 @@ impl Command {
         c
     }
 }
+
+// The layout is the wire protocol (docs/protocol.md, include/mrv_protocol.h): a change to any
+// size or offset must be deliberate, so it fails the build here first.
+const _: () = {
+    use std::mem::{offset_of, size_of};
+    assert!(size_of::<Header>() == 40);
+    assert!(offset_of!(Header, build_id) == 8 && offset_of!(Header, tick) == 16);
+    assert!(offset_of!(Header, sender) == 24 && offset_of!(Header, kind) == 28 && offset_of!(Header, sent_ns) == 32);
+    assert!(size_of::<NeighbourObs>() == 32);
+    assert!(offset_of!(NeighbourObs, ahead) == 8 && offset_of!(NeighbourObs, left) == 16);
+    assert!(offset_of!(NeighbourObs, id) == 24 && offset_of!(NeighbourObs, beacon) == 28);
+    assert!(size_of::<SensorSample>() == 2_184);
+    assert!(offset_of!(SensorSample, time) == 40 && offset_of!(SensorSample, odometry) == 48);
+    assert!(offset_of!(SensorSample, fix_position) == 64 && offset_of!(SensorSample, fix_range) == 80);
+    assert!(offset_of!(SensorSample, fix_heading) == 88 && offset_of!(SensorSample, truth) == 96);
+    assert!(offset_of!(SensorSample, flags) == 120 && offset_of!(SensorSample, n_neighbours) == 124);
+    assert!(offset_of!(SensorSample, wake_after) == 128 && offset_of!(SensorSample, recipient) == 132);
+    assert!(offset_of!(SensorSample, neighbours) == 136);
+    assert!(size_of::<Command>() == 168);
+    assert!(offset_of!(Command, track_rates) == 40 && offset_of!(Command, estimate) == 56);
+    assert!(offset_of!(Command, covariance) == 80 && offset_of!(Command, nis) == 128);
+    assert!(offset_of!(Command, update_dim) == 136 && offset_of!(Command, beacon) == 140);
+    assert!(offset_of!(Command, mode) == 141 && offset_of!(Command, received_ns) == 144);
+    assert!(offset_of!(Command, pid) == 152 && offset_of!(Command, scenario_hash) == 160);
+};
 
 #[cfg(test)]
 mod tests {

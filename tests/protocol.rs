@@ -1,0 +1,173 @@
+//! The wire protocol as documented: `ipc/include/mrv_protocol.h` and the layout tables of
+//! `docs/protocol.md` are checked against the Rust messages of `ipc/src/msg.rs`, field by
+//! field. The C header is compiled with `_Static_assert` on every size and offset (needs `cc`;
+//! outside CI a missing compiler is a skip with a message).
+
+use std::mem::{offset_of, size_of};
+use std::path::Path;
+
+use ipc::{Command, Header, Kind, Mode, NeighbourObs, SensorSample};
+
+/// `(C struct, Rust struct, field, offset)` of every field, and the size of every struct.
+fn layout() -> (Vec<(&'static str, &'static str, &'static str, usize)>, Vec<(&'static str, &'static str, usize)>) {
+    let mut fields = Vec::new();
+    let mut sizes = Vec::new();
+    macro_rules! fields {
+        ($c:literal, $t:ty, $($f:ident),+) => {
+            sizes.push(($c, stringify!($t), size_of::<$t>()));
+            $( fields.push(($c, stringify!($t), stringify!($f), offset_of!($t, $f))); )+
+        };
+    }
+    fields!("mrv_header", Header, run_token, build_id, tick, sender, kind, sent_ns);
+    fields!("mrv_neighbour_obs", NeighbourObs, range, ahead, left, id, beacon, _pad);
+    fields!(
+        "mrv_sensor_sample",
+        SensorSample,
+        header,
+        time,
+        odometry,
+        fix_position,
+        fix_range,
+        fix_heading,
+        truth,
+        flags,
+        n_neighbours,
+        wake_after,
+        recipient,
+        neighbours
+    );
+    fields!(
+        "mrv_command",
+        Command,
+        header,
+        track_rates,
+        estimate,
+        covariance,
+        nis,
+        update_dim,
+        beacon,
+        mode,
+        _pad,
+        received_ns,
+        pid,
+        _pad2,
+        scenario_hash
+    );
+    (fields, sizes)
+}
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_c_header_has_the_rust_layout() {
+    let Ok(cc) = which_cc() else {
+        assert!(std::env::var("CI").is_err(), "CI must have a C compiler (cc) for the header test");
+        eprintln!("skipped: no C compiler (cc), the header test needs one");
+        return;
+    };
+    let (fields, sizes) = layout();
+    let mut c = String::from("#include <stddef.h>\n#include \"mrv_protocol.h\"\n");
+    for (s, _, n) in &sizes {
+        c += &format!("_Static_assert(sizeof(struct {s}) == {n}, \"size of {s}\");\n");
+    }
+    for (s, _, f, off) in &fields {
+        c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
+    }
+    let consts: [(&str, u64); 21] = [
+        ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
+        ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
+        ("MRV_MAX_NEIGHBOURS", ipc::MAX_NEIGHBOURS as u64),
+        ("MRV_KIND_SENSORS", Kind::Sensors as u64),
+        ("MRV_KIND_STOP", Kind::Stop as u64),
+        ("MRV_KIND_COMMAND", Kind::Command as u64),
+        ("MRV_KIND_HELLO", Kind::Hello as u64),
+        ("MRV_SENSOR_ODOMETRY", u64::from(ipc::sensor_flags::ODOMETRY)),
+        ("MRV_SENSOR_FIX", u64::from(ipc::sensor_flags::FIX)),
+        ("MRV_SENSOR_FIX_POSITION", u64::from(ipc::sensor_flags::FIX_POSITION)),
+        ("MRV_SENSOR_FIX_RANGE", u64::from(ipc::sensor_flags::FIX_RANGE)),
+        ("MRV_SENSOR_TARGET_IN_RANGE", u64::from(ipc::sensor_flags::TARGET_IN_RANGE)),
+        ("MRV_SENSOR_TRUTH", u64::from(ipc::sensor_flags::TRUTH)),
+        ("MRV_MODE_SEES_TARGET", Mode::SeesTarget as u64),
+        ("MRV_MODE_FOLLOWS_BEACON", Mode::FollowsBeacon as u64),
+        ("MRV_MODE_BLIND", Mode::Blind as u64),
+        ("MRV_MODE_PRESCRIBED", Mode::Prescribed as u64),
+        ("MRV_MODE_STOPPED", Mode::Stopped as u64),
+        ("MRV_MODE_FROZEN", Mode::Frozen as u64),
+        ("MRV_MODE_PARKED", Mode::Parked as u64),
+        ("sizeof(((struct mrv_sensor_sample *)0)->neighbours) / sizeof(struct mrv_neighbour_obs)", 64),
+    ];
+    for (name, v) in consts {
+        c += &format!(
+            "_Static_assert((unsigned long long)({name}) == {v}ull, \"value of {}\");\n",
+            name.replace('"', "")
+        );
+    }
+    let d = tempfile::tempdir().expect("tmp");
+    let file = d.path().join("layout.c");
+    std::fs::write(&file, c).expect("write layout.c");
+    // -Wpadded: the C compiler may add no padding of its own; every pad is a named field.
+    let o = std::process::Command::new(cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Wpadded", "-Werror", "-fsyntax-only", "-I"])
+        .arg(repo().join("ipc/include"))
+        .arg(&file)
+        .output()
+        .expect("run cc");
+    assert!(
+        o.status.success(),
+        "ipc/include/mrv_protocol.h differs from ipc/src/msg.rs:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn which_cc() -> Result<&'static str, ()> {
+    for cc in ["cc", "gcc", "clang"] {
+        if std::process::Command::new(cc).arg("--version").output().is_ok_and(|o| o.status.success()) {
+            return Ok(cc);
+        }
+    }
+    Err(())
+}
+
+/// The layout tables of `docs/protocol.md`: one `### \`Rust\` / \`struct c\`` section per
+/// message, rows `| offset | \`field\` | …`. Every field is there, at its offset, and no other.
+#[test]
+fn the_protocol_document_has_the_rust_layout() {
+    let text = std::fs::read_to_string(repo().join("docs/protocol.md")).expect("docs/protocol.md");
+    let (fields, sizes) = layout();
+    let mut documented: Vec<(String, String, usize)> = Vec::new();
+    let mut current: Option<String> = None;
+    for line in text.lines() {
+        if let Some(h) = line.strip_prefix("### `") {
+            current = h.split('`').next().filter(|n| sizes.iter().any(|(_, r, _)| r == n)).map(String::from);
+            if let Some(n) = &current {
+                let (_, _, size) = sizes.iter().find(|(_, r, _)| r == n).expect("size");
+                assert!(
+                    line.contains(&format!("{size} bytes")) || line.contains(&format!("{} bytes", thousands(*size))),
+                    "{line}: wrong size, {n} is {size} bytes"
+                );
+            }
+            continue;
+        }
+        let Some(n) = &current else { continue };
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if cells.len() > 3
+            && let Ok(off) = cells[1].parse::<usize>()
+        {
+            documented.push((n.clone(), cells[2].trim_matches('`').to_string(), off));
+        }
+    }
+    let want: Vec<(String, String, usize)> =
+        fields.iter().map(|(_, r, f, o)| (r.to_string(), f.to_string(), *o)).collect();
+    for w in &want {
+        assert!(documented.contains(w), "docs/protocol.md: {}.{} at offset {} is missing or wrong", w.0, w.1, w.2);
+    }
+    for d in &documented {
+        assert!(want.contains(d), "docs/protocol.md: {}.{} at offset {} is not in ipc/src/msg.rs", d.0, d.1, d.2);
+    }
+}
+
+fn thousands(n: usize) -> String {
+    if n < 1000 { n.to_string() } else { format!("{},{:03}", n / 1000, n % 1000) }
+}
