@@ -27,10 +27,13 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    pub fn encode(&self) -> Vec<u8> {
+    /// The spec's bytes. An error rather than a short buffer: agents would read a truncated
+    /// spec as a foreign build.
+    pub fn encode(&self) -> anyhow::Result<Vec<u8>> {
         let mut buf = Vec::new();
-        let _ = crate::recording::codec::encode_into(self, &mut buf);
-        buf
+        crate::recording::codec::encode_into(self, &mut buf)
+            .map_err(|e| anyhow::anyhow!("encoding the run spec: {e}"))?;
+        Ok(buf)
     }
 
     pub fn decode(bytes: &[u8]) -> Result<Self, String> {
@@ -59,4 +62,30 @@ pub fn fresh_token() -> u64 {
     let local = 0u8;
     let addr = &local as *const u8 as usize as u64;
     scenario_hash(&format!("{t}-{}-{addr}", std::process::id())) | 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_spec_round_trips_and_another_format_is_refused() {
+        let spec = RunSpec {
+            format: SPEC_FORMAT,
+            build: "0.1.0+test".into(),
+            build_id: 7,
+            run_token: fresh_token(),
+            world_pid: 42,
+            scenario_toml: "name = \"t\"".into(),
+            scenario_hash: scenario_hash("name = \"t\""),
+            wake: ipc::Wake::Block,
+            runs_after: 1,
+        };
+        let bytes = spec.encode().expect("encode");
+        assert_eq!(RunSpec::decode(&bytes).expect("decode"), spec);
+        let old = RunSpec { format: SPEC_FORMAT - 1, ..spec };
+        let e = RunSpec::decode(&old.encode().expect("encode")).unwrap_err();
+        assert!(e.contains(&format!("this build reads {SPEC_FORMAT}")), "{e}");
+        assert!(RunSpec::decode(&bytes[..bytes.len() / 2]).is_err());
+    }
 }

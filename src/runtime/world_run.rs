@@ -125,7 +125,7 @@ pub fn run_world(
         runs_after: opts.runs_after,
     };
     let t_services = Instant::now();
-    let ports = WorldPorts::create(&ns, n, &spec.encode()).map_err(|e| match e {
+    let ports = WorldPorts::create(&ns, n, &spec.encode()?).map_err(|e| match e {
         // Two worlds started at the same moment: the later one finds out here.
         ipc::TransportError::RunTaken { .. } => {
             bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
