@@ -41,17 +41,23 @@ where
 
 /// Installs the subscriber on stderr and sets iceoryx2's level to the filter's finest.
 pub fn init() {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
-    // iceoryx2 decides before it formats: let through what the filter might want at all.
-    let iceoryx = match filter.max_level_hint() {
-        Some(LevelFilter::OFF) => iceoryx2::prelude::LogLevel::Fatal,
-        Some(LevelFilter::ERROR) => iceoryx2::prelude::LogLevel::Error,
-        Some(LevelFilter::WARN) => iceoryx2::prelude::LogLevel::Warn,
-        Some(LevelFilter::INFO) => iceoryx2::prelude::LogLevel::Info,
-        Some(LevelFilter::DEBUG) => iceoryx2::prelude::LogLevel::Debug,
-        _ => iceoryx2::prelude::LogLevel::Trace,
+    use iceoryx2::prelude::LogLevel;
+    // iceoryx2 decides before it formats: let through what the filter might want at all. The
+    // default filter keeps it to errors; a user's filter gets its finest level.
+    let (filter, iceoryx) = match EnvFilter::try_from_default_env() {
+        Ok(f) => {
+            let level = match f.max_level_hint() {
+                Some(LevelFilter::OFF) => LogLevel::Fatal,
+                Some(LevelFilter::ERROR) => LogLevel::Error,
+                Some(LevelFilter::WARN) => LogLevel::Warn,
+                Some(LevelFilter::INFO) => LogLevel::Info,
+                Some(LevelFilter::DEBUG) => LogLevel::Debug,
+                _ => LogLevel::Trace,
+            };
+            (f, level)
+        }
+        Err(_) => (EnvFilter::new(DEFAULT_FILTER), LogLevel::Error),
     };
-    let quiet_default = std::env::var_os("RUST_LOG").is_none();
-    iceoryx2::prelude::set_log_level(if quiet_default { iceoryx2::prelude::LogLevel::Error } else { iceoryx });
+    iceoryx2::prelude::set_log_level(iceoryx);
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).event_format(Plain).init();
 }

@@ -96,7 +96,10 @@ fn the_c_header_has_the_rust_layout() {
         ("MRV_MODE_STOPPED", Mode::Stopped as u64),
         ("MRV_MODE_FROZEN", Mode::Frozen as u64),
         ("MRV_MODE_PARKED", Mode::Parked as u64),
-        ("sizeof(((struct mrv_sensor_sample *)0)->neighbours) / sizeof(struct mrv_neighbour_obs)", 64),
+        (
+            "sizeof(((struct mrv_sensor_sample *)0)->neighbours) / sizeof(struct mrv_neighbour_obs)",
+            ipc::MAX_NEIGHBOURS as u64,
+        ),
     ];
     for (name, v) in consts {
         c += &format!(

@@ -282,6 +282,7 @@ const _: () = {
     assert!(offset_of!(NeighbourObs, ahead) == 8 && offset_of!(NeighbourObs, left) == 16);
     assert!(offset_of!(NeighbourObs, id) == 24 && offset_of!(NeighbourObs, beacon) == 28);
     assert!(size_of::<SensorSample>() == 2_184);
+    assert!(size_of::<SensorSample>() == 136 + MAX_NEIGHBOURS * size_of::<NeighbourObs>());
     assert!(offset_of!(SensorSample, time) == 40 && offset_of!(SensorSample, odometry) == 48);
     assert!(offset_of!(SensorSample, fix_position) == 64 && offset_of!(SensorSample, fix_range) == 80);
     assert!(offset_of!(SensorSample, fix_heading) == 88 && offset_of!(SensorSample, truth) == 96);
@@ -295,18 +296,3 @@ const _: () = {
     assert!(offset_of!(Command, mode) == 141 && offset_of!(Command, received_ns) == 144);
     assert!(offset_of!(Command, pid) == 152 && offset_of!(Command, scenario_hash) == 160);
 };
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The sizes the README's service table and the shared-memory budgets quote.
-    #[test]
-    fn message_sizes_are_the_documented_ones() {
-        assert_eq!(std::mem::size_of::<Header>(), 40);
-        assert_eq!(std::mem::size_of::<NeighbourObs>(), 32);
-        assert_eq!(std::mem::size_of::<SensorSample>(), 40 + 8 + 16 + 16 + 8 + 8 + 24 + 4 + 4 + 4 + 4 + 64 * 32);
-        assert_eq!(std::mem::size_of::<SensorSample>(), 2_184);
-        assert_eq!(std::mem::size_of::<Command>(), 168);
-    }
-}

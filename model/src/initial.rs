@@ -123,13 +123,14 @@ pub fn parse_initial_csv(text: &str, origin: &str) -> Result<Vec<InitialRow>, In
             columns = Some(header_columns(&record).map_err(err)?);
             continue;
         }
-        let map = match &columns {
-            Some(m) => m.clone(),
+        const IN_ORDER: [usize; 5] = [0, 1, 2, 3, 4];
+        let map: &[usize] = match &columns {
+            Some(m) => m,
             None => {
                 if !(4..=5).contains(&record.len()) {
                     return Err(err(format!("expected 4 or 5 fields id,x,y,theta[,parked], found {}", record.len())));
                 }
-                (0..record.len()).collect()
+                &IN_ORDER[..record.len()]
             }
         };
         if record.len() != map.len() {

@@ -140,10 +140,10 @@ impl WorldSide {
         })
     }
 
-    fn send(&mut self, kind: FrameKind, tick: u64, samples: &[SensorSample]) -> Result<()> {
+    /// Sends a frame down; returns when (for the heartbeat and the resend timer).
+    fn send(&self, kind: FrameKind, tick: u64, samples: &[SensorSample]) -> Result<Instant> {
         put(&self.down, encode(kind, self.spec.run_token, self.spec.build_id, tick, samples))?;
-        self.last_sent = Instant::now();
-        Ok(())
+        Ok(Instant::now())
     }
 
     /// Relays until the world stops this process.
@@ -199,7 +199,7 @@ impl WorldSide {
         for k in 0..self.ports.len() {
             while let Some(s) = self.ports[k].1.receive(|s| *s)? {
                 if s.header.kind == Kind::Stop as u32 {
-                    self.send(FrameKind::Down, s.header.tick, &[s])?;
+                    self.last_sent = self.send(FrameKind::Down, s.header.tick, &[s])?;
                     self.stops.push(s);
                     continue;
                 }
@@ -217,13 +217,12 @@ impl WorldSide {
                 *w = s.wake_after;
             }
         }
-        let batch = std::mem::take(&mut self.batch);
-        self.send(FrameKind::Down, newest_tick(&batch), &batch)?;
+        self.last_sent = self.send(FrameKind::Down, newest_tick(&self.batch), &self.batch)?;
         self.resend_at = Some(self.last_sent + RESEND);
         self.expected.copy_from_slice(&self.in_batch);
         self.unanswered.copy_from_slice(&self.in_batch);
         self.in_batch.fill(false);
-        self.batch = std::mem::replace(&mut self.last_batch, batch);
+        std::mem::swap(&mut self.batch, &mut self.last_batch);
         self.batch.clear();
         Ok(true)
     }
@@ -274,25 +273,22 @@ impl WorldSide {
     /// Resends an unanswered batch, asks a far side not yet heard from to sync, and beats.
     fn keep_alive(&mut self) -> Result<()> {
         if self.resend_at.is_some_and(|t| Instant::now() > t) {
-            let last = std::mem::take(&mut self.last_batch);
-            let sent = self.send(FrameKind::Down, newest_tick(&last), &last);
-            self.last_batch = last;
-            sent?;
+            self.last_sent = self.send(FrameKind::Down, newest_tick(&self.last_batch), &self.last_batch)?;
             self.resend_at = Some(self.last_sent + RESEND);
         }
         if !self.synced && self.last_sync.is_none_or(|t| t.elapsed() > RESEND) {
-            self.send(FrameKind::Sync, 0, &[])?;
-            self.last_sync = Some(Instant::now());
+            self.last_sent = self.send(FrameKind::Sync, 0, &[])?;
+            self.last_sync = Some(self.last_sent);
         }
         if self.last_sent.elapsed() > BEAT {
-            self.send(FrameKind::Beat, 0, &[])?;
+            self.last_sent = self.send(FrameKind::Beat, 0, &[])?;
         }
         Ok(())
     }
 
     /// The Stop samples must reach the far side even if it is slow right now (stopped, busy):
     /// say them again until it answers Bye.
-    fn say_stops(&mut self) -> Result<()> {
+    fn say_stops(&self) -> Result<()> {
         let (token, build) = (self.spec.run_token, self.spec.build_id);
         let t = Instant::now();
         let mut sent = Instant::now();
@@ -307,11 +303,7 @@ impl WorldSide {
                 }
             }
             if sent.elapsed() > RESEND {
-                let stops = std::mem::take(&mut self.stops);
-                let r = self.send(FrameKind::Down, 0, &stops);
-                self.stops = stops;
-                r?;
-                sent = Instant::now();
+                sent = self.send(FrameKind::Down, 0, &self.stops)?;
             }
             std::thread::sleep(Duration::from_millis(1));
         }

@@ -293,15 +293,15 @@ impl RecordingReader {
         }
     }
 
-    /// Bytes after the current record's 8-byte head, looking at the file again when the
-    /// cached length says too few (it may still be being written).
-    fn bytes_left(&mut self) -> Result<u64, RecordingError> {
-        let after_head = self.offset + 8;
-        if self.file_len < after_head || self.file_len - after_head < codec::MAX_RECORD as u64 {
+    /// Whether `len` bytes follow the current record's 8-byte head. The file is looked at again
+    /// only when the length known says too few (a recording still being written grows).
+    fn file_holds(&mut self, len: u64) -> Result<bool, RecordingError> {
+        let end = self.offset + 8 + len;
+        if self.file_len < end {
             let meta = self.input.get_ref().metadata();
             self.file_len = meta.map_err(|source| RecordingError::Io { path: self.path.clone(), source })?.len();
         }
-        Ok(self.file_len.saturating_sub(after_head))
+        Ok(self.file_len >= end)
     }
 
     /// Capacity of the reused record buffer (bytes): never more than the largest record read.
@@ -329,7 +329,7 @@ impl RecordingReader {
         // A length field is trusted only as far as the file reaches: a corrupt one must not
         // allocate up to MAX_RECORD before the CRC can refuse it. Past the end it reads as a
         // file cut inside a record, as the truncated file it most likely is.
-        if len as u64 > self.bytes_left()? {
+        if !self.file_holds(len as u64)? {
             return Ok(Next::Truncated);
         }
         let mut body = std::mem::take(&mut self.body);
