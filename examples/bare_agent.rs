@@ -23,12 +23,12 @@ fn main() -> Result<()> {
     let [run, id] = args.as_slice() else { bail!("usage: bare_agent RUN_ID MRV_ID (e.g. bare_agent demo 5)") };
     let id: u32 = id.parse().with_context(|| format!("MRV_ID `{id}`: expected an integer ≥ 0"))?;
 
-    // 1. The run's namespace and its spec: scenario, run token, build.
+    // 1. The run's namespace and its spec: scenario, run token, protocol version.
     let ns = Namespace::new(RunNames::new(run)?)?;
     let reader = SpecReader::open(&ns, &format!("bare-agent-{id}"), Duration::from_secs(30))?;
     let spec = RunSpec::decode(&reader.read(&ns, Duration::from_secs(30))?).map_err(anyhow::Error::msg)?;
-    if spec.build_id != mrv_swarm::build_info::build_id() {
-        bail!("run `{run}` is build {}, this example is build {}", spec.build, mrv_swarm::build_info::build_string());
+    if spec.protocol != ipc::PROTOCOL_VERSION {
+        bail!("run `{run}` speaks protocol {}, this example speaks protocol {}", spec.protocol, ipc::PROTOCOL_VERSION);
     }
     let scenario: Scenario = toml::from_str(&spec.scenario_toml)?;
     let start = InitialConditions::generate(&scenario).mrvs.get(id as usize).cloned();
@@ -41,7 +41,7 @@ fn main() -> Result<()> {
     // 3. Hello: who we are, so the world counts us as joined.
     let mut hello = Command::default();
     hello.header.run_token = spec.run_token;
-    hello.header.build_id = spec.build_id;
+    hello.header.protocol = spec.protocol;
     hello.header.sender = id;
     hello.header.kind = Kind::Hello as u32;
     hello.pid = std::process::id();
@@ -61,7 +61,7 @@ fn main() -> Result<()> {
             }
             let mut cmd = agent.tick(s); // ← your estimator and controller go here
             cmd.header.run_token = spec.run_token;
-            cmd.header.build_id = spec.build_id;
+            cmd.header.protocol = spec.protocol;
             Step::Answer(cmd, s.wake_after)
         })?;
         match step {

@@ -3,8 +3,18 @@
 /// Hash of every workspace source at build time (see `build.rs`).
 pub const BUILD_HEX: &str = env!("MRV_BUILD_ID");
 
-/// Environment variable that makes a process pose as another build (to test refusals).
+/// Environment variable that makes a process pose as another build (to test the bridge's
+/// refusals: its two halves must be one build).
 pub const BUILD_OVERRIDE_ENV: &str = "MRV_BUILD_ID_OVERRIDE";
+
+/// Environment variable that makes a world or agent speak another protocol version (to test
+/// the refusals).
+pub const PROTOCOL_OVERRIDE_ENV: &str = "MRV_PROTOCOL_OVERRIDE";
+
+/// The protocol version this process speaks: [`ipc::PROTOCOL_VERSION`] unless overridden.
+pub fn protocol() -> u32 {
+    std::env::var(PROTOCOL_OVERRIDE_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(ipc::PROTOCOL_VERSION)
+}
 
 fn hex() -> String {
     std::env::var(BUILD_OVERRIDE_ENV)

@@ -230,6 +230,11 @@ pub struct RunArgs {
     /// How long the world waits for all agents to say hello (s).
     #[arg(long, value_name = "S", default_value_t = 60.0, allow_negative_numbers = true)]
     pub join_timeout: f64,
+    /// Run your own program as the agent of every MRV, or of MRVs A..B (`20..39=CMD`): the
+    /// world spawns CMD (split like a shell, no shell) with `MRV_RUN` and `MRV_ID` set, and
+    /// `{run}`, `{id}` in CMD replaced. Repeatable; a later flag wins for the ids it names.
+    #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
+    pub agent_command: Vec<String>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -301,9 +306,13 @@ pub struct BenchArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run only these sections (comma-separated or repeated): engine, lockstep, bridge,
-    /// roundtrip, realtime, startup, ceiling.
+    /// roundtrip, python, realtime, startup, ceiling.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
+    /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv
+    /// `target/python-venv` if there, else `python3`).
+    #[arg(long, value_name = "PATH")]
+    pub python: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -21,7 +21,7 @@ fn rogues(good: &Command) -> Vec<(Command, &'static str)> {
         out.push((c, reason));
     };
     push(&|c| c.header.run_token ^= 0xdead, "wrong_run");
-    push(&|c| c.header.build_id ^= 1, "wrong_build");
+    push(&|c| c.header.protocol += 1, "wrong_protocol");
     push(&|c| c.header.kind = 99, "wrong_kind");
     push(&|c| c.header.sender = 999, "unknown_sender");
     push(&|c| c.header.sender = 4, "wrong_sender");
@@ -81,12 +81,16 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
     // Hellos that must be refused, then the real one.
     let mut hello = Command::default();
     hello.header.run_token = spec.run_token;
-    hello.header.build_id = spec.build_id;
+    hello.header.protocol = spec.protocol;
     hello.header.sender = 5;
     hello.header.kind = Kind::Hello as u32;
     hello.pid = std::process::id();
     hello.scenario_hash = scenario_hash(&spec.scenario_toml);
-    for f in [|h: &mut Command| h.header.run_token ^= 1, |h: &mut Command| h.scenario_hash ^= 1] {
+    for f in [
+        |h: &mut Command| h.header.run_token ^= 1,
+        |h: &mut Command| h.scenario_hash ^= 1,
+        |h: &mut Command| h.header.protocol += 1,
+    ] {
         let mut bad = hello;
         f(&mut bad);
         ports.send(&bad).expect("send");
@@ -104,7 +108,7 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
                 } else {
                     let mut c = agent.tick(s);
                     c.header.run_token = spec.run_token;
-                    c.header.build_id = spec.build_id;
+                    c.header.protocol = spec.protocol;
                     c.received_ns = monotonic_ns();
                     Some(c)
                 }

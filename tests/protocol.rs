@@ -8,8 +8,10 @@ use std::path::Path;
 
 use ipc::{Command, Header, Kind, Mode, NeighbourObs, SensorSample};
 
-/// `(C struct, Rust struct, field, offset)` of every field, and the size of every struct.
-fn layout() -> (Vec<(&'static str, &'static str, &'static str, usize)>, Vec<(&'static str, &'static str, usize)>) {
+/// `(C struct, Rust struct, field, offset)` of every field, and the size of every struct (also
+/// the reference for the Python kit, `tests/python.rs`).
+pub(crate) fn layout()
+-> (Vec<(&'static str, &'static str, &'static str, usize)>, Vec<(&'static str, &'static str, usize)>) {
     let mut fields = Vec::new();
     let mut sizes = Vec::new();
     macro_rules! fields {
@@ -18,7 +20,7 @@ fn layout() -> (Vec<(&'static str, &'static str, &'static str, usize)>, Vec<(&'s
             $( fields.push(($c, stringify!($t), stringify!($f), offset_of!($t, $f))); )+
         };
     }
-    fields!("mrv_header", Header, run_token, build_id, tick, sender, kind, sent_ns);
+    fields!("mrv_header", Header, run_token, protocol, _reserved, tick, sender, kind, sent_ns);
     fields!("mrv_neighbour_obs", NeighbourObs, range, ahead, left, id, beacon, _pad);
     fields!(
         "mrv_sensor_sample",
@@ -75,7 +77,8 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 21] = [
+    let consts: [(&str, u64); 22] = [
+        ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
         ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
         ("MRV_MAX_NEIGHBOURS", ipc::MAX_NEIGHBOURS as u64),

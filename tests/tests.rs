@@ -12,6 +12,7 @@ mod faults;
 mod hostile;
 mod mc;
 mod protocol;
+mod python;
 mod realtime;
 mod run;
 mod swarm;

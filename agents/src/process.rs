@@ -13,7 +13,7 @@ use crate::Agent;
 #[derive(Debug, Clone, Copy)]
 pub struct LoopConfig {
     pub run_token: u64,
-    pub build_id: u64,
+    pub protocol: u32,
     pub scenario_hash: u64,
     pub world_pid: u32,
     /// The world spawned this agent: when it dies the kernel re-parents the agent (before it
@@ -40,7 +40,7 @@ pub enum Exit {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct LoopStats {
     pub ticks: u64,
-    /// Samples of another run or build, or repeated ticks: ignored.
+    /// Samples of another run or protocol, or repeated ticks: ignored.
     pub ignored: u64,
 }
 
@@ -74,7 +74,8 @@ pub fn run(
 ) -> Result<(Exit, LoopStats), TransportError> {
     let header = Header {
         run_token: cfg.run_token,
-        build_id: cfg.build_id,
+        protocol: cfg.protocol,
+        _reserved: 0,
         tick: 0,
         sender: agent.id(),
         kind: Kind::Hello as u32,
@@ -96,7 +97,7 @@ pub fn run(
         while let Some(outcome) = ports.receive(|s| {
             let received_ns = monotonic_ns();
             let h = &s.header;
-            if h.run_token != cfg.run_token || h.build_id != cfg.build_id {
+            if h.run_token != cfg.run_token || h.protocol != cfg.protocol {
                 return Err(());
             }
             if h.kind == Kind::Stop as u32 {
@@ -107,7 +108,7 @@ pub fn run(
             }
             let mut cmd = agent.tick(s);
             cmd.header.run_token = cfg.run_token;
-            cmd.header.build_id = cfg.build_id;
+            cmd.header.protocol = cfg.protocol;
             cmd.received_ns = received_ns;
             Ok(Some((cmd, s.wake_after)))
         })? {

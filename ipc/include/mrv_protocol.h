@@ -14,6 +14,9 @@
 extern "C" {
 #endif
 
+/* The protocol version this header describes: Header.protocol and the spec's "protocol". */
+#define MRV_PROTOCOL_VERSION 1u
+
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
 /* SensorSample.wake_after when the world polls and needs no wake-up. */
@@ -51,7 +54,8 @@ enum mrv_mode {
 /* Carried by every message. 40 bytes. */
 struct mrv_header {
     uint64_t run_token; /* random per run; another run's message is dropped */
-    uint64_t build_id;  /* world and agent must match */
+    uint32_t protocol;  /* MRV_PROTOCOL_VERSION; another version is dropped */
+    uint32_t _reserved; /* zero */
     uint64_t tick;      /* the tick the message belongs to */
     uint32_t sender;    /* MRV id, or MRV_WORLD_ID */
     uint32_t kind;      /* enum mrv_kind */

@@ -5,6 +5,11 @@ use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 pub use model::scenario::MAX_NEIGHBOURS;
 
+/// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
+/// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
+/// bumped with any change to a layout, a rule or the spec's fields.
+pub const PROTOCOL_VERSION: u32 = 1;
+
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
 /// [`SensorSample::wake_after`] when the world polls for answers and needs no wake-up.
@@ -44,8 +49,10 @@ impl Kind {
 pub struct Header {
     /// Random token of this run; a message with another token is dropped.
     pub run_token: u64,
-    /// Identifies the executable build; world and agents must match.
-    pub build_id: u64,
+    /// [`PROTOCOL_VERSION`] of the sender; a message of another version is dropped.
+    pub protocol: u32,
+    /// Zero (reserved for flags of a later protocol version).
+    pub _reserved: u32,
     /// Tick the message belongs to.
     pub tick: u64,
     /// MRV id of the sending agent, or [`WORLD_ID`].
@@ -276,7 +283,7 @@ impl Command {
 const _: () = {
     use std::mem::{offset_of, size_of};
     assert!(size_of::<Header>() == 40);
-    assert!(offset_of!(Header, build_id) == 8 && offset_of!(Header, tick) == 16);
+    assert!(offset_of!(Header, protocol) == 8 && offset_of!(Header, _reserved) == 12 && offset_of!(Header, tick) == 16);
     assert!(offset_of!(Header, sender) == 24 && offset_of!(Header, kind) == 28 && offset_of!(Header, sent_ns) == 32);
     assert!(size_of::<NeighbourObs>() == 32);
     assert!(offset_of!(NeighbourObs, ahead) == 8 && offset_of!(NeighbourObs, left) == 16);

@@ -3,6 +3,7 @@
 //! | service | pattern | publishers / notifiers → subscribers / listeners |
 //! |---|---|---|
 //! | run spec | `mrv/<run>/spec` | world → every agent (history 1, so late joiners get it) |
+//! | run spec (JSON) | `mrv/<run>/spec.json` | world → agents of other languages (history 1) |
 //! | sensors | `mrv/<run>/agent/<i>/sensors` | world → agent `i`, once per tick |
 //! | agent wake | `mrv/<run>/agent/<i>/wake` (event) | world → agent `i` |
 //! | command | `mrv/<run>/agent/<i>/command` | agent `i` (exactly one publisher) → world |
@@ -46,6 +47,11 @@ impl RunNames {
 
     pub fn spec(&self) -> String {
         format!("mrv/{}/spec", self.run)
+    }
+
+    /// The same spec as JSON, with each MRV's initial state, estimate and `P₀`.
+    pub fn spec_json(&self) -> String {
+        format!("mrv/{}/spec.json", self.run)
     }
 
     pub fn sensors(&self, id: u32) -> String {

@@ -84,6 +84,20 @@ impl Namespace {
         (alive, dead)
     }
 
+    /// Names of this run's live nodes (`world`, `agent-3`, …); `?` where the details cannot be
+    /// read.
+    pub fn live_node_names(&self) -> Vec<String> {
+        use iceoryx2::node::NodeView;
+        let mut names = Vec::new();
+        let _ = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Alive(view) = state {
+                names.push(view.details().as_ref().map_or_else(|| "?".to_string(), |d| d.name().to_string()));
+            }
+            CallbackProgression::Continue
+        });
+        names
+    }
+
     /// Every file of this run: `/dev/shm/<prefix>*` (the root path is one of them).
     pub fn files(&self) -> Vec<PathBuf> {
         run_files(&self.names.prefix(), Path::new(&self.names.root_path()))

@@ -46,10 +46,42 @@ pub fn mrv_of(event: EventId) -> Option<u32> {
     event.as_value().checked_sub(1).map(|v| v as u32)
 }
 
+/// Creates a spec service (1 publisher, history 1) and publishes `bytes` on it once.
+fn spec_publisher(
+    node: &Node<Svc>,
+    name: &str,
+    n: usize,
+    bytes: &[u8],
+    taken: &dyn Fn(String) -> TransportError,
+) -> Result<Publisher<Svc, [u8], ()>, TransportError> {
+    let service = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(1)
+        .max_subscribers(n + SPARE)
+        .max_nodes(n + 1 + SPARE)
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .create()
+        .map_err(|e| match e {
+            PublishSubscribeCreateError::AlreadyExists => taken(name.to_string()),
+            other => iox("creating", name, other),
+        })?;
+    let publisher = service
+        .publisher_builder()
+        .initial_max_slice_len(bytes.len().max(1))
+        .create()
+        .map_err(|e| iox("publishing on", name, e))?;
+    let sample = publisher.loan_slice_uninit(bytes.len()).map_err(|e| iox("loaning on", name, e))?;
+    sample.write_from_slice(bytes).send().map_err(|e| iox("sending on", name, e))?;
+    Ok(publisher)
+}
+
 /// The world's side of a run.
 pub struct WorldPorts {
     pub node: Node<Svc>,
     _spec: Publisher<Svc, [u8], ()>,
+    _spec_json: Publisher<Svc, [u8], ()>,
     sensors: Vec<Publisher<Svc, SensorSample, ()>>,
     wake_agent: Vec<Notifier<Svc>>,
     commands: Vec<Subscriber<Svc, Command, ()>>,
@@ -57,33 +89,15 @@ pub struct WorldPorts {
 }
 
 impl WorldPorts {
-    /// Creates every service of a run of `n` MRVs and publishes the run spec.
-    pub fn create(ns: &Namespace, n: usize, spec: &[u8]) -> Result<Self, TransportError> {
+    /// Creates every service of a run of `n` MRVs and publishes the run spec (bincode, for
+    /// `swarm agent`, and JSON, for agents in other languages).
+    pub fn create(ns: &Namespace, n: usize, spec: &[u8], spec_json: &[u8]) -> Result<Self, TransportError> {
         let names = ns.names();
         let node = ns.node("world")?;
         let taken = |service: String| TransportError::RunTaken { run: names.run().to_string(), service };
 
-        let spec_name = names.spec();
-        let spec_service = node
-            .service_builder(&service_name(&spec_name)?)
-            .publish_subscribe::<[u8]>()
-            .max_publishers(1)
-            .max_subscribers(n + SPARE)
-            .max_nodes(n + 1 + SPARE)
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .create()
-            .map_err(|e| match e {
-                PublishSubscribeCreateError::AlreadyExists => taken(spec_name.clone()),
-                other => iox("creating", &spec_name, other),
-            })?;
-        let spec_pub = spec_service
-            .publisher_builder()
-            .initial_max_slice_len(spec.len().max(1))
-            .create()
-            .map_err(|e| iox("publishing on", &spec_name, e))?;
-        let sample = spec_pub.loan_slice_uninit(spec.len()).map_err(|e| iox("loaning on", &spec_name, e))?;
-        sample.write_from_slice(spec).send().map_err(|e| iox("sending on", &spec_name, e))?;
+        let spec_pub = spec_publisher(&node, &names.spec(), n, spec, &taken)?;
+        let spec_json_pub = spec_publisher(&node, &names.spec_json(), n, spec_json, &taken)?;
 
         let wake_name = names.world_wake();
         let wake_service = node
@@ -147,7 +161,7 @@ impl WorldPorts {
                     .map_err(|e| iox("subscribing to", &c, e))?,
             );
         }
-        Ok(Self { node, _spec: spec_pub, sensors, wake_agent, commands, wake_world })
+        Ok(Self { node, _spec: spec_pub, _spec_json: spec_json_pub, sensors, wake_agent, commands, wake_world })
     }
 
     pub fn len(&self) -> usize {
@@ -160,6 +174,7 @@ impl WorldPorts {
     pub fn offer_spec(&self) {
         use iceoryx2::port::update_connections::UpdateConnections;
         let _ = self._spec.update_connections();
+        let _ = self._spec_json.update_connections();
     }
 
     pub fn is_empty(&self) -> bool {
@@ -419,7 +434,7 @@ mod tests {
         let ns = Namespace::new(RunNames::new(&run).expect("run id")).expect("namespace");
         let guard = Cleanup(ns.clone());
         {
-            let world = WorldPorts::create(&ns, 1, b"spec").expect("world");
+            let world = WorldPorts::create(&ns, 1, b"spec", b"{}").expect("world");
             let done = std::sync::Arc::new(AtomicBool::new(false));
             let watchdog = {
                 let (ns, done) = (ns.clone(), done.clone());
@@ -452,8 +467,8 @@ mod tests {
         let ns = Namespace::new(RunNames::new(&run).expect("run id")).expect("namespace");
         let guard = Cleanup(ns.clone());
         {
-            let world = WorldPorts::create(&ns, 2, b"spec-bytes").expect("world");
-            assert!(matches!(WorldPorts::create(&ns, 2, b"x"), Err(TransportError::RunTaken { .. })));
+            let world = WorldPorts::create(&ns, 2, b"spec-bytes", b"{}").expect("world");
+            assert!(matches!(WorldPorts::create(&ns, 2, b"x", b"{}"), Err(TransportError::RunTaken { .. })));
             let join = |name: &str| {
                 let reader = SpecReader::open(&ns, name, Duration::from_secs(2)).expect("open spec");
                 for _ in 0..1000 {

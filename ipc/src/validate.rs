@@ -7,7 +7,8 @@ use crate::msg::{Command, Kind, Mode};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandExpectation {
     pub run_token: u64,
-    pub build_id: u64,
+    /// The run's protocol version ([`crate::PROTOCOL_VERSION`]).
+    pub protocol: u32,
     /// The tick the world is waiting for.
     pub tick: u64,
     /// The MRV id whose service this arrived on.
@@ -22,7 +23,9 @@ pub struct CommandExpectation {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DropReason {
     WrongRun,
-    WrongBuild,
+    WrongProtocol,
+    /// A hello for another scenario (its hash is not the run's).
+    WrongScenario,
     WrongKind,
     UnknownSender,
     WrongSender,
@@ -34,9 +37,10 @@ pub enum DropReason {
 }
 
 impl DropReason {
-    pub const ALL: [DropReason; 10] = [
+    pub const ALL: [DropReason; 11] = [
         Self::WrongRun,
-        Self::WrongBuild,
+        Self::WrongProtocol,
+        Self::WrongScenario,
         Self::WrongKind,
         Self::UnknownSender,
         Self::WrongSender,
@@ -51,7 +55,8 @@ impl DropReason {
     pub fn name(self) -> &'static str {
         match self {
             Self::WrongRun => "wrong_run",
-            Self::WrongBuild => "wrong_build",
+            Self::WrongProtocol => "wrong_protocol",
+            Self::WrongScenario => "wrong_scenario",
             Self::WrongKind => "wrong_kind",
             Self::UnknownSender => "unknown_sender",
             Self::WrongSender => "wrong_sender",
@@ -71,8 +76,8 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     if h.run_token != e.run_token {
         return Err(DropReason::WrongRun);
     }
-    if h.build_id != e.build_id {
-        return Err(DropReason::WrongBuild);
+    if h.protocol != e.protocol {
+        return Err(DropReason::WrongProtocol);
     }
     if h.kind != Kind::Command as u32 {
         return Err(DropReason::WrongKind);
@@ -110,12 +115,20 @@ mod tests {
     use proptest::prelude::*;
 
     fn expectation() -> CommandExpectation {
-        CommandExpectation { run_token: 42, build_id: 7, tick: 10, sender: 3, mrv_count: 40, max_track_rate: 1e3 }
+        CommandExpectation { run_token: 42, protocol: 7, tick: 10, sender: 3, mrv_count: 40, max_track_rate: 1e3 }
     }
 
     fn good() -> Command {
         let mut c = Command::default();
-        c.header = Header { run_token: 42, build_id: 7, tick: 10, sender: 3, kind: Kind::Command as u32, sent_ns: 1 };
+        c.header = Header {
+            run_token: 42,
+            protocol: 7,
+            _reserved: 0,
+            tick: 10,
+            sender: 3,
+            kind: Kind::Command as u32,
+            sent_ns: 1,
+        };
         c.track_rates = [1.0, -2.0];
         c
     }
@@ -126,7 +139,7 @@ mod tests {
         assert_eq!(validate_command(&good(), &e), Ok(()));
         let cases: [(fn(&mut Command), DropReason); 9] = [
             (|c| c.header.run_token = 1, DropReason::WrongRun),
-            (|c| c.header.build_id = 1, DropReason::WrongBuild),
+            (|c| c.header.protocol = 1, DropReason::WrongProtocol),
             (|c| c.header.kind = 99, DropReason::WrongKind),
             (|c| c.header.sender = 40, DropReason::UnknownSender),
             (|c| c.header.sender = 4, DropReason::WrongSender),

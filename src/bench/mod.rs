@@ -16,6 +16,7 @@ use world::FaultPlan;
 
 use crate::engine::simulate_ticks;
 use crate::mc::study::builtin;
+use crate::runtime::launcher::AgentCommand;
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
 use baseline::{Wait, iox_fan_out, uds_fan_out};
@@ -53,6 +54,19 @@ fn fig10(n: usize, ticks: u64, extra: &[&str]) -> Result<Scenario> {
     Ok(builtin("fig10", Some("cooperation"), &set)?.remove(0).1)
 }
 
+/// Fig. 2's one MRV for `ticks` ticks, without outputs: the N = 1 round trips.
+fn fig2(ticks: u64, extra: &[&str]) -> Result<Scenario> {
+    let mut set: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    set.extend([
+        "output.tracks=false".into(),
+        "output.recording=false".into(),
+        "output.figures=[]".into(),
+        "output.every=1000000".into(),
+        format!("duration={}", ticks as f64 * 0.01),
+    ]);
+    Ok(builtin("fig2", None, &set)?.remove(0).1)
+}
+
 /// A lockstep (or real-time) multi-process run; returns (ticks/s, tick p50 µs, tick p99 µs,
 /// round-trip p50 µs, round-trip p99 µs, summary).
 fn processes(
@@ -61,8 +75,20 @@ fn processes(
     realtime: Option<f64>,
     dir: &Path,
 ) -> Result<(f64, [f64; 4], crate::output::summary::RunSummary)> {
+    processes_with(s, wake, realtime, dir, Vec::new())
+}
+
+/// [`processes`] with `--agent-command`s.
+fn processes_with(
+    s: &Scenario,
+    wake: Wake,
+    realtime: Option<f64>,
+    dir: &Path,
+    agent_commands: Vec<AgentCommand>,
+) -> Result<(f64, [f64; 4], crate::output::summary::RunSummary)> {
     std::fs::create_dir_all(dir)?;
-    let opts = WorldOptions::spawned(realtime, wake, true);
+    let mut opts = WorldOptions::spawned(realtime, wake, true);
+    opts.agent_commands = agent_commands;
     let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
     let lat: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json"))?)?;
     let us = |stage: &str, q: &str| lat["overall"][stage][q].as_f64().unwrap_or(f64::NAN) / 1e3;
@@ -83,7 +109,8 @@ fn mark(ok: bool) -> &'static str {
 }
 
 /// The sections of `swarm bench`, in the order they run (`--only` picks some).
-pub const SECTIONS: &[&str] = &["engine", "lockstep", "bridge", "roundtrip", "realtime", "startup", "ceiling"];
+pub const SECTIONS: &[&str] =
+    &["engine", "lockstep", "bridge", "roundtrip", "python", "realtime", "startup", "ceiling"];
 
 /// What `swarm bench` measures and where the table goes.
 #[derive(Debug, Clone, Default)]
@@ -94,6 +121,8 @@ pub struct BenchOptions {
     pub out: Option<std::path::PathBuf>,
     /// Only these of [`SECTIONS`] (all when empty).
     pub only: Vec<String>,
+    /// The Python interpreter (with iceoryx2) of the Python-agent rows.
+    pub python: Option<std::path::PathBuf>,
 }
 
 /// Runs the sections asked for and returns the table (markdown).
@@ -120,6 +149,9 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     }
     if wanted("roundtrip") {
         round_trips(&mut out, q, work.path())?;
+    }
+    if wanted("python") {
+        python_agents(&mut out, q, work.path(), args.python.as_deref())?;
     }
     if wanted("realtime") {
         realtime(&mut out, q, work.path())?;
@@ -291,18 +323,7 @@ fn bridge_section(out: &mut String, q: bool, work: &Path, tick40: f64) -> Result
 fn round_trips(out: &mut String, q: bool, work: &Path) -> Result<()> {
     say("round trips");
     let ticks = if q { 500 } else { 5000 };
-    let (_, s1) = builtin(
-        "fig2",
-        None,
-        &[
-            "output.tracks=false".into(),
-            "output.recording=false".into(),
-            "output.figures=[]".into(),
-            "output.every=1000000".into(),
-            format!("duration={}", ticks as f64 * 0.01),
-        ],
-    )?
-    .remove(0);
+    let s1 = fig2(ticks, &[])?;
     let _ = writeln!(out, "| round trip world → agent → world, N = 1 | p50 µs | p99 µs |\n|---|---:|---:|");
     let mut best_p50 = f64::INFINITY;
     let mut best_p99 = f64::INFINITY;
@@ -327,6 +348,114 @@ fn round_trips(out: &mut String, q: bool, work: &Path) -> Result<()> {
         mark(best_p99 <= 15.0),
         uds50 / best_p50,
         mark(uds50 / best_p50 >= 2.0)
+    );
+    Ok(())
+}
+
+/// The report agent in Python and an interpreter that can run it, or why not.
+fn python_agent(python: Option<&Path>) -> Result<(String, String), String> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/report_agent.py");
+    if !script.exists() {
+        return Err(format!("{} is not there (run from a checkout)", script.display()));
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/python-venv/bin/python");
+    let py = match python {
+        Some(p) => p.to_path_buf(),
+        None if venv.exists() => venv,
+        None => "python3".into(),
+    };
+    let ok = std::process::Command::new(&py).args(["-c", "import iceoryx2"]).output();
+    match ok {
+        Ok(o) if o.status.success() => Ok((py.display().to_string(), script.display().to_string())),
+        Ok(_) => Err(format!("{} cannot import iceoryx2 (pip install iceoryx2==0.10.0, or --python)", py.display())),
+        Err(e) => Err(format!("{}: {e}", py.display())),
+    }
+}
+
+fn median3(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+/// 4b. Agents in Python: the N = 1 round trip against the Rust agent's, and fig10 with 40
+/// Python agents; three runs each (one with `--quick`), median and spread.
+fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) -> Result<()> {
+    say("Python agents");
+    let (py, script) = match python_agent(python) {
+        Ok(v) => v,
+        Err(why) => {
+            let _ = writeln!(out, "Python agent rows skipped: {why}.\n");
+            return Ok(());
+        }
+    };
+    let command = || -> Result<AgentCommand> { Ok(AgentCommand { ids: None, argv: vec![py.clone(), script.clone()] }) };
+    let runs = if q { 1 } else { 3 };
+    let ticks = if q { 500 } else { 3000 };
+    let s1 = fig2(ticks, &["measurement=truth"])?;
+    let _ = writeln!(
+        out,
+        "| round trip, N = 1, {runs} runs of {ticks} ticks | Rust agent p50 / p99 µs | Python agent p50 / p99 µs | Python adds (p50, median) |\n|---|---:|---:|---:|"
+    );
+    let mut added_block = f64::NAN;
+    for wake in [Wake::Block, Wake::Auto] {
+        let (mut rust, mut pyt) = (Vec::new(), Vec::new());
+        for r in 0..runs {
+            let tag = format!("{wake}-{r}").replace(':', "_");
+            let (_, a, _) = processes(&s1, wake, None, &work.join(format!("py-rust-{tag}")))?;
+            let (_, b, _) = processes_with(&s1, wake, None, &work.join(format!("py-py-{tag}")), vec![command()?])?;
+            rust.push((a[2], a[3]));
+            pyt.push((b[2], b[3]));
+        }
+        let mut adds: Vec<f64> = rust.iter().zip(&pyt).map(|(a, b)| b.0 - a.0).collect();
+        let (add, lo, hi) = median3(&mut adds);
+        if wake == Wake::Block {
+            added_block = add;
+        }
+        let cell = |v: &[(f64, f64)]| v.iter().map(|(p, q)| format!("{p:.1} / {q:.1}")).collect::<Vec<_>>().join(", ");
+        let _ = writeln!(out, "| `--wake {wake}` | {} | {} | {add:.1} µs ({lo:.1}…{hi:.1}) |", cell(&rust), cell(&pyt));
+    }
+    let _ = writeln!(
+        out,
+        "\nTarget: a Python agent adds ≤ 30 µs p50 (`block`: {added_block:.1} µs, {})\n",
+        mark(added_block <= 30.0)
+    );
+
+    let s40 = {
+        let mut s =
+            builtin("fig10", Some("cooperation"), &["output.recording=false".into(), "output.figures=[]".into()])?
+                .remove(0)
+                .1;
+        s.output.tracks = false;
+        s
+    };
+    let _ = writeln!(
+        out,
+        "| fig10, N = 40, lockstep, {} ticks, {runs} runs | wall s (start + join + ticks), median (spread) | of which ticks s | ticks/s |\n|---|---:|---:|---:|",
+        s40.ticks() + 1
+    );
+    let mut py_wall = f64::NAN;
+    for (label, cmds) in [("40 Rust agents", Vec::new()), ("40 Python agents", vec![command()?])] {
+        let (mut wall, mut loop_s, mut tps) = (Vec::new(), Vec::new(), Vec::new());
+        for r in 0..runs {
+            let dir = work.join(format!("py40-{}-{r}", cmds.len()));
+            let t = Instant::now();
+            let (t_s, _, summary) = processes_with(&s40, Wake::Auto, None, &dir, cmds.clone())?;
+            wall.push(t.elapsed().as_secs_f64());
+            loop_s.push(summary.timing.wall_s);
+            tps.push(t_s);
+        }
+        let (w, wlo, whi) = median3(&mut wall);
+        let (l, _, _) = median3(&mut loop_s);
+        let (t, _, _) = median3(&mut tps);
+        if !cmds.is_empty() {
+            py_wall = w;
+        }
+        let _ = writeln!(out, "| {label} | {w:.2} ({wlo:.2}…{whi:.2}) | {l:.2} | {t:.0} |");
+    }
+    let _ = writeln!(
+        out,
+        "\nTarget: fig10 with 40 Python agents in ≤ 5 s wall ({py_wall:.2} s, {})\n",
+        mark(py_wall <= 5.0)
     );
     Ok(())
 }

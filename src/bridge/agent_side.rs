@@ -180,7 +180,8 @@ impl<'a> LocalRun<'a> {
         spec.wake = ipc::Wake::Block;
         let ns = claim_namespace(o.local_run)?;
         let files = FilesGuard(ns.clone());
-        let ports = WorldPorts::create(&ns, n, &spec.encode()?).context("creating the local services")?;
+        let ports =
+            WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).context("creating the local services")?;
         let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block)?;
         for &id in ids {
             if let Err(e) = sup.spawn(id).with_context(|| format!("spawning agent {id}")) {

@@ -62,20 +62,22 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             return Err(bad_input(format!("agent {id}: {e}")));
         }
     };
+    let mine = crate::build_info::protocol();
     let spec = RunSpec::decode(&bytes).map_err(|e| {
         bad_input(format!(
-            "agent {id}: cannot read the spec of run `{}` ({e}): is the world a different build?",
-            args.run
+            "agent {id}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",
+            args.run,
+            mine
         ))
     })?;
-    let mine = crate::build_info::build_id();
-    if spec.build_id != mine {
+    if spec.protocol != mine {
         return Err(bad_input(format!(
-            "agent {id}: the world of run `{}` runs build {}, this agent is build {}; refusing to join",
-            args.run,
-            spec.build,
-            crate::build_info::build_string()
+            "agent {id}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
+            args.run, spec.protocol
         )));
+    }
+    if spec.build_id != crate::build_info::build_id() {
+        tracing::debug!("agent {id}: world build {}, this agent {}", spec.build, crate::build_info::build_string());
     }
     let scenario: Scenario = toml::from_str(&spec.scenario_toml)
         .map_err(|e| bad_input(format!("agent {id}: the run's scenario does not parse: {e}")))?;
@@ -101,7 +103,7 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     let wake = if args.wake == Wake::Auto { spec.wake } else { args.wake };
     let cfg = LoopConfig {
         run_token: spec.run_token,
-        build_id: spec.build_id,
+        protocol: spec.protocol,
         scenario_hash: scenario_hash(&spec.scenario_toml),
         world_pid: spec.world_pid,
         world_is_parent: std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<u32>().ok()) == Some(spec.world_pid),

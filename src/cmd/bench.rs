@@ -14,6 +14,7 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
         quick: a.quick,
         out: a.out.clone(),
         only: a.only.iter().flat_map(|s| s.split(',')).map(|s| s.trim().to_string()).collect(),
+        python: a.python.clone(),
     };
     print!("{}", crate::bench::run(&o)?);
     Ok(ExitCode::SUCCESS)

@@ -11,6 +11,7 @@ use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
+use crate::runtime::launcher::AgentCommand;
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
 
@@ -98,6 +99,31 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         }
         std::fs::metadata(path).map_err(|e| bad_input(format!("--zenoh-config {}: {e}", path.display())))?;
     }
+    let agent_commands = args
+        .agent_command
+        .iter()
+        .map(|v| AgentCommand::parse(v).map_err(|e| bad_input(format!("--agent-command {v}: {e}"))))
+        .collect::<Result<Vec<_>>>()?;
+    if !spawn && !agent_commands.is_empty() {
+        return Err(bad_input("--agent-command: `swarm world` does not start agents; use `swarm run`"));
+    }
+    for (_, s) in &loaded.runs {
+        let n = InitialConditions::generate(s).mrvs.len() as u32;
+        for (c, v) in agent_commands.iter().zip(&args.agent_command) {
+            if let Some((_, b)) = c.ids
+                && b >= n
+            {
+                return Err(bad_input(format!("--agent-command {v}: agent {b} does not exist (MRVs 0..{})", n - 1)));
+            }
+            if let Some(id) = remote.iter().find(|&&id| c.covers(id))
+                && c.ids.is_some()
+            {
+                return Err(bad_input(format!(
+                    "--agent-command {v}: agent {id} is in --remote-agents (started elsewhere), so the world cannot spawn it"
+                )));
+            }
+        }
+    }
     if !spawn && args.restart_after.is_some() {
         return Err(bad_input("--restart-after: `swarm world` does not start agents; restart them by hand"));
     }
@@ -124,6 +150,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             listen: args.listen.clone(),
             zenoh_config: args.zenoh_config.clone(),
             runs_after: runs_left,
+            agent_commands: agent_commands.clone(),
             quiet: args.output.quiet,
         };
         run_world(s, variant, &origin, dir, &opts, &plan, stop)

@@ -24,6 +24,52 @@ use world::process_link::Supervisor;
 /// it (`swarm agent` sets `PR_SET_PDEATHSIG` and checks its parent).
 pub const PARENT_ENV: &str = "MRV_WORLD_PID";
 
+/// Set for a program of `--agent-command`: the run id and the MRV id it runs.
+pub const RUN_ENV: &str = "MRV_RUN";
+pub const ID_ENV: &str = "MRV_ID";
+
+/// `--agent-command [A..B=]CMD`: the program that runs MRVs `A..=B` (every MRV without a range).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentCommand {
+    pub ids: Option<(u32, u32)>,
+    /// CMD split like a shell (quotes, escapes), `{run}` and `{id}` still in place.
+    pub argv: Vec<String>,
+}
+
+impl AgentCommand {
+    /// Parses the flag's value; the error names what was expected.
+    pub fn parse(value: &str) -> Result<Self, String> {
+        let (ids, cmd) = match value.split_once('=') {
+            Some((range, cmd)) if !range.is_empty() && range.chars().all(|c| c.is_ascii_digit() || c == '.') => {
+                let parse = |v: &str| v.parse::<u32>().map_err(|_| format!("`{range}`: expected A..B or an id"));
+                let ids = match range.split_once("..") {
+                    Some((a, b)) => (parse(a)?, parse(b)?),
+                    None => (parse(range)?, parse(range)?),
+                };
+                if ids.1 < ids.0 {
+                    return Err(format!("`{range}`: the range is empty"));
+                }
+                (Some(ids), cmd)
+            }
+            _ => (None, value),
+        };
+        let argv = shlex::split(cmd).ok_or_else(|| format!("`{cmd}`: unbalanced quotes or a trailing backslash"))?;
+        if argv.is_empty() {
+            return Err("no program given (expected [A..B=]CMD, e.g. 20..39='python3 agent.py')".into());
+        }
+        Ok(Self { ids, argv })
+    }
+
+    pub fn covers(&self, id: u32) -> bool {
+        self.ids.is_none_or(|(a, b)| (a..=b).contains(&id))
+    }
+
+    /// The command line for MRV `id` of run `run`.
+    pub fn argv_for(&self, run: &str, id: u32) -> Vec<String> {
+        self.argv.iter().map(|a| a.replace("{run}", run).replace("{id}", &id.to_string())).collect()
+    }
+}
+
 /// How one agent's process is known to the world.
 enum Proc {
     /// Not started (parked MRV, or not yet spawned).
@@ -46,6 +92,8 @@ pub struct AgentSupervisor {
     ns: Namespace,
     procs: Vec<Proc>,
     bridge: Option<Bridge>,
+    /// `--agent-command`s, in the order given (the last that covers an id wins).
+    commands: Vec<AgentCommand>,
     /// Every descriptor the world holds is close-on-exec (see [`close_on_exec_all`]).
     fds_sealed: bool,
 }
@@ -146,6 +194,7 @@ impl AgentSupervisor {
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
             bridge: None,
+            commands: Vec::new(),
             fds_sealed: false,
         })
     }
@@ -193,20 +242,47 @@ impl AgentSupervisor {
         self.procs[id as usize] = Proc::Remote;
     }
 
-    /// Spawns `swarm agent --run R --id I` as a child.
+    /// Sets the `--agent-command`s that replace `swarm agent` for the ids they cover.
+    pub fn set_commands(&mut self, commands: Vec<AgentCommand>) {
+        self.commands = commands;
+    }
+
+    /// The program of MRV `id`, if `--agent-command` names one.
+    pub fn command_of(&self, id: u32) -> Option<&AgentCommand> {
+        self.commands.iter().rev().find(|c| c.covers(id))
+    }
+
+    /// Spawns `swarm agent --run R --id I` (or the `--agent-command` for `id`) as a child.
     pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
         if !self.fds_sealed {
             close_on_exec_all();
             self.fds_sealed = true;
         }
-        let mut cmd = Command::new(&self.exe);
-        cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
-            .env(PARENT_ENV, std::process::id().to_string())
+        let mut cmd = match self.command_of(id) {
+            Some(c) => {
+                let argv = c.argv_for(&self.run, id);
+                let mut cmd = Command::new(&argv[0]);
+                // A user's program may print: its output goes to the world's stderr, not lost.
+                use std::os::fd::AsFd;
+                let stdout = std::io::stderr().as_fd().try_clone_to_owned()?;
+                cmd.args(&argv[1..]).env(RUN_ENV, &self.run).env(ID_ENV, id.to_string()).stdout(Stdio::from(stdout));
+                cmd
+            }
+            None => {
+                let mut cmd = Command::new(&self.exe);
+                cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
+                    .stdout(Stdio::null());
+                cmd
+            }
+        };
+        cmd.env(PARENT_ENV, std::process::id().to_string())
             .process_group(0)
             .stdin(Stdio::null())
-            .stdout(Stdio::null())
             .stderr(Stdio::inherit());
-        let child = cmd.spawn()?;
+        let child = cmd.spawn().map_err(|e| match self.command_of(id) {
+            Some(c) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", c.argv.join(" "))),
+            None => e,
+        })?;
         self.procs[id as usize] = Proc::Child(child);
         Ok(())
     }

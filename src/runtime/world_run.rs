@@ -41,6 +41,8 @@ pub struct WorldOptions {
     pub zenoh_config: Option<std::path::PathBuf>,
     /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
     pub runs_after: u32,
+    /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
+    pub agent_commands: Vec<super::launcher::AgentCommand>,
     pub quiet: bool,
 }
 
@@ -60,6 +62,7 @@ impl WorldOptions {
             listen: None,
             zenoh_config: None,
             runs_after: 0,
+            agent_commands: Vec::new(),
             quiet: true,
         }
     }
@@ -74,19 +77,26 @@ impl Drop for FilesGuard {
     }
 }
 
-/// Prepares the namespace of `run_id`: refuses a live run, clears what a dead one left.
+/// Prepares the namespace of `run_id`: refuses a live run, clears what a dead one left. Agents
+/// already waiting for this run (started by hand before their world) are live nodes too, but
+/// not a run: they are left alone, and only dead nodes are cleaned.
 pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
     let names = RunNames::new(run_id).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
     if !ns.files().is_empty() {
-        let (alive, _dead) = ns.node_counts();
-        if alive > 0 {
+        let alive = ns.live_node_names();
+        if alive.is_empty() {
+            let n = ns.remove_files();
+            tracing::info!("removed {n} files left by a dead run `{run_id}`");
+        } else if alive.iter().all(|name| name.starts_with("agent-")) {
+            let dead = ns.cleanup_dead_nodes();
+            tracing::info!("{} agents already wait for run `{run_id}` ({dead} dead nodes cleaned)", alive.len());
+        } else {
             return Err(bad_input(format!(
-                "--run {run_id}: a run with this id is live ({alive} live iceoryx2 nodes); choose another id or stop it"
+                "--run {run_id}: a run with this id is live ({} live iceoryx2 nodes); choose another id or stop it",
+                alive.len()
             )));
         }
-        let n = ns.remove_files();
-        tracing::info!("removed {n} files left by a dead run `{run_id}`");
     }
     Ok(ns)
 }
@@ -115,6 +125,7 @@ pub fn run_world(
     let toml_text = crate::scenario_source::to_toml(s)?;
     let spec = RunSpec {
         format: SPEC_FORMAT,
+        protocol: crate::build_info::protocol(),
         build: crate::build_info::build_string(),
         build_id: crate::build_info::build_id(),
         run_token: fresh_token(),
@@ -125,7 +136,7 @@ pub fn run_world(
         runs_after: opts.runs_after,
     };
     let t_services = Instant::now();
-    let ports = WorldPorts::create(&ns, n, &spec.encode()?).map_err(|e| match e {
+    let ports = WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).map_err(|e| match e {
         // Two worlds started at the same moment: the later one finds out here.
         ipc::TransportError::RunTaken { .. } => {
             bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
@@ -134,6 +145,7 @@ pub fn run_world(
     })?;
     tracing::debug!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
     let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto).context("locating the swarm executable")?;
+    sup.set_commands(opts.agent_commands.clone());
 
     let started = Instant::now();
     for &id in &agent_ids {
@@ -172,7 +184,7 @@ pub fn run_world(
     }
     let cfg = LinkConfig {
         run_token: spec.run_token,
-        build_id: spec.build_id,
+        protocol: spec.protocol,
         scenario_hash: spec.scenario_hash,
         mrvs: n as u32,
         deadline: opts.deadline,

@@ -42,7 +42,8 @@ pub trait Supervisor {
 #[derive(Debug, Clone, Copy)]
 pub struct LinkConfig {
     pub run_token: u64,
-    pub build_id: u64,
+    /// The run's [`ipc::PROTOCOL_VERSION`].
+    pub protocol: u32,
     pub scenario_hash: u64,
     pub mrvs: u32,
     /// Lockstep: an agent that has not answered after this long is silent.
@@ -88,6 +89,8 @@ pub struct ProcessLink<'a> {
     pub refused: u64,
     pub profile: Option<Profile>,
     joined: Vec<bool>,
+    /// Why each agent's last hello was refused (protocol or scenario), for the join error.
+    refusals: Vec<Option<String>>,
     pub(crate) waiting: Vec<bool>,
     pub(crate) silent: Vec<bool>,
     dead: Vec<bool>,
@@ -117,6 +120,7 @@ impl<'a> ProcessLink<'a> {
             refused: 0,
             profile: None,
             joined: vec![false; n],
+            refusals: vec![None; n],
             waiting: vec![false; n],
             silent: vec![false; n],
             dead: vec![false; n],
@@ -134,7 +138,7 @@ impl<'a> ProcessLink<'a> {
     pub(crate) fn expectation(&self, id: u32, tick: u64) -> CommandExpectation {
         CommandExpectation {
             run_token: self.cfg.run_token,
-            build_id: self.cfg.build_id,
+            protocol: self.cfg.protocol,
             tick,
             sender: id,
             mrv_count: self.cfg.mrvs,
@@ -146,6 +150,17 @@ impl<'a> ProcessLink<'a> {
         *self.dropped.entry(r).or_default() += 1;
     }
 
+    /// Refuses agent `id`'s hello with one line in the log (once per reason). The agent gets
+    /// no Stop: a well-behaved agent has refused the run itself on reading the spec, and a
+    /// Stop would also end an agent whose next hello is right.
+    fn refuse(&mut self, id: u32, pid: u32, why: String) {
+        let i = id as usize;
+        if self.refusals[i].as_deref() != Some(why.as_str()) {
+            tracing::warn!("refused agent {id} (pid {pid}): {why}");
+            self.refusals[i] = Some(why);
+        }
+    }
+
     /// Handles one message from agent `id`'s command service while tick `tick` is open.
     fn handle(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
         let i = id as usize;
@@ -154,13 +169,32 @@ impl<'a> ProcessLink<'a> {
             if h.run_token != self.cfg.run_token {
                 return self.drop_reason(DropReason::WrongRun);
             }
-            if h.build_id != self.cfg.build_id || c.scenario_hash != self.cfg.scenario_hash {
-                return self.drop_reason(DropReason::WrongBuild);
-            }
             if h.sender != id {
                 return self.drop_reason(DropReason::WrongSender);
             }
+            let refusal = if h.protocol != self.cfg.protocol {
+                Some((
+                    DropReason::WrongProtocol,
+                    format!("it speaks protocol {}, this world speaks protocol {}", h.protocol, self.cfg.protocol),
+                ))
+            } else if c.scenario_hash != self.cfg.scenario_hash {
+                Some((
+                    DropReason::WrongScenario,
+                    format!(
+                        "its scenario hash is {:016x}, the run's is {:016x}",
+                        c.scenario_hash, self.cfg.scenario_hash
+                    ),
+                ))
+            } else {
+                None
+            };
+            if let Some((reason, why)) = refusal {
+                self.drop_reason(reason);
+                self.refuse(id, c.pid, why);
+                return;
+            }
             self.joined[i] = true;
+            self.refusals[i] = None;
             self.stats[i].pid = Some(c.pid);
             self.sup.hello(id, c.pid);
             return;
@@ -256,24 +290,31 @@ impl<'a> ProcessLink<'a> {
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
             if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.joined[*id as usize]) {
-                return Err(LinkError::Agents(format!(
-                    "agent {id} ended ({how}) before it joined the run; its message is above"
-                )));
+                return Err(LinkError::Agents(match &self.refusals[*id as usize] {
+                    Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
+                    None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
+                }));
             }
             if self.stop.load(Ordering::Relaxed) {
                 return Err(LinkError::Interrupted("agents were joining"));
             }
             if started.elapsed() > self.cfg.join_timeout {
                 let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.joined[id as usize]).collect();
+                let refused: Vec<String> = missing
+                    .iter()
+                    .filter_map(|&id| self.refusals[id as usize].as_ref().map(|why| format!("agent {id}: {why}")))
+                    .collect();
+                let why =
+                    if refused.is_empty() { String::new() } else { format!(" (refused: {})", refused.join("; ")) };
                 return Err(LinkError::Agents(format!(
-                    "agents {missing:?} did not join within {:.0} s",
+                    "agents {missing:?} did not join within {:.0} s{why}",
                     self.cfg.join_timeout.as_secs_f64()
                 )));
             }
         }
     }
 
-    /// Publishes tick `tick`'s samples to `to` (stamped with run token, build and send time).
+    /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time).
     pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
         self.tick_started = Instant::now();
         if self.last_offer.elapsed() > OFFER_EVERY {
@@ -292,7 +333,7 @@ impl<'a> ProcessLink<'a> {
         for &id in to {
             let mut s = samples[id as usize];
             s.header.run_token = self.cfg.run_token;
-            s.header.build_id = self.cfg.build_id;
+            s.header.protocol = self.cfg.protocol;
             s.header.tick = tick;
             s.header.sent_ns = monotonic_ns();
             s.wake_after = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
@@ -332,7 +373,7 @@ impl<'a> ProcessLink<'a> {
     pub fn stop_all(&mut self) {
         let mut s = SensorSample::default();
         s.header.run_token = self.cfg.run_token;
-        s.header.build_id = self.cfg.build_id;
+        s.header.protocol = self.cfg.protocol;
         s.header.kind = Kind::Stop as u32;
         for id in 0..self.cfg.mrvs {
             if self.joined[id as usize] && !self.dead[id as usize] {

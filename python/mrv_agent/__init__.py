@@ -1,0 +1,60 @@
+"""mrv-swarm agents in Python: write ``step(sample) -> Reply``, the kit does the protocol.
+
+    import mrv_agent as mrv
+
+    def make_step(spec, start):
+        def step(s):                       # s: SensorSample, read in place
+            return mrv.Reply(track_rates=(0.1, 0.1), mode=mrv.Mode.PRESCRIBED)
+        return step
+
+    mrv.run(make_step)                     # --run R --id I, or $MRV_RUN / $MRV_ID
+
+See docs/protocol.md for the messages and README.md, "Your own agent", for running it.
+"""
+
+from .kit import Agent, Refused, Reply, Spec, Start, namespace_config, remove_run_files, run
+from .protocol import (
+    FIX,
+    FIX_POSITION,
+    FIX_RANGE,
+    MAX_NEIGHBOURS,
+    NO_WAKE,
+    ODOMETRY,
+    PROTOCOL_VERSION,
+    TARGET_IN_RANGE,
+    TRUTH,
+    WORLD_ID,
+    Command,
+    Header,
+    Mode,
+    NeighbourObs,
+    SensorSample,
+    neighbours,
+)
+
+__all__ = [
+    "Agent",
+    "Command",
+    "FIX",
+    "FIX_POSITION",
+    "FIX_RANGE",
+    "Header",
+    "MAX_NEIGHBOURS",
+    "Mode",
+    "NO_WAKE",
+    "NeighbourObs",
+    "ODOMETRY",
+    "PROTOCOL_VERSION",
+    "Refused",
+    "Reply",
+    "SensorSample",
+    "Spec",
+    "Start",
+    "TARGET_IN_RANGE",
+    "TRUTH",
+    "WORLD_ID",
+    "namespace_config",
+    "neighbours",
+    "remove_run_files",
+    "run",
+]

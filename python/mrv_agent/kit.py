@@ -1,0 +1,512 @@
+"""An MRV agent process in Python: join a run, say hello, answer every tick, exit cleanly.
+
+The user writes one function, sample in, reply out (see ``run``). Everything else is the
+protocol of ``docs/protocol.md``: the run's namespace, the JSON spec, the ports, the hello, the
+run's wake policy, and the exits (Stop, the world's death, SIGTERM or SIGINT).
+
+Samples are read in place from shared memory (a ctypes view of the loaned sample, valid only
+during the call) and the reply is written straight into a loaned command: no message is copied.
+"""
+
+import ctypes
+import gc
+import json
+import os
+import signal
+import struct
+import sys
+import time
+
+import iceoryx2 as iox2
+
+from . import protocol as p
+
+#: Environment of a program that ``swarm run --agent-command`` spawns.
+RUN_ENV = "MRV_RUN"
+ID_ENV = "MRV_ID"
+#: Set by the world for every agent it spawns: its pid (the agent dies with it).
+PARENT_ENV = "MRV_WORLD_PID"
+
+#: Exit codes, the same as ``swarm agent``'s.
+EXIT_STOPPED = 0
+EXIT_REFUSED = 2
+EXIT_WORLD_GONE = 3
+EXIT_SIGNALLED = 143
+
+_LIVENESS_EVERY_S = 0.1
+
+# SensorSample: run_token, protocol, (reserved), tick, (sender), kind, (sent_ns … recipient
+# but wake_after at offset 128).
+_SAMPLE_HEADER = struct.Struct("<QI4xQ4xI96xI")
+# A whole Command (168 bytes), in one call (docs/protocol.md, "Command").
+_COMMAND = struct.Struct("<QIIQIIQ2d3d6ddIBB2xQIIQ")
+assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
+_PR_SET_PDEATHSIG = 1
+
+
+class Refused(Exception):
+    """The run cannot be joined (another protocol, a bad id, a taken MRV): one line, exit 2."""
+
+
+class Reply:
+    """What ``step`` returns for one tick: the track rates to apply over ``[t_k, t_{k+1}]``
+    and what the world records (beacon, mode, estimate, covariance, NIS)."""
+
+    __slots__ = ("track_rates", "beacon", "mode", "estimate", "covariance", "nis", "update_dim")
+
+    def __init__(
+        self,
+        track_rates=(0.0, 0.0),
+        beacon=False,
+        mode=p.Mode.BLIND,
+        estimate=(0.0, 0.0, 0.0),
+        covariance=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        nis=0.0,
+        update_dim=0,
+    ):
+        self.track_rates = track_rates
+        self.beacon = beacon
+        self.mode = mode
+        #: ``(x̂, ŷ, θ̂)``.
+        self.estimate = estimate
+        #: Upper triangle of ``P``: xx, xy, xθ, yy, yθ, θθ.
+        self.covariance = covariance
+        self.nis = nis
+        self.update_dim = update_dim
+
+
+class Start:
+    """One MRV's start, from the spec: true pose, initial estimate and ``P₀`` diagonal."""
+
+    __slots__ = ("id", "parked", "pose", "estimate", "covariance_diagonal")
+
+    def __init__(self, d):
+        self.id = d["id"]
+        self.parked = d["parked"]
+        self.pose = tuple(d["pose"])
+        self.estimate = tuple(d["estimate"])
+        self.covariance_diagonal = tuple(d["covariance_diagonal"])
+
+
+class Spec:
+    """The run spec (``mrv/<run>/spec.json``): run token, protocol, build, scenario, starts."""
+
+    def __init__(self, raw: bytes):
+        d = json.loads(raw)
+        self.raw = d
+        self.protocol = d["protocol"]
+        self.run_token = d["run_token"]
+        self.build = d["build"]
+        self.world_pid = d["world_pid"]
+        self.scenario_hash = d["scenario_hash"]
+        self.wake = d["wake"]
+        self.dt = d["dt"]
+        self.ticks = d["ticks"]
+        self.mrv_count = d["mrv_count"]
+        #: The resolved scenario (variant applied) as a dict: ``spec.scenario["control"]["k1"]``.
+        self.scenario = d["scenario"]
+        self.mrvs = [Start(m) for m in d["mrvs"]]
+
+
+class Wake:
+    """The run's wake policy (``block``, ``spin``, ``yield:US``, ``hybrid:US``)."""
+
+    def __init__(self, text: str):
+        kind, _, us = text.partition(":")
+        if kind not in ("block", "spin", "yield", "hybrid", "auto"):
+            raise Refused(f"the spec's wake policy `{text}` is not one this kit knows")
+        self.kind = "block" if kind == "auto" else kind
+        self.budget_s = int(us) / 1e6 if us else 0.0
+
+
+def namespace_config(run: str):
+    """The iceoryx2 configuration of run ``run`` (prefix, root path, no dead-node scans)."""
+    cfg = iox2.config.default()
+    g = cfg.global_cfg
+    g.prefix = iox2.FileName.new(f"mrv_{run}_")
+    g.root_path = iox2.Path.new(f"/dev/shm/mrv_{run}_root/")
+    g.node.cleanup_dead_nodes_on_creation = False
+    g.node.cleanup_dead_nodes_on_destruction = False
+    g.service.cleanup_dead_nodes_on_open = False
+    return cfg
+
+
+def monotonic_ns() -> int:
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+def _world_alive(pid: int, is_parent: bool) -> bool:
+    if is_parent and os.getppid() != pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+        return state not in ("Z", "X")
+    except (OSError, IndexError):
+        return True
+
+
+def _log(who: str, msg: str) -> None:
+    print(f"{who}: {msg}", file=sys.stderr, flush=True)
+
+
+class _Stop:
+    def __init__(self):
+        self.flag = False
+
+    def __call__(self, _sig, _frame):
+        self.flag = True
+
+
+_USAGE = f"""usage: AGENT [--run R] [--id I] [--join-timeout S]
+
+An mrv-swarm agent process (docs/protocol.md).
+  --run R            run id (default: ${RUN_ENV})
+  --id I             MRV id (default: ${ID_ENV})
+  --join-timeout S   seconds to wait for the world (default 60)"""
+
+
+class Args:
+    """The agent's command line: ``--run``, ``--id``, ``--join-timeout``."""
+
+    __slots__ = ("run", "id", "join_timeout")
+
+
+def _usage_error(msg: str):
+    print(f"{_USAGE}\nerror: {msg}", file=sys.stderr)
+    sys.exit(EXIT_REFUSED)
+
+
+def _parse_args(argv) -> Args:
+    # Not argparse: its import costs 20 ms per process, 0.8 s of CPU for a swarm of 40.
+    a = Args()
+    a.run, a.id, a.join_timeout = os.environ.get(RUN_ENV), os.environ.get(ID_ENV), "60"
+    it = iter(argv)
+    for flag in it:
+        if flag in ("-h", "--help"):
+            print(_USAGE)
+            sys.exit(0)
+        name, eq, value = flag.partition("=")
+        if name not in ("--run", "--id", "--join-timeout"):
+            _usage_error(f"unknown argument `{flag}`")
+        if not eq:
+            value = next(it, None)
+            if value is None:
+                _usage_error(f"{name}: expected a value")
+        setattr(a, name[2:].replace("-", "_"), value)
+    if a.run is None or a.id is None:
+        _usage_error(f"--run and --id are required (or ${RUN_ENV} and ${ID_ENV}, as `swarm run --agent-command` sets)")
+    if not 1 <= len(a.run) <= 20 or any(not (c.islower() or c.isdigit() or c == "-") for c in a.run):
+        _usage_error(f"--run {a.run}: expected 1 to 20 characters of a-z, 0-9 and -")
+    try:
+        a.id = int(a.id)
+        if a.id < 0:
+            raise ValueError
+    except ValueError:
+        _usage_error(f"--id {a.id}: expected an MRV id (an integer >= 0)")
+    try:
+        a.join_timeout = float(a.join_timeout)
+        if not a.join_timeout > 0:
+            raise ValueError
+    except ValueError:
+        _usage_error(f"--join-timeout {a.join_timeout}: expected seconds > 0")
+    return a
+
+
+class Agent:
+    """One joined agent: its node, ports and spec. ``run`` drives it; tools may use it directly."""
+
+    _PORTS = ("publisher", "subscriber", "listener", "notifier", "_spec_sub")
+    _SERVICES = ("_command_svc", "_sensor_svc", "_wake_svc", "_world_wake_svc", "_spec_service")
+
+    def __init__(self, run: str, mrv: int, stop: _Stop):
+        self.run, self.id, self.stop = run, mrv, stop
+        self.cfg = namespace_config(run)
+        for name in self._PORTS + self._SERVICES:
+            setattr(self, name, None)
+        self.node = (
+            iox2.NodeBuilder.new()
+            .config(self.cfg)
+            .name(iox2.NodeName.new(f"agent-{mrv}"))
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        parent = os.environ.get(PARENT_ENV)
+        self.parent = int(parent) if parent and parent.isdigit() else None
+
+    def join(self, join_timeout: float):
+        """Reads the spec (waiting up to ``join_timeout`` for the world), checks the protocol
+        version and the id, and opens this MRV's ports."""
+        run, mrv = self.run, self.id
+        self.spec = self._read_spec(join_timeout)
+        if self.spec.protocol != p.PROTOCOL_VERSION:
+            raise Refused(
+                f"the world of run `{run}` speaks protocol {self.spec.protocol}, "
+                f"this agent speaks protocol {p.PROTOCOL_VERSION}; refusing to join"
+            )
+        if not 0 <= mrv < self.spec.mrv_count:
+            raise Refused(f"--id {mrv}: run `{run}` has MRVs 0..{self.spec.mrv_count - 1}")
+        self.start = self.spec.mrvs[mrv]
+        if self.start.parked:
+            raise Refused(f"--id {mrv}: MRV {mrv} of run `{run}` is parked and runs no agent")
+        self.wake = Wake(self.spec.wake)
+        self.world_is_parent = self.parent == self.spec.world_pid
+        self._open_ports()
+
+    def _service(self, name: str):
+        return self.node.service_builder(iox2.ServiceName.new(name))
+
+    def _read_spec(self, timeout: float) -> Spec:
+        name = f"mrv/{self.run}/spec.json"
+        started, pause, sub = time.monotonic(), 0.002, None
+        while True:
+            if self.stop.flag or (self.parent is not None and os.getppid() != self.parent):
+                raise _GaveUp()
+            if sub is None:
+                try:
+                    svc = self._service(name).publish_subscribe(iox2.Slice[ctypes.c_uint8]).open()
+                    sub = svc.subscriber_builder().create()
+                    self._spec_service, self._spec_sub = svc, sub
+                except iox2.PublishSubscribeOpenError:
+                    pass
+            if sub is not None:
+                sample = sub.receive()
+                if sample is not None:
+                    s = sample.payload()
+                    raw = ctypes.string_at(s.as_ptr(), s.len())
+                    sample.delete()
+                    try:
+                        return Spec(raw)
+                    except (ValueError, KeyError) as e:
+                        raise Refused(f"the spec of run `{self.run}` is not one this kit reads ({e!r})") from e
+            if time.monotonic() - started > timeout:
+                what = "offered no spec" if sub is not None else "did not start"
+                raise Refused(f"the world of run `{self.run}` {what} within {timeout:.0f} s (--join-timeout)")
+            time.sleep(pause)
+            pause = min(pause * 2, 0.05)
+
+    def _open_ports(self):
+        r, i = self.run, self.id
+        self._command_svc = self._service(f"mrv/{r}/agent/{i}/command").publish_subscribe(p.Command).open()
+        try:
+            self.publisher = self._command_svc.publisher_builder().create()
+        except iox2.PublisherCreateError as e:
+            self._notify_refused()
+            raise Refused(f"MRV {i} of run `{r}` already has an agent ({e}); refusing to be a second one") from e
+        self._sensor_svc = self._service(f"mrv/{r}/agent/{i}/sensors").publish_subscribe(p.SensorSample).open()
+        self.subscriber = self._sensor_svc.subscriber_builder().create()
+        self._wake_svc = self._service(f"mrv/{r}/agent/{i}/wake").event().open()
+        self.listener = self._wake_svc.listener_builder().create()
+        self._world_wake_svc = self._service(f"mrv/{r}/world/wake").event().open()
+        self.notifier = self._world_wake_svc.notifier_builder().create()
+        self._my_event = iox2.EventId.new(i + 1)
+
+    def _notify_refused(self):
+        try:
+            svc = self._service(f"mrv/{self.run}/world/wake").event().open()
+            svc.notifier_builder().create().notify_with_custom_event_id(iox2.EventId.new(0))
+        except Exception:  # noqa: BLE001 - best effort: the world counts it if it can
+            pass
+
+    def _template(self, kind: int) -> p.Command:
+        c = p.Command()
+        c.header.run_token = self.spec.run_token
+        c.header.protocol = p.PROTOCOL_VERSION
+        c.header.sender = self.id
+        c.header.kind = kind
+        c.mode = p.Mode.BLIND
+        return c
+
+    def publish(self, command: p.Command) -> None:
+        """Publishes a raw command as it is (for tools and tests; ``loop`` sends the answers)."""
+        self.publisher.send_copy(command)
+
+    def hello(self):
+        c = self._template(p.KIND_HELLO)
+        c.pid = os.getpid()
+        c.scenario_hash = self.spec.scenario_hash
+        c.header.sent_ns = monotonic_ns()
+        self.publisher.send_copy(c)
+        self.notifier.notify_with_custom_event_id(self._my_event)
+
+    def loop(self, step) -> int:
+        """Answers every tick until Stop (0), the world's death (3) or a signal (143)."""
+        token, me, spec = self.spec.run_token, self.id, self.spec
+        version = p.PROTOCOL_VERSION
+        from_sample = p.SensorSample.from_address
+        command_bytes = ctypes.c_char * ctypes.sizeof(p.Command)
+        read_header, write_command = _SAMPLE_HEADER.unpack_from, _COMMAND.pack_into
+        # The public wrappers check the payload type (typing.get_origin) on every call; the
+        # service's type is fixed, so the bindings' own methods are called where they exist.
+        loan_uninit = getattr(self.publisher, "__loan_uninit", None) or self.publisher.loan_uninit
+        assume_init = getattr(iox2.SampleMutUninit, "__assume_init", None) or iox2.SampleMutUninit.assume_init
+        receive, has_samples = self.subscriber.receive, self.subscriber.has_samples
+        notify, event = self.notifier.notify_with_custom_event_id, self._my_event
+        timed_wait = self.listener.timed_wait
+        wake, stop = self.wake, self.stop
+        last_tick = -1
+        last_check = time.monotonic()
+        slice_ = iox2.Duration.from_millis(int(_LIVENESS_EVERY_S * 1000))
+        self.ticks = self.ignored = 0
+        while True:
+            sample = receive()
+            while sample is not None:
+                received_ns = monotonic_ns()
+                s = from_sample(sample.payload_ptr)
+                run_token, protocol, tick, kind, wake_after = read_header(s)
+                if run_token != token or protocol != version:
+                    self.ignored += 1
+                elif kind == p.KIND_STOP:
+                    return EXIT_STOPPED
+                elif kind != p.KIND_SENSORS or tick <= last_tick:
+                    self.ignored += 1
+                else:
+                    r = step(s)
+                    loan = loan_uninit()
+                    w, e, c = r.track_rates, r.estimate, r.covariance
+                    write_command(
+                        command_bytes.from_address(loan.payload_ptr), 0,
+                        token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
+                        w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
+                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, received_ns, 0, 0, 0,
+                    )  # fmt: skip
+                    assume_init(loan).send()
+                    if wake_after == p.WORLD_ID:
+                        notify(event)
+                    last_tick = tick
+                    self.ticks += 1
+                sample = receive()
+            if stop.flag:
+                return EXIT_SIGNALLED if _world_alive(spec.world_pid, self.world_is_parent) else EXIT_WORLD_GONE
+            now = time.monotonic()
+            if now - last_check >= _LIVENESS_EVERY_S:
+                last_check = now
+                if not _world_alive(spec.world_pid, self.world_is_parent):
+                    return EXIT_WORLD_GONE
+            # Until the first sample every agent blocks (a swarm of pollers starves a world that
+            # is still spawning); then the run's policy.
+            kind = wake.kind if last_tick >= 0 else "block"
+            if kind == "spin":
+                continue
+            if kind in ("yield", "hybrid"):
+                until = now + wake.budget_s
+                idle = os.sched_yield if kind == "yield" else _nothing
+                while not has_samples() and time.monotonic() < until and not stop.flag:
+                    idle()
+                if has_samples():
+                    continue
+            # A sample is announced by a wake-up after it is published, so the wait cannot miss
+            # one; a wake-up of a sample already handled returns at once and the loop waits anew.
+            timed_wait(slice_)
+
+    def close(self):
+        """Releases every port, service and the node; removes the run's files if no other
+        process of the run is left (an agent that never met its world leaves nothing)."""
+        for name in self._PORTS:
+            port = getattr(self, name)
+            if port is not None:
+                port.delete()
+                setattr(self, name, None)
+        for name in self._SERVICES:
+            setattr(self, name, None)
+        self.node = None
+        gc.collect()
+        if _live_nodes(self.cfg) == 0:
+            remove_run_files(self.run)
+
+
+def _live_nodes(cfg) -> int:
+    try:
+        states = iox2.Node.list(iox2.ServiceType.Ipc, cfg)
+    except Exception:  # noqa: BLE001 - unknown: assume somebody is there
+        return 1
+    return sum(1 for st in states if _is_alive(st))
+
+
+def _is_alive(state) -> bool:
+    return type(state).__name__.endswith("Alive") or isinstance(state, getattr(iox2.NodeState, "Alive", ()))
+
+
+def remove_run_files(run: str) -> None:
+    """Removes ``/dev/shm/mrv_<run>_*`` (call only when no process of the run is alive)."""
+    import glob
+    import shutil
+
+    for f in glob.glob(f"/dev/shm/mrv_{run}_*"):
+        if os.path.isdir(f):
+            shutil.rmtree(f, ignore_errors=True)
+        else:
+            try:
+                os.remove(f)
+            except OSError:
+                pass
+
+
+class _GaveUp(Exception):
+    """SIGTERM, SIGINT or the death of the spawning world while waiting for the spec."""
+
+
+def _nothing():
+    pass
+
+
+def _die_with_parent():
+    parent = os.environ.get(PARENT_ENV)
+    if not (parent and parent.isdigit()):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != int(parent):
+        raise _GaveUp()
+
+
+def run(make_step, argv=None) -> None:
+    """Runs one MRV agent until the run ends, then exits the process.
+
+    ``make_step(spec, start)`` is called once, after joining, with the run's ``Spec`` and this
+    MRV's ``Start``; it returns ``step(sample) -> Reply``, called once per tick with a ctypes
+    view of the ``SensorSample`` in shared memory (valid only during the call). A
+    ``make_step(spec, start, agent)`` also gets the joined ``Agent`` (``agent.publish``).
+
+    The run id and MRV id come from ``--run`` and ``--id`` or from ``$MRV_RUN`` and ``$MRV_ID``
+    (what ``swarm run --agent-command`` sets).
+    """
+    a = _parse_args(sys.argv[1:] if argv is None else argv)
+    stop = _Stop()
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    who = f"agent {a.id}"
+    agent, message = None, None
+    # The except clauses only note what happened: the traceback (which holds the frames, and so
+    # the ports) is gone before `close` releases them.
+    try:
+        _die_with_parent()
+        agent = Agent(a.run, a.id, stop)
+        agent.join(a.join_timeout)
+        code_of = getattr(make_step, "__code__", None)
+        wants_agent = code_of is not None and code_of.co_argcount >= 3
+        step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
+        agent.hello()
+        code = agent.loop(step)
+        if code == EXIT_WORLD_GONE:
+            message = f"the world of run `{a.run}` (pid {agent.spec.world_pid}) is gone; exiting"
+        elif code == EXIT_SIGNALLED:
+            message = "terminated by signal"
+    except _GaveUp:
+        code = EXIT_SIGNALLED if stop.flag else EXIT_WORLD_GONE
+        message = "terminated by signal" if stop.flag else "the world that started this agent is gone; exiting"
+    except Refused as e:
+        code, message = EXIT_REFUSED, str(e)
+    if message:
+        _log(who, message)
+    if agent is not None:
+        agent.close()
+    sys.exit(code)

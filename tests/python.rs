@@ -1,0 +1,327 @@
+//! Agents in Python (`python/mrv_agent`, `examples/python`): the same runs as `swarm sim`,
+//! mixed runs, faults, garbage, protocol refusals, real time and `swarm world`.
+//!
+//! The harness makes its own venv (`target/python-venv`, iceoryx2 from PyPI). Under CI a
+//! missing Python or package index fails the tests; elsewhere it is a skip with a message.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm, swarm_ok, tmp};
+
+/// The iceoryx2 Python bindings the kit is tested with.
+const ICEORYX2_PY: &str = "iceoryx2==0.10.0";
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The venv's interpreter, made once per machine (a venv is built beside and renamed into
+/// place, so parallel test processes never see half of one).
+fn python() -> Option<&'static Path> {
+    static PY: OnceLock<Option<PathBuf>> = OnceLock::new();
+    PY.get_or_init(|| match make_venv() {
+        Ok(p) => Some(p),
+        Err(why) => {
+            assert!(std::env::var("CI").is_err(), "CI needs the Python agent kit's venv: {why}");
+            eprintln!("skipped: Python agents need python3 with venv and PyPI ({why})");
+            None
+        }
+    })
+    .as_deref()
+}
+
+fn make_venv() -> Result<PathBuf, String> {
+    let target = repo().join("target");
+    let venv = target.join("python-venv");
+    let py = venv.join("bin/python");
+    let works = |py: &Path| Command::new(py).args(["-c", "import iceoryx2"]).output().is_ok_and(|o| o.status.success());
+    if works(&py) {
+        return Ok(py);
+    }
+    let fresh = target.join(format!("python-venv-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&fresh);
+    let run = |c: &mut Command, what: &str| -> Result<(), String> {
+        let o = c.output().map_err(|e| format!("{what}: {e}"))?;
+        if o.status.success() { Ok(()) } else { Err(format!("{what}: {}", String::from_utf8_lossy(&o.stderr).trim())) }
+    };
+    run(Command::new("python3").args(["-m", "venv"]).arg(&fresh), "python3 -m venv")?;
+    run(
+        Command::new(fresh.join("bin/python")).args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            ICEORYX2_PY,
+        ]),
+        &format!("pip install {ICEORYX2_PY}"),
+    )?;
+    if std::fs::rename(&fresh, &venv).is_err() {
+        // Another test process got there first.
+        let _ = std::fs::remove_dir_all(&fresh);
+    }
+    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2", py.display())) }
+}
+
+/// `--agent-command` value running `script` (repo-relative) for `ids` (`None`: every MRV).
+fn agent_command(py: &Path, ids: Option<&str>, script: &str, extra: &str) -> String {
+    let cmd = format!("{} {} {extra} --run {{run}} --id {{id}}", py.display(), repo().join(script).display());
+    match ids {
+        Some(r) => format!("{r}={cmd}"),
+        None => cmd,
+    }
+}
+
+const REPORT: &str = "examples/python/report_agent.py";
+const HOSTILE: &str = "tests/python/hostile_agent.py";
+const FIG10: [&str; 3] = ["fig10", "--variant", "cooperation"];
+
+/// `swarm run` of fig10 (cooperation) with `run_flags`, and `swarm sim` with `sim_flags`:
+/// the same bytes. Returns the run's summary.
+fn python_run_equals_sim(run_flags: &[&str], sim_flags: &[&str]) -> serde_json::Value {
+    let d = tmp();
+    let g = RunGuard::new();
+    let mut run = vec!["run"];
+    run.extend_from_slice(&FIG10);
+    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q", "--deadline-ms", "20000"]);
+    run.extend_from_slice(run_flags);
+    swarm_ok(d.path(), &run);
+    let mut sim = vec!["sim"];
+    sim.extend_from_slice(&FIG10);
+    sim.extend_from_slice(&["--out", "sim", "-q"]);
+    sim.extend_from_slice(sim_flags);
+    swarm_ok(d.path(), &sim);
+    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
+    g.assert_clean();
+    summary(&d.path().join("run"))
+}
+
+#[test]
+fn the_kit_has_the_rust_layout() {
+    let Some(py) = python() else { return };
+    let o = Command::new(py)
+        .args(["-c", "import json, mrv_agent.protocol as p; print(json.dumps(p.layout()))"])
+        .env("PYTHONPATH", repo().join("python"))
+        .output()
+        .expect("python");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let kit: serde_json::Value = serde_json::from_slice(&o.stdout).expect("layout json");
+    let (fields, sizes) = crate::protocol::layout();
+    for (_, rust, size) in &sizes {
+        assert_eq!(kit[rust]["size"].as_u64(), Some(*size as u64), "python/mrv_agent/protocol.py: size of {rust}");
+    }
+    for (_, rust, field, off) in &fields {
+        assert_eq!(
+            kit[rust]["fields"][field].as_u64(),
+            Some(*off as u64),
+            "python/mrv_agent/protocol.py: {rust}.{field} is not at offset {off}"
+        );
+    }
+    for (_, rust, _) in &sizes {
+        let n = kit[rust]["fields"].as_object().map_or(0, |m| m.len());
+        assert_eq!(n, fields.iter().filter(|f| f.1 == *rust).count(), "python/mrv_agent/protocol.py: fields of {rust}");
+    }
+}
+
+/// fig10, seed 1, lockstep, every MRV the Python report agent: the same bytes as `swarm sim`
+/// (`txy` included, so the t = 20 s states agree exactly, not only to 1e-9).
+#[test]
+fn forty_python_agents_run_fig10_as_sim_does() {
+    let Some(py) = python() else { return };
+    let s = python_run_equals_sim(&["--agent-command", &agent_command(py, None, REPORT, "")], &[]);
+    let agents = s["processes"]["agents"].as_array().expect("agents");
+    assert_eq!(agents.len(), 40);
+    assert!(
+        agents.iter().all(|a| a["ticks_answered"].as_u64() == Some(626)),
+        "every agent answered every tick (0..=625)"
+    );
+    assert!(s["processes"]["dropped"].as_object().is_none_or(|m| m.is_empty()), "{}", s["processes"]["dropped"]);
+}
+
+#[test]
+fn rust_and_python_agents_mix_in_one_run() {
+    let Some(py) = python() else { return };
+    python_run_equals_sim(&["--agent-command", &agent_command(py, Some("20..39"), REPORT, "")], &[]);
+}
+
+/// Killing a Python agent is what freezing its MRV is in process, byte for byte; so is a
+/// restart with the freeze's restart.
+#[test]
+fn killing_a_python_agent_equals_freeze_mrv() {
+    let Some(py) = python() else { return };
+    let cmd = agent_command(py, Some("20..39"), REPORT, "");
+    python_run_equals_sim(&["--agent-command", &cmd, "--kill", "25@60"], &["--freeze-mrv", "25@60"]);
+    let s = python_run_equals_sim(
+        &["--agent-command", &cmd, "--kill", "30@20", "--restart-after", "15"],
+        &["--freeze-mrv", "30@20", "--restart-after", "15"],
+    );
+    let a30 = &s["processes"]["agents"][30];
+    assert_eq!(a30["restarts"], 1, "{a30}");
+}
+
+/// A Python agent that sends, every tick, a command for the wrong tick, one with NaN, one of
+/// another run and one of another protocol version: all dropped and counted, result unchanged.
+#[test]
+fn garbage_from_a_python_agent_is_dropped_and_counted() {
+    let Some(py) = python() else { return };
+    let s = python_run_equals_sim(&["--agent-command", &agent_command(py, Some("7"), HOSTILE, "garbage")], &[]);
+    let dropped = &s["processes"]["dropped"];
+    let answered = s["processes"]["agents"][7]["ticks_answered"].as_u64().expect("answered");
+    assert_eq!(answered, 626);
+    for reason in ["future_tick", "wrong_run", "wrong_protocol", "non_finite"] {
+        assert_eq!(dropped[reason].as_u64(), Some(answered), "{reason}: {dropped}");
+    }
+    assert_eq!(dropped["stale_tick"].as_u64(), Some(answered - 1), "{dropped}");
+}
+
+/// Another protocol version is refused on both sides, with one line naming both versions.
+#[test]
+fn another_protocol_version_is_refused_on_both_sides() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    // The agent reads the spec and refuses.
+    let g = RunGuard::new();
+    let cmd = agent_command(py, Some("3"), HOSTILE, "speak-protocol 2");
+    let o = swarm(d.path(), &["run", "fig10", "--run", &g.id, "--out", "a", "-q", "--agent-command", &cmd]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("agent 3: the world of run") && e.contains("speaks protocol 1, this agent speaks protocol 2"),
+        "{e}"
+    );
+    assert!(e.contains("agent 3 ended (exit 2) before it joined"), "{e}");
+    g.assert_clean();
+    // The agent says hello as protocol 2 anyway: the world refuses it.
+    let g = RunGuard::new();
+    let cmd = agent_command(py, Some("3"), HOSTILE, "hello-protocol 2");
+    let o = swarm(
+        d.path(),
+        &["run", "fig10", "--run", &g.id, "--out", "b", "--agent-command", &cmd, "--join-timeout", "4"],
+    );
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("refused agent 3 (pid") && e.contains("it speaks protocol 2, this world speaks protocol 1"),
+        "{e}"
+    );
+    assert!(e.contains("did not join within 4 s (refused: agent 3: it speaks protocol 2"), "{e}");
+    assert_eq!(e.matches("refused agent 3").count(), 1, "one line per refusal: {e}");
+    g.assert_clean();
+}
+
+/// Real time with Python agents, profiled: every tick answered at 10×, `latency.json` written.
+#[test]
+fn python_agents_run_in_real_time_with_a_profile() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let cmd = agent_command(py, None, REPORT, "");
+    let args = [
+        "run",
+        "fig10",
+        "--variant",
+        "cooperation",
+        "--run",
+        &g.id,
+        "--out",
+        "rt",
+        "-q",
+        "--set",
+        "duration=20",
+        "--realtime",
+        "10",
+        "--profile",
+        "--agent-command",
+        &cmd,
+    ];
+    swarm_ok(d.path(), &args);
+    let s = summary(&d.path().join("rt"));
+    assert_eq!(s["processes"]["mode"], "realtime");
+    let answered: u64 = s["processes"]["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .map(|a| a["ticks_answered"].as_u64().unwrap_or(0))
+        .sum();
+    // 50 ticks × 40 agents; a loaded machine may miss a few in real time.
+    assert!(answered >= 40 * 45, "answered {answered} of {}", 40 * 50);
+    assert!(d.path().join("rt/latency.json").exists());
+    g.assert_clean();
+}
+
+/// `swarm world` and Python agents started by hand, some before the world: the same bytes as
+/// `swarm sim`; a SIGTERM ends a waiting agent cleanly.
+#[test]
+fn swarm_world_takes_python_agents_started_by_hand() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let agent = |id: u32| {
+        let mut c = Command::new(py);
+        c.arg(repo().join(REPORT)).args(["--run", &g.id, "--id", &id.to_string()]);
+        c.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+        c.spawn().expect("python agent")
+    };
+    // Agents 0..4 wait for a world that is not there yet.
+    let mut early: Vec<_> = (0..5).map(agent).collect();
+    assert!(eventually(20.0, || g.files().len() > 1), "the early agents made their nodes");
+    let world =
+        Spawned::new(d.path(), &["world", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", "run", "-q"]);
+    let mut late: Vec<_> = (5..40).map(agent).collect();
+    let o = world.wait();
+    assert!(o.status.success(), "world: {}", stderr(&o));
+    for c in early.iter_mut().chain(late.iter_mut()) {
+        let st = c.wait().expect("agent");
+        assert!(st.success(), "agent exit {st:?}");
+    }
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--out", "sim", "-q"]);
+    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
+    g.assert_clean();
+
+    // A waiting agent ends on SIGTERM, and leaves no file behind.
+    let g = RunGuard::new();
+    let mut c = Command::new(py);
+    c.arg(repo().join(REPORT)).args(["--run", &g.id, "--id", "0"]).stderr(std::process::Stdio::piped());
+    let child = c.spawn().expect("python agent");
+    assert!(eventually(20.0, || !g.files().is_empty()), "the agent made its node");
+    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    let o = child.wait_with_output().expect("wait");
+    assert_eq!(o.status.code(), Some(143), "{}", stderr(&o));
+    assert!(stderr(&o).contains("terminated by signal"), "{}", stderr(&o));
+    g.assert_clean();
+}
+
+/// The README's example agent and the search example run side by side (a short fig10: every
+/// agent answers every tick).
+#[test]
+fn the_readme_and_search_agents_run() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let minimal = agent_command(py, Some("0..19"), "examples/python/minimal_agent.py", "");
+    let search = agent_command(py, Some("20..39"), "examples/python/search_agent.py", "");
+    let args = [
+        "run",
+        "fig10",
+        "--variant",
+        "no_cooperation",
+        "--run",
+        &g.id,
+        "--out",
+        "m",
+        "-q",
+        "--set",
+        "duration=8",
+        "--agent-command",
+        &minimal,
+        "--agent-command",
+        &search,
+    ];
+    swarm_ok(d.path(), &args);
+    let s = summary(&d.path().join("m"));
+    let agents = s["processes"]["agents"].as_array().expect("agents");
+    assert!(agents.iter().all(|a| a["ticks_answered"].as_u64() == Some(21)), "{}", s["processes"]);
+    g.assert_clean();
+}

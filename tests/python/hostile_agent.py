@@ -1,0 +1,89 @@
+"""A test agent: the report agent, plus garbage the world must drop and count.
+
+    hostile_agent.py garbage --run R --id I     every tick, before the real answer: a command
+                                                for the wrong tick, one with NaN, one of another
+                                                run, one of another protocol version
+    hostile_agent.py hello-protocol N --run R --id I
+                                                says hello as protocol N, then waits (the world
+                                                must refuse it with a message naming both)
+    hostile_agent.py speak-protocol N --run R --id I
+                                                a kit that speaks protocol N (it must refuse the run)
+"""
+
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "python"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "examples", "python"))
+
+import mrv_agent as mrv  # noqa: E402
+import report_agent  # noqa: E402
+from mrv_agent import protocol as p  # noqa: E402
+
+
+def garbage(tick, spec):
+    def cmd(**kw):
+        c = p.Command()
+        c.header.run_token = spec.run_token
+        c.header.protocol = p.PROTOCOL_VERSION
+        c.header.kind = p.KIND_COMMAND
+        c.header.tick = tick
+        c.mode = p.Mode.BLIND
+        for k, v in kw.items():
+            setattr(c.header if k in ("run_token", "protocol", "tick") else c, k, v)
+        return c
+
+    out = [cmd(tick=tick + 1), cmd(run_token=spec.run_token ^ 0xDEAD), cmd(protocol=p.PROTOCOL_VERSION + 1)]
+    nan = cmd()
+    nan.track_rates[0] = math.nan
+    out.append(nan)
+    if tick > 0:
+        out.append(cmd(tick=tick - 1))
+    return out
+
+
+def main():
+    mode, argv = sys.argv[1], sys.argv[2:]
+    if mode == "garbage":
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+
+            def step(s):
+                for c in garbage(s.header.tick, spec):
+                    c.header.sender = agent.id
+                    agent.publish(c)
+                return inner(s)
+
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode == "speak-protocol":
+        p.PROTOCOL_VERSION = int(argv[0])
+        mrv.run(report_agent.make_step, argv[1:])
+    elif mode == "hello-protocol":
+        version, argv = int(argv[0]), argv[1:]
+        a = mrv.kit._parse_args(argv)
+        stop = mrv.kit._Stop()
+        agent = mrv.Agent(a.run, a.id, stop)
+        agent.join(a.join_timeout)
+        c = agent._template(p.KIND_HELLO)
+        c.header.protocol = version
+        c.pid = os.getpid()
+        c.scenario_hash = agent.spec.scenario_hash
+        agent.publish(c)
+        agent.notifier.notify_with_custom_event_id(agent._my_event)
+        # Wait for the world to give up on us.
+        t = time.monotonic()
+        while mrv.kit._world_alive(agent.spec.world_pid, False) and time.monotonic() - t < 60:
+            time.sleep(0.05)
+        agent.close()
+    else:
+        sys.exit(f"unknown mode {mode}")
+
+
+if __name__ == "__main__":
+    main()
