@@ -83,6 +83,18 @@ fn bad_input_is_refused_with_one_line_naming_what_and_where() {
     refused(p, &["sim", "--seed", "18446744073709551615"], "seeds are 0 to 9223372036854775807");
     refused(p, &["run", "--set", "swarm.count=1000000"], "this machine runs at most");
     refused(p, &["bench", "--only", "nosuch"], "--only nosuch");
+    // Issue 14: --agent-command values that cannot run.
+    refused(p, &["run", "--agent-command", ""], "--agent-command : no program given");
+    refused(p, &["run", "--agent-command", "5..3=true"], "`5..3`: the range is empty");
+    refused(p, &["run", "--agent-command", "3..99=true"], "agent 99 does not exist");
+    refused(p, &["run", "--agent-command", "python3 'agent.py"], "unbalanced quotes");
+    refused(p, &["run", "--remote-agents", "0..3", "--agent-command", "2..5=true"], "agent 2 is in --remote-agents");
+    refused(p, &["world", "--agent-command", "true"], "`swarm world` does not start agents");
+    refused(
+        p,
+        &["run", "fig2", "-q", "--agent-command", "./no-such-agent --id {id}"],
+        "--agent-command ./no-such-agent --id {id}: `./no-such-agent`: no such executable program",
+    );
     // An unwritable output folder: a regular file where the parent should be.
     std::fs::write(p.join("file"), "x").expect("write");
     refused(p, &["sim", "fig2", "--out", "file/sub"], "file/sub");
@@ -148,6 +160,7 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
         "lockstep, N agent processes",
         "bare iceoryx2",
         "round trip",
+        "Python agent",
         "real time, N = 40",
         "start-up",
         "agent ceiling",

@@ -85,7 +85,10 @@ fn python_run_equals_sim(run_flags: &[&str], sim_flags: &[&str]) -> serde_json::
     let g = RunGuard::new();
     let mut run = vec!["run"];
     run.extend_from_slice(&FIG10);
-    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q", "--deadline-ms", "20000"]);
+    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q"]);
+    if !run_flags.contains(&"--deadline-ms") {
+        run.extend_from_slice(&["--deadline-ms", "20000"]);
+    }
     run.extend_from_slice(run_flags);
     swarm_ok(d.path(), &run);
     let mut sim = vec!["sim"];
@@ -146,8 +149,8 @@ fn rust_and_python_agents_mix_in_one_run() {
     python_run_equals_sim(&["--agent-command", &agent_command(py, Some("20..39"), REPORT, "")], &[]);
 }
 
-/// Killing a Python agent is what freezing its MRV is in process, byte for byte; so is a
-/// restart with the freeze's restart.
+/// Killing a Python agent is what freezing its MRV is in process, byte for byte; so are a
+/// restart with the freeze's restart, and a SIGSTOP / SIGCONT (`--freeze`) past the deadline.
 #[test]
 fn killing_a_python_agent_equals_freeze_mrv() {
     let Some(py) = python() else { return };
@@ -159,6 +162,13 @@ fn killing_a_python_agent_equals_freeze_mrv() {
     );
     let a30 = &s["processes"]["agents"][30];
     assert_eq!(a30["restarts"], 1, "{a30}");
+    let s = python_run_equals_sim(
+        &["--agent-command", &cmd, "--freeze", "27@20..40", "--deadline-ms", "1500"],
+        &["--freeze-mrv", "27@20..40"],
+    );
+    let a27 = &s["processes"]["agents"][27];
+    assert!(a27["late"].as_u64().is_some_and(|l| l >= 1), "the answer to tick 50 came late: {a27}");
+    assert_eq!(a27["ended"], "exit 0", "{a27}");
 }
 
 /// A Python agent that sends, every tick, a command for the wrong tick, one with NaN, one of

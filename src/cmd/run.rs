@@ -102,7 +102,10 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let agent_commands = args
         .agent_command
         .iter()
-        .map(|v| AgentCommand::parse(v).map_err(|e| bad_input(format!("--agent-command {v}: {e}"))))
+        .map(|v| {
+            let c = AgentCommand::parse(v).and_then(|c| c.check_program().map(|()| c));
+            c.map_err(|e| bad_input(format!("--agent-command {v}: {e}")))
+        })
         .collect::<Result<Vec<_>>>()?;
     if !spawn && !agent_commands.is_empty() {
         return Err(bad_input("--agent-command: `swarm world` does not start agents; use `swarm run`"));

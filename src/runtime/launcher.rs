@@ -60,6 +60,22 @@ impl AgentCommand {
         Ok(Self { ids, argv })
     }
 
+    /// Whether the program exists and is executable (a path, or a name found on `PATH`), so a
+    /// typo is refused before any run starts.
+    pub fn check_program(&self) -> Result<(), String> {
+        use std::os::unix::fs::PermissionsExt;
+        let program = &self.argv[0];
+        let runnable =
+            |p: &std::path::Path| p.metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
+        let found = if program.contains('/') {
+            runnable(std::path::Path::new(program))
+        } else {
+            std::env::var_os("PATH")
+                .is_some_and(|path| std::env::split_paths(&path).any(|d| runnable(&d.join(program))))
+        };
+        if found { Ok(()) } else { Err(format!("`{program}`: no such executable program")) }
+    }
+
     pub fn covers(&self, id: u32) -> bool {
         self.ids.is_none_or(|(a, b)| (a..=b).contains(&id))
     }

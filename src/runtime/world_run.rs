@@ -154,7 +154,15 @@ pub fn run_world(
         } else if !opts.spawn || opts.remote.contains(&id) {
             sup.external(id);
         } else {
-            sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
+            sup.spawn(id).map_err(|e| {
+                // A program of --agent-command that is not there (or not executable) is bad input.
+                let users = sup.command_of(id).is_some();
+                if users && matches!(e.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied) {
+                    bad_input(format!("spawning agent {id}: {e}"))
+                } else {
+                    anyhow::Error::new(e).context(format!("spawning agent {id}"))
+                }
+            })?;
         }
     }
     if let Some(endpoint) = &opts.listen {
