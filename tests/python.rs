@@ -335,3 +335,42 @@ fn the_readme_and_search_agents_run() {
     assert!(agents.iter().all(|a| a["ticks_answered"].as_u64() == Some(21)), "{}", s["processes"]);
     g.assert_clean();
 }
+
+/// When the world is SIGKILLed mid-run, every Python agent exits (`PR_SET_PDEATHSIG`, or its
+/// liveness check) and says why; `swarm clean` removes what the dead world left.
+#[test]
+fn python_agents_exit_when_their_world_is_killed() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let cmd = agent_command(py, None, REPORT, "");
+    let world = Spawned::new(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--set",
+            "duration=100000",
+            "--run",
+            &g.id,
+            "--out",
+            "o",
+            "-q",
+            "--agent-command",
+            &cmd,
+        ],
+    );
+    let txy = d.path().join("o.partial").join("txy");
+    assert!(
+        eventually(60.0, || g.processes().len() == 41 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
+        "the run did not start"
+    );
+    let _ = Command::new("kill").args(["-9", &world.pid().to_string()]).status();
+    assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
+    let err = stderr(&world.wait());
+    assert_eq!(err.matches("is gone; exiting").count(), 40, "every agent says why it exits:\n{err}");
+    swarm_ok(d.path(), &["clean", "--run", &g.id]);
+    g.assert_clean();
+}
