@@ -25,7 +25,7 @@ fn main() -> Result<()> {
 
     // 1. The run's namespace and its spec: scenario, run token, protocol version.
     let ns = Namespace::new(RunNames::new(run)?)?;
-    let reader = SpecReader::open(&ns, &format!("bare-agent-{id}"), Duration::from_secs(30))?;
+    let reader = SpecReader::open(&ns, &ipc::agent_node(id), Duration::from_secs(30))?;
     let spec = RunSpec::decode(&reader.read(&ns, Duration::from_secs(30))?).map_err(anyhow::Error::msg)?;
     if spec.protocol != ipc::PROTOCOL_VERSION {
         bail!("run `{run}` speaks protocol {}, this example speaks protocol {}", spec.protocol, ipc::PROTOCOL_VERSION);

@@ -1,43 +1,16 @@
 //! Faults with real processes: planned kills, freezes and restarts (byte-identical to their
 //! in-process twins), kills and stops from outside, the world's death, and hostile messages.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm, swarm_ok, tmp};
+use crate::util::{
+    RunGuard, Spawned, assert_same_run, eventually, kill_world_and_expect_agents_gone, run_equals_sim, stderr, summary,
+    swarm, swarm_ok, tmp,
+};
 
 fn events(dir: &std::path::Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(dir.join("events.csv")).expect("events.csv");
     text.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect()
-}
-
-/// `swarm run <run_flags>` and `swarm sim <sim_flags>` of fig10 (cooperation) are identical.
-fn run_equals_sim(scenario: &[&str], run_flags: &[&str], sim_flags: &[&str]) -> (tmp_dir::Dir, serde_json::Value) {
-    let d = tmp();
-    let g = RunGuard::new();
-    let mut run = vec!["run"];
-    run.extend_from_slice(scenario);
-    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q", "--deadline-ms", "20000"]);
-    run.extend_from_slice(run_flags);
-    swarm_ok(d.path(), &run);
-    let mut sim = vec!["sim"];
-    sim.extend_from_slice(scenario);
-    sim.extend_from_slice(&["--out", "sim", "-q"]);
-    sim.extend_from_slice(sim_flags);
-    swarm_ok(d.path(), &sim);
-    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
-    g.assert_clean();
-    let s = summary(&d.path().join("run"));
-    (tmp_dir::Dir(d), s)
-}
-
-mod tmp_dir {
-    /// Keeps a test's directory alive while its results are inspected.
-    pub struct Dir(pub tempfile::TempDir);
-    impl Dir {
-        pub fn path(&self) -> &std::path::Path {
-            self.0.path()
-        }
-    }
 }
 
 const FIG10: [&str; 3] = ["fig10", "--variant", "cooperation"];
@@ -221,19 +194,9 @@ fn when_the_world_is_killed_every_agent_exits_and_clean_removes_the_rest() {
     );
     assert!(eventually(30.0, || g.processes().len() == 41), "the run did not start");
     std::thread::sleep(Duration::from_millis(300));
-    let _ = std::process::Command::new("kill").args(["-9", &world.pid().to_string()]).status();
-    let t = Instant::now();
-    assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
-    eprintln!("all 40 agents gone {:.3} s after the world's SIGKILL", t.elapsed().as_secs_f64());
-    let out = world.wait();
-    let err = stderr(&out);
-    assert_eq!(err.matches("is gone; exiting").count(), 40, "every agent says why it exits:\n{err}");
-    // What the dead world could not remove, `swarm clean` does; the folder stays `.partial`.
-    assert!(!g.files().is_empty());
+    kill_world_and_expect_agents_gone(d.path(), &g, world, 40);
+    // What the dead world could not remove, `swarm clean` did; the folder stays `.partial`.
     assert!(d.path().join("o.partial").exists() && !d.path().join("o").exists());
-    let c = swarm_ok(d.path(), &["clean", "--run", &g.id]);
-    assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));
-    g.assert_clean();
 }
 
 #[test]

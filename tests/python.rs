@@ -8,7 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm, swarm_ok, tmp};
+use crate::util::{
+    RunGuard, Spawned, assert_same_run, eventually, kill_world_and_expect_agents_gone, run_equals_sim, stderr, summary,
+    swarm, swarm_ok, tmp,
+};
 
 /// The iceoryx2 Python bindings the kit is tested with.
 const ICEORYX2_PY: &str = "iceoryx2==0.10.0";
@@ -78,27 +81,9 @@ const REPORT: &str = "examples/python/report_agent.py";
 const HOSTILE: &str = "tests/python/hostile_agent.py";
 const FIG10: [&str; 3] = ["fig10", "--variant", "cooperation"];
 
-/// `swarm run` of fig10 (cooperation) with `run_flags`, and `swarm sim` with `sim_flags`:
-/// the same bytes. Returns the run's summary.
+/// fig10 (cooperation): `swarm run run_flags` writes the same bytes as `swarm sim sim_flags`.
 fn python_run_equals_sim(run_flags: &[&str], sim_flags: &[&str]) -> serde_json::Value {
-    let d = tmp();
-    let g = RunGuard::new();
-    let mut run = vec!["run"];
-    run.extend_from_slice(&FIG10);
-    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q"]);
-    if !run_flags.contains(&"--deadline-ms") {
-        run.extend_from_slice(&["--deadline-ms", "20000"]);
-    }
-    run.extend_from_slice(run_flags);
-    swarm_ok(d.path(), &run);
-    let mut sim = vec!["sim"];
-    sim.extend_from_slice(&FIG10);
-    sim.extend_from_slice(&["--out", "sim", "-q"]);
-    sim.extend_from_slice(sim_flags);
-    swarm_ok(d.path(), &sim);
-    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
-    g.assert_clean();
-    summary(&d.path().join("run"))
+    run_equals_sim(&FIG10, run_flags, sim_flags).1
 }
 
 #[test]
@@ -367,10 +352,5 @@ fn python_agents_exit_when_their_world_is_killed() {
         eventually(60.0, || g.processes().len() == 41 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
         "the run did not start"
     );
-    let _ = Command::new("kill").args(["-9", &world.pid().to_string()]).status();
-    assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
-    let err = stderr(&world.wait());
-    assert_eq!(err.matches("is gone; exiting").count(), 40, "every agent says why it exits:\n{err}");
-    swarm_ok(d.path(), &["clean", "--run", &g.id]);
-    g.assert_clean();
+    kill_world_and_expect_agents_gone(d.path(), &g, world, 40);
 }

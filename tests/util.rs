@@ -80,6 +80,51 @@ pub fn assert_same_run(a: &Path, b: &Path) {
     assert_eq!(summary(a)["result"], summary(b)["result"], "summary.json result differs");
 }
 
+/// `swarm run SCENARIO… run_flags` (its own run id, lockstep, a 20 s deadline unless the flags
+/// give one) and `swarm sim SCENARIO… sim_flags` write the same bytes, and the run leaves
+/// nothing behind. Returns the folder (run in `run/`, sim in `sim/`) and the run's summary.
+pub fn run_equals_sim(
+    scenario: &[&str],
+    run_flags: &[&str],
+    sim_flags: &[&str],
+) -> (tempfile::TempDir, serde_json::Value) {
+    let d = tmp();
+    let g = RunGuard::new();
+    let mut run = vec!["run"];
+    run.extend_from_slice(scenario);
+    run.extend_from_slice(&["--run", &g.id, "--out", "run", "-q"]);
+    if !run_flags.contains(&"--deadline-ms") {
+        run.extend_from_slice(&["--deadline-ms", "20000"]);
+    }
+    run.extend_from_slice(run_flags);
+    swarm_ok(d.path(), &run);
+    let mut sim = vec!["sim"];
+    sim.extend_from_slice(scenario);
+    sim.extend_from_slice(&["--out", "sim", "-q"]);
+    sim.extend_from_slice(sim_flags);
+    swarm_ok(d.path(), &sim);
+    assert_same_run(&d.path().join("run"), &d.path().join("sim"));
+    g.assert_clean();
+    let s = summary(&d.path().join("run"));
+    (d, s)
+}
+
+/// Kills the world of a running run with SIGKILL and asserts that its `agents` agents all exit
+/// within 10 s, each saying why on the world's stderr; `swarm clean` then removes what the
+/// dead world left, and nothing of the run remains.
+pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawned, agents: usize) {
+    let _ = Command::new("kill").args(["-9", &world.pid().to_string()]).status();
+    let t = std::time::Instant::now();
+    assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
+    eprintln!("all {agents} agents gone {:.3} s after the world's SIGKILL", t.elapsed().as_secs_f64());
+    let err = stderr(&world.wait());
+    assert_eq!(err.matches("is gone; exiting").count(), agents, "every agent says why it exits:\n{err}");
+    assert!(!g.files().is_empty(), "the dead world could not remove its files");
+    let c = swarm_ok(cwd, &["clean", "--run", &g.id]);
+    assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));
+    g.assert_clean();
+}
+
 /// A run id of its own for one test; on drop, every process of the run is killed and every
 /// file of its namespace removed, so a failing test leaves nothing behind.
 pub struct RunGuard {

@@ -21,8 +21,8 @@ pub mod wake;
 
 pub use error::TransportError;
 pub use msg::*;
-pub use names::{RunIdError, RunNames};
+pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
 pub use ports::{AgentPorts, SpecReader, WorldPorts};
-pub use validate::{CommandExpectation, DropReason, validate_command};
+pub use validate::{CommandExpectation, DropReason, validate_command, validate_hello};
 pub use wake::Wake;

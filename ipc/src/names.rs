@@ -14,6 +14,15 @@
 #[error("run id `{0}`: expected 1 to 20 characters of a-z, 0-9 and -")]
 pub struct RunIdError(pub String);
 
+/// Node names of agent processes start with this: a world takes a run id whose only live nodes
+/// are agents waiting for it (`docs/protocol.md`, "Handshake").
+pub const AGENT_NODE_PREFIX: &str = "agent-";
+
+/// The node name of agent `id`'s process.
+pub fn agent_node(id: u32) -> String {
+    format!("{AGENT_NODE_PREFIX}{id}")
+}
+
 /// The names of one run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunNames {

@@ -108,6 +108,25 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     Ok(())
 }
 
+/// Checks a hello: this run, the MRV of the service it came on, the run's protocol version and
+/// scenario (`scenario_hash`). The expectation's tick and track-rate bound do not apply.
+pub fn validate_hello(c: &Command, e: &CommandExpectation, scenario_hash: u64) -> Result<(), DropReason> {
+    let h = &c.header;
+    if h.run_token != e.run_token {
+        return Err(DropReason::WrongRun);
+    }
+    if h.sender != e.sender {
+        return Err(DropReason::WrongSender);
+    }
+    if h.protocol != e.protocol {
+        return Err(DropReason::WrongProtocol);
+    }
+    if c.scenario_hash != scenario_hash {
+        return Err(DropReason::WrongScenario);
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -156,6 +175,26 @@ mod tests {
         let mut c = good();
         c.mode = 200;
         assert_eq!(validate_command(&c, &e), Err(DropReason::BadMode));
+    }
+
+    #[test]
+    fn each_defect_of_a_hello_has_its_reason() {
+        let e = expectation();
+        let mut hello = good();
+        hello.header.kind = Kind::Hello as u32;
+        hello.scenario_hash = 99;
+        assert_eq!(validate_hello(&hello, &e, 99), Ok(()));
+        let cases: [(fn(&mut Command), DropReason); 4] = [
+            (|c| c.header.run_token = 1, DropReason::WrongRun),
+            (|c| c.header.sender = 4, DropReason::WrongSender),
+            (|c| c.header.protocol = 2, DropReason::WrongProtocol),
+            (|c| c.scenario_hash = 98, DropReason::WrongScenario),
+        ];
+        for (mutate, reason) in cases {
+            let mut c = hello;
+            mutate(&mut c);
+            assert_eq!(validate_hello(&c, &e, 99), Err(reason));
+        }
     }
 
     proptest! {

@@ -35,8 +35,8 @@ EXIT_SIGNALLED = 143
 
 _LIVENESS_EVERY_S = 0.1
 
-# SensorSample: run_token, protocol, (reserved), tick, (sender), kind, (sent_ns … recipient
-# but wake_after at offset 128).
+# What the loop reads of a SensorSample, in one call: the header's run_token, protocol, tick
+# and kind, and wake_after (offset 128).
 _SAMPLE_HEADER = struct.Struct("<QI4xQ4xI96xI")
 # A whole Command (168 bytes), in one call (docs/protocol.md, "Command").
 _COMMAND = struct.Struct("<QIIQIIQ2d3d6ddIBB2xQIIQ")
@@ -113,9 +113,10 @@ class Wake:
 
     def __init__(self, text: str):
         kind, _, us = text.partition(":")
-        if kind not in ("block", "spin", "yield", "hybrid", "auto"):
+        # The world resolves `auto` before it writes the spec.
+        if kind not in ("block", "spin", "yield", "hybrid"):
             raise Refused(f"the spec's wake policy `{text}` is not one this kit knows")
-        self.kind = "block" if kind == "auto" else kind
+        self.kind = kind
         self.budget_s = int(us) / 1e6 if us else 0.0
 
 

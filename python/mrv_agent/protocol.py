@@ -115,8 +115,8 @@ _neighbour_formats = [struct.Struct("<" + "dddIB3x" * n) for n in range(MAX_NEIG
 
 def neighbours(sample: SensorSample) -> list:
     """The valid neighbour observations of ``sample`` as ``(range, ahead, left, id, beacon)``
-    tuples, nearest first, decoded in one call from the sample's memory (about 5x faster than
-    reading the ctypes fields one by one)."""
+    tuples, nearest first, decoded in one call from the sample's memory (39 neighbours: 16 µs, against
+    36 µs reading the ctypes fields one by one)."""
     n = min(sample.n_neighbours, MAX_NEIGHBOURS)
     if n == 0:
         return []

@@ -372,7 +372,8 @@ fn python_agent(python: Option<&Path>) -> Result<(String, String), String> {
     }
 }
 
-fn median3(v: &mut [f64]) -> (f64, f64, f64) {
+/// Median, min and max of the runs of one row.
+fn median_spread(v: &mut [f64]) -> (f64, f64, f64) {
     v.sort_by(f64::total_cmp);
     (v[v.len() / 2], v[0], v[v.len() - 1])
 }
@@ -388,7 +389,7 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
             return Ok(());
         }
     };
-    let command = || -> Result<AgentCommand> { Ok(AgentCommand { ids: None, argv: vec![py.clone(), script.clone()] }) };
+    let commands = vec![AgentCommand { ids: None, argv: vec![py, script] }];
     let runs = if q { 1 } else { 3 };
     let ticks = if q { 500 } else { 3000 };
     let s1 = fig2(ticks, &["measurement=truth"])?;
@@ -402,12 +403,12 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         for r in 0..runs {
             let tag = format!("{wake}-{r}").replace(':', "_");
             let (_, a, _) = processes(&s1, wake, None, &work.join(format!("py-rust-{tag}")))?;
-            let (_, b, _) = processes_with(&s1, wake, None, &work.join(format!("py-py-{tag}")), vec![command()?])?;
+            let (_, b, _) = processes_with(&s1, wake, None, &work.join(format!("py-py-{tag}")), commands.clone())?;
             rust.push((a[2], a[3]));
             pyt.push((b[2], b[3]));
         }
         let mut adds: Vec<f64> = rust.iter().zip(&pyt).map(|(a, b)| b.0 - a.0).collect();
-        let (add, lo, hi) = median3(&mut adds);
+        let (add, lo, hi) = median_spread(&mut adds);
         if wake == Wake::Block {
             added_block = add;
         }
@@ -434,7 +435,7 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         s40.ticks() + 1
     );
     let mut py_wall = f64::NAN;
-    for (label, cmds) in [("40 Rust agents", Vec::new()), ("40 Python agents", vec![command()?])] {
+    for (label, cmds) in [("40 Rust agents", Vec::new()), ("40 Python agents", commands.clone())] {
         let (mut wall, mut loop_s, mut tps) = (Vec::new(), Vec::new(), Vec::new());
         for r in 0..runs {
             let dir = work.join(format!("py40-{}-{r}", cmds.len()));
@@ -444,9 +445,9 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
             loop_s.push(summary.timing.wall_s);
             tps.push(t_s);
         }
-        let (w, wlo, whi) = median3(&mut wall);
-        let (l, _, _) = median3(&mut loop_s);
-        let (t, _, _) = median3(&mut tps);
+        let (w, wlo, whi) = median_spread(&mut wall);
+        let (l, _, _) = median_spread(&mut loop_s);
+        let (t, _, _) = median_spread(&mut tps);
         if !cmds.is_empty() {
             py_wall = w;
         }

@@ -41,7 +41,7 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
     let parent = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok());
     let orphaned = || parent.is_some_and(|p| nix::unistd::getppid().as_raw() != p);
     let give_up = || stop.load(std::sync::atomic::Ordering::Relaxed) || orphaned();
-    let joined = SpecReader::open_unless(&ns, &format!("agent-{id}"), timeout, &give_up)
+    let joined = SpecReader::open_unless(&ns, &ipc::agent_node(id), timeout, &give_up)
         .and_then(|r| r.read_unless(&ns, timeout, &give_up).map(|b| (r, b)));
     let (reader, bytes) = match joined {
         Ok(v) => v,
@@ -75,9 +75,6 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             "agent {id}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
             args.run, spec.protocol
         )));
-    }
-    if spec.build_id != crate::build_info::build_id() {
-        tracing::debug!("agent {id}: world build {}, this agent {}", spec.build, crate::build_info::build_string());
     }
     let scenario: Scenario = toml::from_str(&spec.scenario_toml)
         .map_err(|e| bad_input(format!("agent {id}: the run's scenario does not parse: {e}")))?;

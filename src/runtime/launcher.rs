@@ -264,7 +264,7 @@ impl AgentSupervisor {
     }
 
     /// The program of MRV `id`, if `--agent-command` names one.
-    pub fn command_of(&self, id: u32) -> Option<&AgentCommand> {
+    fn command_of(&self, id: u32) -> Option<&AgentCommand> {
         self.commands.iter().rev().find(|c| c.covers(id))
     }
 
@@ -274,9 +274,9 @@ impl AgentSupervisor {
             close_on_exec_all();
             self.fds_sealed = true;
         }
-        let mut cmd = match self.command_of(id) {
-            Some(c) => {
-                let argv = c.argv_for(&self.run, id);
+        let users = self.command_of(id).map(|c| c.argv_for(&self.run, id));
+        let mut cmd = match &users {
+            Some(argv) => {
                 let mut cmd = Command::new(&argv[0]);
                 // A user's program may print: its output goes to the world's stderr, not lost.
                 use std::os::fd::AsFd;
@@ -295,8 +295,8 @@ impl AgentSupervisor {
             .process_group(0)
             .stdin(Stdio::null())
             .stderr(Stdio::inherit());
-        let child = cmd.spawn().map_err(|e| match self.command_of(id) {
-            Some(c) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", c.argv.join(" "))),
+        let child = cmd.spawn().map_err(|e| match &users {
+            Some(argv) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", argv.join(" "))),
             None => e,
         })?;
         self.procs[id as usize] = Proc::Child(child);

@@ -88,7 +88,7 @@ pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
         if alive.is_empty() {
             let n = ns.remove_files();
             tracing::info!("removed {n} files left by a dead run `{run_id}`");
-        } else if alive.iter().all(|name| name.starts_with("agent-")) {
+        } else if alive.iter().all(|name| name.starts_with(ipc::AGENT_NODE_PREFIX)) {
             let dead = ns.cleanup_dead_nodes();
             tracing::info!("{} agents already wait for run `{run_id}` ({dead} dead nodes cleaned)", alive.len());
         } else {
@@ -154,15 +154,7 @@ pub fn run_world(
         } else if !opts.spawn || opts.remote.contains(&id) {
             sup.external(id);
         } else {
-            sup.spawn(id).map_err(|e| {
-                // A program of --agent-command that is not there (or not executable) is bad input.
-                let users = sup.command_of(id).is_some();
-                if users && matches!(e.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied) {
-                    bad_input(format!("spawning agent {id}: {e}"))
-                } else {
-                    anyhow::Error::new(e).context(format!("spawning agent {id}"))
-                }
-            })?;
+            sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
         }
     }
     if let Some(endpoint) = &opts.listen {

@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
 use ipc::ports::{EVENT_REFUSED, mrv_of};
-use ipc::{Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, validate_command};
+use ipc::{
+    Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, validate_command, validate_hello,
+};
 
 use crate::faults::FaultAction;
 use crate::profile::Profile;
@@ -166,37 +168,31 @@ impl<'a> ProcessLink<'a> {
         let i = id as usize;
         let h = &c.header;
         if h.kind == Kind::Hello as u32 {
-            if h.run_token != self.cfg.run_token {
-                return self.drop_reason(DropReason::WrongRun);
+            match validate_hello(c, &self.expectation(id, tick), self.cfg.scenario_hash) {
+                Ok(()) => {
+                    self.joined[i] = true;
+                    self.refusals[i] = None;
+                    self.stats[i].pid = Some(c.pid);
+                    self.sup.hello(id, c.pid);
+                }
+                Err(r) => {
+                    self.drop_reason(r);
+                    let why = match r {
+                        DropReason::WrongProtocol => Some(format!(
+                            "it speaks protocol {}, this world speaks protocol {}",
+                            h.protocol, self.cfg.protocol
+                        )),
+                        DropReason::WrongScenario => Some(format!(
+                            "its scenario hash is {:016x}, the run's is {:016x}",
+                            c.scenario_hash, self.cfg.scenario_hash
+                        )),
+                        _ => None,
+                    };
+                    if let Some(why) = why {
+                        self.refuse(id, c.pid, why);
+                    }
+                }
             }
-            if h.sender != id {
-                return self.drop_reason(DropReason::WrongSender);
-            }
-            let refusal = if h.protocol != self.cfg.protocol {
-                Some((
-                    DropReason::WrongProtocol,
-                    format!("it speaks protocol {}, this world speaks protocol {}", h.protocol, self.cfg.protocol),
-                ))
-            } else if c.scenario_hash != self.cfg.scenario_hash {
-                Some((
-                    DropReason::WrongScenario,
-                    format!(
-                        "its scenario hash is {:016x}, the run's is {:016x}",
-                        c.scenario_hash, self.cfg.scenario_hash
-                    ),
-                ))
-            } else {
-                None
-            };
-            if let Some((reason, why)) = refusal {
-                self.drop_reason(reason);
-                self.refuse(id, c.pid, why);
-                return;
-            }
-            self.joined[i] = true;
-            self.refusals[i] = None;
-            self.stats[i].pid = Some(c.pid);
-            self.sup.hello(id, c.pid);
             return;
         }
         match validate_command(c, &self.expectation(id, tick)) {
