@@ -194,7 +194,7 @@ fn when_the_world_is_killed_every_agent_exits_and_clean_removes_the_rest() {
     );
     assert!(eventually(30.0, || g.processes().len() == 41), "the run did not start");
     std::thread::sleep(Duration::from_millis(300));
-    kill_world_and_expect_agents_gone(d.path(), &g, world, 40);
+    kill_world_and_expect_agents_gone(d.path(), &g, world, 40, true);
     // What the dead world could not remove, `swarm clean` did; the folder stays `.partial`.
     assert!(d.path().join("o.partial").exists() && !d.path().join("o").exists());
 }

@@ -322,7 +322,7 @@ fn the_readme_and_search_agents_run() {
 }
 
 /// When the world is SIGKILLed mid-run, every Python agent exits (`PR_SET_PDEATHSIG`, or its
-/// liveness check) and says why; `swarm clean` removes what the dead world left.
+/// liveness check) and says why; nothing of the run is left.
 #[test]
 fn python_agents_exit_when_their_world_is_killed() {
     let Some(py) = python() else { return };
@@ -352,5 +352,6 @@ fn python_agents_exit_when_their_world_is_killed() {
         eventually(60.0, || g.processes().len() == 41 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
         "the run did not start"
     );
-    kill_world_and_expect_agents_gone(d.path(), &g, world, 40);
+    // The last Python agent out finds no live node and removes the run's files itself.
+    kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
 }

@@ -111,17 +111,22 @@ pub fn run_equals_sim(
 
 /// Kills the world of a running run with SIGKILL and asserts that its `agents` agents all exit
 /// within 10 s, each saying why on the world's stderr; `swarm clean` then removes what the
-/// dead world left, and nothing of the run remains.
-pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawned, agents: usize) {
+/// dead world left, and nothing of the run remains. `files_left`: the run's files must still be
+/// there for `swarm clean` (Rust agents leave them; the Python kit's last agent removes them).
+pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawned, agents: usize, files_left: bool) {
     let _ = Command::new("kill").args(["-9", &world.pid().to_string()]).status();
     let t = std::time::Instant::now();
     assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
     eprintln!("all {agents} agents gone {:.3} s after the world's SIGKILL", t.elapsed().as_secs_f64());
     let err = stderr(&world.wait());
     assert_eq!(err.matches("is gone; exiting").count(), agents, "every agent says why it exits:\n{err}");
-    assert!(!g.files().is_empty(), "the dead world could not remove its files");
-    let c = swarm_ok(cwd, &["clean", "--run", &g.id]);
-    assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));
+    if files_left {
+        assert!(!g.files().is_empty(), "the dead world could not remove its files");
+        let c = swarm_ok(cwd, &["clean", "--run", &g.id]);
+        assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));
+    } else {
+        swarm_ok(cwd, &["clean", "--run", &g.id]);
+    }
     g.assert_clean();
 }
 
