@@ -35,6 +35,8 @@ pub enum Command {
     Plot(PlotArgs),
     /// Write `view.html`, a self-contained animated viewer of a run folder.
     View(PlotArgs),
+    /// Convert a run folder's recording (`run.bin`) for other tools: `--mcap` writes `run.mcap`.
+    Export(ExportArgs),
     /// Remove the shared-memory files and iceoryx2 root paths (both in /dev/shm) left by dead runs.
     Clean(CleanArgs),
     /// List the built-in scenarios.
@@ -164,6 +166,19 @@ pub struct OutputArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol, at `--foxglove` (127.0.0.1:8765)
+    /// or `--foxglove=HOST:PORT` (port 0: any free port). Needs the `foxglove` feature.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, require_equals = true,
+          default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<String>,
+    /// With `--foxglove`: simulated seconds per wall second while a client watches a lockstep or
+    /// in-process run (0: as fast as it goes). Default 10. The result does not change.
+    #[arg(long, value_name = "SPEEDUP", allow_negative_numbers = true)]
+    pub pace: Option<f64>,
+    /// With `--foxglove`: before the first tick, wait up to S seconds for a client to connect
+    /// (lockstep and in-process runs), so a watcher sees the run from its start.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub foxglove_wait: Option<f64>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -306,11 +321,11 @@ pub struct BenchArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run only these sections (comma-separated or repeated): engine, lockstep, bridge,
-    /// roundtrip, python, realtime, startup, ceiling.
+    /// roundtrip, python, realtime, startup, ceiling, foxglove.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv
-    /// `target/python-venv` if there, else `python3`).
+    /// `target/python-venv-2` if there, else `python3`).
     #[arg(long, value_name = "PATH")]
     pub python: Option<PathBuf>,
 }
@@ -319,6 +334,20 @@ pub struct BenchArgs {
 pub struct PlotArgs {
     /// A run folder written by `swarm sim` or `swarm run`.
     pub dir: PathBuf,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ExportArgs {
+    /// Run folders (or scenario folders with one sub-folder per variant).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Write `run.mcap` (Foxglove, the Python `mcap` package) next to `run.bin`. Needs the
+    /// `foxglove` feature.
+    #[arg(long)]
+    pub mcap: bool,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Clone, Args)]

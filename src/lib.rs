@@ -11,6 +11,8 @@ pub mod cmd;
 pub mod engine;
 pub mod errors;
 pub mod figures;
+#[cfg(feature = "foxglove")]
+pub mod foxglove;
 pub mod logging;
 pub mod mc;
 pub mod output;

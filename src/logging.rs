@@ -5,6 +5,7 @@
 //! internals).
 
 use std::fmt;
+use std::sync::RwLock;
 
 use tracing::{Event, Level, Subscriber};
 use tracing_subscriber::EnvFilter;
@@ -16,7 +17,7 @@ use tracing_subscriber::registry::LookupSpan;
 /// The filter when `RUST_LOG` is not set: our progress and warnings, iceoryx2's and Zenoh's
 /// errors only (both are chatty at `info` about things a user cannot act on).
 pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=error,zenoh=error,zenoh_transport=error,\
-                                  zenoh_link_tcp=error,zenoh_link_tls=error";
+                                  zenoh_link_tcp=error,zenoh_link_tls=error,foxglove=warn";
 
 /// Lines as a person reads them: no timestamps, no module paths except at debug and trace.
 struct Plain;
@@ -36,6 +37,50 @@ where
         }
         ctx.field_format().format_fields(w.by_ref(), event)?;
         writeln!(w)
+    }
+}
+
+/// Where warnings and errors go besides stderr (the Foxglove stream's `/log`), with their text.
+pub type Tap = Box<dyn Fn(Level, &str) + Send + Sync>;
+
+static TAP: RwLock<Option<Tap>> = RwLock::new(None);
+
+/// Sends every warning and error from now on to `tap` too (`None`: stop).
+pub fn set_tap(tap: Option<Tap>) {
+    *TAP.write().unwrap_or_else(|e| e.into_inner()) = tap;
+}
+
+/// Forwards the warnings and errors that pass the filter to the [`TAP`], if one is set.
+struct TapLayer;
+
+impl<S: Subscriber> tracing_subscriber::Layer<S> for TapLayer {
+    fn on_event(&self, event: &Event<'_>, _ctx: tracing_subscriber::layer::Context<'_, S>) {
+        // The SDK's own warnings stay on stderr: sending them would log from inside its logging.
+        if *event.metadata().level() > Level::WARN || event.metadata().target().starts_with("foxglove") {
+            return;
+        }
+        let guard = TAP.read().unwrap_or_else(|e| e.into_inner());
+        let Some(tap) = guard.as_ref() else { return };
+        let mut text = MessageText(String::new());
+        event.record(&mut text);
+        tap(*event.metadata().level(), &text.0);
+    }
+}
+
+/// The fields of an event as the plain format prints them (`message` bare, others `k=v`).
+struct MessageText(String);
+
+impl tracing::field::Visit for MessageText {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn fmt::Debug) {
+        use std::fmt::Write as _;
+        if !self.0.is_empty() {
+            self.0.push(' ');
+        }
+        if field.name() == "message" {
+            let _ = write!(self.0, "{value:?}");
+        } else {
+            let _ = write!(self.0, "{}={value:?}", field.name());
+        }
     }
 }
 
@@ -59,5 +104,8 @@ pub fn init() {
         Err(_) => (EnvFilter::new(DEFAULT_FILTER), LogLevel::Error),
     };
     iceoryx2::prelude::set_log_level(iceoryx);
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).event_format(Plain).init();
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).event_format(Plain);
+    tracing_subscriber::registry().with(filter).with(stderr).with(TapLayer).init();
 }

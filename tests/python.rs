@@ -1,7 +1,7 @@
 //! Agents in Python (`python/mrv_agent`, `examples/python`): the same runs as `swarm sim`,
 //! mixed runs, faults, garbage, protocol refusals, real time and `swarm world`.
 //!
-//! The harness makes its own venv (`target/python-venv`, iceoryx2 from PyPI). Under CI a
+//! The harness makes its own venv (`target/python-venv-2`: iceoryx2 and mcap from PyPI). Under CI a
 //! missing Python or package index fails the tests; elsewhere it is a skip with a message.
 
 use std::path::{Path, PathBuf};
@@ -13,8 +13,11 @@ use crate::util::{
     swarm, swarm_ok, tmp,
 };
 
-/// The iceoryx2 Python bindings the kit is tested with.
-const ICEORYX2_PY: &str = "iceoryx2==0.10.0";
+/// What the venv holds: the iceoryx2 bindings the kit is tested with, and the `mcap` reader of
+/// the Foxglove tests.
+const PY_PACKAGES: [&str; 2] = ["iceoryx2==0.10.0", "mcap==1.6.0"];
+/// The venv's folder under `target/`; renamed whenever `PY_PACKAGES` changes.
+const VENV: &str = "python-venv-2";
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -22,7 +25,7 @@ fn repo() -> &'static Path {
 
 /// The venv's interpreter, made once per machine (a venv is built beside and renamed into
 /// place, so parallel test processes never see half of one).
-fn python() -> Option<&'static Path> {
+pub fn python() -> Option<&'static Path> {
     static PY: OnceLock<Option<PathBuf>> = OnceLock::new();
     PY.get_or_init(|| match make_venv() {
         Ok(p) => Some(p),
@@ -37,13 +40,14 @@ fn python() -> Option<&'static Path> {
 
 fn make_venv() -> Result<PathBuf, String> {
     let target = repo().join("target");
-    let venv = target.join("python-venv");
+    let venv = target.join(VENV);
     let py = venv.join("bin/python");
-    let works = |py: &Path| Command::new(py).args(["-c", "import iceoryx2"]).output().is_ok_and(|o| o.status.success());
+    let works =
+        |py: &Path| Command::new(py).args(["-c", "import iceoryx2, mcap"]).output().is_ok_and(|o| o.status.success());
     if works(&py) {
         return Ok(py);
     }
-    let fresh = target.join(format!("python-venv-{}", std::process::id()));
+    let fresh = target.join(format!("python-venv-new-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&fresh);
     let run = |c: &mut Command, what: &str| -> Result<(), String> {
         let o = c.output().map_err(|e| format!("{what}: {e}"))?;
@@ -51,21 +55,16 @@ fn make_venv() -> Result<PathBuf, String> {
     };
     run(Command::new("python3").args(["-m", "venv"]).arg(&fresh), "python3 -m venv")?;
     run(
-        Command::new(fresh.join("bin/python")).args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            ICEORYX2_PY,
-        ]),
-        &format!("pip install {ICEORYX2_PY}"),
+        Command::new(fresh.join("bin/python"))
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+            .args(PY_PACKAGES),
+        &format!("pip install {}", PY_PACKAGES.join(" ")),
     )?;
     if std::fs::rename(&fresh, &venv).is_err() {
         // Another test process got there first.
         let _ = std::fs::remove_dir_all(&fresh);
     }
-    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2", py.display())) }
+    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2 and mcap", py.display())) }
 }
 
 /// `--agent-command` value running `script` (repo-relative) for `ids` (`None`: every MRV).
@@ -266,7 +265,15 @@ fn swarm_world_takes_python_agents_started_by_hand() {
         Spawned::new(d.path(), &["world", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", "run", "-q"]);
     let mut late: Vec<_> = (5..40).map(agent).collect();
     let o = world.wait();
-    assert!(o.status.success(), "world: {}", stderr(&o));
+    if !o.status.success() {
+        let agents: Vec<String> = early
+            .into_iter()
+            .chain(late)
+            .enumerate()
+            .map(|(i, c)| format!("agent {i}: {}", stderr(&c.wait_with_output().expect("agent"))))
+            .collect();
+        panic!("world: {}\n{}", stderr(&o), agents.join("\n"));
+    }
     for c in early.iter_mut().chain(late.iter_mut()) {
         let st = c.wait().expect("agent");
         assert!(st.success(), "agent exit {st:?}");

@@ -9,6 +9,8 @@ mod cli;
 mod estimator;
 mod examples;
 mod faults;
+#[cfg(feature = "foxglove")]
+mod foxglove;
 mod hostile;
 mod mc;
 mod protocol;

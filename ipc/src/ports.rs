@@ -46,7 +46,7 @@ pub fn mrv_of(event: EventId) -> Option<u32> {
     event.as_value().checked_sub(1).map(|v| v as u32)
 }
 
-/// Creates a spec service (1 publisher, history 1) and publishes `bytes` on it once.
+/// Creates a spec service (1 publisher, history 1) with room for `bytes`; nothing is sent yet.
 fn spec_publisher(
     node: &Node<Svc>,
     name: &str,
@@ -72,9 +72,14 @@ fn spec_publisher(
         .initial_max_slice_len(bytes.len().max(1))
         .create()
         .map_err(|e| iox("publishing on", name, e))?;
+    Ok(publisher)
+}
+
+/// Publishes `bytes` once on a spec service (history 1 keeps it for late joiners).
+fn send_spec(publisher: &Publisher<Svc, [u8], ()>, name: &str, bytes: &[u8]) -> Result<(), TransportError> {
     let sample = publisher.loan_slice_uninit(bytes.len()).map_err(|e| iox("loaning on", name, e))?;
     sample.write_from_slice(bytes).send().map_err(|e| iox("sending on", name, e))?;
-    Ok(publisher)
+    Ok(())
 }
 
 /// The world's side of a run.
@@ -96,6 +101,8 @@ impl WorldPorts {
         let node = ns.node("world")?;
         let taken = |service: String| TransportError::RunTaken { run: names.run().to_string(), service };
 
+        // The spec services come first (a second world of the same run fails on them), but the
+        // spec is sent last: an agent that has read it may open its ports at once.
         let spec_pub = spec_publisher(&node, &names.spec(), n, spec, &taken)?;
         let spec_json_pub = spec_publisher(&node, &names.spec_json(), n, spec_json, &taken)?;
 
@@ -161,6 +168,8 @@ impl WorldPorts {
                     .map_err(|e| iox("subscribing to", &c, e))?,
             );
         }
+        send_spec(&spec_pub, &names.spec(), spec)?;
+        send_spec(&spec_json_pub, &names.spec_json(), spec_json)?;
         Ok(Self { node, _spec: spec_pub, _spec_json: spec_json_pub, sensors, wake_agent, commands, wake_world })
     }
 

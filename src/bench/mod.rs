@@ -3,6 +3,8 @@
 //! wake-up strategy, real time, and start-up; prints one markdown table.
 
 pub mod baseline;
+#[cfg(feature = "foxglove")]
+pub mod foxglove;
 pub mod hosts;
 
 use std::fmt::Write as _;
@@ -110,7 +112,7 @@ fn mark(ok: bool) -> &'static str {
 
 /// The sections of `swarm bench`, in the order they run (`--only` picks some).
 pub const SECTIONS: &[&str] =
-    &["engine", "lockstep", "bridge", "roundtrip", "python", "realtime", "startup", "ceiling"];
+    &["engine", "lockstep", "bridge", "roundtrip", "python", "realtime", "startup", "ceiling", "foxglove"];
 
 /// What `swarm bench` measures and where the table goes.
 #[derive(Debug, Clone, Default)]
@@ -161,6 +163,12 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     }
     if wanted("ceiling") {
         ceiling(&mut out, q, work.path())?;
+    }
+    if wanted("foxglove") {
+        #[cfg(feature = "foxglove")]
+        foxglove::section(&mut out, q, work.path())?;
+        #[cfg(not(feature = "foxglove"))]
+        let _ = writeln!(out, "Foxglove rows skipped: this swarm was built without the `foxglove` feature.\n");
     }
     if let Some(path) = &args.out {
         std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
@@ -358,7 +366,7 @@ fn python_agent(python: Option<&Path>) -> Result<(String, String), String> {
     if !script.exists() {
         return Err(format!("{} is not there (run from a checkout)", script.display()));
     }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/python-venv/bin/python");
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/python-venv-2/bin/python");
     let py = match python {
         Some(p) => p.to_path_buf(),
         None if venv.exists() => venv,

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod bridge;
 pub mod clean;
 pub mod common;
+pub mod export;
 pub mod mc;
 pub mod plot;
 pub mod run;
@@ -27,6 +28,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::World(a) => run::run(&a, false),
         Command::Agent(a) => agent::run(&a),
         Command::Clean(a) => clean::run(&a),
+        Command::Export(a) => export::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Mc(a) => mc::run(&a),
         Command::Bench(a) => bench::run(&a),

@@ -11,6 +11,7 @@ use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
+use crate::output::foxglove::FoxgloveRequest;
 use crate::runtime::launcher::AgentCommand;
 use crate::runtime::signals;
 use crate::runtime::world_run::{WorldOptions, run_world};
@@ -134,6 +135,8 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         Some(id) => id.clone(),
         None => ipc::namespace::fresh_run_id(),
     };
+    let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
+    let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
     let mut runs_left = loaded.runs.len() as u32;
@@ -154,6 +157,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             zenoh_config: args.zenoh_config.clone(),
             runs_after: runs_left,
             agent_commands: agent_commands.clone(),
+            foxglove: foxglove.clone(),
             quiet: args.output.quiet,
         };
         run_world(s, variant, &origin, dir, &opts, &plan, stop)

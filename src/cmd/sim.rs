@@ -11,6 +11,7 @@ use world::{World, run_lockstep};
 use super::common::run_all;
 use crate::cli::SimArgs;
 use crate::engine::InProcessLink;
+use crate::output::foxglove::FoxgloveRequest;
 use crate::output::writer::{RunMeta, RunWriter};
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
@@ -24,6 +25,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     for (_, s) in &loaded.runs {
         resolve(&specs, args.restart_after, s, &InitialConditions::generate(s))?;
     }
+    let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
+    let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
     let origin = loaded.origin.clone();
     let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
         let ic = InitialConditions::generate(s);
@@ -37,6 +40,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
             engine: "in-process".into(),
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
+        foxglove.attach(&mut writer, dir, s, true)?;
         let end = run_lockstep(&mut world, s.ticks(), &mut link, &plan, &mut writer)?;
         writer.finish(&world, end, None)
     })?;

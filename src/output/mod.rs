@@ -4,6 +4,7 @@
 //! without the suffix is always a finished (or deliberately interrupted and marked) result.
 
 pub mod estimation;
+pub mod foxglove;
 pub mod latency;
 pub mod result;
 pub mod summary;

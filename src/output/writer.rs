@@ -34,6 +34,13 @@ struct Tracks {
     xy: BufWriter<File>,
 }
 
+/// Sees every recorded frame after `run.bin` has it: the Foxglove stream and `run.mcap`.
+pub trait FrameObserver: Send {
+    fn frame(&mut self, f: &Frame) -> Result<()>;
+    /// The run ended: close what is open.
+    fn finish(self: Box<Self>) -> Result<()>;
+}
+
 /// Writes one run's folder as the run goes.
 pub struct RunWriter {
     dir: PathBuf,
@@ -45,6 +52,10 @@ pub struct RunWriter {
     tracks: Option<Tracks>,
     events: BufWriter<File>,
     recording: Option<RecordingWriter>,
+    header: Header,
+    observers: Vec<Box<dyn FrameObserver>>,
+    /// The frame buffer when there is no recording to lend one.
+    spare: Option<Box<Frame>>,
     /// Faults since the last recorded frame.
     faults_pending: Vec<FaultRecord>,
     result: ResultBuilder,
@@ -105,11 +116,24 @@ impl RunWriter {
             tracks,
             events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms")?,
             recording,
+            header,
+            observers: Vec::new(),
+            spare: None,
             faults_pending: Vec::new(),
             result: ResultBuilder::new(scenario),
             started: Instant::now(),
             line: String::with_capacity(256),
         })
+    }
+
+    /// What `run.bin` starts with (also without a recording).
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Shows every recorded frame to `o` too.
+    pub fn observe(&mut self, o: Box<dyn FrameObserver>) {
+        self.observers.push(o);
     }
 
     fn write_rows(&mut self, v: &TickView<'_>) -> std::io::Result<()> {
@@ -186,6 +210,9 @@ impl RunWriter {
         if let Some(r) = self.recording.take() {
             r.finish(&Footer { complete, last_tick })?;
         }
+        for o in std::mem::take(&mut self.observers) {
+            o.finish()?;
+        }
         self.arrived.flush()?;
         self.events.flush()?;
         if let Some(t) = self.tracks.as_mut() {
@@ -226,12 +253,21 @@ impl TickSink for RunWriter {
             return Ok(());
         }
         self.write_rows(v).map_err(io_err)?;
-        if let Some(r) = self.recording.as_mut() {
-            let mut frame = r.buffer();
+        if self.recording.is_some() || !self.observers.is_empty() {
+            let mut frame = match self.recording.as_mut() {
+                Some(r) => r.buffer(),
+                None => self.spare.take().unwrap_or_default(),
+            };
             Self::fill_frame(&mut frame, v);
             frame.faults.clear();
             frame.faults.append(&mut self.faults_pending);
-            r.send(frame).map_err(io_err)?;
+            for o in &mut self.observers {
+                o.frame(&frame).map_err(|e| LinkError::Output(e.into()))?;
+            }
+            match self.recording.as_mut() {
+                Some(r) => r.send(frame).map_err(io_err)?,
+                None => self.spare = Some(frame),
+            }
         }
         self.faults_pending.clear();
         Ok(())

@@ -69,7 +69,7 @@ pub struct FaultRecord {
 }
 
 /// One recorded tick.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Frame {
     pub tick: u64,
     pub time: f64,

@@ -43,6 +43,8 @@ pub struct WorldOptions {
     pub runs_after: u32,
     /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
     pub agent_commands: Vec<super::launcher::AgentCommand>,
+    /// `--foxglove` and `output.mcap`.
+    pub foxglove: crate::output::foxglove::FoxgloveRequest,
     pub quiet: bool,
 }
 
@@ -63,6 +65,7 @@ impl WorldOptions {
             zenoh_config: None,
             runs_after: 0,
             agent_commands: Vec::new(),
+            foxglove: Default::default(),
             quiet: true,
         }
     }
@@ -221,6 +224,7 @@ pub fn run_world(
             engine: engine.into(),
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
+        opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
         let mut world = World::new(s, &ic);
         let mut rt = RealtimeStats::default();
         let end = match opts.realtime {

@@ -387,6 +387,9 @@ pub struct Output {
     pub tracks: bool,
     /// Write the binary recording `run.bin` (figures, `swarm plot` and `swarm view` read it).
     pub recording: bool,
+    /// Write `run.mcap` during the run: the Foxglove topics of every recorded frame (needs the
+    /// `foxglove` feature; `swarm export RUN_DIR --mcap` makes it from `run.bin` afterwards).
+    pub mcap: bool,
     /// Figures to draw: any of `fig2`, `fig3`, `fig4`, `fig8`, `fig10`, `fig11`, or `auto`
     /// (chosen from the control law and measurement); `[]` draws none.
     pub figures: Vec<String>,
@@ -397,7 +400,7 @@ pub const FIGURE_NAMES: [&str; 7] = ["auto", "fig2", "fig3", "fig4", "fig8", "fi
 
 impl Default for Output {
     fn default() -> Self {
-        Self { every: 1, tracks: true, recording: true, figures: vec!["auto".into()] }
+        Self { every: 1, tracks: true, recording: true, mcap: false, figures: vec!["auto".into()] }
     }
 }
 

@@ -1,0 +1,58 @@
+//! `swarm export RUN_DIR… --mcap`: a run folder's recording in a format other tools read.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use crate::cli::ExportArgs;
+use crate::errors::bad_input;
+
+/// The run folders under `dir`: itself, or its variant sub-folders.
+fn run_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    if !dir.is_dir() {
+        return Err(bad_input(format!("{}: not a run folder", dir.display())));
+    }
+    if dir.join("run.bin").is_file() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let variants: Vec<PathBuf> = crate::output::variant_dirs(dir).into_iter().map(|(_, p)| p).collect();
+    if variants.is_empty() {
+        return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));
+    }
+    Ok(variants)
+}
+
+pub fn run(args: &ExportArgs) -> Result<ExitCode> {
+    if !args.mcap {
+        return Err(bad_input("swarm export: say what to write (--mcap)"));
+    }
+    // Every folder is checked before the first file is written.
+    let dirs: Vec<PathBuf> = args.dirs.iter().map(|d| run_dirs(d)).collect::<Result<Vec<_>>>()?.concat();
+    export_all(&dirs, args.quiet)
+}
+
+#[cfg(feature = "foxglove")]
+fn export_all(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
+    for d in dirs {
+        let e = crate::foxglove::export::export_mcap(d)?;
+        if e.truncated {
+            tracing::warn!(
+                "{} is truncated (the run was killed); exported its {} whole frames",
+                d.join("run.bin").display(),
+                e.frames
+            );
+        }
+        if !quiet {
+            println!("{}", e.path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "foxglove"))]
+fn export_all(_: &[PathBuf], _: bool) -> Result<ExitCode> {
+    Err(bad_input(
+        "--mcap: this swarm was built without the `foxglove` feature; rebuild with `cargo build --release --features foxglove`",
+    ))
+}
