@@ -73,10 +73,11 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
     let ic = InitialConditions::generate(&scenario);
     let mut agent = Agent::new(&scenario, 5, &ic.mrvs[5]);
 
-    // A second publisher for a live agent is refused by iceoryx2.
-    let other = SpecReader::open(&ns, "rogue-6", Duration::from_secs(5)).expect("open");
+    // A second publisher for a live agent (agent 5: this test holds its ports) is refused by
+    // iceoryx2. (Not a spawned agent: whether it has opened its ports yet is a race.)
+    let other = SpecReader::open(&ns, "rogue-5b", Duration::from_secs(5)).expect("open");
     let _ = other.read(&ns, Duration::from_secs(5)).expect("spec");
-    assert!(matches!(AgentPorts::open(&ns, other, 6), Err(TransportError::AgentTaken { id: 6, .. })));
+    assert!(matches!(AgentPorts::open(&ns, other, 5), Err(TransportError::AgentTaken { id: 5, .. })));
 
     // Hellos that must be refused, then the real one.
     let mut hello = Command::default();
