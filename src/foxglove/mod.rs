@@ -148,10 +148,7 @@ fn log_line(stamp: u64, level: tracing::Level, message: &str) -> Log {
         _ => log::Level::Debug,
     };
     Log {
-        timestamp: Some(foxglove::messages::Timestamp::new(
-            (stamp / 1_000_000_000) as u32,
-            (stamp % 1_000_000_000) as u32,
-        )),
+        timestamp: Some(topics::timestamp(stamp)),
         level: level as i32,
         message: message.to_string(),
         name: "swarm".into(),

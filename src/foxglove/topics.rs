@@ -9,7 +9,10 @@ use foxglove::messages::{
 use serde::Serialize;
 
 use ipc::Mode;
+/// The world's pose type (the scene's `Pose` is Foxglove's).
+use model::Pose as TruePose;
 use model::Scenario;
+use world::RangeGate;
 
 use crate::output::summary::time_text;
 use crate::recording::{Frame, MrvFrame};
@@ -132,6 +135,12 @@ pub struct Geometry {
 }
 
 impl Geometry {
+    /// How far apart a pair may be and still matter: sensing range, or touching bodies (as the
+    /// world's own gate).
+    fn pair_range(&self) -> f64 {
+        self.mrv_range.max(2.0 * self.body_radius)
+    }
+
     pub fn of(s: &Scenario) -> Self {
         Self {
             body_radius: s.vehicle.body_radius,
@@ -147,13 +156,24 @@ pub struct FrameTopics {
     geometry: Geometry,
     parked: Vec<bool>,
     arrived_once: Vec<bool>,
-    grid: Grid,
+    /// This frame's true positions, their grid, and the pairs within `pair_range` (each once):
+    /// found once per frame for the run's counts and the beacon links alike.
+    poses: Vec<TruePose>,
+    gate: RangeGate,
+    pairs: Vec<(usize, usize, f64)>,
 }
 
 impl FrameTopics {
     pub fn new(geometry: Geometry, parked: Vec<bool>) -> Self {
         let n = parked.len();
-        Self { geometry, parked, arrived_once: vec![false; n], grid: Grid::default() }
+        Self {
+            geometry,
+            parked,
+            arrived_once: vec![false; n],
+            poses: Vec::with_capacity(n),
+            gate: RangeGate::new(geometry.pair_range()),
+            pairs: Vec::new(),
+        }
     }
 
     pub fn mrv_count(&self) -> usize {
@@ -168,6 +188,9 @@ impl FrameTopics {
     pub fn convert(&mut self, f: &Frame) -> FrameMessages {
         let log_time = Self::log_time(f.time);
         let mrvs: Vec<MrvState> = f.mrvs.iter().map(|m| mrv_state(f, m)).collect();
+        self.poses.clear();
+        self.poses.extend(f.mrvs.iter().map(|m| TruePose::new(m.truth[0], m.truth[1], m.truth[2])));
+        close_pairs(&mut self.gate, &self.poses, self.geometry.pair_range(), &mut self.pairs);
         let run = self.run_state(f);
         let scene = self.scene(f, log_time);
         let logs = f
@@ -221,19 +244,10 @@ impl FrameTopics {
             }
         }
         s.ever_arrived = self.arrived_once.iter().filter(|&&a| a).count();
-        let (contact, overlap, range) = (2.0 * g.body_radius, g.body_radius, g.mrv_range);
-        let points: Vec<[f64; 2]> = f.mrvs.iter().map(|m| [m.truth[0], m.truth[1]]).collect();
-        let mut min = f64::INFINITY;
-        self.grid.pairs_within(&points, range, |_, _, d| {
-            min = min.min(d);
-            if d < contact {
-                s.contacts += 1;
-                if d < overlap {
-                    s.overlaps += 1;
-                }
-            }
-        });
-        s.min_separation = min.is_finite().then_some(min);
+        let (contact, overlap) = (2.0 * g.body_radius, g.body_radius);
+        s.contacts = self.pairs.iter().filter(|p| p.2 < contact).count();
+        s.overlaps = self.pairs.iter().filter(|p| p.2 < overlap).count();
+        s.min_separation = self.pairs.iter().map(|p| p.2).filter(|&d| d < g.mrv_range).reduce(f64::min);
         s
     }
 
@@ -314,8 +328,7 @@ impl FrameTopics {
     }
 
     /// A line from each MRV that follows beacons to every beaconing MRV it can hear.
-    fn beacon_links(&mut self, f: &Frame) -> LinePrimitive {
-        let points: Vec<[f64; 2]> = f.mrvs.iter().map(|m| [m.truth[0], m.truth[1]]).collect();
+    fn beacon_links(&self, f: &Frame) -> LinePrimitive {
         let mut line = LinePrimitive {
             r#type: line_primitive::Type::LineList as i32,
             pose: Some(pose(0.0, 0.0, 0.0)),
@@ -325,13 +338,16 @@ impl FrameTopics {
             ..Default::default()
         };
         let follows = |m: &MrvFrame| m.mode == Mode::FollowsBeacon as u8;
-        self.grid.pairs_within(&points, self.geometry.mrv_range, |i, j, _| {
+        for &(i, j, d) in &self.pairs {
+            if d >= self.geometry.mrv_range {
+                continue;
+            }
             let (a, b) = (&f.mrvs[i], &f.mrvs[j]);
             if (follows(a) && b.beacon != 0) || (follows(b) && a.beacon != 0) {
-                line.points.push(point(points[i][0], points[i][1]));
-                line.points.push(point(points[j][0], points[j][1]));
+                line.points.push(point(a.truth[0], a.truth[1]));
+                line.points.push(point(b.truth[0], b.truth[1]));
             }
-        });
+        }
         line
     }
 }
@@ -393,7 +409,7 @@ fn mode_name(mode: u8) -> &'static str {
     }
 }
 
-/// The viewer's colours (view.html uses the same hues).
+/// A colour per mode.
 fn mode_color(mode: Option<Mode>) -> Color {
     match mode {
         Some(Mode::SeesTarget) => rgba(0.13, 0.63, 0.25, 1.0),
@@ -410,7 +426,8 @@ fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
     Color { r, g, b, a }
 }
 
-fn timestamp(ns: u64) -> Timestamp {
+/// A message timestamp from nanoseconds of simulated time.
+pub fn timestamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
 }
 
@@ -469,42 +486,17 @@ fn ellipse(cx: f64, cy: f64, xx: f64, xy: f64, yy: f64, color: Color) -> LinePri
     }
 }
 
-/// A uniform grid over the plane for pairs closer than a range (each pair once).
-#[derive(Default)]
-struct Grid {
-    cells: std::collections::HashMap<(i64, i64), Vec<usize>>,
-}
-
-impl Grid {
-    fn pairs_within(&mut self, points: &[[f64; 2]], range: f64, mut each: impl FnMut(usize, usize, f64)) {
-        if !(range > 0.0) {
-            return;
-        }
-        for v in self.cells.values_mut() {
-            v.clear();
-        }
-        let cell = |p: &[f64; 2]| ((p[0] / range).floor() as i64, (p[1] / range).floor() as i64);
-        for (i, p) in points.iter().enumerate() {
-            self.cells.entry(cell(p)).or_default().push(i);
-        }
-        for (i, p) in points.iter().enumerate() {
-            let (cx, cy) = cell(p);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    let Some(list) = self.cells.get(&(cx + dx, cy + dy)) else { continue };
-                    for &j in list {
-                        if j <= i {
-                            continue;
-                        }
-                        let d = (points[j][0] - p[0]).hypot(points[j][1] - p[1]);
-                        if d < range {
-                            each(i, j, d);
-                        }
-                    }
-                }
+/// Every pair `(i, j)`, `i < j`, of `poses` closer than `range` (the gate's cell), with its
+/// distance: the world's own range gate, so distances are computed as the world computes them.
+fn close_pairs(gate: &mut RangeGate, poses: &[TruePose], range: f64, out: &mut Vec<(usize, usize, f64)>) {
+    out.clear();
+    gate.rebuild(poses);
+    for i in 0..poses.len() {
+        gate.for_each_within(poses, i, range, |j, _, _, d| {
+            if j as usize > i {
+                out.push((i, j as usize, d));
             }
-        }
-        self.cells.retain(|_, v| !v.is_empty());
+        });
     }
 }
 
@@ -520,22 +512,22 @@ mod tests {
     }
 
     #[test]
-    fn grid_pairs_are_the_brute_force_pairs() {
+    fn close_pairs_are_the_brute_force_pairs() {
         let mut rng = 12345u64;
         let mut next = || {
             rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (rng >> 11) as f64 / (1u64 << 53) as f64 * 200.0 - 100.0
         };
-        let points: Vec<[f64; 2]> = (0..300).map(|_| [next(), next()]).collect();
-        let mut grid = Grid::default();
+        let points: Vec<TruePose> = (0..300).map(|_| TruePose::new(next(), next(), 0.0)).collect();
         for range in [5.0, 17.5, 75.0] {
             let mut got = Vec::new();
-            grid.pairs_within(&points, range, |i, j, d| got.push((i, j, d)));
+            close_pairs(&mut RangeGate::new(range), &points, range, &mut got);
             got.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
             let mut want = Vec::new();
             for i in 0..points.len() {
                 for j in i + 1..points.len() {
-                    let d = (points[j][0] - points[i][0]).hypot(points[j][1] - points[i][1]);
+                    let (dx, dy) = (points[j].x - points[i].x, points[j].y - points[i].y);
+                    let d = (dx * dx + dy * dy).sqrt();
                     if d < range {
                         want.push((i, j, d));
                     }

@@ -34,7 +34,7 @@ struct Tracks {
     xy: BufWriter<File>,
 }
 
-/// Sees every recorded frame after `run.bin` has it: the Foxglove stream and `run.mcap`.
+/// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
 pub trait FrameObserver: Send {
     fn frame(&mut self, f: &Frame) -> Result<()>;
     /// The run ended: close what is open.
