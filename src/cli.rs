@@ -270,7 +270,10 @@ pub struct AgentArgs {
 }
 
 #[derive(Debug, Clone, Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct McArgs {
+    #[command(subcommand)]
+    pub action: Option<McAction>,
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Seeds per condition.
@@ -286,12 +289,36 @@ pub struct McArgs {
     /// Output folder. Default: `out/mc-<scenario>-<seed>/`.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run only shard I of N (1 ≤ I ≤ N): the runs r with r mod N = I − 1 of every condition
+    /// (seed = base + r), on any machine; `swarm mc merge` joins the shards' folders.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
     /// Every sample is a real multi-process run (lockstep unless --realtime).
     #[arg(long)]
     pub processes: bool,
     /// With --processes: real time at this speed-up.
     #[arg(long, value_name = "SPEEDUP")]
     pub realtime: Option<f64>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Subcommand)]
+pub enum McAction {
+    /// Join the folders of `swarm mc … --shard I/N` (every shard of one study, once each) into
+    /// the `runs.csv`, `conditions.csv` and `conditions.json` of the unsharded run.
+    Merge(McMergeArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct McMergeArgs {
+    /// The shard folders (each holds `samples.bin`).
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// Output folder. Default: `out/mc-<scenario>-<seed>/`, as the unsharded run.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,

@@ -84,6 +84,32 @@ impl tracing::field::Visit for MessageText {
     }
 }
 
+/// The logging of the lean `mrv-agent`: the same lines, filtered by target and level only
+/// (`RUST_LOG` as `target=level,…`; no `EnvFilter`, whose regular expressions are most of the
+/// code a logger would add to that executable).
+pub fn init_lean() {
+    use iceoryx2::prelude::LogLevel;
+    use tracing_subscriber::filter::Targets;
+    let user: Option<Targets> = std::env::var("RUST_LOG").ok().and_then(|v| v.parse().ok());
+    let iceoryx = match &user {
+        None => LogLevel::Error,
+        Some(f) => match f.iter().map(|(_, l)| l).chain(f.default_level()).max() {
+            Some(LevelFilter::OFF) | None => LogLevel::Fatal,
+            Some(LevelFilter::ERROR) => LogLevel::Error,
+            Some(LevelFilter::WARN) => LogLevel::Warn,
+            Some(LevelFilter::INFO) => LogLevel::Info,
+            Some(LevelFilter::DEBUG) => LogLevel::Debug,
+            _ => LogLevel::Trace,
+        },
+    };
+    let filter = user.unwrap_or_else(|| DEFAULT_FILTER.parse().unwrap_or_default());
+    iceoryx2::prelude::set_log_level(iceoryx);
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).event_format(Plain);
+    tracing_subscriber::registry().with(filter).with(stderr).init();
+}
+
 /// Installs the subscriber on stderr and sets iceoryx2's level to the filter's finest.
 pub fn init() {
     use iceoryx2::prelude::LogLevel;

@@ -170,3 +170,32 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
     assert_eq!(std::fs::read_to_string(d.path().join("bench.md")).expect("bench.md"), table);
     // No thresholds here: a loaded CI machine measures whatever it measures.
 }
+
+#[test]
+fn the_lean_agent_names_its_bad_flags() {
+    let d = tmp();
+    let lean = std::path::PathBuf::from(env!("CARGO_BIN_EXE_mrv-agent"));
+    let run =
+        |args: &[&str]| std::process::Command::new(&lean).args(args).current_dir(d.path()).output().expect("mrv-agent");
+    let v = run(&["--version"]);
+    assert!(v.status.success());
+    // The world takes a lean agent only when this line names its own build.
+    assert_eq!(
+        String::from_utf8_lossy(&v.stdout).trim(),
+        format!("mrv-agent {}", mrv_swarm::build_info::build_string())
+    );
+    for (args, needle) in [
+        (vec![], "--run: required"),
+        (vec!["--run", "x"], "--id: required"),
+        (vec!["--run", "x", "--id", "minus"], "--id minus: expected an MRV id"),
+        (vec!["--run", "x", "--id", "1", "--wake", "sometimes"], "--wake sometimes"),
+        (vec!["--run", "x", "--id", "1", "--join-timeout", "-1"], "--join-timeout -1: expected seconds"),
+        (vec!["--run", "x", "--id", "1", "--frobnicate"], "unexpected argument `--frobnicate`"),
+        (vec!["--run"], "--run: expected a value"),
+        (vec!["--run", "bad/id", "--id", "1"], "--run: "),
+    ] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle) && stderr(&o).starts_with("mrv-agent: "), "{args:?}: {}", stderr(&o));
+    }
+}

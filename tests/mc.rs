@@ -118,3 +118,84 @@ fn bad_monte_carlo_flags_are_refused() {
         assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn shards_merge_into_the_unsharded_study() {
+    let d = tmp();
+    let common =
+        ["mc", "fig10", "--runs", "7", "--set", "duration=40", "--sweep", "sensing.target_range=100,150", "-q"];
+    let with = |extra: &[&str]| {
+        let mut a = common.to_vec();
+        a.extend(extra);
+        swarm_ok(d.path(), &a);
+    };
+    with(&["--out", "whole"]);
+    // Three shards, each with its own number of jobs, merged in another order.
+    with(&["--shard", "1/3", "--jobs", "1", "--out", "s1"]);
+    with(&["--shard", "2/3", "--jobs", "2", "--out", "s2"]);
+    with(&["--shard", "3/3", "--out", "s3"]);
+    let s2_runs = read(&d.path().join("s2").join("runs.csv"));
+    let seeds: Vec<&str> = s2_runs.lines().skip(1).map(|l| l.split(',').nth(4).unwrap_or("")).collect();
+    assert_eq!(seeds.len(), 4 * 2, "shard 2/3 of 7 runs: runs 1 and 4 in each of 4 conditions\n{s2_runs}");
+    let s2: serde_json::Value =
+        serde_json::from_str(&read(&d.path().join("s2").join("conditions.json"))).expect("json");
+    assert_eq!(s2["shard"], serde_json::json!({ "index": 2, "count": 3 }));
+    swarm_ok(d.path(), &["mc", "merge", "s3", "s1", "s2", "--out", "merged", "-q"]);
+    let (w, m) = (d.path().join("whole"), d.path().join("merged"));
+    for f in ["runs.csv", "conditions.csv", "arrival_curves.png", "arrivals_hist.png"] {
+        let (a, b) = (std::fs::read(w.join(f)).expect(f), std::fs::read(m.join(f)).expect(f));
+        assert!(a == b, "{f} differs between the unsharded run and the merge");
+    }
+    let json = |p: &std::path::Path| -> serde_json::Value {
+        let mut v: serde_json::Value = serde_json::from_str(&read(&p.join("conditions.json"))).expect("json");
+        let o = v.as_object_mut().expect("object");
+        // How long it took and on how many threads is not a result.
+        assert!(o.remove("wall_s").is_some_and(|w| w.as_f64().is_some_and(|w| w > 0.0)));
+        assert!(o.remove("jobs").is_some());
+        v
+    };
+    assert_eq!(json(&w), json(&m));
+    assert!(!m.join("samples.bin").exists() && !w.join("samples.bin").exists());
+}
+
+#[test]
+fn merge_refuses_what_is_not_one_whole_study() {
+    let d = tmp();
+    let shard = |i: &str, out: &str, extra: &[&str]| {
+        let mut a = vec!["mc", "fig10", "--variant", "cooperation", "--runs", "4", "--set", "duration=10", "-q"];
+        a.extend(["--shard", i, "--out", out]);
+        a.extend(extra);
+        swarm_ok(d.path(), &a);
+    };
+    shard("1/2", "a1", &[]);
+    shard("2/2", "a2", &[]);
+    shard("2/2", "seed7", &["--seed", "7"]);
+    shard("2/3", "three", &[]);
+    shard("2/2", "k1", &["--set", "control.k1=2"]);
+    swarm_ok(
+        d.path(),
+        &["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--set", "duration=10", "-q", "--out", "plain"],
+    );
+    std::fs::create_dir_all(d.path().join("torn")).expect("dir");
+    std::fs::write(d.path().join("torn").join("samples.bin"), b"\x01\xff\xff").expect("write");
+    for (args, needle) in [
+        (vec!["mc", "merge", "a1"], "missing shard 2/2"),
+        (vec!["mc", "merge", "a1", "a2", "a2"], "shard 2/2 is given twice"),
+        (vec!["mc", "merge", "a1", "seed7"], "seed7: another study than a1: base seed 1 against 7"),
+        (vec!["mc", "merge", "a1", "three"], "another shard count"),
+        (vec!["mc", "merge", "a1", "k1"], "the resolved scenario of condition `variant=cooperation`"),
+        (vec!["mc", "merge", "a1", "plain"], "plain/samples.bin: cannot read"),
+        (vec!["mc", "merge", "a1", "torn"], "torn/samples.bin: not a readable shard file"),
+        (vec!["mc", "merge", "a1", "a2", "--out", "a2"], "--out a2: is one of the shard folders"),
+        (vec!["mc", "--shard", "0/4"], "--shard 0/4: expected I/N"),
+        (vec!["mc", "--shard", "3"], "--shard 3: expected I/N"),
+        (vec!["mc", "--runs", "2", "--shard", "3/3"], "--shard 3/3 with --runs 2: this shard has no run"),
+    ] {
+        let o = swarm(d.path(), &args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+    }
+    assert!(!d.path().join("out").exists(), "a refused merge wrote nothing");
+    swarm_ok(d.path(), &["mc", "merge", "a2", "a1", "--out", "ok", "-q"]);
+    assert_eq!(read(&d.path().join("ok").join("runs.csv")).lines().count(), 1 + 4);
+}

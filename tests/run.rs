@@ -53,7 +53,67 @@ fn process_figures_are_in_the_summary() {
         assert!(a["pid"].as_u64().is_some_and(|p| p > 1));
         assert_eq!(a["ended"], "exit 0");
     }
+    assert_eq!(p["agent_executable"], "mrv-agent", "the world spawns the lean executable");
     g.assert_clean();
+}
+
+/// `swarm run` in `cwd` with one extra environment variable.
+fn run_with_env(
+    exe: &std::path::Path,
+    cwd: &std::path::Path,
+    env: (&str, &str),
+    args: &[&str],
+) -> std::process::Output {
+    let o = std::process::Command::new(exe).args(args).env(env.0, env.1).current_dir(cwd).output().expect("swarm");
+    assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    o
+}
+
+#[test]
+fn lean_and_whole_agent_executables_write_the_same_bytes() {
+    let d = tmp();
+    let exe = crate::util::swarm_exe();
+    let scen = ["run", "fig10", "--variant", "cooperation", "--set", "duration=30", "-q", "--deadline-ms", "20000"];
+    let mut outs = Vec::new();
+    for (which, expected) in [("lean", "mrv-agent"), ("swarm", "swarm agent")] {
+        let g = RunGuard::new();
+        let mut a = scen.to_vec();
+        a.extend(["--run", &g.id, "--out", which]);
+        run_with_env(&exe, d.path(), ("MRV_AGENT_EXE", which), &a);
+        assert_eq!(summary(&d.path().join(which))["processes"]["agent_executable"], expected);
+        g.assert_clean();
+        outs.push(d.path().join(which));
+    }
+    assert_same_run(&outs[0], &outs[1]);
+}
+
+#[test]
+fn a_missing_or_stale_lean_agent_falls_back_to_swarm_agent() {
+    let d = tmp();
+    let bin = d.path().join("bin");
+    std::fs::create_dir_all(&bin).expect("bin");
+    // A copy of `swarm` alone: its current_exe() is this folder, with no mrv-agent beside it.
+    let exe = bin.join("swarm");
+    std::fs::copy(crate::util::swarm_exe(), &exe).expect("copy swarm");
+    let scen = ["run", "fig10", "--variant", "cooperation", "--set", "duration=5", "--set", "swarm.count=3"];
+    let run = |out: &str| {
+        let g = RunGuard::new();
+        let mut a = scen.to_vec();
+        a.extend(["--run", &g.id, "--out", out]);
+        let o = run_with_env(&exe, d.path(), ("MRV_AGENT_EXE", "lean"), &a);
+        assert_eq!(summary(&d.path().join(out))["processes"]["agent_executable"], "swarm agent");
+        g.assert_clean();
+        stderr(&o)
+    };
+    let e = run("missing");
+    assert!(e.contains("agents run as `swarm agent`: no mrv-agent beside"), "{e}");
+    // One of another build (an older `cargo build` left it): not taken.
+    let lean = bin.join("mrv-agent");
+    std::fs::write(&lean, "#!/bin/sh\necho 'mrv-agent 0.1.0+0000000000000bad'\n").expect("script");
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::set_permissions(&lean, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let e = run("stale");
+    assert!(e.contains("is of another build (mrv-agent 0.1.0+0000000000000bad"), "{e}");
 }
 
 #[test]

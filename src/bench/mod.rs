@@ -535,39 +535,54 @@ fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
     Ok(())
 }
 
-/// 6. Start-up and memory.
+/// 6. Start-up and memory, for the lean `mrv-agent` and for `swarm agent`.
 fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
+    use crate::runtime::launcher::AgentExe;
     let _ = writeln!(
         out,
-        "| start-up, N agent processes | all joined (s) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---:|---:|---:|"
+        "| start-up, N agent processes | agent executable | all joined (s) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---|---:|---:|---:|"
     );
     let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
+    let mut lean_seen = false;
     for &n in startups {
-        say(&format!("start-up N = {n}"));
-        let (_, _, summary) = processes(&fig10(n, 10, &[])?, Wake::Auto, None, &work.join(format!("s{n}")))?;
-        let p = summary.processes.as_ref().context("processes")?;
-        let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
-        let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;
-        let max = rss.iter().copied().fold(0.0, f64::max);
-        let avg = |f: &dyn Fn(&crate::output::summary::AgentProcess) -> Option<u64>| {
-            let v: Vec<f64> = p.agents.iter().filter_map(f).map(|k| k as f64 / 1024.0).collect();
-            v.iter().sum::<f64>() / v.len().max(1) as f64
-        };
-        let (pss, private) = (avg(&|a| a.pss_kib), avg(&|a| a.private_kib));
-        let (t_start, t_rss) = if n == 1024 {
-            (format!(" (≤ 5 s: {})", mark(p.startup_s <= 5.0)), format!(" (≤ 6 MiB: {})", mark(max <= 6.0)))
-        } else {
-            (String::new(), String::new())
-        };
-        let _ = writeln!(
-            out,
-            "| {n} | {:.2}{t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
-            p.startup_s
-        );
+        for exe in [AgentExe::Lean, AgentExe::Swarm] {
+            say(&format!("start-up N = {n}, {exe:?}"));
+            let dir = work.join(format!("s{n}-{exe:?}"));
+            std::fs::create_dir_all(&dir)?;
+            let mut opts = WorldOptions::spawned(None, Wake::Auto, true);
+            opts.agent_exe = exe;
+            let summary =
+                run_world(&fig10(n, 10, &[])?, None, "bench", &dir, &opts, &FaultPlan::default(), signals::flag())?;
+            let p = summary.processes.as_ref().context("processes")?;
+            let lean = p.agent_executable == crate::runtime::launcher::LEAN_AGENT;
+            lean_seen |= lean;
+            let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
+            let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;
+            let max = rss.iter().copied().fold(0.0, f64::max);
+            let avg = |f: &dyn Fn(&crate::output::summary::AgentProcess) -> Option<u64>| {
+                let v: Vec<f64> = p.agents.iter().filter_map(f).map(|k| k as f64 / 1024.0).collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            };
+            let (pss, private) = (avg(&|a| a.pss_kib), avg(&|a| a.private_kib));
+            // The targets are the lean executable's (issue 18): ≤ 3 s for 1,024, ≤ 4 MiB each.
+            let (t_start, t_rss) = if n == 1024 && exe == AgentExe::Lean {
+                (format!(" (≤ 3 s: {})", mark(p.startup_s <= 3.0)), format!(" (≤ 4 MiB: {})", mark(max <= 4.0)))
+            } else {
+                (String::new(), String::new())
+            };
+            let _ = writeln!(
+                out,
+                "| {n} | {} | {:.2}{t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
+                p.agent_executable, p.startup_s
+            );
+        }
+    }
+    if !lean_seen {
+        let _ = writeln!(out, "\n(No `mrv-agent` of this build beside `swarm`: every row ran `swarm agent`.)");
     }
     let _ = writeln!(
         out,
-        "\n`all joined` is the same figure a plain `swarm run` prints and writes to `summary.json` (`processes.startup_s`): from the first spawn to the last hello.\n"
+        "\n`all joined` is the same figure a plain `swarm run` prints and writes to `summary.json` (`processes.startup_s`): from the first spawn to the last hello. The `mrv-agent` rows are what `swarm run` spawns; the `swarm agent` rows the whole executable, for comparison.\n"
     );
     Ok(())
 }

@@ -182,7 +182,7 @@ impl<'a> LocalRun<'a> {
         let files = FilesGuard(ns.clone());
         let ports =
             WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).context("creating the local services")?;
-        let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block)?;
+        let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block, crate::runtime::launcher::AgentExe::from_env())?;
         for &id in ids {
             if let Err(e) = sup.spawn(id).with_context(|| format!("spawning agent {id}")) {
                 sup.shutdown(Duration::from_secs(2));

@@ -11,10 +11,11 @@ use serde_json::json;
 use model::Scenario;
 use world::FaultPlan;
 
-use crate::cli::McArgs;
+use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
-use crate::mc::report::{plot_curves, plot_histograms, summarise, write_conditions, write_runs};
-use crate::mc::{conditions, parse_sweep, run_all, run_in_process};
+use crate::mc::report::{ConditionSummary, plot_curves, plot_histograms, summarise, write_conditions, write_runs};
+use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
+use crate::mc::{Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
 use crate::output::summary::RunResult;
 use crate::output::{OutputDir, write_json};
 use crate::runtime::signals;
@@ -45,6 +46,9 @@ fn run_processes(
 }
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
+    if let Some(McAction::Merge(m)) = &args.action {
+        return merge(m);
+    }
     let stop = signals::install();
     if args.runs == 0 {
         return Err(bad_input("--runs 0: expected at least one run per condition"));
@@ -54,6 +58,14 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     }
     if args.realtime.is_some() && !args.processes {
         return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
+    }
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?.unwrap_or(Shard::WHOLE);
+    let run_ids = shard.runs(args.runs);
+    if run_ids.is_empty() {
+        return Err(bad_input(format!(
+            "--shard {shard} with --runs {}: this shard has no run; expected at most {} shards",
+            args.runs, args.runs
+        )));
     }
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     if let Some(r) = args.realtime {
@@ -69,10 +81,14 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     } else {
         args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
     };
-    let out =
-        args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("mc-{}-{}", loaded.base.name, base_seed)));
+    let default_name = if shard.is_whole() {
+        format!("mc-{}-{}", loaded.base.name, base_seed)
+    } else {
+        format!("mc-{}-{}-shard-{}-of-{}", loaded.base.name, base_seed, shard.index, shard.count)
+    };
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(default_name));
     let dir = OutputDir::prepare(&out)?;
-    let total = conds.len() as u64 * u64::from(args.runs);
+    let total = conds.len() as u64 * run_ids.len() as u64;
     let progress = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(total) };
     progress.set_style(
         indicatif::ProgressStyle::with_template(
@@ -86,61 +102,174 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         (true, Some(_)) => "realtime",
     };
     if !args.quiet {
-        tracing::info!("{} conditions × {} runs ({engine}, {jobs} jobs) from seed {base_seed}", conds.len(), args.runs);
+        let slice =
+            if shard.is_whole() { String::new() } else { format!(", shard {shard}: {} of them", run_ids.len()) };
+        tracing::info!(
+            "{} conditions × {} runs{slice} ({engine}, {jobs} jobs) from seed {base_seed}",
+            conds.len(),
+            args.runs
+        );
     }
     let started = Instant::now();
     let work = dir.path().join("samples");
-    let samples = run_all(&conds, args.runs, base_seed, jobs, stop, &progress, &|s, c, r| {
+    let samples = run_all(&conds, &run_ids, base_seed, jobs, stop, &progress, &|s, c, r| {
         if args.processes { run_processes(s, args.realtime, &work, c, r) } else { run_in_process(s) }
     })?;
     let _ = std::fs::remove_dir_all(&work);
     progress.finish_and_clear();
-    let wall = started.elapsed().as_secs_f64();
-    let complete = !stop.load(Ordering::Relaxed) && samples.len() as u64 == total;
-    let sums = summarise(&conds, &samples);
-    write_runs(&dir.path().join("runs.csv"), &conds, &samples)?;
-    write_conditions(&dir.path().join("conditions.csv"), &conds, &sums)?;
-    let doc = json!({
-        "format": 1,
-        "complete": complete,
-        "scenario": loaded.base.name,
-        "origin": loaded.origin,
-        "engine": engine,
-        "runs_per_condition": args.runs,
-        "finished_runs": samples.len(),
-        "base_seed": base_seed,
-        "jobs": jobs,
-        "wall_s": wall,
-        "sweeps": sweeps.iter().map(|s| json!({ "key": s.key, "values": s.values })).collect::<Vec<_>>(),
-        "conditions": sums,
-    });
-    write_json(&dir.path().join("conditions.json"), &doc)?;
-    if !sums.is_empty() {
-        if let Err(e) = plot_curves(&dir.path().join("arrival_curves.png"), &sums) {
-            tracing::warn!("arrival_curves.png not drawn: {e}");
+    let study = StudyIdentity {
+        scenario: loaded.base.name.clone(),
+        origin: loaded.origin.clone(),
+        engine: engine.to_string(),
+        runs_per_condition: args.runs,
+        base_seed,
+        sweeps: sweeps.iter().map(|s| (s.key.clone(), s.values.clone())).collect(),
+        conditions: conds
+            .iter()
+            .map(|c| {
+                Ok(StoredCondition {
+                    label: c.label.clone(),
+                    keys: c.keys.clone(),
+                    scenario_toml: crate::scenario_source::to_toml(&c.scenario)?,
+                })
+            })
+            .collect::<Result<_>>()?,
+    };
+    let ran = Ran {
+        complete: !stop.load(Ordering::Relaxed) && samples.len() as u64 == total,
+        jobs,
+        wall_s: started.elapsed().as_secs_f64(),
+        shard: (!shard.is_whole()).then_some(shard),
+    };
+    let sums = write_study(dir.path(), &study, &conds, &samples, &ran)?;
+    if !shard.is_whole() {
+        let file = ShardFile {
+            format: SHARD_FORMAT,
+            build: crate::build_info::build_string(),
+            identity: study,
+            shard,
+            complete: ran.complete,
+            jobs,
+            wall_s: ran.wall_s,
+            samples,
+        };
+        file.write(dir.path())?;
+        let final_dir = dir.commit().context("committing the Monte Carlo folder")?;
+        if !args.quiet {
+            print_table(&sums, file.samples.len(), &ran, &final_dir);
         }
-        if let Err(e) = plot_histograms(&dir.path().join("arrivals_hist.png"), &sums, &samples, &conds) {
-            tracing::warn!("arrivals_hist.png not drawn: {e}");
-        }
+        return Ok(if ran.complete { ExitCode::SUCCESS } else { ExitCode::from(130) });
     }
     let final_dir = dir.commit().context("committing the Monte Carlo folder")?;
     if !args.quiet {
-        println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |");
-        println!("|---|---:|---:|---:|---:|---:|");
-        for s in &sums {
-            let a = &s.arrived;
-            println!(
-                "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}..{} | {:.1} |",
-                s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.median, a.min, a.max, s.contact_pairs.mean
-            );
+        print_table(&sums, samples.len(), &ran, &final_dir);
+    }
+    Ok(if ran.complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+}
+
+/// How a study (or one shard, or the merge of all) was run: the fields of `conditions.json`
+/// that are not results.
+struct Ran {
+    complete: bool,
+    jobs: usize,
+    wall_s: f64,
+    /// `Some` for the folder of one shard.
+    shard: Option<Shard>,
+}
+
+/// Writes `runs.csv`, `conditions.csv`, `conditions.json` and the figures of `samples`: the same
+/// code for a whole run, a shard and a merge, so a merge writes the bytes the whole run would.
+fn write_study(
+    dir: &std::path::Path,
+    study: &StudyIdentity,
+    conds: &[Condition],
+    samples: &[Sample],
+    ran: &Ran,
+) -> Result<Vec<ConditionSummary>> {
+    let sums = summarise(conds, samples);
+    write_runs(&dir.join("runs.csv"), conds, samples)?;
+    write_conditions(&dir.join("conditions.csv"), conds, &sums)?;
+    let mut doc = json!({
+        "format": 1,
+        "complete": ran.complete,
+        "scenario": study.scenario,
+        "origin": study.origin,
+        "engine": study.engine,
+        "runs_per_condition": study.runs_per_condition,
+        "finished_runs": samples.len(),
+        "base_seed": study.base_seed,
+        "jobs": ran.jobs,
+        "wall_s": ran.wall_s,
+        "sweeps": study.sweeps.iter().map(|(key, values)| json!({ "key": key, "values": values })).collect::<Vec<_>>(),
+        "conditions": sums,
+    });
+    if let Some(shard) = ran.shard {
+        doc["shard"] = json!({ "index": shard.index, "count": shard.count });
+    }
+    write_json(&dir.join("conditions.json"), &doc)?;
+    if !sums.is_empty() {
+        if let Err(e) = plot_curves(&dir.join("arrival_curves.png"), &sums) {
+            tracing::warn!("arrival_curves.png not drawn: {e}");
         }
+        if let Err(e) = plot_histograms(&dir.join("arrivals_hist.png"), &sums, samples, conds) {
+            tracing::warn!("arrivals_hist.png not drawn: {e}");
+        }
+    }
+    Ok(sums)
+}
+
+fn print_table(sums: &[ConditionSummary], runs: usize, ran: &Ran, dir: &std::path::Path) {
+    println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for s in sums {
+        let a = &s.arrived;
         println!(
-            "{} runs in {wall:.2} s ({:.0} runs/s); wrote {}{}",
-            samples.len(),
-            samples.len() as f64 / wall.max(1e-9),
-            final_dir.display(),
-            if complete { "" } else { " (incomplete: interrupted)" }
+            "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}..{} | {:.1} |",
+            s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.median, a.min, a.max, s.contact_pairs.mean
         );
     }
-    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+    println!(
+        "{runs} runs in {:.2} s ({:.0} runs/s); wrote {}{}",
+        ran.wall_s,
+        runs as f64 / ran.wall_s.max(1e-9),
+        dir.display(),
+        if ran.complete { "" } else { " (incomplete: interrupted)" }
+    );
+}
+
+/// `swarm mc merge DIR…`: every shard of one study into the folder of the unsharded run.
+fn merge(args: &McMergeArgs) -> Result<ExitCode> {
+    let merged = crate::mc::shard::merge(&args.dirs)?;
+    if merged.builds.len() > 1 {
+        tracing::warn!(
+            "the shards were run by {} builds ({}); their results are merged as they are",
+            merged.builds.len(),
+            merged.builds.join(", ")
+        );
+    }
+    let id = &merged.identity;
+    let out =
+        args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("mc-{}-{}", id.scenario, id.base_seed)));
+    if args.dirs.iter().any(|d| same_path(d, &out)) {
+        return Err(bad_input(format!(
+            "--out {}: is one of the shard folders; expected another folder",
+            out.display()
+        )));
+    }
+    let dir = OutputDir::prepare(&out)?;
+    let ran = Ran { complete: true, jobs: merged.jobs, wall_s: merged.wall_s, shard: None };
+    let sums = write_study(dir.path(), id, &merged.conditions, &merged.samples, &ran)?;
+    let final_dir = dir.commit().context("committing the merged Monte Carlo folder")?;
+    if !args.quiet {
+        print_table(&sums, merged.samples.len(), &ran, &final_dir);
+        println!("merged {} shards", merged.shard_count);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn same_path(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
 }

@@ -158,6 +158,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             runs_after: runs_left,
             agent_commands: agent_commands.clone(),
             foxglove: foxglove.clone(),
+            agent_exe: crate::runtime::launcher::AgentExe::from_env(),
             quiet: args.output.quiet,
         };
         run_world(s, variant, &origin, dir, &opts, &plan, stop)

@@ -7,13 +7,14 @@
 //! collected by (condition, run), so the output does not depend on the number of jobs.
 
 pub mod report;
+pub mod shard;
 pub mod stats;
 pub mod study;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Result;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use model::Scenario;
 use model::scenario::{Override, apply_overrides, parse_set_flag};
@@ -119,7 +120,7 @@ pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Resu
 }
 
 /// What one run contributes: its result and its arrival curve.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Sample {
     pub condition: usize,
     pub run: u32,
@@ -140,11 +141,12 @@ pub fn run_in_process(s: &Scenario) -> Result<(RunResult, Vec<u32>)> {
     Ok((builder.finish(&world), curve))
 }
 
-/// Runs every (condition, run) with `run_one`, on `jobs` threads, skipping what is left once
-/// `stop` is set. Returns the finished samples sorted by (condition, run).
+/// Runs the runs `runs` (indices, seed = base + index) of every condition with `run_one`, on
+/// `jobs` threads, skipping what is left once `stop` is set. Returns the finished samples sorted
+/// by (condition, run).
 pub fn run_all(
     conds: &[Condition],
-    runs: u32,
+    runs: &[u32],
     base_seed: u64,
     jobs: usize,
     stop: &AtomicBool,
@@ -152,7 +154,7 @@ pub fn run_all(
     run_one: &(dyn Fn(&Scenario, usize, u32) -> Result<(RunResult, Vec<u32>)> + Sync),
 ) -> Result<Vec<Sample>> {
     use rayon::prelude::*;
-    let tasks: Vec<(usize, u32)> = (0..conds.len()).flat_map(|c| (0..runs).map(move |r| (c, r))).collect();
+    let tasks: Vec<(usize, u32)> = (0..conds.len()).flat_map(|c| runs.iter().map(move |&r| (c, r))).collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
         .build()

@@ -144,7 +144,8 @@ fn mc(
         indicatif::ProgressBar::new(conds.len() as u64 * u64::from(o.runs))
     };
     let base_seed = runs.first().map_or(1, |(_, s)| s.seed);
-    let samples = run_all(&conds, o.runs, base_seed, o.jobs, stop, &bar, &|s, _, _| run_in_process(s))?;
+    let samples =
+        run_all(&conds, &(0..o.runs).collect::<Vec<_>>(), base_seed, o.jobs, stop, &bar, &|s, _, _| run_in_process(s))?;
     bar.finish_and_clear();
     Ok(summarise(&conds, &samples))
 }

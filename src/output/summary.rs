@@ -164,6 +164,8 @@ pub struct Processes {
     pub mode: String,
     pub run_id: String,
     pub wake: String,
+    /// What ran the spawned agents: `mrv-agent` (the lean executable) or `swarm agent`.
+    pub agent_executable: String,
     pub startup_s: f64,
     pub agents: Vec<AgentProcess>,
     /// Commands dropped on receipt, by reason.

@@ -1,9 +1,10 @@
 //! Agent processes: spawned by the world as its children (`swarm run`), or started elsewhere
 //! (`swarm world`, `--remote-agents`) and only watched.
 //!
-//! Children are spawned from this same executable as `swarm agent --run R --id I`, in their own
-//! process group (a Ctrl-C in the terminal reaches only the world, which stops them in order).
-//! Each sets `PR_SET_PDEATHSIG` itself (see `cmd/agent.rs`), so it gets SIGTERM the moment the
+//! Children are the lean `mrv-agent --run R --id I` beside this executable (or `swarm agent`,
+//! see [`AgentExe`]), in their own process group (a Ctrl-C in the terminal reaches only
+//! the world, which stops them in order).
+//! Each sets `PR_SET_PDEATHSIG` itself (see `runtime/agent_process.rs`), so it gets SIGTERM the moment the
 //! world dies. Nothing runs between fork and exec, so std uses `posix_spawn`: forking a world
 //! that maps thousands of shared-memory segments took ~50 ms per agent (measured at N = 600).
 
@@ -86,6 +87,67 @@ impl AgentCommand {
     }
 }
 
+/// Environment variable that chooses the executable of spawned agents: `lean` (the default)
+/// or `swarm` (see [`AgentExe`]).
+pub const AGENT_EXE_ENV: &str = "MRV_AGENT_EXE";
+
+/// The lean agent executable's file name.
+pub const LEAN_AGENT: &str = "mrv-agent";
+
+/// Which executable a world spawns for its agents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AgentExe {
+    /// `mrv-agent` beside `swarm` when it is of this very build, else `swarm agent`.
+    Lean,
+    /// `swarm agent`.
+    Swarm,
+}
+
+impl AgentExe {
+    /// `$MRV_AGENT_EXE` (`swarm` or `lean`), [`AgentExe::Lean`] when unset or anything else.
+    pub fn from_env() -> Self {
+        if std::env::var(AGENT_EXE_ENV).is_ok_and(|v| v == "swarm") { Self::Swarm } else { Self::Lean }
+    }
+
+    /// The program and leading arguments of a spawned agent. The lean one is checked once per
+    /// process with `mrv-agent --version`: a stale one left by an older build could run other
+    /// code, so only one of this build is taken.
+    pub fn program(self) -> std::io::Result<(PathBuf, Vec<&'static str>)> {
+        static LEAN: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
+        let me = std::env::current_exe()?;
+        if self == Self::Swarm {
+            return Ok((me, vec!["agent"]));
+        }
+        let lean = LEAN.get_or_init(|| {
+            let path = me.with_file_name(LEAN_AGENT);
+            let version = Command::new(&path).arg("--version").stdin(Stdio::null()).stderr(Stdio::null()).output();
+            let expected = format!("{LEAN_AGENT} {}", crate::build_info::build_string());
+            match version {
+                Ok(o) if o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == expected => Some(path),
+                Ok(o) => {
+                    tracing::info!(
+                        "agents run as `swarm agent`: {} is of another build ({}; `cargo build --release` rebuilds it)",
+                        path.display(),
+                        String::from_utf8_lossy(&o.stdout).trim()
+                    );
+                    None
+                }
+                Err(_) => {
+                    tracing::info!(
+                        "agents run as `swarm agent`: no {LEAN_AGENT} beside {} (`cargo build --release` builds it)",
+                        me.display()
+                    );
+                    None
+                }
+            }
+        });
+        Ok(match lean {
+            Some(p) => (p.clone(), Vec::new()),
+            None => (me, vec!["agent"]),
+        })
+    }
+}
+
 /// How one agent's process is known to the world.
 enum Proc {
     /// Not started (parked MRV, or not yet spawned).
@@ -102,7 +164,8 @@ enum Proc {
 
 /// Spawns and watches the agents of one run.
 pub struct AgentSupervisor {
-    exe: PathBuf,
+    /// The agent program and its leading arguments ([`AgentExe::program`]).
+    exe: (PathBuf, Vec<&'static str>),
     run: String,
     wake: ipc::Wake,
     ns: Namespace,
@@ -202,9 +265,9 @@ pub fn describe(status: ExitStatus) -> String {
 }
 
 impl AgentSupervisor {
-    pub fn new(ns: &Namespace, n: usize, wake: ipc::Wake) -> std::io::Result<Self> {
+    pub fn new(ns: &Namespace, n: usize, wake: ipc::Wake, exe: AgentExe) -> std::io::Result<Self> {
         Ok(Self {
-            exe: std::env::current_exe()?,
+            exe: exe.program()?,
             run: ns.names().run().to_string(),
             wake,
             ns: ns.clone(),
@@ -268,7 +331,8 @@ impl AgentSupervisor {
         self.commands.iter().rev().find(|c| c.covers(id))
     }
 
-    /// Spawns `swarm agent --run R --id I` (or the `--agent-command` for `id`) as a child.
+    /// Spawns `mrv-agent --run R --id I` (or `swarm agent …`, see [`AgentExe`]; or the
+    /// `--agent-command` for `id`) as a child.
     pub fn spawn(&mut self, id: u32) -> std::io::Result<()> {
         if !self.fds_sealed {
             close_on_exec_all();
@@ -285,8 +349,9 @@ impl AgentSupervisor {
                 cmd
             }
             None => {
-                let mut cmd = Command::new(&self.exe);
-                cmd.args(["agent", "--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
+                let mut cmd = Command::new(&self.exe.0);
+                cmd.args(&self.exe.1)
+                    .args(["--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
                     .stdout(Stdio::null());
                 cmd
             }
@@ -301,6 +366,12 @@ impl AgentSupervisor {
         })?;
         self.procs[id as usize] = Proc::Child(child);
         Ok(())
+    }
+
+    /// `mrv-agent` or `swarm agent`: what this supervisor spawns for agents without an
+    /// `--agent-command`.
+    pub fn agent_executable(&self) -> String {
+        if self.exe.1.is_empty() { LEAN_AGENT.to_string() } else { "swarm agent".to_string() }
     }
 
     /// Pid of agent `id`, if known.

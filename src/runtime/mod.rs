@@ -1,7 +1,9 @@
 //! The multi-process runtime as `swarm run`, `swarm world` and `swarm agent` use it: the run
 //! spec that reaches every agent, signal handling, the launcher that spawns and watches agent
-//! processes, and the world side of a run.
+//! processes, the agent process itself (`agent_process`, also the lean `mrv-agent`), and the
+//! world side of a run.
 
+pub mod agent_process;
 pub mod launcher;
 pub mod limits;
 pub mod signals;

@@ -45,6 +45,8 @@ pub struct WorldOptions {
     pub agent_commands: Vec<super::launcher::AgentCommand>,
     /// `--foxglove` and `output.mcap`.
     pub foxglove: crate::output::foxglove::FoxgloveRequest,
+    /// The executable of spawned agents (`$MRV_AGENT_EXE` unless set).
+    pub agent_exe: super::launcher::AgentExe,
     pub quiet: bool,
 }
 
@@ -65,6 +67,7 @@ impl WorldOptions {
             zenoh_config: None,
             runs_after: 0,
             agent_commands: Vec::new(),
+            agent_exe: super::launcher::AgentExe::from_env(),
             foxglove: Default::default(),
             quiet: true,
         }
@@ -147,7 +150,7 @@ pub fn run_world(
         e => anyhow::Error::new(e).context("creating the run's services"),
     })?;
     tracing::debug!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
-    let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto).context("locating the swarm executable")?;
+    let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
     sup.set_commands(opts.agent_commands.clone());
 
     let started = Instant::now();
@@ -280,6 +283,7 @@ pub fn run_world(
             mode: engine.into(),
             run_id: opts.run_id.clone(),
             wake: wake.to_string(),
+            agent_executable: sup.agent_executable(),
             startup_s,
             agents,
             dropped,
