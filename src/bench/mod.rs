@@ -535,45 +535,58 @@ fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
     Ok(())
 }
 
-/// 6. Start-up and memory, for the lean `mrv-agent` and for `swarm agent`.
+/// 6. Start-up and memory, for the lean `mrv-agent` and for `swarm agent`: three runs of each
+/// (one with `--quick`), interleaved so that both meet the same machine; median and spread.
 fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
     use crate::runtime::launcher::AgentExe;
     let _ = writeln!(
         out,
-        "| start-up, N agent processes | agent executable | all joined (s) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---|---:|---:|---:|"
+        "| start-up, N agent processes | agent executable | all joined (s), median (min–max) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---|---:|---:|---:|"
     );
     let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
+    let runs = if q { 1 } else { 3 };
     let mut lean_seen = false;
     for &n in startups {
-        for exe in [AgentExe::Lean, AgentExe::Swarm] {
-            say(&format!("start-up N = {n}, {exe:?}"));
-            let dir = work.join(format!("s{n}-{exe:?}"));
-            std::fs::create_dir_all(&dir)?;
-            let mut opts = WorldOptions::spawned(None, Wake::Auto, true);
-            opts.agent_exe = exe;
-            let summary =
-                run_world(&fig10(n, 10, &[])?, None, "bench", &dir, &opts, &FaultPlan::default(), signals::flag())?;
-            let p = summary.processes.as_ref().context("processes")?;
-            let lean = p.agent_executable == crate::runtime::launcher::LEAN_AGENT;
-            lean_seen |= lean;
-            let rss: Vec<f64> = p.agents.iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
+        // Per executable: start-up times, and the memory figures of every run's agents.
+        let mut joined: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        let mut memory: [Vec<crate::output::summary::AgentProcess>; 2] = [Vec::new(), Vec::new()];
+        let mut names = [String::new(), String::new()];
+        for r in 0..runs {
+            for (k, exe) in [AgentExe::Lean, AgentExe::Swarm].into_iter().enumerate() {
+                say(&format!("start-up N = {n}, {exe:?}, run {}", r + 1));
+                let dir = work.join(format!("s{n}-{exe:?}-{r}"));
+                std::fs::create_dir_all(&dir)?;
+                let mut opts = WorldOptions::spawned(None, Wake::Auto, true);
+                opts.agent_exe = exe;
+                let summary =
+                    run_world(&fig10(n, 10, &[])?, None, "bench", &dir, &opts, &FaultPlan::default(), signals::flag())?;
+                let p = summary.processes.context("processes")?;
+                lean_seen |= p.agent_executable == crate::runtime::launcher::LEAN_AGENT;
+                joined[k].push(p.startup_s);
+                memory[k].extend(p.agents);
+                names[k] = p.agent_executable;
+            }
+        }
+        for k in 0..2 {
+            let (med, lo, hi) = median_spread(&mut joined[k]);
+            let rss: Vec<f64> = memory[k].iter().filter_map(|a| a.rss_kib).map(|k| k as f64 / 1024.0).collect();
             let mean = rss.iter().sum::<f64>() / rss.len().max(1) as f64;
             let max = rss.iter().copied().fold(0.0, f64::max);
             let avg = |f: &dyn Fn(&crate::output::summary::AgentProcess) -> Option<u64>| {
-                let v: Vec<f64> = p.agents.iter().filter_map(f).map(|k| k as f64 / 1024.0).collect();
+                let v: Vec<f64> = memory[k].iter().filter_map(f).map(|k| k as f64 / 1024.0).collect();
                 v.iter().sum::<f64>() / v.len().max(1) as f64
             };
             let (pss, private) = (avg(&|a| a.pss_kib), avg(&|a| a.private_kib));
-            // The targets are the lean executable's (issue 18): ≤ 3 s for 1,024, ≤ 4 MiB each.
-            let (t_start, t_rss) = if n == 1024 && exe == AgentExe::Lean {
-                (format!(" (≤ 3 s: {})", mark(p.startup_s <= 3.0)), format!(" (≤ 4 MiB: {})", mark(max <= 4.0)))
+            // The targets are the lean executable's: ≤ 3 s for 1,024 agents, ≤ 4 MiB each.
+            let (t_start, t_rss) = if n == 1024 && k == 0 {
+                (format!(" (≤ 3 s: {})", mark(med <= 3.0)), format!(" (≤ 4 MiB: {})", mark(max <= 4.0)))
             } else {
                 (String::new(), String::new())
             };
             let _ = writeln!(
                 out,
-                "| {n} | {} | {:.2}{t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
-                p.agent_executable, p.startup_s
+                "| {n} | {} | {med:.2} ({lo:.2}–{hi:.2}){t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
+                names[k]
             );
         }
     }
