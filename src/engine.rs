@@ -34,7 +34,40 @@ impl<'a> InProcessLink<'a> {
     }
 }
 
+/// From this many agents in a tick on, they are stepped on rayon's threads: below it the
+/// hand-off costs more than the ~1 µs agent ticks it spreads. 256 also puts the 256-process
+/// test (`tests/run.rs`), which compares with `swarm sim`, on the parallel path.
+pub const PARALLEL_MIN_AGENTS: usize = 256;
+
+/// One agent's part of a tick: works through a backlog left while it was stopped, then answers
+/// `sample`; what went wrong instead, if anything.
+fn step_agent(
+    agent: &mut Option<Agent>,
+    stopped: bool,
+    backlog: &mut Vec<SensorSample>,
+    sample: &SensorSample,
+    command: &mut Command,
+) -> Option<FailureKind> {
+    let Some(agent) = agent.as_mut() else { return Some(FailureKind::Died) };
+    if stopped {
+        backlog.push(*sample);
+        return Some(FailureKind::Silent);
+    }
+    for old in backlog.drain(..) {
+        agent.tick(&old);
+    }
+    *command = agent.tick(sample);
+    None
+}
+
+fn failure(id: u32, kind: FailureKind) -> Failure {
+    Failure { id, kind, detected_by: "in-process", latency: Duration::ZERO }
+}
+
 impl AgentLink for InProcessLink<'_> {
+    /// Agents are independent within a tick (each has its own filter, controller and sample),
+    /// so stepping them on several threads gives the same commands, bit for bit, whatever the
+    /// number of threads; failures are reported in the order of `to` either way.
     fn exchange(
         &mut self,
         _tick: u64,
@@ -43,32 +76,40 @@ impl AgentLink for InProcessLink<'_> {
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
-        for &id in to {
-            let i = id as usize;
-            let Some(agent) = self.agents[i].as_mut() else {
-                failures.push(Failure {
-                    id,
-                    kind: FailureKind::Died,
-                    detected_by: "in-process",
-                    latency: Duration::ZERO,
-                });
-                continue;
-            };
-            if self.stopped[i] {
-                self.backlog[i].push(samples[i]);
-                failures.push(Failure {
-                    id,
-                    kind: FailureKind::Silent,
-                    detected_by: "in-process",
-                    latency: Duration::ZERO,
-                });
-                continue;
+        if to.len() < PARALLEL_MIN_AGENTS || rayon::current_num_threads() < 2 {
+            for &id in to {
+                let i = id as usize;
+                if let Some(kind) = step_agent(
+                    &mut self.agents[i],
+                    self.stopped[i],
+                    &mut self.backlog[i],
+                    &samples[i],
+                    &mut commands[i],
+                ) {
+                    failures.push(failure(id, kind));
+                }
             }
-            for old in self.backlog[i].drain(..) {
-                agent.tick(&old);
-            }
-            commands[i] = agent.tick(&samples[i]);
+            return Ok(());
         }
+        use rayon::prelude::*;
+        let mut wanted = vec![false; self.agents.len()];
+        for &id in to {
+            wanted[id as usize] = true;
+        }
+        let (agents, backlog, stopped) = (&mut self.agents, &mut self.backlog, &self.stopped);
+        let outcome: Vec<Option<FailureKind>> = agents
+            .par_iter_mut()
+            .zip(backlog.par_iter_mut())
+            .zip(commands.par_iter_mut())
+            .enumerate()
+            .map(|(i, ((agent, backlog), command))| {
+                if !wanted[i] {
+                    return None;
+                }
+                step_agent(agent, stopped[i], backlog, &samples[i], command)
+            })
+            .collect();
+        failures.extend(to.iter().filter_map(|&id| outcome[id as usize].map(|kind| failure(id, kind))));
         Ok(())
     }
 

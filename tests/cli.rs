@@ -199,3 +199,25 @@ fn the_lean_agent_names_its_bad_flags() {
         assert!(stderr(&o).contains(needle) && stderr(&o).starts_with("mrv-agent: "), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn large_swarms_step_their_agents_on_every_thread_count_to_the_same_bytes() {
+    // 300 MRVs: above `engine::PARALLEL_MIN_AGENTS`, so the agents are stepped on rayon's threads.
+    assert!(300 >= mrv_swarm::engine::PARALLEL_MIN_AGENTS);
+    let d = tmp();
+    let args = ["sim", "fig10", "--variant", "cooperation", "--set", "swarm.count=300", "--set", "duration=20", "-q"];
+    for threads in ["1", "2", "3"] {
+        let mut a = args.to_vec();
+        let out = format!("t{threads}");
+        a.extend(["--out", &out]);
+        let o = std::process::Command::new(crate::util::swarm_exe())
+            .args(&a)
+            .env("RAYON_NUM_THREADS", threads)
+            .current_dir(d.path())
+            .output()
+            .expect("swarm");
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_same_run(&d.path().join("t1"), &d.path().join("t2"));
+    assert_same_run(&d.path().join("t1"), &d.path().join("t3"));
+}

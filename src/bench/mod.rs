@@ -188,22 +188,46 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
         builtin("swarm10k", None, &["measurement=partial".into(), format!("duration={}", if q { 8 } else { 100 })])?
             .remove(0);
     s10k.output.figures.clear();
-    let p10k = in_process(&s10k)?;
-    let realtime_factor = p10k / 10_000.0 * s10k.dt;
-    let _ = writeln!(out, "| in-process engine (one thread) | agent-ticks/s | target |\n|---|---:|---:|");
+    let _ = writeln!(out, "| in-process engine | agent-ticks/s | target |\n|---|---:|---:|");
     let _ = writeln!(
         out,
-        "| fig10, N = 40, range + compass estimators | {:.2} M | ≥ 5 M: {} |",
+        "| fig10, N = 40, range + compass estimators, one thread | {:.2} M | ≥ 5 M: {} |",
         p40 / 1e6,
         mark(p40 >= 5e6)
     );
-    let _ = writeln!(
-        out,
-        "| N = 10,000, range + compass estimators | {:.2} M ({:.0}× real time) | ≥ 100× real time: {} |\n",
-        p10k / 1e6,
-        realtime_factor,
-        mark(realtime_factor >= 100.0)
-    );
+    // N = 10,000 on one thread and on every core (agents stepped in parallel from
+    // `engine::PARALLEL_MIN_AGENTS` on); three runs each, interleaved, median and spread.
+    let cores = ipc::wake::cores().max(1);
+    let runs = if q { 1 } else { 3 };
+    let mut rates: Vec<(usize, Vec<f64>)> = vec![(1, Vec::new()), (cores, Vec::new())];
+    for _ in 0..runs {
+        for (threads, v) in rates.iter_mut() {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(*threads)
+                .build()
+                .map_err(|e| anyhow::anyhow!("thread pool: {e}"))?;
+            v.push(pool.install(|| in_process(&s10k))?);
+        }
+    }
+    for (threads, v) in rates.iter_mut() {
+        let (med, lo, hi) = median_spread(v);
+        let factor = |r: f64| r / 10_000.0 * s10k.dt;
+        let target = if *threads == cores {
+            format!("≥ 100× real time: {}", mark(factor(med) >= 100.0))
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            out,
+            "| N = 10,000, range + compass estimators, {threads} thread{} | {:.2} M ({:.0}× real time; {:.0}–{:.0}×) | {target} |",
+            if *threads == 1 { "" } else { "s" },
+            med / 1e6,
+            factor(med),
+            factor(lo),
+            factor(hi)
+        );
+    }
+    let _ = writeln!(out);
     Ok(())
 }
 
