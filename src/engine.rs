@@ -18,6 +18,10 @@ pub struct InProcessLink<'a> {
     agents: Vec<Option<Agent>>,
     stopped: Vec<bool>,
     backlog: Vec<Vec<SensorSample>>,
+    /// Per-tick scratch of the parallel step, kept to spare two allocations a tick: which MRVs
+    /// are asked this tick, and what went wrong for each.
+    wanted: Vec<bool>,
+    outcome: Vec<Option<FailureKind>>,
 }
 
 impl<'a> InProcessLink<'a> {
@@ -25,7 +29,15 @@ impl<'a> InProcessLink<'a> {
         let agents =
             ic.mrvs.iter().enumerate().map(|(i, m)| (!m.parked).then(|| Agent::new(scenario, i as u32, m))).collect();
         let n = ic.mrvs.len();
-        Self { scenario, ic, agents, stopped: vec![false; n], backlog: vec![Vec::new(); n] }
+        Self {
+            scenario,
+            ic,
+            agents,
+            stopped: vec![false; n],
+            backlog: vec![Vec::new(); n],
+            wanted: vec![false; n],
+            outcome: vec![None; n],
+        }
     }
 
     /// Updates refused by the filters (S not positive definite), summed over agents.
@@ -92,23 +104,21 @@ impl AgentLink for InProcessLink<'_> {
             return Ok(());
         }
         use rayon::prelude::*;
-        let mut wanted = vec![false; self.agents.len()];
+        self.wanted.fill(false);
         for &id in to {
-            wanted[id as usize] = true;
+            self.wanted[id as usize] = true;
         }
-        let (agents, backlog, stopped) = (&mut self.agents, &mut self.backlog, &self.stopped);
-        let outcome: Vec<Option<FailureKind>> = agents
+        let (agents, backlog, stopped, wanted) = (&mut self.agents, &mut self.backlog, &self.stopped, &self.wanted);
+        agents
             .par_iter_mut()
             .zip(backlog.par_iter_mut())
             .zip(commands.par_iter_mut())
+            .zip(self.outcome.par_iter_mut())
             .enumerate()
-            .map(|(i, ((agent, backlog), command))| {
-                if !wanted[i] {
-                    return None;
-                }
-                step_agent(agent, stopped[i], backlog, &samples[i], command)
-            })
-            .collect();
+            .for_each(|(i, (((agent, backlog), command), outcome))| {
+                *outcome = if wanted[i] { step_agent(agent, stopped[i], backlog, &samples[i], command) } else { None };
+            });
+        let outcome = &self.outcome;
         failures.extend(to.iter().filter_map(|&id| outcome[id as usize].map(|kind| failure(id, kind))));
         Ok(())
     }

@@ -84,6 +84,20 @@ impl tracing::field::Visit for MessageText {
     }
 }
 
+/// iceoryx2's level for a filter whose finest level is `finest` (`None`: it lets nothing
+/// through). iceoryx2 decides before it formats, so it must let through all the filter may want.
+fn iceoryx_level(finest: Option<LevelFilter>) -> iceoryx2::prelude::LogLevel {
+    use iceoryx2::prelude::LogLevel;
+    match finest {
+        Some(LevelFilter::OFF) | None => LogLevel::Fatal,
+        Some(LevelFilter::ERROR) => LogLevel::Error,
+        Some(LevelFilter::WARN) => LogLevel::Warn,
+        Some(LevelFilter::INFO) => LogLevel::Info,
+        Some(LevelFilter::DEBUG) => LogLevel::Debug,
+        _ => LogLevel::Trace,
+    }
+}
+
 /// The logging of the lean `mrv-agent`: the same lines, filtered by target and level only
 /// (`RUST_LOG` as `target=level,…`; no `EnvFilter`, whose regular expressions are most of the
 /// code a logger would add to that executable).
@@ -93,14 +107,7 @@ pub fn init_lean() {
     let user: Option<Targets> = std::env::var("RUST_LOG").ok().and_then(|v| v.parse().ok());
     let iceoryx = match &user {
         None => LogLevel::Error,
-        Some(f) => match f.iter().map(|(_, l)| l).chain(f.default_level()).max() {
-            Some(LevelFilter::OFF) | None => LogLevel::Fatal,
-            Some(LevelFilter::ERROR) => LogLevel::Error,
-            Some(LevelFilter::WARN) => LogLevel::Warn,
-            Some(LevelFilter::INFO) => LogLevel::Info,
-            Some(LevelFilter::DEBUG) => LogLevel::Debug,
-            _ => LogLevel::Trace,
-        },
+        Some(f) => iceoryx_level(f.iter().map(|(_, l)| l).chain(f.default_level()).max()),
     };
     let filter = user.unwrap_or_else(|| DEFAULT_FILTER.parse().unwrap_or_default());
     iceoryx2::prelude::set_log_level(iceoryx);
@@ -117,14 +124,8 @@ pub fn init() {
     // default filter keeps it to errors; a user's filter gets its finest level.
     let (filter, iceoryx) = match EnvFilter::try_from_default_env() {
         Ok(f) => {
-            let level = match f.max_level_hint() {
-                Some(LevelFilter::OFF) => LogLevel::Fatal,
-                Some(LevelFilter::ERROR) => LogLevel::Error,
-                Some(LevelFilter::WARN) => LogLevel::Warn,
-                Some(LevelFilter::INFO) => LogLevel::Info,
-                Some(LevelFilter::DEBUG) => LogLevel::Debug,
-                _ => LogLevel::Trace,
-            };
+            // No hint: the filter may want anything.
+            let level = iceoryx_level(Some(f.max_level_hint().unwrap_or(LevelFilter::TRACE)));
             (f, level)
         }
         Err(_) => (EnvFilter::new(DEFAULT_FILTER), LogLevel::Error),

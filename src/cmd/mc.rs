@@ -142,6 +142,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         shard: (!shard.is_whole()).then_some(shard),
     };
     let sums = write_study(dir.path(), &study, &conds, &samples, &ran)?;
+    let finished = samples.len();
     if !shard.is_whole() {
         let file = ShardFile {
             format: SHARD_FORMAT,
@@ -154,15 +155,10 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
             samples,
         };
         file.write(dir.path())?;
-        let final_dir = dir.commit().context("committing the Monte Carlo folder")?;
-        if !args.quiet {
-            print_table(&sums, file.samples.len(), &ran, &final_dir);
-        }
-        return Ok(if ran.complete { ExitCode::SUCCESS } else { ExitCode::from(130) });
     }
     let final_dir = dir.commit().context("committing the Monte Carlo folder")?;
     if !args.quiet {
-        print_table(&sums, samples.len(), &ran, &final_dir);
+        print_table(&sums, finished, &ran, &final_dir);
     }
     Ok(if ran.complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
 }

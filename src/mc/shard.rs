@@ -244,6 +244,7 @@ pub fn merge(dirs: &[PathBuf]) -> anyhow::Result<Merged> {
     let identity = first.identity.clone();
     let conditions = identity.conditions(&first_dir.join(SAMPLES_FILE))?;
     let mut builds: Vec<String> = files.iter().map(|(_, f)| f.build.clone()).collect();
+    builds.sort();
     builds.dedup();
     let jobs = files.iter().map(|(_, f)| f.jobs).max().unwrap_or(1);
     let wall_s = files.iter().map(|(_, f)| f.wall_s).sum();
