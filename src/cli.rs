@@ -84,7 +84,7 @@ pub struct AgentsArgs {
     /// the bridge sets only mode, endpoints and scouting on top of it.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<std::path::PathBuf>,
-    /// Run id of this host's own iceoryx2 namespace (default `<run>-r`).
+    /// Run id of this host's own iceoryx2 namespace (default `<run>-r<A>`, A the first id).
     #[arg(long)]
     pub local_run: Option<String>,
     /// Give up if no world answers after this many seconds.
@@ -232,13 +232,15 @@ pub struct RunArgs {
     /// Record per-stage latency histograms and write `latency.json` and `latency.png`.
     #[arg(long)]
     pub profile: bool,
-    /// Agents the world does not spawn (started elsewhere), e.g. `20..39`.
+    /// Agents the world does not spawn (started elsewhere), e.g. `20..39`. Repeatable: one
+    /// range per agents host, each with its own `--listen`.
     #[arg(long, value_name = "A..B")]
-    pub remote_agents: Option<String>,
+    pub remote_agents: Vec<String>,
     /// With `--remote-agents`: the remote agents are on another host, reached through a Zenoh
-    /// bridge listening here, e.g. `tcp/10.0.0.1:7447` (needs the `zenoh` feature).
+    /// bridge listening here, e.g. `tcp/10.0.0.1:7447` (needs the `zenoh` feature). Repeatable:
+    /// the k-th `--listen` serves the k-th `--remote-agents` range.
     #[arg(long, value_name = "ENDPOINT")]
-    pub listen: Option<String>,
+    pub listen: Vec<String>,
     /// With `--listen`: Zenoh configuration file (JSON5) for TLS, authentication and access control.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<std::path::PathBuf>,

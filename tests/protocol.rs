@@ -77,15 +77,17 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 22] = [
+    let consts: [(&str, u64); 24] = [
         ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
         ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
         ("MRV_MAX_NEIGHBOURS", ipc::MAX_NEIGHBOURS as u64),
         ("MRV_KIND_SENSORS", Kind::Sensors as u64),
         ("MRV_KIND_STOP", Kind::Stop as u64),
+        ("MRV_KIND_ORDER", Kind::Order as u64),
         ("MRV_KIND_COMMAND", Kind::Command as u64),
         ("MRV_KIND_HELLO", Kind::Hello as u64),
+        ("MRV_KIND_GONE", Kind::Gone as u64),
         ("MRV_SENSOR_ODOMETRY", u64::from(ipc::sensor_flags::ODOMETRY)),
         ("MRV_SENSOR_FIX", u64::from(ipc::sensor_flags::FIX)),
         ("MRV_SENSOR_FIX_POSITION", u64::from(ipc::sensor_flags::FIX_POSITION)),

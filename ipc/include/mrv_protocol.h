@@ -28,8 +28,10 @@ extern "C" {
 enum mrv_kind {
     MRV_KIND_SENSORS = 1, /* world -> agent: one tick's sensor sample */
     MRV_KIND_STOP = 2,    /* world -> agent: the run is over; exit */
+    MRV_KIND_ORDER = 3,   /* world -> its Zenoh bridge only: a planned fault on a remote agent */
     MRV_KIND_COMMAND = 16, /* agent -> world: one tick's command */
-    MRV_KIND_HELLO = 17   /* agent -> world: announces the agent */
+    MRV_KIND_HELLO = 17,  /* agent -> world: announces the agent */
+    MRV_KIND_GONE = 18    /* a Zenoh bridge -> world only: a remote agent's process ended */
 };
 
 /* SensorSample.flags */

@@ -23,11 +23,18 @@ pub enum Kind {
     Sensors = 1,
     /// World → agent: the run is over (or the world refuses this agent); exit.
     Stop = 2,
+    /// World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault
+    /// on that agent's host ([`SensorSample::flags`] holds an [`Order`]). Bridges consume it;
+    /// agents never receive it.
+    Order = 3,
     /// Agent → world: one tick's command.
     Command = 16,
     /// Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a
     /// restart.
     Hello = 17,
+    /// A Zenoh bridge → world, on a remote agent's command service: that agent's process ended
+    /// on its host. Accepted only for agents behind a bridge.
+    Gone = 18,
 }
 
 impl Kind {
@@ -35,10 +42,48 @@ impl Kind {
         Some(match v {
             1 => Self::Sensors,
             2 => Self::Stop,
+            3 => Self::Order,
             16 => Self::Command,
             17 => Self::Hello,
+            18 => Self::Gone,
             _ => return None,
         })
+    }
+}
+
+/// What a [`Kind::Order`] asks of the far host, in [`SensorSample::flags`].
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// SIGKILL the agent (a planned `--kill`).
+    Kill = 1,
+    /// SIGSTOP the agent (the start of a planned `--freeze`).
+    Stop = 2,
+    /// SIGCONT the agent (the end of a planned `--freeze`).
+    Continue = 3,
+    /// Start the agent again (`--restart-after`); its hello comes back through the bridge.
+    Restart = 4,
+}
+
+impl Order {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            1 => Self::Kill,
+            2 => Self::Stop,
+            3 => Self::Continue,
+            4 => Self::Restart,
+            _ => return None,
+        })
+    }
+
+    /// The sample that carries this order to agent `id` at `tick`.
+    pub fn sample(self, id: u32, tick: u64, run_token: u64, protocol: u32) -> SensorSample {
+        let mut s = SensorSample::default();
+        s.header =
+            Header { run_token, protocol, tick, sender: WORLD_ID, kind: Kind::Order as u32, ..Header::default() };
+        s.recipient = id;
+        s.flags = self as u32;
+        s
     }
 }
 

@@ -20,8 +20,10 @@ MAX_NEIGHBOURS = 64
 # Header.kind
 KIND_SENSORS = 1
 KIND_STOP = 2
+KIND_ORDER = 3  # world -> its Zenoh bridges only; an agent never receives it
 KIND_COMMAND = 16
 KIND_HELLO = 17
+KIND_GONE = 18  # a Zenoh bridge -> world only
 
 # SensorSample.flags
 ODOMETRY = 1 << 0

@@ -1,6 +1,7 @@
-//! Two "hosts" on one machine: network namespaces `a` (the world's, 10.213.0.1) and `b` (the
-//! agents', 10.213.0.2) joined by a veth pair, with addresses only on that pair. Used by the
-//! bridge's tests and by `swarm bench`; needs root (`ip netns add`).
+//! Hosts on one machine: network namespace `a` (the world's) and K agents' namespaces, each
+//! joined to `a` by a veth pair of its own with addresses only on that pair (agents host j:
+//! `10.213.j.2`, the world's end `10.213.j.1`). Used by the bridge's tests and by `swarm
+//! bench`; needs root (`ip netns add`).
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -8,14 +9,26 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 static PAIR: AtomicU32 = AtomicU32::new(0);
 
-/// The world's address on the pair.
+/// The world's address on the pair of the first agents host.
 pub const WORLD_IP: &str = "10.213.0.1";
 
-/// Two namespaces and the pair between them; deleted on drop.
+/// The world's address on the pair of agents host `j`.
+pub fn world_ip(j: usize) -> String {
+    format!("10.213.{j}.1")
+}
+
+/// One agents host: its namespace and its end of the pair.
+struct AgentsHost {
+    ns: String,
+    veth: String,
+}
+
+/// The world's namespace, the agents' namespaces and the pairs between them; deleted on drop.
 pub struct Hosts {
     pub a: String,
+    /// The first agents host (the one of a two-host setup).
     pub b: String,
-    veth_b: String,
+    agents: Vec<AgentsHost>,
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -27,32 +40,63 @@ fn ip(args: &[&str]) -> Result<(), String> {
 }
 
 impl Hosts {
-    /// Creates the pair, or says why it cannot be created here (not root, no `ip`, no
-    /// namespaces in this container).
+    /// The world's host and one agents host, or why they cannot be created here (not root, no
+    /// `ip`, no namespaces in this container).
     pub fn new() -> Result<Self, String> {
+        Self::with_agents_hosts(1)
+    }
+
+    /// The world's host and `k` agents hosts (at most 200).
+    pub fn with_agents_hosts(k: usize) -> Result<Self, String> {
         use std::os::unix::fs::MetadataExt;
         if std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(1) != 0 {
             return Err("creating network namespaces needs root".into());
         }
+        assert!((1..=200).contains(&k), "1 to 200 agents hosts");
         let n = PAIR.fetch_add(1, Ordering::SeqCst);
         // Interface names have at most 15 bytes.
-        let tag = format!("{}{n}", std::process::id() % 1_000_000);
-        let h = Self { a: format!("mrv{tag}a"), b: format!("mrv{tag}b"), veth_b: format!("mv{tag}b") };
-        let veth_a = format!("mv{tag}a");
+        let tag = format!("{}{n}", std::process::id() % 100_000);
+        let agents: Vec<AgentsHost> = (0..k)
+            .map(|j| {
+                let letter = (b'b' + j as u8).min(b'z') as char;
+                let suffix = if j < 25 { letter.to_string() } else { format!("{j}") };
+                AgentsHost { ns: format!("mrv{tag}{suffix}"), veth: format!("mv{tag}{suffix}") }
+            })
+            .collect();
+        let h = Self { a: format!("mrv{tag}a"), b: agents[0].ns.clone(), agents };
+        // From here on, a failure deletes what was made (Drop).
         ip(&["netns", "add", &h.a])?;
-        ip(&["netns", "add", &h.b])?;
-        ip(&["link", "add", &veth_a, "netns", &h.a, "type", "veth", "peer", "name", &h.veth_b, "netns", &h.b])?;
-        for (ns, dev, addr) in [(&h.a, &veth_a, "10.213.0.1/24"), (&h.b, &h.veth_b, "10.213.0.2/24")] {
-            ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
-            ip(&["-n", ns, "link", "set", dev, "up"])?;
-            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        ip(&["-n", &h.a, "link", "set", "lo", "up"])?;
+        for (j, host) in h.agents.iter().enumerate() {
+            let world_end = format!("mw{tag}{j}");
+            ip(&["netns", "add", &host.ns])?;
+            ip(&[
+                "link", "add", &world_end, "netns", &h.a, "type", "veth", "peer", "name", &host.veth, "netns", &host.ns,
+            ])?;
+            let (wa, ha) = (format!("10.213.{j}.1/24"), format!("10.213.{j}.2/24"));
+            for (ns, dev, addr) in [(&h.a, &world_end, &wa), (&host.ns, &host.veth, &ha)] {
+                ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
+                ip(&["-n", ns, "link", "set", dev, "up"])?;
+            }
+            ip(&["-n", &host.ns, "link", "set", "lo", "up"])?;
         }
         Ok(h)
     }
 
-    /// Cuts (`false`) or restores the agents' host's end of the link.
+    /// The namespace of agents host `j`.
+    pub fn agents_host(&self, j: usize) -> &str {
+        &self.agents[j].ns
+    }
+
+    /// Cuts (`false`) or restores the first agents host's end of its link.
     pub fn link(&self, up: bool) -> Result<(), String> {
-        ip(&["-n", &self.b, "link", "set", &self.veth_b, if up { "up" } else { "down" }])
+        self.link_of(0, up)
+    }
+
+    /// Cuts (`false`) or restores agents host `j`'s end of its link.
+    pub fn link_of(&self, j: usize, up: bool) -> Result<(), String> {
+        let h = &self.agents[j];
+        ip(&["-n", &h.ns, "link", "set", &h.veth, if up { "up" } else { "down" }])
     }
 
     /// `exe args…` inside namespace `ns`.
@@ -65,9 +109,11 @@ impl Hosts {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        // Deleting a namespace deletes its end of the pair, and with it the other end.
+        // Deleting a namespace deletes its ends of the pairs, and with them the other ends.
         let _ = ip(&["netns", "del", &self.a]);
-        let _ = ip(&["netns", "del", &self.b]);
+        for h in &self.agents {
+            let _ = ip(&["netns", "del", &h.ns]);
+        }
     }
 }
 

@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use zenoh::Wait;
 
-use ::ipc::{Command, Kind, SensorSample, WORLD_ID, WorldPorts};
+use ::ipc::{Command, Header, Kind, Order, SensorSample, WORLD_ID, WorldPorts};
+use world::faults::FaultAction;
 use world::process_link::Supervisor;
 
 use super::frame::{FrameHeader, FrameKind, Refusals, decode, encode, items};
@@ -56,10 +57,10 @@ struct ZenohChannels {
 pub fn agent_side(o: &AgentSide<'_>, stop: &AtomicBool) -> Result<()> {
     let z = session(o.connect, false, o.zenoh_config)?;
     let link = ZenohChannels {
-        join: publisher(&z, key(o.run, "join"))?,
-        up: publisher(&z, key(o.run, "up"))?,
-        spec: subscriber(&z, key(o.run, "spec"))?,
-        down: subscriber(&z, key(o.run, "down"))?,
+        join: publisher(&z, key(o.run, o.ids, "join"))?,
+        up: publisher(&z, key(o.run, o.ids, "up"))?,
+        spec: subscriber(&z, key(o.run, o.ids, "spec"))?,
+        down: subscriber(&z, key(o.run, o.ids, "down"))?,
         z,
     };
     let mut served: Vec<u64> = Vec::new();
@@ -113,7 +114,10 @@ fn join_run(o: &AgentSide<'_>, link: &ZenohChannels, served: &[u64], stop: &Atom
         }
         if started.elapsed() > o.join_timeout {
             let what = if served.is_empty() {
-                format!("no world of run `{run}` answered")
+                let (a, b) = (o.ids.iter().min().unwrap_or(&0), o.ids.iter().max().unwrap_or(&0));
+                format!(
+                    "no world of run `{run}` answered for agents {a}..{b} (its --remote-agents must name this range exactly)"
+                )
             } else {
                 format!("run `{run}` announced another run after the {} served here, but none began", served.len())
             };
@@ -143,6 +147,7 @@ struct LocalRun<'a> {
     served: &'a [u64],
     token: u64,
     build: u64,
+    protocol: u32,
     ports: WorldPorts,
     sup: AgentSupervisor,
     /// Removes the local namespace's files when the run is over (dropped after `ports`).
@@ -164,6 +169,8 @@ struct LocalRun<'a> {
     last_heard: Instant,
     /// `stopped[k]`: agent `ids[k]` has been sent its Stop.
     stopped: Vec<bool>,
+    /// The world's orders carried out, `(id, tick, order)`: a resent batch repeats them.
+    orders_done: std::collections::HashSet<(u32, u64, u32)>,
 }
 
 impl<'a> LocalRun<'a> {
@@ -203,6 +210,7 @@ impl<'a> LocalRun<'a> {
             served,
             token: spec.run_token,
             build: spec.build_id,
+            protocol: spec.protocol,
             ports,
             sup,
             _files: files,
@@ -217,6 +225,7 @@ impl<'a> LocalRun<'a> {
             last_offer: Instant::now(),
             last_heard: Instant::now(),
             stopped: vec![false; ids.len()],
+            orders_done: Default::default(),
         })
     }
 
@@ -324,6 +333,10 @@ impl<'a> LocalRun<'a> {
             if !self.mine.get(id as usize).copied().unwrap_or(false) {
                 continue;
             }
+            if s.header.kind == Kind::Order as u32 {
+                self.carry_out(id, s.header.tick, s.flags);
+                continue;
+            }
             let stop_msg = s.header.kind == Kind::Stop as u32;
             if stop_msg && let Some(k) = ids.iter().position(|&i| i == id) {
                 self.stopped[k] = true;
@@ -348,6 +361,33 @@ impl<'a> LocalRun<'a> {
             self.send_up(FrameKind::Bye, 0, &[])?;
         }
         Ok(())
+    }
+
+    /// Carries out one of the world's planned faults on local agent `id` (once, however often
+    /// the batch that carries it is resent).
+    fn carry_out(&mut self, id: u32, tick: u64, order: u32) {
+        if !self.orders_done.insert((id, tick, order)) {
+            return;
+        }
+        let action = match Order::from_u32(order) {
+            Some(Order::Kill) => FaultAction::Kill,
+            Some(Order::Stop) => FaultAction::Stop,
+            Some(Order::Continue) => FaultAction::Continue,
+            Some(Order::Restart) => FaultAction::Restart,
+            None => {
+                tracing::warn!("swarm agents: ignored an order {order} for agent {id} (not a fault this build knows)");
+                return;
+            }
+        };
+        if matches!(action, FaultAction::Kill | FaultAction::Restart) {
+            self.pending[id as usize] = false;
+            // What this agent said last belongs to the process that is gone.
+            self.latest[id as usize] = None;
+        }
+        match Supervisor::apply(&mut self.sup, id, action) {
+            Ok(_) => tracing::debug!("agents: {} agent {id} at tick {tick} (the world's plan)", action.name()),
+            Err(e) => tracing::warn!("swarm agents: agent {id}: {} at tick {tick}: {e}", action.name()),
+        }
     }
 
     /// Up: everything the local agents said about this tick, as one batch.
@@ -375,16 +415,35 @@ impl<'a> LocalRun<'a> {
         Ok(())
     }
 
-    /// Notes the agents that ended; true when all have.
+    /// Notes the agents that ended, and tells the world of those that ended unasked (so that
+    /// its `--restart-after` can start them again here); true when every agent has ended and
+    /// the world has said the run is over for each.
     fn reap_ended(&mut self) -> bool {
         self.reaped.clear();
         self.sup.reap(&mut self.reaped);
         for (id, how) in &self.reaped {
+            let k = self.o.ids.iter().position(|i| i == id);
             self.pending[*id as usize] = false;
             if !how.starts_with("exit 0") {
                 tracing::warn!("swarm agents: agent {id} ended ({how})");
             }
+            if k.is_some_and(|k| !self.stopped[k]) {
+                let gone = Command {
+                    header: Header {
+                        run_token: self.token,
+                        protocol: self.protocol,
+                        tick: self.last_tick[*id as usize].unwrap_or(0),
+                        sender: *id,
+                        kind: Kind::Gone as u32,
+                        ..Header::default()
+                    },
+                    pid: 0,
+                    ..Command::default()
+                };
+                self.latest[*id as usize] = Some(gone);
+                self.out.push(gone);
+            }
         }
-        self.o.ids.iter().all(|&id| self.sup.pid(id).is_none())
+        self.o.ids.iter().enumerate().all(|(k, &id)| self.sup.pid(id).is_none() && self.stopped[k])
     }
 }

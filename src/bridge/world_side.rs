@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow};
 use zenoh::Wait;
 
-use ::ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SensorSample, SpecReader, TransportError, WORLD_ID};
+use ::ipc::{
+    AgentPorts, Command, Kind, Namespace, Order, RunNames, SensorSample, SpecReader, TransportError, WORLD_ID,
+};
 
 use super::frame::{FrameKind, Refusals, decode, encode, items};
 use super::spec_mrvs;
@@ -40,7 +42,7 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     tracing::debug!("bridge: opened {} agents' ports in {:.3} s", ports.len(), t0.elapsed().as_secs_f64());
     let z = session(listen, true, config)?;
     tracing::debug!("bridge: listening on {listen} after {:.3} s", t0.elapsed().as_secs_f64());
-    let mut side = WorldSide::new(&z, run, ports, spec, spec_bytes, t0)?;
+    let mut side = WorldSide::new(&z, run, ids, ports, spec, spec_bytes, t0)?;
     let result = side.serve(stop).and_then(|()| side.say_stops());
     std::thread::sleep(Duration::from_millis(20));
     let _ = z.close().wait();
@@ -106,6 +108,7 @@ impl WorldSide {
     fn new(
         z: &zenoh::Session,
         run: &str,
+        ids: &[u32],
         ports: Vec<(u32, AgentPorts)>,
         spec: RunSpec,
         spec_bytes: Vec<u8>,
@@ -119,10 +122,10 @@ impl WorldSide {
             slot,
             spec,
             spec_bytes,
-            down: publisher(z, key(run, "down"))?,
-            spec_pub: publisher(z, key(run, "spec"))?,
-            join: subscriber(z, key(run, "join"))?,
-            up: subscriber(z, key(run, "up"))?,
+            down: publisher(z, key(run, ids, "down"))?,
+            spec_pub: publisher(z, key(run, ids, "spec"))?,
+            join: subscriber(z, key(run, ids, "join"))?,
+            up: subscriber(z, key(run, ids, "up"))?,
             refusals: Refusals::default(),
             wake_after: vec![WORLD_ID; n],
             expected: vec![true; remote],
@@ -203,6 +206,13 @@ impl WorldSide {
                     self.stops.push(s);
                     continue;
                 }
+                if s.header.kind == Kind::Order as u32 {
+                    // A fault for the far host: it rides with the next batch (and its resends,
+                    // so a link that drops it repairs it); the far side carries it out once.
+                    self.batch.push(s);
+                    self.newest = Instant::now();
+                    continue;
+                }
                 self.in_batch[k] = true;
                 self.batch.push(s);
                 self.newest = Instant::now();
@@ -212,7 +222,7 @@ impl WorldSide {
         if self.batch.is_empty() || !(complete || self.newest.elapsed() > BATCH_QUIET || stopping) {
             return Ok(false);
         }
-        for s in &self.batch {
+        for s in self.batch.iter().filter(|s| s.header.kind == Kind::Sensors as u32) {
             if let Some(w) = self.wake_after.get_mut(s.recipient as usize) {
                 *w = s.wake_after;
             }
@@ -221,6 +231,17 @@ impl WorldSide {
         self.resend_at = Some(self.last_sent + RESEND);
         self.expected.copy_from_slice(&self.in_batch);
         self.unanswered.copy_from_slice(&self.in_batch);
+        for s in self.batch.iter().filter(|s| s.header.kind == Kind::Order as u32) {
+            // A restarted agent answers with its hello; until then the batch is said again.
+            if s.flags == Order::Restart as u32
+                && let Some(k) = self.slot.get(s.recipient as usize).copied().flatten()
+            {
+                self.unanswered[k] = true;
+            }
+        }
+        if !self.unanswered.contains(&true) {
+            self.resend_at = None;
+        }
         self.in_batch.fill(false);
         std::mem::swap(&mut self.batch, &mut self.last_batch);
         self.batch.clear();
@@ -255,7 +276,7 @@ impl WorldSide {
             self.synced = true;
             for c in cmds {
                 let Some(k) = self.slot.get(c.header.sender as usize).copied().flatten() else { continue };
-                let wake = if c.header.kind == Kind::Hello as u32 {
+                let wake = if c.header.kind == Kind::Hello as u32 || c.header.kind == Kind::Gone as u32 {
                     WORLD_ID
                 } else {
                     self.wake_after[c.header.sender as usize]
@@ -288,8 +309,25 @@ impl WorldSide {
 
     /// The Stop samples must reach the far side even if it is slow right now (stopped, busy):
     /// say them again until it answers Bye.
-    fn say_stops(&self) -> Result<()> {
+    fn say_stops(&mut self) -> Result<()> {
         let (token, build) = (self.spec.run_token, self.spec.build_id);
+        // The world stops only live agents; the far side must hear that the run is over for the
+        // dead ones too (they may have been waiting for a restart).
+        let told: Vec<u32> = self.stops.iter().map(|s| s.recipient).collect();
+        let mut rest = Vec::new();
+        for (id, _) in self.ports.iter().filter(|(id, _)| !told.contains(id)) {
+            let mut s = SensorSample::default();
+            s.header.run_token = token;
+            s.header.protocol = self.spec.protocol;
+            s.header.sender = WORLD_ID;
+            s.header.kind = Kind::Stop as u32;
+            s.recipient = *id;
+            rest.push(s);
+        }
+        if !rest.is_empty() {
+            self.send(FrameKind::Down, 0, &rest)?;
+            self.stops.extend(rest);
+        }
         let t = Instant::now();
         let mut sent = Instant::now();
         'bye: while !self.stops.is_empty() && t.elapsed() < BYE_WAIT {

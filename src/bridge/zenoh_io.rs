@@ -79,7 +79,10 @@ pub fn put(p: &Publisher, bytes: Vec<u8>) -> Result<()> {
     p.put(bytes).wait().map_err(|e| anyhow!("zenoh put: {e}"))
 }
 
-/// The key expression of one of run `run`'s channels: `mrv/<run>/{join,spec,down,up}`.
-pub fn key(run: &str, what: &str) -> String {
-    format!("mrv/{run}/{what}")
+/// The key expression of one channel of the bridge that carries agents `ids` of run `run`:
+/// `mrv/<run>/<A>-<B>/{join,spec,down,up}`. A run with several agents hosts has one bridge per
+/// range, so the range is part of every key: a peer can only ever hear its own bridge.
+pub fn key(run: &str, ids: &[u32], what: &str) -> String {
+    let (a, b) = (ids.iter().min().copied().unwrap_or(0), ids.iter().max().copied().unwrap_or(0));
+    format!("mrv/{run}/{a}-{b}/{what}")
 }

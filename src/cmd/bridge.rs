@@ -38,7 +38,8 @@ pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
     ipc::RunNames::new(&a.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ids = super::run::id_range("--ids", &a.ids)?;
     crate::bridge::check_endpoint("--connect", &a.connect, false)?;
-    let local = a.local_run.clone().unwrap_or_else(|| format!("{}-r", a.run));
+    // Agents hosts may share /dev/shm (network namespaces on one machine): one namespace each.
+    let local = a.local_run.clone().unwrap_or_else(|| format!("{}-r{}", a.run, ids[0]));
     ipc::RunNames::new(&local).map_err(|e| bad_input(format!("--local-run: {e}")))?;
     let secs = |flag: &str, v: f64| {
         if v.is_finite() && v > 0.0 {

@@ -14,7 +14,7 @@ use crate::errors::bad_input;
 use crate::output::foxglove::FoxgloveRequest;
 use crate::runtime::launcher::AgentCommand;
 use crate::runtime::signals;
-use crate::runtime::world_run::{WorldOptions, run_world};
+use crate::runtime::world_run::{BridgeSpec, WorldOptions, run_world};
 
 /// Parses `A..B` (inclusive) into ids.
 pub fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
@@ -27,6 +27,48 @@ pub fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
         return Err(bad_input(format!("{flag} {s}: the range is empty")));
     }
     Ok((a..=b).collect())
+}
+
+/// One `--remote-agents` range and the `--listen` endpoint paired with it, if any.
+struct RemoteSet {
+    ids: Vec<u32>,
+    listen: Option<String>,
+}
+
+/// Pairs the `--remote-agents` ranges with the `--listen` endpoints, in the order given: none
+/// (every range started by hand here) or one each (one bridge per agents host).
+fn remote_sets(args: &RunArgs) -> Result<Vec<RemoteSet>> {
+    let (ranges, listens) = (&args.remote_agents, &args.listen);
+    if !listens.is_empty() && ranges.is_empty() {
+        return Err(bad_input("--listen: only with --remote-agents A..B (the agents the bridge carries)"));
+    }
+    if !listens.is_empty() && listens.len() != ranges.len() {
+        return Err(bad_input(format!(
+            "--listen: {} endpoints for {} --remote-agents ranges; give one --listen per range (the k-th serves the k-th), or none",
+            listens.len(),
+            ranges.len()
+        )));
+    }
+    let mut sets: Vec<RemoteSet> = Vec::new();
+    for (k, r) in ranges.iter().enumerate() {
+        let ids = id_range("--remote-agents", r)?;
+        if let Some(other) = sets.iter().position(|s| s.ids.iter().any(|id| ids.contains(id))) {
+            return Err(bad_input(format!(
+                "--remote-agents {r}: overlaps --remote-agents {} (each agent is on one host)",
+                ranges[other]
+            )));
+        }
+        if let Some(l) = listens.get(k)
+            && let Some(j) = listens[..k].iter().position(|o| o == l)
+        {
+            return Err(bad_input(format!(
+                "--listen {l}: given for --remote-agents {} and {r}; each agents host needs its own endpoint",
+                ranges[j]
+            )));
+        }
+        sets.push(RemoteSet { ids, listen: listens.get(k).cloned() });
+    }
+    Ok(sets)
 }
 
 fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
@@ -66,10 +108,8 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     if !(args.join_timeout.is_finite() && args.join_timeout > 0.0) {
         return Err(bad_input(format!("--join-timeout {}: expected seconds > 0", args.join_timeout)));
     }
-    let remote = match &args.remote_agents {
-        Some(r) => id_range("--remote-agents", r)?,
-        None => Vec::new(),
-    };
+    let bridges = remote_sets(args)?;
+    let remote: Vec<u32> = bridges.iter().flat_map(|b| b.ids.iter().copied()).collect();
     let limits = crate::runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
@@ -82,20 +122,19 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             )));
         }
     }
-    if args.listen.is_some() && remote.is_empty() {
-        return Err(bad_input("--listen: only with --remote-agents A..B (the agents the bridge carries)"));
-    }
-    if args.listen.is_some() && !cfg!(feature = "zenoh") {
+    let bridges: Vec<BridgeSpec> =
+        bridges.into_iter().filter_map(|b| b.listen.map(|listen| BridgeSpec { ids: b.ids, listen })).collect();
+    if !bridges.is_empty() && !cfg!(feature = "zenoh") {
         return Err(bad_input(
             "--listen: this swarm was built without the `zenoh` feature (cargo build --release --features zenoh)",
         ));
     }
     #[cfg(feature = "zenoh")]
-    if let Some(endpoint) = &args.listen {
-        crate::bridge::check_endpoint("--listen", endpoint, true)?;
+    for b in &bridges {
+        crate::bridge::check_endpoint("--listen", &b.listen, true)?;
     }
     if let Some(path) = &args.zenoh_config {
-        if args.listen.is_none() {
+        if bridges.is_empty() {
             return Err(bad_input("--zenoh-config: only with --listen (it configures the bridge)"));
         }
         std::fs::metadata(path).map_err(|e| bad_input(format!("--zenoh-config {}: {e}", path.display())))?;
@@ -153,7 +192,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             join_timeout: Duration::from_secs_f64(args.join_timeout),
             spawn,
             remote: remote.clone(),
-            listen: args.listen.clone(),
+            bridges: bridges.clone(),
             zenoh_config: args.zenoh_config.clone(),
             runs_after: runs_left,
             agent_commands: agent_commands.clone(),

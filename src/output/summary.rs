@@ -172,9 +172,12 @@ pub struct Processes {
     pub dropped: BTreeMap<String, u64>,
     /// Second publishers that tried to speak for an agent and were refused.
     pub refused_publishers: u64,
-    /// The Zenoh bridge to agents on another host, if the run had one.
+    /// The first of `bridges` (kept for scripts written when a run had at most one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bridge: Option<BridgeInfo>,
+    /// The Zenoh bridges to agents on other hosts, one per `--remote-agents … --listen …`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub bridges: Vec<BridgeInfo>,
     /// Real time only: how well the world itself kept its clock.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeInfo>,
@@ -195,7 +198,7 @@ pub struct RealtimeInfo {
     pub max_slip_ms: f64,
 }
 
-/// `processes.bridge` of `summary.json`.
+/// One of `processes.bridges` of `summary.json`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct BridgeInfo {
     /// The endpoint the bridge listened on.

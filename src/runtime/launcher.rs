@@ -170,7 +170,8 @@ pub struct AgentSupervisor {
     wake: ipc::Wake,
     ns: Namespace,
     procs: Vec<Proc>,
-    bridge: Option<Bridge>,
+    /// One world-side bridge per `--remote-agents` range with a `--listen` endpoint.
+    bridges: Vec<Bridge>,
     /// `--agent-command`s, in the order given (the last that covers an id wins).
     commands: Vec<AgentCommand>,
     /// Every descriptor the world holds is close-on-exec (see [`close_on_exec_all`]).
@@ -197,8 +198,10 @@ pub fn close_on_exec_all() {
     }
 }
 
-/// The world side of the Zenoh bridge: a child restarted when it ends unasked.
+/// The world side of one Zenoh bridge: a child restarted when it ends unasked.
 struct Bridge {
+    /// The remote agents it carries, `A..B`, as its log lines name them.
+    ids: String,
     args: Vec<String>,
     child: Option<Child>,
     started: Instant,
@@ -224,7 +227,11 @@ impl Bridge {
         if let Some(c) = &mut self.child
             && let Ok(Some(st)) = c.try_wait()
         {
-            tracing::warn!("swarm run: the Zenoh bridge ended ({}); restarting it", describe(st));
+            tracing::warn!(
+                "swarm run: the Zenoh bridge of agents {} ended ({}); restarting it",
+                self.ids,
+                describe(st)
+            );
             self.child = None;
         }
         if self.child.is_none() && self.started.elapsed() > Duration::from_secs(1) {
@@ -232,7 +239,7 @@ impl Bridge {
             self.restarts += 1;
             match Self::spawn(&self.args) {
                 Ok(c) => self.child = Some(c),
-                Err(e) => tracing::error!("swarm run: restarting the Zenoh bridge: {e:#}"),
+                Err(e) => tracing::error!("swarm run: restarting the Zenoh bridge of agents {}: {e:#}", self.ids),
             }
         }
     }
@@ -272,14 +279,14 @@ impl AgentSupervisor {
             wake,
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
-            bridge: None,
+            bridges: Vec::new(),
             commands: Vec::new(),
             fds_sealed: false,
         })
     }
 
-    /// Starts the world side of the Zenoh bridge for the remote agents `ids`, listening on
-    /// `endpoint`; it is restarted if it ends before the run does.
+    /// Starts the world side of a Zenoh bridge for the remote agents `ids`, listening on
+    /// `endpoint`; it is restarted if it ends before the run does. One per agents host.
     pub fn start_bridge(
         &mut self,
         ids: &[u32],
@@ -287,26 +294,26 @@ impl AgentSupervisor {
         config: Option<&std::path::Path>,
     ) -> std::io::Result<()> {
         let (a, b) = (ids.iter().min().copied().unwrap_or(0), ids.iter().max().copied().unwrap_or(0));
-        let mut args: Vec<String> = ["bridge", "--run", &self.run, "--ids", &format!("{a}..{b}"), "--listen", endpoint]
-            .map(String::from)
-            .into();
+        let range = format!("{a}..{b}");
+        let mut args: Vec<String> =
+            ["bridge", "--run", &self.run, "--ids", &range, "--listen", endpoint].map(String::from).into();
         if let Some(c) = config {
             args.push("--zenoh-config".into());
             args.push(std::path::absolute(c)?.display().to_string());
         }
         let child = Bridge::spawn(&args)?;
-        self.bridge = Some(Bridge { args, child: Some(child), started: Instant::now(), restarts: 0 });
+        self.bridges.push(Bridge { ids: range, args, child: Some(child), started: Instant::now(), restarts: 0 });
         Ok(())
     }
 
-    /// How often the bridge was restarted.
-    pub fn bridge_restarts(&self) -> u32 {
-        self.bridge.as_ref().map_or(0, |b| b.restarts)
+    /// How often each bridge was restarted, in the order they were started.
+    pub fn bridge_restarts(&self) -> Vec<u32> {
+        self.bridges.iter().map(|b| b.restarts).collect()
     }
 
-    /// Stops the bridge (after the agents have been told to stop).
+    /// Stops the bridges (after the agents have been told to stop).
     pub fn stop_bridge(&mut self) {
-        if let Some(b) = &mut self.bridge {
+        for b in &mut self.bridges {
             b.stop();
         }
     }
@@ -433,9 +440,13 @@ impl AgentSupervisor {
 
 impl Supervisor for AgentSupervisor {
     fn tend(&mut self) {
-        if let Some(b) = &mut self.bridge {
+        for b in &mut self.bridges {
             b.tend();
         }
+    }
+
+    fn is_remote(&self, id: u32) -> bool {
+        matches!(self.procs[id as usize], Proc::Remote)
     }
 
     fn reap(&mut self, out: &mut Vec<(u32, String)>) {
@@ -466,6 +477,10 @@ impl Supervisor for AgentSupervisor {
     }
 
     fn apply(&mut self, id: u32, action: FaultAction) -> Result<Option<Duration>, LinkError> {
+        if matches!(self.procs[id as usize], Proc::Remote) {
+            // The link sent the order down the agent's own channel; its host carries it out.
+            return Ok(None);
+        }
         match action {
             FaultAction::Kill => {
                 let t = Instant::now();
@@ -479,7 +494,7 @@ impl Supervisor for AgentSupervisor {
             FaultAction::Stop => self.signal(id, Signal::SIGSTOP).map(|_| None),
             FaultAction::Continue => self.signal(id, Signal::SIGCONT).map(|_| None),
             FaultAction::Restart => {
-                if matches!(self.procs[id as usize], Proc::External(_) | Proc::Remote) {
+                if matches!(self.procs[id as usize], Proc::External(_)) {
                     return Err(LinkError::Agents(format!("agent {id} was started elsewhere: restart it there")));
                 }
                 self.ns.cleanup_dead_nodes();
@@ -505,7 +520,7 @@ impl Supervisor for AgentSupervisor {
 impl Drop for AgentSupervisor {
     fn drop(&mut self) {
         // Never leave a child behind, whatever path led here.
-        if let Some(b) = &mut self.bridge {
+        for b in &mut self.bridges {
             if let Some(c) = &mut b.child {
                 let _ = c.kill();
                 let _ = c.wait();

@@ -35,9 +35,9 @@ pub struct WorldOptions {
     pub spawn: bool,
     /// Ids that are started elsewhere even when spawning.
     pub remote: Vec<u32>,
-    /// The remote ids are on another host behind a Zenoh bridge listening here.
-    pub listen: Option<String>,
-    /// The bridge's Zenoh configuration file.
+    /// Remote ids on other hosts: one Zenoh bridge per host, each listening on its endpoint.
+    pub bridges: Vec<BridgeSpec>,
+    /// The bridges' Zenoh configuration file.
     pub zenoh_config: Option<std::path::PathBuf>,
     /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
     pub runs_after: u32,
@@ -50,7 +50,19 @@ pub struct WorldOptions {
     pub quiet: bool,
 }
 
+/// One agents host: the remote agents behind one bridge, and the endpoint it listens on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeSpec {
+    pub ids: Vec<u32>,
+    pub listen: String,
+}
+
 impl WorldOptions {
+    /// Whether agent `id` is on another host, behind one of the bridges.
+    pub fn bridged(&self, id: u32) -> bool {
+        self.bridges.iter().any(|b| b.ids.contains(&id))
+    }
+
     /// A run of its own (fresh run id) with every agent spawned here and nothing printed: how
     /// `swarm bench` and `swarm mc --processes` run their samples.
     pub fn spawned(realtime: Option<f64>, wake: Wake, profile: bool) -> Self {
@@ -63,7 +75,7 @@ impl WorldOptions {
             join_timeout: Duration::from_secs(120),
             spawn: true,
             remote: Vec::new(),
-            listen: None,
+            bridges: Vec::new(),
             zenoh_config: None,
             runs_after: 0,
             agent_commands: Vec::new(),
@@ -124,9 +136,9 @@ pub fn run_world(
 
     let ns = claim_namespace(&opts.run_id)?;
     let _files = FilesGuard(ns.clone());
-    // Agents behind a bridge run on another host's cores; the bridge takes one here.
-    let bridged = |id: &u32| opts.listen.is_some() && opts.remote.contains(id);
-    let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + usize::from(opts.listen.is_some());
+    let bridged = |id: &u32| opts.bridged(*id);
+    // Agents behind a bridge run on another host's cores; each bridge takes one here.
+    let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + opts.bridges.len();
     let wake = opts.wake.resolve(local, ipc::wake::cores());
     let toml_text = crate::scenario_source::to_toml(s)?;
     let spec = RunSpec {
@@ -155,7 +167,7 @@ pub fn run_world(
 
     let started = Instant::now();
     for &id in &agent_ids {
-        if opts.listen.is_some() && opts.remote.contains(&id) {
+        if opts.bridged(id) {
             sup.remote(id);
         } else if !opts.spawn || opts.remote.contains(&id) {
             sup.external(id);
@@ -163,23 +175,28 @@ pub fn run_world(
             sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
         }
     }
-    if let Some(endpoint) = &opts.listen {
-        sup.start_bridge(&opts.remote, endpoint, opts.zenoh_config.as_deref()).context("spawning the Zenoh bridge")?;
+    for b in &opts.bridges {
+        sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
     }
     tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
-    if !opts.quiet
-        && let Some(endpoint) = &opts.listen
-    {
-        let (a, b) = (opts.remote.iter().min().unwrap_or(&0), opts.remote.iter().max().unwrap_or(&0));
-        tracing::info!(
-            "world of run `{}` (scenario {:016x}) waiting for agents {a}..{b} on another host: there, run `swarm agents --run {} --ids {a}..{b} --connect {endpoint}`",
-            opts.run_id,
-            spec.scenario_hash,
-            opts.run_id
-        );
-    } else if !opts.quiet && (!opts.spawn || !opts.remote.is_empty()) {
-        let by_hand: Vec<u32> =
-            agent_ids.iter().copied().filter(|id| !opts.spawn || opts.remote.contains(id)).collect();
+    let by_hand: Vec<u32> = agent_ids
+        .iter()
+        .copied()
+        .filter(|&id| (!opts.spawn || opts.remote.contains(&id)) && !opts.bridged(id))
+        .collect();
+    if !opts.quiet {
+        for b in &opts.bridges {
+            let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
+            tracing::info!(
+                "world of run `{}` (scenario {:016x}) waiting for agents {a}..{z} on another host: there, run `swarm agents --run {} --ids {a}..{z} --connect {}`",
+                opts.run_id,
+                spec.scenario_hash,
+                opts.run_id,
+                b.listen
+            );
+        }
+    }
+    if !opts.quiet && !by_hand.is_empty() {
         tracing::info!(
             "world of run `{}` waiting for {} agents: start each with `swarm agent --run {} --id I` (I in {:?})",
             opts.run_id,
@@ -279,6 +296,16 @@ pub fn run_world(
                 }
             })
             .collect();
+        let bridges: Vec<crate::output::summary::BridgeInfo> = opts
+            .bridges
+            .iter()
+            .zip(sup.bridge_restarts())
+            .map(|(b, restarts)| crate::output::summary::BridgeInfo {
+                listen: b.listen.clone(),
+                agents: b.ids.clone(),
+                restarts,
+            })
+            .collect();
         let processes = Processes {
             mode: engine.into(),
             run_id: opts.run_id.clone(),
@@ -295,11 +322,8 @@ pub fn run_world(
                 slip_ms: rt.slip.as_secs_f64() * 1e3,
                 max_slip_ms: rt.max_slip.as_secs_f64() * 1e3,
             }),
-            bridge: opts.listen.as_ref().map(|listen| crate::output::summary::BridgeInfo {
-                listen: listen.clone(),
-                agents: opts.remote.clone(),
-                restarts: sup.bridge_restarts(),
-            }),
+            bridge: bridges.first().cloned(),
+            bridges,
         };
         let summary = writer.finish(&world, end, Some(processes))?;
         Ok((summary, profile))

@@ -36,8 +36,13 @@ pub trait Supervisor {
     fn detector(&self) -> &'static str;
     /// Called once per agent hello with the pid it reported.
     fn hello(&mut self, _id: u32, _pid: u32) {}
-    /// Called about every 100 ms: look after helper processes (the Zenoh bridge).
+    /// Called about every 100 ms: look after helper processes (the Zenoh bridges).
     fn tend(&mut self) {}
+    /// Whether agent `id` runs on another host behind a Zenoh bridge: its faults travel as
+    /// [`ipc::Kind::Order`] samples, and its death comes back as [`ipc::Kind::Gone`].
+    fn is_remote(&self, _id: u32) -> bool {
+        false
+    }
 }
 
 /// Constant settings of the link.
@@ -96,6 +101,8 @@ pub struct ProcessLink<'a> {
     pub(crate) waiting: Vec<bool>,
     pub(crate) silent: Vec<bool>,
     dead: Vec<bool>,
+    /// Deaths a bridge reported ([`Kind::Gone`]) and no failure has been raised for yet.
+    gone: Vec<bool>,
     revived: Vec<u32>,
     events: Vec<u32>,
     reaped: Vec<(u32, String)>,
@@ -126,6 +133,7 @@ impl<'a> ProcessLink<'a> {
             waiting: vec![false; n],
             silent: vec![false; n],
             dead: vec![false; n],
+            gone: vec![false; n],
             revived: Vec::new(),
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
@@ -192,6 +200,19 @@ impl<'a> ProcessLink<'a> {
                         self.refuse(id, c.pid, why);
                     }
                 }
+            }
+            return;
+        }
+        if h.kind == Kind::Gone as u32
+            && h.run_token == self.cfg.run_token
+            && h.sender == id
+            && h.protocol == self.cfg.protocol
+            && self.sup.is_remote(id)
+        {
+            if !self.dead[i] {
+                self.dead[i] = true;
+                self.gone[i] = true;
+                self.stats[i].ended = Some("ended on its host (reported by its bridge)".into());
             }
             return;
         }
@@ -409,7 +430,8 @@ impl<'a> ProcessLink<'a> {
         for i in 0..self.waiting.len() {
             if self.waiting[i] && self.dead[i] {
                 self.waiting[i] = false;
-                failures.push(self.failure(i as u32, FailureKind::Died, self.sup.detector()));
+                let by = if std::mem::take(&mut self.gone[i]) { "bridge" } else { self.sup.detector() };
+                failures.push(self.failure(i as u32, FailureKind::Died, by));
             }
         }
     }
@@ -527,8 +549,18 @@ impl AgentLink for ProcessLink<'_> {
         Ok(())
     }
 
-    fn inject(&mut self, action: FaultAction, id: u32, _tick: u64) -> Result<Option<Duration>, LinkError> {
+    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
         let i = id as usize;
+        if self.sup.is_remote(id) {
+            // The bridge carries the order to the agent's host, which carries it out.
+            let order = match action {
+                FaultAction::Kill => ipc::Order::Kill,
+                FaultAction::Stop => ipc::Order::Stop,
+                FaultAction::Continue => ipc::Order::Continue,
+                FaultAction::Restart => ipc::Order::Restart,
+            };
+            self.ports.send_sensors(id, &order.sample(id, tick, self.cfg.run_token, self.cfg.protocol))?;
+        }
         let latency = self.sup.apply(id, action)?;
         match action {
             FaultAction::Kill => {
@@ -539,6 +571,7 @@ impl AgentLink for ProcessLink<'_> {
             FaultAction::Continue => self.silent[i] = false,
             FaultAction::Restart => {
                 self.dead[i] = false;
+                self.gone[i] = false;
                 self.joined[i] = false;
                 self.silent[i] = false;
                 self.stats[i].restarts += 1;
