@@ -166,6 +166,7 @@ pub fn simulate(
     sink: &mut dyn world::TickSink,
 ) -> Result<(world::World, world::RunEnd), LinkError> {
     let mut w = world::World::new(s, ic);
+    w.set_parallel_sensing(ic.mrvs.len() >= PARALLEL_MIN_AGENTS);
     let mut link = InProcessLink::new(s, ic);
     let end = world::run_lockstep(&mut w, s.ticks(), &mut link, plan, sink)?;
     Ok((w, end))

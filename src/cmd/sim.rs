@@ -32,6 +32,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
         let mut world = World::new(s, &ic);
+        world.set_parallel_sensing(ic.mrvs.len() >= crate::engine::PARALLEL_MIN_AGENTS);
         let mut link = InProcessLink::new(s, &ic);
         let meta = RunMeta {
             scenario: s.name.clone(),

@@ -99,20 +99,38 @@ impl Accounting {
         self.inside = inside;
     }
 
+    /// Centre distance below which two bodies touch (`2·r_b`).
+    pub fn contact_distance(&self) -> f64 {
+        self.contact
+    }
+
     /// Records one pair at distance `d` (each pair once per tick).
     #[inline]
     pub fn observe_pair(&mut self, i: u32, j: u32, d: f64, tick: u64) {
+        self.observe_separation(i, j, d, tick);
+        if d < self.contact {
+            self.observe_contact(i, j, d, tick);
+        }
+    }
+
+    /// The pair's distance against the smallest separation so far (the first pair seen at a
+    /// distance keeps it).
+    #[inline]
+    pub fn observe_separation(&mut self, i: u32, j: u32, d: f64, tick: u64) {
         if self.min_separation.is_none_or(|(m, ..)| d < m) {
             self.min_separation = Some((d, tick, i.min(j), i.max(j)));
         }
-        if d < self.contact {
-            let pair = (u64::from(i.min(j)) << 32) | u64::from(i.max(j));
-            self.collisions.contact_pairs.insert(pair);
-            self.collisions.contact_pair_ticks += 1;
-            self.collisions.first_contact_tick.get_or_insert(tick);
-            if d < self.overlap {
-                self.collisions.overlap_pairs.insert(pair);
-            }
+    }
+
+    /// One pair in contact (`d < 2·r_b`) at `tick`.
+    #[inline]
+    pub fn observe_contact(&mut self, i: u32, j: u32, d: f64, tick: u64) {
+        let pair = (u64::from(i.min(j)) << 32) | u64::from(i.max(j));
+        self.collisions.contact_pairs.insert(pair);
+        self.collisions.contact_pair_ticks += 1;
+        self.collisions.first_contact_tick.get_or_insert(tick);
+        if d < self.overlap {
+            self.collisions.overlap_pairs.insert(pair);
         }
     }
 }

@@ -12,7 +12,12 @@ pub struct RangeGate {
     cell: f64,
     /// `(cell key, MRV id)` sorted by key.
     entries: Vec<(u64, u32)>,
-    /// Open-addressing table of the occupied cells: `(key, start, end)` into `entries`, `end`
+    /// The MRVs' ids and positions in the order of `entries`: a query reads its cells' runs
+    /// contiguously instead of gathering poses from all over the swarm.
+    ids: Vec<u32>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    /// Open-addressing table of the occupied cells: `(key, start, end)` into `entries` (and `ids`, `xs`, `ys`), `end`
     /// 0 for an empty slot. Rebuilt each tick; a lookup is O(1) (binary searches of the sorted
     /// entries were the world tick's largest cost after the neighbour sensor).
     table: Vec<(u64, u32, u32)>,
@@ -43,7 +48,15 @@ fn key(cx: i64, cy: i64) -> u64 {
 impl RangeGate {
     /// A grid whose cells are `cell` wide; queries must not reach further than `cell`.
     pub fn new(cell: f64) -> Self {
-        Self { cell, entries: Vec::new(), table: Vec::new(), shift: 61 }
+        Self {
+            cell,
+            entries: Vec::new(),
+            ids: Vec::new(),
+            xs: Vec::new(),
+            ys: Vec::new(),
+            table: Vec::new(),
+            shift: 61,
+        }
     }
 
     /// Bins the positions of this tick.
@@ -57,6 +70,15 @@ impl RangeGate {
         );
         // Positions change little between ticks, so the sort mostly sees sorted runs.
         self.entries.sort_unstable();
+        self.ids.clear();
+        self.xs.clear();
+        self.ys.clear();
+        for &(_, j) in &self.entries {
+            let p = &poses[j as usize];
+            self.ids.push(j);
+            self.xs.push(p.x);
+            self.ys.push(p.y);
+        }
         let cells = self.entries.chunk_by(|a, b| a.0 == b.0).count().max(1);
         let size = (2 * cells).next_power_of_two().max(8);
         self.shift = 64 - size.trailing_zeros();
@@ -74,26 +96,26 @@ impl RangeGate {
         }
     }
 
-    /// The entries of cell `key`.
+    /// The range of cell `key`'s MRVs in `ids`, `xs`, `ys` (empty if the cell is).
     #[inline]
-    fn cell_entries(&self, key: u64) -> &[(u64, u32)] {
+    fn cell_run(&self, key: u64) -> std::ops::Range<usize> {
         let mask = self.table.len() - 1;
         let mut s = slot_of(key, self.shift);
         loop {
             let (k, a, b) = self.table[s];
             if b == 0 {
-                return &[];
+                return 0..0;
             }
             if k == key {
-                return &self.entries[a as usize..b as usize];
+                return a as usize..b as usize;
             }
             s = (s + 1) & mask;
         }
     }
 
-    /// Calls `f(j, dx, dy, d)` for every MRV `j ≠ i` within `radius` of MRV `i`, where
-    /// `(dx, dy)` is the offset from `i` to `j` and `d` the distance. `radius` must not
-    /// exceed the cell size.
+    /// Calls `f(j, dx, dy, d)` for every other MRV `j` within `radius` of MRV `i` (`radius` at
+    /// most the cell side), with `(dx, dy)` from `i` to `j` and `d` their distance, in cell
+    /// order.
     #[inline]
     pub fn for_each_within(&self, poses: &[Pose], i: usize, radius: f64, mut f: impl FnMut(u32, f64, f64, f64)) {
         debug_assert!(radius <= self.cell * (1.0 + 1e-12));
@@ -102,14 +124,12 @@ impl RangeGate {
         let r2 = radius * radius;
         for dx in -1..=1 {
             for dy in -1..=1 {
-                for &(_, j) in self.cell_entries(key(cx + dx, cy + dy)) {
-                    if j as usize == i {
-                        continue;
-                    }
-                    let q = &poses[j as usize];
-                    let (ox, oy) = (q.x - p.x, q.y - p.y);
+                let run = self.cell_run(key(cx + dx, cy + dy));
+                let (ids, xs, ys) = (&self.ids[run.clone()], &self.xs[run.clone()], &self.ys[run]);
+                for ((&j, &x), &y) in ids.iter().zip(xs).zip(ys) {
+                    let (ox, oy) = (x - p.x, y - p.y);
                     let d2 = ox * ox + oy * oy;
-                    if d2 < r2 {
+                    if d2 < r2 && j as usize != i {
                         f(j, ox, oy, d2.sqrt());
                     }
                 }

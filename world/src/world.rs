@@ -40,8 +40,123 @@ pub struct World {
     gate: RangeGate,
     gate_radius: f64,
     scratch: Vec<Candidate>,
+    /// What each MRV's sensing found for the accounting, merged after the samples are made.
+    pairs: Vec<PairNotes>,
+    parallel: bool,
     tick: u64,
     accounting: Accounting,
+}
+
+/// The pairs MRV `i` found while sensing that the accounting must see (each pair once: as the
+/// MRV of the lower id, or as the active one of an active–inactive pair).
+#[derive(Debug, Clone, Default)]
+struct PairNotes {
+    /// The nearest, `(distance, j)`: the first found at that distance.
+    nearest: Option<(f64, u32)>,
+    /// The ones in contact, `(j, distance)`, in the order found.
+    contacts: Vec<(u32, f64)>,
+}
+
+/// What every MRV's sensing at one tick reads: shared by the threads, written by none.
+struct Sensing<'a> {
+    k: u64,
+    time: f64,
+    fix_due: bool,
+    m: SensorModel,
+    gate: &'a RangeGate,
+    gate_radius: f64,
+    poses: &'a [Pose],
+    applied: &'a [TrackRates],
+    beacons: &'a [bool],
+    status: &'a [Status],
+    /// Centres closer than this touch (`2·r_b`).
+    contact: f64,
+}
+
+impl Sensing<'_> {
+    /// Writes MRV `i`'s sample into `s` if it is active, drawing from its own noise streams;
+    /// notes its pairs for the accounting. Returns whether it senses the target.
+    fn sense_one(
+        &self,
+        i: usize,
+        s: &mut SensorSample,
+        noise: &mut NoiseStreams,
+        scratch: &mut Vec<Candidate>,
+        notes: &mut PairNotes,
+    ) -> bool {
+        let (m, k) = (&self.m, self.k);
+        let p = self.poses[i];
+        let in_range = p.x * p.x + p.y * p.y < m.target_range * m.target_range;
+        notes.nearest = None;
+        notes.contacts.clear();
+        if self.status[i] != Status::Active {
+            return false;
+        }
+        s.header.tick = k;
+        s.header.sender = WORLD_ID;
+        s.header.kind = Kind::Sensors as u32;
+        s.time = self.time;
+        s.flags = 0;
+        if in_range {
+            s.flags |= sf::TARGET_IN_RANGE;
+        }
+        if k > 0 {
+            s.odometry = odometry(&self.applied[i], m, &mut noise.odometry);
+            s.flags |= sf::ODOMETRY;
+        }
+        if m.measurement == Measurement::Truth {
+            s.truth = [p.x, p.y, p.z];
+            s.flags |= sf::TRUTH;
+        } else if self.fix_due {
+            let (heading, position, range) = fix(&p, in_range, m, &mut noise.fix);
+            s.flags |= sf::FIX;
+            s.fix_heading = heading;
+            if let Some(pos) = position {
+                s.fix_position = pos;
+                s.flags |= sf::FIX_POSITION;
+            }
+            if let Some(r) = range {
+                s.fix_range = r;
+                s.flags |= sf::FIX_RANGE;
+            }
+        }
+
+        // Neighbours: every candidate counts for the accounting, the nearest reach the MRV.
+        scratch.clear();
+        let (status, contact) = (self.status, self.contact);
+        self.gate.for_each_within(self.poses, i, self.gate_radius, |j, dx, dy, d| {
+            if j as usize > i || status[j as usize] != Status::Active {
+                if notes.nearest.is_none_or(|(n, _)| d < n) {
+                    notes.nearest = Some((d, j));
+                }
+                if d < contact {
+                    notes.contacts.push((j, d));
+                }
+            }
+            if d < m.mrv_range {
+                scratch.push((d, j, dx, dy));
+            }
+        });
+        // More in range than the sensor tracks: keep the nearest (ties by id).
+        if scratch.len() > m.max_neighbours {
+            let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            if m.max_neighbours == 0 {
+                scratch.clear();
+            } else {
+                scratch.select_nth_unstable_by(m.max_neighbours - 1, by_range);
+                scratch.truncate(m.max_neighbours);
+                scratch.sort_unstable_by(by_range);
+            }
+        }
+        let heading_sc = p.z.sin_cos();
+        for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
+            let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
+            let (range, ahead, left, heard) = neighbour(heading_sc, dx, dy, d, on, m, &mut noise.neighbours);
+            *slot = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
+        }
+        s.n_neighbours = scratch.len() as u32;
+        in_range
+    }
 }
 
 impl World {
@@ -61,6 +176,8 @@ impl World {
             gate: RangeGate::new(gate_radius),
             gate_radius,
             scratch: Vec::with_capacity(64),
+            pairs: Vec::new(),
+            parallel: false,
             tick: 0,
             accounting: Accounting::new(
                 s.arrival.radius,
@@ -131,83 +248,63 @@ impl World {
         out.extend((0..self.len() as u32).filter(|&i| self.status[i as usize] == Status::Active));
     }
 
+    /// Senses on rayon's threads from now on (`true`) or on the calling thread. The samples and
+    /// the accounting are the same, bit for bit, either way: each MRV draws from its own noise
+    /// streams, and the pairs each MRV found are accounted in id order afterwards.
+    pub fn set_parallel_sensing(&mut self, on: bool) {
+        self.parallel = on;
+    }
+
     /// First half of tick `k`: bins the truth, accounts arrivals and close pairs, and writes the
     /// sensor sample of every active MRV into `out[i]` (other entries are left untouched).
     pub fn sense(&mut self, out: &mut [SensorSample]) {
         let k = self.tick;
-        let time = self.time();
         self.gate.rebuild(&self.poses);
         self.accounting.observe_arrivals(&self.poses, k);
-        let fix_due = self.model.fix_due(k);
-        let m = self.model;
-        for i in 0..self.len() {
-            let p = self.poses[i];
-            let in_range = p.x * p.x + p.y * p.y < m.target_range * m.target_range;
-            self.sees_target[i] = in_range && self.status[i] == Status::Active;
-            if self.status[i] != Status::Active {
-                continue;
-            }
-            let s = &mut out[i];
-            s.header.tick = k;
-            s.header.sender = WORLD_ID;
-            s.header.kind = Kind::Sensors as u32;
-            s.time = time;
-            s.flags = 0;
-            if in_range {
-                s.flags |= sf::TARGET_IN_RANGE;
-            }
-            let noise = &mut self.noise[i];
-            if k > 0 {
-                s.odometry = odometry(&self.applied[i], &m, &mut noise.odometry);
-                s.flags |= sf::ODOMETRY;
-            }
-            if m.measurement == Measurement::Truth {
-                s.truth = [p.x, p.y, p.z];
-                s.flags |= sf::TRUTH;
-            } else if fix_due {
-                let (heading, position, range) = fix(&p, in_range, &m, &mut noise.fix);
-                s.flags |= sf::FIX;
-                s.fix_heading = heading;
-                if let Some(pos) = position {
-                    s.fix_position = pos;
-                    s.flags |= sf::FIX_POSITION;
-                }
-                if let Some(r) = range {
-                    s.fix_range = r;
-                    s.flags |= sf::FIX_RANGE;
-                }
-            }
-
-            // Neighbours: every candidate counts for the accounting, the nearest reach the MRV.
+        let at = Sensing {
+            k,
+            time: self.time(),
+            fix_due: self.model.fix_due(k),
+            m: self.model,
+            gate: &self.gate,
+            gate_radius: self.gate_radius,
+            poses: &self.poses,
+            applied: &self.applied,
+            beacons: &self.beacons,
+            status: &self.status,
+            contact: self.accounting.contact_distance(),
+        };
+        let n = self.poses.len();
+        self.pairs.resize_with(n, PairNotes::default);
+        let (noise, sees, pairs) = (&mut self.noise[..n], &mut self.sees_target[..n], &mut self.pairs[..n]);
+        if self.parallel && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            out[..n]
+                .par_iter_mut()
+                .zip(noise.par_iter_mut())
+                .zip(sees.par_iter_mut())
+                .zip(pairs.par_iter_mut())
+                .enumerate()
+                .for_each_init(
+                    || Vec::with_capacity(64),
+                    |scratch, (i, (((s, noise), sees), notes))| *sees = at.sense_one(i, s, noise, scratch, notes),
+                );
+        } else {
             let scratch = &mut self.scratch;
-            scratch.clear();
-            let (acc, status) = (&mut self.accounting, &self.status);
-            self.gate.for_each_within(&self.poses, i, self.gate_radius, |j, dx, dy, d| {
-                if j as usize > i || status[j as usize] != Status::Active {
-                    acc.observe_pair(i as u32, j, d, k);
-                }
-                if d < m.mrv_range {
-                    scratch.push((d, j, dx, dy));
-                }
-            });
-            // More in range than the sensor tracks: keep the nearest (ties by id).
-            if scratch.len() > m.max_neighbours {
-                let by_range = |a: &Candidate, b: &Candidate| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-                if m.max_neighbours == 0 {
-                    scratch.clear();
-                } else {
-                    scratch.select_nth_unstable_by(m.max_neighbours - 1, by_range);
-                    scratch.truncate(m.max_neighbours);
-                    scratch.sort_unstable_by(by_range);
-                }
+            for (i, (((s, noise), sees), notes)) in
+                out[..n].iter_mut().zip(noise.iter_mut()).zip(sees.iter_mut()).zip(pairs.iter_mut()).enumerate()
+            {
+                *sees = at.sense_one(i, s, noise, scratch, notes);
             }
-            let heading_sc = p.z.sin_cos();
-            for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
-                let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
-                let (range, ahead, left, heard) = neighbour(heading_sc, dx, dy, d, on, &m, &mut noise.neighbours);
-                *slot = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
+        }
+        // In id order, as a single pass over the pairs would have seen them.
+        for (i, notes) in self.pairs.iter().enumerate() {
+            if let Some((d, j)) = notes.nearest {
+                self.accounting.observe_separation(i as u32, j, d, k);
             }
-            s.n_neighbours = scratch.len() as u32;
+            for &(j, d) in &notes.contacts {
+                self.accounting.observe_contact(i as u32, j, d, k);
+            }
         }
     }
 
@@ -300,5 +397,40 @@ mod tests {
         assert_eq!(fix_ticks, vec![3, 6]);
         assert!(seen[3].1, "MRV 0 at r = 10 sees the target");
         assert!(seen[3].2 && !seen[3].3, "MRV 1 at r = 40 gets a compass reading only");
+    }
+
+    #[test]
+    fn parallel_sensing_writes_the_samples_and_the_accounting_of_sequential_sensing() {
+        // 400 MRVs packed tightly: many neighbours, contacts and overlaps every tick.
+        let mut s = Scenario::default();
+        s.swarm.count = 400;
+        s.swarm.position_sigma = 30.0;
+        s.measurement = Measurement::Partial;
+        let ic = InitialConditions::generate(&s);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().expect("pool");
+        let (mut one, mut par) = (World::new(&s, &ic), World::new(&s, &ic));
+        par.set_parallel_sensing(true);
+        let mut cmds = vec![Command::default(); 400];
+        for (i, c) in cmds.iter_mut().enumerate() {
+            c.track_rates = [0.3 + 0.001 * i as f64, 0.2];
+            c.beacon = (i % 3 == 0) as u8;
+        }
+        if let Some(c) = cmds.get_mut(7) {
+            c.track_rates = [0.0; 2];
+        }
+        one.freeze(7);
+        par.freeze(7);
+        let (mut a, mut b) = (vec![SensorSample::default(); 400], vec![SensorSample::default(); 400]);
+        for _ in 0..30 {
+            one.sense(&mut a);
+            pool.install(|| par.sense(&mut b));
+            assert_eq!(a, b);
+            assert_eq!(one.sees_target(), par.sees_target());
+            assert_eq!(one.accounting(), par.accounting());
+            one.apply(&cmds);
+            par.apply(&cmds);
+        }
+        let acc = one.accounting();
+        assert!(acc.collisions.contact_pair_ticks > 0 && !acc.collisions.overlap_pairs.is_empty(), "{acc:?}");
     }
 }
