@@ -111,7 +111,8 @@ fn lockstep_through_the_bridge_writes_the_bytes_of_swarm_sim() {
         .chain([out.to_str().unwrap(), "-q"])
         .collect::<Vec<_>>(),
     );
-    let agents = on(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
+    let agents =
+        on(hosts.agents_host(0), dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
     let (a, w) = (done(agents), done(world));
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
@@ -158,7 +159,8 @@ fn a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns() {
         out.to_str().unwrap(),
     ];
     let world = on(&hosts.a, dir.path(), &args);
-    let agents = on(&hosts.b, dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
+    let agents =
+        on(hosts.agents_host(0), dir.path(), &["agents", "--run", &g.id, "--ids", "20..39", "--connect", &endpoint]);
     let partial = dir.path().join("cut.partial");
     assert!(eventually(60.0, || partial.join("events.csv").exists()), "the run did not start");
     std::thread::sleep(Duration::from_millis(1500));

@@ -214,6 +214,14 @@ impl Default for SensorSample {
 }
 
 impl SensorSample {
+    /// World → agent `id`: the run is over (kind [`Kind::Stop`]).
+    pub fn stop(id: u32, run_token: u64, protocol: u32) -> Self {
+        let mut s = Self::default();
+        s.header = Header { run_token, protocol, sender: WORLD_ID, kind: Kind::Stop as u32, ..Header::default() };
+        s.recipient = id;
+        s
+    }
+
     #[inline]
     pub fn has(&self, flag: u32) -> bool {
         self.flags & flag != 0

@@ -26,8 +26,6 @@ struct AgentsHost {
 /// The world's namespace, the agents' namespaces and the pairs between them; deleted on drop.
 pub struct Hosts {
     pub a: String,
-    /// The first agents host (the one of a two-host setup).
-    pub b: String,
     agents: Vec<AgentsHost>,
 }
 
@@ -58,12 +56,12 @@ impl Hosts {
         let tag = format!("{}{n}", std::process::id() % 100_000);
         let agents: Vec<AgentsHost> = (0..k)
             .map(|j| {
-                let letter = (b'b' + j as u8).min(b'z') as char;
-                let suffix = if j < 25 { letter.to_string() } else { format!("{j}") };
+                // b, c, … z, then numbers.
+                let suffix = if j < 25 { char::from(b'b' + j as u8).to_string() } else { j.to_string() };
                 AgentsHost { ns: format!("mrv{tag}{suffix}"), veth: format!("mv{tag}{suffix}") }
             })
             .collect();
-        let h = Self { a: format!("mrv{tag}a"), b: agents[0].ns.clone(), agents };
+        let h = Self { a: format!("mrv{tag}a"), agents };
         // From here on, a failure deletes what was made (Drop).
         ip(&["netns", "add", &h.a])?;
         ip(&["-n", &h.a, "link", "set", "lo", "up"])?;
@@ -83,7 +81,7 @@ impl Hosts {
         Ok(h)
     }
 
-    /// The namespace of agents host `j`.
+    /// The namespace of agents host `j` (0: the one of a two-host setup).
     pub fn agents_host(&self, j: usize) -> &str {
         &self.agents[j].ns
     }

@@ -370,10 +370,7 @@ impl<'a> LocalRun<'a> {
             return;
         }
         let action = match Order::from_u32(order) {
-            Some(Order::Kill) => FaultAction::Kill,
-            Some(Order::Stop) => FaultAction::Stop,
-            Some(Order::Continue) => FaultAction::Continue,
-            Some(Order::Restart) => FaultAction::Restart,
+            Some(o) => FaultAction::from_order(o),
             None => {
                 tracing::warn!("swarm agents: ignored an order {order} for agent {id} (not a fault this build knows)");
                 return;

@@ -314,16 +314,12 @@ impl WorldSide {
         // The world stops only live agents; the far side must hear that the run is over for the
         // dead ones too (they may have been waiting for a restart).
         let told: Vec<u32> = self.stops.iter().map(|s| s.recipient).collect();
-        let mut rest = Vec::new();
-        for (id, _) in self.ports.iter().filter(|(id, _)| !told.contains(id)) {
-            let mut s = SensorSample::default();
-            s.header.run_token = token;
-            s.header.protocol = self.spec.protocol;
-            s.header.sender = WORLD_ID;
-            s.header.kind = Kind::Stop as u32;
-            s.recipient = *id;
-            rest.push(s);
-        }
+        let rest: Vec<SensorSample> = self
+            .ports
+            .iter()
+            .filter(|(id, _)| !told.contains(id))
+            .map(|(id, _)| SensorSample::stop(*id, token, self.spec.protocol))
+            .collect();
         if !rest.is_empty() {
             self.send(FrameKind::Down, 0, &rest)?;
             self.stops.extend(rest);

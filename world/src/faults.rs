@@ -28,6 +28,26 @@ impl FaultAction {
             Self::Restart => "restart",
         }
     }
+
+    /// The order that carries this fault to a remote agent's host (`ipc::Kind::Order`).
+    pub fn order(self) -> ipc::Order {
+        match self {
+            Self::Kill => ipc::Order::Kill,
+            Self::Stop => ipc::Order::Stop,
+            Self::Continue => ipc::Order::Continue,
+            Self::Restart => ipc::Order::Restart,
+        }
+    }
+
+    /// The fault an order asks for.
+    pub fn from_order(o: ipc::Order) -> Self {
+        match o {
+            ipc::Order::Kill => Self::Kill,
+            ipc::Order::Stop => Self::Stop,
+            ipc::Order::Continue => Self::Continue,
+            ipc::Order::Restart => Self::Restart,
+        }
+    }
 }
 
 /// One fault at one tick.

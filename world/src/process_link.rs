@@ -388,13 +388,9 @@ impl<'a> ProcessLink<'a> {
 
     /// Tells every live agent that the run is over.
     pub fn stop_all(&mut self) {
-        let mut s = SensorSample::default();
-        s.header.run_token = self.cfg.run_token;
-        s.header.protocol = self.cfg.protocol;
-        s.header.kind = Kind::Stop as u32;
         for id in 0..self.cfg.mrvs {
             if self.joined[id as usize] && !self.dead[id as usize] {
-                s.recipient = id;
+                let s = SensorSample::stop(id, self.cfg.run_token, self.cfg.protocol);
                 let _ = self.ports.send_sensors(id, &s);
             }
         }
@@ -553,13 +549,8 @@ impl AgentLink for ProcessLink<'_> {
         let i = id as usize;
         if self.sup.is_remote(id) {
             // The bridge carries the order to the agent's host, which carries it out.
-            let order = match action {
-                FaultAction::Kill => ipc::Order::Kill,
-                FaultAction::Stop => ipc::Order::Stop,
-                FaultAction::Continue => ipc::Order::Continue,
-                FaultAction::Restart => ipc::Order::Restart,
-            };
-            self.ports.send_sensors(id, &order.sample(id, tick, self.cfg.run_token, self.cfg.protocol))?;
+            let order = action.order().sample(id, tick, self.cfg.run_token, self.cfg.protocol);
+            self.ports.send_sensors(id, &order)?;
         }
         let latency = self.sup.apply(id, action)?;
         match action {
