@@ -77,7 +77,7 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 24] = [
+    let consts: [(&str, u64); 25] = [
         ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
         ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
@@ -101,6 +101,7 @@ fn the_c_header_has_the_rust_layout() {
         ("MRV_MODE_STOPPED", Mode::Stopped as u64),
         ("MRV_MODE_FROZEN", Mode::Frozen as u64),
         ("MRV_MODE_PARKED", Mode::Parked as u64),
+        ("MRV_MODE_SEARCHING", Mode::Searching as u64),
         (
             "sizeof(((struct mrv_sensor_sample *)0)->neighbours) / sizeof(struct mrv_neighbour_obs)",
             ipc::MAX_NEIGHBOURS as u64,

@@ -17,5 +17,6 @@ mod protocol;
 mod python;
 mod realtime;
 mod run;
+mod search;
 mod swarm;
 mod view;

@@ -7,9 +7,10 @@ use model::scenario::{ControlLaw, Measurement, ProcessNoise, Scenario};
 use model::{Cov2, Cov3, MrvStart, Pose, TrackRates, Vehicle};
 
 use crate::controller::{prescribed_track_rates, track_rates};
-use crate::cooperation::{Gains, potential_gradient};
+use crate::cooperation::{Gains, potential_gradient, search_gradient};
 use crate::ekf::{FilterState, Propagation, predict, update};
 use crate::measurement::{full_state, heading_only, range_heading};
+use crate::search::{SearchParams, Searcher};
 
 /// Everything an agent needs from the scenario, precomputed once.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +67,8 @@ pub struct Agent {
     filter: FilterState,
     /// Updates refused because `S` was not positive definite (should stay 0).
     rejected_updates: u64,
+    /// What it does when blind (`control.search`).
+    search: Searcher,
 }
 
 impl Agent {
@@ -77,6 +80,7 @@ impl Agent {
             cfg: Config::new(s),
             filter: FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) },
             rejected_updates: 0,
+            search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
         }
     }
 
@@ -118,7 +122,13 @@ impl Agent {
                 (prescribed_track_rates(s.time, a, b), Mode::Prescribed)
             }
             ControlLaw::Gradient => {
-                let (grad, mode) = potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
+                let (mut grad, mut mode) = potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
+                if mode != Mode::Blind {
+                    self.search.end_spell();
+                } else if let Some(w) = self.search.waypoint(&believed) {
+                    grad = search_gradient(&believed, w, s.neighbours(), &self.cfg.gains);
+                    mode = Mode::Searching;
+                }
                 let w = if mode == Mode::Blind {
                     TrackRates::zeros()
                 } else {

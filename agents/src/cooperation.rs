@@ -11,10 +11,10 @@
 use nalgebra::Vector3;
 
 use ipc::{Mode, NeighbourObs};
-use model::scenario::{BeaconRule, Control};
-use model::{Pose, wrap_angle};
+use model::scenario::{BeaconRule, Control, MAX_NEIGHBOURS};
+use model::{Atan2, Pose, wrap_angle};
 
-use crate::potential::{Repulsion, attractive_gradient, attractive_gradient_at, repulsive_gradient};
+use crate::potential::{Repulsion, attractive_gradient, repulsive_gradient};
 
 /// Constant inputs of the gradient construction.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,6 +25,8 @@ pub struct Gains {
     pub cooperation: bool,
     pub beacon_rule: BeaconRule,
     pub stop_radius: f64,
+    /// The `atan2` of the bearings (`control.atan2`).
+    pub atan2: Atan2,
 }
 
 impl Gains {
@@ -42,6 +44,7 @@ impl Gains {
             cooperation: c.cooperation,
             beacon_rule: c.beacon_rule,
             stop_radius: c.stop_radius,
+            atan2: c.atan2,
         }
     }
 }
@@ -50,9 +53,41 @@ impl Gains {
 /// `(ρ cos(θ + b), ρ sin(θ + b))`, the body-frame offset rotated by the believed heading θ
 /// (`(sin θ, cos θ)` computed once per tick).
 #[inline]
-fn offset(heading_sc: (f64, f64), n: &NeighbourObs) -> (f64, f64) {
+fn offset(heading_sc: (f64, f64), ahead: f64, left: f64) -> (f64, f64) {
     let (s, c) = heading_sc;
-    (c * n.ahead - s * n.left, s * n.ahead + c * n.left)
+    (c * ahead - s * left, s * ahead + c * left)
+}
+
+/// The neighbours whose bearing enters the potential, with their offsets, and the bearings
+/// themselves, formed in one batch (`model::atan::atan2_batch`).
+struct Bearings {
+    len: usize,
+    range: [f64; MAX_NEIGHBOURS],
+    left: [f64; MAX_NEIGHBOURS],
+    ahead: [f64; MAX_NEIGHBOURS],
+    bearing: [f64; MAX_NEIGHBOURS],
+}
+
+impl Bearings {
+    fn of<'a>(chosen: impl Iterator<Item = &'a NeighbourObs>, atan2: Atan2) -> Self {
+        let z = [0.0; MAX_NEIGHBOURS];
+        let mut b = Self { len: 0, range: z, left: z, ahead: z, bearing: z };
+        for n in chosen.take(MAX_NEIGHBOURS) {
+            b.range[b.len] = n.range;
+            b.left[b.len] = n.left;
+            b.ahead[b.len] = n.ahead;
+            b.len += 1;
+        }
+        let k = b.len;
+        atan2.eval_batch(&b.left[..k], &b.ahead[..k], &mut b.bearing[..k]);
+        // (−π, π], as `NeighbourObs::bearing`.
+        for v in &mut b.bearing[..k] {
+            if *v == -std::f64::consts::PI {
+                *v = std::f64::consts::PI;
+            }
+        }
+        b
+    }
 }
 
 /// Fig. 9: the gradient `∇V` of the MRV's potential and what the MRV is doing.
@@ -61,45 +96,63 @@ fn offset(heading_sc: (f64, f64), n: &NeighbourObs) -> (f64, f64) {
 /// the target detector; `neighbours` are the sensed MRVs with their beacons.
 pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourObs], g: &Gains) -> (Vector3<f64>, Mode) {
     let mut grad = Vector3::zeros();
-    // (sin θ, cos θ), needed only when a neighbour enters the potential.
-    let mut sc = None;
-    let mut heading_sc = || *sc.get_or_insert_with(|| p.z.sin_cos());
     let mode = if sees_target {
         if g.stop_radius > 0.0 && p.x.hypot(p.y) < g.stop_radius {
             Mode::Stopped
         } else {
-            grad += attractive_gradient_at(p, [0.0, 0.0], g.k1, g.k2);
+            // Eq. 42 for the target at the origin: Δ = −p.
+            let (dx, dy) = (0.0 - p.x, 0.0 - p.y);
+            let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
+            grad += attractive_gradient(dx, dy, alpha, g.k1, g.k2);
             Mode::SeesTarget
         }
     } else if g.cooperation && neighbours.iter().any(|n| n.beacon != 0) {
         let beacons = neighbours.iter().filter(|n| n.beacon != 0);
-        match g.beacon_rule {
-            BeaconRule::Sum => {
-                for n in beacons {
-                    let (dx, dy) = offset(heading_sc(), n);
-                    grad += attractive_gradient(dx, dy, n.bearing(), g.k1, g.k2);
-                }
-            }
+        let chosen = match g.beacon_rule {
+            BeaconRule::Sum => Bearings::of(beacons, g.atan2),
+            // Neighbours arrive nearest first, but do not rely on the sender for that.
             BeaconRule::Nearest => {
-                // Neighbours arrive nearest first, but do not rely on the sender for that.
-                if let Some(n) = beacons.min_by(|a, b| a.range.total_cmp(&b.range)) {
-                    let (dx, dy) = offset(heading_sc(), n);
-                    grad += attractive_gradient(dx, dy, n.bearing(), g.k1, g.k2);
-                }
+                Bearings::of(beacons.min_by(|a, b| a.range.total_cmp(&b.range)).into_iter(), g.atan2)
             }
+        };
+        let sc = p.z.sin_cos();
+        for i in 0..chosen.len {
+            let (dx, dy) = offset(sc, chosen.ahead[i], chosen.left[i]);
+            grad += attractive_gradient(dx, dy, chosen.bearing[i], g.k1, g.k2);
         }
         Mode::FollowsBeacon
     } else {
         return (Vector3::zeros(), Mode::Blind);
     };
-    if let Some(rep) = &g.repulsion {
-        for n in neighbours.iter().filter(|n| rep.active(n.range)) {
-            let (dx, dy) = offset(heading_sc(), n);
-            let beta = wrap_angle(n.bearing() - std::f64::consts::PI);
-            grad += repulsive_gradient(dx, dy, n.range, beta, rep);
-        }
-    }
+    add_repulsion(&mut grad, p, neighbours, g);
     (grad, mode)
+}
+
+/// Eq. 45 for each neighbour inside the repulsive zone, added to `grad` one by one (in this
+/// order, so that every caller sums the same floats in the same order; nothing with repulsion
+/// off).
+pub fn add_repulsion(grad: &mut Vector3<f64>, p: &Pose, neighbours: &[NeighbourObs], g: &Gains) {
+    let Some(rep) = &g.repulsion else { return };
+    let near = Bearings::of(neighbours.iter().filter(|n| rep.active(n.range)), g.atan2);
+    if near.len == 0 {
+        return;
+    }
+    let sc = p.z.sin_cos();
+    for i in 0..near.len {
+        let (dx, dy) = offset(sc, near.ahead[i], near.left[i]);
+        let beta = wrap_angle(near.bearing[i] - std::f64::consts::PI);
+        *grad += repulsive_gradient(dx, dy, near.range[i], beta, rep);
+    }
+}
+
+/// A searching MRV (`control.search`, beyond the report): Eq. 43 around its search waypoint
+/// plus the repulsion of Eq. 45, so that it searches under the report's law.
+pub fn search_gradient(p: &Pose, waypoint: [f64; 2], neighbours: &[NeighbourObs], g: &Gains) -> Vector3<f64> {
+    let (dx, dy) = (waypoint[0] - p.x, waypoint[1] - p.y);
+    let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
+    let mut grad = attractive_gradient(dx, dy, alpha, g.k1, g.k2);
+    add_repulsion(&mut grad, p, neighbours, g);
+    grad
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@
 
 use nalgebra::Vector3;
 
-use model::{Pose, wrap_angle};
+use model::{Pose, atan, wrap_angle};
 
 /// Below this squared distance (m²) the bearing to the attractor is undefined: the heading
 /// terms of Eq. 43 are dropped.
@@ -17,7 +17,7 @@ pub const ATTRACTOR_SINGULAR_SQ: f64 = 1e-12;
 /// `α = φ − θ` wrapped to (−π, π].
 pub fn attractive_potential(p: &Pose, goal: [f64; 2], k1: f64, k2: f64) -> f64 {
     let (dx, dy) = (goal[0] - p.x, goal[1] - p.y);
-    let alpha = wrap_angle(dy.atan2(dx) - p.z);
+    let alpha = wrap_angle(atan::atan2(dy, dx) - p.z);
     0.5 * k1 * (dx * dx + dy * dy) + 0.5 * k2 * alpha * alpha
 }
 
@@ -38,7 +38,7 @@ pub fn attractive_gradient(dx: f64, dy: f64, alpha: f64, k1: f64, k2: f64) -> Ve
 /// Eq. 43 at a pose: the gradient of Eq. 41 for an attractor at `goal`.
 pub fn attractive_gradient_at(p: &Pose, goal: [f64; 2], k1: f64, k2: f64) -> Vector3<f64> {
     let (dx, dy) = (goal[0] - p.x, goal[1] - p.y);
-    let alpha = wrap_angle(dy.atan2(dx) - p.z);
+    let alpha = wrap_angle(atan::atan2(dy, dx) - p.z);
     attractive_gradient(dx, dy, alpha, k1, k2)
 }
 
@@ -83,7 +83,7 @@ pub fn repulsive_potential(p: &Pose, other: [f64; 2], rep: &Repulsion) -> f64 {
     if !rep.active(r) {
         return 0.0;
     }
-    let beta = wrap_angle(dy.atan2(dx) - p.z - std::f64::consts::PI);
+    let beta = wrap_angle(atan::atan2(dy, dx) - p.z - std::f64::consts::PI);
     let u = 1.0 / rep.rhat(r) - 1.0 / rep.r0;
     0.5 * rep.k3 * u * u + 0.5 * rep.k4 * beta * beta
 }
@@ -108,7 +108,7 @@ pub fn repulsive_gradient(dx: f64, dy: f64, r: f64, beta: f64, rep: &Repulsion) 
 pub fn repulsive_gradient_at(p: &Pose, other: [f64; 2], rep: &Repulsion) -> Vector3<f64> {
     let (dx, dy) = (other[0] - p.x, other[1] - p.y);
     let r = dx.hypot(dy);
-    let beta = wrap_angle(dy.atan2(dx) - p.z - std::f64::consts::PI);
+    let beta = wrap_angle(atan::atan2(dy, dx) - p.z - std::f64::consts::PI);
     repulsive_gradient(dx, dy, r, beta, rep)
 }
 

@@ -2,8 +2,9 @@
 and repulsive potentials (Eqs. 41-45) and the Fig. 9 can-see / can't-see rule, in truth mode.
 
 It mirrors agents/src/{controller,cooperation,potential}.rs operation for operation (the same
-IEEE additions and products in the same order, libm's sin, cos, atan2, sqrt and hypot), so a
-run of these agents writes the same bytes as `swarm sim`:
+IEEE additions and products in the same order, libm's sin, cos, sqrt and hypot, and the
+bearings' atan2 of model/src/atan.rs, or libm's under `control.atan2 = "libm"`), so a run of
+these agents writes the same bytes as `swarm sim`:
 
     swarm run fig10 --variant cooperation --agent-command 'python3 examples/python/report_agent.py'
 
@@ -52,9 +53,44 @@ def wrap_angle(a):
     return r - TAU if r > PI else r
 
 
+# model/src/atan.rs: the bounds of its three reductions and its series, operation for operation.
+TAN_PI_16 = 0.198912367379658
+TAN_3PI_16 = 0.6681786379192989
+TAN_PI_8 = 0.41421356237309505
+_SERIES = [1.0 / k for k in (19.0, 17.0, 15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0)]
+
+
+def atan2_batched(y, x):
+    """model::atan::atan2: the bearings' atan2 of the Rust agent (control.atan2 = "batched")."""
+    ax, ay = abs(x), abs(y)
+    swap = ay > ax
+    num, den = (ax, ay) if swap else (ay, ax)
+    t = 0.0 if den == 0.0 else num / den
+    if t <= TAN_PI_16:
+        c, atan_c = 0.0, 0.0
+    elif t <= TAN_3PI_16:
+        c, atan_c = TAN_PI_8, PI / 8.0
+    else:
+        c, atan_c = 1.0, PI / 4.0
+    z = (t - c) / (1.0 + t * c)
+    z2 = z * z
+    p = -1.0 / 21.0
+    for k, coef in enumerate(_SERIES):
+        p = p * z2 + (coef if k % 2 == 0 else -coef)
+    a = atan_c + (z - z * z2 * p)
+    if swap:
+        a = PI / 2.0 - a
+    if math.copysign(1.0, x) < 0.0:
+        a = PI - a
+    return math.copysign(a, y)
+
+
+atan2 = atan2_batched  # make_step sets it from control.atan2
+
+
 def bearing(ahead, left):
     """Body-frame bearing of a neighbour in (-pi, pi]."""
-    b = math.atan2(left, ahead)
+    b = atan2(left, ahead)
     return PI if b == -PI else b
 
 
@@ -96,7 +132,7 @@ def potential_gradient(x, y, th, sees_target, ranges, beacons, offsets, g):
             mode = mrv.Mode.STOPPED
         else:
             dx, dy = 0.0 - x, 0.0 - y
-            alpha = wrap_angle(math.atan2(dy, dx) - th)
+            alpha = wrap_angle(atan2(dy, dx) - th)
             ax, ay, az = attractive_gradient(dx, dy, alpha, k1, k2)
             gx += ax
             gy += ay
@@ -167,7 +203,14 @@ def make_step(spec, start):
             f"`{sc['measurement']}` (its filter is agents/src/ekf.rs: use `swarm agent` for it)"
         )
     c, v = sc["control"], sc["vehicle"]
+    if c.get("search", "none") != "none":
+        raise mrv.Refused(
+            f"examples/python/report_agent.py is the report's law, where a blind MRV stands still; the scenario's "
+            f"control.search is `{c['search']}` (agents/src/search.rs: use `swarm agent` for it)"
+        )
     g = Gains(c, v)
+    global atan2
+    atan2 = math.atan2 if c.get("atan2", "batched") == "libm" else atan2_batched
     gamma, law = c["gamma"], c["law"]
     (a0, a1), (b0, b1) = c["prescribed_rates"], c["prescribed_slope"]
     zeros = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

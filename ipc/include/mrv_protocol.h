@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version this header describes: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 1u
+#define MRV_PROTOCOL_VERSION 2u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -50,7 +50,8 @@ enum mrv_mode {
     MRV_MODE_PRESCRIBED = 3,
     MRV_MODE_STOPPED = 4,
     MRV_MODE_FROZEN = 5, /* set by the world only */
-    MRV_MODE_PARKED = 6  /* set by the world only */
+    MRV_MODE_PARKED = 6, /* set by the world only */
+    MRV_MODE_SEARCHING = 7
 };
 
 /* Carried by every message. 40 bytes. */

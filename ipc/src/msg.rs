@@ -8,7 +8,7 @@ pub use model::scenario::MAX_NEIGHBOURS;
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -252,6 +252,8 @@ pub enum Mode {
     Frozen = 5,
     /// Set by the world: a parked MRV (no agent).
     Parked = 6,
+    /// Blind, no beacon in range, searching (`control.search`; beyond the report).
+    Searching = 7,
 }
 
 impl Mode {
@@ -264,6 +266,7 @@ impl Mode {
             4 => Self::Stopped,
             5 => Self::Frozen,
             6 => Self::Parked,
+            7 => Self::Searching,
             _ => return None,
         })
     }

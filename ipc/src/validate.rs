@@ -102,7 +102,8 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     if c.track_rates.iter().any(|w| w.abs() > e.max_track_rate) {
         return Err(DropReason::AbsurdTrackRate);
     }
-    if !matches!(Mode::from_u8(c.mode), Some(m) if (m as u8) <= Mode::Stopped as u8) || c.beacon > 1 {
+    // Frozen and parked are the world's to set.
+    if !matches!(Mode::from_u8(c.mode), Some(m) if !matches!(m, Mode::Frozen | Mode::Parked)) || c.beacon > 1 {
         return Err(DropReason::BadMode);
     }
     Ok(())

@@ -10,6 +10,7 @@
 //! scenario parsing takes text, never a path.
 
 pub mod angles;
+pub mod atan;
 pub mod initial;
 pub mod kinematics;
 pub mod rng;
@@ -18,6 +19,7 @@ pub mod types;
 pub mod vehicle;
 
 pub use angles::wrap_angle;
+pub use atan::Atan2;
 pub use initial::{InitialConditions, MrvStart};
 pub use kinematics::{b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares};
 pub use scenario::{Scenario, ScenarioError};

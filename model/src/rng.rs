@@ -28,6 +28,8 @@ pub enum Stream {
     Fix(u32),
     /// Neighbour range/bearing noise and beacon loss as sensed by MRV `i`.
     Neighbours(u32),
+    /// The Lévy legs of MRV `i`'s search (drawn by its agent).
+    Search(u32),
 }
 
 impl Stream {
@@ -39,6 +41,7 @@ impl Stream {
             Stream::Odometry(i) => 16 + 4 * u64::from(i),
             Stream::Fix(i) => 17 + 4 * u64::from(i),
             Stream::Neighbours(i) => 18 + 4 * u64::from(i),
+            Stream::Search(i) => 19 + 4 * u64::from(i),
         }
     }
 }

@@ -8,7 +8,7 @@ import ctypes
 import struct
 
 #: The protocol version this kit speaks (``Header.protocol``, the spec's ``"protocol"``).
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 #: ``Header.sender`` of the world.
 WORLD_ID = 0xFFFF_FFFF
@@ -42,6 +42,7 @@ class Mode:
     BLIND = 2
     PRESCRIBED = 3
     STOPPED = 4
+    SEARCHING = 7
 
 
 class Header(ctypes.Structure):

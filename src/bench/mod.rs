@@ -183,7 +183,13 @@ fn say(m: &str) {
 /// 1. The in-process engine.
 fn engine(out: &mut String, q: bool) -> Result<()> {
     say("in-process engine");
-    let p40 = in_process(&fig10(40, 626, &["measurement=partial"])?)?;
+    // Three runs each of the default (`control.atan2 = "batched"`) and of libm's, interleaved.
+    let (mut p40s, mut p40_libm) = (Vec::new(), Vec::new());
+    for _ in 0..if q { 1 } else { 3 } {
+        p40s.push(in_process(&fig10(40, 626, &["measurement=partial"])?)?);
+        p40_libm.push(in_process(&fig10(40, 626, &["measurement=partial", "control.atan2=libm"])?)?);
+    }
+    let ((p40, p40_lo, p40_hi), (pl, pl_lo, pl_hi)) = (median_spread(&mut p40s), median_spread(&mut p40_libm));
     let (_, mut s10k) =
         builtin("swarm10k", None, &["measurement=partial".into(), format!("duration={}", if q { 8 } else { 100 })])?
             .remove(0);
@@ -191,9 +197,18 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     let _ = writeln!(out, "| in-process engine | agent-ticks/s | target |\n|---|---:|---:|");
     let _ = writeln!(
         out,
-        "| fig10, N = 40, range + compass estimators, one thread | {:.2} M | ≥ 3 M: {} |",
+        "| fig10, N = 40, range + compass estimators, one thread | {:.2} M ({:.2}–{:.2}) | ≥ 3 M: {} |",
         p40 / 1e6,
+        p40_lo / 1e6,
+        p40_hi / 1e6,
         mark(p40 >= 3e6)
+    );
+    let _ = writeln!(
+        out,
+        "| the same with `control.atan2 = \"libm\"` | {:.2} M ({:.2}–{:.2}) | |",
+        pl / 1e6,
+        pl_lo / 1e6,
+        pl_hi / 1e6
     );
     // N = 10,000 on one thread and on every core (agents stepped in parallel from
     // `engine::PARALLEL_MIN_AGENTS` on); three runs each, interleaved, median and spread.
@@ -254,7 +269,47 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
         "| {runs_mc} fig10 cooperation runs (`swarm mc`), {cores} threads | {wall:.1} s ({lo:.1}–{hi:.1}) | {target} |"
     );
     let _ = writeln!(out);
+    atan2_rows(out, q);
     Ok(())
+}
+
+/// The potentials' `atan2` (`model::atan`) against libm: time per bearing over batches of the
+/// size an MRV forms (8 neighbours) and the largest difference over a million random points.
+fn atan2_rows(out: &mut String, q: bool) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let n = if q { 100_000 } else { 1_000_000 };
+    let (ys, xs): (Vec<f64>, Vec<f64>) =
+        (0..n).map(|_| (rng.random_range(-1e3..1e3), rng.random_range(-1e3..1e3))).unzip();
+    let worst = model::atan::largest_libm_difference(n);
+    // Three runs of each, interleaved: median and spread.
+    let once = |choice: model::Atan2| {
+        let mut buf = [0.0; 8];
+        let t = std::time::Instant::now();
+        for (y, x) in ys.chunks_exact(8).zip(xs.chunks_exact(8)) {
+            choice.eval_batch(std::hint::black_box(y), std::hint::black_box(x), &mut buf);
+            std::hint::black_box(&buf);
+        }
+        t.elapsed().as_secs_f64() / (n / 8 * 8) as f64 * 1e9
+    };
+    let (mut batched, mut libm) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        batched.push(once(model::Atan2::Batched));
+        libm.push(once(model::Atan2::Libm));
+    }
+    let ((b, blo, bhi), (l, llo, lhi)) = (median_spread(&mut batched), median_spread(&mut libm));
+    let _ = writeln!(
+        out,
+        "| potentials' `atan2` (`control.atan2`), batches of 8 | ns per bearing | target |\n|---|---:|---:|"
+    );
+    let _ = writeln!(out, "| `batched` (`model/src/atan.rs`) | {b:.1} ({blo:.1}–{bhi:.1}); {:.2}× libm | |", l / b);
+    let _ = writeln!(out, "| `libm` | {l:.1} ({llo:.1}–{lhi:.1}) | |");
+    let _ = writeln!(
+        out,
+        "| largest difference from libm over {} random points | {worst:.1e} rad | ≤ 1e-12: {} |\n",
+        if q { "100,000" } else { "a million" },
+        mark(worst <= 1e-12)
+    );
 }
 
 /// 2.–3. Lockstep at several N and wake-up policies, against the bare transports. Returns the

@@ -74,6 +74,11 @@ pub fn wanted(s: &Scenario) -> Vec<String> {
             out.push(f.clone());
         }
     }
+    // A search is always shown (the built-in scenarios name their figures, not `auto`).
+    let searching = s.control.law == ControlLaw::Gradient && s.control.search != model::scenario::SearchPattern::None;
+    if searching && !out.is_empty() && !out.iter().any(|f| f == "search") {
+        out.push("search".into());
+    }
     out.dedup();
     out
 }
@@ -89,7 +94,8 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
     }
     let names = wanted_in(dir)?;
     let own = |n: &String| {
-        matches!(n.as_str(), "fig2" | "fig3" | "fig4") || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
+        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search")
+            || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
     };
     if !names.iter().any(own) {
         return Ok(Vec::new());
@@ -102,6 +108,7 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
             "fig2" => estimation::fig2(&run, &path).map(|_| true),
             "fig3" => estimation::fig3(&run, &path).map(|_| true),
             "fig4" => estimation::fig4(&run, &path).map(|_| true),
+            "search" => paths::search(&run, &path).map(|_| true),
             n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, &path).map(|_| true),
             _ => Ok(false),
         }

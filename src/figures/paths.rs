@@ -157,6 +157,76 @@ fn fig10(with: &Loaded, without: Option<&Loaded>, path: &Path) -> DrawResult {
     Ok(())
 }
 
+/// Search paths (`control.search`, beyond the report): every MRV's path, each step coloured by
+/// what its controller did then: searching, following a beacon, seeing the target, blind.
+pub fn search(run: &Loaded, path: &Path) -> Result<()> {
+    search_paths(run, path).map_err(boxed)
+}
+
+fn search_paths(run: &Loaded, path: &Path) -> DrawResult {
+    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (xr, yr) = window(run, &[]);
+    let s = &run.scenario;
+    let pattern = format!("{:?}", s.control.search).to_lowercase();
+    let mut c = ChartBuilder::on(&root)
+        .caption(format!("Search paths (control.search = {pattern})"), ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(50)
+        .build_cartesian_2d(xr, yr)?;
+    c.configure_mesh().x_desc("x").y_desc("y").light_line_style(WHITE).draw()?;
+    c.draw_series(DashedLineSeries::new(circle((0.0, 0.0), s.sensing.target_range), 6, 6, FAINT.stroke_width(1)))?;
+    c.draw_series(LineSeries::new(circle((0.0, 0.0), s.arrival.radius), FAINT.stroke_width(1)))?;
+    let classes: [(&str, RGBColor, &[Mode]); 4] = [
+        ("searching", RGBColor(197, 27, 125), &[Mode::Searching]),
+        ("follows a beacon", RGBColor(43, 131, 186), &[Mode::FollowsBeacon]),
+        ("sees the target", RGBColor(26, 150, 65), &[Mode::SeesTarget, Mode::Stopped]),
+        ("blind, still", RGBColor(160, 160, 160), &[Mode::Blind, Mode::Frozen, Mode::Parked, Mode::Prescribed]),
+    ];
+    let n = run.header.mrvs as usize;
+    for (label, colour, modes) in classes {
+        let style = colour.stroke_width(2);
+        let mut labelled = false;
+        for i in 0..n {
+            // Runs of consecutive frames in one of these modes, each drawn as one line.
+            let mut seg: Vec<(f64, f64)> = Vec::new();
+            let mut flush = |seg: &mut Vec<(f64, f64)>, c: &mut ChartContext<_, _>| -> DrawResult {
+                if seg.len() > 1 {
+                    let series = c.draw_series(LineSeries::new(seg.drain(..), style))?;
+                    if !labelled {
+                        labelled = true;
+                        series.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                    }
+                }
+                seg.clear();
+                Ok(())
+            };
+            for (k, f) in run.frames.iter().enumerate() {
+                let m = &f.mrvs[i];
+                let here = (m.truth[0], m.truth[1]);
+                if Mode::from_u8(m.mode).is_some_and(|md| modes.contains(&md)) {
+                    if seg.is_empty() && k > 0 {
+                        let p = &run.frames[k - 1].mrvs[i].truth;
+                        seg.push((p[0], p[1]));
+                    }
+                    seg.push(here);
+                } else {
+                    flush(&mut seg, &mut c)?;
+                }
+            }
+            flush(&mut seg, &mut c)?;
+        }
+    }
+    if let Some(f) = run.frames.first() {
+        c.draw_series(f.mrvs.iter().map(|m| Circle::new((m.truth[0], m.truth[1]), 2, BLACK.filled())))?;
+    }
+    c.draw_series([Cross::new((0.0, 0.0), 8, RED.stroke_width(2))])?;
+    c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
 /// Fig. 11: final positions near the target (bodies of radius r_b), frozen MRVs outlined.
 fn fig11(run: &Loaded, path: &Path) -> DrawResult {
     let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();

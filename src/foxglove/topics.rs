@@ -88,6 +88,7 @@ pub struct RunState {
     pub sees_target: usize,
     pub follows_beacon: usize,
     pub blind: usize,
+    pub searching: usize,
     pub stopped: usize,
     pub frozen: usize,
     pub parked: usize,
@@ -112,7 +113,7 @@ pub fn run_state_schema() -> &'static str {
 "t":{"type":"number"},"tick":{"type":"integer"},
 "arrived":{"type":"integer"},"ever_arrived":{"type":"integer"},
 "contacts":{"type":"integer"},"overlaps":{"type":"integer"},"min_separation":{"type":["number","null"]},
-"sees_target":{"type":"integer"},"follows_beacon":{"type":"integer"},"blind":{"type":"integer"},
+"sees_target":{"type":"integer"},"follows_beacon":{"type":"integer"},"blind":{"type":"integer"},"searching":{"type":"integer"},
 "stopped":{"type":"integer"},"frozen":{"type":"integer"},"parked":{"type":"integer"}}}"#
 }
 
@@ -222,6 +223,7 @@ impl FrameTopics {
             sees_target: 0,
             follows_beacon: 0,
             blind: 0,
+            searching: 0,
             stopped: 0,
             frozen: 0,
             parked: 0,
@@ -237,6 +239,7 @@ impl FrameTopics {
                 Some(Mode::SeesTarget) => s.sees_target += 1,
                 Some(Mode::FollowsBeacon) => s.follows_beacon += 1,
                 Some(Mode::Blind) => s.blind += 1,
+                Some(Mode::Searching) => s.searching += 1,
                 Some(Mode::Stopped) => s.stopped += 1,
                 Some(Mode::Frozen) => s.frozen += 1,
                 Some(Mode::Parked) => s.parked += 1,
@@ -405,6 +408,7 @@ fn mode_name(mode: u8) -> &'static str {
         Some(Mode::Stopped) => "stopped",
         Some(Mode::Frozen) => "frozen",
         Some(Mode::Parked) => "parked",
+        Some(Mode::Searching) => "searching",
         None => "unknown",
     }
 }
@@ -418,6 +422,7 @@ fn mode_color(mode: Option<Mode>) -> Color {
         Some(Mode::Prescribed) => rgba(0.55, 0.3, 0.75, 1.0),
         Some(Mode::Stopped) => rgba(0.0, 0.6, 0.6, 1.0),
         Some(Mode::Frozen) => rgba(0.8, 0.1, 0.1, 1.0),
+        Some(Mode::Searching) => rgba(0.77, 0.11, 0.49, 1.0),
         Some(Mode::Parked) | None => rgba(0.5, 0.5, 0.5, 1.0),
     }
 }

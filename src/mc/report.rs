@@ -93,6 +93,8 @@ pub struct ConditionSummary {
     pub min_separation: Option<Stat>,
     pub rms_position: Stat,
     pub mean_nees: Option<Stat>,
+    /// Time (s) at which the first MRV arrived, over the runs where one did.
+    pub first_arrival: Option<Stat>,
     /// `[t, mean, ci95_lo, ci95_hi]` of the arrival count, at most 400 points.
     pub arrival_curve: Vec<[f64; 4]>,
 }
@@ -126,6 +128,9 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                     [crate::output::summary::time_text(k as f64 * dt), m, m - h, m + h]
                 })
                 .collect::<Vec<_>>();
+            let firsts: Vec<f64> =
+                mine.iter().filter_map(|s| s.curve.iter().position(|&n| n > 0)).map(|k| k as f64 * dt).collect();
+            let first_arrival = (!firsts.is_empty()).then(|| stat(&firsts));
             let mut arrival_curve = arrival_curve;
             arrival_curve.dedup_by(|a, b| a[0] == b[0]);
             Some(ConditionSummary {
@@ -140,6 +145,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                 min_separation: opt_col(&|r| r.min_separation),
                 rms_position: stat(&col(&|r| r.rms_position)),
                 mean_nees: opt_col(&|r| r.mean_nees),
+                first_arrival,
                 arrival_curve,
             })
         })
@@ -213,7 +219,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     let names = key_names(conds);
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let mut out = format!(
-        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean\n"
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s\n"
     );
     for s in sums {
         let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
@@ -222,7 +228,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
         let a = &s.arrived;
         let _ = writeln!(
             out,
-            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{}",
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{}",
             s.runs,
             s.agents,
             a.mean,
@@ -238,6 +244,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
             s.min_separation.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
             s.rms_position.mean,
             s.mean_nees.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
+            s.first_arrival.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
         );
     }
     std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))

@@ -231,6 +231,24 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         stop,
     )?;
 
+    say("search for blind MRVs");
+    let search = mc(
+        o,
+        builtin("fig10", None, &[])?,
+        &[sweep("control.search", &["none", "spiral", "levy"]), sweep("sensing.target_range", &["100", "150", "200"])],
+        stop,
+    )?;
+    let reach = reach_bound(o.runs)?;
+
+    say("the potentials' atan2: batched against libm");
+    let atan2 = mc(
+        o,
+        builtin("fig10", Some("cooperation"), &[])?,
+        &[sweep("measurement", &["truth", "partial"]), sweep("control.atan2", &["libm", "batched"])],
+        stop,
+    )?;
+    let atan2_err = model::atan::largest_libm_difference(1_000_000);
+
     say("estimator consistency");
     let seeds = u64::from(o.runs.max(10));
     let mut nees_rows = Vec::new();
@@ -286,6 +304,14 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
                 .collect(),
         },
         Section { title: "size", sums: size.clone() },
+        Section {
+            title: "search",
+            sums: search
+                .iter()
+                .filter(|s| s.keys.iter().any(|(k, v)| k == "sensing.target_range" && v == "150"))
+                .cloned()
+                .collect(),
+        },
     ];
     for sec in &sections {
         if let Err(e) = plot_curves(&fig_dir.join(format!("{}.png", sec.title)), &sec.sums) {
@@ -299,6 +325,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &size,
         &gains,
         &beacons,
+        (&search, reach),
+        (&atan2, atan2_err),
         &nees_rows,
         &settle_rows,
         settle_seeds,
@@ -318,6 +346,8 @@ fn page(
     size: &[ConditionSummary],
     gains: &[ConditionSummary],
     beacons: &[ConditionSummary],
+    (search, reach): (&[ConditionSummary], [f64; 3]),
+    (atan2, atan2_err): (&[ConditionSummary], f64),
     nees_rows: &[(&str, &str, Consistency)],
     settle_rows: &[(f64, f64, usize, f64, f64)],
     settle_seeds: u32,
@@ -330,7 +360,7 @@ fn page(
     let _ = writeln!(
         m,
         "Regenerate with `cargo run --release -- study --runs {}` ({} runs per condition, seeds 1..={}, {:.0} s on this machine). \
-         Every number below is computed by `src/study.rs` from this code. The swarm is the report's Fig. 10 run (40 MRVs, \
+         Every number below is computed by `src/mc/study.rs` from this code. The swarm is the report's Fig. 10 run (40 MRVs, \
          positions N(0, 100²), dt 0.4 s, 250 s, the report's gains), unless a row says otherwise; \"arrived\" = within 20 of the \
          target at t = 250 s. Confidence intervals are for the mean (Student t).\n",
         o.runs, o.runs, o.runs, wall
@@ -409,6 +439,34 @@ fn page(
     let _ = writeln!(m, "## Beacon rule and beacon loss (cooperation, true states)\n");
     let _ = writeln!(m, "{}", table(beacons, false));
 
+    search_section(&mut m, search, reach);
+
+    let _ = writeln!(m, "## The potentials' `atan2`: batched against libm (cooperation, target range 150)\n");
+    let _ = writeln!(m, "{}", table(atan2, false));
+    let mut verdicts = Vec::new();
+    for meas in ["truth", "partial"] {
+        let pick = |a: &str| find(atan2, &[("measurement", meas), ("control.atan2", a)]).map(|s| &s.arrived);
+        if let (Some(l), Some(b)) = (pick("libm"), pick("batched")) {
+            let inside = b.mean >= l.ci95_lo && b.mean <= l.ci95_hi;
+            verdicts.push(format!(
+                "{meas}: {:.1} with `batched` against {:.1} [{:.1}, {:.1}] with libm, {} its interval",
+                b.mean,
+                l.mean,
+                l.ci95_lo,
+                l.ci95_hi,
+                if inside { "inside" } else { "**outside**" }
+            ));
+        }
+    }
+    let _ = writeln!(
+        m,
+        "`control.atan2 = \"batched\"` (the default) forms the potentials' bearings with `model/src/atan.rs`, vectorised; \
+         its largest difference from libm over a million random points is {atan2_err:.1e} rad. A bearing that differs in the last \
+         bits changes a run's trajectories after enough ticks (the swarm is chaotic), so the check is statistical: arrivals \
+         with the same seeds, {}.\n",
+        verdicts.join("; ")
+    );
+
     let _ = writeln!(m, "## Estimator consistency (Fig. 2 filter, {nees_seeds} seeds × 20 s)\n");
     let _ = writeln!(
         m,
@@ -460,6 +518,93 @@ fn page(
         list(&strict)
     );
     m
+}
+
+/// What bounds arrivals whatever the search: the MRVs that start within `arrival.radius + γ·T`
+/// of the target (an MRV moves at most at γ, Eqs. 37 and 40), as a mean over the study's seeds
+/// `[mean, ci95_lo, ci95_hi]`.
+fn reach_bound(runs: u32) -> Result<[f64; 3]> {
+    let (_, base) = builtin("fig10", Some("cooperation"), &[])?.remove(0);
+    let reach = base.arrival.radius + base.control.gamma * base.duration;
+    let counts: Vec<f64> = (0..runs)
+        .map(|r| {
+            let mut s = base.clone();
+            s.seed = base.seed + u64::from(r);
+            let ic = model::InitialConditions::generate(&s);
+            ic.mrvs.iter().filter(|m| m.pose.x.hypot(m.pose.y) <= reach).count() as f64
+        })
+        .collect();
+    let st = crate::mc::report::stat(&counts);
+    Ok([st.mean, st.ci95_lo, st.ci95_hi])
+}
+
+fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) {
+    let _ = writeln!(m, "## Search for blind MRVs (`control.search`, beyond the report)\n");
+    let _ = writeln!(
+        m,
+        "| condition | runs | arrived: mean [95 % CI] | min..max | first arrival (s): mean [95 % CI] | contact pairs |\n|---|---:|---:|---:|---:|---:|"
+    );
+    for s in search {
+        let a = &s.arrived;
+        let first = s
+            .first_arrival
+            .as_ref()
+            .map(|f| format!("{:.1} [{:.1}, {:.1}]", f.mean, f.ci95_lo, f.ci95_hi))
+            .unwrap_or_else(|| "–".into());
+        let _ = writeln!(
+            m,
+            "| {} | {} | {:.1} [{:.1}, {:.1}] | {}..{} | {first} | {:.0} |",
+            s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.min, a.max, s.contact_pairs.mean
+        );
+    }
+    let _ = writeln!(m, "\n![search](study/search.png)\n");
+    let get = |variant: &str, pattern: &str, range: &str| {
+        find(search, &[("variant", variant), ("control.search", pattern), ("sensing.target_range", range)])
+    };
+    let _ = writeln!(m, "What this shows:\n");
+    for range in ["100", "150", "200"] {
+        let Some(none) = get("cooperation", "none", range) else { continue };
+        let best = ["spiral", "levy"]
+            .iter()
+            .filter_map(|p| get("cooperation", p, range).map(|s| (*p, s)))
+            .max_by(|a, b| a.1.arrived.mean.total_cmp(&b.1.arrived.mean));
+        if let Some((p, b)) = best {
+            let better = b.arrived.ci95_lo > none.arrived.ci95_hi;
+            let _ = writeln!(
+                m,
+                "- Target range {range}, cooperation: the best pattern is `{p}` with {:.1} [{:.1}, {:.1}] against {:.1} [{:.1}, {:.1}] \
+                 standing still ({}).",
+                b.arrived.mean,
+                b.arrived.ci95_lo,
+                b.arrived.ci95_hi,
+                none.arrived.mean,
+                none.arrived.ci95_lo,
+                none.arrived.ci95_hi,
+                if better { "the intervals do not overlap: search is better" } else { "the intervals overlap" }
+            );
+        }
+    }
+    if let Some(best) = ["spiral", "levy"]
+        .iter()
+        .filter_map(|p| get("cooperation", p, "150"))
+        .max_by(|a, b| a.arrived.mean.total_cmp(&b.arrived.mean))
+    {
+        let goal = best.arrived.mean >= 38.0;
+        let _ = writeln!(
+            m,
+            "- The goal, at least 38 of 40 on average with the best pattern and cooperation (range 150), is {}: {:.1}. \
+             What bounds any search: an MRV moves at most at γ (Eqs. 37 and 40), so only the MRVs that start within \
+             `arrival.radius + γ·T` = 270 m of the target can arrive by 250 s: {:.1} [{:.1}, {:.1}] of 40 over the same seeds. \
+             Below that bound, a blind MRV does not know where the target is: every metre it searches in a wrong \
+             direction is a metre it must drive back, and one that finds the target late (after about T − ρ/γ) cannot \
+             reach it in time; the first-arrival column shows that search does not delay the swarm's first arrival.\n",
+            if goal { "met" } else { "**missed**" },
+            best.arrived.mean,
+            reach[0],
+            reach[1],
+            reach[2]
+        );
+    }
 }
 
 fn list(v: &[f64]) -> String {

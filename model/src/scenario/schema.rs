@@ -212,6 +212,22 @@ pub struct Control {
     pub prescribed_rates: [f64; 2],
     /// `b` of the prescribed `ω(t) = a + b·t` (rad/s²). Eq. 28: (0.7, 0.5).
     pub prescribed_slope: [f64; 2],
+    /// The `atan2` of the potentials' bearings (Eqs. 42, 44): `batched` (default, the
+    /// vectorised `model::atan`, within 1e-15 rad of libm) or `libm` (for A/B checks).
+    pub atan2: crate::atan::Atan2,
+    /// What a blind MRV (no target, no beacon in range) does: `none` (the report: it stands
+    /// still), `spiral` or `levy` (`agents/src/search.rs`). Beyond the report.
+    pub search: SearchPattern,
+    /// Distance between the spiral's arms (m).
+    pub search_spacing: f64,
+    /// How far ahead of the MRV the search waypoint is kept (m); also when a Lévy leg is done.
+    pub search_lookahead: f64,
+    /// Exponent μ of the Lévy legs' Pareto law `p(l) ∝ l^−μ` (1 < μ ≤ 3; 2 is the optimum of
+    /// sparse-target foraging).
+    pub levy_mu: f64,
+    /// Shortest and longest Lévy leg (m).
+    pub levy_min_step: f64,
+    pub levy_max_step: f64,
 }
 
 impl Default for Control {
@@ -231,6 +247,13 @@ impl Default for Control {
             rhat_min: 0.01,
             prescribed_rates: [1.0, 1.0],
             prescribed_slope: [0.7, 0.5],
+            atan2: crate::atan::Atan2::Batched,
+            search: SearchPattern::None,
+            search_spacing: 40.0,
+            search_lookahead: 5.0,
+            levy_mu: 2.0,
+            levy_min_step: 10.0,
+            levy_max_step: 300.0,
         }
     }
 }
@@ -241,6 +264,15 @@ impl Default for Control {
 pub enum ControlLaw {
     Gradient,
     Prescribed,
+}
+
+/// A blind MRV's search pattern (`control.search`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchPattern {
+    None,
+    Spiral,
+    Levy,
 }
 
 /// How a blind MRV combines the beacons of several seeing MRVs.
@@ -396,7 +428,7 @@ pub struct Output {
 }
 
 /// Names accepted in `output.figures`.
-pub const FIGURE_NAMES: [&str; 7] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11"];
+pub const FIGURE_NAMES: [&str; 8] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11", "search"];
 
 impl Default for Output {
     fn default() -> Self {

@@ -97,6 +97,15 @@ impl Scenario {
         c.positive("control.r0", k.r0)?;
         c.non_negative("control.stop_radius", k.stop_radius)?;
         c.positive("control.rhat_min", k.rhat_min)?;
+        c.positive("control.search_spacing", k.search_spacing)?;
+        c.positive("control.search_lookahead", k.search_lookahead)?;
+        if !(k.levy_mu > 1.0 && k.levy_mu <= 3.0) {
+            return Err(c.fail("control.levy_mu", k.levy_mu, "a number in (1, 3]"));
+        }
+        c.positive("control.levy_min_step", k.levy_min_step)?;
+        if !(k.levy_max_step.is_finite() && k.levy_max_step >= k.levy_min_step) {
+            return Err(c.fail("control.levy_max_step", k.levy_max_step, "a finite number ≥ control.levy_min_step"));
+        }
         c.all("control.prescribed_rates", &k.prescribed_rates, Check::finite)?;
         c.all("control.prescribed_slope", &k.prescribed_slope, Check::finite)?;
 
