@@ -52,7 +52,7 @@ def make_step(spec, start):
             # An Archimedean spiral r = SPACING * phi / 2pi: at radius r the turn rate that keeps
             # the arms SPACING apart is about v / r (never tighter than a 5 m circle).
             r = max(5.0, math.hypot(x - cx, y - cy))
-            w, mode = rates(SPEED, SPEED / r * (1.0 - SPACING / (math.tau * r))), mrv.Mode.BLIND
+            w, mode = rates(SPEED, SPEED / r * (1.0 - SPACING / (math.tau * r))), mrv.Mode.SEARCHING
         return mrv.Reply(track_rates=w, beacon=sees, mode=mode, estimate=(x, y, th))
 
     return step
