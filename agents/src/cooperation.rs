@@ -11,7 +11,7 @@
 use nalgebra::Vector3;
 
 use ipc::{Mode, NeighbourObs};
-use model::scenario::{BeaconRule, Control, MAX_NEIGHBOURS};
+use model::scenario::{BeaconRule, Control};
 use model::{Atan2, Pose, wrap_angle};
 
 use crate::potential::{Repulsion, attractive_gradient, repulsive_gradient};
@@ -58,36 +58,52 @@ fn offset(heading_sc: (f64, f64), ahead: f64, left: f64) -> (f64, f64) {
     (c * ahead - s * left, s * ahead + c * left)
 }
 
-/// The neighbours whose bearing enters the potential, with their offsets, and the bearings
-/// themselves, formed in one batch (`model::atan::atan2_batch`).
-struct Bearings {
-    len: usize,
-    range: [f64; MAX_NEIGHBOURS],
-    left: [f64; MAX_NEIGHBOURS],
-    ahead: [f64; MAX_NEIGHBOURS],
-    bearing: [f64; MAX_NEIGHBOURS],
+/// Bearings are formed in batches of this many neighbours (`model::atan::atan2_batch`): wide
+/// enough for the vector lanes, small enough that the buffers cost nothing per tick.
+const BATCH: usize = 8;
+
+/// Calls `f(neighbour, bearing)` for each neighbour of `chosen`, in order, with its body-frame
+/// bearing in (−π, π] (as `NeighbourObs::bearing`), the bearings formed a batch at a time.
+fn with_bearings<'a>(
+    chosen: impl Iterator<Item = &'a NeighbourObs>,
+    atan2: Atan2,
+    mut f: impl FnMut(&NeighbourObs, f64),
+) {
+    let mut chosen = chosen.peekable();
+    while chosen.peek().is_some() {
+        let mut batch: [Option<&NeighbourObs>; BATCH] = [None; BATCH];
+        let (mut left, mut ahead, mut bearing) = ([0.0; BATCH], [0.0; BATCH], [0.0; BATCH]);
+        let mut k = 0;
+        for n in chosen.by_ref().take(BATCH) {
+            (batch[k], left[k], ahead[k]) = (Some(n), n.left, n.ahead);
+            k += 1;
+        }
+        atan2.eval_batch(&left[..k], &ahead[..k], &mut bearing[..k]);
+        for (n, b) in batch[..k].iter().flatten().zip(bearing) {
+            f(n, if b == -std::f64::consts::PI { std::f64::consts::PI } else { b });
+        }
+    }
 }
 
-impl Bearings {
-    fn of<'a>(chosen: impl Iterator<Item = &'a NeighbourObs>, atan2: Atan2) -> Self {
-        let z = [0.0; MAX_NEIGHBOURS];
-        let mut b = Self { len: 0, range: z, left: z, ahead: z, bearing: z };
-        for n in chosen.take(MAX_NEIGHBOURS) {
-            b.range[b.len] = n.range;
-            b.left[b.len] = n.left;
-            b.ahead[b.len] = n.ahead;
-            b.len += 1;
-        }
-        let k = b.len;
-        atan2.eval_batch(&b.left[..k], &b.ahead[..k], &mut b.bearing[..k]);
-        // (−π, π], as `NeighbourObs::bearing`.
-        for v in &mut b.bearing[..k] {
-            if *v == -std::f64::consts::PI {
-                *v = std::f64::consts::PI;
-            }
-        }
-        b
+/// `(sin θ, cos θ)` of the believed heading, computed once per tick and only if a neighbour
+/// enters the potential.
+struct Heading<'a> {
+    p: &'a Pose,
+    sc: Option<(f64, f64)>,
+}
+
+impl Heading<'_> {
+    fn sin_cos(&mut self) -> (f64, f64) {
+        let z = self.p.z;
+        *self.sc.get_or_insert_with(|| z.sin_cos())
     }
+}
+
+/// Eq. 43 around `goal` (the target at the origin, or a search waypoint), with Eq. 42's bearing.
+fn attraction_to(p: &Pose, goal: [f64; 2], g: &Gains) -> Vector3<f64> {
+    let (dx, dy) = (goal[0] - p.x, goal[1] - p.y);
+    let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
+    attractive_gradient(dx, dy, alpha, g.k1, g.k2)
 }
 
 /// Fig. 9: the gradient `∇V` of the MRV's potential and what the MRV is doing.
@@ -96,62 +112,52 @@ impl Bearings {
 /// the target detector; `neighbours` are the sensed MRVs with their beacons.
 pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourObs], g: &Gains) -> (Vector3<f64>, Mode) {
     let mut grad = Vector3::zeros();
+    let mut heading = Heading { p, sc: None };
     let mode = if sees_target {
         if g.stop_radius > 0.0 && p.x.hypot(p.y) < g.stop_radius {
             Mode::Stopped
         } else {
-            // Eq. 42 for the target at the origin: Δ = −p.
-            let (dx, dy) = (0.0 - p.x, 0.0 - p.y);
-            let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
-            grad += attractive_gradient(dx, dy, alpha, g.k1, g.k2);
+            grad += attraction_to(p, [0.0, 0.0], g);
             Mode::SeesTarget
         }
     } else if g.cooperation && neighbours.iter().any(|n| n.beacon != 0) {
         let beacons = neighbours.iter().filter(|n| n.beacon != 0);
-        let chosen = match g.beacon_rule {
-            BeaconRule::Sum => Bearings::of(beacons, g.atan2),
+        let mut attract = |n: &NeighbourObs, bearing: f64| {
+            let (dx, dy) = offset(heading.sin_cos(), n.ahead, n.left);
+            grad += attractive_gradient(dx, dy, bearing, g.k1, g.k2);
+        };
+        match g.beacon_rule {
+            BeaconRule::Sum => with_bearings(beacons, g.atan2, &mut attract),
             // Neighbours arrive nearest first, but do not rely on the sender for that.
             BeaconRule::Nearest => {
-                Bearings::of(beacons.min_by(|a, b| a.range.total_cmp(&b.range)).into_iter(), g.atan2)
+                with_bearings(beacons.min_by(|a, b| a.range.total_cmp(&b.range)).into_iter(), g.atan2, &mut attract)
             }
-        };
-        let sc = p.z.sin_cos();
-        for i in 0..chosen.len {
-            let (dx, dy) = offset(sc, chosen.ahead[i], chosen.left[i]);
-            grad += attractive_gradient(dx, dy, chosen.bearing[i], g.k1, g.k2);
         }
         Mode::FollowsBeacon
     } else {
         return (Vector3::zeros(), Mode::Blind);
     };
-    add_repulsion(&mut grad, p, neighbours, g);
+    add_repulsion(&mut grad, &mut heading, neighbours, g);
     (grad, mode)
 }
 
 /// Eq. 45 for each neighbour inside the repulsive zone, added to `grad` one by one (in this
 /// order, so that every caller sums the same floats in the same order; nothing with repulsion
 /// off).
-pub fn add_repulsion(grad: &mut Vector3<f64>, p: &Pose, neighbours: &[NeighbourObs], g: &Gains) {
+fn add_repulsion(grad: &mut Vector3<f64>, heading: &mut Heading, neighbours: &[NeighbourObs], g: &Gains) {
     let Some(rep) = &g.repulsion else { return };
-    let near = Bearings::of(neighbours.iter().filter(|n| rep.active(n.range)), g.atan2);
-    if near.len == 0 {
-        return;
-    }
-    let sc = p.z.sin_cos();
-    for i in 0..near.len {
-        let (dx, dy) = offset(sc, near.ahead[i], near.left[i]);
-        let beta = wrap_angle(near.bearing[i] - std::f64::consts::PI);
-        *grad += repulsive_gradient(dx, dy, near.range[i], beta, rep);
-    }
+    with_bearings(neighbours.iter().filter(|n| rep.active(n.range)), g.atan2, |n, bearing| {
+        let (dx, dy) = offset(heading.sin_cos(), n.ahead, n.left);
+        let beta = wrap_angle(bearing - std::f64::consts::PI);
+        *grad += repulsive_gradient(dx, dy, n.range, beta, rep);
+    });
 }
 
 /// A searching MRV (`control.search`, beyond the report): Eq. 43 around its search waypoint
 /// plus the repulsion of Eq. 45, so that it searches under the report's law.
 pub fn search_gradient(p: &Pose, waypoint: [f64; 2], neighbours: &[NeighbourObs], g: &Gains) -> Vector3<f64> {
-    let (dx, dy) = (waypoint[0] - p.x, waypoint[1] - p.y);
-    let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
-    let mut grad = attractive_gradient(dx, dy, alpha, g.k1, g.k2);
-    add_repulsion(&mut grad, p, neighbours, g);
+    let mut grad = attraction_to(p, waypoint, g);
+    add_repulsion(&mut grad, &mut Heading { p, sc: None }, neighbours, g);
     grad
 }
 

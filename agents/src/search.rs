@@ -106,7 +106,10 @@ impl Searcher {
             None => match sp.pattern {
                 SearchPattern::None => return None,
                 SearchPattern::Spiral => Spell::Spiral { centre: [p.x, p.y], start_angle: p.z, phi: 0.0 },
-                SearchPattern::Levy => self.new_leg(p),
+                SearchPattern::Levy => {
+                    let (goal, ticks_left) = self.new_leg(p);
+                    Spell::Levy { goal, ticks_left }
+                }
             },
         };
         let (spell, goal) = match spell {
@@ -129,29 +132,23 @@ impl Searcher {
             }
             Spell::Levy { goal, ticks_left } => {
                 let near = (goal[0] - p.x).hypot(goal[1] - p.y) < sp.lookahead;
-                let leg = if near || ticks_left == 0 {
-                    self.new_leg(p)
-                } else {
-                    Spell::Levy { goal, ticks_left: ticks_left - 1 }
-                };
-                match leg {
-                    Spell::Levy { goal, .. } => (leg, goal),
-                    Spell::Spiral { .. } => unreachable!("a Lévy leg"),
-                }
+                let (goal, ticks_left) = if near || ticks_left == 0 { self.new_leg(p) } else { (goal, ticks_left - 1) };
+                (Spell::Levy { goal, ticks_left }, goal)
             }
         };
         self.spell = Some(spell);
         Some(goal)
     }
 
-    fn new_leg(&mut self, p: &Pose) -> Spell {
+    /// A new Lévy leg from `p`: its end and the ticks it may take.
+    fn new_leg(&mut self, p: &Pose) -> ([f64; 2], u64) {
         let sp = self.params;
         let heading: f64 = self.rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let u: f64 = self.rng.random_range(0.0..1.0);
         let l = levy_step(u, sp.levy_mu, sp.levy_min_step, sp.levy_max_step);
         let (s, c) = heading.sin_cos();
         let ticks = (2.0 * l / (sp.gamma * sp.dt)).ceil() as u64;
-        Spell::Levy { goal: [p.x + l * c, p.y + l * s], ticks_left: ticks }
+        ([p.x + l * c, p.y + l * s], ticks)
     }
 }
 
