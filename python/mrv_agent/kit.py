@@ -404,7 +404,13 @@ class Agent:
                     continue
             # A sample is announced by a wake-up after it is published, so the wait cannot miss
             # one; a wake-up of a sample already handled returns at once and the loop waits anew.
-            timed_wait(slice_)
+            # A signal (SIGTERM, or the PDEATHSIG of a world that died) ends the wait with an
+            # error before Python runs the handler; the loop's next turn reads the flag it set.
+            try:
+                timed_wait(slice_)
+            except iox2.ListenerWaitError as e:
+                if "Interrupt" not in str(e):
+                    raise
 
     def close(self):
         """Releases every port, service and the node; removes the run's files if no other
