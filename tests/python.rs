@@ -205,6 +205,40 @@ fn another_protocol_version_is_refused_on_both_sides() {
     g.assert_clean();
 }
 
+/// Contact-aware repulsion is ported (the same bytes as `swarm sim`); the safety filter is not,
+/// and the Python report agent refuses a run that asks for it, naming the key.
+#[test]
+fn python_agents_port_contact_repulsion_and_refuse_the_safety_filter() {
+    let Some(py) = python() else { return };
+    let cmd = agent_command(py, Some("20..39"), REPORT, "");
+    let contact = ["--set", "control.repulsion_model=contact", "--set", "duration=100"];
+    let mut run = vec!["--agent-command", cmd.as_str()];
+    run.extend(contact);
+    python_run_equals_sim(&run, &contact);
+    let d = tmp();
+    let g = RunGuard::new();
+    let o = swarm(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--set",
+            "control.safety=barrier",
+            "--run",
+            &g.id,
+            "--out",
+            "b",
+            "-q",
+            "--agent-command",
+            &cmd,
+        ],
+    );
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("control.safety is `barrier`") && e.contains("agents/src/safety.rs"), "{e}");
+    g.assert_clean();
+}
+
 /// Real time with Python agents, profiled: every tick answered at 10×, `latency.json` written.
 #[test]
 fn python_agents_run_in_real_time_with_a_profile() {

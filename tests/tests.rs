@@ -17,6 +17,7 @@ mod protocol;
 mod python;
 mod realtime;
 mod run;
+mod safety;
 mod search;
 mod swarm;
 mod view;

@@ -29,6 +29,26 @@ fn headless(chrome: &Path, profile: &Path) -> Command {
     c
 }
 
+/// Loads `page?selftest` in headless Chromium and returns the page's self-test report and
+/// Chromium's log.
+fn selftest(chrome: &Path, profile: &Path, page: &Path) -> (serde_json::Value, String) {
+    let dom = headless(chrome, profile)
+        .args(["--virtual-time-budget=15000", "--dump-dom"])
+        .arg(format!("file://{}?selftest", page.display()))
+        .output()
+        .expect("chromium");
+    let text = String::from_utf8_lossy(&dom.stdout);
+    let log = String::from_utf8_lossy(&dom.stderr).into_owned();
+    let start = text
+        .find("<pre id=\"selftest\">")
+        .map(|i| i + "<pre id=\"selftest\">".len())
+        .unwrap_or_else(|| panic!("no selftest in DOM:\n{log}"));
+    let end = text[start..].find("</pre>").expect("end of selftest") + start;
+    let report = serde_json::from_str(&text[start..end].replace("&quot;", "\""))
+        .unwrap_or_else(|e| panic!("{e}: {}", &text[start..end]));
+    (report, log)
+}
+
 #[test]
 fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     let Some(chrome) = chromium() else {
@@ -45,29 +65,44 @@ fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     assert!(!html.contains("http://") && !html.contains("https://"), "the page must not reach the network");
 
     let profile = d.path().join("profile");
-    let dom = headless(&chrome, &profile)
-        .args(["--virtual-time-budget=15000", "--dump-dom"])
-        .arg(format!("file://{}?selftest", page.display()))
-        .output()
-        .expect("chromium");
-    let text = String::from_utf8_lossy(&dom.stdout);
-    let log = String::from_utf8_lossy(&dom.stderr);
-    let start = text
-        .find("<pre id=\"selftest\">")
-        .map(|i| i + "<pre id=\"selftest\">".len())
-        .unwrap_or_else(|| panic!("no selftest in DOM:\n{log}"));
-    let end = text[start..].find("</pre>").expect("end of selftest") + start;
-    let report: serde_json::Value = serde_json::from_str(&text[start..end].replace("&quot;", "\""))
-        .unwrap_or_else(|e| panic!("{e}: {}", &text[start..end]));
+    let (report, log) = selftest(&chrome, &profile, &page);
     assert_eq!(report["runs"], 2, "{report}");
     assert_eq!(report["n"], 40);
     assert_eq!(report["drawn_first"], 40, "{report}");
     assert_eq!(report["drawn_end"], 40, "{report}");
     assert!(report["moved"].as_u64().is_some_and(|m| m >= 20), "the slider moved too few MRVs: {report}");
+    assert!(
+        report["touching_end"].as_u64().is_some_and(|n| n >= 1),
+        "the report's law ends with bodies touching: {report}"
+    );
     assert_eq!(report["errors"], serde_json::json!([]), "page errors: {report}");
     let console_errors: Vec<&str> =
         log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("ERROR") || l.contains("Uncaught"))).collect();
     assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
+
+    // With the safety filter the page counts no pair touching at the end (and draws the kept
+    // distance): the same count as the world's accounting.
+    swarm_ok(
+        d.path(),
+        &[
+            "sim",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--set",
+            "control.safety=barrier",
+            "--set",
+            "control.repulsion_model=contact",
+            "--out",
+            "safe",
+            "-q",
+        ],
+    );
+    let out = swarm_ok(d.path(), &["view", "safe"]);
+    let safe = d.path().join(String::from_utf8_lossy(&out.stdout).trim()).canonicalize().expect("view.html");
+    let (safe_report, _) = selftest(&chrome, &profile, &safe);
+    assert_eq!(safe_report["touching_end"], 0, "{safe_report}");
+    assert_eq!(safe_report["errors"], serde_json::json!([]), "page errors: {safe_report}");
 
     let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer.png");
     let _ = std::fs::remove_file(&shot);

@@ -10,6 +10,7 @@ use crate::controller::{prescribed_track_rates, track_rates};
 use crate::cooperation::{Gains, potential_gradient, search_gradient};
 use crate::ekf::{FilterState, Propagation, predict, update};
 use crate::measurement::{full_state, heading_only, range_heading};
+use crate::safety::{Barrier, Filtered, safe_track_rates};
 use crate::search::{SearchParams, Searcher};
 
 /// Everything an agent needs from the scenario, precomputed once.
@@ -29,6 +30,8 @@ struct Config {
     lambda_partial: Vector2<f64>,
     joseph: bool,
     propagation: Propagation,
+    /// `control.safety = barrier`.
+    barrier: Option<Barrier>,
 }
 
 impl Config {
@@ -55,6 +58,7 @@ impl Config {
                 model::scenario::CovariancePropagation::Euler => Propagation::Euler,
                 model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
             },
+            barrier: Barrier::from_control(&s.control, s.vehicle.body_radius, s.dt),
         }
     }
 }
@@ -69,6 +73,9 @@ pub struct Agent {
     rejected_updates: u64,
     /// What it does when blind (`control.search`).
     search: Searcher,
+    /// Ticks whose rates the safety filter changed, and ticks it had to relax (no safe rates).
+    safety_changed: u64,
+    safety_relaxed: u64,
 }
 
 impl Agent {
@@ -81,6 +88,8 @@ impl Agent {
             filter: FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) },
             rejected_updates: 0,
             search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
+            safety_changed: 0,
+            safety_relaxed: 0,
         }
     }
 
@@ -97,9 +106,14 @@ impl Agent {
         self.rejected_updates
     }
 
+    /// Ticks whose rates the safety filter changed, and ticks it relaxed (no safe rates).
+    pub fn safety_counts(&self) -> (u64, u64) {
+        (self.safety_changed, self.safety_relaxed)
+    }
+
     /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
     /// with this tick's fix (Eqs. 23–26), then choose track rates (Eqs. 36–40 with the Fig. 9
-    /// rule, or the prescribed `ω(t)`).
+    /// rule, or the prescribed `ω(t)`), through the safety filter if `control.safety` is on.
     pub fn tick(&mut self, s: &SensorSample) -> Command {
         let mut cmd = Command::default();
         cmd.header.tick = s.header.tick;
@@ -134,7 +148,7 @@ impl Agent {
                 } else {
                     track_rates(believed.z, &grad, self.cfg.gamma, &self.cfg.vehicle)
                 };
-                (w, mode)
+                (self.filter_safety(w, s.neighbours()), mode)
             }
         };
         cmd.track_rates = [w.x, w.y];
@@ -144,6 +158,19 @@ impl Agent {
         cmd.estimate = [x.x, x.y, x.z];
         cmd.covariance = [p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(1, 1)], p[(1, 2)], p[(2, 2)]];
         cmd
+    }
+
+    /// `control.safety`: the nearest safe rates to the law's (every mode of the gradient law,
+    /// so that a blind or stopped MRV still backs away from one that is inside its distance).
+    fn filter_safety(&mut self, w: TrackRates, neighbours: &[ipc::NeighbourObs]) -> TrackRates {
+        let Some(b) = &self.cfg.barrier else { return w };
+        let (w, f) = safe_track_rates(w, neighbours, b, &self.cfg.vehicle);
+        match f {
+            Filtered::Unchanged => {}
+            Filtered::Changed => self.safety_changed += 1,
+            Filtered::Relaxed => self.safety_relaxed += 1,
+        }
+        w
     }
 
     fn estimate(&mut self, s: &SensorSample, cmd: &mut Command) {

@@ -11,7 +11,7 @@
 use nalgebra::Vector3;
 
 use ipc::{Mode, NeighbourObs};
-use model::scenario::{BeaconRule, Control};
+use model::scenario::{BeaconRule, Control, RepulsionModel};
 use model::{Atan2, Pose, wrap_angle};
 
 use crate::potential::{Repulsion, attractive_gradient, repulsive_gradient};
@@ -37,7 +37,11 @@ impl Gains {
             repulsion: c.repulsion.then_some(Repulsion {
                 k3: c.k3,
                 k4: c.k4,
-                rb: body_radius,
+                // `control.repulsion_model = contact` measures r̂ from surface to surface.
+                rb: match c.repulsion_model {
+                    RepulsionModel::Report => body_radius,
+                    RepulsionModel::Contact => 2.0 * body_radius,
+                },
                 r0: c.r0,
                 rhat_min: c.rhat_min,
             }),

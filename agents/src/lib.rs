@@ -17,6 +17,7 @@ pub mod ekf;
 pub mod measurement;
 pub mod potential;
 pub mod process;
+pub mod safety;
 pub mod search;
 
 pub use agent::Agent;

@@ -49,7 +49,8 @@ pub struct Repulsion {
     pub k3: f64,
     /// `k₄` (heading gain).
     pub k4: f64,
-    /// `r_b`: MRV body radius (m).
+    /// What `r̂` subtracts from the centre distance (m): the body radius `r_b` (the report), or
+    /// `2·r_b` (`control.repulsion_model = contact`, surface to surface).
     pub rb: f64,
     /// `r₀`: width of the repulsive zone (m).
     pub r0: f64,

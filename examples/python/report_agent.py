@@ -192,7 +192,9 @@ class Gains:
     def __init__(self, c, v):
         self.k1, self.k2 = c["k1"], c["k2"]
         self.cooperation, self.beacon_rule, self.stop_radius = c["cooperation"], c["beacon_rule"], c["stop_radius"]
-        self.repulsion = (c["k3"], c["k4"], v["body_radius"], c["r0"], c["rhat_min"]) if c["repulsion"] else None
+        # control.repulsion_model = "contact" measures r̂ from surface to surface (r − 2·r_b).
+        rb = v["body_radius"] * (2.0 if c.get("repulsion_model", "report") == "contact" else 1.0)
+        self.repulsion = (c["k3"], c["k4"], rb, c["r0"], c["rhat_min"]) if c["repulsion"] else None
 
 
 def make_step(spec, start):
@@ -207,6 +209,11 @@ def make_step(spec, start):
         raise mrv.Refused(
             f"examples/python/report_agent.py is the report's law, where a blind MRV stands still; the scenario's "
             f"control.search is `{c['search']}` (agents/src/search.rs: use `swarm agent` for it)"
+        )
+    if c.get("safety", "none") != "none":
+        raise mrv.Refused(
+            f"examples/python/report_agent.py has no safety filter; the scenario's control.safety is "
+            f"`{c['safety']}` (agents/src/safety.rs: use `swarm agent` for it)"
         )
     g = Gains(c, v)
     global atan2

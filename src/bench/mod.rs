@@ -270,6 +270,50 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     );
     let _ = writeln!(out);
     atan2_rows(out, q);
+    safety_rows(out, q)
+}
+
+/// The safety filter's cost (`control.safety = "barrier"`, `agents/src/safety.rs`): fig10 in
+/// truth mode (the study's condition), one thread, with and without it; each sample is ten
+/// seeds back to back (one truth-mode run is too short to time on a shared machine), three
+/// samples each interleaved; the cost per agent tick is the difference of the medians' time per
+/// agent tick.
+fn safety_rows(out: &mut String, q: bool) -> Result<()> {
+    say("safety filter");
+    let variants: [(&str, &[&str]); 3] = [
+        ("the report's law (`control.safety = \"none\"`)", &[]),
+        ("`control.safety = \"barrier\"`", &["control.safety=barrier"]),
+        (
+            "`control.safety = \"barrier\"`, `control.repulsion_model = \"contact\"`",
+            &["control.safety=barrier", "control.repulsion_model=contact"],
+        ),
+    ];
+    let mut rates: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
+    for _ in 0..if q { 1 } else { 3 } {
+        for ((_, set), v) in variants.iter().zip(rates.iter_mut()) {
+            let mut s = fig10(40, 626, set)?;
+            let (mut ticks, mut wall) = (0.0, 0.0);
+            for seed in 1..=10 {
+                s.seed = seed;
+                let rate = in_process(&s)?;
+                let n = (s.ticks() + 1) as f64 * 40.0;
+                ticks += n;
+                wall += n / rate;
+            }
+            v.push(ticks / wall);
+        }
+    }
+    let _ = writeln!(
+        out,
+        "| safety filter, fig10, N = 40, true states, one thread | agent-ticks/s | cost per agent tick |\n|---|---:|---:|"
+    );
+    let base = median_spread(&mut rates[0].clone()).0;
+    for (k, ((label, _), v)) in variants.iter().zip(rates.iter_mut()).enumerate() {
+        let (med, lo, hi) = median_spread(v);
+        let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };
+        let _ = writeln!(out, "| {label} | {:.2} M ({:.2}–{:.2}) | {cost} |", med / 1e6, lo / 1e6, hi / 1e6);
+    }
+    let _ = writeln!(out);
     Ok(())
 }
 

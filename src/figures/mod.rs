@@ -7,12 +7,15 @@
 //! - Fig. 8: one MRV's path past a parked MRV with and without repulsion (`paths.rs`).
 //! - Fig. 10: the swarm's paths, split by who arrived only with cooperation (`paths.rs`).
 //! - Fig. 11: final positions around the target (`paths.rs`).
+//! - Beyond the report: search paths (`paths.rs`) and the closest pair of bodies over time
+//!   (`separation.rs`).
 //!
 //! And the charts of Monte Carlo and latency profiles (`charts.rs`).
 
 pub mod charts;
 mod estimation;
 mod paths;
+pub mod separation;
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -79,6 +82,13 @@ pub fn wanted(s: &Scenario) -> Vec<String> {
     if searching && !out.is_empty() && !out.iter().any(|f| f == "search") {
         out.push("search".into());
     }
+    // So is a change to how bodies keep apart.
+    let guarded = s.control.law == ControlLaw::Gradient
+        && (s.control.safety != model::scenario::Safety::None
+            || s.control.repulsion_model != model::scenario::RepulsionModel::Report);
+    if guarded && !out.is_empty() && !out.iter().any(|f| f == "separation") {
+        out.push("separation".into());
+    }
     out.dedup();
     out
 }
@@ -94,7 +104,7 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
     }
     let names = wanted_in(dir)?;
     let own = |n: &String| {
-        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search")
+        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search" | "separation")
             || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
     };
     if !names.iter().any(own) {
@@ -109,6 +119,7 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
             "fig3" => estimation::fig3(&run, &path).map(|_| true),
             "fig4" => estimation::fig4(&run, &path).map(|_| true),
             "search" => paths::search(&run, &path).map(|_| true),
+            "separation" => separation::separation(&run, &path).map(|_| true),
             n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, &path).map(|_| true),
             _ => Ok(false),
         }

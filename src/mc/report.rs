@@ -22,6 +22,8 @@ pub struct RunRow {
     pub first_median: Option<f64>,
     pub first_max: Option<f64>,
     pub contact_pairs: f64,
+    /// Contact pairs that were not already touching at t = 0.
+    pub new_contact_pairs: f64,
     pub overlap_pairs: f64,
     pub min_separation: Option<f64>,
     pub rms_position: f64,
@@ -46,6 +48,7 @@ impl RunRow {
             first_median: (!firsts.is_empty()).then(|| median(&firsts)),
             first_max: firsts.iter().copied().reduce(f64::max),
             contact_pairs: r.collisions.contact_pairs as f64,
+            new_contact_pairs: (r.collisions.contact_pairs - r.collisions.start_contact_pairs) as f64,
             overlap_pairs: r.collisions.overlap_pairs as f64,
             min_separation: r.min_separation.as_ref().map(|m| m.distance),
             rms_position: rms(&|w| w.x * w.x + w.y * w.y),
@@ -89,6 +92,8 @@ pub struct ConditionSummary {
     pub arrived: Stat,
     pub ever_arrived: Stat,
     pub contact_pairs: Stat,
+    /// Contact pairs formed during the run (not touching at t = 0).
+    pub new_contact_pairs: Stat,
     pub overlap_pairs: Stat,
     pub min_separation: Option<Stat>,
     pub rms_position: Stat,
@@ -141,6 +146,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                 arrived: stat(&col(&|r| r.arrived)),
                 ever_arrived: stat(&col(&|r| r.ever)),
                 contact_pairs: stat(&col(&|r| r.contact_pairs)),
+                new_contact_pairs: stat(&col(&|r| r.new_contact_pairs)),
                 overlap_pairs: stat(&col(&|r| r.overlap_pairs)),
                 min_separation: opt_col(&|r| r.min_separation),
                 rms_position: stat(&col(&|r| r.rms_position)),
@@ -184,7 +190,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs"
     );
     for s in samples {
         let c = &conds[s.condition];
@@ -192,7 +198,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
         let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
         let _ = writeln!(
             out,
-            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{}",
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{}",
             s.condition,
             s.run,
             s.seed,
@@ -209,6 +215,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             r.rms_theta,
             r.rms_range,
             opt(r.mean_nees),
+            r.new_contact_pairs,
         );
     }
     std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
@@ -219,7 +226,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     let names = key_names(conds);
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let mut out = format!(
-        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s\n"
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean\n"
     );
     for s in sums {
         let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
@@ -228,7 +235,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
         let a = &s.arrived;
         let _ = writeln!(
             out,
-            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{}",
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4}",
             s.runs,
             s.agents,
             a.mean,
@@ -245,6 +252,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
             s.rms_position.mean,
             s.mean_nees.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
             s.first_arrival.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
+            s.new_contact_pairs.mean,
         );
     }
     std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))

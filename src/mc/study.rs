@@ -240,6 +240,18 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     )?;
     let reach = reach_bound(o.runs)?;
 
+    say("safety: barrier filter and contact-aware repulsion");
+    let safety = mc(
+        o,
+        builtin("fig10", Some("cooperation"), &[])?,
+        &[
+            sweep("measurement", &["truth", "partial"]),
+            sweep("control.safety", &["none", "barrier"]),
+            sweep("control.repulsion_model", &["report", "contact"]),
+        ],
+        stop,
+    )?;
+
     say("the potentials' atan2: batched against libm");
     let atan2 = mc(
         o,
@@ -305,6 +317,14 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         },
         Section { title: "size", sums: size.clone() },
         Section {
+            title: "safety",
+            sums: safety
+                .iter()
+                .filter(|s| s.keys.iter().any(|(k, v)| k == "measurement" && v == "truth"))
+                .cloned()
+                .collect(),
+        },
+        Section {
             title: "search",
             sums: search
                 .iter()
@@ -326,6 +346,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &gains,
         &beacons,
         (&search, reach),
+        &safety,
         (&atan2, atan2_err),
         &nees_rows,
         &settle_rows,
@@ -347,6 +368,7 @@ fn page(
     gains: &[ConditionSummary],
     beacons: &[ConditionSummary],
     (search, reach): (&[ConditionSummary], [f64; 3]),
+    safety: &[ConditionSummary],
     (atan2, atan2_err): (&[ConditionSummary], f64),
     nees_rows: &[(&str, &str, Consistency)],
     settle_rows: &[(f64, f64, usize, f64, f64)],
@@ -440,6 +462,7 @@ fn page(
     let _ = writeln!(m, "{}", table(beacons, false));
 
     search_section(&mut m, search, reach);
+    safety_section(&mut m, safety);
 
     let _ = writeln!(m, "## The potentials' `atan2`: batched against libm (cooperation, target range 150)\n");
     let _ = writeln!(m, "{}", table(atan2, false));
@@ -597,14 +620,109 @@ fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) 
              `arrival.radius + γ·T` = 270 m of the target can arrive by 250 s: {:.1} [{:.1}, {:.1}] of 40 over the same seeds. \
              Below that bound, a blind MRV does not know where the target is: every metre it searches in a wrong \
              direction is a metre it must drive back, and one that finds the target late (after about T − ρ/γ) cannot \
-             reach it in time; the first-arrival column shows that search does not delay the swarm's first arrival.\n",
+             reach it in time. {}\n",
             if goal { "met" } else { "**missed**" },
             best.arrived.mean,
             reach[0],
             reach[1],
-            reach[2]
+            reach[2],
+            first_arrival_verdict(best, get("cooperation", "none", "150"))
         );
     }
+}
+
+/// Whether searching delays the swarm's first arrival, from the two conditions' intervals.
+fn first_arrival_verdict(searching: &ConditionSummary, still: Option<&ConditionSummary>) -> String {
+    let (Some(a), Some(b)) = (searching.first_arrival.as_ref(), still.and_then(|s| s.first_arrival.as_ref())) else {
+        return String::new();
+    };
+    let verdict = if a.ci95_lo > b.ci95_hi {
+        "search **delays** the swarm's first arrival"
+    } else if a.ci95_hi < b.ci95_lo {
+        "search brings the swarm's first arrival earlier"
+    } else {
+        "search does not change the swarm's first arrival (the intervals overlap)"
+    };
+    format!(
+        "First arrival: {:.1} s [{:.1}, {:.1}] searching against {:.1} s [{:.1}, {:.1}] standing still: {verdict}.",
+        a.mean, a.ci95_lo, a.ci95_hi, b.mean, b.ci95_lo, b.ci95_hi
+    )
+}
+
+/// `control.safety` × `control.repulsion_model`: contacts against the report law's arrivals.
+fn safety_section(m: &mut String, safety: &[ConditionSummary]) {
+    let _ = writeln!(
+        m,
+        "## Safety: a barrier filter and contact-aware repulsion (beyond the report)
+"
+    );
+    let _ = writeln!(
+        m,
+        "Cooperation, target range 150. *Contact pairs* are the distinct pairs whose bodies touched (centres closer than \
+         2·r_b) at some tick; *formed* leaves out the pairs the initial conditions placed touching at t = 0, which no \
+         controller can prevent.\n"
+    );
+    let _ = writeln!(
+        m,
+        "| condition | runs | arrived: mean [95 % CI] | contact pairs: mean (max) | formed: mean (max) | overlap pairs | min separation (m) |\n|---|---:|---:|---:|---:|---:|---:|"
+    );
+    for s in safety {
+        let a = &s.arrived;
+        let _ = writeln!(
+            m,
+            "| {} | {} | {:.1} [{:.1}, {:.1}] | {:.2} ({}) | {:.2} ({}) | {:.2} | {} |",
+            s.condition,
+            s.runs,
+            a.mean,
+            a.ci95_lo,
+            a.ci95_hi,
+            s.contact_pairs.mean,
+            s.contact_pairs.max,
+            s.new_contact_pairs.mean,
+            s.new_contact_pairs.max,
+            s.overlap_pairs.mean,
+            s.min_separation.as_ref().map(|x| format!("{:.2}", x.mean)).unwrap_or_else(|| "–".into())
+        );
+    }
+    let _ = writeln!(m, "\n![safety](study/safety.png)\n");
+    let _ = writeln!(m, "What this shows:\n");
+    for meas in ["truth", "partial"] {
+        let pick = |sf: &str, model: &str| {
+            find(safety, &[("measurement", meas), ("control.safety", sf), ("control.repulsion_model", model)])
+        };
+        let Some(report) = pick("none", "report") else { continue };
+        let ra = &report.arrived;
+        for (sf, model) in [("none", "contact"), ("barrier", "report"), ("barrier", "contact")] {
+            let Some(c) = pick(sf, model) else { continue };
+            let formed = (c.new_contact_pairs.mean * c.runs as f64).round();
+            let at_start = ((c.contact_pairs.mean - c.new_contact_pairs.mean) * c.runs as f64).round();
+            let inside = c.arrived.mean >= ra.ci95_lo && c.arrived.mean <= ra.ci95_hi;
+            let above = c.arrived.mean > ra.ci95_hi;
+            let _ = writeln!(
+                m,
+                "- {meas}, `safety = {sf}`, `repulsion_model = {model}`: {formed:.0} contact pairs formed in {} runs \
+                 (goal 0: {}; {at_start:.0} more touched from t = 0); {:.1} arrive, {} the report law's [{:.1}, {:.1}].",
+                c.runs,
+                if formed == 0.0 { "met" } else { "**missed**" },
+                c.arrived.mean,
+                if inside {
+                    "inside"
+                } else if above {
+                    "**above**"
+                } else {
+                    "**below**"
+                },
+                ra.ci95_lo,
+                ra.ci95_hi
+            );
+        }
+    }
+    let _ = writeln!(
+        m,
+        "\nThe barrier changes an MRV's rates only when a neighbour's constraint binds; it needs nothing but the \
+         neighbour sensor's body-frame offsets, so it works the same under range + compass, where the MRVs do not know \
+         where they are. The cost per agent tick is in `swarm bench --only engine` (README, Performance).\n"
+    );
 }
 
 fn list(v: &[f64]) -> String {

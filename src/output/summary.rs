@@ -28,6 +28,10 @@ pub struct CollisionSummary {
     pub first_contact_time: Option<f64>,
     /// The contact pairs `[i, j]`.
     pub pairs: Vec<[u32; 2]>,
+    /// Of the contact pairs, those already touching at t = 0 (the initial conditions placed
+    /// them so).
+    #[serde(default)]
+    pub start_contact_pairs: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -116,6 +120,7 @@ impl RunResult {
                 contact_pair_ticks: acc.collisions.contact_pair_ticks,
                 first_contact_time: acc.collisions.first_contact_tick.map(t),
                 pairs: world::sorted_pairs(&acc.collisions.contact_pairs).into_iter().map(|(i, j)| [i, j]).collect(),
+                start_contact_pairs: acc.collisions.start_contact_pairs.len(),
             },
             min_separation: acc.min_separation.map(|(d, k, i, j)| MinSeparation {
                 distance: d,

@@ -71,6 +71,9 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         "target_range": scenario.sensing.target_range,
         "mrv_range": scenario.sensing.mrv_range,
         "arrival": scenario.arrival.radius,
+        "safety": format!("{:?}", scenario.control.safety).to_lowercase(),
+        // The centre distance the safety filter keeps (2·r_b + margin).
+        "keep": 2.0 * scenario.vehicle.body_radius + scenario.control.safety_margin,
         "frames": base64(&data),
     }))
 }

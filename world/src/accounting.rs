@@ -45,6 +45,9 @@ pub struct Collisions {
     pub contact_pair_ticks: u64,
     /// First tick with a contact.
     pub first_contact_tick: Option<u64>,
+    /// The contact pairs already touching at tick 0, placed so by the initial conditions (no
+    /// controller can prevent them).
+    pub start_contact_pairs: PairSet,
 }
 
 /// Running totals of a run.
@@ -129,6 +132,9 @@ impl Accounting {
         self.collisions.contact_pairs.insert(pair);
         self.collisions.contact_pair_ticks += 1;
         self.collisions.first_contact_tick.get_or_insert(tick);
+        if tick == 0 {
+            self.collisions.start_contact_pairs.insert(pair);
+        }
         if d < self.overlap {
             self.collisions.overlap_pairs.insert(pair);
         }

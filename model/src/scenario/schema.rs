@@ -228,6 +228,22 @@ pub struct Control {
     /// Shortest and longest Lévy leg (m).
     pub levy_min_step: f64,
     pub levy_max_step: f64,
+    /// Which `r̂` the repulsion of Eq. 44 uses: `report` (default, `r̂ = r − r_b`, centre to the
+    /// other's surface) or `contact` (`r̂ = r − 2·r_b`, surface to surface, so the repulsion
+    /// grows without bound as the bodies touch). Beyond the report.
+    pub repulsion_model: RepulsionModel,
+    /// A safety filter on the commanded rates: `none` (default, the report's law) or `barrier`,
+    /// a per-MRV minimal change under one barrier constraint per neighbour
+    /// (`agents/src/safety.rs`). Beyond the report.
+    pub safety: Safety,
+    /// Distance kept between body surfaces by the barrier (m), on top of `2·r_b`.
+    pub safety_margin: f64,
+    /// How far ahead of its centre the barrier steers the MRV's virtual point (m): the
+    /// two-track MRV cannot move sideways, its virtual point can.
+    pub safety_lookahead: f64,
+    /// κ of the discrete-time barrier `h(k+1) ≥ (1 − κ)·h(k)`: the fraction of the remaining
+    /// safety slack an MRV may use up in one tick, in (0, 1].
+    pub safety_rate: f64,
 }
 
 impl Default for Control {
@@ -254,6 +270,11 @@ impl Default for Control {
             levy_mu: 2.0,
             levy_min_step: 10.0,
             levy_max_step: 300.0,
+            repulsion_model: RepulsionModel::Report,
+            safety: Safety::None,
+            safety_margin: 0.5,
+            safety_lookahead: 0.5,
+            safety_rate: 0.2,
         }
     }
 }
@@ -273,6 +294,22 @@ pub enum SearchPattern {
     None,
     Spiral,
     Levy,
+}
+
+/// The `r̂` of the repulsion (`control.repulsion_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RepulsionModel {
+    Report,
+    Contact,
+}
+
+/// The safety filter on the commanded rates (`control.safety`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Safety {
+    None,
+    Barrier,
 }
 
 /// How a blind MRV combines the beacons of several seeing MRVs.
@@ -428,7 +465,7 @@ pub struct Output {
 }
 
 /// Names accepted in `output.figures`.
-pub const FIGURE_NAMES: [&str; 8] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11", "search"];
+pub const FIGURE_NAMES: [&str; 9] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11", "search", "separation"];
 
 impl Default for Output {
     fn default() -> Self {

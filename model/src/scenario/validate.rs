@@ -106,6 +106,11 @@ impl Scenario {
         if !(k.levy_max_step.is_finite() && k.levy_max_step >= k.levy_min_step) {
             return Err(c.fail("control.levy_max_step", k.levy_max_step, "a finite number ≥ control.levy_min_step"));
         }
+        c.non_negative("control.safety_margin", k.safety_margin)?;
+        c.positive("control.safety_lookahead", k.safety_lookahead)?;
+        if !(k.safety_rate > 0.0 && k.safety_rate <= 1.0) {
+            return Err(c.fail("control.safety_rate", k.safety_rate, "a number in (0, 1]"));
+        }
         c.all("control.prescribed_rates", &k.prescribed_rates, Check::finite)?;
         c.all("control.prescribed_slope", &k.prescribed_slope, Check::finite)?;
 
