@@ -177,19 +177,19 @@ fn another_protocol_version_is_refused_on_both_sides() {
     let d = tmp();
     // The agent reads the spec and refuses.
     let g = RunGuard::new();
-    let cmd = agent_command(py, Some("3"), HOSTILE, "speak-protocol 3");
+    let cmd = agent_command(py, Some("3"), HOSTILE, "speak-protocol 4");
     let o = swarm(d.path(), &["run", "fig10", "--run", &g.id, "--out", "a", "-q", "--agent-command", &cmd]);
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(
-        e.contains("agent 3: the world of run") && e.contains("speaks protocol 2, this agent speaks protocol 3"),
+        e.contains("agent 3: the world of run") && e.contains("speaks protocol 3, this agent speaks protocol 4"),
         "{e}"
     );
     assert!(e.contains("agent 3 ended (exit 2) before it joined"), "{e}");
     g.assert_clean();
-    // The agent says hello as protocol 3 anyway: the world refuses it.
+    // The agent says hello as protocol 4 anyway: the world refuses it.
     let g = RunGuard::new();
-    let cmd = agent_command(py, Some("3"), HOSTILE, "hello-protocol 3");
+    let cmd = agent_command(py, Some("3"), HOSTILE, "hello-protocol 4");
     let o = swarm(
         d.path(),
         &["run", "fig10", "--run", &g.id, "--out", "b", "--agent-command", &cmd, "--join-timeout", "4"],
@@ -197,10 +197,10 @@ fn another_protocol_version_is_refused_on_both_sides() {
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(
-        e.contains("refused agent 3 (pid") && e.contains("it speaks protocol 3, this world speaks protocol 2"),
+        e.contains("refused agent 3 (pid") && e.contains("it speaks protocol 4, this world speaks protocol 3"),
         "{e}"
     );
-    assert!(e.contains("did not join within 4 s (refused: agent 3: it speaks protocol 3"), "{e}");
+    assert!(e.contains("did not join within 4 s (refused: agent 3: it speaks protocol 4"), "{e}");
     assert_eq!(e.matches("refused agent 3").count(), 1, "one line per refusal: {e}");
     g.assert_clean();
 }

@@ -246,10 +246,10 @@ fn world_and_agents_by_hand_and_every_wrong_agent_is_refused() {
     assert!(stderr(&o).contains("parked"), "{}", stderr(&o));
     // Another protocol version (another build of the same version is welcome).
     let o =
-        crate::util::Spawned::with_env(p, &["agent", "--run", &g.id, "--id", "0"], &[("MRV_PROTOCOL_OVERRIDE", "3")])
+        crate::util::Spawned::with_env(p, &["agent", "--run", &g.id, "--id", "0"], &[("MRV_PROTOCOL_OVERRIDE", "4")])
             .wait();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("speaks protocol 2, this agent speaks protocol 3; refusing to join"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("speaks protocol 3, this agent speaks protocol 4; refusing to join"), "{}", stderr(&o));
 
     // The right agent joins and the run completes.
     let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);
