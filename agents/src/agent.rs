@@ -10,7 +10,7 @@ use crate::controller::{prescribed_track_rates, track_rates};
 use crate::cooperation::{Gains, potential_gradient, search_gradient};
 use crate::ekf::{FilterState, Propagation, predict, update};
 use crate::measurement::{full_state, heading_only, range_heading};
-use crate::safety::{Barrier, Filtered, safe_track_rates};
+use crate::safety::{Barrier, safe_track_rates};
 use crate::search::{SearchParams, Searcher};
 
 /// Everything an agent needs from the scenario, precomputed once.
@@ -73,9 +73,6 @@ pub struct Agent {
     rejected_updates: u64,
     /// What it does when blind (`control.search`).
     search: Searcher,
-    /// Ticks whose rates the safety filter changed, and ticks it had to relax (no safe rates).
-    safety_changed: u64,
-    safety_relaxed: u64,
 }
 
 impl Agent {
@@ -88,8 +85,6 @@ impl Agent {
             filter: FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) },
             rejected_updates: 0,
             search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
-            safety_changed: 0,
-            safety_relaxed: 0,
         }
     }
 
@@ -104,11 +99,6 @@ impl Agent {
 
     pub fn rejected_updates(&self) -> u64 {
         self.rejected_updates
-    }
-
-    /// Ticks whose rates the safety filter changed, and ticks it relaxed (no safe rates).
-    pub fn safety_counts(&self) -> (u64, u64) {
-        (self.safety_changed, self.safety_relaxed)
     }
 
     /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
@@ -148,7 +138,13 @@ impl Agent {
                 } else {
                     track_rates(believed.z, &grad, self.cfg.gamma, &self.cfg.vehicle)
                 };
-                (self.filter_safety(w, s.neighbours()), mode)
+                let w = match &self.cfg.barrier {
+                    // Every mode of the gradient law: a blind or stopped MRV still backs away
+                    // from one that is inside its distance.
+                    Some(b) => safe_track_rates(w, s.neighbours(), b, &self.cfg.vehicle).0,
+                    None => w,
+                };
+                (w, mode)
             }
         };
         cmd.track_rates = [w.x, w.y];
@@ -158,19 +154,6 @@ impl Agent {
         cmd.estimate = [x.x, x.y, x.z];
         cmd.covariance = [p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(1, 1)], p[(1, 2)], p[(2, 2)]];
         cmd
-    }
-
-    /// `control.safety`: the nearest safe rates to the law's (every mode of the gradient law,
-    /// so that a blind or stopped MRV still backs away from one that is inside its distance).
-    fn filter_safety(&mut self, w: TrackRates, neighbours: &[ipc::NeighbourObs]) -> TrackRates {
-        let Some(b) = &self.cfg.barrier else { return w };
-        let (w, f) = safe_track_rates(w, neighbours, b, &self.cfg.vehicle);
-        match f {
-            Filtered::Unchanged => {}
-            Filtered::Changed => self.safety_changed += 1,
-            Filtered::Relaxed => self.safety_relaxed += 1,
-        }
-        w
     }
 
     fn estimate(&mut self, s: &SensorSample, cmd: &mut Command) {

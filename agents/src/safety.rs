@@ -110,7 +110,18 @@ pub fn safe_track_rates(
         let dd = d[0] * d[0] + d[1] * d[1];
         (d, dd, dd - d2)
     };
-    let inside = neighbours.iter().any(|n| slack(n).2 < 0.0);
+    // The common tick, in one pass and without building the programme: nobody inside `D` and
+    // the nominal velocity within every constraint (pruned or not, the answer is the same).
+    let (mut inside, mut holds) = (false, true);
+    for n in neighbours.iter().take(ipc::MAX_NEIGHBOURS) {
+        let (d, dd, h) = slack(n);
+        inside |= h < 0.0;
+        // At coincidence (d = 0) there is no direction to flee: no constraint, as below.
+        holds &= dd == 0.0 || HalfPlane { a: [-2.0 * d[0], -2.0 * d[1]], b: b.rate * h }.holds(u0);
+    }
+    if holds {
+        return (nominal, Filtered::Unchanged);
+    }
     let mut planes = [HalfPlane { a: [0.0; 2], b: 0.0 }; ipc::MAX_NEIGHBOURS];
     let mut m = 0;
     for n in neighbours.iter().take(ipc::MAX_NEIGHBOURS) {
@@ -121,13 +132,10 @@ pub fn safe_track_rates(
         if (!inside && 16.0 * dd * u0_sq <= rhs * rhs) || dd == 0.0 {
             continue;
         }
-        planes[m] = HalfPlane { a: [-2.0 * d[0], -2.0 * d[1]], b: b.rate * h };
+        planes[m] = HalfPlane { a: [-2.0 * d[0], -2.0 * d[1]], b: rhs };
         m += 1;
     }
     let planes = &mut planes[..m];
-    if planes.iter().all(|p| p.holds(u0)) {
-        return (nominal, Filtered::Unchanged);
-    }
     let (u, filtered) = match nearest_feasible(u0, planes) {
         Some(u) => (u, Filtered::Changed),
         None => {

@@ -307,9 +307,9 @@ fn safety_rows(out: &mut String, q: bool) -> Result<()> {
         out,
         "| safety filter, fig10, N = 40, true states, one thread | agent-ticks/s | cost per agent tick |\n|---|---:|---:|"
     );
-    let base = median_spread(&mut rates[0].clone()).0;
-    for (k, ((label, _), v)) in variants.iter().zip(rates.iter_mut()).enumerate() {
-        let (med, lo, hi) = median_spread(v);
+    let spreads: Vec<(f64, f64, f64)> = rates.iter_mut().map(|v| median_spread(v)).collect();
+    let base = spreads[0].0;
+    for (k, ((label, _), &(med, lo, hi))) in variants.iter().zip(&spreads).enumerate() {
         let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };
         let _ = writeln!(out, "| {label} | {:.2} M ({:.2}–{:.2}) | {cost} |", med / 1e6, lo / 1e6, hi / 1e6);
     }

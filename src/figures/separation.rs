@@ -3,47 +3,43 @@
 //! number of pairs touching. Drawn for runs with `control.safety` or `control.repulsion_model`
 //! changed, or when named in `output.figures`.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::Result;
 use plotters::prelude::*;
 
+use model::Pose;
 use model::scenario::Safety;
+use world::RangeGate;
 
 use super::{DrawResult, Loaded, boxed};
 
 /// Smallest centre distance between two MRVs and the number of pairs closer than `contact`,
-/// in one frame (a grid of `contact`-sized cells: only neighbouring cells can touch).
-pub fn closest_and_touching(points: &[(f64, f64)], contact: f64) -> (f64, usize) {
-    let mut closest = f64::INFINITY;
-    // Brute force for small swarms also gives the true minimum beyond the contact distance.
-    if points.len() <= 400 || !(contact > 0.0) {
-        let mut touching = 0;
-        for (i, a) in points.iter().enumerate() {
-            for b in &points[i + 1..] {
-                let d = (a.0 - b.0).hypot(a.1 - b.1);
+/// in one frame. Above 400 MRVs the pairs are found with the world's grid (`world::RangeGate`,
+/// cells of `contact`), and the smallest distance is then only known when it is below
+/// `contact` (infinite otherwise, and left out of the figure).
+pub fn closest_and_touching(poses: &[Pose], contact: f64) -> (f64, usize) {
+    let (mut closest, mut touching) = (f64::INFINITY, 0);
+    if poses.len() <= 400 || !(contact > 0.0) {
+        for (i, a) in poses.iter().enumerate() {
+            for b in &poses[i + 1..] {
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let d = (dx * dx + dy * dy).sqrt(); // as the grid computes it
                 closest = closest.min(d);
                 touching += usize::from(d < contact);
             }
         }
         return (closest, touching);
     }
-    let cell = |p: &(f64, f64)| ((p.0 / contact).floor() as i64, (p.1 / contact).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    let mut touching = 0;
-    for (i, p) in points.iter().enumerate() {
-        let (gx, gy) = cell(p);
-        for a in -1..=1 {
-            for b in -1..=1 {
-                for &j in grid.get(&(gx + a, gy + b)).into_iter().flatten() {
-                    let d = (p.0 - points[j].0).hypot(p.1 - points[j].1);
-                    closest = closest.min(d);
-                    touching += usize::from(d < contact);
-                }
+    let mut gate = RangeGate::new(contact);
+    gate.rebuild(poses);
+    for i in 0..poses.len() {
+        gate.for_each_within(poses, i, contact, |j, _, _, d| {
+            if j as usize > i {
+                closest = closest.min(d);
+                touching += 1;
             }
-        }
-        grid.entry((gx, gy)).or_default().push(i);
+        });
     }
     (closest, touching)
 }
@@ -60,7 +56,7 @@ fn draw(run: &Loaded, path: &Path) -> DrawResult {
         .frames
         .iter()
         .map(|f| {
-            let pts: Vec<(f64, f64)> = f.mrvs.iter().map(|m| (m.truth[0], m.truth[1])).collect();
+            let pts: Vec<Pose> = f.mrvs.iter().map(|m| Pose::new(m.truth[0], m.truth[1], m.truth[2])).collect();
             let (closest, touching) = closest_and_touching(&pts, contact);
             (f.time, closest, touching)
         })
@@ -122,10 +118,10 @@ mod tests {
     #[test]
     fn the_grid_counts_what_brute_force_counts() {
         // 900 points on a jittered lattice, some pairs touching.
-        let pts: Vec<(f64, f64)> = (0..900)
+        let pts: Vec<Pose> = (0..900)
             .map(|k| {
                 let (i, j) = ((k % 30) as f64, (k / 30) as f64);
-                (i * 2.1 + ((k * 7919) % 13) as f64 * 0.05, j * 2.1 + ((k * 104_729) % 11) as f64 * 0.05)
+                Pose::new(i * 2.1 + ((k * 7919) % 13) as f64 * 0.05, j * 2.1 + ((k * 104_729) % 11) as f64 * 0.05, 0.0)
             })
             .collect();
         let (c_grid, n_grid) = closest_and_touching(&pts, 2.0);
@@ -133,7 +129,8 @@ mod tests {
         let mut c = f64::INFINITY;
         for (i, a) in pts.iter().enumerate() {
             for b in &pts[i + 1..] {
-                let d = (a.0 - b.0).hypot(a.1 - b.1);
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let d = (dx * dx + dy * dy).sqrt();
                 c = c.min(d);
                 n += usize::from(d < 2.0);
             }
