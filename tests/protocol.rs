@@ -6,7 +6,7 @@
 use std::mem::{offset_of, size_of};
 use std::path::Path;
 
-use ipc::{Command, Header, Kind, Mode, NeighbourObs, SensorSample};
+use ipc::{Command, Header, Hypothesis, Kind, Mode, NeighbourObs, SensorSample};
 
 /// `(C struct, Rust struct, field, offset)` of every field, and the size of every struct (also
 /// the reference for the Python kit, `tests/python.rs`).
@@ -53,8 +53,14 @@ pub(crate) fn layout()
         received_ns,
         pid,
         _pad2,
-        scenario_hash
+        scenario_hash,
+        n_hypotheses,
+        _pad3,
+        mixture,
+        mixture_covariance,
+        hypotheses
     );
+    fields!("mrv_hypothesis", Hypothesis, estimate, weight);
     (fields, sizes)
 }
 
@@ -77,8 +83,9 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 25] = [
+    let consts: [(&str, u64); 26] = [
         ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
+        ("MRV_WIRE_HYPOTHESES", ipc::WIRE_HYPOTHESES as u64),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
         ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
         ("MRV_MAX_NEIGHBOURS", ipc::MAX_NEIGHBOURS as u64),

@@ -177,19 +177,21 @@ fn another_protocol_version_is_refused_on_both_sides() {
     let d = tmp();
     // The agent reads the spec and refuses.
     let g = RunGuard::new();
-    let cmd = agent_command(py, Some("3"), HOSTILE, "speak-protocol 4");
+    let (ours, other) = (ipc::PROTOCOL_VERSION, ipc::PROTOCOL_VERSION + 1);
+    let cmd = agent_command(py, Some("3"), HOSTILE, &format!("speak-protocol {other}"));
     let o = swarm(d.path(), &["run", "fig10", "--run", &g.id, "--out", "a", "-q", "--agent-command", &cmd]);
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(
-        e.contains("agent 3: the world of run") && e.contains("speaks protocol 3, this agent speaks protocol 4"),
+        e.contains("agent 3: the world of run")
+            && e.contains(&format!("speaks protocol {ours}, this agent speaks protocol {other}")),
         "{e}"
     );
     assert!(e.contains("agent 3 ended (exit 2) before it joined"), "{e}");
     g.assert_clean();
-    // The agent says hello as protocol 4 anyway: the world refuses it.
+    // The agent says hello as the other protocol anyway: the world refuses it.
     let g = RunGuard::new();
-    let cmd = agent_command(py, Some("3"), HOSTILE, "hello-protocol 4");
+    let cmd = agent_command(py, Some("3"), HOSTILE, &format!("hello-protocol {other}"));
     let o = swarm(
         d.path(),
         &["run", "fig10", "--run", &g.id, "--out", "b", "--agent-command", &cmd, "--join-timeout", "4"],
@@ -197,10 +199,11 @@ fn another_protocol_version_is_refused_on_both_sides() {
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(
-        e.contains("refused agent 3 (pid") && e.contains("it speaks protocol 4, this world speaks protocol 3"),
+        e.contains("refused agent 3 (pid")
+            && e.contains(&format!("it speaks protocol {other}, this world speaks protocol {ours}")),
         "{e}"
     );
-    assert!(e.contains("did not join within 4 s (refused: agent 3: it speaks protocol 4"), "{e}");
+    assert!(e.contains(&format!("did not join within 4 s (refused: agent 3: it speaks protocol {other}")), "{e}");
     assert_eq!(e.matches("refused agent 3").count(), 1, "one line per refusal: {e}");
     g.assert_clean();
 }

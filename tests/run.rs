@@ -245,11 +245,19 @@ fn world_and_agents_by_hand_and_every_wrong_agent_is_refused() {
     let o = swarm(p, &["agent", "--run", &g.id, "--id", "1"]);
     assert!(stderr(&o).contains("parked"), "{}", stderr(&o));
     // Another protocol version (another build of the same version is welcome).
-    let o =
-        crate::util::Spawned::with_env(p, &["agent", "--run", &g.id, "--id", "0"], &[("MRV_PROTOCOL_OVERRIDE", "4")])
-            .wait();
+    let (ours, other) = (ipc::PROTOCOL_VERSION, ipc::PROTOCOL_VERSION + 1);
+    let o = crate::util::Spawned::with_env(
+        p,
+        &["agent", "--run", &g.id, "--id", "0"],
+        &[("MRV_PROTOCOL_OVERRIDE", other.to_string().as_str())],
+    )
+    .wait();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("speaks protocol 3, this agent speaks protocol 4; refusing to join"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("speaks protocol {ours}, this agent speaks protocol {other}; refusing to join")),
+        "{}",
+        stderr(&o)
+    );
 
     // The right agent joins and the run completes.
     let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);

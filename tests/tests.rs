@@ -11,6 +11,7 @@ mod examples;
 mod faults;
 #[cfg(feature = "foxglove")]
 mod foxglove;
+mod gsf;
 mod hostile;
 mod mc;
 mod protocol;

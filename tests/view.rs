@@ -49,6 +49,17 @@ fn selftest(chrome: &Path, profile: &Path, page: &Path) -> (serde_json::Value, S
     (report, log)
 }
 
+/// `swarm sim fig10 --variant cooperation --set …` into `out`, then `swarm view out`: the page.
+fn sim_and_view(cwd: &Path, set: &[&str], out: &str) -> PathBuf {
+    let mut args = vec!["sim", "fig10", "--variant", "cooperation", "--out", out, "-q"];
+    for s in set {
+        args.extend(["--set", s]);
+    }
+    swarm_ok(cwd, &args);
+    let o = swarm_ok(cwd, &["view", out]);
+    cwd.join(String::from_utf8_lossy(&o.stdout).trim()).canonicalize().expect("view.html")
+}
+
 #[test]
 fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     let Some(chrome) = chromium() else {
@@ -82,27 +93,18 @@ fn viewer_shows_every_mrv_and_its_slider_moves_them() {
 
     // With the safety filter the page counts no pair touching at the end (and draws the kept
     // distance): the same count as the world's accounting.
-    swarm_ok(
-        d.path(),
-        &[
-            "sim",
-            "fig10",
-            "--variant",
-            "cooperation",
-            "--set",
-            "control.safety=barrier",
-            "--set",
-            "control.repulsion_model=contact",
-            "--out",
-            "safe",
-            "-q",
-        ],
-    );
-    let out = swarm_ok(d.path(), &["view", "safe"]);
-    let safe = d.path().join(String::from_utf8_lossy(&out.stdout).trim()).canonicalize().expect("view.html");
+    let safe = sim_and_view(d.path(), &["control.safety=barrier", "control.repulsion_model=contact"], "safe");
     let (safe_report, _) = selftest(&chrome, &profile, &safe);
     assert_eq!(safe_report["touching_end"], 0, "{safe_report}");
     assert_eq!(safe_report["errors"], serde_json::json!([]), "page errors: {safe_report}");
+    assert_eq!(report["hypotheses_end"], 0, "the EKF sends no hypotheses: {report}");
+
+    // A Gaussian sum's hypotheses are drawn as ghosts (on by default for such a run).
+    let gsf = sim_and_view(d.path(), &["measurement=partial", "estimator.kind=gsf"], "gsf");
+    let (gsf_report, _) = selftest(&chrome, &profile, &gsf);
+    assert!(gsf_report["hypotheses_end"].as_u64().is_some_and(|n| n >= 40), "{gsf_report}");
+    assert!(gsf_report["ghosts_drawn"].as_u64().is_some_and(|n| n >= 40), "{gsf_report}");
+    assert_eq!(gsf_report["errors"], serde_json::json!([]), "page errors: {gsf_report}");
 
     let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer.png");
     let _ = std::fs::remove_file(&shot);

@@ -9,6 +9,7 @@ use model::{Cov2, Cov3, MrvStart, Pose, TrackRates, Vehicle};
 use crate::controller::{prescribed_track_rates, track_rates};
 use crate::cooperation::{Gains, potential_gradient, search_gradient};
 use crate::ekf::{FilterState, Propagation, predict, update};
+use crate::gsf::{GaussianSum, GsfParams, SumUpdate};
 use crate::measurement::{full_state, heading_only, range_heading};
 use crate::safety::{Barrier, safe_track_rates};
 use crate::search::{SearchParams, Searcher};
@@ -32,6 +33,8 @@ struct Config {
     propagation: Propagation,
     /// `control.safety = barrier`.
     barrier: Option<Barrier>,
+    /// `estimator.kind = gsf`.
+    gsf: Option<GsfParams>,
 }
 
 impl Config {
@@ -59,6 +62,10 @@ impl Config {
                 model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
             },
             barrier: Barrier::from_control(&s.control, s.vehicle.body_radius, s.dt),
+            gsf: match s.estimator.kind {
+                model::scenario::EstimatorKind::Ekf => None,
+                model::scenario::EstimatorKind::Gsf => Some(GsfParams::from_estimator(&s.estimator)),
+            },
         }
     }
 }
@@ -73,18 +80,23 @@ pub struct Agent {
     rejected_updates: u64,
     /// What it does when blind (`control.search`).
     search: Searcher,
+    /// `estimator.kind = gsf`: the bearing hypotheses; `filter` is then the heaviest.
+    sum: Option<GaussianSum>,
 }
 
 impl Agent {
     /// A fresh agent for MRV `id`, its filter at the start's initial estimate and covariance.
     pub fn new(s: &Scenario, id: u32, start: &MrvStart) -> Self {
         let [a, b, c] = start.covariance;
+        let cfg = Config::new(s);
+        let filter = FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) };
         Self {
             id,
-            cfg: Config::new(s),
-            filter: FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) },
+            cfg,
+            filter,
             rejected_updates: 0,
             search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
+            sum: cfg.gsf.map(|p| GaussianSum::new(filter, p)),
         }
     }
 
@@ -99,6 +111,11 @@ impl Agent {
 
     pub fn rejected_updates(&self) -> u64 {
         self.rejected_updates
+    }
+
+    /// `estimator.kind = gsf`: the Gaussian sum, heaviest hypothesis first.
+    pub fn gaussian_sum(&self) -> Option<&GaussianSum> {
+        self.sum.as_ref()
     }
 
     /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
@@ -152,11 +169,27 @@ impl Agent {
         cmd.mode = mode as u8;
         let (x, p) = (&self.filter.x, &self.filter.p);
         cmd.estimate = [x.x, x.y, x.z];
-        cmd.covariance = [p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(1, 1)], p[(1, 2)], p[(2, 2)]];
+        cmd.covariance = upper_triangle(p);
+        if let Some(sum) = &self.sum
+            && self.cfg.measurement != Measurement::Truth
+        {
+            let hs = sum.hypotheses();
+            let n = hs.len().min(ipc::WIRE_HYPOTHESES);
+            cmd.n_hypotheses = n as u32;
+            for (w, h) in cmd.hypotheses.iter_mut().zip(&hs[..n]) {
+                *w = ipc::Hypothesis { estimate: [h.filter.x.x, h.filter.x.y, h.filter.x.z], weight: h.weight };
+            }
+            let m = sum.moments();
+            cmd.mixture = [m.x.x, m.x.y, m.x.z];
+            cmd.mixture_covariance = upper_triangle(&m.p);
+        }
         cmd
     }
 
     fn estimate(&mut self, s: &SensorSample, cmd: &mut Command) {
+        if self.sum.is_some() {
+            return self.estimate_sum(s, cmd);
+        }
         let c = &self.cfg;
         if s.has(sf::ODOMETRY) {
             let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
@@ -190,10 +223,47 @@ impl Agent {
         }
     }
 
+    /// [`Self::estimate`] for `estimator.kind = gsf`: the same sensors through the Gaussian sum.
+    fn estimate_sum(&mut self, s: &SensorSample, cmd: &mut Command) {
+        let c = self.cfg;
+        let sum = self.sum.as_mut().expect("gsf");
+        if s.has(sf::ODOMETRY) {
+            let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
+            if w_m.iter().all(|v| v.is_finite()) {
+                sum.predict(&w_m, c.dt, &c.q, &c.vehicle, c.propagation);
+            }
+        }
+        if s.has(sf::FIX) {
+            let outcome: Result<SumUpdate, _> = match c.measurement {
+                Measurement::Full if s.has(sf::FIX_POSITION) => {
+                    sum.update_full(s.fix_position, s.fix_heading, &c.lambda_full, c.joseph)
+                }
+                Measurement::Partial if s.has(sf::FIX_RANGE) => {
+                    sum.update_range_heading(s.fix_range, s.fix_heading, &c.lambda_partial, c.joseph)
+                }
+                Measurement::Full => sum.update_heading(s.fix_heading, c.lambda_full.z, c.joseph),
+                _ => sum.update_heading(s.fix_heading, c.lambda_partial.y, c.joseph),
+            };
+            match outcome {
+                Ok(u) => {
+                    cmd.nis = u.nis;
+                    cmd.update_dim = u.dim;
+                }
+                Err(_) => self.rejected_updates += 1,
+            }
+        }
+        self.filter = *sum.best();
+    }
+
     fn heading_update(&self, heading: f64, var: f64) -> Result<(FilterState, f64, u32), crate::EkfError> {
         let (nu, h) = heading_only(&self.filter.x, heading);
         update(&self.filter, nu, &h, &nalgebra::Vector1::new(var), self.cfg.joseph).map(|(f, i)| (f, i.nis, 1))
     }
+}
+
+/// `xx, xy, xθ, yy, yθ, θθ`, the order of [`Command::covariance`].
+fn upper_triangle(p: &Cov3) -> [f64; 6] {
+    [p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(1, 1)], p[(1, 2)], p[(2, 2)]]
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ pub mod agent;
 pub mod controller;
 pub mod cooperation;
 pub mod ekf;
+pub mod gsf;
 pub mod measurement;
 pub mod potential;
 pub mod process;

@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version this header describes: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 3u
+#define MRV_PROTOCOL_VERSION 4u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -91,7 +91,16 @@ struct mrv_sensor_sample {
     struct mrv_neighbour_obs neighbours[MRV_MAX_NEIGHBOURS];
 };
 
-/* Agent i -> world, once per tick (and once as hello). 168 bytes. */
+/* Hypotheses a command carries (estimator.kind = gsf). */
+#define MRV_WIRE_HYPOTHESES 8
+
+/* One hypothesis of a Gaussian-sum estimator. 32 bytes. */
+struct mrv_hypothesis {
+    double estimate[3]; /* its mean (x, y, theta) */
+    double weight;      /* in [0, 1] */
+};
+
+/* Agent i -> world, once per tick (and once as hello). 504 bytes. */
 struct mrv_command {
     struct mrv_header header;
     double track_rates[2]; /* commanded (w_r, w_l) (rad/s) over [t_k, t_k+1] */
@@ -106,6 +115,11 @@ struct mrv_command {
     uint32_t pid;          /* hello: the agent's process id */
     uint32_t _pad2;
     uint64_t scenario_hash; /* hello: FNV-1a of the run spec's scenario TOML */
+    uint32_t n_hypotheses;  /* valid entries of hypotheses, heaviest first; 0: single Gaussian */
+    uint32_t _pad3;
+    double mixture[3];      /* mean of the whole mixture; read only when n_hypotheses >= 1 */
+    double mixture_covariance[6]; /* its covariance, upper triangle; likewise */
+    struct mrv_hypothesis hypotheses[MRV_WIRE_HYPOTHESES];
 };
 
 #ifdef __cplusplus

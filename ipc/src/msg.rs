@@ -8,7 +8,7 @@ pub use model::scenario::MAX_NEIGHBOURS;
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -272,6 +272,20 @@ impl Mode {
     }
 }
 
+/// How many of an agent's hypotheses a [`Command`] carries (`estimator.kind = gsf`).
+pub const WIRE_HYPOTHESES: usize = 8;
+
+/// One hypothesis of a Gaussian-sum estimator, for the record and the viewer's ghosts.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
+#[type_name("mrv::Hypothesis")]
+pub struct Hypothesis {
+    /// Its mean `(x̂, ŷ, θ̂)`.
+    pub estimate: [f64; 3],
+    /// Its weight in `[0, 1]`.
+    pub weight: f64,
+}
+
 /// Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the
 /// beacon, and the agent's estimate for the record.
 #[repr(C)]
@@ -301,6 +315,16 @@ pub struct Command {
     pub _pad2: u32,
     /// Hash of the scenario the agent runs (Hello).
     pub scenario_hash: u64,
+    /// Valid entries at the front of `hypotheses`, heaviest first; 0 for a single-Gaussian
+    /// filter (the EKF), whose mixture is `estimate` and `covariance`.
+    pub n_hypotheses: u32,
+    pub _pad3: u32,
+    /// Mean of the whole mixture (moment matched); read only when `n_hypotheses ≥ 1`.
+    pub mixture: [f64; 3],
+    /// Upper triangle of the mixture's covariance; read only when `n_hypotheses ≥ 1`.
+    pub mixture_covariance: [f64; 6],
+    /// The heaviest hypotheses (at most [`WIRE_HYPOTHESES`] of however many the agent keeps).
+    pub hypotheses: [Hypothesis; WIRE_HYPOTHESES],
 }
 
 impl Default for Command {
@@ -319,6 +343,11 @@ impl Default for Command {
             pid: 0,
             _pad2: 0,
             scenario_hash: 0,
+            n_hypotheses: 0,
+            _pad3: 0,
+            mixture: [0.0; 3],
+            mixture_covariance: [0.0; 6],
+            hypotheses: [Hypothesis::default(); WIRE_HYPOTHESES],
         }
     }
 }
@@ -352,7 +381,10 @@ const _: () = {
     assert!(offset_of!(SensorSample, flags) == 120 && offset_of!(SensorSample, n_neighbours) == 124);
     assert!(offset_of!(SensorSample, wake_after) == 128 && offset_of!(SensorSample, recipient) == 132);
     assert!(offset_of!(SensorSample, neighbours) == 136);
-    assert!(size_of::<Command>() == 168);
+    assert!(size_of::<Command>() == 504);
+    assert!(size_of::<Hypothesis>() == 32 && offset_of!(Hypothesis, weight) == 24);
+    assert!(offset_of!(Command, n_hypotheses) == 168 && offset_of!(Command, mixture) == 176);
+    assert!(offset_of!(Command, mixture_covariance) == 200 && offset_of!(Command, hypotheses) == 248);
     assert!(offset_of!(Command, track_rates) == 40 && offset_of!(Command, estimate) == 56);
     assert!(offset_of!(Command, covariance) == 80 && offset_of!(Command, nis) == 128);
     assert!(offset_of!(Command, update_dim) == 136 && offset_of!(Command, beacon) == 140);

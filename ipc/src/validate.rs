@@ -34,10 +34,13 @@ pub enum DropReason {
     NonFinite,
     AbsurdTrackRate,
     BadMode,
+    /// `n_hypotheses` above [`crate::WIRE_HYPOTHESES`], or a hypothesis or the mixture not
+    /// finite, or a weight outside `[0, 1]`.
+    BadHypotheses,
 }
 
 impl DropReason {
-    pub const ALL: [DropReason; 11] = [
+    pub const ALL: [DropReason; 12] = [
         Self::WrongRun,
         Self::WrongProtocol,
         Self::WrongScenario,
@@ -49,6 +52,7 @@ impl DropReason {
         Self::NonFinite,
         Self::AbsurdTrackRate,
         Self::BadMode,
+        Self::BadHypotheses,
     ];
 
     /// Snake-case name used as a key in `summary.json`.
@@ -65,6 +69,7 @@ impl DropReason {
             Self::NonFinite => "non_finite",
             Self::AbsurdTrackRate => "absurd_track_rate",
             Self::BadMode => "bad_mode",
+            Self::BadHypotheses => "bad_hypotheses",
         }
     }
 }
@@ -105,6 +110,19 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     // Frozen and parked are the world's to set.
     if !matches!(Mode::from_u8(c.mode), Some(m) if !matches!(m, Mode::Frozen | Mode::Parked)) || c.beacon > 1 {
         return Err(DropReason::BadMode);
+    }
+    let n = c.n_hypotheses as usize;
+    if n > crate::WIRE_HYPOTHESES {
+        return Err(DropReason::BadHypotheses);
+    }
+    if n > 0 {
+        let finite = c.mixture.iter().chain(&c.mixture_covariance).all(|v| v.is_finite());
+        let each = c.hypotheses[..n]
+            .iter()
+            .all(|h| h.estimate.iter().all(|v| v.is_finite()) && (0.0..=1.0).contains(&h.weight));
+        if !(finite && each) {
+            return Err(DropReason::BadHypotheses);
+        }
     }
     Ok(())
 }
@@ -157,7 +175,7 @@ mod tests {
     fn each_defect_has_its_reason() {
         let e = expectation();
         assert_eq!(validate_command(&good(), &e), Ok(()));
-        let cases: [(fn(&mut Command), DropReason); 9] = [
+        let cases: [(fn(&mut Command), DropReason); 13] = [
             (|c| c.header.run_token = 1, DropReason::WrongRun),
             (|c| c.header.protocol = 1, DropReason::WrongProtocol),
             (|c| c.header.kind = 99, DropReason::WrongKind),
@@ -167,6 +185,10 @@ mod tests {
             (|c| c.header.tick = 11, DropReason::FutureTick),
             (|c| c.estimate[1] = f64::NAN, DropReason::NonFinite),
             (|c| c.track_rates[0] = 1e9, DropReason::AbsurdTrackRate),
+            (|c| c.n_hypotheses = 9, DropReason::BadHypotheses),
+            (|c| (c.n_hypotheses, c.hypotheses[0].weight) = (1, 1.5), DropReason::BadHypotheses),
+            (|c| (c.n_hypotheses, c.hypotheses[0].estimate[2]) = (1, f64::INFINITY), DropReason::BadHypotheses),
+            (|c| (c.n_hypotheses, c.mixture_covariance[5]) = (2, f64::NAN), DropReason::BadHypotheses),
         ];
         for (mutate, reason) in cases {
             let mut c = good();
@@ -176,6 +198,11 @@ mod tests {
         let mut c = good();
         c.mode = 200;
         assert_eq!(validate_command(&c, &e), Err(DropReason::BadMode));
+        // Beyond `n_hypotheses` nothing is read.
+        let mut c = good();
+        c.hypotheses[3].weight = f64::NAN;
+        c.mixture[0] = f64::NAN;
+        assert_eq!(validate_command(&c, &e), Ok(()));
     }
 
     #[test]

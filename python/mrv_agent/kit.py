@@ -38,8 +38,10 @@ _LIVENESS_EVERY_S = 0.1
 # What the loop reads of a SensorSample, in one call: the header's run_token, protocol, tick
 # and kind, and wake_after (offset 128).
 _SAMPLE_HEADER = struct.Struct("<QI4xQ4xI96xI")
-# A whole Command (168 bytes), in one call (docs/protocol.md, "Command").
-_COMMAND = struct.Struct("<QIIQIIQ2d3d6ddIBB2xQIIQ")
+# A whole Command (504 bytes), in one call (docs/protocol.md, "Command"): the fields up to
+# scenario_hash, then n_hypotheses and everything after it zero (one Gaussian: the loaned
+# memory is not zeroed, and `x` pads write zeros).
+_COMMAND = struct.Struct("<QIIQIIQ2d3d6ddIBB2xQIIQ336x")
 assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
 _PR_SET_PDEATHSIG = 1
 

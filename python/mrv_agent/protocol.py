@@ -8,7 +8,7 @@ import ctypes
 import struct
 
 #: The protocol version this kit speaks (``Header.protocol``, the spec's ``"protocol"``).
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 
 #: ``Header.sender`` of the world.
 WORLD_ID = 0xFFFF_FFFF
@@ -127,8 +127,22 @@ def neighbours(sample: SensorSample) -> list:
     return list(zip(*[iter(flat)] * _NEIGHBOUR_FIELDS))
 
 
+#: Hypotheses a ``Command`` carries (``estimator.kind = gsf``).
+WIRE_HYPOTHESES = 8
+
+
+class Hypothesis(ctypes.Structure):
+    """One hypothesis of a Gaussian-sum estimator (32 bytes)."""
+
+    _fields_ = [
+        ("estimate", ctypes.c_double * 3),
+        ("weight", ctypes.c_double),
+    ]
+
+
 class Command(ctypes.Structure):
-    """Agent → world, once per tick (and once as the hello) (168 bytes)."""
+    """Agent → world, once per tick (and once as the hello) (504 bytes). An agent with one
+    Gaussian leaves ``n_hypotheses`` 0 and the fields after it zero."""
 
     _fields_ = [
         ("header", Header),
@@ -144,6 +158,11 @@ class Command(ctypes.Structure):
         ("pid", ctypes.c_uint32),
         ("_pad2", ctypes.c_uint32),
         ("scenario_hash", ctypes.c_uint64),
+        ("n_hypotheses", ctypes.c_uint32),
+        ("_pad3", ctypes.c_uint32),
+        ("mixture", ctypes.c_double * 3),
+        ("mixture_covariance", ctypes.c_double * 6),
+        ("hypotheses", Hypothesis * WIRE_HYPOTHESES),
     ]
 
     @staticmethod
@@ -154,7 +173,7 @@ class Command(ctypes.Structure):
 def layout() -> dict:
     """Sizes and field offsets of every message, for the layout test."""
     out = {}
-    for t in (Header, NeighbourObs, SensorSample, Command):
+    for t in (Header, NeighbourObs, SensorSample, Hypothesis, Command):
         out[t.__name__] = {
             "size": ctypes.sizeof(t),
             "fields": {name: getattr(t, name).offset for name, _ in t._fields_},

@@ -270,14 +270,67 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     );
     let _ = writeln!(out);
     atan2_rows(out, q);
-    safety_rows(out, q)
+    safety_rows(out, q)?;
+    estimator_rows(out, q)
+}
+
+/// Rates of fig10 variants on one thread: each sample is `seeds` seeds back to back (one run
+/// is too short to time on a shared machine), three samples of each variant interleaved
+/// (one with `q`); per variant the median and spread of the agent-ticks/s.
+fn variant_rates(variants: &[(&str, &[&str])], seeds: u64, q: bool) -> Result<Vec<(f64, f64, f64)>> {
+    let mut rates: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
+    for _ in 0..if q { 1 } else { 3 } {
+        for ((_, set), v) in variants.iter().zip(rates.iter_mut()) {
+            let mut s = fig10(40, 626, set)?;
+            let (mut ticks, mut wall) = (0.0, 0.0);
+            for seed in 1..=seeds {
+                s.seed = seed;
+                let rate = in_process(&s)?;
+                let n = (s.ticks() + 1) as f64 * 40.0;
+                ticks += n;
+                wall += n / rate;
+            }
+            v.push(ticks / wall);
+        }
+    }
+    Ok(rates.iter_mut().map(|v| median_spread(v)).collect())
+}
+
+/// One table row per variant: its rate and, after the first, its cost per agent tick against
+/// the first (the difference of the medians' time per agent tick); `floor` adds a column.
+fn cost_rows(out: &mut String, variants: &[(&str, &[&str])], spreads: &[(f64, f64, f64)], floor: Option<f64>) {
+    let base = spreads[0].0;
+    for (k, ((label, _), &(med, lo, hi))) in variants.iter().zip(spreads).enumerate() {
+        let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };
+        let _ = write!(out, "| {label} | {:.2} M ({:.2}–{:.2}) | {cost} |", med / 1e6, lo / 1e6, hi / 1e6);
+        if let Some(f) = floor {
+            let _ = write!(out, " {} |", if med >= f { "met" } else { "**missed**" });
+        }
+        let _ = writeln!(out);
+    }
+    let _ = writeln!(out);
+}
+
+/// The estimators' cost (`estimator.kind`, `agents/src/gsf.rs`): fig10 cooperation under range +
+/// compass, the EKF against the Gaussian sum, five seeds per sample. The floor:
+/// 100,000 agent-ticks/s with `gsf` on one thread.
+fn estimator_rows(out: &mut String, q: bool) -> Result<()> {
+    say("estimators");
+    let variants: [(&str, &[&str]); 2] = [
+        ("`estimator.kind = \"ekf\"` (the report's)", &["measurement=partial"]),
+        ("`estimator.kind = \"gsf\"`, 16 hypotheses at most", &["measurement=partial", "estimator.kind=gsf"]),
+    ];
+    let spreads = variant_rates(&variants, 5, q)?;
+    let _ = writeln!(
+        out,
+        "| estimator, fig10 cooperation, N = 40, range + compass, one thread | agent-ticks/s | cost per agent tick | floor 100 k/s |\n|---|---:|---:|---|"
+    );
+    cost_rows(out, &variants, &spreads, Some(1e5));
+    Ok(())
 }
 
 /// The safety filter's cost (`control.safety = "barrier"`, `agents/src/safety.rs`): fig10 in
-/// truth mode (the study's condition), one thread, with and without it; each sample is ten
-/// seeds back to back (one truth-mode run is too short to time on a shared machine), three
-/// samples each interleaved; the cost per agent tick is the difference of the medians' time per
-/// agent tick.
+/// truth mode (the study's condition), with and without it, ten seeds per sample.
 fn safety_rows(out: &mut String, q: bool) -> Result<()> {
     say("safety filter");
     let variants: [(&str, &[&str]); 3] = [
@@ -288,32 +341,12 @@ fn safety_rows(out: &mut String, q: bool) -> Result<()> {
             &["control.safety=barrier", "control.repulsion_model=contact"],
         ),
     ];
-    let mut rates: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
-    for _ in 0..if q { 1 } else { 3 } {
-        for ((_, set), v) in variants.iter().zip(rates.iter_mut()) {
-            let mut s = fig10(40, 626, set)?;
-            let (mut ticks, mut wall) = (0.0, 0.0);
-            for seed in 1..=10 {
-                s.seed = seed;
-                let rate = in_process(&s)?;
-                let n = (s.ticks() + 1) as f64 * 40.0;
-                ticks += n;
-                wall += n / rate;
-            }
-            v.push(ticks / wall);
-        }
-    }
+    let spreads = variant_rates(&variants, 10, q)?;
     let _ = writeln!(
         out,
         "| safety filter, fig10, N = 40, true states, one thread | agent-ticks/s | cost per agent tick |\n|---|---:|---:|"
     );
-    let spreads: Vec<(f64, f64, f64)> = rates.iter_mut().map(|v| median_spread(v)).collect();
-    let base = spreads[0].0;
-    for (k, ((label, _), &(med, lo, hi))) in variants.iter().zip(&spreads).enumerate() {
-        let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };
-        let _ = writeln!(out, "| {label} | {:.2} M ({:.2}–{:.2}) | {cost} |", med / 1e6, lo / 1e6, hi / 1e6);
-    }
-    let _ = writeln!(out);
+    cost_rows(out, &variants, &spreads, None);
     Ok(())
 }
 

@@ -7,13 +7,15 @@
 //! - Fig. 8: one MRV's path past a parked MRV with and without repulsion (`paths.rs`).
 //! - Fig. 10: the swarm's paths, split by who arrived only with cooperation (`paths.rs`).
 //! - Fig. 11: final positions around the target (`paths.rs`).
-//! - Beyond the report: search paths (`paths.rs`) and the closest pair of bodies over time
-//!   (`separation.rs`).
+//! - Beyond the report: search paths (`paths.rs`), the closest pair of bodies over time
+//!   (`separation.rs`), and a Gaussian-sum estimator's mirror share and hypotheses
+//!   (`hypotheses.rs`).
 //!
 //! And the charts of Monte Carlo and latency profiles (`charts.rs`).
 
 pub mod charts;
 mod estimation;
+pub mod hypotheses;
 mod paths;
 pub mod separation;
 
@@ -89,6 +91,11 @@ pub fn wanted(s: &Scenario) -> Vec<String> {
     if guarded && !out.is_empty() && !out.iter().any(|f| f == "separation") {
         out.push("separation".into());
     }
+    // And a Gaussian sum's hypotheses.
+    let summing = s.estimator.kind == model::scenario::EstimatorKind::Gsf && s.measurement != Measurement::Truth;
+    if summing && !out.is_empty() && !out.iter().any(|f| f == "hypotheses") {
+        out.push("hypotheses".into());
+    }
     out.dedup();
     out
 }
@@ -104,7 +111,7 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
     }
     let names = wanted_in(dir)?;
     let own = |n: &String| {
-        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search" | "separation")
+        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search" | "separation" | "hypotheses")
             || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
     };
     if !names.iter().any(own) {
@@ -120,6 +127,7 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
             "fig4" => estimation::fig4(&run, &path).map(|_| true),
             "search" => paths::search(&run, &path).map(|_| true),
             "separation" => separation::separation(&run, &path).map(|_| true),
+            "hypotheses" => hypotheses::hypotheses(&run, &path).map(|_| true),
             n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, &path).map(|_| true),
             _ => Ok(false),
         }

@@ -24,14 +24,18 @@ pub fn builtin(name: &str, variant: Option<&str>, set: &[String]) -> Result<Vec<
     Ok(crate::scenario_source::load(&ScenarioRequest::builtin(name, variant, set))?.runs)
 }
 
-/// Posterior samples of MRV 0 at every update: `(t, truth, estimate, covariance)`.
+/// Posterior samples of MRV 0 at every update: `(t, truth, estimate, covariance)`. For a
+/// Gaussian sum (`estimator.kind = gsf`) the estimate and covariance are the whole mixture's
+/// moments, which is what its consistency is judged on.
 pub fn posterior(s: &Scenario) -> Result<Vec<(f64, [f64; 3], [f64; 3], [f64; 6])>> {
     let mut out = Vec::new();
     simulate_ticks(s, |v| {
         let c = &v.commands[0];
         if c.update_dim > 0 {
             let p = v.world.poses()[0];
-            out.push((v.time, [p.x, p.y, p.z], c.estimate, c.covariance));
+            let (e, cov) =
+                if c.n_hypotheses > 0 { (c.mixture, c.mixture_covariance) } else { (c.estimate, c.covariance) };
+            out.push((v.time, [p.x, p.y, p.z], e, cov));
         }
     })?;
     Ok(out)
@@ -49,12 +53,19 @@ pub struct Consistency {
 
 /// Mean NEES over `seeds` runs at each posterior tick after 1 s of `fig2` with `set`.
 pub fn nees_consistency(set: &[String], seeds: u64) -> Result<Consistency> {
-    let (_, base) = builtin("fig2", None, set)?.remove(0);
+    nees_consistency_of("fig2", set, seeds, 1.0)
+}
+
+/// Mean NEES over `seeds` runs at each posterior tick from `after` seconds of the built-in
+/// scenario `name` with `set` (the mixture's for a Gaussian sum).
+pub fn nees_consistency_of(name: &str, set: &[String], seeds: u64, after: f64) -> Result<Consistency> {
+    let (_, base) = builtin(name, None, set)?.remove(0);
     let mut runs = Vec::new();
     for seed in 1..=seeds {
         let mut s = base.clone();
         s.seed = seed;
-        let v: Vec<f64> = posterior(&s)?.iter().filter(|p| p.0 >= 1.0).filter_map(|p| nees(&p.1, &p.2, &p.3)).collect();
+        let v: Vec<f64> =
+            posterior(&s)?.iter().filter(|p| p.0 >= after).filter_map(|p| nees(&p.1, &p.2, &p.3)).collect();
         runs.push(v);
     }
     let ticks = runs.iter().map(Vec::len).min().unwrap_or(0);
@@ -279,6 +290,23 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     let (_, partial) = builtin("fig10", Some("cooperation"), &["measurement=partial".into()])?.remove(0);
     let mirror = mirror_fraction(&partial, o.runs.clamp(5, 50))?;
 
+    say("range + compass: the EKF against a Gaussian sum over bearing hypotheses");
+    let estimator = mc(
+        o,
+        builtin("fig10", Some("cooperation"), &[])?,
+        &[sweep("measurement", &["truth", "partial"]), sweep("estimator.kind", &["ekf", "gsf"])],
+        stop,
+    )?;
+    let mut gsf_partial = partial.clone();
+    gsf_partial.estimator.kind = model::scenario::EstimatorKind::Gsf;
+    let mirror_gsf = mirror_fraction(&gsf_partial, o.runs)?;
+    let mirror_ekf = mirror_fraction(&partial, o.runs)?;
+    let fig3_seeds = u64::from(o.runs.clamp(10, 100));
+    let mut fig3_nees = Vec::new();
+    for kind in ["ekf", "gsf"] {
+        fig3_nees.push((kind, nees_consistency_of("fig3", &[format!("estimator.kind={kind}")], fig3_seeds, 10.0)?));
+    }
+
     say("Fig. 3 settling time against the fix period");
     let settle_seeds = o.runs.clamp(5, 20);
     let mut settle_rows = Vec::new();
@@ -325,6 +353,17 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
                 .collect(),
         },
         Section {
+            title: "estimator",
+            sums: estimator
+                .iter()
+                .filter(|s| {
+                    !s.keys.iter().any(|(k, v)| k == "measurement" && v == "truth")
+                        || s.keys.iter().any(|(k, v)| k == "estimator.kind" && v == "ekf")
+                })
+                .cloned()
+                .collect(),
+        },
+        Section {
             title: "search",
             sums: search
                 .iter()
@@ -347,6 +386,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &beacons,
         (&search, reach),
         &safety,
+        EstimatorStudy { sums: &estimator, mirror_ekf, mirror_gsf, fig3_nees: &fig3_nees, fig3_seeds },
         (&atan2, atan2_err),
         &nees_rows,
         &settle_rows,
@@ -369,6 +409,7 @@ fn page(
     beacons: &[ConditionSummary],
     (search, reach): (&[ConditionSummary], [f64; 3]),
     safety: &[ConditionSummary],
+    estimator: EstimatorStudy<'_>,
     (atan2, atan2_err): (&[ConditionSummary], f64),
     nees_rows: &[(&str, &str, Consistency)],
     settle_rows: &[(f64, f64, usize, f64, f64)],
@@ -463,6 +504,7 @@ fn page(
 
     search_section(&mut m, search, reach);
     safety_section(&mut m, safety);
+    estimator_section(&mut m, &estimator);
 
     let _ = writeln!(m, "## The potentials' `atan2`: batched against libm (cooperation, target range 150)\n");
     let _ = writeln!(m, "{}", table(atan2, false));
@@ -722,6 +764,84 @@ fn safety_section(m: &mut String, safety: &[ConditionSummary]) {
         "\nThe barrier changes an MRV's rates only when a neighbour's constraint binds; it needs nothing but the \
          neighbour sensor's body-frame offsets, so it works the same under range + compass, where the MRVs do not know \
          where they are. The cost per agent tick is in `swarm bench --only engine` (README, Performance).\n"
+    );
+}
+
+/// What the study measured of `estimator.kind`.
+struct EstimatorStudy<'a> {
+    sums: &'a [ConditionSummary],
+    /// `(mirrored, counted)` over the study's seeds, cooperation, range + compass.
+    mirror_ekf: (usize, usize),
+    mirror_gsf: (usize, usize),
+    /// Fig. 3's NEES (the mixture's for `gsf`) after 10 s.
+    fig3_nees: &'a [(&'a str, Consistency)],
+    fig3_seeds: u64,
+}
+
+fn estimator_section(m: &mut String, e: &EstimatorStudy<'_>) {
+    let _ = writeln!(
+        m,
+        "## Range + compass: a Gaussian sum over bearing hypotheses (`estimator.kind`, beyond the report)\n"
+    );
+    let _ = writeln!(
+        m,
+        "Cooperation, target range 150. `gsf` keeps up to 16 of the report's filters, each a hypothesis of the MRV's \
+         bearing from the target, split when a bearing grows uncertain and weighted by how well each explains the range \
+         fixes; the MRV steers on the heaviest. Under true states the estimator is not used, so the truth rows are one \
+         condition run twice.\n"
+    );
+    let _ = writeln!(m, "{}", table(e.sums, true));
+    let _ = writeln!(m, "![estimator](study/estimator.png)\n");
+    let pct = |(a, b): (usize, usize)| 100.0 * a as f64 / b.max(1) as f64;
+    let _ = writeln!(m, "What this shows:\n");
+    let truth = find(e.sums, &[("measurement", "truth"), ("estimator.kind", "ekf")]);
+    for kind in ["ekf", "gsf"] {
+        let (Some(t), Some(c)) = (truth, find(e.sums, &[("measurement", "partial"), ("estimator.kind", kind)])) else {
+            continue;
+        };
+        let mirror = if kind == "ekf" { e.mirror_ekf } else { e.mirror_gsf };
+        let inside = c.arrived.mean >= t.arrived.ci95_lo && c.arrived.mean <= t.arrived.ci95_hi;
+        let _ = writeln!(
+            m,
+            "- Range + compass, `{kind}`: {:.1} [{:.1}, {:.1}] arrive, {} the truth-mode interval [{:.1}, {:.1}]; \
+             {:.1} % of the MRVs more than 5 m from the target end nearer their mirror image ({} of {}; goal < 2 %: {}); \
+             position RMS {:.1} m.",
+            c.arrived.mean,
+            c.arrived.ci95_lo,
+            c.arrived.ci95_hi,
+            if inside {
+                "inside"
+            } else if c.arrived.mean > t.arrived.ci95_hi {
+                "**above**"
+            } else {
+                "**below**"
+            },
+            t.arrived.ci95_lo,
+            t.arrived.ci95_hi,
+            pct(mirror),
+            mirror.0,
+            mirror.1,
+            if pct(mirror) < 2.0 { "met" } else { "**missed**" },
+            c.rms_position.mean
+        );
+    }
+    for (kind, c) in e.fig3_nees {
+        let _ = writeln!(
+            m,
+            "- Fig. 3 (one MRV, range + compass, estimate started at the target with P₀ = 100·I), `{kind}`: mean NEES \
+             {:.2} over {} runs after 10 s (χ²(3): 3); the mean over runs is inside its two-sided 95 % bounds \
+             [{:.2}, {:.2}] at {:.0} % of the fixes{}.",
+            c.mean_nees,
+            e.fig3_seeds,
+            c.bounds.0,
+            c.bounds.1,
+            100.0 * c.inside,
+            if *kind == "gsf" { " (the NEES of the mixture's moments)" } else { "" }
+        );
+    }
+    let _ = writeln!(
+        m,
+        "\nThe cost per agent tick of each estimator is in `swarm bench --only engine` (README, Performance).\n"
     );
 }
 

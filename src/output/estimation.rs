@@ -83,7 +83,17 @@ impl EstimationStats {
         }
     }
 
-    pub fn add(&mut self, time: f64, truth: &[f64; 3], est: &[f64; 3], cov: &[f64; 6], nis: f64, dim: u32) {
+    /// One MRV at one tick: `est` for the errors, `(mean, cov)` for the NEES (the mixture's
+    /// moments for a Gaussian sum, else `est` and its covariance).
+    pub fn add(
+        &mut self,
+        time: f64,
+        truth: &[f64; 3],
+        est: &[f64; 3],
+        (mean, cov): (&[f64; 3], &[f64; 6]),
+        nis: f64,
+        dim: u32,
+    ) {
         let w = (((time / self.duration) * WINDOWS as f64) as usize).min(WINDOWS - 1);
         let e = errors(truth, est);
         let acc = &mut self.windows[w];
@@ -92,7 +102,7 @@ impl EstimationStats {
             *s += v * v;
         }
         if self.with_covariance
-            && let Some(v) = nees(truth, est, cov)
+            && let Some(v) = nees(truth, mean, cov)
         {
             self.nees_sum += v;
             self.nees_n += 1;

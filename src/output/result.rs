@@ -39,7 +39,11 @@ impl ResultBuilder {
         for (i, c) in v.commands.iter().enumerate() {
             if v.world.status()[i] == Status::Active {
                 let p = v.world.poses()[i];
-                self.stats.add(v.time, &[p.x, p.y, p.z], &c.estimate, &c.covariance, c.nis, c.update_dim);
+                // A Gaussian sum is judged on its whole mixture; its errors are those of the
+                // hypothesis it steers on.
+                let (me, mp) =
+                    if c.n_hypotheses > 0 { (&c.mixture, &c.mixture_covariance) } else { (&c.estimate, &c.covariance) };
+                self.stats.add(v.time, &[p.x, p.y, p.z], &c.estimate, (me, mp), c.nis, c.update_dim);
             }
         }
     }

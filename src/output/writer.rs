@@ -15,7 +15,9 @@ use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 
 use super::result::ResultBuilder;
 use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing, time_text};
-use crate::recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, MrvFrame, RecordingWriter};
+use crate::recording::{
+    FORMAT_VERSION, FaultRecord, Footer, Frame, Header, HypothesisRecord, MrvFrame, RecordingWriter,
+};
 
 /// Who is writing.
 #[derive(Debug, Clone)]
@@ -169,9 +171,17 @@ impl RunWriter {
         frame.time = v.time;
         let w = v.world;
         frame.mrvs.resize(w.len(), MrvFrame::default());
+        frame.hypotheses.clear();
         for (i, m) in frame.mrvs.iter_mut().enumerate() {
             let p = w.poses()[i];
             let c: &Command = &v.commands[i];
+            let n = (c.n_hypotheses as usize).min(ipc::WIRE_HYPOTHESES);
+            frame.hypotheses.extend(c.hypotheses[..n].iter().map(|h| HypothesisRecord {
+                mrv: i as u32,
+                x: h.estimate[0] as f32,
+                y: h.estimate[1] as f32,
+                weight: h.weight as f32,
+            }));
             let s = &v.samples[i];
             *m = MrvFrame {
                 truth: [p.x, p.y, p.z],

@@ -14,8 +14,11 @@ use serde::{Deserialize, Serialize};
 pub mod codec;
 
 pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
-/// Bumped whenever a record type or the random streams change.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever a record type or the random streams change. Format 2 added
+/// [`Frame::hypotheses`]; format 1 files are still read (with none).
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format this build reads.
+pub const OLDEST_FORMAT: u32 = 1;
 
 /// What is known before the first tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,6 +79,53 @@ pub struct Frame {
     pub mrvs: Vec<MrvFrame>,
     /// Faults since the previous frame.
     pub faults: Vec<FaultRecord>,
+    /// The bearing hypotheses of the MRVs that keep several (`estimator.kind = gsf`), the
+    /// heaviest of each first; empty for the EKF.
+    pub hypotheses: Vec<HypothesisRecord>,
+}
+
+/// One hypothesis of one MRV's Gaussian sum in one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct HypothesisRecord {
+    pub mrv: u32,
+    /// Its mean position.
+    pub x: f32,
+    pub y: f32,
+    /// Its weight in the MRV's sum.
+    pub weight: f32,
+}
+
+/// Format 1's frame, before [`Frame::hypotheses`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct FrameV1 {
+    tick: u64,
+    time: f64,
+    mrvs: Vec<MrvFrame>,
+    faults: Vec<FaultRecord>,
+}
+
+/// Format 1's records (the same variant order as [`Record`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum RecordV1 {
+    Header(Header),
+    Frame(FrameV1),
+    Footer(Footer),
+}
+
+impl From<RecordV1> for Record {
+    fn from(r: RecordV1) -> Self {
+        match r {
+            RecordV1::Header(h) => Record::Header(h),
+            RecordV1::Frame(f) => Record::Frame(Frame {
+                tick: f.tick,
+                time: f.time,
+                mrvs: f.mrvs,
+                faults: f.faults,
+                hypotheses: Vec::new(),
+            }),
+            RecordV1::Footer(f) => Record::Footer(f),
+        }
+    }
 }
 
 /// Written when the run ends normally.
@@ -107,7 +157,7 @@ pub enum RecordingError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: not an mrv-swarm recording (bad magic)")]
     Foreign { path: PathBuf },
-    #[error("{path}: recording format {found}, this build reads {FORMAT_VERSION}")]
+    #[error("{path}: recording format {found}, this build reads {OLDEST_FORMAT} to {FORMAT_VERSION}")]
     Version { path: PathBuf, found: u32 },
     #[error("{path}: corrupt record at byte {offset}: {message}")]
     Corrupt { path: PathBuf, offset: u64, message: String },
@@ -177,7 +227,7 @@ impl RecordingWriter {
         while let Ok(f) = self.recycled.try_recv() {
             self.spare.push(f);
         }
-        self.spare.pop().unwrap_or_else(|| Box::new(Frame { tick: 0, time: 0.0, mrvs: Vec::new(), faults: Vec::new() }))
+        self.spare.pop().unwrap_or_else(|| Box::new(Frame::default()))
     }
 
     /// Queues a frame for writing.
@@ -283,7 +333,7 @@ impl RecordingReader {
         };
         match r.next_record()? {
             Next::Record(Record::Header(h)) => {
-                if h.format_version != FORMAT_VERSION {
+                if !(OLDEST_FORMAT..=FORMAT_VERSION).contains(&h.format_version) {
                     return Err(RecordingError::Version { path: path.to_path_buf(), found: h.format_version });
                 }
                 r.header = h;
@@ -341,7 +391,13 @@ impl RecordingReader {
                 if crc32fast::hash(&body) != crc {
                     Err(self.corrupt("checksum mismatch"))
                 } else {
-                    codec::decode::<Record>(&body).map(Next::Record).map_err(|m| self.corrupt(m))
+                    // The header record is the same in every format; frames of format 1 lack
+                    // the hypotheses.
+                    let decoded = match self.header.format_version {
+                        1 => codec::decode::<RecordV1>(&body).map(Record::from),
+                        _ => codec::decode::<Record>(&body),
+                    };
+                    decoded.map(Next::Record).map_err(|m| self.corrupt(m))
                 }
             }
             Ok(_) => Ok(Next::Truncated),
@@ -431,7 +487,44 @@ mod tests {
         let mut m = MrvFrame::default();
         m.truth = [tick as f64, -1.5, 0.25];
         m.estimate = [1.0, f64::MIN_POSITIVE, -0.0];
-        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![] }
+        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![], hypotheses: vec![] }
+    }
+
+    #[test]
+    fn a_format_1_recording_reads_with_no_hypotheses() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("v1.bin");
+        let mut bytes = MAGIC.to_vec();
+        let mut h = header(2);
+        h.format_version = 1;
+        let f = frame(0, 2);
+        let v1 = FrameV1 { tick: f.tick, time: f.time, mrvs: f.mrvs.clone(), faults: vec![] };
+        for r in [
+            RecordV1::Header(h.clone()),
+            RecordV1::Frame(v1),
+            RecordV1::Footer(Footer { complete: true, last_tick: 0 }),
+        ] {
+            let mut body = Vec::new();
+            codec::encode_into(&r, &mut body).expect("encode");
+            bytes.extend((body.len() as u32).to_le_bytes());
+            bytes.extend(crc32fast::hash(&body).to_le_bytes());
+            bytes.extend(body);
+        }
+        std::fs::write(&path, &bytes).expect("write");
+        let mut r = RecordingReader::open(&path).expect("open v1");
+        assert_eq!(r.header, h);
+        assert_eq!(r.read_all().expect("frames"), vec![f]);
+        assert!(r.footer.is_some());
+        // A format from the future is refused, naming both.
+        let mut h = header(2);
+        h.format_version = FORMAT_VERSION + 1;
+        let w = RecordingWriter::create(&dir.path().join("v9.bin"), &h).expect("create");
+        w.finish(&Footer { complete: true, last_tick: 0 }).expect("finish");
+        let e = RecordingReader::open(&dir.path().join("v9.bin")).err().expect("refused").to_string();
+        assert!(
+            e.contains(&format!("recording format {}, this build reads 1 to {FORMAT_VERSION}", FORMAT_VERSION + 1)),
+            "{e}"
+        );
     }
 
     #[test]
@@ -532,7 +625,7 @@ mod proptests {
             let mut w = RecordingWriter::create(&path, &h).expect("create");
             let written: Vec<Frame> = frames
                 .iter()
-                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }] })
+                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }], hypotheses: vec![HypothesisRecord { mrv: 0, x: 1.0, y: -2.0, weight: 0.75 }] })
                 .collect();
             for f in &written {
                 w.frame(f).expect("frame");

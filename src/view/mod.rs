@@ -3,7 +3,9 @@
 //!
 //! The frames are embedded as base64 little-endian `f32` (ten values per MRV and frame: true
 //! x, y, θ; estimate x, y, θ; covariance xx, xy, yy; flags = mode + 16·beacon + 32·sees-target),
-//! decimated in time so that a page never holds more than [`MAX_VALUES`] values.
+//! decimated in time so that a page never holds more than [`MAX_VALUES`] values. A Gaussian-sum
+//! run (`estimator.kind = gsf`) adds its bearing hypotheses as `f32` quadruples (MRV, x, y,
+//! weight) with each embedded frame's first index, drawn as weighted ghosts.
 
 use std::path::{Path, PathBuf};
 
@@ -44,11 +46,12 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let stride = (total_frames * n * PER_MRV).div_ceil(budget.max(1)).max(1);
     let mut times = Vec::new();
     let mut data: Vec<u8> = Vec::new();
+    let mut hyp = Hypotheses::default();
     let mut k = 0usize;
     let mut last: Option<crate::recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
         if k % stride == 0 {
-            push_frame(&mut times, &mut data, &f);
+            push_frame(&mut times, &mut data, &mut hyp, &f);
             last = None;
         } else {
             last = Some(f);
@@ -57,8 +60,9 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     }
     // Always show the final state.
     if let Some(f) = last {
-        push_frame(&mut times, &mut data, &f);
+        push_frame(&mut times, &mut data, &mut hyp, &f);
     }
+    hyp.start.push(hyp.count);
     Ok(json!({
         "name": name,
         "n": n,
@@ -75,11 +79,28 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         // The centre distance the safety filter keeps (2·r_b + margin).
         "keep": 2.0 * scenario.vehicle.body_radius + scenario.control.safety_margin,
         "frames": base64(&data),
+        "hyp": base64(&hyp.data),
+        "hyp_start": hyp.start,
     }))
 }
 
-fn push_frame(times: &mut Vec<f64>, data: &mut Vec<u8>, f: &crate::recording::Frame) {
+/// The embedded hypotheses: `f32` quadruples and the first of each frame's.
+#[derive(Default)]
+struct Hypotheses {
+    data: Vec<u8>,
+    start: Vec<usize>,
+    count: usize,
+}
+
+fn push_frame(times: &mut Vec<f64>, data: &mut Vec<u8>, hyp: &mut Hypotheses, f: &crate::recording::Frame) {
     times.push(f.time);
+    hyp.start.push(hyp.count);
+    for h in &f.hypotheses {
+        for v in [h.mrv as f32, h.x, h.y, h.weight] {
+            hyp.data.extend_from_slice(&v.to_le_bytes());
+        }
+        hyp.count += 1;
+    }
     for m in &f.mrvs {
         let flags = f32::from(m.mode) + 16.0 * f32::from(m.beacon.min(1)) + 32.0 * f32::from(m.sees_target.min(1));
         let vals = [

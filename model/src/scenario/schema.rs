@@ -399,6 +399,33 @@ pub struct Estimator {
     /// Euler state step, positive semi-definite for any `dt`; or `euler`, Eq. 12 integrated by
     /// Euler as the report does, which loses positive definiteness at the Fig. 10 step.
     pub propagation: CovariancePropagation,
+    /// The filter: `ekf` (default), the report's extended Kalman filter; or `gsf`, a
+    /// Gaussian sum of such filters over bearing hypotheses, which keeps the mirror image of a
+    /// range + compass fix as a hypothesis of its own instead of linearising across it.
+    pub kind: EstimatorKind,
+    /// `gsf`: the most hypotheses (Gaussian components) an MRV keeps, 1 to 64.
+    pub hypotheses: u32,
+    /// `gsf`: a hypothesis whose bearing from the target is less certain than this (rad, the
+    /// tangential standard deviation over the estimated range) is split into bearing
+    /// hypotheses at the next range fix, each at most half as uncertain.
+    pub split_bearing: f64,
+    /// `gsf`: hypotheses whose weight falls below this are dropped (in [0, 0.5)).
+    pub prune_weight: f64,
+    /// `gsf`: two hypotheses whose positions are closer than this (squared Mahalanobis
+    /// distance under the sum of their position covariances) are merged into one.
+    pub merge_distance: f64,
+    /// `gsf`: when no hypothesis explains a range fix (every NIS above this) three fixes in a
+    /// row, the sum starts again over the whole measured range circle; 0 never. Default 13.8,
+    /// the 99.9 % point of χ²(2).
+    pub reseed_nis: f64,
+}
+
+/// See [`Estimator::kind`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    Ekf,
+    Gsf,
 }
 
 /// See [`Estimator::propagation`].
@@ -418,6 +445,12 @@ impl Default for Estimator {
             joseph: false,
             process_noise: FilterProcessNoise::Same,
             propagation: CovariancePropagation::Discrete,
+            kind: EstimatorKind::Ekf,
+            hypotheses: 16,
+            split_bearing: 0.25,
+            prune_weight: 1e-3,
+            merge_distance: 0.5,
+            reseed_nis: 13.8,
         }
     }
 }
@@ -465,7 +498,8 @@ pub struct Output {
 }
 
 /// Names accepted in `output.figures`.
-pub const FIGURE_NAMES: [&str; 9] = ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11", "search", "separation"];
+pub const FIGURE_NAMES: [&str; 10] =
+    ["auto", "fig2", "fig3", "fig4", "fig8", "fig10", "fig11", "search", "separation", "hypotheses"];
 
 impl Default for Output {
     fn default() -> Self {

@@ -135,6 +135,15 @@ impl Scenario {
         let e = &self.estimator;
         c.all("estimator.initial_sigma", &e.initial_sigma, Check::non_negative)?;
         c.all("estimator.p0", &e.p0, Check::positive)?;
+        if !(1..=64).contains(&e.hypotheses) {
+            return Err(c.fail("estimator.hypotheses", e.hypotheses, "an integer from 1 to 64"));
+        }
+        c.positive("estimator.split_bearing", e.split_bearing)?;
+        if !(0.0..0.5).contains(&e.prune_weight) {
+            return Err(c.fail("estimator.prune_weight", e.prune_weight, "a number in [0, 0.5)"));
+        }
+        c.non_negative("estimator.merge_distance", e.merge_distance)?;
+        c.non_negative("estimator.reseed_nis", e.reseed_nis)?;
 
         c.positive("arrival.radius", self.arrival.radius)?;
         if self.output.every == 0 {
@@ -181,6 +190,12 @@ mod tests {
         refused("fix_every=0", "fix_every");
         refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
         refused("sensing.mrv_range=inf", "sensing.mrv_range");
+        refused("estimator.kind=pf", "estimator.kind");
+        refused("estimator.hypotheses=0", "estimator.hypotheses");
+        refused("estimator.hypotheses=65", "estimator.hypotheses");
+        refused("estimator.split_bearing=0", "estimator.split_bearing");
+        refused("estimator.prune_weight=0.5", "estimator.prune_weight");
+        refused("estimator.merge_distance=-1", "estimator.merge_distance");
     }
 
     #[test]
