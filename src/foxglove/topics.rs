@@ -4,7 +4,7 @@
 
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, LinePrimitive, Log, Point3, Pose, Quaternion, SceneEntity,
-    SceneUpdate, TextPrimitive, Timestamp, Vector3, line_primitive, log,
+    SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3, line_primitive, log,
 };
 use serde::Serialize;
 
@@ -15,7 +15,7 @@ use model::Scenario;
 use world::RangeGate;
 
 use crate::output::summary::time_text;
-use crate::recording::{Frame, MrvFrame};
+use crate::recording::{Frame, HypothesisRecord, MrvFrame};
 
 /// The topics, by name (documented in the README).
 pub const SCENE: &str = "/scene";
@@ -275,8 +275,13 @@ impl FrameTopics {
             ],
             ..Default::default()
         });
+        // A Gaussian sum's hypotheses, recorded MRV by MRV in id order.
+        let mut rest: &[HypothesisRecord] = &f.hypotheses;
         for (i, m) in f.mrvs.iter().enumerate() {
-            entities.push(self.mrv_entity(i, m, stamp));
+            let n = rest.iter().take_while(|h| h.mrv as usize == i).count();
+            let (mine, after) = rest.split_at(n);
+            rest = after;
+            entities.push(self.mrv_entity(i, m, mine, stamp));
         }
         entities.push(SceneEntity {
             timestamp: stamp,
@@ -288,7 +293,13 @@ impl FrameTopics {
         SceneUpdate { deletions: Vec::new(), entities }
     }
 
-    fn mrv_entity(&self, i: usize, m: &MrvFrame, stamp: Option<Timestamp>) -> SceneEntity {
+    fn mrv_entity(
+        &self,
+        i: usize,
+        m: &MrvFrame,
+        hypotheses: &[HypothesisRecord],
+        stamp: Option<Timestamp>,
+    ) -> SceneEntity {
         let rb = self.geometry.body_radius;
         let mode = Mode::from_u8(m.mode);
         let c = mode_color(mode);
@@ -326,6 +337,16 @@ impl FrameTopics {
             if pxx > 0.0 || pyy > 0.0 {
                 e.lines.push(ellipse(ex, ey, pxx, pxy, pyy, ghost));
             }
+        }
+        // Each bearing hypothesis (`estimator.kind = "gsf"`) as an orange sphere, as opaque as
+        // it is heavy (the viewer's ghosts).
+        for h in hypotheses {
+            let d = 1.6 * rb;
+            e.spheres.push(SpherePrimitive {
+                pose: Some(pose(f64::from(h.x), f64::from(h.y), 0.0)),
+                size: Some(Vector3 { x: d, y: d, z: d }),
+                color: Some(rgba(0.9, 0.38, 0.0, 0.15 + 0.85 * f64::from(h.weight).clamp(0.0, 1.0))),
+            });
         }
         e
     }
@@ -508,6 +529,22 @@ fn close_pairs(gate: &mut RangeGate, poses: &[TruePose], range: f64, out: &mut V
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_mrvs_hypotheses_are_spheres_of_its_own_entity() {
+        let mut topics = FrameTopics::new(Geometry::of(&Scenario::default()), vec![false; 3]);
+        let h = |mrv, weight| HypothesisRecord { mrv, x: 1.0, y: 2.0, weight };
+        let f = Frame {
+            mrvs: vec![MrvFrame::default(); 3],
+            hypotheses: vec![h(0, 1.0), h(2, 0.75), h(2, 0.25)],
+            ..Frame::default()
+        };
+        let scene = topics.convert(&f).scene;
+        let spheres = |id: &str| scene.entities.iter().find(|e| e.id == id).map(|e| e.spheres.clone()).expect(id);
+        assert_eq!((spheres("mrv/0").len(), spheres("mrv/1").len(), spheres("mrv/2").len()), (1, 0, 2));
+        let alpha = |s: &SpherePrimitive| s.color.as_ref().map(|c| c.a).unwrap_or(0.0);
+        assert!(alpha(&spheres("mrv/2")[0]) > alpha(&spheres("mrv/2")[1]));
+    }
 
     #[test]
     fn nees_of_a_diagonal_covariance_is_the_sum_of_squared_sigmas() {
