@@ -33,7 +33,7 @@ struct Config {
     propagation: Propagation,
     /// `control.safety = barrier`.
     barrier: Option<Barrier>,
-    /// `estimator.kind = gsf`.
+    /// `estimator.kind = gsf` with an estimator in use (not in `truth` mode).
     gsf: Option<GsfParams>,
 }
 
@@ -62,10 +62,8 @@ impl Config {
                 model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
             },
             barrier: Barrier::from_control(&s.control, s.vehicle.body_radius, s.dt),
-            gsf: match s.estimator.kind {
-                model::scenario::EstimatorKind::Ekf => None,
-                model::scenario::EstimatorKind::Gsf => Some(GsfParams::from_estimator(&s.estimator)),
-            },
+            gsf: (s.estimator.kind == model::scenario::EstimatorKind::Gsf && s.measurement != Measurement::Truth)
+                .then(|| GsfParams::from_estimator(&s.estimator)),
         }
     }
 }
@@ -111,11 +109,6 @@ impl Agent {
 
     pub fn rejected_updates(&self) -> u64 {
         self.rejected_updates
-    }
-
-    /// `estimator.kind = gsf`: the Gaussian sum, heaviest hypothesis first.
-    pub fn gaussian_sum(&self) -> Option<&GaussianSum> {
-        self.sum.as_ref()
     }
 
     /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
@@ -170,9 +163,7 @@ impl Agent {
         let (x, p) = (&self.filter.x, &self.filter.p);
         cmd.estimate = [x.x, x.y, x.z];
         cmd.covariance = upper_triangle(p);
-        if let Some(sum) = &self.sum
-            && self.cfg.measurement != Measurement::Truth
-        {
+        if let Some(sum) = &self.sum {
             let hs = sum.hypotheses();
             let n = hs.len().min(ipc::WIRE_HYPOTHESES);
             cmd.n_hypotheses = n as u32;

@@ -23,7 +23,7 @@
 //! consistency (NEES) is judged on. With one hypothesis that never splits, every step is the
 //! EKF's, bit for bit.
 
-use nalgebra::{Matrix2, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{Matrix2, SVector, Vector2, Vector3};
 
 use model::{Cov2, Cov3, Pose, TrackRates, Vehicle, wrap_angle};
 
@@ -133,12 +133,9 @@ impl GaussianSum {
     ) -> Result<SumUpdate, EkfError> {
         let splits = self.split_bearings(range);
         let mut r = self.reweigh(|f| match range_heading(&f.x, range, heading) {
-            Some((nu, h)) => update(f, nu, &h, lambda, joseph).map(|(f, i)| (f, i.nis, log_likelihood(&i.s, i.nis), 2)),
-            None => {
-                let (nu, h) = heading_only(&f.x, heading);
-                update(f, nu, &h, &SVector::<f64, 1>::new(lambda.y), joseph)
-                    .map(|(f, i)| (f, i.nis, log_likelihood(&i.s, i.nis), 1))
-            }
+            Some((nu, h)) => update(f, nu, &h, lambda, joseph)
+                .map(|(f, i)| (f, i.nis, log_likelihood(i.s.determinant(), i.nis, 2), 2)),
+            None => heading_step(f, heading, lambda.y, joseph),
         })?;
         r.splits = splits;
         let p = self.params;
@@ -161,20 +158,12 @@ impl GaussianSum {
         let step = 2.0 * PI / k as f64;
         let rho = range.max(RANGE_SINGULAR * 1e3);
         let phi = best.x.y.atan2(best.x.x);
+        let var_tan = (rho * step * 0.5).powi(2);
         self.hyps.clear();
-        for i in 0..k {
-            let (sb, cb) = (phi + step * i as f64).sin_cos();
-            let u = Vector2::new(cb, sb);
-            let t = Vector2::new(-sb, cb);
-            let pos = u * u.transpose() * (4.0 * range_var) + t * t.transpose() * (rho * step * 0.5).powi(2);
-            let mut p = Cov3::zeros();
-            p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pos);
-            p[(2, 2)] = best.p[(2, 2)];
-            self.hyps.push(Hypothesis {
-                weight: 1.0 / k as f64,
-                filter: FilterState { x: Pose::new(rho * cb, rho * sb, best.x.z), p },
-            });
-        }
+        self.hyps.extend((0..k).map(|i| Hypothesis {
+            weight: 1.0 / k as f64,
+            filter: on_circle(rho, phi + step * i as f64, 4.0 * range_var, var_tan, best.x.z, best.p[(2, 2)]),
+        }));
     }
 
     /// A full-state fix (Eq. 27): no ambiguity, so no split; every hypothesis is updated and
@@ -188,17 +177,13 @@ impl GaussianSum {
     ) -> Result<SumUpdate, EkfError> {
         self.reweigh(|f| {
             let (nu, h) = full_state(&f.x, position, heading);
-            update(f, nu, &h, lambda, joseph).map(|(f, i)| (f, i.nis, log_likelihood(&i.s, i.nis), 3))
+            update(f, nu, &h, lambda, joseph).map(|(f, i)| (f, i.nis, log_likelihood(i.s.determinant(), i.nis, 3), 3))
         })
     }
 
     /// The compass alone (the target is out of sensing range).
     pub fn update_heading(&mut self, heading: f64, var: f64, joseph: bool) -> Result<SumUpdate, EkfError> {
-        self.reweigh(|f| {
-            let (nu, h) = heading_only(&f.x, heading);
-            update(f, nu, &h, &SVector::<f64, 1>::new(var), joseph)
-                .map(|(f, i)| (f, i.nis, log_likelihood(&i.s, i.nis), 1))
-        })
+        self.reweigh(|f| heading_step(f, heading, var, joseph))
     }
 
     /// The mixture's mean and covariance (moment matching), headings averaged about the
@@ -318,12 +303,35 @@ impl GaussianSum {
     }
 }
 
-/// `ln N(ν; 0, S)` given `νᵀS⁻¹ν`, the weight factor of a hypothesis's update.
-fn log_likelihood<const M: usize>(s: &SMatrix<f64, M, M>, nis: f64) -> f64 {
-    // S passed the update's Cholesky; ln det S = 2·Σ ln Lᵢᵢ.
-    let Some(c) = s.cholesky() else { return f64::NEG_INFINITY };
-    let ln_det: f64 = c.l_dirty().diagonal().iter().map(|d| 2.0 * d.ln()).sum();
-    -0.5 * (nis + ln_det + M as f64 * (2.0 * std::f64::consts::PI).ln())
+/// One hypothesis's compass-only update, with its NIS, log-likelihood and dimension.
+fn heading_step(
+    f: &FilterState,
+    heading: f64,
+    var: f64,
+    joseph: bool,
+) -> Result<(FilterState, f64, f64, u32), EkfError> {
+    let (nu, h) = heading_only(&f.x, heading);
+    update(f, nu, &h, &SVector::<f64, 1>::new(var), joseph)
+        .map(|(f, i)| (f, i.nis, log_likelihood(i.s.determinant(), i.nis, 1), 1))
+}
+
+/// `ln N(ν; 0, S)` of an `m`-dimensional innovation, from `det S` and `νᵀS⁻¹ν`: the weight
+/// factor of a hypothesis's update. (The update's Cholesky already proved `S` positive definite;
+/// the closed-form determinant of a 1×1 to 3×3 matrix is cheaper than a second factorisation.)
+fn log_likelihood(det_s: f64, nis: f64, m: u32) -> f64 {
+    -0.5 * (nis + det_s.max(f64::MIN_POSITIVE).ln() + f64::from(m) * (2.0 * std::f64::consts::PI).ln())
+}
+
+/// A hypothesis on the circle of radius `rho` at bearing `b` from the target: radial and
+/// tangential position variances, the heading and its variance, no cross terms.
+fn on_circle(rho: f64, b: f64, var_rad: f64, var_tan: f64, heading: f64, var_heading: f64) -> FilterState {
+    let (sb, cb) = b.sin_cos();
+    let (u, t) = (Vector2::new(cb, sb), Vector2::new(-sb, cb));
+    let pos = u * u.transpose() * var_rad + t * t.transpose() * var_tan;
+    let mut p = Cov3::zeros();
+    p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pos);
+    p[(2, 2)] = var_heading;
+    FilterState { x: Pose::new(rho * cb, rho * sb, heading), p }
 }
 
 /// Squared Mahalanobis distance of two hypotheses' positions under the sum of their position
@@ -390,27 +398,20 @@ fn bearing_children(h: &Hypothesis, range: f64, p: &GsfParams, free: usize, out:
     };
     let rho = if r_hat >= 2.0 * sigma_max { r_hat } else { range.max(RANGE_SINGULAR * 1e3) };
     let first = out.len();
+    let var_tan = (rho * step * 0.5).powi(2);
     let mut total = 0.0;
     for i in 0..k {
         let b = if whole { phi + step * i as f64 } else { phi - half + step * (i as f64 + 0.5) };
-        let (sb, cb) = b.sin_cos();
-        let u = Vector2::new(cb, sb);
-        let t = Vector2::new(-sb, cb);
-        let var_rad = u.dot(&(pos * u)).max(0.0);
-        let var_tan = (rho * step * 0.5).powi(2);
-        let child_pos = u * u.transpose() * var_rad + t * t.transpose() * var_tan;
-        let centre = Vector2::new(rho * cb, rho * sb);
+        let u = Vector2::new(b.cos(), b.sin());
+        let child = on_circle(rho, b, u.dot(&(pos * u)).max(0.0), var_tan, x.z, h.filter.p[(2, 2)]);
         // The parent's density at the child, spread by the child's own covariance.
-        let d = centre - Vector2::new(x.x, x.y);
-        let s = pos + child_pos;
+        let d = Vector2::new(child.x.x - x.x, child.x.y - x.y);
+        let s = pos + child.p.fixed_view::<2, 2>(0, 0);
         let density = match s.cholesky() {
             Some(c) => (-0.5 * d.dot(&c.solve(&d))).exp() / s.determinant().max(f64::MIN_POSITIVE).sqrt(),
             None => 0.0,
         };
-        let mut cov = Cov3::zeros();
-        cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&child_pos);
-        cov[(2, 2)] = h.filter.p[(2, 2)];
-        out.push(Hypothesis { weight: density, filter: FilterState { x: Pose::new(centre.x, centre.y, x.z), p: cov } });
+        out.push(Hypothesis { weight: density, filter: child });
         total += density;
     }
     if !(total > 0.0 && total.is_finite()) {

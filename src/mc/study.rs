@@ -288,7 +288,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
 
     say("mirror estimates under range + compass");
     let (_, partial) = builtin("fig10", Some("cooperation"), &["measurement=partial".into()])?.remove(0);
-    let mirror = mirror_fraction(&partial, o.runs.clamp(5, 50))?;
+    let mirror = mirror_fraction(&partial, o.runs)?;
 
     say("range + compass: the EKF against a Gaussian sum over bearing hypotheses");
     let estimator = mc(
@@ -300,7 +300,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     let mut gsf_partial = partial.clone();
     gsf_partial.estimator.kind = model::scenario::EstimatorKind::Gsf;
     let mirror_gsf = mirror_fraction(&gsf_partial, o.runs)?;
-    let mirror_ekf = mirror_fraction(&partial, o.runs)?;
+    let mirror_ekf = mirror;
     let fig3_seeds = u64::from(o.runs.clamp(10, 100));
     let mut fig3_nees = Vec::new();
     for kind in ["ekf", "gsf"] {
@@ -468,14 +468,14 @@ fn page(
          {p:.1} (range + compass). Full-state fixes cost almost nothing (mean NEES about 3: the filters are consistent). \
          Range + compass is another matter, and the report never closed that loop (its Fig. 3 drives prescribed rates): \
          {:.0} % of the MRVs more than 5 m from the target end with an estimate nearer the *mirror image* of their position \
-         through the target than the position itself ({} of {} over {} runs, range 150, cooperation). Every range measurement \
-         is explained as well by −p as by p; an MRV that believes it is at −p, heading for the target, is really heading \
-         away from it, and radial motion keeps the mirror consistent, so it drives out until it loses the target. That is \
-         why fewer arrive, why the position RMS is tens of metres and why the mean NEES is enormous.\n",
+         through the target than the position itself ({} of {} over {} runs, range 150, cooperation). A range never says \
+         in which direction the target lies, and driving in radially never observes it; passing close to the target, the \
+         linearised update can settle on the far side and then holds there against every fix, and an MRV that believes it \
+         is at −p, heading for the target, is really heading away from it. That is why fewer arrive, why the position RMS is tens of metres and why the mean NEES is enormous.\n",
         100.0 * mirror.0 as f64 / mirror.1.max(1) as f64,
         mirror.0,
         mirror.1,
-        o.runs.clamp(5, 50)
+        o.runs
     );
 
     let _ = writeln!(m, "## Swarm size (same spread σ = 100, so density grows with N)\n");
