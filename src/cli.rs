@@ -252,6 +252,11 @@ pub struct RunArgs {
     /// `{run}`, `{id}` in CMD replaced. Repeatable; a later flag wins for the ids it names.
     #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
     pub agent_command: Vec<String>,
+    /// Exit with status 3 (after writing the run folder) when any agent failed unplanned:
+    /// died, fell silent, was frozen as faulty, or had an answer dropped. The scenario key
+    /// `faults.strict = true` does the same.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -22,6 +22,8 @@ pub struct InProcessLink<'a> {
     /// are asked this tick, and what went wrong for each.
     wanted: Vec<bool>,
     outcome: Vec<Option<FailureKind>>,
+    /// The scenario's bound on a command's track rates ([`Scenario::max_track_rate`]).
+    max_track_rate: f64,
 }
 
 impl<'a> InProcessLink<'a> {
@@ -37,6 +39,7 @@ impl<'a> InProcessLink<'a> {
             backlog: vec![Vec::new(); n],
             wanted: vec![false; n],
             outcome: vec![None; n],
+            max_track_rate: scenario.max_track_rate(),
         }
     }
 
@@ -59,6 +62,7 @@ fn step_agent(
     backlog: &mut Vec<SensorSample>,
     sample: &SensorSample,
     command: &mut Command,
+    max_track_rate: f64,
 ) -> Option<FailureKind> {
     let Some(agent) = agent.as_mut() else { return Some(FailureKind::Died) };
     if stopped {
@@ -69,11 +73,16 @@ fn step_agent(
         agent.tick(&old);
     }
     *command = agent.tick(sample);
-    None
+    // The world's check on receipt, so that a drop and its hold are the same as with processes.
+    ipc::validate_payload(command, max_track_rate).err().map(FailureKind::Dropped)
 }
 
 fn failure(id: u32, kind: FailureKind) -> Failure {
-    Failure { id, kind, detected_by: "in-process", latency: Duration::ZERO }
+    let detected_by = match kind {
+        FailureKind::Dropped(r) => r.name(),
+        _ => "in-process",
+    };
+    Failure { id, kind, detected_by, latency: Duration::ZERO }
 }
 
 impl AgentLink for InProcessLink<'_> {
@@ -97,6 +106,7 @@ impl AgentLink for InProcessLink<'_> {
                     &mut self.backlog[i],
                     &samples[i],
                     &mut commands[i],
+                    self.max_track_rate,
                 ) {
                     failures.push(failure(id, kind));
                 }
@@ -109,6 +119,7 @@ impl AgentLink for InProcessLink<'_> {
             self.wanted[id as usize] = true;
         }
         let (agents, backlog, stopped, wanted) = (&mut self.agents, &mut self.backlog, &self.stopped, &self.wanted);
+        let max_track_rate = self.max_track_rate;
         agents
             .par_iter_mut()
             .zip(backlog.par_iter_mut())
@@ -116,7 +127,11 @@ impl AgentLink for InProcessLink<'_> {
             .zip(self.outcome.par_iter_mut())
             .enumerate()
             .for_each(|(i, (((agent, backlog), command), outcome))| {
-                *outcome = if wanted[i] { step_agent(agent, stopped[i], backlog, &samples[i], command) } else { None };
+                *outcome = if wanted[i] {
+                    step_agent(agent, stopped[i], backlog, &samples[i], command, max_track_rate)
+                } else {
+                    None
+                };
             });
         let outcome = &self.outcome;
         failures.extend(to.iter().filter_map(|&id| outcome[id as usize].map(|kind| failure(id, kind))));

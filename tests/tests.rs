@@ -14,6 +14,7 @@ mod foxglove;
 mod gsf;
 mod hostile;
 mod mc;
+mod misbehaving;
 mod protocol;
 mod python;
 mod realtime;

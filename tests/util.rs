@@ -110,7 +110,8 @@ pub fn run_equals_sim(
 }
 
 /// Kills the world of a running run with SIGKILL and asserts that its `agents` agents all exit
-/// within 10 s, each saying why on the world's stderr; `swarm clean` then removes what the
+/// within 10 s (the time is printed: about 50 ms for 40 Rust agents, 0.4 s for 40 Python ones
+/// on an idle 2-core machine), Rust agents each saying why on the world's stderr; `swarm clean` then removes what the
 /// dead world left, and nothing of the run remains. `files_left`: the run's files must still be
 /// there for `swarm clean` (Rust agents leave them; the Python kit's last agent removes them).
 pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawned, agents: usize, files_left: bool) {
@@ -119,8 +120,10 @@ pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawne
     assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
     eprintln!("all {agents} agents gone {:.3} s after the world's SIGKILL", t.elapsed().as_secs_f64());
     let err = stderr(&world.wait());
-    assert_eq!(err.matches("is gone; exiting").count(), agents, "every agent says why it exits:\n{err}");
     if files_left {
+        // Rust agents write to the world's terminal themselves; a program of `--agent-command`
+        // writes through the world (which prefixes its lines), so its last words die with it.
+        assert_eq!(err.matches("is gone; exiting").count(), agents, "every agent says why it exits:\n{err}");
         assert!(!g.files().is_empty(), "the dead world could not remove its files");
         let c = swarm_ok(cwd, &["clean", "--run", &g.id]);
         assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));

@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version this header describes: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 4u
+#define MRV_PROTOCOL_VERSION 5u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX

@@ -24,5 +24,5 @@ pub use msg::*;
 pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
 pub use ports::{AgentPorts, SpecReader, WorldPorts};
-pub use validate::{CommandExpectation, DropReason, validate_command, validate_hello};
+pub use validate::{CommandExpectation, DropReason, drop_detail, validate_command, validate_hello, validate_payload};
 pub use wake::Wake;

@@ -99,32 +99,84 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     if h.tick > e.tick {
         return Err(DropReason::FutureTick);
     }
-    let finite =
-        c.track_rates.iter().chain(&c.estimate).chain(&c.covariance).all(|v| v.is_finite()) && c.nis.is_finite();
-    if !finite {
-        return Err(DropReason::NonFinite);
+    validate_payload(c, e.max_track_rate)
+}
+
+/// Checks what an agent said, once its header is known to be right: the numbers, the mode and
+/// the hypotheses. The in-process engine runs the same check on its agents' commands, so a
+/// drop and its hold are the same in every mode.
+pub fn validate_payload(c: &Command, max_track_rate: f64) -> Result<(), DropReason> {
+    drop_detail(c, max_track_rate).map_or(Ok(()), |(r, _)| Err(r))
+}
+
+impl DropReason {
+    /// Whether the agent's answer came (right run, sender and tick) but what it said is
+    /// unusable: the MRV then holds its last valid command for that tick.
+    pub fn is_payload(self) -> bool {
+        matches!(self, Self::NonFinite | Self::AbsurdTrackRate | Self::BadMode | Self::BadHypotheses)
     }
-    if c.track_rates.iter().any(|w| w.abs() > e.max_track_rate) {
-        return Err(DropReason::AbsurdTrackRate);
+
+    /// What the rule demands, in words (for the world's log and `docs/agents.md`).
+    pub fn rule(self) -> &'static str {
+        match self {
+            Self::WrongRun => "header.run_token must be the run's",
+            Self::WrongProtocol => "header.protocol must be the run's protocol version",
+            Self::WrongScenario => "a hello's scenario_hash must be the run's",
+            Self::WrongKind => "header.kind must be 16 (command)",
+            Self::UnknownSender => "header.sender must be an MRV id of the run",
+            Self::WrongSender => "header.sender must be the MRV whose service it came on",
+            Self::StaleTick => "header.tick must be the tick the world waits for (this one is older)",
+            Self::FutureTick => "header.tick must be the tick the world waits for (this one is newer)",
+            Self::NonFinite => "every number must be finite",
+            Self::AbsurdTrackRate => "|track rate| must not exceed the run's max_track_rate",
+            Self::BadMode => "mode must be 0-4 or 7 and beacon 0 or 1",
+            Self::BadHypotheses => "n_hypotheses <= 8, finite hypotheses and mixture, weights in [0, 1]",
+        }
+    }
+}
+
+/// The first defect of a command's payload, with the field and its value as the world's log
+/// names them (`track_rates[0] = NaN`); `None` if the payload is valid.
+pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, String)> {
+    let numbered = |name: &str, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|i| format!("{name}[{i}] = {}", v[i]));
+    let non_finite = numbered("track_rates", &c.track_rates)
+        .or_else(|| numbered("estimate", &c.estimate))
+        .or_else(|| numbered("covariance", &c.covariance))
+        .or_else(|| (!c.nis.is_finite()).then(|| format!("nis = {}", c.nis)));
+    if let Some(field) = non_finite {
+        return Some((DropReason::NonFinite, field));
+    }
+    if let Some(i) = c.track_rates.iter().position(|w| w.abs() > max_track_rate) {
+        return Some((
+            DropReason::AbsurdTrackRate,
+            format!("track_rates[{i}] = {} (|ω| at most {max_track_rate})", c.track_rates[i]),
+        ));
     }
     // Frozen and parked are the world's to set.
-    if !matches!(Mode::from_u8(c.mode), Some(m) if !matches!(m, Mode::Frozen | Mode::Parked)) || c.beacon > 1 {
-        return Err(DropReason::BadMode);
+    if !matches!(Mode::from_u8(c.mode), Some(m) if !matches!(m, Mode::Frozen | Mode::Parked)) {
+        return Some((DropReason::BadMode, format!("mode = {}", c.mode)));
+    }
+    if c.beacon > 1 {
+        return Some((DropReason::BadMode, format!("beacon = {}", c.beacon)));
     }
     let n = c.n_hypotheses as usize;
     if n > crate::WIRE_HYPOTHESES {
-        return Err(DropReason::BadHypotheses);
+        return Some((DropReason::BadHypotheses, format!("n_hypotheses = {n} (at most {})", crate::WIRE_HYPOTHESES)));
     }
     if n > 0 {
-        let finite = c.mixture.iter().chain(&c.mixture_covariance).all(|v| v.is_finite());
-        let each = c.hypotheses[..n]
-            .iter()
-            .all(|h| h.estimate.iter().all(|v| v.is_finite()) && (0.0..=1.0).contains(&h.weight));
-        if !(finite && each) {
-            return Err(DropReason::BadHypotheses);
+        let bad = numbered("mixture", &c.mixture).or_else(|| numbered("mixture_covariance", &c.mixture_covariance));
+        let bad = bad.or_else(|| {
+            c.hypotheses[..n].iter().enumerate().find_map(|(k, h)| {
+                numbered(&format!("hypotheses[{k}].estimate"), &h.estimate).or_else(|| {
+                    (!(0.0..=1.0).contains(&h.weight)).then(|| format!("hypotheses[{k}].weight = {}", h.weight))
+                })
+            })
+        });
+        if let Some(field) = bad {
+            return Some((DropReason::BadHypotheses, field));
         }
     }
-    Ok(())
+    None
 }
 
 /// Checks a hello: this run, the MRV of the service it came on, the run's protocol version and
@@ -194,7 +246,19 @@ mod tests {
             let mut c = good();
             mutate(&mut c);
             assert_eq!(validate_command(&c, &e), Err(reason));
+            if reason.is_payload() {
+                // The detail names the same reason, and a field.
+                let (r, field) = drop_detail(&c, e.max_track_rate).unwrap();
+                assert_eq!(r, reason);
+                assert!(field.contains(" = "), "{field}");
+            }
         }
+        let mut c = good();
+        c.track_rates[1] = f64::NAN;
+        assert_eq!(drop_detail(&c, 1e3), Some((DropReason::NonFinite, "track_rates[1] = NaN".into())));
+        c = good();
+        c.mode = 9;
+        assert_eq!(drop_detail(&c, 1e3), Some((DropReason::BadMode, "mode = 9".into())));
         let mut c = good();
         c.mode = 200;
         assert_eq!(validate_command(&c, &e), Err(DropReason::BadMode));

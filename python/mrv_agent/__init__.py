@@ -12,7 +12,19 @@
 See docs/protocol.md for the messages and README.md, "Your own agent", for running it.
 """
 
-from .kit import Agent, Refused, Reply, Spec, Start, namespace_config, remove_run_files, run
+from .kit import (
+    Agent,
+    Refused,
+    Reply,
+    ReplyError,
+    Spec,
+    Start,
+    StepFailed,
+    check_reply,
+    namespace_config,
+    remove_run_files,
+    run,
+)
 from .protocol import (
     FIX,
     FIX_POSITION,
@@ -47,12 +59,15 @@ __all__ = [
     "PROTOCOL_VERSION",
     "Refused",
     "Reply",
+    "ReplyError",
     "SensorSample",
     "Spec",
     "Start",
+    "StepFailed",
     "TARGET_IN_RANGE",
     "TRUTH",
     "WORLD_ID",
+    "check_reply",
     "namespace_config",
     "neighbours",
     "remove_run_files",

@@ -11,6 +11,7 @@ during the call) and the reply is written straight into a loaned command: no mes
 import ctypes
 import gc
 import json
+import math
 import os
 import signal
 import struct
@@ -29,9 +30,16 @@ PARENT_ENV = "MRV_WORLD_PID"
 
 #: Exit codes, the same as ``swarm agent``'s.
 EXIT_STOPPED = 0
+#: ``on_error="raise"``: the step raised or returned a reply the world would drop.
+EXIT_STEP_FAILED = 1
 EXIT_REFUSED = 2
 EXIT_WORLD_GONE = 3
+#: The run ended (Stop), but on some ticks the step failed and the last valid reply was held.
+EXIT_STEP_ERRORS = 4
 EXIT_SIGNALLED = 143
+
+#: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's).
+AGENT_MODES = (0, 1, 2, 3, 4, 7)
 
 _LIVENESS_EVERY_S = 0.1
 
@@ -48,6 +56,69 @@ _PR_SET_PDEATHSIG = 1
 
 class Refused(Exception):
     """The run cannot be joined (another protocol, a bad id, a taken MRV): one line, exit 2."""
+
+
+class ReplyError(ValueError):
+    """A reply the world would drop, or could not even be sent: names the field, its value,
+    the reason (the world's drop reason, ``docs/agents.md``), the MRV and the tick."""
+
+    def __init__(self, field, value, reason, rule, mrv=None, tick=None):
+        self.field, self.value, self.reason, self.rule = field, value, reason, rule
+        self.mrv, self.tick = mrv, tick
+        super().__init__(self._text())
+
+    def _text(self):
+        where = "" if self.mrv is None else f"MRV {self.mrv}, tick {self.tick}: "
+        return f"{where}reply.{self.field} = {self.value!r}: {self.reason} ({self.rule})"
+
+    def at(self, mrv, tick):
+        """The same error, said of MRV ``mrv`` at tick ``tick``."""
+        self.mrv, self.tick = mrv, tick
+        self.args = (self._text(),)
+        return self
+
+
+def _numbers(r, field, n, max_abs=None):
+    v = getattr(r, field)
+    if isinstance(v, (str, bytes)):
+        raise ReplyError(field, v, "wrong_type", f"a sequence of {n} numbers") from None
+    try:
+        items = tuple(v)
+    except TypeError:
+        raise ReplyError(field, v, "wrong_type", f"a sequence of {n} numbers") from None
+    if len(items) != n:
+        raise ReplyError(field, v, "wrong_type", f"a sequence of {n} numbers, not {len(items)}")
+    for k, x in enumerate(items):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise ReplyError(f"{field}[{k}]", x, "wrong_type", "a number (int or float)")
+        if not math.isfinite(x):
+            raise ReplyError(f"{field}[{k}]", x, "non_finite", "every number must be finite")
+        if max_abs is not None and abs(x) > max_abs:
+            raise ReplyError(
+                f"{field}[{k}]", x, "absurd_track_rate", f"|track rate| must not exceed the run's max_track_rate {max_abs}"
+            )
+
+
+def check_reply(r, max_track_rate=math.inf) -> None:
+    """Raises ``ReplyError`` for a reply the world would drop (``non_finite``,
+    ``absurd_track_rate``, ``bad_mode``) or that cannot be encoded (``wrong_type``)."""
+    if not isinstance(r, Reply):
+        raise ReplyError("<step's return value>", r, "wrong_type", "step must return a mrv_agent.Reply")
+    _numbers(r, "track_rates", 2, max_track_rate)
+    _numbers(r, "estimate", 3)
+    _numbers(r, "covariance", 6)
+    if isinstance(r.nis, bool) or not isinstance(r.nis, (int, float)):
+        raise ReplyError("nis", r.nis, "wrong_type", "a number (int or float)")
+    if not math.isfinite(r.nis):
+        raise ReplyError("nis", r.nis, "non_finite", "every number must be finite")
+    if isinstance(r.mode, bool) or not isinstance(r.mode, int):
+        raise ReplyError("mode", r.mode, "wrong_type", "an int, one of mrv_agent.Mode")
+    if r.mode not in AGENT_MODES:
+        raise ReplyError("mode", r.mode, "bad_mode", "mode must be 0-4 or 7 and beacon 0 or 1")
+    if r.beacon not in (0, 1):  # True and False are 1 and 0
+        raise ReplyError("beacon", r.beacon, "bad_mode", "mode must be 0-4 or 7 and beacon 0 or 1")
+    if isinstance(r.update_dim, bool) or not isinstance(r.update_dim, int) or not 0 <= r.update_dim <= 3:
+        raise ReplyError("update_dim", r.update_dim, "wrong_type", "an int from 0 to 3")
 
 
 class Reply:
@@ -105,6 +176,8 @@ class Spec:
         self.dt = d["dt"]
         self.ticks = d["ticks"]
         self.mrv_count = d["mrv_count"]
+        #: A reply with a larger ``|track rate|`` is dropped by the world (rad/s).
+        self.max_track_rate = d.get("max_track_rate", math.inf)
         #: The resolved scenario (variant applied) as a dict: ``spec.scenario["control"]["k1"]``.
         self.scenario = d["scenario"]
         self.mrvs = [Start(m) for m in d["mrvs"]]
@@ -156,7 +229,10 @@ def _world_alive(pid: int, is_parent: bool) -> bool:
 
 
 def _log(who: str, msg: str) -> None:
-    print(f"{who}: {msg}", file=sys.stderr, flush=True)
+    try:
+        print(f"{who}: {msg}", file=sys.stderr, flush=True)
+    except (BrokenPipeError, OSError):  # the world that read our stderr is gone
+        pass
 
 
 class _Stop:
@@ -338,8 +414,16 @@ class Agent:
         self.publisher.send_copy(c)
         self.notifier.notify_with_custom_event_id(self._my_event)
 
-    def loop(self, step) -> int:
-        """Answers every tick until Stop (0), the world's death (3) or a signal (143)."""
+    def loop(self, step, on_error="hold") -> int:
+        """Answers every tick until Stop (0), the world's death (3) or a signal (143).
+
+        Every reply is checked (``check_reply``) before it is sent. When the step raises or
+        its reply would be dropped, the error is said on stderr with the MRV and the tick, and
+        ``on_error`` decides: ``"hold"`` sends the last valid reply again for this tick (the MRV
+        holds its command, as a robot does when its controller misses a cycle) and the loop
+        ends with 4 instead of 0 at Stop; ``"raise"`` ends the agent with the error (exit 1)."""
+        if on_error not in ("hold", "raise"):
+            raise ValueError(f"on_error={on_error!r}: expected 'hold' or 'raise'")
         token, me, spec = self.spec.run_token, self.id, self.spec
         version = p.PROTOCOL_VERSION
         from_sample = p.SensorSample.from_address
@@ -356,7 +440,10 @@ class Agent:
         last_tick = -1
         last_check = time.monotonic()
         slice_ = iox2.Duration.from_millis(int(_LIVENESS_EVERY_S * 1000))
-        self.ticks = self.ignored = 0
+        self.ticks = self.ignored = self.errors = 0
+        max_rate = spec.max_track_rate
+        held = Reply(mode=p.Mode.STOPPED)  # before any valid reply: stand still
+        said = set()
         while True:
             sample = receive()
             while sample is not None:
@@ -366,11 +453,28 @@ class Agent:
                 if run_token != token or protocol != version:
                     self.ignored += 1
                 elif kind == p.KIND_STOP:
+                    if self.errors:
+                        _log(
+                            f"agent {me}",
+                            f"{self.errors} tick{'s' if self.errors > 1 else ''} held the last valid reply"
+                            f" after an error (exit {EXIT_STEP_ERRORS})",
+                        )
+                        return EXIT_STEP_ERRORS
                     return EXIT_STOPPED
                 elif kind != p.KIND_SENSORS or tick <= last_tick:
                     self.ignored += 1
                 else:
-                    r = step(s)
+                    try:
+                        r = step(s)
+                        check_reply(r, max_rate)
+                        held = r
+                    except Exception as e:  # noqa: BLE001 - a user's step may raise anything
+                        if on_error == "raise":
+                            sample.delete()
+                            raise StepFailed(me, tick, e) from e
+                        self.errors += 1
+                        _say_error(me, tick, e, said)
+                        r = held
                     loan = loan_uninit()
                     w, e, c = r.track_rates, r.estimate, r.covariance
                     write_command(
@@ -457,6 +561,38 @@ def remove_run_files(run: str) -> None:
                 pass
 
 
+class StepFailed(Exception):
+    """The step raised, or returned a reply the world would drop (``on_error="raise"``)."""
+
+    def __init__(self, mrv, tick, cause):
+        self.mrv, self.tick, self.cause = mrv, tick, cause
+        if isinstance(cause, ReplyError):
+            text = str(cause.at(mrv, tick))
+        else:
+            text = f"MRV {mrv}, tick {tick}: step raised {type(cause).__name__}: {cause}"
+        super().__init__(text)
+
+
+def _say_error(mrv, tick, e, said):
+    """The first error of each kind in full (a traceback for an exception), later ones in one
+    line each for the first ten, then silence (the count comes at the end)."""
+    import traceback
+
+    if isinstance(e, ReplyError):
+        key = (e.field, e.reason)
+        text = str(e.at(mrv, tick))
+    else:
+        key = type(e).__name__
+        text = f"MRV {mrv}, tick {tick}: step raised {type(e).__name__}: {e}"
+    first = key not in said
+    said.add(key)
+    if len(said) > 10 and not first:
+        return
+    _log(f"agent {mrv}", f"{text}; holding the last valid reply")
+    if first and not isinstance(e, ReplyError):
+        traceback.print_exception(e, file=sys.stderr)
+
+
 class _GaveUp(Exception):
     """SIGTERM, SIGINT or the death of the spawning world while waiting for the spec."""
 
@@ -477,7 +613,7 @@ def _die_with_parent():
         raise _GaveUp()
 
 
-def run(make_step, argv=None) -> None:
+def run(make_step, argv=None, on_error="hold") -> None:
     """Runs one MRV agent until the run ends, then exits the process.
 
     ``make_step(spec, start)`` is called once, after joining, with the run's ``Spec`` and this
@@ -486,7 +622,8 @@ def run(make_step, argv=None) -> None:
     ``make_step(spec, start, agent)`` also gets the joined ``Agent`` (``agent.publish``).
 
     The run id and MRV id come from ``--run`` and ``--id`` or from ``$MRV_RUN`` and ``$MRV_ID``
-    (what ``swarm run --agent-command`` sets).
+    (what ``swarm run --agent-command`` sets). ``on_error`` is ``Agent.loop``'s: ``"hold"``
+    (the default) or ``"raise"``.
     """
     a = _parse_args(sys.argv[1:] if argv is None else argv)
     stop = _Stop()
@@ -504,7 +641,7 @@ def run(make_step, argv=None) -> None:
         wants_agent = code_of is not None and code_of.co_argcount >= 3
         step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
         agent.hello()
-        code = agent.loop(step)
+        code = agent.loop(step, on_error)
         if code == EXIT_WORLD_GONE:
             message = f"the world of run `{a.run}` (pid {agent.spec.world_pid}) is gone; exiting"
         elif code == EXIT_SIGNALLED:
@@ -514,8 +651,18 @@ def run(make_step, argv=None) -> None:
         message = "terminated by signal" if stop.flag else "the world that started this agent is gone; exiting"
     except Refused as e:
         code, message = EXIT_REFUSED, str(e)
+    except StepFailed as e:
+        import traceback
+
+        traceback.print_exception(e.cause, file=sys.stderr)
+        code, message = EXIT_STEP_FAILED, f"{e} (on_error='raise'; exiting)"
     if message:
         _log(who, message)
+    if code == EXIT_WORLD_GONE:
+        # Nobody is left to talk to: go at once (closing the ports and the interpreter's own
+        # teardown cost forty agents together most of half a second); `swarm clean` removes
+        # what the killed world left, ours included.
+        os._exit(code)
     if agent is not None:
         agent.close()
     sys.exit(code)

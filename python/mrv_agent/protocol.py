@@ -8,7 +8,7 @@ import ctypes
 import struct
 
 #: The protocol version this kit speaks (``Header.protocol``, the spec's ``"protocol"``).
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 
 #: ``Header.sender`` of the world.
 WORLD_ID = 0xFFFF_FFFF

@@ -16,6 +16,9 @@ use crate::runtime::launcher::AgentCommand;
 use crate::runtime::signals;
 use crate::runtime::world_run::{BridgeSpec, WorldOptions, run_world};
 
+/// The exit status of a run that `--strict` (or `faults.strict`) failed: its folder is whole.
+pub const STRICT_EXIT: u8 = 3;
+
 /// Parses `A..B` (inclusive) into ids.
 pub fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
     let (a, b) = s.split_once("..").ok_or_else(|| bad_input(format!("{flag} {s}: expected A..B")))?;
@@ -114,7 +117,17 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
         limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
-        resolve(&specs, args.restart_after, s, &ic)?;
+        let plan = resolve(&specs, args.restart_after, s, &ic)?;
+        // The world signals only processes it spawned: an agent started by hand is faulted by hand.
+        let by_hand = |id: u32| !spawn || (remote.contains(&id) && args.listen.is_empty());
+        if let Some(f) = plan.faults.iter().find(|f| by_hand(f.id)) {
+            let flag = if !args.kill.is_empty() { "--kill" } else { "--freeze" };
+            return Err(bad_input(format!(
+                "{flag}: agent {} is started by hand ({}), and the world signals only the processes it spawned; fault it where it runs (kill -STOP / -KILL)",
+                f.id,
+                if spawn { "--remote-agents without --listen" } else { "swarm world" }
+            )));
+        }
         if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
             return Err(bad_input(format!(
                 "--remote-agents: agent {bad} does not exist (MRVs 0..{})",
@@ -179,7 +192,8 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
     let mut runs_left = loaded.runs.len() as u32;
-    let (_, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {
+    let mut strict_failures: Vec<String> = Vec::new();
+    let (out_dir, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {
         runs_left = runs_left.saturating_sub(1);
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
@@ -199,8 +213,28 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             foxglove: foxglove.clone(),
             agent_exe: crate::runtime::launcher::AgentExe::from_env(),
             quiet: args.output.quiet,
+            announce: true,
         };
-        run_world(s, variant, &origin, dir, &opts, &plan, stop)
+        let summary = run_world(s, variant, &origin, dir, &opts, &plan, stop)?;
+        let failed = summary.processes.as_ref().map_or(0, |p| p.unplanned_failures);
+        if (args.strict || s.faults.strict) && failed > 0 {
+            strict_failures.push(match variant {
+                Some(v) => format!("{failed} in variant {v}"),
+                None => failed.to_string(),
+            });
+        }
+        Ok(summary)
     })?;
-    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+    if !complete {
+        return Ok(ExitCode::from(130));
+    }
+    if !strict_failures.is_empty() {
+        tracing::error!(
+            "--strict: unplanned agent failures or dropped answers: {} (events.csv and summary.json in {} say which); exit status {STRICT_EXIT}",
+            strict_failures.join(", "),
+            out_dir.display()
+        );
+        return Ok(ExitCode::from(STRICT_EXIT));
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -52,6 +52,12 @@ pub struct FaultCounts {
     pub died: u64,
     pub silent: u64,
     pub revived: u64,
+    /// Answers dropped on receipt (each held its MRV's last valid command for that tick).
+    #[serde(default)]
+    pub dropped: u64,
+    /// MRVs frozen for good after `faults.max_consecutive_drops` dropped answers in a row.
+    #[serde(default)]
+    pub faulty: u64,
 }
 
 impl FaultCounts {
@@ -64,6 +70,8 @@ impl FaultCounts {
             "died" => self.died += 1,
             "silent" => self.silent += 1,
             "revived" => self.revived += 1,
+            "dropped" => self.dropped += 1,
+            "faulty" => self.faulty += 1,
             _ => {}
         }
     }
@@ -162,6 +170,40 @@ pub struct AgentProcess {
     pub pss_kib: Option<u64>,
     /// Pages only this agent holds (KiB).
     pub private_kib: Option<u64>,
+    /// What ran it: `mrv-agent`, `swarm agent`, the `--agent-command` text, `external` (started
+    /// by hand) or `remote` (on an agents host).
+    pub program: String,
+    /// Answers dropped on receipt (the MRV held its last valid command).
+    pub dropped: u64,
+    /// How old the command applied to its MRV was, in ticks, over the ticks it was active.
+    pub command_age: CommandAge,
+}
+
+/// The distribution of applied-command ages (`processes.command_age`, and per agent): 0 is a
+/// command that answered the tick it was applied in; a held command (after a drop, or a late
+/// answer in real time) is older.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct CommandAge {
+    /// Ticks applied with each age (`"0"`, `"1"`, …; ages of 255 and more count as `"255"`).
+    pub counts: BTreeMap<String, u64>,
+    pub mean: f64,
+    pub max: u64,
+    /// Share of active ticks on a command older than 0.
+    pub stale_share: f64,
+}
+
+impl CommandAge {
+    /// From a histogram indexed by age.
+    pub fn from_histogram(h: &[u64]) -> Self {
+        let total: u64 = h.iter().sum();
+        let weighted: u64 = h.iter().enumerate().map(|(a, c)| a as u64 * c).sum();
+        Self {
+            counts: h.iter().enumerate().filter(|(_, c)| **c > 0).map(|(a, c)| (a.to_string(), *c)).collect(),
+            mean: if total > 0 { weighted as f64 / total as f64 } else { 0.0 },
+            max: h.iter().rposition(|c| *c > 0).unwrap_or(0) as u64,
+            stale_share: if total > 0 { (total - h.first().copied().unwrap_or(0)) as f64 / total as f64 } else { 0.0 },
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -169,8 +211,15 @@ pub struct Processes {
     pub mode: String,
     pub run_id: String,
     pub wake: String,
-    /// What ran the spawned agents: `mrv-agent` (the lean executable) or `swarm agent`.
+    /// What ran the spawned agents without an `--agent-command`: `mrv-agent` (the lean
+    /// executable) or `swarm agent`; `--agent-command` when every agent came from one (each
+    /// agent's `program` says which).
     pub agent_executable: String,
+    /// The applied-command ages of every agent together.
+    pub command_age: CommandAge,
+    /// Agent events that a script can fail on (`--strict`): unplanned deaths, silences,
+    /// faulty agents and dropped answers.
+    pub unplanned_failures: u64,
     pub startup_s: f64,
     pub agents: Vec<AgentProcess>,
     /// Commands dropped on receipt, by reason.

@@ -63,7 +63,12 @@ pub struct RunWriter {
     result: ResultBuilder,
     started: Instant,
     line: String,
+    /// Per MRV, ticks applied with each command age (index = age, capped at [`AGE_CAP`]).
+    ages: Vec<Vec<u64>>,
 }
+
+/// Ages from this many ticks on share the last bin.
+pub const AGE_CAP: usize = 255;
 
 fn create(dir: &Path, name: &str, header: &str) -> Result<BufWriter<File>> {
     let path = dir.join(name);
@@ -125,7 +130,27 @@ impl RunWriter {
             result: ResultBuilder::new(scenario),
             started: Instant::now(),
             line: String::with_capacity(256),
+            ages: vec![Vec::new(); n],
         })
+    }
+
+    /// Per MRV, how many ticks its applied command had each age (index = age in ticks).
+    pub fn command_ages(&self) -> &[Vec<u64>] {
+        &self.ages
+    }
+
+    fn count_ages(&mut self, v: &TickView<'_>) {
+        for (i, (st, c)) in v.world.status().iter().zip(v.commands).enumerate() {
+            if *st != world::Status::Active {
+                continue;
+            }
+            let age = (v.tick.saturating_sub(c.header.tick) as usize).min(AGE_CAP);
+            let h = &mut self.ages[i];
+            if h.len() <= age {
+                h.resize(age + 1, 0);
+            }
+            h[age] += 1;
+        }
     }
 
     /// What `run.bin` starts with (also without a recording).
@@ -259,6 +284,7 @@ impl RunWriter {
 impl TickSink for RunWriter {
     fn record(&mut self, v: &TickView<'_>) -> Result<(), LinkError> {
         self.result.record(v);
+        self.count_ages(v);
         if v.tick % self.every != 0 && v.tick != self.ticks {
             return Ok(());
         }

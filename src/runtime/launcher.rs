@@ -262,6 +262,30 @@ impl Bridge {
     }
 }
 
+/// Copies what agent `id` prints to this process's stderr, a line at a time, as `[agent I] …`
+/// (on a small thread of its own, which ends with the agent's output).
+fn prefix_lines(id: u32, reader: std::io::PipeReader) {
+    use std::io::{BufRead, Write};
+    let copy = move || {
+        let mut r = std::io::BufReader::new(reader);
+        let mut line = Vec::with_capacity(256);
+        loop {
+            line.clear();
+            match r.read_until(b'\n', &mut line) {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {
+                    let text = String::from_utf8_lossy(&line);
+                    let mut err = std::io::stderr().lock();
+                    let _ = writeln!(err, "[agent {id}] {}", text.trim_end_matches(['\n', '\r']));
+                }
+            }
+        }
+    };
+    if std::thread::Builder::new().name(format!("agent-{id}-stderr")).stack_size(64 * 1024).spawn(copy).is_err() {
+        tracing::warn!("agent {id}: cannot start the thread that prefixes its output; it is lost");
+    }
+}
+
 /// `exit 0`, `signal 9`, …
 pub fn describe(status: ExitStatus) -> String {
     match (status.code(), status.signal()) {
@@ -333,6 +357,11 @@ impl AgentSupervisor {
         self.commands = commands;
     }
 
+    /// Whether an `--agent-command` runs MRV `id`.
+    pub fn commands_cover(&self, id: u32) -> bool {
+        self.command_of(id).is_some()
+    }
+
     /// The program of MRV `id`, if `--agent-command` names one.
     fn command_of(&self, id: u32) -> Option<&AgentCommand> {
         self.commands.iter().rev().find(|c| c.covers(id))
@@ -346,31 +375,43 @@ impl AgentSupervisor {
             self.fds_sealed = true;
         }
         let users = self.command_of(id).map(|c| c.argv_for(&self.run, id));
+        // What a user's program prints reaches the world's stderr line by line, each line
+        // prefixed with `[agent I]`, so that forty agents' messages can be told apart. Our own
+        // agents name themselves in every line, and write straight to the world's stderr, so
+        // that their last words are seen even when the world was killed.
+        let mut pipe = None;
         let mut cmd = match &users {
             Some(argv) => {
+                let (reader, writer) = std::io::pipe()?;
                 let mut cmd = Command::new(&argv[0]);
-                // A user's program may print: its output goes to the world's stderr, not lost.
-                use std::os::fd::AsFd;
-                let stdout = std::io::stderr().as_fd().try_clone_to_owned()?;
-                cmd.args(&argv[1..]).env(RUN_ENV, &self.run).env(ID_ENV, id.to_string()).stdout(Stdio::from(stdout));
+                cmd.args(&argv[1..])
+                    .env(RUN_ENV, &self.run)
+                    .env(ID_ENV, id.to_string())
+                    .stdout(Stdio::from(writer.try_clone()?))
+                    .stderr(Stdio::from(writer));
+                pipe = Some(reader);
                 cmd
             }
             None => {
                 let mut cmd = Command::new(&self.exe.0);
                 cmd.args(&self.exe.1)
                     .args(["--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
-                    .stdout(Stdio::null());
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::inherit());
                 cmd
             }
         };
-        cmd.env(PARENT_ENV, std::process::id().to_string())
-            .process_group(0)
-            .stdin(Stdio::null())
-            .stderr(Stdio::inherit());
+        cmd.env(PARENT_ENV, std::process::id().to_string()).process_group(0).stdin(Stdio::null());
         let child = cmd.spawn().map_err(|e| match &users {
             Some(argv) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", argv.join(" "))),
             None => e,
         })?;
+        // The command (and with it this process's write ends) goes here: the reader sees the
+        // end of the file when the agent ends.
+        drop(cmd);
+        if let Some(reader) = pipe {
+            prefix_lines(id, reader);
+        }
         self.procs[id as usize] = Proc::Child(child);
         Ok(())
     }
@@ -379,6 +420,19 @@ impl AgentSupervisor {
     /// `--agent-command`.
     pub fn agent_executable(&self) -> String {
         if self.exe.1.is_empty() { LEAN_AGENT.to_string() } else { "swarm agent".to_string() }
+    }
+
+    /// What runs agent `id`: the `--agent-command` text, `mrv-agent`, `swarm agent`,
+    /// `external` (started by hand) or `remote` (behind a bridge).
+    pub fn program_of(&self, id: u32) -> String {
+        match &self.procs[id as usize] {
+            Proc::External(_) => "external".into(),
+            Proc::Remote => "remote".into(),
+            _ => match self.command_of(id) {
+                Some(c) => shlex::try_join(c.argv.iter().map(String::as_str)).unwrap_or_else(|_| c.argv.join(" ")),
+                None => self.agent_executable(),
+            },
+        }
     }
 
     /// Pid of agent `id`, if known.
@@ -428,13 +482,24 @@ impl AgentSupervisor {
         out
     }
 
+    /// Signals agent `id`'s process, only if this world spawned it: the pid an agent reports in
+    /// its hello is a claim, and a claim is never the target of a signal (a hostile hello could
+    /// name the world, another process, or -1).
     fn signal(&self, id: u32, sig: Signal) -> Result<(), LinkError> {
-        if matches!(self.procs[id as usize], Proc::Remote) {
-            return Err(LinkError::Agents(format!("agent {id} is on another host: its faults are planned there")));
+        match &self.procs[id as usize] {
+            Proc::Child(c) => {
+                let pid = c.id();
+                kill(Pid::from_raw(pid as i32), sig)
+                    .map_err(|e| LinkError::Agents(format!("{sig} to agent {id} (pid {pid}): {e}")))
+            }
+            Proc::Remote => {
+                Err(LinkError::Agents(format!("agent {id} is on another host: its faults are planned there")))
+            }
+            Proc::External(_) => Err(LinkError::Agents(format!(
+                "agent {id} was started elsewhere: the world signals only the processes it spawned"
+            ))),
+            Proc::None | Proc::Ended => Err(LinkError::Agents(format!("agent {id} has no process of this world"))),
         }
-        let pid = self.pid(id).ok_or_else(|| LinkError::Agents(format!("agent {id} has no known process")))?;
-        kill(Pid::from_raw(pid as i32), sig)
-            .map_err(|e| LinkError::Agents(format!("{sig} to agent {id} (pid {pid}): {e}")))
     }
 }
 

@@ -74,6 +74,7 @@ impl RunSpec {
             ticks: scenario.ticks(),
             mrv_count: mrvs.len() as u32,
             max_neighbours: ipc::MAX_NEIGHBOURS as u32,
+            max_track_rate: scenario.max_track_rate(),
             scenario: &scenario,
             scenario_toml: &self.scenario_toml,
             mrvs,
@@ -106,6 +107,8 @@ struct JsonSpec<'a> {
     ticks: u64,
     mrv_count: u32,
     max_neighbours: u32,
+    /// A command with a larger `|ω|` is dropped as `absurd_track_rate` (rad/s).
+    max_track_rate: f64,
     scenario: &'a model::Scenario,
     scenario_toml: &'a str,
     mrvs: Vec<JsonMrv>,

@@ -18,7 +18,7 @@ use world::{FaultPlan, RunEnd, World, run_lockstep};
 use super::launcher::{AgentSupervisor, raise_nofile};
 use super::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 use crate::errors::bad_input;
-use crate::output::summary::{AgentProcess, Processes, RunSummary};
+use crate::output::summary::{AgentProcess, CommandAge, Processes, RunSummary};
 use crate::output::writer::{RunMeta, RunWriter};
 use ipc::Wake;
 
@@ -48,6 +48,8 @@ pub struct WorldOptions {
     /// The executable of spawned agents (`$MRV_AGENT_EXE` unless set).
     pub agent_exe: super::launcher::AgentExe,
     pub quiet: bool,
+    /// Say each agent event on stderr as it happens (warnings: shown under `-q` too).
+    pub announce: bool,
 }
 
 /// One agents host: the remote agents behind one bridge, and the endpoint it listens on.
@@ -82,6 +84,7 @@ impl WorldOptions {
             agent_exe: super::launcher::AgentExe::from_env(),
             foxglove: Default::default(),
             quiet: true,
+            announce: false,
         }
     }
 }
@@ -213,8 +216,11 @@ pub fn run_world(
         deadline: opts.deadline,
         wake,
         realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
-        max_track_rate: max_track_rate(s),
+        max_track_rate: s.max_track_rate(),
         join_timeout: opts.join_timeout,
+        dt: s.dt,
+        late_warn_ticks: s.faults.late_warn_ticks,
+        announce: opts.announce,
     };
     let result = (|| -> Result<(RunSummary, Option<Profile>)> {
         let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop);
@@ -247,13 +253,15 @@ pub fn run_world(
         opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
         let mut world = World::new(s, &ic);
         let mut rt = RealtimeStats::default();
+        let mut herald = Herald::new(&mut writer, n, s.dt, opts.announce);
         let end = match opts.realtime {
-            None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut writer),
+            None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut herald),
             Some(_) => {
                 let period = cfg.realtime_period.unwrap_or_default();
-                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut writer, period, opts.deadline, &mut rt)
+                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut herald, period, opts.deadline, &mut rt)
             }
         };
+        let tally = herald.tally();
         let end = match end {
             Ok(e) => e,
             Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
@@ -268,13 +276,48 @@ pub fn run_world(
         dropped.retain(|_, c| *c > 0);
         let refused = link.refused;
         let stats = link.stats.clone();
+        let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
         drop(link);
+        if opts.announce && !opts.quiet {
+            tracing::info!("{}", tally.closing_line(&dropped, late_applied));
+        }
         let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
+        // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
+        // held after an error) or had to be killed at the end failed too.
+        let bad_ends: Vec<(u32, &String)> = ended
+            .iter()
+            .filter(|(id, how)| stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
+            .map(|(id, how)| (*id, how))
+            .collect();
+        if opts.announce {
+            for (id, how) in &bad_ends {
+                tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
+            }
+        }
+        let ages = writer.command_ages();
+        let mut all_ages = vec![0u64; crate::output::writer::AGE_CAP + 1];
+        for h in ages {
+            for (a, c) in h.iter().enumerate() {
+                all_ages[a] += c;
+            }
+        }
+        let by_hand_or_remote = |id: u32| {
+            if bridged(&id) {
+                Some("remote")
+            } else if !opts.spawn || opts.remote.contains(&id) {
+                Some("external")
+            } else {
+                None
+            }
+        };
         let agents = agent_ids
             .iter()
             .map(|&id| {
                 let st = &stats[id as usize];
                 AgentProcess {
+                    program: by_hand_or_remote(id).map(String::from).unwrap_or_else(|| sup.program_of(id)),
+                    dropped: st.dropped,
+                    command_age: CommandAge::from_histogram(&ages[id as usize]),
                     id,
                     pid: st.pid,
                     ticks_answered: st.answered,
@@ -310,7 +353,15 @@ pub fn run_world(
             mode: engine.into(),
             run_id: opts.run_id.clone(),
             wake: wake.to_string(),
-            agent_executable: sup.agent_executable(),
+            agent_executable: if !agent_ids.is_empty()
+                && agent_ids.iter().all(|&id| by_hand_or_remote(id).is_none() && sup.commands_cover(id))
+            {
+                "--agent-command".into()
+            } else {
+                sup.agent_executable()
+            },
+            command_age: CommandAge::from_histogram(&all_ages),
+            unplanned_failures: tally.unplanned() + bad_ends.len() as u64,
             startup_s,
             agents,
             dropped,
@@ -339,6 +390,123 @@ pub fn run_world(
     Ok(summary)
 }
 
+/// The tick sink of a world process: the run's writer, and each agent event said on stderr as
+/// it happens (deaths and drops are said by the link, which knows how and why).
+struct Herald<'w> {
+    writer: &'w mut RunWriter,
+    tally: Tally,
+    dt: f64,
+    announce: bool,
+}
+
+/// What happened to the agents, for the closing line and `--strict`.
+#[derive(Debug, Clone, Default)]
+pub struct Tally {
+    died: u64,
+    silent: u64,
+    revived: u64,
+    faulty: u64,
+    dropped: u64,
+    planned: u64,
+    /// Agents SIGSTOPped by the plan: their silence is planned.
+    stopped: Vec<bool>,
+}
+
+impl Tally {
+    /// Unplanned deaths, silences, faulty agents and dropped answers.
+    pub fn unplanned(&self) -> u64 {
+        self.died + self.silent + self.faulty + self.dropped
+    }
+
+    fn closing_line(&self, dropped: &BTreeMap<String, u64>, late: u64) -> String {
+        let mut parts = Vec::new();
+        let mut say = |n: u64, what: &str| {
+            if n > 0 {
+                parts.push(format!("{n} {what}"));
+            }
+        };
+        say(self.died, "died");
+        say(self.silent, "fell silent");
+        say(self.revived, "revived");
+        say(self.faulty, "frozen as faulty");
+        say(self.planned, if self.planned == 1 { "planned fault" } else { "planned faults" });
+        say(late, if late == 1 { "late command applied" } else { "late commands applied" });
+        let own: Vec<String> = dropped
+            .iter()
+            .filter(|(r, _)| ipc::DropReason::ALL.iter().any(|d| d.name() == r.as_str() && d.is_payload()))
+            .map(|(r, c)| format!("{r} {c}"))
+            .collect();
+        if self.dropped > 0 {
+            let s = if self.dropped == 1 { "" } else { "s" };
+            parts.push(format!("{} answer{s} dropped ({})", self.dropped, own.join(", ")));
+        }
+        let other: Vec<String> = dropped
+            .iter()
+            .filter(|(r, _)| !ipc::DropReason::ALL.iter().any(|d| d.name() == r.as_str() && d.is_payload()))
+            .map(|(r, c)| format!("{r} {c}"))
+            .collect();
+        if !other.is_empty() {
+            parts.push(format!("messages dropped unread ({})", other.join(", ")));
+        }
+        if parts.is_empty() {
+            "agents: every agent answered every tick".into()
+        } else {
+            format!("agents: {} (events.csv, summary.json)", parts.join(", "))
+        }
+    }
+}
+
+impl<'w> Herald<'w> {
+    fn new(writer: &'w mut RunWriter, n: usize, dt: f64, announce: bool) -> Self {
+        Self { writer, tally: Tally { stopped: vec![false; n], ..Tally::default() }, dt, announce }
+    }
+
+    fn tally(&self) -> Tally {
+        self.tally.clone()
+    }
+}
+
+impl world::TickSink for Herald<'_> {
+    fn record(&mut self, view: &world::TickView<'_>) -> Result<(), world::LinkError> {
+        self.writer.record(view)
+    }
+
+    fn event(&mut self, e: &world::Event) -> Result<(), world::LinkError> {
+        let t = &mut self.tally;
+        let i = e.agent as usize;
+        let at = format!("tick {} (t = {:.1} s)", e.tick, e.tick as f64 * self.dt);
+        match e.fault {
+            "died" => t.died += 1,
+            "silent" if t.stopped[i] => {}
+            "silent" => {
+                t.silent += 1;
+                if self.announce {
+                    tracing::warn!(
+                        "agent {}: {at}: silent: no answer within the deadline; its MRV stands frozen until it answers again",
+                        e.agent
+                    );
+                }
+            }
+            "revived" => {
+                t.revived += 1;
+                if self.announce {
+                    tracing::warn!("agent {}: {at}: revived: it answers again and its MRV moves on", e.agent);
+                }
+            }
+            "faulty" => t.faulty += 1,
+            "dropped" => t.dropped += 1,
+            planned => {
+                t.planned += 1;
+                t.stopped[i] = planned == "stop";
+                if self.announce {
+                    tracing::info!("agent {}: {at}: {planned} (planned)", e.agent);
+                }
+            }
+        }
+        self.writer.event(e)
+    }
+}
+
 /// `VmRSS` of a process (KiB).
 pub fn rss_kib(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -353,17 +521,6 @@ pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
         rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
     };
     Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
-}
-
-/// Commands with larger rates than this are dropped as absurd: ten times the fastest rate the
-/// scenario's own control law could ask for.
-fn max_track_rate(s: &Scenario) -> f64 {
-    let r = s.vehicle.track_radius_right.min(s.vehicle.track_radius_left);
-    let gradient = s.control.gamma * (1.0 + s.vehicle.track_base) / r;
-    let c = &s.control;
-    let prescribed = (c.prescribed_rates[0].abs() + c.prescribed_slope[0].abs() * s.duration)
-        .max(c.prescribed_rates[1].abs() + c.prescribed_slope[1].abs() * s.duration);
-    10.0 * gradient.max(prescribed).max(1.0)
 }
 
 /// `[0..=9, 12]` style summary of ids.

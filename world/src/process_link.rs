@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::ports::{EVENT_REFUSED, mrv_of};
 use ipc::{
-    Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, validate_command, validate_hello,
+    Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, drop_detail, validate_command,
+    validate_hello,
 };
 
 use crate::faults::FaultAction;
@@ -64,6 +65,13 @@ pub struct LinkConfig {
     pub max_track_rate: f64,
     /// How long to wait for hellos (start and restarts).
     pub join_timeout: Duration,
+    /// The tick (s), for the time of the samples sent to silent agents.
+    pub dt: f64,
+    /// `faults.late_warn_ticks`: real time says so once per agent when a command this old is
+    /// applied.
+    pub late_warn_ticks: u32,
+    /// Say each agent event on stderr as it happens (off for benches and Monte Carlo).
+    pub announce: bool,
 }
 
 /// Per-agent process figures.
@@ -75,6 +83,8 @@ pub struct AgentStats {
     pub missed: u64,
     pub restarts: u32,
     pub ended: Option<String>,
+    /// Answers dropped on receipt (the MRV held its last valid command).
+    pub dropped: u64,
     last_seen: Option<Instant>,
 }
 
@@ -104,13 +114,32 @@ pub struct ProcessLink<'a> {
     /// Deaths a bridge reported ([`Kind::Gone`]) and no failure has been raised for yet.
     gone: Vec<bool>,
     revived: Vec<u32>,
+    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
+    /// through exactly the backlog its in-process twin does).
+    planned_stop: Vec<bool>,
+    /// Frozen for good after `faults.max_consecutive_drops` ([`AgentLink::retire`]).
+    retired: Vec<bool>,
+    /// Answers dropped for what they said during this exchange, for [`Failure`]s.
+    drops: Vec<(u32, DropReason)>,
+    /// Drop reasons already said on stderr, per agent (a bit per [`DropReason`]).
+    said: Vec<u32>,
+    /// Real time: a valid command (this tick's or a late one) arrived in this window.
+    pub(crate) arrived: Vec<bool>,
+    late_said: Vec<bool>,
     events: Vec<u32>,
     reaped: Vec<(u32, String)>,
     tick_started: Instant,
+    /// The tick being exchanged (for the lines on stderr).
+    tick: u64,
     last_offer: Instant,
     last_tend: Instant,
     answered_now: usize,
     last_progress: Instant,
+}
+
+/// Why `c` would be dropped against `e`, if it would.
+fn drop_detail_if_invalid(c: &Command, e: &CommandExpectation) -> Option<DropReason> {
+    validate_command(c, e).err()
 }
 
 /// How often the run spec is offered to late joiners during the run.
@@ -135,9 +164,16 @@ impl<'a> ProcessLink<'a> {
             dead: vec![false; n],
             gone: vec![false; n],
             revived: Vec::new(),
+            planned_stop: vec![false; n],
+            retired: vec![false; n],
+            drops: Vec::new(),
+            said: vec![0; n],
+            arrived: vec![false; n],
+            late_said: vec![false; n],
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
             tick_started: Instant::now(),
+            tick: 0,
             last_offer: Instant::now(),
             last_tend: Instant::now(),
             answered_now: 0,
@@ -224,20 +260,108 @@ impl<'a> ProcessLink<'a> {
                 self.last_progress = Instant::now();
                 self.stats[i].answered += 1;
                 self.stats[i].last_seen = Some(Instant::now());
+                self.arrived[i] = true;
                 if let Some(p) = self.profile.as_mut() {
                     p.command(id, c, monotonic_ns());
                 }
             }
+            Ok(()) if self.silent[i] && !self.retired[i] => {
+                // The answer to a sample sent while its MRV stood frozen: it is back.
+                self.stats[i].answered += 1;
+                self.stats[i].last_seen = Some(Instant::now());
+                self.silent[i] = false;
+                self.revived.push(id);
+            }
             Ok(()) => self.drop_reason(DropReason::StaleTick),
             Err(DropReason::StaleTick) if h.run_token == self.cfg.run_token && h.sender == id => {
-                self.stats[i].late += 1;
-                self.drop_reason(DropReason::StaleTick);
-                if self.silent[i] {
-                    self.silent[i] = false;
-                    self.revived.push(id);
+                // Late, but is it a command of this agent at all? Only a valid one counts.
+                let mut then = self.expectation(id, h.tick);
+                then.tick = h.tick;
+                match drop_detail_if_invalid(c, &then) {
+                    Some(r) => {
+                        self.drop_reason(r);
+                        if r.is_payload() {
+                            self.say_drop(id, tick, c);
+                        }
+                    }
+                    None => {
+                        self.stats[i].late += 1;
+                        self.stats[i].last_seen = Some(Instant::now());
+                        if self.cfg.realtime_period.is_some() && !self.silent[i] && !self.retired[i] {
+                            // Real time: a robot executes the newest command it has.
+                            if h.tick >= commands[i].header.tick {
+                                commands[i] = *c;
+                                self.arrived[i] = true;
+                                self.say_late(id, tick, h.tick);
+                            }
+                        } else {
+                            self.drop_reason(DropReason::StaleTick);
+                        }
+                        if self.silent[i] && !self.retired[i] {
+                            self.silent[i] = false;
+                            self.revived.push(id);
+                        }
+                    }
                 }
             }
-            Err(r) => self.drop_reason(r),
+            Err(r) if r.is_payload() && self.waiting[i] => {
+                // It answered, and what it said is unusable: its MRV holds its last valid command.
+                self.waiting[i] = false;
+                self.answered_now += 1;
+                self.last_progress = Instant::now();
+                self.stats[i].dropped += 1;
+                self.stats[i].last_seen = Some(Instant::now());
+                self.arrived[i] = true;
+                self.drop_reason(r);
+                self.drops.push((id, r));
+                self.say_drop(id, tick, c);
+            }
+            Err(r) => {
+                self.drop_reason(r);
+                if r.is_payload() && h.sender == id {
+                    self.say_drop(id, tick, c);
+                }
+            }
+        }
+    }
+
+    /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
+    fn say_drop(&mut self, id: u32, tick: u64, c: &Command) {
+        let Some((reason, field)) = drop_detail(c, self.cfg.max_track_rate) else { return };
+        let bit = 1u32 << (reason as u32);
+        let i = id as usize;
+        if !self.cfg.announce || self.said[i] & bit != 0 {
+            return;
+        }
+        self.said[i] |= bit;
+        tracing::warn!(
+            "agent {id}: tick {tick} (t = {:.1} s): answer dropped as {} ({field}: {}); its MRV holds its last valid command (first {} drop of this agent; all are counted in summary.json)",
+            tick as f64 * self.cfg.dt,
+            reason.name(),
+            reason.rule(),
+            reason.name()
+        );
+    }
+
+    /// The first late command applied in real time, on stderr.
+    fn say_late(&mut self, id: u32, tick: u64, answered: u64) {
+        let age = tick.saturating_sub(answered);
+        let i = id as usize;
+        if !self.cfg.announce || self.late_said[i] || age < u64::from(self.cfg.late_warn_ticks) {
+            return;
+        }
+        self.late_said[i] = true;
+        tracing::warn!(
+            "agent {id}: tick {tick} (t = {:.1} s): late: its newest command answers tick {answered} ({age} tick{} old); the world applies the newest command it has (ages are in summary.json)",
+            tick as f64 * self.cfg.dt,
+            if age == 1 { "" } else { "s" }
+        );
+    }
+
+    /// Moves the drops of this exchange into `failures`.
+    pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
+        for (id, r) in self.drops.drain(..) {
+            failures.push(Failure { id, kind: FailureKind::Dropped(r), detected_by: r.name(), latency: Duration::ZERO });
         }
     }
 
@@ -334,6 +458,7 @@ impl<'a> ProcessLink<'a> {
     /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time).
     pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
         self.tick_started = Instant::now();
+        self.tick = tick;
         if self.last_offer.elapsed() > OFFER_EVERY {
             // Agents that come late (a restart by hand, a duplicate to be refused) need the spec.
             self.last_offer = self.tick_started;
@@ -360,6 +485,32 @@ impl<'a> ProcessLink<'a> {
             }
             self.ports.publish_sensors(id, &s)?;
             self.waiting[id as usize] = true;
+        }
+        // An agent whose MRV stands frozen because it fell silent still gets a sample each tick
+        // (nothing sensed: the MRV does not move), so that one that skipped a tick can answer
+        // and come back; one stopped by the plan, retired or dead gets none.
+        let mut blank = SensorSample::default();
+        for id in 0..self.cfg.mrvs {
+            let i = id as usize;
+            if !(self.silent[i] && self.joined[i]) || self.planned_stop[i] || self.retired[i] || self.dead[i] {
+                continue;
+            }
+            blank.header = ipc::Header {
+                run_token: self.cfg.run_token,
+                protocol: self.cfg.protocol,
+                _reserved: 0,
+                tick,
+                sender: ipc::WORLD_ID,
+                kind: Kind::Sensors as u32,
+                sent_ns: monotonic_ns(),
+            };
+            blank.time = tick as f64 * self.cfg.dt;
+            blank.wake_after = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
+            blank.recipient = id;
+            self.ports.publish_sensors(id, &blank)?;
+            if self.agents_may_block() {
+                self.ports.wake(id)?;
+            }
         }
         // Only now, with every sample in place, wake them (measured faster than waking each as
         // its sample goes out).
@@ -427,9 +578,23 @@ impl<'a> ProcessLink<'a> {
             if self.waiting[i] && self.dead[i] {
                 self.waiting[i] = false;
                 let by = if std::mem::take(&mut self.gone[i]) { "bridge" } else { self.sup.detector() };
+                self.say_died(i as u32, by);
                 failures.push(self.failure(i as u32, FailureKind::Died, by));
             }
         }
+    }
+
+    /// An unplanned death, on stderr, with how the process ended.
+    fn say_died(&self, id: u32, by: &str) {
+        if !self.cfg.announce {
+            return;
+        }
+        let how = self.stats[id as usize].ended.as_deref().unwrap_or("its process is gone");
+        tracing::warn!(
+            "agent {id}: tick {} (t = {:.1} s): died: {how} (detected by {by}); its MRV stands frozen where it is",
+            self.tick,
+            self.tick as f64 * self.cfg.dt
+        );
     }
 
     fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
@@ -491,6 +656,7 @@ impl<'a> ProcessLink<'a> {
                         if self.waiting[id as usize] && self.sup.probe(id) == Some(false) {
                             self.waiting[id as usize] = false;
                             self.dead[id as usize] = true;
+                            self.say_died(id, "dead-node");
                             failures.push(self.failure(id, FailureKind::Died, "dead-node"));
                         }
                     }
@@ -539,6 +705,7 @@ impl AgentLink for ProcessLink<'_> {
         self.drain_silent(tick, commands)?;
         self.publish(tick, to, samples)?;
         self.gather(tick, to, commands, failures)?;
+        self.take_drops(failures);
         if let Some(p) = self.profile.as_mut() {
             p.gathered(monotonic_ns());
         }
@@ -552,7 +719,18 @@ impl AgentLink for ProcessLink<'_> {
             let order = action.order().sample(id, tick, self.cfg.run_token, self.cfg.protocol);
             self.ports.send_sensors(id, &order)?;
         }
-        let latency = self.sup.apply(id, action)?;
+        let latency = match (action, self.sup.apply(id, action)) {
+            (_, Ok(l)) => l,
+            (FaultAction::Restart, Err(e)) => {
+                // One agent that cannot come back must not end everybody's run: its MRV stays
+                // frozen, and the failure is reported as its death.
+                tracing::warn!("agent {id}: tick {tick}: the planned restart failed ({e}); its MRV stays frozen");
+                self.stats[i].ended = Some(format!("restart failed: {e}"));
+                return Ok(None);
+            }
+            (_, Err(e)) => return Err(e),
+        };
+        self.planned_stop[i] = action == FaultAction::Stop;
         match action {
             FaultAction::Kill => {
                 self.dead[i] = true;
@@ -561,6 +739,7 @@ impl AgentLink for ProcessLink<'_> {
             FaultAction::Stop => {}
             FaultAction::Continue => self.silent[i] = false,
             FaultAction::Restart => {
+                self.retired[i] = false;
                 self.dead[i] = false;
                 self.gone[i] = false;
                 self.joined[i] = false;
@@ -568,10 +747,30 @@ impl AgentLink for ProcessLink<'_> {
                 self.stats[i].restarts += 1;
                 self.stats[i].ended = None;
                 self.stats[i].last_seen = None;
-                self.join(&[id])?;
+                if let Err(e) = self.join(&[id]) {
+                    if matches!(e, LinkError::Interrupted(_)) {
+                        return Err(e);
+                    }
+                    tracing::warn!("agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen");
+                    self.stats[i].ended = Some(format!("restart failed: {e}"));
+                    self.dead[i] = true;
+                }
             }
         }
         Ok(latency)
+    }
+
+    fn retire(&mut self, id: u32) {
+        let i = id as usize;
+        self.retired[i] = true;
+        self.silent[i] = false;
+        self.waiting[i] = false;
+        if self.cfg.announce {
+            tracing::warn!(
+                "agent {id}: frozen for the rest of the run: {} dropped answers in a row (faults.max_consecutive_drops)",
+                self.stats[i].dropped.min(u64::MAX)
+            );
+        }
     }
 
     fn revived(&mut self, out: &mut Vec<u32>) {

@@ -1,6 +1,8 @@
 //! Real time: the world ticks on the wall clock every `dt / speedup` and applies each agent's
-//! newest command (zero-order hold). Answers that miss their tick are counted (`late`,
-//! `missed`) per agent; an agent silent for longer than the deadline is frozen as in lockstep.
+//! newest valid command, whatever tick it answered (zero-order hold: a robot executes the
+//! newest command it has). Ticks without this tick's answer are counted (`missed`), late
+//! commands applied too (`late`), and the age of every applied command is recorded; an agent
+//! with no valid command for longer than the deadline is frozen as in lockstep.
 //!
 //! Two rules keep the count about the agents, not about the world or the machine:
 //! - The clock starts when every agent has answered tick 0 (exchanged as in lockstep): the
@@ -14,7 +16,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use ipc::{Command, validate_command};
+use ipc::Command;
 
 use crate::faults::FaultPlan;
 use crate::process_link::{ProcessLink, STALL};
@@ -159,25 +161,16 @@ impl ProcessLink<'_> {
             std::thread::sleep(left.min(slice));
         }
         self.check_deaths(failures);
-        // Late answers of earlier ticks are the newest command of their agent: hold them.
+        self.take_drops(failures);
         for &id in to {
             let i = id as usize;
+            // Any valid command that arrived (this tick's or a late one) is a sign of life.
+            if std::mem::take(&mut self.arrived[i]) {
+                fresh[i] = true;
+            }
             if self.waiting[i] {
                 self.waiting[i] = false;
                 self.stats[i].missed += 1;
-                let mut newest: Option<Command> = None;
-                let cfg = self.cfg;
-                let _ = self.ports.receive_commands(id, |c| {
-                    let mut e = self.expectation(id, c.header.tick);
-                    e.tick = c.header.tick;
-                    if c.header.tick <= tick && validate_command(c, &e).is_ok() && c.header.run_token == cfg.run_token {
-                        newest = Some(*c);
-                    }
-                });
-                if let Some(c) = newest {
-                    held[i] = c;
-                    self.stats[i].late += 1;
-                }
             }
         }
         Ok(())

@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use ipc::{Command, Mode, SensorSample};
+use ipc::{Command, DropReason, Mode, SensorSample};
 
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};
@@ -19,6 +19,10 @@ pub enum FailureKind {
     Died,
     /// No answer within the deadline.
     Silent,
+    /// The agent answered, but what it said was dropped on receipt: its MRV holds its last
+    /// valid command for this tick and goes on (`faults.max_consecutive_drops` in a row freeze
+    /// it for the rest of the run).
+    Dropped(DropReason),
 }
 
 /// An agent that did not answer tick `k`.
@@ -73,6 +77,10 @@ pub trait AgentLink {
     fn interrupted(&self) -> bool {
         false
     }
+
+    /// Agent `id` sent `faults.max_consecutive_drops` unusable answers in a row: its MRV is
+    /// frozen for the rest of the run, and the link stops asking it.
+    fn retire(&mut self, _id: u32) {}
 }
 
 /// One entry of `events.csv`.
@@ -81,9 +89,11 @@ pub struct Event {
     pub tick: u64,
     pub time: f64,
     pub agent: u32,
-    /// `kill`, `stop`, `continue`, `restart` (planned) or `died`, `silent`, `revived` (detected).
+    /// `kill`, `stop`, `continue`, `restart` (planned) or `died`, `silent`, `revived`,
+    /// `dropped`, `faulty` (detected).
     pub fault: &'static str,
-    /// `plan`, `waitpid`, `dead-node`, `deadline`, `message`, `in-process`.
+    /// `plan`, `waitpid`, `dead-node`, `deadline`, `message`, `in-process`, `bridge`; for
+    /// `dropped` the drop reason (`non_finite`, …); for `faulty`, `validation`.
     pub detected_by: &'static str,
     pub latency: Option<Duration>,
 }
@@ -151,6 +161,9 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     let mut failures = Vec::new();
     let mut revived = Vec::new();
     let mut next = 0usize;
+    let max_drops = world.max_consecutive_drops();
+    let mut drops_in_row = vec![0u32; n];
+    let mut dropped_now = vec![false; n];
 
     for k in 0..=ticks {
         if link.interrupted() {
@@ -189,10 +202,39 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
         failures.clear();
         exchange(link, k, &to, &samples, &mut commands, &mut failures)?;
         for f in &failures {
-            world.freeze(f.id as usize);
+            let i = f.id as usize;
+            if let FailureKind::Dropped(reason) = f.kind {
+                // A robot executes the newest valid command it has: the last one, whose own
+                // tick stays in its header (so its age shows).
+                commands[i] = last[i];
+                dropped_now[i] = true;
+                drops_in_row[i] += 1;
+                sink.event(&Event {
+                    tick: k,
+                    time,
+                    agent: f.id,
+                    fault: "dropped",
+                    detected_by: reason.name(),
+                    latency: None,
+                })?;
+                if max_drops > 0 && drops_in_row[i] >= max_drops {
+                    world.freeze(i);
+                    link.retire(f.id);
+                    sink.event(&Event {
+                        tick: k,
+                        time,
+                        agent: f.id,
+                        fault: "faulty",
+                        detected_by: "validation",
+                        latency: None,
+                    })?;
+                }
+                continue;
+            }
+            world.freeze(i);
             let fault = match f.kind {
                 FailureKind::Died => "died",
-                FailureKind::Silent => "silent",
+                _ => "silent",
             };
             sink.event(&Event {
                 tick: k,
@@ -206,6 +248,12 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 && let Some(r) = plan.restart_after_ticks
             {
                 pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
+            }
+        }
+        for &id in &to {
+            let i = id as usize;
+            if !std::mem::take(&mut dropped_now[i]) {
+                drops_in_row[i] = 0;
             }
         }
         for i in 0..n {

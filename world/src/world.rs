@@ -45,6 +45,7 @@ pub struct World {
     parallel: bool,
     tick: u64,
     accounting: Accounting,
+    max_consecutive_drops: u32,
 }
 
 /// The pairs MRV `i` found while sensing that the accounting must see (each pair once: as the
@@ -184,7 +185,13 @@ impl World {
                 s.vehicle.body_radius,
                 ic.mrvs.iter().map(|m| !m.parked).collect(),
             ),
+            max_consecutive_drops: s.faults.max_consecutive_drops,
         }
+    }
+
+    /// `faults.max_consecutive_drops` of the scenario (0: never).
+    pub fn max_consecutive_drops(&self) -> u32 {
+        self.max_consecutive_drops
     }
 
     pub fn len(&self) -> usize {

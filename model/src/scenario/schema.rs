@@ -44,6 +44,8 @@ pub struct Scenario {
     pub estimator: Estimator,
     /// When an MRV counts as arrived.
     pub arrival: Arrival,
+    /// What the world does with an agent that misbehaves (drops, lateness, `--strict`).
+    pub faults: Faults,
     /// What is written.
     pub output: Output,
     /// Named variants run from the same initial states, e.g. with and without cooperation.
@@ -68,6 +70,7 @@ impl Default for Scenario {
             noise: Noise::default(),
             estimator: Estimator::default(),
             arrival: Arrival::default(),
+            faults: Faults::default(),
             output: Output::default(),
             variants: Vec::new(),
         }
@@ -78,6 +81,18 @@ impl Scenario {
     /// Number of ticks after t = 0: the run records ticks `0..=ticks()`.
     pub fn ticks(&self) -> u64 {
         (self.duration / self.dt).round() as u64
+    }
+
+    /// Commands with a larger track rate than this are dropped as absurd (rad/s): ten times
+    /// the fastest rate the scenario's own control law could ask for, and at least 10.
+    pub fn max_track_rate(&self) -> f64 {
+        let v = &self.vehicle;
+        let r = v.track_radius_right.min(v.track_radius_left);
+        let gradient = self.control.gamma * (1.0 + v.track_base) / r;
+        let c = &self.control;
+        let prescribed = (c.prescribed_rates[0].abs() + c.prescribed_slope[0].abs() * self.duration)
+            .max(c.prescribed_rates[1].abs() + c.prescribed_slope[1].abs() * self.duration);
+        10.0 * gradient.max(prescribed).max(1.0)
     }
 
     /// Total number of MRVs (listed plus random).
@@ -476,6 +491,29 @@ pub struct Arrival {
 impl Default for Arrival {
     fn default() -> Self {
         Self { radius: 20.0 }
+    }
+}
+
+/// The world's rules for agents that misbehave (`docs/agents.md`, "What the world does").
+/// World-side only: an agent reads these keys in the spec but need not honour them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Faults {
+    /// An MRV whose agent sent this many dropped answers in a row (each held its last valid
+    /// command) is frozen for the rest of the run (`events.csv`: `faulty`). 0: never. Default
+    /// 25 (10 s at the report's dt).
+    pub max_consecutive_drops: u32,
+    /// Any unplanned agent failure (died, silent, faulty) or dropped answer makes the run exit
+    /// with status 3 after writing its folder (`--strict` sets it).
+    pub strict: bool,
+    /// Real time: the world says so on stderr the first time an MRV's applied command is at
+    /// least this many ticks old. Default 1 (any late answer).
+    pub late_warn_ticks: u32,
+}
+
+impl Default for Faults {
+    fn default() -> Self {
+        Self { max_consecutive_drops: 25, strict: false, late_warn_ticks: 1 }
     }
 }
 

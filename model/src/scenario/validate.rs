@@ -146,6 +146,9 @@ impl Scenario {
         c.non_negative("estimator.reseed_nis", e.reseed_nis)?;
 
         c.positive("arrival.radius", self.arrival.radius)?;
+        if self.faults.late_warn_ticks == 0 {
+            return Err(c.fail("faults.late_warn_ticks", 0, "a whole number of ticks ≥ 1"));
+        }
         if self.output.every == 0 {
             return Err(c.fail("output.every", 0, "an integer ≥ 1"));
         }

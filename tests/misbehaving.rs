@@ -1,0 +1,219 @@
+//! An agent that errs (a NaN, an absurd rate, a bad mode, a wrong type, an exception, a slow
+//! step, a pause) is seen, named and handled as a robot would be: its MRV holds its last valid
+//! command and goes on, the terminal says what happened (MRV, tick, field), summary.json counts
+//! it, and `--strict` turns it into exit status 3. The agent is `tests/python/faulty_agent.py`:
+//! a newcomer's agent with one mistake.
+
+use std::path::Path;
+
+use crate::python::python;
+use crate::util::{RunGuard, eventually, stderr, summary, swarm, tmp};
+
+const FAULTY: &str = "tests/python/faulty_agent.py";
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `swarm run fig10 (cooperation, 3 MRVs, `duration` s)` with MRV 1 run by the faulty agent.
+fn run_faulty(py: &Path, fault: &str, flags: &[&str], duration: &str) -> (std::process::Output, tempfile::TempDir) {
+    let d = tmp();
+    let g = RunGuard::new();
+    let cmd = format!("1..1={} {} --fault {fault}", py.display(), repo().join(FAULTY).display());
+    let duration = format!("duration={duration}");
+    let mut args = vec![
+        "run",
+        "fig10",
+        "--variant",
+        "cooperation",
+        "--set",
+        "swarm.count=3",
+        "--set",
+        &duration,
+        "--run",
+        &g.id,
+        "--out",
+        "out",
+        "--agent-command",
+        &cmd,
+    ];
+    args.extend_from_slice(flags);
+    let o = swarm(d.path(), &args);
+    g.assert_clean();
+    (o, d)
+}
+
+fn agent(s: &serde_json::Value, id: usize) -> &serde_json::Value {
+    &s["processes"]["agents"][id]
+}
+
+#[test]
+fn a_nan_answer_is_dropped_held_said_and_counted() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "nan@100 --unchecked", &[], "60");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("agent 1: tick 100 (t = 40.0 s): answer dropped as non_finite (track_rates[0] = NaN"),
+        "the drop is said with the MRV, the tick and the field:\n{err}"
+    );
+    assert!(err.contains("agents: 1 answer dropped (non_finite 1)"), "closing line:\n{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["processes"]["dropped"]["non_finite"], 1);
+    assert_eq!(s["result"]["faults"]["dropped"], 1);
+    assert_eq!(s["result"]["frozen_at_end"].as_array().map(Vec::len), Some(0), "the MRV was not frozen");
+    let a = agent(&s, 1);
+    assert_eq!(a["dropped"], 1);
+    assert_eq!(a["ticks_answered"], 150, "every other tick answered");
+    assert_eq!(a["command_age"]["counts"]["1"], 1, "the drop held the tick-99 command for one tick: {a}");
+    assert!(a["program"].as_str().unwrap().contains("faulty_agent.py"), "{a}");
+    assert!(agent(&s, 0)["program"].as_str().unwrap().contains("agent"), "{}", agent(&s, 0));
+    let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+    assert!(events.contains("100,40.0,1,dropped,non_finite,"), "{events}");
+    // The MRV goes on after the drop: it moves between t = 40 and t = 60 s.
+    let txy = std::fs::read_to_string(d.path().join("out/txy")).unwrap();
+    let at = |t: &str| txy.lines().find(|l| l.starts_with(&format!("{t},1,"))).unwrap().to_string();
+    assert_ne!(at("40.4").split(',').nth(2), at("60.0").split(',').nth(2), "MRV 1 moved on");
+}
+
+#[test]
+fn strict_turns_a_drop_into_exit_status_3_with_the_folder_written() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "rate@100 --unchecked", &["--strict"], "60");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("answer dropped as absurd_track_rate (track_rates[0] = 10000"), "{err}");
+    assert!(err.contains("--strict: unplanned agent failures or dropped answers: 1"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["processes"]["unplanned_failures"], 1);
+}
+
+#[test]
+fn a_bad_mode_is_dropped_by_name() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "mode@100 --unchecked", &[], "60");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("answer dropped as bad_mode (mode = 9"), "{err}");
+    assert_eq!(summary(&d.path().join("out"))["processes"]["dropped"]["bad_mode"], 1);
+}
+
+/// The kit checks every reply: a NaN, a string for a number, a bad mode and an exception are
+/// each named (field, value, MRV, tick), the last valid reply is held, and the agent ends with
+/// status 4, which `--strict` counts.
+#[test]
+fn the_kit_names_a_bad_reply_or_an_exception_and_holds() {
+    let Some(py) = python() else { return };
+    for (fault, line) in [
+        ("nan@100", "[agent 1] agent 1: MRV 1, tick 100: reply.track_rates[0] = nan: non_finite"),
+        ("type@100", "[agent 1] agent 1: MRV 1, tick 100: reply.track_rates = 'fast': wrong_type"),
+        ("mode@100", "[agent 1] agent 1: MRV 1, tick 100: reply.mode = 9: bad_mode"),
+        ("raise@100", "[agent 1] agent 1: MRV 1, tick 100: step raised RuntimeError: a bug in my controller"),
+    ] {
+        let (o, d) = run_faulty(py, fault, &["--strict"], "60");
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(3), "{fault}: {err}");
+        assert!(err.contains(line), "{fault}: expected `{line}` in:\n{err}");
+        assert!(err.contains("[agent 1] agent 1: 1 tick held the last valid reply after an error (exit 4)"), "{err}");
+        let s = summary(&d.path().join("out"));
+        assert_eq!(agent(&s, 1)["ended"], "exit 4", "{fault}");
+        assert_eq!(agent(&s, 1)["ticks_answered"], 151, "{fault}: the held reply answered tick 100");
+        assert_eq!(s["processes"]["unplanned_failures"], 1, "{fault}");
+        assert_eq!(s["result"]["frozen_at_end"].as_array().map(Vec::len), Some(0), "{fault}");
+    }
+}
+
+#[test]
+fn on_error_raise_ends_the_agent_and_the_world_says_how() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "raise@100 --on-error raise", &[], "60");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("on_error='raise'; exiting"), "{err}");
+    assert!(err.contains("agent 1: tick 10") && err.contains("died: exit 1 (detected by waitpid)"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["result"]["faults"]["died"], 1);
+    assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
+}
+
+#[test]
+fn repeated_drops_freeze_the_mrv_as_faulty() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "nan-from@50 --unchecked", &["--set", "faults.max_consecutive_drops=5"], "60");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("agent 1: frozen for the rest of the run: 5 dropped answers in a row"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["result"]["faults"]["faulty"], 1);
+    assert_eq!(s["result"]["faults"]["dropped"], 5);
+    assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
+    let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+    assert!(events.contains("54,21.6,1,faulty,validation,"), "{events}");
+}
+
+/// 50 ms a step at 40 ms ticks: every answer is late, and the world applies the newest one
+/// (it used to drop them all and replay tick 0's command).
+#[test]
+fn a_slow_agent_in_real_time_moves_on_its_newest_commands() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "slow:50@0", &["--realtime", "10"], "30");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("agent 1: tick") && err.contains("late: its newest command answers tick"), "{err}");
+    let s = summary(&d.path().join("out"));
+    let a = agent(&s, 1);
+    assert!(a["late"].as_u64().unwrap() > 10, "{a}");
+    assert!(a["command_age"]["max"].as_u64().unwrap() >= 1, "{a}");
+    assert!(a["command_age"]["stale_share"].as_f64().unwrap() > 0.5, "{a}");
+    // Its heading settles on the bearing to the target, as the law steers it; the tick-0
+    // command alone would have turned it on the spot.
+    let txy = std::fs::read_to_string(d.path().join("out/txy")).unwrap();
+    let last: Vec<f64> = txy
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some("1"))
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let (x, y, th) = (last[2], last[3], last[4]);
+    let bearing = (-y).atan2(-x);
+    let off = (th - bearing + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    assert!(off.abs() < 0.3, "MRV 1 heads for the target: θ {th}, bearing {bearing}");
+}
+
+/// A step that once takes longer than the deadline: the MRV is frozen as silent, the agent
+/// keeps getting samples, answers, and its MRV moves on.
+#[test]
+fn a_paused_agent_is_frozen_then_revived() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "pause:400@50", &["--deadline-ms", "200"], "4000");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("agent 1: tick 50 (t = 20.0 s): silent"), "{err}");
+    assert!(err.contains("revived: it answers again"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["result"]["faults"]["silent"], 1);
+    assert_eq!(s["result"]["faults"]["revived"], 1);
+    assert_eq!(s["result"]["frozen_at_end"].as_array().map(Vec::len), Some(0));
+}
+
+/// A planned fault goes only to a process the world spawned: an agent started by hand (whose
+/// hello could claim any pid) is refused as a target before the run starts.
+#[test]
+fn planned_faults_never_target_an_agent_started_by_hand() {
+    let d = tmp();
+    let g = RunGuard::new();
+    for args in [
+        vec!["world", "fig8", "--variant", "repulsion", "--run", &g.id, "--kill", "0@5"],
+        vec!["run", "fig10", "--run", &g.id, "--remote-agents", "3..5", "--freeze", "4@5..9"],
+    ] {
+        let o = swarm(d.path(), &args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("the world signals only the processes it spawned"), "{args:?}: {err}");
+    }
+    assert!(eventually(3.0, || g.processes().is_empty()));
+    g.assert_clean();
+}

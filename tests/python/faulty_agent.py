@@ -1,0 +1,86 @@
+"""A newcomer's agent with one mistake, for the tests of what the world and the kit do with it.
+
+It steers like examples/python/minimal_agent.py (truth mode), and from tick K on makes the
+mistake named by ``--fault KIND@K``:
+
+    nan@K       track_rates[0] = NaN on tick K only
+    rate@K      track_rates[0] = 1e4 on tick K only
+    mode@K      mode = 9 on tick K only
+    type@K      track_rates = "fast" on tick K only
+    raise@K     the step raises on tick K only
+    nan-from@K  NaN on every tick from K on
+    slow:MS@K   the step takes MS milliseconds on every tick from K on
+    pause:MS@K  the step takes MS milliseconds on tick K only
+
+``--unchecked`` sends the reply without the kit's check (as an agent in another language
+would), so that the world's validation meets the mistake; ``--on-error raise`` ends the agent
+at the first error instead of holding.
+"""
+
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "python"))
+
+import mrv_agent as mrv  # noqa: E402
+import mrv_agent.kit as kit  # noqa: E402
+
+
+def parse(argv):
+    fault, unchecked, on_error, rest = None, False, "hold", []
+    it = iter(argv)
+    for a in it:
+        if a == "--fault":
+            fault = next(it)
+        elif a == "--unchecked":
+            unchecked = True
+        elif a == "--on-error":
+            on_error = next(it)
+        else:
+            rest.append(a)
+    kind, _, at = fault.partition("@")
+    return kind, int(at), unchecked, on_error, rest
+
+
+kind, at, unchecked, on_error, rest = parse(sys.argv[1:])
+if unchecked:
+    kit.check_reply = lambda r, max_track_rate=math.inf: None
+
+
+def make_step(spec, start):
+    gamma = spec.scenario["control"]["gamma"]
+    v = spec.scenario["vehicle"]
+
+    def step(s):
+        x, y, th = s.truth
+        err = math.remainder(math.atan2(-y, -x) - th, math.tau)
+        turn = 0.5 * err
+        w = [
+            (gamma + 0.5 * v["track_base"] * turn) / v["track_radius_right"],
+            (gamma - 0.5 * v["track_base"] * turn) / v["track_radius_left"],
+        ]
+        tick = s.header.tick
+        mode = mrv.Mode.SEES_TARGET
+        once = tick == at
+        if kind == "nan" and once or kind == "nan-from" and tick >= at:
+            w[0] = float("nan")
+        elif kind == "rate" and once:
+            w[0] = 1e4
+        elif kind == "mode" and once:
+            mode = 9
+        elif kind == "type" and once:
+            w = "fast"
+        elif kind == "raise" and once:
+            raise RuntimeError("a bug in my controller")
+        elif kind.startswith("slow:") and tick >= at:
+            time.sleep(int(kind[5:]) / 1000)
+        elif kind.startswith("pause:") and once:
+            time.sleep(int(kind[6:]) / 1000)
+        return mrv.Reply(track_rates=w, beacon=True, mode=mode, estimate=(x, y, th))
+
+    return step
+
+
+mrv.run(make_step, rest, on_error=on_error)
