@@ -1,6 +1,9 @@
-//! Hostile messages: this test process plays agent 5 of a live run and, before each of its
+//! Hostile messages: this test process plays agent 5 of a live run and, around each of its
 //! correct commands, publishes every kind of bad message on its command service. The world must
 //! drop each one, count it by reason, never panic, and produce the same result as `swarm sim`.
+//! Messages with a bad header go before the good command; those whose header is right but whose
+//! content is bad go after it (the first answer of a tick is the agent's answer: a bad one first
+//! would be a drop, and the MRV would hold its last command, as `tests/misbehaving.rs` checks).
 
 use std::time::{Duration, Instant};
 
@@ -122,13 +125,20 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
             }
         }
         for good in out {
-            for (bad, reason) in rogues(&good) {
+            let (after, before): (Vec<_>, Vec<_>) = rogues(&good)
+                .into_iter()
+                .partition(|(_, r)| ["non_finite", "absurd_track_rate", "bad_mode"].contains(r));
+            for (bad, reason) in before {
                 ports.send(&bad).expect("rogue");
                 *sent.entry(reason).or_default() += 1;
             }
             let mut c = good;
             c.header.sent_ns = monotonic_ns();
             ports.send(&c).expect("command");
+            for (bad, reason) in after {
+                ports.send(&bad).expect("rogue");
+                *sent.entry(reason).or_default() += 1;
+            }
         }
         assert!(started.elapsed() < Duration::from_secs(600), "the run never ended");
         let _ = ports.wait(Duration::from_millis(100));

@@ -156,7 +156,8 @@ fn killing_a_python_agent_equals_freeze_mrv() {
 }
 
 /// A Python agent that sends, every tick, a command for the wrong tick, one with NaN, one of
-/// another run and one of another protocol version: all dropped and counted, result unchanged.
+/// another run and one of another protocol version before its answer: all dropped and counted,
+/// result unchanged.
 #[test]
 fn garbage_from_a_python_agent_is_dropped_and_counted() {
     let Some(py) = python() else { return };
@@ -164,10 +165,14 @@ fn garbage_from_a_python_agent_is_dropped_and_counted() {
     let dropped = &s["processes"]["dropped"];
     let answered = s["processes"]["agents"][7]["ticks_answered"].as_u64().expect("answered");
     assert_eq!(answered, 626);
-    for reason in ["future_tick", "wrong_run", "wrong_protocol", "non_finite"] {
+    for reason in ["future_tick", "wrong_run", "wrong_protocol"] {
         assert_eq!(dropped[reason].as_u64(), Some(answered), "{reason}: {dropped}");
     }
+    // From tick 1 on: a NaN answer to the tick before (named for its NaN, not its age) and a
+    // valid answer to the tick before (late).
+    assert_eq!(dropped["non_finite"].as_u64(), Some(answered - 1), "{dropped}");
     assert_eq!(dropped["stale_tick"].as_u64(), Some(answered - 1), "{dropped}");
+    assert_eq!(s["processes"]["agents"][7]["late"].as_u64(), Some(answered - 1));
 }
 
 /// Another protocol version is refused on both sides, with one line naming both versions.
@@ -398,4 +403,45 @@ fn python_agents_exit_when_their_world_is_killed() {
     );
     // The last Python agent out finds no live node and removes the run's files itself.
     kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
+}
+
+/// The code blocks of `docs/agents.md` run: the smallest agent drives MRVs 0 and 1 of a short
+/// fig10 run, and the block on `check_reply` passes its own assertions.
+#[test]
+fn docs_agents_code_blocks_run() {
+    let Some(py) = python() else { return };
+    let doc = std::fs::read_to_string(repo().join("docs/agents.md")).expect("docs/agents.md");
+    let blocks: Vec<&str> = doc.split("```python\n").skip(1).map(|b| b.split("```").next().unwrap_or("")).collect();
+    assert_eq!(blocks.len(), 2, "docs/agents.md: the smallest agent and the check_reply block");
+    let d = tmp();
+    let agent = d.path().join("my_agent.py");
+    std::fs::write(&agent, blocks[0]).unwrap();
+    let check = d.path().join("check.py");
+    std::fs::write(&check, blocks[1]).unwrap();
+    let o = Command::new(py).arg(&check).env("PYTHONPATH", repo().join("python")).output().expect("python");
+    assert!(o.status.success(), "docs/agents.md check_reply block: {}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("MRV 3, tick 12: reply.track_rates[0] = nan: non_finite"));
+    let g = RunGuard::new();
+    let cmd = format!("0..1=env PYTHONPATH={} {} {}", repo().join("python").display(), py.display(), agent.display());
+    let args = [
+        "run",
+        "fig10",
+        "--variant",
+        "cooperation",
+        "--set",
+        "duration=20",
+        "--run",
+        &g.id,
+        "--out",
+        "o",
+        "-q",
+        "--strict",
+        "--agent-command",
+        &cmd,
+    ];
+    let o = crate::util::swarm(d.path(), &args);
+    assert!(o.status.success(), "docs/agents.md smallest agent: {}", stderr(&o));
+    let s = summary(&d.path().join("o"));
+    assert_eq!(s["processes"]["agents"][0]["ticks_answered"], 51);
+    g.assert_clean();
 }

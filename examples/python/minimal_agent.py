@@ -1,7 +1,10 @@
 """The README's "Your own agent" example, whole (the tests run it): head for the target when
 it is in sensing range, stand still otherwise. Truth mode.
 
-    swarm run fig10 --agent-command 'python3 examples/python/minimal_agent.py'
+    swarm run fig10 --agent-command ".venv/bin/python examples/python/minimal_agent.py"
+
+(in a venv with `pip install iceoryx2==0.10.0 ./python`: a bare `python3` has no iceoryx2;
+docs/agents.md says more)
 """
 
 import os

@@ -138,7 +138,8 @@ impl DropReason {
 /// The first defect of a command's payload, with the field and its value as the world's log
 /// names them (`track_rates[0] = NaN`); `None` if the payload is valid.
 pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, String)> {
-    let numbered = |name: &str, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|i| format!("{name}[{i}] = {}", v[i]));
+    let numbered =
+        |name: &str, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|i| format!("{name}[{i}] = {}", v[i]));
     let non_finite = numbered("track_rates", &c.track_rates)
         .or_else(|| numbered("estimate", &c.estimate))
         .or_else(|| numbered("covariance", &c.covariance))

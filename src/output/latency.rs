@@ -20,7 +20,14 @@ pub fn write(dir: &Path, p: &Profile, summary: &RunSummary, quiet: bool) -> Resu
         .iter()
         .enumerate()
         .filter(|(_, s)| s[0].count > 0)
-        .map(|(id, s)| json!({ "id": id, "deliver": q(&s[0]), "compute": q(&s[1]), "reply": q(&s[2]) }))
+        .map(|(id, s)| {
+            let age = summary
+                .processes
+                .as_ref()
+                .and_then(|p| p.agents.iter().find(|a| a.id as usize == id))
+                .map(|a| serde_json::to_value(&a.command_age).unwrap_or(Value::Null));
+            json!({ "id": id, "deliver": q(&s[0]), "compute": q(&s[1]), "reply": q(&s[2]), "command_age_ticks": age })
+        })
         .collect();
     let doc = json!({
         "unit": "ns",
@@ -37,6 +44,7 @@ pub fn write(dir: &Path, p: &Profile, summary: &RunSummary, quiet: bool) -> Resu
         "wake": summary.processes.as_ref().map(|p| p.wake.clone()),
         "agents": summary.result.agents,
         "overall": overall,
+        "command_age_ticks": summary.processes.as_ref().map(|p| serde_json::to_value(&p.command_age).unwrap_or(Value::Null)),
         "per_agent": per_agent,
     });
     super::write_json(&dir.join("latency.json"), &doc)?;

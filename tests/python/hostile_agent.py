@@ -37,10 +37,12 @@ def garbage(tick, spec):
         return c
 
     out = [cmd(tick=tick + 1), cmd(run_token=spec.run_token ^ 0xDEAD), cmd(protocol=p.PROTOCOL_VERSION + 1)]
-    nan = cmd()
-    nan.track_rates[0] = math.nan
-    out.append(nan)
     if tick > 0:
+        # A NaN for the tick before: as an answer to this tick it would be this tick's answer
+        # (the first one counts), dropped, and the MRV would hold its last command.
+        nan = cmd(tick=tick - 1)
+        nan.track_rates[0] = math.nan
+        out.append(nan)
         out.append(cmd(tick=tick - 1))
     return out
 

@@ -361,7 +361,12 @@ impl<'a> ProcessLink<'a> {
     /// Moves the drops of this exchange into `failures`.
     pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
         for (id, r) in self.drops.drain(..) {
-            failures.push(Failure { id, kind: FailureKind::Dropped(r), detected_by: r.name(), latency: Duration::ZERO });
+            failures.push(Failure {
+                id,
+                kind: FailureKind::Dropped(r),
+                detected_by: r.name(),
+                latency: Duration::ZERO,
+            });
         }
     }
 
@@ -751,7 +756,9 @@ impl AgentLink for ProcessLink<'_> {
                     if matches!(e, LinkError::Interrupted(_)) {
                         return Err(e);
                     }
-                    tracing::warn!("agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen");
+                    tracing::warn!(
+                        "agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen"
+                    );
                     self.stats[i].ended = Some(format!("restart failed: {e}"));
                     self.dead[i] = true;
                 }
