@@ -217,3 +217,50 @@ fn planned_faults_never_target_an_agent_started_by_hand() {
     assert!(eventually(3.0, || g.processes().is_empty()));
     g.assert_clean();
 }
+
+/// A planned restart whose agent cannot come back (here: its program exits 7 at once the second
+/// time) is that MRV's death, said on stderr, and the run goes on to its end.
+#[test]
+fn a_failed_restart_is_a_death_and_the_run_goes_on() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let flag = d.path().join("started-once");
+    let script = format!(
+        "if [ -e {flag} ]; then echo 'cannot start again' >&2; exit 7; fi; touch {flag}; exec {py} {agent} --fault nan@100000",
+        flag = flag.display(),
+        py = py.display(),
+        agent = repo().join(FAULTY).display()
+    );
+    let cmd = format!("1..1=sh -c {}", shlex::try_quote(&script).unwrap());
+    let args = [
+        "run",
+        "fig10",
+        "--variant",
+        "cooperation",
+        "--set",
+        "swarm.count=3",
+        "--set",
+        "duration=40",
+        "--run",
+        &g.id,
+        "--out",
+        "out",
+        "--kill",
+        "1@10",
+        "--restart-after",
+        "4",
+        "--agent-command",
+        &cmd,
+    ];
+    let o = swarm(d.path(), &args);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("[agent 1] cannot start again"), "{err}");
+    assert!(err.contains("agent 1: tick 35: the restarted agent did not join"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
+    assert!(s["processes"]["agents"][1]["ended"].as_str().unwrap().starts_with("restart failed"), "{s}");
+    g.assert_clean();
+}
