@@ -81,6 +81,10 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
     let other = SpecReader::open(&ns, "rogue-5b", Duration::from_secs(5)).expect("open");
     let _ = other.read(&ns, Duration::from_secs(5)).expect("spec");
     assert!(matches!(AgentPorts::open(&ns, other, 5), Err(TransportError::AgentTaken { id: 5, .. })));
+    // A bare "I was refused" (event id 0) from a node that is no refused agent is not counted.
+    let stranger = ns.node("stranger").expect("node");
+    AgentPorts::notify_refused(&ns, &stranger);
+    drop(stranger);
 
     // Hellos that must be refused, then the real one.
     let mut hello = Command::default();
@@ -154,6 +158,7 @@ fn the_world_drops_and_counts_every_bad_message_and_the_result_is_unchanged() {
         assert!(got >= *n, "{reason}: sent {n}, world dropped {got} ({dropped})");
     }
     assert!(dropped["wrong_run"].as_u64().unwrap_or(0) > sent["wrong_run"], "the rogue hello was dropped too");
+    assert_eq!(s["processes"]["refused_publishers"], 0, "a stranger's refusal event is not a refusal");
 
     let mut sim = vec!["sim", "fig10", "--variant", "cooperation", "--out", "sim", "-q"];
     sim.extend(set);

@@ -110,15 +110,19 @@ pub fn run_equals_sim(
 }
 
 /// Kills the world of a running run with SIGKILL and asserts that its `agents` agents all exit
-/// within 10 s (the time is printed: about 50 ms for 40 Rust agents, 0.4 s for 40 Python ones
-/// on an idle 2-core machine), Rust agents each saying why on the world's stderr; `swarm clean` then removes what the
+/// within 2 s (the time is printed: 22-61 ms for 40 Rust or Python agents on an idle 2-core
+/// machine), Rust agents each saying why on the world's stderr; `swarm clean` then removes what the
 /// dead world left, and nothing of the run remains. `files_left`: the run's files must still be
 /// there for `swarm clean` (Rust agents leave them; the Python kit's last agent removes them).
 pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawned, agents: usize, files_left: bool) {
     let _ = Command::new("kill").args(["-9", &world.pid().to_string()]).status();
     let t = std::time::Instant::now();
     assert!(eventually(10.0, || g.processes().is_empty()), "agents outlived the world: {:?}", g.processes());
-    eprintln!("all {agents} agents gone {:.3} s after the world's SIGKILL", t.elapsed().as_secs_f64());
+    let gone = t.elapsed().as_secs_f64();
+    eprintln!("all {agents} agents gone {gone:.3} s after the world's SIGKILL");
+    // The aim is 0.5 s (measured: 25-61 ms); the bound is wide for a loaded 2-core machine, and
+    // still catches the 2.2 s of the kit that cleaned up before it exited.
+    assert!(gone < 2.0, "agents outlived their killed world by {gone:.3} s");
     let err = stderr(&world.wait());
     if files_left {
         // Rust agents write to the world's terminal themselves; a program of `--agent-command`

@@ -29,6 +29,14 @@ pub const COMMAND_BUFFER: usize = 16;
 pub const SPARE: usize = 4;
 /// Event id the world listens for beyond the MRV ids: an agent was refused as a duplicate.
 pub const EVENT_REFUSED: usize = 0;
+/// How long a refused duplicate holds its [`refused_node`] after telling the world, so that the
+/// world can see it is real (a bare notify with id 0 from anybody else is not a refusal).
+pub const REFUSAL_HOLD: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The name of the node a refused duplicate of agent `id` tells the world from.
+pub fn refused_node(id: u32) -> String {
+    format!("refused-{id}")
+}
 
 fn service_name(s: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(s).map_err(|e| iox("service name", s, e))
@@ -368,7 +376,9 @@ impl AgentPorts {
         Ok(Self { node, id, _spec: spec, sensors, wake_me, command, wake_world })
     }
 
-    /// Tells the world that a duplicate agent was refused (best effort).
+    /// Tells the world that a duplicate agent was refused (best effort). `node` must be named
+    /// [`refused_node`]: the world counts a refusal only while such a node is alive, so the
+    /// node is held for [`REFUSAL_HOLD`] after the notify.
     pub fn notify_refused(ns: &Namespace, node: &Node<Svc>) {
         let ww = ns.names().world_wake();
         if let Ok(name) = service_name(&ww)
@@ -376,6 +386,7 @@ impl AgentPorts {
             && let Ok(n) = svc.notifier_builder().create()
         {
             let _ = n.notify_with_custom_event_id(EventId::new(EVENT_REFUSED));
+            std::thread::sleep(REFUSAL_HOLD);
         }
     }
 

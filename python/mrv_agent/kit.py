@@ -387,9 +387,19 @@ class Agent:
         self._my_event = iox2.EventId.new(i + 1)
 
     def _notify_refused(self):
+        # From a node named `refused-I`, held a moment: the world counts a refusal only while
+        # such a node is alive (docs/protocol.md, "Handshake").
         try:
-            svc = self._service(f"mrv/{self.run}/world/wake").event().open()
+            node = (
+                iox2.NodeBuilder.new()
+                .config(self.cfg)
+                .name(iox2.NodeName.new(f"refused-{self.id}"))
+                .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+                .create(iox2.ServiceType.Ipc)
+            )
+            svc = node.service_builder(iox2.ServiceName.new(f"mrv/{self.run}/world/wake")).event().open()
             svc.notifier_builder().create().notify_with_custom_event_id(iox2.EventId.new(0))
+            time.sleep(0.5)
         except Exception:  # noqa: BLE001 - best effort: the world counts it if it can
             pass
 

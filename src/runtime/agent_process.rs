@@ -102,7 +102,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     let ports = match AgentPorts::open(&ns, reader, id) {
         Ok(p) => p,
         Err(e @ TransportError::AgentTaken { .. }) => {
-            if let Ok(node) = ns.node(&format!("refused-{id}")) {
+            if let Ok(node) = ns.node(&ipc::ports::refused_node(id)) {
                 AgentPorts::notify_refused(&ns, &node);
             }
             return Err(bad_input(e.to_string()));

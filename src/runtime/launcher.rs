@@ -514,6 +514,10 @@ impl Supervisor for AgentSupervisor {
         matches!(self.procs[id as usize], Proc::Remote)
     }
 
+    fn refusal_is_real(&mut self) -> bool {
+        self.ns.live_node_names().iter().any(|n| n.starts_with("refused-"))
+    }
+
     fn reap(&mut self, out: &mut Vec<(u32, String)>) {
         for (id, p) in self.procs.iter_mut().enumerate() {
             if let Proc::Child(c) = p

@@ -39,6 +39,11 @@ pub trait Supervisor {
     fn hello(&mut self, _id: u32, _pid: u32) {}
     /// Called about every 100 ms: look after helper processes (the Zenoh bridges).
     fn tend(&mut self) {}
+    /// Whether a duplicate agent that was refused is there to vouch for a refusal event (a
+    /// live node named [`ipc::ports::refused_node`]); `true` if it cannot tell.
+    fn refusal_is_real(&mut self) -> bool {
+        true
+    }
     /// Whether agent `id` runs on another host behind a Zenoh bridge: its faults travel as
     /// [`ipc::Kind::Order`] samples, and its death comes back as [`ipc::Kind::Gone`].
     fn is_remote(&self, _id: u32) -> bool {
@@ -390,14 +395,24 @@ impl<'a> ProcessLink<'a> {
         commands: &mut [Command],
     ) -> Result<bool, LinkError> {
         self.events.clear();
-        let (events, refused) = (&mut self.events, &mut self.refused);
+        let mut refusals = 0u64;
+        let events = &mut self.events;
         self.ports.wait(timeout, |e| {
             if e.as_value() == EVENT_REFUSED {
-                *refused += 1;
+                refusals += 1;
             } else if let Some(id) = mrv_of(e) {
                 events.push(id);
             }
         })?;
+        if refusals > 0 {
+            if self.sup.refusal_is_real() {
+                self.refused += refusals;
+            } else if self.cfg.announce {
+                tracing::warn!(
+                    "a refusal event (id 0) came from a process that is no refused agent; not counted"
+                );
+            }
+        }
         let woke = !self.events.is_empty();
         let mut ids = std::mem::take(&mut self.events);
         ids.sort_unstable();
