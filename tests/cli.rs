@@ -221,3 +221,50 @@ fn large_swarms_step_their_agents_on_every_thread_count_to_the_same_bytes() {
     assert_same_run(&d.path().join("t1"), &d.path().join("t2"));
     assert_same_run(&d.path().join("t1"), &d.path().join("t3"));
 }
+
+/// Truncations and byte flips of a real `run.bin`: `swarm plot` and `swarm view` either draw
+/// (exit 0, a truncation said as a warning) or refuse with exit 2 and one line naming the file;
+/// never a panic, never a debug-formatted error. Bounded: 24 cuts and 24 flips.
+#[test]
+fn damaged_recordings_get_exit_2_and_one_line_never_a_panic() {
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--set", "duration=4", "--out", "o", "-q"]);
+    let good = std::fs::read(d.path().join("o/run.bin")).expect("run.bin");
+    let n = good.len();
+    let mut damaged: Vec<(String, Vec<u8>)> = Vec::new();
+    for k in 0..24 {
+        // Dense over the header and the first frames, where the panics were, then spread out.
+        let cut = if k < 12 { 8 + k * 250 } else { (n / 12) * (k - 11) - 3 };
+        damaged.push((format!("cut at {cut}"), good[..cut.min(n - 1)].to_vec()));
+    }
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    for _ in 0..24 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let at = (x % n as u64) as usize;
+        let mut b = good.clone();
+        b[at] ^= 0xA5;
+        damaged.push((format!("byte {at} flipped"), b));
+    }
+    for (i, (what, bytes)) in damaged.iter().enumerate() {
+        let dir = d.path().join(format!("d{i}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("run.bin"), bytes).unwrap();
+        for cmd in ["plot", "view"] {
+            let o = swarm(d.path(), &[cmd, dir.to_str().unwrap()]);
+            let err = stderr(&o);
+            assert!(!err.contains("panicked"), "swarm {cmd} on a recording with {what} panicked:\n{err}");
+            match o.status.code() {
+                Some(0) => {}
+                Some(2) => {
+                    let lines: Vec<&str> = err.lines().filter(|l| !l.starts_with("warning:")).collect();
+                    assert_eq!(lines.len(), 1, "swarm {cmd}, {what}: one line expected:\n{err}");
+                    assert!(lines[0].contains("run.bin"), "swarm {cmd}, {what}: the file is named: {err}");
+                    assert!(!lines[0].contains(" { "), "swarm {cmd}, {what}: a debug-formatted error: {err}");
+                }
+                other => panic!("swarm {cmd}, {what}: exit {other:?} (0 or 2 expected):\n{err}"),
+            }
+        }
+    }
+}

@@ -13,6 +13,10 @@ use crate::recording::RecordingReader;
 fn check(dir: &Path) -> Result<()> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
     let frames = r.read_all()?;
+    if frames.is_empty() {
+        let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
+        return Err(crate::recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
+    }
     if r.truncated {
         tracing::warn!(
             "{} is truncated (the run was killed); drawing its {} whole ticks up to t = {} s",

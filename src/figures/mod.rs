@@ -50,12 +50,15 @@ pub fn load(dir: &Path) -> Result<Loaded> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
     let scenario = recorded_scenario(dir, &r)?;
     let frames = r.read_all()?;
+    if frames.is_empty() {
+        let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
+        return Err(crate::recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
+    }
     Ok(Loaded { header: r.header.clone(), scenario, frames })
 }
 
 fn recorded_scenario(dir: &Path, r: &RecordingReader) -> Result<Scenario> {
-    toml::from_str(&r.header.scenario_toml)
-        .with_context(|| format!("{}: the recorded scenario does not parse", dir.join("run.bin").display()))
+    Ok(crate::recording::recorded_scenario(&dir.join("run.bin"), &r.header)?)
 }
 
 /// The figures a recorded run asks for, from its header alone (no frames are read).

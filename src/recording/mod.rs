@@ -161,6 +161,24 @@ pub enum RecordingError {
     Version { path: PathBuf, found: u32 },
     #[error("{path}: corrupt record at byte {offset}: {message}")]
     Corrupt { path: PathBuf, offset: u64, message: String },
+    #[error("{path}: the recorded scenario does not parse (line {line} of its TOML: {message})")]
+    Scenario { path: PathBuf, line: usize, message: String },
+    #[error(
+        "{path}: no whole frame to draw (the file ends at byte {len}, within the first frame or right after the header)"
+    )]
+    Empty { path: PathBuf, len: u64 },
+}
+
+/// The scenario embedded in a recording's header; the error names the file, the line of the
+/// embedded TOML and what is wrong, in one line.
+pub fn recorded_scenario(path: &Path, header: &Header) -> Result<model::Scenario, RecordingError> {
+    toml::from_str(&header.scenario_toml).map_err(|e: toml::de::Error| RecordingError::Scenario {
+        path: path.to_path_buf(),
+        line: e
+            .span()
+            .map_or(1, |s| header.scenario_toml[..s.start.min(header.scenario_toml.len())].lines().count().max(1)),
+        message: e.message().trim().replace('\n', "; "),
+    })
 }
 
 /// Encodes records into a buffered file.

@@ -39,8 +39,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let path = dir.join("run.bin");
     let mut r = RecordingReader::open(&path)?;
     let header = r.header.clone();
-    let scenario: model::Scenario = toml::from_str(&header.scenario_toml)
-        .with_context(|| format!("{}: the recorded scenario does not parse", path.display()))?;
+    let scenario = crate::recording::recorded_scenario(&path, &header)?;
     let n = header.mrvs as usize;
     let total_frames = (header.ticks / u64::from(header.every.max(1)) + 2) as usize;
     let stride = (total_frames * n * PER_MRV).div_ceil(budget.max(1)).max(1);

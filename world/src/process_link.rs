@@ -408,9 +408,7 @@ impl<'a> ProcessLink<'a> {
             if self.sup.refusal_is_real() {
                 self.refused += refusals;
             } else if self.cfg.announce {
-                tracing::warn!(
-                    "a refusal event (id 0) came from a process that is no refused agent; not counted"
-                );
+                tracing::warn!("a refusal event (id 0) came from a process that is no refused agent; not counted");
             }
         }
         let woke = !self.events.is_empty();
