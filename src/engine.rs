@@ -24,6 +24,8 @@ pub struct InProcessLink<'a> {
     outcome: Vec<Option<FailureKind>>,
     /// The scenario's bound on a command's track rates ([`Scenario::max_track_rate`]).
     max_track_rate: f64,
+    /// Set by SIGINT or SIGTERM (`swarm sim`): the run stops at the next tick.
+    stop: Option<&'static std::sync::atomic::AtomicBool>,
 }
 
 impl<'a> InProcessLink<'a> {
@@ -40,7 +42,13 @@ impl<'a> InProcessLink<'a> {
             wanted: vec![false; n],
             outcome: vec![None; n],
             max_track_rate: scenario.max_track_rate(),
+            stop: None,
         }
+    }
+
+    /// Stops the run at the next tick once `stop` is set (the signal flag of `swarm sim`).
+    pub fn stop_on(&mut self, stop: &'static std::sync::atomic::AtomicBool) {
+        self.stop = Some(stop);
     }
 
     /// Updates refused by the filters (S not positive definite), summed over agents.
@@ -155,6 +163,10 @@ impl AgentLink for InProcessLink<'_> {
             }
         }
         Ok(None)
+    }
+
+    fn interrupted(&self) -> bool {
+        self.stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
     }
 }
 

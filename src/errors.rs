@@ -15,7 +15,25 @@ pub fn bad_input(msg: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(BadInput(msg.into()))
 }
 
+/// Every exit status `swarm` and `mrv-agent` give, with its meaning: the README's table, and
+/// the test `every_exit_code_is_documented` holds the code to it.
+pub const EXIT_CODES: [(u8, &str); 7] = [
+    (0, "done"),
+    (1, "a failure while running"),
+    (2, "bad input: a scenario, flag, CSV or recording refused, in one line naming it"),
+    (3, "--strict and an agent failed (the run folder is whole); for an agent: its world is gone"),
+    (4, "a Python kit agent whose step failed on some ticks (each held its last valid reply)"),
+    (130, "interrupted (SIGINT / SIGTERM): what was computed is written, marked complete: false"),
+    (143, "an agent ended by SIGTERM or SIGINT"),
+];
+
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    let interrupted = e
+        .chain()
+        .any(|c| c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Interrupted(_))));
+    if interrupted {
+        return 130;
+    }
     let input = e.chain().any(|c| {
         c.is::<BadInput>()
             || c.is::<ScenarioError>()

@@ -268,3 +268,78 @@ fn damaged_recordings_get_exit_2_and_one_line_never_a_panic() {
         }
     }
 }
+
+/// Every exit status the code can give is in `errors::EXIT_CODES` and in the README's table,
+/// and the table has no other.
+#[test]
+fn every_exit_code_is_documented() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let known: Vec<u8> = mrv_swarm::errors::EXIT_CODES.iter().map(|(c, _)| *c).collect();
+    let mut found = std::collections::BTreeSet::new();
+    let mut stack = vec![root.join("src")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let text = std::fs::read_to_string(&p).unwrap();
+                for part in text.split("ExitCode::from(").skip(1) {
+                    let arg = part.split(')').next().unwrap_or("");
+                    let code: u8 = match arg.trim() {
+                        "STRICT_EXIT" => 3,
+                        a => match a.parse() {
+                            Ok(c) => c,
+                            Err(_) => continue, // errors::exit_code(&e): 1, 2 or 130
+                        },
+                    };
+                    found.insert((code, p.display().to_string()));
+                }
+            }
+        }
+    }
+    let kit = std::fs::read_to_string(root.join("python/mrv_agent/kit.py")).unwrap();
+    for line in kit.lines().filter(|l| l.starts_with("EXIT_")) {
+        let code: u8 = line.split('=').nth(1).unwrap().trim().parse().unwrap();
+        found.insert((code, "python/mrv_agent/kit.py".into()));
+    }
+    for (code, file) in &found {
+        assert!(known.contains(code), "{file} exits with {code}, which errors::EXIT_CODES does not list");
+    }
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let table: Vec<u8> = readme
+        .split("Exit status (")
+        .nth(1)
+        .expect("README: the exit status table")
+        .lines()
+        .skip(4)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| l.split('|').nth(1).unwrap().trim().parse().expect("a status"))
+        .collect();
+    assert_eq!(table, known, "README's exit status table and errors::EXIT_CODES");
+}
+
+/// SIGINT or SIGTERM stops `swarm sim` at the next tick: what was computed is written, marked
+/// incomplete, and the exit status is 130.
+#[test]
+fn sim_stops_on_sigint_and_sigterm_and_writes_what_it_has() {
+    for sig in ["-INT", "-TERM"] {
+        let d = tmp();
+        let mut child = std::process::Command::new(crate::util::swarm_exe())
+            .args(["sim", "fig10", "--variant", "cooperation", "--set", "duration=1000000", "--out", "o", "-q"])
+            .current_dir(d.path())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("swarm sim");
+        let started = d.path().join("o.partial/run.bin");
+        assert!(crate::util::eventually(60.0, || started.metadata().is_ok_and(|m| m.len() > 100_000)), "never started");
+        let _ = std::process::Command::new("kill").args([sig, &child.id().to_string()]).status();
+        let t = std::time::Instant::now();
+        let status = child.wait().expect("wait");
+        eprintln!("swarm sim stopped {:.3} s after kill {sig}", t.elapsed().as_secs_f64());
+        assert_eq!(status.code(), Some(130), "kill {sig}");
+        let s = summary(&d.path().join("o"));
+        assert_eq!(s["complete"], false, "kill {sig}");
+        assert!(s["result"]["last_tick"].as_u64().unwrap() > 0);
+    }
+}

@@ -264,3 +264,22 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
     assert!(s["processes"]["agents"][1]["ended"].as_str().unwrap().starts_with("restart failed"), "{s}");
     g.assert_clean();
 }
+
+/// A program that exists but cannot run the agent (a typo in its script's path): its own words
+/// reach the terminal prefixed with its MRV, the world names the MRV and the exit, and the
+/// refused run leaves no folder behind.
+#[test]
+fn a_typo_in_the_agent_script_is_said_and_leaves_no_folder() {
+    let d = tmp();
+    let g = RunGuard::new();
+    let o = swarm(
+        d.path(),
+        &["run", "fig10", "--run", &g.id, "--out", "o", "--agent-command", "3..3=python3 ./no_such_agent.py"],
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("[agent 3] ") && err.contains("no_such_agent.py"), "{err}");
+    assert!(err.contains("agent 3 ended (exit 2) before it joined the run"), "{err}");
+    assert!(!d.path().join("o.partial").exists() && !d.path().join("o").exists(), "a refused run left a folder");
+    g.assert_clean();
+}

@@ -30,6 +30,27 @@ pub fn run_all(
     let started = Instant::now();
     let target = out.out.clone().unwrap_or_else(|| default_out(&loaded.base));
     let dir = OutputDir::prepare(&target)?;
+    let result = write_runs(loaded, out, engine, &dir, started, &mut run_one);
+    if result.is_err() {
+        dir.discard_if_empty();
+    }
+    let complete = result?;
+    let final_dir = dir.commit()?;
+    if !out.quiet {
+        println!("wrote {}{}", final_dir.display(), if complete { "" } else { " (incomplete: interrupted)" });
+    }
+    Ok((final_dir, complete))
+}
+
+/// The runs of [`run_all`] into `dir`; whether they all completed.
+fn write_runs(
+    loaded: &Loaded,
+    out: &OutputArgs,
+    engine: &str,
+    dir: &OutputDir,
+    started: Instant,
+    run_one: &mut impl FnMut(&Scenario, Option<&str>, &Path) -> Result<RunSummary>,
+) -> Result<bool> {
     let mut complete = true;
     if !loaded.has_variants() {
         let (variant, s) = &loaded.runs[0];
@@ -82,11 +103,7 @@ pub fn run_all(
             }
         }
     }
-    let final_dir = dir.commit()?;
-    if !out.quiet {
-        println!("wrote {}{}", final_dir.display(), if complete { "" } else { " (incomplete: interrupted)" });
-    }
-    Ok((final_dir, complete))
+    Ok(complete)
 }
 
 fn figures(dir: &Path, swarm_figures: bool, quiet: bool) {

@@ -15,6 +15,9 @@ use crate::output::foxglove::FoxgloveRequest;
 use crate::output::writer::{RunMeta, RunWriter};
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
+    // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
+    // incomplete, and the exit status is 130.
+    let stop = crate::runtime::signals::install();
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv
@@ -34,6 +37,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         let mut world = World::new(s, &ic);
         world.set_parallel_sensing(ic.mrvs.len() >= crate::engine::PARALLEL_MIN_AGENTS);
         let mut link = InProcessLink::new(s, &ic);
+        link.stop_on(stop);
         let meta = RunMeta {
             scenario: s.name.clone(),
             variant: variant.map(String::from),

@@ -66,6 +66,20 @@ impl OutputDir {
         &self.final_path
     }
 
+    /// A run refused before it wrote anything leaves nothing behind: removes `<path>.partial/`
+    /// when no file in it (variant sub-folders included) holds a byte.
+    pub fn discard_if_empty(&self) {
+        fn empty(d: &Path) -> bool {
+            std::fs::read_dir(d).into_iter().flatten().flatten().all(|e| {
+                let p = e.path();
+                if p.is_dir() { empty(&p) } else { p.metadata().is_ok_and(|m| m.len() == 0) }
+            })
+        }
+        if empty(&self.work) {
+            let _ = std::fs::remove_dir_all(&self.work);
+        }
+    }
+
     /// Moves the finished folder into place (replacing an earlier output).
     pub fn commit(self) -> Result<PathBuf> {
         if self.final_path.exists() {
