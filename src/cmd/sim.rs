@@ -24,8 +24,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         .iter()
         .map(|s| parse_freeze("--freeze-mrv", s).map(|f| ("--freeze-mrv".to_string(), f)))
         .collect::<Result<_, _>>()?;
-    // Check the fault plan against every run before anything is written.
+    // Check the fault plan and the memory against every run before anything is written.
     for (_, s) in &loaded.runs {
+        crate::runtime::limits::check_sim_memory(s.mrv_count())?;
         resolve(&specs, args.restart_after, s, &InitialConditions::generate(s))?;
     }
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
@@ -46,8 +47,54 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
         foxglove.attach(&mut writer, dir, s, true)?;
-        let end = run_lockstep(&mut world, s.ticks(), &mut link, &plan, &mut writer)?;
-        writer.finish(&world, end, None)
+        let label = variant.unwrap_or(&s.name).to_string();
+        let mut shown = Progress::new(&mut writer, s.ticks(), ic.mrvs.len(), &label, args.output.quiet);
+        let end = run_lockstep(&mut world, s.ticks(), &mut link, &plan, &mut shown);
+        shown.bar.finish_and_clear();
+        writer.finish(&world, end?, None)
     })?;
     Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+}
+
+/// The run's writer, and a progress bar on a terminal for runs long enough to wait for (ticks,
+/// rate, ETA), as `swarm mc` has.
+struct Progress<'w> {
+    writer: &'w mut RunWriter,
+    bar: indicatif::ProgressBar,
+}
+
+/// Runs of fewer agent-ticks than this end before a bar would help (about a second).
+const PROGRESS_MIN_AGENT_TICKS: u64 = 2_000_000;
+
+impl<'w> Progress<'w> {
+    fn new(writer: &'w mut RunWriter, ticks: u64, mrvs: usize, label: &str, quiet: bool) -> Self {
+        let long = ticks.saturating_mul(mrvs as u64) >= PROGRESS_MIN_AGENT_TICKS;
+        let bar = if quiet || !long {
+            indicatif::ProgressBar::hidden()
+        } else {
+            // Drawn only when stderr is a terminal.
+            indicatif::ProgressBar::with_draw_target(Some(ticks + 1), indicatif::ProgressDrawTarget::stderr())
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} {bar:30} tick {pos}/{len}  {per_sec}  {elapsed_precise} elapsed, ETA {eta_precise}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(format!("{label}: {mrvs} MRVs"));
+        Self { writer, bar }
+    }
+}
+
+impl world::TickSink for Progress<'_> {
+    fn record(&mut self, view: &world::TickView<'_>) -> Result<(), world::LinkError> {
+        if view.tick % 8 == 0 {
+            self.bar.set_position(view.tick + 1);
+        }
+        world::TickSink::record(self.writer, view)
+    }
+
+    fn event(&mut self, event: &world::Event) -> Result<(), world::LinkError> {
+        world::TickSink::event(self.writer, event)
+    }
 }

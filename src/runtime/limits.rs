@@ -39,6 +39,26 @@ pub struct Limits {
     pub mem_available_kib: u64,
 }
 
+/// Memory of one MRV in the in-process engine (world state, samples, agent, writer), KiB:
+/// measured as peak RSS / N at N = 40,000 (239 MB) and 10,000 (67 MB), rounded up.
+pub const SIM_KIB_PER_MRV: u64 = 6;
+
+/// Refuses an in-process run of `n` MRVs that this machine's available memory cannot hold
+/// (with the estimate and the limit), before anything is written.
+pub fn check_sim_memory(n: usize) -> Result<(), anyhow::Error> {
+    let Some(avail) = mem_available_kib() else { return Ok(()) };
+    let need = n as u64 * SIM_KIB_PER_MRV;
+    if need > avail {
+        return Err(bad_input(format!(
+            "swarm.count: {n} MRVs need about {} MiB in one process ({SIM_KIB_PER_MRV} KiB each), and this machine has {} MiB available; at most {} MRVs fit",
+            need / 1024,
+            avail / 1024,
+            avail / SIM_KIB_PER_MRV
+        )));
+    }
+    Ok(())
+}
+
 /// The largest N and the limit that sets it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ceiling {
