@@ -343,3 +343,62 @@ fn sim_stops_on_sigint_and_sigterm_and_writes_what_it_has() {
         assert!(s["result"]["last_tick"].as_u64().unwrap() > 0);
     }
 }
+
+/// A small tmpfs mounted for one test (needs root, as CI has); unmounted on drop.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(at: &Path, size: &str) -> Option<Self> {
+        std::fs::create_dir_all(at).ok()?;
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| Self(at.to_path_buf()))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// A full disk: `swarm plot` and `swarm view` say which file and why in one line, exit 1, and
+/// leave no 0-byte or half figure or page under its real name.
+#[test]
+fn a_full_disk_is_one_line_and_leaves_no_half_file() {
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig8", "--variant", "repulsion", "--out", "o", "-q"]);
+    let Some(disk) = SmallDisk::mount(&d.path().join("small"), "600k") else {
+        assert!(std::env::var("CI").is_err(), "CI runs as root and can mount a tmpfs");
+        eprintln!("skipped: mounting a tmpfs needs root");
+        return;
+    };
+    let run = disk.0.join("o");
+    std::fs::create_dir_all(&run).unwrap();
+    for f in ["run.bin", "summary.json", "events.csv"] {
+        std::fs::copy(d.path().join("o").join(f), run.join(f)).unwrap();
+    }
+    // Fill the rest but 16 KiB: neither the figure (55 KB) nor the page fits.
+    let free = nix::sys::statvfs::statvfs(&disk.0).map(|s| s.blocks_available() * s.fragment_size()).unwrap();
+    std::fs::write(disk.0.join("fill"), vec![0u8; (free as usize).saturating_sub(16 * 1024)]).unwrap();
+    for (cmd, file) in [("plot", "fig8.png"), ("view", "view.html")] {
+        let o = swarm(d.path(), &[cmd, run.to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "swarm {cmd}: {err}");
+        assert_eq!(err.lines().count(), 1, "swarm {cmd}: one line:\n{err}");
+        assert!(err.contains(file) && err.contains("No space left on device"), "swarm {cmd}: {err}");
+        assert_eq!(err.matches("No space left").count(), 1, "the cause once: {err}");
+        let left: Vec<String> = std::fs::read_dir(&run)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(file.split('.').next().unwrap()))
+            .collect();
+        assert!(left.is_empty(), "swarm {cmd} left {left:?}");
+    }
+    drop(disk);
+}

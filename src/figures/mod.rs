@@ -22,7 +22,7 @@ pub mod separation;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use model::Scenario;
 use model::scenario::{ControlLaw, Measurement};
@@ -124,17 +124,16 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for name in wanted(&run.scenario) {
         let path = dir.join(format!("{name}.png"));
-        let drawn = match name.as_str() {
-            "fig2" => estimation::fig2(&run, &path).map(|_| true),
-            "fig3" => estimation::fig3(&run, &path).map(|_| true),
-            "fig4" => estimation::fig4(&run, &path).map(|_| true),
-            "search" => paths::search(&run, &path).map(|_| true),
-            "separation" => separation::separation(&run, &path).map(|_| true),
-            "hypotheses" => hypotheses::hypotheses(&run, &path).map(|_| true),
-            n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, &path).map(|_| true),
+        let drawn = whole_or_none(&path, |tmp| match name.as_str() {
+            "fig2" => estimation::fig2(&run, tmp).map(|_| true),
+            "fig3" => estimation::fig3(&run, tmp).map(|_| true),
+            "fig4" => estimation::fig4(&run, tmp).map(|_| true),
+            "search" => paths::search(&run, tmp).map(|_| true),
+            "separation" => separation::separation(&run, tmp).map(|_| true),
+            "hypotheses" => hypotheses::hypotheses(&run, tmp).map(|_| true),
+            n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, tmp).map(|_| true),
             _ => Ok(false),
-        }
-        .with_context(|| format!("drawing {}", path.display()))?;
+        })?;
         if drawn {
             out.push(path);
         }
@@ -164,10 +163,56 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
             continue;
         }
         let path = dir.join(format!("{name}.png"));
-        paths::draw(&name, &with, without.as_ref(), &path).with_context(|| format!("drawing {}", path.display()))?;
+        whole_or_none(&path, |tmp| paths::draw(&name, &with, without.as_ref(), tmp).map(|_| true))?;
         out.push(path);
     }
     Ok(out)
+}
+
+/// Draws into a temporary name beside `path` and renames it into place when whole, so that a
+/// full disk or a read-only folder never leaves a 0-byte or half figure under its real name.
+/// The error names the figure and the cause once.
+fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
+    let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // plotters picks the format from the extension: the temporary name keeps `.png`.
+    let tmp = path.with_file_name(format!(".{name}.partial.png"));
+    let drawn = draw(&tmp).and_then(|drawn| {
+        if drawn {
+            std::fs::rename(&tmp, path).map_err(anyhow::Error::from)?;
+        }
+        Ok(drawn)
+    });
+    if drawn.is_err() || !matches!(drawn, Ok(true)) {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    drawn.map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))
+}
+
+/// The innermost cause of an error, once (a chain that repeats its cause prints it once).
+fn one_cause(e: &anyhow::Error) -> String {
+    let mut seen: Vec<String> = Vec::new();
+    for c in e.chain() {
+        let t = plain(&c.to_string());
+        if !seen.iter().any(|s| s.contains(&t) || t.contains(s.as_str())) {
+            seen.push(t);
+        }
+    }
+    seen.join(": ")
+}
+
+/// plotters reports an I/O failure in debug form (`ImageError(IoError(Custom { … error: "No
+/// space left on device (os error 28)" }))`): the quoted cause, or the words before the debug.
+fn plain(text: &str) -> String {
+    if let Some(i) = text.find("error: \"") {
+        let rest = &text[i + 8..];
+        if let Some(j) = rest.find('"') {
+            return rest[..j].to_string();
+        }
+    }
+    if text.contains('{') || text.contains("Error(") {
+        return text.split(['(', '{']).next().unwrap_or(text).trim().trim_end_matches(':').to_string();
+    }
+    text.to_string()
 }
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde_json::json;
 
 use crate::errors::bad_input;
@@ -178,7 +178,12 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
     let payload = serde_json::to_string(&data)?.replace('<', "\\u003c");
     let html = fill(TEMPLATE, &[("__TITLE__", &html_text(&title)), ("__DATA__", &payload)]);
     let out = dir.join("view.html");
-    std::fs::write(&out, html).with_context(|| format!("writing {}", out.display()))?;
+    // Whole or nothing under the real name: a full disk leaves no 0-byte view.html.
+    let tmp = dir.join(".view.html.partial");
+    if let Err(e) = std::fs::write(&tmp, html).and_then(|()| std::fs::rename(&tmp, &out)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(anyhow::anyhow!("writing {}: {e}", out.display()));
+    }
     Ok(out)
 }
 
