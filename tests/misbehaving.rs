@@ -17,9 +17,18 @@ fn repo() -> &'static Path {
 
 /// `swarm run fig10 (cooperation, 3 MRVs, `duration` s)` with MRV 1 run by the faulty agent.
 fn run_faulty(py: &Path, fault: &str, flags: &[&str], duration: &str) -> (std::process::Output, tempfile::TempDir) {
-    let d = tmp();
-    let g = RunGuard::new();
     let cmd = format!("1..1={} {} --fault {fault}", py.display(), repo().join(FAULTY).display());
+    run_mrv1(tmp(), &cmd, flags, duration)
+}
+
+/// The same run in `d` with MRV 1 run by `--agent-command` value `cmd`; the run is cleaned up.
+fn run_mrv1(
+    d: tempfile::TempDir,
+    cmd: &str,
+    flags: &[&str],
+    duration: &str,
+) -> (std::process::Output, tempfile::TempDir) {
+    let g = RunGuard::new();
     let duration = format!("duration={duration}");
     let mut args = vec![
         "run",
@@ -35,7 +44,7 @@ fn run_faulty(py: &Path, fault: &str, flags: &[&str], duration: &str) -> (std::p
         "--out",
         "out",
         "--agent-command",
-        &cmd,
+        cmd,
     ];
     args.extend_from_slice(flags);
     let o = swarm(d.path(), &args);
@@ -224,7 +233,6 @@ fn planned_faults_never_target_an_agent_started_by_hand() {
 fn a_failed_restart_is_a_death_and_the_run_goes_on() {
     let Some(py) = python() else { return };
     let d = tmp();
-    let g = RunGuard::new();
     let flag = d.path().join("started-once");
     let script = format!(
         "if [ -e {flag} ]; then echo 'cannot start again' >&2; exit 7; fi; touch {flag}; exec {py} {agent} --fault nan@100000",
@@ -233,27 +241,7 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
         agent = repo().join(FAULTY).display()
     );
     let cmd = format!("1..1=sh -c {}", shlex::try_quote(&script).unwrap());
-    let args = [
-        "run",
-        "fig10",
-        "--variant",
-        "cooperation",
-        "--set",
-        "swarm.count=3",
-        "--set",
-        "duration=40",
-        "--run",
-        &g.id,
-        "--out",
-        "out",
-        "--kill",
-        "1@10",
-        "--restart-after",
-        "4",
-        "--agent-command",
-        &cmd,
-    ];
-    let o = swarm(d.path(), &args);
+    let (o, d) = run_mrv1(d, &cmd, &["--kill", "1@10", "--restart-after", "4"], "40");
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("[agent 1] cannot start again"), "{err}");
@@ -262,7 +250,6 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
     assert_eq!(s["complete"], true);
     assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
     assert!(s["processes"]["agents"][1]["ended"].as_str().unwrap().starts_with("restart failed"), "{s}");
-    g.assert_clean();
 }
 
 /// A program that exists but cannot run the agent (a typo in its script's path): its own words

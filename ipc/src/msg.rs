@@ -222,6 +222,15 @@ impl SensorSample {
         s
     }
 
+    /// World → an agent whose MRV stands frozen because the agent fell silent: a sample of
+    /// time `time` with nothing sensed (no flag, no neighbour); the world stamps the rest.
+    pub fn blank(time: f64) -> Self {
+        let mut s = Self::default();
+        s.header = Header { sender: WORLD_ID, kind: Kind::Sensors as u32, ..Header::default() };
+        s.time = time;
+        s
+    }
+
     #[inline]
     pub fn has(&self, flag: u32) -> bool {
         self.flags & flag != 0

@@ -453,7 +453,7 @@ class Agent:
         self.ticks = self.ignored = self.errors = 0
         max_rate = spec.max_track_rate
         held = Reply(mode=p.Mode.STOPPED)  # before any valid reply: stand still
-        said = set()
+        said = {}
         while True:
             sample = receive()
             while sample is not None:
@@ -584,8 +584,9 @@ class StepFailed(Exception):
 
 
 def _say_error(mrv, tick, e, said):
-    """The first error of each kind in full (a traceback for an exception), later ones in one
-    line each for the first ten, then silence (the count comes at the end)."""
+    """The first ten errors of each kind in one line each (the first exception of a kind with
+    its traceback), then silence for that kind (the count comes at the end). ``said`` counts
+    the errors of each kind."""
     import traceback
 
     if isinstance(e, ReplyError):
@@ -594,10 +595,12 @@ def _say_error(mrv, tick, e, said):
     else:
         key = type(e).__name__
         text = f"MRV {mrv}, tick {tick}: step raised {type(e).__name__}: {e}"
-    first = key not in said
-    said.add(key)
-    if len(said) > 10 and not first:
+    said[key] = said.get(key, 0) + 1
+    first = said[key] == 1
+    if said[key] > 10:
         return
+    if said[key] == 10:
+        text += " (the last line of this kind; all are counted)"
     _log(f"agent {mrv}", f"{text}; holding the last valid reply")
     if first and not isinstance(e, ReplyError):
         traceback.print_exception(e, file=sys.stderr)

@@ -39,8 +39,8 @@ pub struct Limits {
     pub mem_available_kib: u64,
 }
 
-/// Memory of one MRV in the in-process engine (world state, samples, agent, writer), KiB:
-/// measured as peak RSS / N at N = 40,000 (239 MB) and 10,000 (67 MB), rounded up.
+/// Memory of one MRV in the in-process engine (world state, samples, agent, writer), KiB: the
+/// slope of peak RSS between N = 10,000 (66,960 KiB) and 40,000 (238,844 KiB), 5.7, rounded up.
 pub const SIM_KIB_PER_MRV: u64 = 6;
 
 /// Refuses an in-process run of `n` MRVs that this machine's available memory cannot hold

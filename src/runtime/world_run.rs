@@ -261,7 +261,7 @@ pub fn run_world(
                 run_realtime(&mut world, s.ticks(), &mut link, plan, &mut herald, period, opts.deadline, &mut rt)
             }
         };
-        let tally = herald.tally();
+        let tally = herald.into_tally();
         let end = match end {
             Ok(e) => e,
             Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
@@ -275,11 +275,12 @@ pub fn run_world(
         let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
         dropped.retain(|_, c| *c > 0);
         let refused = link.refused;
+        let link_dropped = std::mem::take(&mut link.dropped);
         let stats = link.stats.clone();
         let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
         drop(link);
         if opts.announce && !opts.quiet {
-            tracing::info!("{}", tally.closing_line(&dropped, late_applied));
+            tracing::info!("{}", tally.closing_line(&link_dropped, late_applied));
         }
         let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
         // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
@@ -418,7 +419,7 @@ impl Tally {
         self.died + self.silent + self.faulty + self.dropped
     }
 
-    fn closing_line(&self, dropped: &BTreeMap<String, u64>, late: u64) -> String {
+    fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64) -> String {
         let mut parts = Vec::new();
         let mut say = |n: u64, what: &str| {
             if n > 0 {
@@ -431,20 +432,16 @@ impl Tally {
         say(self.faulty, "frozen as faulty");
         say(self.planned, if self.planned == 1 { "planned fault" } else { "planned faults" });
         say(late, if late == 1 { "late command applied" } else { "late commands applied" });
-        let own: Vec<String> = dropped
-            .iter()
-            .filter(|(r, _)| ipc::DropReason::ALL.iter().any(|d| d.name() == r.as_str() && d.is_payload()))
-            .map(|(r, c)| format!("{r} {c}"))
-            .collect();
+        let (own, other): (Vec<String>, Vec<String>) = {
+            let (own, other): (Vec<_>, Vec<_>) =
+                dropped.iter().filter(|(_, c)| **c > 0).partition(|(r, _)| r.is_payload());
+            let words = |v: Vec<(&ipc::DropReason, &u64)>| v.iter().map(|(r, c)| format!("{} {c}", r.name())).collect();
+            (words(own), words(other))
+        };
         if self.dropped > 0 {
             let s = if self.dropped == 1 { "" } else { "s" };
             parts.push(format!("{} answer{s} dropped ({})", self.dropped, own.join(", ")));
         }
-        let other: Vec<String> = dropped
-            .iter()
-            .filter(|(r, _)| !ipc::DropReason::ALL.iter().any(|d| d.name() == r.as_str() && d.is_payload()))
-            .map(|(r, c)| format!("{r} {c}"))
-            .collect();
         if !other.is_empty() {
             parts.push(format!("messages dropped unread ({})", other.join(", ")));
         }
@@ -461,8 +458,8 @@ impl<'w> Herald<'w> {
         Self { writer, tally: Tally { stopped: vec![false; n], ..Tally::default() }, dt, announce }
     }
 
-    fn tally(&self) -> Tally {
-        self.tally.clone()
+    fn into_tally(self) -> Tally {
+        self.tally
     }
 }
 

@@ -122,8 +122,6 @@ pub struct ProcessLink<'a> {
     /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
     /// through exactly the backlog its in-process twin does).
     planned_stop: Vec<bool>,
-    /// Frozen for good after `faults.max_consecutive_drops` ([`AgentLink::retire`]).
-    retired: Vec<bool>,
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
     drops: Vec<(u32, DropReason)>,
     /// Drop reasons already said on stderr, per agent (a bit per [`DropReason`]).
@@ -140,11 +138,6 @@ pub struct ProcessLink<'a> {
     last_tend: Instant,
     answered_now: usize,
     last_progress: Instant,
-}
-
-/// Why `c` would be dropped against `e`, if it would.
-fn drop_detail_if_invalid(c: &Command, e: &CommandExpectation) -> Option<DropReason> {
-    validate_command(c, e).err()
 }
 
 /// How often the run spec is offered to late joiners during the run.
@@ -170,7 +163,6 @@ impl<'a> ProcessLink<'a> {
             gone: vec![false; n],
             revived: Vec::new(),
             planned_stop: vec![false; n],
-            retired: vec![false; n],
             drops: Vec::new(),
             said: vec![0; n],
             arrived: vec![false; n],
@@ -260,17 +252,13 @@ impl<'a> ProcessLink<'a> {
         match validate_command(c, &self.expectation(id, tick)) {
             Ok(()) if self.waiting[i] => {
                 commands[i] = *c;
-                self.waiting[i] = false;
-                self.answered_now += 1;
-                self.last_progress = Instant::now();
+                self.answered(i);
                 self.stats[i].answered += 1;
-                self.stats[i].last_seen = Some(Instant::now());
-                self.arrived[i] = true;
                 if let Some(p) = self.profile.as_mut() {
                     p.command(id, c, monotonic_ns());
                 }
             }
-            Ok(()) if self.silent[i] && !self.retired[i] => {
+            Ok(()) if self.silent[i] => {
                 // The answer to a sample sent while its MRV stood frozen: it is back.
                 self.stats[i].answered += 1;
                 self.stats[i].last_seen = Some(Instant::now());
@@ -280,19 +268,17 @@ impl<'a> ProcessLink<'a> {
             Ok(()) => self.drop_reason(DropReason::StaleTick),
             Err(DropReason::StaleTick) if h.run_token == self.cfg.run_token && h.sender == id => {
                 // Late, but is it a command of this agent at all? Only a valid one counts.
-                let mut then = self.expectation(id, h.tick);
-                then.tick = h.tick;
-                match drop_detail_if_invalid(c, &then) {
-                    Some(r) => {
+                match validate_command(c, &self.expectation(id, h.tick)) {
+                    Err(r) => {
                         self.drop_reason(r);
                         if r.is_payload() {
                             self.say_drop(id, tick, c);
                         }
                     }
-                    None => {
+                    Ok(()) => {
                         self.stats[i].late += 1;
                         self.stats[i].last_seen = Some(Instant::now());
-                        if self.cfg.realtime_period.is_some() && !self.silent[i] && !self.retired[i] {
+                        if self.cfg.realtime_period.is_some() && !self.silent[i] {
                             // Real time: a robot executes the newest command it has.
                             if h.tick >= commands[i].header.tick {
                                 commands[i] = *c;
@@ -302,7 +288,7 @@ impl<'a> ProcessLink<'a> {
                         } else {
                             self.drop_reason(DropReason::StaleTick);
                         }
-                        if self.silent[i] && !self.retired[i] {
+                        if self.silent[i] {
                             self.silent[i] = false;
                             self.revived.push(id);
                         }
@@ -311,12 +297,8 @@ impl<'a> ProcessLink<'a> {
             }
             Err(r) if r.is_payload() && self.waiting[i] => {
                 // It answered, and what it said is unusable: its MRV holds its last valid command.
-                self.waiting[i] = false;
-                self.answered_now += 1;
-                self.last_progress = Instant::now();
+                self.answered(i);
                 self.stats[i].dropped += 1;
-                self.stats[i].last_seen = Some(Instant::now());
-                self.arrived[i] = true;
                 self.drop_reason(r);
                 self.drops.push((id, r));
                 self.say_drop(id, tick, c);
@@ -328,6 +310,15 @@ impl<'a> ProcessLink<'a> {
                 }
             }
         }
+    }
+
+    /// Agent `i` answered the tick the world waits for (with a valid or a dropped command).
+    fn answered(&mut self, i: usize) {
+        self.waiting[i] = false;
+        self.answered_now += 1;
+        self.last_progress = Instant::now();
+        self.stats[i].last_seen = Some(self.last_progress);
+        self.arrived[i] = true;
     }
 
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
@@ -489,15 +480,10 @@ impl<'a> ProcessLink<'a> {
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
-        let answer_wakes_world = !self.cfg.wake.polls() && self.cfg.realtime_period.is_none();
+        let wake_after =
+            if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() { ipc::WORLD_ID } else { ipc::NO_WAKE };
         for &id in to {
-            let mut s = samples[id as usize];
-            s.header.run_token = self.cfg.run_token;
-            s.header.protocol = self.cfg.protocol;
-            s.header.tick = tick;
-            s.header.sent_ns = monotonic_ns();
-            s.wake_after = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
-            s.recipient = id;
+            let s = self.stamped(samples[id as usize], id, tick, wake_after);
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
             }
@@ -506,28 +492,17 @@ impl<'a> ProcessLink<'a> {
         }
         // An agent whose MRV stands frozen because it fell silent still gets a sample each tick
         // (nothing sensed: the MRV does not move), so that one that skipped a tick can answer
-        // and come back; one stopped by the plan, retired or dead gets none.
-        let mut blank = SensorSample::default();
+        // and come back; one stopped by the plan or dead gets none.
+        let wake_blank = self.agents_may_block();
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
-            if !(self.silent[i] && self.joined[i]) || self.planned_stop[i] || self.retired[i] || self.dead[i] {
-                continue;
-            }
-            blank.header = ipc::Header {
-                run_token: self.cfg.run_token,
-                protocol: self.cfg.protocol,
-                _reserved: 0,
-                tick,
-                sender: ipc::WORLD_ID,
-                kind: Kind::Sensors as u32,
-                sent_ns: monotonic_ns(),
-            };
-            blank.time = tick as f64 * self.cfg.dt;
-            blank.wake_after = if answer_wakes_world { ipc::WORLD_ID } else { ipc::NO_WAKE };
-            blank.recipient = id;
-            self.ports.publish_sensors(id, &blank)?;
-            if self.agents_may_block() {
-                self.ports.wake(id)?;
+            if self.silent[i] && self.joined[i] && !self.planned_stop[i] && !self.dead[i] {
+                let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
+                let s = self.stamped(blank, id, tick, wake_after);
+                self.ports.publish_sensors(id, &s)?;
+                if wake_blank {
+                    self.ports.wake(id)?;
+                }
             }
         }
         // Only now, with every sample in place, wake them (measured faster than waking each as
@@ -540,6 +515,18 @@ impl<'a> ProcessLink<'a> {
         self.answered_now = 0;
         self.last_progress = Instant::now();
         Ok(())
+    }
+
+    /// Sample `s` of tick `tick` addressed to agent `id`, stamped with the run's token, protocol
+    /// and the send time.
+    fn stamped(&self, mut s: SensorSample, id: u32, tick: u64, wake_after: u32) -> SensorSample {
+        s.header.run_token = self.cfg.run_token;
+        s.header.protocol = self.cfg.protocol;
+        s.header.tick = tick;
+        s.header.sent_ns = monotonic_ns();
+        s.wake_after = wake_after;
+        s.recipient = id;
+        s
     }
 
     /// Whether agents may be blocked when a tick's samples go out, so must be woken. Polling
@@ -757,7 +744,6 @@ impl AgentLink for ProcessLink<'_> {
             FaultAction::Stop => {}
             FaultAction::Continue => self.silent[i] = false,
             FaultAction::Restart => {
-                self.retired[i] = false;
                 self.dead[i] = false;
                 self.gone[i] = false;
                 self.joined[i] = false;
@@ -780,15 +766,13 @@ impl AgentLink for ProcessLink<'_> {
         Ok(latency)
     }
 
-    fn retire(&mut self, id: u32) {
-        let i = id as usize;
-        self.retired[i] = true;
-        self.silent[i] = false;
-        self.waiting[i] = false;
+    fn retire(&mut self, id: u32, in_row: u32) {
+        // Not silent: it gets no samples and is never revived.
+        self.silent[id as usize] = false;
+        self.waiting[id as usize] = false;
         if self.cfg.announce {
             tracing::warn!(
-                "agent {id}: frozen for the rest of the run: {} dropped answers in a row (faults.max_consecutive_drops)",
-                self.stats[i].dropped.min(u64::MAX)
+                "agent {id}: frozen for the rest of the run: {in_row} dropped answers in a row (faults.max_consecutive_drops)"
             );
         }
     }

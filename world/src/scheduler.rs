@@ -78,9 +78,9 @@ pub trait AgentLink {
         false
     }
 
-    /// Agent `id` sent `faults.max_consecutive_drops` unusable answers in a row: its MRV is
-    /// frozen for the rest of the run, and the link stops asking it.
-    fn retire(&mut self, _id: u32) {}
+    /// Agent `id` sent `in_row` (`faults.max_consecutive_drops`) unusable answers in a row: its
+    /// MRV is frozen for the rest of the run, and the link stops asking it.
+    fn retire(&mut self, _id: u32, _in_row: u32) {}
 }
 
 /// One entry of `events.csv`.
@@ -162,8 +162,9 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     let mut revived = Vec::new();
     let mut next = 0usize;
     let max_drops = world.max_consecutive_drops();
-    let mut drops_in_row = vec![0u32; n];
-    let mut dropped_now = vec![false; n];
+    // Per MRV: dropped answers in a row, and the tick of the last one (a drop that does not
+    // follow one at the tick before starts a new row: no per-tick reset pass).
+    let mut drops_in_row = vec![(0u32, u64::MAX); n];
 
     for k in 0..=ticks {
         if link.interrupted() {
@@ -207,8 +208,10 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 // A robot executes the newest valid command it has: the last one, whose own
                 // tick stays in its header (so its age shows).
                 commands[i] = last[i];
-                dropped_now[i] = true;
-                drops_in_row[i] += 1;
+                let (row, at) = &mut drops_in_row[i];
+                *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
+                *at = k;
+                let row = *row;
                 sink.event(&Event {
                     tick: k,
                     time,
@@ -217,9 +220,9 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                     detected_by: reason.name(),
                     latency: None,
                 })?;
-                if max_drops > 0 && drops_in_row[i] >= max_drops {
+                if max_drops > 0 && row >= max_drops {
                     world.freeze(i);
-                    link.retire(f.id);
+                    link.retire(f.id, row);
                     sink.event(&Event {
                         tick: k,
                         time,
@@ -234,7 +237,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             world.freeze(i);
             let fault = match f.kind {
                 FailureKind::Died => "died",
-                _ => "silent",
+                FailureKind::Silent | FailureKind::Dropped(_) => "silent",
             };
             sink.event(&Event {
                 tick: k,
@@ -248,12 +251,6 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 && let Some(r) = plan.restart_after_ticks
             {
                 pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
-            }
-        }
-        for &id in &to {
-            let i = id as usize;
-            if !std::mem::take(&mut dropped_now[i]) {
-                drops_in_row[i] = 0;
             }
         }
         for i in 0..n {
