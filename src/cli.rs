@@ -386,9 +386,9 @@ pub struct ExportArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct CleanArgs {
-    /// Only this run id (default: every mrv-swarm run whose processes are gone).
+    /// Only this run id (repeatable; default: every mrv-swarm run whose processes are gone).
     #[arg(long)]
-    pub run: Option<String>,
+    pub run: Vec<String>,
 }
 
 #[cfg(test)]

@@ -200,9 +200,17 @@ pub fn simulate(
 }
 
 /// Runs `s` in-process from the initial conditions its seed generates, without faults, handing
-/// every tick to `on_tick`; returns the final world. What studies, Monte Carlo and benches run.
+/// every tick to `on_tick`; returns the final world. What studies, Monte Carlo and benches run:
+/// SIGINT / SIGTERM ends it at the next tick with [`LinkError::Interrupted`] (a part of a run
+/// is no sample).
 pub fn simulate_ticks(s: &Scenario, on_tick: impl FnMut(&world::TickView<'_>)) -> Result<world::World, LinkError> {
     let ic = InitialConditions::generate(s);
-    let (w, _) = simulate(s, &ic, &world::FaultPlan::default(), &mut FnSink(on_tick))?;
-    Ok(w)
+    let mut w = world::World::new(s, &ic);
+    w.set_parallel_sensing(ic.mrvs.len() >= PARALLEL_MIN_AGENTS);
+    let mut link = InProcessLink::new(s, &ic);
+    link.stop_on(crate::runtime::signals::flag());
+    match world::run_lockstep(&mut w, s.ticks(), &mut link, &world::FaultPlan::default(), &mut FnSink(on_tick))? {
+        world::RunEnd::Completed => Ok(w),
+        world::RunEnd::Interrupted { .. } => Err(LinkError::Interrupted("running in-process")),
+    }
 }

@@ -10,6 +10,17 @@ use world::FaultPlanError;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
+/// SIGINT or SIGTERM stopped the work at `{0}`; what was whole is written (exit 130).
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted while {0}")]
+pub struct Interrupted(pub String);
+
+impl Interrupted {
+    pub fn at(what: impl Into<String>) -> anyhow::Error {
+        anyhow::Error::new(Self(what.into()))
+    }
+}
+
 /// Shorthand for refusing input.
 pub fn bad_input(msg: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(BadInput(msg.into()))
@@ -23,14 +34,17 @@ pub const EXIT_CODES: [(u8, &str); 7] = [
     (2, "bad input: a scenario, flag, CSV or recording refused, in one line naming it"),
     (3, "--strict and an agent failed (the run folder is whole); for an agent: its world is gone"),
     (4, "a Python kit agent whose step failed on some ticks (each held its last valid reply)"),
-    (130, "interrupted (SIGINT / SIGTERM): what was computed is written, marked complete: false"),
-    (143, "an agent ended by SIGTERM or SIGINT"),
+    (130, "interrupted (SIGINT / SIGTERM, any mode): what was computed is written, marked incomplete"),
+    (143, "an agent ended by SIGTERM"),
 ];
 
 pub fn exit_code(e: &anyhow::Error) -> u8 {
-    let interrupted = e
-        .chain()
-        .any(|c| c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Interrupted(_))));
+    let interrupted = e.chain().any(|c| {
+        c.is::<Interrupted>()
+            || c.downcast_ref::<crate::recording::RecordingError>()
+                .is_some_and(|r| matches!(r, crate::recording::RecordingError::Interrupted { .. }))
+            || c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Interrupted(_)))
+    });
     if interrupted {
         return 130;
     }
@@ -39,7 +53,9 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<ScenarioError>()
             || c.is::<InitialError>()
             || c.is::<FaultPlanError>()
-            || c.is::<crate::recording::RecordingError>()
+            || c.downcast_ref::<crate::recording::RecordingError>()
+                .is_some_and(|r| !matches!(r, crate::recording::RecordingError::Io { .. }))
+            || c.downcast_ref::<crate::files::WriteError>().is_some_and(crate::files::WriteError::in_the_way)
     });
     if input { 2 } else { 1 }
 }

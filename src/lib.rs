@@ -11,6 +11,7 @@ pub mod cmd;
 pub mod engine;
 pub mod errors;
 pub mod figures;
+pub mod files;
 #[cfg(feature = "foxglove")]
 pub mod foxglove;
 pub mod logging;

@@ -4,12 +4,20 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use mrv_swarm::runtime::signals;
 use mrv_swarm::{cli, cmd, errors, logging};
 
 fn main() -> ExitCode {
+    // First, so that a signal at any moment of any mode is seen and answered with 130.
+    signals::install();
     logging::init();
     let cli = cli::Cli::parse();
     match cmd::dispatch(cli) {
+        // A mode that finished its work before it looked at the flag still reports the signal.
+        Ok(code) if signals::stopping() && code == ExitCode::SUCCESS => {
+            eprintln!("swarm: interrupted; the work had finished, everything is written");
+            ExitCode::from(130)
+        }
         Ok(code) => code,
         Err(e) => {
             eprintln!("swarm: {e:#}");

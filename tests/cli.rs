@@ -400,5 +400,109 @@ fn a_full_disk_is_one_line_and_leaves_no_half_file() {
             .collect();
         assert!(left.is_empty(), "swarm {cmd} left {left:?}");
     }
+    // A run that fills the disk as it goes: one line naming the file it was writing, the cause
+    // once, exit 1; the folder keeps its `.partial` name (never the name of a whole run).
+    std::fs::remove_file(disk.0.join("fill")).unwrap();
+    let free = nix::sys::statvfs::statvfs(&disk.0).map(|s| s.blocks_available() * s.fragment_size()).unwrap();
+    std::fs::write(disk.0.join("fill"), vec![0u8; (free as usize).saturating_sub(200 * 1024)]).unwrap();
+    let out = disk.0.join("r");
+    let o = swarm(d.path(), &["sim", "fig10", "--variant", "cooperation", "--out", out.to_str().unwrap(), "-q"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "swarm sim on a full disk: {err}");
+    assert_eq!(err.lines().count(), 1, "swarm sim: one line:\n{err}");
+    assert!(err.contains("r.partial/") && err.contains("No space left on device"), "swarm sim: {err}");
+    assert_eq!(err.matches("No space left").count(), 1, "the cause once: {err}");
+    assert!(!out.exists(), "a run folder under its final name");
+    // A folder where a file goes is foreign: exit 2, one line.
+    std::fs::remove_file(disk.0.join("fill")).unwrap();
+    std::fs::create_dir(run.join("view.html")).unwrap();
+    let o = swarm(d.path(), &["view", run.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "a folder at view.html: {err}");
+    assert!(err.lines().count() == 1 && err.contains("view.html: a folder stands where this file goes"), "{err}");
     drop(disk);
+}
+
+/// Cuts and flips of `n` bytes: dense cuts near the start, spread cuts, and `flips` single-byte
+/// flips from a fixed xorshift (the same cases on every machine).
+fn damaged_copies(good: &[u8], cuts: usize, flips: usize) -> Vec<(String, Vec<u8>)> {
+    let n = good.len();
+    let mut out: Vec<(String, Vec<u8>)> = Vec::new();
+    for k in 0..cuts {
+        let cut = if k < cuts / 2 { (k * 7) % n } else { n * (k - cuts / 2) / (cuts - cuts / 2) };
+        out.push((format!("cut at {cut}"), good[..cut.min(n - 1)].to_vec()));
+    }
+    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    for _ in 0..flips {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let at = (x % n as u64) as usize;
+        let mut b = good.to_vec();
+        b[at] ^= [0x01, 0x20, 0x80, 0xA5][(x >> 40) as usize % 4];
+        out.push((format!("byte {at} flipped"), b));
+    }
+    out
+}
+
+/// exit 0, or exit 2 with one `swarm:` line that names `file`; never a panic or a debug form.
+fn refused_in_one_line_or_run(o: &std::process::Output, what: &str, file: &str) {
+    let err = stderr(o);
+    assert!(!err.contains("panicked"), "{what}: panicked:\n{err}");
+    match o.status.code() {
+        Some(0) => {}
+        Some(2) => {
+            let lines: Vec<&str> = err.lines().filter(|l| !l.contains("WARN") && !l.starts_with("warning:")).collect();
+            assert_eq!(lines.len(), 1, "{what}: one line expected:\n{err}");
+            assert!(lines[0].contains(file), "{what}: the file is named: {err}");
+            assert!(!lines[0].contains(" { ") && !lines[0].contains("Error("), "{what}: a debug form: {err}");
+        }
+        other => panic!("{what}: exit {other:?} (0 or 2 expected):\n{err}"),
+    }
+}
+
+/// Damaged scenarios, `--initial` CSVs and shard `samples.bin` files: each runs or is refused
+/// with exit 2 in one line naming the file. Bounded: 16 + 16 scenarios, 12 + 12 CSVs,
+/// 8 + 8 shard files.
+#[test]
+fn damaged_scenarios_csvs_and_shards_get_exit_2_and_one_line() {
+    let d = tmp();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let quick = ["--set", "duration=0.8", "--set", "dt=0.4", "--set", "swarm.count=4", "--set", "output.figures=[]"];
+    let toml = std::fs::read(root.join("scenarios/fig10.toml")).expect("fig10.toml");
+    for (i, (what, bytes)) in damaged_copies(&toml, 16, 16).iter().enumerate() {
+        let name = format!("s{i}.toml");
+        std::fs::write(d.path().join(&name), bytes).unwrap();
+        let out = format!("o{i}");
+        let args: Vec<&str> = ["sim", &name, "--out", &out, "-q"].into_iter().chain(quick).collect();
+        refused_in_one_line_or_run(&swarm(d.path(), &args), &format!("scenario with {what}"), &name);
+    }
+    let csv = b"id,x,y,theta,parked\n0,10.5,-3,0.25,0\n1,-20,40.125,3.0,0\n2,5,5,-1.5,1\n3,0,-60,0,0\n";
+    for (i, (what, bytes)) in damaged_copies(csv, 12, 12).iter().enumerate() {
+        let name = format!("i{i}.csv");
+        std::fs::write(d.path().join(&name), bytes).unwrap();
+        let out = format!("c{i}");
+        let args: Vec<&str> = ["sim", "fig10", "--initial", &name, "--out", &out, "-q"]
+            .into_iter()
+            .chain(["--set", "duration=0.8", "--set", "output.figures=[]"])
+            .collect();
+        refused_in_one_line_or_run(&swarm(d.path(), &args), &format!("--initial CSV with {what}"), &name);
+    }
+    for shard in ["1/2", "2/2"] {
+        let out = format!("m{}", &shard[..1]);
+        swarm_ok(
+            d.path(),
+            &["mc", "fig10", "--runs", "2", "--shard", shard, "--out", &out, "-q", "--set", "duration=2"],
+        );
+    }
+    let good = std::fs::read(d.path().join("m1/samples.bin")).expect("samples.bin");
+    for (i, (what, bytes)) in damaged_copies(&good, 8, 8).iter().enumerate() {
+        let dir = d.path().join(format!("x{i}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("samples.bin"), bytes).unwrap();
+        let out = format!("merged{i}");
+        let o = swarm(d.path(), &["mc", "merge", dir.to_str().unwrap(), "m2", "--out", &out]);
+        refused_in_one_line_or_run(&o, &format!("samples.bin with {what}"), &format!("x{i}"));
+    }
 }

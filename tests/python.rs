@@ -324,17 +324,19 @@ fn swarm_world_takes_python_agents_started_by_hand() {
     assert_same_run(&d.path().join("run"), &d.path().join("sim"));
     g.assert_clean();
 
-    // A waiting agent ends on SIGTERM, and leaves no file behind.
-    let g = RunGuard::new();
-    let mut c = Command::new(py);
-    c.arg(repo().join(REPORT)).args(["--run", &g.id, "--id", "0"]).stderr(std::process::Stdio::piped());
-    let child = c.spawn().expect("python agent");
-    assert!(eventually(20.0, || !g.files().is_empty()), "the agent made its node");
-    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
-    let o = child.wait_with_output().expect("wait");
-    assert_eq!(o.status.code(), Some(143), "{}", stderr(&o));
-    assert!(stderr(&o).contains("terminated by signal"), "{}", stderr(&o));
-    g.assert_clean();
+    // A waiting agent ends on SIGTERM (143) or Ctrl-C (130), and leaves no file behind.
+    for (sig, status) in [("-TERM", 143), ("-INT", 130)] {
+        let g = RunGuard::new();
+        let mut c = Command::new(py);
+        c.arg(repo().join(REPORT)).args(["--run", &g.id, "--id", "0"]).stderr(std::process::Stdio::piped());
+        let child = c.spawn().expect("python agent");
+        assert!(eventually(20.0, || !g.files().is_empty()), "the agent made its node");
+        let _ = Command::new("kill").args([sig, &child.id().to_string()]).status();
+        let o = child.wait_with_output().expect("wait");
+        assert_eq!(o.status.code(), Some(status), "kill {sig}: {}", stderr(&o));
+        assert!(stderr(&o).contains("terminated by signal"), "{}", stderr(&o));
+        g.assert_clean();
+    }
 }
 
 /// The README's example agent and the search example run side by side (a short fig10: every

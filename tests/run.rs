@@ -340,3 +340,51 @@ fn progress_lines_follow_rust_log() {
     let debug = run(Some("debug"), "c");
     assert!(debug.lines().any(|l| l.starts_with("debug mrv_swarm::runtime::world_run: spawned 4 agents")), "{debug}");
 }
+
+/// `swarm clean` in a loop while runs start and finish: it never takes a file of a live or
+/// starting run (every process of a run holds the run's lock from before its first file), so
+/// every run finishes whole; a run's leftovers are cleaned once it is gone.
+#[test]
+fn clean_in_a_loop_never_touches_a_starting_or_live_run() {
+    let d = tmp();
+    let guards: Vec<RunGuard> = (0..6).map(|_| RunGuard::new()).collect();
+    let ids: Vec<String> = guards.iter().map(|g| g.id.clone()).collect();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let cleaner = {
+        let (ids, done, cwd) = (ids.clone(), done.clone(), d.path().to_path_buf());
+        std::thread::spawn(move || {
+            let mut args = vec!["clean".to_string()];
+            for id in &ids {
+                args.extend(["--run".to_string(), id.clone()]);
+            }
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let (mut passes, mut removed) = (0, Vec::new());
+            while !done.load(std::sync::atomic::Ordering::SeqCst) {
+                let out = swarm_ok(&cwd, &args);
+                passes += 1;
+                let text = String::from_utf8_lossy(&out.stdout).into_owned();
+                removed.extend(text.lines().filter(|l| l.contains("removed")).map(str::to_string));
+            }
+            (passes, removed)
+        })
+    };
+    for (i, g) in guards.iter().enumerate() {
+        let out = format!("o{i}");
+        swarm_ok(
+            d.path(),
+            &["run", "fig10", "--variant", "cooperation", "--set", "swarm.count=3", "--set", "duration=4"]
+                .into_iter()
+                .chain(["--run", &g.id, "--out", &out, "-q", "--deadline-ms", "20000"])
+                .collect::<Vec<_>>(),
+        );
+        assert_eq!(summary(&d.path().join(&out))["complete"], true, "run {i}");
+    }
+    done.store(true, std::sync::atomic::Ordering::SeqCst);
+    let (passes, removed) = cleaner.join().expect("cleaner");
+    eprintln!("{passes} clean passes over {} runs", guards.len());
+    assert!(passes >= guards.len(), "clean ran {passes} times: too few to meet the runs");
+    assert!(removed.is_empty(), "clean removed files of a run that was live or starting: {removed:?}");
+    for g in &guards {
+        g.assert_clean();
+    }
+}

@@ -21,5 +21,6 @@ mod realtime;
 mod run;
 mod safety;
 mod search;
+mod signals;
 mod swarm;
 mod view;

@@ -9,6 +9,9 @@ pub enum TransportError {
     /// No world has published this run's spec (yet).
     #[error("no world is running with run id `{run}` (no {service} after {waited_ms} ms)")]
     NoWorld { run: String, service: String, waited_ms: u64 },
+    /// The run's lock file (`/dev/shm/mrv_<run>_lock`) could not be opened or locked.
+    #[error("{}: cannot take the run's lock: {cause}", path.display())]
+    Lock { path: std::path::PathBuf, cause: String },
     /// The caller stopped waiting for the world (a signal, its parent gone).
     #[error("stopped waiting for the world of run `{run}`")]
     GaveUp { run: String },

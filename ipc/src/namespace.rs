@@ -46,7 +46,9 @@ impl Namespace {
 
     /// A node in this namespace, with iceoryx2's own signal handling off (the processes handle
     /// SIGINT and SIGTERM themselves).
+    /// The first node of a run in a process takes the run's lock (see [`Namespace::hold`]).
     pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, TransportError> {
+        self.hold()?;
         let node_name = NodeName::new(name).map_err(|e| iox("node name", name, e))?;
         NodeBuilder::new()
             .config(&self.config)
@@ -103,15 +105,106 @@ impl Namespace {
         run_files(&self.names.prefix(), Path::new(&self.names.root_path()))
     }
 
-    /// Removes every file of this run. Call only when no process of the run is alive.
+    /// Removes every file of this run. Call only when no process of the run is alive. This
+    /// process's hold on the run's lock ends with it (the lock file is one of the files).
     pub fn remove_files(&self) -> usize {
         let files = self.files();
         let n = files.len();
         for f in files {
             let _ = if f.is_dir() { std::fs::remove_dir_all(&f) } else { std::fs::remove_file(&f) };
         }
+        held().retain(|(run, _)| run != self.names.run());
         n
     }
+
+    /// `/dev/shm/<prefix>lock`: the run's lock.
+    pub fn lock_path(&self) -> PathBuf {
+        Path::new(SHM_DIR).join(format!("{}lock", self.names.prefix()))
+    }
+
+    /// Holds the run's lock shared for the rest of this process (once per run; the kernel lets
+    /// go when the process ends, however it ends). Every process of a run holds it from before
+    /// it creates the run's first file, so `swarm clean`, which removes files only while it
+    /// holds the lock exclusively, can never take a file of a run that is starting or live
+    /// (the window between a run's first file and its first live node).
+    pub fn hold(&self) -> Result<(), TransportError> {
+        let mut held = held();
+        if held.iter().any(|(run, _)| run == self.names.run()) {
+            return Ok(());
+        }
+        let file = self.lock(|f| f.lock_shared().map(|()| true))?.expect("a blocking lock is always taken");
+        held.push((self.names.run().to_string(), file));
+        Ok(())
+    }
+
+    /// The run's lock, exclusively, if no process holds it; `None` if one does (the run is live
+    /// or starting). Dropping it removes the lock file.
+    pub fn try_exclusive(&self) -> Result<Option<ExclusiveLock>, TransportError> {
+        let path = self.lock_path();
+        Ok(self
+            .lock(|f| match f.try_lock() {
+                Ok(()) => Ok(true),
+                Err(std::fs::TryLockError::WouldBlock) => Ok(false),
+                Err(std::fs::TryLockError::Error(e)) => Err(e),
+            })?
+            .map(|file| ExclusiveLock { file, path }))
+    }
+
+    /// Opens (or creates) the lock file and takes it with `take`; retries when the file it
+    /// locked was removed or replaced meanwhile (a `swarm clean` or a run's end removed it),
+    /// since a lock on a removed file guards nothing.
+    fn lock(
+        &self,
+        take: impl Fn(&std::fs::File) -> std::io::Result<bool>,
+    ) -> Result<Option<std::fs::File>, TransportError> {
+        use std::os::unix::fs::MetadataExt;
+        let path = self.lock_path();
+        let fail = |e: std::io::Error| TransportError::Lock { path: path.clone(), cause: e.to_string() };
+        loop {
+            let file =
+                std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(fail)?;
+            if !take(&file).map_err(fail)? {
+                return Ok(None);
+            }
+            let mine = file.metadata().map_err(fail)?.ino();
+            if std::fs::metadata(&path).is_ok_and(|m| m.ino() == mine) {
+                return Ok(Some(file));
+            }
+        }
+    }
+}
+
+/// A run's lock held exclusively (by `swarm clean`); removes the lock file when dropped.
+#[derive(Debug)]
+pub struct ExclusiveLock {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl ExclusiveLock {
+    /// Removes every file of `ns` but the lock itself (which goes when the lock is dropped, so
+    /// no process can lock a fresh file meanwhile); returns how many.
+    pub fn remove_run_files(&self, ns: &Namespace) -> usize {
+        let files: Vec<PathBuf> = ns.files().into_iter().filter(|f| *f != self.path).collect();
+        for f in &files {
+            let _ = if f.is_dir() { std::fs::remove_dir_all(f) } else { std::fs::remove_file(f) };
+        }
+        files.len()
+    }
+}
+
+impl Drop for ExclusiveLock {
+    fn drop(&mut self) {
+        // Removed while held, so a process waiting on this file sees it gone and locks anew.
+        let _ = std::fs::remove_file(&self.path);
+        let _ = self.file.unlock();
+    }
+}
+
+/// The runs whose lock this process holds shared.
+fn held() -> std::sync::MutexGuard<'static, Vec<(String, std::fs::File)>> {
+    static HELD: std::sync::Mutex<Vec<(String, std::fs::File)>> = std::sync::Mutex::new(Vec::new());
+    HELD.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 fn run_files(prefix: &str, root: &Path) -> Vec<PathBuf> {

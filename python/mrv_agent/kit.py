@@ -37,6 +37,7 @@ EXIT_WORLD_GONE = 3
 #: The run ended (Stop), but on some ticks the step failed and the last valid reply was held.
 EXIT_STEP_ERRORS = 4
 EXIT_SIGNALLED = 143
+EXIT_INTERRUPTED = 130
 
 #: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's).
 AGENT_MODES = (0, 1, 2, 3, 4, 7)
@@ -207,6 +208,32 @@ def namespace_config(run: str):
     return cfg
 
 
+_HELD_LOCKS = {}
+
+
+def hold_run_lock(run: str) -> None:
+    """Holds ``/dev/shm/mrv_<run>_lock`` shared for the rest of the process, as every Rust
+    process of a run does from before its first file: ``swarm clean`` removes a run's files only
+    while it holds that lock alone, so it never takes a file of a starting agent."""
+    if run in _HELD_LOCKS:
+        return
+    import fcntl
+
+    path = f"/dev/shm/mrv_{run}_lock"
+    while True:
+        fd = os.open(path, os.O_CREAT | os.O_WRONLY, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            _HELD_LOCKS[run] = fd
+            return
+        # A clean (or the run's end) removed the file while we waited: lock the new one.
+        os.close(fd)
+
+
 def monotonic_ns() -> int:
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
@@ -238,9 +265,11 @@ def _log(who: str, msg: str) -> None:
 class _Stop:
     def __init__(self):
         self.flag = False
+        self.signum = None
 
-    def __call__(self, _sig, _frame):
+    def __call__(self, sig, _frame):
         self.flag = True
+        self.signum = sig
 
 
 _USAGE = f"""usage: AGENT [--run R] [--id I] [--join-timeout S]
@@ -306,6 +335,7 @@ class Agent:
 
     def __init__(self, run: str, mrv: int, stop: _Stop):
         self.run, self.id, self.stop = run, mrv, stop
+        hold_run_lock(run)
         self.cfg = namespace_config(run)
         for name in self._PORTS + self._SERVICES:
             setattr(self, name, None)
@@ -669,6 +699,9 @@ def run(make_step, argv=None, on_error="hold") -> None:
 
         traceback.print_exception(e.cause, file=sys.stderr)
         code, message = EXIT_STEP_FAILED, f"{e} (on_error='raise'; exiting)"
+    if code == EXIT_SIGNALLED and stop.signum == signal.SIGINT:
+        # Ctrl-C is 130, as for every swarm mode; SIGTERM (how a world ends its agents) is 143.
+        code = EXIT_INTERRUPTED
     if message:
         _log(who, message)
     if code == EXIT_WORLD_GONE:

@@ -139,41 +139,81 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     let work = tempfile::Builder::new().prefix("mrv-bench-").tempdir()?;
     let mut out = String::new();
     let _ = writeln!(out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
+    let sections = all_sections(&mut out, args, &wanted, work.path());
+    if let Err(e) = sections {
+        if !signals::stopping() {
+            return Err(e);
+        }
+        // Interrupted: the rows that finished are the result, said to be incomplete.
+        let _ = writeln!(
+            out,
+            "**Incomplete**: interrupted (SIGINT / SIGTERM); the sections above are all that finished.\n"
+        );
+        if let Some(path) = &args.out {
+            crate::files::write_whole(path, out.as_bytes())?;
+        }
+        print!("{out}");
+        drop(e);
+        let kept = args.out.as_ref().map(|p| format!("; the rows that finished are in {}", p.display()));
+        return Err(crate::errors::Interrupted::at(format!("benchmarking{}", kept.unwrap_or_default())));
+    }
+    if let Some(path) = &args.out {
+        crate::files::write_whole(path, out.as_bytes())?;
+    }
+    Ok(out)
+}
+
+fn all_sections(out: &mut String, args: &BenchOptions, wanted: &dyn Fn(&str) -> bool, work: &Path) -> Result<()> {
+    let q = args.quick;
     let mut tick40 = f64::NAN;
     if wanted("engine") {
-        engine(&mut out, q)?;
+        not_stopped()?;
+        engine(out, q)?;
     }
     if wanted("lockstep") {
-        tick40 = lockstep(&mut out, q, work.path())?;
+        not_stopped()?;
+        tick40 = lockstep(out, q, work)?;
     }
     if wanted("bridge") {
-        bridge_section(&mut out, q, work.path(), tick40)?;
+        not_stopped()?;
+        bridge_section(out, q, work, tick40)?;
     }
     if wanted("roundtrip") {
-        round_trips(&mut out, q, work.path())?;
+        not_stopped()?;
+        round_trips(out, q, work)?;
     }
     if wanted("python") {
-        python_agents(&mut out, q, work.path(), args.python.as_deref())?;
+        not_stopped()?;
+        python_agents(out, q, work, args.python.as_deref())?;
     }
     if wanted("realtime") {
-        realtime(&mut out, q, work.path())?;
+        not_stopped()?;
+        realtime(out, q, work)?;
     }
     if wanted("startup") {
-        startup(&mut out, q, work.path())?;
+        not_stopped()?;
+        startup(out, q, work)?;
     }
     if wanted("ceiling") {
-        ceiling(&mut out, q, work.path())?;
+        not_stopped()?;
+        ceiling(out, q, work)?;
     }
     if wanted("foxglove") {
+        not_stopped()?;
         #[cfg(feature = "foxglove")]
-        foxglove::section(&mut out, q, work.path())?;
+        foxglove::section(out, q, work)?;
         #[cfg(not(feature = "foxglove"))]
         let _ = writeln!(out, "Foxglove rows skipped: this swarm was built without the `foxglove` feature.\n");
     }
-    if let Some(path) = &args.out {
-        std::fs::write(path, &out).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Between sections: a signal ends the bench here.
+fn not_stopped() -> Result<()> {
+    if signals::stopping() {
+        return Err(crate::errors::Interrupted::at("benchmarking"));
     }
-    Ok(out)
+    Ok(())
 }
 
 fn say(m: &str) {

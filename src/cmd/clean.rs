@@ -11,23 +11,35 @@ use crate::cli::CleanArgs;
 use crate::errors::bad_input;
 
 pub fn run(args: &CleanArgs) -> Result<ExitCode> {
-    let runs = match &args.run {
-        Some(r) => {
+    let runs = if args.run.is_empty() {
+        runs_on_disk()
+    } else {
+        for r in &args.run {
             RunNames::new(r).map_err(|e| bad_input(format!("--run: {e}")))?;
-            vec![r.clone()]
         }
-        None => runs_on_disk(),
+        args.run.clone()
     };
     let (mut removed, mut live) = (0, 0);
     for run in runs {
+        if crate::runtime::signals::stopping() {
+            println!("{removed} dead runs cleaned, {live} live runs left alone (interrupted)");
+            return Err(crate::errors::Interrupted::at("cleaning"));
+        }
         let ns = Namespace::new(RunNames::new(&run)?)?;
+        // Held from here to the last removal: a run that starts meanwhile waits for it.
+        let Some(lock) = ns.try_exclusive()? else {
+            println!("run {run}: live or starting (a process holds its lock), left alone");
+            live += 1;
+            continue;
+        };
+        // Agents in other languages may not take the lock: their live nodes count too.
         let (alive, _) = ns.node_counts();
         if alive > 0 {
             println!("run {run}: live ({alive} nodes), left alone");
             live += 1;
             continue;
         }
-        let n = ns.remove_files();
+        let n = lock.remove_run_files(&ns);
         if n > 0 {
             println!("run {run}: removed {n} files");
             removed += 1;

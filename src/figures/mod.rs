@@ -173,19 +173,22 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
 /// full disk or a read-only folder never leaves a 0-byte or half figure under its real name.
 /// The error names the figure and the cause once.
 fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
-    let name = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    // plotters picks the format from the extension: the temporary name keeps `.png`.
-    let tmp = path.with_file_name(format!(".{name}.partial.png"));
-    let drawn = draw(&tmp).and_then(|drawn| {
+    let staged = crate::files::Staged::new(path)?;
+    let drawn = draw(staged.tmp()).and_then(|drawn| {
+        if crate::runtime::signals::stopping() {
+            return Err(crate::errors::Interrupted::at("drawing"));
+        }
         if drawn {
-            std::fs::rename(&tmp, path).map_err(anyhow::Error::from)?;
+            staged.commit()?;
         }
         Ok(drawn)
     });
-    if drawn.is_err() || !matches!(drawn, Ok(true)) {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    drawn.map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))
+    drawn.map_err(|e| {
+        if e.is::<crate::errors::Interrupted>() {
+            return crate::errors::Interrupted::at(format!("drawing {} (not written)", path.display()));
+        }
+        anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e))
+    })
 }
 
 /// The innermost cause of an error, once (a chain that repeats its cause prints it once).

@@ -3,10 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 
 use super::FoxgloveOut;
+use crate::errors::Interrupted;
+use crate::files::Staged;
 use crate::recording::RecordingReader;
+use crate::runtime::signals;
 
 /// What an export wrote.
 #[derive(Debug)]
@@ -22,23 +25,17 @@ pub struct Exported {
 pub fn export_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;
-    let path = dir.join("run.mcap");
-    let work = dir.join(".run.mcap.partial");
-    // Left by an export that was killed.
-    let _ = std::fs::remove_file(&work);
-    let mut out = FoxgloveOut::new(&r.header, Some(&work), None, false)?;
+    let staged = Staged::new(&dir.join("run.mcap"))?;
+    let mut out = FoxgloveOut::new(&r.header, Some(staged.tmp()), None, false)?;
     let mut frames = 0;
-    let result = (|| {
-        while let Some(f) = r.next_frame()? {
-            out.frame(&f)?;
-            frames += 1;
+    while let Some(f) = r.next_frame()? {
+        if signals::stopping() {
+            return Err(Interrupted::at(format!("exporting {} (not written)", staged.path().display())));
         }
-        out.finish()
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&work);
-        return Err(e);
+        out.frame(&f)?;
+        frames += 1;
     }
-    std::fs::rename(&work, &path).with_context(|| format!("moving {} to {}", work.display(), path.display()))?;
+    out.finish()?;
+    let path = staged.commit()?;
     Ok(Exported { path, frames, truncated: r.truncated })
 }

@@ -182,7 +182,12 @@ pub fn run_all(
     });
     let mut samples = Vec::new();
     for r in results.into_iter().flatten() {
-        samples.push(r?);
+        match r {
+            Ok(s) => samples.push(s),
+            // A run cut short by the signal is no sample; the caller writes what finished.
+            Err(_) if stop.load(Ordering::Relaxed) => {}
+            Err(e) => return Err(e),
+        }
     }
     samples.sort_by_key(|s| (s.condition, s.run));
     Ok(samples)

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::Serialize;
 
 use super::{Condition, Sample};
@@ -218,7 +218,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             r.new_contact_pairs,
         );
     }
-    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+    Ok(crate::files::write_whole(path, out.as_bytes())?)
 }
 
 /// Writes `conditions.csv`.
@@ -255,7 +255,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
             s.new_contact_pairs.mean,
         );
     }
-    std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+    Ok(crate::files::write_whole(path, out.as_bytes())?)
 }
 
 /// `arrival_curves.png`: mean arrival count over time with its 95 % band, one colour per

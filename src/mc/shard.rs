@@ -152,7 +152,7 @@ impl ShardFile {
         let mut buf = Vec::new();
         codec::encode_into(self, &mut buf).map_err(|e| anyhow::anyhow!("encoding {SAMPLES_FILE}: {e}"))?;
         let path = dir.join(SAMPLES_FILE);
-        std::fs::write(&path, buf).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+        crate::files::write_whole(&path, &buf).map_err(anyhow::Error::from)
     }
 
     /// Reads the `samples.bin` of a shard folder.
@@ -166,6 +166,12 @@ impl ShardFile {
         })?;
         // The format field comes first (a varint: one byte below 251), so a file of another
         // layout is named rather than misdecoded.
+        if bytes.is_empty() {
+            return Err(bad_input(format!(
+                "{}: empty (0 bytes); expected the samples of a `swarm mc --shard I/N` run",
+                path.display()
+            )));
+        }
         let format: u32 = bytes.first().copied().map(u32::from).unwrap_or(0);
         if format != SHARD_FORMAT {
             return Err(bad_input(format!(

@@ -207,8 +207,45 @@ fn find<'a>(sums: &'a [ConditionSummary], want: &[(&str, &str)]) -> Option<&'a C
     sums.iter().find(|s| want.iter().all(|(k, v)| s.keys.iter().any(|(a, b)| a == k && b == v)))
 }
 
-/// Runs the whole study and writes `<out>/study.md` and `<out>/study/*.png`.
+/// Runs the whole study and writes `<out>/study.md` and `<out>/study/*.png`. Interrupted, it
+/// writes the sections that finished to `study.md`, marked incomplete, and returns
+/// [`Interrupted`](crate::errors::Interrupted).
 pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
+    let mut done = Vec::new();
+    match whole_study(o, stop, &mut done) {
+        Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+            let path = o.out.join("study.md");
+            let mut md = format!(
+                "# Study (incomplete: interrupted)\n\ncomplete: false. SIGINT or SIGTERM stopped the study; the {} \
+                 sections below had finished (each over the runs that had finished), the rest did not run.\n",
+                done.len()
+            );
+            for (title, sums) in &done {
+                let _ = write!(md, "\n## {title}\n\n{}", table(sums, false));
+            }
+            crate::files::write_whole(&path, md.as_bytes())?;
+            drop(e);
+            Err(crate::errors::Interrupted::at(format!(
+                "running the study; the {} sections that finished are in {} (marked incomplete)",
+                done.len(),
+                path.display()
+            )))
+        }
+        r => r,
+    }
+}
+
+fn whole_study(
+    o: &StudyOptions,
+    stop: &AtomicBool,
+    done: &mut Vec<(&'static str, Vec<ConditionSummary>)>,
+) -> Result<PathBuf> {
+    let interrupted = || -> Result<()> {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(crate::errors::Interrupted::at("running the study"));
+        }
+        Ok(())
+    };
     let started = Instant::now();
     let fig_dir = o.out.join("study");
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
@@ -225,8 +262,12 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("measurement", &["truth", "full", "partial"]), sweep("sensing.target_range", &["100", "150", "200"])],
         stop,
     )?;
+    done.push(("Arrivals × cooperation × measurement × target range", arrivals.clone()));
+    interrupted()?;
     say("swarm size");
     let size = mc(o, builtin("fig10", None, &[])?, &[sweep("swarm.count", &["20", "40", "80"])], stop)?;
+    done.push(("Swarm size", size.clone()));
+    interrupted()?;
     say("repulsion gains");
     let gains = mc(
         o,
@@ -234,6 +275,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("control.k3", &["6", "60"]), sweep("control.k4", &["1", "10"])],
         stop,
     )?;
+    done.push(("Repulsion gains", gains.clone()));
+    interrupted()?;
     say("beacon rule and beacon loss");
     let beacons = mc(
         o,
@@ -241,6 +284,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("control.beacon_rule", &["sum", "nearest"]), sweep("sensing.beacon_loss", &["0", "0.5"])],
         stop,
     )?;
+    done.push(("Beacon rule and beacon loss", beacons.clone()));
+    interrupted()?;
 
     say("search for blind MRVs");
     let search = mc(
@@ -249,6 +294,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("control.search", &["none", "spiral", "levy"]), sweep("sensing.target_range", &["100", "150", "200"])],
         stop,
     )?;
+    done.push(("Search for blind MRVs", search.clone()));
+    interrupted()?;
     let reach = reach_bound(o.runs)?;
 
     say("safety: barrier filter and contact-aware repulsion");
@@ -262,6 +309,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         ],
         stop,
     )?;
+    done.push(("Safety", safety.clone()));
+    interrupted()?;
 
     say("the potentials' atan2: batched against libm");
     let atan2 = mc(
@@ -270,6 +319,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("measurement", &["truth", "partial"]), sweep("control.atan2", &["libm", "batched"])],
         stop,
     )?;
+    done.push(("atan2: batched against libm", atan2.clone()));
+    interrupted()?;
     let atan2_err = model::atan::largest_libm_difference(1_000_000);
 
     say("estimator consistency");
@@ -297,6 +348,8 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         &[sweep("measurement", &["truth", "partial"]), sweep("estimator.kind", &["ekf", "gsf"])],
         stop,
     )?;
+    done.push(("Range + compass: EKF against Gaussian sum", estimator.clone()));
+    interrupted()?;
     let mut gsf_partial = partial.clone();
     gsf_partial.estimator.kind = model::scenario::EstimatorKind::Gsf;
     let mirror_gsf = mirror_fraction(&gsf_partial, o.runs)?;
@@ -396,7 +449,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
         started.elapsed().as_secs_f64(),
     );
     let path = o.out.join("study.md");
-    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    crate::files::write_whole(&path, md.as_bytes())?;
     Ok(path)
 }
 

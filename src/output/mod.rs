@@ -95,7 +95,7 @@ impl OutputDir {
 /// Writes pretty JSON.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).context("encoding JSON")?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+    Ok(crate::files::write_whole(path, (text + "\n").as_bytes())?)
 }
 
 /// The variant folders of a scenario folder, in the order `summary.json` compares them.

@@ -7,7 +7,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use ipc::{Command, sensor_flags as sf};
 use model::{Scenario, wrap_angle};
@@ -30,10 +30,36 @@ pub struct RunMeta {
 }
 
 struct Tracks {
-    txy: BufWriter<File>,
-    est: BufWriter<File>,
-    diff: BufWriter<File>,
-    xy: BufWriter<File>,
+    txy: CsvOut,
+    est: CsvOut,
+    diff: CsvOut,
+    xy: CsvOut,
+}
+
+/// A buffered output file whose write errors name it (a full disk says which file filled it).
+struct CsvOut {
+    path: PathBuf,
+    w: BufWriter<File>,
+}
+
+impl CsvOut {
+    fn named(&self, e: std::io::Error) -> std::io::Error {
+        std::io::Error::new(e.kind(), crate::files::WriteError::new(&self.path, e))
+    }
+}
+
+impl Write for CsvOut {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.w.write(buf).map_err(|e| self.named(e))
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        self.w.write_all(buf).map_err(|e| self.named(e))
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.w.flush().map_err(|e| self.named(e))
+    }
 }
 
 /// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
@@ -50,9 +76,9 @@ pub struct RunWriter {
     meta: RunMeta,
     every: u64,
     ticks: u64,
-    arrived: BufWriter<File>,
+    arrived: CsvOut,
     tracks: Option<Tracks>,
-    events: BufWriter<File>,
+    events: CsvOut,
     recording: Option<RecordingWriter>,
     header: Header,
     observers: Vec<Box<dyn FrameObserver>>,
@@ -70,11 +96,11 @@ pub struct RunWriter {
 /// Ages from this many ticks on share the last bin.
 pub const AGE_CAP: usize = 255;
 
-fn create(dir: &Path, name: &str, header: &str) -> Result<BufWriter<File>> {
+fn create(dir: &Path, name: &str, header: &str) -> Result<CsvOut> {
     let path = dir.join(name);
-    let f = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = BufWriter::with_capacity(1 << 18, f);
-    writeln!(w, "{header}").with_context(|| format!("writing {}", path.display()))?;
+    let f = File::create(&path).map_err(|e| crate::files::WriteError::new(&path, e))?;
+    let mut w = CsvOut { w: BufWriter::with_capacity(1 << 18, f), path };
+    writeln!(w, "{header}")?;
     Ok(w)
 }
 

@@ -153,8 +153,9 @@ enum RecordRef<'a> {
 /// Why a recording could not be read (or written).
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {cause}")]
+    /// The cause is part of the message, not a `source`: a printed chain says it once.
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("{path}: not an mrv-swarm recording (bad magic)")]
     Foreign { path: PathBuf },
     #[error("{path}: recording format {found}, this build reads {OLDEST_FORMAT} to {FORMAT_VERSION}")]
@@ -167,6 +168,9 @@ pub enum RecordingError {
         "{path}: no whole frame to draw (the file ends at byte {len}, within the first frame or right after the header)"
     )]
     Empty { path: PathBuf, len: u64 },
+    /// SIGINT or SIGTERM while it was read (exit 130).
+    #[error("{path}: interrupted while reading it")]
+    Interrupted { path: PathBuf },
 }
 
 /// The scenario embedded in a recording's header; the error names the file, the line of the
@@ -197,7 +201,7 @@ impl Encoder {
             message,
         })?;
         let crc = crc32fast::hash(&self.buf);
-        let io = |source| RecordingError::Io { path: self.path.clone(), source };
+        let io = |source| RecordingError::Io { path: self.path.clone(), cause: source };
         self.out.write_all(&(self.buf.len() as u32).to_le_bytes()).map_err(io)?;
         self.out.write_all(&crc.to_le_bytes()).map_err(io)?;
         self.out.write_all(&self.buf).map_err(io)
@@ -219,7 +223,7 @@ pub struct RecordingWriter {
 
 impl RecordingWriter {
     pub fn create(path: &Path, header: &Header) -> Result<Self, RecordingError> {
-        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
+        let io = |source| RecordingError::Io { path: path.to_path_buf(), cause: source };
         let file = File::create(path).map_err(io)?;
         let mut enc =
             Encoder { out: BufWriter::with_capacity(1 << 20, file), path: path.to_path_buf(), buf: Vec::new() };
@@ -269,7 +273,7 @@ impl RecordingWriter {
     }
 
     fn stopped(&self) -> RecordingError {
-        RecordingError::Io { path: PathBuf::from("run.bin"), source: std::io::Error::other("recording writer stopped") }
+        RecordingError::Io { path: PathBuf::from("run.bin"), cause: std::io::Error::other("recording writer stopped") }
     }
 
     fn join(&mut self) -> Result<Encoder, RecordingError> {
@@ -284,7 +288,7 @@ impl RecordingWriter {
     pub fn finish(mut self, footer: &Footer) -> Result<(), RecordingError> {
         let mut enc = self.join()?;
         enc.write(&RecordRef::Footer(footer))?;
-        enc.out.flush().map_err(|source| RecordingError::Io { path: enc.path.clone(), source })
+        enc.out.flush().map_err(|source| RecordingError::Io { path: enc.path.clone(), cause: source })
     }
 }
 
@@ -319,7 +323,7 @@ enum Next {
 
 impl RecordingReader {
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
-        let io = |source| RecordingError::Io { path: path.to_path_buf(), source };
+        let io = |source| RecordingError::Io { path: path.to_path_buf(), cause: source };
         let file = File::open(path).map_err(io)?;
         let file_len = file.metadata().map_err(io)?.len();
         let mut input = BufReader::with_capacity(1 << 20, file);
@@ -367,7 +371,7 @@ impl RecordingReader {
         let end = self.offset + 8 + len;
         if self.file_len < end {
             let meta = self.input.get_ref().metadata();
-            self.file_len = meta.map_err(|source| RecordingError::Io { path: self.path.clone(), source })?.len();
+            self.file_len = meta.map_err(|source| RecordingError::Io { path: self.path.clone(), cause: source })?.len();
         }
         Ok(self.file_len >= end)
     }
@@ -387,7 +391,7 @@ impl RecordingReader {
             Ok(0) => return Ok(Next::Eof),
             Ok(8) => {}
             Ok(_) => return Ok(Next::Truncated),
-            Err(source) => return Err(RecordingError::Io { path: self.path.clone(), source }),
+            Err(source) => return Err(RecordingError::Io { path: self.path.clone(), cause: source }),
         }
         let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
         let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
@@ -419,7 +423,7 @@ impl RecordingReader {
                 }
             }
             Ok(_) => Ok(Next::Truncated),
-            Err(source) => Err(RecordingError::Io { path: self.path.clone(), source }),
+            Err(source) => Err(RecordingError::Io { path: self.path.clone(), cause: source }),
         };
         self.body = body;
         let next = next?;
@@ -459,10 +463,14 @@ impl RecordingReader {
     }
 
     /// Reads every remaining frame.
+    /// Every whole frame; stops early with [`RecordingError::Interrupted`] on SIGINT / SIGTERM.
     pub fn read_all(&mut self) -> Result<Vec<Frame>, RecordingError> {
         let mut frames = Vec::new();
         while let Some(f) = self.next_frame()? {
             frames.push(f);
+            if frames.len() % 64 == 0 && crate::runtime::signals::stopping() {
+                return Err(RecordingError::Interrupted { path: self.path.clone() });
+            }
         }
         Ok(frames)
     }

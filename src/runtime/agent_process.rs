@@ -43,6 +43,14 @@ fn die_with_parent() -> Result<()> {
     Ok(())
 }
 
+/// Ctrl-C (SIGINT) is 130, as in every mode; SIGTERM, how a world or a supervisor ends its
+/// agents, keeps the agent's documented 143.
+fn signalled(id: u32) -> ExitCode {
+    let sig = signals::received();
+    tracing::info!("agent {id}: terminated by {}", sig.map_or("a signal", |s| s.as_str()));
+    ExitCode::from(if sig == Some(nix::sys::signal::Signal::SIGINT) { 130 } else { 143 })
+}
+
 pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     let stop = signals::install();
     die_with_parent()?;
@@ -70,8 +78,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
                     tracing::info!("agent {id}: the world of run `{}` is gone; exiting", args.run);
                     return Ok(ExitCode::from(3));
                 }
-                tracing::info!("agent {id}: terminated by signal");
-                return Ok(ExitCode::from(143));
+                return Ok(signalled(id));
             }
             return Err(bad_input(format!("agent {id}: {e}")));
         }
@@ -128,9 +135,6 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             tracing::info!("agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
             Ok(ExitCode::from(3))
         }
-        Exit::Signalled => {
-            tracing::info!("agent {id}: terminated by signal");
-            Ok(ExitCode::from(143))
-        }
+        Exit::Signalled => Ok(signalled(id)),
     }
 }

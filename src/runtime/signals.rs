@@ -1,11 +1,14 @@
 //! SIGINT and SIGTERM set one flag that every loop checks; iceoryx2's own handling is off.
 //! The handler is installed without `SA_RESTART`, so a blocking wait returns at once.
+//! `swarm` installs it first thing in `main`, for every mode.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
-extern "C" fn on_signal(_: nix::libc::c_int) {
+extern "C" fn on_signal(sig: nix::libc::c_int) {
+    SIGNAL.store(sig, Ordering::SeqCst);
     STOP.store(true, Ordering::SeqCst);
 }
 
@@ -14,7 +17,7 @@ pub fn install() -> &'static AtomicBool {
     use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
     let action = SigAction::new(SigHandler::Handler(on_signal), SaFlags::empty(), SigSet::empty());
     for sig in [Signal::SIGINT, Signal::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        // SAFETY: the handler only stores to atomics, which is async-signal-safe.
         let _ = unsafe { sigaction(sig, &action) };
     }
     &STOP
@@ -22,4 +25,17 @@ pub fn install() -> &'static AtomicBool {
 
 pub fn flag() -> &'static AtomicBool {
     &STOP
+}
+
+/// A stop was asked for.
+pub fn stopping() -> bool {
+    STOP.load(Ordering::Relaxed)
+}
+
+/// The signal that asked (SIGINT or SIGTERM), if one did.
+pub fn received() -> Option<nix::sys::signal::Signal> {
+    match SIGNAL.load(Ordering::Relaxed) {
+        0 => None,
+        n => nix::sys::signal::Signal::try_from(n).ok(),
+    }
 }

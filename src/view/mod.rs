@@ -49,6 +49,9 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut k = 0usize;
     let mut last: Option<crate::recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
+        if k % 64 == 0 && crate::runtime::signals::stopping() {
+            return Err(crate::recording::RecordingError::Interrupted { path }.into());
+        }
         if k % stride == 0 {
             push_frame(&mut times, &mut data, &mut hyp, &f);
             last = None;
@@ -178,12 +181,7 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
     let payload = serde_json::to_string(&data)?.replace('<', "\\u003c");
     let html = fill(TEMPLATE, &[("__TITLE__", &html_text(&title)), ("__DATA__", &payload)]);
     let out = dir.join("view.html");
-    // Whole or nothing under the real name: a full disk leaves no 0-byte view.html.
-    let tmp = dir.join(".view.html.partial");
-    if let Err(e) = std::fs::write(&tmp, html).and_then(|()| std::fs::rename(&tmp, &out)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(anyhow::anyhow!("writing {}: {e}", out.display()));
-    }
+    crate::files::write_whole(&out, html.as_bytes())?;
     Ok(out)
 }
 

@@ -48,9 +48,9 @@ pub enum LinkError {
     /// The run was interrupted (Ctrl-C, SIGTERM) while waiting on the agents.
     #[error("interrupted while {0}")]
     Interrupted(&'static str),
-    /// A [`TickSink`] could not write its output.
-    #[error("writing output")]
-    Output(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// A [`TickSink`] could not write its output; the message names the file and the cause.
+    #[error("{0}")]
+    Output(Box<dyn std::error::Error + Send + Sync>),
 }
 
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
