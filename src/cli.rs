@@ -41,6 +41,9 @@ pub enum Command {
     Clean(CleanArgs),
     /// List the built-in scenarios.
     Scenarios,
+    /// Print the wire layout generated from ipc/src/msg.rs: the C header or the Python layout
+    /// (the checked-in copies are this output; a test compares them).
+    Protocol(ProtocolArgs),
     /// A peer of the `swarm bench` baselines (started by `swarm bench`).
     #[command(hide = true)]
     BenchPeer(BenchPeerArgs),
@@ -382,6 +385,19 @@ pub struct ExportArgs {
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ProtocolArgs {
+    /// `c`: ipc/include/mrv_protocol.h; `python`: python/mrv_agent/layout.py.
+    #[arg(long, value_enum)]
+    pub emit: Emit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Emit {
+    C,
+    Python,
 }
 
 #[derive(Debug, Clone, Args)]

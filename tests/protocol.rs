@@ -9,58 +9,37 @@ use std::path::Path;
 use ipc::{Command, Header, Hypothesis, Kind, Mode, NeighbourObs, SensorSample};
 
 /// `(C struct, Rust struct, field, offset)` of every field, and the size of every struct (also
-/// the reference for the Python kit, `tests/python.rs`).
-pub(crate) fn layout()
--> (Vec<(&'static str, &'static str, &'static str, usize)>, Vec<(&'static str, &'static str, usize)>) {
+/// the reference for the Python kit, `tests/python.rs`): from the layout records of
+/// `ipc::layout`, whose offsets are the compiler's (`offset_of!`), so a field added to
+/// `ipc/src/msg.rs` is checked here without a change to this file.
+pub(crate) fn layout() -> (Vec<(String, &'static str, &'static str, usize)>, Vec<(String, &'static str, usize)>) {
+    let c_name = |rust: &str| {
+        let mut out = String::from("mrv");
+        for ch in rust.chars() {
+            if ch.is_ascii_uppercase() {
+                out.push('_');
+            }
+            out.push(ch.to_ascii_lowercase());
+        }
+        out
+    };
     let mut fields = Vec::new();
     let mut sizes = Vec::new();
-    macro_rules! fields {
-        ($c:literal, $t:ty, $($f:ident),+) => {
-            sizes.push(($c, stringify!($t), size_of::<$t>()));
-            $( fields.push(($c, stringify!($t), stringify!($f), offset_of!($t, $f))); )+
-        };
+    for s in ipc::layout::structs() {
+        sizes.push((c_name(s.name), s.name, s.size));
+        for f in s.fields {
+            fields.push((c_name(s.name), s.name, f.name, f.offset));
+        }
     }
-    fields!("mrv_header", Header, run_token, protocol, _reserved, tick, sender, kind, sent_ns);
-    fields!("mrv_neighbour_obs", NeighbourObs, range, ahead, left, id, beacon, _pad);
-    fields!(
-        "mrv_sensor_sample",
-        SensorSample,
-        header,
-        time,
-        odometry,
-        fix_position,
-        fix_range,
-        fix_heading,
-        truth,
-        flags,
-        n_neighbours,
-        wake_after,
-        recipient,
-        neighbours
-    );
-    fields!(
-        "mrv_command",
-        Command,
-        header,
-        track_rates,
-        estimate,
-        covariance,
-        nis,
-        update_dim,
-        beacon,
-        mode,
-        _pad,
-        received_ns,
-        pid,
-        _pad2,
-        scenario_hash,
-        n_hypotheses,
-        _pad3,
-        mixture,
-        mixture_covariance,
-        hypotheses
-    );
-    fields!("mrv_hypothesis", Hypothesis, estimate, weight);
+    // The records against the types themselves, for the fields the kit's loop relies on.
+    assert_eq!(sizes.iter().find(|s| s.1 == "SensorSample").map(|s| s.2), Some(size_of::<SensorSample>()));
+    assert_eq!(sizes.iter().find(|s| s.1 == "Command").map(|s| s.2), Some(size_of::<Command>()));
+    let off = |t: &str, f: &str| fields.iter().find(|x| x.1 == t && x.2 == f).map(|x| x.3);
+    assert_eq!(off("SensorSample", "wake_after"), Some(offset_of!(SensorSample, wake_after)));
+    assert_eq!(off("SensorSample", "neighbours"), Some(offset_of!(SensorSample, neighbours)));
+    assert_eq!(off("Command", "hypotheses"), Some(offset_of!(Command, hypotheses)));
+    assert_eq!(sizes.len(), 5, "Header, NeighbourObs, SensorSample, Hypothesis, Command");
+    let _ = (size_of::<Header>(), size_of::<Hypothesis>(), size_of::<NeighbourObs>());
     (fields, sizes)
 }
 
@@ -186,4 +165,26 @@ fn the_protocol_document_has_the_rust_layout() {
 
 fn thousands(n: usize) -> String {
     if n < 1000 { n.to_string() } else { format!("{},{:03}", n / 1000, n % 1000) }
+}
+
+/// The C header and the Python layout are generated from `ipc/src/msg.rs` (`swarm protocol
+/// --emit c|python`): the checked-in copies are exactly that output.
+#[test]
+fn the_checked_in_layouts_are_generated_from_the_rust_messages() {
+    for (file, emit, generated) in [
+        ("ipc/include/mrv_protocol.h", "c", ipc::layout::c_header()),
+        ("python/mrv_agent/layout.py", "python", ipc::layout::python_layout()),
+    ] {
+        let on_disk = std::fs::read_to_string(repo().join(file)).unwrap_or_default();
+        assert!(
+            on_disk == generated,
+            "{file} is not what ipc/src/msg.rs generates; regenerate it: \
+             target/release/swarm protocol --emit {emit} > {file}"
+        );
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["protocol", "--emit", emit])
+            .output()
+            .unwrap();
+        assert!(o.status.success() && o.stdout == generated.as_bytes(), "swarm protocol --emit {emit} prints the same");
+    }
 }

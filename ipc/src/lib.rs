@@ -11,6 +11,7 @@
 
 pub mod clock;
 pub mod error;
+pub mod layout;
 pub mod msg;
 pub mod names;
 pub mod namespace;

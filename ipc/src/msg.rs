@@ -5,6 +5,8 @@ use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 pub use model::scenario::MAX_NEIGHBOURS;
 
+use crate::layout::{wire_enum, wire_struct};
+
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
@@ -15,67 +17,45 @@ pub const WORLD_ID: u32 = u32::MAX;
 /// [`SensorSample::wake_after`] when the world polls for answers and needs no wake-up.
 pub const NO_WAKE: u32 = u32::MAX - 1;
 
-/// What a message is; [`Header::kind`].
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
-    /// World → agent: one tick's sensor sample.
-    Sensors = 1,
-    /// World → agent: the run is over (or the world refuses this agent); exit.
-    Stop = 2,
-    /// World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault
-    /// on that agent's host ([`SensorSample::flags`] holds an [`Order`]). Bridges consume it;
-    /// agents never receive it.
-    Order = 3,
-    /// Agent → world: one tick's command.
-    Command = 16,
-    /// Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a
-    /// restart.
-    Hello = 17,
-    /// A Zenoh bridge → world, on a remote agent's command service: that agent's process ended
-    /// on its host. Accepted only for agents behind a bridge.
-    Gone = 18,
-}
-
-impl Kind {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        Some(match v {
-            1 => Self::Sensors,
-            2 => Self::Stop,
-            3 => Self::Order,
-            16 => Self::Command,
-            17 => Self::Hello,
-            18 => Self::Gone,
-            _ => return None,
-        })
+wire_enum! {
+    doc = "What a message is; [`Header::kind`].";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Kind: u32, from_u32 {
+        /// World → agent: one tick's sensor sample.
+        Sensors = 1,
+        /// World → agent: the run is over (or the world refuses this agent); exit.
+        Stop = 2,
+        /// World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault
+        /// on that agent's host ([`SensorSample::flags`] holds an [`Order`]). Bridges consume it;
+        /// agents never receive it.
+        Order = 3,
+        /// Agent → world: one tick's command.
+        Command = 16,
+        /// Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a
+        /// restart.
+        Hello = 17,
+        /// A Zenoh bridge → world, on a remote agent's command service: that agent's process ended
+        /// on its host. Accepted only for agents behind a bridge.
+        Gone = 18,
     }
 }
 
-/// What a [`Kind::Order`] asks of the far host, in [`SensorSample::flags`].
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Order {
-    /// SIGKILL the agent (a planned `--kill`).
-    Kill = 1,
-    /// SIGSTOP the agent (the start of a planned `--freeze`).
-    Stop = 2,
-    /// SIGCONT the agent (the end of a planned `--freeze`).
-    Continue = 3,
-    /// Start the agent again (`--restart-after`); its hello comes back through the bridge.
-    Restart = 4,
+wire_enum! {
+    doc = "What a [`Kind::Order`] asks of the far host, in [`SensorSample::flags`].";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Order: u32, from_u32 {
+        /// SIGKILL the agent (a planned `--kill`).
+        Kill = 1,
+        /// SIGSTOP the agent (the start of a planned `--freeze`).
+        Stop = 2,
+        /// SIGCONT the agent (the end of a planned `--freeze`).
+        Continue = 3,
+        /// Start the agent again (`--restart-after`); its hello comes back through the bridge.
+        Restart = 4,
+    }
 }
 
 impl Order {
-    pub fn from_u32(v: u32) -> Option<Self> {
-        Some(match v {
-            1 => Self::Kill,
-            2 => Self::Stop,
-            3 => Self::Continue,
-            4 => Self::Restart,
-            _ => return None,
-        })
-    }
-
     /// The sample that carries this order to agent `id` at `tick`.
     pub fn sample(self, id: u32, tick: u64, run_token: u64, protocol: u32) -> SensorSample {
         let mut s = SensorSample::default();
@@ -87,48 +67,50 @@ impl Order {
     }
 }
 
-/// Carried by every message.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("mrv::Header")]
-pub struct Header {
-    /// Random token of this run; a message with another token is dropped.
-    pub run_token: u64,
-    /// [`PROTOCOL_VERSION`] of the sender; a message of another version is dropped.
-    pub protocol: u32,
-    /// Zero (reserved for flags of a later protocol version).
-    pub _reserved: u32,
-    /// Tick the message belongs to.
-    pub tick: u64,
-    /// MRV id of the sending agent, or [`WORLD_ID`].
-    pub sender: u32,
-    /// A [`Kind`] as `u32`.
-    pub kind: u32,
-    /// `CLOCK_MONOTONIC` (ns) when the message was published; 0 in-process.
-    pub sent_ns: u64,
+wire_struct! {
+    doc = "Carried by every message.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Header")]
+    pub struct Header {
+        /// Random token of this run; a message with another token is dropped.
+        pub run_token: u64,
+        /// [`PROTOCOL_VERSION`] of the sender; a message of another version is dropped.
+        pub protocol: u32,
+        /// Zero (reserved for flags of a later protocol version).
+        pub _reserved: u32,
+        /// Tick the message belongs to.
+        pub tick: u64,
+        /// MRV id of the sending agent, or [`WORLD_ID`].
+        pub sender: u32,
+        /// A [`Kind`] as `u32`.
+        pub kind: u32,
+        /// `CLOCK_MONOTONIC` (ns) when the message was published; 0 in-process.
+        pub sent_ns: u64,
+    }
 }
 
-/// One neighbour as the MRV's own sensor sees it: relative range and bearing (body frame),
-/// and the neighbour's beacon. The bearing `b` travels as the neighbour's offset in the MRV's
-/// body frame, `range·(cos b, sin b)`: exact, and it spares the world an `atan2` and a division
-/// per neighbour (the receiver forms the angle only for the few neighbours whose angle enters
-/// its potential, see [`NeighbourObs::bearing`]).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("mrv::NeighbourObs")]
-pub struct NeighbourObs {
-    /// Distance between the two centres (m), with sensor noise.
-    pub range: f64,
-    /// `range·cos b`: the neighbour's offset ahead of the MRV (m), `b` its bearing relative to
-    /// the MRV's own heading; with noise.
-    pub ahead: f64,
-    /// `range·sin b`: the neighbour's offset to the MRV's left (m).
-    pub left: f64,
-    /// Neighbour's MRV id (diagnostics only; the controller does not use it).
-    pub id: u32,
-    /// 1 if the neighbour's can-see beacon was heard this tick.
-    pub beacon: u8,
-    pub _pad: [u8; 3],
+wire_struct! {
+    doc = "One neighbour as the MRV's own sensor sees it: relative range and bearing (body frame), \
+         and the neighbour's beacon. The bearing `b` travels as the neighbour's offset in the MRV's \
+         body frame, `range·(cos b, sin b)`: exact, and it spares the world an `atan2` and a division \
+         per neighbour (the receiver forms the angle only for the few neighbours whose angle enters \
+         its potential, see [`NeighbourObs::bearing`]).";
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::NeighbourObs")]
+    pub struct NeighbourObs {
+        /// Distance between the two centres (m), with sensor noise.
+        pub range: f64,
+        /// `range·cos b`: the neighbour's offset ahead of the MRV (m), `b` its bearing relative to
+        /// the MRV's own heading; with noise.
+        pub ahead: f64,
+        /// `range·sin b`: the neighbour's offset to the MRV's left (m).
+        pub left: f64,
+        /// Neighbour's MRV id (diagnostics only; the controller does not use it).
+        pub id: u32,
+        /// 1 if the neighbour's can-see beacon was heard this tick.
+        pub beacon: u8,
+        pub _pad: [u8; 3],
+    }
 }
 
 impl NeighbourObs {
@@ -162,36 +144,37 @@ pub mod sensor_flags {
     pub const TRUTH: u32 = 1 << 5;
 }
 
-/// World → agent `i`, once per tick: everything MRV `i` senses at tick `k`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("mrv::SensorSample")]
-pub struct SensorSample {
-    pub header: Header,
-    /// Simulated time of this tick, `k·dt` (s).
-    pub time: f64,
-    /// Measured track rates `ω_m` (rad/s) of the interval `[t_{k−1}, t_k]` (Eq. 2).
-    pub odometry: [f64; 2],
-    /// Full-state fix position `(x, y)` (m), with noise.
-    pub fix_position: [f64; 2],
-    /// Range to target (m), with noise.
-    pub fix_range: f64,
-    /// Compass heading (rad, (−π, π]), with noise.
-    pub fix_heading: f64,
-    /// True pose, only in `truth` measurement mode.
-    pub truth: [f64; 3],
-    /// [`sensor_flags`] bits.
-    pub flags: u32,
-    /// Valid entries at the front of `neighbours`.
-    pub n_neighbours: u32,
-    /// Whether the agent notifies the world after answering: [`WORLD_ID`] (lockstep with a
-    /// world that blocks on its event) or [`NO_WAKE`] (the world polls: polling policies and
-    /// real time); see `world/src/process_link.rs`.
-    pub wake_after: u32,
-    /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
-    pub recipient: u32,
-    /// Neighbours within sensing range, nearest first.
-    pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
+wire_struct! {
+    doc = "World → agent `i`, once per tick: everything MRV `i` senses at tick `k`.";
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::SensorSample")]
+    pub struct SensorSample {
+        pub header: Header,
+        /// Simulated time of this tick, `k·dt` (s).
+        pub time: f64,
+        /// Measured track rates `ω_m` (rad/s) of the interval `[t_{k−1}, t_k]` (Eq. 2).
+        pub odometry: [f64; 2],
+        /// Full-state fix position `(x, y)` (m), with noise.
+        pub fix_position: [f64; 2],
+        /// Range to target (m), with noise.
+        pub fix_range: f64,
+        /// Compass heading (rad, (−π, π]), with noise.
+        pub fix_heading: f64,
+        /// True pose, only in `truth` measurement mode.
+        pub truth: [f64; 3],
+        /// [`sensor_flags`] bits.
+        pub flags: u32,
+        /// Valid entries at the front of `neighbours`.
+        pub n_neighbours: u32,
+        /// Whether the agent notifies the world after answering: [`WORLD_ID`] (lockstep with a
+        /// world that blocks on its event) or [`NO_WAKE`] (the world polls: polling policies and
+        /// real time); see `world/src/process_link.rs`.
+        pub wake_after: u32,
+        /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
+        pub recipient: u32,
+        /// Neighbours within sensing range, nearest first.
+        pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
+    }
 }
 
 impl Default for SensorSample {
@@ -243,97 +226,84 @@ impl SensorSample {
     }
 }
 
-/// What the MRV's controller did this tick ([`Command::mode`]).
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Sees the target and heads for it.
-    SeesTarget = 0,
-    /// Blind, follows MRVs that see the target (cooperation).
-    FollowsBeacon = 1,
-    /// Blind and no beacon in range: stays still.
-    Blind = 2,
-    /// Prescribed track rates (Figs. 2–4).
-    Prescribed = 3,
-    /// Reached `stop_radius` of its attractor.
-    Stopped = 4,
-    /// Set by the world: the agent is dead or silent and its MRV is frozen where it stands.
-    Frozen = 5,
-    /// Set by the world: a parked MRV (no agent).
-    Parked = 6,
-    /// Blind, no beacon in range, searching (`control.search`; beyond the report).
-    Searching = 7,
-}
-
-impl Mode {
-    pub fn from_u8(v: u8) -> Option<Self> {
-        Some(match v {
-            0 => Self::SeesTarget,
-            1 => Self::FollowsBeacon,
-            2 => Self::Blind,
-            3 => Self::Prescribed,
-            4 => Self::Stopped,
-            5 => Self::Frozen,
-            6 => Self::Parked,
-            7 => Self::Searching,
-            _ => return None,
-        })
+wire_enum! {
+    doc = "What the MRV's controller did this tick ([`Command::mode`]).";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Mode: u8, from_u8 {
+        /// Sees the target and heads for it.
+        SeesTarget = 0,
+        /// Blind, follows MRVs that see the target (cooperation).
+        FollowsBeacon = 1,
+        /// Blind and no beacon in range: stays still.
+        Blind = 2,
+        /// Prescribed track rates (Figs. 2–4).
+        Prescribed = 3,
+        /// Reached `stop_radius` of its attractor.
+        Stopped = 4,
+        /// Set by the world: the agent is dead or silent and its MRV is frozen where it stands.
+        Frozen = 5,
+        /// Set by the world: a parked MRV (no agent).
+        Parked = 6,
+        /// Blind, no beacon in range, searching (`control.search`; beyond the report).
+        Searching = 7,
     }
 }
 
 /// How many of an agent's hypotheses a [`Command`] carries (`estimator.kind = gsf`).
 pub const WIRE_HYPOTHESES: usize = 8;
 
-/// One hypothesis of a Gaussian-sum estimator, for the record and the viewer's ghosts.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
-#[type_name("mrv::Hypothesis")]
-pub struct Hypothesis {
-    /// Its mean `(x̂, ŷ, θ̂)`.
-    pub estimate: [f64; 3],
-    /// Its weight in `[0, 1]`.
-    pub weight: f64,
+wire_struct! {
+    doc = "One hypothesis of a Gaussian-sum estimator, for the record and the viewer's ghosts.";
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Hypothesis")]
+    pub struct Hypothesis {
+        /// Its mean `(x̂, ŷ, θ̂)`.
+        pub estimate: [f64; 3],
+        /// Its weight in `[0, 1]`.
+        pub weight: f64,
+    }
 }
 
-/// Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the
-/// beacon, and the agent's estimate for the record.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
-#[type_name("mrv::Command")]
-pub struct Command {
-    pub header: Header,
-    /// Commanded track rates `ω = (ω_r, ω_l)` (rad/s).
-    pub track_rates: [f64; 2],
-    /// Estimate `p̂ = (x̂, ŷ, θ̂)` after this tick's update (the truth in `truth` mode).
-    pub estimate: [f64; 3],
-    /// Upper triangle of `P`: `xx, xy, xθ, yy, yθ, θθ`.
-    pub covariance: [f64; 6],
-    /// Normalised innovation squared of this tick's update; 0 when there was none.
-    pub nis: f64,
-    /// Dimension of this tick's measurement (0: no update).
-    pub update_dim: u32,
-    /// 1 if the MRV sees the target: its can-see beacon.
-    pub beacon: u8,
-    /// A [`Mode`] as `u8`.
-    pub mode: u8,
-    pub _pad: [u8; 2],
-    /// Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process.
-    pub received_ns: u64,
-    /// Process id of the agent (Hello), 0 otherwise.
-    pub pid: u32,
-    pub _pad2: u32,
-    /// Hash of the scenario the agent runs (Hello).
-    pub scenario_hash: u64,
-    /// Valid entries at the front of `hypotheses`, heaviest first; 0 for a single-Gaussian
-    /// filter (the EKF), whose mixture is `estimate` and `covariance`.
-    pub n_hypotheses: u32,
-    pub _pad3: u32,
-    /// Mean of the whole mixture (moment matched); read only when `n_hypotheses ≥ 1`.
-    pub mixture: [f64; 3],
-    /// Upper triangle of the mixture's covariance; read only when `n_hypotheses ≥ 1`.
-    pub mixture_covariance: [f64; 6],
-    /// The heaviest hypotheses (at most [`WIRE_HYPOTHESES`] of however many the agent keeps).
-    pub hypotheses: [Hypothesis; WIRE_HYPOTHESES],
+wire_struct! {
+    doc = "Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the \
+         beacon, and the agent's estimate for the record.";
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Command")]
+    pub struct Command {
+        pub header: Header,
+        /// Commanded track rates `ω = (ω_r, ω_l)` (rad/s).
+        pub track_rates: [f64; 2],
+        /// Estimate `p̂ = (x̂, ŷ, θ̂)` after this tick's update (the truth in `truth` mode).
+        pub estimate: [f64; 3],
+        /// Upper triangle of `P`: `xx, xy, xθ, yy, yθ, θθ`.
+        pub covariance: [f64; 6],
+        /// Normalised innovation squared of this tick's update; 0 when there was none.
+        pub nis: f64,
+        /// Dimension of this tick's measurement (0: no update).
+        pub update_dim: u32,
+        /// 1 if the MRV sees the target: its can-see beacon.
+        pub beacon: u8,
+        /// A [`Mode`] as `u8`.
+        pub mode: u8,
+        pub _pad: [u8; 2],
+        /// Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process.
+        pub received_ns: u64,
+        /// Process id of the agent (Hello), 0 otherwise.
+        pub pid: u32,
+        pub _pad2: u32,
+        /// Hash of the scenario the agent runs (Hello).
+        pub scenario_hash: u64,
+        /// Valid entries at the front of `hypotheses`, heaviest first; 0 for a single-Gaussian
+        /// filter (the EKF), whose mixture is `estimate` and `covariance`.
+        pub n_hypotheses: u32,
+        pub _pad3: u32,
+        /// Mean of the whole mixture (moment matched); read only when `n_hypotheses ≥ 1`.
+        pub mixture: [f64; 3],
+        /// Upper triangle of the mixture's covariance; read only when `n_hypotheses ≥ 1`.
+        pub mixture_covariance: [f64; 6],
+        /// The heaviest hypotheses (at most [`WIRE_HYPOTHESES`] of however many the agent keeps).
+        pub hypotheses: [Hypothesis; WIRE_HYPOTHESES],
+    }
 }
 
 impl Default for Command {

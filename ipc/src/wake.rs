@@ -29,7 +29,7 @@ pub const YIELD_BUDGET: Duration = Duration::from_millis(20);
 
 /// `auto` polls (yields) only up to this many processes: past it, every yield hands the core
 /// to one of hundreds of other pollers and the world starves. Measured in lockstep on the
-/// project's 2-vCPU VM (`swarm bench`, README → Performance): `yield` against `block` made 16
+/// project's 2-vCPU VM (`swarm bench`, docs/performance.md): `yield` against `block` made 16
 /// against 33 ticks/s at N = 512 and 7 against 15 at N = 1,024.
 pub const YIELD_MAX_PROCESSES: usize = 300;
 
@@ -39,7 +39,7 @@ pub fn cores() -> usize {
 }
 
 impl Wake {
-    /// Resolves `Auto` (measured on the project's 2-vCPU VM, see the README's "Wake-ups"):
+    /// Resolves `Auto` (measured on the project's 2-vCPU VM, see docs/processes.md, "Wake-ups"):
     /// - every process can have a core: everyone spins (round trip 3.7 µs);
     /// - more processes than cores, up to [`YIELD_MAX_PROCESSES`]: everyone polls and yields,
     ///   in lockstep and in real time alike (real time at 100× with blocking agents missed

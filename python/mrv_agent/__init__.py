@@ -9,7 +9,7 @@
 
     mrv.run(make_step)                     # --run R --id I, or $MRV_RUN / $MRV_ID
 
-See docs/protocol.md for the messages and README.md, "Your own agent", for running it.
+See docs/protocol.md for the messages and docs/your-agent.md for running it.
 """
 
 from .kit import (

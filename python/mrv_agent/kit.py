@@ -14,7 +14,6 @@ import json
 import math
 import os
 import signal
-import struct
 import sys
 import time
 
@@ -45,12 +44,20 @@ AGENT_MODES = (0, 1, 2, 3, 4, 7)
 _LIVENESS_EVERY_S = 0.1
 
 # What the loop reads of a SensorSample, in one call: the header's run_token, protocol, tick
-# and kind, and wake_after (offset 128).
-_SAMPLE_HEADER = struct.Struct("<QI4xQ4xI96xI")
-# A whole Command (504 bytes), in one call (docs/protocol.md, "Command"): the fields up to
-# scenario_hash, then n_hypotheses and everything after it zero (one Gaussian: the loaned
-# memory is not zeroed, and `x` pads write zeros).
-_COMMAND = struct.Struct("<QIIQIIQ2d3d6ddIBB2xQIIQ336x")
+# and kind, and wake_after.
+_SAMPLE_HEADER = p.struct_of(
+    p.SensorSample, ["header.run_token", "header.protocol", "header.tick", "header.kind", "wake_after"]
+)
+# A whole Command, in one call (docs/protocol.md, "Command"): the fields up to scenario_hash,
+# then n_hypotheses and everything after it zero (one Gaussian: the loaned memory is not
+# zeroed, and `x` pads write zeros).
+_COMMAND = p.struct_of(
+    p.Command,
+    ["header." + f for f in ("run_token", "protocol", "_reserved", "tick", "sender", "kind", "sent_ns")]
+    + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "received_ns", "pid", "_pad2"]
+    + ["scenario_hash"],
+    whole=True,
+)
 assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
 _PR_SET_PDEATHSIG = 1
 

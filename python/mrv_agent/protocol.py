@@ -1,106 +1,79 @@
 """The wire protocol's messages as ctypes structures (docs/protocol.md, ipc/src/msg.rs).
 
-The layouts are checked against the Rust ones by ``tests/python.rs`` (sizes and every offset),
-so a change to ``ipc/src/msg.rs`` that is not made here fails the tests.
+The constants, enums and structures are ``layout``, generated from the Rust definitions
+(``swarm protocol --emit python``; a test fails when the checked-in file differs); this module
+adds the helpers, and the ``struct`` formats the kit reads and writes with, computed from the
+same layout.
 """
 
 import ctypes
 import struct
 
-#: The protocol version this kit speaks (``Header.protocol``, the spec's ``"protocol"``).
-PROTOCOL_VERSION = 5
+from . import layout as _layout
+from .layout import (  # noqa: F401 (re-exported)
+    FIX,
+    FIX_POSITION,
+    FIX_RANGE,
+    MAX_NEIGHBOURS,
+    NO_WAKE,
+    ODOMETRY,
+    PROTOCOL_VERSION,
+    TARGET_IN_RANGE,
+    TRUTH,
+    WIRE_HYPOTHESES,
+    WORLD_ID,
+    Header,
+    Hypothesis,
+    Kind,
+    Mode,
+    NeighbourObs,
+    Order,
+)
 
-#: ``Header.sender`` of the world.
-WORLD_ID = 0xFFFF_FFFF
-#: ``SensorSample.wake_after`` when the world polls and needs no wake-up.
-NO_WAKE = 0xFFFF_FFFE
-#: Neighbour observations in a sample (the valid ones are at the front).
-MAX_NEIGHBOURS = 64
+# Header.kind, by their older names.
+KIND_SENSORS = Kind.SENSORS
+KIND_STOP = Kind.STOP
+KIND_ORDER = Kind.ORDER  # world -> its Zenoh bridges only; an agent never receives it
+KIND_COMMAND = Kind.COMMAND
+KIND_HELLO = Kind.HELLO
+KIND_GONE = Kind.GONE  # a Zenoh bridge -> world only
 
-# Header.kind
-KIND_SENSORS = 1
-KIND_STOP = 2
-KIND_ORDER = 3  # world -> its Zenoh bridges only; an agent never receives it
-KIND_COMMAND = 16
-KIND_HELLO = 17
-KIND_GONE = 18  # a Zenoh bridge -> world only
-
-# SensorSample.flags
-ODOMETRY = 1 << 0
-FIX = 1 << 1
-FIX_POSITION = 1 << 2
-FIX_RANGE = 1 << 3
-TARGET_IN_RANGE = 1 << 4
-TRUTH = 1 << 5
-
-
-class Mode:
-    """``Command.mode``: what the MRV's controller did this tick."""
-
-    SEES_TARGET = 0
-    FOLLOWS_BEACON = 1
-    BLIND = 2
-    PRESCRIBED = 3
-    STOPPED = 4
-    SEARCHING = 7
+_CODES = {ctypes.c_uint8: "B", ctypes.c_uint32: "I", ctypes.c_uint64: "Q", ctypes.c_double: "d"}
 
 
-class Header(ctypes.Structure):
-    """Carried by every message (40 bytes)."""
-
-    _fields_ = [
-        ("run_token", ctypes.c_uint64),
-        ("protocol", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
-        ("tick", ctypes.c_uint64),
-        ("sender", ctypes.c_uint32),
-        ("kind", ctypes.c_uint32),
-        ("sent_ns", ctypes.c_uint64),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "mrv::Header"
+def _field(cls, dotted: str):
+    """Offset and ctypes type of ``a.b`` in ``cls``."""
+    offset, ty = 0, cls
+    for name in dotted.split("."):
+        f = getattr(ty, name)
+        offset += f.offset
+        ty = dict(ty._fields_)[name]
+    return offset, ty
 
 
-class NeighbourObs(ctypes.Structure):
-    """One neighbour as the MRV senses it, in its body frame (32 bytes)."""
+def struct_of(cls, names, whole=False) -> struct.Struct:
+    """A little-endian ``struct`` format that reads or writes the fields ``names`` (dotted for
+    nested ones, in offset order) of ``cls`` and skips the bytes between them (and after the
+    last, if ``whole``): one call instead of a ctypes access per field."""
+    parts, at = ["<"], 0
+    for name in names:
+        offset, ty = _field(cls, name)
+        if offset < at:
+            raise ValueError(f"{cls.__name__}.{name}: fields out of order")
+        if offset > at:
+            parts.append(f"{offset - at}x")
+        if issubclass(ty, ctypes.Array):
+            parts.append(f"{ty._length_}{_CODES[ty._type_]}")
+        else:
+            parts.append(_CODES[ty])
+        at = offset + ctypes.sizeof(ty)
+    if whole and ctypes.sizeof(cls) > at:
+        parts.append(f"{ctypes.sizeof(cls) - at}x")
+    return struct.Struct("".join(parts))
 
-    _fields_ = [
-        ("range", ctypes.c_double),
-        ("ahead", ctypes.c_double),
-        ("left", ctypes.c_double),
-        ("id", ctypes.c_uint32),
-        ("beacon", ctypes.c_uint8),
-        ("_pad", ctypes.c_uint8 * 3),
-    ]
 
-    @staticmethod
-    def type_name() -> str:
-        return "mrv::NeighbourObs"
-
-
-class SensorSample(ctypes.Structure):
-    """World → agent, once per tick: everything the MRV senses (2,184 bytes)."""
-
-    _fields_ = [
-        ("header", Header),
-        ("time", ctypes.c_double),
-        ("odometry", ctypes.c_double * 2),
-        ("fix_position", ctypes.c_double * 2),
-        ("fix_range", ctypes.c_double),
-        ("fix_heading", ctypes.c_double),
-        ("truth", ctypes.c_double * 3),
-        ("flags", ctypes.c_uint32),
-        ("n_neighbours", ctypes.c_uint32),
-        ("wake_after", ctypes.c_uint32),
-        ("recipient", ctypes.c_uint32),
-        ("neighbours", NeighbourObs * MAX_NEIGHBOURS),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "mrv::SensorSample"
+class SensorSample(_layout.SensorSample):
+    """World → agent, once per tick: everything the MRV senses."""
 
     def has(self, flag: int) -> bool:
         return self.flags & flag != 0
@@ -111,9 +84,15 @@ class SensorSample(ctypes.Structure):
         return self.neighbours[: min(self.n_neighbours, MAX_NEIGHBOURS)]
 
 
-_NEIGHBOURS_OFFSET = 136
-_NEIGHBOUR_FIELDS = 5
-_neighbour_formats = [struct.Struct("<" + "dddIB3x" * n) for n in range(MAX_NEIGHBOURS + 1)]
+class Command(_layout.Command):
+    """Agent → world, once per tick (and once as the hello). An agent with one Gaussian leaves
+    ``n_hypotheses`` 0 and the fields after it zero."""
+
+
+_NEIGHBOUR_FIELDS = ("range", "ahead", "left", "id", "beacon")
+_NEIGHBOURS_OFFSET = SensorSample.neighbours.offset
+_one_neighbour = struct_of(NeighbourObs, _NEIGHBOUR_FIELDS, whole=True).format[1:]
+_neighbour_formats = [struct.Struct("<" + _one_neighbour * n) for n in range(MAX_NEIGHBOURS + 1)]
 
 
 def neighbours(sample: SensorSample) -> list:
@@ -124,50 +103,7 @@ def neighbours(sample: SensorSample) -> list:
     if n == 0:
         return []
     flat = _neighbour_formats[n].unpack_from(memoryview(sample), _NEIGHBOURS_OFFSET)
-    return list(zip(*[iter(flat)] * _NEIGHBOUR_FIELDS))
-
-
-#: Hypotheses a ``Command`` carries (``estimator.kind = gsf``).
-WIRE_HYPOTHESES = 8
-
-
-class Hypothesis(ctypes.Structure):
-    """One hypothesis of a Gaussian-sum estimator (32 bytes)."""
-
-    _fields_ = [
-        ("estimate", ctypes.c_double * 3),
-        ("weight", ctypes.c_double),
-    ]
-
-
-class Command(ctypes.Structure):
-    """Agent → world, once per tick (and once as the hello) (504 bytes). An agent with one
-    Gaussian leaves ``n_hypotheses`` 0 and the fields after it zero."""
-
-    _fields_ = [
-        ("header", Header),
-        ("track_rates", ctypes.c_double * 2),
-        ("estimate", ctypes.c_double * 3),
-        ("covariance", ctypes.c_double * 6),
-        ("nis", ctypes.c_double),
-        ("update_dim", ctypes.c_uint32),
-        ("beacon", ctypes.c_uint8),
-        ("mode", ctypes.c_uint8),
-        ("_pad", ctypes.c_uint8 * 2),
-        ("received_ns", ctypes.c_uint64),
-        ("pid", ctypes.c_uint32),
-        ("_pad2", ctypes.c_uint32),
-        ("scenario_hash", ctypes.c_uint64),
-        ("n_hypotheses", ctypes.c_uint32),
-        ("_pad3", ctypes.c_uint32),
-        ("mixture", ctypes.c_double * 3),
-        ("mixture_covariance", ctypes.c_double * 6),
-        ("hypotheses", Hypothesis * WIRE_HYPOTHESES),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "mrv::Command"
+    return list(zip(*[iter(flat)] * len(_NEIGHBOUR_FIELDS)))
 
 
 def layout() -> dict:

@@ -9,6 +9,7 @@ pub mod common;
 pub mod export;
 pub mod mc;
 pub mod plot;
+pub mod protocol;
 pub mod run;
 pub mod scenarios;
 pub mod sim;
@@ -38,5 +39,6 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Study(a) => study::run(&a),
         Command::View(a) => view::run(&a),
         Command::Scenarios => scenarios::run(),
+        Command::Protocol(a) => protocol::run(&a),
     }
 }

@@ -1,0 +1,408 @@
+//! The wire layout as data, from the message definitions themselves: every message struct and
+//! enum of [`crate::msg`] is declared through [`wire_struct!`] or [`wire_enum!`], which define
+//! the Rust type and record its fields (name, type, offset, doc) or variants beside it. The C
+//! header (`ipc/include/mrv_protocol.h`) and the Python layout (`python/mrv_agent/layout.py`)
+//! are generated from these records ([`c_header`], [`python_layout`]; `swarm protocol --emit
+//! c|python`), and a test fails when a checked-in copy differs, so a change to the layout is
+//! made once, in `msg.rs`.
+
+use std::fmt::Write as _;
+
+/// The element type of a field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Elem {
+    U8,
+    U32,
+    U64,
+    F64,
+    /// Another wire struct, by its Rust name.
+    Struct(&'static str),
+}
+
+/// A type that can be a field of a wire struct.
+pub trait WireType {
+    const ELEM: Elem;
+    /// 0 for a single value, N for `[T; N]`.
+    const LEN: usize;
+}
+
+macro_rules! scalar {
+    ($t:ty, $e:ident) => {
+        impl WireType for $t {
+            const ELEM: Elem = Elem::$e;
+            const LEN: usize = 0;
+        }
+    };
+}
+scalar!(u8, U8);
+scalar!(u32, U32);
+scalar!(u64, U64);
+scalar!(f64, F64);
+
+impl<T: WireType, const N: usize> WireType for [T; N] {
+    const ELEM: Elem = T::ELEM;
+    const LEN: usize = N;
+}
+
+/// One field of a wire struct.
+#[derive(Debug, Clone, Copy)]
+pub struct Field {
+    pub name: &'static str,
+    pub elem: Elem,
+    pub len: usize,
+    pub offset: usize,
+    /// The field's doc comment, a line each.
+    pub doc: &'static [&'static str],
+}
+
+/// A `#[repr(C)]` message struct and its fields.
+pub trait WireStruct {
+    const NAME: &'static str;
+    const DOC: &'static str;
+    const SIZE: usize;
+    const FIELDS: &'static [Field];
+}
+
+/// One variant of a wire enum.
+#[derive(Debug, Clone, Copy)]
+pub struct Variant {
+    pub name: &'static str,
+    pub value: u32,
+    pub doc: &'static [&'static str],
+}
+
+/// Declares a `#[repr(C)]` message struct and records its layout ([`WireStruct`]). Fields may
+/// carry doc comments only.
+macro_rules! wire_struct {
+    (
+        doc = $sdoc:literal;
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[doc = $doc:literal])* pub $field:ident : $ty:ty ),* $(,)?
+        }
+    ) => {
+        #[doc = $sdoc]
+        #[repr(C)]
+        $(#[$meta])*
+        pub struct $name {
+            $( $(#[doc = $doc])* pub $field: $ty ),*
+        }
+
+        impl $crate::layout::WireType for $name {
+            const ELEM: $crate::layout::Elem = $crate::layout::Elem::Struct(stringify!($name));
+            const LEN: usize = 0;
+        }
+
+        impl $crate::layout::WireStruct for $name {
+            const NAME: &'static str = stringify!($name);
+            const DOC: &'static str = $sdoc;
+            const SIZE: usize = ::core::mem::size_of::<$name>();
+            const FIELDS: &'static [$crate::layout::Field] = &[$(
+                $crate::layout::Field {
+                    name: stringify!($field),
+                    elem: <$ty as $crate::layout::WireType>::ELEM,
+                    len: <$ty as $crate::layout::WireType>::LEN,
+                    offset: ::core::mem::offset_of!($name, $field),
+                    doc: &[$($doc),*],
+                }
+            ),*];
+        }
+    };
+}
+
+/// Declares a fieldless wire enum with explicit values, its `from_*` decoder, and its
+/// [`Variant`]s (`Kind::VARIANTS`).
+macro_rules! wire_enum {
+    (
+        doc = $sdoc:literal;
+        $(#[$meta:meta])*
+        pub enum $name:ident : $repr:ident, $from:ident {
+            $( $(#[doc = $doc:literal])* $variant:ident = $value:literal ),* $(,)?
+        }
+    ) => {
+        #[doc = $sdoc]
+        #[repr($repr)]
+        $(#[$meta])*
+        pub enum $name {
+            $( $(#[doc = $doc])* $variant = $value ),*
+        }
+
+        impl $name {
+            /// Every variant, in order, for the generated layouts.
+            pub const VARIANTS: &'static [$crate::layout::Variant] = &[$(
+                $crate::layout::Variant { name: stringify!($variant), value: $value, doc: &[$($doc),*] }
+            ),*];
+            /// The doc comment of the type.
+            pub const DOC: &'static str = $sdoc;
+
+            pub fn $from(v: $repr) -> Option<Self> {
+                match v {
+                    $( $value => Some(Self::$variant), )*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+pub(crate) use {wire_enum, wire_struct};
+
+/// A named constant of the protocol.
+struct Constant {
+    /// The name in C (after `MRV_`) and in Python.
+    name: &'static str,
+    value: u64,
+    doc: &'static str,
+}
+
+fn constants() -> Vec<Constant> {
+    use crate::msg::sensor_flags as sf;
+    let c = |name, value: u64, doc| Constant { name, value, doc };
+    vec![
+        c(
+            "PROTOCOL_VERSION",
+            u64::from(crate::PROTOCOL_VERSION),
+            "The protocol version of this layout: Header.protocol and the spec's \"protocol\".",
+        ),
+        c("WORLD_ID", u64::from(crate::WORLD_ID), "Header.sender of the world."),
+        c("NO_WAKE", u64::from(crate::NO_WAKE), "SensorSample.wake_after when the world polls and needs no wake-up."),
+        c(
+            "MAX_NEIGHBOURS",
+            crate::MAX_NEIGHBOURS as u64,
+            "Neighbour observations in a sample (the valid ones are at the front).",
+        ),
+        c("WIRE_HYPOTHESES", crate::WIRE_HYPOTHESES as u64, "Hypotheses a command carries (estimator.kind = gsf)."),
+        c(
+            "SENSOR_ODOMETRY",
+            u64::from(sf::ODOMETRY),
+            "SensorSample.flags: odometry holds the measured track rates of the interval that ended at this tick.",
+        ),
+        c(
+            "SENSOR_FIX",
+            u64::from(sf::FIX),
+            "SensorSample.flags: a fix arrived this tick; fix_heading holds the compass heading.",
+        ),
+        c(
+            "SENSOR_FIX_POSITION",
+            u64::from(sf::FIX_POSITION),
+            "SensorSample.flags: the fix has the full-state position fix_position (Eq. 27).",
+        ),
+        c(
+            "SENSOR_FIX_RANGE",
+            u64::from(sf::FIX_RANGE),
+            "SensorSample.flags: the fix has the range to target fix_range (Eq. 32).",
+        ),
+        c(
+            "SENSOR_TARGET_IN_RANGE",
+            u64::from(sf::TARGET_IN_RANGE),
+            "SensorSample.flags: the target is within sensing range now.",
+        ),
+        c(
+            "SENSOR_TRUTH",
+            u64::from(sf::TRUTH),
+            "SensorSample.flags: truth holds the true pose (measurement = \"truth\").",
+        ),
+    ]
+}
+
+/// A struct of the protocol: its name, doc, size and fields.
+#[derive(Debug, Clone, Copy)]
+pub struct Layout {
+    pub name: &'static str,
+    pub doc: &'static str,
+    pub size: usize,
+    pub fields: &'static [Field],
+}
+
+fn layout<T: WireStruct>() -> Layout {
+    Layout { name: T::NAME, doc: T::DOC, size: T::SIZE, fields: T::FIELDS }
+}
+
+/// Every wire struct, each after the structs it contains.
+pub fn structs() -> Vec<Layout> {
+    use crate::msg::*;
+    vec![
+        layout::<Header>(),
+        layout::<NeighbourObs>(),
+        layout::<SensorSample>(),
+        layout::<Hypothesis>(),
+        layout::<Command>(),
+    ]
+}
+
+fn enums() -> Vec<(&'static str, &'static str, &'static [Variant])> {
+    use crate::msg::*;
+    vec![
+        ("Kind", Kind::DOC, Kind::VARIANTS),
+        ("Mode", Mode::DOC, Mode::VARIANTS),
+        ("Order", Order::DOC, Order::VARIANTS),
+    ]
+}
+
+/// `SensorSample` → `sensor_sample`.
+fn snake(name: &str) -> String {
+    let mut out = String::new();
+    for (i, ch) in name.chars().enumerate() {
+        if ch.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(ch.to_ascii_lowercase());
+    }
+    out
+}
+
+/// A doc comment as one line of plain text: the lines joined, Rust's link brackets dropped.
+fn plain(lines: &[&str]) -> String {
+    let text = lines.iter().map(|l| l.trim()).collect::<Vec<_>>().join(" ");
+    text.replace("[`", "`").replace("`]", "`").replace("*/", "* /")
+}
+
+fn bytes(n: usize) -> String {
+    let s = n.to_string();
+    if n < 1000 { s } else { format!("{},{}", &s[..s.len() - 3], &s[s.len() - 3..]) }
+}
+
+const GENERATED: &str = "generated by `swarm protocol --emit";
+
+/// The C header of the protocol (`ipc/include/mrv_protocol.h`).
+pub fn c_header() -> String {
+    let mut h = String::new();
+    let _ = writeln!(
+        h,
+        "/*\n * mrv-swarm wire protocol: the messages of ipc/src/msg.rs as C structs ({GENERATED} c`;\n \
+         * do not edit: change msg.rs and regenerate, a test compares this file with the output).\n \
+         *\n * Little endian, explicit padding; tests/protocol.rs compiles this header with _Static_assert\n \
+         * on every size and offset. See docs/protocol.md for the services, the handshake and the rules.\n */"
+    );
+    h += "#ifndef MRV_PROTOCOL_H\n#define MRV_PROTOCOL_H\n\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n";
+    for c in constants() {
+        let value = match c.name {
+            "WORLD_ID" => "UINT32_MAX".to_string(),
+            "NO_WAKE" => "(UINT32_MAX - 1u)".to_string(),
+            n if n.starts_with("SENSOR_") => format!("(1u << {})", c.value.trailing_zeros()),
+            _ => format!("{}u", c.value),
+        };
+        let _ = write!(h, "\n/* {} */\n#define MRV_{} {value}\n", c.doc, c.name);
+    }
+    for (name, doc, variants) in enums() {
+        let _ = write!(h, "\n/* {} */\nenum mrv_{} {{\n", plain(&[doc]), snake(name));
+        for (i, v) in variants.iter().enumerate() {
+            let comma = if i + 1 < variants.len() { "," } else { "" };
+            let _ = writeln!(
+                h,
+                "    MRV_{}_{} = {}{comma} /* {} */",
+                name.to_uppercase(),
+                snake(v.name).to_uppercase(),
+                v.value,
+                plain(v.doc)
+            );
+        }
+        h += "};\n";
+    }
+    for s in structs() {
+        let _ = write!(h, "\n/* {} {} bytes. */\nstruct mrv_{} {{\n", plain(&[s.doc]), bytes(s.size), snake(s.name));
+        for f in s.fields {
+            let ty = match f.elem {
+                Elem::U8 => "uint8_t".to_string(),
+                Elem::U32 => "uint32_t".to_string(),
+                Elem::U64 => "uint64_t".to_string(),
+                Elem::F64 => "double".to_string(),
+                Elem::Struct(n) => format!("struct mrv_{}", snake(n)),
+            };
+            let len = if f.len > 0 { format!("[{}]", f.len) } else { String::new() };
+            let doc = plain(f.doc);
+            let comment = if doc.is_empty() { String::new() } else { format!(" /* {doc} */") };
+            let _ = writeln!(h, "    {ty} {}{len};{comment}", f.name);
+        }
+        h += "};\n";
+    }
+    h += "\n#ifdef __cplusplus\n}\n#endif\n\n#endif /* MRV_PROTOCOL_H */\n";
+    h
+}
+
+/// The Python layout of the protocol (`python/mrv_agent/layout.py`): constants, enums, ctypes
+/// structures, and for each struct its field offsets.
+pub fn python_layout() -> String {
+    let mut p = String::new();
+    let _ = write!(
+        p,
+        "\"\"\"The wire protocol's layout: constants, enums and ctypes structures ({GENERATED} python`).\n\n\
+         Do not edit: change ipc/src/msg.rs and regenerate; a test compares this file with the output.\n\
+         ``protocol`` adds helpers to these classes.\n\"\"\"\n\nimport ctypes\n"
+    );
+    for c in constants() {
+        let value = if c.value > 0xFFFF { format!("0x{:X}", c.value) } else { c.value.to_string() };
+        let _ = write!(p, "\n#: {}\n{} = {value}\n", c.doc, c.name.strip_prefix("SENSOR_").unwrap_or(c.name));
+    }
+    for (name, doc, variants) in enums() {
+        let _ = write!(p, "\n\nclass {name}:\n    \"\"\"{}\"\"\"\n\n", plain(&[doc]).replace('`', "``"));
+        for v in variants {
+            let _ = writeln!(
+                p,
+                "    #: {}\n    {} = {}",
+                plain(v.doc).replace('`', "``"),
+                snake(v.name).to_uppercase(),
+                v.value
+            );
+        }
+    }
+    for s in structs() {
+        let _ = write!(
+            p,
+            "\n\nclass {}(ctypes.Structure):\n    \"\"\"{} {} bytes.\"\"\"\n\n    _fields_ = [\n",
+            s.name,
+            plain(&[s.doc]).replace('`', "``"),
+            bytes(s.size)
+        );
+        for f in s.fields {
+            let ty = match f.elem {
+                Elem::U8 => "ctypes.c_uint8".to_string(),
+                Elem::U32 => "ctypes.c_uint32".to_string(),
+                Elem::U64 => "ctypes.c_uint64".to_string(),
+                Elem::F64 => "ctypes.c_double".to_string(),
+                Elem::Struct(n) => n.to_string(),
+            };
+            let ty = if f.len > 0 { format!("{ty} * {}", f.len) } else { ty };
+            let _ = writeln!(p, "        (\"{}\", {ty}),", f.name);
+        }
+        let _ =
+            write!(p, "    ]\n\n    @staticmethod\n    def type_name() -> str:\n        return \"mrv::{}\"\n", s.name);
+    }
+    p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The recorded offsets are C's layout rules applied to the recorded fields: nothing
+    /// is missing between two fields and nothing after the last but the struct's padding.
+    #[test]
+    fn every_byte_of_every_struct_is_a_recorded_field() {
+        let size_of = |e: Elem| match e {
+            Elem::U8 => 1,
+            Elem::U32 => 4,
+            Elem::U64 | Elem::F64 => 8,
+            Elem::Struct(n) => structs().iter().find(|s| s.name == n).expect("a recorded struct").size,
+        };
+        for s in structs() {
+            let mut end = 0;
+            for f in s.fields {
+                assert_eq!(f.offset, end, "{}.{}: a gap the layout does not record", s.name, f.name);
+                end = f.offset + size_of(f.elem) * f.len.max(1);
+            }
+            assert_eq!(end, s.size, "{}: trailing bytes the layout does not record", s.name);
+        }
+    }
+
+    #[test]
+    fn the_generated_files_name_every_field() {
+        let (c, py) = (c_header(), python_layout());
+        for s in structs() {
+            for f in s.fields {
+                assert!(c.contains(&format!(" {}", f.name)), "C: {}.{}", s.name, f.name);
+                assert!(py.contains(&format!("(\"{}\",", f.name)), "Python: {}.{}", s.name, f.name);
+            }
+        }
+    }
+}
