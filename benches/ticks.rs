@@ -114,7 +114,7 @@ fn engine(c: &mut Criterion) {
 
 /// Agent ticks as they occur in a real run: every sensor sample of fig10 (cooperation, range +
 /// compass estimators) is recorded once, then replayed through fresh agents, timing only
-/// `Agent::tick`. This is the agent-ticks/s figure of the README.
+/// `Agent::tick`. This is the agent-ticks/s figure of docs/performance.md.
 fn agents_in_a_run(c: &mut Criterion) {
     let mut g = c.benchmark_group("agents_in_fig10");
     g.sample_size(20);

@@ -26,7 +26,8 @@ pub fn bad_input(msg: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(BadInput(msg.into()))
 }
 
-/// Every exit status `swarm` and `mrv-agent` give, with its meaning: the README's table, and
+/// Every exit status `swarm` and `mrv-agent` give, with its meaning: the table of
+/// docs/getting-started.md, and
 /// the test `every_exit_code_is_documented` holds the code to it.
 pub const EXIT_CODES: [(u8, &str); 7] = [
     (0, "done"),

@@ -269,7 +269,7 @@ fn damaged_recordings_get_exit_2_and_one_line_never_a_panic() {
     }
 }
 
-/// Every exit status the code can give is in `errors::EXIT_CODES` and in the README's table,
+/// Every exit status the code can give is in `errors::EXIT_CODES` and in the guide's table,
 /// and the table has no other.
 #[test]
 fn every_exit_code_is_documented() {
@@ -306,17 +306,17 @@ fn every_exit_code_is_documented() {
     for (code, file) in &found {
         assert!(known.contains(code), "{file} exits with {code}, which errors::EXIT_CODES does not list");
     }
-    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(root.join("docs/getting-started.md")).unwrap();
     let table: Vec<u8> = readme
         .split("Exit status (")
         .nth(1)
-        .expect("README: the exit status table")
+        .expect("docs/getting-started.md: the exit status table")
         .lines()
         .skip(4)
         .take_while(|l| l.starts_with('|'))
         .map(|l| l.split('|').nth(1).unwrap().trim().parse().expect("a status"))
         .collect();
-    assert_eq!(table, known, "README's exit status table and errors::EXIT_CODES");
+    assert_eq!(table, known, "docs/getting-started.md's exit status table and errors::EXIT_CODES");
 }
 
 /// SIGINT or SIGTERM stops `swarm sim` at the next tick: what was computed is written, marked
@@ -340,6 +340,8 @@ fn sim_stops_on_sigint_and_sigterm_and_writes_what_it_has() {
         assert_eq!(status.code(), Some(130), "kill {sig}");
         let s = summary(&d.path().join("o"));
         assert_eq!(s["complete"], false, "kill {sig}");
+        // The first signal stops the computing, not the writing: the figures of what was run.
+        assert!(d.path().join("o/fig10.png").is_file(), "kill {sig}: the figures are drawn");
         assert!(s["result"]["last_tick"].as_u64().unwrap() > 0);
     }
 }

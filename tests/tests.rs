@@ -6,6 +6,7 @@ mod util;
 #[cfg(feature = "zenoh")]
 mod bridge;
 mod cli;
+mod docs;
 mod estimator;
 mod examples;
 mod faults;

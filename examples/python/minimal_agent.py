@@ -1,4 +1,4 @@
-"""The README's "Your own agent" example, whole (the tests run it): head for the target when
+"""The example of docs/your-agent.md, whole (the tests run it): head for the target when
 it is in sensing range, stand still otherwise. Truth mode.
 
     swarm run fig10 --agent-command ".venv/bin/python examples/python/minimal_agent.py"

@@ -50,6 +50,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         return merge(m);
     }
     let stop = signals::install();
+    signals::write_after_first_signal();
     if args.runs == 0 {
         return Err(bad_input("--runs 0: expected at least one run per condition"));
     }

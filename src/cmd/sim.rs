@@ -18,6 +18,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
     // incomplete, and the exit status is 130.
     let stop = crate::runtime::signals::install();
+    crate::runtime::signals::write_after_first_signal();
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv

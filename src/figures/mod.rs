@@ -175,7 +175,7 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
 fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
     let staged = crate::files::Staged::new(path)?;
     let drawn = draw(staged.tmp()).and_then(|drawn| {
-        if crate::runtime::signals::stopping() {
+        if crate::runtime::signals::abandon_writing() {
             return Err(crate::errors::Interrupted::at("drawing"));
         }
         if drawn {

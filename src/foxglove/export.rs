@@ -29,7 +29,7 @@ pub fn export_mcap(dir: &Path) -> Result<Exported> {
     let mut out = FoxgloveOut::new(&r.header, Some(staged.tmp()), None, false)?;
     let mut frames = 0;
     while let Some(f) = r.next_frame()? {
-        if signals::stopping() {
+        if signals::abandon_writing() {
             return Err(Interrupted::at(format!("exporting {} (not written)", staged.path().display())));
         }
         out.frame(&f)?;

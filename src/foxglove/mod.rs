@@ -262,7 +262,7 @@ impl FoxgloveOut {
         let channels = Channels::new(&ctx, n, live.as_ref().map(|l| l.log.clone()))?;
         let mcap = match mcap {
             Some(path) => {
-                // lz4: about a fifth of the size, at a small C build (measured in the README).
+                // lz4: about a fifth of the size, at a small C build (measured in docs/performance.md).
                 let options = foxglove::McapWriteOptions::new().compression(Some(foxglove::McapCompression::Lz4));
                 let w = ctx
                     .mcap_writer_with_options(options)

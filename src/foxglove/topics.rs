@@ -17,7 +17,7 @@ use world::RangeGate;
 use crate::output::summary::time_text;
 use crate::recording::{Frame, HypothesisRecord, MrvFrame};
 
-/// The topics, by name (documented in the README).
+/// The topics, by name (documented in docs/watching.md).
 pub const SCENE: &str = "/scene";
 pub const RUN: &str = "/run";
 pub const LOG: &str = "/log";

@@ -816,7 +816,7 @@ fn safety_section(m: &mut String, safety: &[ConditionSummary]) {
         m,
         "\nThe barrier changes an MRV's rates only when a neighbour's constraint binds; it needs nothing but the \
          neighbour sensor's body-frame offsets, so it works the same under range + compass, where the MRVs do not know \
-         where they are. The cost per agent tick is in `swarm bench --only engine` (README, Performance).\n"
+         where they are. The cost per agent tick is in `swarm bench --only engine` (docs/performance.md).\n"
     );
 }
 
@@ -894,7 +894,7 @@ fn estimator_section(m: &mut String, e: &EstimatorStudy<'_>) {
     }
     let _ = writeln!(
         m,
-        "\nThe cost per agent tick of each estimator is in `swarm bench --only engine` (README, Performance).\n"
+        "\nThe cost per agent tick of each estimator is in `swarm bench --only engine` (docs/performance.md).\n"
     );
 }
 

@@ -212,8 +212,8 @@ impl Encoder {
 const QUEUE: usize = 4;
 
 /// Streams a recording: the caller hands over frames; a writer thread encodes, checksums and
-/// writes them, so a 10,000-MRV run pays for a copy, not for the encoding (measured in README
-/// "Performance"). Frame buffers come back for reuse.
+/// writes them, so a 10,000-MRV run pays for a copy, not for the encoding (measured in
+/// docs/performance.md). Frame buffers come back for reuse.
 pub struct RecordingWriter {
     to_writer: Option<std::sync::mpsc::SyncSender<Box<Frame>>>,
     recycled: std::sync::mpsc::Receiver<Box<Frame>>,
@@ -468,7 +468,7 @@ impl RecordingReader {
         let mut frames = Vec::new();
         while let Some(f) = self.next_frame()? {
             frames.push(f);
-            if frames.len() % 64 == 0 && crate::runtime::signals::stopping() {
+            if frames.len() % 64 == 0 && crate::runtime::signals::abandon_writing() {
                 return Err(RecordingError::Interrupted { path: self.path.clone() });
             }
         }

@@ -2,13 +2,16 @@
 //! The handler is installed without `SA_RESTART`, so a blocking wait returns at once.
 //! `swarm` installs it first thing in `main`, for every mode.
 
-use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU32, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
+static COUNT: AtomicU32 = AtomicU32::new(0);
+static GRACE: AtomicU32 = AtomicU32::new(0);
 
 extern "C" fn on_signal(sig: nix::libc::c_int) {
     SIGNAL.store(sig, Ordering::SeqCst);
+    COUNT.fetch_add(1, Ordering::SeqCst);
     STOP.store(true, Ordering::SeqCst);
 }
 
@@ -30,6 +33,19 @@ pub fn flag() -> &'static AtomicBool {
 /// A stop was asked for.
 pub fn stopping() -> bool {
     STOP.load(Ordering::Relaxed)
+}
+
+/// For modes that compute and then write (`sim`, `run`, `world`, `mc`): the first signal stops
+/// the computing, and what was computed is still written whole (figures included); only a
+/// second signal abandons the writing. Modes that only write (`plot`, `view`, `export`)
+/// abandon it at the first.
+pub fn write_after_first_signal() {
+    GRACE.store(1, Ordering::SeqCst);
+}
+
+/// Writing should stop now: an unfinished file is dropped, never left half-written.
+pub fn abandon_writing() -> bool {
+    COUNT.load(Ordering::Relaxed) > GRACE.load(Ordering::Relaxed)
 }
 
 /// The signal that asked (SIGINT or SIGTERM), if one did.

@@ -1,0 +1,164 @@
+//! The guide holds together: every relative link and anchor of every page resolves, the README
+//! stays short, and every command block of `docs/getting-started.md` runs.
+
+use std::path::{Path, PathBuf};
+
+use crate::util::{RunGuard, swarm_exe, tmp};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every Markdown file of the repository a reader meets (not `target/`, not hidden folders).
+fn pages() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![repo()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if p.is_dir() {
+                if !name.starts_with('.') && name != "target" && name != "node_modules" {
+                    stack.push(p);
+                }
+            } else if name.ends_with(".md") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// GitHub's anchor of a heading: lower case, punctuation but `-` and `_` dropped, spaces → `-`.
+fn slug(heading: &str) -> String {
+    heading
+        .trim_start_matches('#')
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || *c == '-' || *c == '_' || *c == ' ')
+        .map(|c| if c == ' ' { '-' } else { c })
+        .collect()
+}
+
+/// Lines outside fenced code blocks, with their numbers.
+fn prose(text: &str) -> Vec<(usize, &str)> {
+    let mut fence = false;
+    let mut out = Vec::new();
+    for (n, l) in text.lines().enumerate() {
+        if l.starts_with("```") {
+            fence = !fence;
+            continue;
+        }
+        if !fence {
+            out.push((n + 1, l));
+        }
+    }
+    out
+}
+
+fn anchors(text: &str) -> Vec<String> {
+    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut out = Vec::new();
+    for (_, l) in prose(text) {
+        if l.starts_with('#') && l.trim_start_matches('#').starts_with(' ') {
+            let s = slug(l);
+            let n = seen.entry(s.clone()).or_insert(0);
+            out.push(if *n == 0 { s.clone() } else { format!("{s}-{n}") });
+            *n += 1;
+        }
+    }
+    out
+}
+
+/// `](target)` of every inline link and image.
+fn links(line: &str) -> Vec<&str> {
+    let mut out = Vec::new();
+    let mut rest = line;
+    while let Some(i) = rest.find("](") {
+        let after = &rest[i + 2..];
+        let Some(j) = after.find(')') else { break };
+        out.push(&after[..j]);
+        rest = &after[j..];
+    }
+    out
+}
+
+#[test]
+fn every_relative_link_and_anchor_resolves() {
+    let mut bad = Vec::new();
+    let mut checked = 0;
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        for (n, line) in prose(&text) {
+            for t in links(line) {
+                if t.contains("://") || t.starts_with("mailto:") || t.contains(' ') {
+                    continue;
+                }
+                checked += 1;
+                let (path, anchor) = t.split_once('#').unwrap_or((t, ""));
+                let target = if path.is_empty() { page.clone() } else { page.parent().unwrap().join(path) };
+                let shown = format!("{}:{n}: {t}", page.strip_prefix(repo()).unwrap_or(&page).display());
+                if !target.exists() {
+                    bad.push(format!("{shown}: no such file"));
+                    continue;
+                }
+                if !anchor.is_empty() && target.extension().is_some_and(|e| e == "md") {
+                    let theirs = anchors(&std::fs::read_to_string(&target).unwrap());
+                    if !theirs.iter().any(|a| a == anchor) {
+                        bad.push(format!("{shown}: no heading with this anchor"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 100, "only {checked} links found: is the parser broken?");
+    assert!(bad.is_empty(), "{} broken links:\n{}", bad.len(), bad.join("\n"));
+}
+
+#[test]
+fn the_readme_is_short_and_starts_with_the_two_commands() {
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let lines = readme.lines().count();
+    assert!(lines <= 250, "README.md has {lines} lines; the rest belongs in docs/");
+    let first_block = readme.split("```sh\n").nth(1).and_then(|b| b.split("```").next()).expect("a command block");
+    assert!(first_block.contains("swarm run"), "the main job first: {first_block}");
+    assert!(first_block.contains("cargo test --release --workspace --all-features"), "the tests: {first_block}");
+}
+
+/// Each command of the ```sh blocks of `docs/getting-started.md`, run as a user would in a
+/// fresh folder (`target/release/swarm` is the binary under test; `cargo build` is done; a
+/// `swarm run` gets the test's own run id).
+#[test]
+fn every_command_block_of_getting_started_runs() {
+    let text = std::fs::read_to_string(repo().join("docs/getting-started.md")).unwrap();
+    let d = tmp();
+    let mut ran = 0;
+    for block in text.split("```sh\n").skip(1) {
+        let block = block.split("```").next().unwrap();
+        for line in block.lines() {
+            let cmd = line.split(" #").next().unwrap().trim();
+            if cmd.is_empty() || cmd.starts_with('#') || cmd.starts_with("cargo build") {
+                continue;
+            }
+            let g = RunGuard::new();
+            let exe = swarm_exe().display().to_string();
+            let mut cmd = cmd.replace("target/release/swarm", &exe);
+            if let Some(rest) = cmd.strip_prefix(&format!("{exe} run")) {
+                cmd = format!("{exe} run --run {}{rest}", g.id);
+            }
+            let o = std::process::Command::new("sh").args(["-c", &cmd]).current_dir(d.path()).output().expect("sh");
+            assert!(
+                o.status.success(),
+                "docs/getting-started.md: `{line}` failed ({:?}):\n{}",
+                o.status,
+                String::from_utf8_lossy(&o.stderr)
+            );
+            g.assert_clean();
+            ran += 1;
+        }
+    }
+    assert!(ran >= 5, "only {ran} commands in getting-started's blocks");
+    let _ = Path::new("");
+}
