@@ -2,6 +2,7 @@
 //! the output folder (CSV, `summary.json`, `events.csv`), the `run.bin` recording and the
 //! figures. The math lives in `model`, `agents` and `world`; the process contract in `ipc`.
 
+pub mod analysis;
 pub mod bench;
 #[cfg(feature = "zenoh")]
 pub mod bridge;

@@ -2,7 +2,7 @@
 
 use model::Scenario;
 use mrv_swarm::mc::study::{nees_consistency, posterior as study_posterior};
-use mrv_swarm::output::estimation::errors;
+use mrv_swarm::analysis::estimation::errors;
 
 use crate::util::scenario;
 

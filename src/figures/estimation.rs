@@ -94,7 +94,7 @@ pub fn fig2(run: &Loaded, path: &Path) -> Result<()> {
 pub fn fig3(run: &Loaded, path: &Path) -> Result<()> {
     let t_end = run.scenario.duration;
     let errs: Vec<(f64, [f64; 5])> =
-        mrv0(run).map(|(t, m)| (t, crate::output::estimation::errors(&m.truth, &m.estimate))).collect();
+        mrv0(run).map(|(t, m)| (t, crate::analysis::estimation::errors(&m.truth, &m.estimate))).collect();
     let range_noise =
         mrv0(run).filter(|(_, m)| m.fix_flags & 4 != 0).map(|(t, m)| (t, f64::from(m.fix_error[0]))).collect();
     let compass_noise =

@@ -336,7 +336,7 @@ impl FoxgloveOut {
     }
 }
 
-impl crate::output::writer::FrameObserver for FoxgloveOut {
+impl crate::recording::FrameObserver for FoxgloveOut {
     fn frame(&mut self, f: &Frame) -> Result<()> {
         FoxgloveOut::frame(self, f)
     }

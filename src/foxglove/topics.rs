@@ -14,7 +14,7 @@ use model::Pose as TruePose;
 use model::Scenario;
 use world::RangeGate;
 
-use crate::output::summary::time_text;
+use crate::analysis::time_text;
 use crate::recording::{Frame, HypothesisRecord, MrvFrame};
 
 /// The topics, by name (documented in docs/watching.md).

@@ -37,7 +37,7 @@ impl RunRow {
         let firsts: Vec<f64> = r.first_arrival_time.iter().flatten().copied().collect();
         let w = &r.estimation.windows;
         let n: f64 = w.iter().map(|w| w.samples as f64).sum();
-        let rms = |f: &dyn Fn(&crate::output::estimation::WindowRms) -> f64| -> f64 {
+        let rms = |f: &dyn Fn(&crate::analysis::estimation::WindowRms) -> f64| -> f64 {
             if n > 0.0 { (w.iter().map(|w| f(w) * w.samples as f64).sum::<f64>() / n).sqrt() } else { 0.0 }
         };
         Self {
@@ -130,7 +130,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                     let v: Vec<f64> = mine.iter().map(|s| f64::from(s.curve[k])).collect();
                     let (m, _, h) = mean_sd_ci(&v);
                     let h = if h.is_finite() { h } else { 0.0 };
-                    [crate::output::summary::time_text(k as f64 * dt), m, m - h, m + h]
+                    [crate::analysis::time_text(k as f64 * dt), m, m - h, m + h]
                 })
                 .collect::<Vec<_>>();
             let firsts: Vec<f64> =

@@ -3,7 +3,6 @@
 //! A run writes into `<dir>.partial/` and renames it to `<dir>/` when it ends, so a folder
 //! without the suffix is always a finished (or deliberately interrupted and marked) result.
 
-pub mod estimation;
 pub mod foxglove;
 pub mod latency;
 pub mod result;

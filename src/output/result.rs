@@ -6,7 +6,7 @@ use model::Scenario;
 use model::scenario::Measurement;
 use world::{Event, Status, TickView, World};
 
-use super::estimation::EstimationStats;
+use crate::analysis::estimation::EstimationStats;
 use super::summary::{FaultCounts, RunResult};
 
 pub struct ResultBuilder {

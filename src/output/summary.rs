@@ -8,14 +8,11 @@ use serde::{Deserialize, Serialize};
 
 use world::Accounting;
 
-use super::estimation::EstimationSummary;
+use crate::analysis::estimation::EstimationSummary;
 
 pub const SUMMARY_FORMAT: u32 = 1;
 
-/// Simulated time as written: `k·dt` rounded to 1 ns, so 0.4·3 prints as 1.2.
-pub fn time_text(t: f64) -> f64 {
-    (t * 1e9).round() / 1e9
-}
+pub use crate::analysis::time_text;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CollisionSummary {

@@ -62,12 +62,7 @@ impl Write for CsvOut {
     }
 }
 
-/// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
-pub trait FrameObserver: Send {
-    fn frame(&mut self, f: &Frame) -> Result<()>;
-    /// The run ended: close what is open.
-    fn finish(self: Box<Self>) -> Result<()>;
-}
+pub use crate::recording::FrameObserver;
 
 /// Writes one run's folder as the run goes.
 pub struct RunWriter {

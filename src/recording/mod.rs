@@ -150,6 +150,13 @@ enum RecordRef<'a> {
     Footer(&'a Footer),
 }
 
+/// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
+pub trait FrameObserver: Send {
+    fn frame(&mut self, f: &Frame) -> anyhow::Result<()>;
+    /// The run ended: close what is open.
+    fn finish(self: Box<Self>) -> anyhow::Result<()>;
+}
+
 /// Why a recording could not be read (or written).
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
