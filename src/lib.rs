@@ -13,7 +13,7 @@ pub mod engine;
 pub mod errors;
 pub mod figures;
 pub mod files;
-#[cfg(feature = "foxglove")]
+#[cfg(feature = "mcap")]
 pub mod foxglove;
 pub mod logging;
 pub mod mc;

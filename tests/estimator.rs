@@ -1,8 +1,8 @@
 //! The report's estimators: Fig. 2 convergence, Fig. 3 learning, NEES consistency.
 
 use model::Scenario;
-use mrv_swarm::mc::study::{nees_consistency, posterior as study_posterior};
 use mrv_swarm::analysis::estimation::errors;
+use mrv_swarm::mc::study::{nees_consistency, posterior as study_posterior};
 
 use crate::util::scenario;
 

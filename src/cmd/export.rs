@@ -32,7 +32,7 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
     export_all(&dirs, args.quiet)
 }
 
-#[cfg(feature = "foxglove")]
+#[cfg(feature = "mcap")]
 fn export_all(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
     for d in dirs {
         let e = crate::foxglove::export::export_mcap(d)?;
@@ -50,9 +50,9 @@ fn export_all(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-#[cfg(not(feature = "foxglove"))]
+#[cfg(not(feature = "mcap"))]
 fn export_all(_: &[PathBuf], _: bool) -> Result<ExitCode> {
     Err(bad_input(
-        "--mcap: this swarm was built without the `foxglove` feature; rebuild with `cargo build --release --features foxglove`",
+        "--mcap: this swarm was built without the `mcap` feature (it is in the default build); rebuild with `cargo build --release`",
     ))
 }

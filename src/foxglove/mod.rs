@@ -1,5 +1,6 @@
-//! Foxglove: a live Foxglove WebSocket stream while a run goes (`--foxglove`), and MCAP
-//! recordings (`run.mcap`: `output.mcap = true`, or `swarm export RUN_DIR --mcap`).
+//! Foxglove: MCAP recordings (`run.mcap`: `output.mcap = true`, or `swarm export RUN_DIR
+//! --mcap`; feature `mcap`, in the default build), and a live Foxglove WebSocket stream while a
+//! run goes (`--foxglove`; feature `foxglove`, which adds the server and its async runtime).
 //!
 //! Both carry the same topics ([`topics`]), made from the same recorded [`Frame`]s: the
 //! stream is what `run.mcap` holds, tick for tick. Nothing here feeds back into the run: the
@@ -13,147 +14,56 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
-use foxglove::messages::{Log, SceneUpdate, log};
-use foxglove::websocket::Capability;
+use foxglove::messages::{Log, SceneUpdate};
 use foxglove::{Channel, ChannelBuilder, Context, McapWriterHandle, PartialMetadata, RawChannel, Schema};
 
-use crate::errors::bad_input;
 use crate::recording::{Frame, Header};
 use topics::{FrameMessages, FrameTopics, Geometry};
 
-/// `--foxglove` without an address.
-pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";
-/// `--pace` when a client watches a lockstep or in-process run: ten simulated seconds per
-/// second of wall time (fig10's 250 s in 25 s).
-pub const DEFAULT_PACE: f64 = 10.0;
+#[cfg(feature = "foxglove")]
+mod live;
+#[cfg(feature = "foxglove")]
+pub use live::{DEFAULT_ADDRESS, DEFAULT_PACE, LiveServer};
+#[cfg(not(feature = "foxglove"))]
+pub use no_live::LiveServer;
 
-/// The Foxglove WebSocket server of one `swarm` command (all its runs).
-pub struct LiveServer {
-    handle: foxglove::WebSocketServerHandle,
-    ctx: Arc<Context>,
-    log: Arc<Channel<Log>>,
-    /// Simulated time of the latest frame (ns): log lines are stamped with it.
-    now: Arc<AtomicU64>,
-    /// Wall time the runs spent handing frames to this server (ns; `swarm bench` reads it).
-    busy_ns: AtomicU64,
-    pace: f64,
-    wait: Option<Duration>,
-    address: String,
-    // One worker thread: the server must not compete with the run for the machine's cores.
-    _runtime: tokio::runtime::Runtime,
-}
+/// Without the `foxglove` feature there is no live server: a type with no values, so every
+/// `Option<Arc<LiveServer>>` is `None` and the MCAP path is all that is compiled.
+#[cfg(not(feature = "foxglove"))]
+mod no_live {
+    use std::sync::Arc;
+    use std::time::Duration;
 
-impl LiveServer {
-    /// Listens on `address` (`HOST:PORT`; port 0 picks a free one). `pace`: simulated seconds
-    /// per wall second while a client is connected (0: as fast as possible).
-    /// `wait`: how long a paced run waits for a client before its first tick.
-    pub fn start(address: &str, pace: f64, wait: Option<Duration>) -> Result<Arc<Self>> {
-        let (host, port) = parse_address(address)?;
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .thread_name("foxglove")
-            .enable_all()
-            .build()
-            .context("starting the Foxglove server's runtime")?;
-        let ctx = Context::new();
-        let handle = foxglove::WebSocketServer::new()
-            .name("mrv-swarm")
-            .bind(host.clone(), port)
-            .capabilities([Capability::Time])
-            .context(&ctx)
-            .tokio_runtime(runtime.handle())
-            .start_blocking()
-            .map_err(|e| bad_input(format!("--foxglove {address}: cannot listen on {host}:{port}: {e}")))?;
-        let log = Arc::new(ChannelBuilder::new(topics::LOG).context(&ctx).build::<Log>());
-        let address = format!("{host}:{}", handle.port());
-        let now = Arc::new(AtomicU64::new(0));
-        let tap_log = log.clone();
-        let tap_now = now.clone();
-        // Refusals, faults and every other warning the world prints reach the stream too.
-        crate::logging::set_tap(Some(Box::new(move |level, message| {
-            let stamp = tap_now.load(Ordering::Relaxed);
-            tap_log.log_with_time(&log_line(stamp, level, message), stamp);
-        })));
-        tracing::info!("Foxglove: ws://{address} (open it in Foxglove: Open connection → Foxglove WebSocket)");
-        Ok(Arc::new(Self { handle, ctx, log, now, busy_ns: AtomicU64::new(0), pace, wait, address, _runtime: runtime }))
-    }
+    use foxglove::messages::Log;
+    use foxglove::{Channel, Context};
 
-    /// `HOST:PORT` it listens on (the port resolved).
-    pub fn address(&self) -> &str {
-        &self.address
-    }
+    pub enum LiveServer {}
 
-    pub fn clients(&self) -> usize {
-        self.handle.client_count()
-    }
-
-    /// Seconds the runs have spent in [`FoxgloveOut::frame`] for this server, pacing aside.
-    pub fn busy_seconds(&self) -> f64 {
-        self.busy_ns.load(Ordering::Relaxed) as f64 / 1e9
-    }
-
-    /// CPU seconds of the server's own threads so far (Linux; 0 elsewhere).
-    pub fn thread_cpu_seconds(&self) -> f64 {
-        thread_cpu_seconds("foxglove")
-    }
-}
-
-/// CPU time (user + system) of this process's threads whose name starts with `prefix`.
-fn thread_cpu_seconds(prefix: &str) -> f64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return 0.0 };
-    let tick = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK).ok().flatten().unwrap_or(100) as f64;
-    let mut total = 0.0;
-    for t in tasks.flatten() {
-        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
-        if !comm.starts_with(prefix) {
-            continue;
+    impl LiveServer {
+        pub(super) fn ctx(&self) -> Arc<Context> {
+            match *self {}
         }
-        let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
-        // Fields after the parenthesised name: state is field 3, utime 14, stime 15.
-        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { continue };
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        let ticks: f64 = f.get(11).and_then(|v| v.parse().ok()).unwrap_or(0.0)
-            + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0.0);
-        total += ticks / tick;
-    }
-    total
-}
-
-impl Drop for LiveServer {
-    fn drop(&mut self) {
-        crate::logging::set_tap(None);
-    }
-}
-
-fn parse_address(address: &str) -> Result<(String, u16)> {
-    let bad = || bad_input(format!("--foxglove {address}: expected HOST:PORT, e.g. {DEFAULT_ADDRESS}"));
-    let (host, port) = address.rsplit_once(':').ok_or_else(bad)?;
-    let port: u16 = port.parse().map_err(|_| bad())?;
-    let host = host.trim_start_matches('[').trim_end_matches(']');
-    if host.is_empty() {
-        return Err(bad());
-    }
-    Ok((host.to_string(), port))
-}
-
-fn log_line(stamp: u64, level: tracing::Level, message: &str) -> Log {
-    let level = match level {
-        tracing::Level::ERROR => log::Level::Error,
-        tracing::Level::WARN => log::Level::Warning,
-        tracing::Level::INFO => log::Level::Info,
-        _ => log::Level::Debug,
-    };
-    Log {
-        timestamp: Some(topics::timestamp(stamp)),
-        level: level as i32,
-        message: message.to_string(),
-        name: "swarm".into(),
-        file: String::new(),
-        line: 0,
+        pub(super) fn log_channel(&self) -> Arc<Channel<Log>> {
+            match *self {}
+        }
+        pub(super) fn pace(&self) -> f64 {
+            match *self {}
+        }
+        pub(super) fn wait(&self) -> Option<Duration> {
+            match *self {}
+        }
+        pub(super) fn clients(&self) -> usize {
+            match *self {}
+        }
+        pub(super) fn stamp(&self, _: u64, _: bool) {
+            match *self {}
+        }
+        pub(super) fn add_busy(&self, _: u64) {
+            match *self {}
+        }
     }
 }
 
@@ -258,8 +168,8 @@ impl FoxgloveOut {
         let scenario: model::Scenario =
             toml::from_str(&header.scenario_toml).context("reading the run's scenario from its recording header")?;
         let n = header.mrvs as usize;
-        let ctx = live.as_ref().map(|l| l.ctx.clone()).unwrap_or_else(Context::new);
-        let channels = Channels::new(&ctx, n, live.as_ref().map(|l| l.log.clone()))?;
+        let ctx = live.as_ref().map(|l| l.ctx()).unwrap_or_else(Context::new);
+        let channels = Channels::new(&ctx, n, live.as_ref().map(|l| l.log_channel()))?;
         let mcap = match mcap {
             Some(path) => {
                 // lz4: about a fifth of the size, at a small C build (measured in docs/performance.md).
@@ -272,8 +182,8 @@ impl FoxgloveOut {
             }
             None => None,
         };
-        let pace = if paced { live.as_ref().map_or(0.0, |l| l.pace) } else { 0.0 };
-        let wait = if paced { live.as_ref().and_then(|l| l.wait) } else { None };
+        let pace = if paced { live.as_ref().map_or(0.0, |l| l.pace()) } else { 0.0 };
+        let wait = if paced { live.as_ref().and_then(|l| l.wait()) } else { None };
         Ok(Self {
             _ctx: ctx,
             topics: FrameTopics::new(Geometry::of(&scenario), header.parked.clone()),
@@ -312,15 +222,12 @@ impl FoxgloveOut {
         if watched || self.mcap.is_some() {
             let m = self.topics.convert(f);
             if let Some(l) = &self.live {
-                l.now.store(m.log_time, Ordering::Relaxed);
-                if watched {
-                    l.handle.broadcast_time(m.log_time);
-                }
+                l.stamp(m.log_time, watched);
             }
             self.channels.log(&m, &mut self.buf)?;
         }
         if let Some(l) = &self.live {
-            l.busy_ns.fetch_add(started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+            l.add_busy(started.elapsed().as_nanos() as u64);
         }
         self.pacer.wait(watched, f.time);
         Ok(())
@@ -348,16 +255,6 @@ impl crate::recording::FrameObserver for FoxgloveOut {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn addresses_are_host_and_port() {
-        assert_eq!(parse_address("127.0.0.1:8765").expect("ok"), ("127.0.0.1".into(), 8765));
-        assert_eq!(parse_address("[::1]:0").expect("ok"), ("::1".into(), 0));
-        for bad in ["8765", "host:", ":8765", "host:99999", "host:x"] {
-            let e = parse_address(bad).expect_err(bad).to_string();
-            assert!(e.contains(&format!("--foxglove {bad}")) && e.contains("HOST:PORT"), "{e}");
-        }
-    }
 
     #[test]
     fn a_watched_run_is_never_faster_than_its_pace_and_an_unwatched_one_never_waits() {

@@ -12,11 +12,11 @@ use anyhow::{Context, Result};
 
 use model::Scenario;
 
+use crate::analysis::estimation::{errors, nees};
 use crate::engine::simulate_ticks;
 use crate::mc::report::{ConditionSummary, plot_curves, summarise};
 use crate::mc::stats::{mean_chi2_bounds, median};
 use crate::mc::{Sweep, conditions, run_all, run_in_process};
-use crate::analysis::estimation::{errors, nees};
 use crate::scenario_source::ScenarioRequest;
 
 /// A built-in scenario with overrides, all its variants or one.

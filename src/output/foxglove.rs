@@ -1,5 +1,6 @@
-//! What a command asks of Foxglove (`--foxglove`, `--pace`, `output.mcap`), whether or not this
-//! build has the `foxglove` feature: without it, asking is an error that says how to get it.
+//! What a command asks of Foxglove (`--foxglove`, `--pace`, `output.mcap`), whatever this build
+//! holds: `output.mcap` needs the `mcap` feature (default), `--foxglove` the `foxglove` feature;
+//! without one, asking is an error that says how to get it.
 
 use std::path::Path;
 
@@ -12,8 +13,11 @@ use crate::cli::OutputArgs;
 use crate::errors::bad_input;
 
 #[cfg(not(feature = "foxglove"))]
-const MISSING: &str = "this swarm was built without the `foxglove` feature; rebuild with \
+const MISSING: &str = "this swarm was built without the `foxglove` feature (the live server); rebuild with \
                        `cargo build --release --features foxglove`";
+#[cfg(not(feature = "mcap"))]
+const MISSING_MCAP: &str = "this swarm was built without the `mcap` feature (it is in the default build); \
+                            rebuild with `cargo build --release`";
 
 /// The command's Foxglove outputs: its live server, if any.
 #[derive(Clone, Default)]
@@ -48,9 +52,13 @@ impl FoxgloveRequest {
                 return Err(bad_input("--foxglove-wait waits for a Foxglove client; it needs --foxglove"));
             }
         }
+        #[cfg(not(feature = "mcap"))]
+        if runs.iter().any(|s| s.output.mcap) {
+            return Err(bad_input(format!("output.mcap = true: {MISSING_MCAP}")));
+        }
+        let _ = runs;
         #[cfg(feature = "foxglove")]
         {
-            let _ = runs;
             let live = match &out.foxglove {
                 Some(addr) => Some(crate::foxglove::LiveServer::start(
                     addr,
@@ -65,9 +73,6 @@ impl FoxgloveRequest {
         {
             if let Some(a) = &out.foxglove {
                 return Err(bad_input(format!("--foxglove {a}: {MISSING}")));
-            }
-            if runs.iter().any(|s| s.output.mcap) {
-                return Err(bad_input(format!("output.mcap = true: {MISSING}")));
             }
             Ok(Self::default())
         }
@@ -101,21 +106,25 @@ impl FoxgloveRequest {
     /// Sends `writer`'s frames to the live server and, with `output.mcap`, to `dir/run.mcap`.
     /// `paced`: the run may be slowed to `--pace` while watched (not a real-time run).
     pub fn attach(&self, writer: &mut RunWriter, dir: &Path, s: &Scenario, paced: bool) -> Result<()> {
-        #[cfg(feature = "foxglove")]
+        #[cfg(feature = "mcap")]
         {
-            if self.live.is_none() && !s.output.mcap {
+            #[cfg(feature = "foxglove")]
+            let live = self.live.clone();
+            #[cfg(not(feature = "foxglove"))]
+            let live: Option<std::sync::Arc<crate::foxglove::LiveServer>> = None;
+            if live.is_none() && !s.output.mcap {
                 return Ok(());
             }
             let mcap = s.output.mcap.then(|| dir.join("run.mcap"));
-            let out = crate::foxglove::FoxgloveOut::new(writer.header(), mcap.as_deref(), self.live.clone(), paced)?;
+            let out = crate::foxglove::FoxgloveOut::new(writer.header(), mcap.as_deref(), live, paced)?;
             writer.observe(Box::new(out));
             Ok(())
         }
-        #[cfg(not(feature = "foxglove"))]
+        #[cfg(not(feature = "mcap"))]
         {
             let _ = (writer, dir, paced);
             if s.output.mcap {
-                return Err(bad_input(format!("output.mcap = true: {MISSING}")));
+                return Err(bad_input(format!("output.mcap = true: {MISSING_MCAP}")));
             }
             Ok(())
         }

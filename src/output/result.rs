@@ -6,8 +6,8 @@ use model::Scenario;
 use model::scenario::Measurement;
 use world::{Event, Status, TickView, World};
 
-use crate::analysis::estimation::EstimationStats;
 use super::summary::{FaultCounts, RunResult};
+use crate::analysis::estimation::EstimationStats;
 
 pub struct ResultBuilder {
     dt: f64,
