@@ -50,6 +50,10 @@ impl Staged {
         }
         let tmp = temp_beside(path);
         let _ = std::fs::remove_file(&tmp);
+        // A read-only folder is said up front, naming the file the user asked for (the writers
+        // behind this, plotters and the MCAP writer, would name the temporary or hide the cause).
+        std::fs::File::create(&tmp).map_err(|e| WriteError::new(path, e))?;
+        let _ = std::fs::remove_file(&tmp);
         Ok(Self { path: path.to_path_buf(), tmp, done: false })
     }
 
@@ -112,6 +116,16 @@ mod tests {
         }
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name()).collect();
         assert_eq!(left, vec![std::ffi::OsString::from("a.json")], "an uncommitted file leaves nothing");
+        let ro = dir.join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        let mut perm = std::fs::metadata(&ro).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o555);
+        std::fs::set_permissions(&ro, perm).unwrap();
+        // Root writes anyway; elsewhere a read-only folder is refused, naming the final file.
+        if let Err(e) = Staged::new(&ro.join("d.json")) {
+            assert!(e.to_string().starts_with(&format!("{}: ", ro.join("d.json").display())), "{e}");
+        }
+        std::fs::remove_dir(&ro).unwrap();
         std::fs::create_dir(dir.join("c.mcap")).unwrap();
         let e = Staged::new(&dir.join("c.mcap")).unwrap_err();
         assert!(e.in_the_way() && e.to_string().contains("c.mcap: a folder stands"), "{e}");
