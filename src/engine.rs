@@ -24,7 +24,7 @@ pub struct InProcessLink<'a> {
     outcome: Vec<Option<FailureKind>>,
     /// The scenario's bound on a command's track rates ([`Scenario::max_track_rate`]).
     max_track_rate: f64,
-    /// Set by SIGINT or SIGTERM (`swarm sim`): the run stops at the next tick.
+    /// Set by SIGINT or SIGTERM ([`simulate_until`]): the run stops at the next tick.
     stop: Option<&'static std::sync::atomic::AtomicBool>,
 }
 
@@ -44,11 +44,6 @@ impl<'a> InProcessLink<'a> {
             max_track_rate: scenario.max_track_rate(),
             stop: None,
         }
-    }
-
-    /// Stops the run at the next tick once `stop` is set (the signal flag of `swarm sim`).
-    pub fn stop_on(&mut self, stop: &'static std::sync::atomic::AtomicBool) {
-        self.stop = Some(stop);
     }
 
     /// Updates refused by the filters (S not positive definite), summed over agents.
@@ -192,9 +187,22 @@ pub fn simulate(
     plan: &world::FaultPlan,
     sink: &mut dyn world::TickSink,
 ) -> Result<(world::World, world::RunEnd), LinkError> {
+    simulate_until(s, ic, plan, sink, None)
+}
+
+/// [`simulate`], ending at the next tick once `stop` is set (the signal flag):
+/// [`world::RunEnd::Interrupted`].
+pub fn simulate_until(
+    s: &Scenario,
+    ic: &InitialConditions,
+    plan: &world::FaultPlan,
+    sink: &mut dyn world::TickSink,
+    stop: Option<&'static std::sync::atomic::AtomicBool>,
+) -> Result<(world::World, world::RunEnd), LinkError> {
     let mut w = world::World::new(s, ic);
     w.set_parallel_sensing(ic.mrvs.len() >= PARALLEL_MIN_AGENTS);
     let mut link = InProcessLink::new(s, ic);
+    link.stop = stop;
     let end = world::run_lockstep(&mut w, s.ticks(), &mut link, plan, sink)?;
     Ok((w, end))
 }
@@ -205,12 +213,9 @@ pub fn simulate(
 /// is no sample).
 pub fn simulate_ticks(s: &Scenario, on_tick: impl FnMut(&world::TickView<'_>)) -> Result<world::World, LinkError> {
     let ic = InitialConditions::generate(s);
-    let mut w = world::World::new(s, &ic);
-    w.set_parallel_sensing(ic.mrvs.len() >= PARALLEL_MIN_AGENTS);
-    let mut link = InProcessLink::new(s, &ic);
-    link.stop_on(crate::runtime::signals::flag());
-    match world::run_lockstep(&mut w, s.ticks(), &mut link, &world::FaultPlan::default(), &mut FnSink(on_tick))? {
-        world::RunEnd::Completed => Ok(w),
-        world::RunEnd::Interrupted { .. } => Err(LinkError::Interrupted("running in-process")),
+    let plan = world::FaultPlan::default();
+    match simulate_until(s, &ic, &plan, &mut FnSink(on_tick), Some(crate::runtime::signals::flag()))? {
+        (w, world::RunEnd::Completed) => Ok(w),
+        (_, world::RunEnd::Interrupted { .. }) => Err(LinkError::Interrupted("running in-process")),
     }
 }

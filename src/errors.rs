@@ -39,14 +39,19 @@ pub const EXIT_CODES: [(u8, &str); 7] = [
     (143, "an agent ended by SIGTERM"),
 ];
 
-pub fn exit_code(e: &anyhow::Error) -> u8 {
-    let interrupted = e.chain().any(|c| {
+/// `e` is a stop asked for by SIGINT or SIGTERM (in any of the three types that say so), not a
+/// failure.
+pub fn is_interrupted(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
         c.is::<Interrupted>()
             || c.downcast_ref::<crate::recording::RecordingError>()
                 .is_some_and(|r| matches!(r, crate::recording::RecordingError::Interrupted { .. }))
             || c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Interrupted(_)))
-    });
-    if interrupted {
+    })
+}
+
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if is_interrupted(e) {
         return 130;
     }
     let input = e.chain().any(|c| {

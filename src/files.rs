@@ -126,6 +126,9 @@ mod tests {
             assert!(e.to_string().starts_with(&format!("{}: ", ro.join("d.json").display())), "{e}");
         }
         std::fs::remove_dir(&ro).unwrap();
+        // A folder that is not there fails the same probe for root too: the final name is said.
+        let e = Staged::new(&dir.join("gone/e.png")).unwrap_err();
+        assert!(e.to_string().starts_with(&format!("{}: ", dir.join("gone/e.png").display())), "{e}");
         std::fs::create_dir(dir.join("c.mcap")).unwrap();
         let e = Staged::new(&dir.join("c.mcap")).unwrap_err();
         assert!(e.in_the_way() && e.to_string().contains("c.mcap: a folder stands"), "{e}");

@@ -157,6 +157,11 @@ fn plot_view_and_export_stop_on_a_signal_and_leave_no_half_file() {
         assert_eq!(status.code(), Some(130), "swarm {args:?}: {err}");
         assert!(secs < STOP_WITHIN_S, "swarm {args:?}: {secs} s");
         assert_eq!(err.lines().filter(|l| l.starts_with("swarm:")).count(), 1, "swarm {args:?}: one line: {err}");
+        // Stopped mid-way by the mode itself, not finished and then reported by `main`.
+        assert!(!err.contains("the work had finished"), "swarm {args:?} did not stop: {err}");
+        let written: Vec<&str> =
+            ["fig10.png", "fig11.png", "view.html", "run.mcap"].into_iter().filter(|f| run.join(f).exists()).collect();
+        assert!(written.is_empty(), "swarm {args:?} finished its files though signalled at its start: {written:?}");
         no_half_files(&run);
     }
 }
@@ -179,4 +184,7 @@ fn clean_stops_on_a_signal() {
     assert_eq!(status.code(), Some(130), "{err}");
     assert!(secs < STOP_WITHIN_S, "{secs} s");
     assert!(out.contains("dead runs cleaned") || err.contains("interrupted"), "{out}{err}");
+    // It stopped between runs: the line says so, and dead runs are left for the next clean.
+    assert!(out.contains("(interrupted)"), "clean did not stop between runs: {out}");
+    assert!(guards.iter().any(|g| !g.files().is_empty()), "clean went through every run though signalled at its start");
 }

@@ -29,22 +29,22 @@ extern "C" {
 /* Hypotheses a command carries (estimator.kind = gsf). */
 #define MRV_WIRE_HYPOTHESES 8u
 
-/* SensorSample.flags: odometry holds the measured track rates of the interval that ended at this tick. */
+/* SensorSample.flags: `odometry` holds the measured track rates of the interval that ended at this tick. */
 #define MRV_SENSOR_ODOMETRY (1u << 0)
 
-/* SensorSample.flags: a fix arrived this tick; fix_heading holds the compass heading. */
+/* SensorSample.flags: A fix arrived this tick; `fix_heading` holds the compass heading. */
 #define MRV_SENSOR_FIX (1u << 1)
 
-/* SensorSample.flags: the fix has the full-state position fix_position (Eq. 27). */
+/* SensorSample.flags: The fix has the full-state position `fix_position` (target in range, Eq. 27). */
 #define MRV_SENSOR_FIX_POSITION (1u << 2)
 
-/* SensorSample.flags: the fix has the range to target fix_range (Eq. 32). */
+/* SensorSample.flags: The fix has the range to target `fix_range` (target in range, Eq. 32). */
 #define MRV_SENSOR_FIX_RANGE (1u << 3)
 
-/* SensorSample.flags: the target is within sensing range now. */
+/* SensorSample.flags: The target is within sensing range now (the MRV's target detector). */
 #define MRV_SENSOR_TARGET_IN_RANGE (1u << 4)
 
-/* SensorSample.flags: truth holds the true pose (measurement = "truth"). */
+/* SensorSample.flags: `truth` holds the true pose (`measurement = "truth"`). */
 #define MRV_SENSOR_TRUTH (1u << 5)
 
 /* What a message is; `Header::kind`. */

@@ -63,6 +63,14 @@ pub trait WireStruct {
     const FIELDS: &'static [Field];
 }
 
+/// One bit of a wire flags field.
+#[derive(Debug, Clone, Copy)]
+pub struct Flag {
+    pub name: &'static str,
+    pub value: u32,
+    pub doc: &'static [&'static str],
+}
+
 /// One variant of a wire enum.
 #[derive(Debug, Clone, Copy)]
 pub struct Variant {
@@ -145,20 +153,38 @@ macro_rules! wire_enum {
     };
 }
 
-pub(crate) use {wire_enum, wire_struct};
+/// Declares a module of `u32` flag constants and their [`Flag`]s (`ALL`).
+macro_rules! wire_flags {
+    (
+        $(#[doc = $mdoc:literal])*
+        pub mod $module:ident {
+            $( $(#[doc = $doc:literal])* pub const $name:ident: u32 = $value:expr; )*
+        }
+    ) => {
+        $(#[doc = $mdoc])*
+        pub mod $module {
+            $( $(#[doc = $doc])* pub const $name: u32 = $value; )*
+
+            /// Every flag with its doc, for the generated layouts.
+            pub const ALL: &[$crate::layout::Flag] =
+                &[$( $crate::layout::Flag { name: stringify!($name), value: $name, doc: &[$($doc),*] } ),*];
+        }
+    };
+}
+
+pub(crate) use {wire_enum, wire_flags, wire_struct};
 
 /// A named constant of the protocol.
 struct Constant {
     /// The name in C (after `MRV_`) and in Python.
-    name: &'static str,
+    name: String,
     value: u64,
-    doc: &'static str,
+    doc: String,
 }
 
 fn constants() -> Vec<Constant> {
-    use crate::msg::sensor_flags as sf;
-    let c = |name, value: u64, doc| Constant { name, value, doc };
-    vec![
+    let c = |name: &str, value: u64, doc: &str| Constant { name: name.to_string(), value, doc: doc.to_string() };
+    let mut out = vec![
         c(
             "PROTOCOL_VERSION",
             u64::from(crate::PROTOCOL_VERSION),
@@ -172,37 +198,14 @@ fn constants() -> Vec<Constant> {
             "Neighbour observations in a sample (the valid ones are at the front).",
         ),
         c("WIRE_HYPOTHESES", crate::WIRE_HYPOTHESES as u64, "Hypotheses a command carries (estimator.kind = gsf)."),
-        c(
-            "SENSOR_ODOMETRY",
-            u64::from(sf::ODOMETRY),
-            "SensorSample.flags: odometry holds the measured track rates of the interval that ended at this tick.",
-        ),
-        c(
-            "SENSOR_FIX",
-            u64::from(sf::FIX),
-            "SensorSample.flags: a fix arrived this tick; fix_heading holds the compass heading.",
-        ),
-        c(
-            "SENSOR_FIX_POSITION",
-            u64::from(sf::FIX_POSITION),
-            "SensorSample.flags: the fix has the full-state position fix_position (Eq. 27).",
-        ),
-        c(
-            "SENSOR_FIX_RANGE",
-            u64::from(sf::FIX_RANGE),
-            "SensorSample.flags: the fix has the range to target fix_range (Eq. 32).",
-        ),
-        c(
-            "SENSOR_TARGET_IN_RANGE",
-            u64::from(sf::TARGET_IN_RANGE),
-            "SensorSample.flags: the target is within sensing range now.",
-        ),
-        c(
-            "SENSOR_TRUTH",
-            u64::from(sf::TRUTH),
-            "SensorSample.flags: truth holds the true pose (measurement = \"truth\").",
-        ),
-    ]
+    ];
+    // The sensor flags with their own docs (declared through `wire_flags!`).
+    out.extend(crate::msg::sensor_flags::ALL.iter().map(|f| Constant {
+        name: format!("SENSOR_{}", f.name),
+        value: u64::from(f.value),
+        doc: format!("SensorSample.flags: {}", plain(f.doc)),
+    }));
+    out
 }
 
 /// A struct of the protocol: its name, doc, size and fields.
@@ -276,7 +279,7 @@ pub fn c_header() -> String {
     );
     h += "#ifndef MRV_PROTOCOL_H\n#define MRV_PROTOCOL_H\n\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n";
     for c in constants() {
-        let value = match c.name {
+        let value = match c.name.as_str() {
             "WORLD_ID" => "UINT32_MAX".to_string(),
             "NO_WAKE" => "(UINT32_MAX - 1u)".to_string(),
             n if n.starts_with("SENSOR_") => format!("(1u << {})", c.value.trailing_zeros()),
@@ -332,7 +335,7 @@ pub fn python_layout() -> String {
     );
     for c in constants() {
         let value = if c.value > 0xFFFF { format!("0x{:X}", c.value) } else { c.value.to_string() };
-        let _ = write!(p, "\n#: {}\n{} = {value}\n", c.doc, c.name.strip_prefix("SENSOR_").unwrap_or(c.name));
+        let _ = write!(p, "\n#: {}\n{} = {value}\n", c.doc, c.name.strip_prefix("SENSOR_").unwrap_or(&c.name));
     }
     for (name, doc, variants) in enums() {
         let _ = write!(p, "\n\nclass {name}:\n    \"\"\"{}\"\"\"\n\n", plain(&[doc]).replace('`', "``"));

@@ -5,7 +5,7 @@ use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 pub use model::scenario::MAX_NEIGHBOURS;
 
-use crate::layout::{wire_enum, wire_struct};
+use crate::layout::{wire_enum, wire_flags, wire_struct};
 
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
@@ -128,6 +128,7 @@ impl NeighbourObs {
     }
 }
 
+wire_flags! {
 /// Bits of [`SensorSample::flags`].
 pub mod sensor_flags {
     /// `odometry` holds the measured track rates of the interval that ended at this tick.
@@ -142,6 +143,7 @@ pub mod sensor_flags {
     pub const TARGET_IN_RANGE: u32 = 1 << 4;
     /// `truth` holds the true pose (`measurement = "truth"`).
     pub const TRUTH: u32 = 1 << 5;
+}
 }
 
 wire_struct! {

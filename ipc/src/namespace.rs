@@ -108,11 +108,7 @@ impl Namespace {
     /// Removes every file of this run. Call only when no process of the run is alive. This
     /// process's hold on the run's lock ends with it (the lock file is one of the files).
     pub fn remove_files(&self) -> usize {
-        let files = self.files();
-        let n = files.len();
-        for f in files {
-            let _ = if f.is_dir() { std::fs::remove_dir_all(&f) } else { std::fs::remove_file(&f) };
-        }
+        let n = remove_all(&self.files());
         held().retain(|(run, _)| run != self.names.run());
         n
     }
@@ -186,10 +182,7 @@ impl ExclusiveLock {
     /// no process can lock a fresh file meanwhile); returns how many.
     pub fn remove_run_files(&self, ns: &Namespace) -> usize {
         let files: Vec<PathBuf> = ns.files().into_iter().filter(|f| *f != self.path).collect();
-        for f in &files {
-            let _ = if f.is_dir() { std::fs::remove_dir_all(f) } else { std::fs::remove_file(f) };
-        }
-        files.len()
+        remove_all(&files)
     }
 }
 
@@ -199,6 +192,14 @@ impl Drop for ExclusiveLock {
         let _ = std::fs::remove_file(&self.path);
         let _ = self.file.unlock();
     }
+}
+
+/// Removes files and folders (best effort); returns how many there were.
+fn remove_all(files: &[PathBuf]) -> usize {
+    for f in files {
+        let _ = if f.is_dir() { std::fs::remove_dir_all(f) } else { std::fs::remove_file(f) };
+    }
+    files.len()
 }
 
 /// The runs whose lock this process holds shared.

@@ -21,22 +21,22 @@ MAX_NEIGHBOURS = 64
 #: Hypotheses a command carries (estimator.kind = gsf).
 WIRE_HYPOTHESES = 8
 
-#: SensorSample.flags: odometry holds the measured track rates of the interval that ended at this tick.
+#: SensorSample.flags: `odometry` holds the measured track rates of the interval that ended at this tick.
 ODOMETRY = 1
 
-#: SensorSample.flags: a fix arrived this tick; fix_heading holds the compass heading.
+#: SensorSample.flags: A fix arrived this tick; `fix_heading` holds the compass heading.
 FIX = 2
 
-#: SensorSample.flags: the fix has the full-state position fix_position (Eq. 27).
+#: SensorSample.flags: The fix has the full-state position `fix_position` (target in range, Eq. 27).
 FIX_POSITION = 4
 
-#: SensorSample.flags: the fix has the range to target fix_range (Eq. 32).
+#: SensorSample.flags: The fix has the range to target `fix_range` (target in range, Eq. 32).
 FIX_RANGE = 8
 
-#: SensorSample.flags: the target is within sensing range now.
+#: SensorSample.flags: The target is within sensing range now (the MRV's target detector).
 TARGET_IN_RANGE = 16
 
-#: SensorSample.flags: truth holds the true pose (measurement = "truth").
+#: SensorSample.flags: `truth` holds the true pose (`measurement = "truth"`).
 TRUTH = 32
 
 

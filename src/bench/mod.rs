@@ -129,7 +129,6 @@ pub struct BenchOptions {
 
 /// Runs the sections asked for and returns the table (markdown).
 pub fn run(args: &BenchOptions) -> Result<String> {
-    signals::install();
     let only: Vec<&str> = args.only.iter().map(String::as_str).collect();
     if let Some(bad) = only.iter().find(|s| !SECTIONS.contains(s)) {
         return Err(crate::errors::bad_input(format!("--only {bad}: expected one of {}", SECTIONS.join(", "))));
@@ -141,6 +140,7 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     let _ = writeln!(out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
     let sections = all_sections(&mut out, args, &wanted, work.path());
     if let Err(e) = sections {
+        // An error while stopping is the stop's (a terminal's Ctrl-C reaches child processes too).
         if !signals::stopping() {
             return Err(e);
         }
@@ -165,53 +165,46 @@ pub fn run(args: &BenchOptions) -> Result<String> {
 
 fn all_sections(out: &mut String, args: &BenchOptions, wanted: &dyn Fn(&str) -> bool, work: &Path) -> Result<()> {
     let q = args.quick;
+    // A wanted section runs unless a signal came: the bench ends between sections.
+    let go = |s: &str| -> Result<bool> {
+        if !wanted(s) {
+            return Ok(false);
+        }
+        if signals::stopping() {
+            return Err(crate::errors::Interrupted::at("benchmarking"));
+        }
+        Ok(true)
+    };
     let mut tick40 = f64::NAN;
-    if wanted("engine") {
-        not_stopped()?;
+    if go("engine")? {
         engine(out, q)?;
     }
-    if wanted("lockstep") {
-        not_stopped()?;
+    if go("lockstep")? {
         tick40 = lockstep(out, q, work)?;
     }
-    if wanted("bridge") {
-        not_stopped()?;
+    if go("bridge")? {
         bridge_section(out, q, work, tick40)?;
     }
-    if wanted("roundtrip") {
-        not_stopped()?;
+    if go("roundtrip")? {
         round_trips(out, q, work)?;
     }
-    if wanted("python") {
-        not_stopped()?;
+    if go("python")? {
         python_agents(out, q, work, args.python.as_deref())?;
     }
-    if wanted("realtime") {
-        not_stopped()?;
+    if go("realtime")? {
         realtime(out, q, work)?;
     }
-    if wanted("startup") {
-        not_stopped()?;
+    if go("startup")? {
         startup(out, q, work)?;
     }
-    if wanted("ceiling") {
-        not_stopped()?;
+    if go("ceiling")? {
         ceiling(out, q, work)?;
     }
-    if wanted("foxglove") {
-        not_stopped()?;
+    if go("foxglove")? {
         #[cfg(feature = "foxglove")]
         foxglove::section(out, q, work)?;
         #[cfg(not(feature = "foxglove"))]
         let _ = writeln!(out, "Foxglove rows skipped: this swarm was built without the `foxglove` feature.\n");
-    }
-    Ok(())
-}
-
-/// Between sections: a signal ends the bench here.
-fn not_stopped() -> Result<()> {
-    if signals::stopping() {
-        return Err(crate::errors::Interrupted::at("benchmarking"));
     }
     Ok(())
 }

@@ -49,7 +49,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if let Some(McAction::Merge(m)) = &args.action {
         return merge(m);
     }
-    let stop = signals::install();
+    let stop = signals::flag();
     signals::write_after_first_signal();
     if args.runs == 0 {
         return Err(bad_input("--runs 0: expected at least one run per condition"));

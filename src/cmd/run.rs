@@ -94,7 +94,7 @@ fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
 
 /// `spawn = true`: `swarm run`; false: `swarm world`.
 pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
-    let stop = signals::install();
+    let stop = signals::flag();
     signals::write_after_first_signal();
     if let Some(id) = &args.run {
         ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;

@@ -6,18 +6,17 @@ use anyhow::Result;
 
 use model::InitialConditions;
 use world::faults::{FaultSpec, parse_freeze, resolve};
-use world::{World, run_lockstep};
 
 use super::common::run_all;
 use crate::cli::SimArgs;
-use crate::engine::InProcessLink;
+use crate::engine::simulate_until;
 use crate::output::foxglove::FoxgloveRequest;
 use crate::output::writer::{RunMeta, RunWriter};
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
     // incomplete, and the exit status is 130.
-    let stop = crate::runtime::signals::install();
+    let stop = crate::runtime::signals::flag();
     crate::runtime::signals::write_after_first_signal();
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
@@ -36,10 +35,6 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
-        let mut world = World::new(s, &ic);
-        world.set_parallel_sensing(ic.mrvs.len() >= crate::engine::PARALLEL_MIN_AGENTS);
-        let mut link = InProcessLink::new(s, &ic);
-        link.stop_on(stop);
         let meta = RunMeta {
             scenario: s.name.clone(),
             variant: variant.map(String::from),
@@ -50,9 +45,10 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         foxglove.attach(&mut writer, dir, s, true)?;
         let label = variant.unwrap_or(&s.name).to_string();
         let mut shown = Progress::new(&mut writer, s.ticks(), ic.mrvs.len(), &label, args.output.quiet);
-        let end = run_lockstep(&mut world, s.ticks(), &mut link, &plan, &mut shown);
+        let ran = simulate_until(s, &ic, &plan, &mut shown, Some(stop));
         shown.bar.finish_and_clear();
-        writer.finish(&world, end?, None)
+        let (world, end) = ran?;
+        writer.finish(&world, end, None)
     })?;
     Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
 }

@@ -174,21 +174,14 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
 /// The error names the figure and the cause once.
 fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
     let staged = crate::files::Staged::new(path)?;
-    let drawn = draw(staged.tmp()).and_then(|drawn| {
-        if crate::runtime::signals::abandon_writing() {
-            return Err(crate::errors::Interrupted::at("drawing"));
-        }
-        if drawn {
-            staged.commit()?;
-        }
-        Ok(drawn)
-    });
-    drawn.map_err(|e| {
-        if e.is::<crate::errors::Interrupted>() {
-            return crate::errors::Interrupted::at(format!("drawing {} (not written)", path.display()));
-        }
-        anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e))
-    })
+    let drawn = draw(staged.tmp()).map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))?;
+    if crate::runtime::signals::abandon_writing() {
+        return Err(crate::errors::Interrupted::at(format!("drawing {} (not written)", path.display())));
+    }
+    if drawn {
+        staged.commit()?;
+    }
+    Ok(drawn)
 }
 
 /// The innermost cause of an error, once (a chain that repeats its cause prints it once).

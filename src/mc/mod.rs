@@ -184,7 +184,8 @@ pub fn run_all(
     for r in results.into_iter().flatten() {
         match r {
             Ok(s) => samples.push(s),
-            // A run cut short by the signal is no sample; the caller writes what finished.
+            // A run cut short by the signal is no sample, nor one that failed because of it (a
+            // terminal's Ctrl-C reaches a run's agents too); the caller writes what finished.
             Err(_) if stop.load(Ordering::Relaxed) => {}
             Err(e) => return Err(e),
         }

@@ -211,23 +211,23 @@ fn find<'a>(sums: &'a [ConditionSummary], want: &[(&str, &str)]) -> Option<&'a C
 /// writes the sections that finished to `study.md`, marked incomplete, and returns
 /// [`Interrupted`](crate::errors::Interrupted).
 pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
-    let mut done = Vec::new();
-    match whole_study(o, stop, &mut done) {
+    let mut sec = Sections { o, stop, done: Vec::new() };
+    match whole_study(&mut sec) {
         Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
             let path = o.out.join("study.md");
             let mut md = format!(
                 "# Study (incomplete: interrupted)\n\ncomplete: false. SIGINT or SIGTERM stopped the study; the {} \
                  sections below had finished (each over the runs that had finished), the rest did not run.\n",
-                done.len()
+                sec.done.len()
             );
-            for (title, sums) in &done {
+            for (title, sums) in &sec.done {
                 let _ = write!(md, "\n## {title}\n\n{}", table(sums, false));
             }
             crate::files::write_whole(&path, md.as_bytes())?;
             drop(e);
             Err(crate::errors::Interrupted::at(format!(
                 "running the study; the {} sections that finished are in {} (marked incomplete)",
-                done.len(),
+                sec.done.len(),
                 path.display()
             )))
         }
@@ -235,17 +235,33 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     }
 }
 
-fn whole_study(
-    o: &StudyOptions,
-    stop: &AtomicBool,
-    done: &mut Vec<(&'static str, Vec<ConditionSummary>)>,
-) -> Result<PathBuf> {
-    let interrupted = || -> Result<()> {
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+/// The Monte Carlo sections of a study as they finish: kept for the page an interrupted study
+/// writes.
+struct Sections<'a> {
+    o: &'a StudyOptions,
+    stop: &'a AtomicBool,
+    done: Vec<(&'static str, Vec<ConditionSummary>)>,
+}
+
+impl Sections<'_> {
+    /// Runs one section, keeps its summaries, and ends the study here once a signal came.
+    fn run(
+        &mut self,
+        title: &'static str,
+        runs: Vec<(Option<String>, Scenario)>,
+        sweeps: &[Sweep],
+    ) -> Result<Vec<ConditionSummary>> {
+        let sums = mc(self.o, runs, sweeps, self.stop)?;
+        self.done.push((title, sums.clone()));
+        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
             return Err(crate::errors::Interrupted::at("running the study"));
         }
-        Ok(())
-    };
+        Ok(sums)
+    }
+}
+
+fn whole_study(sec: &mut Sections<'_>) -> Result<PathBuf> {
+    let o = sec.o;
     let started = Instant::now();
     let fig_dir = o.out.join("study");
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
@@ -256,71 +272,51 @@ fn whole_study(
     };
 
     say("arrivals × cooperation × measurement × target range");
-    let arrivals = mc(
-        o,
+    let arrivals = sec.run(
+        "Arrivals × cooperation × measurement × target range",
         builtin("fig10", None, &[])?,
         &[sweep("measurement", &["truth", "full", "partial"]), sweep("sensing.target_range", &["100", "150", "200"])],
-        stop,
     )?;
-    done.push(("Arrivals × cooperation × measurement × target range", arrivals.clone()));
-    interrupted()?;
     say("swarm size");
-    let size = mc(o, builtin("fig10", None, &[])?, &[sweep("swarm.count", &["20", "40", "80"])], stop)?;
-    done.push(("Swarm size", size.clone()));
-    interrupted()?;
+    let size = sec.run("Swarm size", builtin("fig10", None, &[])?, &[sweep("swarm.count", &["20", "40", "80"])])?;
     say("repulsion gains");
-    let gains = mc(
-        o,
+    let gains = sec.run(
+        "Repulsion gains",
         builtin("fig10", Some("cooperation"), &[])?,
         &[sweep("control.k3", &["6", "60"]), sweep("control.k4", &["1", "10"])],
-        stop,
     )?;
-    done.push(("Repulsion gains", gains.clone()));
-    interrupted()?;
     say("beacon rule and beacon loss");
-    let beacons = mc(
-        o,
+    let beacons = sec.run(
+        "Beacon rule and beacon loss",
         builtin("fig10", Some("cooperation"), &[])?,
         &[sweep("control.beacon_rule", &["sum", "nearest"]), sweep("sensing.beacon_loss", &["0", "0.5"])],
-        stop,
     )?;
-    done.push(("Beacon rule and beacon loss", beacons.clone()));
-    interrupted()?;
 
     say("search for blind MRVs");
-    let search = mc(
-        o,
+    let search = sec.run(
+        "Search for blind MRVs",
         builtin("fig10", None, &[])?,
         &[sweep("control.search", &["none", "spiral", "levy"]), sweep("sensing.target_range", &["100", "150", "200"])],
-        stop,
     )?;
-    done.push(("Search for blind MRVs", search.clone()));
-    interrupted()?;
     let reach = reach_bound(o.runs)?;
 
     say("safety: barrier filter and contact-aware repulsion");
-    let safety = mc(
-        o,
+    let safety = sec.run(
+        "Safety",
         builtin("fig10", Some("cooperation"), &[])?,
         &[
             sweep("measurement", &["truth", "partial"]),
             sweep("control.safety", &["none", "barrier"]),
             sweep("control.repulsion_model", &["report", "contact"]),
         ],
-        stop,
     )?;
-    done.push(("Safety", safety.clone()));
-    interrupted()?;
 
     say("the potentials' atan2: batched against libm");
-    let atan2 = mc(
-        o,
+    let atan2 = sec.run(
+        "atan2: batched against libm",
         builtin("fig10", Some("cooperation"), &[])?,
         &[sweep("measurement", &["truth", "partial"]), sweep("control.atan2", &["libm", "batched"])],
-        stop,
     )?;
-    done.push(("atan2: batched against libm", atan2.clone()));
-    interrupted()?;
     let atan2_err = model::atan::largest_libm_difference(1_000_000);
 
     say("estimator consistency");
@@ -342,14 +338,11 @@ fn whole_study(
     let mirror = mirror_fraction(&partial, o.runs)?;
 
     say("range + compass: the EKF against a Gaussian sum over bearing hypotheses");
-    let estimator = mc(
-        o,
+    let estimator = sec.run(
+        "Range + compass: EKF against Gaussian sum",
         builtin("fig10", Some("cooperation"), &[])?,
         &[sweep("measurement", &["truth", "partial"]), sweep("estimator.kind", &["ekf", "gsf"])],
-        stop,
     )?;
-    done.push(("Range + compass: EKF against Gaussian sum", estimator.clone()));
-    interrupted()?;
     let mut gsf_partial = partial.clone();
     gsf_partial.estimator.kind = model::scenario::EstimatorKind::Gsf;
     let mirror_gsf = mirror_fraction(&gsf_partial, o.runs)?;

@@ -15,7 +15,8 @@ extern "C" fn on_signal(sig: nix::libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
 }
 
-/// Installs the handler (idempotent) and returns the flag.
+/// Installs the handler (idempotent) and returns the flag. `swarm`'s `main` and the agent
+/// process call it; everything else reads [`flag`].
 pub fn install() -> &'static AtomicBool {
     use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
     let action = SigAction::new(SigHandler::Handler(on_signal), SaFlags::empty(), SigSet::empty());
