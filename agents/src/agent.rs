@@ -4,36 +4,32 @@ use nalgebra::{Matrix2, Vector2, Vector3};
 
 use ipc::{Command, Kind, Mode, SensorSample, sensor_flags as sf};
 use model::scenario::{ControlLaw, Measurement, ProcessNoise, Scenario};
-use model::{Cov2, Cov3, MrvStart, Pose, TrackRates, Vehicle};
+use model::{Cov3, MrvStart, TrackRates, Vehicle};
 
 use crate::controller::{prescribed_track_rates, track_rates};
 use crate::cooperation::{Gains, potential_gradient, search_gradient};
-use crate::ekf::{FilterState, Propagation, predict, update};
-use crate::gsf::{GaussianSum, GsfParams, SumUpdate};
-use crate::measurement::{full_state, heading_only, range_heading};
+use crate::ekf::{FilterState, Propagation};
+use crate::estimator::{Estimator, FixNoise, Motion, Reading};
+use crate::gsf::GsfParams;
 use crate::safety::{Barrier, safe_track_rates};
 use crate::search::{SearchParams, Searcher};
 
 /// Everything an agent needs from the scenario, precomputed once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Config {
-    dt: f64,
     vehicle: Vehicle,
     measurement: Measurement,
     law: ControlLaw,
     gamma: f64,
     prescribed: ([f64; 2], [f64; 2]),
     gains: Gains,
-    /// `Q` as it enters Eq. 12.
-    q: Cov2,
-    /// `Λ_vv` diagonals (Eq. 22) of a full fix and of a range + heading fix.
-    lambda_full: Vector3<f64>,
-    lambda_partial: Vector2<f64>,
+    motion: Motion,
+    noise: FixNoise,
     joseph: bool,
-    propagation: Propagation,
     /// `control.safety = barrier`.
     barrier: Option<Barrier>,
-    /// `estimator.kind = gsf` with an estimator in use (not in `truth` mode).
+    /// `estimator.kind = gsf` with an estimator in use (not in `truth` mode): the command then
+    /// carries the hypotheses and the mixture's moments.
     gsf: Option<GsfParams>,
 }
 
@@ -45,22 +41,23 @@ impl Config {
             ProcessNoise::PerSample => Matrix2::new(s1 * s1 * s.dt, 0.0, 0.0, s2 * s2 * s.dt),
         };
         let sq = |v: f64| v * v;
+        let propagation = match s.estimator.propagation {
+            model::scenario::CovariancePropagation::Euler => Propagation::Euler,
+            model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
+        };
         Self {
-            dt: s.dt,
             vehicle: s.vehicle,
             measurement: s.measurement,
             law: s.control.law,
             gamma: s.control.gamma,
             prescribed: (s.control.prescribed_rates, s.control.prescribed_slope),
             gains: Gains::from_control(&s.control, s.vehicle.body_radius),
-            q,
-            lambda_full: Vector3::new(sq(s.noise.sigma_full[0]), sq(s.noise.sigma_full[1]), sq(s.noise.sigma_full[2])),
-            lambda_partial: Vector2::new(sq(s.noise.sigma_partial[0]), sq(s.noise.sigma_partial[1])),
-            joseph: s.estimator.joseph,
-            propagation: match s.estimator.propagation {
-                model::scenario::CovariancePropagation::Euler => Propagation::Euler,
-                model::scenario::CovariancePropagation::Discrete => Propagation::Discrete,
+            motion: Motion { dt: s.dt, q, vehicle: s.vehicle, propagation },
+            noise: FixNoise {
+                full: Vector3::new(sq(s.noise.sigma_full[0]), sq(s.noise.sigma_full[1]), sq(s.noise.sigma_full[2])),
+                partial: Vector2::new(sq(s.noise.sigma_partial[0]), sq(s.noise.sigma_partial[1])),
             },
+            joseph: s.estimator.joseph,
             barrier: Barrier::from_control(&s.control, s.vehicle.body_radius, s.dt),
             gsf: (s.estimator.kind == model::scenario::EstimatorKind::Gsf && s.measurement != Measurement::Truth)
                 .then(|| GsfParams::from_estimator(&s.estimator)),
@@ -73,13 +70,11 @@ impl Config {
 pub struct Agent {
     id: u32,
     cfg: Config,
-    filter: FilterState,
+    estimator: Estimator,
     /// Updates refused because `S` was not positive definite (should stay 0).
     rejected_updates: u64,
     /// What it does when blind (`control.search`).
     search: Searcher,
-    /// `estimator.kind = gsf`: the bearing hypotheses; `filter` is then the heaviest.
-    sum: Option<GaussianSum>,
 }
 
 impl Agent {
@@ -87,14 +82,13 @@ impl Agent {
     pub fn new(s: &Scenario, id: u32, start: &MrvStart) -> Self {
         let [a, b, c] = start.covariance;
         let cfg = Config::new(s);
-        let filter = FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) };
+        let initial = FilterState { x: start.estimate, p: Cov3::from_diagonal(&Vector3::new(a, b, c)) };
         Self {
             id,
             cfg,
-            filter,
+            estimator: Estimator::new(cfg.measurement, initial, cfg.gsf),
             rejected_updates: 0,
             search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
-            sum: cfg.gsf.map(|p| GaussianSum::new(filter, p)),
         }
     }
 
@@ -102,9 +96,9 @@ impl Agent {
         self.id
     }
 
-    /// The filter's estimate and covariance.
+    /// The estimate the MRV steers on and its covariance.
     pub fn filter(&self) -> &FilterState {
-        &self.filter
+        self.estimator.best()
     }
 
     pub fn rejected_updates(&self) -> u64 {
@@ -120,14 +114,17 @@ impl Agent {
         cmd.header.sender = self.id;
         cmd.header.kind = Kind::Command as u32;
 
-        let believed = if self.cfg.measurement == Measurement::Truth && s.has(sf::TRUTH) {
-            let t = Pose::from(s.truth);
-            self.filter = FilterState { x: t, p: Cov3::zeros() };
-            t
-        } else {
-            self.estimate(s, &mut cmd);
-            self.filter.x
-        };
+        let c = &self.cfg;
+        let reading = Reading::decode(s, c.measurement, &c.noise);
+        match self.estimator.step(&reading, &c.motion, &c.noise, c.joseph) {
+            Some(Ok(u)) => {
+                cmd.nis = u.nis;
+                cmd.update_dim = u.dim;
+            }
+            Some(Err(_)) => self.rejected_updates += 1,
+            None => {}
+        }
+        let believed = self.estimator.best().x;
 
         let sees_target = s.has(sf::TARGET_IN_RANGE);
         let (w, mode) = match self.cfg.law {
@@ -160,10 +157,11 @@ impl Agent {
         cmd.track_rates = [w.x, w.y];
         cmd.beacon = sees_target as u8;
         cmd.mode = mode as u8;
-        let (x, p) = (&self.filter.x, &self.filter.p);
+        let best = self.estimator.best();
+        let (x, p) = (&best.x, &best.p);
         cmd.estimate = [x.x, x.y, x.z];
         cmd.covariance = upper_triangle(p);
-        if let Some(sum) = &self.sum {
+        if let Some(sum) = self.estimator.sum().filter(|_| self.cfg.gsf.is_some()) {
             let hs = sum.hypotheses();
             let n = hs.len().min(ipc::WIRE_HYPOTHESES);
             cmd.n_hypotheses = n as u32;
@@ -176,80 +174,6 @@ impl Agent {
         }
         cmd
     }
-
-    fn estimate(&mut self, s: &SensorSample, cmd: &mut Command) {
-        if self.sum.is_some() {
-            return self.estimate_sum(s, cmd);
-        }
-        let c = &self.cfg;
-        if s.has(sf::ODOMETRY) {
-            let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
-            if w_m.iter().all(|v| v.is_finite()) {
-                self.filter = predict(&self.filter, &w_m, c.dt, &c.q, &c.vehicle, c.propagation);
-            }
-        }
-        if !s.has(sf::FIX) {
-            return;
-        }
-        let x = self.filter.x;
-        let outcome = match c.measurement {
-            Measurement::Full if s.has(sf::FIX_POSITION) => {
-                let (nu, h) = full_state(&x, s.fix_position, s.fix_heading);
-                update(&self.filter, nu, &h, &c.lambda_full, c.joseph).map(|(f, i)| (f, i.nis, 3))
-            }
-            Measurement::Partial if s.has(sf::FIX_RANGE) => match range_heading(&x, s.fix_range, s.fix_heading) {
-                Some((nu, h)) => update(&self.filter, nu, &h, &c.lambda_partial, c.joseph).map(|(f, i)| (f, i.nis, 2)),
-                None => self.heading_update(s.fix_heading, c.lambda_partial.y),
-            },
-            Measurement::Full => self.heading_update(s.fix_heading, c.lambda_full.z),
-            _ => self.heading_update(s.fix_heading, c.lambda_partial.y),
-        };
-        match outcome {
-            Ok((f, nis, dim)) => {
-                self.filter = f;
-                cmd.nis = nis;
-                cmd.update_dim = dim;
-            }
-            Err(_) => self.rejected_updates += 1,
-        }
-    }
-
-    /// [`Self::estimate`] for `estimator.kind = gsf`: the same sensors through the Gaussian sum.
-    fn estimate_sum(&mut self, s: &SensorSample, cmd: &mut Command) {
-        let c = self.cfg;
-        let sum = self.sum.as_mut().expect("gsf");
-        if s.has(sf::ODOMETRY) {
-            let w_m = TrackRates::new(s.odometry[0], s.odometry[1]);
-            if w_m.iter().all(|v| v.is_finite()) {
-                sum.predict(&w_m, c.dt, &c.q, &c.vehicle, c.propagation);
-            }
-        }
-        if s.has(sf::FIX) {
-            let outcome: Result<SumUpdate, _> = match c.measurement {
-                Measurement::Full if s.has(sf::FIX_POSITION) => {
-                    sum.update_full(s.fix_position, s.fix_heading, &c.lambda_full, c.joseph)
-                }
-                Measurement::Partial if s.has(sf::FIX_RANGE) => {
-                    sum.update_range_heading(s.fix_range, s.fix_heading, &c.lambda_partial, c.joseph)
-                }
-                Measurement::Full => sum.update_heading(s.fix_heading, c.lambda_full.z, c.joseph),
-                _ => sum.update_heading(s.fix_heading, c.lambda_partial.y, c.joseph),
-            };
-            match outcome {
-                Ok(u) => {
-                    cmd.nis = u.nis;
-                    cmd.update_dim = u.dim;
-                }
-                Err(_) => self.rejected_updates += 1,
-            }
-        }
-        self.filter = *sum.best();
-    }
-
-    fn heading_update(&self, heading: f64, var: f64) -> Result<(FilterState, f64, u32), crate::EkfError> {
-        let (nu, h) = heading_only(&self.filter.x, heading);
-        update(&self.filter, nu, &h, &nalgebra::Vector1::new(var), self.cfg.joseph).map(|(f, i)| (f, i.nis, 1))
-    }
 }
 
 /// `xx, xy, xθ, yy, yθ, θθ`, the order of [`Command::covariance`].
@@ -261,7 +185,7 @@ fn upper_triangle(p: &Cov3) -> [f64; 6] {
 mod tests {
     use super::*;
     use ipc::NeighbourObs;
-    use model::InitialConditions;
+    use model::{InitialConditions, Pose};
     use proptest::prelude::*;
 
     fn sample_from(p: &Pose, sees: bool) -> SensorSample {

@@ -28,6 +28,7 @@ use nalgebra::{Matrix2, SVector, Vector2, Vector3};
 use model::{Cov2, Cov3, Pose, TrackRates, Vehicle, wrap_angle};
 
 use crate::ekf::{EkfError, FilterState, Propagation, predict, update};
+use crate::estimator::{Fix, FixNoise};
 use crate::measurement::{RANGE_SINGULAR, full_state, heading_only, range_heading};
 
 /// The sum's settings (`estimator.*`).
@@ -59,6 +60,12 @@ impl GsfParams {
             merge_distance: e.merge_distance,
             reseed_nis: e.reseed_nis,
         }
+    }
+
+    /// A sum held to one hypothesis that never splits, prunes, merges or reseeds: the report's
+    /// EKF (`estimator.kind = ekf`).
+    pub fn single() -> Self {
+        Self { max_hypotheses: 1, split_bearing: f64::INFINITY, prune_weight: 0.0, merge_distance: 0.0, reseed_nis: 0.0 }
     }
 }
 
@@ -119,6 +126,15 @@ impl GaussianSum {
     pub fn predict(&mut self, w_m: &TrackRates, dt: f64, q: &Cov2, v: &Vehicle, how: Propagation) {
         for h in &mut self.hyps {
             h.filter = predict(&h.filter, w_m, dt, q, v, how);
+        }
+    }
+
+    /// Eqs. 23–26 with `fix` through its measurement model, on every hypothesis.
+    pub fn update(&mut self, fix: &Fix, noise: &FixNoise, joseph: bool) -> Result<SumUpdate, EkfError> {
+        match *fix {
+            Fix::Full { position, heading } => self.update_full(position, heading, &noise.full, joseph),
+            Fix::RangeHeading { range, heading } => self.update_range_heading(range, heading, &noise.partial, joseph),
+            Fix::Heading { heading, variance } => self.update_heading(heading, variance, joseph),
         }
     }
 
@@ -218,6 +234,13 @@ impl GaussianSum {
         }
         if self.scratch.is_empty() {
             return Err(first_err.expect("a sum is never empty"));
+        }
+        if let [only] = self.scratch.as_mut_slice() {
+            // A sum of one (the EKF): its weight is 1 whatever the likelihood, even a NaN one.
+            only.weight = 1.0;
+            let (n, dim) = (nis[0], dims[0]);
+            std::mem::swap(&mut self.hyps, &mut self.scratch);
+            return Ok(SumUpdate { nis: n, dim, splits: 0, reseeded: false, min_nis: n });
         }
         let top = self.loglik.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let mut total = 0.0;
@@ -455,6 +478,55 @@ mod tests {
             sum.update_range_heading(range, 0.5, &lam, false).expect("spd");
             assert_eq!(sum.hypotheses().len(), 1);
             assert_eq!(*sum.best(), ekf_state);
+        }
+    }
+
+    #[test]
+    fn the_single_sum_is_the_ekf_where_a_sum_would_split_and_where_the_ekf_refuses_or_is_singular() {
+        let v = Vehicle::default();
+        let q = Matrix2::identity() * 0.01;
+        let noise = FixNoise { full: Vector3::new(0.04, 0.04, 1e-4), partial: Vector2::new(0.25, 1e-4) };
+        // On the target with 50 m of spread: every bearing is possible (a gsf sum splits here),
+        // and the range row is singular.
+        let start = FilterState { x: Pose::new(0.0, 0.0, 0.5), p: Cov3::from_diagonal(&Vector3::new(2500.0, 2500.0, 0.1)) };
+        let mut ekf_state = start;
+        let mut sum = GaussianSum::new(start, GsfParams::single());
+        let fixes = [
+            Fix::RangeHeading { range: 30.0, heading: 0.4 },
+            Fix::RangeHeading { range: 29.0, heading: f64::NAN },
+            Fix::Heading { heading: 0.45, variance: 1e-4 },
+            Fix::Full { position: [3.0, 4.0], heading: 0.5 },
+            Fix::RangeHeading { range: 5.5, heading: 0.5 },
+        ];
+        for (k, fix) in fixes.iter().cycle().take(60).enumerate() {
+            let w = TrackRates::new(1.0 + 0.01 * k as f64, 0.9);
+            ekf_state = ekf::predict(&ekf_state, &w, 0.4, &q, &v, Propagation::Euler);
+            sum.predict(&w, 0.4, &q, &v, Propagation::Euler);
+            let expected = match *fix {
+                Fix::RangeHeading { range, heading } => match range_heading(&ekf_state.x, range, heading) {
+                    Some((nu, h)) => ekf::update(&ekf_state, nu, &h, &noise.partial, true).map(|r| r.0),
+                    None => {
+                        let (nu, h) = heading_only(&ekf_state.x, heading);
+                        ekf::update(&ekf_state, nu, &h, &SVector::<f64, 1>::new(noise.partial.y), true).map(|r| r.0)
+                    }
+                },
+                Fix::Heading { heading, variance } => {
+                    let (nu, h) = heading_only(&ekf_state.x, heading);
+                    ekf::update(&ekf_state, nu, &h, &SVector::<f64, 1>::new(variance), true).map(|r| r.0)
+                }
+                Fix::Full { position, heading } => {
+                    let (nu, h) = full_state(&ekf_state.x, position, heading);
+                    ekf::update(&ekf_state, nu, &h, &noise.full, true).map(|r| r.0)
+                }
+            };
+            let got = sum.update(fix, &noise, true);
+            assert_eq!(got.is_ok(), expected.is_ok(), "fix {k}: {fix:?}");
+            if let Ok(f) = expected {
+                ekf_state = f;
+            }
+            assert_eq!(sum.hypotheses().len(), 1);
+            assert_eq!(sum.hypotheses()[0].weight, 1.0);
+            assert_eq!(*sum.best(), ekf_state, "fix {k}: {fix:?}");
         }
     }
 

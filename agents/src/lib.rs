@@ -14,6 +14,7 @@ pub mod agent;
 pub mod controller;
 pub mod cooperation;
 pub mod ekf;
+pub mod estimator;
 pub mod gsf;
 pub mod measurement;
 pub mod potential;
@@ -23,3 +24,4 @@ pub mod search;
 
 pub use agent::Agent;
 pub use ekf::{EkfError, FilterState, Innovation, Propagation};
+pub use estimator::{Estimator, Fix, FixNoise, Reading};
