@@ -1,5 +1,5 @@
 //! A bare agent loop: one MRV joined to a running world over iceoryx2, written out step by
-//! step instead of through `swarm agent` (the same steps `agents::process::run` takes):
+//! step instead of through `swarm agent` (the same steps `runtime::agent_loop::run` takes):
 //! read the run spec, open this MRV's ports, say hello, then answer every sensor sample with
 //! a command until the world says Stop. The estimator and controller are the report's
 //! ([`Agent`]); replace `agent.tick` with your own to drive the MRV your way.
@@ -16,7 +16,7 @@ use agents::Agent;
 use anyhow::{Context, Result, bail};
 use ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SpecReader};
 use model::{InitialConditions, Scenario};
-use mrv_swarm::runtime::spec::{RunSpec, scenario_hash};
+use runtime::spec::{RunSpec, scenario_hash};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

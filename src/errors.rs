@@ -5,10 +5,7 @@ use model::ScenarioError;
 use model::initial::InitialError;
 use world::FaultPlanError;
 
-/// Bad input that is not one of the libraries' typed errors.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
+pub use runtime::errors::{BadInput, bad_input};
 
 /// SIGINT or SIGTERM stopped the work at `{0}`; what was whole is written (exit 130).
 #[derive(Debug, thiserror::Error)]
@@ -19,11 +16,6 @@ impl Interrupted {
     pub fn at(what: impl Into<String>) -> anyhow::Error {
         anyhow::Error::new(Self(what.into()))
     }
-}
-
-/// Shorthand for refusing input.
-pub fn bad_input(msg: impl Into<String>) -> anyhow::Error {
-    anyhow::Error::new(BadInput(msg.into()))
 }
 
 /// Every exit status `swarm` and `mrv-agent` give, with its meaning: the table of

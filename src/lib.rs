@@ -1,12 +1,10 @@
 //! `mrv_swarm`: the glue behind the `swarm` command: scenario loading, the in-process engine,
 //! the output folder (CSV, `summary.json`, `events.csv`), the `run.bin` recording and the
-//! figures. The math lives in `model`, `agents` and `world`; the process contract in `ipc`.
+//! figures, and the tools (`bench`, `mc`, `study`). The math lives in `model`, `agents` and `world`;
+//! the process contract in `ipc`, the process transport in `runtime`.
 
 pub mod analysis;
 pub mod bench;
-#[cfg(feature = "zenoh")]
-pub mod bridge;
-pub mod build_info;
 pub mod cli;
 pub mod cmd;
 pub mod engine;
@@ -19,6 +17,12 @@ pub mod logging;
 pub mod mc;
 pub mod output;
 pub mod recording;
-pub mod runtime;
 pub mod scenario_source;
 pub mod view;
+pub mod world_run;
+
+// The build's identity and the Zenoh bridge live in the `runtime` crate; kept here by name for
+// the scripts and tests that import them from `mrv_swarm`.
+#[cfg(feature = "zenoh")]
+pub use runtime::bridge;
+pub use runtime::build_info;

@@ -4,7 +4,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use mrv_swarm::runtime::signals;
+use runtime::signals;
 use mrv_swarm::{cli, cmd, errors, logging};
 
 fn main() -> ExitCode {

@@ -11,7 +11,7 @@ use agents::Agent;
 use ipc::clock::monotonic_ns;
 use ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SpecReader, TransportError};
 use model::{InitialConditions, Scenario};
-use mrv_swarm::runtime::spec::{RunSpec, scenario_hash};
+use runtime::spec::{RunSpec, scenario_hash};
 
 use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summary, swarm_ok, tmp};
 

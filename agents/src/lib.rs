@@ -18,7 +18,6 @@ pub mod estimator;
 pub mod gsf;
 pub mod measurement;
 pub mod potential;
-pub mod process;
 pub mod safety;
 pub mod search;
 

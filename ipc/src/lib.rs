@@ -10,6 +10,7 @@
 //! invalid bit pattern into shared memory.
 
 pub mod clock;
+pub mod codec;
 pub mod error;
 pub mod layout;
 pub mod msg;

@@ -170,7 +170,7 @@ wire_struct! {
         pub n_neighbours: u32,
         /// Whether the agent notifies the world after answering: [`WORLD_ID`] (lockstep with a
         /// world that blocks on its event) or [`NO_WAKE`] (the world polls: polling policies and
-        /// real time); see `world/src/process_link.rs`.
+        /// real time); see `runtime/src/process_link.rs`.
         pub wake_after: u32,
         /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
         pub recipient: u32,

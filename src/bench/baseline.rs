@@ -46,7 +46,7 @@ fn histogram() -> Histogram<u64> {
 fn spawn_peer(args: &[String]) -> Result<Child> {
     let mut c = Command::new(std::env::current_exe()?);
     c.arg("bench-peer").args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
-    c.env(crate::runtime::launcher::PARENT_ENV, std::process::id().to_string()).process_group(0);
+    c.env(runtime::launcher::PARENT_ENV, std::process::id().to_string()).process_group(0);
     Ok(c.spawn()?)
 }
 

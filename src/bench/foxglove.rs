@@ -14,8 +14,8 @@ use super::{fig10, mark, median_spread, say};
 use crate::engine::InProcessLink;
 use crate::output::foxglove::FoxgloveRequest;
 use crate::output::writer::{RunMeta, RunWriter};
-use crate::runtime::signals;
-use crate::runtime::world_run::{WorldOptions, run_world};
+use runtime::signals;
+use crate::world_run::{WorldOptions, run_world};
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.
 fn sim_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {

@@ -18,9 +18,9 @@ use world::FaultPlan;
 
 use crate::engine::simulate_ticks;
 use crate::mc::study::builtin;
-use crate::runtime::launcher::AgentCommand;
-use crate::runtime::signals;
-use crate::runtime::world_run::{WorldOptions, run_world};
+use runtime::launcher::AgentCommand;
+use runtime::signals;
+use crate::world_run::{WorldOptions, run_world};
 use baseline::{Wait, iox_fan_out, uds_fan_out};
 use ipc::Wake;
 
@@ -772,7 +772,7 @@ fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
 /// 6. Start-up and memory, for the lean `mrv-agent` and for `swarm agent`: three runs of each
 /// (one with `--quick`), interleaved so that both meet the same machine; median and spread.
 fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
-    use crate::runtime::launcher::AgentExe;
+    use runtime::launcher::AgentExe;
     let _ = writeln!(
         out,
         "| start-up, N agent processes | agent executable | all joined (s), median (min–max) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---|---:|---:|---:|"
@@ -795,7 +795,7 @@ fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
                 let summary =
                     run_world(&fig10(n, 10, &[])?, None, "bench", &dir, &opts, &FaultPlan::default(), signals::flag())?;
                 let p = summary.processes.context("processes")?;
-                lean_seen |= p.agent_executable == crate::runtime::launcher::LEAN_AGENT;
+                lean_seen |= p.agent_executable == runtime::launcher::LEAN_AGENT;
                 joined[k].push(p.startup_s);
                 memory[k].extend(p.agents);
                 names[k] = p.agent_executable;
@@ -836,7 +836,7 @@ fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
 
 /// 7. The agent ceiling: the largest N this machine's limits admit, and a run at it.
 fn ceiling(out: &mut String, q: bool, work: &Path) -> Result<()> {
-    let limits = crate::runtime::limits::Limits::here();
+    let limits = runtime::limits::Limits::here();
     let max = limits.max_agents();
     let _ = writeln!(out, "| agent ceiling | N | set by |\n|---|---:|---|");
     let _ = writeln!(out, "| largest N this machine's limits admit | {} | {} |", max.n, max.bound_by);

@@ -1,11 +1,11 @@
 //! `mrv-agent --run R --id I`: the lean agent executable a world spawns, one per MRV. It runs
-//! what `swarm agent` runs ([`mrv_swarm::runtime::agent_process`]) without the rest of `swarm`:
+//! what `swarm agent` runs ([`runtime::agent_process`]) without the rest of `swarm`:
 //! no clap command line of every mode, no figures, plotters, Zenoh or Foxglove, so each of the
 //! hundreds of agent processes maps and touches less.
 
 use std::process::ExitCode;
 
-use mrv_swarm::runtime::agent_process::{AgentOptions, run};
+use runtime::agent_process::{AgentOptions, run};
 use mrv_swarm::{build_info, errors, logging};
 
 const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent --version";

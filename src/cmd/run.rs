@@ -12,9 +12,9 @@ use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
 use crate::output::foxglove::FoxgloveRequest;
-use crate::runtime::launcher::AgentCommand;
-use crate::runtime::signals;
-use crate::runtime::world_run::{BridgeSpec, WorldOptions, run_world};
+use runtime::launcher::AgentCommand;
+use runtime::signals;
+use crate::world_run::{BridgeSpec, WorldOptions, run_world};
 
 /// The exit status of a run that `--strict` (or `faults.strict`) failed: its folder is whole.
 pub const STRICT_EXIT: u8 = 3;
@@ -114,7 +114,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     }
     let bridges = remote_sets(args)?;
     let remote: Vec<u32> = bridges.iter().flat_map(|b| b.ids.iter().copied()).collect();
-    let limits = crate::runtime::limits::Limits::here();
+    let limits = runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
         limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
@@ -145,7 +145,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     }
     #[cfg(feature = "zenoh")]
     for b in &bridges {
-        crate::bridge::check_endpoint("--listen", &b.listen, true)?;
+        runtime::bridge::check_endpoint("--listen", &b.listen, true)?;
     }
     if let Some(path) = &args.zenoh_config {
         if bridges.is_empty() {
@@ -212,7 +212,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             runs_after: runs_left,
             agent_commands: agent_commands.clone(),
             foxglove: foxglove.clone(),
-            agent_exe: crate::runtime::launcher::AgentExe::from_env(),
+            agent_exe: runtime::launcher::AgentExe::from_env(),
             quiet: args.output.quiet,
             announce: true,
         };

@@ -16,8 +16,8 @@ use crate::output::writer::{RunMeta, RunWriter};
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
     // incomplete, and the exit status is 130.
-    let stop = crate::runtime::signals::flag();
-    crate::runtime::signals::write_after_first_signal();
+    let stop = runtime::signals::flag();
+    runtime::signals::write_after_first_signal();
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv
@@ -26,7 +26,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         .collect::<Result<_, _>>()?;
     // Check the fault plan and the memory against every run before anything is written.
     for (_, s) in &loaded.runs {
-        crate::runtime::limits::check_sim_memory(s.mrv_count())?;
+        runtime::limits::check_sim_memory(s.mrv_count())?;
         resolve(&specs, args.restart_after, s, &InitialConditions::generate(s))?;
     }
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();

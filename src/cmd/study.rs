@@ -18,7 +18,7 @@ pub fn run(a: &StudyArgs) -> Result<ExitCode> {
         jobs: a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
         quiet: a.quiet,
     };
-    let path = run_study(&o, crate::runtime::signals::flag())?;
+    let path = run_study(&o, runtime::signals::flag())?;
     println!("{}", path.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -175,7 +175,7 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
 fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
     let staged = crate::files::Staged::new(path)?;
     let drawn = draw(staged.tmp()).map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))?;
-    if crate::runtime::signals::abandon_writing() {
+    if runtime::signals::abandon_writing() {
         return Err(crate::errors::Interrupted::at(format!("drawing {} (not written)", path.display())));
     }
     if drawn {

@@ -9,7 +9,7 @@ use super::FoxgloveOut;
 use crate::errors::Interrupted;
 use crate::files::Staged;
 use crate::recording::RecordingReader;
-use crate::runtime::signals;
+use runtime::signals;
 
 /// What an export wrote.
 #[derive(Debug)]

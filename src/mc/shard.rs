@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Condition, Sample};
 use crate::errors::bad_input;
-use crate::recording::codec;
+use ipc::codec;
 
 /// The file of raw samples a shard leaves for `swarm mc merge`.
 pub const SAMPLES_FILE: &str = "samples.bin";

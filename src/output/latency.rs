@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::{Value, json};
 
-use world::profile::{Profile, Quantiles, STAGES};
+use runtime::profile::{Profile, Quantiles, STAGES};
 
 use super::summary::RunSummary;
 

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub mod codec;
+pub use ipc::codec;
 
 pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
 /// Bumped whenever a record type or the random streams change. Format 2 added
@@ -475,7 +475,7 @@ impl RecordingReader {
         let mut frames = Vec::new();
         while let Some(f) = self.next_frame()? {
             frames.push(f);
-            if frames.len() % 64 == 0 && crate::runtime::signals::abandon_writing() {
+            if frames.len() % 64 == 0 && runtime::signals::abandon_writing() {
                 return Err(RecordingError::Interrupted { path: self.path.clone() });
             }
         }

@@ -49,7 +49,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut k = 0usize;
     let mut last: Option<crate::recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
-        if k % 64 == 0 && crate::runtime::signals::abandon_writing() {
+        if k % 64 == 0 && runtime::signals::abandon_writing() {
             return Err(crate::recording::RecordingError::Interrupted { path }.into());
         }
         if k % stride == 0 {

@@ -4,18 +4,15 @@
 //! noise injected from per-MRV seeded streams; the sensor models (`truth`, `full`, `partial`)
 //! with the target-relative part of a fix gated by the target range; neighbours gated by the MRV
 //! range through a spatial grid (O(N) per tick); accounting of arrivals, collisions and
-//! separations; and the lockstep scheduler that drives any [`scheduler::AgentLink`] (the
-//! in-process agents, or agent processes over iceoryx2) with the same fault plan.
+//! separations; and the scheduler that drives any [`scheduler::AgentLink`] (the in-process
+//! agents, or agent processes through the `runtime` crate's link) with the same fault plan.
 //!
 //! Limits: the world never runs an agent's filter or controller; it only moves messages between
 //! the truth and the agents.
 
 pub mod accounting;
 pub mod faults;
-pub mod process_link;
-pub mod profile;
 pub mod range_gate;
-pub mod realtime;
 pub mod scheduler;
 pub mod sensors;
 pub mod world;

@@ -8,14 +8,14 @@ use std::time::Duration;
 use anyhow::Result;
 
 use agents::Agent;
-use agents::process::{Exit, LoopConfig, run as run_loop};
+use crate::agent_loop::{Exit, LoopConfig, run as run_loop};
 use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError, Wake};
 use model::{InitialConditions, Scenario};
 
 use crate::errors::bad_input;
-use crate::runtime::launcher::PARENT_ENV;
-use crate::runtime::signals;
-use crate::runtime::spec::{RunSpec, scenario_hash};
+use crate::launcher::PARENT_ENV;
+use crate::signals;
+use crate::spec::{RunSpec, scenario_hash};
 
 /// What an agent process is told: the flags of `swarm agent` and `mrv-agent`.
 #[derive(Debug, Clone)]

@@ -8,16 +8,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
-use ipc::{Namespace, RunNames, WorldPorts};
+use ipc::WorldPorts;
 use model::{InitialConditions, Scenario};
-use world::process_link::{LinkConfig, ProcessLink};
-use world::profile::Profile;
-use world::realtime::{RealtimeStats, run_realtime};
+use runtime::process_link::{LinkConfig, ProcessLink};
+use runtime::profile::Profile;
+use runtime::realtime::{RealtimeStats, run_realtime};
 use world::{FaultPlan, RunEnd, World, run_lockstep};
 
-use super::launcher::{AgentSupervisor, raise_nofile};
-use super::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
+use runtime::launcher::{AgentSupervisor, raise_nofile};
+use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 use crate::errors::bad_input;
+use runtime::run_namespace::{FilesGuard, claim_namespace};
 use crate::output::summary::{AgentProcess, CommandAge, Processes, RunSummary};
 use crate::output::writer::{RunMeta, RunWriter};
 use ipc::Wake;
@@ -42,11 +43,11 @@ pub struct WorldOptions {
     /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
     pub runs_after: u32,
     /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
-    pub agent_commands: Vec<super::launcher::AgentCommand>,
+    pub agent_commands: Vec<runtime::launcher::AgentCommand>,
     /// `--foxglove` and `output.mcap`.
     pub foxglove: crate::output::foxglove::FoxgloveRequest,
     /// The executable of spawned agents (`$MRV_AGENT_EXE` unless set).
-    pub agent_exe: super::launcher::AgentExe,
+    pub agent_exe: runtime::launcher::AgentExe,
     pub quiet: bool,
     /// Say each agent event on stderr as it happens (warnings: shown under `-q` too).
     pub announce: bool,
@@ -81,45 +82,12 @@ impl WorldOptions {
             zenoh_config: None,
             runs_after: 0,
             agent_commands: Vec::new(),
-            agent_exe: super::launcher::AgentExe::from_env(),
+            agent_exe: runtime::launcher::AgentExe::from_env(),
             foxglove: Default::default(),
             quiet: true,
             announce: false,
         }
     }
-}
-
-/// Removes every file of the run when dropped (after the ports and agents are gone).
-pub struct FilesGuard(pub Namespace);
-
-impl Drop for FilesGuard {
-    fn drop(&mut self) {
-        self.0.remove_files();
-    }
-}
-
-/// Prepares the namespace of `run_id`: refuses a live run, clears what a dead one left. Agents
-/// already waiting for this run (started by hand before their world) are live nodes too, but
-/// not a run: they are left alone, and only dead nodes are cleaned.
-pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
-    let names = RunNames::new(run_id).map_err(|e| bad_input(format!("--run: {e}")))?;
-    let ns = Namespace::new(names)?;
-    if !ns.files().is_empty() {
-        let alive = ns.live_node_names();
-        if alive.is_empty() {
-            let n = ns.remove_files();
-            tracing::info!("removed {n} files left by a dead run `{run_id}`");
-        } else if alive.iter().all(|name| name.starts_with(ipc::AGENT_NODE_PREFIX)) {
-            let dead = ns.cleanup_dead_nodes();
-            tracing::info!("{} agents already wait for run `{run_id}` ({dead} dead nodes cleaned)", alive.len());
-        } else {
-            return Err(bad_input(format!(
-                "--run {run_id}: a run with this id is live ({} live iceoryx2 nodes); choose another id or stop it",
-                alive.len()
-            )));
-        }
-    }
-    Ok(ns)
 }
 
 /// Runs scenario `s` as a world process and writes its folder.
@@ -135,7 +103,7 @@ pub fn run_world(
     let ic = InitialConditions::generate(s);
     let n = ic.mrvs.len();
     let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
-    raise_nofile(super::limits::WORLD_FDS_PER_AGENT * n as u64 + super::limits::WORLD_FDS_BASE);
+    raise_nofile(runtime::limits::WORLD_FDS_PER_AGENT * n as u64 + runtime::limits::WORLD_FDS_BASE);
 
     let ns = claim_namespace(&opts.run_id)?;
     let _files = FilesGuard(ns.clone());
@@ -232,12 +200,12 @@ pub fn run_world(
         let rss: BTreeMap<u32, u64> = agent_ids
             .iter()
             .filter(|id| !bridged(id))
-            .filter_map(|&id| link.stats[id as usize].pid.and_then(rss_kib).map(|r| (id, r)))
+            .filter_map(|&id| link.stats(id).pid.and_then(rss_kib).map(|r| (id, r)))
             .collect();
         let pss: BTreeMap<u32, (u64, u64)> = agent_ids
             .iter()
             .filter(|id| !bridged(id))
-            .filter_map(|&id| link.stats[id as usize].pid.and_then(pss_private_kib).map(|r| (id, r)))
+            .filter_map(|&id| link.stats(id).pid.and_then(pss_private_kib).map(|r| (id, r)))
             .collect();
         if !opts.quiet {
             tracing::info!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
@@ -276,7 +244,7 @@ pub fn run_world(
         dropped.retain(|_, c| *c > 0);
         let refused = link.refused;
         let link_dropped = std::mem::take(&mut link.dropped);
-        let stats = link.stats.clone();
+        let stats = link.all_stats();
         let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
         drop(link);
         if opts.announce && !opts.quiet {

@@ -16,7 +16,7 @@ use ::ipc::{
 use super::frame::{FrameKind, Refusals, decode, encode, items};
 use super::spec_mrvs;
 use super::zenoh_io::{Publisher, Subscriber, key, publisher, put, session, subscriber};
-use crate::runtime::spec::RunSpec;
+use crate::spec::RunSpec;
 
 /// A batch not answered within this is sent again (the link may have dropped it).
 const RESEND: Duration = Duration::from_millis(250);

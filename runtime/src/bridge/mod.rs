@@ -31,7 +31,7 @@ pub use frame::{FrameHeader, FrameKind, decode, encode, items};
 pub use world_side::world_side;
 pub use zenoh_io::check_endpoint;
 
-use crate::runtime::spec::RunSpec;
+use crate::spec::RunSpec;
 
 /// The number of MRVs of the run a spec describes.
 fn spec_mrvs(spec: &RunSpec) -> Result<usize> {

@@ -20,9 +20,9 @@ use ipc::{
     validate_hello,
 };
 
-use crate::faults::FaultAction;
+use world::faults::FaultAction;
 use crate::profile::Profile;
-use crate::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
 
 /// How the world watches agent processes and applies signals to them.
 pub trait Supervisor {
@@ -93,6 +93,60 @@ pub struct AgentStats {
     last_seen: Option<Instant>,
 }
 
+/// Where an agent stands in the exchange.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) enum Turn {
+    /// Nothing owed: it answered, or it got no sample (not joined, frozen by the plan, retired).
+    #[default]
+    Idle,
+    /// It has this tick's sample and has not answered yet.
+    Waiting,
+    /// It missed a deadline and its MRV stands frozen; it gets blank samples, and its next
+    /// valid answer revives it.
+    Silent,
+}
+
+/// What the link knows of one agent.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Slot {
+    pub(crate) turn: Turn,
+    /// It said a valid hello since it was (re)started.
+    pub(crate) joined: bool,
+    /// Its process is gone (reaped, found dead, killed by the plan, or reported by its bridge).
+    pub(crate) dead: bool,
+    /// A death its bridge reported ([`Kind::Gone`]) that no failure has been raised for yet.
+    pub(crate) gone: bool,
+    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
+    /// through exactly the backlog its in-process twin does).
+    pub(crate) planned_stop: bool,
+    /// Why its last hello was refused (protocol or scenario), for the join error.
+    pub(crate) refusal: Option<String>,
+    /// Drop reasons already said on stderr (a bit per [`DropReason`]).
+    pub(crate) said: u32,
+    /// Real time: a valid command (this tick's or a late one) arrived in this window.
+    pub(crate) arrived: bool,
+    /// Real time: its first late command was said on stderr.
+    pub(crate) late_said: bool,
+    pub(crate) stats: AgentStats,
+}
+
+impl Slot {
+    pub(crate) fn waiting(&self) -> bool {
+        self.turn == Turn::Waiting
+    }
+
+    pub(crate) fn silent(&self) -> bool {
+        self.turn == Turn::Silent
+    }
+
+    /// Back from silence (or never silent): nothing owed.
+    pub(crate) fn end_silence(&mut self) {
+        if self.turn == Turn::Silent {
+            self.turn = Turn::Idle;
+        }
+    }
+}
+
 /// Slice of a blocking wait, so that reaping and probing happen regularly.
 const SLICE: Duration = Duration::from_millis(5);
 /// Polling runs: waiting agents are woken after this long without an answer (one may have
@@ -105,30 +159,15 @@ pub struct ProcessLink<'a> {
     sup: &'a mut dyn Supervisor,
     pub(crate) cfg: LinkConfig,
     pub(crate) stop: &'a AtomicBool,
-    pub stats: Vec<AgentStats>,
+    /// What the link knows of each agent, by MRV id.
+    pub(crate) agents: Vec<Slot>,
     pub dropped: BTreeMap<DropReason, u64>,
     /// Agents refused as duplicates (they said so on the world's wake event).
     pub refused: u64,
     pub profile: Option<Profile>,
-    joined: Vec<bool>,
-    /// Why each agent's last hello was refused (protocol or scenario), for the join error.
-    refusals: Vec<Option<String>>,
-    pub(crate) waiting: Vec<bool>,
-    pub(crate) silent: Vec<bool>,
-    dead: Vec<bool>,
-    /// Deaths a bridge reported ([`Kind::Gone`]) and no failure has been raised for yet.
-    gone: Vec<bool>,
     revived: Vec<u32>,
-    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
-    /// through exactly the backlog its in-process twin does).
-    planned_stop: Vec<bool>,
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
     drops: Vec<(u32, DropReason)>,
-    /// Drop reasons already said on stderr, per agent (a bit per [`DropReason`]).
-    said: Vec<u32>,
-    /// Real time: a valid command (this tick's or a late one) arrived in this window.
-    pub(crate) arrived: Vec<bool>,
-    late_said: Vec<bool>,
     events: Vec<u32>,
     reaped: Vec<(u32, String)>,
     tick_started: Instant,
@@ -151,22 +190,12 @@ impl<'a> ProcessLink<'a> {
             sup,
             cfg,
             stop,
-            stats: vec![AgentStats::default(); n],
+            agents: vec![Slot::default(); n],
             dropped: BTreeMap::new(),
             refused: 0,
             profile: None,
-            joined: vec![false; n],
-            refusals: vec![None; n],
-            waiting: vec![false; n],
-            silent: vec![false; n],
-            dead: vec![false; n],
-            gone: vec![false; n],
             revived: Vec::new(),
-            planned_stop: vec![false; n],
             drops: Vec::new(),
-            said: vec![0; n],
-            arrived: vec![false; n],
-            late_said: vec![false; n],
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
             tick_started: Instant::now(),
@@ -176,6 +205,16 @@ impl<'a> ProcessLink<'a> {
             answered_now: 0,
             last_progress: Instant::now(),
         }
+    }
+
+    /// The process figures of agent `id`.
+    pub fn stats(&self, id: u32) -> &AgentStats {
+        &self.agents[id as usize].stats
+    }
+
+    /// The process figures of every agent, by MRV id.
+    pub fn all_stats(&self) -> Vec<AgentStats> {
+        self.agents.iter().map(|a| a.stats.clone()).collect()
     }
 
     pub(crate) fn expectation(&self, id: u32, tick: u64) -> CommandExpectation {
@@ -198,9 +237,9 @@ impl<'a> ProcessLink<'a> {
     /// Stop would also end an agent whose next hello is right.
     fn refuse(&mut self, id: u32, pid: u32, why: String) {
         let i = id as usize;
-        if self.refusals[i].as_deref() != Some(why.as_str()) {
+        if self.agents[i].refusal.as_deref() != Some(why.as_str()) {
             tracing::warn!("refused agent {id} (pid {pid}): {why}");
-            self.refusals[i] = Some(why);
+            self.agents[i].refusal = Some(why);
         }
     }
 
@@ -211,9 +250,9 @@ impl<'a> ProcessLink<'a> {
         if h.kind == Kind::Hello as u32 {
             match validate_hello(c, &self.expectation(id, tick), self.cfg.scenario_hash) {
                 Ok(()) => {
-                    self.joined[i] = true;
-                    self.refusals[i] = None;
-                    self.stats[i].pid = Some(c.pid);
+                    self.agents[i].joined = true;
+                    self.agents[i].refusal = None;
+                    self.agents[i].stats.pid = Some(c.pid);
                     self.sup.hello(id, c.pid);
                 }
                 Err(r) => {
@@ -242,27 +281,27 @@ impl<'a> ProcessLink<'a> {
             && h.protocol == self.cfg.protocol
             && self.sup.is_remote(id)
         {
-            if !self.dead[i] {
-                self.dead[i] = true;
-                self.gone[i] = true;
-                self.stats[i].ended = Some("ended on its host (reported by its bridge)".into());
+            if !self.agents[i].dead {
+                self.agents[i].dead = true;
+                self.agents[i].gone = true;
+                self.agents[i].stats.ended = Some("ended on its host (reported by its bridge)".into());
             }
             return;
         }
         match validate_command(c, &self.expectation(id, tick)) {
-            Ok(()) if self.waiting[i] => {
+            Ok(()) if self.agents[i].waiting() => {
                 commands[i] = *c;
                 self.answered(i);
-                self.stats[i].answered += 1;
+                self.agents[i].stats.answered += 1;
                 if let Some(p) = self.profile.as_mut() {
                     p.command(id, c, monotonic_ns());
                 }
             }
-            Ok(()) if self.silent[i] => {
+            Ok(()) if self.agents[i].silent() => {
                 // The answer to a sample sent while its MRV stood frozen: it is back.
-                self.stats[i].answered += 1;
-                self.stats[i].last_seen = Some(Instant::now());
-                self.silent[i] = false;
+                self.agents[i].stats.answered += 1;
+                self.agents[i].stats.last_seen = Some(Instant::now());
+                self.agents[i].end_silence();
                 self.revived.push(id);
             }
             Ok(()) => self.drop_reason(DropReason::StaleTick),
@@ -276,29 +315,29 @@ impl<'a> ProcessLink<'a> {
                         }
                     }
                     Ok(()) => {
-                        self.stats[i].late += 1;
-                        self.stats[i].last_seen = Some(Instant::now());
-                        if self.cfg.realtime_period.is_some() && !self.silent[i] {
+                        self.agents[i].stats.late += 1;
+                        self.agents[i].stats.last_seen = Some(Instant::now());
+                        if self.cfg.realtime_period.is_some() && !self.agents[i].silent() {
                             // Real time: a robot executes the newest command it has.
                             if h.tick >= commands[i].header.tick {
                                 commands[i] = *c;
-                                self.arrived[i] = true;
+                                self.agents[i].arrived = true;
                                 self.say_late(id, tick, h.tick);
                             }
                         } else {
                             self.drop_reason(DropReason::StaleTick);
                         }
-                        if self.silent[i] {
-                            self.silent[i] = false;
+                        if self.agents[i].silent() {
+                            self.agents[i].end_silence();
                             self.revived.push(id);
                         }
                     }
                 }
             }
-            Err(r) if r.is_payload() && self.waiting[i] => {
+            Err(r) if r.is_payload() && self.agents[i].waiting() => {
                 // It answered, and what it said is unusable: its MRV holds its last valid command.
                 self.answered(i);
-                self.stats[i].dropped += 1;
+                self.agents[i].stats.dropped += 1;
                 self.drop_reason(r);
                 self.drops.push((id, r));
                 self.say_drop(id, tick, c);
@@ -314,11 +353,11 @@ impl<'a> ProcessLink<'a> {
 
     /// Agent `i` answered the tick the world waits for (with a valid or a dropped command).
     fn answered(&mut self, i: usize) {
-        self.waiting[i] = false;
+        self.agents[i].turn = Turn::Idle;
         self.answered_now += 1;
         self.last_progress = Instant::now();
-        self.stats[i].last_seen = Some(self.last_progress);
-        self.arrived[i] = true;
+        self.agents[i].stats.last_seen = Some(self.last_progress);
+        self.agents[i].arrived = true;
     }
 
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
@@ -326,10 +365,10 @@ impl<'a> ProcessLink<'a> {
         let Some((reason, field)) = drop_detail(c, self.cfg.max_track_rate) else { return };
         let bit = 1u32 << (reason as u32);
         let i = id as usize;
-        if !self.cfg.announce || self.said[i] & bit != 0 {
+        if !self.cfg.announce || self.agents[i].said & bit != 0 {
             return;
         }
-        self.said[i] |= bit;
+        self.agents[i].said |= bit;
         tracing::warn!(
             "agent {id}: tick {tick} (t = {:.1} s): answer dropped as {} ({field}: {}); its MRV holds its last valid command (first {} drop of this agent; all are counted in summary.json)",
             tick as f64 * self.cfg.dt,
@@ -343,10 +382,10 @@ impl<'a> ProcessLink<'a> {
     fn say_late(&mut self, id: u32, tick: u64, answered: u64) {
         let age = tick.saturating_sub(answered);
         let i = id as usize;
-        if !self.cfg.announce || self.late_said[i] || age < u64::from(self.cfg.late_warn_ticks) {
+        if !self.cfg.announce || self.agents[i].late_said || age < u64::from(self.cfg.late_warn_ticks) {
             return;
         }
-        self.late_said[i] = true;
+        self.agents[i].late_said = true;
         tracing::warn!(
             "agent {id}: tick {tick} (t = {:.1} s): late: its newest command answers tick {answered} ({age} tick{} old); the world applies the newest command it has (ages are in summary.json)",
             tick as f64 * self.cfg.dt,
@@ -430,17 +469,17 @@ impl<'a> ProcessLink<'a> {
             }
             last_sweep = Instant::now();
             for &id in ids {
-                if !self.joined[id as usize] {
+                if !self.agents[id as usize].joined {
                     self.drain(id, 0, &mut scratch)?;
                 }
             }
-            if ids.iter().all(|&id| self.joined[id as usize]) {
+            if ids.iter().all(|&id| self.agents[id as usize].joined) {
                 return Ok(());
             }
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
-            if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.joined[*id as usize]) {
-                return Err(LinkError::Agents(match &self.refusals[*id as usize] {
+            if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined) {
+                return Err(LinkError::Agents(match &self.agents[*id as usize].refusal {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
                 }));
@@ -449,10 +488,10 @@ impl<'a> ProcessLink<'a> {
                 return Err(LinkError::Interrupted("agents were joining"));
             }
             if started.elapsed() > self.cfg.join_timeout {
-                let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.joined[id as usize]).collect();
+                let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.agents[id as usize].joined).collect();
                 let refused: Vec<String> = missing
                     .iter()
-                    .filter_map(|&id| self.refusals[id as usize].as_ref().map(|why| format!("agent {id}: {why}")))
+                    .filter_map(|&id| self.agents[id as usize].refusal.as_ref().map(|why| format!("agent {id}: {why}")))
                     .collect();
                 let why =
                     if refused.is_empty() { String::new() } else { format!(" (refused: {})", refused.join("; ")) };
@@ -488,7 +527,7 @@ impl<'a> ProcessLink<'a> {
                 p.sent(id, s.header.sent_ns);
             }
             self.ports.publish_sensors(id, &s)?;
-            self.waiting[id as usize] = true;
+            self.agents[id as usize].turn = Turn::Waiting;
         }
         // An agent whose MRV stands frozen because it fell silent still gets a sample each tick
         // (nothing sensed: the MRV does not move), so that one that skipped a tick can answer
@@ -496,7 +535,7 @@ impl<'a> ProcessLink<'a> {
         let wake_blank = self.agents_may_block();
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
-            if self.silent[i] && self.joined[i] && !self.planned_stop[i] && !self.dead[i] {
+            if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead {
                 let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
                 let s = self.stamped(blank, id, tick, wake_after);
                 self.ports.publish_sensors(id, &s)?;
@@ -545,7 +584,7 @@ impl<'a> ProcessLink<'a> {
     /// Tells every live agent that the run is over.
     pub fn stop_all(&mut self) {
         for id in 0..self.cfg.mrvs {
-            if self.joined[id as usize] && !self.dead[id as usize] {
+            if self.agents[id as usize].joined && !self.agents[id as usize].dead {
                 let s = SensorSample::stop(id, self.cfg.run_token, self.cfg.protocol);
                 let _ = self.ports.send_sensors(id, &s);
             }
@@ -558,7 +597,7 @@ impl<'a> ProcessLink<'a> {
             return Ok(());
         }
         for id in 0..self.cfg.mrvs {
-            if self.waiting[id as usize] && !self.dead[id as usize] {
+            if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
                 self.ports.wake(id)?;
             }
         }
@@ -573,16 +612,16 @@ impl<'a> ProcessLink<'a> {
         let reaped = std::mem::take(&mut self.reaped);
         for (id, how) in &reaped {
             let i = *id as usize;
-            if i < self.dead.len() {
-                self.dead[i] = true;
-                self.stats[i].ended = Some(how.clone());
+            if i < self.agents.len() {
+                self.agents[i].dead = true;
+                self.agents[i].stats.ended = Some(how.clone());
             }
         }
         self.reaped = reaped;
-        for i in 0..self.waiting.len() {
-            if self.waiting[i] && self.dead[i] {
-                self.waiting[i] = false;
-                let by = if std::mem::take(&mut self.gone[i]) { "bridge" } else { self.sup.detector() };
+        for i in 0..self.agents.len() {
+            if self.agents[i].waiting() && self.agents[i].dead {
+                self.agents[i].turn = Turn::Idle;
+                let by = if std::mem::take(&mut self.agents[i].gone) { "bridge" } else { self.sup.detector() };
                 self.say_died(i as u32, by);
                 failures.push(self.failure(i as u32, FailureKind::Died, by));
             }
@@ -594,7 +633,7 @@ impl<'a> ProcessLink<'a> {
         if !self.cfg.announce {
             return;
         }
-        let how = self.stats[id as usize].ended.as_deref().unwrap_or("its process is gone");
+        let how = self.agents[id as usize].stats.ended.as_deref().unwrap_or("its process is gone");
         tracing::warn!(
             "agent {id}: tick {} (t = {:.1} s): died: {how} (detected by {by}); its MRV stands frozen where it is",
             self.tick,
@@ -603,7 +642,7 @@ impl<'a> ProcessLink<'a> {
     }
 
     fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
-        let since = self.stats[id as usize].last_seen.unwrap_or(self.tick_started);
+        let since = self.agents[id as usize].stats.last_seen.unwrap_or(self.tick_started);
         Failure { id, kind, detected_by: by, latency: since.elapsed() }
     }
 
@@ -616,7 +655,7 @@ impl<'a> ProcessLink<'a> {
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
         let deadline = self.tick_started + self.cfg.deadline;
-        let mut remaining = to.iter().filter(|&&id| self.waiting[id as usize]).count();
+        let mut remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
         let mut last_probe = Instant::now();
         while remaining > 0 {
             let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
@@ -626,7 +665,7 @@ impl<'a> ProcessLink<'a> {
                 if self.cfg.wake.polls() {
                     // Nobody notifies: look at every waiting agent, then let them have the core.
                     for &id in to {
-                        if self.waiting[id as usize] {
+                        if self.agents[id as usize].waiting() {
                             self.drain(id, tick, commands)?;
                         }
                     }
@@ -645,7 +684,7 @@ impl<'a> ProcessLink<'a> {
                 // A slice without wake-ups: look at every waiting agent once (robust to a
                 // coalesced or lost wake-up), then check for deaths.
                 for &id in to {
-                    if self.waiting[id as usize] {
+                    if self.agents[id as usize].waiting() {
                         self.drain(id, tick, commands)?;
                     }
                 }
@@ -658,21 +697,20 @@ impl<'a> ProcessLink<'a> {
                 if last_probe.elapsed() > Duration::from_millis(20) {
                     last_probe = Instant::now();
                     for &id in to {
-                        if self.waiting[id as usize] && self.sup.probe(id) == Some(false) {
-                            self.waiting[id as usize] = false;
-                            self.dead[id as usize] = true;
+                        if self.agents[id as usize].waiting() && self.sup.probe(id) == Some(false) {
+                            self.agents[id as usize].turn = Turn::Idle;
+                            self.agents[id as usize].dead = true;
                             self.say_died(id, "dead-node");
                             failures.push(self.failure(id, FailureKind::Died, "dead-node"));
                         }
                     }
                 }
             }
-            remaining = to.iter().filter(|&&id| self.waiting[id as usize]).count();
+            remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
             if remaining > 0 && Instant::now() >= deadline {
                 for &id in to {
-                    if self.waiting[id as usize] {
-                        self.waiting[id as usize] = false;
-                        self.silent[id as usize] = true;
+                    if self.agents[id as usize].waiting() {
+                        self.agents[id as usize].turn = Turn::Silent;
                         failures.push(self.failure(id, FailureKind::Silent, "deadline"));
                     }
                 }
@@ -690,7 +728,7 @@ impl<'a> ProcessLink<'a> {
     /// because nobody wakes the world for them when the agents poll or in real time.
     pub fn drain_silent(&mut self, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
         for id in 0..self.cfg.mrvs {
-            if self.silent[id as usize] {
+            if self.agents[id as usize].silent() {
                 self.drain(id, tick, commands)?;
             }
         }
@@ -730,27 +768,27 @@ impl AgentLink for ProcessLink<'_> {
                 // One agent that cannot come back must not end everybody's run: its MRV stays
                 // frozen, and the failure is reported as its death.
                 tracing::warn!("agent {id}: tick {tick}: the planned restart failed ({e}); its MRV stays frozen");
-                self.stats[i].ended = Some(format!("restart failed: {e}"));
+                self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
                 return Ok(None);
             }
             (_, Err(e)) => return Err(e),
         };
-        self.planned_stop[i] = action == FaultAction::Stop;
+        self.agents[i].planned_stop = action == FaultAction::Stop;
         match action {
             FaultAction::Kill => {
-                self.dead[i] = true;
-                self.stats[i].ended = Some("signal 9 (planned)".into());
+                self.agents[i].dead = true;
+                self.agents[i].stats.ended = Some("signal 9 (planned)".into());
             }
             FaultAction::Stop => {}
-            FaultAction::Continue => self.silent[i] = false,
+            FaultAction::Continue => self.agents[i].end_silence(),
             FaultAction::Restart => {
-                self.dead[i] = false;
-                self.gone[i] = false;
-                self.joined[i] = false;
-                self.silent[i] = false;
-                self.stats[i].restarts += 1;
-                self.stats[i].ended = None;
-                self.stats[i].last_seen = None;
+                self.agents[i].dead = false;
+                self.agents[i].gone = false;
+                self.agents[i].joined = false;
+                self.agents[i].end_silence();
+                self.agents[i].stats.restarts += 1;
+                self.agents[i].stats.ended = None;
+                self.agents[i].stats.last_seen = None;
                 if let Err(e) = self.join(&[id]) {
                     if matches!(e, LinkError::Interrupted(_)) {
                         return Err(e);
@@ -758,8 +796,8 @@ impl AgentLink for ProcessLink<'_> {
                     tracing::warn!(
                         "agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen"
                     );
-                    self.stats[i].ended = Some(format!("restart failed: {e}"));
-                    self.dead[i] = true;
+                    self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
+                    self.agents[i].dead = true;
                 }
             }
         }
@@ -768,8 +806,7 @@ impl AgentLink for ProcessLink<'_> {
 
     fn retire(&mut self, id: u32, in_row: u32) {
         // Not silent: it gets no samples and is never revived.
-        self.silent[id as usize] = false;
-        self.waiting[id as usize] = false;
+        self.agents[id as usize].turn = Turn::Idle;
         if self.cfg.announce {
             tracing::warn!(
                 "agent {id}: frozen for the rest of the run: {in_row} dropped answers in a row (faults.max_consecutive_drops)"

@@ -25,14 +25,15 @@ fn walk(dir: &Path, files: &mut Vec<std::path::PathBuf>) {
 
 fn main() {
     let mut files = Vec::new();
-    for dir in ["src", "model/src", "agents/src", "world/src", "ipc/src", "scenarios"] {
-        println!("cargo:rerun-if-changed={dir}");
-        walk(Path::new(dir), &mut files);
+    // This crate sits one below the workspace root; the hash is over the whole workspace.
+    let root = Path::new("..");
+    for dir in ["src", "model/src", "agents/src", "world/src", "ipc/src", "runtime/src", "scenarios"] {
+        println!("cargo:rerun-if-changed=../{dir}");
+        walk(&root.join(dir), &mut files);
     }
-    for f in ["Cargo.toml", "Cargo.lock", "model/Cargo.toml", "agents/Cargo.toml", "world/Cargo.toml", "ipc/Cargo.toml"]
-    {
-        println!("cargo:rerun-if-changed={f}");
-        files.push(f.into());
+    for f in ["Cargo.toml", "Cargo.lock", "model/Cargo.toml", "agents/Cargo.toml", "world/Cargo.toml", "ipc/Cargo.toml", "runtime/Cargo.toml"] {
+        println!("cargo:rerun-if-changed=../{f}");
+        files.push(root.join(f));
     }
     files.sort();
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;

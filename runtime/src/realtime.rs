@@ -18,10 +18,10 @@ use std::time::{Duration, Instant};
 
 use ipc::Command;
 
-use crate::faults::FaultPlan;
-use crate::process_link::{ProcessLink, STALL};
-use crate::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
-use crate::world::World;
+use world::faults::FaultPlan;
+use crate::process_link::{ProcessLink, STALL, Turn};
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
+use world::World;
 
 /// What real time measured of the world itself.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -113,8 +113,7 @@ const RT_SLICE: Duration = Duration::from_millis(5);
 impl ProcessLink<'_> {
     /// Real time found `id` silent past the deadline: its next answer revives it.
     pub fn mark_silent(&mut self, id: u32) {
-        self.waiting[id as usize] = false;
-        self.silent[id as usize] = true;
+        self.agents[id as usize].turn = Turn::Silent;
     }
 
     /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
@@ -142,10 +141,10 @@ impl ProcessLink<'_> {
             self.wait_once(Duration::ZERO, tick, held)?;
             let mut pending = false;
             for &id in to {
-                if self.waiting[id as usize] {
+                if self.agents[id as usize].waiting() {
                     self.drain(id, tick, held)?;
                 }
-                if self.waiting[id as usize] {
+                if self.agents[id as usize].waiting() {
                     pending = true;
                 } else {
                     fresh[id as usize] = true;
@@ -165,12 +164,12 @@ impl ProcessLink<'_> {
         for &id in to {
             let i = id as usize;
             // Any valid command that arrived (this tick's or a late one) is a sign of life.
-            if std::mem::take(&mut self.arrived[i]) {
+            if std::mem::take(&mut self.agents[i].arrived) {
                 fresh[i] = true;
             }
-            if self.waiting[i] {
-                self.waiting[i] = false;
-                self.stats[i].missed += 1;
+            if self.agents[i].waiting() {
+                self.agents[i].turn = Turn::Idle;
+                self.agents[i].stats.missed += 1;
             }
         }
         Ok(())

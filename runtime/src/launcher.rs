@@ -19,7 +19,7 @@ use nix::unistd::Pid;
 use ipc::Namespace;
 use world::LinkError;
 use world::faults::FaultAction;
-use world::process_link::Supervisor;
+use crate::process_link::Supervisor;
 
 /// Set for every spawned agent: the pid of the world that started it, so the agent dies with
 /// it (`swarm agent` sets `PR_SET_PDEATHSIG` and checks its parent).

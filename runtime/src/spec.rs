@@ -1,5 +1,5 @@
 //! The run spec: everything an agent needs besides its id, published once by the world on
-//! `mrv/<run>/spec` (bincode, through [`crate::recording::codec`], for `swarm agent`) and on
+//! `mrv/<run>/spec` (bincode, through [`ipc::codec`], for `swarm agent`) and on
 //! `mrv/<run>/spec.json` ([`RunSpec::to_json`], for agents in any language: it adds each MRV's
 //! initial state, estimate and `P₀`, so that no foreign agent re-implements the seeded draws).
 
@@ -35,7 +35,7 @@ impl RunSpec {
     /// spec as a foreign build.
     pub fn encode(&self) -> anyhow::Result<Vec<u8>> {
         let mut buf = Vec::new();
-        crate::recording::codec::encode_into(self, &mut buf)
+        ipc::codec::encode_into(self, &mut buf)
             .map_err(|e| anyhow::anyhow!("encoding the run spec: {e}"))?;
         Ok(buf)
     }
@@ -83,7 +83,7 @@ impl RunSpec {
     }
 
     pub fn decode(bytes: &[u8]) -> Result<Self, String> {
-        let spec: Self = crate::recording::codec::decode(bytes)?;
+        let spec: Self = ipc::codec::decode(bytes)?;
         if spec.format != SPEC_FORMAT {
             return Err(format!("spec format {} (this build reads {SPEC_FORMAT})", spec.format));
         }
@@ -175,7 +175,7 @@ mod tests {
     #[test]
     fn the_json_spec_carries_every_start_exactly() {
         let sc = model::Scenario::default();
-        let toml_text = crate::scenario_source::to_toml(&sc).expect("toml");
+        let toml_text = toml::to_string(&sc).expect("toml");
         let spec = RunSpec {
             format: SPEC_FORMAT,
             protocol: ipc::PROTOCOL_VERSION,

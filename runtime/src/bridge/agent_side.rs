@@ -12,15 +12,15 @@ use zenoh::Wait;
 
 use ::ipc::{Command, Header, Kind, Order, SensorSample, WORLD_ID, WorldPorts};
 use world::faults::FaultAction;
-use world::process_link::Supervisor;
+use crate::process_link::Supervisor;
 
 use super::frame::{FrameHeader, FrameKind, Refusals, decode, encode, items};
 use super::spec_mrvs;
 use super::zenoh_io::{Publisher, Subscriber, key, publisher, put, session, subscriber};
 use crate::errors::bad_input;
-use crate::runtime::launcher::AgentSupervisor;
-use crate::runtime::spec::RunSpec;
-use crate::runtime::world_run::{FilesGuard, claim_namespace};
+use crate::launcher::AgentSupervisor;
+use crate::spec::RunSpec;
+use crate::run_namespace::{FilesGuard, claim_namespace};
 
 /// The agent side sends what it has after this long even if an agent has not answered.
 const GATHER: Duration = Duration::from_millis(50);
@@ -189,7 +189,7 @@ impl<'a> LocalRun<'a> {
         let files = FilesGuard(ns.clone());
         let ports =
             WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).context("creating the local services")?;
-        let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block, crate::runtime::launcher::AgentExe::from_env())?;
+        let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block, crate::launcher::AgentExe::from_env())?;
         for &id in ids {
             if let Err(e) = sup.spawn(id).with_context(|| format!("spawning agent {id}")) {
                 sup.shutdown(Duration::from_secs(2));

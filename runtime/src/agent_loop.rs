@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::{AgentPorts, Command, Header, Kind, TransportError, Wake};
 
-use crate::Agent;
+use agents::Agent;
 
 /// Constant settings of the loop.
 #[derive(Debug, Clone, Copy)]

@@ -1,0 +1,27 @@
+//! The process transport of a run: everything that knows agents are processes.
+//!
+//! Role: the world's [`process_link::ProcessLink`] (lockstep exchange over iceoryx2, per-agent
+//! presence, deaths, silences and drops) and its real-time collection ([`realtime`]); the
+//! latency [`profile`]; the agent process ([`agent_process`], which `swarm agent` and the lean
+//! `mrv-agent` run) over its loop ([`agent_loop`], the same `Agent::tick` as the in-process
+//! engine); the run [`spec`] every agent reads; the [`launcher`] that spawns, watches and signals
+//! agent processes (the [`process_link::Supervisor`]) and its resource [`limits`]; [`signals`];
+//! the build's identity ([`build_info`]); and the Zenoh [`bridge`] (feature `zenoh`).
+//!
+//! Limits: no math and no outputs. `world` is the truth and `agents` the mind; neither knows
+//! about processes. What a run writes (summary, CSV, run.bin) is the `swarm` crate's.
+
+pub mod agent_loop;
+pub mod agent_process;
+#[cfg(feature = "zenoh")]
+pub mod bridge;
+pub mod build_info;
+pub mod errors;
+pub mod launcher;
+pub mod limits;
+pub mod process_link;
+pub mod profile;
+pub mod realtime;
+pub mod run_namespace;
+pub mod signals;
+pub mod spec;
