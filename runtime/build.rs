@@ -31,7 +31,15 @@ fn main() {
         println!("cargo:rerun-if-changed=../{dir}");
         walk(&root.join(dir), &mut files);
     }
-    for f in ["Cargo.toml", "Cargo.lock", "model/Cargo.toml", "agents/Cargo.toml", "world/Cargo.toml", "ipc/Cargo.toml", "runtime/Cargo.toml"] {
+    for f in [
+        "Cargo.toml",
+        "Cargo.lock",
+        "model/Cargo.toml",
+        "agents/Cargo.toml",
+        "world/Cargo.toml",
+        "ipc/Cargo.toml",
+        "runtime/Cargo.toml",
+    ] {
         println!("cargo:rerun-if-changed=../{f}");
         files.push(root.join(f));
     }

@@ -4,8 +4,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use runtime::signals;
 use mrv_swarm::{cli, cmd, errors, logging};
+use runtime::signals;
 
 fn main() -> ExitCode {
     // First, so that a signal at any moment of any mode is seen and answered with 130.

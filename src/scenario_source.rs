@@ -127,6 +127,12 @@ pub fn resolve_variants(base: &Scenario, origin: &str, only: Option<&str>) -> Re
 
 /// The resolved scenario as TOML text (what agents and recordings carry). An error rather than
 /// an empty text: an empty scenario would be hashed and shipped to every agent.
+/// Built-in scenario `name` (its `variant`, or all of them) with `--set` overrides: the runs it
+/// makes, each with its variant's name. The one loader of a built-in by name in code.
+pub fn builtin(name: &str, variant: Option<&str>, set: &[String]) -> Result<Vec<(Option<String>, Scenario)>> {
+    Ok(load(&ScenarioRequest::builtin(name, variant, set))?.runs)
+}
+
 pub fn to_toml(s: &Scenario) -> Result<String> {
     toml::to_string(s).with_context(|| format!("writing scenario `{}` as TOML", s.name))
 }

@@ -15,13 +15,13 @@ use runtime::profile::Profile;
 use runtime::realtime::{RealtimeStats, run_realtime};
 use world::{FaultPlan, RunEnd, World, run_lockstep};
 
-use runtime::launcher::{AgentSupervisor, raise_nofile};
-use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 use crate::errors::bad_input;
-use runtime::run_namespace::{FilesGuard, claim_namespace};
 use crate::output::summary::{AgentProcess, CommandAge, Processes, RunSummary};
 use crate::output::writer::{RunMeta, RunWriter};
 use ipc::Wake;
+use runtime::launcher::{AgentSupervisor, raise_nofile};
+use runtime::run_namespace::{FilesGuard, claim_namespace};
+use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 
 /// How the world runs.
 #[derive(Debug, Clone)]

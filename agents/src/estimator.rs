@@ -100,7 +100,13 @@ impl Estimator {
 
     /// Eqs. 3 and 11–12 with the reading's odometry, then its fix (Eqs. 23–26): `None` when
     /// there was no fix, else what the update did or why it was refused (the prior is then kept).
-    pub fn step(&mut self, r: &Reading, m: &Motion, noise: &FixNoise, joseph: bool) -> Option<Result<SumUpdate, EkfError>> {
+    pub fn step(
+        &mut self,
+        r: &Reading,
+        m: &Motion,
+        noise: &FixNoise,
+        joseph: bool,
+    ) -> Option<Result<SumUpdate, EkfError>> {
         match self {
             Self::Truth(f) => {
                 *f = match (r.truth, r.odometry) {
@@ -176,7 +182,14 @@ mod tests {
         assert_eq!(e.best(), &FilterState { x: truth, p: Cov3::zeros() });
         let r = Reading { truth: None, ..r };
         e.step(&r, &m, &noise(), false);
-        let moved = predict(&FilterState { x: truth, p: Cov3::zeros() }, &TrackRates::new(1.0, 1.0), 0.4, &m.q, &v, m.propagation);
+        let moved = predict(
+            &FilterState { x: truth, p: Cov3::zeros() },
+            &TrackRates::new(1.0, 1.0),
+            0.4,
+            &m.q,
+            &v,
+            m.propagation,
+        );
         assert_eq!(e.best(), &moved);
         assert!(e.sum().is_none());
     }

@@ -65,7 +65,13 @@ impl GsfParams {
     /// A sum held to one hypothesis that never splits, prunes, merges or reseeds: the report's
     /// EKF (`estimator.kind = ekf`).
     pub fn single() -> Self {
-        Self { max_hypotheses: 1, split_bearing: f64::INFINITY, prune_weight: 0.0, merge_distance: 0.0, reseed_nis: 0.0 }
+        Self {
+            max_hypotheses: 1,
+            split_bearing: f64::INFINITY,
+            prune_weight: 0.0,
+            merge_distance: 0.0,
+            reseed_nis: 0.0,
+        }
     }
 }
 
@@ -488,7 +494,8 @@ mod tests {
         let noise = FixNoise { full: Vector3::new(0.04, 0.04, 1e-4), partial: Vector2::new(0.25, 1e-4) };
         // On the target with 50 m of spread: every bearing is possible (a gsf sum splits here),
         // and the range row is singular.
-        let start = FilterState { x: Pose::new(0.0, 0.0, 0.5), p: Cov3::from_diagonal(&Vector3::new(2500.0, 2500.0, 0.1)) };
+        let start =
+            FilterState { x: Pose::new(0.0, 0.0, 0.5), p: Cov3::from_diagonal(&Vector3::new(2500.0, 2500.0, 0.1)) };
         let mut ekf_state = start;
         let mut sum = GaussianSum::new(start, GsfParams::single());
         let fixes = [

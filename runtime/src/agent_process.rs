@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use anyhow::Result;
 
-use agents::Agent;
 use crate::agent_loop::{Exit, LoopConfig, run as run_loop};
+use agents::Agent;
 use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError, Wake};
 use model::{InitialConditions, Scenario};
 

@@ -16,10 +16,10 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
+use crate::process_link::Supervisor;
 use ipc::Namespace;
 use world::LinkError;
 use world::faults::FaultAction;
-use crate::process_link::Supervisor;
 
 /// Set for every spawned agent: the pid of the world that started it, so the agent dies with
 /// it (`swarm agent` sets `PR_SET_PDEATHSIG` and checks its parent).

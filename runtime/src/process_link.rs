@@ -20,8 +20,8 @@ use ipc::{
     validate_hello,
 };
 
-use world::faults::FaultAction;
 use crate::profile::Profile;
+use world::faults::FaultAction;
 use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
 
 /// How the world watches agent processes and applies signals to them.
@@ -478,7 +478,9 @@ impl<'a> ProcessLink<'a> {
             }
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
-            if let Some((id, how)) = self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined) {
+            if let Some((id, how)) =
+                self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined)
+            {
                 return Err(LinkError::Agents(match &self.agents[*id as usize].refusal {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
@@ -535,7 +537,8 @@ impl<'a> ProcessLink<'a> {
         let wake_blank = self.agents_may_block();
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
-            if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead {
+            if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead
+            {
                 let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
                 let s = self.stamped(blank, id, tick, wake_after);
                 self.ports.publish_sensors(id, &s)?;

@@ -18,10 +18,10 @@ use std::time::{Duration, Instant};
 
 use ipc::Command;
 
-use world::faults::FaultPlan;
 use crate::process_link::{ProcessLink, STALL, Turn};
-use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
 use world::World;
+use world::faults::FaultPlan;
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
 
 /// What real time measured of the world itself.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -39,4 +39,3 @@ pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
     }
     Ok(ns)
 }
-

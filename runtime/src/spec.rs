@@ -35,8 +35,7 @@ impl RunSpec {
     /// spec as a foreign build.
     pub fn encode(&self) -> anyhow::Result<Vec<u8>> {
         let mut buf = Vec::new();
-        ipc::codec::encode_into(self, &mut buf)
-            .map_err(|e| anyhow::anyhow!("encoding the run spec: {e}"))?;
+        ipc::codec::encode_into(self, &mut buf).map_err(|e| anyhow::anyhow!("encoding the run spec: {e}"))?;
         Ok(buf)
     }
 

@@ -5,8 +5,8 @@
 
 use std::process::ExitCode;
 
-use runtime::agent_process::{AgentOptions, run};
 use mrv_swarm::{build_info, errors, logging};
+use runtime::agent_process::{AgentOptions, run};
 
 const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent --version";
 

@@ -18,9 +18,9 @@ use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIde
 use crate::mc::{Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
 use crate::output::summary::RunResult;
 use crate::output::{OutputDir, write_json};
-use runtime::signals;
 use crate::world_run::{WorldOptions, run_world};
 use ipc::Wake;
+use runtime::signals;
 
 /// One sample as a real multi-process run (its folder is temporary).
 fn run_processes(

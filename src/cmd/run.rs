@@ -12,9 +12,9 @@ use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
 use crate::output::foxglove::FoxgloveRequest;
+use crate::world_run::{BridgeSpec, WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
-use crate::world_run::{BridgeSpec, WorldOptions, run_world};
 
 /// The exit status of a run that `--strict` (or `faults.strict`) failed: its folder is whole.
 pub const STRICT_EXIT: u8 = 3;

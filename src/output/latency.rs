@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
 use runtime::profile::{Profile, Quantiles, STAGES};
@@ -11,6 +11,55 @@ use super::summary::RunSummary;
 
 fn q(v: &Quantiles) -> Value {
     json!({ "count": v.count, "p50": v.p50, "p90": v.p90, "p99": v.p99, "p999": v.p999, "max": v.max, "mean": v.mean })
+}
+
+/// One stage's quantiles as `latency.json` holds them (ns).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+pub struct StageQuantiles {
+    pub count: u64,
+    pub p50: u64,
+    pub p90: u64,
+    pub p99: u64,
+    pub p999: u64,
+    pub max: u64,
+    pub mean: f64,
+}
+
+/// What a reader of `latency.json` gets back: the overall quantiles of each stage
+/// (`deliver`, `compute`, `reply`, `round_trip`, `world_step`, `tick`).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct LatencyFile {
+    pub unit: String,
+    pub agents: u64,
+    pub overall: std::collections::BTreeMap<String, StageQuantiles>,
+}
+
+impl LatencyFile {
+    /// Reads `path`; an unreadable or foreign file is refused naming it.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let file: Self = serde_json::from_str(&text).map_err(|e| {
+            crate::errors::bad_input(format!("{}: not a latency.json of this swarm ({e})", path.display()))
+        })?;
+        if file.unit != "ns" {
+            return Err(crate::errors::bad_input(format!("{}: unit `{}`, expected `ns`", path.display(), file.unit)));
+        }
+        Ok(file)
+    }
+
+    /// Quantile `q` (`p50`, `p90`, `p99`, `p999`, `max`) of `stage` in µs; NaN when absent.
+    pub fn us(&self, stage: &str, q: &str) -> f64 {
+        let Some(v) = self.overall.get(stage) else { return f64::NAN };
+        let ns = match q {
+            "p50" => v.p50,
+            "p90" => v.p90,
+            "p99" => v.p99,
+            "p999" => v.p999,
+            "max" => v.max,
+            _ => return f64::NAN,
+        };
+        ns as f64 / 1e3
+    }
 }
 
 pub fn write(dir: &Path, p: &Profile, summary: &RunSummary, quiet: bool) -> Result<()> {
@@ -84,4 +133,25 @@ fn cdf_plot(path: &Path, p: &Profile) -> crate::figures::charts::ChartResult {
         .map(|(k, name)| (*name, p.cdf(k).iter().map(|(v, f)| (*v as f64 / 1e3, *f)).collect()))
         .collect();
     crate::figures::charts::latency_cdf(path, &stages)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_written_latency_file_reads_back_typed_and_a_foreign_one_is_refused_naming_it() {
+        let d = tempfile::tempdir().expect("tmp");
+        let path = d.path().join("latency.json");
+        let stage =
+            json!({ "count": 3, "p50": 1500, "p90": 2000, "p99": 3000, "p999": 3000, "max": 4000, "mean": 1750.0 });
+        let doc = json!({ "unit": "ns", "agents": 2, "overall": { "tick": stage }, "per_agent": [] });
+        std::fs::write(&path, serde_json::to_vec(&doc).expect("json")).expect("write");
+        let f = LatencyFile::read(&path).expect("read");
+        assert_eq!(f.us("tick", "p50"), 1.5);
+        assert!(f.us("reply", "p50").is_nan());
+        std::fs::write(&path, b"{\"unit\": \"ns\"}").expect("write");
+        let e = format!("{:#}", LatencyFile::read(&path).expect_err("foreign"));
+        assert!(e.contains("latency.json: not a latency.json"), "{e}");
+    }
 }

@@ -140,11 +140,23 @@ impl RunResult {
 }
 
 /// Measurements of this execution (not reproducible).
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Timing {
     pub wall_s: f64,
     pub ticks_per_s: f64,
     pub agent_ticks_per_s: f64,
+}
+
+/// The `timing` of a `summary.json`, read back; a file without it is refused naming it.
+pub fn read_timing(path: &std::path::Path) -> anyhow::Result<Timing> {
+    #[derive(Deserialize)]
+    struct WithTiming {
+        timing: Timing,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let s: WithTiming = serde_json::from_str(&text)
+        .map_err(|e| crate::errors::bad_input(format!("{}: no `timing` of a summary.json ({e})", path.display())))?;
+    Ok(s.timing)
 }
 
 /// Per-agent process figures of a multi-process run.

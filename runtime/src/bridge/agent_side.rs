@@ -10,17 +10,17 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use zenoh::Wait;
 
+use crate::process_link::Supervisor;
 use ::ipc::{Command, Header, Kind, Order, SensorSample, WORLD_ID, WorldPorts};
 use world::faults::FaultAction;
-use crate::process_link::Supervisor;
 
 use super::frame::{FrameHeader, FrameKind, Refusals, decode, encode, items};
 use super::spec_mrvs;
 use super::zenoh_io::{Publisher, Subscriber, key, publisher, put, session, subscriber};
 use crate::errors::bad_input;
 use crate::launcher::AgentSupervisor;
-use crate::spec::RunSpec;
 use crate::run_namespace::{FilesGuard, claim_namespace};
+use crate::spec::RunSpec;
 
 /// The agent side sends what it has after this long even if an agent has not answered.
 const GATHER: Duration = Duration::from_millis(50);

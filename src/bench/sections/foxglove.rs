@@ -10,12 +10,12 @@ use anyhow::Result;
 use model::{InitialConditions, Scenario};
 use world::{FaultPlan, World, run_lockstep};
 
-use super::{fig10, mark, median_spread, say};
+use super::super::{fig10, mark, median_spread, say};
 use crate::engine::InProcessLink;
 use crate::output::foxglove::FoxgloveRequest;
 use crate::output::writer::{RunMeta, RunWriter};
-use runtime::signals;
 use crate::world_run::{WorldOptions, run_world};
+use runtime::signals;
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.
 fn sim_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {

@@ -1,0 +1,36 @@
+//! The sections of `swarm bench`, one file each, in the order they run (see `super::ALL`).
+
+pub mod bridge;
+pub mod ceiling;
+pub mod engine;
+#[cfg(feature = "foxglove")]
+mod foxglove;
+pub mod lockstep;
+pub mod python;
+pub mod realtime;
+pub mod roundtrip;
+pub mod startup;
+
+use anyhow::Result;
+
+use super::{Bench, Section};
+
+/// What a live Foxglove server and `output.mcap` cost a run (`foxglove.rs`, feature `foxglove`).
+pub struct Foxglove;
+
+impl Section for Foxglove {
+    fn name(&self) -> &'static str {
+        "foxglove"
+    }
+
+    fn run(&self, b: &mut Bench<'_>) -> Result<()> {
+        #[cfg(feature = "foxglove")]
+        return foxglove::section(&mut b.out, b.quick, b.work);
+        #[cfg(not(feature = "foxglove"))]
+        {
+            use std::fmt::Write as _;
+            let _ = writeln!(b.out, "Foxglove rows skipped: this swarm was built without the `foxglove` feature.\n");
+            Ok(())
+        }
+    }
+}

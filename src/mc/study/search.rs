@@ -1,0 +1,137 @@
+//! `swarm study`: search for blind MRVs (beyond the report)
+
+use std::fmt::Write as _;
+
+use anyhow::Result;
+
+use super::{Part, Study, StudySection, find, keep, sweep};
+use crate::mc::report::ConditionSummary;
+use crate::scenario_source::builtin;
+
+/// Search for blind MRVs (beyond the report)
+pub struct Search;
+
+impl StudySection for Search {
+    fn run(&self, st: &mut Study<'_>) -> Result<Part> {
+        st.say("search for blind MRVs");
+        let all = st.mc(
+            "Search for blind MRVs",
+            builtin("fig10", None, &[])?,
+            &[
+                sweep("control.search", &["none", "spiral", "levy"]),
+                sweep("sensing.target_range", &["100", "150", "200"]),
+            ],
+        )?;
+        let reach = reach_bound(st.o.runs)?;
+        let search = &all[..];
+        let mut m = String::new();
+        search_section(&mut m, search, reach);
+        Ok(Part { markdown: m, figures: vec![("search", keep(search, "sensing.target_range", "150"))] })
+    }
+}
+
+/// What bounds arrivals whatever the search: the MRVs that start within `arrival.radius + γ·T`
+/// of the target (an MRV moves at most at γ, Eqs. 37 and 40), as a mean over the study's seeds
+/// `[mean, ci95_lo, ci95_hi]`.
+fn reach_bound(runs: u32) -> Result<[f64; 3]> {
+    let (_, base) = builtin("fig10", Some("cooperation"), &[])?.remove(0);
+    let reach = base.arrival.radius + base.control.gamma * base.duration;
+    let counts: Vec<f64> = (0..runs)
+        .map(|r| {
+            let mut s = base.clone();
+            s.seed = base.seed + u64::from(r);
+            let ic = model::InitialConditions::generate(&s);
+            ic.mrvs.iter().filter(|m| m.pose.x.hypot(m.pose.y) <= reach).count() as f64
+        })
+        .collect();
+    let st = crate::mc::report::stat(&counts);
+    Ok([st.mean, st.ci95_lo, st.ci95_hi])
+}
+
+fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) {
+    let _ = writeln!(m, "## Search for blind MRVs (`control.search`, beyond the report)\n");
+    let _ = writeln!(
+        m,
+        "| condition | runs | arrived: mean [95 % CI] | min..max | first arrival (s): mean [95 % CI] | contact pairs |\n|---|---:|---:|---:|---:|---:|"
+    );
+    for s in search {
+        let a = &s.arrived;
+        let first = s
+            .first_arrival
+            .as_ref()
+            .map(|f| format!("{:.1} [{:.1}, {:.1}]", f.mean, f.ci95_lo, f.ci95_hi))
+            .unwrap_or_else(|| "–".into());
+        let _ = writeln!(
+            m,
+            "| {} | {} | {:.1} [{:.1}, {:.1}] | {}..{} | {first} | {:.0} |",
+            s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.min, a.max, s.contact_pairs.mean
+        );
+    }
+    let _ = writeln!(m, "\n![search](study/search.png)\n");
+    let get = |variant: &str, pattern: &str, range: &str| {
+        find(search, &[("variant", variant), ("control.search", pattern), ("sensing.target_range", range)])
+    };
+    let _ = writeln!(m, "What this shows:\n");
+    for range in ["100", "150", "200"] {
+        let Some(none) = get("cooperation", "none", range) else { continue };
+        let best = ["spiral", "levy"]
+            .iter()
+            .filter_map(|p| get("cooperation", p, range).map(|s| (*p, s)))
+            .max_by(|a, b| a.1.arrived.mean.total_cmp(&b.1.arrived.mean));
+        if let Some((p, b)) = best {
+            let better = b.arrived.ci95_lo > none.arrived.ci95_hi;
+            let _ = writeln!(
+                m,
+                "- Target range {range}, cooperation: the best pattern is `{p}` with {:.1} [{:.1}, {:.1}] against {:.1} [{:.1}, {:.1}] \
+                 standing still ({}).",
+                b.arrived.mean,
+                b.arrived.ci95_lo,
+                b.arrived.ci95_hi,
+                none.arrived.mean,
+                none.arrived.ci95_lo,
+                none.arrived.ci95_hi,
+                if better { "the intervals do not overlap: search is better" } else { "the intervals overlap" }
+            );
+        }
+    }
+    if let Some(best) = ["spiral", "levy"]
+        .iter()
+        .filter_map(|p| get("cooperation", p, "150"))
+        .max_by(|a, b| a.arrived.mean.total_cmp(&b.arrived.mean))
+    {
+        let goal = best.arrived.mean >= 38.0;
+        let _ = writeln!(
+            m,
+            "- The goal, at least 38 of 40 on average with the best pattern and cooperation (range 150), is {}: {:.1}. \
+             What bounds any search: an MRV moves at most at γ (Eqs. 37 and 40), so only the MRVs that start within \
+             `arrival.radius + γ·T` = 270 m of the target can arrive by 250 s: {:.1} [{:.1}, {:.1}] of 40 over the same seeds. \
+             Below that bound, a blind MRV does not know where the target is: every metre it searches in a wrong \
+             direction is a metre it must drive back, and one that finds the target late (after about T − ρ/γ) cannot \
+             reach it in time. {}\n",
+            if goal { "met" } else { "**missed**" },
+            best.arrived.mean,
+            reach[0],
+            reach[1],
+            reach[2],
+            first_arrival_verdict(best, get("cooperation", "none", "150"))
+        );
+    }
+}
+
+/// Whether searching delays the swarm's first arrival, from the two conditions' intervals.
+fn first_arrival_verdict(searching: &ConditionSummary, still: Option<&ConditionSummary>) -> String {
+    let (Some(a), Some(b)) = (searching.first_arrival.as_ref(), still.and_then(|s| s.first_arrival.as_ref())) else {
+        return String::new();
+    };
+    let verdict = if a.ci95_lo > b.ci95_hi {
+        "search **delays** the swarm's first arrival"
+    } else if a.ci95_hi < b.ci95_lo {
+        "search brings the swarm's first arrival earlier"
+    } else {
+        "search does not change the swarm's first arrival (the intervals overlap)"
+    };
+    format!(
+        "First arrival: {:.1} s [{:.1}, {:.1}] searching against {:.1} s [{:.1}, {:.1}] standing still: {verdict}.",
+        a.mean, a.ci95_lo, a.ci95_hi, b.mean, b.ci95_lo, b.ci95_hi
+    )
+}
