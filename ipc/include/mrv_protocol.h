@@ -109,7 +109,7 @@ struct mrv_sensor_sample {
     double truth[3]; /* True pose, only in `truth` measurement mode. */
     uint32_t flags; /* `sensor_flags` bits. */
     uint32_t n_neighbours; /* Valid entries at the front of `neighbours`. */
-    uint32_t wake_after; /* Whether the agent notifies the world after answering: `WORLD_ID` (lockstep with a world that blocks on its event) or `NO_WAKE` (the world polls: polling policies and real time); see `world/src/process_link.rs`. */
+    uint32_t wake_after; /* Whether the agent notifies the world after answering: `WORLD_ID` (lockstep with a world that blocks on its event) or `NO_WAKE` (the world polls: polling policies and real time); see `runtime/src/process_link.rs`. */
     uint32_t recipient; /* The MRV this sample is for (a bridge carries samples of many agents in one batch). */
     struct mrv_neighbour_obs neighbours[64]; /* Neighbours within sensing range, nearest first. */
 };
