@@ -199,3 +199,30 @@ fn merge_refuses_what_is_not_one_whole_study() {
     swarm_ok(d.path(), &["mc", "merge", "a2", "a1", "--out", "ok", "-q"]);
     assert_eq!(read(&d.path().join("ok").join("runs.csv")).lines().count(), 1 + 4);
 }
+
+/// The arrival-time quantiles say how fast the swarm gathers: half (four fifths) of the final
+/// arrivals had first come within the radius by t50 (t80), and not before; unlike the first
+/// arrival, which is an MRV that started inside the radius.
+#[test]
+fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_were_in() {
+    use mrv_swarm::mc::report::arrival_time_quantile;
+    let s = crate::util::scenario("fig10", Some("cooperation"), &[]);
+    let (r, _) = mrv_swarm::mc::run_in_process(&s).expect("run");
+    let firsts: Vec<f64> = r.arrived_ids.iter().map(|&id| r.first_arrival_time[id as usize].expect("arrived")).collect();
+    let a = firsts.len();
+    assert!(a >= 10, "{a} arrived");
+    for (q, need) in [(0.5, a.div_ceil(2)), (0.8, (4 * a).div_ceil(5))] {
+        let t = arrival_time_quantile(&r, q).expect("some arrived");
+        assert!(firsts.iter().filter(|f| **f <= t).count() >= need, "q {q}: by {t} s fewer than {need} of {a}");
+        assert!(firsts.iter().filter(|f| **f < t).count() < need, "q {q}: {t} s is not the earliest such time");
+    }
+    let first = firsts.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(arrival_time_quantile(&r, 0.5).expect("t50") > first + 10.0, "t50 says more than the first arrival");
+    assert!(arrival_time_quantile(&r, 0.5) <= arrival_time_quantile(&r, 0.8));
+    // The columns are where docs/monte-carlo.md says.
+    let d = tmp();
+    swarm_ok(d.path(), &["mc", "fig10", "--runs", "2", "--set", "duration=60", "-q", "--out", "o"]);
+    let head = read(&d.path().join("o/conditions.csv")).lines().next().unwrap_or_default().to_string();
+    assert!(head.ends_with(",arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi"), "{head}");
+    assert!(read(&d.path().join("o/runs.csv")).lines().next().unwrap_or_default().ends_with(",arrival_t50,arrival_t80"));
+}

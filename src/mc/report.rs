@@ -21,6 +21,10 @@ pub struct RunRow {
     pub first_mean: Option<f64>,
     pub first_median: Option<f64>,
     pub first_max: Option<f64>,
+    /// The time (s) by which 50 % and 80 % of the run's final arrivals had arrived
+    /// ([`arrival_time_quantile`]); `None` when none arrived.
+    pub arrival_t50: Option<f64>,
+    pub arrival_t80: Option<f64>,
     pub contact_pairs: f64,
     /// Contact pairs that were not already touching at t = 0.
     pub new_contact_pairs: f64,
@@ -30,6 +34,21 @@ pub struct RunRow {
     pub rms_theta: f64,
     pub rms_range: f64,
     pub mean_nees: Option<f64>,
+}
+
+/// The time (s) by which a fraction `q` of a run's final arrivals had arrived: of the `A` MRVs
+/// within the arrival radius at the end, the `⌈q·A⌉`-th earliest first time within it; `None`
+/// when none arrived. Unlike the first MRV's arrival (which is an MRV that starts inside the
+/// radius in most runs), it says how fast the swarm gathers.
+pub fn arrival_time_quantile(r: &RunResult, q: f64) -> Option<f64> {
+    let mut t: Vec<f64> =
+        r.arrived_ids.iter().filter_map(|&id| r.first_arrival_time.get(id as usize).copied().flatten()).collect();
+    if t.is_empty() {
+        return None;
+    }
+    t.sort_by(f64::total_cmp);
+    let k = ((q * t.len() as f64).ceil() as usize).clamp(1, t.len());
+    Some(t[k - 1])
 }
 
 impl RunRow {
@@ -47,6 +66,8 @@ impl RunRow {
             first_mean: (!firsts.is_empty()).then(|| firsts.iter().sum::<f64>() / firsts.len() as f64),
             first_median: (!firsts.is_empty()).then(|| median(&firsts)),
             first_max: firsts.iter().copied().reduce(f64::max),
+            arrival_t50: arrival_time_quantile(r, 0.5),
+            arrival_t80: arrival_time_quantile(r, 0.8),
             contact_pairs: r.collisions.contact_pairs as f64,
             new_contact_pairs: (r.collisions.contact_pairs - r.collisions.start_contact_pairs) as f64,
             overlap_pairs: r.collisions.overlap_pairs as f64,
@@ -98,8 +119,13 @@ pub struct ConditionSummary {
     pub min_separation: Option<Stat>,
     pub rms_position: Stat,
     pub mean_nees: Option<Stat>,
-    /// Time (s) at which the first MRV arrived, over the runs where one did.
+    /// Time (s) at which the first MRV arrived, over the runs where one did. Deprecated: in most
+    /// runs an MRV starts inside the radius; kept for `conditions.csv`'s `first_arrival_mean_s`.
     pub first_arrival: Option<Stat>,
+    /// The time (s) by which 50 % of a run's final arrivals had arrived, over the runs with one.
+    pub arrival_t50: Option<Stat>,
+    /// The same for 80 %.
+    pub arrival_t80: Option<Stat>,
     /// `[t, mean, ci95_lo, ci95_hi]` of the arrival count, at most 400 points.
     pub arrival_curve: Vec<[f64; 4]>,
 }
@@ -152,6 +178,8 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                 rms_position: stat(&col(&|r| r.rms_position)),
                 mean_nees: opt_col(&|r| r.mean_nees),
                 first_arrival,
+                arrival_t50: opt_col(&|r| r.arrival_t50),
+                arrival_t80: opt_col(&|r| r.arrival_t80),
                 arrival_curve,
             })
         })
@@ -190,7 +218,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80"
     );
     for s in samples {
         let c = &conds[s.condition];
@@ -198,7 +226,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
         let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
         let _ = writeln!(
             out,
-            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{}",
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{}",
             s.condition,
             s.run,
             s.seed,
@@ -216,9 +244,16 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             r.rms_range,
             opt(r.mean_nees),
             r.new_contact_pairs,
+            opt(r.arrival_t50),
+            opt(r.arrival_t80),
         );
     }
     Ok(crate::files::write_whole(path, out.as_bytes())?)
+}
+
+/// `mean,ci95_lo,ci95_hi` of a statistic, or three empty cells.
+fn interval_cells(s: Option<&Stat>) -> String {
+    s.map(|m| format!("{:.4},{:.4},{:.4}", m.mean, m.ci95_lo, m.ci95_hi)).unwrap_or_else(|| ",,".into())
 }
 
 /// Writes `conditions.csv`.
@@ -226,7 +261,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     let names = key_names(conds);
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let mut out = format!(
-        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean\n"
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean,arrival_t50_mean_s,arrival_t50_ci95_lo,arrival_t50_ci95_hi,arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi\n"
     );
     for s in sums {
         let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
@@ -235,7 +270,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
         let a = &s.arrived;
         let _ = writeln!(
             out,
-            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4}",
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4},{},{}",
             s.runs,
             s.agents,
             a.mean,
@@ -253,6 +288,8 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
             s.mean_nees.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
             s.first_arrival.as_ref().map(|m| format!("{:.4}", m.mean)).unwrap_or_default(),
             s.new_contact_pairs.mean,
+            interval_cells(s.arrival_t50.as_ref()),
+            interval_cells(s.arrival_t80.as_ref()),
         );
     }
     Ok(crate::files::write_whole(path, out.as_bytes())?)

@@ -52,21 +52,30 @@ fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) 
     let _ = writeln!(m, "## Search for blind MRVs (`control.search`, beyond the report)\n");
     let _ = writeln!(
         m,
-        "| condition | runs | arrived: mean [95 % CI] | min..max | first arrival (s): mean [95 % CI] | contact pairs |\n|---|---:|---:|---:|---:|---:|"
+        "| condition | runs | arrived: mean [95 % CI] | min..max | 50 % of arrivals by (s) | 80 % of arrivals by (s) | contact pairs |\n|---|---:|---:|---:|---:|---:|---:|"
     );
     for s in search {
         let a = &s.arrived;
-        let first = s
-            .first_arrival
-            .as_ref()
-            .map(|f| format!("{:.1} [{:.1}, {:.1}]", f.mean, f.ci95_lo, f.ci95_hi))
-            .unwrap_or_else(|| "–".into());
         let _ = writeln!(
             m,
-            "| {} | {} | {:.1} [{:.1}, {:.1}] | {}..{} | {first} | {:.0} |",
-            s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.min, a.max, s.contact_pairs.mean
+            "| {} | {} | {:.1} [{:.1}, {:.1}] | {}..{} | {} | {} | {:.0} |",
+            s.condition,
+            s.runs,
+            a.mean,
+            a.ci95_lo,
+            a.ci95_hi,
+            a.min,
+            a.max,
+            interval(s.arrival_t50.as_ref()),
+            interval(s.arrival_t80.as_ref()),
+            s.contact_pairs.mean
         );
     }
+    let _ = writeln!(
+        m,
+        "\n\"50 % of arrivals by\": the time by which half of a run's final arrivals had first come within the \
+         arrival radius (80 %: four fifths), mean [95 % CI] over the runs with an arrival.\n"
+    );
     let _ = writeln!(m, "\n![search](study/search.png)\n");
     let get = |variant: &str, pattern: &str, range: &str| {
         find(search, &[("variant", variant), ("control.search", pattern), ("sensing.target_range", range)])
@@ -113,25 +122,31 @@ fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) 
             reach[0],
             reach[1],
             reach[2],
-            first_arrival_verdict(best, get("cooperation", "none", "150"))
+            gathering_verdict(best, get("cooperation", "none", "150"))
         );
     }
 }
 
-/// Whether searching delays the swarm's first arrival, from the two conditions' intervals.
-fn first_arrival_verdict(searching: &ConditionSummary, still: Option<&ConditionSummary>) -> String {
-    let (Some(a), Some(b)) = (searching.first_arrival.as_ref(), still.and_then(|s| s.first_arrival.as_ref())) else {
+/// `mean [lo, hi]` of a time statistic, or `–`.
+fn interval(s: Option<&crate::mc::report::Stat>) -> String {
+    s.map(|f| format!("{:.1} [{:.1}, {:.1}]", f.mean, f.ci95_lo, f.ci95_hi)).unwrap_or_else(|| "–".into())
+}
+
+/// Whether searching changes how fast the swarm gathers: the time by which 80 % of the final
+/// arrivals had arrived, from the two conditions' intervals.
+fn gathering_verdict(searching: &ConditionSummary, still: Option<&ConditionSummary>) -> String {
+    let (Some(a), Some(b)) = (searching.arrival_t80.as_ref(), still.and_then(|s| s.arrival_t80.as_ref())) else {
         return String::new();
     };
     let verdict = if a.ci95_lo > b.ci95_hi {
-        "search **delays** the swarm's first arrival"
+        "search **delays** the swarm's gathering (the final arrivals include the late finds)"
     } else if a.ci95_hi < b.ci95_lo {
-        "search brings the swarm's first arrival earlier"
+        "search gathers the swarm sooner"
     } else {
-        "search does not change the swarm's first arrival (the intervals overlap)"
+        "search does not change how fast the swarm gathers (the intervals overlap)"
     };
     format!(
-        "First arrival: {:.1} s [{:.1}, {:.1}] searching against {:.1} s [{:.1}, {:.1}] standing still: {verdict}.",
+        "80 % of the final arrivals were in by {:.1} s [{:.1}, {:.1}] searching against {:.1} s [{:.1}, {:.1}] standing still: {verdict}.",
         a.mean, a.ci95_lo, a.ci95_hi, b.mean, b.ci95_lo, b.ci95_hi
     )
 }
