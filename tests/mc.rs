@@ -208,7 +208,8 @@ fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_we
     use mrv_swarm::mc::report::arrival_time_quantile;
     let s = crate::util::scenario("fig10", Some("cooperation"), &[]);
     let (r, _) = mrv_swarm::mc::run_in_process(&s).expect("run");
-    let firsts: Vec<f64> = r.arrived_ids.iter().map(|&id| r.first_arrival_time[id as usize].expect("arrived")).collect();
+    let firsts: Vec<f64> =
+        r.arrived_ids.iter().map(|&id| r.first_arrival_time[id as usize].expect("arrived")).collect();
     let a = firsts.len();
     assert!(a >= 10, "{a} arrived");
     for (q, need) in [(0.5, a.div_ceil(2)), (0.8, (4 * a).div_ceil(5))] {
@@ -224,5 +225,7 @@ fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_we
     swarm_ok(d.path(), &["mc", "fig10", "--runs", "2", "--set", "duration=60", "-q", "--out", "o"]);
     let head = read(&d.path().join("o/conditions.csv")).lines().next().unwrap_or_default().to_string();
     assert!(head.ends_with(",arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi"), "{head}");
-    assert!(read(&d.path().join("o/runs.csv")).lines().next().unwrap_or_default().ends_with(",arrival_t50,arrival_t80"));
+    assert!(
+        read(&d.path().join("o/runs.csv")).lines().next().unwrap_or_default().ends_with(",arrival_t50,arrival_t80")
+    );
 }

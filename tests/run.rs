@@ -37,6 +37,24 @@ fn noisy_partial_measurement_swarm_is_byte_identical_to_sim() {
     identical("swarm_partial", &["--seed", "7"], &[]);
 }
 
+/// A control delay lives in the world, so real processes in lockstep keep it byte for byte; and
+/// it changes the run (the command of tick k is executed at tick k + 5).
+#[test]
+fn a_control_delay_is_byte_identical_to_sim_and_changes_the_run() {
+    let delay = ["--variant", "cooperation", "--set", "control.delay_ticks=5"];
+    identical("fig10", &delay, &[]);
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--out", "now", "-q"]);
+    swarm_ok(
+        d.path(),
+        &["sim", "fig10", "--out", "late", "-q", "--variant", "cooperation", "--set", "control.delay_ticks=5"],
+    );
+    let xy = |f: &str| std::fs::read(d.path().join(f).join("xy")).expect("xy");
+    assert_ne!(xy("now"), xy("late"), "a delay of 5 ticks changes the paths");
+    let s = summary(&d.path().join("late"));
+    assert!(s["result"]["arrived"].as_u64().is_some_and(|a| a > 0), "{s}");
+}
+
 #[test]
 fn process_figures_are_in_the_summary() {
     let d = tmp();

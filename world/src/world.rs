@@ -1,6 +1,8 @@
 //! [`World`]: the true states and the two halves of a tick, [`World::sense`] and
 //! [`World::apply`], which every driver calls in that order.
 
+use std::collections::VecDeque;
+
 use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
 use model::scenario::{Measurement, Scenario};
 use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
@@ -46,6 +48,9 @@ pub struct World {
     tick: u64,
     accounting: Accounting,
     max_consecutive_drops: u32,
+    /// `control.delay_ticks` > 0: each MRV's commands in flight, oldest first (none by default,
+    /// so that a run without a delay does no more work).
+    in_flight: Option<(usize, Vec<VecDeque<(TrackRates, bool)>>)>,
 }
 
 /// The pairs MRV `i` found while sensing that the accounting must see (each pair once: as the
@@ -186,6 +191,10 @@ impl World {
                 ic.mrvs.iter().map(|m| !m.parked).collect(),
             ),
             max_consecutive_drops: s.faults.max_consecutive_drops,
+            in_flight: (s.control.delay_ticks > 0).then(|| {
+                let c = s.control.delay_ticks as usize;
+                (c, vec![VecDeque::with_capacity(c + 1); n])
+            }),
         }
     }
 
@@ -322,15 +331,28 @@ impl World {
             if self.status[i] != Status::Active {
                 self.applied[i] = TrackRates::zeros();
                 self.beacons[i] = false;
+                if let Some((_, rings)) = &mut self.in_flight {
+                    // A frozen MRV's commands die with it; back, it waits for new ones.
+                    rings[i].clear();
+                }
                 continue;
             }
             let c = &commands[i];
-            let w = TrackRates::new(c.track_rates[0], c.track_rates[1]);
+            let (w, beacon) = self.take_effect(i, TrackRates::new(c.track_rates[0], c.track_rates[1]), c.beacon != 0);
             self.applied[i] = w;
-            self.beacons[i] = c.beacon != 0;
+            self.beacons[i] = beacon;
             self.poses[i] = euler_step(&self.poses[i], &w, self.dt, &self.vehicle);
         }
         self.tick += 1;
+    }
+
+    /// The command MRV `i` executes this tick: the one just answered, or under a control delay
+    /// of `c` ticks the one answered `c` ticks ago (at rest, beacon off, before there is one).
+    fn take_effect(&mut self, i: usize, w: TrackRates, beacon: bool) -> (TrackRates, bool) {
+        let Some((c, rings)) = &mut self.in_flight else { return (w, beacon) };
+        let ring = &mut rings[i];
+        ring.push_back((w, beacon));
+        if ring.len() > *c { ring.pop_front().expect("not empty") } else { (TrackRates::zeros(), false) }
     }
 }
 
@@ -364,6 +386,37 @@ mod tests {
         let mut w = World::new(&s, &ic);
         w.sense(&mut out);
         assert_eq!(out[0].n_neighbours, 0);
+    }
+
+    #[test]
+    fn a_control_delay_executes_each_command_that_many_ticks_later() {
+        let (mut s, ic) = two_mrvs(30.0);
+        s.control.delay_ticks = 3;
+        let mut w = World::new(&s, &ic);
+        let mut undelayed = World::new(&two_mrvs(30.0).0, &ic);
+        let mut out = vec![SensorSample::default(); 2];
+        let command = |k: usize| {
+            let mut c = vec![Command::default(); 2];
+            c[0].track_rates = [1.0 + k as f64 * 0.1, 0.5];
+            c[0].beacon = (k % 2) as u8;
+            c
+        };
+        for k in 0..3 {
+            w.sense(&mut out);
+            w.apply(&command(k));
+            assert_eq!(w.applied[0], TrackRates::zeros(), "tick {k}: at rest until the first command takes effect");
+            assert!(!w.beacons[0]);
+        }
+        for k in 3..12 {
+            w.sense(&mut out);
+            w.apply(&command(k));
+            undelayed.apply(&command(k - 3));
+            assert_eq!((w.applied[0], w.beacons[0]), (undelayed.applied[0], undelayed.beacons[0]), "tick {k}");
+        }
+        // A frozen MRV's commands in flight are dropped: back, it waits for three new ones.
+        w.freeze(0);
+        w.apply(&command(12));
+        assert_eq!(w.in_flight.as_ref().map(|(_, r)| r[0].len()), Some(0));
     }
 
     #[test]

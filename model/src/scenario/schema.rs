@@ -259,6 +259,10 @@ pub struct Control {
     /// κ of the discrete-time barrier `h(k+1) ≥ (1 − κ)·h(k)`: the fraction of the remaining
     /// safety slack an MRV may use up in one tick, in (0, 1].
     pub safety_rate: f64,
+    /// Control delay (ticks): a command takes effect this many ticks after the sample it
+    /// answers; until then the MRV keeps executing the older ones (at rest before its first).
+    /// 0: the report's, applied at once.
+    pub delay_ticks: u32,
 }
 
 impl Default for Control {
@@ -290,6 +294,7 @@ impl Default for Control {
             safety_margin: 0.5,
             safety_lookahead: 0.5,
             safety_rate: 0.2,
+            delay_ticks: 0,
         }
     }
 }

@@ -3,6 +3,9 @@
 use super::error::ScenarioError;
 use super::schema::{FIGURE_NAMES, MAX_MRVS, MAX_NEIGHBOURS, Scenario};
 
+/// The longest control delay (ticks): each MRV keeps that many commands in flight.
+pub const MAX_DELAY_TICKS: u32 = 10_000;
+
 struct Check<'a> {
     origin: &'a str,
 }
@@ -111,6 +114,9 @@ impl Scenario {
         if !(k.safety_rate > 0.0 && k.safety_rate <= 1.0) {
             return Err(c.fail("control.safety_rate", k.safety_rate, "a number in (0, 1]"));
         }
+        if k.delay_ticks > MAX_DELAY_TICKS {
+            return Err(c.fail("control.delay_ticks", k.delay_ticks, "at most 10000 ticks"));
+        }
         c.all("control.prescribed_rates", &k.prescribed_rates, Check::finite)?;
         c.all("control.prescribed_slope", &k.prescribed_slope, Check::finite)?;
 
@@ -189,6 +195,7 @@ mod tests {
         refused("noise.sigma_omega=[0.1, -1.0]", "noise.sigma_omega[1]");
         refused("noise.sigma_full=[0.1, 0.1, 0.0]", "noise.sigma_full[2]");
         refused("sensing.beacon_loss=1.5", "sensing.beacon_loss");
+        refused("control.delay_ticks=10001", "control.delay_ticks");
         refused("sensing.max_neighbours=65", "sensing.max_neighbours");
         refused("fix_every=0", "fix_every");
         refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
