@@ -8,7 +8,7 @@
 //! - Target detector (every tick): whether the target is within `target_range`, noiseless.
 //! - Neighbours (every tick): range and body-frame bearing of every MRV within `mrv_range`,
 //!   nearest first, at most `max_neighbours`, with the neighbour's beacon (lost with
-//!   probability `beacon_loss`).
+//!   probability `beacon_loss`); each one tracked is missed with probability `neighbour_loss`.
 
 use model::rng::{SimRng, Stream, gaussian, stream_rng, uniform};
 use model::scenario::{Measurement, ProcessNoise, Scenario};
@@ -33,6 +33,7 @@ pub struct SensorModel {
     pub neighbour_range_sigma: f64,
     pub neighbour_bearing_sigma: f64,
     pub beacon_loss: f64,
+    pub neighbour_loss: f64,
 }
 
 impl SensorModel {
@@ -60,6 +61,7 @@ impl SensorModel {
             neighbour_range_sigma: s.sensing.range_sigma * on,
             neighbour_bearing_sigma: s.sensing.bearing_sigma * on,
             beacon_loss: s.sensing.beacon_loss * on,
+            neighbour_loss: s.sensing.neighbour_loss * on,
         }
     }
 

@@ -4,6 +4,7 @@
 use std::collections::VecDeque;
 
 use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
+use model::rng::uniform;
 use model::scenario::{Measurement, Scenario};
 use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
 
@@ -155,12 +156,18 @@ impl Sensing<'_> {
             }
         }
         let heading_sc = p.z.sin_cos();
-        for (slot, &(d, j, dx, dy)) in s.neighbours.iter_mut().zip(scratch.iter()) {
+        let mut seen = 0;
+        for &(d, j, dx, dy) in scratch.iter().take(s.neighbours.len()) {
+            // `sensing.neighbour_loss`: no draw at all when 0, so the default streams are the report's.
+            if m.neighbour_loss > 0.0 && uniform(&mut noise.neighbours) < m.neighbour_loss {
+                continue;
+            }
             let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
             let (range, ahead, left, heard) = neighbour(heading_sc, dx, dy, d, on, m, &mut noise.neighbours);
-            *slot = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
+            s.neighbours[seen] = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
+            seen += 1;
         }
-        s.n_neighbours = scratch.len() as u32;
+        s.n_neighbours = seen as u32;
         in_range
     }
 }
@@ -386,6 +393,24 @@ mod tests {
         let mut w = World::new(&s, &ic);
         w.sense(&mut out);
         assert_eq!(out[0].n_neighbours, 0);
+    }
+
+    #[test]
+    fn a_lost_neighbour_is_not_observed_and_no_loss_draws_nothing() {
+        let (mut s, ic) = two_mrvs(30.0);
+        let mut out = vec![SensorSample::default(); 2];
+        s.sensing.neighbour_loss = 1.0;
+        let mut w = World::new(&s, &ic);
+        w.sense(&mut out);
+        assert_eq!((out[0].n_neighbours, out[1].n_neighbours), (0, 0), "always lost");
+        s.sensing.neighbour_loss = 0.5;
+        let mut w = World::new(&s, &ic);
+        let mut seen = 0;
+        for _ in 0..400 {
+            w.sense(&mut out);
+            seen += out[0].n_neighbours;
+        }
+        assert!((150..250).contains(&seen), "{seen} of 400 seen at p = 0.5");
     }
 
     #[test]

@@ -357,6 +357,9 @@ pub struct Sensing {
     pub bearing_sigma: f64,
     /// Probability that a neighbour's beacon is not heard in one tick. Default 0.
     pub beacon_loss: f64,
+    /// Probability that a neighbour in range is not observed at all in one tick (range, bearing
+    /// and beacon lost together). Default 0.
+    pub neighbour_loss: f64,
 }
 
 impl Default for Sensing {
@@ -368,6 +371,7 @@ impl Default for Sensing {
             range_sigma: 0.0,
             bearing_sigma: 0.0,
             beacon_loss: 0.0,
+            neighbour_loss: 0.0,
         }
     }
 }

@@ -131,6 +131,9 @@ impl Scenario {
         if !(0.0..=1.0).contains(&se.beacon_loss) {
             return Err(c.fail("sensing.beacon_loss", se.beacon_loss, "a probability in [0, 1]"));
         }
+        if !(0.0..=1.0).contains(&se.neighbour_loss) {
+            return Err(c.fail("sensing.neighbour_loss", se.neighbour_loss, "a probability in [0, 1]"));
+        }
 
         let n = &self.noise;
         c.all("noise.sigma_omega", &n.sigma_omega, Check::non_negative)?;
@@ -196,6 +199,7 @@ mod tests {
         refused("noise.sigma_full=[0.1, 0.1, 0.0]", "noise.sigma_full[2]");
         refused("sensing.beacon_loss=1.5", "sensing.beacon_loss");
         refused("control.delay_ticks=10001", "control.delay_ticks");
+        refused("sensing.neighbour_loss=-0.1", "sensing.neighbour_loss");
         refused("sensing.max_neighbours=65", "sensing.max_neighbours");
         refused("fix_every=0", "fix_every");
         refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
