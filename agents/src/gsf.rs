@@ -220,6 +220,13 @@ impl GaussianSum {
         &mut self,
         step: impl Fn(&FilterState) -> Result<(FilterState, f64, f64, u32), EkfError>,
     ) -> Result<SumUpdate, EkfError> {
+        if let [only] = self.hyps.as_mut_slice() {
+            // A sum of one (the EKF): no weights to compute, and its weight is 1 whatever the
+            // likelihood, even a NaN one; a refused update keeps it as it was.
+            let (f, n, _, dim) = step(&only.filter)?;
+            *only = Hypothesis { weight: 1.0, filter: f };
+            return Ok(SumUpdate { nis: n, dim, splits: 0, reseeded: false, min_nis: n });
+        }
         self.scratch.clear();
         self.loglik.clear();
         let mut first_err = None;
@@ -240,13 +247,6 @@ impl GaussianSum {
         }
         if self.scratch.is_empty() {
             return Err(first_err.expect("a sum is never empty"));
-        }
-        if let [only] = self.scratch.as_mut_slice() {
-            // A sum of one (the EKF): its weight is 1 whatever the likelihood, even a NaN one.
-            only.weight = 1.0;
-            let (n, dim) = (nis[0], dims[0]);
-            std::mem::swap(&mut self.hyps, &mut self.scratch);
-            return Ok(SumUpdate { nis: n, dim, splits: 0, reseeded: false, min_nis: n });
         }
         let top = self.loglik.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let mut total = 0.0;
@@ -279,6 +279,10 @@ impl GaussianSum {
     /// Replaces each hypothesis whose bearing is too uncertain by bearing children, as far as
     /// `max_hypotheses` allows; returns how many were split.
     fn split_bearings(&mut self, range: f64) -> u32 {
+        if self.params.max_hypotheses < 2 {
+            // The EKF: no room for children.
+            return 0;
+        }
         let p = self.params;
         let n = self.hyps.len();
         self.scratch.clear();
