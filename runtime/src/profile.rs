@@ -21,8 +21,8 @@ fn histogram() -> Histogram<u64> {
         .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
 }
 
-/// Quantiles of one stage (ns).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Quantiles of one stage (ns), as `latency.json` holds them.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Quantiles {
     pub count: u64,
     pub p50: u64,

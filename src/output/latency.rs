@@ -10,19 +10,7 @@ use runtime::profile::{Profile, Quantiles, STAGES};
 use super::summary::RunSummary;
 
 fn q(v: &Quantiles) -> Value {
-    json!({ "count": v.count, "p50": v.p50, "p90": v.p90, "p99": v.p99, "p999": v.p999, "max": v.max, "mean": v.mean })
-}
-
-/// One stage's quantiles as `latency.json` holds them (ns).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
-pub struct StageQuantiles {
-    pub count: u64,
-    pub p50: u64,
-    pub p90: u64,
-    pub p99: u64,
-    pub p999: u64,
-    pub max: u64,
-    pub mean: f64,
+    serde_json::to_value(v).unwrap_or(Value::Null)
 }
 
 /// What a reader of `latency.json` gets back: the overall quantiles of each stage
@@ -31,7 +19,7 @@ pub struct StageQuantiles {
 pub struct LatencyFile {
     pub unit: String,
     pub agents: u64,
-    pub overall: std::collections::BTreeMap<String, StageQuantiles>,
+    pub overall: std::collections::BTreeMap<String, Quantiles>,
 }
 
 impl LatencyFile {
