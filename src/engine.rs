@@ -207,13 +207,14 @@ pub fn simulate_until(
     Ok((w, end))
 }
 
-/// Runs `s` in-process from the initial conditions its seed generates, without faults, handing
+/// Runs `s` in-process from the initial conditions its seed generates, with the failures its
+/// `faults` keys draw (no fault flags), handing
 /// every tick to `on_tick`; returns the final world. What studies, Monte Carlo and benches run:
 /// SIGINT / SIGTERM ends it at the next tick with [`LinkError::Interrupted`] (a part of a run
 /// is no sample).
 pub fn simulate_ticks(s: &Scenario, on_tick: impl FnMut(&world::TickView<'_>)) -> Result<world::World, LinkError> {
     let ic = InitialConditions::generate(s);
-    let plan = world::FaultPlan::default();
+    let plan = world::scenario_plan(s, &ic);
     match simulate_until(s, &ic, &plan, &mut FnSink(on_tick), Some(runtime::signals::flag()))? {
         (w, world::RunEnd::Completed) => Ok(w),
         (_, world::RunEnd::Interrupted { .. }) => Err(LinkError::Interrupted("running in-process")),

@@ -103,7 +103,7 @@ fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
     // The Euler form of Eq. 12 loses positive definiteness at dt = 0.4 s (see the agents unit
     // test); with the discrete form the full-state swarm filters are consistent.
     let s = scenario("fig10", Some("cooperation"), &["measurement=full", "duration=100"]);
-    let (r, _) = mrv_swarm::mc::run_in_process(&s).expect("run");
+    let r = mrv_swarm::mc::run_in_process(&s).expect("run").result;
     let nees = r.estimation.mean_nees.expect("NEES");
     assert!((2.5..3.5).contains(&nees), "mean NEES {nees}");
 }

@@ -27,6 +27,52 @@ fn results_do_not_depend_on_the_number_of_jobs() {
     assert!(runs.lines().next().unwrap_or("").starts_with("condition,variant,run,seed,agents,arrived"));
 }
 
+/// `--sweep realtime=…` runs each condition as real processes at its speed-up and reports the
+/// applied-command ages and misses that the runs measured; lockstep conditions report none.
+#[test]
+fn a_realtime_sweep_measures_command_ages_per_condition() {
+    let d = tmp();
+    let args =
+        ["mc", "fig10", "--variant", "cooperation", "--runs", "1", "--set", "swarm.count=6", "--set", "duration=20"];
+    let mut ok = args.to_vec();
+    ok.extend(["--processes", "--sweep", "realtime=lockstep,100", "--out", "rt"]);
+    let out = swarm_ok(d.path(), &ok);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("command age mean / p99 (ticks)") && table.contains("miss rate"), "{table}");
+    let conds = read(&d.path().join("rt").join("conditions.csv"));
+    let head: Vec<&str> = conds.lines().next().unwrap_or("").split(',').collect();
+    let col = |row: usize, name: &str| -> String {
+        let i = head.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}: {head:?}"));
+        conds.lines().nth(row).unwrap_or("").split(',').nth(i).unwrap_or("").to_string()
+    };
+    assert_eq!(col(1, "realtime"), "lockstep");
+    assert_eq!(col(1, "command_age_mean"), "", "lockstep measures no ages");
+    assert_eq!(col(2, "realtime"), "100");
+    let share: f64 = col(2, "stale_share").parse().expect("stale_share");
+    let miss: f64 = col(2, "miss_rate").parse().expect("miss_rate");
+    assert!((0.0..=1.0).contains(&share) && (0.0..=1.0).contains(&miss), "{conds}");
+    let ages = read(&d.path().join("rt").join("command_ages.csv"));
+    let ticks: u64 = ages
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with("1,"))
+        .filter_map(|l| l.split(',').nth(2)?.parse::<u64>().ok())
+        .sum();
+    assert_eq!(ticks, 6 * 51, "every active agent-tick of the real-time run has an age: {ages}");
+
+    for (extra, want) in [
+        (vec!["--sweep", "realtime=50"], "only with --processes"),
+        (vec!["--processes", "--sweep", "realtime=0"], "expected `lockstep` or a speed-up > 0"),
+        (vec!["--processes", "--realtime", "50", "--sweep", "realtime=50"], "use one of the two"),
+    ] {
+        let mut bad = args.to_vec();
+        bad.extend(extra);
+        let o = swarm(d.path(), &bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(stderr(&o).contains("--sweep realtime=") && stderr(&o).contains(want), "{bad:?}: {}", stderr(&o));
+    }
+}
+
 #[test]
 fn multi_process_lockstep_samples_equal_in_process_ones() {
     let d = tmp();
@@ -207,7 +253,7 @@ fn merge_refuses_what_is_not_one_whole_study() {
 fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_were_in() {
     use mrv_swarm::mc::report::arrival_time_quantile;
     let s = crate::util::scenario("fig10", Some("cooperation"), &[]);
-    let (r, _) = mrv_swarm::mc::run_in_process(&s).expect("run");
+    let r = mrv_swarm::mc::run_in_process(&s).expect("run").result;
     let firsts: Vec<f64> =
         r.arrived_ids.iter().map(|&id| r.first_arrival_time[id as usize].expect("arrived")).collect();
     let a = firsts.len();

@@ -7,11 +7,14 @@ use crate::util::{RunGuard, Spawned, assert_same_run, eventually, stderr, summar
 fn identical(scenario: &str, extra: &[&str], variants: &[&str]) {
     let d = tmp();
     let g = RunGuard::new();
-    let mut run = vec!["run", scenario, "--run", &g.id, "--out", "run", "-q", "--deadline-ms", "20000"];
+    let mut run = vec!["run", scenario, "--run", &g.id, "--out", "run", "-q"];
+    if !extra.contains(&"--deadline-ms") {
+        run.extend(["--deadline-ms", "20000"]);
+    }
     run.extend_from_slice(extra);
     swarm_ok(d.path(), &run);
     let mut sim = vec!["sim", scenario, "--out", "sim", "-q"];
-    sim.extend_from_slice(extra);
+    sim.extend(extra.chunks(2).filter(|kv| kv[0] != "--deadline-ms").flatten());
     swarm_ok(d.path(), &sim);
     if variants.is_empty() {
         assert_same_run(&d.path().join("run"), &d.path().join("sim"));
@@ -37,22 +40,64 @@ fn noisy_partial_measurement_swarm_is_byte_identical_to_sim() {
     identical("swarm_partial", &["--seed", "7"], &[]);
 }
 
-/// A control delay lives in the world, so real processes in lockstep keep it byte for byte; and
-/// it changes the run (the command of tick k is executed at tick k + 5).
-#[test]
-fn a_control_delay_is_byte_identical_to_sim_and_changes_the_run() {
-    let delay = ["--variant", "cooperation", "--set", "control.delay_ticks=5"];
-    identical("fig10", &delay, &[]);
+/// `swarm sim` of fig10's cooperation run with `keys` set differs from the run without them,
+/// and is byte-identical to a lockstep `swarm run` with real processes (latency and failures
+/// live in the world and in the drawn plan, so real processes keep them byte for byte).
+fn identical_and_changed(keys: &[&str]) -> serde_json::Value {
+    let mut extra = vec!["--variant", "cooperation"];
+    for k in keys {
+        extra.extend(["--set", k]);
+    }
+    // A SIGSTOPped agent is found silent at the deadline, as its in-process twin is: a shorter
+    // one keeps each hang to seconds of waiting.
+    let mut run_extra = extra.clone();
+    run_extra.extend(["--deadline-ms", "5000"]);
+    identical("fig10", &run_extra, &[]);
     let d = tmp();
     swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--out", "now", "-q"]);
-    swarm_ok(
-        d.path(),
-        &["sim", "fig10", "--out", "late", "-q", "--variant", "cooperation", "--set", "control.delay_ticks=5"],
-    );
+    let mut changed = vec!["sim", "fig10", "--out", "changed", "-q"];
+    changed.extend_from_slice(&extra);
+    swarm_ok(d.path(), &changed);
     let xy = |f: &str| std::fs::read(d.path().join(f).join("xy")).expect("xy");
-    assert_ne!(xy("now"), xy("late"), "a delay of 5 ticks changes the paths");
-    let s = summary(&d.path().join("late"));
+    assert_ne!(xy("now"), xy("changed"), "{keys:?} changes the paths");
+    let events = std::fs::read_to_string(d.path().join("changed").join("events.csv")).expect("events.csv");
+    let mut s = summary(&d.path().join("changed"));
+    s["events_csv"] = events.into();
+    s
+}
+
+/// The command of tick k is executed at tick k + 5.
+#[test]
+fn a_control_delay_is_byte_identical_to_sim_and_changes_the_run() {
+    let s = identical_and_changed(&["control.delay_ticks=5"]);
     assert!(s["result"]["arrived"].as_u64().is_some_and(|a| a > 0), "{s}");
+}
+
+/// Observations 3 to 5 ticks old (jitter drawn from the seed), and neighbours lost.
+#[test]
+fn a_sensing_delay_with_jitter_and_neighbour_loss_are_byte_identical_to_sim() {
+    identical_and_changed(&["sensing.delay_ticks=3", "sensing.delay_jitter_ticks=2", "sensing.neighbour_loss=0.2"]);
+}
+
+/// Crashes are real SIGKILLs and hangs real SIGSTOP / SIGCONT, drawn from the seed.
+#[test]
+fn drawn_crashes_and_hangs_are_byte_identical_to_sim() {
+    let s = identical_and_changed(&[
+        "faults.crash_fraction=0.1",
+        "faults.hang_fraction=0.05",
+        "faults.hang_seconds=[5.0, 20.0]",
+    ]);
+    let events = s["events_csv"].as_str().expect("events");
+    let planned = |f: &str| events.lines().filter(|l| l.contains(&format!(",{f},plan"))).count();
+    assert_eq!((planned("kill"), planned("stop")), (4, 2), "{events}");
+    assert!(planned("continue") >= 1, "{events}");
+}
+
+/// Byzantine beacons are played by the agents themselves, in-process and as processes.
+#[test]
+fn byzantine_beacons_are_byte_identical_to_sim() {
+    identical_and_changed(&["faults.byzantine_count=3"]);
+    identical_and_changed(&["faults.byzantine_count=3", "faults.byzantine_lie=\"blind_on\""]);
 }
 
 #[test]

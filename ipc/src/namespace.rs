@@ -113,6 +113,21 @@ impl Namespace {
         n
     }
 
+    /// Removes every file of this run but its lock, which this process keeps holding: the
+    /// world clearing what a dead run left must not let go of the lock (or remove the file a
+    /// `swarm clean` holds exclusively, which would leave that clean guarding nothing while it
+    /// removes the files of the run now starting). Returns how many.
+    pub fn remove_files_but_lock(&self) -> usize {
+        let lock = self.lock_path();
+        remove_all(&self.files().into_iter().filter(|f| *f != lock).collect::<Vec<_>>())
+    }
+
+    /// Files of this run other than its lock.
+    pub fn files_but_lock(&self) -> Vec<PathBuf> {
+        let lock = self.lock_path();
+        self.files().into_iter().filter(|f| *f != lock).collect()
+    }
+
     /// `/dev/shm/<prefix>lock`: the run's lock.
     pub fn lock_path(&self) -> PathBuf {
         Path::new(SHM_DIR).join(format!("{}lock", self.names.prefix()))

@@ -4,8 +4,9 @@
 
 use std::f64::consts::PI;
 
+use crate::failures::Failures;
 use crate::rng::{Stream, gaussian, stream_rng, uniform};
-use crate::scenario::{InitialEstimate, MrvSpec, Scenario};
+use crate::scenario::{BeaconLie, InitialEstimate, MrvSpec, Scenario};
 use crate::types::Pose;
 
 /// One MRV at t = 0.
@@ -19,6 +20,8 @@ pub struct MrvStart {
     pub estimate: Pose,
     /// Diagonal of the filter's initial covariance `P₀`.
     pub covariance: [f64; 3],
+    /// How its beacon lies, if it is one of the run's byzantine agents (`faults.byzantine_count`).
+    pub lie: Option<BeaconLie>,
 }
 
 /// The whole swarm at t = 0, indexed by MRV id.
@@ -60,9 +63,16 @@ impl InitialConditions {
                         pose + d
                     }
                 };
-                MrvStart { pose, parked, estimate, covariance: e.p0 }
+                MrvStart { pose, parked, estimate, covariance: e.p0, lie: None }
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let mut mrvs = mrvs;
+        if s.faults.byzantine_count > 0 {
+            let agents: Vec<u32> = (0..mrvs.len() as u32).filter(|&i| !mrvs[i as usize].parked).collect();
+            for id in Failures::draw(s, &agents).liars {
+                mrvs[id as usize].lie = Some(s.faults.byzantine_lie);
+            }
+        }
         Self { mrvs }
     }
 }

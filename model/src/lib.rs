@@ -11,6 +11,7 @@
 
 pub mod angles;
 pub mod atan;
+pub mod failures;
 pub mod initial;
 pub mod kinematics;
 pub mod rng;
@@ -20,6 +21,7 @@ pub mod vehicle;
 
 pub use angles::wrap_angle;
 pub use atan::Atan2;
+pub use failures::Failures;
 pub use initial::{InitialConditions, MrvStart};
 pub use kinematics::{b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares};
 pub use scenario::{Scenario, ScenarioError};

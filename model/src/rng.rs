@@ -30,6 +30,11 @@ pub enum Stream {
     Neighbours(u32),
     /// The Lévy legs of MRV `i`'s search (drawn by its agent).
     Search(u32),
+    /// The jitter of MRV `i`'s sensing delay (`sensing.delay_jitter_ticks`).
+    SensingJitter(u32),
+    /// The failures of one kind (0 crashes, 1 hangs, 2 byzantine agents) drawn from
+    /// `faults.crash_fraction`, `hang_fraction` and `byzantine_count`.
+    Failures(u32),
 }
 
 impl Stream {
@@ -42,6 +47,9 @@ impl Stream {
             Stream::Fix(i) => 17 + 4 * u64::from(i),
             Stream::Neighbours(i) => 18 + 4 * u64::from(i),
             Stream::Search(i) => 19 + 4 * u64::from(i),
+            // Above every per-MRV stream of the four above (ids < 2^34).
+            Stream::SensingJitter(i) => (1 << 40) + u64::from(i),
+            Stream::Failures(k) => 3 + u64::from(k.min(12)),
         }
     }
 }

@@ -22,10 +22,13 @@ impl Drop for FilesGuard {
 pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
     let names = RunNames::new(run_id).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
-    if !ns.files().is_empty() {
+    // The lock first: a `swarm clean` of this id finishes before we look, and none starts
+    // until this process ends.
+    ns.hold()?;
+    if !ns.files_but_lock().is_empty() {
         let alive = ns.live_node_names();
         if alive.is_empty() {
-            let n = ns.remove_files();
+            let n = ns.remove_files_but_lock();
             tracing::info!("removed {n} files left by a dead run `{run_id}`");
         } else if alive.iter().all(|name| name.starts_with(ipc::AGENT_NODE_PREFIX)) {
             let dead = ns.cleanup_dead_nodes();

@@ -9,27 +9,22 @@ use anyhow::{Context, Result};
 use serde_json::json;
 
 use model::Scenario;
-use world::FaultPlan;
 
 use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
-use crate::mc::report::{ConditionSummary, plot_curves, plot_histograms, summarise, write_conditions, write_runs};
+use crate::mc::report::{
+    ConditionSummary, plot_curves, plot_histograms, summarise, write_command_ages, write_conditions, write_runs,
+};
 use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use crate::mc::{Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
-use crate::output::summary::RunResult;
+use crate::mc::{Condition, Outcome, ProcessTiming, Sample, conditions, parse_sweep, run_all, run_in_process};
 use crate::output::{OutputDir, write_json};
 use crate::world_run::{WorldOptions, run_world};
 use ipc::Wake;
 use runtime::signals;
 
-/// One sample as a real multi-process run (its folder is temporary).
-fn run_processes(
-    s: &Scenario,
-    realtime: Option<f64>,
-    work: &std::path::Path,
-    c: usize,
-    r: u32,
-) -> Result<(RunResult, Vec<u32>)> {
+/// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
+/// `realtime` × the simulated clock.
+fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path, c: usize, r: u32) -> Result<Outcome> {
     let mut s = s.clone();
     s.output.every = 1;
     s.output.tracks = false;
@@ -38,11 +33,24 @@ fn run_processes(
     let dir = work.join(format!("sample-{c}-{r}"));
     std::fs::create_dir_all(&dir)?;
     let opts = WorldOptions::spawned(realtime, Wake::Auto, false);
-    let summary = run_world(&s, None, "mc", &dir, &opts, &FaultPlan::default(), signals::flag())?;
+    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
+    let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
     let arrived = std::fs::read_to_string(dir.join("arrived"))?;
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
-    Ok((summary.result, curve))
+    // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
+    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| {
+        let mut command_ages = Vec::new();
+        for (age, n) in &p.command_age.counts {
+            let age: usize = age.parse().unwrap_or(0);
+            if command_ages.len() <= age {
+                command_ages.resize(age + 1, 0);
+            }
+            command_ages[age] += n;
+        }
+        ProcessTiming { command_ages, missed: p.agents.iter().map(|a| a.missed).sum() }
+    });
+    Ok(Outcome { result: summary.result, curve, timing })
 }
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
@@ -75,7 +83,23 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         }
     }
     let sweeps = args.sweep.iter().map(|s| parse_sweep(s)).collect::<Result<Vec<_>>>()?;
+    if let Some(sw) = sweeps.iter().find(|s| s.key == crate::mc::REALTIME_KEY) {
+        let flag = format!("--sweep realtime={}", sw.values.join(","));
+        if !args.processes {
+            return Err(bad_input(format!("{flag}: only with --processes (the in-process engine is lockstep)")));
+        }
+        if args.realtime.is_some() {
+            return Err(bad_input(format!(
+                "{flag}: --realtime sets one speed-up for every condition; use one of the two"
+            )));
+        }
+    }
     let conds = conditions(&loaded.runs, &sweeps)?;
+    for c in &conds {
+        if let Some(r) = c.realtime {
+            super::common::check_realtime(r, c.scenario.dt)?;
+        }
+    }
     let base_seed = loaded.base.seed;
     let jobs = if args.processes {
         1
@@ -99,6 +123,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     );
     let engine = match (args.processes, args.realtime) {
         (false, _) => "in-process",
+        (true, None) if conds.iter().any(|c| c.realtime.is_some()) => "realtime sweep",
         (true, None) => "lockstep",
         (true, Some(_)) => "realtime",
     };
@@ -114,7 +139,11 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let work = dir.path().join("samples");
     let samples = run_all(&conds, &run_ids, base_seed, jobs, stop, &progress, &|s, c, r| {
-        if args.processes { run_processes(s, args.realtime, &work, c, r) } else { run_in_process(s) }
+        if args.processes {
+            run_processes(s, conds[c].realtime.or(args.realtime), &work, c, r)
+        } else {
+            run_in_process(s)
+        }
     })?;
     let _ = std::fs::remove_dir_all(&work);
     progress.finish_and_clear();
@@ -186,6 +215,7 @@ fn write_study(
     let sums = summarise(conds, samples);
     write_runs(&dir.join("runs.csv"), conds, samples)?;
     write_conditions(&dir.join("conditions.csv"), conds, &sums)?;
+    write_command_ages(&dir.join("command_ages.csv"), conds, &sums)?;
     let mut doc = json!({
         "format": 1,
         "complete": ran.complete,
@@ -216,12 +246,19 @@ fn write_study(
 }
 
 fn print_table(sums: &[ConditionSummary], runs: usize, ran: &Ran, dir: &std::path::Path) {
-    println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |");
-    println!("|---|---:|---:|---:|---:|---:|");
+    let timed = sums.iter().any(|s| s.command_age.is_some());
+    let (head, rule) = if timed { (" command age mean / p99 (ticks) | miss rate |", "---:|---:|") } else { ("", "") };
+    println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |{head}");
+    println!("|---|---:|---:|---:|---:|---:|{rule}");
     for s in sums {
         let a = &s.arrived;
+        let age = match (&s.command_age, timed) {
+            (Some(g), _) => format!(" {:.2} / {} | {:.2} % |", g.mean, g.p99, 100.0 * g.miss_rate),
+            (None, true) => " – | – |".to_string(),
+            (None, false) => String::new(),
+        };
         println!(
-            "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}..{} | {:.1} |",
+            "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}..{} | {:.1} |{age}",
             s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.median, a.min, a.max, s.contact_pairs.mean
         );
     }

@@ -165,8 +165,15 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         return Err(bad_input("--agent-command: `swarm world` does not start agents; use `swarm run`"));
     }
     for (_, s) in &loaded.runs {
-        let n = InitialConditions::generate(s).mrvs.len() as u32;
+        let ic = InitialConditions::generate(s);
+        let n = ic.mrvs.len() as u32;
         for (c, v) in agent_commands.iter().zip(&args.agent_command) {
+            if let Some(id) = (0..n).find(|&i| ic.mrvs[i as usize].lie.is_some() && c.covers(i)) {
+                return Err(bad_input(format!(
+                    "--agent-command {v}: MRV {id} is byzantine (faults.byzantine_count = {}) and only the built-in agent plays the lie; leave it to the built-in agent or set faults.byzantine_count=0",
+                    s.faults.byzantine_count
+                )));
+            }
             if let Some((_, b)) = c.ids
                 && b >= n
             {

@@ -32,6 +32,25 @@ pub struct Condition {
     /// `(key, value)` of this condition, `variant` first when the scenario has variants.
     pub keys: Vec<(String, String)>,
     pub scenario: Scenario,
+    /// `--sweep realtime=…`: this condition's real-time speed-up (`None`: lockstep, or the
+    /// in-process engine).
+    pub realtime: Option<f64>,
+}
+
+/// The sweep key that is not a scenario key: real processes' real-time speed-up.
+pub const REALTIME_KEY: &str = "realtime";
+
+/// A value of `--sweep realtime=…`: `lockstep`, or a speed-up > 0.
+fn realtime_value(v: &str) -> Result<Option<f64>> {
+    if v == "lockstep" {
+        return Ok(None);
+    }
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(Some(x)),
+        _ => Err(bad_input(format!(
+            "--sweep realtime={v}: expected `lockstep` or a speed-up > 0 (times faster than the simulated clock)"
+        ))),
+    }
 }
 
 /// Splits `v1,v2,…` at top-level commas (not inside `[]`, `{}` or quotes).
@@ -89,8 +108,13 @@ pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Resu
     }
     for (variant, base) in runs {
         for combo in &combos {
+            let mut realtime = None;
+            for (_, v) in combo.iter().filter(|(k, _)| k == REALTIME_KEY) {
+                realtime = realtime_value(v)?;
+            }
             let overrides: Vec<Override> = combo
                 .iter()
+                .filter(|(k, _)| k != REALTIME_KEY)
                 .map(|(k, v)| {
                     parse_set_flag(&format!("{k}={v}")).map(|mut o| {
                         o.origin = format!("--sweep {k}={v}");
@@ -113,7 +137,7 @@ pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Resu
             } else {
                 keys.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
             };
-            out.push(Condition { label, keys, scenario });
+            out.push(Condition { label, keys, scenario, realtime });
         }
     }
     Ok(out)
@@ -128,17 +152,38 @@ pub struct Sample {
     pub result: RunResult,
     /// MRVs within the arrival radius at each tick.
     pub curve: Vec<u32>,
+    /// What real processes measured (`None` in-process).
+    #[serde(default)]
+    pub timing: Option<ProcessTiming>,
+}
+
+/// What the world measured of one run's agent processes.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ProcessTiming {
+    /// Active agent-ticks by the age (ticks) of the command applied (index = age, the last
+    /// entry counts 255 and older): 0 is a command that answered the tick it was applied in.
+    pub command_ages: Vec<u64>,
+    /// Agent-ticks without that tick's answer (real time: the newest older command applied).
+    pub missed: u64,
+}
+
+/// One finished run.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub result: RunResult,
+    pub curve: Vec<u32>,
+    pub timing: Option<ProcessTiming>,
 }
 
 /// Runs `s` in-process and returns its result and arrival curve (no files).
-pub fn run_in_process(s: &Scenario) -> Result<(RunResult, Vec<u32>)> {
+pub fn run_in_process(s: &Scenario) -> Result<Outcome> {
     let mut builder = ResultBuilder::new(s);
     let mut curve = Vec::with_capacity(s.ticks() as usize + 1);
     let world = simulate_ticks(s, |v| {
         builder.record(v);
         curve.push(v.world.accounting().inside as u32);
     })?;
-    Ok((builder.finish(&world), curve))
+    Ok(Outcome { result: builder.finish(&world), curve, timing: None })
 }
 
 /// Runs the runs `runs` (indices, seed = base + index) of every condition with `run_one`, on
@@ -151,7 +196,7 @@ pub fn run_all(
     jobs: usize,
     stop: &AtomicBool,
     progress: &indicatif::ProgressBar,
-    run_one: &(dyn Fn(&Scenario, usize, u32) -> Result<(RunResult, Vec<u32>)> + Sync),
+    run_one: &(dyn Fn(&Scenario, usize, u32) -> Result<Outcome> + Sync),
 ) -> Result<Vec<Sample>> {
     use rayon::prelude::*;
     let tasks: Vec<(usize, u32)> = (0..conds.len()).flat_map(|c| runs.iter().map(move |&r| (c, r))).collect();
@@ -168,12 +213,13 @@ pub fn run_all(
                 }
                 let mut s = conds[c].scenario.clone();
                 s.seed = base_seed.wrapping_add(u64::from(r));
-                let out = run_one(&s, c, r).map(|(result, curve)| Sample {
+                let out = run_one(&s, c, r).map(|o| Sample {
                     condition: c,
                     run: r,
                     seed: s.seed,
-                    result,
-                    curve,
+                    result: o.result,
+                    curve: o.curve,
+                    timing: o.timing,
                 });
                 progress.inc(1);
                 Some(out)

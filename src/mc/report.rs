@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde::Serialize;
 
-use super::{Condition, Sample};
+use super::{Condition, ProcessTiming, Sample};
 use crate::figures::charts::{Band, ChartResult, Histogram, arrival_curves, histograms};
 use crate::mc::stats::{mean_sd_ci, median};
 use crate::output::summary::RunResult;
@@ -128,6 +128,68 @@ pub struct ConditionSummary {
     pub arrival_t80: Option<Stat>,
     /// `[t, mean, ci95_lo, ci95_hi]` of the arrival count, at most 400 points.
     pub arrival_curve: Vec<[f64; 4]>,
+    /// Real processes: the applied-command ages and misses of all its runs together (`None`
+    /// in-process).
+    pub command_age: Option<AgeSummary>,
+}
+
+/// The distribution of applied-command ages (ticks) over a condition's agent-ticks.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AgeSummary {
+    pub mean: f64,
+    pub p50: u64,
+    pub p90: u64,
+    pub p99: u64,
+    pub max: u64,
+    /// Share of agent-ticks on a command older than 0.
+    pub stale_share: f64,
+    /// Share of agent-ticks without that tick's answer.
+    pub miss_rate: f64,
+    /// Agent-ticks by age (index = age in ticks; the last entry counts 255 and older).
+    pub counts: Vec<u64>,
+}
+
+impl AgeSummary {
+    /// Of the runs' timings together; `None` when there is none.
+    pub fn of<'a>(timings: impl Iterator<Item = &'a ProcessTiming>) -> Option<Self> {
+        let (mut counts, mut missed, mut any) = (Vec::<u64>::new(), 0u64, false);
+        for t in timings {
+            any = true;
+            if counts.len() < t.command_ages.len() {
+                counts.resize(t.command_ages.len(), 0);
+            }
+            for (c, n) in counts.iter_mut().zip(&t.command_ages) {
+                *c += n;
+            }
+            missed += t.missed;
+        }
+        let total: u64 = counts.iter().sum();
+        if !any || total == 0 {
+            return None;
+        }
+        let quantile = |q: f64| -> u64 {
+            let want = (q * total as f64).ceil().max(1.0) as u64;
+            let mut seen = 0;
+            for (age, n) in counts.iter().enumerate() {
+                seen += n;
+                if seen >= want {
+                    return age as u64;
+                }
+            }
+            counts.len() as u64 - 1
+        };
+        let weighted: u64 = counts.iter().enumerate().map(|(a, n)| a as u64 * n).sum();
+        Some(Self {
+            mean: weighted as f64 / total as f64,
+            p50: quantile(0.5),
+            p90: quantile(0.9),
+            p99: quantile(0.99),
+            max: counts.iter().rposition(|n| *n > 0).unwrap_or(0) as u64,
+            stale_share: (total - counts[0]) as f64 / total as f64,
+            miss_rate: missed as f64 / total as f64,
+            counts,
+        })
+    }
 }
 
 pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummary> {
@@ -181,6 +243,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                 arrival_t50: opt_col(&|r| r.arrival_t50),
                 arrival_t80: opt_col(&|r| r.arrival_t80),
                 arrival_curve,
+                command_age: AgeSummary::of(mine.iter().filter_map(|s| s.timing.as_ref())),
             })
         })
         .collect()
@@ -218,15 +281,16 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate"
     );
     for s in samples {
         let c = &conds[s.condition];
         let r = RunRow::from_result(&s.result);
         let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
+        let age = AgeSummary::of(s.timing.iter());
         let _ = writeln!(
             out,
-            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{}",
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{}",
             s.condition,
             s.run,
             s.seed,
@@ -246,6 +310,8 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             r.new_contact_pairs,
             opt(r.arrival_t50),
             opt(r.arrival_t80),
+            age.as_ref().map(|a| format!("{:.4}", a.mean)).unwrap_or_default(),
+            age.as_ref().map(|a| format!("{:.6}", a.miss_rate)).unwrap_or_default(),
         );
     }
     Ok(crate::files::write_whole(path, out.as_bytes())?)
@@ -261,7 +327,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     let names = key_names(conds);
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let mut out = format!(
-        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean,arrival_t50_mean_s,arrival_t50_ci95_lo,arrival_t50_ci95_hi,arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi\n"
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean,arrival_t50_mean_s,arrival_t50_ci95_lo,arrival_t50_ci95_hi,arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi,command_age_mean,command_age_p50,command_age_p90,command_age_p99,command_age_max,stale_share,miss_rate\n"
     );
     for s in sums {
         let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
@@ -270,7 +336,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
         let a = &s.arrived;
         let _ = writeln!(
             out,
-            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4},{},{}",
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4},{},{},{}",
             s.runs,
             s.agents,
             a.mean,
@@ -290,9 +356,35 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
             s.new_contact_pairs.mean,
             interval_cells(s.arrival_t50.as_ref()),
             interval_cells(s.arrival_t80.as_ref()),
+            s.command_age
+                .as_ref()
+                .map(|a| format!(
+                    "{:.4},{},{},{},{},{:.6},{:.6}",
+                    a.mean, a.p50, a.p90, a.p99, a.max, a.stale_share, a.miss_rate
+                ))
+                .unwrap_or_else(|| ",,,,,,".into()),
         );
     }
     Ok(crate::files::write_whole(path, out.as_bytes())?)
+}
+
+/// Writes `command_ages.csv` (`condition,age_ticks,agent_ticks`: every condition's whole
+/// applied-command age distribution) when any condition ran real processes; returns whether.
+pub fn write_command_ages(path: &Path, conds: &[Condition], sums: &[ConditionSummary]) -> Result<bool> {
+    if sums.iter().all(|s| s.command_age.is_none()) {
+        return Ok(false);
+    }
+    let mut out = String::from("condition,age_ticks,agent_ticks\n");
+    for s in sums {
+        let idx = conds.iter().position(|x| x.label == s.condition).unwrap_or(0);
+        for (age, n) in s.command_age.iter().flat_map(|a| a.counts.iter().enumerate()) {
+            if *n > 0 {
+                let _ = writeln!(out, "{idx},{age},{n}");
+            }
+        }
+    }
+    crate::files::write_whole(path, out.as_bytes())?;
+    Ok(true)
 }
 
 /// `arrival_curves.png`: mean arrival count over time with its 95 % band, one colour per

@@ -4,7 +4,7 @@
 //! time), so a run with faults is as reproducible as one without.
 
 use model::rng::{Stream, stream_rng, uniform};
-use model::{InitialConditions, Scenario};
+use model::{Failures, InitialConditions, Scenario};
 
 /// What happens to an agent at a tick boundary.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -149,7 +149,30 @@ pub fn tick_at(t: f64, dt: f64) -> u64 {
     ((t / dt) - 1e-9).ceil().max(0.0) as u64
 }
 
-/// Resolves specs against a scenario: checks ids and times, draws random victims from the
+/// The crashes and hangs the scenario's `faults.crash_fraction` and `hang_fraction` draw, as
+/// planned kills, stops and continues (none when both are 0).
+fn drawn_faults(s: &Scenario, agent_ids: &[u32]) -> Vec<PlannedFault> {
+    let drawn = Failures::draw(s, agent_ids);
+    let mut out = Vec::with_capacity(drawn.crashes.len() + 2 * drawn.hangs.len());
+    for c in &drawn.crashes {
+        out.push(PlannedFault { tick: tick_at(c.at, s.dt), id: c.id, action: FaultAction::Kill });
+    }
+    for h in &drawn.hangs {
+        let from = tick_at(h.from, s.dt);
+        out.push(PlannedFault { tick: from, id: h.id, action: FaultAction::Stop });
+        if let Some(to) = h.to {
+            out.push(PlannedFault { tick: tick_at(to, s.dt).max(from + 1), id: h.id, action: FaultAction::Continue });
+        }
+    }
+    out
+}
+
+/// The plan of a run given no fault flags: the failures its scenario draws.
+pub fn scenario_plan(s: &Scenario, ic: &InitialConditions) -> FaultPlan {
+    resolve(&[], None, s, ic).expect("a plan without specs or restarts cannot be refused")
+}
+
+/// Resolves specs against a scenario (and adds the failures its `faults` keys draw): checks ids and times, draws random victims from the
 /// seed, and converts times to ticks.
 pub fn resolve(
     specs: &[(String, FaultSpec)],
@@ -223,6 +246,7 @@ pub fn resolve(
             }
         }
     }
+    faults.extend(drawn_faults(s, &agent_ids));
     faults.sort();
     faults.dedup();
     let restart_after_ticks = match restart_after {
@@ -275,6 +299,25 @@ mod tests {
         assert_eq!(ids.len(), 10);
         assert_eq!(a, plan(&[("--kill", "random:10@20")]).expect("valid"));
         assert!(a.faults.iter().all(|f| f.tick == 50));
+    }
+
+    #[test]
+    fn drawn_crashes_and_hangs_become_planned_faults() {
+        let mut s = Scenario::default();
+        s.faults.crash_fraction = 0.1;
+        s.faults.hang_fraction = 0.1;
+        s.faults.hang_seconds = [5.0, 5.0];
+        let ic = InitialConditions::generate(&s);
+        let p = scenario_plan(&s, &ic);
+        let of = |a| p.faults.iter().filter(|f| f.action == a).count();
+        assert_eq!((of(FaultAction::Kill), of(FaultAction::Stop)), (4, 4));
+        for stop in p.faults.iter().filter(|f| f.action == FaultAction::Stop) {
+            if let Some(c) = p.faults.iter().find(|f| f.action == FaultAction::Continue && f.id == stop.id) {
+                assert!(c.tick >= stop.tick + 12 && c.tick <= stop.tick + 13, "a 5 s hang at dt 0.4: {stop:?} {c:?}");
+            }
+        }
+        assert_eq!(p, scenario_plan(&s, &ic), "drawn from the seed");
+        assert!(scenario_plan(&Scenario::default(), &ic).faults.is_empty());
     }
 
     #[test]

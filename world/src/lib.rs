@@ -11,6 +11,7 @@
 //! the truth and the agents.
 
 pub mod accounting;
+pub mod delay;
 pub mod faults;
 pub mod range_gate;
 pub mod scheduler;
@@ -18,7 +19,7 @@ pub mod sensors;
 pub mod world;
 
 pub use accounting::{Accounting, Collisions, PairSet, sorted_pairs};
-pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault};
+pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
 pub use scheduler::{AgentLink, Event, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};
 pub use world::{Status, World};

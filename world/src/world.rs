@@ -1,14 +1,13 @@
 //! [`World`]: the true states and the two halves of a tick, [`World::sense`] and
 //! [`World::apply`], which every driver calls in that order.
 
-use std::collections::VecDeque;
-
 use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
 use model::rng::uniform;
 use model::scenario::{Measurement, Scenario};
 use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
 
 use crate::accounting::Accounting;
+use crate::delay::{CommandsInFlight, StaleObservations};
 use crate::range_gate::RangeGate;
 use crate::sensors::{NoiseStreams, SensorModel, fix, neighbour, odometry};
 
@@ -49,9 +48,11 @@ pub struct World {
     tick: u64,
     accounting: Accounting,
     max_consecutive_drops: u32,
-    /// `control.delay_ticks` > 0: each MRV's commands in flight, oldest first (none by default,
-    /// so that a run without a delay does no more work).
-    in_flight: Option<(usize, Vec<VecDeque<(TrackRates, bool)>>)>,
+    /// `control.delay_ticks` > 0: each MRV's commands in flight (none by default, so that a run
+    /// without a delay does no more work).
+    in_flight: Option<CommandsInFlight>,
+    /// `sensing.delay_ticks` or `delay_jitter_ticks` > 0: each MRV's past observations.
+    stale: Option<StaleObservations>,
 }
 
 /// The pairs MRV `i` found while sensing that the accounting must see (each pair once: as the
@@ -198,10 +199,8 @@ impl World {
                 ic.mrvs.iter().map(|m| !m.parked).collect(),
             ),
             max_consecutive_drops: s.faults.max_consecutive_drops,
-            in_flight: (s.control.delay_ticks > 0).then(|| {
-                let c = s.control.delay_ticks as usize;
-                (c, vec![VecDeque::with_capacity(c + 1); n])
-            }),
+            in_flight: CommandsInFlight::new(s.control.delay_ticks, n),
+            stale: StaleObservations::new(s.sensing.delay_ticks, s.sensing.delay_jitter_ticks, n, s.seed),
         }
     }
 
@@ -320,6 +319,15 @@ impl World {
                 *sees = at.sense_one(i, s, noise, scratch, notes);
             }
         }
+        if let Some(stale) = &mut self.stale {
+            for (i, s) in out[..n].iter_mut().enumerate() {
+                if self.status[i] == Status::Active {
+                    stale.age(i, s);
+                } else {
+                    stale.forget(i);
+                }
+            }
+        }
         // In id order, as a single pass over the pairs would have seen them.
         for (i, notes) in self.pairs.iter().enumerate() {
             if let Some((d, j)) = notes.nearest {
@@ -338,28 +346,22 @@ impl World {
             if self.status[i] != Status::Active {
                 self.applied[i] = TrackRates::zeros();
                 self.beacons[i] = false;
-                if let Some((_, rings)) = &mut self.in_flight {
-                    // A frozen MRV's commands die with it; back, it waits for new ones.
-                    rings[i].clear();
+                if let Some(f) = &mut self.in_flight {
+                    f.forget(i);
                 }
                 continue;
             }
             let c = &commands[i];
-            let (w, beacon) = self.take_effect(i, TrackRates::new(c.track_rates[0], c.track_rates[1]), c.beacon != 0);
+            let (w, beacon) = (TrackRates::new(c.track_rates[0], c.track_rates[1]), c.beacon != 0);
+            let (w, beacon) = match &mut self.in_flight {
+                Some(f) => f.take_effect(i, w, beacon),
+                None => (w, beacon),
+            };
             self.applied[i] = w;
             self.beacons[i] = beacon;
             self.poses[i] = euler_step(&self.poses[i], &w, self.dt, &self.vehicle);
         }
         self.tick += 1;
-    }
-
-    /// The command MRV `i` executes this tick: the one just answered, or under a control delay
-    /// of `c` ticks the one answered `c` ticks ago (at rest, beacon off, before there is one).
-    fn take_effect(&mut self, i: usize, w: TrackRates, beacon: bool) -> (TrackRates, bool) {
-        let Some((c, rings)) = &mut self.in_flight else { return (w, beacon) };
-        let ring = &mut rings[i];
-        ring.push_back((w, beacon));
-        if ring.len() > *c { ring.pop_front().expect("not empty") } else { (TrackRates::zeros(), false) }
     }
 }
 
@@ -441,7 +443,35 @@ mod tests {
         // A frozen MRV's commands in flight are dropped: back, it waits for three new ones.
         w.freeze(0);
         w.apply(&command(12));
-        assert_eq!(w.in_flight.as_ref().map(|(_, r)| r[0].len()), Some(0));
+        assert_eq!(w.in_flight.as_ref().map(|f| f.pending(0)), Some(0));
+    }
+
+    #[test]
+    fn a_sensing_delay_delivers_the_observations_of_d_ticks_ago_and_current_odometry() {
+        let (mut s, ic) = two_mrvs(30.0);
+        s.sensing.range_sigma = 0.5;
+        s.sensing.delay_ticks = 4;
+        let mut w = World::new(&s, &ic);
+        let mut undelayed = s.clone();
+        undelayed.sensing.delay_ticks = 0;
+        let mut now = World::new(&undelayed, &ic);
+        let (mut out, mut fresh) = (vec![SensorSample::default(); 2], vec![SensorSample::default(); 2]);
+        let mut history = Vec::new();
+        for k in 0..15usize {
+            w.sense(&mut out);
+            now.sense(&mut fresh);
+            history.push(fresh[0]);
+            let old = &history[k.saturating_sub(4)];
+            assert_eq!(out[0].n_neighbours, old.n_neighbours, "tick {k}");
+            assert_eq!(out[0].neighbours[0].range, old.neighbours[0].range, "tick {k}: the range of tick k − 4");
+            assert_eq!(out[0].flags & sf::FIX, old.flags & sf::FIX);
+            assert_eq!(out[0].odometry, fresh[0].odometry, "tick {k}: odometry is current");
+            assert_eq!(out[0].header.tick, k as u64);
+            let mut c = vec![Command::default(); 2];
+            c[1].track_rates = [1.0, 1.0];
+            w.apply(&c);
+            now.apply(&c);
+        }
     }
 
     #[test]

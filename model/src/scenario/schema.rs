@@ -360,6 +360,13 @@ pub struct Sensing {
     /// Probability that a neighbour in range is not observed at all in one tick (range, bearing
     /// and beacon lost together). Default 0.
     pub neighbour_loss: f64,
+    /// The neighbour, beacon, target-detector and fix observations an agent receives are this
+    /// many ticks old (odometry stays current). Before tick `d` they are tick 0's. Default 0.
+    pub delay_ticks: u32,
+    /// Each tick, each MRV's observation age is `delay_ticks` plus a whole number of ticks drawn
+    /// uniformly from `0..=delay_jitter_ticks` (its own seeded stream; none drawn when 0), so
+    /// observations may arrive out of order. Default 0.
+    pub delay_jitter_ticks: u32,
 }
 
 impl Default for Sensing {
@@ -372,6 +379,8 @@ impl Default for Sensing {
             bearing_sigma: 0.0,
             beacon_loss: 0.0,
             neighbour_loss: 0.0,
+            delay_ticks: 0,
+            delay_jitter_ticks: 0,
         }
     }
 }
@@ -518,11 +527,46 @@ pub struct Faults {
     /// Real time: the world says so on stderr the first time an MRV's applied command is at
     /// least this many ticks old. Default 1 (any late answer).
     pub late_warn_ticks: u32,
+    /// Fraction of the agents killed, each at a time drawn uniformly in `[0, duration)` from the
+    /// seed (a crash: the MRV freezes where it stands and stays an obstacle; `swarm run` sends
+    /// SIGKILL). The count is rounded to the nearest whole agent. Default 0.
+    pub crash_fraction: f64,
+    /// Fraction of the agents, none of them crashed, frozen (SIGSTOP in `swarm run`) from a time
+    /// drawn uniformly in `[0, duration)` for a span drawn from `hang_seconds`. Default 0.
+    pub hang_fraction: f64,
+    /// `[shortest, longest]` span of a hang (s), drawn uniformly. A hang that would end after the
+    /// run lasts to the end. Default `[10, 60]`.
+    pub hang_seconds: [f64; 2],
+    /// Agents whose beacon lies for the whole run (drawn from the seed, independently of the
+    /// crashes and hangs). Played by the built-in agent (in-process and `mrv-agent`). Default 0.
+    pub byzantine_count: u32,
+    /// How a byzantine agent's beacon lies: `always_on`, or `blind_on` (on exactly while it
+    /// does not sense the target). Default `always_on`.
+    pub byzantine_lie: BeaconLie,
+}
+
+/// How a byzantine MRV's beacon lies (`faults.byzantine_lie`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeaconLie {
+    /// On at every tick, target or not.
+    AlwaysOn,
+    /// On exactly while the MRV does not sense the target: the beacon says the opposite.
+    BlindOn,
 }
 
 impl Default for Faults {
     fn default() -> Self {
-        Self { max_consecutive_drops: 25, strict: false, late_warn_ticks: 1 }
+        Self {
+            max_consecutive_drops: 25,
+            strict: false,
+            late_warn_ticks: 1,
+            crash_fraction: 0.0,
+            hang_fraction: 0.0,
+            hang_seconds: [10.0, 60.0],
+            byzantine_count: 0,
+            byzantine_lie: BeaconLie::AlwaysOn,
+        }
     }
 }
 

@@ -6,6 +6,10 @@ use super::schema::{FIGURE_NAMES, MAX_MRVS, MAX_NEIGHBOURS, Scenario};
 /// The longest control delay (ticks): each MRV keeps that many commands in flight.
 pub const MAX_DELAY_TICKS: u32 = 10_000;
 
+/// The oldest observation a sensing delay may deliver (`delay_ticks + delay_jitter_ticks`):
+/// each MRV keeps that many past observations, up to 64 neighbours each.
+pub const MAX_SENSING_AGE_TICKS: u32 = 1_000;
+
 struct Check<'a> {
     origin: &'a str,
 }
@@ -134,6 +138,14 @@ impl Scenario {
         if !(0.0..=1.0).contains(&se.neighbour_loss) {
             return Err(c.fail("sensing.neighbour_loss", se.neighbour_loss, "a probability in [0, 1]"));
         }
+        if se.delay_ticks.saturating_add(se.delay_jitter_ticks) > MAX_SENSING_AGE_TICKS {
+            let (field, value) = if se.delay_ticks > MAX_SENSING_AGE_TICKS {
+                ("sensing.delay_ticks", se.delay_ticks)
+            } else {
+                ("sensing.delay_jitter_ticks", se.delay_jitter_ticks)
+            };
+            return Err(c.fail(field, value, "delay_ticks + delay_jitter_ticks at most 1000 ticks"));
+        }
 
         let n = &self.noise;
         c.all("noise.sigma_omega", &n.sigma_omega, Check::non_negative)?;
@@ -155,8 +167,34 @@ impl Scenario {
         c.non_negative("estimator.reseed_nis", e.reseed_nis)?;
 
         c.positive("arrival.radius", self.arrival.radius)?;
-        if self.faults.late_warn_ticks == 0 {
+        let f = &self.faults;
+        if f.late_warn_ticks == 0 {
             return Err(c.fail("faults.late_warn_ticks", 0, "a whole number of ticks ≥ 1"));
+        }
+        if !(0.0..=1.0).contains(&f.crash_fraction) {
+            return Err(c.fail("faults.crash_fraction", f.crash_fraction, "a fraction in [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&f.hang_fraction) {
+            return Err(c.fail("faults.hang_fraction", f.hang_fraction, "a fraction in [0, 1]"));
+        }
+        if f.crash_fraction + f.hang_fraction > 1.0 + 1e-12 {
+            return Err(c.fail(
+                "faults.hang_fraction",
+                f.hang_fraction,
+                "at most 1 − faults.crash_fraction (a hung agent is not also crashed)",
+            ));
+        }
+        let [shortest, longest] = f.hang_seconds;
+        if !(shortest.is_finite() && longest.is_finite() && shortest > 0.0 && shortest <= longest) {
+            return Err(c.fail(
+                "faults.hang_seconds",
+                format!("[{shortest}, {longest}]"),
+                "[shortest, longest] seconds with 0 < shortest ≤ longest",
+            ));
+        }
+        let agents = self.swarm.count + self.swarm.mrvs.iter().filter(|m| !m.parked).count();
+        if f.byzantine_count as usize > agents {
+            return Err(c.fail("faults.byzantine_count", f.byzantine_count, &format!("at most the {agents} agents")));
         }
         if self.output.every == 0 {
             return Err(c.fail("output.every", 0, "an integer ≥ 1"));
@@ -200,6 +238,13 @@ mod tests {
         refused("sensing.beacon_loss=1.5", "sensing.beacon_loss");
         refused("control.delay_ticks=10001", "control.delay_ticks");
         refused("sensing.neighbour_loss=-0.1", "sensing.neighbour_loss");
+        refused("sensing.delay_ticks=1001", "sensing.delay_ticks");
+        refused("faults.crash_fraction=1.5", "faults.crash_fraction");
+        refused("faults.hang_fraction=-0.5", "faults.hang_fraction");
+        refused("faults.hang_seconds=[5.0, 1.0]", "faults.hang_seconds");
+        refused("faults.byzantine_count=41", "faults.byzantine_count");
+        refused("faults.byzantine_lie=\"sometimes\"", "faults.byzantine_lie");
+        refused("sensing.delay_jitter_ticks=1001", "sensing.delay_jitter_ticks");
         refused("sensing.max_neighbours=65", "sensing.max_neighbours");
         refused("fix_every=0", "fix_every");
         refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
