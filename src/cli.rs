@@ -347,6 +347,14 @@ pub struct StudyArgs {
     pub jobs: Option<usize>,
     #[arg(long, short)]
     pub quiet: bool,
+    /// Real-time speed-ups of the robustness section's runs with real processes
+    /// (comma-separated; `none` for none).
+    #[arg(long, value_name = "S,S,…", default_value = "10,50,100,250,500")]
+    pub realtime_speeds: String,
+    /// Wall-clock seconds those real-process runs may take together, split evenly over the
+    /// speed-ups (each gets as many runs as fit, at least 2).
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
+    pub realtime_budget: f64,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -111,12 +111,31 @@ fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
 #[test]
 fn study_smoke_writes_the_page() {
     let d = crate::util::tmp();
-    let o = mrv_swarm::mc::study::StudyOptions { runs: 2, out: d.path().to_path_buf(), jobs: 2, quiet: true };
+    let o = mrv_swarm::mc::study::StudyOptions {
+        runs: 2,
+        out: d.path().to_path_buf(),
+        jobs: 2,
+        quiet: true,
+        // Real processes need the `mrv-agent` beside the running executable, which a test
+        // binary is not: `swarm mc --sweep realtime=…` is tested in tests/mc.rs.
+        realtime_speeds: Vec::new(),
+        realtime_budget_s: 1.0,
+    };
     let stop = std::sync::atomic::AtomicBool::new(false);
     let page = mrv_swarm::mc::study::run_study(&o, &stop).expect("study");
     let text = std::fs::read_to_string(page).expect("study.md");
-    for needle in ["## Arrivals", "## Estimator consistency", "## Fig. 3", "mirror image", "| 0.10 s |"] {
+    for needle in [
+        "## Arrivals",
+        "## Estimator consistency",
+        "## Fig. 3",
+        "mirror image",
+        "| 0.10 s |",
+        "## Robustness",
+        "| crashed fraction | 0.25 |",
+        "Where cooperation stops paying",
+    ] {
         assert!(text.contains(needle), "{needle}");
     }
     assert!(d.path().join("study").join("arrivals_truth.png").exists());
+    assert!(d.path().join("study").join("robustness.png").exists());
 }

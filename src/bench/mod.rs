@@ -128,6 +128,7 @@ struct Bench<'a> {
 /// The sections of `swarm bench`, in the order they run.
 const ALL: &[&dyn Section] = &[
     &sections::engine::Engine,
+    &sections::latency::Latency,
     &sections::lockstep::Lockstep,
     &sections::bridge::Bridge,
     &sections::roundtrip::RoundTrip,

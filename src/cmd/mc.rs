@@ -8,50 +8,16 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde_json::json;
 
-use model::Scenario;
-
 use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
+use crate::mc::processes::run_processes;
 use crate::mc::report::{
     ConditionSummary, plot_curves, plot_histograms, summarise, write_command_ages, write_conditions, write_runs,
 };
 use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use crate::mc::{Condition, Outcome, ProcessTiming, Sample, conditions, parse_sweep, run_all, run_in_process};
+use crate::mc::{Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
 use crate::output::{OutputDir, write_json};
-use crate::world_run::{WorldOptions, run_world};
-use ipc::Wake;
 use runtime::signals;
-
-/// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
-/// `realtime` × the simulated clock.
-fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path, c: usize, r: u32) -> Result<Outcome> {
-    let mut s = s.clone();
-    s.output.every = 1;
-    s.output.tracks = false;
-    s.output.recording = false;
-    s.output.figures.clear();
-    let dir = work.join(format!("sample-{c}-{r}"));
-    std::fs::create_dir_all(&dir)?;
-    let opts = WorldOptions::spawned(realtime, Wake::Auto, false);
-    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
-    let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
-    let arrived = std::fs::read_to_string(dir.join("arrived"))?;
-    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
-    let _ = std::fs::remove_dir_all(&dir);
-    // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
-    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| {
-        let mut command_ages = Vec::new();
-        for (age, n) in &p.command_age.counts {
-            let age: usize = age.parse().unwrap_or(0);
-            if command_ages.len() <= age {
-                command_ages.resize(age + 1, 0);
-            }
-            command_ages[age] += n;
-        }
-        ProcessTiming { command_ages, missed: p.agents.iter().map(|a| a.missed).sum() }
-    });
-    Ok(Outcome { result: summary.result, curve, timing })
-}
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
     if let Some(McAction::Merge(m)) = &args.action {

@@ -86,6 +86,51 @@ pub fn arrival_curves(path: &Path, bands: &[Band<'_>], agents: f64) -> ChartResu
     Ok(())
 }
 
+/// One panel of a degradation figure: a variable's values on x, and per arm (cooperation, none,
+/// …) the mean arrivals with their 95 % interval, points `[x, mean, low, high]`.
+pub struct Degradation<'a> {
+    pub variable: String,
+    pub arms: Vec<Band<'a>>,
+}
+
+/// `study/robustness.png`: arrivals against each variable, one panel per variable, three to a
+/// row, one colour per arm; `agents` is the top of the y axes.
+pub fn degradation(path: &Path, panels: &[Degradation<'_>], agents: f64) -> ChartResult {
+    let cols = panels.len().clamp(1, 3);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let root = canvas(path, (420 * cols as u32, 320 * rows as u32))?;
+    for (area, p) in root.split_evenly((rows, cols)).iter().zip(panels) {
+        let xs = || p.arms.iter().flat_map(|a| a.points.iter().map(|q| q[0]));
+        let (lo, hi) = (xs().fold(f64::INFINITY, f64::min), xs().fold(f64::NEG_INFINITY, f64::max));
+        let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (0.0, 1.0) };
+        let mut c = ChartBuilder::on(area)
+            .caption(&p.variable, ("sans-serif", 14))
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(36)
+            .build_cartesian_2d(lo..hi, 0.0..agents.max(1.0) * 1.05)?;
+        c.configure_mesh().y_desc("arrived").light_line_style(WHITE).draw()?;
+        for (k, b) in p.arms.iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            for q in b.points {
+                c.draw_series([PathElement::new(vec![(q[0], q[2]), (q[0], q[3])], color.stroke_width(2))])?;
+            }
+            c.draw_series(LineSeries::new(b.points.iter().map(|q| (q[0], q[1])), color.stroke_width(2)))?
+                .label(b.label.clone())
+                .legend(legend_line(color));
+            c.draw_series(b.points.iter().map(|q| Circle::new((q[0], q[1]), 3, color.filled())))?;
+        }
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerLeft)
+            .label_font(("sans-serif", 11))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
 /// `arrivals_hist.png`: one histogram panel per condition, three to a row.
 pub fn histograms(path: &Path, panels: &[Histogram], x_desc: &str) -> ChartResult {
     let cols = panels.len().clamp(1, 3);

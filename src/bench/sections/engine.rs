@@ -118,7 +118,7 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
 /// Rates of fig10 variants on one thread: each sample is `seeds` seeds back to back (one run
 /// is too short to time on a shared machine), three samples of each variant interleaved
 /// (one with `q`); per variant the median and spread of the agent-ticks/s.
-fn variant_rates(variants: &[(&str, &[&str])], seeds: u64, q: bool) -> Result<Vec<(f64, f64, f64)>> {
+pub(super) fn variant_rates(variants: &[(&str, &[&str])], seeds: u64, q: bool) -> Result<Vec<(f64, f64, f64)>> {
     let mut rates: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
     for _ in 0..if q { 1 } else { 3 } {
         for ((_, set), v) in variants.iter().zip(rates.iter_mut()) {
@@ -139,7 +139,12 @@ fn variant_rates(variants: &[(&str, &[&str])], seeds: u64, q: bool) -> Result<Ve
 
 /// One table row per variant: its rate and, after the first, its cost per agent tick against
 /// the first (the difference of the medians' time per agent tick); `floor` adds a column.
-fn cost_rows(out: &mut String, variants: &[(&str, &[&str])], spreads: &[(f64, f64, f64)], floor: Option<f64>) {
+pub(super) fn cost_rows(
+    out: &mut String,
+    variants: &[(&str, &[&str])],
+    spreads: &[(f64, f64, f64)],
+    floor: Option<f64>,
+) {
     let base = spreads[0].0;
     for (k, ((label, _), &(med, lo, hi))) in variants.iter().zip(spreads).enumerate() {
         let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };

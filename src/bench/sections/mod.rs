@@ -5,6 +5,7 @@ pub mod ceiling;
 pub mod engine;
 #[cfg(feature = "foxglove")]
 mod foxglove;
+pub mod latency;
 pub mod lockstep;
 pub mod python;
 pub mod realtime;

@@ -28,6 +28,7 @@ mod beacons;
 mod consistency;
 mod estimator;
 mod gains;
+mod robustness;
 mod safety;
 mod search;
 mod settling;
@@ -140,7 +141,14 @@ pub struct StudyOptions {
     pub out: PathBuf,
     pub jobs: usize,
     pub quiet: bool,
+    /// Real-time speed-ups of the robustness section's real-process runs (empty: none).
+    pub realtime_speeds: Vec<f64>,
+    /// Wall-clock seconds those runs may take together (split evenly over the speed-ups).
+    pub realtime_budget_s: f64,
 }
+
+/// The page's real-time speed-ups (`swarm study --realtime-speeds`).
+pub const REALTIME_SPEEDS: [f64; 5] = [10.0, 50.0, 100.0, 250.0, 500.0];
 
 fn sweep(key: &str, values: &[&str]) -> Sweep {
     Sweep { key: key.into(), values: values.iter().map(|v| v.to_string()).collect() }
@@ -170,6 +178,7 @@ const SECTIONS: &[&dyn StudySection] = &[
     &atan2::Atan2,
     &consistency::Consistency,
     &settling::Settling,
+    &robustness::Robustness,
 ];
 
 fn mc(
@@ -294,6 +303,14 @@ impl Study<'_> {
             return Err(crate::errors::Interrupted::at("running the study"));
         }
         Ok(sums)
+    }
+
+    /// Ends the study here once a signal came.
+    fn interrupted(&self) -> Result<()> {
+        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(crate::errors::Interrupted::at("running the study"));
+        }
+        Ok(())
     }
 
     fn say(&self, m: &str) {

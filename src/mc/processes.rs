@@ -1,0 +1,42 @@
+//! One Monte Carlo sample as a real multi-process run: the world and one process per agent,
+//! in lockstep or in real time, with the failures the scenario draws.
+
+use anyhow::Result;
+
+use ipc::Wake;
+use model::Scenario;
+use runtime::signals;
+
+use super::{Outcome, ProcessTiming};
+use crate::world_run::{WorldOptions, run_world};
+
+/// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
+/// `realtime` × the simulated clock.
+pub fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path, c: usize, r: u32) -> Result<Outcome> {
+    let mut s = s.clone();
+    s.output.every = 1;
+    s.output.tracks = false;
+    s.output.recording = false;
+    s.output.figures.clear();
+    let dir = work.join(format!("sample-{c}-{r}"));
+    std::fs::create_dir_all(&dir)?;
+    let opts = WorldOptions::spawned(realtime, Wake::Auto, false);
+    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
+    let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
+    let arrived = std::fs::read_to_string(dir.join("arrived"))?;
+    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
+    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| {
+        let mut command_ages = Vec::new();
+        for (age, n) in &p.command_age.counts {
+            let age: usize = age.parse().unwrap_or(0);
+            if command_ages.len() <= age {
+                command_ages.resize(age + 1, 0);
+            }
+            command_ages[age] += n;
+        }
+        ProcessTiming { command_ages, missed: p.agents.iter().map(|a| a.missed).sum() }
+    });
+    Ok(Outcome { result: summary.result, curve, timing })
+}
