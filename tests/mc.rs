@@ -270,8 +270,9 @@ fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_we
     let d = tmp();
     swarm_ok(d.path(), &["mc", "fig10", "--runs", "2", "--set", "duration=60", "-q", "--out", "o"]);
     let head = read(&d.path().join("o/conditions.csv")).lines().next().unwrap_or_default().to_string();
-    assert!(head.ends_with(",arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi"), "{head}");
-    assert!(
-        read(&d.path().join("o/runs.csv")).lines().next().unwrap_or_default().ends_with(",arrival_t50,arrival_t80")
-    );
+    assert!(head.contains(",arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi,"), "{head}");
+    assert!(head.ends_with(",stale_share,miss_rate"), "{head}");
+    let runs = read(&d.path().join("o/runs.csv"));
+    let runs_head = runs.lines().next().unwrap_or_default();
+    assert!(runs_head.ends_with(",arrival_t50,arrival_t80,command_age_mean,miss_rate"), "{runs_head}");
 }
