@@ -14,7 +14,15 @@ fn identical(scenario: &str, extra: &[&str], variants: &[&str]) {
     run.extend_from_slice(extra);
     swarm_ok(d.path(), &run);
     let mut sim = vec!["sim", scenario, "--out", "sim", "-q"];
-    sim.extend(extra.chunks(2).filter(|kv| kv[0] != "--deadline-ms").flatten());
+    // `sim` has no deadline: drop the flag and its value.
+    let mut args = extra.iter();
+    while let Some(a) = args.next() {
+        if *a == "--deadline-ms" {
+            args.next();
+        } else {
+            sim.push(a);
+        }
+    }
     swarm_ok(d.path(), &sim);
     if variants.is_empty() {
         assert_same_run(&d.path().join("run"), &d.path().join("sim"));

@@ -118,8 +118,7 @@ impl Namespace {
     /// `swarm clean` holds exclusively, which would leave that clean guarding nothing while it
     /// removes the files of the run now starting). Returns how many.
     pub fn remove_files_but_lock(&self) -> usize {
-        let lock = self.lock_path();
-        remove_all(&self.files().into_iter().filter(|f| *f != lock).collect::<Vec<_>>())
+        remove_all(&self.files_but_lock())
     }
 
     /// Files of this run other than its lock.
@@ -196,8 +195,7 @@ impl ExclusiveLock {
     /// Removes every file of `ns` but the lock itself (which goes when the lock is dropped, so
     /// no process can lock a fresh file meanwhile); returns how many.
     pub fn remove_run_files(&self, ns: &Namespace) -> usize {
-        let files: Vec<PathBuf> = ns.files().into_iter().filter(|f| *f != self.path).collect();
-        remove_all(&files)
+        ns.remove_files_but_lock()
     }
 }
 

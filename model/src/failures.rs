@@ -34,7 +34,7 @@ pub struct Failures {
 }
 
 /// `k` distinct ids of `pool`, in the order drawn (a partial Fisher–Yates shuffle).
-fn choose(pool: &mut [u32], k: usize, rng: &mut SimRng) -> Vec<u32> {
+pub fn choose(pool: &mut [u32], k: usize, rng: &mut SimRng) -> Vec<u32> {
     let k = k.min(pool.len());
     for j in 0..k {
         let len = pool.len();

@@ -42,7 +42,7 @@ pub struct Condition {
 pub const REALTIME_KEY: &str = "realtime";
 
 /// A value of `--sweep realtime=…`: `lockstep`, or a speed-up > 0.
-fn realtime_value(v: &str) -> Result<Option<f64>> {
+pub fn realtime_value(v: &str) -> Result<Option<f64>> {
     if v == "lockstep" {
         return Ok(None);
     }

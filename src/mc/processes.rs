@@ -27,16 +27,9 @@ pub fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
     // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
-    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| {
-        let mut command_ages = Vec::new();
-        for (age, n) in &p.command_age.counts {
-            let age: usize = age.parse().unwrap_or(0);
-            if command_ages.len() <= age {
-                command_ages.resize(age + 1, 0);
-            }
-            command_ages[age] += n;
-        }
-        ProcessTiming { command_ages, missed: p.agents.iter().map(|a| a.missed).sum() }
+    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| ProcessTiming {
+        command_ages: p.command_age.histogram.clone(),
+        missed: p.agents.iter().map(|a| a.missed).sum(),
     });
     Ok(Outcome { result: summary.result, curve, timing })
 }

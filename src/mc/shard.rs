@@ -88,8 +88,11 @@ impl StudyIdentity {
                 let scenario = toml::from_str(&c.scenario_toml).map_err(|e| {
                     bad_input(format!("{}: condition `{}`: its scenario does not parse: {e}", file.display(), c.label))
                 })?;
-                let realtime =
-                    c.keys.iter().find(|(k, _)| k == crate::mc::REALTIME_KEY).and_then(|(_, v)| v.parse::<f64>().ok());
+                let realtime = c
+                    .keys
+                    .iter()
+                    .find(|(k, _)| k == crate::mc::REALTIME_KEY)
+                    .and_then(|(_, v)| crate::mc::realtime_value(v).ok().flatten());
                 Ok(Condition { label: c.label.clone(), keys: c.keys.clone(), scenario, realtime })
             })
             .collect()

@@ -199,6 +199,9 @@ pub struct CommandAge {
     pub max: u64,
     /// Share of active ticks on a command older than 0.
     pub stale_share: f64,
+    /// `counts` indexed by age (what `swarm mc` adds up over runs); not written.
+    #[serde(skip)]
+    pub histogram: Vec<u64>,
 }
 
 impl CommandAge {
@@ -211,6 +214,7 @@ impl CommandAge {
             mean: if total > 0 { weighted as f64 / total as f64 } else { 0.0 },
             max: h.iter().rposition(|c| *c > 0).unwrap_or(0) as u64,
             stale_share: if total > 0 { (total - h.first().copied().unwrap_or(0)) as f64 / total as f64 } else { 0.0 },
+            histogram: h.to_vec(),
         }
     }
 }

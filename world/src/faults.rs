@@ -3,7 +3,7 @@
 //! In lockstep every planned fault is applied at a tick boundary (the first tick at or after its
 //! time), so a run with faults is as reproducible as one without.
 
-use model::rng::{Stream, stream_rng, uniform};
+use model::rng::{Stream, stream_rng};
 use model::{Failures, InitialConditions, Scenario};
 
 /// What happens to an agent at a tick boundary.
@@ -222,13 +222,8 @@ pub fn resolve(
                                 format!("cannot choose {k} of {} agents", agent_ids.len()),
                             ));
                         }
-                        // Partial Fisher–Yates over the agent ids, from the seed.
-                        let mut pool = agent_ids.clone();
-                        for j in 0..*k as usize {
-                            let len = pool.len();
-                            let r = j + (uniform(&mut rng) * (len - j) as f64) as usize;
-                            pool.swap(j, r.min(len - 1));
-                            faults.push(PlannedFault { tick, id: pool[j], action: FaultAction::Kill });
+                        for id in model::failures::choose(&mut agent_ids.clone(), *k as usize, &mut rng) {
+                            faults.push(PlannedFault { tick, id, action: FaultAction::Kill });
                         }
                     }
                 }

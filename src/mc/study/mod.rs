@@ -299,9 +299,7 @@ impl Study<'_> {
     ) -> Result<Vec<ConditionSummary>> {
         let sums = mc(self.o, runs, sweeps, self.stop)?;
         self.done.push((title, sums.clone()));
-        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(crate::errors::Interrupted::at("running the study"));
-        }
+        self.interrupted()?;
         Ok(sums)
     }
 

@@ -11,13 +11,10 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use model::Scenario;
-use model::scenario::{apply_overrides, parse_set_flag};
-
 use super::{Part, Study, StudySection};
 use crate::figures::charts::{Band, Degradation, degradation};
 use crate::mc::processes::run_processes;
-use crate::mc::report::{AgeSummary, ConditionSummary, Stat, summarise};
+use crate::mc::report::{ConditionSummary, Stat, summarise};
 use crate::mc::{Condition, run_all};
 use crate::scenario_source::builtin;
 
@@ -93,22 +90,6 @@ const ARMS: &[(&str, &str, &[&str])] = &[
     ("cooperation, gsf, range + compass", "cooperation", &["measurement=partial", "estimator.kind=gsf"]),
 ];
 
-/// `set` applied to `base`, named by `origin`.
-fn with_keys(base: &Scenario, set: &[String], origin: &str) -> Result<Scenario> {
-    let overrides = set
-        .iter()
-        .map(|k| {
-            parse_set_flag(k).map(|mut o| {
-                o.origin = origin.to_string();
-                o
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let s = apply_overrides(base, &overrides)?;
-    s.validate(origin)?;
-    Ok(s)
-}
-
 /// The condition label of variable `v` at `value`.
 fn point_label(v: &Variable, value: &str) -> String {
     let mut l = format!("{}={value}", v.key);
@@ -135,15 +116,15 @@ impl StudySection for Robustness {
         let mut arms: Vec<Vec<ConditionSummary>> = Vec::new();
         for (name, variant, extra) in ARMS {
             st.say(&format!("robustness: {name}"));
-            let (_, base) =
-                builtin("fig10", Some(variant), &extra.iter().map(|k| k.to_string()).collect::<Vec<_>>())?.remove(0);
-            let mut runs = vec![(Some("base".to_string()), base.clone())];
+            let arm: Vec<String> = extra.iter().map(|k| k.to_string()).collect();
+            let (_, base) = builtin("fig10", Some(variant), &arm)?.remove(0);
+            let mut runs = vec![(Some("base".to_string()), base)];
             for v in VARIABLES {
                 for value in v.values {
-                    let mut set: Vec<String> = v.with.iter().map(|w| w.to_string()).collect();
+                    let mut set = arm.clone();
+                    set.extend(v.with.iter().map(|w| w.to_string()));
                     set.push(format!("{}={value}", v.key));
-                    let label = point_label(v, value);
-                    runs.push((Some(label.clone()), with_keys(&base, &set, &format!("study: {label}"))?));
+                    runs.push((Some(point_label(v, value)), builtin("fig10", Some(variant), &set)?.remove(0).1));
                 }
             }
             arms.push(st.mc("Robustness", runs, &[])?);
@@ -274,13 +255,6 @@ impl StudySection for Robustness {
     }
 }
 
-/// The applied-command age (ticks) nearest to every measured one in total: the median, the
-/// constant delay whose distribution (a point) is nearest the measured one in the mean
-/// absolute difference of ages.
-fn matching_delay(a: &AgeSummary) -> u64 {
-    a.p50
-}
-
 /// Real processes in real time at each speed-up, the model that matches each, and the verdict.
 fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
     let o = st.o;
@@ -316,7 +290,8 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
         st.interrupted()?;
         let Some(real) = summarise(std::slice::from_ref(&cond), &samples).pop() else { continue };
         let Some(ages) = real.command_age.clone() else { continue };
-        let c = matching_delay(&ages);
+        // The constant delay nearest the measured ages in mean absolute difference: their median.
+        let c = ages.p50;
         let mut model = base.clone();
         model.control.delay_ticks = c as u32;
         let mut tail = base.clone();
