@@ -104,7 +104,7 @@ pub struct AgentsArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct BenchPeerArgs {
-    /// `iox` or `uds`.
+    /// `iox`, `uds` or `futex`.
     #[arg(long)]
     pub transport: String,
     #[arg(long, default_value = "")]
@@ -113,7 +113,7 @@ pub struct BenchPeerArgs {
     pub socket: String,
     #[arg(long)]
     pub id: u32,
-    /// `block` or `spin`.
+    /// `block`, `spin` or `barrier`.
     #[arg(long, default_value = "block")]
     pub wait: ipc::Wake,
 }
@@ -228,8 +228,9 @@ pub struct RunArgs {
     /// Run id: names the iceoryx2 namespace. Default: a fresh random id.
     #[arg(long)]
     pub run: Option<String>,
-    /// How processes wait: `auto`, `block`, `spin`, `hybrid:US` (poll US µs, then block) or
-    /// `yield:US` (poll and yield the core US µs, then block).
+    /// How processes wait: `auto`, `block`, `spin`, `hybrid:US` (poll US µs, then block),
+    /// `yield:US` (poll and yield the core US µs, then block) or `barrier[:US]` (one futex
+    /// wake-up for the whole tick; built-in agents only).
     #[arg(long, default_value = "auto")]
     pub wake: ipc::Wake,
     /// Record per-stage latency histograms and write `latency.json` and `latency.png`.
@@ -271,7 +272,7 @@ pub struct AgentArgs {
     #[arg(long)]
     pub id: u32,
     /// How the agent waits for its next sample (`auto`: the world's choice for the run; or
-    /// `block`, `spin`, `hybrid:US`, `yield:US`).
+    /// `block`, `spin`, `hybrid:US`, `yield:US`; a world's `barrier` is always followed).
     #[arg(long, default_value = "auto")]
     pub wake: ipc::Wake,
     /// Give up if the world has not published its scenario after this many seconds.

@@ -110,7 +110,29 @@ pub fn run_world(
     let bridged = |id: &u32| opts.bridged(*id);
     // Agents behind a bridge run on another host's cores; each bridge takes one here.
     let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + opts.bridges.len();
-    let wake = opts.wake.resolve(local, ipc::wake::cores());
+    // `auto` chooses the barrier only where every agent is one the world starts itself with
+    // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
+    let all_builtin = opts.spawn && opts.remote.is_empty() && opts.bridges.is_empty() && opts.agent_commands.is_empty();
+    let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
+    if wake.is_barrier() {
+        // Only the built-in agents wait on the page; anything else would see each tick at its
+        // liveness check, or never.
+        if !opts.bridges.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents behind a Zenoh bridge cannot wait on this machine's barrier page; use block, yield or spin",
+            ));
+        }
+        if !opts.agent_commands.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents started by --agent-command do not speak the barrier (only swarm agent / mrv-agent do); use block, yield or spin",
+            ));
+        }
+    }
+    let barrier = if wake.is_barrier() {
+        Some(ipc::TickBarrier::create(&ns).context("creating the run's barrier page")?)
+    } else {
+        None
+    };
     let toml_text = crate::scenario_source::to_toml(s)?;
     let spec = RunSpec {
         format: SPEC_FORMAT,
@@ -191,7 +213,7 @@ pub fn run_world(
         announce: opts.announce,
     };
     let result = (|| -> Result<(RunSummary, Option<Profile>)> {
-        let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop);
+        let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop).with_barrier(barrier.as_ref());
         if opts.profile {
             link.profile = Some(Profile::new(n));
         }

@@ -272,3 +272,23 @@ fn an_agent_whose_world_dies_before_it_joined_exits_instead_of_waiting() {
     assert!(said.contains("is gone; exiting"), "{said}");
     g.assert_clean();
 }
+
+/// The barrier without polling (every wait a futex sleep): planned kills, restarts and a SIGSTOP
+/// freeze are found as with every other policy, and the run writes the bytes of its in-process
+/// twin.
+#[test]
+fn under_the_barrier_kills_restarts_and_a_stop_equal_their_in_process_twins() {
+    let kills = ["--kill", "5@20", "--kill", "12@30", "--restart-after", "15", "--wake", "barrier:0"];
+    let freezes = ["--freeze-mrv", "5@20", "--freeze-mrv", "12@30", "--restart-after", "15"];
+    let (_, s) = run_equals_sim(&["swarm_partial"], &kills, &freezes);
+    assert_eq!(s["processes"]["wake"], "barrier:0");
+    assert_eq!(s["result"]["faults"]["restart"], 2);
+    let (d, s) = run_equals_sim(
+        &FIG10,
+        &["--freeze", "7@20..40", "--deadline-ms", "1500", "--wake", "barrier:0"],
+        &["--freeze-mrv", "7@20..40"],
+    );
+    assert_eq!(s["processes"]["wake"], "barrier:0");
+    let ev = events(&d.path().join("run"));
+    assert!(ev.iter().any(|e| e[2] == "7" && e[3] == "silent" && e[4] == "deadline"), "{ev:?}");
+}

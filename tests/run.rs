@@ -343,6 +343,89 @@ fn world_and_agents_by_hand_and_every_wrong_agent_is_refused() {
     g.assert_clean();
 }
 
+/// `auto` takes the barrier when the world starts every agent itself, never with agents by hand;
+/// the barrier with agents it cannot reach is refused, and an agent cannot ask for it alone.
+#[test]
+fn the_barrier_is_chosen_only_for_built_in_agents_and_refused_where_it_cannot_work() {
+    let d = tmp();
+    let p = d.path();
+    let g = RunGuard::new();
+    let four = ["fig10", "--variant", "cooperation", "--set", "swarm.count=4", "--set", "duration=2"];
+    let mut run = vec!["run"];
+    run.extend_from_slice(&four);
+    run.extend_from_slice(&["--run", &g.id, "--out", "a", "-q"]);
+    swarm_ok(p, &run);
+    assert_eq!(summary(&p.join("a"))["processes"]["wake"], "barrier:20000");
+    let o = swarm(p, &["run", "fig8", "--wake", "barrier", "--agent-command", "cat", "--out", "b", "-q"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--wake barrier: agents started by --agent-command"), "{}", stderr(&o));
+    assert!(!p.join("b").exists());
+    // A world that blocks; an agent asking for the barrier is refused, naming the flag.
+    let world = Spawned::new(
+        p,
+        &["world", "fig8", "--variant", "repulsion", "--wake", "block", "--run", &g.id, "--out", "w", "-q"],
+    );
+    assert!(eventually(20.0, || !g.files().is_empty()), "the world did not start");
+    let o = swarm(p, &["agent", "--run", &g.id, "--id", "0", "--wake", "barrier"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--wake barrier: the world of run"), "{}", stderr(&o));
+    let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);
+    assert!(world.wait().status.success());
+    assert!(agent.wait().status.success());
+    assert_eq!(summary(&p.join("w"))["processes"]["wake"], "block");
+    g.assert_clean();
+}
+
+/// Two worlds of one run id started at the same instant: one is refused and removes nothing
+/// (it never owned the run), the other runs to completion with the agent that joins it.
+#[test]
+fn two_worlds_started_at_once_one_is_refused_and_the_other_completes() {
+    let d = tmp();
+    let p = d.path();
+    for round in 0..3 {
+        let g = RunGuard::new();
+        let world = |out: &str| {
+            Spawned::new(
+                p,
+                &[
+                    "world",
+                    "fig8",
+                    "--variant",
+                    "repulsion",
+                    "--run",
+                    &g.id,
+                    "--out",
+                    out,
+                    "--join-timeout",
+                    "60",
+                    "-q",
+                ],
+            )
+        };
+        let (mut a, mut b) = (world(&format!("a{round}")), world(&format!("b{round}")));
+        // The refused one ends at once; the other waits for its agent.
+        let (mut a_done, mut b_done) = (false, false);
+        assert!(
+            eventually(30.0, || {
+                a_done |= a.exited();
+                b_done |= b.exited();
+                a_done || b_done
+            }),
+            "neither world was refused"
+        );
+        assert!(!(a_done && b_done), "both worlds ended: {} / {}", stderr(&a.wait()), stderr(&b.wait()));
+        let (loser, winner) = if a_done { (a, b) } else { (b, a) };
+        let o = loser.wait();
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("is live"), "{}", stderr(&o));
+        let agent = Spawned::new(p, &["agent", "--run", &g.id, "--id", "0"]);
+        let out = winner.wait();
+        assert!(out.status.success(), "round {round}, world: {}", stderr(&out));
+        assert!(agent.wait().status.success());
+        g.assert_clean();
+    }
+}
+
 #[test]
 fn a_second_agent_with_the_same_id_is_refused_and_counted() {
     let d = tmp();

@@ -239,6 +239,11 @@ impl Spawned {
         self.0.take().expect("child").wait_with_output().expect("wait")
     }
 
+    /// Whether the process has ended (it is reaped here if so; `wait` still returns its output).
+    pub fn exited(&mut self) -> bool {
+        self.0.as_mut().is_some_and(|c| c.try_wait().ok().flatten().is_some())
+    }
+
     pub fn pid(&self) -> u32 {
         self.0.as_ref().map_or(0, |c| c.id())
     }

@@ -12,6 +12,9 @@ pub enum TransportError {
     /// The run's lock file (`/dev/shm/mrv_<run>_lock`) could not be opened or locked.
     #[error("{}: cannot take the run's lock: {cause}", path.display())]
     Lock { path: std::path::PathBuf, cause: String },
+    /// The run's barrier page (`/dev/shm/mrv_<run>_barrier`, `--wake barrier`) could not be used.
+    #[error("{}: the run's barrier page: {cause}", path.display())]
+    Barrier { path: std::path::PathBuf, cause: String },
     /// The caller stopped waiting for the world (a signal, its parent gone).
     #[error("stopped waiting for the world of run `{run}`")]
     GaveUp { run: String },

@@ -9,6 +9,7 @@
 //! Limits: no math. Flags are integers, never `bool`, because a foreign writer could put an
 //! invalid bit pattern into shared memory.
 
+pub mod barrier;
 pub mod clock;
 pub mod codec;
 pub mod error;
@@ -21,6 +22,7 @@ pub mod validate;
 pub mod wait;
 pub mod wake;
 
+pub use barrier::TickBarrier;
 pub use error::TransportError;
 pub use msg::*;
 pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};

@@ -109,14 +109,14 @@ impl Namespace {
     /// process's hold on the run's lock ends with it (the lock file is one of the files).
     pub fn remove_files(&self) -> usize {
         let n = remove_all(&self.files());
-        held().retain(|(run, _)| run != self.names.run());
+        let world = format!("{}#world", self.names.run());
+        held().retain(|(run, _)| run != self.names.run() && *run != world);
         n
     }
 
-    /// Removes every file of this run but its lock, which this process keeps holding: the
-    /// world clearing what a dead run left must not let go of the lock (or remove the file a
-    /// `swarm clean` holds exclusively, which would leave that clean guarding nothing while it
-    /// removes the files of the run now starting). Returns how many.
+    /// Removes every file of this run but its lock, which the caller holds exclusively (a
+    /// `swarm clean`; removing the lock file under it would let a run start on a fresh file
+    /// while the clean still removes). Returns how many.
     pub fn remove_files_but_lock(&self) -> usize {
         remove_all(&self.files_but_lock())
     }
@@ -127,9 +127,46 @@ impl Namespace {
         self.files().into_iter().filter(|f| *f != lock).collect()
     }
 
+    /// Files of this run other than its two locks: what a dead run left, as its new world sees
+    /// it (the world lock it holds is not a leftover).
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        let locks = [self.lock_path(), self.world_lock_path()];
+        self.files().into_iter().filter(|f| !locks.contains(f)).collect()
+    }
+
+    /// Removes what [`Namespace::leftovers`] lists; returns how many.
+    pub fn remove_leftovers(&self) -> usize {
+        remove_all(&self.leftovers())
+    }
+
     /// `/dev/shm/<prefix>lock`: the run's lock.
     pub fn lock_path(&self) -> PathBuf {
         Path::new(SHM_DIR).join(format!("{}lock", self.names.prefix()))
+    }
+
+    /// `/dev/shm/<prefix>world_lock`: held exclusively by the run's one world.
+    pub fn world_lock_path(&self) -> PathBuf {
+        Path::new(SHM_DIR).join(format!("{}world_lock", self.names.prefix()))
+    }
+
+    /// Takes the run's world lock exclusively for the rest of this process, after
+    /// [`Namespace::hold`]; `false` if another process holds it (a world of this id is live or
+    /// starting). Only the holder may clear or create the run's files: two worlds started at
+    /// once both see a run without live nodes, and the later one would remove the files the
+    /// earlier one is creating (or, refused later, remove them on its way out).
+    pub fn claim_world(&self) -> Result<bool, TransportError> {
+        self.hold()?;
+        let key = format!("{}#world", self.names.run());
+        let mut held = held();
+        if held.iter().any(|(run, _)| *run == key) {
+            return Ok(true);
+        }
+        let taken = self.lock(&self.world_lock_path(), |f| match f.try_lock() {
+            Ok(()) => Ok(true),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(false),
+            Err(std::fs::TryLockError::Error(e)) => Err(e),
+        })?;
+        Ok(taken.map(|file| held.push((key, file))).is_some())
     }
 
     /// Holds the run's lock shared for the rest of this process (once per run; the kernel lets
@@ -142,7 +179,8 @@ impl Namespace {
         if held.iter().any(|(run, _)| run == self.names.run()) {
             return Ok(());
         }
-        let file = self.lock(|f| f.lock_shared().map(|()| true))?.expect("a blocking lock is always taken");
+        let file =
+            self.lock(&self.lock_path(), |f| f.lock_shared().map(|()| true))?.expect("a blocking lock is always taken");
         held.push((self.names.run().to_string(), file));
         Ok(())
     }
@@ -152,7 +190,7 @@ impl Namespace {
     pub fn try_exclusive(&self) -> Result<Option<ExclusiveLock>, TransportError> {
         let path = self.lock_path();
         Ok(self
-            .lock(|f| match f.try_lock() {
+            .lock(&path, |f| match f.try_lock() {
                 Ok(()) => Ok(true),
                 Err(std::fs::TryLockError::WouldBlock) => Ok(false),
                 Err(std::fs::TryLockError::Error(e)) => Err(e),
@@ -165,19 +203,18 @@ impl Namespace {
     /// since a lock on a removed file guards nothing.
     fn lock(
         &self,
+        path: &Path,
         take: impl Fn(&std::fs::File) -> std::io::Result<bool>,
     ) -> Result<Option<std::fs::File>, TransportError> {
         use std::os::unix::fs::MetadataExt;
-        let path = self.lock_path();
-        let fail = |e: std::io::Error| TransportError::Lock { path: path.clone(), cause: e.to_string() };
+        let fail = |e: std::io::Error| TransportError::Lock { path: path.to_path_buf(), cause: e.to_string() };
         loop {
-            let file =
-                std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(fail)?;
+            let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(path).map_err(fail)?;
             if !take(&file).map_err(fail)? {
                 return Ok(None);
             }
             let mine = file.metadata().map_err(fail)?.ino();
-            if std::fs::metadata(&path).is_ok_and(|m| m.ino() == mine) {
+            if std::fs::metadata(path).is_ok_and(|m| m.ino() == mine) {
                 return Ok(Some(file));
             }
         }
@@ -261,4 +298,29 @@ pub fn fresh_run_id() -> String {
         h = h.wrapping_mul(0x100_0000_01b3);
     }
     format!("{:08x}", h as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_world_holds_a_run_and_its_locks_are_not_leftovers() {
+        let run = format!("u{}", fresh_run_id());
+        let ns = Namespace::new(RunNames::new(&run).expect("id")).expect("namespace");
+        assert!(ns.claim_world().expect("claim"), "the first claim is ours");
+        assert!(ns.claim_world().expect("claim"), "a second claim in the same process keeps it");
+        // Another open file description (as another world would have) cannot take it.
+        let other = std::fs::File::open(ns.world_lock_path()).expect("world lock file");
+        assert!(matches!(other.try_lock(), Err(std::fs::TryLockError::WouldBlock)));
+        assert!(ns.files().contains(&ns.lock_path()) && ns.files().contains(&ns.world_lock_path()));
+        assert!(ns.leftovers().is_empty(), "{:?}", ns.leftovers());
+        let stray = Path::new(SHM_DIR).join(format!("{}stray", ns.names().prefix()));
+        std::fs::write(&stray, b"x").expect("stray file");
+        assert_eq!(ns.leftovers(), vec![stray]);
+        assert_eq!(ns.files_but_lock().len(), 2, "a clean removes the world lock too");
+        ns.remove_files();
+        assert!(ns.files().is_empty());
+        drop(other);
+    }
 }

@@ -22,7 +22,16 @@ pub enum Wake {
     /// woken while everyone polls, and a core whose processes all yield never halts (on a VM
     /// waking a halted vCPU is a hypervisor round trip).
     Yield(Duration),
+    /// One wake-up per tick: the world wakes every agent with one futex wake on the run's
+    /// barrier page, and the last answer wakes the world ([`crate::TickBarrier`]); each side
+    /// polls its word (yielding) for this long before it sleeps. `barrier` without a budget
+    /// ([`BARRIER_AUTO`]) lets the world choose it as `auto` chooses between yield and block.
+    /// Only agents that speak it may join (the built-in ones do).
+    Barrier(Duration),
 }
+
+/// `barrier` as written without a budget: resolved by the world ([`Wake::resolve`]).
+pub const BARRIER_AUTO: Duration = Duration::MAX;
 
 /// How long a polling process yields after its last message before it blocks.
 pub const YIELD_BUDGET: Duration = Duration::from_millis(20);
@@ -53,8 +62,27 @@ impl Wake {
             Wake::Auto if processes <= cores => Wake::Spin,
             Wake::Auto if processes <= YIELD_MAX_PROCESSES => Wake::Yield(YIELD_BUDGET),
             Wake::Auto => Wake::Block,
+            Wake::Barrier(BARRIER_AUTO) if processes <= YIELD_MAX_PROCESSES => Wake::Barrier(YIELD_BUDGET),
+            Wake::Barrier(BARRIER_AUTO) => Wake::Barrier(Duration::ZERO),
             w => w,
         }
+    }
+
+    /// [`Wake::resolve`], where `barrier_ok` says that every agent of the run waits on the
+    /// barrier page (the world starts them all with the built-in program) and the run is in
+    /// lockstep: then `auto` takes the barrier wherever the processes outnumber the cores
+    /// (measured on the project's 2-vCPU VM, docs/performance.md: at N = 10 to 1,024 it beat
+    /// `block` and `yield` in lockstep), with the poll budget `yield` would have.
+    pub fn resolve_for(self, processes: usize, cores: usize, barrier_ok: bool) -> Wake {
+        match self {
+            Wake::Auto if barrier_ok && processes > cores => Wake::Barrier(BARRIER_AUTO).resolve(processes, cores),
+            w => w.resolve(processes, cores),
+        }
+    }
+
+    /// True for the barrier, whatever its budget.
+    pub fn is_barrier(self) -> bool {
+        matches!(self, Wake::Barrier(_))
     }
 
     /// True when the world does not wake agents after publishing: they poll for their sample.
@@ -69,13 +97,14 @@ impl Wake {
             Wake::Spin => None,
             Wake::Hybrid(b) | Wake::Yield(b) => Some(b),
             Wake::Block | Wake::Auto => Some(Duration::ZERO),
+            Wake::Barrier(b) => Some(if b == BARRIER_AUTO { YIELD_BUDGET } else { b }),
         }
     }
 }
 
 /// A `--wake` value that is not one of the policies.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("`{0}`: expected auto, block, spin, hybrid:MICROSECONDS or yield:MICROSECONDS")]
+#[error("`{0}`: expected auto, block, spin, barrier, barrier:MICROSECONDS, hybrid:MICROSECONDS or yield:MICROSECONDS")]
 pub struct WakeParseError(pub String);
 
 impl std::str::FromStr for Wake {
@@ -86,9 +115,11 @@ impl std::str::FromStr for Wake {
             "auto" => Ok(Wake::Auto),
             "block" => Ok(Wake::Block),
             "spin" => Ok(Wake::Spin),
-            _ => match (s.strip_prefix("hybrid:"), s.strip_prefix("yield:")) {
-                (Some(us), _) => micros(us).map(Wake::Hybrid),
-                (_, Some(us)) => micros(us).map(Wake::Yield),
+            "barrier" => Ok(Wake::Barrier(BARRIER_AUTO)),
+            _ => match (s.strip_prefix("hybrid:"), s.strip_prefix("yield:"), s.strip_prefix("barrier:")) {
+                (Some(us), _, _) => micros(us).map(Wake::Hybrid),
+                (_, Some(us), _) => micros(us).map(Wake::Yield),
+                (_, _, Some(us)) => micros(us).map(Wake::Barrier),
                 _ => Err(WakeParseError(s.into())),
             },
         }
@@ -101,6 +132,8 @@ impl std::fmt::Display for Wake {
             Wake::Auto => write!(f, "auto"),
             Wake::Block => write!(f, "block"),
             Wake::Spin => write!(f, "spin"),
+            Wake::Barrier(BARRIER_AUTO) => write!(f, "barrier"),
+            Wake::Barrier(b) => write!(f, "barrier:{}", b.as_micros()),
             Wake::Hybrid(b) => write!(f, "hybrid:{}", b.as_micros()),
             Wake::Yield(b) => write!(f, "yield:{}", b.as_micros()),
         }
@@ -117,6 +150,8 @@ mod tests {
             Wake::Auto,
             Wake::Block,
             Wake::Spin,
+            Wake::Barrier(BARRIER_AUTO),
+            Wake::Barrier(Duration::from_micros(500)),
             Wake::Hybrid(Duration::from_micros(50)),
             Wake::Yield(Duration::from_millis(20)),
         ] {
@@ -134,5 +169,13 @@ mod tests {
         assert_eq!(Wake::Auto.resolve(YIELD_MAX_PROCESSES + 1, 2), Wake::Block);
         assert_eq!(Wake::Block.resolve(2, 2), Wake::Block);
         assert_eq!(Wake::Auto.resolve(41, 2).resolve(2, 2), Wake::Yield(YIELD_BUDGET));
+        assert_eq!(Wake::Barrier(BARRIER_AUTO).resolve(41, 2), Wake::Barrier(YIELD_BUDGET));
+        assert_eq!(Wake::Barrier(BARRIER_AUTO).resolve(YIELD_MAX_PROCESSES + 1, 2), Wake::Barrier(Duration::ZERO));
+        assert_eq!(Wake::Barrier(Duration::from_micros(7)).resolve(2_000, 2), Wake::Barrier(Duration::from_micros(7)));
+        assert_eq!(Wake::Auto.resolve_for(41, 2, true), Wake::Barrier(YIELD_BUDGET));
+        assert_eq!(Wake::Auto.resolve_for(1_025, 2, true), Wake::Barrier(Duration::ZERO));
+        assert_eq!(Wake::Auto.resolve_for(2, 2, true), Wake::Spin);
+        assert_eq!(Wake::Auto.resolve_for(41, 2, false), Wake::Yield(YIELD_BUDGET));
+        assert_eq!(Wake::Block.resolve_for(41, 2, true), Wake::Block);
     }
 }

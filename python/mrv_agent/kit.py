@@ -197,6 +197,13 @@ class Wake:
     def __init__(self, text: str):
         kind, _, us = text.partition(":")
         # The world resolves `auto` before it writes the spec.
+        if kind == "barrier":
+            # Its countdown needs an atomic decrement in shared memory, which Python lacks.
+            raise Refused(
+                f"the world runs `--wake {text}`, which only the built-in agents speak; "
+                "start the world with --wake block, yield:20000 or spin (a world that starts "
+                "its agents with --agent-command never chooses the barrier itself)"
+            )
         if kind not in ("block", "spin", "yield", "hybrid"):
             raise Refused(f"the spec's wake policy `{text}` is not one this kit knows")
         self.kind = kind

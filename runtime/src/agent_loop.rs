@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
-use ipc::{AgentPorts, Command, Header, Kind, TransportError, Wake};
+use ipc::{AgentPorts, Command, Header, Kind, TickBarrier, TransportError, Wake};
 
 use agents::Agent;
 
@@ -65,11 +65,14 @@ fn world_alive(pid: u32, is_parent: bool) -> bool {
     true
 }
 
-/// Announces the agent and runs until Stop, the world's death or a signal.
+/// Announces the agent and runs until Stop, the world's death or a signal. `barrier` is the
+/// run's barrier page when the policy is [`Wake::Barrier`] (then the agent waits on it, never
+/// on its wake event, and counts its answers down on it).
 pub fn run(
     ports: &AgentPorts,
     agent: &mut Agent,
     cfg: &LoopConfig,
+    barrier: Option<&TickBarrier>,
     stop: &AtomicBool,
 ) -> Result<(Exit, LoopStats), TransportError> {
     let header = Header {
@@ -91,7 +94,11 @@ pub fn run(
     let mut stats = LoopStats::default();
     let mut last_tick: Option<u64> = None;
     let mut last_check = Instant::now();
+    let mut last_answer = Instant::now();
     loop {
+        // Read before looking for a sample: a wake-up in between moves it, so the wait below
+        // returns at once instead of sleeping through the tick.
+        let tick_word = barrier.map(TickBarrier::tick_word);
         // Work through every waiting sample in order (a stopped agent has a backlog).
         let mut exit = None;
         while let Some(outcome) = ports.receive(|s| {
@@ -117,6 +124,10 @@ pub fn run(
                     last_tick = Some(cmd.header.tick);
                     cmd.header.sent_ns = monotonic_ns();
                     ports.send_then_wake(&cmd, next)?;
+                    if let Some(b) = barrier {
+                        b.answered();
+                        last_answer = Instant::now();
+                    }
                     stats.ticks += 1;
                 }
                 Ok(None) => exit = Some(Exit::Stopped),
@@ -143,9 +154,25 @@ pub fn run(
         // a sample that arrived in between is seen here, so no tick is missed. Until the first
         // sample every agent blocks: a thousand agents polling while the world still spawns
         // the rest starved it (measured: 1,024 agents joined in 5.2 s instead of 2.7 s).
+        if let (Some(b), Some(seen)) = (barrier, tick_word) {
+            if !ports.has_sample() {
+                // Poll the page only once the run ticks, and for the budget since the last
+                // answer (an agent whose world is slow sleeps, it does not poll every wait).
+                let poll = match last_tick {
+                    Some(_) => cfg.wake.poll_budget().unwrap_or_default().saturating_sub(last_answer.elapsed()),
+                    None => Duration::ZERO,
+                };
+                b.wait_tick(seen, cfg.liveness_every, poll);
+            }
+            continue;
+        }
         let wake = if last_tick.is_none() { Wake::Block } else { cfg.wake };
         match wake {
             Wake::Spin => std::hint::spin_loop(),
+            // Without its page an agent cannot wait on it; it blocks on its wake event, which
+            // a barrier world never sends, so it would only see each tick at its liveness
+            // check (the caller refuses that case before it gets here).
+            Wake::Barrier(_) => ports.wait(cfg.liveness_every)?,
             Wake::Block | Wake::Auto => {
                 ports.drain_wakeups();
                 if !ports.has_sample() {

@@ -117,8 +117,29 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         Err(e) => return Err(e.into()),
     };
     let mut agent = Agent::new(&scenario, id, start);
-    // `--wake auto` (the default) follows the policy the world resolved for the whole run.
-    let wake = if args.wake == Wake::Auto { spec.wake } else { args.wake };
+    // `--wake auto` (the default) follows the policy the world resolved for the whole run; the
+    // barrier is the world's to choose (it wakes nobody else), so it overrides the agent's own.
+    let wake = match (args.wake, spec.wake) {
+        (_, Wake::Barrier(_)) | (Wake::Auto, _) => spec.wake,
+        (Wake::Barrier(_), w) => {
+            return Err(bad_input(format!(
+                "--wake barrier: the world of run `{}` runs `{w}`; only the world chooses the barrier (swarm world --wake barrier)",
+                args.run
+            )));
+        }
+        (own, _) => own,
+    };
+    if args.wake != Wake::Auto && args.wake != wake {
+        tracing::warn!(
+            "agent {id}: --wake {}: the world of run `{}` runs `barrier`; following it",
+            args.wake,
+            args.run
+        );
+    }
+    let barrier = match wake {
+        Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?),
+        _ => None,
+    };
     let cfg = LoopConfig {
         run_token: spec.run_token,
         protocol: spec.protocol,
@@ -128,7 +149,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         wake,
         liveness_every: Duration::from_millis(100),
     };
-    let (exit, _stats) = run_loop(&ports, &mut agent, &cfg, stop)?;
+    let (exit, _stats) = run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?;
     match exit {
         Exit::Stopped => Ok(ExitCode::SUCCESS),
         Exit::WorldGone => {

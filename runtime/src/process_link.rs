@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::ports::{EVENT_REFUSED, mrv_of};
 use ipc::{
-    Command, CommandExpectation, DropReason, Kind, SensorSample, Wake, WorldPorts, drop_detail, validate_command,
-    validate_hello,
+    Command, CommandExpectation, DropReason, Kind, SensorSample, TickBarrier, Wake, WorldPorts, drop_detail,
+    validate_command, validate_hello,
 };
 
 use crate::profile::Profile;
@@ -177,6 +177,8 @@ pub struct ProcessLink<'a> {
     last_tend: Instant,
     answered_now: usize,
     last_progress: Instant,
+    /// The run's barrier page under [`Wake::Barrier`].
+    barrier: Option<&'a TickBarrier>,
 }
 
 /// How often the run spec is offered to late joiners during the run.
@@ -204,7 +206,15 @@ impl<'a> ProcessLink<'a> {
             last_tend: Instant::now(),
             answered_now: 0,
             last_progress: Instant::now(),
+            barrier: None,
         }
+    }
+
+    /// Wakes the agents through `barrier` (the run's page, created before the spec went out);
+    /// the policy must be [`Wake::Barrier`].
+    pub fn with_barrier(mut self, barrier: Option<&'a TickBarrier>) -> Self {
+        self.barrier = barrier;
+        self
     }
 
     /// The process figures of agent `id`.
@@ -521,8 +531,14 @@ impl<'a> ProcessLink<'a> {
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
-        let wake_after =
-            if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() { ipc::WORLD_ID } else { ipc::NO_WAKE };
+        if let Some(b) = self.barrier {
+            b.expect(u32::try_from(to.len()).unwrap_or(u32::MAX));
+        }
+        let wake_after = if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() && self.barrier.is_none() {
+            ipc::WORLD_ID
+        } else {
+            ipc::NO_WAKE
+        };
         for &id in to {
             let s = self.stamped(samples[id as usize], id, tick, wake_after);
             if let Some(p) = self.profile.as_mut() {
@@ -549,7 +565,9 @@ impl<'a> ProcessLink<'a> {
         }
         // Only now, with every sample in place, wake them (measured faster than waking each as
         // its sample goes out).
-        if self.agents_may_block() {
+        if let Some(b) = self.barrier {
+            b.wake_all();
+        } else if self.agents_may_block() {
             for &id in to {
                 self.ports.wake(id)?;
             }
@@ -575,6 +593,10 @@ impl<'a> ProcessLink<'a> {
     /// agents are not (the stall timer wakes one that blocked), except in real time with ticks
     /// longer than their poll budget: then they have all blocked by the next tick.
     fn agents_may_block(&self) -> bool {
+        if self.barrier.is_some() {
+            // The release wakes them all.
+            return false;
+        }
         if !self.cfg.wake.polls() {
             return true;
         }
@@ -592,6 +614,9 @@ impl<'a> ProcessLink<'a> {
                 let _ = self.ports.send_sensors(id, &s);
             }
         }
+        if let Some(b) = self.barrier {
+            b.wake_all();
+        }
     }
 
     /// No answer for [`STALL`]: wake every agent still waiting (it may have blocked).
@@ -599,9 +624,13 @@ impl<'a> ProcessLink<'a> {
         if self.last_progress.elapsed() < STALL {
             return Ok(());
         }
-        for id in 0..self.cfg.mrvs {
-            if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
-                self.ports.wake(id)?;
+        if let Some(b) = self.barrier {
+            b.wake_all();
+        } else {
+            for id in 0..self.cfg.mrvs {
+                if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
+                    self.ports.wake(id)?;
+                }
             }
         }
         self.last_progress = Instant::now();
@@ -649,6 +678,34 @@ impl<'a> ProcessLink<'a> {
         Failure { id, kind, detected_by: by, latency: since.elapsed() }
     }
 
+    /// The next wait's length under an event policy: a slice once the poll budget is spent;
+    /// before, zero, after a look at every waiting agent when nobody notifies.
+    fn polling_budget(
+        &mut self,
+        deadline: Instant,
+        to: &[u32],
+        tick: u64,
+        commands: &mut [Command],
+    ) -> Result<Duration, LinkError> {
+        let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
+        if !polling_phase {
+            return Ok(SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))));
+        }
+        if self.cfg.wake.polls() {
+            // Nobody notifies: look at every waiting agent, then let them have the core.
+            for &id in to {
+                if self.agents[id as usize].waiting() {
+                    self.drain(id, tick, commands)?;
+                }
+            }
+            if matches!(self.cfg.wake, Wake::Yield(_)) {
+                std::thread::yield_now();
+            }
+        }
+        // Hybrid's spin phase and the polling policies: look at the events without blocking.
+        Ok(Duration::ZERO)
+    }
+
     /// Waits for the answers of tick `tick` (lockstep).
     fn gather(
         &mut self,
@@ -660,26 +717,35 @@ impl<'a> ProcessLink<'a> {
         let deadline = self.tick_started + self.cfg.deadline;
         let mut remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
         let mut last_probe = Instant::now();
+        // The countdown reached zero with an answer still missing (a late answer of an earlier
+        // tick counted down): from then on this tick waits in short sleeps, not on the page.
+        let mut hinted = false;
         while remaining > 0 {
-            let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
-            let budget = if !polling_phase {
-                SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100)))
-            } else {
-                if self.cfg.wake.polls() {
-                    // Nobody notifies: look at every waiting agent, then let them have the core.
-                    for &id in to {
-                        if self.agents[id as usize].waiting() {
-                            self.drain(id, tick, commands)?;
-                        }
-                    }
-                    if matches!(self.cfg.wake, Wake::Yield(_)) {
-                        std::thread::yield_now();
+            let budget = if let Some(b) = self.barrier {
+                let left = deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100));
+                let all = if hinted {
+                    std::thread::sleep(Duration::from_millis(1).min(left));
+                    false
+                } else {
+                    let poll =
+                        self.cfg.wake.poll_budget().unwrap_or_default().saturating_sub(self.tick_started.elapsed());
+                    b.wait_answers(SLICE.min(left), poll)
+                };
+                hinted |= all;
+                // The countdown is only a hint: collect from every agent still waiting, and
+                // treat a slice that ended without it as a quiet one (deaths, probes, deadline).
+                for &id in to {
+                    if self.agents[id as usize].waiting() {
+                        self.drain(id, tick, commands)?;
                     }
                 }
-                // Hybrid's spin phase and the polling policies: look at the events without blocking.
-                Duration::ZERO
+                // Refusals still come on the world's event (a duplicate agent says so there).
+                self.wait_once(Duration::ZERO, tick, commands)?;
+                if all { Duration::ZERO } else { SLICE }
+            } else {
+                self.polling_budget(deadline, to, tick, commands)?
             };
-            let woke = self.wait_once(budget, tick, commands)?;
+            let woke = if self.barrier.is_some() { budget.is_zero() } else { self.wait_once(budget, tick, commands)? };
             if !woke {
                 self.unstall()?;
             }

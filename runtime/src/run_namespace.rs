@@ -25,10 +25,16 @@ pub fn claim_namespace(run_id: &str) -> Result<Namespace> {
     // The lock first: a `swarm clean` of this id finishes before we look, and none starts
     // until this process ends.
     ns.hold()?;
-    if !ns.files_but_lock().is_empty() {
+    if !ns.claim_world()? {
+        return Err(bad_input(format!(
+            "--run {run_id}: a run with this id is live (another world holds {}); choose another id or stop it",
+            ns.world_lock_path().display()
+        )));
+    }
+    if !ns.leftovers().is_empty() {
         let alive = ns.live_node_names();
         if alive.is_empty() {
-            let n = ns.remove_files_but_lock();
+            let n = ns.remove_leftovers();
             tracing::info!("removed {n} files left by a dead run `{run_id}`");
         } else if alive.iter().all(|name| name.starts_with(ipc::AGENT_NODE_PREFIX)) {
             let dead = ns.cleanup_dead_nodes();

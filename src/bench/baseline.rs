@@ -1,7 +1,9 @@
 //! Baselines for `swarm bench`: the world's fan-out without the framework (no scenario, no
 //! agent, no validation), with the same message sizes (a `SensorSample` down, a `Command` up),
-//! over bare iceoryx2 (pub-sub + events, as the framework uses it) and over Unix domain
-//! sockets. A peer is this executable run as `swarm bench-peer`.
+//! over bare iceoryx2 (pub-sub + events, as the framework uses it; or pub-sub + the barrier
+//! page, `Wait::Barrier`), over Unix domain sockets, and the bound of a barrier: a futex fan-out
+//! without payload (peers that only wait on the page and count down). A peer is this executable
+//! run as `swarm bench-peer`.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -23,7 +25,8 @@ pub const DOWN: usize = std::mem::size_of::<::ipc::SensorSample>();
 pub const UP: usize = std::mem::size_of::<::ipc::Command>();
 type Svc = iceoryx2::service::ipc::Service;
 
-/// How a baseline waits: [`Wake::Spin`] busy-polls, anything else blocks on the event.
+/// How a baseline waits: [`Wake::Spin`] busy-polls, [`Wake::Barrier`] waits on the barrier
+/// page, anything else blocks on the event.
 pub use ::ipc::Wake as Wait;
 
 /// Result of a fan-out: per-tick wall time (ns).
@@ -104,7 +107,16 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             .create()
             .map_err(|e| anyhow!("{e:?}"))?;
         let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-        let mode = if wait == Wait::Spin { Wait::Spin } else { Wait::Block }.to_string();
+        let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns)?) } else { None };
+        let events = wait != Wait::Spin && barrier.is_none();
+        // The barrier's poll budget as a run of n agents would have it.
+        let wait = wait.resolve(n + 1, ::ipc::wake::cores());
+        let poll = if wait.is_barrier() { wait.poll_budget().unwrap_or_default() } else { Duration::ZERO };
+        let mode = match wait {
+            Wait::Spin | Wait::Barrier(_) => wait,
+            _ => Wait::Block,
+        }
+        .to_string();
         let peers = Peers(
             (0..n)
                 .map(|i| {
@@ -140,6 +152,9 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
         let t0 = Instant::now();
         for _ in 0..ticks {
             let t = Instant::now();
+            if let Some(b) = &barrier {
+                b.expect(n as u32);
+            }
             for i in 0..n {
                 down[i]
                     .loan_uninit()
@@ -147,14 +162,19 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
                     .write_payload(payload)
                     .send()
                     .map_err(|e| anyhow!("{e:?}"))?;
-                if wait != Wait::Spin {
+                if events {
                     wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
                 }
+            }
+            if let Some(b) = &barrier {
+                b.wake_all();
             }
             let mut left = n;
             let mut got = vec![false; n];
             while left > 0 {
-                if wait != Wait::Spin {
+                if let Some(b) = &barrier {
+                    b.wait_answers(Duration::from_millis(5), poll);
+                } else if events {
                     let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
                 }
                 for i in 0..n {
@@ -171,6 +191,9 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
         for i in 0..n {
             let _ = down[i].loan_uninit().map(|s| s.write_payload(stop).send());
             let _ = wake[i].notify();
+        }
+        if let Some(b) = &barrier {
+            b.wake_all();
         }
         drop(peers);
         Ok(FanOut { ticks, wall_s, tick_ns: hist })
@@ -215,10 +238,15 @@ pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
     let me: Listener<Svc> = w.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
     let up = u.publisher_builder().create().map_err(|e| anyhow!("{e:?}"))?;
     let world: Notifier<Svc> = ww.notifier_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+    let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::open(&ns)?) } else { None };
+    let events = wait != Wait::Spin && barrier.is_none();
+    let poll = if wait.is_barrier() { wait.poll_budget().unwrap_or_default() } else { Duration::ZERO };
+    let mut last = Instant::now();
     let reply = [3u8; UP];
     up.loan_uninit().map_err(|e| anyhow!("{e:?}"))?.write_payload(reply).send().map_err(|e| anyhow!("{e:?}"))?;
     world.notify().map_err(|e| anyhow!("{e:?}"))?;
     loop {
+        let seen = barrier.as_ref().map(::ipc::TickBarrier::tick_word);
         match down.receive().map_err(|e| anyhow!("{e:?}"))? {
             Some(s) => {
                 if s[0] == 0xFF {
@@ -230,18 +258,88 @@ pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
                     .write_payload(reply)
                     .send()
                     .map_err(|e| anyhow!("{e:?}"))?;
-                if wait != Wait::Spin {
+                if let Some(b) = &barrier {
+                    b.answered();
+                    last = Instant::now();
+                } else if events {
                     world.notify().map_err(|e| anyhow!("{e:?}"))?;
                 }
             }
             None => {
-                if wait != Wait::Spin {
+                if let (Some(b), Some(seen)) = (&barrier, seen) {
+                    b.wait_tick(seen, Duration::from_millis(100), poll.saturating_sub(last.elapsed()));
+                } else if events {
                     let _ = ::ipc::wait::wait_on(&me, Duration::from_millis(100), |_| {});
                 } else {
                     std::hint::spin_loop();
                 }
             }
         }
+    }
+}
+
+/// The bound of a barrier: `n` peers that only wait on the barrier page and count down, no
+/// payload (one `FUTEX_WAKE` per tick, the last answer wakes this process).
+pub fn futex_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
+    let run = format!("f{}", std::process::id() % 100_000_000);
+    let ns = Namespace::new(RunNames::new(&run)?)?;
+    let result = (|| -> Result<FanOut> {
+        let b = ::ipc::TickBarrier::create(&ns)?;
+        // Each peer counts down once when it is ready.
+        b.expect(n as u32);
+        let peers = Peers(
+            (0..n)
+                .map(|i| {
+                    spawn_peer(&[
+                        "--transport".into(),
+                        "futex".into(),
+                        "--run".into(),
+                        run.clone(),
+                        "--id".into(),
+                        i.to_string(),
+                    ])
+                })
+                .collect::<Result<_>>()?,
+        );
+        let start = Instant::now();
+        while !b.wait_answers(Duration::from_millis(50), Duration::ZERO) {
+            if start.elapsed() > Duration::from_secs(120) {
+                return Err(anyhow!("bench peers did not start ({} of {n} not ready)", b.pending()));
+            }
+        }
+        let mut hist = histogram();
+        let t0 = Instant::now();
+        for _ in 0..ticks {
+            let t = Instant::now();
+            b.expect(n as u32);
+            b.wake_all();
+            while !b.wait_answers(Duration::from_secs(5), Duration::ZERO) {
+                if t.elapsed() > Duration::from_secs(60) {
+                    return Err(anyhow!("futex fan-out: {} of {n} peers did not answer", b.pending()));
+                }
+            }
+            let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
+        }
+        let wall_s = t0.elapsed().as_secs_f64();
+        drop(peers);
+        Ok(FanOut { ticks, wall_s, tick_ns: hist })
+    })();
+    ns.remove_files();
+    result
+}
+
+/// The futex peer: waits for the tick word to move, counts down, until killed.
+pub fn futex_peer(run: &str) -> Result<()> {
+    let ns = Namespace::new(RunNames::new(run)?)?;
+    let b = ::ipc::TickBarrier::open(&ns)?;
+    let mut seen = b.tick_word();
+    b.answered();
+    loop {
+        while b.tick_word() == seen {
+            b.wait_tick(seen, Duration::from_millis(100), Duration::ZERO);
+        }
+        seen = b.tick_word();
+        b.answered();
     }
 }
 

@@ -25,7 +25,8 @@ pub fn peer(a: &BenchPeerArgs) -> Result<ExitCode> {
     match a.transport.as_str() {
         "iox" => crate::bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
         "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
-        other => return Err(bad_input(format!("--transport {other}: expected iox or uds"))),
+        "futex" => crate::bench::baseline::futex_peer(&a.run)?,
+        other => return Err(bad_input(format!("--transport {other}: expected iox, uds or futex"))),
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,336 @@
+//! [`TickBarrier`]: one wake-up for a whole lockstep tick (`--wake barrier`).
+//!
+//! iceoryx2 0.10's event notifier sends one datagram per listener, so waking N agents costs N
+//! `sendto`s in the world and N `recvfrom`s in the agents, and the answers as many again. Here
+//! the world publishes every sample (iceoryx2 samples, as with every policy), then bumps one
+//! futex word in a page of the run's shared memory and wakes every waiting agent with one
+//! `FUTEX_WAKE`; each agent, after publishing its command, counts a shared countdown down, and
+//! the one that takes it to zero wakes the world with a second futex word.
+//!
+//! Both sides first poll their word for a budget (yielding the core between looks, as the
+//! `yield` policy polls its subscribers, but one word instead of N services), then sleep on the
+//! futex; a wake-up system call is made only for a side that sleeps (`sleepers`, `world_asleep`),
+//! so a tick where everyone is still polling costs no system call at all.
+//!
+//! The countdown is a wake-up hint, never the truth: the world still collects the commands from
+//! their iceoryx2 services and detects a dead or frozen agent at its deadline as before. An
+//! agent that answers late (it was stopped, or it answered a blank sample) can at most wake the
+//! world early; the world then finds an answer missing and waits again.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+use crate::error::TransportError;
+use crate::namespace::{Namespace, SHM_DIR};
+
+/// The shared page: three words, each on its own cache line so that the agents' countdown does
+/// not bounce the line the world's wake word sits on.
+#[repr(C, align(64))]
+struct Words {
+    /// Bumped once per tick after every sample is out; agents wait on it.
+    tick: AtomicU32,
+    _pad0: [u8; 60],
+    /// Answers still expected this tick.
+    pending: AtomicU32,
+    _pad1: [u8; 60],
+    /// Bumped by the agent whose answer takes `pending` to zero; the world waits on it.
+    world: AtomicU32,
+    _pad2: [u8; 60],
+    /// Agents asleep on `tick` (or about to be): the world wakes them only when not zero.
+    sleepers: AtomicU32,
+    _pad3: [u8; 60],
+    /// 1 while the world sleeps (or is about to) on `world`.
+    world_asleep: AtomicU32,
+    _pad4: [u8; 60],
+}
+
+const LEN: usize = std::mem::size_of::<Words>();
+
+/// One run's barrier page, mapped shared. The world creates it, the agents open it.
+pub struct TickBarrier {
+    words: std::ptr::NonNull<Words>,
+    path: PathBuf,
+}
+
+// SAFETY: the mapping is only ever accessed through atomics.
+unsafe impl Send for TickBarrier {}
+// SAFETY: as above.
+unsafe impl Sync for TickBarrier {}
+
+impl std::fmt::Debug for TickBarrier {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TickBarrier").field("path", &self.path).finish()
+    }
+}
+
+/// `/dev/shm/<prefix>barrier`: the run's barrier page (one of the run's files, so `swarm clean`
+/// and the world's end remove it with the rest).
+pub fn barrier_path(ns: &Namespace) -> PathBuf {
+    Path::new(SHM_DIR).join(format!("{}barrier", ns.names().prefix()))
+}
+
+impl TickBarrier {
+    /// The world's: creates (or resets) the run's barrier page.
+    pub fn create(ns: &Namespace) -> Result<Self, TransportError> {
+        let path = barrier_path(ns);
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .map_err(|e| barrier_error(&path, "creating", &e))?;
+        file.set_len(LEN as u64).map_err(|e| barrier_error(&path, "sizing", &e))?;
+        Self::map(file, path)
+    }
+
+    /// An agent's: opens the page its world created (before the spec went out).
+    pub fn open(ns: &Namespace) -> Result<Self, TransportError> {
+        let path = barrier_path(ns);
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(|e| barrier_error(&path, "opening", &e))?;
+        let len = file.metadata().map_err(|e| barrier_error(&path, "reading", &e))?.len();
+        if len < LEN as u64 {
+            return Err(TransportError::Barrier {
+                path,
+                cause: format!("{len} bytes, expected {LEN} (not a barrier page of this build)"),
+            });
+        }
+        Self::map(file, path)
+    }
+
+    fn map(file: std::fs::File, path: PathBuf) -> Result<Self, TransportError> {
+        use std::os::fd::AsRawFd;
+        // SAFETY: a fresh shared mapping of a file at least LEN bytes long; the pointer is
+        // checked, page-aligned (so aligned for Words) and unmapped only in Drop. The file may
+        // be closed once mapped.
+        let p = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                LEN,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
+        };
+        if p == libc::MAP_FAILED {
+            return Err(barrier_error(&path, "mapping", &std::io::Error::last_os_error()));
+        }
+        let words = std::ptr::NonNull::new(p.cast::<Words>()).expect("mmap never returns null on success");
+        Ok(Self { words, path })
+    }
+
+    fn words(&self) -> &Words {
+        // SAFETY: mapped for the life of self; every field is an atomic (or padding).
+        unsafe { self.words.as_ref() }
+    }
+
+    /// The tick word now: an agent reads it *before* it looks for a sample, and waits only while
+    /// it is unchanged, so a sample published in between is never slept through.
+    pub fn tick_word(&self) -> u32 {
+        self.words().tick.load(Ordering::Acquire)
+    }
+
+    /// World, before the tick's first sample goes out: `expected` answers are awaited. Set
+    /// before, not after, the samples: an agent still awake from the last tick may see its
+    /// sample at once and answer before the world has woken anyone.
+    pub fn expect(&self, expected: u32) {
+        self.words().pending.store(expected, Ordering::SeqCst);
+    }
+
+    /// World, after the tick's last sample: wakes every agent waiting on the tick word with one
+    /// system call (also after Stop went out, and for a stalled tick).
+    pub fn wake_all(&self) {
+        let w = self.words();
+        w.tick.fetch_add(1, Ordering::SeqCst);
+        // An agent counts itself a sleeper before its futex wait reads the tick word: either it
+        // sees the new word and does not sleep, or this load sees it and wakes it.
+        if w.sleepers.load(Ordering::SeqCst) > 0 {
+            futex_wake(&w.tick, i32::MAX);
+        }
+    }
+
+    /// World: waits until the countdown reaches zero or `timeout` passes, polling for `poll`
+    /// first; true if it reached zero.
+    pub fn wait_answers(&self, timeout: Duration, poll: Duration) -> bool {
+        let w = self.words();
+        let start = std::time::Instant::now();
+        while start.elapsed() < poll.min(timeout) {
+            if w.pending.load(Ordering::SeqCst) == 0 {
+                return true;
+            }
+            std::thread::yield_now();
+        }
+        loop {
+            let seen = w.world.load(Ordering::SeqCst);
+            w.world_asleep.store(1, Ordering::SeqCst);
+            if w.pending.load(Ordering::SeqCst) == 0 {
+                w.world_asleep.store(0, Ordering::SeqCst);
+                return true;
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                w.world_asleep.store(0, Ordering::SeqCst);
+                return false;
+            }
+            futex_wait(&w.world, seen, left);
+            w.world_asleep.store(0, Ordering::SeqCst);
+        }
+    }
+
+    /// Agent: waits while the tick word is still `seen`, polling for `poll` first, then asleep
+    /// at most `timeout` (spurious returns are fine: the caller looks for its sample and waits
+    /// again).
+    pub fn wait_tick(&self, seen: u32, timeout: Duration, poll: Duration) {
+        let w = self.words();
+        let start = std::time::Instant::now();
+        while start.elapsed() < poll {
+            if w.tick.load(Ordering::Acquire) != seen {
+                return;
+            }
+            std::thread::yield_now();
+        }
+        w.sleepers.fetch_add(1, Ordering::SeqCst);
+        futex_wait(&w.tick, seen, timeout);
+        w.sleepers.fetch_sub(1, Ordering::SeqCst);
+    }
+
+    /// Agent: its answer is published. The answer that takes the countdown to zero wakes the
+    /// world (if it sleeps); a late one finding it at zero leaves it there (no wrap-around).
+    pub fn answered(&self) {
+        let w = self.words();
+        let before = w.pending.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |p| p.checked_sub(1));
+        if before == Ok(1) {
+            w.world.fetch_add(1, Ordering::SeqCst);
+            if w.world_asleep.load(Ordering::SeqCst) == 1 {
+                futex_wake(&w.world, 1);
+            }
+        }
+    }
+
+    /// Answers still expected this tick.
+    pub fn pending(&self) -> u32 {
+        self.words().pending.load(Ordering::SeqCst)
+    }
+}
+
+impl Drop for TickBarrier {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `map`, unmapped once.
+        unsafe {
+            libc::munmap(self.words.as_ptr().cast(), LEN);
+        }
+    }
+}
+
+fn barrier_error(path: &Path, what: &str, e: &std::io::Error) -> TransportError {
+    TransportError::Barrier { path: path.to_path_buf(), cause: format!("{what}: {e}") }
+}
+
+/// `FUTEX_WAIT` on a shared word (not `_PRIVATE`: the waiters are other processes), returning
+/// on a wake, a signal, a changed word or the timeout alike.
+fn futex_wait(word: &AtomicU32, seen: u32, timeout: Duration) {
+    let ts = libc::timespec {
+        tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: the word lives in a mapping valid for the call; FUTEX_WAIT only reads it.
+    unsafe {
+        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAIT, seen, &raw const ts);
+    }
+}
+
+/// `FUTEX_WAKE` of up to `n` waiters on a shared word.
+fn futex_wake(word: &AtomicU32, n: i32) {
+    // SAFETY: as above; FUTEX_WAKE does not touch the word.
+    unsafe {
+        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::names::RunNames;
+
+    fn ns() -> Namespace {
+        Namespace::new(RunNames::new(&format!("b{}", crate::namespace::fresh_run_id())).expect("id")).expect("ns")
+    }
+
+    #[test]
+    fn the_last_answer_wakes_the_world_and_late_answers_do_not_wrap() {
+        let ns = ns();
+        let world = TickBarrier::create(&ns).expect("create");
+        let agents: Vec<TickBarrier> = (0..4).map(|_| TickBarrier::open(&ns).expect("open")).collect();
+        let seen = agents[0].tick_word();
+        world.expect(4);
+        world.wake_all();
+        assert_ne!(agents[0].tick_word(), seen, "the wake bumps the tick word");
+        // A wait on a word already moved returns at once.
+        let t = std::time::Instant::now();
+        agents[1].wait_tick(seen, Duration::from_secs(5), Duration::ZERO);
+        assert!(t.elapsed() < Duration::from_secs(4));
+        assert!(!world.wait_answers(Duration::from_millis(1), Duration::ZERO), "nobody answered yet");
+        let answering = std::thread::spawn(move || {
+            for a in &agents {
+                std::thread::sleep(Duration::from_millis(5));
+                a.answered();
+            }
+            agents
+        });
+        assert!(world.wait_answers(Duration::from_secs(30), Duration::ZERO), "the fourth answer wakes the world");
+        let agents = answering.join().expect("agents");
+        assert_eq!(world.pending(), 0);
+        agents[0].answered();
+        assert_eq!(world.pending(), 0, "a late answer leaves the countdown at zero");
+        ns.remove_files();
+    }
+
+    #[test]
+    fn an_agent_waiting_for_its_tick_is_woken() {
+        let ns = ns();
+        let world = TickBarrier::create(&ns).expect("create");
+        let agent = TickBarrier::open(&ns).expect("open");
+        let seen = agent.tick_word();
+        let waiter = std::thread::spawn(move || {
+            let t = std::time::Instant::now();
+            while agent.tick_word() == seen && t.elapsed() < Duration::from_secs(30) {
+                agent.wait_tick(seen, Duration::from_secs(30), Duration::ZERO);
+            }
+            agent.tick_word() != seen
+        });
+        std::thread::sleep(Duration::from_millis(20));
+        world.expect(1);
+        world.wake_all();
+        assert!(waiter.join().expect("waiter"), "the wake reached the waiting agent");
+        ns.remove_files();
+    }
+
+    #[test]
+    fn a_wait_without_a_wake_sleeps_its_timeout() {
+        let ns = ns();
+        let world = TickBarrier::create(&ns).expect("create");
+        let t = std::time::Instant::now();
+        world.wait_tick(world.tick_word(), Duration::from_millis(200), Duration::ZERO);
+        assert!(t.elapsed() >= Duration::from_millis(150), "returned after {:?}", t.elapsed());
+        world.expect(1);
+        let t = std::time::Instant::now();
+        assert!(!world.wait_answers(Duration::from_millis(200), Duration::ZERO));
+        assert!(t.elapsed() >= Duration::from_millis(150), "returned after {:?}", t.elapsed());
+        ns.remove_files();
+    }
+
+    #[test]
+    fn a_page_of_another_size_is_refused_with_its_path() {
+        let ns = ns();
+        std::fs::write(barrier_path(&ns), b"short").expect("write");
+        let e = TickBarrier::open(&ns).expect_err("refused").to_string();
+        assert!(e.contains("barrier") && e.contains("expected 320"), "{e}");
+        ns.remove_files();
+    }
+}
