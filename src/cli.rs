@@ -104,7 +104,7 @@ pub struct AgentsArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct BenchPeerArgs {
-    /// `iox`, `uds` or `futex`.
+    /// `iox`, `uds`, `futex` or `hog`.
     #[arg(long)]
     pub transport: String,
     #[arg(long, default_value = "")]

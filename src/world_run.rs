@@ -129,7 +129,9 @@ pub fn run_world(
         }
     }
     let barrier = if wake.is_barrier() {
-        Some(ipc::TickBarrier::create(&ns).context("creating the run's barrier page")?)
+        // Spin while every process has a core of its own, as `auto` would without the barrier.
+        let poll = if local <= ipc::wake::cores() { ipc::barrier::Poll::Spin } else { ipc::barrier::Poll::Yield };
+        Some(ipc::TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
     } else {
         None
     };

@@ -43,6 +43,61 @@ struct Words {
     /// 1 while the world sleeps (or is about to) on `world`.
     world_asleep: AtomicU32,
     _pad4: [u8; 60],
+    /// How both sides poll before they sleep ([`Poll`] as a word), set by the world.
+    poll: AtomicU32,
+    _pad5: [u8; 60],
+}
+
+/// How a side polls its word before it sleeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Poll {
+    /// `sched_yield` between looks.
+    Yield,
+    /// Spin between looks (every process of the run has a core of its own).
+    Spin,
+    // A spinning side sleeps at once when a look came back late: another process held the core
+    // a whole time slice (a CPU hog), where spinning loses the core for milliseconds every look
+    // while a sleeper woken by the futex runs at once.
+}
+
+/// A spin that lost the core this long means that something else ran a whole time slice.
+pub const YIELD_CONTENDED: Duration = Duration::from_micros(500);
+
+/// After a late yield this process sleeps at once for this long before it tries yielding again
+/// (one late yield per look would cost a whole time slice every tick).
+pub const CONTENDED_FOR: Duration = Duration::from_secs(1);
+
+/// Polls `ready` for up to `budget`, as `mode` says; true if it became ready. `contended` is
+/// when a yield last came back late (see [`CONTENDED_FOR`]).
+fn poll_until(
+    mode: Poll,
+    budget: Duration,
+    contended: &std::cell::Cell<Option<std::time::Instant>>,
+    ready: impl Fn() -> bool,
+) -> bool {
+    if budget.is_zero() || contended.get().is_some_and(|t| t.elapsed() < CONTENDED_FOR) {
+        return ready();
+    }
+    let start = std::time::Instant::now();
+    while start.elapsed() < budget {
+        if ready() {
+            return true;
+        }
+        let t = std::time::Instant::now();
+        match mode {
+            Poll::Spin => std::hint::spin_loop(),
+            Poll::Yield => std::thread::yield_now(),
+        }
+        // A spinner that lost its core for this long was preempted by another process (a CPU
+        // hog): sleep, where the futex wake-up gets the core back at once. Not for yielding:
+        // with more processes than cores a yield often comes back late only because the run's
+        // own processes had the core, and sleeping then made N = 40 three times slower.
+        if mode == Poll::Spin && t.elapsed() > YIELD_CONTENDED {
+            contended.set(Some(std::time::Instant::now()));
+            return ready();
+        }
+    }
+    ready()
 }
 
 const LEN: usize = std::mem::size_of::<Words>();
@@ -51,12 +106,13 @@ const LEN: usize = std::mem::size_of::<Words>();
 pub struct TickBarrier {
     words: std::ptr::NonNull<Words>,
     path: PathBuf,
+    /// When a yield of this process last came back late.
+    contended: std::cell::Cell<Option<std::time::Instant>>,
 }
 
-// SAFETY: the mapping is only ever accessed through atomics.
+// SAFETY: the mapping is only ever accessed through atomics, from whichever thread owns this
+// (not Sync: the contention note is this process's own, in a Cell).
 unsafe impl Send for TickBarrier {}
-// SAFETY: as above.
-unsafe impl Sync for TickBarrier {}
 
 impl std::fmt::Debug for TickBarrier {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -72,7 +128,7 @@ pub fn barrier_path(ns: &Namespace) -> PathBuf {
 
 impl TickBarrier {
     /// The world's: creates (or resets) the run's barrier page.
-    pub fn create(ns: &Namespace) -> Result<Self, TransportError> {
+    pub fn create(ns: &Namespace, poll: Poll) -> Result<Self, TransportError> {
         let path = barrier_path(ns);
         let file = std::fs::OpenOptions::new()
             .read(true)
@@ -82,7 +138,14 @@ impl TickBarrier {
             .open(&path)
             .map_err(|e| barrier_error(&path, "creating", &e))?;
         file.set_len(LEN as u64).map_err(|e| barrier_error(&path, "sizing", &e))?;
-        Self::map(file, path)
+        let page = Self::map(file, path)?;
+        page.words().poll.store(u32::from(poll == Poll::Spin), Ordering::SeqCst);
+        Ok(page)
+    }
+
+    /// How this run's processes poll (the world's choice, read from the page).
+    pub fn poll_mode(&self) -> Poll {
+        if self.words().poll.load(Ordering::Relaxed) == 1 { Poll::Spin } else { Poll::Yield }
     }
 
     /// An agent's: opens the page its world created (before the spec went out).
@@ -122,7 +185,7 @@ impl TickBarrier {
             return Err(barrier_error(&path, "mapping", &std::io::Error::last_os_error()));
         }
         let words = std::ptr::NonNull::new(p.cast::<Words>()).expect("mmap never returns null on success");
-        Ok(Self { words, path })
+        Ok(Self { words, path, contended: std::cell::Cell::new(None) })
     }
 
     fn words(&self) -> &Words {
@@ -160,11 +223,8 @@ impl TickBarrier {
     pub fn wait_answers(&self, timeout: Duration, poll: Duration) -> bool {
         let w = self.words();
         let start = std::time::Instant::now();
-        while start.elapsed() < poll.min(timeout) {
-            if w.pending.load(Ordering::SeqCst) == 0 {
-                return true;
-            }
-            std::thread::yield_now();
+        if poll_until(self.poll_mode(), poll.min(timeout), &self.contended, || w.pending.load(Ordering::SeqCst) == 0) {
+            return true;
         }
         loop {
             let seen = w.world.load(Ordering::SeqCst);
@@ -188,12 +248,8 @@ impl TickBarrier {
     /// again).
     pub fn wait_tick(&self, seen: u32, timeout: Duration, poll: Duration) {
         let w = self.words();
-        let start = std::time::Instant::now();
-        while start.elapsed() < poll {
-            if w.tick.load(Ordering::Acquire) != seen {
-                return;
-            }
-            std::thread::yield_now();
+        if poll_until(self.poll_mode(), poll, &self.contended, || w.tick.load(Ordering::Acquire) != seen) {
+            return;
         }
         w.sleepers.fetch_add(1, Ordering::SeqCst);
         futex_wait(&w.tick, seen, timeout);
@@ -265,7 +321,7 @@ mod tests {
     #[test]
     fn the_last_answer_wakes_the_world_and_late_answers_do_not_wrap() {
         let ns = ns();
-        let world = TickBarrier::create(&ns).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
         let agents: Vec<TickBarrier> = (0..4).map(|_| TickBarrier::open(&ns).expect("open")).collect();
         let seen = agents[0].tick_word();
         world.expect(4);
@@ -294,7 +350,7 @@ mod tests {
     #[test]
     fn an_agent_waiting_for_its_tick_is_woken() {
         let ns = ns();
-        let world = TickBarrier::create(&ns).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
         let agent = TickBarrier::open(&ns).expect("open");
         let seen = agent.tick_word();
         let waiter = std::thread::spawn(move || {
@@ -314,7 +370,7 @@ mod tests {
     #[test]
     fn a_wait_without_a_wake_sleeps_its_timeout() {
         let ns = ns();
-        let world = TickBarrier::create(&ns).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
         let t = std::time::Instant::now();
         world.wait_tick(world.tick_word(), Duration::from_millis(200), Duration::ZERO);
         assert!(t.elapsed() >= Duration::from_millis(150), "returned after {:?}", t.elapsed());
@@ -330,7 +386,7 @@ mod tests {
         let ns = ns();
         std::fs::write(barrier_path(&ns), b"short").expect("write");
         let e = TickBarrier::open(&ns).expect_err("refused").to_string();
-        assert!(e.contains("barrier") && e.contains("expected 320"), "{e}");
+        assert!(e.contains("barrier") && e.contains("expected 384"), "{e}");
         ns.remove_files();
     }
 }

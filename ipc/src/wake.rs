@@ -42,6 +42,12 @@ pub const YIELD_BUDGET: Duration = Duration::from_millis(20);
 /// against 33 ticks/s at N = 512 and 7 against 15 at N = 1,024.
 pub const YIELD_MAX_PROCESSES: usize = 300;
 
+/// The barrier polls its word before it sleeps up to this many processes. Polling one word is
+/// cheaper than polling a subscriber, so it pays further than `yield` does: in lockstep on the
+/// project's 2-vCPU VM, N = 512 ran 96 and 100 ticks/s polling against 68 and 97 sleeping at
+/// once, N = 1,024 25 and 25 against 32 and 32.
+pub const BARRIER_POLL_MAX_PROCESSES: usize = 600;
+
 /// This machine's cores (1 where it cannot be told).
 pub fn cores() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
@@ -62,7 +68,7 @@ impl Wake {
             Wake::Auto if processes <= cores => Wake::Spin,
             Wake::Auto if processes <= YIELD_MAX_PROCESSES => Wake::Yield(YIELD_BUDGET),
             Wake::Auto => Wake::Block,
-            Wake::Barrier(BARRIER_AUTO) if processes <= YIELD_MAX_PROCESSES => Wake::Barrier(YIELD_BUDGET),
+            Wake::Barrier(BARRIER_AUTO) if processes <= BARRIER_POLL_MAX_PROCESSES => Wake::Barrier(YIELD_BUDGET),
             Wake::Barrier(BARRIER_AUTO) => Wake::Barrier(Duration::ZERO),
             w => w,
         }
@@ -70,12 +76,13 @@ impl Wake {
 
     /// [`Wake::resolve`], where `barrier_ok` says that every agent of the run waits on the
     /// barrier page (the world starts them all with the built-in program) and the run is in
-    /// lockstep: then `auto` takes the barrier wherever the processes outnumber the cores
-    /// (measured on the project's 2-vCPU VM, docs/performance.md: at N = 10 to 1,024 it beat
-    /// `block` and `yield` in lockstep), with the poll budget `yield` would have.
+    /// lockstep: then `auto` takes the barrier (measured on the project's 2-vCPU VM,
+    /// docs/performance.md: from N = 1 to 1,024 it matched or beat the best of `block`, `yield`
+    /// and `spin` but at N = 512, where `yield` led; at N = 1 it is as fast as `spin` and gives
+    /// the core back after 20 ms without a tick).
     pub fn resolve_for(self, processes: usize, cores: usize, barrier_ok: bool) -> Wake {
         match self {
-            Wake::Auto if barrier_ok && processes > cores => Wake::Barrier(BARRIER_AUTO).resolve(processes, cores),
+            Wake::Auto if barrier_ok => Wake::Barrier(BARRIER_AUTO).resolve(processes, cores),
             w => w.resolve(processes, cores),
         }
     }
@@ -170,11 +177,16 @@ mod tests {
         assert_eq!(Wake::Block.resolve(2, 2), Wake::Block);
         assert_eq!(Wake::Auto.resolve(41, 2).resolve(2, 2), Wake::Yield(YIELD_BUDGET));
         assert_eq!(Wake::Barrier(BARRIER_AUTO).resolve(41, 2), Wake::Barrier(YIELD_BUDGET));
-        assert_eq!(Wake::Barrier(BARRIER_AUTO).resolve(YIELD_MAX_PROCESSES + 1, 2), Wake::Barrier(Duration::ZERO));
+        assert_eq!(Wake::Barrier(BARRIER_AUTO).resolve(BARRIER_POLL_MAX_PROCESSES, 2), Wake::Barrier(YIELD_BUDGET));
+        assert_eq!(
+            Wake::Barrier(BARRIER_AUTO).resolve(BARRIER_POLL_MAX_PROCESSES + 1, 2),
+            Wake::Barrier(Duration::ZERO)
+        );
         assert_eq!(Wake::Barrier(Duration::from_micros(7)).resolve(2_000, 2), Wake::Barrier(Duration::from_micros(7)));
         assert_eq!(Wake::Auto.resolve_for(41, 2, true), Wake::Barrier(YIELD_BUDGET));
         assert_eq!(Wake::Auto.resolve_for(1_025, 2, true), Wake::Barrier(Duration::ZERO));
-        assert_eq!(Wake::Auto.resolve_for(2, 2, true), Wake::Spin);
+        assert_eq!(Wake::Auto.resolve_for(2, 2, true), Wake::Barrier(YIELD_BUDGET));
+        assert_eq!(Wake::Auto.resolve_for(2, 2, false), Wake::Spin);
         assert_eq!(Wake::Auto.resolve_for(41, 2, false), Wake::Yield(YIELD_BUDGET));
         assert_eq!(Wake::Block.resolve_for(41, 2, true), Wake::Block);
     }

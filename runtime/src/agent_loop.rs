@@ -50,8 +50,11 @@ pub struct LoopStats {
 fn world_alive(pid: u32, is_parent: bool) -> bool {
     use nix::sys::signal::kill;
     use nix::unistd::Pid;
-    if is_parent && nix::unistd::getppid().as_raw() as u32 != pid {
-        return false;
+    if is_parent {
+        // The kernel re-parents the children of a process as it exits, before it is a zombie:
+        // the parent is the whole answer (and costs no /proc read, which a thousand agents
+        // made ten thousand times a second).
+        return nix::unistd::getppid().as_raw() as u32 == pid;
     }
     if matches!(kill(Pid::from_raw(pid as i32), None), Err(nix::errno::Errno::ESRCH)) {
         return false;

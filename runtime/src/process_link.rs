@@ -624,9 +624,10 @@ impl<'a> ProcessLink<'a> {
         if self.last_progress.elapsed() < STALL {
             return Ok(());
         }
-        if let Some(b) = self.barrier {
-            b.wake_all();
-        } else {
+        // Under the barrier nobody can sleep through a tick (the futex wait compares the tick
+        // word), and a wake-up here would rouse every agent that already answered: at N = 1,024
+        // with 60 ms ticks that was a dozen needless wake-ups of a thousand processes per tick.
+        if self.barrier.is_none() {
             for id in 0..self.cfg.mrvs {
                 if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
                     self.ports.wake(id)?;

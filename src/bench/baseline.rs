@@ -53,7 +53,8 @@ fn spawn_peer(args: &[String]) -> Result<Child> {
     Ok(c.spawn()?)
 }
 
-struct Peers(Vec<Child>);
+/// Peer processes, killed and reaped when dropped.
+pub struct Peers(Vec<Child>);
 impl Drop for Peers {
     fn drop(&mut self) {
         for c in &mut self.0 {
@@ -107,11 +108,12 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             .create()
             .map_err(|e| anyhow!("{e:?}"))?;
         let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-        let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns)?) } else { None };
+        let poll = if n < ::ipc::wake::cores() { ::ipc::barrier::Poll::Spin } else { ::ipc::barrier::Poll::Yield };
+        let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll)?) } else { None };
         let events = wait != Wait::Spin && barrier.is_none();
         // The barrier's poll budget as a run of n agents would have it.
         let wait = wait.resolve(n + 1, ::ipc::wake::cores());
-        let poll = if wait.is_barrier() { wait.poll_budget().unwrap_or_default() } else { Duration::ZERO };
+        let poll_budget = if wait.is_barrier() { wait.poll_budget().unwrap_or_default() } else { Duration::ZERO };
         let mode = match wait {
             Wait::Spin | Wait::Barrier(_) => wait,
             _ => Wait::Block,
@@ -173,7 +175,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             let mut got = vec![false; n];
             while left > 0 {
                 if let Some(b) = &barrier {
-                    b.wait_answers(Duration::from_millis(5), poll);
+                    b.wait_answers(Duration::from_millis(5), poll_budget);
                 } else if events {
                     let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
                 }
@@ -284,7 +286,7 @@ pub fn futex_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
     let run = format!("f{}", std::process::id() % 100_000_000);
     let ns = Namespace::new(RunNames::new(&run)?)?;
     let result = (|| -> Result<FanOut> {
-        let b = ::ipc::TickBarrier::create(&ns)?;
+        let b = ::ipc::TickBarrier::create(&ns, ::ipc::barrier::Poll::Yield)?;
         // Each peer counts down once when it is ready.
         b.expect(n as u32);
         let peers = Peers(
@@ -326,6 +328,23 @@ pub fn futex_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
     })();
     ns.remove_files();
     result
+}
+
+/// `n` busy processes (a CPU hog, `swarm bench-peer --transport hog`), killed when dropped.
+pub fn spawn_hogs(n: usize) -> Result<Peers> {
+    Ok(Peers(
+        (0..n)
+            .map(|i| spawn_peer(&["--transport".into(), "hog".into(), "--id".into(), i.to_string()]))
+            .collect::<Result<_>>()?,
+    ))
+}
+
+/// The hog: burns its core until killed (its parent's death ends it too, by `PR_SET_PDEATHSIG`).
+pub fn hog() -> ! {
+    let mut x: u64 = 1;
+    loop {
+        x = std::hint::black_box(x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1));
+    }
 }
 
 /// The futex peer: waits for the tick word to move, counts down, until killed.

@@ -130,6 +130,7 @@ const ALL: &[&dyn Section] = &[
     &sections::engine::Engine,
     &sections::latency::Latency,
     &sections::lockstep::Lockstep,
+    &sections::loaded::Loaded,
     &sections::bridge::Bridge,
     &sections::roundtrip::RoundTrip,
     &sections::python::Python,

@@ -26,7 +26,8 @@ pub fn peer(a: &BenchPeerArgs) -> Result<ExitCode> {
         "iox" => crate::bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
         "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
         "futex" => crate::bench::baseline::futex_peer(&a.run)?,
-        other => return Err(bad_input(format!("--transport {other}: expected iox, uds or futex"))),
+        "hog" => crate::bench::baseline::hog(),
+        other => return Err(bad_input(format!("--transport {other}: expected iox, uds, futex or hog"))),
     }
     Ok(ExitCode::SUCCESS)
 }

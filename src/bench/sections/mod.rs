@@ -6,6 +6,7 @@ pub mod engine;
 #[cfg(feature = "foxglove")]
 mod foxglove;
 pub mod latency;
+pub mod loaded;
 pub mod lockstep;
 pub mod python;
 pub mod realtime;
