@@ -145,6 +145,11 @@ fn the_protocol_document_has_the_rust_layout() {
             }
             continue;
         }
+        if line.starts_with('#') {
+            // Another section (the barrier page's words have offsets too).
+            current = None;
+            continue;
+        }
         let Some(n) = &current else { continue };
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
         if cells.len() > 3

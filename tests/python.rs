@@ -447,3 +447,46 @@ fn docs_agents_code_blocks_run() {
     assert_eq!(s["processes"]["agents"][0]["ticks_answered"], 51);
     g.assert_clean();
 }
+
+/// A world that runs the barrier is refused by a Python agent by name (the kit cannot count down
+/// on the page), and the world says who did not join.
+#[test]
+fn a_python_agent_refuses_a_barrier_world_by_name() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let world = Spawned::new(
+        d.path(),
+        &[
+            "world",
+            "fig8",
+            "--variant",
+            "repulsion",
+            "--wake",
+            "barrier",
+            "--run",
+            &g.id,
+            "--out",
+            "w",
+            "-q",
+            "--join-timeout",
+            "5",
+        ],
+    );
+    let o = Command::new(py)
+        .arg(repo().join(REPORT))
+        .args(["--run", &g.id, "--id", "0"])
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("python agent");
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("the world runs `--wake barrier:20000`, which only the built-in agents speak"),
+        "{}",
+        stderr(&o)
+    );
+    let w = world.wait();
+    assert!(!w.status.success());
+    assert!(stderr(&w).contains("did not join within 5 s"), "{}", stderr(&w));
+    g.assert_clean();
+}
