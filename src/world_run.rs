@@ -114,7 +114,7 @@ pub fn run_world(
     // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
     let all_builtin = opts.spawn && opts.remote.is_empty() && opts.bridges.is_empty() && opts.agent_commands.is_empty();
     let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
-    if wake.is_barrier() {
+    let barrier = if wake.is_barrier() {
         // Only the built-in agents wait on the page; anything else would see each tick at its
         // liveness check, or never.
         if !opts.bridges.is_empty() {
@@ -127,10 +127,7 @@ pub fn run_world(
                 "--wake barrier: agents started by --agent-command do not speak the barrier (only swarm agent / mrv-agent do); use block, yield or spin",
             ));
         }
-    }
-    let barrier = if wake.is_barrier() {
-        // Spin while every process has a core of its own, as `auto` would without the barrier.
-        let poll = if local <= ipc::wake::cores() { ipc::barrier::Poll::Spin } else { ipc::barrier::Poll::Yield };
+        let poll = ipc::barrier::Poll::for_processes(local, ipc::wake::cores());
         Some(ipc::TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
     } else {
         None

@@ -24,7 +24,7 @@ use std::time::Duration;
 use crate::error::TransportError;
 use crate::namespace::{Namespace, SHM_DIR};
 
-/// The shared page: three words, each on its own cache line so that the agents' countdown does
+/// The shared page: six words, each on its own cache line so that the agents' countdown does
 /// not bounce the line the world's wake word sits on.
 #[repr(C, align(64))]
 struct Words {
@@ -55,27 +55,32 @@ pub enum Poll {
     Yield,
     /// Spin between looks (every process of the run has a core of its own).
     Spin,
-    // A spinning side sleeps at once when a look came back late: another process held the core
-    // a whole time slice (a CPU hog), where spinning loses the core for milliseconds every look
-    // while a sleeper woken by the futex runs at once.
 }
 
-/// A spin that lost the core this long means that something else ran a whole time slice.
-pub const YIELD_CONTENDED: Duration = Duration::from_micros(500);
+impl Poll {
+    /// Spin while every process of the run (`processes`, the world's among them) has a core.
+    pub fn for_processes(processes: usize, cores: usize) -> Poll {
+        if processes <= cores { Poll::Spin } else { Poll::Yield }
+    }
+}
 
-/// After a late yield this process sleeps at once for this long before it tries yielding again
-/// (one late yield per look would cost a whole time slice every tick).
-pub const CONTENDED_FOR: Duration = Duration::from_secs(1);
+/// A spinning look that lost the core this long was preempted by another process (a CPU hog):
+/// spinning beside it loses the core for a time slice at every look, while a sleeper woken by
+/// the futex gets it back at once.
+pub const PREEMPTED_AFTER: Duration = Duration::from_micros(500);
 
-/// Polls `ready` for up to `budget`, as `mode` says; true if it became ready. `contended` is
-/// when a yield last came back late (see [`CONTENDED_FOR`]).
+/// After a preempted spin this process sleeps at once for this long before it spins again.
+pub const PREEMPTED_FOR: Duration = Duration::from_secs(1);
+
+/// Polls `ready` for up to `budget`, as `mode` says; true if it became ready. `preempted` is
+/// when a spin of this process last lost its core (see [`PREEMPTED_FOR`]).
 fn poll_until(
     mode: Poll,
     budget: Duration,
-    contended: &std::cell::Cell<Option<std::time::Instant>>,
+    preempted: &std::cell::Cell<Option<std::time::Instant>>,
     ready: impl Fn() -> bool,
 ) -> bool {
-    if budget.is_zero() || contended.get().is_some_and(|t| t.elapsed() < CONTENDED_FOR) {
+    if budget.is_zero() || preempted.get().is_some_and(|t| t.elapsed() < PREEMPTED_FOR) {
         return ready();
     }
     let start = std::time::Instant::now();
@@ -92,8 +97,8 @@ fn poll_until(
         // hog): sleep, where the futex wake-up gets the core back at once. Not for yielding:
         // with more processes than cores a yield often comes back late only because the run's
         // own processes had the core, and sleeping then made N = 40 three times slower.
-        if mode == Poll::Spin && t.elapsed() > YIELD_CONTENDED {
-            contended.set(Some(std::time::Instant::now()));
+        if mode == Poll::Spin && t.elapsed() > PREEMPTED_AFTER {
+            preempted.set(Some(std::time::Instant::now()));
             return ready();
         }
     }
@@ -106,12 +111,12 @@ const LEN: usize = std::mem::size_of::<Words>();
 pub struct TickBarrier {
     words: std::ptr::NonNull<Words>,
     path: PathBuf,
-    /// When a yield of this process last came back late.
-    contended: std::cell::Cell<Option<std::time::Instant>>,
+    /// When a spin of this process last lost its core.
+    preempted: std::cell::Cell<Option<std::time::Instant>>,
 }
 
 // SAFETY: the mapping is only ever accessed through atomics, from whichever thread owns this
-// (not Sync: the contention note is this process's own, in a Cell).
+// (not Sync: the preemption note is this process's own, in a Cell).
 unsafe impl Send for TickBarrier {}
 
 impl std::fmt::Debug for TickBarrier {
@@ -185,7 +190,7 @@ impl TickBarrier {
             return Err(barrier_error(&path, "mapping", &std::io::Error::last_os_error()));
         }
         let words = std::ptr::NonNull::new(p.cast::<Words>()).expect("mmap never returns null on success");
-        Ok(Self { words, path, contended: std::cell::Cell::new(None) })
+        Ok(Self { words, path, preempted: std::cell::Cell::new(None) })
     }
 
     fn words(&self) -> &Words {
@@ -223,7 +228,7 @@ impl TickBarrier {
     pub fn wait_answers(&self, timeout: Duration, poll: Duration) -> bool {
         let w = self.words();
         let start = std::time::Instant::now();
-        if poll_until(self.poll_mode(), poll.min(timeout), &self.contended, || w.pending.load(Ordering::SeqCst) == 0) {
+        if poll_until(self.poll_mode(), poll.min(timeout), &self.preempted, || w.pending.load(Ordering::SeqCst) == 0) {
             return true;
         }
         loop {
@@ -248,7 +253,7 @@ impl TickBarrier {
     /// again).
     pub fn wait_tick(&self, seen: u32, timeout: Duration, poll: Duration) {
         let w = self.words();
-        if poll_until(self.poll_mode(), poll, &self.contended, || w.tick.load(Ordering::Acquire) != seen) {
+        if poll_until(self.poll_mode(), poll, &self.preempted, || w.tick.load(Ordering::Acquire) != seen) {
             return;
         }
         w.sleepers.fetch_add(1, Ordering::SeqCst);
@@ -339,7 +344,10 @@ mod tests {
             }
             agents
         });
+        let t = std::time::Instant::now();
         assert!(world.wait_answers(Duration::from_secs(30), Duration::ZERO), "the fourth answer wakes the world");
+        // Without the wake the wait would end only at its 30-s timeout.
+        assert!(t.elapsed() < Duration::from_secs(10), "woken after {:?}", t.elapsed());
         let agents = answering.join().expect("agents");
         assert_eq!(world.pending(), 0);
         agents[0].answered();
@@ -355,10 +363,9 @@ mod tests {
         let seen = agent.tick_word();
         let waiter = std::thread::spawn(move || {
             let t = std::time::Instant::now();
-            while agent.tick_word() == seen && t.elapsed() < Duration::from_secs(30) {
-                agent.wait_tick(seen, Duration::from_secs(30), Duration::ZERO);
-            }
-            agent.tick_word() != seen
+            agent.wait_tick(seen, Duration::from_secs(30), Duration::ZERO);
+            // Without the wake the wait would end only at its 30-s timeout.
+            agent.tick_word() != seen && t.elapsed() < Duration::from_secs(10)
         });
         std::thread::sleep(Duration::from_millis(20));
         world.expect(1);

@@ -109,7 +109,7 @@ impl Namespace {
     /// process's hold on the run's lock ends with it (the lock file is one of the files).
     pub fn remove_files(&self) -> usize {
         let n = remove_all(&self.files());
-        let world = format!("{}#world", self.names.run());
+        let world = self.world_key();
         held().retain(|(run, _)| run != self.names.run() && *run != world);
         n
     }
@@ -144,6 +144,11 @@ impl Namespace {
         Path::new(SHM_DIR).join(format!("{}lock", self.names.prefix()))
     }
 
+    /// The key of the world lock among the locks this process holds.
+    fn world_key(&self) -> String {
+        format!("{}#world", self.names.run())
+    }
+
     /// `/dev/shm/<prefix>world_lock`: held exclusively by the run's one world.
     pub fn world_lock_path(&self) -> PathBuf {
         Path::new(SHM_DIR).join(format!("{}world_lock", self.names.prefix()))
@@ -156,16 +161,12 @@ impl Namespace {
     /// earlier one is creating (or, refused later, remove them on its way out).
     pub fn claim_world(&self) -> Result<bool, TransportError> {
         self.hold()?;
-        let key = format!("{}#world", self.names.run());
+        let key = self.world_key();
         let mut held = held();
         if held.iter().any(|(run, _)| *run == key) {
             return Ok(true);
         }
-        let taken = self.lock(&self.world_lock_path(), |f| match f.try_lock() {
-            Ok(()) => Ok(true),
-            Err(std::fs::TryLockError::WouldBlock) => Ok(false),
-            Err(std::fs::TryLockError::Error(e)) => Err(e),
-        })?;
+        let taken = self.lock(&self.world_lock_path(), try_exclusive_lock)?;
         Ok(taken.map(|file| held.push((key, file))).is_some())
     }
 
@@ -189,13 +190,7 @@ impl Namespace {
     /// or starting). Dropping it removes the lock file.
     pub fn try_exclusive(&self) -> Result<Option<ExclusiveLock>, TransportError> {
         let path = self.lock_path();
-        Ok(self
-            .lock(&path, |f| match f.try_lock() {
-                Ok(()) => Ok(true),
-                Err(std::fs::TryLockError::WouldBlock) => Ok(false),
-                Err(std::fs::TryLockError::Error(e)) => Err(e),
-            })?
-            .map(|file| ExclusiveLock { file, path }))
+        Ok(self.lock(&path, try_exclusive_lock)?.map(|file| ExclusiveLock { file, path }))
     }
 
     /// Opens (or creates) the lock file and takes it with `take`; retries when the file it
@@ -241,6 +236,15 @@ impl Drop for ExclusiveLock {
         // Removed while held, so a process waiting on this file sees it gone and locks anew.
         let _ = std::fs::remove_file(&self.path);
         let _ = self.file.unlock();
+    }
+}
+
+/// `flock(LOCK_EX | LOCK_NB)`: false if another open file description holds the file.
+fn try_exclusive_lock(f: &std::fs::File) -> std::io::Result<bool> {
+    match f.try_lock() {
+        Ok(()) => Ok(true),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(false),
+        Err(std::fs::TryLockError::Error(e)) => Err(e),
     }
 }
 

@@ -77,9 +77,9 @@ impl Wake {
     /// [`Wake::resolve`], where `barrier_ok` says that every agent of the run waits on the
     /// barrier page (the world starts them all with the built-in program) and the run is in
     /// lockstep: then `auto` takes the barrier (measured on the project's 2-vCPU VM,
-    /// docs/performance.md: from N = 1 to 1,024 it matched or beat the best of `block`, `yield`
-    /// and `spin` but at N = 512, where `yield` led; at N = 1 it is as fast as `spin` and gives
-    /// the core back after 20 ms without a tick).
+    /// docs/performance.md: from N = 10 to 1,024 it led or tied `block` and `yield` within the
+    /// spread; at N = 1 `spin` led, 142,625 against 93,454 ticks/s, but the barrier gives the core
+    /// back after 20 ms without a tick and when a CPU hog preempts it).
     pub fn resolve_for(self, processes: usize, cores: usize, barrier_ok: bool) -> Wake {
         match self {
             Wake::Auto if barrier_ok => Wake::Barrier(BARRIER_AUTO).resolve(processes, cores),

@@ -108,7 +108,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             .create()
             .map_err(|e| anyhow!("{e:?}"))?;
         let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-        let poll = if n < ::ipc::wake::cores() { ::ipc::barrier::Poll::Spin } else { ::ipc::barrier::Poll::Yield };
+        let poll = ::ipc::barrier::Poll::for_processes(n + 1, ::ipc::wake::cores());
         let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll)?) } else { None };
         let events = wait != Wait::Spin && barrier.is_none();
         // The barrier's poll budget as a run of n agents would have it.
