@@ -45,6 +45,7 @@ fn make_venv() -> Result<PathBuf, String> {
     let works =
         |py: &Path| Command::new(py).args(["-c", "import iceoryx2, mcap"]).output().is_ok_and(|o| o.status.success());
     if works(&py) {
+        compile_kit(&py);
         return Ok(py);
     }
     let fresh = target.join(format!("python-venv-new-{}", std::process::id()));
@@ -64,7 +65,18 @@ fn make_venv() -> Result<PathBuf, String> {
         // Another test process got there first.
         let _ = std::fs::remove_dir_all(&fresh);
     }
-    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2 and mcap", py.display())) }
+    if !works(&py) {
+        return Err(format!("{} cannot import iceoryx2 and mcap", py.display()));
+    }
+    compile_kit(&py);
+    Ok(py)
+}
+
+/// Compiles the kit to bytecode once, as `pip install ./python` would: where
+/// `PYTHONDONTWRITEBYTECODE` is set, every agent of every test would compile it again. Best
+/// effort: without the bytecode the agents only start slower.
+fn compile_kit(py: &Path) {
+    let _ = Command::new(py).args(["-m", "compileall", "-q"]).arg(repo().join("python/mrv_agent")).output();
 }
 
 /// `--agent-command` value running `script` (repo-relative) for `ids` (`None`: every MRV).

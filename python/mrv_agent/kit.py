@@ -697,6 +697,9 @@ def run(make_step, argv=None, on_error="hold") -> None:
         code_of = getattr(make_step, "__code__", None)
         wants_agent = code_of is not None and code_of.co_argcount >= 3
         step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
+        # What start-up made (modules, the spec, the step's closure) lives to the end: out of
+        # the collector's sight, a collection walks only what the ticks allocate.
+        gc.freeze()
         agent.hello()
         code = agent.loop(step, on_error)
         if code == EXIT_WORLD_GONE:
