@@ -64,23 +64,56 @@ impl Poll {
     }
 }
 
-/// A spinning look that lost the core this long was preempted by another process (a CPU hog):
-/// spinning beside it loses the core for a time slice at every look, while a sleeper woken by
-/// the futex gets it back at once.
+/// A look that lost the core this long was preempted (by another program, when the run got
+/// nowhere meanwhile: see `poll_until`).
 pub const PREEMPTED_AFTER: Duration = Duration::from_micros(500);
 
-/// After a preempted spin this process sleeps at once for this long before it spins again.
+/// Two preempted looks this close together mean a program competes for the cores: one alone is
+/// as likely the hypervisor or a kernel thread, and would make a run that has the machine to
+/// itself sleep for [`PREEMPTED_FOR`].
+pub const PREEMPTED_TWICE_WITHIN: Duration = Duration::from_millis(100);
+
+/// After that, this process sleeps at once for this long before it polls again (50 ms was too
+/// short: beside a hog, N = 10 fell to the rate of `yield`).
 pub const PREEMPTED_FOR: Duration = Duration::from_secs(1);
 
-/// Polls `ready` for up to `budget`, as `mode` says; true if it became ready. `preempted` is
-/// when a spin of this process last lost its core (see [`PREEMPTED_FOR`]).
+/// What this process saw of its own preemption.
+#[derive(Debug, Default)]
+struct Preemption {
+    /// The last preempted look.
+    late: std::cell::Cell<Option<std::time::Instant>>,
+    /// Since when this process sleeps without polling.
+    sleeping_since: std::cell::Cell<Option<std::time::Instant>>,
+}
+
+impl Preemption {
+    fn sleeping(&self) -> bool {
+        self.sleeping_since.get().is_some_and(|t| t.elapsed() < PREEMPTED_FOR)
+    }
+
+    /// A look came back preempted; true when it is the second within [`PREEMPTED_TWICE_WITHIN`].
+    fn preempted(&self) -> bool {
+        let now = std::time::Instant::now();
+        let twice = self.late.get().is_some_and(|t| now.duration_since(t) < PREEMPTED_TWICE_WITHIN);
+        self.late.set(Some(now));
+        if twice {
+            self.sleeping_since.set(Some(now));
+        }
+        twice
+    }
+}
+
+/// Polls `ready` for up to `budget`, as `mode` says; true if it became ready. `progress` is the
+/// run's state on the page (tick and countdown), which moves whenever one of the run's own
+/// processes gets somewhere.
 fn poll_until(
     mode: Poll,
     budget: Duration,
-    preempted: &std::cell::Cell<Option<std::time::Instant>>,
+    preemption: &Preemption,
     ready: impl Fn() -> bool,
+    progress: impl Fn() -> u64,
 ) -> bool {
-    if budget.is_zero() || preempted.get().is_some_and(|t| t.elapsed() < PREEMPTED_FOR) {
+    if budget.is_zero() || preemption.sleeping() {
         return ready();
     }
     let start = std::time::Instant::now();
@@ -88,17 +121,18 @@ fn poll_until(
         if ready() {
             return true;
         }
-        let t = std::time::Instant::now();
+        let (t, before) = (std::time::Instant::now(), progress());
         match mode {
             Poll::Spin => std::hint::spin_loop(),
             Poll::Yield => std::thread::yield_now(),
         }
-        // A spinner that lost its core for this long was preempted by another process (a CPU
-        // hog): sleep, where the futex wake-up gets the core back at once. Not for yielding:
-        // with more processes than cores a yield often comes back late only because the run's
-        // own processes had the core, and sleeping then made N = 40 three times slower.
-        if mode == Poll::Spin && t.elapsed() > PREEMPTED_AFTER {
-            preempted.set(Some(std::time::Instant::now()));
+        // A look that lost the core this long was preempted. A spinner has a core of its own,
+        // so another program (a CPU hog) took it; a yielder shares the cores with the run, so
+        // only when the run got nowhere meanwhile (with more processes than cores a yield often
+        // comes back late only because the run's own processes had the core: sleeping on every
+        // late yield made N = 40 three times slower). Beside a hog every yield hands it a whole
+        // time slice, while a sleeper woken by the futex gets the core back at once.
+        if mode == Poll::Yield && t.elapsed() > PREEMPTED_AFTER && progress() == before && preemption.preempted() {
             return ready();
         }
     }
@@ -111,8 +145,8 @@ const LEN: usize = std::mem::size_of::<Words>();
 pub struct TickBarrier {
     words: std::ptr::NonNull<Words>,
     path: PathBuf,
-    /// When a spin of this process last lost its core.
-    preempted: std::cell::Cell<Option<std::time::Instant>>,
+    /// What this process saw of its own preemption.
+    preemption: Preemption,
 }
 
 // SAFETY: the mapping is only ever accessed through atomics, from whichever thread owns this
@@ -190,7 +224,7 @@ impl TickBarrier {
             return Err(barrier_error(&path, "mapping", &std::io::Error::last_os_error()));
         }
         let words = std::ptr::NonNull::new(p.cast::<Words>()).expect("mmap never returns null on success");
-        Ok(Self { words, path, preempted: std::cell::Cell::new(None) })
+        Ok(Self { words, path, preemption: Preemption::default() })
     }
 
     fn words(&self) -> &Words {
@@ -228,7 +262,8 @@ impl TickBarrier {
     pub fn wait_answers(&self, timeout: Duration, poll: Duration) -> bool {
         let w = self.words();
         let start = std::time::Instant::now();
-        if poll_until(self.poll_mode(), poll.min(timeout), &self.preempted, || w.pending.load(Ordering::SeqCst) == 0) {
+        let ready = || w.pending.load(Ordering::SeqCst) == 0;
+        if poll_until(self.poll_mode(), poll.min(timeout), &self.preemption, ready, || self.progress()) {
             return true;
         }
         loop {
@@ -253,7 +288,8 @@ impl TickBarrier {
     /// again).
     pub fn wait_tick(&self, seen: u32, timeout: Duration, poll: Duration) {
         let w = self.words();
-        if poll_until(self.poll_mode(), poll, &self.preempted, || w.tick.load(Ordering::Acquire) != seen) {
+        let ready = || w.tick.load(Ordering::Acquire) != seen;
+        if poll_until(self.poll_mode(), poll, &self.preemption, ready, || self.progress()) {
             return;
         }
         w.sleepers.fetch_add(1, Ordering::SeqCst);
@@ -272,6 +308,13 @@ impl TickBarrier {
                 futex_wake(&w.world, 1);
             }
         }
+    }
+
+    /// The tick word and the countdown as one number: it changes whenever the world starts a
+    /// tick or an agent answers.
+    fn progress(&self) -> u64 {
+        let w = self.words();
+        (u64::from(w.tick.load(Ordering::Relaxed)) << 32) | u64::from(w.pending.load(Ordering::Relaxed))
     }
 
     /// Answers still expected this tick.

@@ -98,39 +98,63 @@ impl RangeGate {
 
     /// The range of cell `key`'s MRVs in `ids`, `xs`, `ys` (empty if the cell is).
     #[inline]
-    fn cell_run(&self, key: u64) -> std::ops::Range<usize> {
+    fn cell_run(&self, key: u64) -> Option<(usize, usize)> {
         let mask = self.table.len() - 1;
         let mut s = slot_of(key, self.shift);
         loop {
             let (k, a, b) = self.table[s];
             if b == 0 {
-                return 0..0;
+                return None;
             }
             if k == key {
-                return a as usize..b as usize;
+                return Some((a as usize, b as usize));
             }
             s = (s + 1) & mask;
         }
     }
 
+    /// The MRVs of the three cells `(cx, cy − 1 ..= cy + 1)`: one contiguous range, since the
+    /// keys of a column's cells are consecutive integers and the entries are sorted by key.
+    #[inline]
+    fn column_run(&self, cx: i64, cy: i64) -> std::ops::Range<usize> {
+        let (below, here, above) =
+            (self.cell_run(key(cx, cy - 1)), self.cell_run(key(cx, cy)), self.cell_run(key(cx, cy + 1)));
+        let start = below.or(here).or(above).map_or(0, |r| r.0);
+        let end = above.or(here).or(below).map_or(0, |r| r.1);
+        start..end
+    }
+
     /// Calls `f(j, dx, dy, d)` for every other MRV `j` within `radius` of MRV `i` (`radius` at
     /// most the cell side), with `(dx, dy)` from `i` to `j` and `d` their distance, in cell
     /// order.
+    ///
+    /// Each of the three columns of the 3×3 cells is one run of the sorted positions; a run is
+    /// filtered in blocks, without a branch per MRV (about half of a column is out of range,
+    /// which a branch mispredicts), and only the ones in range are handed to `f`.
     #[inline]
     pub fn for_each_within(&self, poses: &[Pose], i: usize, radius: f64, mut f: impl FnMut(u32, f64, f64, f64)) {
         debug_assert!(radius <= self.cell * (1.0 + 1e-12));
+        const BLOCK: usize = 64;
         let p = &poses[i];
         let (cx, cy) = (cell_coord(p.x, self.cell), cell_coord(p.y, self.cell));
         let r2 = radius * radius;
+        let mut hits = [0u8; BLOCK];
         for dx in -1..=1 {
-            for dy in -1..=1 {
-                let run = self.cell_run(key(cx + dx, cy + dy));
-                let (ids, xs, ys) = (&self.ids[run.clone()], &self.xs[run.clone()], &self.ys[run]);
-                for ((&j, &x), &y) in ids.iter().zip(xs).zip(ys) {
+            let run = self.column_run(cx + dx, cy);
+            let (ids, xs, ys) = (&self.ids[run.clone()], &self.xs[run.clone()], &self.ys[run]);
+            for ((ids, xs), ys) in ids.chunks(BLOCK).zip(xs.chunks(BLOCK)).zip(ys.chunks(BLOCK)) {
+                let mut n = 0;
+                for (k, (&x, &y)) in xs.iter().zip(ys).enumerate() {
                     let (ox, oy) = (x - p.x, y - p.y);
-                    let d2 = ox * ox + oy * oy;
-                    if d2 < r2 && j as usize != i {
-                        f(j, ox, oy, d2.sqrt());
+                    hits[n] = k as u8;
+                    n += usize::from(ox * ox + oy * oy < r2);
+                }
+                for &k in &hits[..n] {
+                    let k = usize::from(k);
+                    let j = ids[k];
+                    if j as usize != i {
+                        let (ox, oy) = (xs[k] - p.x, ys[k] - p.y);
+                        f(j, ox, oy, (ox * ox + oy * oy).sqrt());
                     }
                 }
             }

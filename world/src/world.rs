@@ -173,6 +173,57 @@ impl Sensing<'_> {
     }
 }
 
+/// Asks the memory for what sensing MRV `i + AHEAD` will touch while MRV `i` is sensed: in a
+/// large swarm the samples (2.7 kB apart) and the noise streams (one ChaCha block buffer each)
+/// no longer fit a core's cache, and sensing waited on them more than it computed (measured at
+/// N = 10,000: a quarter of `sense_one` on the first write to the sample, a sixth on the
+/// streams' buffers).
+struct Ahead {
+    samples: usize,
+    noise: usize,
+    n: usize,
+}
+
+impl Ahead {
+    const AHEAD: usize = 4;
+    /// The lines of a sample that sensing writes first (its header, and neighbours up to 3).
+    const SAMPLE_LINES: usize = 4;
+
+    fn new(samples: &[SensorSample], noise: &[NoiseStreams]) -> Self {
+        Self { samples: samples.as_ptr() as usize, noise: noise.as_ptr() as usize, n: samples.len() }
+    }
+
+    #[inline(always)]
+    fn fetch(&self, i: usize) {
+        let j = i + Self::AHEAD;
+        if j >= self.n {
+            return;
+        }
+        let sample = self.samples + j * size_of::<SensorSample>();
+        let streams = self.noise + j * size_of::<NoiseStreams>();
+        for line in 0..Self::SAMPLE_LINES {
+            prefetch(sample + 64 * line);
+        }
+        for line in 0..size_of::<NoiseStreams>().div_ceil(64) {
+            prefetch(streams + 64 * line);
+        }
+    }
+}
+
+/// A hint, never a read: the address need not be valid.
+#[inline(always)]
+fn prefetch(address: usize) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch does not access memory as far as the program is concerned; it cannot
+    // fault, whatever the address, and SSE (which has it) is part of every x86-64.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>(address as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = address;
+}
+
 impl World {
     pub fn new(s: &Scenario, ic: &InitialConditions) -> Self {
         let n = ic.mrvs.len();
@@ -299,6 +350,7 @@ impl World {
         let n = self.poses.len();
         self.pairs.resize_with(n, PairNotes::default);
         let (noise, sees, pairs) = (&mut self.noise[..n], &mut self.sees_target[..n], &mut self.pairs[..n]);
+        let ahead = Ahead::new(&out[..n], noise);
         if self.parallel && rayon::current_num_threads() > 1 {
             use rayon::prelude::*;
             out[..n]
@@ -309,13 +361,17 @@ impl World {
                 .enumerate()
                 .for_each_init(
                     || Vec::with_capacity(64),
-                    |scratch, (i, (((s, noise), sees), notes))| *sees = at.sense_one(i, s, noise, scratch, notes),
+                    |scratch, (i, (((s, noise), sees), notes))| {
+                        ahead.fetch(i);
+                        *sees = at.sense_one(i, s, noise, scratch, notes)
+                    },
                 );
         } else {
             let scratch = &mut self.scratch;
             for (i, (((s, noise), sees), notes)) in
                 out[..n].iter_mut().zip(noise.iter_mut()).zip(sees.iter_mut()).zip(pairs.iter_mut()).enumerate()
             {
+                ahead.fetch(i);
                 *sees = at.sense_one(i, s, noise, scratch, notes);
             }
         }

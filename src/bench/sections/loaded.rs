@@ -60,12 +60,13 @@ fn rates(n: usize, ticks: u64, reps: usize, hog: bool, work: &Path) -> Result<(S
 fn loaded(out: &mut String, q: bool, work: &Path) -> Result<()> {
     let sizes: &[usize] = if q { &[1, 10] } else { &[1, 10, 40] };
     let reps = if q { 1 } else { 3 };
-    // Runs of a few milliseconds are all start-up: at least a second's worth of ticks.
+    // Long enough that a hog's time slices average out: 5,000 ticks at N = 1 (a tenth of a
+    // second) gave the same policy 0.4-2.6x its own rate in the next column.
     let ticks = |n: usize| match (q, n) {
         (true, _) => 300,
-        (false, 1) => 5000,
-        (false, n) if n <= 10 => 2000,
-        _ => 1000,
+        (false, 1) => 30_000,
+        (false, n) if n <= 10 => 5000,
+        _ => 2000,
     };
     let _ = writeln!(
         out,
