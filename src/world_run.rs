@@ -145,18 +145,22 @@ pub fn run_world(
         wake,
         runs_after: opts.runs_after,
     };
+    let (spec_bytes, spec_json) = (spec.encode()?, spec.to_json()?);
     let t_services = Instant::now();
-    let ports = WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).map_err(|e| match e {
+    let spec_ports = WorldPorts::begin(&ns, n, &spec_bytes, &spec_json).map_err(|e| match e {
         // Two worlds started at the same moment: the later one finds out here.
         ipc::TransportError::RunTaken { .. } => {
             bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
         }
-        e => anyhow::Error::new(e).context("creating the run's services"),
+        e => anyhow::Error::new(e).context("creating the run's spec services"),
     })?;
-    tracing::debug!("created {} services in {:.3} s", 1 + 3 * n + 1, t_services.elapsed().as_secs_f64());
+    // The agents are spawned while the world holds only its spec services: each spawn copies
+    // the world's descriptor table and each agent's exec closes it again, and with every
+    // service created that is 13 descriptors per agent (1,024 spawns took 2.8-3.3 s of the
+    // start-up). They wait for the spec, sent when the rest of the services exist; a world
+    // that fails from here on kills them (the supervisor's drop) and removes their files.
     let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
     sup.set_commands(opts.agent_commands.clone());
-
     let started = Instant::now();
     for &id in &agent_ids {
         if opts.bridged(id) {
@@ -167,10 +171,19 @@ pub fn run_world(
             sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
         }
     }
+    tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
+    let t_rest = Instant::now();
+    let ports = spec_ports.finish().context("creating the run's services")?;
+    tracing::debug!(
+        "created {} services in {:.3} s (the last {} in {:.3} s)",
+        3 + 3 * n,
+        t_services.elapsed().as_secs_f64(),
+        1 + 3 * n,
+        t_rest.elapsed().as_secs_f64()
+    );
     for b in &opts.bridges {
         sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
     }
-    tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
     let by_hand: Vec<u32> = agent_ids
         .iter()
         .copied()

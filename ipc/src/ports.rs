@@ -101,18 +101,48 @@ pub struct WorldPorts {
     wake_world: Listener<Svc>,
 }
 
+/// The first half of a world's services: the node and the two spec services, the spec not
+/// yet sent ([`WorldPorts::begin`]). Agents may already open the spec services and wait.
+pub struct SpecPorts<'a> {
+    ns: &'a Namespace,
+    n: usize,
+    node: Node<Svc>,
+    spec: (Publisher<Svc, [u8], ()>, &'a [u8]),
+    spec_json: (Publisher<Svc, [u8], ()>, &'a [u8]),
+}
+
 impl WorldPorts {
     /// Creates every service of a run of `n` MRVs and publishes the run spec (bincode, for
     /// `swarm agent`, and JSON, for agents in other languages).
     pub fn create(ns: &Namespace, n: usize, spec: &[u8], spec_json: &[u8]) -> Result<Self, TransportError> {
+        Self::begin(ns, n, spec, spec_json)?.finish()
+    }
+
+    /// Creates the node and the spec services only (a second world of the same run fails
+    /// here), so that the world can spawn its agents while it holds a handful of file
+    /// descriptors: every spawn copies the spawner's descriptor table, and once every service
+    /// exists the world holds 13 per agent.
+    pub fn begin<'a>(
+        ns: &'a Namespace,
+        n: usize,
+        spec: &'a [u8],
+        spec_json: &'a [u8],
+    ) -> Result<SpecPorts<'a>, TransportError> {
         let names = ns.names();
         let node = ns.node("world")?;
         let taken = |service: String| TransportError::RunTaken { run: names.run().to_string(), service };
-
-        // The spec services come first (a second world of the same run fails on them), but the
-        // spec is sent last: an agent that has read it may open its ports at once.
         let spec_pub = spec_publisher(&node, &names.spec(), n, spec, &taken)?;
         let spec_json_pub = spec_publisher(&node, &names.spec_json(), n, spec_json, &taken)?;
+        Ok(SpecPorts { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json) })
+    }
+}
+
+impl SpecPorts<'_> {
+    /// Creates the rest of the services and sends the spec last: an agent that has read it
+    /// may open its ports at once.
+    pub fn finish(self) -> Result<WorldPorts, TransportError> {
+        let Self { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json) } = self;
+        let names = ns.names();
 
         let wake_name = names.world_wake();
         let wake_service = node
@@ -178,8 +208,11 @@ impl WorldPorts {
         }
         send_spec(&spec_pub, &names.spec(), spec)?;
         send_spec(&spec_json_pub, &names.spec_json(), spec_json)?;
-        Ok(Self { node, _spec: spec_pub, _spec_json: spec_json_pub, sensors, wake_agent, commands, wake_world })
+        Ok(WorldPorts { node, _spec: spec_pub, _spec_json: spec_json_pub, sensors, wake_agent, commands, wake_world })
     }
+}
+
+impl WorldPorts {
 
     pub fn len(&self) -> usize {
         self.sensors.len()
