@@ -366,8 +366,8 @@ pub struct BenchArgs {
     /// Also write the table to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Run only these sections (comma-separated or repeated): engine, lockstep, bridge,
-    /// roundtrip, python, realtime, startup, ceiling, foxglove.
+    /// Run only these sections (comma-separated or repeated): engine, latency, lockstep, loaded,
+    /// bridge, roundtrip, python, realtime, startup, ceiling, foxglove.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv

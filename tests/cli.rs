@@ -177,6 +177,16 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
 }
 
 #[test]
+fn bench_help_names_every_section() {
+    let d = tmp();
+    let help = String::from_utf8_lossy(&swarm_ok(d.path(), &["bench", "--help"]).stdout).into_owned();
+    let listed = help.split("--only <SECTION>").nth(1).and_then(|s| s.split("--").next()).unwrap_or_default();
+    for name in mrv_swarm::bench::section_names() {
+        assert!(listed.contains(name), "`swarm bench --help` does not name section `{name}` under --only:\n{listed}");
+    }
+}
+
+#[test]
 fn the_lean_agent_names_its_bad_flags() {
     let d = tmp();
     let lean = std::path::PathBuf::from(env!("CARGO_BIN_EXE_mrv-agent"));

@@ -367,6 +367,61 @@ mod tests {
     }
 
     #[test]
+    fn two_preempted_looks_close_together_put_a_process_to_sleep_and_one_does_not() {
+        let p = Preemption::default();
+        assert!(!p.preempted(), "one preempted look is no evidence");
+        assert!(!p.sleeping());
+        assert!(p.preempted(), "the second within the window is");
+        assert!(p.sleeping());
+        let q = Preemption::default();
+        assert!(!q.preempted());
+        std::thread::sleep(PREEMPTED_TWICE_WITHIN + Duration::from_millis(20));
+        assert!(!q.preempted(), "two preempted looks far apart are not");
+        assert!(!q.sleeping());
+        // A sleeping process does not poll: it looks once and goes to the futex.
+        let polled = std::cell::Cell::new(0);
+        let ready = || {
+            polled.set(polled.get() + 1);
+            false
+        };
+        assert!(!poll_until(Poll::Yield, Duration::from_millis(50), &p, ready, || 0));
+        assert_eq!(polled.get(), 1);
+    }
+
+    #[test]
+    fn a_yield_that_comes_back_late_while_the_run_moves_on_is_not_preemption() {
+        // Every look comes back late (reading the page takes 1 ms here, as if the core had
+        // gone elsewhere meanwhile); `moving` says whether the page changed across the look.
+        let look = |moving: bool| {
+            let p = Preemption::default();
+            let step = std::cell::Cell::new(0u64);
+            let progress = || {
+                std::thread::sleep(Duration::from_millis(1));
+                if moving {
+                    step.set(step.get() + 1);
+                }
+                step.get()
+            };
+            let started = std::time::Instant::now();
+            assert!(!poll_until(Poll::Yield, Duration::from_millis(30), &p, || false, progress));
+            (started.elapsed(), p.sleeping())
+        };
+        let (took, sleeping) = look(true);
+        assert!(took >= Duration::from_millis(30) && !sleeping, "the run's own processes had the core: polled {took:?}");
+        let (took, sleeping) = look(false);
+        assert!(sleeping && took < Duration::from_millis(30), "another program had the core: polled {took:?}");
+        // A spinner never bails out (it has a core of its own; beside a hog, spinning on beat
+        // sleeping at N = 1).
+        let p = Preemption::default();
+        let slow = || {
+            std::thread::sleep(Duration::from_millis(1));
+            0
+        };
+        assert!(!poll_until(Poll::Spin, Duration::from_millis(10), &p, || false, slow));
+        assert!(!p.sleeping());
+    }
+
+    #[test]
     fn the_last_answer_wakes_the_world_and_late_answers_do_not_wrap() {
         let ns = ns();
         let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
