@@ -407,7 +407,10 @@ mod tests {
             (started.elapsed(), p.sleeping())
         };
         let (took, sleeping) = look(true);
-        assert!(took >= Duration::from_millis(30) && !sleeping, "the run's own processes had the core: polled {took:?}");
+        assert!(
+            took >= Duration::from_millis(30) && !sleeping,
+            "the run's own processes had the core: polled {took:?}"
+        );
         let (took, sleeping) = look(false);
         assert!(sleeping && took < Duration::from_millis(30), "another program had the core: polled {took:?}");
         // A spinner never bails out (it has a core of its own; beside a hog, spinning on beat

@@ -213,7 +213,6 @@ impl SpecPorts<'_> {
 }
 
 impl WorldPorts {
-
     pub fn len(&self) -> usize {
         self.sensors.len()
     }

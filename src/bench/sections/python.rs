@@ -30,7 +30,8 @@ impl Section for Python {
 /// `PYTHONDONTWRITEBYTECODE` set every agent would compile it again (12 ms each, measured).
 fn python_agent(python: Option<&Path>) -> Result<(String, String, String), String> {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (script, minimal) = (repo.join("examples/python/report_agent.py"), repo.join("examples/python/minimal_agent.py"));
+    let (script, minimal) =
+        (repo.join("examples/python/report_agent.py"), repo.join("examples/python/minimal_agent.py"));
     if let Some(missing) = [&script, &minimal].into_iter().find(|p| !p.exists()) {
         return Err(format!("{} is not there (run from a checkout)", missing.display()));
     }
@@ -43,7 +44,9 @@ fn python_agent(python: Option<&Path>) -> Result<(String, String, String), Strin
     let ok = std::process::Command::new(&py).args(["-c", "import iceoryx2"]).output();
     match ok {
         Ok(o) if o.status.success() => {}
-        Ok(_) => return Err(format!("{} cannot import iceoryx2 (pip install iceoryx2==0.10.0, or --python)", py.display())),
+        Ok(_) => {
+            return Err(format!("{} cannot import iceoryx2 (pip install iceoryx2==0.10.0, or --python)", py.display()));
+        }
         Err(e) => return Err(format!("{}: {e}", py.display())),
     }
     let compiled = std::process::Command::new(&py)
@@ -52,7 +55,11 @@ fn python_agent(python: Option<&Path>) -> Result<(String, String, String), Strin
         .output()
         .map_err(|e| format!("{} -m compileall: {e}", py.display()))?;
     if !compiled.status.success() {
-        return Err(format!("{} -m compileall python/mrv_agent: {}", py.display(), String::from_utf8_lossy(&compiled.stderr).trim()));
+        return Err(format!(
+            "{} -m compileall python/mrv_agent: {}",
+            py.display(),
+            String::from_utf8_lossy(&compiled.stderr).trim()
+        ));
     }
     let path = |p: &Path| p.display().to_string();
     Ok((path(&py), path(&script), path(&minimal)))
@@ -134,7 +141,8 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         let (l, _, _) = median_spread(&mut loop_s);
         let (t, _, _) = median_spread(&mut tps);
         walls.push((w, j));
-        let _ = writeln!(out, "| {label} | {w:.2} ({wlo:.2}…{whi:.2}) | {j:.2} ({jlo:.2}…{jhi:.2}) | {l:.2} | {t:.0} |");
+        let _ =
+            writeln!(out, "| {label} | {w:.2} ({wlo:.2}…{whi:.2}) | {j:.2} ({jlo:.2}…{jhi:.2}) | {l:.2} | {t:.0} |");
     }
     let ((min_wall, min_join), (rep_wall, _)) = (walls[1], walls[2]);
     let _ = writeln!(

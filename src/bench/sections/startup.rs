@@ -85,7 +85,7 @@ fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
     }
     let _ = writeln!(
         out,
-        "\n`all joined` is the same figure a plain `swarm run` prints and writes to `summary.json` (`processes.startup_s`): from the first spawn to the last hello. The `mrv-agent` rows are what `swarm run` spawns; the `swarm agent` rows the whole executable, for comparison.\n"
+        "\n`all joined` is the same figure a plain `swarm run` prints and writes to `summary.json` (`processes.startup_s`): from the first spawn to the last hello, the per-agent services included. The `mrv-agent` rows are what `swarm run` spawns; the `swarm agent` rows the whole executable, for comparison.\n"
     );
     Ok(())
 }
