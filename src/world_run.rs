@@ -146,7 +146,6 @@ pub fn run_world(
         runs_after: opts.runs_after,
     };
     let (spec_bytes, spec_json) = (spec.encode()?, spec.to_json()?);
-    let t_services = Instant::now();
     let spec_ports = WorldPorts::begin(&ns, n, &spec_bytes, &spec_json).map_err(|e| match e {
         // Two worlds started at the same moment: the later one finds out here.
         ipc::TransportError::RunTaken { .. } => {
@@ -172,15 +171,9 @@ pub fn run_world(
         }
     }
     tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
-    let t_rest = Instant::now();
+    let t_services = Instant::now();
     let ports = spec_ports.finish().context("creating the run's services")?;
-    tracing::debug!(
-        "created {} services in {:.3} s (the last {} in {:.3} s)",
-        3 + 3 * n,
-        t_services.elapsed().as_secs_f64(),
-        1 + 3 * n,
-        t_rest.elapsed().as_secs_f64()
-    );
+    tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * n, t_services.elapsed().as_secs_f64());
     for b in &opts.bridges {
         sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
     }

@@ -28,7 +28,10 @@ fn repo() -> &'static Path {
 pub fn python() -> Option<&'static Path> {
     static PY: OnceLock<Option<PathBuf>> = OnceLock::new();
     PY.get_or_init(|| match make_venv() {
-        Ok(p) => Some(p),
+        Ok(p) => {
+            compile_kit(&p);
+            Some(p)
+        }
         Err(why) => {
             assert!(std::env::var("CI").is_err(), "CI needs the Python agent kit's venv: {why}");
             eprintln!("skipped: Python agents need python3 with venv and PyPI ({why})");
@@ -45,7 +48,6 @@ fn make_venv() -> Result<PathBuf, String> {
     let works =
         |py: &Path| Command::new(py).args(["-c", "import iceoryx2, mcap"]).output().is_ok_and(|o| o.status.success());
     if works(&py) {
-        compile_kit(&py);
         return Ok(py);
     }
     let fresh = target.join(format!("python-venv-new-{}", std::process::id()));
@@ -65,11 +67,7 @@ fn make_venv() -> Result<PathBuf, String> {
         // Another test process got there first.
         let _ = std::fs::remove_dir_all(&fresh);
     }
-    if !works(&py) {
-        return Err(format!("{} cannot import iceoryx2 and mcap", py.display()));
-    }
-    compile_kit(&py);
-    Ok(py)
+    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2 and mcap", py.display())) }
 }
 
 /// Compiles the kit to bytecode once, as `pip install ./python` would: where

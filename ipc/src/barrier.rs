@@ -64,8 +64,8 @@ impl Poll {
     }
 }
 
-/// A look that lost the core this long was preempted (by another program, when the run got
-/// nowhere meanwhile: see `poll_until`).
+/// A yielding look that lost the core this long was preempted (by another program, when the
+/// run got nowhere meanwhile: see `poll_until`).
 pub const PREEMPTED_AFTER: Duration = Duration::from_micros(500);
 
 /// Two preempted looks this close together mean a program competes for the cores: one alone is
@@ -73,8 +73,8 @@ pub const PREEMPTED_AFTER: Duration = Duration::from_micros(500);
 /// itself sleep for [`PREEMPTED_FOR`].
 pub const PREEMPTED_TWICE_WITHIN: Duration = Duration::from_millis(100);
 
-/// After that, this process sleeps at once for this long before it polls again (50 ms was too
-/// short: beside a hog, N = 10 fell to the rate of `yield`).
+/// After that, this process sleeps at once for this long before it polls again (with 50 ms,
+/// N = 10 beside a hog fell to 326 ticks/s against `block`'s 5,082).
 pub const PREEMPTED_FOR: Duration = Duration::from_secs(1);
 
 /// What this process saw of its own preemption.
@@ -121,19 +121,22 @@ fn poll_until(
         if ready() {
             return true;
         }
-        let (t, before) = (std::time::Instant::now(), progress());
         match mode {
+            // A spinner has a core of its own and never bails out: beside a hog at N = 1,
+            // spinning on measured better than sleeping.
             Poll::Spin => std::hint::spin_loop(),
-            Poll::Yield => std::thread::yield_now(),
-        }
-        // A look that lost the core this long was preempted. A spinner has a core of its own,
-        // so another program (a CPU hog) took it; a yielder shares the cores with the run, so
-        // only when the run got nowhere meanwhile (with more processes than cores a yield often
-        // comes back late only because the run's own processes had the core: sleeping on every
-        // late yield made N = 40 three times slower). Beside a hog every yield hands it a whole
-        // time slice, while a sleeper woken by the futex gets the core back at once.
-        if mode == Poll::Yield && t.elapsed() > PREEMPTED_AFTER && progress() == before && preemption.preempted() {
-            return ready();
+            Poll::Yield => {
+                let (t, before) = (std::time::Instant::now(), progress());
+                std::thread::yield_now();
+                // Beside a hog every yield hands it a whole time slice, while a sleeper woken
+                // by the futex gets the core back at once. A yield that came back late is the
+                // hog's doing only when the run got nowhere meanwhile: with more processes
+                // than cores it often comes back late because the run's own processes had the
+                // core (sleeping on every late yield made N = 40 three times slower).
+                if t.elapsed() > PREEMPTED_AFTER && progress() == before && preemption.preempted() {
+                    return ready();
+                }
+            }
         }
     }
     ready()

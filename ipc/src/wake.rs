@@ -79,7 +79,7 @@ impl Wake {
     /// lockstep: then `auto` takes the barrier (measured on the project's 2-vCPU VM,
     /// docs/performance.md: from N = 10 to 1,024 it led or tied `block` and `yield` within the
     /// spread; at N = 1 `spin` led, 142,625 against 93,454 ticks/s, but the barrier gives the core
-    /// back after 20 ms without a tick and when a CPU hog preempts it).
+    /// back after 20 ms without a tick).
     pub fn resolve_for(self, processes: usize, cores: usize, barrier_ok: bool) -> Wake {
         match self {
             Wake::Auto if barrier_ok => Wake::Barrier(BARRIER_AUTO).resolve(processes, cores),

@@ -129,8 +129,9 @@ impl RangeGate {
     /// order.
     ///
     /// Each of the three columns of the 3×3 cells is one run of the sorted positions; a run is
-    /// filtered in blocks, without a branch per MRV (about half of a column is out of range,
-    /// which a branch mispredicts), and only the ones in range are handed to `f`.
+    /// filtered in blocks, without a branch per MRV (most of the 3×3 block is out of range: the
+    /// circle covers π/9 of it, so an "in range" branch is a coin a predictor cannot learn), and
+    /// only the ones in range are handed to `f`.
     #[inline]
     pub fn for_each_within(&self, poses: &[Pose], i: usize, radius: f64, mut f: impl FnMut(u32, f64, f64, f64)) {
         debug_assert!(radius <= self.cell * (1.0 + 1e-12));
