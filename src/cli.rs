@@ -182,6 +182,15 @@ pub struct OutputArgs {
     /// (lockstep and in-process runs), so a watcher sees the run from its start.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub foxglove_wait: Option<f64>,
+    /// Publish the run to ROS 2 over rmw_zenoh as the node `/mrv_swarm` (`/clock`, `/tf`,
+    /// `/swarm/markers`, `/mrv_I/pose`, `/mrv_I/estimate`, `/mrv_I/mode`), connected to the
+    /// Zenoh router at `--ros2` (tcp/localhost:7447) or `--ros2=ENDPOINT`. Needs the `ros2` feature.
+    #[arg(long, value_name = "ENDPOINT", num_args = 0..=1, require_equals = true,
+          default_missing_value = "tcp/localhost:7447")]
+    pub ros2: Option<String>,
+    /// With `--ros2`: the ROS domain id (default: `$ROS_DOMAIN_ID`, else 0).
+    #[arg(long, value_name = "ID")]
+    pub ros2_domain: Option<u32>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -256,6 +265,11 @@ pub struct RunArgs {
     /// `{run}`, `{id}` in CMD replaced. Repeatable; a later flag wins for the ids it names.
     #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
     pub agent_command: Vec<String>,
+    /// With `--ros2`: MRVs A..B take their track rates from a ROS 2 node, a
+    /// `geometry_msgs/msg/Twist` on `/mrv_I/cmd_vel` per tick, against their sensor samples on
+    /// `/mrv_I/sensors` (lockstep: the world waits for each tick's Twist, with `--deadline-ms`).
+    #[arg(long = "ros2-control", value_name = "A..B")]
+    pub ros2_control: Vec<String>,
     /// Exit with status 3 (after writing the run folder) when any agent failed unplanned:
     /// died, fell silent, was frozen as faulty, or had an answer dropped. The scenario key
     /// `faults.strict = true` does the same.
@@ -391,9 +405,20 @@ pub struct ExportArgs {
     /// `foxglove` feature.
     #[arg(long)]
     pub mcap: bool,
+    /// With `--mcap`: `foxglove` (`run.mcap`: Foxglove schemas and JSON) or `ros2`
+    /// (`run.ros2.mcap`: a rosbag2 MCAP of the `--ros2` topics, CDR with `ros2msg` schemas, for
+    /// `ros2 bag play`).
+    #[arg(long, value_enum, default_value = "foxglove")]
+    pub profile: ExportProfile,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportProfile {
+    Foxglove,
+    Ros2,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -17,6 +17,10 @@ pub mod logging;
 pub mod mc;
 pub mod output;
 pub mod recording;
+pub mod ros2_export;
+#[cfg(feature = "ros2")]
+pub mod ros2_out;
+pub mod ros2_topics;
 pub mod scenario_source;
 pub mod view;
 pub mod world_run;

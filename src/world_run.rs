@@ -46,6 +46,10 @@ pub struct WorldOptions {
     pub agent_commands: Vec<runtime::launcher::AgentCommand>,
     /// `--foxglove` and `output.mcap`.
     pub foxglove: crate::output::foxglove::FoxgloveRequest,
+    /// `--ros2`: the node the run is published on.
+    pub ros2: crate::output::ros2::Ros2Request,
+    /// `--ros2-control`: MRVs served from this process for a ROS 2 controller.
+    pub ros2_control: Vec<u32>,
     /// The executable of spawned agents (`$MRV_AGENT_EXE` unless set).
     pub agent_exe: runtime::launcher::AgentExe,
     pub quiet: bool,
@@ -61,9 +65,10 @@ pub struct BridgeSpec {
 }
 
 impl WorldOptions {
-    /// Whether agent `id` is on another host, behind one of the bridges.
+    /// Whether agent `id` is not a process of this host: on another host behind one of the
+    /// bridges, or steered by a ROS 2 node (`--ros2-control`).
     pub fn bridged(&self, id: u32) -> bool {
-        self.bridges.iter().any(|b| b.ids.contains(&id))
+        self.bridges.iter().any(|b| b.ids.contains(&id)) || self.ros2_control.contains(&id)
     }
 
     /// A run of its own (fresh run id) with every agent spawned here and nothing printed: how
@@ -84,6 +89,8 @@ impl WorldOptions {
             agent_commands: Vec::new(),
             agent_exe: runtime::launcher::AgentExe::from_env(),
             foxglove: Default::default(),
+            ros2: Default::default(),
+            ros2_control: Vec::new(),
             quiet: true,
             announce: false,
         }
@@ -112,7 +119,11 @@ pub fn run_world(
     let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + opts.bridges.len();
     // `auto` chooses the barrier only where every agent is one the world starts itself with
     // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
-    let all_builtin = opts.spawn && opts.remote.is_empty() && opts.bridges.is_empty() && opts.agent_commands.is_empty();
+    let all_builtin = opts.spawn
+        && opts.remote.is_empty()
+        && opts.bridges.is_empty()
+        && opts.agent_commands.is_empty()
+        && opts.ros2_control.is_empty();
     let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
     let barrier = if wake.is_barrier() {
         // Only the built-in agents wait on the page; anything else would see each tick at its
@@ -120,6 +131,11 @@ pub fn run_world(
         if !opts.bridges.is_empty() {
             return Err(bad_input(
                 "--wake barrier: agents behind a Zenoh bridge cannot wait on this machine's barrier page; use block, yield or spin",
+            ));
+        }
+        if !opts.ros2_control.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: MRVs under --ros2-control are answered by a ROS 2 node, which cannot wait on the barrier page; use block, yield or spin",
             ));
         }
         if !opts.agent_commands.is_empty() {
@@ -177,6 +193,7 @@ pub fn run_world(
     for b in &opts.bridges {
         sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
     }
+    let control = Ros2Control::start(opts, s, stop)?;
     let by_hand: Vec<u32> = agent_ids
         .iter()
         .copied()
@@ -246,6 +263,7 @@ pub fn run_world(
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
         opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
+        opts.ros2.attach(&mut writer, s)?;
         let mut world = World::new(s, &ic);
         let mut rt = RealtimeStats::default();
         let mut herald = Herald::new(&mut writer, n, s.dt, opts.announce);
@@ -266,6 +284,7 @@ pub fn run_world(
             Err(e) => return Err(e.into()),
         };
         link.stop_all();
+        control.finish(&opts.ros2);
         let profile = link.profile.take();
         let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
         dropped.retain(|_, c| *c > 0);
@@ -298,7 +317,9 @@ pub fn run_world(
             }
         }
         let by_hand_or_remote = |id: u32| {
-            if bridged(&id) {
+            if opts.ros2_control.contains(&id) {
+                Some("ros2")
+            } else if bridged(&id) {
                 Some("remote")
             } else if !opts.spawn || opts.remote.contains(&id) {
                 Some("external")
@@ -324,7 +345,9 @@ pub fn run_world(
                     pss_kib: pss.get(&id).map(|p| p.0),
                     private_kib: pss.get(&id).map(|p| p.1),
                     ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
-                        if bridged(&id) {
+                        if opts.ros2_control.contains(&id) {
+                            "ros2".into()
+                        } else if bridged(&id) {
                             "remote".into()
                         } else if opts.spawn && !opts.remote.contains(&id) {
                             "running".into()
@@ -384,6 +407,70 @@ pub fn run_world(
         crate::output::latency::write(dir, &p, &summary, opts.quiet)?;
     }
     Ok(summary)
+}
+
+/// `--ros2-control`: the thread that serves the ROS 2 controlled MRVs as agents of the run.
+struct Ros2Control {
+    #[cfg(feature = "ros2")]
+    thread: Option<std::thread::JoinHandle<Result<runtime::ros2::ControlReport>>>,
+    #[cfg(feature = "ros2")]
+    done: std::sync::Arc<AtomicBool>,
+}
+
+impl Ros2Control {
+    fn start(opts: &WorldOptions, s: &Scenario, stop: &'static AtomicBool) -> Result<Self> {
+        #[cfg(feature = "ros2")]
+        {
+            let done = std::sync::Arc::new(AtomicBool::new(false));
+            let (Some(node), false) = (opts.ros2.node().cloned(), opts.ros2_control.is_empty()) else {
+                return Ok(Self { thread: None, done });
+            };
+            let (run, ids, scenario, realtime) =
+                (opts.run_id.clone(), opts.ros2_control.clone(), s.clone(), opts.realtime.is_some());
+            let flag = done.clone();
+            let thread = std::thread::Builder::new()
+                .name("ros2-control".into())
+                .spawn(move || runtime::ros2::serve_control(&node, &run, &ids, &scenario, realtime, stop, &flag))
+                .context("starting the --ros2-control thread")?;
+            Ok(Self { thread: Some(thread), done })
+        }
+        #[cfg(not(feature = "ros2"))]
+        {
+            let _ = (opts, s, stop);
+            Ok(Self {})
+        }
+    }
+
+    /// After the world told every agent to stop: waits for the thread and puts its account
+    /// into the run's `summary.json`.
+    fn finish(mut self, ros2: &crate::output::ros2::Ros2Request) {
+        #[cfg(feature = "ros2")]
+        if let Some(t) = self.thread.take() {
+            let deadline = Instant::now() + Duration::from_secs(2);
+            while !t.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+            match t.join() {
+                Ok(Ok(report)) => ros2.set_control(serde_json::to_value(report).unwrap_or_default()),
+                Ok(Err(e)) => tracing::error!("--ros2-control: {e:#}"),
+                Err(_) => tracing::error!("--ros2-control: its thread panicked"),
+            }
+        }
+        let _ = ros2;
+    }
+}
+
+impl Drop for Ros2Control {
+    fn drop(&mut self) {
+        #[cfg(feature = "ros2")]
+        {
+            self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+            if let Some(t) = self.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
 }
 
 /// The tick sink of a world process: the run's writer, and each agent event said on stderr as

@@ -1,8 +1,9 @@
 //! Agents in Python (`python/mrv_agent`, `examples/python`): the same runs as `swarm sim`,
 //! mixed runs, faults, garbage, protocol refusals, real time and `swarm world`.
 //!
-//! The harness makes its own venv (`target/python-venv-2`: iceoryx2 and mcap from PyPI). Under CI a
-//! missing Python or package index fails the tests; elsewhere it is a skip with a message.
+//! The harness makes its own venv (`target/python-venv-3`: iceoryx2, mcap and the ROS 2
+//! checker's packages from PyPI). Under CI a missing Python or package index fails the tests;
+//! elsewhere it is a skip with a message.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,11 +14,19 @@ use crate::util::{
     swarm, swarm_ok, tmp,
 };
 
-/// What the venv holds: the iceoryx2 bindings the kit is tested with, and the `mcap` reader of
-/// the Foxglove tests.
-const PY_PACKAGES: [&str; 2] = ["iceoryx2==0.10.0", "mcap==1.6.0"];
+/// What the venv holds: the iceoryx2 bindings the kit is tested with, the `mcap` reader of the
+/// Foxglove tests, and the ROS 2 tests' independent side (zenoh, rosbags' typestores, the
+/// ROS 2 MCAP decoder, XXH3 for rmw_zenoh's GIDs).
+const PY_PACKAGES: [&str; 6] = [
+    "iceoryx2==0.10.0",
+    "mcap==1.6.0",
+    "eclipse-zenoh==1.10.2",
+    "rosbags==0.11.9",
+    "mcap-ros2-support==0.6.0",
+    "xxhash==4.1.0",
+];
 /// The venv's folder under `target/`; renamed whenever `PY_PACKAGES` changes.
-const VENV: &str = "python-venv-2";
+const VENV: &str = "python-venv-3";
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -41,12 +50,14 @@ pub fn python() -> Option<&'static Path> {
     .as_deref()
 }
 
+/// What a whole venv imports.
+const IMPORTS: &str = "import iceoryx2, mcap, zenoh, rosbags, mcap_ros2, xxhash";
+
 fn make_venv() -> Result<PathBuf, String> {
     let target = repo().join("target");
     let venv = target.join(VENV);
     let py = venv.join("bin/python");
-    let works =
-        |py: &Path| Command::new(py).args(["-c", "import iceoryx2, mcap"]).output().is_ok_and(|o| o.status.success());
+    let works = |py: &Path| Command::new(py).args(["-c", IMPORTS]).output().is_ok_and(|o| o.status.success());
     if works(&py) {
         return Ok(py);
     }
@@ -67,7 +78,7 @@ fn make_venv() -> Result<PathBuf, String> {
         // Another test process got there first.
         let _ = std::fs::remove_dir_all(&fresh);
     }
-    if works(&py) { Ok(py) } else { Err(format!("{} cannot import iceoryx2 and mcap", py.display())) }
+    if works(&py) { Ok(py) } else { Err(format!("{} cannot `{IMPORTS}`", py.display())) }
 }
 
 /// Compiles the kit to bytecode once, as `pip install ./python` would: where

@@ -19,6 +19,8 @@ mod misbehaving;
 mod protocol;
 mod python;
 mod realtime;
+#[cfg(feature = "ros2")]
+mod ros2;
 mod run;
 mod safety;
 mod search;

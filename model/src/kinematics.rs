@@ -29,6 +29,15 @@ pub fn pose_rate(p: &Pose, w: &TrackRates, v: &Vehicle) -> Pose {
     Pose::new(speed * c, speed * s, turn)
 }
 
+/// Eq. 1 inverted: the track rates `(ω_r, ω_l)` that give forward speed `v` (m/s) and turn
+/// rate `ω` (rad/s), `ω_r = (v + ω R_w/2)/R_r`, `ω_l = (v − ω R_w/2)/R_l` (a ROS 2 `Twist`'s
+/// `linear.x` and `angular.z`).
+#[inline]
+pub fn track_rates_of_twist(speed: f64, turn: f64, v: &Vehicle) -> TrackRates {
+    let half = 0.5 * turn * v.track_base;
+    TrackRates::new((speed + half) / v.track_radius_right, (speed - half) / v.track_radius_left)
+}
+
 /// Eq. 3 (with Eq. 1): one explicit Euler step `p + dt·f(p, ω)`, the report's integrator for
 /// both the truth and the estimate.
 #[inline]
@@ -124,6 +133,17 @@ mod tests {
         assert_relative_eq!(straight, Pose::new(1.0, 0.0, 0.0), epsilon = 1e-15);
         let spin = pose_rate(&p, &TrackRates::new(1.0, -1.0), &v);
         assert_relative_eq!(spin, Pose::new(0.0, 0.0, 0.5), epsilon = 1e-15);
+    }
+
+    proptest! {
+        #[test]
+        fn twist_rates_give_back_the_twist(speed in -5.0f64..5.0, turn in -3.0f64..3.0, th in -7.0f64..7.0) {
+            let v = vehicle();
+            let w = track_rates_of_twist(speed, turn, &v);
+            let r = pose_rate(&Pose::new(0.0, 0.0, th), &w, &v);
+            prop_assert!((r.x.hypot(r.y) - speed.abs()).abs() < 1e-12);
+            prop_assert!((r.z - turn).abs() < 1e-12);
+        }
     }
 
     proptest! {

@@ -23,7 +23,9 @@ pub use angles::wrap_angle;
 pub use atan::Atan2;
 pub use failures::Failures;
 pub use initial::{InitialConditions, MrvStart};
-pub use kinematics::{b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares};
+pub use kinematics::{
+    b_matrix, euler_step, f_jacobian, g_jacobian, pose_rate, track_rates_least_squares, track_rates_of_twist,
+};
 pub use scenario::{Scenario, ScenarioError};
 pub use types::{Cov2, Cov3, Pose, TrackRates};
 pub use vehicle::Vehicle;

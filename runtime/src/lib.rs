@@ -22,6 +22,8 @@ pub mod limits;
 pub mod process_link;
 pub mod profile;
 pub mod realtime;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod run_namespace;
 pub mod signals;
 pub mod spec;

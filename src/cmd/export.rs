@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 
-use crate::cli::ExportArgs;
+use crate::cli::{ExportArgs, ExportProfile};
 use crate::errors::bad_input;
 
 /// The run folders under `dir`: itself, or its variant sub-folders.
@@ -29,7 +29,35 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
     }
     // Every folder is checked before the first file is written.
     let dirs: Vec<PathBuf> = args.dirs.iter().map(|d| run_dirs(d)).collect::<Result<Vec<_>>>()?.concat();
-    export_all(&dirs, args.quiet)
+    match args.profile {
+        ExportProfile::Foxglove => export_all(&dirs, args.quiet),
+        ExportProfile::Ros2 => export_all_ros2(&dirs, args.quiet),
+    }
+}
+
+#[cfg(feature = "mcap")]
+fn export_all_ros2(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
+    for d in dirs {
+        let e = crate::ros2_export::export_ros2_mcap(d)?;
+        if e.truncated {
+            tracing::warn!(
+                "{} is truncated (the run was killed); exported its {} whole frames",
+                d.join("run.bin").display(),
+                e.frames
+            );
+        }
+        if !quiet {
+            println!("{}", e.path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "mcap"))]
+fn export_all_ros2(_: &[PathBuf], _: bool) -> Result<ExitCode> {
+    Err(bad_input(
+        "--mcap --profile ros2: this swarm was built without the `mcap` feature (it is in the default build); rebuild with `cargo build --release`",
+    ))
 }
 
 #[cfg(feature = "mcap")]

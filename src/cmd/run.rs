@@ -74,6 +74,27 @@ fn remote_sets(args: &RunArgs) -> Result<Vec<RemoteSet>> {
     Ok(sets)
 }
 
+/// The `--ros2-control` ids: each range once, none in `--remote-agents`, and `--ros2` given.
+fn ros2_control_ids(args: &RunArgs, remote: &[u32]) -> Result<Vec<u32>> {
+    let mut ids: Vec<u32> = Vec::new();
+    for r in &args.ros2_control {
+        let these = id_range("--ros2-control", r)?;
+        if let Some(id) = these.iter().find(|id| ids.contains(id)) {
+            return Err(bad_input(format!("--ros2-control {r}: MRV {id} is named twice")));
+        }
+        if let Some(id) = these.iter().find(|id| remote.contains(id)) {
+            return Err(bad_input(format!(
+                "--ros2-control {r}: MRV {id} is in --remote-agents too (each MRV has one controller)"
+            )));
+        }
+        ids.extend(these);
+    }
+    if !ids.is_empty() && args.output.ros2.is_none() {
+        return Err(bad_input("--ros2-control: needs --ros2[=ENDPOINT] (the ROS 2 link its controller talks through)"));
+    }
+    Ok(ids)
+}
+
 fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
     let mut specs = Vec::new();
     for k in &args.kill {
@@ -114,6 +135,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     }
     let bridges = remote_sets(args)?;
     let remote: Vec<u32> = bridges.iter().flat_map(|b| b.ids.iter().copied()).collect();
+    let ros2_control = ros2_control_ids(args, &remote)?;
     let limits = runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
@@ -127,6 +149,24 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
                 "{flag}: agent {} is started by hand ({}), and the world signals only the processes it spawned; fault it where it runs (kill -STOP / -KILL)",
                 f.id,
                 if spawn { "--remote-agents without --listen" } else { "swarm world" }
+            )));
+        }
+        if let Some(f) = plan.faults.iter().find(|f| ros2_control.contains(&f.id)) {
+            return Err(bad_input(format!(
+                "--kill/--freeze: MRV {} is steered by a ROS 2 node (--ros2-control), not by a process the world spawned; fault the ROS 2 node instead (stop or kill it: the world's deadline sees it silent)",
+                f.id
+            )));
+        }
+        if let Some(&bad) = ros2_control.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
+            return Err(bad_input(format!("--ros2-control: MRV {bad} does not exist (MRVs 0..{})", ic.mrvs.len() - 1)));
+        }
+        if let Some(&bad) = ros2_control.iter().find(|&&id| ic.mrvs[id as usize].parked) {
+            return Err(bad_input(format!("--ros2-control: MRV {bad} is parked (it has no agent to steer)")));
+        }
+        if let Some(&bad) = ros2_control.iter().find(|&&id| ic.mrvs[id as usize].lie.is_some()) {
+            return Err(bad_input(format!(
+                "--ros2-control: MRV {bad} is byzantine (faults.byzantine_count = {}); only the built-in agent plays the lie",
+                s.faults.byzantine_count
             )));
         }
         if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
@@ -179,6 +219,13 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             {
                 return Err(bad_input(format!("--agent-command {v}: agent {b} does not exist (MRVs 0..{})", n - 1)));
             }
+            if let Some(id) = ros2_control.iter().find(|&&id| c.covers(id))
+                && c.ids.is_some()
+            {
+                return Err(bad_input(format!(
+                    "--agent-command {v}: MRV {id} is in --ros2-control (a ROS 2 node steers it), so the world cannot spawn an agent for it"
+                )));
+            }
             if let Some(id) = remote.iter().find(|&&id| c.covers(id))
                 && c.ids.is_some()
             {
@@ -197,6 +244,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     };
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
     let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
+    let ros2 = crate::output::ros2::Ros2Request::start(&args.output)?;
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
     let mut runs_left = loaded.runs.len() as u32;
@@ -219,6 +267,8 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             runs_after: runs_left,
             agent_commands: agent_commands.clone(),
             foxglove: foxglove.clone(),
+            ros2: ros2.clone(),
+            ros2_control: ros2_control.clone(),
             agent_exe: runtime::launcher::AgentExe::from_env(),
             quiet: args.output.quiet,
             announce: true,
@@ -233,6 +283,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         }
         Ok(summary)
     })?;
+    ros2.close();
     if !complete {
         return Ok(ExitCode::from(130));
     }

@@ -31,6 +31,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     }
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
     let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
+    let ros2 = crate::output::ros2::Ros2Request::start(&args.output)?;
     let origin = loaded.origin.clone();
     let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
         let ic = InitialConditions::generate(s);
@@ -43,6 +44,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
         foxglove.attach(&mut writer, dir, s, true)?;
+        ros2.attach(&mut writer, s)?;
         let label = variant.unwrap_or(&s.name).to_string();
         let mut shown = Progress::new(&mut writer, s.ticks(), ic.mrvs.len(), &label, args.output.quiet);
         let ran = simulate_until(s, &ic, &plan, &mut shown, Some(stop));
@@ -50,6 +52,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         let (world, end) = ran?;
         writer.finish(&world, end, None)
     })?;
+    ros2.close();
     Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
 }
 

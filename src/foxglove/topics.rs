@@ -15,7 +15,7 @@ use model::Scenario;
 use world::RangeGate;
 
 use crate::analysis::time_text;
-use crate::recording::{Frame, HypothesisRecord, MrvFrame};
+use crate::recording::{Frame, HypothesisRecord, MrvFrame, mode_name};
 
 /// The topics, by name (documented in docs/watching.md).
 pub const SCENE: &str = "/scene";
@@ -420,32 +420,10 @@ pub fn nees(e: [f64; 3], p: [f64; 6]) -> Option<f64> {
     Some(v.dot(&chol.solve(&v)))
 }
 
-fn mode_name(mode: u8) -> &'static str {
-    match Mode::from_u8(mode) {
-        Some(Mode::SeesTarget) => "sees_target",
-        Some(Mode::FollowsBeacon) => "follows_beacon",
-        Some(Mode::Blind) => "blind",
-        Some(Mode::Prescribed) => "prescribed",
-        Some(Mode::Stopped) => "stopped",
-        Some(Mode::Frozen) => "frozen",
-        Some(Mode::Parked) => "parked",
-        Some(Mode::Searching) => "searching",
-        None => "unknown",
-    }
-}
-
 /// A colour per mode.
 fn mode_color(mode: Option<Mode>) -> Color {
-    match mode {
-        Some(Mode::SeesTarget) => rgba(0.13, 0.63, 0.25, 1.0),
-        Some(Mode::FollowsBeacon) => rgba(0.16, 0.39, 0.86, 1.0),
-        Some(Mode::Blind) => rgba(0.93, 0.55, 0.1, 1.0),
-        Some(Mode::Prescribed) => rgba(0.55, 0.3, 0.75, 1.0),
-        Some(Mode::Stopped) => rgba(0.0, 0.6, 0.6, 1.0),
-        Some(Mode::Frozen) => rgba(0.8, 0.1, 0.1, 1.0),
-        Some(Mode::Searching) => rgba(0.77, 0.11, 0.49, 1.0),
-        Some(Mode::Parked) | None => rgba(0.5, 0.5, 0.5, 1.0),
-    }
+    let [r, g, b, a] = crate::recording::mode_rgba(mode.map_or(u8::MAX, |m| m as u8));
+    rgba(r, g, b, a)
 }
 
 fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {

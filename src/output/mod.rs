@@ -6,6 +6,7 @@
 pub mod foxglove;
 pub mod latency;
 pub mod result;
+pub mod ros2;
 pub mod summary;
 pub mod writer;
 

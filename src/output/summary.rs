@@ -293,6 +293,9 @@ pub struct RunSummary {
     pub timing: Timing,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub processes: Option<Processes>,
+    /// `--ros2`: the node, its tokens and what publishing cost (`output::ros2::Ros2Info`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<serde_json::Value>,
 }
 
 /// Which MRVs one variant brought to the target and the other did not.

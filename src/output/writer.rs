@@ -77,6 +77,8 @@ pub struct RunWriter {
     recording: Option<RecordingWriter>,
     header: Header,
     observers: Vec<Box<dyn FrameObserver>>,
+    /// `summary.json`'s `ros2`, asked for after the observers finished.
+    ros2_info: Option<Box<dyn FnOnce() -> serde_json::Value + Send>>,
     /// The frame buffer when there is no recording to lend one.
     spare: Option<Box<Frame>>,
     /// Faults since the last recorded frame.
@@ -146,6 +148,7 @@ impl RunWriter {
             recording,
             header,
             observers: Vec::new(),
+            ros2_info: None,
             spare: None,
             faults_pending: Vec::new(),
             result: ResultBuilder::new(scenario),
@@ -182,6 +185,11 @@ impl RunWriter {
     /// Shows every recorded frame to `o` too.
     pub fn observe(&mut self, o: Box<dyn FrameObserver>) {
         self.observers.push(o);
+    }
+
+    /// What `summary.json`'s `ros2` will say (`--ros2`), asked once the observers finished.
+    pub fn annotate_ros2(&mut self, f: Box<dyn FnOnce() -> serde_json::Value + Send>) {
+        self.ros2_info = Some(f);
     }
 
     fn write_rows(&mut self, v: &TickView<'_>) -> std::io::Result<()> {
@@ -296,6 +304,7 @@ impl RunWriter {
                 agent_ticks_per_s: ticks_done * agents as f64 / wall.max(1e-9),
             },
             processes,
+            ros2: self.ros2_info.take().map(|f| f()),
         };
         super::write_json(&self.dir.join("summary.json"), &summary)?;
         Ok(summary)

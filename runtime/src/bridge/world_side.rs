@@ -51,7 +51,11 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
 
 /// Opens every remote agent's ports as the agent would, and reads the run spec once; `None`
 /// when stopped while waiting for the world.
-fn open_ports(ns: &Namespace, ids: &[u32], stop: &AtomicBool) -> Result<Option<(Vec<(u32, AgentPorts)>, Vec<u8>)>> {
+pub(crate) fn open_ports(
+    ns: &Namespace,
+    ids: &[u32],
+    stop: &AtomicBool,
+) -> Result<Option<(Vec<(u32, AgentPorts)>, Vec<u8>)>> {
     let give_up = || stop.load(Ordering::Relaxed);
     let mut ports = Vec::with_capacity(ids.len());
     let mut spec_bytes = Vec::new();

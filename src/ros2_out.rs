@@ -1,0 +1,65 @@
+//! `--ros2`: each recorded frame published on the node's topics ([`crate::ros2_topics`]).
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::Result;
+
+use runtime::ros2::{Ros2Node, Ros2Publisher};
+
+use crate::output::ros2::Ros2Info;
+use crate::recording::{Frame, FrameObserver, Header};
+use crate::ros2_topics::Ros2Topics;
+
+pub struct Ros2Out {
+    topics: Ros2Topics,
+    publishers: Vec<Ros2Publisher>,
+    info: Arc<Mutex<Ros2Info>>,
+    node: Arc<Ros2Node>,
+    frames: u64,
+    messages: u64,
+    busy_s: f64,
+}
+
+impl Ros2Out {
+    /// Declares the run's publishers (their tokens appear in `ros2 topic list` now).
+    pub fn new(node: Arc<Ros2Node>, header: &Header, s: &model::Scenario, info: Arc<Mutex<Ros2Info>>) -> Result<Self> {
+        let topics = Ros2Topics::new(header, s.vehicle.body_radius);
+        let publishers =
+            topics.topics().iter().map(|t| node.publisher_of(&t.name, &t.ty, t.qos, true)).collect::<Result<_>>()?;
+        Ok(Self { topics, publishers, info, node, frames: 0, messages: 0, busy_s: 0.0 })
+    }
+
+    fn account(&self) {
+        if let Ok(mut i) = self.info.lock() {
+            i.tokens = self.node.tokens();
+            i.frames = self.frames;
+            i.messages = self.messages;
+            i.publish_s = self.busy_s;
+        }
+    }
+}
+
+impl FrameObserver for Ros2Out {
+    fn frame(&mut self, f: &Frame) -> Result<()> {
+        let t = Instant::now();
+        let pubs = &mut self.publishers;
+        let mut sent = 0;
+        self.topics.frame(f, |k, bytes| {
+            sent += 1;
+            pubs[k].publish_cdr(bytes)
+        })?;
+        self.messages += sent;
+        self.frames += 1;
+        self.busy_s += t.elapsed().as_secs_f64();
+        if self.frames % 64 == 1 {
+            self.account();
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.account();
+        Ok(())
+    }
+}
