@@ -381,11 +381,11 @@ pub struct BenchArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run only these sections (comma-separated or repeated): engine, latency, lockstep, loaded,
-    /// bridge, roundtrip, python, realtime, startup, ceiling, foxglove.
+    /// bridge, roundtrip, python, realtime, startup, ceiling, foxglove, ros2.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv
-    /// `target/python-venv-2` if there, else `python3`).
+    /// `target/python-venv-3` if there, else `python3`).
     #[arg(long, value_name = "PATH")]
     pub python: Option<PathBuf>,
 }

@@ -24,15 +24,23 @@ pub struct Ros2Out {
 impl Ros2Out {
     /// Declares the run's publishers (their tokens appear in `ros2 topic list` now).
     pub fn new(node: Arc<Ros2Node>, header: &Header, s: &model::Scenario, info: Arc<Mutex<Ros2Info>>) -> Result<Self> {
+        let t = Instant::now();
         let topics = Ros2Topics::new(header, s.vehicle.body_radius);
         let publishers =
             topics.topics().iter().map(|t| node.publisher_of(&t.name, &t.ty, t.qos, true)).collect::<Result<_>>()?;
+        if let Ok(mut i) = info.lock() {
+            // A command's runs share the node; each run's account starts afresh.
+            i.tokens = node.tokens();
+            i.control = None;
+            i.declare_s = t.elapsed().as_secs_f64();
+        }
         Ok(Self { topics, publishers, info, node, frames: 0, messages: 0, busy_s: 0.0 })
     }
 
     fn account(&self) {
         if let Ok(mut i) = self.info.lock() {
-            i.tokens = self.node.tokens();
+            // The most alive at once: `--ros2-control`'s endpoints go before the run's end.
+            i.tokens = i.tokens.max(self.node.tokens());
             i.frames = self.frames;
             i.messages = self.messages;
             i.publish_s = self.busy_s;

@@ -138,6 +138,7 @@ const ALL: &[&dyn Section] = &[
     &sections::startup::Startup,
     &sections::ceiling::Ceiling,
     &sections::Foxglove,
+    &sections::Ros2,
 ];
 
 /// The names of the sections, in the order they run (`--only` picks some).

@@ -31,6 +31,8 @@ pub struct Ros2Info {
     /// Liveliness tokens the node declared: 1 for the node, 3 for the swarm's topics, 3 per
     /// MRV, 2 more per `--ros2-control` MRV.
     pub tokens: usize,
+    /// Wall seconds declaring the run's publishers and their tokens, before the first tick.
+    pub declare_s: f64,
     /// Frames published, and messages in them.
     pub frames: u64,
     pub messages: u64,
@@ -98,6 +100,15 @@ impl Ros2Request {
         {
             Err(bad_input(format!("--ros2={endpoint}: {MISSING}")))
         }
+    }
+
+    /// A node on `endpoint` in domain 0, quiet (`swarm bench`).
+    #[cfg(feature = "ros2")]
+    pub fn connect(endpoint: &str) -> Result<Self> {
+        let node = runtime::ros2::Ros2Node::open("mrv_swarm", endpoint, 0, None)?;
+        let linked = node.wait_for_link();
+        let info = Ros2Info { endpoint: endpoint.into(), node: "/mrv_swarm".into(), linked, ..Default::default() };
+        Ok(Self { node: Some(Arc::new(node)), info: Arc::new(Mutex::new(info)) })
     }
 
     pub fn on(&self) -> bool {

@@ -3,8 +3,8 @@
 //! publisher and subscription, data on rmw_zenoh's key expressions with its attachment.
 
 use std::path::Path;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Result, anyhow};
@@ -44,8 +44,10 @@ pub struct Ros2Node {
     name: NodeName,
     /// rmw_zenoh numbers the node and its endpoints from one counter; the node is 0.
     next_eid: AtomicU64,
-    tokens: Mutex<Vec<LivelinessToken>>,
-    token_count: AtomicUsize,
+    /// The node's own token (each endpoint holds its own, undeclared when it goes).
+    token: Mutex<Option<LivelinessToken>>,
+    /// Tokens alive: the node's and its endpoints'.
+    live: Arc<AtomicUsize>,
     endpoint: String,
 }
 
@@ -95,11 +97,12 @@ impl Ros2Node {
             session,
             name,
             next_eid: AtomicU64::new(1),
-            tokens: Mutex::new(Vec::new()),
-            token_count: AtomicUsize::new(0),
+            token: Mutex::new(None),
+            live: Arc::new(AtomicUsize::new(0)),
             endpoint: endpoint.into(),
         };
-        node.declare_token(node.name.node_token())?;
+        let t = node.declare_token(node.name.node_token())?;
+        *node.token.lock().expect("token") = Some(t);
         Ok(node)
     }
 
@@ -130,28 +133,27 @@ impl Ros2Node {
         self.name.domain
     }
 
-    /// Liveliness tokens declared so far (the node's and one per endpoint).
+    /// Liveliness tokens alive: the node's and one per endpoint not dropped.
     pub fn tokens(&self) -> usize {
-        self.token_count.load(Ordering::Relaxed)
+        self.live.load(Ordering::Relaxed)
     }
 
-    fn declare_token(&self, key: String) -> Result<()> {
+    fn declare_token(&self, key: String) -> Result<LivelinessToken> {
         let t = self
             .session
             .liveliness()
             .declare_token(key.clone())
             .wait()
             .map_err(|e| anyhow!("ros2: liveliness token {key}: {e}"))?;
-        self.tokens.lock().expect("tokens").push(t);
-        self.token_count.fetch_add(1, Ordering::Relaxed);
-        Ok(())
+        self.live.fetch_add(1, Ordering::Relaxed);
+        Ok(t)
     }
 
-    fn endpoint(&self, kind: EntityKind, topic: &str, ty: &TypeInfo, qos: &Qos) -> Result<(String, String)> {
+    fn endpoint(&self, kind: EntityKind, topic: &str, ty: &TypeInfo, qos: &Qos) -> Result<(String, String, Token)> {
         let eid = self.next_eid.fetch_add(1, Ordering::Relaxed);
         let token = self.name.endpoint_token(eid, kind, topic, ty, qos);
-        self.declare_token(token.clone())?;
-        Ok((graph::topic_key(self.name.domain, topic, ty), token))
+        let t = self.declare_token(token.clone())?;
+        Ok((graph::topic_key(self.name.domain, topic, ty), token, Token { _token: t, live: self.live.clone() }))
     }
 
     /// A publisher of `M` on `topic` (zenoh's links are reliable whatever `qos` says: the QoS
@@ -163,7 +165,7 @@ impl Ros2Node {
 
     /// A publisher of type `ty` on `topic` (payloads given as CDR).
     pub fn publisher_of(&self, topic: &str, ty: &TypeInfo, qos: Qos, block: bool) -> Result<Ros2Publisher> {
-        let (key, token) = self.endpoint(EntityKind::Publisher, topic, ty, &qos)?;
+        let (key, token, held) = self.endpoint(EntityKind::Publisher, topic, ty, &qos)?;
         let cc = if block { zenoh::qos::CongestionControl::Block } else { zenoh::qos::CongestionControl::Drop };
         let publisher = self
             .session
@@ -171,18 +173,25 @@ impl Ros2Node {
             .congestion_control(cc)
             .wait()
             .map_err(|e| anyhow!("ros2: publisher {key}: {e}"))?;
-        Ok(Ros2Publisher { publisher, gid: graph::gid(&token), sequence: 0, buf: Vec::new(), topic: topic.into() })
+        Ok(Ros2Publisher {
+            publisher,
+            gid: graph::gid(&token),
+            sequence: 0,
+            buf: Vec::new(),
+            topic: topic.into(),
+            _token: held,
+        })
     }
 
     /// A subscription to `topic` of type `ty`.
     pub fn subscription(&self, topic: &str, ty: &TypeInfo, qos: Qos) -> Result<Ros2Subscription> {
-        let (key, _) = self.endpoint(EntityKind::Subscription, topic, ty, &qos)?;
+        let (key, _, held) = self.endpoint(EntityKind::Subscription, topic, ty, &qos)?;
         let sub = self
             .session
             .declare_subscriber(key.clone())
             .wait()
             .map_err(|e| anyhow!("ros2: subscription {key}: {e}"))?;
-        Ok(Ros2Subscription { sub, topic: topic.into(), unattached: 0 })
+        Ok(Ros2Subscription { sub, topic: topic.into(), unattached: 0, _token: held })
     }
 
     /// Undeclares everything (the tokens go first, so `ros2 node list` forgets the node),
@@ -190,10 +199,23 @@ impl Ros2Node {
     /// session drops what is still in it (measured: the last second of a fast fig2 run).
     pub fn close(self) {
         std::thread::sleep(CLOSE_LINGER);
-        for t in self.tokens.into_inner().unwrap_or_default() {
+        if let Some(t) = self.token.into_inner().ok().flatten() {
             let _ = t.undeclare().wait();
         }
         let _ = self.session.close().wait();
+    }
+}
+
+/// An endpoint's liveliness token: undeclared (it leaves `ros2 topic list`) when the endpoint
+/// is dropped, as when a ROS 2 node destroys a publisher.
+struct Token {
+    _token: LivelinessToken,
+    live: Arc<AtomicUsize>,
+}
+
+impl Drop for Token {
+    fn drop(&mut self) {
+        self.live.fetch_sub(1, Ordering::Relaxed);
     }
 }
 
@@ -204,6 +226,7 @@ pub struct Ros2Publisher {
     sequence: i64,
     buf: Vec<u8>,
     topic: String,
+    _token: Token,
 }
 
 impl Ros2Publisher {
@@ -238,6 +261,7 @@ pub struct Ros2Subscription {
     topic: String,
     /// Samples dropped for want of an attachment.
     pub unattached: u64,
+    _token: Token,
 }
 
 impl Ros2Subscription {
@@ -262,5 +286,46 @@ impl Ros2Subscription {
 
     pub fn topic(&self) -> &str {
         &self.topic
+    }
+}
+
+/// A peer that listens on `endpoint` and counts every sample of every topic: the subscriber of
+/// `swarm bench`'s ROS 2 rows (what `ros2 topic echo` of every topic would receive).
+pub struct CountingPeer {
+    session: zenoh::Session,
+    _sub: zenoh::pubsub::Subscriber<()>,
+    counts: std::sync::Arc<(AtomicU64, AtomicU64)>,
+}
+
+impl CountingPeer {
+    pub fn listen(endpoint: &str) -> Result<Self> {
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+            c.insert_json5(k, v).map_err(|e| anyhow!("zenoh config {k}: {e}"))
+        };
+        set(&mut c, "mode", "\"peer\"")?;
+        set(&mut c, "scouting/multicast/enabled", "false")?;
+        set(&mut c, "listen/endpoints", &format!("[\"{endpoint}\"]"))?;
+        let session = zenoh::open(c).wait().map_err(|e| anyhow!("zenoh peer on {endpoint}: {e}"))?;
+        let counts = std::sync::Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
+        let k = counts.clone();
+        let sub = session
+            .declare_subscriber("*/**")
+            .callback(move |s| {
+                k.0.fetch_add(1, Ordering::Relaxed);
+                k.1.fetch_add(s.payload().len() as u64, Ordering::Relaxed);
+            })
+            .wait()
+            .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
+        Ok(Self { session, _sub: sub, counts })
+    }
+
+    /// Samples and payload bytes received so far.
+    pub fn received(&self) -> (u64, u64) {
+        (self.counts.0.load(Ordering::Relaxed), self.counts.1.load(Ordering::Relaxed))
+    }
+
+    pub fn close(self) {
+        let _ = self.session.close().wait();
     }
 }

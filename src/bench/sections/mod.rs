@@ -10,6 +10,8 @@ pub mod loaded;
 pub mod lockstep;
 pub mod python;
 pub mod realtime;
+#[cfg(feature = "ros2")]
+mod ros2;
 pub mod roundtrip;
 pub mod startup;
 
@@ -32,6 +34,26 @@ impl Section for Foxglove {
         {
             use std::fmt::Write as _;
             let _ = writeln!(b.out, "Foxglove rows skipped: this swarm was built without the `foxglove` feature.\n");
+            Ok(())
+        }
+    }
+}
+
+/// What `--ros2` costs a run with a subscriber to every topic (`ros2.rs`, feature `ros2`).
+pub struct Ros2;
+
+impl Section for Ros2 {
+    fn name(&self) -> &'static str {
+        "ros2"
+    }
+
+    fn run(&self, b: &mut Bench<'_>) -> Result<()> {
+        #[cfg(feature = "ros2")]
+        return ros2::section(&mut b.out, b.quick, b.work);
+        #[cfg(not(feature = "ros2"))]
+        {
+            use std::fmt::Write as _;
+            let _ = writeln!(b.out, "ROS 2 rows skipped: this swarm was built without the `ros2` feature.\n");
             Ok(())
         }
     }

@@ -35,7 +35,7 @@ fn python_agent(python: Option<&Path>) -> Result<(String, String, String), Strin
     if let Some(missing) = [&script, &minimal].into_iter().find(|p| !p.exists()) {
         return Err(format!("{} is not there (run from a checkout)", missing.display()));
     }
-    let venv = repo.join("target/python-venv-2/bin/python");
+    let venv = repo.join("target/python-venv-3/bin/python");
     let py = match python {
         Some(p) => p.to_path_buf(),
         None if venv.exists() => venv,
