@@ -17,6 +17,7 @@ pub mod logging;
 pub mod mc;
 pub mod output;
 pub mod recording;
+#[cfg(feature = "mcap")]
 pub mod ros2_export;
 #[cfg(feature = "ros2")]
 pub mod ros2_out;

@@ -29,7 +29,6 @@ pub struct Exported {
 }
 
 /// Writes `dir/run.ros2.mcap` from `dir/run.bin` (to a temporary name first).
-#[cfg(feature = "mcap")]
 pub fn export_ros2_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;

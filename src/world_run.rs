@@ -443,21 +443,25 @@ impl Ros2Control {
 
     /// After the world told every agent to stop: waits for the thread and puts its account
     /// into the run's `summary.json`.
-    fn finish(mut self, ros2: &crate::output::ros2::Ros2Request) {
+    fn finish(self, ros2: &crate::output::ros2::Ros2Request) {
         #[cfg(feature = "ros2")]
-        if let Some(t) = self.thread.take() {
-            let deadline = Instant::now() + Duration::from_secs(2);
-            while !t.is_finished() && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            self.done.store(true, std::sync::atomic::Ordering::Relaxed);
-            match t.join() {
-                Ok(Ok(report)) => ros2.set_control(serde_json::to_value(report).unwrap_or_default()),
-                Ok(Err(e)) => tracing::error!("--ros2-control: {e:#}"),
-                Err(_) => tracing::error!("--ros2-control: its thread panicked"),
+        {
+            let mut this = self;
+            if let Some(t) = this.thread.take() {
+                let deadline = Instant::now() + Duration::from_secs(2);
+                while !t.is_finished() && Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                this.done.store(true, std::sync::atomic::Ordering::Relaxed);
+                match t.join() {
+                    Ok(Ok(report)) => ros2.set_control(serde_json::to_value(report).unwrap_or_default()),
+                    Ok(Err(e)) => tracing::error!("--ros2-control: {e:#}"),
+                    Err(_) => tracing::error!("--ros2-control: its thread panicked"),
+                }
             }
         }
-        let _ = ros2;
+        #[cfg(not(feature = "ros2"))]
+        let _ = (self, ros2);
     }
 }
 

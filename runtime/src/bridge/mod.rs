@@ -28,6 +28,7 @@ use anyhow::{Result, anyhow};
 
 pub use agent_side::{AgentSide, agent_side};
 pub use frame::{FrameHeader, FrameKind, decode, encode, items};
+#[cfg(feature = "ros2")]
 pub(crate) use world_side::open_ports;
 pub use world_side::world_side;
 pub use zenoh_io::check_endpoint;
