@@ -166,6 +166,31 @@ fn a_ros2_node_steers_an_mrv_like_its_in_process_twin() {
 }
 
 #[test]
+fn in_real_time_the_newest_twist_is_applied() {
+    let Some(py) = python() else { return };
+    let c = Checker::start(py, &["--control", "0..0", "--twist", "0.5,0.25"]);
+    let d = tmp();
+    let g = RunGuard::new();
+    let flag = c.flag();
+    let o = swarm(
+        d.path(),
+        &["run", "fig2", "--set", "duration=2", "--realtime", "2", "--run", &g.id, "--out", "r", "-q", &flag, "--ros2-control", "0..0"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&d.path().join("r"));
+    let ticks = 201;
+    let answered = s["ros2"]["control"]["answered"].as_u64().unwrap();
+    // Each tick is answered at once, with a Twist from the node once one came: all but the
+    // first few (the loaded machine's first round trips) carry the node's rates.
+    assert!(answered >= ticks / 2, "{s}");
+    let txy = std::fs::read_to_string(d.path().join("r/txy")).unwrap();
+    let last: Vec<f64> = txy.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    // 0.25 rad/s for up to 2 s from θ = 0.3: the heading grew, as the Twist says.
+    assert!(last[4] > 0.3 + 0.25 * 2.0 * 0.4 && last[4] <= 0.3 + 0.25 * 2.0 + 1e-9, "{last:?}");
+    g.assert_clean();
+}
+
+#[test]
 fn a_silent_ros2_controller_is_a_silent_agent() {
     let Some(py) = python() else { return };
     // The checker listens but never answers MRV 1: the world's deadline finds it silent and

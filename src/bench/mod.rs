@@ -104,6 +104,28 @@ fn in_process(s: &Scenario) -> Result<f64> {
     Ok((s.ticks() + 1) as f64 * agents as f64 / elapsed)
 }
 
+/// One in-process run as `swarm sim` does it, engine and every output file, with `attach`
+/// given the writer first (a sink under test); its wall seconds.
+#[cfg(any(feature = "foxglove", feature = "ros2"))]
+fn sim_timed(
+    s: &Scenario,
+    dir: &std::path::Path,
+    attach: impl FnOnce(&mut crate::output::writer::RunWriter) -> Result<()>,
+) -> Result<f64> {
+    use crate::output::writer::{RunMeta, RunWriter};
+    std::fs::create_dir_all(dir)?;
+    let t = Instant::now();
+    let ic = model::InitialConditions::generate(s);
+    let mut world = world::World::new(s, &ic);
+    let mut link = crate::engine::InProcessLink::new(s, &ic);
+    let meta = RunMeta { scenario: s.name.clone(), variant: None, origin: "bench".into(), engine: "in-process".into() };
+    let mut writer = RunWriter::create(dir, s, meta)?;
+    attach(&mut writer)?;
+    let end = world::run_lockstep(&mut world, s.ticks(), &mut link, &world::FaultPlan::default(), &mut writer)?;
+    writer.finish(&world, end, None)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
 fn mark(ok: bool) -> &'static str {
     if ok { "met" } else { "**missed**" }
 }

@@ -29,57 +29,38 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
     }
     // Every folder is checked before the first file is written.
     let dirs: Vec<PathBuf> = args.dirs.iter().map(|d| run_dirs(d)).collect::<Result<Vec<_>>>()?.concat();
-    match args.profile {
-        ExportProfile::Foxglove => export_all(&dirs, args.quiet),
-        ExportProfile::Ros2 => export_all_ros2(&dirs, args.quiet),
-    }
+    export_all(&dirs, args.profile, args.quiet)
 }
 
+/// Writes each folder's file of `profile`: its path on stdout, a warning for a cut recording.
 #[cfg(feature = "mcap")]
-fn export_all_ros2(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
+fn export_all(dirs: &[PathBuf], profile: ExportProfile, quiet: bool) -> Result<ExitCode> {
     for d in dirs {
-        let e = crate::ros2_export::export_ros2_mcap(d)?;
-        if e.truncated {
+        let (path, frames, truncated) = match profile {
+            ExportProfile::Foxglove => {
+                let e = crate::foxglove::export::export_mcap(d)?;
+                (e.path, e.frames, e.truncated)
+            }
+            ExportProfile::Ros2 => {
+                let e = crate::ros2_export::export_ros2_mcap(d)?;
+                (e.path, e.frames, e.truncated)
+            }
+        };
+        if truncated {
             tracing::warn!(
-                "{} is truncated (the run was killed); exported its {} whole frames",
-                d.join("run.bin").display(),
-                e.frames
+                "{} is truncated (the run was killed); exported its {frames} whole frames",
+                d.join("run.bin").display()
             );
         }
         if !quiet {
-            println!("{}", e.path.display());
+            println!("{}", path.display());
         }
     }
     Ok(ExitCode::SUCCESS)
 }
 
 #[cfg(not(feature = "mcap"))]
-fn export_all_ros2(_: &[PathBuf], _: bool) -> Result<ExitCode> {
-    Err(bad_input(
-        "--mcap --profile ros2: this swarm was built without the `mcap` feature (it is in the default build); rebuild with `cargo build --release`",
-    ))
-}
-
-#[cfg(feature = "mcap")]
-fn export_all(dirs: &[PathBuf], quiet: bool) -> Result<ExitCode> {
-    for d in dirs {
-        let e = crate::foxglove::export::export_mcap(d)?;
-        if e.truncated {
-            tracing::warn!(
-                "{} is truncated (the run was killed); exported its {} whole frames",
-                d.join("run.bin").display(),
-                e.frames
-            );
-        }
-        if !quiet {
-            println!("{}", e.path.display());
-        }
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(not(feature = "mcap"))]
-fn export_all(_: &[PathBuf], _: bool) -> Result<ExitCode> {
+fn export_all(_: &[PathBuf], _: ExportProfile, _: bool) -> Result<ExitCode> {
     Err(bad_input(
         "--mcap: this swarm was built without the `mcap` feature (it is in the default build); rebuild with `cargo build --release`",
     ))

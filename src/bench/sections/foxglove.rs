@@ -7,29 +7,17 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use model::{InitialConditions, Scenario};
-use world::{FaultPlan, World, run_lockstep};
+use model::Scenario;
+use world::FaultPlan;
 
-use super::super::{fig10, mark, median_spread, say};
-use crate::engine::InProcessLink;
+use super::super::{fig10, mark, median_spread, say, sim_timed};
 use crate::output::foxglove::FoxgloveRequest;
-use crate::output::writer::{RunMeta, RunWriter};
 use crate::world_run::{WorldOptions, run_world};
 use runtime::signals;
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.
 fn sim_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {
-    std::fs::create_dir_all(dir)?;
-    let t = Instant::now();
-    let ic = InitialConditions::generate(s);
-    let mut world = World::new(s, &ic);
-    let mut link = InProcessLink::new(s, &ic);
-    let meta = RunMeta { scenario: s.name.clone(), variant: None, origin: "bench".into(), engine: "in-process".into() };
-    let mut writer = RunWriter::create(dir, s, meta)?;
-    fox.attach(&mut writer, dir, s, true)?;
-    let end = run_lockstep(&mut world, s.ticks(), &mut link, &FaultPlan::default(), &mut writer)?;
-    writer.finish(&world, end, None)?;
-    Ok(t.elapsed().as_secs_f64())
+    sim_timed(s, dir, |w| fox.attach(w, dir, s, true))
 }
 
 fn lockstep_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {

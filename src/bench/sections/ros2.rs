@@ -8,28 +8,16 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use model::{InitialConditions, Scenario};
-use world::{FaultPlan, World, run_lockstep};
+use model::Scenario;
+use world::FaultPlan;
 
-use super::super::{fig10, median_spread, say};
-use crate::engine::InProcessLink;
+use super::super::{fig10, median_spread, say, sim_timed};
 use crate::output::ros2::Ros2Request;
-use crate::output::writer::{RunMeta, RunWriter};
 use crate::world_run::{WorldOptions, run_world};
 use runtime::signals;
 
 fn sim_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, std::path::PathBuf)> {
-    std::fs::create_dir_all(dir)?;
-    let t = Instant::now();
-    let ic = InitialConditions::generate(s);
-    let mut world = World::new(s, &ic);
-    let mut link = InProcessLink::new(s, &ic);
-    let meta = RunMeta { scenario: s.name.clone(), variant: None, origin: "bench".into(), engine: "in-process".into() };
-    let mut writer = RunWriter::create(dir, s, meta)?;
-    ros2.attach(&mut writer, s)?;
-    let end = run_lockstep(&mut world, s.ticks(), &mut link, &FaultPlan::default(), &mut writer)?;
-    writer.finish(&world, end, None)?;
-    Ok((t.elapsed().as_secs_f64(), dir.to_path_buf()))
+    Ok((sim_timed(s, dir, |w| ros2.attach(w, s))?, dir.to_path_buf()))
 }
 
 fn lockstep_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, std::path::PathBuf)> {
