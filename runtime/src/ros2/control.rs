@@ -188,7 +188,7 @@ pub fn serve_control(
                     Ok(t) => {
                         if report.refused_twists == 0 {
                             tracing::warn!(
-                                "ros2: /mrv_{}/cmd_vel: refused a Twist with linear.x = {}, angular.z = {} (expected finite values); the tick waits for the next",
+                                "ros2: /mrv_{}/cmd_vel: refused a Twist with linear.x = {}, angular.z = {} (expected finite values); the tick waits for another Twist until the deadline",
                                 m.id,
                                 t.linear.x,
                                 t.angular.z
