@@ -112,6 +112,8 @@ class Checker:
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("listen/endpoints", json.dumps([args.listen]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        # The Python bindings' shared-memory transport leaves a file in /dev/shm: not needed.
+        conf.insert_json5("transport/shared_memory/enabled", "false")
         self.session = zenoh.open(conf)
         zid = str(self.session.zid())
         self.node_token = f"{ADMIN}/0/{zid}/0/0/NN/%/%/checker"
