@@ -60,7 +60,8 @@ impl FrameObserver for Ros2Out {
         self.messages += sent;
         self.frames += 1;
         self.busy_s += t.elapsed().as_secs_f64();
-        if self.frames % 64 == 1 {
+        if self.frames == 1 {
+            // While `--ros2-control`'s endpoints are alive (they go before the run's end).
             self.account();
         }
         Ok(())

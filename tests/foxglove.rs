@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use foxglove::Decode;
 use foxglove::messages::SceneUpdate;
 
-use crate::util::{RunGuard, assert_same_run, stderr, swarm, swarm_exe, swarm_ok, tmp};
+use crate::util::{RunGuard, assert_same_run, stderr, swarm, swarm_exe, swarm_ok, tmp, txy};
 
 /// Every message of an MCAP file: topic → (log time, payload), in file order.
 fn read_mcap(path: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
@@ -31,19 +31,6 @@ fn field(json: &[u8], name: &str) -> f64 {
     let at = text.find(&key).unwrap_or_else(|| panic!("no {name} in {text}")) + key.len();
     let end = text[at..].find([',', '}']).expect("end of the value") + at;
     text[at..end].parse().unwrap_or_else(|e| panic!("{name} = {}: {e}", &text[at..end]))
-}
-
-/// `txy` as (t text, id) → (x, y, θ).
-fn txy(dir: &Path) -> HashMap<(u64, usize), [f64; 3]> {
-    let text = std::fs::read_to_string(dir.join("txy")).expect("txy");
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            let t: f64 = v[0].parse().expect("t");
-            ((t.to_bits(), v[1].parse().expect("id")), [v[2], v[3], v[4]].map(|x| x.parse().expect("pose")))
-        })
-        .collect()
 }
 
 fn frames(dir: &Path) -> usize {

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use crate::python::python;
-use crate::util::{RunGuard, run_equals_sim, stderr, summary, swarm, swarm_ok, tmp};
+use crate::util::{RunGuard, run_equals_sim, stderr, summary, swarm, swarm_ok, tmp, txy};
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -174,7 +174,22 @@ fn in_real_time_the_newest_twist_is_applied() {
     let flag = c.flag();
     let o = swarm(
         d.path(),
-        &["run", "fig2", "--set", "duration=2", "--realtime", "2", "--run", &g.id, "--out", "r", "-q", &flag, "--ros2-control", "0..0"],
+        &[
+            "run",
+            "fig2",
+            "--set",
+            "duration=2",
+            "--realtime",
+            "2",
+            "--run",
+            &g.id,
+            "--out",
+            "r",
+            "-q",
+            &flag,
+            "--ros2-control",
+            "0..0",
+        ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&d.path().join("r"));
@@ -183,10 +198,10 @@ fn in_real_time_the_newest_twist_is_applied() {
     // Each tick is answered at once, with a Twist from the node once one came: all but the
     // first few (the loaded machine's first round trips) carry the node's rates.
     assert!(answered >= ticks / 2, "{s}");
-    let txy = std::fs::read_to_string(d.path().join("r/txy")).unwrap();
-    let last: Vec<f64> = txy.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    let rows = txy(&d.path().join("r"));
+    let (_, last) = rows.iter().max_by(|a, b| f64::from_bits(a.0.0).total_cmp(&f64::from_bits(b.0.0))).unwrap();
     // 0.25 rad/s for up to 2 s from θ = 0.3: the heading grew, as the Twist says.
-    assert!(last[4] > 0.3 + 0.25 * 2.0 * 0.4 && last[4] <= 0.3 + 0.25 * 2.0 + 1e-9, "{last:?}");
+    assert!(last[2] > 0.3 + 0.25 * 2.0 * 0.4 && last[2] <= 0.3 + 0.25 * 2.0 + 1e-9, "{last:?}");
     g.assert_clean();
 }
 
@@ -297,16 +312,10 @@ print(json.dumps(out))
     assert_eq!(v["stats_channels"], 3 + 3 * 40);
     assert_eq!(v["decoded"], v["stats_count"]);
     // Every pose of MRV 3 is its row of `txy`, and its log time is its stamp.
-    let txy = std::fs::read_to_string(d.path().join("r/txy")).expect("txy");
-    let rows: std::collections::HashMap<u64, (f64, f64)> = txy
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (f[1] == "3").then(|| {
-                ((f[0].parse::<f64>().unwrap() * 1e9).round() as u64, (f[2].parse().unwrap(), f[3].parse().unwrap()))
-            })
-        })
+    let rows: std::collections::HashMap<u64, (f64, f64)> = txy(&d.path().join("r"))
+        .into_iter()
+        .filter(|((_, id), _)| *id == 3)
+        .map(|((t, _), p)| ((f64::from_bits(t) * 1e9).round() as u64, (p[0], p[1])))
         .collect();
     let poses = v["poses"].as_array().unwrap();
     assert_eq!(poses.len(), rows.len());

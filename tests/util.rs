@@ -274,3 +274,16 @@ pub fn eventually(secs: f64, mut f: impl FnMut() -> bool) -> bool {
     }
     f()
 }
+
+/// `txy` as (t text, id) → (x, y, θ).
+pub fn txy(dir: &Path) -> std::collections::HashMap<(u64, usize), [f64; 3]> {
+    let text = std::fs::read_to_string(dir.join("txy")).expect("txy");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            let t: f64 = v[0].parse().expect("t");
+            ((t.to_bits(), v[1].parse().expect("id")), [v[2], v[3], v[4]].map(|x| x.parse().expect("pose")))
+        })
+        .collect()
+}

@@ -79,22 +79,15 @@ impl Ros2Request {
                 Some(d) => d,
                 None => runtime::ros2::domain_from_env()?,
             };
-            let node = runtime::ros2::Ros2Node::open("mrv_swarm", endpoint, domain, None)?;
-            let linked = node.wait_for_link();
-            let info = Ros2Info {
-                endpoint: endpoint.clone(),
-                domain,
-                node: "/mrv_swarm".into(),
-                linked,
-                ..Default::default()
-            };
+            let r = Self::open(endpoint, domain)?;
             if !out.quiet {
+                let linked = r.info.lock().is_ok_and(|i| i.linked);
                 tracing::info!(
                     "ROS 2: node /mrv_swarm in domain {domain} on {endpoint}{}",
                     if linked { "" } else { " (not linked yet)" }
                 );
             }
-            Ok(Self { node: Some(Arc::new(node)), info: Arc::new(Mutex::new(info)) })
+            Ok(r)
         }
         #[cfg(not(feature = "ros2"))]
         {
@@ -102,12 +95,13 @@ impl Ros2Request {
         }
     }
 
-    /// A node on `endpoint` in domain 0, quiet (`swarm bench`).
+    /// The node `/mrv_swarm` on `endpoint` in `domain`, once it is linked or has said it is not.
     #[cfg(feature = "ros2")]
-    pub fn connect(endpoint: &str) -> Result<Self> {
-        let node = runtime::ros2::Ros2Node::open("mrv_swarm", endpoint, 0, None)?;
+    pub fn open(endpoint: &str, domain: u32) -> Result<Self> {
+        let node = runtime::ros2::Ros2Node::open("mrv_swarm", endpoint, domain, None)?;
         let linked = node.wait_for_link();
-        let info = Ros2Info { endpoint: endpoint.into(), node: "/mrv_swarm".into(), linked, ..Default::default() };
+        let info =
+            Ros2Info { endpoint: endpoint.into(), domain, node: "/mrv_swarm".into(), linked, ..Default::default() };
         Ok(Self { node: Some(Arc::new(node)), info: Arc::new(Mutex::new(info)) })
     }
 

@@ -47,13 +47,11 @@ fn row(
     label: String,
     frames: u64,
     runs: usize,
-    ros2: &Ros2Request,
     peer: &runtime::ros2::CountingPeer,
     mut wall: impl FnMut(usize, bool) -> Result<(f64, std::path::PathBuf)>,
 ) -> Result<Row> {
     let (mut p, mut w, mut c, mut dc) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut messages, mut received, mut bytes) = (0, 0, 0);
-    let _ = ros2;
     for k in 0..runs {
         p.push(wall(k, false)?.0);
         let (r0, b0) = peer.received();
@@ -88,38 +86,27 @@ pub fn section(out: &mut String, q: bool, work: &Path) -> Result<()> {
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let peer = runtime::ros2::CountingPeer::listen(&endpoint)?;
-    let ros2 = Ros2Request::connect(&endpoint)?;
+    let ros2 = Ros2Request::open(&endpoint, 0)?;
     let none = Ros2Request::default();
     let pick = |on: bool| if on { &ros2 } else { &none };
     let every = ["output.every=1"];
     let mut rows = Vec::new();
     let ticks = if q { 100 } else { 626 };
     let s = fig10(40, ticks, &every)?;
-    rows.push(row(
-        format!("`swarm sim`, fig10 N = 40, {} ticks", s.ticks()),
-        s.ticks() + 1,
-        runs,
-        &ros2,
-        &peer,
-        |k, on| sim_wall(&s, &work.join(format!("ros2-sim-{on}-{k}")), pick(on)),
-    )?);
+    rows.push(row(format!("`swarm sim`, fig10 N = 40, {} ticks", s.ticks()), s.ticks() + 1, runs, &peer, |k, on| {
+        sim_wall(&s, &work.join(format!("ros2-sim-{on}-{k}")), pick(on))
+    })?);
     rows.push(row(
         format!("lockstep `swarm run`, fig10 N = 40, {} ticks", s.ticks()),
         s.ticks() + 1,
         runs,
-        &ros2,
         &peer,
         |k, on| lockstep_wall(&s, &work.join(format!("ros2-run-{on}-{k}")), pick(on)),
     )?);
     let big = fig10(1024, if q { 10 } else { 50 }, &every)?;
-    rows.push(row(
-        format!("`swarm sim`, N = 1,024, {} ticks", big.ticks()),
-        big.ticks() + 1,
-        runs,
-        &ros2,
-        &peer,
-        |k, on| sim_wall(&big, &work.join(format!("ros2-big-{on}-{k}")), pick(on)),
-    )?);
+    rows.push(row(format!("`swarm sim`, N = 1,024, {} ticks", big.ticks()), big.ticks() + 1, runs, &peer, |k, on| {
+        sim_wall(&big, &work.join(format!("ros2-big-{on}-{k}")), pick(on))
+    })?);
     let _ = writeln!(
         out,
         "| `--ros2`, a subscriber to every topic, {runs} runs each, median (spread) | wall s without | wall s with | declaring the topics, s | in the frame calls, s | messages per run (received) | MB per run | per frame |\n|---|---:|---:|---:|---:|---:|---:|---:|"
