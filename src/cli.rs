@@ -321,6 +321,16 @@ pub struct McArgs {
     /// Every sample is a real multi-process run (lockstep unless --realtime).
     #[arg(long)]
     pub processes: bool,
+    /// Run your own program as the agent of every MRV, or of MRVs A..B, in every run (as
+    /// `swarm run --agent-command`; implies --processes). Repeatable; a later flag wins for the
+    /// ids it names.
+    #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
+    pub agent_command: Vec<String>,
+    /// Name an agent program for `--sweep agent=builtin,NAME` (`builtin` is the built-in
+    /// agent): `--agent mine='python3 my_agent.py'` (CMD as in --agent-command, `A..B=` too).
+    /// Repeatable; implies --processes.
+    #[arg(long = "agent", value_name = "NAME=CMD")]
+    pub agent: Vec<String>,
     /// With --processes: real time at this speed-up.
     #[arg(long, value_name = "SPEEDUP")]
     pub realtime: Option<f64>,

@@ -293,9 +293,6 @@ pub fn run_world(
         let stats = link.all_stats();
         let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
         drop(link);
-        if opts.announce && !opts.quiet {
-            tracing::info!("{}", tally.closing_line(&link_dropped, late_applied));
-        }
         let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
         // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
         // held after an error) or had to be killed at the end failed too.
@@ -304,10 +301,22 @@ pub fn run_world(
             .filter(|(id, how)| stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
             .map(|(id, how)| (*id, how))
             .collect();
-        if opts.announce {
-            for (id, how) in &bad_ends {
+        let last_tick = match end {
+            RunEnd::Completed => s.ticks(),
+            RunEnd::Interrupted { last_tick } => last_tick,
+        };
+        for (id, how) in &bad_ends {
+            if opts.announce {
                 tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
             }
+            let e = world::Event {
+                detected_by: how.to_string().into(),
+                ..world::Event::at(last_tick, last_tick as f64 * s.dt, *id, "ended", "")
+            };
+            world::TickSink::event(&mut writer, &e)?;
+        }
+        if opts.announce && !opts.quiet {
+            tracing::info!("{}", tally.closing_line(&link_dropped, late_applied, bad_ends.len()));
         }
         let ages = writer.command_ages();
         let mut all_ages = vec![0u64; crate::output::writer::AGE_CAP + 1];
@@ -334,6 +343,8 @@ pub fn run_world(
                 AgentProcess {
                     program: by_hand_or_remote(id).map(String::from).unwrap_or_else(|| sup.program_of(id)),
                     dropped: st.dropped,
+                    held_runs: tally.held_by[id as usize].0,
+                    held_ticks: tally.held_by[id as usize].1,
                     command_age: CommandAge::from_histogram(&ages[id as usize]),
                     id,
                     pid: st.pid,
@@ -494,18 +505,23 @@ pub struct Tally {
     revived: u64,
     faulty: u64,
     dropped: u64,
+    /// Runs of held replies (the agent's step failed), and their ticks.
+    held: u64,
+    held_ticks: u64,
+    /// Per MRV: `(runs, ticks)` of held replies.
+    held_by: Vec<(u64, u64)>,
     planned: u64,
     /// Agents SIGSTOPped by the plan: their silence is planned.
     stopped: Vec<bool>,
 }
 
 impl Tally {
-    /// Unplanned deaths, silences, faulty agents and dropped answers.
+    /// Unplanned deaths, silences, faulty agents, dropped answers and runs of held replies.
     pub fn unplanned(&self) -> u64 {
-        self.died + self.silent + self.faulty + self.dropped
+        self.died + self.silent + self.faulty + self.dropped + self.held
     }
 
-    fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64) -> String {
+    fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64, bad_ends: usize) -> String {
         let mut parts = Vec::new();
         let mut say = |n: u64, what: &str| {
             if n > 0 {
@@ -528,6 +544,17 @@ impl Tally {
             let s = if self.dropped == 1 { "" } else { "s" };
             parts.push(format!("{} answer{s} dropped ({})", self.dropped, own.join(", ")));
         }
+        if self.held > 0 {
+            let s = if self.held == 1 { "" } else { "s" };
+            parts.push(format!(
+                "{} run{s} of held replies ({} ticks: the agent's step failed)",
+                self.held, self.held_ticks
+            ));
+        }
+        if bad_ends > 0 {
+            let s = if bad_ends == 1 { "" } else { "s" };
+            parts.push(format!("{bad_ends} agent{s} ended with a status other than 0"));
+        }
         if !other.is_empty() {
             parts.push(format!("messages dropped unread ({})", other.join(", ")));
         }
@@ -541,7 +568,12 @@ impl Tally {
 
 impl<'w> Herald<'w> {
     fn new(writer: &'w mut RunWriter, n: usize, dt: f64, announce: bool) -> Self {
-        Self { writer, tally: Tally { stopped: vec![false; n], ..Tally::default() }, dt, announce }
+        Self {
+            writer,
+            tally: Tally { stopped: vec![false; n], held_by: vec![(0, 0); n], ..Tally::default() },
+            dt,
+            announce,
+        }
     }
 
     fn into_tally(self) -> Tally {
@@ -578,6 +610,30 @@ impl world::TickSink for Herald<'_> {
             }
             "faulty" => t.faulty += 1,
             "dropped" => t.dropped += 1,
+            "held" => {
+                let until = e.until.unwrap_or(e.tick);
+                t.held += 1;
+                t.held_ticks += until + 1 - e.tick;
+                t.held_by[i].0 += 1;
+                t.held_by[i].1 += until + 1 - e.tick;
+                if self.announce {
+                    tracing::warn!(
+                        "agent {}: {at}: held its last valid reply through tick {until} ({} ticks): its step failed ({})",
+                        e.agent,
+                        until + 1 - e.tick,
+                        e.detected_by
+                    );
+                }
+            }
+            "byzantine" => {
+                if self.announce {
+                    tracing::info!(
+                        "agent {}: byzantine: the world relays its beacon as `{}` for the whole run",
+                        e.agent,
+                        e.detected_by
+                    );
+                }
+            }
             planned => {
                 t.planned += 1;
                 t.stopped[i] = planned == "stop";

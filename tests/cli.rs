@@ -15,7 +15,7 @@ fn sim_writes_the_report_files_with_headers() {
         ("est_txy", "t,id,x,y,theta"),
         ("diff_txy", "t,id,dx,dy,dtheta"),
         ("xy", "id,x,y"),
-        ("events.csv", "tick,time,agent,fault,detected_by,latency_ms"),
+        ("events.csv", "tick,time,agent,fault,detected_by,latency_ms,until_tick"),
     ] {
         let text = std::fs::read_to_string(o.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert_eq!(text.lines().next(), Some(header), "{f}");
@@ -90,8 +90,6 @@ fn bad_input_is_refused_with_one_line_naming_what_and_where() {
     refused(p, &["run", "--agent-command", "python3 'agent.py"], "unbalanced quotes");
     refused(p, &["run", "--remote-agents", "0..3", "--agent-command", "2..5=true"], "agent 2 is in --remote-agents");
     refused(p, &["world", "--agent-command", "true"], "`swarm world` does not start agents");
-    // Issue 29: the world cannot make your program lie.
-    refused(p, &["run", "--set", "faults.byzantine_count=3", "--agent-command", "true"], "is byzantine");
     refused(p, &["study", "--realtime-speeds", "10,fast"], "`fast` is not a speed-up");
     refused(p, &["study", "--realtime-budget", "0"], "--realtime-budget 0");
     refused(p, &["sim", "--set", "faults.hang_seconds=[0.0, 5.0]"], "faults.hang_seconds");

@@ -274,5 +274,133 @@ fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_we
     assert!(head.ends_with(",stale_share,miss_rate"), "{head}");
     let runs = read(&d.path().join("o/runs.csv"));
     let runs_head = runs.lines().next().unwrap_or_default();
-    assert!(runs_head.ends_with(",arrival_t50,arrival_t80,command_age_mean,miss_rate"), "{runs_head}");
+    assert!(
+        runs_head.ends_with(",arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks"),
+        "{runs_head}"
+    );
+}
+
+/// The `--agent-command` value that runs the lean agent as "your own" program.
+fn lean_agent() -> String {
+    format!("{} --run {{run}} --id {{id}}", env!("CARGO_BIN_EXE_mrv-agent"))
+}
+
+/// The cells of one CSV line (quoted cells may hold commas).
+fn cells(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    for ch in line.chars() {
+        match ch {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(ch),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+/// Column `name` of every data row of a CSV text.
+fn column(csv: &str, name: &str) -> Vec<String> {
+    let head = cells(csv.lines().next().unwrap_or(""));
+    let i = head.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}: {head:?}"));
+    csv.lines().skip(1).map(|l| cells(l).get(i).cloned().unwrap_or_default()).collect()
+}
+
+/// `swarm mc` runs your own program over seeds, as a condition beside the built-in agent and
+/// paired with it on the seeds, in parallel; each run's arrivals are those of `swarm run` with
+/// the same seed and program.
+#[test]
+fn your_own_agent_runs_in_monte_carlo_paired_with_the_builtin_one() {
+    let d = tmp();
+    let lean = lean_agent();
+    let named = format!("lean={lean}");
+    let common = ["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--set", "duration=30", "--seed", "5"];
+    let mut args = common.to_vec();
+    args.extend(["--agent", &named, "--sweep", "agent=builtin,lean", "--jobs", "2", "--out", "m"]);
+    let out = swarm_ok(d.path(), &args);
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("paired on the seeds") && table.contains("agent: lean − builtin | 2 | +0.00"), "{table}");
+    let runs = read(&d.path().join("m/runs.csv"));
+    assert_eq!(column(&runs, "agent"), ["builtin", "builtin", "lean", "lean"], "{runs}");
+    let programs = column(&runs, "program");
+    assert_eq!(programs[..2], ["builtin", "builtin"], "{runs}");
+    assert!(programs[2..].iter().all(|p| p.contains("mrv-agent --run {run} --id {id}")), "{runs}");
+    let arrived = column(&runs, "arrived");
+    assert_eq!(arrived[..2], arrived[2..], "the same program on the same seeds: {runs}");
+    let cmp = read(&d.path().join("m/comparisons.csv"));
+    assert_eq!(cmp.lines().count(), 2, "{cmp}");
+    assert_eq!(column(&cmp, "key"), ["agent"]);
+    assert_eq!(column(&cmp, "pairs"), ["2"]);
+    assert_eq!(column(&cmp, "mean_difference"), ["0"]);
+    let doc: serde_json::Value = serde_json::from_str(&read(&d.path().join("m/conditions.json"))).expect("json");
+    assert_eq!(doc["comparisons"][0]["ci95_lo"], 0.0, "{}", doc["comparisons"]);
+    assert_eq!(doc["jobs"], 2);
+
+    // `--agent-command` for every run; a run equals `swarm run` of its seed.
+    let mut args = common.to_vec();
+    args.extend(["--agent-command", &lean, "--out", "own", "-q"]);
+    swarm_ok(d.path(), &args);
+    let own = read(&d.path().join("own/runs.csv"));
+    assert_eq!(column(&own, "seed"), ["5", "6"]);
+    let g = crate::util::RunGuard::new();
+    swarm_ok(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--set",
+            "duration=30",
+            "--seed",
+            "6",
+            "--agent-command",
+            &lean,
+            "--run",
+            &g.id,
+            "--out",
+            "single",
+            "-q",
+        ],
+    );
+    g.assert_clean();
+    let single = crate::util::summary(&d.path().join("single"));
+    assert_eq!(column(&own, "arrived")[1], single["result"]["arrived"].to_string(), "{own}");
+}
+
+#[test]
+fn bad_agent_flags_of_monte_carlo_are_refused() {
+    let d = tmp();
+    let lean = lean_agent();
+    let a = format!("a={lean}");
+    for (args, needle) in [
+        (vec!["--sweep", "agent=builtin,nope"], "--sweep agent=nope: no agent is named `nope`"),
+        (vec!["--agent", &a, "--agent", &a, "--sweep", "agent=a"], "the name `a` is defined twice"),
+        (vec!["--agent", &a], "--agent a=…: defined but not in --sweep agent="),
+        (vec!["--agent", "builtin=x", "--sweep", "agent=builtin"], "`builtin` is the built-in agent's name"),
+        (
+            vec!["--agent-command", "/no/such/agent"],
+            "--agent-command /no/such/agent: `/no/such/agent`: no such executable program",
+        ),
+        (
+            vec!["--agent-command", "/no/such/agent", "--shard", "1/2"],
+            "every machine that runs a shard needs the program",
+        ),
+        (vec!["--agent-command", "40..41=/bin/true"], "agent 41 does not exist"),
+    ] {
+        let mut all = vec!["mc", "fig10", "--runs", "2"];
+        all.extend(args.iter().copied());
+        let o = swarm(d.path(), &all);
+        assert_eq!(o.status.code(), Some(2), "{all:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{all:?}: {}", stderr(&o));
+    }
+    // A program that cannot be an agent stops the study at its first run, with the cause.
+    let o = swarm(
+        d.path(),
+        &["mc", "fig10", "--variant", "cooperation", "--runs", "50", "--agent-command", "/bin/false", "-q"],
+    );
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("condition `variant=cooperation`, run 0 (seed 1)"), "{err}");
+    assert_eq!(err.matches("condition `").count(), 1, "one run's failure, said once: {err}");
 }

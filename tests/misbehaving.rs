@@ -128,9 +128,61 @@ fn the_kit_names_a_bad_reply_or_an_exception_and_holds() {
         let s = summary(&d.path().join("out"));
         assert_eq!(agent(&s, 1)["ended"], "exit 4", "{fault}");
         assert_eq!(agent(&s, 1)["ticks_answered"], 151, "{fault}: the held reply answered tick 100");
-        assert_eq!(s["processes"]["unplanned_failures"], 1, "{fault}");
+        assert_eq!(agent(&s, 1)["held_ticks"], 1, "{fault}");
+        assert_eq!(s["result"]["faults"]["held"], 1, "{fault}");
+        // The run of held replies and the exit status 4.
+        assert_eq!(s["processes"]["unplanned_failures"], 2, "{fault}");
+        let why = match fault {
+            "nan@100" => "non_finite",
+            "type@100" => "wrong_type",
+            "mode@100" => "bad_mode",
+            _ => "step_error",
+        };
+        let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+        assert!(events.contains(&format!("100,40.0,1,held,{why},,100\n")), "{fault}: {events}");
+        assert!(events.contains(",1,ended,exit 4,,\n"), "{fault}: {events}");
+        assert!(!err.contains("every agent answered every tick"), "{fault}: {err}");
         assert_eq!(s["result"]["frozen_at_end"].as_array().map(Vec::len), Some(0), "{fault}");
     }
+}
+
+/// A step that fails from tick 100 on: the kit holds and says so in its reply, and the world
+/// counts the run of held ticks, freezes the MRV after `faults.max_consecutive_drops` of them,
+/// and says all of it on the terminal, in events.csv and in summary.json.
+#[test]
+fn a_step_that_keeps_failing_is_in_the_results() {
+    let Some(py) = python() else { return };
+    let (o, d) = run_faulty(py, "raise-from@100", &[], "60");
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("agent 1: tick 100 (t = 40.0 s): held its last valid reply through tick 124 (25 ticks): its step failed (step_error)"),
+        "{err}"
+    );
+    assert!(err.contains("1 run of held replies (25 ticks"), "closing line:\n{err}");
+    assert!(err.contains("1 agent ended with a status other than 0"), "closing line:\n{err}");
+    assert!(!err.contains("every agent answered every tick"), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["result"]["faults"]["held"], 1);
+    assert_eq!(s["result"]["faults"]["held_ticks"], 25);
+    assert_eq!(s["result"]["faults"]["faulty"], 1, "25 held ticks in a row freeze it");
+    assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
+    assert_eq!(agent(&s, 1)["held_runs"], 1);
+    assert_eq!(agent(&s, 1)["held_ticks"], 25);
+    let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+    assert!(events.contains("100,40.0,1,held,step_error,,124\n"), "{events}");
+    assert!(events.contains("124,49.6,1,faulty,validation,,\n"), "{events}");
+    assert!(events.contains("150,60.0,1,ended,exit 4,,\n"), "{events}");
+
+    // Without the freeze the MRV holds to the end, and --strict fails the run.
+    let (o, d) = run_faulty(py, "raise-from@100", &["--set", "faults.max_consecutive_drops=0", "--strict"], "60");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let s = summary(&d.path().join("out"));
+    assert_eq!(s["result"]["faults"]["held_ticks"], 51, "ticks 100..=150");
+    assert_eq!(s["result"]["faults"]["faulty"], 0);
+    let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+    assert!(events.contains("100,40.0,1,held,step_error,,150\n"), "{events}");
 }
 
 #[test]

@@ -16,17 +16,18 @@ use crate::util::{
 
 /// What the venv holds: the iceoryx2 bindings the kit is tested with, the `mcap` reader of the
 /// Foxglove tests, and the ROS 2 tests' independent side (zenoh, rosbags' typestores, the
-/// ROS 2 MCAP decoder, XXH3 for rmw_zenoh's GIDs).
-const PY_PACKAGES: [&str; 6] = [
+/// ROS 2 MCAP decoder, XXH3 for rmw_zenoh's GIDs), and pandas for the outputs page's example.
+const PY_PACKAGES: [&str; 7] = [
     "iceoryx2==0.10.0",
     "mcap==1.6.0",
     "eclipse-zenoh==1.10.2",
     "rosbags==0.11.9",
     "mcap-ros2-support==0.6.0",
     "xxhash==4.1.0",
+    "pandas==3.1.2",
 ];
 /// The venv's folder under `target/`; renamed whenever `PY_PACKAGES` changes.
-const VENV: &str = "python-venv-3";
+const VENV: &str = "python-venv-4";
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -51,7 +52,7 @@ pub fn python() -> Option<&'static Path> {
 }
 
 /// What a whole venv imports.
-const IMPORTS: &str = "import iceoryx2, mcap, zenoh, rosbags, mcap_ros2, xxhash";
+const IMPORTS: &str = "import iceoryx2, mcap, zenoh, rosbags, mcap_ros2, xxhash, pandas";
 
 fn make_venv() -> Result<PathBuf, String> {
     let target = repo().join("target");
@@ -194,6 +195,26 @@ fn garbage_from_a_python_agent_is_dropped_and_counted() {
     assert_eq!(dropped["non_finite"].as_u64(), Some(answered - 1), "{dropped}");
     assert_eq!(dropped["stale_tick"].as_u64(), Some(answered - 1), "{dropped}");
     assert_eq!(s["processes"]["agents"][7]["late"].as_u64(), Some(answered - 1));
+}
+
+/// The world owns what neighbours hear: agents that ignore `control.cooperation` and never lie
+/// give the bytes of `swarm sim` without cooperation and with byzantine MRVs, and the liars
+/// are named.
+#[test]
+fn what_neighbours_hear_is_the_worlds_for_any_program() {
+    let Some(py) = python() else { return };
+    let cmd = agent_command(py, None, HOSTILE, "honest-liar");
+    let no_coop = ["fig10", "--variant", "no_cooperation"];
+    run_equals_sim(&no_coop, &["--agent-command", &cmd], &[]);
+    let liars = ["--set", "faults.byzantine_count=3"];
+    let (d, s) = run_equals_sim(&FIG10, &["--agent-command", &cmd, liars[0], liars[1]], &liars);
+    let ids = s["result"]["faults"]["byzantine_ids"].as_array().expect("byzantine_ids").clone();
+    assert_eq!(ids.len(), 3, "{ids:?}");
+    let events = std::fs::read_to_string(d.path().join("run/events.csv")).expect("events.csv");
+    for id in &ids {
+        assert!(events.contains(&format!("0,0.0,{id},byzantine,always_on,,\n")), "{events}");
+    }
+    assert!(s["processes"]["agents"].as_array().expect("agents").iter().all(|a| a["ticks_answered"] == 626));
 }
 
 /// Another protocol version is refused on both sides, with one line naming both versions.
@@ -467,6 +488,22 @@ fn docs_agents_code_blocks_run() {
     let s = summary(&d.path().join("o"));
     assert_eq!(s["processes"]["agents"][0]["ticks_answered"], 51);
     g.assert_clean();
+}
+
+/// The pandas block of `docs/outputs.md` reads a fresh `swarm sim fig10` and `swarm mc fig10`
+/// from the folders it names.
+#[test]
+fn docs_outputs_pandas_example_runs() {
+    let Some(py) = python() else { return };
+    let doc = std::fs::read_to_string(repo().join("docs/outputs.md")).expect("docs/outputs.md");
+    let block = doc.split("```python\n").nth(1).and_then(|b| b.split("```").next()).expect("a python block");
+    let d = tmp();
+    swarm_ok(d.path(), &["sim", "fig10", "--set", "duration=20", "-q"]);
+    swarm_ok(d.path(), &["mc", "fig10", "--runs", "3", "--set", "duration=20", "-q"]);
+    std::fs::write(d.path().join("read.py"), block).unwrap();
+    let o = Command::new(py).arg("read.py").current_dir(d.path()).output().expect("python");
+    assert!(o.status.success(), "docs/outputs.md pandas block: {}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("count    3.0"), "{}", String::from_utf8_lossy(&o.stdout));
 }
 
 /// A world that runs the barrier is refused by a Python agent by name (the kit cannot count down

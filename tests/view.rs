@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::util::{swarm_ok, tmp};
+use crate::util::{summary, swarm_ok, tmp};
 
 fn chromium() -> Option<PathBuf> {
     ["/usr/bin/chromium", "/usr/bin/chromium-browser"].iter().map(PathBuf::from).find(|p| p.exists())
@@ -98,6 +98,15 @@ fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     assert_eq!(safe_report["touching_end"], 0, "{safe_report}");
     assert_eq!(safe_report["errors"], serde_json::json!([]), "page errors: {safe_report}");
     assert_eq!(report["hypotheses_end"], 0, "the EKF sends no hypotheses: {report}");
+    assert_eq!(report["liars"], serde_json::json!([]), "{report}");
+
+    // The byzantine MRVs are ringed and named in the legend: those of summary.json.
+    let liars = sim_and_view(d.path(), &["faults.byzantine_count=3"], "liars");
+    let (liars_report, _) = selftest(&chrome, &profile, &liars);
+    let ids = summary(&d.path().join("liars"))["result"]["faults"]["byzantine_ids"].clone();
+    assert_eq!(ids.as_array().map(Vec::len), Some(3), "{ids}");
+    assert_eq!(liars_report["liars"], ids, "{liars_report}");
+    assert_eq!(liars_report["legend_names_liars"], true, "{liars_report}");
 
     // A Gaussian sum's hypotheses are drawn as ghosts (on by default for such a run).
     let gsf = sim_and_view(d.path(), &["measurement=partial", "estimator.kind=gsf"], "gsf");

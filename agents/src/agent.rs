@@ -3,11 +3,11 @@
 use nalgebra::{Matrix2, Vector2, Vector3};
 
 use ipc::{Command, Kind, Mode, SensorSample, sensor_flags as sf};
-use model::scenario::{BeaconLie, ControlLaw, Measurement, ProcessNoise, Scenario};
+use model::scenario::{ControlLaw, Measurement, ProcessNoise, Scenario};
 use model::{Cov3, MrvStart, TrackRates, Vehicle};
 
 use crate::controller::{prescribed_track_rates, track_rates};
-use crate::cooperation::{Gains, beacon, potential_gradient, search_gradient};
+use crate::cooperation::{Gains, potential_gradient, search_gradient};
 use crate::ekf::{FilterState, Propagation};
 use crate::estimator::{Estimator, FixNoise, Motion, Reading};
 use crate::gsf::GsfParams;
@@ -75,8 +75,6 @@ pub struct Agent {
     rejected_updates: u64,
     /// What it does when blind (`control.search`).
     search: Searcher,
-    /// A byzantine agent's lie (`faults.byzantine_count`).
-    lie: Option<BeaconLie>,
 }
 
 impl Agent {
@@ -91,7 +89,6 @@ impl Agent {
             estimator: Estimator::new(cfg.measurement, initial, cfg.gsf),
             rejected_updates: 0,
             search: Searcher::new(SearchParams::from_control(&s.control, s.dt), s.seed, id),
-            lie: start.lie,
         }
     }
 
@@ -158,7 +155,9 @@ impl Agent {
             }
         };
         cmd.track_rates = [w.x, w.y];
-        cmd.beacon = beacon(sees_target, self.lie) as u8;
+        // Honest whatever `faults.byzantine_count` says: the world plays a byzantine MRV's
+        // lie on what its neighbours hear (`World::relay`), for every agent program alike.
+        cmd.beacon = sees_target as u8;
         cmd.mode = mode as u8;
         let best = self.estimator.best();
         let (x, p) = (&best.x, &best.p);

@@ -11,7 +11,7 @@
 use nalgebra::Vector3;
 
 use ipc::{Mode, NeighbourObs};
-use model::scenario::{BeaconLie, BeaconRule, Control, RepulsionModel};
+use model::scenario::{BeaconRule, Control, RepulsionModel};
 use model::{Atan2, Pose, wrap_angle};
 
 use crate::potential::{Repulsion, attractive_gradient, repulsive_gradient};
@@ -108,16 +108,6 @@ fn attraction_to(p: &Pose, goal: [f64; 2], g: &Gains) -> Vector3<f64> {
     let (dx, dy) = (goal[0] - p.x, goal[1] - p.y);
     let alpha = wrap_angle(g.atan2.eval(dy, dx) - p.z);
     attractive_gradient(dx, dy, alpha, g.k1, g.k2)
-}
-
-/// Fig. 9: the can-see / can't-see beacon, on while the MRV senses the target; a byzantine
-/// MRV's (`faults.byzantine_lie`) always on, or on exactly while it is blind.
-pub fn beacon(sees_target: bool, lie: Option<BeaconLie>) -> bool {
-    match lie {
-        None => sees_target,
-        Some(BeaconLie::AlwaysOn) => true,
-        Some(BeaconLie::BlindOn) => !sees_target,
-    }
 }
 
 /// Fig. 9: the gradient `∇V` of the MRV's potential and what the MRV is doing.

@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version of this layout: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 5u
+#define MRV_PROTOCOL_VERSION 6u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -77,6 +77,16 @@ enum mrv_order {
     MRV_ORDER_RESTART = 4 /* Start the agent again (`--restart-after`); its hello comes back through the bridge. */
 };
 
+/* Why an agent sent its last valid reply again instead of this tick's (`Command::held`); the world counts each episode, and `faults.max_consecutive_drops` freezes an MRV that holds that many ticks in a row, as it does for dropped answers. */
+enum mrv_held {
+    MRV_HELD_NO = 0, /* Not held: this tick's own reply. */
+    MRV_HELD_STEP_ERROR = 1, /* The agent's step raised (an exception, a panic caught by the kit). */
+    MRV_HELD_NON_FINITE = 2, /* The step's reply had a number that is not finite. */
+    MRV_HELD_ABSURD_TRACK_RATE = 3, /* The step's reply had a track rate above the run's `max_track_rate`. */
+    MRV_HELD_BAD_MODE = 4, /* The step's reply had a mode or beacon out of range. */
+    MRV_HELD_WRONG_TYPE = 5 /* The step's reply could not be encoded (a wrong type). */
+};
+
 /* Carried by every message. 40 bytes. */
 struct mrv_header {
     uint64_t run_token; /* Random token of this run; a message with another token is dropped. */
@@ -98,7 +108,7 @@ struct mrv_neighbour_obs {
     uint8_t _pad[3];
 };
 
-/* World → agent `i`, once per tick: everything MRV `i` senses at tick `k`. 2,184 bytes. */
+/* World → agent `i`, once per tick: everything MRV `i` senses at tick `k`. 2,208 bytes. */
 struct mrv_sensor_sample {
     struct mrv_header header;
     double time; /* Simulated time of this tick, `k·dt` (s). */
@@ -111,6 +121,9 @@ struct mrv_sensor_sample {
     uint32_t n_neighbours; /* Valid entries at the front of `neighbours`. */
     uint32_t wake_after; /* Whether the agent notifies the world after answering: `WORLD_ID` (lockstep with a world that blocks on its event) or `NO_WAKE` (the world polls: polling policies and real time); see `runtime/src/process_link.rs`. */
     uint32_t recipient; /* The MRV this sample is for (a bridge carries samples of many agents in one batch). */
+    uint64_t fix_tick; /* Tick at which the fix (`fix_*`, or `truth`) was observed: `header.tick` minus the sensing delay (`sensing.delay_ticks`, `delay_jitter_ticks`) this sample carries. */
+    uint64_t neighbours_tick; /* Tick at which `neighbours` (their ranges, bearings and beacons) were observed. */
+    uint64_t target_tick; /* Tick at which the target detection (`sensor_flags::TARGET_IN_RANGE`) was made. */
     struct mrv_neighbour_obs neighbours[64]; /* Neighbours within sensing range, nearest first. */
 };
 
@@ -130,7 +143,8 @@ struct mrv_command {
     uint32_t update_dim; /* Dimension of this tick's measurement (0: no update). */
     uint8_t beacon; /* 1 if the MRV sees the target: its can-see beacon. */
     uint8_t mode; /* A `Mode` as `u8`. */
-    uint8_t _pad[2];
+    uint8_t held; /* A `Held` as `u8`: 0 for a reply of this tick's step; otherwise the agent's step failed this tick and this is its last valid reply sent again, and why. */
+    uint8_t _pad;
     uint64_t received_ns; /* Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process. */
     uint32_t pid; /* Process id of the agent (Hello), 0 otherwise. */
     uint32_t _pad2;

@@ -239,6 +239,7 @@ fn enums() -> Vec<(&'static str, &'static str, &'static [Variant])> {
         ("Kind", Kind::DOC, Kind::VARIANTS),
         ("Mode", Mode::DOC, Mode::VARIANTS),
         ("Order", Order::DOC, Order::VARIANTS),
+        ("Held", Held::DOC, Held::VARIANTS),
     ]
 }
 

@@ -10,7 +10,7 @@ use crate::layout::{wire_enum, wire_flags, wire_struct};
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -174,6 +174,13 @@ wire_struct! {
         pub wake_after: u32,
         /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
         pub recipient: u32,
+        /// Tick at which the fix (`fix_*`, or `truth`) was observed: `header.tick` minus the
+        /// sensing delay (`sensing.delay_ticks`, `delay_jitter_ticks`) this sample carries.
+        pub fix_tick: u64,
+        /// Tick at which `neighbours` (their ranges, bearings and beacons) were observed.
+        pub neighbours_tick: u64,
+        /// Tick at which the target detection ([`sensor_flags::TARGET_IN_RANGE`]) was made.
+        pub target_tick: u64,
         /// Neighbours within sensing range, nearest first.
         pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
     }
@@ -193,6 +200,9 @@ impl Default for SensorSample {
             n_neighbours: 0,
             wake_after: WORLD_ID,
             recipient: 0,
+            fix_tick: 0,
+            neighbours_tick: 0,
+            target_tick: 0,
             neighbours: [NeighbourObs::default(); MAX_NEIGHBOURS],
         }
     }
@@ -251,6 +261,41 @@ wire_enum! {
     }
 }
 
+wire_enum! {
+    doc = "Why an agent sent its last valid reply again instead of this tick's ([`Command::held`]); \
+         the world counts each episode, and `faults.max_consecutive_drops` freezes an MRV that holds \
+         that many ticks in a row, as it does for dropped answers.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Held: u8, from_u8 {
+        /// Not held: this tick's own reply.
+        No = 0,
+        /// The agent's step raised (an exception, a panic caught by the kit).
+        StepError = 1,
+        /// The step's reply had a number that is not finite.
+        NonFinite = 2,
+        /// The step's reply had a track rate above the run's `max_track_rate`.
+        AbsurdTrackRate = 3,
+        /// The step's reply had a mode or beacon out of range.
+        BadMode = 4,
+        /// The step's reply could not be encoded (a wrong type).
+        WrongType = 5,
+    }
+}
+
+impl Held {
+    /// Its name in `events.csv` (`detected_by` of a `held` row) and `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Held::No => "none",
+            Held::StepError => "step_error",
+            Held::NonFinite => "non_finite",
+            Held::AbsurdTrackRate => "absurd_track_rate",
+            Held::BadMode => "bad_mode",
+            Held::WrongType => "wrong_type",
+        }
+    }
+}
+
 /// How many of an agent's hypotheses a [`Command`] carries (`estimator.kind = gsf`).
 pub const WIRE_HYPOTHESES: usize = 8;
 
@@ -287,7 +332,10 @@ wire_struct! {
         pub beacon: u8,
         /// A [`Mode`] as `u8`.
         pub mode: u8,
-        pub _pad: [u8; 2],
+        /// A [`Held`] as `u8`: 0 for a reply of this tick's step; otherwise the agent's step
+        /// failed this tick and this is its last valid reply sent again, and why.
+        pub held: u8,
+        pub _pad: u8,
         /// Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process.
         pub received_ns: u64,
         /// Process id of the agent (Hello), 0 otherwise.
@@ -319,7 +367,8 @@ impl Default for Command {
             update_dim: 0,
             beacon: 0,
             mode: Mode::Blind as u8,
-            _pad: [0; 2],
+            held: 0,
+            _pad: 0,
             received_ns: 0,
             pid: 0,
             _pad2: 0,
@@ -354,14 +403,15 @@ const _: () = {
     assert!(size_of::<NeighbourObs>() == 32);
     assert!(offset_of!(NeighbourObs, ahead) == 8 && offset_of!(NeighbourObs, left) == 16);
     assert!(offset_of!(NeighbourObs, id) == 24 && offset_of!(NeighbourObs, beacon) == 28);
-    assert!(size_of::<SensorSample>() == 2_184);
-    assert!(size_of::<SensorSample>() == 136 + MAX_NEIGHBOURS * size_of::<NeighbourObs>());
+    assert!(size_of::<SensorSample>() == 2_208);
+    assert!(size_of::<SensorSample>() == 160 + MAX_NEIGHBOURS * size_of::<NeighbourObs>());
     assert!(offset_of!(SensorSample, time) == 40 && offset_of!(SensorSample, odometry) == 48);
     assert!(offset_of!(SensorSample, fix_position) == 64 && offset_of!(SensorSample, fix_range) == 80);
     assert!(offset_of!(SensorSample, fix_heading) == 88 && offset_of!(SensorSample, truth) == 96);
     assert!(offset_of!(SensorSample, flags) == 120 && offset_of!(SensorSample, n_neighbours) == 124);
     assert!(offset_of!(SensorSample, wake_after) == 128 && offset_of!(SensorSample, recipient) == 132);
-    assert!(offset_of!(SensorSample, neighbours) == 136);
+    assert!(offset_of!(SensorSample, fix_tick) == 136 && offset_of!(SensorSample, neighbours_tick) == 144);
+    assert!(offset_of!(SensorSample, target_tick) == 152 && offset_of!(SensorSample, neighbours) == 160);
     assert!(size_of::<Command>() == 504);
     assert!(size_of::<Hypothesis>() == 32 && offset_of!(Hypothesis, weight) == 24);
     assert!(offset_of!(Command, n_hypotheses) == 168 && offset_of!(Command, mixture) == 176);
@@ -369,6 +419,7 @@ const _: () = {
     assert!(offset_of!(Command, track_rates) == 40 && offset_of!(Command, estimate) == 56);
     assert!(offset_of!(Command, covariance) == 80 && offset_of!(Command, nis) == 128);
     assert!(offset_of!(Command, update_dim) == 136 && offset_of!(Command, beacon) == 140);
-    assert!(offset_of!(Command, mode) == 141 && offset_of!(Command, received_ns) == 144);
+    assert!(offset_of!(Command, mode) == 141 && offset_of!(Command, held) == 142);
+    assert!(offset_of!(Command, received_ns) == 144);
     assert!(offset_of!(Command, pid) == 152 && offset_of!(Command, scenario_hash) == 160);
 };

@@ -295,9 +295,13 @@ pub fn runs_on_disk() -> Vec<String> {
 
 /// A fresh run id: 8 hex digits from the clock and the process id.
 pub fn fresh_run_id() -> String {
+    // Runs started at the same instant by one process (`swarm mc --processes --jobs 2`) differ
+    // by their count.
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in t.to_le_bytes().iter().chain(std::process::id().to_le_bytes().iter()) {
+    for b in t.to_le_bytes().iter().chain(std::process::id().to_le_bytes().iter()).chain(n.to_le_bytes().iter()) {
         h ^= u64::from(*b);
         h = h.wrapping_mul(0x100_0000_01b3);
     }

@@ -1,7 +1,7 @@
 //! Validation of a command on receipt: a pure function, so that the world never trusts what a
 //! process (or a stranger on the same machine) wrote into shared memory.
 
-use crate::msg::{Command, Kind, Mode};
+use crate::msg::{Command, Held, Kind, Mode};
 
 /// What the receiving world expects of a command.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,7 +129,7 @@ impl DropReason {
             Self::FutureTick => "header.tick must be the tick the world waits for (this one is newer)",
             Self::NonFinite => "every number must be finite",
             Self::AbsurdTrackRate => "|track rate| must not exceed the run's max_track_rate",
-            Self::BadMode => "mode must be 0-4 or 7 and beacon 0 or 1",
+            Self::BadMode => "mode must be 0-4 or 7, beacon 0 or 1 and held 0-5",
             Self::BadHypotheses => "n_hypotheses <= 8, finite hypotheses and mixture, weights in [0, 1]",
         }
     }
@@ -159,6 +159,9 @@ pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, Stri
     }
     if c.beacon > 1 {
         return Some((DropReason::BadMode, format!("beacon = {}", c.beacon)));
+    }
+    if Held::from_u8(c.held).is_none() {
+        return Some((DropReason::BadMode, format!("held = {}", c.held)));
     }
     let n = c.n_hypotheses as usize;
     if n > crate::WIRE_HYPOTHESES {

@@ -38,6 +38,14 @@ EXIT_STEP_ERRORS = 4
 EXIT_SIGNALLED = 143
 EXIT_INTERRUPTED = 130
 
+#: ``Command.held`` for a ``ReplyError`` of each reason (any other error: ``STEP_ERROR``).
+_HELD_REASONS = {
+    "non_finite": p.Held.NON_FINITE,
+    "absurd_track_rate": p.Held.ABSURD_TRACK_RATE,
+    "bad_mode": p.Held.BAD_MODE,
+    "wrong_type": p.Held.WRONG_TYPE,
+}
+
 #: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's).
 AGENT_MODES = (0, 1, 2, 3, 4, 7)
 
@@ -54,7 +62,7 @@ _SAMPLE_HEADER = p.struct_of(
 _COMMAND = p.struct_of(
     p.Command,
     ["header." + f for f in ("run_token", "protocol", "_reserved", "tick", "sender", "kind", "sent_ns")]
-    + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "received_ns", "pid", "_pad2"]
+    + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "held", "received_ns", "pid", "_pad2"]
     + ["scenario_hash"],
     whole=True,
 )
@@ -498,6 +506,7 @@ class Agent:
         max_rate = spec.max_track_rate
         held = Reply(mode=p.Mode.STOPPED)  # before any valid reply: stand still
         said = {}
+        why_held = _HELD_REASONS.get
         while True:
             sample = receive()
             while sample is not None:
@@ -518,6 +527,7 @@ class Agent:
                 elif kind != p.KIND_SENSORS or tick <= last_tick:
                     self.ignored += 1
                 else:
+                    why = p.Held.NO
                     try:
                         r = step(s)
                         check_reply(r, max_rate)
@@ -528,6 +538,8 @@ class Agent:
                             raise StepFailed(me, tick, e) from e
                         self.errors += 1
                         _say_error(me, tick, e, said)
+                        # The world counts the hold (Command.held): it is in the results.
+                        why = why_held(getattr(e, "reason", None), p.Held.STEP_ERROR)
                         r = held
                     loan = loan_uninit()
                     w, e, c = r.track_rates, r.estimate, r.covariance
@@ -535,7 +547,7 @@ class Agent:
                         command_bytes.from_address(loan.payload_ptr), 0,
                         token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
                         w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
-                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, received_ns, 0, 0, 0,
+                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, 0, 0,
                     )  # fmt: skip
                     assume_init(loan).send()
                     if wake_after == p.WORLD_ID:

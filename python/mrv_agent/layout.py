@@ -7,7 +7,7 @@ Do not edit: change ipc/src/msg.rs and regenerate; a test compares this file wit
 import ctypes
 
 #: The protocol version of this layout: Header.protocol and the spec's "protocol".
-PROTOCOL_VERSION = 5
+PROTOCOL_VERSION = 6
 
 #: Header.sender of the world.
 WORLD_ID = 0xFFFFFFFF
@@ -91,6 +91,23 @@ class Order:
     RESTART = 4
 
 
+class Held:
+    """Why an agent sent its last valid reply again instead of this tick's (``Command::held``); the world counts each episode, and ``faults.max_consecutive_drops`` freezes an MRV that holds that many ticks in a row, as it does for dropped answers."""
+
+    #: Not held: this tick's own reply.
+    NO = 0
+    #: The agent's step raised (an exception, a panic caught by the kit).
+    STEP_ERROR = 1
+    #: The step's reply had a number that is not finite.
+    NON_FINITE = 2
+    #: The step's reply had a track rate above the run's ``max_track_rate``.
+    ABSURD_TRACK_RATE = 3
+    #: The step's reply had a mode or beacon out of range.
+    BAD_MODE = 4
+    #: The step's reply could not be encoded (a wrong type).
+    WRONG_TYPE = 5
+
+
 class Header(ctypes.Structure):
     """Carried by every message. 40 bytes."""
 
@@ -127,7 +144,7 @@ class NeighbourObs(ctypes.Structure):
 
 
 class SensorSample(ctypes.Structure):
-    """World → agent ``i``, once per tick: everything MRV ``i`` senses at tick ``k``. 2,184 bytes."""
+    """World → agent ``i``, once per tick: everything MRV ``i`` senses at tick ``k``. 2,208 bytes."""
 
     _fields_ = [
         ("header", Header),
@@ -141,6 +158,9 @@ class SensorSample(ctypes.Structure):
         ("n_neighbours", ctypes.c_uint32),
         ("wake_after", ctypes.c_uint32),
         ("recipient", ctypes.c_uint32),
+        ("fix_tick", ctypes.c_uint64),
+        ("neighbours_tick", ctypes.c_uint64),
+        ("target_tick", ctypes.c_uint64),
         ("neighbours", NeighbourObs * 64),
     ]
 
@@ -174,7 +194,8 @@ class Command(ctypes.Structure):
         ("update_dim", ctypes.c_uint32),
         ("beacon", ctypes.c_uint8),
         ("mode", ctypes.c_uint8),
-        ("_pad", ctypes.c_uint8 * 2),
+        ("held", ctypes.c_uint8),
+        ("_pad", ctypes.c_uint8),
         ("received_ns", ctypes.c_uint64),
         ("pid", ctypes.c_uint32),
         ("_pad2", ctypes.c_uint32),

@@ -23,6 +23,7 @@ from .layout import (  # noqa: F401 (re-exported)
     WIRE_HYPOTHESES,
     WORLD_ID,
     Header,
+    Held,
     Hypothesis,
     Kind,
     Mode,
@@ -77,6 +78,21 @@ class SensorSample(_layout.SensorSample):
 
     def has(self, flag: int) -> bool:
         return self.flags & flag != 0
+
+    @property
+    def fix_age(self) -> int:
+        """Ticks since the fix (or ``truth``) was observed: 0 without a sensing delay."""
+        return self.header.tick - self.fix_tick
+
+    @property
+    def neighbours_age(self) -> int:
+        """Ticks since the neighbour list (ranges, bearings, beacons) was observed."""
+        return self.header.tick - self.neighbours_tick
+
+    @property
+    def target_age(self) -> int:
+        """Ticks since the target detection (``TARGET_IN_RANGE``) was made."""
+        return self.header.tick - self.target_tick
 
     def valid_neighbours(self):
         """The valid observations as ctypes views (clamped to the array, whatever

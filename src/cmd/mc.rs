@@ -12,11 +12,13 @@ use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
 use crate::mc::processes::run_processes;
 use crate::mc::report::{
-    ConditionSummary, plot_curves, plot_histograms, summarise, write_command_ages, write_conditions, write_runs,
+    Comparison, ConditionSummary, compare, plot_curves, plot_histograms, summarise, write_command_ages,
+    write_comparisons, write_conditions, write_runs,
 };
 use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use crate::mc::{Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
+use crate::mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
 use crate::output::{OutputDir, write_json};
+use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
@@ -31,7 +33,33 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if args.jobs == Some(0) {
         return Err(bad_input("--jobs 0: expected at least one job"));
     }
-    if args.realtime.is_some() && !args.processes {
+    let agents = AgentPrograms::parse(&args.agent_command, &args.agent)?;
+    let sweeps = args.sweep.iter().map(|s| parse_sweep(s)).collect::<Result<Vec<_>>>()?;
+    let agent_sweep = sweeps.iter().find(|s| s.key == AGENT_KEY);
+    if let Some(name) = agents.named.keys().find(|n| !agent_sweep.is_some_and(|s| s.values.contains(n))) {
+        return Err(bad_input(format!(
+            "--agent {name}=…: defined but not in --sweep agent=…; add --sweep agent=builtin,{name} to compare it with the built-in agent, or give it as --agent-command"
+        )));
+    }
+    // Your own agent is a process: the in-process engine runs only the built-in one.
+    let processes = args.processes || !agents.every.is_empty() || agent_sweep.is_some();
+    for (flag, v) in args
+        .agent_command
+        .iter()
+        .map(|v| ("--agent-command", v.as_str()))
+        .chain(agents.named.iter().map(|(_, v)| ("--agent", v.as_str())))
+    {
+        let c = AgentCommand::parse(v).map_err(|e| bad_input(format!("{flag} {v}: {e}")))?;
+        c.check_program().map_err(|e| {
+            let shard = if args.shard.is_some() {
+                " on this machine (with --shard, every machine that runs a shard needs the program at the same path)"
+            } else {
+                ""
+            };
+            bad_input(format!("{flag} {v}: {e}{shard}"))
+        })?;
+    }
+    if args.realtime.is_some() && !processes {
         return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
     }
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?.unwrap_or(Shard::WHOLE);
@@ -48,10 +76,9 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
             super::common::check_realtime(r, s.dt)?;
         }
     }
-    let sweeps = args.sweep.iter().map(|s| parse_sweep(s)).collect::<Result<Vec<_>>>()?;
     if let Some(sw) = sweeps.iter().find(|s| s.key == crate::mc::REALTIME_KEY) {
         let flag = format!("--sweep realtime={}", sw.values.join(","));
-        if !args.processes {
+        if !processes {
             return Err(bad_input(format!("{flag}: only with --processes (the in-process engine is lockstep)")));
         }
         if args.realtime.is_some() {
@@ -60,15 +87,33 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
             )));
         }
     }
-    let conds = conditions(&loaded.runs, &sweeps)?;
+    let conds = conditions(&loaded.runs, &sweeps, &agents)?;
+    let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
     for c in &conds {
         if let Some(r) = c.realtime {
             super::common::check_realtime(r, c.scenario.dt)?;
         }
+        let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
+        let mut these = Vec::new();
+        for v in &c.agent_commands {
+            let cmd = AgentCommand::parse(v).map_err(|e| bad_input(format!("--agent-command {v}: {e}")))?;
+            if let Some((_, b)) = cmd.ids
+                && b >= n
+            {
+                return Err(bad_input(format!(
+                    "--agent-command {v}: agent {b} does not exist in condition `{}` (MRVs 0..{})",
+                    c.label,
+                    n.saturating_sub(1)
+                )));
+            }
+            these.push(cmd);
+        }
+        programs.push(these);
     }
     let base_seed = loaded.base.seed;
-    let jobs = if args.processes {
-        1
+    // Real processes run one study at a time by default: each run already uses every core.
+    let jobs = if processes {
+        args.jobs.unwrap_or(1)
     } else {
         args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
     };
@@ -87,7 +132,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let engine = match (args.processes, args.realtime) {
+    let engine = match (processes, args.realtime) {
         (false, _) => "in-process",
         (true, None) if conds.iter().any(|c| c.realtime.is_some()) => "realtime sweep",
         (true, None) => "lockstep",
@@ -105,8 +150,8 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let work = dir.path().join("samples");
     let samples = run_all(&conds, &run_ids, base_seed, jobs, stop, &progress, &|s, c, r| {
-        if args.processes {
-            run_processes(s, conds[c].realtime.or(args.realtime), &work, c, r)
+        if processes {
+            run_processes(s, conds[c].realtime.or(args.realtime), &programs[c], &work, c, r)
         } else {
             run_in_process(s)
         }
@@ -127,6 +172,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
                     label: c.label.clone(),
                     keys: c.keys.clone(),
                     scenario_toml: crate::scenario_source::to_toml(&c.scenario)?,
+                    agent_commands: c.agent_commands.clone(),
                 })
             })
             .collect::<Result<_>>()?,
@@ -177,9 +223,11 @@ fn write_study(
     conds: &[Condition],
     samples: &[Sample],
     ran: &Ran,
-) -> Result<Vec<ConditionSummary>> {
+) -> Result<(Vec<ConditionSummary>, Vec<Comparison>)> {
     let sums = summarise(conds, samples);
+    let comparisons = compare(conds, samples);
     write_runs(&dir.join("runs.csv"), conds, samples)?;
+    write_comparisons(&dir.join("comparisons.csv"), &comparisons)?;
     write_conditions(&dir.join("conditions.csv"), conds, &sums)?;
     write_command_ages(&dir.join("command_ages.csv"), conds, &sums)?;
     let mut doc = json!({
@@ -195,6 +243,7 @@ fn write_study(
         "wall_s": ran.wall_s,
         "sweeps": study.sweeps.iter().map(|(key, values)| json!({ "key": key, "values": values })).collect::<Vec<_>>(),
         "conditions": sums,
+        "comparisons": comparisons,
     });
     if let Some(shard) = ran.shard {
         doc["shard"] = json!({ "index": shard.index, "count": shard.count });
@@ -208,10 +257,15 @@ fn write_study(
             tracing::warn!("arrivals_hist.png not drawn: {e}");
         }
     }
-    Ok(sums)
+    Ok((sums, comparisons))
 }
 
-fn print_table(sums: &[ConditionSummary], runs: usize, ran: &Ran, dir: &std::path::Path) {
+fn print_table(
+    (sums, comparisons): &(Vec<ConditionSummary>, Vec<Comparison>),
+    runs: usize,
+    ran: &Ran,
+    dir: &std::path::Path,
+) {
     let timed = sums.iter().any(|s| s.command_age.is_some());
     let (head, rule) = if timed { (" command age mean / p99 (ticks) | miss rate |", "---:|---:|") } else { ("", "") };
     println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |{head}");
@@ -228,8 +282,20 @@ fn print_table(sums: &[ConditionSummary], runs: usize, ran: &Ran, dir: &std::pat
             s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.median, a.min, a.max, s.contact_pairs.mean
         );
     }
+    if !comparisons.is_empty() {
+        println!();
+        println!("| paired on the seeds: b − a | pairs | arrived, mean difference [95 % CI, paired t] |");
+        println!("|---|---:|---:|");
+        for c in comparisons {
+            let ci = match (c.ci95_lo, c.ci95_hi) {
+                (Some(lo), Some(hi)) => format!("[{lo:+.2}, {hi:+.2}]"),
+                _ => "[–]".into(),
+            };
+            println!("| {}: {} − {} | {} | {:+.2} {ci} |", c.key, c.b_value, c.a_value, c.pairs, c.mean_difference);
+        }
+    }
     println!(
-        "{runs} runs in {:.2} s ({:.0} runs/s); wrote {}{}",
+        "{runs} runs in {:.2} s ({:.2} runs/s); wrote {}{}",
         ran.wall_s,
         runs as f64 / ran.wall_s.max(1e-9),
         dir.display(),

@@ -163,12 +163,6 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         if let Some(&bad) = ros2_control.iter().find(|&&id| ic.mrvs[id as usize].parked) {
             return Err(bad_input(format!("--ros2-control: MRV {bad} is parked (it has no agent to steer)")));
         }
-        if let Some(&bad) = ros2_control.iter().find(|&&id| ic.mrvs[id as usize].lie.is_some()) {
-            return Err(bad_input(format!(
-                "--ros2-control: MRV {bad} is byzantine (faults.byzantine_count = {}); only the built-in agent plays the lie",
-                s.faults.byzantine_count
-            )));
-        }
         if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
             return Err(bad_input(format!(
                 "--remote-agents: agent {bad} does not exist (MRVs 0..{})",
@@ -208,12 +202,6 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         let ic = InitialConditions::generate(s);
         let n = ic.mrvs.len() as u32;
         for (c, v) in agent_commands.iter().zip(&args.agent_command) {
-            if let Some(id) = (0..n).find(|&i| ic.mrvs[i as usize].lie.is_some() && c.covers(i)) {
-                return Err(bad_input(format!(
-                    "--agent-command {v}: MRV {id} is byzantine (faults.byzantine_count = {}) and only the built-in agent plays the lie; leave it to the built-in agent or set faults.byzantine_count=0",
-                    s.faults.byzantine_count
-                )));
-            }
             if let Some((_, b)) = c.ids
                 && b >= n
             {

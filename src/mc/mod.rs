@@ -36,6 +36,78 @@ pub struct Condition {
     /// `--sweep realtime=…`: this condition's real-time speed-up (`None`: lockstep, or the
     /// in-process engine).
     pub realtime: Option<f64>,
+    /// `--agent-command` values (and the `--agent NAME=CMD` of `--sweep agent=NAME`), in the
+    /// order they apply (a later one wins for the ids it names); empty: the built-in agent.
+    pub agent_commands: Vec<String>,
+}
+
+impl Condition {
+    /// The agent program of this condition's runs, as `runs.csv` names it: `builtin`, or its
+    /// `--agent-command` values joined by `; `.
+    pub fn program(&self) -> String {
+        if self.agent_commands.is_empty() { BUILTIN_AGENT.to_string() } else { self.agent_commands.join("; ") }
+    }
+}
+
+/// The sweep key that is the agent program: `--sweep agent=builtin,NAME` (`--agent NAME=CMD`).
+pub const AGENT_KEY: &str = "agent";
+/// The name of the built-in agent in `--sweep agent=…` and `runs.csv`.
+pub const BUILTIN_AGENT: &str = "builtin";
+
+/// The agent programs of a study: `--agent-command` for every condition, `--agent NAME=CMD`
+/// for the conditions of `--sweep agent=NAME`.
+#[derive(Debug, Clone, Default)]
+pub struct AgentPrograms {
+    pub every: Vec<String>,
+    pub named: std::collections::BTreeMap<String, String>,
+}
+
+impl AgentPrograms {
+    /// Parses `--agent NAME=CMD` flags beside the `--agent-command` ones; refuses a name given
+    /// twice, `builtin` redefined, or a name that is not a plain word.
+    pub fn parse(every: &[String], named: &[String]) -> Result<Self> {
+        let mut out = Self { every: every.to_vec(), named: Default::default() };
+        for flag in named {
+            let (name, cmd) = flag.split_once('=').ok_or_else(|| {
+                bad_input(format!("--agent {flag}: expected NAME=CMD (e.g. mine='python3 my_agent.py')"))
+            })?;
+            let name = name.trim();
+            if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                return Err(bad_input(format!(
+                    "--agent {flag}: `{name}` is not a name (letters, digits, `_` and `-`)"
+                )));
+            }
+            if name == BUILTIN_AGENT {
+                return Err(bad_input(format!(
+                    "--agent {flag}: `{BUILTIN_AGENT}` is the built-in agent's name; choose another"
+                )));
+            }
+            if out.named.insert(name.to_string(), cmd.to_string()).is_some() {
+                return Err(bad_input(format!("--agent {name}=…: the name `{name}` is defined twice")));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The commands of a condition whose `--sweep agent=` value is `name` (`None`: no such sweep).
+    fn for_condition(&self, name: Option<&str>) -> Result<Vec<String>> {
+        let mut out = self.every.clone();
+        match name {
+            None | Some(BUILTIN_AGENT) => {}
+            Some(n) => match self.named.get(n) {
+                Some(cmd) => out.push(cmd.clone()),
+                None => {
+                    let known: Vec<&str> =
+                        std::iter::once(BUILTIN_AGENT).chain(self.named.keys().map(String::as_str)).collect();
+                    return Err(bad_input(format!(
+                        "--sweep agent={n}: no agent is named `{n}`; define it with --agent {n}=CMD (known: {})",
+                        known.join(", ")
+                    )));
+                }
+            },
+        }
+        Ok(out)
+    }
 }
 
 /// The sweep key that is not a scenario key: real processes' real-time speed-up.
@@ -92,7 +164,11 @@ pub fn parse_sweep(flag: &str) -> Result<Sweep> {
 }
 
 /// Every condition: variants (unless one is chosen) × every combination of the sweeps.
-pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Result<Vec<Condition>> {
+pub fn conditions(
+    runs: &[(Option<String>, Scenario)],
+    sweeps: &[Sweep],
+    agents: &AgentPrograms,
+) -> Result<Vec<Condition>> {
     let mut out = Vec::new();
     let mut combos: Vec<Vec<(String, String)>> = vec![Vec::new()];
     for sw in sweeps {
@@ -113,9 +189,11 @@ pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Resu
             for (_, v) in combo.iter().filter(|(k, _)| k == REALTIME_KEY) {
                 realtime = realtime_value(v)?;
             }
+            let agent = combo.iter().find(|(k, _)| k == AGENT_KEY).map(|(_, v)| v.as_str());
+            let agent_commands = agents.for_condition(agent)?;
             let overrides: Vec<Override> = combo
                 .iter()
-                .filter(|(k, _)| k != REALTIME_KEY)
+                .filter(|(k, _)| k != REALTIME_KEY && k != AGENT_KEY)
                 .map(|(k, v)| {
                     parse_set_flag(&format!("{k}={v}")).map(|mut o| {
                         o.origin = format!("--sweep {k}={v}");
@@ -138,7 +216,7 @@ pub fn conditions(runs: &[(Option<String>, Scenario)], sweeps: &[Sweep]) -> Resu
             } else {
                 keys.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
             };
-            out.push(Condition { label, keys, scenario, realtime });
+            out.push(Condition { label, keys, scenario, realtime, agent_commands });
         }
     }
     Ok(out)
@@ -205,11 +283,14 @@ pub fn run_all(
         .num_threads(jobs.max(1))
         .build()
         .map_err(|e| anyhow::anyhow!("thread pool: {e}"))?;
+    // A run that fails (an agent program that cannot start, say) stops the study: the runs
+    // not begun are skipped, so one cause is said once and not by every run after it.
+    let failed = AtomicBool::new(false);
     let results: Vec<Option<Result<Sample>>> = pool.install(|| {
         tasks
             .par_iter()
             .map(|&(c, r)| {
-                if stop.load(Ordering::Relaxed) {
+                if stop.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed) {
                     return None;
                 }
                 let mut s = conds[c].scenario.clone();
@@ -223,6 +304,10 @@ pub fn run_all(
                     timing: o.timing,
                 });
                 progress.inc(1);
+                let out = out.map_err(|e| {
+                    failed.store(true, Ordering::Relaxed);
+                    e.context(format!("condition `{}`, run {r} (seed {})", conds[c].label, s.seed))
+                });
                 Some(out)
             })
             .collect()

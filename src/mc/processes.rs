@@ -5,14 +5,23 @@ use anyhow::Result;
 
 use ipc::Wake;
 use model::Scenario;
+use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 use super::{Outcome, ProcessTiming};
 use crate::world_run::{WorldOptions, run_world};
 
 /// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
-/// `realtime` × the simulated clock.
-pub fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path, c: usize, r: u32) -> Result<Outcome> {
+/// `realtime` × the simulated clock; the agents are the built-in ones, or the programs of
+/// `agent_commands` (`--agent-command` values, checked by the caller) for the ids they name.
+pub fn run_processes(
+    s: &Scenario,
+    realtime: Option<f64>,
+    agent_commands: &[AgentCommand],
+    work: &std::path::Path,
+    c: usize,
+    r: u32,
+) -> Result<Outcome> {
     let mut s = s.clone();
     s.output.every = 1;
     s.output.tracks = false;
@@ -20,7 +29,8 @@ pub fn run_processes(s: &Scenario, realtime: Option<f64>, work: &std::path::Path
     s.output.figures.clear();
     let dir = work.join(format!("sample-{c}-{r}"));
     std::fs::create_dir_all(&dir)?;
-    let opts = WorldOptions::spawned(realtime, Wake::Auto, false);
+    let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
+    opts.agent_commands = agent_commands.to_vec();
     let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
     let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
     let arrived = std::fs::read_to_string(dir.join("arrived"))?;

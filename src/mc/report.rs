@@ -281,7 +281,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks"
     );
     for s in samples {
         let c = &conds[s.condition];
@@ -290,7 +290,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
         let age = AgeSummary::of(s.timing.iter());
         let _ = writeln!(
             out,
-            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{}",
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{},{},{},{}",
             s.condition,
             s.run,
             s.seed,
@@ -312,6 +312,9 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             opt(r.arrival_t80),
             age.as_ref().map(|a| format!("{:.4}", a.mean)).unwrap_or_default(),
             age.as_ref().map(|a| format!("{:.6}", a.miss_rate)).unwrap_or_default(),
+            csv_cell(&c.program()),
+            s.result.faults.dropped,
+            s.result.faults.held_ticks,
         );
     }
     Ok(crate::files::write_whole(path, out.as_bytes())?)
@@ -421,4 +424,86 @@ pub fn plot_histograms(path: &Path, sums: &[ConditionSummary], samples: &[Sample
         })
         .collect();
     histograms(path, &panels, "MRVs arrived")
+}
+
+/// Two conditions that differ in one key, compared on the seeds both ran: the paired
+/// difference of the arrivals (`b − a`), seed by seed.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Comparison {
+    pub a: String,
+    pub b: String,
+    /// The key in which they differ, and its value in each.
+    pub key: String,
+    pub a_value: String,
+    pub b_value: String,
+    /// Seeds both ran.
+    pub pairs: usize,
+    /// Mean of `arrived(b) − arrived(a)` over those seeds, its sample standard deviation and
+    /// the 95 % interval of the mean: Student's t on the paired differences (`mean ± t₀.₉₇₅,ₙ₋₁ ·
+    /// sd/√n`), the seed being the pairing. `null` bounds with fewer than two pairs.
+    pub mean_difference: f64,
+    pub sd: f64,
+    pub ci95_lo: Option<f64>,
+    pub ci95_hi: Option<f64>,
+}
+
+/// Every pair of conditions that differ in exactly one key, in condition order.
+pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    let by_seed = |c: usize| -> std::collections::BTreeMap<u64, f64> {
+        samples.iter().filter(|s| s.condition == c).map(|s| (s.seed, s.result.arrived as f64)).collect()
+    };
+    for (i, a) in conds.iter().enumerate() {
+        for (j, b) in conds.iter().enumerate().skip(i + 1) {
+            if a.keys.len() != b.keys.len() {
+                continue;
+            }
+            let differ: Vec<usize> = (0..a.keys.len()).filter(|&k| a.keys[k] != b.keys[k]).collect();
+            if differ.len() != 1 || a.keys[differ[0]].0 != b.keys[differ[0]].0 {
+                continue;
+            }
+            let (sa, sb) = (by_seed(i), by_seed(j));
+            let diffs: Vec<f64> = sa.iter().filter_map(|(seed, x)| sb.get(seed).map(|y| y - x)).collect();
+            if diffs.is_empty() {
+                continue;
+            }
+            let (mean, sd, h) = mean_sd_ci(&diffs);
+            let k = differ[0];
+            out.push(Comparison {
+                a: a.label.clone(),
+                b: b.label.clone(),
+                key: a.keys[k].0.clone(),
+                a_value: a.keys[k].1.clone(),
+                b_value: b.keys[k].1.clone(),
+                pairs: diffs.len(),
+                mean_difference: mean,
+                sd,
+                ci95_lo: h.is_finite().then(|| mean - h),
+                ci95_hi: h.is_finite().then(|| mean + h),
+            });
+        }
+    }
+    out
+}
+
+/// Writes `comparisons.csv`: one row per [`Comparison`].
+pub fn write_comparisons(path: &Path, comparisons: &[Comparison]) -> Result<()> {
+    let mut out = String::from("a,b,key,a_value,b_value,pairs,mean_difference,sd,ci95_lo,ci95_hi\n");
+    for c in comparisons {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
+            csv_cell(&c.a),
+            csv_cell(&c.b),
+            csv_cell(&c.key),
+            csv_cell(&c.a_value),
+            csv_cell(&c.b_value),
+            c.pairs,
+            c.mean_difference,
+            c.sd,
+            opt(c.ci95_lo),
+            opt(c.ci95_hi)
+        );
+    }
+    Ok(crate::files::write_whole(path, out.as_bytes())?)
 }

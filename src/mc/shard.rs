@@ -77,6 +77,9 @@ pub struct StoredCondition {
     pub label: String,
     pub keys: Vec<(String, String)>,
     pub scenario_toml: String,
+    /// The condition's `--agent-command` values (empty: the built-in agent).
+    #[serde(default)]
+    pub agent_commands: Vec<String>,
 }
 
 impl StudyIdentity {
@@ -93,7 +96,13 @@ impl StudyIdentity {
                     .iter()
                     .find(|(k, _)| k == crate::mc::REALTIME_KEY)
                     .and_then(|(_, v)| crate::mc::realtime_value(v).ok().flatten());
-                Ok(Condition { label: c.label.clone(), keys: c.keys.clone(), scenario, realtime })
+                Ok(Condition {
+                    label: c.label.clone(),
+                    keys: c.keys.clone(),
+                    scenario,
+                    realtime,
+                    agent_commands: c.agent_commands.clone(),
+                })
             })
             .collect()
     }

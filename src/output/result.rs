@@ -49,7 +49,7 @@ impl ResultBuilder {
     }
 
     pub fn event(&mut self, e: &Event) {
-        self.faults.count(e.fault);
+        self.faults.count(e);
     }
 
     pub fn last_tick(&self) -> u64 {

@@ -52,14 +52,30 @@ pub struct FaultCounts {
     /// Answers dropped on receipt (each held its MRV's last valid command for that tick).
     #[serde(default)]
     pub dropped: u64,
-    /// MRVs frozen for good after `faults.max_consecutive_drops` dropped answers in a row.
+    /// MRVs frozen for good after `faults.max_consecutive_drops` dropped or held answers in a row.
     #[serde(default)]
     pub faulty: u64,
+    /// Runs of ticks on which an agent's step failed and it sent its last valid reply again
+    /// (`events.csv`: `held`, one row per run of ticks).
+    #[serde(default)]
+    pub held: u64,
+    /// Ticks of those runs, over all MRVs.
+    #[serde(default)]
+    pub held_ticks: u64,
+    /// The scenario's byzantine MRVs (`faults.byzantine_count`), ascending: the world played
+    /// their lie.
+    #[serde(default)]
+    pub byzantine_ids: Vec<u32>,
 }
 
 impl FaultCounts {
-    pub fn count(&mut self, fault: &str) {
-        match fault {
+    pub fn count(&mut self, e: &world::Event) {
+        match e.fault {
+            "held" => {
+                self.held += 1;
+                self.held_ticks += e.until.map_or(1, |u| u + 1 - e.tick);
+            }
+            "byzantine" => self.byzantine_ids.push(e.agent),
             "kill" => self.kill += 1,
             "stop" => self.stop += 1,
             "continue" => self.cont += 1,
@@ -184,6 +200,10 @@ pub struct AgentProcess {
     pub program: String,
     /// Answers dropped on receipt (the MRV held its last valid command).
     pub dropped: u64,
+    /// Ticks on which the agent said its step failed and sent its last valid reply again
+    /// (`Command.held`; the MRV held its last valid command), and the runs of them.
+    pub held_ticks: u64,
+    pub held_runs: u64,
     /// How old the command applied to its MRV was, in ticks, over the ticks it was active.
     pub command_age: CommandAge,
 }

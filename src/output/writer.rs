@@ -144,7 +144,7 @@ impl RunWriter {
             ticks: scenario.ticks(),
             arrived: create(dir, "arrived", "t,arrived,ever_arrived")?,
             tracks,
-            events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms")?,
+            events: create(dir, "events.csv", "tick,time,agent,fault,detected_by,latency_ms,until_tick")?,
             recording,
             header,
             observers: Vec::new(),
@@ -342,15 +342,17 @@ impl TickSink for RunWriter {
     fn event(&mut self, e: &Event) -> Result<(), LinkError> {
         self.result.event(e);
         let latency = e.latency.map(|d| format!("{:.3}", d.as_secs_f64() * 1e3)).unwrap_or_default();
+        let until = e.until.map(|t| t.to_string()).unwrap_or_default();
         writeln!(
             self.events,
-            "{},{:?},{},{},{},{}",
+            "{},{:?},{},{},{},{},{}",
             e.tick,
             time_text(e.time),
             e.agent,
             e.fault,
             e.detected_by,
-            latency
+            latency,
+            until
         )
         .map_err(io_err)?;
         self.faults_pending.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.fault.to_string() });

@@ -71,6 +71,14 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         "dt": header.dt,
         "times": times,
         "parked": header.parked,
+        // `faults.byzantine_count`: the MRVs whose beacon the world relayed as a lie.
+        "liars": model::InitialConditions::generate(&scenario)
+            .mrvs
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.lie.is_some())
+            .map(|(i, _)| i)
+            .collect::<Vec<_>>(),
         "truncated": r.truncated,
         "measurement": format!("{:?}", scenario.measurement).to_lowercase(),
         "rb": scenario.vehicle.body_radius,

@@ -8,6 +8,7 @@ mistake named by ``--fault KIND@K``:
     mode@K      mode = 9 on tick K only
     type@K      track_rates = "fast" on tick K only
     raise@K     the step raises on tick K only
+    raise-from@K  the step raises on every tick from K on
     nan-from@K  NaN on every tick from K on
     slow:MS@K   the step takes MS milliseconds on every tick from K on
     pause:MS@K  the step takes MS milliseconds on tick K only
@@ -72,7 +73,7 @@ def make_step(spec, start):
             mode = 9
         elif kind == "type" and once:
             w = "fast"
-        elif kind == "raise" and once:
+        elif kind == "raise" and once or kind == "raise-from" and tick >= at:
             raise RuntimeError("a bug in my controller")
         elif kind.startswith("slow:") and tick >= at:
             time.sleep(int(kind[5:]) / 1000)

@@ -8,6 +8,10 @@
                                                 must refuse it with a message naming both)
     hostile_agent.py speak-protocol N --run R --id I
                                                 a kit that speaks protocol N (it must refuse the run)
+    hostile_agent.py honest-liar --run R --id I
+                                                the report agent that ignores control.cooperation
+                                                (it follows every beacon it hears) and sends an
+                                                honest beacon whatever faults.byzantine_count says
 """
 
 import math
@@ -61,6 +65,13 @@ def main():
                 return inner(s)
 
             return step
+
+        mrv.run(make_step, argv)
+    elif mode == "honest-liar":
+
+        def make_step(spec, start):
+            spec.scenario["control"]["cooperation"] = True
+            return report_agent.make_step(spec, start)
 
         mrv.run(make_step, argv)
     elif mode == "speak-protocol":

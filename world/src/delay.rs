@@ -48,6 +48,8 @@ impl CommandsInFlight {
 /// The exteroceptive part of a sample: what a sensing delay makes old.
 #[derive(Debug, Clone, Default)]
 struct Observation {
+    /// The tick it was sensed at.
+    tick: u64,
     flags: u32,
     truth: [f64; 3],
     fix_heading: f64,
@@ -61,6 +63,7 @@ const DELAYED_FLAGS: u32 = sf::TARGET_IN_RANGE | sf::TRUTH | sf::FIX | sf::FIX_P
 
 impl Observation {
     fn take(&mut self, s: &SensorSample) {
+        self.tick = s.header.tick;
         self.flags = s.flags & DELAYED_FLAGS;
         self.truth = s.truth;
         self.fix_heading = s.fix_heading;
@@ -71,6 +74,7 @@ impl Observation {
     }
 
     fn give(&self, s: &mut SensorSample) {
+        (s.fix_tick, s.neighbours_tick, s.target_tick) = (self.tick, self.tick, self.tick);
         s.flags = (s.flags & !DELAYED_FLAGS) | self.flags;
         s.truth = self.truth;
         s.fix_heading = self.fix_heading;
@@ -162,6 +166,7 @@ mod tests {
             assert!(s.neighbours[..s.n_neighbours as usize].iter().all(|o| o.range == from as f64));
             assert_eq!(s.flags & sf::TARGET_IN_RANGE != 0, from % 2 == 0);
             assert_eq!(s.odometry, [k as f64; 2], "odometry is not delayed");
+            assert_eq!((s.fix_tick, s.neighbours_tick, s.target_tick), (from, from, from), "tick {k}: the ages said");
             assert!(s.flags & sf::ODOMETRY != 0);
         }
         st.forget(0);
@@ -177,6 +182,13 @@ mod tests {
         };
         let a = ages(1);
         assert_eq!(a, ages(1));
+        let mut st = StaleObservations::new(2, 3, 1, 9).expect("a delay");
+        for k in 0..50u64 {
+            let mut s = sample(k, 0);
+            let age = st.age(0, &mut s) as u64;
+            assert_eq!(s.fix_tick, k - age, "tick {k}: a jittered sample says its own age");
+            assert_eq!(s.fix_heading, s.fix_tick as f64);
+        }
         assert_ne!(a, ages(2));
         for want in 2..=5 {
             assert!(a[10..].contains(&want), "age {want} never drawn");

@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use ipc::{Command, DropReason, Mode, SensorSample};
+use ipc::{Command, DropReason, Held, Mode, SensorSample};
 
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};
@@ -89,13 +89,32 @@ pub struct Event {
     pub tick: u64,
     pub time: f64,
     pub agent: u32,
-    /// `kill`, `stop`, `continue`, `restart` (planned) or `died`, `silent`, `revived`,
-    /// `dropped`, `faulty` (detected).
+    /// `kill`, `stop`, `continue`, `restart` (planned), `byzantine` (the scenario's liars, at
+    /// tick 0) or `died`, `silent`, `revived`, `dropped`, `held`, `faulty` (detected).
     pub fault: &'static str,
     /// `plan`, `waitpid`, `dead-node`, `deadline`, `message`, `in-process`, `bridge`; for
-    /// `dropped` the drop reason (`non_finite`, …); for `faulty`, `validation`.
-    pub detected_by: &'static str,
+    /// `dropped` the drop reason (`non_finite`, …); for `held` the agent's reason
+    /// ([`Held::name`]); for `faulty`, `validation`; for `byzantine` the lie (`always_on`, …);
+    /// for `ended` (a process that ended its run with another status than 0) the status.
+    pub detected_by: std::borrow::Cow<'static, str>,
     pub latency: Option<Duration>,
+    /// A `held` episode's last held tick (`tick` is its first).
+    pub until: Option<u64>,
+}
+
+impl Event {
+    pub fn at(tick: u64, time: f64, agent: u32, fault: &'static str, detected_by: &'static str) -> Self {
+        Self { tick, time, agent, fault, detected_by: detected_by.into(), latency: None, until: None }
+    }
+}
+
+/// One MRV's open run of held replies.
+#[derive(Debug, Clone, Copy)]
+struct HoldEpisode {
+    start: u64,
+    start_time: f64,
+    last: u64,
+    reason: Held,
 }
 
 /// What a sink sees of one tick.
@@ -165,9 +184,18 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     // Per MRV: dropped answers in a row, and the tick of the last one (a drop that does not
     // follow one at the tick before starts a new row: no per-tick reset pass).
     let mut drops_in_row = vec![(0u32, u64::MAX); n];
+    // Per MRV: the open run of held replies, and the header tick of the newest answer counted
+    // (real time applies an older answer again when no newer one came: it is not held anew).
+    let mut holds: Vec<Option<HoldEpisode>> = vec![None; n];
+    let mut counted: Vec<Option<u64>> = vec![None; n];
+    let liars: Vec<(u32, &'static str)> = world.liars().map(|(id, lie)| (id, lie.name())).collect();
+    for (id, lie) in liars {
+        sink.event(&Event::at(0, 0.0, id, "byzantine", lie))?;
+    }
 
     for k in 0..=ticks {
         if link.interrupted() {
+            close_holds(&mut holds, sink)?;
             return Ok(RunEnd::Interrupted { last_tick: k.saturating_sub(1) });
         }
         let time = world.time();
@@ -195,7 +223,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
             }
-            sink.event(&Event { tick: k, time, agent: f.id, fault: f.action.name(), detected_by: "plan", latency })?;
+            sink.event(&Event { latency, ..Event::at(k, time, f.id, f.action.name(), "plan") })?;
         }
 
         world.sense(&mut samples);
@@ -212,25 +240,11 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
                 *at = k;
                 let row = *row;
-                sink.event(&Event {
-                    tick: k,
-                    time,
-                    agent: f.id,
-                    fault: "dropped",
-                    detected_by: reason.name(),
-                    latency: None,
-                })?;
+                sink.event(&Event::at(k, time, f.id, "dropped", reason.name()))?;
                 if max_drops > 0 && row >= max_drops {
                     world.freeze(i);
                     link.retire(f.id, row);
-                    sink.event(&Event {
-                        tick: k,
-                        time,
-                        agent: f.id,
-                        fault: "faulty",
-                        detected_by: "validation",
-                        latency: None,
-                    })?;
+                    sink.event(&Event::at(k, time, f.id, "faulty", "validation"))?;
                 }
                 continue;
             }
@@ -239,23 +253,66 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 FailureKind::Died => "died",
                 FailureKind::Silent | FailureKind::Dropped(_) => "silent",
             };
-            sink.event(&Event {
-                tick: k,
-                time,
-                agent: f.id,
-                fault,
-                detected_by: f.detected_by,
-                latency: Some(f.latency),
-            })?;
+            sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
             if f.kind == FailureKind::Died
                 && let Some(r) = plan.restart_after_ticks
             {
                 pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
             }
         }
+        for &id in &to {
+            let i = id as usize;
+            if world.status()[i] != Status::Active {
+                continue;
+            }
+            let c = &commands[i];
+            if counted[i].is_some_and(|t| c.header.tick <= t) {
+                continue;
+            }
+            counted[i] = Some(c.header.tick);
+            let reason = Held::from_u8(c.held).unwrap_or(Held::StepError);
+            if reason == Held::No {
+                if let Some(e) = holds[i].take() {
+                    sink.event(&e.event(id))?;
+                }
+                continue;
+            }
+            // The agent's step failed and it sent its last valid reply again: the MRV holds
+            // the newest valid command the world has, as for a dropped answer.
+            commands[i] = last[i];
+            match &mut holds[i] {
+                Some(e) if e.reason == reason => e.last = k,
+                open => {
+                    if let Some(e) = open.take() {
+                        sink.event(&e.event(id))?;
+                    }
+                    *open = Some(HoldEpisode { start: k, start_time: time, last: k, reason });
+                }
+            }
+            let (row, at) = &mut drops_in_row[i];
+            *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
+            *at = k;
+            if max_drops > 0 && *row >= max_drops {
+                let row = *row;
+                world.freeze(i);
+                link.retire(id, row);
+                if let Some(e) = holds[i].take() {
+                    sink.event(&e.event(id))?;
+                }
+                sink.event(&Event::at(k, time, id, "faulty", "validation"))?;
+            }
+        }
         for i in 0..n {
+            if world.status()[i] != Status::Active
+                && let Some(e) = holds[i].take()
+            {
+                sink.event(&e.event(i as u32))?;
+            }
             match world.status()[i] {
-                Status::Active => last[i] = commands[i],
+                Status::Active => {
+                    world.relay(i, &mut commands[i]);
+                    last[i] = commands[i];
+                }
                 Status::Parked | Status::Frozen => {
                     let mut c = last[i];
                     c.header.tick = k;
@@ -278,18 +335,29 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
         for &i in &revived {
             if world.status()[i as usize] == Status::Frozen {
                 world.resume(i as usize);
-                sink.event(&Event {
-                    tick: k + 1,
-                    time: world.time(),
-                    agent: i,
-                    fault: "revived",
-                    detected_by: "message",
-                    latency: None,
-                })?;
+                sink.event(&Event::at(k + 1, world.time(), i, "revived", "message"))?;
             }
         }
     }
+    close_holds(&mut holds, sink)?;
     Ok(RunEnd::Completed)
+}
+
+impl HoldEpisode {
+    /// Its `events.csv` row: `held` from its first to its last held tick.
+    fn event(&self, agent: u32) -> Event {
+        Event { until: Some(self.last), ..Event::at(self.start, self.start_time, agent, "held", self.reason.name()) }
+    }
+}
+
+/// The run ends: every open run of held replies is said.
+fn close_holds(holds: &mut [Option<HoldEpisode>], sink: &mut dyn TickSink) -> Result<(), LinkError> {
+    for (i, h) in holds.iter_mut().enumerate() {
+        if let Some(e) = h.take() {
+            sink.event(&e.event(i as u32))?;
+        }
+    }
+    Ok(())
 }
 
 /// A parked or never-heard MRV's record before its first command: the truth as estimate.

@@ -34,6 +34,10 @@ pub struct SensorModel {
     pub neighbour_bearing_sigma: f64,
     pub beacon_loss: f64,
     pub neighbour_loss: f64,
+    /// `control.cooperation`: whether the radio carries beacons at all. Off, every neighbour is
+    /// heard silent whatever its agent claims (the report's no-cooperation case, for any
+    /// agent program).
+    pub relays_beacons: bool,
 }
 
 impl SensorModel {
@@ -62,6 +66,7 @@ impl SensorModel {
             neighbour_bearing_sigma: s.sensing.bearing_sigma * on,
             beacon_loss: s.sensing.beacon_loss * on,
             neighbour_loss: s.sensing.neighbour_loss * on,
+            relays_beacons: s.control.cooperation,
         }
     }
 

@@ -3,7 +3,7 @@
 
 use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
 use model::rng::uniform;
-use model::scenario::{Measurement, Scenario};
+use model::scenario::{BeaconLie, Measurement, Scenario};
 use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
 
 use crate::accounting::Accounting;
@@ -38,6 +38,11 @@ pub struct World {
     beacons: Vec<bool>,
     status: Vec<Status>,
     sees_target: Vec<bool>,
+    /// `faults.byzantine_count`: the lie each byzantine MRV's beacon tells (the world plays it).
+    lies: Vec<Option<BeaconLie>>,
+    /// The target detection each MRV was told this tick (after the sensing delay): what a liar
+    /// lies about. Kept only when the run has a liar.
+    told_target: Vec<bool>,
     noise: Vec<NoiseStreams>,
     gate: RangeGate,
     gate_radius: f64,
@@ -101,6 +106,7 @@ impl Sensing<'_> {
             return false;
         }
         s.header.tick = k;
+        (s.fix_tick, s.neighbours_tick, s.target_tick) = (k, k, k);
         s.header.sender = WORLD_ID;
         s.header.kind = Kind::Sensors as u32;
         s.time = self.time;
@@ -165,6 +171,8 @@ impl Sensing<'_> {
             }
             let on = self.beacons[j as usize] && self.status[j as usize] == Status::Active;
             let (range, ahead, left, heard) = neighbour(heading_sc, dx, dy, d, on, m, &mut noise.neighbours);
+            // Muted after the loss draw, so the noise streams are those of a run with beacons.
+            let heard = heard && m.relays_beacons;
             s.neighbours[seen] = NeighbourObs { range, ahead, left, id: j, beacon: heard as u8, _pad: [0; 3] };
             seen += 1;
         }
@@ -237,6 +245,8 @@ impl World {
             beacons: vec![false; n],
             status: ic.mrvs.iter().map(|m| if m.parked { Status::Parked } else { Status::Active }).collect(),
             sees_target: vec![false; n],
+            lies: ic.mrvs.iter().map(|m| m.lie).collect(),
+            told_target: if ic.mrvs.iter().any(|m| m.lie.is_some()) { vec![false; n] } else { Vec::new() },
             noise: (0..n as u32).map(|i| NoiseStreams::new(s.seed, i)).collect(),
             gate: RangeGate::new(gate_radius),
             gate_radius,
@@ -289,6 +299,19 @@ impl World {
     /// Whether each MRV sensed the target at the current tick.
     pub fn sees_target(&self) -> &[bool] {
         &self.sees_target
+    }
+
+    /// The byzantine MRVs' ids (`faults.byzantine_count`), ascending, with their lie.
+    pub fn liars(&self) -> impl Iterator<Item = (u32, BeaconLie)> + '_ {
+        self.lies.iter().enumerate().filter_map(|(i, l)| l.map(|l| (i as u32, l)))
+    }
+
+    /// Fig. 9's beacon as the world transmits it for MRV `i`'s command `c` of this tick: the
+    /// agent's own claim, or for a byzantine MRV the lie about the detection it was told.
+    pub fn relay(&self, i: usize, c: &mut Command) {
+        if let Some(lie) = self.lies[i] {
+            c.beacon = lie.beacon(self.told_target[i]) as u8;
+        }
     }
 
     pub fn accounting(&self) -> &Accounting {
@@ -382,6 +405,11 @@ impl World {
                 } else {
                     stale.forget(i);
                 }
+            }
+        }
+        if !self.told_target.is_empty() {
+            for (i, s) in out[..n].iter().enumerate() {
+                self.told_target[i] = self.status[i] == Status::Active && s.has(sf::TARGET_IN_RANGE);
             }
         }
         // In id order, as a single pass over the pairs would have seen them.
@@ -546,6 +574,40 @@ mod tests {
         w.sense(&mut out);
         assert_eq!(out[0].neighbours[0].beacon, 0);
         assert_eq!(out[0].n_neighbours, 1, "a frozen MRV is still an obstacle");
+    }
+
+    /// The world owns what neighbours hear: a byzantine MRV's beacon is its lie about the
+    /// detection it was told, whatever its agent claims, and without cooperation no beacon is
+    /// heard at all.
+    #[test]
+    fn the_world_plays_the_liars_and_mutes_beacons_without_cooperation() {
+        let heard = |s: &Scenario, lie: Option<BeaconLie>, claim: u8| {
+            let mut ic = InitialConditions::generate(s);
+            ic.mrvs[1].lie = lie;
+            let mut w = World::new(s, &ic);
+            assert_eq!(w.liars().collect::<Vec<_>>(), lie.map(|l| (1, l)).into_iter().collect::<Vec<_>>());
+            let mut out = vec![SensorSample::default(); 2];
+            let mut cmds = vec![Command::default(); 2];
+            cmds[1].beacon = claim;
+            w.sense(&mut out);
+            w.relay(1, &mut cmds[1]);
+            let relayed = cmds[1].beacon;
+            w.apply(&cmds);
+            w.sense(&mut out);
+            (relayed, out[0].neighbours[0].beacon)
+        };
+        let (mut s, _) = two_mrvs(30.0);
+        // MRV 1 at 40 m: it sees the target within 100 m, not within 20 m.
+        s.sensing.target_range = 100.0;
+        assert_eq!(heard(&s, None, 1), (1, 1), "an honest claim is relayed");
+        assert_eq!(heard(&s, None, 0), (0, 0));
+        assert_eq!(heard(&s, Some(BeaconLie::AlwaysOn), 0), (1, 1));
+        assert_eq!(heard(&s, Some(BeaconLie::BlindOn), 1), (0, 0), "it sees the target, so its lie is off");
+        s.sensing.target_range = 20.0;
+        assert_eq!(heard(&s, Some(BeaconLie::BlindOn), 0), (1, 1), "blind, its lie is on");
+        s.control.cooperation = false;
+        assert_eq!(heard(&s, None, 1), (1, 0), "no cooperation: nothing is heard");
+        assert_eq!(heard(&s, Some(BeaconLie::AlwaysOn), 0), (1, 0));
     }
 
     #[test]

@@ -538,7 +538,8 @@ pub struct Faults {
     /// run lasts to the end. Default `[10, 60]`.
     pub hang_seconds: [f64; 2],
     /// Agents whose beacon lies for the whole run (drawn from the seed, independently of the
-    /// crashes and hangs). Played by the built-in agent (in-process and `mrv-agent`). Default 0.
+    /// crashes and hangs). The world plays the lie: what the liar's neighbours hear is the lie,
+    /// whatever program runs the liar. Default 0.
     pub byzantine_count: u32,
     /// How a byzantine agent's beacon lies: `always_on`, or `blind_on` (on exactly while it
     /// does not sense the target). Default `always_on`.
@@ -553,6 +554,24 @@ pub enum BeaconLie {
     AlwaysOn,
     /// On exactly while the MRV does not sense the target: the beacon says the opposite.
     BlindOn,
+}
+
+impl BeaconLie {
+    /// Fig. 9's beacon as the liar's neighbours hear it, given whether it senses the target.
+    pub fn beacon(self, sees_target: bool) -> bool {
+        match self {
+            BeaconLie::AlwaysOn => true,
+            BeaconLie::BlindOn => !sees_target,
+        }
+    }
+
+    /// Its name in the scenario and the outputs (`always_on`, `blind_on`).
+    pub fn name(self) -> &'static str {
+        match self {
+            BeaconLie::AlwaysOn => "always_on",
+            BeaconLie::BlindOn => "blind_on",
+        }
+    }
 }
 
 impl Default for Faults {

@@ -85,7 +85,7 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     }
     // Monte Carlo: what `swarm mc fig10 --variant cooperation --runs 1000` runs, on every core.
     let runs_mc: u32 = if q { 50 } else { 1000 };
-    let conds = crate::mc::conditions(&builtin("fig10", Some("cooperation"), &[])?, &[])?;
+    let conds = crate::mc::conditions(&builtin("fig10", Some("cooperation"), &[])?, &[], &Default::default())?;
     let indices: Vec<u32> = (0..runs_mc).collect();
     let never = std::sync::atomic::AtomicBool::new(false);
     let mut walls = Vec::new();

@@ -187,7 +187,7 @@ fn mc(
     sweeps: &[Sweep],
     stop: &AtomicBool,
 ) -> Result<Vec<ConditionSummary>> {
-    let conds = conditions(&runs, sweeps)?;
+    let conds = conditions(&runs, sweeps, &Default::default())?;
     let bar = if o.quiet {
         indicatif::ProgressBar::hidden()
     } else {

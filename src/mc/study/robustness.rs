@@ -278,12 +278,13 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
             keys: vec![("realtime".into(), speed.to_string())],
             scenario: base.clone(),
             realtime: Some(speed),
+            agent_commands: Vec::new(),
         };
         let started = Instant::now();
         let runs: Vec<u32> = (0..n).collect();
         let bar = indicatif::ProgressBar::hidden();
         let samples = run_all(std::slice::from_ref(&cond), &runs, base.seed, 1, st.stop, &bar, &|s, c, r| {
-            run_processes(s, Some(speed), &work, c, r)
+            run_processes(s, Some(speed), &[], &work, c, r)
         })?;
         let wall = started.elapsed().as_secs_f64();
         let _ = std::fs::remove_dir_all(&work);
