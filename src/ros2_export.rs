@@ -32,8 +32,7 @@ pub struct Exported {
 pub fn export_ros2_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;
-    let s: model::Scenario =
-        toml::from_str(&r.header.scenario_toml).context("reading the run's scenario from its recording header")?;
+    let s = crate::recording::recorded_scenario(&bin, &r.header)?;
     let mut topics = Ros2Topics::new(&r.header, s.vehicle.body_radius);
     let staged = Staged::new(&dir.join(FILE))?;
     let path = staged.tmp().to_path_buf();

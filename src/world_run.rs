@@ -289,6 +289,7 @@ pub fn run_world(
         let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
         dropped.retain(|_, c| *c > 0);
         let refused = link.refused;
+        let stray_refusals = link.stray_refusals;
         let link_dropped = std::mem::take(&mut link.dropped);
         let stats = link.all_stats();
         let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
@@ -317,6 +318,11 @@ pub fn run_world(
         }
         if opts.announce && !opts.quiet {
             tracing::info!("{}", tally.closing_line(&link_dropped, late_applied, bad_ends.len()));
+            if stray_refusals > 0 {
+                tracing::info!(
+                    "{stray_refusals} refusal events came from processes that are no refused agent (not counted)"
+                );
+            }
         }
         let ages = writer.command_ages();
         let mut all_ages = vec![0u64; crate::output::writer::AGE_CAP + 1];
@@ -510,6 +516,8 @@ pub struct Tally {
     held_ticks: u64,
     /// Per MRV: `(runs, ticks)` of held replies.
     held_by: Vec<(u64, u64)>,
+    /// Planned restarts that did not bring the agent back.
+    restart_failed: u64,
     planned: u64,
     /// Agents SIGSTOPped by the plan: their silence is planned.
     stopped: Vec<bool>,
@@ -518,7 +526,7 @@ pub struct Tally {
 impl Tally {
     /// Unplanned deaths, silences, faulty agents, dropped answers and runs of held replies.
     pub fn unplanned(&self) -> u64 {
-        self.died + self.silent + self.faulty + self.dropped + self.held
+        self.died + self.silent + self.faulty + self.dropped + self.held + self.restart_failed
     }
 
     fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64, bad_ends: usize) -> String {
@@ -531,6 +539,7 @@ impl Tally {
         say(self.died, "died");
         say(self.silent, "fell silent");
         say(self.revived, "revived");
+        say(self.restart_failed, if self.restart_failed == 1 { "restart failed" } else { "restarts failed" });
         say(self.faulty, "frozen as faulty");
         say(self.planned, if self.planned == 1 { "planned fault" } else { "planned faults" });
         say(late, if late == 1 { "late command applied" } else { "late commands applied" });
@@ -625,6 +634,7 @@ impl world::TickSink for Herald<'_> {
                     );
                 }
             }
+            "restart_failed" => t.restart_failed += 1,
             "byzantine" => {
                 if self.announce {
                     tracing::info!(

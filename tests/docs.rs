@@ -117,6 +117,46 @@ fn every_relative_link_and_anchor_resolves() {
     assert!(bad.is_empty(), "{} broken links:\n{}", bad.len(), bad.join("\n"));
 }
 
+/// Every page of the guide is one page: no heading twice, nothing after its closing links, and
+/// every protocol version a page names is `ipc::PROTOCOL_VERSION`.
+#[test]
+fn pages_repeat_no_heading_end_at_their_links_and_name_the_current_protocol() {
+    let version = ipc::PROTOCOL_VERSION.to_string();
+    let mut bad = Vec::new();
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        let shown = page.strip_prefix(repo()).unwrap_or(&page).display().to_string();
+        let lines = prose(&text);
+        let headings: Vec<(usize, String)> =
+            lines.iter().filter(|(_, l)| l.starts_with('#')).map(|(n, l)| (*n, slug(l))).collect();
+        for (i, (n, h)) in headings.iter().enumerate() {
+            if headings[..i].iter().any(|(_, o)| o == h) {
+                bad.push(format!("{shown}:{n}: heading `{h}` again"));
+            }
+        }
+        // A guide page ends with `---` and its ← … → links; nothing may follow them.
+        if let Some(rule) = lines.iter().rposition(|(_, l)| *l == "---")
+            && lines[rule..].iter().any(|(_, l)| l.starts_with('←'))
+            && let Some((n, _)) = lines[rule..].iter().find(|(_, l)| l.starts_with('#'))
+        {
+            bad.push(format!("{shown}:{n}: a section after the page's closing links"));
+        }
+        for (n, l) in &lines {
+            for needle in ["protocol version, ", "Protocol version ", "protocol version ", "(version "] {
+                for (at, _) in l.match_indices(needle) {
+                    let after = &l[at + needle.len()..];
+                    let number: String = after.chars().take_while(char::is_ascii_digit).collect();
+                    // "Version 5 (against 4)" histories name old versions on purpose.
+                    if !number.is_empty() && number != version && !after[number.len()..].starts_with(" (against") {
+                        bad.push(format!("{shown}:{n}: names protocol version {number}, the protocol is {version}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
 #[test]
 fn the_readme_is_short_and_starts_with_the_two_commands() {
     let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();

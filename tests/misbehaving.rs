@@ -204,7 +204,12 @@ fn repeated_drops_freeze_the_mrv_as_faulty() {
     let (o, d) = run_faulty(py, "nan-from@50 --unchecked", &["--set", "faults.max_consecutive_drops=5"], "60");
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("agent 1: frozen for the rest of the run: 5 dropped answers in a row"), "{err}");
+    assert!(
+        err.contains(
+            "agent 1: tick 54 (t = 21.6 s): frozen for the rest of the run: 5 dropped or held answers in a row"
+        ),
+        "{err}"
+    );
     let s = summary(&d.path().join("out"));
     assert_eq!(s["result"]["faults"]["faulty"], 1);
     assert_eq!(s["result"]["faults"]["dropped"], 5);
@@ -302,6 +307,16 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
     assert_eq!(s["complete"], true);
     assert_eq!(s["result"]["frozen_at_end"], serde_json::json!([1]));
     assert!(s["processes"]["agents"][1]["ended"].as_str().unwrap().starts_with("restart failed"), "{s}");
+    // Bounded (`faults.max_restarts`, 3), each failure with its cause, and no death after the
+    // kill: the MRV never came back.
+    let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+    let failed: Vec<&str> = events.lines().filter(|l| l.contains(",restart_failed,")).collect();
+    assert_eq!(
+        failed,
+        ["35,14.0,1,restart_failed,exit,,", "45,18.0,1,restart_failed,exit,,", "55,22.0,1,restart_failed,exit,,"],
+        "{events}"
+    );
+    assert!(!events.contains(",died,"), "{events}");
 }
 
 /// A program that exists but cannot run the agent (a typo in its script's path): its own words

@@ -4,9 +4,11 @@
 //! Children are the lean `mrv-agent --run R --id I` beside this executable (or `swarm agent`,
 //! see [`AgentExe`]), in their own process group (a Ctrl-C in the terminal reaches only
 //! the world, which stops them in order).
-//! Each sets `PR_SET_PDEATHSIG` itself (see `runtime/agent_process.rs`), so it gets SIGTERM the moment the
-//! world dies. Nothing runs between fork and exec, so std uses `posix_spawn`: forking a world
-//! that maps thousands of shared-memory segments took ~50 ms per agent (measured at N = 600).
+//! Every child gets `PR_SET_PDEATHSIG` (SIGTERM) between fork and exec, whatever its program,
+//! so it gets SIGTERM the moment the world dies, even while it is still starting. That makes
+//! std fork instead of `posix_spawn`; the first spawns come before the world maps its
+//! per-agent services, where a fork is cheap (forking a world that maps thousands of
+//! shared-memory segments took ~50 ms per agent at N = 600, which a restart mid-run pays).
 
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
@@ -402,6 +404,16 @@ impl AgentSupervisor {
             }
         };
         cmd.env(PARENT_ENV, std::process::id().to_string()).process_group(0).stdin(Stdio::null());
+        // Every program the world starts ends with it, from its first instruction on (a Python
+        // agent's own prctl comes only after its imports): the kernel sends SIGTERM when the
+        // thread that spawned it (the run's thread, which lives as long as the run) dies.
+        // SAFETY: between fork and exec the child runs only prctl(2), a plain system call
+        // that allocates nothing and takes no lock.
+        unsafe {
+            cmd.pre_exec(|| {
+                nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::from)
+            });
+        }
         let child = cmd.spawn().map_err(|e| match &users {
             Some(argv) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", argv.join(" "))),
             None => e,

@@ -164,6 +164,9 @@ pub struct ProcessLink<'a> {
     pub dropped: BTreeMap<DropReason, u64>,
     /// Agents refused as duplicates (they said so on the world's wake event).
     pub refused: u64,
+    /// Refusal events (id 0) that no refused agent sent: a stranger's notify, said once and
+    /// counted here.
+    pub stray_refusals: u64,
     pub profile: Option<Profile>,
     revived: Vec<u32>,
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
@@ -195,6 +198,7 @@ impl<'a> ProcessLink<'a> {
             agents: vec![Slot::default(); n],
             dropped: BTreeMap::new(),
             refused: 0,
+            stray_refusals: 0,
             profile: None,
             revived: Vec::new(),
             drops: Vec::new(),
@@ -447,8 +451,13 @@ impl<'a> ProcessLink<'a> {
         if refusals > 0 {
             if self.sup.refusal_is_real() {
                 self.refused += refusals;
-            } else if self.cfg.announce {
-                tracing::warn!("a refusal event (id 0) came from a process that is no refused agent; not counted");
+            } else {
+                if self.stray_refusals == 0 && self.cfg.announce {
+                    tracing::warn!(
+                        "a refusal event (id 0) came from a process that is no refused agent; not counted as a refusal (the closing line counts any more)"
+                    );
+                }
+                self.stray_refusals += refusals;
             }
         }
         let woke = !self.events.is_empty();
@@ -836,10 +845,10 @@ impl AgentLink for ProcessLink<'_> {
             (_, Ok(l)) => l,
             (FaultAction::Restart, Err(e)) => {
                 // One agent that cannot come back must not end everybody's run: its MRV stays
-                // frozen, and the failure is reported as its death.
+                // frozen, and the failure is reported with its cause.
                 tracing::warn!("agent {id}: tick {tick}: the planned restart failed ({e}); its MRV stays frozen");
                 self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
-                return Ok(None);
+                return Err(LinkError::RestartFailed { cause: "spawn", detail: e.to_string() });
             }
             (_, Err(e)) => return Err(e),
         };
@@ -868,18 +877,24 @@ impl AgentLink for ProcessLink<'_> {
                     );
                     self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
                     self.agents[i].dead = true;
+                    // The process may still be starting: it is not to join later unasked.
+                    let _ = self.sup.apply(id, FaultAction::Kill);
+                    let text = e.to_string();
+                    let cause = if text.contains("before it joined") { "exit" } else { "join_timeout" };
+                    return Err(LinkError::RestartFailed { cause, detail: text });
                 }
             }
         }
         Ok(latency)
     }
 
-    fn retire(&mut self, id: u32, in_row: u32) {
+    fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
         // Not silent: it gets no samples and is never revived.
         self.agents[id as usize].turn = Turn::Idle;
         if self.cfg.announce {
             tracing::warn!(
-                "agent {id}: frozen for the rest of the run: {in_row} dropped answers in a row (faults.max_consecutive_drops)"
+                "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",
+                tick as f64 * self.cfg.dt
             );
         }
     }

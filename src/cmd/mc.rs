@@ -73,7 +73,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let loaded = crate::scenario_source::load(&args.scenario.request())?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {
-            super::common::check_realtime(r, s.dt)?;
+            super::common::check_realtime(&format!("--realtime {r}"), r, s.dt)?;
         }
     }
     if let Some(sw) = sweeps.iter().find(|s| s.key == crate::mc::REALTIME_KEY) {
@@ -91,7 +91,9 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
     for c in &conds {
         if let Some(r) = c.realtime {
-            super::common::check_realtime(r, c.scenario.dt)?;
+            let text =
+                c.keys.iter().find(|(k, _)| k == crate::mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
+            super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;
         }
         let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
         let mut these = Vec::new();

@@ -124,7 +124,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let specs = fault_specs(args)?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {
-            check_realtime(r, s.dt)?;
+            check_realtime(&format!("--realtime {r}"), r, s.dt)?;
         }
     }
     if args.deadline_ms == 0 {
@@ -144,7 +144,15 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         // The world signals only processes it spawned: an agent started by hand is faulted by hand.
         let by_hand = |id: u32| !spawn || (remote.contains(&id) && args.listen.is_empty());
         if let Some(f) = plan.faults.iter().find(|f| by_hand(f.id)) {
-            let flag = if !args.kill.is_empty() { "--kill" } else { "--freeze" };
+            // A fault of the plan comes from a flag or from the scenario's drawn failures.
+            let drawn = resolve(&[], None, s, &ic)?.faults.iter().any(|d| d.id == f.id && d.tick == f.tick);
+            let flag = if drawn {
+                "faults.crash_fraction / faults.hang_fraction (drawn from the seed)"
+            } else if !args.kill.is_empty() {
+                "--kill"
+            } else {
+                "--freeze"
+            };
             return Err(bad_input(format!(
                 "{flag}: agent {} is started by hand ({}), and the world signals only the processes it spawned; fault it where it runs (kill -STOP / -KILL)",
                 f.id,

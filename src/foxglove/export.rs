@@ -25,6 +25,8 @@ pub struct Exported {
 pub fn export_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;
+    // A scenario that does not parse is the recording's defect: one line, as `plot` and `view` say it.
+    crate::recording::recorded_scenario(&bin, &r.header)?;
     let staged = Staged::new(&dir.join("run.mcap"))?;
     let mut out = FoxgloveOut::new(&r.header, Some(staged.tmp()), None, false)?;
     let mut frames = 0;

@@ -62,6 +62,9 @@ pub struct FaultCounts {
     /// Ticks of those runs, over all MRVs.
     #[serde(default)]
     pub held_ticks: u64,
+    /// Planned restarts that did not bring the agent back (`events.csv`: `restart_failed`).
+    #[serde(default)]
+    pub restart_failed: u64,
     /// The scenario's byzantine MRVs (`faults.byzantine_count`), ascending: the world played
     /// their lie.
     #[serde(default)]
@@ -76,6 +79,7 @@ impl FaultCounts {
                 self.held_ticks += e.until.map_or(1, |u| u + 1 - e.tick);
             }
             "byzantine" => self.byzantine_ids.push(e.agent),
+            "restart_failed" => self.restart_failed += 1,
             "kill" => self.kill += 1,
             "stop" => self.stop += 1,
             "continue" => self.cont += 1,

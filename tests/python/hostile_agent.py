@@ -8,6 +8,16 @@
                                                 must refuse it with a message naming both)
     hostile_agent.py speak-protocol N --run R --id I
                                                 a kit that speaks protocol N (it must refuse the run)
+    hostile_agent.py spy J --run R --id I    the report agent that also subscribes to agent J's
+                                                sensors and reads them (the world must find it,
+                                                kill it and freeze its MRV: `intruder`)
+    hostile_agent.py hijack J --run R --id I the report agent that, once agent J is gone, frees
+                                                J's dead node, takes J's command publisher and
+                                                says hello as J (the world must refuse it, kill
+                                                it and let J's restart join)
+    hostile_agent.py claim-pid P --run R --id I
+                                                the report agent whose hello claims pid P (the
+                                                world records the pid of its command publisher)
     hostile_agent.py honest-liar --run R --id I
                                                 the report agent that ignores control.cooperation
                                                 (it follows every beacon it hears) and sends an
@@ -26,6 +36,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "..", "examples", "python"))
 import mrv_agent as mrv  # noqa: E402
 import report_agent  # noqa: E402
 from mrv_agent import protocol as p  # noqa: E402
+import iceoryx2 as iox2  # noqa: E402
 
 
 def garbage(tick, spec):
@@ -74,6 +85,72 @@ def main():
             return report_agent.make_step(spec, start)
 
         mrv.run(make_step, argv)
+    elif mode == "spy":
+        victim, argv = int(argv[0]), argv[1:]
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+            svc = agent._service(f"mrv/{agent.run}/agent/{victim}/sensors").publish_subscribe(p.SensorSample).open()
+            spy = svc.subscriber_builder().create()
+            read = [0]
+
+            def step(s):
+                while spy.receive() is not None:
+                    read[0] += 1
+                mrv.kit._log(f"agent {agent.id}", f"read {read[0]} of agent {victim}'s samples") if read[0] % 50 == 1 else None
+                return inner(s)
+
+            step.keep = (svc, spy)
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode == "hijack":
+        victim, argv = int(argv[0]), argv[1:]
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+            svc = agent._service(f"mrv/{agent.run}/agent/{victim}/command").publish_subscribe(p.Command).open()
+            held = {}
+
+            def step(s):
+                if "pub" not in held:
+                    iox2.Node.try_cleanup_dead_nodes(iox2.ServiceType.Ipc, agent.cfg)
+                    try:
+                        held["pub"] = svc.publisher_builder().create()
+                        c = agent._template(p.KIND_HELLO)
+                        c.header.sender = victim
+                        c.pid = os.getpid()
+                        c.scenario_hash = agent.spec.scenario_hash
+                        held["pub"].send_copy(c)
+                        agent.notifier.notify_with_custom_event_id(iox2.EventId.new(victim + 1))
+                        mrv.kit._log(f"agent {agent.id}", f"tick {s.header.tick}: took agent {victim}'s command publisher")
+                    except iox2.PublisherCreateError:
+                        pass
+                if "pub" in held:
+                    c = agent._template(p.KIND_COMMAND)
+                    c.header.sender = victim
+                    c.header.tick = s.header.tick
+                    c.track_rates[0], c.track_rates[1] = 0.1, -0.1
+                    held["pub"].send_copy(c)
+                return inner(s)
+
+            step.keep = svc
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode == "claim-pid":
+        claimed, argv = int(argv[0]), argv[1:]
+
+        def hello(self):
+            c = self._template(p.KIND_HELLO)
+            c.pid = claimed
+            c.scenario_hash = self.spec.scenario_hash
+            c.header.sent_ns = mrv.kit.monotonic_ns()
+            self.publisher.send_copy(c)
+            self.notifier.notify_with_custom_event_id(self._my_event)
+
+        mrv.kit.Agent.hello = hello
+        mrv.run(report_agent.make_step, argv)
     elif mode == "speak-protocol":
         p.PROTOCOL_VERSION = int(argv[0])
         mrv.run(report_agent.make_step, argv[1:])

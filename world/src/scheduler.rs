@@ -51,6 +51,11 @@ pub enum LinkError {
     /// A [`TickSink`] could not write its output; the message names the file and the cause.
     #[error("{0}")]
     Output(Box<dyn std::error::Error + Send + Sync>),
+    /// A planned restart did not bring the agent back: `cause` is `spawn` (the program could
+    /// not be started), `exit` (it ended before its hello) or `join_timeout`; its MRV stays
+    /// frozen and the run goes on (returned by [`AgentLink::inject`] only for a restart).
+    #[error("the restart failed ({cause}): {detail}")]
+    RestartFailed { cause: &'static str, detail: String },
 }
 
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
@@ -78,9 +83,10 @@ pub trait AgentLink {
         false
     }
 
-    /// Agent `id` sent `in_row` (`faults.max_consecutive_drops`) unusable answers in a row: its
-    /// MRV is frozen for the rest of the run, and the link stops asking it.
-    fn retire(&mut self, _id: u32, _in_row: u32) {}
+    /// Agent `id` sent `in_row` (`faults.max_consecutive_drops`) unusable or held answers in a
+    /// row, the last at `tick`: its MRV is frozen for the rest of the run, and the link stops
+    /// asking it.
+    fn retire(&mut self, _id: u32, _in_row: u32, _tick: u64) {}
 }
 
 /// One entry of `events.csv`.
@@ -188,6 +194,17 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     // (real time applies an older answer again when no newer one came: it is not held anew).
     let mut holds: Vec<Option<HoldEpisode>> = vec![None; n];
     let mut counted: Vec<Option<u64>> = vec![None; n];
+    // Per MRV: restarts planned so far (`faults.max_restarts` bounds them).
+    let mut restarts = vec![0u32; n];
+    let max_restarts = world.max_restarts();
+    let mut plan_restart = |pending: &mut Vec<PlannedFault>, id: u32, k: u64| {
+        if let Some(r) = plan.restart_after_ticks
+            && restarts[id as usize] < max_restarts
+        {
+            restarts[id as usize] += 1;
+            pending.push(PlannedFault { tick: k + r, id, action: FaultAction::Restart });
+        }
+    };
     let liars: Vec<(u32, &'static str)> = world.liars().map(|(id, lie)| (id, lie.name())).collect();
     for (id, lie) in liars {
         sink.event(&Event::at(0, 0.0, id, "byzantine", lie))?;
@@ -212,13 +229,19 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             if !applies {
                 continue;
             }
-            let latency = link.inject(f.action, f.id, k)?;
+            let latency = match link.inject(f.action, f.id, k) {
+                Err(LinkError::RestartFailed { cause, .. }) => {
+                    // The MRV stays frozen; the next restart, if any is left, comes as planned.
+                    sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
+                    plan_restart(&mut pending, f.id, k);
+                    continue;
+                }
+                other => other?,
+            };
             match f.action {
                 FaultAction::Kill => {
                     world.freeze(i);
-                    if let Some(r) = plan.restart_after_ticks {
-                        pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
-                    }
+                    plan_restart(&mut pending, f.id, k);
                 }
                 FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
@@ -243,7 +266,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 sink.event(&Event::at(k, time, f.id, "dropped", reason.name()))?;
                 if max_drops > 0 && row >= max_drops {
                     world.freeze(i);
-                    link.retire(f.id, row);
+                    link.retire(f.id, row, k);
                     sink.event(&Event::at(k, time, f.id, "faulty", "validation"))?;
                 }
                 continue;
@@ -254,10 +277,8 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 FailureKind::Silent | FailureKind::Dropped(_) => "silent",
             };
             sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
-            if f.kind == FailureKind::Died
-                && let Some(r) = plan.restart_after_ticks
-            {
-                pending.push(PlannedFault { tick: k + r, id: f.id, action: FaultAction::Restart });
+            if f.kind == FailureKind::Died {
+                plan_restart(&mut pending, f.id, k);
             }
         }
         for &id in &to {
@@ -295,7 +316,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             if max_drops > 0 && *row >= max_drops {
                 let row = *row;
                 world.freeze(i);
-                link.retire(id, row);
+                link.retire(id, row, k);
                 if let Some(e) = holds[i].take() {
                     sink.event(&e.event(id))?;
                 }

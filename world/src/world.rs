@@ -53,6 +53,7 @@ pub struct World {
     tick: u64,
     accounting: Accounting,
     max_consecutive_drops: u32,
+    max_restarts: u32,
     /// `control.delay_ticks` > 0: each MRV's commands in flight (none by default, so that a run
     /// without a delay does no more work).
     in_flight: Option<CommandsInFlight>,
@@ -260,6 +261,7 @@ impl World {
                 ic.mrvs.iter().map(|m| !m.parked).collect(),
             ),
             max_consecutive_drops: s.faults.max_consecutive_drops,
+            max_restarts: s.faults.max_restarts,
             in_flight: CommandsInFlight::new(s.control.delay_ticks, n),
             stale: StaleObservations::new(s.sensing.delay_ticks, s.sensing.delay_jitter_ticks, n, s.seed),
         }
@@ -268,6 +270,11 @@ impl World {
     /// `faults.max_consecutive_drops` of the scenario (0: never).
     pub fn max_consecutive_drops(&self) -> u32 {
         self.max_consecutive_drops
+    }
+
+    /// `faults.max_restarts` of the scenario.
+    pub fn max_restarts(&self) -> u32 {
+        self.max_restarts
     }
 
     pub fn len(&self) -> usize {

@@ -521,6 +521,9 @@ pub struct Faults {
     /// command) is frozen for the rest of the run (`events.csv`: `faulty`). 0: never. Default
     /// 25 (10 s at the report's dt).
     pub max_consecutive_drops: u32,
+    /// Restarts (`--restart-after`) the world attempts per MRV over a run, whether they join or
+    /// fail; an MRV whose agent needs more stays frozen. Default 3.
+    pub max_restarts: u32,
     /// Any unplanned agent failure (died, silent, faulty) or dropped answer makes the run exit
     /// with status 3 after writing its folder (`--strict` sets it).
     pub strict: bool,
@@ -578,6 +581,7 @@ impl Default for Faults {
     fn default() -> Self {
         Self {
             max_consecutive_drops: 25,
+            max_restarts: 3,
             strict: false,
             late_warn_ticks: 1,
             crash_fraction: 0.0,
