@@ -91,6 +91,18 @@ pub fn temp_beside(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{stem}.{}.partial{ext}", std::process::id()))
 }
 
+/// The file a [`temp_beside`] name stands in for (`.run.4711.partial.mcap` → `run.mcap`), for
+/// messages: a user knows the file they asked for, not its staging name.
+pub fn staged_name(tmp: &Path) -> PathBuf {
+    let name = tmp.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let Some(rest) = name.strip_prefix('.') else { return tmp.to_path_buf() };
+    let Some((stem, tail)) = rest.split_once('.') else { return tmp.to_path_buf() };
+    match tail.split_once(".partial") {
+        Some((pid, ext)) if pid.chars().all(|c| c.is_ascii_digit()) => tmp.with_file_name(format!("{stem}{ext}")),
+        _ => tmp.to_path_buf(),
+    }
+}
+
 /// Writes `bytes` to `path` whole or not at all.
 pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let staged = Staged::new(path)?;
@@ -101,6 +113,14 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_staging_name_is_said_as_the_file_it_stands_for() {
+        let p = Path::new("/out/run/run.mcap");
+        assert_eq!(staged_name(&temp_beside(p)), p);
+        assert_eq!(staged_name(&temp_beside(Path::new("summary.json"))), Path::new("summary.json"));
+        assert_eq!(staged_name(Path::new("/out/.hidden.file")), Path::new("/out/.hidden.file"));
+    }
 
     #[test]
     fn a_file_appears_whole_or_not_at_all() {

@@ -17,7 +17,8 @@ use tracing_subscriber::registry::LookupSpan;
 /// The filter when `RUST_LOG` is not set: our progress and warnings, iceoryx2's and Zenoh's
 /// errors only (both are chatty at `info` about things a user cannot act on).
 pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=error,zenoh=error,zenoh_transport=error,\
-                                  zenoh_link_tcp=error,zenoh_link_tls=error,foxglove=warn";
+                                  zenoh_link_tcp=error,zenoh_link_tls=error,foxglove=warn,\
+                                  foxglove::log_sink_set=off";
 
 /// Lines as a person reads them: no timestamps, no module paths except at debug and trace.
 struct Plain;

@@ -230,6 +230,7 @@ pub fn run_world(
         realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
         max_track_rate: s.max_track_rate(),
         join_timeout: opts.join_timeout,
+        restart_join_timeout: Duration::from_secs_f64(s.faults.restart_join_s),
         dt: s.dt,
         late_warn_ticks: s.faults.late_warn_ticks,
         announce: opts.announce,
@@ -518,6 +519,9 @@ pub struct Tally {
     held_by: Vec<(u64, u64)>,
     /// Planned restarts that did not bring the agent back.
     restart_failed: u64,
+    /// Agents killed for opening another MRV's port, and ports held by strangers.
+    intruder: u64,
+    stranger: u64,
     planned: u64,
     /// Agents SIGSTOPped by the plan: their silence is planned.
     stopped: Vec<bool>,
@@ -526,7 +530,14 @@ pub struct Tally {
 impl Tally {
     /// Unplanned deaths, silences, faulty agents, dropped answers and runs of held replies.
     pub fn unplanned(&self) -> u64 {
-        self.died + self.silent + self.faulty + self.dropped + self.held + self.restart_failed
+        self.died
+            + self.silent
+            + self.faulty
+            + self.dropped
+            + self.held
+            + self.restart_failed
+            + self.intruder
+            + self.stranger
     }
 
     fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64, bad_ends: usize) -> String {
@@ -540,6 +551,8 @@ impl Tally {
         say(self.silent, "fell silent");
         say(self.revived, "revived");
         say(self.restart_failed, if self.restart_failed == 1 { "restart failed" } else { "restarts failed" });
+        say(self.intruder, if self.intruder == 1 { "intruder killed" } else { "intruders killed" });
+        say(self.stranger, if self.stranger == 1 { "port held by a stranger" } else { "ports held by strangers" });
         say(self.faulty, "frozen as faulty");
         say(self.planned, if self.planned == 1 { "planned fault" } else { "planned faults" });
         say(late, if late == 1 { "late command applied" } else { "late commands applied" });
@@ -635,6 +648,8 @@ impl world::TickSink for Herald<'_> {
                 }
             }
             "restart_failed" => t.restart_failed += 1,
+            "intruder" => t.intruder += 1,
+            "stranger" => t.stranger += 1,
             "byzantine" => {
                 if self.announce {
                     tracing::info!(

@@ -146,8 +146,14 @@ fn pages_repeat_no_heading_end_at_their_links_and_name_the_current_protocol() {
                 for (at, _) in l.match_indices(needle) {
                     let after = &l[at + needle.len()..];
                     let number: String = after.chars().take_while(char::is_ascii_digit).collect();
-                    // "Version 5 (against 4)" histories name old versions on purpose.
-                    if !number.is_empty() && number != version && !after[number.len()..].starts_with(" (against") {
+                    // "Version 5 (against 4)" and "since protocol version 2" name old versions on
+                    // purpose.
+                    let since = l[..at].ends_with("since ");
+                    if !number.is_empty()
+                        && number != version
+                        && !since
+                        && !after[number.len()..].starts_with(" (against")
+                    {
                         bad.push(format!("{shown}:{n}: names protocol version {number}, the protocol is {version}"));
                     }
                 }

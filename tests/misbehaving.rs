@@ -319,6 +319,42 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
     assert!(!events.contains(",died,"), "{events}");
 }
 
+/// A restarted agent that never says hello does not stop the others: in real time the run goes
+/// on while it joins, its own deadline (`faults.restart_join_s`) ends each attempt, and the
+/// attempts are bounded; in lockstep each attempt waits that deadline, not `--join-timeout`.
+#[test]
+fn a_restart_that_never_joins_is_bounded_and_stops_nobody() {
+    let Some(py) = python() else { return };
+    for realtime in [true, false] {
+        let d = tmp();
+        let flag = d.path().join("started-once");
+        // The second start hangs without a hello (a program stuck in its imports).
+        let script = format!(
+            "if [ -e {flag} ]; then exec sleep 600; fi; touch {flag}; exec {py} {agent} --fault nan@100000",
+            flag = flag.display(),
+            py = py.display(),
+            agent = repo().join(FAULTY).display()
+        );
+        let cmd = format!("1..1=sh -c {}", shlex::try_quote(&script).unwrap());
+        let mut flags = vec!["--kill", "1@4", "--restart-after", "2", "--set", "faults.restart_join_s=1"];
+        if realtime {
+            flags.extend_from_slice(&["--realtime", "2"]);
+        }
+        let (o, d) = run_mrv1(d, &cmd, &flags, "20");
+        let err = stderr(&o);
+        assert!(o.status.success(), "{err}");
+        let events = std::fs::read_to_string(d.path().join("out/events.csv")).unwrap();
+        let failed = events.lines().filter(|l| l.contains(",1,restart_failed,join_timeout,")).count();
+        assert_eq!(failed, 3, "faults.max_restarts attempts, each ended by its deadline: {events}\n{err}");
+        assert!(!events.contains(",silent,") && !events.contains(",died,"), "nobody else is hurt: {events}\n{err}");
+        let s = summary(&d.path().join("out"));
+        let answered: Vec<u64> =
+            [0, 2].iter().map(|&i| s["processes"]["agents"][i]["ticks_answered"].as_u64().unwrap()).collect();
+        assert!(answered.iter().all(|&a| a == 51), "{answered:?}: every other agent answered every tick");
+        assert_eq!(s["result"]["faults"]["restart_failed"], 3);
+    }
+}
+
 /// A program that exists but cannot run the agent (a typo in its script's path): its own words
 /// reach the terminal prefixed with its MRV, the world names the MRV and the exit, and the
 /// refused run leaves no folder behind.

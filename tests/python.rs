@@ -548,3 +548,124 @@ fn a_python_agent_refuses_a_barrier_world_by_name() {
     assert!(stderr(&w).contains("did not join within 5 s"), "{}", stderr(&w));
     g.assert_clean();
 }
+
+/// An agent reaches nothing outside its own MRV: one that reads another MRV's sensors, or takes
+/// a dead agent's command publisher and says hello as it, is killed and its MRV frozen
+/// (`intruder`, said on stderr, in events.csv and summary.json, failing `--strict`), the dead
+/// agent's restart joins, and a hello's claimed pid is not what the world records.
+#[test]
+fn an_agent_that_reaches_outside_its_mrv_is_killed_frozen_and_said() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let check = |out: &str, flags: &[&str], victim_port: &str| -> (String, serde_json::Value, String) {
+        let g = RunGuard::new();
+        let mut args = vec!["run", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", out, "--strict"];
+        args.extend_from_slice(flags);
+        let o = swarm(d.path(), &args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(3), "--strict fails on an intruder: {e}");
+        g.assert_clean();
+        let s = summary(&d.path().join(out));
+        let events = std::fs::read_to_string(d.path().join(out).join("events.csv")).expect("events.csv");
+        assert!(
+            e.contains("agent 5 (pid ")
+                && e.contains(&format!("opened agent 6's {victim_port}"))
+                && e.contains("killed; its MRV stands frozen for the rest of the run (intruder)"),
+            "{e}"
+        );
+        assert_eq!(s["result"]["faults"]["intruder"], 1, "{}", s["result"]["faults"]);
+        assert_eq!(s["processes"]["agents"][5]["ended"], "signal 9 (intruder)");
+        (events, s, e)
+    };
+    // Spying: a second subscriber on agent 6's sensors.
+    let spy = agent_command(py, Some("5"), HOSTILE, "spy 6");
+    let (events, s, _) = check("spy", &["--agent-command", &spy], "sensors");
+    assert!(events.lines().any(|l| l.contains(",5,intruder,sensors:6,")), "{events}");
+    assert_eq!(s["processes"]["agents"][6]["ticks_answered"], 626, "the victim goes on");
+    // Hijack at a restart: agent 6 is killed, agent 5 takes its publisher and says hello as 6.
+    let hijack = agent_command(py, Some("5"), HOSTILE, "hijack 6");
+    let (events, s, e) =
+        check("hijack", &["--agent-command", &hijack, "--kill", "6@40", "--restart-after", "5"], "command publisher");
+    assert!(events.lines().any(|l| l.contains(",5,intruder,commands:6,")), "{events}");
+    assert!(events.lines().any(|l| l.contains(",6,restart,plan,")), "{events}");
+    assert!(!events.contains("restart_failed"), "the restart joins: {events}\n{e}");
+    assert_eq!(s["processes"]["agents"][6]["restarts"], 1);
+    // A claimed pid is a claim: the world records the pid that opened the command publisher.
+    let g = RunGuard::new();
+    let liar = agent_command(py, Some("3"), HOSTILE, "claim-pid 1");
+    let o = swarm(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--run",
+            &g.id,
+            "--out",
+            "pid",
+            "--agent-command",
+            &liar,
+            "--set",
+            "duration=20",
+        ],
+    );
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    g.assert_clean();
+    let s = summary(&d.path().join("pid"));
+    let pid = s["processes"]["agents"][3]["pid"].as_u64().expect("pid");
+    assert_ne!(pid, 1, "{}", s["processes"]["agents"][3]);
+    assert!(
+        e.contains(&format!("agent 3: its hello claims pid 1, its command publisher was opened by pid {pid}")),
+        "{e}"
+    );
+}
+
+/// A process that is no agent of the run and reads an MRV's sensors cannot be stopped by the
+/// world, but it is said, in events.csv (`stranger`) and in summary.json.
+#[test]
+fn a_stranger_on_an_mrvs_port_is_said_and_counted() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let run = g.id.clone();
+    let stranger = Command::new(py)
+        .arg(repo().join(HOSTILE))
+        .args(["stranger", "6", "--run", &run])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("stranger");
+    // Real time, so that the run lasts while the stranger attaches (8 s of wall time).
+    let o = swarm(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--run",
+            &run,
+            "--out",
+            "s",
+            "--realtime",
+            "5",
+            "--set",
+            "duration=40",
+        ],
+    );
+    let e = stderr(&o);
+    let st = stranger.wait_with_output().expect("stranger ends");
+    assert!(o.status.success(), "{e}");
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        e.contains("agent 6: tick ")
+            && e.contains("no agent of this run, holds its sensors")
+            && e.contains("(stranger"),
+        "{e}"
+    );
+    let events = std::fs::read_to_string(d.path().join("s/events.csv")).expect("events.csv");
+    assert!(events.lines().any(|l| l.contains(",6,stranger,sensors:pid ")), "{events}");
+    assert_eq!(summary(&d.path().join("s"))["result"]["faults"]["stranger"], 1);
+    g.assert_clean();
+}

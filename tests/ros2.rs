@@ -346,3 +346,64 @@ fn bad_ros2_flags_say_what_is_wrong() {
         assert!(stderr(&o).contains(want), "{args:?}: expected `{want}` in {}", stderr(&o));
     }
 }
+
+/// The local addresses (hex, as `/proc/net/tcp` writes them) on which process `pid` listens.
+fn listening(pid: u32) -> Vec<String> {
+    let inodes: std::collections::HashSet<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| {
+            d.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+                .filter_map(|l| l.to_str()?.strip_prefix("socket:[")?.strip_suffix(']').map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut out = Vec::new();
+    for table in ["/proc/net/tcp", "/proc/net/tcp6"] {
+        for line in std::fs::read_to_string(table).unwrap_or_default().lines().skip(1) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            // local_address rem_address st … inode (field 9); 0A is LISTEN.
+            if f.len() > 9 && f[3] == "0A" && inodes.contains(f[9]) {
+                out.push(f[1].to_string());
+            }
+        }
+    }
+    out
+}
+
+/// `--ros2` listens on loopback only (rmw_zenoh's session default), not on every interface.
+#[test]
+fn the_ros2_node_listens_on_loopback_only() {
+    let Some(py) = python() else { return };
+    let c = Checker::start(py, &[]);
+    let d = tmp();
+    let flag = c.flag();
+    let g = RunGuard::new();
+    let mut run = Command::new(crate::util::swarm_exe())
+        .current_dir(d.path())
+        .args([
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--set",
+            "duration=40",
+            "--realtime",
+            "20",
+            "--out",
+            "r",
+            "-q",
+        ])
+        .args(["--run", &g.id])
+        .arg(&flag)
+        .spawn()
+        .expect("swarm run");
+    let mut seen = Vec::new();
+    while run.try_wait().expect("wait").is_none() {
+        seen.extend(listening(run.id()));
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(!seen.is_empty(), "the node listens somewhere (as rmw_zenoh's does)");
+    // 127.0.0.1 is 0100007F; ::1 is 00000000000000000000000001000000 (both in host order).
+    let loopback = |a: &str| a.starts_with("0100007F:") || a.starts_with("00000000000000000000000001000000:");
+    assert!(seen.iter().all(|a| loopback(a)), "listening beyond loopback: {seen:?}");
+    g.assert_clean();
+}

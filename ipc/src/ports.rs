@@ -38,6 +38,11 @@ pub fn refused_node(id: u32) -> String {
     format!("refused-{id}")
 }
 
+/// The pid in a node's id (0 if it cannot be read).
+fn node_pid(node: &iceoryx2::identifiers::UniqueNodeId) -> u32 {
+    node.pid::<Svc>().map_or(0, |p| p.value() as u32)
+}
+
 fn service_name(s: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(s).map_err(|e| iox("service name", s, e))
 }
@@ -99,7 +104,13 @@ pub struct WorldPorts {
     wake_agent: Vec<Notifier<Svc>>,
     commands: Vec<Subscriber<Svc, Command, ()>>,
     wake_world: Listener<Svc>,
+    /// The services themselves, to see who holds their ports ([`WorldPorts::sensor_readers`]).
+    sensor_services: Vec<SensorService>,
+    command_services: Vec<CommandService>,
 }
+
+type SensorService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, SensorSample, ()>;
+type CommandService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Command, ()>;
 
 /// The first half of a world's services: the node and the two spec services, the spec not
 /// yet sent ([`WorldPorts::begin`]). Agents may already open the spec services and wait.
@@ -159,6 +170,8 @@ impl SpecPorts<'_> {
         let mut sensors = Vec::with_capacity(n);
         let mut wake_agent = Vec::with_capacity(n);
         let mut commands = Vec::with_capacity(n);
+        let mut sensor_services = Vec::with_capacity(n);
+        let mut command_services = Vec::with_capacity(n);
         for id in 0..n as u32 {
             let s = names.sensors(id);
             let svc = node
@@ -174,6 +187,7 @@ impl SpecPorts<'_> {
                 .map_err(|e| iox("creating", &s, e))?;
             sensors
                 .push(svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", &s, e))?);
+            sensor_services.push(svc);
 
             let w = names.agent_wake(id);
             let svc = node
@@ -205,10 +219,21 @@ impl SpecPorts<'_> {
                     .create()
                     .map_err(|e| iox("subscribing to", &c, e))?,
             );
+            command_services.push(svc);
         }
         send_spec(&spec_pub, &names.spec(), spec)?;
         send_spec(&spec_json_pub, &names.spec_json(), spec_json)?;
-        Ok(WorldPorts { node, _spec: spec_pub, _spec_json: spec_json_pub, sensors, wake_agent, commands, wake_world })
+        Ok(WorldPorts {
+            node,
+            _spec: spec_pub,
+            _spec_json: spec_json_pub,
+            sensors,
+            wake_agent,
+            commands,
+            wake_world,
+            sensor_services,
+            command_services,
+        })
     }
 }
 
@@ -263,6 +288,27 @@ impl WorldPorts {
             n += 1;
         }
         Ok(n)
+    }
+
+    /// The processes (pids) that subscribe to agent `id`'s sensors: its own agent, and anyone
+    /// else who opened them. iceoryx2 names each port's node, and a node's id carries the pid
+    /// of the process that created it.
+    pub fn sensor_readers(&self, id: u32, out: &mut Vec<u32>) {
+        out.clear();
+        self.sensor_services[id as usize].dynamic_config().list_subscribers(|d| {
+            out.push(node_pid(&d.node_id));
+            CallbackProgression::Continue
+        });
+    }
+
+    /// The processes (pids) that hold a publisher on agent `id`'s command service (at most one:
+    /// the service admits one publisher).
+    pub fn command_writers(&self, id: u32, out: &mut Vec<u32>) {
+        out.clear();
+        self.command_services[id as usize].dynamic_config().list_publishers(|d| {
+            out.push(node_pid(&d.node_id));
+            CallbackProgression::Continue
+        });
     }
 
     /// Waits up to `timeout` for agents to signal; calls `f` with each event id (see

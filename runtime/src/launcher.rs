@@ -596,6 +596,26 @@ impl Supervisor for AgentSupervisor {
             *p = Some(pid);
         }
     }
+
+    fn owner_pid(&self, id: u32) -> Option<u32> {
+        self.pid(id)
+    }
+
+    fn agent_with_pid(&self, pid: u32) -> Option<u32> {
+        (0..self.procs.len() as u32).find(|&id| self.pid(id) == Some(pid))
+    }
+
+    fn kill_intruder(&mut self, id: u32, pid: u32) -> bool {
+        let Proc::Child(c) = &mut self.procs[id as usize] else { return false };
+        // The process that opened the port may be a child of the agent's own.
+        if pid != c.id() {
+            let _ = kill(Pid::from_raw(pid as i32), Signal::SIGKILL);
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+        self.procs[id as usize] = Proc::Ended;
+        true
+    }
 }
 
 impl Drop for AgentSupervisor {

@@ -19,6 +19,7 @@ pub mod build_info;
 pub mod errors;
 pub mod launcher;
 pub mod limits;
+pub mod ownership;
 pub mod process_link;
 pub mod profile;
 pub mod realtime;

@@ -20,9 +20,10 @@ use ipc::{
     validate_command, validate_hello,
 };
 
+use crate::ownership;
 use crate::profile::Profile;
 use world::faults::FaultAction;
-use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, Port};
 
 /// How the world watches agent processes and applies signals to them.
 pub trait Supervisor {
@@ -43,6 +44,21 @@ pub trait Supervisor {
     /// live node named [`ipc::ports::refused_node`]); `true` if it cannot tell.
     fn refusal_is_real(&mut self) -> bool {
         true
+    }
+    /// The pid of the process that may hold agent `id`'s ports (it and its descendants): the one
+    /// the world started for it, or, for an agent started by hand, the one its command
+    /// publisher was opened by; `None` while unknown (not started, ended, on another host).
+    fn owner_pid(&self, _id: u32) -> Option<u32> {
+        None
+    }
+    /// The agent whose process is `pid`, if any.
+    fn agent_with_pid(&self, _pid: u32) -> Option<u32> {
+        None
+    }
+    /// Kills agent `id`'s process, and `pid` (a process of it that opened another MRV's
+    /// port); false if the world cannot (it did not start that agent).
+    fn kill_intruder(&mut self, _id: u32, _pid: u32) -> bool {
+        false
     }
     /// Whether agent `id` runs on another host behind a Zenoh bridge: its faults travel as
     /// [`ipc::Kind::Order`] samples, and its death comes back as [`ipc::Kind::Gone`].
@@ -70,6 +86,8 @@ pub struct LinkConfig {
     pub max_track_rate: f64,
     /// How long to wait for hellos (start and restarts).
     pub join_timeout: Duration,
+    /// How long a restarted agent has to say hello (`faults.restart_join_s`).
+    pub restart_join_timeout: Duration,
     /// The tick (s), for the time of the samples sent to silent agents.
     pub dt: f64,
     /// `faults.late_warn_ticks`: real time says so once per agent when a command this old is
@@ -127,6 +145,8 @@ pub(crate) struct Slot {
     pub(crate) arrived: bool,
     /// Real time: its first late command was said on stderr.
     pub(crate) late_said: bool,
+    /// Its process opened another MRV's port and was killed: never asked again.
+    pub(crate) intruder: bool,
     pub(crate) stats: AgentStats,
 }
 
@@ -149,6 +169,8 @@ impl Slot {
 
 /// Slice of a blocking wait, so that reaping and probing happen regularly.
 const SLICE: Duration = Duration::from_millis(5);
+/// Ticks over which every agent's ports are looked at once ([`ProcessLink::check_ports`]).
+pub const SWEEP_TICKS: u32 = 16;
 /// Polling runs: waiting agents are woken after this long without an answer (one may have
 /// blocked).
 pub const STALL: Duration = Duration::from_millis(2);
@@ -169,6 +191,15 @@ pub struct ProcessLink<'a> {
     pub stray_refusals: u64,
     pub profile: Option<Profile>,
     revived: Vec<u32>,
+    /// Intruders and strangers found since the last exchange, for [`Failure`]s.
+    intrusions: Vec<Failure>,
+    /// `(victim, pid, port)` already said, so that each holder is said once.
+    said_ports: std::collections::BTreeSet<(u32, u32, u8)>,
+    /// The next agent whose ports [`Self::check_ports`] looks at.
+    sweep_next: u32,
+    pid_scratch: Vec<u32>,
+    /// Real time: restarted agents that have not said hello yet, with their deadline.
+    joining: Vec<(u32, Instant)>,
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
     drops: Vec<(u32, DropReason)>,
     events: Vec<u32>,
@@ -201,6 +232,11 @@ impl<'a> ProcessLink<'a> {
             stray_refusals: 0,
             profile: None,
             revived: Vec::new(),
+            intrusions: Vec::new(),
+            said_ports: std::collections::BTreeSet::new(),
+            sweep_next: 0,
+            pid_scratch: Vec::new(),
+            joining: Vec::new(),
             drops: Vec::new(),
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
@@ -264,10 +300,45 @@ impl<'a> ProcessLink<'a> {
         if h.kind == Kind::Hello as u32 {
             match validate_hello(c, &self.expectation(id, tick), self.cfg.scenario_hash) {
                 Ok(()) => {
+                    // The hello is its agent's only if its command publisher is: a pid in a
+                    // hello is a claim, the publisher's node names the process that opened it.
+                    let mut pids = std::mem::take(&mut self.pid_scratch);
+                    self.ports.command_writers(id, &mut pids);
+                    let writer = pids.first().copied().filter(|&p| p != 0);
+                    for &pid in &pids {
+                        self.judge(id, Port::Commands, pid);
+                    }
+                    self.pid_scratch = pids;
+                    if let (Some(owner), false) = (self.sup.owner_pid(id), self.sup.is_remote(id))
+                        && !writer.is_some_and(|w| ownership::descends_from(w, owner))
+                    {
+                        let who = writer.map_or("gone".to_string(), |w| format!("pid {w}'s"));
+                        self.refuse(
+                            id,
+                            c.pid,
+                            format!(
+                                "its command publisher is {who}, not the process the world started for agent {id} (pid {owner})"
+                            ),
+                        );
+                        return;
+                    }
+                    let pid = match writer {
+                        Some(w) if !self.sup.is_remote(id) => {
+                            if w != c.pid && self.cfg.announce {
+                                tracing::warn!(
+                                    "agent {id}: its hello claims pid {}, its command publisher was opened by pid {w}: recorded {w}",
+                                    c.pid
+                                );
+                            }
+                            w
+                        }
+                        // Behind a bridge the publisher is the bridge's; the pid is on its host.
+                        _ => c.pid,
+                    };
                     self.agents[i].joined = true;
                     self.agents[i].refusal = None;
-                    self.agents[i].stats.pid = Some(c.pid);
-                    self.sup.hello(id, c.pid);
+                    self.agents[i].stats.pid = Some(pid);
+                    self.sup.hello(id, pid);
                 }
                 Err(r) => {
                     self.drop_reason(r);
@@ -407,8 +478,127 @@ impl<'a> ProcessLink<'a> {
         );
     }
 
+    /// Real time: takes the hellos of restarted agents; one that joined is back (its MRV moves
+    /// again, `revived`), one that ended or missed its deadline is a failed restart.
+    fn tend_joining(&mut self, tick: u64) -> Result<(), LinkError> {
+        if self.joining.is_empty() {
+            return Ok(());
+        }
+        let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
+        let now = Instant::now();
+        let mut k = 0;
+        while k < self.joining.len() {
+            let (id, deadline) = self.joining[k];
+            let i = id as usize;
+            self.drain(id, tick, &mut scratch)?;
+            let failed = if self.agents[i].joined {
+                self.revived.push(id);
+                None
+            } else if self.agents[i].dead {
+                Some(("exit", "it ended before it joined"))
+            } else if now > deadline {
+                let _ = self.sup.apply(id, FaultAction::Kill);
+                self.agents[i].dead = true;
+                Some(("join_timeout", "no hello within faults.restart_join_s"))
+            } else {
+                k += 1;
+                continue;
+            };
+            self.joining.swap_remove(k);
+            if let Some((cause, why)) = failed {
+                tracing::warn!(
+                    "agent {id}: tick {tick}: the restarted agent did not join ({why}); its MRV stays frozen"
+                );
+                self.agents[i].stats.ended = Some(format!("restart failed: {why}"));
+                self.intrusions.push(Failure {
+                    id,
+                    kind: FailureKind::RestartFailed(cause),
+                    detected_by: cause,
+                    latency: Duration::ZERO,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Looks at who holds agent `id`'s ports: its sensors' subscribers and its command
+    /// publisher must be its own process (or a descendant). Another agent's process is killed
+    /// and its MRV frozen (`intruder`); a process of no agent is said and counted (`stranger`).
+    fn check_ports(&mut self, id: u32) {
+        let mut pids = std::mem::take(&mut self.pid_scratch);
+        for port in [Port::Sensors, Port::Commands] {
+            match port {
+                Port::Sensors => self.ports.sensor_readers(id, &mut pids),
+                Port::Commands => self.ports.command_writers(id, &mut pids),
+            }
+            for &pid in &pids {
+                self.judge(id, port, pid);
+            }
+        }
+        self.pid_scratch = pids;
+    }
+
+    /// Process `pid` holds `port` of agent `victim`: fine if it is `victim`'s own.
+    fn judge(&mut self, victim: u32, port: Port, pid: u32) {
+        if pid == 0 || pid == std::process::id() {
+            return;
+        }
+        let owner = self.sup.owner_pid(victim);
+        if owner.is_some_and(|o| ownership::descends_from(pid, o)) {
+            return;
+        }
+        let intruder = ownership::lineage(pid).find_map(|p| self.sup.agent_with_pid(p)).filter(|&j| j != victim);
+        if intruder.is_none() && owner.is_none() {
+            // Nobody to compare with: an agent started by hand before its hello, or behind a bridge.
+            return;
+        }
+        if !self.said_ports.insert((victim, pid, port as u8)) {
+            return;
+        }
+        let what = match port {
+            Port::Sensors => "sensors",
+            Port::Commands => "command publisher",
+        };
+        let (tick, t) = (self.tick, self.tick as f64 * self.cfg.dt);
+        let kind = match intruder {
+            Some(j) => {
+                let killed = self.sup.kill_intruder(j, pid);
+                let slot = &mut self.agents[j as usize];
+                slot.intruder = true;
+                slot.turn = Turn::Idle;
+                if killed {
+                    slot.dead = true;
+                    slot.stats.ended = Some("signal 9 (intruder)".into());
+                }
+                tracing::warn!(
+                    "agent {j} (pid {pid}): tick {tick} (t = {t:.1} s): opened agent {victim}'s {what}, and an agent may open only its own MRV's ports: {}its MRV stands frozen for the rest of the run (intruder)",
+                    if killed { "killed; " } else { "" }
+                );
+                Failure {
+                    id: j,
+                    kind: FailureKind::Intruder { victim, port },
+                    detected_by: "port-owner",
+                    latency: Duration::ZERO,
+                }
+            }
+            None => {
+                tracing::warn!(
+                    "agent {victim}: tick {tick} (t = {t:.1} s): pid {pid}, no agent of this run, holds its {what}; the world cannot stop a process it did not start (stranger, docs/faults.md)"
+                );
+                Failure {
+                    id: victim,
+                    kind: FailureKind::Stranger { port, pid },
+                    detected_by: "port-owner",
+                    latency: Duration::ZERO,
+                }
+            }
+        };
+        self.intrusions.push(kind);
+    }
+
     /// Moves the drops of this exchange into `failures`.
     pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
+        failures.append(&mut self.intrusions);
         for (id, r) in self.drops.drain(..) {
             failures.push(Failure {
                 id,
@@ -477,6 +667,11 @@ impl<'a> ProcessLink<'a> {
     /// wake events fire; a full sweep (and the check for agents that died early) runs every
     /// 50 ms, so joining stays O(N) for a thousand agents.
     pub fn join(&mut self, ids: &[u32]) -> Result<(), LinkError> {
+        self.join_within(ids, self.cfg.join_timeout)
+    }
+
+    /// [`Self::join`] with a deadline of its own (a restart's, `faults.restart_join_s`).
+    fn join_within(&mut self, ids: &[u32], timeout: Duration) -> Result<(), LinkError> {
         let started = Instant::now();
         let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
         let mut last_sweep = Instant::now();
@@ -508,7 +703,7 @@ impl<'a> ProcessLink<'a> {
             if self.stop.load(Ordering::Relaxed) {
                 return Err(LinkError::Interrupted("agents were joining"));
             }
-            if started.elapsed() > self.cfg.join_timeout {
+            if started.elapsed() > timeout {
                 let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.agents[id as usize].joined).collect();
                 let refused: Vec<String> = missing
                     .iter()
@@ -517,8 +712,8 @@ impl<'a> ProcessLink<'a> {
                 let why =
                     if refused.is_empty() { String::new() } else { format!(" (refused: {})", refused.join("; ")) };
                 return Err(LinkError::Agents(format!(
-                    "agents {missing:?} did not join within {:.0} s{why}",
-                    self.cfg.join_timeout.as_secs_f64()
+                    "agents {missing:?} did not join within {} s{why}",
+                    timeout.as_secs_f64()
                 )));
             }
         }
@@ -537,6 +732,14 @@ impl<'a> ProcessLink<'a> {
             self.last_tend = self.tick_started;
             self.sup.tend();
         }
+        self.tend_joining(tick)?;
+        // Every agent's ports are looked at once per SWEEP_TICKS ticks, a window of them per tick.
+        let n = self.cfg.mrvs;
+        for _ in 0..n.div_ceil(SWEEP_TICKS) {
+            let id = self.sweep_next;
+            self.sweep_next = (id + 1) % n;
+            self.check_ports(id);
+        }
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
@@ -549,6 +752,10 @@ impl<'a> ProcessLink<'a> {
             ipc::NO_WAKE
         };
         for &id in to {
+            if self.agents[id as usize].intruder {
+                // Killed this tick: the world freezes its MRV once it hears of it.
+                continue;
+            }
             let s = self.stamped(samples[id as usize], id, tick, wake_after);
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
@@ -841,6 +1048,11 @@ impl AgentLink for ProcessLink<'_> {
             let order = action.order().sample(id, tick, self.cfg.run_token, self.cfg.protocol);
             self.ports.send_sensors(id, &order)?;
         }
+        if action == FaultAction::Restart {
+            // Whoever took the dead agent's ports meanwhile is found (and, if it is an agent,
+            // killed) before the new process needs them.
+            self.check_ports(id);
+        }
         let latency = match (action, self.sup.apply(id, action)) {
             (_, Ok(l)) => l,
             (FaultAction::Restart, Err(e)) => {
@@ -868,7 +1080,13 @@ impl AgentLink for ProcessLink<'_> {
                 self.agents[i].stats.restarts += 1;
                 self.agents[i].stats.ended = None;
                 self.agents[i].stats.last_seen = None;
-                if let Err(e) = self.join(&[id]) {
+                if self.cfg.realtime_period.is_some() {
+                    // Real time does not wait: the MRV stays frozen until the hello (see
+                    // `tend_joining`), and every other MRV's ticks go on meanwhile.
+                    self.joining.push((id, Instant::now() + self.cfg.restart_join_timeout));
+                    return Ok(latency);
+                }
+                if let Err(e) = self.join_within(&[id], self.cfg.restart_join_timeout) {
                     if matches!(e, LinkError::Interrupted(_)) {
                         return Err(e);
                     }
@@ -901,6 +1119,10 @@ impl AgentLink for ProcessLink<'_> {
 
     fn revived(&mut self, out: &mut Vec<u32>) {
         out.append(&mut self.revived);
+    }
+
+    fn joins_later(&self, id: u32) -> bool {
+        self.joining.iter().any(|&(j, _)| j == id)
     }
 
     fn interrupted(&self) -> bool {

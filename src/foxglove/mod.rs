@@ -237,7 +237,9 @@ impl FoxgloveOut {
     pub fn finish(self) -> Result<()> {
         self.channels.close(self.live.is_some());
         if let Some((w, path)) = self.mcap {
-            w.close().with_context(|| format!("finishing {}", path.display()))?;
+            // Each frame's failed write was the SDK's (`foxglove::log_sink_set`, off by default):
+            // the first cause is said here, once, with the file the user asked for.
+            w.close().with_context(|| format!("writing {}", crate::files::staged_name(&path).display()))?;
         }
         Ok(())
     }

@@ -65,6 +65,12 @@ pub struct FaultCounts {
     /// Planned restarts that did not bring the agent back (`events.csv`: `restart_failed`).
     #[serde(default)]
     pub restart_failed: u64,
+    /// Agents killed for opening another MRV's port (`events.csv`: `intruder`).
+    #[serde(default)]
+    pub intruder: u64,
+    /// Ports held by a process that is no agent of the run (`events.csv`: `stranger`).
+    #[serde(default)]
+    pub stranger: u64,
     /// The scenario's byzantine MRVs (`faults.byzantine_count`), ascending: the world played
     /// their lie.
     #[serde(default)]
@@ -80,6 +86,8 @@ impl FaultCounts {
             }
             "byzantine" => self.byzantine_ids.push(e.agent),
             "restart_failed" => self.restart_failed += 1,
+            "intruder" => self.intruder += 1,
+            "stranger" => self.stranger += 1,
             "kill" => self.kill += 1,
             "stop" => self.stop += 1,
             "continue" => self.cont += 1,

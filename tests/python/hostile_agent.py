@@ -18,6 +18,9 @@
     hostile_agent.py claim-pid P --run R --id I
                                                 the report agent whose hello claims pid P (the
                                                 world records the pid of its command publisher)
+    hostile_agent.py stranger J --run R       no agent: a process that subscribes to agent J's
+                                                sensors and reads them until they stop (the world
+                                                must say it and count it: `stranger`)
     hostile_agent.py honest-liar --run R --id I
                                                 the report agent that ignores control.cooperation
                                                 (it follows every beacon it hears) and sends an
@@ -114,7 +117,7 @@ def main():
 
             def step(s):
                 if "pub" not in held:
-                    iox2.Node.try_cleanup_dead_nodes(iox2.ServiceType.Ipc, agent.cfg)
+                    agent.node.try_cleanup_dead_nodes()
                     try:
                         held["pub"] = svc.publisher_builder().create()
                         c = agent._template(p.KIND_HELLO)
@@ -151,6 +154,34 @@ def main():
 
         mrv.kit.Agent.hello = hello
         mrv.run(report_agent.make_step, argv)
+    elif mode == "stranger":
+        victim, run = int(argv[0]), argv[argv.index("--run") + 1]
+        node = (
+            iox2.NodeBuilder.new()
+            .config(mrv.kit.namespace_config(run))
+            .name(iox2.NodeName.new("stranger"))
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        name = iox2.ServiceName.new(f"mrv/{run}/agent/{victim}/sensors")
+        t = time.monotonic()
+        while True:
+            try:
+                svc = node.service_builder(name).publish_subscribe(p.SensorSample).open()
+                break
+            except iox2.PublishSubscribeOpenError:
+                if time.monotonic() - t > 60:
+                    sys.exit("stranger: no run")
+                time.sleep(0.01)
+        sub = svc.subscriber_builder().create()
+        read, last = 0, time.monotonic()
+        while time.monotonic() - last < 2:
+            if sub.receive() is not None:
+                read, last = read + 1, time.monotonic()
+            else:
+                time.sleep(0.005)
+        print(f"stranger: read {read} of agent {victim}'s samples", file=sys.stderr)
+        del sub, svc, node
     elif mode == "speak-protocol":
         p.PROTOCOL_VERSION = int(argv[0])
         mrv.run(report_agent.make_step, argv[1:])

@@ -23,6 +23,34 @@ pub enum FailureKind {
     /// valid command for this tick and goes on (`faults.max_consecutive_drops` in a row freeze
     /// it for the rest of the run).
     Dropped(DropReason),
+    /// Its process opened a port of another MRV (`victim`'s sensors or command publisher): the
+    /// world killed it, and its MRV stands frozen for the rest of the run.
+    Intruder { victim: u32, port: Port },
+    /// A planned restart did not bring the agent back (`spawn`, `exit`, `join_timeout`), found
+    /// after [`AgentLink::inject`] returned (a real-time restart joins while the run goes on):
+    /// the MRV stays frozen, and the next restart comes while `faults.max_restarts` allows.
+    RestartFailed(&'static str),
+    /// A process that is none of the run's agents opened a port of this MRV; the world cannot
+    /// stop it (it says so and counts it; the MRV goes on).
+    Stranger { port: Port, pid: u32 },
+}
+
+/// An agent's ports, as an intrusion names them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Port {
+    /// Its sensor samples (a second subscriber reads them).
+    Sensors,
+    /// Its command service (its one publisher is somebody else's).
+    Commands,
+}
+
+impl Port {
+    pub fn name(self) -> &'static str {
+        match self {
+            Port::Sensors => "sensors",
+            Port::Commands => "commands",
+        }
+    }
 }
 
 /// An agent that did not answer tick `k`.
@@ -87,6 +115,12 @@ pub trait AgentLink {
     /// row, the last at `tick`: its MRV is frozen for the rest of the run, and the link stops
     /// asking it.
     fn retire(&mut self, _id: u32, _in_row: u32, _tick: u64) {}
+
+    /// Agent `id` was restarted and will join later (real time: the run does not wait for it);
+    /// its MRV stays frozen until the link reports it [`Self::revived`] or the restart failed.
+    fn joins_later(&self, _id: u32) -> bool {
+        false
+    }
 }
 
 /// One entry of `events.csv`.
@@ -244,6 +278,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                     plan_restart(&mut pending, f.id, k);
                 }
                 FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
+                FaultAction::Restart if link.joins_later(f.id) => {}
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
             }
             sink.event(&Event { latency, ..Event::at(k, time, f.id, f.action.name(), "plan") })?;
@@ -271,10 +306,29 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 }
                 continue;
             }
+            match f.kind {
+                FailureKind::Intruder { victim, port } => {
+                    world.freeze(i);
+                    let by = format!("{}:{victim}", port.name());
+                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "intruder", "") })?;
+                    continue;
+                }
+                FailureKind::RestartFailed(cause) => {
+                    sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
+                    plan_restart(&mut pending, f.id, k);
+                    continue;
+                }
+                FailureKind::Stranger { port, pid } => {
+                    let by = format!("{}:pid {pid}", port.name());
+                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "stranger", "") })?;
+                    continue;
+                }
+                _ => {}
+            }
             world.freeze(i);
             let fault = match f.kind {
                 FailureKind::Died => "died",
-                FailureKind::Silent | FailureKind::Dropped(_) => "silent",
+                _ => "silent",
             };
             sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
             if f.kind == FailureKind::Died {

@@ -524,6 +524,10 @@ pub struct Faults {
     /// Restarts (`--restart-after`) the world attempts per MRV over a run, whether they join or
     /// fail; an MRV whose agent needs more stays frozen. Default 3.
     pub max_restarts: u32,
+    /// Seconds of wall time a restarted agent has to say hello (`restart_failed`,
+    /// `join_timeout`, after it). Lockstep waits this long at the restart's tick; real time
+    /// goes on meanwhile, the MRV frozen. Default 10.
+    pub restart_join_s: f64,
     /// Any unplanned agent failure (died, silent, faulty) or dropped answer makes the run exit
     /// with status 3 after writing its folder (`--strict` sets it).
     pub strict: bool,
@@ -582,6 +586,7 @@ impl Default for Faults {
         Self {
             max_consecutive_drops: 25,
             max_restarts: 3,
+            restart_join_s: 10.0,
             strict: false,
             late_warn_ticks: 1,
             crash_fraction: 0.0,

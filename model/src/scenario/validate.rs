@@ -184,6 +184,9 @@ impl Scenario {
                 "at most 1 − faults.crash_fraction (a hung agent is not also crashed)",
             ));
         }
+        if !(f.restart_join_s.is_finite() && f.restart_join_s > 0.0 && f.restart_join_s <= 3600.0) {
+            return Err(c.fail("faults.restart_join_s", f.restart_join_s, "seconds in (0, 3600]"));
+        }
         let [shortest, longest] = f.hang_seconds;
         if !(shortest.is_finite() && longest.is_finite() && shortest > 0.0 && shortest <= longest) {
             return Err(c.fail(
@@ -242,6 +245,7 @@ mod tests {
         refused("faults.crash_fraction=1.5", "faults.crash_fraction");
         refused("faults.hang_fraction=-0.5", "faults.hang_fraction");
         refused("faults.hang_seconds=[5.0, 1.0]", "faults.hang_seconds");
+        refused("faults.restart_join_s=0", "faults.restart_join_s");
         refused("faults.byzantine_count=41", "faults.byzantine_count");
         refused("faults.byzantine_lie=\"sometimes\"", "faults.byzantine_lie");
         refused("sensing.delay_jitter_ticks=1001", "sensing.delay_jitter_ticks");

@@ -84,6 +84,11 @@ impl Ros2Node {
         set(&mut c, "connect/retry", "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}")?;
         set(&mut c, "connect/exit_on_failure", "false")?;
         set(&mut c, "connect/timeout_ms", "-1")?;
+        if config.is_none() {
+            // zenoh's peer listens on every interface; rmw_zenoh's session on localhost only.
+            // A `--zenoh-config` that says where to listen is the user asking.
+            set(&mut c, "listen/endpoints", "[\"tcp/localhost:0\"]")?;
+        }
         let session = zenoh::open(c).wait().map_err(|e| anyhow!("ros2: zenoh session on {endpoint}: {e}"))?;
         let name = NodeName {
             domain,

@@ -1,0 +1,47 @@
+//! Whose process holds a port: the pid in an iceoryx2 node id, traced up the process tree to
+//! the agent process the world started.
+//!
+//! An agent program may run its controller in a child (`sh -c …`, a Python launcher), so a
+//! port of MRV `I` is its own when the pid that opened it is the process the world started
+//! for `I` or a descendant of it.
+
+/// How far up the process tree a port's pid is traced (a wrapper or two, never a long chain).
+const MAX_DEPTH: usize = 16;
+
+/// The parent of `pid`, from `/proc/<pid>/stat` (`None` once it is gone).
+pub fn parent_of(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // `pid (comm) state ppid …`: comm may hold spaces and parentheses, so read after the last `)`.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `pid`, then its parent, grandparent, … (at most [`MAX_DEPTH`], stopping at init).
+pub fn lineage(pid: u32) -> impl Iterator<Item = u32> {
+    std::iter::successors(Some(pid), |&p| parent_of(p).filter(|&q| q > 1)).take(MAX_DEPTH)
+}
+
+/// Whether `pid` is `ancestor` or one of its descendants.
+pub fn descends_from(pid: u32, ancestor: u32) -> bool {
+    pid != 0 && lineage(pid).any(|p| p == ancestor)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_child_descends_from_its_parent_and_not_the_other_way() {
+        let me = std::process::id();
+        let mut child = std::process::Command::new("sleep").arg("5").spawn().expect("sleep");
+        let pid = child.id();
+        assert_eq!(parent_of(pid), Some(me));
+        assert!(descends_from(pid, me));
+        assert!(descends_from(me, me));
+        assert!(!descends_from(me, pid));
+        assert!(!descends_from(0, me), "an unreadable pid is nobody's");
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert_eq!(parent_of(pid), None, "a reaped process has no parent");
+    }
+}
