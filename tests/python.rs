@@ -549,6 +549,23 @@ fn a_python_agent_refuses_a_barrier_world_by_name() {
     g.assert_clean();
 }
 
+/// Killed while its Python agents are still starting (in their imports, before the kit's own
+/// watch of the world), the world takes them with it: each was started through `mrv-agent
+/// exec`, which asked the kernel for SIGTERM at the world's death before Python began.
+#[test]
+fn python_agents_still_starting_end_with_their_killed_world() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let cmd = agent_command(py, None, REPORT, "");
+    let world = Spawned::new(
+        d.path(),
+        &["run", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", "o", "-q", "--agent-command", &cmd],
+    );
+    assert!(eventually(60.0, || g.processes().len() == 41), "the agents were not started");
+    kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
+}
+
 /// An agent reaches nothing outside its own MRV: one that reads another MRV's sensors, or takes
 /// a dead agent's command publisher and says hello as it, is killed and its MRV frozen
 /// (`intruder`, said on stderr, in events.csv and summary.json, failing `--strict`), the dead

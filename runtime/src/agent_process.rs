@@ -30,9 +30,10 @@ pub struct AgentOptions {
     pub join_timeout: f64,
 }
 
-/// A spawned agent dies with its world: the launcher sets `PR_SET_PDEATHSIG` between fork and
-/// exec (the agents are spawned before the world maps its per-agent services, so the fork is
-/// cheap), and it is set again here for an agent started by another launcher.
+/// A spawned agent dies with its world: `PR_SET_PDEATHSIG` is set here rather than between
+/// fork and exec, so that the launcher can use `posix_spawn` (a fork of a world that maps
+/// thousands of shared-memory segments costs tens of milliseconds per agent); a program of the
+/// user's gets it from `mrv-agent exec` (`src/bin/mrv-agent.rs`).
 fn die_with_parent() -> Result<()> {
     let Some(parent) = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok()) else { return Ok(()) };
     let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);

@@ -4,11 +4,12 @@
 //! Children are the lean `mrv-agent --run R --id I` beside this executable (or `swarm agent`,
 //! see [`AgentExe`]), in their own process group (a Ctrl-C in the terminal reaches only
 //! the world, which stops them in order).
-//! Every child gets `PR_SET_PDEATHSIG` (SIGTERM) between fork and exec, whatever its program,
-//! so it gets SIGTERM the moment the world dies, even while it is still starting. That makes
-//! std fork instead of `posix_spawn`; the first spawns come before the world maps its
-//! per-agent services, where a fork is cheap (forking a world that maps thousands of
-//! shared-memory segments took ~50 ms per agent at N = 600, which a restart mid-run pays).
+//! Every child gets `PR_SET_PDEATHSIG` (SIGTERM) before its program's first instruction, so it
+//! gets SIGTERM the moment the world dies, even while it is still starting: our agents ask for
+//! it first thing, and a user's program is started as `mrv-agent exec -- PROG …`, which asks
+//! and then becomes the program. Nothing runs between fork and exec, so std uses
+//! `posix_spawn`: forking a world that maps thousands of shared-memory segments took ~50 ms per
+//! agent (measured at N = 600), and a Monte Carlo study's world grows with every run.
 
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::PathBuf;
@@ -385,8 +386,28 @@ impl AgentSupervisor {
         let mut cmd = match &users {
             Some(argv) => {
                 let (reader, writer) = std::io::pipe()?;
-                let mut cmd = Command::new(&argv[0]);
-                cmd.args(&argv[1..])
+                let mut cmd = if self.exe.1.is_empty() {
+                    // Through the lean agent's `exec`, which asks for SIGTERM at the world's
+                    // death and becomes the program (see `src/bin/mrv-agent.rs`).
+                    let mut c = Command::new(&self.exe.0);
+                    c.args(["exec", "--"]).args(argv);
+                    c
+                } else {
+                    let mut c = Command::new(&argv[0]);
+                    c.args(&argv[1..]);
+                    // No lean agent: the request is made between fork and exec (a fork costs
+                    // more than a `posix_spawn` in a world that has mapped a lot).
+                    // SAFETY: between fork and exec the child runs only prctl(2), a plain
+                    // system call that allocates nothing and takes no lock.
+                    unsafe {
+                        c.pre_exec(|| {
+                            nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM)
+                                .map_err(std::io::Error::from)
+                        });
+                    }
+                    c
+                };
+                cmd
                     .env(RUN_ENV, &self.run)
                     .env(ID_ENV, id.to_string())
                     .stdout(Stdio::from(writer.try_clone()?))
@@ -403,17 +424,11 @@ impl AgentSupervisor {
                 cmd
             }
         };
-        cmd.env(PARENT_ENV, std::process::id().to_string()).process_group(0).stdin(Stdio::null());
         // Every program the world starts ends with it, from its first instruction on (a Python
         // agent's own prctl comes only after its imports): the kernel sends SIGTERM when the
-        // thread that spawned it (the run's thread, which lives as long as the run) dies.
-        // SAFETY: between fork and exec the child runs only prctl(2), a plain system call
-        // that allocates nothing and takes no lock.
-        unsafe {
-            cmd.pre_exec(|| {
-                nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(std::io::Error::from)
-            });
-        }
+        // thread that spawned it (the run's thread, which lives as long as the run) dies. Our
+        // agents ask for it first thing; a user's program is started through `mrv-agent exec`.
+        cmd.env(PARENT_ENV, std::process::id().to_string()).process_group(0).stdin(Stdio::null());
         let child = cmd.spawn().map_err(|e| match &users {
             Some(argv) => std::io::Error::new(e.kind(), format!("--agent-command `{}`: {e}", argv.join(" "))),
             None => e,

@@ -16,9 +16,34 @@ pub fn parent_of(pid: u32) -> Option<u32> {
     rest.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// `pid`, then its parent, grandparent, … (at most [`MAX_DEPTH`], stopping at init).
-pub fn lineage(pid: u32) -> impl Iterator<Item = u32> {
-    std::iter::successors(Some(pid), |&p| parent_of(p).filter(|&q| q > 1)).take(MAX_DEPTH)
+/// `pid`, then its parent, grandparent, … (at most [`MAX_DEPTH`], stopping at init). Lazy: a
+/// parent is read from `/proc` only when it is asked for (`std::iter::successors` reads one
+/// ahead, which cost a read for every port of every agent that was its own).
+pub fn lineage(pid: u32) -> Lineage {
+    Lineage { last: pid, yielded: 0 }
+}
+
+/// See [`lineage`].
+pub struct Lineage {
+    last: u32,
+    yielded: usize,
+}
+
+impl Iterator for Lineage {
+    type Item = u32;
+    fn next(&mut self) -> Option<u32> {
+        if self.yielded >= MAX_DEPTH || self.last == 0 {
+            return None;
+        }
+        if self.yielded > 0 {
+            self.last = parent_of(self.last).filter(|&q| q > 1).unwrap_or(0);
+            if self.last == 0 {
+                return None;
+            }
+        }
+        self.yielded += 1;
+        Some(self.last)
+    }
 }
 
 /// Whether `pid` is `ancestor` or one of its descendants.
@@ -43,5 +68,7 @@ mod tests {
         child.kill().unwrap();
         child.wait().unwrap();
         assert_eq!(parent_of(pid), None, "a reaped process has no parent");
+        assert_eq!(lineage(me).next(), Some(me));
+        assert!(lineage(me).count() >= 2, "this test has a parent");
     }
 }

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use mrv_swarm::{build_info, errors, logging};
 use runtime::agent_process::{AgentOptions, run};
 
-const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent --version";
+const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version";
 
 /// The flags, or `None` when `--version` or `--help` answered.
 fn parse(mut args: impl Iterator<Item = String>) -> Result<Option<AgentOptions>, String> {
@@ -55,7 +55,34 @@ fn parse(mut args: impl Iterator<Item = String>) -> Result<Option<AgentOptions>,
     Ok(Some(opts))
 }
 
+/// `mrv-agent exec -- PROG ARGS…`: how a world starts a program of the user's. It asks the
+/// kernel for SIGTERM when its parent (the world's run thread) dies, checks that the world is
+/// still there, and becomes the program (`PR_SET_PDEATHSIG` survives the exec). The world keeps
+/// spawning with `posix_spawn`: a fork of a world that has run for a while (a Monte Carlo
+/// study's) cost more than the run's ticks.
+fn exec(argv: &[String]) -> ExitCode {
+    use std::os::unix::process::CommandExt;
+    let argv = argv.strip_prefix(&["--".to_string()]).unwrap_or(argv);
+    let Some((prog, args)) = argv.split_first() else {
+        eprintln!("mrv-agent exec: expected a program: mrv-agent exec -- PROG ARGS…");
+        return ExitCode::from(2);
+    };
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
+    let parent = std::env::var(runtime::launcher::PARENT_ENV).ok().and_then(|v| v.parse::<u32>().ok());
+    if parent.is_some_and(|p| p != std::os::unix::process::parent_id()) {
+        // The world died before the request took hold: nobody would ever stop the program.
+        return ExitCode::from(3);
+    }
+    let e = std::process::Command::new(prog).args(args).exec();
+    eprintln!("mrv-agent exec: `{prog}`: {e}");
+    ExitCode::from(127)
+}
+
 fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().is_some_and(|a| a == "exec") {
+        return exec(&args[1..]);
+    }
     logging::init_lean();
     let opts = match parse(std::env::args().skip(1)) {
         Ok(Some(o)) => o,
