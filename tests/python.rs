@@ -414,39 +414,41 @@ fn the_readme_and_search_agents_run() {
     g.assert_clean();
 }
 
-/// When the world is SIGKILLed mid-run, every Python agent exits (`PR_SET_PDEATHSIG`, or its
-/// liveness check) and says why; nothing of the run is left.
+/// When the world is SIGKILLed, every Python agent exits and nothing of the run is left: mid-run
+/// (`PR_SET_PDEATHSIG`, or the kit's liveness check), and while they are still starting (in
+/// their imports, before the kit's own watch: each was started through `mrv-agent exec`, which
+/// asked the kernel for SIGTERM at the world's death before Python began).
 #[test]
 fn python_agents_exit_when_their_world_is_killed() {
     let Some(py) = python() else { return };
-    let d = tmp();
-    let g = RunGuard::new();
-    let cmd = agent_command(py, None, REPORT, "");
-    let world = Spawned::new(
-        d.path(),
-        &[
-            "run",
-            "fig10",
-            "--variant",
-            "cooperation",
-            "--set",
-            "duration=100000",
-            "--run",
-            &g.id,
-            "--out",
-            "o",
-            "-q",
-            "--agent-command",
-            &cmd,
-        ],
-    );
-    let txy = d.path().join("o.partial").join("txy");
-    assert!(
-        eventually(60.0, || g.processes().len() == 41 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
-        "the run did not start"
-    );
-    // The last Python agent out finds no live node and removes the run's files itself.
-    kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
+    for mid_run in [true, false] {
+        let d = tmp();
+        let g = RunGuard::new();
+        let cmd = agent_command(py, None, REPORT, "");
+        let world = Spawned::new(
+            d.path(),
+            &[
+                "run",
+                "fig10",
+                "--variant",
+                "cooperation",
+                "--set",
+                "duration=100000",
+                "--run",
+                &g.id,
+                "--out",
+                "o",
+                "-q",
+                "--agent-command",
+                &cmd,
+            ],
+        );
+        let txy = d.path().join("o.partial").join("txy");
+        let ready = || g.processes().len() == 41 && (!mid_run || std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0));
+        assert!(eventually(60.0, ready), "the run did not start");
+        // The last Python agent out finds no live node and removes the run's files itself.
+        kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
+    }
 }
 
 /// The code blocks of `docs/agents.md` run: the smallest agent drives MRVs 0 and 1 of a short
@@ -547,23 +549,6 @@ fn a_python_agent_refuses_a_barrier_world_by_name() {
     assert!(!w.status.success());
     assert!(stderr(&w).contains("did not join within 5 s"), "{}", stderr(&w));
     g.assert_clean();
-}
-
-/// Killed while its Python agents are still starting (in their imports, before the kit's own
-/// watch of the world), the world takes them with it: each was started through `mrv-agent
-/// exec`, which asked the kernel for SIGTERM at the world's death before Python began.
-#[test]
-fn python_agents_still_starting_end_with_their_killed_world() {
-    let Some(py) = python() else { return };
-    let d = tmp();
-    let g = RunGuard::new();
-    let cmd = agent_command(py, None, REPORT, "");
-    let world = Spawned::new(
-        d.path(),
-        &["run", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", "o", "-q", "--agent-command", &cmd],
-    );
-    assert!(eventually(60.0, || g.processes().len() == 41), "the agents were not started");
-    kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);
 }
 
 /// An agent reaches nothing outside its own MRV: one that reads another MRV's sensors, or takes

@@ -407,8 +407,7 @@ impl AgentSupervisor {
                     }
                     c
                 };
-                cmd
-                    .env(RUN_ENV, &self.run)
+                cmd.env(RUN_ENV, &self.run)
                     .env(ID_ENV, id.to_string())
                     .stdout(Stdio::from(writer.try_clone()?))
                     .stderr(Stdio::from(writer));
