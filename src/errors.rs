@@ -21,13 +21,14 @@ impl Interrupted {
 /// Every exit status `swarm` and `mrv-agent` give, with its meaning: the table of
 /// docs/getting-started.md, and
 /// the test `every_exit_code_is_documented` holds the code to it.
-pub const EXIT_CODES: [(u8, &str); 7] = [
+pub const EXIT_CODES: [(u8, &str); 8] = [
     (0, "done"),
     (1, "a failure while running"),
     (2, "bad input: a scenario, flag, CSV or recording refused, in one line naming it"),
     (3, "--strict and an agent failed (the run folder is whole); for an agent: its world is gone"),
     (4, "a Python kit agent whose step failed on some ticks (each held its last valid reply)"),
     (130, "interrupted (SIGINT / SIGTERM, any mode): what was computed is written, marked incomplete"),
+    (127, "mrv-agent exec: the program of an --agent-command could not be started"),
     (143, "an agent ended by SIGTERM"),
 ];
 

@@ -387,7 +387,8 @@ fn a_cut_link_on_one_of_three_hosts_leaves_the_others_running_and_a_dead_remote_
     }
     let of_25: Vec<(&str, &str)> =
         ev.iter().filter(|(i, ..)| *i == 25).map(|(_, f, by)| (f.as_str(), by.as_str())).collect();
-    assert_eq!(of_25, [("died", "bridge"), ("restart", "plan")], "events {ev:?}");
+    // Real time does not wait for a restart: MRV 25 moves again at its hello (`revived`).
+    assert_eq!(of_25, [("died", "bridge"), ("restart", "plan"), ("revived", "message")], "events {ev:?}");
     let others: Vec<&(u32, String, String)> = ev.iter().filter(|(i, ..)| !(10..20).contains(i) && *i != 25).collect();
     assert!(others.is_empty(), "the cut on host b touched other hosts' agents: {others:?}");
     let s = summary(&out);

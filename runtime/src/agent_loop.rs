@@ -47,6 +47,23 @@ pub struct LoopStats {
 /// Whether the world process still runs. A SIGKILLed world stays a zombie until its parent
 /// reaps it and `kill(pid, 0)` still succeeds on a zombie, so the process state is read too; an
 /// agent spawned by the world also sees it gone when it has been re-parented.
+/// After a SIGTERM: is the world still alive, i.e. was the signal somebody's, not the kernel's
+/// for the world's death? `PR_SET_PDEATHSIG` fires when the world's *thread* that spawned this
+/// agent exits, and a killed world's other threads may outlive it by a moment, this agent
+/// re-parented to one of them: so the world is given up to 100 ms to be gone before the signal
+/// is taken as a plain SIGTERM (143 instead of 3, which a loaded machine showed in 3 of 10
+/// kills).
+fn world_outlives_signal(cfg: &LoopConfig) -> bool {
+    let t = Instant::now();
+    while world_alive(cfg.world_pid, cfg.world_is_parent) {
+        if t.elapsed() > Duration::from_millis(100) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    false
+}
+
 fn world_alive(pid: u32, is_parent: bool) -> bool {
     use nix::sys::signal::kill;
     use nix::unistd::Pid;
@@ -144,7 +161,7 @@ pub fn run(
             return Ok((e, stats));
         }
         if stop.load(Ordering::Relaxed) {
-            let e = if world_alive(cfg.world_pid, cfg.world_is_parent) { Exit::Signalled } else { Exit::WorldGone };
+            let e = if world_outlives_signal(cfg) { Exit::Signalled } else { Exit::WorldGone };
             return Ok((e, stats));
         }
         if last_check.elapsed() >= cfg.liveness_every {
