@@ -336,25 +336,31 @@ fn every_exit_code_is_documented() {
 /// incomplete, and the exit status is 130.
 #[test]
 fn sim_stops_on_sigint_and_sigterm_and_writes_what_it_has() {
-    for sig in ["-INT", "-TERM"] {
+    // Without `--variant` the signal stops the first of fig10's two variants: its own figures.
+    for (sig, variant) in [("-INT", "cooperation"), ("-TERM", "cooperation"), ("-INT", "")] {
         let d = tmp();
+        let mut args = vec!["sim", "fig10", "--set", "duration=1000000", "--out", "o", "-q"];
+        if !variant.is_empty() {
+            args.extend(["--variant", variant]);
+        }
         let mut child = std::process::Command::new(crate::util::swarm_exe())
-            .args(["sim", "fig10", "--variant", "cooperation", "--set", "duration=1000000", "--out", "o", "-q"])
+            .args(&args)
             .current_dir(d.path())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .expect("swarm sim");
-        let started = d.path().join("o.partial/run.bin");
+        let folder = if variant.is_empty() { "o/cooperation" } else { "o" };
+        let started = d.path().join(folder.replacen('o', "o.partial", 1)).join("run.bin");
         assert!(crate::util::eventually(60.0, || started.metadata().is_ok_and(|m| m.len() > 100_000)), "never started");
         let _ = std::process::Command::new("kill").args([sig, &child.id().to_string()]).status();
         let t = std::time::Instant::now();
         let status = child.wait().expect("wait");
         eprintln!("swarm sim stopped {:.3} s after kill {sig}", t.elapsed().as_secs_f64());
         assert_eq!(status.code(), Some(130), "kill {sig}");
-        let s = summary(&d.path().join("o"));
+        let s = summary(&d.path().join(folder));
         assert_eq!(s["complete"], false, "kill {sig}");
         // The first signal stops the computing, not the writing: the figures of what was run.
-        assert!(d.path().join("o/fig10.png").is_file(), "kill {sig}: the figures are drawn");
+        assert!(d.path().join(folder).join("fig10.png").is_file(), "kill {sig} ({args:?}): the figures are drawn");
         assert!(s["result"]["last_tick"].as_u64().unwrap() > 0);
     }
 }

@@ -67,7 +67,9 @@ fn write_runs(
             std::fs::create_dir_all(&sub).with_context(|| format!("creating {}", sub.display()))?;
             let summary = run_one(s, Some(&name), &sub)?;
             report(out, Some(&name), &summary);
-            figures(&sub, loaded.runs.len() == 1, out.quiet);
+            // The swarm's figures of a scenario with variants compare them (drawn below); a
+            // variant stopped by a signal is the last, so it gets its own.
+            figures(&sub, loaded.runs.len() == 1 || !summary.complete, out.quiet);
             complete &= summary.complete;
             results.insert(name.clone(), summary.result.clone());
             folders.push((name, sub));
