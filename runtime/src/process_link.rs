@@ -191,8 +191,9 @@ pub struct ProcessLink<'a> {
     pub stray_refusals: u64,
     pub profile: Option<Profile>,
     revived: Vec<u32>,
-    /// Intruders and strangers found since the last exchange, for [`Failure`]s.
-    intrusions: Vec<Failure>,
+    /// Failures found outside an exchange's wait (intruders, strangers, failed real-time
+    /// restarts), handed over with the next exchange's.
+    found: Vec<Failure>,
     /// `(victim, pid, port)` already said, so that each holder is said once.
     said_ports: std::collections::BTreeSet<(u32, u32, u8)>,
     /// The next agent whose ports [`Self::check_ports`] looks at.
@@ -232,7 +233,7 @@ impl<'a> ProcessLink<'a> {
             stray_refusals: 0,
             profile: None,
             revived: Vec::new(),
-            intrusions: Vec::new(),
+            found: Vec::new(),
             said_ports: std::collections::BTreeSet::new(),
             sweep_next: 0,
             pid_scratch: Vec::new(),
@@ -510,7 +511,7 @@ impl<'a> ProcessLink<'a> {
                     "agent {id}: tick {tick}: the restarted agent did not join ({why}); its MRV stays frozen"
                 );
                 self.agents[i].stats.ended = Some(format!("restart failed: {why}"));
-                self.intrusions.push(Failure {
+                self.found.push(Failure {
                     id,
                     kind: FailureKind::RestartFailed(cause),
                     detected_by: cause,
@@ -593,12 +594,12 @@ impl<'a> ProcessLink<'a> {
                 }
             }
         };
-        self.intrusions.push(kind);
+        self.found.push(kind);
     }
 
     /// Moves the drops of this exchange into `failures`.
     pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
-        failures.append(&mut self.intrusions);
+        failures.append(&mut self.found);
         for (id, r) in self.drops.drain(..) {
             failures.push(Failure {
                 id,
@@ -1097,9 +1098,10 @@ impl AgentLink for ProcessLink<'_> {
                     self.agents[i].dead = true;
                     // The process may still be starting: it is not to join later unasked.
                     let _ = self.sup.apply(id, FaultAction::Kill);
-                    let text = e.to_string();
-                    let cause = if text.contains("before it joined") { "exit" } else { "join_timeout" };
-                    return Err(LinkError::RestartFailed { cause, detail: text });
+                    // `join` returns as soon as it reaps the agent; otherwise its deadline ended it.
+                    let ended = self.reaped.iter().any(|(r, _)| *r == id);
+                    let cause = if ended { "exit" } else { "join_timeout" };
+                    return Err(LinkError::RestartFailed { cause, detail: e.to_string() });
                 }
             }
         }
