@@ -416,7 +416,12 @@ pub fn run_world(
         let summary = writer.finish(&world, end, Some(processes))?;
         Ok((summary, profile))
     })();
-    // Whatever happened: stop and reap every child before the files go.
+    // Whatever happened: stop and reap every child before the files go. After a clean end
+    // every child is reaped already; after an error or a stop during the join the agents that
+    // were never told to stop are told now.
+    if result.is_err() {
+        sup.terminate_all();
+    }
     sup.shutdown(Duration::from_secs(2));
     sup.stop_bridge();
     drop(ports);
@@ -443,12 +448,15 @@ impl Ros2Control {
             let (Some(node), false) = (opts.ros2.node().cloned(), opts.ros2_control.is_empty()) else {
                 return Ok(Self { thread: None, done });
             };
-            let (run, ids, scenario, realtime) =
-                (opts.run_id.clone(), opts.ros2_control.clone(), s.clone(), opts.realtime.is_some());
+            let answering = match opts.realtime {
+                Some(_) => runtime::ros2::Answering::Realtime,
+                None => runtime::ros2::Answering::Lockstep { deadline: opts.deadline },
+            };
+            let (run, ids, scenario) = (opts.run_id.clone(), opts.ros2_control.clone(), s.clone());
             let flag = done.clone();
             let thread = std::thread::Builder::new()
                 .name("ros2-control".into())
-                .spawn(move || runtime::ros2::serve_control(&node, &run, &ids, &scenario, realtime, stop, &flag))
+                .spawn(move || runtime::ros2::serve_control(&node, &run, &ids, &scenario, answering, stop, &flag))
                 .context("starting the --ros2-control thread")?;
             Ok(Self { thread: Some(thread), done })
         }

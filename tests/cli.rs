@@ -406,8 +406,17 @@ fn a_full_disk_is_one_line_and_leaves_no_half_file() {
     // Fill the rest but 16 KiB: neither the figure (55 KB) nor the page fits.
     let free = nix::sys::statvfs::statvfs(&disk.0).map(|s| s.blocks_available() * s.fragment_size()).unwrap();
     std::fs::write(disk.0.join("fill"), vec![0u8; (free as usize).saturating_sub(16 * 1024)]).unwrap();
-    for (cmd, file) in [("plot", "fig8.png"), ("view", "view.html")] {
-        let o = swarm(d.path(), &[cmd, run.to_str().unwrap()]);
+    let mut modes = vec![("plot", "fig8.png"), ("view", "view.html")];
+    if cfg!(feature = "mcap") {
+        // The MCAP writer's failures were 16,000-26,000 lines of the Foxglove SDK's warnings.
+        modes.push(("export", "run.mcap"));
+    }
+    for (cmd, file) in modes {
+        let mut args = vec![cmd, run.to_str().unwrap()];
+        if cmd == "export" {
+            args.push("--mcap");
+        }
+        let o = swarm(d.path(), &args);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "swarm {cmd}: {err}");
         assert_eq!(err.lines().count(), 1, "swarm {cmd}: one line:\n{err}");
@@ -417,7 +426,7 @@ fn a_full_disk_is_one_line_and_leaves_no_half_file() {
             .unwrap()
             .flatten()
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.contains(file.split('.').next().unwrap()))
+            .filter(|n| n.contains(if cmd == "export" { "mcap" } else { file.split('.').next().unwrap() }))
             .collect();
         assert!(left.is_empty(), "swarm {cmd} left {left:?}");
     }
@@ -434,6 +443,28 @@ fn a_full_disk_is_one_line_and_leaves_no_half_file() {
     assert!(err.contains("r.partial/") && err.contains("No space left on device"), "swarm sim: {err}");
     assert_eq!(err.matches("No space left").count(), 1, "the cause once: {err}");
     assert!(!out.exists(), "a run folder under its final name");
+    if cfg!(feature = "mcap") {
+        // The same with the run's MCAP written as it goes (676 lines of warnings once).
+        let o = swarm(
+            d.path(),
+            &[
+                "sim",
+                "fig10",
+                "--variant",
+                "cooperation",
+                "--set",
+                "output.mcap=true",
+                "--out",
+                out.to_str().unwrap(),
+                "-q",
+            ],
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "swarm sim with output.mcap on a full disk: {err}");
+        assert_eq!(err.lines().count(), 1, "one line:\n{err}");
+        assert_eq!(err.matches("No space left").count(), 1, "the cause once: {err}");
+        assert!(!out.exists(), "a run folder under its final name");
+    }
     // A folder where a file goes is foreign: exit 2, one line.
     std::fs::remove_file(disk.0.join("fill")).unwrap();
     std::fs::create_dir(run.join("view.html")).unwrap();

@@ -244,6 +244,55 @@ fn a_silent_ros2_controller_is_a_silent_agent() {
 }
 
 #[test]
+fn a_ros2_controller_late_once_is_held_and_its_next_twist_answers_the_next_tick() {
+    let Some(py) = python() else { return };
+    // The checker answers MRV 1's first sensors 0.7 s late (deadline 0.5 s): the serving
+    // thread holds tick 0 at 0.4 s, and the late Twist answers tick 1 in time. Left to the
+    // world, the MRV stood frozen while the world ran its ticks without waiting.
+    let c = Checker::start(py, &["--control", "1..1", "--twist", "0.5,0.25", "--delay-first", "0.7"]);
+    let d = tmp();
+    let g = RunGuard::new();
+    let flag = c.flag();
+    let o = swarm(
+        d.path(),
+        &[
+            "run",
+            "fig10",
+            "--variant",
+            "cooperation",
+            "--set",
+            "duration=20",
+            "--run",
+            &g.id,
+            "--out",
+            "r",
+            "--deadline-ms",
+            "500",
+            &flag,
+            "--ros2-control",
+            "1..1",
+        ],
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("/mrv_1/cmd_vel: no Twist 400 ms after tick 0"), "the hold is not said: {err}");
+    let events = std::fs::read_to_string(d.path().join("r/events.csv")).expect("events.csv");
+    let rows: Vec<Vec<&str>> = events.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let of_1: Vec<&Vec<&str>> = rows.iter().filter(|r| r[2] == "1").collect();
+    assert_eq!(of_1.len(), 1, "one held row and nothing else for MRV 1: {events}");
+    assert_eq!((of_1[0][0], of_1[0][3], of_1[0][4], of_1[0][6]), ("0", "held", "late", "0"), "{events}");
+    let s = summary(&d.path().join("r"));
+    let ctl = &s["ros2"]["control"];
+    assert_eq!(ctl["held"], 1, "{s}");
+    // Ticks 1..=50 are answered, each by the first Twist after its sensors (tick 1's is the
+    // late answer to tick 0, and the answer to tick 1 then finds no tick waiting).
+    assert_eq!(ctl["answered"], 50, "{s}");
+    assert_eq!(ctl["unanswered"], 0, "{s}");
+    assert_eq!(s["result"]["faults"]["held_ticks"], 1, "{s}");
+    g.assert_clean();
+}
+
+#[test]
 fn the_type_hashes_are_rosbags_for_jazzy_and_kilted() {
     let Some(py) = python() else { return };
     let names: Vec<&str> = ros2::types::ALL.iter().map(|t| t.name).collect();

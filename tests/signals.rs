@@ -114,21 +114,31 @@ fn study_stops_on_a_signal_and_writes_the_sections_it_has() {
     no_half_files(&d.path().join("s"));
 }
 
-/// `swarm bench`: the rows that finished are printed and written, marked incomplete.
+/// `swarm bench`: the rows that finished are printed and written, marked incomplete, whether
+/// the signal comes in the engine's rows or among lockstep's runs and bare fan-outs (where a
+/// section went on to its next run, whose agents then sat out the 2 s grace: 3-9 s to stop).
 #[test]
 fn bench_stops_on_a_signal_and_keeps_the_rows_it_has() {
-    let d = tmp();
-    let child = spawn(d.path(), &["bench", "--only", "engine,lockstep", "--out", "b.md"]);
-    let (status, secs, out, err) = interrupt(child, "-TERM", || {
-        std::thread::sleep(Duration::from_millis(1500));
-        true
-    });
-    assert_eq!(status.code(), Some(130), "{err}");
-    assert!(secs < STOP_WITHIN_S, "{secs} s");
-    assert!(out.contains("**Incomplete**"), "{out}");
-    let md = std::fs::read_to_string(d.path().join("b.md")).expect("b.md written");
-    assert!(md.contains("**Incomplete**"), "{md}");
-    no_half_files(d.path());
+    let cases: [(&[&str], &str, u64); 3] = [
+        (&["--only", "engine,lockstep"], "-TERM", 1500),
+        (&["--quick", "--only", "lockstep"], "-INT", 1200),
+        (&["--quick", "--only", "lockstep"], "-INT", 2500),
+    ];
+    for (flags, sig, after_ms) in cases {
+        let d = tmp();
+        let args: Vec<&str> = ["bench"].into_iter().chain(flags.iter().copied()).chain(["--out", "b.md"]).collect();
+        let child = spawn(d.path(), &args);
+        let (status, secs, out, err) = interrupt(child, sig, || {
+            std::thread::sleep(Duration::from_millis(after_ms));
+            true
+        });
+        assert_eq!(status.code(), Some(130), "{args:?} {sig} after {after_ms} ms: {err}");
+        assert!(secs < STOP_WITHIN_S, "{args:?} {sig} after {after_ms} ms: {secs} s");
+        assert!(out.contains("**Incomplete**"), "{out}");
+        let md = std::fs::read_to_string(d.path().join("b.md")).expect("b.md written");
+        assert!(md.contains("**Incomplete**"), "{md}");
+        no_half_files(d.path());
+    }
 }
 
 /// `swarm plot`, `view` and `export` on a large recording: 130, and no figure, page or MCAP

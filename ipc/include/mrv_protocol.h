@@ -84,7 +84,8 @@ enum mrv_held {
     MRV_HELD_NON_FINITE = 2, /* The step's reply had a number that is not finite. */
     MRV_HELD_ABSURD_TRACK_RATE = 3, /* The step's reply had a track rate above the run's `max_track_rate`. */
     MRV_HELD_BAD_MODE = 4, /* The step's reply had a mode or beacon out of range. */
-    MRV_HELD_WRONG_TYPE = 5 /* The step's reply could not be encoded (a wrong type). */
+    MRV_HELD_WRONG_TYPE = 5, /* The step's reply could not be encoded (a wrong type). */
+    MRV_HELD_LATE = 6 /* A `--ros2-control` MRV's controller sent no Twist in time for this tick: its serving thread held the tick before the world's deadline so the next Twist answers the next tick (held only once in a row; a controller late again is the world's to find silent). */
 };
 
 /* Carried by every message. 40 bytes. */

@@ -279,6 +279,10 @@ wire_enum! {
         BadMode = 4,
         /// The step's reply could not be encoded (a wrong type).
         WrongType = 5,
+        /// A `--ros2-control` MRV's controller sent no Twist in time for this tick: its serving
+        /// thread held the tick before the world's deadline so the next Twist answers the next
+        /// tick (held only once in a row; a controller late again is the world's to find silent).
+        Late = 6,
     }
 }
 
@@ -292,6 +296,7 @@ impl Held {
             Held::AbsurdTrackRate => "absurd_track_rate",
             Held::BadMode => "bad_mode",
             Held::WrongType => "wrong_type",
+            Held::Late => "late",
         }
     }
 }

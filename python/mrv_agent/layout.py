@@ -106,6 +106,8 @@ class Held:
     BAD_MODE = 4
     #: The step's reply could not be encoded (a wrong type).
     WRONG_TYPE = 5
+    #: A ``--ros2-control`` MRV's controller sent no Twist in time for this tick: its serving thread held the tick before the world's deadline so the next Twist answers the next tick (held only once in a row; a controller late again is the world's to find silent).
+    LATE = 6
 
 
 class Header(ctypes.Structure):

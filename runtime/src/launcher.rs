@@ -470,6 +470,19 @@ impl AgentSupervisor {
         }
     }
 
+    /// SIGTERMs every child still running: after a failed or interrupted start nobody told the
+    /// agents that have not joined to stop, and they would sit out the whole grace of
+    /// [`Self::shutdown`] (2 s of `swarm bench`'s stop on Ctrl-C).
+    pub fn terminate_all(&mut self) {
+        for p in &mut self.procs {
+            if let Proc::Child(c) = p
+                && let Ok(None) = c.try_wait()
+            {
+                let _ = kill(Pid::from_raw(c.id() as i32), Signal::SIGTERM);
+            }
+        }
+    }
+
     /// Waits up to `grace` for every child to exit, then SIGKILLs and reaps the rest. Returns
     /// how each ended.
     pub fn shutdown(&mut self, grace: Duration) -> Vec<(u32, String)> {

@@ -70,6 +70,7 @@ fn name(s: &str) -> Result<ServiceName> {
 
 /// Bare iceoryx2 fan-out to `n` peers for `ticks` rounds.
 pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
+    super::go_on()?;
     let run = format!("b{}", std::process::id() % 100_000_000);
     let ns = Namespace::new(RunNames::new(&run)?)?;
     let result = (|| -> Result<FanOut> {
@@ -283,6 +284,7 @@ pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
 /// The bound of a barrier: `n` peers that only wait on the barrier page and count down, no
 /// payload (one `FUTEX_WAKE` per tick, the last answer wakes this process).
 pub fn futex_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
+    super::go_on()?;
     let run = format!("f{}", std::process::id() % 100_000_000);
     let ns = Namespace::new(RunNames::new(&run)?)?;
     let result = (|| -> Result<FanOut> {
@@ -364,6 +366,7 @@ pub fn futex_peer(run: &str) -> Result<()> {
 
 /// Fan-out over Unix stream sockets.
 pub fn uds_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
+    super::go_on()?;
     let path = std::env::temp_dir().join(format!("mrv-bench-{}.sock", std::process::id()));
     let _ = std::fs::remove_file(&path);
     let listener = UnixListener::bind(&path).with_context(|| format!("binding {}", path.display()))?;

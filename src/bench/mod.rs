@@ -86,6 +86,7 @@ fn processes_with(
     dir: &Path,
     agent_commands: Vec<AgentCommand>,
 ) -> Result<(f64, [f64; 4], crate::output::summary::RunSummary)> {
+    go_on()?;
     std::fs::create_dir_all(dir)?;
     let mut opts = WorldOptions::spawned(realtime, wake, true);
     opts.agent_commands = agent_commands;
@@ -223,6 +224,15 @@ pub fn run(args: &BenchOptions) -> Result<String> {
         crate::files::write_whole(path, out.as_bytes())?;
     }
     Ok(out)
+}
+
+/// Ends a section between two of its runs once a signal came (a section of the full bench
+/// runs for minutes; the docs promise a stop within a second).
+pub(crate) fn go_on() -> Result<()> {
+    if signals::stopping() {
+        return Err(crate::errors::Interrupted::at("benchmarking"));
+    }
+    Ok(())
 }
 
 fn say(m: &str) {

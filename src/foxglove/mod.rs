@@ -13,7 +13,7 @@ pub mod topics;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
@@ -147,13 +147,50 @@ impl Pacer {
     }
 }
 
+/// The MCAP file's writer, keeping the first error of its writes: the SDK answers every write
+/// after a failed one with `AttemptedWriteAfterFailure`, which would hide a full disk.
+struct FirstError<W> {
+    inner: W,
+    first: Arc<Mutex<Option<std::io::Error>>>,
+}
+
+impl<W> FirstError<W> {
+    fn keep<T>(&self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r
+            && let Ok(mut first) = self.first.lock()
+            && first.is_none()
+        {
+            *first = Some(std::io::Error::new(e.kind(), e.to_string()));
+        }
+        r
+    }
+}
+
+impl<W: std::io::Write> std::io::Write for FirstError<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let r = self.inner.write(buf);
+        self.keep(r)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        let r = self.inner.flush();
+        self.keep(r)
+    }
+}
+
+impl<W: std::io::Seek> std::io::Seek for FirstError<W> {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        let r = self.inner.seek(pos);
+        self.keep(r)
+    }
+}
+
 /// Where one run's frames go in Foxglove: the live server, `run.mcap`, or both.
 pub struct FoxgloveOut {
     // Channels close when their context goes: it lives as long as they do.
     _ctx: Arc<Context>,
     topics: FrameTopics,
     channels: Channels,
-    mcap: Option<(McapWriterHandle<BufWriter<File>>, PathBuf)>,
+    mcap: Option<(McapWriterHandle<FirstError<BufWriter<File>>>, PathBuf, Arc<Mutex<Option<std::io::Error>>>)>,
     live: Option<Arc<LiveServer>>,
     pacer: Pacer,
     /// Before the first frame: wait this long for a client.
@@ -174,11 +211,13 @@ impl FoxgloveOut {
             Some(path) => {
                 // lz4: about a fifth of the size, at a small C build (measured in docs/performance.md).
                 let options = foxglove::McapWriteOptions::new().compression(Some(foxglove::McapCompression::Lz4));
+                let file = File::create_new(path).with_context(|| format!("creating {}", path.display()))?;
+                let first = Arc::new(Mutex::new(None));
                 let w = ctx
                     .mcap_writer_with_options(options)
-                    .create_new_buffered_file(path)
+                    .create(FirstError { inner: BufWriter::new(file), first: first.clone() })
                     .with_context(|| format!("creating {}", path.display()))?;
-                Some((w, path.to_path_buf()))
+                Some((w, path.to_path_buf(), first))
             }
             None => None,
         };
@@ -234,14 +273,30 @@ impl FoxgloveOut {
     }
 
     /// Closes this run's channels and finishes `run.mcap`.
-    pub fn finish(self) -> Result<()> {
+    pub fn finish(mut self) -> Result<()> {
         self.channels.close(self.live.is_some());
-        if let Some((w, path)) = self.mcap {
-            // Each frame's failed write was the SDK's (`foxglove::log_sink_set`, off by default):
-            // the first cause is said here, once, with the file the user asked for.
-            w.close().with_context(|| format!("writing {}", crate::files::staged_name(&path).display()))?;
+        if let Some((w, path, first)) = self.mcap.take() {
+            // Each frame's failed write was the SDK's (`foxglove::log_sink_set`, off by default),
+            // and every write after the first failure is refused as such: the first cause (a
+            // full disk) is said here, once, with the file the user asked for.
+            let closed = w.close();
+            let name = crate::files::staged_name(&path);
+            if let Some(e) = first.lock().ok().and_then(|mut f| f.take()) {
+                return Err(anyhow::Error::new(e).context(format!("writing {}", name.display())));
+            }
+            closed.with_context(|| format!("writing {}", name.display()))?;
         }
         Ok(())
+    }
+}
+
+impl Drop for FoxgloveOut {
+    /// A run that failed for another cause (a full disk under `txy.csv`) drops its MCAP
+    /// unfinished: that cause is the one said, not the SDK's warning that it cannot close.
+    fn drop(&mut self) {
+        if let Some((w, ..)) = self.mcap.take() {
+            let _ = w.close();
+        }
     }
 }
 

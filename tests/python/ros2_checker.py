@@ -105,6 +105,8 @@ class Checker:
         self.problems = []
         self.twist_rate = tuple(float(v) for v in args.twist.split(",")) if args.twist else (0.0, 0.0)
         self.control = set()
+        self.delay_first = args.delay_first
+        self.delaying = False
         if args.control:
             a, b = args.control.split("..")
             self.control = set(range(int(a), int(b) + 1))
@@ -150,7 +152,19 @@ class Checker:
         if topic.endswith("/sensors") and topic.startswith("/mrv_"):
             i = int(topic.split("/")[1][4:])
             if i in self.control:
-                self.answer(i)
+                if self.delay_first > 0:
+                    # A controller late once: its first answer comes after the world's deadline
+                    # (from a timer, so that this callback does not stall the session), and
+                    # what comes in the meantime it does not answer.
+                    delay, self.delay_first = self.delay_first, 0.0
+                    self.delaying = True
+                    threading.Timer(delay, self.late_answer, [i]).start()
+                elif not self.delaying:
+                    self.answer(i)
+
+    def late_answer(self, i):
+        self.answer(i)
+        self.delaying = False
 
     def answer(self, i):
         topic = f"/mrv_{i}/cmd_vel"
@@ -261,6 +275,7 @@ def main():
     ap.add_argument("--listen", required=True)
     ap.add_argument("--control")
     ap.add_argument("--twist")
+    ap.add_argument("--delay-first", type=float, default=0.0, help="seconds before the first Twist")
     ap.add_argument("--distro", default="jazzy", choices=["jazzy", "kilted"])
     args = ap.parse_args()
     c = Checker(args)

@@ -7,9 +7,13 @@
 //!
 //! Lockstep: the answer to a tick is the first Twist that arrives after that tick's sensors
 //! were published (a controller answers each `/mrv_I/sensors`, stamped with the `/clock` time
-//! of its tick). A Twist with no tick waiting is dropped; a tick whose Twist comes after the
-//! world's deadline is the world's to drop, as for any late agent. Real time: each tick is
-//! answered at once with the newest Twist (rest until the first).
+//! of its tick). A Twist with no tick waiting is dropped. A tick without a Twist at 4/5 of the
+//! world's deadline is held here (the MRV keeps its last command, a `held` row with `late`),
+//! so that the next Twist answers the next tick: left to the world, a controller late once
+//! stood frozen while the world ran the frozen MRV's ticks without waiting (200-530 ticks for
+//! one answer 1.2 s late). A second late tick in a row is not held: the world's deadline finds
+//! the controller silent, as it does any agent. Real time: each tick is answered at once with
+//! the newest Twist (rest until the first).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -49,6 +53,8 @@ pub struct ControlReport {
     pub dropped_twists: u64,
     /// Twists refused: not CDR of a Twist, or a value not finite.
     pub refused_twists: u64,
+    /// Ticks held because no Twist came by 4/5 of the deadline (lockstep).
+    pub held: u64,
     /// Samples without rmw_zenoh's attachment, dropped.
     pub unattached: u64,
 }
@@ -96,24 +102,58 @@ struct Controlled {
     sensors: Ros2Publisher,
     cmd_vel: Ros2Subscription,
     last_tick: Option<u64>,
-    /// The command of the tick waiting for its Twist, and whom its answer wakes.
-    pending: Option<(Command, u32)>,
+    /// The command of the tick waiting for its Twist, whom its answer wakes, and since when
+    /// (None for the world's blank sample to a frozen MRV: its ticks are not waited for, and
+    /// a held answer would revive it with no Twist).
+    pending: Option<(Command, u32, Option<Instant>)>,
     latest: Option<TrackRates>,
+    /// The last tick was held: the next late one is left to the world's deadline.
+    held_last: bool,
     stopped: bool,
 }
 
+/// How the controlled MRVs' ticks are answered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Answering {
+    /// Each tick by the first Twist after its sensors; a tick still without one when the
+    /// world's `deadline` is 4/5 gone is held.
+    Lockstep { deadline: Duration },
+    /// Each tick at once with the newest Twist.
+    Realtime,
+}
+
+impl Controlled {
+    /// Answers the waiting tick with track rates `w`, or as held (`w` None: the world keeps
+    /// the MRV's last command).
+    fn answer(&mut self, w: Option<TrackRates>) -> Result<()> {
+        if let Some((mut cmd, wake, _)) = self.pending.take() {
+            match w {
+                Some(w) => cmd.track_rates = [w.x, w.y],
+                None => cmd.held = ipc::Held::Late as u8,
+            }
+            cmd.header.sent_ns = monotonic_ns();
+            self.ports.send_then_wake(&cmd, wake)?;
+        }
+        Ok(())
+    }
+}
+
 /// Serves MRVs `ids` of run `run` from `node` until the world stops them, or `stop` (a
-/// signal) or `done` (the world is finished with them) is set. `realtime`: answer at once with
-/// the newest Twist instead of waiting for the tick's.
+/// signal) or `done` (the world is finished with them) is set.
 pub fn serve_control(
     node: &Ros2Node,
     run: &str,
     ids: &[u32],
     scenario: &Scenario,
-    realtime: bool,
+    answering: Answering,
     stop: &AtomicBool,
     done: &AtomicBool,
 ) -> Result<ControlReport> {
+    let realtime = answering == Answering::Realtime;
+    let hold_after = match answering {
+        Answering::Lockstep { deadline } => deadline.mul_f64(0.8),
+        Answering::Realtime => Duration::MAX,
+    };
     let ns = Namespace::new(RunNames::new(run)?)?;
     let Some((ports, spec_bytes)) = crate::bridge::open_ports(&ns, ids, stop)? else {
         return Ok(ControlReport { ids: ids.to_vec(), ..Default::default() });
@@ -132,6 +172,7 @@ pub fn serve_control(
             last_tick: None,
             pending: None,
             latest: None,
+            held_last: false,
             stopped: false,
         });
     }
@@ -177,7 +218,7 @@ pub fn serve_control(
                     cmd.header.sent_ns = monotonic_ns();
                     m.ports.send_then_wake(&cmd, s.wake_after)?;
                     report.answered += m.latest.is_some() as u64;
-                } else if m.pending.replace((cmd, s.wake_after)).is_some() {
+                } else if m.pending.replace((cmd, s.wake_after, (s.flags != 0).then(Instant::now))).is_some() {
                     report.unanswered += 1;
                 }
             }
@@ -210,15 +251,27 @@ pub fn serve_control(
                 if realtime {
                     continue;
                 }
-                match m.pending.take() {
-                    Some((mut cmd, wake)) => {
-                        cmd.track_rates = [w.x, w.y];
-                        cmd.header.sent_ns = monotonic_ns();
-                        m.ports.send_then_wake(&cmd, wake)?;
-                        report.answered += 1;
-                    }
-                    None => report.dropped_twists += 1,
+                if m.pending.is_some() {
+                    m.answer(Some(w))?;
+                    m.held_last = false;
+                    report.answered += 1;
+                } else {
+                    report.dropped_twists += 1;
                 }
+            }
+            if !m.held_last && m.pending.as_ref().and_then(|p| p.2).is_some_and(|t| t.elapsed() >= hold_after) {
+                if report.held == 0 {
+                    tracing::warn!(
+                        "ros2: /mrv_{}/cmd_vel: no Twist {:.0} ms after tick {}'s sensors; the tick is held (the MRV keeps its last command) and the next Twist answers the next tick",
+                        m.id,
+                        hold_after.as_secs_f64() * 1e3,
+                        m.last_tick.unwrap_or_default()
+                    );
+                }
+                m.answer(None)?;
+                m.held_last = true;
+                report.held += 1;
+                busy = true;
             }
         }
         if busy {

@@ -11,5 +11,5 @@
 pub mod control;
 pub mod node;
 
-pub use control::{ControlReport, serve_control};
+pub use control::{Answering, ControlReport, serve_control};
 pub use node::{CountingPeer, DEFAULT_ENDPOINT, Ros2Node, Ros2Publisher, Ros2Subscription, domain_from_env};

@@ -87,7 +87,6 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     let runs_mc: u32 = if q { 50 } else { 1000 };
     let conds = crate::mc::conditions(&builtin("fig10", Some("cooperation"), &[])?, &[], &Default::default())?;
     let indices: Vec<u32> = (0..runs_mc).collect();
-    let never = std::sync::atomic::AtomicBool::new(false);
     let mut walls = Vec::new();
     for _ in 0..runs {
         let t = std::time::Instant::now();
@@ -96,7 +95,7 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
             &indices,
             conds[0].scenario.seed,
             cores,
-            &never,
+            runtime::signals::flag(),
             &indicatif::ProgressBar::hidden(),
             &|s, _, _| crate::mc::run_in_process(s),
         )?;
