@@ -18,19 +18,14 @@ impl Interrupted {
     }
 }
 
-/// Every exit status `swarm` and `mrv-agent` give, with its meaning: the table of
-/// docs/getting-started.md, and
-/// the test `every_exit_code_is_documented` holds the code to it.
-pub const EXIT_CODES: [(u8, &str); 8] = [
-    (0, "done"),
-    (1, "a failure while running"),
-    (2, "bad input: a scenario, flag, CSV or recording refused, in one line naming it"),
-    (3, "--strict and an agent failed (the run folder is whole); for an agent: its world is gone"),
-    (4, "a Python kit agent whose step failed on some ticks (each held its last valid reply)"),
-    (130, "interrupted (SIGINT / SIGTERM, any mode): what was computed is written, marked incomplete"),
-    (127, "mrv-agent exec: the program of an --agent-command could not be started"),
-    (143, "an agent ended by SIGTERM"),
-];
+pub use ipc::Exit;
+
+/// Every exit status `swarm`, `mrv-agent` and the kits give, with its meaning ([`Exit`]'s
+/// variants and docs): the table of docs/getting-started.md, and the test
+/// `every_exit_code_is_documented` holds the code and the page to it.
+pub fn exit_codes() -> Vec<(u8, String)> {
+    Exit::all().collect()
+}
 
 /// `e` is a stop asked for by SIGINT or SIGTERM (in any of the three types that say so), not a
 /// failure.
@@ -43,9 +38,9 @@ pub fn is_interrupted(e: &anyhow::Error) -> bool {
     })
 }
 
-pub fn exit_code(e: &anyhow::Error) -> u8 {
+pub fn exit_code(e: &anyhow::Error) -> Exit {
     if is_interrupted(e) {
-        return 130;
+        return Exit::Interrupted;
     }
     let input = e.chain().any(|c| {
         c.is::<BadInput>()
@@ -56,5 +51,5 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
                 .is_some_and(|r| !matches!(r, crate::recording::RecordingError::Io { .. }))
             || c.downcast_ref::<crate::files::WriteError>().is_some_and(crate::files::WriteError::in_the_way)
     });
-    if input { 2 } else { 1 }
+    if input { Exit::BadInput } else { Exit::Failure }
 }

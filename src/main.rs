@@ -16,12 +16,12 @@ fn main() -> ExitCode {
         // A mode that finished its work before it looked at the flag still reports the signal.
         Ok(code) if signals::stopping() && code == ExitCode::SUCCESS => {
             eprintln!("swarm: interrupted; the work had finished, everything is written");
-            ExitCode::from(130)
+            errors::Exit::Interrupted.into()
         }
         Ok(code) => code,
         Err(e) => {
             eprintln!("swarm: {e:#}");
-            ExitCode::from(errors::exit_code(&e))
+            errors::exit_code(&e).into()
         }
     }
 }

@@ -577,7 +577,7 @@ impl Tally {
         if self.held > 0 {
             let s = if self.held == 1 { "" } else { "s" };
             parts.push(format!(
-                "{} run{s} of held replies ({} ticks: the agent's step failed)",
+                "{} run{s} of held replies ({} ticks: the agent's step failed or its controller was late)",
                 self.held, self.held_ticks
             ));
         }
@@ -647,10 +647,16 @@ impl world::TickSink for Herald<'_> {
                 t.held_by[i].0 += 1;
                 t.held_by[i].1 += until + 1 - e.tick;
                 if self.announce {
+                    let why = if e.detected_by == ipc::Held::Late.name() {
+                        "its ROS 2 controller sent no Twist in time"
+                    } else {
+                        "its step failed"
+                    };
                     tracing::warn!(
-                        "agent {}: {at}: held its last valid reply through tick {until} ({} ticks): its step failed ({})",
+                        "agent {}: {at}: held its last valid reply through tick {until} ({} tick{}): {why} ({})",
                         e.agent,
                         until + 1 - e.tick,
+                        if until == e.tick { "" } else { "s" },
                         e.detected_by
                     );
                 }

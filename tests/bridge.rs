@@ -171,6 +171,20 @@ fn a_cut_link_makes_the_remote_agents_silent_and_they_rejoin_when_it_returns() {
     ok("swarm agents", &a);
     ok("swarm run --listen", &w);
     let ev = events(&out);
+    // How long the rejoin took, for the log of a run on a loaded machine: (agent, silent at
+    // tick, revived at tick), 250 ticks in all, the link cut about ticks 37-112.
+    let text = std::fs::read_to_string(out.join("events.csv")).expect("events.csv");
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let ticks_of =
+        |fault: &str| -> Vec<u64> { rows.iter().filter(|r| r[3] == fault).filter_map(|r| r[0].parse().ok()).collect() };
+    let (silent, revived) = (ticks_of("silent"), ticks_of("revived"));
+    eprintln!(
+        "silent at ticks {:?}..{:?}, revived at ticks {:?}..{:?} of 250",
+        silent.iter().min(),
+        silent.iter().max(),
+        revived.iter().min(),
+        revived.iter().max()
+    );
     for id in 20..40 {
         let mine: Vec<&str> = ev.iter().filter(|(i, _)| *i == id).map(|(_, f)| f.as_str()).collect();
         assert!(mine.first() == Some(&"silent"), "agent {id}: {mine:?} (events {ev:?})");

@@ -282,14 +282,13 @@ fn damaged_recordings_get_exit_2_and_one_line_never_a_panic() {
     }
 }
 
-/// Every exit status the code can give is in `errors::EXIT_CODES` and in the guide's table,
-/// and the table has no other.
+/// Every exit status has one home, `ipc::Exit`: no source gives a status as a number, the kit's
+/// `EXIT_*` are the generated `Exit`'s, and the guide's table lists exactly its variants.
 #[test]
 fn every_exit_code_is_documented() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let known: Vec<u8> = mrv_swarm::errors::EXIT_CODES.iter().map(|(c, _)| *c).collect();
-    let mut found = std::collections::BTreeSet::new();
-    let mut stack = vec![root.join("src")];
+    let known: Vec<u8> = mrv_swarm::errors::exit_codes().iter().map(|(c, _)| *c).collect();
+    let mut stack = vec![root.join("src"), root.join("runtime/src")];
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap().flatten() {
             let p = e.path();
@@ -299,25 +298,20 @@ fn every_exit_code_is_documented() {
                 let text = std::fs::read_to_string(&p).unwrap();
                 for part in text.split("ExitCode::from(").skip(1) {
                     let arg = part.split(')').next().unwrap_or("");
-                    let code: u8 = match arg.trim() {
-                        "STRICT_EXIT" => 3,
-                        a => match a.parse() {
-                            Ok(c) => c,
-                            Err(_) => continue, // errors::exit_code(&e): 1, 2 or 130
-                        },
-                    };
-                    found.insert((code, p.display().to_string()));
+                    assert!(
+                        arg.trim().parse::<u8>().is_err(),
+                        "{}: ExitCode::from({arg}): give an exit status as an ipc::Exit",
+                        p.display()
+                    );
                 }
             }
         }
     }
     let kit = std::fs::read_to_string(root.join("python/mrv_agent/kit.py")).unwrap();
-    for line in kit.lines().filter(|l| l.starts_with("EXIT_")) {
-        let code: u8 = line.split('=').nth(1).unwrap().trim().parse().unwrap();
-        found.insert((code, "python/mrv_agent/kit.py".into()));
-    }
-    for (code, file) in &found {
-        assert!(known.contains(code), "{file} exits with {code}, which errors::EXIT_CODES does not list");
+    let kit_codes: Vec<&str> = kit.lines().filter(|l| l.starts_with("EXIT_")).collect();
+    assert!(kit_codes.len() >= 6, "{kit_codes:?}");
+    for line in kit_codes {
+        assert!(line.split('=').nth(1).unwrap().trim().starts_with("p.Exit."), "kit.py: {line}: expected p.Exit.*");
     }
     let readme = std::fs::read_to_string(root.join("docs/getting-started.md")).unwrap();
     let table: Vec<u8> = readme
@@ -329,7 +323,7 @@ fn every_exit_code_is_documented() {
         .take_while(|l| l.starts_with('|'))
         .map(|l| l.split('|').nth(1).unwrap().trim().parse().expect("a status"))
         .collect();
-    assert_eq!(table, known, "docs/getting-started.md's exit status table and errors::EXIT_CODES");
+    assert_eq!(table, known, "docs/getting-started.md's exit status table and ipc::Exit");
 }
 
 /// SIGINT or SIGTERM stops `swarm sim` at the next tick: what was computed is written, marked

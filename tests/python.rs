@@ -421,9 +421,8 @@ fn the_readme_and_search_agents_run() {
 #[test]
 fn python_agents_exit_when_their_world_is_killed() {
     let Some(py) = python() else { return };
-    // Killed during start-up (`false`) is left out: `swarm clean` then left the run's files in
-    // 1 of 4 CI runs (issue 40's note); the agents themselves were gone in 3 ms.
-    for mid_run in [true] {
+    // Killed mid-run and while the agents still start (nodes half made, services half open).
+    for mid_run in [true, false] {
         let d = tmp();
         let g = RunGuard::new();
         let cmd = agent_command(py, None, REPORT, "");

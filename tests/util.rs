@@ -132,7 +132,16 @@ pub fn kill_world_and_expect_agents_gone(cwd: &Path, g: &RunGuard, world: Spawne
         let c = swarm_ok(cwd, &["clean", "--run", &g.id]);
         assert!(String::from_utf8_lossy(&c.stdout).contains("removed"));
     } else {
-        swarm_ok(cwd, &["clean", "--run", &g.id]);
+        // A process is gone from /proc's command lines once its memory is released, but its
+        // iceoryx2 node stays alive (its lock file held) until its files are closed, a moment
+        // later in the kernel's exit: a `swarm clean` in between rightly leaves the run alone
+        // ("live (1 nodes)"; 1 of 4 CI runs of the start-up kill). Clean until it removes.
+        let mut said = String::new();
+        let cleaned = eventually(5.0, || {
+            said = String::from_utf8_lossy(&swarm_ok(cwd, &["clean", "--run", &g.id]).stdout).into_owned();
+            g.files().is_empty()
+        });
+        assert!(cleaned, "swarm clean left the dead run's files: {said}");
     }
     g.assert_clean();
 }

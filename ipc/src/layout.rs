@@ -240,6 +240,7 @@ fn enums() -> Vec<(&'static str, &'static str, &'static [Variant])> {
         ("Mode", Mode::DOC, Mode::VARIANTS),
         ("Order", Order::DOC, Order::VARIANTS),
         ("Held", Held::DOC, Held::VARIANTS),
+        ("Exit", crate::exit::Exit::DOC, crate::exit::Exit::VARIANTS),
     ]
 }
 

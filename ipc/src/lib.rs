@@ -13,6 +13,7 @@ pub mod barrier;
 pub mod clock;
 pub mod codec;
 pub mod error;
+pub mod exit;
 pub mod layout;
 pub mod msg;
 pub mod names;
@@ -24,6 +25,7 @@ pub mod wake;
 
 pub use barrier::TickBarrier;
 pub use error::TransportError;
+pub use exit::Exit;
 pub use msg::*;
 pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;

@@ -27,16 +27,16 @@ ID_ENV = "MRV_ID"
 #: Set by the world for every agent it spawns: its pid (the agent dies with it).
 PARENT_ENV = "MRV_WORLD_PID"
 
-#: Exit codes, the same as ``swarm agent``'s.
-EXIT_STOPPED = 0
+#: Exit codes, the same as ``swarm agent``'s (``layout.Exit``, generated from ipc/src/exit.rs).
+EXIT_STOPPED = p.Exit.DONE
 #: ``on_error="raise"``: the step raised or returned a reply the world would drop.
-EXIT_STEP_FAILED = 1
-EXIT_REFUSED = 2
-EXIT_WORLD_GONE = 3
+EXIT_STEP_FAILED = p.Exit.FAILURE
+EXIT_REFUSED = p.Exit.BAD_INPUT
+EXIT_WORLD_GONE = p.Exit.AGENT_FAILED
 #: The run ended (Stop), but on some ticks the step failed and the last valid reply was held.
-EXIT_STEP_ERRORS = 4
-EXIT_SIGNALLED = 143
-EXIT_INTERRUPTED = 130
+EXIT_STEP_ERRORS = p.Exit.STEP_ERRORS
+EXIT_SIGNALLED = p.Exit.TERMINATED
+EXIT_INTERRUPTED = p.Exit.INTERRUPTED
 
 #: ``Command.held`` for a ``ReplyError`` of each reason (any other error: ``STEP_ERROR``).
 _HELD_REASONS = {

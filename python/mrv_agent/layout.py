@@ -110,6 +110,27 @@ class Held:
     LATE = 6
 
 
+class Exit:
+    """An exit status of ``swarm``, ``mrv-agent`` or an agent kit."""
+
+    #: Done; for an agent: its run ended (the world's stop).
+    DONE = 0
+    #: A failure while running; for a kit agent with ``on_error="raise"``: its step failed.
+    FAILURE = 1
+    #: Bad input: a scenario, flag, CSV or recording refused, in one line naming it; for an agent: its world refused it.
+    BAD_INPUT = 2
+    #: ``--strict`` and an agent failed (the run folder is whole); for an agent: its world is gone.
+    AGENT_FAILED = 3
+    #: A Python kit agent whose step failed on some ticks (each held its last valid reply).
+    STEP_ERRORS = 4
+    #: ``mrv-agent exec``: the program of an ``--agent-command`` could not be started.
+    NOT_STARTED = 127
+    #: Interrupted (SIGINT / SIGTERM, any mode): what was computed is written, marked incomplete; an agent gives it on SIGINT.
+    INTERRUPTED = 130
+    #: An agent ended by SIGTERM (not its world's death).
+    TERMINATED = 143
+
+
 class Header(ctypes.Structure):
     """Carried by every message. 40 bytes."""
 

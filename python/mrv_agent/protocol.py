@@ -22,6 +22,7 @@ from .layout import (  # noqa: F401 (re-exported)
     TRUTH,
     WIRE_HYPOTHESES,
     WORLD_ID,
+    Exit,
     Header,
     Held,
     Hypothesis,

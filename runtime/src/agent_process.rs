@@ -49,7 +49,7 @@ fn die_with_parent() -> Result<()> {
 fn signalled(id: u32) -> ExitCode {
     let sig = signals::received();
     tracing::info!("agent {id}: terminated by {}", sig.map_or("a signal", |s| s.as_str()));
-    ExitCode::from(if sig == Some(nix::sys::signal::Signal::SIGINT) { 130 } else { 143 })
+    if sig == Some(nix::sys::signal::Signal::SIGINT) { ipc::Exit::Interrupted } else { ipc::Exit::Terminated }.into()
 }
 
 pub fn run(args: &AgentOptions) -> Result<ExitCode> {
@@ -77,7 +77,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             if matches!(e, TransportError::GaveUp { .. }) {
                 if orphaned() {
                     tracing::info!("agent {id}: the world of run `{}` is gone; exiting", args.run);
-                    return Ok(ExitCode::from(3));
+                    return Ok(ipc::Exit::WORLD_GONE.into());
                 }
                 return Ok(signalled(id));
             }
@@ -98,8 +98,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             args.run, spec.protocol
         )));
     }
-    let scenario: Scenario = toml::from_str(&spec.scenario_toml)
-        .map_err(|e| bad_input(format!("agent {id}: the run's scenario does not parse: {e}")))?;
+    let scenario: Scenario = spec.scenario().map_err(|e| bad_input(format!("agent {id}: {e}")))?;
     let ic = InitialConditions::generate(&scenario);
     let Some(start) = ic.mrvs.get(id as usize) else {
         return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
@@ -155,7 +154,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         Exit::Stopped => Ok(ExitCode::SUCCESS),
         Exit::WorldGone => {
             tracing::info!("agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
-            Ok(ExitCode::from(3))
+            Ok(ipc::Exit::WORLD_GONE.into())
         }
         Exit::Signalled => Ok(signalled(id)),
     }

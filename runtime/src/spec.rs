@@ -31,6 +31,12 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
+    /// The run's scenario, parsed and validated as a scenario file is (one parser and one
+    /// error style for every reader of a spec: the agent, the bridge, `spec.json`).
+    pub fn scenario(&self) -> Result<model::Scenario, model::ScenarioError> {
+        model::scenario::parse(&self.scenario_toml, "the run spec's scenario", &[])
+    }
+
     /// The spec's bytes. An error rather than a short buffer: agents would read a truncated
     /// spec as a foreign build.
     pub fn encode(&self) -> anyhow::Result<Vec<u8>> {
@@ -44,8 +50,7 @@ impl RunSpec {
     /// same text an agent parses, so the starts are the ones `swarm agent` draws.
     pub fn to_json(&self) -> anyhow::Result<Vec<u8>> {
         use anyhow::Context;
-        let scenario: model::Scenario =
-            toml::from_str(&self.scenario_toml).context("the run's scenario does not parse back from its TOML")?;
+        let scenario = self.scenario()?;
         let ic = model::InitialConditions::generate(&scenario);
         let mrvs: Vec<JsonMrv> = ic
             .mrvs

@@ -5,6 +5,7 @@
 
 use std::process::ExitCode;
 
+use mrv_swarm::errors::Exit;
 use mrv_swarm::{build_info, errors, logging};
 use runtime::agent_process::{AgentOptions, run};
 
@@ -65,17 +66,17 @@ fn exec(argv: &[String]) -> ExitCode {
     let argv = argv.strip_prefix(&["--".to_string()]).unwrap_or(argv);
     let Some((prog, args)) = argv.split_first() else {
         eprintln!("mrv-agent exec: expected a program: mrv-agent exec -- PROG ARGS…");
-        return ExitCode::from(2);
+        return Exit::BadInput.into();
     };
     let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
     let parent = std::env::var(runtime::launcher::PARENT_ENV).ok().and_then(|v| v.parse::<u32>().ok());
     if parent.is_some_and(|p| p != std::os::unix::process::parent_id()) {
         // The world died before the request took hold: nobody would ever stop the program.
-        return ExitCode::from(3);
+        return Exit::WORLD_GONE.into();
     }
     let e = std::process::Command::new(prog).args(args).exec();
     eprintln!("mrv-agent exec: `{prog}`: {e}");
-    ExitCode::from(127)
+    Exit::NotStarted.into()
 }
 
 fn main() -> ExitCode {
@@ -89,14 +90,14 @@ fn main() -> ExitCode {
         Ok(None) => return ExitCode::SUCCESS,
         Err(msg) => {
             eprintln!("mrv-agent: {msg}");
-            return ExitCode::from(2);
+            return Exit::BadInput.into();
         }
     };
     match run(&opts) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("mrv-agent: {e:#}");
-            ExitCode::from(errors::exit_code(&e))
+            errors::exit_code(&e).into()
         }
     }
 }

@@ -204,7 +204,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if !args.quiet {
         print_table(&sums, finished, &ran, &final_dir);
     }
-    Ok(if ran.complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+    Ok(if ran.complete { ExitCode::SUCCESS } else { crate::errors::Exit::Interrupted.into() })
 }
 
 /// How a study (or one shard, or the merge of all) was run: the fields of `conditions.json`

@@ -17,7 +17,7 @@ use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 /// The exit status of a run that `--strict` (or `faults.strict`) failed: its folder is whole.
-pub const STRICT_EXIT: u8 = 3;
+pub const STRICT_EXIT: crate::errors::Exit = crate::errors::Exit::AgentFailed;
 
 /// Parses `A..B` (inclusive) into ids.
 pub fn id_range(flag: &str, s: &str) -> Result<Vec<u32>> {
@@ -281,15 +281,16 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     })?;
     ros2.close();
     if !complete {
-        return Ok(ExitCode::from(130));
+        return Ok(crate::errors::Exit::Interrupted.into());
     }
     if !strict_failures.is_empty() {
         tracing::error!(
-            "--strict: unplanned agent failures or dropped answers: {} (events.csv and summary.json in {} say which); exit status {STRICT_EXIT}",
+            "--strict: unplanned agent failures or dropped answers: {} (events.csv and summary.json in {} say which); exit status {}",
             strict_failures.join(", "),
-            out_dir.display()
+            out_dir.display(),
+            STRICT_EXIT.code()
         );
-        return Ok(ExitCode::from(STRICT_EXIT));
+        return Ok(STRICT_EXIT.into());
     }
     Ok(ExitCode::SUCCESS)
 }

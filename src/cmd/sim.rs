@@ -53,7 +53,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         writer.finish(&world, end, None)
     })?;
     ros2.close();
-    Ok(if complete { ExitCode::SUCCESS } else { ExitCode::from(130) })
+    Ok(if complete { ExitCode::SUCCESS } else { crate::errors::Exit::Interrupted.into() })
 }
 
 /// The run's writer, and a progress bar on a terminal for runs long enough to wait for (ticks,

@@ -26,9 +26,9 @@ pub fn export_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;
     // A scenario that does not parse is the recording's defect: one line, as `plot` and `view` say it.
-    crate::recording::recorded_scenario(&bin, &r.header)?;
+    let scenario = crate::recording::recorded_scenario(&bin, &r.header)?;
     let staged = Staged::new(&dir.join("run.mcap"))?;
-    let mut out = FoxgloveOut::new(&r.header, Some(staged.tmp()), None, false)?;
+    let mut out = FoxgloveOut::new(&r.header, &scenario, Some(staged.tmp()), None, false)?;
     let mut frames = 0;
     while let Some(f) = r.next_frame()? {
         if signals::abandon_writing() {

@@ -201,9 +201,15 @@ pub struct FoxgloveOut {
 impl FoxgloveOut {
     /// `mcap`: where to write `run.mcap`; `live`: the command's server; `paced`: the run may be
     /// slowed to `--pace` while watched (lockstep and in-process; a real-time run keeps its clock).
-    pub fn new(header: &Header, mcap: Option<&Path>, live: Option<Arc<LiveServer>>, paced: bool) -> Result<Self> {
-        let scenario: model::Scenario =
-            toml::from_str(&header.scenario_toml).context("reading the run's scenario from its recording header")?;
+    /// `scenario` is the run's, parsed once by its caller (the writer's own, or a recording's
+    /// through [`crate::recording::recorded_scenario`]).
+    pub fn new(
+        header: &Header,
+        scenario: &model::Scenario,
+        mcap: Option<&Path>,
+        live: Option<Arc<LiveServer>>,
+        paced: bool,
+    ) -> Result<Self> {
         let n = header.mrvs as usize;
         let ctx = live.as_ref().map(|l| l.ctx()).unwrap_or_else(Context::new);
         let channels = Channels::new(&ctx, n, live.as_ref().map(|l| l.log_channel()))?;
@@ -225,7 +231,7 @@ impl FoxgloveOut {
         let wait = if paced { live.as_ref().and_then(|l| l.wait()) } else { None };
         Ok(Self {
             _ctx: ctx,
-            topics: FrameTopics::new(Geometry::of(&scenario), header.parked.clone()),
+            topics: FrameTopics::new(Geometry::of(scenario), header.parked.clone()),
             channels,
             mcap,
             live,

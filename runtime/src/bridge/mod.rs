@@ -24,7 +24,7 @@ mod frame;
 mod world_side;
 mod zenoh_io;
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 
 pub use agent_side::{AgentSide, agent_side};
 pub use frame::{FrameHeader, FrameKind, decode, encode, items};
@@ -37,6 +37,5 @@ use crate::spec::RunSpec;
 
 /// The number of MRVs of the run a spec describes.
 fn spec_mrvs(spec: &RunSpec) -> Result<usize> {
-    let s: model::Scenario = toml::from_str(&spec.scenario_toml).map_err(|e| anyhow!("run spec scenario: {e}"))?;
-    Ok(s.mrv_count())
+    Ok(spec.scenario()?.mrv_count())
 }
