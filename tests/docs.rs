@@ -170,7 +170,10 @@ fn the_readme_is_short_and_starts_with_the_two_commands() {
     assert!(lines <= 250, "README.md has {lines} lines; the rest belongs in docs/");
     let first_block = readme.split("```sh\n").nth(1).and_then(|b| b.split("```").next()).expect("a command block");
     assert!(first_block.contains("swarm run"), "the main job first: {first_block}");
-    assert!(first_block.contains("cargo test --release --workspace --all-features"), "the tests: {first_block}");
+    assert!(
+        first_block.contains("cargo test --profile test-opt --workspace --all-features"),
+        "the tests: {first_block}"
+    );
 }
 
 /// Each command of the ```sh blocks of `docs/getting-started.md`, run as a user would in a
