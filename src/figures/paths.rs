@@ -178,11 +178,17 @@ fn search_paths(run: &Loaded, path: &Path) -> DrawResult {
     c.configure_mesh().x_desc("x").y_desc("y").light_line_style(WHITE).draw()?;
     c.draw_series(DashedLineSeries::new(circle((0.0, 0.0), s.sensing.target_range), 6, 6, FAINT.stroke_width(1)))?;
     c.draw_series(LineSeries::new(circle((0.0, 0.0), s.arrival.radius), FAINT.stroke_width(1)))?;
+    // Four classes, each in the colour of its first mode (the one mode table,
+    // `recording::modes`); standing MRVs in the parked grey.
+    let of = |m: Mode| {
+        let [r, g, b] = crate::recording::modes::mode_rgb(m as u8);
+        RGBColor(r, g, b)
+    };
     let classes: [(&str, RGBColor, &[Mode]); 4] = [
-        ("searching", RGBColor(197, 27, 125), &[Mode::Searching]),
-        ("follows a beacon", RGBColor(43, 131, 186), &[Mode::FollowsBeacon]),
-        ("sees the target", RGBColor(26, 150, 65), &[Mode::SeesTarget, Mode::Stopped]),
-        ("blind, still", RGBColor(160, 160, 160), &[Mode::Blind, Mode::Frozen, Mode::Parked, Mode::Prescribed]),
+        ("searching", of(Mode::Searching), &[Mode::Searching]),
+        ("follows a beacon", of(Mode::FollowsBeacon), &[Mode::FollowsBeacon]),
+        ("sees the target", of(Mode::SeesTarget), &[Mode::SeesTarget, Mode::Stopped]),
+        ("blind, still", of(Mode::Parked), &[Mode::Blind, Mode::Frozen, Mode::Parked, Mode::Prescribed]),
     ];
     let n = run.header.mrvs as usize;
     for (label, colour, modes) in classes {

@@ -13,6 +13,9 @@ use serde::{Deserialize, Serialize};
 
 pub use ipc::codec;
 
+pub mod modes;
+pub use modes::{mode_name, mode_rgba};
+
 pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
 /// Bumped whenever a record type or the random streams change. Format 2 added
 /// [`Frame::hypotheses`]; format 1 files are still read (with none).
@@ -61,37 +64,6 @@ pub struct MrvFrame {
     /// NIS of this tick's update (0 when none) and its dimension.
     pub nis: f32,
     pub update_dim: u8,
-}
-
-/// The name of [`MrvFrame::mode`] (`ipc::Mode`) in outputs: `sees_target`, `follows_beacon`, …
-pub fn mode_name(mode: u8) -> &'static str {
-    use ipc::Mode;
-    match Mode::from_u8(mode) {
-        Some(Mode::SeesTarget) => "sees_target",
-        Some(Mode::FollowsBeacon) => "follows_beacon",
-        Some(Mode::Blind) => "blind",
-        Some(Mode::Prescribed) => "prescribed",
-        Some(Mode::Stopped) => "stopped",
-        Some(Mode::Frozen) => "frozen",
-        Some(Mode::Parked) => "parked",
-        Some(Mode::Searching) => "searching",
-        None => "unknown",
-    }
-}
-
-/// The colour of a mode in every view (Foxglove, ROS 2 markers): RGBA in 0..1.
-pub fn mode_rgba(mode: u8) -> [f64; 4] {
-    use ipc::Mode;
-    match Mode::from_u8(mode) {
-        Some(Mode::SeesTarget) => [0.13, 0.63, 0.25, 1.0],
-        Some(Mode::FollowsBeacon) => [0.16, 0.39, 0.86, 1.0],
-        Some(Mode::Blind) => [0.93, 0.55, 0.1, 1.0],
-        Some(Mode::Prescribed) => [0.55, 0.3, 0.75, 1.0],
-        Some(Mode::Stopped) => [0.0, 0.6, 0.6, 1.0],
-        Some(Mode::Frozen) => [0.8, 0.1, 0.1, 1.0],
-        Some(Mode::Searching) => [0.77, 0.11, 0.49, 1.0],
-        Some(Mode::Parked) | None => [0.5, 0.5, 0.5, 1.0],
-    }
 }
 
 /// A fault event (only the deterministic part: detection latencies go to `events.csv`).

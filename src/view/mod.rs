@@ -187,7 +187,16 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
     // Folder names reach the page: as text in `<title>`, and inside the JSON of a `<script>`,
     // where no `<` may open a tag or a comment (`\u003c` is the same character to JSON).
     let payload = serde_json::to_string(&data)?.replace('<', "\\u003c");
-    let html = fill(TEMPLATE, &[("__TITLE__", &html_text(&title)), ("__DATA__", &payload)]);
+    // The modes' legend names and colours: the one mode table of every output.
+    let styles = &crate::recording::modes::MODE_STYLES;
+    let modes = serde_json::to_string(&styles.iter().map(|s| s.label).collect::<Vec<_>>())?;
+    let colours = serde_json::to_string(
+        &styles.iter().map(|s| crate::recording::modes::mode_hex(s.mode as u8)).collect::<Vec<_>>(),
+    )?;
+    let html = fill(
+        TEMPLATE,
+        &[("__TITLE__", &html_text(&title)), ("__MODES__", &modes), ("__COLORS__", &colours), ("__DATA__", &payload)],
+    );
     let out = dir.join("view.html");
     crate::files::write_whole(&out, html.as_bytes())?;
     Ok(out)
