@@ -196,9 +196,7 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     let _ = writeln!(b.out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
     // A wanted section runs unless a signal came: the bench ends between sections.
     let sections = ALL.iter().filter(|s| wanted(**s)).try_for_each(|s| {
-        if signals::stopping() {
-            return Err(crate::errors::Interrupted::at("benchmarking"));
-        }
+        go_on()?;
         s.run(&mut b)
     });
     let mut out = b.out;
