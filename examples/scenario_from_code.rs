@@ -6,9 +6,9 @@
 //! ```
 
 use anyhow::Result;
-use mrv_swarm::engine::simulate_ticks;
-use mrv_swarm::output::result::ResultBuilder;
-use mrv_swarm::scenario_source::{ScenarioRequest, load};
+use runner::engine::simulate_ticks;
+use outputs::result::ResultBuilder;
+use runner::scenario_source::{ScenarioRequest, load};
 
 fn main() -> Result<()> {
     // Start from a built-in (the same text `swarm sim fig10` reads) and its cooperation variant.

@@ -27,7 +27,7 @@ fn main() {
     let mut files = Vec::new();
     // This crate sits one below the workspace root; the hash is over the whole workspace.
     let root = Path::new("..");
-    for dir in ["src", "model/src", "agents/src", "world/src", "ipc/src", "runtime/src", "scenarios"] {
+    for dir in ["src", "model/src", "agents/src", "world/src", "ipc/src", "runtime/src", "remote/src", "scenarios"] {
         println!("cargo:rerun-if-changed=../{dir}");
         walk(&root.join(dir), &mut files);
     }
@@ -39,6 +39,7 @@ fn main() {
         "world/Cargo.toml",
         "ipc/Cargo.toml",
         "runtime/Cargo.toml",
+        "remote/Cargo.toml",
     ] {
         println!("cargo:rerun-if-changed=../{f}");
         files.push(root.join(f));

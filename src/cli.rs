@@ -143,8 +143,8 @@ pub struct ScenarioArgs {
 
 impl ScenarioArgs {
     /// What the flags ask the scenario loader for.
-    pub fn request(&self) -> crate::scenario_source::ScenarioRequest {
-        crate::scenario_source::ScenarioRequest {
+    pub fn request(&self) -> runner::scenario_source::ScenarioRequest {
+        runner::scenario_source::ScenarioRequest {
             scenario: self.scenario.clone(),
             seed: self.seed,
             set: self.set.clone(),
@@ -191,6 +191,20 @@ pub struct OutputArgs {
     /// With `--ros2`: the ROS domain id (default: `$ROS_DOMAIN_ID`, else 0).
     #[arg(long, value_name = "ID")]
     pub ros2_domain: Option<u32>,
+}
+
+impl OutputArgs {
+    /// What these flags ask of the live sinks.
+    pub fn live(&self) -> live::LiveOptions {
+        live::LiveOptions {
+            foxglove: self.foxglove.clone(),
+            pace: self.pace,
+            foxglove_wait: self.foxglove_wait,
+            ros2: self.ros2.clone(),
+            ros2_domain: self.ros2_domain,
+            quiet: self.quiet,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Args)]

@@ -5,18 +5,7 @@ use model::ScenarioError;
 use model::initial::InitialError;
 use world::FaultPlanError;
 
-pub use runtime::errors::{BadInput, bad_input};
-
-/// SIGINT or SIGTERM stopped the work at `{0}`; what was whole is written (exit 130).
-#[derive(Debug, thiserror::Error)]
-#[error("interrupted while {0}")]
-pub struct Interrupted(pub String);
-
-impl Interrupted {
-    pub fn at(what: impl Into<String>) -> anyhow::Error {
-        anyhow::Error::new(Self(what.into()))
-    }
-}
+pub use runtime::errors::{BadInput, Interrupted, bad_input};
 
 pub use ipc::Exit;
 
@@ -32,8 +21,8 @@ pub fn exit_codes() -> Vec<(u8, String)> {
 pub fn is_interrupted(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.is::<Interrupted>()
-            || c.downcast_ref::<crate::recording::RecordingError>()
-                .is_some_and(|r| matches!(r, crate::recording::RecordingError::Interrupted { .. }))
+            || c.downcast_ref::<recording::RecordingError>()
+                .is_some_and(|r| matches!(r, recording::RecordingError::Interrupted { .. }))
             || c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Interrupted(_)))
     })
 }
@@ -47,9 +36,9 @@ pub fn exit_code(e: &anyhow::Error) -> Exit {
             || c.is::<ScenarioError>()
             || c.is::<InitialError>()
             || c.is::<FaultPlanError>()
-            || c.downcast_ref::<crate::recording::RecordingError>()
-                .is_some_and(|r| !matches!(r, crate::recording::RecordingError::Io { .. }))
-            || c.downcast_ref::<crate::files::WriteError>().is_some_and(crate::files::WriteError::in_the_way)
+            || c.downcast_ref::<recording::RecordingError>()
+                .is_some_and(|r| !matches!(r, recording::RecordingError::Io { .. }))
+            || c.downcast_ref::<outputs::files::WriteError>().is_some_and(outputs::files::WriteError::in_the_way)
     });
     if input { Exit::BadInput } else { Exit::Failure }
 }

@@ -1,33 +1,19 @@
-//! `mrv_swarm`: the glue behind the `swarm` command: scenario loading, the in-process engine,
-//! the output folder (CSV, `summary.json`, `events.csv`), the `run.bin` recording and the
-//! figures, and the tools (`bench`, `mc`, `study`). The math lives in `model`, `agents` and `world`;
-//! the process contract in `ipc`, the process transport in `runtime`.
+//! `mrv_swarm`: the command line of the `swarm` and `mrv-agent` binaries ([`cli`]), one module
+//! per command ([`cmd`]) over the product's crates, and what a failure exits with ([`errors`]).
+//!
+//! The crates, bottom up: `model` (scenarios, kinematics, potentials), `agents` (the EKF and
+//! the controller), `world` (the truth, sensors, faults), `ipc` (the wire), `runtime` (the
+//! process transport), `remote` (Zenoh bridge, ROS 2 node), `recording` (`run.bin`), `outputs`
+//! (the run folder, figures, viewer), `live` (Foxglove, ROS 2 topics), `runner` (scenario
+//! loading, the in-process engine, the world process), `mc` (Monte Carlo, the study), `bench`
+//! (`swarm bench`). The README's architecture section maps each to its files.
 
-pub mod analysis;
-pub mod bench;
 pub mod cli;
 pub mod cmd;
-pub mod engine;
 pub mod errors;
-pub mod figures;
-pub mod files;
-#[cfg(feature = "mcap")]
-pub mod foxglove;
-pub mod logging;
-pub mod mc;
-pub mod output;
-pub mod recording;
-#[cfg(feature = "mcap")]
-pub mod ros2_export;
-#[cfg(feature = "ros2")]
-pub mod ros2_out;
-pub mod ros2_topics;
-pub mod scenario_source;
-pub mod view;
-pub mod world_run;
 
-// The build's identity and the Zenoh bridge live in the `runtime` crate; kept here by name for
-// the scripts and tests that import them from `mrv_swarm`.
+// The build's identity and the Zenoh bridge, kept here by name for the scripts and tests that
+// import them from `mrv_swarm`.
 #[cfg(feature = "zenoh")]
-pub use runtime::bridge;
+pub use remote::bridge;
 pub use runtime::build_info;

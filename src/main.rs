@@ -4,7 +4,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use mrv_swarm::{cli, cmd, errors, logging};
+use mrv_swarm::{cli, cmd, errors};
+use runtime::logging;
 use runtime::signals;
 
 fn main() -> ExitCode {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use mrv_swarm::bench::hosts::{Child, Hosts, WORLD_IP, world_ip};
+use bench::hosts::{Child, Hosts, WORLD_IP, world_ip};
 
 use crate::util::{RunGuard, assert_same_run, eventually, stderr, summary, swarm_exe, swarm_ok, tmp};
 

@@ -179,7 +179,7 @@ fn bench_help_names_every_section() {
     let d = tmp();
     let help = String::from_utf8_lossy(&swarm_ok(d.path(), &["bench", "--help"]).stdout).into_owned();
     let listed = help.split("--only <SECTION>").nth(1).and_then(|s| s.split("--").next()).unwrap_or_default();
-    for name in mrv_swarm::bench::section_names() {
+    for name in bench::section_names() {
         assert!(listed.contains(name), "`swarm bench --help` does not name section `{name}` under --only:\n{listed}");
     }
 }
@@ -216,7 +216,7 @@ fn the_lean_agent_names_its_bad_flags() {
 #[test]
 fn large_swarms_step_their_agents_on_every_thread_count_to_the_same_bytes() {
     // 300 MRVs: above `engine::PARALLEL_MIN_AGENTS`, so the agents are stepped on rayon's threads.
-    assert!(300 >= mrv_swarm::engine::PARALLEL_MIN_AGENTS);
+    assert!(300 >= runner::engine::PARALLEL_MIN_AGENTS);
     let d = tmp();
     let args = ["sim", "fig10", "--variant", "cooperation", "--set", "swarm.count=300", "--set", "duration=20", "-q"];
     for threads in ["1", "2", "3"] {

@@ -211,3 +211,64 @@ fn every_command_block_of_getting_started_runs() {
     assert!(ran >= 5, "only {ran} commands in getting-started's blocks");
     let _ = Path::new("");
 }
+
+/// The crates in the order the README's architecture draws them: each may depend only on
+/// crates before it (the `ros2` wire crate stands apart, below `remote` and `live`).
+const LAYERS: [&str; 14] = [
+    "model", "ros2", "ipc", "agents", "world", "runtime", "remote", "recording", "outputs", "live", "runner", "mc",
+    "bench", "mrv-swarm",
+];
+
+/// The workspace crates a manifest's `[dependencies]` name (dev-dependencies may reach anywhere).
+fn workspace_deps(manifest: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(manifest).unwrap_or_else(|e| panic!("{}: {e}", manifest.display()));
+    let table: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", manifest.display()));
+    let deps = table.get("dependencies").and_then(|d| d.as_table()).cloned().unwrap_or_default();
+    deps.keys().filter(|k| LAYERS.contains(&k.as_str())).cloned().collect()
+}
+
+#[test]
+fn no_crate_depends_on_one_above_it() {
+    let root: toml::Table = toml::from_str(&std::fs::read_to_string(repo().join("Cargo.toml")).unwrap()).unwrap();
+    let members: Vec<String> = root["workspace"]["members"]
+        .as_array()
+        .expect("members")
+        .iter()
+        .map(|m| m.as_str().expect("a member path").to_string())
+        .collect();
+    let mut crates: Vec<(String, PathBuf)> =
+        members.iter().map(|m| (m.clone(), repo().join(m).join("Cargo.toml"))).collect();
+    crates.push(("mrv-swarm".into(), repo().join("Cargo.toml")));
+    let rank = |name: &str| LAYERS.iter().position(|l| *l == name);
+    let mut wrong = Vec::new();
+    for (name, manifest) in &crates {
+        let me = rank(name).unwrap_or_else(|| panic!("crate `{name}` is not in LAYERS (tests/docs.rs) nor the README"));
+        for dep in workspace_deps(manifest) {
+            if rank(&dep).expect("a layer") >= me {
+                wrong.push(format!("{name} → {dep}"));
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "dependencies that run back up the layers: {wrong:?}");
+}
+
+/// Every source path the README and docs/ name in backticks (`crate/src/….rs`, `src/…`) exists.
+#[test]
+fn every_source_file_the_docs_name_exists() {
+    let mut missing = Vec::new();
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        for (i, chunk) in text.split('`').enumerate() {
+            // Odd chunks are inside backticks.
+            if i % 2 == 0 || chunk.contains(' ') || !(chunk.ends_with(".rs") || chunk.ends_with('/')) {
+                continue;
+            }
+            let first = chunk.split('/').next().unwrap_or_default();
+            let rooted = first == "src" || LAYERS.contains(&first) || first == "tests" || first == "examples";
+            if rooted && chunk.contains('/') && !repo().join(chunk).exists() {
+                missing.push(format!("{}: `{chunk}`", page.strip_prefix(repo()).unwrap_or(&page).display()));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "the docs name files that do not exist: {missing:#?}");
+}

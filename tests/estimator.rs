@@ -1,8 +1,8 @@
 //! The report's estimators: Fig. 2 convergence, Fig. 3 learning, NEES consistency.
 
 use model::Scenario;
-use mrv_swarm::analysis::estimation::errors;
-use mrv_swarm::mc::study::{nees_consistency, posterior as study_posterior};
+use outputs::analysis::estimation::errors;
+use mc::study::{nees_consistency, posterior as study_posterior};
 
 use crate::util::scenario;
 
@@ -103,7 +103,7 @@ fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
     // The Euler form of Eq. 12 loses positive definiteness at dt = 0.4 s (see the agents unit
     // test); with the discrete form the full-state swarm filters are consistent.
     let s = scenario("fig10", Some("cooperation"), &["measurement=full", "duration=100"]);
-    let r = mrv_swarm::mc::run_in_process(&s).expect("run").result;
+    let r = mc::run_in_process(&s).expect("run").result;
     let nees = r.estimation.mean_nees.expect("NEES");
     assert!((2.5..3.5).contains(&nees), "mean NEES {nees}");
 }
@@ -111,7 +111,7 @@ fn swarm_filters_stay_consistent_with_full_state_fixes_at_the_fig10_step() {
 #[test]
 fn study_smoke_writes_the_page() {
     let d = crate::util::tmp();
-    let o = mrv_swarm::mc::study::StudyOptions {
+    let o = mc::study::StudyOptions {
         runs: 2,
         out: d.path().to_path_buf(),
         jobs: 2,
@@ -122,7 +122,7 @@ fn study_smoke_writes_the_page() {
         realtime_budget_s: 1.0,
     };
     let stop = std::sync::atomic::AtomicBool::new(false);
-    let page = mrv_swarm::mc::study::run_study(&o, &stop).expect("study");
+    let page = mc::study::run_study(&o, &stop).expect("study");
     let text = std::fs::read_to_string(page).expect("study.md");
     for needle in [
         "## Arrivals",

@@ -3,8 +3,8 @@
 //! bounds), the mirror image of range + compass resolved, its hypotheses recorded, and bad
 //! parameters refused by name.
 
-use mrv_swarm::mc::study::{mirror_fraction, nees_consistency_of};
-use mrv_swarm::recording::RecordingReader;
+use mc::study::{mirror_fraction, nees_consistency_of};
+use recording::RecordingReader;
 
 use crate::util::{run_equals_sim, scenario, stderr, swarm, tmp};
 
@@ -17,7 +17,7 @@ fn a_gaussian_sum_run_in_lockstep_writes_the_bytes_of_swarm_sim() {
     let (d, _) = run_equals_sim(&sc, &[], &[]);
     // The recording carries every MRV's hypotheses, weights adding to one.
     let mut r = RecordingReader::open(&d.path().join("run/run.bin")).expect("recording");
-    let frames = r.read_all().expect("frames");
+    let frames = r.read_all(|| false).expect("frames");
     let last = frames.last().expect("a frame");
     for i in 0..40 {
         let w: f32 = last.hypotheses.iter().filter(|h| h.mrv == i).map(|h| h.weight).sum();

@@ -251,9 +251,9 @@ fn merge_refuses_what_is_not_one_whole_study() {
 /// arrival, which is an MRV that started inside the radius.
 #[test]
 fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_were_in() {
-    use mrv_swarm::mc::report::arrival_time_quantile;
+    use mc::report::arrival_time_quantile;
     let s = crate::util::scenario("fig10", Some("cooperation"), &[]);
-    let r = mrv_swarm::mc::run_in_process(&s).expect("run").result;
+    let r = mc::run_in_process(&s).expect("run").result;
     let firsts: Vec<f64> =
         r.arrived_ids.iter().map(|&id| r.first_arrival_time[id as usize].expect("arrived")).collect();
     let a = firsts.len();

@@ -1,7 +1,7 @@
 //! The controller and cooperation in the swarm: Figs. 8 and 10, and scale.
 
 use model::{InitialConditions, Scenario};
-use mrv_swarm::engine::{FnSink, simulate};
+use runner::engine::{FnSink, simulate};
 use world::FaultPlan;
 
 use crate::util::scenario;

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use model::Scenario;
-use mrv_swarm::scenario_source::ScenarioRequest;
-use mrv_swarm::scenario_source::load;
+use runner::scenario_source::ScenarioRequest;
+use runner::scenario_source::load;
 
 /// The `swarm` executable under test.
 pub fn swarm_exe() -> PathBuf {

@@ -9,7 +9,7 @@
 //! - [`graph`]: rmw_zenoh's names: data key expressions, liveliness tokens, the QoS string, the
 //!   33-byte attachment and the entity GID.
 //!
-//! The zenoh session that carries these lives in `runtime::ros2`; the world and the agents
+//! The zenoh session that carries these lives in `remote::ros2`; the world and the agents
 //! never see this crate.
 
 pub mod cdr;

@@ -6,25 +6,23 @@
 //! `mrv-agent` run) over its loop ([`agent_loop`], the same `Agent::tick` as the in-process
 //! engine); the run [`spec`] every agent reads; the [`launcher`] that spawns, watches and signals
 //! agent processes (the [`process_link::Supervisor`]) and its resource [`limits`]; [`signals`];
-//! the build's identity ([`build_info`]); and the Zenoh [`bridge`] (feature `zenoh`).
+//! and the build's identity ([`build_info`]). Agents on other hosts (the Zenoh bridge, ROS 2)
+//! are the `remote` crate's, on top of this one.
 //!
 //! Limits: no math and no outputs. `world` is the truth and `agents` the mind; neither knows
-//! about processes. What a run writes (summary, CSV, run.bin) is the `swarm` crate's.
+//! about processes. What a run writes (summary, CSV, run.bin) is the `outputs` and `recording` crates'.
 
 pub mod agent_loop;
 pub mod agent_process;
-#[cfg(feature = "zenoh")]
-pub mod bridge;
 pub mod build_info;
 pub mod errors;
 pub mod launcher;
 pub mod limits;
+pub mod logging;
 pub mod ownership;
 pub mod process_link;
 pub mod profile;
 pub mod realtime;
-#[cfg(feature = "ros2")]
-pub mod ros2;
 pub mod run_namespace;
 pub mod signals;
 pub mod spec;

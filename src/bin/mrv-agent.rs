@@ -6,7 +6,8 @@
 use std::process::ExitCode;
 
 use mrv_swarm::errors::Exit;
-use mrv_swarm::{build_info, errors, logging};
+use mrv_swarm::errors;
+use runtime::{build_info, logging};
 use runtime::agent_process::{AgentOptions, run};
 
 const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version";

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 
-use crate::bench::BenchOptions;
+use bench::BenchOptions;
 use crate::cli::{BenchArgs, BenchPeerArgs};
 use crate::errors::bad_input;
 
@@ -16,17 +16,17 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
         only: a.only.iter().flat_map(|s| s.split(',')).map(|s| s.trim().to_string()).collect(),
         python: a.python.clone(),
     };
-    print!("{}", crate::bench::run(&o)?);
+    print!("{}", bench::run(&o)?);
     Ok(ExitCode::SUCCESS)
 }
 
 pub fn peer(a: &BenchPeerArgs) -> Result<ExitCode> {
     let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
     match a.transport.as_str() {
-        "iox" => crate::bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
-        "uds" => crate::bench::baseline::uds_peer(&a.socket, a.id)?,
-        "futex" => crate::bench::baseline::futex_peer(&a.run)?,
-        "hog" => crate::bench::baseline::hog(),
+        "iox" => bench::baseline::iox_peer(&a.run, a.id as usize, a.wait)?,
+        "uds" => bench::baseline::uds_peer(&a.socket, a.id)?,
+        "futex" => bench::baseline::futex_peer(&a.run)?,
+        "hog" => bench::baseline::hog(),
         other => return Err(bad_input(format!("--transport {other}: expected iox, uds, futex or hog"))),
     }
     Ok(ExitCode::SUCCESS)

@@ -28,8 +28,8 @@ pub fn world_side(a: &BridgeArgs) -> Result<ExitCode> {
     // The bridge lives and dies with the world that started it.
     let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
     let ids = super::run::id_range("--ids", &a.ids)?;
-    runtime::bridge::check_endpoint("--listen", &a.listen, false)?;
-    runtime::bridge::world_side(&a.run, &ids, &a.listen, a.zenoh_config.as_deref(), runtime::signals::flag())?;
+    remote::bridge::check_endpoint("--listen", &a.listen, false)?;
+    remote::bridge::world_side(&a.run, &ids, &a.listen, a.zenoh_config.as_deref(), runtime::signals::flag())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -37,7 +37,7 @@ pub fn world_side(a: &BridgeArgs) -> Result<ExitCode> {
 pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
     ipc::RunNames::new(&a.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ids = super::run::id_range("--ids", &a.ids)?;
-    runtime::bridge::check_endpoint("--connect", &a.connect, false)?;
+    remote::bridge::check_endpoint("--connect", &a.connect, false)?;
     // Agents hosts may share /dev/shm (network namespaces on one machine): one namespace each.
     let local = a.local_run.clone().unwrap_or_else(|| format!("{}-r{}", a.run, ids[0]));
     ipc::RunNames::new(&local).map_err(|e| bad_input(format!("--local-run: {e}")))?;
@@ -54,7 +54,7 @@ pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
         })?),
         None => None,
     };
-    let side = runtime::bridge::AgentSide {
+    let side = remote::bridge::AgentSide {
         run: &a.run,
         ids: &ids,
         connect: &a.connect,
@@ -64,6 +64,6 @@ pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
         expect_scenario,
         zenoh_config: a.zenoh_config.as_deref(),
     };
-    runtime::bridge::agent_side(&side, runtime::signals::flag())?;
+    remote::bridge::agent_side(&side, runtime::signals::flag())?;
     Ok(ExitCode::SUCCESS)
 }

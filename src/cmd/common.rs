@@ -10,9 +10,9 @@ use anyhow::{Context, Result};
 use model::Scenario;
 
 use crate::cli::OutputArgs;
-use crate::output::summary::{ComparisonSummary, Difference, RunSummary, SUMMARY_FORMAT};
-use crate::output::{OutputDir, write_json};
-use crate::scenario_source::Loaded;
+use outputs::summary::{ComparisonSummary, Difference, RunSummary, SUMMARY_FORMAT};
+use outputs::{OutputDir, write_json};
+use runner::scenario_source::Loaded;
 
 /// The default output folder `out/<scenario>-<seed>`.
 pub fn default_out(base: &Scenario) -> PathBuf {
@@ -91,7 +91,7 @@ fn write_runs(
             complete,
             scenario: loaded.base.name.clone(),
             seed: loaded.base.seed,
-            build: crate::build_info::build_string(),
+            build: runtime::build_info::build_string(),
             engine: engine.to_string(),
             variants: results,
             difference,
@@ -99,7 +99,7 @@ fn write_runs(
         };
         write_json(&dir.path().join("summary.json"), &top)?;
         if folders.len() > 1 {
-            match crate::figures::draw_comparison(dir.path(), &folders) {
+            match outputs::figures::draw_comparison(dir.path(), &folders) {
                 Ok(paths) => print_figures(&paths, out.quiet),
                 Err(e) => tracing::warn!("figures not drawn: {e:#}"),
             }
@@ -109,7 +109,7 @@ fn write_runs(
 }
 
 fn figures(dir: &Path, swarm_figures: bool, quiet: bool) {
-    match crate::figures::draw_run(dir, swarm_figures) {
+    match outputs::figures::draw_run(dir, swarm_figures) {
         Ok(paths) => print_figures(&paths, quiet),
         Err(e) => tracing::warn!("figures not drawn: {e:#}"),
     }

@@ -16,7 +16,7 @@ fn run_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
     if dir.join("run.bin").is_file() {
         return Ok(vec![dir.to_path_buf()]);
     }
-    let variants: Vec<PathBuf> = crate::output::variant_dirs(dir).into_iter().map(|(_, p)| p).collect();
+    let variants: Vec<PathBuf> = outputs::variant_dirs(dir).into_iter().map(|(_, p)| p).collect();
     if variants.is_empty() {
         return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));
     }
@@ -38,11 +38,11 @@ fn export_all(dirs: &[PathBuf], profile: ExportProfile, quiet: bool) -> Result<E
     for d in dirs {
         let (path, frames, truncated) = match profile {
             ExportProfile::Foxglove => {
-                let e = crate::foxglove::export::export_mcap(d)?;
+                let e = live::foxglove::export::export_mcap(d)?;
                 (e.path, e.frames, e.truncated)
             }
             ExportProfile::Ros2 => {
-                let e = crate::ros2_export::export_ros2_mcap(d)?;
+                let e = live::ros2::export::export_ros2_mcap(d)?;
                 (e.path, e.frames, e.truncated)
             }
         };

@@ -10,14 +10,14 @@ use serde_json::json;
 
 use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
-use crate::mc::processes::run_processes;
-use crate::mc::report::{
+use mc::processes::run_processes;
+use mc::report::{
     Comparison, ConditionSummary, compare, plot_curves, plot_histograms, summarise, write_command_ages,
     write_comparisons, write_conditions, write_runs,
 };
-use crate::mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use crate::mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
-use crate::output::{OutputDir, write_json};
+use mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
+use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
+use outputs::{OutputDir, write_json};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
 
@@ -70,13 +70,13 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
             args.runs, args.runs
         )));
     }
-    let loaded = crate::scenario_source::load(&args.scenario.request())?;
+    let loaded = runner::scenario_source::load(&args.scenario.request())?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {
             super::common::check_realtime(&format!("--realtime {r}"), r, s.dt)?;
         }
     }
-    if let Some(sw) = sweeps.iter().find(|s| s.key == crate::mc::REALTIME_KEY) {
+    if let Some(sw) = sweeps.iter().find(|s| s.key == mc::REALTIME_KEY) {
         let flag = format!("--sweep realtime={}", sw.values.join(","));
         if !processes {
             return Err(bad_input(format!("{flag}: only with --processes (the in-process engine is lockstep)")));
@@ -92,7 +92,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     for c in &conds {
         if let Some(r) = c.realtime {
             let text =
-                c.keys.iter().find(|(k, _)| k == crate::mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
+                c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
             super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;
         }
         let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
@@ -173,7 +173,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
                 Ok(StoredCondition {
                     label: c.label.clone(),
                     keys: c.keys.clone(),
-                    scenario_toml: crate::scenario_source::to_toml(&c.scenario)?,
+                    scenario_toml: model::scenario::to_toml(&c.scenario)?,
                     agent_commands: c.agent_commands.clone(),
                 })
             })
@@ -190,7 +190,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if !shard.is_whole() {
         let file = ShardFile {
             format: SHARD_FORMAT,
-            build: crate::build_info::build_string(),
+            build: runtime::build_info::build_string(),
             identity: study,
             shard,
             complete: ran.complete,
@@ -307,7 +307,7 @@ fn print_table(
 
 /// `swarm mc merge DIR…`: every shard of one study into the folder of the unsharded run.
 fn merge(args: &McMergeArgs) -> Result<ExitCode> {
-    let merged = crate::mc::shard::merge(&args.dirs)?;
+    let merged = mc::shard::merge(&args.dirs)?;
     if merged.builds.len() > 1 {
         tracing::warn!(
             "the shards were run by {} builds ({}); their results are merged as they are",

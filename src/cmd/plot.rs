@@ -7,15 +7,15 @@ use anyhow::Result;
 
 use crate::cli::PlotArgs;
 use crate::errors::bad_input;
-use crate::recording::RecordingReader;
+use recording::RecordingReader;
 
 /// Opens a recording to check it and to report a truncation.
 fn check(dir: &Path) -> Result<()> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
-    let frames = r.read_all()?;
+    let frames = r.read_all(runtime::signals::abandon_writing)?;
     if frames.is_empty() {
         let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
-        return Err(crate::recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
+        return Err(recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
     }
     if r.truncated {
         tracing::warn!(
@@ -36,18 +36,18 @@ pub fn run(args: &PlotArgs) -> Result<ExitCode> {
     let mut drawn = Vec::new();
     if dir.join("run.bin").is_file() {
         check(dir)?;
-        drawn.extend(crate::figures::draw_run(dir, true)?);
+        drawn.extend(outputs::figures::draw_run(dir, true)?);
     } else {
-        let variants = crate::output::variant_dirs(dir);
+        let variants = outputs::variant_dirs(dir);
         if variants.is_empty() {
             return Err(bad_input(format!("{}: no run.bin here or in a sub-folder", dir.display())));
         }
         for (_, v) in &variants {
             check(v)?;
-            drawn.extend(crate::figures::draw_run(v, variants.len() == 1)?);
+            drawn.extend(outputs::figures::draw_run(v, variants.len() == 1)?);
         }
         if variants.len() > 1 {
-            drawn.extend(crate::figures::draw_comparison(dir, &variants)?);
+            drawn.extend(outputs::figures::draw_comparison(dir, &variants)?);
         }
     }
     for p in &drawn {

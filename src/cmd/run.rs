@@ -11,8 +11,8 @@ use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 use super::common::{check_realtime, run_all};
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
-use crate::output::foxglove::FoxgloveRequest;
-use crate::world_run::{BridgeSpec, WorldOptions, run_world};
+use live::FoxgloveRequest;
+use runner::world_run::{BridgeSpec, WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
 
@@ -120,7 +120,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     if let Some(id) = &args.run {
         ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;
     }
-    let loaded = crate::scenario_source::load(&args.scenario.request())?;
+    let loaded = runner::scenario_source::load(&args.scenario.request())?;
     let specs = fault_specs(args)?;
     if let Some(r) = args.realtime {
         for (_, s) in &loaded.runs {
@@ -187,7 +187,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     }
     #[cfg(feature = "zenoh")]
     for b in &bridges {
-        runtime::bridge::check_endpoint("--listen", &b.listen, true)?;
+        remote::bridge::check_endpoint("--listen", &b.listen, true)?;
     }
     if let Some(path) = &args.zenoh_config {
         if bridges.is_empty() {
@@ -239,8 +239,8 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         None => ipc::namespace::fresh_run_id(),
     };
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
-    let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
-    let ros2 = crate::output::ros2::Ros2Request::start(&args.output)?;
+    let foxglove = FoxgloveRequest::start(&args.output.live(), &runs)?;
+    let ros2 = live::Ros2Request::start(&args.output.live())?;
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
     let mut runs_left = loaded.runs.len() as u32;

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 
-use crate::scenario_source::BUILTIN;
+use runner::scenario_source::BUILTIN;
 
 pub fn run() -> Result<ExitCode> {
     for (name, text) in BUILTIN {

@@ -9,16 +9,16 @@ use world::faults::{FaultSpec, parse_freeze, resolve};
 
 use super::common::run_all;
 use crate::cli::SimArgs;
-use crate::engine::simulate_until;
-use crate::output::foxglove::FoxgloveRequest;
-use crate::output::writer::{RunMeta, RunWriter};
+use runner::engine::simulate_until;
+use live::FoxgloveRequest;
+use outputs::writer::{RunMeta, RunWriter};
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
     // incomplete, and the exit status is 130.
     let stop = runtime::signals::flag();
     runtime::signals::write_after_first_signal();
-    let loaded = crate::scenario_source::load(&args.scenario.request())?;
+    let loaded = runner::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv
         .iter()
@@ -30,8 +30,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
         resolve(&specs, args.restart_after, s, &InitialConditions::generate(s))?;
     }
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
-    let foxglove = FoxgloveRequest::start(&args.output, &runs)?;
-    let ros2 = crate::output::ros2::Ros2Request::start(&args.output)?;
+    let foxglove = FoxgloveRequest::start(&args.output.live(), &runs)?;
+    let ros2 = live::Ros2Request::start(&args.output.live())?;
     let origin = loaded.origin.clone();
     let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
         let ic = InitialConditions::generate(s);

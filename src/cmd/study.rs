@@ -6,7 +6,7 @@ use anyhow::Result;
 
 use crate::cli::StudyArgs;
 use crate::errors::bad_input;
-use crate::mc::study::{StudyOptions, run_study};
+use mc::study::{StudyOptions, run_study};
 
 pub fn run(a: &StudyArgs) -> Result<ExitCode> {
     if a.runs == 0 || a.jobs == Some(0) {

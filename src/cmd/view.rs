@@ -7,7 +7,7 @@ use anyhow::Result;
 use crate::cli::PlotArgs;
 
 pub fn run(a: &PlotArgs) -> Result<ExitCode> {
-    let path = crate::view::write_view(&a.dir)?;
+    let path = outputs::view::write_view(&a.dir)?;
     println!("{}", path.display());
     Ok(ExitCode::SUCCESS)
 }

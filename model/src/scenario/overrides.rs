@@ -100,6 +100,15 @@ impl Scenario {
     }
 }
 
+/// The scenario as TOML text: what `run.bin`'s header and the run spec carry, and what
+/// [`parse`] reads back to the same scenario.
+pub fn to_toml(s: &Scenario) -> Result<String, ScenarioError> {
+    toml::to_string(s).map_err(|e| ScenarioError::Schema {
+        origin: s.name.clone(),
+        message: format!("the scenario could not be written as TOML: {e}"),
+    })
+}
+
 fn to_table(s: &Scenario, origin: &str) -> Result<toml::Table, ScenarioError> {
     // An error, not an empty table: overrides applied to nothing would validate as defaults.
     toml::Table::try_from(s).map_err(|e| ScenarioError::Schema {

@@ -1,0 +1,256 @@
+//! `swarm bench`: measures, on one machine in one run, the in-process engine, lockstep agent
+//! processes at several N, the bare transports they are built on, the round trip of each
+//! wake-up strategy, real time, and start-up; prints one markdown table.
+
+pub mod baseline;
+pub mod hosts;
+mod sections;
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+
+use model::Scenario;
+use world::FaultPlan;
+
+use runner::engine::simulate_ticks;
+use runner::scenario_source::builtin;
+use runner::world_run::{WorldOptions, run_world};
+use ipc::Wake;
+use runtime::launcher::AgentCommand;
+use runtime::signals;
+
+/// The machine the numbers come from.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let kernel =
+        std::fs::read_to_string("/proc/sys/kernel/osrelease").map(|s| s.trim().to_string()).unwrap_or_default();
+    format!("{cpu}, {cores} cores, Linux {kernel}")
+}
+
+fn fig10(n: usize, ticks: u64, extra: &[&str]) -> Result<Scenario> {
+    let sigma = 100.0 * (n as f64 / 40.0).sqrt();
+    let mut set = vec![
+        format!("swarm.count={n}"),
+        format!("swarm.position_sigma={sigma}"),
+        format!("duration={}", ticks as f64 * 0.4),
+        "output.tracks=false".into(),
+        "output.recording=false".into(),
+        "output.figures=[]".into(),
+        "output.every=1000000".into(),
+    ];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    Ok(builtin("fig10", Some("cooperation"), &set)?.remove(0).1)
+}
+
+/// Fig. 2's one MRV for `ticks` ticks, without outputs: the N = 1 round trips.
+fn fig2(ticks: u64, extra: &[&str]) -> Result<Scenario> {
+    let mut set: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    set.extend([
+        "output.tracks=false".into(),
+        "output.recording=false".into(),
+        "output.figures=[]".into(),
+        "output.every=1000000".into(),
+        format!("duration={}", ticks as f64 * 0.01),
+    ]);
+    Ok(builtin("fig2", None, &set)?.remove(0).1)
+}
+
+/// A lockstep (or real-time) multi-process run; returns (ticks/s, tick p50 µs, tick p99 µs,
+/// round-trip p50 µs, round-trip p99 µs, summary).
+fn processes(
+    s: &Scenario,
+    wake: Wake,
+    realtime: Option<f64>,
+    dir: &Path,
+) -> Result<(f64, [f64; 4], outputs::summary::RunSummary)> {
+    processes_with(s, wake, realtime, dir, Vec::new())
+}
+
+/// [`processes`] with `--agent-command`s.
+fn processes_with(
+    s: &Scenario,
+    wake: Wake,
+    realtime: Option<f64>,
+    dir: &Path,
+    agent_commands: Vec<AgentCommand>,
+) -> Result<(f64, [f64; 4], outputs::summary::RunSummary)> {
+    go_on()?;
+    std::fs::create_dir_all(dir)?;
+    let mut opts = WorldOptions::spawned(realtime, wake, true);
+    opts.agent_commands = agent_commands;
+    let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
+    let lat = outputs::latency::LatencyFile::read(&dir.join("latency.json"))?;
+    let us = |stage: &str, q: &str| lat.us(stage, q);
+    let q = [us("tick", "p50"), us("tick", "p99"), us("round_trip", "p50"), us("round_trip", "p99")];
+    Ok((summary.timing.ticks_per_s, q, summary))
+}
+
+fn in_process(s: &Scenario) -> Result<f64> {
+    let t = Instant::now();
+    let world = simulate_ticks(s, |_| {})?;
+    let elapsed = t.elapsed().as_secs_f64();
+    let agents = world.status().iter().filter(|st| **st != world::Status::Parked).count();
+    Ok((s.ticks() + 1) as f64 * agents as f64 / elapsed)
+}
+
+/// One in-process run as `swarm sim` does it, engine and every output file, with `attach`
+/// given the writer first (a sink under test); its wall seconds.
+#[cfg(any(feature = "foxglove", feature = "ros2"))]
+fn sim_timed(
+    s: &Scenario,
+    dir: &std::path::Path,
+    attach: impl FnOnce(&mut outputs::writer::RunWriter) -> Result<()>,
+) -> Result<f64> {
+    use outputs::writer::{RunMeta, RunWriter};
+    std::fs::create_dir_all(dir)?;
+    let t = Instant::now();
+    let ic = model::InitialConditions::generate(s);
+    let mut world = world::World::new(s, &ic);
+    let mut link = runner::engine::InProcessLink::new(s, &ic);
+    let meta = RunMeta { scenario: s.name.clone(), variant: None, origin: "bench".into(), engine: "in-process".into() };
+    let mut writer = RunWriter::create(dir, s, meta)?;
+    attach(&mut writer)?;
+    let end = world::run_lockstep(&mut world, s.ticks(), &mut link, &world::FaultPlan::default(), &mut writer)?;
+    writer.finish(&world, end, None)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+fn mark(ok: bool) -> &'static str {
+    if ok { "met" } else { "**missed**" }
+}
+
+/// One section of the table (a file of `sections/`), under the name `--only` takes.
+trait Section {
+    fn name(&self) -> &'static str;
+    /// Measures and appends its rows to `b.out`.
+    fn run(&self, b: &mut Bench<'_>) -> Result<()>;
+}
+
+/// What the sections share: the table so far, the options, a scratch folder, and what one
+/// section measured for a later one (lockstep's tick at N = 40, the bridge rows' reference).
+struct Bench<'a> {
+    out: String,
+    quick: bool,
+    work: &'a Path,
+    python: Option<&'a Path>,
+    tick40: f64,
+}
+
+/// The sections of `swarm bench`, in the order they run.
+const ALL: &[&dyn Section] = &[
+    &sections::engine::Engine,
+    &sections::latency::Latency,
+    &sections::lockstep::Lockstep,
+    &sections::loaded::Loaded,
+    &sections::bridge::Bridge,
+    &sections::roundtrip::RoundTrip,
+    &sections::python::Python,
+    &sections::realtime::Realtime,
+    &sections::startup::Startup,
+    &sections::ceiling::Ceiling,
+    &sections::Foxglove,
+    &sections::Ros2,
+];
+
+/// The names of the sections, in the order they run (`--only` picks some).
+pub fn section_names() -> Vec<&'static str> {
+    ALL.iter().map(|s| s.name()).collect()
+}
+
+/// What `swarm bench` measures and where the table goes.
+#[derive(Debug, Clone, Default)]
+pub struct BenchOptions {
+    /// A short version (CI smoke test): fewer sizes, fewer ticks.
+    pub quick: bool,
+    /// Also write the table to this file.
+    pub out: Option<std::path::PathBuf>,
+    /// Only these of [`section_names`] (all when empty).
+    pub only: Vec<String>,
+    /// The Python interpreter (with iceoryx2) of the Python-agent rows.
+    pub python: Option<std::path::PathBuf>,
+}
+
+/// Runs the sections asked for and returns the table (markdown).
+pub fn run(args: &BenchOptions) -> Result<String> {
+    let names = section_names();
+    if let Some(bad) = args.only.iter().find(|s| !names.contains(&s.as_str())) {
+        return Err(runtime::errors::bad_input(format!("--only {bad}: expected one of {}", names.join(", "))));
+    }
+    let wanted = |s: &dyn Section| args.only.is_empty() || args.only.iter().any(|o| o == s.name());
+    let q = args.quick;
+    let work = tempfile::Builder::new().prefix("mrv-bench-").tempdir()?;
+    let mut b =
+        Bench { out: String::new(), quick: q, work: work.path(), python: args.python.as_deref(), tick40: f64::NAN };
+    let _ = writeln!(b.out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
+    // A wanted section runs unless a signal came: the bench ends between sections.
+    let sections = ALL.iter().filter(|s| wanted(**s)).try_for_each(|s| {
+        go_on()?;
+        s.run(&mut b)
+    });
+    let mut out = b.out;
+    if let Err(e) = sections {
+        // An error while stopping is the stop's (a terminal's Ctrl-C reaches child processes too).
+        if !signals::stopping() {
+            return Err(e);
+        }
+        // Interrupted: the rows that finished are the result, said to be incomplete.
+        let _ = writeln!(
+            out,
+            "**Incomplete**: interrupted (SIGINT / SIGTERM); the sections above are all that finished.\n"
+        );
+        if let Some(path) = &args.out {
+            outputs::files::write_whole(path, out.as_bytes())?;
+        }
+        print!("{out}");
+        drop(e);
+        let kept = args.out.as_ref().map(|p| format!("; the rows that finished are in {}", p.display()));
+        return Err(runtime::errors::Interrupted::at(format!("benchmarking{}", kept.unwrap_or_default())));
+    }
+    if let Some(path) = &args.out {
+        outputs::files::write_whole(path, out.as_bytes())?;
+    }
+    Ok(out)
+}
+
+/// Ends a section between two of its runs once a signal came (a section of the full bench
+/// runs for minutes; the docs promise a stop within a second).
+pub(crate) fn go_on() -> Result<()> {
+    if signals::stopping() {
+        return Err(runtime::errors::Interrupted::at("benchmarking"));
+    }
+    Ok(())
+}
+
+fn say(m: &str) {
+    tracing::info!("bench: {m}");
+}
+
+/// Median, min and max of the runs of one row.
+fn median_spread(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_section_has_its_own_name() {
+        let mut names = super::section_names();
+        let n = names.len();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), n, "{names:?}");
+    }
+}

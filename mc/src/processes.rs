@@ -1,0 +1,45 @@
+//! One Monte Carlo sample as a real multi-process run: the world and one process per agent,
+//! in lockstep or in real time, with the failures the scenario draws.
+
+use anyhow::Result;
+
+use ipc::Wake;
+use model::Scenario;
+use runtime::launcher::AgentCommand;
+use runtime::signals;
+
+use super::{Outcome, ProcessTiming};
+use runner::world_run::{WorldOptions, run_world};
+
+/// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
+/// `realtime` × the simulated clock; the agents are the built-in ones, or the programs of
+/// `agent_commands` (`--agent-command` values, checked by the caller) for the ids they name.
+pub fn run_processes(
+    s: &Scenario,
+    realtime: Option<f64>,
+    agent_commands: &[AgentCommand],
+    work: &std::path::Path,
+    c: usize,
+    r: u32,
+) -> Result<Outcome> {
+    let mut s = s.clone();
+    s.output.every = 1;
+    s.output.tracks = false;
+    s.output.recording = false;
+    s.output.figures.clear();
+    let dir = work.join(format!("sample-{c}-{r}"));
+    std::fs::create_dir_all(&dir)?;
+    let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
+    opts.agent_commands = agent_commands.to_vec();
+    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
+    let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
+    let arrived = std::fs::read_to_string(dir.join("arrived"))?;
+    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
+    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| ProcessTiming {
+        command_ages: p.command_age.histogram.clone(),
+        missed: p.agents.iter().map(|a| a.missed).sum(),
+    });
+    Ok(Outcome { result: summary.result, curve, timing })
+}

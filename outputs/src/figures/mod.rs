@@ -1,0 +1,218 @@
+//! PNG figures in the style of the report, always drawn from recordings (`run.bin`), so that
+//! `swarm plot` redraws exactly what `swarm sim` and `swarm run` drew.
+//!
+//! - Fig. 2: full-state estimation errors with the fix noise behind them (`estimation.rs`).
+//! - Fig. 3: range, relative-heading and heading errors with the range noise (`estimation.rs`).
+//! - Fig. 4: the states during the Fig. 3 manoeuvre (`estimation.rs`).
+//! - Fig. 8: one MRV's path past a parked MRV with and without repulsion (`paths.rs`).
+//! - Fig. 10: the swarm's paths, split by who arrived only with cooperation (`paths.rs`).
+//! - Fig. 11: final positions around the target (`paths.rs`).
+//! - Beyond the report: search paths (`paths.rs`), the closest pair of bodies over time
+//!   (`separation.rs`), and a Gaussian-sum estimator's mirror share and hypotheses
+//!   (`hypotheses.rs`).
+//!
+//! And the charts of Monte Carlo and latency profiles (`charts.rs`).
+
+pub mod charts;
+mod estimation;
+pub mod hypotheses;
+mod paths;
+pub mod separation;
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use anyhow::Result;
+
+use model::Scenario;
+use model::scenario::{ControlLaw, Measurement};
+
+use recording::{Frame, Header, RecordingReader};
+
+static FONT: Once = Once::new();
+
+/// Registers the embedded font (DejaVu Sans, Bitstream Vera licence) once.
+fn ensure_font() {
+    FONT.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+        let _ = plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes);
+    });
+}
+
+/// A recording loaded whole.
+pub struct Loaded {
+    pub header: Header,
+    pub scenario: Scenario,
+    pub frames: Vec<Frame>,
+}
+
+pub fn load(dir: &Path) -> Result<Loaded> {
+    let mut r = RecordingReader::open(&dir.join("run.bin"))?;
+    let scenario = recorded_scenario(dir, &r)?;
+    let frames = r.read_all(runtime::signals::abandon_writing)?;
+    if frames.is_empty() {
+        let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
+        return Err(recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
+    }
+    Ok(Loaded { header: r.header.clone(), scenario, frames })
+}
+
+fn recorded_scenario(dir: &Path, r: &RecordingReader) -> Result<Scenario> {
+    Ok(recording::recorded_scenario(&dir.join("run.bin"), &r.header)?)
+}
+
+/// The figures a recorded run asks for, from its header alone (no frames are read).
+fn wanted_in(dir: &Path) -> Result<Vec<String>> {
+    let r = RecordingReader::open(&dir.join("run.bin"))?;
+    Ok(wanted(&recorded_scenario(dir, &r)?))
+}
+
+/// The figures a scenario asks for (resolving `auto`).
+pub fn wanted(s: &Scenario) -> Vec<String> {
+    let mut out = Vec::new();
+    for f in &s.output.figures {
+        if f == "auto" {
+            match (s.control.law, s.measurement) {
+                (ControlLaw::Prescribed, Measurement::Full) => out.push("fig2".into()),
+                (ControlLaw::Prescribed, Measurement::Partial) => out.extend(["fig3".into(), "fig4".into()]),
+                (ControlLaw::Prescribed, Measurement::Truth) => out.push("fig4".into()),
+                (ControlLaw::Gradient, _) => out.extend(["fig10".into(), "fig11".into()]),
+            }
+        } else {
+            out.push(f.clone());
+        }
+    }
+    // A search is always shown (the built-in scenarios name their figures, not `auto`).
+    let searching = s.control.law == ControlLaw::Gradient && s.control.search != model::scenario::SearchPattern::None;
+    if searching && !out.is_empty() && !out.iter().any(|f| f == "search") {
+        out.push("search".into());
+    }
+    // So is a change to how bodies keep apart.
+    let guarded = s.control.law == ControlLaw::Gradient
+        && (s.control.safety != model::scenario::Safety::None
+            || s.control.repulsion_model != model::scenario::RepulsionModel::Report);
+    if guarded && !out.is_empty() && !out.iter().any(|f| f == "separation") {
+        out.push("separation".into());
+    }
+    // And a Gaussian sum's hypotheses.
+    let summing = s.estimator.kind == model::scenario::EstimatorKind::Gsf && s.measurement != Measurement::Truth;
+    if summing && !out.is_empty() && !out.iter().any(|f| f == "hypotheses") {
+        out.push("hypotheses".into());
+    }
+    out.dedup();
+    out
+}
+
+/// Figures that compare variants, drawn in the top folder.
+const COMPARISON: [&str; 3] = ["fig8", "fig10", "fig11"];
+
+/// Draws the single-run figures of one run folder.
+pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
+    ensure_font();
+    if !dir.join("run.bin").exists() {
+        return Ok(Vec::new()); // output.recording = false
+    }
+    let names = wanted_in(dir)?;
+    let own = |n: &String| {
+        matches!(n.as_str(), "fig2" | "fig3" | "fig4" | "search" | "separation" | "hypotheses")
+            || (with_swarm_figures && COMPARISON.contains(&n.as_str()))
+    };
+    if !names.iter().any(own) {
+        return Ok(Vec::new());
+    }
+    let run = load(dir)?;
+    let mut out = Vec::new();
+    for name in wanted(&run.scenario) {
+        let path = dir.join(format!("{name}.png"));
+        let drawn = whole_or_none(&path, |tmp| match name.as_str() {
+            "fig2" => estimation::fig2(&run, tmp).map(|_| true),
+            "fig3" => estimation::fig3(&run, tmp).map(|_| true),
+            "fig4" => estimation::fig4(&run, tmp).map(|_| true),
+            "search" => paths::search(&run, tmp).map(|_| true),
+            "separation" => separation::separation(&run, tmp).map(|_| true),
+            "hypotheses" => hypotheses::hypotheses(&run, tmp).map(|_| true),
+            n if with_swarm_figures && COMPARISON.contains(&n) => paths::draw(n, &run, None, tmp).map(|_| true),
+            _ => Ok(false),
+        })?;
+        if drawn {
+            out.push(path);
+        }
+    }
+    Ok(out)
+}
+
+/// Draws the comparison figures of a scenario with variants into `dir`, from the first two
+/// variant folders (`with`, then `without`).
+pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec<PathBuf>> {
+    ensure_font();
+    let Some((_, first)) = variants.first() else { return Ok(Vec::new()) };
+    if variants.iter().any(|(_, d)| !d.join("run.bin").exists()) {
+        return Ok(Vec::new()); // output.recording = false
+    }
+    if !wanted_in(first)?.iter().any(|n| COMPARISON.contains(&n.as_str())) {
+        return Ok(Vec::new());
+    }
+    let with = load(first)?;
+    let without = match variants.get(1) {
+        Some((_, p)) => Some(load(p)?),
+        None => None,
+    };
+    let mut out = Vec::new();
+    for name in wanted(&with.scenario) {
+        if !COMPARISON.contains(&name.as_str()) {
+            continue;
+        }
+        let path = dir.join(format!("{name}.png"));
+        whole_or_none(&path, |tmp| paths::draw(&name, &with, without.as_ref(), tmp).map(|_| true))?;
+        out.push(path);
+    }
+    Ok(out)
+}
+
+/// Draws into a temporary name beside `path` and renames it into place when whole, so that a
+/// full disk or a read-only folder never leaves a 0-byte or half figure under its real name.
+/// The error names the figure and the cause once.
+fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
+    let staged = crate::files::Staged::new(path)?;
+    let drawn = draw(staged.tmp()).map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))?;
+    if runtime::signals::abandon_writing() {
+        return Err(runtime::errors::Interrupted::at(format!("drawing {} (not written)", path.display())));
+    }
+    if drawn {
+        staged.commit()?;
+    }
+    Ok(drawn)
+}
+
+/// The innermost cause of an error, once (a chain that repeats its cause prints it once).
+fn one_cause(e: &anyhow::Error) -> String {
+    let mut seen: Vec<String> = Vec::new();
+    for c in e.chain() {
+        let t = plain(&c.to_string());
+        if !seen.iter().any(|s| s.contains(&t) || t.contains(s.as_str())) {
+            seen.push(t);
+        }
+    }
+    seen.join(": ")
+}
+
+/// plotters reports an I/O failure in debug form (`ImageError(IoError(Custom { … error: "No
+/// space left on device (os error 28)" }))`): the quoted cause, or the words before the debug.
+fn plain(text: &str) -> String {
+    if let Some(i) = text.find("error: \"") {
+        let rest = &text[i + 8..];
+        if let Some(j) = rest.find('"') {
+            return rest[..j].to_string();
+        }
+    }
+    if text.contains('{') || text.contains("Error(") {
+        return text.split(['(', '{']).next().unwrap_or(text).trim().trim_end_matches(':').to_string();
+    }
+    text.to_string()
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn boxed(e: Box<dyn std::error::Error>) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}

@@ -1,0 +1,375 @@
+//! `summary.json`: what a run produced. The `result` object is a pure function of scenario and
+//! seed (identical for `swarm sim` and a lockstep `swarm run`); `timing` and `processes` are
+//! measurements of this particular execution.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use world::Accounting;
+
+use crate::analysis::estimation::EstimationSummary;
+
+pub const SUMMARY_FORMAT: u32 = 1;
+
+pub use crate::analysis::time_text;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CollisionSummary {
+    /// Distinct pairs whose centres came closer than 2·r_b (bodies touched).
+    pub contact_pairs: usize,
+    /// Distinct pairs closer than r_b (deep overlap, where Eq. 44's r̂ ≤ 0).
+    pub overlap_pairs: usize,
+    /// Pair-ticks in contact.
+    pub contact_pair_ticks: u64,
+    pub first_contact_time: Option<f64>,
+    /// The contact pairs `[i, j]`.
+    pub pairs: Vec<[u32; 2]>,
+    /// Of the contact pairs, those already touching at t = 0 (the initial conditions placed
+    /// them so).
+    #[serde(default)]
+    pub start_contact_pairs: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MinSeparation {
+    /// Smallest centre distance between two MRVs within sensing range of each other (m).
+    pub distance: f64,
+    pub time: f64,
+    pub pair: [u32; 2],
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct FaultCounts {
+    pub kill: u64,
+    pub stop: u64,
+    #[serde(rename = "continue")]
+    pub cont: u64,
+    pub restart: u64,
+    pub died: u64,
+    pub silent: u64,
+    pub revived: u64,
+    /// Answers dropped on receipt (each held its MRV's last valid command for that tick).
+    #[serde(default)]
+    pub dropped: u64,
+    /// MRVs frozen for good after `faults.max_consecutive_drops` dropped or held answers in a row.
+    #[serde(default)]
+    pub faulty: u64,
+    /// Runs of ticks on which an agent's step failed and it sent its last valid reply again
+    /// (`events.csv`: `held`, one row per run of ticks).
+    #[serde(default)]
+    pub held: u64,
+    /// Ticks of those runs, over all MRVs.
+    #[serde(default)]
+    pub held_ticks: u64,
+    /// Planned restarts that did not bring the agent back (`events.csv`: `restart_failed`).
+    #[serde(default)]
+    pub restart_failed: u64,
+    /// Agents killed for opening another MRV's port (`events.csv`: `intruder`).
+    #[serde(default)]
+    pub intruder: u64,
+    /// Ports held by a process that is no agent of the run (`events.csv`: `stranger`).
+    #[serde(default)]
+    pub stranger: u64,
+    /// The scenario's byzantine MRVs (`faults.byzantine_count`), ascending: the world played
+    /// their lie.
+    #[serde(default)]
+    pub byzantine_ids: Vec<u32>,
+}
+
+impl FaultCounts {
+    pub fn count(&mut self, e: &world::Event) {
+        match e.fault {
+            "held" => {
+                self.held += 1;
+                self.held_ticks += e.until.map_or(1, |u| u + 1 - e.tick);
+            }
+            "byzantine" => self.byzantine_ids.push(e.agent),
+            "restart_failed" => self.restart_failed += 1,
+            "intruder" => self.intruder += 1,
+            "stranger" => self.stranger += 1,
+            "kill" => self.kill += 1,
+            "stop" => self.stop += 1,
+            "continue" => self.cont += 1,
+            "restart" => self.restart += 1,
+            "died" => self.died += 1,
+            "silent" => self.silent += 1,
+            "revived" => self.revived += 1,
+            "dropped" => self.dropped += 1,
+            "faulty" => self.faulty += 1,
+            _ => {}
+        }
+    }
+}
+
+/// The deterministic result of a run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunResult {
+    pub mrvs: usize,
+    /// MRVs with an agent (not parked).
+    pub agents: usize,
+    /// Last tick simulated and its time.
+    pub last_tick: u64,
+    pub end_time: f64,
+    /// MRVs within `arrival.radius` of the target at the end.
+    pub arrived: usize,
+    /// MRVs that were within the radius at some tick.
+    pub ever_arrived: usize,
+    pub arrived_ids: Vec<u32>,
+    /// First time each MRV was within the radius (`null`: never).
+    pub first_arrival_time: Vec<Option<f64>>,
+    pub collisions: CollisionSummary,
+    pub min_separation: Option<MinSeparation>,
+    pub estimation: EstimationSummary,
+    pub faults: FaultCounts,
+    /// MRVs frozen (dead or silent agent) at the end.
+    pub frozen_at_end: Vec<u32>,
+}
+
+impl RunResult {
+    pub fn new(
+        acc: &Accounting,
+        arrived_ids: Vec<u32>,
+        last_tick: u64,
+        dt: f64,
+        agents: usize,
+        estimation: EstimationSummary,
+        faults: FaultCounts,
+        frozen_at_end: Vec<u32>,
+    ) -> Self {
+        let t = |k: u64| time_text(k as f64 * dt);
+        Self {
+            mrvs: acc.first_arrival.len(),
+            agents,
+            last_tick,
+            end_time: t(last_tick),
+            arrived: arrived_ids.len(),
+            ever_arrived: acc.ever,
+            arrived_ids,
+            first_arrival_time: acc.first_arrival.iter().map(|a| a.map(t)).collect(),
+            collisions: CollisionSummary {
+                contact_pairs: acc.collisions.contact_pairs.len(),
+                overlap_pairs: acc.collisions.overlap_pairs.len(),
+                contact_pair_ticks: acc.collisions.contact_pair_ticks,
+                first_contact_time: acc.collisions.first_contact_tick.map(t),
+                pairs: world::sorted_pairs(&acc.collisions.contact_pairs).into_iter().map(|(i, j)| [i, j]).collect(),
+                start_contact_pairs: acc.collisions.start_contact_pairs.len(),
+            },
+            min_separation: acc.min_separation.map(|(d, k, i, j)| MinSeparation {
+                distance: d,
+                time: t(k),
+                pair: [i, j],
+            }),
+            estimation,
+            faults,
+            frozen_at_end,
+        }
+    }
+}
+
+/// Measurements of this execution (not reproducible).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Timing {
+    pub wall_s: f64,
+    pub ticks_per_s: f64,
+    pub agent_ticks_per_s: f64,
+}
+
+/// The `timing` of a `summary.json`, read back; a file without it is refused naming it.
+pub fn read_timing(path: &std::path::Path) -> anyhow::Result<Timing> {
+    #[derive(Deserialize)]
+    struct WithTiming {
+        timing: Timing,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let s: WithTiming = serde_json::from_str(&text)
+        .map_err(|e| runtime::errors::bad_input(format!("{}: no `timing` of a summary.json ({e})", path.display())))?;
+    Ok(s.timing)
+}
+
+/// Per-agent process figures of a multi-process run.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AgentProcess {
+    pub id: u32,
+    pub pid: Option<u32>,
+    pub ticks_answered: u64,
+    /// Answers that came after the deadline (lockstep) or after their tick (real time).
+    pub late: u64,
+    /// Real time: ticks without a fresh command (the previous one was held).
+    pub missed: u64,
+    pub restarts: u32,
+    /// How the process ended: `exit 0`, `signal 9`, `running`, `remote`.
+    pub ended: String,
+    /// Resident memory of the agent process once it had joined (KiB; `null` if unreadable).
+    /// Most of it is the executable's text and libc, shared by every agent.
+    pub rss_kib: Option<u64>,
+    /// Proportional set size: the agent's fair share of the shared pages plus its own (KiB).
+    pub pss_kib: Option<u64>,
+    /// Pages only this agent holds (KiB).
+    pub private_kib: Option<u64>,
+    /// What ran it: `mrv-agent`, `swarm agent`, the `--agent-command` text, `external` (started
+    /// by hand) or `remote` (on an agents host).
+    pub program: String,
+    /// Answers dropped on receipt (the MRV held its last valid command).
+    pub dropped: u64,
+    /// Ticks on which the agent said its step failed and sent its last valid reply again
+    /// (`Command.held`; the MRV held its last valid command), and the runs of them.
+    pub held_ticks: u64,
+    pub held_runs: u64,
+    /// How old the command applied to its MRV was, in ticks, over the ticks it was active.
+    pub command_age: CommandAge,
+}
+
+/// The distribution of applied-command ages (`processes.command_age`, and per agent): 0 is a
+/// command that answered the tick it was applied in; a held command (after a drop, or a late
+/// answer in real time) is older.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct CommandAge {
+    /// Ticks applied with each age (`"0"`, `"1"`, …; ages of 255 and more count as `"255"`).
+    pub counts: BTreeMap<String, u64>,
+    pub mean: f64,
+    pub max: u64,
+    /// Share of active ticks on a command older than 0.
+    pub stale_share: f64,
+    /// `counts` indexed by age (what `swarm mc` adds up over runs); not written.
+    #[serde(skip)]
+    pub histogram: Vec<u64>,
+}
+
+impl CommandAge {
+    /// From a histogram indexed by age.
+    pub fn from_histogram(h: &[u64]) -> Self {
+        let total: u64 = h.iter().sum();
+        let weighted: u64 = h.iter().enumerate().map(|(a, c)| a as u64 * c).sum();
+        Self {
+            counts: h.iter().enumerate().filter(|(_, c)| **c > 0).map(|(a, c)| (a.to_string(), *c)).collect(),
+            mean: if total > 0 { weighted as f64 / total as f64 } else { 0.0 },
+            max: h.iter().rposition(|c| *c > 0).unwrap_or(0) as u64,
+            stale_share: if total > 0 { (total - h.first().copied().unwrap_or(0)) as f64 / total as f64 } else { 0.0 },
+            histogram: h.to_vec(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Processes {
+    pub mode: String,
+    pub run_id: String,
+    pub wake: String,
+    /// What ran the spawned agents without an `--agent-command`: `mrv-agent` (the lean
+    /// executable) or `swarm agent`; `--agent-command` when every agent came from one (each
+    /// agent's `program` says which).
+    pub agent_executable: String,
+    /// The applied-command ages of every agent together.
+    pub command_age: CommandAge,
+    /// Agent events that a script can fail on (`--strict`): unplanned deaths, silences,
+    /// faulty agents and dropped answers.
+    pub unplanned_failures: u64,
+    pub startup_s: f64,
+    pub agents: Vec<AgentProcess>,
+    /// Commands dropped on receipt, by reason.
+    pub dropped: BTreeMap<String, u64>,
+    /// Second publishers that tried to speak for an agent and were refused.
+    pub refused_publishers: u64,
+    /// The first of `bridges` (kept for scripts written when a run had at most one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<BridgeInfo>,
+    /// The Zenoh bridges to agents on other hosts, one per `--remote-agents … --listen …`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub bridges: Vec<BridgeInfo>,
+    /// Real time only: how well the world itself kept its clock.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeInfo>,
+}
+
+/// `processes.realtime` of `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RealtimeInfo {
+    /// `--realtime`.
+    pub speedup: f64,
+    /// The wall-clock tick, `dt / speedup` (ms).
+    pub period_ms: f64,
+    /// Ticks the world started more than half a period late (its own core was taken), after
+    /// which it shifted its schedule instead of shortening the next ticks.
+    pub overruns: u64,
+    /// The total and the largest of those shifts (ms).
+    pub slip_ms: f64,
+    pub max_slip_ms: f64,
+}
+
+/// One of `processes.bridges` of `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BridgeInfo {
+    /// The endpoint the bridge listened on.
+    pub listen: String,
+    /// The agents behind it.
+    pub agents: Vec<u32>,
+    /// How often it ended and was restarted during the run.
+    pub restarts: u32,
+}
+
+/// One run's `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub format: u32,
+    /// False when the run was interrupted: what is here is what had been computed.
+    pub complete: bool,
+    pub scenario: String,
+    pub variant: Option<String>,
+    pub origin: String,
+    pub seed: u64,
+    pub build: String,
+    pub engine: String,
+    pub result: RunResult,
+    pub parameters: serde_json::Value,
+    pub timing: Timing,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub processes: Option<Processes>,
+    /// `--ros2`: the node, its tokens and what publishing cost (`output::ros2::Ros2Info`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<serde_json::Value>,
+}
+
+/// Which MRVs one variant brought to the target and the other did not.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Difference {
+    pub with: String,
+    pub without: String,
+    /// Arrived (at some tick) in `with` but never in `without`: for Fig. 10, the MRVs for which
+    /// cooperation made the difference.
+    pub arrived_only_with: Vec<u32>,
+    pub arrived_only_without: Vec<u32>,
+    pub arrived_in_both: Vec<u32>,
+}
+
+impl Difference {
+    pub fn between(with: (&str, &RunResult), without: (&str, &RunResult)) -> Self {
+        let ever = |r: &RunResult| -> Vec<bool> { r.first_arrival_time.iter().map(Option::is_some).collect() };
+        let (a, b) = (ever(with.1), ever(without.1));
+        let pick = |f: &dyn Fn(bool, bool) -> bool| -> Vec<u32> {
+            (0..a.len().min(b.len())).filter(|&i| f(a[i], b[i])).map(|i| i as u32).collect()
+        };
+        Self {
+            with: with.0.to_string(),
+            without: without.0.to_string(),
+            arrived_only_with: pick(&|x, y| x && !y),
+            arrived_only_without: pick(&|x, y| !x && y),
+            arrived_in_both: pick(&|x, y| x && y),
+        }
+    }
+}
+
+/// The top-level `summary.json` of a scenario with variants.
+#[derive(Debug, Clone, Serialize)]
+pub struct ComparisonSummary {
+    pub format: u32,
+    pub complete: bool,
+    pub scenario: String,
+    pub seed: u64,
+    pub build: String,
+    pub engine: String,
+    pub variants: BTreeMap<String, RunResult>,
+    /// First variant against second (e.g. cooperation against no cooperation).
+    pub difference: Option<Difference>,
+    pub wall_s: f64,
+}

@@ -1,0 +1,15 @@
+//! Runs a scenario into an output folder.
+//!
+//! - [`scenario_source`]: a scenario from a built-in name or a TOML file, with `--set`,
+//!   `--seed`, `--noise`, `--initial` and variants resolved.
+//! - [`engine`]: the in-process reference engine (`swarm sim`, Monte Carlo): the world and every
+//!   agent in one process, over the same step functions the processes run.
+//! - [`world_run`]: the world process (`swarm run`, `swarm world`): the same world over agent
+//!   processes through `runtime`'s link, lockstep or real time, and its summary.
+//!
+//! Limits: the math is `model`'s, `world`'s and `agents`'; the transport `runtime`'s and
+//! `remote`'s; the files `outputs`' and the live sinks `live`'s. Nothing here parses flags.
+
+pub mod engine;
+pub mod scenario_source;
+pub mod world_run;

@@ -1,0 +1,717 @@
+//! The world process of one run: namespace, services, agents, the tick loop, and a clean end
+//! (agents stopped and reaped, every file of the run removed) whatever happens.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use ipc::WorldPorts;
+use model::{InitialConditions, Scenario};
+use runtime::process_link::{LinkConfig, ProcessLink};
+use runtime::profile::Profile;
+use runtime::realtime::{RealtimeStats, run_realtime};
+use world::{FaultPlan, RunEnd, World, run_lockstep};
+
+use runtime::errors::bad_input;
+use outputs::summary::{AgentProcess, CommandAge, Processes, RunSummary};
+use outputs::writer::{RunMeta, RunWriter};
+use ipc::Wake;
+use runtime::launcher::{AgentSupervisor, raise_nofile};
+use runtime::run_namespace::{FilesGuard, claim_namespace};
+use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
+
+/// How the world runs.
+#[derive(Debug, Clone)]
+pub struct WorldOptions {
+    pub run_id: String,
+    pub deadline: Duration,
+    pub realtime: Option<f64>,
+    pub wake: Wake,
+    pub profile: bool,
+    pub join_timeout: Duration,
+    /// Spawn the agents (`swarm run`) or wait for agents started elsewhere (`swarm world`).
+    pub spawn: bool,
+    /// Ids that are started elsewhere even when spawning.
+    pub remote: Vec<u32>,
+    /// Remote ids on other hosts: one Zenoh bridge per host, each listening on its endpoint.
+    pub bridges: Vec<BridgeSpec>,
+    /// The bridges' Zenoh configuration file.
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
+    pub runs_after: u32,
+    /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
+    pub agent_commands: Vec<runtime::launcher::AgentCommand>,
+    /// `--foxglove` and `output.mcap`.
+    pub foxglove: live::FoxgloveRequest,
+    /// `--ros2`: the node the run is published on.
+    pub ros2: live::Ros2Request,
+    /// `--ros2-control`: MRVs served from this process for a ROS 2 controller.
+    pub ros2_control: Vec<u32>,
+    /// The executable of spawned agents (`$MRV_AGENT_EXE` unless set).
+    pub agent_exe: runtime::launcher::AgentExe,
+    pub quiet: bool,
+    /// Say each agent event on stderr as it happens (warnings: shown under `-q` too).
+    pub announce: bool,
+}
+
+/// One agents host: the remote agents behind one bridge, and the endpoint it listens on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeSpec {
+    pub ids: Vec<u32>,
+    pub listen: String,
+}
+
+impl WorldOptions {
+    /// Whether agent `id` is not a process of this host: on another host behind one of the
+    /// bridges, or steered by a ROS 2 node (`--ros2-control`).
+    pub fn bridged(&self, id: u32) -> bool {
+        self.bridges.iter().any(|b| b.ids.contains(&id)) || self.ros2_control.contains(&id)
+    }
+
+    /// A run of its own (fresh run id) with every agent spawned here and nothing printed: how
+    /// `swarm bench` and `swarm mc --processes` run their samples.
+    pub fn spawned(realtime: Option<f64>, wake: Wake, profile: bool) -> Self {
+        Self {
+            run_id: ipc::namespace::fresh_run_id(),
+            deadline: Duration::from_secs(30),
+            realtime,
+            wake,
+            profile,
+            join_timeout: Duration::from_secs(120),
+            spawn: true,
+            remote: Vec::new(),
+            bridges: Vec::new(),
+            zenoh_config: None,
+            runs_after: 0,
+            agent_commands: Vec::new(),
+            agent_exe: runtime::launcher::AgentExe::from_env(),
+            foxglove: Default::default(),
+            ros2: Default::default(),
+            ros2_control: Vec::new(),
+            quiet: true,
+            announce: false,
+        }
+    }
+}
+
+/// Runs scenario `s` as a world process and writes its folder.
+pub fn run_world(
+    s: &Scenario,
+    variant: Option<&str>,
+    origin: &str,
+    dir: &Path,
+    opts: &WorldOptions,
+    plan: &FaultPlan,
+    stop: &'static AtomicBool,
+) -> Result<RunSummary> {
+    let ic = InitialConditions::generate(s);
+    let n = ic.mrvs.len();
+    let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
+    raise_nofile(runtime::limits::WORLD_FDS_PER_AGENT * n as u64 + runtime::limits::WORLD_FDS_BASE);
+
+    let ns = claim_namespace(&opts.run_id)?;
+    let _files = FilesGuard(ns.clone());
+    let bridged = |id: &u32| opts.bridged(*id);
+    // Agents behind a bridge run on another host's cores; each bridge takes one here.
+    let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + opts.bridges.len();
+    // `auto` chooses the barrier only where every agent is one the world starts itself with
+    // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
+    let all_builtin = opts.spawn
+        && opts.remote.is_empty()
+        && opts.bridges.is_empty()
+        && opts.agent_commands.is_empty()
+        && opts.ros2_control.is_empty();
+    let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
+    let barrier = if wake.is_barrier() {
+        // Only the built-in agents wait on the page; anything else would see each tick at its
+        // liveness check, or never.
+        if !opts.bridges.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents behind a Zenoh bridge cannot wait on this machine's barrier page; use block, yield or spin",
+            ));
+        }
+        if !opts.ros2_control.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: MRVs under --ros2-control are answered by a ROS 2 node, which cannot wait on the barrier page; use block, yield or spin",
+            ));
+        }
+        if !opts.agent_commands.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents started by --agent-command do not speak the barrier (only swarm agent / mrv-agent do); use block, yield or spin",
+            ));
+        }
+        let poll = ipc::barrier::Poll::for_processes(local, ipc::wake::cores());
+        Some(ipc::TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
+    } else {
+        None
+    };
+    let toml_text = model::scenario::to_toml(s)?;
+    let spec = RunSpec {
+        format: SPEC_FORMAT,
+        protocol: runtime::build_info::protocol(),
+        build: runtime::build_info::build_string(),
+        build_id: runtime::build_info::build_id(),
+        run_token: fresh_token(),
+        world_pid: std::process::id(),
+        scenario_hash: scenario_hash(&toml_text),
+        scenario_toml: toml_text,
+        wake,
+        runs_after: opts.runs_after,
+    };
+    let (spec_bytes, spec_json) = (spec.encode()?, spec.to_json()?);
+    let spec_ports = WorldPorts::begin(&ns, n, &spec_bytes, &spec_json).map_err(|e| match e {
+        // Two worlds started at the same moment: the later one finds out here.
+        ipc::TransportError::RunTaken { .. } => {
+            bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
+        }
+        e => anyhow::Error::new(e).context("creating the run's spec services"),
+    })?;
+    // The agents are spawned while the world holds only its spec services: each spawn copies
+    // the world's descriptor table and each agent's exec closes it again, and with every
+    // service created that is 13 descriptors per agent (1,024 spawns took 2.8-3.3 s of the
+    // start-up). They wait for the spec, sent when the rest of the services exist; a world
+    // that fails from here on kills them (the supervisor's drop) and removes their files.
+    let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
+    sup.set_commands(opts.agent_commands.clone());
+    let started = Instant::now();
+    for &id in &agent_ids {
+        if opts.bridged(id) {
+            sup.remote(id);
+        } else if !opts.spawn || opts.remote.contains(&id) {
+            sup.external(id);
+        } else {
+            sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
+        }
+    }
+    tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
+    let t_services = Instant::now();
+    let ports = spec_ports.finish().context("creating the run's services")?;
+    tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * n, t_services.elapsed().as_secs_f64());
+    for b in &opts.bridges {
+        sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
+    }
+    let control = Ros2Control::start(opts, s, stop)?;
+    let by_hand: Vec<u32> = agent_ids
+        .iter()
+        .copied()
+        .filter(|&id| (!opts.spawn || opts.remote.contains(&id)) && !opts.bridged(id))
+        .collect();
+    if !opts.quiet {
+        for b in &opts.bridges {
+            let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
+            tracing::info!(
+                "world of run `{}` (scenario {:016x}) waiting for agents {a}..{z} on another host: there, run `swarm agents --run {} --ids {a}..{z} --connect {}`",
+                opts.run_id,
+                spec.scenario_hash,
+                opts.run_id,
+                b.listen
+            );
+        }
+    }
+    if !opts.quiet && !by_hand.is_empty() {
+        tracing::info!(
+            "world of run `{}` waiting for {} agents: start each with `swarm agent --run {} --id I` (I in {:?})",
+            opts.run_id,
+            by_hand.len(),
+            opts.run_id,
+            compact_ids(&by_hand)
+        );
+    }
+    let cfg = LinkConfig {
+        run_token: spec.run_token,
+        protocol: spec.protocol,
+        scenario_hash: spec.scenario_hash,
+        mrvs: n as u32,
+        deadline: opts.deadline,
+        wake,
+        realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
+        max_track_rate: s.max_track_rate(),
+        join_timeout: opts.join_timeout,
+        restart_join_timeout: Duration::from_secs_f64(s.faults.restart_join_s),
+        dt: s.dt,
+        late_warn_ticks: s.faults.late_warn_ticks,
+        announce: opts.announce,
+    };
+    let result = (|| -> Result<(RunSummary, Option<Profile>)> {
+        let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop).with_barrier(barrier.as_ref());
+        if opts.profile {
+            link.profile = Some(Profile::new(n));
+        }
+        link.join(&agent_ids)?;
+        let startup_s = started.elapsed().as_secs_f64();
+        let rss: BTreeMap<u32, u64> = agent_ids
+            .iter()
+            .filter(|id| !bridged(id))
+            .filter_map(|&id| link.stats(id).pid.and_then(rss_kib).map(|r| (id, r)))
+            .collect();
+        let pss: BTreeMap<u32, (u64, u64)> = agent_ids
+            .iter()
+            .filter(|id| !bridged(id))
+            .filter_map(|&id| link.stats(id).pid.and_then(pss_private_kib).map(|r| (id, r)))
+            .collect();
+        if !opts.quiet {
+            tracing::info!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
+        }
+        let engine = if opts.realtime.is_some() { "realtime" } else { "lockstep" };
+        let meta = RunMeta {
+            scenario: s.name.clone(),
+            variant: variant.map(String::from),
+            origin: origin.to_string(),
+            engine: engine.into(),
+        };
+        let mut writer = RunWriter::create(dir, s, meta)?;
+        opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
+        opts.ros2.attach(&mut writer, s)?;
+        let mut world = World::new(s, &ic);
+        let mut rt = RealtimeStats::default();
+        let mut herald = Herald::new(&mut writer, n, s.dt, opts.announce);
+        let end = match opts.realtime {
+            None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut herald),
+            Some(_) => {
+                let period = cfg.realtime_period.unwrap_or_default();
+                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut herald, period, opts.deadline, &mut rt)
+            }
+        };
+        let tally = herald.into_tally();
+        let end = match end {
+            Ok(e) => e,
+            Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+                tracing::warn!("stopped during a tick: {e}");
+                RunEnd::Interrupted { last_tick: world.tick().saturating_sub(1) }
+            }
+            Err(e) => return Err(e.into()),
+        };
+        link.stop_all();
+        control.finish(&opts.ros2);
+        let profile = link.profile.take();
+        let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
+        dropped.retain(|_, c| *c > 0);
+        let refused = link.refused;
+        let stray_refusals = link.stray_refusals;
+        let link_dropped = std::mem::take(&mut link.dropped);
+        let stats = link.all_stats();
+        let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
+        drop(link);
+        let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
+        // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
+        // held after an error) or had to be killed at the end failed too.
+        let bad_ends: Vec<(u32, &String)> = ended
+            .iter()
+            .filter(|(id, how)| stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
+            .map(|(id, how)| (*id, how))
+            .collect();
+        let last_tick = match end {
+            RunEnd::Completed => s.ticks(),
+            RunEnd::Interrupted { last_tick } => last_tick,
+        };
+        for (id, how) in &bad_ends {
+            if opts.announce {
+                tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
+            }
+            let e = world::Event {
+                detected_by: how.to_string().into(),
+                ..world::Event::at(last_tick, last_tick as f64 * s.dt, *id, "ended", "")
+            };
+            world::TickSink::event(&mut writer, &e)?;
+        }
+        if opts.announce && !opts.quiet {
+            tracing::info!("{}", tally.closing_line(&link_dropped, late_applied, bad_ends.len()));
+            if stray_refusals > 0 {
+                tracing::info!(
+                    "{stray_refusals} refusal events came from processes that are no refused agent (not counted)"
+                );
+            }
+        }
+        let ages = writer.command_ages();
+        let mut all_ages = vec![0u64; outputs::writer::AGE_CAP + 1];
+        for h in ages {
+            for (a, c) in h.iter().enumerate() {
+                all_ages[a] += c;
+            }
+        }
+        let by_hand_or_remote = |id: u32| {
+            if opts.ros2_control.contains(&id) {
+                Some("ros2")
+            } else if bridged(&id) {
+                Some("remote")
+            } else if !opts.spawn || opts.remote.contains(&id) {
+                Some("external")
+            } else {
+                None
+            }
+        };
+        let agents = agent_ids
+            .iter()
+            .map(|&id| {
+                let st = &stats[id as usize];
+                AgentProcess {
+                    program: by_hand_or_remote(id).map(String::from).unwrap_or_else(|| sup.program_of(id)),
+                    dropped: st.dropped,
+                    held_runs: tally.held_by[id as usize].0,
+                    held_ticks: tally.held_by[id as usize].1,
+                    command_age: CommandAge::from_histogram(&ages[id as usize]),
+                    id,
+                    pid: st.pid,
+                    ticks_answered: st.answered,
+                    late: st.late,
+                    missed: st.missed,
+                    restarts: st.restarts,
+                    rss_kib: rss.get(&id).copied(),
+                    pss_kib: pss.get(&id).map(|p| p.0),
+                    private_kib: pss.get(&id).map(|p| p.1),
+                    ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
+                        if opts.ros2_control.contains(&id) {
+                            "ros2".into()
+                        } else if bridged(&id) {
+                            "remote".into()
+                        } else if opts.spawn && !opts.remote.contains(&id) {
+                            "running".into()
+                        } else {
+                            "external".into()
+                        }
+                    }),
+                }
+            })
+            .collect();
+        let bridges: Vec<outputs::summary::BridgeInfo> = opts
+            .bridges
+            .iter()
+            .zip(sup.bridge_restarts())
+            .map(|(b, restarts)| outputs::summary::BridgeInfo {
+                listen: b.listen.clone(),
+                agents: b.ids.clone(),
+                restarts,
+            })
+            .collect();
+        let processes = Processes {
+            mode: engine.into(),
+            run_id: opts.run_id.clone(),
+            wake: wake.to_string(),
+            agent_executable: if !agent_ids.is_empty()
+                && agent_ids.iter().all(|&id| by_hand_or_remote(id).is_none() && sup.commands_cover(id))
+            {
+                "--agent-command".into()
+            } else {
+                sup.agent_executable()
+            },
+            command_age: CommandAge::from_histogram(&all_ages),
+            unplanned_failures: tally.unplanned() + bad_ends.len() as u64,
+            startup_s,
+            agents,
+            dropped,
+            refused_publishers: refused,
+            realtime: opts.realtime.map(|speedup| outputs::summary::RealtimeInfo {
+                speedup,
+                period_ms: rt.period.as_secs_f64() * 1e3,
+                overruns: rt.overruns,
+                slip_ms: rt.slip.as_secs_f64() * 1e3,
+                max_slip_ms: rt.max_slip.as_secs_f64() * 1e3,
+            }),
+            bridge: bridges.first().cloned(),
+            bridges,
+        };
+        let summary = writer.finish(&world, end, Some(processes))?;
+        Ok((summary, profile))
+    })();
+    // Whatever happened: stop and reap every child before the files go. After a clean end
+    // every child is reaped already; after an error or a stop during the join the agents that
+    // were never told to stop are told now.
+    if result.is_err() {
+        sup.terminate_all();
+    }
+    sup.shutdown(Duration::from_secs(2));
+    sup.stop_bridge();
+    drop(ports);
+    let (summary, profile) = result?;
+    if let Some(p) = profile {
+        outputs::latency::write(dir, &p, &summary, opts.quiet)?;
+    }
+    Ok(summary)
+}
+
+/// `--ros2-control`: the thread that serves the ROS 2 controlled MRVs as agents of the run.
+struct Ros2Control {
+    #[cfg(feature = "ros2")]
+    thread: Option<std::thread::JoinHandle<Result<remote::ros2::ControlReport>>>,
+    #[cfg(feature = "ros2")]
+    done: std::sync::Arc<AtomicBool>,
+}
+
+impl Ros2Control {
+    fn start(opts: &WorldOptions, s: &Scenario, stop: &'static AtomicBool) -> Result<Self> {
+        #[cfg(feature = "ros2")]
+        {
+            let done = std::sync::Arc::new(AtomicBool::new(false));
+            let (Some(node), false) = (opts.ros2.node().cloned(), opts.ros2_control.is_empty()) else {
+                return Ok(Self { thread: None, done });
+            };
+            let answering = match opts.realtime {
+                Some(_) => remote::ros2::Answering::Realtime,
+                None => remote::ros2::Answering::Lockstep { deadline: opts.deadline },
+            };
+            let (run, ids, scenario) = (opts.run_id.clone(), opts.ros2_control.clone(), s.clone());
+            let flag = done.clone();
+            let thread = std::thread::Builder::new()
+                .name("ros2-control".into())
+                .spawn(move || remote::ros2::serve_control(&node, &run, &ids, &scenario, answering, stop, &flag))
+                .context("starting the --ros2-control thread")?;
+            Ok(Self { thread: Some(thread), done })
+        }
+        #[cfg(not(feature = "ros2"))]
+        {
+            let _ = (opts, s, stop);
+            Ok(Self {})
+        }
+    }
+
+    /// After the world told every agent to stop: waits for the thread and puts its account
+    /// into the run's `summary.json`.
+    fn finish(self, ros2: &live::Ros2Request) {
+        #[cfg(feature = "ros2")]
+        {
+            let mut this = self;
+            if let Some(t) = this.thread.take() {
+                let deadline = Instant::now() + Duration::from_secs(2);
+                while !t.is_finished() && Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                this.done.store(true, std::sync::atomic::Ordering::Relaxed);
+                match t.join() {
+                    Ok(Ok(report)) => ros2.set_control(serde_json::to_value(report).unwrap_or_default()),
+                    Ok(Err(e)) => tracing::error!("--ros2-control: {e:#}"),
+                    Err(_) => tracing::error!("--ros2-control: its thread panicked"),
+                }
+            }
+        }
+        #[cfg(not(feature = "ros2"))]
+        let _ = (self, ros2);
+    }
+}
+
+impl Drop for Ros2Control {
+    fn drop(&mut self) {
+        #[cfg(feature = "ros2")]
+        {
+            self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+            if let Some(t) = self.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+/// The tick sink of a world process: the run's writer, and each agent event said on stderr as
+/// it happens (deaths and drops are said by the link, which knows how and why).
+struct Herald<'w> {
+    writer: &'w mut RunWriter,
+    tally: Tally,
+    dt: f64,
+    announce: bool,
+}
+
+/// What happened to the agents, for the closing line and `--strict`.
+#[derive(Debug, Clone, Default)]
+pub struct Tally {
+    died: u64,
+    silent: u64,
+    revived: u64,
+    faulty: u64,
+    dropped: u64,
+    /// Runs of held replies (the agent's step failed), and their ticks.
+    held: u64,
+    held_ticks: u64,
+    /// Per MRV: `(runs, ticks)` of held replies.
+    held_by: Vec<(u64, u64)>,
+    /// Planned restarts that did not bring the agent back.
+    restart_failed: u64,
+    /// Agents killed for opening another MRV's port, and ports held by strangers.
+    intruder: u64,
+    stranger: u64,
+    planned: u64,
+    /// Agents SIGSTOPped by the plan: their silence is planned.
+    stopped: Vec<bool>,
+}
+
+impl Tally {
+    /// Unplanned deaths, silences, faulty agents, dropped answers and runs of held replies.
+    pub fn unplanned(&self) -> u64 {
+        self.died
+            + self.silent
+            + self.faulty
+            + self.dropped
+            + self.held
+            + self.restart_failed
+            + self.intruder
+            + self.stranger
+    }
+
+    fn closing_line(&self, dropped: &BTreeMap<ipc::DropReason, u64>, late: u64, bad_ends: usize) -> String {
+        let mut parts = Vec::new();
+        let mut say = |n: u64, what: &str| {
+            if n > 0 {
+                parts.push(format!("{n} {what}"));
+            }
+        };
+        say(self.died, "died");
+        say(self.silent, "fell silent");
+        say(self.revived, "revived");
+        say(self.restart_failed, if self.restart_failed == 1 { "restart failed" } else { "restarts failed" });
+        say(self.intruder, if self.intruder == 1 { "intruder killed" } else { "intruders killed" });
+        say(self.stranger, if self.stranger == 1 { "port held by a stranger" } else { "ports held by strangers" });
+        say(self.faulty, "frozen as faulty");
+        say(self.planned, if self.planned == 1 { "planned fault" } else { "planned faults" });
+        say(late, if late == 1 { "late command applied" } else { "late commands applied" });
+        let (own, other): (Vec<String>, Vec<String>) = {
+            let (own, other): (Vec<_>, Vec<_>) =
+                dropped.iter().filter(|(_, c)| **c > 0).partition(|(r, _)| r.is_payload());
+            let words = |v: Vec<(&ipc::DropReason, &u64)>| v.iter().map(|(r, c)| format!("{} {c}", r.name())).collect();
+            (words(own), words(other))
+        };
+        if self.dropped > 0 {
+            let s = if self.dropped == 1 { "" } else { "s" };
+            parts.push(format!("{} answer{s} dropped ({})", self.dropped, own.join(", ")));
+        }
+        if self.held > 0 {
+            let s = if self.held == 1 { "" } else { "s" };
+            parts.push(format!(
+                "{} run{s} of held replies ({} ticks: the agent's step failed or its controller was late)",
+                self.held, self.held_ticks
+            ));
+        }
+        if bad_ends > 0 {
+            let s = if bad_ends == 1 { "" } else { "s" };
+            parts.push(format!("{bad_ends} agent{s} ended with a status other than 0"));
+        }
+        if !other.is_empty() {
+            parts.push(format!("messages dropped unread ({})", other.join(", ")));
+        }
+        if parts.is_empty() {
+            "agents: every agent answered every tick".into()
+        } else {
+            format!("agents: {} (events.csv, summary.json)", parts.join(", "))
+        }
+    }
+}
+
+impl<'w> Herald<'w> {
+    fn new(writer: &'w mut RunWriter, n: usize, dt: f64, announce: bool) -> Self {
+        Self {
+            writer,
+            tally: Tally { stopped: vec![false; n], held_by: vec![(0, 0); n], ..Tally::default() },
+            dt,
+            announce,
+        }
+    }
+
+    fn into_tally(self) -> Tally {
+        self.tally
+    }
+}
+
+impl world::TickSink for Herald<'_> {
+    fn record(&mut self, view: &world::TickView<'_>) -> Result<(), world::LinkError> {
+        self.writer.record(view)
+    }
+
+    fn event(&mut self, e: &world::Event) -> Result<(), world::LinkError> {
+        let t = &mut self.tally;
+        let i = e.agent as usize;
+        let at = format!("tick {} (t = {:.1} s)", e.tick, e.tick as f64 * self.dt);
+        match e.fault {
+            "died" => t.died += 1,
+            "silent" if t.stopped[i] => {}
+            "silent" => {
+                t.silent += 1;
+                if self.announce {
+                    tracing::warn!(
+                        "agent {}: {at}: silent: no answer within the deadline; its MRV stands frozen until it answers again",
+                        e.agent
+                    );
+                }
+            }
+            "revived" => {
+                t.revived += 1;
+                if self.announce {
+                    tracing::warn!("agent {}: {at}: revived: it answers again and its MRV moves on", e.agent);
+                }
+            }
+            "faulty" => t.faulty += 1,
+            "dropped" => t.dropped += 1,
+            "held" => {
+                let until = e.until.unwrap_or(e.tick);
+                t.held += 1;
+                t.held_ticks += until + 1 - e.tick;
+                t.held_by[i].0 += 1;
+                t.held_by[i].1 += until + 1 - e.tick;
+                if self.announce {
+                    let why = if e.detected_by == ipc::Held::Late.name() {
+                        "its ROS 2 controller sent no Twist in time"
+                    } else {
+                        "its step failed"
+                    };
+                    tracing::warn!(
+                        "agent {}: {at}: held its last valid reply through tick {until} ({} tick{}): {why} ({})",
+                        e.agent,
+                        until + 1 - e.tick,
+                        if until == e.tick { "" } else { "s" },
+                        e.detected_by
+                    );
+                }
+            }
+            "restart_failed" => t.restart_failed += 1,
+            "intruder" => t.intruder += 1,
+            "stranger" => t.stranger += 1,
+            "byzantine" => {
+                if self.announce {
+                    tracing::info!(
+                        "agent {}: byzantine: the world relays its beacon as `{}` for the whole run",
+                        e.agent,
+                        e.detected_by
+                    );
+                }
+            }
+            planned => {
+                t.planned += 1;
+                t.stopped[i] = planned == "stop";
+                if self.announce {
+                    tracing::info!("agent {}: {at}: {planned} (planned)", e.agent);
+                }
+            }
+        }
+        self.writer.event(e)
+    }
+}
+
+/// `VmRSS` of a process (KiB).
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
+/// shares (the executable's text, libc) with every other agent.
+pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
+    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
+}
+
+/// `[0..=9, 12]` style summary of ids.
+fn compact_ids(ids: &[u32]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i { format!("{}..={}", ids[i], ids[j]) } else { ids[i].to_string() });
+        i = j + 1;
+    }
+    parts.join(", ")
+}
