@@ -291,21 +291,15 @@ pub struct RunArgs {
     pub strict: bool,
 }
 
+/// `swarm agent`'s flags, read by the one agent-flag parser (`runtime::agent_process::parse_flags`,
+/// the lean `mrv-agent`'s too): `--run RUN --id ID [--wake POLICY] [--join-timeout S]`.
 #[derive(Debug, Clone, Args)]
+#[command(disable_help_flag = true, disable_version_flag = true)]
 pub struct AgentArgs {
-    /// Run id of the world to join.
-    #[arg(long)]
-    pub run: String,
-    /// MRV id of this agent.
-    #[arg(long)]
-    pub id: u32,
-    /// How the agent waits for its next sample (`auto`: the world's choice for the run; or
-    /// `block`, `spin`, `hybrid:US`, `yield:US`; a world's `barrier` is always followed).
-    #[arg(long, default_value = "auto")]
-    pub wake: ipc::Wake,
-    /// Give up if the world has not published its scenario after this many seconds.
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
-    pub join_timeout: f64,
+    /// `--run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]`
+    /// (`swarm agent --help` prints them all)
+    #[arg(num_args = 0.., allow_hyphen_values = true, trailing_var_arg = true, value_name = "FLAGS")]
+    pub flags: Vec<String>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -401,15 +395,20 @@ pub struct BenchArgs {
     /// A short version (CI smoke test): fewer sizes, fewer ticks.
     #[arg(long)]
     pub quick: bool,
-    /// Also write the table to this file.
-    #[arg(long)]
+    /// Also write the tables to this markdown file. A file that holds the markers
+    /// `<!-- swarm bench: begin -->` and `<!-- swarm bench: end -->` (docs/performance.md) keeps
+    /// everything outside them; any other file is replaced.
+    #[arg(long, value_name = "FILE")]
+    pub markdown: Option<PathBuf>,
+    /// Deprecated name of `--markdown` (kept for scripts; says so on stderr).
+    #[arg(long, value_name = "FILE", hide = true, conflicts_with = "markdown")]
     pub out: Option<PathBuf>,
     /// Run only these sections (comma-separated or repeated): engine, latency, lockstep, loaded,
     /// bridge, roundtrip, python, realtime, startup, ceiling, foxglove, ros2.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv
-    /// `target/python-venv-3` if there, else `python3`).
+    /// `target/python-venv-4` if there, else `python3`).
     #[arg(long, value_name = "PATH")]
     pub python: Option<PathBuf>,
 }

@@ -155,7 +155,10 @@ fn plot_redraws_from_the_recording_and_refuses_corrupt_ones() {
 #[test]
 fn bench_quick_is_a_smoke_test_of_every_section() {
     let d = tmp();
-    let out = swarm_ok(d.path(), &["bench", "--quick", "--out", "bench.md"]);
+    // A page with the markers keeps its prose; the tables go between them.
+    let page = format!("# My page\n\nprose\n\n{}\nold tables\n{}\n\nafter\n", bench::BEGIN, bench::END);
+    std::fs::write(d.path().join("page.md"), &page).expect("page");
+    let out = swarm_ok(d.path(), &["bench", "--quick", "--markdown", "bench.md"]);
     let table = String::from_utf8_lossy(&out.stdout).into_owned();
     for section in [
         "Machine:",
@@ -171,6 +174,17 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
         assert!(table.contains(section), "missing `{section}`:\n{table}");
     }
     assert_eq!(std::fs::read_to_string(d.path().join("bench.md")).expect("bench.md"), table);
+    // The deprecated `--out` still writes, and says so; into a page, between its markers.
+    let o = swarm(d.path(), &["bench", "--only", "ceiling", "--out", "page.md"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--out is deprecated"), "{}", stderr(&o));
+    let written = std::fs::read_to_string(d.path().join("page.md")).expect("page.md");
+    assert!(written.starts_with("# My page\n\nprose\n\n") && written.ends_with("\n\nafter\n"), "{written}");
+    assert!(!written.contains("old tables"), "{written}");
+    assert_eq!(bench::between_markers(&written), Some(String::from_utf8_lossy(&o.stdout).trim()));
+    // A page with one marker is refused, not cut.
+    std::fs::write(d.path().join("cut.md"), format!("text\n{}\n", bench::BEGIN)).expect("cut");
+    refused(d.path(), &["bench", "--only", "ceiling", "--markdown", "cut.md"], "--markdown cut.md: expected");
     // No thresholds here: a loaded CI machine measures whatever it measures.
 }
 

@@ -272,3 +272,35 @@ fn every_source_file_the_docs_name_exists() {
     }
     assert!(missing.is_empty(), "the docs name files that do not exist: {missing:#?}");
 }
+
+/// docs/performance.md's tables are one `swarm bench --markdown` run: between its markers, the
+/// bench's heading, the machine, and tables whose every row has its header's columns.
+#[test]
+fn the_performance_page_holds_one_bench_run_between_its_markers() {
+    let page = std::fs::read_to_string(repo().join("docs/performance.md")).unwrap();
+    let tables = bench::between_markers(&page).expect("docs/performance.md has the `swarm bench` markers");
+    assert!(tables.starts_with("### `swarm bench"), "the run's heading first: {}", &tables[..tables.len().min(200)]);
+    assert!(tables.contains("\nMachine: "), "the machine it ran on");
+    let mut count = 0;
+    let lines: Vec<&str> = tables.lines().collect();
+    let mut i = 0;
+    while i < lines.len() {
+        if !(lines[i].starts_with('|') && lines.get(i + 1).is_some_and(|l| l.starts_with("|---") || l.starts_with("|:"))) {
+            i += 1;
+            continue;
+        }
+        let cols = |l: &str| l.trim().trim_matches('|').split('|').count();
+        let want = cols(lines[i]);
+        assert_eq!(cols(lines[i + 1]), want, "rule of the table `{}`", lines[i]);
+        let mut j = i + 2;
+        while j < lines.len() && lines[j].starts_with('|') {
+            assert_eq!(cols(lines[j]), want, "row `{}` of the table `{}`", lines[j], lines[i]);
+            j += 1;
+        }
+        assert!(j > i + 2, "the table `{}` has no rows", lines[i]);
+        count += 1;
+        i = j;
+    }
+    assert!(count >= 10, "{count} tables between the markers: the whole run, not a part");
+    assert_eq!(page.matches(bench::BEGIN).count(), 1, "one run, once");
+}

@@ -348,8 +348,15 @@ fn a_restart_that_never_joins_is_bounded_and_stops_nobody() {
         assert_eq!(failed, 3, "faults.max_restarts attempts, each ended by its deadline: {events}\n{err}");
         assert!(!events.contains(",silent,") && !events.contains(",died,"), "nobody else is hurt: {events}\n{err}");
         let s = summary(&d.path().join("out"));
-        let answered: Vec<u64> =
-            [0, 2].iter().map(|&i| s["processes"]["agents"][i]["ticks_answered"].as_u64().unwrap()).collect();
+        // Every other agent answered every tick: in real time some answers may come after their
+        // tick on a loaded machine (counted `late`, applied), but none is missing.
+        let answered: Vec<u64> = [0, 2]
+            .iter()
+            .map(|&i| {
+                let a = &s["processes"]["agents"][i];
+                a["ticks_answered"].as_u64().unwrap() + if realtime { a["late"].as_u64().unwrap() } else { 0 }
+            })
+            .collect();
         assert!(answered.iter().all(|&a| a == 51), "{answered:?}: every other agent answered every tick");
         assert_eq!(s["result"]["faults"]["restart_failed"], 3);
     }

@@ -1,7 +1,7 @@
 //! Agents in Python (`python/mrv_agent`, `examples/python`): the same runs as `swarm sim`,
 //! mixed runs, faults, garbage, protocol refusals, real time and `swarm world`.
 //!
-//! The harness makes its own venv (`target/python-venv-3`: iceoryx2, mcap and the ROS 2
+//! The harness makes its own venv (`target/python-venv-4`: iceoryx2, mcap and the ROS 2
 //! checker's packages from PyPI). Under CI a missing Python or package index fails the tests;
 //! elsewhere it is a skip with a message.
 

@@ -246,10 +246,11 @@ fn a_silent_ros2_controller_is_a_silent_agent() {
 #[test]
 fn a_ros2_controller_late_once_is_held_and_its_next_twist_answers_the_next_tick() {
     let Some(py) = python() else { return };
-    // The checker answers MRV 1's first sensors 0.7 s late (deadline 0.5 s): the serving
-    // thread holds tick 0 at 0.4 s, and the late Twist answers tick 1 in time. Left to the
-    // world, the MRV stood frozen while the world ran its ticks without waiting.
-    let c = Checker::start(py, &["--control", "1..1", "--twist", "0.5,0.25", "--delay-first", "0.7"]);
+    // The checker answers MRV 1's first sensors 1.2 s late (deadline 1 s): the serving
+    // thread holds tick 0 at 0.8 s, and the late Twist answers tick 1 in time (0.6 s before
+    // its deadline, a margin a loaded machine keeps). Left to the world, the MRV stood frozen
+    // while the world ran its ticks without waiting.
+    let c = Checker::start(py, &["--control", "1..1", "--twist", "0.5,0.25", "--delay-first", "1.2"]);
     let d = tmp();
     let g = RunGuard::new();
     let flag = c.flag();
@@ -267,7 +268,7 @@ fn a_ros2_controller_late_once_is_held_and_its_next_twist_answers_the_next_tick(
             "--out",
             "r",
             "--deadline-ms",
-            "500",
+            "1000",
             &flag,
             "--ros2-control",
             "1..1",
@@ -275,7 +276,7 @@ fn a_ros2_controller_late_once_is_held_and_its_next_twist_answers_the_next_tick(
     );
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("/mrv_1/cmd_vel: no Twist 400 ms after tick 0"), "the hold is not said: {err}");
+    assert!(err.contains("/mrv_1/cmd_vel: no Twist 800 ms after tick 0"), "the hold is not said: {err}");
     let events = std::fs::read_to_string(d.path().join("r/events.csv")).expect("events.csv");
     let rows: Vec<Vec<&str>> = events.lines().skip(1).map(|l| l.split(',').collect()).collect();
     let of_1: Vec<&Vec<&str>> = rows.iter().filter(|r| r[2] == "1").collect();

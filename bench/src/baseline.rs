@@ -68,16 +68,18 @@ fn name(s: &str) -> Result<ServiceName> {
     ServiceName::new(s).map_err(|e| anyhow!("{s}: {e:?}"))
 }
 
-/// Bare iceoryx2 fan-out to `n` peers for `ticks` rounds.
-pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
-    super::go_on()?;
-    let run = format!("b{}", std::process::id() % 100_000_000);
-    let ns = Namespace::new(RunNames::new(&run)?)?;
-    let result = (|| -> Result<FanOut> {
-        let node = ns.node("bench-world")?;
-        let mut down: Vec<Publisher<Svc, [u8; DOWN], ()>> = Vec::new();
-        let mut wake: Vec<Notifier<Svc>> = Vec::new();
-        let mut up: Vec<Subscriber<Svc, [u8; UP], ()>> = Vec::new();
+/// The world side of the bare iceoryx2 fan-out: per peer a sample publisher, a wake notifier
+/// and a reply subscriber, and the world's own wake event.
+struct BareWorld {
+    down: Vec<Publisher<Svc, [u8; DOWN], ()>>,
+    wake: Vec<Notifier<Svc>>,
+    up: Vec<Subscriber<Svc, [u8; UP], ()>>,
+    world_wake: Listener<Svc>,
+}
+
+impl BareWorld {
+    fn open(node: &iceoryx2::node::Node<Svc>, n: usize) -> Result<Self> {
+        let (mut down, mut wake, mut up) = (Vec::new(), Vec::new(), Vec::new());
         for i in 0..n {
             let d = node
                 .service_builder(&name(&format!("b/{i}/down"))?)
@@ -108,7 +110,95 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
             .max_nodes(n + 4)
             .create()
             .map_err(|e| anyhow!("{e:?}"))?;
-        let world_wake: Listener<Svc> = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+        let world_wake = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
+        Ok(Self { down, wake, up, world_wake })
+    }
+
+    /// Waits until each peer said it is ready with one reply.
+    fn await_ready(&self) -> Result<()> {
+        let start = Instant::now();
+        let mut ready = vec![false; self.up.len()];
+        while ready.iter().any(|r| !r) {
+            for (i, u) in self.up.iter().enumerate() {
+                if u.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
+                    ready[i] = true;
+                }
+            }
+            if start.elapsed() > Duration::from_secs(120) {
+                return Err(anyhow!("bench peers did not start"));
+            }
+            let _ = ::ipc::wait::wait_on(&self.world_wake, Duration::from_millis(5), |_| {});
+        }
+        Ok(())
+    }
+
+    /// `ticks` rounds: a sample to every peer (woken by its event, or by the barrier's
+    /// release), then every reply; each round's time into the histogram.
+    fn rounds(&mut self, ticks: u64, barrier: Option<&::ipc::TickBarrier>, events: bool, poll_budget: Duration) -> Result<FanOut> {
+        let n = self.down.len();
+        let mut hist = histogram();
+        let payload = [7u8; DOWN];
+        let t0 = Instant::now();
+        for _ in 0..ticks {
+            let t = Instant::now();
+            if let Some(b) = barrier {
+                b.expect(n as u32);
+            }
+            for i in 0..n {
+                self.down[i]
+                    .loan_uninit()
+                    .map_err(|e| anyhow!("{e:?}"))?
+                    .write_payload(payload)
+                    .send()
+                    .map_err(|e| anyhow!("{e:?}"))?;
+                if events {
+                    self.wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
+                }
+            }
+            if let Some(b) = barrier {
+                b.wake_all();
+            }
+            let mut left = n;
+            let mut got = vec![false; n];
+            while left > 0 {
+                if let Some(b) = barrier {
+                    b.wait_answers(Duration::from_millis(5), poll_budget);
+                } else if events {
+                    let _ = ::ipc::wait::wait_on(&self.world_wake, Duration::from_millis(5), |_| {});
+                }
+                for i in 0..n {
+                    if !got[i] && self.up[i].receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
+                        got[i] = true;
+                        left -= 1;
+                    }
+                }
+            }
+            let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
+        }
+        Ok(FanOut { ticks, wall_s: t0.elapsed().as_secs_f64(), tick_ns: hist })
+    }
+
+    /// Tells every peer to stop.
+    fn stop(&mut self, barrier: Option<&::ipc::TickBarrier>) {
+        let stop = [0xFFu8; DOWN];
+        for i in 0..self.down.len() {
+            let _ = self.down[i].loan_uninit().map(|s| s.write_payload(stop).send());
+            let _ = self.wake[i].notify();
+        }
+        if let Some(b) = barrier {
+            b.wake_all();
+        }
+    }
+}
+
+/// Bare iceoryx2 fan-out to `n` peers for `ticks` rounds.
+pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
+    super::go_on()?;
+    let run = format!("b{}", std::process::id() % 100_000_000);
+    let ns = Namespace::new(RunNames::new(&run)?)?;
+    let result = (|| -> Result<FanOut> {
+        let node = ns.node("bench-world")?;
+        let mut world = BareWorld::open(&node, n)?;
         let poll = ::ipc::barrier::Poll::for_processes(n + 1, ::ipc::wake::cores());
         let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll)?) } else { None };
         let events = wait != Wait::Spin && barrier.is_none();
@@ -123,83 +213,16 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
         let peers = Peers(
             (0..n)
                 .map(|i| {
-                    spawn_peer(&[
-                        "--transport".into(),
-                        "iox".into(),
-                        "--run".into(),
-                        run.clone(),
-                        "--id".into(),
-                        i.to_string(),
-                        "--wait".into(),
-                        mode.clone(),
-                    ])
+                    let args = ["--transport", "iox", "--run", &run, "--id", &i.to_string(), "--wait", &mode];
+                    spawn_peer(&args.map(String::from))
                 })
                 .collect::<Result<_>>()?,
         );
-        // Each peer says it is ready with one reply.
-        let start = Instant::now();
-        let mut ready = vec![false; n];
-        while ready.iter().any(|r| !r) {
-            for (i, u) in up.iter().enumerate() {
-                if u.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
-                    ready[i] = true;
-                }
-            }
-            if start.elapsed() > Duration::from_secs(120) {
-                return Err(anyhow!("bench peers did not start"));
-            }
-            let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
-        }
-        let mut hist = histogram();
-        let payload = [7u8; DOWN];
-        let t0 = Instant::now();
-        for _ in 0..ticks {
-            let t = Instant::now();
-            if let Some(b) = &barrier {
-                b.expect(n as u32);
-            }
-            for i in 0..n {
-                down[i]
-                    .loan_uninit()
-                    .map_err(|e| anyhow!("{e:?}"))?
-                    .write_payload(payload)
-                    .send()
-                    .map_err(|e| anyhow!("{e:?}"))?;
-                if events {
-                    wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
-                }
-            }
-            if let Some(b) = &barrier {
-                b.wake_all();
-            }
-            let mut left = n;
-            let mut got = vec![false; n];
-            while left > 0 {
-                if let Some(b) = &barrier {
-                    b.wait_answers(Duration::from_millis(5), poll_budget);
-                } else if events {
-                    let _ = ::ipc::wait::wait_on(&world_wake, Duration::from_millis(5), |_| {});
-                }
-                for i in 0..n {
-                    if !got[i] && up[i].receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
-                        got[i] = true;
-                        left -= 1;
-                    }
-                }
-            }
-            let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
-        }
-        let wall_s = t0.elapsed().as_secs_f64();
-        let stop = [0xFFu8; DOWN];
-        for i in 0..n {
-            let _ = down[i].loan_uninit().map(|s| s.write_payload(stop).send());
-            let _ = wake[i].notify();
-        }
-        if let Some(b) = &barrier {
-            b.wake_all();
-        }
+        world.await_ready()?;
+        let fan_out = world.rounds(ticks, barrier.as_ref(), events, poll_budget)?;
+        world.stop(barrier.as_ref());
         drop(peers);
-        Ok(FanOut { ticks, wall_s, tick_ns: hist })
+        Ok(fan_out)
     })();
     ns.remove_files();
     result

@@ -47,6 +47,9 @@ extern "C" {
 /* SensorSample.flags: `truth` holds the true pose (`measurement = "truth"`). */
 #define MRV_SENSOR_TRUTH (1u << 5)
 
+/* Mode values an agent may send (the world alone sets the others). */
+#define MRV_AGENT_MODES { 0, 1, 2, 3, 4, 7 }
+
 /* What a message is; `Header::kind`. */
 enum mrv_kind {
     MRV_KIND_SENSORS = 1, /* World → agent: one tick's sensor sample. */
@@ -132,7 +135,7 @@ struct mrv_sensor_sample {
     double truth[3]; /* True pose, only in `truth` measurement mode. */
     uint32_t flags; /* `sensor_flags` bits. */
     uint32_t n_neighbours; /* Valid entries at the front of `neighbours`. */
-    uint32_t wake_after; /* Whether the agent notifies the world after answering: `WORLD_ID` (lockstep with a world that blocks on its event) or `NO_WAKE` (the world polls: polling policies and real time); see `runtime/src/process_link.rs`. */
+    uint32_t wake_after; /* Whether the agent notifies the world after answering: `WORLD_ID` (lockstep with a world that blocks on its event) or `NO_WAKE` (the world polls: polling policies and real time); see `runtime/src/process_link/`. */
     uint32_t recipient; /* The MRV this sample is for (a bridge carries samples of many agents in one batch). */
     uint64_t fix_tick; /* Tick at which the fix (`fix_*`, or `truth`) was observed: `header.tick` minus the sensing delay (`sensing.delay_ticks`, `delay_jitter_ticks`) this sample carries. */
     uint64_t neighbours_tick; /* Tick at which `neighbours` (their ranges, bearings and beacons) were observed. */

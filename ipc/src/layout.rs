@@ -289,6 +289,12 @@ pub fn c_header() -> String {
         };
         let _ = write!(h, "\n/* {} */\n#define MRV_{} {value}\n", c.doc, c.name);
     }
+    let modes: Vec<String> = crate::Mode::agent_values().iter().map(u8::to_string).collect();
+    let _ = write!(
+        h,
+        "\n/* Mode values an agent may send (the world alone sets the others). */\n#define MRV_AGENT_MODES {{ {} }}\n",
+        modes.join(", ")
+    );
     for (name, doc, variants) in enums() {
         let _ = write!(h, "\n/* {} */\nenum mrv_{} {{\n", plain(&[doc]), snake(name));
         for (i, v) in variants.iter().enumerate() {
@@ -351,6 +357,8 @@ pub fn python_layout() -> String {
             );
         }
     }
+    let modes: Vec<String> = crate::Mode::agent_values().iter().map(u8::to_string).collect();
+    let _ = write!(p, "\n\n#: ``Mode`` values an agent may send (the world alone sets the others).\nAGENT_MODES = ({})\n", modes.join(", "));
     for s in structs() {
         let _ = write!(
             p,

@@ -170,7 +170,7 @@ wire_struct! {
         pub n_neighbours: u32,
         /// Whether the agent notifies the world after answering: [`WORLD_ID`] (lockstep with a
         /// world that blocks on its event) or [`NO_WAKE`] (the world polls: polling policies and
-        /// real time); see `runtime/src/process_link.rs`.
+        /// real time); see `runtime/src/process_link/`.
         pub wake_after: u32,
         /// The MRV this sample is for (a bridge carries samples of many agents in one batch).
         pub recipient: u32,
@@ -258,6 +258,19 @@ wire_enum! {
         Parked = 6,
         /// Blind, no beacon in range, searching (`control.search`; beyond the report).
         Searching = 7,
+    }
+}
+
+impl Mode {
+    /// Whether an agent may send this mode: the world alone sets `Frozen` and `Parked`.
+    pub fn sent_by_agents(self) -> bool {
+        !matches!(self, Mode::Frozen | Mode::Parked)
+    }
+
+    /// The modes an agent may send, by value: what the validation accepts and the kits check
+    /// before sending (`AGENT_MODES` of the Python layout and the C header).
+    pub fn agent_values() -> Vec<u8> {
+        Mode::VARIANTS.iter().filter_map(|v| Mode::from_u8(v.value as u8)).filter(|m| m.sent_by_agents()).map(|m| m as u8).collect()
     }
 }
 

@@ -154,7 +154,7 @@ pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, Stri
         ));
     }
     // Frozen and parked are the world's to set.
-    if !matches!(Mode::from_u8(c.mode), Some(m) if !matches!(m, Mode::Frozen | Mode::Parked)) {
+    if !Mode::from_u8(c.mode).is_some_and(Mode::sent_by_agents) {
         return Some((DropReason::BadMode, format!("mode = {}", c.mode)));
     }
     if c.beacon > 1 {

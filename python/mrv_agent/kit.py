@@ -46,8 +46,9 @@ _HELD_REASONS = {
     "wrong_type": p.Held.WRONG_TYPE,
 }
 
-#: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's).
-AGENT_MODES = (0, 1, 2, 3, 4, 7)
+#: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's): the
+#: generated layout's list, the one the world validates against.
+AGENT_MODES = p.AGENT_MODES
 
 _LIVENESS_EVERY_S = 0.1
 

@@ -131,6 +131,10 @@ class Exit:
     TERMINATED = 143
 
 
+#: ``Mode`` values an agent may send (the world alone sets the others).
+AGENT_MODES = (0, 1, 2, 3, 4, 7)
+
+
 class Header(ctypes.Structure):
     """Carried by every message. 40 bytes."""
 

@@ -11,6 +11,7 @@ import struct
 
 from . import layout as _layout
 from .layout import (  # noqa: F401 (re-exported)
+    AGENT_MODES,
     FIX,
     FIX_POSITION,
     FIX_RANGE,

@@ -8,20 +8,19 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
-use ipc::WorldPorts;
+use ipc::{Wake, WorldPorts};
 use model::{InitialConditions, Scenario};
+use outputs::summary::{AgentProcess, BridgeInfo, CommandAge, Processes, RealtimeInfo, RunSummary};
+use outputs::writer::{RunMeta, RunWriter};
+use runtime::errors::bad_input;
+use runtime::launcher::{AgentCommand, AgentHome, AgentSupervisor, raise_nofile};
 use runtime::process_link::{LinkConfig, ProcessLink};
 use runtime::profile::Profile;
 use runtime::realtime::{RealtimeStats, run_realtime};
-use world::{FaultPlan, RunEnd, World, run_lockstep};
-
-use runtime::errors::bad_input;
-use outputs::summary::{AgentProcess, CommandAge, Processes, RunSummary};
-use outputs::writer::{RunMeta, RunWriter};
-use ipc::Wake;
-use runtime::launcher::{AgentSupervisor, raise_nofile};
 use runtime::run_namespace::{FilesGuard, claim_namespace};
 use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
+use world::faults::PlannedFault;
+use world::{FaultPlan, RunEnd, World, run_lockstep};
 
 /// How the world runs.
 #[derive(Debug, Clone)]
@@ -43,7 +42,7 @@ pub struct WorldOptions {
     /// How many runs follow this one under the same run id (see [`RunSpec::runs_after`]).
     pub runs_after: u32,
     /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
-    pub agent_commands: Vec<runtime::launcher::AgentCommand>,
+    pub agent_commands: Vec<AgentCommand>,
     /// `--foxglove` and `output.mcap`.
     pub foxglove: live::FoxgloveRequest,
     /// `--ros2`: the node the run is published on.
@@ -64,11 +63,165 @@ pub struct BridgeSpec {
     pub listen: String,
 }
 
+/// The longest and shortest wall-clock tick `--realtime` accepts: a period beyond an hour is a
+/// typo (`1e-9` for `1e9`), and below a microsecond no process could answer.
+pub const REALTIME_MAX_PERIOD_S: f64 = 3600.0;
+pub const REALTIME_MIN_PERIOD_S: f64 = 1e-6;
+
+/// Refuses a `--realtime` speed-up that is not a number > 0 or whose tick period (`dt / S`)
+/// would be longer than an hour or shorter than a microsecond for a run of step `dt`.
+pub fn check_realtime(flag: &str, speedup: f64, dt: f64) -> Result<()> {
+    if !(speedup.is_finite() && speedup > 0.0) {
+        return Err(bad_input(format!("{flag}: expected a speed-up > 0")));
+    }
+    let period = dt / speedup;
+    if !(REALTIME_MIN_PERIOD_S..=REALTIME_MAX_PERIOD_S).contains(&period) {
+        return Err(bad_input(format!(
+            "{flag}: a tick of dt = {dt} s would take {period:.3e} s of wall time; expected a speed-up from {:.3e} (one tick an hour) to {:.3e} (one tick a microsecond)",
+            dt / REALTIME_MAX_PERIOD_S,
+            dt / REALTIME_MIN_PERIOD_S
+        )));
+    }
+    Ok(())
+}
+
 impl WorldOptions {
+    /// Where MRV `id`'s agent runs under these options.
+    pub fn home(&self, id: u32) -> AgentHome {
+        if self.ros2_control.contains(&id) {
+            AgentHome::Ros2
+        } else if self.bridges.iter().any(|b| b.ids.contains(&id)) {
+            AgentHome::Remote
+        } else if !self.spawn || self.remote.contains(&id) {
+            AgentHome::External
+        } else {
+            AgentHome::Spawned
+        }
+    }
+
     /// Whether agent `id` is not a process of this host: on another host behind one of the
     /// bridges, or steered by a ROS 2 node (`--ros2-control`).
     pub fn bridged(&self, id: u32) -> bool {
-        self.bridges.iter().any(|b| b.ids.contains(&id)) || self.ros2_control.contains(&id)
+        self.home(id).is_elsewhere()
+    }
+
+    /// Every refusal of options that do not go together, for run `s` (its MRVs `ic`, its
+    /// fault `plan`): what each flag alone accepts is the command line's to check.
+    /// `flag_of` names where a planned fault came from, for the refusal that names it.
+    pub fn validate(
+        &self,
+        s: &Scenario,
+        ic: &InitialConditions,
+        plan: &FaultPlan,
+        flag_of: impl Fn(&PlannedFault) -> String,
+    ) -> Result<()> {
+        if let Some(r) = self.realtime {
+            check_realtime(&format!("--realtime {r}"), r, s.dt)?;
+        }
+        self.validate_ids(ic)?;
+        self.validate_faults(plan, flag_of)?;
+        self.validate_agent_commands(ic)?;
+        self.validate_wake()?;
+        if self.zenoh_config.is_some() && self.bridges.is_empty() {
+            return Err(bad_input("--zenoh-config: only with --listen (it configures the bridge)"));
+        }
+        if !self.bridges.is_empty() && !cfg!(feature = "zenoh") {
+            return Err(bad_input(
+                "--listen: this swarm was built without the `zenoh` feature (cargo build --release --features zenoh)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `--ros2-control` and `--remote-agents` name MRVs of the run that have an agent.
+    fn validate_ids(&self, ic: &InitialConditions) -> Result<()> {
+        let n = ic.mrvs.len();
+        if let Some(&bad) = self.ros2_control.iter().find(|&&id| id as usize >= n) {
+            return Err(bad_input(format!("--ros2-control: MRV {bad} does not exist (MRVs 0..{})", n - 1)));
+        }
+        if let Some(&bad) = self.ros2_control.iter().find(|&&id| ic.mrvs[id as usize].parked) {
+            return Err(bad_input(format!("--ros2-control: MRV {bad} is parked (it has no agent to steer)")));
+        }
+        let remote = self.remote.iter().chain(self.bridges.iter().flat_map(|b| &b.ids));
+        if let Some(bad) = remote.into_iter().find(|&&id| id as usize >= n) {
+            return Err(bad_input(format!("--remote-agents: agent {bad} does not exist (MRVs 0..{})", n - 1)));
+        }
+        Ok(())
+    }
+
+    /// The world signals only the processes it spawned (or reaches through a bridge).
+    fn validate_faults(&self, plan: &FaultPlan, flag_of: impl Fn(&PlannedFault) -> String) -> Result<()> {
+        if let Some(f) = plan.faults.iter().find(|f| self.home(f.id) == AgentHome::External) {
+            return Err(bad_input(format!(
+                "{}: agent {} is started by hand ({}), and the world signals only the processes it spawned; fault it where it runs (kill -STOP / -KILL)",
+                flag_of(f),
+                f.id,
+                if self.spawn { "--remote-agents without --listen" } else { "swarm world" }
+            )));
+        }
+        if let Some(f) = plan.faults.iter().find(|f| self.home(f.id) == AgentHome::Ros2) {
+            return Err(bad_input(format!(
+                "--kill/--freeze: MRV {} is steered by a ROS 2 node (--ros2-control), not by a process the world spawned; fault the ROS 2 node instead (stop or kill it: the world's deadline sees it silent)",
+                f.id
+            )));
+        }
+        if !self.spawn && plan.restart_after_ticks.is_some() {
+            return Err(bad_input("--restart-after: `swarm world` does not start agents; restart them by hand"));
+        }
+        Ok(())
+    }
+
+    /// An `--agent-command` covers only MRVs the world spawns.
+    fn validate_agent_commands(&self, ic: &InitialConditions) -> Result<()> {
+        if !self.spawn && !self.agent_commands.is_empty() {
+            return Err(bad_input("--agent-command: `swarm world` does not start agents; use `swarm run`"));
+        }
+        let n = ic.mrvs.len() as u32;
+        for c in &self.agent_commands {
+            let Some((_, b)) = c.ids else { continue };
+            let v = c.text();
+            if b >= n {
+                return Err(bad_input(format!("--agent-command {v}: agent {b} does not exist (MRVs 0..{})", n - 1)));
+            }
+            let elsewhere = (0..n).filter(|&id| c.covers(id)).find(|&id| self.home(id) != AgentHome::Spawned);
+            match elsewhere.map(|id| (id, self.home(id))) {
+                Some((id, AgentHome::Ros2)) => {
+                    return Err(bad_input(format!(
+                        "--agent-command {v}: MRV {id} is in --ros2-control (a ROS 2 node steers it), so the world cannot spawn an agent for it"
+                    )));
+                }
+                Some((id, _)) if self.spawn => {
+                    return Err(bad_input(format!(
+                        "--agent-command {v}: agent {id} is in --remote-agents (started elsewhere), so the world cannot spawn it"
+                    )));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// `--wake barrier`: only the built-in agents wait on this machine's barrier page.
+    fn validate_wake(&self) -> Result<()> {
+        if !self.wake.is_barrier() {
+            return Ok(());
+        }
+        if !self.bridges.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents behind a Zenoh bridge cannot wait on this machine's barrier page; use block, yield or spin",
+            ));
+        }
+        if !self.ros2_control.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: MRVs under --ros2-control are answered by a ROS 2 node, which cannot wait on the barrier page; use block, yield or spin",
+            ));
+        }
+        if !self.agent_commands.is_empty() {
+            return Err(bad_input(
+                "--wake barrier: agents started by --agent-command do not speak the barrier (only swarm agent / mrv-agent do); use block, yield or spin",
+            ));
+        }
+        Ok(())
     }
 
     /// A run of its own (fresh run id) with every agent spawned here and nothing printed: how
@@ -97,7 +250,8 @@ impl WorldOptions {
     }
 }
 
-/// Runs scenario `s` as a world process and writes its folder.
+/// Runs scenario `s` as a world process and writes its folder: [`Prepared`] (namespace, wake,
+/// spec) → [`Started`] (services, agents, bridges) → join → ticks → summary → tear down.
 pub fn run_world(
     s: &Scenario,
     variant: Option<&str>,
@@ -107,111 +261,208 @@ pub fn run_world(
     plan: &FaultPlan,
     stop: &'static AtomicBool,
 ) -> Result<RunSummary> {
-    let ic = InitialConditions::generate(s);
-    let n = ic.mrvs.len();
-    let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
-    raise_nofile(runtime::limits::WORLD_FDS_PER_AGENT * n as u64 + runtime::limits::WORLD_FDS_BASE);
+    let prep = Prepared::new(s, opts)?;
+    let mut started = Started::spawn(&prep, s, opts, stop)?;
+    let meta = RunMeta {
+        scenario: s.name.clone(),
+        variant: variant.map(String::from),
+        origin: origin.to_string(),
+        engine: if opts.realtime.is_some() { "realtime" } else { "lockstep" }.into(),
+    };
+    let result = started.run(&prep, s, meta, dir, opts, plan, stop);
+    started.tear_down(result.is_err());
+    let (summary, profile) = result?;
+    if let Some(p) = profile {
+        outputs::latency::write(dir, &p, &summary, opts.quiet)?;
+    }
+    Ok(summary)
+}
 
-    let ns = claim_namespace(&opts.run_id)?;
-    let _files = FilesGuard(ns.clone());
-    let bridged = |id: &u32| opts.bridged(*id);
-    // Agents behind a bridge run on another host's cores; each bridge takes one here.
-    let local = agent_ids.iter().filter(|id| !bridged(id)).count() + 1 + opts.bridges.len();
-    // `auto` chooses the barrier only where every agent is one the world starts itself with
-    // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
-    let all_builtin = opts.spawn
-        && opts.remote.is_empty()
-        && opts.bridges.is_empty()
-        && opts.agent_commands.is_empty()
-        && opts.ros2_control.is_empty();
-    let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
-    let barrier = if wake.is_barrier() {
-        // Only the built-in agents wait on the page; anything else would see each tick at its
-        // liveness check, or never.
-        if !opts.bridges.is_empty() {
-            return Err(bad_input(
-                "--wake barrier: agents behind a Zenoh bridge cannot wait on this machine's barrier page; use block, yield or spin",
-            ));
-        }
-        if !opts.ros2_control.is_empty() {
-            return Err(bad_input(
-                "--wake barrier: MRVs under --ros2-control are answered by a ROS 2 node, which cannot wait on the barrier page; use block, yield or spin",
-            ));
-        }
-        if !opts.agent_commands.is_empty() {
-            return Err(bad_input(
-                "--wake barrier: agents started by --agent-command do not speak the barrier (only swarm agent / mrv-agent do); use block, yield or spin",
-            ));
-        }
-        let poll = ipc::barrier::Poll::for_processes(local, ipc::wake::cores());
-        Some(ipc::TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
-    } else {
-        None
-    };
-    let toml_text = model::scenario::to_toml(s)?;
-    let spec = RunSpec {
-        format: SPEC_FORMAT,
-        protocol: runtime::build_info::protocol(),
-        build: runtime::build_info::build_string(),
-        build_id: runtime::build_info::build_id(),
-        run_token: fresh_token(),
-        world_pid: std::process::id(),
-        scenario_hash: scenario_hash(&toml_text),
-        scenario_toml: toml_text,
-        wake,
-        runs_after: opts.runs_after,
-    };
-    let (spec_bytes, spec_json) = (spec.encode()?, spec.to_json()?);
-    let spec_ports = WorldPorts::begin(&ns, n, &spec_bytes, &spec_json).map_err(|e| match e {
-        // Two worlds started at the same moment: the later one finds out here.
-        ipc::TransportError::RunTaken { .. } => {
-            bad_input(format!("--run {}: a run with this id is live ({e}); choose another id or stop it", opts.run_id))
-        }
-        e => anyhow::Error::new(e).context("creating the run's spec services"),
-    })?;
-    // The agents are spawned while the world holds only its spec services: each spawn copies
-    // the world's descriptor table and each agent's exec closes it again, and with every
-    // service created that is 13 descriptors per agent (1,024 spawns took 2.8-3.3 s of the
-    // start-up). They wait for the spec, sent when the rest of the services exist; a world
-    // that fails from here on kills them (the supervisor's drop) and removes their files.
-    let mut sup = AgentSupervisor::new(&ns, n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
-    sup.set_commands(opts.agent_commands.clone());
-    let started = Instant::now();
-    for &id in &agent_ids {
-        if opts.bridged(id) {
-            sup.remote(id);
-        } else if !opts.spawn || opts.remote.contains(&id) {
-            sup.external(id);
-        } else {
-            sup.spawn(id).with_context(|| format!("spawning agent {id}"))?;
+/// What is settled before any agent exists: the MRVs, the run's namespace, the wake-up and
+/// the spec every agent reads.
+struct Prepared {
+    ic: InitialConditions,
+    n: usize,
+    /// The MRVs that have an agent (not parked).
+    agent_ids: Vec<u32>,
+    ns: ipc::Namespace,
+    _files: FilesGuard,
+    wake: Wake,
+    barrier: Option<ipc::TickBarrier>,
+    spec: RunSpec,
+}
+
+impl Prepared {
+    fn new(s: &Scenario, opts: &WorldOptions) -> Result<Self> {
+        let ic = InitialConditions::generate(s);
+        let n = ic.mrvs.len();
+        let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
+        raise_nofile(runtime::limits::WORLD_FDS_PER_AGENT * n as u64 + runtime::limits::WORLD_FDS_BASE);
+        let ns = claim_namespace(&opts.run_id)?;
+        let files = FilesGuard(ns.clone());
+        // Agents behind a bridge run on another host's cores; each bridge takes one here.
+        let local = agent_ids.iter().filter(|&&id| !opts.bridged(id)).count() + 1 + opts.bridges.len();
+        // `auto` chooses the barrier only where every agent is one the world starts itself with
+        // the built-in program (it cannot know what a by-hand agent speaks) and in lockstep.
+        let all_builtin = opts.spawn
+            && opts.remote.is_empty()
+            && opts.bridges.is_empty()
+            && opts.agent_commands.is_empty()
+            && opts.ros2_control.is_empty();
+        let wake = opts.wake.resolve_for(local, ipc::wake::cores(), all_builtin && opts.realtime.is_none());
+        opts.validate_wake()?;
+        let barrier = match wake.is_barrier() {
+            true => {
+                let poll = ipc::barrier::Poll::for_processes(local, ipc::wake::cores());
+                Some(ipc::TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
+            }
+            false => None,
+        };
+        let toml_text = model::scenario::to_toml(s)?;
+        let spec = RunSpec {
+            format: SPEC_FORMAT,
+            protocol: runtime::build_info::protocol(),
+            build: runtime::build_info::build_string(),
+            build_id: runtime::build_info::build_id(),
+            run_token: fresh_token(),
+            world_pid: std::process::id(),
+            scenario_hash: scenario_hash(&toml_text),
+            scenario_toml: toml_text,
+            wake,
+            runs_after: opts.runs_after,
+        };
+        Ok(Self { ic, n, agent_ids, ns, _files: files, wake, barrier, spec })
+    }
+
+    /// The link's settings for run `s`.
+    fn link_config(&self, s: &Scenario, opts: &WorldOptions) -> LinkConfig {
+        LinkConfig {
+            run_token: self.spec.run_token,
+            protocol: self.spec.protocol,
+            scenario_hash: self.spec.scenario_hash,
+            mrvs: self.n as u32,
+            deadline: opts.deadline,
+            wake: self.wake,
+            realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
+            max_track_rate: s.max_track_rate(),
+            join_timeout: opts.join_timeout,
+            restart_join_timeout: Duration::from_secs_f64(s.faults.restart_join_s),
+            dt: s.dt,
+            late_warn_ticks: s.faults.late_warn_ticks,
+            announce: opts.announce,
         }
     }
-    tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), started.elapsed().as_secs_f64());
-    let t_services = Instant::now();
-    let ports = spec_ports.finish().context("creating the run's services")?;
-    tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * n, t_services.elapsed().as_secs_f64());
-    for b in &opts.bridges {
-        sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
-    }
-    let control = Ros2Control::start(opts, s, stop)?;
-    let by_hand: Vec<u32> = agent_ids
-        .iter()
-        .copied()
-        .filter(|&id| (!opts.spawn || opts.remote.contains(&id)) && !opts.bridged(id))
-        .collect();
-    if !opts.quiet {
+}
+
+/// The run's services and its agents, placed where [`WorldOptions::home`] says.
+struct Started {
+    ports: Option<WorldPorts>,
+    sup: AgentSupervisor,
+    control: Option<Ros2Control>,
+    started: Instant,
+}
+
+impl Started {
+    fn spawn(prep: &Prepared, s: &Scenario, opts: &WorldOptions, stop: &'static AtomicBool) -> Result<Self> {
+        let (spec_bytes, spec_json) = (prep.spec.encode()?, prep.spec.to_json()?);
+        let spec_ports = WorldPorts::begin(&prep.ns, prep.n, &spec_bytes, &spec_json).map_err(|e| match e {
+            // Two worlds started at the same moment: the later one finds out here.
+            ipc::TransportError::RunTaken { .. } => bad_input(format!(
+                "--run {}: a run with this id is live ({e}); choose another id or stop it",
+                opts.run_id
+            )),
+            e => anyhow::Error::new(e).context("creating the run's spec services"),
+        })?;
+        // The agents are spawned while the world holds only its spec services: each spawn copies
+        // the world's descriptor table and each agent's exec closes it again, and with every
+        // service created that is 13 descriptors per agent (1,024 spawns took 2.8-3.3 s of the
+        // start-up). They wait for the spec, sent when the rest of the services exist; a world
+        // that fails from here on kills them (the supervisor's drop) and removes their files.
+        let mut sup =
+            AgentSupervisor::new(&prep.ns, prep.n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
+        sup.set_commands(opts.agent_commands.clone());
+        let started = Instant::now();
+        for &id in &prep.agent_ids {
+            sup.place(id, opts.home(id)).with_context(|| format!("spawning agent {id}"))?;
+        }
+        tracing::debug!("spawned {} agents in {:.3} s", prep.agent_ids.len(), started.elapsed().as_secs_f64());
+        let t_services = Instant::now();
+        let ports = spec_ports.finish().context("creating the run's services")?;
+        tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * prep.n, t_services.elapsed().as_secs_f64());
         for b in &opts.bridges {
-            let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
-            tracing::info!(
-                "world of run `{}` (scenario {:016x}) waiting for agents {a}..{z} on another host: there, run `swarm agents --run {} --ids {a}..{z} --connect {}`",
-                opts.run_id,
-                spec.scenario_hash,
-                opts.run_id,
-                b.listen
-            );
+            sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
         }
+        let control = Ros2Control::start(opts, s, stop)?;
+        if !opts.quiet {
+            say_who_to_start(prep, opts, &sup);
+        }
+        Ok(Self { ports: Some(ports), sup, control: Some(control), started })
     }
-    if !opts.quiet && !by_hand.is_empty() {
+
+    /// Join → ticks → summary, over the link to the started agents.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        prep: &Prepared,
+        s: &Scenario,
+        meta: RunMeta,
+        dir: &Path,
+        opts: &WorldOptions,
+        plan: &FaultPlan,
+        stop: &'static AtomicBool,
+    ) -> Result<(RunSummary, Option<Profile>)> {
+        let cfg = prep.link_config(s, opts);
+        let ports = self.ports.as_ref().expect("the run's services");
+        let mut link = ProcessLink::new(ports, &mut self.sup, cfg, stop).with_barrier(prep.barrier.as_ref());
+        if opts.profile {
+            link.profile = Some(Profile::new(prep.n));
+        }
+        let joined = join(&mut link, prep, opts, self.started)?;
+        let mut writer = RunWriter::create(dir, s, meta)?;
+        opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
+        opts.ros2.attach(&mut writer, s)?;
+        let ticked = tick(&mut link, &mut writer, s, &prep.ic, opts, plan, cfg, stop)?;
+        link.stop_all();
+        if let Some(control) = self.control.take() {
+            control.finish(&opts.ros2);
+        }
+        let profile = link.profile.take();
+        let link_end = LinkEnd::of(&mut link, opts);
+        drop(link);
+        let processes = summarise(&mut writer, &mut self.sup, prep, s, opts, joined, &ticked, link_end)?;
+        let summary = writer.finish(&ticked.world, ticked.end, Some(processes))?;
+        Ok((summary, profile))
+    }
+
+    /// Whatever happened: stop and reap every child before the files go. After a clean end
+    /// every child is reaped already; after an error or a stop during the join the agents that
+    /// were never told to stop are told now.
+    fn tear_down(&mut self, failed: bool) {
+        if failed {
+            self.sup.terminate_all();
+        }
+        self.sup.shutdown(Duration::from_secs(2));
+        self.sup.stop_bridge();
+        self.ports.take();
+        self.control.take();
+    }
+}
+
+/// The lines that tell the user which agents to start by hand, and where.
+fn say_who_to_start(prep: &Prepared, opts: &WorldOptions, sup: &AgentSupervisor) {
+    for b in &opts.bridges {
+        let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
+        tracing::info!(
+            "world of run `{}` (scenario {:016x}) waiting for agents {a}..{z} on another host: there, run `swarm agents --run {} --ids {a}..{z} --connect {}`",
+            opts.run_id,
+            prep.spec.scenario_hash,
+            opts.run_id,
+            b.listen
+        );
+    }
+    let by_hand: Vec<u32> =
+        prep.agent_ids.iter().copied().filter(|&id| sup.home(id) == Some(AgentHome::External)).collect();
+    if !by_hand.is_empty() {
         tracing::info!(
             "world of run `{}` waiting for {} agents: start each with `swarm agent --run {} --id I` (I in {:?})",
             opts.run_id,
@@ -220,216 +471,249 @@ pub fn run_world(
             compact_ids(&by_hand)
         );
     }
-    let cfg = LinkConfig {
-        run_token: spec.run_token,
-        protocol: spec.protocol,
-        scenario_hash: spec.scenario_hash,
-        mrvs: n as u32,
-        deadline: opts.deadline,
-        wake,
-        realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
-        max_track_rate: s.max_track_rate(),
-        join_timeout: opts.join_timeout,
-        restart_join_timeout: Duration::from_secs_f64(s.faults.restart_join_s),
-        dt: s.dt,
-        late_warn_ticks: s.faults.late_warn_ticks,
-        announce: opts.announce,
+}
+
+/// What the join found: how long the start-up took and what each local agent holds.
+struct Joined {
+    startup_s: f64,
+    rss: BTreeMap<u32, u64>,
+    pss: BTreeMap<u32, (u64, u64)>,
+}
+
+/// Waits for every agent's hello, then reads the local agents' memory.
+fn join(link: &mut ProcessLink<'_>, prep: &Prepared, opts: &WorldOptions, started: Instant) -> Result<Joined> {
+    link.join(&prep.agent_ids)?;
+    let startup_s = started.elapsed().as_secs_f64();
+    let local: Vec<(u32, u32)> = prep
+        .agent_ids
+        .iter()
+        .filter(|&&id| !opts.bridged(id))
+        .filter_map(|&id| link.stats(id).pid.map(|pid| (id, pid)))
+        .collect();
+    let rss = local.iter().filter_map(|&(id, pid)| rss_kib(pid).map(|r| (id, r))).collect();
+    let pss = local.iter().filter_map(|&(id, pid)| pss_private_kib(pid).map(|r| (id, r))).collect();
+    if !opts.quiet {
+        tracing::info!("{} agents joined run `{}` in {:.3} s", prep.agent_ids.len(), opts.run_id, startup_s);
+    }
+    Ok(Joined { startup_s, rss, pss })
+}
+
+/// What the tick loop leaves: the world, how the run ended, the agents' tally and real time's
+/// figures.
+struct Ticked {
+    world: World,
+    end: RunEnd,
+    tally: Tally,
+    rt: RealtimeStats,
+}
+
+/// The run's ticks, lockstep or real time, each recorded by the writer.
+#[allow(clippy::too_many_arguments)]
+fn tick(
+    link: &mut ProcessLink<'_>,
+    writer: &mut RunWriter,
+    s: &Scenario,
+    ic: &InitialConditions,
+    opts: &WorldOptions,
+    plan: &FaultPlan,
+    cfg: LinkConfig,
+    stop: &'static AtomicBool,
+) -> Result<Ticked> {
+    let mut world = World::new(s, ic);
+    let mut rt = RealtimeStats::default();
+    let mut herald = Herald::new(writer, ic.mrvs.len(), s.dt, opts.announce);
+    let end = match opts.realtime {
+        None => run_lockstep(&mut world, s.ticks(), link, plan, &mut herald),
+        Some(_) => {
+            let period = cfg.realtime_period.unwrap_or_default();
+            run_realtime(&mut world, s.ticks(), link, plan, &mut herald, period, opts.deadline, &mut rt)
+        }
     };
-    let result = (|| -> Result<(RunSummary, Option<Profile>)> {
-        let mut link = ProcessLink::new(&ports, &mut sup, cfg, stop).with_barrier(barrier.as_ref());
-        if opts.profile {
-            link.profile = Some(Profile::new(n));
+    let tally = herald.into_tally();
+    let end = match end {
+        Ok(e) => e,
+        Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
+            tracing::warn!("stopped during a tick: {e}");
+            RunEnd::Interrupted { last_tick: world.tick().saturating_sub(1) }
         }
-        link.join(&agent_ids)?;
-        let startup_s = started.elapsed().as_secs_f64();
-        let rss: BTreeMap<u32, u64> = agent_ids
-            .iter()
-            .filter(|id| !bridged(id))
-            .filter_map(|&id| link.stats(id).pid.and_then(rss_kib).map(|r| (id, r)))
-            .collect();
-        let pss: BTreeMap<u32, (u64, u64)> = agent_ids
-            .iter()
-            .filter(|id| !bridged(id))
-            .filter_map(|&id| link.stats(id).pid.and_then(pss_private_kib).map(|r| (id, r)))
-            .collect();
-        if !opts.quiet {
-            tracing::info!("{} agents joined run `{}` in {:.3} s", agent_ids.len(), opts.run_id, startup_s);
-        }
-        let engine = if opts.realtime.is_some() { "realtime" } else { "lockstep" };
-        let meta = RunMeta {
-            scenario: s.name.clone(),
-            variant: variant.map(String::from),
-            origin: origin.to_string(),
-            engine: engine.into(),
-        };
-        let mut writer = RunWriter::create(dir, s, meta)?;
-        opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
-        opts.ros2.attach(&mut writer, s)?;
-        let mut world = World::new(s, &ic);
-        let mut rt = RealtimeStats::default();
-        let mut herald = Herald::new(&mut writer, n, s.dt, opts.announce);
-        let end = match opts.realtime {
-            None => run_lockstep(&mut world, s.ticks(), &mut link, plan, &mut herald),
-            Some(_) => {
-                let period = cfg.realtime_period.unwrap_or_default();
-                run_realtime(&mut world, s.ticks(), &mut link, plan, &mut herald, period, opts.deadline, &mut rt)
-            }
-        };
-        let tally = herald.into_tally();
-        let end = match end {
-            Ok(e) => e,
-            Err(e) if stop.load(std::sync::atomic::Ordering::Relaxed) => {
-                tracing::warn!("stopped during a tick: {e}");
-                RunEnd::Interrupted { last_tick: world.tick().saturating_sub(1) }
-            }
-            Err(e) => return Err(e.into()),
-        };
-        link.stop_all();
-        control.finish(&opts.ros2);
-        let profile = link.profile.take();
-        let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
-        dropped.retain(|_, c| *c > 0);
-        let refused = link.refused;
-        let stray_refusals = link.stray_refusals;
-        let link_dropped = std::mem::take(&mut link.dropped);
+        Err(e) => return Err(e.into()),
+    };
+    Ok(Ticked { world, end, tally, rt })
+}
+
+/// What the link counted, taken before it goes.
+struct LinkEnd {
+    dropped: BTreeMap<ipc::DropReason, u64>,
+    refused: u64,
+    stray_refusals: u64,
+    stats: Vec<runtime::process_link::AgentStats>,
+    late_applied: u64,
+}
+
+impl LinkEnd {
+    fn of(link: &mut ProcessLink<'_>, opts: &WorldOptions) -> Self {
         let stats = link.all_stats();
-        let late_applied: u64 = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
-        drop(link);
-        let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
-        // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
-        // held after an error) or had to be killed at the end failed too.
-        let bad_ends: Vec<(u32, &String)> = ended
-            .iter()
-            .filter(|(id, how)| stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
-            .map(|(id, how)| (*id, how))
-            .collect();
-        let last_tick = match end {
-            RunEnd::Completed => s.ticks(),
-            RunEnd::Interrupted { last_tick } => last_tick,
-        };
-        for (id, how) in &bad_ends {
-            if opts.announce {
-                tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
-            }
-            let e = world::Event {
-                detected_by: how.to_string().into(),
-                ..world::Event::at(last_tick, last_tick as f64 * s.dt, *id, "ended", "")
-            };
-            world::TickSink::event(&mut writer, &e)?;
+        let late_applied = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
+        Self {
+            dropped: std::mem::take(&mut link.dropped),
+            refused: link.refused,
+            stray_refusals: link.stray_refusals,
+            stats,
+            late_applied,
         }
-        if opts.announce && !opts.quiet {
-            tracing::info!("{}", tally.closing_line(&link_dropped, late_applied, bad_ends.len()));
-            if stray_refusals > 0 {
-                tracing::info!(
-                    "{stray_refusals} refusal events came from processes that are no refused agent (not counted)"
-                );
-            }
-        }
-        let ages = writer.command_ages();
-        let mut all_ages = vec![0u64; outputs::writer::AGE_CAP + 1];
-        for h in ages {
-            for (a, c) in h.iter().enumerate() {
-                all_ages[a] += c;
-            }
-        }
-        let by_hand_or_remote = |id: u32| {
-            if opts.ros2_control.contains(&id) {
-                Some("ros2")
-            } else if bridged(&id) {
-                Some("remote")
-            } else if !opts.spawn || opts.remote.contains(&id) {
-                Some("external")
-            } else {
-                None
-            }
-        };
-        let agents = agent_ids
-            .iter()
-            .map(|&id| {
-                let st = &stats[id as usize];
-                AgentProcess {
-                    program: by_hand_or_remote(id).map(String::from).unwrap_or_else(|| sup.program_of(id)),
-                    dropped: st.dropped,
-                    held_runs: tally.held_by[id as usize].0,
-                    held_ticks: tally.held_by[id as usize].1,
-                    command_age: CommandAge::from_histogram(&ages[id as usize]),
-                    id,
-                    pid: st.pid,
-                    ticks_answered: st.answered,
-                    late: st.late,
-                    missed: st.missed,
-                    restarts: st.restarts,
-                    rss_kib: rss.get(&id).copied(),
-                    pss_kib: pss.get(&id).map(|p| p.0),
-                    private_kib: pss.get(&id).map(|p| p.1),
-                    ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| {
-                        if opts.ros2_control.contains(&id) {
-                            "ros2".into()
-                        } else if bridged(&id) {
-                            "remote".into()
-                        } else if opts.spawn && !opts.remote.contains(&id) {
-                            "running".into()
-                        } else {
-                            "external".into()
-                        }
-                    }),
-                }
-            })
-            .collect();
-        let bridges: Vec<outputs::summary::BridgeInfo> = opts
-            .bridges
-            .iter()
-            .zip(sup.bridge_restarts())
-            .map(|(b, restarts)| outputs::summary::BridgeInfo {
-                listen: b.listen.clone(),
-                agents: b.ids.clone(),
-                restarts,
-            })
-            .collect();
-        let processes = Processes {
-            mode: engine.into(),
-            run_id: opts.run_id.clone(),
-            wake: wake.to_string(),
-            agent_executable: if !agent_ids.is_empty()
-                && agent_ids.iter().all(|&id| by_hand_or_remote(id).is_none() && sup.commands_cover(id))
-            {
-                "--agent-command".into()
-            } else {
-                sup.agent_executable()
-            },
-            command_age: CommandAge::from_histogram(&all_ages),
-            unplanned_failures: tally.unplanned() + bad_ends.len() as u64,
-            startup_s,
-            agents,
-            dropped,
-            refused_publishers: refused,
-            realtime: opts.realtime.map(|speedup| outputs::summary::RealtimeInfo {
-                speedup,
-                period_ms: rt.period.as_secs_f64() * 1e3,
-                overruns: rt.overruns,
-                slip_ms: rt.slip.as_secs_f64() * 1e3,
-                max_slip_ms: rt.max_slip.as_secs_f64() * 1e3,
-            }),
-            bridge: bridges.first().cloned(),
-            bridges,
-        };
-        let summary = writer.finish(&world, end, Some(processes))?;
-        Ok((summary, profile))
-    })();
-    // Whatever happened: stop and reap every child before the files go. After a clean end
-    // every child is reaped already; after an error or a stop during the join the agents that
-    // were never told to stop are told now.
-    if result.is_err() {
-        sup.terminate_all();
     }
-    sup.shutdown(Duration::from_secs(2));
-    sup.stop_bridge();
-    drop(ports);
-    let (summary, profile) = result?;
-    if let Some(p) = profile {
-        outputs::latency::write(dir, &p, &summary, opts.quiet)?;
+}
+
+/// The agents' ends (an `ended` row for each that failed at the stop), the closing line, and
+/// `summary.json`'s `processes`.
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    writer: &mut RunWriter,
+    sup: &mut AgentSupervisor,
+    prep: &Prepared,
+    s: &Scenario,
+    opts: &WorldOptions,
+    joined: Joined,
+    ticked: &Ticked,
+    link: LinkEnd,
+) -> Result<Processes> {
+    let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
+    // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
+    // held after an error) or had to be killed at the end failed too.
+    let bad_ends: Vec<(u32, &String)> = ended
+        .iter()
+        .filter(|(id, how)| link.stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
+        .map(|(id, how)| (*id, how))
+        .collect();
+    let last_tick = match ticked.end {
+        RunEnd::Completed => s.ticks(),
+        RunEnd::Interrupted { last_tick } => last_tick,
+    };
+    for (id, how) in &bad_ends {
+        if opts.announce {
+            tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
+        }
+        let e = world::Event {
+            detected_by: how.to_string().into(),
+            ..world::Event::at(last_tick, last_tick as f64 * s.dt, *id, "ended", "")
+        };
+        world::TickSink::event(writer, &e)?;
     }
-    Ok(summary)
+    if opts.announce && !opts.quiet {
+        tracing::info!("{}", ticked.tally.closing_line(&link.dropped, link.late_applied, bad_ends.len()));
+        if link.stray_refusals > 0 {
+            let n = link.stray_refusals;
+            tracing::info!("{n} refusal events came from processes that are no refused agent (not counted)");
+        }
+    }
+    let facts = ProcessFacts {
+        engine: if opts.realtime.is_some() { "realtime" } else { "lockstep" },
+        run_id: &opts.run_id,
+        wake: prep.wake,
+        startup_s: joined.startup_s,
+        unplanned_failures: ticked.tally.unplanned() + bad_ends.len() as u64,
+    };
+    let agents = agent_rows(writer, sup, prep, &joined, &ticked.tally, &link, &ended);
+    Ok(processes(writer, sup, prep, opts, facts, agents, &ticked.rt, &link))
+}
+
+/// The run-wide figures of `processes` that are not the agents'.
+struct ProcessFacts<'a> {
+    engine: &'static str,
+    run_id: &'a str,
+    wake: Wake,
+    startup_s: f64,
+    unplanned_failures: u64,
+}
+
+/// One `processes.agents` row per agent.
+fn agent_rows(
+    writer: &RunWriter,
+    sup: &AgentSupervisor,
+    prep: &Prepared,
+    joined: &Joined,
+    tally: &Tally,
+    link: &LinkEnd,
+    ended: &BTreeMap<u32, String>,
+) -> Vec<AgentProcess> {
+    let ages = writer.command_ages();
+    prep.agent_ids
+        .iter()
+        .map(|&id| {
+            let st = &link.stats[id as usize];
+            let home = sup.home(id).unwrap_or(AgentHome::Spawned);
+            // An agent the world spawned and did not see end is still running.
+            let unseen = if home == AgentHome::Spawned { "running" } else { home.name() };
+            AgentProcess {
+                program: sup.program_of(id),
+                dropped: st.dropped,
+                held_runs: tally.held_by[id as usize].0,
+                held_ticks: tally.held_by[id as usize].1,
+                command_age: CommandAge::from_histogram(&ages[id as usize]),
+                id,
+                pid: st.pid,
+                ticks_answered: st.answered,
+                late: st.late,
+                missed: st.missed,
+                restarts: st.restarts,
+                rss_kib: joined.rss.get(&id).copied(),
+                pss_kib: joined.pss.get(&id).map(|p| p.0),
+                private_kib: joined.pss.get(&id).map(|p| p.1),
+                ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| unseen.into()),
+            }
+        })
+        .collect()
+}
+
+/// `summary.json`'s `processes`.
+#[allow(clippy::too_many_arguments)]
+fn processes(
+    writer: &RunWriter,
+    sup: &AgentSupervisor,
+    prep: &Prepared,
+    opts: &WorldOptions,
+    facts: ProcessFacts<'_>,
+    agents: Vec<AgentProcess>,
+    rt: &RealtimeStats,
+    link: &LinkEnd,
+) -> Processes {
+    let mut all_ages = vec![0u64; outputs::writer::AGE_CAP + 1];
+    for h in writer.command_ages() {
+        for (a, c) in h.iter().enumerate() {
+            all_ages[a] += c;
+        }
+    }
+    let bridges: Vec<BridgeInfo> = opts
+        .bridges
+        .iter()
+        .zip(sup.bridge_restarts())
+        .map(|(b, restarts)| BridgeInfo { listen: b.listen.clone(), agents: b.ids.clone(), restarts })
+        .collect();
+    let all_commands = !prep.agent_ids.is_empty()
+        && prep.agent_ids.iter().all(|&id| sup.home(id) == Some(AgentHome::Spawned) && sup.commands_cover(id));
+    let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
+    dropped.retain(|_, c| *c > 0);
+    Processes {
+        mode: facts.engine.into(),
+        run_id: facts.run_id.to_string(),
+        wake: facts.wake.to_string(),
+        agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },
+        command_age: CommandAge::from_histogram(&all_ages),
+        unplanned_failures: facts.unplanned_failures,
+        startup_s: facts.startup_s,
+        agents,
+        dropped,
+        refused_publishers: link.refused,
+        realtime: opts.realtime.map(|speedup| RealtimeInfo {
+            speedup,
+            period_ms: rt.period.as_secs_f64() * 1e3,
+            overruns: rt.overruns,
+            slip_ms: rt.slip.as_secs_f64() * 1e3,
+            max_slip_ms: rt.max_slip.as_secs_f64() * 1e3,
+        }),
+        bridge: bridges.first().cloned(),
+        bridges,
+    }
 }
 
 /// `--ros2-control`: the thread that serves the ROS 2 controlled MRVs as agents of the run.

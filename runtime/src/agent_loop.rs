@@ -95,133 +95,162 @@ pub fn run(
     barrier: Option<&TickBarrier>,
     stop: &AtomicBool,
 ) -> Result<(Exit, LoopStats), TransportError> {
-    let header = Header {
-        run_token: cfg.run_token,
-        protocol: cfg.protocol,
-        _reserved: 0,
-        tick: 0,
-        sender: agent.id(),
-        kind: Kind::Hello as u32,
-        sent_ns: 0,
-    };
-    let mut hello = Command::default();
-    hello.header = header;
-    hello.header.sent_ns = monotonic_ns();
-    hello.pid = std::process::id();
-    hello.scenario_hash = cfg.scenario_hash;
-    ports.send(&hello)?;
-
-    let mut stats = LoopStats::default();
-    let mut last_tick: Option<u64> = None;
+    send_hello(ports, agent.id(), cfg)?;
+    let mut at = Progress { stats: LoopStats::default(), last_tick: None, last_answer: Instant::now() };
     let mut last_check = Instant::now();
-    let mut last_answer = Instant::now();
     loop {
         // Read before looking for a sample: a wake-up in between moves it, so the wait below
         // returns at once instead of sleeping through the tick.
         let tick_word = barrier.map(TickBarrier::tick_word);
-        // Work through every waiting sample in order (a stopped agent has a backlog).
-        let mut exit = None;
-        while let Some(outcome) = ports.receive(|s| {
-            let received_ns = monotonic_ns();
-            let h = &s.header;
-            if h.run_token != cfg.run_token || h.protocol != cfg.protocol {
-                return Err(());
-            }
-            if h.kind == Kind::Stop as u32 {
-                return Ok(None);
-            }
-            if h.kind != Kind::Sensors as u32 || last_tick.is_some_and(|t| h.tick <= t) {
-                return Err(());
-            }
-            let mut cmd = agent.tick(s);
-            cmd.header.run_token = cfg.run_token;
-            cmd.header.protocol = cfg.protocol;
-            cmd.received_ns = received_ns;
-            Ok(Some((cmd, s.wake_after)))
-        })? {
-            match outcome {
-                Ok(Some((mut cmd, next))) => {
-                    last_tick = Some(cmd.header.tick);
-                    cmd.header.sent_ns = monotonic_ns();
-                    ports.send_then_wake(&cmd, next)?;
-                    if let Some(b) = barrier {
-                        b.answered();
-                        last_answer = Instant::now();
-                    }
-                    stats.ticks += 1;
-                }
-                Ok(None) => exit = Some(Exit::Stopped),
-                Err(()) => stats.ignored += 1,
-            }
-            if exit.is_some() {
-                break;
-            }
-        }
-        if let Some(e) = exit {
-            return Ok((e, stats));
+        if let Some(e) = answer_backlog(ports, agent, cfg, barrier, &mut at)? {
+            return Ok((e, at.stats));
         }
         if stop.load(Ordering::Relaxed) {
             let e = if world_outlives_signal(cfg) { Exit::Signalled } else { Exit::WorldGone };
-            return Ok((e, stats));
+            return Ok((e, at.stats));
         }
         if last_check.elapsed() >= cfg.liveness_every {
             last_check = Instant::now();
             if !world_alive(cfg.world_pid, cfg.world_is_parent) {
-                return Ok((Exit::WorldGone, stats));
+                return Ok((Exit::WorldGone, at.stats));
             }
         }
-        // Drain the wake-ups of the samples just handled, then look again before blocking:
-        // a sample that arrived in between is seen here, so no tick is missed. Until the first
-        // sample every agent blocks: a thousand agents polling while the world still spawns
-        // the rest starved it (measured: 1,024 agents joined in 5.2 s instead of 2.7 s).
-        if let (Some(b), Some(seen)) = (barrier, tick_word) {
+        wait_for_sample(ports, cfg, barrier, tick_word, &at, stop)?;
+    }
+}
+
+/// Where the loop stands between two waits.
+struct Progress {
+    stats: LoopStats,
+    /// The newest tick answered (older samples are ignored).
+    last_tick: Option<u64>,
+    last_answer: Instant,
+}
+
+/// The agent's hello: its pid and the scenario it read, stamped with the run's token.
+fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), TransportError> {
+    let mut hello = Command::default();
+    hello.header = Header {
+        run_token: cfg.run_token,
+        protocol: cfg.protocol,
+        _reserved: 0,
+        tick: 0,
+        sender: id,
+        kind: Kind::Hello as u32,
+        sent_ns: monotonic_ns(),
+    };
+    hello.pid = std::process::id();
+    hello.scenario_hash = cfg.scenario_hash;
+    ports.send(&hello)
+}
+
+/// Answers every waiting sample in order (a stopped agent has a backlog); `Some` once the
+/// world said Stop.
+fn answer_backlog(
+    ports: &AgentPorts,
+    agent: &mut Agent,
+    cfg: &LoopConfig,
+    barrier: Option<&TickBarrier>,
+    at: &mut Progress,
+) -> Result<Option<Exit>, TransportError> {
+    let last_tick = &mut at.last_tick;
+    while let Some(outcome) = ports.receive(|s| {
+        let received_ns = monotonic_ns();
+        let h = &s.header;
+        if h.run_token != cfg.run_token || h.protocol != cfg.protocol {
+            return Err(());
+        }
+        if h.kind == Kind::Stop as u32 {
+            return Ok(None);
+        }
+        if h.kind != Kind::Sensors as u32 || last_tick.is_some_and(|t| h.tick <= t) {
+            return Err(());
+        }
+        let mut cmd = agent.tick(s);
+        cmd.header.run_token = cfg.run_token;
+        cmd.header.protocol = cfg.protocol;
+        cmd.received_ns = received_ns;
+        Ok(Some((cmd, s.wake_after)))
+    })? {
+        match outcome {
+            Ok(Some((mut cmd, next))) => {
+                *last_tick = Some(cmd.header.tick);
+                cmd.header.sent_ns = monotonic_ns();
+                ports.send_then_wake(&cmd, next)?;
+                if let Some(b) = barrier {
+                    b.answered();
+                    at.last_answer = Instant::now();
+                }
+                at.stats.ticks += 1;
+            }
+            Ok(None) => return Ok(Some(Exit::Stopped)),
+            Err(()) => at.stats.ignored += 1,
+        }
+    }
+    Ok(None)
+}
+
+/// Waits for the next sample as the wake-up policy says. The wake-ups of the samples just
+/// handled are drained, then the agent looks again before blocking: a sample that arrived in
+/// between is seen here, so no tick is missed. Until the first sample every agent blocks: a
+/// thousand agents polling while the world still spawns the rest starved it (measured: 1,024
+/// agents joined in 5.2 s instead of 2.7 s).
+fn wait_for_sample(
+    ports: &AgentPorts,
+    cfg: &LoopConfig,
+    barrier: Option<&TickBarrier>,
+    tick_word: Option<u32>,
+    at: &Progress,
+    stop: &AtomicBool,
+) -> Result<(), TransportError> {
+    if let (Some(b), Some(seen)) = (barrier, tick_word) {
+        if !ports.has_sample() {
+            // Poll the page only once the run ticks, and for the budget since the last
+            // answer (an agent whose world is slow sleeps, it does not poll every wait).
+            let poll = match at.last_tick {
+                Some(_) => cfg.wake.poll_budget().unwrap_or_default().saturating_sub(at.last_answer.elapsed()),
+                None => Duration::ZERO,
+            };
+            b.wait_tick(seen, cfg.liveness_every, poll);
+        }
+        return Ok(());
+    }
+    let wake = if at.last_tick.is_none() { Wake::Block } else { cfg.wake };
+    match wake {
+        Wake::Spin => std::hint::spin_loop(),
+        // Without its page an agent cannot wait on it; it blocks on its wake event, which
+        // a barrier world never sends, so it would only see each tick at its liveness
+        // check (the caller refuses that case before it gets here).
+        Wake::Barrier(_) => ports.wait(cfg.liveness_every)?,
+        Wake::Block | Wake::Auto => {
+            ports.drain_wakeups();
             if !ports.has_sample() {
-                // Poll the page only once the run ticks, and for the budget since the last
-                // answer (an agent whose world is slow sleeps, it does not poll every wait).
-                let poll = match last_tick {
-                    Some(_) => cfg.wake.poll_budget().unwrap_or_default().saturating_sub(last_answer.elapsed()),
-                    None => Duration::ZERO,
-                };
-                b.wait_tick(seen, cfg.liveness_every, poll);
+                ports.wait(cfg.liveness_every)?;
             }
-            continue;
         }
-        let wake = if last_tick.is_none() { Wake::Block } else { cfg.wake };
-        match wake {
-            Wake::Spin => std::hint::spin_loop(),
-            // Without its page an agent cannot wait on it; it blocks on its wake event, which
-            // a barrier world never sends, so it would only see each tick at its liveness
-            // check (the caller refuses that case before it gets here).
-            Wake::Barrier(_) => ports.wait(cfg.liveness_every)?,
-            Wake::Block | Wake::Auto => {
+        Wake::Hybrid(budget) => {
+            let t = Instant::now();
+            while !ports.has_sample() && t.elapsed() < budget {
+                std::hint::spin_loop();
+            }
+            ports.drain_wakeups();
+            if !ports.has_sample() {
+                ports.wait(cfg.liveness_every)?;
+            }
+        }
+        Wake::Yield(budget) => {
+            let t = Instant::now();
+            while !ports.has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
+                std::thread::yield_now();
+            }
+            // Wake-ups matter only when the budget ran out (the world is slow or paused).
+            if !ports.has_sample() {
                 ports.drain_wakeups();
                 if !ports.has_sample() {
                     ports.wait(cfg.liveness_every)?;
-                }
-            }
-            Wake::Hybrid(budget) => {
-                let t = Instant::now();
-                while !ports.has_sample() && t.elapsed() < budget {
-                    std::hint::spin_loop();
-                }
-                ports.drain_wakeups();
-                if !ports.has_sample() {
-                    ports.wait(cfg.liveness_every)?;
-                }
-            }
-            Wake::Yield(budget) => {
-                let t = Instant::now();
-                while !ports.has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
-                    std::thread::yield_now();
-                }
-                // Wake-ups matter only when the budget ran out (the world is slow or paused).
-                if !ports.has_sample() {
-                    ports.drain_wakeups();
-                    if !ports.has_sample() {
-                        ports.wait(cfg.liveness_every)?;
-                    }
                 }
             }
         }
     }
+    Ok(())
 }

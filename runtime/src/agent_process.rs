@@ -18,7 +18,7 @@ use crate::signals;
 use crate::spec::{RunSpec, scenario_hash};
 
 /// What an agent process is told: the flags of `swarm agent` and `mrv-agent`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct AgentOptions {
     /// Run id of the world to join.
     pub run: String,
@@ -28,6 +28,65 @@ pub struct AgentOptions {
     pub wake: Wake,
     /// Seconds to wait for the world's spec.
     pub join_timeout: f64,
+}
+
+/// The agent's flags, as `mrv-agent --help` and `swarm agent --help` print them under their
+/// usage lines.
+pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join (required)
+  --id ID             MRV id of this agent (required)
+  --wake POLICY       how the agent waits for its next sample: auto (the world's choice for
+                      the run), block, spin, hybrid:US, yield:US; a world's barrier is always
+                      followed [default: auto]
+  --join-timeout S    give up if the world has not published its scenario after S seconds
+                      [default: 30]";
+
+/// What the agent's command line asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AgentFlags {
+    Run(AgentOptions),
+    Version,
+    Help,
+}
+
+/// The one parser of the agent's flags (`mrv-agent` and `swarm agent`); the error names the
+/// flag and what was expected.
+pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags, String> {
+    let (mut run, mut id) = (None, None);
+    let mut opts = AgentOptions { run: String::new(), id: 0, wake: Wake::Auto, join_timeout: 30.0 };
+    while let Some(flag) = args.next() {
+        let (name, inline) = match flag.split_once('=') {
+            Some((n, v)) if n.starts_with("--") => (n.to_string(), Some(v.to_string())),
+            _ => (flag.clone(), None),
+        };
+        let usage = "run with --help for the flags";
+        let mut value =
+            || inline.clone().or_else(|| args.next()).ok_or_else(|| format!("{name}: expected a value ({usage})"));
+        match name.as_str() {
+            "--run" => run = Some(value()?),
+            "--id" => {
+                let v = value()?;
+                id = Some(v.parse::<u32>().map_err(|_| format!("--id {v}: expected an MRV id (an integer ≥ 0)"))?);
+            }
+            "--wake" => {
+                let v = value()?;
+                opts.wake = v.parse().map_err(|e| format!("--wake {v}: {e}"))?;
+            }
+            "--join-timeout" => {
+                let v = value()?;
+                opts.join_timeout = v
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s >= 0.0)
+                    .ok_or_else(|| format!("--join-timeout {v}: expected seconds ≥ 0"))?;
+            }
+            "--version" | "-V" => return Ok(AgentFlags::Version),
+            "--help" | "-h" => return Ok(AgentFlags::Help),
+            other => return Err(format!("unexpected argument `{other}` ({usage})")),
+        }
+    }
+    opts.run = run.ok_or_else(|| "--run: required (the run id of the world to join)".to_string())?;
+    opts.id = id.ok_or_else(|| "--id: required (this agent's MRV id)".to_string())?;
+    Ok(AgentFlags::Run(opts))
 }
 
 /// A spawned agent dies with its world: `PR_SET_PDEATHSIG` is set here rather than between
@@ -84,28 +143,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             return Err(bad_input(format!("agent {id}: {e}")));
         }
     };
-    let mine = crate::build_info::protocol();
-    let spec = RunSpec::decode(&bytes).map_err(|e| {
-        bad_input(format!(
-            "agent {id}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",
-            args.run,
-            mine
-        ))
-    })?;
-    if spec.protocol != mine {
-        return Err(bad_input(format!(
-            "agent {id}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
-            args.run, spec.protocol
-        )));
-    }
-    let scenario: Scenario = spec.scenario().map_err(|e| bad_input(format!("agent {id}: {e}")))?;
-    let ic = InitialConditions::generate(&scenario);
-    let Some(start) = ic.mrvs.get(id as usize) else {
-        return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
-    };
-    if start.parked {
-        return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
-    }
+    let (spec, scenario, start) = read_spec(args, &bytes)?;
     let ports = match AgentPorts::open(&ns, reader, id) {
         Ok(p) => p,
         Err(e @ TransportError::AgentTaken { .. }) => {
@@ -116,26 +154,8 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         }
         Err(e) => return Err(e.into()),
     };
-    let mut agent = Agent::new(&scenario, id, start);
-    // `--wake auto` (the default) follows the policy the world resolved for the whole run; the
-    // barrier is the world's to choose (it wakes nobody else), so it overrides the agent's own.
-    let wake = match (args.wake, spec.wake) {
-        (_, Wake::Barrier(_)) | (Wake::Auto, _) => spec.wake,
-        (Wake::Barrier(_), w) => {
-            return Err(bad_input(format!(
-                "--wake barrier: the world of run `{}` runs `{w}`; only the world chooses the barrier (swarm world --wake barrier)",
-                args.run
-            )));
-        }
-        (own, _) => own,
-    };
-    if args.wake != Wake::Auto && args.wake != wake {
-        tracing::warn!(
-            "agent {id}: --wake {}: the world of run `{}` runs `barrier`; following it",
-            args.wake,
-            args.run
-        );
-    }
+    let mut agent = Agent::new(&scenario, id, &start);
+    let wake = wake_of(args, spec.wake)?;
     let barrier = match wake {
         Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?),
         _ => None,
@@ -157,5 +177,88 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             Ok(ipc::Exit::WORLD_GONE.into())
         }
         Exit::Signalled => Ok(signalled(id)),
+    }
+}
+
+/// The run's spec from its bytes, refused with the reason when this agent cannot join it:
+/// another protocol, an id the run does not have, a parked MRV.
+fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<(RunSpec, Scenario, model::initial::MrvStart)> {
+    let id = args.id;
+    let mine = crate::build_info::protocol();
+    let spec = RunSpec::decode(bytes).map_err(|e| {
+        bad_input(format!(
+            "agent {id}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",
+            args.run,
+            mine
+        ))
+    })?;
+    if spec.protocol != mine {
+        return Err(bad_input(format!(
+            "agent {id}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
+            args.run, spec.protocol
+        )));
+    }
+    let scenario: Scenario = spec.scenario().map_err(|e| bad_input(format!("agent {id}: {e}")))?;
+    let ic = InitialConditions::generate(&scenario);
+    let Some(start) = ic.mrvs.get(id as usize).cloned() else {
+        return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
+    };
+    if start.parked {
+        return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
+    }
+    Ok((spec, scenario, start))
+}
+
+/// The wake-up policy this agent follows: `--wake auto` (the default) follows the world's for
+/// the run; the barrier is the world's to choose (it wakes nobody else), so it overrides the
+/// agent's own.
+fn wake_of(args: &AgentOptions, world: Wake) -> Result<Wake> {
+    let id = args.id;
+    let wake = match (args.wake, world) {
+        (_, Wake::Barrier(_)) | (Wake::Auto, _) => world,
+        (Wake::Barrier(_), w) => {
+            return Err(bad_input(format!(
+                "--wake barrier: the world of run `{}` runs `{w}`; only the world chooses the barrier (swarm world --wake barrier)",
+                args.run
+            )));
+        }
+        (own, _) => own,
+    };
+    if args.wake != Wake::Auto && args.wake != wake {
+        tracing::warn!(
+            "agent {id}: --wake {}: the world of run `{}` runs `barrier`; following it",
+            args.wake,
+            args.run
+        );
+    }
+    Ok(wake)
+}
+
+#[cfg(test)]
+mod flag_tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<AgentFlags, String> {
+        parse_flags(args.iter().map(|a| a.to_string()))
+    }
+
+    #[test]
+    fn flags_parse_in_both_spellings_and_name_what_is_wrong() {
+        let want = AgentOptions { run: "r".into(), id: 3, wake: Wake::Block, join_timeout: 2.5 };
+        assert_eq!(parse(&["--run", "r", "--id", "3", "--wake", "block", "--join-timeout", "2.5"]), Ok(AgentFlags::Run(want.clone())));
+        assert_eq!(parse(&["--run=r", "--id=3", "--wake=block", "--join-timeout=2.5"]), Ok(AgentFlags::Run(want)));
+        assert_eq!(parse(&["--help"]), Ok(AgentFlags::Help));
+        assert_eq!(parse(&["-V"]), Ok(AgentFlags::Version));
+        for (args, needle) in [
+            (&[][..], "--run: required"),
+            (&["--run", "x"][..], "--id: required"),
+            (&["--run", "x", "--id", "-1"][..], "--id -1: expected an MRV id"),
+            (&["--run", "x", "--id", "1", "--join-timeout", "inf"][..], "--join-timeout inf: expected seconds"),
+            (&["--run"][..], "--run: expected a value"),
+            (&["--run", "x", "--id", "1", "--x"][..], "unexpected argument `--x`"),
+        ] {
+            let e = parse(args).expect_err(needle);
+            assert!(e.contains(needle), "{args:?}: {e}");
+        }
     }
 }

@@ -64,6 +64,16 @@ impl AgentCommand {
         Ok(Self { ids, argv })
     }
 
+    /// The flag's value again, `[A..B=]CMD`, for a refusal that names it.
+    pub fn text(&self) -> String {
+        let cmd = shlex::try_join(self.argv.iter().map(String::as_str)).unwrap_or_else(|_| self.argv.join(" "));
+        match self.ids {
+            Some((a, b)) if a == b => format!("{a}={cmd}"),
+            Some((a, b)) => format!("{a}..{b}={cmd}"),
+            None => cmd,
+        }
+    }
+
     /// Whether the program exists and is executable (a path, or a name found on `PATH`), so a
     /// typo is refused before any run starts.
     pub fn check_program(&self) -> Result<(), String> {
@@ -165,6 +175,37 @@ enum Proc {
     Ended,
 }
 
+/// Where an MRV's agent runs: the one answer the world, its supervisor and its summary read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AgentHome {
+    /// A child of this world (`mrv-agent`, `swarm agent` or an `--agent-command`).
+    Spawned,
+    /// Started by hand on this host (`swarm world`, `--remote-agents` without `--listen`);
+    /// its pid is learnt from its hello.
+    External,
+    /// On another host behind a Zenoh bridge (`--remote-agents … --listen`).
+    Remote,
+    /// Steered by a ROS 2 node (`--ros2-control`), served from the world process.
+    Ros2,
+}
+
+impl AgentHome {
+    /// The name `summary.json` gives it (`processes.agents[].program` and `ended`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Spawned => "spawned",
+            Self::External => "external",
+            Self::Remote => "remote",
+            Self::Ros2 => "ros2",
+        }
+    }
+
+    /// Its process is not on this host (no pid to probe or signal; the deadline detects it).
+    pub fn is_elsewhere(self) -> bool {
+        matches!(self, Self::Remote | Self::Ros2)
+    }
+}
+
 /// Spawns and watches the agents of one run.
 pub struct AgentSupervisor {
     /// The agent program and its leading arguments ([`AgentExe::program`]).
@@ -173,6 +214,8 @@ pub struct AgentSupervisor {
     wake: ipc::Wake,
     ns: Namespace,
     procs: Vec<Proc>,
+    /// Where each MRV's agent runs, once [`Self::place`]d (parked MRVs have none).
+    homes: Vec<Option<AgentHome>>,
     /// One world-side bridge per `--remote-agents` range with a `--listen` endpoint.
     bridges: Vec<Bridge>,
     /// `--agent-command`s, in the order given (the last that covers an id wins).
@@ -306,6 +349,7 @@ impl AgentSupervisor {
             wake,
             ns: ns.clone(),
             procs: (0..n).map(|_| Proc::None).collect(),
+            homes: vec![None; n],
             bridges: Vec::new(),
             commands: Vec::new(),
             fds_sealed: false,
@@ -345,14 +389,20 @@ impl AgentSupervisor {
         }
     }
 
-    /// Marks `id` as an agent started elsewhere.
-    pub fn external(&mut self, id: u32) {
-        self.procs[id as usize] = Proc::External(None);
+    /// Puts MRV `id`'s agent where `home` says: spawns it, or waits for its hello.
+    pub fn place(&mut self, id: u32, home: AgentHome) -> std::io::Result<()> {
+        match home {
+            AgentHome::Spawned => self.spawn(id)?,
+            AgentHome::External => self.procs[id as usize] = Proc::External(None),
+            AgentHome::Remote | AgentHome::Ros2 => self.procs[id as usize] = Proc::Remote,
+        }
+        self.homes[id as usize] = Some(home);
+        Ok(())
     }
 
-    /// Marks `id` as an agent on another host.
-    pub fn remote(&mut self, id: u32) {
-        self.procs[id as usize] = Proc::Remote;
+    /// Where MRV `id`'s agent runs (`None`: parked, or not placed yet).
+    pub fn home(&self, id: u32) -> Option<AgentHome> {
+        self.homes[id as usize]
     }
 
     /// Sets the `--agent-command`s that replace `swarm agent` for the ids they cover.
@@ -448,12 +498,11 @@ impl AgentSupervisor {
         if self.exe.1.is_empty() { LEAN_AGENT.to_string() } else { "swarm agent".to_string() }
     }
 
-    /// What runs agent `id`: the `--agent-command` text, `mrv-agent`, `swarm agent`,
-    /// `external` (started by hand) or `remote` (behind a bridge).
+    /// What runs agent `id`: the `--agent-command` text, `mrv-agent`, `swarm agent`, or the
+    /// [`AgentHome`] of one this world did not spawn (`external`, `remote`, `ros2`).
     pub fn program_of(&self, id: u32) -> String {
-        match &self.procs[id as usize] {
-            Proc::External(_) => "external".into(),
-            Proc::Remote => "remote".into(),
+        match self.home(id) {
+            Some(home) if home != AgentHome::Spawned => home.name().into(),
             _ => match self.command_of(id) {
                 Some(c) => shlex::try_join(c.argv.iter().map(String::as_str)).unwrap_or_else(|_| c.argv.join(" ")),
                 None => self.agent_executable(),

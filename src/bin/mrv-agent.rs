@@ -8,54 +8,7 @@ use std::process::ExitCode;
 use mrv_swarm::errors::Exit;
 use mrv_swarm::errors;
 use runtime::{build_info, logging};
-use runtime::agent_process::{AgentOptions, run};
-
-const USAGE: &str = "usage: mrv-agent --run RUN --id ID [--wake auto|block|spin|hybrid:US|yield:US] [--join-timeout S]\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version";
-
-/// The flags, or `None` when `--version` or `--help` answered.
-fn parse(mut args: impl Iterator<Item = String>) -> Result<Option<AgentOptions>, String> {
-    let (mut run, mut id) = (None, None);
-    let mut opts = AgentOptions { run: String::new(), id: 0, wake: ipc::Wake::Auto, join_timeout: 30.0 };
-    while let Some(flag) = args.next() {
-        let (name, inline) = match flag.split_once('=') {
-            Some((n, v)) if n.starts_with("--") => (n.to_string(), Some(v.to_string())),
-            _ => (flag.clone(), None),
-        };
-        let mut value =
-            || inline.clone().or_else(|| args.next()).ok_or_else(|| format!("{name}: expected a value\n{USAGE}"));
-        match name.as_str() {
-            "--run" => run = Some(value()?),
-            "--id" => {
-                let v = value()?;
-                id = Some(v.parse::<u32>().map_err(|_| format!("--id {v}: expected an MRV id (an integer ≥ 0)"))?);
-            }
-            "--wake" => {
-                let v = value()?;
-                opts.wake = v.parse().map_err(|e| format!("--wake {v}: {e}"))?;
-            }
-            "--join-timeout" => {
-                let v = value()?;
-                opts.join_timeout = v
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|s| s.is_finite() && *s >= 0.0)
-                    .ok_or_else(|| format!("--join-timeout {v}: expected seconds ≥ 0"))?;
-            }
-            "--version" | "-V" => {
-                println!("mrv-agent {}", build_info::build_string());
-                return Ok(None);
-            }
-            "--help" | "-h" => {
-                println!("{USAGE}");
-                return Ok(None);
-            }
-            other => return Err(format!("unexpected argument `{other}`\n{USAGE}")),
-        }
-    }
-    opts.run = run.ok_or_else(|| format!("--run: required\n{USAGE}"))?;
-    opts.id = id.ok_or_else(|| format!("--id: required\n{USAGE}"))?;
-    Ok(Some(opts))
-}
+use runtime::agent_process::{AGENT_FLAGS, AgentFlags, parse_flags, run};
 
 /// `mrv-agent exec -- PROG ARGS…`: how a world starts a program of the user's. It asks the
 /// kernel for SIGTERM when its parent (the world's run thread) dies, checks that the world is
@@ -86,9 +39,18 @@ fn main() -> ExitCode {
         return exec(&args[1..]);
     }
     logging::init_lean();
-    let opts = match parse(std::env::args().skip(1)) {
-        Ok(Some(o)) => o,
-        Ok(None) => return ExitCode::SUCCESS,
+    let opts = match parse_flags(std::env::args().skip(1)) {
+        Ok(AgentFlags::Run(o)) => o,
+        Ok(AgentFlags::Version) => {
+            println!("mrv-agent {}", build_info::build_string());
+            return ExitCode::SUCCESS;
+        }
+        Ok(AgentFlags::Help) => {
+            println!(
+                "usage: mrv-agent --run RUN --id ID [--wake POLICY] [--join-timeout S]\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version\n\n{AGENT_FLAGS}"
+            );
+            return ExitCode::SUCCESS;
+        }
         Err(msg) => {
             eprintln!("mrv-agent: {msg}");
             return Exit::BadInput.into();

@@ -6,8 +6,19 @@ use std::process::ExitCode;
 use anyhow::Result;
 
 use crate::cli::AgentArgs;
-use runtime::agent_process::{AgentOptions, run as run_agent};
+use crate::errors::bad_input;
+use runtime::agent_process::{AGENT_FLAGS, AgentFlags, parse_flags, run as run_agent};
 
 pub fn run(args: &AgentArgs) -> Result<ExitCode> {
-    run_agent(&AgentOptions { run: args.run.clone(), id: args.id, wake: args.wake, join_timeout: args.join_timeout })
+    match parse_flags(args.flags.iter().cloned()).map_err(bad_input)? {
+        AgentFlags::Run(opts) => run_agent(&opts),
+        AgentFlags::Help => {
+            println!("usage: swarm agent --run RUN --id ID [--wake POLICY] [--join-timeout S]\n\n{AGENT_FLAGS}");
+            Ok(ExitCode::SUCCESS)
+        }
+        AgentFlags::Version => {
+            println!("swarm {}", runtime::build_info::build_string());
+            Ok(ExitCode::SUCCESS)
+        }
+    }
 }

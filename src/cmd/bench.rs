@@ -10,9 +10,12 @@ use crate::cli::{BenchArgs, BenchPeerArgs};
 use crate::errors::bad_input;
 
 pub fn run(a: &BenchArgs) -> Result<ExitCode> {
+    if a.out.is_some() {
+        tracing::warn!("--out is deprecated: it is now called --markdown (same meaning)");
+    }
     let o = BenchOptions {
         quick: a.quick,
-        out: a.out.clone(),
+        markdown: a.markdown.clone().or_else(|| a.out.clone()),
         only: a.only.iter().flat_map(|s| s.split(',')).map(|s| s.trim().to_string()).collect(),
         python: a.python.clone(),
     };

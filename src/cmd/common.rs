@@ -153,24 +153,4 @@ fn report(out: &OutputArgs, variant: Option<&str>, s: &RunSummary) {
     }
 }
 
-/// The longest and shortest wall-clock tick `--realtime` accepts: a period beyond an hour is a
-/// typo (`1e-9` for `1e9`), and below a microsecond no process could answer.
-pub const REALTIME_MAX_PERIOD_S: f64 = 3600.0;
-pub const REALTIME_MIN_PERIOD_S: f64 = 1e-6;
-
-/// Refuses a `--realtime` speed-up that is not a number > 0 or whose tick period (`dt / S`)
-/// would be longer than an hour or shorter than a microsecond for a run of step `dt`.
-pub fn check_realtime(flag: &str, speedup: f64, dt: f64) -> Result<()> {
-    if !(speedup.is_finite() && speedup > 0.0) {
-        return Err(crate::errors::bad_input(format!("{flag}: expected a speed-up > 0")));
-    }
-    let period = dt / speedup;
-    if !(REALTIME_MIN_PERIOD_S..=REALTIME_MAX_PERIOD_S).contains(&period) {
-        return Err(crate::errors::bad_input(format!(
-            "{flag}: a tick of dt = {dt} s would take {period:.3e} s of wall time; expected a speed-up from {:.3e} (one tick an hour) to {:.3e} (one tick a microsecond)",
-            dt / REALTIME_MAX_PERIOD_S,
-            dt / REALTIME_MIN_PERIOD_S
-        )));
-    }
-    Ok(())
-}
+pub use runner::world_run::check_realtime;

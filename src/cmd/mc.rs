@@ -35,30 +35,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     }
     let agents = AgentPrograms::parse(&args.agent_command, &args.agent)?;
     let sweeps = args.sweep.iter().map(|s| parse_sweep(s)).collect::<Result<Vec<_>>>()?;
-    let agent_sweep = sweeps.iter().find(|s| s.key == AGENT_KEY);
-    if let Some(name) = agents.named.keys().find(|n| !agent_sweep.is_some_and(|s| s.values.contains(n))) {
-        return Err(bad_input(format!(
-            "--agent {name}=…: defined but not in --sweep agent=…; add --sweep agent=builtin,{name} to compare it with the built-in agent, or give it as --agent-command"
-        )));
-    }
-    // Your own agent is a process: the in-process engine runs only the built-in one.
-    let processes = args.processes || !agents.every.is_empty() || agent_sweep.is_some();
-    for (flag, v) in args
-        .agent_command
-        .iter()
-        .map(|v| ("--agent-command", v.as_str()))
-        .chain(agents.named.iter().map(|(_, v)| ("--agent", v.as_str())))
-    {
-        let c = AgentCommand::parse(v).map_err(|e| bad_input(format!("{flag} {v}: {e}")))?;
-        c.check_program().map_err(|e| {
-            let shard = if args.shard.is_some() {
-                " on this machine (with --shard, every machine that runs a shard needs the program at the same path)"
-            } else {
-                ""
-            };
-            bad_input(format!("{flag} {v}: {e}{shard}"))
-        })?;
-    }
+    let processes = check_agents(args, &agents, &sweeps)?;
     if args.realtime.is_some() && !processes {
         return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
     }
@@ -71,47 +48,9 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         )));
     }
     let loaded = runner::scenario_source::load(&args.scenario.request())?;
-    if let Some(r) = args.realtime {
-        for (_, s) in &loaded.runs {
-            super::common::check_realtime(&format!("--realtime {r}"), r, s.dt)?;
-        }
-    }
-    if let Some(sw) = sweeps.iter().find(|s| s.key == mc::REALTIME_KEY) {
-        let flag = format!("--sweep realtime={}", sw.values.join(","));
-        if !processes {
-            return Err(bad_input(format!("{flag}: only with --processes (the in-process engine is lockstep)")));
-        }
-        if args.realtime.is_some() {
-            return Err(bad_input(format!(
-                "{flag}: --realtime sets one speed-up for every condition; use one of the two"
-            )));
-        }
-    }
+    check_realtime_flags(args, &loaded, &sweeps, processes)?;
     let conds = conditions(&loaded.runs, &sweeps, &agents)?;
-    let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
-    for c in &conds {
-        if let Some(r) = c.realtime {
-            let text =
-                c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
-            super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;
-        }
-        let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
-        let mut these = Vec::new();
-        for v in &c.agent_commands {
-            let cmd = AgentCommand::parse(v).map_err(|e| bad_input(format!("--agent-command {v}: {e}")))?;
-            if let Some((_, b)) = cmd.ids
-                && b >= n
-            {
-                return Err(bad_input(format!(
-                    "--agent-command {v}: agent {b} does not exist in condition `{}` (MRVs 0..{})",
-                    c.label,
-                    n.saturating_sub(1)
-                )));
-            }
-            these.push(cmd);
-        }
-        programs.push(these);
-    }
+    let programs = agent_programs(&conds)?;
     let base_seed = loaded.base.seed;
     // Real processes run one study at a time by default: each run already uses every core.
     let jobs = if processes {
@@ -127,13 +66,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(default_name));
     let dir = OutputDir::prepare(&out)?;
     let total = conds.len() as u64 * run_ids.len() as u64;
-    let progress = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(total) };
-    progress.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta_precise}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let progress = progress_bar(total, args.quiet);
     let engine = match (processes, args.realtime) {
         (false, _) => "in-process",
         (true, None) if conds.iter().any(|c| c.realtime.is_some()) => "realtime sweep",
@@ -160,25 +93,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     })?;
     let _ = std::fs::remove_dir_all(&work);
     progress.finish_and_clear();
-    let study = StudyIdentity {
-        scenario: loaded.base.name.clone(),
-        origin: loaded.origin.clone(),
-        engine: engine.to_string(),
-        runs_per_condition: args.runs,
-        base_seed,
-        sweeps: sweeps.iter().map(|s| (s.key.clone(), s.values.clone())).collect(),
-        conditions: conds
-            .iter()
-            .map(|c| {
-                Ok(StoredCondition {
-                    label: c.label.clone(),
-                    keys: c.keys.clone(),
-                    scenario_toml: model::scenario::to_toml(&c.scenario)?,
-                    agent_commands: c.agent_commands.clone(),
-                })
-            })
-            .collect::<Result<_>>()?,
-    };
+    let study = study_identity(args, &loaded, engine, &sweeps, &conds)?;
     let ran = Ran {
         complete: !stop.load(Ordering::Relaxed) && samples.len() as u64 == total,
         jobs,
@@ -205,6 +120,131 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         print_table(&sums, finished, &ran, &final_dir);
     }
     Ok(if ran.complete { ExitCode::SUCCESS } else { crate::errors::Exit::Interrupted.into() })
+}
+
+/// Every `--agent-command` and `--agent` names a program here, and every named agent is
+/// swept; whether the study runs real processes (your own agent is a process: the in-process
+/// engine runs only the built-in one).
+fn check_agents(args: &McArgs, agents: &AgentPrograms, sweeps: &[mc::Sweep]) -> Result<bool> {
+    let agent_sweep = sweeps.iter().find(|s| s.key == AGENT_KEY);
+    if let Some(name) = agents.named.keys().find(|n| !agent_sweep.is_some_and(|s| s.values.contains(n))) {
+        return Err(bad_input(format!(
+            "--agent {name}=…: defined but not in --sweep agent=…; add --sweep agent=builtin,{name} to compare it with the built-in agent, or give it as --agent-command"
+        )));
+    }
+    let processes = args.processes || !agents.every.is_empty() || agent_sweep.is_some();
+    for (flag, v) in args
+        .agent_command
+        .iter()
+        .map(|v| ("--agent-command", v.as_str()))
+        .chain(agents.named.iter().map(|(_, v)| ("--agent", v.as_str())))
+    {
+        let c = AgentCommand::parse(v).map_err(|e| bad_input(format!("{flag} {v}: {e}")))?;
+        c.check_program().map_err(|e| {
+            let shard = if args.shard.is_some() {
+                " on this machine (with --shard, every machine that runs a shard needs the program at the same path)"
+            } else {
+                ""
+            };
+            bad_input(format!("{flag} {v}: {e}{shard}"))
+        })?;
+    }
+    Ok(processes)
+}
+
+/// `--realtime` and `--sweep realtime=…` ask for processes, exclude each other, and give each
+/// run a tick it can keep.
+fn check_realtime_flags(
+    args: &McArgs,
+    loaded: &runner::scenario_source::Loaded,
+    sweeps: &[mc::Sweep],
+    processes: bool,
+) -> Result<()> {
+    if let Some(r) = args.realtime {
+        for (_, s) in &loaded.runs {
+            super::common::check_realtime(&format!("--realtime {r}"), r, s.dt)?;
+        }
+    }
+    if let Some(sw) = sweeps.iter().find(|s| s.key == mc::REALTIME_KEY) {
+        let flag = format!("--sweep realtime={}", sw.values.join(","));
+        if !processes {
+            return Err(bad_input(format!("{flag}: only with --processes (the in-process engine is lockstep)")));
+        }
+        if args.realtime.is_some() {
+            return Err(bad_input(format!(
+                "{flag}: --realtime sets one speed-up for every condition; use one of the two"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Each condition's `--agent-command`s, checked against its MRVs, and its real-time tick.
+fn agent_programs(conds: &[Condition]) -> Result<Vec<Vec<AgentCommand>>> {
+    let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
+    for c in conds {
+        if let Some(r) = c.realtime {
+            let text =
+                c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
+            super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;
+        }
+        let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
+        let mut these = Vec::new();
+        for v in &c.agent_commands {
+            let cmd = AgentCommand::parse(v).map_err(|e| bad_input(format!("--agent-command {v}: {e}")))?;
+            if let Some((_, b)) = cmd.ids
+                && b >= n
+            {
+                return Err(bad_input(format!(
+                    "--agent-command {v}: agent {b} does not exist in condition `{}` (MRVs 0..{})",
+                    c.label,
+                    n.saturating_sub(1)
+                )));
+            }
+            these.push(cmd);
+        }
+        programs.push(these);
+    }
+    Ok(programs)
+}
+
+/// The runs' progress on stderr (hidden under `--quiet`).
+fn progress_bar(total: u64, quiet: bool) -> indicatif::ProgressBar {
+    let progress = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(total) };
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta_precise}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    progress
+}
+
+/// What makes two studies (or shards) the same study: `conditions.json`'s identity.
+fn study_identity(
+    args: &McArgs,
+    loaded: &runner::scenario_source::Loaded,
+    engine: &str,
+    sweeps: &[mc::Sweep],
+    conds: &[Condition],
+) -> Result<StudyIdentity> {
+    Ok(StudyIdentity {
+        scenario: loaded.base.name.clone(),
+        origin: loaded.origin.clone(),
+        engine: engine.to_string(),
+        runs_per_condition: args.runs,
+        base_seed: loaded.base.seed,
+        sweeps: sweeps.iter().map(|s| (s.key.clone(), s.values.clone())).collect(),
+        conditions: conds
+            .iter()
+            .map(|c| {
+                Ok(StoredCondition {
+                    label: c.label.clone(),
+                    keys: c.keys.clone(),
+                    scenario_toml: model::scenario::to_toml(&c.scenario)?,
+                    agent_commands: c.agent_commands.clone(),
+                })
+            })
+            .collect::<Result<_>>()?,
+    })
 }
 
 /// How a study (or one shard, or the merge of all) was run: the fields of `conditions.json`

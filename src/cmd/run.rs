@@ -8,7 +8,7 @@ use anyhow::Result;
 use model::InitialConditions;
 use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 
-use super::common::{check_realtime, run_all};
+use super::common::run_all;
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
 use live::FoxgloveRequest;
@@ -113,20 +113,22 @@ fn fault_specs(args: &RunArgs) -> Result<Vec<(String, FaultSpec)>> {
     Ok(specs)
 }
 
-/// `spawn = true`: `swarm run`; false: `swarm world`.
-pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
-    let stop = signals::flag();
-    signals::write_after_first_signal();
-    if let Some(id) = &args.run {
-        ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;
-    }
-    let loaded = runner::scenario_source::load(&args.scenario.request())?;
-    let specs = fault_specs(args)?;
-    if let Some(r) = args.realtime {
-        for (_, s) in &loaded.runs {
-            check_realtime(&format!("--realtime {r}"), r, s.dt)?;
-        }
-    }
+/// Where planned fault `f` came from (a flag, or the scenario's drawn failures), for a refusal
+/// that names it.
+fn fault_flag(args: &RunArgs, drawn: &world::FaultPlan, f: &world::PlannedFault) -> String {
+    let flag = if drawn.faults.iter().any(|d| d.id == f.id && d.tick == f.tick) {
+        "faults.crash_fraction / faults.hang_fraction (drawn from the seed)"
+    } else if !args.kill.is_empty() {
+        "--kill"
+    } else {
+        "--freeze"
+    };
+    flag.to_string()
+}
+
+/// The world's options from the flags, each flag checked alone (what goes with what is
+/// [`WorldOptions::validate`]'s); the live sinks are started later, once nothing is refused.
+fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
     if args.deadline_ms == 0 {
         return Err(bad_input("--deadline-ms 0: expected milliseconds > 0"));
     }
@@ -136,63 +138,13 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let bridges = remote_sets(args)?;
     let remote: Vec<u32> = bridges.iter().flat_map(|b| b.ids.iter().copied()).collect();
     let ros2_control = ros2_control_ids(args, &remote)?;
-    let limits = runtime::limits::Limits::here();
-    for (_, s) in &loaded.runs {
-        let ic = InitialConditions::generate(s);
-        limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
-        let plan = resolve(&specs, args.restart_after, s, &ic)?;
-        // The world signals only processes it spawned: an agent started by hand is faulted by hand.
-        let by_hand = |id: u32| !spawn || (remote.contains(&id) && args.listen.is_empty());
-        if let Some(f) = plan.faults.iter().find(|f| by_hand(f.id)) {
-            // A fault of the plan comes from a flag or from the scenario's drawn failures.
-            let drawn = resolve(&[], None, s, &ic)?.faults.iter().any(|d| d.id == f.id && d.tick == f.tick);
-            let flag = if drawn {
-                "faults.crash_fraction / faults.hang_fraction (drawn from the seed)"
-            } else if !args.kill.is_empty() {
-                "--kill"
-            } else {
-                "--freeze"
-            };
-            return Err(bad_input(format!(
-                "{flag}: agent {} is started by hand ({}), and the world signals only the processes it spawned; fault it where it runs (kill -STOP / -KILL)",
-                f.id,
-                if spawn { "--remote-agents without --listen" } else { "swarm world" }
-            )));
-        }
-        if let Some(f) = plan.faults.iter().find(|f| ros2_control.contains(&f.id)) {
-            return Err(bad_input(format!(
-                "--kill/--freeze: MRV {} is steered by a ROS 2 node (--ros2-control), not by a process the world spawned; fault the ROS 2 node instead (stop or kill it: the world's deadline sees it silent)",
-                f.id
-            )));
-        }
-        if let Some(&bad) = ros2_control.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
-            return Err(bad_input(format!("--ros2-control: MRV {bad} does not exist (MRVs 0..{})", ic.mrvs.len() - 1)));
-        }
-        if let Some(&bad) = ros2_control.iter().find(|&&id| ic.mrvs[id as usize].parked) {
-            return Err(bad_input(format!("--ros2-control: MRV {bad} is parked (it has no agent to steer)")));
-        }
-        if let Some(bad) = remote.iter().find(|&&id| id as usize >= ic.mrvs.len()) {
-            return Err(bad_input(format!(
-                "--remote-agents: agent {bad} does not exist (MRVs 0..{})",
-                ic.mrvs.len() - 1
-            )));
-        }
-    }
     let bridges: Vec<BridgeSpec> =
         bridges.into_iter().filter_map(|b| b.listen.map(|listen| BridgeSpec { ids: b.ids, listen })).collect();
-    if !bridges.is_empty() && !cfg!(feature = "zenoh") {
-        return Err(bad_input(
-            "--listen: this swarm was built without the `zenoh` feature (cargo build --release --features zenoh)",
-        ));
-    }
     #[cfg(feature = "zenoh")]
     for b in &bridges {
         remote::bridge::check_endpoint("--listen", &b.listen, true)?;
     }
     if let Some(path) = &args.zenoh_config {
-        if bridges.is_empty() {
-            return Err(bad_input("--zenoh-config: only with --listen (it configures the bridge)"));
-        }
         std::fs::metadata(path).map_err(|e| bad_input(format!("--zenoh-config {}: {e}", path.display())))?;
     }
     let agent_commands = args
@@ -203,44 +155,55 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             c.map_err(|e| bad_input(format!("--agent-command {v}: {e}")))
         })
         .collect::<Result<Vec<_>>>()?;
-    if !spawn && !agent_commands.is_empty() {
-        return Err(bad_input("--agent-command: `swarm world` does not start agents; use `swarm run`"));
-    }
-    for (_, s) in &loaded.runs {
-        let ic = InitialConditions::generate(s);
-        let n = ic.mrvs.len() as u32;
-        for (c, v) in agent_commands.iter().zip(&args.agent_command) {
-            if let Some((_, b)) = c.ids
-                && b >= n
-            {
-                return Err(bad_input(format!("--agent-command {v}: agent {b} does not exist (MRVs 0..{})", n - 1)));
-            }
-            if let Some(id) = ros2_control.iter().find(|&&id| c.covers(id))
-                && c.ids.is_some()
-            {
-                return Err(bad_input(format!(
-                    "--agent-command {v}: MRV {id} is in --ros2-control (a ROS 2 node steers it), so the world cannot spawn an agent for it"
-                )));
-            }
-            if let Some(id) = remote.iter().find(|&&id| c.covers(id))
-                && c.ids.is_some()
-            {
-                return Err(bad_input(format!(
-                    "--agent-command {v}: agent {id} is in --remote-agents (started elsewhere), so the world cannot spawn it"
-                )));
-            }
-        }
-    }
-    if !spawn && args.restart_after.is_some() {
-        return Err(bad_input("--restart-after: `swarm world` does not start agents; restart them by hand"));
-    }
     let base_id = match &args.run {
         Some(id) => id.clone(),
         None => ipc::namespace::fresh_run_id(),
     };
+    Ok(WorldOptions {
+        run_id: base_id,
+        deadline: Duration::from_millis(args.deadline_ms),
+        realtime: args.realtime,
+        wake: args.wake,
+        profile: args.profile,
+        join_timeout: Duration::from_secs_f64(args.join_timeout),
+        spawn,
+        remote: remote.clone(),
+        bridges,
+        zenoh_config: args.zenoh_config.clone(),
+        runs_after: 0,
+        agent_commands,
+        foxglove: Default::default(),
+        ros2: Default::default(),
+        ros2_control,
+        agent_exe: runtime::launcher::AgentExe::from_env(),
+        quiet: args.output.quiet,
+        announce: true,
+    })
+}
+
+/// `spawn = true`: `swarm run`; false: `swarm world`.
+pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
+    let stop = signals::flag();
+    signals::write_after_first_signal();
+    if let Some(id) = &args.run {
+        ipc::RunNames::new(id).map_err(|e| bad_input(format!("--run: {e}")))?;
+    }
+    let loaded = runner::scenario_source::load(&args.scenario.request())?;
+    let specs = fault_specs(args)?;
+    let mut options = world_options(args, spawn)?;
+    let limits = runtime::limits::Limits::here();
+    for (_, s) in &loaded.runs {
+        let ic = InitialConditions::generate(s);
+        limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
+        let plan = resolve(&specs, args.restart_after, s, &ic)?;
+        let drawn = resolve(&[], None, s, &ic)?;
+        options.validate(s, &ic, &plan, |f| fault_flag(args, &drawn, f))?;
+    }
+    // Started once every refusal is behind: `--foxglove` listens from here on.
     let runs: Vec<&model::Scenario> = loaded.runs.iter().map(|(_, s)| s).collect();
-    let foxglove = FoxgloveRequest::start(&args.output.live(), &runs)?;
-    let ros2 = live::Ros2Request::start(&args.output.live())?;
+    options.foxglove = FoxgloveRequest::start(&args.output.live(), &runs)?;
+    options.ros2 = live::Ros2Request::start(&args.output.live())?;
+    let ros2 = options.ros2.clone();
     let origin = loaded.origin.clone();
     let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
     let mut runs_left = loaded.runs.len() as u32;
@@ -249,26 +212,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
         runs_left = runs_left.saturating_sub(1);
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
-        let opts = WorldOptions {
-            run_id: base_id.clone(),
-            deadline: Duration::from_millis(args.deadline_ms),
-            realtime: args.realtime,
-            wake: args.wake,
-            profile: args.profile,
-            join_timeout: Duration::from_secs_f64(args.join_timeout),
-            spawn,
-            remote: remote.clone(),
-            bridges: bridges.clone(),
-            zenoh_config: args.zenoh_config.clone(),
-            runs_after: runs_left,
-            agent_commands: agent_commands.clone(),
-            foxglove: foxglove.clone(),
-            ros2: ros2.clone(),
-            ros2_control: ros2_control.clone(),
-            agent_exe: runtime::launcher::AgentExe::from_env(),
-            quiet: args.output.quiet,
-            announce: true,
-        };
+        let opts = WorldOptions { runs_after: runs_left, ..options.clone() };
         let summary = run_world(s, variant, &origin, dir, &opts, &plan, stop)?;
         let failed = summary.processes.as_ref().map_or(0, |p| p.unplanned_failures);
         if (args.strict || s.faults.strict) && failed > 0 {

@@ -211,50 +211,114 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     sink: &mut dyn TickSink,
     exchange: &mut Exchange<'_, L>,
 ) -> Result<RunEnd, LinkError> {
-    let n = world.len();
-    let mut samples = vec![SensorSample::default(); n];
-    let mut commands = vec![Command::default(); n];
-    let mut last: Vec<Command> = (0..n as u32).map(|i| initial_command(world, i)).collect();
-    let mut pending: Vec<PlannedFault> = plan.faults.clone();
-    let mut to = Vec::with_capacity(n);
-    let mut failures = Vec::new();
-    let mut revived = Vec::new();
-    let mut next = 0usize;
-    let max_drops = world.max_consecutive_drops();
-    // Per MRV: dropped answers in a row, and the tick of the last one (a drop that does not
-    // follow one at the tick before starts a new row: no per-tick reset pass).
-    let mut drops_in_row = vec![(0u32, u64::MAX); n];
-    // Per MRV: the open run of held replies, and the header tick of the newest answer counted
-    // (real time applies an older answer again when no newer one came: it is not held anew).
-    let mut holds: Vec<Option<HoldEpisode>> = vec![None; n];
-    let mut counted: Vec<Option<u64>> = vec![None; n];
-    // Per MRV: restarts planned so far (`faults.max_restarts` bounds them).
-    let mut restarts = vec![0u32; n];
-    let max_restarts = world.max_restarts();
-    let mut plan_restart = |pending: &mut Vec<PlannedFault>, id: u32, k: u64| {
-        if let Some(r) = plan.restart_after_ticks
-            && restarts[id as usize] < max_restarts
-        {
-            restarts[id as usize] += 1;
-            pending.push(PlannedFault { tick: k + r, id, action: FaultAction::Restart });
-        }
-    };
+    let mut t = Ticks::new(world, plan);
     let liars: Vec<(u32, &'static str)> = world.liars().map(|(id, lie)| (id, lie.name())).collect();
     for (id, lie) in liars {
         sink.event(&Event::at(0, 0.0, id, "byzantine", lie))?;
     }
-
     for k in 0..=ticks {
         if link.interrupted() {
-            close_holds(&mut holds, sink)?;
+            close_holds(&mut t.holds, sink)?;
             return Ok(RunEnd::Interrupted { last_tick: k.saturating_sub(1) });
         }
         let time = world.time();
-        // Restarts scheduled after failures join the plan as they arise.
-        pending[next..].sort();
-        while next < pending.len() && pending[next].tick <= k {
-            let f = pending[next];
-            next += 1;
+        t.apply_plan(k, time, world, &mut *link, sink)?;
+        world.sense(&mut t.samples);
+        world.active_ids(&mut t.to);
+        t.failures.clear();
+        exchange(link, k, &t.to, &t.samples, &mut t.commands, &mut t.failures)?;
+        t.take_failures(k, time, world, &mut *link, sink)?;
+        t.take_holds(k, time, world, &mut *link, sink)?;
+        t.settle(k, world, sink)?;
+        sink.record(&TickView { tick: k, time, world, commands: &t.commands, samples: &t.samples })?;
+        if k < ticks {
+            world.apply(&t.commands);
+        }
+        t.revive(k, world, &mut *link, sink)?;
+    }
+    close_holds(&mut t.holds, sink)?;
+    Ok(RunEnd::Completed)
+}
+
+/// What the tick loop carries from one tick to the next.
+struct Ticks<'p> {
+    plan: &'p FaultPlan,
+    samples: Vec<SensorSample>,
+    commands: Vec<Command>,
+    /// Per MRV: the newest valid command the world has (what a drop or a hold applies again).
+    last: Vec<Command>,
+    /// The plan's faults, and the restarts scheduled after failures as they arise.
+    pending: Vec<PlannedFault>,
+    next: usize,
+    to: Vec<u32>,
+    failures: Vec<Failure>,
+    revived: Vec<u32>,
+    max_drops: u32,
+    /// Per MRV: dropped answers in a row, and the tick of the last one (a drop that does not
+    /// follow one at the tick before starts a new row: no per-tick reset pass).
+    drops_in_row: Vec<(u32, u64)>,
+    /// Per MRV: the open run of held replies, and the header tick of the newest answer counted
+    /// (real time applies an older answer again when no newer one came: it is not held anew).
+    holds: Vec<Option<HoldEpisode>>,
+    counted: Vec<Option<u64>>,
+    /// Per MRV: restarts planned so far (`faults.max_restarts` bounds them).
+    restarts: Vec<u32>,
+    max_restarts: u32,
+}
+
+impl<'p> Ticks<'p> {
+    fn new(world: &World, plan: &'p FaultPlan) -> Self {
+        let n = world.len();
+        Self {
+            plan,
+            samples: vec![SensorSample::default(); n],
+            commands: vec![Command::default(); n],
+            last: (0..n as u32).map(|i| initial_command(world, i)).collect(),
+            pending: plan.faults.clone(),
+            next: 0,
+            to: Vec::with_capacity(n),
+            failures: Vec::new(),
+            revived: Vec::new(),
+            max_drops: world.max_consecutive_drops(),
+            drops_in_row: vec![(0u32, u64::MAX); n],
+            holds: vec![None; n],
+            counted: vec![None; n],
+            restarts: vec![0u32; n],
+            max_restarts: world.max_restarts(),
+        }
+    }
+
+    /// Plans MRV `id`'s restart after its failure at tick `k`, while restarts are left.
+    fn plan_restart(&mut self, id: u32, k: u64) {
+        if let Some(r) = self.plan.restart_after_ticks
+            && self.restarts[id as usize] < self.max_restarts
+        {
+            self.restarts[id as usize] += 1;
+            self.pending.push(PlannedFault { tick: k + r, id, action: FaultAction::Restart });
+        }
+    }
+
+    /// One more answer of MRV `i` in a row that is dropped or held; the length of the row.
+    fn one_more_in_row(&mut self, i: usize, k: u64) -> u32 {
+        let (row, at) = &mut self.drops_in_row[i];
+        *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
+        *at = k;
+        *row
+    }
+
+    /// The planned faults of tick `k` that still apply, injected and recorded.
+    fn apply_plan<L: AgentLink + ?Sized>(
+        &mut self,
+        k: u64,
+        time: f64,
+        world: &mut World,
+        link: &mut L,
+        sink: &mut dyn TickSink,
+    ) -> Result<(), LinkError> {
+        self.pending[self.next..].sort();
+        while self.next < self.pending.len() && self.pending[self.next].tick <= k {
+            let f = self.pending[self.next];
+            self.next += 1;
             let i = f.id as usize;
             let applies = match f.action {
                 FaultAction::Kill | FaultAction::Stop => world.status()[i] == Status::Active,
@@ -267,7 +331,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                 Err(LinkError::RestartFailed { cause, .. }) => {
                     // The MRV stays frozen; the next restart, if any is left, comes as planned.
                     sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
-                    plan_restart(&mut pending, f.id, k);
+                    self.plan_restart(f.id, k);
                     continue;
                 }
                 other => other?,
@@ -275,7 +339,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             match f.action {
                 FaultAction::Kill => {
                     world.freeze(i);
-                    plan_restart(&mut pending, f.id, k);
+                    self.plan_restart(f.id, k);
                 }
                 FaultAction::Stop => {} // found silent at the deadline, like a stop from outside
                 FaultAction::Restart if link.joins_later(f.id) => {}
@@ -283,79 +347,92 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             }
             sink.event(&Event { latency, ..Event::at(k, time, f.id, f.action.name(), "plan") })?;
         }
+        Ok(())
+    }
 
-        world.sense(&mut samples);
-        world.active_ids(&mut to);
-        failures.clear();
-        exchange(link, k, &to, &samples, &mut commands, &mut failures)?;
+    /// What the exchange of tick `k` found: drops (the MRV holds its last valid command),
+    /// intruders, strangers, failed restarts, deaths and silences.
+    fn take_failures<L: AgentLink + ?Sized>(
+        &mut self,
+        k: u64,
+        time: f64,
+        world: &mut World,
+        link: &mut L,
+        sink: &mut dyn TickSink,
+    ) -> Result<(), LinkError> {
+        let failures = std::mem::take(&mut self.failures);
         for f in &failures {
             let i = f.id as usize;
-            if let FailureKind::Dropped(reason) = f.kind {
-                // A robot executes the newest valid command it has: the last one, whose own
-                // tick stays in its header (so its age shows).
-                commands[i] = last[i];
-                let (row, at) = &mut drops_in_row[i];
-                *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
-                *at = k;
-                let row = *row;
-                sink.event(&Event::at(k, time, f.id, "dropped", reason.name()))?;
-                if max_drops > 0 && row >= max_drops {
-                    world.freeze(i);
-                    link.retire(f.id, row, k);
-                    sink.event(&Event::at(k, time, f.id, "faulty", "validation"))?;
-                }
-                continue;
-            }
             match f.kind {
+                FailureKind::Dropped(reason) => {
+                    // A robot executes the newest valid command it has: the last one, whose own
+                    // tick stays in its header (so its age shows).
+                    self.commands[i] = self.last[i];
+                    let row = self.one_more_in_row(i, k);
+                    sink.event(&Event::at(k, time, f.id, "dropped", reason.name()))?;
+                    if self.max_drops > 0 && row >= self.max_drops {
+                        world.freeze(i);
+                        link.retire(f.id, row, k);
+                        sink.event(&Event::at(k, time, f.id, "faulty", "validation"))?;
+                    }
+                }
                 FailureKind::Intruder { victim, port } => {
                     world.freeze(i);
                     let by = format!("{}:{victim}", port.name());
                     sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "intruder", "") })?;
-                    continue;
                 }
                 FailureKind::RestartFailed(cause) => {
                     sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
-                    plan_restart(&mut pending, f.id, k);
-                    continue;
+                    self.plan_restart(f.id, k);
                 }
                 FailureKind::Stranger { port, pid } => {
                     let by = format!("{}:pid {pid}", port.name());
                     sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "stranger", "") })?;
-                    continue;
                 }
-                _ => {}
-            }
-            world.freeze(i);
-            let fault = match f.kind {
-                FailureKind::Died => "died",
-                _ => "silent",
-            };
-            sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
-            if f.kind == FailureKind::Died {
-                plan_restart(&mut pending, f.id, k);
+                _ => {
+                    world.freeze(i);
+                    let fault = if f.kind == FailureKind::Died { "died" } else { "silent" };
+                    sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
+                    if f.kind == FailureKind::Died {
+                        self.plan_restart(f.id, k);
+                    }
+                }
             }
         }
-        for &id in &to {
+        self.failures = failures;
+        Ok(())
+    }
+
+    /// The replies of tick `k` an agent held (its step failed, it sent its last valid reply
+    /// again): the MRV holds the newest valid command, and each run of them is one `held` row.
+    fn take_holds<L: AgentLink + ?Sized>(
+        &mut self,
+        k: u64,
+        time: f64,
+        world: &mut World,
+        link: &mut L,
+        sink: &mut dyn TickSink,
+    ) -> Result<(), LinkError> {
+        for j in 0..self.to.len() {
+            let id = self.to[j];
             let i = id as usize;
             if world.status()[i] != Status::Active {
                 continue;
             }
-            let c = &commands[i];
-            if counted[i].is_some_and(|t| c.header.tick <= t) {
+            let c = &self.commands[i];
+            if self.counted[i].is_some_and(|t| c.header.tick <= t) {
                 continue;
             }
-            counted[i] = Some(c.header.tick);
+            self.counted[i] = Some(c.header.tick);
             let reason = Held::from_u8(c.held).unwrap_or(Held::StepError);
             if reason == Held::No {
-                if let Some(e) = holds[i].take() {
+                if let Some(e) = self.holds[i].take() {
                     sink.event(&e.event(id))?;
                 }
                 continue;
             }
-            // The agent's step failed and it sent its last valid reply again: the MRV holds
-            // the newest valid command the world has, as for a dropped answer.
-            commands[i] = last[i];
-            match &mut holds[i] {
+            self.commands[i] = self.last[i];
+            match &mut self.holds[i] {
                 Some(e) if e.reason == reason => e.last = k,
                 open => {
                     if let Some(e) = open.take() {
@@ -364,58 +441,67 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
                     *open = Some(HoldEpisode { start: k, start_time: time, last: k, reason });
                 }
             }
-            let (row, at) = &mut drops_in_row[i];
-            *row = if k > 0 && *at == k - 1 { *row + 1 } else { 1 };
-            *at = k;
-            if max_drops > 0 && *row >= max_drops {
-                let row = *row;
+            let row = self.one_more_in_row(i, k);
+            if self.max_drops > 0 && row >= self.max_drops {
                 world.freeze(i);
                 link.retire(id, row, k);
-                if let Some(e) = holds[i].take() {
+                if let Some(e) = self.holds[i].take() {
                     sink.event(&e.event(id))?;
                 }
                 sink.event(&Event::at(k, time, id, "faulty", "validation"))?;
             }
         }
-        for i in 0..n {
+        Ok(())
+    }
+
+    /// Every MRV's command of tick `k` as recorded and applied: an active one's as relayed
+    /// (with its beacon), a frozen or parked one's its last, standing still.
+    fn settle(&mut self, k: u64, world: &mut World, sink: &mut dyn TickSink) -> Result<(), LinkError> {
+        for i in 0..self.commands.len() {
             if world.status()[i] != Status::Active
-                && let Some(e) = holds[i].take()
+                && let Some(e) = self.holds[i].take()
             {
                 sink.event(&e.event(i as u32))?;
             }
             match world.status()[i] {
                 Status::Active => {
-                    world.relay(i, &mut commands[i]);
-                    last[i] = commands[i];
+                    world.relay(i, &mut self.commands[i]);
+                    self.last[i] = self.commands[i];
                 }
                 Status::Parked | Status::Frozen => {
-                    let mut c = last[i];
+                    let mut c = self.last[i];
                     c.header.tick = k;
                     c.track_rates = [0.0; 2];
                     c.beacon = 0;
                     c.nis = 0.0;
                     c.update_dim = 0;
                     c.mode = if world.status()[i] == Status::Parked { Mode::Parked } else { Mode::Frozen } as u8;
-                    commands[i] = c;
-                    last[i] = c;
+                    self.commands[i] = c;
+                    self.last[i] = c;
                 }
             }
         }
-        sink.record(&TickView { tick: k, time, world, commands: &commands, samples: &samples })?;
-        if k < ticks {
-            world.apply(&commands);
-        }
-        revived.clear();
-        link.revived(&mut revived);
-        for &i in &revived {
+        Ok(())
+    }
+
+    /// Frozen MRVs whose agents answered again move from tick `k + 1` on.
+    fn revive<L: AgentLink + ?Sized>(
+        &mut self,
+        k: u64,
+        world: &mut World,
+        link: &mut L,
+        sink: &mut dyn TickSink,
+    ) -> Result<(), LinkError> {
+        self.revived.clear();
+        link.revived(&mut self.revived);
+        for &i in &self.revived {
             if world.status()[i as usize] == Status::Frozen {
                 world.resume(i as usize);
                 sink.event(&Event::at(k + 1, world.time(), i, "revived", "message"))?;
             }
         }
+        Ok(())
     }
-    close_holds(&mut holds, sink)?;
-    Ok(RunEnd::Completed)
 }
 
 impl HoldEpisode {

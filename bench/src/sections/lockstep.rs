@@ -50,6 +50,50 @@ fn fixed_policies(n: usize) -> Vec<Wake> {
 /// Spin is measured up to this N.
 const SPIN_MAX: usize = 10;
 
+/// What the runs of one N measured, each column one value per run.
+struct Measured {
+    auto: Vec<f64>,
+    fixed: Vec<Vec<f64>>,
+    iox: Vec<f64>,
+    iox_barrier: Vec<f64>,
+    futex: Vec<f64>,
+    uds: Vec<f64>,
+    /// What `auto` resolved to.
+    resolved: String,
+    /// The barrier's tick p50 and p99 (µs) of each run.
+    barrier_lat: Vec<(f64, f64)>,
+    auto_p50: Vec<f64>,
+}
+
+/// `reps` rounds at N = `n`: `auto`, each fixed policy, then the bare fan-outs, interleaved.
+fn measure(s: &model::Scenario, n: usize, ticks: u64, policies: &[Wake], reps: usize, work: &Path) -> Result<Measured> {
+    let (mut auto, mut fixed) = (Vec::new(), vec![Vec::new(); policies.len()]);
+    let (mut iox, mut iox_barrier, mut futex, mut uds) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut resolved, mut barrier_lat) = (String::new(), Vec::new());
+    let mut auto_p50 = Vec::new();
+    for rep in 0..reps {
+        say(&format!("lockstep N = {n}, run {} of {reps}", rep + 1));
+        let (tps, lat, summary) = processes(s, Wake::Auto, None, &work.join(format!("l{n}-{rep}")))?;
+        resolved = summary.processes.as_ref().map(|p| p.wake.clone()).unwrap_or_default();
+        auto.push(tps);
+        auto_p50.push(lat[0]);
+        for (k, &wake) in policies.iter().enumerate() {
+            let dir = work.join(format!("l{n}-{wake}-{rep}").replace(':', "_"));
+            let (t, l, _) = processes(s, wake, None, &dir)?;
+            fixed[k].push(t);
+            if wake.is_barrier() {
+                barrier_lat.push((l[0], l[1]));
+            }
+        }
+        say(&format!("bare fan-outs N = {n}, run {} of {reps}", rep + 1));
+        iox.push(iox_fan_out(n, ticks, Wait::Block)?.ticks_per_s());
+        iox_barrier.push(iox_fan_out(n, ticks, Wait::Barrier(ipc::wake::BARRIER_AUTO))?.ticks_per_s());
+        futex.push(futex_fan_out(n, ticks.max(1000))?.ticks_per_s());
+        uds.push(uds_fan_out(n, ticks)?.ticks_per_s());
+    }
+    Ok(Measured { auto, fixed, iox, iox_barrier, futex, uds, resolved, barrier_lat, auto_p50 })
+}
+
 /// 2.–3. Lockstep at several N and wake-up policies, against the bare transports: every cell
 /// the median of three runs (one with `q`), interleaved so that load from elsewhere spreads over
 /// all columns alike. Returns the tick p50 (µs) at N = 40 with `auto`.
@@ -73,30 +117,8 @@ fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
         };
         let s = fig10(n, ticks, &[])?;
         let policies = fixed_policies(n);
-        let (mut auto, mut fixed) = (Vec::new(), vec![Vec::new(); policies.len()]);
-        let (mut iox, mut iox_barrier, mut futex, mut uds) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let (mut resolved, mut barrier_lat) = (String::new(), Vec::new());
-        let mut auto_p50 = Vec::new();
-        for rep in 0..reps {
-            say(&format!("lockstep N = {n}, run {} of {reps}", rep + 1));
-            let (tps, lat, summary) = processes(&s, Wake::Auto, None, &work.join(format!("l{n}-{rep}")))?;
-            resolved = summary.processes.as_ref().map(|p| p.wake.clone()).unwrap_or_default();
-            auto.push(tps);
-            auto_p50.push(lat[0]);
-            for (k, &wake) in policies.iter().enumerate() {
-                let dir = work.join(format!("l{n}-{wake}-{rep}").replace(':', "_"));
-                let (t, l, _) = processes(&s, wake, None, &dir)?;
-                fixed[k].push(t);
-                if wake.is_barrier() {
-                    barrier_lat.push((l[0], l[1]));
-                }
-            }
-            say(&format!("bare fan-outs N = {n}, run {} of {reps}", rep + 1));
-            iox.push(iox_fan_out(n, ticks, Wait::Block)?.ticks_per_s());
-            iox_barrier.push(iox_fan_out(n, ticks, Wait::Barrier(ipc::wake::BARRIER_AUTO))?.ticks_per_s());
-            futex.push(futex_fan_out(n, ticks.max(1000))?.ticks_per_s());
-            uds.push(uds_fan_out(n, ticks)?.ticks_per_s());
-        }
+        let Measured { mut auto, mut fixed, mut iox, mut iox_barrier, mut futex, mut uds, resolved, mut barrier_lat, mut auto_p50 } =
+            measure(&s, n, ticks, &policies, reps, work)?;
         let (auto_text, auto_m) = cell(&mut auto);
         let mut texts = Vec::new();
         let mut medians = Vec::new();

@@ -29,13 +29,15 @@ impl Section for Python {
 /// The kit is compiled to bytecode first, as `pip install ./python` does: on a machine with
 /// `PYTHONDONTWRITEBYTECODE` set every agent would compile it again (12 ms each, measured).
 fn python_agent(python: Option<&Path>) -> Result<(String, String, String), String> {
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // This crate sits one below the checkout's root.
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
     let (script, minimal) =
         (repo.join("examples/python/report_agent.py"), repo.join("examples/python/minimal_agent.py"));
     if let Some(missing) = [&script, &minimal].into_iter().find(|p| !p.exists()) {
         return Err(format!("{} is not there (run from a checkout)", missing.display()));
     }
-    let venv = repo.join("target/python-venv-3/bin/python");
+    // The test harness's venv (tests/python.rs, `VENV`), if the tests have made it.
+    let venv = repo.join("target/python-venv-4/bin/python");
     let py = match python {
         Some(p) => p.to_path_buf(),
         None if venv.exists() => venv,

@@ -53,6 +53,17 @@ impl Scenario {
     /// Refuses non-physical values (radius ≤ 0, dt ≤ 0, NaN, negative σ, …).
     pub fn validate(&self, origin: &str) -> Result<(), ScenarioError> {
         let c = Check { origin };
+        self.validate_steps(&c)?;
+        self.validate_swarm(&c)?;
+        self.validate_control(&c)?;
+        self.validate_sensing(&c)?;
+        self.validate_estimation(&c)?;
+        self.validate_faults(&c)?;
+        self.validate_outputs(&c)
+    }
+
+    /// The name, the step, the duration and the fix period.
+    fn validate_steps(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         if self.name.is_empty() || !self.name.chars().all(|ch| ch.is_ascii_alphanumeric() || "_-.".contains(ch)) {
             return Err(c.fail(
                 "name",
@@ -71,6 +82,11 @@ impl Scenario {
         if self.fix_every == 0 {
             return Err(c.fail("fix_every", 0, "an integer ≥ 1"));
         }
+        Ok(())
+    }
+
+    /// The vehicle and the swarm.
+    fn validate_swarm(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         let v = &self.vehicle;
         c.positive("vehicle.track_radius_right", v.track_radius_right)?;
         c.positive("vehicle.track_radius_left", v.track_radius_left)?;
@@ -94,7 +110,11 @@ impl Scenario {
             c.finite(&format!("swarm.mrvs[{i}].y"), m.y)?;
             c.finite(&format!("swarm.mrvs[{i}].theta"), m.theta)?;
         }
+        Ok(())
+    }
 
+    /// The control law, the search and the safety filter.
+    fn validate_control(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         let k = &self.control;
         c.positive("control.gamma", k.gamma)?;
         c.non_negative("control.k1", k.k1)?;
@@ -123,7 +143,11 @@ impl Scenario {
         }
         c.all("control.prescribed_rates", &k.prescribed_rates, Check::finite)?;
         c.all("control.prescribed_slope", &k.prescribed_slope, Check::finite)?;
+        Ok(())
+    }
 
+    /// What the MRVs sense, and how late.
+    fn validate_sensing(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         let se = &self.sensing;
         c.positive("sensing.target_range", se.target_range)?;
         c.positive("sensing.mrv_range", se.mrv_range)?;
@@ -146,7 +170,11 @@ impl Scenario {
             };
             return Err(c.fail(field, value, "delay_ticks + delay_jitter_ticks at most 1000 ticks"));
         }
+        Ok(())
+    }
 
+    /// The noise models and the estimator.
+    fn validate_estimation(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         let n = &self.noise;
         c.all("noise.sigma_omega", &n.sigma_omega, Check::non_negative)?;
         // The filter inverts Λ_vv + H P Hᵀ (Eq. 24): fix noise must be strictly positive.
@@ -165,7 +193,11 @@ impl Scenario {
         }
         c.non_negative("estimator.merge_distance", e.merge_distance)?;
         c.non_negative("estimator.reseed_nis", e.reseed_nis)?;
+        Ok(())
+    }
 
+    /// Arrival and the faults.
+    fn validate_faults(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         c.positive("arrival.radius", self.arrival.radius)?;
         let f = &self.faults;
         if f.late_warn_ticks == 0 {
@@ -199,6 +231,11 @@ impl Scenario {
         if f.byzantine_count as usize > agents {
             return Err(c.fail("faults.byzantine_count", f.byzantine_count, &format!("at most the {agents} agents")));
         }
+        Ok(())
+    }
+
+    /// The outputs and the variants.
+    fn validate_outputs(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         if self.output.every == 0 {
             return Err(c.fail("output.every", 0, "an integer ≥ 1"));
         }

@@ -23,7 +23,7 @@ use anyhow::{Context as _, Result, anyhow};
 use agents::Agent;
 use ipc::clock::monotonic_ns;
 use ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SensorSample, sensor_flags as sf};
-use model::{InitialConditions, Scenario, TrackRates, track_rates_of_twist};
+use model::{InitialConditions, Scenario, TrackRates, Vehicle, track_rates_of_twist};
 use ros2::graph::Qos;
 use ros2::msgs::{Dimension, Float64MultiArray, Twist};
 use ros2::types;
@@ -123,6 +123,120 @@ pub enum Answering {
 }
 
 impl Controlled {
+    /// The MRV's hello, as its agent would say it.
+    fn say_hello(&self, spec: &RunSpec) -> Result<()> {
+        let mut hello = Command::default();
+        hello.header.run_token = spec.run_token;
+        hello.header.protocol = spec.protocol;
+        hello.header.sender = self.id;
+        hello.header.kind = Kind::Hello as u32;
+        hello.header.sent_ns = monotonic_ns();
+        hello.pid = std::process::id();
+        hello.scenario_hash = spec.scenario_hash;
+        self.ports.send(&hello).with_context(|| format!("MRV {}: hello", self.id))
+    }
+
+    /// The world's samples: each goes out on `/mrv_I/sensors`, and its tick waits for a Twist
+    /// (lockstep) or is answered at once with the newest one (real time). True if any came.
+    fn take_samples(&mut self, spec: &RunSpec, realtime: bool, report: &mut ControlReport) -> Result<bool> {
+        let mut busy = false;
+        while let Some(s) = self.ports.receive(|s| *s)? {
+            busy = true;
+            let h = &s.header;
+            if h.run_token != spec.run_token || h.protocol != spec.protocol {
+                continue;
+            }
+            if h.kind == Kind::Stop as u32 {
+                self.stopped = true;
+                break;
+            }
+            if h.kind != Kind::Sensors as u32 || self.last_tick.is_some_and(|t| h.tick <= t) {
+                continue;
+            }
+            self.last_tick = Some(h.tick);
+            let mut cmd = self.agent.tick(&s);
+            cmd.header.run_token = spec.run_token;
+            cmd.header.protocol = spec.protocol;
+            cmd.received_ns = monotonic_ns();
+            self.sensors.publish(&sensors_message(&s))?;
+            if realtime {
+                let w = self.latest.unwrap_or_else(TrackRates::zeros);
+                cmd.track_rates = [w.x, w.y];
+                cmd.header.sent_ns = monotonic_ns();
+                self.ports.send_then_wake(&cmd, s.wake_after)?;
+                report.answered += self.latest.is_some() as u64;
+            } else if self.pending.replace((cmd, s.wake_after, (s.flags != 0).then(Instant::now))).is_some() {
+                report.unanswered += 1;
+            }
+        }
+        Ok(busy)
+    }
+
+    /// The controller's Twists on `/mrv_I/cmd_vel`: each a pair of track rates (Eq. 1
+    /// inverted), the answer of the waiting tick in lockstep. True if any came.
+    fn take_twists(&mut self, vehicle: &Vehicle, realtime: bool, report: &mut ControlReport) -> Result<bool> {
+        let mut busy = false;
+        while let Some((payload, _)) = self.cmd_vel.try_take() {
+            busy = true;
+            let t = match Twist::from_cdr(&payload) {
+                Ok(t) if t.linear.x.is_finite() && t.angular.z.is_finite() => t,
+                Ok(t) => {
+                    if report.refused_twists == 0 {
+                        tracing::warn!(
+                            "ros2: /mrv_{}/cmd_vel: refused a Twist with linear.x = {}, angular.z = {} (expected finite values); the tick waits for another Twist until the deadline",
+                            self.id,
+                            t.linear.x,
+                            t.angular.z
+                        );
+                    }
+                    report.refused_twists += 1;
+                    continue;
+                }
+                Err(e) => {
+                    if report.refused_twists == 0 {
+                        tracing::warn!("ros2: /mrv_{}/cmd_vel: refused a sample that is not a Twist: {e}", self.id);
+                    }
+                    report.refused_twists += 1;
+                    continue;
+                }
+            };
+            let w = track_rates_of_twist(t.linear.x, t.angular.z, vehicle);
+            self.latest = Some(w);
+            if realtime {
+                continue;
+            }
+            if self.pending.is_some() {
+                self.answer(Some(w))?;
+                self.held_last = false;
+                report.answered += 1;
+            } else {
+                report.dropped_twists += 1;
+            }
+        }
+        Ok(busy)
+    }
+
+    /// Lockstep: a tick with no Twist `hold_after` its sensors is held (once in a row), so
+    /// that the next Twist answers the next tick. True if it held one.
+    fn hold_if_late(&mut self, hold_after: Duration, report: &mut ControlReport) -> Result<bool> {
+        let late = self.pending.as_ref().and_then(|p| p.2).is_some_and(|t| t.elapsed() >= hold_after);
+        if self.held_last || !late {
+            return Ok(false);
+        }
+        if report.held == 0 {
+            tracing::warn!(
+                "ros2: /mrv_{}/cmd_vel: no Twist {:.0} ms after tick {}'s sensors; the tick is held (the MRV keeps its last command) and the next Twist answers the next tick",
+                self.id,
+                hold_after.as_secs_f64() * 1e3,
+                self.last_tick.unwrap_or_default()
+            );
+        }
+        self.answer(None)?;
+        self.held_last = true;
+        report.held += 1;
+        Ok(true)
+    }
+
     /// Answers the waiting tick with track rates `w`, or as held (`w` None: the world keeps
     /// the MRV's last command).
     fn answer(&mut self, w: Option<TrackRates>) -> Result<()> {
@@ -177,15 +291,7 @@ pub fn serve_control(
         });
     }
     for m in &mrvs {
-        let mut hello = Command::default();
-        hello.header.run_token = spec.run_token;
-        hello.header.protocol = spec.protocol;
-        hello.header.sender = m.id;
-        hello.header.kind = Kind::Hello as u32;
-        hello.header.sent_ns = monotonic_ns();
-        hello.pid = std::process::id();
-        hello.scenario_hash = spec.scenario_hash;
-        m.ports.send(&hello).with_context(|| format!("MRV {}: hello", m.id))?;
+        m.say_hello(&spec)?;
     }
     let mut report = ControlReport { ids: ids.to_vec(), ..Default::default() };
     let vehicle = scenario.vehicle;
@@ -193,86 +299,9 @@ pub fn serve_control(
     while !stop.load(Ordering::Relaxed) && !done.load(Ordering::Relaxed) && mrvs.iter().any(|m| !m.stopped) {
         let mut busy = false;
         for m in mrvs.iter_mut().filter(|m| !m.stopped) {
-            while let Some(s) = m.ports.receive(|s| *s)? {
-                busy = true;
-                let h = &s.header;
-                if h.run_token != spec.run_token || h.protocol != spec.protocol {
-                    continue;
-                }
-                if h.kind == Kind::Stop as u32 {
-                    m.stopped = true;
-                    break;
-                }
-                if h.kind != Kind::Sensors as u32 || m.last_tick.is_some_and(|t| h.tick <= t) {
-                    continue;
-                }
-                m.last_tick = Some(h.tick);
-                let mut cmd = m.agent.tick(&s);
-                cmd.header.run_token = spec.run_token;
-                cmd.header.protocol = spec.protocol;
-                cmd.received_ns = monotonic_ns();
-                m.sensors.publish(&sensors_message(&s))?;
-                if realtime {
-                    let w = m.latest.unwrap_or_else(TrackRates::zeros);
-                    cmd.track_rates = [w.x, w.y];
-                    cmd.header.sent_ns = monotonic_ns();
-                    m.ports.send_then_wake(&cmd, s.wake_after)?;
-                    report.answered += m.latest.is_some() as u64;
-                } else if m.pending.replace((cmd, s.wake_after, (s.flags != 0).then(Instant::now))).is_some() {
-                    report.unanswered += 1;
-                }
-            }
-            while let Some((payload, _)) = m.cmd_vel.try_take() {
-                busy = true;
-                let t = match Twist::from_cdr(&payload) {
-                    Ok(t) if t.linear.x.is_finite() && t.angular.z.is_finite() => t,
-                    Ok(t) => {
-                        if report.refused_twists == 0 {
-                            tracing::warn!(
-                                "ros2: /mrv_{}/cmd_vel: refused a Twist with linear.x = {}, angular.z = {} (expected finite values); the tick waits for another Twist until the deadline",
-                                m.id,
-                                t.linear.x,
-                                t.angular.z
-                            );
-                        }
-                        report.refused_twists += 1;
-                        continue;
-                    }
-                    Err(e) => {
-                        if report.refused_twists == 0 {
-                            tracing::warn!("ros2: /mrv_{}/cmd_vel: refused a sample that is not a Twist: {e}", m.id);
-                        }
-                        report.refused_twists += 1;
-                        continue;
-                    }
-                };
-                let w = track_rates_of_twist(t.linear.x, t.angular.z, &vehicle);
-                m.latest = Some(w);
-                if realtime {
-                    continue;
-                }
-                if m.pending.is_some() {
-                    m.answer(Some(w))?;
-                    m.held_last = false;
-                    report.answered += 1;
-                } else {
-                    report.dropped_twists += 1;
-                }
-            }
-            if !m.held_last && m.pending.as_ref().and_then(|p| p.2).is_some_and(|t| t.elapsed() >= hold_after) {
-                if report.held == 0 {
-                    tracing::warn!(
-                        "ros2: /mrv_{}/cmd_vel: no Twist {:.0} ms after tick {}'s sensors; the tick is held (the MRV keeps its last command) and the next Twist answers the next tick",
-                        m.id,
-                        hold_after.as_secs_f64() * 1e3,
-                        m.last_tick.unwrap_or_default()
-                    );
-                }
-                m.answer(None)?;
-                m.held_last = true;
-                report.held += 1;
-                busy = true;
-            }
+            busy |= m.take_samples(&spec, realtime, &mut report)?;
+            busy |= m.take_twists(&vehicle, realtime, &mut report)?;
+            busy |= m.hold_if_late(hold_after, &mut report)?;
         }
         if busy {
             idle = Instant::now();

@@ -1,0 +1,262 @@
+//! Every message an agent sends the world, while a tick is open or while it joins.
+
+use std::time::{Duration, Instant};
+
+use ipc::clock::monotonic_ns;
+use ipc::ports::{EVENT_REFUSED, mrv_of};
+use ipc::{Command, DropReason, Kind, drop_detail, validate_command, validate_hello};
+use world::scheduler::{Failure, FailureKind, LinkError, Port};
+
+use super::ProcessLink;
+use super::slot::{LateFate, Taken};
+use crate::ownership;
+
+impl ProcessLink<'_> {
+    /// Handles one message from agent `id`'s command service while tick `tick` is open.
+    pub(super) fn handle(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
+        let h = &c.header;
+        if h.kind == Kind::Hello as u32 {
+            self.handle_hello(id, c, tick);
+        } else if h.kind == Kind::Gone as u32
+            && h.run_token == self.cfg.run_token
+            && h.sender == id
+            && h.protocol == self.cfg.protocol
+            && self.sup.is_remote(id)
+        {
+            self.agents[id as usize].gone_on_its_host();
+        } else {
+            self.handle_command(id, c, tick, commands);
+        }
+    }
+
+    /// A hello: accepted if it is valid and comes from the agent's own process, else refused
+    /// with a reason (once per reason).
+    fn handle_hello(&mut self, id: u32, c: &Command, tick: u64) {
+        let h = &c.header;
+        match validate_hello(c, &self.expectation(id, tick), self.cfg.scenario_hash) {
+            Ok(()) => self.accept_hello(id, c),
+            Err(r) => {
+                self.drop_reason(r);
+                let why = match r {
+                    DropReason::WrongProtocol => Some(format!(
+                        "it speaks protocol {}, this world speaks protocol {}",
+                        h.protocol, self.cfg.protocol
+                    )),
+                    DropReason::WrongScenario => Some(format!(
+                        "its scenario hash is {:016x}, the run's is {:016x}",
+                        c.scenario_hash, self.cfg.scenario_hash
+                    )),
+                    _ => None,
+                };
+                if let Some(why) = why {
+                    self.refuse(id, c.pid, why);
+                }
+            }
+        }
+    }
+
+    /// A valid hello joins the run only if its command publisher is the agent's: a pid in a
+    /// hello is a claim, the publisher's node names the process that opened it.
+    fn accept_hello(&mut self, id: u32, c: &Command) {
+        let mut pids = std::mem::take(&mut self.pid_scratch);
+        self.ports.command_writers(id, &mut pids);
+        let writer = pids.first().copied().filter(|&p| p != 0);
+        for &pid in &pids {
+            self.judge(id, Port::Commands, pid);
+        }
+        self.pid_scratch = pids;
+        if let (Some(owner), false) = (self.sup.owner_pid(id), self.sup.is_remote(id))
+            && !writer.is_some_and(|w| ownership::descends_from(w, owner))
+        {
+            let who = writer.map_or("gone".to_string(), |w| format!("pid {w}'s"));
+            let why =
+                format!("its command publisher is {who}, not the process the world started for agent {id} (pid {owner})");
+            self.refuse(id, c.pid, why);
+            return;
+        }
+        let pid = match writer {
+            Some(w) if !self.sup.is_remote(id) => {
+                if w != c.pid && self.cfg.announce {
+                    tracing::warn!(
+                        "agent {id}: its hello claims pid {}, its command publisher was opened by pid {w}: recorded {w}",
+                        c.pid
+                    );
+                }
+                w
+            }
+            // Behind a bridge the publisher is the bridge's; the pid is on its host.
+            _ => c.pid,
+        };
+        self.agents[id as usize].joined_as(pid);
+        self.sup.hello(id, pid);
+    }
+
+    /// A command: applied, a revival, late, or dropped for what it says.
+    fn handle_command(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
+        let i = id as usize;
+        let h = &c.header;
+        match validate_command(c, &self.expectation(id, tick)) {
+            Ok(()) => match self.agents[i].take_current(Instant::now()) {
+                Taken::Applied => {
+                    commands[i] = *c;
+                    self.progress();
+                    if let Some(p) = self.profile.as_mut() {
+                        p.command(id, c, monotonic_ns());
+                    }
+                }
+                Taken::Revived => self.revived.push(id),
+                Taken::Stale => self.drop_reason(DropReason::StaleTick),
+            },
+            // Late, but is it a command of this agent at all? Only a valid one counts.
+            Err(DropReason::StaleTick) if h.run_token == self.cfg.run_token && h.sender == id => {
+                self.handle_late(id, c, tick, commands);
+            }
+            Err(r) if r.is_payload() && self.agents[i].waiting() => {
+                // It answered, and what it said is unusable: its MRV holds its last valid command.
+                self.agents[i].take_unusable(Instant::now());
+                self.progress();
+                self.drop_reason(r);
+                self.drops.push((id, r));
+                self.say_drop(id, tick, c);
+            }
+            Err(r) => {
+                self.drop_reason(r);
+                if r.is_payload() && h.sender == id {
+                    self.say_drop(id, tick, c);
+                }
+            }
+        }
+    }
+
+    /// A command of this agent for an earlier tick.
+    fn handle_late(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
+        let i = id as usize;
+        let answers = c.header.tick;
+        if let Err(r) = validate_command(c, &self.expectation(id, answers)) {
+            self.drop_reason(r);
+            if r.is_payload() {
+                self.say_drop(id, tick, c);
+            }
+            return;
+        }
+        let realtime = self.cfg.realtime_period.is_some();
+        let late = self.agents[i].take_late(Instant::now(), realtime, answers >= commands[i].header.tick);
+        match late.fate {
+            LateFate::Applied => {
+                commands[i] = *c;
+                self.say_late(id, tick, answers);
+            }
+            LateFate::Older => {}
+            LateFate::Stale => self.drop_reason(DropReason::StaleTick),
+        }
+        if late.revived {
+            self.revived.push(id);
+        }
+    }
+
+    /// The tick the world waits for got one more answer.
+    fn progress(&mut self) {
+        self.answered_now += 1;
+        self.last_progress = Instant::now();
+    }
+
+    /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
+    pub(super) fn say_drop(&mut self, id: u32, tick: u64, c: &Command) {
+        let Some((reason, field)) = drop_detail(c, self.cfg.max_track_rate) else { return };
+        let bit = 1u32 << (reason as u32);
+        let i = id as usize;
+        if !self.cfg.announce || self.agents[i].said & bit != 0 {
+            return;
+        }
+        self.agents[i].said |= bit;
+        tracing::warn!(
+            "agent {id}: tick {tick} (t = {:.1} s): answer dropped as {} ({field}: {}); its MRV holds its last valid command (first {} drop of this agent; all are counted in summary.json)",
+            tick as f64 * self.cfg.dt,
+            reason.name(),
+            reason.rule(),
+            reason.name()
+        );
+    }
+
+    /// The first late command applied in real time, on stderr.
+    pub(super) fn say_late(&mut self, id: u32, tick: u64, answered: u64) {
+        let age = tick.saturating_sub(answered);
+        let i = id as usize;
+        if !self.cfg.announce || self.agents[i].late_said || age < u64::from(self.cfg.late_warn_ticks) {
+            return;
+        }
+        self.agents[i].late_said = true;
+        tracing::warn!(
+            "agent {id}: tick {tick} (t = {:.1} s): late: its newest command answers tick {answered} ({age} tick{} old); the world applies the newest command it has (ages are in summary.json)",
+            tick as f64 * self.cfg.dt,
+            if age == 1 { "" } else { "s" }
+        );
+    }
+
+    /// Moves the drops of this exchange into `failures`.
+    pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
+        failures.append(&mut self.found);
+        for (id, r) in self.drops.drain(..) {
+            failures.push(Failure {
+                id,
+                kind: FailureKind::Dropped(r),
+                detected_by: r.name(),
+                latency: Duration::ZERO,
+            });
+        }
+    }
+
+    pub(crate) fn drain(&mut self, id: u32, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
+        let mut got: Vec<Command> = Vec::new();
+        self.ports.receive_commands(id, |c| got.push(*c))?;
+        for c in &got {
+            self.handle(id, c, tick, commands);
+        }
+        Ok(())
+    }
+
+    /// Waits for one slice; collects from the agents that signalled. Only those are drained:
+    /// draining every waiting agent on any wake-up made a lockstep tick O(N²) (N = 1,024: about
+    /// a million empty receives per tick). A quiet slice is followed by a full sweep in
+    /// [`Self::gather`], so a lost or coalesced wake-up costs one slice, never an answer.
+    pub(crate) fn wait_once(
+        &mut self,
+        timeout: Duration,
+        tick: u64,
+        commands: &mut [Command],
+    ) -> Result<bool, LinkError> {
+        self.events.clear();
+        let mut refusals = 0u64;
+        let events = &mut self.events;
+        self.ports.wait(timeout, |e| {
+            if e.as_value() == EVENT_REFUSED {
+                refusals += 1;
+            } else if let Some(id) = mrv_of(e) {
+                events.push(id);
+            }
+        })?;
+        if refusals > 0 {
+            if self.sup.refusal_is_real() {
+                self.refused += refusals;
+            } else {
+                if self.stray_refusals == 0 && self.cfg.announce {
+                    tracing::warn!(
+                        "a refusal event (id 0) came from a process that is no refused agent; not counted as a refusal (the closing line counts any more)"
+                    );
+                }
+                self.stray_refusals += refusals;
+            }
+        }
+        let woke = !self.events.is_empty();
+        let mut ids = std::mem::take(&mut self.events);
+        ids.sort_unstable();
+        ids.dedup();
+        for &id in &ids {
+            if id < self.cfg.mrvs {
+                self.drain(id, tick, commands)?;
+            }
+        }
+        self.events = ids;
+        Ok(woke)
+    }
+}

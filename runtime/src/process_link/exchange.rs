@@ -1,0 +1,415 @@
+//! One lockstep tick: publish every sample, gather the answers until the deadline, note
+//! deaths; and the [`AgentLink`] the scheduler drives.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use ipc::clock::monotonic_ns;
+use ipc::{Command, SensorSample, Wake};
+use world::faults::FaultAction;
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+
+use super::{OFFER_EVERY, ProcessLink, SLICE, STALL, SWEEP_TICKS, Turn};
+
+impl ProcessLink<'_> {
+    /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time).
+    pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
+        self.tick_started = Instant::now();
+        self.tick = tick;
+        if self.last_offer.elapsed() > OFFER_EVERY {
+            // Agents that come late (a restart by hand, a duplicate to be refused) need the spec.
+            self.last_offer = self.tick_started;
+            self.ports.offer_spec();
+        }
+        if self.last_tend.elapsed() > Duration::from_millis(100) {
+            self.last_tend = self.tick_started;
+            self.sup.tend();
+        }
+        self.tend_joining(tick)?;
+        // Every agent's ports are looked at once per SWEEP_TICKS ticks, a window of them per tick.
+        let n = self.cfg.mrvs;
+        for _ in 0..n.div_ceil(SWEEP_TICKS) {
+            let id = self.sweep_next;
+            self.sweep_next = (id + 1) % n;
+            self.check_ports(id);
+        }
+        if let Some(p) = self.profile.as_mut() {
+            p.tick_start(monotonic_ns());
+        }
+        if let Some(b) = self.barrier {
+            b.expect(u32::try_from(to.len()).unwrap_or(u32::MAX));
+        }
+        let wake_after = if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() && self.barrier.is_none() {
+            ipc::WORLD_ID
+        } else {
+            ipc::NO_WAKE
+        };
+        for &id in to {
+            if self.agents[id as usize].intruder {
+                // Killed this tick: the world freezes its MRV once it hears of it.
+                continue;
+            }
+            let s = self.stamped(samples[id as usize], id, tick, wake_after);
+            if let Some(p) = self.profile.as_mut() {
+                p.sent(id, s.header.sent_ns);
+            }
+            self.ports.publish_sensors(id, &s)?;
+            self.agents[id as usize].sample_sent();
+        }
+        // An agent whose MRV stands frozen because it fell silent still gets a sample each tick
+        // (nothing sensed: the MRV does not move), so that one that skipped a tick can answer
+        // and come back; one stopped by the plan or dead gets none.
+        let wake_blank = self.agents_may_block();
+        for id in 0..self.cfg.mrvs {
+            let i = id as usize;
+            if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead
+            {
+                let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
+                let s = self.stamped(blank, id, tick, wake_after);
+                self.ports.publish_sensors(id, &s)?;
+                if wake_blank {
+                    self.ports.wake(id)?;
+                }
+            }
+        }
+        // Only now, with every sample in place, wake them (measured faster than waking each as
+        // its sample goes out).
+        if let Some(b) = self.barrier {
+            b.wake_all();
+        } else if self.agents_may_block() {
+            for &id in to {
+                self.ports.wake(id)?;
+            }
+        }
+        self.answered_now = 0;
+        self.last_progress = Instant::now();
+        Ok(())
+    }
+
+    /// Sample `s` of tick `tick` addressed to agent `id`, stamped with the run's token, protocol
+    /// and the send time.
+    pub(super) fn stamped(&self, mut s: SensorSample, id: u32, tick: u64, wake_after: u32) -> SensorSample {
+        s.header.run_token = self.cfg.run_token;
+        s.header.protocol = self.cfg.protocol;
+        s.header.tick = tick;
+        s.header.sent_ns = monotonic_ns();
+        s.wake_after = wake_after;
+        s.recipient = id;
+        s
+    }
+
+    /// Whether agents may be blocked when a tick's samples go out, so must be woken. Polling
+    /// agents are not (the stall timer wakes one that blocked), except in real time with ticks
+    /// longer than their poll budget: then they have all blocked by the next tick.
+    pub(super) fn agents_may_block(&self) -> bool {
+        if self.barrier.is_some() {
+            // The release wakes them all.
+            return false;
+        }
+        if !self.cfg.wake.polls() {
+            return true;
+        }
+        match (self.cfg.realtime_period, self.cfg.wake.poll_budget()) {
+            (Some(period), Some(budget)) => period >= budget,
+            _ => false,
+        }
+    }
+
+    /// Tells every live agent that the run is over.
+    pub fn stop_all(&mut self) {
+        for id in 0..self.cfg.mrvs {
+            if self.agents[id as usize].joined && !self.agents[id as usize].dead {
+                let s = SensorSample::stop(id, self.cfg.run_token, self.cfg.protocol);
+                let _ = self.ports.send_sensors(id, &s);
+            }
+        }
+        if let Some(b) = self.barrier {
+            b.wake_all();
+        }
+    }
+
+    /// No answer for [`STALL`]: wake every agent still waiting (it may have blocked).
+    pub(crate) fn unstall(&mut self) -> Result<(), LinkError> {
+        if self.last_progress.elapsed() < STALL {
+            return Ok(());
+        }
+        // Under the barrier nobody can sleep through a tick (the futex wait compares the tick
+        // word), and a wake-up here would rouse every agent that already answered: at N = 1,024
+        // with 60 ms ticks that was a dozen needless wake-ups of a thousand processes per tick.
+        if self.barrier.is_none() {
+            for id in 0..self.cfg.mrvs {
+                if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
+                    self.ports.wake(id)?;
+                }
+            }
+        }
+        self.last_progress = Instant::now();
+        Ok(())
+    }
+
+    /// Notes deaths (`reap` reports each once) and fails every waiting agent that is dead.
+    pub(crate) fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
+        self.reaped.clear();
+        self.sup.reap(&mut self.reaped);
+        let reaped = std::mem::take(&mut self.reaped);
+        for (id, how) in &reaped {
+            let i = *id as usize;
+            if i < self.agents.len() {
+                self.agents[i].dead = true;
+                self.agents[i].stats.ended = Some(how.clone());
+            }
+        }
+        self.reaped = reaped;
+        for i in 0..self.agents.len() {
+            if self.agents[i].waiting() && self.agents[i].dead {
+                self.agents[i].turn = Turn::Idle;
+                let by = if std::mem::take(&mut self.agents[i].gone) { "bridge" } else { self.sup.detector() };
+                self.say_died(i as u32, by);
+                failures.push(self.failure(i as u32, FailureKind::Died, by));
+            }
+        }
+    }
+
+    /// An unplanned death, on stderr, with how the process ended.
+    pub(super) fn say_died(&self, id: u32, by: &str) {
+        if !self.cfg.announce {
+            return;
+        }
+        let how = self.agents[id as usize].stats.ended.as_deref().unwrap_or("its process is gone");
+        tracing::warn!(
+            "agent {id}: tick {} (t = {:.1} s): died: {how} (detected by {by}); its MRV stands frozen where it is",
+            self.tick,
+            self.tick as f64 * self.cfg.dt
+        );
+    }
+
+    pub(super) fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
+        let since = self.agents[id as usize].stats.last_seen.unwrap_or(self.tick_started);
+        Failure { id, kind, detected_by: by, latency: since.elapsed() }
+    }
+
+    /// The next wait's length under an event policy: a slice once the poll budget is spent;
+    /// before, zero, after a look at every waiting agent when nobody notifies.
+    pub(super) fn polling_budget(
+        &mut self,
+        deadline: Instant,
+        to: &[u32],
+        tick: u64,
+        commands: &mut [Command],
+    ) -> Result<Duration, LinkError> {
+        let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
+        if !polling_phase {
+            return Ok(SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))));
+        }
+        if self.cfg.wake.polls() {
+            // Nobody notifies: look at every waiting agent, then let them have the core.
+            for &id in to {
+                if self.agents[id as usize].waiting() {
+                    self.drain(id, tick, commands)?;
+                }
+            }
+            if matches!(self.cfg.wake, Wake::Yield(_)) {
+                std::thread::yield_now();
+            }
+        }
+        // Hybrid's spin phase and the polling policies: look at the events without blocking.
+        Ok(Duration::ZERO)
+    }
+
+    /// Waits for the answers of tick `tick` (lockstep).
+    pub(super) fn gather(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        let deadline = self.tick_started + self.cfg.deadline;
+        let mut remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
+        let mut last_probe = Instant::now();
+        // The countdown reached zero with an answer still missing (a late answer of an earlier
+        // tick counted down): from then on this tick waits in short sleeps, not on the page.
+        let mut hinted = false;
+        while remaining > 0 {
+            let budget = if let Some(b) = self.barrier {
+                let left = deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100));
+                let all = if hinted {
+                    std::thread::sleep(Duration::from_millis(1).min(left));
+                    false
+                } else {
+                    let poll =
+                        self.cfg.wake.poll_budget().unwrap_or_default().saturating_sub(self.tick_started.elapsed());
+                    b.wait_answers(SLICE.min(left), poll)
+                };
+                hinted |= all;
+                // The countdown is only a hint: collect from every agent still waiting, and
+                // treat a slice that ended without it as a quiet one (deaths, probes, deadline).
+                for &id in to {
+                    if self.agents[id as usize].waiting() {
+                        self.drain(id, tick, commands)?;
+                    }
+                }
+                // Refusals still come on the world's event (a duplicate agent says so there).
+                self.wait_once(Duration::ZERO, tick, commands)?;
+                if all { Duration::ZERO } else { SLICE }
+            } else {
+                self.polling_budget(deadline, to, tick, commands)?
+            };
+            let woke = if self.barrier.is_some() { budget.is_zero() } else { self.wait_once(budget, tick, commands)? };
+            if !woke {
+                self.unstall()?;
+            }
+            if !woke && !budget.is_zero() {
+                // A slice without wake-ups: look at every waiting agent once (robust to a
+                // coalesced or lost wake-up), then check for deaths.
+                for &id in to {
+                    if self.agents[id as usize].waiting() {
+                        self.drain(id, tick, commands)?;
+                    }
+                }
+                self.check_deaths(failures);
+                if self.last_offer.elapsed() > OFFER_EVERY {
+                    // A long wait must not starve late joiners of the spec.
+                    self.last_offer = Instant::now();
+                    self.ports.offer_spec();
+                }
+                if last_probe.elapsed() > Duration::from_millis(20) {
+                    last_probe = Instant::now();
+                    for &id in to {
+                        if self.agents[id as usize].waiting() && self.sup.probe(id) == Some(false) {
+                            self.agents[id as usize].died(None);
+                            self.say_died(id, "dead-node");
+                            failures.push(self.failure(id, FailureKind::Died, "dead-node"));
+                        }
+                    }
+                }
+            }
+            remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
+            if remaining > 0 && Instant::now() >= deadline {
+                for &id in to {
+                    if self.agents[id as usize].waiting() {
+                        self.agents[id as usize].missed();
+                        failures.push(self.failure(id, FailureKind::Silent, "deadline"));
+                    }
+                }
+                remaining = 0;
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Drains the agents marked silent (lockstep deadline or real-time silence): one that
+    /// answers again, even with a stale tick, is revived. Run before every tick's publish,
+    /// because nobody wakes the world for them when the agents poll or in real time.
+    pub fn drain_silent(&mut self, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
+        for id in 0..self.cfg.mrvs {
+            if self.agents[id as usize].silent() {
+                self.drain(id, tick, commands)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl AgentLink for ProcessLink<'_> {
+    fn exchange(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        self.drain_silent(tick, commands)?;
+        self.publish(tick, to, samples)?;
+        self.gather(tick, to, commands, failures)?;
+        self.take_drops(failures);
+        if let Some(p) = self.profile.as_mut() {
+            p.gathered(monotonic_ns());
+        }
+        Ok(())
+    }
+
+    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
+        let i = id as usize;
+        if self.sup.is_remote(id) {
+            // The bridge carries the order to the agent's host, which carries it out.
+            let order = action.order().sample(id, tick, self.cfg.run_token, self.cfg.protocol);
+            self.ports.send_sensors(id, &order)?;
+        }
+        if action == FaultAction::Restart {
+            // Whoever took the dead agent's ports meanwhile is found (and, if it is an agent,
+            // killed) before the new process needs them.
+            self.check_ports(id);
+        }
+        let latency = match (action, self.sup.apply(id, action)) {
+            (_, Ok(l)) => l,
+            (FaultAction::Restart, Err(e)) => {
+                // One agent that cannot come back must not end everybody's run: its MRV stays
+                // frozen, and the failure is reported with its cause.
+                tracing::warn!("agent {id}: tick {tick}: the planned restart failed ({e}); its MRV stays frozen");
+                self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
+                return Err(LinkError::RestartFailed { cause: "spawn", detail: e.to_string() });
+            }
+            (_, Err(e)) => return Err(e),
+        };
+        self.agents[i].planned_stop = action == FaultAction::Stop;
+        match action {
+            FaultAction::Kill => self.agents[i].died(Some("signal 9 (planned)".into())),
+            FaultAction::Stop => {}
+            FaultAction::Continue => self.agents[i].end_silence(),
+            FaultAction::Restart => {
+                self.agents[i].restarted();
+                if self.cfg.realtime_period.is_some() {
+                    // Real time does not wait: the MRV stays frozen until the hello (see
+                    // `tend_joining`), and every other MRV's ticks go on meanwhile.
+                    self.joining.push((id, Instant::now() + self.cfg.restart_join_timeout));
+                    return Ok(latency);
+                }
+                if let Err(e) = self.join_within(&[id], self.cfg.restart_join_timeout) {
+                    if matches!(e, LinkError::Interrupted(_)) {
+                        return Err(e);
+                    }
+                    tracing::warn!(
+                        "agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen"
+                    );
+                    self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
+                    self.agents[i].dead = true;
+                    // The process may still be starting: it is not to join later unasked.
+                    let _ = self.sup.apply(id, FaultAction::Kill);
+                    // `join` returns as soon as it reaps the agent; otherwise its deadline ended it.
+                    let ended = self.reaped.iter().any(|(r, _)| *r == id);
+                    let cause = if ended { "exit" } else { "join_timeout" };
+                    return Err(LinkError::RestartFailed { cause, detail: e.to_string() });
+                }
+            }
+        }
+        Ok(latency)
+    }
+
+    fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
+        // Not silent: it gets no samples and is never revived.
+        self.agents[id as usize].turn = Turn::Idle;
+        if self.cfg.announce {
+            tracing::warn!(
+                "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",
+                tick as f64 * self.cfg.dt
+            );
+        }
+    }
+
+    fn revived(&mut self, out: &mut Vec<u32>) {
+        out.append(&mut self.revived);
+    }
+
+    fn joins_later(&self, id: u32) -> bool {
+        self.joining.iter().any(|&(j, _)| j == id)
+    }
+
+    fn interrupted(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}

@@ -1,0 +1,111 @@
+//! Hellos: every agent at the start, and a restarted one (lockstep waits; real time tends it).
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use ipc::Command;
+use world::faults::FaultAction;
+use world::scheduler::{Failure, FailureKind, LinkError};
+
+use super::{ProcessLink, SLICE};
+
+impl ProcessLink<'_> {
+    /// Waits until every agent in `ids` has said hello. Hellos are taken from the agents whose
+    /// wake events fire; a full sweep (and the check for agents that died early) runs every
+    /// 50 ms, so joining stays O(N) for a thousand agents.
+    pub fn join(&mut self, ids: &[u32]) -> Result<(), LinkError> {
+        self.join_within(ids, self.cfg.join_timeout)
+    }
+
+    /// [`Self::join`] with a deadline of its own (a restart's, `faults.restart_join_s`).
+    pub(super) fn join_within(&mut self, ids: &[u32], timeout: Duration) -> Result<(), LinkError> {
+        let started = Instant::now();
+        let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
+        let mut last_sweep = Instant::now();
+        loop {
+            self.ports.offer_spec();
+            self.wait_once(SLICE, 0, &mut scratch)?;
+            if last_sweep.elapsed() < Duration::from_millis(50) {
+                continue;
+            }
+            last_sweep = Instant::now();
+            for &id in ids {
+                if !self.agents[id as usize].joined {
+                    self.drain(id, 0, &mut scratch)?;
+                }
+            }
+            if ids.iter().all(|&id| self.agents[id as usize].joined) {
+                return Ok(());
+            }
+            self.reaped.clear();
+            self.sup.reap(&mut self.reaped);
+            if let Some((id, how)) =
+                self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined)
+            {
+                return Err(LinkError::Agents(match &self.agents[*id as usize].refusal {
+                    Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
+                    None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
+                }));
+            }
+            if self.stop.load(Ordering::Relaxed) {
+                return Err(LinkError::Interrupted("agents were joining"));
+            }
+            if started.elapsed() > timeout {
+                let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.agents[id as usize].joined).collect();
+                let refused: Vec<String> = missing
+                    .iter()
+                    .filter_map(|&id| self.agents[id as usize].refusal.as_ref().map(|why| format!("agent {id}: {why}")))
+                    .collect();
+                let why =
+                    if refused.is_empty() { String::new() } else { format!(" (refused: {})", refused.join("; ")) };
+                return Err(LinkError::Agents(format!(
+                    "agents {missing:?} did not join within {} s{why}",
+                    timeout.as_secs_f64()
+                )));
+            }
+        }
+    }
+
+    /// Real time: takes the hellos of restarted agents; one that joined is back (its MRV moves
+    /// again, `revived`), one that ended or missed its deadline is a failed restart.
+    pub(super) fn tend_joining(&mut self, tick: u64) -> Result<(), LinkError> {
+        if self.joining.is_empty() {
+            return Ok(());
+        }
+        let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
+        let now = Instant::now();
+        let mut k = 0;
+        while k < self.joining.len() {
+            let (id, deadline) = self.joining[k];
+            let i = id as usize;
+            self.drain(id, tick, &mut scratch)?;
+            let failed = if self.agents[i].joined {
+                self.revived.push(id);
+                None
+            } else if self.agents[i].dead {
+                Some(("exit", "it ended before it joined"))
+            } else if now > deadline {
+                let _ = self.sup.apply(id, FaultAction::Kill);
+                self.agents[i].dead = true;
+                Some(("join_timeout", "no hello within faults.restart_join_s"))
+            } else {
+                k += 1;
+                continue;
+            };
+            self.joining.swap_remove(k);
+            if let Some((cause, why)) = failed {
+                tracing::warn!(
+                    "agent {id}: tick {tick}: the restarted agent did not join ({why}); its MRV stays frozen"
+                );
+                self.agents[i].stats.ended = Some(format!("restart failed: {why}"));
+                self.found.push(Failure {
+                    id,
+                    kind: FailureKind::RestartFailed(cause),
+                    detected_by: cause,
+                    latency: Duration::ZERO,
+                });
+            }
+        }
+        Ok(())
+    }
+}

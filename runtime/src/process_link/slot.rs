@@ -1,0 +1,311 @@
+//! What the link knows of one agent, and the transitions of its presence.
+
+use std::time::Instant;
+
+/// Per-agent process figures.
+#[derive(Debug, Clone, Default)]
+pub struct AgentStats {
+    pub pid: Option<u32>,
+    pub answered: u64,
+    pub late: u64,
+    pub missed: u64,
+    pub restarts: u32,
+    pub ended: Option<String>,
+    /// Answers dropped on receipt (the MRV held its last valid command).
+    pub dropped: u64,
+    pub(crate) last_seen: Option<Instant>,
+}
+
+/// Where an agent stands in the exchange.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) enum Turn {
+    /// Nothing owed: it answered, or it got no sample (not joined, frozen by the plan, retired).
+    #[default]
+    Idle,
+    /// It has this tick's sample and has not answered yet.
+    Waiting,
+    /// It missed a deadline and its MRV stands frozen; it gets blank samples, and its next
+    /// valid answer revives it.
+    Silent,
+}
+
+/// What the link knows of one agent.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Slot {
+    pub(crate) turn: Turn,
+    /// It said a valid hello since it was (re)started.
+    pub(crate) joined: bool,
+    /// Its process is gone (reaped, found dead, killed by the plan, or reported by its bridge).
+    pub(crate) dead: bool,
+    /// A death its bridge reported ([`Kind::Gone`]) that no failure has been raised for yet.
+    pub(crate) gone: bool,
+    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
+    /// through exactly the backlog its in-process twin does).
+    pub(crate) planned_stop: bool,
+    /// Why its last hello was refused (protocol or scenario), for the join error.
+    pub(crate) refusal: Option<String>,
+    /// Drop reasons already said on stderr (a bit per [`DropReason`]).
+    pub(crate) said: u32,
+    /// Real time: a valid command (this tick's or a late one) arrived in this window.
+    pub(crate) arrived: bool,
+    /// Real time: its first late command was said on stderr.
+    pub(crate) late_said: bool,
+    /// Its process opened another MRV's port and was killed: never asked again.
+    pub(crate) intruder: bool,
+    pub(crate) stats: AgentStats,
+}
+
+impl Slot {
+    pub(crate) fn waiting(&self) -> bool {
+        self.turn == Turn::Waiting
+    }
+
+    pub(crate) fn silent(&self) -> bool {
+        self.turn == Turn::Silent
+    }
+
+    /// Back from silence (or never silent): nothing owed.
+    pub(crate) fn end_silence(&mut self) {
+        if self.turn == Turn::Silent {
+            self.turn = Turn::Idle;
+        }
+    }
+
+    /// A valid hello from process `pid`: it is in the run.
+    pub(crate) fn joined_as(&mut self, pid: u32) {
+        self.joined = true;
+        self.refusal = None;
+        self.stats.pid = Some(pid);
+    }
+
+    /// This tick's sample went out: an answer is owed.
+    pub(crate) fn sample_sent(&mut self) {
+        self.turn = Turn::Waiting;
+    }
+
+    /// It answered the tick the world waits for, with a valid or an unusable command.
+    pub(crate) fn answered(&mut self, now: Instant) {
+        self.turn = Turn::Idle;
+        self.stats.last_seen = Some(now);
+        self.arrived = true;
+    }
+
+    /// A valid command for the open tick.
+    pub(crate) fn take_current(&mut self, now: Instant) -> Taken {
+        match self.turn {
+            Turn::Waiting => {
+                self.answered(now);
+                self.stats.answered += 1;
+                Taken::Applied
+            }
+            Turn::Silent => {
+                // The answer to a sample sent while its MRV stood frozen: it is back.
+                self.stats.answered += 1;
+                self.stats.last_seen = Some(now);
+                self.end_silence();
+                Taken::Revived
+            }
+            Turn::Idle => Taken::Stale,
+        }
+    }
+
+    /// A valid command for an earlier tick; `newer`: it answers a later tick than the command
+    /// the MRV holds. Real time applies the newest command a robot has; lockstep never does.
+    pub(crate) fn take_late(&mut self, now: Instant, realtime: bool, newer: bool) -> Late {
+        self.stats.late += 1;
+        self.stats.last_seen = Some(now);
+        let fate = match (realtime && !self.silent(), newer) {
+            (true, true) => {
+                self.arrived = true;
+                LateFate::Applied
+            }
+            (true, false) => LateFate::Older,
+            (false, _) => LateFate::Stale,
+        };
+        let revived = self.silent();
+        self.end_silence();
+        Late { fate, revived }
+    }
+
+    /// An unusable command (a payload the rules refuse). If it was owed, it counts as the
+    /// answer and its MRV holds its last valid command: true.
+    pub(crate) fn take_unusable(&mut self, now: Instant) -> bool {
+        if !self.waiting() {
+            return false;
+        }
+        self.answered(now);
+        self.stats.dropped += 1;
+        true
+    }
+
+    /// The deadline passed without its answer: its MRV stands frozen until it answers again.
+    pub(crate) fn missed(&mut self) {
+        if self.waiting() {
+            self.turn = Turn::Silent;
+        }
+    }
+
+    /// Its process is gone (`how`, if known): nothing is owed, and it is never asked again.
+    pub(crate) fn died(&mut self, how: Option<String>) {
+        self.turn = Turn::Idle;
+        self.dead = true;
+        if how.is_some() {
+            self.stats.ended = how;
+        }
+    }
+
+    /// Its bridge reported it ended on its host ([`ipc::Kind::Gone`]); the failure is raised
+    /// when the world next waits for it.
+    pub(crate) fn gone_on_its_host(&mut self) {
+        if !self.dead {
+            self.dead = true;
+            self.gone = true;
+            self.stats.ended = Some("ended on its host (reported by its bridge)".into());
+        }
+    }
+
+    /// A fresh process was started for it: it owes a hello before anything else.
+    pub(crate) fn restarted(&mut self) {
+        self.dead = false;
+        self.gone = false;
+        self.joined = false;
+        self.end_silence();
+        self.stats.restarts += 1;
+        self.stats.ended = None;
+        self.stats.last_seen = None;
+    }
+}
+
+/// What a valid command for the open tick did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Taken {
+    /// The answer owed: the world applies it.
+    Applied,
+    /// An answer from a silent agent: its MRV moves again from the next tick.
+    Revived,
+    /// Nothing was owed (a second answer): dropped as stale.
+    Stale,
+}
+
+/// What a valid command for an earlier tick did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Late {
+    pub(crate) fate: LateFate,
+    /// It came from a silent agent, which is back.
+    pub(crate) revived: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LateFate {
+    /// Real time: newer than the command its MRV holds, so applied.
+    Applied,
+    /// Real time: older than the command its MRV holds; kept, not counted as a drop.
+    Older,
+    /// Lockstep (or a silent agent): counted as a stale drop.
+    Stale,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn joined() -> Slot {
+        let mut s = Slot::default();
+        s.joined_as(41);
+        s
+    }
+
+    #[test]
+    fn a_hello_joins_and_clears_an_earlier_refusal() {
+        let mut s = Slot { refusal: Some("wrong protocol".into()), ..Slot::default() };
+        assert!(!s.joined);
+        s.joined_as(7);
+        assert!(s.joined);
+        assert_eq!(s.refusal, None);
+        assert_eq!(s.stats.pid, Some(7));
+        assert_eq!(s.turn, Turn::Idle, "joining owes nothing");
+    }
+
+    #[test]
+    fn a_sample_owes_one_answer_and_a_second_is_stale() {
+        let mut s = joined();
+        s.sample_sent();
+        assert!(s.waiting());
+        assert_eq!(s.take_current(Instant::now()), Taken::Applied);
+        assert_eq!(s.turn, Turn::Idle);
+        assert!(s.arrived);
+        assert_eq!(s.take_current(Instant::now()), Taken::Stale);
+        assert_eq!(s.stats.answered, 1);
+    }
+
+    #[test]
+    fn an_unusable_answer_is_the_answer_only_when_owed() {
+        let mut s = joined();
+        assert!(!s.take_unusable(Instant::now()), "nothing owed: not an answer");
+        s.sample_sent();
+        assert!(s.take_unusable(Instant::now()));
+        assert_eq!((s.turn, s.stats.dropped, s.stats.answered), (Turn::Idle, 1, 0));
+    }
+
+    #[test]
+    fn a_missed_deadline_silences_and_the_next_valid_answer_revives() {
+        let mut s = joined();
+        s.sample_sent();
+        s.missed();
+        assert!(s.silent());
+        s.missed();
+        assert!(s.silent(), "silence stays silence");
+        assert_eq!(s.take_current(Instant::now()), Taken::Revived);
+        assert_eq!(s.turn, Turn::Idle);
+        assert_eq!(s.stats.answered, 1);
+        // Missing is only for an answer owed.
+        s.missed();
+        assert_eq!(s.turn, Turn::Idle);
+    }
+
+    #[test]
+    fn a_late_answer_revives_in_both_modes_and_applies_only_in_real_time() {
+        let mut s = joined();
+        s.sample_sent();
+        s.missed();
+        let late = s.take_late(Instant::now(), false, true);
+        assert_eq!(late, Late { fate: LateFate::Stale, revived: true });
+        assert_eq!(s.turn, Turn::Idle);
+
+        let mut rt = joined();
+        assert_eq!(rt.take_late(Instant::now(), true, true), Late { fate: LateFate::Applied, revived: false });
+        assert!(rt.arrived);
+        assert_eq!(rt.take_late(Instant::now(), true, false), Late { fate: LateFate::Older, revived: false });
+        assert_eq!(rt.stats.late, 2);
+        // A silent agent's late answer revives it but is not applied, even in real time.
+        rt.sample_sent();
+        rt.missed();
+        assert_eq!(rt.take_late(Instant::now(), true, true), Late { fate: LateFate::Stale, revived: true });
+    }
+
+    #[test]
+    fn death_owes_nothing_and_a_restart_owes_a_hello() {
+        let mut s = joined();
+        s.sample_sent();
+        s.died(Some("signal 9".into()));
+        assert!(s.dead && !s.waiting());
+        assert_eq!(s.stats.ended.as_deref(), Some("signal 9"));
+        s.died(None);
+        assert_eq!(s.stats.ended.as_deref(), Some("signal 9"), "a later death without a cause keeps the first");
+        s.restarted();
+        assert!(!s.dead && !s.joined);
+        assert_eq!((s.stats.restarts, s.stats.ended.clone(), s.stats.last_seen), (1, None, None));
+        s.joined_as(99);
+        assert_eq!(s.stats.pid, Some(99));
+    }
+
+    #[test]
+    fn a_death_reported_by_the_bridge_is_said_once() {
+        let mut s = joined();
+        s.gone_on_its_host();
+        assert!(s.dead && s.gone);
+        s.gone = false;
+        s.gone_on_its_host();
+        assert!(!s.gone, "already dead: no second report");
+    }
+}

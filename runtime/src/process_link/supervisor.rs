@@ -1,0 +1,49 @@
+//! How the world watches agent processes and signals them: the launcher's `AgentSupervisor`
+//! in a run.
+
+use std::time::Duration;
+
+use world::faults::FaultAction;
+use world::scheduler::LinkError;
+
+/// How the world watches agent processes and applies signals to them.
+pub trait Supervisor {
+    /// Agents whose process ended since the last call, with how (`exit 0`, `signal 9`).
+    fn reap(&mut self, out: &mut Vec<(u32, String)>);
+    /// For agents this world did not start: is the process still alive? `None` if unknown.
+    fn probe(&mut self, id: u32) -> Option<bool>;
+    /// Applies a planned fault. Kill returns the time until the process was confirmed gone;
+    /// Restart starts a fresh process (the link then waits for its hello).
+    fn apply(&mut self, id: u32, action: FaultAction) -> Result<Option<Duration>, LinkError>;
+    /// What detected a death: `waitpid` for children, `dead-node` otherwise.
+    fn detector(&self) -> &'static str;
+    /// Called once per agent hello with the pid it reported.
+    fn hello(&mut self, _id: u32, _pid: u32) {}
+    /// Called about every 100 ms: look after helper processes (the Zenoh bridges).
+    fn tend(&mut self) {}
+    /// Whether a duplicate agent that was refused is there to vouch for a refusal event (a
+    /// live node named [`ipc::ports::refused_node`]); `true` if it cannot tell.
+    fn refusal_is_real(&mut self) -> bool {
+        true
+    }
+    /// The pid of the process that may hold agent `id`'s ports (it and its descendants): the one
+    /// the world started for it, or, for an agent started by hand, the one its command
+    /// publisher was opened by; `None` while unknown (not started, ended, on another host).
+    fn owner_pid(&self, _id: u32) -> Option<u32> {
+        None
+    }
+    /// The agent whose process is `pid`, if any.
+    fn agent_with_pid(&self, _pid: u32) -> Option<u32> {
+        None
+    }
+    /// Kills agent `id`'s process, and `pid` (a process of it that opened another MRV's
+    /// port); false if the world cannot (it did not start that agent).
+    fn kill_intruder(&mut self, _id: u32, _pid: u32) -> bool {
+        false
+    }
+    /// Whether agent `id` runs on another host behind a Zenoh bridge: its faults travel as
+    /// [`ipc::Kind::Order`] samples, and its death comes back as [`ipc::Kind::Gone`].
+    fn is_remote(&self, _id: u32) -> bool {
+        false
+    }
+}
