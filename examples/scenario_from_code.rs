@@ -6,8 +6,8 @@
 //! ```
 
 use anyhow::Result;
-use runner::engine::simulate_ticks;
 use outputs::result::ResultBuilder;
+use runner::engine::simulate_ticks;
 use runner::scenario_source::{ScenarioRequest, load};
 
 fn main() -> Result<()> {

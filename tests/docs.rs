@@ -215,8 +215,20 @@ fn every_command_block_of_getting_started_runs() {
 /// The crates in the order the README's architecture draws them: each may depend only on
 /// crates before it (the `ros2` wire crate stands apart, below `remote` and `live`).
 const LAYERS: [&str; 14] = [
-    "model", "ros2", "ipc", "agents", "world", "runtime", "remote", "recording", "outputs", "live", "runner", "mc",
-    "bench", "mrv-swarm",
+    "model",
+    "ros2",
+    "ipc",
+    "agents",
+    "world",
+    "runtime",
+    "remote",
+    "recording",
+    "outputs",
+    "live",
+    "runner",
+    "mc",
+    "bench",
+    "mrv-swarm",
 ];
 
 /// The workspace crates a manifest's `[dependencies]` name (dev-dependencies may reach anywhere).
@@ -285,7 +297,9 @@ fn the_performance_page_holds_one_bench_run_between_its_markers() {
     let lines: Vec<&str> = tables.lines().collect();
     let mut i = 0;
     while i < lines.len() {
-        if !(lines[i].starts_with('|') && lines.get(i + 1).is_some_and(|l| l.starts_with("|---") || l.starts_with("|:"))) {
+        if !(lines[i].starts_with('|')
+            && lines.get(i + 1).is_some_and(|l| l.starts_with("|---") || l.starts_with("|:")))
+        {
             i += 1;
             continue;
         }
@@ -302,5 +316,23 @@ fn the_performance_page_holds_one_bench_run_between_its_markers() {
         i = j;
     }
     assert!(count >= 10, "{count} tables between the markers: the whole run, not a part");
+    // Every section's table: a page made from `--only` or `--quick` is not the product's.
+    for heading in [
+        "| in-process engine |",
+        "| latency and loss,",
+        "| lockstep, N agent processes,",
+        "| lockstep ticks/s, N agent processes,",
+        "through Zenoh bridges",
+        "| round trip world → agent → world, N = 1 |",
+        "| round trip, N = 1,",
+        "| real time, N = 40, speed-up |",
+        "| start-up, N agent processes |",
+        "| agent ceiling |",
+        "| Foxglove,",
+        "| `--ros2`, a subscriber to every topic,",
+    ] {
+        assert!(tables.contains(heading), "docs/performance.md: no `{heading}` table between the markers");
+    }
+    assert!(!tables.contains("--quick"), "docs/performance.md holds a `--quick` run");
     assert_eq!(page.matches(bench::BEGIN).count(), 1, "one run, once");
 }

@@ -1,8 +1,8 @@
 //! The report's estimators: Fig. 2 convergence, Fig. 3 learning, NEES consistency.
 
+use mc::study::{nees_consistency, posterior as study_posterior};
 use model::Scenario;
 use outputs::analysis::estimation::errors;
-use mc::study::{nees_consistency, posterior as study_posterior};
 
 use crate::util::scenario;
 

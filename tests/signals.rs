@@ -126,7 +126,8 @@ fn bench_stops_on_a_signal_and_keeps_the_rows_it_has() {
     ];
     for (flags, sig, after_ms) in cases {
         let d = tmp();
-        let args: Vec<&str> = ["bench"].into_iter().chain(flags.iter().copied()).chain(["--markdown", "b.md"]).collect();
+        let args: Vec<&str> =
+            ["bench"].into_iter().chain(flags.iter().copied()).chain(["--markdown", "b.md"]).collect();
         let child = spawn(d.path(), &args);
         let (status, secs, out, err) = interrupt(child, sig, || {
             std::thread::sleep(Duration::from_millis(after_ms));

@@ -134,7 +134,13 @@ impl BareWorld {
 
     /// `ticks` rounds: a sample to every peer (woken by its event, or by the barrier's
     /// release), then every reply; each round's time into the histogram.
-    fn rounds(&mut self, ticks: u64, barrier: Option<&::ipc::TickBarrier>, events: bool, poll_budget: Duration) -> Result<FanOut> {
+    fn rounds(
+        &mut self,
+        ticks: u64,
+        barrier: Option<&::ipc::TickBarrier>,
+        events: bool,
+        poll_budget: Duration,
+    ) -> Result<FanOut> {
         let n = self.down.len();
         let mut hist = histogram();
         let payload = [7u8; DOWN];

@@ -15,10 +15,10 @@ use anyhow::Result;
 use model::Scenario;
 use world::FaultPlan;
 
+use ipc::Wake;
 use runner::engine::simulate_ticks;
 use runner::scenario_source::builtin;
 use runner::world_run::{WorldOptions, run_world};
-use ipc::Wake;
 use runtime::launcher::AgentCommand;
 use runtime::signals;
 

@@ -358,7 +358,11 @@ pub fn python_layout() -> String {
         }
     }
     let modes: Vec<String> = crate::Mode::agent_values().iter().map(u8::to_string).collect();
-    let _ = write!(p, "\n\n#: ``Mode`` values an agent may send (the world alone sets the others).\nAGENT_MODES = ({})\n", modes.join(", "));
+    let _ = write!(
+        p,
+        "\n\n#: ``Mode`` values an agent may send (the world alone sets the others).\nAGENT_MODES = ({})\n",
+        modes.join(", ")
+    );
     for s in structs() {
         let _ = write!(
             p,

@@ -270,7 +270,12 @@ impl Mode {
     /// The modes an agent may send, by value: what the validation accepts and the kits check
     /// before sending (`AGENT_MODES` of the Python layout and the C header).
     pub fn agent_values() -> Vec<u8> {
-        Mode::VARIANTS.iter().filter_map(|v| Mode::from_u8(v.value as u8)).filter(|m| m.sent_by_agents()).map(|m| m as u8).collect()
+        Mode::VARIANTS
+            .iter()
+            .filter_map(|v| Mode::from_u8(v.value as u8))
+            .filter(|m| m.sent_by_agents())
+            .map(|m| m as u8)
+            .collect()
     }
 }
 

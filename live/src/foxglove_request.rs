@@ -8,8 +8,8 @@ use anyhow::Result;
 
 use model::Scenario;
 
-use outputs::writer::RunWriter;
 use crate::LiveOptions;
+use outputs::writer::RunWriter;
 use runtime::errors::bad_input;
 
 #[cfg(not(feature = "foxglove"))]

@@ -20,10 +20,10 @@ use serde::{Deserialize, Serialize};
 use model::Scenario;
 use model::scenario::{Override, apply_overrides, parse_set_flag};
 
-use runner::engine::simulate_ticks;
-use runtime::errors::bad_input;
 use outputs::result::ResultBuilder;
 use outputs::summary::RunResult;
+use runner::engine::simulate_ticks;
+use runtime::errors::bad_input;
 
 /// One condition of the study.
 #[derive(Debug, Clone)]

@@ -8,8 +8,8 @@ use anyhow::Result;
 use serde::Serialize;
 
 use super::{Condition, ProcessTiming, Sample};
-use outputs::figures::charts::{Band, ChartResult, Histogram, arrival_curves, histograms};
 use crate::stats::{mean_sd_ci, median};
+use outputs::figures::charts::{Band, ChartResult, Histogram, arrival_curves, histograms};
 use outputs::summary::RunResult;
 
 /// Per-run numbers derived from a [`RunResult`].

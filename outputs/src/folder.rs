@@ -3,7 +3,6 @@
 //! A run writes into `<dir>.partial/` and renames it to `<dir>/` when it ends, so a folder
 //! without the suffix is always a finished (or deliberately interrupted and marked) result.
 
-
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};

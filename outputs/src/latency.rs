@@ -96,22 +96,12 @@ pub fn write(dir: &Path, p: &Profile, summary: &RunSummary, quiet: bool) -> Resu
 
 /// A markdown table of the overall quantiles (µs).
 pub fn table(p: &Profile) -> String {
-    let mut s = String::from(
-        "| stage | count | p50 µs | p90 µs | p99 µs | p99.9 µs | max µs |\n|---|---:|---:|---:|---:|---:|---:|\n",
-    );
+    let mut t = crate::table::Table::new("stage").rights(["count", "p50 µs", "p90 µs", "p99 µs", "p99.9 µs", "max µs"]);
     for (name, v) in p.overall() {
-        let us = |x: u64| x as f64 / 1e3;
-        s += &format!(
-            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
-            v.count,
-            us(v.p50),
-            us(v.p90),
-            us(v.p99),
-            us(v.p999),
-            us(v.max)
-        );
+        let us = |x: u64| format!("{:.1}", x as f64 / 1e3);
+        t.row([name.to_string(), v.count.to_string(), us(v.p50), us(v.p90), us(v.p99), us(v.p999), us(v.max)]);
     }
-    s
+    t.render()
 }
 
 fn cdf_plot(path: &Path, p: &Profile) -> crate::figures::charts::ChartResult {

@@ -6,7 +6,7 @@
 //! - [`latency`]: `latency.json`, `latency.csv` and the CDF figure of a process run.
 //! - [`figures`]: the report's figures redrawn from `run.bin`; [`view`]: `view.html`.
 //! - [`analysis`]: the estimation errors and consistency the figures and summaries report.
-//! - [`files`]: whole-or-nothing file writes.
+//! - [`files`]: whole-or-nothing file writes; [`table`]: the one markdown table writer.
 //!
 //! Limits: no command line (callers pass plain options) and no processes; the live sinks
 //! (Foxglove, ROS 2) are the `live` crate's, attached to the writer as observers.
@@ -18,6 +18,7 @@ pub mod folder;
 pub mod latency;
 pub mod result;
 pub mod summary;
+pub mod table;
 pub mod view;
 pub mod writer;
 

@@ -15,9 +15,7 @@ use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 
 use super::result::ResultBuilder;
 use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing, time_text};
-use recording::{
-    FORMAT_VERSION, FaultRecord, Footer, Frame, Header, HypothesisRecord, MrvFrame, RecordingWriter,
-};
+use recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, HypothesisRecord, MrvFrame, RecordingWriter};
 
 /// Who is writing.
 #[derive(Debug, Clone)]

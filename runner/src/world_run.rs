@@ -378,8 +378,8 @@ impl Started {
         // service created that is 13 descriptors per agent (1,024 spawns took 2.8-3.3 s of the
         // start-up). They wait for the spec, sent when the rest of the services exist; a world
         // that fails from here on kills them (the supervisor's drop) and removes their files.
-        let mut sup =
-            AgentSupervisor::new(&prep.ns, prep.n, Wake::Auto, opts.agent_exe).context("locating the swarm executable")?;
+        let mut sup = AgentSupervisor::new(&prep.ns, prep.n, Wake::Auto, opts.agent_exe)
+            .context("locating the swarm executable")?;
         sup.set_commands(opts.agent_commands.clone());
         let started = Instant::now();
         for &id in &prep.agent_ids {

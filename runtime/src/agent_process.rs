@@ -245,7 +245,10 @@ mod flag_tests {
     #[test]
     fn flags_parse_in_both_spellings_and_name_what_is_wrong() {
         let want = AgentOptions { run: "r".into(), id: 3, wake: Wake::Block, join_timeout: 2.5 };
-        assert_eq!(parse(&["--run", "r", "--id", "3", "--wake", "block", "--join-timeout", "2.5"]), Ok(AgentFlags::Run(want.clone())));
+        assert_eq!(
+            parse(&["--run", "r", "--id", "3", "--wake", "block", "--join-timeout", "2.5"]),
+            Ok(AgentFlags::Run(want.clone()))
+        );
         assert_eq!(parse(&["--run=r", "--id=3", "--wake=block", "--join-timeout=2.5"]), Ok(AgentFlags::Run(want)));
         assert_eq!(parse(&["--help"]), Ok(AgentFlags::Help));
         assert_eq!(parse(&["-V"]), Ok(AgentFlags::Version));

@@ -5,10 +5,10 @@
 
 use std::process::ExitCode;
 
-use mrv_swarm::errors::Exit;
 use mrv_swarm::errors;
-use runtime::{build_info, logging};
+use mrv_swarm::errors::Exit;
 use runtime::agent_process::{AGENT_FLAGS, AgentFlags, parse_flags, run};
+use runtime::{build_info, logging};
 
 /// `mrv-agent exec -- PROG ARGS…`: how a world starts a program of the user's. It asks the
 /// kernel for SIGTERM when its parent (the world's run thread) dies, checks that the world is

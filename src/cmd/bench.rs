@@ -5,9 +5,9 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 
-use bench::BenchOptions;
 use crate::cli::{BenchArgs, BenchPeerArgs};
 use crate::errors::bad_input;
+use bench::BenchOptions;
 
 pub fn run(a: &BenchArgs) -> Result<ExitCode> {
     if a.out.is_some() {

@@ -17,6 +17,7 @@ use mc::report::{
 };
 use mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
 use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
+use outputs::table::Table;
 use outputs::{OutputDir, write_json};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
@@ -184,8 +185,7 @@ fn agent_programs(conds: &[Condition]) -> Result<Vec<Vec<AgentCommand>>> {
     let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
     for c in conds {
         if let Some(r) = c.realtime {
-            let text =
-                c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
+            let text = c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
             super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;
         }
         let n = model::InitialConditions::generate(&c.scenario).mrvs.len() as u32;
@@ -212,8 +212,10 @@ fn agent_programs(conds: &[Condition]) -> Result<Vec<Vec<AgentCommand>>> {
 fn progress_bar(total: u64, quiet: bool) -> indicatif::ProgressBar {
     let progress = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(total) };
     progress.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta_precise}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta_precise}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     progress
 }
@@ -309,32 +311,46 @@ fn print_table(
     dir: &std::path::Path,
 ) {
     let timed = sums.iter().any(|s| s.command_age.is_some());
-    let (head, rule) = if timed { (" command age mean / p99 (ticks) | miss rate |", "---:|---:|") } else { ("", "") };
-    println!("| condition | runs | arrived (mean, 95 % CI) | median | min..max | contact pairs |{head}");
-    println!("|---|---:|---:|---:|---:|---:|{rule}");
+    let mut t =
+        Table::new("condition").rights(["runs", "arrived (mean, 95 % CI)", "median", "min..max", "contact pairs"]);
+    if timed {
+        t = t.rights(["command age mean / p99 (ticks)", "miss rate"]);
+    }
     for s in sums {
         let a = &s.arrived;
-        let age = match (&s.command_age, timed) {
-            (Some(g), _) => format!(" {:.2} / {} | {:.2} % |", g.mean, g.p99, 100.0 * g.miss_rate),
-            (None, true) => " – | – |".to_string(),
-            (None, false) => String::new(),
-        };
-        println!(
-            "| {} | {} | {:.2} [{:.2}, {:.2}] | {} | {}..{} | {:.1} |{age}",
-            s.condition, s.runs, a.mean, a.ci95_lo, a.ci95_hi, a.median, a.min, a.max, s.contact_pairs.mean
-        );
+        let mut cells = vec![
+            s.condition.clone(),
+            s.runs.to_string(),
+            format!("{:.2} [{:.2}, {:.2}]", a.mean, a.ci95_lo, a.ci95_hi),
+            a.median.to_string(),
+            format!("{}..{}", a.min, a.max),
+            format!("{:.1}", s.contact_pairs.mean),
+        ];
+        match (&s.command_age, timed) {
+            (Some(g), _) => {
+                cells.extend([format!("{:.2} / {}", g.mean, g.p99), format!("{:.2} %", 100.0 * g.miss_rate)])
+            }
+            (None, true) => cells.extend(["–".to_string(), "–".to_string()]),
+            (None, false) => {}
+        }
+        t.row(cells);
     }
+    print!("{t}");
     if !comparisons.is_empty() {
-        println!();
-        println!("| paired on the seeds: b − a | pairs | arrived, mean difference [95 % CI, paired t] |");
-        println!("|---|---:|---:|");
+        let mut t =
+            Table::new("paired on the seeds: b − a").rights(["pairs", "arrived, mean difference [95 % CI, paired t]"]);
         for c in comparisons {
             let ci = match (c.ci95_lo, c.ci95_hi) {
                 (Some(lo), Some(hi)) => format!("[{lo:+.2}, {hi:+.2}]"),
                 _ => "[–]".into(),
             };
-            println!("| {}: {} − {} | {} | {:+.2} {ci} |", c.key, c.b_value, c.a_value, c.pairs, c.mean_difference);
+            t.row([
+                format!("{}: {} − {}", c.key, c.b_value, c.a_value),
+                c.pairs.to_string(),
+                format!("{:+.2} {ci}", c.mean_difference),
+            ]);
         }
+        print!("\n{t}");
     }
     println!(
         "{runs} runs in {:.2} s ({:.2} runs/s); wrote {}{}",

@@ -9,9 +9,9 @@ use world::faults::{FaultSpec, parse_freeze, resolve};
 
 use super::common::run_all;
 use crate::cli::SimArgs;
-use runner::engine::simulate_until;
 use live::FoxgloveRequest;
 use outputs::writer::{RunMeta, RunWriter};
+use runner::engine::simulate_until;
 
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked

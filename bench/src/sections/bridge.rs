@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::{Bench, Section};
 #[cfg(feature = "zenoh")]
@@ -41,10 +42,12 @@ fn bridge_section(out: &mut String, q: bool, work: &Path, tick40: f64) -> Result
             }
         }
         let label = runs[0][0].hosts;
-        let _ = writeln!(
-            out,
-            "| N = 40 through Zenoh bridges ({label}), median of 3 [min–max] | ticks/s | tick p50 (µs) | tick p99 (µs) | added p50 vs one host (µs) |\n|---|---:|---:|---:|---:|"
-        );
+        let mut t = Table::new(format!("N = 40 through Zenoh bridges ({label}), median of 3 [min–max]")).rights([
+            "ticks/s",
+            "tick p50 (µs)",
+            "tick p99 (µs)",
+            "added p50 vs one host (µs)",
+        ]);
         let mut added_two = f64::NAN;
         let mut tps_two = f64::NAN;
         for (k, (what, _)) in layouts.iter().enumerate() {
@@ -55,12 +58,22 @@ fn bridge_section(out: &mut String, q: bool, work: &Path, tick40: f64) -> Result
             if k == 0 {
                 (added_two, tps_two) = (added, tps);
             }
-            let _ = writeln!(
-                out,
-                "| {what} | {tps:.0} [{tps_lo:.0}–{tps_hi:.0}] | {p50:.0} [{p50_lo:.0}–{p50_hi:.0}] | {p99:.0} | {added:.0} |"
-            );
+            t.row([
+                what.to_string(),
+                format!("{tps:.0} [{tps_lo:.0}–{tps_hi:.0}]"),
+                format!("{p50:.0} [{p50_lo:.0}–{p50_hi:.0}]"),
+                format!("{p99:.0}"),
+                format!("{added:.0}"),
+            ]);
         }
-        let _ = writeln!(out, "| all on one host (lockstep table) | — | {tick40:.0} | — | — |");
+        t.row([
+            "all on one host (lockstep table)".to_string(),
+            "—".into(),
+            format!("{tick40:.0}"),
+            "—".into(),
+            "—".into(),
+        ]);
+        out.push_str(&t.render());
         let _ = writeln!(
             out,
             "\nTargets (two hosts): ≤ 1 ms added per tick at p50 ({:.2} ms: {}), ≥ 500 ticks/s ({:.0}: {}). Three hosts: measured, no target (each bridge takes a core of the world's host; this machine has two)\n",

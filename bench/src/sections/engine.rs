@@ -2,6 +2,8 @@
 
 use std::fmt::Write as _;
 
+use outputs::table::Table;
+
 use anyhow::Result;
 
 use super::super::{Bench, Section};
@@ -35,22 +37,17 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
         builtin("swarm10k", None, &["measurement=partial".into(), format!("duration={}", if q { 8 } else { 100 })])?
             .remove(0);
     s10k.output.figures.clear();
-    let _ = writeln!(out, "| in-process engine | agent-ticks/s | target |\n|---|---:|---:|");
-    let _ = writeln!(
-        out,
-        "| fig10, N = 40, range + compass estimators, one thread | {:.2} M ({:.2}–{:.2}) | ≥ 3 M: {} |",
-        p40 / 1e6,
-        p40_lo / 1e6,
-        p40_hi / 1e6,
-        mark(p40 >= 3e6)
-    );
-    let _ = writeln!(
-        out,
-        "| the same with `control.atan2 = \"libm\"` | {:.2} M ({:.2}–{:.2}) | |",
-        pl / 1e6,
-        pl_lo / 1e6,
-        pl_hi / 1e6
-    );
+    let mut t = Table::new("in-process engine").rights(["agent-ticks/s", "target"]);
+    t.row([
+        "fig10, N = 40, range + compass estimators, one thread".to_string(),
+        format!("{:.2} M ({:.2}–{:.2})", p40 / 1e6, p40_lo / 1e6, p40_hi / 1e6),
+        format!("≥ 3 M: {}", mark(p40 >= 3e6)),
+    ]);
+    t.row([
+        "the same with `control.atan2 = \"libm\"`".to_string(),
+        format!("{:.2} M ({:.2}–{:.2})", pl / 1e6, pl_lo / 1e6, pl_hi / 1e6),
+        String::new(),
+    ]);
     // N = 10,000 on one thread and on every core (agents stepped in parallel from
     // `engine::PARALLEL_MIN_AGENTS` on); three runs each, interleaved, median and spread.
     let cores = ipc::wake::cores().max(1);
@@ -73,15 +70,11 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
         } else {
             String::new()
         };
-        let _ = writeln!(
-            out,
-            "| N = 10,000, range + compass estimators, {threads} thread{} | {:.2} M ({:.0}× real time; {:.0}–{:.0}×) | {target} |",
-            if *threads == 1 { "" } else { "s" },
-            med / 1e6,
-            factor(med),
-            factor(lo),
-            factor(hi)
-        );
+        t.row([
+            format!("N = 10,000, range + compass estimators, {threads} thread{}", if *threads == 1 { "" } else { "s" }),
+            format!("{:.2} M ({:.0}× real time; {:.0}–{:.0}×)", med / 1e6, factor(med), factor(lo), factor(hi)),
+            target,
+        ]);
     }
     // Monte Carlo: what `swarm mc fig10 --variant cooperation --runs 1000` runs, on every core.
     let runs_mc: u32 = if q { 50 } else { 1000 };
@@ -104,11 +97,12 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
     }
     let (wall, lo, hi) = median_spread(&mut walls);
     let target = if q { String::new() } else { format!("≤ 7 s: {}", mark(wall <= 7.0)) };
-    let _ = writeln!(
-        out,
-        "| {runs_mc} fig10 cooperation runs (`swarm mc`), {cores} threads | {wall:.1} s ({lo:.1}–{hi:.1}) | {target} |"
-    );
-    let _ = writeln!(out);
+    t.row([
+        format!("{runs_mc} fig10 cooperation runs (`swarm mc`), {cores} threads"),
+        format!("{wall:.1} s ({lo:.1}–{hi:.1})"),
+        target,
+    ]);
+    let _ = writeln!(out, "{t}");
     atan2_rows(out, q);
     safety_rows(out, q)?;
     estimator_rows(out, q)
@@ -137,9 +131,10 @@ pub(super) fn variant_rates(variants: &[(&str, &[&str])], seeds: u64, q: bool) -
 }
 
 /// One table row per variant: its rate and, after the first, its cost per agent tick against
-/// the first (the difference of the medians' time per agent tick); `floor` adds a column.
+/// the first (the difference of the medians' time per agent tick); `floor` fills a last column.
 pub(super) fn cost_rows(
     out: &mut String,
+    mut t: Table,
     variants: &[(&str, &[&str])],
     spreads: &[(f64, f64, f64)],
     floor: Option<f64>,
@@ -147,13 +142,13 @@ pub(super) fn cost_rows(
     let base = spreads[0].0;
     for (k, ((label, _), &(med, lo, hi))) in variants.iter().zip(spreads).enumerate() {
         let cost = if k == 0 { String::new() } else { format!("{:+.0} ns", (1.0 / med - 1.0 / base) * 1e9) };
-        let _ = write!(out, "| {label} | {:.2} M ({:.2}–{:.2}) | {cost} |", med / 1e6, lo / 1e6, hi / 1e6);
+        let mut cells = vec![label.to_string(), format!("{:.2} M ({:.2}–{:.2})", med / 1e6, lo / 1e6, hi / 1e6), cost];
         if let Some(f) = floor {
-            let _ = write!(out, " {} |", if med >= f { "met" } else { "**missed**" });
+            cells.push(mark(med >= f).to_string());
         }
-        let _ = writeln!(out);
+        t.row(cells);
     }
-    let _ = writeln!(out);
+    let _ = writeln!(out, "{t}");
 }
 
 /// The estimators' cost (`estimator.kind`, `agents/src/gsf.rs`): fig10 cooperation under range +
@@ -166,11 +161,10 @@ fn estimator_rows(out: &mut String, q: bool) -> Result<()> {
         ("`estimator.kind = \"gsf\"`, 16 hypotheses at most", &["measurement=partial", "estimator.kind=gsf"]),
     ];
     let spreads = variant_rates(&variants, 5, q)?;
-    let _ = writeln!(
-        out,
-        "| estimator, fig10 cooperation, N = 40, range + compass, one thread | agent-ticks/s | cost per agent tick | floor 100 k/s |\n|---|---:|---:|---|"
-    );
-    cost_rows(out, &variants, &spreads, Some(1e5));
+    let t = Table::new("estimator, fig10 cooperation, N = 40, range + compass, one thread")
+        .rights(["agent-ticks/s", "cost per agent tick"])
+        .left("floor 100 k/s");
+    cost_rows(out, t, &variants, &spreads, Some(1e5));
     Ok(())
 }
 
@@ -187,11 +181,9 @@ fn safety_rows(out: &mut String, q: bool) -> Result<()> {
         ),
     ];
     let spreads = variant_rates(&variants, 10, q)?;
-    let _ = writeln!(
-        out,
-        "| safety filter, fig10, N = 40, true states, one thread | agent-ticks/s | cost per agent tick |\n|---|---:|---:|"
-    );
-    cost_rows(out, &variants, &spreads, None);
+    let t = Table::new("safety filter, fig10, N = 40, true states, one thread")
+        .rights(["agent-ticks/s", "cost per agent tick"]);
+    cost_rows(out, t, &variants, &spreads, None);
     Ok(())
 }
 
@@ -220,16 +212,17 @@ fn atan2_rows(out: &mut String, q: bool) {
         libm.push(once(model::Atan2::Libm));
     }
     let ((b, blo, bhi), (l, llo, lhi)) = (median_spread(&mut batched), median_spread(&mut libm));
-    let _ = writeln!(
-        out,
-        "| potentials' `atan2` (`control.atan2`), batches of 8 | ns per bearing | target |\n|---|---:|---:|"
-    );
-    let _ = writeln!(out, "| `batched` (`model/src/atan.rs`) | {b:.1} ({blo:.1}–{bhi:.1}); {:.2}× libm | |", l / b);
-    let _ = writeln!(out, "| `libm` | {l:.1} ({llo:.1}–{lhi:.1}) | |");
-    let _ = writeln!(
-        out,
-        "| largest difference from libm over {} random points | {worst:.1e} rad | ≤ 1e-12: {} |\n",
-        if q { "100,000" } else { "a million" },
-        mark(worst <= 1e-12)
-    );
+    let mut t = Table::new("potentials' `atan2` (`control.atan2`), batches of 8").rights(["ns per bearing", "target"]);
+    t.row([
+        "`batched` (`model/src/atan.rs`)".to_string(),
+        format!("{b:.1} ({blo:.1}–{bhi:.1}); {:.2}× libm", l / b),
+        String::new(),
+    ]);
+    t.row(["`libm`".to_string(), format!("{l:.1} ({llo:.1}–{lhi:.1})"), String::new()]);
+    t.row([
+        format!("largest difference from libm over {} random points", if q { "100,000" } else { "a million" }),
+        format!("{worst:.1e} rad"),
+        format!("≤ 1e-12: {}", mark(worst <= 1e-12)),
+    ]);
+    let _ = writeln!(out, "{t}");
 }

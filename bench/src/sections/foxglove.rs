@@ -6,6 +6,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use model::Scenario;
 use world::FaultPlan;
@@ -76,35 +77,49 @@ pub fn section(out: &mut String, q: bool, work: &Path) -> Result<()> {
     let (lcm, lc_lo, lc_hi) = median_spread(&mut lc);
     let pct = |a: f64, b: f64| (a / b - 1.0) * 100.0;
     let mcap_bytes = std::fs::metadata(work.join("fox-mcap-0/run.mcap")).map(|m| m.len()).unwrap_or(0);
-    let _ = writeln!(
-        out,
-        "| Foxglove, {runs} runs each, median (spread) | wall s | wall against no Foxglove | measured cost: frame calls + server threads, % of wall | target |\n|---|---:|---:|---:|---:|"
-    );
-    let _ =
-        writeln!(out, "| `swarm sim`, fig10 N = 40, {ticks} ticks, all files | {p:.3} ({p_lo:.3}–{p_hi:.3}) | | | |");
-    let _ = writeln!(
-        out,
-        "| … with `--foxglove`, no client | {sv:.3} ({s_lo:.3}–{s_hi:.3}) | {:+.1} % | {c:.3} % ({c_lo:.3}–{c_hi:.3}) | ≤ 2 %: {} |",
-        pct(sv, p),
-        mark(c <= 2.0)
-    );
-    let _ = writeln!(
-        out,
-        "| … with `output.mcap = true` ({:.1} MB) | {m:.3} ({m_lo:.3}–{m_hi:.3}) | {:+.1} % | | |",
-        mcap_bytes as f64 / 1e6,
-        pct(m, p)
-    );
-    let _ = writeln!(
-        out,
-        "| lockstep `swarm run`, fig10 N = 40, {} ticks | {lpm:.3} ({lp_lo:.3}–{lp_hi:.3}) | | | |",
-        lockstep.ticks()
-    );
-    let _ = writeln!(
-        out,
-        "| … with `--foxglove`, no client | {lsm:.3} ({ls_lo:.3}–{ls_hi:.3}) | {:+.1} % | {lcm:.3} % ({lc_lo:.3}–{lc_hi:.3}) | ≤ 2 %: {} |\n",
-        pct(lsm, lpm),
-        mark(lcm <= 2.0)
-    );
+    let mut t = Table::new(format!("Foxglove, {runs} runs each, median (spread)")).rights([
+        "wall s",
+        "wall against no Foxglove",
+        "measured cost: frame calls + server threads, % of wall",
+        "target",
+    ]);
+    let none = String::new;
+    t.row([
+        format!("`swarm sim`, fig10 N = 40, {ticks} ticks, all files"),
+        format!("{p:.3} ({p_lo:.3}–{p_hi:.3})"),
+        none(),
+        none(),
+        none(),
+    ]);
+    t.row([
+        "… with `--foxglove`, no client".to_string(),
+        format!("{sv:.3} ({s_lo:.3}–{s_hi:.3})"),
+        format!("{:+.1} %", pct(sv, p)),
+        format!("{c:.3} % ({c_lo:.3}–{c_hi:.3})"),
+        format!("≤ 2 %: {}", mark(c <= 2.0)),
+    ]);
+    t.row([
+        format!("… with `output.mcap = true` ({:.1} MB)", mcap_bytes as f64 / 1e6),
+        format!("{m:.3} ({m_lo:.3}–{m_hi:.3})"),
+        format!("{:+.1} %", pct(m, p)),
+        none(),
+        none(),
+    ]);
+    t.row([
+        format!("lockstep `swarm run`, fig10 N = 40, {} ticks", lockstep.ticks()),
+        format!("{lpm:.3} ({lp_lo:.3}–{lp_hi:.3})"),
+        none(),
+        none(),
+        none(),
+    ]);
+    t.row([
+        "… with `--foxglove`, no client".to_string(),
+        format!("{lsm:.3} ({ls_lo:.3}–{ls_hi:.3})"),
+        format!("{:+.1} %", pct(lsm, lpm)),
+        format!("{lcm:.3} % ({lc_lo:.3}–{lc_hi:.3})"),
+        format!("≤ 2 %: {}", mark(lcm <= 2.0)),
+    ]);
+    let _ = writeln!(out, "{t}");
     let _ = writeln!(
         out,
         "The target is judged on the measured cost (time inside the Foxglove frame calls plus the CPU time of the server's threads): on this shared machine the wall time of the same run varies by more than 2 % from run to run.\n"

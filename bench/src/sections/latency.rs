@@ -1,8 +1,7 @@
 //! `swarm bench --only latency`: what the latency and loss keys cost an agent tick.
 
-use std::fmt::Write as _;
-
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::{Bench, Section, say};
 use super::engine::{cost_rows, variant_rates};
@@ -35,10 +34,8 @@ fn latency_rows(out: &mut String, q: bool) -> Result<()> {
         ("`sensing.neighbour_loss = 0.25`", &["control.cooperation=true", "sensing.neighbour_loss=0.25"]),
     ];
     let spreads = variant_rates(&variants, 10, q)?;
-    let _ = writeln!(
-        out,
-        "| latency and loss, fig10 cooperation, N = 40, true states, one thread | agent-ticks/s | cost per agent tick |\n|---|---:|---:|"
-    );
-    cost_rows(out, &variants, &spreads, None);
+    let t = Table::new("latency and loss, fig10 cooperation, N = 40, true states, one thread")
+        .rights(["agent-ticks/s", "cost per agent tick"]);
+    cost_rows(out, t, &variants, &spreads, None);
     Ok(())
 }

@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::baseline::spawn_hogs;
 use super::super::{Bench, Section};
@@ -68,10 +69,10 @@ fn loaded(out: &mut String, q: bool, work: &Path) -> Result<()> {
         (false, n) if n <= 10 => 5000,
         _ => 2000,
     };
-    let _ = writeln!(
-        out,
-        "| lockstep ticks/s, N agent processes, median of {reps} | machine | `auto` is | `auto` | `block` | `yield:20000` | `spin` | `barrier` | `auto` / best fixed |\n|---:|---|---|---:|---:|---:|---:|---:|---:|"
-    );
+    let mut t = Table::numbered(format!("lockstep ticks/s, N agent processes, median of {reps}"))
+        .left("machine")
+        .left("`auto` is")
+        .rights(["`auto`", "`block`", "`yield:20000`", "`spin`", "`barrier`", "`auto` / best fixed"]);
     let mut worst = f64::INFINITY;
     let mut worst_at = String::new();
     for &n in sizes {
@@ -83,18 +84,20 @@ fn loaded(out: &mut String, q: bool, work: &Path) -> Result<()> {
                 worst = ratio;
                 worst_at = format!("N = {n}{}", if hog { " with the hog" } else { "" });
             }
-            let _ = writeln!(
-                out,
-                "| {n} | {} | `{resolved}` | {:.0} | {:.0} | {:.0} | {} | {:.0} | {ratio:.2} |",
+            t.row([
+                n.to_string(),
                 if hog { format!("{} busy processes beside", ipc::wake::cores()) } else { "as it is".to_string() },
-                r[0],
-                r[1],
-                r[2],
+                format!("`{resolved}`"),
+                format!("{:.0}", r[0]),
+                format!("{:.0}", r[1]),
+                format!("{:.0}", r[2]),
                 if r[3].is_finite() { format!("{:.0}", r[3]) } else { "–".to_string() },
-                r[4]
-            );
+                format!("{:.0}", r[4]),
+                format!("{ratio:.2}"),
+            ]);
         }
     }
+    out.push_str(&t.render());
     let _ = writeln!(
         out,
         "\nGoal: `auto` within 1.5× of the best fixed policy everywhere (worst {:.2} of the best, at {worst_at}: {})\n",

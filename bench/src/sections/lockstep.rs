@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::baseline::{Wait, futex_fan_out, iox_fan_out, uds_fan_out};
 use super::super::{Bench, Section};
@@ -100,10 +101,21 @@ fn measure(s: &model::Scenario, n: usize, ticks: u64, policies: &[Wake], reps: u
 fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
     let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256, 512, 1024] };
     let reps = if q { 1 } else { 3 };
-    let _ = writeln!(
-        out,
-        "| lockstep, N agent processes, ticks/s, median of {reps} [min–max] | `auto` is | `auto` | `block` | `yield:20000` | `spin` | `barrier` | tick p50 / p99 `barrier` (µs) | bare iceoryx2 fan-out (events) | bare iceoryx2 + barrier page | bare futex fan-out (no payload) | Unix-socket fan-out | `barrier` / bare iceoryx2 |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    );
+    let mut t = Table::numbered(format!("lockstep, N agent processes, ticks/s, median of {reps} [min–max]"))
+        .left("`auto` is")
+        .rights([
+            "`auto`",
+            "`block`",
+            "`yield:20000`",
+            "`spin`",
+            "`barrier`",
+            "tick p50 / p99 `barrier` (µs)",
+            "bare iceoryx2 fan-out (events)",
+            "bare iceoryx2 + barrier page",
+            "bare futex fan-out (no payload)",
+            "Unix-socket fan-out",
+            "`barrier` / bare iceoryx2",
+        ]);
     let mut tick40 = f64::NAN;
     let mut goals = Vec::new();
     let mut auto_behind = Vec::new();
@@ -117,8 +129,17 @@ fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
         };
         let s = fig10(n, ticks, &[])?;
         let policies = fixed_policies(n);
-        let Measured { mut auto, mut fixed, mut iox, mut iox_barrier, mut futex, mut uds, resolved, mut barrier_lat, mut auto_p50 } =
-            measure(&s, n, ticks, &policies, reps, work)?;
+        let Measured {
+            mut auto,
+            mut fixed,
+            mut iox,
+            mut iox_barrier,
+            mut futex,
+            mut uds,
+            resolved,
+            mut barrier_lat,
+            mut auto_p50,
+        } = measure(&s, n, ticks, &policies, reps, work)?;
         let (auto_text, auto_m) = cell(&mut auto);
         let mut texts = Vec::new();
         let mut medians = Vec::new();
@@ -162,19 +183,23 @@ fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
         if n == 1024 {
             goals.push(format!("N = 1,024 `barrier` ≥ 50 ticks/s ({:.0}: {})", barrier.1, mark(barrier.1 >= 50.0)));
         }
-        let _ = writeln!(
-            out,
-            "| {n} | `{resolved}` | {auto_text} | {} | {} | {} | {} | {bp50:.0} / {bp99:.0} | {iox_text} | {} | {} | {} | {:.2} |",
+        t.row([
+            n.to_string(),
+            format!("`{resolved}`"),
+            auto_text,
             block.0,
             yld.0,
             spin.0,
             barrier.0,
+            format!("{bp50:.0} / {bp99:.0}"),
+            iox_text,
             cell(&mut iox_barrier).0,
             cell(&mut futex).0,
             cell(&mut uds).0,
-            barrier.1 / iox_m,
-        );
+            format!("{:.2}", barrier.1 / iox_m),
+        ]);
     }
+    out.push_str(&t.render());
     let _ = writeln!(
         out,
         "\n`spin` is measured up to N = {SPIN_MAX} (beyond it N spinning processes share 2 cores). Goals: {}; `auto` within 5 % of the best fixed policy ({})\n",

@@ -5,11 +5,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::{Bench, Section};
 use super::super::{fig2, mark, median_spread, processes, processes_with, say};
-use runner::scenario_source::builtin;
 use ipc::Wake;
+use runner::scenario_source::builtin;
 use runtime::launcher::AgentCommand;
 
 /// Agents in Python against the Rust agent.
@@ -82,10 +83,11 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
     let runs = if q { 1 } else { 3 };
     let ticks = if q { 500 } else { 3000 };
     let s1 = fig2(ticks, &["measurement=truth"])?;
-    let _ = writeln!(
-        out,
-        "| round trip, N = 1, {runs} runs of {ticks} ticks | Rust agent p50 / p99 µs | Python agent p50 / p99 µs | Python adds (p50, median) |\n|---|---:|---:|---:|"
-    );
+    let mut t = Table::new(format!("round trip, N = 1, {runs} runs of {ticks} ticks")).rights([
+        "Rust agent p50 / p99 µs",
+        "Python agent p50 / p99 µs",
+        "Python adds (p50, median)",
+    ]);
     let mut added_block = f64::NAN;
     for wake in [Wake::Block, Wake::Auto] {
         let (mut rust, mut pyt) = (Vec::new(), Vec::new());
@@ -102,8 +104,9 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
             added_block = add;
         }
         let cell = |v: &[(f64, f64)]| v.iter().map(|(p, q)| format!("{p:.1} / {q:.1}")).collect::<Vec<_>>().join(", ");
-        let _ = writeln!(out, "| `--wake {wake}` | {} | {} | {add:.1} µs ({lo:.1}…{hi:.1}) |", cell(&rust), cell(&pyt));
+        t.row([format!("`--wake {wake}`"), cell(&rust), cell(&pyt), format!("{add:.1} µs ({lo:.1}…{hi:.1})")]);
     }
+    out.push_str(&t.render());
     let _ = writeln!(
         out,
         "\nTarget: a Python agent adds ≤ 30 µs p50 (`block`: {added_block:.1} µs, {})\n",
@@ -118,11 +121,12 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         s.output.tracks = false;
         s
     };
-    let _ = writeln!(
-        out,
-        "| fig10, N = 40, lockstep, {} ticks, {runs} runs | wall s (start + join + ticks), median (spread) | all joined s | of which ticks s | ticks/s |\n|---|---:|---:|---:|---:|",
-        s40.ticks() + 1
-    );
+    let mut t40 = Table::new(format!("fig10, N = 40, lockstep, {} ticks, {runs} runs", s40.ticks() + 1)).rights([
+        "wall s (start + join + ticks), median (spread)",
+        "all joined s",
+        "of which ticks s",
+        "ticks/s",
+    ]);
     let minimal = vec![AgentCommand { ids: None, argv: vec![py.clone(), minimal] }];
     let mut walls = Vec::new();
     for (label, cmds) in
@@ -143,9 +147,15 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         let (l, _, _) = median_spread(&mut loop_s);
         let (t, _, _) = median_spread(&mut tps);
         walls.push((w, j));
-        let _ =
-            writeln!(out, "| {label} | {w:.2} ({wlo:.2}…{whi:.2}) | {j:.2} ({jlo:.2}…{jhi:.2}) | {l:.2} | {t:.0} |");
+        t40.row([
+            label.to_string(),
+            format!("{w:.2} ({wlo:.2}…{whi:.2})"),
+            format!("{j:.2} ({jlo:.2}…{jhi:.2})"),
+            format!("{l:.2}"),
+            format!("{t:.0}"),
+        ]);
     }
+    out.push_str(&t40.render());
     let ((min_wall, min_join), (rep_wall, _)) = (walls[1], walls[2]);
     let _ = writeln!(
         out,

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use outputs::table::Table;
 
 use super::super::{Bench, Section};
 use super::super::{fig10, mark, processes, say};
@@ -37,10 +38,12 @@ fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
     say("real time");
     let speeds: &[f64] = &[10.0, 25.0, 50.0, 100.0, 250.0, 500.0];
     let runs = if q { 1 } else { 3 };
-    let _ = writeln!(
-        out,
-        "| real time, N = 40, speed-up | tick (ms) | ticks per run | missed answers, each run | miss rate | late | world overruns (max slip ms) | hypervisor steal |\n|---:|---:|---:|---|---:|---:|---|---:|"
-    );
+    let mut t = Table::numbered("real time, N = 40, speed-up")
+        .rights(["tick (ms)", "ticks per run"])
+        .left("missed answers, each run")
+        .rights(["miss rate", "late"])
+        .left("world overruns (max slip ms)")
+        .right("hypervisor steal");
     // The largest speed-up up to which every run of every speed-up missed nothing.
     let (mut clean_to, mut dirty) = (None, false);
     for &speed in speeds {
@@ -64,21 +67,23 @@ fn realtime(out: &mut String, q: bool, work: &Path) -> Result<()> {
         let total: u64 = missed.iter().sum();
         let rate = total as f64 / (runs as f64 * (ticks + 1) as f64 * 40.0);
         let each: Vec<String> = missed.iter().map(u64::to_string).collect();
-        let _ = writeln!(
-            out,
-            "| {speed:.0}× | {:.1} | {} | {} | {:.4} % | {late} | {overruns} ({max_slip:.1}) | {:.1} % |",
-            period * 1e3,
-            ticks + 1,
+        t.row([
+            format!("{speed:.0}×"),
+            format!("{:.1}", period * 1e3),
+            (ticks + 1).to_string(),
             each.join(" / "),
-            rate * 100.0,
-            steal * 100.0
-        );
+            format!("{:.4} %", rate * 100.0),
+            late.to_string(),
+            format!("{overruns} ({max_slip:.1})"),
+            format!("{:.1} %", steal * 100.0),
+        ]);
         if total > 0 {
             dirty = true;
         } else if !dirty {
             clean_to = Some(speed);
         }
     }
+    out.push_str(&t.render());
     let clean_100 = clean_to.is_some_and(|c| c >= 100.0);
     let _ = writeln!(
         out,

@@ -7,6 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use model::Scenario;
 use world::FaultPlan;
@@ -107,34 +108,31 @@ pub fn section(out: &mut String, q: bool, work: &Path) -> Result<()> {
     rows.push(row(format!("`swarm sim`, N = 1,024, {} ticks", big.ticks()), big.ticks() + 1, runs, &peer, |k, on| {
         sim_wall(&big, &work.join(format!("ros2-big-{on}-{k}")), pick(on))
     })?);
-    let _ = writeln!(
-        out,
-        "| `--ros2`, a subscriber to every topic, {runs} runs each, median (spread) | wall s without | wall s with | declaring the topics, s | in the frame calls, s | messages per run (received) | MB per run | per frame |\n|---|---:|---:|---:|---:|---:|---:|---:|"
-    );
+    let mut t =
+        Table::new(format!("`--ros2`, a subscriber to every topic, {runs} runs each, median (spread)")).rights([
+            "wall s without",
+            "wall s with",
+            "declaring the topics, s",
+            "in the frame calls, s",
+            "messages per run (received)",
+            "MB per run",
+            "per frame",
+        ]);
+    let spread = |v: (f64, f64, f64)| format!("{:.3} ({:.3}–{:.3})", v.0, v.1, v.2);
     for r in &rows {
         let frames = r.frames as f64;
-        let _ = writeln!(
-            out,
-            "| {} | {:.3} ({:.3}–{:.3}) | {:.3} ({:.3}–{:.3}) | {:.3} ({:.3}–{:.3}) | {:.3} ({:.3}–{:.3}) | {} ({}) | {:.1} | {:.2} ms |",
-            r.label,
-            r.plain.0,
-            r.plain.1,
-            r.plain.2,
-            r.with.0,
-            r.with.1,
-            r.with.2,
-            r.declare.0,
-            r.declare.1,
-            r.declare.2,
-            r.publish.0,
-            r.publish.1,
-            r.publish.2,
-            r.messages,
-            r.received,
-            r.bytes as f64 / 1e6,
-            r.publish.0 / frames * 1e3
-        );
+        t.row([
+            r.label.clone(),
+            spread(r.plain),
+            spread(r.with),
+            spread(r.declare),
+            spread(r.publish),
+            format!("{} ({})", r.messages, r.received),
+            format!("{:.1}", r.bytes as f64 / 1e6),
+            format!("{:.2} ms", r.publish.0 / frames * 1e3),
+        ]);
     }
+    out.push_str(&t.render());
     let _ = writeln!(
         out,
         "\nEvery recorded frame (`output.every = 1` here) is one message per topic: `/clock`, `/tf`, `/swarm/markers` and 3 per MRV. Publishers block rather than drop, so the run waits for a slow subscriber; `received` counts what reached the peer.\n"

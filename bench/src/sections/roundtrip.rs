@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::super::baseline::{Wait, iox_fan_out, uds_fan_out};
 use super::super::{Bench, Section};
@@ -28,22 +29,27 @@ fn round_trips(out: &mut String, q: bool, work: &Path) -> Result<()> {
     say("round trips");
     let ticks = if q { 500 } else { 5000 };
     let s1 = fig2(ticks, &[])?;
-    let _ = writeln!(out, "| round trip world → agent → world, N = 1 | p50 µs | p99 µs |\n|---|---:|---:|");
+    let mut t = Table::new("round trip world → agent → world, N = 1").rights(["p50 µs", "p99 µs"]);
     let mut best_p50 = f64::INFINITY;
     let mut best_p99 = f64::INFINITY;
     for wake in [Wake::Block, Wake::Hybrid(std::time::Duration::from_micros(50)), Wake::Spin, Wake::Auto] {
         let (_, lat, _) = processes(&s1, wake, None, &work.join(format!("rt-{wake}").replace(':', "_")))?;
         best_p50 = best_p50.min(lat[2]);
         best_p99 = best_p99.min(lat[3]);
-        let _ = writeln!(out, "| framework, `--wake {wake}` | {:.1} | {:.1} |", lat[2], lat[3]);
+        t.row([format!("framework, `--wake {wake}`"), format!("{:.1}", lat[2]), format!("{:.1}", lat[3])]);
     }
     let bare_block = iox_fan_out(1, ticks, Wait::Block)?;
     let bare_spin = iox_fan_out(1, ticks, Wait::Spin)?;
     let uds = uds_fan_out(1, ticks)?;
     let us = |f: &crate::baseline::FanOut, q: f64| f.tick_ns.value_at_quantile(q) as f64 / 1e3;
-    let _ = writeln!(out, "| bare iceoryx2, events | {:.1} | {:.1} |", us(&bare_block, 0.5), us(&bare_block, 0.99));
-    let _ = writeln!(out, "| bare iceoryx2, busy-polling | {:.1} | {:.1} |", us(&bare_spin, 0.5), us(&bare_spin, 0.99));
-    let _ = writeln!(out, "| Unix stream socket | {:.1} | {:.1} |", us(&uds, 0.5), us(&uds, 0.99));
+    for (what, f) in [
+        ("bare iceoryx2, events", &bare_block),
+        ("bare iceoryx2, busy-polling", &bare_spin),
+        ("Unix stream socket", &uds),
+    ] {
+        t.row([what.to_string(), format!("{:.1}", us(f, 0.5)), format!("{:.1}", us(f, 0.99))]);
+    }
+    out.push_str(&t.render());
     let uds50 = us(&uds, 0.5);
     let _ = writeln!(
         out,

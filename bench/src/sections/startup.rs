@@ -4,11 +4,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use outputs::table::Table;
 
 use super::super::{Bench, Section};
 use super::super::{fig10, mark, median_spread, say};
-use runner::world_run::{WorldOptions, run_world};
 use ipc::Wake;
+use runner::world_run::{WorldOptions, run_world};
 use runtime::signals;
 use world::FaultPlan;
 
@@ -29,10 +30,11 @@ impl Section for Startup {
 /// (one with `--quick`), interleaved so that both meet the same machine; median and spread.
 fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
     use runtime::launcher::AgentExe;
-    let _ = writeln!(
-        out,
-        "| start-up, N agent processes | agent executable | all joined (s), median (min–max) | RSS per agent, mean / max (MiB) | PSS / private per agent, mean (MiB) |\n|---:|---|---:|---:|---:|"
-    );
+    let mut t = Table::numbered("start-up, N agent processes").left("agent executable").rights([
+        "all joined (s), median (min–max)",
+        "RSS per agent, mean / max (MiB)",
+        "PSS / private per agent, mean (MiB)",
+    ]);
     let startups: &[usize] = if q { &[40] } else { &[256, 1024] };
     let runs = if q { 1 } else { 3 };
     let mut lean_seen = false;
@@ -73,13 +75,16 @@ fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
             } else {
                 (String::new(), String::new())
             };
-            let _ = writeln!(
-                out,
-                "| {n} | {} | {med:.2} ({lo:.2}–{hi:.2}){t_start} | {mean:.1} / {max:.1}{t_rss} | {pss:.1} / {private:.1} |",
-                names[k]
-            );
+            t.row([
+                n.to_string(),
+                names[k].clone(),
+                format!("{med:.2} ({lo:.2}–{hi:.2}){t_start}"),
+                format!("{mean:.1} / {max:.1}{t_rss}"),
+                format!("{pss:.1} / {private:.1}"),
+            ]);
         }
     }
+    out.push_str(&t.render());
     if !lean_seen {
         let _ = writeln!(out, "\n(No `mrv-agent` of this build beside `swarm`: every row ran `swarm agent`.)");
     }

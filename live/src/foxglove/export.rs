@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 use super::FoxgloveOut;
-use runtime::errors::Interrupted;
 use outputs::files::Staged;
 use recording::RecordingReader;
+use runtime::errors::Interrupted;
 use runtime::signals;
 
 /// What an export wrote.

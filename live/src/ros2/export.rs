@@ -10,10 +10,10 @@ use std::path::Path;
 
 use anyhow::{Context as _, Result};
 
-use runtime::errors::Interrupted;
+use super::topics::Ros2Topics;
 use outputs::files::Staged;
 use recording::RecordingReader;
-use super::topics::Ros2Topics;
+use runtime::errors::Interrupted;
 use runtime::signals;
 
 /// The file an export writes next to `run.bin`.

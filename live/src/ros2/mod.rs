@@ -27,8 +27,8 @@ use std::sync::{Arc, Mutex};
 use anyhow::Result;
 use serde::Serialize;
 
-use outputs::writer::RunWriter;
 use crate::LiveOptions;
+use outputs::writer::RunWriter;
 use runtime::errors::bad_input;
 
 /// What `summary.json`'s `ros2` says of a run.

@@ -8,8 +8,8 @@ use anyhow::Result;
 use remote::ros2::{Ros2Node, Ros2Publisher};
 
 use super::Ros2Info;
-use recording::{Frame, FrameObserver, Header};
 use super::topics::Ros2Topics;
+use recording::{Frame, FrameObserver, Header};
 
 pub struct Ros2Out {
     topics: Ros2Topics,

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::{Part, Study, StudySection, nees_consistency};
 
@@ -27,21 +28,19 @@ impl StudySection for Consistency {
         let nees_rows = &rows[..];
         let mut m = String::new();
         let _ = writeln!(m, "## Estimator consistency (Fig. 2 filter, {nees_seeds} seeds × 20 s)\n");
-        let _ = writeln!(
-            m,
-            "| world reads σ_ω as | filter reads σ_ω as | mean NEES (3 if consistent) | posterior ticks inside the two-sided 95 % bounds |\n|---|---|---:|---:|"
-        );
+        let mut t = Table::new("world reads σ_ω as")
+            .left("filter reads σ_ω as")
+            .rights(["mean NEES (3 if consistent)", "posterior ticks inside the two-sided 95 % bounds"]);
         for (w, f, c) in nees_rows {
             let f = if *f == "same" { *w } else { *f };
-            let _ = writeln!(
-                m,
-                "| {w} | {f} | {:.2} | {:.1} % of [{:.2}, {:.2}] |",
-                c.mean_nees,
-                c.inside * 100.0,
-                c.bounds.0,
-                c.bounds.1
-            );
+            t.row([
+                w.to_string(),
+                f.to_string(),
+                format!("{:.2}", c.mean_nees),
+                format!("{:.1} % of [{:.2}, {:.2}]", c.inside * 100.0, c.bounds.0, c.bounds.1),
+            ]);
         }
+        m.push_str(&t.render());
         let _ = writeln!(
             m,
             "\nThe filter is consistent when world and filter read σ_ω alike, under either reading; a mismatch (the report's Eq. 12 \

@@ -12,14 +12,15 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use outputs::table::Table;
 
 use model::Scenario;
 
-use outputs::analysis::estimation::{errors, nees};
-use runner::engine::simulate_ticks;
 use crate::report::{ConditionSummary, plot_curves, summarise};
 use crate::stats::mean_chi2_bounds;
 use crate::{Sweep, conditions, run_all, run_in_process};
+use outputs::analysis::estimation::{errors, nees};
+use runner::engine::simulate_ticks;
 use runner::scenario_source::builtin;
 
 mod arrivals;
@@ -201,45 +202,37 @@ fn mc(
 }
 
 fn table(sums: &[ConditionSummary], extra: bool) -> String {
-    let mut t = String::from(
-        "| condition | runs | arrived: mean [95 % CI] | median | min..max | contact pairs | overlap pairs | min separation (m) |",
-    );
+    let mut t = Table::new("condition").rights([
+        "runs",
+        "arrived: mean [95 % CI]",
+        "median",
+        "min..max",
+        "contact pairs",
+        "overlap pairs",
+        "min separation (m)",
+    ]);
     if extra {
-        t += " position RMS (m) | mean NEES |";
+        t = t.rights(["position RMS (m)", "mean NEES"]);
     }
-    t += "\n|---|---:|---:|---:|---:|---:|---:|---:|";
-    if extra {
-        t += "---:|---:|";
-    }
-    t += "\n";
     for s in sums {
         let a = &s.arrived;
-        let _ = write!(
-            t,
-            "| {} | {} | {:.1} [{:.1}, {:.1}] | {} | {}..{} | {:.0} | {:.0} | {} |",
-            s.condition,
-            s.runs,
-            a.mean,
-            a.ci95_lo,
-            a.ci95_hi,
-            a.median,
-            a.min,
-            a.max,
-            s.contact_pairs.mean,
-            s.overlap_pairs.mean,
+        let mut cells = vec![
+            s.condition.clone(),
+            s.runs.to_string(),
+            format!("{:.1} [{:.1}, {:.1}]", a.mean, a.ci95_lo, a.ci95_hi),
+            a.median.to_string(),
+            format!("{}..{}", a.min, a.max),
+            format!("{:.0}", s.contact_pairs.mean),
+            format!("{:.0}", s.overlap_pairs.mean),
             s.min_separation.as_ref().map(|m| format!("{:.2}", m.mean)).unwrap_or_else(|| "–".into()),
-        );
+        ];
         if extra {
-            let _ = write!(
-                t,
-                " {:.2} | {} |",
-                s.rms_position.mean,
-                s.mean_nees.as_ref().map(|m| format!("{:.1}", m.mean)).unwrap_or_else(|| "–".into())
-            );
+            cells.push(format!("{:.2}", s.rms_position.mean));
+            cells.push(s.mean_nees.as_ref().map(|m| format!("{:.1}", m.mean)).unwrap_or_else(|| "–".into()));
         }
-        t += "\n";
+        t.row(cells);
     }
-    t
+    t.render()
 }
 
 /// The conditions of `sums` whose key `key` is `value`.

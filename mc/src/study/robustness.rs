@@ -10,12 +10,13 @@ use std::fmt::Write as _;
 use std::time::Instant;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::{Part, Study, StudySection};
-use outputs::figures::charts::{Band, Degradation, degradation};
 use crate::processes::run_processes;
 use crate::report::{ConditionSummary, Stat, summarise};
 use crate::{Condition, run_all};
+use outputs::figures::charts::{Band, Degradation, degradation};
 use runner::scenario_source::builtin;
 
 /// What latency, loss, failures and real concurrency do to cooperation.
@@ -165,24 +166,19 @@ fn robustness_table(st: &Study<'_>, arms: &[Vec<ConditionSummary>]) -> String {
          of a run's final arrivals had come within the radius (`arrival_t50`).\n",
         st.o.runs
     );
-    let _ = write!(m, "| variable | value | unit |");
-    for (name, _, _) in ARMS {
-        let _ = write!(m, " {name} |");
-    }
-    let _ = writeln!(m, "\n|---|---:|---|---:|---:|---:|");
-    let row = |m: &mut String, var: &str, value: &str, unit: &str, label: &str| {
-        let _ = write!(m, "| {var} | {value} | {unit} |");
-        for arm in 0..ARMS.len() {
-            let _ = write!(m, " {} |", find(arms, arm, label).map(cell).unwrap_or_else(|| "–".into()));
-        }
-        let _ = writeln!(m);
+    let mut t = Table::new("variable").right("value").left("unit").rights(ARMS.iter().map(|(name, _, _)| *name));
+    let mut row = |var: &str, value: &str, unit: &str, label: &str| {
+        let mut cells = vec![var.to_string(), value.to_string(), unit.to_string()];
+        cells.extend((0..ARMS.len()).map(|arm| find(arms, arm, label).map(cell).unwrap_or_else(|| "–".into())));
+        t.row(cells);
     };
-    row(&mut m, "none (the report)", "–", "", "base");
+    row("none (the report)", "–", "", "base");
     for v in VARIABLES {
         for value in v.values {
-            row(&mut m, v.label, value, v.unit, &point_label(v, value));
+            row(v.label, value, v.unit, &point_label(v, value));
         }
     }
+    m.push_str(&t.render());
 
     m
 }
@@ -193,8 +189,7 @@ fn where_cooperation_stops(m: &mut String, arms: &[Vec<ConditionSummary>]) -> Ve
     // The degradation figure, and where cooperation stops paying.
     let mut points: Vec<Vec<Vec<[f64; 4]>>> = Vec::new();
     let _ = writeln!(m, "\n![robustness](study/robustness.png)\n");
-    let _ =
-        writeln!(m, "Where cooperation stops paying (its interval meets the no-cooperation one, true states):\n");
+    let _ = writeln!(m, "Where cooperation stops paying (its interval meets the no-cooperation one, true states):\n");
     for v in VARIABLES {
         let labels: Vec<(f64, String)> = std::iter::once((0.0, "base".to_string()))
             .chain(v.values.iter().map(|x| (x.parse().unwrap_or(0.0), point_label(v, x))))
@@ -331,10 +326,19 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
          the same first seeds; beside it, a pessimistic model that applies every command as late as the measured p99.\n",
         share, o.runs
     );
-    let _ = writeln!(
-        m,
-        "| speed-up | runs | wall (s) | command age mean / p50 / p90 / p99 / max (ticks) | stale | missed | arrived, real | model: control delay | arrived, model | model inside the real interval | arrived, delay = p99 |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"
-    );
+    let mut t = Table::numbered("speed-up")
+        .rights([
+            "runs",
+            "wall (s)",
+            "command age mean / p50 / p90 / p99 / max (ticks)",
+            "stale",
+            "missed",
+            "arrived, real",
+            "model: control delay",
+            "arrived, model",
+        ])
+        .left("model inside the real interval")
+        .right("arrived, delay = p99");
     for Concurrency { speed, n, wall, real, ages: a, delay: c, model: modelled, tail } in &rows {
         let model = modelled.as_ref().map(|s| interval(&s.arrived)).unwrap_or_else(|| "–".into());
         let inside = modelled
@@ -347,21 +351,21 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
                 }
             })
             .unwrap_or("–");
-        let _ = writeln!(
-            m,
-            "| {speed}× | {n} | {wall:.0} | {:.3} / {} / {} / {} / {} | {:.2} % | {:.2} % | {} | {c} | {model} | {inside} | {} |",
-            a.mean,
-            a.p50,
-            a.p90,
-            a.p99,
-            a.max,
-            100.0 * a.stale_share,
-            100.0 * a.miss_rate,
+        t.row([
+            format!("{speed}×"),
+            n.to_string(),
+            format!("{wall:.0}"),
+            format!("{:.3} / {} / {} / {} / {}", a.mean, a.p50, a.p90, a.p99, a.max),
+            format!("{:.2} %", 100.0 * a.stale_share),
+            format!("{:.2} %", 100.0 * a.miss_rate),
             interval(&real.arrived),
-            tail.as_ref().map(|s| interval(&s.arrived)).unwrap_or_else(|| "–".into())
-        );
+            c.to_string(),
+            model,
+            inside.to_string(),
+            tail.as_ref().map(|s| interval(&s.arrived)).unwrap_or_else(|| "–".into()),
+        ]);
     }
-    let _ = writeln!(m);
+    let _ = writeln!(m, "{t}");
     let inside = |r: &ConditionSummary, s: &Option<ConditionSummary>| {
         s.as_ref().is_some_and(|s| s.arrived.mean >= r.arrived.ci95_lo && s.arrived.mean <= r.arrived.ci95_hi)
     };

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::{Part, Study, StudySection, find, keep, sweep};
 use crate::report::ConditionSummary;
@@ -43,28 +44,27 @@ fn safety_section(m: &mut String, safety: &[ConditionSummary]) {
          2·r_b) at some tick; *formed* leaves out the pairs the initial conditions placed touching at t = 0, which no \
          controller can prevent.\n"
     );
-    let _ = writeln!(
-        m,
-        "| condition | runs | arrived: mean [95 % CI] | contact pairs: mean (max) | formed: mean (max) | overlap pairs | min separation (m) |\n|---|---:|---:|---:|---:|---:|---:|"
-    );
+    let mut t = Table::new("condition").rights([
+        "runs",
+        "arrived: mean [95 % CI]",
+        "contact pairs: mean (max)",
+        "formed: mean (max)",
+        "overlap pairs",
+        "min separation (m)",
+    ]);
     for s in safety {
         let a = &s.arrived;
-        let _ = writeln!(
-            m,
-            "| {} | {} | {:.1} [{:.1}, {:.1}] | {:.2} ({}) | {:.2} ({}) | {:.2} | {} |",
-            s.condition,
-            s.runs,
-            a.mean,
-            a.ci95_lo,
-            a.ci95_hi,
-            s.contact_pairs.mean,
-            s.contact_pairs.max,
-            s.new_contact_pairs.mean,
-            s.new_contact_pairs.max,
-            s.overlap_pairs.mean,
-            s.min_separation.as_ref().map(|x| format!("{:.2}", x.mean)).unwrap_or_else(|| "–".into())
-        );
+        t.row([
+            s.condition.clone(),
+            s.runs.to_string(),
+            format!("{:.1} [{:.1}, {:.1}]", a.mean, a.ci95_lo, a.ci95_hi),
+            format!("{:.2} ({})", s.contact_pairs.mean, s.contact_pairs.max),
+            format!("{:.2} ({})", s.new_contact_pairs.mean, s.new_contact_pairs.max),
+            format!("{:.2}", s.overlap_pairs.mean),
+            s.min_separation.as_ref().map(|x| format!("{:.2}", x.mean)).unwrap_or_else(|| "–".into()),
+        ]);
     }
+    m.push_str(&t.render());
     let _ = writeln!(m, "\n![safety](study/safety.png)\n");
     let _ = writeln!(m, "What this shows:\n");
     for meas in ["truth", "partial"] {

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::{Part, Study, StudySection, find, keep, sweep};
 use crate::report::ConditionSummary;
@@ -50,27 +51,27 @@ fn reach_bound(runs: u32) -> Result<[f64; 3]> {
 
 fn search_section(m: &mut String, search: &[ConditionSummary], reach: [f64; 3]) {
     let _ = writeln!(m, "## Search for blind MRVs (`control.search`, beyond the report)\n");
-    let _ = writeln!(
-        m,
-        "| condition | runs | arrived: mean [95 % CI] | min..max | 50 % of arrivals by (s) | 80 % of arrivals by (s) | contact pairs |\n|---|---:|---:|---:|---:|---:|---:|"
-    );
+    let mut t = Table::new("condition").rights([
+        "runs",
+        "arrived: mean [95 % CI]",
+        "min..max",
+        "50 % of arrivals by (s)",
+        "80 % of arrivals by (s)",
+        "contact pairs",
+    ]);
     for s in search {
         let a = &s.arrived;
-        let _ = writeln!(
-            m,
-            "| {} | {} | {:.1} [{:.1}, {:.1}] | {}..{} | {} | {} | {:.0} |",
-            s.condition,
-            s.runs,
-            a.mean,
-            a.ci95_lo,
-            a.ci95_hi,
-            a.min,
-            a.max,
+        t.row([
+            s.condition.clone(),
+            s.runs.to_string(),
+            format!("{:.1} [{:.1}, {:.1}]", a.mean, a.ci95_lo, a.ci95_hi),
+            format!("{}..{}", a.min, a.max),
             interval(s.arrival_t50.as_ref()),
             interval(s.arrival_t80.as_ref()),
-            s.contact_pairs.mean
-        );
+            format!("{:.0}", s.contact_pairs.mean),
+        ]);
     }
+    m.push_str(&t.render());
     let _ = writeln!(
         m,
         "\n\"50 % of arrivals by\": the time by which half of a run's final arrivals had first come within the \

@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
+use outputs::table::Table;
 
 use super::{Part, Study, StudySection, range_settling};
 use crate::stats::median;
@@ -41,13 +42,22 @@ impl StudySection for Settling {
             "The report: \"after about 40 seconds the range estimate error is smaller than the range noise level\". Median time after \
              which the error stays below each criterion for the rest of the run:\n"
         );
-        let _ = writeln!(
-            m,
-            "| fix period | inside ±2σ_r (the noise cloud) | runs by 40 s | 5-s RMS below σ_r | below σ_r |\n|---:|---:|---:|---:|---:|"
-        );
+        let mut t = Table::numbered("fix period").rights([
+            "inside ±2σ_r (the noise cloud)",
+            "runs by 40 s",
+            "5-s RMS below σ_r",
+            "below σ_r",
+        ]);
         for (period, a, within, b, c) in settle_rows {
-            let _ = writeln!(m, "| {period:.2} s | {a:.0} s | {within}/{settle_seeds} | {b:.0} s | {c:.0} s |");
+            t.row([
+                format!("{period:.2} s"),
+                format!("{a:.0} s"),
+                format!("{within}/{settle_seeds}"),
+                format!("{b:.0} s"),
+                format!("{c:.0} s"),
+            ]);
         }
+        m.push_str(&t.render());
         let holds: Vec<f64> = settle_rows.iter().filter(|r| r.1 <= 40.0).map(|r| r.0).collect();
         let fails: Vec<f64> = settle_rows.iter().filter(|r| r.1 > 40.0).map(|r| r.0).collect();
         let strict: Vec<f64> = settle_rows.iter().filter(|r| r.4 <= 40.0).map(|r| r.0).collect();

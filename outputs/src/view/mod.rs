@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use serde_json::json;
 
-use runtime::errors::bad_input;
 use recording::RecordingReader;
+use runtime::errors::bad_input;
 
 /// Largest number of embedded values (about 16 MB of f32, 21 MB of base64).
 pub const MAX_VALUES: usize = 4_000_000;
@@ -190,9 +190,8 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
     // The modes' legend names and colours: the one mode table of every output.
     let styles = &recording::modes::MODE_STYLES;
     let modes = serde_json::to_string(&styles.iter().map(|s| s.label).collect::<Vec<_>>())?;
-    let colours = serde_json::to_string(
-        &styles.iter().map(|s| recording::modes::mode_hex(s.mode as u8)).collect::<Vec<_>>(),
-    )?;
+    let colours =
+        serde_json::to_string(&styles.iter().map(|s| recording::modes::mode_hex(s.mode as u8)).collect::<Vec<_>>())?;
     let html = fill(
         TEMPLATE,
         &[("__TITLE__", &html_text(&title)), ("__MODES__", &modes), ("__COLORS__", &colours), ("__DATA__", &payload)],

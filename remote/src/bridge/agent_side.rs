@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use zenoh::Wait;
 
-use runtime::process_link::Supervisor;
 use ::ipc::{Command, Header, Kind, Order, SensorSample, WORLD_ID, WorldPorts};
+use runtime::process_link::Supervisor;
 use world::faults::FaultAction;
 
 use super::frame::{FrameHeader, FrameKind, Refusals, decode, encode, items};
@@ -191,7 +191,9 @@ impl<'a> LocalRun<'a> {
             WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).context("creating the local services")?;
         let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block, runtime::launcher::AgentExe::from_env())?;
         for &id in ids {
-            if let Err(e) = sup.place(id, runtime::launcher::AgentHome::Spawned).with_context(|| format!("spawning agent {id}")) {
+            if let Err(e) =
+                sup.place(id, runtime::launcher::AgentHome::Spawned).with_context(|| format!("spawning agent {id}"))
+            {
                 sup.shutdown(Duration::from_secs(2));
                 return Err(e);
             }

@@ -69,8 +69,9 @@ impl ProcessLink<'_> {
             && !writer.is_some_and(|w| ownership::descends_from(w, owner))
         {
             let who = writer.map_or("gone".to_string(), |w| format!("pid {w}'s"));
-            let why =
-                format!("its command publisher is {who}, not the process the world started for agent {id} (pid {owner})");
+            let why = format!(
+                "its command publisher is {who}, not the process the world started for agent {id} (pid {owner})"
+            );
             self.refuse(id, c.pid, why);
             return;
         }

@@ -118,7 +118,6 @@ pub struct ProcessLink<'a> {
 /// How often the run spec is offered to late joiners during the run.
 const OFFER_EVERY: Duration = Duration::from_millis(50);
 
-
 impl<'a> ProcessLink<'a> {
     pub fn new(ports: &'a WorldPorts, sup: &'a mut dyn Supervisor, cfg: LinkConfig, stop: &'a AtomicBool) -> Self {
         let n = cfg.mrvs as usize;

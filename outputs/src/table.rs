@@ -1,0 +1,125 @@
+//! One writer of markdown tables: `swarm bench`'s page, the study's (docs/study.md), `swarm
+//! mc`'s summary and the latency table. Every row has its header's columns: a row of another
+//! width is a bug of its caller, and panics in tests (in a run it is padded or cut, and said).
+
+use std::fmt::Write as _;
+
+/// How a column's cells sit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Align {
+    Left,
+    Right,
+}
+
+/// A markdown table being filled.
+#[derive(Debug, Clone)]
+pub struct Table {
+    columns: Vec<(String, Align)>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// A table whose first column, `first`, is left-aligned (what the rows are).
+    pub fn new(first: impl Into<String>) -> Self {
+        Self { columns: vec![(first.into(), Align::Left)], rows: Vec::new() }
+    }
+
+    /// A table whose first column is right-aligned (a number: N, a speed-up).
+    pub fn numbered(first: impl Into<String>) -> Self {
+        Self { columns: vec![(first.into(), Align::Right)], rows: Vec::new() }
+    }
+
+    /// One more column of numbers.
+    pub fn right(mut self, header: impl Into<String>) -> Self {
+        self.columns.push((header.into(), Align::Right));
+        self
+    }
+
+    /// One more column of words.
+    pub fn left(mut self, header: impl Into<String>) -> Self {
+        self.columns.push((header.into(), Align::Left));
+        self
+    }
+
+    /// Columns of numbers, one per header.
+    pub fn rights<S: Into<String>>(mut self, headers: impl IntoIterator<Item = S>) -> Self {
+        for h in headers {
+            self = self.right(h);
+        }
+        self
+    }
+
+    /// Appends a row: one cell per column.
+    pub fn row<S: ToString>(&mut self, cells: impl IntoIterator<Item = S>) -> &mut Self {
+        let mut cells: Vec<String> = cells.into_iter().map(|c| c.to_string()).collect();
+        let want = self.columns.len();
+        debug_assert_eq!(cells.len(), want, "a row of {} cells in the table `{}`", cells.len(), self.columns[0].0);
+        if cells.len() != want {
+            tracing::warn!("table `{}`: a row of {} cells for {want} columns", self.columns[0].0, cells.len());
+            cells.resize(want, String::new());
+        }
+        self.rows.push(cells);
+        self
+    }
+
+    /// How many rows it has.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether it has no row.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The table as markdown: the header, the rule with each column's alignment, the rows; a
+    /// newline after each line.
+    pub fn render(&self) -> String {
+        let mut out = String::new();
+        let line = |out: &mut String, cells: &mut dyn Iterator<Item = &str>| {
+            out.push('|');
+            for c in cells {
+                let _ = write!(out, " {} |", c.trim());
+            }
+            out.push('\n');
+        };
+        line(&mut out, &mut self.columns.iter().map(|(h, _)| h.as_str()));
+        out.push('|');
+        for (_, a) in &self.columns {
+            out.push_str(if *a == Align::Right { "---:|" } else { "---|" });
+        }
+        out.push('\n');
+        for r in &self.rows {
+            line(&mut out, &mut r.iter().map(String::as_str));
+        }
+        out
+    }
+}
+
+impl std::fmt::Display for Table {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.render())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_table_renders_its_header_rule_and_rows() {
+        let mut t = Table::new("case").right("ticks/s").left("note");
+        t.row(["a", "12", "fine"]).row(["b", "3", ""]);
+        assert_eq!(t.render(), "| case | ticks/s | note |\n|---|---:|---|\n| a | 12 | fine |\n| b | 3 |  |\n");
+        let mut n = Table::numbered("N").rights(["x", "y"]);
+        n.row([1, 2, 3]);
+        assert_eq!(n.to_string(), "| N | x | y |\n|---:|---:|---:|\n| 1 | 2 | 3 |\n");
+        assert_eq!((n.len(), n.is_empty()), (1, false));
+    }
+
+    #[test]
+    #[should_panic(expected = "a row of 2 cells")]
+    fn a_row_of_another_width_is_a_bug() {
+        Table::new("a").right("b").right("c").row(["1", "2"]);
+    }
+}
