@@ -1,6 +1,6 @@
 //! Criterion benches of the per-tick math: one agent tick (estimator + controller), one world
 //! tick (sense + apply) at N = 40 and N = 10,000, and the whole in-process engine on fig10 with
-//! range + compass estimators. `cargo bench --bench ticks`.
+//! range + compass estimators. `cargo bench -p bench --bench ticks`.
 
 use std::hint::black_box;
 

@@ -317,6 +317,20 @@ impl Held {
             Held::Late => "late",
         }
     }
+
+    /// The reason named by `name` (an `events.csv` `held` row's `detected_by`).
+    pub fn from_name(name: &str) -> Option<Held> {
+        Held::VARIANTS.iter().filter_map(|v| Held::from_u8(v.value as u8)).find(|h| h.name() == name)
+    }
+
+    /// Why the reply was held, as the world's warning says it.
+    pub fn cause(self) -> &'static str {
+        match self {
+            Held::No => "it was not held",
+            Held::Late => "its ROS 2 controller sent no Twist in time",
+            _ => "its step failed",
+        }
+    }
 }
 
 /// How many of an agent's hypotheses a [`Command`] carries (`estimator.kind = gsf`).
@@ -446,3 +460,20 @@ const _: () = {
     assert!(offset_of!(Command, received_ns) == 144);
     assert!(offset_of!(Command, pid) == 152 && offset_of!(Command, scenario_hash) == 160);
 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_held_reason_is_found_by_its_name_and_says_its_cause() {
+        for v in Held::VARIANTS {
+            let h = Held::from_u8(v.value as u8).expect("a variant");
+            assert_eq!(Held::from_name(h.name()), Some(h));
+            assert!(!h.cause().is_empty());
+        }
+        assert_eq!(Held::from_name("nosuch"), None);
+        assert_eq!(Held::Late.cause(), "its ROS 2 controller sent no Twist in time");
+        assert_eq!(Mode::agent_values(), vec![0, 1, 2, 3, 4, 7]);
+    }
+}

@@ -236,6 +236,65 @@ pub struct CommandAge {
     pub histogram: Vec<u64>,
 }
 
+impl AgentProcess {
+    /// One `processes.agents` row: the link's counts of agent `id` (`st`) and what else the
+    /// world knows of it. `ended` is how the supervisor saw it end, `unseen` what it is when
+    /// nobody saw it end (`running`, or where it runs: `external`, `remote`, `ros2`).
+    pub fn of(id: u32, st: &runtime::process_link::AgentStats, known: AgentFacts<'_>) -> Self {
+        AgentProcess {
+            id,
+            pid: st.pid,
+            ticks_answered: st.answered,
+            late: st.late,
+            missed: st.missed,
+            restarts: st.restarts,
+            dropped: st.dropped,
+            ended: st.ended.clone().or(known.ended).unwrap_or_else(|| known.unseen.into()),
+            rss_kib: known.rss_kib,
+            pss_kib: known.pss_private_kib.map(|p| p.0),
+            private_kib: known.pss_private_kib.map(|p| p.1),
+            program: known.program,
+            held_runs: known.held.0,
+            held_ticks: known.held.1,
+            command_age: CommandAge::from_histogram(known.ages),
+        }
+    }
+}
+
+/// What the world knows of one agent besides the link's counts.
+#[derive(Debug, Clone)]
+pub struct AgentFacts<'a> {
+    /// What ran it (`AgentSupervisor::program_of`).
+    pub program: String,
+    /// Runs of held replies, and the ticks in them.
+    pub held: (u64, u64),
+    /// The ages of the commands applied to its MRV, by age.
+    pub ages: &'a [u64],
+    pub rss_kib: Option<u64>,
+    pub pss_private_kib: Option<(u64, u64)>,
+    /// How its process ended, if the supervisor saw it end.
+    pub ended: Option<String>,
+    pub unseen: &'static str,
+}
+
+impl Processes {
+    /// The run's command ages: every agent's added up.
+    pub fn command_age_of(ages: &[Vec<u64>]) -> CommandAge {
+        let mut all = vec![0u64; crate::writer::AGE_CAP + 1];
+        for h in ages {
+            for (a, c) in h.iter().enumerate() {
+                all[a] += c;
+            }
+        }
+        CommandAge::from_histogram(&all)
+    }
+
+    /// The drop reasons that happened, by name (`processes.dropped`).
+    pub fn dropped_by_name(dropped: &BTreeMap<ipc::DropReason, u64>) -> BTreeMap<String, u64> {
+        dropped.iter().filter(|(_, c)| **c > 0).map(|(r, c)| (r.name().to_string(), *c)).collect()
+    }
+}
+
 impl CommandAge {
     /// From a histogram indexed by age.
     pub fn from_histogram(h: &[u64]) -> Self {

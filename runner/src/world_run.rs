@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 
 use ipc::{Wake, WorldPorts};
 use model::{InitialConditions, Scenario};
-use outputs::summary::{AgentProcess, BridgeInfo, CommandAge, Processes, RealtimeInfo, RunSummary};
+use outputs::summary::{AgentFacts, AgentProcess, BridgeInfo, Processes, RealtimeInfo, RunSummary};
 use outputs::writer::{RunMeta, RunWriter};
 use runtime::errors::bad_input;
 use runtime::launcher::{AgentCommand, AgentHome, AgentSupervisor, raise_nofile};
@@ -644,23 +644,16 @@ fn agent_rows(
             let home = sup.home(id).unwrap_or(AgentHome::Spawned);
             // An agent the world spawned and did not see end is still running.
             let unseen = if home == AgentHome::Spawned { "running" } else { home.name() };
-            AgentProcess {
+            let facts = AgentFacts {
                 program: sup.program_of(id),
-                dropped: st.dropped,
-                held_runs: tally.held_by[id as usize].0,
-                held_ticks: tally.held_by[id as usize].1,
-                command_age: CommandAge::from_histogram(&ages[id as usize]),
-                id,
-                pid: st.pid,
-                ticks_answered: st.answered,
-                late: st.late,
-                missed: st.missed,
-                restarts: st.restarts,
+                held: tally.held_by[id as usize],
+                ages: &ages[id as usize],
                 rss_kib: joined.rss.get(&id).copied(),
-                pss_kib: joined.pss.get(&id).map(|p| p.0),
-                private_kib: joined.pss.get(&id).map(|p| p.1),
-                ended: st.ended.clone().or_else(|| ended.get(&id).cloned()).unwrap_or_else(|| unseen.into()),
-            }
+                pss_private_kib: joined.pss.get(&id).copied(),
+                ended: ended.get(&id).cloned(),
+                unseen,
+            };
+            AgentProcess::of(id, st, facts)
         })
         .collect()
 }
@@ -677,12 +670,6 @@ fn processes(
     rt: &RealtimeStats,
     link: &LinkEnd,
 ) -> Processes {
-    let mut all_ages = vec![0u64; outputs::writer::AGE_CAP + 1];
-    for h in writer.command_ages() {
-        for (a, c) in h.iter().enumerate() {
-            all_ages[a] += c;
-        }
-    }
     let bridges: Vec<BridgeInfo> = opts
         .bridges
         .iter()
@@ -691,18 +678,16 @@ fn processes(
         .collect();
     let all_commands = !prep.agent_ids.is_empty()
         && prep.agent_ids.iter().all(|&id| sup.home(id) == Some(AgentHome::Spawned) && sup.commands_cover(id));
-    let mut dropped: BTreeMap<String, u64> = link.dropped.iter().map(|(r, c)| (r.name().to_string(), *c)).collect();
-    dropped.retain(|_, c| *c > 0);
     Processes {
         mode: facts.engine.into(),
         run_id: facts.run_id.to_string(),
         wake: facts.wake.to_string(),
         agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },
-        command_age: CommandAge::from_histogram(&all_ages),
+        command_age: Processes::command_age_of(writer.command_ages()),
         unplanned_failures: facts.unplanned_failures,
         startup_s: facts.startup_s,
         agents,
-        dropped,
+        dropped: Processes::dropped_by_name(&link.dropped),
         refused_publishers: link.refused,
         realtime: opts.realtime.map(|speedup| RealtimeInfo {
             speedup,
@@ -895,6 +880,29 @@ impl<'w> Herald<'w> {
     }
 }
 
+impl Herald<'_> {
+    /// A run of held replies: counted, and said with its cause (`ipc::Held::cause`).
+    fn held(&mut self, e: &world::Event, at: &str) {
+        let t = &mut self.tally;
+        let i = e.agent as usize;
+        let until = e.until.unwrap_or(e.tick);
+        t.held += 1;
+        t.held_ticks += until + 1 - e.tick;
+        t.held_by[i].0 += 1;
+        t.held_by[i].1 += until + 1 - e.tick;
+        if self.announce {
+            let why = ipc::Held::from_name(&e.detected_by).unwrap_or(ipc::Held::StepError).cause();
+            tracing::warn!(
+                "agent {}: {at}: held its last valid reply through tick {until} ({} tick{}): {why} ({})",
+                e.agent,
+                until + 1 - e.tick,
+                if until == e.tick { "" } else { "s" },
+                e.detected_by
+            );
+        }
+    }
+}
+
 impl world::TickSink for Herald<'_> {
     fn record(&mut self, view: &world::TickView<'_>) -> Result<(), world::LinkError> {
         self.writer.record(view)
@@ -924,27 +932,7 @@ impl world::TickSink for Herald<'_> {
             }
             "faulty" => t.faulty += 1,
             "dropped" => t.dropped += 1,
-            "held" => {
-                let until = e.until.unwrap_or(e.tick);
-                t.held += 1;
-                t.held_ticks += until + 1 - e.tick;
-                t.held_by[i].0 += 1;
-                t.held_by[i].1 += until + 1 - e.tick;
-                if self.announce {
-                    let why = if e.detected_by == ipc::Held::Late.name() {
-                        "its ROS 2 controller sent no Twist in time"
-                    } else {
-                        "its step failed"
-                    };
-                    tracing::warn!(
-                        "agent {}: {at}: held its last valid reply through tick {until} ({} tick{}): {why} ({})",
-                        e.agent,
-                        until + 1 - e.tick,
-                        if until == e.tick { "" } else { "s" },
-                        e.detected_by
-                    );
-                }
-            }
+            "held" => self.held(e, &at),
             "restart_failed" => t.restart_failed += 1,
             "intruder" => t.intruder += 1,
             "stranger" => t.stranger += 1,

@@ -95,13 +95,9 @@ fn measure(s: &model::Scenario, n: usize, ticks: u64, policies: &[Wake], reps: u
     Ok(Measured { auto, fixed, iox, iox_barrier, futex, uds, resolved, barrier_lat, auto_p50 })
 }
 
-/// 2.–3. Lockstep at several N and wake-up policies, against the bare transports: every cell
-/// the median of three runs (one with `q`), interleaved so that load from elsewhere spreads over
-/// all columns alike. Returns the tick p50 (µs) at N = 40 with `auto`.
-fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
-    let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256, 512, 1024] };
-    let reps = if q { 1 } else { 3 };
-    let mut t = Table::numbered(format!("lockstep, N agent processes, ticks/s, median of {reps} [min–max]"))
+/// The lockstep table's columns.
+fn lockstep_table(reps: usize) -> Table {
+    Table::numbered(format!("lockstep, N agent processes, ticks/s, median of {reps} [min–max]"))
         .left("`auto` is")
         .rights([
             "`auto`",
@@ -115,18 +111,32 @@ fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
             "bare futex fan-out (no payload)",
             "Unix-socket fan-out",
             "`barrier` / bare iceoryx2",
-        ]);
+        ])
+}
+
+/// Ticks per run at N = `n`: fewer as N grows, so that each run takes seconds.
+fn ticks_at(q: bool, n: usize) -> u64 {
+    match (q, n) {
+        (true, _) => 300,
+        (false, n) if n <= 40 => 3000,
+        (false, n) if n <= 128 => 1000,
+        (false, n) if n <= 256 => 500,
+        _ => 100,
+    }
+}
+
+/// 2.–3. Lockstep at several N and wake-up policies, against the bare transports: every cell
+/// the median of three runs (one with `q`), interleaved so that load from elsewhere spreads over
+/// all columns alike. Returns the tick p50 (µs) at N = 40 with `auto`.
+fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
+    let sizes: Vec<usize> = if q { vec![1, 10, 40] } else { vec![1, 10, 40, 128, 256, 512, 1024] };
+    let reps = if q { 1 } else { 3 };
+    let mut t = lockstep_table(reps);
     let mut tick40 = f64::NAN;
     let mut goals = Vec::new();
     let mut auto_behind = Vec::new();
     for &n in &sizes {
-        let ticks: u64 = match (q, n) {
-            (true, _) => 300,
-            (false, n) if n <= 40 => 3000,
-            (false, n) if n <= 128 => 1000,
-            (false, n) if n <= 256 => 500,
-            _ => 100,
-        };
+        let ticks = ticks_at(q, n);
         let s = fig10(n, ticks, &[])?;
         let policies = fixed_policies(n);
         let Measured {

@@ -315,17 +315,7 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
             rows.push(row);
         }
     }
-    let _ = writeln!(
-        m,
-        "The cooperation run with every MRV its own process, in real time at each speed-up (the world ticks every dt / \
-         speed-up of wall time and applies each MRV's newest command: a late answer is applied late, a missing one is \
-         held), as many runs as fit in {:.0} s of this 2-core machine's time per speed-up. The ages are of the commands \
-         applied, over all agent-ticks of the runs (0: the command answered the tick it was applied in); *missed*: the \
-         agent-ticks without that tick's answer. The model is the in-process run with the constant control delay nearest \
-         the measured ages (their median: the constant whose mean absolute difference from them is least), {} runs on \
-         the same first seeds; beside it, a pessimistic model that applies every command as late as the measured p99.\n",
-        share, o.runs
-    );
+    concurrency_prose(&mut m, share, o.runs);
     let mut t = Table::numbered("speed-up")
         .rights([
             "runs",
@@ -399,6 +389,21 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
     }
     let _ = writeln!(m, "\n");
     Ok(m)
+}
+
+/// What the real-concurrency table holds, and how its model is chosen.
+fn concurrency_prose(m: &mut String, share: f64, runs: u32) {
+    let _ = writeln!(
+        m,
+        "The cooperation run with every MRV its own process, in real time at each speed-up (the world ticks every dt / \
+         speed-up of wall time and applies each MRV's newest command: a late answer is applied late, a missing one is \
+         held), as many runs as fit in {:.0} s of this 2-core machine's time per speed-up. The ages are of the commands \
+         applied, over all agent-ticks of the runs (0: the command answered the tick it was applied in); *missed*: the \
+         agent-ticks without that tick's answer. The model is the in-process run with the constant control delay nearest \
+         the measured ages (their median: the constant whose mean absolute difference from them is least), {} runs on \
+         the same first seeds; beside it, a pessimistic model that applies every command as late as the measured p99.\n",
+        share, runs
+    );
 }
 
 /// The real runs at `speed` (as many as fit in `share` seconds), and the in-process models
