@@ -1,6 +1,7 @@
 //! One writer of markdown tables: `swarm bench`'s page, the study's (docs/study.md), `swarm
 //! mc`'s summary and the latency table. Every row has its header's columns: a row of another
-//! width is a bug of its caller, and panics in tests (in a run it is padded or cut, and said).
+//! width is a bug of its caller, padded or cut to the header and said on stderr, so the table
+//! stays a table (docs/performance.md's test checks the bench's rows).
 
 use std::fmt::Write as _;
 
@@ -53,7 +54,6 @@ impl Table {
     pub fn row<S: ToString>(&mut self, cells: impl IntoIterator<Item = S>) -> &mut Self {
         let mut cells: Vec<String> = cells.into_iter().map(|c| c.to_string()).collect();
         let want = self.columns.len();
-        debug_assert_eq!(cells.len(), want, "a row of {} cells in the table `{}`", cells.len(), self.columns[0].0);
         if cells.len() != want {
             tracing::warn!("table `{}`: a row of {} cells for {want} columns", self.columns[0].0, cells.len());
             cells.resize(want, String::new());
@@ -118,8 +118,9 @@ mod tests {
     }
 
     #[test]
-    #[should_panic(expected = "a row of 2 cells")]
-    fn a_row_of_another_width_is_a_bug() {
-        Table::new("a").right("b").right("c").row(["1", "2"]);
+    fn a_row_of_another_width_is_padded_or_cut_to_the_header() {
+        let mut t = Table::new("a").right("b").right("c");
+        t.row(["1", "2"]).row(["1", "2", "3", "4"]);
+        assert_eq!(t.render(), "| a | b | c |\n|---|---:|---:|\n| 1 | 2 |  |\n| 1 | 2 | 3 |\n");
     }
 }
