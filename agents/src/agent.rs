@@ -2,8 +2,8 @@
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 
-use ipc::{Command, Kind, Mode, SensorSample, sensor_flags as sf};
-use model::scenario::{ControlLaw, Measurement, ProcessNoise, Scenario};
+use ipc::{Command, Inbox, Kind, MAX_NEIGHBOURS, Mode, NeighbourObs, SensorSample, sensor_flags as sf};
+use model::scenario::{ControlLaw, Cooperation, Measurement, ProcessNoise, Scenario};
 use model::{Cov3, MrvStart, TrackRates, Vehicle};
 
 use crate::controller::{prescribed_track_rates, track_rates};
@@ -28,6 +28,8 @@ struct Config {
     joseph: bool,
     /// `control.safety = barrier`.
     barrier: Option<Barrier>,
+    /// `control.cooperation = relay`: hop counts over messages (`relay.rs`).
+    relay: bool,
     /// `estimator.kind = gsf` with an estimator in use (not in `truth` mode): the command then
     /// carries the hypotheses and the mixture's moments.
     gsf: Option<GsfParams>,
@@ -59,6 +61,7 @@ impl Config {
             },
             joseph: s.estimator.joseph,
             barrier: Barrier::from_control(&s.control, s.vehicle.body_radius, s.dt),
+            relay: s.control.cooperation == Cooperation::Relay,
             gsf: (s.estimator.kind == model::scenario::EstimatorKind::Gsf && s.measurement != Measurement::Truth)
                 .then(|| GsfParams::from_estimator(&s.estimator)),
         }
@@ -105,10 +108,16 @@ impl Agent {
         self.rejected_updates
     }
 
+    /// One tick without messages (`comms` off): [`Agent::tick_with`] and no inbox.
+    pub fn tick(&mut self, s: &SensorSample) -> Command {
+        self.tick_with(s, None)
+    }
+
     /// One tick: propagate the filter with this tick's odometry (Eqs. 3, 11–12), update it
     /// with this tick's fix (Eqs. 23–26), then choose track rates (Eqs. 36–40 with the Fig. 9
     /// rule, or the prescribed `ω(t)`), through the safety filter if `control.safety` is on.
-    pub fn tick(&mut self, s: &SensorSample) -> Command {
+    /// `inbox` holds the neighbours' messages of this tick when `comms` is on.
+    pub fn tick_with(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
         let mut cmd = Command::default();
         cmd.header.tick = s.header.tick;
         cmd.header.sender = self.id;
@@ -133,7 +142,20 @@ impl Agent {
                 (prescribed_track_rates(s.time, a, b), Mode::Prescribed)
             }
             ControlLaw::Gradient => {
-                let (mut grad, mut mode) = potential_gradient(&believed, sees_target, s.neighbours(), &self.cfg.gains);
+                // Relay: Fig. 9 over the neighbours that announced the least hop count.
+                let mut view = [NeighbourObs::default(); MAX_NEIGHBOURS];
+                let mut followed = s.neighbours();
+                if self.cfg.relay {
+                    let least = crate::relay::least_hops(s.neighbours(), inbox);
+                    if let Some(hops) = crate::relay::hop_count(sees_target, least) {
+                        cmd.set_message(&[hops]);
+                    }
+                    if let (false, Some(least)) = (sees_target, least) {
+                        let n = crate::relay::leaders_view(s.neighbours(), inbox, least, &mut view);
+                        followed = &view[..n];
+                    }
+                }
+                let (mut grad, mut mode) = potential_gradient(&believed, sees_target, followed, &self.cfg.gains);
                 if mode != Mode::Blind {
                     self.search.end_spell();
                 } else if let Some(w) = self.search.waypoint(&believed) {
@@ -221,7 +243,7 @@ mod tests {
             ns in prop::collection::vec((prop_oneof![0.0f64..80.0, Just(0.0), Just(1.0)], -10.0f64..10.0, any::<bool>()), 0..10),
         ) {
             let mut sc = Scenario::default();
-            sc.control.cooperation = coop;
+            sc.control.cooperation = if coop { Cooperation::Beacon } else { Cooperation::None };
             let ic = InitialConditions::generate(&sc);
             let mut a = Agent::new(&sc, 0, &ic.mrvs[0]);
             let mut s = sample_from(&Pose::new(x, y, th), sees);

@@ -45,7 +45,7 @@ impl Gains {
                 r0: c.r0,
                 rhat_min: c.rhat_min,
             }),
-            cooperation: c.cooperation,
+            cooperation: c.cooperation.hears_beacons(),
             beacon_rule: c.beacon_rule,
             stop_radius: c.stop_radius,
             atan2: c.atan2,

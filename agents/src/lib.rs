@@ -18,6 +18,7 @@ pub mod estimator;
 pub mod gsf;
 pub mod measurement;
 pub mod potential;
+pub mod relay;
 pub mod safety;
 pub mod search;
 

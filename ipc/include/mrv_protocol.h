@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version of this layout: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 6u
+#define MRV_PROTOCOL_VERSION 7u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -25,6 +25,9 @@ extern "C" {
 
 /* Neighbour observations in a sample (the valid ones are at the front). */
 #define MRV_MAX_NEIGHBOURS 64u
+
+/* Payload bytes a Command's message and an Inbox entry hold (comms.message_bytes is at most this). */
+#define MRV_MAX_MESSAGE_BYTES 64u
 
 /* Hypotheses a command carries (estimator.kind = gsf). */
 #define MRV_WIRE_HYPOTHESES 8u
@@ -149,7 +152,7 @@ struct mrv_hypothesis {
     double weight; /* Its weight in `[0, 1]`. */
 };
 
-/* Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the beacon, and the agent's estimate for the record. 504 bytes. */
+/* Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the beacon, and the agent's estimate for the record. 568 bytes. */
 struct mrv_command {
     struct mrv_header header;
     double track_rates[2]; /* Commanded track rates `ω = (ω_r, ω_l)` (rad/s). */
@@ -163,13 +166,30 @@ struct mrv_command {
     uint8_t _pad;
     uint64_t received_ns; /* Agent's `CLOCK_MONOTONIC` (ns) when it took the sample; 0 in-process. */
     uint32_t pid; /* Process id of the agent (Hello), 0 otherwise. */
-    uint32_t _pad2;
+    uint32_t message_len; /* Length of the payload in `message` (bytes; 0: no message this tick). At most the run's `comms.message_bytes`: a longer one is dropped as a bad answer (a kit writes the true length of a payload longer than `message` holds, so the drop names it). */
     uint64_t scenario_hash; /* Hash of the scenario the agent runs (Hello). */
     uint32_t n_hypotheses; /* Valid entries at the front of `hypotheses`, heaviest first; 0 for a single-Gaussian filter (the EKF), whose mixture is `estimate` and `covariance`. */
     uint32_t _pad3;
     double mixture[3]; /* Mean of the whole mixture (moment matched); read only when `n_hypotheses ≥ 1`. */
     double mixture_covariance[6]; /* Upper triangle of the mixture's covariance; read only when `n_hypotheses ≥ 1`. */
     struct mrv_hypothesis hypotheses[8]; /* The heaviest hypotheses (at most `WIRE_HYPOTHESES` of however many the agent keeps). */
+    uint8_t message[64]; /* The payload for the MRV's neighbours (`comms`): its first `message_len` bytes; the world delivers it in the next sample's `Inbox` and never reads it. */
+};
+
+/* One neighbour's message as delivered: the payload its agent sent (`comms`), on the receiver's neighbour entry of the same index. 80 bytes. */
+struct mrv_message {
+    uint32_t from; /* The sender's MRV id (the id of the neighbour entry of the same index). */
+    uint32_t len; /* Bytes of `bytes` that are the payload; 0: nothing from this neighbour this tick (it sent none, or it was lost, or it is beyond `comms.range`). */
+    uint64_t sent_tick; /* The tick the sender's agent sent it at (its command's tick). */
+    uint8_t bytes[64]; /* The payload; bytes past `len` are zero. */
+};
+
+/* World → agent `i`, once per tick and only when `comms.message_bytes > 0`, published just before the tick's `SensorSample` on its own service: the neighbours' messages, `messages[k]` on `neighbours[k]` of the sample of the same tick. 5,168 bytes. */
+struct mrv_inbox {
+    struct mrv_header header; /* `tick` is the sample's; `kind` is `Kind::Sensors`. */
+    uint32_t n_messages; /* Entries at the front of `messages`: the sample's `n_neighbours`. */
+    uint32_t delivered; /* Entries of the first `n_messages` with `len > 0`. */
+    struct mrv_message messages[64];
 };
 
 #ifdef __cplusplus

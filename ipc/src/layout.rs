@@ -197,6 +197,11 @@ fn constants() -> Vec<Constant> {
             crate::MAX_NEIGHBOURS as u64,
             "Neighbour observations in a sample (the valid ones are at the front).",
         ),
+        c(
+            "MAX_MESSAGE_BYTES",
+            crate::MAX_MESSAGE_BYTES as u64,
+            "Payload bytes a Command's message and an Inbox entry hold (comms.message_bytes is at most this).",
+        ),
         c("WIRE_HYPOTHESES", crate::WIRE_HYPOTHESES as u64, "Hypotheses a command carries (estimator.kind = gsf)."),
     ];
     // The sensor flags with their own docs (declared through `wire_flags!`).
@@ -230,6 +235,8 @@ pub fn structs() -> Vec<Layout> {
         layout::<SensorSample>(),
         layout::<Hypothesis>(),
         layout::<Command>(),
+        layout::<Message>(),
+        layout::<Inbox>(),
     ]
 }
 

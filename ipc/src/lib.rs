@@ -30,5 +30,7 @@ pub use msg::*;
 pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
 pub use ports::{AgentPorts, SpecPorts, SpecReader, WorldPorts};
-pub use validate::{CommandExpectation, DropReason, drop_detail, validate_command, validate_hello, validate_payload};
+pub use validate::{
+    CommandExpectation, DropReason, ReplyLimits, drop_detail, validate_command, validate_hello, validate_payload,
+};
 pub use wake::Wake;

@@ -3,14 +3,14 @@
 
 use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
-pub use model::scenario::MAX_NEIGHBOURS;
+pub use model::scenario::{MAX_MESSAGE_BYTES, MAX_NEIGHBOURS};
 
 use crate::layout::{wire_enum, wire_flags, wire_struct};
 
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -377,7 +377,10 @@ wire_struct! {
         pub received_ns: u64,
         /// Process id of the agent (Hello), 0 otherwise.
         pub pid: u32,
-        pub _pad2: u32,
+        /// Length of the payload in `message` (bytes; 0: no message this tick). At most the
+        /// run's `comms.message_bytes`: a longer one is dropped as a bad answer (a kit writes the
+        /// true length of a payload longer than `message` holds, so the drop names it).
+        pub message_len: u32,
         /// Hash of the scenario the agent runs (Hello).
         pub scenario_hash: u64,
         /// Valid entries at the front of `hypotheses`, heaviest first; 0 for a single-Gaussian
@@ -390,6 +393,9 @@ wire_struct! {
         pub mixture_covariance: [f64; 6],
         /// The heaviest hypotheses (at most [`WIRE_HYPOTHESES`] of however many the agent keeps).
         pub hypotheses: [Hypothesis; WIRE_HYPOTHESES],
+        /// The payload for the MRV's neighbours (`comms`): its first `message_len` bytes; the
+        /// world delivers it in the next sample's [`Inbox`] and never reads it.
+        pub message: [u8; MAX_MESSAGE_BYTES],
     }
 }
 
@@ -408,18 +414,34 @@ impl Default for Command {
             _pad: 0,
             received_ns: 0,
             pid: 0,
-            _pad2: 0,
+            message_len: 0,
             scenario_hash: 0,
             n_hypotheses: 0,
             _pad3: 0,
             mixture: [0.0; 3],
             mixture_covariance: [0.0; 6],
             hypotheses: [Hypothesis::default(); WIRE_HYPOTHESES],
+            message: [0; MAX_MESSAGE_BYTES],
         }
     }
 }
 
 impl Command {
+    /// The payload this command carries for the neighbours (empty: none).
+    #[inline]
+    pub fn message(&self) -> &[u8] {
+        &self.message[..(self.message_len as usize).min(MAX_MESSAGE_BYTES)]
+    }
+
+    /// Sets the payload; one longer than the wire holds keeps its true length in `message_len`
+    /// (so that the world's drop names it) and its first [`MAX_MESSAGE_BYTES`] bytes.
+    pub fn set_message(&mut self, payload: &[u8]) {
+        let n = payload.len().min(MAX_MESSAGE_BYTES);
+        self.message = [0; MAX_MESSAGE_BYTES];
+        self.message[..n].copy_from_slice(&payload[..n]);
+        self.message_len = payload.len().min(u32::MAX as usize) as u32;
+    }
+
     /// A frozen MRV's command: no motion, beacon silent.
     pub fn halt(sender: u32, tick: u64) -> Self {
         let mut c = Self::default();
@@ -427,6 +449,69 @@ impl Command {
         c.header.tick = tick;
         c.header.kind = Kind::Command as u32;
         c
+    }
+}
+
+wire_struct! {
+    doc = "One neighbour's message as delivered: the payload its agent sent (`comms`), on the \
+         receiver's neighbour entry of the same index.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Message")]
+    pub struct Message {
+        /// The sender's MRV id (the id of the neighbour entry of the same index).
+        pub from: u32,
+        /// Bytes of `bytes` that are the payload; 0: nothing from this neighbour this tick (it
+        /// sent none, or it was lost, or it is beyond `comms.range`).
+        pub len: u32,
+        /// The tick the sender's agent sent it at (its command's tick).
+        pub sent_tick: u64,
+        /// The payload; bytes past `len` are zero.
+        pub bytes: [u8; MAX_MESSAGE_BYTES],
+    }
+}
+
+impl Default for Message {
+    fn default() -> Self {
+        Self { from: 0, len: 0, sent_tick: 0, bytes: [0; MAX_MESSAGE_BYTES] }
+    }
+}
+
+impl Message {
+    /// The payload (empty when nothing came).
+    #[inline]
+    pub fn payload(&self) -> &[u8] {
+        &self.bytes[..(self.len as usize).min(MAX_MESSAGE_BYTES)]
+    }
+}
+
+wire_struct! {
+    doc = "World → agent `i`, once per tick and only when `comms.message_bytes > 0`, published just \
+         before the tick's [`SensorSample`] on its own service: the neighbours' messages, \
+         `messages[k]` on `neighbours[k]` of the sample of the same tick.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Inbox")]
+    pub struct Inbox {
+        /// `tick` is the sample's; `kind` is [`Kind::Sensors`].
+        pub header: Header,
+        /// Entries at the front of `messages`: the sample's `n_neighbours`.
+        pub n_messages: u32,
+        /// Entries of the first `n_messages` with `len > 0`.
+        pub delivered: u32,
+        pub messages: [Message; MAX_NEIGHBOURS],
+    }
+}
+
+impl Default for Inbox {
+    fn default() -> Self {
+        Self { header: Header::default(), n_messages: 0, delivered: 0, messages: [Message::default(); MAX_NEIGHBOURS] }
+    }
+}
+
+impl Inbox {
+    /// The entries beside the sample's neighbours (clamped to the array).
+    #[inline]
+    pub fn messages(&self) -> &[Message] {
+        &self.messages[..(self.n_messages as usize).min(MAX_NEIGHBOURS)]
     }
 }
 
@@ -449,7 +534,11 @@ const _: () = {
     assert!(offset_of!(SensorSample, wake_after) == 128 && offset_of!(SensorSample, recipient) == 132);
     assert!(offset_of!(SensorSample, fix_tick) == 136 && offset_of!(SensorSample, neighbours_tick) == 144);
     assert!(offset_of!(SensorSample, target_tick) == 152 && offset_of!(SensorSample, neighbours) == 160);
-    assert!(size_of::<Command>() == 504);
+    assert!(size_of::<Command>() == 568);
+    assert!(offset_of!(Command, message_len) == 156 && offset_of!(Command, message) == 504);
+    assert!(size_of::<Message>() == 80 && offset_of!(Message, sent_tick) == 8 && offset_of!(Message, bytes) == 16);
+    assert!(size_of::<Inbox>() == 48 + MAX_NEIGHBOURS * size_of::<Message>());
+    assert!(offset_of!(Inbox, n_messages) == 40 && offset_of!(Inbox, messages) == 48);
     assert!(size_of::<Hypothesis>() == 32 && offset_of!(Hypothesis, weight) == 24);
     assert!(offset_of!(Command, n_hypotheses) == 168 && offset_of!(Command, mixture) == 176);
     assert!(offset_of!(Command, mixture_covariance) == 200 && offset_of!(Command, hypotheses) == 248);

@@ -67,6 +67,11 @@ impl RunNames {
         format!("mrv/{}/agent/{id}/sensors", self.run)
     }
 
+    /// Agent `id`'s inbox of neighbour messages (only when `comms.message_bytes > 0`).
+    pub fn inbox(&self, id: u32) -> String {
+        format!("mrv/{}/agent/{id}/inbox", self.run)
+    }
+
     pub fn agent_wake(&self, id: u32) -> String {
         format!("mrv/{}/agent/{id}/wake", self.run)
     }

@@ -14,7 +14,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeCreateError;
 
 use crate::error::{TransportError, iox};
-use crate::msg::{Command, SensorSample};
+use crate::msg::{Command, Inbox, SensorSample};
 use crate::namespace::Namespace;
 use crate::wait::wait_on;
 
@@ -95,12 +95,33 @@ fn send_spec(publisher: &Publisher<Svc, [u8], ()>, name: &str, bytes: &[u8]) -> 
     Ok(())
 }
 
+/// Agent `id`'s inbox service and the world's publisher on it: one publisher, the sensors'
+/// buffer (an agent that has a sample in its buffer has that tick's inbox in its own).
+fn inbox_service(node: &Node<Svc>, name: &str) -> Result<(Publisher<Svc, Inbox, ()>, InboxService), TransportError> {
+    let svc = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<Inbox>()
+        .max_publishers(1)
+        .max_subscribers(1 + SPARE)
+        .max_nodes(2 + SPARE)
+        .subscriber_max_buffer_size(SENSOR_BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(|e| iox("creating", name, e))?;
+    let publisher = svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", name, e))?;
+    Ok((publisher, svc))
+}
+
 /// The world's side of a run.
 pub struct WorldPorts {
     pub node: Node<Svc>,
     _spec: Publisher<Svc, [u8], ()>,
     _spec_json: Publisher<Svc, [u8], ()>,
     sensors: Vec<Publisher<Svc, SensorSample, ()>>,
+    /// One per MRV when messages are on (`comms`), else none.
+    inboxes: Vec<Publisher<Svc, Inbox, ()>>,
+    inbox_services: Vec<InboxService>,
     wake_agent: Vec<Notifier<Svc>>,
     commands: Vec<Subscriber<Svc, Command, ()>>,
     wake_world: Listener<Svc>,
@@ -111,6 +132,7 @@ pub struct WorldPorts {
 
 type SensorService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, SensorSample, ()>;
 type CommandService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Command, ()>;
+type InboxService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Inbox, ()>;
 
 /// The first half of a world's services: the node and the two spec services, the spec not
 /// yet sent ([`WorldPorts::begin`]). Agents may already open the spec services and wait.
@@ -120,6 +142,7 @@ pub struct SpecPorts<'a> {
     node: Node<Svc>,
     spec: (Publisher<Svc, [u8], ()>, &'a [u8]),
     spec_json: (Publisher<Svc, [u8], ()>, &'a [u8]),
+    inboxes: bool,
 }
 
 impl WorldPorts {
@@ -144,15 +167,22 @@ impl WorldPorts {
         let taken = |service: String| TransportError::RunTaken { run: names.run().to_string(), service };
         let spec_pub = spec_publisher(&node, &names.spec(), n, spec, &taken)?;
         let spec_json_pub = spec_publisher(&node, &names.spec_json(), n, spec_json, &taken)?;
-        Ok(SpecPorts { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json) })
+        Ok(SpecPorts { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json), inboxes: false })
     }
 }
 
 impl SpecPorts<'_> {
+    /// Creates an inbox service per MRV too (`comms.message_bytes > 0`).
+    pub fn with_inboxes(mut self, on: bool) -> Self {
+        self.inboxes = on;
+        self
+    }
+
     /// Creates the rest of the services and sends the spec last: an agent that has read it
     /// may open its ports at once.
     pub fn finish(self) -> Result<WorldPorts, TransportError> {
-        let Self { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json) } = self;
+        let Self { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json), inboxes: with_inboxes } =
+            self;
         let names = ns.names();
 
         let wake_name = names.world_wake();
@@ -172,7 +202,13 @@ impl SpecPorts<'_> {
         let mut commands = Vec::with_capacity(n);
         let mut sensor_services = Vec::with_capacity(n);
         let mut command_services = Vec::with_capacity(n);
+        let (mut inboxes, mut inbox_services) = (Vec::new(), Vec::new());
         for id in 0..n as u32 {
+            if with_inboxes {
+                let (publisher, svc) = inbox_service(&node, &names.inbox(id))?;
+                inboxes.push(publisher);
+                inbox_services.push(svc);
+            }
             let s = names.sensors(id);
             let svc = node
                 .service_builder(&service_name(&s)?)
@@ -228,6 +264,8 @@ impl SpecPorts<'_> {
             _spec: spec_pub,
             _spec_json: spec_json_pub,
             sensors,
+            inboxes,
+            inbox_services,
             wake_agent,
             commands,
             wake_world,
@@ -270,6 +308,25 @@ impl WorldPorts {
             self.sensors[id as usize].loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;
         chunk.write_payload(*sample).send().map_err(|e| iox("sending sensors to", &id.to_string(), e))?;
         Ok(())
+    }
+
+    /// Publishes agent `id`'s inbox (before its sample of the same tick).
+    pub fn publish_inbox(&self, id: u32, inbox: &Inbox) -> Result<(), TransportError> {
+        let Some(publisher) = self.inboxes.get(id as usize) else { return Ok(()) };
+        let chunk = publisher.loan_uninit().map_err(|e| iox("loaning an inbox for", &id.to_string(), e))?;
+        chunk.write_payload(*inbox).send().map_err(|e| iox("sending the inbox to", &id.to_string(), e))?;
+        Ok(())
+    }
+
+    /// The processes (pids) that subscribe to agent `id`'s inbox (none without messages).
+    pub fn inbox_readers(&self, id: u32, out: &mut Vec<u32>) {
+        out.clear();
+        if let Some(svc) = self.inbox_services.get(id as usize) {
+            svc.dynamic_config().list_subscribers(|d| {
+                out.push(node_pid(&d.node_id));
+                CallbackProgression::Continue
+            });
+        }
     }
 
     /// Wakes agent `id`; false when its wake listener is gone.
@@ -329,6 +386,10 @@ pub struct AgentPorts {
     wake_me: Listener<Svc>,
     command: Publisher<Svc, Command, ()>,
     wake_world: Notifier<Svc>,
+    /// The inbox (`comms`), once opened ([`AgentPorts::open_inbox`]), and an inbox of a later
+    /// tick than the sample in hand, kept for its own sample.
+    inbox: Option<Subscriber<Svc, Inbox, ()>>,
+    inbox_ahead: std::cell::RefCell<Option<Box<Inbox>>>,
 }
 
 /// Reads the run spec that the world publishes (history 1).
@@ -451,7 +512,60 @@ impl AgentPorts {
         let ww = names.world_wake();
         let svc = node.service_builder(&service_name(&ww)?).event().open().map_err(|e| iox("opening", &ww, e))?;
         let wake_world = svc.notifier_builder().create().map_err(|e| iox("notifying on", &ww, e))?;
-        Ok(Self { node, id, _spec: spec, sensors, wake_me, command, wake_world })
+        Ok(Self { node, id, _spec: spec, sensors, wake_me, command, wake_world, inbox: None, inbox_ahead: Default::default() })
+    }
+
+    /// Whether this agent reads an inbox ([`AgentPorts::open_inbox`]).
+    pub fn has_inbox(&self) -> bool {
+        self.inbox.is_some()
+    }
+
+    /// Subscribes to this agent's inbox of neighbour messages (a run with `comms`).
+    pub fn open_inbox(&mut self, ns: &Namespace) -> Result<(), TransportError> {
+        let name = ns.names().inbox(self.id);
+        let svc = self
+            .node
+            .service_builder(&service_name(&name)?)
+            .publish_subscribe::<Inbox>()
+            .open()
+            .map_err(|e| iox("opening", &name, e))?;
+        let sub =
+            svc.subscriber_builder().buffer_size(SENSOR_BUFFER).create().map_err(|e| iox("subscribing to", &name, e))?;
+        self.inbox = Some(sub);
+        Ok(())
+    }
+
+    /// The inbox of tick `tick` (the sample in hand), into `out`; false when none came (no inbox
+    /// service, or it was overwritten in a backlog). Older inboxes are dropped on the way, and a
+    /// newer one is kept for its sample.
+    pub fn inbox_for(&self, tick: u64, out: &mut Inbox) -> Result<bool, TransportError> {
+        let Some(sub) = &self.inbox else { return Ok(false) };
+        let mut ahead_slot = self.inbox_ahead.borrow_mut();
+        if let Some(ahead) = ahead_slot.as_deref() {
+            if ahead.header.tick > tick {
+                return Ok(false);
+            }
+            let found = ahead.header.tick == tick;
+            if found {
+                *out = *ahead;
+            }
+            *ahead_slot = None;
+            if found {
+                return Ok(true);
+            }
+        }
+        while let Some(s) = sub.receive().map_err(|e| iox("receiving", "inbox", e))? {
+            let t = s.payload().header.tick;
+            if t == tick {
+                *out = *s.payload();
+                return Ok(true);
+            }
+            if t > tick {
+                *ahead_slot = Some(Box::new(*s.payload()));
+                return Ok(false);
+            }
+        }
+        Ok(false)
     }
 
     /// Tells the world that a duplicate agent was refused (best effort). `node` must be named

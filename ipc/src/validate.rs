@@ -15,8 +15,17 @@ pub struct CommandExpectation {
     pub sender: u32,
     /// Number of MRVs; ids are `0..mrv_count`.
     pub mrv_count: u32,
+    /// What a reply may say.
+    pub limits: ReplyLimits,
+}
+
+/// The bounds of a reply's payload, from the scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplyLimits {
     /// Largest plausible track rate magnitude (rad/s).
     pub max_track_rate: f64,
+    /// `comms.message_bytes`: the longest message (0: none may be sent).
+    pub message_bytes: u32,
 }
 
 /// Why a command was dropped; counted by reason in `summary.json`.
@@ -37,10 +46,12 @@ pub enum DropReason {
     /// `n_hypotheses` above [`crate::WIRE_HYPOTHESES`], or a hypothesis or the mixture not
     /// finite, or a weight outside `[0, 1]`.
     BadHypotheses,
+    /// `message_len` above the run's `comms.message_bytes`.
+    MessageTooLong,
 }
 
 impl DropReason {
-    pub const ALL: [DropReason; 12] = [
+    pub const ALL: [DropReason; 13] = [
         Self::WrongRun,
         Self::WrongProtocol,
         Self::WrongScenario,
@@ -53,6 +64,7 @@ impl DropReason {
         Self::AbsurdTrackRate,
         Self::BadMode,
         Self::BadHypotheses,
+        Self::MessageTooLong,
     ];
 
     /// Snake-case name used as a key in `summary.json`.
@@ -70,6 +82,7 @@ impl DropReason {
             Self::AbsurdTrackRate => "absurd_track_rate",
             Self::BadMode => "bad_mode",
             Self::BadHypotheses => "bad_hypotheses",
+            Self::MessageTooLong => "message_too_long",
         }
     }
 }
@@ -99,21 +112,21 @@ pub fn validate_command(c: &Command, e: &CommandExpectation) -> Result<(), DropR
     if h.tick > e.tick {
         return Err(DropReason::FutureTick);
     }
-    validate_payload(c, e.max_track_rate)
+    validate_payload(c, &e.limits)
 }
 
 /// Checks what an agent said, once its header is known to be right: the numbers, the mode and
 /// the hypotheses. The in-process engine runs the same check on its agents' commands, so a
 /// drop and its hold are the same in every mode.
-pub fn validate_payload(c: &Command, max_track_rate: f64) -> Result<(), DropReason> {
-    drop_detail(c, max_track_rate).map_or(Ok(()), |(r, _)| Err(r))
+pub fn validate_payload(c: &Command, limits: &ReplyLimits) -> Result<(), DropReason> {
+    drop_detail(c, limits).map_or(Ok(()), |(r, _)| Err(r))
 }
 
 impl DropReason {
     /// Whether the agent's answer came (right run, sender and tick) but what it said is
     /// unusable: the MRV then holds its last valid command for that tick.
     pub fn is_payload(self) -> bool {
-        matches!(self, Self::NonFinite | Self::AbsurdTrackRate | Self::BadMode | Self::BadHypotheses)
+        matches!(self, Self::NonFinite | Self::AbsurdTrackRate | Self::BadMode | Self::BadHypotheses | Self::MessageTooLong)
     }
 
     /// What the rule demands, in words (for the world's log and `docs/agents.md`).
@@ -131,13 +144,15 @@ impl DropReason {
             Self::AbsurdTrackRate => "|track rate| must not exceed the run's max_track_rate",
             Self::BadMode => "mode must be 0-4 or 7, beacon 0 or 1 and held 0-5",
             Self::BadHypotheses => "n_hypotheses <= 8, finite hypotheses and mixture, weights in [0, 1]",
+            Self::MessageTooLong => "message_len <= the run's comms.message_bytes",
         }
     }
 }
 
 /// The first defect of a command's payload, with the field and its value as the world's log
 /// names them (`track_rates[0] = NaN`); `None` if the payload is valid.
-pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, String)> {
+pub fn drop_detail(c: &Command, limits: &ReplyLimits) -> Option<(DropReason, String)> {
+    let max_track_rate = limits.max_track_rate;
     let numbered =
         |name: &str, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|i| format!("{name}[{i}] = {}", v[i]));
     let non_finite = numbered("track_rates", &c.track_rates)
@@ -180,6 +195,12 @@ pub fn drop_detail(c: &Command, max_track_rate: f64) -> Option<(DropReason, Stri
             return Some((DropReason::BadHypotheses, field));
         }
     }
+    if c.message_len > limits.message_bytes {
+        return Some((
+            DropReason::MessageTooLong,
+            format!("message_len = {} (comms.message_bytes = {})", c.message_len, limits.message_bytes),
+        ));
+    }
     None
 }
 
@@ -208,8 +229,10 @@ mod tests {
     use crate::msg::Header;
     use proptest::prelude::*;
 
+    const LIMITS: ReplyLimits = ReplyLimits { max_track_rate: 1e3, message_bytes: 16 };
+
     fn expectation() -> CommandExpectation {
-        CommandExpectation { run_token: 42, protocol: 7, tick: 10, sender: 3, mrv_count: 40, max_track_rate: 1e3 }
+        CommandExpectation { run_token: 42, protocol: 7, tick: 10, sender: 3, mrv_count: 40, limits: LIMITS }
     }
 
     fn good() -> Command {
@@ -231,7 +254,7 @@ mod tests {
     fn each_defect_has_its_reason() {
         let e = expectation();
         assert_eq!(validate_command(&good(), &e), Ok(()));
-        let cases: [(fn(&mut Command), DropReason); 13] = [
+        let cases: [(fn(&mut Command), DropReason); 14] = [
             (|c| c.header.run_token = 1, DropReason::WrongRun),
             (|c| c.header.protocol = 1, DropReason::WrongProtocol),
             (|c| c.header.kind = 99, DropReason::WrongKind),
@@ -245,6 +268,7 @@ mod tests {
             (|c| (c.n_hypotheses, c.hypotheses[0].weight) = (1, 1.5), DropReason::BadHypotheses),
             (|c| (c.n_hypotheses, c.hypotheses[0].estimate[2]) = (1, f64::INFINITY), DropReason::BadHypotheses),
             (|c| (c.n_hypotheses, c.mixture_covariance[5]) = (2, f64::NAN), DropReason::BadHypotheses),
+            (|c| c.set_message(&[7; 17]), DropReason::MessageTooLong),
         ];
         for (mutate, reason) in cases {
             let mut c = good();
@@ -252,17 +276,25 @@ mod tests {
             assert_eq!(validate_command(&c, &e), Err(reason));
             if reason.is_payload() {
                 // The detail names the same reason, and a field.
-                let (r, field) = drop_detail(&c, e.max_track_rate).unwrap();
+                let (r, field) = drop_detail(&c, &e.limits).unwrap();
                 assert_eq!(r, reason);
                 assert!(field.contains(" = "), "{field}");
             }
         }
         let mut c = good();
         c.track_rates[1] = f64::NAN;
-        assert_eq!(drop_detail(&c, 1e3), Some((DropReason::NonFinite, "track_rates[1] = NaN".into())));
+        assert_eq!(drop_detail(&c, &LIMITS), Some((DropReason::NonFinite, "track_rates[1] = NaN".into())));
         c = good();
         c.mode = 9;
-        assert_eq!(drop_detail(&c, 1e3), Some((DropReason::BadMode, "mode = 9".into())));
+        assert_eq!(drop_detail(&c, &LIMITS), Some((DropReason::BadMode, "mode = 9".into())));
+        // A payload longer than the wire holds is named by its true length.
+        let mut c = good();
+        c.set_message(&[1; 100]);
+        assert_eq!((c.message_len, c.message().len()), (100, 64));
+        let detail = drop_detail(&c, &LIMITS).map(|d| d.1);
+        assert_eq!(detail.as_deref(), Some("message_len = 100 (comms.message_bytes = 16)"));
+        c.set_message(&[1; 16]);
+        assert_eq!(validate_command(&c, &e), Ok(()), "16 bytes is the limit");
         let mut c = good();
         c.mode = 200;
         assert_eq!(validate_command(&c, &e), Err(DropReason::BadMode));

@@ -32,6 +32,10 @@ pub enum Stream {
     Search(u32),
     /// The jitter of MRV `i`'s sensing delay (`sensing.delay_jitter_ticks`).
     SensingJitter(u32),
+    /// The loss of the messages delivered to MRV `i` (`comms.loss`).
+    MessageLoss(u32),
+    /// The bytes of byzantine MRV `i`'s `garbage` messages.
+    MessageLies(u32),
     /// The failures of one kind (0 crashes, 1 hangs, 2 byzantine agents) drawn from
     /// `faults.crash_fraction`, `hang_fraction` and `byzantine_count`.
     Failures(u32),
@@ -49,6 +53,8 @@ impl Stream {
             Stream::Search(i) => 19 + 4 * u64::from(i),
             // Above every per-MRV stream of the four above (ids < 2^34).
             Stream::SensingJitter(i) => (1 << 40) + u64::from(i),
+            Stream::MessageLoss(i) => (2 << 40) + u64::from(i),
+            Stream::MessageLies(i) => (3 << 40) + u64::from(i),
             Stream::Failures(k) => 3 + u64::from(k.min(12)),
         }
     }
@@ -74,6 +80,13 @@ pub fn gaussian(rng: &mut SimRng, sigma: f64) -> f64 {
 pub fn uniform(rng: &mut SimRng) -> f64 {
     use rand::RngExt;
     rng.random::<f64>()
+}
+
+/// Fills `out` with uniform random bytes.
+#[inline]
+pub fn fill_bytes(rng: &mut SimRng, out: &mut [u8]) {
+    use rand::Rng;
+    rng.fill_bytes(out);
 }
 
 #[cfg(test)]

@@ -69,7 +69,7 @@ impl ResultBuilder {
         let agents = world.status().iter().filter(|s| **s != Status::Parked).count();
         let frozen_at_end: Vec<u32> =
             (0..world.len()).filter(|&i| world.status()[i] == Status::Frozen).map(|i| i as u32).collect();
-        RunResult::new(
+        let mut result = RunResult::new(
             world.accounting(),
             arrived_ids,
             self.last_tick(),
@@ -78,6 +78,8 @@ impl ResultBuilder {
             self.stats.summary(),
             self.faults.clone(),
             frozen_at_end,
-        )
+        );
+        result.messages = super::summary::MessageSummary::of(world.message_counts());
+        result
     }
 }

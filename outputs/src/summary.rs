@@ -124,6 +124,47 @@ pub struct RunResult {
     pub faults: FaultCounts,
     /// MRVs frozen (dead or silent agent) at the end.
     pub frozen_at_end: Vec<u32>,
+    /// Messages between neighbours (`comms`); absent when messages are off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub messages: Option<MessageSummary>,
+}
+
+/// `summary.json`'s `result.messages`: totals, then one entry per MRV id.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Eq, Default)]
+pub struct MessageSummary {
+    /// Messages put on the air (one per applied command that carried one).
+    pub sent: u64,
+    /// Deliveries (one per receiving neighbour and tick).
+    pub delivered: u64,
+    /// Deliveries lost to `comms.loss`.
+    pub lost: u64,
+    /// Per MRV: messages it sent, deliveries of its messages, of those lost, and messages it
+    /// received.
+    pub sent_by: Vec<u64>,
+    pub delivered_from: Vec<u64>,
+    pub lost_from: Vec<u64>,
+    pub received_by: Vec<u64>,
+}
+
+impl MessageSummary {
+    /// From the world's counts (`None` without messages).
+    pub fn of(counts: &[world::MessageCounts]) -> Option<Self> {
+        if counts.is_empty() {
+            return None;
+        }
+        let col = |f: fn(&world::MessageCounts) -> u64| counts.iter().map(f).collect::<Vec<u64>>();
+        let (sent_by, delivered_from, lost_from, received_by) =
+            (col(|c| c.sent), col(|c| c.delivered), col(|c| c.lost), col(|c| c.received));
+        Some(Self {
+            sent: sent_by.iter().sum(),
+            delivered: delivered_from.iter().sum(),
+            lost: lost_from.iter().sum(),
+            sent_by,
+            delivered_from,
+            lost_from,
+            received_by,
+        })
+    }
 }
 
 impl RunResult {
@@ -163,6 +204,7 @@ impl RunResult {
             estimation,
             faults,
             frozen_at_end,
+            messages: None,
         }
     }
 }

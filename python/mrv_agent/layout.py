@@ -7,7 +7,7 @@ Do not edit: change ipc/src/msg.rs and regenerate; a test compares this file wit
 import ctypes
 
 #: The protocol version of this layout: Header.protocol and the spec's "protocol".
-PROTOCOL_VERSION = 6
+PROTOCOL_VERSION = 7
 
 #: Header.sender of the world.
 WORLD_ID = 0xFFFFFFFF
@@ -17,6 +17,9 @@ NO_WAKE = 0xFFFFFFFE
 
 #: Neighbour observations in a sample (the valid ones are at the front).
 MAX_NEIGHBOURS = 64
+
+#: Payload bytes a Command's message and an Inbox entry hold (comms.message_bytes is at most this).
+MAX_MESSAGE_BYTES = 64
 
 #: Hypotheses a command carries (estimator.kind = gsf).
 WIRE_HYPOTHESES = 8
@@ -210,7 +213,7 @@ class Hypothesis(ctypes.Structure):
 
 
 class Command(ctypes.Structure):
-    """Agent ``i`` → world, once per tick: the track rates to apply over ``[t_k, t_{k+1}]``, the beacon, and the agent's estimate for the record. 504 bytes."""
+    """Agent ``i`` → world, once per tick: the track rates to apply over ``[t_k, t_{k+1}]``, the beacon, and the agent's estimate for the record. 568 bytes."""
 
     _fields_ = [
         ("header", Header),
@@ -225,15 +228,46 @@ class Command(ctypes.Structure):
         ("_pad", ctypes.c_uint8),
         ("received_ns", ctypes.c_uint64),
         ("pid", ctypes.c_uint32),
-        ("_pad2", ctypes.c_uint32),
+        ("message_len", ctypes.c_uint32),
         ("scenario_hash", ctypes.c_uint64),
         ("n_hypotheses", ctypes.c_uint32),
         ("_pad3", ctypes.c_uint32),
         ("mixture", ctypes.c_double * 3),
         ("mixture_covariance", ctypes.c_double * 6),
         ("hypotheses", Hypothesis * 8),
+        ("message", ctypes.c_uint8 * 64),
     ]
 
     @staticmethod
     def type_name() -> str:
         return "mrv::Command"
+
+
+class Message(ctypes.Structure):
+    """One neighbour's message as delivered: the payload its agent sent (``comms``), on the receiver's neighbour entry of the same index. 80 bytes."""
+
+    _fields_ = [
+        ("from", ctypes.c_uint32),
+        ("len", ctypes.c_uint32),
+        ("sent_tick", ctypes.c_uint64),
+        ("bytes", ctypes.c_uint8 * 64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "mrv::Message"
+
+
+class Inbox(ctypes.Structure):
+    """World → agent ``i``, once per tick and only when ``comms.message_bytes > 0``, published just before the tick's ``SensorSample`` on its own service: the neighbours' messages, ``messages[k]`` on ``neighbours[k]`` of the sample of the same tick. 5,168 bytes."""
+
+    _fields_ = [
+        ("header", Header),
+        ("n_messages", ctypes.c_uint32),
+        ("delivered", ctypes.c_uint32),
+        ("messages", Message * 64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "mrv::Inbox"

@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use agents::Agent;
-use ipc::{Command, SensorSample};
+use ipc::{Command, Inbox, ReplyLimits, SensorSample};
 use model::{InitialConditions, Scenario};
 use world::faults::FaultAction;
 use world::scheduler::FailureKind;
@@ -17,13 +17,13 @@ pub struct InProcessLink<'a> {
     ic: &'a InitialConditions,
     agents: Vec<Option<Agent>>,
     stopped: Vec<bool>,
-    backlog: Vec<Vec<SensorSample>>,
+    backlog: Vec<Vec<(SensorSample, Option<Box<Inbox>>)>>,
     /// Per-tick scratch of the parallel step, kept to spare two allocations a tick: which MRVs
     /// are asked this tick, and what went wrong for each.
     wanted: Vec<bool>,
     outcome: Vec<Option<FailureKind>>,
-    /// The scenario's bound on a command's track rates ([`Scenario::max_track_rate`]).
-    max_track_rate: f64,
+    /// The scenario's bounds on a command ([`Scenario::max_track_rate`], `comms.message_bytes`).
+    limits: ReplyLimits,
     /// Set by SIGINT or SIGTERM ([`simulate_until`]): the run stops at the next tick.
     stop: Option<&'static std::sync::atomic::AtomicBool>,
 }
@@ -41,7 +41,10 @@ impl<'a> InProcessLink<'a> {
             backlog: vec![Vec::new(); n],
             wanted: vec![false; n],
             outcome: vec![None; n],
-            max_track_rate: scenario.max_track_rate(),
+            limits: ReplyLimits {
+                max_track_rate: scenario.max_track_rate(),
+                message_bytes: scenario.comms.message_bytes,
+            },
             stop: None,
         }
     }
@@ -58,26 +61,26 @@ impl<'a> InProcessLink<'a> {
 pub const PARALLEL_MIN_AGENTS: usize = 256;
 
 /// One agent's part of a tick: works through a backlog left while it was stopped, then answers
-/// `sample`; what went wrong instead, if anything.
+/// `sample` (with its inbox, when messages are on); what went wrong instead, if anything.
 fn step_agent(
     agent: &mut Option<Agent>,
     stopped: bool,
-    backlog: &mut Vec<SensorSample>,
-    sample: &SensorSample,
+    backlog: &mut Vec<(SensorSample, Option<Box<Inbox>>)>,
+    (sample, inbox): (&SensorSample, Option<&Inbox>),
     command: &mut Command,
-    max_track_rate: f64,
+    limits: &ReplyLimits,
 ) -> Option<FailureKind> {
     let Some(agent) = agent.as_mut() else { return Some(FailureKind::Died) };
     if stopped {
-        backlog.push(*sample);
+        backlog.push((*sample, inbox.map(|i| Box::new(*i))));
         return Some(FailureKind::Silent);
     }
-    for old in backlog.drain(..) {
-        agent.tick(&old);
+    for (old, old_inbox) in backlog.drain(..) {
+        agent.tick_with(&old, old_inbox.as_deref());
     }
-    *command = agent.tick(sample);
+    *command = agent.tick_with(sample, inbox);
     // The world's check on receipt, so that a drop and its hold are the same as with processes.
-    ipc::validate_payload(command, max_track_rate).err().map(FailureKind::Dropped)
+    ipc::validate_payload(command, limits).err().map(FailureKind::Dropped)
 }
 
 fn failure(id: u32, kind: FailureKind) -> Failure {
@@ -97,6 +100,7 @@ impl AgentLink for InProcessLink<'_> {
         _tick: u64,
         to: &[u32],
         samples: &[SensorSample],
+        inboxes: &[Inbox],
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
@@ -107,9 +111,9 @@ impl AgentLink for InProcessLink<'_> {
                     &mut self.agents[i],
                     self.stopped[i],
                     &mut self.backlog[i],
-                    &samples[i],
+                    (&samples[i], inboxes.get(i)),
                     &mut commands[i],
-                    self.max_track_rate,
+                    &self.limits,
                 ) {
                     failures.push(failure(id, kind));
                 }
@@ -122,7 +126,7 @@ impl AgentLink for InProcessLink<'_> {
             self.wanted[id as usize] = true;
         }
         let (agents, backlog, stopped, wanted) = (&mut self.agents, &mut self.backlog, &self.stopped, &self.wanted);
-        let max_track_rate = self.max_track_rate;
+        let limits = self.limits;
         agents
             .par_iter_mut()
             .zip(backlog.par_iter_mut())
@@ -131,7 +135,7 @@ impl AgentLink for InProcessLink<'_> {
             .enumerate()
             .for_each(|(i, (((agent, backlog), command), outcome))| {
                 *outcome = if wanted[i] {
-                    step_agent(agent, stopped[i], backlog, &samples[i], command, max_track_rate)
+                    step_agent(agent, stopped[i], backlog, (&samples[i], inboxes.get(i)), command, &limits)
                 } else {
                     None
                 };

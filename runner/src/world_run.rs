@@ -122,6 +122,7 @@ impl WorldOptions {
         self.validate_faults(plan, flag_of)?;
         self.validate_agent_commands(ic)?;
         self.validate_wake()?;
+        self.validate_messages(s)?;
         if self.zenoh_config.is_some() && self.bridges.is_empty() {
             return Err(bad_input("--zenoh-config: only with --listen (it configures the bridge)"));
         }
@@ -129,6 +130,26 @@ impl WorldOptions {
             return Err(bad_input(
                 "--listen: this swarm was built without the `zenoh` feature (cargo build --release --features zenoh)",
             ));
+        }
+        Ok(())
+    }
+
+    /// Messages (`comms`) reach agents on this machine only: a ROS 2 Twist has no payload, and
+    /// the Zenoh bridge carries samples and commands, not inboxes.
+    fn validate_messages(&self, s: &Scenario) -> Result<()> {
+        if !s.messages_on() {
+            return Ok(());
+        }
+        let m = s.comms.message_bytes;
+        if let Some(id) = self.ros2_control.first() {
+            return Err(bad_input(format!(
+                "--ros2-control: MRV {id} would be steered by a ROS 2 Twist, which carries no message, and comms.message_bytes = {m}: run messages with agents of this machine (set comms.message_bytes = 0 to use --ros2-control)"
+            )));
+        }
+        if let Some(id) = self.bridges.iter().flat_map(|b| &b.ids).next() {
+            return Err(bad_input(format!(
+                "--listen: agent {id} would run behind the Zenoh bridge, which does not carry messages, and comms.message_bytes = {m}: run messages with agents of this machine (or set comms.message_bytes = 0)"
+            )));
         }
         Ok(())
     }
@@ -344,7 +365,7 @@ impl Prepared {
             deadline: opts.deadline,
             wake: self.wake,
             realtime_period: opts.realtime.map(|speedup| Duration::from_secs_f64(s.dt / speedup)),
-            max_track_rate: s.max_track_rate(),
+            limits: ipc::ReplyLimits { max_track_rate: s.max_track_rate(), message_bytes: s.comms.message_bytes },
             join_timeout: opts.join_timeout,
             restart_join_timeout: Duration::from_secs_f64(s.faults.restart_join_s),
             dt: s.dt,
@@ -387,7 +408,7 @@ impl Started {
         }
         tracing::debug!("spawned {} agents in {:.3} s", prep.agent_ids.len(), started.elapsed().as_secs_f64());
         let t_services = Instant::now();
-        let ports = spec_ports.finish().context("creating the run's services")?;
+        let ports = spec_ports.with_inboxes(s.messages_on()).finish().context("creating the run's services")?;
         tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * prep.n, t_services.elapsed().as_secs_f64());
         for b in &opts.bridges {
             sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;

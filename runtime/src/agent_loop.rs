@@ -96,7 +96,12 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<(Exit, LoopStats), TransportError> {
     send_hello(ports, agent.id(), cfg)?;
-    let mut at = Progress { stats: LoopStats::default(), last_tick: None, last_answer: Instant::now() };
+    let mut at = Progress {
+        stats: LoopStats::default(),
+        last_tick: None,
+        last_answer: Instant::now(),
+        inbox: ports.has_inbox().then(|| Box::new(ipc::Inbox::default())),
+    };
     let mut last_check = Instant::now();
     loop {
         // Read before looking for a sample: a wake-up in between moves it, so the wait below
@@ -125,6 +130,8 @@ struct Progress {
     /// The newest tick answered (older samples are ignored).
     last_tick: Option<u64>,
     last_answer: Instant,
+    /// The inbox read beside each sample (`comms`), when the agent has one.
+    inbox: Option<Box<ipc::Inbox>>,
 }
 
 /// The agent's hello: its pid and the scenario it read, stamped with the run's token.
@@ -154,6 +161,7 @@ fn answer_backlog(
     at: &mut Progress,
 ) -> Result<Option<Exit>, TransportError> {
     let last_tick = &mut at.last_tick;
+    let inbox = &mut at.inbox;
     while let Some(outcome) = ports.receive(|s| {
         let received_ns = monotonic_ns();
         let h = &s.header;
@@ -166,7 +174,15 @@ fn answer_backlog(
         if h.kind != Kind::Sensors as u32 || last_tick.is_some_and(|t| h.tick <= t) {
             return Err(());
         }
-        let mut cmd = agent.tick(s);
+        let mut cmd = match inbox.as_deref_mut() {
+            // A receive error on the inbox is a missing inbox: the agent hears no messages this
+            // tick, as when a backlog overwrote it.
+            Some(buf) => {
+                let got = ports.inbox_for(h.tick, buf).unwrap_or(false);
+                agent.tick_with(s, got.then_some(&*buf))
+            }
+            None => agent.tick(s),
+        };
         cmd.header.run_token = cfg.run_token;
         cmd.header.protocol = cfg.protocol;
         cmd.received_ns = received_ns;

@@ -144,7 +144,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         }
     };
     let (spec, scenario, start) = read_spec(args, &bytes)?;
-    let ports = match AgentPorts::open(&ns, reader, id) {
+    let mut ports = match AgentPorts::open(&ns, reader, id) {
         Ok(p) => p,
         Err(e @ TransportError::AgentTaken { .. }) => {
             if let Ok(node) = ns.node(&ipc::ports::refused_node(id)) {
@@ -154,6 +154,9 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         }
         Err(e) => return Err(e.into()),
     };
+    if scenario.messages_on() {
+        ports.open_inbox(&ns)?;
+    }
     let mut agent = Agent::new(&scenario, id, &start);
     let wake = wake_of(args, spec.wake)?;
     let barrier = match wake {

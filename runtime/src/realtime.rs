@@ -55,7 +55,7 @@ pub fn run_realtime(
     let mut fresh = vec![false; n];
     let mut last_fresh = vec![Instant::now(); n];
     let mut was_active = vec![false; n];
-    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, commands, failures| {
+    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
         let now = Instant::now();
         for &id in to {
             // A newly (re)joined agent starts its silence clock now.
@@ -68,7 +68,7 @@ pub fn run_realtime(
             was_active[id as usize] = true;
         }
         if k == 0 {
-            link.exchange(k, to, samples, commands, failures)?;
+            link.exchange(k, to, samples, inboxes, commands, failures)?;
             let now = Instant::now();
             last_fresh.iter_mut().for_each(|t| *t = now);
             anchor = now - period;
@@ -83,7 +83,7 @@ pub fn run_realtime(
             stats.max_slip = stats.max_slip.max(late_by);
         }
         link.drain_silent(k, commands)?;
-        link.publish(k, to, samples)?;
+        link.publish(k, to, samples, inboxes)?;
         fresh.iter_mut().for_each(|f| *f = false);
         let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
         link.collect_until(k, to, until, commands, &mut fresh, failures)?;

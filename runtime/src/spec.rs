@@ -79,6 +79,7 @@ impl RunSpec {
             mrv_count: mrvs.len() as u32,
             max_neighbours: ipc::MAX_NEIGHBOURS as u32,
             max_track_rate: scenario.max_track_rate(),
+            message_bytes: scenario.comms.message_bytes,
             scenario: &scenario,
             scenario_toml: &self.scenario_toml,
             mrvs,
@@ -113,6 +114,9 @@ struct JsonSpec<'a> {
     max_neighbours: u32,
     /// A command with a larger `|ω|` is dropped as `absurd_track_rate` (rad/s).
     max_track_rate: f64,
+    /// `comms.message_bytes`: the longest message a command may carry; 0: messages are off
+    /// and there is no inbox service.
+    message_bytes: u32,
     scenario: &'a model::Scenario,
     scenario_toml: &'a str,
     mrvs: Vec<JsonMrv>,

@@ -6,7 +6,7 @@
 
 use std::collections::VecDeque;
 
-use ipc::{NeighbourObs, SensorSample, sensor_flags as sf};
+use ipc::{Inbox, Message, NeighbourObs, SensorSample, sensor_flags as sf};
 use model::TrackRates;
 use model::rng::{SimRng, Stream, stream_rng, uniform};
 
@@ -56,13 +56,21 @@ struct Observation {
     fix_position: [f64; 2],
     fix_range: f64,
     neighbours: Vec<NeighbourObs>,
+    /// The neighbours' messages (`comms`), entry for entry; empty without messages.
+    messages: Vec<Message>,
+    delivered: u32,
 }
 
 /// Flags of the delayed observations; odometry (the MRV's own tracks) stays current.
 const DELAYED_FLAGS: u32 = sf::TARGET_IN_RANGE | sf::TRUTH | sf::FIX | sf::FIX_POSITION | sf::FIX_RANGE;
 
 impl Observation {
-    fn take(&mut self, s: &SensorSample) {
+    fn take(&mut self, s: &SensorSample, inbox: Option<&Inbox>) {
+        if let Some(inbox) = inbox {
+            self.messages.clear();
+            self.messages.extend_from_slice(inbox.messages());
+            self.delivered = inbox.delivered;
+        }
         self.tick = s.header.tick;
         self.flags = s.flags & DELAYED_FLAGS;
         self.truth = s.truth;
@@ -73,7 +81,12 @@ impl Observation {
         self.neighbours.extend_from_slice(&s.neighbours[..s.n_neighbours as usize]);
     }
 
-    fn give(&self, s: &mut SensorSample) {
+    fn give(&self, s: &mut SensorSample, inbox: Option<&mut Inbox>) {
+        if let Some(inbox) = inbox {
+            inbox.messages[..self.messages.len()].copy_from_slice(&self.messages);
+            inbox.n_messages = self.messages.len() as u32;
+            inbox.delivered = self.delivered;
+        }
         (s.fix_tick, s.neighbours_tick, s.target_tick) = (self.tick, self.tick, self.tick);
         s.flags = (s.flags & !DELAYED_FLAGS) | self.flags;
         s.truth = self.truth;
@@ -113,20 +126,21 @@ impl StaleObservations {
         })
     }
 
-    /// Files the observations just sensed into `s` for MRV `i` and puts in their place the ones
-    /// of `age` ticks ago (the oldest kept, before there are that many); returns the age given.
-    pub fn age(&mut self, i: usize, s: &mut SensorSample) -> usize {
+    /// Files the observations just sensed into `s` (and the messages in `inbox`) for MRV `i` and
+    /// puts in their place the ones of `age` ticks ago (the oldest kept, before there are that
+    /// many); returns the age given.
+    pub fn age(&mut self, i: usize, s: &mut SensorSample, mut inbox: Option<&mut Inbox>) -> usize {
         let keep = self.delay + self.jitter as usize + 1;
         let ring = &mut self.rings[i];
         let mut slot = if ring.len() == keep { ring.pop_front().expect("full") } else { Observation::default() };
-        slot.take(s);
+        slot.take(s, inbox.as_deref());
         ring.push_back(slot);
         let mut age = self.delay;
         if self.jitter > 0 {
             age += (uniform(&mut self.jitter_rngs[i]) * f64::from(self.jitter + 1)) as usize;
         }
         let age = age.min(ring.len() - 1);
-        ring[ring.len() - 1 - age].give(s);
+        ring[ring.len() - 1 - age].give(s, inbox.take());
         age
     }
 
@@ -158,7 +172,7 @@ mod tests {
         let mut st = StaleObservations::new(3, 0, 1, 7).expect("a delay");
         for k in 0..10u64 {
             let mut s = sample(k, (k % 4) as u32);
-            let age = st.age(0, &mut s);
+            let age = st.age(0, &mut s, None);
             let from = k.saturating_sub(3);
             assert_eq!(age as u64, k - from);
             assert_eq!(s.fix_heading, from as f64, "tick {k}");
@@ -171,21 +185,21 @@ mod tests {
         }
         st.forget(0);
         let mut s = sample(20, 1);
-        assert_eq!(st.age(0, &mut s), 0, "after a freeze the history starts again");
+        assert_eq!(st.age(0, &mut s, None), 0, "after a freeze the history starts again");
     }
 
     #[test]
     fn jitter_spreads_the_age_over_its_range_from_the_seed() {
         let ages = |seed| {
             let mut st = StaleObservations::new(2, 3, 1, seed).expect("a delay");
-            (0..400u64).map(|k| st.age(0, &mut sample(k, 0))).collect::<Vec<_>>()
+            (0..400u64).map(|k| st.age(0, &mut sample(k, 0), None)).collect::<Vec<_>>()
         };
         let a = ages(1);
         assert_eq!(a, ages(1));
         let mut st = StaleObservations::new(2, 3, 1, 9).expect("a delay");
         for k in 0..50u64 {
             let mut s = sample(k, 0);
-            let age = st.age(0, &mut s) as u64;
+            let age = st.age(0, &mut s, None) as u64;
             assert_eq!(s.fix_tick, k - age, "tick {k}: a jittered sample says its own age");
             assert_eq!(s.fix_heading, s.fix_tick as f64);
         }

@@ -11,6 +11,7 @@
 //! the truth and the agents.
 
 pub mod accounting;
+pub mod comms;
 pub mod delay;
 pub mod faults;
 pub mod range_gate;
@@ -19,6 +20,7 @@ pub mod sensors;
 pub mod world;
 
 pub use accounting::{Accounting, Collisions, PairSet, sorted_pairs};
+pub use comms::MessageCounts;
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
 pub use scheduler::{AgentLink, Event, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};

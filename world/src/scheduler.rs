@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use ipc::{Command, DropReason, Held, Mode, SensorSample};
+use ipc::{Command, Inbox, DropReason, Held, Mode, SensorSample};
 
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};
@@ -42,6 +42,8 @@ pub enum Port {
     Sensors,
     /// Its command service (its one publisher is somebody else's).
     Commands,
+    /// Its inbox of neighbour messages (`comms`; a second subscriber reads them).
+    Inbox,
 }
 
 impl Port {
@@ -49,6 +51,7 @@ impl Port {
         match self {
             Port::Sensors => "sensors",
             Port::Commands => "commands",
+            Port::Inbox => "inbox",
         }
     }
 }
@@ -88,13 +91,16 @@ pub enum LinkError {
 
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
 pub trait AgentLink {
-    /// Hands tick `tick`'s samples to the agents `to` and fills `commands[id]` with each answer.
-    /// Agents that died or stayed silent past the deadline go into `failures` instead.
+    /// Hands tick `tick`'s samples (and with `comms`, their inboxes; empty without) to the agents
+    /// `to` and fills `commands[id]` with each answer. Agents that died or stayed silent past the
+    /// deadline go into `failures` instead.
+    #[allow(clippy::too_many_arguments)]
     fn exchange(
         &mut self,
         tick: u64,
         to: &[u32],
         samples: &[SensorSample],
+        inboxes: &[Inbox],
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError>;
@@ -192,14 +198,14 @@ pub fn run_lockstep(
     plan: &FaultPlan,
     sink: &mut dyn TickSink,
 ) -> Result<RunEnd, LinkError> {
-    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, commands, failures| {
-        link.exchange(k, to, samples, commands, failures)
+    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
+        link.exchange(k, to, samples, inboxes, commands, failures)
     })
 }
 
 /// The exchange step of one tick: hand `samples` to the agents `to`, fill `commands`.
-pub type Exchange<'e, L> =
-    dyn FnMut(&mut L, u64, &[u32], &[SensorSample], &mut [Command], &mut Vec<Failure>) -> Result<(), LinkError> + 'e;
+pub type Exchange<'e, L> = dyn FnMut(&mut L, u64, &[u32], &[SensorSample], &[Inbox], &mut [Command], &mut Vec<Failure>) -> Result<(), LinkError>
+    + 'e;
 
 /// The tick loop shared by lockstep and real time; only the exchange step differs. Commands
 /// not refreshed by the exchange keep their previous value (real time's zero-order hold).
@@ -226,7 +232,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
         world.sense(&mut t.samples);
         world.active_ids(&mut t.to);
         t.failures.clear();
-        exchange(link, k, &t.to, &t.samples, &mut t.commands, &mut t.failures)?;
+        exchange(link, k, &t.to, &t.samples, world.inboxes(), &mut t.commands, &mut t.failures)?;
         t.take_failures(k, time, world, &mut *link, sink)?;
         t.take_holds(k, time, world, &mut *link, sink)?;
         t.settle(k, world, sink)?;
@@ -473,6 +479,7 @@ impl<'p> Ticks<'p> {
                     c.header.tick = k;
                     c.track_rates = [0.0; 2];
                     c.beacon = 0;
+                    c.message_len = 0;
                     c.nis = 0.0;
                     c.update_dim = 0;
                     c.mode = if world.status()[i] == Status::Parked { Mode::Parked } else { Mode::Frozen } as u8;

@@ -66,7 +66,7 @@ impl SensorModel {
             neighbour_bearing_sigma: s.sensing.bearing_sigma * on,
             beacon_loss: s.sensing.beacon_loss * on,
             neighbour_loss: s.sensing.neighbour_loss * on,
-            relays_beacons: s.control.cooperation,
+            relays_beacons: s.control.cooperation.hears_beacons(),
         }
     }
 

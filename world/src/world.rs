@@ -1,12 +1,13 @@
 //! [`World`]: the true states and the two halves of a tick, [`World::sense`] and
 //! [`World::apply`], which every driver calls in that order.
 
-use ipc::{Command, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
+use ipc::{Command, Inbox, Kind, NeighbourObs, SensorSample, WORLD_ID, sensor_flags as sf};
 use model::rng::uniform;
 use model::scenario::{BeaconLie, Measurement, Scenario};
 use model::{InitialConditions, Pose, TrackRates, Vehicle, euler_step};
 
 use crate::accounting::Accounting;
+use crate::comms::{Comms, MessageCounts};
 use crate::delay::{CommandsInFlight, StaleObservations};
 use crate::range_gate::RangeGate;
 use crate::sensors::{NoiseStreams, SensorModel, fix, neighbour, odometry};
@@ -59,6 +60,8 @@ pub struct World {
     in_flight: Option<CommandsInFlight>,
     /// `sensing.delay_ticks` or `delay_jitter_ticks` > 0: each MRV's past observations.
     stale: Option<StaleObservations>,
+    /// `comms.message_bytes` > 0: the messages between neighbours.
+    comms: Option<Comms>,
 }
 
 /// The pairs MRV `i` found while sensing that the accounting must see (each pair once: as the
@@ -236,6 +239,7 @@ fn prefetch(address: usize) {
 impl World {
     pub fn new(s: &Scenario, ic: &InitialConditions) -> Self {
         let n = ic.mrvs.len();
+        let lies: Vec<_> = ic.mrvs.iter().map(|m| m.lie).collect();
         let gate_radius = s.sensing.mrv_range.max(2.0 * s.vehicle.body_radius);
         Self {
             model: SensorModel::new(s),
@@ -246,7 +250,8 @@ impl World {
             beacons: vec![false; n],
             status: ic.mrvs.iter().map(|m| if m.parked { Status::Parked } else { Status::Active }).collect(),
             sees_target: vec![false; n],
-            lies: ic.mrvs.iter().map(|m| m.lie).collect(),
+            comms: Comms::new(s, &lies),
+            lies,
             told_target: if ic.mrvs.iter().any(|m| m.lie.is_some()) { vec![false; n] } else { Vec::new() },
             noise: (0..n as u32).map(|i| NoiseStreams::new(s.seed, i)).collect(),
             gate: RangeGate::new(gate_radius),
@@ -313,12 +318,30 @@ impl World {
         self.lies.iter().enumerate().filter_map(|(i, l)| l.map(|l| (i as u32, l)))
     }
 
-    /// Fig. 9's beacon as the world transmits it for MRV `i`'s command `c` of this tick: the
-    /// agent's own claim, or for a byzantine MRV the lie about the detection it was told.
-    pub fn relay(&self, i: usize, c: &mut Command) {
-        if let Some(lie) = self.lies[i] {
-            c.beacon = lie.beacon(self.told_target[i]) as u8;
+    /// Fig. 9's beacon and the message as the world transmits them for MRV `i`'s command `c` of
+    /// this tick: the agent's own, or for a byzantine MRV its lie (about the detection it was
+    /// told, or in its message: `world/src/comms.rs`).
+    pub fn relay(&mut self, i: usize, c: &mut Command) {
+        match self.lies[i] {
+            Some(lie) if lie.in_messages() => {
+                if let Some(comms) = &mut self.comms {
+                    comms.play_lie(i, c);
+                }
+            }
+            Some(lie) => c.beacon = lie.beacon(self.told_target[i]) as u8,
+            None => {}
         }
+    }
+
+    /// This tick's inboxes, index = MRV id (only active MRVs' are this tick's); empty when
+    /// messages are off.
+    pub fn inboxes(&self) -> &[Inbox] {
+        self.comms.as_ref().map_or(&[], Comms::inboxes)
+    }
+
+    /// Messages sent, delivered and lost per MRV so far; empty when messages are off.
+    pub fn message_counts(&self) -> &[MessageCounts] {
+        self.comms.as_ref().map_or(&[], Comms::counts)
     }
 
     pub fn accounting(&self) -> &Accounting {
@@ -405,14 +428,24 @@ impl World {
                 *sees = at.sense_one(i, s, noise, scratch, notes);
             }
         }
+        if let Some(comms) = &mut self.comms {
+            for (i, s) in out[..n].iter().enumerate() {
+                if self.status[i] == Status::Active {
+                    comms.deliver(i, s, &self.poses);
+                }
+            }
+        }
         if let Some(stale) = &mut self.stale {
             for (i, s) in out[..n].iter_mut().enumerate() {
                 if self.status[i] == Status::Active {
-                    stale.age(i, s);
+                    stale.age(i, s, self.comms.as_mut().map(|c| c.inbox_mut(i)));
                 } else {
                     stale.forget(i);
                 }
             }
+        }
+        if let Some(comms) = &mut self.comms {
+            (0..n).filter(|&i| self.status[i] == Status::Active).for_each(|i| comms.count_delivered(i));
         }
         if !self.told_target.is_empty() {
             for (i, s) in out[..n].iter().enumerate() {
@@ -440,9 +473,15 @@ impl World {
                 if let Some(f) = &mut self.in_flight {
                     f.forget(i);
                 }
+                if let Some(comms) = &mut self.comms {
+                    comms.silence(i);
+                }
                 continue;
             }
             let c = &commands[i];
+            if let Some(comms) = &mut self.comms {
+                comms.transmit(i, c);
+            }
             let (w, beacon) = (TrackRates::new(c.track_rates[0], c.track_rates[1]), c.beacon != 0);
             let (w, beacon) = match &mut self.in_flight {
                 Some(f) => f.take_effect(i, w, beacon),
@@ -612,7 +651,7 @@ mod tests {
         assert_eq!(heard(&s, Some(BeaconLie::BlindOn), 1), (0, 0), "it sees the target, so its lie is off");
         s.sensing.target_range = 20.0;
         assert_eq!(heard(&s, Some(BeaconLie::BlindOn), 0), (1, 1), "blind, its lie is on");
-        s.control.cooperation = false;
+        s.control.cooperation = model::scenario::Cooperation::None;
         assert_eq!(heard(&s, None, 1), (1, 0), "no cooperation: nothing is heard");
         assert_eq!(heard(&s, Some(BeaconLie::AlwaysOn), 0), (1, 0));
     }

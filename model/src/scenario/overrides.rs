@@ -129,8 +129,21 @@ fn kind(v: &toml::Value) -> &'static str {
     }
 }
 
+/// Keys that are absent from a scenario written as TOML until they are set (TOML has no null):
+/// `--set` may still set them, as a number.
+const UNSET_BY_DEFAULT: [&str; 1] = ["comms.range"];
+
+/// Keys that take values of more than one TOML type (serde checks the value itself).
+const EITHER_TYPE: [&str; 1] = ["control.cooperation"];
+
 fn set_path(table: &mut toml::Table, ov: &Override) -> Result<(), ScenarioError> {
     let segments: Vec<&str> = ov.key.split('.').collect();
+    if let (true, [parent, leaf]) = (UNSET_BY_DEFAULT.contains(&ov.key.as_str()), segments.as_slice())
+        && let Some(toml::Value::Table(t)) = table.get_mut(*parent)
+        && !t.contains_key(*leaf)
+    {
+        t.insert(leaf.to_string(), toml::Value::Float(0.0));
+    }
     let unknown = |hint: String| ScenarioError::UnknownKey { origin: ov.origin.clone(), key: ov.key.clone(), hint };
     let mut slot: &mut toml::Value = {
         let first = segments[0];
@@ -169,6 +182,9 @@ fn coerce(old: &toml::Value, ov: &Override) -> Result<toml::Value, ScenarioError
         expected: kind(old).to_string(),
         got: format!("{} `{}`", kind(&ov.value), ov.raw),
     };
+    if EITHER_TYPE.contains(&ov.key.as_str()) {
+        return Ok(ov.value.clone());
+    }
     Ok(match (old, &ov.value) {
         (V::Float(_), V::Integer(i)) => V::Float(*i as f64),
         (V::String(_), V::String(_)) => ov.value.clone(),
@@ -261,7 +277,7 @@ mod tests {
         let text = "[[variants]]\nname = \"off\"\nset = { \"control.cooperation\" = false }\n";
         let s = parse(text, "t.toml", &[]).expect("valid");
         let off = s.variant("off", "t.toml").expect("variant");
-        assert!(!off.control.cooperation);
+        assert_eq!(off.control.cooperation, crate::scenario::Cooperation::None);
         assert!(off.variants.is_empty());
         assert!(s.variant("on", "t.toml").unwrap_err().to_string().contains("off"));
     }

@@ -38,6 +38,8 @@ pub struct Scenario {
     pub control: Control,
     /// What an MRV can sense of the target and of other MRVs.
     pub sensing: Sensing,
+    /// Messages between neighbours (a range-and-bearing device); off by default.
+    pub comms: Comms,
     /// Injected noise (world) and the noise model of the filter.
     pub noise: Noise,
     /// Extended Kalman filter settings (Eqs. 2–26).
@@ -67,6 +69,7 @@ impl Default for Scenario {
             swarm: Swarm::default(),
             control: Control::default(),
             sensing: Sensing::default(),
+            comms: Comms::default(),
             noise: Noise::default(),
             estimator: Estimator::default(),
             arrival: Arrival::default(),
@@ -210,8 +213,11 @@ pub struct Control {
     pub r0: f64,
     /// Repulsive potentials on (Fig. 8 runs with and without).
     pub repulsion: bool,
-    /// Blind MRVs follow MRVs that see the target (Fig. 9). Off: they stay still.
-    pub cooperation: bool,
+    /// How blind MRVs cooperate: `true` (or `"beacon"`, the report's Fig. 9: a blind MRV follows
+    /// MRVs that see the target), `false` (or `"none"`: they stay still), or `"relay"` (beyond
+    /// the report: hop counts over `comms` messages, a gradient toward the target over several
+    /// hops; needs `comms.message_bytes ≥ 1`). Default `true`.
+    pub cooperation: Cooperation,
     /// How a blind MRV follows several seeing MRVs in range: `sum` of the attractive potentials
     /// around all of them (the report's "form attractive potentials around the MRVs that can see
     /// the target"; default) or only the `nearest`.
@@ -276,7 +282,7 @@ impl Default for Control {
             k4: 1.0,
             r0: 5.0,
             repulsion: true,
-            cooperation: true,
+            cooperation: Cooperation::Beacon,
             beacon_rule: BeaconRule::Sum,
             stop_radius: 0.0,
             rhat_min: 0.01,
@@ -305,6 +311,71 @@ impl Default for Control {
 pub enum ControlLaw {
     Gradient,
     Prescribed,
+}
+
+/// How blind MRVs cooperate (`control.cooperation`). Written `false`, `true` and `"relay"`, so
+/// that a scenario (and a spec read by an agent in another language) that says `true` means what
+/// it always meant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Cooperation {
+    /// `false` / `"none"`: a blind MRV stays still (or searches); no beacon is heard.
+    None,
+    /// `true` / `"beacon"`: the report's can-see beacon (Fig. 9).
+    Beacon,
+    /// `"relay"`: hop counts over messages. An MRV that sees the target sends hop count 0; a
+    /// blind one that hears hop counts sends the least plus one and follows the neighbour that
+    /// sent the least (`agents/src/relay.rs`). Beacons are heard as with `beacon`.
+    Relay,
+}
+
+impl Cooperation {
+    /// Whether neighbours' beacons are heard at all (any cooperation).
+    pub fn hears_beacons(self) -> bool {
+        self != Cooperation::None
+    }
+
+    /// Its name in the outputs: `none`, `beacon`, `relay`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Cooperation::None => "none",
+            Cooperation::Beacon => "beacon",
+            Cooperation::Relay => "relay",
+        }
+    }
+}
+
+impl Serialize for Cooperation {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Cooperation::None => s.serialize_bool(false),
+            Cooperation::Beacon => s.serialize_bool(true),
+            Cooperation::Relay => s.serialize_str("relay"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Cooperation {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl serde::de::Visitor<'_> for Visit {
+            type Value = Cooperation;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("true, false, \"none\", \"beacon\" or \"relay\"")
+            }
+            fn visit_bool<E: serde::de::Error>(self, v: bool) -> Result<Cooperation, E> {
+                Ok(if v { Cooperation::Beacon } else { Cooperation::None })
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Cooperation, E> {
+                match v {
+                    "none" | "false" => Ok(Cooperation::None),
+                    "beacon" | "true" => Ok(Cooperation::Beacon),
+                    "relay" => Ok(Cooperation::Relay),
+                    other => Err(E::invalid_value(serde::de::Unexpected::Str(other), &self)),
+                }
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 /// A blind MRV's search pattern (`control.search`).
@@ -382,6 +453,48 @@ impl Default for Sensing {
             delay_ticks: 0,
             delay_jitter_ticks: 0,
         }
+    }
+}
+
+/// The largest message an agent may send in one tick (`comms.message_bytes`).
+pub const MAX_MESSAGE_BYTES: usize = 64;
+
+/// Messages between neighbours, the way ARGoS's range-and-bearing device carries them: each
+/// agent's reply may carry a payload, which the world delivers in the next sample to every MRV
+/// whose neighbour list holds the sender within `range`. The world never reads a payload.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Comms {
+    /// The longest payload a reply may carry (bytes, at most 64); a longer one is dropped as a
+    /// bad answer. 0 (default): messages off, and the samples are what they were without them.
+    pub message_bytes: u32,
+    /// Messages reach neighbours closer than this (m, at most `sensing.mrv_range`: a payload
+    /// rides on the receiver's neighbour entry). Unset: `sensing.mrv_range`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub range: Option<f64>,
+    /// Probability that one message to one neighbour is lost, on top of `sensing.neighbour_loss`
+    /// (drawn from the receiver's own stream; none drawn when 0). Default 0.
+    pub loss: f64,
+    /// A message arrives this many ticks after the tick it was sent at, on top of the next
+    /// sample and of the sensing delay. Default 0.
+    pub delay_ticks: u32,
+}
+
+impl Default for Comms {
+    fn default() -> Self {
+        Self { message_bytes: 0, range: None, loss: 0.0, delay_ticks: 0 }
+    }
+}
+
+impl Scenario {
+    /// Whether replies may carry messages (`comms.message_bytes > 0`).
+    pub fn messages_on(&self) -> bool {
+        self.comms.message_bytes > 0
+    }
+
+    /// `comms.range`, or `sensing.mrv_range` when unset (m).
+    pub fn comms_range(&self) -> f64 {
+        self.comms.range.unwrap_or(self.sensing.mrv_range)
     }
 }
 
@@ -548,8 +661,11 @@ pub struct Faults {
     /// crashes and hangs). The world plays the lie: what the liar's neighbours hear is the lie,
     /// whatever program runs the liar. Default 0.
     pub byzantine_count: u32,
-    /// How a byzantine agent's beacon lies: `always_on`, or `blind_on` (on exactly while it
-    /// does not sense the target). Default `always_on`.
+    /// How a byzantine agent lies. Its beacon: `always_on`, or `blind_on` (on exactly while it
+    /// does not sense the target). Its messages (`comms`; its beacon then stays honest):
+    /// `garbage` (each payload replaced by as many random bytes) or `replay` (each payload
+    /// replaced by the newest one it was delivered, from its nearest sender). Default
+    /// `always_on`.
     pub byzantine_lie: BeaconLie,
 }
 
@@ -561,6 +677,11 @@ pub enum BeaconLie {
     AlwaysOn,
     /// On exactly while the MRV does not sense the target: the beacon says the opposite.
     BlindOn,
+    /// Its messages are random bytes of the length it sent; its beacon is honest.
+    Garbage,
+    /// Its messages are the newest one delivered to it from its nearest sender, sent again as
+    /// its own (a replay attack); its beacon is honest.
+    Replay,
 }
 
 impl BeaconLie {
@@ -569,7 +690,13 @@ impl BeaconLie {
         match self {
             BeaconLie::AlwaysOn => true,
             BeaconLie::BlindOn => !sees_target,
+            BeaconLie::Garbage | BeaconLie::Replay => sees_target,
         }
+    }
+
+    /// Whether the lie is told in messages (it needs `comms.message_bytes > 0`).
+    pub fn in_messages(self) -> bool {
+        matches!(self, BeaconLie::Garbage | BeaconLie::Replay)
     }
 
     /// Its name in the scenario and the outputs (`always_on`, `blind_on`).
@@ -577,6 +704,8 @@ impl BeaconLie {
         match self {
             BeaconLie::AlwaysOn => "always_on",
             BeaconLie::BlindOn => "blind_on",
+            BeaconLie::Garbage => "garbage",
+            BeaconLie::Replay => "replay",
         }
     }
 }

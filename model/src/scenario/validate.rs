@@ -1,7 +1,7 @@
 //! Physical validation of a scenario: every refusal names the field and what was expected.
 
 use super::error::ScenarioError;
-use super::schema::{FIGURE_NAMES, MAX_MRVS, MAX_NEIGHBOURS, Scenario};
+use super::schema::{Cooperation, FIGURE_NAMES, MAX_MESSAGE_BYTES, MAX_MRVS, MAX_NEIGHBOURS, Scenario};
 
 /// The longest control delay (ticks): each MRV keeps that many commands in flight.
 pub const MAX_DELAY_TICKS: u32 = 10_000;
@@ -57,6 +57,7 @@ impl Scenario {
         self.validate_swarm(&c)?;
         self.validate_control(&c)?;
         self.validate_sensing(&c)?;
+        self.validate_comms(&c)?;
         self.validate_estimation(&c)?;
         self.validate_faults(&c)?;
         self.validate_outputs(&c)
@@ -196,6 +197,47 @@ impl Scenario {
         Ok(())
     }
 
+    /// Messages between neighbours, and what needs them.
+    fn validate_comms(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
+        let m = &self.comms;
+        if m.message_bytes as usize > MAX_MESSAGE_BYTES {
+            return Err(c.fail("comms.message_bytes", m.message_bytes, "at most 64 bytes (0: messages off)"));
+        }
+        if let Some(r) = m.range
+            && !(r.is_finite() && r > 0.0 && r <= self.sensing.mrv_range)
+        {
+            return Err(c.fail(
+                "comms.range",
+                r,
+                &format!(
+                    "a range in (0, sensing.mrv_range = {}] m (a message rides on the receiver's neighbour entry)",
+                    self.sensing.mrv_range
+                ),
+            ));
+        }
+        if !(0.0..=1.0).contains(&m.loss) {
+            return Err(c.fail("comms.loss", m.loss, "a probability in [0, 1]"));
+        }
+        if m.delay_ticks > MAX_SENSING_AGE_TICKS {
+            return Err(c.fail("comms.delay_ticks", m.delay_ticks, "at most 1000 ticks"));
+        }
+        if self.control.cooperation == Cooperation::Relay && m.message_bytes == 0 {
+            return Err(c.fail(
+                "control.cooperation",
+                "\"relay\"",
+                "comms.message_bytes ≥ 1 with relay (its hop counts are messages), or true/false",
+            ));
+        }
+        if self.faults.byzantine_count > 0 && self.faults.byzantine_lie.in_messages() && m.message_bytes == 0 {
+            return Err(c.fail(
+                "faults.byzantine_lie",
+                self.faults.byzantine_lie.name(),
+                "always_on or blind_on without messages (garbage and replay lie in messages: set comms.message_bytes ≥ 1)",
+            ));
+        }
+        Ok(())
+    }
+
     /// Arrival and the faults.
     fn validate_faults(&self, c: &Check<'_>) -> Result<(), ScenarioError> {
         c.positive("arrival.radius", self.arrival.radius)?;
@@ -286,6 +328,13 @@ mod tests {
         refused("faults.byzantine_count=41", "faults.byzantine_count");
         refused("faults.byzantine_lie=\"sometimes\"", "faults.byzantine_lie");
         refused("sensing.delay_jitter_ticks=1001", "sensing.delay_jitter_ticks");
+        refused("comms.message_bytes=65", "comms.message_bytes");
+        refused("comms.range=76", "comms.range");
+        refused("comms.range=0", "comms.range");
+        refused("comms.loss=1.5", "comms.loss");
+        refused("comms.delay_ticks=1001", "comms.delay_ticks");
+        refused("control.cooperation=\"relay\"", "control.cooperation");
+        refused("control.cooperation=\"always\"", "control.cooperation");
         refused("sensing.max_neighbours=65", "sensing.max_neighbours");
         refused("fix_every=0", "fix_every");
         refused("estimator.p0=[1.0, 0.0, 1.0]", "estimator.p0[1]");
@@ -296,6 +345,29 @@ mod tests {
         refused("estimator.split_bearing=0", "estimator.split_bearing");
         refused("estimator.prune_weight=0.5", "estimator.prune_weight");
         refused("estimator.merge_distance=-1", "estimator.merge_distance");
+    }
+
+    #[test]
+    fn messages_and_what_needs_them_are_checked_together() {
+        let with = |flags: &[&str]| {
+            let ov: Vec<_> = flags.iter().map(|f| parse_set_flag(f).expect("flag")).collect();
+            parse("", "t.toml", &ov)
+        };
+        let e = with(&["faults.byzantine_count=2", "faults.byzantine_lie=\"garbage\""]).expect_err("no messages");
+        assert!(e.to_string().contains("faults.byzantine_lie"), "{e}");
+        with(&["faults.byzantine_count=2", "faults.byzantine_lie=\"replay\"", "comms.message_bytes=8"]).expect("messages on");
+        let s = with(&["control.cooperation=\"relay\"", "comms.message_bytes=1", "comms.range=40"]).expect("relay");
+        assert_eq!((s.control.cooperation, s.comms_range()), (crate::scenario::Cooperation::Relay, 40.0));
+        let e = with(&["comms.message_bytes=8", "sensing.mrv_range=30", "comms.range=40"]).expect_err("beyond the sensor");
+        assert!(e.to_string().contains("comms.range") && e.to_string().contains("30"), "{e}");
+        // The report's `true` and `false` still mean the beacon and none, and are written back so.
+        for (flag, name) in [("true", "beacon"), ("false", "none"), ("\"beacon\"", "beacon"), ("\"none\"", "none")] {
+            let s = with(&[&format!("control.cooperation={flag}")]).expect(flag);
+            assert_eq!(s.control.cooperation.name(), name);
+            let again = parse(&crate::scenario::to_toml(&s).expect("toml"), "t.toml", &[]).expect("round trip");
+            assert_eq!(again.control.cooperation, s.control.cooperation);
+        }
+        assert_eq!(with(&[]).expect("default").comms_range(), 75.0);
     }
 
     #[test]

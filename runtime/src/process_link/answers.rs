@@ -163,7 +163,7 @@ impl ProcessLink<'_> {
 
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
     pub(super) fn say_drop(&mut self, id: u32, tick: u64, c: &Command) {
-        let Some((reason, field)) = drop_detail(c, self.cfg.max_track_rate) else { return };
+        let Some((reason, field)) = drop_detail(c, &self.cfg.limits) else { return };
         let bit = 1u32 << (reason as u32);
         let i = id as usize;
         if !self.cfg.announce || self.agents[i].said & bit != 0 {

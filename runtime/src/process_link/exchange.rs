@@ -5,15 +5,22 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
-use ipc::{Command, SensorSample, Wake};
+use ipc::{Command, Inbox, SensorSample, Wake};
 use world::faults::FaultAction;
 use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
 
 use super::{OFFER_EVERY, ProcessLink, SLICE, STALL, SWEEP_TICKS, Turn};
 
 impl ProcessLink<'_> {
-    /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time).
-    pub fn publish(&mut self, tick: u64, to: &[u32], samples: &[SensorSample]) -> Result<(), LinkError> {
+    /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time),
+    /// each after its inbox when messages are on (`inboxes` is empty when they are off).
+    pub fn publish(
+        &mut self,
+        tick: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        inboxes: &[Inbox],
+    ) -> Result<(), LinkError> {
         self.tick_started = Instant::now();
         self.tick = tick;
         if self.last_offer.elapsed() > OFFER_EVERY {
@@ -50,6 +57,12 @@ impl ProcessLink<'_> {
                 continue;
             }
             let s = self.stamped(samples[id as usize], id, tick, wake_after);
+            if let Some(inbox) = inboxes.get(id as usize) {
+                // Before the sample: an agent that has the sample has its inbox.
+                let mut inbox = *inbox;
+                inbox.header = ipc::Header { kind: ipc::Kind::Sensors as u32, ..s.header };
+                self.ports.publish_inbox(id, &inbox)?;
+            }
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
             }
@@ -320,11 +333,12 @@ impl AgentLink for ProcessLink<'_> {
         tick: u64,
         to: &[u32],
         samples: &[SensorSample],
+        inboxes: &[Inbox],
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
         self.drain_silent(tick, commands)?;
-        self.publish(tick, to, samples)?;
+        self.publish(tick, to, samples, inboxes)?;
         self.gather(tick, to, commands, failures)?;
         self.take_drops(failures);
         if let Some(p) = self.profile.as_mut() {

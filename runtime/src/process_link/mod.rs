@@ -51,8 +51,8 @@ pub struct LinkConfig {
     /// Real time: the wall-clock tick. Agents then answer without waking the world, which
     /// looks at the answers on its own clock (see [`ProcessLink::collect_until`]).
     pub realtime_period: Option<Duration>,
-    /// Commands with a larger track rate are dropped as absurd (rad/s).
-    pub max_track_rate: f64,
+    /// Commands with a larger track rate (rad/s) or a longer message are dropped.
+    pub limits: ipc::ReplyLimits,
     /// How long to wait for hellos (start and restarts).
     pub join_timeout: Duration,
     /// How long a restarted agent has to say hello (`faults.restart_join_s`).
@@ -174,7 +174,7 @@ impl<'a> ProcessLink<'a> {
             tick,
             sender: id,
             mrv_count: self.cfg.mrvs,
-            max_track_rate: self.cfg.max_track_rate,
+            limits: self.cfg.limits,
         }
     }
 

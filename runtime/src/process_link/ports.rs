@@ -13,10 +13,11 @@ impl ProcessLink<'_> {
     /// and its MRV frozen (`intruder`); a process of no agent is said and counted (`stranger`).
     pub(super) fn check_ports(&mut self, id: u32) {
         let mut pids = std::mem::take(&mut self.pid_scratch);
-        for port in [Port::Sensors, Port::Commands] {
+        for port in [Port::Sensors, Port::Commands, Port::Inbox] {
             match port {
                 Port::Sensors => self.ports.sensor_readers(id, &mut pids),
                 Port::Commands => self.ports.command_writers(id, &mut pids),
+                Port::Inbox => self.ports.inbox_readers(id, &mut pids),
             }
             for &pid in &pids {
                 self.judge(id, port, pid);
@@ -45,6 +46,7 @@ impl ProcessLink<'_> {
         let what = match port {
             Port::Sensors => "sensors",
             Port::Commands => "command publisher",
+            Port::Inbox => "inbox",
         };
         let (tick, t) = (self.tick, self.tick as f64 * self.cfg.dt);
         let kind = match intruder {
