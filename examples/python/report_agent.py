@@ -197,6 +197,23 @@ class Gains:
         self.repulsion = (c["k3"], c["k4"], rb, c["r0"], c["rhat_min"]) if c["repulsion"] else None
 
 
+MAX_HOPS = 254
+
+
+def relay_view(sees, beacons, messages):
+    """agents/src/relay.rs: the hop count to send and the neighbours to follow. A heard beacon
+    is hop 0, else a message's first byte; a blind MRV follows the least hop count heard and
+    sends it plus one, a seeing MRV sends 0."""
+    hops = [0 if b else (m[0] if m else None) for b, (_, m) in zip(beacons, messages)]
+    heard = [h for h in hops if h is not None]
+    least = min(heard) if heard else None
+    if sees:
+        return b"\x00", beacons
+    if least is None:
+        return b"", beacons
+    return bytes([min(least + 1, MAX_HOPS)]), [1 if h == least else 0 for h in hops]
+
+
 def make_step(spec, start):
     sc = spec.scenario
     if sc["measurement"] != "truth":
@@ -216,6 +233,7 @@ def make_step(spec, start):
             f"`{c['safety']}` (agents/src/safety.rs: use `swarm agent` for it)"
         )
     g = Gains(c, v)
+    relay = c["cooperation"] == "relay"
     global atan2
     atan2 = math.atan2 if c.get("atan2", "batched") == "libm" else atan2_batched
     gamma, law = c["gamma"], c["law"]
@@ -243,10 +261,17 @@ def make_step(spec, start):
             block = raw[first : first + size * n]
             ranges = block.cast("d")[:: size // 8].tolist()
             beacons = block[beacon_at::size].tolist()
+            message = b""
+            if relay:
+                message, beacons = relay_view(sees, beacons, s.messages_by_neighbour())
             grad, mode = potential_gradient(
                 x, y, th, sees, ranges, beacons, lambda i: ahead_left(block, size * i + 8), g
             )
             w = (0.0, 0.0) if mode == mrv.Mode.BLIND else track_rates(th, grad, gamma, v)
+            if relay:
+                return mrv.Reply(
+                    track_rates=w, beacon=sees, mode=mode, estimate=(x, y, th), covariance=zeros, message=message
+                )
         return mrv.Reply(track_rates=w, beacon=sees, mode=mode, estimate=(x, y, th), covariance=zeros)
 
     return step

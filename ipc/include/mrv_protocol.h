@@ -91,7 +91,8 @@ enum mrv_held {
     MRV_HELD_ABSURD_TRACK_RATE = 3, /* The step's reply had a track rate above the run's `max_track_rate`. */
     MRV_HELD_BAD_MODE = 4, /* The step's reply had a mode or beacon out of range. */
     MRV_HELD_WRONG_TYPE = 5, /* The step's reply could not be encoded (a wrong type). */
-    MRV_HELD_LATE = 6 /* A `--ros2-control` MRV's controller sent no Twist in time for this tick: its serving thread held the tick before the world's deadline so the next Twist answers the next tick (held only once in a row; a controller late again is the world's to find silent). */
+    MRV_HELD_LATE = 6, /* A `--ros2-control` MRV's controller sent no Twist in time for this tick: its serving thread held the tick before the world's deadline so the next Twist answers the next tick (held only once in a row; a controller late again is the world's to find silent). */
+    MRV_HELD_MESSAGE_TOO_LONG = 7 /* The step's reply had a message longer than the run's `comms.message_bytes`. */
 };
 
 /* An exit status of `swarm`, `mrv-agent` or an agent kit. */

@@ -301,6 +301,8 @@ wire_enum! {
         /// thread held the tick before the world's deadline so the next Twist answers the next
         /// tick (held only once in a row; a controller late again is the world's to find silent).
         Late = 6,
+        /// The step's reply had a message longer than the run's `comms.message_bytes`.
+        MessageTooLong = 7,
     }
 }
 
@@ -315,6 +317,7 @@ impl Held {
             Held::BadMode => "bad_mode",
             Held::WrongType => "wrong_type",
             Held::Late => "late",
+            Held::MessageTooLong => "message_too_long",
         }
     }
 

@@ -142,7 +142,7 @@ impl DropReason {
             Self::FutureTick => "header.tick must be the tick the world waits for (this one is newer)",
             Self::NonFinite => "every number must be finite",
             Self::AbsurdTrackRate => "|track rate| must not exceed the run's max_track_rate",
-            Self::BadMode => "mode must be 0-4 or 7, beacon 0 or 1 and held 0-5",
+            Self::BadMode => "mode must be 0-4 or 7, beacon 0 or 1 and held 0-7",
             Self::BadHypotheses => "n_hypotheses <= 8, finite hypotheses and mixture, weights in [0, 1]",
             Self::MessageTooLong => "message_len <= the run's comms.message_bytes",
         }

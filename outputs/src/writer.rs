@@ -15,7 +15,10 @@ use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 
 use super::result::ResultBuilder;
 use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing, time_text};
-use recording::{FORMAT_VERSION, FaultRecord, Footer, Frame, Header, HypothesisRecord, MrvFrame, RecordingWriter};
+use recording::{
+    DeliveredMessage, FaultRecord, Footer, Frame, FrameMessages, Header, HypothesisRecord, MrvFrame, RecordingWriter,
+    SentMessage,
+};
 
 /// Who is writing.
 #[derive(Debug, Clone)]
@@ -117,7 +120,7 @@ impl RunWriter {
         };
         let n = scenario.mrv_count();
         let header = Header {
-            format_version: FORMAT_VERSION,
+            format_version: recording::format_for(scenario.messages_on()),
             build: runtime::build_info::build_string(),
             scenario_toml: model::scenario::to_toml(scenario)?,
             scenario: meta.scenario.clone(),
@@ -218,9 +221,39 @@ impl RunWriter {
         Ok(())
     }
 
+    /// What was sent this tick (the commands as the world transmits them) and what each
+    /// active MRV's inbox holds.
+    fn fill_messages(frame: &mut Frame, v: &TickView<'_>) {
+        let w = v.world;
+        if w.inboxes().is_empty() {
+            frame.messages = None;
+            return;
+        }
+        let m = frame.messages.get_or_insert_with(|| Box::new(FrameMessages::default()));
+        m.sent.clear();
+        m.delivered.clear();
+        for (i, c) in v.commands.iter().enumerate() {
+            if w.status()[i] == Status::Active && !c.message().is_empty() {
+                m.sent.push(SentMessage { mrv: i as u32, bytes: c.message().to_vec() });
+            }
+        }
+        for (i, inbox) in w.inboxes().iter().enumerate() {
+            if w.status()[i] != Status::Active || inbox.header.tick != v.tick {
+                continue;
+            }
+            m.delivered.extend(inbox.messages().iter().filter(|x| x.len > 0).map(|x| DeliveredMessage {
+                to: i as u32,
+                from: x.from,
+                sent_tick: x.sent_tick,
+                bytes: x.payload().to_vec(),
+            }));
+        }
+    }
+
     fn fill_frame(frame: &mut Frame, v: &TickView<'_>) {
         frame.tick = v.tick;
         frame.time = v.time;
+        Self::fill_messages(frame, v);
         let w = v.world;
         frame.mrvs.resize(w.len(), MrvFrame::default());
         frame.hypotheses.clear();

@@ -44,6 +44,7 @@ _HELD_REASONS = {
     "absurd_track_rate": p.Held.ABSURD_TRACK_RATE,
     "bad_mode": p.Held.BAD_MODE,
     "wrong_type": p.Held.WRONG_TYPE,
+    "message_too_long": p.Held.MESSAGE_TOO_LONG,
 }
 
 #: ``Reply.mode`` values an agent may send (5 frozen and 6 parked are the world's): the
@@ -63,8 +64,8 @@ _SAMPLE_HEADER = p.struct_of(
 _COMMAND = p.struct_of(
     p.Command,
     ["header." + f for f in ("run_token", "protocol", "_reserved", "tick", "sender", "kind", "sent_ns")]
-    + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "held", "received_ns", "pid", "_pad2"]
-    + ["scenario_hash"],
+    + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "held", "received_ns", "pid"]
+    + ["message_len", "scenario_hash", "message"],
     whole=True,
 )
 assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
@@ -116,9 +117,10 @@ def _numbers(r, field, n, max_abs=None):
             )
 
 
-def check_reply(r, max_track_rate=math.inf) -> None:
+def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES) -> None:
     """Raises ``ReplyError`` for a reply the world would drop (``non_finite``,
-    ``absurd_track_rate``, ``bad_mode``) or that cannot be encoded (``wrong_type``)."""
+    ``absurd_track_rate``, ``bad_mode``, ``message_too_long``) or that cannot be encoded
+    (``wrong_type``)."""
     if not isinstance(r, Reply):
         raise ReplyError("<step's return value>", r, "wrong_type", "step must return a mrv_agent.Reply")
     _numbers(r, "track_rates", 2, max_track_rate)
@@ -136,13 +138,20 @@ def check_reply(r, max_track_rate=math.inf) -> None:
         raise ReplyError("beacon", r.beacon, "bad_mode", "mode must be 0-4 or 7 and beacon 0 or 1")
     if isinstance(r.update_dim, bool) or not isinstance(r.update_dim, int) or not 0 <= r.update_dim <= 3:
         raise ReplyError("update_dim", r.update_dim, "wrong_type", "an int from 0 to 3")
+    m = r.message
+    if not isinstance(m, (bytes, bytearray, memoryview)):
+        raise ReplyError("message", m, "wrong_type", "bytes (b\"...\"), empty for none")
+    if len(m) > message_bytes:
+        raise ReplyError(
+            "message", f"{len(m)} bytes", "message_too_long", f"at most comms.message_bytes = {message_bytes} bytes"
+        )
 
 
 class Reply:
     """What ``step`` returns for one tick: the track rates to apply over ``[t_k, t_{k+1}]``
     and what the world records (beacon, mode, estimate, covariance, NIS)."""
 
-    __slots__ = ("track_rates", "beacon", "mode", "estimate", "covariance", "nis", "update_dim")
+    __slots__ = ("track_rates", "beacon", "mode", "estimate", "covariance", "nis", "update_dim", "message")
 
     def __init__(
         self,
@@ -153,6 +162,7 @@ class Reply:
         covariance=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         nis=0.0,
         update_dim=0,
+        message=b"",
     ):
         self.track_rates = track_rates
         self.beacon = beacon
@@ -163,6 +173,8 @@ class Reply:
         self.covariance = covariance
         self.nis = nis
         self.update_dim = update_dim
+        #: The payload for the neighbours (``comms``; at most ``spec.message_bytes`` bytes).
+        self.message = message
 
 
 class Start:
@@ -195,6 +207,8 @@ class Spec:
         self.mrv_count = d["mrv_count"]
         #: A reply with a larger ``|track rate|`` is dropped by the world (rad/s).
         self.max_track_rate = d.get("max_track_rate", math.inf)
+        #: ``comms.message_bytes``: the longest ``Reply.message``; 0: messages are off.
+        self.message_bytes = d.get("message_bytes", 0)
         #: The resolved scenario (variant applied) as a dict: ``spec.scenario["control"]["k1"]``.
         self.scenario = d["scenario"]
         self.mrvs = [Start(m) for m in d["mrvs"]]
@@ -353,8 +367,8 @@ def _parse_args(argv) -> Args:
 class Agent:
     """One joined agent: its node, ports and spec. ``run`` drives it; tools may use it directly."""
 
-    _PORTS = ("publisher", "subscriber", "listener", "notifier", "_spec_sub")
-    _SERVICES = ("_command_svc", "_sensor_svc", "_wake_svc", "_world_wake_svc", "_spec_service")
+    _PORTS = ("publisher", "subscriber", "inbox_subscriber", "listener", "notifier", "_spec_sub")
+    _SERVICES = ("_command_svc", "_sensor_svc", "_inbox_svc", "_wake_svc", "_world_wake_svc", "_spec_service")
 
     def __init__(self, run: str, mrv: int, stop: _Stop):
         self.run, self.id, self.stop = run, mrv, stop
@@ -433,6 +447,9 @@ class Agent:
             raise Refused(f"MRV {i} of run `{r}` already has an agent ({e}); refusing to be a second one") from e
         self._sensor_svc = self._service(f"mrv/{r}/agent/{i}/sensors").publish_subscribe(p.SensorSample).open()
         self.subscriber = self._sensor_svc.subscriber_builder().create()
+        if self.spec.message_bytes > 0:
+            self._inbox_svc = self._service(f"mrv/{r}/agent/{i}/inbox").publish_subscribe(p.Inbox).open()
+            self.inbox_subscriber = self._inbox_svc.subscriber_builder().create()
         self._wake_svc = self._service(f"mrv/{r}/agent/{i}/wake").event().open()
         self.listener = self._wake_svc.listener_builder().create()
         self._world_wake_svc = self._service(f"mrv/{r}/world/wake").event().open()
@@ -504,7 +521,8 @@ class Agent:
         last_check = time.monotonic()
         slice_ = iox2.Duration.from_millis(int(_LIVENESS_EVERY_S * 1000))
         self.ticks = self.ignored = self.errors = 0
-        max_rate = spec.max_track_rate
+        max_rate, message_bytes = spec.max_track_rate, spec.message_bytes
+        inbox_for = _InboxReader(self.inbox_subscriber) if self.inbox_subscriber is not None else None
         held = Reply(mode=p.Mode.STOPPED)  # before any valid reply: stand still
         said = {}
         why_held = _HELD_REASONS.get
@@ -529,9 +547,11 @@ class Agent:
                     self.ignored += 1
                 else:
                     why = p.Held.NO
+                    if inbox_for is not None:
+                        s._inbox = inbox_for(tick)
                     try:
                         r = step(s)
-                        check_reply(r, max_rate)
+                        check_reply(r, max_rate, message_bytes)
                         held = r
                     except Exception as e:  # noqa: BLE001 - a user's step may raise anything
                         if on_error == "raise":
@@ -542,13 +562,16 @@ class Agent:
                         # The world counts the hold (Command.held): it is in the results.
                         why = why_held(getattr(e, "reason", None), p.Held.STEP_ERROR)
                         r = held
+                    if inbox_for is not None:
+                        s._inbox = None
+                        inbox_for.release()
                     loan = loan_uninit()
-                    w, e, c = r.track_rates, r.estimate, r.covariance
+                    w, e, c, m = r.track_rates, r.estimate, r.covariance, bytes(r.message)
                     write_command(
                         command_bytes.from_address(loan.payload_ptr), 0,
                         token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
                         w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
-                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, 0, 0,
+                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, len(m), 0, m,
                     )  # fmt: skip
                     assume_init(loan).send()
                     if wake_after == p.WORLD_ID:
@@ -626,6 +649,37 @@ def remove_run_files(run: str) -> None:
                 os.remove(f)
             except OSError:
                 pass
+
+
+class _InboxReader:
+    """The inbox of the sample in hand: older ones are dropped, a newer one is kept for its own
+    sample (the world publishes each tick's inbox just before its sample)."""
+
+    def __init__(self, subscriber):
+        self.receive, self.ahead, self.current = subscriber.receive, None, None
+        self.view = p.Inbox.from_address
+
+    def __call__(self, tick):
+        while True:
+            sample = self.ahead if self.ahead is not None else self.receive()
+            self.ahead = None
+            if sample is None:
+                return None
+            inbox = self.view(sample.payload_ptr)
+            t = inbox.header.tick
+            if t == tick:
+                self.current = sample
+                return inbox
+            if t > tick:
+                self.ahead = sample
+                return None
+            sample.delete()
+
+    def release(self):
+        """The step is done with the inbox: its shared memory goes back."""
+        if self.current is not None:
+            self.current.delete()
+            self.current = None
 
 
 class StepFailed(Exception):

@@ -111,6 +111,8 @@ class Held:
     WRONG_TYPE = 5
     #: A ``--ros2-control`` MRV's controller sent no Twist in time for this tick: its serving thread held the tick before the world's deadline so the next Twist answers the next tick (held only once in a row; a controller late again is the world's to find silent).
     LATE = 6
+    #: The step's reply had a message longer than the run's ``comms.message_bytes``.
+    MESSAGE_TOO_LONG = 7
 
 
 class Exit:

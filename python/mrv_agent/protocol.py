@@ -15,6 +15,7 @@ from .layout import (  # noqa: F401 (re-exported)
     FIX,
     FIX_POSITION,
     FIX_RANGE,
+    MAX_MESSAGE_BYTES,
     MAX_NEIGHBOURS,
     NO_WAKE,
     ODOMETRY,
@@ -27,7 +28,9 @@ from .layout import (  # noqa: F401 (re-exported)
     Header,
     Held,
     Hypothesis,
+    Inbox,
     Kind,
+    Message,
     Mode,
     NeighbourObs,
     Order,
@@ -42,6 +45,8 @@ KIND_HELLO = Kind.HELLO
 KIND_GONE = Kind.GONE  # a Zenoh bridge -> world only
 
 _CODES = {ctypes.c_uint8: "B", ctypes.c_uint32: "I", ctypes.c_uint64: "Q", ctypes.c_double: "d"}
+# A byte array reads and writes as one ``bytes`` value (a message's payload), not N integers.
+_ARRAY_CODES = {ctypes.c_uint8: "s"}
 
 
 def _field(cls, dotted: str):
@@ -66,7 +71,7 @@ def struct_of(cls, names, whole=False) -> struct.Struct:
         if offset > at:
             parts.append(f"{offset - at}x")
         if issubclass(ty, ctypes.Array):
-            parts.append(f"{ty._length_}{_CODES[ty._type_]}")
+            parts.append(f"{ty._length_}{_ARRAY_CODES.get(ty._type_, _CODES[ty._type_])}")
         else:
             parts.append(_CODES[ty])
         at = offset + ctypes.sizeof(ty)
@@ -96,6 +101,19 @@ class SensorSample(_layout.SensorSample):
         """Ticks since the target detection (``TARGET_IN_RANGE``) was made."""
         return self.header.tick - self.target_tick
 
+    def messages(self) -> list:
+        """The neighbours' messages delivered with this sample (``comms``), nearest sender
+        first, as ``(sender_id, payload_bytes)``; empty when messages are off or none came."""
+        return [(i, b) for i, b in self.messages_by_neighbour() if b is not None]
+
+    def messages_by_neighbour(self) -> list:
+        """One ``(neighbour_id, payload_bytes or None)`` per entry of ``neighbours(sample)``, in
+        its order: what each neighbour sent this tick, if anything reached this MRV."""
+        inbox = getattr(self, "_inbox", None)
+        if inbox is None:
+            return [(n[3], None) for n in neighbours(self)]
+        return inbox_messages(inbox)
+
     def valid_neighbours(self):
         """The valid observations as ctypes views (clamped to the array, whatever
         ``n_neighbours`` says). ``neighbours(sample)`` is the fast way to read them all."""
@@ -124,10 +142,22 @@ def neighbours(sample: SensorSample) -> list:
     return list(zip(*[iter(flat)] * len(_NEIGHBOUR_FIELDS)))
 
 
+_MESSAGE = struct.Struct("<IIQ%ds" % MAX_MESSAGE_BYTES)
+assert _MESSAGE.size == ctypes.sizeof(Message)
+_MESSAGES_OFFSET = Inbox.messages.offset
+
+
+def inbox_messages(inbox) -> list:
+    """``(neighbour_id, payload_bytes or None)`` for each entry of an ``Inbox`` view."""
+    n = min(inbox.n_messages, MAX_NEIGHBOURS)
+    view = memoryview(inbox).cast("B")[_MESSAGES_OFFSET : _MESSAGES_OFFSET + n * _MESSAGE.size]
+    return [(sender, payload[:length] if length else None) for sender, length, _, payload in _MESSAGE.iter_unpack(view)]
+
+
 def layout() -> dict:
     """Sizes and field offsets of every message, for the layout test."""
     out = {}
-    for t in (Header, NeighbourObs, SensorSample, Hypothesis, Command):
+    for t in (Header, NeighbourObs, SensorSample, Hypothesis, Command, Message, Inbox):
         out[t.__name__] = {
             "size": ctypes.sizeof(t),
             "fields": {name: getattr(t, name).offset for name, _ in t._fields_},

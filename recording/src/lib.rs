@@ -18,8 +18,15 @@ pub use modes::{mode_name, mode_rgba};
 
 pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
 /// Bumped whenever a record type or the random streams change. Format 2 added
-/// [`Frame::hypotheses`]; format 1 files are still read (with none).
-pub const FORMAT_VERSION: u32 = 2;
+/// [`Frame::hypotheses`]; format 1 files are still read (with none). Format 3 adds the
+/// [`FrameMessages`] record before each frame; only runs with messages (`comms`) write it
+/// ([`format_for`]), so a run without messages writes format 2, byte for byte as before.
+pub const FORMAT_VERSION: u32 = 3;
+
+/// The format a run writes: 3 with messages, 2 without.
+pub fn format_for(messages: bool) -> u32 {
+    if messages { 3 } else { 2 }
+}
 /// The oldest format this build reads.
 pub const OLDEST_FORMAT: u32 = 1;
 
@@ -85,6 +92,36 @@ pub struct Frame {
     /// The bearing hypotheses of the MRVs that keep several (`estimator.kind = gsf`), the
     /// heaviest of each first; empty for the EKF.
     pub hypotheses: Vec<HypothesisRecord>,
+    /// The messages of this tick (format 3; `None` without messages). Written as a record of
+    /// its own before the frame's, so a frame of a run without messages encodes as in format 2.
+    #[serde(skip)]
+    pub messages: Option<Box<FrameMessages>>,
+}
+
+/// The messages of one recorded tick: what each MRV sent (after a liar's lie: what the world
+/// put on the air) and every delivery.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct FrameMessages {
+    pub sent: Vec<SentMessage>,
+    pub delivered: Vec<DeliveredMessage>,
+}
+
+/// One MRV's message of this tick.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct SentMessage {
+    pub mrv: u32,
+    pub bytes: Vec<u8>,
+}
+
+/// One message in one MRV's inbox this tick.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct DeliveredMessage {
+    pub to: u32,
+    pub from: u32,
+    /// The tick its sender sent it at (earlier than the frame's under `comms.delay_ticks` or a
+    /// sensing delay).
+    pub sent_tick: u64,
+    pub bytes: Vec<u8>,
 }
 
 /// One hypothesis of one MRV's Gaussian sum in one frame.
@@ -125,6 +162,7 @@ impl From<RecordV1> for Record {
                 mrvs: f.mrvs,
                 faults: f.faults,
                 hypotheses: Vec::new(),
+                messages: None,
             }),
             RecordV1::Footer(f) => Record::Footer(f),
         }
@@ -143,6 +181,8 @@ enum Record {
     Header(Header),
     Frame(Frame),
     Footer(Footer),
+    /// Format 3: the messages of the frame that follows.
+    Messages(FrameMessages),
 }
 
 /// [`Record`] by reference, for writing without copies; encodes identically (same variant order).
@@ -151,6 +191,7 @@ enum RecordRef<'a> {
     Header(&'a Header),
     Frame(&'a Frame),
     Footer(&'a Footer),
+    Messages(&'a FrameMessages),
 }
 
 /// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
@@ -245,6 +286,9 @@ impl RecordingWriter {
             .name("recording".into())
             .spawn(move || {
                 for f in rx {
+                    if let Some(m) = &f.messages {
+                        enc.write(&RecordRef::Messages(m))?;
+                    }
                     enc.write(&RecordRef::Frame(&f))?;
                     let _ = back_tx.send(f);
                 }
@@ -279,6 +323,8 @@ impl RecordingWriter {
         b.time = f.time;
         b.mrvs.clone_from(&f.mrvs);
         b.faults.clone_from(&f.faults);
+        b.hypotheses.clone_from(&f.hypotheses);
+        b.messages.clone_from(&f.messages);
         self.send(b)
     }
 
@@ -449,17 +495,32 @@ impl RecordingReader {
         if self.footer.is_some() || self.truncated {
             return Ok(None);
         }
-        match self.next_record()? {
-            Next::Record(Record::Frame(f)) => {
-                if f.mrvs.len() != self.header.mrvs as usize {
-                    return Err(self.corrupt(format!(
-                        "frame with {} MRVs in a run of {}",
-                        f.mrvs.len(),
-                        self.header.mrvs
-                    )));
+        let mut messages = None;
+        loop {
+            match self.next_record()? {
+                Next::Record(Record::Messages(m)) if messages.is_none() => messages = Some(Box::new(m)),
+                Next::Record(Record::Messages(_)) => return Err(self.corrupt("two message records before a frame")),
+                Next::Record(Record::Frame(mut f)) => {
+                    f.messages = messages;
+                    return self.checked(f);
                 }
-                Ok(Some(f))
+                other => return self.end(other),
             }
+        }
+    }
+
+    fn checked(&self, f: Frame) -> Result<Option<Frame>, RecordingError> {
+        if f.mrvs.len() != self.header.mrvs as usize {
+            return Err(self.corrupt(format!("frame with {} MRVs in a run of {}", f.mrvs.len(), self.header.mrvs)));
+        }
+        Ok(Some(f))
+    }
+
+    /// What follows the last frame.
+    fn end(&mut self, next: Next) -> Result<Option<Frame>, RecordingError> {
+        match next {
+            Next::Record(Record::Frame(f)) => self.checked(f),
+            Next::Record(Record::Messages(_)) => Err(self.corrupt("two message records before a frame")),
             Next::Record(Record::Footer(f)) => {
                 self.footer = Some(f);
                 Ok(None)
@@ -523,7 +584,7 @@ mod tests {
         let mut m = MrvFrame::default();
         m.truth = [tick as f64, -1.5, 0.25];
         m.estimate = [1.0, f64::MIN_POSITIVE, -0.0];
-        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![], hypotheses: vec![] }
+        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![], hypotheses: vec![], messages: None }
     }
 
     #[test]
@@ -661,7 +722,7 @@ mod proptests {
             let mut w = RecordingWriter::create(&path, &h).expect("create");
             let written: Vec<Frame> = frames
                 .iter()
-                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }], hypotheses: vec![HypothesisRecord { mrv: 0, x: 1.0, y: -2.0, weight: 0.75 }] })
+                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }], hypotheses: vec![HypothesisRecord { mrv: 0, x: 1.0, y: -2.0, weight: 0.75 }], messages: (*tick % 2 == 0).then(|| Box::new(FrameMessages { sent: vec![SentMessage { mrv: 1, bytes: vec![*tick as u8, 7] }], delivered: vec![DeliveredMessage { to: 0, from: 1, sent_tick: *tick, bytes: vec![9] }] })) })
                 .collect();
             for f in &written {
                 w.frame(f).expect("frame");

@@ -19,6 +19,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("fig8", include_str!("../../scenarios/fig8.toml")),
     ("swarm_partial", include_str!("../../scenarios/swarm_partial.toml")),
     ("swarm10k", include_str!("../../scenarios/swarm10k.toml")),
+    ("relay", include_str!("../../scenarios/relay.toml")),
 ];
 
 /// The scenario used when none is named.

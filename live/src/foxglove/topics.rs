@@ -69,6 +69,12 @@ pub struct MrvState {
     pub sees_target: bool,
     /// A fix arrived this tick.
     pub fix: bool,
+    /// With messages (`comms`): the bytes this MRV sent this tick, in hex (absent: none), and
+    /// how many messages it received.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub received: Option<u32>,
 }
 
 /// The run at one frame (`/run`, JSON).
@@ -105,7 +111,8 @@ pub fn mrv_state_schema() -> &'static str {
 "nees":{"type":["number","null"]},"nis":{"type":["number","null"]},"update_dim":{"type":"integer"},
 "omega_r":{"type":"number"},"omega_l":{"type":"number"},
 "mode":{"type":"integer"},"mode_name":{"type":"string"},
-"beacon":{"type":"boolean"},"sees_target":{"type":"boolean"},"fix":{"type":"boolean"}}}"#
+"beacon":{"type":"boolean"},"sees_target":{"type":"boolean"},"fix":{"type":"boolean"},
+"message":{"type":"string"},"received":{"type":"integer"}}}"#
 }
 
 pub fn run_state_schema() -> &'static str {
@@ -188,7 +195,20 @@ impl FrameTopics {
 
     pub fn convert(&mut self, f: &Frame) -> FrameMessages {
         let log_time = Self::log_time(f.time);
-        let mrvs: Vec<MrvState> = f.mrvs.iter().map(|m| mrv_state(f, m)).collect();
+        let mut mrvs: Vec<MrvState> = f.mrvs.iter().map(|m| mrv_state(f, m)).collect();
+        if let Some(m) = &f.messages {
+            mrvs.iter_mut().for_each(|s| s.received = Some(0));
+            for s in &m.sent {
+                if let Some(state) = mrvs.get_mut(s.mrv as usize) {
+                    state.message = Some(s.bytes.iter().map(|b| format!("{b:02x}")).collect());
+                }
+            }
+            for d in &m.delivered {
+                if let Some(n) = mrvs.get_mut(d.to as usize).and_then(|s| s.received.as_mut()) {
+                    *n += 1;
+                }
+            }
+        }
         self.poses.clear();
         self.poses.extend(f.mrvs.iter().map(|m| TruePose::new(m.truth[0], m.truth[1], m.truth[2])));
         close_pairs(&mut self.gate, &self.poses, self.geometry.pair_range(), &mut self.pairs);
@@ -290,6 +310,15 @@ impl FrameTopics {
             lines: vec![self.beacon_links(f)],
             ..Default::default()
         });
+        if let Some(m) = &f.messages {
+            entities.push(SceneEntity {
+                timestamp: stamp,
+                frame_id: "world".into(),
+                id: "message_links".into(),
+                lines: vec![message_links(f, m)],
+                ..Default::default()
+            });
+        }
         SceneUpdate { deletions: Vec::new(), entities }
     }
 
@@ -376,6 +405,25 @@ impl FrameTopics {
     }
 }
 
+/// A green line from the sender to the receiver of each message delivered this tick.
+fn message_links(f: &Frame, m: &recording::FrameMessages) -> LinePrimitive {
+    let mut line = LinePrimitive {
+        r#type: line_primitive::Type::LineList as i32,
+        pose: Some(pose(0.0, 0.0, 0.0)),
+        thickness: 0.15,
+        scale_invariant: false,
+        color: Some(rgba(0.1, 0.59, 0.25, 0.6)),
+        ..Default::default()
+    };
+    for d in &m.delivered {
+        if let (Some(a), Some(b)) = (f.mrvs.get(d.from as usize), f.mrvs.get(d.to as usize)) {
+            line.points.push(point(a.truth[0], a.truth[1]));
+            line.points.push(point(b.truth[0], b.truth[1]));
+        }
+    }
+    line
+}
+
 fn mrv_state(f: &Frame, m: &MrvFrame) -> MrvState {
     let [x, y, theta] = m.truth;
     let [ex, ey, eth] = m.estimate;
@@ -408,6 +456,8 @@ fn mrv_state(f: &Frame, m: &MrvFrame) -> MrvState {
         beacon: m.beacon != 0,
         sees_target: m.sees_target != 0,
         fix: m.fix_flags & 1 != 0,
+        message: None,
+        received: None,
     }
 }
 

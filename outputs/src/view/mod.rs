@@ -5,7 +5,9 @@
 //! x, y, θ; estimate x, y, θ; covariance xx, xy, yy; flags = mode + 16·beacon + 32·sees-target),
 //! decimated in time so that a page never holds more than [`MAX_VALUES`] values. A Gaussian-sum
 //! run (`estimator.kind = gsf`) adds its bearing hypotheses as `f32` quadruples (MRV, x, y,
-//! weight) with each embedded frame's first index, drawn as weighted ghosts.
+//! weight) with each embedded frame's first index, drawn as weighted ghosts. A run with messages
+//! (`comms`) adds, per embedded frame, its deliveries as sender–receiver pairs (drawn as links)
+//! and each MRV's sent bytes in hex (shown for the MRV under the pointer).
 
 use std::path::{Path, PathBuf};
 
@@ -46,6 +48,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut times = Vec::new();
     let mut data: Vec<u8> = Vec::new();
     let mut hyp = Hypotheses::default();
+    let mut msg = Messages::default();
     let mut k = 0usize;
     let mut last: Option<recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
@@ -54,6 +57,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         }
         if k % stride == 0 {
             push_frame(&mut times, &mut data, &mut hyp, &f);
+            msg.push(&f);
             last = None;
         } else {
             last = Some(f);
@@ -63,6 +67,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     // Always show the final state.
     if let Some(f) = last {
         push_frame(&mut times, &mut data, &mut hyp, &f);
+        msg.push(&f);
     }
     hyp.start.push(hyp.count);
     Ok(json!({
@@ -91,7 +96,26 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         "frames": base64(&data),
         "hyp": base64(&hyp.data),
         "hyp_start": hyp.start,
+        "messages": scenario.messages_on(),
+        "msg_links": msg.links,
+        "msg_sent": msg.sent,
     }))
+}
+
+/// The embedded messages: per frame, its deliveries as flat `[from, to, …]` and each sender's
+/// bytes in hex.
+#[derive(Default)]
+struct Messages {
+    links: Vec<Vec<u32>>,
+    sent: Vec<std::collections::BTreeMap<u32, String>>,
+}
+
+impl Messages {
+    fn push(&mut self, f: &recording::Frame) {
+        let Some(m) = &f.messages else { return };
+        self.links.push(m.delivered.iter().flat_map(|d| [d.from, d.to]).collect());
+        self.sent.push(m.sent.iter().map(|s| (s.mrv, s.bytes.iter().map(|b| format!("{b:02x}")).collect())).collect());
+    }
 }
 
 /// The embedded hypotheses: `f32` quadruples and the first of each frame's.
