@@ -428,6 +428,10 @@ pub struct ExportArgs {
     /// `foxglove` feature.
     #[arg(long)]
     pub mcap: bool,
+    /// Write `messages.csv` next to `run.bin`: every message sent and delivered (a run with
+    /// `comms.message_bytes > 0`; columns in docs/outputs.md).
+    #[arg(long)]
+    pub messages: bool,
     /// With `--mcap`: `foxglove` (`run.mcap`: Foxglove schemas and JSON) or `ros2`
     /// (`run.ros2.mcap`: a rosbag2 MCAP of the `--ros2` topics, CDR with `ros2msg` schemas, for
     /// `ros2 bag play`).

@@ -38,7 +38,8 @@ pub(crate) fn layout() -> (Vec<(String, &'static str, &'static str, usize)>, Vec
     assert_eq!(off("SensorSample", "wake_after"), Some(offset_of!(SensorSample, wake_after)));
     assert_eq!(off("SensorSample", "neighbours"), Some(offset_of!(SensorSample, neighbours)));
     assert_eq!(off("Command", "hypotheses"), Some(offset_of!(Command, hypotheses)));
-    assert_eq!(sizes.len(), 5, "Header, NeighbourObs, SensorSample, Hypothesis, Command");
+    assert_eq!(off("Command", "message"), Some(offset_of!(Command, message)));
+    assert_eq!(sizes.len(), 7, "Header, NeighbourObs, SensorSample, Hypothesis, Command, Message, Inbox");
     let _ = (size_of::<Header>(), size_of::<Hypothesis>(), size_of::<NeighbourObs>());
     (fields, sizes)
 }
@@ -62,12 +63,13 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 26] = [
+    let consts: [(&str, u64); 27] = [
         ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
         ("MRV_WIRE_HYPOTHESES", ipc::WIRE_HYPOTHESES as u64),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
         ("MRV_NO_WAKE", u64::from(ipc::NO_WAKE)),
         ("MRV_MAX_NEIGHBOURS", ipc::MAX_NEIGHBOURS as u64),
+        ("MRV_MAX_MESSAGE_BYTES", ipc::MAX_MESSAGE_BYTES as u64),
         ("MRV_KIND_SENSORS", Kind::Sensors as u64),
         ("MRV_KIND_STOP", Kind::Stop as u64),
         ("MRV_KIND_ORDER", Kind::Order as u64),

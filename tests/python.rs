@@ -672,3 +672,92 @@ fn a_stranger_on_an_mrvs_port_is_said_and_counted() {
     assert_eq!(summary(&d.path().join("s"))["result"]["faults"]["stranger"], 1);
     g.assert_clean();
 }
+
+/// The Python report agent runs relay too: hop counts read from `s.messages_by_neighbour()`,
+/// sent as `Reply(message=…)`, the bytes of the Rust agent in process.
+#[test]
+fn the_python_report_agent_relays_as_the_rust_agent_does() {
+    let Some(py) = python() else { return };
+    let relay = ["relay", "--variant", "relay"];
+    let (_, s) = run_equals_sim(&relay, &["--agent-command", &agent_command(py, None, REPORT, "")], &[]);
+    assert!(s["result"]["messages"]["sent"].as_u64().unwrap_or(0) > 10_000, "{}", s["result"]["messages"]);
+}
+
+/// examples/python/consensus_agent.py: the MRVs that hear each other agree on their mean
+/// distance to the target. Read back from `messages.csv`: each group's mean is kept (to 1e-9)
+/// and its spread falls below a tenth of the start's within 60 s.
+#[test]
+fn the_consensus_example_agrees_on_the_mean_over_messages() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let cmd = agent_command(py, None, "examples/python/consensus_agent.py", "");
+    let args = ["run", "fig10", "--variant", "cooperation", "--set", "comms.message_bytes=12", "--set", "duration=60"];
+    swarm_ok(d.path(), &[&args[..], &["--run", &g.id, "--out", "c", "-q", "--agent-command", &cmd]].concat());
+    g.assert_clean();
+    swarm_ok(d.path(), &["export", "c", "--messages", "-q"]);
+    let csv = std::fs::read_to_string(d.path().join("c/messages.csv")).expect("messages.csv");
+    let value = |hex: &str| {
+        let b: Vec<u8> = (0..8).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).expect("hex")).collect();
+        f64::from_le_bytes(b.try_into().expect("8 bytes"))
+    };
+    let (mut first, mut last) = (std::collections::BTreeMap::new(), std::collections::BTreeMap::new());
+    let mut heard: std::collections::BTreeMap<u32, Vec<u32>> = Default::default();
+    let end = 150;
+    for l in csv.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        let (tick, from): (u64, u32) = (f[0].parse().expect("tick"), f[3].parse().expect("from"));
+        match (f[2], tick) {
+            ("sent", 0) => drop(first.insert(from, value(f[7]))),
+            ("sent", t) if t == end => drop(last.insert(from, value(f[7]))),
+            ("delivered", t) if t == end => heard.entry(f[4].parse().expect("to")).or_default().push(from),
+            _ => {}
+        }
+    }
+    assert_eq!(first.len(), 40);
+    // The largest group of MRVs that hear each other (the graph is fixed: nobody moves).
+    let mut group = vec![0u32];
+    let mut i = 0;
+    while i < group.len() {
+        for &j in heard.get(&group[i]).map(Vec::as_slice).unwrap_or(&[]) {
+            if !group.contains(&j) {
+                group.push(j);
+            }
+        }
+        i += 1;
+    }
+    assert!(group.len() > 20, "{} MRVs in MRV 0's group", group.len());
+    let mean = |m: &std::collections::BTreeMap<u32, f64>| group.iter().map(|i| m[i]).sum::<f64>() / group.len() as f64;
+    let spread = |m: &std::collections::BTreeMap<u32, f64>| {
+        let v: Vec<f64> = group.iter().map(|i| m[i]).collect();
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!((mean(&first) - mean(&last)).abs() < 1e-9 * mean(&first), "{} → {}", mean(&first), mean(&last));
+    assert!(spread(&last) < 0.1 * spread(&first), "spread {} → {}", spread(&first), spread(&last));
+}
+
+/// A message longer than `comms.message_bytes`: the kit holds the reply and says so; a raw one
+/// that skips the kit's check is dropped by the world in one line naming the MRV, the tick, the
+/// length and the limit.
+#[test]
+fn a_message_longer_than_the_limit_is_held_by_the_kit_and_dropped_by_the_world() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let (held, raw) =
+        (agent_command(py, Some("3"), HOSTILE, "long-message 5"), agent_command(py, Some("6"), HOSTILE, "long-message-raw 7"));
+    let args = ["run", "relay", "--variant", "relay", "--set", "comms.message_bytes=8", "--set", "duration=10"];
+    let flags = ["--run", &g.id, "--out", "m", "--agent-command", &held, "--agent-command", &raw];
+    let o = swarm(d.path(), &[&args[..], &flags].concat());
+    g.assert_clean();
+    let err = stderr(&o);
+    assert!(err.contains("MRV 3, tick 5") && err.contains("at most comms.message_bytes = 8 bytes"), "{err}");
+    assert!(
+        err.contains("agent 6: tick 7 (t = 2.8 s): answer dropped as message_too_long (message_len = 20 (comms.message_bytes = 8)"),
+        "{err}"
+    );
+    let s = summary(&d.path().join("m"));
+    assert_eq!(s["processes"]["dropped"]["message_too_long"].as_u64(), Some(1), "{}", s["processes"]["dropped"]);
+    let events = std::fs::read_to_string(d.path().join("m/events.csv")).expect("events");
+    assert!(events.contains("5,2.0,3,held,message_too_long"), "{events}");
+}

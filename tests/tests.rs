@@ -15,6 +15,7 @@ mod foxglove;
 mod gsf;
 mod hostile;
 mod mc;
+mod messages;
 mod misbehaving;
 mod protocol;
 mod python;

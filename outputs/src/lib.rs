@@ -7,6 +7,7 @@
 //! - [`figures`]: the report's figures redrawn from `run.bin`; [`view`]: `view.html`.
 //! - [`analysis`]: the estimation errors and consistency the figures and summaries report.
 //! - [`files`]: whole-or-nothing file writes; [`table`]: the one markdown table writer.
+//! - [`messages`]: `messages.csv`, the messages of a run (`swarm export --messages`).
 //!
 //! Limits: no command line (callers pass plain options) and no processes; the live sinks
 //! (Foxglove, ROS 2) are the `live` crate's, attached to the writer as observers.
@@ -16,6 +17,7 @@ pub mod figures;
 pub mod files;
 pub mod folder;
 pub mod latency;
+pub mod messages;
 pub mod result;
 pub mod summary;
 pub mod table;

@@ -110,7 +110,25 @@ pub fn load(args: &ScenarioRequest) -> Result<Loaded> {
         base.validate(&format!("{origin} with --initial {}", csv.display()))?;
     }
     let runs = resolve_variants(&base, &origin, args.variant.as_deref())?;
+    warn_overridden_sets(&base, &overrides[..args.set.len()], &runs);
     Ok(Loaded { origin, base, runs })
+}
+
+/// A `--set` of a key that a chosen variant sets too is overridden by the variant (variants are
+/// applied after `--set`): said once per key and variant, so that `swarm run fig10 --set
+/// control.cooperation=relay` does not quietly run the beacon.
+fn warn_overridden_sets(base: &Scenario, sets: &[Override], runs: &[(Option<String>, Scenario)]) {
+    for (name, _) in runs {
+        let Some(v) = name.as_deref().and_then(|n| base.variants.iter().find(|v| v.name == n)) else { continue };
+        for ov in sets.iter().filter(|ov| v.set.contains_key(&ov.key)) {
+            tracing::warn!(
+                "{}: variant `{}` sets {} too, and a variant is applied after --set: the variant's value is used (choose another variant, or a scenario file without it)",
+                ov.origin,
+                v.name,
+                ov.key
+            );
+        }
+    }
 }
 
 /// Expands a scenario into its runs: every variant, one named variant, or itself.

@@ -1,4 +1,5 @@
-//! `swarm export RUN_DIR… --mcap`: a run folder's recording in a format other tools read.
+//! `swarm export RUN_DIR… --mcap | --messages`: a run folder's recording in a format other
+//! tools read.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -24,12 +25,36 @@ fn run_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 pub fn run(args: &ExportArgs) -> Result<ExitCode> {
-    if !args.mcap {
-        return Err(bad_input("swarm export: say what to write (--mcap)"));
+    if !args.mcap && !args.messages {
+        return Err(bad_input("swarm export: say what to write (--mcap, --messages)"));
     }
     // Every folder is checked before the first file is written.
     let dirs: Vec<PathBuf> = args.dirs.iter().map(|d| run_dirs(d)).collect::<Result<Vec<_>>>()?.concat();
+    if args.messages {
+        export_messages(&dirs, args.quiet)?;
+    }
+    if !args.mcap {
+        return Ok(ExitCode::SUCCESS);
+    }
     export_all(&dirs, args.profile, args.quiet)
+}
+
+/// Writes each folder's `messages.csv`.
+fn export_messages(dirs: &[PathBuf], quiet: bool) -> Result<()> {
+    for d in dirs {
+        let e = outputs::messages::export_messages(d)?;
+        if e.truncated {
+            tracing::warn!(
+                "{} is truncated (the run was killed); exported the messages of its {} whole frames",
+                d.join("run.bin").display(),
+                e.frames
+            );
+        }
+        if !quiet {
+            println!("{} ({} rows)", e.path.display(), e.rows);
+        }
+    }
+    Ok(())
 }
 
 /// Writes each folder's file of `profile`: its path on stdout, a warning for a cut recording.

@@ -21,6 +21,14 @@
     hostile_agent.py stranger J --run R       no agent: a process that subscribes to agent J's
                                                 sensors and reads them until they stop (the world
                                                 must say it and count it: `stranger`)
+    hostile_agent.py long-message T --run R --id I
+                                                the report agent whose reply at tick T carries a
+                                                message one byte longer than comms.message_bytes
+                                                (the kit must hold it: `message_too_long`)
+    hostile_agent.py long-message-raw T --run R --id I
+                                                the report agent that, at tick T, first publishes a
+                                                raw command whose message_len is the limit plus 12
+                                                (the world must drop it: `message_too_long`)
     hostile_agent.py honest-liar --run R --id I
                                                 the report agent that ignores control.cooperation
                                                 (it follows every beacon it hears) and sends an
@@ -77,6 +85,29 @@ def main():
                     c.header.sender = agent.id
                     agent.publish(c)
                 return inner(s)
+
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode in ("long-message", "long-message-raw"):
+        at, argv = int(argv[0]), argv[1:]
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+            limit = spec.message_bytes
+
+            def step(s):
+                r = inner(s)
+                if s.header.tick != at:
+                    return r
+                if mode == "long-message":
+                    r.message = b"x" * (limit + 1)
+                    return r
+                c = agent._template(p.KIND_COMMAND)
+                c.header.tick = s.header.tick
+                c.message_len = limit + 12
+                agent.publish(c)
+                return r
 
             return step
 
