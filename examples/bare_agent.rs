@@ -2,7 +2,9 @@
 //! step instead of through `swarm agent` (the same steps `runtime::agent_loop::run` takes):
 //! read the run spec, open this MRV's ports, say hello, then answer every sensor sample with
 //! a command until the world says Stop. The estimator and controller are the report's
-//! ([`Agent`]); replace `agent.tick` with your own to drive the MRV your way.
+//! ([`Agent`]); replace `agent.tick_with` with your own to drive the MRV your way. In a run with
+//! messages (`comms.message_bytes > 0`, e.g. `swarm run relay`) it also reads each tick's
+//! inbox (the neighbours' messages) and sends one with `Command::set_message`.
 //!
 //! ```text
 //! swarm run fig10 --variant cooperation --run demo --remote-agents 5..5 &
@@ -14,7 +16,7 @@ use std::time::Duration;
 
 use agents::Agent;
 use anyhow::{Context, Result, bail};
-use ipc::{AgentPorts, Command, Kind, Namespace, RunNames, SpecReader};
+use ipc::{AgentPorts, Command, Inbox, Kind, Namespace, RunNames, SpecReader};
 use model::{InitialConditions, Scenario};
 use runtime::spec::{RunSpec, scenario_hash};
 
@@ -35,7 +37,12 @@ fn main() -> Result<()> {
     let Some(start) = start.filter(|m| !m.parked) else { bail!("MRV {id} is not an agent of run `{run}`") };
 
     // 2. This MRV's ports: sensor samples in, commands out.
-    let ports = AgentPorts::open(&ns, reader, id)?;
+    let mut ports = AgentPorts::open(&ns, reader, id)?;
+    // With messages, the neighbours' messages come on an inbox service beside the samples.
+    let mut inbox = scenario.messages_on().then(|| Box::new(Inbox::default()));
+    if inbox.is_some() {
+        ports.open_inbox(&ns)?;
+    }
     let mut agent = Agent::new(&scenario, id, &start);
 
     // 3. Hello: who we are, so the world counts us as joined.
@@ -59,7 +66,14 @@ fn main() -> Result<()> {
             if s.header.kind == Kind::Stop as u32 {
                 return Step::Stop;
             }
-            let mut cmd = agent.tick(s); // ← your estimator and controller go here
+            // The inbox of this sample's tick: `messages()[k]` is what `neighbours()[k]` sent.
+            let heard = match inbox.as_deref_mut() {
+                Some(buf) => ports.inbox_for(s.header.tick, buf).unwrap_or(false).then_some(&*buf),
+                None => None,
+            };
+            // ← your estimator and controller go here; a message of your own goes out with
+            //   `cmd.set_message(&bytes)` (at most `comms.message_bytes`).
+            let mut cmd = agent.tick_with(s, heard);
             cmd.header.run_token = spec.run_token;
             cmd.header.protocol = spec.protocol;
             Step::Answer(cmd, s.wake_after)

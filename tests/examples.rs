@@ -47,13 +47,22 @@ fn read_recording_reads_what_swarm_sim_wrote() {
 
 #[test]
 fn a_bare_agent_loop_joins_a_world_and_answers_like_swarm_agent() {
+    bare_agent_equals_sim(&["fig10", "--variant", "cooperation", "--set", "duration=20", "-q"]);
+}
+
+/// With messages: the example reads its inbox beside each sample and relays hop counts.
+#[test]
+fn a_bare_agent_loop_relays_messages_like_swarm_agent() {
+    bare_agent_equals_sim(&["relay", "--variant", "relay", "--set", "duration=40", "-q"]);
+}
+
+fn bare_agent_equals_sim(flags: &[&str]) {
     let d = tmp();
     let g = RunGuard::new();
-    let flags = ["fig10", "--variant", "cooperation", "--set", "duration=20", "-q"];
-    swarm_ok(d.path(), &[&["sim"][..], &flags, &["--out", "sim"]].concat());
+    swarm_ok(d.path(), &[&["sim"][..], flags, &["--out", "sim"]].concat());
     let world = Spawned::new(
         d.path(),
-        &[&["run"][..], &flags, &["--run", &g.id, "--remote-agents", "5..5", "--out", "run"]].concat(),
+        &[&["run"][..], flags, &["--run", &g.id, "--remote-agents", "5..5", "--out", "run"]].concat(),
     );
     // As a user would: start the agent once the world is up (it refuses a run id that already
     // has live nodes, and an agent waiting for its world has one).

@@ -26,7 +26,8 @@ fn relay_runs_as_processes_byte_for_byte_and_reaches_further_than_the_beacon() {
     assert_eq!((by, got), (delivered, delivered), "each delivery is counted once at each end");
     swarm_ok(d.path(), &["sim", "relay", "--variant", "beacon", "--out", "beacon", "-q"]);
     let beacon = summary(&d.path().join("beacon"));
-    let (r, b) = (s["result"]["arrived"].as_u64().expect("arrived"), beacon["result"]["arrived"].as_u64().expect("arrived"));
+    let (r, b) =
+        (s["result"]["arrived"].as_u64().expect("arrived"), beacon["result"]["arrived"].as_u64().expect("arrived"));
     assert!(r > b, "relay {r} arrived, the beacon {b}");
     assert_eq!(messages(&beacon)["sent"].as_u64(), Some(0), "the beacon sends no message");
     // Every message is in run.bin: `swarm export --messages` finds what the summary counted.
@@ -111,11 +112,13 @@ fn comms_keys_out_of_range_are_refused_by_name() {
 fn ros2_control_and_bridges_refuse_messages_in_one_line() {
     let d = tmp();
     let g = RunGuard::new();
-    let o = swarm(d.path(), &["run", "relay", "--variant", "relay", "--run", &g.id, "--ros2", "--ros2-control", "3..3"]);
+    let o =
+        swarm(d.path(), &["run", "relay", "--variant", "relay", "--run", &g.id, "--ros2", "--ros2-control", "3..3"]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(err.contains("--ros2-control: MRV 3 would be steered by a ROS 2 Twist, which carries no message"), "{err}");
-    let o = swarm(d.path(), &["run", "relay", "--run", &g.id, "--remote-agents", "0..1", "--listen", "tcp/127.0.0.1:0"]);
+    let o =
+        swarm(d.path(), &["run", "relay", "--run", &g.id, "--remote-agents", "0..1", "--listen", "tcp/127.0.0.1:0"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--listen: agent 0 would run behind the Zenoh bridge"), "{}", stderr(&o));
     g.assert_clean();

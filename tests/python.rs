@@ -744,8 +744,10 @@ fn a_message_longer_than_the_limit_is_held_by_the_kit_and_dropped_by_the_world()
     let Some(py) = python() else { return };
     let d = tmp();
     let g = RunGuard::new();
-    let (held, raw) =
-        (agent_command(py, Some("3"), HOSTILE, "long-message 5"), agent_command(py, Some("6"), HOSTILE, "long-message-raw 7"));
+    let (held, raw) = (
+        agent_command(py, Some("3"), HOSTILE, "long-message 5"),
+        agent_command(py, Some("6"), HOSTILE, "long-message-raw 7"),
+    );
     let args = ["run", "relay", "--variant", "relay", "--set", "comms.message_bytes=8", "--set", "duration=10"];
     let flags = ["--run", &g.id, "--out", "m", "--agent-command", &held, "--agent-command", &raw];
     let o = swarm(d.path(), &[&args[..], &flags].concat());

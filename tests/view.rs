@@ -32,9 +32,14 @@ fn headless(chrome: &Path, profile: &Path) -> Command {
 /// Loads `page?selftest` in headless Chromium and returns the page's self-test report and
 /// Chromium's log.
 fn selftest(chrome: &Path, profile: &Path, page: &Path) -> (serde_json::Value, String) {
+    selftest_at(chrome, profile, page, "")
+}
+
+/// [`selftest`] with more of the page's query options (`&end&hover=3`).
+fn selftest_at(chrome: &Path, profile: &Path, page: &Path, more: &str) -> (serde_json::Value, String) {
     let dom = headless(chrome, profile)
         .args(["--virtual-time-budget=15000", "--dump-dom"])
-        .arg(format!("file://{}?selftest", page.display()))
+        .arg(format!("file://{}?selftest{more}", page.display()))
         .output()
         .expect("chromium");
     let text = String::from_utf8_lossy(&dom.stdout);
@@ -107,6 +112,17 @@ fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     assert_eq!(ids.as_array().map(Vec::len), Some(3), "{ids}");
     assert_eq!(liars_report["liars"], ids, "{liars_report}");
     assert_eq!(liars_report["legend_names_liars"], true, "{liars_report}");
+
+    // Messages (relay): each delivery of the tick is a link, and the panel shows what the MRV
+    // under the pointer sent and received (here MRV 0 at the end, named by the query).
+    swarm_ok(d.path(), &["sim", "relay", "--variant", "relay", "--out", "relay", "-q"]);
+    let o = swarm_ok(d.path(), &["view", "relay"]);
+    let relay = d.path().join(String::from_utf8_lossy(&o.stdout).trim()).canonicalize().expect("view.html");
+    let (relay_report, _) = selftest_at(&chrome, &profile, &relay, "&end&hover=0");
+    assert!(relay_report["message_links_end"].as_u64().is_some_and(|n| n >= 40), "{relay_report}");
+    let panel = relay_report["message_panel"].as_str().unwrap_or("");
+    assert!(panel.starts_with("MRV 0 sent: ") && panel.contains("received"), "{relay_report}");
+    assert_eq!(relay_report["errors"], serde_json::json!([]), "page errors: {relay_report}");
 
     // A Gaussian sum's hypotheses are drawn as ghosts (on by default for such a run).
     let gsf = sim_and_view(d.path(), &["measurement=partial", "estimator.kind=gsf"], "gsf");

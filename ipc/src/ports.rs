@@ -109,7 +109,8 @@ fn inbox_service(node: &Node<Svc>, name: &str) -> Result<(Publisher<Svc, Inbox, 
         .enable_safe_overflow(true)
         .create()
         .map_err(|e| iox("creating", name, e))?;
-    let publisher = svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", name, e))?;
+    let publisher =
+        svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", name, e))?;
     Ok((publisher, svc))
 }
 
@@ -512,7 +513,17 @@ impl AgentPorts {
         let ww = names.world_wake();
         let svc = node.service_builder(&service_name(&ww)?).event().open().map_err(|e| iox("opening", &ww, e))?;
         let wake_world = svc.notifier_builder().create().map_err(|e| iox("notifying on", &ww, e))?;
-        Ok(Self { node, id, _spec: spec, sensors, wake_me, command, wake_world, inbox: None, inbox_ahead: Default::default() })
+        Ok(Self {
+            node,
+            id,
+            _spec: spec,
+            sensors,
+            wake_me,
+            command,
+            wake_world,
+            inbox: None,
+            inbox_ahead: Default::default(),
+        })
     }
 
     /// Whether this agent reads an inbox ([`AgentPorts::open_inbox`]).
@@ -529,8 +540,11 @@ impl AgentPorts {
             .publish_subscribe::<Inbox>()
             .open()
             .map_err(|e| iox("opening", &name, e))?;
-        let sub =
-            svc.subscriber_builder().buffer_size(SENSOR_BUFFER).create().map_err(|e| iox("subscribing to", &name, e))?;
+        let sub = svc
+            .subscriber_builder()
+            .buffer_size(SENSOR_BUFFER)
+            .create()
+            .map_err(|e| iox("subscribing to", &name, e))?;
         self.inbox = Some(sub);
         Ok(())
     }

@@ -126,7 +126,10 @@ impl DropReason {
     /// Whether the agent's answer came (right run, sender and tick) but what it said is
     /// unusable: the MRV then holds its last valid command for that tick.
     pub fn is_payload(self) -> bool {
-        matches!(self, Self::NonFinite | Self::AbsurdTrackRate | Self::BadMode | Self::BadHypotheses | Self::MessageTooLong)
+        matches!(
+            self,
+            Self::NonFinite | Self::AbsurdTrackRate | Self::BadMode | Self::BadHypotheses | Self::MessageTooLong
+        )
     }
 
     /// What the rule demands, in words (for the world's log and `docs/agents.md`).

@@ -31,10 +31,12 @@ pub fn export_messages(dir: &Path) -> Result<MessagesExport> {
     }
     let mut csv = String::from("tick,time,kind,from,to,sent_tick,len,bytes\n");
     let (mut frames, mut rows) = (0, 0);
-    let hex = |b: &[u8]| b.iter().fold(String::with_capacity(2 * b.len()), |mut s, x| {
-        let _ = write!(s, "{x:02x}");
-        s
-    });
+    let hex = |b: &[u8]| {
+        b.iter().fold(String::with_capacity(2 * b.len()), |mut s, x| {
+            let _ = write!(s, "{x:02x}");
+            s
+        })
+    };
     while let Some(f) = r.next_frame()? {
         if frames % 64 == 0 && runtime::signals::abandon_writing() {
             return Err(recording::RecordingError::Interrupted { path }.into());

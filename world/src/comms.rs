@@ -81,7 +81,9 @@ impl Comms {
             lies: lies
                 .iter()
                 .enumerate()
-                .map(|(i, l)| l.filter(|l| l.in_messages()).map(|l| (l, stream_rng(s.seed, Stream::MessageLies(i as u32)))))
+                .map(|(i, l)| {
+                    l.filter(|l| l.in_messages()).map(|l| (l, stream_rng(s.seed, Stream::MessageLies(i as u32))))
+                })
                 .collect(),
             inboxes: vec![Inbox::default(); n],
             counts: vec![MessageCounts::default(); n],
@@ -183,5 +185,121 @@ impl Comms {
     /// Inbox `i`, for the sensing delay to file and replace.
     pub fn inbox_mut(&mut self, i: usize) -> &mut Inbox {
         &mut self.inboxes[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::World;
+    use model::InitialConditions;
+    use model::scenario::MrvSpec;
+
+    /// Three MRVs on a line, 30 m apart: 0 and 2 are 60 m apart.
+    fn three(set: impl Fn(&mut Scenario)) -> (World, Scenario) {
+        let mut s = Scenario::default();
+        s.swarm.count = 0;
+        s.swarm.mrvs =
+            (0..3).map(|k| MrvSpec { x: 200.0 + 30.0 * k as f64, y: 0.0, theta: 0.0, parked: false }).collect();
+        s.comms.message_bytes = 4;
+        set(&mut s);
+        let ic = InitialConditions::generate(&s);
+        (World::new(&s, &ic), s)
+    }
+
+    fn say(w: &mut World, payloads: [&[u8]; 3]) -> Vec<SensorSample> {
+        let mut out = vec![SensorSample::default(); 3];
+        w.sense(&mut out);
+        let k = w.tick();
+        let mut cmds = vec![Command::default(); 3];
+        for (i, c) in cmds.iter_mut().enumerate() {
+            c.header.tick = k;
+            c.set_message(payloads[i]);
+            w.relay(i, c);
+        }
+        w.apply(&cmds);
+        out
+    }
+
+    fn heard(w: &World, i: usize) -> Vec<(u32, Vec<u8>)> {
+        w.inboxes()[i].messages().iter().filter(|m| m.len > 0).map(|m| (m.from, m.payload().to_vec())).collect()
+    }
+
+    #[test]
+    fn a_message_reaches_the_neighbours_in_range_at_the_next_sensing_on_their_entries() {
+        let (mut w, _) = three(|_| {});
+        say(&mut w, [b"a", b"bb", b""]);
+        let s = say(&mut w, [b"", b"", b""]);
+        assert_eq!(heard(&w, 0), vec![(1, b"bb".to_vec())], "MRV 2 sent nothing");
+        let mut two = heard(&w, 2);
+        two.sort();
+        assert_eq!(two, vec![(0, b"a".to_vec()), (1, b"bb".to_vec())], "MRV 0 is 60 m away, within 75");
+        assert_eq!(heard(&w, 1), vec![(0, b"a".to_vec())]);
+        // Entry k is neighbour k of the sample.
+        for i in 0..3 {
+            let ids: Vec<u32> = s[i].neighbours().iter().map(|n| n.id).collect();
+            let froms: Vec<u32> = w.inboxes()[i].messages().iter().map(|m| m.from).collect();
+            assert_eq!(ids, froms, "MRV {i}");
+        }
+        let c = w.message_counts();
+        assert_eq!((c[0].sent, c[1].sent, c[2].sent), (1, 1, 0));
+        assert_eq!((c[1].delivered, c[0].delivered, c[1].received, c[2].received), (2, 2, 1, 2));
+        // The next tick nothing was sent: nothing is heard.
+        say(&mut w, [b"", b"", b""]);
+        assert!(heard(&w, 0).is_empty());
+    }
+
+    #[test]
+    fn range_delay_loss_and_frozen_senders_are_the_worlds() {
+        let (mut w, _) = three(|s| s.comms.range = Some(40.0));
+        say(&mut w, [b"a", b"", b"c"]);
+        say(&mut w, [b"", b"", b""]);
+        assert_eq!(heard(&w, 2), Vec::new(), "60 m is beyond comms.range 40");
+        assert_eq!(heard(&w, 1).len(), 2);
+
+        let (mut w, _) = three(|s| s.comms.delay_ticks = 2);
+        say(&mut w, [b"x", b"", b""]);
+        say(&mut w, [b"", b"", b""]);
+        say(&mut w, [b"", b"", b""]);
+        assert!(heard(&w, 1).is_empty(), "two ticks late: not yet");
+        say(&mut w, [b"", b"", b""]);
+        let m = w.inboxes()[1].messages().iter().find(|m| m.len > 0).copied().expect("arrived");
+        assert_eq!((m.from, m.sent_tick, m.payload()), (0, 0, &b"x"[..]));
+
+        let (mut w, _) = three(|s| s.comms.loss = 1.0);
+        say(&mut w, [b"a", b"b", b"c"]);
+        say(&mut w, [b"", b"", b""]);
+        assert!((0..3).all(|i| heard(&w, i).is_empty()));
+        assert_eq!(w.message_counts().iter().map(|c| c.lost).sum::<u64>(), 6, "every pair is in range, both ways");
+
+        let (mut w, _) = three(|_| {});
+        w.freeze(0);
+        say(&mut w, [b"a", b"", b""]);
+        say(&mut w, [b"", b"", b""]);
+        assert!(heard(&w, 1).is_empty(), "a frozen MRV sends nothing");
+    }
+
+    #[test]
+    fn liars_send_garbage_of_the_same_length_or_replay_what_they_heard() {
+        let liar = |lie| {
+            let (_, s) = three(|s| s.faults.byzantine_count = 0);
+            let mut ic = InitialConditions::generate(&s);
+            ic.mrvs[1].lie = Some(lie);
+            World::new(&s, &ic)
+        };
+        let mut w = liar(BeaconLie::Garbage);
+        say(&mut w, [b"", b"hops", b""]);
+        say(&mut w, [b"", b"", b""]);
+        let got = heard(&w, 0);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].1.len(), 4, "as long as what its agent sent");
+        assert_ne!(got[0].1, b"hops".to_vec());
+
+        let mut w = liar(BeaconLie::Replay);
+        say(&mut w, [b"", b"mine", b"zz"]);
+        assert!(w.message_counts()[1].sent == 0, "nothing heard yet: nothing to replay");
+        say(&mut w, [b"", b"mine", b""]);
+        say(&mut w, [b"", b"", b""]);
+        assert_eq!(heard(&w, 0), vec![(1, b"zz".to_vec())], "it replays MRV 2's message as its own");
     }
 }

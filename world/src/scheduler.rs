@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use ipc::{Command, Inbox, DropReason, Held, Mode, SensorSample};
+use ipc::{Command, DropReason, Held, Inbox, Mode, SensorSample};
 
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};

@@ -575,6 +575,30 @@ mod tests {
     }
 
     #[test]
+    fn messages_are_links_from_sender_to_receiver_and_each_mrvs_bytes() {
+        use recording::{DeliveredMessage, FrameMessages, SentMessage};
+        let mut topics = FrameTopics::new(Geometry::of(&Scenario::default()), vec![false; 3]);
+        let mut f = Frame { mrvs: vec![MrvFrame::default(); 3], ..Frame::default() };
+        f.mrvs[2].truth = [5.0, 6.0, 0.0];
+        let d = |from, to| DeliveredMessage { from, to, sent_tick: 0, bytes: vec![1] };
+        f.messages = Some(Box::new(FrameMessages {
+            sent: vec![SentMessage { mrv: 1, bytes: vec![0xab, 0x01] }],
+            delivered: vec![d(2, 0), d(2, 1), d(1, 0)],
+        }));
+        let out = topics.convert(&f);
+        let links = out.scene.entities.iter().find(|e| e.id == "message_links").expect("message_links");
+        assert_eq!(links.lines[0].points.len(), 6, "two points per delivery");
+        assert_eq!(links.lines[0].points[0].x, 5.0, "from the sender");
+        assert_eq!(out.mrvs[1].message.as_deref(), Some("ab01"));
+        assert_eq!((out.mrvs[0].received, out.mrvs[1].received, out.mrvs[2].received), (Some(2), Some(1), Some(0)));
+        // Without messages the topics are what they were.
+        f.messages = None;
+        let out = topics.convert(&f);
+        assert!(out.scene.entities.iter().all(|e| e.id != "message_links"));
+        assert!(!serde_json::to_string(&out.mrvs[1]).expect("json").contains("message"));
+    }
+
+    #[test]
     fn nees_of_a_diagonal_covariance_is_the_sum_of_squared_sigmas() {
         let n = nees([1.0, -2.0, 0.1], [4.0, 0.0, 0.0, 1.0, 0.0, 0.01]).expect("pd");
         assert!((n - (0.25 + 4.0 + 1.0)).abs() < 1e-12, "{n}");

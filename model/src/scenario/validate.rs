@@ -355,10 +355,12 @@ mod tests {
         };
         let e = with(&["faults.byzantine_count=2", "faults.byzantine_lie=\"garbage\""]).expect_err("no messages");
         assert!(e.to_string().contains("faults.byzantine_lie"), "{e}");
-        with(&["faults.byzantine_count=2", "faults.byzantine_lie=\"replay\"", "comms.message_bytes=8"]).expect("messages on");
+        with(&["faults.byzantine_count=2", "faults.byzantine_lie=\"replay\"", "comms.message_bytes=8"])
+            .expect("messages on");
         let s = with(&["control.cooperation=\"relay\"", "comms.message_bytes=1", "comms.range=40"]).expect("relay");
         assert_eq!((s.control.cooperation, s.comms_range()), (crate::scenario::Cooperation::Relay, 40.0));
-        let e = with(&["comms.message_bytes=8", "sensing.mrv_range=30", "comms.range=40"]).expect_err("beyond the sensor");
+        let e =
+            with(&["comms.message_bytes=8", "sensing.mrv_range=30", "comms.range=40"]).expect_err("beyond the sensor");
         assert!(e.to_string().contains("comms.range") && e.to_string().contains("30"), "{e}");
         // The report's `true` and `false` still mean the beacon and none, and are written back so.
         for (flag, name) in [("true", "beacon"), ("false", "none"), ("\"beacon\"", "beacon"), ("\"none\"", "none")] {
