@@ -403,7 +403,7 @@ pub struct BenchArgs {
     /// Deprecated name of `--markdown` (kept for scripts; says so on stderr).
     #[arg(long, value_name = "FILE", hide = true, conflicts_with = "markdown")]
     pub out: Option<PathBuf>,
-    /// Run only these sections (comma-separated or repeated): engine, latency, lockstep, loaded,
+    /// Run only these sections (comma-separated or repeated): engine, latency, messages, lockstep, loaded,
     /// bridge, roundtrip, python, realtime, startup, ceiling, foxglove, ros2.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,

@@ -152,6 +152,7 @@ struct Bench<'a> {
 const ALL: &[&dyn Section] = &[
     &sections::engine::Engine,
     &sections::latency::Latency,
+    &sections::messages::Messages,
     &sections::lockstep::Lockstep,
     &sections::loaded::Loaded,
     &sections::bridge::Bridge,

@@ -318,7 +318,7 @@ impl Prepared {
         let ic = InitialConditions::generate(s);
         let n = ic.mrvs.len();
         let agent_ids: Vec<u32> = (0..n as u32).filter(|&i| !ic.mrvs[i as usize].parked).collect();
-        raise_nofile(runtime::limits::WORLD_FDS_PER_AGENT * n as u64 + runtime::limits::WORLD_FDS_BASE);
+        raise_nofile(runtime::limits::world_fds(n as u64, s.messages_on()));
         let ns = claim_namespace(&opts.run_id)?;
         let files = FilesGuard(ns.clone());
         // Agents behind a bridge run on another host's cores; each bridge takes one here.

@@ -9,13 +9,25 @@
 //! - memory maps in the world: 10.0 per agent (2,602 and 5,162), against `vm.max_map_count`;
 //! - processes: one per agent, against `kernel.pid_max` and `RLIMIT_NPROC`;
 //! - memory: about 0.55 MiB in the world and 2 MiB (PSS) in each agent; shared memory
-//!   64 KiB per agent in `/dev/shm`.
+//!   64 KiB per agent in `/dev/shm`;
+//! - with messages (`comms`), each agent's inbox service: 5 more descriptors and 3 more maps
+//!   (measured with iceoryx2 0.10 at N = 256 and 512: 14.0 → 19.0 descriptors and 9.0 → 12.0
+//!   maps per agent; 3,610 / 7,194 descriptors without, 4,890 / 9,754 with).
 
 use crate::errors::bad_input;
 
 /// Descriptors the world holds per agent, and beyond the agents.
 pub const WORLD_FDS_PER_AGENT: u64 = 16;
 pub const WORLD_FDS_BASE: u64 = 256;
+/// What an agent's inbox service (`comms.message_bytes > 0`) adds in the world.
+pub const WORLD_FDS_PER_INBOX: u64 = 5;
+pub const WORLD_MAPS_PER_INBOX: u64 = 3;
+
+/// Descriptors a world of `n` agents needs (with or without inboxes).
+pub fn world_fds(n: u64, messages: bool) -> u64 {
+    WORLD_FDS_BASE + (WORLD_FDS_PER_AGENT + if messages { WORLD_FDS_PER_INBOX } else { 0 }) * n
+}
+
 /// Memory maps the world holds per agent, and beyond the agents.
 pub const WORLD_MAPS_PER_AGENT: u64 = 10;
 pub const WORLD_MAPS_BASE: u64 = 1024;
@@ -107,8 +119,15 @@ impl Limits {
 
     /// The largest number of agent processes these limits admit, and which limit binds.
     pub fn max_agents(&self) -> Ceiling {
-        let by_fds = self.nofile.saturating_sub(WORLD_FDS_BASE) / WORLD_FDS_PER_AGENT;
-        let by_maps = self.max_map_count.saturating_sub(WORLD_MAPS_BASE) / WORLD_MAPS_PER_AGENT;
+        self.max_agents_with(false)
+    }
+
+    /// [`Self::max_agents`] of a run with messages (`comms`: an inbox service per agent) or without.
+    pub fn max_agents_with(&self, messages: bool) -> Ceiling {
+        let fds_per = WORLD_FDS_PER_AGENT + if messages { WORLD_FDS_PER_INBOX } else { 0 };
+        let maps_per = WORLD_MAPS_PER_AGENT + if messages { WORLD_MAPS_PER_INBOX } else { 0 };
+        let by_fds = self.nofile.saturating_sub(WORLD_FDS_BASE) / fds_per;
+        let by_maps = self.max_map_count.saturating_sub(WORLD_MAPS_BASE) / maps_per;
         let by_pids = self.pids_free.saturating_sub(64);
         let by_nproc = if self.nproc == u64::MAX {
             u64::MAX
@@ -117,17 +136,8 @@ impl Limits {
         };
         let by_mem = self.mem_available_kib / MEMORY_KIB_PER_AGENT;
         let candidates = [
-            (
-                by_fds,
-                format!("RLIMIT_NOFILE = {} in the world ({WORLD_FDS_PER_AGENT} descriptors per agent)", self.nofile),
-            ),
-            (
-                by_maps,
-                format!(
-                    "vm.max_map_count = {} in the world ({WORLD_MAPS_PER_AGENT} maps per agent)",
-                    self.max_map_count
-                ),
-            ),
+            (by_fds, format!("RLIMIT_NOFILE = {} in the world ({fds_per} descriptors per agent)", self.nofile)),
+            (by_maps, format!("vm.max_map_count = {} in the world ({maps_per} maps per agent)", self.max_map_count)),
             (by_pids, format!("kernel.pid_max ({} process ids free)", self.pids_free)),
             (by_nproc, format!("RLIMIT_NPROC = {}", self.nproc)),
             (by_mem, format!("MemAvailable = {} MiB (about 3 MiB per agent)", self.mem_available_kib / 1024)),
@@ -136,14 +146,16 @@ impl Limits {
         Ceiling { n: usize::try_from(n).unwrap_or(usize::MAX), bound_by }
     }
 
-    /// Refuses a run of `n` agent processes these limits cannot carry, naming the limit and how
-    /// to raise it.
-    pub fn check(&self, n: usize) -> anyhow::Result<()> {
+    /// Refuses a run of `n` agent processes (with inboxes: `messages`) these limits cannot
+    /// carry, naming the limit and how to raise it.
+    pub fn check(&self, n: usize, messages: bool) -> anyhow::Result<()> {
         let n64 = n as u64;
-        let need_fds = WORLD_FDS_BASE + WORLD_FDS_PER_AGENT * n64;
-        let need_maps = WORLD_MAPS_BASE + WORLD_MAPS_PER_AGENT * n64;
-        let max = self.max_agents().n;
-        let at_most = format!("this machine runs at most {max} agent processes");
+        let need_fds = world_fds(n64, messages);
+        let need_maps =
+            WORLD_MAPS_BASE + (WORLD_MAPS_PER_AGENT + if messages { WORLD_MAPS_PER_INBOX } else { 0 }) * n64;
+        let max = self.max_agents_with(messages).n;
+        let with = if messages { " with messages" } else { "" };
+        let at_most = format!("this machine runs at most {max} agent processes{with}");
         if need_fds > self.nofile {
             let how = if self.nofile_raisable {
                 format!("raise fs.nr_open (`sysctl -w fs.nr_open={}`)", need_fds.next_power_of_two())
@@ -209,19 +221,22 @@ mod tests {
         let c = l.max_agents();
         assert_eq!(c.n, (20_000 - 256) / 16);
         assert!(c.bound_by.contains("RLIMIT_NOFILE"), "{}", c.bound_by);
-        assert!(l.check(c.n).is_ok());
-        let e = l.check(5000).expect_err("5,000 agents need more descriptors").to_string();
+        assert!(l.check(c.n, false).is_ok());
+        // An inbox per agent (messages) takes 5 more descriptors each: that N no longer fits.
+        assert!(l.check(c.n, true).is_err());
+        assert!(l.check((20_000 - 256) / 21, true).is_ok());
+        let e = l.check(5000, false).expect_err("5,000 agents need more descriptors").to_string();
         assert!(e.contains("RLIMIT_NOFILE allows 20000") && e.contains("ulimit -Hn"), "{e}");
 
         let l = Limits { max_map_count: 65_530, ..roomy() };
         assert_eq!(l.max_agents().n, (65_530 - 1024) / 10);
-        let e = l.check(7000).expect_err("maps").to_string();
+        let e = l.check(7000, false).expect_err("maps").to_string();
         assert!(e.contains("vm.max_map_count is 65530") && e.contains("sysctl -w vm.max_map_count"), "{e}");
 
         let l = Limits { pids_free: 1000, ..roomy() };
-        assert!(l.check(2000).expect_err("pids").to_string().contains("kernel.pid_max"));
+        assert!(l.check(2000, false).expect_err("pids").to_string().contains("kernel.pid_max"));
         let l = Limits { mem_available_kib: 3 * 1024 * 100, ..roomy() };
         assert_eq!(l.max_agents().n, 100);
-        assert!(l.check(200).expect_err("memory").to_string().contains("MiB of memory"));
+        assert!(l.check(200, false).expect_err("memory").to_string().contains("MiB of memory"));
     }
 }

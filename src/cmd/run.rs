@@ -194,7 +194,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let limits = runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
-        limits.check(ic.mrvs.iter().filter(|m| !m.parked).count())?;
+        limits.check(ic.mrvs.iter().filter(|m| !m.parked).count(), s.messages_on())?;
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
         let drawn = resolve(&[], None, s, &ic)?;
         options.validate(s, &ic, &plan, |f| fault_flag(args, &drawn, f))?;

@@ -8,6 +8,7 @@ mod foxglove;
 pub mod latency;
 pub mod loaded;
 pub mod lockstep;
+pub mod messages;
 pub mod python;
 pub mod realtime;
 #[cfg(feature = "ros2")]

@@ -29,6 +29,7 @@ mod beacons;
 mod consistency;
 mod estimator;
 mod gains;
+mod relay;
 mod robustness;
 mod safety;
 mod search;
@@ -173,6 +174,7 @@ const SECTIONS: &[&dyn StudySection] = &[
     &size::Size,
     &gains::Gains,
     &beacons::Beacons,
+    &relay::Relay,
     &search::Search,
     &safety::Safety,
     &estimator::Estimator,
