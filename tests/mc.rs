@@ -223,7 +223,7 @@ fn merge_refuses_what_is_not_one_whole_study() {
         &["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--set", "duration=10", "-q", "--out", "plain"],
     );
     std::fs::create_dir_all(d.path().join("torn")).expect("dir");
-    std::fs::write(d.path().join("torn").join("samples.bin"), b"\x01\xff\xff").expect("write");
+    std::fs::write(d.path().join("torn").join("samples.bin"), b"\x02\xff\xff").expect("write");
     for (args, needle) in [
         (vec!["mc", "merge", "a1"], "missing shard 2/2"),
         (vec!["mc", "merge", "a1", "a2", "a2"], "shard 2/2 is given twice"),

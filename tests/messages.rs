@@ -75,12 +75,12 @@ fn every_delivery_rule_and_lie_is_the_same_out_of_process() {
 }
 
 /// Without messages nothing changes: no inbox service, `run.bin` of format 2 with no message
-/// record, no `messages` in `summary.json`.
+/// record, `messages` null in `summary.json`.
 #[test]
 fn messages_off_leave_the_run_as_it_was() {
     let d = tmp();
     swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--set", "duration=10", "--out", "off", "-q"]);
-    assert!(summary(&d.path().join("off"))["result"].get("messages").is_none());
+    assert!(summary(&d.path().join("off"))["result"]["messages"].is_null());
     let r = recording::RecordingReader::open(&d.path().join("off/run.bin")).expect("run.bin");
     assert_eq!(r.header.format_version, 2);
     let o = swarm(d.path(), &["export", "off", "--messages"]);

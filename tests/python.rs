@@ -585,6 +585,10 @@ fn an_agent_that_reaches_outside_its_mrv_is_killed_frozen_and_said() {
     let (events, s, _) = check("spy", &["--agent-command", &spy], "sensors");
     assert!(events.lines().any(|l| l.contains(",5,intruder,sensors:6,")), "{events}");
     assert_eq!(s["processes"]["agents"][6]["ticks_answered"], 626, "the victim goes on");
+    // The same for the neighbours' messages: a second subscriber on agent 6's inbox.
+    let spy = agent_command(py, Some("5"), HOSTILE, "spy-inbox 6");
+    let (events, _, _) = check("spy-inbox", &["--agent-command", &spy, "--set", "comms.message_bytes=1"], "inbox");
+    assert!(events.lines().any(|l| l.contains(",5,intruder,inbox:6,")), "{events}");
     // Hijack at a restart: agent 6 is killed, agent 5 takes its publisher and says hello as 6.
     let hijack = agent_command(py, Some("5"), HOSTILE, "hijack 6");
     let (events, s, e) =

@@ -124,8 +124,9 @@ pub struct RunResult {
     pub faults: FaultCounts,
     /// MRVs frozen (dead or silent agent) at the end.
     pub frozen_at_end: Vec<u32>,
-    /// Messages between neighbours (`comms`); absent when messages are off.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Messages between neighbours (`comms`); `null` when messages are off. (Always written:
+    /// the Monte Carlo shards encode results with bincode, which cannot skip a field.)
+    #[serde(default)]
     pub messages: Option<MessageSummary>,
 }
 

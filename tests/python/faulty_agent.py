@@ -47,7 +47,7 @@ def parse(argv):
 
 kind, at, unchecked, on_error, rest = parse(sys.argv[1:])
 if unchecked:
-    kit.check_reply = lambda r, max_track_rate=math.inf: None
+    kit.check_reply = lambda r, *limits: None
 
 
 def make_step(spec, start):

@@ -11,6 +11,9 @@
     hostile_agent.py spy J --run R --id I    the report agent that also subscribes to agent J's
                                                 sensors and reads them (the world must find it,
                                                 kill it and freeze its MRV: `intruder`)
+    hostile_agent.py spy-inbox J --run R --id I
+                                                the same with agent J's inbox of neighbour
+                                                messages (a run with comms.message_bytes > 0)
     hostile_agent.py hijack J --run R --id I the report agent that, once agent J is gone, frees
                                                 J's dead node, takes J's command publisher and
                                                 says hello as J (the world must refuse it, kill
@@ -119,12 +122,13 @@ def main():
             return report_agent.make_step(spec, start)
 
         mrv.run(make_step, argv)
-    elif mode == "spy":
+    elif mode in ("spy", "spy-inbox"):
         victim, argv = int(argv[0]), argv[1:]
+        service, payload = ("sensors", p.SensorSample) if mode == "spy" else ("inbox", p.Inbox)
 
         def make_step(spec, start, agent):
             inner = report_agent.make_step(spec, start)
-            svc = agent._service(f"mrv/{agent.run}/agent/{victim}/sensors").publish_subscribe(p.SensorSample).open()
+            svc = agent._service(f"mrv/{agent.run}/agent/{victim}/{service}").publish_subscribe(payload).open()
             spy = svc.subscriber_builder().create()
             read = [0]
 
