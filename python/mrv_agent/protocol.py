@@ -102,8 +102,9 @@ class SensorSample(_layout.SensorSample):
         return self.header.tick - self.target_tick
 
     def messages(self) -> list:
-        """The neighbours' messages delivered with this sample (``comms``), nearest sender
-        first, as ``(sender_id, payload_bytes)``; empty when messages are off or none came."""
+        """The neighbours' messages delivered with this sample (``comms``), in the order of the
+        neighbour list, as ``(sender_id, payload_bytes)``; empty when messages are off or none
+        came."""
         return [(i, b) for i, b in self.messages_by_neighbour() if b is not None]
 
     def messages_by_neighbour(self) -> list:

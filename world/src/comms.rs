@@ -99,8 +99,9 @@ impl Comms {
     }
 
     /// What byzantine MRV `i` transmits in place of its agent's message `c`: as many random bytes
-    /// (`garbage`), or the newest message delivered to it this tick from its nearest sender
-    /// (`replay`; nothing when none came). An honest MRV's message goes out as sent.
+    /// (`garbage`), or a message delivered to it this tick, the first of its inbox in the order of
+    /// its neighbour list (`replay`; nothing when none came). An honest MRV's message goes out as
+    /// sent.
     pub fn play_lie(&mut self, i: usize, c: &mut Command) {
         let Some((lie, rng)) = &mut self.lies[i] else { return };
         if c.message_len == 0 {
@@ -281,12 +282,13 @@ mod tests {
 
     #[test]
     fn liars_send_garbage_of_the_same_length_or_replay_what_they_heard() {
-        let liar = |lie| {
+        let liar_at = |k: usize, lie| {
             let (_, s) = three(|s| s.faults.byzantine_count = 0);
             let mut ic = InitialConditions::generate(&s);
-            ic.mrvs[1].lie = Some(lie);
+            ic.mrvs[k].lie = Some(lie);
             World::new(&s, &ic)
         };
+        let liar = |lie| liar_at(1, lie);
         let mut w = liar(BeaconLie::Garbage);
         say(&mut w, [b"", b"hops", b""]);
         say(&mut w, [b"", b"", b""]);
@@ -301,5 +303,12 @@ mod tests {
         say(&mut w, [b"", b"mine", b""]);
         say(&mut w, [b"", b"", b""]);
         assert_eq!(heard(&w, 0), vec![(1, b"zz".to_vec())], "it replays MRV 2's message as its own");
+        // Of two senders it replays the first of its inbox, whatever it says.
+        let mut w = liar_at(0, BeaconLie::Replay);
+        say(&mut w, [b"", b"one", b"two"]);
+        say(&mut w, [b"mine", b"", b""]);
+        let first = heard(&w, 0)[0].1.clone();
+        say(&mut w, [b"", b"", b""]);
+        assert_eq!(heard(&w, 1), vec![(0, first)]);
     }
 }

@@ -131,7 +131,7 @@ fn degraded_text(
              - Delay: {:.1} with messages 5 ticks (2 s) late, {:.1} with 25 ticks (10 s).\n\
              - Liars: garbage from 2 liars {:.1}, from 8 {:.1}; replaying liars {:.1} and {:.1}; against the beacon with \
              `always_on` liars {:.1} and {:.1}. A garbage liar's byte is a random hop count (0 one time in 256); a \
-             replaying liar announces its nearest sender's count as its own, one hop short.\n",
+             replaying liar announces a neighbour's count as its own, one hop short.\n",
         pick(loss, "comms.loss", "0.25"),
         pick(loss, "comms.loss", "0.5"),
         pick(loss, "comms.loss", "0.9"),

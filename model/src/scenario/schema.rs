@@ -664,7 +664,7 @@ pub struct Faults {
     /// How a byzantine agent lies. Its beacon: `always_on`, or `blind_on` (on exactly while it
     /// does not sense the target). Its messages (`comms`; its beacon then stays honest):
     /// `garbage` (each payload replaced by as many random bytes) or `replay` (each payload
-    /// replaced by the newest one it was delivered, from its nearest sender). Default
+    /// replaced by the first message in its inbox, in its neighbour list's order). Default
     /// `always_on`.
     pub byzantine_lie: BeaconLie,
 }
@@ -679,7 +679,7 @@ pub enum BeaconLie {
     BlindOn,
     /// Its messages are random bytes of the length it sent; its beacon is honest.
     Garbage,
-    /// Its messages are the newest one delivered to it from its nearest sender, sent again as
+    /// Its messages are the first message in its inbox (its neighbour list's order), sent again as
     /// its own (a replay attack); its beacon is honest.
     Replay,
 }
