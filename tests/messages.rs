@@ -36,7 +36,11 @@ fn relay_runs_as_processes_byte_for_byte_and_reaches_further_than_the_beacon() {
     let csv = std::fs::read_to_string(d.path().join("run/messages.csv")).expect("messages.csv");
     assert_eq!(csv.lines().next(), Some("tick,time,kind,from,to,sent_tick,len,bytes"));
     assert_eq!(csv.lines().filter(|l| l.contains(",delivered,")).count() as u64, delivered);
-    // Hop counts: every MRV that sees the target sends 00; the first tick has nothing heard.
+    // Hop counts are one byte, hop 0 from the MRVs that see the target; the first tick has
+    // nothing heard (a message arrives with the next sample).
+    let sent: Vec<&str> = csv.lines().filter(|l| l.contains(",sent,")).collect();
+    assert!(sent.iter().all(|l| l.split(',').nth(6) == Some("1")), "{:?}", &sent[..3.min(sent.len())]);
+    assert!(sent.iter().any(|l| l.ends_with(",00")) && sent.iter().any(|l| !l.ends_with(",00")));
     assert!(csv.lines().filter(|l| l.starts_with("0,")).all(|l| !l.contains(",delivered,")));
 }
 

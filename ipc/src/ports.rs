@@ -95,12 +95,16 @@ fn send_spec(publisher: &Publisher<Svc, [u8], ()>, name: &str, bytes: &[u8]) -> 
     Ok(())
 }
 
-/// Agent `id`'s inbox service and the world's publisher on it: one publisher, the sensors'
-/// buffer (an agent that has a sample in its buffer has that tick's inbox in its own).
-fn inbox_service(node: &Node<Svc>, name: &str) -> Result<(Publisher<Svc, Inbox, ()>, InboxService), TransportError> {
+/// A world → agent service (an agent's sensors, or its inbox) and the world's publisher on it:
+/// one publisher, [`SENSOR_BUFFER`] samples, safe overflow. The inbox shares the sensors' buffer,
+/// so an agent that has a sample in its buffer has that tick's inbox in its own.
+fn to_agent_service<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<(Publisher<Svc, T, ()>, Service<T>), TransportError> {
     let svc = node
         .service_builder(&service_name(name)?)
-        .publish_subscribe::<Inbox>()
+        .publish_subscribe::<T>()
         .max_publishers(1)
         .max_subscribers(1 + SPARE)
         .max_nodes(2 + SPARE)
@@ -131,9 +135,10 @@ pub struct WorldPorts {
     command_services: Vec<CommandService>,
 }
 
-type SensorService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, SensorSample, ()>;
-type CommandService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Command, ()>;
-type InboxService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Inbox, ()>;
+type Service<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+type SensorService = Service<SensorSample>;
+type CommandService = Service<Command>;
+type InboxService = Service<Inbox>;
 
 /// The first half of a world's services: the node and the two spec services, the spec not
 /// yet sent ([`WorldPorts::begin`]). Agents may already open the spec services and wait.
@@ -206,24 +211,12 @@ impl SpecPorts<'_> {
         let (mut inboxes, mut inbox_services) = (Vec::new(), Vec::new());
         for id in 0..n as u32 {
             if with_inboxes {
-                let (publisher, svc) = inbox_service(&node, &names.inbox(id))?;
+                let (publisher, svc) = to_agent_service::<Inbox>(&node, &names.inbox(id))?;
                 inboxes.push(publisher);
                 inbox_services.push(svc);
             }
-            let s = names.sensors(id);
-            let svc = node
-                .service_builder(&service_name(&s)?)
-                .publish_subscribe::<SensorSample>()
-                .max_publishers(1)
-                .max_subscribers(1 + SPARE)
-                .max_nodes(2 + SPARE)
-                .subscriber_max_buffer_size(SENSOR_BUFFER)
-                .history_size(0)
-                .enable_safe_overflow(true)
-                .create()
-                .map_err(|e| iox("creating", &s, e))?;
-            sensors
-                .push(svc.publisher_builder().max_loaned_samples(1).create().map_err(|e| iox("publishing on", &s, e))?);
+            let (publisher, svc) = to_agent_service::<SensorSample>(&node, &names.sensors(id))?;
+            sensors.push(publisher);
             sensor_services.push(svc);
 
             let w = names.agent_wake(id);
@@ -311,11 +304,14 @@ impl WorldPorts {
         Ok(())
     }
 
-    /// Publishes agent `id`'s inbox (before its sample of the same tick).
-    pub fn publish_inbox(&self, id: u32, inbox: &Inbox) -> Result<(), TransportError> {
+    /// Publishes agent `id`'s inbox under `header` (its sample's: run token, protocol, tick),
+    /// before its sample of the same tick; one copy, into the loaned chunk.
+    pub fn publish_inbox(&self, id: u32, inbox: &Inbox, header: crate::msg::Header) -> Result<(), TransportError> {
         let Some(publisher) = self.inboxes.get(id as usize) else { return Ok(()) };
         let chunk = publisher.loan_uninit().map_err(|e| iox("loaning an inbox for", &id.to_string(), e))?;
-        chunk.write_payload(*inbox).send().map_err(|e| iox("sending the inbox to", &id.to_string(), e))?;
+        let mut sample = chunk.write_payload(*inbox);
+        sample.payload_mut().header = header;
+        sample.send().map_err(|e| iox("sending the inbox to", &id.to_string(), e))?;
         Ok(())
     }
 

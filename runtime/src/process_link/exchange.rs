@@ -59,9 +59,7 @@ impl ProcessLink<'_> {
             let s = self.stamped(samples[id as usize], id, tick, wake_after);
             if let Some(inbox) = inboxes.get(id as usize) {
                 // Before the sample: an agent that has the sample has its inbox.
-                let mut inbox = *inbox;
-                inbox.header = ipc::Header { kind: ipc::Kind::Sensors as u32, ..s.header };
-                self.ports.publish_inbox(id, &inbox)?;
+                self.ports.publish_inbox(id, inbox, ipc::Header { kind: ipc::Kind::Sensors as u32, ..s.header })?;
             }
             if let Some(p) = self.profile.as_mut() {
                 p.sent(id, s.header.sent_ns);
