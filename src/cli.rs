@@ -279,6 +279,11 @@ pub struct RunArgs {
     /// `{run}`, `{id}` in CMD replaced. Repeatable; a later flag wins for the ids it names.
     #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
     pub agent_command: Vec<String>,
+    /// Run a C or C++ controller library as the agent of every MRV, or of MRVs A..B
+    /// (`0..19=./libmine.so`): each MRV's `mrv-agent --controller LIB` calls its C ABI
+    /// (`ipc/include/mrv_controller.h`) once per tick. Repeatable; a later flag wins.
+    #[arg(long = "controller", value_name = "[A..B=]LIB.so")]
+    pub controller: Vec<String>,
     /// With `--ros2`: MRVs A..B take their track rates from a ROS 2 node, a
     /// `geometry_msgs/msg/Twist` on `/mrv_I/cmd_vel` per tick, against their sensor samples on
     /// `/mrv_I/sensors` (lockstep: the world waits for each tick's Twist, with `--deadline-ms`).
@@ -457,8 +462,12 @@ pub struct ProtocolArgs {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Emit {
+    /// The wire layout's C header (`ipc/include/mrv_protocol.h`).
     C,
+    /// The wire layout for the Python kit (`python/mrv_agent/layout.py`).
     Python,
+    /// The C ABI of a controller library (`ipc/include/mrv_controller.h`).
+    Controller,
 }
 
 #[derive(Debug, Clone, Args)]

@@ -17,6 +17,10 @@ pub enum Elem {
     F64,
     /// Another wire struct, by its Rust name.
     Struct(&'static str),
+    /// `const char*`, a NUL-terminated string (the controller ABI only: never in shared memory).
+    CStr,
+    /// `const T*` to wire structs, by the Rust name of `T` (the controller ABI only).
+    Ptr(&'static str),
 }
 
 /// A type that can be a field of a wire struct.
@@ -38,6 +42,16 @@ scalar!(u8, U8);
 scalar!(u32, U32);
 scalar!(u64, U64);
 scalar!(f64, F64);
+
+impl WireType for *const std::ffi::c_char {
+    const ELEM: Elem = Elem::CStr;
+    const LEN: usize = 0;
+}
+
+impl<T: WireStruct> WireType for *const T {
+    const ELEM: Elem = Elem::Ptr(T::NAME);
+    const LEN: usize = 0;
+}
 
 impl<T: WireType, const N: usize> WireType for [T; N] {
     const ELEM: Elem = T::ELEM;
@@ -222,7 +236,7 @@ pub struct Layout {
     pub fields: &'static [Field],
 }
 
-fn layout<T: WireStruct>() -> Layout {
+pub(crate) fn layout<T: WireStruct>() -> Layout {
     Layout { name: T::NAME, doc: T::DOC, size: T::SIZE, fields: T::FIELDS }
 }
 
@@ -252,7 +266,7 @@ fn enums() -> Vec<(&'static str, &'static str, &'static [Variant])> {
 }
 
 /// `SensorSample` → `sensor_sample`.
-fn snake(name: &str) -> String {
+pub(crate) fn snake(name: &str) -> String {
     let mut out = String::new();
     for (i, ch) in name.chars().enumerate() {
         if ch.is_ascii_uppercase() && i > 0 {
@@ -264,12 +278,12 @@ fn snake(name: &str) -> String {
 }
 
 /// A doc comment as one line of plain text: the lines joined, Rust's link brackets dropped.
-fn plain(lines: &[&str]) -> String {
+pub(crate) fn plain(lines: &[&str]) -> String {
     let text = lines.iter().map(|l| l.trim()).collect::<Vec<_>>().join(" ");
     text.replace("[`", "`").replace("`]", "`").replace("*/", "* /")
 }
 
-fn bytes(n: usize) -> String {
+pub(crate) fn bytes(n: usize) -> String {
     let s = n.to_string();
     if n < 1000 { s } else { format!("{},{}", &s[..s.len() - 3], &s[s.len() - 3..]) }
 }
@@ -319,23 +333,34 @@ pub fn c_header() -> String {
     }
     for s in structs() {
         let _ = write!(h, "\n/* {} {} bytes. */\nstruct mrv_{} {{\n", plain(&[s.doc]), bytes(s.size), snake(s.name));
-        for f in s.fields {
-            let ty = match f.elem {
-                Elem::U8 => "uint8_t".to_string(),
-                Elem::U32 => "uint32_t".to_string(),
-                Elem::U64 => "uint64_t".to_string(),
-                Elem::F64 => "double".to_string(),
-                Elem::Struct(n) => format!("struct mrv_{}", snake(n)),
-            };
-            let len = if f.len > 0 { format!("[{}]", f.len) } else { String::new() };
-            let doc = plain(f.doc);
-            let comment = if doc.is_empty() { String::new() } else { format!(" /* {doc} */") };
-            let _ = writeln!(h, "    {ty} {}{len};{comment}", f.name);
-        }
-        h += "};\n";
+        c_struct_body(&mut h, s.fields);
     }
     h += "\n#ifdef __cplusplus\n}\n#endif\n\n#endif /* MRV_PROTOCOL_H */\n";
     h
+}
+
+/// The C type of a field's element.
+fn c_type(e: Elem) -> String {
+    match e {
+        Elem::U8 => "uint8_t".to_string(),
+        Elem::U32 => "uint32_t".to_string(),
+        Elem::U64 => "uint64_t".to_string(),
+        Elem::F64 => "double".to_string(),
+        Elem::Struct(n) => format!("struct mrv_{}", snake(n)),
+        Elem::CStr => "const char*".to_string(),
+        Elem::Ptr(n) => format!("const struct mrv_{}*", snake(n)),
+    }
+}
+
+/// A struct's fields in C, one a line with its doc, and the closing brace.
+pub(crate) fn c_struct_body(h: &mut String, fields: &[Field]) {
+    for f in fields {
+        let len = if f.len > 0 { format!("[{}]", f.len) } else { String::new() };
+        let doc = plain(f.doc);
+        let comment = if doc.is_empty() { String::new() } else { format!(" /* {doc} */") };
+        let _ = writeln!(h, "    {} {}{len};{comment}", c_type(f.elem), f.name);
+    }
+    *h += "};\n";
 }
 
 /// The Python layout of the protocol (`python/mrv_agent/layout.py`): constants, enums, ctypes
@@ -385,6 +410,7 @@ pub fn python_layout() -> String {
                 Elem::U64 => "ctypes.c_uint64".to_string(),
                 Elem::F64 => "ctypes.c_double".to_string(),
                 Elem::Struct(n) => n.to_string(),
+                Elem::CStr | Elem::Ptr(_) => "ctypes.c_void_p".to_string(),
             };
             let ty = if f.len > 0 { format!("{ty} * {}", f.len) } else { ty };
             let _ = writeln!(p, "        (\"{}\", {ty}),", f.name);
@@ -407,9 +433,10 @@ mod tests {
             Elem::U8 => 1,
             Elem::U32 => 4,
             Elem::U64 | Elem::F64 => 8,
+            Elem::CStr | Elem::Ptr(_) => size_of::<usize>(),
             Elem::Struct(n) => structs().iter().find(|s| s.name == n).expect("a recorded struct").size,
         };
-        for s in structs() {
+        for s in structs().into_iter().chain(crate::controller::structs()) {
             let mut end = 0;
             for f in s.fields {
                 assert_eq!(f.offset, end, "{}.{}: a gap the layout does not record", s.name, f.name);

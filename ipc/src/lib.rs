@@ -12,6 +12,7 @@
 pub mod barrier;
 pub mod clock;
 pub mod codec;
+pub mod controller;
 pub mod error;
 pub mod exit;
 pub mod layout;

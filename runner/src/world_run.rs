@@ -43,6 +43,8 @@ pub struct WorldOptions {
     pub runs_after: u32,
     /// `--agent-command`: programs that replace `swarm agent` for some or all ids.
     pub agent_commands: Vec<AgentCommand>,
+    /// `--controller`: controller libraries the lean agent runs for some or all ids.
+    pub controllers: Vec<runtime::launcher::ControllerLib>,
     /// `--foxglove` and `output.mcap`.
     pub foxglove: live::FoxgloveRequest,
     /// `--ros2`: the node the run is published on.
@@ -121,6 +123,7 @@ impl WorldOptions {
         self.validate_ids(ic)?;
         self.validate_faults(plan, flag_of)?;
         self.validate_agent_commands(ic)?;
+        self.validate_controllers(ic)?;
         self.validate_wake()?;
         self.validate_messages(s)?;
         if self.zenoh_config.is_some() && self.bridges.is_empty() {
@@ -222,6 +225,60 @@ impl WorldOptions {
         Ok(())
     }
 
+    /// A `--controller` covers only MRVs the world spawns, and no MRV an `--agent-command`
+    /// runs; each library is loaded and checked once in a lean agent of its own (the world
+    /// never runs a user's library itself), so a wrong file is refused before any agent starts.
+    fn validate_controllers(&self, ic: &InitialConditions) -> Result<()> {
+        let Some(first) = self.controllers.first() else { return Ok(()) };
+        if !self.spawn {
+            return Err(bad_input(format!(
+                "--controller {}: `swarm world` does not start agents; use `swarm run`, or start `mrv-agent --controller LIB` by hand",
+                first.text()
+            )));
+        }
+        let n = ic.mrvs.len() as u32;
+        for c in &self.controllers {
+            let v = c.text();
+            if let Some((_, b)) = c.ids
+                && b >= n
+            {
+                return Err(bad_input(format!("--controller {v}: agent {b} does not exist (MRVs 0..{})", n - 1)));
+            }
+            let covered = |id: u32| c.covers(id);
+            if let Some(id) = (0..n).filter(|&id| covered(id)).find(|&id| self.home(id) != AgentHome::Spawned) {
+                return Err(bad_input(format!(
+                    "--controller {v}: MRV {id} is started elsewhere (--remote-agents or --ros2-control), so the world cannot spawn its agent"
+                )));
+            }
+            if let Some(cmd) = self.agent_commands.iter().find(|a| (0..n).any(|id| covered(id) && a.covers(id))) {
+                return Err(bad_input(format!(
+                    "--controller {v} and --agent-command {}: both name some of the same MRVs; give each MRV one",
+                    cmd.text()
+                )));
+            }
+            let (exe, lead) = self.agent_exe.program().context("finding the agent executable")?;
+            let out = std::process::Command::new(&exe)
+                .args(&lead)
+                .arg("--controller")
+                .arg(&c.path)
+                .arg("--check")
+                .stdin(std::process::Stdio::null())
+                .output()
+                .with_context(|| format!("--controller {v}: running {} --check", exe.display()))?;
+            if !out.status.success() {
+                let said = String::from_utf8_lossy(&out.stderr);
+                let line = said.lines().last().unwrap_or("").trim();
+                let line = line.strip_prefix("mrv-agent: ").or_else(|| line.strip_prefix("Error: ")).unwrap_or(line);
+                return Err(bad_input(if line.is_empty() {
+                    format!("--controller {v}: the library did not load ({})", out.status)
+                } else {
+                    line.to_string()
+                }));
+            }
+        }
+        Ok(())
+    }
+
     /// `--wake barrier`: only the built-in agents wait on this machine's barrier page.
     fn validate_wake(&self) -> Result<()> {
         if !self.wake.is_barrier() {
@@ -261,6 +318,7 @@ impl WorldOptions {
             zenoh_config: None,
             runs_after: 0,
             agent_commands: Vec::new(),
+            controllers: Vec::new(),
             agent_exe: runtime::launcher::AgentExe::from_env(),
             foxglove: Default::default(),
             ros2: Default::default(),
@@ -402,6 +460,7 @@ impl Started {
         let mut sup = AgentSupervisor::new(&prep.ns, prep.n, Wake::Auto, opts.agent_exe)
             .context("locating the swarm executable")?;
         sup.set_commands(opts.agent_commands.clone());
+        sup.set_controllers(opts.controllers.clone());
         let started = Instant::now();
         for &id in &prep.agent_ids {
             sup.place(id, opts.home(id)).with_context(|| format!("spawning agent {id}"))?;

@@ -1,4 +1,4 @@
-//! The agent process loop: wait for a sensor sample, call [`Agent::tick`] on it in place (the
+//! The agent process loop: wait for a sensor sample, call the agent's step on it in place (the
 //! sample is read straight from shared memory), publish the command, repeat. No math here.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -7,7 +7,35 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::{AgentPorts, Command, Header, Kind, TickBarrier, TransportError, Wake};
 
-use agents::Agent;
+use ipc::{Inbox, SensorSample};
+
+/// What the loop calls once per tick: the built-in agent ([`agents::Agent`]) or a controller
+/// library's ([`native::NativeAgent`]).
+pub trait AgentStep {
+    fn id(&self) -> u32;
+    /// The tick's command for this sample and, when messages are on and arrived, this inbox.
+    fn step(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command;
+}
+
+impl AgentStep for agents::Agent {
+    fn id(&self) -> u32 {
+        agents::Agent::id(self)
+    }
+    #[inline]
+    fn step(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
+        self.tick_with(s, inbox)
+    }
+}
+
+impl AgentStep for native::NativeAgent {
+    fn id(&self) -> u32 {
+        native::NativeAgent::id(self)
+    }
+    #[inline]
+    fn step(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
+        self.tick_with(s, inbox)
+    }
+}
 
 /// Constant settings of the loop.
 #[derive(Debug, Clone, Copy)]
@@ -88,9 +116,9 @@ fn world_alive(pid: u32, is_parent: bool) -> bool {
 /// Announces the agent and runs until Stop, the world's death or a signal. `barrier` is the
 /// run's barrier page when the policy is [`Wake::Barrier`] (then the agent waits on it, never
 /// on its wake event, and counts its answers down on it).
-pub fn run(
+pub fn run<A: AgentStep>(
     ports: &AgentPorts,
-    agent: &mut Agent,
+    agent: &mut A,
     cfg: &LoopConfig,
     barrier: Option<&TickBarrier>,
     stop: &AtomicBool,
@@ -153,9 +181,9 @@ fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), Trans
 
 /// Answers every waiting sample in order (a stopped agent has a backlog); `Some` once the
 /// world said Stop.
-fn answer_backlog(
+fn answer_backlog<A: AgentStep>(
     ports: &AgentPorts,
-    agent: &mut Agent,
+    agent: &mut A,
     cfg: &LoopConfig,
     barrier: Option<&TickBarrier>,
     at: &mut Progress,
@@ -179,9 +207,9 @@ fn answer_backlog(
             // tick, as when a backlog overwrote it.
             Some(buf) => {
                 let got = ports.inbox_for(h.tick, buf).unwrap_or(false);
-                agent.tick_with(s, got.then_some(&*buf))
+                agent.step(s, got.then_some(&*buf))
             }
-            None => agent.tick(s),
+            None => agent.step(s, None),
         };
         cmd.header.run_token = cfg.run_token;
         cmd.header.protocol = cfg.protocol;

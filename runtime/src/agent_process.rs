@@ -28,6 +28,8 @@ pub struct AgentOptions {
     pub wake: Wake,
     /// Seconds to wait for the world's spec.
     pub join_timeout: f64,
+    /// `--controller LIB.so`: a controller library's C ABI instead of the built-in agent.
+    pub controller: Option<std::path::PathBuf>,
 }
 
 /// The agent's flags, as `mrv-agent --help` and `swarm agent --help` print them under their
@@ -38,12 +40,18 @@ pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join
                       the run), block, spin, hybrid:US, yield:US; a world's barrier is always
                       followed [default: auto]
   --join-timeout S    give up if the world has not published its scenario after S seconds
-                      [default: 30]";
+                      [default: 30]
+  --controller LIB    run the controller of the shared library LIB (its C ABI:
+                      ipc/include/mrv_controller.h) instead of the built-in agent
+  --check             with --controller: load LIB, check its ABI and exit (0: it loads)
+  Without --run and --id, MRV_RUN and MRV_ID are read (an --agent-command sets them).";
 
 /// What the agent's command line asks for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AgentFlags {
     Run(AgentOptions),
+    /// `--controller LIB --check`: load the library, check it, exit.
+    Check(std::path::PathBuf),
     Version,
     Help,
 }
@@ -52,7 +60,8 @@ pub enum AgentFlags {
 /// flag and what was expected.
 pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags, String> {
     let (mut run, mut id) = (None, None);
-    let mut opts = AgentOptions { run: String::new(), id: 0, wake: Wake::Auto, join_timeout: 30.0 };
+    let mut opts = AgentOptions { run: String::new(), id: 0, wake: Wake::Auto, join_timeout: 30.0, controller: None };
+    let mut check = false;
     while let Some(flag) = args.next() {
         let (name, inline) = match flag.split_once('=') {
             Some((n, v)) if n.starts_with("--") => (n.to_string(), Some(v.to_string())),
@@ -79,13 +88,34 @@ pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags,
                     .filter(|s| s.is_finite() && *s >= 0.0)
                     .ok_or_else(|| format!("--join-timeout {v}: expected seconds ≥ 0"))?;
             }
+            "--controller" => {
+                let v = value()?;
+                if v.is_empty() {
+                    return Err("--controller: expected the path of a controller library (LIB.so)".into());
+                }
+                opts.controller = Some(v.into());
+            }
+            "--check" => check = true,
             "--version" | "-V" => return Ok(AgentFlags::Version),
             "--help" | "-h" => return Ok(AgentFlags::Help),
             other => return Err(format!("unexpected argument `{other}` ({usage})")),
         }
     }
-    opts.run = run.ok_or_else(|| "--run: required (the run id of the world to join)".to_string())?;
-    opts.id = id.ok_or_else(|| "--id: required (this agent's MRV id)".to_string())?;
+    if check {
+        return opts.controller.map(AgentFlags::Check).ok_or_else(|| "--check: only with --controller LIB".to_string());
+    }
+    // A program of `--agent-command` (`mrv-agent --controller LIB`) is told its run and id
+    // by the environment.
+    let env = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
+    let run = run.or_else(|| env(crate::launcher::RUN_ENV));
+    let id = match id {
+        Some(id) => Some(id),
+        None => env(crate::launcher::ID_ENV)
+            .map(|v| v.parse::<u32>().map_err(|_| format!("MRV_ID={v}: expected an MRV id (an integer ≥ 0)")))
+            .transpose()?,
+    };
+    opts.run = run.ok_or_else(|| "--run: required (the run id of the world to join; or MRV_RUN)".to_string())?;
+    opts.id = id.ok_or_else(|| "--id: required (this agent's MRV id; or MRV_ID)".to_string())?;
     Ok(AgentFlags::Run(opts))
 }
 
@@ -114,6 +144,11 @@ fn signalled(id: u32) -> ExitCode {
 pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     let stop = signals::install();
     die_with_parent()?;
+    // A library that cannot run is refused before the agent joins: its error names the file.
+    let library = match &args.controller {
+        Some(path) => Some(std::sync::Arc::new(native::Library::load(path).map_err(|e| bad_input(e.to_string()))?)),
+        None => None,
+    };
     let names = RunNames::new(&args.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
     let id = args.id;
@@ -143,7 +178,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             return Err(bad_input(format!("agent {id}: {e}")));
         }
     };
-    let (spec, scenario, start) = read_spec(args, &bytes)?;
+    let (spec, scenario, start, mrv_count) = read_spec(args, &bytes)?;
     let mut ports = match AgentPorts::open(&ns, reader, id) {
         Ok(p) => p,
         Err(e @ TransportError::AgentTaken { .. }) => {
@@ -157,7 +192,6 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     if scenario.messages_on() {
         ports.open_inbox(&ns)?;
     }
-    let mut agent = Agent::new(&scenario, id, &start);
     let wake = wake_of(args, spec.wake)?;
     let barrier = match wake {
         Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?),
@@ -172,8 +206,37 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         wake,
         liveness_every: Duration::from_millis(100),
     };
-    let (exit, _stats) = run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?;
+    let (exit, held) = match library {
+        None => {
+            let mut agent = Agent::new(&scenario, id, &start);
+            (run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?.0, None)
+        }
+        Some(lib) => {
+            let json = serde_json::to_value(&scenario).map_err(|e| anyhow::anyhow!("the scenario as JSON: {e}"))?;
+            let input = native::SpecInput {
+                run: &args.run,
+                id,
+                mrv_count,
+                ticks: scenario.ticks(),
+                dt: scenario.dt,
+                max_track_rate: scenario.max_track_rate(),
+                message_bytes: scenario.comms.message_bytes,
+                pose: [start.pose.x, start.pose.y, start.pose.z],
+                estimate: [start.estimate.x, start.estimate.y, start.estimate.z],
+                covariance_diagonal: start.covariance,
+                scenario: &json,
+            };
+            let mut agent = native::NativeAgent::new(lib, &input).map_err(|e| bad_input(e.to_string()))?;
+            let exit = run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?.0;
+            (exit, agent.summary())
+        }
+    };
     match exit {
+        // As the Python kit: a run whose steps failed on some ticks ends with 4.
+        Exit::Stopped if held.is_some() => {
+            eprintln!("mrv-agent: {} (exit {})", held.unwrap_or_default(), ipc::Exit::StepErrors as u8);
+            Ok(ipc::Exit::StepErrors.into())
+        }
         Exit::Stopped => Ok(ExitCode::SUCCESS),
         Exit::WorldGone => {
             tracing::info!("agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
@@ -183,9 +246,21 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     }
 }
 
+/// `--controller LIB --check`: loads the library and checks its ABI (nothing of it runs but
+/// its initialisers); the line says what was found.
+pub fn check_controller(path: &std::path::Path) -> Result<String> {
+    let lib = native::Library::load(path).map_err(|e| bad_input(e.to_string()))?;
+    Ok(format!(
+        "{}: a controller library (ABI {}, protocol {})",
+        lib.path().display(),
+        ipc::controller::CONTROLLER_ABI_VERSION,
+        ipc::PROTOCOL_VERSION
+    ))
+}
+
 /// The run's spec from its bytes, refused with the reason when this agent cannot join it:
 /// another protocol, an id the run does not have, a parked MRV.
-fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<(RunSpec, Scenario, model::initial::MrvStart)> {
+fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<(RunSpec, Scenario, model::initial::MrvStart, u32)> {
     let id = args.id;
     let mine = crate::build_info::protocol();
     let spec = RunSpec::decode(bytes).map_err(|e| {
@@ -209,7 +284,7 @@ fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<(RunSpec, Scenario, mo
     if start.parked {
         return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
     }
-    Ok((spec, scenario, start))
+    Ok((spec, scenario, start, ic.mrvs.len() as u32))
 }
 
 /// The wake-up policy this agent follows: `--wake auto` (the default) follows the world's for
@@ -247,7 +322,7 @@ mod flag_tests {
 
     #[test]
     fn flags_parse_in_both_spellings_and_name_what_is_wrong() {
-        let want = AgentOptions { run: "r".into(), id: 3, wake: Wake::Block, join_timeout: 2.5 };
+        let want = AgentOptions { run: "r".into(), id: 3, wake: Wake::Block, join_timeout: 2.5, controller: None };
         assert_eq!(
             parse(&["--run", "r", "--id", "3", "--wake", "block", "--join-timeout", "2.5"]),
             Ok(AgentFlags::Run(want.clone()))

@@ -43,23 +43,18 @@ pub struct AgentCommand {
 impl AgentCommand {
     /// Parses the flag's value; the error names what was expected.
     pub fn parse(value: &str) -> Result<Self, String> {
-        let (ids, cmd) = match value.split_once('=') {
-            Some((range, cmd)) if !range.is_empty() && range.chars().all(|c| c.is_ascii_digit() || c == '.') => {
-                let parse = |v: &str| v.parse::<u32>().map_err(|_| format!("`{range}`: expected A..B or an id"));
-                let ids = match range.split_once("..") {
-                    Some((a, b)) => (parse(a)?, parse(b)?),
-                    None => (parse(range)?, parse(range)?),
-                };
-                if ids.1 < ids.0 {
-                    return Err(format!("`{range}`: the range is empty"));
-                }
-                (Some(ids), cmd)
-            }
-            _ => (None, value),
-        };
-        let argv = shlex::split(cmd).ok_or_else(|| format!("`{cmd}`: unbalanced quotes or a trailing backslash"))?;
+        let (ids, cmd) = split_ids(value)?;
+        let mut argv = shlex::split(cmd).ok_or_else(|| format!("`{cmd}`: unbalanced quotes or a trailing backslash"))?;
         if argv.is_empty() {
             return Err("no program given (expected [A..B=]CMD, e.g. 20..39='python3 agent.py')".into());
+        }
+        // `mrv-agent --controller LIB` names the lean agent: the one of this build, beside
+        // `swarm`, when none is on PATH (a checkout's target/release is seldom on it).
+        if argv[0] == LEAN_AGENT && !on_path(LEAN_AGENT)
+            && let Ok(me) = std::env::current_exe()
+            && me.with_file_name(LEAN_AGENT).is_file()
+        {
+            argv[0] = me.with_file_name(LEAN_AGENT).display().to_string();
         }
         Ok(Self { ids, argv })
     }
@@ -81,12 +76,7 @@ impl AgentCommand {
         let program = &self.argv[0];
         let runnable =
             |p: &std::path::Path| p.metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
-        let found = if program.contains('/') {
-            runnable(std::path::Path::new(program))
-        } else {
-            std::env::var_os("PATH")
-                .is_some_and(|path| std::env::split_paths(&path).any(|d| runnable(&d.join(program))))
-        };
+        let found = if program.contains('/') { runnable(std::path::Path::new(program)) } else { on_path(program) };
         if found { Ok(()) } else { Err(format!("`{program}`: no such executable program")) }
     }
 
@@ -175,6 +165,70 @@ enum Proc {
     Ended,
 }
 
+/// `[A..B=]REST` → the ids (`None`: every MRV) and REST; the error names the range.
+fn split_ids(value: &str) -> Result<(Option<(u32, u32)>, &str), String> {
+    match value.split_once('=') {
+        Some((range, rest)) if !range.is_empty() && range.chars().all(|c| c.is_ascii_digit() || c == '.') => {
+            let parse = |v: &str| v.parse::<u32>().map_err(|_| format!("`{range}`: expected A..B or an id"));
+            let ids = match range.split_once("..") {
+                Some((a, b)) => (parse(a)?, parse(b)?),
+                None => (parse(range)?, parse(range)?),
+            };
+            if ids.1 < ids.0 {
+                return Err(format!("`{range}`: the range is empty"));
+            }
+            Ok((Some(ids), rest))
+        }
+        _ => Ok((None, value)),
+    }
+}
+
+/// Whether `program` is an executable file in a directory of `PATH`.
+fn on_path(program: &str) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::env::var_os("PATH").is_some_and(|path| {
+        std::env::split_paths(&path).any(|d| {
+            d.join(program).metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        })
+    })
+}
+
+/// `swarm run --controller [A..B=]LIB.so`: MRVs `A..=B` (every MRV without a range) run the
+/// lean agent with the controller library LIB (`mrv-agent --controller LIB`), which speaks the
+/// world's wake-up policy, the barrier included.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ControllerLib {
+    pub ids: Option<(u32, u32)>,
+    /// Absolute, so that the agents find it whatever their working directory.
+    pub path: PathBuf,
+}
+
+impl ControllerLib {
+    /// Parses the flag's value; the file must exist (its ABI is checked by
+    /// [`crate::agent_process::check_controller`]).
+    pub fn parse(value: &str) -> Result<Self, String> {
+        let (ids, lib) = split_ids(value)?;
+        if lib.is_empty() {
+            return Err("no library given (expected [A..B=]LIB.so, e.g. 0..19=./libmine.so)".into());
+        }
+        let path = std::fs::canonicalize(lib).map_err(|e| format!("`{lib}`: {e}"))?;
+        Ok(Self { ids, path })
+    }
+
+    pub fn covers(&self, id: u32) -> bool {
+        self.ids.is_none_or(|(a, b)| (a..=b).contains(&id))
+    }
+
+    /// The flag's value again, for a refusal that names it.
+    pub fn text(&self) -> String {
+        match self.ids {
+            Some((a, b)) if a == b => format!("{a}={}", self.path.display()),
+            Some((a, b)) => format!("{a}..{b}={}", self.path.display()),
+            None => self.path.display().to_string(),
+        }
+    }
+}
+
 /// Where an MRV's agent runs: the one answer the world, its supervisor and its summary read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AgentHome {
@@ -220,6 +274,8 @@ pub struct AgentSupervisor {
     bridges: Vec<Bridge>,
     /// `--agent-command`s, in the order given (the last that covers an id wins).
     commands: Vec<AgentCommand>,
+    /// `--controller`s (the last that covers an id wins; an `--agent-command` wins over them).
+    controllers: Vec<ControllerLib>,
     /// Every descriptor the world holds is close-on-exec (see [`close_on_exec_all`]).
     fds_sealed: bool,
 }
@@ -352,6 +408,7 @@ impl AgentSupervisor {
             homes: vec![None; n],
             bridges: Vec::new(),
             commands: Vec::new(),
+            controllers: Vec::new(),
             fds_sealed: false,
         })
     }
@@ -408,6 +465,19 @@ impl AgentSupervisor {
     /// Sets the `--agent-command`s that replace `swarm agent` for the ids they cover.
     pub fn set_commands(&mut self, commands: Vec<AgentCommand>) {
         self.commands = commands;
+    }
+
+    /// Sets the `--controller` libraries of the ids they cover.
+    pub fn set_controllers(&mut self, controllers: Vec<ControllerLib>) {
+        self.controllers = controllers;
+    }
+
+    /// The controller library of MRV `id`, if `--controller` names one (and no `--agent-command`).
+    fn controller_of(&self, id: u32) -> Option<&ControllerLib> {
+        if self.command_of(id).is_some() {
+            return None;
+        }
+        self.controllers.iter().rev().find(|c| c.covers(id))
     }
 
     /// Whether an `--agent-command` runs MRV `id`.
@@ -470,6 +540,9 @@ impl AgentSupervisor {
                     .args(["--run", &self.run, "--id", &id.to_string(), "--wake", &self.wake.to_string()])
                     .stdout(Stdio::null())
                     .stderr(Stdio::inherit());
+                if let Some(lib) = self.controller_of(id) {
+                    cmd.arg("--controller").arg(&lib.path);
+                }
                 cmd
             }
         };
@@ -503,9 +576,10 @@ impl AgentSupervisor {
     pub fn program_of(&self, id: u32) -> String {
         match self.home(id) {
             Some(home) if home != AgentHome::Spawned => home.name().into(),
-            _ => match self.command_of(id) {
-                Some(c) => shlex::try_join(c.argv.iter().map(String::as_str)).unwrap_or_else(|_| c.argv.join(" ")),
-                None => self.agent_executable(),
+            _ => match (self.command_of(id), self.controller_of(id)) {
+                (Some(c), _) => shlex::try_join(c.argv.iter().map(String::as_str)).unwrap_or_else(|_| c.argv.join(" ")),
+                (None, Some(lib)) => format!("{} --controller {}", self.agent_executable(), lib.path.display()),
+                (None, None) => self.agent_executable(),
             },
         }
     }

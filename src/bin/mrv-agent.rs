@@ -1,4 +1,6 @@
-//! `mrv-agent --run R --id I`: the lean agent executable a world spawns, one per MRV. It runs
+//! `mrv-agent --run R --id I [--controller LIB.so]`: the lean agent executable a world spawns,
+//! one per MRV (with `--controller`, a C or C++ controller library's instead of the built-in
+//! agent; see `native`). It runs
 //! what `swarm agent` runs ([`runtime::agent_process`]) without the rest of `swarm`:
 //! no clap command line of every mode, no figures, plotters, Zenoh or Foxglove, so each of the
 //! hundreds of agent processes maps and touches less.
@@ -41,13 +43,25 @@ fn main() -> ExitCode {
     logging::init_lean();
     let opts = match parse_flags(std::env::args().skip(1)) {
         Ok(AgentFlags::Run(o)) => o,
+        Ok(AgentFlags::Check(lib)) => {
+            return match runtime::agent_process::check_controller(&lib) {
+                Ok(line) => {
+                    println!("{line}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("mrv-agent: {e:#}");
+                    errors::exit_code(&e).into()
+                }
+            };
+        }
         Ok(AgentFlags::Version) => {
             println!("mrv-agent {}", build_info::build_string());
             return ExitCode::SUCCESS;
         }
         Ok(AgentFlags::Help) => {
             println!(
-                "usage: mrv-agent --run RUN --id ID [--wake POLICY] [--join-timeout S]\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version\n\n{AGENT_FLAGS}"
+                "usage: mrv-agent --run RUN --id ID [--wake POLICY] [--join-timeout S] [--controller LIB]\n       mrv-agent --controller LIB --check\n       mrv-agent exec -- PROG ARGS…\n       mrv-agent --version\n\n{AGENT_FLAGS}"
             );
             return ExitCode::SUCCESS;
         }

@@ -1,4 +1,5 @@
-//! `swarm protocol --emit c|python`: the wire layout generated from `ipc/src/msg.rs`.
+//! `swarm protocol --emit c|python|controller`: the wire layout generated from `ipc/src/msg.rs`,
+//! and the controller ABI from `ipc/src/controller.rs`.
 
 use std::process::ExitCode;
 
@@ -12,6 +13,7 @@ pub fn run(a: &ProtocolArgs) -> Result<ExitCode> {
         match a.emit {
             Emit::C => ipc::layout::c_header(),
             Emit::Python => ipc::layout::python_layout(),
+            Emit::Controller => ipc::controller::c_header(),
         }
     );
     Ok(ExitCode::SUCCESS)

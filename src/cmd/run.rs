@@ -155,6 +155,11 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
             c.map_err(|e| bad_input(format!("--agent-command {v}: {e}")))
         })
         .collect::<Result<Vec<_>>>()?;
+    let controllers = args
+        .controller
+        .iter()
+        .map(|v| runtime::launcher::ControllerLib::parse(v).map_err(|e| bad_input(format!("--controller {v}: {e}"))))
+        .collect::<Result<Vec<_>>>()?;
     let base_id = match &args.run {
         Some(id) => id.clone(),
         None => ipc::namespace::fresh_run_id(),
@@ -172,6 +177,7 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         zenoh_config: args.zenoh_config.clone(),
         runs_after: 0,
         agent_commands,
+        controllers,
         foxglove: Default::default(),
         ros2: Default::default(),
         ros2_control,

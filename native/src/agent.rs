@@ -1,0 +1,150 @@
+//! One MRV's controller from a library, called once per tick: the sample and inbox passed in
+//! place, the reply checked as the world checks it, and a failed step or a reply the world
+//! would drop held (the last valid reply sent again, `Command::held` saying why), as the Python
+//! kit holds them: the hold is in the run's results, and the failure said on stderr with the
+//! MRV and the tick.
+
+use std::collections::HashMap;
+use std::ffi::c_void;
+use std::sync::Arc;
+
+use ipc::controller::{REFUSAL_BYTES, Reply};
+use ipc::{Command, DropReason, Held, Inbox, Mode, ReplyLimits, SensorSample};
+
+use crate::library::{Library, LoadError};
+use crate::spec::{OwnedSpec, SpecInput};
+
+/// Failures of one kind said in full before the rest are only counted.
+const SAID_PER_KIND: u32 = 10;
+
+/// A controller made by a library for one MRV.
+pub struct NativeAgent {
+    id: u32,
+    handle: *mut c_void,
+    limits: ReplyLimits,
+    /// The last valid reply (before the first: stand still, as the kit does).
+    held: Command,
+    reply: Reply,
+    errors: u64,
+    said: HashMap<&'static str, u32>,
+    // The spec outlives the controller, which may keep its pointers; the library outlives both.
+    _spec: OwnedSpec,
+    lib: Arc<Library>,
+}
+
+impl NativeAgent {
+    /// Calls the library's `mrv_controller_new`; its refusal (NULL) is an error with its reason.
+    pub fn new(lib: Arc<Library>, input: &SpecInput<'_>) -> Result<Self, LoadError> {
+        let spec = OwnedSpec::new(input);
+        let mut why = vec![0u8; REFUSAL_BYTES];
+        // SAFETY: the spec and its strings live as long as the controller; `why` holds
+        // `REFUSAL_BYTES`, which the ABI tells the library.
+        let handle = unsafe { (lib.new)(spec.spec(), why.as_mut_ptr().cast(), why.len()) };
+        if handle.is_null() {
+            // A library that wrote no NUL still gets its text read no further than the buffer.
+            let end = why.iter().position(|&b| b == 0).unwrap_or(why.len());
+            let text = String::from_utf8_lossy(&why[..end]).trim().to_string();
+            let why = if text.is_empty() { "mrv_controller_new returned NULL and said no reason".into() } else { text };
+            return Err(LoadError::Refused { path: lib.path().display().to_string(), id: input.id, why });
+        }
+        let mut held = Command { mode: Mode::Stopped as u8, ..Command::default() };
+        held.header.sender = input.id;
+        held.header.kind = ipc::Kind::Command as u32;
+        Ok(Self {
+            id: input.id,
+            handle,
+            limits: ReplyLimits { max_track_rate: input.max_track_rate, message_bytes: input.message_bytes },
+            held,
+            reply: Reply::default(),
+            errors: 0,
+            said: HashMap::new(),
+            _spec: spec,
+            lib,
+        })
+    }
+
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// Ticks whose reply was held after a failed step or a reply the world would drop.
+    pub fn errors(&self) -> u64 {
+        self.errors
+    }
+
+    /// One tick: the library's step on this sample and inbox, its reply as the tick's command.
+    pub fn tick_with(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
+        let tick = s.header.tick;
+        self.reply = Reply::default();
+        let inbox = inbox.map_or(std::ptr::null(), |i| i as *const Inbox);
+        // SAFETY: the handle is the library's own; the sample, inbox and reply are valid for
+        // the call, which is all the ABI lets the library keep them.
+        let status = unsafe { (self.lib.step)(self.handle, s, inbox, &mut self.reply) };
+        let failure = if status != 0 {
+            Some((Held::StepError, "step_error", format!("mrv_controller_step returned {status}")))
+        } else {
+            let cmd = self.reply.to_command(self.id, tick);
+            match check(&cmd, &self.limits) {
+                None => {
+                    self.held = cmd;
+                    return cmd;
+                }
+                Some((held, kind, detail)) => Some((held, kind, format!("reply.{detail}"))),
+            }
+        };
+        let (why, kind, detail) = failure.expect("a failure");
+        self.errors += 1;
+        self.say(tick, kind, &detail);
+        let mut cmd = self.held;
+        cmd.header.tick = tick;
+        cmd.held = why as u8;
+        cmd
+    }
+
+    fn say(&mut self, tick: u64, kind: &'static str, detail: &str) {
+        let n = self.said.entry(kind).or_default();
+        *n += 1;
+        if *n <= SAID_PER_KIND {
+            let more = if *n == SAID_PER_KIND { " (further failures of this kind are only counted)" } else { "" };
+            eprintln!("mrv-agent: MRV {}, tick {tick}: {detail}: {kind}; holding the last valid reply{more}", self.id);
+        }
+    }
+
+    /// The line said at the end of a run with failed steps.
+    pub fn summary(&self) -> Option<String> {
+        (self.errors > 0).then(|| {
+            let mut kinds: Vec<_> = self.said.iter().map(|(k, n)| format!("{n} {k}")).collect();
+            kinds.sort();
+            format!(
+                "MRV {}: {} tick{} held the last valid reply ({})",
+                self.id,
+                self.errors,
+                if self.errors == 1 { "" } else { "s" },
+                kinds.join(", ")
+            )
+        })
+    }
+}
+
+impl Drop for NativeAgent {
+    fn drop(&mut self) {
+        // SAFETY: made by this library's `new`, freed once.
+        unsafe { (self.lib.free)(self.handle) }
+    }
+}
+
+/// The world's check of a reply (`ipc::drop_detail`), as the hold it becomes here, plus the
+/// kit's own check of `update_dim`.
+fn check(c: &Command, limits: &ReplyLimits) -> Option<(Held, &'static str, String)> {
+    if c.update_dim > 3 {
+        return Some((Held::WrongType, "wrong_type", format!("update_dim = {} (0-3)", c.update_dim)));
+    }
+    let (reason, detail) = ipc::drop_detail(c, limits)?;
+    let held = match reason {
+        DropReason::NonFinite => Held::NonFinite,
+        DropReason::AbsurdTrackRate => Held::AbsurdTrackRate,
+        DropReason::MessageTooLong => Held::MessageTooLong,
+        _ => Held::BadMode,
+    };
+    Some((held, reason.name(), detail))
+}
