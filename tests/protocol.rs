@@ -118,6 +118,61 @@ fn the_c_header_has_the_rust_layout() {
     );
 }
 
+/// `ipc/include/mrv_controller.h` has the layout of `ipc/src/controller.rs` (every size and
+/// offset asserted, no padding of the compiler's own), and it and the C++ wrapper
+/// `mrv_controller.hpp` compile without a warning (C11 and C++17).
+#[test]
+fn the_controller_headers_have_the_rust_abi_and_compile() {
+    let Ok(cc) = which_cc() else {
+        assert!(std::env::var("CI").is_err(), "CI must have a C compiler (cc) for the header test");
+        eprintln!("skipped: no C compiler (cc), the header test needs one");
+        return;
+    };
+    let snake = |rust: &str| {
+        let mut out = String::from("mrv");
+        for ch in rust.chars() {
+            if ch.is_ascii_uppercase() {
+                out.push('_');
+            }
+            out.push(ch.to_ascii_lowercase());
+        }
+        out
+    };
+    let mut c = String::from("#include <stddef.h>\n#include \"mrv_controller.h\"\n");
+    for s in ipc::controller::structs() {
+        let name = snake(s.name);
+        c += &format!("_Static_assert(sizeof(struct {name}) == {}, \"size of {name}\");\n", s.size);
+        for f in s.fields {
+            c += &format!("_Static_assert(offsetof(struct {name}, {}) == {}, \"offset of {name}.{}\");\n", f.name, f.offset, f.name);
+        }
+    }
+    c += &format!(
+        "_Static_assert(MRV_CONTROLLER_ABI_VERSION == {}u, \"ABI version\");\nMRV_CONTROLLER_ABI()\n",
+        ipc::controller::CONTROLLER_ABI_VERSION
+    );
+    let d = tempfile::tempdir().expect("tmp");
+    let file = d.path().join("abi.c");
+    std::fs::write(&file, c).expect("write abi.c");
+    let o = std::process::Command::new(cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Wpadded", "-Werror", "-fsyntax-only", "-I"])
+        .arg(repo().join("ipc/include"))
+        .arg(&file)
+        .output()
+        .expect("run cc");
+    assert!(o.status.success(), "ipc/include/mrv_controller.h differs from ipc/src/controller.rs:\n{}", String::from_utf8_lossy(&o.stderr));
+    let cpp = d.path().join("wrapper.cpp");
+    std::fs::write(&cpp, "#include \"mrv_controller.hpp\"\nstruct Still : mrv::Controller { mrv::Reply step(const mrv::Sample&) override { return {}; } };\nMRV_REGISTER_CONTROLLER(Still)\n").unwrap();
+    let o = std::process::Command::new("c++")
+        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror", "-fsyntax-only", "-I"])
+        .arg(repo().join("ipc/include"))
+        .arg(&cpp)
+        .output();
+    match o {
+        Ok(o) => assert!(o.status.success(), "ipc/include/mrv_controller.hpp:\n{}", String::from_utf8_lossy(&o.stderr)),
+        Err(e) => assert!(std::env::var("CI").is_err(), "CI must have c++ for the wrapper test: {e}"),
+    }
+}
+
 fn which_cc() -> Result<&'static str, ()> {
     for cc in ["cc", "gcc", "clang"] {
         if std::process::Command::new(cc).arg("--version").output().is_ok_and(|o| o.status.success()) {
@@ -174,13 +229,15 @@ fn thousands(n: usize) -> String {
     if n < 1000 { n.to_string() } else { format!("{},{:03}", n / 1000, n % 1000) }
 }
 
-/// The C header and the Python layout are generated from `ipc/src/msg.rs` (`swarm protocol
-/// --emit c|python`): the checked-in copies are exactly that output.
+/// The C header and the Python layout are generated from `ipc/src/msg.rs`, the controller ABI's
+/// header from `ipc/src/controller.rs` (`swarm protocol --emit c|python|controller`): the
+/// checked-in copies are exactly that output.
 #[test]
 fn the_checked_in_layouts_are_generated_from_the_rust_messages() {
     for (file, emit, generated) in [
         ("ipc/include/mrv_protocol.h", "c", ipc::layout::c_header()),
         ("python/mrv_agent/layout.py", "python", ipc::layout::python_layout()),
+        ("ipc/include/mrv_controller.h", "controller", ipc::controller::c_header()),
     ] {
         let on_disk = std::fs::read_to_string(repo().join(file)).unwrap_or_default();
         assert!(

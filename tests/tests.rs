@@ -6,6 +6,7 @@ mod util;
 #[cfg(feature = "zenoh")]
 mod bridge;
 mod cli;
+mod controllers;
 mod docs;
 mod estimator;
 mod examples;

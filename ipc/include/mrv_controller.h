@@ -11,7 +11,6 @@
 #ifndef MRV_CONTROLLER_H
 #define MRV_CONTROLLER_H
 
-#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>

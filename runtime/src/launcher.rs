@@ -211,7 +211,7 @@ impl ControllerLib {
         if lib.is_empty() {
             return Err("no library given (expected [A..B=]LIB.so, e.g. 0..19=./libmine.so)".into());
         }
-        let path = std::fs::canonicalize(lib).map_err(|e| format!("`{lib}`: {e}"))?;
+        let path = std::fs::canonicalize(lib).map_err(|e| e.to_string())?;
         Ok(Self { ids, path })
     }
 
