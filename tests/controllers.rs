@@ -249,3 +249,18 @@ fn mrv_agent_with_a_controller_runs_as_an_agent_command() {
     let program = s["processes"]["agents"][20]["program"].as_str().unwrap_or_default().to_string();
     assert!(program.ends_with(&format!("mrv-agent --controller {}", c.display())), "{program}");
 }
+
+/// In Monte Carlo a controller library is a condition like any agent program: paired with the
+/// built-in agent on the same seeds, the report's law in C differs by nothing.
+#[test]
+fn a_controller_library_is_a_monte_carlo_condition() {
+    let libs = tmp();
+    let Some(c) = build(libs.path(), C_REPORT, &[]) else { return };
+    let d = tmp();
+    let agent = format!("c=mrv-agent --controller {}", c.display());
+    let args = ["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--agent", &agent, "--sweep", "agent=builtin,c"];
+    swarm_ok(d.path(), &[&args[..], &["--out", "mc", "-q"]].concat());
+    let csv = std::fs::read_to_string(d.path().join("mc/comparisons.csv")).expect("comparisons.csv");
+    let row = csv.lines().nth(1).expect("one comparison");
+    assert!(row.ends_with(",agent,builtin,c,2,0,0,0.0,0.0"), "{csv}");
+}

@@ -214,12 +214,13 @@ fn every_command_block_of_getting_started_runs() {
 
 /// The crates in the order the README's architecture draws them: each may depend only on
 /// crates before it (the `ros2` wire crate stands apart, below `remote` and `live`).
-const LAYERS: [&str; 14] = [
+const LAYERS: [&str; 15] = [
     "model",
     "ros2",
     "ipc",
     "agents",
     "world",
+    "native",
     "runtime",
     "remote",
     "recording",

@@ -86,10 +86,21 @@ fn processes_with(
     dir: &Path,
     agent_commands: Vec<AgentCommand>,
 ) -> Result<(f64, [f64; 4], outputs::summary::RunSummary)> {
+    processes_configured(s, wake, realtime, dir, |o| o.agent_commands = agent_commands)
+}
+
+/// [`processes`] with the world's options set by `configure` (`--controller`, …).
+fn processes_configured(
+    s: &Scenario,
+    wake: Wake,
+    realtime: Option<f64>,
+    dir: &Path,
+    configure: impl FnOnce(&mut WorldOptions),
+) -> Result<(f64, [f64; 4], outputs::summary::RunSummary)> {
     go_on()?;
     std::fs::create_dir_all(dir)?;
     let mut opts = WorldOptions::spawned(realtime, wake, true);
-    opts.agent_commands = agent_commands;
+    configure(&mut opts);
     let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
     let lat = outputs::latency::LatencyFile::read(&dir.join("latency.json"))?;
     let us = |stage: &str, q: &str| lat.us(stage, q);
@@ -158,6 +169,7 @@ const ALL: &[&dyn Section] = &[
     &sections::bridge::Bridge,
     &sections::roundtrip::RoundTrip,
     &sections::python::Python,
+    &sections::controllers::Controllers,
     &sections::realtime::Realtime,
     &sections::startup::Startup,
     &sections::ceiling::Ceiling,

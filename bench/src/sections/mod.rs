@@ -2,6 +2,7 @@
 
 pub mod bridge;
 pub mod ceiling;
+pub mod controllers;
 pub mod engine;
 #[cfg(feature = "foxglove")]
 mod foxglove;
