@@ -108,9 +108,15 @@ fn the_cmake_example_builds_a_library_mrv_agent_loads() {
         .expect("cmake");
     assert!(configure.status.success(), "cmake -S examples/cpp:\n{}", String::from_utf8_lossy(&configure.stderr));
     let b = Command::new("cmake").arg("--build").arg(&build_dir).output().expect("cmake --build");
-    assert!(b.status.success(), "cmake --build:\n{}{}", String::from_utf8_lossy(&b.stdout), String::from_utf8_lossy(&b.stderr));
+    assert!(
+        b.status.success(),
+        "cmake --build:\n{}{}",
+        String::from_utf8_lossy(&b.stdout),
+        String::from_utf8_lossy(&b.stderr)
+    );
     let lib = build_dir.join("libreport_controller.so");
-    let o = Command::new(env!("CARGO_BIN_EXE_mrv-agent")).arg("--controller").arg(&lib).arg("--check").output().unwrap();
+    let o =
+        Command::new(env!("CARGO_BIN_EXE_mrv-agent")).arg("--controller").arg(&lib).arg("--check").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("a controller library (ABI 1"), "{o:?}");
 }
@@ -144,7 +150,11 @@ fn a_bad_reply_or_a_failed_step_is_held_said_and_counted() {
     let libs = tmp();
     let Some(lib) = build(libs.path(), FAULTY, &[]) else { return };
     for (fault, why, line) in [
-        ("nan@100", "non_finite", "mrv-agent: MRV 1, tick 100: reply.track_rates[0] = NaN: non_finite; holding the last valid reply"),
+        (
+            "nan@100",
+            "non_finite",
+            "mrv-agent: MRV 1, tick 100: reply.track_rates[0] = NaN: non_finite; holding the last valid reply",
+        ),
         ("mode@100", "bad_mode", "mrv-agent: MRV 1, tick 100: reply.mode = 9: bad_mode"),
         ("long@100", "message_too_long", "reply.message_len = 10 (comms.message_bytes = 4): message_too_long"),
         ("error@100", "step_error", "mrv-agent: MRV 1, tick 100: mrv_controller_step returned 7: step_error"),
@@ -153,7 +163,10 @@ fn a_bad_reply_or_a_failed_step_is_held_said_and_counted() {
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(3), "{fault}: --strict counts the hold: {err}");
         assert!(err.contains(line), "{fault}: expected `{line}` in:\n{err}");
-        assert!(err.contains(&format!("mrv-agent: MRV 1: 1 tick held the last valid reply (1 {why}) (exit 4)")), "{err}");
+        assert!(
+            err.contains(&format!("mrv-agent: MRV 1: 1 tick held the last valid reply (1 {why}) (exit 4)")),
+            "{err}"
+        );
         let s = summary(&d.path().join("out"));
         let a = &s["processes"]["agents"][1];
         assert_eq!((a["ended"].as_str(), a["held_ticks"].as_u64()), (Some("exit 4"), Some(1)), "{fault}: {a}");
@@ -216,7 +229,13 @@ fn a_library_that_cannot_run_is_refused_naming_the_file() {
     let mut cases = vec![
         (libs.path().join("missing.so"), "missing.so: No such file or directory".to_string()),
         (text.clone(), format!("--controller {}: cannot load it:", text.display())),
-        (other_abi.clone(), format!("--controller {}: built against controller ABI 99; this mrv-agent calls ABI 1", other_abi.display())),
+        (
+            other_abi.clone(),
+            format!(
+                "--controller {}: built against controller ABI 99; this mrv-agent calls ABI 1",
+                other_abi.display()
+            ),
+        ),
     ];
     if let Some(m) = libm {
         cases.push((m.into(), "does not export `mrv_controller_abi_version`".into()));
@@ -226,16 +245,27 @@ fn a_library_that_cannot_run_is_refused_naming_the_file() {
         let o = swarm(d.path(), &["run", "fig10", "--out", "x", "-q", "--controller", &lib.display().to_string()]);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{}: {err}", lib.display());
-        assert!(err.contains(needle.as_str()) && err.lines().count() == 1, "{}: expected `{needle}` in one line:\n{err}", lib.display());
+        assert!(
+            err.contains(needle.as_str()) && err.lines().count() == 1,
+            "{}: expected `{needle}` in one line:\n{err}",
+            lib.display()
+        );
         assert!(!d.path().join("x").exists(), "nothing written");
-        let o = Command::new(env!("CARGO_BIN_EXE_mrv-agent")).arg("--controller").arg(lib).arg("--check").output().unwrap();
+        let o =
+            Command::new(env!("CARGO_BIN_EXE_mrv-agent")).arg("--controller").arg(lib).arg("--check").output().unwrap();
         assert_eq!(o.status.code(), Some(2), "mrv-agent --check {}", lib.display());
         assert!(stderr(&o).contains(needle.as_str()), "{}", stderr(&o));
     }
     let (o, _d) = run_faulty(&faulty, "refuse", &[], "10");
     let err = stderr(&o);
     assert!(!o.status.success(), "{err}");
-    assert!(err.contains(&format!("--controller {}: refused MRV 1: this controller refuses MRV 1 (MRV_FAULT=refuse)", faulty.display())), "{err}");
+    assert!(
+        err.contains(&format!(
+            "--controller {}: refused MRV 1: this controller refuses MRV 1 (MRV_FAULT=refuse)",
+            faulty.display()
+        )),
+        "{err}"
+    );
 }
 
 /// `--agent-command 'mrv-agent --controller LIB'` runs too (the lean agent found beside
@@ -258,7 +288,8 @@ fn a_controller_library_is_a_monte_carlo_condition() {
     let Some(c) = build(libs.path(), C_REPORT, &[]) else { return };
     let d = tmp();
     let agent = format!("c=mrv-agent --controller {}", c.display());
-    let args = ["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--agent", &agent, "--sweep", "agent=builtin,c"];
+    let args =
+        ["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--agent", &agent, "--sweep", "agent=builtin,c"];
     swarm_ok(d.path(), &[&args[..], &["--out", "mc", "-q"]].concat());
     let csv = std::fs::read_to_string(d.path().join("mc/comparisons.csv")).expect("comparisons.csv");
     let row = csv.lines().nth(1).expect("one comparison");

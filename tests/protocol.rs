@@ -143,7 +143,10 @@ fn the_controller_headers_have_the_rust_abi_and_compile() {
         let name = snake(s.name);
         c += &format!("_Static_assert(sizeof(struct {name}) == {}, \"size of {name}\");\n", s.size);
         for f in s.fields {
-            c += &format!("_Static_assert(offsetof(struct {name}, {}) == {}, \"offset of {name}.{}\");\n", f.name, f.offset, f.name);
+            c += &format!(
+                "_Static_assert(offsetof(struct {name}, {}) == {}, \"offset of {name}.{}\");\n",
+                f.name, f.offset, f.name
+            );
         }
     }
     c += &format!(
@@ -159,7 +162,11 @@ fn the_controller_headers_have_the_rust_abi_and_compile() {
         .arg(&file)
         .output()
         .expect("run cc");
-    assert!(o.status.success(), "ipc/include/mrv_controller.h differs from ipc/src/controller.rs:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "ipc/include/mrv_controller.h differs from ipc/src/controller.rs:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let cpp = d.path().join("wrapper.cpp");
     std::fs::write(&cpp, "#include \"mrv_controller.hpp\"\nstruct Still : mrv::Controller { mrv::Reply step(const mrv::Sample&) override { return {}; } };\nMRV_REGISTER_CONTROLLER(Still)\n").unwrap();
     let o = std::process::Command::new("c++")

@@ -11,8 +11,7 @@ use ipc::controller::{
 use ipc::{Inbox, SensorSample};
 
 pub(crate) type NewFn = unsafe extern "C" fn(*const ControllerSpec, *mut c_char, usize) -> *mut c_void;
-pub(crate) type StepFn =
-    unsafe extern "C" fn(*mut c_void, *const SensorSample, *const Inbox, *mut Reply) -> i32;
+pub(crate) type StepFn = unsafe extern "C" fn(*mut c_void, *const SensorSample, *const Inbox, *mut Reply) -> i32;
 pub(crate) type FreeFn = unsafe extern "C" fn(*mut c_void);
 type VersionFn = unsafe extern "C" fn() -> u32;
 
@@ -25,7 +24,11 @@ pub enum LoadError {
     Open { path: String, reason: String },
     #[error(
         "--controller {path}: does not export `{symbol}` (a controller library exports {}, {}, {}, {} and {}: see ipc/include/mrv_controller.h)",
-        SYMBOL_ABI_VERSION, SYMBOL_PROTOCOL_VERSION, SYMBOL_NEW, SYMBOL_STEP, SYMBOL_FREE
+        SYMBOL_ABI_VERSION,
+        SYMBOL_PROTOCOL_VERSION,
+        SYMBOL_NEW,
+        SYMBOL_STEP,
+        SYMBOL_FREE
     )]
     MissingSymbol { path: String, symbol: &'static str },
     #[error(
@@ -61,12 +64,17 @@ impl Library {
     /// Loading runs the library's initialisers: this is done in the agent's process only.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
         let shown = path.display().to_string();
-        let meta = std::fs::metadata(path).map_err(|e| LoadError::NotFound { path: shown.clone(), reason: e.to_string() })?;
+        let meta =
+            std::fs::metadata(path).map_err(|e| LoadError::NotFound { path: shown.clone(), reason: e.to_string() })?;
         if !meta.is_file() {
-            return Err(LoadError::NotFound { path: shown, reason: "not a file (expected a shared library, LIB.so)".into() });
+            return Err(LoadError::NotFound {
+                path: shown,
+                reason: "not a file (expected a shared library, LIB.so)".into(),
+            });
         }
         // An absolute path: dlopen would search LD_LIBRARY_PATH for a bare name.
-        let abs = std::fs::canonicalize(path).map_err(|e| LoadError::NotFound { path: shown.clone(), reason: e.to_string() })?;
+        let abs = std::fs::canonicalize(path)
+            .map_err(|e| LoadError::NotFound { path: shown.clone(), reason: e.to_string() })?;
         use libloading::os::unix::{RTLD_LOCAL, RTLD_NOW};
         // SAFETY: loading a library runs its initialisers; which library to trust is the
         // user's choice (`--controller`), as with any agent program.

@@ -44,13 +44,15 @@ impl AgentCommand {
     /// Parses the flag's value; the error names what was expected.
     pub fn parse(value: &str) -> Result<Self, String> {
         let (ids, cmd) = split_ids(value)?;
-        let mut argv = shlex::split(cmd).ok_or_else(|| format!("`{cmd}`: unbalanced quotes or a trailing backslash"))?;
+        let mut argv =
+            shlex::split(cmd).ok_or_else(|| format!("`{cmd}`: unbalanced quotes or a trailing backslash"))?;
         if argv.is_empty() {
             return Err("no program given (expected [A..B=]CMD, e.g. 20..39='python3 agent.py')".into());
         }
         // `mrv-agent --controller LIB` names the lean agent: the one of this build, beside
         // `swarm`, when none is on PATH (a checkout's target/release is seldom on it).
-        if argv[0] == LEAN_AGENT && !on_path(LEAN_AGENT)
+        if argv[0] == LEAN_AGENT
+            && !on_path(LEAN_AGENT)
             && let Ok(me) = std::env::current_exe()
             && me.with_file_name(LEAN_AGENT).is_file()
         {
@@ -187,9 +189,8 @@ fn split_ids(value: &str) -> Result<(Option<(u32, u32)>, &str), String> {
 fn on_path(program: &str) -> bool {
     use std::os::unix::fs::PermissionsExt;
     std::env::var_os("PATH").is_some_and(|path| {
-        std::env::split_paths(&path).any(|d| {
-            d.join(program).metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-        })
+        std::env::split_paths(&path)
+            .any(|d| d.join(program).metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0))
     })
 }
 
@@ -542,6 +543,10 @@ impl AgentSupervisor {
                     .stderr(Stdio::inherit());
                 if let Some(lib) = self.controller_of(id) {
                     cmd.arg("--controller").arg(&lib.path);
+                    // A controller's printf is its author's debugging: it goes where the
+                    // agent's own lines go, the world's stderr.
+                    use std::os::fd::AsFd;
+                    cmd.stdout(Stdio::from(std::io::stderr().as_fd().try_clone_to_owned()?));
                 }
                 cmd
             }

@@ -17,7 +17,9 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         AgentFlags::Help => {
-            println!("usage: swarm agent --run RUN --id ID [--wake POLICY] [--join-timeout S] [--controller LIB]\n       swarm agent --controller LIB --check\n\n{AGENT_FLAGS}");
+            println!(
+                "usage: swarm agent --run RUN --id ID [--wake POLICY] [--join-timeout S] [--controller LIB]\n       swarm agent --controller LIB --check\n\n{AGENT_FLAGS}"
+            );
             Ok(ExitCode::SUCCESS)
         }
         AgentFlags::Version => {

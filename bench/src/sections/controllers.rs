@@ -102,8 +102,9 @@ fn round_trip(out: &mut String, q: bool, work: &Path, lib: &Path) -> Result<()> 
 fn lockstep(out: &mut String, q: bool, work: &Path, lib: &Path) -> Result<()> {
     let sizes: &[(usize, u64)] = if q { &[(40, 300)] } else { &[(40, 3000), (1024, 100)] };
     let reps = if q { 1 } else { 3 };
-    let mut t = Table::new(format!("C controllers in lockstep (fig10, `--wake auto`), ticks/s, median of {reps} [min–max]"))
-        .rights(["built-in agent", "C controller", "C / built-in"]);
+    let mut t =
+        Table::new(format!("C controllers in lockstep (fig10, `--wake auto`), ticks/s, median of {reps} [min–max]"))
+            .rights(["built-in agent", "C controller", "C / built-in"]);
     for &(n, ticks) in sizes {
         let s = fig10(n, ticks, &[])?;
         let (mut rust, mut c) = (Vec::new(), Vec::new());
