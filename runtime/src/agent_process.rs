@@ -34,8 +34,8 @@ pub struct AgentOptions {
 
 /// The agent's flags, as `mrv-agent --help` and `swarm agent --help` print them under their
 /// usage lines.
-pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join (required)
-  --id ID             MRV id of this agent (required)
+pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join (required; else $MRV_RUN)
+  --id ID             MRV id of this agent (required; else $MRV_ID)
   --wake POLICY       how the agent waits for its next sample: auto (the world's choice for
                       the run), block, spin, hybrid:US, yield:US; a world's barrier is always
                       followed [default: auto]
@@ -43,8 +43,7 @@ pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join
                       [default: 30]
   --controller LIB    run the controller of the shared library LIB (its C ABI:
                       ipc/include/mrv_controller.h) instead of the built-in agent
-  --check             with --controller: load LIB, check its ABI and exit (0: it loads)
-  Without --run and --id, MRV_RUN and MRV_ID are read (an --agent-command sets them).";
+  --check             with --controller: load LIB, check its ABI and exit (0: it loads)";
 
 /// What the agent's command line asks for.
 #[derive(Debug, Clone, PartialEq)]
