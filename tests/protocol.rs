@@ -12,17 +12,19 @@ use ipc::{Command, Header, Hypothesis, Kind, Mode, NeighbourObs, SensorSample};
 /// the reference for the Python kit, `tests/python.rs`): from the layout records of
 /// `ipc::layout`, whose offsets are the compiler's (`offset_of!`), so a field added to
 /// `ipc/src/msg.rs` is checked here without a change to this file.
-pub(crate) fn layout() -> (Vec<(String, &'static str, &'static str, usize)>, Vec<(String, &'static str, usize)>) {
-    let c_name = |rust: &str| {
-        let mut out = String::from("mrv");
-        for ch in rust.chars() {
-            if ch.is_ascii_uppercase() {
-                out.push('_');
-            }
-            out.push(ch.to_ascii_lowercase());
+/// `SensorSample` → `mrv_sensor_sample`: a Rust struct's name in C.
+fn c_name(rust: &str) -> String {
+    let mut out = String::from("mrv");
+    for ch in rust.chars() {
+        if ch.is_ascii_uppercase() {
+            out.push('_');
         }
-        out
-    };
+        out.push(ch.to_ascii_lowercase());
+    }
+    out
+}
+
+pub(crate) fn layout() -> (Vec<(String, &'static str, &'static str, usize)>, Vec<(String, &'static str, usize)>) {
     let mut fields = Vec::new();
     let mut sizes = Vec::new();
     for s in ipc::layout::structs() {
@@ -128,19 +130,9 @@ fn the_controller_headers_have_the_rust_abi_and_compile() {
         eprintln!("skipped: no C compiler (cc), the header test needs one");
         return;
     };
-    let snake = |rust: &str| {
-        let mut out = String::from("mrv");
-        for ch in rust.chars() {
-            if ch.is_ascii_uppercase() {
-                out.push('_');
-            }
-            out.push(ch.to_ascii_lowercase());
-        }
-        out
-    };
     let mut c = String::from("#include <stddef.h>\n#include \"mrv_controller.h\"\n");
     for s in ipc::controller::structs() {
-        let name = snake(s.name);
+        let name = c_name(s.name);
         c += &format!("_Static_assert(sizeof(struct {name}) == {}, \"size of {name}\");\n", s.size);
         for f in s.fields {
             c += &format!(

@@ -23,6 +23,33 @@ pub struct SpecInput<'a> {
     pub scenario: &'a serde_json::Value,
 }
 
+impl<'a> SpecInput<'a> {
+    /// MRV `id`'s input in a run of `scenario` (`json`: the same scenario as JSON) whose MRVs
+    /// number `mrv_count`.
+    pub fn of_mrv(
+        run: &'a str,
+        scenario: &model::Scenario,
+        json: &'a serde_json::Value,
+        id: u32,
+        start: &model::initial::MrvStart,
+        mrv_count: u32,
+    ) -> Self {
+        Self {
+            run,
+            id,
+            mrv_count,
+            ticks: scenario.ticks(),
+            dt: scenario.dt,
+            max_track_rate: scenario.max_track_rate(),
+            message_bytes: scenario.comms.message_bytes,
+            pose: [start.pose.x, start.pose.y, start.pose.z],
+            estimate: [start.estimate.x, start.estimate.y, start.estimate.z],
+            covariance_diagonal: start.covariance,
+            scenario: json,
+        }
+    }
+}
+
 /// A [`ControllerSpec`] and the memory its pointers point into.
 pub struct OwnedSpec {
     spec: ControllerSpec,

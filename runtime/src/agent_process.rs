@@ -212,19 +212,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
         }
         Some(lib) => {
             let json = serde_json::to_value(&scenario).map_err(|e| anyhow::anyhow!("the scenario as JSON: {e}"))?;
-            let input = native::SpecInput {
-                run: &args.run,
-                id,
-                mrv_count,
-                ticks: scenario.ticks(),
-                dt: scenario.dt,
-                max_track_rate: scenario.max_track_rate(),
-                message_bytes: scenario.comms.message_bytes,
-                pose: [start.pose.x, start.pose.y, start.pose.z],
-                estimate: [start.estimate.x, start.estimate.y, start.estimate.z],
-                covariance_diagonal: start.covariance,
-                scenario: &json,
-            };
+            let input = native::SpecInput::of_mrv(&args.run, &scenario, &json, id, &start, mrv_count);
             let mut agent = native::NativeAgent::new(lib, &input).map_err(|e| bad_input(e.to_string()))?;
             let exit = run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?.0;
             (exit, agent.summary())

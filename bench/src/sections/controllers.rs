@@ -93,20 +93,7 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
     let natives = |lib: &std::sync::Arc<native::Library>| -> Result<Vec<native::NativeAgent>> {
         (0..ic.mrvs.len())
             .map(|i| {
-                let m = &ic.mrvs[i];
-                let input = native::SpecInput {
-                    run: "bench",
-                    id: i as u32,
-                    mrv_count: ic.mrvs.len() as u32,
-                    ticks: s.ticks(),
-                    dt: s.dt,
-                    max_track_rate: s.max_track_rate(),
-                    message_bytes: s.comms.message_bytes,
-                    pose: [m.pose.x, m.pose.y, m.pose.z],
-                    estimate: [m.estimate.x, m.estimate.y, m.estimate.z],
-                    covariance_diagonal: m.covariance,
-                    scenario: &json,
-                };
+                let input = native::SpecInput::of_mrv("bench", &s, &json, i as u32, &ic.mrvs[i], ic.mrvs.len() as u32);
                 native::NativeAgent::new(lib.clone(), &input).map_err(anyhow::Error::from)
             })
             .collect()
@@ -146,8 +133,10 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
         c_ns.push(per(tc));
         call_ns.push(per(tq));
     }
-    let mut t = Table::new(format!("C controllers in process (fig10, N = 40, {ticks} ticks, {runs} runs), ns per agent-tick, median [min–max]"))
-        .rights(["ns"]);
+    let mut t = Table::new(format!(
+        "C controllers in process (fig10, N = 40, {ticks} ticks, {runs} runs), ns per agent-tick, median [min–max]"
+    ))
+    .rights(["ns"]);
     let mut call = f64::NAN;
     for (label, v) in [
         ("built-in agent, `Agent::tick`", &mut rust_ns),
@@ -161,11 +150,7 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
         t.row([label.to_string(), format!("{m:.0} [{lo:.0}–{hi:.0}]")]);
     }
     out.push_str(&t.render());
-    let _ = writeln!(
-        out,
-        "\nTarget: the library call adds < 1 µs per tick ({call:.0} ns, {}).\n",
-        mark(call < 1000.0)
-    );
+    let _ = writeln!(out, "\nTarget: the library call adds < 1 µs per tick ({call:.0} ns, {}).\n", mark(call < 1000.0));
     Ok(())
 }
 
