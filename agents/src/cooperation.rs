@@ -132,7 +132,7 @@ pub fn potential_gradient(p: &Pose, sees_target: bool, neighbours: &[NeighbourOb
         };
         match g.beacon_rule {
             BeaconRule::Sum => with_bearings(beacons, g.atan2, &mut attract),
-            // Neighbours arrive nearest first, but do not rely on the sender for that.
+            // Neighbours arrive in the range gate's order (sorted only when truncated): find the nearest here.
             BeaconRule::Nearest => {
                 with_bearings(beacons.min_by(|a, b| a.range.total_cmp(&b.range)).into_iter(), g.atan2, &mut attract)
             }

@@ -121,7 +121,7 @@ _AHEAD_LEFT = struct.Struct("<dd")
 def potential_gradient(x, y, th, sees_target, ranges, beacons, offsets, g):
     """Fig. 9: the gradient of the MRV's potential and what the MRV is doing.
 
-    The neighbours come as their ranges and beacons (lists, nearest first) and ``offsets(i)``,
+    The neighbours come as their ranges and beacons (lists, in the sample's order) and ``offsets(i)``,
     the body-frame ``(ahead, left)`` of neighbour ``i``: only the neighbours that enter the
     potential are decoded (a Python agent's time goes into exactly this loop)."""
     gx = gy = gz = 0.0

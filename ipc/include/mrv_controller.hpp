@@ -113,7 +113,8 @@ private:
     const mrv_message* message_;
 };
 
-// The valid neighbours of a sample, nearest first when the list was truncated.
+// The valid neighbours of a sample, in the range gate's order (nearest first only when more
+// were in range than the sample holds).
 class Neighbours {
 public:
     class iterator {

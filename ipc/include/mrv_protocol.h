@@ -144,7 +144,7 @@ struct mrv_sensor_sample {
     uint64_t fix_tick; /* Tick at which the fix (`fix_*`, or `truth`) was observed: `header.tick` minus the sensing delay (`sensing.delay_ticks`, `delay_jitter_ticks`) this sample carries. */
     uint64_t neighbours_tick; /* Tick at which `neighbours` (their ranges, bearings and beacons) were observed. */
     uint64_t target_tick; /* Tick at which the target detection (`sensor_flags::TARGET_IN_RANGE`) was made. */
-    struct mrv_neighbour_obs neighbours[64]; /* Neighbours within sensing range, nearest first. */
+    struct mrv_neighbour_obs neighbours[64]; /* Neighbours within sensing range, in the range gate's order (not sorted); when more are in range than `sensing.max_neighbours`, the nearest of them, nearest first. */
 };
 
 /* One hypothesis of a Gaussian-sum estimator, for the record and the viewer's ghosts. 32 bytes. */

@@ -181,7 +181,8 @@ wire_struct! {
         pub neighbours_tick: u64,
         /// Tick at which the target detection ([`sensor_flags::TARGET_IN_RANGE`]) was made.
         pub target_tick: u64,
-        /// Neighbours within sensing range, nearest first.
+        /// Neighbours within sensing range, in the range gate's order (not sorted); when more are in
+        /// range than `sensing.max_neighbours`, the nearest of them, nearest first.
         pub neighbours: [NeighbourObs; MAX_NEIGHBOURS],
     }
 }

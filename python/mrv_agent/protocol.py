@@ -134,7 +134,7 @@ _neighbour_formats = [struct.Struct("<" + _one_neighbour * n) for n in range(MAX
 
 def neighbours(sample: SensorSample) -> list:
     """The valid neighbour observations of ``sample`` as ``(range, ahead, left, id, beacon)``
-    tuples, nearest first, decoded in one call from the sample's memory (39 neighbours: 16 µs, against
+    tuples, in the sample's order (not sorted by range), decoded in one call from the sample's memory (39 neighbours: 16 µs, against
     36 µs reading the ctypes fields one by one)."""
     n = min(sample.n_neighbours, MAX_NEIGHBOURS)
     if n == 0:

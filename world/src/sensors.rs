@@ -7,7 +7,7 @@
 //!   the range to target (`partial`, Eq. 32) only while the target is within `target_range`.
 //! - Target detector (every tick): whether the target is within `target_range`, noiseless.
 //! - Neighbours (every tick): range and body-frame bearing of every MRV within `mrv_range`,
-//!   nearest first, at most `max_neighbours`, with the neighbour's beacon (lost with
+//!   in the range gate's order (the nearest `max_neighbours`, sorted, when more are in range), with the neighbour's beacon (lost with
 //!   probability `beacon_loss`); each one tracked is missed with probability `neighbour_loss`.
 
 use model::rng::{SimRng, Stream, gaussian, stream_rng, uniform};

@@ -420,7 +420,7 @@ pub struct Sensing {
     pub target_range: f64,
     /// Range within which an MRV senses other MRVs and hears their beacon (m). Fig. 10: 75.
     pub mrv_range: f64,
-    /// At most this many neighbours per sample, nearest first (≤ 64).
+    /// At most this many neighbours per sample (≤ 64); with more in range, the nearest, sorted by range.
     pub max_neighbours: usize,
     /// Standard deviation of the sensed range to a neighbour (m). Default 0.
     pub range_sigma: f64,
