@@ -108,6 +108,41 @@ fn processes_configured(
     Ok((summary.timing.ticks_per_s, q, summary))
 }
 
+/// The N = 1 round trip of the built-in agent against another (`other` sets it up in the
+/// world's options), `runs` interleaved runs per policy (`block`, `auto`), a row of `t` each:
+/// every run's p50 / p99 µs of both, and what the other adds to the p50 (median over the runs,
+/// with the spread). Returns those medians, `block`'s first.
+fn round_trip_against(
+    t: &mut outputs::table::Table,
+    s1: &Scenario,
+    runs: usize,
+    dir: &Path,
+    other: impl Fn(&mut WorldOptions),
+) -> Result<Vec<f64>> {
+    let mut added = Vec::new();
+    for wake in [Wake::Block, Wake::Auto] {
+        let (mut builtin, mut theirs) = (Vec::new(), Vec::new());
+        for r in 0..runs {
+            let tag = format!("{wake}-{r}").replace(':', "_");
+            let (_, a, _) = processes(s1, wake, None, &dir.join(format!("builtin-{tag}")))?;
+            let (_, b, _) = processes_configured(s1, wake, None, &dir.join(format!("other-{tag}")), &other)?;
+            builtin.push((a[2], a[3]));
+            theirs.push((b[2], b[3]));
+        }
+        let mut adds: Vec<f64> = builtin.iter().zip(&theirs).map(|(a, b)| b.0 - a.0).collect();
+        let (add, lo, hi) = median_spread(&mut adds);
+        added.push(add);
+        let cells = |v: &[(f64, f64)]| v.iter().map(|(p, q)| format!("{p:.1} / {q:.1}")).collect::<Vec<_>>().join(", ");
+        t.row([
+            format!("`--wake {wake}`"),
+            cells(&builtin),
+            cells(&theirs),
+            format!("{add:+.2} µs ({lo:+.2}…{hi:+.2})"),
+        ]);
+    }
+    Ok(added)
+}
+
 fn in_process(s: &Scenario) -> Result<f64> {
     let t = Instant::now();
     let world = simulate_ticks(s, |_| {})?;

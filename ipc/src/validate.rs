@@ -132,6 +132,19 @@ impl DropReason {
         )
     }
 
+    /// The hold an agent's own check makes of a reply this drops (`Command::held`, as the
+    /// Python kit and `mrv-agent --controller` hold them); `None` for what is not a payload's
+    /// defect, or one a reply without hypotheses cannot have.
+    pub fn as_held(self) -> Option<Held> {
+        match self {
+            Self::NonFinite => Some(Held::NonFinite),
+            Self::AbsurdTrackRate => Some(Held::AbsurdTrackRate),
+            Self::BadMode => Some(Held::BadMode),
+            Self::MessageTooLong => Some(Held::MessageTooLong),
+            _ => None,
+        }
+    }
+
     /// What the rule demands, in words (for the world's log and `docs/agents.md`).
     pub fn rule(self) -> &'static str {
         match self {

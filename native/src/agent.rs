@@ -4,12 +4,11 @@
 //! kit holds them: the hold is in the run's results, and the failure said on stderr with the
 //! MRV and the tick.
 
-use std::collections::HashMap;
 use std::ffi::c_void;
 use std::sync::Arc;
 
 use ipc::controller::{REFUSAL_BYTES, Reply};
-use ipc::{Command, DropReason, Held, Inbox, Mode, ReplyLimits, SensorSample};
+use ipc::{Command, Held, Inbox, Mode, ReplyLimits, SensorSample};
 
 use crate::library::{Library, LoadError};
 use crate::spec::{OwnedSpec, SpecInput};
@@ -22,11 +21,13 @@ pub struct NativeAgent {
     id: u32,
     handle: *mut c_void,
     limits: ReplyLimits,
-    /// The last valid reply (before the first: stand still, as the kit does).
-    held: Command,
+    /// The tick's reply, filled by the library.
     reply: Reply,
+    /// The last valid reply (before the first: stand still, as the kit does).
+    held: Reply,
     errors: u64,
-    said: HashMap<&'static str, u32>,
+    /// Failed ticks by `Held` reason (its value as the index).
+    said: [u32; 8],
     // The spec outlives the controller, which may keep its pointers; the library outlives both.
     _spec: OwnedSpec,
     lib: Arc<Library>,
@@ -47,17 +48,14 @@ impl NativeAgent {
             let why = if text.is_empty() { "mrv_controller_new returned NULL and said no reason".into() } else { text };
             return Err(LoadError::Refused { path: lib.path().display().to_string(), id: input.id, why });
         }
-        let mut held = Command { mode: Mode::Stopped as u8, ..Command::default() };
-        held.header.sender = input.id;
-        held.header.kind = ipc::Kind::Command as u32;
         Ok(Self {
             id: input.id,
             handle,
             limits: ReplyLimits { max_track_rate: input.max_track_rate, message_bytes: input.message_bytes },
-            held,
             reply: Reply::default(),
+            held: Reply { mode: Mode::Stopped as u8, ..Reply::default() },
             errors: 0,
-            said: HashMap::new(),
+            said: [0; 8],
             _spec: spec,
             lib,
         })
@@ -80,41 +78,41 @@ impl NativeAgent {
         // SAFETY: the handle is the library's own; the sample, inbox and reply are valid for
         // the call, which is all the ABI lets the library keep them.
         let status = unsafe { (self.lib.step)(self.handle, s, inbox, &mut self.reply) };
-        let failure = if status != 0 {
-            Some((Held::StepError, "step_error", format!("mrv_controller_step returned {status}")))
-        } else {
-            let cmd = self.reply.to_command(self.id, tick);
-            match check(&cmd, &self.limits) {
-                None => {
-                    self.held = cmd;
-                    return cmd;
-                }
-                Some((held, kind, detail)) => Some((held, kind, format!("reply.{detail}"))),
+        if status != 0 {
+            return self.hold(tick, Held::StepError, &format!("mrv_controller_step returned {status}"));
+        }
+        let cmd = self.reply.to_command(self.id, tick);
+        match check(&cmd, &self.limits) {
+            None => {
+                self.held = self.reply;
+                cmd
             }
-        };
-        let (why, kind, detail) = failure.expect("a failure");
-        self.errors += 1;
-        self.say(tick, kind, &detail);
-        let mut cmd = self.held;
-        cmd.header.tick = tick;
-        cmd.held = why as u8;
-        cmd
+            Some((why, detail)) => self.hold(tick, why, &format!("reply.{detail}")),
+        }
     }
 
-    fn say(&mut self, tick: u64, kind: &'static str, detail: &str) {
-        let n = self.said.entry(kind).or_default();
+    /// The last valid reply as the command of `tick`, held for `why`, and the failure said.
+    fn hold(&mut self, tick: u64, why: Held, detail: &str) -> Command {
+        self.errors += 1;
+        let n = &mut self.said[why as usize];
         *n += 1;
         if *n <= SAID_PER_KIND {
             let more = if *n == SAID_PER_KIND { " (further failures of this kind are only counted)" } else { "" };
-            eprintln!("mrv-agent: MRV {}, tick {tick}: {detail}: {kind}; holding the last valid reply{more}", self.id);
+            let (id, kind) = (self.id, why.name());
+            eprintln!("mrv-agent: MRV {id}, tick {tick}: {detail}: {kind}; holding the last valid reply{more}");
         }
+        let mut cmd = self.held.to_command(self.id, tick);
+        cmd.held = why as u8;
+        cmd
     }
 
     /// The line said at the end of a run with failed steps.
     pub fn summary(&self) -> Option<String> {
         (self.errors > 0).then(|| {
-            let mut kinds: Vec<_> = self.said.iter().map(|(k, n)| format!("{n} {k}")).collect();
-            kinds.sort();
+            let kinds: Vec<String> = (0..self.said.len() as u8)
+                .filter_map(|v| Held::from_u8(v).filter(|_| self.said[v as usize] > 0))
+                .map(|h| format!("{} {}", self.said[h as usize], h.name()))
+                .collect();
             format!(
                 "MRV {}: {} tick{} held the last valid reply ({})",
                 self.id,
@@ -135,16 +133,10 @@ impl Drop for NativeAgent {
 
 /// The world's check of a reply (`ipc::drop_detail`), as the hold it becomes here, plus the
 /// kit's own check of `update_dim`.
-fn check(c: &Command, limits: &ReplyLimits) -> Option<(Held, &'static str, String)> {
+fn check(c: &Command, limits: &ReplyLimits) -> Option<(Held, String)> {
     if c.update_dim > 3 {
-        return Some((Held::WrongType, "wrong_type", format!("update_dim = {} (0-3)", c.update_dim)));
+        return Some((Held::WrongType, format!("update_dim = {} (0-3)", c.update_dim)));
     }
     let (reason, detail) = ipc::drop_detail(c, limits)?;
-    let held = match reason {
-        DropReason::NonFinite => Held::NonFinite,
-        DropReason::AbsurdTrackRate => Held::AbsurdTrackRate,
-        DropReason::MessageTooLong => Held::MessageTooLong,
-        _ => Held::BadMode,
-    };
-    Some((held, reason.name(), detail))
+    Some((reason.as_held().unwrap_or(Held::WrongType), detail))
 }

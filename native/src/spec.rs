@@ -110,8 +110,9 @@ impl OwnedSpec {
         &self.spec
     }
 
-    /// The parameters as (key, text, number), for tests and diagnostics.
-    pub fn params(&self) -> Vec<(String, String, Option<f64>)> {
+    /// The parameters as (key, text, number), read back through their pointers.
+    #[cfg(test)]
+    fn params(&self) -> Vec<(String, String, Option<f64>)> {
         // SAFETY: `params` and its strings are owned by `self`.
         let params = unsafe { std::slice::from_raw_parts(self.spec.params, self.spec.n_params as usize) };
         let text = |p: *const c_char| unsafe { std::ffi::CStr::from_ptr(p) }.to_string_lossy().into_owned();

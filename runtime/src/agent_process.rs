@@ -218,18 +218,18 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
             (exit, agent.summary())
         }
     };
-    match exit {
+    match (exit, held) {
         // As the Python kit: a run whose steps failed on some ticks ends with 4.
-        Exit::Stopped if held.is_some() => {
-            eprintln!("mrv-agent: {} (exit {})", held.unwrap_or_default(), ipc::Exit::StepErrors as u8);
+        (Exit::Stopped, Some(line)) => {
+            eprintln!("mrv-agent: {line} (exit {})", ipc::Exit::StepErrors as u8);
             Ok(ipc::Exit::StepErrors.into())
         }
-        Exit::Stopped => Ok(ExitCode::SUCCESS),
-        Exit::WorldGone => {
+        (Exit::Stopped, None) => Ok(ExitCode::SUCCESS),
+        (Exit::WorldGone, _) => {
             tracing::info!("agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
             Ok(ipc::Exit::WORLD_GONE.into())
         }
-        Exit::Signalled => Ok(signalled(id)),
+        (Exit::Signalled, _) => Ok(signalled(id)),
     }
 }
 
@@ -316,6 +316,11 @@ mod flag_tests {
         );
         assert_eq!(parse(&["--run=r", "--id=3", "--wake=block", "--join-timeout=2.5"]), Ok(AgentFlags::Run(want)));
         assert_eq!(parse(&["--help"]), Ok(AgentFlags::Help));
+        assert_eq!(parse(&["--controller", "lib.so", "--check"]), Ok(AgentFlags::Check("lib.so".into())));
+        let with = parse(&["--run=r", "--id=3", "--controller=lib.so"]);
+        assert!(
+            matches!(with, Ok(AgentFlags::Run(o)) if o.controller.as_deref() == Some(std::path::Path::new("lib.so")))
+        );
         assert_eq!(parse(&["-V"]), Ok(AgentFlags::Version));
         for (args, needle) in [
             (&[][..], "--run: required"),
@@ -324,6 +329,8 @@ mod flag_tests {
             (&["--run", "x", "--id", "1", "--join-timeout", "inf"][..], "--join-timeout inf: expected seconds"),
             (&["--run"][..], "--run: expected a value"),
             (&["--run", "x", "--id", "1", "--x"][..], "unexpected argument `--x`"),
+            (&["--run", "x", "--id", "1", "--controller", ""][..], "--controller: expected the path"),
+            (&["--check"][..], "--check: only with --controller LIB"),
         ] {
             let e = parse(args).expect_err(needle);
             assert!(e.contains(needle), "{args:?}: {e}");

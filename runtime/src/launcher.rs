@@ -64,11 +64,7 @@ impl AgentCommand {
     /// The flag's value again, `[A..B=]CMD`, for a refusal that names it.
     pub fn text(&self) -> String {
         let cmd = shlex::try_join(self.argv.iter().map(String::as_str)).unwrap_or_else(|_| self.argv.join(" "));
-        match self.ids {
-            Some((a, b)) if a == b => format!("{a}={cmd}"),
-            Some((a, b)) => format!("{a}..{b}={cmd}"),
-            None => cmd,
-        }
+        with_ids(self.ids, &cmd)
     }
 
     /// Whether the program exists and is executable (a path, or a name found on `PATH`), so a
@@ -83,7 +79,7 @@ impl AgentCommand {
     }
 
     pub fn covers(&self, id: u32) -> bool {
-        self.ids.is_none_or(|(a, b)| (a..=b).contains(&id))
+        ids_cover(self.ids, id)
     }
 
     /// The command line for MRV `id` of run `run`.
@@ -185,6 +181,20 @@ fn split_ids(value: &str) -> Result<(Option<(u32, u32)>, &str), String> {
     }
 }
 
+/// Whether `ids` (`None`: every MRV) covers MRV `id`.
+fn ids_cover(ids: Option<(u32, u32)>, id: u32) -> bool {
+    ids.is_none_or(|(a, b)| (a..=b).contains(&id))
+}
+
+/// `[A..B=]REST` again, as [`split_ids`] read it.
+fn with_ids(ids: Option<(u32, u32)>, rest: &str) -> String {
+    match ids {
+        Some((a, b)) if a == b => format!("{a}={rest}"),
+        Some((a, b)) => format!("{a}..{b}={rest}"),
+        None => rest.to_string(),
+    }
+}
+
 /// Whether `program` is an executable file in a directory of `PATH`.
 fn on_path(program: &str) -> bool {
     use std::os::unix::fs::PermissionsExt;
@@ -217,16 +227,12 @@ impl ControllerLib {
     }
 
     pub fn covers(&self, id: u32) -> bool {
-        self.ids.is_none_or(|(a, b)| (a..=b).contains(&id))
+        ids_cover(self.ids, id)
     }
 
     /// The flag's value again, for a refusal that names it.
     pub fn text(&self) -> String {
-        match self.ids {
-            Some((a, b)) if a == b => format!("{a}={}", self.path.display()),
-            Some((a, b)) => format!("{a}..{b}={}", self.path.display()),
-            None => self.path.display().to_string(),
-        }
+        with_ids(self.ids, &self.path.display().to_string())
     }
 }
 
@@ -275,7 +281,7 @@ pub struct AgentSupervisor {
     bridges: Vec<Bridge>,
     /// `--agent-command`s, in the order given (the last that covers an id wins).
     commands: Vec<AgentCommand>,
-    /// `--controller`s (the last that covers an id wins; an `--agent-command` wins over them).
+    /// `--controller`s (the last that covers an id wins).
     controllers: Vec<ControllerLib>,
     /// Every descriptor the world holds is close-on-exec (see [`close_on_exec_all`]).
     fds_sealed: bool,
@@ -473,11 +479,9 @@ impl AgentSupervisor {
         self.controllers = controllers;
     }
 
-    /// The controller library of MRV `id`, if `--controller` names one (and no `--agent-command`).
+    /// The controller library of MRV `id`, if `--controller` names one (an `--agent-command`
+    /// for the same MRV is refused before the run; `spawn` would take the command).
     fn controller_of(&self, id: u32) -> Option<&ControllerLib> {
-        if self.command_of(id).is_some() {
-            return None;
-        }
         self.controllers.iter().rev().find(|c| c.covers(id))
     }
 

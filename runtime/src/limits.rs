@@ -23,9 +23,19 @@ pub const WORLD_FDS_BASE: u64 = 256;
 pub const WORLD_FDS_PER_INBOX: u64 = 5;
 pub const WORLD_MAPS_PER_INBOX: u64 = 3;
 
+/// Descriptors the world holds per agent, with its inbox service when `messages`.
+fn fds_per_agent(messages: bool) -> u64 {
+    WORLD_FDS_PER_AGENT + if messages { WORLD_FDS_PER_INBOX } else { 0 }
+}
+
+/// Memory maps the world holds per agent, with its inbox service when `messages`.
+fn maps_per_agent(messages: bool) -> u64 {
+    WORLD_MAPS_PER_AGENT + if messages { WORLD_MAPS_PER_INBOX } else { 0 }
+}
+
 /// Descriptors a world of `n` agents needs (with or without inboxes).
 pub fn world_fds(n: u64, messages: bool) -> u64 {
-    WORLD_FDS_BASE + (WORLD_FDS_PER_AGENT + if messages { WORLD_FDS_PER_INBOX } else { 0 }) * n
+    WORLD_FDS_BASE + fds_per_agent(messages) * n
 }
 
 /// Memory maps the world holds per agent, and beyond the agents.
@@ -124,8 +134,7 @@ impl Limits {
 
     /// [`Self::max_agents`] of a run with messages (`comms`: an inbox service per agent) or without.
     pub fn max_agents_with(&self, messages: bool) -> Ceiling {
-        let fds_per = WORLD_FDS_PER_AGENT + if messages { WORLD_FDS_PER_INBOX } else { 0 };
-        let maps_per = WORLD_MAPS_PER_AGENT + if messages { WORLD_MAPS_PER_INBOX } else { 0 };
+        let (fds_per, maps_per) = (fds_per_agent(messages), maps_per_agent(messages));
         let by_fds = self.nofile.saturating_sub(WORLD_FDS_BASE) / fds_per;
         let by_maps = self.max_map_count.saturating_sub(WORLD_MAPS_BASE) / maps_per;
         let by_pids = self.pids_free.saturating_sub(64);
@@ -151,8 +160,7 @@ impl Limits {
     pub fn check(&self, n: usize, messages: bool) -> anyhow::Result<()> {
         let n64 = n as u64;
         let need_fds = world_fds(n64, messages);
-        let need_maps =
-            WORLD_MAPS_BASE + (WORLD_MAPS_PER_AGENT + if messages { WORLD_MAPS_PER_INBOX } else { 0 }) * n64;
+        let need_maps = WORLD_MAPS_BASE + maps_per_agent(messages) * n64;
         let max = self.max_agents_with(messages).n;
         let with = if messages { " with messages" } else { "" };
         let at_most = format!("this machine runs at most {max} agent processes{with}");

@@ -44,16 +44,10 @@ fn main() -> ExitCode {
     let opts = match parse_flags(std::env::args().skip(1)) {
         Ok(AgentFlags::Run(o)) => o,
         Ok(AgentFlags::Check(lib)) => {
-            return match runtime::agent_process::check_controller(&lib) {
-                Ok(line) => {
-                    println!("{line}");
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("mrv-agent: {e:#}");
-                    errors::exit_code(&e).into()
-                }
-            };
+            return runtime::agent_process::check_controller(&lib).map_or_else(failed, |line| {
+                println!("{line}");
+                ExitCode::SUCCESS
+            });
         }
         Ok(AgentFlags::Version) => {
             println!("mrv-agent {}", build_info::build_string());
@@ -70,11 +64,11 @@ fn main() -> ExitCode {
             return Exit::BadInput.into();
         }
     };
-    match run(&opts) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("mrv-agent: {e:#}");
-            errors::exit_code(&e).into()
-        }
-    }
+    run(&opts).unwrap_or_else(failed)
+}
+
+/// An error said in one line, and its exit status.
+fn failed(e: anyhow::Error) -> ExitCode {
+    eprintln!("mrv-agent: {e:#}");
+    errors::exit_code(&e).into()
 }

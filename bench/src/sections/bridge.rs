@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+#[cfg(feature = "zenoh")]
 use outputs::table::Table;
 
 use super::super::{Bench, Section};

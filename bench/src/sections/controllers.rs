@@ -10,7 +10,7 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use super::super::{Bench, Section};
-use super::super::{fig2, fig10, mark, median_spread, processes, processes_configured, say};
+use super::super::{fig2, fig10, mark, median_spread, processes, processes_configured, round_trip_against, say};
 use ipc::Wake;
 use runtime::launcher::ControllerLib;
 
@@ -154,7 +154,7 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
     Ok(())
 }
 
-fn controlled(lib: &Path) -> impl FnOnce(&mut runner::world_run::WorldOptions) + '_ {
+fn controlled(lib: &Path) -> impl Fn(&mut runner::world_run::WorldOptions) + '_ {
     move |o| o.controllers = vec![ControllerLib { ids: None, path: lib.to_path_buf() }]
 }
 
@@ -170,22 +170,9 @@ fn round_trip(out: &mut String, q: bool, work: &Path, lib: &Path) -> Result<()> 
         "C controller p50 / p99 µs",
         "C adds (p50, median)",
     ]);
-    let mut worst = f64::NEG_INFINITY;
-    for wake in [Wake::Block, Wake::Auto] {
-        let (mut rust, mut c) = (Vec::new(), Vec::new());
-        for r in 0..runs {
-            let tag = format!("{wake}-{r}").replace(':', "_");
-            let (_, a, _) = processes(&s1, wake, None, &work.join(format!("c-rust-{tag}")))?;
-            let (_, b, _) = processes_configured(&s1, wake, None, &work.join(format!("c-lib-{tag}")), controlled(lib))?;
-            rust.push((a[2], a[3]));
-            c.push((b[2], b[3]));
-        }
-        let mut adds: Vec<f64> = rust.iter().zip(&c).map(|(a, b)| b.0 - a.0).collect();
-        let (add, lo, hi) = median_spread(&mut adds);
-        worst = worst.max(add);
-        let cells = |v: &[(f64, f64)]| v.iter().map(|(p, q)| format!("{p:.1} / {q:.1}")).collect::<Vec<_>>().join(", ");
-        t.row([format!("`--wake {wake}`"), cells(&rust), cells(&c), format!("{add:+.2} µs ({lo:+.2}…{hi:+.2})")]);
-    }
+    let dir = work.join("c-round-trip");
+    let worst =
+        round_trip_against(&mut t, &s1, runs, &dir, controlled(lib))?.into_iter().fold(f64::NEG_INFINITY, f64::max);
     out.push_str(&t.render());
     let _ = writeln!(
         out,

@@ -8,7 +8,7 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use super::super::{Bench, Section};
-use super::super::{fig2, mark, median_spread, processes, processes_with, say};
+use super::super::{fig2, mark, median_spread, processes_with, round_trip_against, say};
 use ipc::Wake;
 use runner::scenario_source::builtin;
 use runtime::launcher::AgentCommand;
@@ -88,24 +88,8 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         "Python agent p50 / p99 µs",
         "Python adds (p50, median)",
     ]);
-    let mut added_block = f64::NAN;
-    for wake in [Wake::Block, Wake::Auto] {
-        let (mut rust, mut pyt) = (Vec::new(), Vec::new());
-        for r in 0..runs {
-            let tag = format!("{wake}-{r}").replace(':', "_");
-            let (_, a, _) = processes(&s1, wake, None, &work.join(format!("py-rust-{tag}")))?;
-            let (_, b, _) = processes_with(&s1, wake, None, &work.join(format!("py-py-{tag}")), commands.clone())?;
-            rust.push((a[2], a[3]));
-            pyt.push((b[2], b[3]));
-        }
-        let mut adds: Vec<f64> = rust.iter().zip(&pyt).map(|(a, b)| b.0 - a.0).collect();
-        let (add, lo, hi) = median_spread(&mut adds);
-        if wake == Wake::Block {
-            added_block = add;
-        }
-        let cell = |v: &[(f64, f64)]| v.iter().map(|(p, q)| format!("{p:.1} / {q:.1}")).collect::<Vec<_>>().join(", ");
-        t.row([format!("`--wake {wake}`"), cell(&rust), cell(&pyt), format!("{add:.1} µs ({lo:.1}…{hi:.1})")]);
-    }
+    let dir = work.join("py-round-trip");
+    let added_block = round_trip_against(&mut t, &s1, runs, &dir, |o| o.agent_commands = commands.clone())?[0];
     out.push_str(&t.render());
     let _ = writeln!(
         out,
