@@ -23,6 +23,9 @@ pub enum Command {
     Run(RunArgs),
     /// Run only the world process and wait for agents started by hand (`swarm agent`).
     World(RunArgs),
+    /// Run a real-time run again in lockstep under its recorded schedule (`schedule.bin`):
+    /// the same samples answered, the same commands applied, every failure at its tick.
+    Replay(ReplayArgs),
     /// Run one agent process (started by `swarm run`, or by hand for `swarm world`).
     Agent(AgentArgs),
     /// Monte Carlo over seeds and parameter sweeps: the report's stochastic model of arrivals.
@@ -294,6 +297,42 @@ pub struct RunArgs {
     /// `faults.strict = true` does the same.
     #[arg(long)]
     pub strict: bool,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The real-time run's folder (the `--out` of `swarm run --realtime S`).
+    #[arg(value_name = "RUN")]
+    pub run: PathBuf,
+    /// Output folder. Default: `RUN-replay` beside RUN.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// What-if: replay the same schedule with this program as the agent of every MRV, or of
+    /// MRVs A..B (`20..39=CMD`), as `swarm run --agent-command` (a later flag wins; relative
+    /// paths are read in the recorded run's directory).
+    #[arg(long = "agent-command", value_name = "[A..B=]CMD")]
+    pub agent_command: Vec<String>,
+    /// What-if: a C or C++ controller library for every MRV or MRVs A..B, as `swarm run --controller`.
+    #[arg(long = "controller", value_name = "[A..B=]LIB.so")]
+    pub controller: Vec<String>,
+    /// Pause after this tick's exchange with every agent process alive (attach a debugger);
+    /// Ctrl-C then ends the replay and writes its folder up to this tick.
+    #[arg(long, value_name = "TICK")]
+    pub until: Option<u64>,
+    /// When an agent's answer differs from the recording (a non-deterministic agent): say so
+    /// and `continue` with the new answers, or `stop` the replay at that tick.
+    #[arg(long, value_enum, default_value_t = OnDivergence::Continue)]
+    pub on_divergence: OnDivergence,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `swarm replay --on-divergence`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OnDivergence {
+    Continue,
+    Stop,
 }
 
 /// `swarm agent`'s flags, read by the one agent-flag parser (`runtime::agent_process::parse_flags`,

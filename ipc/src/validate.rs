@@ -67,6 +67,11 @@ impl DropReason {
         Self::MessageTooLong,
     ];
 
+    /// The reason named `name` ([`Self::name`]), if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+
     /// Snake-case name used as a key in `summary.json`.
     pub fn name(self) -> &'static str {
         match self {

@@ -6,10 +6,13 @@
 //!   agent in one process, over the same step functions the processes run.
 //! - [`world_run`]: the world process (`swarm run`, `swarm world`): the same world over agent
 //!   processes through `runtime`'s link, lockstep or real time, and its summary.
+//! - [`replay`]: `swarm replay`'s checks: the schedule of a variant, every replayed frame
+//!   against the recorded one, the replay's files against the run's.
 //!
 //! Limits: the math is `model`'s, `world`'s and `agents`'; the transport `runtime`'s and
 //! `remote`'s; the files `outputs`' and the live sinks `live`'s. Nothing here parses flags.
 
 pub mod engine;
+pub mod replay;
 pub mod scenario_source;
 pub mod world_run;

@@ -2,7 +2,7 @@
 //! (agents stopped and reaped, every file of the run removed) whatever happens.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -17,10 +17,14 @@ use runtime::launcher::{AgentCommand, AgentHome, AgentSupervisor, raise_nofile};
 use runtime::process_link::{LinkConfig, ProcessLink};
 use runtime::profile::Profile;
 use runtime::realtime::{RealtimeStats, run_realtime};
+use runtime::replay::{ReplayLink, ReplayPlan, ReplayStops};
 use runtime::run_namespace::{FilesGuard, claim_namespace};
+use runtime::schedule::{Schedule, ScheduleLog};
 use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 use world::faults::PlannedFault;
 use world::{FaultPlan, RunEnd, World, run_lockstep};
+
+use crate::replay::Divergence;
 
 /// How the world runs.
 #[derive(Debug, Clone)]
@@ -56,6 +60,11 @@ pub struct WorldOptions {
     pub quiet: bool,
     /// Say each agent event on stderr as it happens (warnings: shown under `-q` too).
     pub announce: bool,
+    /// The `swarm run` arguments and working directory, written into a real-time run's
+    /// `schedule.bin` for `swarm replay` (empty when the run was not started from the CLI).
+    pub invocation: (Vec<String>, PathBuf),
+    /// `swarm replay`: run lockstep under the recorded schedule of this run.
+    pub replay: Option<crate::replay::ReplayRequest>,
 }
 
 /// One agents host: the remote agents behind one bridge, and the endpoint it listens on.
@@ -325,6 +334,8 @@ impl WorldOptions {
             ros2_control: Vec::new(),
             quiet: true,
             announce: false,
+            invocation: Default::default(),
+            replay: None,
         }
     }
 }
@@ -346,7 +357,12 @@ pub fn run_world(
         scenario: s.name.clone(),
         variant: variant.map(String::from),
         origin: origin.to_string(),
-        engine: if opts.realtime.is_some() { "realtime" } else { "lockstep" }.into(),
+        engine: match (opts.realtime, &opts.replay) {
+            (Some(_), _) => "realtime",
+            (None, Some(_)) => "replay",
+            (None, None) => "lockstep",
+        }
+        .into(),
     };
     let result = started.run(&prep, s, meta, dir, opts, plan, stop);
     started.tear_down(result.is_err());
@@ -497,19 +513,58 @@ impl Started {
         if opts.profile {
             link.profile = Some(Profile::new(prep.n));
         }
+        let variant = meta.variant.clone();
         let joined = join(&mut link, prep, opts, self.started)?;
+        if let Some(speedup) = opts.realtime {
+            link.schedule = Some(Box::new(ScheduleLog::new(Schedule {
+                format: runtime::schedule::FORMAT_VERSION,
+                build: runtime::build_info::build_string(),
+                scenario_hash: prep.spec.scenario_hash,
+                variant: variant.clone(),
+                mrvs: prep.n as u32,
+                period_ns: (s.dt / speedup * 1e9) as u64,
+                argv: opts.invocation.0.clone(),
+                cwd: opts.invocation.1.clone(),
+                ..Schedule::default()
+            })));
+        }
+        let replay = match &opts.replay {
+            Some(r) => Some(Replaying::new(r, variant.as_deref(), prep)?),
+            None => None,
+        };
         let mut writer = RunWriter::create(dir, s, meta)?;
+        if let (Some(r), Some(req)) = (&replay, &opts.replay) {
+            let d = Divergence::open(
+                &req.variant_dir(variant.as_deref()),
+                req.stop_on_divergence,
+                r.stops.halt.clone(),
+                req.diverged.clone(),
+            )?;
+            writer.observe(Box::new(d));
+        }
         opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
         opts.ros2.attach(&mut writer, s)?;
-        let ticked = tick(&mut link, &mut writer, s, &prep.ic, opts, plan, cfg, stop)?;
+        let recorded_ends = replay.as_ref().map(|r| r.ended.clone());
+        let ticked = tick(&mut link, &mut writer, s, &prep.ic, opts, plan, cfg, stop, replay)?;
+        let schedule = link.schedule.take();
         link.stop_all();
         if let Some(control) = self.control.take() {
             control.finish(&opts.ros2);
         }
         let profile = link.profile.take();
-        let link_end = LinkEnd::of(&mut link, opts);
+        let link_end = LinkEnd { recorded_ends, ..LinkEnd::of(&mut link, opts) };
         drop(link);
-        let processes = summarise(&mut writer, &mut self.sup, prep, s, opts, joined, &ticked, link_end)?;
+        let (processes, ends) = summarise(&mut writer, &mut self.sup, prep, s, opts, joined, &ticked, link_end)?;
+        if let Some(log) = schedule {
+            let last = match ticked.end {
+                RunEnd::Completed => s.ticks(),
+                RunEnd::Interrupted { last_tick } => last_tick,
+            };
+            let mut schedule = log.finish(Some(last));
+            schedule.ended = ends;
+            let path = dir.join(runtime::schedule::FILE_NAME);
+            schedule.write(&path).context("writing the run's schedule")?;
+        }
         let summary = writer.finish(&ticked.world, ticked.end, Some(processes))?;
         Ok((summary, profile))
     }
@@ -598,11 +653,17 @@ fn tick(
     plan: &FaultPlan,
     cfg: LinkConfig,
     stop: &'static AtomicBool,
+    replay: Option<Replaying>,
 ) -> Result<Ticked> {
     let mut world = World::new(s, ic);
     let mut rt = RealtimeStats::default();
     let mut herald = Herald::new(writer, ic.mrvs.len(), s.dt, opts.announce);
     let end = match opts.realtime {
+        None if replay.is_some() => {
+            let r = replay.expect("a replay");
+            let mut replaying = ReplayLink::new(link, r.plan, r.stops);
+            run_lockstep(&mut world, s.ticks(), &mut replaying, plan, &mut herald)
+        }
         None => run_lockstep(&mut world, s.ticks(), link, plan, &mut herald),
         Some(_) => {
             let period = cfg.realtime_period.unwrap_or_default();
@@ -621,6 +682,39 @@ fn tick(
     Ok(Ticked { world, end, tally, rt })
 }
 
+/// A replay's schedule, indexed, and where it stops.
+struct Replaying {
+    plan: ReplayPlan,
+    stops: ReplayStops,
+    ended: Vec<(u32, String)>,
+}
+
+impl Replaying {
+    /// The schedule of `variant`, checked against this run's scenario.
+    fn new(r: &crate::replay::ReplayRequest, variant: Option<&str>, prep: &Prepared) -> Result<Self> {
+        let schedule = r.schedule(variant)?;
+        let path = r.variant_dir(variant).join(runtime::schedule::FILE_NAME);
+        if schedule.scenario_hash != prep.spec.scenario_hash {
+            return Err(bad_input(format!(
+                "{}: recorded for scenario hash {:016x}, this replay's scenario hashes to {:016x} (the scenario file, a --set or the build's defaults changed since the run)",
+                path.display(),
+                schedule.scenario_hash,
+                prep.spec.scenario_hash
+            )));
+        }
+        if schedule.mrvs != prep.n as u32 {
+            return Err(bad_input(format!(
+                "{}: {} MRVs recorded, the scenario has {}",
+                path.display(),
+                schedule.mrvs,
+                prep.n
+            )));
+        }
+        let plan = ReplayPlan::new(&schedule).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+        Ok(Self { plan, stops: ReplayStops { until: r.until, halt: Default::default() }, ended: schedule.ended })
+    }
+}
+
 /// What the link counted, taken before it goes.
 struct LinkEnd {
     dropped: BTreeMap<ipc::DropReason, u64>,
@@ -628,6 +722,8 @@ struct LinkEnd {
     stray_refusals: u64,
     stats: Vec<runtime::process_link::AgentStats>,
     late_applied: u64,
+    /// A replay: the agents that ended the recorded run with another status than 0.
+    recorded_ends: Option<Vec<(u32, String)>>,
 }
 
 impl LinkEnd {
@@ -640,6 +736,7 @@ impl LinkEnd {
             stray_refusals: link.stray_refusals,
             stats,
             late_applied,
+            recorded_ends: None,
         }
     }
 }
@@ -656,15 +753,20 @@ fn summarise(
     joined: Joined,
     ticked: &Ticked,
     link: LinkEnd,
-) -> Result<Processes> {
+) -> Result<(Processes, Vec<(u32, String)>)> {
     let ended: BTreeMap<u32, String> = sup.shutdown(Duration::from_secs(3)).into_iter().collect();
     // An agent that ends its run with another status than 0 (the Python kit's 4: some ticks
     // held after an error) or had to be killed at the end failed too.
-    let bad_ends: Vec<(u32, &String)> = ended
-        .iter()
-        .filter(|(id, how)| link.stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
-        .map(|(id, how)| (*id, how))
-        .collect();
+    let bad_ends: Vec<(u32, String)> = match &link.recorded_ends {
+        // A replay's agents end as the recorded run's did (one stopped by hand at the end was
+        // killed there; its replayed twin was never stopped).
+        Some(recorded) => recorded.clone(),
+        None => ended
+            .iter()
+            .filter(|(id, how)| link.stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
+            .map(|(id, how)| (*id, how.clone()))
+            .collect(),
+    };
     let last_tick = match ticked.end {
         RunEnd::Completed => s.ticks(),
         RunEnd::Interrupted { last_tick } => last_tick,
@@ -694,7 +796,7 @@ fn summarise(
         unplanned_failures: ticked.tally.unplanned() + bad_ends.len() as u64,
     };
     let agents = agent_rows(writer, sup, prep, &joined, &ticked.tally, &link, &ended);
-    Ok(processes(writer, sup, prep, opts, facts, agents, &ticked.rt, &link))
+    Ok((processes(writer, sup, prep, opts, facts, agents, &ticked.rt, &link), bad_ends))
 }
 
 /// The run-wide figures of `processes` that are not the agents'.

@@ -23,6 +23,8 @@ pub mod ownership;
 pub mod process_link;
 pub mod profile;
 pub mod realtime;
+pub mod replay;
 pub mod run_namespace;
+pub mod schedule;
 pub mod signals;
 pub mod spec;

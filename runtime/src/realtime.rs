@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use ipc::Command;
 
 use crate::process_link::{ProcessLink, STALL, Turn};
+use crate::schedule::{Applied, FailureRecord, ScheduleLog};
 use world::World;
 use world::faults::FaultPlan;
 use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
@@ -55,55 +56,91 @@ pub fn run_realtime(
     let mut fresh = vec![false; n];
     let mut last_fresh = vec![Instant::now(); n];
     let mut was_active = vec![false; n];
+    let mut before: Vec<(u64, u64)> = vec![(0, 0); n];
     run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
-        let now = Instant::now();
         for &id in to {
-            // A newly (re)joined agent starts its silence clock now.
-            if !was_active[id as usize] {
-                last_fresh[id as usize] = now;
-            }
+            let h = &commands[id as usize].header;
+            before[id as usize] = (h.tick, h.sent_ns);
         }
-        was_active.iter_mut().for_each(|a| *a = false);
-        for &id in to {
-            was_active[id as usize] = true;
-        }
-        if k == 0 {
-            link.exchange(k, to, samples, inboxes, commands, failures)?;
+        let result = (|| {
             let now = Instant::now();
-            last_fresh.iter_mut().for_each(|t| *t = now);
-            anchor = now - period;
-            return Ok(());
-        }
-        let due = anchor + period.saturating_mul(k.min(u64::from(u32::MAX)) as u32);
-        let late_by = now.saturating_duration_since(due);
-        if late_by > period / 2 {
-            anchor += late_by;
-            stats.overruns += 1;
-            stats.slip += late_by;
-            stats.max_slip = stats.max_slip.max(late_by);
-        }
-        link.drain_silent(k, commands)?;
-        link.publish(k, to, samples, inboxes)?;
-        fresh.iter_mut().for_each(|f| *f = false);
-        let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
-        link.collect_until(k, to, until, commands, &mut fresh, failures)?;
-        let now = Instant::now();
-        for &id in to {
-            let i = id as usize;
-            if fresh[i] {
-                last_fresh[i] = now;
-            } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
-                link.mark_silent(id);
-                failures.push(Failure {
-                    id,
-                    kind: FailureKind::Silent,
-                    detected_by: "deadline",
-                    latency: now.duration_since(last_fresh[i]),
-                });
+            for &id in to {
+                // A newly (re)joined agent starts its silence clock now.
+                if !was_active[id as usize] {
+                    last_fresh[id as usize] = now;
+                }
             }
+            was_active.iter_mut().for_each(|a| *a = false);
+            for &id in to {
+                was_active[id as usize] = true;
+            }
+            if k == 0 {
+                link.exchange(k, to, samples, inboxes, commands, failures)?;
+                let now = Instant::now();
+                last_fresh.iter_mut().for_each(|t| *t = now);
+                anchor = now - period;
+                return Ok(());
+            }
+            let due = anchor + period.saturating_mul(k.min(u64::from(u32::MAX)) as u32);
+            let late_by = now.saturating_duration_since(due);
+            if late_by > period / 2 {
+                anchor += late_by;
+                stats.overruns += 1;
+                stats.slip += late_by;
+                stats.max_slip = stats.max_slip.max(late_by);
+            }
+            link.drain_silent(k, commands)?;
+            link.publish(k, to, samples, inboxes)?;
+            fresh.iter_mut().for_each(|f| *f = false);
+            let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
+            link.collect_until(k, to, until, commands, &mut fresh, failures)?;
+            let now = Instant::now();
+            for &id in to {
+                let i = id as usize;
+                if fresh[i] {
+                    last_fresh[i] = now;
+                } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
+                    link.mark_silent(id);
+                    failures.push(Failure {
+                        id,
+                        kind: FailureKind::Silent,
+                        detected_by: "deadline",
+                        latency: now.duration_since(last_fresh[i]),
+                    });
+                }
+            }
+            Ok(())
+        })();
+        if let Some(log) = link.schedule.as_mut() {
+            note_schedule(log, k, to, &before, commands, failures);
         }
-        Ok(())
+        result
     })
+}
+
+/// What the exchange of tick `k` decided, in the schedule: each command applied that is not
+/// the answer to `k` (`before`: each MRV's command's tick and send time as the tick began, so a
+/// hold is told from a late answer to the same tick), and every failure.
+fn note_schedule(
+    log: &mut ScheduleLog,
+    k: u64,
+    to: &[u32],
+    before: &[(u64, u64)],
+    commands: &[Command],
+    failures: &[Failure],
+) {
+    for &id in to {
+        let h = &commands[id as usize].header;
+        let answer = if (h.tick, h.sent_ns) == before[id as usize] {
+            None
+        } else if h.tick == k {
+            continue;
+        } else {
+            Some(h.tick)
+        };
+        log.schedule.applied.push(Applied { tick: k, mrv: id, answer });
+    }
+    log.schedule.failures.extend(failures.iter().map(|f| FailureRecord::of(k, f)));
 }
 
 /// The longest the world sleeps between looks at the answers, the stop flag and the clock

@@ -10,6 +10,7 @@ pub mod export;
 pub mod mc;
 pub mod plot;
 pub mod protocol;
+pub mod replay;
 pub mod run;
 pub mod scenarios;
 pub mod sim;
@@ -27,6 +28,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Sim(a) => sim::run(&a),
         Command::Run(a) => run::run(&a, true),
         Command::World(a) => run::run(&a, false),
+        Command::Replay(a) => replay::run(&a),
         Command::Agent(a) => agent::run(&a),
         Command::Clean(a) => clean::run(&a),
         Command::Export(a) => export::run(&a),

@@ -184,11 +184,25 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         agent_exe: runtime::launcher::AgentExe::from_env(),
         quiet: args.output.quiet,
         announce: true,
+        invocation: Default::default(),
+        replay: None,
     })
 }
 
 /// `spawn = true`: `swarm run`; false: `swarm world`.
 pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
+    // What a real-time run's schedule.bin keeps for `swarm replay`.
+    let invocation = (std::env::args().skip(1).collect(), std::env::current_dir().unwrap_or_default());
+    run_with(args, spawn, invocation, None).map(|(code, _)| code)
+}
+
+/// [`run`], or a replay of a recorded run (`replay`); the exit status and the folder written.
+pub fn run_with(
+    args: &RunArgs,
+    spawn: bool,
+    invocation: (Vec<String>, std::path::PathBuf),
+    replay: Option<runner::replay::ReplayRequest>,
+) -> Result<(ExitCode, std::path::PathBuf)> {
     let stop = signals::flag();
     signals::write_after_first_signal();
     if let Some(id) = &args.run {
@@ -197,6 +211,9 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     let loaded = runner::scenario_source::load(&args.scenario.request())?;
     let specs = fault_specs(args)?;
     let mut options = world_options(args, spawn)?;
+    options.invocation = invocation;
+    let replaying = replay.is_some();
+    options.replay = replay;
     let limits = runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
         let ic = InitialConditions::generate(s);
@@ -211,7 +228,11 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     options.ros2 = live::Ros2Request::start(&args.output.live())?;
     let ros2 = options.ros2.clone();
     let origin = loaded.origin.clone();
-    let engine = if args.realtime.is_some() { "realtime" } else { "lockstep" };
+    let engine = match (args.realtime, replaying) {
+        (Some(_), _) => "realtime",
+        (None, true) => "replay",
+        (None, false) => "lockstep",
+    };
     let mut runs_left = loaded.runs.len() as u32;
     let mut strict_failures: Vec<String> = Vec::new();
     let (out_dir, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {
@@ -231,7 +252,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
     })?;
     ros2.close();
     if !complete {
-        return Ok(crate::errors::Exit::Interrupted.into());
+        return Ok((crate::errors::Exit::Interrupted.into(), out_dir));
     }
     if !strict_failures.is_empty() {
         tracing::error!(
@@ -240,7 +261,7 @@ pub fn run(args: &RunArgs, spawn: bool) -> Result<ExitCode> {
             out_dir.display(),
             STRICT_EXIT.code()
         );
-        return Ok(STRICT_EXIT.into());
+        return Ok((STRICT_EXIT.into(), out_dir));
     }
-    Ok(ExitCode::SUCCESS)
+    Ok((ExitCode::SUCCESS, out_dir))
 }

@@ -269,6 +269,10 @@ struct Ticks<'p> {
     counted: Vec<Option<u64>>,
     /// Per MRV: restarts planned so far (`faults.max_restarts` bounds them).
     restarts: Vec<u32>,
+    /// Per MRV: its agent was stopped by the plan and not continued yet. Real time finds a
+    /// stopped agent silent only after the deadline, so its continue may come while its MRV
+    /// still moves: the continue applies all the same (else the agent stayed stopped for good).
+    stopped: Vec<bool>,
     max_restarts: u32,
 }
 
@@ -290,6 +294,7 @@ impl<'p> Ticks<'p> {
             holds: vec![None; n],
             counted: vec![None; n],
             restarts: vec![0u32; n],
+            stopped: vec![false; n],
             max_restarts: world.max_restarts(),
         }
     }
@@ -328,7 +333,8 @@ impl<'p> Ticks<'p> {
             let i = f.id as usize;
             let applies = match f.action {
                 FaultAction::Kill | FaultAction::Stop => world.status()[i] == Status::Active,
-                FaultAction::Continue | FaultAction::Restart => world.status()[i] == Status::Frozen,
+                FaultAction::Continue => world.status()[i] == Status::Frozen || self.stopped[i],
+                FaultAction::Restart => world.status()[i] == Status::Frozen,
             };
             if !applies {
                 continue;
@@ -342,6 +348,7 @@ impl<'p> Ticks<'p> {
                 }
                 other => other?,
             };
+            self.stopped[i] = f.action == FaultAction::Stop;
             match f.action {
                 FaultAction::Kill => {
                     world.freeze(i);

@@ -211,6 +211,14 @@ impl ProcessLink<'_> {
         let mut got: Vec<Command> = Vec::new();
         self.ports.receive_commands(id, |c| got.push(*c))?;
         for c in &got {
+            let h = &c.header;
+            if h.kind == Kind::Command as u32
+                && h.run_token == self.cfg.run_token
+                && h.sender == id
+                && let Some(log) = self.schedule.as_mut()
+            {
+                log.answered(id, h.tick);
+            }
             self.handle(id, c, tick, commands);
         }
         Ok(())

@@ -44,7 +44,8 @@ impl ProcessLink<'_> {
             p.tick_start(monotonic_ns());
         }
         if let Some(b) = self.barrier {
-            b.expect(u32::try_from(to.len()).unwrap_or(u32::MAX));
+            let blanks = self.replay_blanks.as_ref().map_or(0, Vec::len);
+            b.expect(u32::try_from(to.len() + blanks).unwrap_or(u32::MAX));
         }
         let wake_after = if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() && self.barrier.is_none() {
             ipc::WORLD_ID
@@ -66,11 +67,26 @@ impl ProcessLink<'_> {
             }
             self.ports.publish_sensors(id, &s)?;
             self.agents[id as usize].sample_sent();
+            if let Some(log) = self.schedule.as_mut() {
+                log.sent(id, tick, false);
+            }
         }
         // An agent whose MRV stands frozen because it fell silent still gets a sample each tick
         // (nothing sensed: the MRV does not move), so that one that skipped a tick can answer
         // and come back; one stopped by the plan or dead gets none.
         let wake_blank = self.agents_may_block();
+        if let Some(ids) = self.replay_blanks.take() {
+            // A replay sends the blank samples the recording says were answered, and waits
+            // for their answers as for any other.
+            for &id in &ids {
+                let s = self.stamped(SensorSample::blank(tick as f64 * self.cfg.dt), id, tick, wake_after);
+                self.ports.publish_sensors(id, &s)?;
+                self.agents[id as usize].sample_sent();
+                if wake_blank {
+                    self.ports.wake(id)?;
+                }
+            }
+        }
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
             if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead
@@ -78,6 +94,9 @@ impl ProcessLink<'_> {
                 let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
                 let s = self.stamped(blank, id, tick, wake_after);
                 self.ports.publish_sensors(id, &s)?;
+                if let Some(log) = self.schedule.as_mut() {
+                    log.sent(id, tick, true);
+                }
                 if wake_blank {
                     self.ports.wake(id)?;
                 }
@@ -228,7 +247,7 @@ impl ProcessLink<'_> {
     }
 
     /// Waits for the answers of tick `tick` (lockstep).
-    pub(super) fn gather(
+    pub(crate) fn gather(
         &mut self,
         tick: u64,
         to: &[u32],
@@ -346,6 +365,40 @@ impl AgentLink for ProcessLink<'_> {
     }
 
     fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
+        let result = self.carry_out(action, id, tick);
+        if let Some(log) = self.schedule.as_mut() {
+            let outcome = match &result {
+                Ok(l) => Ok(l.map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))),
+                Err(LinkError::RestartFailed { cause, .. }) => Err(cause.to_string()),
+                Err(_) => return result,
+            };
+            let joins_later = self.joining.iter().any(|&(j, _)| j == id);
+            let action = action.name().to_string();
+            log.schedule.injections.push(crate::schedule::Injection { tick, mrv: id, action, outcome, joins_later });
+        }
+        result
+    }
+
+    fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
+        self.retire_agent(id, in_row, tick);
+    }
+
+    fn revived(&mut self, out: &mut Vec<u32>) {
+        self.take_revived(out);
+    }
+
+    fn joins_later(&self, id: u32) -> bool {
+        self.joining.iter().any(|&(j, _)| j == id)
+    }
+
+    fn interrupted(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+impl ProcessLink<'_> {
+    /// [`AgentLink::inject`] without the schedule's note of it.
+    pub(crate) fn carry_out(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
         let i = id as usize;
         if self.sup.is_remote(id) {
             // The bridge carries the order to the agent's host, which carries it out.
@@ -402,7 +455,7 @@ impl AgentLink for ProcessLink<'_> {
         Ok(latency)
     }
 
-    fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
+    pub(crate) fn retire_agent(&mut self, id: u32, in_row: u32, tick: u64) {
         // Not silent: it gets no samples and is never revived.
         self.agents[id as usize].turn = Turn::Idle;
         if self.cfg.announce {
@@ -413,15 +466,10 @@ impl AgentLink for ProcessLink<'_> {
         }
     }
 
-    fn revived(&mut self, out: &mut Vec<u32>) {
+    pub(crate) fn take_revived(&mut self, out: &mut Vec<u32>) {
+        if let Some(log) = self.schedule.as_mut() {
+            log.schedule.revivals.extend(self.revived.iter().map(|&id| (self.tick, id)));
+        }
         out.append(&mut self.revived);
-    }
-
-    fn joins_later(&self, id: u32) -> bool {
-        self.joining.iter().any(|&(j, _)| j == id)
-    }
-
-    fn interrupted(&self) -> bool {
-        self.stop.load(Ordering::Relaxed)
     }
 }

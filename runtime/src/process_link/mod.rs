@@ -113,6 +113,10 @@ pub struct ProcessLink<'a> {
     last_progress: Instant,
     /// The run's barrier page under [`Wake::Barrier`].
     barrier: Option<&'a TickBarrier>,
+    /// Real time: what the clock decided, for `schedule.bin` ([`crate::schedule`]).
+    pub schedule: Option<Box<crate::schedule::ScheduleLog>>,
+    /// A replay: the agents that get a blank sample in the next publish (the recording's).
+    pub(crate) replay_blanks: Option<Vec<u32>>,
 }
 
 /// How often the run spec is offered to late joiners during the run.
@@ -147,6 +151,8 @@ impl<'a> ProcessLink<'a> {
             answered_now: 0,
             last_progress: Instant::now(),
             barrier: None,
+            schedule: None,
+            replay_blanks: None,
         }
     }
 

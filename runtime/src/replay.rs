@@ -1,0 +1,265 @@
+//! `swarm replay`: a real-time run again, in lockstep, under the schedule it recorded
+//! ([`crate::schedule`]).
+//!
+//! Tick `k`: every agent gets exactly the samples it answered in the recording (the real ones
+//! of its active MRV, the blank ones it answered while its MRV stood frozen), and the world
+//! waits for each answer as lockstep does; then every MRV executes the command the recording
+//! says it executed (its answer to `k`, a late answer to an earlier tick, or what it held), and
+//! every failure, revival and planned fault comes at its recorded tick with its recorded
+//! latency. The replayed agents' own failures are not the run's: one that dies or stays silent
+//! where the recording has its answer ends the replay with a line that says so.
+
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use ipc::{Command, Inbox, SensorSample};
+use world::faults::FaultAction;
+use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+
+use crate::process_link::ProcessLink;
+use crate::schedule::{Injection, Schedule, static_name};
+
+/// A [`Schedule`] indexed by tick.
+#[derive(Debug, Default)]
+pub struct ReplayPlan {
+    applied: HashMap<(u64, u32), Option<u64>>,
+    unanswered: HashSet<(u32, u64)>,
+    blanks: BTreeMap<u64, Vec<u32>>,
+    failures: BTreeMap<u64, Vec<Failure>>,
+    revivals: BTreeMap<u64, Vec<u32>>,
+    injections: VecDeque<Injection>,
+    /// The recorded run ended (Ctrl-C) after this tick, before its last.
+    pub last_tick: Option<u64>,
+}
+
+impl ReplayPlan {
+    /// Indexes `s`; an entry this build cannot read is refused with what it is.
+    pub fn new(s: &Schedule) -> Result<Self, String> {
+        let mut p = ReplayPlan {
+            applied: s.applied.iter().map(|a| ((a.tick, a.mrv), a.answer)).collect(),
+            unanswered: s.unanswered.iter().copied().collect(),
+            injections: s.injections.iter().cloned().collect(),
+            last_tick: s.last_tick,
+            ..ReplayPlan::default()
+        };
+        for &(id, t) in &s.blank_answers {
+            p.blanks.entry(t).or_default().push(id);
+        }
+        for f in &s.failures {
+            let failure = f.failure().map_err(|e| format!("failure of MRV {} at tick {}: {e}", f.mrv, f.tick))?;
+            p.failures.entry(f.tick).or_default().push(failure);
+        }
+        for &(t, id) in &s.revivals {
+            p.revivals.entry(t).or_default().push(id);
+        }
+        Ok(p)
+    }
+}
+
+/// How the replay stops before its end: at a tick (`--until`), or at the first divergence.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayStops {
+    /// `--until TICK`: pause after this tick's exchange, every agent alive, until Ctrl-C.
+    pub until: Option<u64>,
+    /// Set (by the divergence check) when the replay is to end after the current tick.
+    pub halt: Arc<AtomicBool>,
+}
+
+/// The [`AgentLink`] of a replay: a lockstep [`ProcessLink`] driven by the recorded schedule.
+pub struct ReplayLink<'l, 'a> {
+    inner: &'l mut ProcessLink<'a>,
+    plan: ReplayPlan,
+    stops: ReplayStops,
+    /// Per agent: the answers the replay got, by the tick they answer (pruned below the
+    /// newest one applied).
+    answers: Vec<BTreeMap<u64, Command>>,
+    scratch: Vec<Command>,
+    fed: Vec<u32>,
+    found: Vec<Failure>,
+    /// Agents whose recorded process is gone (died, killed, an intruder): never fed again.
+    gone: Vec<bool>,
+    tick: Option<u64>,
+    joins_later: Vec<bool>,
+    discard: Vec<u32>,
+}
+
+impl<'l, 'a> ReplayLink<'l, 'a> {
+    pub fn new(inner: &'l mut ProcessLink<'a>, plan: ReplayPlan, stops: ReplayStops) -> Self {
+        let n = inner.cfg.mrvs as usize;
+        Self {
+            inner,
+            plan,
+            stops,
+            answers: vec![BTreeMap::new(); n],
+            scratch: vec![Command::default(); n],
+            fed: Vec::with_capacity(n),
+            found: Vec::new(),
+            gone: vec![false; n],
+            tick: None,
+            joins_later: vec![false; n],
+            discard: Vec::new(),
+        }
+    }
+
+    /// The replayed agent of `id` is not the run's any more: end its process.
+    fn end_agent(&mut self, id: u32, tick: u64) {
+        if !std::mem::replace(&mut self.gone[id as usize], true) {
+            let _ = self.inner.carry_out(FaultAction::Kill, id, tick);
+        }
+    }
+
+    /// `--until`: every agent waits for its next sample until Ctrl-C.
+    fn pause(&mut self, tick: u64) {
+        let pids: Vec<String> = (0..self.inner.cfg.mrvs)
+            .filter(|&id| !self.gone[id as usize])
+            .filter_map(|id| self.inner.stats(id).pid.map(|p| format!("{id}:{p}")))
+            .collect();
+        eprintln!(
+            "replay paused after tick {tick} (t = {:.1} s): every agent process is alive and waits for its next sample. \
+             Attach a debugger to the one you study (`gdb -p PID`; a Python agent: `python3 -m pdb -p PID` on Python 3.14+, \
+             or `py-spy dump --pid PID`), then Ctrl-C ends the replay and writes its folder up to this tick.",
+            tick as f64 * self.inner.cfg.dt
+        );
+        eprintln!("agent:pid {}", pids.join(" "));
+        while !self.inner.stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl AgentLink for ReplayLink<'_, '_> {
+    fn exchange(
+        &mut self,
+        k: u64,
+        to: &[u32],
+        samples: &[SensorSample],
+        inboxes: &[Inbox],
+        commands: &mut [Command],
+        failures: &mut Vec<Failure>,
+    ) -> Result<(), LinkError> {
+        self.tick = Some(k);
+        let (plan, gone) = (&self.plan, &self.gone);
+        self.fed.clear();
+        self.fed.extend(to.iter().copied().filter(|&id| !gone[id as usize] && !plan.unanswered.contains(&(id, k))));
+        let blanks: Vec<u32> = plan
+            .blanks
+            .get(&k)
+            .map(|b| b.iter().copied().filter(|&id| !gone[id as usize]).collect())
+            .unwrap_or_default();
+        let mut all = self.fed.clone();
+        all.extend(&blanks);
+        for &id in &all {
+            self.scratch[id as usize].header.tick = u64::MAX;
+        }
+        if !blanks.is_empty() {
+            self.inner.replay_blanks = Some(blanks);
+        }
+        self.inner.publish(k, &self.fed, samples, inboxes)?;
+        self.found.clear();
+        self.inner.gather(k, &all, &mut self.scratch, &mut self.found)?;
+        self.inner.take_drops(&mut self.found);
+        if self.inner.stop.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        for f in &self.found {
+            let what = match f.kind {
+                // It answered, with what the world drops; the recording says what followed.
+                FailureKind::Dropped(_) => continue,
+                FailureKind::Died => "died",
+                FailureKind::Silent => "stayed silent past --deadline-ms",
+                _ => "failed",
+            };
+            return Err(LinkError::Agents(format!(
+                "replay: agent {} {what} at tick {k} (detected by {}), where the recording has its answer; the replay cannot go on as recorded",
+                f.id, f.detected_by
+            )));
+        }
+        for &id in &all {
+            let c = self.scratch[id as usize];
+            if c.header.tick == k {
+                self.answers[id as usize].insert(k, c);
+            }
+        }
+        for &id in to {
+            let i = id as usize;
+            let answer = match self.plan.applied.get(&(k, id)) {
+                None => k,
+                Some(None) => continue,
+                Some(Some(a)) => *a,
+            };
+            let Some(c) = self.answers[i].get(&answer) else {
+                return Err(LinkError::Agents(format!(
+                    "replay: MRV {id} at tick {k}: the recording applies its agent's answer to tick {answer}, which the replayed agent did not give (its answer was dropped, or it never got that sample)"
+                )));
+            };
+            commands[i] = *c;
+            let newer = self.answers[i].split_off(&answer);
+            self.answers[i] = newer;
+        }
+        if let Some(recorded) = self.plan.failures.get(&k) {
+            for f in recorded.clone() {
+                if matches!(f.kind, FailureKind::Died | FailureKind::Intruder { .. }) {
+                    self.end_agent(f.id, k);
+                }
+                failures.push(f);
+            }
+        }
+        if self.stops.until == Some(k) {
+            self.pause(k);
+        }
+        Ok(())
+    }
+
+    fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
+        let at = self.plan.injections.iter().position(|j| j.tick == tick && j.mrv == id && j.action == action.name());
+        let Some(j) = at.and_then(|at| self.plan.injections.remove(at)) else {
+            return Err(LinkError::Agents(format!(
+                "replay: the run plans `{}` of agent {id} at tick {tick}, which the recording does not have (was the scenario or a fault flag changed?)",
+                action.name()
+            )));
+        };
+        self.joins_later[id as usize] = j.joins_later;
+        let latency = match j.outcome {
+            Ok(ns) => ns.map(Duration::from_nanos),
+            Err(cause) => {
+                return Err(LinkError::RestartFailed {
+                    cause: static_name(&cause),
+                    detail: "as in the recorded run".into(),
+                });
+            }
+        };
+        match action {
+            FaultAction::Kill => self.end_agent(id, tick),
+            FaultAction::Restart => {
+                self.inner.carry_out(FaultAction::Restart, id, tick)?;
+                self.gone[id as usize] = false;
+            }
+            // A stopped agent's answers (its backlog after the continue) are in the schedule.
+            FaultAction::Stop | FaultAction::Continue => {}
+        }
+        Ok(latency)
+    }
+
+    fn revived(&mut self, out: &mut Vec<u32>) {
+        self.discard.clear();
+        self.inner.take_revived(&mut self.discard);
+        if let Some(ids) = self.tick.and_then(|k| self.plan.revivals.get(&k)) {
+            out.extend(ids);
+        }
+    }
+
+    fn interrupted(&self) -> bool {
+        let ended = matches!((self.tick, self.plan.last_tick), (Some(k), Some(last)) if k >= last);
+        self.inner.stop.load(Ordering::Relaxed) || self.stops.halt.load(Ordering::Relaxed) || ended
+    }
+
+    fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
+        self.inner.retire_agent(id, in_row, tick);
+    }
+
+    fn joins_later(&self, id: u32) -> bool {
+        self.joins_later[id as usize]
+    }
+}

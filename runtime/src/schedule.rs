@@ -1,0 +1,363 @@
+//! `schedule.bin`: what real time's concurrency decided in a run, so that `swarm replay` can
+//! decide it again in lockstep.
+//!
+//! The world owns every exchange, so it can write down what the clock chose: which samples each
+//! agent answered (an agent behind answers its backlog and skips what its buffer lost), which
+//! answer the world applied at every tick (a late one, or none: the zero-order hold), and when
+//! an agent died, fell silent, came back or was dropped. Everything else of the run (the
+//! scenario, the noise, the planned faults) is a function of the seed, and an agent that is a
+//! function of the samples it processed gives the same answers to the same samples. Only the
+//! exceptions are kept: an answer applied at its own tick, and a sample answered, cost nothing.
+//!
+//! Layout: the 8-byte magic `MRVSCHD\x01`, then one bincode record (standard configuration)
+//! of [`Schedule`]. Written when the run ends (also on Ctrl-C); a run whose world was killed
+//! has none.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use ipc::DropReason;
+use world::faults::FaultAction;
+use world::scheduler::{Failure, FailureKind, Port};
+
+pub const MAGIC: [u8; 8] = *b"MRVSCHD\x01";
+/// Bumped whenever a field changes meaning.
+pub const FORMAT_VERSION: u32 = 1;
+/// The file beside `run.bin`.
+pub const FILE_NAME: &str = "schedule.bin";
+
+/// A real-time run's schedule.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    pub format: u32,
+    /// `swarm` build that wrote it.
+    pub build: String,
+    /// The run's scenario hash (the variant's resolved TOML): a replay of another scenario is
+    /// refused.
+    pub scenario_hash: u64,
+    pub variant: Option<String>,
+    pub mrvs: u32,
+    /// The wall-clock tick of the run (ns).
+    pub period_ns: u64,
+    /// The `swarm run` arguments (without the program) and the directory they were given in:
+    /// what the replay runs again, with `--realtime` taken out.
+    pub argv: Vec<String>,
+    pub cwd: PathBuf,
+    /// Per tick and MRV asked, where the command applied was not the answer to that tick;
+    /// sorted by tick, then MRV.
+    pub applied: Vec<Applied>,
+    /// Samples sent to an agent that it never answered (a backlog its buffer overwrote, or the
+    /// run ended first): `(mrv, tick)`, sorted.
+    pub unanswered: Vec<(u32, u64)>,
+    /// Blank samples (sent to an agent whose MRV stood frozen because it fell silent) that it
+    /// answered: `(mrv, tick)`, sorted.
+    pub blank_answers: Vec<(u32, u64)>,
+    /// Every failure an exchange found, by tick.
+    pub failures: Vec<FailureRecord>,
+    /// Frozen MRVs whose agents answered again, reported after tick `tick`'s exchange.
+    pub revivals: Vec<(u64, u32)>,
+    /// The planned faults as they were carried out, in order.
+    pub injections: Vec<Injection>,
+    /// The last tick the run recorded (`None`: it never began ticking).
+    pub last_tick: Option<u64>,
+    /// Agents that ended the run with another status than 0, with it (`events.csv`'s `ended`
+    /// rows: one stopped by hand and never continued is killed at the end).
+    pub ended: Vec<(u32, String)>,
+}
+
+/// What MRV `mrv` executed at tick `tick`, when it was not its answer to `tick`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Applied {
+    pub tick: u64,
+    pub mrv: u32,
+    /// `Some(a)`: the agent's answer to sample `a < tick` arrived this tick and was applied;
+    /// `None`: nothing new arrived, the MRV held what it had.
+    pub answer: Option<u64>,
+}
+
+/// One [`Failure`] as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailureRecord {
+    pub tick: u64,
+    pub mrv: u32,
+    pub kind: RecordedKind,
+    pub detected_by: String,
+    pub latency_ns: u64,
+}
+
+/// [`FailureKind`] as written.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RecordedKind {
+    Died,
+    Silent,
+    Dropped(String),
+    Intruder { victim: u32, port: String },
+    RestartFailed(String),
+    Stranger { port: String, pid: u32 },
+}
+
+/// One planned fault as carried out.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Injection {
+    pub tick: u64,
+    pub mrv: u32,
+    pub action: String,
+    /// The latency the transport measured (ns), or the cause of a failed restart.
+    pub outcome: Result<Option<u64>, String>,
+    /// A real-time restart: its MRV stays frozen until the hello (a revival says when).
+    pub joins_later: bool,
+}
+
+/// Why a schedule could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ScheduleError {
+    #[error("{path}: {cause}")]
+    Io { path: PathBuf, cause: std::io::Error },
+    #[error("{path}: not an mrv-swarm schedule (bad magic; a real-time run writes one beside run.bin)")]
+    Foreign { path: PathBuf },
+    #[error("{path}: schedule format {found}, this build reads {FORMAT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+    #[error("{path}: corrupt schedule: {message}")]
+    Corrupt { path: PathBuf, message: String },
+}
+
+impl Schedule {
+    /// Writes the schedule to `path`.
+    pub fn write(&self, path: &Path) -> Result<(), ScheduleError> {
+        let io = |cause| ScheduleError::Io { path: path.to_path_buf(), cause };
+        let mut bytes = MAGIC.to_vec();
+        bincode::serde::encode_into_std_write(self, &mut bytes, bincode::config::standard())
+            .map_err(|e| ScheduleError::Corrupt { path: path.to_path_buf(), message: e.to_string() })?;
+        std::fs::write(path, bytes).map_err(io)
+    }
+
+    /// Reads the schedule at `path`.
+    pub fn read(path: &Path) -> Result<Self, ScheduleError> {
+        let bytes = std::fs::read(path).map_err(|cause| ScheduleError::Io { path: path.to_path_buf(), cause })?;
+        if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
+            return Err(ScheduleError::Foreign { path: path.to_path_buf() });
+        }
+        let corrupt = |message: String| ScheduleError::Corrupt { path: path.to_path_buf(), message };
+        let (s, used): (Schedule, usize) =
+            bincode::serde::decode_from_slice(&bytes[MAGIC.len()..], bincode::config::standard())
+                .map_err(|e| corrupt(e.to_string()))?;
+        if s.format != FORMAT_VERSION {
+            return Err(ScheduleError::Version { path: path.to_path_buf(), found: s.format });
+        }
+        if MAGIC.len() + used != bytes.len() {
+            return Err(corrupt(format!("{} bytes after the record", bytes.len() - MAGIC.len() - used)));
+        }
+        Ok(s)
+    }
+}
+
+impl FailureRecord {
+    pub fn of(tick: u64, f: &Failure) -> Self {
+        let kind = match f.kind {
+            FailureKind::Died => RecordedKind::Died,
+            FailureKind::Silent => RecordedKind::Silent,
+            FailureKind::Dropped(r) => RecordedKind::Dropped(r.name().to_string()),
+            FailureKind::Intruder { victim, port } => RecordedKind::Intruder { victim, port: port.name().into() },
+            FailureKind::RestartFailed(c) => RecordedKind::RestartFailed(c.to_string()),
+            FailureKind::Stranger { port, pid } => RecordedKind::Stranger { port: port.name().into(), pid },
+        };
+        Self {
+            tick,
+            mrv: f.id,
+            kind,
+            detected_by: f.detected_by.to_string(),
+            latency_ns: u64::try_from(f.latency.as_nanos()).unwrap_or(u64::MAX),
+        }
+    }
+
+    /// The failure again; `None` names what this build does not know.
+    pub fn failure(&self) -> Result<Failure, String> {
+        let port = |p: &str| match p {
+            "sensors" => Ok(Port::Sensors),
+            "commands" => Ok(Port::Commands),
+            "inbox" => Ok(Port::Inbox),
+            other => Err(format!("unknown port `{other}`")),
+        };
+        let kind = match &self.kind {
+            RecordedKind::Died => FailureKind::Died,
+            RecordedKind::Silent => FailureKind::Silent,
+            RecordedKind::Dropped(r) => {
+                FailureKind::Dropped(DropReason::from_name(r).ok_or_else(|| format!("unknown drop reason `{r}`"))?)
+            }
+            RecordedKind::Intruder { victim, port: p } => FailureKind::Intruder { victim: *victim, port: port(p)? },
+            RecordedKind::RestartFailed(c) => FailureKind::RestartFailed(static_name(c)),
+            RecordedKind::Stranger { port: p, pid } => FailureKind::Stranger { port: port(p)?, pid: *pid },
+        };
+        Ok(Failure {
+            id: self.mrv,
+            kind,
+            detected_by: static_name(&self.detected_by),
+            latency: Duration::from_nanos(self.latency_ns),
+        })
+    }
+}
+
+/// The `&'static str` the scheduler's events carry for a recorded name: one of the names the
+/// link gives, or (a newer build's) leaked once per distinct name.
+pub fn static_name(s: &str) -> &'static str {
+    const KNOWN: &[&str] = &[
+        "waitpid",
+        "dead-node",
+        "deadline",
+        "in-process",
+        "bridge",
+        "message",
+        "plan",
+        "spawn",
+        "exit",
+        "join_timeout",
+        "validation",
+    ];
+    if let Some(k) = KNOWN.iter().find(|k| **k == s) {
+        return k;
+    }
+    if let Some(r) = DropReason::from_name(s) {
+        return r.name();
+    }
+    static LEAKED: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
+    let mut leaked = LEAKED.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(k) = leaked.iter().find(|k| **k == s) {
+        return k;
+    }
+    let k: &'static str = Box::leak(s.to_string().into_boxed_str());
+    leaked.push(k);
+    k
+}
+
+/// The name of a planned action, as [`Injection::action`] writes it.
+pub fn action_name(a: FaultAction) -> &'static str {
+    a.name()
+}
+
+/// What the link writes down while a real-time run goes on.
+#[derive(Debug, Default)]
+pub struct ScheduleLog {
+    pub schedule: Schedule,
+    /// Per agent: the samples sent and not answered yet, `(tick, blank)`, oldest first.
+    pending: Vec<VecDeque<(u64, bool)>>,
+}
+
+impl ScheduleLog {
+    pub fn new(schedule: Schedule) -> Self {
+        let n = schedule.mrvs as usize;
+        Self { schedule, pending: vec![VecDeque::new(); n] }
+    }
+
+    /// Sample `tick` (a blank one: `blank`) went to agent `id`.
+    pub fn sent(&mut self, id: u32, tick: u64, blank: bool) {
+        if let Some(p) = self.pending.get_mut(id as usize) {
+            p.push_back((tick, blank));
+        }
+    }
+
+    /// Agent `id` answered sample `tick`: what it skipped before is unanswered.
+    pub fn answered(&mut self, id: u32, tick: u64) {
+        let Some(p) = self.pending.get_mut(id as usize) else { return };
+        if !p.iter().any(|&(t, _)| t == tick) {
+            return; // a repeated answer, or one to a sample this log never saw go out
+        }
+        while let Some(&(t, blank)) = p.front() {
+            if t > tick {
+                break;
+            }
+            p.pop_front();
+            if t < tick && !blank {
+                self.schedule.unanswered.push((id, t));
+            } else if t == tick && blank {
+                self.schedule.blank_answers.push((id, t));
+            }
+        }
+    }
+
+    /// Agent `id`'s process is gone: what it still owed is unanswered.
+    pub fn gone(&mut self, id: u32) {
+        let Some(p) = self.pending.get_mut(id as usize) else { return };
+        for (t, blank) in p.drain(..) {
+            if !blank {
+                self.schedule.unanswered.push((id, t));
+            }
+        }
+    }
+
+    /// The run ended after tick `last_tick`: the rest is unanswered, and the lists are sorted.
+    pub fn finish(mut self, last_tick: Option<u64>) -> Schedule {
+        for id in 0..self.pending.len() as u32 {
+            self.gone(id);
+        }
+        let s = &mut self.schedule;
+        s.last_tick = last_tick;
+        s.unanswered.sort_unstable();
+        s.unanswered.dedup();
+        s.blank_answers.sort_unstable();
+        s.applied.sort_by_key(|a| (a.tick, a.mrv));
+        self.schedule
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_skipped_sample_is_unanswered_and_an_answered_blank_is_kept() {
+        let mut log = ScheduleLog::new(Schedule { mrvs: 2, ..Schedule::default() });
+        for t in 0..4 {
+            log.sent(0, t, false);
+        }
+        log.answered(0, 0);
+        log.answered(0, 3); // 1 and 2 were overwritten in its buffer
+        log.sent(1, 5, true);
+        log.sent(1, 6, true);
+        log.answered(1, 6);
+        log.sent(1, 7, false);
+        let s = log.finish(Some(7));
+        assert_eq!(s.unanswered, vec![(0, 1), (0, 2), (1, 7)]);
+        assert_eq!(s.blank_answers, vec![(1, 6)]);
+    }
+
+    #[test]
+    fn the_file_round_trips_and_a_cut_one_is_refused_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE_NAME);
+        let s = Schedule {
+            format: FORMAT_VERSION,
+            mrvs: 3,
+            argv: vec!["fig10".into(), "--realtime".into(), "250".into()],
+            applied: vec![Applied { tick: 4, mrv: 1, answer: Some(3) }, Applied { tick: 5, mrv: 2, answer: None }],
+            failures: vec![FailureRecord {
+                tick: 9,
+                mrv: 2,
+                kind: RecordedKind::Dropped("non_finite".into()),
+                detected_by: "non_finite".into(),
+                latency_ns: 0,
+            }],
+            injections: vec![Injection {
+                tick: 2,
+                mrv: 0,
+                action: "kill".into(),
+                outcome: Ok(Some(1234)),
+                joins_later: false,
+            }],
+            last_tick: Some(10),
+            ..Schedule::default()
+        };
+        s.write(&path).unwrap();
+        assert_eq!(Schedule::read(&path).unwrap(), s);
+        let f = s.failures[0].failure().unwrap();
+        assert_eq!(f.kind, FailureKind::Dropped(DropReason::NonFinite));
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+        let e = Schedule::read(&path).unwrap_err().to_string();
+        assert!(e.contains(FILE_NAME) && e.contains("corrupt"), "{e}");
+        std::fs::write(&path, b"not a schedule").unwrap();
+        assert!(Schedule::read(&path).unwrap_err().to_string().contains("bad magic"));
+    }
+}

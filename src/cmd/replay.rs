@@ -1,0 +1,148 @@
+//! `swarm replay RUN`: the recorded real-time run again, in lockstep, under its schedule; then
+//! the replay's files compared with the run's.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+
+use crate::cli::{Cli, Command, OnDivergence, ReplayArgs, RunArgs};
+use crate::errors::{Exit, bad_input};
+use runner::replay::{REPRODUCED, ReplayRequest, differences};
+use runtime::schedule::{FILE_NAME, Schedule};
+
+pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
+    let source = std::path::absolute(&args.run).with_context(|| format!("{}", args.run.display()))?;
+    if !source.is_dir() {
+        return Err(bad_input(format!("{}: not a run folder", args.run.display())));
+    }
+    let (first, variants) = schedules(&source)?;
+    let schedule = Schedule::read(&first).map_err(|e| bad_input(e.to_string()))?;
+    let mut run = recorded_run(&first, &schedule)?;
+    let out = match &args.out {
+        Some(o) => std::path::absolute(o).with_context(|| format!("--out {}", o.display()))?,
+        None => {
+            let name = source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+            source.with_file_name(format!("{name}-replay"))
+        }
+    };
+    run.realtime = None;
+    run.run = None;
+    run.output.out = Some(out);
+    run.output.quiet = args.quiet;
+    run.output.foxglove = None;
+    run.output.ros2 = None;
+    run.agent_command.extend(args.agent_command.iter().cloned());
+    run.controller.extend(args.controller.iter().cloned());
+    let what_if = !args.agent_command.is_empty() || !args.controller.is_empty();
+    if schedule.cwd.is_dir() && std::env::current_dir().ok().as_deref() != Some(schedule.cwd.as_path()) {
+        std::env::set_current_dir(&schedule.cwd)
+            .with_context(|| format!("changing to the recorded run's directory {}", schedule.cwd.display()))?;
+        if !args.quiet {
+            tracing::info!(
+                "replay: in {}, where the run was started (its relative paths are read from there)",
+                schedule.cwd.display()
+            );
+        }
+    }
+    let request = ReplayRequest {
+        source: source.clone(),
+        until: args.until,
+        stop_on_divergence: args.on_divergence == OnDivergence::Stop,
+        diverged: Arc::new(AtomicBool::new(false)),
+    };
+    let diverged = request.diverged.clone();
+    let (code, out_dir) =
+        super::run::run_with(&run, true, (schedule.argv.clone(), schedule.cwd.clone()), Some(request))?;
+    if args.until.is_some() || code != ExitCode::SUCCESS && code != ExitCode::from(Exit::AgentFailed.code()) {
+        return Ok(code);
+    }
+    let mut differ = false;
+    for v in &variants {
+        let (rec, rep) = match v {
+            Some(v) => (source.join(v), out_dir.join(v)),
+            None => (source.clone(), out_dir.clone()),
+        };
+        let d = differences(&rec, &rep)?;
+        let name = v.as_deref().map(|v| format!(" ({v})")).unwrap_or_default();
+        if d.is_empty() {
+            if !args.quiet {
+                println!(
+                    "replay{name}: {} and summary.json's result equal the recorded run's, byte for byte",
+                    REPRODUCED.join(", ")
+                );
+            }
+        } else {
+            differ = true;
+            let why = if what_if {
+                "the changed agents' doing"
+            } else {
+                "see the lines above for the first agent whose answer differs"
+            };
+            println!("replay{name}: differs from the recorded run in {} ({why})", d.join(", "));
+        }
+    }
+    if (differ || diverged.load(Ordering::Relaxed)) && !what_if {
+        tracing::error!(
+            "replay: not the recorded run; exit status {} (docs/replay.md: what a replay cannot reproduce)",
+            Exit::AgentFailed.code()
+        );
+        return Ok(Exit::AgentFailed.into());
+    }
+    Ok(code)
+}
+
+/// The first schedule of the run folder and the variants that have one (`None`: the folder is
+/// one run itself).
+fn schedules(source: &Path) -> Result<(PathBuf, Vec<Option<String>>)> {
+    let own = source.join(FILE_NAME);
+    if own.is_file() {
+        return Ok((own, vec![None]));
+    }
+    let mut found: Vec<(String, PathBuf)> = std::fs::read_dir(source)
+        .with_context(|| format!("reading {}", source.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.join(FILE_NAME).is_file())
+        .map(|p| (p.file_name().unwrap_or_default().to_string_lossy().into_owned(), p.join(FILE_NAME)))
+        .collect();
+    found.sort();
+    match found.first() {
+        Some((_, p)) => Ok((p.clone(), found.iter().map(|(v, _)| Some(v.clone())).collect())),
+        None => Err(bad_input(format!(
+            "{}: no {FILE_NAME} in it or its variant folders; only a real-time run records its schedule (`swarm run --realtime S`); a lockstep run is reproduced by running it again",
+            source.display()
+        ))),
+    }
+}
+
+/// The recorded `swarm run` command line, parsed again; a run this build cannot replay is
+/// refused naming why.
+fn recorded_run(path: &Path, s: &Schedule) -> Result<RunArgs> {
+    let argv = std::iter::once("swarm".to_string()).chain(s.argv.iter().cloned());
+    let cli = Cli::try_parse_from(argv).map_err(|e| {
+        bad_input(format!(
+            "{}: its recorded command line `swarm {}` does not parse with this build: {}",
+            path.display(),
+            s.argv.join(" "),
+            e.to_string().lines().next().unwrap_or_default()
+        ))
+    })?;
+    let Command::Run(run) = cli.command else {
+        return Err(bad_input(format!(
+            "{}: recorded by `swarm {}`; only `swarm run` runs are replayed (a world with agents started by hand cannot be started again)",
+            path.display(),
+            s.argv.first().map(String::as_str).unwrap_or_default()
+        )));
+    };
+    if !run.remote_agents.is_empty() || !run.ros2_control.is_empty() {
+        return Err(bad_input(format!(
+            "{}: the run had agents the world did not start (--remote-agents, --ros2-control); a replay starts every agent itself, and what a bridge host did is not recorded",
+            path.display()
+        )));
+    }
+    Ok(run)
+}
