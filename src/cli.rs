@@ -303,7 +303,7 @@ pub struct RunArgs {
 pub struct ReplayArgs {
     /// The real-time run's folder (the `--out` of `swarm run --realtime S`).
     #[arg(value_name = "RUN")]
-    pub run: PathBuf,
+    pub folder: PathBuf,
     /// Output folder. Default: `RUN-replay` beside RUN.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -323,6 +323,9 @@ pub struct ReplayArgs {
     /// and `continue` with the new answers, or `stop` the replay at that tick.
     #[arg(long, value_enum, default_value_t = OnDivergence::Continue)]
     pub on_divergence: OnDivergence,
+    /// Run id of the replay: names its iceoryx2 namespace. Default: a fresh random id.
+    #[arg(long)]
+    pub run: Option<String>,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,

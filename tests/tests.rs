@@ -21,6 +21,7 @@ mod misbehaving;
 mod protocol;
 mod python;
 mod realtime;
+mod replay;
 #[cfg(feature = "ros2")]
 mod ros2;
 mod run;

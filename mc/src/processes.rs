@@ -9,6 +9,7 @@ use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 use super::{Outcome, ProcessTiming};
+use runner::replay::ReplayRequest;
 use runner::world_run::{WorldOptions, run_world};
 
 /// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
@@ -42,4 +43,46 @@ pub fn run_processes(
         missed: p.agents.iter().map(|a| a.missed).sum(),
     });
     Ok(Outcome { result: summary.result, curve, timing })
+}
+
+/// One real-time sample (as [`run_processes`] at `speed`) and its exact replay in lockstep
+/// under the schedule it recorded (`swarm replay`'s path); the real run's outcome, and
+/// whether the replay's arrivals (each tick's `arrived` row) and result equal the real run's.
+pub fn run_realtime_and_replay(
+    s: &Scenario,
+    speed: f64,
+    work: &std::path::Path,
+    c: usize,
+    r: u32,
+) -> Result<(Outcome, bool)> {
+    let mut s = s.clone();
+    s.output.every = 1;
+    s.output.tracks = false;
+    s.output.recording = false;
+    s.output.figures.clear();
+    let dir = work.join(format!("replayed-{c}-{r}"));
+    let (real, replay) = (dir.join("realtime"), dir.join("replay"));
+    std::fs::create_dir_all(&real)?;
+    std::fs::create_dir_all(&replay)?;
+    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
+    let opts = WorldOptions::spawned(Some(speed), Wake::Auto, false);
+    let summary = run_world(&s, None, "mc", &real, &opts, &plan, signals::flag())?;
+    let mut again = WorldOptions::spawned(None, Wake::Auto, false);
+    again.replay = Some(ReplayRequest {
+        source: real.clone(),
+        until: None,
+        stop_on_divergence: false,
+        diverged: Default::default(),
+    });
+    let replayed = run_world(&s, None, "mc", &replay, &again, &plan, signals::flag())?;
+    let arrived = std::fs::read_to_string(real.join("arrived"))?;
+    let equal = arrived == std::fs::read_to_string(replay.join("arrived"))?
+        && serde_json::to_value(&summary.result)? == serde_json::to_value(&replayed.result)?;
+    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    let timing = summary.processes.as_ref().map(|p| ProcessTiming {
+        command_ages: p.command_age.histogram.clone(),
+        missed: p.agents.iter().map(|a| a.missed).sum(),
+    });
+    Ok((Outcome { result: summary.result, curve, timing }, equal))
 }

@@ -64,12 +64,27 @@ pub struct Divergence {
 }
 
 impl Divergence {
-    pub fn open(dir: &Path, stop: bool, halt: Arc<AtomicBool>, diverged: Arc<AtomicBool>) -> Result<Self> {
+    /// The check against `dir/run.bin`; `None` when the run kept no recording (`output.recording
+    /// = false`: then only the files are compared, at the end).
+    pub fn open(dir: &Path, stop: bool, halt: Arc<AtomicBool>, diverged: Arc<AtomicBool>) -> Result<Option<Self>> {
         let path = dir.join("run.bin");
+        if !path.is_file() {
+            return Ok(None);
+        }
         let recorded =
             RecordingReader::open(&path).with_context(|| "reading the recorded run to check the replay against")?;
         let n = recorded.header.mrvs as usize;
-        Ok(Self { recorded, next: None, path, named: vec![false; n], first: None, later: 0, stop, halt, diverged })
+        Ok(Some(Self {
+            recorded,
+            next: None,
+            path,
+            named: vec![false; n],
+            first: None,
+            later: 0,
+            stop,
+            halt,
+            diverged,
+        }))
     }
 
     /// The recorded frame of tick `tick`, if the recording has one.
@@ -176,6 +191,9 @@ pub fn differences(recorded: &Path, replayed: &Path) -> Result<Vec<String>> {
     let mut out = Vec::new();
     for name in REPRODUCED {
         let (a, b) = (recorded.join(name), replayed.join(name));
+        if !a.exists() && !b.exists() {
+            continue; // not written by this scenario (`output.tracks = false`)
+        }
         let a = std::fs::read(&a).with_context(|| format!("reading {}", a.display()))?;
         let b = std::fs::read(&b).with_context(|| format!("reading {}", b.display()))?;
         if a != b {

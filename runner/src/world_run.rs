@@ -540,7 +540,13 @@ impl Started {
                 r.stops.halt.clone(),
                 req.diverged.clone(),
             )?;
-            writer.observe(Box::new(d));
+            match d {
+                Some(d) => writer.observe(Box::new(d)),
+                None if !opts.quiet => tracing::info!(
+                    "replay: the run kept no run.bin, so frames are not checked as they come; the files are compared at the end"
+                ),
+                None => {}
+            }
         }
         opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
         opts.ros2.attach(&mut writer, s)?;

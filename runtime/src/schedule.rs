@@ -120,7 +120,7 @@ pub enum ScheduleError {
     Foreign { path: PathBuf },
     #[error("{path}: schedule format {found}, this build reads {FORMAT_VERSION}")]
     Version { path: PathBuf, found: u32 },
-    #[error("{path}: corrupt schedule: {message}")]
+    #[error("{path}: corrupt schedule (cut short, or not written by this format): {message}")]
     Corrupt { path: PathBuf, message: String },
 }
 

@@ -15,9 +15,9 @@ use runner::replay::{REPRODUCED, ReplayRequest, differences};
 use runtime::schedule::{FILE_NAME, Schedule};
 
 pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
-    let source = std::path::absolute(&args.run).with_context(|| format!("{}", args.run.display()))?;
+    let source = std::path::absolute(&args.folder).with_context(|| format!("{}", args.folder.display()))?;
     if !source.is_dir() {
-        return Err(bad_input(format!("{}: not a run folder", args.run.display())));
+        return Err(bad_input(format!("{}: not a run folder", args.folder.display())));
     }
     let (first, variants) = schedules(&source)?;
     let schedule = Schedule::read(&first).map_err(|e| bad_input(e.to_string()))?;
@@ -30,7 +30,7 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         }
     };
     run.realtime = None;
-    run.run = None;
+    run.run = args.run.clone();
     run.output.out = Some(out);
     run.output.quiet = args.quiet;
     run.output.foxglove = None;
@@ -57,6 +57,14 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let diverged = request.diverged.clone();
     let (code, out_dir) =
         super::run::run_with(&run, true, (schedule.argv.clone(), schedule.cwd.clone()), Some(request))?;
+    if diverged.load(Ordering::Relaxed) && args.on_divergence == OnDivergence::Stop {
+        tracing::error!(
+            "replay: stopped at the first tick whose answer differs (--on-divergence stop); the folder {} ends there; exit status {}",
+            out_dir.display(),
+            Exit::AgentFailed.code()
+        );
+        return Ok(Exit::AgentFailed.into());
+    }
     if args.until.is_some() || code != ExitCode::SUCCESS && code != ExitCode::from(Exit::AgentFailed.code()) {
         return Ok(code);
     }

@@ -12,6 +12,8 @@ mistake named by ``--fault KIND@K``:
     nan-from@K  NaN on every tick from K on
     slow:MS@K   the step takes MS milliseconds on every tick from K on
     pause:MS@K  the step takes MS milliseconds on tick K only
+    clock@K     track_rates[0] gets the wall clock's microseconds (a millionth of a rad/s
+                each) on every tick from K on: not a function of its samples, so a replay differs
 
 ``--unchecked`` sends the reply without the kit's check (as an agent in another language
 would), so that the world's validation meets the mistake; ``--on-error raise`` ends the agent
@@ -77,6 +79,8 @@ def make_step(spec, start):
             raise RuntimeError("a bug in my controller")
         elif kind.startswith("slow:") and tick >= at:
             time.sleep(int(kind[5:]) / 1000)
+        elif kind == "clock" and tick >= at:
+            w[0] += (time.time_ns() // 1000 % 1000) * 1e-6
         elif kind.startswith("pause:") and once:
             time.sleep(int(kind[6:]) / 1000)
         return mrv.Reply(track_rates=w, beacon=True, mode=mode, estimate=(x, y, th))

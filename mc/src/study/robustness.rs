@@ -13,7 +13,7 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use super::{Part, Study, StudySection};
-use crate::processes::run_processes;
+use crate::processes::run_realtime_and_replay;
 use crate::report::{ConditionSummary, Stat, summarise};
 use crate::{Condition, run_all};
 use outputs::figures::charts::{Band, Degradation, degradation};
@@ -295,6 +295,10 @@ struct Concurrency {
     model: Option<ConditionSummary>,
     /// The model that applies every command as late as the measured p99.
     tail: Option<ConditionSummary>,
+    /// Real runs whose exact replay (lockstep under their recorded schedule) gave the same
+    /// arrivals at every tick and the same result, of `replayed`.
+    replays_equal: u32,
+    replayed: u32,
 }
 
 /// Real processes in real time at each speed-up, the model that matches each, and the verdict.
@@ -328,8 +332,10 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
             "arrived, model",
         ])
         .left("model inside the real interval")
-        .right("arrived, delay = p99");
-    for Concurrency { speed, n, wall, real, ages: a, delay: c, model: modelled, tail } in &rows {
+        .right("arrived, delay = p99")
+        .right("exact replay: runs equal");
+    for Concurrency { speed, n, wall, real, ages: a, delay: c, model: modelled, tail, replays_equal, replayed } in &rows
+    {
         let model = modelled.as_ref().map(|s| interval(&s.arrived)).unwrap_or_else(|| "–".into());
         let inside = modelled
             .as_ref()
@@ -353,6 +359,7 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
             model,
             inside.to_string(),
             tail.as_ref().map(|s| interval(&s.arrived)).unwrap_or_else(|| "–".into()),
+            format!("{replays_equal} / {replayed}"),
         ]);
     }
     let _ = writeln!(m, "{t}");
@@ -361,10 +368,18 @@ fn real_concurrency(st: &mut Study<'_>) -> Result<String> {
     };
     let agree = rows.iter().filter(|r| inside(&r.real, &r.model)).count();
     let tail_agree = rows.iter().filter(|r| inside(&r.real, &r.tail)).count();
+    let (equal, replayed) = rows.iter().fold((0, 0), |(e, n), r| (e + r.replays_equal, n + r.replayed));
     let _ = write!(
         m,
-        "What this shows: the matched model's arrivals fall inside the real runs' interval at {agree} of {} speed-ups, \
-         the p99 model's at {tail_agree}.",
+        "What this shows: the exact replay reproduced the arrivals (every tick's count) and the result of {equal} of the \
+         {replayed} real runs{}, so what real time did to them is what their recorded timing explains, a measurement and \
+         not a fit. The matched model's arrivals fall inside the real runs' interval at {agree} of {} speed-ups, the p99 \
+         model's at {tail_agree}.",
+        if equal == replayed {
+            ", every one"
+        } else {
+            " (**not all**: docs/replay.md says what a replay cannot reproduce)"
+        },
         rows.len()
     );
     if let Some(r) = rows.iter().max_by(|a, b| a.ages.stale_share.total_cmp(&b.ages.stale_share)) {
@@ -401,7 +416,10 @@ fn concurrency_prose(m: &mut String, share: f64, runs: u32) {
          applied, over all agent-ticks of the runs (0: the command answered the tick it was applied in); *missed*: the \
          agent-ticks without that tick's answer. The model is the in-process run with the constant control delay nearest \
          the measured ages (their median: the constant whose mean absolute difference from them is least), {} runs on \
-         the same first seeds; beside it, a pessimistic model that applies every command as late as the measured p99.\n",
+         the same first seeds; beside it, a pessimistic model that applies every command as late as the measured p99. \
+         The third arm is the exact replay (`swarm replay`, docs/replay.md): each real run again, in lockstep, under the \
+         schedule it recorded (which answer each MRV executed at every tick, the samples each agent answered, every \
+         failure at its tick); its arrivals must equal the real run's, tick for tick.\n",
         share, runs
     );
 }
@@ -430,9 +448,16 @@ fn concurrency_at(
     let started = Instant::now();
     let runs: Vec<u32> = (0..n).collect();
     let bar = indicatif::ProgressBar::hidden();
+    // Each real run is replayed at once under the schedule it recorded (`swarm replay`).
+    let replays = std::sync::Mutex::new((0u32, 0u32));
     let samples = run_all(std::slice::from_ref(&cond), &runs, base.seed, 1, st.stop, &bar, &|s, c, r| {
-        run_processes(s, Some(speed), &[], work, c, r)
+        let (outcome, equal) = run_realtime_and_replay(s, speed, work, c, r)?;
+        let mut tally = replays.lock().unwrap_or_else(|e| e.into_inner());
+        tally.0 += u32::from(equal);
+        tally.1 += 1;
+        Ok(outcome)
     })?;
+    let (replays_equal, replayed) = replays.into_inner().unwrap_or_else(|e| e.into_inner());
     let wall = started.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(work);
     st.interrupted()?;
@@ -453,5 +478,16 @@ fn concurrency_at(
         &[],
     )?;
     let mut modelled = modelled.into_iter();
-    Ok(Some(Concurrency { speed, n, wall, real, ages, delay: c, model: modelled.next(), tail: modelled.next() }))
+    Ok(Some(Concurrency {
+        speed,
+        n,
+        wall,
+        real,
+        ages,
+        delay: c,
+        model: modelled.next(),
+        tail: modelled.next(),
+        replays_equal,
+        replayed,
+    }))
 }
