@@ -323,6 +323,11 @@ pub struct ReplayArgs {
     /// and `continue` with the new answers, or `stop` the replay at that tick.
     #[arg(long, value_enum, default_value_t = OnDivergence::Continue)]
     pub on_divergence: OnDivergence,
+    /// How long the world waits for each answer before the replay ends (a replayed agent that
+    /// does not answer cannot be replayed). Default: the run's `--deadline-ms`; a debugger that
+    /// holds an agent needs a long one.
+    #[arg(long, value_name = "MS")]
+    pub deadline_ms: Option<u64>,
     /// Run id of the replay: names its iceoryx2 namespace. Default: a fresh random id.
     #[arg(long)]
     pub run: Option<String>,

@@ -203,6 +203,7 @@ fn until_pauses_the_replay_with_every_agent_alive() {
         .args(["replay", &rec.display().to_string(), "--until", "50", "--run", &guard.id])
         .args(["--out", &out.display().to_string()])
         .current_dir(dir.path())
+        .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
@@ -234,6 +235,72 @@ fn until_pauses_the_replay_with_every_agent_alive() {
     let s = summary(&out);
     assert_eq!((s["complete"].as_bool(), s["result"]["last_tick"].as_u64()), (Some(false), Some(50)));
     guard.assert_clean();
+    // Enter goes on: the replay ends as a whole one, equal to the run.
+    let guard = RunGuard::new();
+    let out = dir.path().join("resumed");
+    let mut child = Command::new(swarm_exe())
+        .args(["replay", &rec.display().to_string(), "--until", "50", "--run", &guard.id])
+        .args(["--out", &out.display().to_string()])
+        .current_dir(dir.path())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    assert!(eventually(120.0, || paused().contains("agent:pid ")), "never paused:\n{}", paused());
+    use std::io::Write as _;
+    child.stdin.take().unwrap().write_all(b"\n").unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", paused());
+    assert!(paused().contains("replay goes on from tick 51"), "{}", paused());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("byte for byte"));
+    assert_replayed(&rec, &out);
+    guard.assert_clean();
+}
+
+#[test]
+fn a_python_agent_steps_under_pdb_in_a_replay() {
+    let Some(py) = python() else { return };
+    let dir = tmp();
+    let report = format!(
+        "0..3={} {} --run {{run}} --id {{id}}",
+        py.display(),
+        repo().join("examples/python/report_agent.py").display()
+    );
+    let rec = real_time_run(dir.path(), "100", &["--agent-command", &report, "--set", "duration=40"], None);
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let guard = RunGuard::new();
+    let out = dir.path().join("debugged");
+    let pdb = format!("2@30:{port}");
+    let (rec_s, out_s) = (rec.display().to_string(), out.display().to_string());
+    let replay = Spawned::with_env(
+        dir.path(),
+        &["replay", &rec_s, "--out", &out_s, "--run", &guard.id, "--deadline-ms", "600000"],
+        &[("MRV_PDB", &pdb)],
+    );
+    let mut conn = None;
+    assert!(
+        eventually(120.0, || {
+            conn = std::net::TcpStream::connect(("127.0.0.1", port)).ok();
+            conn.is_some()
+        }),
+        "agent 2's pdb never listened"
+    );
+    let mut conn = conn.unwrap();
+    // A session that never ends fails the test instead of hanging it.
+    conn.set_read_timeout(Some(Duration::from_secs(120))).unwrap();
+    use std::io::{Read as _, Write as _};
+    conn.write_all(b"p s.header.tick\nc\n").unwrap();
+    let mut session = Vec::new();
+    let read = conn.read_to_end(&mut session);
+    let session = String::from_utf8_lossy(&session).into_owned();
+    assert!(read.is_ok(), "the pdb session did not end after `c` ({read:?}):\n{session}");
+    assert!(session.contains("(Pdb)") && session.lines().any(|l| l.trim().ends_with("30")), "{session}");
+    let o = replay.wait();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("pdb waits on 127.0.0.1"), "{}", stderr(&o));
+    assert_replayed(&rec, &out);
+    guard.assert_clean();
 }
 
 #[test]
@@ -262,7 +329,18 @@ fn the_study_replays_every_real_run_exactly() {
     let hog = CpuHog::new(1);
     let o = swarm(
         dir.path(),
-        &["study", "--runs", "2", "--realtime-speeds", "500", "--realtime-budget", "2", "--out", &out.display().to_string(), "-q"],
+        &[
+            "study",
+            "--runs",
+            "2",
+            "--realtime-speeds",
+            "500",
+            "--realtime-budget",
+            "2",
+            "--out",
+            &out.display().to_string(),
+            "-q",
+        ],
     );
     drop(hog);
     assert!(o.status.success(), "{}", stderr(&o));

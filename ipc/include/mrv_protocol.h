@@ -100,7 +100,7 @@ enum mrv_exit {
     MRV_EXIT_DONE = 0, /* Done; for an agent: its run ended (the world's stop). */
     MRV_EXIT_FAILURE = 1, /* A failure while running; for a kit agent with `on_error="raise"`: its step failed. */
     MRV_EXIT_BAD_INPUT = 2, /* Bad input: a scenario, flag, CSV or recording refused, in one line naming it; for an agent: its world refused it. */
-    MRV_EXIT_AGENT_FAILED = 3, /* `--strict` and an agent failed (the run folder is whole); for an agent: its world is gone. */
+    MRV_EXIT_AGENT_FAILED = 3, /* `--strict` and an agent failed (the run folder is whole); `swarm replay`: the replay differs from the recorded run; for an agent: its world is gone. */
     MRV_EXIT_STEP_ERRORS = 4, /* A Python kit agent whose step failed on some ticks (each held its last valid reply). */
     MRV_EXIT_NOT_STARTED = 127, /* `mrv-agent exec`: the program of an `--agent-command` could not be started. */
     MRV_EXIT_INTERRUPTED = 130, /* Interrupted (SIGINT / SIGTERM, any mode): what was computed is written, marked incomplete; an agent gives it on SIGINT. */

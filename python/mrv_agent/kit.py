@@ -737,6 +737,50 @@ def _die_with_parent():
         raise _GaveUp()
 
 
+PDB_ENV = "MRV_PDB"
+
+
+def _debugged(step, me):
+    """``$MRV_PDB=ID@TICK[:PORT]``: agent ID's step of the first tick from TICK on runs under
+    pdb, served on 127.0.0.1:PORT (default 4444; ``nc 127.0.0.1 PORT`` is the debugger's
+    terminal), from the step's first line; every other agent and tick as always. For
+    ``swarm replay`` (docs/replay.md), whose world waits for the answer: give it a long
+    ``--deadline-ms``."""
+    value = os.environ.get(PDB_ENV)
+    if not value:
+        return step
+    try:
+        who, _, rest = value.partition("@")
+        tick_text, _, port_text = rest.partition(":")
+        who, at, port = int(who), int(tick_text), int(port_text or 4444)
+    except ValueError:
+        _log(f"agent {me}", f"${PDB_ENV}={value}: expected ID@TICK[:PORT] (e.g. 12@310); not debugging")
+        return step
+    if who != me:
+        return step
+    done = False
+
+    def step_or_debug(s):
+        nonlocal done
+        if done or s.header.tick < at:
+            return step(s)
+        done = True
+        import pdb
+        import socket
+
+        with socket.create_server(("127.0.0.1", port)) as server:
+            _log(
+                f"agent {me}",
+                f"tick {s.header.tick}: pdb waits on 127.0.0.1:{port} (`nc 127.0.0.1 {port}`) before this tick's step",
+            )
+            conn, _ = server.accept()
+        # Two files: pdb loses the commands it had buffered when one read-write pair serves both.
+        with conn, conn.makefile("r") as commands, conn.makefile("w") as terminal:
+            return pdb.Pdb(stdin=commands, stdout=terminal).runcall(step, s)
+
+    return step_or_debug
+
+
 def run(make_step, argv=None, on_error="hold") -> None:
     """Runs one MRV agent until the run ends, then exits the process.
 
@@ -764,6 +808,7 @@ def run(make_step, argv=None, on_error="hold") -> None:
         code_of = getattr(make_step, "__code__", None)
         wants_agent = code_of is not None and code_of.co_argcount >= 3
         step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
+        step = _debugged(step, int(a.id))
         # What start-up made (modules, the spec, the step's closure) lives to the end: out of
         # the collector's sight, a collection walks only what the ticks allocate.
         gc.freeze()

@@ -124,7 +124,7 @@ class Exit:
     FAILURE = 1
     #: Bad input: a scenario, flag, CSV or recording refused, in one line naming it; for an agent: its world refused it.
     BAD_INPUT = 2
-    #: ``--strict`` and an agent failed (the run folder is whole); for an agent: its world is gone.
+    #: ``--strict`` and an agent failed (the run folder is whole); ``swarm replay``: the replay differs from the recorded run; for an agent: its world is gone.
     AGENT_FAILED = 3
     #: A Python kit agent whose step failed on some ticks (each held its last valid reply).
     STEP_ERRORS = 4

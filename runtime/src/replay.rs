@@ -118,13 +118,31 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
             .collect();
         eprintln!(
             "replay paused after tick {tick} (t = {:.1} s): every agent process is alive and waits for its next sample. \
-             Attach a debugger to the one you study (`gdb -p PID`; a Python agent: `python3 -m pdb -p PID` on Python 3.14+, \
-             or `py-spy dump --pid PID`), then Ctrl-C ends the replay and writes its folder up to this tick.",
+             Attach a debugger to the one you study (`gdb -p PID`; a Python agent: `py-spy dump --pid PID`, or $MRV_PDB, \
+             docs/replay.md); Enter goes on (and the world then waits for every answer as long as it takes), Ctrl-C ends \
+             the replay and writes its folder up to this tick.",
             tick as f64 * self.inner.cfg.dt
         );
         eprintln!("agent:pid {}", pids.join(" "));
-        while !self.inner.stop.load(Ordering::Relaxed) {
+        // A line on stdin (Enter) goes on; the thread is left blocked on stdin if none comes.
+        let resume = Arc::new(AtomicBool::new(false));
+        let flag = resume.clone();
+        let _ = std::thread::Builder::new().name("replay-resume".into()).spawn(move || {
+            let mut line = String::new();
+            if std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
+                flag.store(true, Ordering::Relaxed);
+            }
+        });
+        while !self.inner.stop.load(Ordering::Relaxed) && !resume.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(20));
+        }
+        if resume.load(Ordering::Relaxed) {
+            // A debugger may hold an agent in the ticks that follow: the world waits for it.
+            self.inner.cfg.deadline = Duration::from_secs(24 * 3600);
+            eprintln!(
+                "replay goes on from tick {} (the world now waits for every answer as long as it takes)",
+                tick + 1
+            );
         }
     }
 }
@@ -165,8 +183,10 @@ impl AgentLink for ReplayLink<'_, '_> {
         }
         for f in &self.found {
             let what = match f.kind {
-                // It answered, with what the world drops; the recording says what followed.
-                FailureKind::Dropped(_) => continue,
+                // It answered, with what the world drops; the recording says what followed. An
+                // intruder or a stranger the replay's own sweep found is the recording's to say
+                // (at its tick); only an agent that does not answer stops the replay.
+                FailureKind::Dropped(_) | FailureKind::Intruder { .. } | FailureKind::Stranger { .. } => continue,
                 FailureKind::Died => "died",
                 FailureKind::Silent => "stayed silent past --deadline-ms",
                 _ => "failed",

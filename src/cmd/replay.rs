@@ -30,7 +30,12 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         }
     };
     run.realtime = None;
+    // The replay's exit status says whether it reproduced the run, not the run's own failures.
+    run.strict = false;
     run.run = args.run.clone();
+    if let Some(ms) = args.deadline_ms {
+        run.deadline_ms = ms;
+    }
     run.output.out = Some(out);
     run.output.quiet = args.quiet;
     run.output.foxglove = None;
@@ -65,7 +70,8 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         );
         return Ok(Exit::AgentFailed.into());
     }
-    if args.until.is_some() || code != ExitCode::SUCCESS && code != ExitCode::from(Exit::AgentFailed.code()) {
+    // Interrupted (Ctrl-C, or Ctrl-C at `--until`): the folder ends early, nothing to compare.
+    if code != ExitCode::SUCCESS && code != ExitCode::from(Exit::AgentFailed.code()) {
         return Ok(code);
     }
     let mut differ = false;
@@ -100,7 +106,8 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         );
         return Ok(Exit::AgentFailed.into());
     }
-    Ok(code)
+    // `faults.strict` in the scenario: the recorded run's failures, replayed, are not the replay's.
+    if code == ExitCode::from(Exit::AgentFailed.code()) { Ok(ExitCode::SUCCESS) } else { Ok(code) }
 }
 
 /// The first schedule of the run folder and the variants that have one (`None`: the folder is
