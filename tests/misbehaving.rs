@@ -254,7 +254,9 @@ fn a_slow_agent_in_real_time_moves_on_its_newest_commands() {
 #[test]
 fn a_paused_agent_is_frozen_then_revived() {
     let Some(py) = python() else { return };
-    let (o, d) = run_faulty(py, "pause:400@50", &["--deadline-ms", "200"], "4000");
+    // A pause past the deadline, and a deadline a loaded machine does not stall a Python step
+    // past on its own (at 200 ms, a parallel test suite once made a second silence).
+    let (o, d) = run_faulty(py, "pause:900@50", &["--deadline-ms", "600"], "12000");
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("agent 1: tick 50 (t = 20.0 s): silent"), "{err}");

@@ -55,7 +55,9 @@ fn real_time_run(dir: &Path, speedup: &str, extra: &[&str], kill: Option<(u32, D
     let mut args = vec!["run", "fig10", "--variant", "cooperation", "--realtime", speedup, "--run", &guard.id];
     args.extend(["--set", "output.figures=[]", "--out", &out_s, "-q"]);
     args.extend(extra);
-    let hog = CpuHog::new(2);
+    // One busy thread: late answers come from the planned stops; the hog adds the machine's
+    // own, without starving the tests that run beside this one.
+    let hog = CpuHog::new(1);
     let mut world = Spawned::new(dir, &args);
     if let Some((id, after)) = kill {
         let part = format!("--id\0{id}\0");
