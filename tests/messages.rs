@@ -2,7 +2,9 @@
 //! bytes in and out of process under every delivery rule, what the outputs say of them, and the
 //! refusals.
 
-use crate::util::{RunGuard, run_equals_sim, stderr, summary, swarm, swarm_ok, tmp};
+#[cfg(feature = "ros2")]
+use crate::util::RunGuard;
+use crate::util::{run_equals_sim, stderr, summary, swarm, swarm_ok, tmp};
 
 const RELAY: [&str; 3] = ["relay", "--variant", "relay"];
 

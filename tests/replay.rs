@@ -16,6 +16,11 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// `--agent-command` value: `py script extra…` (repo-relative script) for MRVs `ids`.
+fn kit_agent(py: &Path, ids: &str, script: &str, extra: &str) -> String {
+    format!("{ids}={} {} {extra} --run {{run}} --id {{id}}", py.display(), repo().join(script).display())
+}
+
 /// Busy threads for as long as it lives: the machine the real-time run meets is a loaded one.
 struct CpuHog(Arc<AtomicBool>, Vec<std::thread::JoinHandle<()>>);
 
@@ -133,11 +138,7 @@ fn a_loaded_real_time_run_with_a_kill_replays_byte_for_byte() {
 fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() {
     let Some(py) = python() else { return };
     let dir = tmp();
-    let report = format!(
-        "0..7={} {} --run {{run}} --id {{id}}",
-        py.display(),
-        repo().join("examples/python/report_agent.py").display()
-    );
+    let report = kit_agent(py, "0..7", "examples/python/report_agent.py", "");
     // Agent 3's planned stop forces late answers of a Python agent; agent 2 is killed.
     let rec = real_time_run(
         dir.path(),
@@ -158,11 +159,7 @@ fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() 
     let (o, same) = replay(dir.path(), &rec, "builtin", &["--agent-command", builtin]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_replayed(&rec, &same);
-    let faulty = format!(
-        "4={} {} --fault nan@30 --run {{run}} --id {{id}}",
-        py.display(),
-        repo().join("tests/python/faulty_agent.py").display()
-    );
+    let faulty = kit_agent(py, "4", "tests/python/faulty_agent.py", "--fault nan@30");
     let (o, other) = replay(dir.path(), &rec, "faulty", &["--agent-command", &faulty]);
     assert!(o.status.success(), "a what-if replay that differs still ends well:\n{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
@@ -174,11 +171,7 @@ fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() 
 fn a_non_deterministic_agent_is_named_at_its_first_differing_tick() {
     let Some(py) = python() else { return };
     let dir = tmp();
-    let clock = format!(
-        "3={} {} --fault clock@20 --run {{run}} --id {{id}}",
-        py.display(),
-        repo().join("tests/python/faulty_agent.py").display()
-    );
+    let clock = kit_agent(py, "3", "tests/python/faulty_agent.py", "--fault clock@20");
     let rec = real_time_run(dir.path(), "100", &["--agent-command", &clock, "--set", "duration=40"], None);
     let (o, _) = replay(dir.path(), &rec, "replay", &[]);
     assert_eq!(o.status.code(), Some(3), "a replay that differs exits 3:\n{}", stderr(&o));
@@ -198,18 +191,22 @@ fn a_non_deterministic_agent_is_named_at_its_first_differing_tick() {
 fn until_pauses_the_replay_with_every_agent_alive() {
     let dir = tmp();
     let rec = real_time_run(dir.path(), "250", &["--set", "duration=80", "--kill", "6@10"], None);
-    let guard = RunGuard::new();
     let log = dir.path().join("replay.log");
+    // `swarm replay rec --until 50 --out dir/name`, its stderr in `log`.
+    let until_50 = |guard: &RunGuard, name: &str, stdin: Stdio| {
+        Command::new(swarm_exe())
+            .args(["replay", &rec.display().to_string(), "--until", "50", "--run", &guard.id])
+            .args(["--out", &dir.path().join(name).display().to_string()])
+            .current_dir(dir.path())
+            .stdin(stdin)
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap()
+    };
+    let guard = RunGuard::new();
     let out = dir.path().join("paused");
-    let mut child = Command::new(swarm_exe())
-        .args(["replay", &rec.display().to_string(), "--until", "50", "--run", &guard.id])
-        .args(["--out", &out.display().to_string()])
-        .current_dir(dir.path())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
+    let mut child = until_50(&guard, "paused", Stdio::null());
     let paused = || std::fs::read_to_string(&log).unwrap_or_default();
     assert!(eventually(120.0, || paused().contains("agent:pid ")), "never paused:\n{}", paused());
     let text = paused();
@@ -240,15 +237,7 @@ fn until_pauses_the_replay_with_every_agent_alive() {
     // Enter goes on: the replay ends as a whole one, equal to the run.
     let guard = RunGuard::new();
     let out = dir.path().join("resumed");
-    let mut child = Command::new(swarm_exe())
-        .args(["replay", &rec.display().to_string(), "--until", "50", "--run", &guard.id])
-        .args(["--out", &out.display().to_string()])
-        .current_dir(dir.path())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
+    let mut child = until_50(&guard, "resumed", Stdio::piped());
     assert!(eventually(120.0, || paused().contains("agent:pid ")), "never paused:\n{}", paused());
     use std::io::Write as _;
     child.stdin.take().unwrap().write_all(b"\n").unwrap();
@@ -264,11 +253,7 @@ fn until_pauses_the_replay_with_every_agent_alive() {
 fn a_python_agent_steps_under_pdb_in_a_replay() {
     let Some(py) = python() else { return };
     let dir = tmp();
-    let report = format!(
-        "0..3={} {} --run {{run}} --id {{id}}",
-        py.display(),
-        repo().join("examples/python/report_agent.py").display()
-    );
+    let report = kit_agent(py, "0..3", "examples/python/report_agent.py", "");
     let rec = real_time_run(dir.path(), "100", &["--agent-command", &report, "--set", "duration=40"], None);
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let guard = RunGuard::new();

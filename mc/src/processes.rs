@@ -23,11 +23,7 @@ pub fn run_processes(
     c: usize,
     r: u32,
 ) -> Result<Outcome> {
-    let mut s = s.clone();
-    s.output.every = 1;
-    s.output.tracks = false;
-    s.output.recording = false;
-    s.output.figures.clear();
+    let s = sample_scenario(s);
     let dir = work.join(format!("sample-{c}-{r}"));
     std::fs::create_dir_all(&dir)?;
     let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
@@ -38,11 +34,23 @@ pub fn run_processes(
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
     // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
-    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(|p| ProcessTiming {
-        command_ages: p.command_age.histogram.clone(),
-        missed: p.agents.iter().map(|a| a.missed).sum(),
-    });
+    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(timing_of);
     Ok(Outcome { result: summary.result, curve, timing })
+}
+
+/// A sample's scenario: every tick counted, no files but `arrived` and the summary.
+fn sample_scenario(s: &Scenario) -> Scenario {
+    let mut s = s.clone();
+    s.output.every = 1;
+    s.output.tracks = false;
+    s.output.recording = false;
+    s.output.figures.clear();
+    s
+}
+
+/// The command ages and missed ticks of a real-time sample.
+fn timing_of(p: &outputs::summary::Processes) -> ProcessTiming {
+    ProcessTiming { command_ages: p.command_age.histogram.clone(), missed: p.agents.iter().map(|a| a.missed).sum() }
 }
 
 /// One real-time sample (as [`run_processes`] at `speed`) and its exact replay in lockstep
@@ -55,11 +63,7 @@ pub fn run_realtime_and_replay(
     c: usize,
     r: u32,
 ) -> Result<(Outcome, bool)> {
-    let mut s = s.clone();
-    s.output.every = 1;
-    s.output.tracks = false;
-    s.output.recording = false;
-    s.output.figures.clear();
+    let s = sample_scenario(s);
     let dir = work.join(format!("replayed-{c}-{r}"));
     let (real, replay) = (dir.join("realtime"), dir.join("replay"));
     std::fs::create_dir_all(&real)?;
@@ -80,9 +84,6 @@ pub fn run_realtime_and_replay(
         && serde_json::to_value(&summary.result)? == serde_json::to_value(&replayed.result)?;
     let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
-    let timing = summary.processes.as_ref().map(|p| ProcessTiming {
-        command_ages: p.command_age.histogram.clone(),
-        missed: p.agents.iter().map(|a| a.missed).sum(),
-    });
+    let timing = summary.processes.as_ref().map(timing_of);
     Ok((Outcome { result: summary.result, curve, timing }, equal))
 }

@@ -141,9 +141,14 @@ impl Schedule {
             return Err(ScheduleError::Foreign { path: path.to_path_buf() });
         }
         let corrupt = |message: String| ScheduleError::Corrupt { path: path.to_path_buf(), message };
-        let (s, used): (Schedule, usize) =
-            bincode::serde::decode_from_slice(&bytes[MAGIC.len()..], bincode::config::standard())
-                .map_err(|e| corrupt(e.to_string()))?;
+        let (s, used): (Schedule, usize) = bincode::serde::decode_from_slice(
+            &bytes[MAGIC.len()..],
+            bincode::config::standard(),
+        )
+        .map_err(|e| match e {
+            bincode::error::DecodeError::UnexpectedEnd { .. } => corrupt("the file ends inside its record".into()),
+            e => corrupt(e.to_string()),
+        })?;
         if s.format != FORMAT_VERSION {
             return Err(ScheduleError::Version { path: path.to_path_buf(), found: s.format });
         }
