@@ -223,6 +223,21 @@ impl AgentLink for ReplayLink<'_, '_> {
                 if matches!(f.kind, FailureKind::Died | FailureKind::Intruder { .. }) {
                     self.end_agent(f.id, k);
                 }
+                let what = match f.kind {
+                    FailureKind::Died => Some("died"),
+                    FailureKind::Silent => Some("fell silent"),
+                    _ => None,
+                };
+                if let Some(what) = what
+                    && self.inner.cfg.announce
+                {
+                    tracing::warn!(
+                        "agent {}: tick {k} (t = {:.1} s): {what} in the recorded run (detected by {}): replayed here, its MRV stands frozen",
+                        f.id,
+                        k as f64 * self.inner.cfg.dt,
+                        f.detected_by
+                    );
+                }
                 failures.push(f);
             }
         }
