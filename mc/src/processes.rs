@@ -9,6 +9,7 @@ use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 use super::{Outcome, ProcessTiming};
+use outputs::summary::RunSummary;
 use runner::replay::ReplayRequest;
 use runner::world_run::{WorldOptions, run_world};
 
@@ -25,17 +26,27 @@ pub fn run_processes(
 ) -> Result<Outcome> {
     let s = sample_scenario(s);
     let dir = work.join(format!("sample-{c}-{r}"));
-    std::fs::create_dir_all(&dir)?;
     let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
     opts.agent_commands = agent_commands.to_vec();
-    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
-    let summary = run_world(&s, None, "mc", &dir, &opts, &plan, signals::flag())?;
-    let arrived = std::fs::read_to_string(dir.join("arrived"))?;
-    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
+    let (summary, arrived) = run_in(&s, &opts, &dir)?;
     let _ = std::fs::remove_dir_all(&dir);
+    let curve = curve_of(&arrived);
     // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
     let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(timing_of);
     Ok(Outcome { result: summary.result, curve, timing })
+}
+
+/// One run of `s` into `dir` under `opts`: its summary and its `arrived` file.
+fn run_in(s: &Scenario, opts: &WorldOptions, dir: &std::path::Path) -> Result<(RunSummary, String)> {
+    std::fs::create_dir_all(dir)?;
+    let plan = world::scenario_plan(s, &model::InitialConditions::generate(s));
+    let summary = run_world(s, None, "mc", dir, opts, &plan, signals::flag())?;
+    Ok((summary, std::fs::read_to_string(dir.join("arrived"))?))
+}
+
+/// The arrivals at every tick, from an `arrived` file.
+fn curve_of(arrived: &str) -> Vec<u32> {
+    arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect()
 }
 
 /// A sample's scenario: every tick counted, no files but `arrived` and the summary.
@@ -65,24 +76,16 @@ pub fn run_realtime_and_replay(
 ) -> Result<(Outcome, bool)> {
     let s = sample_scenario(s);
     let dir = work.join(format!("replayed-{c}-{r}"));
-    let (real, replay) = (dir.join("realtime"), dir.join("replay"));
-    std::fs::create_dir_all(&real)?;
-    std::fs::create_dir_all(&replay)?;
-    let plan = world::scenario_plan(&s, &model::InitialConditions::generate(&s));
     let opts = WorldOptions::spawned(Some(speed), Wake::Auto, false);
-    let summary = run_world(&s, None, "mc", &real, &opts, &plan, signals::flag())?;
+    let real = dir.join("realtime");
+    let (summary, arrived) = run_in(&s, &opts, &real)?;
     let mut again = WorldOptions::spawned(None, Wake::Auto, false);
-    again.replay = Some(ReplayRequest {
-        source: real.clone(),
-        until: None,
-        stop_on_divergence: false,
-        diverged: Default::default(),
-    });
-    let replayed = run_world(&s, None, "mc", &replay, &again, &plan, signals::flag())?;
-    let arrived = std::fs::read_to_string(real.join("arrived"))?;
-    let equal = arrived == std::fs::read_to_string(replay.join("arrived"))?
-        && serde_json::to_value(&summary.result)? == serde_json::to_value(&replayed.result)?;
-    let curve = arrived.lines().skip(1).filter_map(|l| l.split(',').nth(1)?.parse().ok()).collect();
+    again.replay =
+        Some(ReplayRequest { source: real, until: None, stop_on_divergence: false, diverged: Default::default() });
+    let (replayed, arrived_again) = run_in(&s, &again, &dir.join("replay"))?;
+    let equal =
+        arrived == arrived_again && serde_json::to_value(&summary.result)? == serde_json::to_value(&replayed.result)?;
+    let curve = curve_of(&arrived);
     let _ = std::fs::remove_dir_all(&dir);
     let timing = summary.processes.as_ref().map(timing_of);
     Ok((Outcome { result: summary.result, curve, timing }, equal))

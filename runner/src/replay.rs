@@ -107,11 +107,9 @@ impl Divergence {
 
 impl FrameObserver for Divergence {
     fn frame(&mut self, f: &Frame) -> Result<()> {
-        let path = self.path.clone();
         let Some(r) = self.recorded(f.tick)? else { return Ok(()) };
-        let r = &r;
         let mut differ: Vec<(u32, bool)> = Vec::new();
-        for (i, (a, b)) in f.mrvs.iter().zip(&r.mrvs).enumerate() {
+        for (i, (a, b)) in f.mrvs.iter().zip(r.mrvs.iter()).enumerate() {
             if a != b {
                 // Its own answer (estimate, rates, mode, beacon), or only its pose.
                 let answer = a.estimate != b.estimate
@@ -132,12 +130,13 @@ impl FrameObserver for Divergence {
         if self.first.is_none() {
             self.first = Some(tick);
             let agents: Vec<String> = differ.iter().filter(|d| d.1).map(|d| d.0.to_string()).collect();
-            let (i, _) = differ.first().copied().unwrap_or((0, false));
+            // The MRV shown: the first whose agent's answer differs, else the first that differs.
+            let (i, _) = differ.iter().copied().find(|d| d.1).or(differ.first().copied()).unwrap_or((0, false));
             let (a, b) = (&f.mrvs[i as usize], &r.mrvs[i as usize]);
             if agents.is_empty() {
                 tracing::warn!(
                     "replay: tick {tick} (t = {t:.1} s): MRV {i}'s pose differs from {} (the world's state, not an agent's answer{})",
-                    path.display(),
+                    self.path.display(),
                     if messages_differ { "; the messages differ too" } else { "" }
                 );
             } else {
@@ -145,7 +144,7 @@ impl FrameObserver for Divergence {
                     "replay: tick {tick} (t = {t:.1} s): the answer of agent{} {} differs from the recording {} (MRV {i}: estimate {:?} vs {:?}, track rates {:?} vs {:?}): not a function of its samples alone (a clock, its own random source, or a changed program); {}",
                     if agents.len() == 1 { "" } else { "s" },
                     agents.join(", "),
-                    path.display(),
+                    self.path.display(),
                     a.estimate,
                     b.estimate,
                     a.track_rates,

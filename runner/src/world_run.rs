@@ -514,39 +514,15 @@ impl Started {
             link.profile = Some(Profile::new(prep.n));
         }
         let variant = meta.variant.clone();
+        let variant = variant.as_deref();
         let joined = join(&mut link, prep, opts, self.started)?;
         if let Some(speedup) = opts.realtime {
-            link.schedule = Some(Box::new(ScheduleLog::new(Schedule {
-                format: runtime::schedule::FORMAT_VERSION,
-                build: runtime::build_info::build_string(),
-                scenario_hash: prep.spec.scenario_hash,
-                variant: variant.clone(),
-                mrvs: prep.n as u32,
-                period_ns: (s.dt / speedup * 1e9) as u64,
-                argv: opts.invocation.0.clone(),
-                cwd: opts.invocation.1.clone(),
-                ..Schedule::default()
-            })));
+            link.schedule = Some(schedule_log(prep, s, opts, variant, speedup));
         }
-        let replay = match &opts.replay {
-            Some(r) => Some(Replaying::new(r, variant.as_deref(), prep)?),
-            None => None,
-        };
+        let mut replay = opts.replay.as_ref().map(|r| Replaying::new(r, variant, prep, opts.quiet)).transpose()?;
         let mut writer = RunWriter::create(dir, s, meta)?;
-        if let (Some(r), Some(req)) = (&replay, &opts.replay) {
-            let d = Divergence::open(
-                &req.variant_dir(variant.as_deref()),
-                req.stop_on_divergence,
-                r.stops.halt.clone(),
-                req.diverged.clone(),
-            )?;
-            match d {
-                Some(d) => writer.observe(Box::new(d)),
-                None if !opts.quiet => tracing::info!(
-                    "replay: the run kept no run.bin, so frames are not checked as they come; the files are compared at the end"
-                ),
-                None => {}
-            }
+        if let Some(d) = replay.as_mut().and_then(|r| r.divergence.take()) {
+            writer.observe(Box::new(d));
         }
         opts.foxglove.attach(&mut writer, dir, s, opts.realtime.is_none())?;
         opts.ros2.attach(&mut writer, s)?;
@@ -562,11 +538,7 @@ impl Started {
         drop(link);
         let (processes, ends) = summarise(&mut writer, &mut self.sup, prep, s, opts, joined, &ticked, link_end)?;
         if let Some(log) = schedule {
-            let last = match ticked.end {
-                RunEnd::Completed => s.ticks(),
-                RunEnd::Interrupted { last_tick } => last_tick,
-            };
-            let mut schedule = log.finish(Some(last));
+            let mut schedule = log.finish(Some(ticked.end.last_tick(s.ticks())));
             schedule.ended = ends;
             let path = dir.join(runtime::schedule::FILE_NAME);
             schedule.write(&path).context("writing the run's schedule")?;
@@ -664,14 +636,13 @@ fn tick(
     let mut world = World::new(s, ic);
     let mut rt = RealtimeStats::default();
     let mut herald = Herald::new(writer, ic.mrvs.len(), s.dt, opts.announce);
-    let end = match opts.realtime {
-        None if replay.is_some() => {
-            let r = replay.expect("a replay");
+    let end = match (opts.realtime, replay) {
+        (None, Some(r)) => {
             let mut replaying = ReplayLink::new(link, r.plan, r.stops);
             run_lockstep(&mut world, s.ticks(), &mut replaying, plan, &mut herald)
         }
-        None => run_lockstep(&mut world, s.ticks(), link, plan, &mut herald),
-        Some(_) => {
+        (None, None) => run_lockstep(&mut world, s.ticks(), link, plan, &mut herald),
+        (Some(_), _) => {
             let period = cfg.realtime_period.unwrap_or_default();
             run_realtime(&mut world, s.ticks(), link, plan, &mut herald, period, opts.deadline, &mut rt)
         }
@@ -688,16 +659,39 @@ fn tick(
     Ok(Ticked { world, end, tally, rt })
 }
 
-/// A replay's schedule, indexed, and where it stops.
+/// What a real-time run's link writes down for `swarm replay`.
+fn schedule_log(
+    prep: &Prepared,
+    s: &Scenario,
+    opts: &WorldOptions,
+    variant: Option<&str>,
+    speedup: f64,
+) -> Box<ScheduleLog> {
+    Box::new(ScheduleLog::new(Schedule {
+        format: runtime::schedule::FORMAT_VERSION,
+        build: runtime::build_info::build_string(),
+        scenario_hash: prep.spec.scenario_hash,
+        variant: variant.map(String::from),
+        mrvs: prep.n as u32,
+        period_ns: (s.dt / speedup * 1e9) as u64,
+        argv: opts.invocation.0.clone(),
+        cwd: opts.invocation.1.clone(),
+        ..Schedule::default()
+    }))
+}
+
+/// A replay's schedule, indexed, where it stops, and the check of its frames.
 struct Replaying {
     plan: ReplayPlan,
     stops: ReplayStops,
     ended: Vec<(u32, String)>,
+    divergence: Option<Divergence>,
 }
 
 impl Replaying {
-    /// The schedule of `variant`, checked against this run's scenario.
-    fn new(r: &crate::replay::ReplayRequest, variant: Option<&str>, prep: &Prepared) -> Result<Self> {
+    /// The schedule of `variant`, checked against this run's scenario, and the recorded frames
+    /// to check the replay's against (none when the run kept no `run.bin`).
+    fn new(r: &crate::replay::ReplayRequest, variant: Option<&str>, prep: &Prepared, quiet: bool) -> Result<Self> {
         let schedule = r.schedule(variant)?;
         let path = r.variant_dir(variant).join(runtime::schedule::FILE_NAME);
         if schedule.scenario_hash != prep.spec.scenario_hash {
@@ -717,7 +711,15 @@ impl Replaying {
             )));
         }
         let plan = ReplayPlan::new(&schedule).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-        Ok(Self { plan, stops: ReplayStops { until: r.until, halt: Default::default() }, ended: schedule.ended })
+        let stops = ReplayStops { until: r.until, halt: Default::default() };
+        let dir = r.variant_dir(variant);
+        let divergence = Divergence::open(&dir, r.stop_on_divergence, stops.halt.clone(), r.diverged.clone())?;
+        if divergence.is_none() && !quiet {
+            tracing::info!(
+                "replay: the run kept no run.bin, so frames are not checked as they come; the files are compared at the end"
+            );
+        }
+        Ok(Self { plan, stops, ended: schedule.ended, divergence })
     }
 }
 
@@ -773,10 +775,7 @@ fn summarise(
             .map(|(id, how)| (*id, how.clone()))
             .collect(),
     };
-    let last_tick = match ticked.end {
-        RunEnd::Completed => s.ticks(),
-        RunEnd::Interrupted { last_tick } => last_tick,
-    };
+    let last_tick = ticked.end.last_tick(s.ticks());
     for (id, how) in &bad_ends {
         if opts.announce {
             tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");

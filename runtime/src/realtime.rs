@@ -16,7 +16,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use ipc::Command;
+use ipc::{Command, Inbox, SensorSample};
 
 use crate::process_link::{ProcessLink, STALL, Turn};
 use crate::schedule::{Applied, FailureRecord, ScheduleLog};
@@ -39,10 +39,10 @@ pub struct RealtimeStats {
 
 /// Runs ticks `0..=ticks` with one tick every `period` of wall time.
 #[allow(clippy::too_many_arguments)]
-pub fn run_realtime(
+pub fn run_realtime<'a>(
     world: &mut World,
     ticks: u64,
-    link: &mut ProcessLink<'_>,
+    link: &mut ProcessLink<'a>,
     plan: &FaultPlan,
     sink: &mut dyn TickSink,
     period: Duration,
@@ -56,61 +56,74 @@ pub fn run_realtime(
     let mut fresh = vec![false; n];
     let mut last_fresh = vec![Instant::now(); n];
     let mut was_active = vec![false; n];
+    let mut exchange = |link: &mut ProcessLink<'a>,
+                        k: u64,
+                        to: &[u32],
+                        samples: &[SensorSample],
+                        inboxes: &[Inbox],
+                        commands: &mut [Command],
+                        failures: &mut Vec<Failure>|
+     -> Result<(), LinkError> {
+        let now = Instant::now();
+        for &id in to {
+            // A newly (re)joined agent starts its silence clock now.
+            if !was_active[id as usize] {
+                last_fresh[id as usize] = now;
+            }
+        }
+        was_active.iter_mut().for_each(|a| *a = false);
+        for &id in to {
+            was_active[id as usize] = true;
+        }
+        if k == 0 {
+            link.exchange(k, to, samples, inboxes, commands, failures)?;
+            let now = Instant::now();
+            last_fresh.iter_mut().for_each(|t| *t = now);
+            anchor = now - period;
+            return Ok(());
+        }
+        let due = anchor + period.saturating_mul(k.min(u64::from(u32::MAX)) as u32);
+        let late_by = now.saturating_duration_since(due);
+        if late_by > period / 2 {
+            anchor += late_by;
+            stats.overruns += 1;
+            stats.slip += late_by;
+            stats.max_slip = stats.max_slip.max(late_by);
+        }
+        link.drain_silent(k, commands)?;
+        link.publish(k, to, samples, inboxes)?;
+        fresh.iter_mut().for_each(|f| *f = false);
+        let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
+        link.collect_until(k, to, until, commands, &mut fresh, failures)?;
+        let now = Instant::now();
+        for &id in to {
+            let i = id as usize;
+            if fresh[i] {
+                last_fresh[i] = now;
+            } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
+                link.mark_silent(id);
+                failures.push(Failure {
+                    id,
+                    kind: FailureKind::Silent,
+                    detected_by: "deadline",
+                    latency: now.duration_since(last_fresh[i]),
+                });
+            }
+        }
+        Ok(())
+    };
+    // Each tick's command and send time before the exchange: a hold is told from a late answer
+    // to the same tick by the send time.
     let mut before: Vec<(u64, u64)> = vec![(0, 0); n];
     run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
+        if link.schedule.is_none() {
+            return exchange(link, k, to, samples, inboxes, commands, failures);
+        }
         for &id in to {
             let h = &commands[id as usize].header;
             before[id as usize] = (h.tick, h.sent_ns);
         }
-        let result = (|| {
-            let now = Instant::now();
-            for &id in to {
-                // A newly (re)joined agent starts its silence clock now.
-                if !was_active[id as usize] {
-                    last_fresh[id as usize] = now;
-                }
-            }
-            was_active.iter_mut().for_each(|a| *a = false);
-            for &id in to {
-                was_active[id as usize] = true;
-            }
-            if k == 0 {
-                link.exchange(k, to, samples, inboxes, commands, failures)?;
-                let now = Instant::now();
-                last_fresh.iter_mut().for_each(|t| *t = now);
-                anchor = now - period;
-                return Ok(());
-            }
-            let due = anchor + period.saturating_mul(k.min(u64::from(u32::MAX)) as u32);
-            let late_by = now.saturating_duration_since(due);
-            if late_by > period / 2 {
-                anchor += late_by;
-                stats.overruns += 1;
-                stats.slip += late_by;
-                stats.max_slip = stats.max_slip.max(late_by);
-            }
-            link.drain_silent(k, commands)?;
-            link.publish(k, to, samples, inboxes)?;
-            fresh.iter_mut().for_each(|f| *f = false);
-            let until = anchor + period.saturating_mul((k + 1).min(u64::from(u32::MAX)) as u32);
-            link.collect_until(k, to, until, commands, &mut fresh, failures)?;
-            let now = Instant::now();
-            for &id in to {
-                let i = id as usize;
-                if fresh[i] {
-                    last_fresh[i] = now;
-                } else if now.duration_since(last_fresh[i]) > silent_after && !failures.iter().any(|f| f.id == id) {
-                    link.mark_silent(id);
-                    failures.push(Failure {
-                        id,
-                        kind: FailureKind::Silent,
-                        detected_by: "deadline",
-                        latency: now.duration_since(last_fresh[i]),
-                    });
-                }
-            }
-            Ok(())
-        })();
+        let result = exchange(link, k, to, samples, inboxes, commands, failures);
         if let Some(log) = link.schedule.as_mut() {
             note_schedule(log, k, to, &before, commands, failures);
         }
@@ -119,8 +132,8 @@ pub fn run_realtime(
 }
 
 /// What the exchange of tick `k` decided, in the schedule: each command applied that is not
-/// the answer to `k` (`before`: each MRV's command's tick and send time as the tick began, so a
-/// hold is told from a late answer to the same tick), and every failure.
+/// the answer to `k` (`before`: each MRV's command's tick and send time as the tick began), and
+/// every failure.
 fn note_schedule(
     log: &mut ScheduleLog,
     k: u64,

@@ -19,9 +19,20 @@ use world::faults::FaultAction;
 use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
 
 use crate::process_link::ProcessLink;
-use crate::schedule::{Injection, Schedule, static_name};
+use crate::schedule::{Schedule, static_name};
 
-/// A [`Schedule`] indexed by tick.
+/// A planned fault as the recorded run carried it out.
+#[derive(Debug)]
+struct Planned {
+    tick: u64,
+    mrv: u32,
+    action: String,
+    /// The latency measured, or the cause of a failed restart.
+    outcome: Result<Option<Duration>, &'static str>,
+    joins_later: bool,
+}
+
+/// A [`Schedule`] indexed by tick; each entry is taken when its tick is replayed.
 #[derive(Debug, Default)]
 pub struct ReplayPlan {
     applied: HashMap<(u64, u32), Option<u64>>,
@@ -29,7 +40,7 @@ pub struct ReplayPlan {
     blanks: BTreeMap<u64, Vec<u32>>,
     failures: BTreeMap<u64, Vec<Failure>>,
     revivals: BTreeMap<u64, Vec<u32>>,
-    injections: VecDeque<Injection>,
+    injections: VecDeque<Planned>,
     /// The recorded run ended (Ctrl-C) after this tick, before its last.
     pub last_tick: Option<u64>,
 }
@@ -40,7 +51,6 @@ impl ReplayPlan {
         let mut p = ReplayPlan {
             applied: s.applied.iter().map(|a| ((a.tick, a.mrv), a.answer)).collect(),
             unanswered: s.unanswered.iter().copied().collect(),
-            injections: s.injections.iter().cloned().collect(),
             last_tick: s.last_tick,
             ..ReplayPlan::default()
         };
@@ -53,6 +63,15 @@ impl ReplayPlan {
         }
         for &(t, id) in &s.revivals {
             p.revivals.entry(t).or_default().push(id);
+        }
+        for j in &s.injections {
+            let outcome = match &j.outcome {
+                Ok(ns) => Ok(ns.map(Duration::from_nanos)),
+                Err(c) => Err(static_name(c)
+                    .ok_or_else(|| format!("restart of MRV {} at tick {}: unknown failure `{c}`", j.mrv, j.tick))?),
+            };
+            let (tick, mrv, action, joins_later) = (j.tick, j.mrv, j.action.clone(), j.joins_later);
+            p.injections.push_back(Planned { tick, mrv, action, outcome, joins_later });
         }
         Ok(p)
     }
@@ -106,7 +125,7 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
     /// The replayed agent of `id` is not the run's any more: end its process.
     fn end_agent(&mut self, id: u32, tick: u64) {
         if !std::mem::replace(&mut self.gone[id as usize], true) {
-            let _ = self.inner.carry_out(FaultAction::Kill, id, tick);
+            let _ = self.inner.inject(FaultAction::Kill, id, tick);
         }
     }
 
@@ -158,14 +177,14 @@ impl AgentLink for ReplayLink<'_, '_> {
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
         self.tick = Some(k);
-        let (plan, gone) = (&self.plan, &self.gone);
         self.fed.clear();
-        self.fed.extend(to.iter().copied().filter(|&id| !gone[id as usize] && !plan.unanswered.contains(&(id, k))));
-        let blanks: Vec<u32> = plan
-            .blanks
-            .get(&k)
-            .map(|b| b.iter().copied().filter(|&id| !gone[id as usize]).collect())
-            .unwrap_or_default();
+        for &id in to {
+            if !self.plan.unanswered.remove(&(id, k)) && !self.gone[id as usize] {
+                self.fed.push(id);
+            }
+        }
+        let mut blanks = self.plan.blanks.remove(&k).unwrap_or_default();
+        blanks.retain(|&id| !self.gone[id as usize]);
         let mut all = self.fed.clone();
         all.extend(&blanks);
         for &id in &all {
@@ -204,10 +223,10 @@ impl AgentLink for ReplayLink<'_, '_> {
         }
         for &id in to {
             let i = id as usize;
-            let answer = match self.plan.applied.get(&(k, id)) {
+            let answer = match self.plan.applied.remove(&(k, id)) {
                 None => k,
                 Some(None) => continue,
-                Some(Some(a)) => *a,
+                Some(Some(a)) => a,
             };
             let Some(c) = self.answers[i].get(&answer) else {
                 return Err(LinkError::Agents(format!(
@@ -215,11 +234,11 @@ impl AgentLink for ReplayLink<'_, '_> {
                 )));
             };
             commands[i] = *c;
-            let newer = self.answers[i].split_off(&answer);
-            self.answers[i] = newer;
+            // Commands only move forward: older answers are never applied again.
+            self.answers[i].retain(|&t, _| t >= answer);
         }
-        if let Some(recorded) = self.plan.failures.get(&k) {
-            for f in recorded.clone() {
+        if let Some(recorded) = self.plan.failures.remove(&k) {
+            for f in recorded {
                 if matches!(f.kind, FailureKind::Died | FailureKind::Intruder { .. }) {
                     self.end_agent(f.id, k);
                 }
@@ -256,19 +275,12 @@ impl AgentLink for ReplayLink<'_, '_> {
             )));
         };
         self.joins_later[id as usize] = j.joins_later;
-        let latency = match j.outcome {
-            Ok(ns) => ns.map(Duration::from_nanos),
-            Err(cause) => {
-                return Err(LinkError::RestartFailed {
-                    cause: static_name(&cause),
-                    detail: "as in the recorded run".into(),
-                });
-            }
-        };
+        let latency =
+            j.outcome.map_err(|cause| LinkError::RestartFailed { cause, detail: "as in the recorded run".into() })?;
         match action {
             FaultAction::Kill => self.end_agent(id, tick),
             FaultAction::Restart => {
-                self.inner.carry_out(FaultAction::Restart, id, tick)?;
+                self.inner.inject(FaultAction::Restart, id, tick)?;
                 self.gone[id as usize] = false;
             }
             // A stopped agent's answers (its backlog after the continue) are in the schedule.
@@ -278,9 +290,10 @@ impl AgentLink for ReplayLink<'_, '_> {
     }
 
     fn revived(&mut self, out: &mut Vec<u32>) {
+        // The replayed agents' own revivals are not the run's: the recorded ones are.
         self.discard.clear();
-        self.inner.take_revived(&mut self.discard);
-        if let Some(ids) = self.tick.and_then(|k| self.plan.revivals.get(&k)) {
+        self.inner.revived(&mut self.discard);
+        if let Some(ids) = self.tick.and_then(|k| self.plan.revivals.remove(&k)) {
             out.extend(ids);
         }
     }
@@ -291,7 +304,7 @@ impl AgentLink for ReplayLink<'_, '_> {
     }
 
     fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
-        self.inner.retire_agent(id, in_row, tick);
+        self.inner.retire(id, in_row, tick);
     }
 
     fn joins_later(&self, id: u32) -> bool {

@@ -20,7 +20,6 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use ipc::DropReason;
-use world::faults::FaultAction;
 use world::scheduler::{Failure, FailureKind, Port};
 
 pub const MAGIC: [u8; 8] = *b"MRVSCHD\x01";
@@ -193,53 +192,27 @@ impl FailureRecord {
                 FailureKind::Dropped(DropReason::from_name(r).ok_or_else(|| format!("unknown drop reason `{r}`"))?)
             }
             RecordedKind::Intruder { victim, port: p } => FailureKind::Intruder { victim: *victim, port: port(p)? },
-            RecordedKind::RestartFailed(c) => FailureKind::RestartFailed(static_name(c)),
+            RecordedKind::RestartFailed(c) => {
+                FailureKind::RestartFailed(static_name(c).ok_or_else(|| format!("unknown restart failure `{c}`"))?)
+            }
             RecordedKind::Stranger { port: p, pid } => FailureKind::Stranger { port: port(p)?, pid: *pid },
         };
         Ok(Failure {
             id: self.mrv,
             kind,
-            detected_by: static_name(&self.detected_by),
+            detected_by: static_name(&self.detected_by)
+                .ok_or_else(|| format!("unknown detection `{}`", self.detected_by))?,
             latency: Duration::from_nanos(self.latency_ns),
         })
     }
 }
 
-/// The `&'static str` the scheduler's events carry for a recorded name: one of the names the
-/// link gives, or (a newer build's) leaked once per distinct name.
-pub fn static_name(s: &str) -> &'static str {
-    const KNOWN: &[&str] = &[
-        "waitpid",
-        "dead-node",
-        "deadline",
-        "in-process",
-        "bridge",
-        "message",
-        "plan",
-        "spawn",
-        "exit",
-        "join_timeout",
-        "validation",
-    ];
-    if let Some(k) = KNOWN.iter().find(|k| **k == s) {
-        return k;
-    }
-    if let Some(r) = DropReason::from_name(s) {
-        return r.name();
-    }
-    static LEAKED: std::sync::Mutex<Vec<&'static str>> = std::sync::Mutex::new(Vec::new());
-    let mut leaked = LEAKED.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(k) = leaked.iter().find(|k| **k == s) {
-        return k;
-    }
-    let k: &'static str = Box::leak(s.to_string().into_boxed_str());
-    leaked.push(k);
-    k
-}
-
-/// The name of a planned action, as [`Injection::action`] writes it.
-pub fn action_name(a: FaultAction) -> &'static str {
-    a.name()
+/// The `&'static str` the scheduler's events carry for a recorded name: one the link gives (a
+/// detection, a restart's failure, a drop reason), or `None`.
+pub fn static_name(s: &str) -> Option<&'static str> {
+    const KNOWN: &[&str] =
+        &["waitpid", "dead-node", "deadline", "in-process", "bridge", "port-owner", "spawn", "exit", "join_timeout"];
+    KNOWN.iter().copied().find(|k| *k == s).or_else(|| DropReason::from_name(s).map(DropReason::name))
 }
 
 /// What the link writes down while a real-time run goes on.
@@ -263,16 +236,11 @@ impl ScheduleLog {
         }
     }
 
-    /// Agent `id` answered sample `tick`: what it skipped before is unanswered.
+    /// Agent `id` answered sample `tick`: what it was sent before is unanswered (an agent
+    /// answers in order, so it will not come back to them).
     pub fn answered(&mut self, id: u32, tick: u64) {
         let Some(p) = self.pending.get_mut(id as usize) else { return };
-        if !p.iter().any(|&(t, _)| t == tick) {
-            return; // a repeated answer, or one to a sample this log never saw go out
-        }
-        while let Some(&(t, blank)) = p.front() {
-            if t > tick {
-                break;
-            }
+        while let Some(&(t, blank)) = p.front().filter(|(t, _)| *t <= tick) {
             p.pop_front();
             if t < tick && !blank {
                 self.schedule.unanswered.push((id, t));
@@ -282,22 +250,12 @@ impl ScheduleLog {
         }
     }
 
-    /// Agent `id`'s process is gone: what it still owed is unanswered.
-    pub fn gone(&mut self, id: u32) {
-        let Some(p) = self.pending.get_mut(id as usize) else { return };
-        for (t, blank) in p.drain(..) {
-            if !blank {
-                self.schedule.unanswered.push((id, t));
-            }
-        }
-    }
-
     /// The run ended after tick `last_tick`: the rest is unanswered, and the lists are sorted.
     pub fn finish(mut self, last_tick: Option<u64>) -> Schedule {
-        for id in 0..self.pending.len() as u32 {
-            self.gone(id);
-        }
         let s = &mut self.schedule;
+        for (id, p) in self.pending.iter().enumerate() {
+            s.unanswered.extend(p.iter().filter(|(_, blank)| !blank).map(|&(t, _)| (id as u32, t)));
+        }
         s.last_tick = last_tick;
         s.unanswered.sort_unstable();
         s.unanswered.dedup();

@@ -190,6 +190,16 @@ pub enum RunEnd {
     },
 }
 
+impl RunEnd {
+    /// The last recorded tick of a run of `ticks` ticks.
+    pub fn last_tick(self, ticks: u64) -> u64 {
+        match self {
+            RunEnd::Completed => ticks,
+            RunEnd::Interrupted { last_tick } => last_tick,
+        }
+    }
+}
+
 /// Runs ticks `0..=ticks` in lockstep.
 pub fn run_lockstep(
     world: &mut World,

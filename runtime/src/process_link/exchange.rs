@@ -79,26 +79,17 @@ impl ProcessLink<'_> {
             // A replay sends the blank samples the recording says were answered, and waits
             // for their answers as for any other.
             for &id in &ids {
-                let s = self.stamped(SensorSample::blank(tick as f64 * self.cfg.dt), id, tick, wake_after);
-                self.ports.publish_sensors(id, &s)?;
+                self.send_blank(id, tick, wake_after, wake_blank)?;
                 self.agents[id as usize].sample_sent();
-                if wake_blank {
-                    self.ports.wake(id)?;
-                }
             }
         }
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
             if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead
             {
-                let blank = SensorSample::blank(tick as f64 * self.cfg.dt);
-                let s = self.stamped(blank, id, tick, wake_after);
-                self.ports.publish_sensors(id, &s)?;
+                self.send_blank(id, tick, wake_after, wake_blank)?;
                 if let Some(log) = self.schedule.as_mut() {
                     log.sent(id, tick, true);
-                }
-                if wake_blank {
-                    self.ports.wake(id)?;
                 }
             }
         }
@@ -113,6 +104,16 @@ impl ProcessLink<'_> {
         }
         self.answered_now = 0;
         self.last_progress = Instant::now();
+        Ok(())
+    }
+
+    /// A blank sample of tick `tick` (nothing sensed) to agent `id`, woken if `wake`.
+    fn send_blank(&mut self, id: u32, tick: u64, wake_after: u32, wake: bool) -> Result<(), LinkError> {
+        let s = self.stamped(SensorSample::blank(tick as f64 * self.cfg.dt), id, tick, wake_after);
+        self.ports.publish_sensors(id, &s)?;
+        if wake {
+            self.ports.wake(id)?;
+        }
         Ok(())
     }
 
@@ -366,13 +367,13 @@ impl AgentLink for ProcessLink<'_> {
 
     fn inject(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
         let result = self.carry_out(action, id, tick);
+        let joins_later = self.joins_later(id);
         if let Some(log) = self.schedule.as_mut() {
             let outcome = match &result {
                 Ok(l) => Ok(l.map(|d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))),
                 Err(LinkError::RestartFailed { cause, .. }) => Err(cause.to_string()),
                 Err(_) => return result,
             };
-            let joins_later = self.joining.iter().any(|&(j, _)| j == id);
             let action = action.name().to_string();
             log.schedule.injections.push(crate::schedule::Injection { tick, mrv: id, action, outcome, joins_later });
         }
@@ -380,11 +381,21 @@ impl AgentLink for ProcessLink<'_> {
     }
 
     fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
-        self.retire_agent(id, in_row, tick);
+        // Not silent: it gets no samples and is never revived.
+        self.agents[id as usize].turn = Turn::Idle;
+        if self.cfg.announce {
+            tracing::warn!(
+                "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",
+                tick as f64 * self.cfg.dt
+            );
+        }
     }
 
     fn revived(&mut self, out: &mut Vec<u32>) {
-        self.take_revived(out);
+        if let Some(log) = self.schedule.as_mut() {
+            log.schedule.revivals.extend(self.revived.iter().map(|&id| (self.tick, id)));
+        }
+        out.append(&mut self.revived);
     }
 
     fn joins_later(&self, id: u32) -> bool {
@@ -398,7 +409,7 @@ impl AgentLink for ProcessLink<'_> {
 
 impl ProcessLink<'_> {
     /// [`AgentLink::inject`] without the schedule's note of it.
-    pub(crate) fn carry_out(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
+    fn carry_out(&mut self, action: FaultAction, id: u32, tick: u64) -> Result<Option<Duration>, LinkError> {
         let i = id as usize;
         if self.sup.is_remote(id) {
             // The bridge carries the order to the agent's host, which carries it out.
@@ -453,23 +464,5 @@ impl ProcessLink<'_> {
             }
         }
         Ok(latency)
-    }
-
-    pub(crate) fn retire_agent(&mut self, id: u32, in_row: u32, tick: u64) {
-        // Not silent: it gets no samples and is never revived.
-        self.agents[id as usize].turn = Turn::Idle;
-        if self.cfg.announce {
-            tracing::warn!(
-                "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",
-                tick as f64 * self.cfg.dt
-            );
-        }
-    }
-
-    pub(crate) fn take_revived(&mut self, out: &mut Vec<u32>) {
-        if let Some(log) = self.schedule.as_mut() {
-            log.schedule.revivals.extend(self.revived.iter().map(|&id| (self.tick, id)));
-        }
-        out.append(&mut self.revived);
     }
 }
