@@ -297,6 +297,12 @@ pub struct RunArgs {
     /// `faults.strict = true` does the same.
     #[arg(long)]
     pub strict: bool,
+    /// One process hosts up to K consecutive MRVs of one program (the built-in agent, a
+    /// `--controller`, or an `--agent-command` of the Python kit), each with its own ports,
+    /// state and step; it wakes once per tick for all of them. Same bytes; but a kill, freeze
+    /// or crash takes all K, so planned faults are refused with K > 1.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub agents_per_process: u32,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -394,9 +400,38 @@ pub struct McArgs {
     /// With --processes: real time at this speed-up.
     #[arg(long, value_name = "SPEEDUP")]
     pub realtime: Option<f64>,
+    /// With --processes: fresh agent processes for every run, as `swarm run` starts them
+    /// (slower: by default each worker's agents serve run after run of a condition, built anew
+    /// for each). A study that differs warm and cold has an agent that keeps state between runs.
+    #[arg(long)]
+    pub cold: bool,
+    /// With --processes: how long the world waits for an agent's answer before it is silent
+    /// (ms; a study waits longer than `swarm run`'s 1000 by default: a silence changes a sample).
+    #[arg(long, value_name = "MS", default_value_t = 30_000)]
+    pub deadline_ms: u64,
+    /// With --processes: one process hosts up to K consecutive MRVs of one program (as
+    /// `swarm run --agents-per-process`): fewer processes to start and wake on a small machine.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub agents_per_process: u32,
+    /// Exit with status 3 (after writing every file) when any run had an agent failure (died,
+    /// fell silent, frozen as faulty, held or dropped answers, ended with another status than
+    /// 0). The scenario key `faults.strict = true` does the same.
+    #[arg(long)]
+    pub strict: bool,
+    /// The paired comparisons' table for a paper, written beside comparisons.csv:
+    /// `markdown` (comparisons.md) or `latex` (comparisons.tex).
+    #[arg(long, value_enum, default_value = "markdown")]
+    pub table: TableFormat,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// The format of `swarm mc --table`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TableFormat {
+    Markdown,
+    Latex,
 }
 
 #[derive(Debug, Clone, Subcommand)]

@@ -492,7 +492,7 @@ fn progress_lines_follow_rust_log() {
     let quiet = run(Some("warn"), "b");
     assert!(!quiet.contains("joined"), "{quiet}");
     let debug = run(Some("debug"), "c");
-    assert!(debug.lines().any(|l| l.starts_with("debug runner::world_run: spawned 4 agents")), "{debug}");
+    assert!(debug.lines().any(|l| l.starts_with("debug runner::world_process::session: spawned 4 agents")), "{debug}");
 }
 
 /// `swarm clean` in a loop while runs start and finish: it never takes a file of a live or

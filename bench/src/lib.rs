@@ -18,7 +18,7 @@ use world::FaultPlan;
 use ipc::Wake;
 use runner::engine::simulate_ticks;
 use runner::scenario_source::builtin;
-use runner::world_run::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
 
@@ -165,7 +165,12 @@ fn sim_timed(
     let ic = model::InitialConditions::generate(s);
     let mut world = world::World::new(s, &ic);
     let mut link = runner::engine::InProcessLink::new(s, &ic);
-    let meta = RunMeta { scenario: s.name.clone(), variant: None, origin: "bench".into(), engine: "in-process".into() };
+    let meta = RunMeta {
+        scenario: s.name.clone(),
+        variant: None,
+        origin: "bench".into(),
+        engine: world::Engine::InProcess.name().into(),
+    };
     let mut writer = RunWriter::create(dir, s, meta)?;
     attach(&mut writer)?;
     let end = world::run_lockstep(&mut world, s.ticks(), &mut link, &world::FaultPlan::default(), &mut writer)?;

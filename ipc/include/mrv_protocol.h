@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version of this layout: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 7u
+#define MRV_PROTOCOL_VERSION 8u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -50,6 +50,9 @@ extern "C" {
 /* SensorSample.flags: `truth` holds the true pose (`measurement = "truth"`). */
 #define MRV_SENSOR_TRUTH (1u << 5)
 
+/* Header.flags: In a hello: this agent serves run after run on the same ports (`Kind::Next`); without it the world ends the agent with `Kind::Stop` after each run and starts a fresh one. */
+#define MRV_HEADER_SERVES_RUNS 1u
+
 /* Mode values an agent may send (the world alone sets the others). */
 #define MRV_AGENT_MODES { 0, 1, 2, 3, 4, 7 }
 
@@ -57,6 +60,7 @@ extern "C" {
 enum mrv_kind {
     MRV_KIND_SENSORS = 1, /* World → agent: one tick's sensor sample. */
     MRV_KIND_STOP = 2, /* World → agent: the run is over (or the world refuses this agent); exit. */
+    MRV_KIND_NEXT = 4, /* World → an agent whose hello set `header_flags::SERVES_RUNS`: this run is over and another follows on the same ports (Monte Carlo's warm agents). Read the next run spec (a new `run_token`) from the spec service, build the agent anew for it, say hello. Sent with the ending run's token. */
     MRV_KIND_ORDER = 3, /* World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault on that agent's host (`SensorSample::flags` holds an `Order`). Bridges consume it; agents never receive it. */
     MRV_KIND_COMMAND = 16, /* Agent → world: one tick's command. */
     MRV_KIND_HELLO = 17, /* Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a restart. */
@@ -111,7 +115,7 @@ enum mrv_exit {
 struct mrv_header {
     uint64_t run_token; /* Random token of this run; a message with another token is dropped. */
     uint32_t protocol; /* `PROTOCOL_VERSION` of the sender; a message of another version is dropped. */
-    uint32_t _reserved; /* Zero (reserved for flags of a later protocol version). */
+    uint32_t flags; /* `header_flags` bits (in a hello: what the agent can do); zero in every other message. */
     uint64_t tick; /* Tick the message belongs to. */
     uint32_t sender; /* MRV id of the sending agent, or `WORLD_ID`. */
     uint32_t kind; /* A `Kind` as `u32`. */

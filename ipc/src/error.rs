@@ -21,6 +21,10 @@ pub enum TransportError {
     /// Another process already publishes for this agent.
     #[error("agent {id} of run `{run}` is already running (its command service has its one publisher)")]
     AgentTaken { run: String, id: u32 },
+    /// A later run's spec is larger than the spec service was made for (a session of runs
+    /// must start afresh).
+    #[error("the spec of the next run ({bytes} bytes) does not fit its service ({capacity} bytes)")]
+    SpecTooLarge { bytes: usize, capacity: usize },
     /// Anything else iceoryx2 refused.
     #[error("{what} {service}: {reason}")]
     Iceoryx { what: &'static str, service: String, reason: String },

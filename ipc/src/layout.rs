@@ -224,6 +224,11 @@ fn constants() -> Vec<Constant> {
         value: u64::from(f.value),
         doc: format!("SensorSample.flags: {}", plain(f.doc)),
     }));
+    out.extend(crate::msg::header_flags::ALL.iter().map(|f| Constant {
+        name: format!("HEADER_{}", f.name),
+        value: u64::from(f.value),
+        doc: format!("Header.flags: {}", plain(f.doc)),
+    }));
     out
 }
 

@@ -10,7 +10,7 @@ use crate::layout::{wire_enum, wire_flags, wire_struct};
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 7;
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -25,6 +25,11 @@ wire_enum! {
         Sensors = 1,
         /// World → agent: the run is over (or the world refuses this agent); exit.
         Stop = 2,
+        /// World → an agent whose hello set [`header_flags::SERVES_RUNS`]: this run is over and
+        /// another follows on the same ports (Monte Carlo's warm agents). Read the next run spec
+        /// (a new `run_token`) from the spec service, build the agent anew for it, say hello.
+        /// Sent with the ending run's token.
+        Next = 4,
         /// World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault
         /// on that agent's host ([`SensorSample::flags`] holds an [`Order`]). Bridges consume it;
         /// agents never receive it.
@@ -67,6 +72,15 @@ impl Order {
     }
 }
 
+wire_flags! {
+/// Bits of [`Header::flags`].
+pub mod header_flags {
+    /// In a hello: this agent serves run after run on the same ports ([`Kind::Next`]); without
+    /// it the world ends the agent with [`Kind::Stop`] after each run and starts a fresh one.
+    pub const SERVES_RUNS: u32 = 1;
+}
+}
+
 wire_struct! {
     doc = "Carried by every message.";
     #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
@@ -76,8 +90,8 @@ wire_struct! {
         pub run_token: u64,
         /// [`PROTOCOL_VERSION`] of the sender; a message of another version is dropped.
         pub protocol: u32,
-        /// Zero (reserved for flags of a later protocol version).
-        pub _reserved: u32,
+        /// [`header_flags`] bits (in a hello: what the agent can do); zero in every other message.
+        pub flags: u32,
         /// Tick the message belongs to.
         pub tick: u64,
         /// MRV id of the sending agent, or [`WORLD_ID`].
@@ -212,8 +226,18 @@ impl Default for SensorSample {
 impl SensorSample {
     /// World → agent `id`: the run is over (kind [`Kind::Stop`]).
     pub fn stop(id: u32, run_token: u64, protocol: u32) -> Self {
+        Self::order_of(Kind::Stop, id, run_token, protocol)
+    }
+
+    /// World → agent `id`: the run of `run_token` is over and the next follows (kind
+    /// [`Kind::Next`]).
+    pub fn next_run(id: u32, run_token: u64, protocol: u32) -> Self {
+        Self::order_of(Kind::Next, id, run_token, protocol)
+    }
+
+    fn order_of(kind: Kind, id: u32, run_token: u64, protocol: u32) -> Self {
         let mut s = Self::default();
-        s.header = Header { run_token, protocol, sender: WORLD_ID, kind: Kind::Stop as u32, ..Header::default() };
+        s.header = Header { run_token, protocol, sender: WORLD_ID, kind: kind as u32, ..Header::default() };
         s.recipient = id;
         s
     }
@@ -524,7 +548,7 @@ impl Inbox {
 const _: () = {
     use std::mem::{offset_of, size_of};
     assert!(size_of::<Header>() == 40);
-    assert!(offset_of!(Header, protocol) == 8 && offset_of!(Header, _reserved) == 12 && offset_of!(Header, tick) == 16);
+    assert!(offset_of!(Header, protocol) == 8 && offset_of!(Header, flags) == 12 && offset_of!(Header, tick) == 16);
     assert!(offset_of!(Header, sender) == 24 && offset_of!(Header, kind) == 28 && offset_of!(Header, sent_ns) == 32);
     assert!(size_of::<NeighbourObs>() == 32);
     assert!(offset_of!(NeighbourObs, ahead) == 8 && offset_of!(NeighbourObs, left) == 16);

@@ -59,6 +59,12 @@ pub fn mrv_of(event: EventId) -> Option<u32> {
     event.as_value().checked_sub(1).map(|v| v as u32)
 }
 
+/// Room for a spec of `len` bytes and for the specs of later runs of the same session, which
+/// differ in their seed and starts (a few digits each), never in size by half.
+pub fn spec_capacity(len: usize) -> usize {
+    2 * len + 4096
+}
+
 /// Creates a spec service (1 publisher, history 1) with room for `bytes`; nothing is sent yet.
 fn spec_publisher(
     node: &Node<Svc>,
@@ -82,7 +88,7 @@ fn spec_publisher(
         })?;
     let publisher = service
         .publisher_builder()
-        .initial_max_slice_len(bytes.len().max(1))
+        .initial_max_slice_len(spec_capacity(bytes.len()))
         .create()
         .map_err(|e| iox("publishing on", name, e))?;
     Ok(publisher)
@@ -90,6 +96,10 @@ fn spec_publisher(
 
 /// Publishes `bytes` once on a spec service (history 1 keeps it for late joiners).
 fn send_spec(publisher: &Publisher<Svc, [u8], ()>, name: &str, bytes: &[u8]) -> Result<(), TransportError> {
+    let capacity = publisher.initial_max_slice_len();
+    if bytes.len() > capacity {
+        return Err(TransportError::SpecTooLarge { bytes: bytes.len(), capacity });
+    }
     let sample = publisher.loan_slice_uninit(bytes.len()).map_err(|e| iox("loaning on", name, e))?;
     sample.write_from_slice(bytes).send().map_err(|e| iox("sending on", name, e))?;
     Ok(())
@@ -287,6 +297,14 @@ impl WorldPorts {
         self.sensors.is_empty()
     }
 
+    /// Publishes the spec of the next run of this session (its bincode and JSON forms): agents
+    /// told [`crate::Kind::Next`] read it on the spec subscriber they joined with, and late
+    /// joiners get it as history.
+    pub fn publish_spec(&self, spec: &[u8], spec_json: &[u8], names: &crate::RunNames) -> Result<(), TransportError> {
+        send_spec(&self._spec, &names.spec(), spec)?;
+        send_spec(&self._spec_json, &names.spec_json(), spec_json)
+    }
+
     /// Publishes one sensor sample to agent `id` (a copy into the loaned shared-memory chunk;
     /// the agent reads it in place) and wakes the agent. Returns false when the agent's wake
     /// listener is gone (its process died or has not started).
@@ -434,7 +452,7 @@ impl SpecReader {
         Ok(Self { node, sub })
     }
 
-    /// The spec if it has arrived.
+    /// The newest spec if one has arrived.
     pub fn try_read(&self) -> Result<Option<Vec<u8>>, TransportError> {
         Ok(self.sub.receive().map_err(|e| iox("receiving", "spec", e))?.map(|s| s.payload().to_vec()))
     }
@@ -520,6 +538,16 @@ impl AgentPorts {
             inbox: None,
             inbox_ahead: Default::default(),
         })
+    }
+
+    /// The run spec published since this agent last read one (the next run's, after
+    /// [`crate::Kind::Next`]), if any.
+    pub fn next_spec(&self) -> Result<Option<Vec<u8>>, TransportError> {
+        let mut newest = None;
+        while let Some(s) = self._spec.receive().map_err(|e| iox("receiving", "spec", e))? {
+            newest = Some(s.payload().to_vec());
+        }
+        Ok(newest)
     }
 
     /// Whether this agent reads an inbox ([`AgentPorts::open_inbox`]).
@@ -610,6 +638,14 @@ impl AgentPorts {
         wait_on(&self.wake_me, timeout, |_| {}).map(|_| ()).map_err(|e| iox("waiting on", "agent wake", e))
     }
 
+    /// The file descriptor the world's wake-ups of this agent arrive on ([`wait_any`]).
+    fn wake_fd(&self) -> std::os::fd::BorrowedFd<'_> {
+        use iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: the descriptor is the listener's, open for as long as `self` (and so the
+        // borrow) lives.
+        unsafe { std::os::fd::BorrowedFd::borrow_raw(self.wake_me.file_descriptor().native_handle()) }
+    }
+
     /// Drains pending wake-ups without blocking.
     pub fn drain_wakeups(&self) {
         let _ = wait_on(&self.wake_me, Duration::ZERO, |_| {});
@@ -629,6 +665,20 @@ impl AgentPorts {
             self.wake_world.notify_with_custom_event_id(event_of(self.id)).map_err(|e| iox("waking", "world", e))?;
         }
         Ok(())
+    }
+}
+
+/// Blocks up to `timeout` until the world wakes any of `agents` (the MRVs one process hosts):
+/// one `poll(2)` over their wake-up descriptors, so a process of K agents wakes once per tick,
+/// not K times. The wake-ups stay pending for [`AgentPorts::drain_wakeups`]; a signal ends the
+/// wait early, as for one agent.
+pub fn wait_any(agents: &[&AgentPorts], timeout: Duration) -> Result<(), TransportError> {
+    use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+    let mut fds: Vec<PollFd<'_>> = agents.iter().map(|a| PollFd::new(a.wake_fd(), PollFlags::POLLIN)).collect();
+    let ms = u16::try_from(timeout.as_millis().max(1)).unwrap_or(u16::MAX);
+    match poll(&mut fds, PollTimeout::from(ms)) {
+        Ok(_) | Err(nix::errno::Errno::EINTR) => Ok(()),
+        Err(e) => Err(iox("waiting on", "the agents' wake-ups", e)),
     }
 }
 

@@ -261,7 +261,7 @@ mod tests {
         c.header = Header {
             run_token: 42,
             protocol: 7,
-            _reserved: 0,
+            flags: 0,
             tick: 10,
             sender: 3,
             kind: Kind::Command as u32,

@@ -265,6 +265,22 @@ pub fn run_in_process(s: &Scenario) -> Result<Outcome> {
     Ok(Outcome { result: builder.finish(&world), curve, timing: None })
 }
 
+/// How one worker thread runs its samples: a plain function of the sample, or a runner that
+/// keeps state between samples (the warm agent processes of [`processes::ProcessRunner`]).
+pub trait RunSample {
+    /// Runs scenario `s` (its seed set) as run `r` of condition `c`.
+    fn run(&mut self, s: &Scenario, c: usize, r: u32) -> Result<Outcome>;
+}
+
+/// A [`RunSample`] of a function that keeps nothing between samples.
+struct EachOnItsOwn<'f>(&'f (dyn Fn(&Scenario, usize, u32) -> Result<Outcome> + Sync));
+
+impl RunSample for EachOnItsOwn<'_> {
+    fn run(&mut self, s: &Scenario, c: usize, r: u32) -> Result<Outcome> {
+        (self.0)(s, c, r)
+    }
+}
+
 /// Runs the runs `runs` (indices, seed = base + index) of every condition with `run_one`, on
 /// `jobs` threads, skipping what is left once `stop` is set. Returns the finished samples sorted
 /// by (condition, run).
@@ -277,43 +293,68 @@ pub fn run_all(
     progress: &indicatif::ProgressBar,
     run_one: &(dyn Fn(&Scenario, usize, u32) -> Result<Outcome> + Sync),
 ) -> Result<Vec<Sample>> {
-    use rayon::prelude::*;
+    run_all_with(conds, runs, base_seed, jobs, stop, progress, &|| Box::new(EachOnItsOwn(run_one)))
+}
+
+/// [`run_all`] with a runner per worker thread, made by `runner`: each worker takes the next
+/// sample in (condition, run) order as it becomes free, so a worker's runner sees the runs of
+/// one condition one after the other (its warm agents serve them all) and the output does not
+/// depend on the number of jobs. A runner is dropped on its own thread when the work is done.
+pub fn run_all_with<'r>(
+    conds: &[Condition],
+    runs: &[u32],
+    base_seed: u64,
+    jobs: usize,
+    stop: &AtomicBool,
+    progress: &indicatif::ProgressBar,
+    runner: &(dyn Fn() -> Box<dyn RunSample + 'r> + Sync),
+) -> Result<Vec<Sample>> {
     let tasks: Vec<(usize, u32)> = (0..conds.len()).flat_map(|c| runs.iter().map(move |&r| (c, r))).collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| anyhow::anyhow!("thread pool: {e}"))?;
+    let jobs = jobs.clamp(1, tasks.len().max(1));
     // A run that fails (an agent program that cannot start, say) stops the study: the runs
     // not begun are skipped, so one cause is said once and not by every run after it.
     let failed = AtomicBool::new(false);
-    let results: Vec<Option<Result<Sample>>> = pool.install(|| {
-        tasks
-            .par_iter()
-            .map(|&(c, r)| {
-                if stop.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed) {
-                    return None;
-                }
-                let mut s = conds[c].scenario.clone();
-                s.seed = base_seed.wrapping_add(u64::from(r));
-                let out = run_one(&s, c, r).map(|o| Sample {
-                    condition: c,
-                    run: r,
-                    seed: s.seed,
-                    result: o.result,
-                    curve: o.curve,
-                    timing: o.timing,
-                });
-                progress.inc(1);
-                let out = out.map_err(|e| {
-                    failed.store(true, Ordering::Relaxed);
-                    e.context(format!("condition `{}`, run {r} (seed {})", conds[c].label, s.seed))
-                });
-                Some(out)
-            })
-            .collect()
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Result<Sample>>> = std::sync::Mutex::new(Vec::with_capacity(tasks.len()));
+    let work = || {
+        let mut run = runner();
+        loop {
+            if stop.load(Ordering::Relaxed) || failed.load(Ordering::Relaxed) {
+                break;
+            }
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            let Some(&(c, r)) = tasks.get(k) else { break };
+            let mut s = conds[c].scenario.clone();
+            s.seed = base_seed.wrapping_add(u64::from(r));
+            let out = run.run(&s, c, r).map(|o| Sample {
+                condition: c,
+                run: r,
+                seed: s.seed,
+                result: o.result,
+                curve: o.curve,
+                timing: o.timing,
+            });
+            progress.inc(1);
+            let out = out.map_err(|e| {
+                failed.store(true, Ordering::Relaxed);
+                e.context(format!("condition `{}`, run {r} (seed {})", conds[c].label, s.seed))
+            });
+            results.lock().unwrap_or_else(|e| e.into_inner()).push(out);
+        }
+    };
+    std::thread::scope(|scope| {
+        for j in 1..jobs {
+            let work = &work;
+            std::thread::Builder::new()
+                .name(format!("mc-{j}"))
+                .spawn_scoped(scope, work)
+                .map(|_| ())
+                .unwrap_or_else(|e| tracing::warn!("Monte Carlo: cannot start worker {j} ({e}); fewer jobs run"));
+        }
+        work();
     });
     let mut samples = Vec::new();
-    for r in results.into_iter().flatten() {
+    for r in results.into_inner().unwrap_or_else(|e| e.into_inner()) {
         match r {
             Ok(s) => samples.push(s),
             // A run cut short by the signal is no sample, nor one that failed because of it (a

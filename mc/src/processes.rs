@@ -1,45 +1,136 @@
 //! One Monte Carlo sample as a real multi-process run: the world and one process per agent,
 //! in lockstep or in real time, with the failures the scenario draws.
+//!
+//! A worker's [`ProcessRunner`] keeps its agent processes warm: one [`Session`] per condition
+//! serves run after run, each agent building itself anew from every run's spec (`Kind::Next`),
+//! so a study costs what its ticks cost. An agent that failed in a run is ended with it and
+//! replaced by a fresh process for the next. `--cold` starts every run with fresh processes.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::Result;
 
 use ipc::Wake;
-use model::Scenario;
-use runtime::launcher::AgentCommand;
+use model::{InitialConditions, Scenario};
+use runtime::launcher::{AgentCommand, Label};
 use runtime::signals;
 
-use super::{Outcome, ProcessTiming};
+use super::{Condition, Outcome, ProcessTiming, RunSample};
 use outputs::summary::RunSummary;
 use runner::replay::ReplayRequest;
-use runner::world_run::{WorldOptions, run_world};
+use runner::world_process::{RunRequest, Session, WorldOptions, run_world};
 
-/// One sample as a real multi-process run (its folder is temporary): lockstep, or real time at
-/// `realtime` × the simulated clock; the agents are the built-in ones, or the programs of
-/// `agent_commands` (`--agent-command` values, checked by the caller) for the ids they name.
-pub fn run_processes(
-    s: &Scenario,
-    realtime: Option<f64>,
-    agent_commands: &[AgentCommand],
-    work: &std::path::Path,
-    c: usize,
-    r: u32,
-) -> Result<Outcome> {
-    let s = sample_scenario(s);
-    let dir = work.join(format!("sample-{c}-{r}"));
-    let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
-    opts.agent_commands = agent_commands.to_vec();
-    let (summary, arrived) = run_in(&s, &opts, &dir)?;
-    let _ = std::fs::remove_dir_all(&dir);
-    let curve = curve_of(&arrived);
-    // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
-    let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(timing_of);
-    Ok(Outcome { result: summary.result, curve, timing })
+/// How a study's process runs are run, whatever their condition.
+#[derive(Debug, Clone)]
+pub struct ProcessSettings {
+    /// `--realtime`: every condition's speed-up (else each condition's own, or lockstep).
+    pub realtime: Option<f64>,
+    /// `--cold`: fresh agent processes for every run (no session outlives its run).
+    pub cold: bool,
+    /// `--deadline-ms`: how long the world waits for an answer before the agent is silent.
+    pub deadline: Duration,
+    /// Where the samples' temporary folders go.
+    pub work: PathBuf,
+    /// `--agents-per-process`: MRVs hosted by one agent process.
+    pub agents_per_process: u32,
+}
+
+impl ProcessSettings {
+    pub fn new(work: PathBuf) -> Self {
+        Self { realtime: None, cold: false, deadline: Duration::from_secs(30), work, agents_per_process: 1 }
+    }
+}
+
+/// The runs of one worker thread: each condition's agents in a session of their own, which
+/// lives while the worker runs that condition's samples.
+pub struct ProcessRunner<'a> {
+    conds: &'a [Condition],
+    /// Each condition's `--agent-command`s, parsed.
+    programs: &'a [Vec<AgentCommand>],
+    settings: &'a ProcessSettings,
+    session: Option<(usize, Session)>,
+    /// What the agents' lines on stderr are prefixed with: the run's condition and seed.
+    label: Label,
+}
+
+impl<'a> ProcessRunner<'a> {
+    pub fn new(conds: &'a [Condition], programs: &'a [Vec<AgentCommand>], settings: &'a ProcessSettings) -> Self {
+        Self { conds, programs, settings, session: None, label: Label::default() }
+    }
+
+    /// The world's options for condition `c`'s runs.
+    fn options(&self, c: usize) -> WorldOptions {
+        let realtime = self.settings.realtime.or(self.conds[c].realtime);
+        let mut opts = WorldOptions::spawned(realtime, Wake::Auto, false);
+        opts.agent_commands = self.programs[c].clone();
+        opts.deadline = self.settings.deadline;
+        opts.warm = !self.settings.cold;
+        opts.label = Some(self.label.clone());
+        opts.agents_per_process = self.settings.agents_per_process;
+        opts
+    }
+
+    /// Runs `r` in this worker's session of condition `c`, opening one (and closing the last)
+    /// when there is none for it or `r` does not fit it. A session whose run failed is closed:
+    /// the next run starts with fresh agents.
+    fn run_warm(&mut self, c: usize, r: &RunRequest<'_>) -> Result<RunSummary> {
+        if self.session.as_ref().is_some_and(|(sc, s)| *sc != c || !s.fits(r)) {
+            if let Some((_, s)) = self.session.take() {
+                s.close(false);
+            }
+        }
+        if self.session.is_none() {
+            let opened = Session::open(&self.options(c), r, signals::flag())?;
+            self.session = Some((c, opened));
+        }
+        let Some((_, session)) = self.session.as_mut() else { unreachable!("opened above") };
+        let result = session.run(r);
+        if result.is_err()
+            && let Some((_, s)) = self.session.take()
+        {
+            s.close(true);
+        }
+        result
+    }
+}
+
+impl RunSample for ProcessRunner<'_> {
+    fn run(&mut self, s: &Scenario, c: usize, r: u32) -> Result<Outcome> {
+        let s = sample_scenario(s);
+        let ic = InitialConditions::generate(&s);
+        let plan = world::scenario_plan(&s, &ic);
+        let dir = self.settings.work.join(format!("sample-{c}-{r}"));
+        std::fs::create_dir_all(&dir)?;
+        if let Ok(mut l) = self.label.write() {
+            *l = format!("{} seed {}", self.conds[c].label, s.seed);
+        }
+        let req = RunRequest { scenario: &s, ic: &ic, variant: None, origin: "mc", dir: &dir, plan: &plan };
+        let summary = match self.settings.cold {
+            true => run_world(&s, None, "mc", &dir, &self.options(c), &plan, signals::flag()),
+            false => self.run_warm(c, &req),
+        }?;
+        let arrived = std::fs::read_to_string(dir.join("arrived"))?;
+        let _ = std::fs::remove_dir_all(&dir);
+        let realtime = self.settings.realtime.or(self.conds[c].realtime);
+        // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
+        let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(timing_of);
+        Ok(Outcome { result: summary.result, curve: curve_of(&arrived), timing })
+    }
+}
+
+impl Drop for ProcessRunner<'_> {
+    fn drop(&mut self) {
+        if let Some((_, s)) = self.session.take() {
+            s.close(false);
+        }
+    }
 }
 
 /// One run of `s` into `dir` under `opts`: its summary and its `arrived` file.
-fn run_in(s: &Scenario, opts: &WorldOptions, dir: &std::path::Path) -> Result<(RunSummary, String)> {
+fn run_in(s: &Scenario, opts: &WorldOptions, dir: &Path) -> Result<(RunSummary, String)> {
     std::fs::create_dir_all(dir)?;
-    let plan = world::scenario_plan(s, &model::InitialConditions::generate(s));
+    let plan = world::scenario_plan(s, &InitialConditions::generate(s));
     let summary = run_world(s, None, "mc", dir, opts, &plan, signals::flag())?;
     Ok((summary, std::fs::read_to_string(dir.join("arrived"))?))
 }
@@ -64,16 +155,10 @@ fn timing_of(p: &outputs::summary::Processes) -> ProcessTiming {
     ProcessTiming { command_ages: p.command_age.histogram.clone(), missed: p.agents.iter().map(|a| a.missed).sum() }
 }
 
-/// One real-time sample (as [`run_processes`] at `speed`) and its exact replay in lockstep
-/// under the schedule it recorded (`swarm replay`'s path); the real run's outcome, and
+/// One real-time sample at `speed` and its exact replay in lockstep under the schedule it
+/// recorded (`swarm replay`'s path), each with fresh agents; the real run's outcome, and
 /// whether the replay's arrivals (each tick's `arrived` row) and result equal the real run's.
-pub fn run_realtime_and_replay(
-    s: &Scenario,
-    speed: f64,
-    work: &std::path::Path,
-    c: usize,
-    r: u32,
-) -> Result<(Outcome, bool)> {
+pub fn run_realtime_and_replay(s: &Scenario, speed: f64, work: &Path, c: usize, r: u32) -> Result<(Outcome, bool)> {
     let s = sample_scenario(s);
     let dir = work.join(format!("replayed-{c}-{r}"));
     let opts = WorldOptions::spawned(Some(speed), Wake::Auto, false);

@@ -75,30 +75,87 @@ pub struct FaultCounts {
     /// their lie.
     #[serde(default)]
     pub byzantine_ids: Vec<u32>,
+    /// Agents that ended their run with another status than 0 (`events.csv`: `ended`).
+    #[serde(default)]
+    pub ended: u64,
+    /// Which MRVs each of these happened to (each id once, ascending): what `runs.csv` counts.
+    #[serde(default)]
+    pub mrvs: FailedMrvs,
+}
+
+/// The MRVs of a run by what happened to their agents (`summary.json`'s `result.faults.mrvs`):
+/// each id once per list, ascending.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct FailedMrvs {
+    pub died: Vec<u32>,
+    pub silent: Vec<u32>,
+    pub faulty: Vec<u32>,
+    pub held: Vec<u32>,
+    pub dropped: Vec<u32>,
+    pub restart_failed: Vec<u32>,
+    pub intruder: Vec<u32>,
+    pub stranger: Vec<u32>,
+    pub ended: Vec<u32>,
+    /// Restarted by the plan (`--restart-after`): not a failure, but a fresh agent.
+    pub restarted: Vec<u32>,
+    /// Every MRV with an unplanned agent failure of any kind above (`--strict` fails the run).
+    pub failed: Vec<u32>,
+}
+
+impl FailedMrvs {
+    /// Notes event `e` of MRV `e.agent`.
+    fn note(&mut self, e: &world::Event) {
+        use world::{EventKind as K, FaultAction as A};
+        let list = match e.kind {
+            K::Died => &mut self.died,
+            K::Silent => &mut self.silent,
+            K::Faulty => &mut self.faulty,
+            K::Held => &mut self.held,
+            K::Dropped => &mut self.dropped,
+            K::RestartFailed => &mut self.restart_failed,
+            K::Intruder => &mut self.intruder,
+            K::Stranger => &mut self.stranger,
+            K::Ended => &mut self.ended,
+            K::Planned(A::Restart) => &mut self.restarted,
+            K::Planned(_) | K::Byzantine | K::Revived => return,
+        };
+        insert_sorted(list, e.agent);
+        if e.kind.is_agent_failure() {
+            insert_sorted(&mut self.failed, e.agent);
+        }
+    }
+}
+
+fn insert_sorted(v: &mut Vec<u32>, id: u32) {
+    if let Err(at) = v.binary_search(&id) {
+        v.insert(at, id);
+    }
 }
 
 impl FaultCounts {
     pub fn count(&mut self, e: &world::Event) {
-        match e.fault {
-            "held" => {
+        use world::{EventKind as K, FaultAction as A};
+        match e.kind {
+            K::Held => {
                 self.held += 1;
-                self.held_ticks += e.until.map_or(1, |u| u + 1 - e.tick);
+                self.held_ticks += e.ticks();
             }
-            "byzantine" => self.byzantine_ids.push(e.agent),
-            "restart_failed" => self.restart_failed += 1,
-            "intruder" => self.intruder += 1,
-            "stranger" => self.stranger += 1,
-            "kill" => self.kill += 1,
-            "stop" => self.stop += 1,
-            "continue" => self.cont += 1,
-            "restart" => self.restart += 1,
-            "died" => self.died += 1,
-            "silent" => self.silent += 1,
-            "revived" => self.revived += 1,
-            "dropped" => self.dropped += 1,
-            "faulty" => self.faulty += 1,
-            _ => {}
+            K::Byzantine => self.byzantine_ids.push(e.agent),
+            K::RestartFailed => self.restart_failed += 1,
+            K::Intruder => self.intruder += 1,
+            K::Stranger => self.stranger += 1,
+            K::Planned(A::Kill) => self.kill += 1,
+            K::Planned(A::Stop) => self.stop += 1,
+            K::Planned(A::Continue) => self.cont += 1,
+            K::Planned(A::Restart) => self.restart += 1,
+            K::Died => self.died += 1,
+            K::Silent => self.silent += 1,
+            K::Revived => self.revived += 1,
+            K::Dropped => self.dropped += 1,
+            K::Faulty => self.faulty += 1,
+            K::Ended => self.ended += 1,
         }
+        self.mrvs.note(e);
     }
 }
 

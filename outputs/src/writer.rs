@@ -380,13 +380,13 @@ impl TickSink for RunWriter {
             e.tick,
             time_text(e.time),
             e.agent,
-            e.fault,
+            e.kind,
             e.detected_by,
             latency,
             until
         )
         .map_err(io_err)?;
-        self.faults_pending.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.fault.to_string() });
+        self.faults_pending.push(FaultRecord { tick: e.tick, agent: e.agent, fault: e.kind.name().to_string() });
         Ok(())
     }
 }

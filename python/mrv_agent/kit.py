@@ -24,8 +24,15 @@ from . import protocol as p
 #: Environment of a program that ``swarm run --agent-command`` spawns.
 RUN_ENV = "MRV_RUN"
 ID_ENV = "MRV_ID"
+#: Set instead (beside ``MRV_ID``, its first) for a process that hosts several MRVs: ``A..B``.
+IDS_ENV = "MRV_IDS"
+#: Set by the world when it asks the program to be its fork server (see ``_serve_forks``).
+FORK_ENV = "MRV_FORK_SERVER"
 #: Set by the world for every agent it spawns: its pid (the agent dies with it).
 PARENT_ENV = "MRV_WORLD_PID"
+
+#: ``Agent.loop``'s end when the world said Next: another run follows on the same ports.
+NEXT = -1
 
 #: Exit codes, the same as ``swarm agent``'s (``layout.Exit``, generated from ipc/src/exit.rs).
 EXIT_STOPPED = p.Exit.DONE
@@ -63,7 +70,7 @@ _SAMPLE_HEADER = p.struct_of(
 # zeroed, and `x` pads write zeros).
 _COMMAND = p.struct_of(
     p.Command,
-    ["header." + f for f in ("run_token", "protocol", "_reserved", "tick", "sender", "kind", "sent_ns")]
+    ["header." + f for f in ("run_token", "protocol", "flags", "tick", "sender", "kind", "sent_ns")]
     + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "held", "received_ns", "pid"]
     + ["message_len", "scenario_hash", "message"],
     whole=True,
@@ -309,18 +316,21 @@ class _Stop:
         self.signum = sig
 
 
-_USAGE = f"""usage: AGENT [--run R] [--id I] [--join-timeout S]
+_USAGE = f"""usage: AGENT [--run R] [--id I | --ids A..B] [--join-timeout S]
 
 An mrv-swarm agent process (docs/protocol.md).
   --run R            run id (default: ${RUN_ENV})
   --id I             MRV id (default: ${ID_ENV})
+  --ids A..B         the MRVs A to B in this one process, each with its own ports and step
+                     (default: ${IDS_ENV}, which --agents-per-process sets)
   --join-timeout S   seconds to wait for the world (default 60)"""
 
 
 class Args:
-    """The agent's command line: ``--run``, ``--id``, ``--join-timeout``."""
+    """The agent's command line: ``--run``, ``--id`` or ``--ids`` (``ids``: the MRVs this
+    process answers for), ``--join-timeout``."""
 
-    __slots__ = ("run", "id", "join_timeout")
+    __slots__ = ("run", "id", "ids", "join_timeout", "parent_pid")
 
 
 def _usage_error(msg: str):
@@ -328,33 +338,55 @@ def _usage_error(msg: str):
     sys.exit(EXIT_REFUSED)
 
 
+def _id_range(text: str, name: str):
+    """``A..B`` (or one id) as the list ``A..=B``; a usage error names ``name``."""
+    first, dots, last = text.partition("..")
+    try:
+        a, b = int(first), int(last if dots else first)
+        if a < 0 or b < a:
+            raise ValueError
+    except ValueError:
+        _usage_error(f"{name} {text}: expected A..B with 0 <= A <= B, or an MRV id")
+    return list(range(a, b + 1))
+
+
 def _parse_args(argv) -> Args:
     # Not argparse: its import costs 20 ms per process, 0.8 s of CPU for a swarm of 40.
     a = Args()
-    a.run, a.id, a.join_timeout = os.environ.get(RUN_ENV), os.environ.get(ID_ENV), "60"
+    a.run, a.id, a.ids, a.join_timeout = os.environ.get(RUN_ENV), None, None, "60"
+    parent = os.environ.get(PARENT_ENV)
+    a.parent_pid = int(parent) if parent and parent.isdigit() else None
     it = iter(argv)
     for flag in it:
         if flag in ("-h", "--help"):
             print(_USAGE)
             sys.exit(0)
         name, eq, value = flag.partition("=")
-        if name not in ("--run", "--id", "--join-timeout"):
+        if name not in ("--run", "--id", "--ids", "--join-timeout"):
             _usage_error(f"unknown argument `{flag}`")
         if not eq:
             value = next(it, None)
             if value is None:
                 _usage_error(f"{name}: expected a value")
         setattr(a, name[2:].replace("-", "_"), value)
-    if a.run is None or a.id is None:
+    env_ids = os.environ.get(IDS_ENV)
+    if a.ids is not None:
+        a.ids = _id_range(a.ids, "--ids")
+    elif env_ids and (a.id is None or a.id == env_ids.partition("..")[0]):
+        # The world hosts several MRVs here (--agents-per-process): `--id {id}` names the first.
+        a.ids = _id_range(env_ids, f"${IDS_ENV}")
+    else:
+        a.id = a.id if a.id is not None else os.environ.get(ID_ENV)
+        if a.id is None:
+            _usage_error(f"--run and --id are required (or ${RUN_ENV} and ${ID_ENV}, as `swarm run --agent-command` sets)")
+        a.ids = _id_range(a.id, "--id")[:1] if a.id.isdigit() else _usage_error(
+            f"--id {a.id}: expected an MRV id (an integer >= 0)"
+        )
+    a.id = a.ids[0]
+    if a.run is None:
         _usage_error(f"--run and --id are required (or ${RUN_ENV} and ${ID_ENV}, as `swarm run --agent-command` sets)")
     if not 1 <= len(a.run) <= 20 or any(not (c.islower() or c.isdigit() or c == "-") for c in a.run):
         _usage_error(f"--run {a.run}: expected 1 to 20 characters of a-z, 0-9 and -")
-    try:
-        a.id = int(a.id)
-        if a.id < 0:
-            raise ValueError
-    except ValueError:
-        _usage_error(f"--id {a.id}: expected an MRV id (an integer >= 0)")
     try:
         a.join_timeout = float(a.join_timeout)
         if not a.join_timeout > 0:
@@ -389,21 +421,24 @@ class Agent:
     def join(self, join_timeout: float):
         """Reads the spec (waiting up to ``join_timeout`` for the world), checks the protocol
         version and the id, and opens this MRV's ports."""
-        run, mrv = self.run, self.id
-        self.spec = self._read_spec(join_timeout)
-        if self.spec.protocol != p.PROTOCOL_VERSION:
-            raise Refused(
-                f"the world of run `{run}` speaks protocol {self.spec.protocol}, "
-                f"this agent speaks protocol {p.PROTOCOL_VERSION}; refusing to join"
-            )
-        if not 0 <= mrv < self.spec.mrv_count:
-            raise Refused(f"--id {mrv}: run `{run}` has MRVs 0..{self.spec.mrv_count - 1}")
-        self.start = self.spec.mrvs[mrv]
-        if self.start.parked:
-            raise Refused(f"--id {mrv}: MRV {mrv} of run `{run}` is parked and runs no agent")
-        self.wake = Wake(self.spec.wake)
+        self._take(self._read_spec(join_timeout))
         self.world_is_parent = self.parent == self.spec.world_pid
         self._open_ports()
+
+    def _take(self, spec: "Spec"):
+        """Takes ``spec`` as this agent's run, refused when it cannot be joined."""
+        run, mrv = self.run, self.id
+        if spec.protocol != p.PROTOCOL_VERSION:
+            raise Refused(
+                f"the world of run `{run}` speaks protocol {spec.protocol}, "
+                f"this agent speaks protocol {p.PROTOCOL_VERSION}; refusing to join"
+            )
+        if not 0 <= mrv < spec.mrv_count:
+            raise Refused(f"--id {mrv}: run `{run}` has MRVs 0..{spec.mrv_count - 1}")
+        start = spec.mrvs[mrv]
+        if start.parked:
+            raise Refused(f"--id {mrv}: MRV {mrv} of run `{run}` is parked and runs no agent")
+        self.spec, self.start, self.wake = spec, start, Wake(spec.wake)
 
     def _service(self, name: str):
         return self.node.service_builder(iox2.ServiceName.new(name))
@@ -488,20 +523,58 @@ class Agent:
 
     def hello(self):
         c = self._template(p.KIND_HELLO)
+        # This kit serves run after run on the same ports (the world's Next).
+        c.header.flags = p.HEADER_SERVES_RUNS
         c.pid = os.getpid()
         c.scenario_hash = self.spec.scenario_hash
         c.header.sent_ns = monotonic_ns()
         self.publisher.send_copy(c)
         self.notifier.notify_with_custom_event_id(self._my_event)
 
+    def next_spec(self, timeout: float) -> None:
+        """After the world's Next: reads the next run's spec (a new run token) from the spec
+        service this agent joined with, checks it as ``join`` checked the first, and takes it."""
+        token, started, pause = self.spec.run_token, time.monotonic(), 0.001
+        while True:
+            raw = None
+            sample = self._spec_sub.receive()
+            while sample is not None:
+                s = sample.payload()
+                raw = ctypes.string_at(s.as_ptr(), s.len())
+                sample.delete()
+                sample = self._spec_sub.receive()
+            if raw is not None:
+                try:
+                    spec = Spec(raw)
+                except (ValueError, KeyError) as e:
+                    raise Refused(f"the next spec of run `{self.run}` is not one this kit reads ({e!r})") from e
+                if spec.run_token != token:
+                    self._take(spec)
+                    return
+            if self.stop.flag or (self.parent is not None and os.getppid() != self.parent):
+                raise _GaveUp()
+            if time.monotonic() - started > timeout:
+                raise Refused(
+                    f"the world of run `{self.run}` said a next run follows but published no new spec within {timeout:.0f} s"
+                )
+            time.sleep(pause)
+            pause = min(pause * 2, 0.02)
+
     def loop(self, step, on_error="hold") -> int:
-        """Answers every tick until Stop (0), the world's death (3) or a signal (143).
+        """Answers every tick until Stop (0), the world's death (3) or a signal (143); after
+        the world's Next (another run follows on the same ports) it returns ``NEXT``.
 
         Every reply is checked (``check_reply``) before it is sent. When the step raises or
         its reply would be dropped, the error is said on stderr with the MRV and the tick, and
         ``on_error`` decides: ``"hold"`` sends the last valid reply again for this tick (the MRV
         holds its command, as a robot does when its controller misses a cycle) and the loop
         ends with 4 instead of 0 at Stop; ``"raise"`` ends the agent with the error (exit 1)."""
+        return _serve([self], [self.answerer(step, on_error)])
+
+    def answerer(self, step, on_error="hold"):
+        """The function that answers one sample of this agent's with ``step`` (see ``loop``):
+        ``None`` while the run goes on, else how the run ended (``EXIT_STOPPED``,
+        ``EXIT_STEP_ERRORS`` or ``NEXT``)."""
         if on_error not in ("hold", "raise"):
             raise ValueError(f"on_error={on_error!r}: expected 'hold' or 'raise'")
         token, me, spec = self.spec.run_token, self.id, self.spec
@@ -513,100 +586,72 @@ class Agent:
         # service's type is fixed, so the bindings' own methods are called where they exist.
         loan_uninit = getattr(self.publisher, "__loan_uninit", None) or self.publisher.loan_uninit
         assume_init = getattr(iox2.SampleMutUninit, "__assume_init", None) or iox2.SampleMutUninit.assume_init
-        receive, has_samples = self.subscriber.receive, self.subscriber.has_samples
         notify, event = self.notifier.notify_with_custom_event_id, self._my_event
-        timed_wait = self.listener.timed_wait
-        wake, stop = self.wake, self.stop
-        last_tick = -1
-        last_check = time.monotonic()
-        slice_ = iox2.Duration.from_millis(int(_LIVENESS_EVERY_S * 1000))
         self.ticks = self.ignored = self.errors = 0
         max_rate, message_bytes = spec.max_track_rate, spec.message_bytes
         inbox_for = _InboxReader(self.inbox_subscriber) if self.inbox_subscriber is not None else None
-        held = Reply(mode=p.Mode.STOPPED)  # before any valid reply: stand still
         said = {}
         why_held = _HELD_REASONS.get
-        while True:
-            sample = receive()
-            while sample is not None:
-                received_ns = monotonic_ns()
-                s = from_sample(sample.payload_ptr)
-                run_token, protocol, tick, kind, wake_after = read_header(s)
-                if run_token != token or protocol != version:
-                    self.ignored += 1
-                elif kind == p.KIND_STOP:
-                    if self.errors:
-                        _log(
-                            f"agent {me}",
-                            f"{self.errors} tick{'s' if self.errors > 1 else ''} held the last valid reply"
-                            f" after an error (exit {EXIT_STEP_ERRORS})",
-                        )
-                        return EXIT_STEP_ERRORS
-                    return EXIT_STOPPED
-                elif kind != p.KIND_SENSORS or tick <= last_tick:
-                    self.ignored += 1
-                else:
-                    why = p.Held.NO
-                    if inbox_for is not None:
-                        s._inbox = inbox_for(tick)
-                    try:
-                        r = step(s)
-                        check_reply(r, max_rate, message_bytes)
-                        held = r
-                    except Exception as e:  # noqa: BLE001 - a user's step may raise anything
-                        if on_error == "raise":
-                            sample.delete()
-                            raise StepFailed(me, tick, e) from e
-                        self.errors += 1
-                        _say_error(me, tick, e, said)
-                        # The world counts the hold (Command.held): it is in the results.
-                        why = why_held(getattr(e, "reason", None), p.Held.STEP_ERROR)
-                        r = held
-                    if inbox_for is not None:
-                        s._inbox = None
-                        inbox_for.release()
-                    loan = loan_uninit()
-                    w, e, c, m = r.track_rates, r.estimate, r.covariance, bytes(r.message)
-                    write_command(
-                        command_bytes.from_address(loan.payload_ptr), 0,
-                        token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
-                        w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
-                        r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, len(m), 0, m,
-                    )  # fmt: skip
-                    assume_init(loan).send()
-                    if wake_after == p.WORLD_ID:
-                        notify(event)
-                    last_tick = tick
-                    self.ticks += 1
-                sample = receive()
-            if stop.flag:
-                return EXIT_SIGNALLED if _world_alive(spec.world_pid, self.world_is_parent) else EXIT_WORLD_GONE
-            now = time.monotonic()
-            if now - last_check >= _LIVENESS_EVERY_S:
-                last_check = now
-                if not _world_alive(spec.world_pid, self.world_is_parent):
-                    return EXIT_WORLD_GONE
-            # Until the first sample every agent blocks (a swarm of pollers starves a world that
-            # is still spawning); then the run's policy.
-            kind = wake.kind if last_tick >= 0 else "block"
-            if kind == "spin":
-                continue
-            if kind in ("yield", "hybrid"):
-                until = now + wake.budget_s
-                idle = os.sched_yield if kind == "yield" else _nothing
-                while not has_samples() and time.monotonic() < until and not stop.flag:
-                    idle()
-                if has_samples():
-                    continue
-            # A sample is announced by a wake-up after it is published, so the wait cannot miss
-            # one; a wake-up of a sample already handled returns at once and the loop waits anew.
-            # A signal (SIGTERM, or the PDEATHSIG of a world that died) ends the wait with an
-            # error before Python runs the handler; the loop's next turn reads the flag it set.
+        # Before any valid reply: stand still. The newest tick answered (older are ignored).
+        at = {"held": Reply(mode=p.Mode.STOPPED), "last_tick": -1}
+
+        def answer(sample):
+            received_ns = monotonic_ns()
+            s = from_sample(sample.payload_ptr)
+            run_token, protocol, tick, kind, wake_after = read_header(s)
+            if run_token != token or protocol != version:
+                self.ignored += 1
+                return None
+            if kind == p.KIND_STOP:
+                if self.errors:
+                    _log(
+                        f"agent {me}",
+                        f"{self.errors} tick{'s' if self.errors > 1 else ''} held the last valid reply"
+                        f" after an error (exit {EXIT_STEP_ERRORS})",
+                    )
+                    return EXIT_STEP_ERRORS
+                return EXIT_STOPPED
+            if kind == p.KIND_NEXT:
+                return NEXT
+            if kind != p.KIND_SENSORS or tick <= at["last_tick"]:
+                self.ignored += 1
+                return None
+            why = p.Held.NO
+            if inbox_for is not None:
+                s._inbox = inbox_for(tick)
             try:
-                timed_wait(slice_)
-            except iox2.ListenerWaitError as e:
-                if "Interrupt" not in str(e):
-                    raise
+                r = step(s)
+                check_reply(r, max_rate, message_bytes)
+                at["held"] = r
+            except Exception as e:  # noqa: BLE001 - a user's step may raise anything
+                if on_error == "raise":
+                    sample.delete()
+                    raise StepFailed(me, tick, e) from e
+                self.errors += 1
+                _say_error(me, tick, e, said)
+                # The world counts the hold (Command.held): it is in the results.
+                why = why_held(getattr(e, "reason", None), p.Held.STEP_ERROR)
+                r = at["held"]
+            if inbox_for is not None:
+                s._inbox = None
+                inbox_for.release()
+            loan = loan_uninit()
+            w, e, c, m = r.track_rates, r.estimate, r.covariance, bytes(r.message)
+            write_command(
+                command_bytes.from_address(loan.payload_ptr), 0,
+                token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
+                w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
+                r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, len(m), 0, m,
+            )  # fmt: skip
+            assume_init(loan).send()
+            if wake_after == p.WORLD_ID:
+                notify(event)
+            at["last_tick"] = tick
+            self.ticks += 1
+            return None
+
+        answer.started = lambda: at["last_tick"] >= 0
+        return answer
 
     def close(self):
         """Releases every port, service and the node; removes the run's files if no other
@@ -649,6 +694,98 @@ def remove_run_files(run: str) -> None:
                 os.remove(f)
             except OSError:
                 pass
+
+
+def _serve(agents, answers) -> int:
+    """Answers every sample of ``agents`` (one process's MRVs, each with its ``answerer``)
+    until the world ends the run for all of them, it dies (3) or a signal (143). Several agents
+    wait together: one wake-up for all of them, then every sample that came is answered."""
+    first = agents[0]
+    spec, stop, wake = first.spec, first.stop, first.wake
+    receives = [a.subscriber.receive for a in agents]
+    pending = [a.subscriber.has_samples for a in agents]
+    ended = [None] * len(agents)
+    last_check = time.monotonic()
+    slice_ = iox2.Duration.from_millis(int(_LIVENESS_EVERY_S * 1000))
+    block = _Blocker(agents, slice_)
+
+    def has_samples():
+        for has in pending:
+            if has():
+                return True
+        return False
+
+    while True:
+        for i, receive in enumerate(receives):
+            if ended[i] is not None:
+                continue
+            answer = answers[i]
+            sample = receive()
+            while sample is not None:
+                code = answer(sample)
+                if code is not None:
+                    ended[i] = code
+                    break
+                sample = receive()
+        if None not in ended:
+            # The world ends every agent of a process alike; were it not so, a Stop wins.
+            codes = [c for c in ended if c != NEXT]
+            return max(codes) if codes else NEXT
+        if stop.flag:
+            return EXIT_SIGNALLED if _world_alive(spec.world_pid, first.world_is_parent) else EXIT_WORLD_GONE
+        now = time.monotonic()
+        if now - last_check >= _LIVENESS_EVERY_S:
+            last_check = now
+            if not _world_alive(spec.world_pid, first.world_is_parent):
+                return EXIT_WORLD_GONE
+        # Until the first sample every agent blocks (a swarm of pollers starves a world that
+        # is still spawning); then the run's policy.
+        kind = wake.kind if any(a.started() for a in answers) else "block"
+        if kind == "spin":
+            continue
+        if kind in ("yield", "hybrid"):
+            until = now + wake.budget_s
+            idle = os.sched_yield if kind == "yield" else _nothing
+            while not has_samples() and time.monotonic() < until and not stop.flag:
+                idle()
+            if has_samples():
+                continue
+        block()
+
+
+class _Blocker:
+    """Blocks until the world wakes an agent of the process, or a liveness slice passes. One
+    agent waits on its listener; several on one WaitSet of their listeners. A sample is
+    announced by a wake-up after it is published, so the wait cannot miss one; a wake-up of a
+    sample already handled returns at once and the loop waits anew. A signal (SIGTERM, or the
+    PDEATHSIG of a world that died) ends the wait before Python runs the handler; the loop's
+    next turn reads the flag it set."""
+
+    def __init__(self, agents, slice_):
+        self.slice = slice_
+        self.listeners = [a.listener for a in agents]
+        self.waitset, self.guards = None, []
+        if len(agents) > 1:
+            self.waitset = (
+                iox2.WaitSetBuilder.new().signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc)
+            )
+            self.guards = [self.waitset.attach_notification(listener) for listener in self.listeners]
+
+    def __call__(self):
+        if self.waitset is None:
+            try:
+                self.listeners[0].timed_wait(self.slice)
+            except iox2.ListenerWaitError as e:
+                if "Interrupt" not in str(e):
+                    raise
+            return
+        try:
+            self.waitset.wait_and_process_with_timeout(self.slice)
+        except iox2.WaitSetRunError as e:
+            if "Interrupt" not in str(e):
+                raise
+        for listener in self.listeners:
+            listener.try_wait()
 
 
 class _InboxReader:
@@ -781,41 +918,194 @@ def _debugged(step, me):
     return step_or_debug
 
 
+def _serve_forks(a, stop):
+    """The world offered this process to be the fork server of its program (``$MRV_FORK_SERVER``,
+    stdin a Unix socket; docs/processes.md, "Fork servers"): what it imported (the kit,
+    iceoryx2, the user's module and theirs) is loaded once, and each agent process is a fork of
+    it, its own OS process as before. Answers ``fork A B`` (with the agent's stdout and stderr
+    as a descriptor) by forking the process of MRVs ``A..B`` and saying ``forked A PID``, and
+    reports each child's end (``exited PID HOW``). Returns only in a child, with its MRVs; the
+    server itself exits when the world closes the socket, a signal stops it, or the world dies.
+    A socket that is not one (the offer was not made this way) refuses nothing: the process is
+    the agent of ``--id`` as without the offer."""
+    import select
+    import socket
+
+    try:
+        sock = socket.socket(fileno=os.dup(0))
+        if sock.family != socket.AF_UNIX:
+            raise OSError("not a Unix socket")
+    except OSError:
+        return a
+    os.environ.pop(FORK_ENV, None)
+    me = os.getpid()
+    try:
+        _die_with_parent()
+    except _GaveUp:
+        os._exit(EXIT_WORLD_GONE)
+    try:
+        sock.sendall(f"fork-server {me}\n".encode())
+    except OSError:
+        return a
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_w, False)
+    signal.set_wakeup_fd(wake_w)
+    signal.signal(signal.SIGCHLD, lambda *_: None)
+    # What start-up made is shared by every fork, page for page, until one writes to it.
+    gc.freeze()
+    children = set()
+    # A request's descriptor comes with its line's first byte: both are queued until the
+    # line is whole.
+    buf, queued = b"", []
+
+    def say(line):
+        try:
+            sock.sendall(line.encode())
+        except OSError:
+            pass
+
+    def reap():
+        while children:
+            try:
+                pid, status = os.waitpid(-1, os.WNOHANG)
+            except ChildProcessError:
+                children.clear()
+                return
+            if pid == 0:
+                return
+            children.discard(pid)
+            how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else f"exit {os.waitstatus_to_exitcode(status)}"
+            say(f"exited {pid} {how}\n")
+
+    while not stop.flag:
+        try:
+            ready, _, _ = select.select([sock, wake_r], [], [], _LIVENESS_EVERY_S)
+        except InterruptedError:
+            ready = []
+        if wake_r in ready:
+            try:
+                os.read(wake_r, 512)
+            except BlockingIOError:
+                pass
+        reap()
+        if os.getppid() == 1 or (a.parent_pid is not None and os.getppid() != a.parent_pid):
+            break  # the world is gone
+        if sock not in ready:
+            continue
+        try:
+            data, fds, _, _ = socket.recv_fds(sock, 4096, 4)
+        except OSError:
+            break
+        if not data:
+            break  # the world closed the offer
+        buf += data
+        queued.extend(fds)
+        out = queued
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            words = line.decode(errors="replace").split()
+            if len(words) != 3 or words[0] != "fork" or not out:
+                continue
+            fd = out.pop(0)
+            try:
+                first, last = int(words[1]), int(words[2])
+            except ValueError:
+                os.close(fd)
+                continue
+            try:
+                pid = os.fork()
+            except OSError as e:
+                os.close(fd)
+                say(f"failed {first} {e}\n")
+                continue
+            if pid == 0:
+                return _forked(a, sock, fd, (wake_r, wake_w), out, first, last, me)
+            os.close(fd)
+            children.add(pid)
+            say(f"forked {first} {pid}\n")
+    # Gone, stopped or closed: the forks end with this server (their PDEATHSIG).
+    os._exit(0)
+
+
+def _forked(a, sock, fd, wake, unused, first, last, server):
+    """The child side of a fork: the process of MRVs ``first..last``, its output ``fd``, and
+    no part of the server's conversation; it dies with the server (which dies with the world)."""
+    signal.set_wakeup_fd(-1)
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+    sock.close()
+    for f in (*wake, *unused):
+        os.close(f)
+    os.setpgid(0, 0)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
+    sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+    # This process's parent is the server now: it watches that one, as it would the world.
+    os.environ[PARENT_ENV] = str(server)
+    os.environ[ID_ENV] = str(first)
+    if last > first:
+        os.environ[IDS_ENV] = f"{first}..{last}"
+    else:
+        os.environ.pop(IDS_ENV, None)
+    a.ids, a.id = list(range(first, last + 1)), first
+    return a
+
+
 def run(make_step, argv=None, on_error="hold") -> None:
-    """Runs one MRV agent until the run ends, then exits the process.
+    """Runs one MRV agent (or the MRVs of ``--ids``) until the world ends it, then exits.
 
-    ``make_step(spec, start)`` is called once, after joining, with the run's ``Spec`` and this
-    MRV's ``Start``; it returns ``step(sample) -> Reply``, called once per tick with a ctypes
-    view of the ``SensorSample`` in shared memory (valid only during the call). A
+    ``make_step(spec, start)`` is called once per run, after joining, with the run's ``Spec``
+    and this MRV's ``Start``; it returns ``step(sample) -> Reply``, called once per tick with a
+    ctypes view of the ``SensorSample`` in shared memory (valid only during the call). A
     ``make_step(spec, start, agent)`` also gets the joined ``Agent`` (``agent.publish``).
+    Monte Carlo's warm agents serve run after run: each run calls ``make_step`` anew, so an
+    agent keeps nothing from one run to the next but what its module holds (``swarm mc
+    --cold`` checks that it holds nothing that matters).
 
-    The run id and MRV id come from ``--run`` and ``--id`` or from ``$MRV_RUN`` and ``$MRV_ID``
-    (what ``swarm run --agent-command`` sets). ``on_error`` is ``Agent.loop``'s: ``"hold"``
-    (the default) or ``"raise"``.
+    The run id and MRV id come from ``--run`` and ``--id`` (``--ids A..B`` for several MRVs in
+    this process, each with its own ports and step) or from ``$MRV_RUN``, ``$MRV_ID`` and
+    ``$MRV_IDS`` (what ``swarm run --agent-command`` sets). ``on_error`` is ``Agent.loop``'s:
+    ``"hold"`` (the default) or ``"raise"``.
     """
     a = _parse_args(sys.argv[1:] if argv is None else argv)
     stop = _Stop()
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    who = f"agent {a.id}"
-    agent, message = None, None
+    if os.environ.get(FORK_ENV):
+        # The world asked this process to be its fork server: it returns here only in a child,
+        # as the agent of the MRVs the world asked for.
+        a = _serve_forks(a, stop)
+    who = f"agent {a.ids[0]}" if len(a.ids) == 1 else f"agents {a.ids[0]}..{a.ids[-1]}"
+    agents, message, last = [], None, None
+    code_of = getattr(make_step, "__code__", None)
+    wants_agent = code_of is not None and code_of.co_argcount >= 3
     # The except clauses only note what happened: the traceback (which holds the frames, and so
     # the ports) is gone before `close` releases them.
     try:
         _die_with_parent()
-        agent = Agent(a.run, a.id, stop)
-        agent.join(a.join_timeout)
-        code_of = getattr(make_step, "__code__", None)
-        wants_agent = code_of is not None and code_of.co_argcount >= 3
-        step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
-        step = _debugged(step, int(a.id))
-        # What start-up made (modules, the spec, the step's closure) lives to the end: out of
-        # the collector's sight, a collection walks only what the ticks allocate.
-        gc.freeze()
-        agent.hello()
-        code = agent.loop(step, on_error)
+        for mrv in a.ids:
+            agents.append(Agent(a.run, mrv, stop))
+        for agent in agents:
+            agent.join(a.join_timeout)
+        while True:
+            answers = []
+            for agent in agents:
+                step = make_step(agent.spec, agent.start, agent) if wants_agent else make_step(agent.spec, agent.start)
+                answers.append(agent.answerer(_debugged(step, agent.id), on_error))
+            # What start-up made (modules, the spec, the step's closure) lives to the end: out of
+            # the collector's sight, a collection walks only what the ticks allocate.
+            gc.freeze()
+            for agent in agents:
+                agent.hello()
+            last = agents[0].spec
+            code = _serve(agents, answers)
+            if code != NEXT:
+                break
+            for agent in agents:
+                agent.next_spec(a.join_timeout)
         if code == EXIT_WORLD_GONE:
-            message = f"the world of run `{a.run}` (pid {agent.spec.world_pid}) is gone; exiting"
+            message = f"the world of run `{a.run}` (pid {last.world_pid}) is gone; exiting"
         elif code == EXIT_SIGNALLED:
             message = "terminated by signal"
     except _GaveUp:
@@ -838,6 +1128,6 @@ def run(make_step, argv=None, on_error="hold") -> None:
         # teardown cost forty agents together most of half a second); `swarm clean` removes
         # what the killed world left, ours included.
         os._exit(code)
-    if agent is not None:
+    for agent in agents:
         agent.close()
     sys.exit(code)

@@ -7,7 +7,7 @@ Do not edit: change ipc/src/msg.rs and regenerate; a test compares this file wit
 import ctypes
 
 #: The protocol version of this layout: Header.protocol and the spec's "protocol".
-PROTOCOL_VERSION = 7
+PROTOCOL_VERSION = 8
 
 #: Header.sender of the world.
 WORLD_ID = 0xFFFFFFFF
@@ -42,6 +42,9 @@ TARGET_IN_RANGE = 16
 #: SensorSample.flags: `truth` holds the true pose (`measurement = "truth"`).
 TRUTH = 32
 
+#: Header.flags: In a hello: this agent serves run after run on the same ports (`Kind::Next`); without it the world ends the agent with `Kind::Stop` after each run and starts a fresh one.
+HEADER_SERVES_RUNS = 1
+
 
 class Kind:
     """What a message is; ``Header::kind``."""
@@ -50,6 +53,8 @@ class Kind:
     SENSORS = 1
     #: World → agent: the run is over (or the world refuses this agent); exit.
     STOP = 2
+    #: World → an agent whose hello set ``header_flags::SERVES_RUNS``: this run is over and another follows on the same ports (Monte Carlo's warm agents). Read the next run spec (a new ``run_token``) from the spec service, build the agent anew for it, say hello. Sent with the ending run's token.
+    NEXT = 4
     #: World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault on that agent's host (``SensorSample::flags`` holds an ``Order``). Bridges consume it; agents never receive it.
     ORDER = 3
     #: Agent → world: one tick's command.
@@ -146,7 +151,7 @@ class Header(ctypes.Structure):
     _fields_ = [
         ("run_token", ctypes.c_uint64),
         ("protocol", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("flags", ctypes.c_uint32),
         ("tick", ctypes.c_uint64),
         ("sender", ctypes.c_uint32),
         ("kind", ctypes.c_uint32),

@@ -15,6 +15,7 @@ from .layout import (  # noqa: F401 (re-exported)
     FIX,
     FIX_POSITION,
     FIX_RANGE,
+    HEADER_SERVES_RUNS,
     MAX_MESSAGE_BYTES,
     MAX_NEIGHBOURS,
     NO_WAKE,
@@ -39,6 +40,7 @@ from .layout import (  # noqa: F401 (re-exported)
 # Header.kind, by their older names.
 KIND_SENSORS = Kind.SENSORS
 KIND_STOP = Kind.STOP
+KIND_NEXT = Kind.NEXT
 KIND_ORDER = Kind.ORDER  # world -> its Zenoh bridges only; an agent never receives it
 KIND_COMMAND = Kind.COMMAND
 KIND_HELLO = Kind.HELLO

@@ -4,8 +4,9 @@
 //!   `--seed`, `--noise`, `--initial` and variants resolved.
 //! - [`engine`]: the in-process reference engine (`swarm sim`, Monte Carlo): the world and every
 //!   agent in one process, over the same step functions the processes run.
-//! - [`world_run`]: the world process (`swarm run`, `swarm world`): the same world over agent
-//!   processes through `runtime`'s link, lockstep or real time, and its summary.
+//! - [`world_process`]: the world process (`swarm run`, `swarm world`, Monte Carlo's process
+//!   runs): the same world over agent processes through `runtime`'s link, lockstep or real
+//!   time, one run or a session of runs on the same agents, and its summary.
 //! - [`replay`]: `swarm replay`'s checks: the schedule of a variant, every replayed frame
 //!   against the recorded one, the replay's files against the run's.
 //!
@@ -15,4 +16,4 @@
 pub mod engine;
 pub mod replay;
 pub mod scenario_source;
-pub mod world_run;
+pub mod world_process;

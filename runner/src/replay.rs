@@ -10,6 +10,7 @@ use anyhow::{Context, Result};
 
 use recording::{Frame, FrameObserver, RecordingReader};
 use runtime::errors::bad_input;
+use runtime::replay::{ReplayPlan, ReplayStops};
 use runtime::schedule::{FILE_NAME, Schedule};
 
 /// What `swarm replay` asks of one run.
@@ -45,6 +46,55 @@ impl ReplayRequest {
             )));
         }
         Schedule::read(&path).map_err(|e| bad_input(e.to_string()))
+    }
+}
+
+/// A replay's schedule, indexed, where it stops, and the check of its frames: what the world
+/// process runs a replay under.
+pub(crate) struct Replaying {
+    pub(crate) plan: ReplayPlan,
+    pub(crate) stops: ReplayStops,
+    pub(crate) ended: Vec<(u32, String)>,
+    pub(crate) divergence: Option<Divergence>,
+}
+
+impl Replaying {
+    /// The schedule of `variant`, checked against this run's scenario (its hash and its `mrvs`
+    /// MRVs), and the recorded frames to check the replay's against (none when the run kept no
+    /// `run.bin`).
+    pub(crate) fn new(
+        r: &ReplayRequest,
+        variant: Option<&str>,
+        scenario_hash: u64,
+        mrvs: usize,
+        quiet: bool,
+    ) -> Result<Self> {
+        let schedule = r.schedule(variant)?;
+        let path = r.variant_dir(variant).join(FILE_NAME);
+        if schedule.scenario_hash != scenario_hash {
+            return Err(bad_input(format!(
+                "{}: recorded for scenario hash {:016x}, this replay's scenario hashes to {scenario_hash:016x} (the scenario file, a --set or the build's defaults changed since the run)",
+                path.display(),
+                schedule.scenario_hash,
+            )));
+        }
+        if schedule.mrvs != mrvs as u32 {
+            return Err(bad_input(format!(
+                "{}: {} MRVs recorded, the scenario has {mrvs}",
+                path.display(),
+                schedule.mrvs
+            )));
+        }
+        let plan = ReplayPlan::new(&schedule).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+        let stops = ReplayStops { until: r.until, halt: Default::default() };
+        let dir = r.variant_dir(variant);
+        let divergence = Divergence::open(&dir, r.stop_on_divergence, stops.halt.clone(), r.diverged.clone())?;
+        if divergence.is_none() && !quiet {
+            tracing::info!(
+                "replay: the run kept no run.bin, so frames are not checked as they come; the files are compared at the end"
+            );
+        }
+        Ok(Self { plan, stops, ended: schedule.ended, divergence })
     }
 }
 

@@ -58,6 +58,8 @@ pub struct LoopConfig {
 pub enum Exit {
     /// The world sent Stop: the run is over.
     Stopped,
+    /// The world sent Next: this run is over and another follows on the same ports.
+    Next,
     /// The world process is gone.
     WorldGone,
     /// SIGINT or SIGTERM.
@@ -113,42 +115,70 @@ fn world_alive(pid: u32, is_parent: bool) -> bool {
     true
 }
 
-/// Announces the agent and runs until Stop, the world's death or a signal. `barrier` is the
-/// run's barrier page when the policy is [`Wake::Barrier`] (then the agent waits on it, never
-/// on its wake event, and counts its answers down on it).
+/// One MRV this process answers for: its ports and its agent (a process hosts one, or several
+/// with `--agents-per-process`).
+pub struct Seat<'p, A> {
+    pub ports: &'p AgentPorts,
+    pub agent: A,
+}
+
+/// Announces the agents and runs until Stop (or Next), the world's death or a signal.
+/// `barrier` is the run's barrier page when the policy is [`Wake::Barrier`] (then the agents
+/// wait on it, never on their wake events, and count their answers down on it). Several seats
+/// wake together: one wait for all of them, then every sample that came is answered.
 pub fn run<A: AgentStep>(
-    ports: &AgentPorts,
-    agent: &mut A,
+    seats: &mut [Seat<'_, A>],
     cfg: &LoopConfig,
     barrier: Option<&TickBarrier>,
     stop: &AtomicBool,
 ) -> Result<(Exit, LoopStats), TransportError> {
-    send_hello(ports, agent.id(), cfg)?;
-    let mut at = Progress {
-        stats: LoopStats::default(),
-        last_tick: None,
-        last_answer: Instant::now(),
-        inbox: ports.has_inbox().then(|| Box::new(ipc::Inbox::default())),
+    for seat in seats.iter() {
+        send_hello(seat.ports, seat.agent.id(), cfg)?;
+    }
+    let mut at: Vec<Progress> = seats
+        .iter()
+        .map(|seat| Progress {
+            stats: LoopStats::default(),
+            last_tick: None,
+            last_answer: Instant::now(),
+            inbox: seat.ports.has_inbox().then(|| Box::new(ipc::Inbox::default())),
+        })
+        .collect();
+    let mut ended: Vec<Option<Exit>> = vec![None; seats.len()];
+    let ports: Vec<&AgentPorts> = seats.iter().map(|s| s.ports).collect();
+    let total = |at: &[Progress]| {
+        at.iter().fold(LoopStats::default(), |a, p| LoopStats {
+            ticks: a.ticks + p.stats.ticks,
+            ignored: a.ignored + p.stats.ignored,
+        })
     };
     let mut last_check = Instant::now();
     loop {
         // Read before looking for a sample: a wake-up in between moves it, so the wait below
         // returns at once instead of sleeping through the tick.
         let tick_word = barrier.map(TickBarrier::tick_word);
-        if let Some(e) = answer_backlog(ports, agent, cfg, barrier, &mut at)? {
-            return Ok((e, at.stats));
+        for ((seat, at), end) in seats.iter_mut().zip(at.iter_mut()).zip(ended.iter_mut()) {
+            if end.is_none() {
+                *end = answer_backlog(seat.ports, &mut seat.agent, cfg, barrier, at)?;
+            }
+        }
+        if ended.iter().all(Option::is_some) {
+            // The world ends every seat of a process alike; were it not so, Stop wins.
+            let e =
+                if ended.contains(&Some(Exit::Stopped)) { Exit::Stopped } else { ended[0].unwrap_or(Exit::Stopped) };
+            return Ok((e, total(&at)));
         }
         if stop.load(Ordering::Relaxed) {
             let e = if world_outlives_signal(cfg) { Exit::Signalled } else { Exit::WorldGone };
-            return Ok((e, at.stats));
+            return Ok((e, total(&at)));
         }
         if last_check.elapsed() >= cfg.liveness_every {
             last_check = Instant::now();
             if !world_alive(cfg.world_pid, cfg.world_is_parent) {
-                return Ok((Exit::WorldGone, at.stats));
+                return Ok((Exit::WorldGone, total(&at)));
             }
         }
-        wait_for_sample(ports, cfg, barrier, tick_word, &at, stop)?;
+        wait_for_sample(&ports, cfg, barrier, tick_word, &at, stop)?;
     }
 }
 
@@ -168,7 +198,7 @@ fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), Trans
     hello.header = Header {
         run_token: cfg.run_token,
         protocol: cfg.protocol,
-        _reserved: 0,
+        flags: ipc::header_flags::SERVES_RUNS,
         tick: 0,
         sender: id,
         kind: Kind::Hello as u32,
@@ -180,7 +210,7 @@ fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), Trans
 }
 
 /// Answers every waiting sample in order (a stopped agent has a backlog); `Some` once the
-/// world said Stop.
+/// world said Stop or Next.
 fn answer_backlog<A: AgentStep>(
     ports: &AgentPorts,
     agent: &mut A,
@@ -197,7 +227,10 @@ fn answer_backlog<A: AgentStep>(
             return Err(());
         }
         if h.kind == Kind::Stop as u32 {
-            return Ok(None);
+            return Ok(Err(Exit::Stopped));
+        }
+        if h.kind == Kind::Next as u32 {
+            return Ok(Err(Exit::Next));
         }
         if h.kind != Kind::Sensors as u32 || last_tick.is_some_and(|t| h.tick <= t) {
             return Err(());
@@ -214,10 +247,10 @@ fn answer_backlog<A: AgentStep>(
         cmd.header.run_token = cfg.run_token;
         cmd.header.protocol = cfg.protocol;
         cmd.received_ns = received_ns;
-        Ok(Some((cmd, s.wake_after)))
+        Ok(Ok((cmd, s.wake_after)))
     })? {
         match outcome {
-            Ok(Some((mut cmd, next))) => {
+            Ok(Ok((mut cmd, next))) => {
                 *last_tick = Some(cmd.header.tick);
                 cmd.header.sent_ns = monotonic_ns();
                 ports.send_then_wake(&cmd, next)?;
@@ -227,7 +260,7 @@ fn answer_backlog<A: AgentStep>(
                 }
                 at.stats.ticks += 1;
             }
-            Ok(None) => return Ok(Some(Exit::Stopped)),
+            Ok(Err(end)) => return Ok(Some(end)),
             Err(()) => at.stats.ignored += 1,
         }
     }
@@ -240,58 +273,66 @@ fn answer_backlog<A: AgentStep>(
 /// thousand agents polling while the world still spawns the rest starved it (measured: 1,024
 /// agents joined in 5.2 s instead of 2.7 s).
 fn wait_for_sample(
-    ports: &AgentPorts,
+    ports: &[&AgentPorts],
     cfg: &LoopConfig,
     barrier: Option<&TickBarrier>,
     tick_word: Option<u32>,
-    at: &Progress,
+    at: &[Progress],
     stop: &AtomicBool,
 ) -> Result<(), TransportError> {
+    let has_sample = || ports.iter().any(|p| p.has_sample());
+    let started = at.iter().any(|a| a.last_tick.is_some());
     if let (Some(b), Some(seen)) = (barrier, tick_word) {
-        if !ports.has_sample() {
+        if !has_sample() {
             // Poll the page only once the run ticks, and for the budget since the last
             // answer (an agent whose world is slow sleeps, it does not poll every wait).
-            let poll = match at.last_tick {
-                Some(_) => cfg.wake.poll_budget().unwrap_or_default().saturating_sub(at.last_answer.elapsed()),
-                None => Duration::ZERO,
+            let last_answer = at.iter().map(|a| a.last_answer).max().unwrap_or_else(Instant::now);
+            let poll = match started {
+                true => cfg.wake.poll_budget().unwrap_or_default().saturating_sub(last_answer.elapsed()),
+                false => Duration::ZERO,
             };
             b.wait_tick(seen, cfg.liveness_every, poll);
         }
         return Ok(());
     }
-    let wake = if at.last_tick.is_none() { Wake::Block } else { cfg.wake };
+    let drain = || ports.iter().for_each(|p| p.drain_wakeups());
+    let block = |timeout: Duration| match ports {
+        [one] => one.wait(timeout),
+        many => ipc::ports::wait_any(many, timeout),
+    };
+    let wake = if started { cfg.wake } else { Wake::Block };
     match wake {
         Wake::Spin => std::hint::spin_loop(),
         // Without its page an agent cannot wait on it; it blocks on its wake event, which
         // a barrier world never sends, so it would only see each tick at its liveness
         // check (the caller refuses that case before it gets here).
-        Wake::Barrier(_) => ports.wait(cfg.liveness_every)?,
+        Wake::Barrier(_) => block(cfg.liveness_every)?,
         Wake::Block | Wake::Auto => {
-            ports.drain_wakeups();
-            if !ports.has_sample() {
-                ports.wait(cfg.liveness_every)?;
+            drain();
+            if !has_sample() {
+                block(cfg.liveness_every)?;
             }
         }
         Wake::Hybrid(budget) => {
             let t = Instant::now();
-            while !ports.has_sample() && t.elapsed() < budget {
+            while !has_sample() && t.elapsed() < budget {
                 std::hint::spin_loop();
             }
-            ports.drain_wakeups();
-            if !ports.has_sample() {
-                ports.wait(cfg.liveness_every)?;
+            drain();
+            if !has_sample() {
+                block(cfg.liveness_every)?;
             }
         }
         Wake::Yield(budget) => {
             let t = Instant::now();
-            while !ports.has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
+            while !has_sample() && t.elapsed() < budget && !stop.load(Ordering::Relaxed) {
                 std::thread::yield_now();
             }
             // Wake-ups matter only when the budget ran out (the world is slow or paused).
-            if !ports.has_sample() {
-                ports.drain_wakeups();
-                if !ports.has_sample() {
-                    ports.wait(cfg.liveness_every)?;
+            if !has_sample() {
+                drain();
+                if !has_sample() {
+                    block(cfg.liveness_every)?;
                 }
             }
         }

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 
-use crate::agent_loop::{Exit, LoopConfig, run as run_loop};
+use crate::agent_loop::{Exit, LoopConfig, Seat, run as run_loop};
 use agents::Agent;
 use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError, Wake};
 use model::{InitialConditions, Scenario};
@@ -22,8 +22,9 @@ use crate::spec::{RunSpec, scenario_hash};
 pub struct AgentOptions {
     /// Run id of the world to join.
     pub run: String,
-    /// MRV id of this agent.
-    pub id: u32,
+    /// MRV ids this process answers for: one (`--id`), or a range (`--ids A..B`,
+    /// `--agents-per-process`), each with its own ports, state and step.
+    pub ids: Vec<u32>,
     /// How to wait for the next sample (`auto`: the world's choice).
     pub wake: Wake,
     /// Seconds to wait for the world's spec.
@@ -36,6 +37,8 @@ pub struct AgentOptions {
 /// usage lines.
 pub const AGENT_FLAGS: &str = "  --run RUN           run id of the world to join (required; else $MRV_RUN)
   --id ID             MRV id of this agent (required; else $MRV_ID)
+  --ids A..B          the MRVs A to B, each with its own ports, state and step, in this one
+                      process (what --agents-per-process starts; else $MRV_IDS)
   --wake POLICY       how the agent waits for its next sample: auto (the world's choice for
                       the run), block, spin, hybrid:US, yield:US; a world's barrier is always
                       followed [default: auto]
@@ -58,8 +61,9 @@ pub enum AgentFlags {
 /// The one parser of the agent's flags (`mrv-agent` and `swarm agent`); the error names the
 /// flag and what was expected.
 pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags, String> {
-    let (mut run, mut id) = (None, None);
-    let mut opts = AgentOptions { run: String::new(), id: 0, wake: Wake::Auto, join_timeout: 30.0, controller: None };
+    let (mut run, mut id, mut ids) = (None, None, None);
+    let mut opts =
+        AgentOptions { run: String::new(), ids: Vec::new(), wake: Wake::Auto, join_timeout: 30.0, controller: None };
     let mut check = false;
     while let Some(flag) = args.next() {
         let (name, inline) = match flag.split_once('=') {
@@ -74,6 +78,10 @@ pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags,
             "--id" => {
                 let v = value()?;
                 id = Some(v.parse::<u32>().map_err(|_| format!("--id {v}: expected an MRV id (an integer ≥ 0)"))?);
+            }
+            "--ids" => {
+                let v = value()?;
+                ids = Some(parse_ids(&v).map_err(|e| format!("--ids {v}: {e}"))?);
             }
             "--wake" => {
                 let v = value()?;
@@ -107,15 +115,36 @@ pub fn parse_flags(mut args: impl Iterator<Item = String>) -> Result<AgentFlags,
     // by the environment.
     let env = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
     let run = run.or_else(|| env(crate::launcher::RUN_ENV));
-    let id = match id {
-        Some(id) => Some(id),
-        None => env(crate::launcher::ID_ENV)
-            .map(|v| v.parse::<u32>().map_err(|_| format!("MRV_ID={v}: expected an MRV id (an integer ≥ 0)")))
-            .transpose()?,
-    };
     opts.run = run.ok_or_else(|| "--run: required (the run id of the world to join; or MRV_RUN)".to_string())?;
-    opts.id = id.ok_or_else(|| "--id: required (this agent's MRV id; or MRV_ID)".to_string())?;
+    if id.is_some() && ids.is_some() {
+        return Err("--id and --ids: give one of them".into());
+    }
+    let ids = match (id, ids) {
+        (Some(id), _) => vec![id],
+        (None, Some(ids)) => ids,
+        (None, None) => match (env(crate::launcher::IDS_ENV), env(crate::launcher::ID_ENV)) {
+            (Some(v), _) => parse_ids(&v).map_err(|e| format!("MRV_IDS={v}: {e}"))?,
+            (None, Some(v)) => {
+                vec![v.parse::<u32>().map_err(|_| format!("MRV_ID={v}: expected an MRV id (an integer ≥ 0)"))?]
+            }
+            (None, None) => return Err("--id: required (this agent's MRV id; or MRV_ID)".to_string()),
+        },
+    };
+    opts.ids = ids;
     Ok(AgentFlags::Run(opts))
+}
+
+/// `A..B` (or one id) as the ids `A..=B`.
+fn parse_ids(v: &str) -> Result<Vec<u32>, String> {
+    let id = |x: &str| x.trim().parse::<u32>().map_err(|_| "expected A..B or an MRV id (integers ≥ 0)".to_string());
+    let (a, b) = match v.split_once("..") {
+        Some((a, b)) => (id(a)?, id(b)?),
+        None => (id(v)?, id(v)?),
+    };
+    if b < a {
+        return Err("the range is empty".into());
+    }
+    Ok((a..=b).collect())
 }
 
 /// A spawned agent dies with its world: `PR_SET_PDEATHSIG` is set here rather than between
@@ -134,9 +163,9 @@ fn die_with_parent() -> Result<()> {
 
 /// Ctrl-C (SIGINT) is 130, as in every mode; SIGTERM, how a world or a supervisor ends its
 /// agents, keeps the agent's documented 143.
-fn signalled(id: u32) -> ExitCode {
+fn signalled(who: &str) -> ExitCode {
     let sig = signals::received();
-    tracing::info!("agent {id}: terminated by {}", sig.map_or("a signal", |s| s.as_str()));
+    tracing::info!("{who}: terminated by {}", sig.map_or("a signal", |s| s.as_str()));
     if sig == Some(nix::sys::signal::Signal::SIGINT) { ipc::Exit::Interrupted } else { ipc::Exit::Terminated }.into()
 }
 
@@ -150,86 +179,163 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     };
     let names = RunNames::new(&args.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
-    let id = args.id;
+    let who = who(&args.ids);
     let timeout = Duration::from_secs_f64(args.join_timeout.max(0.0));
     // A world killed while it was still starting must not leave its agents waiting out the
     // join timeout: SIGTERM (from PR_SET_PDEATHSIG) or a changed parent ends the wait.
     let parent = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok());
     let orphaned = || parent.is_some_and(|p| nix::unistd::getppid().as_raw() != p);
     let give_up = || stop.load(std::sync::atomic::Ordering::Relaxed) || orphaned();
-    let joined = SpecReader::open_unless(&ns, &ipc::agent_node(id), timeout, &give_up)
-        .and_then(|r| r.read_unless(&ns, timeout, &give_up).map(|b| (r, b)));
-    let (reader, bytes) = match joined {
-        Ok(v) => v,
-        Err(e) => {
-            // Looking for a world created a node (and its files) in this namespace: if nobody
-            // else is there, leave nothing behind.
-            if ns.node_counts().0 == 0 {
-                ns.remove_files();
-            }
-            if matches!(e, TransportError::GaveUp { .. }) {
-                if orphaned() {
-                    tracing::info!("agent {id}: the world of run `{}` is gone; exiting", args.run);
-                    return Ok(ipc::Exit::WORLD_GONE.into());
+    let mut joined = Vec::with_capacity(args.ids.len());
+    for &id in &args.ids {
+        let r = SpecReader::open_unless(&ns, &ipc::agent_node(id), timeout, &give_up)
+            .and_then(|r| r.read_unless(&ns, timeout, &give_up).map(|b| (r, b)));
+        match r {
+            Ok(v) => joined.push(v),
+            Err(e) => {
+                // Looking for a world created a node (and its files) in this namespace: if nobody
+                // else is there, leave nothing behind.
+                drop(joined);
+                if ns.node_counts().0 == 0 {
+                    ns.remove_files();
                 }
-                return Ok(signalled(id));
+                if matches!(e, TransportError::GaveUp { .. }) {
+                    if orphaned() {
+                        tracing::info!("{who}: the world of run `{}` is gone; exiting", args.run);
+                        return Ok(ipc::Exit::WORLD_GONE.into());
+                    }
+                    return Ok(signalled(&who));
+                }
+                return Err(bad_input(format!("{who}: {e}")));
             }
-            return Err(bad_input(format!("agent {id}: {e}")));
         }
-    };
-    let (spec, scenario, start, mrv_count) = read_spec(args, &bytes)?;
-    let mut ports = match AgentPorts::open(&ns, reader, id) {
-        Ok(p) => p,
-        Err(e @ TransportError::AgentTaken { .. }) => {
-            if let Ok(node) = ns.node(&ipc::ports::refused_node(id)) {
-                AgentPorts::notify_refused(&ns, &node);
-            }
-            return Err(bad_input(e.to_string()));
-        }
-        Err(e) => return Err(e.into()),
-    };
-    if scenario.messages_on() {
-        ports.open_inbox(&ns)?;
     }
-    let wake = wake_of(args, spec.wake)?;
+    let mut run = read_spec(args, &joined[0].1)?;
+    let mut ports = Vec::with_capacity(args.ids.len());
+    for (&id, (reader, _)) in args.ids.iter().zip(joined) {
+        let mut p = match AgentPorts::open(&ns, reader, id) {
+            Ok(p) => p,
+            Err(e @ TransportError::AgentTaken { .. }) => {
+                if let Ok(node) = ns.node(&ipc::ports::refused_node(id)) {
+                    AgentPorts::notify_refused(&ns, &node);
+                }
+                return Err(bad_input(e.to_string()));
+            }
+            Err(e) => return Err(e.into()),
+        };
+        if run.scenario.messages_on() {
+            p.open_inbox(&ns)?;
+        }
+        ports.push(p);
+    }
+    let wake = wake_of(args, run.spec.wake)?;
     let barrier = match wake {
         Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?),
         _ => None,
     };
-    let cfg = LoopConfig {
-        run_token: spec.run_token,
-        protocol: spec.protocol,
-        scenario_hash: scenario_hash(&spec.scenario_toml),
-        world_pid: spec.world_pid,
-        world_is_parent: std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<u32>().ok()) == Some(spec.world_pid),
-        wake,
-        liveness_every: Duration::from_millis(100),
-    };
-    let (exit, held) = match library {
-        None => {
-            let mut agent = Agent::new(&scenario, id, &start);
-            (run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?.0, None)
+    let world_is_parent = parent.is_some_and(|p| p as u32 == run.spec.world_pid);
+    loop {
+        let cfg = LoopConfig {
+            run_token: run.spec.run_token,
+            protocol: run.spec.protocol,
+            scenario_hash: scenario_hash(&run.spec.scenario_toml),
+            world_pid: run.spec.world_pid,
+            world_is_parent,
+            wake,
+            liveness_every: Duration::from_millis(100),
+        };
+        let (exit, held) = match &library {
+            None => {
+                let mut seats: Vec<Seat<'_, Agent>> = ports
+                    .iter()
+                    .zip(&run.starts)
+                    .map(|(p, start)| Seat { ports: p, agent: Agent::new(&run.scenario, p.id, start) })
+                    .collect();
+                (run_loop(&mut seats, &cfg, barrier.as_ref(), stop)?.0, None)
+            }
+            Some(lib) => {
+                let json =
+                    serde_json::to_value(&run.scenario).map_err(|e| anyhow::anyhow!("the scenario as JSON: {e}"))?;
+                let mut seats = Vec::with_capacity(ports.len());
+                for (p, start) in ports.iter().zip(&run.starts) {
+                    let input = native::SpecInput::of_mrv(&args.run, &run.scenario, &json, p.id, start, run.mrvs);
+                    let agent = native::NativeAgent::new(lib.clone(), &input).map_err(|e| bad_input(e.to_string()))?;
+                    seats.push(Seat { ports: p, agent });
+                }
+                let exit = run_loop(&mut seats, &cfg, barrier.as_ref(), stop)?.0;
+                let held: Vec<String> = seats.iter().filter_map(|s| s.agent.summary()).collect();
+                (exit, (!held.is_empty()).then(|| held.join("; ")))
+            }
+        };
+        match (exit, held) {
+            // The world is done with this run and another follows: build anew for it.
+            (Exit::Next, _) => match next_run(args, &ports, &run, timeout, &give_up)? {
+                Some(next) => run = next,
+                None if orphaned() => return Ok(ipc::Exit::WORLD_GONE.into()),
+                None => return Ok(signalled(&who)),
+            },
+            // As the Python kit: a run whose steps failed on some ticks ends with 4.
+            (Exit::Stopped, Some(line)) => {
+                eprintln!("mrv-agent: {line} (exit {})", ipc::Exit::StepErrors as u8);
+                return Ok(ipc::Exit::StepErrors.into());
+            }
+            (Exit::Stopped, None) => return Ok(ExitCode::SUCCESS),
+            (Exit::WorldGone, _) => {
+                tracing::info!("{who}: the world of run `{}` (pid {}) is gone; exiting", args.run, run.spec.world_pid);
+                return Ok(ipc::Exit::WORLD_GONE.into());
+            }
+            (Exit::Signalled, _) => return Ok(signalled(&who)),
         }
-        Some(lib) => {
-            let json = serde_json::to_value(&scenario).map_err(|e| anyhow::anyhow!("the scenario as JSON: {e}"))?;
-            let input = native::SpecInput::of_mrv(&args.run, &scenario, &json, id, &start, mrv_count);
-            let mut agent = native::NativeAgent::new(lib, &input).map_err(|e| bad_input(e.to_string()))?;
-            let exit = run_loop(&ports, &mut agent, &cfg, barrier.as_ref(), stop)?.0;
-            (exit, agent.summary())
+    }
+}
+
+/// `agent 3`, or `agents 0..19` for a process that hosts several.
+fn who(ids: &[u32]) -> String {
+    match ids {
+        [one] => format!("agent {one}"),
+        [first, .., last] => format!("agents {first}..{last}"),
+        [] => "agent".into(),
+    }
+}
+
+/// After [`Kind::Next`](ipc::Kind::Next): the next run's spec, read from the spec service
+/// this process joined with (the world publishes it before it sends Next), checked as the first
+/// was. `None` when the wait was given up (a signal, the world gone).
+fn next_run(
+    args: &AgentOptions,
+    ports: &[AgentPorts],
+    now: &Joined,
+    timeout: Duration,
+    give_up: &dyn Fn() -> bool,
+) -> Result<Option<Joined>> {
+    let started = std::time::Instant::now();
+    let mut pause = Duration::from_millis(1);
+    loop {
+        let mut newest = None;
+        for p in ports {
+            if let Some(b) = p.next_spec()? {
+                newest = Some(b);
+            }
         }
-    };
-    match (exit, held) {
-        // As the Python kit: a run whose steps failed on some ticks ends with 4.
-        (Exit::Stopped, Some(line)) => {
-            eprintln!("mrv-agent: {line} (exit {})", ipc::Exit::StepErrors as u8);
-            Ok(ipc::Exit::StepErrors.into())
+        if let Some(bytes) = newest {
+            let next = read_spec(args, &bytes)?;
+            if next.spec.run_token != now.spec.run_token {
+                return Ok(Some(next));
+            }
         }
-        (Exit::Stopped, None) => Ok(ExitCode::SUCCESS),
-        (Exit::WorldGone, _) => {
-            tracing::info!("agent {id}: the world of run `{}` (pid {}) is gone; exiting", args.run, spec.world_pid);
-            Ok(ipc::Exit::WORLD_GONE.into())
+        if give_up() {
+            return Ok(None);
         }
-        (Exit::Signalled, _) => Ok(signalled(id)),
+        if started.elapsed() > timeout {
+            return Err(bad_input(format!(
+                "{}: the world of run `{}` said a next run follows but published no new spec within {:.0} s",
+                who(&args.ids),
+                args.run,
+                timeout.as_secs_f64()
+            )));
+        }
+        std::thread::sleep(pause);
+        pause = (pause * 2).min(Duration::from_millis(20));
     }
 }
 
@@ -245,40 +351,53 @@ pub fn check_controller(path: &std::path::Path) -> Result<String> {
     ))
 }
 
+/// One run as this process reads it: the spec, its scenario, and the start of each MRV it
+/// answers for.
+struct Joined {
+    spec: RunSpec,
+    scenario: Scenario,
+    starts: Vec<model::initial::MrvStart>,
+    mrvs: u32,
+}
+
 /// The run's spec from its bytes, refused with the reason when this agent cannot join it:
 /// another protocol, an id the run does not have, a parked MRV.
-fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<(RunSpec, Scenario, model::initial::MrvStart, u32)> {
-    let id = args.id;
+fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<Joined> {
+    let who = who(&args.ids);
     let mine = crate::build_info::protocol();
     let spec = RunSpec::decode(bytes).map_err(|e| {
         bad_input(format!(
-            "agent {id}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",
+            "{who}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",
             args.run,
             mine
         ))
     })?;
     if spec.protocol != mine {
         return Err(bad_input(format!(
-            "agent {id}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
+            "{who}: the world of run `{}` speaks protocol {}, this agent speaks protocol {mine}; refusing to join",
             args.run, spec.protocol
         )));
     }
-    let scenario: Scenario = spec.scenario().map_err(|e| bad_input(format!("agent {id}: {e}")))?;
+    let scenario: Scenario = spec.scenario().map_err(|e| bad_input(format!("{who}: {e}")))?;
     let ic = InitialConditions::generate(&scenario);
-    let Some(start) = ic.mrvs.get(id as usize).cloned() else {
-        return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
-    };
-    if start.parked {
-        return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
+    let mut starts = Vec::with_capacity(args.ids.len());
+    for &id in &args.ids {
+        let Some(start) = ic.mrvs.get(id as usize).cloned() else {
+            return Err(bad_input(format!("--id {id}: run `{}` has MRVs 0..{}", args.run, ic.mrvs.len() - 1)));
+        };
+        if start.parked {
+            return Err(bad_input(format!("--id {id}: MRV {id} of run `{}` is parked and runs no agent", args.run)));
+        }
+        starts.push(start);
     }
-    Ok((spec, scenario, start, ic.mrvs.len() as u32))
+    Ok(Joined { spec, scenario, starts, mrvs: ic.mrvs.len() as u32 })
 }
 
 /// The wake-up policy this agent follows: `--wake auto` (the default) follows the world's for
 /// the run; the barrier is the world's to choose (it wakes nobody else), so it overrides the
 /// agent's own.
 fn wake_of(args: &AgentOptions, world: Wake) -> Result<Wake> {
-    let id = args.id;
+    let id = who(&args.ids);
     let wake = match (args.wake, world) {
         (_, Wake::Barrier(_)) | (Wake::Auto, _) => world,
         (Wake::Barrier(_), w) => {
@@ -290,11 +409,7 @@ fn wake_of(args: &AgentOptions, world: Wake) -> Result<Wake> {
         (own, _) => own,
     };
     if args.wake != Wake::Auto && args.wake != wake {
-        tracing::warn!(
-            "agent {id}: --wake {}: the world of run `{}` runs `barrier`; following it",
-            args.wake,
-            args.run
-        );
+        tracing::warn!("{id}: --wake {}: the world of run `{}` runs `barrier`; following it", args.wake, args.run);
     }
     Ok(wake)
 }
@@ -309,7 +424,8 @@ mod flag_tests {
 
     #[test]
     fn flags_parse_in_both_spellings_and_name_what_is_wrong() {
-        let want = AgentOptions { run: "r".into(), id: 3, wake: Wake::Block, join_timeout: 2.5, controller: None };
+        let want =
+            AgentOptions { run: "r".into(), ids: vec![3], wake: Wake::Block, join_timeout: 2.5, controller: None };
         assert_eq!(
             parse(&["--run", "r", "--id", "3", "--wake", "block", "--join-timeout", "2.5"]),
             Ok(AgentFlags::Run(want.clone()))

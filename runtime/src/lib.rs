@@ -13,6 +13,7 @@
 //! about processes. What a run writes (summary, CSV, run.bin) is the `outputs` and `recording` crates'.
 
 pub mod agent_loop;
+pub mod agent_output;
 pub mod agent_process;
 pub mod build_info;
 pub mod errors;
@@ -22,6 +23,7 @@ pub mod logging;
 pub mod ownership;
 pub mod process_link;
 pub mod profile;
+pub mod programs;
 pub mod realtime;
 pub mod replay;
 pub mod run_namespace;

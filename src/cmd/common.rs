@@ -153,4 +153,4 @@ fn report(out: &OutputArgs, variant: Option<&str>, s: &RunSummary) {
     }
 }
 
-pub use runner::world_run::check_realtime;
+pub use runner::world_process::check_realtime;

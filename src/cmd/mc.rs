@@ -10,13 +10,13 @@ use serde_json::json;
 
 use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
-use mc::processes::run_processes;
+use mc::processes::{ProcessRunner, ProcessSettings};
 use mc::report::{
     Comparison, ConditionSummary, compare, plot_curves, plot_histograms, summarise, write_command_ages,
     write_comparisons, write_conditions, write_runs,
 };
 use mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_in_process};
+use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_all_with, run_in_process};
 use outputs::table::Table;
 use outputs::{OutputDir, write_json};
 use runtime::launcher::AgentCommand;
@@ -84,15 +84,21 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         );
     }
     let started = Instant::now();
-    let work = dir.path().join("samples");
-    let samples = run_all(&conds, &run_ids, base_seed, jobs, stop, &progress, &|s, c, r| {
-        if processes {
-            run_processes(s, conds[c].realtime.or(args.realtime), &programs[c], &work, c, r)
-        } else {
-            run_in_process(s)
-        }
-    })?;
-    let _ = std::fs::remove_dir_all(&work);
+    let settings = ProcessSettings {
+        realtime: args.realtime,
+        cold: args.cold,
+        deadline: std::time::Duration::from_millis(args.deadline_ms),
+        work: dir.path().join("samples"),
+        agents_per_process: args.agents_per_process,
+    };
+    let samples = if processes {
+        run_all_with(&conds, &run_ids, base_seed, jobs, stop, &progress, &|| {
+            Box::new(ProcessRunner::new(&conds, &programs, &settings))
+        })?
+    } else {
+        run_all(&conds, &run_ids, base_seed, jobs, stop, &progress, &|s, _, _| run_in_process(s))?
+    };
+    let _ = std::fs::remove_dir_all(&settings.work);
     progress.finish_and_clear();
     let study = study_identity(args, &loaded, engine, &sweeps, &conds)?;
     let ran = Ran {

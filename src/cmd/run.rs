@@ -12,7 +12,7 @@ use super::common::run_all;
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
 use live::FoxgloveRequest;
-use runner::world_run::{BridgeSpec, WorldOptions, run_world};
+use runner::world_process::{BridgeSpec, WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
 use runtime::signals;
 
@@ -186,6 +186,9 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         announce: true,
         invocation: Default::default(),
         replay: None,
+        warm: false,
+        label: None,
+        agents_per_process: args.agents_per_process,
     })
 }
 
@@ -228,11 +231,7 @@ pub fn run_with(
     options.ros2 = live::Ros2Request::start(&args.output.live())?;
     let ros2 = options.ros2.clone();
     let origin = loaded.origin.clone();
-    let engine = match (args.realtime, replaying) {
-        (Some(_), _) => "realtime",
-        (None, true) => "replay",
-        (None, false) => "lockstep",
-    };
+    let engine = world::Engine::of_process(args.realtime.is_some(), replaying).name();
     let mut runs_left = loaded.runs.len() as u32;
     let mut strict_failures: Vec<String> = Vec::new();
     let (out_dir, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {

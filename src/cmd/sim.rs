@@ -33,14 +33,14 @@ pub fn run(args: &SimArgs) -> Result<ExitCode> {
     let foxglove = FoxgloveRequest::start(&args.output.live(), &runs)?;
     let ros2 = live::Ros2Request::start(&args.output.live())?;
     let origin = loaded.origin.clone();
-    let (_, complete) = run_all(&loaded, &args.output, "in-process", |s, variant, dir| {
+    let (_, complete) = run_all(&loaded, &args.output, world::Engine::InProcess.name(), |s, variant, dir| {
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
         let meta = RunMeta {
             scenario: s.name.clone(),
             variant: variant.map(String::from),
             origin: origin.clone(),
-            engine: "in-process".into(),
+            engine: world::Engine::InProcess.name().into(),
         };
         let mut writer = RunWriter::create(dir, s, meta)?;
         foxglove.attach(&mut writer, dir, s, true)?;

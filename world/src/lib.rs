@@ -13,6 +13,7 @@
 pub mod accounting;
 pub mod comms;
 pub mod delay;
+pub mod event;
 pub mod faults;
 pub mod range_gate;
 pub mod scheduler;
@@ -21,7 +22,8 @@ pub mod world;
 
 pub use accounting::{Accounting, Collisions, PairSet, sorted_pairs};
 pub use comms::MessageCounts;
+pub use event::{Event, EventKind};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
-pub use scheduler::{AgentLink, Event, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};
+pub use scheduler::{AgentLink, Engine, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};
 pub use world::{Status, World};

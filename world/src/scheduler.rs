@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use ipc::{Command, DropReason, Held, Inbox, Mode, SensorSample};
 
+pub use crate::event::{Event, EventKind};
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};
 
@@ -129,31 +130,6 @@ pub trait AgentLink {
     }
 }
 
-/// One entry of `events.csv`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Event {
-    pub tick: u64,
-    pub time: f64,
-    pub agent: u32,
-    /// `kill`, `stop`, `continue`, `restart` (planned), `byzantine` (the scenario's liars, at
-    /// tick 0) or `died`, `silent`, `revived`, `dropped`, `held`, `faulty` (detected).
-    pub fault: &'static str,
-    /// `plan`, `waitpid`, `dead-node`, `deadline`, `message`, `in-process`, `bridge`; for
-    /// `dropped` the drop reason (`non_finite`, …); for `held` the agent's reason
-    /// ([`Held::name`]); for `faulty`, `validation`; for `byzantine` the lie (`always_on`, …);
-    /// for `ended` (a process that ended its run with another status than 0) the status.
-    pub detected_by: std::borrow::Cow<'static, str>,
-    pub latency: Option<Duration>,
-    /// A `held` episode's last held tick (`tick` is its first).
-    pub until: Option<u64>,
-}
-
-impl Event {
-    pub fn at(tick: u64, time: f64, agent: u32, fault: &'static str, detected_by: &'static str) -> Self {
-        Self { tick, time, agent, fault, detected_by: detected_by.into(), latency: None, until: None }
-    }
-}
-
 /// One MRV's open run of held replies.
 #[derive(Debug, Clone, Copy)]
 struct HoldEpisode {
@@ -200,6 +176,40 @@ impl RunEnd {
     }
 }
 
+/// How a run's ticks were driven: what `summary.json`'s `engine` and `run.bin` name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Engine {
+    /// Every agent in the world's process (`swarm sim`, Monte Carlo's default).
+    InProcess,
+    /// Agent processes, each tick waiting for every answer (`swarm run`).
+    Lockstep,
+    /// Agent processes on the wall clock (`swarm run --realtime`).
+    Realtime,
+    /// A real-time run again in lockstep under its recorded schedule (`swarm replay`).
+    Replay,
+}
+
+impl Engine {
+    /// The engine of a world process: real time, a replay (lockstep under a schedule), or
+    /// lockstep.
+    pub fn of_process(realtime: bool, replay: bool) -> Self {
+        match (realtime, replay) {
+            (true, _) => Engine::Realtime,
+            (false, true) => Engine::Replay,
+            (false, false) => Engine::Lockstep,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::InProcess => "in-process",
+            Engine::Lockstep => "lockstep",
+            Engine::Realtime => "realtime",
+            Engine::Replay => "replay",
+        }
+    }
+}
+
 /// Runs ticks `0..=ticks` in lockstep.
 pub fn run_lockstep(
     world: &mut World,
@@ -230,7 +240,7 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     let mut t = Ticks::new(world, plan);
     let liars: Vec<(u32, &'static str)> = world.liars().map(|(id, lie)| (id, lie.name())).collect();
     for (id, lie) in liars {
-        sink.event(&Event::at(0, 0.0, id, "byzantine", lie))?;
+        sink.event(&Event::at(0, 0.0, id, EventKind::Byzantine, lie))?;
     }
     for k in 0..=ticks {
         if link.interrupted() {
@@ -352,7 +362,7 @@ impl<'p> Ticks<'p> {
             let latency = match link.inject(f.action, f.id, k) {
                 Err(LinkError::RestartFailed { cause, .. }) => {
                     // The MRV stays frozen; the next restart, if any is left, comes as planned.
-                    sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause))?;
                     self.plan_restart(f.id, k);
                     continue;
                 }
@@ -368,7 +378,7 @@ impl<'p> Ticks<'p> {
                 FaultAction::Restart if link.joins_later(f.id) => {}
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
             }
-            sink.event(&Event { latency, ..Event::at(k, time, f.id, f.action.name(), "plan") })?;
+            sink.event(&Event { latency, ..Event::at(k, time, f.id, EventKind::Planned(f.action), "plan") })?;
         }
         Ok(())
     }
@@ -392,29 +402,29 @@ impl<'p> Ticks<'p> {
                     // tick stays in its header (so its age shows).
                     self.commands[i] = self.last[i];
                     let row = self.one_more_in_row(i, k);
-                    sink.event(&Event::at(k, time, f.id, "dropped", reason.name()))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::Dropped, reason.name()))?;
                     if self.max_drops > 0 && row >= self.max_drops {
                         world.freeze(i);
                         link.retire(f.id, row, k);
-                        sink.event(&Event::at(k, time, f.id, "faulty", "validation"))?;
+                        sink.event(&Event::at(k, time, f.id, EventKind::Faulty, "validation"))?;
                     }
                 }
                 FailureKind::Intruder { victim, port } => {
                     world.freeze(i);
                     let by = format!("{}:{victim}", port.name());
-                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "intruder", "") })?;
+                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, EventKind::Intruder, "") })?;
                 }
                 FailureKind::RestartFailed(cause) => {
-                    sink.event(&Event::at(k, time, f.id, "restart_failed", cause))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause))?;
                     self.plan_restart(f.id, k);
                 }
                 FailureKind::Stranger { port, pid } => {
                     let by = format!("{}:pid {pid}", port.name());
-                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, "stranger", "") })?;
+                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, EventKind::Stranger, "") })?;
                 }
                 _ => {
                     world.freeze(i);
-                    let fault = if f.kind == FailureKind::Died { "died" } else { "silent" };
+                    let fault = if f.kind == FailureKind::Died { EventKind::Died } else { EventKind::Silent };
                     sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
                     if f.kind == FailureKind::Died {
                         self.plan_restart(f.id, k);
@@ -471,7 +481,7 @@ impl<'p> Ticks<'p> {
                 if let Some(e) = self.holds[i].take() {
                     sink.event(&e.event(id))?;
                 }
-                sink.event(&Event::at(k, time, id, "faulty", "validation"))?;
+                sink.event(&Event::at(k, time, id, EventKind::Faulty, "validation"))?;
             }
         }
         Ok(())
@@ -521,7 +531,7 @@ impl<'p> Ticks<'p> {
         for &i in &self.revived {
             if world.status()[i as usize] == Status::Frozen {
                 world.resume(i as usize);
-                sink.event(&Event::at(k + 1, world.time(), i, "revived", "message"))?;
+                sink.event(&Event::at(k + 1, world.time(), i, EventKind::Revived, "message"))?;
             }
         }
         Ok(())
@@ -531,7 +541,10 @@ impl<'p> Ticks<'p> {
 impl HoldEpisode {
     /// Its `events.csv` row: `held` from its first to its last held tick.
     fn event(&self, agent: u32) -> Event {
-        Event { until: Some(self.last), ..Event::at(self.start, self.start_time, agent, "held", self.reason.name()) }
+        Event {
+            until: Some(self.last),
+            ..Event::at(self.start, self.start_time, agent, EventKind::Held, self.reason.name())
+        }
     }
 }
 

@@ -154,7 +154,7 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
     Ok(())
 }
 
-fn controlled(lib: &Path) -> impl Fn(&mut runner::world_run::WorldOptions) + '_ {
+fn controlled(lib: &Path) -> impl Fn(&mut runner::world_process::WorldOptions) + '_ {
     move |o| o.controllers = vec![ControllerLib { ids: None, path: lib.to_path_buf() }]
 }
 

@@ -13,7 +13,7 @@ use world::FaultPlan;
 
 use super::super::{fig10, mark, median_spread, say, sim_timed};
 use live::FoxgloveRequest;
-use runner::world_run::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_world};
 use runtime::signals;
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.

@@ -14,7 +14,7 @@ use world::FaultPlan;
 
 use super::super::{fig10, median_spread, say, sim_timed};
 use live::Ros2Request;
-use runner::world_run::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_world};
 use runtime::signals;
 
 fn sim_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, std::path::PathBuf)> {

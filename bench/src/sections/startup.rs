@@ -9,7 +9,7 @@ use outputs::table::Table;
 use super::super::{Bench, Section};
 use super::super::{fig10, mark, median_spread, say};
 use ipc::Wake;
-use runner::world_run::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_world};
 use runtime::signals;
 use world::FaultPlan;
 

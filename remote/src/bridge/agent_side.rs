@@ -191,12 +191,11 @@ impl<'a> LocalRun<'a> {
             WorldPorts::create(&ns, n, &spec.encode()?, &spec.to_json()?).context("creating the local services")?;
         let mut sup = AgentSupervisor::new(&ns, n, ipc::Wake::Block, runtime::launcher::AgentExe::from_env())?;
         for &id in ids {
-            if let Err(e) =
-                sup.place(id, runtime::launcher::AgentHome::Spawned).with_context(|| format!("spawning agent {id}"))
-            {
-                sup.shutdown(Duration::from_secs(2));
-                return Err(e);
-            }
+            sup.place(id, runtime::launcher::AgentHome::Spawned);
+        }
+        if let Err(e) = sup.start().context("spawning the local agents") {
+            sup.shutdown(Duration::from_secs(2));
+            return Err(e);
         }
         tracing::info!(
             "swarm agents: joined run `{run}` (token {:016x}, scenario {:016x}) through {connect}: agents {}..{} here, namespace `{}`",

@@ -11,10 +11,20 @@ use super::ProcessLink;
 use super::slot::{LateFate, Taken};
 use crate::ownership;
 
+/// Whether a hello says its agent serves run after run.
+fn h_serves_runs(c: &Command) -> bool {
+    c.header.flags & ipc::header_flags::SERVES_RUNS != 0
+}
+
 impl ProcessLink<'_> {
     /// Handles one message from agent `id`'s command service while tick `tick` is open.
     pub(super) fn handle(&mut self, id: u32, c: &Command, tick: u64, commands: &mut [Command]) {
         let h = &c.header;
+        if self.cfg.previous_token.is_some_and(|t| t == h.run_token) {
+            // The run before this one on the same ports (a late answer of a warm agent): not
+            // this run's to count.
+            return;
+        }
         if h.kind == Kind::Hello as u32 {
             self.handle_hello(id, c, tick);
         } else if h.kind == Kind::Gone as u32
@@ -88,7 +98,7 @@ impl ProcessLink<'_> {
             // Behind a bridge the publisher is the bridge's; the pid is on its host.
             _ => c.pid,
         };
-        self.agents[id as usize].joined_as(pid);
+        self.agents[id as usize].joined_as(pid, h_serves_runs(c));
         self.sup.hello(id, pid);
     }
 

@@ -148,7 +148,13 @@ impl ProcessLink<'_> {
 
     /// Tells every live agent that the run is over.
     pub fn stop_all(&mut self) {
-        for id in 0..self.cfg.mrvs {
+        let all: Vec<u32> = (0..self.cfg.mrvs).collect();
+        self.stop(&all);
+    }
+
+    /// Tells the live agents among `ids` that the run is over.
+    pub fn stop(&mut self, ids: &[u32]) {
+        for &id in ids {
             if self.agents[id as usize].joined && !self.agents[id as usize].dead {
                 let s = SensorSample::stop(id, self.cfg.run_token, self.cfg.protocol);
                 let _ = self.ports.send_sensors(id, &s);
@@ -383,6 +389,7 @@ impl AgentLink for ProcessLink<'_> {
     fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
         // Not silent: it gets no samples and is never revived.
         self.agents[id as usize].turn = Turn::Idle;
+        self.agents[id as usize].retired = true;
         if self.cfg.announce {
             tracing::warn!(
                 "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",

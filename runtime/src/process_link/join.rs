@@ -19,12 +19,53 @@ impl ProcessLink<'_> {
 
     /// [`Self::join`] with a deadline of its own (a restart's, `faults.restart_join_s`).
     pub(super) fn join_within(&mut self, ids: &[u32], timeout: Duration) -> Result<(), LinkError> {
+        self.join_until(ids, timeout, false).map(|_| ())
+    }
+
+    /// The hellos of warm agents told the next run begins ([`ipc::Kind::Next`]): waits up to
+    /// `timeout` and returns the agents that did not say hello in time or ended meanwhile, for
+    /// the caller to replace with fresh processes (an agent that does not serve the boundary
+    /// costs its run nothing but this wait).
+    pub fn join_warm(&mut self, ids: &[u32], timeout: Duration) -> Result<Vec<u32>, LinkError> {
+        self.join_until(ids, timeout, true)
+    }
+
+    /// Ends the processes of the agents `ids` that still run and starts fresh ones for this
+    /// run, which owe their hellos like any other (warm agents that failed the boundary, or
+    /// whose last run ended with a failure).
+    pub fn replace(&mut self, ids: &[u32]) -> Result<(), LinkError> {
+        for &id in ids {
+            if !self.agents[id as usize].dead {
+                let _ = self.sup.apply(id, FaultAction::Kill);
+            }
+            self.agents[id as usize] = super::Slot::default();
+        }
+        self.sup.spawn_fresh(ids)
+    }
+
+    /// Waits until every agent in `ids` has said hello or `timeout` passed. `lenient`: an agent
+    /// that ends or misses the deadline is returned, not an error.
+    fn join_until(&mut self, ids: &[u32], timeout: Duration, lenient: bool) -> Result<Vec<u32>, LinkError> {
         let started = Instant::now();
         let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
         let mut last_sweep = Instant::now();
+        let mut ended: Vec<u32> = Vec::new();
+        let missing = |link: &Self, ended: &[u32]| -> Vec<u32> {
+            ids.iter().copied().filter(|&id| !link.agents[id as usize].joined && !ended.contains(&id)).collect()
+        };
+        let all_in =
+            |link: &Self, ended: &[u32]| ids.iter().all(|&id| link.agents[id as usize].joined || ended.contains(&id));
+        if all_in(self, &ended) {
+            return Ok(ended);
+        }
         loop {
             self.ports.offer_spec();
-            self.wait_once(SLICE, 0, &mut scratch)?;
+            // Fork servers answer and fork while agents join.
+            self.sup.tend();
+            let woke = self.wait_once(SLICE, 0, &mut scratch)?;
+            if woke && all_in(self, &ended) {
+                return Ok(ended);
+            }
             if last_sweep.elapsed() < Duration::from_millis(50) {
                 continue;
             }
@@ -34,15 +75,24 @@ impl ProcessLink<'_> {
                     self.drain(id, 0, &mut scratch)?;
                 }
             }
-            if ids.iter().all(|&id| self.agents[id as usize].joined) {
-                return Ok(());
+            if missing(self, &ended).is_empty() {
+                return Ok(ended);
             }
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
-            if let Some((id, how)) =
-                self.reaped.iter().find(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined)
-            {
-                return Err(LinkError::Agents(match &self.agents[*id as usize].refusal {
+            let gone: Vec<(u32, String)> = self
+                .reaped
+                .iter()
+                .filter(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined)
+                .cloned()
+                .collect();
+            for (id, how) in gone {
+                if lenient {
+                    self.agents[id as usize].died(Some(how));
+                    ended.push(id);
+                    continue;
+                }
+                return Err(LinkError::Agents(match &self.agents[id as usize].refusal {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
                 }));
@@ -51,7 +101,11 @@ impl ProcessLink<'_> {
                 return Err(LinkError::Interrupted("agents were joining"));
             }
             if started.elapsed() > timeout {
-                let missing: Vec<u32> = ids.iter().copied().filter(|&id| !self.agents[id as usize].joined).collect();
+                let missing = missing(self, &ended);
+                if lenient {
+                    ended.extend(missing);
+                    return Ok(ended);
+                }
                 let refused: Vec<String> = missing
                     .iter()
                     .filter_map(|&id| self.agents[id as usize].refusal.as_ref().map(|why| format!("agent {id}: {why}")))

@@ -64,6 +64,9 @@ pub struct LinkConfig {
     pub late_warn_ticks: u32,
     /// Say each agent event on stderr as it happens (off for benches and Monte Carlo).
     pub announce: bool,
+    /// The token of the run before this one on the same ports (a session of runs): its late
+    /// messages are dropped unseen.
+    pub previous_token: Option<u64>,
 }
 
 /// Slice of a blocking wait, so that reaping and probing happen regularly.
@@ -166,6 +169,12 @@ impl<'a> ProcessLink<'a> {
     /// The process figures of agent `id`.
     pub fn stats(&self, id: u32) -> &AgentStats {
         &self.agents[id as usize].stats
+    }
+
+    /// Whether agent `id` ended this run able to serve the next on the same ports (see
+    /// [`Slot::can_serve_next`]); a restart still joining cannot.
+    pub fn can_serve_next(&self, id: u32) -> bool {
+        self.agents[id as usize].can_serve_next() && !self.joining.iter().any(|&(j, _)| j == id)
     }
 
     /// The process figures of every agent, by MRV id.

@@ -52,6 +52,10 @@ pub(crate) struct Slot {
     pub(crate) late_said: bool,
     /// Its process opened another MRV's port and was killed: never asked again.
     pub(crate) intruder: bool,
+    /// Frozen for the rest of the run (`faults.max_consecutive_drops`): never asked again.
+    pub(crate) retired: bool,
+    /// Its hello said it serves run after run ([`ipc::header_flags::SERVES_RUNS`]).
+    pub(crate) serves_runs: bool,
     pub(crate) stats: AgentStats,
 }
 
@@ -72,8 +76,9 @@ impl Slot {
     }
 
     /// A valid hello from process `pid`: it is in the run.
-    pub(crate) fn joined_as(&mut self, pid: u32) {
+    pub(crate) fn joined_as(&mut self, pid: u32, serves_runs: bool) {
         self.joined = true;
+        self.serves_runs = serves_runs;
         self.refusal = None;
         self.stats.pid = Some(pid);
     }
@@ -164,6 +169,19 @@ impl Slot {
         }
     }
 
+    /// Whether its agent ended this run able to serve the next on the same ports: it said so,
+    /// it is alive and in the run, nothing is owed, and it is neither stopped by the plan, nor
+    /// an intruder, nor frozen as faulty.
+    pub(crate) fn can_serve_next(&self) -> bool {
+        self.serves_runs
+            && self.joined
+            && !self.dead
+            && self.turn == Turn::Idle
+            && !self.planned_stop
+            && !self.intruder
+            && !self.retired
+    }
+
     /// A fresh process was started for it: it owes a hello before anything else.
     pub(crate) fn restarted(&mut self) {
         self.dead = false;
@@ -211,7 +229,7 @@ mod tests {
 
     fn joined() -> Slot {
         let mut s = Slot::default();
-        s.joined_as(41);
+        s.joined_as(41, false);
         s
     }
 
@@ -219,7 +237,7 @@ mod tests {
     fn a_hello_joins_and_clears_an_earlier_refusal() {
         let mut s = Slot { refusal: Some("wrong protocol".into()), ..Slot::default() };
         assert!(!s.joined);
-        s.joined_as(7);
+        s.joined_as(7, true);
         assert!(s.joined);
         assert_eq!(s.refusal, None);
         assert_eq!(s.stats.pid, Some(7));
@@ -284,6 +302,28 @@ mod tests {
     }
 
     #[test]
+    fn only_a_clean_agent_that_said_so_serves_the_next_run() {
+        let mut s = Slot::default();
+        s.joined_as(5, true);
+        assert!(s.can_serve_next());
+        s.sample_sent();
+        assert!(!s.can_serve_next(), "an answer is owed");
+        s.missed();
+        assert!(!s.can_serve_next(), "silent");
+        let mut cold = Slot::default();
+        cold.joined_as(6, false);
+        assert!(!cold.can_serve_next(), "its hello did not say it serves runs");
+        for spoil in
+            [|s: &mut Slot| s.planned_stop = true, |s: &mut Slot| s.retired = true, |s: &mut Slot| s.died(None)]
+        {
+            let mut t = Slot::default();
+            t.joined_as(7, true);
+            spoil(&mut t);
+            assert!(!t.can_serve_next());
+        }
+    }
+
+    #[test]
     fn death_owes_nothing_and_a_restart_owes_a_hello() {
         let mut s = joined();
         s.sample_sent();
@@ -295,7 +335,7 @@ mod tests {
         s.restarted();
         assert!(!s.dead && !s.joined);
         assert_eq!((s.stats.restarts, s.stats.ended.clone(), s.stats.last_seen), (1, None, None));
-        s.joined_as(99);
+        s.joined_as(99, false);
         assert_eq!(s.stats.pid, Some(99));
     }
 

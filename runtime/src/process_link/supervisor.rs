@@ -15,6 +15,11 @@ pub trait Supervisor {
     /// Applies a planned fault. Kill returns the time until the process was confirmed gone;
     /// Restart starts a fresh process (the link then waits for its hello).
     fn apply(&mut self, id: u32, action: FaultAction) -> Result<Option<Duration>, LinkError>;
+    /// Starts fresh processes for the agents `ids`, whose processes are gone (a session's
+    /// agents replaced between runs).
+    fn spawn_fresh(&mut self, ids: &[u32]) -> Result<(), LinkError> {
+        ids.iter().try_for_each(|&id| self.apply(id, FaultAction::Restart).map(|_| ()))
+    }
     /// What detected a death: `waitpid` for children, `dead-node` otherwise.
     fn detector(&self) -> &'static str;
     /// Called once per agent hello with the pid it reported.
