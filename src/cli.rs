@@ -449,6 +449,10 @@ pub struct McMergeArgs {
     /// Output folder. Default: `out/mc-<scenario>-<seed>/`, as the unsharded run.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The comparison tables for a paper: `markdown` (comparisons.md) or `latex`
+    /// (comparisons.tex), as `swarm mc --table`.
+    #[arg(long, value_enum, default_value = "markdown")]
+    pub table: TableFormat,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,

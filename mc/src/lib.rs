@@ -236,6 +236,14 @@ pub struct Sample {
     pub timing: Option<ProcessTiming>,
 }
 
+impl Sample {
+    /// Whether an agent of this run failed (`result.faults.mrvs.failed`): what `--strict`
+    /// fails a study for.
+    pub fn had_agent_failure(&self) -> bool {
+        !self.result.faults.mrvs.failed.is_empty()
+    }
+}
+
 /// What the world measured of one run's agent processes.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct ProcessTiming {

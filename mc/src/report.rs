@@ -131,6 +131,9 @@ pub struct ConditionSummary {
     /// Real processes: the applied-command ages and misses of all its runs together (`None`
     /// in-process).
     pub command_age: Option<AgeSummary>,
+    /// The seeds of the runs in which an agent failed (died, fell silent, was frozen as faulty,
+    /// held or dropped answers, ended with another status than 0), ascending.
+    pub failed_seeds: Vec<u64>,
 }
 
 /// The distribution of applied-command ages (ticks) over a condition's agent-ticks.
@@ -244,6 +247,7 @@ pub fn summarise(conds: &[Condition], samples: &[Sample]) -> Vec<ConditionSummar
                 arrival_t80: opt_col(&|r| r.arrival_t80),
                 arrival_curve,
                 command_age: AgeSummary::of(mine.iter().filter_map(|s| s.timing.as_ref())),
+                failed_seeds: mine.iter().filter(|s| s.had_agent_failure()).map(|s| s.seed).collect(),
             })
         })
         .collect()
@@ -281,16 +285,17 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks,faulty,died,silent,restarted,failed_mrvs"
     );
     for s in samples {
         let c = &conds[s.condition];
         let r = RunRow::from_result(&s.result);
         let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
         let age = AgeSummary::of(s.timing.iter());
+        let m = &s.result.faults.mrvs;
         let _ = writeln!(
             out,
-            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{},{},{},{}",
+            "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             s.condition,
             s.run,
             s.seed,
@@ -315,6 +320,11 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             csv_cell(&c.program()),
             s.result.faults.dropped,
             s.result.faults.held_ticks,
+            m.faulty.len(),
+            m.died.len(),
+            m.silent.len(),
+            m.restarted.len(),
+            m.failed.len(),
         );
     }
     Ok(outputs::files::write_whole(path, out.as_bytes())?)
@@ -330,7 +340,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
     let names = key_names(conds);
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
     let mut out = format!(
-        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean,arrival_t50_mean_s,arrival_t50_ci95_lo,arrival_t50_ci95_hi,arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi,command_age_mean,command_age_p50,command_age_p90,command_age_p99,command_age_max,stale_share,miss_rate\n"
+        "condition,{keys}runs,agents,arrived_mean,arrived_sd,arrived_ci95_lo,arrived_ci95_hi,arrived_min,arrived_median,arrived_max,ever_arrived_mean,contact_pairs_mean,overlap_pairs_mean,min_separation_mean,rms_position_mean,mean_nees_mean,first_arrival_mean_s,new_contact_pairs_mean,arrival_t50_mean_s,arrival_t50_ci95_lo,arrival_t50_ci95_hi,arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi,command_age_mean,command_age_p50,command_age_p90,command_age_p99,command_age_max,stale_share,miss_rate,runs_with_agent_failures\n"
     );
     for s in sums {
         let c = conds.iter().find(|c| c.label == s.condition).expect("condition of a summary");
@@ -339,7 +349,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
         let a = &s.arrived;
         let _ = writeln!(
             out,
-            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4},{},{},{}",
+            "{idx},{kc}{},{},{:.4},{:.4},{:.4},{:.4},{},{},{},{:.4},{:.4},{:.4},{},{:.6},{},{},{:.4},{},{},{},{}",
             s.runs,
             s.agents,
             a.mean,
@@ -366,6 +376,7 @@ pub fn write_conditions(path: &Path, conds: &[Condition], sums: &[ConditionSumma
                     a.mean, a.p50, a.p90, a.p99, a.max, a.stale_share, a.miss_rate
                 ))
                 .unwrap_or_else(|| ",,,,,,".into()),
+            s.failed_seeds.len(),
         );
     }
     Ok(outputs::files::write_whole(path, out.as_bytes())?)
@@ -426,8 +437,72 @@ pub fn plot_histograms(path: &Path, sums: &[ConditionSummary], samples: &[Sample
     histograms(path, &panels, "MRVs arrived")
 }
 
-/// Two conditions that differ in one key, compared on the seeds both ran: the paired
-/// difference of the arrivals (`b − a`), seed by seed.
+/// Every per-run quantity of `runs.csv` that is a number, by its column name, in the order
+/// the comparisons list them: what two conditions are compared on.
+pub const METRICS: [&str; 24] = [
+    "arrived",
+    "ever_arrived",
+    "arrival_t50",
+    "arrival_t80",
+    "first_arrival_mean",
+    "first_arrival_median",
+    "first_arrival_max",
+    "contact_pairs",
+    "new_contact_pairs",
+    "overlap_pairs",
+    "min_separation",
+    "rms_position",
+    "rms_theta",
+    "rms_range",
+    "mean_nees",
+    "command_age_mean",
+    "miss_rate",
+    "dropped",
+    "held_ticks",
+    "faulty",
+    "died",
+    "silent",
+    "restarted",
+    "failed_mrvs",
+];
+
+/// The value of every [`METRICS`] column of sample `s` (`None`: no value in that run, as an
+/// empty cell of `runs.csv`).
+pub fn metric_values(s: &Sample) -> [Option<f64>; METRICS.len()] {
+    let r = RunRow::from_result(&s.result);
+    let age = AgeSummary::of(s.timing.iter());
+    let f = &s.result.faults;
+    let count = |v: &Vec<u32>| Some(v.len() as f64);
+    [
+        Some(r.arrived),
+        Some(r.ever),
+        r.arrival_t50,
+        r.arrival_t80,
+        r.first_mean,
+        r.first_median,
+        r.first_max,
+        Some(r.contact_pairs),
+        Some(r.new_contact_pairs),
+        Some(r.overlap_pairs),
+        r.min_separation,
+        Some(r.rms_position),
+        Some(r.rms_theta),
+        Some(r.rms_range),
+        r.mean_nees,
+        age.as_ref().map(|a| a.mean),
+        age.as_ref().map(|a| a.miss_rate),
+        Some(f.dropped as f64),
+        Some(f.held_ticks as f64),
+        count(&f.mrvs.faulty),
+        count(&f.mrvs.died),
+        count(&f.mrvs.silent),
+        count(&f.mrvs.restarted),
+        count(&f.mrvs.failed),
+    ]
+}
+
+/// Two conditions that differ in one key, compared on one metric on the seeds both ran (and
+/// on which both have a value): the paired difference `b − a`, seed by seed.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Comparison {
     pub a: String,
@@ -436,22 +511,33 @@ pub struct Comparison {
     pub key: String,
     pub a_value: String,
     pub b_value: String,
-    /// Seeds both ran.
+    /// The [`METRICS`] column compared.
+    pub metric: String,
+    /// Seeds both ran with a value.
     pub pairs: usize,
-    /// Mean of `arrived(b) − arrived(a)` over those seeds, its sample standard deviation and
-    /// the 95 % interval of the mean: Student's t on the paired differences (`mean ± t₀.₉₇₅,ₙ₋₁ ·
+    /// The means of `a` and `b` over those seeds.
+    pub a_mean: f64,
+    pub b_mean: f64,
+    /// Mean of `metric(b) − metric(a)` over those seeds, its sample standard deviation and the
+    /// 95 % interval of the mean: Student's t on the paired differences (`mean ± t₀.₉₇₅,ₙ₋₁ ·
     /// sd/√n`), the seed being the pairing. `null` bounds with fewer than two pairs.
     pub mean_difference: f64,
     pub sd: f64,
     pub ci95_lo: Option<f64>,
     pub ci95_hi: Option<f64>,
+    /// The Wilcoxon signed-rank test of the same differences (two-sided; counts are not
+    /// normal, [`crate::stats::wilcoxon_signed_rank`]): its p-value, `null` when every
+    /// difference is zero, and the number of non-zero differences it ranks.
+    pub wilcoxon_p: Option<f64>,
+    pub nonzero: usize,
 }
 
-/// Every pair of conditions that differ in exactly one key, in condition order.
+/// Every pair of conditions that differ in exactly one key, in condition order, each on every
+/// metric of [`METRICS`] (`arrived` first) that both have on some seed.
 pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
     let mut out = Vec::new();
-    let by_seed = |c: usize| -> std::collections::BTreeMap<u64, f64> {
-        samples.iter().filter(|s| s.condition == c).map(|s| (s.seed, s.result.arrived as f64)).collect()
+    let by_seed = |c: usize| -> std::collections::BTreeMap<u64, [Option<f64>; METRICS.len()]> {
+        samples.iter().filter(|s| s.condition == c).map(|s| (s.seed, metric_values(s))).collect()
     };
     for (i, a) in conds.iter().enumerate() {
         for (j, b) in conds.iter().enumerate().skip(i + 1) {
@@ -463,36 +549,50 @@ pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
                 continue;
             }
             let (sa, sb) = (by_seed(i), by_seed(j));
-            let diffs: Vec<f64> = sa.iter().filter_map(|(seed, x)| sb.get(seed).map(|y| y - x)).collect();
-            if diffs.is_empty() {
-                continue;
-            }
-            let (mean, sd, h) = mean_sd_ci(&diffs);
             let k = differ[0];
-            out.push(Comparison {
-                a: a.label.clone(),
-                b: b.label.clone(),
-                key: a.keys[k].0.clone(),
-                a_value: a.keys[k].1.clone(),
-                b_value: b.keys[k].1.clone(),
-                pairs: diffs.len(),
-                mean_difference: mean,
-                sd,
-                ci95_lo: h.is_finite().then(|| mean - h),
-                ci95_hi: h.is_finite().then(|| mean + h),
-            });
+            for (m, metric) in METRICS.iter().enumerate() {
+                let paired: Vec<(f64, f64)> =
+                    sa.iter().filter_map(|(seed, x)| Some((x[m]?, sb.get(seed)?[m]?))).collect();
+                if paired.is_empty() {
+                    continue;
+                }
+                let diffs: Vec<f64> = paired.iter().map(|(x, y)| y - x).collect();
+                let (mean, sd, h) = mean_sd_ci(&diffs);
+                let n = paired.len() as f64;
+                let w = crate::stats::wilcoxon_signed_rank(&diffs);
+                out.push(Comparison {
+                    a: a.label.clone(),
+                    b: b.label.clone(),
+                    key: a.keys[k].0.clone(),
+                    a_value: a.keys[k].1.clone(),
+                    b_value: b.keys[k].1.clone(),
+                    metric: metric.to_string(),
+                    pairs: paired.len(),
+                    a_mean: paired.iter().map(|p| p.0).sum::<f64>() / n,
+                    b_mean: paired.iter().map(|p| p.1).sum::<f64>() / n,
+                    mean_difference: mean,
+                    sd,
+                    ci95_lo: h.is_finite().then(|| mean - h),
+                    ci95_hi: h.is_finite().then(|| mean + h),
+                    wilcoxon_p: w.map(|w| w.p),
+                    nonzero: w.map_or(0, |w| w.n_nonzero),
+                });
+            }
         }
     }
     out
 }
 
-/// Writes `comparisons.csv`: one row per [`Comparison`].
+/// Writes `comparisons.csv`: one row per [`Comparison`] (pair and metric). The first ten
+/// columns are those of the `arrived`-only file of earlier builds; `metric` and the rest follow.
 pub fn write_comparisons(path: &Path, comparisons: &[Comparison]) -> Result<()> {
-    let mut out = String::from("a,b,key,a_value,b_value,pairs,mean_difference,sd,ci95_lo,ci95_hi\n");
+    let mut out = String::from(
+        "a,b,key,a_value,b_value,pairs,mean_difference,sd,ci95_lo,ci95_hi,metric,a_mean,b_mean,wilcoxon_p,nonzero\n",
+    );
     for c in comparisons {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_cell(&c.a),
             csv_cell(&c.b),
             csv_cell(&c.key),
@@ -502,8 +602,72 @@ pub fn write_comparisons(path: &Path, comparisons: &[Comparison]) -> Result<()> 
             c.mean_difference,
             c.sd,
             opt(c.ci95_lo),
-            opt(c.ci95_hi)
+            opt(c.ci95_hi),
+            c.metric,
+            c.a_mean,
+            c.b_mean,
+            opt(c.wilcoxon_p),
+            c.nonzero,
         );
     }
     Ok(outputs::files::write_whole(path, out.as_bytes())?)
+}
+
+/// The comparisons as tables for a paper, one per pair of conditions: each metric's means,
+/// the paired difference with its 95 % interval, and the Wilcoxon p-value; markdown or LaTeX.
+/// A metric that is zero in every run of both conditions is left out (comparisons.csv has it).
+pub fn comparison_tables(comparisons: &[Comparison], latex: bool) -> String {
+    let mut out = String::new();
+    let mut i = 0;
+    while i < comparisons.len() {
+        let c = &comparisons[i];
+        let same = |d: &Comparison| d.a == c.a && d.b == c.b;
+        let title = format!("{}: {} − {} (b − a, paired on {} seeds)", c.key, c.b_value, c.a_value, c.pairs);
+        let mut t = outputs::table::Table::new("metric").rights([
+            format!("a: {}", c.a_value),
+            format!("b: {}", c.b_value),
+            "b − a [95 % CI]".to_string(),
+            "Wilcoxon p".to_string(),
+            "pairs".to_string(),
+        ]);
+        while i < comparisons.len() && same(&comparisons[i]) {
+            let d = &comparisons[i];
+            i += 1;
+            if d.a_mean == 0.0 && d.b_mean == 0.0 && d.sd == 0.0 {
+                // Zero in every run of both (no failures, truth mode's estimation errors).
+                continue;
+            }
+            let ci = match (d.ci95_lo, d.ci95_hi) {
+                (Some(lo), Some(hi)) => format!("{} [{}, {}]", signed(d.mean_difference), signed(lo), signed(hi)),
+                _ => format!("{} [–]", signed(d.mean_difference)),
+            };
+            let p = d.wilcoxon_p.map_or("–".to_string(), p_text);
+            t.row([d.metric.clone(), short(d.a_mean), short(d.b_mean), ci, p, d.pairs.to_string()]);
+        }
+        if latex {
+            let _ = writeln!(out, "% {title}\n{}", t.render_latex());
+        } else {
+            let _ = writeln!(out, "### {title}\n\n{t}");
+        }
+    }
+    out
+}
+
+/// A number in four significant figures (what a paper's table shows).
+fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (3 - x.abs().log10().floor() as i32).clamp(0, 6) as usize;
+    format!("{x:.digits$}")
+}
+
+fn signed(x: f64) -> String {
+    let s = short(x);
+    if x > 0.0 { format!("+{s}") } else { s }
+}
+
+/// A p-value as a paper prints it: three decimals, `< 0.001` below.
+fn p_text(p: f64) -> String {
+    if p < 0.001 { "< 0.001".into() } else { format!("{p:.3}") }
 }

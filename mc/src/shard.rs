@@ -16,8 +16,9 @@ use runtime::errors::bad_input;
 /// The file of raw samples a shard leaves for `swarm mc merge`.
 pub const SAMPLES_FILE: &str = "samples.bin";
 
-/// Version of `samples.bin`; merge refuses another. Format 2: a run's result has `messages`.
-pub const SHARD_FORMAT: u32 = 2;
+/// Version of `samples.bin`; merge refuses another. Format 2: a run's result has `messages`;
+/// format 3: its faults name the MRVs of each failure (`faults.ended`, `faults.mrvs`).
+pub const SHARD_FORMAT: u32 = 3;
 
 /// Shard `index` (1-based) of `count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

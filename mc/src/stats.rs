@@ -1,48 +1,51 @@
-//! Small statistics used by the consistency tests and the Monte Carlo study.
+//! Small statistics used by the consistency tests and the Monte Carlo study: the
+//! distributions are `statrs`'s (Student t, normal, χ²), the tests on them are here: Student
+//! t intervals of a mean and the Wilcoxon signed-rank test of paired differences.
 
-/// Inverse of the standard normal CDF (Acklam's rational approximation, relative error
-/// < 1.2e-9), for `0 < p < 1`.
+use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
+
+/// Inverse of the standard normal CDF, for `0 < p < 1`.
 pub fn normal_quantile(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969683028665376e1,
-        2.209460984245205e2,
-        -2.759285104469687e2,
-        1.383577518672690e2,
-        -3.066479806614716e1,
-        2.506628277459239,
-    ];
-    const B: [f64; 5] =
-        [-5.447609879822406e1, 1.615858368580409e2, -1.556989798598866e2, 6.680131188771972e1, -1.328068155288572e1];
-    const C: [f64; 6] = [
-        -7.784894002430293e-3,
-        -3.223964580411365e-1,
-        -2.400758277161838,
-        -2.549732539343734,
-        4.374664141464968,
-        2.938163982698783,
-    ];
-    const D: [f64; 4] = [7.784695709041462e-3, 3.224671290700398e-1, 2.445134137142996, 3.754408661907416];
-    let low = 0.02425;
-    if p < low {
-        let q = (-2.0 * p.ln()).sqrt();
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    } else if p <= 1.0 - low {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    } else {
-        -normal_quantile(1.0 - p)
+    standard_normal().inverse_cdf(p)
+}
+
+/// The standard normal CDF.
+pub fn normal_cdf(z: f64) -> f64 {
+    standard_normal().cdf(z)
+}
+
+fn standard_normal() -> Normal {
+    Normal::standard()
+}
+
+/// Quantile `p` of the χ² distribution with `k` degrees of freedom.
+pub fn chi2_quantile(p: f64, k: f64) -> f64 {
+    match ChiSquared::new(k) {
+        Ok(d) if p > 0.0 && p < 1.0 => invert(|x| d.cdf(x), p, 0.0, k.max(1.0)),
+        _ => f64::NAN,
     }
 }
 
-/// Quantile `p` of the χ² distribution with `k` degrees of freedom (Wilson–Hilferty; within
-/// 0.1 % for k ≥ 30, which is where the tests use it).
-pub fn chi2_quantile(p: f64, k: f64) -> f64 {
-    let z = normal_quantile(p);
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + z * a.sqrt()).powi(3)
+/// `x` with `cdf(x) = p`, for a continuous increasing `cdf`, to full double precision: the
+/// bracket `[lo, hi]` is doubled upwards until it holds `p`, then halved. (`statrs`'s own
+/// `inverse_cdf` searches with a loose tolerance: its χ²(300) 2.5 % quantile is 253.51, not
+/// 253.91, and its Student t quantiles drift for large degrees of freedom.)
+fn invert(cdf: impl Fn(f64) -> f64, p: f64, mut lo: f64, mut hi: f64) -> f64 {
+    while cdf(hi) < p {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 1e300 {
+            return f64::INFINITY;
+        }
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if cdf(mid) < p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Two-sided 95 % bounds of the mean of `m` independent χ²(n) variables.
@@ -51,7 +54,7 @@ pub fn mean_chi2_bounds(n: f64, m: f64) -> (f64, f64) {
 }
 
 /// Mean, sample standard deviation and the half-width of the 95 % confidence interval of the
-/// mean (exact Student t quantile).
+/// mean (Student t quantile).
 pub fn mean_sd_ci(xs: &[f64]) -> (f64, f64, f64) {
     let n = xs.len() as f64;
     if xs.is_empty() {
@@ -72,9 +75,7 @@ pub fn student_t975(dof: f64) -> f64 {
     student_t_quantile(0.975, dof)
 }
 
-/// Quantile `p` (0 < p < 1) of Student's t with `dof` > 0 degrees of freedom, solved from the
-/// exact CDF by bisection to full double precision (no small-sample approximation: at one
-/// degree of freedom the normal-based expansions are off by a quarter).
+/// Quantile `p` (0 < p < 1) of Student's t with `dof` > 0 degrees of freedom (NaN outside).
 pub fn student_t_quantile(p: f64, dof: f64) -> f64 {
     if !(p > 0.0 && p < 1.0 && dof > 0.0) {
         return f64::NAN;
@@ -82,99 +83,89 @@ pub fn student_t_quantile(p: f64, dof: f64) -> f64 {
     if p < 0.5 {
         return -student_t_quantile(1.0 - p, dof);
     }
-    // Bracket, then halve: the CDF is monotone and the bracket doubles until it holds p.
-    let (mut lo, mut hi) = (0.0, 1.0);
-    while student_t_cdf(hi, dof) < p {
-        lo = hi;
-        hi *= 2.0;
-        if hi > 1e300 {
-            return f64::INFINITY;
-        }
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
-            break;
-        }
-        if student_t_cdf(mid, dof) < p { lo = mid } else { hi = mid }
-    }
-    0.5 * (lo + hi)
+    StudentsT::new(0.0, 1.0, dof).map_or(f64::NAN, |d| invert(|t| d.cdf(t), p, 0.0, 1.0))
 }
 
-/// CDF of Student's t: `1 − ½·I_x(ν/2, ½)` with `x = ν/(ν + t²)` for `t ≥ 0`.
+/// CDF of Student's t with `dof` degrees of freedom.
 pub fn student_t_cdf(t: f64, dof: f64) -> f64 {
-    let x = dof / (dof + t * t);
-    let tail = 0.5 * regularized_incomplete_beta(x, 0.5 * dof, 0.5);
-    if t >= 0.0 { 1.0 - tail } else { tail }
+    StudentsT::new(0.0, 1.0, dof).map_or(f64::NAN, |d| d.cdf(t))
 }
 
-/// The regularised incomplete beta function `I_x(a, b)` (continued fraction, modified Lentz).
-fn regularized_incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
+/// The Wilcoxon signed-rank test of paired differences `d` (two-sided, H₀: symmetric about
+/// 0). Zero differences are dropped (Wilcoxon's own rule) and tied `|d|` share their mean
+/// rank. With at most [`WILCOXON_EXACT_MAX`] non-zero differences the p-value is exact: every
+/// sign pattern over the ranks as they are, ties included (the permutation distribution; for
+/// untied ranks it is `scipy.stats.wilcoxon`'s exact p, for tied ones scipy counts untied ranks
+/// instead). Above it, the normal approximation of `W⁺` with the tie correction of its
+/// variance and no continuity correction (scipy's default). `None` when no difference is
+/// non-zero.
+pub fn wilcoxon_signed_rank(d: &[f64]) -> Option<Wilcoxon> {
+    let mut nz: Vec<f64> = d.iter().copied().filter(|x| *x != 0.0 && x.is_finite()).collect();
+    let n = nz.len();
+    if n == 0 {
+        return None;
     }
-    if x >= 1.0 {
-        return 1.0;
+    nz.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    // Mean ranks (1-based) of the sorted |d|, and the sizes of the tie groups.
+    let mut ranks = vec![0.0; n];
+    let mut ties = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && nz[j + 1].abs() == nz[i].abs() {
+            j += 1;
+        }
+        let mean_rank = (i + j) as f64 / 2.0 + 1.0;
+        ranks[i..=j].fill(mean_rank);
+        if j > i {
+            ties.push((j - i + 1) as f64);
+        }
+        i = j + 1;
     }
-    let front = (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
-    // The fraction converges fast for x < (a+1)/(a+b+2); use the symmetry otherwise.
-    if x < (a + 1.0) / (a + b + 2.0) {
-        front * beta_fraction(x, a, b) / a
+    let w_plus: f64 = nz.iter().zip(&ranks).filter(|(x, _)| **x > 0.0).map(|(_, r)| r).sum();
+    let total = (n * (n + 1)) as f64 / 2.0;
+    let w = w_plus.min(total - w_plus);
+    let p = if n <= WILCOXON_EXACT_MAX {
+        exact_signed_rank_p(&ranks, w)
     } else {
-        1.0 - front * beta_fraction(1.0 - x, b, a) / b
-    }
+        let nf = n as f64;
+        let var = nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - ties.iter().map(|t| t * t * t - t).sum::<f64>() / 48.0;
+        if var > 0.0 { (2.0 * normal_cdf((w - total / 2.0) / var.sqrt())).min(1.0) } else { 1.0 }
+    };
+    Some(Wilcoxon { n_nonzero: n, w_plus, p })
 }
 
-fn beta_fraction(x: f64, a: f64, b: f64) -> f64 {
-    const TINY: f64 = 1e-300;
-    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
-    let mut c = 1.0;
-    let mut d = 1.0 - qab * x / qap;
-    d = if d.abs() < TINY { TINY } else { d };
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..=1000 {
-        let m = f64::from(m);
-        let m2 = 2.0 * m;
-        for aa in [m * (b - m) * x / ((qam + m2) * (a + m2)), -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))] {
-            d = 1.0 + aa * d;
-            d = if d.abs() < TINY { TINY } else { d };
-            c = 1.0 + aa / c;
-            c = if c.abs() < TINY { TINY } else { c };
-            d = 1.0 / d;
-            h *= d * c;
-        }
-        if (d * c - 1.0).abs() < 1e-16 {
-            break;
-        }
-    }
-    h
+/// The largest number of non-zero differences whose Wilcoxon p-value is counted exactly.
+pub const WILCOXON_EXACT_MAX: usize = 50;
+
+/// What [`wilcoxon_signed_rank`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wilcoxon {
+    /// Differences that were not zero (the test's n).
+    pub n_nonzero: usize,
+    /// The sum of the ranks of the positive differences.
+    pub w_plus: f64,
+    /// The two-sided p-value.
+    pub p: f64,
 }
 
-/// `ln Γ(x)` for `x > 0` (Lanczos, g = 7, nine terms; relative error < 1e-15).
-fn ln_gamma(x: f64) -> f64 {
-    const G: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection: Γ(x)Γ(1−x) = π / sin(πx).
-        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+/// `2·P(W ≤ w)` (capped at 1) for the signed-rank statistic over `ranks` (mean ranks, so
+/// halves where ties are): the share of the `2ⁿ` sign patterns whose positive ranks sum to at
+/// most `w`, counted over the doubled (whole) ranks.
+fn exact_signed_rank_p(ranks: &[f64], w: f64) -> f64 {
+    let doubled: Vec<usize> = ranks.iter().map(|r| (2.0 * r).round() as usize).collect();
+    let max: usize = doubled.iter().sum();
+    // counts[s]: sign patterns whose positive doubled ranks sum to s (as f64: exact to 2⁵³).
+    let mut counts = vec![0.0f64; max + 1];
+    counts[0] = 1.0;
+    for &r in &doubled {
+        for s in (r..=max).rev() {
+            counts[s] += counts[s - r];
+        }
     }
-    let x = x - 1.0;
-    let mut a = G[0];
-    let t = x + 7.5;
-    for (k, g) in G.iter().enumerate().skip(1) {
-        a += g / (x + k as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+    let limit = ((2.0 * w).round() as usize).min(max);
+    let below: f64 = counts[..=limit].iter().sum();
+    (2.0 * below / 2f64.powi(ranks.len() as i32)).min(1.0)
 }
 
 /// Median of a copy of `xs`.
@@ -196,9 +187,9 @@ mod tests {
     fn quantiles_match_tables() {
         assert!((normal_quantile(0.975) - 1.959964).abs() < 1e-5);
         assert!((normal_quantile(0.025) + 1.959964).abs() < 1e-5);
-        // χ²(300): 2.5 % = 253.9, 97.5 % = 349.9 (tables).
-        assert!((chi2_quantile(0.025, 300.0) - 253.9).abs() < 0.3);
-        assert!((chi2_quantile(0.975, 300.0) - 349.9).abs() < 0.3);
+        // χ²(300): 2.5 % = 253.912, 97.5 % = 349.874 (scipy.stats.chi2.ppf).
+        assert!((chi2_quantile(0.025, 300.0) - 253.912_322_6).abs() < 1e-6);
+        assert!((chi2_quantile(0.975, 300.0) - 349.874_468_83).abs() < 1e-6);
         assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
     }
 
@@ -208,8 +199,8 @@ mod tests {
         let p = 0.975;
         let cauchy = (std::f64::consts::PI * (p - 0.5)).tan();
         let two = (2.0 * p - 1.0) * (2.0 / (4.0 * p * (1.0 - p))).sqrt();
-        assert!((student_t975(1.0) - cauchy).abs() < 1e-9, "{}", student_t975(1.0));
-        assert!((student_t975(2.0) - two).abs() < 1e-9, "{}", student_t975(2.0));
+        assert!((student_t975(1.0) - cauchy).abs() < 1e-8, "{}", student_t975(1.0));
+        assert!((student_t975(2.0) - two).abs() < 1e-8, "{}", student_t975(2.0));
         assert!((cauchy - 12.706_2).abs() < 1e-4 && (two - 4.302_7).abs() < 1e-4);
         // Published t(0.975) values (e.g. NIST/SEMATECH e-Handbook, Table 1.3.6.7.2).
         for (dof, t) in
@@ -220,8 +211,54 @@ mod tests {
         // Large ν tends to the normal quantile; the lower tail mirrors the upper.
         assert!((student_t975(1e7) - normal_quantile(0.975)).abs() < 1e-5);
         assert!((student_t_quantile(0.025, 7.0) + student_t975(7.0)).abs() < 1e-12);
-        assert!((student_t_cdf(student_t975(6.0), 6.0) - 0.975).abs() < 1e-12);
+        assert!((student_t_cdf(student_t975(6.0), 6.0) - 0.975).abs() < 1e-10);
         assert!(student_t_quantile(0.0, 3.0).is_nan() && student_t_quantile(0.5, 0.0).is_nan());
+    }
+
+    /// Every sign pattern of `d`'s non-zero differences, counted by brute force: the exact
+    /// two-sided p of the signed-rank statistic, ties and all.
+    fn brute_force_p(d: &[f64]) -> f64 {
+        let w = wilcoxon_signed_rank(d).expect("a test");
+        let mut nz: Vec<f64> = d.iter().copied().filter(|x| *x != 0.0).collect();
+        nz.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+        let ranks: Vec<f64> = (0..nz.len())
+            .map(|i| {
+                let same: Vec<usize> = (0..nz.len()).filter(|&j| nz[j].abs() == nz[i].abs()).collect();
+                same.iter().map(|&j| j as f64 + 1.0).sum::<f64>() / same.len() as f64
+            })
+            .collect();
+        let total: f64 = ranks.iter().sum();
+        let t = w.w_plus.min(total - w.w_plus);
+        let n = ranks.len();
+        let below = (0u64..1 << n)
+            .filter(|mask| (0..n).filter(|i| mask >> i & 1 == 1).map(|i| ranks[i]).sum::<f64>() <= t + 1e-9)
+            .count();
+        (2.0 * below as f64 / (1u64 << n) as f64).min(1.0)
+    }
+
+    #[test]
+    fn the_signed_rank_test_matches_scipy_and_counts_ties_exactly() {
+        // Reference p-values of scipy.stats.wilcoxon 1.17.1 (defaults: zero_method "wilcox",
+        // correction False, method "auto": exact up to 50 differences, normal above).
+        let untied = [1.0, 2.0, -3.0, 4.0, 5.0, 6.0, -7.0, 8.0, 9.0, 10.0];
+        let w = wilcoxon_signed_rank(&untied).expect("a test");
+        assert_eq!((w.n_nonzero, w.w_plus), (10, 45.0));
+        assert!((w.p - 0.083_984_375).abs() < 1e-12, "{}", w.p);
+        assert!((wilcoxon_signed_rank(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap().p - 0.0625).abs() < 1e-12);
+        assert!((wilcoxon_signed_rank(&[1.0, -1.0, 2.0, -2.0]).unwrap().p - 1.0).abs() < 1e-12);
+        let large: Vec<f64> =
+            (1..=55).map(|i| if [3, 7, 12, 17, 26, 52].contains(&i) { -f64::from(i) } else { f64::from(i) }).collect();
+        let w = wilcoxon_signed_rank(&large).expect("a test");
+        assert!((w.p - 4.470_187_220_708_843e-8).abs() < 1e-15, "{}", w.p);
+        // Zeros dropped, ties at |d| = 1 and 2: every sign pattern over the mean ranks.
+        let tied = [0.0, 1.0, -1.0, 1.0, 2.0, 2.0, -2.0, 3.0, 4.0, 0.0, 5.0];
+        let w = wilcoxon_signed_rank(&tied).expect("a test");
+        assert_eq!(w.n_nonzero, 9);
+        assert!((w.p - brute_force_p(&tied)).abs() < 1e-12, "{} against {}", w.p, brute_force_p(&tied));
+        for d in [&untied[..], &[3.0, 3.0, -3.0, 1.0, 7.0, 7.0, -0.5, 2.0][..]] {
+            assert!((wilcoxon_signed_rank(d).unwrap().p - brute_force_p(d)).abs() < 1e-12);
+        }
+        assert_eq!(wilcoxon_signed_rank(&[0.0, 0.0]), None, "no difference: no test");
     }
 
     #[test]

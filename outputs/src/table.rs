@@ -96,6 +96,53 @@ impl Table {
     }
 }
 
+impl Table {
+    /// The table as a LaTeX `tabular` with `booktabs` rules (`\\usepackage{booktabs}`), every
+    /// cell escaped: what a paper includes with `\\input`.
+    pub fn render_latex(&self) -> String {
+        let mut out = String::from("\\begin{tabular}{");
+        for (_, a) in &self.columns {
+            out.push(if *a == Align::Right { 'r' } else { 'l' });
+        }
+        out.push_str("}\n\\toprule\n");
+        let line = |out: &mut String, cells: &mut dyn Iterator<Item = &str>| {
+            let cells: Vec<String> = cells.map(|c| latex_escape(c.trim())).collect();
+            let _ = writeln!(out, "{} \\\\", cells.join(" & "));
+        };
+        line(&mut out, &mut self.columns.iter().map(|(h, _)| h.as_str()));
+        out.push_str("\\midrule\n");
+        for r in &self.rows {
+            line(&mut out, &mut r.iter().map(String::as_str));
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n");
+        out
+    }
+}
+
+/// `text` safe in LaTeX's text mode: its special characters escaped, and the few non-ASCII
+/// signs the tables use (`−`, `×`, `≤`, `≥`, `–`) as LaTeX.
+pub fn latex_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '\\' => out.push_str("\\textbackslash{}"),
+            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '~' => out.push_str("\\textasciitilde{}"),
+            '^' => out.push_str("\\textasciicircum{}"),
+            '−' => out.push_str("$-$"),
+            '×' => out.push_str("$\\times$"),
+            '≤' => out.push_str("$\\le$"),
+            '≥' => out.push_str("$\\ge$"),
+            '–' => out.push_str("--"),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
 impl std::fmt::Display for Table {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.render())
@@ -115,6 +162,16 @@ mod tests {
         n.row([1, 2, 3]);
         assert_eq!(n.to_string(), "| N | x | y |\n|---:|---:|---:|\n| 1 | 2 | 3 |\n");
         assert_eq!((n.len(), n.is_empty()), (1, false));
+    }
+
+    #[test]
+    fn a_table_renders_as_latex_with_every_special_character_escaped() {
+        let mut t = Table::new("metric").right("b − a");
+        t.row(["min_separation", "+0.50 [−0.1, 1.2]"]).row(["50 % & more", "≤ 3"]);
+        assert_eq!(
+            t.render_latex(),
+            "\\begin{tabular}{lr}\n\\toprule\nmetric & b $-$ a \\\\\n\\midrule\nmin\\_separation & +0.50 [$-$0.1, 1.2] \\\\\n50 \\% \\& more & $\\le$ 3 \\\\\n\\bottomrule\n\\end{tabular}\n"
+        );
     }
 
     #[test]

@@ -8,12 +8,12 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde_json::json;
 
-use crate::cli::{McAction, McArgs, McMergeArgs};
+use crate::cli::{McAction, McArgs, McMergeArgs, TableFormat};
 use crate::errors::bad_input;
 use mc::processes::{ProcessRunner, ProcessSettings};
 use mc::report::{
-    Comparison, ConditionSummary, compare, plot_curves, plot_histograms, summarise, write_command_ages,
-    write_comparisons, write_conditions, write_runs,
+    Comparison, ConditionSummary, compare, comparison_tables, plot_curves, plot_histograms, summarise,
+    write_command_ages, write_comparisons, write_conditions, write_runs,
 };
 use mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
 use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_all_with, run_in_process};
@@ -106,6 +106,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         jobs,
         wall_s: started.elapsed().as_secs_f64(),
         shard: (!shard.is_whole()).then_some(shard),
+        table: args.table,
     };
     let sums = write_study(dir.path(), &study, &conds, &samples, &ran)?;
     let finished = samples.len();
@@ -126,7 +127,45 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if !args.quiet {
         print_table(&sums, finished, &ran, &final_dir);
     }
-    Ok(if ran.complete { ExitCode::SUCCESS } else { crate::errors::Exit::Interrupted.into() })
+    let failed = say_failures(&conds, &sums.0);
+    if !ran.complete {
+        return Ok(crate::errors::Exit::Interrupted.into());
+    }
+    let strict = args.strict || conds.iter().any(|c| c.scenario.faults.strict);
+    if strict && failed > 0 {
+        tracing::error!(
+            "--strict: {failed} run{} had agent failures (runs.csv's failed_mrvs column says which MRVs); exit status {}",
+            if failed == 1 { "" } else { "s" },
+            super::run::STRICT_EXIT.code()
+        );
+        return Ok(super::run::STRICT_EXIT.into());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One line per condition whose runs had agent failures, naming their seeds (a warning: shown
+/// under `-q` too); how many runs had one.
+fn say_failures(conds: &[Condition], sums: &[ConditionSummary]) -> usize {
+    let mut failed = 0;
+    for s in sums {
+        if s.failed_seeds.is_empty() {
+            continue;
+        }
+        failed += s.failed_seeds.len();
+        let program = conds.iter().find(|c| c.label == s.condition).map(|c| c.program()).unwrap_or_default();
+        let seeds: Vec<String> = s.failed_seeds.iter().take(20).map(u64::to_string).collect();
+        let more =
+            if s.failed_seeds.len() > 20 { format!(" and {} more", s.failed_seeds.len() - 20) } else { String::new() };
+        tracing::warn!(
+            "{} of {} runs of `{}` ({program}) had agent failures: seed{} {}{more}; see runs.csv",
+            s.failed_seeds.len(),
+            s.runs,
+            s.condition,
+            if s.failed_seeds.len() == 1 { "" } else { "s" },
+            seeds.join(", ")
+        );
+    }
+    failed
 }
 
 /// Every `--agent-command` and `--agent` names a program here, and every named agent is
@@ -263,6 +302,8 @@ struct Ran {
     wall_s: f64,
     /// `Some` for the folder of one shard.
     shard: Option<Shard>,
+    /// `--table`: the format of the comparison tables for a paper.
+    table: TableFormat,
 }
 
 /// Writes `runs.csv`, `conditions.csv`, `conditions.json` and the figures of `samples`: the same
@@ -278,6 +319,13 @@ fn write_study(
     let comparisons = compare(conds, samples);
     write_runs(&dir.join("runs.csv"), conds, samples)?;
     write_comparisons(&dir.join("comparisons.csv"), &comparisons)?;
+    if !comparisons.is_empty() {
+        let (file, latex) = match ran.table {
+            TableFormat::Markdown => ("comparisons.md", false),
+            TableFormat::Latex => ("comparisons.tex", true),
+        };
+        outputs::files::write_whole(&dir.join(file), comparison_tables(&comparisons, latex).as_bytes())?;
+    }
     write_conditions(&dir.join("conditions.csv"), conds, &sums)?;
     write_command_ages(&dir.join("command_ages.csv"), conds, &sums)?;
     let mut doc = json!({
@@ -317,8 +365,14 @@ fn print_table(
     dir: &std::path::Path,
 ) {
     let timed = sums.iter().any(|s| s.command_age.is_some());
-    let mut t =
-        Table::new("condition").rights(["runs", "arrived (mean, 95 % CI)", "median", "min..max", "contact pairs"]);
+    let mut t = Table::new("condition").rights([
+        "runs",
+        "arrived (mean, 95 % CI)",
+        "median",
+        "min..max",
+        "contact pairs",
+        "agent failures",
+    ]);
     if timed {
         t = t.rights(["command age mean / p99 (ticks)", "miss rate"]);
     }
@@ -331,6 +385,10 @@ fn print_table(
             a.median.to_string(),
             format!("{}..{}", a.min, a.max),
             format!("{:.1}", s.contact_pairs.mean),
+            match s.failed_seeds.len() {
+                0 => "none".to_string(),
+                n => format!("{n} runs"),
+            },
         ];
         match (&s.command_age, timed) {
             (Some(g), _) => {
@@ -342,10 +400,14 @@ fn print_table(
         t.row(cells);
     }
     print!("{t}");
-    if !comparisons.is_empty() {
-        let mut t =
-            Table::new("paired on the seeds: b − a").rights(["pairs", "arrived, mean difference [95 % CI, paired t]"]);
-        for c in comparisons {
+    let arrived: Vec<&Comparison> = comparisons.iter().filter(|c| c.metric == "arrived").collect();
+    if !arrived.is_empty() {
+        let mut t = Table::new("paired on the seeds: b − a").rights([
+            "pairs",
+            "arrived, mean difference [95 % CI, paired t]",
+            "Wilcoxon p",
+        ]);
+        for c in arrived {
             let ci = match (c.ci95_lo, c.ci95_hi) {
                 (Some(lo), Some(hi)) => format!("[{lo:+.2}, {hi:+.2}]"),
                 _ => "[–]".into(),
@@ -354,9 +416,12 @@ fn print_table(
                 format!("{}: {} − {}", c.key, c.b_value, c.a_value),
                 c.pairs.to_string(),
                 format!("{:+.2} {ci}", c.mean_difference),
+                c.wilcoxon_p.map_or("–".to_string(), |p| format!("{p:.3}")),
             ]);
         }
         print!("\n{t}");
+        let file = if ran.table == TableFormat::Latex { "comparisons.tex" } else { "comparisons.md" };
+        println!("every metric of runs.csv, paired the same way: comparisons.csv and {file}");
     }
     println!(
         "{runs} runs in {:.2} s ({:.2} runs/s); wrote {}{}",
@@ -387,7 +452,7 @@ fn merge(args: &McMergeArgs) -> Result<ExitCode> {
         )));
     }
     let dir = OutputDir::prepare(&out)?;
-    let ran = Ran { complete: true, jobs: merged.jobs, wall_s: merged.wall_s, shard: None };
+    let ran = Ran { complete: true, jobs: merged.jobs, wall_s: merged.wall_s, shard: None, table: args.table };
     let sums = write_study(dir.path(), id, &merged.conditions, &merged.samples, &ran)?;
     let final_dir = dir.commit().context("committing the merged Monte Carlo folder")?;
     if !args.quiet {

@@ -14,6 +14,11 @@ mistake named by ``--fault KIND@K``:
     pause:MS@K  the step takes MS milliseconds on tick K only
     clock@K     track_rates[0] gets the wall clock's microseconds (a millionth of a rad/s
                 each) on every tick from K on: not a function of its samples, so a replay differs
+    exit@K      the process exits with status 7 at tick K (a crash the kit cannot catch)
+    leak@K      from the second run this process serves on (a module-level counter: state
+                that outlives a run), track_rates[0] += 1e-3 on every tick from K on
+
+``--mrv I`` makes the mistake on MRV I only, ``--seeds S,T`` only in the runs of those seeds.
 
 ``--unchecked`` sends the reply without the kit's check (as an agent in another language
 would), so that the world's validation meets the mistake; ``--on-error raise`` ends the agent
@@ -32,11 +37,16 @@ import mrv_agent.kit as kit  # noqa: E402
 
 
 def parse(argv):
+    global ONLY_MRV, ONLY_SEEDS
     fault, unchecked, on_error, rest = None, False, "hold", []
     it = iter(argv)
     for a in it:
         if a == "--fault":
             fault = next(it)
+        elif a == "--mrv":
+            ONLY_MRV = int(next(it))
+        elif a == "--seeds":
+            ONLY_SEEDS = {int(x) for x in next(it).split(",")}
         elif a == "--unchecked":
             unchecked = True
         elif a == "--on-error":
@@ -47,14 +57,21 @@ def parse(argv):
     return kind, int(at), unchecked, on_error, rest
 
 
+ONLY_MRV, ONLY_SEEDS = None, None
+#: Runs this process has served (module state that outlives a run: what `leak` misuses).
+RUNS = 0
 kind, at, unchecked, on_error, rest = parse(sys.argv[1:])
 if unchecked:
     kit.check_reply = lambda r, *limits: None
 
 
 def make_step(spec, start):
+    global RUNS
+    RUNS += 1
     gamma = spec.scenario["control"]["gamma"]
     v = spec.scenario["vehicle"]
+    faulty = (ONLY_MRV is None or start.id == ONLY_MRV) and (ONLY_SEEDS is None or spec.scenario["seed"] in ONLY_SEEDS)
+    leaked = RUNS > 1
 
     def step(s):
         x, y, th = s.truth
@@ -66,6 +83,8 @@ def make_step(spec, start):
         ]
         tick = s.header.tick
         mode = mrv.Mode.SEES_TARGET
+        if not faulty:
+            return mrv.Reply(track_rates=w, beacon=True, mode=mode, estimate=(x, y, th))
         once = tick == at
         if kind == "nan" and once or kind == "nan-from" and tick >= at:
             w[0] = float("nan")
@@ -83,6 +102,10 @@ def make_step(spec, start):
             w[0] += (time.time_ns() // 1000 % 1000) * 1e-6
         elif kind.startswith("pause:") and once:
             time.sleep(int(kind[6:]) / 1000)
+        elif kind == "exit" and once:
+            os._exit(7)
+        elif kind == "leak" and leaked and tick >= at:
+            w[0] += 1e-3
         return mrv.Reply(track_rates=w, beacon=True, mode=mode, estimate=(x, y, th))
 
     return step
