@@ -303,6 +303,11 @@ pub struct RunArgs {
     /// or crash takes all K, so planned faults are refused with K > 1.
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub agents_per_process: u32,
+    /// Start every agent of an `--agent-command` as its own program. By default the program's
+    /// first process is offered to be its agents' fork server (the Python kit takes it: its
+    /// imports are paid once, and each agent and each restart is a fork of it).
+    #[arg(long)]
+    pub no_fork_server: bool,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -413,6 +418,10 @@ pub struct McArgs {
     /// `swarm run --agents-per-process`): fewer processes to start and wake on a small machine.
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub agents_per_process: u32,
+    /// With --processes: start every agent of an `--agent-command` as its own program (no fork
+    /// server; as `swarm run --no-fork-server`).
+    #[arg(long)]
+    pub no_fork_server: bool,
     /// Exit with status 3 (after writing every file) when any run had an agent failure (died,
     /// fell silent, frozen as faulty, held or dropped answers, ended with another status than
     /// 0). The scenario key `faults.strict = true` does the same.

@@ -26,7 +26,7 @@ fn compiler(name: &str) -> Option<&'static str> {
 
 /// Builds `src` (relative to the checkout) as a shared library in `dir`, the way the examples'
 /// comments say: `-O2 -ffp-contract=off -shared -fPIC -I ipc/include`, warnings as errors.
-fn build(dir: &Path, src: &str, extra: &[&str]) -> Option<PathBuf> {
+pub(crate) fn build(dir: &Path, src: &str, extra: &[&str]) -> Option<PathBuf> {
     let cpp = src.ends_with(".cpp");
     let exe = compiler(if cpp { "c++" } else { "c" })?;
     let name = Path::new(src).file_stem().expect("a file name").to_string_lossy().into_owned();
@@ -49,7 +49,7 @@ fn build(dir: &Path, src: &str, extra: &[&str]) -> Option<PathBuf> {
     Some(out)
 }
 
-const C_REPORT: &str = "examples/c/report_controller.c";
+pub(crate) const C_REPORT: &str = "examples/c/report_controller.c";
 const CPP_REPORT: &str = "examples/cpp/report_controller.cpp";
 const FAULTY: &str = "tests/c/faulty_controller.c";
 
@@ -293,5 +293,5 @@ fn a_controller_library_is_a_monte_carlo_condition() {
     swarm_ok(d.path(), &[&args[..], &["--out", "mc", "-q"]].concat());
     let csv = std::fs::read_to_string(d.path().join("mc/comparisons.csv")).expect("comparisons.csv");
     let row = csv.lines().nth(1).expect("one comparison");
-    assert!(row.ends_with(",agent,builtin,c,2,0,0,0.0,0.0"), "{csv}");
+    assert!(row.ends_with(",agent,builtin,c,2,0,0,0.0,0.0,arrived,32,32,,0"), "{csv}");
 }

@@ -97,7 +97,7 @@ fn sigstop_freeze_is_found_silent_at_the_deadline_and_resynchronises_on_sigcont(
 }
 
 fn agent_pid(g: &RunGuard, id: u32) -> Option<u32> {
-    g.process_with(&format!("--id\0{id}\0"))
+    g.agent(id)
 }
 
 #[test]

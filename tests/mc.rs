@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use crate::util::{Spawned, eventually, stderr, swarm, swarm_ok, tmp};
 
-fn read(p: &std::path::Path) -> String {
+pub(crate) fn read(p: &std::path::Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
@@ -223,7 +223,7 @@ fn merge_refuses_what_is_not_one_whole_study() {
         &["mc", "fig10", "--variant", "cooperation", "--runs", "2", "--set", "duration=10", "-q", "--out", "plain"],
     );
     std::fs::create_dir_all(d.path().join("torn")).expect("dir");
-    std::fs::write(d.path().join("torn").join("samples.bin"), b"\x02\xff\xff").expect("write");
+    std::fs::write(d.path().join("torn").join("samples.bin"), b"\x03\xff\xff").expect("write");
     for (args, needle) in [
         (vec!["mc", "merge", "a1"], "missing shard 2/2"),
         (vec!["mc", "merge", "a1", "a2", "a2"], "shard 2/2 is given twice"),
@@ -271,11 +271,13 @@ fn arrival_time_quantiles_are_when_half_and_four_fifths_of_the_final_arrivals_we
     swarm_ok(d.path(), &["mc", "fig10", "--runs", "2", "--set", "duration=60", "-q", "--out", "o"]);
     let head = read(&d.path().join("o/conditions.csv")).lines().next().unwrap_or_default().to_string();
     assert!(head.contains(",arrival_t80_mean_s,arrival_t80_ci95_lo,arrival_t80_ci95_hi,"), "{head}");
-    assert!(head.ends_with(",stale_share,miss_rate"), "{head}");
+    assert!(head.ends_with(",stale_share,miss_rate,runs_with_agent_failures"), "{head}");
     let runs = read(&d.path().join("o/runs.csv"));
     let runs_head = runs.lines().next().unwrap_or_default();
     assert!(
-        runs_head.ends_with(",arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks"),
+        runs_head.ends_with(
+            ",arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks,faulty,died,silent,restarted,failed_mrvs"
+        ),
         "{runs_head}"
     );
 }
@@ -286,7 +288,7 @@ fn lean_agent() -> String {
 }
 
 /// The cells of one CSV line (quoted cells may hold commas).
-fn cells(line: &str) -> Vec<String> {
+pub(crate) fn cells(line: &str) -> Vec<String> {
     let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
     for ch in line.chars() {
         match ch {
@@ -300,7 +302,7 @@ fn cells(line: &str) -> Vec<String> {
 }
 
 /// Column `name` of every data row of a CSV text.
-fn column(csv: &str, name: &str) -> Vec<String> {
+pub(crate) fn column(csv: &str, name: &str) -> Vec<String> {
     let head = cells(csv.lines().next().unwrap_or(""));
     let i = head.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}: {head:?}"));
     csv.lines().skip(1).map(|l| cells(l).get(i).cloned().unwrap_or_default()).collect()
@@ -328,10 +330,14 @@ fn your_own_agent_runs_in_monte_carlo_paired_with_the_builtin_one() {
     let arrived = column(&runs, "arrived");
     assert_eq!(arrived[..2], arrived[2..], "the same program on the same seeds: {runs}");
     let cmp = read(&d.path().join("m/comparisons.csv"));
-    assert_eq!(cmp.lines().count(), 2, "{cmp}");
-    assert_eq!(column(&cmp, "key"), ["agent"]);
-    assert_eq!(column(&cmp, "pairs"), ["2"]);
-    assert_eq!(column(&cmp, "mean_difference"), ["0"]);
+    // One row per metric of runs.csv (arrived first), each paired on both seeds and equal.
+    let metrics = column(&cmp, "metric");
+    assert_eq!(metrics[0], "arrived", "{cmp}");
+    assert!(metrics.len() >= 20 && metrics.contains(&"min_separation".to_string()), "{cmp}");
+    assert!(column(&cmp, "key").iter().all(|k| k == "agent"));
+    assert!(column(&cmp, "pairs").iter().all(|p| p == "2"), "{cmp}");
+    assert!(column(&cmp, "mean_difference").iter().all(|m| m == "0"), "{cmp}");
+    assert!(column(&cmp, "wilcoxon_p").iter().all(String::is_empty), "no difference, no test: {cmp}");
     let doc: serde_json::Value = serde_json::from_str(&read(&d.path().join("m/conditions.json"))).expect("json");
     assert_eq!(doc["comparisons"][0]["ci95_lo"], 0.0, "{}", doc["comparisons"]);
     assert_eq!(doc["jobs"], 2);

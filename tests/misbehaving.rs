@@ -300,7 +300,8 @@ fn a_failed_restart_is_a_death_and_the_run_goes_on() {
         agent = repo().join(FAULTY).display()
     );
     let cmd = format!("1..1=sh -c {}", shlex::try_quote(&script).unwrap());
-    let (o, d) = run_mrv1(d, &cmd, &["--kill", "1@10", "--restart-after", "4"], "40");
+    // Without a fork server a restart runs the program again (a fork server's fork would not).
+    let (o, d) = run_mrv1(d, &cmd, &["--kill", "1@10", "--restart-after", "4", "--no-fork-server"], "40");
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("[agent 1] cannot start again"), "{err}");
@@ -338,7 +339,8 @@ fn a_restart_that_never_joins_is_bounded_and_stops_nobody() {
             agent = repo().join(FAULTY).display()
         );
         let cmd = format!("1..1=sh -c {}", shlex::try_quote(&script).unwrap());
-        let mut flags = vec!["--kill", "1@4", "--restart-after", "2", "--set", "faults.restart_join_s=1"];
+        let mut flags =
+            vec!["--kill", "1@4", "--restart-after", "2", "--set", "faults.restart_join_s=1", "--no-fork-server"];
         if realtime {
             flags.extend_from_slice(&["--realtime", "2"]);
         }

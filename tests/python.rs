@@ -445,7 +445,8 @@ fn python_agents_exit_when_their_world_is_killed() {
             ],
         );
         let txy = d.path().join("o.partial").join("txy");
-        let ready = || g.processes().len() == 41 && (!mid_run || std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0));
+        // The world, the kit's fork server and its 40 agents.
+        let ready = || g.processes().len() == 42 && (!mid_run || std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0));
         assert!(eventually(60.0, ready), "the run did not start");
         // The last Python agent out finds no live node and removes the run's files itself.
         kill_world_and_expect_agents_gone(d.path(), &g, world, 40, false);

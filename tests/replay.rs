@@ -65,12 +65,11 @@ fn real_time_run(dir: &Path, speedup: &str, extra: &[&str], kill: Option<(u32, D
     let hog = CpuHog::new(1);
     let mut world = Spawned::new(dir, &args);
     if let Some((id, after)) = kill {
-        let part = format!("--id\0{id}\0");
-        let found = eventually(120.0, || guard.process_with(&part).is_some() || world.exited());
+        let found = eventually(120.0, || guard.agent(id).is_some() || world.exited());
         assert!(found, "agent {id} never started");
         // Joined and ticking by then (the join takes a fraction of a second).
         std::thread::sleep(after);
-        let pid = guard.process_with(&part).expect("the agent to kill");
+        let pid = guard.agent(id).expect("the agent to kill");
         let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
     }
     let o = world.wait();

@@ -30,3 +30,4 @@ mod search;
 mod signals;
 mod swarm;
 mod view;
+mod warm;

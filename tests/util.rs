@@ -190,6 +190,24 @@ impl RunGuard {
         })
     }
 
+    /// The process of agent `id`: the one named `agent ID` (a fork of its program's fork
+    /// server, which has the server's command line: `/proc/PID/comm`), or else the one whose
+    /// command line has `--id ID`.
+    pub fn agent(&self, id: u32) -> Option<u32> {
+        let comm = |pid: &u32| std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default();
+        let named = format!("agent {id}");
+        let all = self.processes();
+        if let Some(&pid) = all.iter().find(|pid| comm(pid).trim_end() == named) {
+            return Some(pid);
+        }
+        let part = format!("--id\0{id}\0");
+        all.into_iter().find(|pid| {
+            !comm(pid).starts_with("agent")
+                && std::fs::read(format!("/proc/{pid}/cmdline"))
+                    .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&part))
+        })
+    }
+
     /// Files of this run in `/dev/shm` (its iceoryx2 root path included).
     pub fn files(&self) -> Vec<PathBuf> {
         let mut out = Vec::new();

@@ -34,11 +34,20 @@ pub struct ProcessSettings {
     pub work: PathBuf,
     /// `--agents-per-process`: MRVs hosted by one agent process.
     pub agents_per_process: u32,
+    /// `--no-fork-server`: false.
+    pub fork_servers: bool,
 }
 
 impl ProcessSettings {
     pub fn new(work: PathBuf) -> Self {
-        Self { realtime: None, cold: false, deadline: Duration::from_secs(30), work, agents_per_process: 1 }
+        Self {
+            realtime: None,
+            cold: false,
+            deadline: Duration::from_secs(30),
+            work,
+            agents_per_process: 1,
+            fork_servers: true,
+        }
     }
 }
 
@@ -68,6 +77,7 @@ impl<'a> ProcessRunner<'a> {
         opts.warm = !self.settings.cold;
         opts.label = Some(self.label.clone());
         opts.agents_per_process = self.settings.agents_per_process;
+        opts.fork_servers = self.settings.fork_servers;
         opts
     }
 

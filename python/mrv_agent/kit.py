@@ -77,6 +77,7 @@ _COMMAND = p.struct_of(
 )
 assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
 _PR_SET_PDEATHSIG = 1
+_PR_SET_NAME = 15
 
 
 class Refused(Exception):
@@ -1049,6 +1050,13 @@ def _forked(a, sock, fd, wake, unused, first, last, server):
     else:
         os.environ.pop(IDS_ENV, None)
     a.ids, a.id = list(range(first, last + 1)), first
+    # Every fork has the server's command line; its name tells them apart (`ps -o comm`,
+    # `pgrep -x "agent 7"`, /proc/PID/comm; 15 bytes at most).
+    name = f"agent {first}" if last == first else f"agents {first}..{last}"
+    try:
+        ctypes.CDLL(None).prctl(_PR_SET_NAME, name.encode()[:15])
+    except (OSError, AttributeError):
+        pass
     return a
 
 

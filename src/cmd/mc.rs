@@ -40,6 +40,16 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if args.realtime.is_some() && !processes {
         return Err(bad_input("--realtime: only with --processes (the in-process engine is lockstep)"));
     }
+    let process_flags = [
+        ("--cold", args.cold),
+        ("--agents-per-process", args.agents_per_process > 1),
+        ("--no-fork-server", args.no_fork_server),
+    ];
+    if let Some((flag, _)) = process_flags.iter().find(|(_, given)| *given && !processes) {
+        return Err(bad_input(format!(
+            "{flag}: only with --processes (or an --agent-command): the in-process engine starts no agent process"
+        )));
+    }
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?.unwrap_or(Shard::WHOLE);
     let run_ids = shard.runs(args.runs);
     if run_ids.is_empty() {
@@ -51,7 +61,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let loaded = runner::scenario_source::load(&args.scenario.request())?;
     check_realtime_flags(args, &loaded, &sweeps, processes)?;
     let conds = conditions(&loaded.runs, &sweeps, &agents)?;
-    let programs = agent_programs(&conds)?;
+    let programs = agent_programs(&conds, args.agents_per_process)?;
     let base_seed = loaded.base.seed;
     // Real processes run one study at a time by default: each run already uses every core.
     let jobs = if processes {
@@ -90,6 +100,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         deadline: std::time::Duration::from_millis(args.deadline_ms),
         work: dir.path().join("samples"),
         agents_per_process: args.agents_per_process,
+        fork_servers: !args.no_fork_server,
     };
     let samples = if processes {
         run_all_with(&conds, &run_ids, base_seed, jobs, stop, &progress, &|| {
@@ -225,10 +236,20 @@ fn check_realtime_flags(
     Ok(())
 }
 
-/// Each condition's `--agent-command`s, checked against its MRVs, and its real-time tick.
-fn agent_programs(conds: &[Condition]) -> Result<Vec<Vec<AgentCommand>>> {
+/// Each condition's `--agent-command`s, checked against its MRVs, and its real-time tick;
+/// `--agents-per-process` above 1 refuses a condition that draws crashes or hangs (a fault of
+/// one agent would take all of its process's MRVs).
+fn agent_programs(conds: &[Condition], per_process: u32) -> Result<Vec<Vec<AgentCommand>>> {
     let mut programs: Vec<Vec<AgentCommand>> = Vec::with_capacity(conds.len());
     for c in conds {
+        let f = &c.scenario.faults;
+        if per_process > 1 && (f.crash_fraction > 0.0 || f.hang_fraction > 0.0) {
+            let key = if f.crash_fraction > 0.0 { "faults.crash_fraction" } else { "faults.hang_fraction" };
+            return Err(bad_input(format!(
+                "--agents-per-process {per_process}: condition `{}` draws crashes or hangs of single agents ({key} > 0), which would take all the MRVs of a process; use one process per MRV",
+                c.label
+            )));
+        }
         if let Some(r) = c.realtime {
             let text = c.keys.iter().find(|(k, _)| k == mc::REALTIME_KEY).map_or(String::new(), |(_, v)| v.clone());
             super::common::check_realtime(&format!("--sweep realtime={text}"), r, c.scenario.dt)?;

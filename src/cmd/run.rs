@@ -189,6 +189,7 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         warm: false,
         label: None,
         agents_per_process: args.agents_per_process,
+        fork_servers: !args.no_fork_server,
     })
 }
 

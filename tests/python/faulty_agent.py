@@ -17,8 +17,10 @@ mistake named by ``--fault KIND@K``:
     exit@K      the process exits with status 7 at tick K (a crash the kit cannot catch)
     leak@K      from the second run this process serves on (a module-level counter: state
                 that outlives a run), track_rates[0] += 1e-3 on every tick from K on
+    hang-next@K told a next run follows (warm agents), it never reads the spec nor says hello
 
-``--mrv I`` makes the mistake on MRV I only, ``--seeds S,T`` only in the runs of those seeds.
+``--mrv I`` makes the mistake on MRV I only, ``--seeds S,T`` only in the runs of those seeds;
+``--tag WORD`` does nothing (a test finds its own processes by it).
 
 ``--unchecked`` sends the reply without the kit's check (as an agent in another language
 would), so that the world's validation meets the mistake; ``--on-error raise`` ends the agent
@@ -47,6 +49,8 @@ def parse(argv):
             ONLY_MRV = int(next(it))
         elif a == "--seeds":
             ONLY_SEEDS = {int(x) for x in next(it).split(",")}
+        elif a == "--tag":
+            next(it)
         elif a == "--unchecked":
             unchecked = True
         elif a == "--on-error":
@@ -58,6 +62,9 @@ def parse(argv):
 
 
 ONLY_MRV, ONLY_SEEDS = None, None
+if "hang-next" in " ".join(sys.argv):
+    # Told of the next run, this agent hangs (as a buggy agent would) instead of joining it.
+    kit.Agent.next_spec = lambda self, timeout: time.sleep(1e6)
 #: Runs this process has served (module state that outlives a run: what `leak` misuses).
 RUNS = 0
 kind, at, unchecked, on_error, rest = parse(sys.argv[1:])

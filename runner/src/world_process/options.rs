@@ -60,6 +60,9 @@ pub struct WorldOptions {
     /// `--agents-per-process K`: one process hosts up to K consecutive MRVs of one program,
     /// each with its own ports, state and step (1: a process each).
     pub agents_per_process: u32,
+    /// Offer each `--agent-command` program to be its agents' fork server (`--no-fork-server`:
+    /// false).
+    pub fork_servers: bool,
 }
 
 /// One agents host: the remote agents behind one bridge, and the endpoint it listens on.
@@ -324,6 +327,7 @@ impl WorldOptions {
             warm: false,
             label: None,
             agents_per_process: 1,
+            fork_servers: true,
         }
     }
 }

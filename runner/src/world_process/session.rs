@@ -98,6 +98,7 @@ impl Session {
             sup.set_label(label.clone());
         }
         sup.set_agents_per_process(opts.agents_per_process);
+        sup.set_fork_servers(opts.fork_servers);
         let opened = Instant::now();
         for &id in &agent_ids {
             sup.place(id, opts.home(id));
