@@ -212,6 +212,7 @@ const ALL: &[&dyn Section] = &[
     &sections::controllers::Controllers,
     &sections::realtime::Realtime,
     &sections::startup::Startup,
+    &sections::study::Study,
     &sections::ceiling::Ceiling,
     &sections::Foxglove,
     &sections::Ros2,

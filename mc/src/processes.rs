@@ -7,7 +7,7 @@
 //! replaced by a fresh process for the next. `--cold` starts every run with fresh processes.
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
@@ -20,6 +20,26 @@ use super::{Condition, Outcome, ProcessTiming, RunSample};
 use outputs::summary::RunSummary;
 use runner::replay::ReplayRequest;
 use runner::world_process::{RunRequest, Session, WorldOptions, run_world};
+
+/// Where a study's wall time went, summed over its runs and workers: starting agents (opening
+/// sessions, and each run's boundary and join), the tick loops, and ending them (each run's
+/// end and the sessions' close).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StudyTimes {
+    pub startup_s: f64,
+    pub ticks_s: f64,
+    pub teardown_s: f64,
+    pub runs: u32,
+}
+
+impl StudyTimes {
+    fn add(&mut self, other: &StudyTimes) {
+        self.startup_s += other.startup_s;
+        self.ticks_s += other.ticks_s;
+        self.teardown_s += other.teardown_s;
+        self.runs += other.runs;
+    }
+}
 
 /// How a study's process runs are run, whatever their condition.
 #[derive(Debug, Clone)]
@@ -36,6 +56,8 @@ pub struct ProcessSettings {
     pub agents_per_process: u32,
     /// `--no-fork-server`: false.
     pub fork_servers: bool,
+    /// Where the workers add their [`StudyTimes`] when they are done (`swarm bench`).
+    pub times: Option<std::sync::Arc<std::sync::Mutex<StudyTimes>>>,
 }
 
 impl ProcessSettings {
@@ -47,6 +69,7 @@ impl ProcessSettings {
             work,
             agents_per_process: 1,
             fork_servers: true,
+            times: None,
         }
     }
 }
@@ -61,11 +84,13 @@ pub struct ProcessRunner<'a> {
     session: Option<(usize, Session)>,
     /// What the agents' lines on stderr are prefixed with: the run's condition and seed.
     label: Label,
+    /// This worker's share of the study's time.
+    times: StudyTimes,
 }
 
 impl<'a> ProcessRunner<'a> {
     pub fn new(conds: &'a [Condition], programs: &'a [Vec<AgentCommand>], settings: &'a ProcessSettings) -> Self {
-        Self { conds, programs, settings, session: None, label: Label::default() }
+        Self { conds, programs, settings, session: None, label: Label::default(), times: StudyTimes::default() }
     }
 
     /// The world's options for condition `c`'s runs.
@@ -83,25 +108,34 @@ impl<'a> ProcessRunner<'a> {
 
     /// Runs `r` in this worker's session of condition `c`, opening one (and closing the last)
     /// when there is none for it or `r` does not fit it. A session whose run failed is closed:
-    /// the next run starts with fresh agents.
-    fn run_warm(&mut self, c: usize, r: &RunRequest<'_>) -> Result<RunSummary> {
+    /// the next run starts with fresh agents. `--cold`: every run its own session.
+    fn run_in_session(&mut self, c: usize, r: &RunRequest<'_>) -> Result<RunSummary> {
         if self.session.as_ref().is_some_and(|(sc, s)| *sc != c || !s.fits(r)) {
-            if let Some((_, s)) = self.session.take() {
-                s.close(false);
-            }
+            self.close(false);
         }
         if self.session.is_none() {
-            let opened = Session::open(&self.options(c), r, signals::flag())?;
-            self.session = Some((c, opened));
+            let t = Instant::now();
+            let opened = Session::open(&self.options(c), r, signals::flag());
+            self.times.startup_s += t.elapsed().as_secs_f64();
+            self.session = Some((c, opened?));
         }
         let Some((_, session)) = self.session.as_mut() else { unreachable!("opened above") };
         let result = session.run(r);
-        if result.is_err()
-            && let Some((_, s)) = self.session.take()
-        {
-            s.close(true);
+        let t = session.last_run_times();
+        self.times.add(&StudyTimes { startup_s: t.startup_s, ticks_s: t.ticks_s, teardown_s: t.end_s, runs: 1 });
+        if result.is_err() || self.settings.cold {
+            self.close(result.is_err());
         }
         result
+    }
+
+    /// Closes this worker's session, if it has one.
+    fn close(&mut self, failed: bool) {
+        if let Some((_, s)) = self.session.take() {
+            let t = Instant::now();
+            s.close(failed);
+            self.times.teardown_s += t.elapsed().as_secs_f64();
+        }
     }
 }
 
@@ -116,10 +150,7 @@ impl RunSample for ProcessRunner<'_> {
             *l = format!("{} seed {}", self.conds[c].label, s.seed);
         }
         let req = RunRequest { scenario: &s, ic: &ic, variant: None, origin: "mc", dir: &dir, plan: &plan };
-        let summary = match self.settings.cold {
-            true => run_world(&s, None, "mc", &dir, &self.options(c), &plan, signals::flag()),
-            false => self.run_warm(c, &req),
-        }?;
+        let summary = self.run_in_session(c, &req)?;
         let arrived = std::fs::read_to_string(dir.join("arrived"))?;
         let _ = std::fs::remove_dir_all(&dir);
         let realtime = self.settings.realtime.or(self.conds[c].realtime);
@@ -131,8 +162,9 @@ impl RunSample for ProcessRunner<'_> {
 
 impl Drop for ProcessRunner<'_> {
     fn drop(&mut self) {
-        if let Some((_, s)) = self.session.take() {
-            s.close(false);
+        self.close(false);
+        if let Some(total) = &self.settings.times {
+            total.lock().unwrap_or_else(|e| e.into_inner()).add(&self.times);
         }
     }
 }

@@ -28,6 +28,10 @@ ID_ENV = "MRV_ID"
 IDS_ENV = "MRV_IDS"
 #: Set by the world when it asks the program to be its fork server (see ``_serve_forks``).
 FORK_ENV = "MRV_FORK_SERVER"
+#: The run spec the world gave this process's fork server (its forks need not read it), and
+#: the run it is of.
+_GIVEN_SPEC = None
+_GIVEN_SPEC_RUN = None
 #: Set by the world for every agent it spawns: its pid (the agent dies with it).
 PARENT_ENV = "MRV_WORLD_PID"
 
@@ -254,6 +258,8 @@ def namespace_config(run: str):
 
 
 _HELD_LOCKS = {}
+#: Configurations made before a fork server forked, by run.
+_CONFIGS = {}
 
 
 def hold_run_lock(run: str) -> None:
@@ -406,7 +412,7 @@ class Agent:
     def __init__(self, run: str, mrv: int, stop: _Stop):
         self.run, self.id, self.stop = run, mrv, stop
         hold_run_lock(run)
-        self.cfg = namespace_config(run)
+        self.cfg = _CONFIGS.get(run) or namespace_config(run)
         for name in self._PORTS + self._SERVICES:
             setattr(self, name, None)
         self.node = (
@@ -421,8 +427,11 @@ class Agent:
 
     def join(self, join_timeout: float):
         """Reads the spec (waiting up to ``join_timeout`` for the world), checks the protocol
-        version and the id, and opens this MRV's ports."""
-        self._take(self._read_spec(join_timeout))
+        version and the id, and opens this MRV's ports. A fork of a fork server has the spec
+        its server was given by the world (``_GIVEN_SPEC``), and opens the spec service only
+        when it needs the next run's."""
+        given = _GIVEN_SPEC if _GIVEN_SPEC is not None and _GIVEN_SPEC_RUN == self.run else None
+        self._take(given if given is not None else self._read_spec(join_timeout))
         self.world_is_parent = self.parent == self.spec.world_pid
         self._open_ports()
 
@@ -536,6 +545,12 @@ class Agent:
         """After the world's Next: reads the next run's spec (a new run token) from the spec
         service this agent joined with, checks it as ``join`` checked the first, and takes it."""
         token, started, pause = self.spec.run_token, time.monotonic(), 0.001
+        while self._spec_sub is None:
+            try:
+                svc = self._service(f"mrv/{self.run}/spec.json").publish_subscribe(iox2.Slice[ctypes.c_uint8]).open()
+                self._spec_service, self._spec_sub = svc, svc.subscriber_builder().create()
+            except iox2.PublishSubscribeOpenError as e:
+                raise Refused(f"the spec service of run `{self.run}` is gone ({e})") from e
         while True:
             raw = None
             sample = self._spec_sub.receive()
@@ -952,12 +967,16 @@ def _serve_forks(a, stop):
     os.set_blocking(wake_w, False)
     signal.set_wakeup_fd(wake_w)
     signal.signal(signal.SIGCHLD, lambda *_: None)
+    # Done once here, inherited by every fork: the run's lock (one open file, held shared by
+    # all) and the iceoryx2 configuration of the run's namespace.
+    hold_run_lock(a.run)
+    _CONFIGS[a.run] = namespace_config(a.run)
     # What start-up made is shared by every fork, page for page, until one writes to it.
     gc.freeze()
     children = set()
     # A request's descriptor comes with its line's first byte: both are queued until the
-    # line is whole.
-    buf, queued = b"", []
+    # line is whole. `spec LEN` is followed by LEN bytes of the run's JSON spec.
+    buf, queued, spec_len = b"", [], None
 
     def say(line):
         try:
@@ -978,6 +997,7 @@ def _serve_forks(a, stop):
             how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else f"exit {os.waitstatus_to_exitcode(status)}"
             say(f"exited {pid} {how}\n")
 
+    global _GIVEN_SPEC, _GIVEN_SPEC_RUN
     while not stop.flag:
         try:
             ready, _, _ = select.select([sock, wake_r], [], [], _LIVENESS_EVERY_S)
@@ -994,7 +1014,7 @@ def _serve_forks(a, stop):
         if sock not in ready:
             continue
         try:
-            data, fds, _, _ = socket.recv_fds(sock, 4096, 4)
+            data, fds, _, _ = socket.recv_fds(sock, 65536, 4)
         except OSError:
             break
         if not data:
@@ -1002,9 +1022,23 @@ def _serve_forks(a, stop):
         buf += data
         queued.extend(fds)
         out = queued
-        while b"\n" in buf:
+        while True:
+            if spec_len is not None:
+                if len(buf) < spec_len:
+                    break
+                raw, buf, spec_len = buf[:spec_len], buf[spec_len:], None
+                try:
+                    _GIVEN_SPEC, _GIVEN_SPEC_RUN = Spec(raw), a.run
+                except (ValueError, KeyError):
+                    _GIVEN_SPEC = None  # its forks read the spec themselves
+                continue
+            if b"\n" not in buf:
+                break
             line, buf = buf.split(b"\n", 1)
             words = line.decode(errors="replace").split()
+            if len(words) == 2 and words[0] == "spec" and words[1].isdigit():
+                spec_len = int(words[1])
+                continue
             if len(words) != 3 or words[0] != "fork" or not out:
                 continue
             fd = out.pop(0)

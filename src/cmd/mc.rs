@@ -101,6 +101,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         work: dir.path().join("samples"),
         agents_per_process: args.agents_per_process,
         fork_servers: !args.no_fork_server,
+        times: None,
     };
     let samples = if processes {
         run_all_with(&conds, &run_ids, base_seed, jobs, stop, &progress, &|| {

@@ -16,6 +16,7 @@ pub mod realtime;
 mod ros2;
 pub mod roundtrip;
 pub mod startup;
+pub mod study;
 
 use anyhow::Result;
 

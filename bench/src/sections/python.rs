@@ -8,7 +8,7 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use super::super::{Bench, Section};
-use super::super::{fig2, mark, median_spread, processes_with, round_trip_against, say};
+use super::super::{fig2, mark, median_spread, processes_configured, round_trip_against, say};
 use ipc::Wake;
 use runner::scenario_source::builtin;
 use runtime::launcher::AgentCommand;
@@ -29,7 +29,7 @@ impl Section for Python {
 /// An interpreter that can run the kit, the report agent and the minimal agent, or why not.
 /// The kit is compiled to bytecode first, as `pip install ./python` does: on a machine with
 /// `PYTHONDONTWRITEBYTECODE` set every agent would compile it again (12 ms each, measured).
-fn python_agent(python: Option<&Path>) -> Result<(String, String, String), String> {
+pub(super) fn python_agent(python: Option<&Path>) -> Result<(String, String, String), String> {
     // This crate sits one below the checkout's root.
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
     let (script, minimal) =
@@ -113,14 +113,21 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
     ]);
     let minimal = vec![AgentCommand { ids: None, argv: vec![py.clone(), minimal] }];
     let mut walls = Vec::new();
-    for (label, cmds) in
-        [("40 Rust agents", Vec::new()), ("40 `minimal_agent.py`", minimal), ("40 `report_agent.py`", commands)]
-    {
+    let rows = [
+        ("40 Rust agents", Vec::new(), true),
+        ("40 `minimal_agent.py`", minimal, true),
+        ("40 `report_agent.py`", commands.clone(), true),
+        ("40 `report_agent.py`, each its own program (--no-fork-server)", commands, false),
+    ];
+    for (label, cmds, fork) in rows {
         let (mut wall, mut joined, mut loop_s, mut tps) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for r in 0..runs {
             let dir = work.join(format!("py40-{}-{r}", walls.len()));
             let t = Instant::now();
-            let (t_s, _, summary) = processes_with(&s40, Wake::Auto, None, &dir, cmds.clone())?;
+            let (t_s, _, summary) = processes_configured(&s40, Wake::Auto, None, &dir, |o| {
+                o.agent_commands = cmds.clone();
+                o.fork_servers = fork;
+            })?;
             wall.push(t.elapsed().as_secs_f64());
             joined.push(summary.processes.as_ref().map_or(f64::NAN, |p| p.startup_s));
             loop_s.push(summary.timing.wall_s);
@@ -140,13 +147,17 @@ fn python_agents(out: &mut String, q: bool, work: &Path, python: Option<&Path>) 
         ]);
     }
     out.push_str(&t40.render());
-    let ((min_wall, min_join), (rep_wall, _)) = (walls[1], walls[2]);
+    let ((rust_wall, rust_join), (min_wall, min_join), (rep_wall, rep_join)) = (walls[0], walls[1], walls[2]);
+    let _ = rust_wall;
+    let numpy = std::process::Command::new(&py).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success());
     let _ = writeln!(
         out,
-        "\nTargets: 40 `minimal_agent.py` joined in ≤ 1.5 s ({min_join:.2} s, {}) and fig10 in ≤ 3 s wall ({min_wall:.2} s, {}); 40 `report_agent.py` in ≤ 5 s wall ({rep_wall:.2} s, {}). The kit's modules are compiled to bytecode first (`python -m compileall`, what `pip install ./python` does), as a machine with `PYTHONDONTWRITEBYTECODE` set would otherwise compile them in every agent.\n",
+        "\nTargets: 40 `minimal_agent.py` joined in ≤ 1.5 s ({min_join:.2} s, {}) and fig10 in ≤ 3 s wall ({min_wall:.2} s, {}); 40 `report_agent.py` in ≤ 5 s wall ({rep_wall:.2} s, {}), and joined within 2× of 40 Rust agents ({rep_join:.2} s against {rust_join:.2} s, {}; the interpreter {} numpy). The kit's modules are compiled to bytecode first (`python -m compileall`, what `pip install ./python` does), as a machine with `PYTHONDONTWRITEBYTECODE` set would otherwise compile them in every agent; every agent of a program is forked from its first process, the fork server, unless `--no-fork-server`.\n",
         mark(min_join <= 1.5),
         mark(min_wall <= 3.0),
-        mark(rep_wall <= 5.0)
+        mark(rep_wall <= 5.0),
+        mark(rep_join <= 2.0 * rust_join),
+        if numpy { "has" } else { "has no" }
     );
     Ok(())
 }

@@ -60,6 +60,7 @@ impl Session {
         opts.ros2.attach(&mut writer, r.scenario)?;
         let recorded_ends = replay.as_ref().map(|p| p.ended.clone());
         let t_ticks = Instant::now();
+        let startup_s = t_ticks.duration_since(began).as_secs_f64();
         let ticked = tick(&mut link, &mut writer, r, opts, cfg, replay)?;
         let ticks_s = t_ticks.elapsed().as_secs_f64();
         let t_end = Instant::now();
@@ -96,11 +97,11 @@ impl Session {
             schedule.write(&path).context("writing the run's schedule")?;
         }
         let summary = writer.finish(&ticked.world, ticked.end, Some(processes))?;
+        self.times = super::session::RunTimes { startup_s, ticks_s, end_s: t_end.elapsed().as_secs_f64() };
         tracing::debug!(
-            "run {} of the session: start-up {:.3} s, ticks {ticks_s:.3} s, end {:.3} s ({} agents kept, {} ended)",
+            "run {} of the session: start-up {startup_s:.3} s, ticks {ticks_s:.3} s, end {:.3} s ({} agents kept, {} ended)",
             self.runs,
-            summary.processes.as_ref().map_or(0.0, |p| p.startup_s),
-            t_end.elapsed().as_secs_f64(),
+            self.times.end_s,
             keep.len(),
             ending.len()
         );

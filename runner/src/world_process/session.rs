@@ -19,6 +19,17 @@ use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 
 use super::{RunRequest, WorldOptions};
 
+/// Where one run's wall time went: from its request to its first tick (the boundary and the
+/// join; the first run's agents were spawned by [`Session::open`] before it), its tick loop,
+/// and from its last tick to its folder written (the agents stopped or kept, the summary, the
+/// files).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunTimes {
+    pub startup_s: f64,
+    pub ticks_s: f64,
+    pub end_s: f64,
+}
+
 /// A world process's namespace, services and agents, for one run or a session of runs.
 pub struct Session {
     pub(super) opts: WorldOptions,
@@ -41,6 +52,8 @@ pub struct Session {
     /// start), and those whose processes were ended (started afresh then).
     pub(super) warm: Vec<u32>,
     pub(super) fresh: Vec<u32>,
+    /// Where the last run's wall time went.
+    pub(super) times: RunTimes,
     ns: Namespace,
     closed: bool,
     _files: FilesGuard,
@@ -97,6 +110,7 @@ impl Session {
         if let Some(label) = &opts.label {
             sup.set_label(label.clone());
         }
+        sup.set_spec(&spec_json);
         sup.set_agents_per_process(opts.agents_per_process);
         sup.set_fork_servers(opts.fork_servers);
         let opened = Instant::now();
@@ -126,6 +140,7 @@ impl Session {
             runs: 0,
             warm: Vec::new(),
             fresh: Vec::new(),
+            times: RunTimes::default(),
             ns,
             closed: false,
             _files: files,
@@ -134,6 +149,11 @@ impl Session {
             session.say_who_to_start();
         }
         Ok(session)
+    }
+
+    /// Where the last run's wall time went (a study's split of start-up, ticks and the end).
+    pub fn last_run_times(&self) -> RunTimes {
+        self.times
     }
 
     /// Whether run `r` can follow on this session's services and agents: the same MRVs with
@@ -150,7 +170,9 @@ impl Session {
         let previous = self.spec.run_token;
         self.spec = spec_of(s, &self.opts, self.wake)?;
         let ports = self.ports.as_ref().context("the session's services are gone")?;
-        ports.publish_spec(&self.spec.encode()?, &self.spec.to_json()?, self.ns.names())?;
+        let json = self.spec.to_json()?;
+        ports.publish_spec(&self.spec.encode()?, &json, self.ns.names())?;
+        self.sup.set_spec(&json);
         for &id in &self.warm {
             let next = ipc::SensorSample::next_run(id, previous, self.spec.protocol);
             ports.send_sensors(id, &next)?;

@@ -8,6 +8,8 @@
 //! is set. The conversation, one line each way (docs/processes.md, "Fork servers"):
 //!
 //! - server → world `fork-server PID`: ready, and no agent itself;
+//! - world → server `spec LEN` and LEN bytes: the run's JSON spec (`mrv/R/spec.json`), once per
+//!   run before its forks, so that no fork waits for it on the spec service;
 //! - world → server `fork A B` with one descriptor (`SCM_RIGHTS`): fork the process of MRVs
 //!   `A..=B`, its stdout and stderr that descriptor;
 //! - server → world `forked A PID` (or `failed A WHY`);
@@ -146,6 +148,19 @@ impl ForkServer {
             return Err(std::io::Error::other(format!("fork request cut short ({sent} of {} bytes)", line.len())));
         }
         Ok(())
+    }
+
+    /// Hands the server the run's JSON spec, which its forks take as theirs. The write blocks
+    /// (a server reads as it goes) for at most 2 s: a server that does not read is given up.
+    pub fn send_spec(&mut self, spec_json: &[u8]) -> std::io::Result<()> {
+        use std::io::Write;
+        self.sock.set_nonblocking(false)?;
+        self.sock.set_write_timeout(Some(std::time::Duration::from_secs(2)))?;
+        let sent = (&self.sock)
+            .write_all(format!("spec {}\n", spec_json.len()).as_bytes())
+            .and_then(|()| (&self.sock).write_all(spec_json));
+        self.sock.set_nonblocking(true)?;
+        sent
     }
 
     /// The world is done with the server: its socket closes, and it ends.

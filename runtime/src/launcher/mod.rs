@@ -95,6 +95,8 @@ struct Server {
     candidate: usize,
     /// The server's process, once it took the offer (it is no agent then).
     child: Option<Child>,
+    /// The version of the run's spec the server was last handed ([`AgentSupervisor::set_spec`]).
+    spec_sent: u64,
 }
 
 /// Which program runs an MRV: what groups of `--agents-per-process` share.
@@ -168,6 +170,8 @@ pub struct AgentSupervisor {
     servers: Vec<Option<Server>>,
     /// Ends of forked processes a server reported and nobody was told yet: `(process, how)`.
     unreported: Vec<(usize, String)>,
+    /// The run's JSON spec for the fork servers, and its version (each run's is a new one).
+    spec_json: (std::sync::Arc<[u8]>, u64),
 }
 
 /// Marks every open descriptor above stderr close-on-exec. iceoryx2 0.10 opens its port-tag
@@ -219,7 +223,14 @@ impl AgentSupervisor {
             fork_servers: true,
             servers: Vec::new(),
             unreported: Vec::new(),
+            spec_json: (std::sync::Arc::from(&[][..]), 0),
         })
+    }
+
+    /// The JSON spec of the run under way: a fork server is handed it before its next fork, so
+    /// that the forks need not wait for it on the spec service.
+    pub fn set_spec(&mut self, spec_json: &[u8]) {
+        self.spec_json = (std::sync::Arc::from(spec_json), self.spec_json.1 + 1);
     }
 
     /// Prefixes every agent's output with `label` (the run's condition and seed), our own

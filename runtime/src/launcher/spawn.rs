@@ -50,7 +50,8 @@ impl AgentSupervisor {
         };
         let child = self.spawn_child(k, program_end)?;
         if let Some(sock) = world_end {
-            self.servers[ci] = Some(Server { conn: ForkServer::new(sock, child.id()), candidate: k, child: None });
+            self.servers[ci] =
+                Some(Server { conn: ForkServer::new(sock, child.id()), candidate: k, child: None, spec_sent: 0 });
         }
         self.processes[k].state = Proc::Child(child);
         Ok(())
@@ -61,8 +62,17 @@ impl AgentSupervisor {
     pub(super) fn ask_fork(&mut self, k: usize, ci: usize) -> std::io::Result<()> {
         let (first, last) = (self.processes[k].first, self.processes[k].last);
         let (reader, writer) = std::io::pipe()?;
+        let (spec, version) = (self.spec_json.0.clone(), self.spec_json.1);
         let asked = match self.servers[ci].as_mut() {
-            Some(s) => s.conn.fork(first, last, writer.as_fd()),
+            Some(s) => {
+                let handed = if s.spec_sent != version && !spec.is_empty() {
+                    s.spec_sent = version;
+                    s.conn.send_spec(&spec)
+                } else {
+                    Ok(())
+                };
+                handed.and_then(|()| s.conn.fork(first, last, writer.as_fd()))
+            }
             None => Err(std::io::Error::other("no fork server")),
         };
         drop(writer);
