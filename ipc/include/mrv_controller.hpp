@@ -211,8 +211,10 @@ struct Reply {
     }
 };
 
-// The base of a controller: made once per MRV (init with the spec before the first sample),
-// stepped once per tick, destroyed at the end of the run.
+// The base of a controller: made once per MRV and run (init with the spec before the first
+// sample), stepped once per tick, destroyed at the end of the run. Under Monte Carlo one
+// process serves run after run: each run gets a new controller, made and init'ed with that
+// run's spec after the last one was destroyed (mrv_controller_free, then mrv_controller_new).
 class Controller {
 public:
     virtual ~Controller() = default;
@@ -220,9 +222,9 @@ public:
     virtual void init(const Spec&) {}
     // ARGoS's ControlStep: one tick.
     virtual Reply step(const Sample& sample) = 0;
-    // ARGoS's Reset: back to the state right after init. mrv-swarm never resets a run in place
-    // (a restarted MRV is a new process with a new controller), so only your own code calls it;
-    // it is here so that an ARGoS controller ports with its Reset intact.
+    // ARGoS's Reset: back to the state right after init. mrv-swarm never resets a controller in
+    // place (a restarted MRV, and every run of a warm process, gets a new controller), so only
+    // your own code calls it; it is here so that an ARGoS controller ports with its Reset intact.
     virtual void reset() {}
 };
 

@@ -300,7 +300,7 @@ impl AgentSupervisor {
         };
         if home == AgentHome::Spawned
             && let Some(k) = id.checked_sub(1).and_then(|prev| self.of[prev as usize])
-            && self.homes[k_first(&self.processes, k) as usize] == Some(AgentHome::Spawned)
+            && self.homes[self.processes[k].first as usize] == Some(AgentHome::Spawned)
             && self.processes[k].last + 1 == id
             && self.processes[k].last + 1 - self.processes[k].first < self.per_process
             && self.program(self.processes[k].first) == self.program(id)
@@ -399,11 +399,6 @@ impl AgentSupervisor {
             _ => None,
         }
     }
-}
-
-/// The first MRV of process `k`.
-fn k_first(processes: &[Process], k: usize) -> u32 {
-    processes[k].first
 }
 
 /// Raises the soft limit of open files to what `need` requires (the world holds about nine
