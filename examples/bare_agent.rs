@@ -102,6 +102,8 @@ fn main() -> Result<()> {
 }
 
 /// What one sensor sample asks of the agent.
+// One step a tick, moved once: no allocation for the 568-byte command.
+#[allow(clippy::large_enum_variant)]
 enum Step {
     Answer(Command, u32),
     Stop,

@@ -504,7 +504,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "FILE", hide = true, conflicts_with = "markdown")]
     pub out: Option<PathBuf>,
     /// Run only these sections (comma-separated or repeated): engine, latency, messages, lockstep, loaded,
-    /// bridge, roundtrip, python, controllers, realtime, startup, ceiling, foxglove, ros2.
+    /// bridge, roundtrip, python, controllers, realtime, startup, study, ceiling, foxglove, ros2.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv

@@ -230,7 +230,7 @@ fn the_lean_agent_names_its_bad_flags() {
 #[test]
 fn large_swarms_step_their_agents_on_every_thread_count_to_the_same_bytes() {
     // 300 MRVs: above `engine::PARALLEL_MIN_AGENTS`, so the agents are stepped on rayon's threads.
-    assert!(300 >= runner::engine::PARALLEL_MIN_AGENTS);
+    const { assert!(300 >= runner::engine::PARALLEL_MIN_AGENTS) };
     let d = tmp();
     let args = ["sim", "fig10", "--variant", "cooperation", "--set", "swarm.count=300", "--set", "duration=20", "-q"];
     for threads in ["1", "2", "3"] {

@@ -7,7 +7,7 @@ use outputs::analysis::estimation::errors;
 use crate::util::scenario;
 
 /// Posterior samples of MRV 0: `(t, truth, estimate, covariance)` at every update.
-fn posterior(s: &Scenario) -> Vec<(f64, [f64; 3], [f64; 3], [f64; 6])> {
+fn posterior(s: &Scenario) -> Vec<mc::study::Posterior> {
     study_posterior(s).expect("run")
 }
 

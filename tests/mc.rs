@@ -141,7 +141,7 @@ fn ctrl_c_keeps_every_finished_run() {
     assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
     let runs = read(&d.path().join("o").join("runs.csv"));
     let rows = runs.lines().count() - 1;
-    assert!(rows >= 1 && rows < 800, "{rows} rows");
+    assert!((1..800).contains(&rows), "{rows} rows");
     let doc: serde_json::Value =
         serde_json::from_str(&read(&d.path().join("o").join("conditions.json"))).expect("json");
     assert_eq!(doc["complete"], false);

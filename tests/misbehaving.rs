@@ -237,8 +237,7 @@ fn a_slow_agent_in_real_time_moves_on_its_newest_commands() {
     let txy = std::fs::read_to_string(d.path().join("out/txy")).unwrap();
     let last: Vec<f64> = txy
         .lines()
-        .filter(|l| l.split(',').nth(1) == Some("1"))
-        .last()
+        .rfind(|l| l.split(',').nth(1) == Some("1"))
         .unwrap()
         .split(',')
         .map(|v| v.parse().unwrap())

@@ -24,7 +24,10 @@ fn c_name(rust: &str) -> String {
     out
 }
 
-pub(crate) fn layout() -> (Vec<(String, &'static str, &'static str, usize)>, Vec<(String, &'static str, usize)>) {
+/// Every field `(struct.field, C type, doc, offset)` and every struct `(name, doc, size)`.
+pub(crate) type Layouts = (Vec<(String, &'static str, &'static str, usize)>, Vec<(String, &'static str, usize)>);
+
+pub(crate) fn layout() -> Layouts {
     let mut fields = Vec::new();
     let mut sizes = Vec::new();
     for s in ipc::layout::structs() {

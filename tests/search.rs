@@ -4,7 +4,10 @@
 use crate::util::{run_equals_sim, stderr, swarm, swarm_ok, tmp};
 
 /// Final true position of every MRV from `txy` (`t,id,x,y,theta`), and the first.
-fn first_and_last(dir: &std::path::Path) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+/// Every MRV's `(x, y)` at the first and the last tick.
+type Ends = (Vec<(f64, f64)>, Vec<(f64, f64)>);
+
+fn first_and_last(dir: &std::path::Path) -> Ends {
     let text = std::fs::read_to_string(dir.join("txy")).expect("txy");
     let rows: Vec<Vec<f64>> =
         text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect();

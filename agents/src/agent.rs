@@ -213,10 +213,11 @@ mod tests {
     use proptest::prelude::*;
 
     fn sample_from(p: &Pose, sees: bool) -> SensorSample {
-        let mut s = SensorSample::default();
-        s.flags = sf::TRUTH | if sees { sf::TARGET_IN_RANGE } else { 0 };
-        s.truth = [p.x, p.y, p.z];
-        s
+        SensorSample {
+            flags: sf::TRUTH | if sees { sf::TARGET_IN_RANGE } else { 0 },
+            truth: [p.x, p.y, p.z],
+            ..SensorSample::default()
+        }
     }
 
     #[test]

@@ -18,7 +18,7 @@ pub const GRADIENT_SINGULAR: f64 = 1e-12;
 #[inline]
 pub fn track_rates(theta: f64, grad: &Vector3<f64>, gamma: f64, v: &Vehicle) -> TrackRates {
     let norm = grad.norm();
-    if !(norm >= GRADIENT_SINGULAR) || !norm.is_finite() || !theta.is_finite() {
+    if norm < GRADIENT_SINGULAR || !norm.is_finite() || !theta.is_finite() {
         return TrackRates::zeros();
     }
     let (s, c) = theta.sin_cos();

@@ -152,11 +152,13 @@ mod tests {
 
     #[test]
     fn a_sample_decodes_into_the_fix_its_measurement_explains() {
-        let mut s = SensorSample::default();
-        s.flags = sf::FIX | sf::FIX_RANGE | sf::ODOMETRY;
-        s.fix_range = 7.0;
-        s.fix_heading = 0.5;
-        s.odometry = [1.0, f64::NAN];
+        let mut s = SensorSample {
+            flags: sf::FIX | sf::FIX_RANGE | sf::ODOMETRY,
+            fix_range: 7.0,
+            fix_heading: 0.5,
+            odometry: [1.0, f64::NAN],
+            ..SensorSample::default()
+        };
         let r = Reading::decode(&s, Measurement::Partial, &noise());
         assert_eq!(r.fix, Some(Fix::RangeHeading { range: 7.0, heading: 0.5 }));
         assert_eq!(r.odometry, None, "a non-finite odometry is no odometry");

@@ -417,7 +417,8 @@ fn bearing_children(h: &Hypothesis, range: f64, p: &GsfParams, free: usize, out:
     } else {
         (0.0, f64::INFINITY)
     };
-    if !(sigma_phi > p.split_bearing) {
+    // A NaN on either side is not wider: no split.
+    if sigma_phi.partial_cmp(&p.split_bearing) != Some(std::cmp::Ordering::Greater) {
         return false;
     }
     let whole = 3.0 * sigma_phi >= PI;

@@ -201,8 +201,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn barrier() -> Barrier {
-        let mut c = Control::default();
-        c.safety = Safety::Barrier;
+        let c = Control { safety: Safety::Barrier, ..Control::default() };
         Barrier::from_control(&c, 1.0, 0.4).expect("barrier")
     }
 
@@ -230,7 +229,7 @@ mod tests {
         let (w, f) = safe_track_rates(ahead(), &[obs(b.lookahead + b.distance + 0.6, 0.0)], &b, &v);
         assert_eq!(f, Filtered::Changed);
         let speed = 0.5 * (v.track_radius_right * w.x + v.track_radius_left * w.y);
-        assert!(speed < 1.0 && speed >= 0.0, "speed {speed}");
+        assert!((0.0..1.0).contains(&speed), "speed {speed}");
         assert_eq!(safe_track_rates(ahead(), &[obs(-(b.distance + 0.6), 0.0)], &b, &v).1, Filtered::Unchanged);
     }
 
@@ -285,7 +284,7 @@ mod tests {
     fn by_enumeration(u0: [f64; 2], planes: &[HalfPlane]) -> Option<[f64; 2]> {
         let mut best: Option<([f64; 2], f64)> = None;
         let mut consider = |u: [f64; 2]| {
-            if !(u[0].is_finite() && u[1].is_finite()) || !planes.iter().all(|p| p.holds(u)) {
+            if !(u[0].is_finite() && u[1].is_finite() && planes.iter().all(|p| p.holds(u))) {
                 return;
             }
             let cost = (u[0] - u0[0]).powi(2) + (u[1] - u0[1]).powi(2);

@@ -20,11 +20,13 @@ fn scenario(name: &str, variant: Option<&str>, set: &[&str]) -> Scenario {
 }
 
 fn sample(neighbours: usize) -> SensorSample {
-    let mut s = SensorSample::default();
-    s.flags = sf::ODOMETRY | sf::FIX | sf::FIX_RANGE | sf::TARGET_IN_RANGE;
-    s.odometry = [1.0, 1.1];
-    s.fix_range = 80.0;
-    s.fix_heading = 0.3;
+    let mut s = SensorSample {
+        flags: sf::ODOMETRY | sf::FIX | sf::FIX_RANGE | sf::TARGET_IN_RANGE,
+        odometry: [1.0, 1.1],
+        fix_range: 80.0,
+        fix_heading: 0.3,
+        ..SensorSample::default()
+    };
     for i in 0..neighbours {
         s.neighbours[i] = NeighbourObs::at(3.0 + i as f64, 0.2 * i as f64 - 1.0, i as u32, true);
     }

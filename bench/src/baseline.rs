@@ -172,9 +172,9 @@ impl BareWorld {
                 } else if events {
                     let _ = ::ipc::wait::wait_on(&self.world_wake, Duration::from_millis(5), |_| {});
                 }
-                for i in 0..n {
-                    if !got[i] && self.up[i].receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
-                        got[i] = true;
+                for (got, up) in got.iter_mut().zip(&self.up).take(n) {
+                    if !*got && up.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
+                        *got = true;
                         left -= 1;
                     }
                 }

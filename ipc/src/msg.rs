@@ -63,12 +63,19 @@ wire_enum! {
 impl Order {
     /// The sample that carries this order to agent `id` at `tick`.
     pub fn sample(self, id: u32, tick: u64, run_token: u64, protocol: u32) -> SensorSample {
-        let mut s = SensorSample::default();
-        s.header =
-            Header { run_token, protocol, tick, sender: WORLD_ID, kind: Kind::Order as u32, ..Header::default() };
-        s.recipient = id;
-        s.flags = self as u32;
-        s
+        SensorSample {
+            header: Header {
+                run_token,
+                protocol,
+                tick,
+                sender: WORLD_ID,
+                kind: Kind::Order as u32,
+                ..Header::default()
+            },
+            recipient: id,
+            flags: self as u32,
+            ..SensorSample::default()
+        }
     }
 }
 
@@ -236,19 +243,21 @@ impl SensorSample {
     }
 
     fn order_of(kind: Kind, id: u32, run_token: u64, protocol: u32) -> Self {
-        let mut s = Self::default();
-        s.header = Header { run_token, protocol, sender: WORLD_ID, kind: kind as u32, ..Header::default() };
-        s.recipient = id;
-        s
+        Self {
+            header: Header { run_token, protocol, sender: WORLD_ID, kind: kind as u32, ..Header::default() },
+            recipient: id,
+            ..Self::default()
+        }
     }
 
     /// World → an agent whose MRV stands frozen because the agent fell silent: a sample of
     /// time `time` with nothing sensed (no flag, no neighbour); the world stamps the rest.
     pub fn blank(time: f64) -> Self {
-        let mut s = Self::default();
-        s.header = Header { sender: WORLD_ID, kind: Kind::Sensors as u32, ..Header::default() };
-        s.time = time;
-        s
+        Self {
+            header: Header { sender: WORLD_ID, kind: Kind::Sensors as u32, ..Header::default() },
+            time,
+            ..Self::default()
+        }
     }
 
     #[inline]

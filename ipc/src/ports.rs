@@ -111,7 +111,7 @@ fn send_spec(publisher: &Publisher<Svc, [u8], ()>, name: &str, bytes: &[u8]) -> 
 fn to_agent_service<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<Svc>,
     name: &str,
-) -> Result<(Publisher<Svc, T, ()>, Service<T>), TransportError> {
+) -> Result<ToAgent<T>, TransportError> {
     let svc = node
         .service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
@@ -146,6 +146,8 @@ pub struct WorldPorts {
 }
 
 type Service<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+/// A world → agent service and the world's publisher on it.
+type ToAgent<T> = (Publisher<Svc, T, ()>, Service<T>);
 type SensorService = Service<SensorSample>;
 type CommandService = Service<Command>;
 type InboxService = Service<Inbox>;

@@ -252,30 +252,34 @@ mod tests {
 
     const LIMITS: ReplyLimits = ReplyLimits { max_track_rate: 1e3, message_bytes: 16 };
 
+    /// A change that spoils a good command, and the reason it is dropped for.
+    type Defect = (fn(&mut Command), DropReason);
+
     fn expectation() -> CommandExpectation {
         CommandExpectation { run_token: 42, protocol: 7, tick: 10, sender: 3, mrv_count: 40, limits: LIMITS }
     }
 
     fn good() -> Command {
-        let mut c = Command::default();
-        c.header = Header {
-            run_token: 42,
-            protocol: 7,
-            flags: 0,
-            tick: 10,
-            sender: 3,
-            kind: Kind::Command as u32,
-            sent_ns: 1,
-        };
-        c.track_rates = [1.0, -2.0];
-        c
+        Command {
+            header: Header {
+                run_token: 42,
+                protocol: 7,
+                flags: 0,
+                tick: 10,
+                sender: 3,
+                kind: Kind::Command as u32,
+                sent_ns: 1,
+            },
+            track_rates: [1.0, -2.0],
+            ..Command::default()
+        }
     }
 
     #[test]
     fn each_defect_has_its_reason() {
         let e = expectation();
         assert_eq!(validate_command(&good(), &e), Ok(()));
-        let cases: [(fn(&mut Command), DropReason); 14] = [
+        let cases: [Defect; 14] = [
             (|c| c.header.run_token = 1, DropReason::WrongRun),
             (|c| c.header.protocol = 1, DropReason::WrongProtocol),
             (|c| c.header.kind = 99, DropReason::WrongKind),
@@ -333,7 +337,7 @@ mod tests {
         hello.header.kind = Kind::Hello as u32;
         hello.scenario_hash = 99;
         assert_eq!(validate_hello(&hello, &e, 99), Ok(()));
-        let cases: [(fn(&mut Command), DropReason); 4] = [
+        let cases: [Defect; 4] = [
             (|c| c.header.run_token = 1, DropReason::WrongRun),
             (|c| c.header.sender = 4, DropReason::WrongSender),
             (|c| c.header.protocol = 2, DropReason::WrongProtocol),

@@ -572,8 +572,8 @@ pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
                     b_mean: paired.iter().map(|p| p.1).sum::<f64>() / n,
                     mean_difference: mean,
                     sd,
-                    ci95_lo: h.is_finite().then(|| mean - h),
-                    ci95_hi: h.is_finite().then(|| mean + h),
+                    ci95_lo: h.is_finite().then_some(mean - h),
+                    ci95_hi: h.is_finite().then_some(mean + h),
                     wilcoxon_p: w.map(|w| w.p),
                     nonzero: w.map_or(0, |w| w.n_nonzero),
                 });

@@ -69,16 +69,16 @@ impl ResultBuilder {
         let agents = world.status().iter().filter(|s| **s != Status::Parked).count();
         let frozen_at_end: Vec<u32> =
             (0..world.len()).filter(|&i| world.status()[i] == Status::Frozen).map(|i| i as u32).collect();
-        let mut result = RunResult::new(
-            world.accounting(),
+        let ending = super::summary::RunEnding {
             arrived_ids,
-            self.last_tick(),
-            self.dt,
+            last_tick: self.last_tick(),
+            dt: self.dt,
             agents,
-            self.stats.summary(),
-            self.faults.clone(),
+            estimation: self.stats.summary(),
+            faults: self.faults.clone(),
             frozen_at_end,
-        );
+        };
+        let mut result = RunResult::new(world.accounting(), ending);
         result.messages = super::summary::MessageSummary::of(world.message_counts());
         result
     }

@@ -225,17 +225,22 @@ impl MessageSummary {
     }
 }
 
+/// What a run's result holds besides the world's accounting: who arrived, where the run
+/// stopped, the estimation errors and the agents' faults.
+#[derive(Debug, Clone)]
+pub struct RunEnding {
+    pub arrived_ids: Vec<u32>,
+    pub last_tick: u64,
+    pub dt: f64,
+    pub agents: usize,
+    pub estimation: EstimationSummary,
+    pub faults: FaultCounts,
+    pub frozen_at_end: Vec<u32>,
+}
+
 impl RunResult {
-    pub fn new(
-        acc: &Accounting,
-        arrived_ids: Vec<u32>,
-        last_tick: u64,
-        dt: f64,
-        agents: usize,
-        estimation: EstimationSummary,
-        faults: FaultCounts,
-        frozen_at_end: Vec<u32>,
-    ) -> Self {
+    pub fn new(acc: &Accounting, end: RunEnding) -> Self {
+        let RunEnding { arrived_ids, last_tick, dt, agents, estimation, faults, frozen_at_end } = end;
         let t = |k: u64| time_text(k as f64 * dt);
         Self {
             mrvs: acc.first_arrival.len(),

@@ -346,7 +346,7 @@ impl TickSink for RunWriter {
     fn record(&mut self, v: &TickView<'_>) -> Result<(), LinkError> {
         self.result.record(v);
         self.count_ages(v);
-        if v.tick % self.every != 0 && v.tick != self.ticks {
+        if !v.tick.is_multiple_of(self.every) && v.tick != self.ticks {
             return Ok(());
         }
         self.write_rows(v).map_err(io_err)?;

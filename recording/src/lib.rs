@@ -269,6 +269,9 @@ pub struct RecordingWriter {
     to_writer: Option<std::sync::mpsc::SyncSender<Box<Frame>>>,
     recycled: std::sync::mpsc::Receiver<Box<Frame>>,
     thread: Option<std::thread::JoinHandle<Result<Encoder, RecordingError>>>,
+    /// Frames back from the writer thread, boxed as the channels carry them (a frame moves
+    /// between the threads as a pointer, never copied).
+    #[allow(clippy::vec_box)]
     spare: Vec<Box<Frame>>,
 }
 
@@ -581,9 +584,11 @@ mod tests {
     }
 
     fn frame(tick: u64, n: usize) -> Frame {
-        let mut m = MrvFrame::default();
-        m.truth = [tick as f64, -1.5, 0.25];
-        m.estimate = [1.0, f64::MIN_POSITIVE, -0.0];
+        let m = MrvFrame {
+            truth: [tick as f64, -1.5, 0.25],
+            estimate: [1.0, f64::MIN_POSITIVE, -0.0],
+            ..MrvFrame::default()
+        };
         Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![], hypotheses: vec![], messages: None }
     }
 

@@ -194,18 +194,20 @@ struct Progress {
 
 /// The agent's hello: its pid and the scenario it read, stamped with the run's token.
 fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), TransportError> {
-    let mut hello = Command::default();
-    hello.header = Header {
-        run_token: cfg.run_token,
-        protocol: cfg.protocol,
-        flags: ipc::header_flags::SERVES_RUNS,
-        tick: 0,
-        sender: id,
-        kind: Kind::Hello as u32,
-        sent_ns: monotonic_ns(),
+    let hello = Command {
+        header: Header {
+            run_token: cfg.run_token,
+            protocol: cfg.protocol,
+            flags: ipc::header_flags::SERVES_RUNS,
+            tick: 0,
+            sender: id,
+            kind: Kind::Hello as u32,
+            sent_ns: monotonic_ns(),
+        },
+        pid: std::process::id(),
+        scenario_hash: cfg.scenario_hash,
+        ..Command::default()
     };
-    hello.pid = std::process::id();
-    hello.scenario_hash = cfg.scenario_hash;
     ports.send(&hello)
 }
 

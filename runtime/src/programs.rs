@@ -122,8 +122,11 @@ impl AgentExe {
     }
 }
 
+/// The MRVs `A..=B` a flag's `A..B=` names (`None`: every MRV).
+type IdRange = Option<(u32, u32)>;
+
 /// `[A..B=]REST` → the ids (`None`: every MRV) and REST; the error names the range.
-fn split_ids(value: &str) -> Result<(Option<(u32, u32)>, &str), String> {
+fn split_ids(value: &str) -> Result<(IdRange, &str), String> {
     match value.split_once('=') {
         Some((range, rest)) if !range.is_empty() && range.chars().all(|c| c.is_ascii_digit() || c == '.') => {
             let parse = |v: &str| v.parse::<u32>().map_err(|_| format!("`{range}`: expected A..B or an id"));

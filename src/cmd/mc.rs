@@ -195,7 +195,7 @@ fn check_agents(args: &McArgs, agents: &AgentPrograms, sweeps: &[mc::Sweep]) -> 
         .agent_command
         .iter()
         .map(|v| ("--agent-command", v.as_str()))
-        .chain(agents.named.iter().map(|(_, v)| ("--agent", v.as_str())))
+        .chain(agents.named.values().map(|v| ("--agent", v.as_str())))
     {
         let c = AgentCommand::parse(v).map_err(|e| bad_input(format!("{flag} {v}: {e}")))?;
         c.check_program().map_err(|e| {

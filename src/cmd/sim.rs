@@ -88,7 +88,7 @@ impl<'w> Progress<'w> {
 
 impl world::TickSink for Progress<'_> {
     fn record(&mut self, view: &world::TickView<'_>) -> Result<(), world::LinkError> {
-        if view.tick % 8 == 0 {
+        if view.tick.is_multiple_of(8) {
             self.bar.set_position(view.tick + 1);
         }
         world::TickSink::record(self.writer, view)

@@ -237,8 +237,8 @@ mod tests {
         assert_eq!(two, vec![(0, b"a".to_vec()), (1, b"bb".to_vec())], "MRV 0 is 60 m away, within 75");
         assert_eq!(heard(&w, 1), vec![(0, b"a".to_vec())]);
         // Entry k is neighbour k of the sample.
-        for i in 0..3 {
-            let ids: Vec<u32> = s[i].neighbours().iter().map(|n| n.id).collect();
+        for (i, sample) in s.iter().enumerate().take(3) {
+            let ids: Vec<u32> = sample.neighbours().iter().map(|n| n.id).collect();
             let froms: Vec<u32> = w.inboxes()[i].messages().iter().map(|m| m.from).collect();
             assert_eq!(ids, froms, "MRV {i}");
         }

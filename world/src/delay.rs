@@ -159,7 +159,7 @@ mod tests {
         s.header.tick = k;
         s.fix_heading = k as f64;
         s.odometry = [k as f64; 2];
-        s.flags = sf::FIX | sf::ODOMETRY | if k % 2 == 0 { sf::TARGET_IN_RANGE } else { 0 };
+        s.flags = sf::FIX | sf::ODOMETRY | if k.is_multiple_of(2) { sf::TARGET_IN_RANGE } else { 0 };
         s.n_neighbours = n;
         for j in 0..n as usize {
             s.neighbours[j] = NeighbourObs::at(k as f64, 0.0, j as u32, false);

@@ -73,7 +73,7 @@ impl SensorModel {
     /// True when tick `k` brings a fix.
     #[inline]
     pub fn fix_due(&self, tick: u64) -> bool {
-        self.measurement != Measurement::Truth && tick > 0 && tick % self.fix_every == 0
+        self.measurement != Measurement::Truth && tick > 0 && tick.is_multiple_of(self.fix_every)
     }
 }
 

@@ -465,6 +465,8 @@ impl World {
 
     /// Second half of tick `k`: applies the commanded track rates of active MRVs over
     /// `[t_k, t_{k+1}]` by one Euler step of Eq. 1 and advances to tick `k + 1`.
+    // One index walks the world's parallel per-MRV arrays (status, poses, applied, beacons).
+    #[allow(clippy::needless_range_loop)]
     pub fn apply(&mut self, commands: &[Command]) {
         for i in 0..self.len() {
             if self.status[i] != Status::Active {

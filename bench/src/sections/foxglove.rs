@@ -1,5 +1,5 @@
-//! 9. Foxglove: what a `--foxglove` server costs a run that nobody watches (target ≤ 2 % of
-//! wall time), and what `output.mcap = true` costs.
+//! Section 9, Foxglove: what a `--foxglove` server costs a run that nobody watches (target
+//! ≤ 2 % of wall time), and what `output.mcap = true` costs.
 
 use std::fmt::Write as _;
 use std::path::Path;

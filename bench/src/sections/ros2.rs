@@ -1,5 +1,5 @@
-//! 12. ROS 2: what `--ros2` costs a run whose every topic a subscriber takes (a zenoh peer
-//! here, subscribed to everything, as `ros2 topic echo` of each topic would be): fig10
+//! Section 12, ROS 2: what `--ros2` costs a run whose every topic a subscriber takes (a zenoh
+//! peer here, subscribed to everything, as `ros2 topic echo` of each topic would be): fig10
 //! in-process and lockstep, and N = 1,024.
 
 use std::fmt::Write as _;

@@ -26,8 +26,9 @@ impl Section for Startup {
     }
 }
 
-/// 6. Start-up and memory, for the lean `mrv-agent` and for `swarm agent`: three runs of each
-/// (one with `--quick`), interleaved so that both meet the same machine; median and spread.
+/// Section 6, start-up and memory, for the lean `mrv-agent` and for `swarm agent`: three runs
+/// of each (one with `--quick`), interleaved so that both meet the same machine; median and
+/// spread.
 fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
     use runtime::launcher::AgentExe;
     let mut t = Table::numbered("start-up, N agent processes").left("agent executable").rights([

@@ -134,7 +134,8 @@ struct Pacer {
 
 impl Pacer {
     fn wait(&mut self, watched: bool, time: f64) {
-        if !watched || !(self.pace > 0.0) {
+        // A pace of 0 (or NaN) is unpaced.
+        if !watched || self.pace.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             self.anchor = None;
             return;
         }
@@ -185,12 +186,15 @@ impl<W: std::io::Seek> std::io::Seek for FirstError<W> {
 }
 
 /// Where one run's frames go in Foxglove: the live server, `run.mcap`, or both.
+/// `run.mcap` being written: the SDK's writer, the file, and the first write error it met.
+type McapSink = (McapWriterHandle<FirstError<BufWriter<File>>>, PathBuf, Arc<Mutex<Option<std::io::Error>>>);
+
 pub struct FoxgloveOut {
     // Channels close when their context goes: it lives as long as they do.
     _ctx: Arc<Context>,
     topics: FrameTopics,
     channels: Channels,
-    mcap: Option<(McapWriterHandle<FirstError<BufWriter<File>>>, PathBuf, Arc<Mutex<Option<std::io::Error>>>)>,
+    mcap: Option<McapSink>,
     live: Option<Arc<LiveServer>>,
     pacer: Pacer,
     /// Before the first frame: wait this long for a client.

@@ -338,14 +338,14 @@ impl FrameTopics {
             timestamp: stamp,
             frame_id: "world".into(),
             id: format!("mrv/{i}"),
-            cubes: vec![CubePrimitive { pose: Some(pose(x, y, th)), size: Some(body), color: Some(c.clone()) }],
+            cubes: vec![CubePrimitive { pose: Some(pose(x, y, th)), size: Some(body), color: Some(c) }],
             arrows: vec![ArrowPrimitive {
                 pose: Some(pose(x, y, th)),
                 shaft_length: 1.5 * rb,
                 shaft_diameter: 0.25 * rb,
                 head_length: 0.8 * rb,
                 head_diameter: 0.6 * rb,
-                color: Some(c.clone()),
+                color: Some(c),
             }],
             texts: vec![TextPrimitive {
                 pose: Some(pose(x, y + 1.8 * rb, 0.0)),
@@ -361,7 +361,7 @@ impl FrameTopics {
         if has_estimate {
             let [ex, ey, eth] = m.estimate;
             let ghost = Color { a: 0.35, ..c };
-            e.cubes.push(CubePrimitive { pose: Some(pose(ex, ey, eth)), size: Some(body), color: Some(ghost.clone()) });
+            e.cubes.push(CubePrimitive { pose: Some(pose(ex, ey, eth)), size: Some(body), color: Some(ghost) });
             let [pxx, pxy, _, pyy, _, _] = m.covariance.map(f64::from);
             if pxx > 0.0 || pyy > 0.0 {
                 e.lines.push(ellipse(ex, ey, pxx, pxy, pyy, ghost));
@@ -616,7 +616,7 @@ mod tests {
         for range in [5.0, 17.5, 75.0] {
             let mut got = Vec::new();
             close_pairs(&mut RangeGate::new(range), &points, range, &mut got);
-            got.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+            got.sort_by_key(|a| (a.0, a.1));
             let mut want = Vec::new();
             for i in 0..points.len() {
                 for j in i + 1..points.len() {

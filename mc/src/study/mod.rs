@@ -36,10 +36,13 @@ mod search;
 mod settling;
 mod size;
 
-/// Posterior samples of MRV 0 at every update: `(t, truth, estimate, covariance)`. For a
-/// Gaussian sum (`estimator.kind = gsf`) the estimate and covariance are the whole mixture's
-/// moments, which is what its consistency is judged on.
-pub fn posterior(s: &Scenario) -> Result<Vec<(f64, [f64; 3], [f64; 3], [f64; 6])>> {
+/// One posterior sample: `(t, truth, estimate, covariance's upper triangle)`.
+pub type Posterior = (f64, [f64; 3], [f64; 3], [f64; 6]);
+
+/// Posterior samples of MRV 0 at every update. For a Gaussian sum (`estimator.kind = gsf`) the
+/// estimate and covariance are the whole mixture's moments, which is what its consistency is
+/// judged on.
+pub fn posterior(s: &Scenario) -> Result<Vec<Posterior>> {
     let mut out = Vec::new();
     simulate_ticks(s, |v| {
         let c = &v.commands[0];

@@ -20,7 +20,8 @@ use super::{DrawResult, Loaded, boxed};
 /// `contact` (infinite otherwise, and left out of the figure).
 pub fn closest_and_touching(poses: &[Pose], contact: f64) -> (f64, usize) {
     let (mut closest, mut touching) = (f64::INFINITY, 0);
-    if poses.len() <= 400 || !(contact > 0.0) {
+    // A contact distance that is not positive (or NaN) has no grid: every pair is looked at.
+    if poses.len() <= 400 || contact.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         for (i, a) in poses.iter().enumerate() {
             for b in &poses[i + 1..] {
                 let (dx, dy) = (b.x - a.x, b.y - a.y);

@@ -52,10 +52,10 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut k = 0usize;
     let mut last: Option<recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
-        if k % 64 == 0 && runtime::signals::abandon_writing() {
+        if k.is_multiple_of(64) && runtime::signals::abandon_writing() {
             return Err(recording::RecordingError::Interrupted { path }.into());
         }
-        if k % stride == 0 {
+        if k.is_multiple_of(stride) {
             push_frame(&mut times, &mut data, &mut hyp, &f);
             msg.push(&f);
             last = None;

@@ -112,8 +112,7 @@ mod tests {
 
     #[test]
     fn a_frame_decodes_to_what_was_encoded() {
-        let mut s = SensorSample::default();
-        s.recipient = 7;
+        let mut s = SensorSample { recipient: 7, ..SensorSample::default() };
         s.header.tick = 42;
         let bytes = encode(FrameKind::Down, 1, 2, 42, &[s, s]);
         let (h, payload) = decode(&bytes).expect("own frame");

@@ -49,13 +49,12 @@ pub fn world_side(run: &str, ids: &[u32], listen: &str, config: Option<&Path>, s
     result
 }
 
+/// Every remote agent's ports, by MRV id, and the run spec's bytes.
+type OpenedPorts = (Vec<(u32, AgentPorts)>, Vec<u8>);
+
 /// Opens every remote agent's ports as the agent would, and reads the run spec once; `None`
 /// when stopped while waiting for the world.
-pub(crate) fn open_ports(
-    ns: &Namespace,
-    ids: &[u32],
-    stop: &AtomicBool,
-) -> Result<Option<(Vec<(u32, AgentPorts)>, Vec<u8>)>> {
+pub(crate) fn open_ports(ns: &Namespace, ids: &[u32], stop: &AtomicBool) -> Result<Option<OpenedPorts>> {
     let give_up = || stop.load(Ordering::Relaxed);
     let mut ports = Vec::with_capacity(ids.len());
     let mut spec_bytes = Vec::new();
