@@ -1014,7 +1014,7 @@ def _serve_forks(a, stop):
         if sock not in ready:
             continue
         try:
-            data, fds, _, _ = socket.recv_fds(sock, 65536, 4)
+            data, fds, _, _ = socket.recv_fds(sock, 65536, 64)
         except OSError:
             break
         if not data:

@@ -286,6 +286,10 @@ impl Supervisor for AgentSupervisor {
         self.tend_servers();
     }
 
+    fn expects_word(&self) -> bool {
+        self.servers.iter().flatten().any(|s| s.conn.offer == Offer::Open)
+    }
+
     fn is_remote(&self, id: u32) -> bool {
         self.process_of(id).is_some_and(|k| matches!(self.processes[k].state, Proc::Remote))
     }

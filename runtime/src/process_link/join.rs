@@ -60,9 +60,11 @@ impl ProcessLink<'_> {
         }
         loop {
             self.ports.offer_spec();
-            // Fork servers answer and fork while agents join.
+            // Fork servers answer and fork while agents join: their answer is looked for each
+            // millisecond until it comes.
             self.sup.tend();
-            let woke = self.wait_once(SLICE, 0, &mut scratch)?;
+            let slice = if self.sup.expects_word() { Duration::from_millis(1) } else { SLICE };
+            let woke = self.wait_once(slice, 0, &mut scratch)?;
             if woke && all_in(self, &ended) {
                 return Ok(ended);
             }

@@ -24,8 +24,14 @@ pub trait Supervisor {
     fn detector(&self) -> &'static str;
     /// Called once per agent hello with the pid it reported.
     fn hello(&mut self, _id: u32, _pid: u32) {}
-    /// Called about every 100 ms: look after helper processes (the Zenoh bridges).
+    /// Called about every 100 ms, and on every turn of a join: look after helper processes (the
+    /// Zenoh bridges, the fork servers).
     fn tend(&mut self) {}
+    /// Whether a process it started is about to say something the world must act on at once
+    /// (a fork server that has not answered its offer yet): the join then waits in short slices.
+    fn expects_word(&self) -> bool {
+        false
+    }
     /// Whether a duplicate agent that was refused is there to vouch for a refusal event (a
     /// live node named [`ipc::ports::refused_node`]); `true` if it cannot tell.
     fn refusal_is_real(&mut self) -> bool {
