@@ -286,6 +286,18 @@ impl Supervisor for AgentSupervisor {
         self.tend_servers();
     }
 
+    fn settle(&mut self, id: u32) {
+        let Some(k) = self.process_of(id) else { return };
+        // The fork said hello, so its server has forked it and is about to say its pid.
+        let t = Instant::now();
+        while matches!(self.processes[k].state, Proc::Forking(_)) && t.elapsed() < Duration::from_secs(1) {
+            self.tend_servers();
+            if matches!(self.processes[k].state, Proc::Forking(_)) {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+    }
+
     fn expects_word(&self) -> bool {
         self.servers.iter().flatten().any(|s| s.conn.offer == Offer::Open)
     }

@@ -68,6 +68,7 @@ impl ProcessLink<'_> {
     /// A valid hello joins the run only if its command publisher is the agent's: a pid in a
     /// hello is a claim, the publisher's node names the process that opened it.
     fn accept_hello(&mut self, id: u32, c: &Command) {
+        self.sup.settle(id);
         let mut pids = std::mem::take(&mut self.pid_scratch);
         self.ports.command_writers(id, &mut pids);
         let writer = pids.first().copied().filter(|&p| p != 0);

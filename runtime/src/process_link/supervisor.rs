@@ -22,6 +22,9 @@ pub trait Supervisor {
     }
     /// What detected a death: `waitpid` for children, `dead-node` otherwise.
     fn detector(&self) -> &'static str;
+    /// Before a hello of agent `id` is judged: brings what the supervisor knows of its process
+    /// up to date (a fork's pid, which its server says just after the fork, may not be read yet).
+    fn settle(&mut self, _id: u32) {}
     /// Called once per agent hello with the pid it reported.
     fn hello(&mut self, _id: u32, _pid: u32) {}
     /// Called about every 100 ms, and on every turn of a join: look after helper processes (the
