@@ -326,6 +326,11 @@ pub struct ReplayArgs {
     /// What-if: a C or C++ controller library for every MRV or MRVs A..B, as `swarm run --controller`.
     #[arg(long = "controller", value_name = "[A..B=]LIB.so")]
     pub controller: Vec<String>,
+    /// Start the programs the recording names (its `--agent-command`s and `--controller`s)
+    /// without their being given again here. Without it a replay refuses to start a program
+    /// it was not asked for on this command line: a recording is whoever sent it's input.
+    #[arg(long)]
+    pub trust_recorded_programs: bool,
     /// Pause after this tick's exchange with every agent process alive (attach a debugger);
     /// Ctrl-C then ends the replay and writes its folder up to this tick.
     #[arg(long, value_name = "TICK")]

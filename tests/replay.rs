@@ -149,9 +149,29 @@ fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() 
     assert!(ev.lines().any(|l| l.contains(",2,died,waitpid,")), "agent 2's unplanned death:\n{ev}");
     let ages = &summary(&rec)["processes"]["agents"][3];
     assert!(ages["late"].as_u64().unwrap_or(0) > 0, "agent 3 (Python) answered late: {ages}");
-    let (o, rep) = replay(dir.path(), &rec, "replay", &[]);
+    // The recorded program runs again because it is given again (a recording's programs are
+    // started only with consent).
+    let (o, rep) = replay(dir.path(), &rec, "replay", &["--agent-command", &report]);
     assert!(o.status.success(), "the replay failed ({}):\n{}", o.status, stderr(&o));
     assert_replayed(&rec, &rep);
+    // Interrupted mid-run, a replay says it was, and blames no agent for the tick it cut short.
+    let guard = RunGuard::new();
+    let cut = dir.path().join("cut");
+    let (rec_s, cut_s) = (rec.display().to_string(), cut.display().to_string());
+    let mut child = Command::new(swarm_exe())
+        .args(["replay", &rec_s, "--out", &cut_s, "--run", &guard.id, "--agent-command", &report])
+        .current_dir(dir.path())
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ticking = || std::fs::metadata(dir.path().join("cut.partial").join("txy")).is_ok_and(|m| m.len() > 20_000);
+    assert!(eventually(60.0, ticking), "the replay never ticked");
+    let _ = Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("differs"), "an interrupted replay blames nobody:\n{}", stderr(&o));
+    guard.assert_clean();
     // What-if: the same schedule with the built-in agent in place of the Python one gives the
     // same bytes (the two compute the same), and with another program for MRV 4 it does not.
     let builtin = "0..7=mrv-agent --run {run} --id {id}";
@@ -159,7 +179,8 @@ fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() 
     assert!(o.status.success(), "{}", stderr(&o));
     assert_replayed(&rec, &same);
     let faulty = kit_agent(py, "4", "tests/python/faulty_agent.py", "--fault nan@30");
-    let (o, other) = replay(dir.path(), &rec, "faulty", &["--agent-command", &faulty]);
+    // MRV 4 alone replaced: the recorded program still runs the others, which needs consent.
+    let (o, other) = replay(dir.path(), &rec, "faulty", &["--agent-command", &faulty, "--trust-recorded-programs"]);
     assert!(o.status.success(), "a what-if replay that differs still ends well:\n{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("differs from the recorded run") && out.contains("changed agents"), "{out}");
@@ -172,14 +193,14 @@ fn a_non_deterministic_agent_is_named_at_its_first_differing_tick() {
     let dir = tmp();
     let clock = kit_agent(py, "3", "tests/python/faulty_agent.py", "--fault clock@20");
     let rec = real_time_run(dir.path(), "100", &["--agent-command", &clock, "--set", "duration=40"], None);
-    let (o, _) = replay(dir.path(), &rec, "replay", &[]);
+    let (o, _) = replay(dir.path(), &rec, "replay", &["--agent-command", &clock]);
     assert_eq!(o.status.code(), Some(3), "a replay that differs exits 3:\n{}", stderr(&o));
     let err = stderr(&o);
     let line = err.lines().find(|l| l.contains("the answer of agent 3 differs")).unwrap_or_else(|| panic!("{err}"));
     let tick: u64 = line.split("tick ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
     assert!((20..30).contains(&tick), "named at tick {tick}: {line}");
     assert!(err.contains("goes on with the new answers"), "{err}");
-    let (o, stopped) = replay(dir.path(), &rec, "stopped", &["--on-divergence", "stop"]);
+    let (o, stopped) = replay(dir.path(), &rec, "stopped", &["--on-divergence", "stop", "--trust-recorded-programs"]);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let s = summary(&stopped);
     assert_eq!(s["complete"], false);
@@ -205,7 +226,9 @@ fn until_pauses_the_replay_with_every_agent_alive() {
     };
     let guard = RunGuard::new();
     let out = dir.path().join("paused");
-    let mut child = until_50(&guard, "paused", Stdio::null());
+    // A stdin that stays open and says nothing: the pause holds (a closed one would go on).
+    let mut child = until_50(&guard, "paused", Stdio::piped());
+    let _open_stdin = child.stdin.take();
     let paused = || std::fs::read_to_string(&log).unwrap_or_default();
     assert!(eventually(120.0, || paused().contains("agent:pid ")), "never paused:\n{}", paused());
     let text = paused();
@@ -261,7 +284,7 @@ fn a_python_agent_steps_under_pdb_in_a_replay() {
     let (rec_s, out_s) = (rec.display().to_string(), out.display().to_string());
     let replay = Spawned::with_env(
         dir.path(),
-        &["replay", &rec_s, "--out", &out_s, "--run", &guard.id, "--deadline-ms", "600000"],
+        &["replay", &rec_s, "--out", &out_s, "--run", &guard.id, "--deadline-ms", "600000", "--agent-command", &report],
         &[("MRV_PDB", &pdb)],
     );
     let mut conn = None;
@@ -334,4 +357,121 @@ fn the_study_replays_every_real_run_exactly() {
     let row = page.lines().find(|l| l.starts_with("| 500× |")).unwrap_or_else(|| panic!("no 500× row:\n{page}"));
     assert!(row.ends_with("| 2 / 2 |"), "every real run replayed exactly: {row}");
     assert!(page.contains("the exact replay reproduced the arrivals"), "{page}");
+}
+
+/// A recording is input from a stranger: `--out` into it is refused and leaves it whole; the
+/// programs its command line names run only when given again (an edited argv cannot start a
+/// program); another run's schedule is refused as such; damaged schedules exit 2 in one line,
+/// none hangs; `--until` with a closed stdin goes on.
+#[test]
+fn a_recording_is_input_from_a_stranger() {
+    let dir = tmp();
+    let rec = real_time_run(dir.path(), "250", &["--set", "duration=30", "--kill", "6@10"], None);
+    let rec_s = rec.display().to_string();
+    let before = std::fs::read(rec.join("schedule.bin")).unwrap();
+    for out in [rec.clone(), rec.join("inside")] {
+        let o = swarm(dir.path(), &["replay", &rec_s, "--out", &out.display().to_string()]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("never into the recording"), "{}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(rec.join("schedule.bin")).unwrap(), before, "the recording is whole");
+    assert!(!rec.join("inside").exists());
+    // An edited command line: a program the run never had.
+    let pwned = dir.path().join("PWNED");
+    let mut s = runtime::schedule::Schedule::read(&rec.join("schedule.bin")).unwrap();
+    s.argv.extend(["--agent-command".into(), format!("0..0=/bin/sh -c 'touch {}'", pwned.display())]);
+    let edited = dir.path().join("edited");
+    std::fs::create_dir_all(&edited).unwrap();
+    for f in ["summary.json", "run.bin", "txy", "arrived", "events.csv", "est_txy"] {
+        std::fs::copy(rec.join(f), edited.join(f)).unwrap();
+    }
+    s.write(&edited.join("schedule.bin")).unwrap();
+    let o = swarm(dir.path(), &["replay", &edited.display().to_string(), "--out", "edited-replay"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--trust-recorded-programs") && stderr(&o).contains("touch"), "{}", stderr(&o));
+    assert!(!pwned.exists() && !dir.path().join("edited-replay").exists(), "nothing ran, nothing was written");
+    // Another run's schedule, beside this run's files.
+    std::fs::create_dir_all(dir.path().join("b")).unwrap();
+    let other = real_time_run(&dir.path().join("b"), "250", &["--set", "duration=30"], None);
+    std::fs::copy(rec.join("schedule.bin"), other.join("schedule.bin")).unwrap();
+    let o = swarm(dir.path(), &["replay", &other.display().to_string(), "--out", "other-replay"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("another run's schedule"), "{}", stderr(&o));
+    // Damaged schedules through the command: each a refusal in one line, none a hang.
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut next = |n: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % n as u64) as usize
+    };
+    let damaged = dir.path().join("damaged");
+    std::fs::create_dir_all(&damaged).unwrap();
+    for f in ["summary.json", "run.bin"] {
+        std::fs::copy(rec.join(f), damaged.join(f)).unwrap();
+    }
+    for round in 0..24 {
+        let mut b = before.clone();
+        match round % 3 {
+            0 => b.truncate(8 + next(b.len() - 8)),
+            1 => {
+                for _ in 0..3 {
+                    let i = 8 + next(b.len() - 8);
+                    b[i] = next(256) as u8;
+                }
+            }
+            _ => {
+                let i = 8 + next(b.len() - 8);
+                b.splice(i..i, [0xfd, 0, 0, 0, 0, 0, 0, 0, 0x40]);
+            }
+        }
+        std::fs::write(damaged.join("schedule.bin"), &b).unwrap();
+        let mut child = Command::new(swarm_exe())
+            .args(["replay", &damaged.display().to_string(), "--out", "damaged-replay", "-q"])
+            .current_dir(dir.path())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let done = eventually(60.0, || child.try_wait().ok().flatten().is_some());
+        if !done {
+            let _ = child.kill();
+        }
+        let o = child.wait_with_output().unwrap();
+        assert!(done, "round {round}: a damaged schedule hung the replay");
+        let err = stderr(&o);
+        // A flip may leave a sound schedule (a replay that then differs, 3) or one this run
+        // does not fit (2); never a panic (101) or an abort.
+        assert!(matches!(o.status.code(), Some(2) | Some(3) | Some(0)), "round {round}: {:?}: {err}", o.status);
+        assert!(!err.contains("panicked") && !err.contains("memory allocation"), "round {round}: {err}");
+        if o.status.code() == Some(2) {
+            assert_eq!(err.trim().lines().count(), 1, "round {round}: one line: {err}");
+        }
+        let _ = std::fs::remove_dir_all(dir.path().join("damaged-replay"));
+    }
+    // `--until` with no terminal on stdin pauses, then goes on, and ends as a whole replay.
+    let guard = RunGuard::new();
+    let o = swarm(dir.path(), &["replay", &rec_s, "--until", "20", "--out", "until", "--run", &guard.id]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("stdin is closed") && stderr(&o).contains("replay goes on from tick 21"),
+        "{}",
+        stderr(&o)
+    );
+    assert_replayed(&rec, &dir.path().join("until"));
+}
+
+/// An agent that leaves every header's send time 0, as the protocol page allows, replays
+/// exactly: the world tells a held command from a new answer by its own count of what it
+/// applied, not by the agent's clock.
+#[test]
+fn an_agent_without_a_clock_replays_exactly() {
+    let Some(py) = python() else { return };
+    let dir = tmp();
+    let zero = kit_agent(py, "0..39", "tests/python/faulty_agent.py", "--fault zero-clock@0");
+    let rec = real_time_run(dir.path(), "100", &["--agent-command", &zero, "--set", "duration=30"], None);
+    let (o, rep) = replay(dir.path(), &rec, "replay", &["--agent-command", &zero]);
+    assert!(o.status.success(), "the replay of a clockless agent failed ({}):\n{}", o.status, stderr(&o));
+    assert_replayed(&rec, &rep);
 }

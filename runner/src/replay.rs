@@ -36,6 +36,29 @@ impl ReplayRequest {
         }
     }
 
+    /// Refuses a schedule that is not this folder's run's: its run id against the one
+    /// `summary.json` beside it names (a schedule copied from another run would otherwise be
+    /// replayed and its differences blamed on the agents).
+    pub fn check_belongs(&self, variant: Option<&str>, schedule: &Schedule) -> Result<()> {
+        let dir = self.variant_dir(variant);
+        let summary = dir.join("summary.json");
+        let text = std::fs::read_to_string(&summary).map_err(|e| {
+            bad_input(format!("{}: {e}; a recorded run folder has one beside {FILE_NAME}", summary.display()))
+        })?;
+        let doc: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| bad_input(format!("{}: not a summary ({e})", summary.display())))?;
+        let run = doc["processes"]["run_id"].as_str().unwrap_or_default();
+        if run != schedule.run_id {
+            return Err(bad_input(format!(
+                "{}: the schedule of run `{}`, but {} is run `{run}`'s: another run's schedule, not this one's",
+                dir.join(FILE_NAME).display(),
+                schedule.run_id,
+                summary.display()
+            )));
+        }
+        Ok(())
+    }
+
     /// The schedule of variant `variant`.
     pub fn schedule(&self, variant: Option<&str>) -> Result<Schedule> {
         let path = self.variant_dir(variant).join(FILE_NAME);
@@ -59,18 +82,27 @@ pub(crate) struct Replaying {
 }
 
 impl Replaying {
-    /// The schedule of `variant`, checked against this run's scenario (its hash and its `mrvs`
-    /// MRVs), and the recorded frames to check the replay's against (none when the run kept no
-    /// `run.bin`).
+    /// The schedule of `variant`, checked against this run's scenario (its hash, its MRVs and
+    /// ticks `(mrvs, ticks)`) and the run whose folder it is in, and the recorded frames to
+    /// check the replay's against (none when the run kept no `run.bin`).
     pub(crate) fn new(
         r: &ReplayRequest,
         variant: Option<&str>,
         scenario_hash: u64,
-        mrvs: usize,
+        (mrvs, ticks): (usize, u64),
         quiet: bool,
     ) -> Result<Self> {
         let schedule = r.schedule(variant)?;
         let path = r.variant_dir(variant).join(FILE_NAME);
+        r.check_belongs(variant, &schedule)?;
+        if let Some(last) = schedule.last_tick
+            && last > ticks
+        {
+            return Err(bad_input(format!(
+                "{}: damaged schedule: last_tick {last}, after the scenario's last tick {ticks}",
+                path.display()
+            )));
+        }
         if schedule.scenario_hash != scenario_hash {
             return Err(bad_input(format!(
                 "{}: recorded for scenario hash {:016x}, this replay's scenario hashes to {scenario_hash:016x} (the scenario file, a --set or the build's defaults changed since the run)",

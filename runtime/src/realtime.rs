@@ -112,44 +112,38 @@ pub fn run_realtime<'a>(
         }
         Ok(())
     };
-    // Each tick's command and send time before the exchange: a hold is told from a late answer
-    // to the same tick by the send time.
-    let mut before: Vec<(u64, u64)> = vec![(0, 0); n];
+    // Each agent's count of applied commands before the exchange: a hold is one that did not
+    // grow (the world's own count; an agent's tick and send time are its claims, and an agent
+    // that leaves `sent_ns` zero answers tick 0 with the very header of the command it holds).
+    let mut before: Vec<u64> = vec![0; n];
+    let mut asked: Vec<(u32, bool)> = Vec::with_capacity(n);
     run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
         if link.schedule.is_none() {
             return exchange(link, k, to, samples, inboxes, commands, failures);
         }
         for &id in to {
-            let h = &commands[id as usize].header;
-            before[id as usize] = (h.tick, h.sent_ns);
+            before[id as usize] = link.applied_count(id);
         }
         let result = exchange(link, k, to, samples, inboxes, commands, failures);
+        asked.clear();
+        asked.extend(to.iter().map(|&id| (id, link.applied_count(id) != before[id as usize])));
         if let Some(log) = link.schedule.as_mut() {
-            note_schedule(log, k, to, &before, commands, failures);
+            note_schedule(log, k, &asked, commands, failures);
         }
         result
     })
 }
 
 /// What the exchange of tick `k` decided, in the schedule: each command applied that is not
-/// the answer to `k` (`before`: each MRV's command's tick and send time as the tick began), and
-/// every failure.
-fn note_schedule(
-    log: &mut ScheduleLog,
-    k: u64,
-    to: &[u32],
-    before: &[(u64, u64)],
-    commands: &[Command],
-    failures: &[Failure],
-) {
-    for &id in to {
+/// the answer to `k` (`to`: each MRV asked, and whether a command of its agent was applied in
+/// the exchange), and every failure.
+fn note_schedule(log: &mut ScheduleLog, k: u64, to: &[(u32, bool)], commands: &[Command], failures: &[Failure]) {
+    for &(id, new) in to {
         let h = &commands[id as usize].header;
-        let answer = if (h.tick, h.sent_ns) == before[id as usize] {
-            None
-        } else if h.tick == k {
-            continue;
-        } else {
-            Some(h.tick)
+        let answer = match (new, h.tick == k) {
+            (false, _) => None,
+            (true, true) => continue,
+            (true, false) => Some(h.tick),
         };
         log.schedule.applied.push(Applied { tick: k, mrv: id, answer });
     }

@@ -143,13 +143,19 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
             tick as f64 * self.inner.cfg.dt
         );
         eprintln!("agent:pid {}", pids.join(" "));
-        // A line on stdin (Enter) goes on; the thread is left blocked on stdin if none comes.
+        // A line on stdin (Enter) goes on, and so does a stdin that ends (no terminal: nobody
+        // could press Enter); the thread is left blocked on stdin if nothing comes.
         let resume = Arc::new(AtomicBool::new(false));
         let flag = resume.clone();
         let _ = std::thread::Builder::new().name("replay-resume".into()).spawn(move || {
             let mut line = String::new();
-            if std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
-                flag.store(true, Ordering::Relaxed);
+            match std::io::stdin().read_line(&mut line) {
+                Ok(0) => {
+                    eprintln!("replay: stdin is closed (no terminal to press Enter in): going on");
+                    flag.store(true, Ordering::Relaxed);
+                }
+                Ok(_) => flag.store(true, Ordering::Relaxed),
+                Err(e) => eprintln!("replay: stdin cannot be read ({e}); Ctrl-C ends the replay here"),
             }
         });
         while !self.inner.stop.load(Ordering::Relaxed) && !resume.load(Ordering::Relaxed) {
@@ -198,7 +204,9 @@ impl AgentLink for ReplayLink<'_, '_> {
         self.inner.gather(k, &all, &mut self.scratch, &mut self.found)?;
         self.inner.take_drops(&mut self.found);
         if self.inner.stop.load(Ordering::Relaxed) {
-            return Ok(());
+            // Cut short: the tick is not recorded (its answers are not all in), so the frames
+            // compared are only whole ones, and a Ctrl-C is no divergence.
+            return Err(LinkError::Interrupted("replaying a tick"));
         }
         for f in &self.found {
             let what = match f.kind {

@@ -23,8 +23,8 @@ use ipc::DropReason;
 use world::scheduler::{Failure, FailureKind, Port};
 
 pub const MAGIC: [u8; 8] = *b"MRVSCHD\x01";
-/// Bumped whenever a field changes meaning.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever a field changes meaning. Format 2: the run's id (`run_id`).
+pub const FORMAT_VERSION: u32 = 2;
 /// The file beside `run.bin`.
 pub const FILE_NAME: &str = "schedule.bin";
 
@@ -34,6 +34,9 @@ pub struct Schedule {
     pub format: u32,
     /// `swarm` build that wrote it.
     pub build: String,
+    /// The run's id (its iceoryx2 namespace; `summary.json`'s `processes.run_id`): a schedule
+    /// copied beside another run's files is refused as that run's, not blamed on the agents.
+    pub run_id: String,
     /// The run's scenario hash (the variant's resolved TOML): a replay of another scenario is
     /// refused.
     pub scenario_hash: u64,
@@ -121,6 +124,10 @@ pub enum ScheduleError {
     Version { path: PathBuf, found: u32 },
     #[error("{path}: corrupt schedule (cut short, or not written by this format): {message}")]
     Corrupt { path: PathBuf, message: String },
+    /// The record decodes, but a field of it is out of bounds (an id beyond the run's MRVs, a
+    /// tick after its end, an unknown name).
+    #[error("{path}: damaged schedule: {message}")]
+    Damaged { path: PathBuf, message: String },
 }
 
 impl Schedule {
@@ -133,19 +140,24 @@ impl Schedule {
         std::fs::write(path, bytes).map_err(io)
     }
 
-    /// Reads the schedule at `path`.
+    /// Reads the schedule at `path`, refusing a file whose record does not decode within
+    /// what its size can hold ([`decode_bounded`]) or whose fields are out of bounds
+    /// ([`Schedule::check`]): a schedule is input from whoever sent the run folder.
     pub fn read(path: &Path) -> Result<Self, ScheduleError> {
         let bytes = std::fs::read(path).map_err(|cause| ScheduleError::Io { path: path.to_path_buf(), cause })?;
         if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
             return Err(ScheduleError::Foreign { path: path.to_path_buf() });
         }
         let corrupt = |message: String| ScheduleError::Corrupt { path: path.to_path_buf(), message };
-        let (s, used): (Schedule, usize) = bincode::serde::decode_from_slice(
-            &bytes[MAGIC.len()..],
-            bincode::config::standard(),
-        )
-        .map_err(|e| match e {
+        let (s, used) = decode_bounded(&bytes[MAGIC.len()..]).map_err(|e| match e {
             bincode::error::DecodeError::UnexpectedEnd { .. } => corrupt("the file ends inside its record".into()),
+            bincode::error::DecodeError::LimitExceeded => {
+                corrupt(format!("a length in it claims more than its {} bytes can hold", bytes.len()))
+            }
+            bincode::error::DecodeError::Utf8 { .. } => corrupt("a text in it is not UTF-8".into()),
+            bincode::error::DecodeError::UnexpectedVariant { type_name, found, .. } => {
+                corrupt(format!("{found} is no variant of its {type_name}"))
+            }
             e => corrupt(e.to_string()),
         })?;
         if s.format != FORMAT_VERSION {
@@ -154,7 +166,100 @@ impl Schedule {
         if MAGIC.len() + used != bytes.len() {
             return Err(corrupt(format!("{} bytes after the record", bytes.len() - MAGIC.len() - used)));
         }
+        s.check().map_err(|message| ScheduleError::Damaged { path: path.to_path_buf(), message })?;
         Ok(s)
+    }
+
+    /// Every field within the schedule's own bounds, each error naming its record: ids below
+    /// `mrvs`, ticks at most `last_tick` (a late answer before its tick), the names of
+    /// failures and planned faults ones this build knows, the lists sorted as written.
+    pub fn check(&self) -> Result<(), String> {
+        const MAX_MRVS: u32 = 1 << 20;
+        if self.mrvs == 0 || self.mrvs > MAX_MRVS {
+            return Err(format!("mrvs = {}: expected 1 to {MAX_MRVS}", self.mrvs));
+        }
+        let last = self.last_tick.unwrap_or(0);
+        let any = self.last_tick.is_some();
+        let mrv = |what: &str, i: usize, id: u32| -> Result<(), String> {
+            if id < self.mrvs {
+                Ok(())
+            } else {
+                Err(format!("{what}[{i}]: MRV {id}, the run has MRVs 0..{}", self.mrvs - 1))
+            }
+        };
+        let tick = |what: &str, i: usize, t: u64| -> Result<(), String> {
+            if any && t <= last {
+                Ok(())
+            } else if !any {
+                Err(format!("{what}[{i}]: tick {t}, the run never ticked (last_tick is none)"))
+            } else {
+                Err(format!("{what}[{i}]: tick {t}, after the run's last tick {last}"))
+            }
+        };
+        for (i, a) in self.applied.iter().enumerate() {
+            mrv("applied", i, a.mrv)?;
+            tick("applied", i, a.tick)?;
+            if a.answer.is_some_and(|t| t >= a.tick) {
+                return Err(format!(
+                    "applied[{i}]: tick {} applies the answer to tick {:?}, not an earlier one",
+                    a.tick, a.answer
+                ));
+            }
+        }
+        if !self.applied.windows(2).all(|w| (w[0].tick, w[0].mrv) < (w[1].tick, w[1].mrv)) {
+            return Err("applied: not sorted by tick and MRV, each once".into());
+        }
+        for (what, list) in [("unanswered", &self.unanswered), ("blank_answers", &self.blank_answers)] {
+            for (i, &(id, t)) in list.iter().enumerate() {
+                mrv(what, i, id)?;
+                tick(what, i, t)?;
+            }
+        }
+        for (i, f) in self.failures.iter().enumerate() {
+            mrv("failures", i, f.mrv)?;
+            tick("failures", i, f.tick)?;
+            if let RecordedKind::Intruder { victim, .. } = f.kind {
+                mrv("failures (victim)", i, victim)?;
+            }
+            f.failure().map_err(|e| format!("failures[{i}]: {e}"))?;
+        }
+        for (i, &(t, id)) in self.revivals.iter().enumerate() {
+            mrv("revivals", i, id)?;
+            tick("revivals", i, t)?;
+        }
+        for (i, j) in self.injections.iter().enumerate() {
+            mrv("injections", i, j.mrv)?;
+            tick("injections", i, j.tick)?;
+            if !["kill", "stop", "continue", "restart"].contains(&j.action.as_str()) {
+                return Err(format!(
+                    "injections[{i}]: action `{}`, expected kill, stop, continue or restart",
+                    j.action
+                ));
+            }
+            if let Err(c) = &j.outcome
+                && static_name(c).is_none()
+            {
+                return Err(format!("injections[{i}]: unknown failure `{c}`"));
+            }
+        }
+        for (i, (id, _)) in self.ended.iter().enumerate() {
+            mrv("ended", i, *id)?;
+        }
+        Ok(())
+    }
+}
+
+/// Decodes a schedule from `bytes` with bincode's limit on what its lengths may claim set by
+/// the size of the input (each bucket 64 × the largest input in it): a string or list whose
+/// length is absurd for the file is refused before anything is allocated for it.
+fn decode_bounded(bytes: &[u8]) -> Result<(Schedule, usize), bincode::error::DecodeError> {
+    use bincode::config::standard;
+    use bincode::serde::decode_from_slice;
+    match bytes.len() {
+        0..=0x4000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 20 }>()),
+        0..=0x40000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 24 }>()),
+        0..=0x400_0000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 32 }>()),
+        _ => decode_from_slice(bytes, standard().with_limit::<{ 1 << 36 }>()),
     }
 }
 
@@ -312,6 +417,7 @@ mod tests {
             last_tick: Some(10),
             ..Schedule::default()
         };
+        s.check().expect("a sound schedule");
         s.write(&path).unwrap();
         assert_eq!(Schedule::read(&path).unwrap(), s);
         let f = s.failures[0].failure().unwrap();
@@ -322,5 +428,147 @@ mod tests {
         assert!(e.contains(FILE_NAME) && e.contains("corrupt"), "{e}");
         std::fs::write(&path, b"not a schedule").unwrap();
         assert!(Schedule::read(&path).unwrap_err().to_string().contains("bad magic"));
+    }
+
+    /// A schedule with a record of every kind, as a loaded real-time run with faults writes.
+    fn rich() -> Schedule {
+        Schedule {
+            format: FORMAT_VERSION,
+            build: "0.1.0+test".into(),
+            run_id: "abc".into(),
+            scenario_hash: 7,
+            variant: Some("cooperation".into()),
+            mrvs: 40,
+            period_ns: 1_600_000,
+            argv: vec!["run".into(), "fig10".into(), "--realtime".into(), "250".into()],
+            cwd: "/tmp".into(),
+            applied: (1..60)
+                .map(|t| Applied { tick: t, mrv: (t % 40) as u32, answer: (t % 3 == 0).then(|| t - 1) })
+                .collect(),
+            unanswered: (0..20).map(|i| (i % 40, 10 + u64::from(i))).collect(),
+            blank_answers: vec![(5, 30), (5, 31)],
+            failures: vec![
+                FailureRecord {
+                    tick: 12,
+                    mrv: 5,
+                    kind: RecordedKind::Silent,
+                    detected_by: "deadline".into(),
+                    latency_ns: 9,
+                },
+                FailureRecord {
+                    tick: 20,
+                    mrv: 6,
+                    kind: RecordedKind::Died,
+                    detected_by: "waitpid".into(),
+                    latency_ns: 1,
+                },
+                FailureRecord {
+                    tick: 21,
+                    mrv: 7,
+                    kind: RecordedKind::Intruder { victim: 8, port: "sensors".into() },
+                    detected_by: "port-owner".into(),
+                    latency_ns: 0,
+                },
+            ],
+            revivals: vec![(33, 5)],
+            injections: vec![
+                Injection { tick: 40, mrv: 9, action: "stop".into(), outcome: Ok(None), joins_later: false },
+                Injection { tick: 50, mrv: 9, action: "continue".into(), outcome: Ok(None), joins_later: false },
+                Injection {
+                    tick: 55,
+                    mrv: 6,
+                    action: "restart".into(),
+                    outcome: Err("join_timeout".into()),
+                    joins_later: true,
+                },
+            ],
+            last_tick: Some(100),
+            ended: vec![(9, "exit 4".into())],
+        }
+    }
+
+    /// A few hundred damaged files: bytes flipped, cut, overwritten with lengths of 2^62, and
+    /// records edited out of bounds. None panics, none allocates what its size cannot justify
+    /// (a claimed 2^62-byte string is refused before anything is allocated), and what reads is
+    /// sound enough to index a replay by.
+    #[test]
+    fn damaged_schedules_are_refused_never_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE_NAME);
+        let good = rich();
+        good.check().expect("sound");
+        good.write(&path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(Schedule::read(&path).unwrap(), good);
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = move |n: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as usize
+        };
+        let (mut refused, mut read) = (0, 0);
+        for round in 0..400 {
+            let mut b = bytes.clone();
+            match round % 5 {
+                0 => {
+                    for _ in 0..=next(4) {
+                        let i = 8 + next(b.len() - 8);
+                        b[i] ^= 1 << next(8);
+                    }
+                }
+                1 => b.truncate(next(b.len())),
+                2 => {
+                    // A varint of 2^62 where a length may be.
+                    let i = 8 + next(b.len() - 8);
+                    let huge = [0xfd, 0, 0, 0, 0, 0, 0, 0, 0x40];
+                    for (k, x) in huge.iter().enumerate() {
+                        if i + k < b.len() {
+                            b[i + k] = *x;
+                        }
+                    }
+                }
+                3 => {
+                    b.truncate(8);
+                    b.extend((0..next(64)).map(|_| next(256) as u8));
+                }
+                _ => {
+                    let mut s = good.clone();
+                    match next(7) {
+                        0 => {
+                            let i = next(s.applied.len());
+                            s.applied[i].mrv = 999;
+                        }
+                        1 => s.revivals[0].1 = 40 + next(1000) as u32,
+                        2 => s.failures[next(3)].tick = 101 + next(1000) as u64,
+                        3 => s.injections[next(3)].action = "explode".into(),
+                        4 => s.applied[0].answer = Some(s.applied[0].tick),
+                        5 => s.mrvs = 0,
+                        _ => s.ended[0].0 = 40,
+                    }
+                    s.write(&path).unwrap();
+                    b = std::fs::read(&path).unwrap();
+                }
+            }
+            std::fs::write(&path, &b).unwrap();
+            match std::panic::catch_unwind(|| Schedule::read(&path)) {
+                Err(_) => panic!("round {round}: reading a damaged schedule panicked"),
+                Ok(Err(e)) => {
+                    let e = e.to_string();
+                    assert!(
+                        e.starts_with(&path.display().to_string()) && !e.contains('\n'),
+                        "one line naming the file: {e}"
+                    );
+                    refused += 1;
+                }
+                Ok(Ok(s)) => {
+                    // What reads is within its bounds: it indexes a replay without panicking.
+                    s.check().expect("read means checked");
+                    let _ = crate::replay::ReplayPlan::new(&s);
+                    read += 1;
+                }
+            }
+        }
+        assert!(refused > 300, "{refused} refused, {read} read");
     }
 }

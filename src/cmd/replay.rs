@@ -21,6 +21,13 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     }
     let (first, variants) = schedules(&source)?;
     let schedule = Schedule::read(&first).map_err(|e| bad_input(e.to_string()))?;
+    // Every variant's schedule read, bounded and of this folder's run before anything starts.
+    let probe =
+        ReplayRequest { source: source.clone(), until: None, stop_on_divergence: false, diverged: Default::default() };
+    for v in &variants {
+        let s = probe.schedule(v.as_deref())?;
+        probe.check_belongs(v.as_deref(), &s)?;
+    }
     let mut run = recorded_run(&first, &schedule)?;
     let out = match &args.out {
         Some(o) => std::path::absolute(o).with_context(|| format!("--out {}", o.display()))?,
@@ -29,6 +36,8 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
             source.with_file_name(format!("{name}-replay"))
         }
     };
+    refuse_out_in_recording(&out, &source)?;
+    consent(args, &run, &first)?;
     run.realtime = None;
     // The replay's exit status says whether it reproduced the run, not the run's own failures.
     run.strict = false;
@@ -40,9 +49,11 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     run.output.quiet = args.quiet;
     run.output.foxglove = None;
     run.output.ros2 = None;
+    // What-if: a program given here that the recording did not have (one given again is consent).
+    let what_if = args.agent_command.iter().any(|v| !run.agent_command.contains(v))
+        || args.controller.iter().any(|v| !run.controller.contains(v));
     run.agent_command.extend(args.agent_command.iter().cloned());
     run.controller.extend(args.controller.iter().cloned());
-    let what_if = !args.agent_command.is_empty() || !args.controller.is_empty();
     if schedule.cwd.is_dir() && std::env::current_dir().ok().as_deref() != Some(schedule.cwd.as_path()) {
         std::env::set_current_dir(&schedule.cwd)
             .with_context(|| format!("changing to the recorded run's directory {}", schedule.cwd.display()))?;
@@ -108,6 +119,84 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     }
     // `faults.strict` in the scenario: the recorded run's failures, replayed, are not the replay's.
     if code == ExitCode::from(Exit::AgentFailed.code()) { Ok(ExitCode::SUCCESS) } else { Ok(code) }
+}
+
+/// A replay never writes into the recording it replays: `--out` may be neither the recorded
+/// folder nor inside it (a replay there would overwrite the run and then compare it with
+/// itself), nor hold it.
+fn refuse_out_in_recording(out: &Path, source: &Path) -> Result<()> {
+    let real = |p: &Path| -> PathBuf {
+        // The nearest existing ancestor resolved (symbolic links too), the rest as given.
+        let mut head = p.to_path_buf();
+        let mut tail = Vec::new();
+        while !head.exists() {
+            match (head.file_name().map(|n| n.to_os_string()), head.parent()) {
+                (Some(name), Some(parent)) => {
+                    tail.push(name);
+                    head = parent.to_path_buf();
+                }
+                _ => break,
+            }
+        }
+        let mut full = head.canonicalize().unwrap_or(head);
+        full.extend(tail.iter().rev());
+        full
+    };
+    let (out, source) = (real(out), real(source));
+    if out.starts_with(&source) || source.starts_with(&out) {
+        return Err(bad_input(format!(
+            "--out {}: is the recorded run {} or in it (or holds it); a replay writes a folder of its own, never into the recording",
+            out.display(),
+            source.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The programs a recording would start run only with consent: each `--agent-command` and
+/// `--controller` of the recorded command line must be given again on this one (the same
+/// value, or a flag of these covering every MRV it covers: a what-if), or
+/// `--trust-recorded-programs` given. A recording is a stranger's input: replaying a run
+/// someone sent must not start their programs unasked.
+fn consent(args: &ReplayArgs, run: &RunArgs, path: &Path) -> Result<()> {
+    if args.trust_recorded_programs {
+        return Ok(());
+    }
+    let ids_of = |v: &str| runtime::launcher::AgentCommand::parse(v).ok().map(|c| c.ids);
+    let given: Vec<Option<(u32, u32)>> =
+        args.agent_command.iter().chain(&args.controller).filter_map(|v| ids_of(v)).collect();
+    let covered = |ids: Option<(u32, u32)>| {
+        given.iter().any(|g| match (g, ids) {
+            (None, _) => true,
+            (Some((a, b)), Some((c, d))) => *a <= c && d <= *b,
+            (Some(_), None) => false,
+        })
+    };
+    let mut unasked = Vec::new();
+    for (flag, recorded, again) in [
+        ("--agent-command", &run.agent_command, &args.agent_command),
+        ("--controller", &run.controller, &args.controller),
+    ] {
+        for v in recorded.iter().filter(|v| !again.contains(v)) {
+            if !ids_of(v).is_some_and(covered) {
+                unasked.push(format!("{flag} {}", printable_arg(v)));
+            }
+        }
+    }
+    if unasked.is_empty() {
+        return Ok(());
+    }
+    Err(bad_input(format!(
+        "{}: the recorded run started these programs, which a replay would start again: {}; give each again on this command line to run it, replace it (--agent-command, --controller), or pass --trust-recorded-programs",
+        path.display(),
+        unasked.join(", ")
+    )))
+}
+
+/// A recorded value as a line may quote it: shell-quoted, its control characters escaped.
+fn printable_arg(v: &str) -> String {
+    let quoted = shlex::try_quote(v).map(|q| q.into_owned()).unwrap_or_else(|_| v.to_string());
+    runtime::launcher::printable(&quoted).into_owned()
 }
 
 /// The first schedule of the run folder and the variants that have one (`None`: the folder is

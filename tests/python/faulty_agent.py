@@ -18,6 +18,8 @@ mistake named by ``--fault KIND@K``:
     leak@K      from the second run this process serves on (a module-level counter: state
                 that outlives a run), track_rates[0] += 1e-3 on every tick from K on
     hang-next@K told a next run follows (warm agents), it never reads the spec nor says hello
+    zero-clock@K every header's send and receive time is 0 (what docs/protocol.md allows: "0
+                in-process"), from the first message on
 
 ``--mrv I`` makes the mistake on MRV I only, ``--seeds S,T`` only in the runs of those seeds;
 ``--tag WORD`` does nothing (a test finds its own processes by it).
@@ -62,6 +64,8 @@ def parse(argv):
 
 
 ONLY_MRV, ONLY_SEEDS = None, None
+if "zero-clock" in " ".join(sys.argv):
+    kit.monotonic_ns = lambda: 0
 if "hang-next" in " ".join(sys.argv):
     # Told of the next run, this agent hangs (as a buggy agent would) instead of joining it.
     kit.Agent.next_spec = lambda self, timeout: time.sleep(1e6)

@@ -49,7 +49,7 @@ impl Session {
             link.schedule = Some(schedule_log(r, spec, *n, opts, speedup));
         }
         let mut replay = match &opts.replay {
-            Some(q) => Some(Replaying::new(q, r.variant, spec.scenario_hash, *n, opts.quiet)?),
+            Some(q) => Some(Replaying::new(q, r.variant, spec.scenario_hash, (*n, r.scenario.ticks()), opts.quiet)?),
             None => None,
         };
         let mut writer = RunWriter::create(r.dir, r.scenario, meta(r, opts))?;
@@ -131,6 +131,7 @@ impl Session {
             dt: s.dt,
             late_warn_ticks: s.faults.late_warn_ticks,
             announce: opts.announce,
+            quiet: opts.quiet,
             previous_token,
         }
     }
@@ -227,6 +228,7 @@ fn schedule_log(
     Box::new(ScheduleLog::new(Schedule {
         format: runtime::schedule::FORMAT_VERSION,
         build: runtime::build_info::build_string(),
+        run_id: opts.run_id.clone(),
         scenario_hash: spec.scenario_hash,
         variant: r.variant.map(String::from),
         mrvs: n as u32,

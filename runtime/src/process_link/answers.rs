@@ -111,6 +111,7 @@ impl ProcessLink<'_> {
             Ok(()) => match self.agents[i].take_current(Instant::now()) {
                 Taken::Applied => {
                     commands[i] = *c;
+                    self.agents[i].applied += 1;
                     self.progress();
                     if let Some(p) = self.profile.as_mut() {
                         p.command(id, c, monotonic_ns());
@@ -156,6 +157,7 @@ impl ProcessLink<'_> {
         match late.fate {
             LateFate::Applied => {
                 commands[i] = *c;
+                self.agents[i].applied += 1;
                 self.say_late(id, tick, answers);
             }
             LateFate::Older => {}
@@ -194,7 +196,8 @@ impl ProcessLink<'_> {
     pub(super) fn say_late(&mut self, id: u32, tick: u64, answered: u64) {
         let age = tick.saturating_sub(answered);
         let i = id as usize;
-        if !self.cfg.announce || self.agents[i].late_said || age < u64::from(self.cfg.late_warn_ticks) {
+        if !self.cfg.announce || self.cfg.quiet || self.agents[i].late_said || age < u64::from(self.cfg.late_warn_ticks)
+        {
             return;
         }
         self.agents[i].late_said = true;

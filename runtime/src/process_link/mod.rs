@@ -64,6 +64,8 @@ pub struct LinkConfig {
     pub late_warn_ticks: u32,
     /// Say each agent event on stderr as it happens (off for benches and Monte Carlo).
     pub announce: bool,
+    /// `-q`: of those, only failures (not real time's late answers, which are its routine).
+    pub quiet: bool,
     /// The token of the run before this one on the same ports (a session of runs): its late
     /// messages are dropped unseen.
     pub previous_token: Option<u64>,
@@ -175,6 +177,11 @@ impl<'a> ProcessLink<'a> {
     /// [`Slot::can_serve_next`]); a restart still joining cannot.
     pub fn can_serve_next(&self, id: u32) -> bool {
         self.agents[id as usize].can_serve_next() && !self.joining.iter().any(|&(j, _)| j == id)
+    }
+
+    /// How many of agent `id`'s commands the world has applied so far this run.
+    pub fn applied_count(&self, id: u32) -> u64 {
+        self.agents[id as usize].applied
     }
 
     /// The process figures of every agent, by MRV id.

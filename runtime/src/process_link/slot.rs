@@ -56,6 +56,9 @@ pub(crate) struct Slot {
     pub(crate) retired: bool,
     /// Its hello said it serves run after run ([`ipc::header_flags::SERVES_RUNS`]).
     pub(crate) serves_runs: bool,
+    /// Commands of this agent the world put in its MRV's place (its own count: what a command
+    /// claims, its tick and send time, cannot tell a new answer from the one it held).
+    pub(crate) applied: u64,
     pub(crate) stats: AgentStats,
 }
 
