@@ -53,6 +53,7 @@ fn refused(cwd: &Path, args: &[&str], needle: &str) {
     assert_eq!(o.status.code(), Some(2), "{args:?}: exit {:?}, stderr {err}", o.status);
     assert!(err.contains(needle), "{args:?}: stderr does not name `{needle}`:\n{err}");
     assert_eq!(err.trim().lines().count(), 1, "{args:?}: not a one-line error:\n{err}");
+    assert!(err.len() < 400, "{args:?}: a line of {} characters:\n{err}", err.len());
     assert!(!err.contains("panicked"), "{err}");
 }
 
@@ -83,6 +84,13 @@ fn bad_input_is_refused_with_one_line_naming_what_and_where() {
     refused(p, &["sim", "--seed", "18446744073709551615"], "seeds are 0 to 9223372036854775807");
     refused(p, &["run", "--set", "swarm.count=1000000"], "this machine runs at most");
     refused(p, &["bench", "--only", "nosuch"], "--only nosuch");
+    // Issue 52: an absurd number is said short (not 309 digits), and a wait of 1e308 s is as long
+    // as a wait can be, not a panic.
+    refused(p, &["sim", "--set", "duration=1e308"], "duration = 1e308: expected at most");
+    refused(p, &["run", "--realtime", "1e308"], "--realtime 1e308: a tick of dt = ");
+    refused(p, &["run", "--join-timeout", "-1e308"], "--join-timeout -1e308: expected seconds > 0");
+    let o = swarm(p, &["run", "fig2", "-q", "--join-timeout", "1e308", "--out", "long-wait"]);
+    assert!(o.status.success(), "--join-timeout 1e308: {:?}\n{}", o.status, stderr(&o));
     // Issue 14: --agent-command values that cannot run.
     refused(p, &["run", "--agent-command", ""], "--agent-command : no program given");
     refused(p, &["run", "--agent-command", "5..3=true"], "`5..3`: the range is empty");

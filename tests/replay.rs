@@ -158,7 +158,7 @@ fn the_python_report_agent_replays_byte_for_byte_and_a_what_if_swaps_programs() 
     let guard = RunGuard::new();
     let cut = dir.path().join("cut");
     let (rec_s, cut_s) = (rec.display().to_string(), cut.display().to_string());
-    let mut child = Command::new(swarm_exe())
+    let child = Command::new(swarm_exe())
         .args(["replay", &rec_s, "--out", &cut_s, "--run", &guard.id, "--agent-command", &report])
         .current_dir(dir.path())
         .stderr(Stdio::piped())

@@ -63,7 +63,7 @@ impl FoxgloveRequest {
                 Some(addr) => Some(crate::foxglove::LiveServer::start(
                     addr,
                     out.pace.unwrap_or(crate::foxglove::DEFAULT_PACE),
-                    out.foxglove_wait.map(std::time::Duration::from_secs_f64),
+                    out.foxglove_wait.map(model::text::duration_s),
                 )?),
                 None => None,
             };

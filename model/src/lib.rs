@@ -16,6 +16,7 @@ pub mod initial;
 pub mod kinematics;
 pub mod rng;
 pub mod scenario;
+pub mod text;
 pub mod types;
 pub mod vehicle;
 

@@ -180,7 +180,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     let names = RunNames::new(&args.run).map_err(|e| bad_input(format!("--run: {e}")))?;
     let ns = Namespace::new(names)?;
     let who = who(&args.ids);
-    let timeout = Duration::from_secs_f64(args.join_timeout.max(0.0));
+    let timeout = model::text::duration_s(args.join_timeout);
     // A world killed while it was still starting must not leave its agents waiting out the
     // join timeout: SIGTERM (from PR_SET_PDEATHSIG) or a changed parent ends the wait.
     let parent = std::env::var(PARENT_ENV).ok().and_then(|v| v.parse::<i32>().ok());

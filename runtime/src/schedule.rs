@@ -257,8 +257,8 @@ fn decode_bounded(bytes: &[u8]) -> Result<(Schedule, usize), bincode::error::Dec
     use bincode::serde::decode_from_slice;
     match bytes.len() {
         0..=0x4000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 20 }>()),
-        0..=0x40000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 24 }>()),
-        0..=0x400_0000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 32 }>()),
+        0x4001..=0x40000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 24 }>()),
+        0x40001..=0x400_0000 => decode_from_slice(bytes, standard().with_limit::<{ 1 << 32 }>()),
         _ => decode_from_slice(bytes, standard().with_limit::<{ 1 << 36 }>()),
     }
 }

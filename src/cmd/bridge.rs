@@ -43,7 +43,7 @@ pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
     ipc::RunNames::new(&local).map_err(|e| bad_input(format!("--local-run: {e}")))?;
     let secs = |flag: &str, v: f64| {
         if v.is_finite() && v > 0.0 {
-            Ok(std::time::Duration::from_secs_f64(v))
+            Ok(model::text::duration_s(v))
         } else {
             Err(bad_input(format!("{flag} {v}: expected seconds > 0")))
         }

@@ -133,7 +133,10 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         return Err(bad_input("--deadline-ms 0: expected milliseconds > 0"));
     }
     if !(args.join_timeout.is_finite() && args.join_timeout > 0.0) {
-        return Err(bad_input(format!("--join-timeout {}: expected seconds > 0", args.join_timeout)));
+        return Err(bad_input(format!(
+            "--join-timeout {}: expected seconds > 0",
+            model::text::number(args.join_timeout)
+        )));
     }
     let bridges = remote_sets(args)?;
     let remote: Vec<u32> = bridges.iter().flat_map(|b| b.ids.iter().copied()).collect();
@@ -170,7 +173,7 @@ fn world_options(args: &RunArgs, spawn: bool) -> Result<WorldOptions> {
         realtime: args.realtime,
         wake: args.wake,
         profile: args.profile,
-        join_timeout: Duration::from_secs_f64(args.join_timeout),
+        join_timeout: model::text::duration_s(args.join_timeout),
         spawn,
         remote: remote.clone(),
         bridges,

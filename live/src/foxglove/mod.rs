@@ -140,7 +140,7 @@ impl Pacer {
             return;
         }
         let (wall, sim) = *self.anchor.get_or_insert((Instant::now(), time));
-        let due = wall + Duration::from_secs_f64(((time - sim) / self.pace).max(0.0));
+        let due = wall + model::text::duration_s((time - sim) / self.pace);
         let now = Instant::now();
         if due > now {
             std::thread::sleep(due - now);

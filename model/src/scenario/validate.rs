@@ -19,7 +19,7 @@ impl Check<'_> {
         ScenarioError::Invalid {
             origin: self.origin.to_string(),
             field: field.to_string(),
-            value: value.to_string(),
+            value: crate::text::shorten(&value.to_string()),
             expected: expected.to_string(),
         }
     }

@@ -77,16 +77,26 @@ pub struct BridgeSpec {
 pub const REALTIME_MAX_PERIOD_S: f64 = 3600.0;
 pub const REALTIME_MIN_PERIOD_S: f64 = 1e-6;
 
+/// `--realtime 1e308` as a line says it: the flag's number short.
+fn flag_text(flag: &str) -> String {
+    match flag.rsplit_once(' ') {
+        Some((name, v)) => format!("{name} {}", model::text::shorten(v)),
+        None => flag.to_string(),
+    }
+}
+
 /// Refuses a `--realtime` speed-up that is not a number > 0 or whose tick period (`dt / S`)
 /// would be longer than an hour or shorter than a microsecond for a run of step `dt`.
 pub fn check_realtime(flag: &str, speedup: f64, dt: f64) -> Result<()> {
     if !(speedup.is_finite() && speedup > 0.0) {
-        return Err(bad_input(format!("{flag}: expected a speed-up > 0")));
+        return Err(bad_input(format!("{}: expected a speed-up > 0", flag_text(flag))));
     }
     let period = dt / speedup;
     if !(REALTIME_MIN_PERIOD_S..=REALTIME_MAX_PERIOD_S).contains(&period) {
         return Err(bad_input(format!(
-            "{flag}: a tick of dt = {dt} s would take {period:.3e} s of wall time; expected a speed-up from {:.3e} (one tick an hour) to {:.3e} (one tick a microsecond)",
+            "{}: a tick of dt = {} s would take {period:.3e} s of wall time; expected a speed-up from {:.3e} (one tick an hour) to {:.3e} (one tick a microsecond)",
+            flag_text(flag),
+            model::text::number(dt),
             dt / REALTIME_MAX_PERIOD_S,
             dt / REALTIME_MIN_PERIOD_S
         )));
