@@ -39,6 +39,7 @@ pub fn exit_code(e: &anyhow::Error) -> Exit {
             || c.downcast_ref::<recording::RecordingError>()
                 .is_some_and(|r| !matches!(r, recording::RecordingError::Io { .. }))
             || c.downcast_ref::<outputs::files::WriteError>().is_some_and(outputs::files::WriteError::in_the_way)
+            || c.downcast_ref::<world::LinkError>().is_some_and(|l| matches!(l, world::LinkError::Refused(_)))
     });
     if input { Exit::BadInput } else { Exit::Failure }
 }

@@ -258,7 +258,7 @@ fn a_library_that_cannot_run_is_refused_naming_the_file() {
     }
     let (o, _d) = run_faulty(&faulty, "refuse", &[], "10");
     let err = stderr(&o);
-    assert!(!o.status.success(), "{err}");
+    assert_eq!(o.status.code(), Some(2), "a refusal by mrv_controller_new is bad input: {err}");
     assert!(
         err.contains(&format!(
             "--controller {}: refused MRV 1: this controller refuses MRV 1 (MRV_FAULT=refuse)",
@@ -294,4 +294,124 @@ fn a_controller_library_is_a_monte_carlo_condition() {
     let csv = std::fs::read_to_string(d.path().join("mc/comparisons.csv")).expect("comparisons.csv");
     let row = csv.lines().nth(1).expect("one comparison");
     assert!(row.ends_with(",agent,builtin,c,2,0,0,0.0,0.0,arrived,32,32,,0"), "{csv}");
+}
+
+/// Live (not zombie) processes whose command line names `part`.
+fn live_with(part: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+            && String::from_utf8_lossy(&cmd).contains(part)
+        {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// `swarm run` of 3 MRVs with the faulty library for every MRV, its load making `load` and
+/// MRV 1 making `fault`.
+fn run_loading(lib: &Path, load: &str, fault: &str, flags: &[&str]) -> (std::process::Output, tempfile::TempDir) {
+    let d = tmp();
+    let g = RunGuard::new();
+    let lib = lib.display().to_string();
+    let mut args = vec!["run", "fig10", "--set", "swarm.count=3", "--set", "duration=20", "--run", &g.id];
+    args.extend_from_slice(&["--out", "out", "-q", "--controller", &lib]);
+    args.extend_from_slice(flags);
+    let o = Command::new(swarm_exe())
+        .current_dir(d.path())
+        .args(&args)
+        .env("MRV_LOAD_FAULT", load)
+        .env("MRV_FAULT", fault)
+        .env("MRV_FAULT_MRV", "1")
+        .output()
+        .expect("run swarm");
+    g.assert_clean();
+    (o, d)
+}
+
+/// Issue 52: a controller library is a stranger's code from its first instruction. A load that
+/// never returns is killed at the join timeout (in `--check`, before any agent starts) with one
+/// line naming the library, and SIGTERM stops the world during it; a load or a step that forks
+/// neither stalls the start nor leaves a process behind: the child is killed with its agent and
+/// the agent's end says so (an `ended` row, `--strict` 3); a load that prints megabytes without
+/// a newline is no reason to fail; an endless `mrv_controller_new` is named at the join timeout.
+#[test]
+fn a_controller_library_is_bounded_from_its_first_call() {
+    let libs = tmp();
+    let Some(lib) = build(libs.path(), FAULTY, &[]) else { return };
+    let path = lib.display().to_string();
+    let none_left = |what: &str| {
+        let t = std::time::Instant::now();
+        while !live_with(&path).is_empty() && t.elapsed() < std::time::Duration::from_secs(3) {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert_eq!(live_with(&path), Vec::<u32>::new(), "{what}: processes of the library remain");
+    };
+
+    let (o, d) = run_loading(&lib, "loop", "", &["--join-timeout", "2"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("--controller {path}: loading the library did not return within 2 s")), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!d.path().join("out").exists());
+    none_left("a load that never returns");
+
+    // SIGTERM during the check: the world stops (130) and the check goes with it.
+    let d = tmp();
+    let g = RunGuard::new();
+    let child = Command::new(swarm_exe())
+        .current_dir(d.path())
+        .args(["run", "fig10", "-q", "--out", "out", "--run", &g.id, "--controller", &path])
+        .env("MRV_LOAD_FAULT", "loop")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn swarm");
+    let t = std::time::Instant::now();
+    while live_with(&format!("{path}\0--check")).is_empty() && t.elapsed() < std::time::Duration::from_secs(20) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    let o = child.wait_with_output().expect("wait");
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains(&format!("interrupted while checking --controller {path}")), "{}", stderr(&o));
+    g.assert_clean();
+    none_left("SIGTERM during the check");
+
+    // A load that forks: the run is not held, and every agent's child is killed and said.
+    let (o, d) = run_loading(&lib, "fork", "", &["--strict"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("agent 1: ended with exit 0; left 1 process behind (killed) after the run's stop"), "{err}");
+    let ev = std::fs::read_to_string(d.path().join("out/cooperation/events.csv")).expect("events.csv");
+    for id in 0..3 {
+        assert!(ev.contains(&format!(",{id},ended,exit 0; left 1 process behind (killed),,")), "{ev}");
+    }
+    none_left("a load that forks");
+
+    // A step that forks at tick 20: MRV 1's agent alone is said.
+    let (o, d) = run_loading(&lib, "", "fork@20", &["--strict"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let ev = std::fs::read_to_string(d.path().join("out/cooperation/events.csv")).expect("events.csv");
+    assert_eq!(ev.matches(",ended,").count(), 1, "{ev}");
+    assert!(ev.contains(",1,ended,exit 0; left 1 process behind (killed),,"), "{ev}");
+    none_left("a step that forks");
+
+    // 8 MB on each stream without a newline, at load: the run is what it is.
+    let (o, _d) = run_loading(&lib, "spew", "", &[]);
+    assert!(o.status.success(), "{:?}", o.status);
+    none_left("a load that prints");
+
+    // An endless mrv_controller_new: the join timeout names the library.
+    let (o, _d) = run_loading(&lib, "", "loop-new", &["--join-timeout", "2"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "agents [1] did not join within 2 s; agent 1 runs --controller {path}: its load or mrv_controller_new did not return"
+        )),
+        "{err}"
+    );
+    none_left("an endless mrv_controller_new");
 }

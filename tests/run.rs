@@ -488,6 +488,10 @@ fn progress_lines_follow_rust_log() {
     };
     let default = run(None, "a");
     assert!(default.lines().any(|l| l.starts_with("4 agents joined run")), "{default}");
+    // Issue 52: the isolation the agents have is said once, and recorded.
+    let notice = "agents share one user: an agent can map another's shared memory; see docs/faults.md";
+    assert_eq!(default.matches(notice).count(), 1, "{default}");
+    assert_eq!(summary(&d.path().join("a"))["processes"]["isolation"], "shared_user");
     assert!(!default.contains("INFO") && !default.contains("iceoryx2"), "{default}");
     let quiet = run(Some("warn"), "b");
     assert!(!quiet.contains("joined"), "{quiet}");

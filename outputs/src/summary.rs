@@ -429,6 +429,8 @@ pub struct Processes {
     /// Agent events that a script can fail on (`--strict`): unplanned deaths, silences,
     /// faulty agents and dropped answers.
     pub unplanned_failures: u64,
+    /// How the agents' processes are kept apart from each other's memory (docs/faults.md).
+    pub isolation: Isolation,
     pub startup_s: f64,
     pub agents: Vec<AgentProcess>,
     /// Commands dropped on receipt, by reason.
@@ -444,6 +446,28 @@ pub struct Processes {
     /// Real time only: how well the world itself kept its clock.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeInfo>,
+}
+
+/// `processes.isolation` of `summary.json`: what keeps one agent out of another MRV's shared
+/// memory.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Isolation {
+    /// Every agent runs as the world's user: the world finds and kills a process that opens
+    /// another MRV's iceoryx2 port, but one that maps another MRV's shared-memory file by its
+    /// name, with no port, can read and rewrite that MRV's samples and commands unseen.
+    SharedUser,
+}
+
+impl Isolation {
+    /// The line the world says once at the start of a run whose agents it spawned.
+    pub fn notice(self) -> &'static str {
+        match self {
+            Isolation::SharedUser => {
+                "agents share one user: an agent can map another's shared memory; see docs/faults.md#what-remains-possible"
+            }
+        }
+    }
 }
 
 /// `processes.realtime` of `summary.json`.

@@ -10,6 +10,16 @@
  *     error@K     the step returns 7 on tick K only
  *     hang@K      the step never returns from tick K on
  *     refuse      mrv_controller_new refuses the run
+ *     loop-new    mrv_controller_new never returns
+ *     fork-new    mrv_controller_new forks a child that sleeps for a minute
+ *     fork@K      the step forks such a child on tick K
+ *
+ * and in every process that loads it, whatever the MRV, $MRV_LOAD_FAULT names a mistake of its
+ * load (a constructor run by dlopen, so `mrv-agent --check` makes it too):
+ *
+ *     loop        the load never returns
+ *     fork        the load forks a child that sleeps for a minute
+ *     spew        the load prints 8 MB to stdout and to stderr without a newline
  *
  * Built with -DFAULTY_ABI=N it says it was built against controller ABI N.
  */
@@ -17,6 +27,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "mrv_controller.h"
 
@@ -26,6 +37,31 @@ MRV_EXPORT uint32_t mrv_controller_protocol_version(void) { return MRV_PROTOCOL_
 #else
 MRV_CONTROLLER_ABI()
 #endif
+
+static void sleeper(void) {
+    if (fork() == 0) {
+        sleep(60);
+        _exit(0);
+    }
+}
+
+__attribute__((constructor)) static void on_load(void) {
+    const char* fault = getenv("MRV_LOAD_FAULT");
+    if (!fault) return;
+    if (strcmp(fault, "loop") == 0)
+        for (;;) {
+        }
+    if (strcmp(fault, "fork") == 0) sleeper();
+    if (strcmp(fault, "spew") == 0) {
+        static char block[65536];
+        memset(block, 'x', sizeof block);
+        for (int i = 0; i < 128; i++) {
+            fwrite(block, 1, sizeof block, stdout);
+            fwrite(block, 1, sizeof block, stderr);
+        }
+        fflush(stdout);
+    }
+}
 
 struct faulty {
     int mine;
@@ -48,6 +84,10 @@ void* mrv_controller_new(const struct mrv_controller_spec* spec, char* why, size
             free(f);
             return NULL;
         }
+        if (strcmp(f->kind, "loop-new") == 0)
+            for (;;) {
+            }
+        if (strcmp(f->kind, "fork-new") == 0) sleeper();
     }
     return f;
 }
@@ -71,6 +111,7 @@ int32_t mrv_controller_step(void* controller, const struct mrv_sensor_sample* s,
         r->message_len = 10;
     }
     if (now && strcmp(f->kind, "error") == 0) return 7;
+    if (now && strcmp(f->kind, "fork") == 0) sleeper();
     if (strcmp(f->kind, "hang") == 0)
         for (;;) {
         }

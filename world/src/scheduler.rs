@@ -77,6 +77,11 @@ pub enum LinkError {
     /// Agents could not join, or a planned fault could not be applied to one; says which.
     #[error("{0}")]
     Agents(String),
+    /// An agent refused the run for its input before it joined (it ended with exit 2, the
+    /// agents' bad-input status: a controller's `mrv_controller_new` said no, a flag it cannot
+    /// take): the run's input was bad, not the run.
+    #[error("{0}")]
+    Refused(String),
     /// The run was interrupted (Ctrl-C, SIGTERM) while waiting on the agents.
     #[error("interrupted while {0}")]
     Interrupted(&'static str),

@@ -214,6 +214,9 @@ impl Session {
     /// The lines that tell the user which agents to start by hand, and where.
     fn say_who_to_start(&self) {
         let opts = &self.opts;
+        if self.agent_ids.iter().any(|&id| self.sup.home(id) == Some(AgentHome::Spawned)) {
+            tracing::info!("{}", outputs::summary::Isolation::SharedUser.notice());
+        }
         for b in &opts.bridges {
             let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
             tracing::info!(
@@ -262,29 +265,12 @@ fn spec_of(s: &Scenario, opts: &WorldOptions, wake: Wake) -> Result<RunSpec> {
 }
 
 /// Each `--controller` library loaded and checked once in a lean agent of its own (the world
-/// never runs a user's library itself), so a wrong file is refused before any agent starts.
+/// never runs a user's library itself), so a wrong file is refused before any agent starts;
+/// the check is bounded as any stranger's program ([`runtime::launcher::check_controller`]).
 fn check_controllers(opts: &WorldOptions) -> Result<()> {
     for c in &opts.controllers {
-        let v = c.text();
         let (exe, lead) = opts.agent_exe.program().context("finding the agent executable")?;
-        let out = std::process::Command::new(&exe)
-            .args(&lead)
-            .arg("--controller")
-            .arg(&c.path)
-            .arg("--check")
-            .stdin(std::process::Stdio::null())
-            .output()
-            .with_context(|| format!("--controller {v}: running {} --check", exe.display()))?;
-        if !out.status.success() {
-            let said = String::from_utf8_lossy(&out.stderr);
-            let line = said.lines().last().unwrap_or("").trim();
-            let line = line.strip_prefix("mrv-agent: ").or_else(|| line.strip_prefix("Error: ")).unwrap_or(line);
-            return Err(bad_input(if line.is_empty() {
-                format!("--controller {v}: the library did not load ({})", out.status)
-            } else {
-                line.to_string()
-            }));
-        }
+        runtime::launcher::check_controller(&exe, &lead, &c.path, &c.text(), opts.join_timeout)?;
     }
     Ok(())
 }

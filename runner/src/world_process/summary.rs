@@ -115,7 +115,11 @@ pub(super) fn summarise(
     let last_tick = ticked.end.last_tick(s.ticks());
     for (id, how) in &bad_ends {
         if opts.announce {
-            tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
+            if how.contains(" behind (killed)") {
+                tracing::warn!("agent {id}: ended with {how} after the run's stop");
+            } else {
+                tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
+            }
         }
         let e = Event {
             detected_by: how.to_string().into(),
@@ -184,6 +188,7 @@ fn processes(
         agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },
         command_age: Processes::command_age_of(writer.command_ages()),
         unplanned_failures,
+        isolation: outputs::summary::Isolation::SharedUser,
         startup_s: r.joined.startup_s,
         agents,
         dropped: Processes::dropped_by_name(&r.link.dropped),

@@ -17,9 +17,10 @@
 //!
 //! Files: this one (the supervisor and what it is asked), `spawn.rs` (how a process is
 //! started: a child of the world, or a fork of a server), `watch.rs` (reaping, signals, the
-//! end, and the [`Supervisor`] the link drives), `bridge.rs`, [`fork_server`].
+//! end, and the [`Supervisor`] the link drives), `bridge.rs`, `check.rs` (a `--controller` library checked, bounded), [`fork_server`].
 
 mod bridge;
+mod check;
 pub mod fork_server;
 mod spawn;
 mod watch;
@@ -32,6 +33,7 @@ use ipc::Namespace;
 pub use crate::agent_output::{Label, MAX_LINE, printable};
 pub use crate::programs::{AGENT_EXE_ENV, AgentCommand, AgentExe, ControllerLib, LEAN_AGENT};
 use bridge::Bridge;
+pub use check::check_controller;
 use fork_server::ForkServer;
 
 /// Set for every spawned agent: the pid of the world that started it, so the agent dies with

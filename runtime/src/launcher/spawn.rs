@@ -103,6 +103,8 @@ impl AgentSupervisor {
             if let Some(mut c) = s.child.take() {
                 let _ = c.kill();
                 let _ = c.wait();
+                // Its forks and what they forked are in its group.
+                super::watch::sweep_group(c.id());
             }
         }
     }

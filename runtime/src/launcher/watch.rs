@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use nix::sys::signal::{Signal, kill};
+use nix::sys::signal::{Signal, kill, killpg};
 use nix::unistd::Pid;
 
 use super::fork_server::{Offer, Said};
@@ -86,6 +86,11 @@ impl AgentSupervisor {
                     .position(|p| matches!(p.state, Proc::Forked { server, pid: q } if server == ci && q == pid));
                 if let Some(k) = found {
                     self.processes[k].state = Proc::Ended;
+                    // A fork leads a group of its own (the kit's `setpgid`), as a child does.
+                    let how = match sweep_group(pid) {
+                        Some(left) => format!("{how}; left {left} behind (killed)"),
+                        None => how,
+                    };
                     self.unreported.push((k, how));
                 }
             }
@@ -135,7 +140,10 @@ impl AgentSupervisor {
         match &mut self.processes[k].state {
             Proc::Child(c) => match c.try_wait() {
                 Ok(Some(st)) => {
-                    let how = describe(st);
+                    let mut how = describe(st);
+                    if let Some(left) = sweep_group(c.id()) {
+                        how = format!("{how}; left {left} behind (killed)");
+                    }
                     self.processes[k].state = Proc::Ended;
                     self.unreported.push((k, how));
                     false
@@ -159,6 +167,7 @@ impl AgentSupervisor {
             Proc::Child(c) => {
                 let _ = c.kill();
                 let _ = c.wait();
+                sweep_group(c.id());
             }
             Proc::Forked { pid, .. } => {
                 let pid = *pid;
@@ -284,6 +293,16 @@ impl Supervisor for AgentSupervisor {
             b.tend();
         }
         self.tend_servers();
+    }
+
+    fn join_hint(&self, id: u32) -> Option<String> {
+        match self.program(id) {
+            super::Program::Controller(i) => Some(format!(
+                "agent {id} runs --controller {}: its load or mrv_controller_new did not return",
+                self.controllers[i].text()
+            )),
+            _ => None,
+        }
     }
 
     fn settle(&mut self, id: u32) {
@@ -455,4 +474,35 @@ impl Drop for AgentSupervisor {
             self.drop_server(ci);
         }
     }
+}
+
+/// Kills what is left of the process group that the world's child `leader` led (every child
+/// of the world starts a group of its own, and what it forks stays in it unless it leaves):
+/// `Some(what)` when a process was left behind, said as a line says it ("1 process",
+/// "3 processes"). A group outlives its leader's pid, which the kernel does not reuse while
+/// the group has a member, so the group named is the child's.
+pub(super) fn sweep_group(leader: u32) -> Option<String> {
+    let group = Pid::from_raw(leader as i32);
+    killpg(group, None).ok()?;
+    let members = group_members(leader);
+    let _ = killpg(group, Signal::SIGKILL);
+    Some(match members {
+        1 => "1 process".into(),
+        n if n > 1 => format!("{n} processes"),
+        _ => "processes".into(),
+    })
+}
+
+/// How many processes are in group `group` (read from `/proc`; 0 where it cannot be read).
+fn group_members(group: u32) -> usize {
+    let Ok(dir) = std::fs::read_dir("/proc") else { return 0 };
+    dir.flatten()
+        .filter(|e| e.file_name().to_str().is_some_and(|n| n.bytes().all(|b| b.is_ascii_digit())))
+        .filter_map(|e| std::fs::read_to_string(e.path().join("stat")).ok())
+        .filter(|stat| {
+            // `pid (comm) state ppid pgrp …`: comm may hold spaces and parentheses.
+            stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(2)?.parse::<u32>().ok())
+                == Some(group)
+        })
+        .count()
 }

@@ -94,10 +94,11 @@ impl ProcessLink<'_> {
                     ended.push(id);
                     continue;
                 }
-                return Err(LinkError::Agents(match &self.agents[id as usize].refusal {
+                let said = match &self.agents[id as usize].refusal {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
-                }));
+                };
+                return Err(if how == "exit 2" { LinkError::Refused(said) } else { LinkError::Agents(said) });
             }
             if self.stop.load(Ordering::Relaxed) {
                 return Err(LinkError::Interrupted("agents were joining"));
@@ -112,8 +113,12 @@ impl ProcessLink<'_> {
                     .iter()
                     .filter_map(|&id| self.agents[id as usize].refusal.as_ref().map(|why| format!("agent {id}: {why}")))
                     .collect();
-                let why =
+                let hints: Vec<String> = missing.iter().filter_map(|&id| self.sup.join_hint(id)).take(4).collect();
+                let mut why =
                     if refused.is_empty() { String::new() } else { format!(" (refused: {})", refused.join("; ")) };
+                if !hints.is_empty() {
+                    why = format!("{why}; {}", hints.join("; "));
+                }
                 return Err(LinkError::Agents(format!(
                     "agents {missing:?} did not join within {} s{why}",
                     timeout.as_secs_f64()

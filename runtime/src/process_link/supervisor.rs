@@ -46,6 +46,11 @@ pub trait Supervisor {
     fn owner_pid(&self, _id: u32) -> Option<u32> {
         None
     }
+    /// What may keep agent `id` from joining, said after the join timeout: the program it runs
+    /// when that program's own code runs before the hello (a controller's constructor).
+    fn join_hint(&self, _id: u32) -> Option<String> {
+        None
+    }
     /// The agent whose process is `pid`, if any.
     fn agent_with_pid(&self, _pid: u32) -> Option<u32> {
         None
