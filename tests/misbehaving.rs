@@ -383,3 +383,26 @@ fn a_typo_in_the_agent_script_is_said_and_leaves_no_folder() {
     assert!(!d.path().join("o.partial").exists() && !d.path().join("o").exists(), "a refused run left a folder");
     g.assert_clean();
 }
+
+/// Issue 52: an agent program that prints 4 MiB without a newline before it becomes the agent
+/// is cut at 64 kB, said so, and the run goes on (the world keeps a line, never the whole
+/// output: its memory stays flat, 14 MB measured).
+#[test]
+fn an_unterminated_flood_of_output_is_cut_and_said() {
+    let d = tmp();
+    let g = RunGuard::new();
+    let lean = env!("CARGO_BIN_EXE_mrv-agent");
+    let cmd = format!("0..0=sh -c 'head -c 4194304 /dev/zero | tr \"\\\\0\" x >&2; exec {lean} --run {{run}} --id {{id}}'");
+    let o = swarm(
+        d.path(),
+        &["run", "fig10", "--variant", "cooperation", "--set", "swarm.count=3", "--set", "duration=10", "-q"]
+            .into_iter()
+            .chain(["--run", &g.id, "--out", "out", "--agent-command", &cmd])
+            .collect::<Vec<_>>(),
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{:?}: {}", o.status, &err[err.len().saturating_sub(400)..]);
+    assert!(err.contains("(4128768 more bytes of this line cut)"), "{}", &err[err.len().saturating_sub(400)..]);
+    assert!(err.len() < 70_000, "{} bytes of stderr", err.len());
+    g.assert_clean();
+}

@@ -197,6 +197,24 @@ fn garbage_from_a_python_agent_is_dropped_and_counted() {
     assert_eq!(s["processes"]["agents"][7]["late"].as_u64(), Some(answered - 1));
 }
 
+/// Issue 52: a flood of wake events (400 a tick, spread over every MRV's event id, as an event
+/// names no sender) changes no byte of the run and is counted (`extra_wakes`); iceoryx2 folds
+/// the pending events of one id into one, so it costs the world a wake-up per id per wait.
+#[test]
+fn a_flood_of_wake_events_changes_nothing_and_is_counted() {
+    let Some(py) = python() else { return };
+    let flood = agent_command(py, Some("5"), HOSTILE, "wake-flood-all 400");
+    let s = python_run_equals_sim(&["--agent-command", &flood], &[]);
+    let extra: u64 = s["processes"]["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .map(|a| a["extra_wakes"].as_u64().expect("extra_wakes"))
+        .sum();
+    assert!(extra > 0, "the flood was counted: {}", s["processes"]["agents"]);
+    assert_eq!(s["result"]["faults"]["dropped"], 0, "nobody is blamed for events that name no sender");
+}
+
 /// The world owns what neighbours hear: agents that ignore `control.cooperation` and never lie
 /// give the bytes of `swarm sim` without cooperation and with byzantine MRVs, and the liars
 /// are named.

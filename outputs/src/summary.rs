@@ -317,6 +317,8 @@ pub struct AgentProcess {
     pub program: String,
     /// Answers dropped on receipt (the MRV held its last valid command).
     pub dropped: u64,
+    /// Wake events for this MRV beyond the first of each tick (a flood: see docs/faults.md).
+    pub extra_wakes: u64,
     /// Ticks on which the agent said its step failed and sent its last valid reply again
     /// (`Command.held`; the MRV held its last valid command), and the runs of them.
     pub held_ticks: u64,
@@ -354,6 +356,7 @@ impl AgentProcess {
             missed: st.missed,
             restarts: st.restarts,
             dropped: st.dropped,
+            extra_wakes: st.extra_wakes,
             ended: st.ended.clone().or(known.ended).unwrap_or_else(|| known.unseen.into()),
             rss_kib: known.rss_kib,
             pss_kib: known.pss_private_kib.map(|p| p.0),

@@ -32,6 +32,13 @@
                                                 the report agent that, at tick T, first publishes a
                                                 raw command whose message_len is the limit plus 12
                                                 (the world must drop it: `message_too_long`)
+    hostile_agent.py wake-flood K --run R --id I
+                                                the report agent that signals its wake event K
+                                                more times every tick, half before its answer and
+                                                half after it (the world must count and name it)
+    hostile_agent.py wake-flood-all K --run R --id I
+                                                the same with the K events spread over every MRV's
+                                                event id (an event names no sender)
     hostile_agent.py honest-liar --run R --id I
                                                 the report agent that ignores control.cooperation
                                                 (it follows every beacon it hears) and sends an
@@ -173,6 +180,30 @@ def main():
                 return inner(s)
 
             step.keep = svc
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode in ("wake-flood", "wake-flood-all"):
+        k, argv = int(argv[0]), argv[1:]
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+            flood = {"after": 0, "next": 0}
+            n = spec.scenario["swarm"]["count"]
+
+            def event():
+                if mode == "wake-flood":
+                    return agent._my_event
+                flood["next"] = (flood["next"] + 1) % n
+                return iox2.EventId.new(flood["next"] + 1)
+
+            def step(s):
+                # The half owed from the last tick's answer, then this tick's half before it.
+                for _ in range(flood["after"] + k // 2):
+                    agent.notifier.notify_with_custom_event_id(event())
+                flood["after"] = k - k // 2
+                return inner(s)
+
             return step
 
         mrv.run(make_step, argv)

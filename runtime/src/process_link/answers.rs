@@ -11,6 +11,10 @@ use super::ProcessLink;
 use super::slot::{LateFate, Taken};
 use crate::ownership;
 
+/// Wake events for one MRV in one tick past which the world names it (once a run): an agent
+/// signals once an answer, and a hello and an answer may share a tick.
+pub const WAKE_FLOOD: u32 = 16;
+
 /// Whether a hello says its agent serves run after run.
 fn h_serves_runs(c: &Command) -> bool {
     c.header.flags & ipc::header_flags::SERVES_RUNS != 0
@@ -272,14 +276,48 @@ impl ProcessLink<'_> {
         }
         let woke = !self.events.is_empty();
         let mut ids = std::mem::take(&mut self.events);
+        for &id in &ids {
+            if id < self.cfg.mrvs {
+                self.count_wake(id, tick);
+            }
+        }
         ids.sort_unstable();
         ids.dedup();
         for &id in &ids {
+            // A second wake-up in a tick is read only while the MRV still owes its answer: a
+            // flood of events for an MRV that answered costs the world a wake-up, not a drain
+            // (a hello or a restart's answer is the first event of its tick, and a quiet slice
+            // sweeps everything anyway).
             if id < self.cfg.mrvs {
-                self.drain(id, tick, commands)?;
+                let a = &self.agents[id as usize];
+                if a.wakes <= 1 || a.turn == super::slot::Turn::Waiting {
+                    self.drain(id, tick, commands)?;
+                }
             }
         }
         self.events = ids;
         Ok(woke)
+    }
+
+    /// One wake event for MRV `id` in tick `tick`: those beyond the first of a tick are counted
+    /// (`extra_wakes`), and past [`WAKE_FLOOD`] in one tick the MRV is named once.
+    fn count_wake(&mut self, id: u32, tick: u64) {
+        let a = &mut self.agents[id as usize];
+        if a.wake_tick != tick {
+            a.wake_tick = tick;
+            a.wakes = 0;
+        }
+        a.wakes = a.wakes.saturating_add(1);
+        if a.wakes > 1 {
+            a.stats.extra_wakes += 1;
+        }
+        if a.wakes > WAKE_FLOOD && !a.flood_said {
+            a.flood_said = true;
+            if self.cfg.announce {
+                tracing::warn!(
+                    "agent {id}: tick {tick}: its wake event was signalled more than {WAKE_FLOOD} times in one tick; counted (processes.agents[{id}].extra_wakes), and read only while it owes an answer (an event names no sender: its agent or another process)"
+                );
+            }
+        }
     }
 }

@@ -13,6 +13,9 @@ pub struct AgentStats {
     pub ended: Option<String>,
     /// Answers dropped on receipt (the MRV held its last valid command).
     pub dropped: u64,
+    /// Wake events for this MRV beyond the first of each tick (an event names no sender: its
+    /// agent's, or another process's in its name).
+    pub extra_wakes: u64,
     pub(crate) last_seen: Option<Instant>,
 }
 
@@ -42,6 +45,11 @@ pub(crate) struct Slot {
     /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
     /// through exactly the backlog its in-process twin does).
     pub(crate) planned_stop: bool,
+    /// The tick of the last wake event for this MRV, and how many came in that tick.
+    pub(crate) wake_tick: u64,
+    pub(crate) wakes: u32,
+    /// Its flood of wake events was said (once a run).
+    pub(crate) flood_said: bool,
     /// Why its last hello was refused (protocol or scenario), for the join error.
     pub(crate) refusal: Option<String>,
     /// Drop reasons already said on stderr (a bit per [`DropReason`]).
