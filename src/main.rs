@@ -21,7 +21,11 @@ fn main() -> ExitCode {
         }
         Ok(code) => code,
         Err(e) => {
-            eprintln!("swarm: {e:#}");
+            // What a refusal quotes (a flag, a file's text, a program's words) never hands raw
+            // escape codes to the terminal.
+            let said = format!("{e:#}");
+            let lines: Vec<_> = said.lines().map(runtime::launcher::printable).collect();
+            eprintln!("swarm: {}", lines.join("\n"));
             errors::exit_code(&e).into()
         }
     }

@@ -106,6 +106,12 @@ fn bad_input_is_refused_with_one_line_naming_what_and_where() {
         &["run", "fig2", "-q", "--agent-command", "./no-such-agent --id {id}"],
         "--agent-command ./no-such-agent --id {id}: `./no-such-agent`: no such executable program",
     );
+    // Issue 52: a program's control characters are escaped in the line that names it.
+    let o = swarm(p, &["run", "fig2", "-q", "--agent-command", "./evil\x1b[2J\x07 --id {id}"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(!err.contains('\x1b') && !err.contains('\x07'), "raw escape codes reached the terminal: {err:?}");
+    assert!(err.contains("no such executable program"), "{err}");
     // An unwritable output folder: a regular file where the parent should be.
     std::fs::write(p.join("file"), "x").expect("write");
     refused(p, &["sim", "fig2", "--out", "file/sub"], "file/sub");

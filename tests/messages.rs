@@ -129,3 +129,32 @@ fn ros2_control_and_bridges_refuse_messages_in_one_line() {
     assert!(stderr(&o).contains("--listen: agent 0 would run behind the Zenoh bridge"), "{}", stderr(&o));
     g.assert_clean();
 }
+
+/// Issue 52: the line that names a liar says its lie (a message lie is no beacon relayed).
+#[test]
+fn the_line_of_a_liar_names_its_lie() {
+    for (lie, said) in [
+        (
+            "replay",
+            "byzantine (`replay`): the world replaces each message it sends with the first message in its inbox (its beacon is honest)",
+        ),
+        (
+            "blind_on",
+            "byzantine (`blind_on`): the world relays its beacon as on exactly while it does not sense the target",
+        ),
+    ] {
+        let d = tmp();
+        let g = RunGuard::new();
+        let lie_flag = format!("faults.byzantine_lie={lie}");
+        let mut args: Vec<&str> = RELAY.to_vec();
+        args.splice(0..0, ["run"]);
+        args.extend_from_slice(&["--set", "duration=4", "--set", "faults.byzantine_count=1", "--set", &lie_flag]);
+        args.extend_from_slice(&["--run", &g.id, "--out", "out"]);
+        let o = crate::util::swarm(d.path(), &args);
+        let err = stderr(&o);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains(said), "{lie}: {err}");
+        assert!(!err.contains("relays its beacon as `"), "{err}");
+        g.assert_clean();
+    }
+}

@@ -392,7 +392,8 @@ fn an_unterminated_flood_of_output_is_cut_and_said() {
     let d = tmp();
     let g = RunGuard::new();
     let lean = env!("CARGO_BIN_EXE_mrv-agent");
-    let cmd = format!("0..0=sh -c 'head -c 4194304 /dev/zero | tr \"\\\\0\" x >&2; exec {lean} --run {{run}} --id {{id}}'");
+    let cmd =
+        format!("0..0=sh -c 'head -c 4194304 /dev/zero | tr \"\\\\0\" x >&2; exec {lean} --run {{run}} --id {{id}}'");
     let o = swarm(
         d.path(),
         &["run", "fig10", "--variant", "cooperation", "--set", "swarm.count=3", "--set", "duration=10", "-q"]

@@ -34,10 +34,11 @@ impl AgentCommand {
         Ok(Self { ids, argv })
     }
 
-    /// The flag's value again, `[A..B=]CMD`, for a refusal that names it.
+    /// The flag's value again, `[A..B=]CMD`, for a refusal that names it (a control character
+    /// in it escaped: a line never hands a program's escape codes to the terminal).
     pub fn text(&self) -> String {
         let cmd = shlex::try_join(self.argv.iter().map(String::as_str)).unwrap_or_else(|_| self.argv.join(" "));
-        with_ids(self.ids, &cmd)
+        crate::agent_output::printable(&with_ids(self.ids, &cmd)).into_owned()
     }
 
     /// Whether the program exists and is executable (a path, or a name found on `PATH`), so a
@@ -48,7 +49,11 @@ impl AgentCommand {
         let runnable =
             |p: &std::path::Path| p.metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
         let found = if program.contains('/') { runnable(std::path::Path::new(program)) } else { on_path(program) };
-        if found { Ok(()) } else { Err(format!("`{program}`: no such executable program")) }
+        if found {
+            Ok(())
+        } else {
+            Err(format!("`{}`: no such executable program", crate::agent_output::printable(program)))
+        }
     }
 
     pub fn covers(&self, id: u32) -> bool {
@@ -192,8 +197,8 @@ impl ControllerLib {
         ids_cover(self.ids, id)
     }
 
-    /// The flag's value again, for a refusal that names it.
+    /// The flag's value again, for a refusal that names it (control characters escaped).
     pub fn text(&self) -> String {
-        with_ids(self.ids, &self.path.display().to_string())
+        crate::agent_output::printable(&with_ids(self.ids, &self.path.display().to_string())).into_owned()
     }
 }

@@ -699,6 +699,28 @@ impl BeaconLie {
         matches!(self, BeaconLie::Garbage | BeaconLie::Replay)
     }
 
+    /// Every lie, in the order of the docs.
+    pub const ALL: [BeaconLie; 4] = [BeaconLie::AlwaysOn, BeaconLie::BlindOn, BeaconLie::Garbage, BeaconLie::Replay];
+
+    /// The lie named `name` (a recorded row read back).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// What the world does for a liar, as the run's line says it.
+    pub fn said(self) -> &'static str {
+        match self {
+            BeaconLie::AlwaysOn => "the world relays its beacon as always on",
+            BeaconLie::BlindOn => "the world relays its beacon as on exactly while it does not sense the target",
+            BeaconLie::Garbage => {
+                "the world replaces each message it sends with random bytes of the same length (its beacon is honest)"
+            }
+            BeaconLie::Replay => {
+                "the world replaces each message it sends with the first message in its inbox (its beacon is honest)"
+            }
+        }
+    }
+
     /// Its name in the scenario and the outputs (`always_on`, `blind_on`).
     pub fn name(self) -> &'static str {
         match self {

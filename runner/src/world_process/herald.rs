@@ -193,10 +193,12 @@ impl world::TickSink for Herald<'_> {
             K::Ended => {}
             K::Byzantine => {
                 if self.announce {
+                    let lie = model::scenario::BeaconLie::from_name(&e.detected_by);
                     tracing::info!(
-                        "agent {}: byzantine: the world relays its beacon as `{}` for the whole run",
+                        "agent {}: byzantine (`{}`): {} for the whole run",
                         e.agent,
-                        e.detected_by
+                        e.detected_by,
+                        lie.map_or("the world plays its lie", |l| l.said())
                     );
                 }
             }
