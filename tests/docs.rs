@@ -337,3 +337,80 @@ fn the_performance_page_holds_one_bench_run_between_its_markers() {
     assert!(!tables.contains("--quick"), "docs/performance.md holds a `--quick` run");
     assert_eq!(page.matches(bench::BEGIN).count(), 1, "one run, once");
 }
+
+/// Issue 53: every size a page gives a message type is that type's size in `ipc` (`the
+/// 2,208-byte `SensorSample``, `` `Command` (568 bytes)``, `the sample is 2208 bytes`, an
+/// anchor `#sensorsample-2208-bytes…`); "grew from A to B" names an old size on purpose.
+#[test]
+fn every_message_size_a_page_names_is_the_size_of_its_type() {
+    let sizes: Vec<(&str, usize)> = ipc::layout::structs().iter().map(|s| (s.name, s.size)).collect();
+    let size_of = |name: &str| sizes.iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|(_, s)| *s);
+    let number = |s: &str| s.replace(',', "").parse::<usize>().ok();
+    let mut bad = Vec::new();
+    let mut checked = 0;
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        let shown = page.strip_prefix(repo()).unwrap_or(&page).display().to_string();
+        for (n, line) in text.lines().enumerate() {
+            let words: Vec<&str> = line.split_whitespace().collect();
+            for (i, w) in words.iter().enumerate() {
+                let ty = |w: &str| {
+                    let t = w.trim_matches(|c: char| !c.is_alphanumeric() && c != '`');
+                    t.strip_prefix('`')
+                        .and_then(|t| t.strip_suffix('`'))
+                        .filter(|t| size_of(t).is_some())
+                        .map(str::to_string)
+                };
+                // `2,208-byte `SensorSample``
+                if let Some(num) = w.strip_suffix("-byte").and_then(number)
+                    && let Some(t) = words.get(i + 1).and_then(|w| ty(w))
+                {
+                    checked += 1;
+                    if size_of(&t) != Some(num) {
+                        bad.push(format!("{shown}:{}: {num}-byte `{t}`: it is {:?} bytes", n + 1, size_of(&t)));
+                    }
+                }
+                // `` `Command` (568 bytes) ``
+                if let Some(t) = ty(w)
+                    && let Some(num) = words.get(i + 1).and_then(|w| w.strip_prefix('(')).and_then(number)
+                    && words.get(i + 2).is_some_and(|w| w.starts_with("bytes"))
+                {
+                    checked += 1;
+                    if size_of(&t) != Some(num) {
+                        bad.push(format!("{shown}:{}: `{t}` ({num} bytes): it is {:?} bytes", n + 1, size_of(&t)));
+                    }
+                }
+                // "The sample is 2208 bytes"
+                if *w == "sample"
+                    && words.get(i + 1) == Some(&"is")
+                    && let Some(num) = words.get(i + 2).and_then(|w| number(w))
+                    && words.get(i + 3).is_some_and(|w| w.starts_with("bytes"))
+                {
+                    checked += 1;
+                    if size_of("SensorSample") != Some(num) {
+                        bad.push(format!(
+                            "{shown}:{}: the sample is {num} bytes: it is {:?}",
+                            n + 1,
+                            size_of("SensorSample")
+                        ));
+                    }
+                }
+            }
+            // Anchors: `#sensorsample-2208-bytes--struct-…`
+            for (at, _) in line.match_indices("-bytes--struct-") {
+                let head = &line[..at];
+                let Some(hash) = head.rfind('#') else { continue };
+                if let Some((t, num)) = head[hash + 1..].split_once('-')
+                    && let (Some(size), Some(num)) = (size_of(t), number(num))
+                {
+                    checked += 1;
+                    if size != num {
+                        bad.push(format!("{shown}:{}: anchor #{t}-{num}-bytes: `{t}` is {size} bytes", n + 1));
+                    }
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+    assert!(checked >= 5, "the check found only {checked} sizes in the pages: is it still reading them?");
+}
