@@ -85,8 +85,8 @@ fn step_agent(
 
 fn failure(id: u32, kind: FailureKind) -> Failure {
     let detected_by = match kind {
-        FailureKind::Dropped(r) => r.name(),
-        _ => "in-process",
+        FailureKind::Dropped(_) => world::Detector::Receipt,
+        _ => world::Detector::InProcess,
     };
     Failure { id, kind, detected_by, latency: Duration::ZERO }
 }

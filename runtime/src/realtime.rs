@@ -105,7 +105,7 @@ pub fn run_realtime<'a>(
                 failures.push(Failure {
                     id,
                     kind: FailureKind::Silent,
-                    detected_by: "deadline",
+                    detected_by: world::Detector::Deadline,
                     latency: now.duration_since(last_fresh[i]),
                 });
             }

@@ -19,7 +19,7 @@ use world::faults::FaultAction;
 use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
 
 use crate::process_link::ProcessLink;
-use crate::schedule::{Schedule, static_name};
+use crate::schedule::Schedule;
 
 /// A planned fault as the recorded run carried it out.
 #[derive(Debug)]
@@ -28,7 +28,7 @@ struct Planned {
     mrv: u32,
     action: String,
     /// The latency measured, or the cause of a failed restart.
-    outcome: Result<Option<Duration>, &'static str>,
+    outcome: Result<Option<Duration>, world::RestartCause>,
     joins_later: bool,
 }
 
@@ -67,7 +67,7 @@ impl ReplayPlan {
         for j in &s.injections {
             let outcome = match &j.outcome {
                 Ok(ns) => Ok(ns.map(Duration::from_nanos)),
-                Err(c) => Err(static_name(c)
+                Err(c) => Err(world::RestartCause::from_name(c)
                     .ok_or_else(|| format!("restart of MRV {} at tick {}: unknown failure `{c}`", j.mrv, j.tick))?),
             };
             let (tick, mrv, action, joins_later) = (j.tick, j.mrv, j.action.clone(), j.joins_later);

@@ -237,7 +237,7 @@ impl Schedule {
                 ));
             }
             if let Err(c) = &j.outcome
-                && static_name(c).is_none()
+                && world::RestartCause::from_name(c).is_none()
             {
                 return Err(format!("injections[{i}]: unknown failure `{c}`"));
             }
@@ -297,27 +297,19 @@ impl FailureRecord {
                 FailureKind::Dropped(DropReason::from_name(r).ok_or_else(|| format!("unknown drop reason `{r}`"))?)
             }
             RecordedKind::Intruder { victim, port: p } => FailureKind::Intruder { victim: *victim, port: port(p)? },
-            RecordedKind::RestartFailed(c) => {
-                FailureKind::RestartFailed(static_name(c).ok_or_else(|| format!("unknown restart failure `{c}`"))?)
-            }
+            RecordedKind::RestartFailed(c) => FailureKind::RestartFailed(
+                world::RestartCause::from_name(c).ok_or_else(|| format!("unknown restart failure `{c}`"))?,
+            ),
             RecordedKind::Stranger { port: p, pid } => FailureKind::Stranger { port: port(p)?, pid: *pid },
         };
         Ok(Failure {
             id: self.mrv,
             kind,
-            detected_by: static_name(&self.detected_by)
+            detected_by: world::Detector::from_name(&self.detected_by)
                 .ok_or_else(|| format!("unknown detection `{}`", self.detected_by))?,
             latency: Duration::from_nanos(self.latency_ns),
         })
     }
-}
-
-/// The `&'static str` the scheduler's events carry for a recorded name: one the link gives (a
-/// detection, a restart's failure, a drop reason), or `None`.
-pub fn static_name(s: &str) -> Option<&'static str> {
-    const KNOWN: &[&str] =
-        &["waitpid", "dead-node", "deadline", "in-process", "bridge", "port-owner", "spawn", "exit", "join_timeout"];
-    KNOWN.iter().copied().find(|k| *k == s).or_else(|| DropReason::from_name(s).map(DropReason::name))
 }
 
 /// What the link writes down while a real-time run goes on.
@@ -404,7 +396,7 @@ mod tests {
                 tick: 9,
                 mrv: 2,
                 kind: RecordedKind::Dropped("non_finite".into()),
-                detected_by: "non_finite".into(),
+                detected_by: "receipt".into(),
                 latency_ns: 0,
             }],
             injections: vec![Injection {

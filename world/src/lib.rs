@@ -25,5 +25,8 @@ pub use comms::MessageCounts;
 pub use event::{Event, EventKind};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
-pub use scheduler::{AgentLink, Engine, Failure, FailureKind, LinkError, RunEnd, TickSink, TickView, run_lockstep};
+pub use scheduler::{
+    AgentLink, Detector, Engine, Failure, FailureKind, LinkError, RestartCause, RunEnd, TickSink, TickView,
+    run_lockstep,
+};
 pub use world::{Status, World};

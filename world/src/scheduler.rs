@@ -30,10 +30,104 @@ pub enum FailureKind {
     /// A planned restart did not bring the agent back (`spawn`, `exit`, `join_timeout`), found
     /// after [`AgentLink::inject`] returned (a real-time restart joins while the run goes on):
     /// the MRV stays frozen, and the next restart comes while `faults.max_restarts` allows.
-    RestartFailed(&'static str),
+    RestartFailed(RestartCause),
     /// A process that is none of the run's agents opened a port of this MRV; the world cannot
     /// stop it (it says so and counts it; the MRV goes on).
     Stranger { port: Port, pid: u32 },
+}
+
+/// What found an agent's failure: `events.csv`'s `detected_by` of a death or a silence, and
+/// the schedule's record of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Detector {
+    /// The world reaped its child (`waitpid`).
+    Waitpid,
+    /// iceoryx2's dead-node detection found the agent's node gone (an agent started by hand).
+    DeadNode,
+    /// No answer within the deadline.
+    Deadline,
+    /// The in-process engine's own check.
+    InProcess,
+    /// The agent's bridge reported it gone (`Kind::Gone`).
+    Bridge,
+    /// The owner of a port is not the MRV's agent.
+    PortOwner,
+    /// The world's check of an answer on receipt (the drop reason says which rule).
+    Receipt,
+    /// A planned restart's join (its [`RestartCause`] says why it failed).
+    Restart,
+}
+
+impl Detector {
+    pub const ALL: [Detector; 8] = [
+        Detector::Waitpid,
+        Detector::DeadNode,
+        Detector::Deadline,
+        Detector::InProcess,
+        Detector::Bridge,
+        Detector::PortOwner,
+        Detector::Receipt,
+        Detector::Restart,
+    ];
+
+    /// Its name where a file is written or a line said.
+    pub fn name(self) -> &'static str {
+        match self {
+            Detector::Waitpid => "waitpid",
+            Detector::DeadNode => "dead-node",
+            Detector::Deadline => "deadline",
+            Detector::InProcess => "in-process",
+            Detector::Bridge => "bridge",
+            Detector::PortOwner => "port-owner",
+            Detector::Receipt => "receipt",
+            Detector::Restart => "restart",
+        }
+    }
+
+    /// The detector named `name` (a recorded one read back).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+}
+
+impl std::fmt::Display for Detector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why a planned restart did not bring its agent back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RestartCause {
+    /// The program could not be started.
+    Spawn,
+    /// It ended before its hello.
+    Exit,
+    /// No hello within `faults.restart_join_s`.
+    JoinTimeout,
+}
+
+impl RestartCause {
+    pub const ALL: [RestartCause; 3] = [RestartCause::Spawn, RestartCause::Exit, RestartCause::JoinTimeout];
+
+    /// Its name in `events.csv` (`restart_failed`'s `detected_by`) and the schedule.
+    pub fn name(self) -> &'static str {
+        match self {
+            RestartCause::Spawn => "spawn",
+            RestartCause::Exit => "exit",
+            RestartCause::JoinTimeout => "join_timeout",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+}
+
+impl std::fmt::Display for RestartCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// An agent's ports, as an intrusion names them.
@@ -62,8 +156,8 @@ impl Port {
 pub struct Failure {
     pub id: u32,
     pub kind: FailureKind,
-    /// How it was noticed: `waitpid`, `dead-node`, `deadline`, `in-process`.
-    pub detected_by: &'static str,
+    /// How it was noticed.
+    pub detected_by: Detector,
     /// Wall time from the last sign of life (or the planned kill) to the detection.
     pub latency: Duration,
 }
@@ -92,7 +186,7 @@ pub enum LinkError {
     /// not be started), `exit` (it ended before its hello) or `join_timeout`; its MRV stays
     /// frozen and the run goes on (returned by [`AgentLink::inject`] only for a restart).
     #[error("the restart failed ({cause}): {detail}")]
-    RestartFailed { cause: &'static str, detail: String },
+    RestartFailed { cause: RestartCause, detail: String },
 }
 
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
@@ -367,7 +461,7 @@ impl<'p> Ticks<'p> {
             let latency = match link.inject(f.action, f.id, k) {
                 Err(LinkError::RestartFailed { cause, .. }) => {
                     // The MRV stays frozen; the next restart, if any is left, comes as planned.
-                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause.name()))?;
                     self.plan_restart(f.id, k);
                     continue;
                 }
@@ -420,7 +514,7 @@ impl<'p> Ticks<'p> {
                     sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, EventKind::Intruder, "") })?;
                 }
                 FailureKind::RestartFailed(cause) => {
-                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause.name()))?;
                     self.plan_restart(f.id, k);
                 }
                 FailureKind::Stranger { port, pid } => {
@@ -430,7 +524,10 @@ impl<'p> Ticks<'p> {
                 _ => {
                     world.freeze(i);
                     let fault = if f.kind == FailureKind::Died { EventKind::Died } else { EventKind::Silent };
-                    sink.event(&Event { latency: Some(f.latency), ..Event::at(k, time, f.id, fault, f.detected_by) })?;
+                    sink.event(&Event {
+                        latency: Some(f.latency),
+                        ..Event::at(k, time, f.id, fault, f.detected_by.name())
+                    })?;
                     if f.kind == FailureKind::Died {
                         self.plan_restart(f.id, k);
                     }

@@ -410,8 +410,8 @@ impl Supervisor for AgentSupervisor {
         Ok(())
     }
 
-    fn detector(&self) -> &'static str {
-        "waitpid"
+    fn detector(&self) -> world::Detector {
+        world::Detector::Waitpid
     }
 
     fn hello(&mut self, id: u32, pid: u32) {

@@ -219,7 +219,7 @@ impl ProcessLink<'_> {
             failures.push(Failure {
                 id,
                 kind: FailureKind::Dropped(r),
-                detected_by: r.name(),
+                detected_by: world::Detector::Receipt,
                 latency: Duration::ZERO,
             });
         }

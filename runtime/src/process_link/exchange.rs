@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::{Command, Inbox, SensorSample, Wake};
 use world::faults::FaultAction;
-use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+use world::scheduler::{AgentLink, Detector, Failure, FailureKind, LinkError, RestartCause};
 
 use super::{OFFER_EVERY, ProcessLink, SLICE, STALL, SWEEP_TICKS, Turn};
 
@@ -200,7 +200,7 @@ impl ProcessLink<'_> {
         for i in 0..self.agents.len() {
             if self.agents[i].waiting() && self.agents[i].dead {
                 self.agents[i].turn = Turn::Idle;
-                let by = if std::mem::take(&mut self.agents[i].gone) { "bridge" } else { self.sup.detector() };
+                let by = if std::mem::take(&mut self.agents[i].gone) { Detector::Bridge } else { self.sup.detector() };
                 self.say_died(i as u32, by);
                 failures.push(self.failure(i as u32, FailureKind::Died, by));
             }
@@ -208,7 +208,7 @@ impl ProcessLink<'_> {
     }
 
     /// An unplanned death, on stderr, with how the process ended.
-    pub(super) fn say_died(&self, id: u32, by: &str) {
+    pub(super) fn say_died(&self, id: u32, by: Detector) {
         if !self.cfg.announce {
             return;
         }
@@ -220,7 +220,7 @@ impl ProcessLink<'_> {
         );
     }
 
-    pub(super) fn failure(&self, id: u32, kind: FailureKind, by: &'static str) -> Failure {
+    pub(super) fn failure(&self, id: u32, kind: FailureKind, by: Detector) -> Failure {
         let since = self.agents[id as usize].stats.last_seen.unwrap_or(self.tick_started);
         Failure { id, kind, detected_by: by, latency: since.elapsed() }
     }
@@ -315,8 +315,8 @@ impl ProcessLink<'_> {
                     for &id in to {
                         if self.agents[id as usize].waiting() && self.sup.probe(id) == Some(false) {
                             self.agents[id as usize].died(None);
-                            self.say_died(id, "dead-node");
-                            failures.push(self.failure(id, FailureKind::Died, "dead-node"));
+                            self.say_died(id, Detector::DeadNode);
+                            failures.push(self.failure(id, FailureKind::Died, Detector::DeadNode));
                         }
                     }
                 }
@@ -326,7 +326,7 @@ impl ProcessLink<'_> {
                 for &id in to {
                     if self.agents[id as usize].waiting() {
                         self.agents[id as usize].missed();
-                        failures.push(self.failure(id, FailureKind::Silent, "deadline"));
+                        failures.push(self.failure(id, FailureKind::Silent, Detector::Deadline));
                     }
                 }
                 remaining = 0;
@@ -435,7 +435,7 @@ impl ProcessLink<'_> {
                 // frozen, and the failure is reported with its cause.
                 tracing::warn!("agent {id}: tick {tick}: the planned restart failed ({e}); its MRV stays frozen");
                 self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
-                return Err(LinkError::RestartFailed { cause: "spawn", detail: e.to_string() });
+                return Err(LinkError::RestartFailed { cause: world::RestartCause::Spawn, detail: e.to_string() });
             }
             (_, Err(e)) => return Err(e),
         };
@@ -465,7 +465,7 @@ impl ProcessLink<'_> {
                     let _ = self.sup.apply(id, FaultAction::Kill);
                     // `join` returns as soon as it reaps the agent; otherwise its deadline ended it.
                     let ended = self.reaped.iter().any(|(r, _)| *r == id);
-                    let cause = if ended { "exit" } else { "join_timeout" };
+                    let cause = if ended { RestartCause::Exit } else { RestartCause::JoinTimeout };
                     return Err(LinkError::RestartFailed { cause, detail: e.to_string() });
                 }
             }

@@ -144,11 +144,11 @@ impl ProcessLink<'_> {
                 self.revived.push(id);
                 None
             } else if self.agents[i].dead {
-                Some(("exit", "it ended before it joined"))
+                Some((world::RestartCause::Exit, "it ended before it joined"))
             } else if now > deadline {
                 let _ = self.sup.apply(id, FaultAction::Kill);
                 self.agents[i].dead = true;
-                Some(("join_timeout", "no hello within faults.restart_join_s"))
+                Some((world::RestartCause::JoinTimeout, "no hello within faults.restart_join_s"))
             } else {
                 k += 1;
                 continue;
@@ -162,7 +162,7 @@ impl ProcessLink<'_> {
                 self.found.push(Failure {
                     id,
                     kind: FailureKind::RestartFailed(cause),
-                    detected_by: cause,
+                    detected_by: world::Detector::Restart,
                     latency: Duration::ZERO,
                 });
             }

@@ -66,7 +66,7 @@ impl ProcessLink<'_> {
                 Failure {
                     id: j,
                     kind: FailureKind::Intruder { victim, port },
-                    detected_by: "port-owner",
+                    detected_by: world::Detector::PortOwner,
                     latency: Duration::ZERO,
                 }
             }
@@ -77,7 +77,7 @@ impl ProcessLink<'_> {
                 Failure {
                     id: victim,
                     kind: FailureKind::Stranger { port, pid },
-                    detected_by: "port-owner",
+                    detected_by: world::Detector::PortOwner,
                     latency: Duration::ZERO,
                 }
             }

@@ -21,7 +21,7 @@ pub trait Supervisor {
         ids.iter().try_for_each(|&id| self.apply(id, FaultAction::Restart).map(|_| ()))
     }
     /// What detected a death: `waitpid` for children, `dead-node` otherwise.
-    fn detector(&self) -> &'static str;
+    fn detector(&self) -> world::Detector;
     /// Before a hello of agent `id` is judged: brings what the supervisor knows of its process
     /// up to date (a fork's pid, which its server says just after the fork, may not be read yet).
     fn settle(&mut self, _id: u32) {}
