@@ -377,7 +377,9 @@ fn a_typo_in_the_agent_script_is_said_and_leaves_no_folder() {
         &["run", "fig10", "--run", &g.id, "--out", "o", "--agent-command", "3..3=python3 ./no_such_agent.py"],
     );
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    // Python ends with 2 for a script it cannot open: the agents' bad-input status, so the run's
+    // input was bad (exit 2), as for a controller's refusal.
+    assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("[agent 3] ") && err.contains("no_such_agent.py"), "{err}");
     assert!(err.contains("agent 3 ended (exit 2) before it joined the run"), "{err}");
     assert!(!d.path().join("o.partial").exists() && !d.path().join("o").exists(), "a refused run left a folder");
