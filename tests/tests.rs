@@ -28,6 +28,7 @@ mod run;
 mod safety;
 mod search;
 mod signals;
+mod slurm;
 mod swarm;
 mod view;
 mod warm;
