@@ -268,8 +268,11 @@ fn spec_of(s: &Scenario, opts: &WorldOptions, wake: Wake) -> Result<RunSpec> {
 /// never runs a user's library itself), so a wrong file is refused before any agent starts;
 /// the check is bounded as any stranger's program ([`runtime::launcher::check_controller`]).
 fn check_controllers(opts: &WorldOptions) -> Result<()> {
+    if opts.controllers.is_empty() {
+        return Ok(());
+    }
+    let (exe, lead) = opts.agent_exe.program().context("finding the agent executable")?;
     for c in &opts.controllers {
-        let (exe, lead) = opts.agent_exe.program().context("finding the agent executable")?;
         runtime::launcher::check_controller(&exe, &lead, &c.path, &c.text(), opts.join_timeout)?;
     }
     Ok(())

@@ -115,11 +115,7 @@ pub(super) fn summarise(
     let last_tick = ticked.end.last_tick(s.ticks());
     for (id, how) in &bad_ends {
         if opts.announce {
-            if how.contains(" behind (killed)") {
-                tracing::warn!("agent {id}: ended with {how} after the run's stop");
-            } else {
-                tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above say why)");
-            }
+            tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above, if any, say why)");
         }
         let e = Event {
             detected_by: how.to_string().into(),

@@ -98,7 +98,9 @@ impl ProcessLink<'_> {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
                 };
-                return Err(if how == "exit 2" { LinkError::Refused(said) } else { LinkError::Agents(said) });
+                // The agents' bad-input status, as `launcher::describe` says an exit.
+                let refused = how == format!("exit {}", ipc::Exit::BadInput as u8);
+                return Err(if refused { LinkError::Refused(said) } else { LinkError::Agents(said) });
             }
             if self.stop.load(Ordering::Relaxed) {
                 return Err(LinkError::Interrupted("agents were joining"));
