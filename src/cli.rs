@@ -436,9 +436,46 @@ pub struct McArgs {
     /// `markdown` (comparisons.md) or `latex` (comparisons.tex).
     #[arg(long, value_enum, default_value = "markdown")]
     pub table: TableFormat,
+    /// Submit the study as shards instead of running it here: `slurm` writes an array job (one
+    /// task per shard) and a merge job that runs after every task has ended, and submits both
+    /// with `sbatch`; `parallel` runs the shards with GNU parallel, then merges. The scripts,
+    /// the shards' folders and their logs go to `<out>-shards/` (`swarm mc status` reads it).
+    #[arg(long, value_enum, value_name = "SCHEDULER")]
+    pub submit: Option<SubmitTo>,
+    /// With --submit: how many shards (array tasks) the study is cut into.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub shards: Option<u32>,
+    /// With --submit: CPUs of each shard, its `--jobs` (Slurm: `--cpus-per-task`). Default:
+    /// `--jobs`, else 1.
+    #[arg(long, value_name = "C", value_parser = clap::value_parser!(u32).range(1..))]
+    pub cpus_per_task: Option<u32>,
+    /// With --submit slurm: the partition of every job (`sbatch --partition`).
+    #[arg(long, value_name = "NAME")]
+    pub partition: Option<String>,
+    /// With --submit slurm: each task's time limit (`sbatch --time`, e.g. `0:30:00`).
+    #[arg(long, value_name = "TIME")]
+    pub time: Option<String>,
+    /// With --submit slurm: one more `sbatch` flag for every job (`--sbatch-arg=--mail-type=END`;
+    /// repeatable), written as an `#SBATCH` line.
+    #[arg(long = "sbatch-arg", value_name = "FLAG", allow_hyphen_values = true)]
+    pub sbatch_arg: Vec<String>,
+    /// With --submit parallel: GNU parallel's `-S` hosts (`host1,host2`; `:` is this machine),
+    /// which must see this folder at the same path (a shared file system) and `swarm` at its path.
+    #[arg(long, value_name = "HOSTS")]
+    pub hosts: Option<String>,
+    /// With --submit: write the scripts into `<out>-shards/` and submit nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// Who runs the shards of `swarm mc --submit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SubmitTo {
+    Slurm,
+    Parallel,
 }
 
 /// The format of `swarm mc --table`.
@@ -453,14 +490,26 @@ pub enum McAction {
     /// Join the folders of `swarm mc … --shard I/N` (every shard of one study, once each) into
     /// the `runs.csv`, `conditions.csv` and `conditions.json` of the unsharded run.
     Merge(McMergeArgs),
+    /// Where a study submitted with `swarm mc --submit` stands: which shards are done, pending,
+    /// running, interrupted, failed or missing, and the command that runs the missing ones again.
+    Status(McStatusArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct McStatusArgs {
+    /// The submission folder (`<out>-shards`), or the study's `--out` folder.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
 }
 
 #[derive(Debug, Clone, Args)]
 pub struct McMergeArgs {
-    /// The shard folders (each holds `samples.bin`).
+    /// The shard folders (each holds `samples.bin`), or the folder of a `swarm mc --submit`
+    /// (`<out>-shards`: every shard of it must be done).
     #[arg(required = true, value_name = "DIR")]
     pub dirs: Vec<PathBuf>,
-    /// Output folder. Default: `out/mc-<scenario>-<seed>/`, as the unsharded run.
+    /// Output folder. Default: the submission's `--out`, else `out/mc-<scenario>-<seed>/`, as
+    /// the unsharded run.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// The comparison tables for a paper: `markdown` (comparisons.md) or `latex`

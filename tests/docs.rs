@@ -414,3 +414,45 @@ fn every_message_size_a_page_names_is_the_size_of_its_type() {
     assert!(bad.is_empty(), "{}", bad.join("\n"));
     assert!(checked >= 5, "the check found only {checked} sizes in the pages: is it still reading them?");
 }
+
+/// docs/monte-carlo.md's Kubernetes Indexed Job (not run on a cluster here): its container's
+/// command, run as the pod's `/bin/sh -c` would run it for index 0 (with a smaller `--runs`),
+/// writes shard 1 of 8 of the study the page names.
+#[test]
+fn the_kubernetes_indexed_job_of_the_monte_carlo_page_runs_shard_one() {
+    let page = std::fs::read_to_string(repo().join("docs/monte-carlo.md")).expect("page");
+    let from = page.find("```yaml\n").expect("the manifest");
+    let manifest = &page[from + 8..];
+    let manifest = &manifest[..manifest.find("```").expect("its end")];
+    for want in ["kind: Job", "completionMode: Indexed", "completions: 8", "restartPolicy: Never"] {
+        assert!(manifest.contains(want), "{want:?} not in the manifest");
+    }
+    // The folded scalar (`>-`) under `args:` is one line of the lines below it.
+    let lines: Vec<&str> = manifest.lines().collect();
+    let at = lines.iter().position(|l| l.trim() == "- >-").expect("the folded command");
+    let indent = lines[at + 1].len() - lines[at + 1].trim_start().len();
+    let command: Vec<&str> = lines[at + 1..]
+        .iter()
+        .take_while(|l| l.len() - l.trim_start().len() == indent && !l.trim().is_empty())
+        .map(|l| l.trim())
+        .collect();
+    let command = command.join(" ");
+    assert!(command.starts_with("swarm mc fig10 --runs 1000"), "{command}");
+    let d = tmp();
+    let bin = swarm_exe().parent().expect("bin").to_path_buf();
+    let o = std::process::Command::new("/bin/sh")
+        .arg("-c")
+        .arg(command.replace("--runs 1000", "--runs 16"))
+        .current_dir(d.path())
+        .env("JOB_COMPLETION_INDEX", "0")
+        .env("PATH", format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default()))
+        .output()
+        .expect("sh");
+    assert!(o.status.success(), "{command}: {}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("shards/1/conditions.json")).expect("shard 1's conditions.json"),
+    )
+    .expect("json");
+    assert_eq!(json["shard"]["index"], 1);
+    assert_eq!(json["shard"]["count"], 8);
+}

@@ -49,8 +49,11 @@ impl Cluster {
             String::from_utf8_lossy(&Command::new("hostname").arg("-s").output().map_err(|e| e.to_string())?.stdout)
                 .trim()
                 .to_string();
-        // Ports of this test process's own, so that a second checkout's tests do not meet it.
-        let port = 20_000 + (std::process::id() % 20_000) as u16 * 2;
+        // Ports of this cluster's own, so that another test's cluster or a second checkout's
+        // tests do not meet it.
+        static NEXT: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
+        let nth = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % 4;
+        let port = 20_000 + (std::process::id() % 5_000) as u16 * 8 + nth * 2;
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
         let p = |s: &str| d.join(s).display().to_string();
         let conf = format!(
@@ -157,6 +160,50 @@ impl Drop for Cluster {
     }
 }
 
+impl Cluster {
+    /// `command` in `cwd` on this cluster (its `SLURM_CONF`, the test's `swarm` on `PATH`).
+    fn command(&self, program: impl AsRef<std::ffi::OsStr>, cwd: &Path) -> Command {
+        let bin = swarm_exe().parent().expect("the binaries' folder").to_path_buf();
+        let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+        let mut c = Command::new(program);
+        c.current_dir(cwd).env("SLURM_CONF", self.conf()).env("PATH", path);
+        c
+    }
+
+    /// Runs `bash -euc script` on this cluster; its stdout, or the test fails with its stderr.
+    fn bash(&self, cwd: &Path, script: &str) -> String {
+        let o = self.command("bash", cwd).arg("-euc").arg(script).output().expect("bash");
+        assert!(o.status.success(), "{script}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+
+    /// Waits for every job to end; the test fails with the controller's log if one does not.
+    fn drain(&self, limit: Duration) {
+        if let Err(e) = self.wait_idle(limit) {
+            let log = std::fs::read_to_string(self.dir.path().join("slurmctld.log")).unwrap_or_default();
+            panic!("{e}\nslurmctld.log:\n{}", tail(&log));
+        }
+    }
+}
+
+/// A cluster of the test's own, or `None` (a skip, said) where Slurm or root is missing
+/// outside CI.
+fn cluster_or_skip() -> Option<Cluster> {
+    let root = nix::unistd::Uid::effective().is_root();
+    let missing: Vec<&str> = PROGRAMS.into_iter().filter(|p| !on_path(p)).collect();
+    if !missing.is_empty() || !root {
+        assert!(std::env::var("CI").is_err(), "CI must have Slurm and munge ({missing:?} missing) and be root");
+        eprintln!(
+            "skipped: the Slurm test needs {PROGRAMS:?} (Debian: slurm-wlm, munge) and root; missing {missing:?}"
+        );
+        return None;
+    }
+    match Cluster::start() {
+        Ok(c) => Some(c),
+        Err(e) => panic!("starting a one-node Slurm: {e}"),
+    }
+}
+
 fn tail(s: &str) -> String {
     let lines: Vec<&str> = s.lines().collect();
     lines[lines.len().saturating_sub(15)..].join("\n")
@@ -182,21 +229,9 @@ fn small(text: &str) -> String {
 
 #[test]
 fn the_documented_slurm_recipe_runs_on_a_real_slurm_and_merges_to_the_unsharded_bytes() {
-    let root = nix::unistd::Uid::effective().is_root();
-    let missing: Vec<&str> = PROGRAMS.into_iter().filter(|p| !on_path(p)).collect();
-    if !missing.is_empty() || !root {
-        assert!(std::env::var("CI").is_err(), "CI must have Slurm and munge ({missing:?} missing) and be root");
-        eprintln!(
-            "skipped: the Slurm test needs {PROGRAMS:?} (Debian: slurm-wlm, munge) and root; missing {missing:?}"
-        );
-        return;
-    }
     let (script, submit) = recipe();
     assert!(script.starts_with("#!/bin/bash\n"), "the page's script must start with its #! line:\n{script}");
-    let cluster = match Cluster::start() {
-        Ok(c) => c,
-        Err(e) => panic!("starting a one-node Slurm: {e}"),
-    };
+    let Some(cluster) = cluster_or_skip() else { return };
     let d = tmp();
     std::fs::write(d.path().join("shards.sh"), small(&script)).expect("shards.sh");
     let bin = swarm_exe().parent().expect("the binaries' folder").to_path_buf();
@@ -237,5 +272,108 @@ fn the_documented_slurm_recipe_runs_on_a_real_slurm_and_merges_to_the_unsharded_
     for i in 1..=4 {
         assert!(d.path().join(format!("shards/{i}/samples.bin")).is_file(), "shard {i}");
     }
+    drop(cluster);
+}
+
+/// The study of the `--submit` tests: 4 shards of 8 runs over two target ranges.
+const STUDY: [&str; 6] = ["mc", "fig10", "--runs", "8", "--sweep", "sensing.target_range=100,150"];
+
+/// The unsharded study's files equal the merged ones, byte for byte.
+fn assert_merged_equals_unsharded(merged: &Path, unsharded: &Path) {
+    for f in ["runs.csv", "conditions.csv", "comparisons.csv", "arrival_curves.png", "arrivals_hist.png"] {
+        let a = std::fs::read(merged.join(f)).unwrap_or_else(|e| panic!("{}: {e}", merged.join(f).display()));
+        let b = std::fs::read(unsharded.join(f)).unwrap_or_else(|e| panic!("{}: {e}", unsharded.join(f).display()));
+        assert!(a == b, "{f}: the merge of the shards differs from the unsharded study");
+    }
+}
+
+/// `swarm mc status DIR`'s stdout.
+fn status(cluster: &Cluster, cwd: &Path, dir: &str) -> String {
+    let o = cluster.command(swarm_exe(), cwd).args(["mc", "status", dir]).output().expect("status");
+    assert!(o.status.success(), "swarm mc status: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn submit_slurm_runs_the_shards_as_an_array_and_a_cancelled_task_is_found_and_recovered_byte_for_byte() {
+    let Some(cluster) = cluster_or_skip() else { return };
+    let d = tmp();
+    // The partition is down while the study is submitted, so that shard 3 is cancelled before
+    // any task can start (scancel of a pending task: no folder, no log) whatever the machine's load.
+    let down = "scontrol update PartitionName=test State=DOWN";
+    cluster.bash(d.path(), down);
+    let mut args = STUDY.to_vec();
+    args.extend(["--submit", "slurm", "--shards", "4", "--cpus-per-task", "2", "--time", "0:10:00"]);
+    let o = cluster.command(swarm_exe(), d.path()).args(&args).output().expect("submit");
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "--submit slurm: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(said.contains("submitted 4 shards of fig10 as array job"), "{said}");
+    let dir = d.path().join("out/mc-fig10-1-shards");
+    let sub: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("submission.json")).expect("submission.json"))
+            .expect("json");
+    let array = sub["jobs"][0].as_str().expect("the array job's id").to_string();
+    let pending = status(&cluster, d.path(), "out/mc-fig10-1-shards");
+    assert!(pending.contains("  pending  ") && pending.contains("merge: pending"), "{pending}");
+    cluster.bash(d.path(), &format!("scancel {array}_3 && scontrol update PartitionName=test State=UP"));
+    cluster.drain(Duration::from_secs(600));
+    // The merge job ran after every task had ended, and named the shard instead of merging.
+    let merge_log = std::fs::read_to_string(dir.join("logs/merge.out")).unwrap_or_default();
+    assert!(merge_log.contains("3 of 4 shards are done; not merging"), "logs/merge.out:\n{merge_log}");
+    assert!(merge_log.contains("shard 3/4: missing"), "logs/merge.out:\n{merge_log}");
+    assert!(!d.path().join("out/mc-fig10-1").exists(), "a merge of 3 shards was written");
+    let st = status(&cluster, d.path(), "out/mc-fig10-1");
+    for want in [
+        "shard   1/4  done",
+        "shard   2/4  done",
+        "shard   3/4  missing",
+        "shard   4/4  done",
+        "run shard 3 again with:",
+    ] {
+        assert!(st.contains(want), "{want:?} not in:\n{st}");
+    }
+    let again = st.lines().last().expect("the command").trim().to_string();
+    assert!(again.contains("--array=3 "), "{again}");
+    cluster.bash(d.path(), &again);
+    cluster.drain(Duration::from_secs(600));
+    let st = status(&cluster, d.path(), "out/mc-fig10-1-shards");
+    assert!(st.contains("shard   3/4  done") && st.contains("merge: done"), "{st}");
+    let mut whole = STUDY.to_vec();
+    whole.extend(["--out", "unsharded", "-q"]);
+    swarm_ok(d.path(), &whole);
+    assert_merged_equals_unsharded(&d.path().join("out/mc-fig10-1"), &d.path().join("unsharded"));
+    drop(cluster);
+}
+
+#[test]
+fn submit_slurm_runs_a_sharded_study_of_the_python_report_agent_to_the_unsharded_bytes() {
+    let Some(py) = crate::python::python() else { return };
+    let Some(cluster) = cluster_or_skip() else { return };
+    let d = tmp();
+    let agent = format!(
+        "{} {} --run {{run}} --id {{id}}",
+        py.display(),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/python/report_agent.py").display()
+    );
+    let study =
+        ["mc", "fig10", "--variant", "cooperation", "--runs", "4", "--set", "duration=20", "--agent-command", &agent];
+    let mut args = study.to_vec();
+    args.extend(["--submit", "slurm", "--shards", "2", "--out", "python-study"]);
+    let o = cluster.command(swarm_exe(), d.path()).args(&args).output().expect("submit");
+    assert!(o.status.success(), "--submit slurm: {}", String::from_utf8_lossy(&o.stderr));
+    cluster.drain(Duration::from_secs(600));
+    let st = status(&cluster, d.path(), "python-study");
+    assert!(st.contains("shard   1/2  done") && st.contains("shard   2/2  done") && st.contains("merge: done"), "{st}");
+    let mut whole = study.to_vec();
+    whole.extend(["--out", "unsharded", "-q"]);
+    swarm_ok(d.path(), &whole);
+    let merged = d.path().join("python-study");
+    for f in ["runs.csv", "conditions.csv", "arrival_curves.png", "arrivals_hist.png"] {
+        let a = std::fs::read(merged.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let b = std::fs::read(d.path().join("unsharded").join(f)).expect("unsharded");
+        assert!(a == b, "{f}: the merge of the Python agent's shards differs from the unsharded study");
+    }
+    let runs = std::fs::read_to_string(merged.join("runs.csv")).expect("runs.csv");
+    assert!(runs.contains("report_agent.py"), "the study ran the Python agent:\n{runs}");
     drop(cluster);
 }

@@ -18,6 +18,7 @@ mod hostile;
 mod mc;
 mod messages;
 mod misbehaving;
+mod parallel;
 mod protocol;
 mod python;
 mod realtime;

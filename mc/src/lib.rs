@@ -6,6 +6,7 @@
 //! condition, so conditions are compared on the same starting swarms). Runs are independent and
 //! collected by (condition, run), so the output does not depend on the number of jobs.
 
+pub mod cluster;
 pub mod processes;
 pub mod report;
 pub mod shard;

@@ -23,9 +23,12 @@ use runtime::launcher::AgentCommand;
 use runtime::signals;
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
-    if let Some(McAction::Merge(m)) = &args.action {
-        return merge(m);
+    match &args.action {
+        Some(McAction::Merge(m)) => return merge(m),
+        Some(McAction::Status(s)) => return super::submit::status(s),
+        None => {}
     }
+    super::submit::check_flags(args)?;
     let stop = signals::flag();
     signals::write_after_first_signal();
     if args.runs == 0 {
@@ -63,6 +66,9 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let conds = conditions(&loaded.runs, &sweeps, &agents)?;
     let programs = agent_programs(&conds, args.agents_per_process)?;
     let base_seed = loaded.base.seed;
+    if args.submit.is_some() {
+        return super::submit::submit(args, &loaded.base.name, base_seed, args.runs, args.quiet);
+    }
     // Real processes run one study at a time by default: each run already uses every core.
     let jobs = if processes {
         args.jobs.unwrap_or(1)
@@ -456,7 +462,20 @@ fn print_table(
 
 /// `swarm mc merge DIR…`: every shard of one study into the folder of the unsharded run.
 fn merge(args: &McMergeArgs) -> Result<ExitCode> {
-    let merged = mc::shard::merge(&args.dirs)?;
+    // A submission's folder stands for every shard of it, and for its `--out`.
+    let mut dirs = Vec::new();
+    let mut submitted_out = None;
+    for d in &args.dirs {
+        match super::submit::submission_folder(d).filter(|s| same_path(s, d)) {
+            Some(sub) => {
+                let sub = sub.canonicalize().unwrap_or(sub);
+                dirs.extend(mc::cluster::finished_shards(&sub)?);
+                submitted_out.get_or_insert(mc::cluster::Submission::read(&sub)?.out);
+            }
+            None => dirs.push(d.clone()),
+        }
+    }
+    let merged = mc::shard::merge(&dirs)?;
     if merged.builds.len() > 1 {
         tracing::warn!(
             "the shards were run by {} builds ({}); their results are merged as they are",
@@ -465,9 +484,12 @@ fn merge(args: &McMergeArgs) -> Result<ExitCode> {
         );
     }
     let id = &merged.identity;
-    let out =
-        args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("mc-{}-{}", id.scenario, id.base_seed)));
-    if args.dirs.iter().any(|d| same_path(d, &out)) {
+    let out = args
+        .out
+        .clone()
+        .or(submitted_out)
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("mc-{}-{}", id.scenario, id.base_seed)));
+    if dirs.iter().chain(&args.dirs).any(|d| same_path(d, &out)) {
         return Err(bad_input(format!(
             "--out {}: is one of the shard folders; expected another folder",
             out.display()

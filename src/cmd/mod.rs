@@ -15,6 +15,7 @@ pub mod run;
 pub mod scenarios;
 pub mod sim;
 pub mod study;
+pub mod submit;
 pub mod view;
 
 use std::process::ExitCode;
