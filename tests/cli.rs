@@ -45,6 +45,14 @@ fn same_seed_same_bytes_other_seed_other_bytes() {
     }
     let top = summary(&d.path().join("a"));
     assert!(top["difference"]["arrived_only_with"].is_array());
+    // The closing line names both directions, as summary.json does.
+    let o = swarm_ok(d.path(), &["sim", "fig10", "--seed", "5", "--set", "duration=20", "--out", "e"]);
+    let said = String::from_utf8_lossy(&o.stdout);
+    let line = said.lines().find(|l| l.starts_with("cooperation vs no_cooperation:")).unwrap_or_default();
+    assert!(
+        line.contains("arrived only with `cooperation`: [") && line.contains("; only with `no_cooperation`: ["),
+        "{said}"
+    );
 }
 
 fn refused(cwd: &Path, args: &[&str], needle: &str) {

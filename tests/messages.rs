@@ -42,7 +42,11 @@ fn relay_runs_as_processes_byte_for_byte_and_reaches_further_than_the_beacon() {
     // nothing heard (a message arrives with the next sample).
     let sent: Vec<&str> = csv.lines().filter(|l| l.contains(",sent,")).collect();
     assert!(sent.iter().all(|l| l.split(',').nth(6) == Some("1")), "{:?}", &sent[..3.min(sent.len())]);
-    assert!(sent.iter().any(|l| l.ends_with(",00")) && sent.iter().any(|l| !l.ends_with(",00")));
+    assert!(sent.iter().any(|l| l.ends_with(",0x00")) && sent.iter().any(|l| !l.ends_with(",0x00")));
+    assert!(
+        csv.lines().skip(1).all(|l| l.rsplit(',').next().is_some_and(|b| b.starts_with("0x"))),
+        "every payload is 0x…"
+    );
     assert!(csv.lines().filter(|l| l.starts_with("0,")).all(|l| !l.contains(",delivered,")));
 }
 

@@ -522,6 +522,8 @@ fn docs_outputs_pandas_example_runs() {
     let d = tmp();
     swarm_ok(d.path(), &["sim", "fig10", "--set", "duration=20", "-q"]);
     swarm_ok(d.path(), &["mc", "fig10", "--runs", "3", "--set", "duration=20", "-q"]);
+    swarm_ok(d.path(), &["sim", "relay", "--set", "duration=20", "-q"]);
+    swarm_ok(d.path(), &["export", "out/relay-1/relay", "--messages"]);
     std::fs::write(d.path().join("read.py"), block).unwrap();
     let o = Command::new(py).arg("read.py").current_dir(d.path()).output().expect("python");
     assert!(o.status.success(), "docs/outputs.md pandas block: {}", stderr(&o));
@@ -720,7 +722,8 @@ fn the_consensus_example_agrees_on_the_mean_over_messages() {
     g.assert_clean();
     swarm_ok(d.path(), &["export", "c", "--messages", "-q"]);
     let csv = std::fs::read_to_string(d.path().join("c/messages.csv")).expect("messages.csv");
-    let value = |hex: &str| {
+    let value = |payload: &str| {
+        let hex = payload.strip_prefix("0x").expect("a payload is 0x…");
         let b: Vec<u8> = (0..8).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).expect("hex")).collect();
         f64::from_le_bytes(b.try_into().expect("8 bytes"))
     };

@@ -18,7 +18,8 @@ pub struct MessagesExport {
 }
 
 /// Writes `dir/messages.csv`: one row per message sent (`kind = sent`, `to` empty) and per
-/// delivery (`kind = delivered`), tick by tick, the payload in hex.
+/// delivery (`kind = delivered`), tick by tick, the payload in hex after `0x` (so that every CSV
+/// reader keeps it as text: `00` would be read as the number 0).
 pub fn export_messages(dir: &Path) -> Result<MessagesExport> {
     let path = dir.join("run.bin");
     let mut r = RecordingReader::open(&path)?;
@@ -32,7 +33,7 @@ pub fn export_messages(dir: &Path) -> Result<MessagesExport> {
     let mut csv = String::from("tick,time,kind,from,to,sent_tick,len,bytes\n");
     let (mut frames, mut rows) = (0, 0);
     let hex = |b: &[u8]| {
-        b.iter().fold(String::with_capacity(2 * b.len()), |mut s, x| {
+        b.iter().fold(String::from("0x"), |mut s, x| {
             let _ = write!(s, "{x:02x}");
             s
         })

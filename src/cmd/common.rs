@@ -84,7 +84,10 @@ fn write_runs(
         if let Some(d) = &difference
             && !out.quiet
         {
-            println!("{} vs {}: arrived only with `{}`: {:?}", d.with, d.without, d.with, d.arrived_only_with);
+            println!(
+                "{} vs {}: arrived only with `{}`: {:?}; only with `{}`: {:?}",
+                d.with, d.without, d.with, d.arrived_only_with, d.without, d.arrived_only_without
+            );
         }
         let top = ComparisonSummary {
             format: SUMMARY_FORMAT,

@@ -90,8 +90,9 @@ impl Tally {
         }
         if self.held > 0 {
             let s = if self.held == 1 { "" } else { "s" };
+            let ts = if self.held_ticks == 1 { "" } else { "s" };
             parts.push(format!(
-                "{} run{s} of held replies ({} ticks: the agent's step failed or its controller was late)",
+                "{} run{s} of held replies ({} tick{ts}: the agent's step failed or its controller was late)",
                 self.held, self.held_ticks
             ));
         }
