@@ -92,12 +92,16 @@ fn main() -> Result<()> {
                 }
                 let world = nix::unistd::Pid::from_raw(spec.world_pid as i32);
                 if nix::sys::signal::kill(world, None).is_err() {
-                    bail!("the world of run `{run}` (pid {}) is gone after {ticks} ticks", spec.world_pid);
+                    bail!(
+                        "the world of run `{run}` (pid {}) is gone after {}",
+                        spec.world_pid,
+                        model::text::count(ticks, "tick")
+                    );
                 }
             }
         }
     }
-    println!("MRV {id}: answered {ticks} ticks of run `{run}`; the world said Stop");
+    println!("MRV {id}: answered {} of run `{run}`; the world said Stop", model::text::count(ticks, "tick"));
     Ok(())
 }
 

@@ -18,6 +18,13 @@ pub fn shorten(s: &str) -> String {
     }
 }
 
+/// `n` and its noun, singular for one: `count(1, "tick")` is `1 tick`, `count(2, "tick")`
+/// `2 ticks` (nouns of this project take `s`).
+pub fn count(n: impl Into<u64>, noun: &str) -> String {
+    let n = n.into();
+    if n == 1 { format!("1 {noun}") } else { format!("{n} {noun}s") }
+}
+
 /// The longest wait [`duration_s`] gives: 2^32 s (136 years), short enough that `now + it`
 /// never overflows an `Instant`.
 pub const LONGEST_WAIT: std::time::Duration = std::time::Duration::from_secs(1 << 32);
@@ -37,6 +44,9 @@ mod tests {
 
     #[test]
     fn numbers_stay_short_and_durations_saturate() {
+        assert_eq!(count(1u32, "tick"), "1 tick");
+        assert_eq!(count(0u32, "run"), "0 runs");
+        assert_eq!(count(40u64, "agent"), "40 agents");
         assert_eq!(number(0.4), "0.4");
         assert_eq!(number(250.0), "250");
         assert_eq!(number(1e308), "1e308");

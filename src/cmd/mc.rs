@@ -94,9 +94,10 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
         let slice =
             if shard.is_whole() { String::new() } else { format!(", shard {shard}: {} of them", run_ids.len()) };
         tracing::info!(
-            "{} conditions × {} runs{slice} ({engine}, {jobs} jobs) from seed {base_seed}",
-            conds.len(),
-            args.runs
+            "{} × {}{slice} ({engine}, {}) from seed {base_seed}",
+            model::text::count(conds.len() as u64, "condition"),
+            model::text::count(args.runs, "run"),
+            model::text::count(jobs as u64, "job")
         );
     }
     let started = Instant::now();
@@ -415,7 +416,7 @@ fn print_table(
             format!("{:.1}", s.contact_pairs.mean),
             match s.failed_seeds.len() {
                 0 => "none".to_string(),
-                n => format!("{n} runs"),
+                n => model::text::count(n as u64, "run"),
             },
         ];
         match (&s.command_age, timed) {

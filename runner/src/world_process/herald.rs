@@ -89,11 +89,10 @@ impl Tally {
             parts.push(format!("{} answer{s} dropped ({})", self.dropped, own.join(", ")));
         }
         if self.held > 0 {
-            let s = if self.held == 1 { "" } else { "s" };
-            let ts = if self.held_ticks == 1 { "" } else { "s" };
             parts.push(format!(
-                "{} run{s} of held replies ({} tick{ts}: the agent's step failed or its controller was late)",
-                self.held, self.held_ticks
+                "{} of held replies ({}: the agent's step failed or its controller was late)",
+                model::text::count(self.held, "run"),
+                model::text::count(self.held_ticks, "tick")
             ));
         }
         if bad_ends > 0 {
