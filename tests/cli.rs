@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::util::{assert_same_run, stderr, summary, swarm, swarm_ok, tmp};
+use crate::util::{assert_same_run, stderr, summary, swarm, swarm_exe, swarm_ok, tmp};
 
 #[test]
 fn sim_writes_the_report_files_with_headers() {
@@ -184,6 +184,8 @@ fn bench_quick_is_a_smoke_test_of_every_section() {
     let table = String::from_utf8_lossy(&out.stdout).into_owned();
     for section in [
         "Machine:",
+        "Calibration: fixed CPU loop",
+        "bare futex fan-out N = 40",
         "in-process engine",
         "lockstep, N agent processes",
         "bare iceoryx2",
@@ -587,4 +589,29 @@ fn damaged_scenarios_csvs_and_shards_get_exit_2_and_one_line() {
         let o = swarm(d.path(), &["mc", "merge", dir.to_str().unwrap(), "m2", "--out", &out]);
         refused_in_one_line_or_run(&o, &format!("samples.bin with {what}"), &format!("x{i}"));
     }
+}
+
+/// `bench/scripts/compare.sh` (docs/performance.md) runs two builds alternately and puts their
+/// rows side by side; here the same build twice, so every row has both sides.
+#[test]
+fn the_bench_compare_script_puts_two_builds_side_by_side() {
+    let d = tmp();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/scripts/compare.sh");
+    let exe = swarm_exe();
+    let o = std::process::Command::new("bash")
+        .arg(&script)
+        .arg(&exe)
+        .arg(&exe)
+        .args(["-n", "1", "-o", "cmp", "--", "--only", "engine", "--quick"])
+        .current_dir(d.path())
+        .output()
+        .expect("bash");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(d.path().join("cmp/A-1.md").is_file() && d.path().join("cmp/B-1.md").is_file());
+    assert!(out.contains("A-1: fixed CPU loop") && out.contains("B-1: fixed CPU loop"), "{out}");
+    assert!(out.lines().any(|l| l.starts_with("in-process engine | fig10, N = 40")), "{out}");
+    let bad = std::process::Command::new("bash").arg(&script).arg(&exe).arg("/nonexistent").output().expect("bash");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/nonexistent: not an executable swarm"));
 }

@@ -252,6 +252,7 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     let mut b =
         Bench { out: String::new(), quick: q, work: work.path(), python: args.python.as_deref(), tick40: f64::NAN };
     let _ = writeln!(b.out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
+    let _ = writeln!(b.out, "{}\n", calibration(q)?);
     // A wanted section runs unless a signal came: the bench ends between sections.
     let sections = ALL.iter().filter(|s| wanted(**s)).try_for_each(|s| {
         go_on()?;
@@ -280,6 +281,45 @@ pub fn run(args: &BenchOptions) -> Result<String> {
         write_markdown(path, &out, false)?;
     }
     Ok(out)
+}
+
+/// Iterations of [`cpu_loop`] per sample: about 20 ms on a machine of this kind.
+const CPU_LOOP_ITERATIONS: u64 = 4_000_000;
+
+/// A fixed, dependent chain of multiplies, adds and a square root (what the filter and the
+/// potentials do most), which no compiler can fold: its time is the machine's scalar speed.
+fn cpu_loop(iterations: u64) -> f64 {
+    let (mut x, mut acc) = (0.5f64, 0.0f64);
+    for i in 0..iterations {
+        x = (x * 1.000_000_1 + 1e-9 * i as f64).sqrt() + 0.25;
+        acc += x;
+    }
+    std::hint::black_box(acc)
+}
+
+/// `Calibration: …`: the fixed CPU loop (ns per iteration) and the bare futex fan-out at N = 40
+/// (ticks/s), each the median of 5 (3) samples with its spread, so that two runs on two
+/// machines of one kind can be put side by side: their rows compare after dividing by these.
+fn calibration(quick: bool) -> Result<String> {
+    let mut ns: Vec<f64> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            cpu_loop(CPU_LOOP_ITERATIONS);
+            t.elapsed().as_secs_f64() * 1e9 / CPU_LOOP_ITERATIONS as f64
+        })
+        .collect();
+    let (cpu, cpu_lo, cpu_hi) = median_spread(&mut ns);
+    let ticks = if quick { 300 } else { 3000 };
+    let mut futex = Vec::new();
+    for _ in 0..3 {
+        futex.push(baseline::futex_fan_out(40, ticks)?.ticks_per_s());
+    }
+    let (f, f_lo, f_hi) = median_spread(&mut futex);
+    Ok(format!(
+        "Calibration: fixed CPU loop {cpu:.2} ns per iteration ({cpu_lo:.2}–{cpu_hi:.2}, 5 samples); \
+         bare futex fan-out N = 40 {f:.0} ticks/s ({f_lo:.0}–{f_hi:.0}, 3 samples of {ticks} ticks). \
+         Rows of two machines compare after dividing by these."
+    ))
 }
 
 /// The markers between which `--markdown` writes into a page that has them.
