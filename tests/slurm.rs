@@ -358,16 +358,16 @@ fn submit_slurm_runs_a_sharded_study_of_the_python_report_agent_to_the_unsharded
     let study =
         ["mc", "fig10", "--variant", "cooperation", "--runs", "4", "--set", "duration=20", "--agent-command", &agent];
     let mut args = study.to_vec();
-    args.extend(["--submit", "slurm", "--shards", "2", "--out", "python-study"]);
+    args.extend(["--submit", "slurm", "--shards", "2", "--out", "python study"]);
     let o = cluster.command(swarm_exe(), d.path()).args(&args).output().expect("submit");
     assert!(o.status.success(), "--submit slurm: {}", String::from_utf8_lossy(&o.stderr));
     cluster.drain(Duration::from_secs(600));
-    let st = status(&cluster, d.path(), "python-study");
+    let st = status(&cluster, d.path(), "python study");
     assert!(st.contains("shard   1/2  done") && st.contains("shard   2/2  done") && st.contains("merge: done"), "{st}");
     let mut whole = study.to_vec();
     whole.extend(["--out", "unsharded", "-q"]);
     swarm_ok(d.path(), &whole);
-    let merged = d.path().join("python-study");
+    let merged = d.path().join("python study");
     for f in ["runs.csv", "conditions.csv", "arrival_curves.png", "arrivals_hist.png"] {
         let a = std::fs::read(merged.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         let b = std::fs::read(d.path().join("unsharded").join(f)).expect("unsharded");

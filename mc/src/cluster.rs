@@ -148,7 +148,7 @@ impl Submission {
             s += &self.sbatch_lines(
                 &format!("mrv-{}", self.scenario),
                 &format!("--array=1-{}", self.shards),
-                &format!("--output={}", dir.join("logs").join("shard-%a.out").display()),
+                &sbatch_flag("--output", &dir.join("logs").join("shard-%a.out").display().to_string()),
                 self.cpus_per_task,
             );
         }
@@ -190,7 +190,7 @@ impl Submission {
         s += &self.sbatch_lines(
             &format!("mrv-{}-merge", self.scenario),
             "",
-            &format!("--output={}", Self::merge_log(dir).display()),
+            &sbatch_flag("--output", &Self::merge_log(dir).display().to_string()),
             1,
         );
         s += &self.merge_command(dir);
@@ -238,7 +238,7 @@ impl Submission {
             lines.push(array.to_string());
         }
         lines.push(format!("--cpus-per-task={cpus}"));
-        lines.push(format!("--chdir={}", self.workdir.display()));
+        lines.push(sbatch_flag("--chdir", &self.workdir.display().to_string()));
         lines.push(output.to_string());
         if let Some(p) = &self.slurm.partition {
             lines.push(format!("--partition={p}"));
@@ -265,6 +265,18 @@ impl Submission {
             }
         }
     }
+}
+
+/// `--flag=value` for an `#SBATCH` line: a value with a space in double quotes (sbatch splits
+/// its directives at white space, and reads `"…"` as one word; a path with a `"` or a line
+/// break is refused before a script is written: [`sbatch_safe`]).
+pub fn sbatch_flag(flag: &str, value: &str) -> String {
+    if value.chars().any(char::is_whitespace) { format!("{flag}=\"{value}\"") } else { format!("{flag}={value}") }
+}
+
+/// Whether `value` can stand in an `#SBATCH` line (quoted where it has spaces).
+pub fn sbatch_safe(value: &str) -> bool {
+    !value.chars().any(|c| c == '"' || c.is_control())
 }
 
 /// `1,2,3,5` as Slurm's `--array` says it: `1-3,5`.
@@ -516,7 +528,8 @@ mod tests {
             "#SBATCH --cpus-per-task=2\n",
             "#SBATCH --partition=short\n",
             "#SBATCH --time=0:10:00\n",
-            "#SBATCH --output=/home/me/study one/out/mc-fig10-1-shards/logs/shard-%a.out\n",
+            "#SBATCH --output=\"/home/me/study one/out/mc-fig10-1-shards/logs/shard-%a.out\"\n",
+            "#SBATCH --chdir=\"/home/me/study one\"\n",
             "cd '/home/me/study one'\n",
             "'--agent-command=python3 a.py --id {id}'",
             "--shard \"$i/4\" --jobs \"${SLURM_CPUS_PER_TASK:-2}\"",

@@ -192,6 +192,16 @@ pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet:
         };
         return Err(bad_input(format!("--out {}: its shards' folder {} {what}", out.display(), dir.display())));
     }
+    if to == SubmitTo::Slurm {
+        for (what, p) in [("the current folder", &cwd), ("--out", &out)] {
+            if !mc::cluster::sbatch_safe(&p.display().to_string()) {
+                return Err(bad_input(format!(
+                    "--submit slurm: {what} {:?} has a double quote or a control character, which an #SBATCH line cannot carry; expected a plainer path",
+                    p.display().to_string()
+                )));
+            }
+        }
+    }
     let program = match to {
         SubmitTo::Slurm => "sbatch",
         SubmitTo::Parallel => "parallel",
