@@ -252,11 +252,15 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     let mut b =
         Bench { out: String::new(), quick: q, work: work.path(), python: args.python.as_deref(), tick40: f64::NAN };
     let _ = writeln!(b.out, "### `swarm bench{}`\n\nMachine: {}\n", if q { " --quick" } else { "" }, machine());
-    let _ = writeln!(b.out, "{}\n", calibration(q)?);
-    // A wanted section runs unless a signal came: the bench ends between sections.
-    let sections = ALL.iter().filter(|s| wanted(**s)).try_for_each(|s| {
-        go_on()?;
-        s.run(&mut b)
+    // The calibration is stopped by a signal as a section is: the rows so far (none) are the
+    // result, marked incomplete.
+    let sections = calibration(q).and_then(|line| {
+        let _ = writeln!(b.out, "{line}\n");
+        // A wanted section runs unless a signal came: the bench ends between sections.
+        ALL.iter().filter(|s| wanted(**s)).try_for_each(|s| {
+            go_on()?;
+            s.run(&mut b)
+        })
     });
     let mut out = b.out;
     if let Err(e) = sections {
