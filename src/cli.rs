@@ -440,8 +440,8 @@ pub struct McArgs {
     /// task per shard) and a merge job that runs after every task has ended, and submits both
     /// with `sbatch`; `parallel` runs the shards with GNU parallel, then merges. The scripts,
     /// the shards' folders and their logs go to `<out>-shards/` (`swarm mc status` reads it).
-    #[arg(long, value_enum, value_name = "SCHEDULER")]
-    pub submit: Option<SubmitTo>,
+    #[arg(long, value_name = "SCHEDULER", value_parser = scheduler_parser())]
+    pub submit: Option<mc::cluster::Scheduler>,
     /// With --submit: how many shards (array tasks) the study is cut into.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
     pub shards: Option<u32>,
@@ -471,11 +471,11 @@ pub struct McArgs {
     pub quiet: bool,
 }
 
-/// Who runs the shards of `swarm mc --submit`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum SubmitTo {
-    Slurm,
-    Parallel,
+/// `--submit`'s values: `mc::cluster::Scheduler`'s names.
+fn scheduler_parser() -> impl clap::builder::TypedValueParser<Value = mc::cluster::Scheduler> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(mc::cluster::Scheduler::ALL.map(mc::cluster::Scheduler::name))
+        .map(|s| mc::cluster::Scheduler::from_name(&s).expect("a possible value is a scheduler's name"))
 }
 
 /// The format of `swarm mc --table`.

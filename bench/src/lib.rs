@@ -287,7 +287,7 @@ pub fn run(args: &BenchOptions) -> Result<String> {
     Ok(out)
 }
 
-/// Iterations of [`cpu_loop`] per sample: about 20 ms on a machine of this kind.
+/// Iterations of [`cpu_loop`] per sample: about 37 ms here (9.0–9.3 ns an iteration).
 const CPU_LOOP_ITERATIONS: u64 = 4_000_000;
 
 /// A fixed, dependent chain of multiplies, adds and a square root (what the filter and the

@@ -36,9 +36,24 @@ pub enum Scheduler {
 }
 
 impl Scheduler {
+    pub const ALL: [Scheduler; 2] = [Scheduler::Slurm, Scheduler::Parallel];
+
+    /// Its name in `--submit` and `submission.json`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Slurm => "slurm",
+            Self::Parallel => "parallel",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The program a submission to it runs.
+    pub fn program(self) -> &'static str {
+        match self {
+            Self::Slurm => "sbatch",
             Self::Parallel => "parallel",
         }
     }
@@ -250,18 +265,20 @@ impl Submission {
         lines.into_iter().map(|l| format!("#SBATCH {l}\n")).collect()
     }
 
-    /// The command that runs `shards` again (and then the merge).
-    pub fn rerun_command(&self, dir: &Path, shards: &[u32]) -> String {
-        let list: Vec<String> = shards.iter().map(u32::to_string).collect();
+    /// The command that runs `shards` (every shard: `None`) and then the merge: what
+    /// `--dry-run` says to submit, and what `swarm mc status` says to run again.
+    pub fn run_command(&self, dir: &Path, shards: Option<&[u32]>) -> String {
+        let script = |name: &str| sh_quote(&dir.join(name).display().to_string());
         match self.scheduler {
             Scheduler::Slurm => format!(
-                "jid=$(sbatch --parsable --array={} {}) && sbatch --dependency=afterany:\"${{jid%%;*}}\" {}",
-                array_ranges(shards),
-                sh_quote(&dir.join(SHARD_SCRIPT).display().to_string()),
-                sh_quote(&dir.join(MERGE_SCRIPT).display().to_string())
+                "jid=$(sbatch --parsable{} {}) && sbatch --dependency=afterany:\"${{jid%%;*}}\" {}",
+                shards.map_or(String::new(), |s| format!(" --array={}", array_ranges(s))),
+                script(SHARD_SCRIPT),
+                script(MERGE_SCRIPT)
             ),
             Scheduler::Parallel => {
-                format!("bash {} {}", sh_quote(&dir.join(PARALLEL_SCRIPT).display().to_string()), list.join(" "))
+                let list: Vec<String> = shards.unwrap_or_default().iter().map(u32::to_string).collect();
+                format!("bash {}{}", script(PARALLEL_SCRIPT), list.iter().map(|s| format!(" {s}")).collect::<String>())
             }
         }
     }
@@ -416,6 +433,18 @@ pub fn last_line(text: &str) -> Option<&str> {
         .or_else(|| said().next())
 }
 
+/// What Slurm's job `state` (with its `reason`) says of a job still in the queue; `None` for a
+/// job that has ended.
+pub fn queued_state(state: &str, reason: &str) -> Option<Queued> {
+    match state {
+        "PENDING" | "CONFIGURING" | "REQUEUED" | "REQUEUE_HOLD" | "SUSPENDED" => {
+            Some(Queued::Pending(if reason == "None" { String::new() } else { reason.to_string() }))
+        }
+        "RUNNING" | "COMPLETING" | "STAGE_OUT" | "RESIZING" | "SIGNALING" => Some(Queued::Running),
+        _ => None,
+    }
+}
+
 /// The shards (by index) of `squeue -h -r -o "%K %T %r"` lines: an index, a range (`2-4`) or a
 /// list (`[2,4-5%1]`), a state and a reason.
 pub fn parse_queue(text: &str) -> BTreeMap<u32, Queued> {
@@ -424,13 +453,7 @@ pub fn parse_queue(text: &str) -> BTreeMap<u32, Queued> {
         let mut words = line.split_whitespace();
         let (Some(index), Some(state)) = (words.next(), words.next()) else { continue };
         let reason = words.collect::<Vec<_>>().join(" ");
-        let queued = match state {
-            "PENDING" | "CONFIGURING" | "REQUEUED" | "REQUEUE_HOLD" | "SUSPENDED" => {
-                Queued::Pending(if reason == "None" { String::new() } else { reason })
-            }
-            "RUNNING" | "COMPLETING" | "STAGE_OUT" | "RESIZING" | "SIGNALING" => Queued::Running,
-            _ => continue,
-        };
+        let Some(queued) = queued_state(state, &reason) else { continue };
         let index = index.trim_start_matches('[').trim_end_matches(']');
         let index = index.split('%').next().unwrap_or("");
         for part in index.split(',') {
@@ -456,16 +479,25 @@ pub fn describe_unfinished(dir: &Path, sub: &Submission, states: &[(u32, ShardSt
     for (i, st) in states.iter().filter(|(_, s)| !s.is_done()) {
         s += &format!("\n  shard {i}/{}: {}: {}", sub.shards, st.word(), st.detail());
     }
-    let again = to_rerun(states);
-    if !again.is_empty() {
-        s += &format!("\nrun {} again with:\n  {}", plural_shards(&again), sub.rerun_command(dir, &again));
+    if let Some(again) = rerun_advice(dir, sub, states) {
+        s += &format!("\n{again}");
     }
     s
 }
 
-fn plural_shards(list: &[u32]) -> String {
-    let names: Vec<String> = list.iter().map(u32::to_string).collect();
-    format!("shard{} {}", if list.len() == 1 { "" } else { "s" }, names.join(", "))
+/// `run shards 2, 4 again with:` and the command, when a shard is neither done nor under way.
+pub fn rerun_advice(dir: &Path, sub: &Submission, states: &[(u32, ShardState)]) -> Option<String> {
+    let again = to_rerun(states);
+    if again.is_empty() {
+        return None;
+    }
+    let names: Vec<String> = again.iter().map(u32::to_string).collect();
+    Some(format!(
+        "run shard{} {} again with:\n  {}",
+        if again.len() == 1 { "" } else { "s" },
+        names.join(", "),
+        sub.run_command(dir, Some(&again))
+    ))
 }
 
 /// The shard folders of a submission folder `dir`, every one done; else an error naming each
@@ -552,12 +584,15 @@ mod tests {
         ];
         assert_eq!(to_rerun(&states), vec![2, 4]);
         assert_eq!(array_ranges(&[1, 2, 3, 5, 7, 8]), "1-3,5,7-8");
-        let slurm = sub(Scheduler::Slurm).rerun_command(dir, &[2, 4]);
+        let slurm = sub(Scheduler::Slurm).run_command(dir, Some(&[2, 4]));
         assert_eq!(
             slurm,
             "jid=$(sbatch --parsable --array=2,4 /s/shards.sh) && sbatch --dependency=afterany:\"${jid%%;*}\" /s/merge.sh"
         );
-        assert_eq!(sub(Scheduler::Parallel).rerun_command(dir, &[2, 4]), "bash /s/parallel.sh 2 4");
+        assert_eq!(sub(Scheduler::Parallel).run_command(dir, Some(&[2, 4])), "bash /s/parallel.sh 2 4");
+        assert_eq!(sub(Scheduler::Parallel).run_command(dir, None), "bash /s/parallel.sh");
+        assert!(sub(Scheduler::Slurm).run_command(dir, None).starts_with("jid=$(sbatch --parsable /s/shards.sh)"));
+        assert_eq!(Scheduler::from_name("parallel"), Some(Scheduler::Parallel));
         let text = describe_unfinished(dir, &sub(Scheduler::Slurm), &states);
         assert!(text.contains("shard 2/4: missing") && text.contains("shard 4/4: failed: boom"), "{text}");
         assert!(!text.contains("shard 1/4"), "{text}");

@@ -66,8 +66,8 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let conds = conditions(&loaded.runs, &sweeps, &agents)?;
     let programs = agent_programs(&conds, args.agents_per_process)?;
     let base_seed = loaded.base.seed;
-    if args.submit.is_some() {
-        return super::submit::submit(args, &loaded.base.name, base_seed, args.runs, args.quiet);
+    if let Some(to) = args.submit {
+        return super::submit::submit(args, to, &loaded.base.name, base_seed);
     }
     // Real processes run one study at a time by default: each run already uses every core.
     let jobs = if processes {

@@ -8,7 +8,7 @@ use std::process::{Command, ExitCode};
 
 use anyhow::{Context, Result};
 
-use crate::cli::{McArgs, McStatusArgs, ScenarioArgs, SubmitTo, TableFormat};
+use crate::cli::{McArgs, McStatusArgs, ScenarioArgs, TableFormat};
 use crate::errors::bad_input;
 use mc::cluster::{
     MERGE_SCRIPT, PARALLEL_SCRIPT, Queued, SHARD_SCRIPT, SUBMISSION_FORMAT, Scheduler, SlurmFlags, Submission,
@@ -41,19 +41,19 @@ pub fn check_flags(args: &McArgs) -> Result<()> {
     if args.shards.is_none() {
         return Err(bad_input(format!(
             "--submit {}: expected --shards N (how many shards the study is cut into)",
-            name(to)
+            to.name()
         )));
     }
     match to {
-        SubmitTo::Slurm if args.hosts.is_some() => {
+        Scheduler::Slurm if args.hosts.is_some() => {
             return Err(bad_input("--hosts: only with --submit parallel (Slurm picks the nodes)"));
         }
-        SubmitTo::Parallel => {
+        Scheduler::Parallel => {
             if let Some((flag, _)) = slurm_only.iter().find(|(_, given)| *given) {
                 return Err(bad_input(format!("{flag}: only with --submit slurm")));
             }
         }
-        SubmitTo::Slurm => {}
+        Scheduler::Slurm => {}
     }
     let words = [("--partition", args.partition.as_deref()), ("--time", args.time.as_deref())];
     for (flag, v) in words {
@@ -71,17 +71,6 @@ pub fn check_flags(args: &McArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn name(to: SubmitTo) -> &'static str {
-    scheduler(to).name()
-}
-
-fn scheduler(to: SubmitTo) -> Scheduler {
-    match to {
-        SubmitTo::Slurm => Scheduler::Slurm,
-        SubmitTo::Parallel => Scheduler::Parallel,
-    }
 }
 
 /// The study's own flags, for each shard to run it again: everything but where it runs
@@ -168,13 +157,13 @@ pub fn study_flags(args: &McArgs) -> Vec<String> {
     f
 }
 
-/// Writes the submission folder of a checked study and hands it to its scheduler.
-pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet: bool) -> Result<ExitCode> {
-    let Some(to) = args.submit else { unreachable!("submit without --submit") };
+/// Writes the submission folder of a checked study and hands it to its scheduler `to`.
+pub fn submit(args: &McArgs, to: Scheduler, study_name: &str, base_seed: u64) -> Result<ExitCode> {
     let shards = args.shards.unwrap_or(1);
-    if shards > runs {
+    if shards > args.runs {
         return Err(bad_input(format!(
-            "--shards {shards} with --runs {runs}: expected at most {runs} shards (every shard needs a run)"
+            "--shards {shards} with --runs {runs}: expected at most {runs} shards (every shard needs a run)",
+            runs = args.runs
         )));
     }
     let cwd = std::env::current_dir().context("the current folder")?;
@@ -192,7 +181,7 @@ pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet:
         };
         return Err(bad_input(format!("--out {}: its shards' folder {} {what}", out.display(), dir.display())));
     }
-    if to == SubmitTo::Slurm {
+    if to == Scheduler::Slurm {
         for (what, p) in [("the current folder", &cwd), ("--out", &out)] {
             if !mc::cluster::sbatch_safe(&p.display().to_string()) {
                 return Err(bad_input(format!(
@@ -202,15 +191,12 @@ pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet:
             }
         }
     }
-    let program = match to {
-        SubmitTo::Slurm => "sbatch",
-        SubmitTo::Parallel => "parallel",
-    };
+    let program = to.program();
     if !args.dry_run && find_on_path(program).is_none() {
         return Err(bad_input(format!(
             "--submit {}: `{program}` is not on PATH{}; --dry-run writes the scripts without submitting them",
-            name(to),
-            if to == SubmitTo::Slurm {
+            to.name(),
+            if to == Scheduler::Slurm {
                 " (run it on a Slurm login node)"
             } else {
                 " (Debian: apt-get install parallel)"
@@ -221,7 +207,7 @@ pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet:
     let cpus = args.cpus_per_task.or(args.jobs.map(|j| j as u32)).unwrap_or(1);
     let sub = Submission {
         format: SUBMISSION_FORMAT,
-        scheduler: scheduler(to),
+        scheduler: to,
         scenario: study_name.to_string(),
         shards,
         cpus_per_task: cpus,
@@ -242,33 +228,26 @@ pub fn submit(args: &McArgs, study_name: &str, base_seed: u64, runs: u32, quiet:
     write_script(&dir.join(SHARD_SCRIPT), &sub.shard_script(&dir))?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u32;
     match to {
-        SubmitTo::Slurm => write_script(&dir.join(MERGE_SCRIPT), &sub.merge_script(&dir))?,
-        SubmitTo::Parallel => {
+        Scheduler::Slurm => write_script(&dir.join(MERGE_SCRIPT), &sub.merge_script(&dir))?,
+        Scheduler::Parallel => {
             write_script(&dir.join(PARALLEL_SCRIPT), &sub.parallel_script(&dir, (cores / cpus).max(1)))?
         }
     }
     sub.write(&dir)?;
+    let quiet = args.quiet;
     let say = |s: String| {
         if !quiet {
             println!("{s}");
         }
     };
     if args.dry_run {
-        let how = match to {
-            SubmitTo::Slurm => format!(
-                "jid=$(sbatch --parsable {}) && sbatch --dependency=afterany:\"${{jid%%;*}}\" {}",
-                dir.join(SHARD_SCRIPT).display(),
-                dir.join(MERGE_SCRIPT).display()
-            ),
-            SubmitTo::Parallel => format!("bash {}", dir.join(PARALLEL_SCRIPT).display()),
-        };
         say(format!("wrote the scripts of {shards} shards to {} (--dry-run: nothing submitted)", dir.display()));
-        say(format!("submit them with:\n  {how}"));
+        say(format!("submit them with:\n  {}", sub.run_command(&dir, None)));
         return Ok(ExitCode::SUCCESS);
     }
     match to {
-        SubmitTo::Slurm => submit_slurm(sub, &dir, &cwd, &say),
-        SubmitTo::Parallel => run_parallel(&dir, &cwd, quiet, &say),
+        Scheduler::Slurm => submit_slurm(sub, &dir, &cwd, &say),
+        Scheduler::Parallel => run_parallel(&dir, &cwd, quiet, &say),
     }
 }
 
@@ -402,7 +381,6 @@ pub fn status(args: &McStatusArgs) -> Result<ExitCode> {
         },
     };
     println!("merge: {merge}");
-    let again = mc::cluster::to_rerun(&states);
     if done == states.len() {
         if !merged && merge_job.is_none() {
             println!(
@@ -411,17 +389,9 @@ pub fn status(args: &McStatusArgs) -> Result<ExitCode> {
                 sub.out.display()
             );
         }
-    } else if !again.is_empty() {
-        let names: Vec<String> = again.iter().map(u32::to_string).collect();
-        println!(
-            "{done} of {} shards done; run shard{} {} again with:\n  {}",
-            sub.shards,
-            if again.len() == 1 { "" } else { "s" },
-            names.join(", "),
-            sub.rerun_command(&dir, &again)
-        );
     } else {
-        println!("{done} of {} shards done; the others are under way", sub.shards);
+        let next = mc::cluster::rerun_advice(&dir, &sub, &states).unwrap_or_else(|| "the others are under way".into());
+        println!("{done} of {} shards done; {next}", sub.shards);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -454,7 +424,7 @@ fn queue(dir: &Path, sub: &Submission) -> (BTreeMap<u32, Queued>, Option<Queued>
         if command == script {
             tasks += &format!("{index} {state} {reason}\n");
         } else if command == merge_script {
-            merge = mc::cluster::parse_queue(&format!("1 {state} {reason}")).remove(&1);
+            merge = mc::cluster::queued_state(state, reason);
         }
     }
     (mc::cluster::parse_queue(&tasks), merge)

@@ -290,7 +290,7 @@ impl ProcessLink<'_> {
             // sweeps everything anyway).
             if id < self.cfg.mrvs {
                 let a = &self.agents[id as usize];
-                if a.wakes <= 1 || a.turn == super::slot::Turn::Waiting {
+                if a.wakes <= 1 || a.waiting() {
                     self.drain(id, tick, commands)?;
                 }
             }
