@@ -35,21 +35,10 @@ pub enum Scheduler {
     Parallel,
 }
 
+// Its names in `--submit` and `submission.json`.
+model::names!(Scheduler { Slurm => "slurm", Parallel => "parallel" });
+
 impl Scheduler {
-    pub const ALL: [Scheduler; 2] = [Scheduler::Slurm, Scheduler::Parallel];
-
-    /// Its name in `--submit` and `submission.json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Slurm => "slurm",
-            Self::Parallel => "parallel",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|s| s.name() == name)
-    }
-
     /// The program a submission to it runs.
     pub fn program(self) -> &'static str {
         match self {

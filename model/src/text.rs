@@ -25,6 +25,44 @@ pub fn count(n: impl Into<u64>, noun: &str) -> String {
     if n == 1 { format!("1 {noun}") } else { format!("{n} {noun}s") }
 }
 
+/// The names of a kind of thing (an enum whose every variant is written to files and lines by
+/// one name): `ALL`, `name()`, `from_name()` (a name read back) and `Display`, from one table.
+///
+/// ```
+/// #[derive(Debug, Clone, Copy, PartialEq)]
+/// enum Side { Left, Right }
+/// model::names!(Side { Left => "left", Right => "right" });
+/// assert_eq!(Side::from_name("right"), Some(Side::Right));
+/// assert_eq!(Side::Left.to_string(), "left");
+/// ```
+#[macro_export]
+macro_rules! names {
+    ($ty:ident { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// Every one, in the table's order.
+            pub const ALL: [$ty; [$($name),+].len()] = [$($ty::$variant),+];
+
+            /// Its name where a file is written or a line said.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name),+
+                }
+            }
+
+            /// The one named `name` (a recorded one read back), if any.
+            pub fn from_name(name: &str) -> Option<Self> {
+                Self::ALL.into_iter().find(|v| v.name() == name)
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
+
 /// The longest wait [`duration_s`] gives: 2^32 s (136 years), short enough that `now + it`
 /// never overflows an `Instant`.
 pub const LONGEST_WAIT: std::time::Duration = std::time::Duration::from_secs(1 << 32);

@@ -58,43 +58,16 @@ pub enum Detector {
     Restart,
 }
 
-impl Detector {
-    pub const ALL: [Detector; 8] = [
-        Detector::Waitpid,
-        Detector::DeadNode,
-        Detector::Deadline,
-        Detector::InProcess,
-        Detector::Bridge,
-        Detector::PortOwner,
-        Detector::Receipt,
-        Detector::Restart,
-    ];
-
-    /// Its name where a file is written or a line said.
-    pub fn name(self) -> &'static str {
-        match self {
-            Detector::Waitpid => "waitpid",
-            Detector::DeadNode => "dead-node",
-            Detector::Deadline => "deadline",
-            Detector::InProcess => "in-process",
-            Detector::Bridge => "bridge",
-            Detector::PortOwner => "port-owner",
-            Detector::Receipt => "receipt",
-            Detector::Restart => "restart",
-        }
-    }
-
-    /// The detector named `name` (a recorded one read back).
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|d| d.name() == name)
-    }
-}
-
-impl std::fmt::Display for Detector {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+model::names!(Detector {
+    Waitpid => "waitpid",
+    DeadNode => "dead-node",
+    Deadline => "deadline",
+    InProcess => "in-process",
+    Bridge => "bridge",
+    PortOwner => "port-owner",
+    Receipt => "receipt",
+    Restart => "restart",
+});
 
 /// Why a planned restart did not bring its agent back.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -107,28 +80,8 @@ pub enum RestartCause {
     JoinTimeout,
 }
 
-impl RestartCause {
-    pub const ALL: [RestartCause; 3] = [RestartCause::Spawn, RestartCause::Exit, RestartCause::JoinTimeout];
-
-    /// Its name in `events.csv` (`restart_failed`'s `detected_by`) and the schedule.
-    pub fn name(self) -> &'static str {
-        match self {
-            RestartCause::Spawn => "spawn",
-            RestartCause::Exit => "exit",
-            RestartCause::JoinTimeout => "join_timeout",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.name() == name)
-    }
-}
-
-impl std::fmt::Display for RestartCause {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+// Its names in `events.csv` (`restart_failed`'s `detected_by`) and the schedule.
+model::names!(RestartCause { Spawn => "spawn", Exit => "exit", JoinTimeout => "join_timeout" });
 
 /// An agent's ports, as an intrusion names them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
