@@ -434,8 +434,8 @@ pub struct McArgs {
     pub strict: bool,
     /// The paired comparisons' table for a paper, written beside comparisons.csv:
     /// `markdown` (comparisons.md) or `latex` (comparisons.tex).
-    #[arg(long, value_enum, default_value = "markdown")]
-    pub table: TableFormat,
+    #[arg(long, value_parser = table_parser(), default_value = "markdown")]
+    pub table: mc::folder::TableFormat,
     /// Submit the study as shards instead of running it here: `slurm` writes an array job (one
     /// task per shard) and a merge job that runs after every task has ended, and submits both
     /// with `sbatch`; `parallel` runs the shards with GNU parallel, then merges. The scripts,
@@ -478,11 +478,10 @@ fn scheduler_parser() -> impl clap::builder::TypedValueParser<Value = mc::cluste
         .map(|s| mc::cluster::Scheduler::from_name(&s).expect("a possible value is a scheduler's name"))
 }
 
-/// The format of `swarm mc --table`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TableFormat {
-    Markdown,
-    Latex,
+fn table_parser() -> impl clap::builder::TypedValueParser<Value = mc::folder::TableFormat> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(mc::folder::TableFormat::ALL.map(mc::folder::TableFormat::name))
+        .map(|s| mc::folder::TableFormat::from_name(&s).expect("a possible value is a table format's name"))
 }
 
 #[derive(Debug, Clone, Subcommand)]
@@ -514,8 +513,8 @@ pub struct McMergeArgs {
     pub out: Option<PathBuf>,
     /// The comparison tables for a paper: `markdown` (comparisons.md) or `latex`
     /// (comparisons.tex), as `swarm mc --table`.
-    #[arg(long, value_enum, default_value = "markdown")]
-    pub table: TableFormat,
+    #[arg(long, value_parser = table_parser(), default_value = "markdown")]
+    pub table: mc::folder::TableFormat,
     /// Print nothing but errors.
     #[arg(long, short)]
     pub quiet: bool,

@@ -5,7 +5,7 @@ use model::ScenarioError;
 use model::initial::InitialError;
 use world::FaultPlanError;
 
-pub use runtime::errors::{BadInput, Interrupted, bad_input};
+pub use base::errors::{BadInput, Interrupted, bad_input};
 
 pub use ipc::Exit;
 

@@ -14,6 +14,6 @@ pub mod errors;
 
 // The build's identity and the Zenoh bridge, kept here by name for the scripts and tests that
 // import them from `mrv_swarm`.
+pub use base::build_info;
 #[cfg(feature = "zenoh")]
 pub use remote::bridge;
-pub use runtime::build_info;

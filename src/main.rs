@@ -3,10 +3,10 @@
 
 use std::process::ExitCode;
 
+use base::signals;
 use clap::Parser;
 use mrv_swarm::{cli, cmd, errors};
 use runtime::logging;
-use runtime::signals;
 
 fn main() -> ExitCode {
     // First, so that a signal at any moment of any mode is seen and answered with 130.

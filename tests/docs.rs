@@ -214,10 +214,11 @@ fn every_command_block_of_getting_started_runs() {
 
 /// The crates in the order the README's architecture draws them: each may depend only on
 /// crates before it (the `ros2` wire crate stands apart, below `remote` and `live`).
-const LAYERS: [&str; 15] = [
+const LAYERS: [&str; 16] = [
     "model",
     "ros2",
     "ipc",
+    "base",
     "agents",
     "world",
     "native",

@@ -15,12 +15,12 @@ use anyhow::Result;
 use model::Scenario;
 use world::FaultPlan;
 
+use base::signals;
 use ipc::Wake;
 use runner::engine::simulate_ticks;
 use runner::scenario_source::builtin;
 use runner::world_process::{WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
-use runtime::signals;
 
 /// The machine the numbers come from.
 pub fn machine() -> String {
@@ -240,7 +240,7 @@ pub struct BenchOptions {
 pub fn run(args: &BenchOptions) -> Result<String> {
     let names = section_names();
     if let Some(bad) = args.only.iter().find(|s| !names.contains(&s.as_str())) {
-        return Err(runtime::errors::bad_input(format!("--only {bad}: expected one of {}", names.join(", "))));
+        return Err(base::errors::bad_input(format!("--only {bad}: expected one of {}", names.join(", "))));
     }
     if let Some(path) = &args.markdown {
         // A page that would lose text is refused before anything runs, not after.
@@ -279,7 +279,7 @@ pub fn run(args: &BenchOptions) -> Result<String> {
         print!("{out}");
         drop(e);
         let kept = args.markdown.as_ref().map(|p| format!("; the rows that finished are in {}", p.display()));
-        return Err(runtime::errors::Interrupted::at(format!("benchmarking{}", kept.unwrap_or_default())));
+        return Err(base::errors::Interrupted::at(format!("benchmarking{}", kept.unwrap_or_default())));
     }
     if let Some(path) = &args.markdown {
         write_markdown(path, &out, false)?;
@@ -358,11 +358,11 @@ fn write_markdown(path: &Path, tables: &str, check: bool) -> Result<()> {
     let page = match std::fs::read_to_string(path) {
         Ok(p) => Some(p),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-        Err(e) => return Err(runtime::errors::bad_input(format!("--markdown {}: {e}", path.display()))),
+        Err(e) => return Err(base::errors::bad_input(format!("--markdown {}: {e}", path.display()))),
     };
     let spliced = match page.as_deref().map(|p| splice(p, tables)) {
         Some(Ok(Some(text))) => text,
-        Some(Err(why)) => return Err(runtime::errors::bad_input(format!("--markdown {}: {why}", path.display()))),
+        Some(Err(why)) => return Err(base::errors::bad_input(format!("--markdown {}: {why}", path.display()))),
         _ => tables.to_string(),
     };
     if check {
@@ -376,7 +376,7 @@ fn write_markdown(path: &Path, tables: &str, check: bool) -> Result<()> {
 /// runs for minutes; the docs promise a stop within a second).
 pub(crate) fn go_on() -> Result<()> {
     if signals::stopping() {
-        return Err(runtime::errors::Interrupted::at("benchmarking"));
+        return Err(base::errors::Interrupted::at("benchmarking"));
     }
     Ok(())
 }

@@ -50,47 +50,22 @@ pub enum DropReason {
     MessageTooLong,
 }
 
-impl DropReason {
-    pub const ALL: [DropReason; 13] = [
-        Self::WrongRun,
-        Self::WrongProtocol,
-        Self::WrongScenario,
-        Self::WrongKind,
-        Self::UnknownSender,
-        Self::WrongSender,
-        Self::StaleTick,
-        Self::FutureTick,
-        Self::NonFinite,
-        Self::AbsurdTrackRate,
-        Self::BadMode,
-        Self::BadHypotheses,
-        Self::MessageTooLong,
-    ];
-
-    /// The reason named `name` ([`Self::name`]), if any.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|r| r.name() == name)
-    }
-
-    /// Snake-case name used as a key in `summary.json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::WrongRun => "wrong_run",
-            Self::WrongProtocol => "wrong_protocol",
-            Self::WrongScenario => "wrong_scenario",
-            Self::WrongKind => "wrong_kind",
-            Self::UnknownSender => "unknown_sender",
-            Self::WrongSender => "wrong_sender",
-            Self::StaleTick => "stale_tick",
-            Self::FutureTick => "future_tick",
-            Self::NonFinite => "non_finite",
-            Self::AbsurdTrackRate => "absurd_track_rate",
-            Self::BadMode => "bad_mode",
-            Self::BadHypotheses => "bad_hypotheses",
-            Self::MessageTooLong => "message_too_long",
-        }
-    }
-}
+// Snake-case names: the keys of `summary.json`'s `processes.dropped` and the words of the lines.
+model::names!(DropReason {
+    WrongRun => "wrong_run",
+    WrongProtocol => "wrong_protocol",
+    WrongScenario => "wrong_scenario",
+    WrongKind => "wrong_kind",
+    UnknownSender => "unknown_sender",
+    WrongSender => "wrong_sender",
+    StaleTick => "stale_tick",
+    FutureTick => "future_tick",
+    NonFinite => "non_finite",
+    AbsurdTrackRate => "absurd_track_rate",
+    BadMode => "bad_mode",
+    BadHypotheses => "bad_hypotheses",
+    MessageTooLong => "message_too_long",
+});
 
 /// Checks a command against what the world expects. Checks run from the cheapest and most
 /// telling (wrong run) to the payload, so a stranger's message is named for what it is.

@@ -9,8 +9,8 @@ use anyhow::Result;
 use model::Scenario;
 
 use crate::LiveOptions;
+use base::errors::bad_input;
 use outputs::writer::RunWriter;
-use runtime::errors::bad_input;
 
 #[cfg(not(feature = "foxglove"))]
 const MISSING: &str = "this swarm was built without the `foxglove` feature (the live server); rebuild with \

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::shard::{SAMPLES_FILE, ShardFile};
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 /// The record of a submission, in its folder.
 pub const SUBMISSION_FILE: &str = "submission.json";

@@ -7,6 +7,7 @@
 //! collected by (condition, run), so the output does not depend on the number of jobs.
 
 pub mod cluster;
+pub mod folder;
 pub mod processes;
 pub mod report;
 pub mod shard;
@@ -21,10 +22,10 @@ use serde::{Deserialize, Serialize};
 use model::Scenario;
 use model::scenario::{Override, apply_overrides, parse_set_flag};
 
+use base::errors::bad_input;
 use outputs::result::ResultBuilder;
 use outputs::summary::RunResult;
 use runner::engine::simulate_ticks;
-use runtime::errors::bad_input;
 
 /// One condition of the study.
 #[derive(Debug, Clone)]
@@ -114,9 +115,21 @@ impl AgentPrograms {
 /// The sweep key that is not a scenario key: real processes' real-time speed-up.
 pub const REALTIME_KEY: &str = "realtime";
 
+/// What a study's `conditions.json` says drove its runs: `in-process`; for agent processes
+/// `lockstep`, `realtime` (`--realtime`), or `realtime sweep` (`--sweep realtime=…`).
+pub fn study_engine(processes: bool, realtime: Option<f64>, conds: &[Condition]) -> String {
+    use world::Engine;
+    match (processes, realtime) {
+        (false, _) => Engine::InProcess.name().to_string(),
+        (true, None) if conds.iter().any(|c| c.realtime.is_some()) => format!("{} sweep", Engine::Realtime),
+        (true, None) => Engine::Lockstep.name().to_string(),
+        (true, Some(_)) => Engine::Realtime.name().to_string(),
+    }
+}
+
 /// A value of `--sweep realtime=…`: `lockstep`, or a speed-up > 0.
 pub fn realtime_value(v: &str) -> Result<Option<f64>> {
-    if v == "lockstep" {
+    if v == world::Engine::Lockstep.name() {
         return Ok(None);
     }
     match v.parse::<f64>() {

@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
+use base::signals;
 use ipc::Wake;
 use model::{InitialConditions, Scenario};
 use runtime::launcher::{AgentCommand, Label};
-use runtime::signals;
 
 use super::{Condition, Outcome, ProcessTiming, RunSample};
 use outputs::summary::RunSummary;

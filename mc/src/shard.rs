@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{Condition, Sample};
+use base::errors::bad_input;
 use ipc::codec;
-use runtime::errors::bad_input;
 
 /// The file of raw samples a shard leaves for `swarm mc merge`.
 pub const SAMPLES_FILE: &str = "samples.bin";

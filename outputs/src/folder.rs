@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 /// An output folder being written.
 #[derive(Debug)]

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
 
-use runtime::profile::{Profile, Quantiles, STAGES};
+use base::profile::{Profile, Quantiles, STAGES};
 
 use super::summary::RunSummary;
 
@@ -27,10 +27,10 @@ impl LatencyFile {
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let file: Self = serde_json::from_str(&text).map_err(|e| {
-            runtime::errors::bad_input(format!("{}: not a latency.json of this swarm ({e})", path.display()))
+            base::errors::bad_input(format!("{}: not a latency.json of this swarm ({e})", path.display()))
         })?;
         if file.unit != "ns" {
-            return Err(runtime::errors::bad_input(format!("{}: unit `{}`, expected `ns`", path.display(), file.unit)));
+            return Err(base::errors::bad_input(format!("{}: unit `{}`, expected `ns`", path.display(), file.unit)));
         }
         Ok(file)
     }

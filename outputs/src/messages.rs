@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 
+use base::errors::bad_input;
 use recording::RecordingReader;
-use runtime::errors::bad_input;
 
 /// What an export wrote.
 pub struct MessagesExport {
@@ -39,7 +39,7 @@ pub fn export_messages(dir: &Path) -> Result<MessagesExport> {
         })
     };
     while let Some(f) = r.next_frame()? {
-        if frames % 64 == 0 && runtime::signals::abandon_writing() {
+        if frames % 64 == 0 && base::signals::abandon_writing() {
             return Err(recording::RecordingError::Interrupted { path }.into());
         }
         frames += 1;

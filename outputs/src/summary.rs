@@ -117,7 +117,7 @@ impl FailedMrvs {
             K::Stranger => &mut self.stranger,
             K::Ended => &mut self.ended,
             K::Planned(A::Restart) => &mut self.restarted,
-            K::Planned(_) | K::Byzantine | K::Revived => return,
+            K::Planned(_) | K::Byzantine(_) | K::Revived => return,
         };
         insert_sorted(list, e.agent);
         if e.kind.is_agent_failure() {
@@ -140,7 +140,7 @@ impl FaultCounts {
                 self.held += 1;
                 self.held_ticks += e.ticks();
             }
-            K::Byzantine => self.byzantine_ids.push(e.agent),
+            K::Byzantine(_) => self.byzantine_ids.push(e.agent),
             K::RestartFailed => self.restart_failed += 1,
             K::Intruder => self.intruder += 1,
             K::Stranger => self.stranger += 1,
@@ -288,7 +288,7 @@ pub fn read_timing(path: &std::path::Path) -> anyhow::Result<Timing> {
     }
     let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
     let s: WithTiming = serde_json::from_str(&text)
-        .map_err(|e| runtime::errors::bad_input(format!("{}: no `timing` of a summary.json ({e})", path.display())))?;
+        .map_err(|e| base::errors::bad_input(format!("{}: no `timing` of a summary.json ({e})", path.display())))?;
     Ok(s.timing)
 }
 
@@ -341,48 +341,6 @@ pub struct CommandAge {
     /// `counts` indexed by age (what `swarm mc` adds up over runs); not written.
     #[serde(skip)]
     pub histogram: Vec<u64>,
-}
-
-impl AgentProcess {
-    /// One `processes.agents` row: the link's counts of agent `id` (`st`) and what else the
-    /// world knows of it. `ended` is how the supervisor saw it end, `unseen` what it is when
-    /// nobody saw it end (`running`, or where it runs: `external`, `remote`, `ros2`).
-    pub fn of(id: u32, st: &runtime::process_link::AgentStats, known: AgentFacts<'_>) -> Self {
-        AgentProcess {
-            id,
-            pid: st.pid,
-            ticks_answered: st.answered,
-            late: st.late,
-            missed: st.missed,
-            restarts: st.restarts,
-            dropped: st.dropped,
-            extra_wakes: st.extra_wakes,
-            ended: st.ended.clone().or(known.ended).unwrap_or_else(|| known.unseen.into()),
-            rss_kib: known.rss_kib,
-            pss_kib: known.pss_private_kib.map(|p| p.0),
-            private_kib: known.pss_private_kib.map(|p| p.1),
-            program: known.program,
-            held_runs: known.held.0,
-            held_ticks: known.held.1,
-            command_age: CommandAge::from_histogram(known.ages),
-        }
-    }
-}
-
-/// What the world knows of one agent besides the link's counts.
-#[derive(Debug, Clone)]
-pub struct AgentFacts<'a> {
-    /// What ran it (`AgentSupervisor::program_of`).
-    pub program: String,
-    /// Runs of held replies, and the ticks in them.
-    pub held: (u64, u64),
-    /// The ages of the commands applied to its MRV, by age.
-    pub ages: &'a [u64],
-    pub rss_kib: Option<u64>,
-    pub pss_private_kib: Option<(u64, u64)>,
-    /// How its process ended, if the supervisor saw it end.
-    pub ended: Option<String>,
-    pub unseen: &'static str,
 }
 
 impl Processes {

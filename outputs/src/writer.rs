@@ -121,7 +121,7 @@ impl RunWriter {
         let n = scenario.mrv_count();
         let header = Header {
             format_version: recording::format_for(scenario.messages_on()),
-            build: runtime::build_info::build_string(),
+            build: base::build_info::build_string(),
             scenario_toml: model::scenario::to_toml(scenario)?,
             scenario: meta.scenario.clone(),
             variant: meta.variant.clone(),
@@ -325,7 +325,7 @@ impl RunWriter {
             variant: self.meta.variant.clone(),
             origin: self.meta.origin.clone(),
             seed: self.scenario.seed,
-            build: runtime::build_info::build_string(),
+            build: base::build_info::build_string(),
             engine: self.meta.engine.clone(),
             result,
             parameters: serde_json::to_value(&self.scenario).unwrap_or(serde_json::Value::Null),

@@ -219,7 +219,7 @@ pub fn simulate_until(
 pub fn simulate_ticks(s: &Scenario, on_tick: impl FnMut(&world::TickView<'_>)) -> Result<world::World, LinkError> {
     let ic = InitialConditions::generate(s);
     let plan = world::scenario_plan(s, &ic);
-    match simulate_until(s, &ic, &plan, &mut FnSink(on_tick), Some(runtime::signals::flag()))? {
+    match simulate_until(s, &ic, &plan, &mut FnSink(on_tick), Some(base::signals::flag()))? {
         (w, world::RunEnd::Completed) => Ok(w),
         (_, world::RunEnd::Interrupted { .. }) => Err(LinkError::Interrupted("running in-process")),
     }

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 
+use base::errors::bad_input;
 use recording::{Frame, FrameObserver, RecordingReader};
-use runtime::errors::bad_input;
 use runtime::replay::{ReplayPlan, ReplayStops};
 use runtime::schedule::{FILE_NAME, Schedule};
 

@@ -9,7 +9,7 @@ use model::Scenario;
 use model::initial::{apply_initial_rows, parse_initial_csv};
 use model::scenario::{Override, parse, parse_set_flag};
 
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 /// The built-in scenarios, by name.
 pub const BUILTIN: &[(&str, &str)] = &[

@@ -12,10 +12,10 @@ use agents::Agent;
 use ipc::{AgentPorts, Namespace, RunNames, SpecReader, TransportError, Wake};
 use model::{InitialConditions, Scenario};
 
-use crate::errors::bad_input;
 use crate::launcher::PARENT_ENV;
-use crate::signals;
 use crate::spec::{RunSpec, scenario_hash};
+use base::errors::bad_input;
+use base::signals;
 
 /// What an agent process is told: the flags of `swarm agent` and `mrv-agent`.
 #[derive(Debug, Clone, PartialEq)]
@@ -364,7 +364,7 @@ struct Joined {
 /// another protocol, an id the run does not have, a parked MRV.
 fn read_spec(args: &AgentOptions, bytes: &[u8]) -> Result<Joined> {
     let who = who(&args.ids);
-    let mine = crate::build_info::protocol();
+    let mine = base::build_info::protocol();
     let spec = RunSpec::decode(bytes).map_err(|e| {
         bad_input(format!(
             "{who}: cannot read the spec of run `{}` ({e}): the world speaks another protocol (this agent speaks protocol {})",

@@ -14,7 +14,7 @@
 //!   (measured with iceoryx2 0.10 at N = 256 and 512: 14.0 → 19.0 descriptors and 9.0 → 12.0
 //!   maps per agent; 3,610 / 7,194 descriptors without, 4,890 / 9,754 with).
 
-use crate::errors::bad_input;
+use base::errors::bad_input;
 
 /// Descriptors the world holds per agent, and beyond the agents.
 pub const WORLD_FDS_PER_AGENT: u64 = 16;

@@ -100,7 +100,7 @@ impl AgentExe {
         let lean = LEAN.get_or_init(|| {
             let path = me.with_file_name(LEAN_AGENT);
             let version = Command::new(&path).arg("--version").stdin(Stdio::null()).stderr(Stdio::null()).output();
-            let expected = format!("{LEAN_AGENT} {}", crate::build_info::build_string());
+            let expected = format!("{LEAN_AGENT} {}", base::build_info::build_string());
             match version {
                 Ok(o) if o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == expected => Some(path),
                 Ok(o) => {

@@ -5,7 +5,7 @@ use anyhow::Result;
 
 use ipc::{Namespace, RunNames};
 
-use crate::errors::bad_input;
+use base::errors::bad_input;
 
 /// Removes every file of the run when dropped (after the ports and agents are gone).
 pub struct FilesGuard(pub Namespace);

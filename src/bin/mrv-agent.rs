@@ -7,10 +7,11 @@
 
 use std::process::ExitCode;
 
+use base::build_info;
 use mrv_swarm::errors;
 use mrv_swarm::errors::Exit;
 use runtime::agent_process::{AGENT_FLAGS, AgentFlags, parse_flags, run};
-use runtime::{build_info, logging};
+use runtime::logging;
 
 /// `mrv-agent exec -- PROG ARGS…`: how a world starts a program of the user's. It asks the
 /// kernel for SIGTERM when its parent (the world's run thread) dies, checks that the world is

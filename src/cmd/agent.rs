@@ -23,7 +23,7 @@ pub fn run(args: &AgentArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         AgentFlags::Version => {
-            println!("swarm {}", runtime::build_info::build_string());
+            println!("swarm {}", base::build_info::build_string());
             Ok(ExitCode::SUCCESS)
         }
     }

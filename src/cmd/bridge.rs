@@ -29,7 +29,7 @@ pub fn world_side(a: &BridgeArgs) -> Result<ExitCode> {
     let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM);
     let ids = super::run::id_range("--ids", &a.ids)?;
     remote::bridge::check_endpoint("--listen", &a.listen, false)?;
-    remote::bridge::world_side(&a.run, &ids, &a.listen, a.zenoh_config.as_deref(), runtime::signals::flag())?;
+    remote::bridge::world_side(&a.run, &ids, &a.listen, a.zenoh_config.as_deref(), base::signals::flag())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -64,6 +64,6 @@ pub fn agent_side(a: &AgentsArgs) -> Result<ExitCode> {
         expect_scenario,
         zenoh_config: a.zenoh_config.as_deref(),
     };
-    remote::bridge::agent_side(&side, runtime::signals::flag())?;
+    remote::bridge::agent_side(&side, base::signals::flag())?;
     Ok(ExitCode::SUCCESS)
 }

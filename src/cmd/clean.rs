@@ -21,7 +21,7 @@ pub fn run(args: &CleanArgs) -> Result<ExitCode> {
     };
     let (mut removed, mut live) = (0, 0);
     for run in runs {
-        if runtime::signals::stopping() {
+        if base::signals::stopping() {
             println!("{removed} dead runs cleaned, {live} live runs left alone (interrupted)");
             return Err(crate::errors::Interrupted::at("cleaning"));
         }

@@ -94,7 +94,7 @@ fn write_runs(
             complete,
             scenario: loaded.base.name.clone(),
             seed: loaded.base.seed,
-            build: runtime::build_info::build_string(),
+            build: base::build_info::build_string(),
             engine: engine.to_string(),
             variants: results,
             difference,

@@ -6,21 +6,17 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use serde_json::json;
 
-use crate::cli::{McAction, McArgs, McMergeArgs, TableFormat};
+use crate::cli::{McAction, McArgs, McMergeArgs};
 use crate::errors::bad_input;
+use base::signals;
+use mc::folder::{Ran, study_identity, study_table, write_study};
 use mc::processes::{ProcessRunner, ProcessSettings};
-use mc::report::{
-    Comparison, ConditionSummary, compare, comparison_tables, plot_curves, plot_histograms, summarise,
-    write_command_ages, write_comparisons, write_conditions, write_runs,
-};
-use mc::shard::{SHARD_FORMAT, Shard, ShardFile, StoredCondition, StudyIdentity};
-use mc::{AGENT_KEY, AgentPrograms, Condition, Sample, conditions, parse_sweep, run_all, run_all_with, run_in_process};
-use outputs::table::Table;
-use outputs::{OutputDir, write_json};
+use mc::report::ConditionSummary;
+use mc::shard::{SHARD_FORMAT, Shard, ShardFile};
+use mc::{AGENT_KEY, AgentPrograms, Condition, conditions, parse_sweep, run_all, run_all_with, run_in_process};
+use outputs::OutputDir;
 use runtime::launcher::AgentCommand;
-use runtime::signals;
 
 pub fn run(args: &McArgs) -> Result<ExitCode> {
     match &args.action {
@@ -84,12 +80,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     let dir = OutputDir::prepare(&out)?;
     let total = conds.len() as u64 * run_ids.len() as u64;
     let progress = progress_bar(total, args.quiet);
-    let engine = match (processes, args.realtime) {
-        (false, _) => "in-process",
-        (true, None) if conds.iter().any(|c| c.realtime.is_some()) => "realtime sweep",
-        (true, None) => "lockstep",
-        (true, Some(_)) => "realtime",
-    };
+    let engine = mc::study_engine(processes, args.realtime, &conds);
     if !args.quiet {
         let slice =
             if shard.is_whole() { String::new() } else { format!(", shard {shard}: {} of them", run_ids.len()) };
@@ -119,7 +110,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     };
     let _ = std::fs::remove_dir_all(&settings.work);
     progress.finish_and_clear();
-    let study = study_identity(args, &loaded, engine, &sweeps, &conds)?;
+    let study = study_identity(&loaded, &engine, args.runs, &sweeps, &conds)?;
     let ran = Ran {
         complete: !stop.load(Ordering::Relaxed) && samples.len() as u64 == total,
         jobs,
@@ -132,7 +123,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     if !shard.is_whole() {
         let file = ShardFile {
             format: SHARD_FORMAT,
-            build: runtime::build_info::build_string(),
+            build: base::build_info::build_string(),
             identity: study,
             shard,
             complete: ran.complete,
@@ -144,7 +135,7 @@ pub fn run(args: &McArgs) -> Result<ExitCode> {
     }
     let final_dir = dir.commit().context("committing the Monte Carlo folder")?;
     if !args.quiet {
-        print_table(&sums, finished, &ran, &final_dir);
+        print!("{}", study_table(&sums, finished, &ran, &final_dir));
     }
     let failed = say_failures(&conds, &sums.0);
     if !ran.complete {
@@ -294,173 +285,6 @@ fn progress_bar(total: u64, quiet: bool) -> indicatif::ProgressBar {
     progress
 }
 
-/// What makes two studies (or shards) the same study: `conditions.json`'s identity.
-fn study_identity(
-    args: &McArgs,
-    loaded: &runner::scenario_source::Loaded,
-    engine: &str,
-    sweeps: &[mc::Sweep],
-    conds: &[Condition],
-) -> Result<StudyIdentity> {
-    Ok(StudyIdentity {
-        scenario: loaded.base.name.clone(),
-        origin: loaded.origin.clone(),
-        engine: engine.to_string(),
-        runs_per_condition: args.runs,
-        base_seed: loaded.base.seed,
-        sweeps: sweeps.iter().map(|s| (s.key.clone(), s.values.clone())).collect(),
-        conditions: conds
-            .iter()
-            .map(|c| {
-                Ok(StoredCondition {
-                    label: c.label.clone(),
-                    keys: c.keys.clone(),
-                    scenario_toml: model::scenario::to_toml(&c.scenario)?,
-                    agent_commands: c.agent_commands.clone(),
-                })
-            })
-            .collect::<Result<_>>()?,
-    })
-}
-
-/// How a study (or one shard, or the merge of all) was run: the fields of `conditions.json`
-/// that are not results.
-struct Ran {
-    complete: bool,
-    jobs: usize,
-    wall_s: f64,
-    /// `Some` for the folder of one shard.
-    shard: Option<Shard>,
-    /// `--table`: the format of the comparison tables for a paper.
-    table: TableFormat,
-}
-
-/// Writes `runs.csv`, `conditions.csv`, `conditions.json` and the figures of `samples`: the same
-/// code for a whole run, a shard and a merge, so a merge writes the bytes the whole run would.
-fn write_study(
-    dir: &std::path::Path,
-    study: &StudyIdentity,
-    conds: &[Condition],
-    samples: &[Sample],
-    ran: &Ran,
-) -> Result<(Vec<ConditionSummary>, Vec<Comparison>)> {
-    let sums = summarise(conds, samples);
-    let comparisons = compare(conds, samples);
-    write_runs(&dir.join("runs.csv"), conds, samples)?;
-    write_comparisons(&dir.join("comparisons.csv"), &comparisons)?;
-    if !comparisons.is_empty() {
-        let (file, latex) = match ran.table {
-            TableFormat::Markdown => ("comparisons.md", false),
-            TableFormat::Latex => ("comparisons.tex", true),
-        };
-        outputs::files::write_whole(&dir.join(file), comparison_tables(&comparisons, latex).as_bytes())?;
-    }
-    write_conditions(&dir.join("conditions.csv"), conds, &sums)?;
-    write_command_ages(&dir.join("command_ages.csv"), conds, &sums)?;
-    let mut doc = json!({
-        "format": 1,
-        "complete": ran.complete,
-        "scenario": study.scenario,
-        "origin": study.origin,
-        "engine": study.engine,
-        "runs_per_condition": study.runs_per_condition,
-        "finished_runs": samples.len(),
-        "base_seed": study.base_seed,
-        "jobs": ran.jobs,
-        "wall_s": ran.wall_s,
-        "sweeps": study.sweeps.iter().map(|(key, values)| json!({ "key": key, "values": values })).collect::<Vec<_>>(),
-        "conditions": sums,
-        "comparisons": comparisons,
-    });
-    if let Some(shard) = ran.shard {
-        doc["shard"] = json!({ "index": shard.index, "count": shard.count });
-    }
-    write_json(&dir.join("conditions.json"), &doc)?;
-    if !sums.is_empty() {
-        if let Err(e) = plot_curves(&dir.join("arrival_curves.png"), &sums) {
-            tracing::warn!("arrival_curves.png not drawn: {e}");
-        }
-        if let Err(e) = plot_histograms(&dir.join("arrivals_hist.png"), &sums, samples, conds) {
-            tracing::warn!("arrivals_hist.png not drawn: {e}");
-        }
-    }
-    Ok((sums, comparisons))
-}
-
-fn print_table(
-    (sums, comparisons): &(Vec<ConditionSummary>, Vec<Comparison>),
-    runs: usize,
-    ran: &Ran,
-    dir: &std::path::Path,
-) {
-    let timed = sums.iter().any(|s| s.command_age.is_some());
-    let mut t = Table::new("condition").rights([
-        "runs",
-        "arrived (mean, 95 % CI)",
-        "median",
-        "min..max",
-        "contact pairs",
-        "agent failures",
-    ]);
-    if timed {
-        t = t.rights(["command age mean / p99 (ticks)", "miss rate"]);
-    }
-    for s in sums {
-        let a = &s.arrived;
-        let mut cells = vec![
-            s.condition.clone(),
-            s.runs.to_string(),
-            format!("{:.2} [{:.2}, {:.2}]", a.mean, a.ci95_lo, a.ci95_hi),
-            a.median.to_string(),
-            format!("{}..{}", a.min, a.max),
-            format!("{:.1}", s.contact_pairs.mean),
-            match s.failed_seeds.len() {
-                0 => "none".to_string(),
-                n => model::text::count(n as u64, "run"),
-            },
-        ];
-        match (&s.command_age, timed) {
-            (Some(g), _) => {
-                cells.extend([format!("{:.2} / {}", g.mean, g.p99), format!("{:.2} %", 100.0 * g.miss_rate)])
-            }
-            (None, true) => cells.extend(["–".to_string(), "–".to_string()]),
-            (None, false) => {}
-        }
-        t.row(cells);
-    }
-    print!("{t}");
-    let arrived: Vec<&Comparison> = comparisons.iter().filter(|c| c.metric == "arrived").collect();
-    if !arrived.is_empty() {
-        let mut t = Table::new("paired on the seeds: b − a").rights([
-            "pairs",
-            "arrived, mean difference [95 % CI, paired t]",
-            "Wilcoxon p",
-        ]);
-        for c in arrived {
-            let ci = match (c.ci95_lo, c.ci95_hi) {
-                (Some(lo), Some(hi)) => format!("[{lo:+.2}, {hi:+.2}]"),
-                _ => "[–]".into(),
-            };
-            t.row([
-                format!("{}: {} − {}", c.key, c.b_value, c.a_value),
-                c.pairs.to_string(),
-                format!("{:+.2} {ci}", c.mean_difference),
-                c.wilcoxon_p.map_or("–".to_string(), |p| format!("{p:.3}")),
-            ]);
-        }
-        print!("\n{t}");
-        let file = if ran.table == TableFormat::Latex { "comparisons.tex" } else { "comparisons.md" };
-        println!("every metric of runs.csv, paired the same way: comparisons.csv and {file}");
-    }
-    println!(
-        "{runs} runs in {:.2} s ({:.2} runs/s); wrote {}{}",
-        ran.wall_s,
-        runs as f64 / ran.wall_s.max(1e-9),
-        dir.display(),
-        if ran.complete { "" } else { " (incomplete: interrupted)" }
-    );
-}
-
 /// `swarm mc merge DIR…`: every shard of one study into the folder of the unsharded run.
 fn merge(args: &McMergeArgs) -> Result<ExitCode> {
     // A submission's folder stands for every shard of it, and for its `--out`.
@@ -501,7 +325,7 @@ fn merge(args: &McMergeArgs) -> Result<ExitCode> {
     let sums = write_study(dir.path(), id, &merged.conditions, &merged.samples, &ran)?;
     let final_dir = dir.commit().context("committing the merged Monte Carlo folder")?;
     if !args.quiet {
-        print_table(&sums, merged.samples.len(), &ran, &final_dir);
+        print!("{}", study_table(&sums, merged.samples.len(), &ran, &final_dir));
         println!("merged {} shards", merged.shard_count);
     }
     Ok(ExitCode::SUCCESS)

@@ -12,7 +12,7 @@ use recording::RecordingReader;
 /// Opens a recording to check it and to report a truncation.
 fn check(dir: &Path) -> Result<()> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
-    let frames = r.read_all(runtime::signals::abandon_writing)?;
+    let frames = r.read_all(base::signals::abandon_writing)?;
     if frames.is_empty() {
         let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
         return Err(recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());

@@ -11,10 +11,10 @@ use world::faults::{FaultSpec, parse_freeze, parse_kill, resolve};
 use super::common::run_all;
 use crate::cli::RunArgs;
 use crate::errors::bad_input;
+use base::signals;
 use live::FoxgloveRequest;
 use runner::world_process::{BridgeSpec, WorldOptions, run_world};
 use runtime::launcher::AgentCommand;
-use runtime::signals;
 
 /// The exit status of a run that `--strict` (or `faults.strict`) failed: its folder is whole.
 pub const STRICT_EXIT: crate::errors::Exit = crate::errors::Exit::AgentFailed;
@@ -219,7 +219,6 @@ pub fn run_with(
     let specs = fault_specs(args)?;
     let mut options = world_options(args, spawn)?;
     options.invocation = invocation;
-    let replaying = replay.is_some();
     options.replay = replay;
     let limits = runtime::limits::Limits::here();
     for (_, s) in &loaded.runs {
@@ -235,7 +234,7 @@ pub fn run_with(
     options.ros2 = live::Ros2Request::start(&args.output.live())?;
     let ros2 = options.ros2.clone();
     let origin = loaded.origin.clone();
-    let engine = world::Engine::of_process(args.realtime.is_some(), replaying).name();
+    let engine = options.engine().name();
     let mut runs_left = loaded.runs.len() as u32;
     let mut strict_failures: Vec<String> = Vec::new();
     let (out_dir, complete) = run_all(&loaded, &args.output, engine, |s, variant, dir| {

@@ -16,8 +16,8 @@ use runner::engine::simulate_until;
 pub fn run(args: &SimArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the run at the next tick: what was computed is written and marked
     // incomplete, and the exit status is 130.
-    let stop = runtime::signals::flag();
-    runtime::signals::write_after_first_signal();
+    let stop = base::signals::flag();
+    base::signals::write_after_first_signal();
     let loaded = runner::scenario_source::load(&args.scenario.request())?;
     let specs: Vec<(String, FaultSpec)> = args
         .freeze_mrv

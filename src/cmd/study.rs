@@ -37,7 +37,7 @@ pub fn run(a: &StudyArgs) -> Result<ExitCode> {
         realtime_speeds,
         realtime_budget_s: a.realtime_budget,
     };
-    let path = run_study(&o, runtime::signals::flag())?;
+    let path = run_study(&o, base::signals::flag())?;
     println!("{}", path.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -8,11 +8,12 @@ use std::process::{Command, ExitCode};
 
 use anyhow::{Context, Result};
 
-use crate::cli::{McArgs, McStatusArgs, ScenarioArgs, TableFormat};
+use crate::cli::{McArgs, McStatusArgs, ScenarioArgs};
 use crate::errors::bad_input;
 use mc::cluster::{
     MERGE_SCRIPT, PARALLEL_SCRIPT, Queued, SHARD_SCRIPT, SUBMISSION_FORMAT, Scheduler, SlurmFlags, Submission,
 };
+use mc::folder::TableFormat;
 
 /// Refuses the submission flags without `--submit`, and those of the other scheduler.
 pub fn check_flags(args: &McArgs) -> Result<()> {
@@ -222,7 +223,7 @@ pub fn submit(args: &McArgs, to: Scheduler, study_name: &str, base_seed: u64) ->
         },
         hosts: args.hosts.clone(),
         jobs: Vec::new(),
-        build: runtime::build_info::build_string(),
+        build: base::build_info::build_string(),
     };
     std::fs::create_dir_all(dir.join("logs")).with_context(|| format!("creating {}", dir.display()))?;
     write_script(&dir.join(SHARD_SCRIPT), &sub.shard_script(&dir))?;

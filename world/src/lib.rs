@@ -22,7 +22,7 @@ pub mod world;
 
 pub use accounting::{Accounting, Collisions, PairSet, sorted_pairs};
 pub use comms::MessageCounts;
-pub use event::{Event, EventKind};
+pub use event::{Cause, Event, EventKind};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
 pub use scheduler::{

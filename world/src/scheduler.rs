@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use ipc::{Command, DropReason, Held, Inbox, Mode, SensorSample};
 
-pub use crate::event::{Event, EventKind};
+pub use crate::event::{Cause, Event, EventKind};
 use crate::faults::{FaultAction, FaultPlan, PlannedFault};
 use crate::world::{Status, World};
 
@@ -242,25 +242,17 @@ pub enum Engine {
 }
 
 impl Engine {
-    /// The engine of a world process: real time, a replay (lockstep under a schedule), or
-    /// lockstep.
-    pub fn of_process(realtime: bool, replay: bool) -> Self {
-        match (realtime, replay) {
-            (true, _) => Engine::Realtime,
-            (false, true) => Engine::Replay,
-            (false, false) => Engine::Lockstep,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
+    /// How its agent processes are driven (`summary.json`'s `processes.mode`): a replay's
+    /// processes in lockstep, every other engine as itself.
+    pub fn exchange(self) -> Self {
         match self {
-            Engine::InProcess => "in-process",
-            Engine::Lockstep => "lockstep",
-            Engine::Realtime => "realtime",
-            Engine::Replay => "replay",
+            Engine::Replay => Engine::Lockstep,
+            other => other,
         }
     }
 }
+
+model::names!(Engine { InProcess => "in-process", Lockstep => "lockstep", Realtime => "realtime", Replay => "replay" });
 
 /// Runs ticks `0..=ticks` in lockstep.
 pub fn run_lockstep(
@@ -290,9 +282,9 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
     exchange: &mut Exchange<'_, L>,
 ) -> Result<RunEnd, LinkError> {
     let mut t = Ticks::new(world, plan);
-    let liars: Vec<(u32, &'static str)> = world.liars().map(|(id, lie)| (id, lie.name())).collect();
+    let liars: Vec<(u32, model::scenario::BeaconLie)> = world.liars().collect();
     for (id, lie) in liars {
-        sink.event(&Event::at(0, 0.0, id, EventKind::Byzantine, lie))?;
+        sink.event(&Event::at(0, 0.0, id, EventKind::Byzantine(lie), Cause::Lie(lie)))?;
     }
     for k in 0..=ticks {
         if link.interrupted() {
@@ -414,7 +406,7 @@ impl<'p> Ticks<'p> {
             let latency = match link.inject(f.action, f.id, k) {
                 Err(LinkError::RestartFailed { cause, .. }) => {
                     // The MRV stays frozen; the next restart, if any is left, comes as planned.
-                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause.name()))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, Cause::Restart(cause)))?;
                     self.plan_restart(f.id, k);
                     continue;
                 }
@@ -430,7 +422,7 @@ impl<'p> Ticks<'p> {
                 FaultAction::Restart if link.joins_later(f.id) => {}
                 FaultAction::Continue | FaultAction::Restart => world.resume(i),
             }
-            sink.event(&Event { latency, ..Event::at(k, time, f.id, EventKind::Planned(f.action), "plan") })?;
+            sink.event(&Event { latency, ..Event::at(k, time, f.id, EventKind::Planned(f.action), Cause::Plan) })?;
         }
         Ok(())
     }
@@ -454,32 +446,30 @@ impl<'p> Ticks<'p> {
                     // tick stays in its header (so its age shows).
                     self.commands[i] = self.last[i];
                     let row = self.one_more_in_row(i, k);
-                    sink.event(&Event::at(k, time, f.id, EventKind::Dropped, reason.name()))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::Dropped, Cause::Drop(reason)))?;
                     if self.max_drops > 0 && row >= self.max_drops {
                         world.freeze(i);
                         link.retire(f.id, row, k);
-                        sink.event(&Event::at(k, time, f.id, EventKind::Faulty, "validation"))?;
+                        sink.event(&Event::at(k, time, f.id, EventKind::Faulty, Cause::Validation))?;
                     }
                 }
                 FailureKind::Intruder { victim, port } => {
                     world.freeze(i);
-                    let by = format!("{}:{victim}", port.name());
-                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, EventKind::Intruder, "") })?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::Intruder, Cause::Opened { port, victim }))?;
                 }
                 FailureKind::RestartFailed(cause) => {
-                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, cause.name()))?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::RestartFailed, Cause::Restart(cause)))?;
                     self.plan_restart(f.id, k);
                 }
                 FailureKind::Stranger { port, pid } => {
-                    let by = format!("{}:pid {pid}", port.name());
-                    sink.event(&Event { detected_by: by.into(), ..Event::at(k, time, f.id, EventKind::Stranger, "") })?;
+                    sink.event(&Event::at(k, time, f.id, EventKind::Stranger, Cause::HeldBy { port, pid }))?;
                 }
                 _ => {
                     world.freeze(i);
                     let fault = if f.kind == FailureKind::Died { EventKind::Died } else { EventKind::Silent };
                     sink.event(&Event {
                         latency: Some(f.latency),
-                        ..Event::at(k, time, f.id, fault, f.detected_by.name())
+                        ..Event::at(k, time, f.id, fault, Cause::Found(f.detected_by))
                     })?;
                     if f.kind == FailureKind::Died {
                         self.plan_restart(f.id, k);
@@ -536,7 +526,7 @@ impl<'p> Ticks<'p> {
                 if let Some(e) = self.holds[i].take() {
                     sink.event(&e.event(id))?;
                 }
-                sink.event(&Event::at(k, time, id, EventKind::Faulty, "validation"))?;
+                sink.event(&Event::at(k, time, id, EventKind::Faulty, Cause::Validation))?;
             }
         }
         Ok(())
@@ -586,7 +576,7 @@ impl<'p> Ticks<'p> {
         for &i in &self.revived {
             if world.status()[i as usize] == Status::Frozen {
                 world.resume(i as usize);
-                sink.event(&Event::at(k + 1, world.time(), i, EventKind::Revived, "message"))?;
+                sink.event(&Event::at(k + 1, world.time(), i, EventKind::Revived, Cause::Message))?;
             }
         }
         Ok(())
@@ -598,7 +588,7 @@ impl HoldEpisode {
     fn event(&self, agent: u32) -> Event {
         Event {
             until: Some(self.last),
-            ..Event::at(self.start, self.start_time, agent, EventKind::Held, self.reason.name())
+            ..Event::at(self.start, self.start_time, agent, EventKind::Held, Cause::Held(self.reason))
         }
     }
 }

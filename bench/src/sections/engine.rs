@@ -88,7 +88,7 @@ fn engine(out: &mut String, q: bool) -> Result<()> {
             &indices,
             conds[0].scenario.seed,
             cores,
-            runtime::signals::flag(),
+            base::signals::flag(),
             &indicatif::ProgressBar::hidden(),
             &|s, _, _| mc::run_in_process(s),
         )?;

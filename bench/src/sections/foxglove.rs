@@ -12,9 +12,9 @@ use model::Scenario;
 use world::FaultPlan;
 
 use super::super::{fig10, mark, median_spread, say, sim_timed};
+use base::signals;
 use live::FoxgloveRequest;
 use runner::world_process::{WorldOptions, run_world};
-use runtime::signals;
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.
 fn sim_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {

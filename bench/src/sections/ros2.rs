@@ -13,9 +13,9 @@ use model::Scenario;
 use world::FaultPlan;
 
 use super::super::{fig10, median_spread, say, sim_timed};
+use base::signals;
 use live::Ros2Request;
 use runner::world_process::{WorldOptions, run_world};
-use runtime::signals;
 
 fn sim_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, std::path::PathBuf)> {
     Ok((sim_timed(s, dir, |w| ros2.attach(w, s))?, dir.to_path_buf()))

@@ -8,9 +8,9 @@ use outputs::table::Table;
 
 use super::super::{Bench, Section};
 use super::super::{fig10, mark, median_spread, say};
+use base::signals;
 use ipc::Wake;
 use runner::world_process::{WorldOptions, run_world};
-use runtime::signals;
 use world::FaultPlan;
 
 /// Start-up and memory of the lean and the full agent executable.

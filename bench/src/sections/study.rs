@@ -64,7 +64,7 @@ fn one_study(agents: &Agents, runs: u32, jobs: usize, cold: bool, work: &std::pa
         &indices,
         conds[0].scenario.seed,
         jobs,
-        runtime::signals::flag(),
+        base::signals::flag(),
         &indicatif::ProgressBar::hidden(),
         &|| Box::new(ProcessRunner::new(&conds, &programs, &settings)),
     )?;

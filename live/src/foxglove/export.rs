@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 use super::FoxgloveOut;
+use base::errors::Interrupted;
+use base::signals;
 use outputs::files::Staged;
 use recording::RecordingReader;
-use runtime::errors::Interrupted;
-use runtime::signals;
 
 /// What an export wrote.
 #[derive(Debug)]

@@ -10,7 +10,7 @@ use foxglove::websocket::Capability;
 use foxglove::{Channel, ChannelBuilder, Context};
 
 use super::topics;
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 /// `--foxglove` without an address.
 pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";

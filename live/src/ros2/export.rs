@@ -11,10 +11,10 @@ use std::path::Path;
 use anyhow::{Context as _, Result};
 
 use super::topics::Ros2Topics;
+use base::errors::Interrupted;
+use base::signals;
 use outputs::files::Staged;
 use recording::RecordingReader;
-use runtime::errors::Interrupted;
-use runtime::signals;
 
 /// The file an export writes next to `run.bin`.
 pub const FILE: &str = "run.ros2.mcap";
@@ -39,7 +39,7 @@ pub fn export_ros2_mcap(dir: &Path) -> Result<Exported> {
     let file = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
-        .library(format!("mrv-swarm {}", runtime::build_info::build_string()))
+        .library(format!("mrv-swarm {}", base::build_info::build_string()))
         .compression(None)
         .create(BufWriter::new(file))
         .with_context(|| format!("writing {}", path.display()))?;

@@ -28,8 +28,8 @@ use anyhow::Result;
 use serde::Serialize;
 
 use crate::LiveOptions;
+use base::errors::bad_input;
 use outputs::writer::RunWriter;
-use runtime::errors::bad_input;
 
 /// What `summary.json`'s `ros2` says of a run.
 #[derive(Debug, Clone, Default, Serialize)]

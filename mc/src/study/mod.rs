@@ -251,7 +251,7 @@ fn find<'a>(sums: &'a [ConditionSummary], want: &[(&str, &str)]) -> Option<&'a C
 
 /// Runs the whole study and writes `<out>/study.md` and `<out>/study/*.png`. Interrupted, it
 /// writes the sections that finished to `study.md`, marked incomplete, and returns
-/// [`Interrupted`](runtime::errors::Interrupted).
+/// [`Interrupted`](base::errors::Interrupted).
 pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
     let mut sec = Study { o, stop, done: Vec::new(), mirror_ekf: None };
     match whole_study(&mut sec) {
@@ -267,7 +267,7 @@ pub fn run_study(o: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf> {
             }
             outputs::files::write_whole(&path, md.as_bytes())?;
             drop(e);
-            Err(runtime::errors::Interrupted::at(format!(
+            Err(base::errors::Interrupted::at(format!(
                 "running the study; the {} sections that finished are in {} (marked incomplete)",
                 sec.done.len(),
                 path.display()
@@ -304,7 +304,7 @@ impl Study<'_> {
     /// Ends the study here once a signal came.
     fn interrupted(&self) -> Result<()> {
         if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(runtime::errors::Interrupted::at("running the study"));
+            return Err(base::errors::Interrupted::at("running the study"));
         }
         Ok(())
     }

@@ -670,7 +670,7 @@ pub struct Faults {
 }
 
 /// How a byzantine MRV's beacon lies (`faults.byzantine_lie`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BeaconLie {
     /// On at every tick, target or not.
@@ -699,14 +699,6 @@ impl BeaconLie {
         matches!(self, BeaconLie::Garbage | BeaconLie::Replay)
     }
 
-    /// Every lie, in the order of the docs.
-    pub const ALL: [BeaconLie; 4] = [BeaconLie::AlwaysOn, BeaconLie::BlindOn, BeaconLie::Garbage, BeaconLie::Replay];
-
-    /// The lie named `name` (a recorded row read back).
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|l| l.name() == name)
-    }
-
     /// What the world does for a liar, as the run's line says it.
     pub fn said(self) -> &'static str {
         match self {
@@ -720,17 +712,10 @@ impl BeaconLie {
             }
         }
     }
-
-    /// Its name in the scenario and the outputs (`always_on`, `blind_on`).
-    pub fn name(self) -> &'static str {
-        match self {
-            BeaconLie::AlwaysOn => "always_on",
-            BeaconLie::BlindOn => "blind_on",
-            BeaconLie::Garbage => "garbage",
-            BeaconLie::Replay => "replay",
-        }
-    }
 }
+
+// Its names in the scenario and the outputs, in the order of the docs.
+crate::names!(BeaconLie { AlwaysOn => "always_on", BlindOn => "blind_on", Garbage => "garbage", Replay => "replay" });
 
 impl Default for Faults {
     fn default() -> Self {

@@ -49,7 +49,7 @@ pub struct Loaded {
 pub fn load(dir: &Path) -> Result<Loaded> {
     let mut r = RecordingReader::open(&dir.join("run.bin"))?;
     let scenario = recorded_scenario(dir, &r)?;
-    let frames = r.read_all(runtime::signals::abandon_writing)?;
+    let frames = r.read_all(base::signals::abandon_writing)?;
     if frames.is_empty() {
         let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
         return Err(recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
@@ -175,8 +175,8 @@ pub fn draw_comparison(dir: &Path, variants: &[(String, PathBuf)]) -> Result<Vec
 fn whole_or_none(path: &Path, draw: impl FnOnce(&Path) -> Result<bool>) -> Result<bool> {
     let staged = crate::files::Staged::new(path)?;
     let drawn = draw(staged.tmp()).map_err(|e| anyhow::anyhow!("drawing {}: {}", path.display(), one_cause(&e)))?;
-    if runtime::signals::abandon_writing() {
-        return Err(runtime::errors::Interrupted::at(format!("drawing {} (not written)", path.display())));
+    if base::signals::abandon_writing() {
+        return Err(base::errors::Interrupted::at(format!("drawing {} (not written)", path.display())));
     }
     if drawn {
         staged.commit()?;

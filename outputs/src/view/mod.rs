@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use serde_json::json;
 
+use base::errors::bad_input;
 use recording::RecordingReader;
-use runtime::errors::bad_input;
 
 /// Largest number of embedded values (about 16 MB of f32, 21 MB of base64).
 pub const MAX_VALUES: usize = 4_000_000;
@@ -52,7 +52,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut k = 0usize;
     let mut last: Option<recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
-        if k.is_multiple_of(64) && runtime::signals::abandon_writing() {
+        if k.is_multiple_of(64) && base::signals::abandon_writing() {
             return Err(recording::RecordingError::Interrupted { path }.into());
         }
         if k.is_multiple_of(stride) {

@@ -17,7 +17,7 @@ use world::faults::FaultAction;
 use super::frame::{FrameHeader, FrameKind, Refusals, decode, encode, items};
 use super::spec_mrvs;
 use super::zenoh_io::{Publisher, Subscriber, key, publisher, put, session, subscriber};
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 use runtime::launcher::AgentSupervisor;
 use runtime::run_namespace::{FilesGuard, claim_namespace};
 use runtime::spec::RunSpec;
@@ -84,7 +84,7 @@ pub fn agent_side(o: &AgentSide<'_>, stop: &AtomicBool) -> Result<()> {
 /// Asks for the run spec until a world of a run not yet `served` answers; `None` when stopped.
 fn join_run(o: &AgentSide<'_>, link: &ZenohChannels, served: &[u64], stop: &AtomicBool) -> Result<Option<RunSpec>> {
     let (run, connect) = (o.run, o.connect);
-    let mine = runtime::build_info::build_id();
+    let mine = base::build_info::build_id();
     let started = Instant::now();
     let spec_bytes = loop {
         put(&link.join, encode::<u8>(FrameKind::Join, 0, mine, 0, &[]))?;
@@ -101,7 +101,7 @@ fn join_run(o: &AgentSide<'_>, link: &ZenohChannels, served: &[u64], stop: &Atom
                 return Err(bad_input(format!(
                     "run `{run}` through {connect} is build {:016x}, this host runs build {}; refusing to join (install the world's build here)",
                     h.build_id,
-                    runtime::build_info::build_string()
+                    base::build_info::build_string()
                 )));
             }
             got = Some(payload.to_vec());
@@ -164,7 +164,7 @@ struct LocalRun<'a> {
     out: Vec<Command>,
     /// Each agent's latest command: said again, as one frame, when the world side missed it.
     latest: Vec<Option<Command>>,
-    reaped: Vec<(u32, String)>,
+    reaped: Vec<(u32, runtime::launcher::End)>,
     last_offer: Instant,
     last_heard: Instant,
     /// `stopped[k]`: agent `ids[k]` has been sent its Stop.
@@ -422,7 +422,7 @@ impl<'a> LocalRun<'a> {
         for (id, how) in &self.reaped {
             let k = self.o.ids.iter().position(|i| i == id);
             self.pending[*id as usize] = false;
-            if !how.starts_with("exit 0") {
+            if !how.is_clean() {
                 tracing::warn!("swarm agents: agent {id} ended ({how})");
             }
             if k.is_some_and(|k| !self.stopped[k]) {

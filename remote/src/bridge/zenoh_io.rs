@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Result, anyhow};
 use zenoh::Wait;
 
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 pub type Publisher = zenoh::pubsub::Publisher<'static>;
 pub type Subscriber = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;

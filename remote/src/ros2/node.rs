@@ -16,7 +16,7 @@ use ros2::graph::{self, Attachment, EntityKind, NodeName, Qos};
 use ros2::msgs::Message;
 use ros2::types::TypeInfo;
 
-use runtime::errors::bad_input;
+use base::errors::bad_input;
 
 /// Where rmw_zenoh expects its router.
 pub const DEFAULT_ENDPOINT: &str = "tcp/localhost:7447";

@@ -5,9 +5,9 @@ use std::time::Duration;
 
 use anyhow::Result;
 
+use base::errors::bad_input;
 use ipc::Wake;
 use model::{InitialConditions, Scenario};
-use runtime::errors::bad_input;
 use runtime::launcher::{AgentCommand, AgentHome};
 use world::FaultPlan;
 use world::faults::PlannedFault;
@@ -105,6 +105,16 @@ pub fn check_realtime(flag: &str, speedup: f64, dt: f64) -> Result<()> {
 }
 
 impl WorldOptions {
+    /// How the ticks of a run under these options are driven: real time, a replay (lockstep
+    /// under a recorded schedule), or lockstep. Decided here alone.
+    pub fn engine(&self) -> world::Engine {
+        match (self.realtime.is_some(), self.replay.is_some()) {
+            (true, _) => world::Engine::Realtime,
+            (false, true) => world::Engine::Replay,
+            (false, false) => world::Engine::Lockstep,
+        }
+    }
+
     /// Where MRV `id`'s agent runs under these options.
     pub fn home(&self, id: u32) -> AgentHome {
         if self.ros2_control.contains(&id) {

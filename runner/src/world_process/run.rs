@@ -6,10 +6,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
+use base::profile::Profile;
 use outputs::summary::RunSummary;
 use outputs::writer::{RunMeta, RunWriter};
 use runtime::process_link::{LinkConfig, ProcessLink};
-use runtime::profile::Profile;
 use runtime::realtime::{RealtimeStats, run_realtime};
 use runtime::replay::ReplayLink;
 use runtime::schedule::{Schedule, ScheduleLog};
@@ -78,7 +78,8 @@ impl Session {
         let profile = link.profile.take();
         let link_end = LinkEnd::of(&mut link, opts, recorded_ends);
         drop(link);
-        let ended: BTreeMap<u32, String> = self.sup.shutdown_ids(&ending, Duration::from_secs(3)).into_iter().collect();
+        let ended: BTreeMap<u32, runtime::launcher::End> =
+            self.sup.shutdown_ids(&ending, Duration::from_secs(3)).into_iter().collect();
         let end = RunEnded {
             scenario: r.scenario,
             opts: &self.opts,
@@ -143,7 +144,7 @@ fn meta(r: &RunRequest<'_>, opts: &super::WorldOptions) -> RunMeta {
         scenario: r.scenario.name.clone(),
         variant: r.variant.map(String::from),
         origin: r.origin.to_string(),
-        engine: world::Engine::of_process(opts.realtime.is_some(), opts.replay.is_some()).name().into(),
+        engine: opts.engine().name().into(),
     }
 }
 
@@ -227,7 +228,7 @@ fn schedule_log(
 ) -> Box<ScheduleLog> {
     Box::new(ScheduleLog::new(Schedule {
         format: runtime::schedule::FORMAT_VERSION,
-        build: runtime::build_info::build_string(),
+        build: base::build_info::build_string(),
         run_id: opts.run_id.clone(),
         scenario_hash: spec.scenario_hash,
         variant: r.variant.map(String::from),

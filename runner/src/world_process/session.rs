@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
+use base::errors::bad_input;
 use ipc::{Namespace, TickBarrier, Wake, WorldPorts};
 use model::Scenario;
-use runtime::errors::bad_input;
 use runtime::launcher::{AgentHome, AgentSupervisor, raise_nofile};
 use runtime::run_namespace::{FilesGuard, claim_namespace};
 use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
@@ -252,9 +252,9 @@ fn spec_of(s: &Scenario, opts: &WorldOptions, wake: Wake) -> Result<RunSpec> {
     let toml_text = model::scenario::to_toml(s)?;
     Ok(RunSpec {
         format: SPEC_FORMAT,
-        protocol: runtime::build_info::protocol(),
-        build: runtime::build_info::build_string(),
-        build_id: runtime::build_info::build_id(),
+        protocol: base::build_info::protocol(),
+        build: base::build_info::build_string(),
+        build_id: base::build_info::build_id(),
         run_token: fresh_token(),
         world_pid: std::process::id(),
         scenario_hash: scenario_hash(&toml_text),

@@ -7,7 +7,7 @@ use anyhow::Result;
 
 use ipc::Wake;
 use model::Scenario;
-use outputs::summary::{AgentFacts, AgentProcess, BridgeInfo, Processes, RealtimeInfo};
+use outputs::summary::{AgentProcess, BridgeInfo, CommandAge, Processes, RealtimeInfo};
 use outputs::writer::RunWriter;
 use runtime::launcher::{AgentHome, AgentSupervisor};
 use runtime::process_link::ProcessLink;
@@ -88,7 +88,7 @@ pub(super) struct RunEnded<'a> {
     pub(super) link: LinkEnd,
     /// How the agents told Stop ended (`exit 0`, `signal 9`); the agents that serve the next
     /// run of a session are not among them.
-    pub(super) ended: BTreeMap<u32, String>,
+    pub(super) ended: BTreeMap<u32, runtime::launcher::End>,
 }
 
 /// The agents' ends (an `ended` row for each that failed at the stop), the closing line, and
@@ -108,8 +108,8 @@ pub(super) fn summarise(
         None => r
             .ended
             .iter()
-            .filter(|(id, how)| link.stats[**id as usize].ended.is_none() && how.as_str() != "exit 0")
-            .map(|(id, how)| (*id, how.clone()))
+            .filter(|(id, end)| link.stats[**id as usize].ended.is_none() && !end.is_clean())
+            .map(|(id, end)| (*id, end.to_string()))
             .collect(),
     };
     let last_tick = ticked.end.last_tick(s.ticks());
@@ -117,10 +117,7 @@ pub(super) fn summarise(
         if opts.announce {
             tracing::warn!("agent {id}: ended with {how} after the run's stop (its own lines above, if any, say why)");
         }
-        let e = Event {
-            detected_by: how.to_string().into(),
-            ..Event::at(last_tick, last_tick as f64 * s.dt, *id, EventKind::Ended, "")
-        };
+        let e = Event::at(last_tick, last_tick as f64 * s.dt, *id, EventKind::Ended, world::Cause::Ended(how.clone()));
         world::TickSink::event(writer, &e)?;
     }
     if opts.announce && !opts.quiet {
@@ -145,16 +142,32 @@ fn agent_rows(writer: &RunWriter, sup: &AgentSupervisor, r: &RunEnded<'_>) -> Ve
             let home = sup.home(id).unwrap_or(AgentHome::Spawned);
             // An agent the world spawned and did not see end is still running.
             let unseen = if home == AgentHome::Spawned { "running" } else { home.name() };
-            let facts = AgentFacts {
-                program: sup.program_of(id),
-                held: r.ticked.tally.held_by(id),
-                ages: &ages[id as usize],
+            let (held_runs, held_ticks) = r.ticked.tally.held_by(id);
+            let pss = r.joined.pss.get(&id).copied();
+            AgentProcess {
+                id,
+                pid: st.pid,
+                ticks_answered: st.answered,
+                late: st.late,
+                missed: st.missed,
+                restarts: st.restarts,
+                dropped: st.dropped,
+                extra_wakes: st.extra_wakes,
+                // How the link saw it end, else how the supervisor did at the stop, else what it
+                // is when nobody saw it end.
+                ended: st
+                    .ended
+                    .clone()
+                    .or_else(|| r.ended.get(&id).map(ToString::to_string))
+                    .unwrap_or_else(|| unseen.into()),
                 rss_kib: r.joined.rss.get(&id).copied(),
-                pss_private_kib: r.joined.pss.get(&id).copied(),
-                ended: r.ended.get(&id).cloned(),
-                unseen,
-            };
-            AgentProcess::of(id, st, facts)
+                pss_kib: pss.map(|p| p.0),
+                private_kib: pss.map(|p| p.1),
+                program: sup.program_of(id),
+                held_runs,
+                held_ticks,
+                command_age: CommandAge::from_histogram(&ages[id as usize]),
+            }
         })
         .collect()
 }
@@ -178,7 +191,7 @@ fn processes(
         && r.agent_ids.iter().all(|&id| sup.home(id) == Some(AgentHome::Spawned) && sup.commands_cover(id));
     let rt = &r.ticked.rt;
     Processes {
-        mode: world::Engine::of_process(opts.realtime.is_some(), false).name().into(),
+        mode: opts.engine().exchange().name().into(),
         run_id: opts.run_id.clone(),
         wake: r.wake.to_string(),
         agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },

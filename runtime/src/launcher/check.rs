@@ -17,8 +17,8 @@ use anyhow::{Context, Result};
 use nix::sys::signal::{Signal, killpg};
 use nix::unistd::Pid;
 
-use crate::errors::{Interrupted, bad_input};
 use crate::launcher::describe;
+use base::errors::{Interrupted, bad_input};
 
 /// How much of the check's stderr is kept (its last bytes: the refusal is its last line).
 pub const KEPT_OUTPUT: usize = 64 * 1024;
@@ -85,7 +85,7 @@ pub fn check_controller(exe: &Path, lead: &[&str], lib: &Path, text: &str, deadl
         if let Some(st) = child.try_wait().context("waiting for the controller check")? {
             break Ok(st);
         }
-        if crate::signals::stopping() {
+        if base::signals::stopping() {
             break Err(Interrupted::at(format!("checking --controller {text}")));
         }
         if started.elapsed() > deadline {

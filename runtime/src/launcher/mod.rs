@@ -21,6 +21,7 @@
 
 mod bridge;
 mod check;
+mod end;
 pub mod fork_server;
 mod spawn;
 mod watch;
@@ -34,6 +35,7 @@ pub use crate::agent_output::{Label, MAX_LINE, printable};
 pub use crate::programs::{AGENT_EXE_ENV, AgentCommand, AgentExe, ControllerLib, LEAN_AGENT};
 use bridge::Bridge;
 pub use check::check_controller;
+pub use end::{End, How};
 use fork_server::ForkServer;
 
 /// Set for every spawned agent: the pid of the world that started it, so the agent dies with
@@ -171,7 +173,7 @@ pub struct AgentSupervisor {
     /// Per `--agent-command` (by index): its fork server, once offered.
     servers: Vec<Option<Server>>,
     /// Ends of forked processes a server reported and nobody was told yet: `(process, how)`.
-    unreported: Vec<(usize, String)>,
+    unreported: Vec<(usize, End)>,
     /// The run's JSON spec for the fork servers, and its version (each run's is a new one).
     spec_json: (std::sync::Arc<[u8]>, u64),
 }
@@ -198,12 +200,7 @@ pub fn close_on_exec_all() {
 
 /// `exit 0`, `signal 9`, …
 pub fn describe(status: ExitStatus) -> String {
-    use std::os::unix::process::ExitStatusExt;
-    match (status.code(), status.signal()) {
-        (Some(c), _) => format!("exit {c}"),
-        (None, Some(s)) => format!("signal {s}"),
-        _ => "ended".into(),
-    }
+    How::of(status).to_string()
 }
 
 impl AgentSupervisor {

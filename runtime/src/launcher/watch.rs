@@ -8,7 +8,7 @@ use nix::sys::signal::{Signal, kill, killpg};
 use nix::unistd::Pid;
 
 use super::fork_server::{Offer, Said};
-use super::{AgentSupervisor, Proc, describe};
+use super::{AgentSupervisor, End, How, Proc, describe};
 use crate::ownership;
 use crate::process_link::Supervisor;
 use world::LinkError;
@@ -53,7 +53,7 @@ impl AgentSupervisor {
                     .collect();
                 for j in waiting {
                     if let Err(e) = self.ask_fork(j, ci) {
-                        self.unreported.push((j, format!("not started ({e})")));
+                        self.unreported.push((j, End::said(format!("not started ({e})"))));
                         self.processes[j].state = Proc::Ended;
                     }
                 }
@@ -70,13 +70,14 @@ impl AgentSupervisor {
                         self.commands[ci].text()
                     );
                     self.processes[k].state = Proc::Ended;
-                    self.unreported.push((k, format!("not forked (the server named pid {pid}, not its child)")));
+                    self.unreported
+                        .push((k, End::said(format!("not forked (the server named pid {pid}, not its child)"))));
                 }
             }
             Said::Failed { first, why } => {
                 if let Some(k) = self.forking(ci, first) {
                     self.processes[k].state = Proc::Ended;
-                    self.unreported.push((k, format!("not forked ({why})")));
+                    self.unreported.push((k, End::said(format!("not forked ({why})"))));
                 }
             }
             Said::Exited { pid, how } => {
@@ -87,11 +88,8 @@ impl AgentSupervisor {
                 if let Some(k) = found {
                     self.processes[k].state = Proc::Ended;
                     // A fork leads a group of its own (the kit's `setpgid`), as a child does.
-                    let how = match sweep_group(pid) {
-                        Some(left) => format!("{how}; left {left} behind (killed)"),
-                        None => how,
-                    };
-                    self.unreported.push((k, how));
+                    let end = End { how: How::reported(&how), left_behind: sweep_group(pid) };
+                    self.unreported.push((k, end));
                 }
             }
         }
@@ -112,7 +110,7 @@ impl AgentSupervisor {
         for j in waiting {
             self.processes[j].state = Proc::Unstarted;
             if let Err(e) = self.spawn_process(j) {
-                self.unreported.push((j, format!("not started ({e})")));
+                self.unreported.push((j, End::said(format!("not started ({e})"))));
                 self.processes[j].state = Proc::Ended;
             }
         }
@@ -130,7 +128,7 @@ impl AgentSupervisor {
                 _ => continue,
             }
             self.processes[k].state = Proc::Ended;
-            self.unreported.push((k, format!("its fork server ended ({how})")));
+            self.unreported.push((k, End::said(format!("its fork server ended ({how})"))));
         }
         self.servers[ci] = None;
     }
@@ -140,12 +138,9 @@ impl AgentSupervisor {
         match &mut self.processes[k].state {
             Proc::Child(c) => match c.try_wait() {
                 Ok(Some(st)) => {
-                    let mut how = describe(st);
-                    if let Some(left) = sweep_group(c.id()) {
-                        how = format!("{how}; left {left} behind (killed)");
-                    }
+                    let end = End { how: How::of(st), left_behind: sweep_group(c.id()) };
                     self.processes[k].state = Proc::Ended;
-                    self.unreported.push((k, how));
+                    self.unreported.push((k, end));
                     false
                 }
                 Ok(None) => true,
@@ -208,7 +203,7 @@ impl AgentSupervisor {
 
     /// Waits up to `grace` for every process to exit, then SIGKILLs and reaps the rest, and
     /// ends the fork servers. Returns how each agent ended.
-    pub fn shutdown(&mut self, grace: Duration) -> Vec<(u32, String)> {
+    pub fn shutdown(&mut self, grace: Duration) -> Vec<(u32, End)> {
         let all: Vec<u32> = (0..self.of.len() as u32).collect();
         let out = self.shutdown_ids(&all, grace);
         for ci in 0..self.servers.len() {
@@ -219,7 +214,7 @@ impl AgentSupervisor {
 
     /// [`Self::shutdown`] of the processes of the agents `ids` only (those told Stop at the end
     /// of a run of a session; the others serve the next run), the servers kept.
-    pub fn shutdown_ids(&mut self, ids: &[u32], grace: Duration) -> Vec<(u32, String)> {
+    pub fn shutdown_ids(&mut self, ids: &[u32], grace: Duration) -> Vec<(u32, End)> {
         let mut ks: Vec<usize> = ids.iter().filter_map(|&id| self.process_of(id)).collect();
         ks.sort_unstable();
         ks.dedup();
@@ -237,7 +232,7 @@ impl AgentSupervisor {
                     if self.running(k) {
                         let ids = self.processes[k].ids();
                         self.kill_process(k);
-                        out.extend(ids.map(|id| (id, "signal 9 (killed at shutdown)".to_string())));
+                        out.extend(ids.map(|id| (id, End::said("signal 9 (killed at shutdown)"))));
                     }
                 }
                 self.take_unreported(&ks, &mut out);
@@ -250,7 +245,7 @@ impl AgentSupervisor {
     }
 
     /// Moves the reported ends of the processes `ks` into `out`, one row per MRV.
-    fn take_unreported(&mut self, ks: &[usize], out: &mut Vec<(u32, String)>) {
+    fn take_unreported(&mut self, ks: &[usize], out: &mut Vec<(u32, End)>) {
         let mut i = 0;
         while i < self.unreported.len() {
             if ks.contains(&self.unreported[i].0) {
@@ -329,7 +324,7 @@ impl Supervisor for AgentSupervisor {
         self.ns.live_node_names().iter().any(|n| n.starts_with("refused-"))
     }
 
-    fn reap(&mut self, out: &mut Vec<(u32, String)>) {
+    fn reap(&mut self, out: &mut Vec<(u32, End)>) {
         self.tend_servers();
         for k in 0..self.processes.len() {
             let candidate_of = self

@@ -8,7 +8,7 @@ use ipc::{Command, DropReason, Kind, drop_detail, validate_command, validate_hel
 use world::scheduler::{Failure, FailureKind, LinkError, Port};
 
 use super::ProcessLink;
-use super::slot::{LateFate, Taken};
+use super::slot::{LateFate, Notice, Taken};
 use crate::ownership;
 
 /// Wake events for one MRV in one tick past which the world names it (once a run): an agent
@@ -181,12 +181,9 @@ impl ProcessLink<'_> {
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
     pub(super) fn say_drop(&mut self, id: u32, tick: u64, c: &Command) {
         let Some((reason, field)) = drop_detail(c, &self.cfg.limits) else { return };
-        let bit = 1u32 << (reason as u32);
-        let i = id as usize;
-        if !self.cfg.announce || self.agents[i].said & bit != 0 {
+        if !self.cfg.announce || !self.agents[id as usize].said.first(Notice::Drop(reason)) {
             return;
         }
-        self.agents[i].said |= bit;
         tracing::warn!(
             "agent {id}: tick {tick} (t = {:.1} s): answer dropped as {} ({field}: {}); its MRV holds its last valid command (first {} drop of this agent; all are counted in summary.json)",
             tick as f64 * self.cfg.dt,
@@ -200,11 +197,13 @@ impl ProcessLink<'_> {
     pub(super) fn say_late(&mut self, id: u32, tick: u64, answered: u64) {
         let age = tick.saturating_sub(answered);
         let i = id as usize;
-        if !self.cfg.announce || self.cfg.quiet || self.agents[i].late_said || age < u64::from(self.cfg.late_warn_ticks)
+        if !self.cfg.announce
+            || self.cfg.quiet
+            || age < u64::from(self.cfg.late_warn_ticks)
+            || !self.agents[i].said.first(Notice::Late)
         {
             return;
         }
-        self.agents[i].late_said = true;
         tracing::warn!(
             "agent {id}: tick {tick} (t = {:.1} s): late: its newest command answers tick {answered} ({age} tick{} old); the world applies the newest command it has (ages are in summary.json)",
             tick as f64 * self.cfg.dt,
@@ -311,13 +310,10 @@ impl ProcessLink<'_> {
         if a.wakes > 1 {
             a.stats.extra_wakes += 1;
         }
-        if a.wakes > WAKE_FLOOD && !a.flood_said {
-            a.flood_said = true;
-            if self.cfg.announce {
-                tracing::warn!(
-                    "agent {id}: tick {tick}: its wake event was signalled more than {WAKE_FLOOD} times in one tick; counted (processes.agents[{id}].extra_wakes), and read only while it owes an answer (an event names no sender: its agent or another process)"
-                );
-            }
+        if a.wakes > WAKE_FLOOD && a.said.first(Notice::Flood) && self.cfg.announce {
+            tracing::warn!(
+                "agent {id}: tick {tick}: its wake event was signalled more than {WAKE_FLOOD} times in one tick; counted (processes.agents[{id}].extra_wakes), and read only while it owes an answer (an event names no sender: its agent or another process)"
+            );
         }
     }
 }

@@ -53,7 +53,7 @@ impl ProcessLink<'_> {
             ipc::NO_WAKE
         };
         for &id in to {
-            if self.agents[id as usize].intruder {
+            if self.agents[id as usize].standing == super::slot::Standing::Intruder {
                 // Killed this tick: the world freezes its MRV once it hears of it.
                 continue;
             }
@@ -85,8 +85,7 @@ impl ProcessLink<'_> {
         }
         for id in 0..self.cfg.mrvs {
             let i = id as usize;
-            if self.agents[i].silent() && self.agents[i].joined && !self.agents[i].planned_stop && !self.agents[i].dead
-            {
+            if self.agents[i].owes_blank() {
                 self.send_blank(id, tick, wake_after, wake_blank)?;
                 if let Some(log) = self.schedule.as_mut() {
                     log.sent(id, tick, true);
@@ -155,7 +154,7 @@ impl ProcessLink<'_> {
     /// Tells the live agents among `ids` that the run is over.
     pub fn stop(&mut self, ids: &[u32]) {
         for &id in ids {
-            if self.agents[id as usize].joined && !self.agents[id as usize].dead {
+            if self.agents[id as usize].is_in() {
                 let s = SensorSample::stop(id, self.cfg.run_token, self.cfg.protocol);
                 let _ = self.ports.send_sensors(id, &s);
             }
@@ -175,7 +174,7 @@ impl ProcessLink<'_> {
         // with 60 ms ticks that was a dozen needless wake-ups of a thousand processes per tick.
         if self.barrier.is_none() {
             for id in 0..self.cfg.mrvs {
-                if self.agents[id as usize].waiting() && !self.agents[id as usize].dead {
+                if self.agents[id as usize].waiting() && !self.agents[id as usize].is_dead() {
                     self.ports.wake(id)?;
                 }
             }
@@ -192,15 +191,15 @@ impl ProcessLink<'_> {
         for (id, how) in &reaped {
             let i = *id as usize;
             if i < self.agents.len() {
-                self.agents[i].dead = true;
-                self.agents[i].stats.ended = Some(how.clone());
+                self.agents[i].mark_dead();
+                self.agents[i].stats.ended = Some(how.to_string());
             }
         }
         self.reaped = reaped;
         for i in 0..self.agents.len() {
-            if self.agents[i].waiting() && self.agents[i].dead {
+            if self.agents[i].waiting() && self.agents[i].is_dead() {
                 self.agents[i].turn = Turn::Idle;
-                let by = if std::mem::take(&mut self.agents[i].gone) { Detector::Bridge } else { self.sup.detector() };
+                let by = if self.agents[i].take_bridge_report() { Detector::Bridge } else { self.sup.detector() };
                 self.say_died(i as u32, by);
                 failures.push(self.failure(i as u32, FailureKind::Died, by));
             }
@@ -387,9 +386,7 @@ impl AgentLink for ProcessLink<'_> {
     }
 
     fn retire(&mut self, id: u32, in_row: u32, tick: u64) {
-        // Not silent: it gets no samples and is never revived.
-        self.agents[id as usize].turn = Turn::Idle;
-        self.agents[id as usize].retired = true;
+        self.agents[id as usize].retire();
         if self.cfg.announce {
             tracing::warn!(
                 "agent {id}: tick {tick} (t = {:.1} s): frozen for the rest of the run: {in_row} dropped or held answers in a row (faults.max_consecutive_drops)",
@@ -439,7 +436,7 @@ impl ProcessLink<'_> {
             }
             (_, Err(e)) => return Err(e),
         };
-        self.agents[i].planned_stop = action == FaultAction::Stop;
+        self.agents[i].set_planned_stop(action == FaultAction::Stop);
         match action {
             FaultAction::Kill => self.agents[i].died(Some("signal 9 (planned)".into())),
             FaultAction::Stop => {}
@@ -460,7 +457,7 @@ impl ProcessLink<'_> {
                         "agent {id}: tick {tick}: the restarted agent did not join ({e}); its MRV stays frozen"
                     );
                     self.agents[i].stats.ended = Some(format!("restart failed: {e}"));
-                    self.agents[i].dead = true;
+                    self.agents[i].mark_dead();
                     // The process may still be starting: it is not to join later unasked.
                     let _ = self.sup.apply(id, FaultAction::Kill);
                     // `join` returns as soon as it reaps the agent; otherwise its deadline ended it.

@@ -35,7 +35,7 @@ impl ProcessLink<'_> {
     /// whose last run ended with a failure).
     pub fn replace(&mut self, ids: &[u32]) -> Result<(), LinkError> {
         for &id in ids {
-            if !self.agents[id as usize].dead {
+            if !self.agents[id as usize].is_dead() {
                 let _ = self.sup.apply(id, FaultAction::Kill);
             }
             self.agents[id as usize] = super::Slot::default();
@@ -51,10 +51,11 @@ impl ProcessLink<'_> {
         let mut last_sweep = Instant::now();
         let mut ended: Vec<u32> = Vec::new();
         let missing = |link: &Self, ended: &[u32]| -> Vec<u32> {
-            ids.iter().copied().filter(|&id| !link.agents[id as usize].joined && !ended.contains(&id)).collect()
+            ids.iter().copied().filter(|&id| !link.agents[id as usize].has_joined() && !ended.contains(&id)).collect()
         };
-        let all_in =
-            |link: &Self, ended: &[u32]| ids.iter().all(|&id| link.agents[id as usize].joined || ended.contains(&id));
+        let all_in = |link: &Self, ended: &[u32]| {
+            ids.iter().all(|&id| link.agents[id as usize].has_joined() || ended.contains(&id))
+        };
         if all_in(self, &ended) {
             return Ok(ended);
         }
@@ -73,7 +74,7 @@ impl ProcessLink<'_> {
             }
             last_sweep = Instant::now();
             for &id in ids {
-                if !self.agents[id as usize].joined {
+                if !self.agents[id as usize].has_joined() {
                     self.drain(id, 0, &mut scratch)?;
                 }
             }
@@ -82,15 +83,15 @@ impl ProcessLink<'_> {
             }
             self.reaped.clear();
             self.sup.reap(&mut self.reaped);
-            let gone: Vec<(u32, String)> = self
+            let gone: Vec<(u32, crate::launcher::End)> = self
                 .reaped
                 .iter()
-                .filter(|(id, _)| ids.contains(id) && !self.agents[*id as usize].joined)
+                .filter(|(id, _)| ids.contains(id) && !self.agents[*id as usize].has_joined())
                 .cloned()
                 .collect();
             for (id, how) in gone {
                 if lenient {
-                    self.agents[id as usize].died(Some(how));
+                    self.agents[id as usize].died(Some(how.to_string()));
                     ended.push(id);
                     continue;
                 }
@@ -98,9 +99,7 @@ impl ProcessLink<'_> {
                     Some(why) => format!("agent {id} was refused ({why}) and ended ({how})"),
                     None => format!("agent {id} ended ({how}) before it joined the run; its message is above"),
                 };
-                // The agents' bad-input status, as `launcher::describe` says an exit.
-                let refused = how == format!("exit {}", ipc::Exit::BadInput as u8);
-                return Err(if refused { LinkError::Refused(said) } else { LinkError::Agents(said) });
+                return Err(if how.refused_the_run() { LinkError::Refused(said) } else { LinkError::Agents(said) });
             }
             if self.stop.load(Ordering::Relaxed) {
                 return Err(LinkError::Interrupted("agents were joining"));
@@ -142,14 +141,14 @@ impl ProcessLink<'_> {
             let (id, deadline) = self.joining[k];
             let i = id as usize;
             self.drain(id, tick, &mut scratch)?;
-            let failed = if self.agents[i].joined {
+            let failed = if self.agents[i].has_joined() {
                 self.revived.push(id);
                 None
-            } else if self.agents[i].dead {
+            } else if self.agents[i].is_dead() {
                 Some((world::RestartCause::Exit, "it ended before it joined"))
             } else if now > deadline {
                 let _ = self.sup.apply(id, FaultAction::Kill);
-                self.agents[i].dead = true;
+                self.agents[i].mark_dead();
                 Some((world::RestartCause::JoinTimeout, "no hello within faults.restart_join_s"))
             } else {
                 k += 1;

@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 use ipc::{CommandExpectation, DropReason, TickBarrier, Wake, WorldPorts};
 use world::scheduler::Failure;
 
-use crate::profile::Profile;
+use base::profile::Profile;
 pub use slot::AgentStats;
 pub(crate) use slot::{Slot, Turn};
 pub use supervisor::Supervisor;
@@ -108,7 +108,7 @@ pub struct ProcessLink<'a> {
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
     drops: Vec<(u32, DropReason)>,
     events: Vec<u32>,
-    reaped: Vec<(u32, String)>,
+    reaped: Vec<(u32, crate::launcher::End)>,
     tick_started: Instant,
     /// The tick being exchanged (for the lines on stderr).
     tick: u64,

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use world::scheduler::{Failure, FailureKind, Port};
 
-use super::{ProcessLink, Turn};
+use super::ProcessLink;
 use crate::ownership;
 
 impl ProcessLink<'_> {
@@ -53,10 +53,9 @@ impl ProcessLink<'_> {
             Some(j) => {
                 let killed = self.sup.kill_intruder(j, pid);
                 let slot = &mut self.agents[j as usize];
-                slot.intruder = true;
-                slot.turn = Turn::Idle;
+                slot.caught_intruding();
                 if killed {
-                    slot.dead = true;
+                    slot.mark_dead();
                     slot.stats.ended = Some("signal 9 (intruder)".into());
                 }
                 tracing::warn!(

@@ -32,38 +32,85 @@ pub(crate) enum Turn {
     Silent,
 }
 
+/// Where an agent's process stands in the run's life: started, in, or gone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) enum Presence {
+    /// Started (or restarted) and owing a hello.
+    #[default]
+    Starting,
+    /// Said a valid hello since it was (re)started; `serves_runs`: its hello said it serves run
+    /// after run ([`ipc::header_flags::SERVES_RUNS`]).
+    Joined { serves_runs: bool },
+    /// Its process is gone (reaped, found dead, killed, or reported by its bridge). `joined`: it
+    /// had said hello; `bridge_report`: its bridge reported the death ([`ipc::Kind::Gone`]) and
+    /// no failure has been raised for it yet.
+    Dead { joined: bool, bridge_report: bool },
+}
+
+/// Whether the world asks an agent for answers: the fault plan may hold it, and what it did may
+/// have put it out of the run for good.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) enum Standing {
+    #[default]
+    InRun,
+    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
+    /// through exactly the backlog its in-process twin does).
+    Stopped,
+    /// Its process opened another MRV's port and was killed: never asked again.
+    Intruder,
+    /// Frozen for the rest of the run (`faults.max_consecutive_drops`): never asked again.
+    Retired,
+}
+
+/// What the world says about an agent at most once a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Notice {
+    /// Its first answer dropped for this reason.
+    Drop(ipc::DropReason),
+    /// Real time: its first late command.
+    Late,
+    /// Its wake event flooded a tick.
+    Flood,
+}
+
+impl Notice {
+    fn bit(self) -> u64 {
+        match self {
+            Notice::Drop(r) => 1 << (r as u32),
+            Notice::Late => 1 << 62,
+            Notice::Flood => 1 << 63,
+        }
+    }
+}
+
+/// The notices already said of one agent.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Said(u64);
+
+impl Said {
+    /// True the first time `notice` is asked about (it is to be said now), false after.
+    pub(crate) fn first(&mut self, notice: Notice) -> bool {
+        let new = self.0 & notice.bit() == 0;
+        self.0 |= notice.bit();
+        new
+    }
+}
+
 /// What the link knows of one agent.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Slot {
     pub(crate) turn: Turn,
-    /// It said a valid hello since it was (re)started.
-    pub(crate) joined: bool,
-    /// Its process is gone (reaped, found dead, killed by the plan, or reported by its bridge).
-    pub(crate) dead: bool,
-    /// A death its bridge reported ([`Kind::Gone`]) that no failure has been raised for yet.
-    pub(crate) gone: bool,
-    /// SIGSTOPped by the fault plan: no samples until its planned continue (so that it works
-    /// through exactly the backlog its in-process twin does).
-    pub(crate) planned_stop: bool,
+    pub(crate) presence: Presence,
+    pub(crate) standing: Standing,
     /// The tick of the last wake event for this MRV, and how many came in that tick.
     pub(crate) wake_tick: u64,
     pub(crate) wakes: u32,
-    /// Its flood of wake events was said (once a run).
-    pub(crate) flood_said: bool,
+    pub(crate) said: Said,
     /// Why its last hello was refused (protocol or scenario), for the join error.
     pub(crate) refusal: Option<String>,
-    /// Drop reasons already said on stderr (a bit per [`DropReason`]).
-    pub(crate) said: u32,
-    /// Real time: a valid command (this tick's or a late one) arrived in this window.
+    /// Real time: a valid command (this tick's or a late one) arrived in the window the world
+    /// last looked at (taken by the deadline's check).
     pub(crate) arrived: bool,
-    /// Real time: its first late command was said on stderr.
-    pub(crate) late_said: bool,
-    /// Its process opened another MRV's port and was killed: never asked again.
-    pub(crate) intruder: bool,
-    /// Frozen for the rest of the run (`faults.max_consecutive_drops`): never asked again.
-    pub(crate) retired: bool,
-    /// Its hello said it serves run after run ([`ipc::header_flags::SERVES_RUNS`]).
-    pub(crate) serves_runs: bool,
     /// Commands of this agent the world put in its MRV's place (its own count: what a command
     /// claims, its tick and send time, cannot tell a new answer from the one it held).
     pub(crate) applied: u64,
@@ -79,6 +126,21 @@ impl Slot {
         self.turn == Turn::Silent
     }
 
+    /// It said a valid hello since it was (re)started (and may have died since).
+    pub(crate) fn has_joined(&self) -> bool {
+        matches!(self.presence, Presence::Joined { .. } | Presence::Dead { joined: true, .. })
+    }
+
+    /// Its process is gone.
+    pub(crate) fn is_dead(&self) -> bool {
+        matches!(self.presence, Presence::Dead { .. })
+    }
+
+    /// Joined and alive: the agent can be told things (the run's end).
+    pub(crate) fn is_in(&self) -> bool {
+        matches!(self.presence, Presence::Joined { .. })
+    }
+
     /// Back from silence (or never silent): nothing owed.
     pub(crate) fn end_silence(&mut self) {
         if self.turn == Turn::Silent {
@@ -88,8 +150,7 @@ impl Slot {
 
     /// A valid hello from process `pid`: it is in the run.
     pub(crate) fn joined_as(&mut self, pid: u32, serves_runs: bool) {
-        self.joined = true;
-        self.serves_runs = serves_runs;
+        self.presence = Presence::Joined { serves_runs };
         self.refusal = None;
         self.stats.pid = Some(pid);
     }
@@ -161,22 +222,66 @@ impl Slot {
         }
     }
 
+    /// Whether its MRV stands frozen by its silence and it is to get a blank sample each tick:
+    /// in the run, alive, and not held by the plan.
+    pub(crate) fn owes_blank(&self) -> bool {
+        self.silent() && self.is_in() && self.standing != Standing::Stopped
+    }
+
     /// Its process is gone (`how`, if known): nothing is owed, and it is never asked again.
     pub(crate) fn died(&mut self, how: Option<String>) {
         self.turn = Turn::Idle;
-        self.dead = true;
+        self.mark_dead();
         if how.is_some() {
             self.stats.ended = how;
+        }
+    }
+
+    /// Its process is gone; what is owed is left for the caller to settle.
+    pub(crate) fn mark_dead(&mut self) {
+        if !self.is_dead() {
+            self.presence = Presence::Dead { joined: self.has_joined(), bridge_report: false };
         }
     }
 
     /// Its bridge reported it ended on its host ([`ipc::Kind::Gone`]); the failure is raised
     /// when the world next waits for it.
     pub(crate) fn gone_on_its_host(&mut self) {
-        if !self.dead {
-            self.dead = true;
-            self.gone = true;
+        if !self.is_dead() {
+            self.presence = Presence::Dead { joined: self.has_joined(), bridge_report: true };
             self.stats.ended = Some("ended on its host (reported by its bridge)".into());
+        }
+    }
+
+    /// Whether its death was reported by its bridge and not yet raised; taking it clears it.
+    pub(crate) fn take_bridge_report(&mut self) -> bool {
+        match &mut self.presence {
+            Presence::Dead { bridge_report, .. } => std::mem::take(bridge_report),
+            _ => false,
+        }
+    }
+
+    /// The plan stopped it (`true`) or let it go on (`false`: continued, killed, restarted).
+    pub(crate) fn set_planned_stop(&mut self, stopped: bool) {
+        match (stopped, self.standing) {
+            (true, Standing::InRun) => self.standing = Standing::Stopped,
+            (false, Standing::Stopped) => self.standing = Standing::InRun,
+            _ => {}
+        }
+    }
+
+    /// Out of the run for good because it opened another MRV's port.
+    pub(crate) fn caught_intruding(&mut self) {
+        self.standing = Standing::Intruder;
+        self.turn = Turn::Idle;
+    }
+
+    /// Out of the run for good: too many dropped answers in a row. Not silent: it gets no
+    /// samples and is never revived.
+    pub(crate) fn retire(&mut self) {
+        self.turn = Turn::Idle;
+        if self.standing != Standing::Intruder {
+            self.standing = Standing::Retired;
         }
     }
 
@@ -184,20 +289,14 @@ impl Slot {
     /// it is alive and in the run, nothing is owed, and it is neither stopped by the plan, nor
     /// an intruder, nor frozen as faulty.
     pub(crate) fn can_serve_next(&self) -> bool {
-        self.serves_runs
-            && self.joined
-            && !self.dead
+        self.presence == Presence::Joined { serves_runs: true }
             && self.turn == Turn::Idle
-            && !self.planned_stop
-            && !self.intruder
-            && !self.retired
+            && self.standing == Standing::InRun
     }
 
     /// A fresh process was started for it: it owes a hello before anything else.
     pub(crate) fn restarted(&mut self) {
-        self.dead = false;
-        self.gone = false;
-        self.joined = false;
+        self.presence = Presence::Starting;
         self.end_silence();
         self.stats.restarts += 1;
         self.stats.ended = None;
@@ -247,9 +346,9 @@ mod tests {
     #[test]
     fn a_hello_joins_and_clears_an_earlier_refusal() {
         let mut s = Slot { refusal: Some("wrong protocol".into()), ..Slot::default() };
-        assert!(!s.joined);
+        assert!(!s.has_joined());
         s.joined_as(7, true);
-        assert!(s.joined);
+        assert_eq!(s.presence, Presence::Joined { serves_runs: true });
         assert_eq!(s.refusal, None);
         assert_eq!(s.stats.pid, Some(7));
         assert_eq!(s.turn, Turn::Idle, "joining owes nothing");
@@ -324,9 +423,12 @@ mod tests {
         let mut cold = Slot::default();
         cold.joined_as(6, false);
         assert!(!cold.can_serve_next(), "its hello did not say it serves runs");
-        for spoil in
-            [|s: &mut Slot| s.planned_stop = true, |s: &mut Slot| s.retired = true, |s: &mut Slot| s.died(None)]
-        {
+        for spoil in [
+            |s: &mut Slot| s.set_planned_stop(true),
+            |s: &mut Slot| s.retire(),
+            |s: &mut Slot| s.caught_intruding(),
+            |s: &mut Slot| s.died(None),
+        ] {
             let mut t = Slot::default();
             t.joined_as(7, true);
             spoil(&mut t);
@@ -339,12 +441,13 @@ mod tests {
         let mut s = joined();
         s.sample_sent();
         s.died(Some("signal 9".into()));
-        assert!(s.dead && !s.waiting());
+        assert!(s.is_dead() && !s.waiting());
+        assert!(s.has_joined(), "a joined agent that died had joined");
         assert_eq!(s.stats.ended.as_deref(), Some("signal 9"));
         s.died(None);
         assert_eq!(s.stats.ended.as_deref(), Some("signal 9"), "a later death without a cause keeps the first");
         s.restarted();
-        assert!(!s.dead && !s.joined);
+        assert_eq!(s.presence, Presence::Starting);
         assert_eq!((s.stats.restarts, s.stats.ended.clone(), s.stats.last_seen), (1, None, None));
         s.joined_as(99, false);
         assert_eq!(s.stats.pid, Some(99));
@@ -354,9 +457,47 @@ mod tests {
     fn a_death_reported_by_the_bridge_is_said_once() {
         let mut s = joined();
         s.gone_on_its_host();
-        assert!(s.dead && s.gone);
-        s.gone = false;
+        assert_eq!(s.presence, Presence::Dead { joined: true, bridge_report: true });
+        assert!(s.take_bridge_report());
+        assert!(!s.take_bridge_report(), "taken once");
         s.gone_on_its_host();
-        assert!(!s.gone, "already dead: no second report");
+        assert!(!s.take_bridge_report(), "already dead: no second report");
+    }
+
+    #[test]
+    fn a_plan_stop_is_lifted_by_any_other_action_but_never_lifts_an_intruder() {
+        let mut s = joined();
+        s.set_planned_stop(true);
+        assert_eq!(s.standing, Standing::Stopped);
+        s.set_planned_stop(false);
+        assert_eq!(s.standing, Standing::InRun);
+        s.caught_intruding();
+        s.set_planned_stop(false);
+        s.retire();
+        assert_eq!(s.standing, Standing::Intruder, "an intruder stays one");
+    }
+
+    #[test]
+    fn a_silent_agent_gets_blanks_only_while_in_the_run_and_not_held() {
+        let mut s = joined();
+        s.sample_sent();
+        s.missed();
+        assert!(s.owes_blank());
+        s.set_planned_stop(true);
+        assert!(!s.owes_blank(), "stopped by the plan");
+        s.set_planned_stop(false);
+        s.mark_dead();
+        assert!(!s.owes_blank(), "dead");
+    }
+
+    #[test]
+    fn each_notice_is_said_once() {
+        let mut said = Said::default();
+        assert!(said.first(Notice::Late));
+        assert!(!said.first(Notice::Late));
+        assert!(said.first(Notice::Flood));
+        assert!(said.first(Notice::Drop(ipc::DropReason::NonFinite)));
+        assert!(said.first(Notice::Drop(ipc::DropReason::BadMode)));
+        assert!(!said.first(Notice::Drop(ipc::DropReason::NonFinite)));
     }
 }

@@ -9,7 +9,7 @@ use world::scheduler::LinkError;
 /// How the world watches agent processes and applies signals to them.
 pub trait Supervisor {
     /// Agents whose process ended since the last call, with how (`exit 0`, `signal 9`).
-    fn reap(&mut self, out: &mut Vec<(u32, String)>);
+    fn reap(&mut self, out: &mut Vec<(u32, crate::launcher::End)>);
     /// For agents this world did not start: is the process still alive? `None` if unknown.
     fn probe(&mut self, id: u32) -> Option<bool>;
     /// Applies a planned fault. Kill returns the time until the process was confirmed gone;

@@ -1,6 +1,6 @@
 //! Identity of this build, shared by world and agents.
 
-/// Hash of every workspace source at build time (see `runtime/build.rs`).
+/// Hash of every workspace source at build time (see `base/build.rs`).
 pub const BUILD_HEX: &str = env!("MRV_BUILD_ID");
 
 /// Environment variable that makes a process pose as another build (to test the bridge's

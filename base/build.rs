@@ -27,7 +27,9 @@ fn main() {
     let mut files = Vec::new();
     // This crate sits one below the workspace root; the hash is over the whole workspace.
     let root = Path::new("..");
-    for dir in ["src", "model/src", "agents/src", "world/src", "ipc/src", "runtime/src", "remote/src", "scenarios"] {
+    for dir in
+        ["src", "model/src", "agents/src", "world/src", "ipc/src", "base/src", "runtime/src", "remote/src", "scenarios"]
+    {
         println!("cargo:rerun-if-changed=../{dir}");
         walk(&root.join(dir), &mut files);
     }
@@ -38,6 +40,7 @@ fn main() {
         "agents/Cargo.toml",
         "world/Cargo.toml",
         "ipc/Cargo.toml",
+        "base/Cargo.toml",
         "runtime/Cargo.toml",
         "remote/Cargo.toml",
     ] {
