@@ -13,13 +13,12 @@ use std::time::Instant;
 use anyhow::Result;
 
 use model::Scenario;
-use world::FaultPlan;
 
 use base::signals;
 use ipc::Wake;
 use runner::engine::simulate_ticks;
 use runner::scenario_source::builtin;
-use runner::world_process::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_plain};
 use runtime::launcher::AgentCommand;
 
 /// The machine the numbers come from.
@@ -101,7 +100,7 @@ fn processes_configured(
     std::fs::create_dir_all(dir)?;
     let mut opts = WorldOptions::spawned(realtime, wake, true);
     configure(&mut opts);
-    let summary = run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
+    let summary = run_plain(s, "bench", dir, &opts, signals::flag())?;
     let lat = outputs::latency::LatencyFile::read(&dir.join("latency.json"))?;
     let us = |stage: &str, q: &str| lat.us(stage, q);
     let q = [us("tick", "p50"), us("tick", "p99"), us("round_trip", "p50"), us("round_trip", "p99")];

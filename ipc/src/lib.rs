@@ -32,6 +32,7 @@ pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
 pub use ports::{AgentPorts, SpecPorts, SpecReader, WorldPorts};
 pub use validate::{
-    CommandExpectation, DropReason, ReplyLimits, drop_detail, validate_command, validate_hello, validate_payload,
+    CommandExpectation, DropReason, ReplyLimits, RunConstants, drop_detail, validate_command, validate_hello,
+    validate_payload,
 };
 pub use wake::Wake;

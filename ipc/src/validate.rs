@@ -28,6 +28,35 @@ pub struct ReplyLimits {
     pub message_bytes: u32,
 }
 
+impl ReplyLimits {
+    /// The bounds scenario `s` sets: its vehicle's largest track rate and `comms.message_bytes`.
+    pub fn of(s: &model::Scenario) -> Self {
+        Self { max_track_rate: s.max_track_rate(), message_bytes: s.comms.message_bytes }
+    }
+}
+
+/// The constants of a run that every agent is told, in whatever language: the numbers of
+/// `spec.json`, of the controller ABI's `mrv_controller_spec` and of the native host, all made
+/// from this one struct.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunConstants {
+    /// MRVs in the run (ids `0..mrv_count`).
+    pub mrv_count: u32,
+    /// Ticks of the run.
+    pub ticks: u64,
+    /// Time step (s).
+    pub dt: f64,
+    /// What a reply may say.
+    pub limits: ReplyLimits,
+}
+
+impl RunConstants {
+    /// The constants of a run of scenario `s` with `mrv_count` MRVs.
+    pub fn of(s: &model::Scenario, mrv_count: u32) -> Self {
+        Self { mrv_count, ticks: s.ticks(), dt: s.dt, limits: ReplyLimits::of(s) }
+    }
+}
+
 /// Why a command was dropped; counted by reason in `summary.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DropReason {

@@ -172,8 +172,10 @@ impl Drop for ProcessRunner<'_> {
 /// One run of `s` into `dir` under `opts`: its summary and its `arrived` file.
 fn run_in(s: &Scenario, opts: &WorldOptions, dir: &Path) -> Result<(RunSummary, String)> {
     std::fs::create_dir_all(dir)?;
-    let plan = world::scenario_plan(s, &InitialConditions::generate(s));
-    let summary = run_world(s, None, "mc", dir, opts, &plan, signals::flag())?;
+    let ic = InitialConditions::generate(s);
+    let plan = world::scenario_plan(s, &ic);
+    let request = RunRequest { scenario: s, ic: &ic, variant: None, origin: "mc", dir, plan: &plan };
+    let summary = run_world(&request, opts, signals::flag())?;
     Ok((summary, std::fs::read_to_string(dir.join("arrived"))?))
 }
 

@@ -51,7 +51,7 @@ impl NativeAgent {
         Ok(Self {
             id: input.id,
             handle,
-            limits: ReplyLimits { max_track_rate: input.max_track_rate, message_bytes: input.message_bytes },
+            limits: input.constants.limits,
             reply: Reply::default(),
             held: Reply { mode: Mode::Stopped as u8, ..Reply::default() },
             errors: 0,

@@ -41,10 +41,7 @@ impl<'a> InProcessLink<'a> {
             backlog: vec![Vec::new(); n],
             wanted: vec![false; n],
             outcome: vec![None; n],
-            limits: ReplyLimits {
-                max_track_rate: scenario.max_track_rate(),
-                message_bytes: scenario.comms.message_bytes,
-            },
+            limits: ReplyLimits::of(scenario),
             stop: None,
         }
     }

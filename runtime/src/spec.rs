@@ -64,6 +64,7 @@ impl RunSpec {
                 covariance_diagonal: m.covariance,
             })
             .collect();
+        let constants = ipc::RunConstants::of(&scenario, mrvs.len() as u32);
         let json = JsonSpec {
             protocol: self.protocol,
             format: self.format,
@@ -74,12 +75,12 @@ impl RunSpec {
             scenario_hash: self.scenario_hash,
             wake: self.wake.to_string(),
             runs_after: self.runs_after,
-            dt: scenario.dt,
-            ticks: scenario.ticks(),
-            mrv_count: mrvs.len() as u32,
+            dt: constants.dt,
+            ticks: constants.ticks,
+            mrv_count: constants.mrv_count,
             max_neighbours: ipc::MAX_NEIGHBOURS as u32,
-            max_track_rate: scenario.max_track_rate(),
-            message_bytes: scenario.comms.message_bytes,
+            max_track_rate: constants.limits.max_track_rate,
+            message_bytes: constants.limits.message_bytes,
             scenario: &scenario,
             scenario_toml: &self.scenario_toml,
             mrvs,

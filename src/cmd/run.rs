@@ -242,7 +242,9 @@ pub fn run_with(
         let ic = InitialConditions::generate(s);
         let plan = resolve(&specs, args.restart_after, s, &ic)?;
         let opts = WorldOptions { runs_after: runs_left, ..options.clone() };
-        let summary = run_world(s, variant, &origin, dir, &opts, &plan, stop)?;
+        let request =
+            runner::world_process::RunRequest { scenario: s, ic: &ic, variant, origin: &origin, dir, plan: &plan };
+        let summary = run_world(&request, &opts, stop)?;
         let failed = summary.processes.as_ref().map_or(0, |p| p.unplanned_failures);
         if (args.strict || s.faults.strict) && failed > 0 {
             strict_failures.push(match variant {

@@ -9,12 +9,11 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use model::Scenario;
-use world::FaultPlan;
 
 use super::super::{fig10, mark, median_spread, say, sim_timed};
 use base::signals;
 use live::FoxgloveRequest;
-use runner::world_process::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_plain};
 
 /// What `swarm sim` does for one run, timed: the engine and every output file.
 fn sim_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64> {
@@ -26,7 +25,7 @@ fn lockstep_wall(s: &Scenario, dir: &Path, fox: &FoxgloveRequest) -> Result<f64>
     let mut opts = WorldOptions::spawned(None, ipc::Wake::Auto, false);
     opts.foxglove = fox.clone();
     let t = Instant::now();
-    run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
+    run_plain(s, "bench", dir, &opts, signals::flag())?;
     Ok(t.elapsed().as_secs_f64())
 }
 

@@ -10,12 +10,11 @@ use anyhow::Result;
 use outputs::table::Table;
 
 use model::Scenario;
-use world::FaultPlan;
 
 use super::super::{fig10, median_spread, say, sim_timed};
 use base::signals;
 use live::Ros2Request;
-use runner::world_process::{WorldOptions, run_world};
+use runner::world_process::{WorldOptions, run_plain};
 
 fn sim_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, std::path::PathBuf)> {
     Ok((sim_timed(s, dir, |w| ros2.attach(w, s))?, dir.to_path_buf()))
@@ -26,7 +25,7 @@ fn lockstep_wall(s: &Scenario, dir: &Path, ros2: &Ros2Request) -> Result<(f64, s
     let mut opts = WorldOptions::spawned(None, ipc::Wake::Auto, false);
     opts.ros2 = ros2.clone();
     let t = Instant::now();
-    run_world(s, None, "bench", dir, &opts, &FaultPlan::default(), signals::flag())?;
+    run_plain(s, "bench", dir, &opts, signals::flag())?;
     Ok((t.elapsed().as_secs_f64(), dir.to_path_buf()))
 }
 

@@ -10,8 +10,7 @@ use super::super::{Bench, Section};
 use super::super::{fig10, mark, median_spread, say};
 use base::signals;
 use ipc::Wake;
-use runner::world_process::{WorldOptions, run_world};
-use world::FaultPlan;
+use runner::world_process::{WorldOptions, run_plain};
 
 /// Start-up and memory of the lean and the full agent executable.
 pub struct Startup;
@@ -51,8 +50,7 @@ fn startup(out: &mut String, q: bool, work: &Path) -> Result<()> {
                 std::fs::create_dir_all(&dir)?;
                 let mut opts = WorldOptions::spawned(None, Wake::Auto, true);
                 opts.agent_exe = exe;
-                let summary =
-                    run_world(&fig10(n, 10, &[])?, None, "bench", &dir, &opts, &FaultPlan::default(), signals::flag())?;
+                let summary = run_plain(&fig10(n, 10, &[])?, "bench", &dir, &opts, signals::flag())?;
                 let p = summary.processes.context("processes")?;
                 lean_seen |= p.agent_executable == runtime::launcher::LEAN_AGENT;
                 joined[k].push(p.startup_s);

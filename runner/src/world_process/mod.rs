@@ -44,21 +44,24 @@ pub struct RunRequest<'a> {
     pub plan: &'a FaultPlan,
 }
 
-/// Runs scenario `s` as a world process of its own and writes its folder: a [`Session`] of one
+/// Runs request `r` as a world process of its own and writes its folder: a [`Session`] of one
 /// run, opened, run and closed.
-pub fn run_world(
+pub fn run_world(r: &RunRequest<'_>, opts: &WorldOptions, stop: &'static AtomicBool) -> Result<RunSummary> {
+    let mut session = Session::open(opts, r, stop)?;
+    let result = session.run(r);
+    session.close(result.is_err());
+    result
+}
+
+/// [`run_world`] of scenario `s` without variant or fault plan (a bench's run, from `origin`).
+pub fn run_plain(
     s: &Scenario,
-    variant: Option<&str>,
     origin: &str,
     dir: &Path,
     opts: &WorldOptions,
-    plan: &FaultPlan,
     stop: &'static AtomicBool,
 ) -> Result<RunSummary> {
     let ic = InitialConditions::generate(s);
-    let r = RunRequest { scenario: s, ic: &ic, variant, origin, dir, plan };
-    let mut session = Session::open(opts, &r, stop)?;
-    let result = session.run(&r);
-    session.close(result.is_err());
-    result
+    let plan = FaultPlan::default();
+    run_world(&RunRequest { scenario: s, ic: &ic, variant: None, origin, dir, plan: &plan }, opts, stop)
 }

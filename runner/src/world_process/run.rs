@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
-use base::profile::Profile;
 use outputs::summary::RunSummary;
 use outputs::writer::{RunMeta, RunWriter};
 use runtime::process_link::{LinkConfig, ProcessLink};
@@ -39,14 +38,14 @@ impl Session {
         let ports = ports.as_ref().context("the session's services are gone")?;
         let mut link = ProcessLink::new(ports, sup, cfg, stop).with_barrier(barrier.as_ref());
         if opts.profile {
-            link.profile = Some(Profile::new(*n));
+            link.record_profile(*n);
         }
         let since = if previous_token.is_some() { began } else { self.opened };
         let warm = std::mem::take(&mut self.warm);
         let fresh = std::mem::take(&mut self.fresh);
         let joined = join(&mut link, agent_ids, opts, since, &warm, &fresh, cfg.restart_join_timeout)?;
         if let Some(speedup) = opts.realtime {
-            link.schedule = Some(schedule_log(r, spec, *n, opts, speedup));
+            link.keep_schedule(schedule_log(r, spec, *n, opts, speedup));
         }
         let mut replay = match &opts.replay {
             Some(q) => Some(Replaying::new(q, r.variant, spec.scenario_hash, (*n, r.scenario.ticks()), opts.quiet)?),
@@ -64,7 +63,7 @@ impl Session {
         let ticked = tick(&mut link, &mut writer, r, opts, cfg, replay)?;
         let ticks_s = t_ticks.elapsed().as_secs_f64();
         let t_end = Instant::now();
-        let schedule = link.schedule.take();
+        let schedule = link.take_schedule();
         // A warm session keeps the agents that ended the run cleanly for the next; every other
         // agent is told Stop, as at the end of every cold run.
         // The MRVs of one process (`--agents-per-process`) are kept or ended together.
@@ -75,7 +74,7 @@ impl Session {
         }
         link.stop(&ending);
         control.finish(&opts.ros2);
-        let profile = link.profile.take();
+        let profile = link.take_profile();
         let link_end = LinkEnd::of(&mut link, opts, recorded_ends);
         drop(link);
         let ended: BTreeMap<u32, runtime::launcher::End> =
@@ -126,7 +125,7 @@ impl Session {
             deadline: opts.deadline,
             wake: self.wake,
             realtime_period: opts.realtime.map(|speedup| model::text::duration_s(s.dt / speedup)),
-            limits: ipc::ReplyLimits { max_track_rate: s.max_track_rate(), message_bytes: s.comms.message_bytes },
+            limits: ipc::ReplyLimits::of(s),
             join_timeout: opts.join_timeout,
             restart_join_timeout: model::text::duration_s(s.faults.restart_join_s),
             dt: s.dt,

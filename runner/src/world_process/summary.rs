@@ -67,9 +67,9 @@ impl LinkEnd {
         let stats = link.all_stats();
         let late_applied = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
         Self {
-            dropped: std::mem::take(&mut link.dropped),
-            refused: link.refused,
-            stray_refusals: link.stray_refusals,
+            dropped: link.counts().dropped.clone(),
+            refused: link.counts().refused,
+            stray_refusals: link.counts().stray_refusals,
             stats,
             late_applied,
             recorded_ends,

@@ -73,13 +73,13 @@ impl ProcessLink<'_> {
     /// hello is a claim, the publisher's node names the process that opened it.
     fn accept_hello(&mut self, id: u32, c: &Command) {
         self.sup.settle(id);
-        let mut pids = std::mem::take(&mut self.pid_scratch);
+        let mut pids = std::mem::take(&mut self.watch.pids);
         self.ports.command_writers(id, &mut pids);
         let writer = pids.first().copied().filter(|&p| p != 0);
         for &pid in &pids {
             self.judge(id, Port::Commands, pid);
         }
-        self.pid_scratch = pids;
+        self.watch.pids = pids;
         if let (Some(owner), false) = (self.sup.owner_pid(id), self.sup.is_remote(id))
             && !writer.is_some_and(|w| ownership::descends_from(w, owner))
         {
@@ -174,8 +174,7 @@ impl ProcessLink<'_> {
 
     /// The tick the world waits for got one more answer.
     fn progress(&mut self) {
-        self.answered_now += 1;
-        self.last_progress = Instant::now();
+        self.clock.progress(Instant::now());
     }
 
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
@@ -263,14 +262,14 @@ impl ProcessLink<'_> {
         })?;
         if refusals > 0 {
             if self.sup.refusal_is_real() {
-                self.refused += refusals;
+                self.counts.refused += refusals;
             } else {
-                if self.stray_refusals == 0 && self.cfg.announce {
+                if self.counts.stray_refusals == 0 && self.cfg.announce {
                     tracing::warn!(
                         "a refusal event (id 0) came from a process that is no refused agent; not counted as a refusal (the closing line counts any more)"
                     );
                 }
-                self.stray_refusals += refusals;
+                self.counts.stray_refusals += refusals;
             }
         }
         let woke = !self.events.is_empty();

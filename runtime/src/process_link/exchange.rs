@@ -9,7 +9,8 @@ use ipc::{Command, Inbox, SensorSample, Wake};
 use world::faults::FaultAction;
 use world::scheduler::{AgentLink, Detector, Failure, FailureKind, LinkError, RestartCause};
 
-use super::{OFFER_EVERY, ProcessLink, SLICE, STALL, SWEEP_TICKS, Turn};
+use super::port_watch::PortWatch;
+use super::{ProcessLink, SLICE, STALL, Turn};
 
 impl ProcessLink<'_> {
     /// Publishes tick `tick`'s samples to `to` (stamped with run token, protocol and send time),
@@ -21,23 +22,19 @@ impl ProcessLink<'_> {
         samples: &[SensorSample],
         inboxes: &[Inbox],
     ) -> Result<(), LinkError> {
-        self.tick_started = Instant::now();
         self.tick = tick;
-        if self.last_offer.elapsed() > OFFER_EVERY {
-            // Agents that come late (a restart by hand, a duplicate to be refused) need the spec.
-            self.last_offer = self.tick_started;
+        let due = self.clock.begin_tick(Instant::now());
+        if due.offer {
             self.ports.offer_spec();
         }
-        if self.last_tend.elapsed() > Duration::from_millis(100) {
-            self.last_tend = self.tick_started;
+        if due.tend {
             self.sup.tend();
         }
         self.tend_joining(tick)?;
         // Every agent's ports are looked at once per SWEEP_TICKS ticks, a window of them per tick.
         let n = self.cfg.mrvs;
-        for _ in 0..n.div_ceil(SWEEP_TICKS) {
-            let id = self.sweep_next;
-            self.sweep_next = (id + 1) % n;
+        for _ in 0..PortWatch::window(n) {
+            let id = self.watch.next(n);
             self.check_ports(id);
         }
         if let Some(p) = self.profile.as_mut() {
@@ -101,8 +98,7 @@ impl ProcessLink<'_> {
                 self.ports.wake(id)?;
             }
         }
-        self.answered_now = 0;
-        self.last_progress = Instant::now();
+        self.clock.samples_out(Instant::now());
         Ok(())
     }
 
@@ -166,7 +162,7 @@ impl ProcessLink<'_> {
 
     /// No answer for [`STALL`]: wake every agent still waiting (it may have blocked).
     pub(crate) fn unstall(&mut self) -> Result<(), LinkError> {
-        if self.last_progress.elapsed() < STALL {
+        if !self.clock.stalled(Instant::now(), STALL) {
             return Ok(());
         }
         // Under the barrier nobody can sleep through a tick (the futex wait compares the tick
@@ -179,7 +175,7 @@ impl ProcessLink<'_> {
                 }
             }
         }
-        self.last_progress = Instant::now();
+        self.clock.woke_waiting(Instant::now());
         Ok(())
     }
 
@@ -220,7 +216,7 @@ impl ProcessLink<'_> {
     }
 
     pub(super) fn failure(&self, id: u32, kind: FailureKind, by: Detector) -> Failure {
-        let since = self.agents[id as usize].stats.last_seen.unwrap_or(self.tick_started);
+        let since = self.agents[id as usize].stats.last_seen.unwrap_or(self.clock.tick_started);
         Failure { id, kind, detected_by: by, latency: since.elapsed() }
     }
 
@@ -233,7 +229,7 @@ impl ProcessLink<'_> {
         tick: u64,
         commands: &mut [Command],
     ) -> Result<Duration, LinkError> {
-        let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.tick_started.elapsed() < b);
+        let polling_phase = self.cfg.wake.poll_budget().is_none_or(|b| self.clock.tick_started.elapsed() < b);
         if !polling_phase {
             return Ok(SLICE.min(deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100))));
         }
@@ -260,7 +256,7 @@ impl ProcessLink<'_> {
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
-        let deadline = self.tick_started + self.cfg.deadline;
+        let deadline = self.clock.tick_started + self.cfg.deadline;
         let mut remaining = to.iter().filter(|&&id| self.agents[id as usize].waiting()).count();
         let mut last_probe = Instant::now();
         // The countdown reached zero with an answer still missing (a late answer of an earlier
@@ -273,8 +269,12 @@ impl ProcessLink<'_> {
                     std::thread::sleep(Duration::from_millis(1).min(left));
                     false
                 } else {
-                    let poll =
-                        self.cfg.wake.poll_budget().unwrap_or_default().saturating_sub(self.tick_started.elapsed());
+                    let poll = self
+                        .cfg
+                        .wake
+                        .poll_budget()
+                        .unwrap_or_default()
+                        .saturating_sub(self.clock.tick_started.elapsed());
                     b.wait_answers(SLICE.min(left), poll)
                 };
                 hinted |= all;
@@ -304,9 +304,7 @@ impl ProcessLink<'_> {
                     }
                 }
                 self.check_deaths(failures);
-                if self.last_offer.elapsed() > OFFER_EVERY {
-                    // A long wait must not starve late joiners of the spec.
-                    self.last_offer = Instant::now();
+                if self.clock.offer_due(Instant::now()) {
                     self.ports.offer_spec();
                 }
                 if last_probe.elapsed() > Duration::from_millis(20) {

@@ -18,8 +18,10 @@
 //! (publish, gather, deaths, the deadline, and the [`AgentLink`] the scheduler drives).
 
 mod answers;
+mod clock;
 mod exchange;
 mod join;
+mod port_watch;
 mod ports;
 mod slot;
 mod supervisor;
@@ -71,10 +73,21 @@ pub struct LinkConfig {
     pub previous_token: Option<u64>,
 }
 
+/// What the link counts over a run besides each agent's figures.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LinkCounts {
+    /// Answers dropped, by the rule they broke.
+    pub dropped: BTreeMap<DropReason, u64>,
+    /// Agents refused as duplicates (they said so on the world's wake event).
+    pub refused: u64,
+    /// Refusal events (id 0) that no refused agent sent: a stranger's notify, said once and
+    /// counted here.
+    pub stray_refusals: u64,
+}
+
 /// Slice of a blocking wait, so that reaping and probing happen regularly.
 const SLICE: Duration = Duration::from_millis(5);
-/// Ticks over which every agent's ports are looked at once ([`ProcessLink::check_ports`]).
-pub const SWEEP_TICKS: u32 = 16;
+pub use port_watch::SWEEP_TICKS;
 /// Polling runs: waiting agents are woken after this long without an answer (one may have
 /// blocked).
 pub const STALL: Duration = Duration::from_millis(2);
@@ -87,45 +100,31 @@ pub struct ProcessLink<'a> {
     pub(crate) stop: &'a AtomicBool,
     /// What the link knows of each agent, by MRV id.
     pub(crate) agents: Vec<Slot>,
-    pub dropped: BTreeMap<DropReason, u64>,
-    /// Agents refused as duplicates (they said so on the world's wake event).
-    pub refused: u64,
-    /// Refusal events (id 0) that no refused agent sent: a stranger's notify, said once and
-    /// counted here.
-    pub stray_refusals: u64,
-    pub profile: Option<Profile>,
+    counts: LinkCounts,
+    /// `--profile`: the latency of each stage of the exchange.
+    profile: Option<Profile>,
     revived: Vec<u32>,
     /// Failures found outside an exchange's wait (intruders, strangers, failed real-time
     /// restarts), handed over with the next exchange's.
     found: Vec<Failure>,
-    /// `(victim, pid, port)` already said, so that each holder is said once.
-    said_ports: std::collections::BTreeSet<(u32, u32, u8)>,
-    /// The next agent whose ports [`Self::check_ports`] looks at.
-    sweep_next: u32,
-    pid_scratch: Vec<u32>,
+    /// Who holds whose ports: the sweep's next agents and the holders already said.
+    watch: port_watch::PortWatch,
     /// Real time: restarted agents that have not said hello yet, with their deadline.
     joining: Vec<(u32, Instant)>,
     /// Answers dropped for what they said during this exchange, for [`Failure`]s.
     drops: Vec<(u32, DropReason)>,
     events: Vec<u32>,
     reaped: Vec<(u32, crate::launcher::End)>,
-    tick_started: Instant,
+    clock: clock::ExchangeClock,
     /// The tick being exchanged (for the lines on stderr).
     tick: u64,
-    last_offer: Instant,
-    last_tend: Instant,
-    answered_now: usize,
-    last_progress: Instant,
     /// The run's barrier page under [`Wake::Barrier`].
     barrier: Option<&'a TickBarrier>,
     /// Real time: what the clock decided, for `schedule.bin` ([`crate::schedule`]).
-    pub schedule: Option<Box<crate::schedule::ScheduleLog>>,
+    pub(crate) schedule: Option<Box<crate::schedule::ScheduleLog>>,
     /// A replay: the agents that get a blank sample in the next publish (the recording's).
     pub(crate) replay_blanks: Option<Vec<u32>>,
 }
-
-/// How often the run spec is offered to late joiners during the run.
-const OFFER_EVERY: Duration = Duration::from_millis(50);
 
 impl<'a> ProcessLink<'a> {
     pub fn new(ports: &'a WorldPorts, sup: &'a mut dyn Supervisor, cfg: LinkConfig, stop: &'a AtomicBool) -> Self {
@@ -136,25 +135,17 @@ impl<'a> ProcessLink<'a> {
             cfg,
             stop,
             agents: vec![Slot::default(); n],
-            dropped: BTreeMap::new(),
-            refused: 0,
-            stray_refusals: 0,
+            counts: LinkCounts::default(),
             profile: None,
             revived: Vec::new(),
             found: Vec::new(),
-            said_ports: std::collections::BTreeSet::new(),
-            sweep_next: 0,
-            pid_scratch: Vec::new(),
+            watch: port_watch::PortWatch::default(),
             joining: Vec::new(),
             drops: Vec::new(),
             events: Vec::with_capacity(n),
             reaped: Vec::new(),
-            tick_started: Instant::now(),
+            clock: clock::ExchangeClock::new(Instant::now()),
             tick: 0,
-            last_offer: Instant::now(),
-            last_tend: Instant::now(),
-            answered_now: 0,
-            last_progress: Instant::now(),
             barrier: None,
             schedule: None,
             replay_blanks: None,
@@ -166,6 +157,31 @@ impl<'a> ProcessLink<'a> {
     pub fn with_barrier(mut self, barrier: Option<&'a TickBarrier>) -> Self {
         self.barrier = barrier;
         self
+    }
+
+    /// Records the latency of every stage of the exchange of `n` agents (`--profile`).
+    pub fn record_profile(&mut self, n: usize) {
+        self.profile = Some(Profile::new(n));
+    }
+
+    /// The latency recorded so far (`--profile`), taken.
+    pub fn take_profile(&mut self) -> Option<Profile> {
+        self.profile.take()
+    }
+
+    /// Real time: notes what the clock decides in `log`, for `schedule.bin`.
+    pub fn keep_schedule(&mut self, log: Box<crate::schedule::ScheduleLog>) {
+        self.schedule = Some(log);
+    }
+
+    /// The schedule noted so far, taken.
+    pub fn take_schedule(&mut self) -> Option<Box<crate::schedule::ScheduleLog>> {
+        self.schedule.take()
+    }
+
+    /// What the link counted over the run besides each agent's figures.
+    pub fn counts(&self) -> &LinkCounts {
+        &self.counts
     }
 
     /// The process figures of agent `id`.
@@ -201,7 +217,7 @@ impl<'a> ProcessLink<'a> {
     }
 
     pub(super) fn drop_reason(&mut self, r: DropReason) {
-        *self.dropped.entry(r).or_default() += 1;
+        *self.counts.dropped.entry(r).or_default() += 1;
     }
 
     /// Refuses agent `id`'s hello with one line in the log (once per reason). The agent gets

@@ -12,7 +12,7 @@ impl ProcessLink<'_> {
     /// publisher must be its own process (or a descendant). Another agent's process is killed
     /// and its MRV frozen (`intruder`); a process of no agent is said and counted (`stranger`).
     pub(super) fn check_ports(&mut self, id: u32) {
-        let mut pids = std::mem::take(&mut self.pid_scratch);
+        let mut pids = std::mem::take(&mut self.watch.pids);
         for port in [Port::Sensors, Port::Commands, Port::Inbox] {
             match port {
                 Port::Sensors => self.ports.sensor_readers(id, &mut pids),
@@ -23,7 +23,7 @@ impl ProcessLink<'_> {
                 self.judge(id, port, pid);
             }
         }
-        self.pid_scratch = pids;
+        self.watch.pids = pids;
     }
 
     /// Process `pid` holds `port` of agent `victim`: fine if it is `victim`'s own.
@@ -40,7 +40,7 @@ impl ProcessLink<'_> {
             // Nobody to compare with: an agent started by hand before its hello, or behind a bridge.
             return;
         }
-        if !self.said_ports.insert((victim, pid, port as u8)) {
+        if !self.watch.first_sight(victim, pid, port) {
             return;
         }
         let what = match port {
