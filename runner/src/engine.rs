@@ -8,7 +8,7 @@ use ipc::{Command, Inbox, ReplyLimits, SensorSample};
 use model::{InitialConditions, Scenario};
 use world::faults::FaultAction;
 use world::scheduler::FailureKind;
-use world::{AgentLink, Failure, LinkError};
+use world::{AgentLink, Asked, Failure, LinkError};
 
 /// Agents as plain values. A stopped agent keeps the samples it was sent and works through
 /// them when it continues, exactly as a SIGSTOPped process works through its subscriber buffer.
@@ -94,13 +94,11 @@ impl AgentLink for InProcessLink<'_> {
     /// number of threads; failures are reported in the order of `to` either way.
     fn exchange(
         &mut self,
-        _tick: u64,
-        to: &[u32],
-        samples: &[SensorSample],
-        inboxes: &[Inbox],
+        asked: Asked<'_>,
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
+        let Asked { to, samples, inboxes, .. } = asked;
         if to.len() < PARALLEL_MIN_AGENTS || rayon::current_num_threads() < 2 {
             for &id in to {
                 let i = id as usize;

@@ -16,13 +16,13 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use ipc::{Command, Inbox, SensorSample};
+use ipc::Command;
 
 use crate::process_link::{ProcessLink, STALL, Turn};
 use crate::schedule::{Applied, FailureRecord, ScheduleLog};
 use world::World;
 use world::faults::FaultPlan;
-use world::scheduler::{AgentLink, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
+use world::scheduler::{AgentLink, Asked, Failure, FailureKind, LinkError, RunEnd, TickSink, run_ticks};
 
 /// What real time measured of the world itself.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -37,18 +37,27 @@ pub struct RealtimeStats {
     pub max_slip: Duration,
 }
 
-/// Runs ticks `0..=ticks` with one tick every `period` of wall time.
-#[allow(clippy::too_many_arguments)]
+/// The wall clock of a real-time run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pace {
+    /// The wall-clock tick (`dt / speedup`).
+    pub period: Duration,
+    /// An agent without a fresh command for this long is silent (`--deadline-ms`).
+    pub silent_after: Duration,
+}
+
+/// Runs ticks `0..=ticks` with one tick every `pace.period` of wall time; what real time
+/// measured of the world itself goes into `stats`.
 pub fn run_realtime<'a>(
     world: &mut World,
     ticks: u64,
     link: &mut ProcessLink<'a>,
     plan: &FaultPlan,
     sink: &mut dyn TickSink,
-    period: Duration,
-    silent_after: Duration,
+    pace: Pace,
     stats: &mut RealtimeStats,
 ) -> Result<RunEnd, LinkError> {
+    let Pace { period, silent_after } = pace;
     let n = world.len();
     *stats = RealtimeStats { period, ..RealtimeStats::default() };
     // Tick k is due at `anchor + k·period`, and its answers at `anchor + (k+1)·period`.
@@ -57,13 +66,11 @@ pub fn run_realtime<'a>(
     let mut last_fresh = vec![Instant::now(); n];
     let mut was_active = vec![false; n];
     let mut exchange = |link: &mut ProcessLink<'a>,
-                        k: u64,
-                        to: &[u32],
-                        samples: &[SensorSample],
-                        inboxes: &[Inbox],
+                        asked: Asked<'_>,
                         commands: &mut [Command],
                         failures: &mut Vec<Failure>|
      -> Result<(), LinkError> {
+        let Asked { tick: k, to, samples, inboxes } = asked;
         let now = Instant::now();
         for &id in to {
             // A newly (re)joined agent starts its silence clock now.
@@ -76,7 +83,7 @@ pub fn run_realtime<'a>(
             was_active[id as usize] = true;
         }
         if k == 0 {
-            link.exchange(k, to, samples, inboxes, commands, failures)?;
+            link.exchange(asked, commands, failures)?;
             let now = Instant::now();
             last_fresh.iter_mut().for_each(|t| *t = now);
             anchor = now - period;
@@ -117,14 +124,15 @@ pub fn run_realtime<'a>(
     // that leaves `sent_ns` zero answers tick 0 with the very header of the command it holds).
     let mut before: Vec<u64> = vec![0; n];
     let mut asked: Vec<(u32, bool)> = Vec::with_capacity(n);
-    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
+    run_ticks(world, ticks, link, plan, sink, &mut |link, out, commands, failures| {
+        let Asked { tick: k, to, .. } = out;
         if link.schedule.is_none() {
-            return exchange(link, k, to, samples, inboxes, commands, failures);
+            return exchange(link, out, commands, failures);
         }
         for &id in to {
             before[id as usize] = link.applied_count(id);
         }
-        let result = exchange(link, k, to, samples, inboxes, commands, failures);
+        let result = exchange(link, out, commands, failures);
         asked.clear();
         asked.extend(to.iter().map(|&id| (id, link.applied_count(id) != before[id as usize])));
         if let Some(log) = link.schedule.as_mut() {

@@ -14,9 +14,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use ipc::{Command, Inbox, SensorSample};
+use ipc::Command;
 use world::faults::FaultAction;
-use world::scheduler::{AgentLink, Failure, FailureKind, LinkError};
+use world::scheduler::{AgentLink, Asked, Failure, FailureKind, LinkError};
 
 use crate::process_link::ProcessLink;
 use crate::schedule::Schedule;
@@ -175,13 +175,11 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
 impl AgentLink for ReplayLink<'_, '_> {
     fn exchange(
         &mut self,
-        k: u64,
-        to: &[u32],
-        samples: &[SensorSample],
-        inboxes: &[Inbox],
+        asked: Asked<'_>,
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
+        let Asked { tick: k, to, samples, inboxes } = asked;
         self.tick = Some(k);
         self.fed.clear();
         for &id in to {

@@ -26,7 +26,7 @@ pub use event::{Cause, Event, EventKind};
 pub use faults::{FaultAction, FaultPlan, FaultPlanError, PlannedFault, scenario_plan};
 pub use range_gate::RangeGate;
 pub use scheduler::{
-    AgentLink, Detector, Engine, Failure, FailureKind, LinkError, RestartCause, RunEnd, TickSink, TickView,
+    AgentLink, Asked, Detector, Engine, Failure, FailureKind, LinkError, RestartCause, RunEnd, TickSink, TickView,
     run_lockstep,
 };
 pub use world::{Status, World};

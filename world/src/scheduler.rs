@@ -142,18 +142,24 @@ pub enum LinkError {
     RestartFailed { cause: RestartCause, detail: String },
 }
 
+/// What one tick's exchange hands the agents: the tick, the agents asked, and every MRV's sample
+/// and (with `comms`; empty without) inbox, by id.
+#[derive(Debug, Clone, Copy)]
+pub struct Asked<'a> {
+    pub tick: u64,
+    pub to: &'a [u32],
+    pub samples: &'a [SensorSample],
+    pub inboxes: &'a [Inbox],
+}
+
 /// The world's side of the agents: in-process calls, or processes over iceoryx2.
 pub trait AgentLink {
-    /// Hands tick `tick`'s samples (and with `comms`, their inboxes; empty without) to the agents
-    /// `to` and fills `commands[id]` with each answer. Agents that died or stayed silent past the
-    /// deadline go into `failures` instead.
-    #[allow(clippy::too_many_arguments)]
+    /// Hands the tick's samples (and inboxes) to the agents `asked.to` and fills `commands[id]`
+    /// with each answer. Agents that died or stayed silent past the deadline go into `failures`
+    /// instead.
     fn exchange(
         &mut self,
-        tick: u64,
-        to: &[u32],
-        samples: &[SensorSample],
-        inboxes: &[Inbox],
+        asked: Asked<'_>,
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError>;
@@ -262,14 +268,14 @@ pub fn run_lockstep(
     plan: &FaultPlan,
     sink: &mut dyn TickSink,
 ) -> Result<RunEnd, LinkError> {
-    run_ticks(world, ticks, link, plan, sink, &mut |link, k, to, samples, inboxes, commands, failures| {
-        link.exchange(k, to, samples, inboxes, commands, failures)
+    run_ticks(world, ticks, link, plan, sink, &mut |link, asked, commands, failures| {
+        link.exchange(asked, commands, failures)
     })
 }
 
 /// The exchange step of one tick: hand `samples` to the agents `to`, fill `commands`.
-pub type Exchange<'e, L> = dyn FnMut(&mut L, u64, &[u32], &[SensorSample], &[Inbox], &mut [Command], &mut Vec<Failure>) -> Result<(), LinkError>
-    + 'e;
+pub type Exchange<'e, L> =
+    dyn FnMut(&mut L, Asked<'_>, &mut [Command], &mut Vec<Failure>) -> Result<(), LinkError> + 'e;
 
 /// The tick loop shared by lockstep and real time; only the exchange step differs. Commands
 /// not refreshed by the exchange keep their previous value (real time's zero-order hold).
@@ -296,7 +302,8 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
         world.sense(&mut t.samples);
         world.active_ids(&mut t.to);
         t.failures.clear();
-        exchange(link, k, &t.to, &t.samples, world.inboxes(), &mut t.commands, &mut t.failures)?;
+        let asked = Asked { tick: k, to: &t.to, samples: &t.samples, inboxes: world.inboxes() };
+        exchange(link, asked, &mut t.commands, &mut t.failures)?;
         t.take_failures(k, time, world, &mut *link, sink)?;
         t.take_holds(k, time, world, &mut *link, sink)?;
         t.settle(k, world, sink)?;

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use outputs::summary::RunSummary;
 use outputs::writer::{RunMeta, RunWriter};
 use runtime::process_link::{LinkConfig, ProcessLink};
-use runtime::realtime::{RealtimeStats, run_realtime};
+use runtime::realtime::{Pace, RealtimeStats, run_realtime};
 use runtime::replay::ReplayLink;
 use runtime::schedule::{Schedule, ScheduleLog};
 use world::{RunEnd, World, run_lockstep};
@@ -202,7 +202,8 @@ fn tick(
         (None, None) => run_lockstep(&mut world, s.ticks(), link, r.plan, &mut herald),
         (Some(_), _) => {
             let period = cfg.realtime_period.unwrap_or_default();
-            run_realtime(&mut world, s.ticks(), link, r.plan, &mut herald, period, opts.deadline, &mut rt)
+            let pace = Pace { period, silent_after: opts.deadline };
+            run_realtime(&mut world, s.ticks(), link, r.plan, &mut herald, pace, &mut rt)
         }
     };
     let tally = herald.into_tally();

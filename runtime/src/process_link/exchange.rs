@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use ipc::clock::monotonic_ns;
 use ipc::{Command, Inbox, SensorSample, Wake};
 use world::faults::FaultAction;
-use world::scheduler::{AgentLink, Detector, Failure, FailureKind, LinkError, RestartCause};
+use world::scheduler::{AgentLink, Asked, Detector, Failure, FailureKind, LinkError, RestartCause};
 
 use super::port_watch::PortWatch;
 use super::{ProcessLink, SLICE, STALL, Turn};
@@ -351,13 +351,11 @@ impl ProcessLink<'_> {
 impl AgentLink for ProcessLink<'_> {
     fn exchange(
         &mut self,
-        tick: u64,
-        to: &[u32],
-        samples: &[SensorSample],
-        inboxes: &[Inbox],
+        asked: Asked<'_>,
         commands: &mut [Command],
         failures: &mut Vec<Failure>,
     ) -> Result<(), LinkError> {
+        let Asked { tick, to, samples, inboxes } = asked;
         self.drain_silent(tick, commands)?;
         self.publish(tick, to, samples, inboxes)?;
         self.gather(tick, to, commands, failures)?;
