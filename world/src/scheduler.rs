@@ -250,7 +250,7 @@ pub enum Engine {
 impl Engine {
     /// How its agent processes are driven (`summary.json`'s `processes.mode`): a replay's
     /// processes in lockstep, every other engine as itself.
-    pub fn exchange(self) -> Self {
+    pub fn of_processes(self) -> Self {
         match self {
             Engine::Replay => Engine::Lockstep,
             other => other,

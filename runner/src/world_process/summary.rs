@@ -66,10 +66,11 @@ impl LinkEnd {
     ) -> Self {
         let stats = link.all_stats();
         let late_applied = if opts.realtime.is_some() { stats.iter().map(|st| st.late).sum() } else { 0 };
+        let counts = link.take_counts();
         Self {
-            dropped: link.counts().dropped.clone(),
-            refused: link.counts().refused,
-            stray_refusals: link.counts().stray_refusals,
+            dropped: counts.dropped,
+            refused: counts.refused,
+            stray_refusals: counts.stray_refusals,
             stats,
             late_applied,
             recorded_ends,
@@ -191,7 +192,7 @@ fn processes(
         && r.agent_ids.iter().all(|&id| sup.home(id) == Some(AgentHome::Spawned) && sup.commands_cover(id));
     let rt = &r.ticked.rt;
     Processes {
-        mode: opts.engine().exchange().name().into(),
+        mode: opts.engine().of_processes().name().into(),
         run_id: opts.run_id.clone(),
         wake: r.wake.to_string(),
         agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },

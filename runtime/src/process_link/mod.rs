@@ -74,7 +74,7 @@ pub struct LinkConfig {
 }
 
 /// What the link counts over a run besides each agent's figures.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct LinkCounts {
     /// Answers dropped, by the rule they broke.
     pub dropped: BTreeMap<DropReason, u64>,
@@ -182,6 +182,11 @@ impl<'a> ProcessLink<'a> {
     /// What the link counted over the run besides each agent's figures.
     pub fn counts(&self) -> &LinkCounts {
         &self.counts
+    }
+
+    /// [`Self::counts`], taken at the run's end.
+    pub fn take_counts(&mut self) -> LinkCounts {
+        std::mem::take(&mut self.counts)
     }
 
     /// The process figures of agent `id`.

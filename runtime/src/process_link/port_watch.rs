@@ -27,8 +27,9 @@ impl PortWatch {
 
     /// The next agent of the sweep over `n` agents.
     pub(crate) fn next(&mut self, n: u32) -> u32 {
-        let id = self.next % n.max(1);
-        self.next = (id + 1) % n.max(1);
+        let n = n.max(1);
+        let id = self.next % n;
+        self.next = (id + 1) % n;
         id
     }
 

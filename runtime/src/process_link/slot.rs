@@ -73,6 +73,9 @@ pub(crate) enum Notice {
     Flood,
 }
 
+// A bit per drop reason below the two of `Late` and `Flood`.
+const _: () = assert!(ipc::DropReason::ALL.len() <= 62);
+
 impl Notice {
     fn bit(self) -> u64 {
         match self {
