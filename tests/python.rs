@@ -591,9 +591,14 @@ fn an_agent_that_reaches_outside_its_mrv_is_killed_frozen_and_said() {
         g.assert_clean();
         let s = summary(&d.path().join(out));
         let events = std::fs::read_to_string(d.path().join(out).join("events.csv")).expect("events.csv");
+        // Where the world guards the MRVs' files (issue 52) the hijacker is refused the dead
+        // agent's files before it can take its publisher.
+        let guarded = summary(&d.path().join(out))["processes"]["isolation"] == "guarded";
         assert!(
             e.contains("agent 5 (pid ")
-                && e.contains(&format!("opened agent 6's {victim_port}"))
+                && (e.contains(&format!("opened agent 6's {victim_port}"))
+                    || guarded
+                        && e.contains("file in shared memory (by its name, without a port; refused by the guard)"))
                 && e.contains("killed; its MRV stands frozen for the rest of the run (intruder)"),
             "{e}"
         );
@@ -614,7 +619,7 @@ fn an_agent_that_reaches_outside_its_mrv_is_killed_frozen_and_said() {
     let hijack = agent_command(py, Some("5"), HOSTILE, "hijack 6");
     let (events, s, e) =
         check("hijack", &["--agent-command", &hijack, "--kill", "6@40", "--restart-after", "5"], "command publisher");
-    assert!(events.lines().any(|l| l.contains(",5,intruder,commands:6,")), "{events}");
+    assert!(events.lines().any(|l| l.contains(",5,intruder,") && l.contains(":6,")), "{events}");
     assert!(events.lines().any(|l| l.contains(",6,restart,plan,")), "{events}");
     assert!(!events.contains("restart_failed"), "the restart joins: {events}\n{e}");
     assert_eq!(s["processes"]["agents"][6]["restarts"], 1);
@@ -648,6 +653,73 @@ fn an_agent_that_reaches_outside_its_mrv_is_killed_frozen_and_said() {
         e.contains(&format!("agent 3: its hello claims pid 1, its command publisher was opened by pid {pid}")),
         "{e}"
     );
+}
+
+/// Issue 52: an agent that maps another MRV's shared-memory file by its name, without a port,
+/// to rewrite its commands (`forge`) or read its samples (`peek`). Where the world guards the
+/// files (a world run as root, as in CI), the open is refused, the agent killed and its MRV
+/// frozen at the tick of the open (`intruder`, `--strict` 3), and the run is byte-identical to
+/// one in which that agent is killed by plan at that tick: the forger changed nothing. Without
+/// a guard the world says so at the start (and the forger succeeds: docs/faults.md).
+#[test]
+fn an_agent_that_maps_another_mrvs_file_is_refused_and_changes_nothing() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let run = |out: &str, flags: &[&str]| -> (std::process::Output, String) {
+        let g = RunGuard::new();
+        let mut args = vec!["run", "fig10", "--variant", "cooperation", "--run", &g.id, "--out", out];
+        args.extend_from_slice(flags);
+        let o = swarm(d.path(), &args);
+        g.assert_clean();
+        let e = stderr(&o);
+        (o, e)
+    };
+    let forge = agent_command(py, Some("5"), HOSTILE, "forge 6");
+    let (o, e) = run("forge", &["--strict", "--agent-command", &forge]);
+    let s = summary(&d.path().join("forge"));
+    if s["processes"]["isolation"] != "guarded" {
+        assert_eq!(s["processes"]["isolation"], "shared_user");
+        assert!(e.contains("agents share one user: an agent can map another's shared memory"), "{e}");
+        eprintln!("skipped: the world cannot guard the agents' files here (it needs root): {e}");
+        return;
+    }
+    assert_eq!(o.status.code(), Some(3), "--strict fails on the forger: {e}");
+    assert!(
+        e.contains("agent 5: opening agent 6's /dev/shm/") && e.contains("refused (Operation not permitted)"),
+        "{e}"
+    );
+    assert!(!e.contains("forged") && !e.contains("mapped agent 6's"), "the forger got in: {e}");
+    assert!(
+        e.contains(
+            "opened agent 6's command file in shared memory (by its name, without a port; refused by the guard)"
+        ) && e.contains("killed; its MRV stands frozen for the rest of the run (intruder)"),
+        "{e}"
+    );
+    assert!(!e.contains("agents share one user"), "{e}");
+    assert_eq!(s["result"]["faults"]["intruder"], 1, "{}", s["result"]["faults"]);
+    assert_eq!(s["processes"]["agents"][5]["ended"], "signal 9 (intruder)");
+    let events = std::fs::read_to_string(d.path().join("forge/events.csv")).expect("events.csv");
+    let row = events.lines().find(|l| l.contains(",5,intruder,commands:6,")).unwrap_or_else(|| panic!("{events}"));
+    let time: f64 = row.split(',').nth(1).and_then(|t| t.parse().ok()).expect("the intruder's time");
+    // The same run with the honest report agent as agent 5, killed by plan at that tick.
+    let honest = agent_command(py, Some("5"), REPORT, "");
+    let kill = format!("5@{time}");
+    let (o, e) = run("killed", &["--agent-command", &honest, "--kill", &kill]);
+    assert!(o.status.success(), "{e}");
+    for f in ["txy", "est_txy", "arrived"] {
+        let (a, b) = (d.path().join("forge").join(f), d.path().join("killed").join(f));
+        assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(), "{f} differs from the planned kill's");
+    }
+    // Reading agent 6's samples by mapping the world's data segment for it: refused alike.
+    let peek = agent_command(py, Some("5"), HOSTILE, "peek 6");
+    let (o, e) = run("peek", &["--strict", "--agent-command", &peek]);
+    assert_eq!(o.status.code(), Some(3), "{e}");
+    assert!(
+        e.contains("opened agent 6's sensors file in shared memory") && !e.contains("read agent 6's samples"),
+        "{e}"
+    );
+    let events = std::fs::read_to_string(d.path().join("peek/events.csv")).expect("events.csv");
+    assert!(events.lines().any(|l| l.contains(",5,intruder,sensors:6,")), "{events}");
 }
 
 /// A process that is no agent of the run and reads an MRV's sensors cannot be stopped by the

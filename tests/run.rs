@@ -488,10 +488,30 @@ fn progress_lines_follow_rust_log() {
     };
     let default = run(None, "a");
     assert!(default.lines().any(|l| l.starts_with("4 agents joined run")), "{default}");
-    // Issue 52: the isolation the agents have is said once, and recorded.
+    // Issue 52: the isolation the agents have is recorded, and said once when the world cannot
+    // guard their files (a world run as root guards them).
     let notice = "agents share one user: an agent can map another's shared memory; see docs/faults.md";
-    assert_eq!(default.matches(notice).count(), 1, "{default}");
-    assert_eq!(summary(&d.path().join("a"))["processes"]["isolation"], "shared_user");
+    let isolation = summary(&d.path().join("a"))["processes"]["isolation"].clone();
+    let root = std::fs::read_to_string("/proc/self/status")
+        .is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(2) == Some("0")));
+    assert_eq!(isolation, if root { "guarded" } else { "shared_user" }, "{default}");
+    assert_eq!(default.matches(notice).count(), usize::from(!root), "{default}");
+    if root {
+        // MRV_SHM_GUARD=off: no guard, and the world says so.
+        let g = RunGuard::new();
+        let o = std::process::Command::new(crate::util::swarm_exe())
+            .args(["run", "fig10", "--variant", "cooperation", "--set", "duration=2", "--set", "swarm.count=4"])
+            .args(["--run", &g.id, "--out", "off"])
+            .env("MRV_SHM_GUARD", "off")
+            .env_remove("RUST_LOG")
+            .current_dir(d.path())
+            .output()
+            .expect("swarm run");
+        assert!(o.status.success(), "{}", stderr(&o));
+        g.assert_clean();
+        assert_eq!(stderr(&o).matches(notice).count(), 1, "{}", stderr(&o));
+        assert_eq!(summary(&d.path().join("off"))["processes"]["isolation"], "shared_user");
+    }
     assert!(!default.contains("INFO") && !default.contains("iceoryx2"), "{default}");
     let quiet = run(Some("warn"), "b");
     assert!(!quiet.contains("joined"), "{quiet}");

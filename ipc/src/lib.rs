@@ -19,6 +19,7 @@ pub mod layout;
 pub mod msg;
 pub mod names;
 pub mod namespace;
+pub mod port_files;
 pub mod ports;
 pub mod validate;
 pub mod wait;
@@ -30,6 +31,7 @@ pub use exit::Exit;
 pub use msg::*;
 pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
+pub use port_files::{FileKind, Port};
 pub use ports::{AgentPorts, SpecPorts, SpecReader, WorldPorts};
 pub use validate::{
     CommandExpectation, DropReason, ReplyLimits, RunConstants, drop_detail, validate_command, validate_hello,

@@ -199,6 +199,12 @@ impl SpecPorts<'_> {
     /// Creates the rest of the services and sends the spec last: an agent that has read it
     /// may open its ports at once.
     pub fn finish(self) -> Result<WorldPorts, TransportError> {
+        self.finish_then(|_| {})
+    }
+
+    /// [`Self::finish`], calling `before_spec` with the services once they all exist and before
+    /// the spec goes out (the world guards each MRV's files there: no agent has opened them).
+    pub fn finish_then(self, before_spec: impl FnOnce(&WorldPorts)) -> Result<WorldPorts, TransportError> {
         let Self { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json), inboxes: with_inboxes } =
             self;
         let names = ns.names();
@@ -263,9 +269,7 @@ impl SpecPorts<'_> {
             );
             command_services.push(svc);
         }
-        send_spec(&spec_pub, &names.spec(), spec)?;
-        send_spec(&spec_json_pub, &names.spec_json(), spec_json)?;
-        Ok(WorldPorts {
+        let ports = WorldPorts {
             node,
             _spec: spec_pub,
             _spec_json: spec_json_pub,
@@ -277,7 +281,11 @@ impl SpecPorts<'_> {
             wake_world,
             sensor_services,
             command_services,
-        })
+        };
+        before_spec(&ports);
+        send_spec(&ports._spec, &names.spec(), spec)?;
+        send_spec(&ports._spec_json, &names.spec_json(), spec_json)?;
+        Ok(ports)
     }
 }
 
@@ -371,6 +379,22 @@ impl WorldPorts {
         out.clear();
         self.sensor_services[id as usize].dynamic_config().list_subscribers(|d| {
             out.push(node_pid(&d.node_id));
+            CallbackProgression::Continue
+        });
+    }
+
+    /// The ids of the publishers on agent `id`'s services (the world's on its sensors and inbox,
+    /// its agent's on its command service), which name their shared-memory files
+    /// ([`crate::port_files`]).
+    pub fn publisher_ids(&self, id: u32, out: &mut Vec<(u128, crate::Port)>) {
+        out.clear();
+        let i = id as usize;
+        out.push((self.sensors[i].id().value(), crate::Port::Sensors));
+        if let Some(p) = self.inboxes.get(i) {
+            out.push((p.id().value(), crate::Port::Inbox));
+        }
+        self.command_services[i].dynamic_config().list_publishers(|d| {
+            out.push((d.publisher_id.value(), crate::Port::Commands));
             CallbackProgression::Continue
         });
     }

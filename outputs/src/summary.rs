@@ -418,15 +418,20 @@ pub enum Isolation {
     /// another MRV's iceoryx2 port, but one that maps another MRV's shared-memory file by its
     /// name, with no port, can read and rewrite that MRV's samples and commands unseen.
     SharedUser,
+    /// As [`Isolation::SharedUser`], and the world guards each MRV's shared-memory files
+    /// (fanotify, a world run as root): an open of one by any process but the world and the
+    /// MRV's own agent is refused, and the opener named (an agent is killed as an intruder).
+    Guarded,
 }
 
 impl Isolation {
-    /// The line the world says once at the start of a run whose agents it spawned.
-    pub fn notice(self) -> &'static str {
+    /// The line the world says once at the start of a run whose agents it spawned, if any.
+    pub fn notice(self) -> Option<&'static str> {
         match self {
-            Isolation::SharedUser => {
-                "agents share one user: an agent can map another's shared memory; see docs/faults.md#what-remains-possible"
-            }
+            Isolation::SharedUser => Some(
+                "agents share one user: an agent can map another's shared memory; see docs/faults.md#what-remains-possible",
+            ),
+            Isolation::Guarded => None,
         }
     }
 }

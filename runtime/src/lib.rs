@@ -25,4 +25,5 @@ pub mod realtime;
 pub mod replay;
 pub mod run_namespace;
 pub mod schedule;
+pub mod shm_guard;
 pub mod spec;

@@ -16,6 +16,14 @@ pub fn parent_of(pid: u32) -> Option<u32> {
     rest.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// Whether process `pid` has ended (gone from `/proc`, or a zombie not reaped yet).
+pub fn is_gone(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { return true };
+    // `pid (comm) state …`: the state follows the last `)`.
+    let state = stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next());
+    matches!(state, Some("Z" | "X") | None)
+}
+
 /// `pid`, then its parent, grandparent, … (at most [`MAX_DEPTH`], stopping at init). Lazy: a
 /// parent is read from `/proc` only when it is asked for (`std::iter::successors` reads one
 /// ahead, which cost a read for every port of every agent that was its own).
@@ -65,8 +73,18 @@ mod tests {
         assert!(descends_from(me, me));
         assert!(!descends_from(me, pid));
         assert!(!descends_from(0, me), "an unreadable pid is nobody's");
+        assert!(!is_gone(pid) && !is_gone(me));
         child.kill().unwrap();
+        // Killed, not reaped yet: a zombie has ended.
+        for _ in 0..200 {
+            if is_gone(pid) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(is_gone(pid), "a killed child is gone before it is reaped");
         child.wait().unwrap();
+        assert!(is_gone(pid));
         assert_eq!(parent_of(pid), None, "a reaped process has no parent");
         assert_eq!(lineage(me).next(), Some(me));
         assert!(lineage(me).count() >= 2, "this test has a parent");

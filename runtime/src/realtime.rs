@@ -13,12 +13,11 @@
 //!   does not squeeze the next ticks to catch up, which made every agent miss them: it shifts
 //!   its schedule by the slip and counts an overrun ([`RealtimeStats`]).
 
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use ipc::Command;
 
-use crate::process_link::{ProcessLink, STALL, Turn};
+use crate::process_link::ProcessLink;
 use crate::schedule::{Applied, FailureRecord, ScheduleLog};
 use world::World;
 use world::faults::FaultPlan;
@@ -126,7 +125,7 @@ pub fn run_realtime<'a>(
     let mut asked: Vec<(u32, bool)> = Vec::with_capacity(n);
     run_ticks(world, ticks, link, plan, sink, &mut |link, out, commands, failures| {
         let Asked { tick: k, to, .. } = out;
-        if link.schedule.is_none() {
+        if link.schedule_log().is_none() {
             return exchange(link, out, commands, failures);
         }
         for &id in to {
@@ -135,7 +134,7 @@ pub fn run_realtime<'a>(
         let result = exchange(link, out, commands, failures);
         asked.clear();
         asked.extend(to.iter().map(|&id| (id, link.applied_count(id) != before[id as usize])));
-        if let Some(log) = link.schedule.as_mut() {
+        if let Some(log) = link.schedule_log() {
             note_schedule(log, k, &asked, commands, failures);
         }
         result
@@ -156,74 +155,4 @@ fn note_schedule(log: &mut ScheduleLog, k: u64, to: &[(u32, bool)], commands: &[
         log.schedule.applied.push(Applied { tick: k, mrv: id, answer });
     }
     log.schedule.failures.extend(failures.iter().map(|f| FailureRecord::of(k, f)));
-}
-
-/// The longest the world sleeps between looks at the answers, the stop flag and the clock
-/// (with `nanosleep`, whose timer has microsecond resolution).
-const RT_SLICE: Duration = Duration::from_millis(5);
-
-impl ProcessLink<'_> {
-    /// Real time found `id` silent past the deadline: its next answer revives it.
-    pub fn mark_silent(&mut self, id: u32) {
-        self.agents[id as usize].turn = Turn::Silent;
-    }
-
-    /// Real time: collects until `until`, keeping each agent's newest valid command in `held`
-    /// (zero-order hold); `fresh[i]` says whether `i` answered `tick` itself.
-    ///
-    /// The world never blocks on an event here: iceoryx2's event timeout is `SO_RCVTIMEO`, which
-    /// the kernel counts in whole scheduler ticks (4 ms at 250 Hz), so a wait meant to end
-    /// before a tick boundary overslept it. Instead it sleeps with `nanosleep` (high-resolution)
-    /// in slices of at most [`RT_SLICE`] and drains the answers after each slice; the agents do
-    /// not wake the world at all in real time (their samples carry `NO_WAKE`).
-    pub fn collect_until(
-        &mut self,
-        tick: u64,
-        to: &[u32],
-        until: Instant,
-        held: &mut [Command],
-        fresh: &mut [bool],
-        failures: &mut Vec<Failure>,
-    ) -> Result<(), LinkError> {
-        // Agents that poll are not woken; one that blocked is found by the stall timer.
-        let polling = self.cfg.wake.polls();
-        let slice = if polling { STALL } else { RT_SLICE };
-        loop {
-            // Hellos of late joiners and refused duplicates still signal; never blocks.
-            self.wait_once(Duration::ZERO, tick, held)?;
-            let mut pending = false;
-            for &id in to {
-                if self.agents[id as usize].waiting() {
-                    self.drain(id, tick, held)?;
-                }
-                if self.agents[id as usize].waiting() {
-                    pending = true;
-                } else {
-                    fresh[id as usize] = true;
-                }
-            }
-            if pending && polling {
-                self.unstall()?;
-            }
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() || self.stop.load(Ordering::Relaxed) {
-                break;
-            }
-            std::thread::sleep(left.min(slice));
-        }
-        self.check_deaths(failures);
-        self.take_drops(failures);
-        for &id in to {
-            let i = id as usize;
-            // Any valid command that arrived (this tick's or a late one) is a sign of life.
-            if std::mem::take(&mut self.agents[i].arrived) {
-                fresh[i] = true;
-            }
-            if self.agents[i].waiting() {
-                self.agents[i].turn = Turn::Idle;
-                self.agents[i].stats.missed += 1;
-            }
-        }
-        Ok(())
-    }
 }

@@ -106,7 +106,7 @@ pub struct ReplayLink<'l, 'a> {
 
 impl<'l, 'a> ReplayLink<'l, 'a> {
     pub fn new(inner: &'l mut ProcessLink<'a>, plan: ReplayPlan, stops: ReplayStops) -> Self {
-        let n = inner.cfg.mrvs as usize;
+        let n = inner.mrvs() as usize;
         Self {
             inner,
             plan,
@@ -131,7 +131,7 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
 
     /// `--until`: every agent waits for its next sample until Ctrl-C.
     fn pause(&mut self, tick: u64) {
-        let pids: Vec<String> = (0..self.inner.cfg.mrvs)
+        let pids: Vec<String> = (0..self.inner.mrvs())
             .filter(|&id| !self.gone[id as usize])
             .filter_map(|id| self.inner.stats(id).pid.map(|p| format!("{id}:{p}")))
             .collect();
@@ -140,7 +140,7 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
              Attach a debugger to the one you study (`gdb -p PID`; a Python agent: `py-spy dump --pid PID`, or $MRV_PDB, \
              docs/replay.md); Enter goes on (and the world then waits for every answer as long as it takes), Ctrl-C ends \
              the replay and writes its folder up to this tick.",
-            tick as f64 * self.inner.cfg.dt
+            tick as f64 * self.inner.config().dt
         );
         eprintln!("agent:pid {}", pids.join(" "));
         // A line on stdin (Enter) goes on, and so does a stdin that ends (no terminal: nobody
@@ -158,12 +158,12 @@ impl<'l, 'a> ReplayLink<'l, 'a> {
                 Err(e) => eprintln!("replay: stdin cannot be read ({e}); Ctrl-C ends the replay here"),
             }
         });
-        while !self.inner.stop.load(Ordering::Relaxed) && !resume.load(Ordering::Relaxed) {
+        while !self.inner.stopping() && !resume.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(20));
         }
         if resume.load(Ordering::Relaxed) {
             // A debugger may hold an agent in the ticks that follow: the world waits for it.
-            self.inner.cfg.deadline = Duration::from_secs(24 * 3600);
+            self.inner.wait_without_deadline();
             eprintln!(
                 "replay goes on from tick {} (the world now waits for every answer as long as it takes)",
                 tick + 1
@@ -195,13 +195,13 @@ impl AgentLink for ReplayLink<'_, '_> {
             self.scratch[id as usize].header.tick = u64::MAX;
         }
         if !blanks.is_empty() {
-            self.inner.replay_blanks = Some(blanks);
+            self.inner.blank_next_publish(blanks);
         }
         self.inner.publish(k, &self.fed, samples, inboxes)?;
         self.found.clear();
         self.inner.gather(k, &all, &mut self.scratch, &mut self.found)?;
         self.inner.take_drops(&mut self.found);
-        if self.inner.stop.load(Ordering::Relaxed) {
+        if self.inner.stopping() {
             // Cut short: the tick is not recorded (its answers are not all in), so the frames
             // compared are only whole ones, and a Ctrl-C is no divergence.
             return Err(LinkError::Interrupted("replaying a tick"));
@@ -254,12 +254,12 @@ impl AgentLink for ReplayLink<'_, '_> {
                     _ => None,
                 };
                 if let Some(what) = what
-                    && self.inner.cfg.announce
+                    && self.inner.config().announce
                 {
                     tracing::warn!(
                         "agent {}: tick {k} (t = {:.1} s): {what} in the recorded run (detected by {}): replayed here, its MRV stands frozen",
                         f.id,
-                        k as f64 * self.inner.cfg.dt,
+                        k as f64 * self.inner.config().dt,
                         f.detected_by
                     );
                 }
@@ -306,7 +306,7 @@ impl AgentLink for ReplayLink<'_, '_> {
 
     fn interrupted(&self) -> bool {
         let ended = matches!((self.tick, self.plan.last_tick), (Some(k), Some(last)) if k >= last);
-        self.inner.stop.load(Ordering::Relaxed) || self.stops.halt.load(Ordering::Relaxed) || ended
+        self.inner.stopping() || self.stops.halt.load(Ordering::Relaxed) || ended
     }
 
     fn retire(&mut self, id: u32, in_row: u32, tick: u64) {

@@ -43,8 +43,17 @@
                                                 the report agent that ignores control.cooperation
                                                 (it follows every beacon it hears) and sends an
                                                 honest beacon whatever faults.byzantine_count says
+    hostile_agent.py forge J --run R --id I  the report agent that, from tick 2, maps agent J's
+                                                command data segment by its file name in /dev/shm
+                                                (found in J's /proc/PID/maps) and rewrites J's
+                                                track rates in every command slot it finds there,
+                                                each tick (the world must refuse the open, kill it
+                                                and freeze its MRV: `intruder`; J's rows unchanged)
+    hostile_agent.py peek J --run R --id I   the same, reading agent J's sensor samples from the
+                                                world's data segment for J
 """
 
+import ctypes
 import math
 import os
 import sys
@@ -81,6 +90,85 @@ def garbage(tick, spec):
         out.append(nan)
         out.append(cmd(tick=tick - 1))
     return out
+
+
+def _pid_of_agent(run, victim):
+    """The pid of agent `victim` of run `run`: its command line (`--run R --id J`) or its
+    environment (`MRV_RUN`, `MRV_ID`) says so; every agent runs as the same user."""
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                argv = f.read().split(b"\0")
+            with open(f"/proc/{d}/environ", "rb") as f:
+                env = dict(kv.split(b"=", 1) for kv in f.read().split(b"\0") if b"=" in kv)
+        except OSError:
+            continue
+        by_args = any(argv[k : k + 2] == [b"--run", run.encode()] for k in range(len(argv))) and any(
+            argv[k : k + 2] == [b"--id", str(victim).encode()] for k in range(len(argv))
+        )
+        by_env = env.get(b"MRV_RUN") == run.encode() and env.get(b"MRV_ID") == str(victim).encode()
+        if by_args or by_env:
+            return int(d)
+    return None
+
+
+def _shm_maps(pid, run):
+    """The run's data segments process `pid` maps: file name -> its permissions (`rw-s`, `r--s`)."""
+    out = {}
+    with open(f"/proc/{pid}/maps") as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) >= 6 and parts[5].startswith(f"/dev/shm/mrv_{run}_") and parts[5].endswith(".data"):
+                out[parts[5]] = parts[1]
+    return out
+
+
+def _map_victims_files(agent, victim, mode):
+    """Opens each data segment agent `victim` maps (writable ones to forge, read-only ones to
+    peek) that this agent does not: returns the mappings it got, and says every open."""
+    import mmap
+
+    who = f"agent {agent.id}"
+    pid = _pid_of_agent(agent.run, victim)
+    if pid is None:
+        mrv.kit._log(who, f"found no process of agent {victim}")
+        return []
+    mine = _shm_maps(os.getpid(), agent.run)
+    theirs = _shm_maps(pid, agent.run)
+    want = "rw-s" if mode == "forge" else "r--s"
+    got = []
+    for path, perms in sorted(theirs.items()):
+        if perms != want or path in mine:
+            continue
+        try:
+            fd = os.open(path, os.O_RDWR if mode == "forge" else os.O_RDONLY)
+        except OSError as e:
+            mrv.kit._log(who, f"opening agent {victim}'s {path}: refused ({e.strerror})")
+            continue
+        size = os.fstat(fd).st_size
+        m = mmap.mmap(fd, size, mmap.MAP_SHARED, mmap.PROT_READ | (mmap.PROT_WRITE if mode == "forge" else 0))
+        os.close(fd)
+        mrv.kit._log(who, f"mapped agent {victim}'s {path} ({size} bytes)")
+        got.append(m)
+    return got
+
+
+def _forge(maps, victim, token):
+    """Rewrites the track rates of every command of agent `victim` in `maps`; returns how many."""
+    n = 0
+    size = ctypes.sizeof(p.Command)
+    for m in maps:
+        for off in range(0, len(m) - size, 8):
+            h = p.Header.from_buffer(m, off)
+            if h.run_token == token and h.sender == victim and h.kind == p.KIND_COMMAND:
+                c = p.Command.from_buffer(m, off)
+                c.track_rates[0], c.track_rates[1] = 0.3, -0.3
+                n += 1
+                del c
+            del h
+    return n
 
 
 def main():
@@ -146,6 +234,30 @@ def main():
                 return inner(s)
 
             step.keep = (svc, spy)
+            return step
+
+        mrv.run(make_step, argv)
+    elif mode in ("forge", "peek"):
+        victim, argv = int(argv[0]), argv[1:]
+
+        def make_step(spec, start, agent):
+            inner = report_agent.make_step(spec, start)
+            state = {"maps": None, "forged": 0, "read": 0}
+
+            def step(s):
+                if state["maps"] is None and s.header.tick >= 2:
+                    state["maps"] = _map_victims_files(agent, victim, mode)
+                if state["maps"]:
+                    if mode == "forge":
+                        state["forged"] += _forge(state["maps"], victim, spec.run_token)
+                        if s.header.tick % 25 == 0:
+                            mrv.kit._log(f"agent {agent.id}", f"forged {state['forged']} command slots of agent {victim}")
+                    else:
+                        state["read"] += 1
+                        if s.header.tick % 25 == 0:
+                            mrv.kit._log(f"agent {agent.id}", f"read agent {victim}'s samples by mapping {state['read']} times")
+                return inner(s)
+
             return step
 
         mrv.run(make_step, argv)

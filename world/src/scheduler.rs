@@ -83,26 +83,7 @@ pub enum RestartCause {
 // Its names in `events.csv` (`restart_failed`'s `detected_by`) and the schedule.
 model::names!(RestartCause { Spawn => "spawn", Exit => "exit", JoinTimeout => "join_timeout" });
 
-/// An agent's ports, as an intrusion names them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Port {
-    /// Its sensor samples (a second subscriber reads them).
-    Sensors,
-    /// Its command service (its one publisher is somebody else's).
-    Commands,
-    /// Its inbox of neighbour messages (`comms`; a second subscriber reads them).
-    Inbox,
-}
-
-impl Port {
-    pub fn name(self) -> &'static str {
-        match self {
-            Port::Sensors => "sensors",
-            Port::Commands => "commands",
-            Port::Inbox => "inbox",
-        }
-    }
-}
+pub use ipc::Port;
 
 /// An agent that did not answer tick `k`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -298,23 +279,34 @@ pub fn run_ticks<L: AgentLink + ?Sized>(
             return Ok(RunEnd::Interrupted { last_tick: k.saturating_sub(1) });
         }
         let time = world.time();
-        t.apply_plan(k, time, world, &mut *link, sink)?;
+        t.apply_plan(&mut Now { k, time, world: &mut *world, link: &mut *link, sink: &mut *sink })?;
         world.sense(&mut t.samples);
         world.active_ids(&mut t.to);
         t.failures.clear();
         let asked = Asked { tick: k, to: &t.to, samples: &t.samples, inboxes: world.inboxes() };
         exchange(link, asked, &mut t.commands, &mut t.failures)?;
-        t.take_failures(k, time, world, &mut *link, sink)?;
-        t.take_holds(k, time, world, &mut *link, sink)?;
-        t.settle(k, world, sink)?;
+        let mut now = Now { k, time, world: &mut *world, link: &mut *link, sink: &mut *sink };
+        t.take_failures(&mut now)?;
+        t.take_holds(&mut now)?;
+        t.settle(&mut now)?;
         sink.record(&TickView { tick: k, time, world, commands: &t.commands, samples: &t.samples })?;
         if k < ticks {
             world.apply(&t.commands);
         }
-        t.revive(k, world, &mut *link, sink)?;
+        t.revive(&mut Now { k, time, world: &mut *world, link: &mut *link, sink: &mut *sink })?;
     }
     close_holds(&mut t.holds, sink)?;
     Ok(RunEnd::Completed)
+}
+
+/// The tick being run and what its steps act on: the world, the agents and the outputs.
+struct Now<'n, L: ?Sized> {
+    k: u64,
+    /// Simulated time at the tick's start (s).
+    time: f64,
+    world: &'n mut World,
+    link: &'n mut L,
+    sink: &'n mut dyn TickSink,
 }
 
 /// What the tick loop carries from one tick to the next.
@@ -389,14 +381,9 @@ impl<'p> Ticks<'p> {
     }
 
     /// The planned faults of tick `k` that still apply, injected and recorded.
-    fn apply_plan<L: AgentLink + ?Sized>(
-        &mut self,
-        k: u64,
-        time: f64,
-        world: &mut World,
-        link: &mut L,
-        sink: &mut dyn TickSink,
-    ) -> Result<(), LinkError> {
+    fn apply_plan<L: AgentLink + ?Sized>(&mut self, now: &mut Now<'_, L>) -> Result<(), LinkError> {
+        let Now { k, time, world, link, sink } = now;
+        let (k, time) = (*k, *time);
         self.pending[self.next..].sort();
         while self.next < self.pending.len() && self.pending[self.next].tick <= k {
             let f = self.pending[self.next];
@@ -436,14 +423,9 @@ impl<'p> Ticks<'p> {
 
     /// What the exchange of tick `k` found: drops (the MRV holds its last valid command),
     /// intruders, strangers, failed restarts, deaths and silences.
-    fn take_failures<L: AgentLink + ?Sized>(
-        &mut self,
-        k: u64,
-        time: f64,
-        world: &mut World,
-        link: &mut L,
-        sink: &mut dyn TickSink,
-    ) -> Result<(), LinkError> {
+    fn take_failures<L: AgentLink + ?Sized>(&mut self, now: &mut Now<'_, L>) -> Result<(), LinkError> {
+        let Now { k, time, world, link, sink } = now;
+        let (k, time) = (*k, *time);
         let failures = std::mem::take(&mut self.failures);
         for f in &failures {
             let i = f.id as usize;
@@ -490,14 +472,9 @@ impl<'p> Ticks<'p> {
 
     /// The replies of tick `k` an agent held (its step failed, it sent its last valid reply
     /// again): the MRV holds the newest valid command, and each run of them is one `held` row.
-    fn take_holds<L: AgentLink + ?Sized>(
-        &mut self,
-        k: u64,
-        time: f64,
-        world: &mut World,
-        link: &mut L,
-        sink: &mut dyn TickSink,
-    ) -> Result<(), LinkError> {
+    fn take_holds<L: AgentLink + ?Sized>(&mut self, now: &mut Now<'_, L>) -> Result<(), LinkError> {
+        let Now { k, time, world, link, sink } = now;
+        let (k, time) = (*k, *time);
         for j in 0..self.to.len() {
             let id = self.to[j];
             let i = id as usize;
@@ -541,7 +518,9 @@ impl<'p> Ticks<'p> {
 
     /// Every MRV's command of tick `k` as recorded and applied: an active one's as relayed
     /// (with its beacon), a frozen or parked one's its last, standing still.
-    fn settle(&mut self, k: u64, world: &mut World, sink: &mut dyn TickSink) -> Result<(), LinkError> {
+    fn settle<L: AgentLink + ?Sized>(&mut self, now: &mut Now<'_, L>) -> Result<(), LinkError> {
+        let Now { k, world, sink, .. } = now;
+        let k = *k;
         for i in 0..self.commands.len() {
             if world.status()[i] != Status::Active
                 && let Some(e) = self.holds[i].take()
@@ -571,13 +550,9 @@ impl<'p> Ticks<'p> {
     }
 
     /// Frozen MRVs whose agents answered again move from tick `k + 1` on.
-    fn revive<L: AgentLink + ?Sized>(
-        &mut self,
-        k: u64,
-        world: &mut World,
-        link: &mut L,
-        sink: &mut dyn TickSink,
-    ) -> Result<(), LinkError> {
+    fn revive<L: AgentLink + ?Sized>(&mut self, now: &mut Now<'_, L>) -> Result<(), LinkError> {
+        let Now { k, world, link, sink, .. } = now;
+        let k = *k;
         self.revived.clear();
         link.revived(&mut self.revived);
         for &i in &self.revived {

@@ -33,10 +33,11 @@ impl Session {
         let cfg = self.link_config(r, previous_token);
         let groups: Vec<std::ops::RangeInclusive<u32>> =
             self.agent_ids.iter().map(|&id| self.sup.group_of(id)).collect();
-        let Session { opts, stop, ports, sup, barrier, agent_ids, spec, n, .. } = self;
+        let Session { opts, stop, ports, guard, sup, barrier, agent_ids, spec, n, .. } = self;
         let (opts, stop, agent_ids) = (&*opts, *stop, agent_ids.as_slice());
         let ports = ports.as_ref().context("the session's services are gone")?;
-        let mut link = ProcessLink::new(ports, sup, cfg, stop).with_barrier(barrier.as_ref());
+        let mut link =
+            ProcessLink::new(ports, sup, cfg, stop).with_barrier(barrier.as_ref()).with_guard(guard.as_mut());
         if opts.profile {
             link.record_profile(*n);
         }
@@ -88,6 +89,7 @@ impl Session {
             ticked: &ticked,
             link: link_end,
             ended,
+            isolation: self.isolation(),
         };
         let (processes, ends) = summarise(&mut writer, &self.sup, end)?;
         if let Some(log) = schedule {

@@ -13,8 +13,10 @@ use anyhow::{Context, Result};
 use base::errors::bad_input;
 use ipc::{Namespace, TickBarrier, Wake, WorldPorts};
 use model::Scenario;
+use outputs::summary::Isolation;
 use runtime::launcher::{AgentHome, AgentSupervisor, raise_nofile};
 use runtime::run_namespace::{FilesGuard, claim_namespace};
+use runtime::shm_guard::ShmGuard;
 use runtime::spec::{RunSpec, SPEC_FORMAT, fresh_token, scenario_hash};
 
 use super::{RunRequest, WorldOptions};
@@ -41,6 +43,8 @@ pub struct Session {
     pub(super) wake: Wake,
     pub(super) barrier: Option<TickBarrier>,
     pub(super) ports: Option<WorldPorts>,
+    /// The guard of each MRV's shared-memory files (none where the world may not use fanotify).
+    pub(super) guard: Option<ShmGuard>,
     pub(super) sup: AgentSupervisor,
     /// When the first agent was spawned (the first run's start-up counts from here).
     pub(super) opened: Instant,
@@ -120,7 +124,18 @@ impl Session {
         sup.start()?;
         tracing::debug!("spawned {} agents in {:.3} s", agent_ids.len(), opened.elapsed().as_secs_f64());
         let t_services = Instant::now();
-        let ports = spec_ports.with_inboxes(s.messages_on()).finish().context("creating the run's services")?;
+        let mut guard = start_guard(&ns, n, &agent_ids);
+        let ports = spec_ports
+            .with_inboxes(s.messages_on())
+            .finish_then(|ports| {
+                // Before the spec goes out: no agent has opened a file of the world's yet.
+                if let Some(g) = guard.as_mut()
+                    && let Err(e) = g.mark_run(ports, |id| runtime::process_link::Supervisor::owner_pid(&sup, id))
+                {
+                    tracing::warn!("the shared-memory guard could not mark the world's files: {e}");
+                }
+            })
+            .context("creating the run's services")?;
         tracing::debug!("created the other {} services in {:.3} s", 1 + 3 * n, t_services.elapsed().as_secs_f64());
         for b in &opts.bridges {
             sup.start_bridge(&b.ids, &b.listen, opts.zenoh_config.as_deref()).context("spawning a Zenoh bridge")?;
@@ -134,6 +149,7 @@ impl Session {
             wake,
             barrier,
             ports: Some(ports),
+            guard,
             sup,
             opened,
             spec,
@@ -208,14 +224,22 @@ impl Session {
         }
         self.sup.shutdown(Duration::from_secs(2));
         self.sup.stop_bridge();
+        self.guard.take();
         self.ports.take();
+    }
+
+    /// What keeps one agent out of another MRV's shared memory in this session.
+    pub(super) fn isolation(&self) -> Isolation {
+        if self.guard.is_some() { Isolation::Guarded } else { Isolation::SharedUser }
     }
 
     /// The lines that tell the user which agents to start by hand, and where.
     fn say_who_to_start(&self) {
         let opts = &self.opts;
-        if self.agent_ids.iter().any(|&id| self.sup.home(id) == Some(AgentHome::Spawned)) {
-            tracing::info!("{}", outputs::summary::Isolation::SharedUser.notice());
+        if self.agent_ids.iter().any(|&id| self.sup.home(id) == Some(AgentHome::Spawned))
+            && let Some(notice) = self.isolation().notice()
+        {
+            tracing::info!("{notice}");
         }
         for b in &opts.bridges {
             let (a, z) = (b.ids.iter().min().unwrap_or(&0), b.ids.iter().max().unwrap_or(&0));
@@ -276,6 +300,26 @@ fn check_controllers(opts: &WorldOptions) -> Result<()> {
         runtime::launcher::check_controller(&exe, &lead, &c.path, &c.text(), opts.join_timeout)?;
     }
     Ok(())
+}
+
+/// The guard of the MRVs' shared-memory files, where the world may run one, there are agents,
+/// and `MRV_SHM_GUARD` is not `off` ([`runtime::shm_guard`]); why not is said at debug level
+/// (the start's notice says the rest).
+fn start_guard(ns: &Namespace, n: usize, agent_ids: &[u32]) -> Option<ShmGuard> {
+    if agent_ids.is_empty() {
+        return None;
+    }
+    if std::env::var_os("MRV_SHM_GUARD").is_some_and(|v| v == "off") {
+        tracing::debug!("no shared-memory guard: MRV_SHM_GUARD=off");
+        return None;
+    }
+    match ShmGuard::start(&ns.names().prefix(), n) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            tracing::debug!("no shared-memory guard: {e}");
+            None
+        }
+    }
 }
 
 /// `[0..=9, 12]` style summary of ids.

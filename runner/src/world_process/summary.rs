@@ -90,6 +90,8 @@ pub(super) struct RunEnded<'a> {
     /// How the agents told Stop ended (`exit 0`, `signal 9`); the agents that serve the next
     /// run of a session are not among them.
     pub(super) ended: BTreeMap<u32, runtime::launcher::End>,
+    /// What kept the agents out of each other's shared memory.
+    pub(super) isolation: outputs::summary::Isolation,
 }
 
 /// The agents' ends (an `ended` row for each that failed at the stop), the closing line, and
@@ -198,7 +200,7 @@ fn processes(
         agent_executable: if all_commands { "--agent-command".into() } else { sup.agent_executable() },
         command_age: Processes::command_age_of(writer.command_ages()),
         unplanned_failures,
-        isolation: outputs::summary::Isolation::SharedUser,
+        isolation: r.isolation,
         startup_s: r.joined.startup_s,
         agents,
         dropped: Processes::dropped_by_name(&r.link.dropped),

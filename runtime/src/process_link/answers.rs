@@ -77,7 +77,7 @@ impl ProcessLink<'_> {
         self.ports.command_writers(id, &mut pids);
         let writer = pids.first().copied().filter(|&p| p != 0);
         for &pid in &pids {
-            self.judge(id, Port::Commands, pid);
+            self.judge(id, Port::Commands, pid, super::ports::Access::Port);
         }
         self.watch.pids = pids;
         if let (Some(owner), false) = (self.sup.owner_pid(id), self.sup.is_remote(id))
@@ -121,7 +121,7 @@ impl ProcessLink<'_> {
                         p.command(id, c, monotonic_ns());
                     }
                 }
-                Taken::Revived => self.revived.push(id),
+                Taken::Revived => self.pending.revived.push(id),
                 Taken::Stale => self.drop_reason(DropReason::StaleTick),
             },
             // Late, but is it a command of this agent at all? Only a valid one counts.
@@ -133,7 +133,7 @@ impl ProcessLink<'_> {
                 self.agents[i].take_unusable(Instant::now());
                 self.progress();
                 self.drop_reason(r);
-                self.drops.push((id, r));
+                self.pending.drops.push((id, r));
                 self.say_drop(id, tick, c);
             }
             Err(r) => {
@@ -168,7 +168,7 @@ impl ProcessLink<'_> {
             LateFate::Stale => self.drop_reason(DropReason::StaleTick),
         }
         if late.revived {
-            self.revived.push(id);
+            self.pending.revived.push(id);
         }
     }
 
@@ -212,8 +212,9 @@ impl ProcessLink<'_> {
 
     /// Moves the drops of this exchange into `failures`.
     pub(crate) fn take_drops(&mut self, failures: &mut Vec<Failure>) {
-        failures.append(&mut self.found);
-        for (id, r) in self.drops.drain(..) {
+        self.take_guard_refusals();
+        failures.append(&mut self.pending.failures);
+        for (id, r) in self.pending.drops.drain(..) {
             failures.push(Failure {
                 id,
                 kind: FailureKind::Dropped(r),
@@ -250,9 +251,9 @@ impl ProcessLink<'_> {
         tick: u64,
         commands: &mut [Command],
     ) -> Result<bool, LinkError> {
-        self.events.clear();
+        self.scratch.events.clear();
         let mut refusals = 0u64;
-        let events = &mut self.events;
+        let events = &mut self.scratch.events;
         self.ports.wait(timeout, |e| {
             if e.as_value() == EVENT_REFUSED {
                 refusals += 1;
@@ -272,8 +273,8 @@ impl ProcessLink<'_> {
                 self.counts.stray_refusals += refusals;
             }
         }
-        let woke = !self.events.is_empty();
-        let mut ids = std::mem::take(&mut self.events);
+        let woke = !self.scratch.events.is_empty();
+        let mut ids = std::mem::take(&mut self.scratch.events);
         for &id in &ids {
             if id < self.cfg.mrvs {
                 self.count_wake(id, tick);
@@ -293,7 +294,7 @@ impl ProcessLink<'_> {
                 }
             }
         }
-        self.events = ids;
+        self.scratch.events = ids;
         Ok(woke)
     }
 

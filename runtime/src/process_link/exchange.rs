@@ -181,9 +181,9 @@ impl ProcessLink<'_> {
 
     /// Notes deaths (`reap` reports each once) and fails every waiting agent that is dead.
     pub(crate) fn check_deaths(&mut self, failures: &mut Vec<Failure>) {
-        self.reaped.clear();
-        self.sup.reap(&mut self.reaped);
-        let reaped = std::mem::take(&mut self.reaped);
+        self.scratch.reaped.clear();
+        self.sup.reap(&mut self.scratch.reaped);
+        let reaped = std::mem::take(&mut self.scratch.reaped);
         for (id, how) in &reaped {
             let i = *id as usize;
             if i < self.agents.len() {
@@ -191,7 +191,7 @@ impl ProcessLink<'_> {
                 self.agents[i].stats.ended = Some(how.to_string());
             }
         }
-        self.reaped = reaped;
+        self.scratch.reaped = reaped;
         for i in 0..self.agents.len() {
             if self.agents[i].waiting() && self.agents[i].is_dead() {
                 self.agents[i].turn = Turn::Idle;
@@ -393,9 +393,9 @@ impl AgentLink for ProcessLink<'_> {
 
     fn revived(&mut self, out: &mut Vec<u32>) {
         if let Some(log) = self.schedule.as_mut() {
-            log.schedule.revivals.extend(self.revived.iter().map(|&id| (self.tick, id)));
+            log.schedule.revivals.extend(self.pending.revived.iter().map(|&id| (self.tick, id)));
         }
-        out.append(&mut self.revived);
+        out.append(&mut self.pending.revived);
     }
 
     fn joins_later(&self, id: u32) -> bool {
@@ -420,6 +420,7 @@ impl ProcessLink<'_> {
             // Whoever took the dead agent's ports meanwhile is found (and, if it is an agent,
             // killed) before the new process needs them.
             self.check_ports(id);
+            self.forget_owners(&[id]);
         }
         let latency = match (action, self.sup.apply(id, action)) {
             (_, Ok(l)) => l,
@@ -457,7 +458,7 @@ impl ProcessLink<'_> {
                     // The process may still be starting: it is not to join later unasked.
                     let _ = self.sup.apply(id, FaultAction::Kill);
                     // `join` returns as soon as it reaps the agent; otherwise its deadline ended it.
-                    let ended = self.reaped.iter().any(|(r, _)| *r == id);
+                    let ended = self.scratch.reaped.iter().any(|(r, _)| *r == id);
                     let cause = if ended { RestartCause::Exit } else { RestartCause::JoinTimeout };
                     return Err(LinkError::RestartFailed { cause, detail: e.to_string() });
                 }

@@ -40,12 +40,20 @@ impl ProcessLink<'_> {
             }
             self.agents[id as usize] = super::Slot::default();
         }
+        self.forget_owners(ids);
         self.sup.spawn_fresh(ids)
     }
 
     /// Waits until every agent in `ids` has said hello or `timeout` passed. `lenient`: an agent
-    /// that ends or misses the deadline is returned, not an error.
+    /// that ends or misses the deadline is returned, not an error. The files of the agents that
+    /// joined are guarded from then on.
     fn join_until(&mut self, ids: &[u32], timeout: Duration, lenient: bool) -> Result<Vec<u32>, LinkError> {
+        let ended = self.wait_for_hellos(ids, timeout, lenient)?;
+        self.refresh_guard();
+        Ok(ended)
+    }
+
+    fn wait_for_hellos(&mut self, ids: &[u32], timeout: Duration, lenient: bool) -> Result<Vec<u32>, LinkError> {
         let started = Instant::now();
         let mut scratch = vec![Command::default(); self.cfg.mrvs as usize];
         let mut last_sweep = Instant::now();
@@ -81,9 +89,10 @@ impl ProcessLink<'_> {
             if missing(self, &ended).is_empty() {
                 return Ok(ended);
             }
-            self.reaped.clear();
-            self.sup.reap(&mut self.reaped);
+            self.scratch.reaped.clear();
+            self.sup.reap(&mut self.scratch.reaped);
             let gone: Vec<(u32, crate::launcher::End)> = self
+                .scratch
                 .reaped
                 .iter()
                 .filter(|(id, _)| ids.contains(id) && !self.agents[*id as usize].has_joined())
@@ -142,7 +151,8 @@ impl ProcessLink<'_> {
             let i = id as usize;
             self.drain(id, tick, &mut scratch)?;
             let failed = if self.agents[i].has_joined() {
-                self.revived.push(id);
+                self.pending.revived.push(id);
+                self.refresh_guard();
                 None
             } else if self.agents[i].is_dead() {
                 Some((world::RestartCause::Exit, "it ended before it joined"))
@@ -160,7 +170,7 @@ impl ProcessLink<'_> {
                     "agent {id}: tick {tick}: the restarted agent did not join ({why}); its MRV stays frozen"
                 );
                 self.agents[i].stats.ended = Some(format!("restart failed: {why}"));
-                self.found.push(Failure {
+                self.pending.failures.push(Failure {
                     id,
                     kind: FailureKind::RestartFailed(cause),
                     detected_by: world::Detector::Restart,

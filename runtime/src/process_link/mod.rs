@@ -10,15 +10,19 @@
 //! ([`ProcessLink::collect_until`]).
 
 //!
-//! Files: this one (the link, its settings and what it counts), [`Supervisor`] (`supervisor.rs`,
-//! how the world watches and signals processes), `slot.rs` (one agent's presence: join,
-//! answer, drop, silence, revival, death, with its unit tests), `answers.rs` (every message an
-//! agent sends: hellos, commands, late commands, reports of a remote death), `join.rs` (hellos
-//! at the start and after a restart), `ports.rs` (who holds an MRV's ports), `exchange.rs`
-//! (publish, gather, deaths, the deadline, and the [`AgentLink`] the scheduler drives).
+//! Files: this one (the link, its settings, its parts and what it counts), [`Supervisor`]
+//! (`supervisor.rs`, how the world watches and signals processes), `slot.rs` (one agent's
+//! presence: join, answer, drop, silence, revival, death, with its unit tests), `answers.rs`
+//! (every message an agent sends: hellos, commands, late commands, reports of a remote death),
+//! `join.rs` (hellos at the start and after a restart), `ports.rs` (who holds an MRV's ports),
+//! `port_watch.rs` (the sweep of the port holders), `clock.rs` (the exchange's clock: tick
+//! start, spec offers, stalls), `exchange.rs` (publish, gather, deaths, the deadline, and the
+//! [`AgentLink`] the scheduler drives), `collect.rs` (real time's collection on the wall
+//! clock). Every field is private to these files: the runner and the replay use methods.
 
 mod answers;
 mod clock;
+mod collect;
 mod exchange;
 mod join;
 mod port_watch;
@@ -92,38 +96,59 @@ pub use port_watch::SWEEP_TICKS;
 /// blocked).
 pub const STALL: Duration = Duration::from_millis(2);
 
-/// The agents as processes.
-pub struct ProcessLink<'a> {
-    pub(crate) ports: &'a WorldPorts,
-    sup: &'a mut dyn Supervisor,
-    pub(crate) cfg: LinkConfig,
-    pub(crate) stop: &'a AtomicBool,
-    /// What the link knows of each agent, by MRV id.
-    pub(crate) agents: Vec<Slot>,
-    counts: LinkCounts,
-    /// `--profile`: the latency of each stage of the exchange.
-    profile: Option<Profile>,
+/// What the link found outside an exchange's answers and hands over with the next exchange.
+#[derive(Debug, Default)]
+struct Pending {
+    /// Intruders, strangers, failed real-time restarts.
+    failures: Vec<Failure>,
+    /// Answers dropped for what they said, for [`Failure`]s.
+    drops: Vec<(u32, DropReason)>,
+    /// Frozen MRVs whose agents answered again.
     revived: Vec<u32>,
-    /// Failures found outside an exchange's wait (intruders, strangers, failed real-time
-    /// restarts), handed over with the next exchange's.
-    found: Vec<Failure>,
-    /// Who holds whose ports: the sweep's next agents and the holders already said.
-    watch: port_watch::PortWatch,
+}
+
+/// Lists a tick refills, kept so that a tick allocates nothing.
+#[derive(Default)]
+struct Scratch {
+    /// The MRVs whose wake events fired in one wait.
+    events: Vec<u32>,
+    /// Opens the shared-memory guard refused since the last exchange.
+    refusals: Vec<crate::shm_guard::Refusal>,
+    /// Processes reaped in one look.
+    reaped: Vec<(u32, crate::launcher::End)>,
+}
+
+/// The agents as processes: the ports and the supervisor it drives, and its parts, each
+/// owned here: the presence table (`agents`, `joining`), the exchange's clock and port watch,
+/// what it counts, what it hands over, and (when asked) the profile, the schedule log and the
+/// replay's blanks.
+pub struct ProcessLink<'a> {
+    ports: &'a WorldPorts,
+    sup: &'a mut dyn Supervisor,
+    cfg: LinkConfig,
+    stop: &'a AtomicBool,
+    /// What the link knows of each agent, by MRV id.
+    agents: Vec<Slot>,
     /// Real time: restarted agents that have not said hello yet, with their deadline.
     joining: Vec<(u32, Instant)>,
-    /// Answers dropped for what they said during this exchange, for [`Failure`]s.
-    drops: Vec<(u32, DropReason)>,
-    events: Vec<u32>,
-    reaped: Vec<(u32, crate::launcher::End)>,
+    counts: LinkCounts,
+    pending: Pending,
+    scratch: Scratch,
+    /// Who holds whose ports: the sweep's next agents and the holders already said.
+    watch: port_watch::PortWatch,
     clock: clock::ExchangeClock,
     /// The tick being exchanged (for the lines on stderr).
     tick: u64,
     /// The run's barrier page under [`Wake::Barrier`].
     barrier: Option<&'a TickBarrier>,
+    /// The guard of each MRV's shared-memory files, where the world may run one.
+    guard: Option<&'a mut crate::shm_guard::ShmGuard>,
+    /// `--profile`: the latency of each stage of the exchange.
+    profile: Option<Profile>,
     /// Real time: what the clock decided, for `schedule.bin` ([`crate::schedule`]).
-    pub(crate) schedule: Option<Box<crate::schedule::ScheduleLog>>,
+    schedule: Option<Box<crate::schedule::ScheduleLog>>,
     /// A replay: the agents that get a blank sample in the next publish (the recording's).
-    pub(crate) replay_blanks: Option<Vec<u32>>,
+    replay_blanks: Option<Vec<u32>>,
 }
 
 impl<'a> ProcessLink<'a> {
@@ -135,18 +160,16 @@ impl<'a> ProcessLink<'a> {
             cfg,
             stop,
             agents: vec![Slot::default(); n],
-            counts: LinkCounts::default(),
-            profile: None,
-            revived: Vec::new(),
-            found: Vec::new(),
-            watch: port_watch::PortWatch::default(),
             joining: Vec::new(),
-            drops: Vec::new(),
-            events: Vec::with_capacity(n),
-            reaped: Vec::new(),
+            counts: LinkCounts::default(),
+            pending: Pending::default(),
+            scratch: Scratch { events: Vec::with_capacity(n), refusals: Vec::new(), reaped: Vec::new() },
+            watch: port_watch::PortWatch::default(),
             clock: clock::ExchangeClock::new(Instant::now()),
             tick: 0,
             barrier: None,
+            guard: None,
+            profile: None,
             schedule: None,
             replay_blanks: None,
         }
@@ -156,6 +179,13 @@ impl<'a> ProcessLink<'a> {
     /// the policy must be [`Wake::Barrier`].
     pub fn with_barrier(mut self, barrier: Option<&'a TickBarrier>) -> Self {
         self.barrier = barrier;
+        self
+    }
+
+    /// Guards each MRV's shared-memory files with `guard` ([`crate::shm_guard`]): marked anew
+    /// after every join, its refusals judged at every exchange.
+    pub fn with_guard(mut self, guard: Option<&'a mut crate::shm_guard::ShmGuard>) -> Self {
+        self.guard = guard;
         self
     }
 
@@ -174,6 +204,11 @@ impl<'a> ProcessLink<'a> {
         self.schedule = Some(log);
     }
 
+    /// Real time: the schedule being noted, if `schedule.bin` is written.
+    pub(crate) fn schedule_log(&mut self) -> Option<&mut crate::schedule::ScheduleLog> {
+        self.schedule.as_deref_mut()
+    }
+
     /// The schedule noted so far, taken.
     pub fn take_schedule(&mut self) -> Option<Box<crate::schedule::ScheduleLog>> {
         self.schedule.take()
@@ -187,6 +222,32 @@ impl<'a> ProcessLink<'a> {
     /// [`Self::counts`], taken at the run's end.
     pub fn take_counts(&mut self) -> LinkCounts {
         std::mem::take(&mut self.counts)
+    }
+
+    /// The run's MRV count.
+    pub fn mrvs(&self) -> u32 {
+        self.cfg.mrvs
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &LinkConfig {
+        &self.cfg
+    }
+
+    /// Whether the run was asked to stop (a signal).
+    pub fn stopping(&self) -> bool {
+        self.stop.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// From now on an agent is never silent: the world waits for every answer as long as it
+    /// takes (a replay resumed under a debugger).
+    pub fn wait_without_deadline(&mut self) {
+        self.cfg.deadline = Duration::from_secs(24 * 3600);
+    }
+
+    /// A replay: agents `ids` get a blank sample in the next publish, as in the recording.
+    pub(crate) fn blank_next_publish(&mut self, ids: Vec<u32>) {
+        self.replay_blanks = Some(ids);
     }
 
     /// The process figures of agent `id`.

@@ -1,4 +1,5 @@
-//! Who holds an MRV's ports: its own process, another agent (an intruder, killed) or a stranger.
+//! Who holds an MRV's ports or files: its own process, another agent (an intruder, killed) or a
+//! stranger.
 
 use std::time::Duration;
 
@@ -20,14 +21,69 @@ impl ProcessLink<'_> {
                 Port::Inbox => self.ports.inbox_readers(id, &mut pids),
             }
             for &pid in &pids {
-                self.judge(id, port, pid);
+                self.judge(id, port, pid, Access::Port);
             }
         }
         self.watch.pids = pids;
     }
 
-    /// Process `pid` holds `port` of agent `victim`: fine if it is `victim`'s own.
-    pub(super) fn judge(&mut self, victim: u32, port: Port, pid: u32) {
+    /// Marks every MRV's shared-memory files not marked yet (an agent's own exist once it has
+    /// joined), with each MRV's agent process as the one allowed, then judges every process that
+    /// holds another MRV's file it opened before the mark. Called after every join.
+    pub(super) fn refresh_guard(&mut self) {
+        let Some(guard) = self.guard.as_deref_mut() else { return };
+        let started = std::time::Instant::now();
+        let sup = &*self.sup;
+        let marked = match guard.mark_run(self.ports, |id| sup.owner_pid(id)) {
+            Ok(m) => m,
+            Err(e) => {
+                tracing::warn!("the shared-memory guard could not mark the run's files: {e}");
+                0
+            }
+        };
+        let marking = started.elapsed();
+        let holders = guard.holders();
+        tracing::debug!(
+            "shared-memory guard: {marked} more files marked ({} in all) in {:.1} ms, every process's maps looked at in {:.1} ms",
+            guard.guarded(),
+            marking.as_secs_f64() * 1e3,
+            (started.elapsed() - marking).as_secs_f64() * 1e3
+        );
+        for r in holders {
+            self.judge(r.victim, r.port, r.pid, Access::Held);
+        }
+    }
+
+    /// The agents of `ids` (and every MRV their processes host) are about to be started anew:
+    /// until they have joined, the guard cannot tell their new processes (a fork server's child
+    /// is known only once it is forked), so it lets anyone open their files; the look at every
+    /// holder after the join ([`Self::refresh_guard`]) finds whoever came in meanwhile.
+    pub(super) fn forget_owners(&mut self, ids: &[u32]) {
+        let Some(guard) = self.guard.as_deref() else { return };
+        for &id in ids {
+            let old = self.sup.owner_pid(id);
+            for j in 0..self.cfg.mrvs {
+                if j == id || (old.is_some() && self.sup.owner_pid(j) == old) {
+                    guard.set_owner(j, 0);
+                }
+            }
+        }
+    }
+
+    /// The opens the guard refused since the last exchange, judged.
+    pub(super) fn take_guard_refusals(&mut self) {
+        let Some(guard) = self.guard.as_deref() else { return };
+        let mut refused = std::mem::take(&mut self.scratch.refusals);
+        guard.take_refusals(&mut refused);
+        for r in refused.drain(..) {
+            self.judge(r.victim, r.port, r.pid, Access::Refused);
+        }
+        self.scratch.refusals = refused;
+    }
+
+    /// Process `pid` holds `port` of agent `victim` (or a file of it, `how`): fine if it is
+    /// `victim`'s own.
+    pub(super) fn judge(&mut self, victim: u32, port: Port, pid: u32, how: Access) {
         if pid == 0 || pid == std::process::id() {
             return;
         }
@@ -43,10 +99,25 @@ impl ProcessLink<'_> {
         if !self.watch.first_sight(victim, pid, port) {
             return;
         }
-        let what = match port {
-            Port::Sensors => "sensors",
-            Port::Commands => "command publisher",
-            Port::Inbox => "inbox",
+        // One intrusion per agent: an agent that opened every MRV's files is killed once.
+        if let Some(j) = intruder
+            && self.agents[j as usize].standing == super::slot::Standing::Intruder
+        {
+            return;
+        }
+        let what = match (port, how) {
+            (Port::Sensors, Access::Port) => "sensors".to_string(),
+            (Port::Commands, Access::Port) => "command publisher".to_string(),
+            (Port::Inbox, Access::Port) => "inbox".to_string(),
+            (port, Access::Refused) => {
+                format!(
+                    "{} file in shared memory (by its name, without a port; refused by the guard)",
+                    port_words(port)
+                )
+            }
+            (port, Access::Held) => {
+                format!("{} file in shared memory (by its name, before the guard marked it)", port_words(port))
+            }
         };
         let (tick, t) = (self.tick, self.tick as f64 * self.cfg.dt);
         let kind = match intruder {
@@ -81,6 +152,26 @@ impl ProcessLink<'_> {
                 }
             }
         };
-        self.found.push(kind);
+        self.pending.failures.push(kind);
+    }
+}
+
+/// How a process reached another MRV's samples or commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Access {
+    /// It holds a port on the MRV's service.
+    Port,
+    /// It opened one of the MRV's shared-memory files, and the guard refused it.
+    Refused,
+    /// It maps or holds open one of them, opened before the guard marked it.
+    Held,
+}
+
+/// A port's files, as a line names them.
+fn port_words(port: Port) -> &'static str {
+    match port {
+        Port::Sensors => "sensors",
+        Port::Commands => "command",
+        Port::Inbox => "inbox",
     }
 }
