@@ -13,17 +13,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
 use hdrhistogram::Histogram;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
 
+use ::ipc::bare::{BarePeer, BareWorld, Delivery};
+pub use ::ipc::bare::{DOWN, UP};
 use ::ipc::{Namespace, RunNames};
-
-pub const DOWN: usize = std::mem::size_of::<::ipc::SensorSample>();
-pub const UP: usize = std::mem::size_of::<::ipc::Command>();
-type Svc = iceoryx2::service::ipc::Service;
 
 /// How a baseline waits: [`Wake::Spin`] busy-polls, [`Wake::Barrier`] waits on the barrier
 /// page, anything else blocks on the event.
@@ -64,70 +57,23 @@ impl Drop for Peers {
     }
 }
 
-fn name(s: &str) -> Result<ServiceName> {
-    ServiceName::new(s).map_err(|e| anyhow!("{s}: {e:?}"))
-}
+/// The world side of the bare iceoryx2 fan-out ([`BareWorld`]'s services), timed.
+struct Fan(BareWorld);
 
-/// The world side of the bare iceoryx2 fan-out: per peer a sample publisher, a wake notifier
-/// and a reply subscriber, and the world's own wake event.
-struct BareWorld {
-    down: Vec<Publisher<Svc, [u8; DOWN], ()>>,
-    wake: Vec<Notifier<Svc>>,
-    up: Vec<Subscriber<Svc, [u8; UP], ()>>,
-    world_wake: Listener<Svc>,
-}
-
-impl BareWorld {
-    fn open(node: &iceoryx2::node::Node<Svc>, n: usize) -> Result<Self> {
-        let (mut down, mut wake, mut up) = (Vec::new(), Vec::new(), Vec::new());
-        for i in 0..n {
-            let d = node
-                .service_builder(&name(&format!("b/{i}/down"))?)
-                .publish_subscribe::<[u8; DOWN]>()
-                .max_publishers(1)
-                .max_subscribers(2)
-                .subscriber_max_buffer_size(2)
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            down.push(d.publisher_builder().create().map_err(|e| anyhow!("{e:?}"))?);
-            let w =
-                node.service_builder(&name(&format!("b/{i}/wake"))?).event().create().map_err(|e| anyhow!("{e:?}"))?;
-            wake.push(w.notifier_builder().create().map_err(|e| anyhow!("{e:?}"))?);
-            let u = node
-                .service_builder(&name(&format!("b/{i}/up"))?)
-                .publish_subscribe::<[u8; UP]>()
-                .max_publishers(1)
-                .max_subscribers(2)
-                .subscriber_max_buffer_size(4)
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            up.push(u.subscriber_builder().create().map_err(|e| anyhow!("{e:?}"))?);
-        }
-        let ww = node
-            .service_builder(&name("b/world")?)
-            .event()
-            .max_notifiers(n + 2)
-            .max_nodes(n + 4)
-            .create()
-            .map_err(|e| anyhow!("{e:?}"))?;
-        let world_wake = ww.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-        Ok(Self { down, wake, up, world_wake })
-    }
-
+impl Fan {
     /// Waits until each peer said it is ready with one reply.
     fn await_ready(&self) -> Result<()> {
         let start = Instant::now();
-        let mut ready = vec![false; self.up.len()];
-        while ready.iter().any(|r| !r) {
-            for (i, u) in self.up.iter().enumerate() {
-                if u.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
-                    ready[i] = true;
-                }
-            }
+        let mut ready = vec![false; self.0.len()];
+        let mut left = ready.len();
+        while left > 0 {
+            left -= self.0.take_replies(&mut ready)?;
             if start.elapsed() > Duration::from_secs(120) {
                 return Err(anyhow!("bench peers did not start"));
             }
-            let _ = ::ipc::wait::wait_on(&self.world_wake, Duration::from_millis(5), |_| {});
+            if left > 0 {
+                self.0.wait(Duration::from_millis(5));
+            }
         }
         Ok(())
     }
@@ -141,43 +87,28 @@ impl BareWorld {
         events: bool,
         poll_budget: Duration,
     ) -> Result<FanOut> {
-        let n = self.down.len();
+        let n = self.0.len();
         let mut hist = histogram();
-        let payload = [7u8; DOWN];
+        let mut got = vec![false; n];
         let t0 = Instant::now();
         for _ in 0..ticks {
             let t = Instant::now();
             if let Some(b) = barrier {
                 b.expect(n as u32);
             }
-            for i in 0..n {
-                self.down[i]
-                    .loan_uninit()
-                    .map_err(|e| anyhow!("{e:?}"))?
-                    .write_payload(payload)
-                    .send()
-                    .map_err(|e| anyhow!("{e:?}"))?;
-                if events {
-                    self.wake[i].notify().map_err(|e| anyhow!("{e:?}"))?;
-                }
-            }
+            self.0.send_all(false, events)?;
             if let Some(b) = barrier {
                 b.wake_all();
             }
             let mut left = n;
-            let mut got = vec![false; n];
+            got.fill(false);
             while left > 0 {
                 if let Some(b) = barrier {
                     b.wait_answers(Duration::from_millis(5), poll_budget);
                 } else if events {
-                    let _ = ::ipc::wait::wait_on(&self.world_wake, Duration::from_millis(5), |_| {});
+                    self.0.wait(Duration::from_millis(5));
                 }
-                for (got, up) in got.iter_mut().zip(&self.up).take(n) {
-                    if !*got && up.receive().map_err(|e| anyhow!("{e:?}"))?.is_some() {
-                        *got = true;
-                        left -= 1;
-                    }
-                }
+                left -= self.0.take_replies(&mut got)?;
             }
             let _ = hist.record(t.elapsed().as_nanos().max(1) as u64);
         }
@@ -186,11 +117,7 @@ impl BareWorld {
 
     /// Tells every peer to stop.
     fn stop(&mut self, barrier: Option<&::ipc::TickBarrier>) {
-        let stop = [0xFFu8; DOWN];
-        for i in 0..self.down.len() {
-            let _ = self.down[i].loan_uninit().map(|s| s.write_payload(stop).send());
-            let _ = self.wake[i].notify();
-        }
+        let _ = self.0.send_all(true, true);
         if let Some(b) = barrier {
             b.wake_all();
         }
@@ -204,7 +131,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
     let ns = Namespace::new(RunNames::new(&run)?)?;
     let result = (|| -> Result<FanOut> {
         let node = ns.node("bench-world")?;
-        let mut world = BareWorld::open(&node, n)?;
+        let mut world = Fan(BareWorld::open(&node, n)?);
         let poll = ::ipc::barrier::Poll::for_processes(n + 1, ::ipc::wake::cores());
         let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll)?) } else { None };
         let events = wait != Wait::Spin && barrier.is_none();
@@ -238,70 +165,35 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
 pub fn iox_peer(run: &str, id: usize, wait: Wait) -> Result<()> {
     let ns = Namespace::new(RunNames::new(run)?)?;
     let node = ns.node(&format!("bench-peer-{id}"))?;
-    let open_retry = |s: &str| -> Result<ServiceName> { name(s) };
     let t = Instant::now();
-    let (d, w, u, ww) = loop {
-        let r = (|| -> Result<_> {
-            let d = node
-                .service_builder(&open_retry(&format!("b/{id}/down"))?)
-                .publish_subscribe::<[u8; DOWN]>()
-                .open()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let w = node
-                .service_builder(&open_retry(&format!("b/{id}/wake"))?)
-                .event()
-                .open()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let u = node
-                .service_builder(&open_retry(&format!("b/{id}/up"))?)
-                .publish_subscribe::<[u8; UP]>()
-                .open()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let ww = node.service_builder(&open_retry("b/world")?).event().open().map_err(|e| anyhow!("{e:?}"))?;
-            Ok((d, w, u, ww))
-        })();
-        match r {
-            Ok(v) => break v,
+    let peer = loop {
+        match BarePeer::open(&node, id) {
+            Ok(p) => break p,
             Err(_) if t.elapsed() < Duration::from_secs(30) => std::thread::sleep(Duration::from_millis(5)),
-            Err(e) => return Err(e),
+            Err(e) => return Err(e.into()),
         }
     };
-    let down = d.subscriber_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-    let me: Listener<Svc> = w.listener_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-    let up = u.publisher_builder().create().map_err(|e| anyhow!("{e:?}"))?;
-    let world: Notifier<Svc> = ww.notifier_builder().create().map_err(|e| anyhow!("{e:?}"))?;
     let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::open(&ns)?) } else { None };
     let events = wait != Wait::Spin && barrier.is_none();
     let poll = if wait.is_barrier() { wait.poll_budget().unwrap_or_default() } else { Duration::ZERO };
     let mut last = Instant::now();
-    let reply = [3u8; UP];
-    up.loan_uninit().map_err(|e| anyhow!("{e:?}"))?.write_payload(reply).send().map_err(|e| anyhow!("{e:?}"))?;
-    world.notify().map_err(|e| anyhow!("{e:?}"))?;
+    peer.reply(true)?;
     loop {
         let seen = barrier.as_ref().map(::ipc::TickBarrier::tick_word);
-        match down.receive().map_err(|e| anyhow!("{e:?}"))? {
-            Some(s) => {
-                if s[0] == 0xFF {
-                    return Ok(());
-                }
-                drop(s);
-                up.loan_uninit()
-                    .map_err(|e| anyhow!("{e:?}"))?
-                    .write_payload(reply)
-                    .send()
-                    .map_err(|e| anyhow!("{e:?}"))?;
+        match peer.receive()? {
+            Delivery::Stop => return Ok(()),
+            Delivery::Sample => {
+                peer.reply(events)?;
                 if let Some(b) = &barrier {
                     b.answered();
                     last = Instant::now();
-                } else if events {
-                    world.notify().map_err(|e| anyhow!("{e:?}"))?;
                 }
             }
-            None => {
+            Delivery::Nothing => {
                 if let (Some(b), Some(seen)) = (&barrier, seen) {
                     b.wait_tick(seen, Duration::from_millis(100), poll.saturating_sub(last.elapsed()));
                 } else if events {
-                    let _ = ::ipc::wait::wait_on(&me, Duration::from_millis(100), |_| {});
+                    peer.wait(Duration::from_millis(100));
                 } else {
                     std::hint::spin_loop();
                 }

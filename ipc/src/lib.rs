@@ -9,6 +9,7 @@
 //! Limits: no math. Flags are integers, never `bool`, because a foreign writer could put an
 //! invalid bit pattern into shared memory.
 
+pub mod bare;
 pub mod barrier;
 pub mod clock;
 pub mod codec;

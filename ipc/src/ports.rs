@@ -199,12 +199,14 @@ impl SpecPorts<'_> {
     /// Creates the rest of the services and sends the spec last: an agent that has read it
     /// may open its ports at once.
     pub fn finish(self) -> Result<WorldPorts, TransportError> {
-        self.finish_then(|_| {})
+        self.finish_then(&mut |_| {})
     }
 
     /// [`Self::finish`], calling `before_spec` with the services once they all exist and before
     /// the spec goes out (the world guards each MRV's files there: no agent has opened them).
-    pub fn finish_then(self, before_spec: impl FnOnce(&WorldPorts)) -> Result<WorldPorts, TransportError> {
+    /// `before_spec` is a trait object so that the iceoryx2 builders below are compiled here
+    /// once, not again in every crate that calls this (docs/development.md, the build).
+    pub fn finish_then(self, before_spec: &mut dyn FnMut(&WorldPorts)) -> Result<WorldPorts, TransportError> {
         let Self { ns, n, node, spec: (spec_pub, spec), spec_json: (spec_json_pub, spec_json), inboxes: with_inboxes } =
             self;
         let names = ns.names();

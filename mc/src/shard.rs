@@ -89,7 +89,7 @@ impl StudyIdentity {
         self.conditions
             .iter()
             .map(|c| {
-                let scenario = toml::from_str(&c.scenario_toml).map_err(|e| {
+                let scenario = model::scenario::from_toml(&c.scenario_toml).map_err(|e| {
                     bad_input(format!("{}: condition `{}`: its scenario does not parse: {e}", file.display(), c.label))
                 })?;
                 let realtime = c

@@ -227,7 +227,7 @@ pub enum RecordingError {
 /// The scenario embedded in a recording's header; the error names the file, the line of the
 /// embedded TOML and what is wrong, in one line.
 pub fn recorded_scenario(path: &Path, header: &Header) -> Result<model::Scenario, RecordingError> {
-    toml::from_str(&header.scenario_toml).map_err(|e: toml::de::Error| RecordingError::Scenario {
+    model::scenario::from_toml(&header.scenario_toml).map_err(|e| RecordingError::Scenario {
         path: path.to_path_buf(),
         line: e
             .span()

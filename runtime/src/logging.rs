@@ -8,8 +8,7 @@ use std::fmt;
 use std::sync::RwLock;
 
 use tracing::{Event, Level, Subscriber};
-use tracing_subscriber::EnvFilter;
-use tracing_subscriber::filter::LevelFilter;
+use tracing_subscriber::filter::{LevelFilter, Targets};
 use tracing_subscriber::fmt::format::Writer;
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
 use tracing_subscriber::registry::LookupSpan;
@@ -99,41 +98,41 @@ fn iceoryx_level(finest: Option<LevelFilter>) -> iceoryx2::prelude::LogLevel {
     }
 }
 
-/// The logging of the lean `mrv-agent`: the same lines, filtered by target and level only
-/// (`RUST_LOG` as `target=level,…`; no `EnvFilter`, whose regular expressions are most of the
-/// code a logger would add to that executable).
-pub fn init_lean() {
-    use iceoryx2::prelude::LogLevel;
-    use tracing_subscriber::filter::Targets;
-    let user: Option<Targets> = std::env::var("RUST_LOG").ok().and_then(|v| v.parse().ok());
-    let iceoryx = match &user {
-        None => LogLevel::Error,
-        Some(f) => iceoryx_level(f.iter().map(|(_, l)| l).chain(f.default_level()).max()),
-    };
-    let filter = user.unwrap_or_else(|| DEFAULT_FILTER.parse().unwrap_or_default());
-    iceoryx2::prelude::set_log_level(iceoryx);
-    use tracing_subscriber::layer::SubscriberExt as _;
-    use tracing_subscriber::util::SubscriberInitExt as _;
-    let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).event_format(Plain);
-    tracing_subscriber::registry().with(filter).with(stderr).init();
+/// The filter `RUST_LOG` asks for (`target=level,…`, as `tracing`'s `Targets` parses it), or
+/// [`DEFAULT_FILTER`] when it is unset; a value that does not parse is the default too, and
+/// the error says why (printed once the subscriber is up, so that it is not lost).
+fn filter_from_env() -> (Targets, Option<String>) {
+    let default = || DEFAULT_FILTER.parse::<Targets>().unwrap_or_default();
+    match std::env::var("RUST_LOG") {
+        Err(std::env::VarError::NotPresent) => (default(), None),
+        Err(e) => (default(), Some(format!("RUST_LOG: {e}; using the default filter"))),
+        Ok(v) => match v.parse::<Targets>() {
+            Ok(f) => (f, None),
+            Err(e) => (
+                default(),
+                Some(format!(
+                    "RUST_LOG={v:?}: {e} (expected `level` or `target=level,…`, e.g. `warn` or \
+                     `info,runner=debug`); using the default filter"
+                )),
+            ),
+        },
+    }
 }
 
-/// Installs the subscriber on stderr and sets iceoryx2's level to the filter's finest.
+/// Installs the subscriber on stderr (with the [`TAP`] layer) and sets iceoryx2's level to the
+/// filter's finest. Both executables filter by target and level only (no `EnvFilter`: its
+/// span-field and regular-expression directives were never used, and its regex engine was
+/// about 8 % of the release build, docs/development.md).
 pub fn init() {
-    use iceoryx2::prelude::LogLevel;
-    // iceoryx2 decides before it formats: let through what the filter might want at all. The
-    // default filter keeps it to errors; a user's filter gets its finest level.
-    let (filter, iceoryx) = match EnvFilter::try_from_default_env() {
-        Ok(f) => {
-            // No hint: the filter may want anything.
-            let level = iceoryx_level(Some(f.max_level_hint().unwrap_or(LevelFilter::TRACE)));
-            (f, level)
-        }
-        Err(_) => (EnvFilter::new(DEFAULT_FILTER), LogLevel::Error),
-    };
-    iceoryx2::prelude::set_log_level(iceoryx);
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
+    let (filter, bad) = filter_from_env();
+    // iceoryx2 decides before it formats: let through what the filter might want at all.
+    let finest = filter.iter().map(|(_, l)| l).chain(filter.default_level()).max();
+    iceoryx2::prelude::set_log_level(iceoryx_level(finest));
     let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).event_format(Plain);
     tracing_subscriber::registry().with(filter).with(stderr).with(TapLayer).init();
+    if let Some(bad) = bad {
+        tracing::warn!("{bad}");
+    }
 }

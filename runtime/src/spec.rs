@@ -184,7 +184,7 @@ mod tests {
     #[test]
     fn the_json_spec_carries_every_start_exactly() {
         let sc = model::Scenario::default();
-        let toml_text = toml::to_string(&sc).expect("toml");
+        let toml_text = model::scenario::to_toml(&sc).expect("toml");
         let spec = RunSpec {
             format: SPEC_FORMAT,
             protocol: ipc::PROTOCOL_VERSION,

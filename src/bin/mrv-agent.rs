@@ -41,7 +41,7 @@ fn main() -> ExitCode {
     if args.first().is_some_and(|a| a == "exec") {
         return exec(&args[1..]);
     }
-    logging::init_lean();
+    logging::init();
     let opts = match parse_flags(std::env::args().skip(1)) {
         Ok(AgentFlags::Run(o)) => o,
         Ok(AgentFlags::Check(lib)) => {

@@ -8,7 +8,7 @@ use runner::scenario_source::BUILTIN;
 
 pub fn run() -> Result<ExitCode> {
     for (name, text) in BUILTIN {
-        let s: model::Scenario = toml::from_str(text).with_context(|| format!("built-in scenario {name}"))?;
+        let s = model::scenario::from_toml(text).with_context(|| format!("built-in scenario {name}"))?;
         println!("{name:14} {}", s.description);
     }
     Ok(ExitCode::SUCCESS)

@@ -12,5 +12,5 @@ mod schema;
 mod validate;
 
 pub use error::ScenarioError;
-pub use overrides::{Override, apply_overrides, parse, parse_set_flag, to_toml};
+pub use overrides::{Override, apply_overrides, from_toml, parse, parse_set_flag, to_toml};
 pub use schema::*;

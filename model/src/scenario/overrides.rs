@@ -44,10 +44,17 @@ fn parse_value(raw: &str) -> toml::Value {
     }
 }
 
+/// Scenario text as it was written (a recording's header, a study's condition, a built-in),
+/// without overrides or validation. Every crate reads TOML scenarios through here, so that the
+/// scenario's deserialisation (large generic code) is compiled once, in this crate.
+pub fn from_toml(text: &str) -> Result<Scenario, toml::de::Error> {
+    toml::from_str(text)
+}
+
 /// Parses scenario text (named `origin` in messages), applies `overrides` in order and
 /// validates the result.
 pub fn parse(text: &str, origin: &str, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
-    let scenario: Scenario = toml::from_str(text).map_err(|e| syntax_error(text, origin, &e))?;
+    let scenario = from_toml(text).map_err(|e| syntax_error(text, origin, &e))?;
     let scenario = apply_overrides(&scenario, overrides)?;
     scenario.validate(origin)?;
     Ok(scenario)

@@ -34,27 +34,27 @@ fn span(values: impl Iterator<Item = f64>, floor: f64) -> (f64, f64) {
 /// Stacked panels of error over time; the y range is set by the noise (or the late error) so
 /// the initial transient does not flatten the filtering, and the transient is clipped.
 fn stacked(path: &Path, caption: &str, panels: &[Panel<'_>], t_end: f64) -> DrawResult {
-    let root = BitMapBackend::new(path, (900, 300 * panels.len() as u32)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let root = root.titled(caption, ("sans-serif", 22))?;
-    let areas = root.split_evenly((panels.len(), 1));
-    for (area, p) in areas.iter().zip(panels) {
-        let settle = t_end * 0.1;
-        let late = p.error.iter().filter(|(t, _)| *t > settle).map(|(_, e)| *e);
-        let (lo, hi) = span(p.noise.iter().map(|(_, e)| *e).chain(late), 1e-6);
-        let mut chart = ChartBuilder::on(area)
-            .caption(p.title, ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..t_end, lo..hi)?;
-        chart.configure_mesh().x_desc("time (s)").y_desc(p.y_label).light_line_style(WHITE).draw()?;
-        chart.draw_series(p.noise.iter().map(|&(t, e)| Circle::new((t, e), 1, NOISE.filled())))?;
-        let clipped = p.error.iter().map(|&(t, e)| (t, e.clamp(lo, hi)));
-        chart.draw_series(LineSeries::new(clipped, BLACK.stroke_width(1)))?;
-    }
-    root.present()?;
-    Ok(())
+    super::draw_png(path, (900, 300 * panels.len() as u32), |root| {
+        let root = root.titled(caption, ("sans-serif", 22))?;
+        let areas = root.split_evenly((panels.len(), 1));
+        for (area, p) in areas.iter().zip(panels) {
+            let settle = t_end * 0.1;
+            let late = p.error.iter().filter(|(t, _)| *t > settle).map(|(_, e)| *e);
+            let (lo, hi) = span(p.noise.iter().map(|(_, e)| *e).chain(late), 1e-6);
+            let mut chart = ChartBuilder::on(area)
+                .caption(p.title, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(70)
+                .build_cartesian_2d(0.0..t_end, lo..hi)?;
+            chart.configure_mesh().x_desc("time (s)").y_desc(p.y_label).light_line_style(WHITE).draw()?;
+            chart.draw_series(p.noise.iter().map(|&(t, e)| Circle::new((t, e), 1, NOISE.filled())))?;
+            let clipped = p.error.iter().map(|&(t, e)| (t, e.clamp(lo, hi)));
+            chart.draw_series(LineSeries::new(clipped, BLACK.stroke_width(1)))?;
+        }
+        root.present()?;
+        Ok(())
+    })
 }
 
 /// The first MRV of the run over time (Figs. 2–4 are single-MRV runs).
@@ -128,44 +128,44 @@ pub fn fig4(run: &Loaded, path: &Path) -> Result<()> {
 }
 
 fn draw_fig4(run: &Loaded, path: &Path) -> DrawResult {
-    let root = BitMapBackend::new(path, (1000, 800)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let root = root.titled("Fig. 4  MRV states during the manoeuvre", ("sans-serif", 22))?;
-    let areas = root.split_evenly((2, 2));
-    let t_end = run.scenario.duration;
-    let truth: Vec<(f64, [f64; 3])> = mrv0(run).map(|(t, m)| (t, m.truth)).collect();
-    let est: Vec<(f64, [f64; 3])> = mrv0(run).map(|(t, m)| (t, m.estimate)).collect();
-    // Path, equal scales.
-    {
-        let (xl, xh) = span(truth.iter().map(|(_, p)| p[0]).chain([0.0]), 1.0);
-        let (yl, yh) = span(truth.iter().map(|(_, p)| p[1]).chain([0.0]), 1.0);
-        let half = ((xh - xl).max(yh - yl)) / 2.0;
-        let (cx, cy) = ((xh + xl) / 2.0, (yh + yl) / 2.0);
-        let mut c = ChartBuilder::on(&areas[0])
-            .caption("path (target at the origin)", ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(60)
-            .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))?;
-        c.configure_mesh().x_desc("x (m)").y_desc("y (m)").light_line_style(WHITE).draw()?;
-        c.draw_series(LineSeries::new(est.iter().map(|(_, p)| (p[0], p[1])), NOISE.stroke_width(2)))?;
-        c.draw_series(LineSeries::new(truth.iter().map(|(_, p)| (p[0], p[1])), BLACK))?;
-        c.draw_series([Cross::new((0.0, 0.0), 6, RED.stroke_width(2))])?;
-    }
-    for (k, (area, label)) in areas[1..].iter().zip(["x (m)", "y (m)", "θ (rad)"]).enumerate() {
-        let (lo, hi) = span(
-            truth.iter().map(|(_, p)| p[k]).chain(est.iter().filter(|(t, _)| *t > t_end * 0.1).map(|(_, p)| p[k])),
-            1e-3,
-        );
-        let mut c = ChartBuilder::on(area)
-            .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..t_end, lo..hi)?;
-        c.configure_mesh().x_desc("time (s)").y_desc(label).light_line_style(WHITE).draw()?;
-        c.draw_series(LineSeries::new(est.iter().map(|(t, p)| (*t, p[k].clamp(lo, hi))), NOISE.stroke_width(2)))?;
-        c.draw_series(LineSeries::new(truth.iter().map(|(t, p)| (*t, p[k])), BLACK))?;
-    }
-    root.present()?;
-    Ok(())
+    super::draw_png(path, (1000, 800), |root| {
+        let root = root.titled("Fig. 4  MRV states during the manoeuvre", ("sans-serif", 22))?;
+        let areas = root.split_evenly((2, 2));
+        let t_end = run.scenario.duration;
+        let truth: Vec<(f64, [f64; 3])> = mrv0(run).map(|(t, m)| (t, m.truth)).collect();
+        let est: Vec<(f64, [f64; 3])> = mrv0(run).map(|(t, m)| (t, m.estimate)).collect();
+        // Path, equal scales.
+        {
+            let (xl, xh) = span(truth.iter().map(|(_, p)| p[0]).chain([0.0]), 1.0);
+            let (yl, yh) = span(truth.iter().map(|(_, p)| p[1]).chain([0.0]), 1.0);
+            let half = ((xh - xl).max(yh - yl)) / 2.0;
+            let (cx, cy) = ((xh + xl) / 2.0, (yh + yl) / 2.0);
+            let mut c = ChartBuilder::on(&areas[0])
+                .caption("path (target at the origin)", ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))?;
+            c.configure_mesh().x_desc("x (m)").y_desc("y (m)").light_line_style(WHITE).draw()?;
+            c.draw_series(LineSeries::new(est.iter().map(|(_, p)| (p[0], p[1])), NOISE.stroke_width(2)))?;
+            c.draw_series(LineSeries::new(truth.iter().map(|(_, p)| (p[0], p[1])), BLACK))?;
+            c.draw_series([Cross::new((0.0, 0.0), 6, RED.stroke_width(2))])?;
+        }
+        for (k, (area, label)) in areas[1..].iter().zip(["x (m)", "y (m)", "θ (rad)"]).enumerate() {
+            let (lo, hi) = span(
+                truth.iter().map(|(_, p)| p[k]).chain(est.iter().filter(|(t, _)| *t > t_end * 0.1).map(|(_, p)| p[k])),
+                1e-3,
+            );
+            let mut c = ChartBuilder::on(area)
+                .margin(8)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..t_end, lo..hi)?;
+            c.configure_mesh().x_desc("time (s)").y_desc(label).light_line_style(WHITE).draw()?;
+            c.draw_series(LineSeries::new(est.iter().map(|(t, p)| (*t, p[k].clamp(lo, hi))), NOISE.stroke_width(2)))?;
+            c.draw_series(LineSeries::new(truth.iter().map(|(t, p)| (*t, p[k])), BLACK))?;
+        }
+        root.present()?;
+        Ok(())
+    })
 }

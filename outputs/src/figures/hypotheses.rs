@@ -56,45 +56,45 @@ fn draw(run: &Loaded, path: &Path) -> DrawResult {
     let t_end = series.last().map_or(1.0, |p| p.0).max(1e-9);
     let h_max = series.iter().map(|p| p.3).max().unwrap_or(1).max(1) as f64;
 
-    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, bottom) = root.split_vertically(350);
-    let s = &run.scenario;
-    let mut c = ChartBuilder::on(&top)
-        .caption(
-            format!(
-                "Estimates nearer the mirror image (estimator.kind = {}, measurement = {})",
-                format!("{:?}", s.estimator.kind).to_lowercase(),
-                format!("{:?}", s.measurement).to_lowercase()
-            ),
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(30)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, 0.0..100.0)?;
-    c.configure_mesh()
-        .x_desc("t (s)")
-        .y_desc(format!("% of MRVs beyond {MIRROR_MIN_RANGE} m"))
-        .light_line_style(WHITE)
-        .draw()?;
-    c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.1)), RGBColor(215, 25, 28).stroke_width(2)))?;
+    super::draw_png(path, (900, 700), |root| {
+        let (top, bottom) = root.split_vertically(350);
+        let s = &run.scenario;
+        let mut c = ChartBuilder::on(&top)
+            .caption(
+                format!(
+                    "Estimates nearer the mirror image (estimator.kind = {}, measurement = {})",
+                    format!("{:?}", s.estimator.kind).to_lowercase(),
+                    format!("{:?}", s.measurement).to_lowercase()
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..100.0)?;
+        c.configure_mesh()
+            .x_desc("t (s)")
+            .y_desc(format!("% of MRVs beyond {MIRROR_MIN_RANGE} m"))
+            .light_line_style(WHITE)
+            .draw()?;
+        c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.1)), RGBColor(215, 25, 28).stroke_width(2)))?;
 
-    let mut c = ChartBuilder::on(&bottom)
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, 0.0..h_max * 1.1)?;
-    c.configure_mesh().x_desc("t (s)").y_desc("hypotheses per MRV (recorded)").light_line_style(WHITE).draw()?;
-    let mean = RGBColor(230, 97, 1).stroke_width(2);
-    c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.2)), mean))?
-        .label("mean")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], mean));
-    let most = RGBColor(123, 50, 148).stroke_width(1);
-    c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.3 as f64)), most))?
-        .label("most")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], most));
-    c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).draw()?;
-    root.present()?;
-    Ok(())
+        let mut c = ChartBuilder::on(&bottom)
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..h_max * 1.1)?;
+        c.configure_mesh().x_desc("t (s)").y_desc("hypotheses per MRV (recorded)").light_line_style(WHITE).draw()?;
+        let mean = RGBColor(230, 97, 1).stroke_width(2);
+        c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.2)), mean))?
+            .label("mean")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], mean));
+        let most = RGBColor(123, 50, 148).stroke_width(1);
+        c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.3 as f64)), most))?
+            .label("most")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], most));
+        c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).draw()?;
+        root.present()?;
+        Ok(())
+    })
 }

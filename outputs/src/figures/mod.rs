@@ -23,6 +23,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use anyhow::Result;
+use plotters::coord::Shift;
+use plotters::prelude::{BitMapBackend, DrawingArea, IntoDrawingArea, WHITE};
 
 use model::Scenario;
 use model::scenario::{ControlLaw, Measurement};
@@ -212,6 +214,36 @@ fn plain(text: &str) -> String {
 }
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Draws a figure of `size` pixels on a white canvas (`draw` gets its drawing area) and writes
+/// it to `path` as a PNG with the `png` crate, in the encoding plotters' `image` back end used
+/// (8-bit RGB, fast deflate, adaptive filters): the same bytes without `image` and its JPEG, BMP
+/// and GIF codecs in the build (docs/development.md, the build).
+pub(crate) fn draw_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> DrawResult,
+) -> DrawResult {
+    ensure_font();
+    let mut rgb = vec![0; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        draw(root)?;
+    }
+    let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut encoder = png::Encoder::new(&mut file, size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::FilterType::Sub);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(&rgb)?;
+    writer.finish()?;
+    std::io::Write::flush(&mut file)?;
+    Ok(())
+}
 
 fn boxed(e: Box<dyn std::error::Error>) -> anyhow::Error {
     anyhow::anyhow!("{e}")

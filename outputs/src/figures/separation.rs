@@ -67,49 +67,52 @@ fn draw(run: &Loaded, path: &Path) -> DrawResult {
     let d_max = finite.fold(contact, f64::max).min(10.0 * contact.max(1.0));
     let n_max = series.iter().map(|p| p.2).max().unwrap_or(0).max(1);
 
-    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, bottom) = root.split_vertically(420);
-    let law = format!(
-        "control.safety = {}, control.repulsion_model = {}",
-        format!("{:?}", s.control.safety).to_lowercase(),
-        format!("{:?}", s.control.repulsion_model).to_lowercase()
-    );
-    let mut c = ChartBuilder::on(&top)
-        .caption(format!("Closest pair of bodies ({law})"), ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(30)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, 0.0..d_max * 1.05)?;
-    c.configure_mesh().x_desc("t (s)").y_desc("smallest centre distance (m)").light_line_style(WHITE).draw()?;
-    let line = |y: f64, colour: RGBColor, label: String, c: &mut ChartContext<_, _>| -> DrawResult {
-        let style = colour.stroke_width(1);
-        c.draw_series(DashedLineSeries::new([(0.0, y), (t_end, y)], 6, 4, style))?
-            .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-        Ok(())
-    };
-    line(contact, RGBColor(215, 25, 28), format!("contact, 2·r_b = {contact}"), &mut c)?;
-    line(rb, RGBColor(120, 0, 0), format!("overlap, r_b = {rb}"), &mut c)?;
-    if s.control.safety == Safety::Barrier {
-        let keep = contact + s.control.safety_margin;
-        line(keep, RGBColor(26, 150, 65), format!("kept by the barrier, 2·r_b + margin = {keep}"), &mut c)?;
-    }
-    let blue = RGBColor(43, 131, 186).stroke_width(2);
-    c.draw_series(LineSeries::new(series.iter().filter(|p| p.1.is_finite()).map(|p| (p.0, p.1)), blue))?
-        .label("closest pair")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue));
-    c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).draw()?;
+    super::draw_png(path, (900, 700), |root| {
+        let (top, bottom) = root.split_vertically(420);
+        let law = format!(
+            "control.safety = {}, control.repulsion_model = {}",
+            format!("{:?}", s.control.safety).to_lowercase(),
+            format!("{:?}", s.control.repulsion_model).to_lowercase()
+        );
+        let mut c = ChartBuilder::on(&top)
+            .caption(format!("Closest pair of bodies ({law})"), ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..d_max * 1.05)?;
+        c.configure_mesh().x_desc("t (s)").y_desc("smallest centre distance (m)").light_line_style(WHITE).draw()?;
+        let line = |y: f64, colour: RGBColor, label: String, c: &mut ChartContext<_, _>| -> DrawResult {
+            let style = colour.stroke_width(1);
+            c.draw_series(DashedLineSeries::new([(0.0, y), (t_end, y)], 6, 4, style))?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            Ok(())
+        };
+        line(contact, RGBColor(215, 25, 28), format!("contact, 2·r_b = {contact}"), &mut c)?;
+        line(rb, RGBColor(120, 0, 0), format!("overlap, r_b = {rb}"), &mut c)?;
+        if s.control.safety == Safety::Barrier {
+            let keep = contact + s.control.safety_margin;
+            line(keep, RGBColor(26, 150, 65), format!("kept by the barrier, 2·r_b + margin = {keep}"), &mut c)?;
+        }
+        let blue = RGBColor(43, 131, 186).stroke_width(2);
+        c.draw_series(LineSeries::new(series.iter().filter(|p| p.1.is_finite()).map(|p| (p.0, p.1)), blue))?
+            .label("closest pair")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue));
+        c.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).draw()?;
 
-    let mut c = ChartBuilder::on(&bottom)
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, 0.0..(n_max as f64 * 1.1))?;
-    c.configure_mesh().x_desc("t (s)").y_desc("pairs touching").light_line_style(WHITE).draw()?;
-    c.draw_series(LineSeries::new(series.iter().map(|p| (p.0, p.2 as f64)), RGBColor(215, 25, 28).stroke_width(2)))?;
-    root.present()?;
-    Ok(())
+        let mut c = ChartBuilder::on(&bottom)
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..(n_max as f64 * 1.1))?;
+        c.configure_mesh().x_desc("t (s)").y_desc("pairs touching").light_line_style(WHITE).draw()?;
+        c.draw_series(LineSeries::new(
+            series.iter().map(|p| (p.0, p.2 as f64)),
+            RGBColor(215, 25, 28).stroke_width(2),
+        ))?;
+        root.present()?;
+        Ok(())
+    })
 }
 
 #[cfg(test)]

@@ -127,7 +127,7 @@ impl Session {
         let mut guard = start_guard(&ns, n, &agent_ids);
         let ports = spec_ports
             .with_inboxes(s.messages_on())
-            .finish_then(|ports| {
+            .finish_then(&mut |ports| {
                 // Before the spec goes out: no agent has opened a file of the world's yet.
                 if let Some(g) = guard.as_mut()
                     && let Err(e) = g.mark_run(ports, |id| runtime::process_link::Supervisor::owner_pid(&sup, id))
