@@ -230,6 +230,7 @@ impl TickBarrier {
         Ok(Self { words, path, preemption: Preemption::default() })
     }
 
+    #[inline]
     fn words(&self) -> &Words {
         // SAFETY: mapped for the life of self; every field is an atomic (or padding).
         unsafe { self.words.as_ref() }
@@ -237,6 +238,7 @@ impl TickBarrier {
 
     /// The tick word now: an agent reads it *before* it looks for a sample, and waits only while
     /// it is unchanged, so a sample published in between is never slept through.
+    #[inline]
     pub fn tick_word(&self) -> u32 {
         self.words().tick.load(Ordering::Acquire)
     }
@@ -244,12 +246,14 @@ impl TickBarrier {
     /// World, before the tick's first sample goes out: `expected` answers are awaited. Set
     /// before, not after, the samples: an agent still awake from the last tick may see its
     /// sample at once and answer before the world has woken anyone.
+    #[inline]
     pub fn expect(&self, expected: u32) {
         self.words().pending.store(expected, Ordering::SeqCst);
     }
 
     /// World, after the tick's last sample: wakes every agent waiting on the tick word with one
     /// system call (also after Stop went out, and for a stalled tick).
+    #[inline]
     pub fn wake_all(&self) {
         let w = self.words();
         w.tick.fetch_add(1, Ordering::SeqCst);
@@ -302,6 +306,7 @@ impl TickBarrier {
 
     /// Agent: its answer is published. The answer that takes the countdown to zero wakes the
     /// world (if it sleeps); a late one finding it at zero leaves it there (no wrap-around).
+    #[inline]
     pub fn answered(&self) {
         let w = self.words();
         let before = w.pending.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |p| p.checked_sub(1));

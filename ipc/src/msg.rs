@@ -437,6 +437,7 @@ wire_struct! {
 }
 
 impl Default for Command {
+    #[inline]
     fn default() -> Self {
         Self {
             header: Header::default(),

@@ -657,6 +657,7 @@ impl AgentPorts {
     }
 
     /// Whether a sample is waiting (cheap; used while spinning).
+    #[inline]
     pub fn has_sample(&self) -> bool {
         self.sensors.has_samples().unwrap_or(false)
     }
