@@ -1,9 +1,10 @@
 //! The bare iceoryx2 fan-out that `swarm bench` measures the run's transport against: per peer
 //! a sample publisher, a wake event and a reply subscriber, and the world's own wake event, as
-//! [`crate::ports`] uses them, with raw payloads of a [`SensorSample`]'s and a [`Command`]'s size
-//! and nothing of the framework (no validation, no spec, no sizing for N). The bench times and
-//! spawns; the services live here, beside the run's own, so that iceoryx2's generic service
-//! code is compiled once in the workspace and not again in the bench (docs/development.md).
+//! [`crate::ports`] uses them, carrying a [`SensorSample`] down and a [`Command`] up, and nothing
+//! of the framework (no validation, no spec, no sizing for N, the messages' contents never
+//! read). The bench times and spawns; the services live here, beside the run's own and of the
+//! same payload types, so that iceoryx2's generic service code is compiled once in the
+//! workspace and not again for the bench (docs/development.md).
 
 use std::time::Duration;
 
@@ -23,8 +24,8 @@ type Svc = ipc::Service;
 pub const DOWN: usize = std::mem::size_of::<SensorSample>();
 /// A reply's size: what an agent answers.
 pub const UP: usize = std::mem::size_of::<Command>();
-/// The first byte of a sample that tells a peer to stop.
-const STOP: u8 = 0xFF;
+/// The tick of a sample that tells a peer to stop.
+const STOP: u64 = u64::MAX;
 
 fn name(s: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(s).map_err(|e| iox("naming", s, e))
@@ -33,9 +34,9 @@ fn name(s: &str) -> Result<ServiceName, TransportError> {
 /// The world side: per peer a sample publisher, a wake notifier and a reply subscriber, and the
 /// world's own wake event.
 pub struct BareWorld {
-    down: Vec<Publisher<Svc, [u8; DOWN], ()>>,
+    down: Vec<Publisher<Svc, SensorSample, ()>>,
     wake: Vec<Notifier<Svc>>,
-    up: Vec<Subscriber<Svc, [u8; UP], ()>>,
+    up: Vec<Subscriber<Svc, Command, ()>>,
     world_wake: Listener<Svc>,
 }
 
@@ -47,7 +48,7 @@ impl BareWorld {
             let s = format!("b/{i}/down");
             let d = node
                 .service_builder(&name(&s)?)
-                .publish_subscribe::<[u8; DOWN]>()
+                .publish_subscribe::<SensorSample>()
                 .max_publishers(1)
                 .max_subscribers(2)
                 .subscriber_max_buffer_size(2)
@@ -60,7 +61,7 @@ impl BareWorld {
             let s = format!("b/{i}/up");
             let u = node
                 .service_builder(&name(&s)?)
-                .publish_subscribe::<[u8; UP]>()
+                .publish_subscribe::<Command>()
                 .max_publishers(1)
                 .max_subscribers(2)
                 .subscriber_max_buffer_size(4)
@@ -90,7 +91,8 @@ impl BareWorld {
     /// Sends every peer a sample (the stop sample if `stop`), each followed by its wake event
     /// if `events`.
     pub fn send_all(&mut self, stop: bool, events: bool) -> Result<(), TransportError> {
-        let payload = if stop { [STOP; DOWN] } else { [7u8; DOWN] };
+        let mut payload = SensorSample::default();
+        payload.header.tick = if stop { STOP } else { 7 };
         for (down, wake) in self.down.iter().zip(&self.wake) {
             let sample = down.loan_uninit().map_err(|e| iox("loaning on", "b/down", e))?;
             sample.write_payload(payload).send().map_err(|e| iox("sending on", "b/down", e))?;
@@ -131,9 +133,9 @@ pub enum Delivery {
 /// The peer side of peer `id`: its sample subscriber, wake listener, reply publisher and the
 /// world's wake notifier.
 pub struct BarePeer {
-    down: Subscriber<Svc, [u8; DOWN], ()>,
+    down: Subscriber<Svc, SensorSample, ()>,
     me: Listener<Svc>,
-    up: Publisher<Svc, [u8; UP], ()>,
+    up: Publisher<Svc, Command, ()>,
     world: Notifier<Svc>,
 }
 
@@ -143,7 +145,7 @@ impl BarePeer {
         let s = format!("b/{id}/down");
         let d = node
             .service_builder(&name(&s)?)
-            .publish_subscribe::<[u8; DOWN]>()
+            .publish_subscribe::<SensorSample>()
             .open()
             .map_err(|e| iox("opening", &s, e))?;
         let s = format!("b/{id}/wake");
@@ -151,7 +153,7 @@ impl BarePeer {
         let s = format!("b/{id}/up");
         let u = node
             .service_builder(&name(&s)?)
-            .publish_subscribe::<[u8; UP]>()
+            .publish_subscribe::<Command>()
             .open()
             .map_err(|e| iox("opening", &s, e))?;
         let ww = node.service_builder(&name("b/world")?).event().open().map_err(|e| iox("opening", "b/world", e))?;
@@ -167,7 +169,7 @@ impl BarePeer {
     pub fn receive(&self) -> Result<Delivery, TransportError> {
         Ok(match self.down.receive().map_err(|e| iox("receiving on", "b/down", e))? {
             None => Delivery::Nothing,
-            Some(s) if s[0] == STOP => Delivery::Stop,
+            Some(s) if s.header.tick == STOP => Delivery::Stop,
             Some(_) => Delivery::Sample,
         })
     }
@@ -175,7 +177,7 @@ impl BarePeer {
     /// Answers, and wakes the world if `notify`.
     pub fn reply(&self, notify: bool) -> Result<(), TransportError> {
         let sample = self.up.loan_uninit().map_err(|e| iox("loaning on", "b/up", e))?;
-        sample.write_payload([3u8; UP]).send().map_err(|e| iox("sending on", "b/up", e))?;
+        sample.write_payload(Command::default()).send().map_err(|e| iox("sending on", "b/up", e))?;
         if notify {
             self.world.notify().map_err(|e| iox("notifying on", "b/world", e))?;
         }

@@ -231,6 +231,11 @@ pub(crate) fn draw_png(
         root.fill(&WHITE)?;
         draw(root)?;
     }
+    write_png(path, size, &rgb)
+}
+
+/// The pixels of [`draw_png`] as a PNG file (one copy of the encoder, whatever the figure).
+fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> DrawResult {
     let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
     let mut encoder = png::Encoder::new(&mut file, size.0, size.1);
     encoder.set_color(png::ColorType::Rgb);
@@ -239,7 +244,7 @@ pub(crate) fn draw_png(
     encoder.set_filter(png::FilterType::Sub);
     encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     let mut writer = encoder.write_header()?;
-    writer.write_image_data(&rgb)?;
+    writer.write_image_data(rgb)?;
     writer.finish()?;
     std::io::Write::flush(&mut file)?;
     Ok(())
