@@ -116,26 +116,35 @@ fn poll_until(
     if budget.is_zero() || preemption.sleeping() {
         return ready();
     }
+    // One clock read per look (the profile of a lockstep run at N = 40 had 7 % of the agents'
+    // time in the three it used to take): the loop's bound and the yield's lateness both
+    // measure from it.
     let start = std::time::Instant::now();
-    while start.elapsed() < budget {
+    let mut now = start;
+    while now.duration_since(start) < budget {
         if ready() {
             return true;
         }
         match mode {
             // A spinner has a core of its own and never bails out: beside a hog at N = 1,
             // spinning on measured better than sleeping.
-            Poll::Spin => std::hint::spin_loop(),
+            Poll::Spin => {
+                std::hint::spin_loop();
+                now = std::time::Instant::now();
+            }
             Poll::Yield => {
-                let (t, before) = (std::time::Instant::now(), progress());
+                let before = progress();
                 std::thread::yield_now();
+                let back = std::time::Instant::now();
                 // Beside a hog every yield hands it a whole time slice, while a sleeper woken
                 // by the futex gets the core back at once. A yield that came back late is the
                 // hog's doing only when the run got nowhere meanwhile: with more processes
                 // than cores it often comes back late because the run's own processes had the
                 // core (sleeping on every late yield made N = 40 three times slower).
-                if t.elapsed() > PREEMPTED_AFTER && progress() == before && preemption.preempted() {
+                if back.duration_since(now) > PREEMPTED_AFTER && progress() == before && preemption.preempted() {
                     return ready();
                 }
+                now = back;
             }
         }
     }

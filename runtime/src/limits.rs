@@ -13,6 +13,9 @@
 //! - with messages (`comms`), each agent's inbox service: 5 more descriptors and 3 more maps
 //!   (measured with iceoryx2 0.10 at N = 256 and 512: 14.0 → 19.0 descriptors and 9.0 → 12.0
 //!   maps per agent; 3,610 / 7,194 descriptors without, 4,890 / 9,754 with).
+//!
+//! And what an agent process holds once it runs ([`rss_kib`], [`pss_private_kib`]: the join's
+//! memory figures in `summary.json`).
 
 use base::errors::bad_input;
 
@@ -247,4 +250,20 @@ mod tests {
         assert_eq!(l.max_agents().n, 100);
         assert!(l.check(200, false).expect_err("memory").to_string().contains("MiB of memory"));
     }
+}
+
+/// `VmRSS` of a process (KiB).
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
+/// shares (the executable's text, libc) with every other agent.
+pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
+    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
 }

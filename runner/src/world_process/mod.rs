@@ -27,8 +27,8 @@ use world::FaultPlan;
 
 pub use herald::Tally;
 pub use options::{BridgeSpec, REALTIME_MAX_PERIOD_S, REALTIME_MIN_PERIOD_S, WorldOptions, check_realtime};
+pub use runtime::limits::{pss_private_kib, rss_kib};
 pub use session::{RunTimes, Session};
-pub use summary::{pss_private_kib, rss_kib};
 
 /// One run a [`Session`] is asked for: the scenario, its MRVs, where it came from, the folder
 /// it writes and its fault plan.

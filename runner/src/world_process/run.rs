@@ -16,7 +16,7 @@ use world::{RunEnd, World, run_lockstep};
 
 use super::herald::Herald;
 use super::ros2_control::Ros2Control;
-use super::summary::{Joined, LinkEnd, RunEnded, Ticked, summarise};
+use super::summary::{LinkEnd, RunEnded, Ticked, summarise};
 use super::{RunRequest, Session};
 use crate::replay::Replaying;
 
@@ -89,7 +89,7 @@ impl Session {
             ticked: &ticked,
             link: link_end,
             ended,
-            isolation: self.isolation(),
+            isolation: self.isolation,
         };
         let (processes, ends) = summarise(&mut writer, &self.sup, end)?;
         if let Some(log) = schedule {
@@ -146,6 +146,28 @@ fn meta(r: &RunRequest<'_>, opts: &super::WorldOptions) -> RunMeta {
         variant: r.variant.map(String::from),
         origin: r.origin.to_string(),
         engine: opts.engine().name().into(),
+    }
+}
+
+/// What the join found: how long the start-up took and what each local agent holds.
+pub(super) struct Joined {
+    pub(super) startup_s: f64,
+    pub(super) rss: BTreeMap<u32, u64>,
+    pub(super) pss: BTreeMap<u32, (u64, u64)>,
+}
+
+impl Joined {
+    /// The memory of the agents `ids` that run on this host, after `startup_s` of start-up.
+    pub(super) fn measure(link: &ProcessLink<'_>, ids: &[u32], opts: &super::WorldOptions, startup_s: f64) -> Self {
+        let local: Vec<(u32, u32)> = ids
+            .iter()
+            .filter(|&&id| !opts.bridged(id))
+            .filter_map(|&id| link.stats(id).pid.map(|pid| (id, pid)))
+            .collect();
+        let rss = local.iter().filter_map(|&(id, pid)| runtime::limits::rss_kib(pid).map(|r| (id, r))).collect();
+        let pss =
+            local.iter().filter_map(|&(id, pid)| runtime::limits::pss_private_kib(pid).map(|r| (id, r))).collect();
+        Self { startup_s, rss, pss }
     }
 }
 

@@ -45,6 +45,8 @@ pub struct Session {
     pub(super) ports: Option<WorldPorts>,
     /// The guard of each MRV's shared-memory files (none where the world may not use fanotify).
     pub(super) guard: Option<ShmGuard>,
+    /// What keeps one agent out of another MRV's shared memory (decided with the guard).
+    pub(super) isolation: Isolation,
     pub(super) sup: AgentSupervisor,
     /// When the first agent was spawned (the first run's start-up counts from here).
     pub(super) opened: Instant,
@@ -149,6 +151,7 @@ impl Session {
             wake,
             barrier,
             ports: Some(ports),
+            isolation: if guard.is_some() { Isolation::Guarded } else { Isolation::SharedUser },
             guard,
             sup,
             opened,
@@ -228,16 +231,11 @@ impl Session {
         self.ports.take();
     }
 
-    /// What keeps one agent out of another MRV's shared memory in this session.
-    pub(super) fn isolation(&self) -> Isolation {
-        if self.guard.is_some() { Isolation::Guarded } else { Isolation::SharedUser }
-    }
-
     /// The lines that tell the user which agents to start by hand, and where.
     fn say_who_to_start(&self) {
         let opts = &self.opts;
         if self.agent_ids.iter().any(|&id| self.sup.home(id) == Some(AgentHome::Spawned))
-            && let Some(notice) = self.isolation().notice()
+            && let Some(notice) = self.isolation.notice()
         {
             tracing::info!("{notice}");
         }

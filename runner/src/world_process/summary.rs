@@ -17,27 +17,6 @@ use world::{Event, EventKind, RunEnd};
 use super::WorldOptions;
 use super::herald::Tally;
 
-/// What the join found: how long the start-up took and what each local agent holds.
-pub(super) struct Joined {
-    pub(super) startup_s: f64,
-    pub(super) rss: BTreeMap<u32, u64>,
-    pub(super) pss: BTreeMap<u32, (u64, u64)>,
-}
-
-impl Joined {
-    /// The memory of the agents `ids` that run on this host, after `startup_s` of start-up.
-    pub(super) fn measure(link: &ProcessLink<'_>, ids: &[u32], opts: &WorldOptions, startup_s: f64) -> Self {
-        let local: Vec<(u32, u32)> = ids
-            .iter()
-            .filter(|&&id| !opts.bridged(id))
-            .filter_map(|&id| link.stats(id).pid.map(|pid| (id, pid)))
-            .collect();
-        let rss = local.iter().filter_map(|&(id, pid)| rss_kib(pid).map(|r| (id, r))).collect();
-        let pss = local.iter().filter_map(|&(id, pid)| pss_private_kib(pid).map(|r| (id, r))).collect();
-        Self { startup_s, rss, pss }
-    }
-}
-
 /// What the tick loop leaves: the world, how the run ended, the agents' tally and real time's
 /// figures.
 pub(super) struct Ticked {
@@ -84,7 +63,7 @@ pub(super) struct RunEnded<'a> {
     pub(super) opts: &'a WorldOptions,
     pub(super) agent_ids: &'a [u32],
     pub(super) wake: Wake,
-    pub(super) joined: Joined,
+    pub(super) joined: super::run::Joined,
     pub(super) ticked: &'a Ticked,
     pub(super) link: LinkEnd,
     /// How the agents told Stop ended (`exit 0`, `signal 9`); the agents that serve the next
@@ -215,20 +194,4 @@ fn processes(
         bridge: bridges.first().cloned(),
         bridges,
     }
-}
-
-/// `VmRSS` of a process (KiB).
-pub fn rss_kib(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
-}
-
-/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
-/// shares (the executable's text, libc) with every other agent.
-pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
-    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-    let field = |name: &str| -> Option<u64> {
-        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
-    };
-    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
 }
