@@ -211,6 +211,22 @@ impl Limits {
     }
 }
 
+/// `VmRSS` of a process (KiB).
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
+/// shares (the executable's text, libc) with every other agent.
+pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
+    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -250,20 +266,4 @@ mod tests {
         assert_eq!(l.max_agents().n, 100);
         assert!(l.check(200, false).expect_err("memory").to_string().contains("MiB of memory"));
     }
-}
-
-/// `VmRSS` of a process (KiB).
-pub fn rss_kib(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    status.lines().find(|l| l.starts_with("VmRSS:"))?.split_whitespace().nth(1)?.parse().ok()
-}
-
-/// `(Pss, Private_Dirty + Private_Clean)` of a process (KiB): what it costs beyond the pages it
-/// shares (the executable's text, libc) with every other agent.
-pub fn pss_private_kib(pid: u32) -> Option<(u64, u64)> {
-    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-    let field = |name: &str| -> Option<u64> {
-        rollup.lines().find(|l| l.starts_with(name))?.split_whitespace().nth(1)?.parse().ok()
-    };
-    Some((field("Pss:")?, field("Private_Dirty:")? + field("Private_Clean:")?))
 }

@@ -102,8 +102,13 @@ fn iceoryx_level(finest: Option<LevelFilter>) -> iceoryx2::prelude::LogLevel {
 /// [`DEFAULT_FILTER`] when it is unset; a value that does not parse is the default too, and
 /// the error says why (printed once the subscriber is up, so that it is not lost).
 fn filter_from_env() -> (Targets, Option<String>) {
+    filter_of(std::env::var("RUST_LOG"))
+}
+
+/// [`filter_from_env`] of the variable's value as `std::env::var` gives it.
+fn filter_of(value: Result<String, std::env::VarError>) -> (Targets, Option<String>) {
     let default = || DEFAULT_FILTER.parse::<Targets>().unwrap_or_default();
-    match std::env::var("RUST_LOG") {
+    match value {
         Err(std::env::VarError::NotPresent) => (default(), None),
         Err(e) => (default(), Some(format!("RUST_LOG: {e}; using the default filter"))),
         Ok(v) => match v.parse::<Targets>() {
@@ -134,5 +139,26 @@ pub fn init() {
     tracing_subscriber::registry().with(filter).with(stderr).with(TapLayer).init();
     if let Some(bad) = bad {
         tracing::warn!("{bad}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rust_log_is_read_by_target_and_level_and_a_bad_value_is_said() {
+        let (f, bad) = filter_of(Ok("warn,runner=debug".into()));
+        assert!(bad.is_none());
+        assert_eq!(f.default_level(), Some(LevelFilter::WARN));
+        assert!(f.would_enable("runner::world_process", &Level::DEBUG));
+        assert!(!f.would_enable("runtime", &Level::INFO));
+        let (f, bad) = filter_of(Ok("runner=loud".into()));
+        let said = bad.expect("a bad value is said");
+        assert!(said.contains("RUST_LOG=\"runner=loud\"") && said.contains("using the default filter"), "{said}");
+        assert_eq!(f.default_level(), Some(LevelFilter::INFO), "the default filter instead");
+        let (f, bad) = filter_of(Err(std::env::VarError::NotPresent));
+        assert!(bad.is_none());
+        assert!(!f.would_enable("iceoryx2_bb_loggers", &Level::WARN), "iceoryx2 kept to its errors");
     }
 }
