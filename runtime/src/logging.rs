@@ -127,7 +127,7 @@ fn filter_of(value: Result<String, std::env::VarError>) -> (Targets, Option<Stri
 /// Installs the subscriber on stderr (with the [`TAP`] layer) and sets iceoryx2's level to the
 /// filter's finest. Both executables filter by target and level only (no `EnvFilter`: its
 /// span-field and regular-expression directives were never used, and its regex engine was
-/// about 8 % of the release build, docs/development.md).
+/// 21 s of a cold release build's 499 s of compiler time, docs/development.md).
 pub fn init() {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
