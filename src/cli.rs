@@ -585,6 +585,10 @@ pub struct ExportArgs {
     /// `comms.message_bytes > 0`; columns in docs/outputs.md).
     #[arg(long)]
     pub messages: bool,
+    /// Write `telemetry.csv` next to `run.bin`: the values the agents declared of their own, a
+    /// row per recorded tick and MRV, a column per value (docs/outputs.md).
+    #[arg(long)]
+    pub telemetry: bool,
     /// With `--mcap`: `foxglove` (`run.mcap`: Foxglove schemas and JSON) or `ros2`
     /// (`run.ros2.mcap`: a rosbag2 MCAP of the `--ros2` topics, CDR with `ros2msg` schemas, for
     /// `ros2 bag play`).

@@ -2,9 +2,7 @@
 //! bytes in and out of process under every delivery rule, what the outputs say of them, and the
 //! refusals.
 
-#[cfg(feature = "ros2")]
-use crate::util::RunGuard;
-use crate::util::{run_equals_sim, stderr, summary, swarm, swarm_ok, tmp};
+use crate::util::{RunGuard, run_equals_sim, stderr, summary, swarm, swarm_ok, tmp};
 
 const RELAY: [&str; 3] = ["relay", "--variant", "relay"];
 

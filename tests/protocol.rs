@@ -44,7 +44,13 @@ pub(crate) fn layout() -> Layouts {
     assert_eq!(off("SensorSample", "neighbours"), Some(offset_of!(SensorSample, neighbours)));
     assert_eq!(off("Command", "hypotheses"), Some(offset_of!(Command, hypotheses)));
     assert_eq!(off("Command", "message"), Some(offset_of!(Command, message)));
-    assert_eq!(sizes.len(), 7, "Header, NeighbourObs, SensorSample, Hypothesis, Command, Message, Inbox");
+    assert_eq!(off("Command", "values"), Some(offset_of!(Command, values)));
+    assert_eq!(sizes.iter().find(|s| s.1 == "Declaration").map(|s| s.2), Some(size_of::<Command>()));
+    assert_eq!(
+        sizes.len(),
+        10,
+        "Header, NeighbourObs, SensorSample, Hypothesis, Command, ValueName, ModeName, Declaration, Message, Inbox"
+    );
     let _ = (size_of::<Header>(), size_of::<Hypothesis>(), size_of::<NeighbourObs>());
     (fields, sizes)
 }
@@ -68,7 +74,7 @@ fn the_c_header_has_the_rust_layout() {
     for (s, _, f, off) in &fields {
         c += &format!("_Static_assert(offsetof(struct {s}, {f}) == {off}, \"offset of {s}.{f}\");\n");
     }
-    let consts: [(&str, u64); 27] = [
+    let consts: [(&str, u64); 31] = [
         ("MRV_PROTOCOL_VERSION", u64::from(ipc::PROTOCOL_VERSION)),
         ("MRV_WIRE_HYPOTHESES", ipc::WIRE_HYPOTHESES as u64),
         ("MRV_WORLD_ID", u64::from(ipc::WORLD_ID)),
@@ -81,6 +87,10 @@ fn the_c_header_has_the_rust_layout() {
         ("MRV_KIND_COMMAND", Kind::Command as u64),
         ("MRV_KIND_HELLO", Kind::Hello as u64),
         ("MRV_KIND_GONE", Kind::Gone as u64),
+        ("MRV_KIND_DECLARE", Kind::Declare as u64),
+        ("MRV_HEADER_DECLARES", u64::from(ipc::header_flags::DECLARES)),
+        ("MRV_MAX_VALUES", ipc::MAX_VALUES as u64),
+        ("MRV_FIRST_DECLARED_MODE", u64::from(ipc::FIRST_DECLARED_MODE)),
         ("MRV_SENSOR_ODOMETRY", u64::from(ipc::sensor_flags::ODOMETRY)),
         ("MRV_SENSOR_FIX", u64::from(ipc::sensor_flags::FIX)),
         ("MRV_SENSOR_FIX_POSITION", u64::from(ipc::sensor_flags::FIX_POSITION)),

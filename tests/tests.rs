@@ -31,5 +31,6 @@ mod search;
 mod signals;
 mod slurm;
 mod swarm;
+mod telemetry;
 mod view;
 mod warm;

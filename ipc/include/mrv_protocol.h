@@ -15,7 +15,7 @@ extern "C" {
 #endif
 
 /* The protocol version of this layout: Header.protocol and the spec's "protocol". */
-#define MRV_PROTOCOL_VERSION 8u
+#define MRV_PROTOCOL_VERSION 9u
 
 /* Header.sender of the world. */
 #define MRV_WORLD_ID UINT32_MAX
@@ -31,6 +31,24 @@ extern "C" {
 
 /* Hypotheses a command carries (estimator.kind = gsf). */
 #define MRV_WIRE_HYPOTHESES 8u
+
+/* Named values an agent may declare (Command.values). */
+#define MRV_MAX_VALUES 16u
+
+/* Bytes of a declared value's name (NUL-padded). */
+#define MRV_VALUE_NAME_BYTES 24u
+
+/* Bytes of a declared value's unit (NUL-padded). */
+#define MRV_UNIT_BYTES 8u
+
+/* Modes of its own an agent may declare. */
+#define MRV_MAX_DECLARED_MODES 8u
+
+/* Bytes of a declared mode's name (NUL-padded). */
+#define MRV_MODE_NAME_BYTES 16u
+
+/* Command.mode of an agent's first declared mode; the k-th is this plus k. */
+#define MRV_FIRST_DECLARED_MODE 8u
 
 /* SensorSample.flags: `odometry` holds the measured track rates of the interval that ended at this tick. */
 #define MRV_SENSOR_ODOMETRY (1u << 0)
@@ -53,6 +71,9 @@ extern "C" {
 /* Header.flags: In a hello: this agent serves run after run on the same ports (`Kind::Next`); without it the world ends the agent with `Kind::Stop` after each run and starts a fresh one. */
 #define MRV_HEADER_SERVES_RUNS 1u
 
+/* Header.flags: In a hello: a `Kind::Declare` message came just before it on the same service, and this agent's commands carry the values it declares (`Command::values`). */
+#define MRV_HEADER_DECLARES 2u
+
 /* Mode values an agent may send (the world alone sets the others). */
 #define MRV_AGENT_MODES { 0, 1, 2, 3, 4, 7 }
 
@@ -64,7 +85,8 @@ enum mrv_kind {
     MRV_KIND_ORDER = 3, /* World → a Zenoh bridge, on a remote agent's sensor service: carry out a planned fault on that agent's host (`SensorSample::flags` holds an `Order`). Bridges consume it; agents never receive it. */
     MRV_KIND_COMMAND = 16, /* Agent → world: one tick's command. */
     MRV_KIND_HELLO = 17, /* Agent → world: announces an agent (pid, build, scenario hash) before tick 0 or after a restart. */
-    MRV_KIND_GONE = 18 /* A Zenoh bridge → world, on a remote agent's command service: that agent's process ended on its host. Accepted only for agents behind a bridge. */
+    MRV_KIND_GONE = 18, /* A Zenoh bridge → world, on a remote agent's command service: that agent's process ended on its host. Accepted only for agents behind a bridge. */
+    MRV_KIND_DECLARE = 19 /* Agent → world, just before a hello that sets `header_flags::DECLARES`: the agent's named values and modes. A command-sized sample whose bytes are a `Declaration`. */
 };
 
 /* What the MRV's controller did this tick (`Command::mode`). */
@@ -157,7 +179,7 @@ struct mrv_hypothesis {
     double weight; /* Its weight in `[0, 1]`. */
 };
 
-/* Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the beacon, and the agent's estimate for the record. 568 bytes. */
+/* Agent `i` → world, once per tick: the track rates to apply over `[t_k, t_{k+1}]`, the beacon, and the agent's estimate for the record. 704 bytes. */
 struct mrv_command {
     struct mrv_header header;
     double track_rates[2]; /* Commanded track rates `ω = (ω_r, ω_l)` (rad/s). */
@@ -179,6 +201,30 @@ struct mrv_command {
     double mixture_covariance[6]; /* Upper triangle of the mixture's covariance; read only when `n_hypotheses ≥ 1`. */
     struct mrv_hypothesis hypotheses[8]; /* The heaviest hypotheses (at most `WIRE_HYPOTHESES` of however many the agent keeps). */
     uint8_t message[64]; /* The payload for the MRV's neighbours (`comms`): its first `message_len` bytes; the world delivers it in the next sample's `Inbox` and never reads it. */
+    uint32_t n_values; /* Entries of `values` this command carries: the declared count (0 for an agent that declared none); another count records the tick's values as missing. */
+    uint32_t _pad4;
+    double values[16]; /* The agent's declared values this tick, in the order of its `Declaration`; NaN for none this tick. Recorded, never read by the world's dynamics: a value that is not finite or NaN is recorded as missing and said once, and the command stands. */
+};
+
+/* One named value of a `Declaration`: its name and unit. 32 bytes. */
+struct mrv_value_name {
+    uint8_t name[24]; /* `[a-z][a-z0-9_]*`, NUL-padded: a column of `telemetry.csv`. */
+    uint8_t unit[8]; /* Printable ASCII without `,` or `"` (`m`, `rad/s`), NUL-padded; all NUL for none. */
+};
+
+/* One mode of an agent's own (`Declaration`). 16 bytes. */
+struct mrv_mode_name {
+    uint8_t name[16]; /* `[a-z][a-z0-9_]*`, NUL-padded, not a built-in mode's name. */
+};
+
+/* Agent `i` → world, once, just before a hello that sets `header_flags::DECLARES` (and again before the hello of a restart): the values its commands carry and the modes of its own. Sent on the command service as a `Command`-sized sample whose bytes are this struct (`header.kind` `Kind::Declare`), so that it needs no service of its own. 704 bytes. */
+struct mrv_declaration {
+    struct mrv_header header; /* `kind` is `Kind::Declare`; `tick` 0; `run_token`, `protocol` and `sender` as in the hello. */
+    uint32_t n_values; /* Entries at the front of `values` (at most `MAX_VALUES`). */
+    uint32_t n_modes; /* Entries at the front of `modes` (at most `MAX_DECLARED_MODES`): mode `FIRST_DECLARED_MODE` + k is `modes[k]`. */
+    struct mrv_value_name values[16];
+    struct mrv_mode_name modes[8];
+    uint8_t _reserved[16];
 };
 
 /* One neighbour's message as delivered: the payload its agent sent (`comms`), on the receiver's neighbour entry of the same index. 80 bytes. */

@@ -217,6 +217,16 @@ fn constants() -> Vec<Constant> {
             "Payload bytes a Command's message and an Inbox entry hold (comms.message_bytes is at most this).",
         ),
         c("WIRE_HYPOTHESES", crate::WIRE_HYPOTHESES as u64, "Hypotheses a command carries (estimator.kind = gsf)."),
+        c("MAX_VALUES", crate::MAX_VALUES as u64, "Named values an agent may declare (Command.values)."),
+        c("VALUE_NAME_BYTES", crate::VALUE_NAME_BYTES as u64, "Bytes of a declared value's name (NUL-padded)."),
+        c("UNIT_BYTES", crate::UNIT_BYTES as u64, "Bytes of a declared value's unit (NUL-padded)."),
+        c("MAX_DECLARED_MODES", crate::MAX_DECLARED_MODES as u64, "Modes of its own an agent may declare."),
+        c("MODE_NAME_BYTES", crate::MODE_NAME_BYTES as u64, "Bytes of a declared mode's name (NUL-padded)."),
+        c(
+            "FIRST_DECLARED_MODE",
+            u64::from(crate::FIRST_DECLARED_MODE),
+            "Command.mode of an agent's first declared mode; the k-th is this plus k.",
+        ),
     ];
     // The sensor flags with their own docs (declared through `wire_flags!`).
     out.extend(crate::msg::sensor_flags::ALL.iter().map(|f| Constant {
@@ -254,6 +264,9 @@ pub fn structs() -> Vec<Layout> {
         layout::<SensorSample>(),
         layout::<Hypothesis>(),
         layout::<Command>(),
+        layout::<ValueName>(),
+        layout::<ModeName>(),
+        layout::<Declaration>(),
         layout::<Message>(),
         layout::<Inbox>(),
     ]

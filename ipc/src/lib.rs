@@ -22,6 +22,7 @@ pub mod names;
 pub mod namespace;
 pub mod port_files;
 pub mod ports;
+pub mod telemetry;
 pub mod validate;
 pub mod wait;
 pub mod wake;
@@ -34,6 +35,7 @@ pub use names::{AGENT_NODE_PREFIX, RunIdError, RunNames, agent_node};
 pub use namespace::Namespace;
 pub use port_files::{FileKind, Port};
 pub use ports::{AgentPorts, SpecPorts, SpecReader, WorldPorts};
+pub use telemetry::{Channel, DeclarationError, Declared, ValueDefect, sanitise_values};
 pub use validate::{
     CommandExpectation, DropReason, ReplyLimits, RunConstants, drop_detail, validate_command, validate_hello,
     validate_payload,

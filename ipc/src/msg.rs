@@ -10,7 +10,7 @@ use crate::layout::{wire_enum, wire_flags, wire_struct};
 /// The wire protocol's version, carried in every [`Header`] and in the run spec. A world
 /// accepts an agent of any build or language that speaks this version (`docs/protocol.md`);
 /// bumped with any change to a layout, a rule or the spec's fields.
-pub const PROTOCOL_VERSION: u32 = 8;
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// Sender id used by the world in [`Header::sender`].
 pub const WORLD_ID: u32 = u32::MAX;
@@ -42,6 +42,9 @@ wire_enum! {
         /// A Zenoh bridge → world, on a remote agent's command service: that agent's process ended
         /// on its host. Accepted only for agents behind a bridge.
         Gone = 18,
+        /// Agent → world, just before a hello that sets [`header_flags::DECLARES`]: the agent's
+        /// named values and modes. A command-sized sample whose bytes are a [`Declaration`].
+        Declare = 19,
     }
 }
 
@@ -85,6 +88,9 @@ pub mod header_flags {
     /// In a hello: this agent serves run after run on the same ports ([`Kind::Next`]); without
     /// it the world ends the agent with [`Kind::Stop`] after each run and starts a fresh one.
     pub const SERVES_RUNS: u32 = 1;
+    /// In a hello: a [`Kind::Declare`] message came just before it on the same service, and
+    /// this agent's commands carry the values it declares ([`Command::values`]).
+    pub const DECLARES: u32 = 1 << 1;
 }
 }
 
@@ -433,6 +439,14 @@ wire_struct! {
         /// The payload for the MRV's neighbours (`comms`): its first `message_len` bytes; the
         /// world delivers it in the next sample's [`Inbox`] and never reads it.
         pub message: [u8; MAX_MESSAGE_BYTES],
+        /// Entries of `values` this command carries: the declared count (0 for an agent that
+        /// declared none); another count records the tick's values as missing.
+        pub n_values: u32,
+        pub _pad4: u32,
+        /// The agent's declared values this tick, in the order of its [`Declaration`]; NaN for
+        /// none this tick. Recorded, never read by the world's dynamics: a value that is not
+        /// finite or NaN is recorded as missing and said once, and the command stands.
+        pub values: [f64; MAX_VALUES],
     }
 }
 
@@ -460,6 +474,9 @@ impl Default for Command {
             mixture_covariance: [0.0; 6],
             hypotheses: [Hypothesis::default(); WIRE_HYPOTHESES],
             message: [0; MAX_MESSAGE_BYTES],
+            n_values: 0,
+            _pad4: 0,
+            values: [0.0; MAX_VALUES],
         }
     }
 }
@@ -480,6 +497,36 @@ impl Command {
         self.message_len = payload.len().min(u32::MAX as usize) as u32;
     }
 
+    /// The values this command carries (clamped to the array, whatever `n_values` says).
+    #[inline]
+    pub fn values(&self) -> &[f64] {
+        &self.values[..(self.n_values as usize).min(MAX_VALUES)]
+    }
+
+    /// Sets declared value `k` (0-based, in the order of the declaration) for this tick; the
+    /// command then carries at least `k + 1` values, those not set NaN (none this tick).
+    /// An index past [`MAX_VALUES`] is ignored (a declaration cannot name it).
+    pub fn set_value(&mut self, k: usize, v: f64) {
+        if k >= MAX_VALUES {
+            return;
+        }
+        let n = self.values().len();
+        if k >= n {
+            self.values[n..=k].fill(f64::NAN);
+            self.n_values = k as u32 + 1;
+        }
+        self.values[k] = v;
+    }
+
+    /// Carries `n` values, all NaN (none this tick): what an agent that declared `n` values
+    /// starts each tick's command with before [`Self::set_value`].
+    pub fn clear_values(&mut self, n: usize) {
+        let n = n.min(MAX_VALUES);
+        self.values = [0.0; MAX_VALUES];
+        self.values[..n].fill(f64::NAN);
+        self.n_values = n as u32;
+    }
+
     /// A frozen MRV's command: no motion, beacon silent.
     pub fn halt(sender: u32, tick: u64) -> Self {
         let mut c = Self::default();
@@ -487,6 +534,88 @@ impl Command {
         c.header.tick = tick;
         c.header.kind = Kind::Command as u32;
         c
+    }
+}
+
+/// How many named values an agent may declare ([`Declaration`]).
+pub const MAX_VALUES: usize = 16;
+/// Bytes of a value's name in a [`Declaration`] (UTF-8, NUL-padded; a name fills it at most).
+pub const VALUE_NAME_BYTES: usize = 24;
+/// Bytes of a value's unit in a [`Declaration`] (NUL-padded; may be empty).
+pub const UNIT_BYTES: usize = 8;
+/// How many modes of its own an agent may declare.
+pub const MAX_DECLARED_MODES: usize = 8;
+/// Bytes of a declared mode's name (NUL-padded).
+pub const MODE_NAME_BYTES: usize = 16;
+/// The [`Command::mode`] of an agent's first declared mode; the k-th is this plus k.
+pub const FIRST_DECLARED_MODE: u8 = 8;
+
+wire_struct! {
+    doc = "One named value of a [`Declaration`]: its name and unit.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::ValueName")]
+    pub struct ValueName {
+        /// `[a-z][a-z0-9_]*`, NUL-padded: a column of `telemetry.csv`.
+        pub name: [u8; VALUE_NAME_BYTES],
+        /// Printable ASCII without `,` or `"` (`m`, `rad/s`), NUL-padded; all NUL for none.
+        pub unit: [u8; UNIT_BYTES],
+    }
+}
+
+wire_struct! {
+    doc = "One mode of an agent's own ([`Declaration`]).";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::ModeName")]
+    pub struct ModeName {
+        /// `[a-z][a-z0-9_]*`, NUL-padded, not a built-in mode's name.
+        pub name: [u8; MODE_NAME_BYTES],
+    }
+}
+
+wire_struct! {
+    doc = "Agent `i` → world, once, just before a hello that sets [`header_flags::DECLARES`] (and \
+         again before the hello of a restart): the values its commands carry and the modes of its \
+         own. Sent on the command service as a [`Command`]-sized sample whose bytes are this \
+         struct (`header.kind` [`Kind::Declare`]), so that it needs no service of its own.";
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
+    #[type_name("mrv::Declaration")]
+    pub struct Declaration {
+        /// `kind` is [`Kind::Declare`]; `tick` 0; `run_token`, `protocol` and `sender` as in
+        /// the hello.
+        pub header: Header,
+        /// Entries at the front of `values` (at most [`MAX_VALUES`]).
+        pub n_values: u32,
+        /// Entries at the front of `modes` (at most [`MAX_DECLARED_MODES`]): mode
+        /// [`FIRST_DECLARED_MODE`] + k is `modes[k]`.
+        pub n_modes: u32,
+        pub values: [ValueName; MAX_VALUES],
+        pub modes: [ModeName; MAX_DECLARED_MODES],
+        pub _reserved: [u8; 16],
+    }
+}
+
+impl Default for Declaration {
+    fn default() -> Self {
+        Self {
+            header: Header { kind: Kind::Declare as u32, ..Header::default() },
+            n_values: 0,
+            n_modes: 0,
+            values: [ValueName::default(); MAX_VALUES],
+            modes: [ModeName::default(); MAX_DECLARED_MODES],
+            _reserved: [0; 16],
+        }
+    }
+}
+
+impl Declaration {
+    /// The command-sized sample that carries it on the command service.
+    pub fn as_command(&self) -> Command {
+        bytemuck::cast(*self)
+    }
+
+    /// The declaration a [`Kind::Declare`] sample carries.
+    pub fn of_command(c: &Command) -> Self {
+        bytemuck::cast(*c)
     }
 }
 
@@ -572,8 +701,12 @@ const _: () = {
     assert!(offset_of!(SensorSample, wake_after) == 128 && offset_of!(SensorSample, recipient) == 132);
     assert!(offset_of!(SensorSample, fix_tick) == 136 && offset_of!(SensorSample, neighbours_tick) == 144);
     assert!(offset_of!(SensorSample, target_tick) == 152 && offset_of!(SensorSample, neighbours) == 160);
-    assert!(size_of::<Command>() == 568);
+    assert!(size_of::<Command>() == 704);
     assert!(offset_of!(Command, message_len) == 156 && offset_of!(Command, message) == 504);
+    assert!(offset_of!(Command, n_values) == 568 && offset_of!(Command, values) == 576);
+    assert!(size_of::<Declaration>() == size_of::<Command>() && size_of::<ValueName>() == 32);
+    assert!(offset_of!(Declaration, n_values) == 40 && offset_of!(Declaration, values) == 48);
+    assert!(offset_of!(Declaration, modes) == 560 && offset_of!(Declaration, _reserved) == 688);
     assert!(size_of::<Message>() == 80 && offset_of!(Message, sent_tick) == 8 && offset_of!(Message, bytes) == 16);
     assert!(size_of::<Inbox>() == 48 + MAX_NEIGHBOURS * size_of::<Message>());
     assert!(offset_of!(Inbox, n_messages) == 40 && offset_of!(Inbox, messages) == 48);

@@ -26,12 +26,28 @@ pub struct ReplyLimits {
     pub max_track_rate: f64,
     /// `comms.message_bytes`: the longest message (0: none may be sent).
     pub message_bytes: u32,
+    /// Modes of its own the agent declared ([`crate::Declaration`]): the modes
+    /// [`crate::FIRST_DECLARED_MODE`]`..+declared_modes` are valid besides the report's.
+    pub declared_modes: u8,
 }
 
 impl ReplyLimits {
-    /// The bounds scenario `s` sets: its vehicle's largest track rate and `comms.message_bytes`.
+    /// The bounds scenario `s` sets: its vehicle's largest track rate and `comms.message_bytes`
+    /// (an agent's own modes are added by the link that took its declaration).
     pub fn of(s: &model::Scenario) -> Self {
-        Self { max_track_rate: s.max_track_rate(), message_bytes: s.comms.message_bytes }
+        Self { max_track_rate: s.max_track_rate(), message_bytes: s.comms.message_bytes, declared_modes: 0 }
+    }
+
+    /// These bounds for an agent that declared `modes` modes of its own.
+    pub fn with_declared_modes(self, modes: usize) -> Self {
+        Self { declared_modes: modes.min(crate::MAX_DECLARED_MODES) as u8, ..self }
+    }
+
+    /// Whether an agent may send mode value `mode`: one of the report's an agent sets, or one of
+    /// its own declared modes.
+    pub fn mode_ok(&self, mode: u8) -> bool {
+        Mode::from_u8(mode).is_some_and(Mode::sent_by_agents)
+            || (crate::FIRST_DECLARED_MODE..crate::FIRST_DECLARED_MODE + self.declared_modes).contains(&mode)
     }
 }
 
@@ -167,7 +183,7 @@ impl DropReason {
             Self::FutureTick => "header.tick must be the tick the world waits for (this one is newer)",
             Self::NonFinite => "every number must be finite",
             Self::AbsurdTrackRate => "|track rate| must not exceed the run's max_track_rate",
-            Self::BadMode => "mode must be 0-4 or 7, beacon 0 or 1 and held 0-7",
+            Self::BadMode => "mode must be 0-4, 7 or one the agent declared, beacon 0 or 1 and held 0-7",
             Self::BadHypotheses => "n_hypotheses <= 8, finite hypotheses and mixture, weights in [0, 1]",
             Self::MessageTooLong => "message_len <= the run's comms.message_bytes",
         }
@@ -194,7 +210,7 @@ pub fn drop_detail(c: &Command, limits: &ReplyLimits) -> Option<(DropReason, Str
         ));
     }
     // Frozen and parked are the world's to set.
-    if !Mode::from_u8(c.mode).is_some_and(Mode::sent_by_agents) {
+    if !limits.mode_ok(c.mode) {
         return Some((DropReason::BadMode, format!("mode = {}", c.mode)));
     }
     if c.beacon > 1 {
@@ -254,7 +270,7 @@ mod tests {
     use crate::msg::Header;
     use proptest::prelude::*;
 
-    const LIMITS: ReplyLimits = ReplyLimits { max_track_rate: 1e3, message_bytes: 16 };
+    const LIMITS: ReplyLimits = ReplyLimits { max_track_rate: 1e3, message_bytes: 16, declared_modes: 0 };
 
     /// A change that spoils a good command, and the reason it is dropped for.
     type Defect = (fn(&mut Command), DropReason);
@@ -316,6 +332,13 @@ mod tests {
         c = good();
         c.mode = 9;
         assert_eq!(drop_detail(&c, &LIMITS), Some((DropReason::BadMode, "mode = 9".into())));
+        // An agent that declared two modes of its own may send 8 and 9, not 10.
+        let own = LIMITS.with_declared_modes(2);
+        assert_eq!(drop_detail(&c, &own), None);
+        c.mode = 10;
+        assert_eq!(drop_detail(&c, &own), Some((DropReason::BadMode, "mode = 10".into())));
+        c.mode = Mode::Frozen as u8;
+        assert!(drop_detail(&c, &own).is_some(), "frozen stays the world's");
         // A payload longer than the wire holds is named by its true length.
         let mut c = good();
         c.set_message(&[1; 100]);

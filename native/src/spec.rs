@@ -159,7 +159,7 @@ mod tests {
                 mrv_count: 40,
                 ticks: 10,
                 dt: 0.05,
-                limits: ipc::ReplyLimits { max_track_rate: 100.0, message_bytes: 0 },
+                limits: ipc::ReplyLimits { max_track_rate: 100.0, message_bytes: 0, declared_modes: 0 },
             },
             pose: [1.0, 2.0, 3.0],
             estimate: [0.0; 3],

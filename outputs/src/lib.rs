@@ -21,6 +21,7 @@ pub mod messages;
 pub mod result;
 pub mod summary;
 pub mod table;
+pub mod telemetry;
 pub mod view;
 pub mod writer;
 

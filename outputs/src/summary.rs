@@ -319,6 +319,10 @@ pub struct AgentProcess {
     pub dropped: u64,
     /// Wake events for this MRV beyond the first of each tick (a flood: see docs/faults.md).
     pub extra_wakes: u64,
+    /// Commands whose declared values were not what the agent declared: recorded as missing,
+    /// the commands applied (docs/your-agent.md, "Values and modes of your own"). Absent at 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub bad_values: u64,
     /// Ticks on which the agent said its step failed and sent its last valid reply again
     /// (`Command.held`; the MRV held its last valid command), and the runs of them.
     pub held_ticks: u64,
@@ -482,6 +486,61 @@ pub struct RunSummary {
     /// `--ros2`: the node, its tokens and what publishing cost (`output::ros2::Ros2Info`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ros2: Option<serde_json::Value>,
+    /// What the agents declared of their own (values and modes); absent when none did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub telemetry: Option<Telemetry>,
+}
+
+/// `summary.json`'s `telemetry`: each distinct declaration once, with the MRVs that made it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Telemetry {
+    pub declarations: Vec<DeclarationGroup>,
+}
+
+/// One declaration and the MRVs whose agents made it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DeclarationGroup {
+    pub mrvs: Vec<u32>,
+    /// Name and unit of each value, in the order the commands carry them (and `telemetry.csv`'s
+    /// columns).
+    pub values: Vec<ipc::Channel>,
+    /// The agent's own modes with the `Command.mode` value each has.
+    pub modes: Vec<DeclaredMode>,
+}
+
+/// A mode of an agent's own.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DeclaredMode {
+    pub name: String,
+    pub value: u8,
+}
+
+impl Telemetry {
+    /// The summary of `d`; `None` when no agent declared anything.
+    pub fn of(d: &recording::RunDeclarations) -> Option<Self> {
+        let mut groups: Vec<(ipc::Declared, Vec<u32>)> = Vec::new();
+        for (i, decl) in d.mrvs.iter().enumerate() {
+            let Some(decl) = decl else { continue };
+            match groups.iter_mut().find(|(g, _)| g == decl) {
+                Some((_, ids)) => ids.push(i as u32),
+                None => groups.push((decl.clone(), vec![i as u32])),
+            }
+        }
+        (!groups.is_empty()).then(|| Self {
+            declarations: groups
+                .into_iter()
+                .map(|(decl, mrvs)| DeclarationGroup {
+                    mrvs,
+                    modes: decl
+                        .modes
+                        .iter()
+                        .map(|m| DeclaredMode { name: m.clone(), value: decl.mode(m).unwrap_or_default() })
+                        .collect(),
+                    values: decl.values,
+                })
+                .collect(),
+        })
+    }
 }
 
 /// Which MRVs one variant brought to the target and the other did not.
@@ -526,4 +585,9 @@ pub struct ComparisonSummary {
     /// First variant against second (e.g. cooperation against no cooperation).
     pub difference: Option<Difference>,
     pub wall_s: f64,
+}
+
+/// Serde's test for a count left out of `summary.json` while it is 0.
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }

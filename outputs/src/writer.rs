@@ -16,8 +16,8 @@ use world::{Event, LinkError, RunEnd, Status, TickSink, TickView, World};
 use super::result::ResultBuilder;
 use super::summary::{Processes, RunSummary, SUMMARY_FORMAT, Timing, time_text};
 use recording::{
-    DeliveredMessage, FaultRecord, Footer, Frame, FrameMessages, Header, HypothesisRecord, MrvFrame, RecordingWriter,
-    SentMessage,
+    DeliveredMessage, FaultRecord, Footer, Frame, FrameMessages, FrameTelemetry, Header, HypothesisRecord, MrvFrame,
+    RecordingWriter, RunDeclarations, SentMessage, TelemetryRow,
 };
 
 /// Who is writing.
@@ -89,6 +89,9 @@ pub struct RunWriter {
     line: String,
     /// Per MRV, ticks applied with each command age (index = age, capped at [`AGE_CAP`]).
     ages: Vec<Vec<u64>>,
+    /// What the agents declared (empty for the report's agents): `run.bin`'s format 4 and the
+    /// summary's `telemetry`.
+    declarations: RunDeclarations,
 }
 
 /// Ages from this many ticks on share the last bin.
@@ -108,6 +111,17 @@ fn io_err(e: impl std::error::Error + Send + Sync + 'static) -> LinkError {
 
 impl RunWriter {
     pub fn create(dir: &Path, scenario: &Scenario, meta: RunMeta) -> Result<Self> {
+        Self::create_declared(dir, scenario, meta, RunDeclarations::default())
+    }
+
+    /// [`Self::create`] for a run whose agents declared values or modes of their own (by MRV
+    /// id, as the join took them).
+    pub fn create_declared(
+        dir: &Path,
+        scenario: &Scenario,
+        meta: RunMeta,
+        declarations: RunDeclarations,
+    ) -> Result<Self> {
         let tracks = if scenario.output.tracks {
             Some(Tracks {
                 txy: create(dir, "txy", "t,id,x,y,theta")?,
@@ -120,7 +134,7 @@ impl RunWriter {
         };
         let n = scenario.mrv_count();
         let header = Header {
-            format_version: recording::format_for(scenario.messages_on()),
+            format_version: recording::format_for(scenario.messages_on(), declarations.any()),
             build: base::build_info::build_string(),
             scenario_toml: model::scenario::to_toml(scenario)?,
             scenario: meta.scenario.clone(),
@@ -133,7 +147,7 @@ impl RunWriter {
             parked: model::InitialConditions::generate(scenario).mrvs.iter().map(|m| m.parked).collect(),
         };
         let recording = if scenario.output.recording {
-            Some(RecordingWriter::create(&dir.join("run.bin"), &header)?)
+            Some(RecordingWriter::create(&dir.join("run.bin"), &header, &declarations)?)
         } else {
             None
         };
@@ -156,7 +170,13 @@ impl RunWriter {
             started: Instant::now(),
             line: String::with_capacity(256),
             ages: vec![Vec::new(); n],
+            declarations,
         })
+    }
+
+    /// What the agents declared for this run.
+    pub fn declarations(&self) -> &RunDeclarations {
+        &self.declarations
     }
 
     /// Per MRV, how many ticks its applied command had each age (index = age in ticks).
@@ -250,10 +270,33 @@ impl RunWriter {
         }
     }
 
-    fn fill_frame(frame: &mut Frame, v: &TickView<'_>) {
+    /// The declared values of the active MRVs this tick (`None` when no agent declared any).
+    fn fill_telemetry(frame: &mut Frame, v: &TickView<'_>, d: &RunDeclarations) {
+        if !d.any() {
+            frame.telemetry = None;
+            return;
+        }
+        let t = frame.telemetry.get_or_insert_with(|| Box::new(FrameTelemetry::default()));
+        t.rows.clear();
+        for (i, decl) in d.mrvs.iter().enumerate() {
+            let Some(decl) = decl else { continue };
+            if decl.values.is_empty() || v.world.status()[i] != Status::Active {
+                continue;
+            }
+            let n = decl.values.len();
+            let c = &v.commands[i];
+            // The link made each applied command carry exactly the declared count; a frozen
+            // MRV's command is the world's, so anything else is missing.
+            let values = if c.values().len() == n { c.values().to_vec() } else { vec![f64::NAN; n] };
+            t.rows.push(TelemetryRow { mrv: i as u32, values });
+        }
+    }
+
+    fn fill_frame(frame: &mut Frame, v: &TickView<'_>, d: &RunDeclarations) {
         frame.tick = v.tick;
         frame.time = v.time;
         Self::fill_messages(frame, v);
+        Self::fill_telemetry(frame, v, d);
         let w = v.world;
         frame.mrvs.resize(w.len(), MrvFrame::default());
         frame.hypotheses.clear();
@@ -336,6 +379,7 @@ impl RunWriter {
             },
             processes,
             ros2: self.ros2_info.take().map(|f| f()),
+            telemetry: super::summary::Telemetry::of(&self.declarations),
         };
         super::write_json(&self.dir.join("summary.json"), &summary)?;
         Ok(summary)
@@ -355,7 +399,7 @@ impl TickSink for RunWriter {
                 Some(r) => r.buffer(),
                 None => self.spare.take().unwrap_or_default(),
             };
-            Self::fill_frame(&mut frame, v);
+            Self::fill_frame(&mut frame, v, &self.declarations);
             frame.faults.clear();
             frame.faults.append(&mut self.faults_pending);
             for o in &mut self.observers {

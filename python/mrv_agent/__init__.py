@@ -48,18 +48,23 @@ from .protocol import (
     inbox_messages,
     neighbours,
 )
+from .telemetry import MAX_DECLARED_MODES, MAX_VALUES, Declaration, DeclarationError, declare
 
 __all__ = [
     "Agent",
     "Command",
+    "Declaration",
+    "DeclarationError",
     "FIX",
     "FIX_POSITION",
     "FIX_RANGE",
     "Header",
     "Held",
     "Inbox",
+    "MAX_DECLARED_MODES",
     "MAX_MESSAGE_BYTES",
     "MAX_NEIGHBOURS",
+    "MAX_VALUES",
     "Message",
     "Mode",
     "NO_WAKE",
@@ -77,6 +82,7 @@ __all__ = [
     "TRUTH",
     "WORLD_ID",
     "check_reply",
+    "declare",
     "namespace_config",
     "inbox_messages",
     "neighbours",

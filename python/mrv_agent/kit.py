@@ -20,6 +20,7 @@ import time
 import iceoryx2 as iox2
 
 from . import protocol as p
+from .telemetry import Declaration
 
 #: Environment of a program that ``swarm run --agent-command`` spawns.
 RUN_ENV = "MRV_RUN"
@@ -76,9 +77,10 @@ _COMMAND = p.struct_of(
     p.Command,
     ["header." + f for f in ("run_token", "protocol", "flags", "tick", "sender", "kind", "sent_ns")]
     + ["track_rates", "estimate", "covariance", "nis", "update_dim", "beacon", "mode", "held", "received_ns", "pid"]
-    + ["message_len", "scenario_hash", "message"],
+    + ["message_len", "scenario_hash", "message", "n_values", "values"],
     whole=True,
 )
+_NO_VALUES = (0.0,) * p.MAX_VALUES
 assert _COMMAND.size == ctypes.sizeof(p.Command) and _SAMPLE_HEADER.size == p.SensorSample.wake_after.offset + 4
 _PR_SET_PDEATHSIG = 1
 _PR_SET_NAME = 15
@@ -129,10 +131,12 @@ def _numbers(r, field, n, max_abs=None):
             )
 
 
-def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES) -> None:
+def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES, declaration=None) -> int:
     """Raises ``ReplyError`` for a reply the world would drop (``non_finite``,
     ``absurd_track_rate``, ``bad_mode``, ``message_too_long``) or that cannot be encoded
-    (``wrong_type``)."""
+    (``wrong_type``); returns the reply's mode value (a mode of the agent's own may be given by
+    its name in ``declaration``). ``telemetry`` is not checked here: a bad value never holds a
+    reply (``Declaration.values_of``)."""
     if not isinstance(r, Reply):
         raise ReplyError("<step's return value>", r, "wrong_type", "step must return a mrv_agent.Reply")
     _numbers(r, "track_rates", 2, max_track_rate)
@@ -142,12 +146,19 @@ def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES) -
         raise ReplyError("nis", r.nis, "wrong_type", "a number (int or float)")
     if not math.isfinite(r.nis):
         raise ReplyError("nis", r.nis, "non_finite", "every number must be finite")
-    if isinstance(r.mode, bool) or not isinstance(r.mode, int):
-        raise ReplyError("mode", r.mode, "wrong_type", "an int, one of mrv_agent.Mode")
-    if r.mode not in AGENT_MODES:
-        raise ReplyError("mode", r.mode, "bad_mode", "mode must be 0-4 or 7 and beacon 0 or 1")
+    own = declaration.mode_values() if declaration is not None else ()
+    mode = r.mode
+    if isinstance(mode, str):
+        if declaration is None or mode not in declaration.modes:
+            declared = ", ".join(declaration.modes) if declaration is not None and declaration.modes else "none"
+            raise ReplyError("mode", mode, "bad_mode", f"a mode name must be one the agent declared (declared: {declared})")
+        mode = declaration.mode(mode)
+    if isinstance(mode, bool) or not isinstance(mode, int):
+        raise ReplyError("mode", mode, "wrong_type", "an int, one of mrv_agent.Mode, or a declared mode's name")
+    if mode not in AGENT_MODES and mode not in own:
+        raise ReplyError("mode", mode, "bad_mode", "mode must be 0-4, 7 or one the agent declared, and beacon 0 or 1")
     if r.beacon not in (0, 1):  # True and False are 1 and 0
-        raise ReplyError("beacon", r.beacon, "bad_mode", "mode must be 0-4 or 7 and beacon 0 or 1")
+        raise ReplyError("beacon", r.beacon, "bad_mode", "beacon must be 0 or 1")
     if isinstance(r.update_dim, bool) or not isinstance(r.update_dim, int) or not 0 <= r.update_dim <= 3:
         raise ReplyError("update_dim", r.update_dim, "wrong_type", "an int from 0 to 3")
     m = r.message
@@ -157,13 +168,15 @@ def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES) -
         raise ReplyError(
             "message", f"{len(m)} bytes", "message_too_long", f"at most comms.message_bytes = {message_bytes} bytes"
         )
+    return mode
 
 
 class Reply:
     """What ``step`` returns for one tick: the track rates to apply over ``[t_k, t_{k+1}]``
-    and what the world records (beacon, mode, estimate, covariance, NIS)."""
+    and what the world records (beacon, mode, estimate, covariance, NIS, and the agent's own
+    declared values in ``telemetry``)."""
 
-    __slots__ = ("track_rates", "beacon", "mode", "estimate", "covariance", "nis", "update_dim", "message")
+    __slots__ = ("track_rates", "beacon", "mode", "estimate", "covariance", "nis", "update_dim", "message", "telemetry")
 
     def __init__(
         self,
@@ -175,6 +188,7 @@ class Reply:
         nis=0.0,
         update_dim=0,
         message=b"",
+        telemetry=None,
     ):
         self.track_rates = track_rates
         self.beacon = beacon
@@ -187,6 +201,9 @@ class Reply:
         self.update_dim = update_dim
         #: The payload for the neighbours (``comms``; at most ``spec.message_bytes`` bytes).
         self.message = message
+        #: The agent's declared values this tick, ``{name: number}`` (``mrv_agent.declare``);
+        #: a value not given is recorded as missing.
+        self.telemetry = telemetry
 
 
 class Start:
@@ -535,6 +552,11 @@ class Agent:
         c = self._template(p.KIND_HELLO)
         # This kit serves run after run on the same ports (the world's Next).
         c.header.flags = p.HEADER_SERVES_RUNS
+        declaration = getattr(self, "declaration", None)
+        if declaration is not None:
+            # Just before the hello, on the same service: the world takes it with the hello.
+            self.publisher.send_copy(declaration.wire(self.spec.run_token, self.id))
+            c.header.flags |= p.HEADER_DECLARES
         c.pid = os.getpid()
         c.scenario_hash = self.spec.scenario_hash
         c.header.sent_ns = monotonic_ns()
@@ -606,10 +628,17 @@ class Agent:
         self.ticks = self.ignored = self.errors = 0
         max_rate, message_bytes = spec.max_track_rate, spec.message_bytes
         inbox_for = _InboxReader(self.inbox_subscriber) if self.inbox_subscriber is not None else None
+        declaration = getattr(step, "declaration", None)
+        if declaration is not None and not isinstance(declaration, Declaration):
+            raise Refused(f"MRV {me}: step.declaration = {declaration!r}: expected a mrv_agent.Declaration (mrv_agent.declare)")
+        #: What ``hello`` declares for this run.
+        self.declaration = declaration
+        n_values = len(declaration.names) if declaration is not None else 0
+        said_values = set()
         said = {}
         why_held = _HELD_REASONS.get
         # Before any valid reply: stand still. The newest tick answered (older are ignored).
-        at = {"held": Reply(mode=p.Mode.STOPPED), "last_tick": -1}
+        at = {"held": Reply(mode=p.Mode.STOPPED), "mode": p.Mode.STOPPED, "last_tick": -1}
 
         def answer(sample):
             received_ns = monotonic_ns()
@@ -637,8 +666,8 @@ class Agent:
                 s._inbox = inbox_for(tick)
             try:
                 r = step(s)
-                check_reply(r, max_rate, message_bytes)
-                at["held"] = r
+                mode = check_reply(r, max_rate, message_bytes, declaration)
+                at["held"], at["mode"] = r, mode
             except Exception as e:  # noqa: BLE001 - a user's step may raise anything
                 if on_error == "raise":
                     sample.delete()
@@ -647,17 +676,31 @@ class Agent:
                 _say_error(me, tick, e, said)
                 # The world counts the hold (Command.held): it is in the results.
                 why = why_held(getattr(e, "reason", None), p.Held.STEP_ERROR)
-                r = at["held"]
+                r, mode = at["held"], at["mode"]
             if inbox_for is not None:
                 s._inbox = None
                 inbox_for.release()
+            values = _NO_VALUES
+            if n_values:
+                values, problem = declaration.values_of(r.telemetry, said_values)
+                if problem:
+                    _log(f"agent {me}", f"MRV {me}, tick {tick}: {problem}; recorded as missing (said once), the reply sent")
+                values = values + [0.0] * (p.MAX_VALUES - n_values)
+            elif r.telemetry and "undeclared" not in said_values:
+                said_values.add("undeclared")
+                _log(
+                    f"agent {me}",
+                    f"MRV {me}, tick {tick}: reply.telemetry is given, but the step declares no values "
+                    "(return mrv_agent.declare(step, values=[...]) from make_step); not sent (said once)",
+                )
             loan = loan_uninit()
             w, e, c, m = r.track_rates, r.estimate, r.covariance, bytes(r.message)
             write_command(
                 command_bytes.from_address(loan.payload_ptr), 0,
                 token, version, 0, tick, me, p.KIND_COMMAND, monotonic_ns(),
                 w[0], w[1], e[0], e[1], e[2], c[0], c[1], c[2], c[3], c[4], c[5],
-                r.nis, r.update_dim, 1 if r.beacon else 0, r.mode, why, received_ns, 0, len(m), 0, m,
+                r.nis, r.update_dim, 1 if r.beacon else 0, mode, why, received_ns, 0, len(m), 0, m,
+                n_values, *values,
             )  # fmt: skip
             assume_init(loan).send()
             if wake_after == p.WORLD_ID:

@@ -7,7 +7,7 @@ Do not edit: change ipc/src/msg.rs and regenerate; a test compares this file wit
 import ctypes
 
 #: The protocol version of this layout: Header.protocol and the spec's "protocol".
-PROTOCOL_VERSION = 8
+PROTOCOL_VERSION = 9
 
 #: Header.sender of the world.
 WORLD_ID = 0xFFFFFFFF
@@ -23,6 +23,24 @@ MAX_MESSAGE_BYTES = 64
 
 #: Hypotheses a command carries (estimator.kind = gsf).
 WIRE_HYPOTHESES = 8
+
+#: Named values an agent may declare (Command.values).
+MAX_VALUES = 16
+
+#: Bytes of a declared value's name (NUL-padded).
+VALUE_NAME_BYTES = 24
+
+#: Bytes of a declared value's unit (NUL-padded).
+UNIT_BYTES = 8
+
+#: Modes of its own an agent may declare.
+MAX_DECLARED_MODES = 8
+
+#: Bytes of a declared mode's name (NUL-padded).
+MODE_NAME_BYTES = 16
+
+#: Command.mode of an agent's first declared mode; the k-th is this plus k.
+FIRST_DECLARED_MODE = 8
 
 #: SensorSample.flags: `odometry` holds the measured track rates of the interval that ended at this tick.
 ODOMETRY = 1
@@ -45,6 +63,9 @@ TRUTH = 32
 #: Header.flags: In a hello: this agent serves run after run on the same ports (`Kind::Next`); without it the world ends the agent with `Kind::Stop` after each run and starts a fresh one.
 HEADER_SERVES_RUNS = 1
 
+#: Header.flags: In a hello: a `Kind::Declare` message came just before it on the same service, and this agent's commands carry the values it declares (`Command::values`).
+HEADER_DECLARES = 2
+
 
 class Kind:
     """What a message is; ``Header::kind``."""
@@ -63,6 +84,8 @@ class Kind:
     HELLO = 17
     #: A Zenoh bridge → world, on a remote agent's command service: that agent's process ended on its host. Accepted only for agents behind a bridge.
     GONE = 18
+    #: Agent → world, just before a hello that sets ``header_flags::DECLARES``: the agent's named values and modes. A command-sized sample whose bytes are a ``Declaration``.
+    DECLARE = 19
 
 
 class Mode:
@@ -220,7 +243,7 @@ class Hypothesis(ctypes.Structure):
 
 
 class Command(ctypes.Structure):
-    """Agent ``i`` → world, once per tick: the track rates to apply over ``[t_k, t_{k+1}]``, the beacon, and the agent's estimate for the record. 568 bytes."""
+    """Agent ``i`` → world, once per tick: the track rates to apply over ``[t_k, t_{k+1}]``, the beacon, and the agent's estimate for the record. 704 bytes."""
 
     _fields_ = [
         ("header", Header),
@@ -243,11 +266,56 @@ class Command(ctypes.Structure):
         ("mixture_covariance", ctypes.c_double * 6),
         ("hypotheses", Hypothesis * 8),
         ("message", ctypes.c_uint8 * 64),
+        ("n_values", ctypes.c_uint32),
+        ("_pad4", ctypes.c_uint32),
+        ("values", ctypes.c_double * 16),
     ]
 
     @staticmethod
     def type_name() -> str:
         return "mrv::Command"
+
+
+class ValueName(ctypes.Structure):
+    """One named value of a ``Declaration``: its name and unit. 32 bytes."""
+
+    _fields_ = [
+        ("name", ctypes.c_uint8 * 24),
+        ("unit", ctypes.c_uint8 * 8),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "mrv::ValueName"
+
+
+class ModeName(ctypes.Structure):
+    """One mode of an agent's own (``Declaration``). 16 bytes."""
+
+    _fields_ = [
+        ("name", ctypes.c_uint8 * 16),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "mrv::ModeName"
+
+
+class Declaration(ctypes.Structure):
+    """Agent ``i`` → world, once, just before a hello that sets ``header_flags::DECLARES`` (and again before the hello of a restart): the values its commands carry and the modes of its own. Sent on the command service as a ``Command``-sized sample whose bytes are this struct (``header.kind`` ``Kind::Declare``), so that it needs no service of its own. 704 bytes."""
+
+    _fields_ = [
+        ("header", Header),
+        ("n_values", ctypes.c_uint32),
+        ("n_modes", ctypes.c_uint32),
+        ("values", ValueName * 16),
+        ("modes", ModeName * 8),
+        ("_reserved", ctypes.c_uint8 * 16),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "mrv::Declaration"
 
 
 class Message(ctypes.Structure):

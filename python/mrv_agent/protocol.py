@@ -15,9 +15,11 @@ from .layout import (  # noqa: F401 (re-exported)
     FIX,
     FIX_POSITION,
     FIX_RANGE,
+    HEADER_DECLARES,
     HEADER_SERVES_RUNS,
     MAX_MESSAGE_BYTES,
     MAX_NEIGHBOURS,
+    MAX_VALUES,
     NO_WAKE,
     ODOMETRY,
     PROTOCOL_VERSION,
@@ -25,6 +27,7 @@ from .layout import (  # noqa: F401 (re-exported)
     TRUTH,
     WIRE_HYPOTHESES,
     WORLD_ID,
+    Declaration,
     Exit,
     Header,
     Held,
@@ -33,8 +36,10 @@ from .layout import (  # noqa: F401 (re-exported)
     Kind,
     Message,
     Mode,
+    ModeName,
     NeighbourObs,
     Order,
+    ValueName,
 )
 
 # Header.kind, by their older names.
@@ -45,6 +50,7 @@ KIND_ORDER = Kind.ORDER  # world -> its Zenoh bridges only; an agent never recei
 KIND_COMMAND = Kind.COMMAND
 KIND_HELLO = Kind.HELLO
 KIND_GONE = Kind.GONE  # a Zenoh bridge -> world only
+KIND_DECLARE = Kind.DECLARE
 
 _CODES = {ctypes.c_uint8: "B", ctypes.c_uint32: "I", ctypes.c_uint64: "Q", ctypes.c_double: "d"}
 # A byte array reads and writes as one ``bytes`` value (a message's payload), not N integers.
@@ -160,7 +166,7 @@ def inbox_messages(inbox) -> list:
 def layout() -> dict:
     """Sizes and field offsets of every message, for the layout test."""
     out = {}
-    for t in (Header, NeighbourObs, SensorSample, Hypothesis, Command, Message, Inbox):
+    for t in (Header, NeighbourObs, SensorSample, Hypothesis, Command, ValueName, ModeName, Declaration, Message, Inbox):
         out[t.__name__] = {
             "size": ctypes.sizeof(t),
             "fields": {name: getattr(t, name).offset for name, _ in t._fields_},

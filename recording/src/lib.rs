@@ -21,11 +21,19 @@ pub const MAGIC: [u8; 8] = *b"MRVREC\x00\x01";
 /// [`Frame::hypotheses`]; format 1 files are still read (with none). Format 3 adds the
 /// [`FrameMessages`] record before each frame; only runs with messages (`comms`) write it
 /// ([`format_for`]), so a run without messages writes format 2, byte for byte as before.
-pub const FORMAT_VERSION: u32 = 3;
+/// Format 4 adds the agents' own values: a [`RunDeclarations`] record right after the header
+/// and a [`FrameTelemetry`] record before each frame; only runs where an agent declared values
+/// or modes write it.
+pub const FORMAT_VERSION: u32 = 4;
 
-/// The format a run writes: 3 with messages, 2 without.
-pub fn format_for(messages: bool) -> u32 {
-    if messages { 3 } else { 2 }
+/// The format a run writes: 4 when an agent declared values or modes of its own, else 3 with
+/// messages, else 2.
+pub fn format_for(messages: bool, telemetry: bool) -> u32 {
+    match (telemetry, messages) {
+        (true, _) => 4,
+        (false, true) => 3,
+        (false, false) => 2,
+    }
 }
 /// The oldest format this build reads.
 pub const OLDEST_FORMAT: u32 = 1;
@@ -96,6 +104,55 @@ pub struct Frame {
     /// its own before the frame's, so a frame of a run without messages encodes as in format 2.
     #[serde(skip)]
     pub messages: Option<Box<FrameMessages>>,
+    /// The agents' declared values of this tick (format 4; `None` when no agent declared any).
+    /// A record of its own before the frame's, as the messages are.
+    #[serde(skip)]
+    pub telemetry: Option<Box<FrameTelemetry>>,
+}
+
+/// What each MRV's agent declared for the run (format 4), by MRV id: `None` for an MRV whose
+/// agent declared nothing (or whose declaration the world refused).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct RunDeclarations {
+    pub mrvs: Vec<Option<ipc::Declared>>,
+}
+
+impl RunDeclarations {
+    /// Whether any MRV declared anything (so the run writes format 4).
+    pub fn any(&self) -> bool {
+        self.mrvs.iter().flatten().next().is_some()
+    }
+
+    /// The value names of every MRV, each once, in the order first declared (the columns of
+    /// `telemetry.csv`), with their units.
+    pub fn columns(&self) -> Vec<ipc::Channel> {
+        let mut out: Vec<ipc::Channel> = Vec::new();
+        for c in self.mrvs.iter().flatten().flat_map(|d| &d.values) {
+            if !out.iter().any(|o| o.name == c.name) {
+                out.push(c.clone());
+            }
+        }
+        out
+    }
+
+    /// The name of mode value `mode` of MRV `mrv`: its own declared mode, else the report's.
+    pub fn mode_name(&self, mrv: usize, mode: u8) -> &str {
+        self.mrvs.get(mrv).and_then(Option::as_ref).and_then(|d| d.mode_name(mode)).unwrap_or(modes::mode_name(mode))
+    }
+}
+
+/// The declared values of one recorded tick: one row per active MRV whose agent declared
+/// values, in the order of its declaration (NaN: none this tick, or a bad value).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct FrameTelemetry {
+    pub rows: Vec<TelemetryRow>,
+}
+
+/// One MRV's values in one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TelemetryRow {
+    pub mrv: u32,
+    pub values: Vec<f64>,
 }
 
 /// The messages of one recorded tick: what each MRV sent (after a liar's lie: what the world
@@ -163,6 +220,7 @@ impl From<RecordV1> for Record {
                 faults: f.faults,
                 hypotheses: Vec::new(),
                 messages: None,
+                telemetry: None,
             }),
             RecordV1::Footer(f) => Record::Footer(f),
         }
@@ -183,6 +241,10 @@ enum Record {
     Footer(Footer),
     /// Format 3: the messages of the frame that follows.
     Messages(FrameMessages),
+    /// Format 4: right after the header, what the agents declared.
+    Declarations(RunDeclarations),
+    /// Format 4: the declared values of the frame that follows.
+    Telemetry(FrameTelemetry),
 }
 
 /// [`Record`] by reference, for writing without copies; encodes identically (same variant order).
@@ -192,6 +254,8 @@ enum RecordRef<'a> {
     Frame(&'a Frame),
     Footer(&'a Footer),
     Messages(&'a FrameMessages),
+    Declarations(&'a RunDeclarations),
+    Telemetry(&'a FrameTelemetry),
 }
 
 /// Sees every recorded frame, the one `run.bin` gets: the Foxglove stream and `run.mcap`.
@@ -276,13 +340,17 @@ pub struct RecordingWriter {
 }
 
 impl RecordingWriter {
-    pub fn create(path: &Path, header: &Header) -> Result<Self, RecordingError> {
+    /// Starts `path` with `header` and, in format 4, what the agents declared.
+    pub fn create(path: &Path, header: &Header, declarations: &RunDeclarations) -> Result<Self, RecordingError> {
         let io = |source| RecordingError::Io { path: path.to_path_buf(), cause: source };
         let file = File::create(path).map_err(io)?;
         let mut enc =
             Encoder { out: BufWriter::with_capacity(1 << 20, file), path: path.to_path_buf(), buf: Vec::new() };
         enc.out.write_all(&MAGIC).map_err(io)?;
         enc.write(&RecordRef::Header(header))?;
+        if header.format_version >= 4 {
+            enc.write(&RecordRef::Declarations(declarations))?;
+        }
         let (tx, rx) = std::sync::mpsc::sync_channel::<Box<Frame>>(QUEUE);
         let (back_tx, back_rx) = std::sync::mpsc::channel::<Box<Frame>>();
         let thread = std::thread::Builder::new()
@@ -291,6 +359,9 @@ impl RecordingWriter {
                 for f in rx {
                     if let Some(m) = &f.messages {
                         enc.write(&RecordRef::Messages(m))?;
+                    }
+                    if let Some(t) = &f.telemetry {
+                        enc.write(&RecordRef::Telemetry(t))?;
                     }
                     enc.write(&RecordRef::Frame(&f))?;
                     let _ = back_tx.send(f);
@@ -328,6 +399,7 @@ impl RecordingWriter {
         b.faults.clone_from(&f.faults);
         b.hypotheses.clone_from(&f.hypotheses);
         b.messages.clone_from(&f.messages);
+        b.telemetry.clone_from(&f.telemetry);
         self.send(b)
     }
 
@@ -372,6 +444,8 @@ pub struct RecordingReader {
     pub footer: Option<Footer>,
     /// Set when the file ended inside a record (the writer was killed).
     pub truncated: bool,
+    /// What the agents declared (format 4; empty before).
+    pub declarations: RunDeclarations,
 }
 
 enum Next {
@@ -411,6 +485,7 @@ impl RecordingReader {
             },
             footer: None,
             truncated: false,
+            declarations: RunDeclarations::default(),
         };
         match r.next_record()? {
             Next::Record(Record::Header(h)) => {
@@ -418,10 +493,24 @@ impl RecordingReader {
                     return Err(RecordingError::Version { path: path.to_path_buf(), found: h.format_version });
                 }
                 r.header = h;
-                Ok(r)
             }
-            _ => Err(r.corrupt("the first record is not a header")),
+            _ => return Err(r.corrupt("the first record is not a header")),
         }
+        if r.header.format_version >= 4 {
+            match r.next_record()? {
+                Next::Record(Record::Declarations(d)) if d.mrvs.len() == r.header.mrvs as usize => r.declarations = d,
+                Next::Record(Record::Declarations(d)) => {
+                    return Err(r.corrupt(format!(
+                        "declarations of {} MRVs in a run of {}",
+                        d.mrvs.len(),
+                        r.header.mrvs
+                    )));
+                }
+                Next::Eof | Next::Truncated => r.truncated = true,
+                _ => return Err(r.corrupt("a format-4 recording whose header is not followed by the declarations")),
+            }
+        }
+        Ok(r)
     }
 
     /// Whether `len` bytes follow the current record's 8-byte head. The file is looked at again
@@ -498,13 +587,20 @@ impl RecordingReader {
         if self.footer.is_some() || self.truncated {
             return Ok(None);
         }
-        let mut messages = None;
+        let (mut messages, mut telemetry) = (None, None);
         loop {
             match self.next_record()? {
-                Next::Record(Record::Messages(m)) if messages.is_none() => messages = Some(Box::new(m)),
-                Next::Record(Record::Messages(_)) => return Err(self.corrupt("two message records before a frame")),
+                Next::Record(Record::Messages(m)) if messages.is_none() && telemetry.is_none() => {
+                    messages = Some(Box::new(m))
+                }
+                Next::Record(Record::Messages(_)) => {
+                    return Err(self.corrupt("a message record where a frame or its values belong"));
+                }
+                Next::Record(Record::Telemetry(t)) if telemetry.is_none() => telemetry = Some(Box::new(t)),
+                Next::Record(Record::Telemetry(_)) => return Err(self.corrupt("two value records before a frame")),
                 Next::Record(Record::Frame(mut f)) => {
                     f.messages = messages;
+                    f.telemetry = telemetry;
                     return self.checked(f);
                 }
                 other => return self.end(other),
@@ -516,6 +612,19 @@ impl RecordingReader {
         if f.mrvs.len() != self.header.mrvs as usize {
             return Err(self.corrupt(format!("frame with {} MRVs in a run of {}", f.mrvs.len(), self.header.mrvs)));
         }
+        // A row's values are read by the declaration of its MRV: they must match it.
+        for row in f.telemetry.iter().flat_map(|t| &t.rows) {
+            let declared = self.declarations.mrvs.get(row.mrv as usize).and_then(Option::as_ref);
+            if declared.is_none_or(|d| d.values.len() != row.values.len()) {
+                return Err(self.corrupt(format!(
+                    "tick {}: {} values of MRV {}, which declared {}",
+                    f.tick,
+                    row.values.len(),
+                    row.mrv,
+                    declared.map_or(0, |d| d.values.len())
+                )));
+            }
+        }
         Ok(Some(f))
     }
 
@@ -524,6 +633,8 @@ impl RecordingReader {
         match next {
             Next::Record(Record::Frame(f)) => self.checked(f),
             Next::Record(Record::Messages(_)) => Err(self.corrupt("two message records before a frame")),
+            Next::Record(Record::Telemetry(_)) => Err(self.corrupt("two value records before a frame")),
+            Next::Record(Record::Declarations(_)) => Err(self.corrupt("declarations after the first frame")),
             Next::Record(Record::Footer(f)) => {
                 self.footer = Some(f);
                 Ok(None)
@@ -569,7 +680,7 @@ mod tests {
 
     fn header(n: u32) -> Header {
         Header {
-            format_version: FORMAT_VERSION,
+            format_version: format_for(true, false),
             build: "test".into(),
             scenario_toml: "name = \"t\"".into(),
             scenario: "t".into(),
@@ -589,7 +700,15 @@ mod tests {
             estimate: [1.0, f64::MIN_POSITIVE, -0.0],
             ..MrvFrame::default()
         };
-        Frame { tick, time: tick as f64 * 0.4, mrvs: vec![m; n], faults: vec![], hypotheses: vec![], messages: None }
+        Frame {
+            tick,
+            time: tick as f64 * 0.4,
+            mrvs: vec![m; n],
+            faults: vec![],
+            hypotheses: vec![],
+            messages: None,
+            telemetry: None,
+        }
     }
 
     #[test]
@@ -620,7 +739,7 @@ mod tests {
         // A format from the future is refused, naming both.
         let mut h = header(2);
         h.format_version = FORMAT_VERSION + 1;
-        let w = RecordingWriter::create(&dir.path().join("v9.bin"), &h).expect("create");
+        let w = RecordingWriter::create(&dir.path().join("v9.bin"), &h, &RunDeclarations::default()).expect("create");
         w.finish(&Footer { complete: true, last_tick: 0 }).expect("finish");
         let e = RecordingReader::open(&dir.path().join("v9.bin")).err().expect("refused").to_string();
         assert!(
@@ -633,7 +752,7 @@ mod tests {
     fn round_trip_truncation_and_corruption() {
         let dir = tempfile::tempdir().expect("tmp");
         let path = dir.path().join("run.bin");
-        let mut w = RecordingWriter::create(&path, &header(3)).expect("create");
+        let mut w = RecordingWriter::create(&path, &header(3), &RunDeclarations::default()).expect("create");
         for k in 0..5 {
             w.frame(&frame(k, 3)).expect("frame");
         }
@@ -724,10 +843,13 @@ mod proptests {
                 variant: Some("v".into()), seed: 9, mrvs: 3, dt: 0.1, ticks: 12, every: 1, parked: vec![false, true, false],
             };
             h.ticks = frames.len() as u64;
-            let mut w = RecordingWriter::create(&path, &h).expect("create");
+            // MRV 2 declares two values and a mode of its own; the others nothing.
+            let declared = ipc::Declared::new(&[("hops", ""), ("target_x", "m")], &["follows_relay"]).expect("declared");
+            let decl = RunDeclarations { mrvs: vec![None, None, Some(declared)] };
+            let mut w = RecordingWriter::create(&path, &h, &decl).expect("create");
             let written: Vec<Frame> = frames
                 .iter()
-                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }], hypotheses: vec![HypothesisRecord { mrv: 0, x: 1.0, y: -2.0, weight: 0.75 }], messages: (*tick % 2 == 0).then(|| Box::new(FrameMessages { sent: vec![SentMessage { mrv: 1, bytes: vec![*tick as u8, 7] }], delivered: vec![DeliveredMessage { to: 0, from: 1, sent_tick: *tick, bytes: vec![9] }] })) })
+                .map(|(tick, mrvs)| Frame { tick: *tick, time: *tick as f64, mrvs: mrvs.clone(), faults: vec![FaultRecord { tick: *tick, agent: 1, fault: "kill".into() }], hypotheses: vec![HypothesisRecord { mrv: 0, x: 1.0, y: -2.0, weight: 0.75 }], messages: (*tick % 2 == 0).then(|| Box::new(FrameMessages { sent: vec![SentMessage { mrv: 1, bytes: vec![*tick as u8, 7] }], delivered: vec![DeliveredMessage { to: 0, from: 1, sent_tick: *tick, bytes: vec![9] }] })), telemetry: (*tick % 3 != 0).then(|| Box::new(FrameTelemetry { rows: vec![TelemetryRow { mrv: 2, values: vec![*tick as f64, f64::NAN] }] })) })
                 .collect();
             for f in &written {
                 w.frame(f).expect("frame");
@@ -735,6 +857,7 @@ mod proptests {
             w.finish(&Footer { complete: true, last_tick: 7 }).expect("finish");
             let mut r = RecordingReader::open(&path).expect("open");
             prop_assert_eq!(&r.header, &h);
+            prop_assert_eq!(&r.declarations, &decl);
             let back = r.read_all(|| false).expect("read");
             prop_assert_eq!(back.len(), written.len());
             for (a, b) in back.iter().zip(&written) {
@@ -744,6 +867,9 @@ mod proptests {
                     prop_assert!(x.covariance.iter().zip(&y.covariance).all(|(p, q)| p.to_bits() == q.to_bits()));
                 }
                 prop_assert_eq!(a.tick, b.tick);
+                prop_assert_eq!(&a.messages, &b.messages);
+                let bits = |f: &Frame| f.telemetry.as_ref().map(|t| t.rows.iter().map(|r| (r.mrv, r.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>())).collect::<Vec<_>>());
+                prop_assert_eq!(bits(a), bits(b));
             }
             prop_assert!(!r.truncated && r.footer.is_some());
         }

@@ -1,4 +1,4 @@
-//! `swarm export RUN_DIR… --mcap | --messages`: a run folder's recording in a format other
+//! `swarm export RUN_DIR… --mcap | --messages | --telemetry`: a run folder's recording in a format other
 //! tools read.
 
 use std::path::{Path, PathBuf};
@@ -25,13 +25,16 @@ fn run_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 pub fn run(args: &ExportArgs) -> Result<ExitCode> {
-    if !args.mcap && !args.messages {
-        return Err(bad_input("swarm export: say what to write (--mcap, --messages)"));
+    if !args.mcap && !args.messages && !args.telemetry {
+        return Err(bad_input("swarm export: say what to write (--mcap, --messages, --telemetry)"));
     }
     // Every folder is checked before the first file is written.
     let dirs: Vec<PathBuf> = args.dirs.iter().map(|d| run_dirs(d)).collect::<Result<Vec<_>>>()?.concat();
     if args.messages {
         export_messages(&dirs, args.quiet)?;
+    }
+    if args.telemetry {
+        export_telemetry(&dirs, args.quiet)?;
     }
     if !args.mcap {
         return Ok(ExitCode::SUCCESS);
@@ -52,6 +55,24 @@ fn export_messages(dirs: &[PathBuf], quiet: bool) -> Result<()> {
         }
         if !quiet {
             println!("{} ({} rows)", e.path.display(), e.rows);
+        }
+    }
+    Ok(())
+}
+
+/// Writes each folder's `telemetry.csv`.
+fn export_telemetry(dirs: &[PathBuf], quiet: bool) -> Result<()> {
+    for d in dirs {
+        let e = outputs::telemetry::export_telemetry(d)?;
+        if e.truncated {
+            tracing::warn!(
+                "{} is truncated (the run was killed); exported the values of its {} whole frames",
+                d.join("run.bin").display(),
+                e.frames
+            );
+        }
+        if !quiet {
+            println!("{} ({} rows; values {})", e.path.display(), e.rows, e.columns.join(", "));
         }
     }
     Ok(())

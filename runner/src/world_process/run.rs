@@ -52,7 +52,8 @@ impl Session {
             Some(q) => Some(Replaying::new(q, r.variant, spec.scenario_hash, (*n, r.scenario.ticks()), opts.quiet)?),
             None => None,
         };
-        let mut writer = RunWriter::create(r.dir, r.scenario, meta(r, opts))?;
+        let declared = recording::RunDeclarations { mrvs: link.declarations() };
+        let mut writer = RunWriter::create_declared(r.dir, r.scenario, meta(r, opts), declared)?;
         if let Some(d) = replay.as_mut().and_then(|p| p.divergence.take()) {
             writer.observe(Box::new(d));
         }

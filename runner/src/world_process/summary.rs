@@ -135,6 +135,7 @@ fn agent_rows(writer: &RunWriter, sup: &AgentSupervisor, r: &RunEnded<'_>) -> Ve
                 restarts: st.restarts,
                 dropped: st.dropped,
                 extra_wakes: st.extra_wakes,
+                bad_values: st.bad_values,
                 // How the link saw it end, else how the supervisor did at the stop, else what it
                 // is when nobody saw it end.
                 ended: st

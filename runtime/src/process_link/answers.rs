@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use ipc::clock::monotonic_ns;
 use ipc::ports::{EVENT_REFUSED, mrv_of};
-use ipc::{Command, DropReason, Kind, drop_detail, validate_command, validate_hello};
+use ipc::{Command, Declaration, Declared, DropReason, Kind, drop_detail, validate_command, validate_hello};
 use world::scheduler::{Failure, FailureKind, LinkError, Port};
 
 use super::ProcessLink;
@@ -14,6 +14,20 @@ use crate::ownership;
 /// Wake events for one MRV in one tick past which the world names it (once a run): an agent
 /// signals once an answer, and a hello and an answer may share a tick.
 pub const WAKE_FLOOD: u32 = 16;
+
+/// A declaration in a few words: `hops, target_x [m]; modes follows_relay`.
+fn describe(d: &Declared) -> String {
+    let values: Vec<String> = d
+        .values
+        .iter()
+        .map(|c| if c.unit.is_empty() { c.name.clone() } else { format!("{} [{}]", c.name, c.unit) })
+        .collect();
+    let mut s = if values.is_empty() { "no values".to_string() } else { values.join(", ") };
+    if !d.modes.is_empty() {
+        s = format!("{s}; modes {}", d.modes.join(", "));
+    }
+    s
+}
 
 /// Whether a hello says its agent serves run after run.
 fn h_serves_runs(c: &Command) -> bool {
@@ -31,6 +45,8 @@ impl ProcessLink<'_> {
         }
         if h.kind == Kind::Hello as u32 {
             self.handle_hello(id, c, tick);
+        } else if h.kind == Kind::Declare as u32 {
+            self.handle_declare(id, c);
         } else if h.kind == Kind::Gone as u32
             && h.run_token == self.cfg.run_token
             && h.sender == id
@@ -104,7 +120,86 @@ impl ProcessLink<'_> {
             _ => c.pid,
         };
         self.agents[id as usize].joined_as(pid, h_serves_runs(c));
+        self.take_declaration(id, c);
         self.sup.hello(id, pid);
+    }
+
+    /// A declaration of the agent's own values and modes, kept for the hello that follows it.
+    /// One of another run or sender, or of another protocol, is dropped like such a command.
+    fn handle_declare(&mut self, id: u32, c: &Command) {
+        let h = &c.header;
+        let r = if h.run_token != self.cfg.run_token {
+            Some(DropReason::WrongRun)
+        } else if h.sender != id {
+            Some(DropReason::WrongSender)
+        } else if h.protocol != self.cfg.protocol {
+            Some(DropReason::WrongProtocol)
+        } else {
+            None
+        };
+        match r {
+            Some(r) => self.drop_reason(r),
+            None => self.agents[id as usize].telemetry.pending = Some(Declared::from_wire(&Declaration::of_command(c))),
+        }
+    }
+
+    /// The hello `c` of agent `id` was accepted: its declaration (if it sets
+    /// [`ipc::header_flags::DECLARES`]) becomes the MRV's for the run; a restarted agent's must
+    /// be the first one's. Whatever is wrong is said once and costs only the record of values.
+    fn take_declaration(&mut self, id: u32, c: &Command) {
+        let declares = c.header.flags & ipc::header_flags::DECLARES != 0;
+        let t = &mut self.agents[id as usize].telemetry;
+        let pending = t.pending.take();
+        let (now, problem) = match (declares, pending) {
+            (false, None) => (None, None),
+            (false, Some(_)) => {
+                (None, Some("a declaration came, but its hello does not set DECLARES (flag 2): ignored".to_string()))
+            }
+            (true, None) => (None, Some("its hello sets DECLARES, but no declaration came before it".to_string())),
+            (true, Some(Err(e))) => (None, Some(format!("its declaration is refused: {e}"))),
+            (true, Some(Ok(d))) => (Some(d).filter(|d| !d.is_empty()), None),
+        };
+        let problem = if !t.fixed {
+            t.fixed = true;
+            t.declared = now;
+            problem.map(|p| format!("{p}; its values are not recorded, its MRV runs on"))
+        } else if t.declared != now && !t.values_off {
+            t.values_off = true;
+            let said = |d: &Option<Declared>| d.as_ref().map_or("nothing".to_string(), describe);
+            Some(format!(
+                "its restarted agent declares {}, its first declared {}: its values are recorded as missing from now on",
+                said(&now),
+                said(&t.declared)
+            ))
+        } else {
+            problem
+        };
+        if let Some(p) = problem
+            && self.cfg.announce
+            && self.agents[id as usize].said.first(super::slot::Notice::Declaration)
+        {
+            tracing::warn!("agent {id}: {p}");
+        }
+    }
+
+    /// Makes the values of agent `id`'s applied command `c` what the record keeps (the declared
+    /// count, each finite or NaN); the first defect of the agent is said, all are counted.
+    fn check_values(&mut self, id: u32, tick: u64, c: &mut Command) {
+        let slot = &mut self.agents[id as usize];
+        let t = &slot.telemetry;
+        if t.values_off {
+            c.clear_values(t.declared.as_ref().map_or(0, |d| d.values.len()));
+            return;
+        }
+        let Some(defect) = ipc::sanitise_values(t.declared.as_ref(), c) else { return };
+        slot.stats.bad_values += 1;
+        if self.cfg.announce && slot.said.first(super::slot::Notice::Values) {
+            tracing::warn!(
+                "agent {id}: tick {tick} (t = {:.1} s): {}; recorded as missing, its command applied (first bad value of this agent; all are counted in summary.json's processes.agents[{id}].bad_values)",
+                tick as f64 * self.cfg.dt,
+                defect.said(slot.telemetry.declared.as_ref()),
+            );
+        }
     }
 
     /// A command: applied, a revival, late, or dropped for what it says.
@@ -115,6 +210,7 @@ impl ProcessLink<'_> {
             Ok(()) => match self.agents[i].take_current(Instant::now()) {
                 Taken::Applied => {
                     commands[i] = *c;
+                    self.check_values(id, tick, &mut commands[i]);
                     self.agents[i].applied += 1;
                     self.progress();
                     if let Some(p) = self.profile.as_mut() {
@@ -161,6 +257,7 @@ impl ProcessLink<'_> {
         match late.fate {
             LateFate::Applied => {
                 commands[i] = *c;
+                self.check_values(id, answers, &mut commands[i]);
                 self.agents[i].applied += 1;
                 self.say_late(id, tick, answers);
             }
@@ -179,7 +276,7 @@ impl ProcessLink<'_> {
 
     /// The first drop of each reason of agent `id`, on stderr: the field, its value, the tick.
     pub(super) fn say_drop(&mut self, id: u32, tick: u64, c: &Command) {
-        let Some((reason, field)) = drop_detail(c, &self.cfg.limits) else { return };
+        let Some((reason, field)) = drop_detail(c, &self.limits_of(id)) else { return };
         if !self.cfg.announce || !self.agents[id as usize].said.first(Notice::Drop(reason)) {
             return;
         }

@@ -278,8 +278,21 @@ impl<'a> ProcessLink<'a> {
             tick,
             sender: id,
             mrv_count: self.cfg.mrvs,
-            limits: self.cfg.limits,
+            limits: self.limits_of(id),
         }
+    }
+
+    /// What agent `id`'s replies may say: the run's bounds and the modes it declared.
+    pub(crate) fn limits_of(&self, id: u32) -> ipc::ReplyLimits {
+        let modes =
+            self.agents.get(id as usize).and_then(|a| a.telemetry.declared.as_ref()).map_or(0, |d| d.modes.len());
+        self.cfg.limits.with_declared_modes(modes)
+    }
+
+    /// What each MRV's agent declared at its first hello of the run (`None`: nothing, or a
+    /// declaration that was refused), by MRV id.
+    pub fn declarations(&self) -> Vec<Option<ipc::Declared>> {
+        self.agents.iter().map(|a| a.telemetry.declared.clone()).collect()
     }
 
     pub(super) fn drop_reason(&mut self, r: DropReason) {

@@ -16,6 +16,9 @@ pub struct AgentStats {
     /// Wake events for this MRV beyond the first of each tick (an event names no sender: its
     /// agent's, or another process's in its name).
     pub extra_wakes: u64,
+    /// Commands whose declared values were not what it declared (recorded as missing; the
+    /// commands applied).
+    pub bad_values: u64,
     pub(crate) last_seen: Option<Instant>,
 }
 
@@ -71,15 +74,21 @@ pub(crate) enum Notice {
     Late,
     /// Its wake event flooded a tick.
     Flood,
+    /// Its first command whose declared values were not what it declared.
+    Values,
+    /// Something about its declaration (refused, missing, changed at a restart).
+    Declaration,
 }
 
-// A bit per drop reason below the two of `Late` and `Flood`.
-const _: () = assert!(ipc::DropReason::ALL.len() <= 62);
+// A bit per drop reason below the four of the other notices.
+const _: () = assert!(ipc::DropReason::ALL.len() <= 60);
 
 impl Notice {
     fn bit(self) -> u64 {
         match self {
             Notice::Drop(r) => 1 << (r as u32),
+            Notice::Values => 1 << 60,
+            Notice::Declaration => 1 << 61,
             Notice::Late => 1 << 62,
             Notice::Flood => 1 << 63,
         }
@@ -118,6 +127,21 @@ pub(crate) struct Slot {
     /// claims, its tick and send time, cannot tell a new answer from the one it held).
     pub(crate) applied: u64,
     pub(crate) stats: AgentStats,
+    pub(crate) telemetry: Telemetry,
+}
+
+/// An agent's declaration of its own values and modes ([`ipc::Declaration`]), as the link
+/// keeps it through the run.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Telemetry {
+    /// A declaration that came before its hello, checked (taken by the hello).
+    pub(crate) pending: Option<Result<ipc::Declared, ipc::DeclarationError>>,
+    /// What its first hello of the run declared: the record's columns for this MRV.
+    pub(crate) declared: Option<ipc::Declared>,
+    /// Its first hello of the run was taken (what a restart's hello is compared with).
+    pub(crate) fixed: bool,
+    /// A restarted agent declared something else: its values are recorded as missing.
+    pub(crate) values_off: bool,
 }
 
 impl Slot {
