@@ -78,6 +78,37 @@ fn the_c_and_cpp_report_controllers_write_the_bytes_of_swarm_sim_and_the_python_
     run_equals_sim(&fig10, &["--controller", &halves[0], "--controller", &halves[1]], &[]);
 }
 
+/// Issue 55: the C++ example built with `-DREPORT_TELEMETRY` declares `nearest` [m] through the
+/// wrapper's `declare`; its MRVs move as `swarm sim`'s and the values reach `telemetry.csv`.
+#[test]
+fn the_cpp_example_declares_a_value_of_its_own() {
+    let libs = tmp();
+    let Some(cpp) = build(libs.path(), CPP_REPORT, &["-DREPORT_TELEMETRY"]) else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let lib = cpp.display().to_string();
+    let run =
+        ["run", "fig10", "--variant", "cooperation", "--set", "duration=40", "--run", &g.id, "--out", "run", "-q"];
+    swarm_ok(d.path(), &[&run[..], &["--controller", &lib]].concat());
+    g.assert_clean();
+    swarm_ok(d.path(), &["sim", "fig10", "--variant", "cooperation", "--set", "duration=40", "--out", "sim", "-q"]);
+    for f in ["txy", "est_txy", "arrived"] {
+        let (a, b) = (std::fs::read(d.path().join("run").join(f)), std::fs::read(d.path().join("sim").join(f)));
+        assert!(a.expect(f) == b.expect(f), "{f} differs from swarm sim's");
+    }
+    let s = crate::util::summary(&d.path().join("run"));
+    assert_eq!(s["telemetry"]["declarations"][0]["values"], serde_json::json!([{"name": "nearest", "unit": "m"}]));
+    swarm_ok(d.path(), &["export", "run", "--telemetry", "-q"]);
+    let csv = std::fs::read_to_string(d.path().join("run/telemetry.csv")).expect("telemetry.csv");
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("tick,time,id,nearest"));
+    let first: Vec<&str> = lines.next().expect("a row").split(',').collect();
+    assert_eq!(first[..3], ["0", "0.0", "0"]);
+    let nearest: f64 = first[3].parse().expect("a range");
+    assert!(nearest > 0.0 && nearest < 100.0, "{nearest}");
+    assert_eq!(csv.lines().count(), 1 + 40 * 101, "a row per tick and MRV");
+}
+
 /// `control.cooperation = "relay"`: the C library reads its neighbours' hop counts from the
 /// inbox and sends its own, as the Rust agent does.
 #[test]
@@ -118,7 +149,7 @@ fn the_cmake_example_builds_a_library_mrv_agent_loads() {
     let o =
         Command::new(env!("CARGO_BIN_EXE_mrv-agent")).arg("--controller").arg(&lib).arg("--check").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("a controller library (ABI 1"), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("a controller library (ABI 2"), "{o:?}");
 }
 
 /// fig10 (cooperation) with 3 MRVs for `duration` s, every MRV run by the faulty library and
@@ -232,7 +263,7 @@ fn a_library_that_cannot_run_is_refused_naming_the_file() {
         (
             other_abi.clone(),
             format!(
-                "--controller {}: built against controller ABI 99; this mrv-agent calls ABI 1",
+                "--controller {}: built against controller ABI 99; this mrv-agent calls ABI 2",
                 other_abi.display()
             ),
         ),
@@ -256,6 +287,14 @@ fn a_library_that_cannot_run_is_refused_naming_the_file() {
         assert_eq!(o.status.code(), Some(2), "mrv-agent --check {}", lib.display());
         assert!(stderr(&o).contains(needle.as_str()), "{}", stderr(&o));
     }
+    let (o, _d) = run_faulty(&faulty, "declare", &[], "10");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "a declaration the rules refuse is bad input: {err}");
+    let needle = format!(
+        "--controller {}: MRV 1: mrv_controller_declare: values[0].name \"Hops\": expected 1 to 24 bytes of a-z, 0-9 and _, starting with a letter",
+        faulty.display()
+    );
+    assert!(err.contains(&needle), "{needle}\n{err}");
     let (o, _d) = run_faulty(&faulty, "refuse", &[], "10");
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "a refusal by mrv_controller_new is bad input: {err}");

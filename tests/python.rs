@@ -524,6 +524,12 @@ fn docs_outputs_pandas_example_runs() {
     swarm_ok(d.path(), &["mc", "fig10", "--runs", "3", "--set", "duration=20", "-q"]);
     swarm_ok(d.path(), &["sim", "relay", "--set", "duration=20", "-q"]);
     swarm_ok(d.path(), &["export", "out/relay-1/relay", "--messages"]);
+    let g = RunGuard::new();
+    let own = agent_command(py, None, "examples/python/relay_telemetry_agent.py", "");
+    let own_run = ["run", "relay", "--variant", "relay", "--set", "duration=20", "--run", &g.id, "--out", "own", "-q"];
+    swarm_ok(d.path(), &[&own_run[..], &["--agent-command", &own]].concat());
+    swarm_ok(d.path(), &["export", "own", "--telemetry", "-q"]);
+    g.assert_clean();
     std::fs::write(d.path().join("read.py"), block).unwrap();
     let o = Command::new(py).arg("read.py").current_dir(d.path()).output().expect("python");
     assert!(o.status.success(), "docs/outputs.md pandas block: {}", stderr(&o));
@@ -860,4 +866,102 @@ fn a_message_longer_than_the_limit_is_held_by_the_kit_and_dropped_by_the_world()
     assert_eq!(s["processes"]["dropped"]["message_too_long"].as_u64(), Some(1), "{}", s["processes"]["dropped"]);
     let events = std::fs::read_to_string(d.path().join("m/events.csv")).expect("events");
     assert!(events.contains("5,2.0,3,held,message_too_long"), "{events}");
+}
+
+/// Issue 55: the relay agent with its own values and mode (`examples/python/relay_telemetry_agent.py`):
+/// the MRVs move as `swarm sim`'s, the values reach `telemetry.csv` and `summary.json`, its own
+/// mode reaches `run.bin` exactly where it follows a relayed hop count, and the kit refuses a
+/// bad declaration where it is made, naming the entry.
+#[test]
+fn an_agents_own_values_and_mode_reach_the_results() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let g = RunGuard::new();
+    let own = agent_command(py, None, "examples/python/relay_telemetry_agent.py", "");
+    let set = ["--set", "duration=100"];
+    let run = ["run", "relay", "--variant", "relay", "--run", &g.id, "--out", "own", "-q", "--agent-command", &own];
+    swarm_ok(d.path(), &[&run[..], &set].concat());
+    g.assert_clean();
+    swarm_ok(d.path(), &[&["sim", "relay", "--variant", "relay", "--out", "sim", "-q"][..], &set].concat());
+    for f in ["txy", "est_txy", "arrived"] {
+        let (a, b) = (std::fs::read(d.path().join("own").join(f)), std::fs::read(d.path().join("sim").join(f)));
+        assert!(a.expect(f) == b.expect(f), "{f} differs from swarm sim's");
+    }
+    let s = summary(&d.path().join("own"));
+    let decl = &s["telemetry"]["declarations"];
+    assert_eq!(decl.as_array().map(Vec::len), Some(1), "{decl}");
+    assert_eq!(decl[0]["mrvs"].as_array().map(Vec::len), Some(40));
+    let names: Vec<&str> = decl[0]["values"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["hops", "following", "nearest"]);
+    assert_eq!(decl[0]["values"][2]["unit"], "m");
+    assert_eq!(decl[0]["modes"], serde_json::json!([{"name": "follows_relay", "value": 8}]));
+    assert!(s["processes"]["dropped"].as_object().is_none_or(|m| m.is_empty()), "{}", s["processes"]["dropped"]);
+
+    swarm_ok(d.path(), &["export", "own", "--telemetry", "-q"]);
+    let csv = std::fs::read_to_string(d.path().join("own/telemetry.csv")).expect("telemetry.csv");
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("tick,time,id,hops,following,nearest"));
+    // (tick, id) → hops, from the CSV.
+    let mut hops = std::collections::HashMap::new();
+    for l in lines {
+        let c: Vec<&str> = l.split(',').collect();
+        hops.insert((c[0].parse::<u64>().unwrap(), c[2].parse::<u32>().unwrap()), c[3].parse::<f64>().ok());
+    }
+    let ticks = s["result"]["last_tick"].as_u64().unwrap() + 1;
+    assert_eq!(hops.len() as u64, 40 * ticks, "a row per tick and MRV");
+    assert!(hops.values().any(|h| h.is_some_and(|h| h >= 2.0)), "some MRVs heard the target over two hops");
+    assert!(hops.values().any(Option::is_none), "a blind MRV that heard nothing sends no hop count");
+
+    // Its own mode is in run.bin where, and only where, it follows a relayed hop count.
+    let mut r = recording::RecordingReader::open(&d.path().join("own/run.bin")).expect("run.bin");
+    assert_eq!(r.header.format_version, 4);
+    assert_eq!(r.declarations.mode_name(3, 8), "follows_relay");
+    let mut own_mode = 0;
+    while let Some(f) = r.next_frame().expect("frame") {
+        let t = f.telemetry.as_ref().expect("every frame has values");
+        assert_eq!(t.rows.len(), 40);
+        for (i, m) in f.mrvs.iter().enumerate() {
+            let h = hops[&(f.tick, i as u32)];
+            if m.mode == 8 {
+                own_mode += 1;
+                assert!(h.is_some_and(|h| h > 1.0), "tick {}: MRV {i} follows a relay at hops {h:?}", f.tick);
+            } else if m.mode == ipc::Mode::FollowsBeacon as u8 {
+                assert_eq!(h, Some(1.0), "tick {}: MRV {i} follows a beacon it hears", f.tick);
+            }
+        }
+    }
+    assert!(own_mode > 0, "no MRV ever followed a relayed hop count");
+
+    // The kit checks a declaration where it is made, and says a bad value once.
+    let probe = r#"
+import math, mrv_agent as m
+try:
+    m.Declaration(["hops", "Hops"])
+except m.DeclarationError as e:
+    print(e)
+d = m.Declaration([("hops", ""), ("x", "m")], modes=["follows_relay"])
+said = set()
+v, line = d.values_of({"hopz": 1, "x": 2.5}, said)
+print(line); print(v)
+print(d.values_of({"hopz": 1}, said)[1])
+print(d.values_of({"x": math.inf}, said)[1])
+print(m.check_reply(m.Reply(mode="follows_relay"), declaration=d))
+try:
+    m.check_reply(m.Reply(mode="follows_me"), declaration=d)
+except m.ReplyError as e:
+    print(e)
+"#;
+    let o = Command::new(py).args(["-c", probe]).env("PYTHONPATH", repo().join("python")).output().expect("python");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    let want = [
+        "values[1].name 'Hops': expected 1 to 24 bytes of a-z, 0-9 and _, starting with a letter",
+        "reply.telemetry['hopz']: not a declared value (declared: hops, x)",
+        "[nan, 2.5]",
+        "None",
+        "reply.telemetry['x'] = inf: expected a finite number or NaN",
+        "8",
+        "reply.mode = 'follows_me': bad_mode (a mode name must be one the agent declared (declared: follows_relay))",
+    ];
+    assert_eq!(out.lines().collect::<Vec<_>>(), want, "{out}");
 }

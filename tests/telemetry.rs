@@ -75,7 +75,7 @@ fn a_bad_declaration_or_value_is_said_once_and_costs_only_the_record_of_values()
             wire.values[0].name[0] = b'R';
         }
         if role != Role::NoDeclaration {
-            ports.send(&wire.as_command()).expect("declaration");
+            ports.send_then_wake(&wire.as_command(), ipc::NO_WAKE).expect("declaration");
         }
         let mut hello = Command { header, pid: std::process::id(), ..Command::default() };
         hello.header.flags = header_flags::DECLARES;

@@ -7,6 +7,10 @@
 //
 //     cmake -S examples/cpp -B build/cpp && cmake --build build/cpp
 //     swarm run fig10 --variant cooperation --controller build/cpp/libreport_controller.so
+//
+// Built with -DREPORT_TELEMETRY it also puts its own state in the results (docs/your-agent.md,
+// "Values and modes of your own"): the range to its nearest neighbour, `nearest` [m], every tick
+// (swarm export RUN --telemetry). Without it the run is byte for byte `swarm sim`'s.
 #include <cmath>
 #include <vector>
 
@@ -104,7 +108,23 @@ public:
         libm_atan2_ = spec.is("control.atan2", "libm");
     }
 
+#ifdef REPORT_TELEMETRY
+    void declare(mrv::Declaration& d) override { nearest_value_ = d.value("nearest", "m"); }
+#endif
+
     mrv::Reply step(const mrv::Sample& s) override {
+        mrv::Reply r = act(s);
+#ifdef REPORT_TELEMETRY
+        double nearest = std::nan("");
+        for (mrv::Neighbour n : s.neighbours())
+            if (!(n.range() >= nearest)) nearest = n.range();
+        r.set_value(nearest_value_, nearest);
+#endif
+        return r;
+    }
+
+private:
+    mrv::Reply act(const mrv::Sample& s) {
         mrv::Reply r;
         if (!s.has_truth()) return r;  // no pose to act on: stand still
         mrv::Pose p = s.truth();
@@ -126,7 +146,6 @@ public:
         return r;
     }
 
-private:
     double angle_of(double y, double x) const { return libm_atan2_ ? std::atan2(y, x) : atan2_batched(y, x); }
 
     // Body-frame bearing of a neighbour in (-pi, pi].
@@ -234,6 +253,8 @@ private:
     // Per tick, kept to spare an allocation per step.
     std::vector<uint8_t> follow_;
     std::vector<int> hops_;
+    // REPORT_TELEMETRY: the index of `nearest` among the declared values.
+    int nearest_value_ = -1;
 };
 
 }  // namespace

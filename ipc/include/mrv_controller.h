@@ -22,7 +22,7 @@ extern "C" {
 #endif
 
 /* The version of this ABI: mrv_controller_abi_version returns it. */
-#define MRV_CONTROLLER_ABI_VERSION 1u
+#define MRV_CONTROLLER_ABI_VERSION 2u
 
 /* Bytes of the refusal buffer mrv_controller_new may write (why_len). */
 #define MRV_REFUSAL_BYTES 512u
@@ -55,7 +55,7 @@ struct mrv_controller_spec {
     const char* run; /* The run id. */
 };
 
-/* What `mrv_controller_step` fills for one tick: the track rates to apply over `[t_k, t_{k+1}]` and what the world records. `mrv-agent` clears it before each call (zeros, `mode` `MRV_MODE_BLIND`), sends it as the tick's `mrv_command`, and holds the last valid reply instead when it is one the world would drop. 176 bytes. */
+/* What `mrv_controller_step` fills for one tick: the track rates to apply over `[t_k, t_{k+1}]` and what the world records. `mrv-agent` clears it before each call (zeros, `mode` `MRV_MODE_BLIND`), sends it as the tick's `mrv_command`, and holds the last valid reply instead when it is one the world would drop. 312 bytes. */
 struct mrv_reply {
     double track_rates[2]; /* Commanded track rates `ω = (ω_r, ω_l)` (rad/s). */
     double estimate[3]; /* The controller's estimate `(x̂, ŷ, θ̂)`, for the record. */
@@ -68,6 +68,9 @@ struct mrv_reply {
     uint32_t message_len; /* Bytes of `message` to send to the neighbours (`comms`; at most `message_bytes`). */
     uint32_t _pad2;
     uint8_t message[64]; /* The payload for the neighbours. */
+    uint32_t n_values; /* Entries of `values` (`mrv-agent` sets it to the declared count before each call). */
+    uint32_t _pad3;
+    double values[16]; /* The declared values this tick (`mrv_controller_declare`), in its order; `mrv-agent` sets them NaN (none this tick) before each call. */
 };
 
 /* Exported with default visibility from a library built with -fvisibility=hidden. */
@@ -88,11 +91,40 @@ MRV_EXPORT int32_t mrv_controller_step(void* controller, const struct mrv_sensor
 /* Frees the controller at the end of the run. */
 MRV_EXPORT void mrv_controller_free(void* controller);
 
+/* Optional (a library without it declares nothing). Called once after mrv_controller_new: fill declaration with the values each reply carries and the modes of the controller's own (mrv_declare_value, mrv_declare_mode), return 0. A declaration that breaks the rules refuses the run (mrv-agent exits 2 naming the entry). Then mrv-agent sets reply->n_values to the count and every value NaN before each step. */
+MRV_EXPORT int32_t mrv_controller_declare(void* controller, struct mrv_declaration* declaration);
+
 /* Defines mrv_controller_abi_version and mrv_controller_protocol_version: write it once in the
  * library, at file scope. */
 #define MRV_CONTROLLER_ABI()                                                                   \
     MRV_EXPORT uint32_t mrv_controller_abi_version(void) { return MRV_CONTROLLER_ABI_VERSION; } \
     MRV_EXPORT uint32_t mrv_controller_protocol_version(void) { return MRV_PROTOCOL_VERSION; }
+
+/* Copies at most n bytes of text into a NUL-padded field; -1 if it does not fit. */
+static inline int mrv_fill_name(uint8_t* field, size_t n, const char* text) {
+    size_t len = strlen(text);
+    if (len > n) return -1;
+    memset(field, 0, n);
+    memcpy(field, text, len);
+    return 0;
+}
+
+/* Declares the next value (name: a-z, 0-9, _; unit: may be ""), in mrv_controller_declare: its
+ * index in reply->values, or -1 when there is no room or the name or unit is too long (mrv-agent
+ * checks the rest and names what is wrong). */
+static inline int mrv_declare_value(struct mrv_declaration* d, const char* name, const char* unit) {
+    if (d->n_values >= MRV_MAX_VALUES) return -1;
+    struct mrv_value_name* v = &d->values[d->n_values];
+    if (mrv_fill_name(v->name, sizeof v->name, name) != 0 || mrv_fill_name(v->unit, sizeof v->unit, unit) != 0) return -1;
+    return (int)d->n_values++;
+}
+
+/* Declares the next mode of the controller's own: its reply->mode value, or -1. */
+static inline int mrv_declare_mode(struct mrv_declaration* d, const char* name) {
+    if (d->n_modes >= MRV_MAX_DECLARED_MODES) return -1;
+    if (mrv_fill_name(d->modes[d->n_modes].name, sizeof d->modes[d->n_modes].name, name) != 0) return -1;
+    return (int)(MRV_FIRST_DECLARED_MODE + d->n_modes++);
+}
 
 /* The parameter of the spec with this dotted key, or NULL (the keys are sorted). */
 static inline const struct mrv_param* mrv_param_find(const struct mrv_controller_spec* spec, const char* key) {

@@ -20,6 +20,7 @@
 #define MRV_CONTROLLER_HPP
 
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -192,6 +193,14 @@ struct Reply {
     // message_bytes; a longer one is held as message_too_long).
     std::array<uint8_t, MRV_MAX_MESSAGE_BYTES> message{};
     uint32_t message_len = 0;
+    // The controller's declared values this tick (Controller::declare), by the index declare
+    // gave them; NaN: none this tick. A mode of its own is set with set_mode(the value declare gave).
+    std::array<double, MRV_MAX_VALUES> values = nan_values();
+
+    void set_value(int k, double v) {
+        if (k >= 0 && static_cast<std::size_t>(k) < values.size()) values[static_cast<std::size_t>(k)] = v;
+    }
+    void set_mode(int value) { mode = static_cast<Mode>(value); }
 
     void set_message(const void* bytes, std::size_t n) {
         message_len = static_cast<uint32_t>(n);
@@ -208,7 +217,38 @@ struct Reply {
         r->mode = static_cast<uint8_t>(mode);
         r->message_len = message_len;
         std::memcpy(r->message, message.data(), message.size());
+        // mrv-agent set n_values to the declared count.
+        for (uint32_t k = 0; k < r->n_values && k < MRV_MAX_VALUES; k++) r->values[k] = values[k];
     }
+
+private:
+    static std::array<double, MRV_MAX_VALUES> nan_values() {
+        std::array<double, MRV_MAX_VALUES> v;
+        v.fill(std::nan(""));
+        return v;
+    }
+};
+
+// What a controller declares of its own, in Controller::declare: values its replies carry
+// (Reply::set_value with the index value() returns) and modes (Reply::set_mode with the value
+// mode() returns). Names: a-z, 0-9 and _, starting with a letter; mrv-agent checks the rules and
+// refuses the run naming what is wrong.
+class Declaration {
+public:
+    explicit Declaration(mrv_declaration* d) : d_(d) {}
+    int value(const char* name, const char* unit = "") {
+        int k = mrv_declare_value(d_, name, unit);
+        if (k < 0) throw std::runtime_error(std::string("cannot declare the value ") + name);
+        return k;
+    }
+    int mode(const char* name) {
+        int m = mrv_declare_mode(d_, name);
+        if (m < 0) throw std::runtime_error(std::string("cannot declare the mode ") + name);
+        return m;
+    }
+
+private:
+    mrv_declaration* d_;
 };
 
 // The base of a controller: made once per MRV and run (init with the spec before the first
@@ -220,6 +260,8 @@ public:
     virtual ~Controller() = default;
     // ARGoS's Init. Throw (mrv::Refused or any std::exception) to refuse the run.
     virtual void init(const Spec&) {}
+    // Values and modes of its own, declared once after init (none by default).
+    virtual void declare(Declaration&) {}
     // ARGoS's ControlStep: one tick.
     virtual Reply step(const Sample& sample) = 0;
     // ARGoS's Reset: back to the state right after init. mrv-swarm never resets a controller in
@@ -271,6 +313,20 @@ inline int32_t step(void* c, const mrv_sensor_sample* s, const mrv_inbox* inbox,
 
 inline void destroy(void* c) { delete static_cast<Holder*>(c); }
 
+inline int32_t declare(void* c, mrv_declaration* d) {
+    auto* h = static_cast<Holder*>(c);
+    try {
+        Declaration decl(d);
+        h->controller->declare(decl);
+        return 0;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "mrv-agent: MRV %u: declare threw: %s\n", h->id, e.what());
+    } catch (...) {
+        std::fprintf(stderr, "mrv-agent: MRV %u: declare threw an exception that is not a std::exception\n", h->id);
+    }
+    return 1;
+}
+
 }  // namespace detail
 }  // namespace mrv
 
@@ -284,6 +340,9 @@ inline void destroy(void* c) { delete static_cast<Holder*>(c); }
                                                       const mrv_inbox* inbox, mrv_reply* r) {             \
         return ::mrv::detail::step(c, s, inbox, r);                                                       \
     }                                                                                                     \
-    extern "C" MRV_EXPORT void mrv_controller_free(void* c) { ::mrv::detail::destroy(c); }
+    extern "C" MRV_EXPORT void mrv_controller_free(void* c) { ::mrv::detail::destroy(c); }              \
+    extern "C" MRV_EXPORT int32_t mrv_controller_declare(void* c, mrv_declaration* d) {                   \
+        return ::mrv::detail::declare(c, d);                                                              \
+    }
 
 #endif  // MRV_CONTROLLER_HPP

@@ -9,12 +9,12 @@ use std::ffi::c_char;
 use std::fmt::Write as _;
 
 use crate::layout::{Layout, c_struct_body, layout, plain, wire_struct};
-use crate::msg::{Command, Kind, MAX_MESSAGE_BYTES, Mode};
+use crate::msg::{Command, Kind, MAX_MESSAGE_BYTES, MAX_VALUES, Mode};
 
 /// The version of this ABI, returned by the library's [`SYMBOL_ABI_VERSION`]; bumped with any
 /// change to a struct or a function below (a change of the wire layout bumps
 /// [`crate::PROTOCOL_VERSION`], which the library returns from [`SYMBOL_PROTOCOL_VERSION`]).
-pub const CONTROLLER_ABI_VERSION: u32 = 1;
+pub const CONTROLLER_ABI_VERSION: u32 = 2;
 
 /// `uint32_t mrv_controller_abi_version(void)`: the [`CONTROLLER_ABI_VERSION`] the library was
 /// built against (`MRV_CONTROLLER_ABI()` defines it).
@@ -28,6 +28,9 @@ pub const SYMBOL_NEW: &str = "mrv_controller_new";
 pub const SYMBOL_STEP: &str = "mrv_controller_step";
 /// `void mrv_controller_free(void*)`.
 pub const SYMBOL_FREE: &str = "mrv_controller_free";
+/// `int32_t mrv_controller_declare(void*, struct mrv_declaration*)`: optional; the values and
+/// modes of the controller's own ([`crate::Declaration`]).
+pub const SYMBOL_DECLARE: &str = "mrv_controller_declare";
 
 /// Bytes of the `why` buffer `mrv_controller_new` may write its refusal into.
 pub const REFUSAL_BYTES: usize = 512;
@@ -117,6 +120,12 @@ wire_struct! {
         pub _pad2: u32,
         /// The payload for the neighbours.
         pub message: [u8; MAX_MESSAGE_BYTES],
+        /// Entries of `values` (`mrv-agent` sets it to the declared count before each call).
+        pub n_values: u32,
+        pub _pad3: u32,
+        /// The declared values this tick (`mrv_controller_declare`), in its order; `mrv-agent`
+        /// sets them NaN (none this tick) before each call.
+        pub values: [f64; MAX_VALUES],
     }
 }
 
@@ -134,6 +143,9 @@ impl Default for Reply {
             message_len: 0,
             _pad2: 0,
             message: [0; MAX_MESSAGE_BYTES],
+            n_values: 0,
+            _pad3: 0,
+            values: [0.0; MAX_VALUES],
         }
     }
 }
@@ -157,7 +169,19 @@ impl Reply {
         c.message_len = self.message_len;
         let n = (self.message_len as usize).min(MAX_MESSAGE_BYTES);
         c.message[..n].copy_from_slice(&self.message[..n]);
+        c.n_values = self.n_values;
+        c.values = self.values;
         c
+    }
+
+    /// A cleared reply for a controller that declared `n` values: zeros, mode blind, the
+    /// values NaN (none this tick).
+    pub fn cleared(n: usize) -> Self {
+        let mut r = Self::default();
+        let n = n.min(MAX_VALUES);
+        r.n_values = n as u32;
+        r.values[..n].fill(f64::NAN);
+        r
     }
 }
 
@@ -167,7 +191,7 @@ pub fn structs() -> Vec<Layout> {
 }
 
 /// The functions a controller library exports, with their C prototypes and docs.
-const FUNCTIONS: [(&str, &str, &str); 5] = [
+const FUNCTIONS: [(&str, &str, &str); 6] = [
     (
         SYMBOL_ABI_VERSION,
         "uint32_t mrv_controller_abi_version(void)",
@@ -194,6 +218,15 @@ const FUNCTIONS: [(&str, &str, &str); 5] = [
          pointers past the call.",
     ),
     (SYMBOL_FREE, "void mrv_controller_free(void* controller)", "Frees the controller at the end of the run."),
+    (
+        SYMBOL_DECLARE,
+        "int32_t mrv_controller_declare(void* controller, struct mrv_declaration* declaration)",
+        "Optional (a library without it declares nothing). Called once after mrv_controller_new: \
+         fill declaration with the values each reply carries and the modes of the controller's own \
+         (mrv_declare_value, mrv_declare_mode), return 0. A declaration that breaks the rules refuses the run \
+         (mrv-agent exits 2 naming the entry). Then mrv-agent sets reply->n_values to the count and every value \
+         NaN before each step.",
+    ),
 ];
 
 /// The C header of the controller ABI (`ipc/include/mrv_controller.h`).
@@ -243,6 +276,32 @@ const HELPERS: &str = r#"
 #define MRV_CONTROLLER_ABI()                                                                   \
     MRV_EXPORT uint32_t mrv_controller_abi_version(void) { return MRV_CONTROLLER_ABI_VERSION; } \
     MRV_EXPORT uint32_t mrv_controller_protocol_version(void) { return MRV_PROTOCOL_VERSION; }
+
+/* Copies at most n bytes of text into a NUL-padded field; -1 if it does not fit. */
+static inline int mrv_fill_name(uint8_t* field, size_t n, const char* text) {
+    size_t len = strlen(text);
+    if (len > n) return -1;
+    memset(field, 0, n);
+    memcpy(field, text, len);
+    return 0;
+}
+
+/* Declares the next value (name: a-z, 0-9, _; unit: may be ""), in mrv_controller_declare: its
+ * index in reply->values, or -1 when there is no room or the name or unit is too long (mrv-agent
+ * checks the rest and names what is wrong). */
+static inline int mrv_declare_value(struct mrv_declaration* d, const char* name, const char* unit) {
+    if (d->n_values >= MRV_MAX_VALUES) return -1;
+    struct mrv_value_name* v = &d->values[d->n_values];
+    if (mrv_fill_name(v->name, sizeof v->name, name) != 0 || mrv_fill_name(v->unit, sizeof v->unit, unit) != 0) return -1;
+    return (int)d->n_values++;
+}
+
+/* Declares the next mode of the controller's own: its reply->mode value, or -1. */
+static inline int mrv_declare_mode(struct mrv_declaration* d, const char* name) {
+    if (d->n_modes >= MRV_MAX_DECLARED_MODES) return -1;
+    if (mrv_fill_name(d->modes[d->n_modes].name, sizeof d->modes[d->n_modes].name, name) != 0) return -1;
+    return (int)(MRV_FIRST_DECLARED_MODE + d->n_modes++);
+}
 
 /* The parameter of the spec with this dotted key, or NULL (the keys are sorted). */
 static inline const struct mrv_param* mrv_param_find(const struct mrv_controller_spec* spec, const char* key) {

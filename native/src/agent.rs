@@ -8,7 +8,7 @@ use std::ffi::c_void;
 use std::sync::Arc;
 
 use ipc::controller::{REFUSAL_BYTES, Reply};
-use ipc::{Command, Held, Inbox, Mode, ReplyLimits, SensorSample};
+use ipc::{Command, Declaration, Declared, Held, Inbox, Mode, ReplyLimits, SensorSample};
 
 use crate::library::{Library, LoadError};
 use crate::spec::{OwnedSpec, SpecInput};
@@ -26,6 +26,8 @@ pub struct NativeAgent {
     /// The last valid reply (before the first: stand still, as the kit does).
     held: Reply,
     errors: u64,
+    /// What `mrv_controller_declare` declared (nothing without it).
+    declared: Option<Declared>,
     /// Failed ticks by `Held` reason (its value as the index).
     said: [u32; 8],
     // The spec outlives the controller, which may keep its pointers; the library outlives both.
@@ -48,17 +50,41 @@ impl NativeAgent {
             let why = if text.is_empty() { "mrv_controller_new returned NULL and said no reason".into() } else { text };
             return Err(LoadError::Refused { path: lib.path().display().to_string(), id: input.id, why });
         }
-        Ok(Self {
+        let mut agent = Self {
             id: input.id,
             handle,
             limits: input.constants.limits,
             reply: Reply::default(),
             held: Reply { mode: Mode::Stopped as u8, ..Reply::default() },
             errors: 0,
+            declared: None,
             said: [0; 8],
             _spec: spec,
             lib,
-        })
+        };
+        if let Some(declare) = agent.lib.declare {
+            let mut wire = Declaration::default();
+            // SAFETY: the handle is the library's own; the declaration is valid for the call.
+            let status = unsafe { declare(agent.handle, &mut wire) };
+            let failed = |why: String| LoadError::Declaration {
+                path: agent.lib.path().display().to_string(),
+                id: input.id,
+                why,
+            };
+            if status != 0 {
+                return Err(failed(format!("returned {status} (0: declared)")));
+            }
+            let declared = Declared::from_wire(&wire).map_err(|e| failed(e.to_string()))?;
+            agent.limits = agent.limits.with_declared_modes(declared.modes.len());
+            agent.held = Reply { mode: Mode::Stopped as u8, ..Reply::cleared(declared.values.len()) };
+            agent.declared = Some(declared).filter(|d| !d.is_empty());
+        }
+        Ok(agent)
+    }
+
+    /// What the library declared of its own (`mrv_controller_declare`), if anything.
+    pub fn declared(&self) -> Option<&Declared> {
+        self.declared.as_ref()
     }
 
     pub fn id(&self) -> u32 {
@@ -73,7 +99,7 @@ impl NativeAgent {
     /// One tick: the library's step on this sample and inbox, its reply as the tick's command.
     pub fn tick_with(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
         let tick = s.header.tick;
-        self.reply = Reply::default();
+        self.reply = Reply::cleared(self.declared.as_ref().map_or(0, |d| d.values.len()));
         let inbox = inbox.map_or(std::ptr::null(), |i| i as *const Inbox);
         // SAFETY: the handle is the library's own; the sample, inbox and reply are valid for
         // the call, which is all the ABI lets the library keep them.

@@ -5,14 +5,15 @@ use std::ffi::{c_char, c_void};
 use std::path::{Path, PathBuf};
 
 use ipc::controller::{
-    CONTROLLER_ABI_VERSION, ControllerSpec, Reply, SYMBOL_ABI_VERSION, SYMBOL_FREE, SYMBOL_NEW,
+    CONTROLLER_ABI_VERSION, ControllerSpec, Reply, SYMBOL_ABI_VERSION, SYMBOL_DECLARE, SYMBOL_FREE, SYMBOL_NEW,
     SYMBOL_PROTOCOL_VERSION, SYMBOL_STEP,
 };
-use ipc::{Inbox, SensorSample};
+use ipc::{Declaration, Inbox, SensorSample};
 
 pub(crate) type NewFn = unsafe extern "C" fn(*const ControllerSpec, *mut c_char, usize) -> *mut c_void;
 pub(crate) type StepFn = unsafe extern "C" fn(*mut c_void, *const SensorSample, *const Inbox, *mut Reply) -> i32;
 pub(crate) type FreeFn = unsafe extern "C" fn(*mut c_void);
+pub(crate) type DeclareFn = unsafe extern "C" fn(*mut c_void, *mut Declaration) -> i32;
 type VersionFn = unsafe extern "C" fn() -> u32;
 
 /// Why a library cannot run a controller; each names the file.
@@ -41,6 +42,8 @@ pub enum LoadError {
     Protocol { path: String, found: u32, expected: u32 },
     #[error("--controller {path}: refused MRV {id}: {why}")]
     Refused { path: String, id: u32, why: String },
+    #[error("--controller {path}: MRV {id}: mrv_controller_declare: {why}")]
+    Declaration { path: String, id: u32, why: String },
 }
 
 /// A loaded controller library and its functions.
@@ -49,6 +52,8 @@ pub struct Library {
     pub(crate) new: NewFn,
     pub(crate) step: StepFn,
     pub(crate) free: FreeFn,
+    /// `mrv_controller_declare`, if the library exports it.
+    pub(crate) declare: Option<DeclareFn>,
     // Last: the functions above point into it.
     _lib: libloading::Library,
 }
@@ -98,6 +103,7 @@ impl Library {
                 new: symbol(&lib, &shown, SYMBOL_NEW)?,
                 step: symbol(&lib, &shown, SYMBOL_STEP)?,
                 free: symbol(&lib, &shown, SYMBOL_FREE)?,
+                declare: symbol(&lib, &shown, SYMBOL_DECLARE).ok(),
                 path: abs,
                 _lib: lib,
             })

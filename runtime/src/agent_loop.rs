@@ -15,6 +15,10 @@ pub trait AgentStep {
     fn id(&self) -> u32;
     /// The tick's command for this sample and, when messages are on and arrived, this inbox.
     fn step(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command;
+    /// Values and modes of the agent's own, declared before its hello (none for the report's).
+    fn declared(&self) -> Option<&ipc::Declared> {
+        None
+    }
 }
 
 impl AgentStep for agents::Agent {
@@ -34,6 +38,9 @@ impl AgentStep for native::NativeAgent {
     #[inline]
     fn step(&mut self, s: &SensorSample, inbox: Option<&Inbox>) -> Command {
         self.tick_with(s, inbox)
+    }
+    fn declared(&self) -> Option<&ipc::Declared> {
+        native::NativeAgent::declared(self)
     }
 }
 
@@ -133,7 +140,7 @@ pub fn run<A: AgentStep>(
     stop: &AtomicBool,
 ) -> Result<(Exit, LoopStats), TransportError> {
     for seat in seats.iter() {
-        send_hello(seat.ports, seat.agent.id(), cfg)?;
+        send_hello(seat.ports, seat.agent.id(), seat.agent.declared(), cfg)?;
     }
     let mut at: Vec<Progress> = seats
         .iter()
@@ -192,13 +199,26 @@ struct Progress {
     inbox: Option<Box<ipc::Inbox>>,
 }
 
-/// The agent's hello: its pid and the scenario it read, stamped with the run's token.
-fn send_hello(ports: &AgentPorts, id: u32, cfg: &LoopConfig) -> Result<(), TransportError> {
+/// The agent's hello: its pid and the scenario it read, stamped with the run's token; an agent
+/// that declares values or modes of its own sends its declaration just before it.
+fn send_hello(
+    ports: &AgentPorts,
+    id: u32,
+    declared: Option<&ipc::Declared>,
+    cfg: &LoopConfig,
+) -> Result<(), TransportError> {
+    let mut flags = ipc::header_flags::SERVES_RUNS;
+    if let Some(d) = declared {
+        let header = Header { run_token: cfg.run_token, protocol: cfg.protocol, sender: id, ..Header::default() };
+        // Unannounced: the hello's wake-up reads both.
+        ports.send_then_wake(&d.to_wire(header).as_command(), ipc::NO_WAKE)?;
+        flags |= ipc::header_flags::DECLARES;
+    }
     let hello = Command {
         header: Header {
             run_token: cfg.run_token,
             protocol: cfg.protocol,
-            flags: ipc::header_flags::SERVES_RUNS,
+            flags,
             tick: 0,
             sender: id,
             kind: Kind::Hello as u32,

@@ -13,6 +13,7 @@
  *     loop-new    mrv_controller_new never returns
  *     fork-new    mrv_controller_new forks a child that sleeps for a minute
  *     fork@K      the step forks such a child on tick K
+ *     declare     mrv_controller_declare declares a value named `Hops` (the rules refuse it)
  *
  * and in every process that loads it, whatever the MRV, $MRV_LOAD_FAULT names a mistake of its
  * load (a constructor run by dlopen, so `mrv-agent --check` makes it too):
@@ -119,3 +120,9 @@ int32_t mrv_controller_step(void* controller, const struct mrv_sensor_sample* s,
 }
 
 void mrv_controller_free(void* controller) { free(controller); }
+
+MRV_EXPORT int32_t mrv_controller_declare(void* controller, struct mrv_declaration* d) {
+    const struct faulty* f = controller;
+    if (f->mine && strcmp(f->kind, "declare") == 0) mrv_declare_value(d, "Hops", "");
+    return 0;
+}
