@@ -965,3 +965,29 @@ except m.ReplyError as e:
     ];
     assert_eq!(out.lines().collect::<Vec<_>>(), want, "{out}");
 }
+
+/// Issue 55: a study of the relay agent with its own values: `runs.csv` has each value's last,
+/// mean and largest per run, and `comparisons.csv` compares them paired like every other metric.
+#[test]
+fn a_study_summarises_and_compares_an_agents_own_values() {
+    let Some(py) = python() else { return };
+    let d = tmp();
+    let own = agent_command(py, None, "examples/python/relay_telemetry_agent.py", "");
+    let args = ["mc", "relay", "--variant", "relay", "--runs", "2", "--set", "duration=20", "-q", "--out", "study"];
+    swarm_ok(d.path(), &[&args[..], &["--agent-command", &own, "--sweep", "comms.loss=0,0.5"]].concat());
+    let runs = std::fs::read_to_string(d.path().join("study/runs.csv")).expect("runs.csv");
+    let header: Vec<&str> = runs.lines().next().unwrap().split(',').collect();
+    let at = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    let (last, mean, max) = (at("value_hops_last"), at("value_hops_mean"), at("value_nearest_max"));
+    assert_eq!(header.len(), at("failed_mrvs") + 1 + 9, "three values, three figures each, at the end");
+    let rows: Vec<Vec<&str>> = runs.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        let num = |k: usize| r[k].parse::<f64>().unwrap_or_else(|_| panic!("{} is no number in {r:?}", header[k]));
+        assert!(num(last) >= 0.0 && num(mean) >= 0.0 && num(max) > 0.0, "{r:?}");
+    }
+    let comparisons = std::fs::read_to_string(d.path().join("study/comparisons.csv")).expect("comparisons.csv");
+    for metric in ["value_hops_last", "value_hops_mean", "value_nearest_max"] {
+        assert!(comparisons.lines().any(|l| l.contains(&format!(",{metric},"))), "{metric}:\n{comparisons}");
+    }
+}

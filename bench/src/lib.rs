@@ -203,6 +203,7 @@ const ALL: &[&dyn Section] = &[
     &sections::engine::Engine,
     &sections::latency::Latency,
     &sections::messages::Messages,
+    &sections::telemetry::Telemetry,
     &sections::lockstep::Lockstep,
     &sections::loaded::Loaded,
     &sections::bridge::Bridge,

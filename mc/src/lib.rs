@@ -248,6 +248,10 @@ pub struct Sample {
     /// What real processes measured (`None` in-process).
     #[serde(default)]
     pub timing: Option<ProcessTiming>,
+    /// The values the agents declared of their own, each summarised over the run (empty for
+    /// the built-in agent): `runs.csv`'s `value_*` columns.
+    #[serde(default)]
+    pub values: Vec<outputs::summary::ValueSummary>,
 }
 
 impl Sample {
@@ -274,6 +278,8 @@ pub struct Outcome {
     pub result: RunResult,
     pub curve: Vec<u32>,
     pub timing: Option<ProcessTiming>,
+    /// Its agents' declared values over the run ([`Sample::values`]).
+    pub values: Vec<outputs::summary::ValueSummary>,
 }
 
 /// Runs `s` in-process and returns its result and arrival curve (no files).
@@ -284,7 +290,7 @@ pub fn run_in_process(s: &Scenario) -> Result<Outcome> {
         builder.record(v);
         curve.push(v.world.accounting().inside as u32);
     })?;
-    Ok(Outcome { result: builder.finish(&world), curve, timing: None })
+    Ok(Outcome { result: builder.finish(&world), curve, timing: None, values: Vec::new() })
 }
 
 /// How one worker thread runs its samples: a plain function of the sample, or a runner that
@@ -355,6 +361,7 @@ pub fn run_all_with<'r>(
                 result: o.result,
                 curve: o.curve,
                 timing: o.timing,
+                values: o.values,
             });
             progress.inc(1);
             let out = out.map_err(|e| {

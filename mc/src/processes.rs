@@ -156,7 +156,8 @@ impl RunSample for ProcessRunner<'_> {
         let realtime = self.settings.realtime.or(self.conds[c].realtime);
         // Lockstep samples stay the in-process ones byte for byte: the ages are real time's measure.
         let timing = summary.processes.as_ref().filter(|_| realtime.is_some()).map(timing_of);
-        Ok(Outcome { result: summary.result, curve: curve_of(&arrived), timing })
+        let values = summary.telemetry.map(|t| t.values).unwrap_or_default();
+        Ok(Outcome { result: summary.result, curve: curve_of(&arrived), timing, values })
     }
 }
 
@@ -217,5 +218,6 @@ pub fn run_realtime_and_replay(s: &Scenario, speed: f64, work: &Path, c: usize, 
     let curve = curve_of(&arrived);
     let _ = std::fs::remove_dir_all(&dir);
     let timing = summary.processes.as_ref().map(timing_of);
-    Ok((Outcome { result: summary.result, curve, timing }, equal))
+    let values = summary.telemetry.map(|t| t.values).unwrap_or_default();
+    Ok((Outcome { result: summary.result, curve, timing, values }, equal))
 }

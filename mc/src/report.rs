@@ -278,14 +278,38 @@ fn csv_cell(v: &str) -> String {
     if v.contains(',') || v.contains('"') { format!("\"{}\"", v.replace('"', "\"\"")) } else { v.to_string() }
 }
 
+/// The names of the values the samples' agents declared, each once, in the order first met.
+pub fn value_names(samples: &[Sample]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for v in samples.iter().flat_map(|s| &s.values) {
+        if !out.contains(&v.name) {
+            out.push(v.name.clone());
+        }
+    }
+    out
+}
+
+/// The figures of one declared value a run summarises it by (`runs.csv`'s `value_<name>_<figure>`).
+pub const VALUE_FIGURES: [&str; 3] = ["last", "mean", "max"];
+
+/// Figure `k` of [`VALUE_FIGURES`] of value `name` in sample `s` (`None`: not declared, or
+/// never given).
+fn value_figure(s: &Sample, name: &str, k: usize) -> Option<f64> {
+    let v = s.values.iter().find(|v| v.name == name)?;
+    [v.last, v.mean, v.max][k]
+}
+
 /// Writes `runs.csv`.
 pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Result<()> {
     let names = key_names(conds);
+    let values = value_names(samples);
     let mut out = String::new();
     let keys = if names.is_empty() { String::new() } else { format!("{},", names.join(",")) };
+    let value_columns: String =
+        values.iter().flat_map(|n| VALUE_FIGURES.iter().map(move |f| format!(",value_{n}_{f}"))).collect();
     let _ = writeln!(
         out,
-        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks,faulty,died,silent,restarted,failed_mrvs"
+        "condition,{keys}run,seed,agents,arrived,ever_arrived,first_arrival_mean,first_arrival_median,first_arrival_max,contact_pairs,overlap_pairs,min_separation,rms_position,rms_theta,rms_range,mean_nees,new_contact_pairs,arrival_t50,arrival_t80,command_age_mean,miss_rate,program,dropped,held_ticks,faulty,died,silent,restarted,failed_mrvs{value_columns}"
     );
     for s in samples {
         let c = &conds[s.condition];
@@ -293,7 +317,7 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
         let kc = if names.is_empty() { String::new() } else { format!("{},", key_cells(c, &names)) };
         let age = AgeSummary::of(s.timing.iter());
         let m = &s.result.faults.mrvs;
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{},{kc}{},{},{},{},{},{},{},{},{},{},{},{:?},{:?},{:?},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             s.condition,
@@ -326,6 +350,12 @@ pub fn write_runs(path: &Path, conds: &[Condition], samples: &[Sample]) -> Resul
             m.restarted.len(),
             m.failed.len(),
         );
+        for n in &values {
+            for k in 0..VALUE_FIGURES.len() {
+                let _ = write!(out, ",{}", opt(value_figure(s, n, k)));
+            }
+        }
+        out.push('\n');
     }
     Ok(outputs::files::write_whole(path, out.as_bytes())?)
 }
@@ -533,11 +563,20 @@ pub struct Comparison {
 }
 
 /// Every pair of conditions that differ in exactly one key, in condition order, each on every
-/// metric of [`METRICS`] (`arrived` first) that both have on some seed.
+/// metric of [`METRICS`] (`arrived` first) and then every declared value's figures
+/// (`value_<name>_last`, …) that both have on some seed.
 pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
     let mut out = Vec::new();
-    let by_seed = |c: usize| -> std::collections::BTreeMap<u64, [Option<f64>; METRICS.len()]> {
-        samples.iter().filter(|s| s.condition == c).map(|s| (s.seed, metric_values(s))).collect()
+    let values = value_names(samples);
+    let mut metrics: Vec<String> = METRICS.iter().map(|m| m.to_string()).collect();
+    metrics.extend(values.iter().flat_map(|n| VALUE_FIGURES.iter().map(move |f| format!("value_{n}_{f}"))));
+    let of = |s: &Sample| -> Vec<Option<f64>> {
+        let mut v = metric_values(s).to_vec();
+        v.extend(values.iter().flat_map(|n| (0..VALUE_FIGURES.len()).map(move |k| value_figure(s, n, k))));
+        v
+    };
+    let by_seed = |c: usize| -> std::collections::BTreeMap<u64, Vec<Option<f64>>> {
+        samples.iter().filter(|s| s.condition == c).map(|s| (s.seed, of(s))).collect()
     };
     for (i, a) in conds.iter().enumerate() {
         for (j, b) in conds.iter().enumerate().skip(i + 1) {
@@ -550,7 +589,7 @@ pub fn compare(conds: &[Condition], samples: &[Sample]) -> Vec<Comparison> {
             }
             let (sa, sb) = (by_seed(i), by_seed(j));
             let k = differ[0];
-            for (m, metric) in METRICS.iter().enumerate() {
+            for (m, metric) in metrics.iter().enumerate() {
                 let paired: Vec<(f64, f64)> =
                     sa.iter().filter_map(|(seed, x)| Some((x[m]?, sb.get(seed)?[m]?))).collect();
                 if paired.is_empty() {

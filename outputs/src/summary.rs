@@ -491,10 +491,65 @@ pub struct RunSummary {
     pub telemetry: Option<Telemetry>,
 }
 
-/// `summary.json`'s `telemetry`: each distinct declaration once, with the MRVs that made it.
+/// `summary.json`'s `telemetry`: each distinct declaration once, with the MRVs that made it,
+/// and each declared value summarised over the run.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Telemetry {
     pub declarations: Vec<DeclarationGroup>,
+    pub values: Vec<ValueSummary>,
+}
+
+/// One declared value over a run (the columns `value_<name>_last`, `_mean` and `_max` of Monte
+/// Carlo's `runs.csv`): per MRV that gave it at some tick, its last value, its mean over the
+/// ticks it gave one and its largest, each averaged over those MRVs (`null`: no MRV gave one).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ValueSummary {
+    pub name: String,
+    pub unit: String,
+    /// MRVs that gave it at some tick.
+    pub mrvs: usize,
+    pub last: Option<f64>,
+    pub mean: Option<f64>,
+    pub max: Option<f64>,
+}
+
+/// One MRV's running figures of one value (NaN: not given that tick, not counted).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ValueAcc {
+    n: u64,
+    sum: f64,
+    last: f64,
+    max: f64,
+}
+
+impl ValueAcc {
+    pub fn add(&mut self, v: f64) {
+        if v.is_nan() {
+            return;
+        }
+        self.max = if self.n == 0 { v } else { self.max.max(v) };
+        self.n += 1;
+        self.sum += v;
+        self.last = v;
+    }
+}
+
+impl ValueSummary {
+    /// The value `name` from each MRV's running figures (`None` where it does not declare it).
+    pub fn of<'a>(name: &str, unit: &str, per_mrv: impl Iterator<Item = Option<&'a ValueAcc>>) -> Self {
+        let given: Vec<&ValueAcc> = per_mrv.flatten().filter(|a| a.n > 0).collect();
+        let avg = |f: &dyn Fn(&ValueAcc) -> f64| {
+            (!given.is_empty()).then(|| given.iter().map(|a| f(a)).sum::<f64>() / given.len() as f64)
+        };
+        Self {
+            name: name.to_string(),
+            unit: unit.to_string(),
+            mrvs: given.len(),
+            last: avg(&|a| a.last),
+            mean: avg(&|a| a.sum / a.n as f64),
+            max: avg(&|a| a.max),
+        }
+    }
 }
 
 /// One declaration and the MRVs whose agents made it.
@@ -516,8 +571,19 @@ pub struct DeclaredMode {
 }
 
 impl Telemetry {
-    /// The summary of `d`; `None` when no agent declared anything.
-    pub fn of(d: &recording::RunDeclarations) -> Option<Self> {
+    /// The summary of `d` with each value's figures from `acc` (per MRV, per declared value);
+    /// `None` when no agent declared anything.
+    pub fn of(d: &recording::RunDeclarations, acc: &[Vec<ValueAcc>]) -> Option<Self> {
+        let values =
+            d.columns()
+                .iter()
+                .map(|c| {
+                    let per_mrv = d.mrvs.iter().zip(acc).map(|(decl, a)| {
+                        decl.as_ref().and_then(|decl| decl.value_index(&c.name)).and_then(|k| a.get(k))
+                    });
+                    ValueSummary::of(&c.name, &c.unit, per_mrv)
+                })
+                .collect();
         let mut groups: Vec<(ipc::Declared, Vec<u32>)> = Vec::new();
         for (i, decl) in d.mrvs.iter().enumerate() {
             let Some(decl) = decl else { continue };
@@ -527,6 +593,7 @@ impl Telemetry {
             }
         }
         (!groups.is_empty()).then(|| Self {
+            values,
             declarations: groups
                 .into_iter()
                 .map(|(decl, mrvs)| DeclarationGroup {

@@ -92,6 +92,8 @@ pub struct RunWriter {
     /// What the agents declared (empty for the report's agents): `run.bin`'s format 4 and the
     /// summary's `telemetry`.
     declarations: RunDeclarations,
+    /// Per MRV, per declared value, its running figures (every tick, recorded or not).
+    value_acc: Vec<Vec<super::summary::ValueAcc>>,
 }
 
 /// Ages from this many ticks on share the last bin.
@@ -170,6 +172,11 @@ impl RunWriter {
             started: Instant::now(),
             line: String::with_capacity(256),
             ages: vec![Vec::new(); n],
+            value_acc: declarations
+                .mrvs
+                .iter()
+                .map(|d| vec![super::summary::ValueAcc::default(); d.as_ref().map_or(0, |d| d.values.len())])
+                .collect(),
             declarations,
         })
     }
@@ -182,6 +189,21 @@ impl RunWriter {
     /// Per MRV, how many ticks its applied command had each age (index = age in ticks).
     pub fn command_ages(&self) -> &[Vec<u64>] {
         &self.ages
+    }
+
+    /// Every active declaring MRV's values of this tick into its running figures.
+    fn accumulate_values(&mut self, v: &TickView<'_>) {
+        for (i, acc) in self.value_acc.iter_mut().enumerate() {
+            if acc.is_empty() || v.world.status()[i] != Status::Active {
+                continue;
+            }
+            let values = v.commands[i].values();
+            if values.len() == acc.len() {
+                for (a, &x) in acc.iter_mut().zip(values) {
+                    a.add(x);
+                }
+            }
+        }
     }
 
     fn count_ages(&mut self, v: &TickView<'_>) {
@@ -277,19 +299,32 @@ impl RunWriter {
             return;
         }
         let t = frame.telemetry.get_or_insert_with(|| Box::new(FrameTelemetry::default()));
-        t.rows.clear();
+        // The rows (and their value buffers) of the frame buffer's last use are reused: no
+        // allocation per tick once the buffers have grown.
+        let mut used = 0;
         for (i, decl) in d.mrvs.iter().enumerate() {
             let Some(decl) = decl else { continue };
             if decl.values.is_empty() || v.world.status()[i] != Status::Active {
                 continue;
             }
+            if used == t.rows.len() {
+                t.rows.push(TelemetryRow::default());
+            }
+            let row = &mut t.rows[used];
+            used += 1;
+            row.mrv = i as u32;
+            row.values.clear();
             let n = decl.values.len();
             let c = &v.commands[i];
             // The link made each applied command carry exactly the declared count; a frozen
             // MRV's command is the world's, so anything else is missing.
-            let values = if c.values().len() == n { c.values().to_vec() } else { vec![f64::NAN; n] };
-            t.rows.push(TelemetryRow { mrv: i as u32, values });
+            if c.values().len() == n {
+                row.values.extend_from_slice(c.values());
+            } else {
+                row.values.resize(n, f64::NAN);
+            }
         }
+        t.rows.truncate(used);
     }
 
     fn fill_frame(frame: &mut Frame, v: &TickView<'_>, d: &RunDeclarations) {
@@ -379,7 +414,7 @@ impl RunWriter {
             },
             processes,
             ros2: self.ros2_info.take().map(|f| f()),
-            telemetry: super::summary::Telemetry::of(&self.declarations),
+            telemetry: super::summary::Telemetry::of(&self.declarations, &self.value_acc),
         };
         super::write_json(&self.dir.join("summary.json"), &summary)?;
         Ok(summary)
@@ -390,6 +425,7 @@ impl TickSink for RunWriter {
     fn record(&mut self, v: &TickView<'_>) -> Result<(), LinkError> {
         self.result.record(v);
         self.count_ages(v);
+        self.accumulate_values(v);
         if !v.tick.is_multiple_of(self.every) && v.tick != self.ticks {
             return Ok(());
         }

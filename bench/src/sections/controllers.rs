@@ -46,7 +46,7 @@ void mrv_controller_free(void* c) { (void)c; }\n";
 
 /// `src` of the checkout (or `text`, written to the work folder as `src`) built as the
 /// examples' comments say, or why not.
-fn build_c(work: &Path, src: &str, text: Option<&str>) -> Result<PathBuf, String> {
+pub(crate) fn build_c(work: &Path, src: &str, text: Option<&str>) -> Result<PathBuf, String> {
     // This crate sits one below the checkout's root.
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
     let src = match text {
@@ -154,7 +154,7 @@ fn in_process(out: &mut String, q: bool, report: &Path, still: &Path) -> Result<
     Ok(())
 }
 
-fn controlled(lib: &Path) -> impl Fn(&mut runner::world_process::WorldOptions) + '_ {
+pub(crate) fn controlled(lib: &Path) -> impl Fn(&mut runner::world_process::WorldOptions) + '_ {
     move |o| o.controllers = vec![ControllerLib { ids: None, path: lib.to_path_buf() }]
 }
 

@@ -17,6 +17,7 @@ mod ros2;
 pub mod roundtrip;
 pub mod startup;
 pub mod study;
+pub mod telemetry;
 
 use anyhow::Result;
 
