@@ -932,6 +932,31 @@ fn an_agents_own_values_and_mode_reach_the_results() {
     }
     assert!(own_mode > 0, "no MRV ever followed a relayed hop count");
 
+    // Foxglove: each MRV's values on its own topic (`/mrv/i`, `values.hops`), its own mode by name.
+    swarm_ok(d.path(), &["export", "own", "--mcap", "-q"]);
+    let read = r#"
+import json, sys
+from mcap.reader import make_reader
+own = values = 0
+for _, channel, m in make_reader(open(sys.argv[1], "rb")).iter_messages():
+    if not channel.topic.startswith("/mrv/"):
+        continue
+    d = json.loads(m.data)
+    values += set(d.get("values", {})) == {"hops", "following", "nearest"}
+    own += d["mode"] == 8 and d["mode_name"] == "follows_relay" and d["values"]["hops"] >= 2
+print(values, own)
+"#;
+    let o = Command::new(py).args(["-c", read]).arg(d.path().join("own/run.mcap")).output().expect("python");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let counts: Vec<u64> = String::from_utf8_lossy(&o.stdout).split_whitespace().map(|w| w.parse().unwrap()).collect();
+    assert_eq!(counts[0], 40 * ticks, "every MRV's values at every frame: {counts:?}");
+    assert_eq!(counts[1], own_mode, "the mode's name wherever run.bin has it: {counts:?}");
+    // The viewer names the mode and gives it a colour of its own.
+    swarm_ok(d.path(), &["view", "own"]);
+    let html = std::fs::read_to_string(d.path().join("own/view.html")).expect("view.html");
+    assert!(html.contains(r#""searching","follows_relay","mode 9""#), "the viewer's legend names the mode");
+    assert!(html.contains(r##""#c41c7d","#0072b2""##), "and draws it in the first declared mode's colour");
+
     // The kit checks a declaration where it is made, and says a bad value once.
     let probe = r#"
 import math, mrv_agent as m

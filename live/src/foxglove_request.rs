@@ -116,7 +116,14 @@ impl FoxgloveRequest {
                 return Ok(());
             }
             let mcap = s.output.mcap.then(|| dir.join("run.mcap"));
-            let out = crate::foxglove::FoxgloveOut::new(writer.header(), s, mcap.as_deref(), live, paced)?;
+            let out = crate::foxglove::FoxgloveOut::new(
+                writer.header(),
+                writer.declarations(),
+                s,
+                mcap.as_deref(),
+                live,
+                paced,
+            )?;
             writer.observe(Box::new(out));
             Ok(())
         }

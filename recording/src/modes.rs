@@ -27,6 +27,19 @@ pub const MODE_STYLES: [ModeStyle; 8] = [
     ModeStyle { mode: Mode::Searching, name: "searching", label: "searching", rgb: [196, 28, 125] },
 ];
 
+/// The colours of an agent's own declared modes (`ipc::FIRST_DECLARED_MODE` + k), unlike the
+/// report's and each other: what every view draws them with, whatever their names.
+pub const DECLARED_RGB: [[u8; 3]; ipc::MAX_DECLARED_MODES] = [
+    [0, 114, 178],
+    [230, 159, 0],
+    [86, 180, 233],
+    [153, 102, 51],
+    [102, 204, 0],
+    [255, 102, 178],
+    [0, 0, 128],
+    [204, 204, 0],
+];
+
 /// The colour of a mode that is none of [`MODE_STYLES`] (a damaged frame): the parked grey.
 const UNKNOWN_RGB: [u8; 3] = [128, 128, 128];
 
@@ -40,8 +53,12 @@ pub fn mode_name(mode: u8) -> &'static str {
     style_of(mode).map_or("unknown", |s| s.name)
 }
 
-/// The colour of a mode in every view: RGB of [`MODE_STYLES`].
+/// The colour of a mode in every view: RGB of [`MODE_STYLES`], or of [`DECLARED_RGB`] for an
+/// agent's own mode.
 pub fn mode_rgb(mode: u8) -> [u8; 3] {
+    if let Some(k) = mode.checked_sub(ipc::FIRST_DECLARED_MODE) {
+        return DECLARED_RGB.get(k as usize).copied().unwrap_or(UNKNOWN_RGB);
+    }
     style_of(mode).map_or(UNKNOWN_RGB, |s| s.rgb)
 }
 
@@ -74,6 +91,12 @@ mod tests {
                 assert_ne!(a.rgb, b.rgb, "{} and {} look alike", a.name, b.name);
             }
         }
+        for (k, own) in DECLARED_RGB.iter().enumerate() {
+            assert!(MODE_STYLES.iter().all(|s| s.rgb != *own), "declared mode {k} looks like a built-in one");
+            assert!(DECLARED_RGB[k + 1..].iter().all(|o| o != own), "declared modes {k} and a later one look alike");
+            assert_eq!(mode_rgb(ipc::FIRST_DECLARED_MODE + k as u8), *own);
+        }
+        assert_eq!(mode_rgb(200), UNKNOWN_RGB);
         assert_eq!(mode_name(200), "unknown");
         assert_eq!(mode_hex(Mode::Frozen as u8), "#cc1a1a");
     }

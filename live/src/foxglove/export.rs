@@ -28,7 +28,7 @@ pub fn export_mcap(dir: &Path) -> Result<Exported> {
     // A scenario that does not parse is the recording's defect: one line, as `plot` and `view` say it.
     let scenario = recording::recorded_scenario(&bin, &r.header)?;
     let staged = Staged::new(&dir.join("run.mcap"))?;
-    let mut out = FoxgloveOut::new(&r.header, &scenario, Some(staged.tmp()), None, false)?;
+    let mut out = FoxgloveOut::new(&r.header, &r.declarations, &scenario, Some(staged.tmp()), None, false)?;
     let mut frames = 0;
     while let Some(f) = r.next_frame()? {
         if signals::abandon_writing() {

@@ -209,6 +209,7 @@ impl FoxgloveOut {
     /// through [`recording::recorded_scenario`]).
     pub fn new(
         header: &Header,
+        declarations: &recording::RunDeclarations,
         scenario: &model::Scenario,
         mcap: Option<&Path>,
         live: Option<Arc<LiveServer>>,
@@ -235,7 +236,8 @@ impl FoxgloveOut {
         let wait = if paced { live.as_ref().and_then(|l| l.wait()) } else { None };
         Ok(Self {
             _ctx: ctx,
-            topics: FrameTopics::new(Geometry::of(scenario), header.parked.clone()),
+            topics: FrameTopics::new(Geometry::of(scenario), header.parked.clone())
+                .with_declarations(declarations.clone()),
             channels,
             mcap,
             live,

@@ -61,9 +61,9 @@ pub struct MrvState {
     /// Commanded track rates `ω_r`, `ω_l` (rad/s).
     pub omega_r: f64,
     pub omega_l: f64,
-    /// `ipc::Mode` as its number and its name.
+    /// `ipc::Mode` as its number and its name (an agent's own declared mode by its name).
     pub mode: u8,
-    pub mode_name: &'static str,
+    pub mode_name: std::borrow::Cow<'static, str>,
     /// Its can-see beacon is on / it sees the target.
     pub beacon: bool,
     pub sees_target: bool,
@@ -75,6 +75,10 @@ pub struct MrvState {
     pub message: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub received: Option<u32>,
+    /// The values its agent declared of its own, by name (null: none this tick); absent for an
+    /// agent that declared none. A Foxglove plot panel plots `/mrv/3.values.hops`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub values: Option<std::collections::BTreeMap<String, Option<f64>>>,
 }
 
 /// The run at one frame (`/run`, JSON).
@@ -112,7 +116,8 @@ pub fn mrv_state_schema() -> &'static str {
 "omega_r":{"type":"number"},"omega_l":{"type":"number"},
 "mode":{"type":"integer"},"mode_name":{"type":"string"},
 "beacon":{"type":"boolean"},"sees_target":{"type":"boolean"},"fix":{"type":"boolean"},
-"message":{"type":"string"},"received":{"type":"integer"}}}"#
+"message":{"type":"string"},"received":{"type":"integer"},
+"values":{"type":"object","additionalProperties":{"type":["number","null"]}}}}"#
 }
 
 pub fn run_state_schema() -> &'static str {
@@ -169,6 +174,8 @@ pub struct FrameTopics {
     poses: Vec<TruePose>,
     gate: RangeGate,
     pairs: Vec<(usize, usize, f64)>,
+    /// What the agents declared of their own: their values' names and their modes' names.
+    declarations: recording::RunDeclarations,
 }
 
 impl FrameTopics {
@@ -181,7 +188,14 @@ impl FrameTopics {
             poses: Vec::with_capacity(n),
             gate: RangeGate::new(geometry.pair_range()),
             pairs: Vec::new(),
+            declarations: recording::RunDeclarations::default(),
         }
+    }
+
+    /// The same, for a run whose agents declared values or modes of their own.
+    pub fn with_declarations(mut self, d: recording::RunDeclarations) -> Self {
+        self.declarations = d;
+        self
     }
 
     pub fn mrv_count(&self) -> usize {
@@ -196,6 +210,23 @@ impl FrameTopics {
     pub fn convert(&mut self, f: &Frame) -> FrameMessages {
         let log_time = Self::log_time(f.time);
         let mut mrvs: Vec<MrvState> = f.mrvs.iter().map(|m| mrv_state(f, m)).collect();
+        for (i, s) in mrvs.iter_mut().enumerate() {
+            if s.mode >= ipc::FIRST_DECLARED_MODE {
+                s.mode_name = self.declarations.mode_name(i, s.mode).to_string().into();
+            }
+        }
+        for row in f.telemetry.iter().flat_map(|t| &t.rows) {
+            let Some(decl) = self.declarations.mrvs.get(row.mrv as usize).and_then(Option::as_ref) else { continue };
+            if let Some(s) = mrvs.get_mut(row.mrv as usize) {
+                s.values = Some(
+                    decl.values
+                        .iter()
+                        .zip(&row.values)
+                        .map(|(c, v)| (c.name.clone(), Some(*v).filter(|v| v.is_finite())))
+                        .collect(),
+                );
+            }
+        }
         if let Some(m) = &f.messages {
             mrvs.iter_mut().for_each(|s| s.received = Some(0));
             for s in &m.sent {
@@ -452,12 +483,13 @@ fn mrv_state(f: &Frame, m: &MrvFrame) -> MrvState {
         omega_r: f64::from(m.track_rates[0]),
         omega_l: f64::from(m.track_rates[1]),
         mode: m.mode,
-        mode_name: mode_name(m.mode),
+        mode_name: mode_name(m.mode).into(),
         beacon: m.beacon != 0,
         sees_target: m.sees_target != 0,
         fix: m.fix_flags & 1 != 0,
         message: None,
         received: None,
+        values: None,
     }
 }
 

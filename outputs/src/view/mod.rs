@@ -211,11 +211,27 @@ pub fn write_view(dir: &Path) -> Result<PathBuf> {
     // Folder names reach the page: as text in `<title>`, and inside the JSON of a `<script>`,
     // where no `<` may open a tag or a comment (`\u003c` is the same character to JSON).
     let payload = serde_json::to_string(&data)?.replace('<', "\\u003c");
-    // The modes' legend names and colours: the one mode table of every output.
+    // The modes' legend names and colours: the one mode table of every output, and the agents'
+    // own declared modes (by value; a value two agents named differently shows both names).
     let styles = &recording::modes::MODE_STYLES;
-    let modes = serde_json::to_string(&styles.iter().map(|s| s.label).collect::<Vec<_>>())?;
+    let mut labels: Vec<String> = styles.iter().map(|s| s.label.to_string()).collect();
+    let mut own: Vec<Vec<String>> = vec![Vec::new(); ipc::MAX_DECLARED_MODES];
+    for (_, d) in &runs {
+        let r = RecordingReader::open(&d.join("run.bin"))?;
+        for decl in r.declarations.mrvs.iter().flatten() {
+            for (k, m) in decl.modes.iter().enumerate() {
+                if !own[k].contains(m) {
+                    own[k].push(m.clone());
+                }
+            }
+        }
+    }
+    labels.extend(own.iter().enumerate().map(|(k, names)| {
+        if names.is_empty() { format!("mode {}", usize::from(ipc::FIRST_DECLARED_MODE) + k) } else { names.join(" / ") }
+    }));
+    let modes = serde_json::to_string(&labels)?;
     let colours =
-        serde_json::to_string(&styles.iter().map(|s| recording::modes::mode_hex(s.mode as u8)).collect::<Vec<_>>())?;
+        serde_json::to_string(&(0..labels.len()).map(|m| recording::modes::mode_hex(m as u8)).collect::<Vec<_>>())?;
     let html = fill(
         TEMPLATE,
         &[("__TITLE__", &html_text(&title)), ("__MODES__", &modes), ("__COLORS__", &colours), ("__DATA__", &payload)],
