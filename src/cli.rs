@@ -37,7 +37,7 @@ pub enum Command {
     /// Redraw every figure of a run folder from its recording (`run.bin`).
     Plot(PlotArgs),
     /// Write `view.html`, a self-contained animated viewer of a run folder.
-    View(PlotArgs),
+    View(ViewArgs),
     /// Convert a run folder's recording (`run.bin`) for other tools: `--mcap` writes `run.mcap`.
     Export(ExportArgs),
     /// Remove the shared-memory files and iceoryx2 root paths (both in /dev/shm) left by dead runs.
@@ -556,8 +556,8 @@ pub struct BenchArgs {
     /// Deprecated name of `--markdown` (kept for scripts; says so on stderr).
     #[arg(long, value_name = "FILE", hide = true, conflicts_with = "markdown")]
     pub out: Option<PathBuf>,
-    /// Run only these sections (comma-separated or repeated): engine, latency, messages, lockstep, loaded,
-    /// bridge, roundtrip, python, controllers, realtime, startup, study, ceiling, foxglove, ros2.
+    /// Run only these sections (comma-separated or repeated): engine, latency, messages, telemetry, lockstep,
+    /// loaded, bridge, roundtrip, python, controllers, realtime, startup, study, ceiling, foxglove, ros2.
     #[arg(long, value_name = "SECTION")]
     pub only: Vec<String>,
     /// Python interpreter with iceoryx2 for the Python-agent rows (default: the test venv
@@ -568,6 +568,16 @@ pub struct BenchArgs {
 
 #[derive(Debug, Clone, Args)]
 pub struct PlotArgs {
+    /// A run folder written by `swarm sim` or `swarm run`.
+    pub dir: PathBuf,
+    /// Draw `value_NAME.png` instead: one of the values the agents declared of their own, every
+    /// MRV that declares it over time (docs/your-agent.md, "Values and modes of your own").
+    #[arg(long, value_name = "NAME")]
+    pub value: Option<String>,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ViewArgs {
     /// A run folder written by `swarm sim` or `swarm run`.
     pub dir: PathBuf,
 }

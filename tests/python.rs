@@ -951,6 +951,19 @@ print(values, own)
     let counts: Vec<u64> = String::from_utf8_lossy(&o.stdout).split_whitespace().map(|w| w.parse().unwrap()).collect();
     assert_eq!(counts[0], 40 * ticks, "every MRV's values at every frame: {counts:?}");
     assert_eq!(counts[1], own_mode, "the mode's name wherever run.bin has it: {counts:?}");
+    // `swarm plot --value` draws one value for every MRV; an undeclared name is refused, naming the declared.
+    let o = swarm_ok(d.path(), &["plot", "own", "--value", "hops"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("value_hops.png"), "{o:?}");
+    let png = std::fs::read(d.path().join("own/value_hops.png")).expect("value_hops.png");
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "a drawn figure ({} bytes)", png.len());
+    let o = crate::util::swarm(d.path(), &["plot", "own", "--value", "hopz"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o)
+            .contains("--value hopz: no agent of own declared a value `hopz` (declared: hops, following, nearest)"),
+        "{}",
+        stderr(&o)
+    );
     // The viewer names the mode and gives it a colour of its own.
     swarm_ok(d.path(), &["view", "own"]);
     let html = std::fs::read_to_string(d.path().join("own/view.html")).expect("view.html");

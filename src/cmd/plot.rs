@@ -33,6 +33,17 @@ pub fn run(args: &PlotArgs) -> Result<ExitCode> {
     if !dir.is_dir() {
         return Err(bad_input(format!("{}: not a run folder", dir.display())));
     }
+    if let Some(name) = &args.value {
+        if !dir.join("run.bin").is_file() {
+            return Err(bad_input(format!(
+                "--value {name}: {} has no run.bin (name a variant's folder)",
+                dir.display()
+            )));
+        }
+        check(dir)?;
+        println!("{}", outputs::figures::draw_value(dir, name)?.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     let mut drawn = Vec::new();
     if dir.join("run.bin").is_file() {
         check(dir)?;

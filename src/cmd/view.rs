@@ -4,9 +4,9 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 
-use crate::cli::PlotArgs;
+use crate::cli::ViewArgs;
 
-pub fn run(a: &PlotArgs) -> Result<ExitCode> {
+pub fn run(a: &ViewArgs) -> Result<ExitCode> {
     let path = outputs::view::write_view(&a.dir)?;
     println!("{}", path.display());
     Ok(ExitCode::SUCCESS)

@@ -18,6 +18,7 @@ mod estimation;
 pub mod hypotheses;
 mod paths;
 pub mod separation;
+pub mod values;
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -46,6 +47,8 @@ pub struct Loaded {
     pub header: Header,
     pub scenario: Scenario,
     pub frames: Vec<Frame>,
+    /// What the agents declared of their own (format 4; empty before).
+    pub declarations: recording::RunDeclarations,
 }
 
 pub fn load(dir: &Path) -> Result<Loaded> {
@@ -56,7 +59,7 @@ pub fn load(dir: &Path) -> Result<Loaded> {
         let len = std::fs::metadata(dir.join("run.bin")).map_or(0, |m| m.len());
         return Err(recording::RecordingError::Empty { path: dir.join("run.bin"), len }.into());
     }
-    Ok(Loaded { header: r.header.clone(), scenario, frames })
+    Ok(Loaded { header: r.header.clone(), scenario, frames, declarations: r.declarations.clone() })
 }
 
 fn recorded_scenario(dir: &Path, r: &RecordingReader) -> Result<Scenario> {
@@ -141,6 +144,25 @@ pub fn draw_run(dir: &Path, with_swarm_figures: bool) -> Result<Vec<PathBuf>> {
         }
     }
     Ok(out)
+}
+
+/// Draws `value_<name>.png` into `dir` (`swarm plot --value NAME`): one of the values the agents
+/// declared of their own, every MRV that declares it over time.
+pub fn draw_value(dir: &Path, name: &str) -> Result<PathBuf> {
+    ensure_font();
+    let run = load(dir)?;
+    let columns = run.declarations.columns();
+    if !columns.iter().any(|c| c.name == name) {
+        let declared: Vec<&str> = columns.iter().map(|c| c.name.as_str()).collect();
+        return Err(base::errors::bad_input(format!(
+            "--value {name}: no agent of {} declared a value `{name}` (declared: {})",
+            dir.display(),
+            if declared.is_empty() { "none".to_string() } else { declared.join(", ") }
+        )));
+    }
+    let path = dir.join(format!("value_{name}.png"));
+    whole_or_none(&path, |tmp| values::value(&run, name, tmp).map(|_| true))?;
+    Ok(path)
 }
 
 /// Draws the comparison figures of a scenario with variants into `dir`, from the first two
