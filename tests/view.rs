@@ -142,3 +142,38 @@ fn viewer_shows_every_mrv_and_its_slider_moves_them() {
     assert!(shot.exists(), "no screenshot: {}", String::from_utf8_lossy(&s.stderr));
     eprintln!("viewer screenshot: {}", shot.display());
 }
+
+/// Issue 55: the viewer charts the values the MRV under the pointer (or `?mrv=I`) declared of its
+/// own, and its legend names the agent's own mode: a run of
+/// `examples/python/relay_telemetry_agent.py`, in Chromium.
+#[test]
+fn the_viewer_charts_an_agents_own_values_and_names_its_mode() {
+    let Some(chrome) = chromium() else {
+        assert!(std::env::var("CI").is_err(), "CI must have Debian's chromium (installed by .ci/run)");
+        eprintln!("skipped: no chromium (apt-get install chromium), the viewer test needs it");
+        return;
+    };
+    let Some(py) = crate::python::python() else { return };
+    let d = tmp();
+    let g = crate::util::RunGuard::new();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let own = format!("{} {}", py.display(), repo.join("examples/python/relay_telemetry_agent.py").display());
+    let args = ["run", "relay", "--variant", "relay", "--set", "duration=60", "--run", &g.id, "--out", "own", "-q"];
+    swarm_ok(d.path(), &[&args[..], &["--agent-command", &own]].concat());
+    g.assert_clean();
+    let o = swarm_ok(d.path(), &["view", "own"]);
+    let page = d.path().join(String::from_utf8_lossy(&o.stdout).trim()).canonicalize().expect("view.html");
+    let profile = tmp();
+    let (report, log) = selftest_at(&chrome, profile.path(), &page, "&end&mrv=3");
+    assert_eq!(report["errors"], serde_json::json!([]), "{log}");
+    assert_eq!(report["chart_values"], serde_json::json!(["hops", "following", "nearest"]), "{report}");
+    assert_eq!(report["chart_mrv"], 3);
+    // `nearest` at every frame at least, and the hop count wherever MRV 3 had one.
+    let frames = report["frames"].as_u64().unwrap();
+    assert!(report["chart_points"].as_u64().unwrap() > frames, "{report}");
+    // Without an MRV chosen there is no chart; a run without values has none either.
+    let (plain, _) = selftest_at(&chrome, profile.path(), &page, "&end");
+    assert_eq!(plain["chart_points"], 0, "{plain}");
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains(r#""searching","follows_relay""#), "the legend's names include the agent's own mode");
+}

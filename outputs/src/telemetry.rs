@@ -33,18 +33,7 @@ pub fn export_telemetry(dir: &Path) -> Result<TelemetryExport> {
             path.display()
         )));
     }
-    // Per MRV, the column of each of its values.
-    let at: Vec<Vec<usize>> = r
-        .declarations
-        .mrvs
-        .iter()
-        .map(|d| {
-            d.iter()
-                .flat_map(|d| &d.values)
-                .map(|c| columns.iter().position(|o| o.name == c.name).unwrap_or_default())
-                .collect()
-        })
-        .collect();
+    let at = r.declarations.column_of_each();
     let mut csv = String::from("tick,time,id");
     for c in &columns {
         let _ = write!(csv, ",{}", c.name);

@@ -171,6 +171,13 @@ def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES, d
     return mode
 
 
+def _mode_value(mode, declaration):
+    """A reply's mode as its ``Command.mode`` value: a declared mode's name by its value."""
+    if isinstance(mode, str) and declaration is not None and mode in declaration.modes:
+        return declaration.mode(mode)
+    return mode
+
+
 class Reply:
     """What ``step`` returns for one tick: the track rates to apply over ``[t_k, t_{k+1}]``
     and what the world records (beacon, mode, estimate, covariance, NIS, and the agent's own
@@ -666,7 +673,8 @@ class Agent:
                 s._inbox = inbox_for(tick)
             try:
                 r = step(s)
-                mode = check_reply(r, max_rate, message_bytes, declaration)
+                check_reply(r, max_rate, message_bytes, declaration)
+                mode = _mode_value(r.mode, declaration)
                 at["held"], at["mode"] = r, mode
             except Exception as e:  # noqa: BLE001 - a user's step may raise anything
                 if on_error == "raise":

@@ -135,6 +135,20 @@ impl RunDeclarations {
         out
     }
 
+    /// Per MRV, the position in [`Self::columns`] of each of its values, in its order.
+    pub fn column_of_each(&self) -> Vec<Vec<usize>> {
+        let columns = self.columns();
+        self.mrvs
+            .iter()
+            .map(|d| {
+                d.iter()
+                    .flat_map(|d| &d.values)
+                    .map(|c| columns.iter().position(|o| o.name == c.name).unwrap_or_default())
+                    .collect()
+            })
+            .collect()
+    }
+
     /// The name of mode value `mode` of MRV `mrv`: its own declared mode, else the report's.
     pub fn mode_name(&self, mrv: usize, mode: u8) -> &str {
         self.mrvs.get(mrv).and_then(Option::as_ref).and_then(|d| d.mode_name(mode)).unwrap_or(modes::mode_name(mode))

@@ -33,7 +33,7 @@ pub fn export_ros2_mcap(dir: &Path) -> Result<Exported> {
     let bin = dir.join("run.bin");
     let mut r = RecordingReader::open(&bin)?;
     let s = recording::recorded_scenario(&bin, &r.header)?;
-    let mut topics = Ros2Topics::new(&r.header, s.vehicle.body_radius);
+    let mut topics = Ros2Topics::new(&r.header, s.vehicle.body_radius).with_declarations(r.declarations.clone());
     let staged = Staged::new(&dir.join(FILE))?;
     let path = staged.tmp().to_path_buf();
     let file = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;

@@ -137,7 +137,8 @@ impl Ros2Request {
     pub fn attach(&self, writer: &mut RunWriter, s: &model::Scenario) -> Result<()> {
         #[cfg(feature = "ros2")]
         if let Some(node) = &self.node {
-            let out = publish::Ros2Out::new(node.clone(), writer.header(), s, self.info.clone())?;
+            let out =
+                publish::Ros2Out::new(node.clone(), writer.header(), writer.declarations(), s, self.info.clone())?;
             writer.observe(Box::new(out));
             let info = self.info.clone();
             writer.annotate_ros2(Box::new(move || {

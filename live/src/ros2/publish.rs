@@ -23,9 +23,15 @@ pub struct Ros2Out {
 
 impl Ros2Out {
     /// Declares the run's publishers (their tokens appear in `ros2 topic list` now).
-    pub fn new(node: Arc<Ros2Node>, header: &Header, s: &model::Scenario, info: Arc<Mutex<Ros2Info>>) -> Result<Self> {
+    pub fn new(
+        node: Arc<Ros2Node>,
+        header: &Header,
+        declarations: &recording::RunDeclarations,
+        s: &model::Scenario,
+        info: Arc<Mutex<Ros2Info>>,
+    ) -> Result<Self> {
         let t = Instant::now();
-        let topics = Ros2Topics::new(header, s.vehicle.body_radius);
+        let topics = Ros2Topics::new(header, s.vehicle.body_radius).with_declarations(declarations.clone());
         let publishers =
             topics.topics().iter().map(|t| node.publisher_of(&t.name, &t.ty, t.qos, true)).collect::<Result<_>>()?;
         if let Ok(mut i) = info.lock() {

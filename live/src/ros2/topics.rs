@@ -44,6 +44,8 @@ pub struct Ros2Topics {
     live: Vec<usize>,
     body_radius: f64,
     buf: Vec<u8>,
+    /// What the agents declared of their own: the names of their modes on `mode` topics.
+    declarations: recording::RunDeclarations,
 }
 
 fn spec(name: String, ty: TypeInfo, qos: Qos) -> TopicSpec {
@@ -74,7 +76,13 @@ impl Ros2Topics {
             topics.push(spec(format!("/mrv_{i}/mode"), types::STRING, Qos::reliable(10)));
             roles.push(Role::Mode(i));
         }
-        Self { topics, roles, live, body_radius, buf: Vec::new() }
+        Self { topics, roles, live, body_radius, buf: Vec::new(), declarations: recording::RunDeclarations::default() }
+    }
+
+    /// The same, for a run whose agents declared modes of their own (named on `mode` topics).
+    pub fn with_declarations(mut self, d: recording::RunDeclarations) -> Self {
+        self.declarations = d;
+        self
     }
 
     pub fn topics(&self) -> &[TopicSpec] {
@@ -151,7 +159,8 @@ impl Ros2Topics {
                 }
                 Role::Mode(i) => {
                     let Some(m) = f.mrvs.get(i) else { continue };
-                    self.encode(&StringMsg { data: recording::mode_name(m.mode).into() })
+                    let data = self.declarations.mode_name(i, m.mode).to_string();
+                    self.encode(&StringMsg { data })
                 }
             };
             out(k, bytes)?;

@@ -183,12 +183,28 @@ fn search_paths(run: &Loaded, path: &Path) -> DrawResult {
             let [r, g, b] = recording::modes::mode_rgb(m as u8);
             RGBColor(r, g, b)
         };
-        let classes: [(&str, RGBColor, &[Mode]); 4] = [
-            ("searching", of(Mode::Searching), &[Mode::Searching]),
-            ("follows a beacon", of(Mode::FollowsBeacon), &[Mode::FollowsBeacon]),
-            ("sees the target", of(Mode::SeesTarget), &[Mode::SeesTarget, Mode::Stopped]),
-            ("blind, still", of(Mode::Parked), &[Mode::Blind, Mode::Frozen, Mode::Parked, Mode::Prescribed]),
+        let values = |m: &[Mode]| m.iter().map(|&m| m as u8).collect::<Vec<u8>>();
+        let mut classes: Vec<(String, RGBColor, Vec<u8>)> = vec![
+            ("searching".into(), of(Mode::Searching), values(&[Mode::Searching])),
+            ("follows a beacon".into(), of(Mode::FollowsBeacon), values(&[Mode::FollowsBeacon])),
+            ("sees the target".into(), of(Mode::SeesTarget), values(&[Mode::SeesTarget, Mode::Stopped])),
+            (
+                "blind, still".into(),
+                of(Mode::Parked),
+                values(&[Mode::Blind, Mode::Frozen, Mode::Parked, Mode::Prescribed]),
+            ),
         ];
+        // The agents' own modes, each a class of its own in its own colour, by its name.
+        for k in 0..ipc::MAX_DECLARED_MODES as u8 {
+            let value = ipc::FIRST_DECLARED_MODE + k;
+            let mut names: Vec<&str> =
+                run.declarations.mrvs.iter().flatten().filter_map(|d| d.mode_name(value)).collect();
+            names.dedup();
+            if !names.is_empty() {
+                let [r, g, b] = recording::modes::mode_rgb(value);
+                classes.push((names.join(" / "), RGBColor(r, g, b), vec![value]));
+            }
+        }
         let n = run.header.mrvs as usize;
         for (label, colour, modes) in classes {
             let style = colour.stroke_width(2);
@@ -202,7 +218,7 @@ fn search_paths(run: &Loaded, path: &Path) -> DrawResult {
                         if !labelled {
                             labelled = true;
                             series
-                                .label(label)
+                                .label(label.as_str())
                                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
                         }
                     }
@@ -212,7 +228,7 @@ fn search_paths(run: &Loaded, path: &Path) -> DrawResult {
                 for (k, f) in run.frames.iter().enumerate() {
                     let m = &f.mrvs[i];
                     let here = (m.truth[0], m.truth[1]);
-                    if Mode::from_u8(m.mode).is_some_and(|md| modes.contains(&md)) {
+                    if modes.contains(&m.mode) {
                         if seg.is_empty() && k > 0 {
                             let p = &run.frames[k - 1].mrvs[i].truth;
                             seg.push((p[0], p[1]));

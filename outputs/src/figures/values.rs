@@ -12,11 +12,14 @@ pub fn value(run: &Loaded, name: &str, path: &Path) -> Result<()> {
     draw(run, name, path).map_err(boxed)
 }
 
-/// Per MRV that declares `name`, its `(t, value)` runs between missing values.
-fn series(run: &Loaded, name: &str) -> Vec<(u32, Vec<Vec<(f64, f64)>>)> {
+/// One MRV's `(t, value)` runs between missing values.
+type Runs = Vec<Vec<(f64, f64)>>;
+
+/// Per MRV that declares `name`, its runs.
+fn series(run: &Loaded, name: &str) -> Vec<(u32, Runs)> {
     let index: Vec<Option<usize>> =
         run.declarations.mrvs.iter().map(|d| d.as_ref().and_then(|d| d.value_index(name))).collect();
-    let mut out: Vec<(u32, Vec<Vec<(f64, f64)>>)> =
+    let mut out: Vec<(u32, Runs)> =
         index.iter().enumerate().filter(|(_, k)| k.is_some()).map(|(i, _)| (i as u32, vec![Vec::new()])).collect();
     for f in &run.frames {
         let Some(t) = &f.telemetry else { continue };

@@ -49,6 +49,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     let mut data: Vec<u8> = Vec::new();
     let mut hyp = Hypotheses::default();
     let mut msg = Messages::default();
+    let mut own = Values::new(&r.declarations, n);
     let mut k = 0usize;
     let mut last: Option<recording::Frame> = None;
     while let Some(f) = r.next_frame()? {
@@ -58,6 +59,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         if k.is_multiple_of(stride) {
             push_frame(&mut times, &mut data, &mut hyp, &f);
             msg.push(&f);
+            own.push(&f);
             last = None;
         } else {
             last = Some(f);
@@ -68,6 +70,7 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
     if let Some(f) = last {
         push_frame(&mut times, &mut data, &mut hyp, &f);
         msg.push(&f);
+        own.push(&f);
     }
     hyp.start.push(hyp.count);
     Ok(json!({
@@ -99,7 +102,53 @@ fn run_json(name: &str, dir: &Path, budget: usize) -> Result<serde_json::Value> 
         "messages": scenario.messages_on(),
         "msg_links": msg.links,
         "msg_sent": msg.sent,
+        // The agents' own values: names, units, and per frame and MRV every column (NaN: none).
+        "values": own.json(),
     }))
+}
+
+/// The values the agents declared of their own, frame by frame, for the chart under the scene:
+/// `f32` per embedded frame, MRV and value column (the union of every MRV's names).
+struct Values {
+    columns: Vec<ipc::Channel>,
+    /// Per MRV, the column of each of its values.
+    at: Vec<Vec<usize>>,
+    n: usize,
+    data: Vec<u8>,
+}
+
+impl Values {
+    fn new(d: &recording::RunDeclarations, n: usize) -> Self {
+        Self { columns: d.columns(), at: d.column_of_each(), n, data: Vec::new() }
+    }
+
+    fn push(&mut self, f: &recording::Frame) {
+        if self.columns.is_empty() {
+            return;
+        }
+        let w = self.columns.len();
+        let mut row = vec![f32::NAN; self.n * w];
+        for t in f.telemetry.iter().flat_map(|t| &t.rows) {
+            let i = t.mrv as usize;
+            for (k, v) in t.values.iter().enumerate() {
+                if let (Some(&col), true) = (self.at.get(i).and_then(|a| a.get(k)), i < self.n) {
+                    row[i * w + col] = *v as f32;
+                }
+            }
+        }
+        self.data.extend(row.iter().flat_map(|v| v.to_le_bytes()));
+    }
+
+    fn json(&self) -> serde_json::Value {
+        if self.columns.is_empty() {
+            return serde_json::Value::Null;
+        }
+        json!({
+            "names": self.columns.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(),
+            "units": self.columns.iter().map(|c| c.unit.as_str()).collect::<Vec<_>>(),
+            "data": base64(&self.data),
+        })
+    }
 }
 
 /// The embedded messages: per frame, its deliveries as flat `[from, to, …]` and each sender's
