@@ -951,6 +951,38 @@ print(values, own)
     let counts: Vec<u64> = String::from_utf8_lossy(&o.stdout).split_whitespace().map(|w| w.parse().unwrap()).collect();
     assert_eq!(counts[0], 40 * ticks, "every MRV's values at every frame: {counts:?}");
     assert_eq!(counts[1], own_mode, "the mode's name wherever run.bin has it: {counts:?}");
+    // ROS 2: each MRV's values on `/mrv_i/values` (a Float64MultiArray whose dimension names them)
+    // and its own mode by name on `/mrv_i/mode`, read back with the ROS 2 decoder.
+    if cfg!(feature = "ros2") {
+        swarm_ok(d.path(), &["export", "own", "--mcap", "--profile", "ros2", "-q"]);
+        let read = r#"
+import sys
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+labels, sizes, relayed = set(), set(), 0
+r = make_reader(open(sys.argv[1], "rb"), decoder_factories=[DecoderFactory()])
+for _, channel, _, m in r.iter_decoded_messages(topics=["/mrv_3/values", "/mrv_3/mode"]):
+    if channel.topic.endswith("/values"):
+        labels.add(m.layout.dim[0].label); sizes.add(len(m.data))
+    else:
+        relayed += m.data == "follows_relay"
+print(sorted(labels), sorted(sizes), relayed)
+"#;
+        let o = Command::new(py).args(["-c", read]).arg(d.path().join("own/run.ros2.mcap")).output().expect("python");
+        assert!(o.status.success(), "{}", stderr(&o));
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(out.starts_with("['hops,following,nearest'] [3] "), "{out}");
+        let relayed: u64 = out.split_whitespace().last().unwrap().parse().unwrap();
+        let mrv3 = {
+            let mut r = recording::RecordingReader::open(&d.path().join("own/run.bin")).expect("run.bin");
+            let mut k = 0;
+            while let Some(f) = r.next_frame().expect("frame") {
+                k += u64::from(f.mrvs[3].mode == 8);
+            }
+            k
+        };
+        assert_eq!(relayed, mrv3, "MRV 3's mode topic names its own mode wherever run.bin has it");
+    }
     // `swarm plot --value` draws one value for every MRV; an undeclared name is refused, naming the declared.
     let o = swarm_ok(d.path(), &["plot", "own", "--value", "hops"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("value_hops.png"), "{o:?}");

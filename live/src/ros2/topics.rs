@@ -7,8 +7,8 @@ use anyhow::Result;
 use ros2::cdr::CdrWriter;
 use ros2::graph::Qos;
 use ros2::msgs::{
-    Clock, Color, Header, Marker, MarkerArray, Message, Pose, PoseStamped, PoseWithCovarianceStamped, StringMsg,
-    TfMessage, Time, TransformStamped, Vector3,
+    Clock, Color, Dimension, Float64MultiArray, Header, Marker, MarkerArray, Message, Pose, PoseStamped,
+    PoseWithCovarianceStamped, StringMsg, TfMessage, Time, TransformStamped, Vector3,
 };
 use ros2::types::{self, TypeInfo};
 
@@ -34,6 +34,9 @@ enum Role {
     Pose(usize),
     Estimate(usize),
     Mode(usize),
+    /// The values MRV `i`'s agent declared of its own, as a `Float64MultiArray` whose one
+    /// dimension's label names them (`hops,following,nearest`).
+    Values(usize),
 }
 
 /// The topics of one run and the conversion of its frames.
@@ -79,8 +82,15 @@ impl Ros2Topics {
         Self { topics, roles, live, body_radius, buf: Vec::new(), declarations: recording::RunDeclarations::default() }
     }
 
-    /// The same, for a run whose agents declared modes of their own (named on `mode` topics).
+    /// The same, for a run whose agents declared values or modes of their own: their modes
+    /// named on `mode` topics, and a `/mrv_i/values` topic for each MRV that declared values.
     pub fn with_declarations(mut self, d: recording::RunDeclarations) -> Self {
+        for &i in &self.live {
+            if d.mrvs.get(i).and_then(Option::as_ref).is_some_and(|d| !d.values.is_empty()) {
+                self.topics.push(spec(format!("/mrv_{i}/values"), types::FLOAT64_MULTI_ARRAY, Qos::reliable(10)));
+                self.roles.push(Role::Values(i));
+            }
+        }
         self.declarations = d;
         self
     }
@@ -161,6 +171,16 @@ impl Ros2Topics {
                     let Some(m) = f.mrvs.get(i) else { continue };
                     let data = self.declarations.mode_name(i, m.mode).to_string();
                     self.encode(&StringMsg { data })
+                }
+                Role::Values(i) => {
+                    let Some(decl) = self.declarations.mrvs.get(i).and_then(Option::as_ref) else { continue };
+                    let n = decl.values.len();
+                    let label = decl.values.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(",");
+                    // A frozen MRV has no row: its values are missing (NaN), as in telemetry.csv.
+                    let row = f.telemetry.iter().flat_map(|t| &t.rows).find(|r| r.mrv as usize == i);
+                    let data = row.map_or_else(|| vec![f64::NAN; n], |r| r.values.clone());
+                    let dim = vec![Dimension { label, size: n as u32, stride: n as u32 }];
+                    self.encode(&Float64MultiArray { dim, data_offset: 0, data })
                 }
             };
             out(k, bytes)?;
