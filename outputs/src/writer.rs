@@ -94,6 +94,11 @@ pub struct RunWriter {
     declarations: RunDeclarations,
     /// Per MRV, per declared value, its running figures (every tick, recorded or not).
     value_acc: Vec<Vec<super::summary::ValueAcc>>,
+    /// Whether any agent declared anything, kept so that a run without declarations pays one
+    /// test per tick, not a walk over every MRV.
+    declaring: bool,
+    /// Whether any agent declared a value (a declaration may name only modes).
+    valued: bool,
 }
 
 /// Ages from this many ticks on share the last bin.
@@ -177,6 +182,8 @@ impl RunWriter {
                 .iter()
                 .map(|d| vec![super::summary::ValueAcc::default(); d.as_ref().map_or(0, |d| d.values.len())])
                 .collect(),
+            declaring: declarations.any(),
+            valued: declarations.mrvs.iter().flatten().any(|d| !d.values.is_empty()),
             declarations,
         })
     }
@@ -193,6 +200,9 @@ impl RunWriter {
 
     /// Every active declaring MRV's values of this tick into its running figures.
     fn accumulate_values(&mut self, v: &TickView<'_>) {
+        if !self.valued {
+            return;
+        }
         for (i, acc) in self.value_acc.iter_mut().enumerate() {
             if acc.is_empty() || v.world.status()[i] != Status::Active {
                 continue;
@@ -292,12 +302,13 @@ impl RunWriter {
         }
     }
 
-    /// The declared values of the active MRVs this tick (`None` when no agent declared any).
-    fn fill_telemetry(frame: &mut Frame, v: &TickView<'_>, d: &RunDeclarations) {
-        if !d.any() {
+    /// The declared values of the active MRVs this tick (`d` is `None` when no agent declared
+    /// anything).
+    fn fill_telemetry(frame: &mut Frame, v: &TickView<'_>, d: Option<&RunDeclarations>) {
+        let Some(d) = d else {
             frame.telemetry = None;
             return;
-        }
+        };
         let t = frame.telemetry.get_or_insert_with(|| Box::new(FrameTelemetry::default()));
         // The rows (and their value buffers) of the frame buffer's last use are reused: no
         // allocation per tick once the buffers have grown.
@@ -327,7 +338,7 @@ impl RunWriter {
         t.rows.truncate(used);
     }
 
-    fn fill_frame(frame: &mut Frame, v: &TickView<'_>, d: &RunDeclarations) {
+    fn fill_frame(frame: &mut Frame, v: &TickView<'_>, d: Option<&RunDeclarations>) {
         frame.tick = v.tick;
         frame.time = v.time;
         Self::fill_messages(frame, v);
@@ -435,7 +446,7 @@ impl TickSink for RunWriter {
                 Some(r) => r.buffer(),
                 None => self.spare.take().unwrap_or_default(),
             };
-            Self::fill_frame(&mut frame, v, &self.declarations);
+            Self::fill_frame(&mut frame, v, self.declaring.then_some(&self.declarations));
             frame.faults.clear();
             frame.faults.append(&mut self.faults_pending);
             for o in &mut self.observers {
