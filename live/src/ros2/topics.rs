@@ -49,6 +49,11 @@ pub struct Ros2Topics {
     buf: Vec<u8>,
     /// What the agents declared of their own: the names of their modes on `mode` topics.
     declarations: recording::RunDeclarations,
+    /// Per MRV, the label of its `values` topic's one dimension (the declared names, joined once).
+    value_labels: Vec<String>,
+    /// Per MRV, its row in the frame's telemetry (`usize::MAX`: none), rebuilt each frame so
+    /// that N declaring MRVs cost N steps, not N².
+    row_of: Vec<usize>,
 }
 
 fn spec(name: String, ty: TypeInfo, qos: Qos) -> TopicSpec {
@@ -79,7 +84,16 @@ impl Ros2Topics {
             topics.push(spec(format!("/mrv_{i}/mode"), types::STRING, Qos::reliable(10)));
             roles.push(Role::Mode(i));
         }
-        Self { topics, roles, live, body_radius, buf: Vec::new(), declarations: recording::RunDeclarations::default() }
+        Self {
+            topics,
+            roles,
+            live,
+            body_radius,
+            buf: Vec::new(),
+            declarations: recording::RunDeclarations::default(),
+            value_labels: Vec::new(),
+            row_of: Vec::new(),
+        }
     }
 
     /// The same, for a run whose agents declared values or modes of their own: their modes
@@ -91,6 +105,15 @@ impl Ros2Topics {
                 self.roles.push(Role::Values(i));
             }
         }
+        self.value_labels = d
+            .mrvs
+            .iter()
+            .map(|m| {
+                m.as_ref().map_or_else(String::new, |m| {
+                    m.values.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(",")
+                })
+            })
+            .collect();
         self.declarations = d;
         self
     }
@@ -110,6 +133,13 @@ impl Ros2Topics {
     pub fn frame(&mut self, f: &Frame, mut out: impl FnMut(usize, &[u8]) -> Result<()>) -> Result<()> {
         let stamp = Time::from_seconds(f.time);
         let header = || Header { stamp, frame_id: WORLD_FRAME.into() };
+        self.row_of.clear();
+        self.row_of.resize(self.value_labels.len(), usize::MAX);
+        for (k, r) in f.telemetry.iter().flat_map(|t| t.rows.iter()).enumerate() {
+            if let Some(slot) = self.row_of.get_mut(r.mrv as usize) {
+                *slot = k;
+            }
+        }
         for k in 0..self.roles.len() {
             let bytes: &[u8] = match self.roles[k] {
                 Role::Clock => self.encode(&Clock { clock: stamp }),
@@ -175,9 +205,9 @@ impl Ros2Topics {
                 Role::Values(i) => {
                     let Some(decl) = self.declarations.mrvs.get(i).and_then(Option::as_ref) else { continue };
                     let n = decl.values.len();
-                    let label = decl.values.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(",");
+                    let label = self.value_labels[i].clone();
                     // A frozen MRV has no row: its values are missing (NaN), as in telemetry.csv.
-                    let row = f.telemetry.iter().flat_map(|t| &t.rows).find(|r| r.mrv as usize == i);
+                    let row = f.telemetry.as_ref().and_then(|t| t.rows.get(*self.row_of.get(i)?));
                     let data = row.map_or_else(|| vec![f64::NAN; n], |r| r.values.clone());
                     let dim = vec![Dimension { label, size: n as u32, stride: n as u32 }];
                     self.encode(&Float64MultiArray { dim, data_offset: 0, data })
