@@ -147,12 +147,10 @@ def check_reply(r, max_track_rate=math.inf, message_bytes=p.MAX_MESSAGE_BYTES, d
     if not math.isfinite(r.nis):
         raise ReplyError("nis", r.nis, "non_finite", "every number must be finite")
     own = declaration.mode_values() if declaration is not None else ()
-    mode = r.mode
+    mode = _mode_value(r.mode, declaration)
     if isinstance(mode, str):
-        if declaration is None or mode not in declaration.modes:
-            declared = ", ".join(declaration.modes) if declaration is not None and declaration.modes else "none"
-            raise ReplyError("mode", mode, "bad_mode", f"a mode name must be one the agent declared (declared: {declared})")
-        mode = declaration.mode(mode)
+        declared = ", ".join(declaration.modes) if declaration is not None and declaration.modes else "none"
+        raise ReplyError("mode", mode, "bad_mode", f"a mode name must be one the agent declared (declared: {declared})")
     if isinstance(mode, bool) or not isinstance(mode, int):
         raise ReplyError("mode", mode, "wrong_type", "an int, one of mrv_agent.Mode, or a declared mode's name")
     if mode not in AGENT_MODES and mode not in own:
