@@ -81,12 +81,12 @@ fn a_bad_declaration_or_value_is_said_once_and_costs_only_the_record_of_values()
         hello.header.flags = header_flags::DECLARES;
         hello.scenario_hash = scenario_hash(&spec.scenario_toml);
         ports.send(&hello).expect("hello");
-        played.push((id, role, ports, spec, agent, false));
+        played.push((role, ports, spec, agent, false));
     }
 
     let started = Instant::now();
-    while played.iter().any(|p| !p.5) {
-        for (id, role, ports, spec, agent, done) in played.iter_mut() {
+    while played.iter().any(|p| !p.4) {
+        for (role, ports, spec, agent, done) in played.iter_mut() {
             let mut out = Vec::new();
             while let Some(msg) = ports
                 .receive(|s| {
@@ -123,7 +123,6 @@ fn a_bad_declaration_or_value_is_said_once_and_costs_only_the_record_of_values()
                 }
                 c.header.sent_ns = monotonic_ns();
                 ports.send(&c).expect("command");
-                let _ = id;
             }
         }
         assert!(started.elapsed() < Duration::from_secs(600), "the run never ended");
