@@ -292,3 +292,34 @@ fn under_the_barrier_kills_restarts_and_a_stop_equal_their_in_process_twins() {
     let ev = events(&d.path().join("run"));
     assert!(ev.iter().any(|e| e[2] == "7" && e[3] == "silent" && e[4] == "deadline"), "{ev:?}");
 }
+
+/// More agents than one wake-up group (130: groups of 64, 64 and 2): each group is woken as
+/// soon as its samples are out and collected as soon as it has answered, and the run writes
+/// the bytes of `swarm sim`; a kill and restart in the second group and a SIGSTOP in the last
+/// (whose blank samples make those ticks wake and collect everyone at once) equal their
+/// in-process twins.
+#[test]
+fn barrier_groups_of_a_larger_run_equal_their_in_process_twins() {
+    let sc = ["fig10", "--variant", "cooperation", "--set", "swarm.count=130", "--set", "duration=30"];
+    let (_, s) = run_equals_sim(&sc, &["--wake", "barrier"], &[]);
+    assert_eq!(s["processes"]["wake"], "barrier:20000", "130 agents poll the page before they sleep");
+    let (d, s) = run_equals_sim(
+        &sc,
+        &[
+            "--wake",
+            "barrier:0",
+            "--kill",
+            "70@8",
+            "--restart-after",
+            "4",
+            "--freeze",
+            "129@10..14",
+            "--deadline-ms",
+            "1500",
+        ],
+        &["--freeze-mrv", "70@8", "--restart-after", "4", "--freeze-mrv", "129@10..14"],
+    );
+    assert_eq!(s["result"]["faults"]["restart"], 1, "{}", s["result"]["faults"]);
+    let ev = events(&d.path().join("run"));
+    assert!(ev.iter().any(|e| e[2] == "129" && e[3] == "silent" && e[4] == "deadline"), "{ev:?}");
+}

@@ -133,7 +133,7 @@ pub fn iox_fan_out(n: usize, ticks: u64, wait: Wait) -> Result<FanOut> {
         let node = ns.node("bench-world")?;
         let mut world = Fan(BareWorld::open(&node, n)?);
         let poll = ::ipc::barrier::Poll::for_processes(n + 1, ::ipc::wake::cores());
-        let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll)?) } else { None };
+        let barrier = if wait.is_barrier() { Some(::ipc::TickBarrier::create(&ns, poll, n as u32)?) } else { None };
         let events = wait != Wait::Spin && barrier.is_none();
         // The barrier's poll budget as a run of n agents would have it.
         let wait = wait.resolve(n + 1, ::ipc::wake::cores());
@@ -209,7 +209,7 @@ pub fn futex_fan_out(n: usize, ticks: u64) -> Result<FanOut> {
     let run = format!("f{}", std::process::id() % 100_000_000);
     let ns = Namespace::new(RunNames::new(&run)?)?;
     let result = (|| -> Result<FanOut> {
-        let b = ::ipc::TickBarrier::create(&ns, ::ipc::barrier::Poll::Yield)?;
+        let b = ::ipc::TickBarrier::create(&ns, ::ipc::barrier::Poll::Yield, n as u32)?;
         // Each peer counts down once when it is ready.
         b.expect(n as u32);
         let peers = Peers(

@@ -12,6 +12,12 @@
 //! futex; a wake-up system call is made only for a side that sleeps (`sleepers`, `world_asleep`),
 //! so a tick where everyone is still polling costs no system call at all.
 //!
+//! The agents are woken in groups of consecutive ids ([`GROUP`] or more each), each group on
+//! its own futex word, as soon as the group's samples are out: at N = 1,024 the first agents
+//! step on the second core while the world still publishes to the rest (the profile in
+//! docs/performance.md had that core idle for the world's whole publish). One word for all is
+//! what a run of up to [`GROUP`] agents has, as before.
+//!
 //! The countdown is a wake-up hint, never the truth: the world still collects the commands from
 //! their iceoryx2 services and detects a dead or frozen agent at its deadline as before. An
 //! agent that answers late (it was stopped, or it answered a blank sample) can at most wake the
@@ -46,6 +52,45 @@ struct Words {
     /// How both sides poll before they sleep ([`Poll`] as a word), set by the world.
     poll: AtomicU32,
     _pad5: [u8; 60],
+    /// Agents per wake-up group (ids `g * group_size ..`), set by the world.
+    group_size: AtomicU32,
+    _pad6: [u8; 60],
+    groups: [Group; MAX_GROUPS],
+}
+
+/// One wake-up group's words, on a cache line of their own.
+#[repr(C, align(64))]
+struct Group {
+    /// Bumped once the group's samples are out; its agents wait on it.
+    tick: AtomicU32,
+    /// The group's agents asleep on `tick` (or about to be).
+    sleepers: AtomicU32,
+    /// The group's answers still expected this tick (`u32::MAX`: not counted this tick).
+    pending: AtomicU32,
+    _pad: [u8; 52],
+}
+
+/// What [`TickBarrier::wait_groups`] saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Answers {
+    /// The countdown of the whole tick reached zero.
+    All,
+    /// These groups (bit g: group g) have answered, each reported once per tick.
+    Groups(u64),
+    /// Neither, before the timeout.
+    Waiting,
+}
+
+/// The fewest agents of a wake-up group: a run of up to this many has one group. Each group
+/// costs the world a look at its sleepers and, where one sleeps, a `FUTEX_WAKE`.
+pub const GROUP: u32 = 64;
+
+/// The most wake-up groups (a larger run has larger groups).
+pub const MAX_GROUPS: usize = 64;
+
+/// The wake-up group size of a run of `agents`.
+pub fn group_size(agents: u32) -> u32 {
+    GROUP.max(agents.div_ceil(MAX_GROUPS as u32))
 }
 
 /// How a side polls its word before it sleeps.
@@ -159,6 +204,14 @@ pub struct TickBarrier {
     path: PathBuf,
     /// What this process saw of its own preemption.
     preemption: Preemption,
+    /// An agent's: the wake-up group it waits with (that of its highest MRV).
+    group: usize,
+    /// The world's: the run's wake-up groups.
+    groups: usize,
+    /// The world's: groups released this tick (none between ticks).
+    released: std::cell::Cell<usize>,
+    /// The world's: groups whose answers it was told of this tick (bit g: group g).
+    collected: std::cell::Cell<u64>,
 }
 
 // SAFETY: the mapping is only ever accessed through atomics, from whichever thread owns this
@@ -179,7 +232,7 @@ pub fn barrier_path(ns: &Namespace) -> PathBuf {
 
 impl TickBarrier {
     /// The world's: creates (or resets) the run's barrier page.
-    pub fn create(ns: &Namespace, poll: Poll) -> Result<Self, TransportError> {
+    pub fn create(ns: &Namespace, poll: Poll, agents: u32) -> Result<Self, TransportError> {
         let path = barrier_path(ns);
         let file = std::fs::OpenOptions::new()
             .read(true)
@@ -189,8 +242,11 @@ impl TickBarrier {
             .open(&path)
             .map_err(|e| barrier_error(&path, "creating", &e))?;
         file.set_len(LEN as u64).map_err(|e| barrier_error(&path, "sizing", &e))?;
-        let page = Self::map(file, path)?;
+        let mut page = Self::map(file, path)?;
         page.words().poll.store(u32::from(poll == Poll::Spin), Ordering::SeqCst);
+        let size = group_size(agents);
+        page.words().group_size.store(size, Ordering::SeqCst);
+        page.groups = MAX_GROUPS.min(agents.div_ceil(size).max(1) as usize);
         Ok(page)
     }
 
@@ -236,7 +292,28 @@ impl TickBarrier {
             return Err(barrier_error(&path, "mapping", &std::io::Error::last_os_error()));
         }
         let words = std::ptr::NonNull::new(p.cast::<Words>()).expect("mmap never returns null on success");
-        Ok(Self { words, path, preemption: Preemption::default() })
+        Ok(Self {
+            words,
+            path,
+            preemption: Preemption::default(),
+            group: 0,
+            groups: 1,
+            released: std::cell::Cell::new(0),
+            collected: std::cell::Cell::new(0),
+        })
+    }
+
+    /// An agent's page for the MRVs `ids` (one process may host several): it waits with the
+    /// group of the highest, whose samples go out last.
+    pub fn for_ids(mut self, ids: &[u32]) -> Self {
+        let size = self.words().group_size.load(Ordering::SeqCst).max(1);
+        let top = ids.iter().copied().max().unwrap_or(0);
+        self.group = ((top / size) as usize).min(MAX_GROUPS - 1);
+        self
+    }
+
+    fn my_group(&self) -> &Group {
+        &self.words().groups[self.group]
     }
 
     #[inline]
@@ -249,7 +326,7 @@ impl TickBarrier {
     /// it is unchanged, so a sample published in between is never slept through.
     #[inline]
     pub fn tick_word(&self) -> u32 {
-        self.words().tick.load(Ordering::Acquire)
+        self.my_group().tick.load(Ordering::Acquire)
     }
 
     /// World, before the tick's first sample goes out: `expected` answers are awaited. Set
@@ -260,17 +337,103 @@ impl TickBarrier {
         self.words().pending.store(expected, Ordering::SeqCst);
     }
 
+    /// World, before the tick's first sample goes out (with [`Self::expect`]): the ids whose
+    /// answers each group awaits, in any order; `None` when the world will not collect by
+    /// group this tick.
+    pub fn expect_groups(&self, ids: Option<impl Iterator<Item = u32>>) {
+        let w = self.words();
+        let size = w.group_size.load(Ordering::Relaxed).max(1);
+        let mut counts = [0u32; MAX_GROUPS];
+        let counted = ids.map(|ids| ids.for_each(|id| counts[((id / size) as usize).min(MAX_GROUPS - 1)] += 1));
+        for (g, n) in w.groups.iter().zip(counts).take(self.groups) {
+            g.pending.store(if counted.is_some() { n } else { u32::MAX }, Ordering::SeqCst);
+        }
+        // A group that expects nobody is not news.
+        let empty = (0..self.groups).filter(|&g| counts[g] == 0).fold(0u64, |m, g| m | 1 << g);
+        self.collected.set(if counted.is_some() { empty } else { 0 });
+    }
+
+    /// World: waits until the whole tick's countdown or a group's reaches zero, or `timeout`
+    /// passes, polling for `poll` first. A group is reported once per tick, so that the world
+    /// collects each group as soon as it has answered while the rest still step.
+    pub fn wait_groups(&self, timeout: Duration, poll: Duration) -> Answers {
+        let w = self.words();
+        let start = std::time::Instant::now();
+        let look = || {
+            if w.pending.load(Ordering::SeqCst) == 0 {
+                return Answers::All;
+            }
+            let mut fresh = 0u64;
+            for (g, group) in w.groups.iter().enumerate().take(self.groups) {
+                if self.collected.get() & (1 << g) == 0 && group.pending.load(Ordering::SeqCst) == 0 {
+                    fresh |= 1 << g;
+                }
+            }
+            self.collected.set(self.collected.get() | fresh);
+            if fresh == 0 { Answers::Waiting } else { Answers::Groups(fresh) }
+        };
+        let seen = std::cell::Cell::new(Answers::Waiting);
+        let ready = || {
+            seen.set(look());
+            seen.get() != Answers::Waiting
+        };
+        if poll_until(self.poll_mode(), poll.min(timeout), &self.preemption, ready, || self.progress()) {
+            return seen.get();
+        }
+        loop {
+            let word = w.world.load(Ordering::SeqCst);
+            w.world_asleep.store(1, Ordering::SeqCst);
+            let now = look();
+            if now != Answers::Waiting {
+                w.world_asleep.store(0, Ordering::SeqCst);
+                return now;
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                w.world_asleep.store(0, Ordering::SeqCst);
+                return Answers::Waiting;
+            }
+            futex_wait(&w.world, word, left);
+            w.world_asleep.store(0, Ordering::SeqCst);
+        }
+    }
+
+    /// The ids of group `g` (of a run of `agents`).
+    pub fn group_ids(&self, g: usize, agents: u32) -> std::ops::Range<u32> {
+        let size = self.words().group_size.load(Ordering::Relaxed).max(1);
+        let start = (g as u32).saturating_mul(size);
+        let end = if g + 1 >= MAX_GROUPS { agents } else { start.saturating_add(size).min(agents) };
+        start.min(agents)..end
+    }
+
     /// World, after the tick's last sample: wakes every agent waiting on the tick word with one
     /// system call (also after Stop went out, and for a stalled tick).
     #[inline]
     pub fn wake_all(&self) {
         let w = self.words();
+        for g in self.released.get()..self.groups {
+            release(&w.groups[g]);
+        }
+        self.released.set(0);
         w.tick.fetch_add(1, Ordering::SeqCst);
-        // An agent counts itself a sleeper before its futex wait reads the tick word: either it
-        // sees the new word and does not sleep, or this load sees it and wakes it.
+        // An agent of an older layout waits on the page's first word.
         if w.sleepers.load(Ordering::SeqCst) > 0 {
             futex_wake(&w.tick, i32::MAX);
         }
+    }
+
+    /// World, while it publishes a tick's samples in id order: every sample to an id below
+    /// `below` is out, so the groups that end there are woken now ([`Self::wake_all`] wakes the
+    /// rest at the tick's end). A world that sends some samples out of order (blank ones after
+    /// the others) does not call it, and wakes everyone at the end.
+    #[inline]
+    pub fn published_below(&self, below: u32) {
+        let size = self.words().group_size.load(Ordering::Relaxed).max(1);
+        let done = ((below / size) as usize).min(self.groups);
+        for g in self.released.get()..done {
+            release(&self.words().groups[g]);
+        }
+        self.released.set(self.released.get().max(done));
     }
 
     /// World: waits until the countdown reaches zero or `timeout` passes, polling for `poll`
@@ -303,14 +466,14 @@ impl TickBarrier {
     /// at most `timeout` (spurious returns are fine: the caller looks for its sample and waits
     /// again).
     pub fn wait_tick(&self, seen: u32, timeout: Duration, poll: Duration) {
-        let w = self.words();
-        let ready = || w.tick.load(Ordering::Acquire) != seen;
+        let g = self.my_group();
+        let ready = || g.tick.load(Ordering::Acquire) != seen;
         if poll_until(self.poll_mode(), poll, &self.preemption, ready, || self.progress()) {
             return;
         }
-        w.sleepers.fetch_add(1, Ordering::SeqCst);
-        futex_wait(&w.tick, seen, timeout);
-        w.sleepers.fetch_sub(1, Ordering::SeqCst);
+        g.sleepers.fetch_add(1, Ordering::SeqCst);
+        futex_wait(&g.tick, seen, timeout);
+        g.sleepers.fetch_sub(1, Ordering::SeqCst);
     }
 
     /// Agent: its answer is published. The answer that takes the countdown to zero wakes the
@@ -325,6 +488,23 @@ impl TickBarrier {
                 futex_wake(&w.world, 1);
             }
         }
+    }
+
+    /// Agent: the answer of MRV `id` is published; as [`Self::answered`], and its group's
+    /// countdown too: the answer that takes it to zero wakes the world (if it sleeps), which
+    /// collects that group while the others still step.
+    #[inline]
+    pub fn answered_as(&self, id: u32) {
+        let w = self.words();
+        let size = w.group_size.load(Ordering::Relaxed).max(1);
+        let g = &w.groups[((id / size) as usize).min(MAX_GROUPS - 1)];
+        if g.pending.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |p| p.checked_sub(1)) == Ok(1) {
+            w.world.fetch_add(1, Ordering::SeqCst);
+            if w.world_asleep.load(Ordering::SeqCst) == 1 {
+                futex_wake(&w.world, 1);
+            }
+        }
+        self.answered();
     }
 
     /// The tick word and the countdown as one number: it changes whenever the world starts a
@@ -346,6 +526,16 @@ impl Drop for TickBarrier {
         unsafe {
             libc::munmap(self.words.as_ptr().cast(), LEN);
         }
+    }
+}
+
+/// Wakes one group: an agent counts itself a sleeper before its futex wait reads the group's
+/// word, so either it sees the new word and does not sleep, or this load sees it and wakes it.
+#[inline]
+fn release(g: &Group) {
+    g.tick.fetch_add(1, Ordering::SeqCst);
+    if g.sleepers.load(Ordering::SeqCst) > 0 {
+        futex_wake(&g.tick, i32::MAX);
     }
 }
 
@@ -442,9 +632,56 @@ mod tests {
     }
 
     #[test]
+    fn groups_are_woken_as_their_samples_go_out_and_collected_as_they_answer() {
+        let ns = ns();
+        // 200 agents: groups of 64 (ids 0-63, 64-127, 128-191, 192-199).
+        let world = TickBarrier::create(&ns, Poll::Yield, 200).expect("create");
+        assert_eq!(world.groups, 4);
+        assert_eq!(world.group_ids(3, 200), 192..200);
+        let first = TickBarrier::open(&ns).expect("open").for_ids(&[5]);
+        // A process hosting MRVs 60-70 waits with the group of 70.
+        let straddling = TickBarrier::open(&ns).expect("open").for_ids(&[60, 70]);
+        let last = TickBarrier::open(&ns).expect("open").for_ids(&[199]);
+        let seen = [first.tick_word(), straddling.tick_word(), last.tick_word()];
+        world.expect_groups(Some([5u32, 70, 199].into_iter()));
+        world.expect(3);
+        // Samples below 64 are out: only the first group moves.
+        world.published_below(64);
+        assert_ne!(first.tick_word(), seen[0]);
+        assert_eq!((straddling.tick_word(), last.tick_word()), (seen[1], seen[2]));
+        // Nobody answered yet; groups 2 (nobody expected) is no news.
+        assert_eq!(world.wait_groups(Duration::from_millis(1), Duration::ZERO), Answers::Waiting);
+        first.answered_as(5);
+        assert_eq!(world.wait_groups(Duration::from_secs(5), Duration::ZERO), Answers::Groups(0b1));
+        // Reported once.
+        assert_eq!(world.wait_groups(Duration::from_millis(1), Duration::ZERO), Answers::Waiting);
+        world.wake_all();
+        assert_ne!(straddling.tick_word(), seen[1]);
+        assert_ne!(last.tick_word(), seen[2]);
+        let t = std::time::Instant::now();
+        std::thread::scope(|s| {
+            s.spawn(move || {
+                std::thread::sleep(Duration::from_millis(5));
+                straddling.answered_as(70);
+            });
+            // Without the group's wake the wait would end only at its 30-s timeout.
+            assert_eq!(world.wait_groups(Duration::from_secs(30), Duration::ZERO), Answers::Groups(0b10));
+        });
+        assert!(t.elapsed() < Duration::from_secs(10), "woken after {:?}", t.elapsed());
+        last.answered_as(199);
+        assert_eq!(world.wait_groups(Duration::from_secs(5), Duration::ZERO), Answers::All);
+        // A tick the world does not collect by group: no group ever reports, the whole does.
+        world.expect_groups(None::<std::iter::Empty<u32>>);
+        world.expect(1);
+        first.answered_as(5);
+        assert_eq!(world.wait_groups(Duration::from_secs(5), Duration::ZERO), Answers::All);
+        ns.remove_files();
+    }
+
+    #[test]
     fn the_last_answer_wakes_the_world_and_late_answers_do_not_wrap() {
         let ns = ns();
-        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield, 4).expect("create");
         let agents: Vec<TickBarrier> = (0..4).map(|_| TickBarrier::open(&ns).expect("open")).collect();
         let seen = agents[0].tick_word();
         world.expect(4);
@@ -476,7 +713,7 @@ mod tests {
     #[test]
     fn an_agent_waiting_for_its_tick_is_woken() {
         let ns = ns();
-        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield, 4).expect("create");
         let agent = TickBarrier::open(&ns).expect("open");
         let seen = agent.tick_word();
         let waiter = std::thread::spawn(move || {
@@ -495,7 +732,7 @@ mod tests {
     #[test]
     fn a_wait_without_a_wake_sleeps_its_timeout() {
         let ns = ns();
-        let world = TickBarrier::create(&ns, Poll::Yield).expect("create");
+        let world = TickBarrier::create(&ns, Poll::Yield, 4).expect("create");
         let t = std::time::Instant::now();
         world.wait_tick(world.tick_word(), Duration::from_millis(200), Duration::ZERO);
         assert!(t.elapsed() >= Duration::from_millis(150), "returned after {:?}", t.elapsed());
@@ -511,7 +748,7 @@ mod tests {
         let ns = ns();
         std::fs::write(barrier_path(&ns), b"short").expect("write");
         let e = TickBarrier::open(&ns).expect_err("refused").to_string();
-        assert!(e.contains("barrier") && e.contains("expected 384"), "{e}");
+        assert!(e.contains("barrier") && e.contains(&format!("expected {LEN}")), "{e}");
         ns.remove_files();
     }
 }

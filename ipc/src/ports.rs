@@ -334,6 +334,23 @@ impl WorldPorts {
         Ok(())
     }
 
+    /// [`Self::publish_sensors`] of a sample that `stamp` completes in the loaned chunk: one
+    /// copy of its 2.7 kB, where stamping a copy first made two (3 % of the world's time at
+    /// N = 1,024).
+    pub fn publish_sensors_stamped(
+        &self,
+        id: u32,
+        sample: &SensorSample,
+        stamp: impl FnOnce(&mut SensorSample),
+    ) -> Result<(), TransportError> {
+        let chunk =
+            self.sensors[id as usize].loan_uninit().map_err(|e| iox("loaning sensors for", &id.to_string(), e))?;
+        let mut s = chunk.write_payload(*sample);
+        stamp(s.payload_mut());
+        s.send().map_err(|e| iox("sending sensors to", &id.to_string(), e))?;
+        Ok(())
+    }
+
     /// Publishes agent `id`'s inbox under `header` (its sample's: run token, protocol, tick),
     /// before its sample of the same tick; one copy, into the loaned chunk.
     pub fn publish_inbox(&self, id: u32, inbox: &Inbox, header: crate::msg::Header) -> Result<(), TransportError> {

@@ -277,7 +277,7 @@ fn answer_backlog<A: AgentStep>(
                 cmd.header.sent_ns = monotonic_ns();
                 ports.send_then_wake(&cmd, next)?;
                 if let Some(b) = barrier {
-                    b.answered();
+                    b.answered_as(ports.id);
                     at.last_answer = Instant::now();
                 }
                 at.stats.ticks += 1;

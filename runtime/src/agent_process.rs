@@ -230,7 +230,7 @@ pub fn run(args: &AgentOptions) -> Result<ExitCode> {
     }
     let wake = wake_of(args, run.spec.wake)?;
     let barrier = match wake {
-        Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?),
+        Wake::Barrier(_) => Some(ipc::TickBarrier::open(&ns)?.for_ids(&args.ids)),
         _ => None,
     };
     let world_is_parent = parent.is_some_and(|p| p as u32 == run.spec.world_pid);

@@ -89,7 +89,7 @@ impl Session {
         let barrier = match wake.is_barrier() {
             true => {
                 let poll = ipc::barrier::Poll::for_processes(local, ipc::wake::cores());
-                Some(TickBarrier::create(&ns, poll).context("creating the run's barrier page")?)
+                Some(TickBarrier::create(&ns, poll, n as u32).context("creating the run's barrier page")?)
             }
             false => None,
         };

@@ -322,8 +322,13 @@ impl ProcessLink<'_> {
     }
 
     pub(crate) fn drain(&mut self, id: u32, tick: u64, commands: &mut [Command]) -> Result<(), LinkError> {
-        let mut got: Vec<Command> = Vec::new();
-        self.ports.receive_commands(id, |c| got.push(*c))?;
+        let mut got = std::mem::take(&mut self.scratch.got);
+        got.clear();
+        let received = self.ports.receive_commands(id, |c| got.push(*c));
+        if let Err(e) = received {
+            self.scratch.got = got;
+            return Err(e.into());
+        }
         for c in &got {
             let h = &c.header;
             if h.kind == Kind::Command as u32
@@ -335,6 +340,7 @@ impl ProcessLink<'_> {
             }
             self.handle(id, c, tick, commands);
         }
+        self.scratch.got = got;
         Ok(())
     }
 

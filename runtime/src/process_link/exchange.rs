@@ -4,6 +4,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use ipc::barrier::Answers;
 use ipc::clock::monotonic_ns;
 use ipc::{Command, Inbox, SensorSample, Wake};
 use world::faults::FaultAction;
@@ -40,8 +41,20 @@ impl ProcessLink<'_> {
         if let Some(p) = self.profile.as_mut() {
             p.tick_start(monotonic_ns());
         }
+        // Under the barrier each group of agents is woken as soon as its samples are out, so
+        // that they step while the world publishes to the rest, and collected as soon as it
+        // has answered; a tick that sends blank samples after the others (a silent agent, a
+        // replay) wakes everyone at its end and collects them all at once.
+        let pipelined = self
+            .barrier
+            .filter(|_| self.replay_blanks.is_none() && to.is_sorted() && !self.agents.iter().any(|a| a.owes_blank()));
+        self.collect_by_group = pipelined.is_some();
         if let Some(b) = self.barrier {
             let blanks = self.replay_blanks.as_ref().map_or(0, Vec::len);
+            let agents = &self.agents;
+            b.expect_groups(pipelined.map(|_| {
+                to.iter().copied().filter(|&id| agents[id as usize].standing != super::slot::Standing::Intruder)
+            }));
             b.expect(u32::try_from(to.len() + blanks).unwrap_or(u32::MAX));
         }
         let wake_after = if !self.cfg.wake.polls() && self.cfg.realtime_period.is_none() && self.barrier.is_none() {
@@ -50,19 +63,34 @@ impl ProcessLink<'_> {
             ipc::NO_WAKE
         };
         for &id in to {
+            if let Some(b) = pipelined {
+                b.published_below(id);
+            }
             if self.agents[id as usize].standing == super::slot::Standing::Intruder {
                 // Killed this tick: the world freezes its MRV once it hears of it.
                 continue;
             }
-            let s = self.stamped(samples[id as usize], id, tick, wake_after);
+            let sample = &samples[id as usize];
+            // As `stamped` makes it, but in the loaned chunk.
+            let header = ipc::Header {
+                run_token: self.cfg.run_token,
+                protocol: self.cfg.protocol,
+                tick,
+                sent_ns: monotonic_ns(),
+                ..sample.header
+            };
             if let Some(inbox) = inboxes.get(id as usize) {
                 // Before the sample: an agent that has the sample has its inbox.
-                self.ports.publish_inbox(id, inbox, ipc::Header { kind: ipc::Kind::Sensors as u32, ..s.header })?;
+                self.ports.publish_inbox(id, inbox, ipc::Header { kind: ipc::Kind::Sensors as u32, ..header })?;
             }
             if let Some(p) = self.profile.as_mut() {
-                p.sent(id, s.header.sent_ns);
+                p.sent(id, header.sent_ns);
             }
-            self.ports.publish_sensors(id, &s)?;
+            self.ports.publish_sensors_stamped(id, sample, |s| {
+                s.header = header;
+                s.wake_after = wake_after;
+                s.recipient = id;
+            })?;
             self.agents[id as usize].sample_sent();
             if let Some(log) = self.schedule.as_mut() {
                 log.sent(id, tick, false);
@@ -265,9 +293,9 @@ impl ProcessLink<'_> {
         while remaining > 0 {
             let budget = if let Some(b) = self.barrier {
                 let left = deadline.saturating_duration_since(Instant::now()).max(Duration::from_micros(100));
-                let all = if hinted {
+                let answers = if hinted {
                     std::thread::sleep(Duration::from_millis(1).min(left));
-                    false
+                    Answers::Waiting
                 } else {
                     let poll = self
                         .cfg
@@ -275,9 +303,33 @@ impl ProcessLink<'_> {
                         .poll_budget()
                         .unwrap_or_default()
                         .saturating_sub(self.clock.tick_started.elapsed());
-                    b.wait_answers(SLICE.min(left), poll)
+                    if self.collect_by_group {
+                        b.wait_groups(SLICE.min(left), poll)
+                    } else if b.wait_answers(SLICE.min(left), poll) {
+                        Answers::All
+                    } else {
+                        Answers::Waiting
+                    }
                 };
+                let all = answers == Answers::All;
                 hinted |= all;
+                if let Answers::Groups(mask) = answers {
+                    // Some groups answered, the others still step: collect these and wait
+                    // again (the count of who is left waits for the whole tick's end).
+                    for g in (0..ipc::barrier::MAX_GROUPS).filter(|g| mask & (1 << g) != 0) {
+                        let ids = b.group_ids(g, self.cfg.mrvs);
+                        let (from, until) =
+                            (to.partition_point(|&id| id < ids.start), to.partition_point(|&id| id < ids.end));
+                        for &id in &to[from..until] {
+                            if self.agents[id as usize].waiting() {
+                                self.drain(id, tick, commands)?;
+                            }
+                        }
+                    }
+                    if Instant::now() < deadline && !self.stop.load(Ordering::Relaxed) {
+                        continue;
+                    }
+                }
                 // The countdown is only a hint: collect from every agent still waiting, and
                 // treat a slice that ended without it as a quiet one (deaths, probes, deadline).
                 for &id in to {

@@ -116,6 +116,9 @@ struct Scratch {
     refusals: Vec<crate::shm_guard::Refusal>,
     /// Processes reaped in one look.
     reaped: Vec<(u32, crate::launcher::End)>,
+    /// The commands one drain took from an agent's service (one allocation per run, not per
+    /// agent and tick).
+    got: Vec<ipc::Command>,
 }
 
 /// The agents as processes: the ports and the supervisor it drives, and its parts, each
@@ -141,6 +144,8 @@ pub struct ProcessLink<'a> {
     tick: u64,
     /// The run's barrier page under [`Wake::Barrier`].
     barrier: Option<&'a TickBarrier>,
+    /// This tick's answers are collected group by group (the barrier's, in id order).
+    collect_by_group: bool,
     /// The guard of each MRV's shared-memory files, where the world may run one.
     guard: Option<&'a mut crate::shm_guard::ShmGuard>,
     /// `--profile`: the latency of each stage of the exchange.
@@ -163,11 +168,17 @@ impl<'a> ProcessLink<'a> {
             joining: Vec::new(),
             counts: LinkCounts::default(),
             pending: Pending::default(),
-            scratch: Scratch { events: Vec::with_capacity(n), refusals: Vec::new(), reaped: Vec::new() },
+            scratch: Scratch {
+                events: Vec::with_capacity(n),
+                refusals: Vec::new(),
+                reaped: Vec::new(),
+                got: Vec::new(),
+            },
             watch: port_watch::PortWatch::default(),
             clock: clock::ExchangeClock::new(Instant::now()),
             tick: 0,
             barrier: None,
+            collect_by_group: false,
             guard: None,
             profile: None,
             schedule: None,
