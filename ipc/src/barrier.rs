@@ -632,6 +632,24 @@ mod tests {
     }
 
     #[test]
+    fn the_page_is_laid_out_as_the_protocol_page_says() {
+        use std::mem::offset_of;
+        let words = [
+            offset_of!(Words, tick),
+            offset_of!(Words, pending),
+            offset_of!(Words, world),
+            offset_of!(Words, sleepers),
+            offset_of!(Words, world_asleep),
+            offset_of!(Words, poll),
+            offset_of!(Words, group_size),
+            offset_of!(Words, groups),
+        ];
+        assert_eq!(words, [0, 64, 128, 192, 256, 320, 384, 448]);
+        assert_eq!([offset_of!(Group, tick), offset_of!(Group, sleepers), offset_of!(Group, pending)], [0, 4, 8]);
+        assert_eq!((std::mem::size_of::<Group>(), LEN), (64, 4544));
+    }
+
+    #[test]
     fn groups_are_woken_as_their_samples_go_out_and_collected_as_they_answer() {
         let ns = ns();
         // 200 agents: groups of 64 (ids 0-63, 64-127, 128-191, 192-199).
