@@ -191,7 +191,15 @@ fn lockstep(out: &mut String, q: bool, work: &Path) -> Result<f64> {
             ));
         }
         if n == 1024 {
-            goals.push(format!("N = 1,024 `barrier` ≥ 50 ticks/s ({:.0}: {})", barrier.1, mark(barrier.1 >= 50.0)));
+            // Issue 54's: at least the transport's own floor, and near the wake-up's bound.
+            let (iox_b, fx) = (cell(&mut iox_barrier).1, cell(&mut futex).1);
+            goals.push(format!(
+                "N = 1,024 `barrier` ≥ the bare iceoryx2 + barrier page ({:.2}×: {}) and within 2× of the bare futex fan-out (1 / {:.1}: {})",
+                barrier.1 / iox_b,
+                mark(barrier.1 >= iox_b),
+                fx / barrier.1,
+                mark(2.0 * barrier.1 >= fx)
+            ));
         }
         t.row([
             n.to_string(),
