@@ -192,8 +192,15 @@ fn when_the_world_is_killed_every_agent_exits_and_clean_removes_the_rest() {
         d.path(),
         &["run", "fig10", "--variant", "cooperation", "--set", "duration=100000", "--run", &g.id, "--out", "o", "-q"],
     );
-    assert!(eventually(30.0, || g.processes().len() == 41), "the run did not start");
-    std::thread::sleep(Duration::from_millis(300));
+    // Kill the world only once its agents have joined and ticks flow (the output files fill):
+    // an agent whose world dies before it joined removes the namespace itself (one CI run on a
+    // loaded machine killed it 300 ms after the 41 processes appeared, still in the join), and
+    // then there would be nothing left for `swarm clean`.
+    let txy = d.path().join("o.partial").join("txy");
+    assert!(
+        eventually(30.0, || g.processes().len() == 41 && std::fs::metadata(&txy).is_ok_and(|m| m.len() > 0)),
+        "the run did not start"
+    );
     kill_world_and_expect_agents_gone(d.path(), &g, world, 40, true);
     // What the dead world could not remove, `swarm clean` did; the folder stays `.partial`.
     assert!(d.path().join("o.partial").exists() && !d.path().join("o").exists());
